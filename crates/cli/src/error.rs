@@ -1,0 +1,27 @@
+//! The command line's errors and their exit codes.
+
+/// What went wrong in a subcommand; each maps to an exit code of the design brief (section 0).
+#[derive(Debug, thiserror::Error)]
+pub enum CliError {
+    /// Bad input: a file that cannot be read or parsed, a field with a wrong value (exit code 2).
+    #[error("{0}")]
+    BadInput(String),
+    /// Valid input, but the task could not be done (exit code 3).
+    #[error("{0}")]
+    Failed(String),
+}
+
+impl CliError {
+    /// The process exit code for this error.
+    pub fn exit_code(&self) -> i32 {
+        match self {
+            CliError::BadInput(_) => 2,
+            CliError::Failed(_) => 3,
+        }
+    }
+
+    /// A bad-input error naming a field.
+    pub fn field(field: &str, what: impl std::fmt::Display) -> Self {
+        CliError::BadInput(format!("field `{field}`: {what}"))
+    }
+}

@@ -1,0 +1,2 @@
+//! Estimators of servograsp: the projective camera `M` and the goal image (alignment), the pose of a rigid
+//! body from one image, and hand-eye calibration.

@@ -1,0 +1,1 @@
+//! Off-line grasp planning for a parallel-jaw gripper on polyhedral objects.

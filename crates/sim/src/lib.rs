@@ -1,0 +1,1 @@
+//! The simulator: scene, renderer, simulated arm and camera, and the grasp loop.

@@ -1,0 +1,290 @@
+//! Starting poses from n ≥ 4 points: iterative weak perspective (POSIT, DeMenthon–Davis), iterative
+//! paraperspective (Horaud–Christy–Dornaika, the paper's ref. [10]) and coplanar POSIT with both branches
+//! (Oberkampf–DeMenthon–Davis). ALGORITHMS.md section 3 has the derivation.
+//!
+//! Model point 0 is the reference `P₀`; `dᵢ = Pᵢ − P₀`. The perspective correction `εᵢ = k·dᵢ / t_z` is recomputed
+//! from `(k, t_z)` whenever needed, so nothing here allocates whatever the number of points.
+
+use super::refine::RigidPose;
+use geometry::{Intrinsics, Mat3, Point2, Point3, Vec3};
+
+/// Which approximation of perspective the iteration starts from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Approximation {
+    /// Weak perspective (scaled orthographic), POSIT.
+    WeakPerspective,
+    /// Paraperspective.
+    Paraperspective,
+}
+
+/// The shape of a model point set, from the scatter `S = Σ dᵢdᵢᵀ` about `P₀`.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct ModelShape {
+    /// `S⁻¹` when the points are not (nearly) coplanar.
+    pub s_inv: Option<Mat3>,
+    /// `S`.
+    pub s: Mat3,
+    /// Flatness `≈ √(e₃ / e₁)` (ratio of the thinnest to the widest extent; 0 for coplanar points).
+    pub flatness: f64,
+    /// Linearity `≈ √(e₂ / e₁)` (0 for collinear points).
+    pub linearity: f64,
+}
+
+/// The scatter of `model` about its first point and its shape ratios (cheap invariants, no eigen-solver).
+pub(crate) fn model_shape(model: &[Point3]) -> ModelShape {
+    let p0 = model[0];
+    let mut s = Mat3::zeros();
+    for p in &model[1..] {
+        let d = p - p0;
+        s += d * d.transpose();
+    }
+    let tr = s.trace();
+    let m2 = s[(0, 0)] * s[(1, 1)] - s[(0, 1)] * s[(1, 0)] + s[(0, 0)] * s[(2, 2)] - s[(0, 2)] * s[(2, 0)]
+        + s[(1, 1)] * s[(2, 2)]
+        - s[(1, 2)] * s[(2, 1)];
+    let det = s.determinant();
+    let (flatness, linearity) = if tr > 0.0 && tr.is_finite() {
+        let lin = (m2.max(0.0) / (tr * tr)).sqrt();
+        let flat = if m2 > 0.0 { (det.max(0.0) / (m2 * tr)).sqrt() } else { 0.0 };
+        (flat, lin)
+    } else {
+        (0.0, 0.0)
+    };
+    let s_inv = if flatness > 1e-6 { s.try_inverse() } else { None };
+    ModelShape { s_inv, s, flatness, linearity }
+}
+
+/// Normalised image coordinates of a pixel.
+#[inline]
+fn norm(k: &Intrinsics, q: &Point2) -> (f64, f64) {
+    k.normalize(q)
+}
+
+/// A rotation near `m` (rows i, j, k), by Newton's polar iteration `R ← ½(R + R⁻ᵀ)`; `None` when singular or
+/// a reflection.
+pub(crate) fn orthonormalize(m: &Mat3) -> Option<Mat3> {
+    let mut r = *m;
+    if r.determinant() <= 0.0 {
+        return None;
+    }
+    for _ in 0..20 {
+        let inv_t = r.try_inverse()?.transpose();
+        let next = (r + inv_t) * 0.5;
+        let change = (next - r).norm();
+        r = next;
+        if change < 1e-15 {
+            break;
+        }
+    }
+    r.iter().all(|v| v.is_finite()).then_some(r)
+}
+
+/// The pose from the rows `i, j, k`, the reference depth `t_z` and the reference image point `(x₀, y₀)`:
+/// `t = t_z (x₀, y₀, 1) − R P₀`.
+fn assemble(i: &Vec3, j: &Vec3, kk: &Vec3, tz: f64, x0: f64, y0: f64, p0: &Point3) -> Option<RigidPose> {
+    let m = Mat3::from_rows(&[i.transpose(), j.transpose(), kk.transpose()]);
+    let r = orthonormalize(&m)?;
+    let t = Vec3::new(x0, y0, 1.0) * tz - r * p0.coords;
+    let pose = RigidPose { r, t };
+    pose.is_finite().then_some(pose)
+}
+
+/// Iterative POSIT or paraperspective for non-coplanar points (`shape.s_inv` must be `Some`). Returns the
+/// pose and the number of iterations, `None` when the iteration breaks down (non-finite or `t_z ≤ 0`).
+pub(crate) fn non_coplanar(
+    approx: Approximation,
+    k: &Intrinsics,
+    model: &[Point3],
+    image: &[Point2],
+    s_inv: &Mat3,
+    max_iterations: usize,
+    tolerance: f64,
+) -> Option<(RigidPose, usize)> {
+    let p0 = model[0];
+    let (x0, y0) = norm(k, &image[0]);
+    // k / t_z of the previous iteration: ε = kz · d.
+    let mut kz = Vec3::zeros();
+    let mut out = None;
+    let mut iterations = 0;
+    while iterations < max_iterations.max(1) {
+        iterations += 1;
+        let mut sx = Vec3::zeros();
+        let mut sy = Vec3::zeros();
+        for (p, q) in model[1..].iter().zip(&image[1..]) {
+            let d = p - p0;
+            let (x, y) = norm(k, q);
+            let e1 = 1.0 + kz.dot(&d);
+            match approx {
+                Approximation::WeakPerspective => {
+                    sx += d * (x * e1 - x0);
+                    sy += d * (y * e1 - y0);
+                }
+                Approximation::Paraperspective => {
+                    sx += d * ((x - x0) * e1);
+                    sy += d * ((y - y0) * e1);
+                }
+            }
+        }
+        let ii = s_inv * sx;
+        let jj = s_inv * sy;
+        let (ni, nj) = (ii.norm(), jj.norm());
+        if !(ni > 0.0 && nj > 0.0 && ni.is_finite() && nj.is_finite()) {
+            return None;
+        }
+        let (tz, ri, rj, rk) = match approx {
+            Approximation::WeakPerspective => {
+                let tz = 2.0 / (ni + nj);
+                let ri = ii / ni;
+                let rj = jj / nj;
+                let rk = ri.cross(&rj);
+                let nk = rk.norm();
+                if nk <= 0.0 {
+                    return None;
+                }
+                (tz, ri, rj, rk / nk)
+            }
+            Approximation::Paraperspective => {
+                let tz = 0.5 * (((1.0 + x0 * x0) / (ni * ni)).sqrt() + ((1.0 + y0 * y0) / (nj * nj)).sqrt());
+                let w = (ii * y0 - jj * x0) * tz;
+                let rhs = ii.cross(&jj) * (tz * tz);
+                // (I − [w]×)⁻¹ = (I + [w]× + w wᵀ) / (1 + |w|²); the scale does not matter.
+                let kk = rhs + w.cross(&rhs) + w * w.dot(&rhs);
+                let nk = kk.norm();
+                if nk <= 0.0 || !nk.is_finite() {
+                    return None;
+                }
+                let kk = kk / nk;
+                (tz, ii * tz + kk * x0, jj * tz + kk * y0, kk)
+            }
+        };
+        if !(tz > 0.0 && tz.is_finite()) {
+            return None;
+        }
+        let new_kz = rk / tz;
+        // max |Δε| over the points.
+        let dk = new_kz - kz;
+        let change = model[1..].iter().map(|p| dk.dot(&(p - p0)).abs()).fold(0.0, f64::max);
+        kz = new_kz;
+        out = Some((ri, rj, rk, tz));
+        if change < tolerance {
+            break;
+        }
+    }
+    let (ri, rj, rk, tz) = out?;
+    assemble(&ri, &rj, &rk, tz, x0, y0, &p0).map(|p| (p, iterations))
+}
+
+/// The two real roots `(λ, μ)`, `−(λ, μ)` of `λ² − μ² = a`, `λ μ = b`.
+fn branch_roots(a: f64, b: f64) -> (f64, f64) {
+    let r = (a * a + 4.0 * b * b).sqrt();
+    let lambda = ((r + a) * 0.5).max(0.0).sqrt();
+    let mu = ((r - a) * 0.5).max(0.0).sqrt();
+    (lambda, if b < 0.0 { -mu } else { mu })
+}
+
+/// Coplanar (or nearly coplanar) POSIT: both branches `I = I₀ ± λu`, `J = J₀ ± μu`, each iterated with its own
+/// perspective correction, keeping at each iteration the sign that reprojects better. Returns the two converged
+/// branches (entries 0, 1) and their first, weak-perspective poses (entries 2, 3), with iteration counts.
+pub(crate) fn coplanar(
+    k: &Intrinsics,
+    model: &[Point3],
+    image: &[Point2],
+    shape: &ModelShape,
+    max_iterations: usize,
+    tolerance: f64,
+) -> [Option<(RigidPose, usize)>; 4] {
+    let p0 = model[0];
+    let (x0, y0) = norm(k, &image[0]);
+    let eig = shape.s.symmetric_eigen();
+    // Sort eigenvalues: the smallest is the plane normal.
+    let mut idx = [0usize, 1, 2];
+    idx.sort_by(|&a, &b| eig.eigenvalues[b].total_cmp(&eig.eigenvalues[a]));
+    let (e1, e2) = (eig.eigenvalues[idx[0]], eig.eigenvalues[idx[1]]);
+    if !(e2 > 0.0 && e1 > 0.0) {
+        return [None; 4];
+    }
+    let v1 = eig.eigenvectors.column(idx[0]).into_owned();
+    let v2 = eig.eigenvectors.column(idx[1]).into_owned();
+    let u = eig.eigenvectors.column(idx[2]).into_owned();
+    // Pseudo-inverse restricted to the plane.
+    let pinv = v1 * v1.transpose() / e1 + v2 * v2.transpose() / e2;
+    let mut result = [None; 4];
+    for b in 0..2 {
+        let sign = if b == 0 { 1.0 } else { -1.0 };
+        let mut kz = Vec3::zeros();
+        let mut prev_k: Option<Vec3> = None;
+        let mut out = None;
+        let mut iterations = 0;
+        let mut failed = false;
+        while iterations < max_iterations.max(1) {
+            iterations += 1;
+            let mut sx = Vec3::zeros();
+            let mut sy = Vec3::zeros();
+            for (p, q) in model[1..].iter().zip(&image[1..]) {
+                let d = p - p0;
+                let (x, y) = norm(k, q);
+                let e = 1.0 + kz.dot(&d);
+                sx += d * (x * e - x0);
+                sy += d * (y * e - y0);
+            }
+            let i0 = pinv * sx;
+            let j0 = pinv * sy;
+            let (lambda, mu) = branch_roots(j0.norm_squared() - i0.norm_squared(), -i0.dot(&j0));
+            // The two candidates of this iteration; keep the one continuing this branch.
+            let mut best: Option<(f64, Vec3, Vec3, Vec3, f64)> = None;
+            for s in [sign, -sign] {
+                let ii = i0 + u * (s * lambda);
+                let jj = j0 + u * (s * mu);
+                let (ni, nj) = (ii.norm(), jj.norm());
+                if !(ni > 0.0 && nj > 0.0) {
+                    continue;
+                }
+                let (ri, rj) = (ii / ni, jj / nj);
+                let rk = ri.cross(&rj);
+                let nk = rk.norm();
+                if nk <= 0.0 {
+                    continue;
+                }
+                let rk = rk / nk;
+                let tz = 2.0 / (ni + nj);
+                // Keep the candidate that reprojects better (first iteration: this branch's sign).
+                let score = if prev_k.is_none() {
+                    if s == sign { 1.0 } else { -1.0 }
+                } else {
+                    match assemble(&ri, &rj, &rk, tz, x0, y0, &p0) {
+                        Some(pose) => -super::refine::sum_squares(k, model, image, &pose),
+                        None => f64::NEG_INFINITY,
+                    }
+                };
+                if best.is_none_or(|bst| score > bst.0) {
+                    best = Some((score, ri, rj, rk, tz));
+                }
+            }
+            let Some((_, ri, rj, rk, tz)) = best else {
+                failed = true;
+                break;
+            };
+            if !(tz > 0.0 && tz.is_finite()) {
+                failed = true;
+                break;
+            }
+            let new_kz = rk / tz;
+            let dk = new_kz - kz;
+            let change = model[1..].iter().map(|p| dk.dot(&(p - p0)).abs()).fold(0.0, f64::max);
+            kz = new_kz;
+            prev_k = Some(rk);
+            out = Some((ri, rj, rk, tz));
+            if iterations == 1 {
+                // The weak-perspective pose of this branch, a second start for the refinement.
+                result[2 + b] = assemble(&ri, &rj, &rk, tz, x0, y0, &p0).map(|p| (p, 1));
+            }
+            if change < tolerance {
+                break;
+            }
+        }
+        if !failed && let Some((ri, rj, rk, tz)) = out {
+            result[b] = assemble(&ri, &rj, &rk, tz, x0, y0, &p0).map(|p| (p, iterations));
+        }
+    }
+    result
+}

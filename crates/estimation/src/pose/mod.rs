@@ -1,0 +1,493 @@
+//! Pose of a rigid body from n ≥ 4 point correspondences with a calibrated camera: `camera_T_model` from model
+//! points (metres, model frame) and their pixels.
+//!
+//! - [`estimate`]: from scratch. Iterative paraperspective (the paper's ref. [10], default) or iterative weak
+//!   perspective (POSIT) for non-coplanar points, coplanar POSIT with both branches for flat point sets, then
+//!   Levenberg–Marquardt on pixel reprojection error, and the pose covariance from the final Jacobian.
+//! - [`track`]: the servo loop's hot path. Warm-started from the previous frame's pose, fixed-size and
+//!   allocation-free; falls back to [`estimate`]'s solvers when the refinement diverges.
+//!
+//! The method and its measured accuracy and speed: `docs/pose.md`. Perturbations and covariances are in the
+//! model (body) frame: `camera_T_model ← camera_T_model · exp(δ)`, `δ = (v, ω)` (metres, radians).
+
+mod init;
+mod refine;
+
+use geometry::{CameraError, Intrinsics, Point2, Point3, Pose};
+use init::{Approximation, ModelShape};
+use refine::{Refined, RigidPose};
+
+/// A 6×6 matrix (pose covariances, ordered `(v, ω)`: metres², radians²).
+pub type Matrix6 = geometry::Mat6;
+
+/// The starting method of [`estimate`] for non-coplanar points (coplanar sets always use coplanar POSIT).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum PoseMethod {
+    /// Iterative paraperspective (Horaud, Christy, Dornaika 1997; the paper's ref. [10]).
+    #[default]
+    Paraperspective,
+    /// Iterative weak perspective, POSIT (DeMenthon, Davis 1995).
+    Posit,
+}
+
+/// Options of [`estimate`] and [`track_with_options`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PoseOptions {
+    /// Starting method for non-coplanar points.
+    pub method: PoseMethod,
+    /// Maximum iterations of the paraperspective / POSIT loop.
+    pub max_init_iterations: usize,
+    /// The loop stops when the perspective corrections `εᵢ` change by less than this (dimensionless).
+    pub init_tolerance: f64,
+    /// Refine on pixel reprojection error (Levenberg–Marquardt); without it the result is the raw iteration.
+    pub refine: bool,
+    /// Maximum Levenberg–Marquardt iterations.
+    pub max_refine_iterations: usize,
+    /// A refined solution with a larger RMS reprojection error (pixels) is treated as a failed start: other
+    /// starts are tried, and [`track`] restarts from scratch.
+    pub fallback_rms_px: f64,
+    /// A second solution (the other coplanar branch, or another start's minimum) is returned in
+    /// [`PoseSolution::alternatives`] when its RMS error exceeds the best one's by at most this (pixels).
+    pub ambiguity_rms_px: f64,
+    /// Point sets flatter than this (thinnest / widest extent, about `√(e₃/e₁)` of the scatter) use coplanar
+    /// POSIT.
+    pub coplanar_threshold: f64,
+    /// The image noise (pixels, one standard deviation per coordinate) for the covariance; `None` estimates it
+    /// from the residuals, `σ² = Σr² / (2n − 6)`.
+    pub pixel_sigma: Option<f64>,
+}
+
+impl Default for PoseOptions {
+    fn default() -> Self {
+        Self {
+            method: PoseMethod::Paraperspective,
+            max_init_iterations: 30,
+            init_tolerance: 1e-6,
+            refine: true,
+            max_refine_iterations: 30,
+            fallback_rms_px: 2.0,
+            ambiguity_rms_px: 1.0,
+            coplanar_threshold: 0.05,
+            pixel_sigma: None,
+        }
+    }
+}
+
+/// Another pose that explains the image almost as well (the second coplanar branch).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PoseAlternative {
+    /// Maps model coordinates into the camera frame (metres).
+    pub camera_T_model: Pose,
+    /// RMS pixel distance between the observed and reprojected points.
+    pub reprojection_rms_px: f64,
+}
+
+/// The result of [`estimate`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct PoseSolution {
+    /// Maps model coordinates into the camera frame (metres).
+    pub camera_T_model: Pose,
+    /// RMS pixel distance between the observed and reprojected points (over points, `√(Σ|rᵢ|² / n)`).
+    pub reprojection_rms_px: f64,
+    /// Iterations: of the starting method plus of the refinement.
+    pub iterations: usize,
+    /// Covariance of the body perturbation `δ = (v, ω)` (metres², radians²), `σ² (JᵀJ)⁻¹` at the solution.
+    pub covariance: Matrix6,
+    /// Other poses within [`PoseOptions::ambiguity_rms_px`] of the best, best first (coplanar ambiguity).
+    pub alternatives: Vec<PoseAlternative>,
+}
+
+/// The result of [`track`]: fixed-size, no heap.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TrackedPose {
+    /// Maps model coordinates into the camera frame (metres).
+    pub camera_T_model: Pose,
+    /// RMS pixel distance between the observed and reprojected points.
+    pub reprojection_rms_px: f64,
+    /// Refinement iterations (plus the starting method's when restarted).
+    pub iterations: usize,
+    /// Whether the warm start diverged and the pose was computed from scratch.
+    pub restarted: bool,
+    /// The Gauss–Newton normal matrix `JᵀJ` at the solution (px² per unit of `δ`²).
+    pub normal_matrix: Matrix6,
+    /// Sum of squared pixel residuals (px²).
+    pub residual_sum_squares: f64,
+    /// Number of points.
+    pub points: usize,
+}
+
+impl TrackedPose {
+    /// Covariance of the body perturbation `δ = (v, ω)` (metres², radians²) for image noise `pixel_sigma`
+    /// (pixels), or the noise estimated from the residuals when `None`.
+    pub fn covariance(&self, pixel_sigma: Option<f64>) -> Matrix6 {
+        covariance(&self.normal_matrix, self.residual_sum_squares, self.points, pixel_sigma)
+    }
+}
+
+/// Why no pose could be computed.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum PoseError {
+    /// Fewer than 4 correspondences.
+    #[error("{got} point correspondences given, at least {need} are needed")]
+    TooFewPoints {
+        /// Number given.
+        got: usize,
+        /// Number needed.
+        need: usize,
+    },
+    /// The model and image point lists differ in length.
+    #[error("{model} model points but {image} image points; give one image point per model point")]
+    LengthMismatch {
+        /// Model points.
+        model: usize,
+        /// Image points.
+        image: usize,
+    },
+    /// A coordinate is NaN or infinite.
+    #[error("{what} {index} has a non-finite coordinate")]
+    NotFinite {
+        /// `"model point"`, `"image point"` or `"previous pose"`.
+        what: &'static str,
+        /// Index of the offending point.
+        index: usize,
+    },
+    /// The intrinsics are invalid.
+    #[error("invalid intrinsics: {0}")]
+    Intrinsics(#[from] CameraError),
+    /// The model points are coincident or collinear: the pose is not determined.
+    #[error("the model points are coincident or collinear; use at least 4 points not on one line")]
+    DegenerateModel,
+    /// The image points are coincident or collinear while the model points are not (a view along the model's
+    /// plane, or wrong correspondences).
+    #[error("the image points are coincident or collinear; the view is degenerate")]
+    DegenerateImage,
+    /// Every solution puts a model point on or behind the camera.
+    #[error("no solution has all the model points in front of the camera")]
+    BehindCamera,
+    /// The iterations did not reach a pose that explains the image.
+    #[error("no convergence: the best pose found reprojects with {rms_px:.3} px RMS")]
+    NoConvergence {
+        /// RMS reprojection error of the best pose found (pixels), infinite if none.
+        rms_px: f64,
+    },
+}
+
+/// `σ² (JᵀJ)⁻¹`, `σ²` given or `Σr² / (2n − 6)`; infinite entries when `JᵀJ` is singular.
+fn covariance(normal: &Matrix6, sse: f64, n: usize, pixel_sigma: Option<f64>) -> Matrix6 {
+    let sigma2 = match pixel_sigma {
+        Some(s) => s * s,
+        None => sse / ((2 * n).saturating_sub(6).max(1)) as f64,
+    };
+    match normal.cholesky() {
+        Some(c) => c.inverse() * sigma2,
+        None => Matrix6::from_element(f64::INFINITY),
+    }
+}
+
+/// Checks sizes, finiteness and intrinsics.
+fn validate(k: &Intrinsics, model: &[Point3], image: &[Point2]) -> Result<(), PoseError> {
+    k.validate()?;
+    if model.len() != image.len() {
+        return Err(PoseError::LengthMismatch { model: model.len(), image: image.len() });
+    }
+    if model.len() < 4 {
+        return Err(PoseError::TooFewPoints { got: model.len(), need: 4 });
+    }
+    if let Some(i) = model.iter().position(|p| !p.coords.iter().all(|v| v.is_finite())) {
+        return Err(PoseError::NotFinite { what: "model point", index: i });
+    }
+    if let Some(i) = image.iter().position(|p| !p.coords.iter().all(|v| v.is_finite())) {
+        return Err(PoseError::NotFinite { what: "image point", index: i });
+    }
+    Ok(())
+}
+
+/// Whether image points are (nearly) collinear or coincident, relative to their spread.
+fn image_degenerate(image: &[Point2]) -> bool {
+    let n = image.len() as f64;
+    let c = image.iter().fold(nalgebra::Vector2::zeros(), |a, p| a + p.coords) / n;
+    let (mut sxx, mut sxy, mut syy) = (0.0, 0.0, 0.0);
+    for p in image {
+        let d = p.coords - c;
+        sxx += d.x * d.x;
+        sxy += d.x * d.y;
+        syy += d.y * d.y;
+    }
+    let tr = sxx + syy;
+    let det = sxx * syy - sxy * sxy;
+    // Smallest / largest eigenvalue ≈ det / tr².
+    tr.is_nan() || tr <= 0.0 || det <= 1e-12 * tr * tr
+}
+
+/// A solution candidate: a refined pose and the starting method's iterations.
+#[derive(Debug, Clone, Copy)]
+struct Candidate {
+    refined: Refined,
+    init_iterations: usize,
+}
+
+/// At most this many candidates are kept (two coplanar branches plus fallback starts).
+const MAX_CANDIDATES: usize = 8;
+
+/// A fixed-capacity list of candidates, sorted by cost on demand.
+#[derive(Debug, Clone, Copy)]
+struct Candidates {
+    items: [Option<Candidate>; MAX_CANDIDATES],
+    len: usize,
+    /// Whether some start was rejected because it put points behind the camera.
+    behind: bool,
+}
+
+impl Candidates {
+    fn new() -> Self {
+        Self { items: [None; MAX_CANDIDATES], len: 0, behind: false }
+    }
+
+    fn push(&mut self, c: Candidate) {
+        if self.len < MAX_CANDIDATES {
+            self.items[self.len] = Some(c);
+            self.len += 1;
+        } else if let Some(worst) =
+            self.items.iter_mut().flatten().max_by(|a, b| a.refined.sse.total_cmp(&b.refined.sse))
+            && c.refined.sse < worst.refined.sse
+        {
+            *worst = c;
+        }
+    }
+
+    fn sort(&mut self) {
+        self.items[..self.len].sort_by(|a, b| {
+            let (a, b) =
+                (a.map_or(f64::INFINITY, |c| c.refined.sse), b.map_or(f64::INFINITY, |c| c.refined.sse));
+            a.total_cmp(&b)
+        });
+    }
+
+    fn best(&self) -> Option<Candidate> {
+        self.items[..self.len]
+            .iter()
+            .flatten()
+            .min_by(|a, b| a.refined.sse.total_cmp(&b.refined.sse))
+            .copied()
+    }
+
+    fn iter(&self) -> impl Iterator<Item = &Candidate> {
+        self.items[..self.len].iter().flatten()
+    }
+}
+
+/// RMS over points of a sum of squared residuals.
+#[inline]
+fn rms(sse: f64, n: usize) -> f64 {
+    (sse / n as f64).sqrt()
+}
+
+/// Refines (or only evaluates, without refinement) a start and records it.
+fn add_start(
+    k: &Intrinsics,
+    model: &[Point3],
+    image: &[Point2],
+    start: &RigidPose,
+    init_iterations: usize,
+    options: &PoseOptions,
+    out: &mut Candidates,
+) {
+    let refined = if options.refine {
+        refine::refine(k, model, image, start, options.max_refine_iterations)
+    } else {
+        refine::normal_equations(k, model, image, start).map(|(normal, _, sse)| Refined {
+            pose: *start,
+            sse,
+            normal,
+            iterations: 0,
+            converged: true,
+        })
+    };
+    match refined {
+        Some(refined) => out.push(Candidate { refined, init_iterations }),
+        None => out.behind = true,
+    }
+}
+
+/// All solution candidates from scratch (no heap).
+fn solve_candidates(
+    k: &Intrinsics,
+    model: &[Point3],
+    image: &[Point2],
+    options: &PoseOptions,
+) -> Result<Candidates, PoseError> {
+    let shape: ModelShape = init::model_shape(model);
+    if shape.linearity < 1e-7 {
+        return Err(PoseError::DegenerateModel);
+    }
+    if image_degenerate(image) {
+        return Err(PoseError::DegenerateImage);
+    }
+    let mut out = Candidates::new();
+    let it = options.max_init_iterations;
+    let tol = options.init_tolerance;
+    match shape.s_inv {
+        Some(s_inv) if shape.flatness >= options.coplanar_threshold => {
+            let approx = match options.method {
+                PoseMethod::Paraperspective => Approximation::Paraperspective,
+                PoseMethod::Posit => Approximation::WeakPerspective,
+            };
+            if let Some((start, n)) = init::non_coplanar(approx, k, model, image, &s_inv, it, tol) {
+                add_start(k, model, image, &start, n, options, &mut out);
+            }
+            let good = out.best().is_some_and(|c| rms(c.refined.sse, model.len()) <= options.fallback_rms_px);
+            if !good {
+                // The other approximation as a second start.
+                let other = match approx {
+                    Approximation::Paraperspective => Approximation::WeakPerspective,
+                    Approximation::WeakPerspective => Approximation::Paraperspective,
+                };
+                if let Some((start, n)) = init::non_coplanar(other, k, model, image, &s_inv, it, tol) {
+                    add_start(k, model, image, &start, n, options, &mut out);
+                }
+            }
+        }
+        _ => {
+            for (start, n) in init::coplanar(k, model, image, &shape, it, tol).into_iter().flatten() {
+                add_start(k, model, image, &start, n, options, &mut out);
+            }
+        }
+    }
+    out.sort();
+    Ok(out)
+}
+
+/// The error when no candidate is acceptable.
+fn no_solution(c: &Candidates, n: usize) -> PoseError {
+    match c.best() {
+        Some(b) => PoseError::NoConvergence { rms_px: rms(b.refined.sse, n) },
+        None if c.behind => PoseError::BehindCamera,
+        None => PoseError::NoConvergence { rms_px: f64::INFINITY },
+    }
+}
+
+/// The pose `camera_T_model` from n ≥ 4 model points (metres, model frame) and their pixels, from scratch.
+///
+/// Non-coplanar points: the [`PoseMethod`] iteration, then Levenberg–Marquardt on pixel reprojection error
+/// (the maximum-likelihood pose under Gaussian pixel noise). Coplanar (flat) points: both coplanar POSIT
+/// branches, each refined; the other is in [`PoseSolution::alternatives`] when it fits almost as well.
+///
+/// ```
+/// use estimation::pose::{estimate, PoseOptions};
+/// use geometry::{Intrinsics, Point3, Pose};
+/// let k = Intrinsics::centred(800.0, 640, 480);
+/// let model = [Point3::new(0.0, 0.0, 0.0), Point3::new(0.1, 0.0, 0.0), Point3::new(0.0, 0.1, 0.0),
+///              Point3::new(0.0, 0.0, 0.1)];
+/// let truth = Pose::translation(0.02, -0.01, 0.8) * Pose::rotation(nalgebra::Vector3::new(0.3, -0.2, 0.1));
+/// let image: Vec<_> = model.iter().map(|p| k.project(&(truth * p)).unwrap()).collect();
+/// let solution = estimate(&k, &model, &image, &PoseOptions::default()).unwrap();
+/// assert!((solution.camera_T_model.translation.vector - truth.translation.vector).norm() < 1e-9);
+/// ```
+pub fn estimate(
+    intrinsics: &Intrinsics,
+    model_points: &[Point3],
+    image_points: &[Point2],
+    options: &PoseOptions,
+) -> Result<PoseSolution, PoseError> {
+    validate(intrinsics, model_points, image_points)?;
+    let n = model_points.len();
+    let cands = solve_candidates(intrinsics, model_points, image_points, options)?;
+    let best = cands.best().ok_or_else(|| no_solution(&cands, n))?;
+    let best_rms = rms(best.refined.sse, n);
+    if options.refine && !best.refined.converged && best_rms > options.fallback_rms_px {
+        return Err(PoseError::NoConvergence { rms_px: best_rms });
+    }
+    let best_pose = best.refined.pose.to_pose();
+    let mut alternatives: Vec<PoseAlternative> = Vec::new();
+    for c in cands.iter().skip(1) {
+        let r = rms(c.refined.sse, n);
+        if r > best_rms + options.ambiguity_rms_px {
+            continue;
+        }
+        let pose = c.refined.pose.to_pose();
+        let distinct = |p: &Pose| {
+            let (dr, dt) = geometry::se3::distance(p, &pose);
+            dr > 1e-6 || dt > 1e-6 * (1.0 + pose.translation.vector.norm())
+        };
+        if distinct(&best_pose) && alternatives.iter().all(|a| distinct(&a.camera_T_model)) {
+            alternatives.push(PoseAlternative { camera_T_model: pose, reprojection_rms_px: r });
+        }
+    }
+    Ok(PoseSolution {
+        camera_T_model: best_pose,
+        reprojection_rms_px: best_rms,
+        iterations: best.init_iterations + best.refined.iterations,
+        covariance: covariance(&best.refined.normal, best.refined.sse, n, options.pixel_sigma),
+        alternatives,
+    })
+}
+
+/// [`track_with_options`] with the default options.
+pub fn track<const N: usize>(
+    intrinsics: &Intrinsics,
+    model: &[Point3; N],
+    image: &[Point2; N],
+    previous_camera_T_model: &Pose,
+) -> Result<TrackedPose, PoseError> {
+    track_with_options(intrinsics, model, image, previous_camera_T_model, &PoseOptions::default())
+}
+
+/// The pose of this frame, warm-started from the previous frame's `camera_T_model`: Gauss–Newton /
+/// Levenberg–Marquardt from the previous pose, no heap allocation. When the refinement fails (a point behind
+/// the camera, no convergence, or an RMS error above [`PoseOptions::fallback_rms_px`]) the pose is computed
+/// from scratch as in [`estimate`] (still without allocation), keeping among near-equivalent solutions the one
+/// nearest the previous pose.
+pub fn track_with_options<const N: usize>(
+    intrinsics: &Intrinsics,
+    model: &[Point3; N],
+    image: &[Point2; N],
+    previous_camera_T_model: &Pose,
+    options: &PoseOptions,
+) -> Result<TrackedPose, PoseError> {
+    validate(intrinsics, model, image)?;
+    let prev = RigidPose::from_pose(previous_camera_T_model);
+    if !prev.is_finite() {
+        return Err(PoseError::NotFinite { what: "previous pose", index: 0 });
+    }
+    if let Some(r) = refine::refine(intrinsics, model, image, &prev, options.max_refine_iterations)
+        && r.converged
+        && rms(r.sse, N) <= options.fallback_rms_px
+    {
+        return Ok(tracked(&r, r.iterations, false, N));
+    }
+    let cands = solve_candidates(intrinsics, model, image, options)?;
+    let best = cands.best().ok_or_else(|| no_solution(&cands, N))?;
+    // Among solutions that fit about as well as the best, the one nearest the previous pose.
+    let limit = rms(best.refined.sse, N) + options.ambiguity_rms_px;
+    let prev_pose = previous_camera_T_model;
+    let chosen = cands
+        .iter()
+        .filter(|c| rms(c.refined.sse, N) <= limit)
+        .min_by(|a, b| {
+            let da = geometry::se3::distance(&a.refined.pose.to_pose(), prev_pose).0;
+            let db = geometry::se3::distance(&b.refined.pose.to_pose(), prev_pose).0;
+            da.total_cmp(&db)
+        })
+        .copied()
+        .unwrap_or(best);
+    if !chosen.refined.converged && rms(chosen.refined.sse, N) > options.fallback_rms_px {
+        return Err(PoseError::NoConvergence { rms_px: rms(chosen.refined.sse, N) });
+    }
+    Ok(tracked(&chosen.refined, chosen.init_iterations + chosen.refined.iterations, true, N))
+}
+
+fn tracked(r: &Refined, iterations: usize, restarted: bool, n: usize) -> TrackedPose {
+    TrackedPose {
+        camera_T_model: r.pose.to_pose(),
+        reprojection_rms_px: rms(r.sse, n),
+        iterations,
+        restarted,
+        normal_matrix: r.normal,
+        residual_sum_squares: r.sse,
+        points: n,
+    }
+}
+
+#[cfg(test)]
+mod tests;

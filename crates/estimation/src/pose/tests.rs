@@ -1,0 +1,374 @@
+//! Tests of the pose estimators against noise-free exactness, finite differences, Monte-Carlo covariance and
+//! Levenberg–Marquardt started at the true pose.
+
+use super::*;
+use geometry::Vec3;
+use nalgebra::{Translation3, UnitQuaternion};
+use proptest::prelude::*;
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+fn camera() -> Intrinsics {
+    Intrinsics::new(800.0, 800.0, 319.5, 239.5, 640, 480)
+}
+
+/// A regular tetrahedron with 10 cm edges, centred on the origin.
+fn tetrahedron() -> [Point3; 4] {
+    let s = 0.1 / (2.0 * 2f64.sqrt());
+    [Point3::new(s, s, s), Point3::new(s, -s, -s), Point3::new(-s, s, -s), Point3::new(-s, -s, s)]
+}
+
+/// A 10 cm square of marks.
+fn square() -> [Point3; 4] {
+    [
+        Point3::new(-0.05, -0.05, 0.0),
+        Point3::new(0.05, -0.05, 0.0),
+        Point3::new(0.05, 0.05, 0.0),
+        Point3::new(-0.05, 0.05, 0.0),
+    ]
+}
+
+/// A random pose of the reference setup: rotation up to `max_angle` about a random axis, depth 0.6–1.2 m,
+/// the model's origin projecting well inside the 640×480 image.
+fn random_pose(rng: &mut ChaCha8Rng, max_angle: f64) -> Pose {
+    let axis = loop {
+        let a =
+            Vec3::new(rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0));
+        let n = a.norm();
+        if n > 0.1 && n <= 1.0 {
+            break a / n;
+        }
+    };
+    let angle = rng.random_range(0.0..max_angle);
+    let z = rng.random_range(0.6..1.2);
+    let u = rng.random_range(-240.0..240.0);
+    let v = rng.random_range(-160.0..160.0);
+    Pose::from_parts(
+        Translation3::new(u * z / 800.0, v * z / 800.0, z),
+        UnitQuaternion::from_scaled_axis(axis * angle),
+    )
+}
+
+fn gaussian(rng: &mut ChaCha8Rng) -> f64 {
+    // Box–Muller.
+    let u1: f64 = rng.random_range(f64::EPSILON..1.0);
+    let u2: f64 = rng.random_range(0.0..1.0);
+    (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).cos()
+}
+
+fn project_all(k: &Intrinsics, pose: &Pose, model: &[Point3]) -> Vec<Point2> {
+    model.iter().map(|p| k.project(&(pose * p)).unwrap()).collect()
+}
+
+fn errors(a: &Pose, b: &Pose) -> (f64, f64) {
+    geometry::se3::distance(a, b)
+}
+
+#[test]
+fn noise_free_tetrahedron_is_exact_for_both_methods() {
+    let k = camera();
+    let model = tetrahedron();
+    let mut rng = ChaCha8Rng::seed_from_u64(1);
+    for method in [PoseMethod::Paraperspective, PoseMethod::Posit] {
+        let options = PoseOptions { method, ..PoseOptions::default() };
+        for _ in 0..300 {
+            let truth = random_pose(&mut rng, 45f64.to_radians());
+            let image = project_all(&k, &truth, &model);
+            let s = estimate(&k, &model, &image, &options).unwrap();
+            let (dr, dt) = errors(&s.camera_T_model, &truth);
+            assert!(dr < 1e-9, "{method:?}: rotation error {dr}");
+            assert!(dt / truth.translation.vector.norm() < 1e-9, "{method:?}: translation error {dt}");
+            assert!(s.reprojection_rms_px < 1e-7);
+        }
+    }
+}
+
+#[test]
+fn raw_iterations_are_close_and_paraperspective_converges_to_the_exact_pose() {
+    // Without refinement, the converged paraperspective / POSIT iteration is exact on noise-free data.
+    let k = camera();
+    let model = tetrahedron();
+    let mut rng = ChaCha8Rng::seed_from_u64(2);
+    for method in [PoseMethod::Paraperspective, PoseMethod::Posit] {
+        let options = PoseOptions {
+            method,
+            refine: false,
+            init_tolerance: 1e-13,
+            max_init_iterations: 200,
+            ..Default::default()
+        };
+        for _ in 0..100 {
+            let truth = random_pose(&mut rng, 45f64.to_radians());
+            let image = project_all(&k, &truth, &model);
+            let s = estimate(&k, &model, &image, &options).unwrap();
+            let (dr, dt) = errors(&s.camera_T_model, &truth);
+            assert!(dr < 1e-8 && dt < 1e-8, "{method:?}: {dr} rad, {dt} m after {} iterations", s.iterations);
+        }
+    }
+}
+
+#[test]
+fn more_points_noise_free_are_exact() {
+    let k = camera();
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    for n in [5usize, 6, 10, 20] {
+        for _ in 0..50 {
+            let model: Vec<Point3> = (0..n)
+                .map(|_| {
+                    Point3::new(
+                        rng.random_range(-0.05..0.05),
+                        rng.random_range(-0.05..0.05),
+                        rng.random_range(-0.05..0.05),
+                    )
+                })
+                .collect();
+            let truth = random_pose(&mut rng, 45f64.to_radians());
+            let image = project_all(&k, &truth, &model);
+            let s = estimate(&k, &model, &image, &PoseOptions::default()).unwrap();
+            let (dr, dt) = errors(&s.camera_T_model, &truth);
+            assert!(dr < 1e-9 && dt < 1e-9, "n = {n}: {dr} rad, {dt} m");
+        }
+    }
+}
+
+#[test]
+fn coplanar_square_returns_the_truth_and_keeps_the_other_branch() {
+    let k = camera();
+    let model = square();
+    let mut rng = ChaCha8Rng::seed_from_u64(4);
+    let mut with_alternative = 0;
+    for _ in 0..200 {
+        let truth = random_pose(&mut rng, 45f64.to_radians());
+        let image = project_all(&k, &truth, &model);
+        let s = estimate(&k, &model, &image, &PoseOptions::default()).unwrap();
+        let (dr, dt) = errors(&s.camera_T_model, &truth);
+        assert!(dr < 1e-8 && dt < 1e-8, "{dr} rad, {dt} m, rms {}", s.reprojection_rms_px);
+        for a in &s.alternatives {
+            assert!(a.reprojection_rms_px >= s.reprojection_rms_px);
+            assert!(a.reprojection_rms_px <= s.reprojection_rms_px + 1.0);
+            with_alternative += 1;
+        }
+    }
+    // A 10 cm square at 0.6–1.2 m is often ambiguous at the one-pixel level.
+    assert!(with_alternative > 0);
+}
+
+#[test]
+fn ambiguous_coplanar_view_returns_both_branches() {
+    // A small square seen almost frontally, far away: the two branches (tilted ± about the same axis) reproject
+    // within a fraction of a pixel of each other.
+    let k = camera();
+    let model = square();
+    let truth = Pose::from_parts(
+        Translation3::new(0.0, 0.0, 1.5),
+        UnitQuaternion::from_scaled_axis(Vec3::new(0.15, 0.0, 0.0)),
+    );
+    let image = project_all(&k, &truth, &model);
+    let s = estimate(&k, &model, &image, &PoseOptions::default()).unwrap();
+    assert!(errors(&s.camera_T_model, &truth).0 < 1e-8);
+    assert_eq!(s.alternatives.len(), 1, "{s:?}");
+    let alt = &s.alternatives[0];
+    // The other branch is tilted the other way.
+    let tilt = alt.camera_T_model.rotation.scaled_axis();
+    assert!(tilt.x < 0.0, "{tilt}");
+}
+
+#[test]
+fn noisy_estimate_reaches_the_maximum_likelihood_pose() {
+    // From scratch, the refined pose equals Levenberg–Marquardt started at the true pose on the same data
+    // (the same minimum of the reprojection error).
+    let k = camera();
+    let model = tetrahedron();
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    let mut same = 0;
+    let trials = 300;
+    for _ in 0..trials {
+        let truth = random_pose(&mut rng, 45f64.to_radians());
+        let image: Vec<Point2> = project_all(&k, &truth, &model)
+            .into_iter()
+            .map(|p| Point2::new(p.x + 0.5 * gaussian(&mut rng), p.y + 0.5 * gaussian(&mut rng)))
+            .collect();
+        let s = estimate(&k, &model, &image, &PoseOptions::default()).unwrap();
+        let reference = refine::refine(&k, &model, &image, &RigidPose::from_pose(&truth), 100).unwrap();
+        let (dr, dt) = errors(&s.camera_T_model, &reference.pose.to_pose());
+        if dr < 1e-6 && dt < 1e-6 {
+            same += 1;
+        } else {
+            // A different minimum must fit the data at least as well.
+            assert!(s.reprojection_rms_px <= rms(reference.sse, 4) + 1e-9, "worse minimum: {dr} rad");
+        }
+    }
+    assert!(same >= trials * 97 / 100, "{same} of {trials}");
+}
+
+#[test]
+fn covariance_matches_monte_carlo() {
+    let k = camera();
+    let model: Vec<Point3> = tetrahedron().into_iter().chain([Point3::new(0.03, 0.01, -0.04)]).collect();
+    let truth = Pose::from_parts(
+        Translation3::new(0.05, -0.03, 0.8),
+        UnitQuaternion::from_scaled_axis(Vec3::new(0.2, -0.4, 0.3)),
+    );
+    let clean = project_all(&k, &truth, &model);
+    let sigma = 0.5;
+    let options = PoseOptions { pixel_sigma: Some(sigma), ..Default::default() };
+    let mut rng = ChaCha8Rng::seed_from_u64(6);
+    let trials = 2000;
+    let mut second = Matrix6::zeros();
+    let mut predicted = Matrix6::zeros();
+    for _ in 0..trials {
+        let image: Vec<Point2> = clean
+            .iter()
+            .map(|p| Point2::new(p.x + sigma * gaussian(&mut rng), p.y + sigma * gaussian(&mut rng)))
+            .collect();
+        let s = estimate(&k, &model, &image, &options).unwrap();
+        // Body perturbation from the truth: R = R_true exp([ω]×), t = t_true + R_true v.
+        let rt = truth.rotation;
+        let w = (rt.inverse() * s.camera_T_model.rotation).scaled_axis();
+        let v = rt.inverse() * (s.camera_T_model.translation.vector - truth.translation.vector);
+        let d = geometry::Vec6::new(v.x, v.y, v.z, w.x, w.y, w.z);
+        second += d * d.transpose();
+        predicted = s.covariance;
+    }
+    let empirical = second / trials as f64;
+    for i in 0..6 {
+        let ratio = empirical[(i, i)] / predicted[(i, i)];
+        assert!((0.85..1.15).contains(&ratio), "diagonal {i}: empirical / predicted = {ratio}");
+    }
+}
+
+#[test]
+fn track_follows_small_motions_without_restart() {
+    let k = camera();
+    let model = tetrahedron();
+    let mut rng = ChaCha8Rng::seed_from_u64(7);
+    for _ in 0..200 {
+        let truth = random_pose(&mut rng, 45f64.to_radians());
+        let image: [Point2; 4] = std::array::from_fn(|i| k.project(&(truth * model[i])).unwrap());
+        let nudge = geometry::se3::exp(&geometry::Vec6::new(0.005, -0.004, 0.01, 0.03, -0.02, 0.04));
+        let previous = truth * nudge;
+        let t = track(&k, &model, &image, &previous).unwrap();
+        assert!(!t.restarted);
+        let (dr, dt) = errors(&t.camera_T_model, &truth);
+        assert!(dr < 1e-9 && dt < 1e-9, "{dr} {dt}");
+    }
+}
+
+#[test]
+fn track_restarts_when_the_previous_pose_is_useless() {
+    let k = camera();
+    let model = tetrahedron();
+    let truth = Pose::from_parts(
+        Translation3::new(0.05, 0.02, 0.9),
+        UnitQuaternion::from_scaled_axis(Vec3::new(0.3, 0.5, -0.2)),
+    );
+    let image: [Point2; 4] = std::array::from_fn(|i| k.project(&(truth * model[i])).unwrap());
+    // Behind the camera: the warm start cannot even be evaluated.
+    let t = track(&k, &model, &image, &Pose::translation(0.0, 0.0, -1.0)).unwrap();
+    assert!(t.restarted);
+    let (dr, dt) = errors(&t.camera_T_model, &truth);
+    assert!(dr < 1e-9 && dt < 1e-9, "{dr} {dt}");
+    // Upside down in front of the camera: restarted or not, the answer is the truth.
+    let upside_down = Pose::from_parts(
+        Translation3::new(0.0, 0.0, 0.9),
+        UnitQuaternion::from_scaled_axis(Vec3::new(3.0, 0.0, 0.0)),
+    );
+    let t = track(&k, &model, &image, &upside_down).unwrap();
+    let (dr, dt) = errors(&t.camera_T_model, &truth);
+    assert!(dr < 1e-9 && dt < 1e-9, "{dr} {dt}");
+}
+
+#[test]
+fn track_covariance_equals_estimate_covariance() {
+    let k = camera();
+    let model = tetrahedron();
+    let truth = Pose::from_parts(
+        Translation3::new(0.05, 0.02, 0.9),
+        UnitQuaternion::from_scaled_axis(Vec3::new(0.3, 0.5, -0.2)),
+    );
+    let mut rng = ChaCha8Rng::seed_from_u64(8);
+    let image: [Point2; 4] = std::array::from_fn(|i| {
+        let p = k.project(&(truth * model[i])).unwrap();
+        Point2::new(p.x + 0.5 * gaussian(&mut rng), p.y + 0.5 * gaussian(&mut rng))
+    });
+    let s = estimate(&k, &model, &image, &PoseOptions::default()).unwrap();
+    let t = track(&k, &model, &image, &truth).unwrap();
+    assert!(errors(&s.camera_T_model, &t.camera_T_model).0 < 1e-9);
+    let (a, b) = (s.covariance, t.covariance(None));
+    assert!((a - b).norm() < 1e-6 * a.norm(), "{a} vs {b}");
+}
+
+#[test]
+fn bad_input_gives_typed_errors() {
+    let k = camera();
+    let model = tetrahedron();
+    let truth = Pose::translation(0.0, 0.0, 0.8);
+    let image = project_all(&k, &truth, &model);
+    let o = PoseOptions::default();
+    assert_eq!(estimate(&k, &model[..3], &image[..3], &o), Err(PoseError::TooFewPoints { got: 3, need: 4 }));
+    assert_eq!(estimate(&k, &model, &image[..3], &o), Err(PoseError::LengthMismatch { model: 4, image: 3 }));
+    let mut bad = image.clone();
+    bad[2].x = f64::NAN;
+    assert_eq!(estimate(&k, &model, &bad, &o), Err(PoseError::NotFinite { what: "image point", index: 2 }));
+    let line: Vec<Point3> = (0..5).map(|i| Point3::new(0.01 * i as f64, 0.02 * i as f64, 0.0)).collect();
+    let line_image = project_all(&k, &truth, &line);
+    assert_eq!(estimate(&k, &line, &line_image, &o), Err(PoseError::DegenerateModel));
+    let same = vec![model[0]; 4];
+    assert_eq!(estimate(&k, &same, &image, &o), Err(PoseError::DegenerateModel));
+    let flat_image = vec![Point2::new(100.0, 100.0); 4];
+    assert_eq!(estimate(&k, &model, &flat_image, &o), Err(PoseError::DegenerateImage));
+    let bad_k = Intrinsics { fx: -1.0, ..k };
+    assert!(matches!(estimate(&bad_k, &model, &image, &o), Err(PoseError::Intrinsics(_))));
+    let img: [Point2; 4] = std::array::from_fn(|i| image[i]);
+    let nan_pose = Pose::translation(f64::NAN, 0.0, 1.0);
+    assert_eq!(
+        track(&k, &model, &img, &nan_pose),
+        Err(PoseError::NotFinite { what: "previous pose", index: 0 })
+    );
+    assert!(matches!(track(&k, &[model[0]; 3], &[img[0]; 3], &truth), Err(PoseError::TooFewPoints { .. })));
+}
+
+#[test]
+fn an_object_behind_the_camera_is_rejected() {
+    // The pixels of an object behind the camera (its points projected through the centre): no rigid pose in
+    // front of the camera explains them exactly.
+    let k = camera();
+    let model = tetrahedron();
+    let truth = Pose::from_parts(
+        Translation3::new(0.02, 0.01, -0.8),
+        UnitQuaternion::from_scaled_axis(Vec3::new(0.3, 0.5, -0.2)),
+    );
+    let image: Vec<Point2> = model
+        .iter()
+        .map(|p| {
+            let c = truth * p;
+            k.denormalize(c.x / c.z, c.y / c.z)
+        })
+        .collect();
+    match estimate(&k, &model, &image, &PoseOptions::default()) {
+        Err(PoseError::BehindCamera) | Err(PoseError::NoConvergence { .. }) => {}
+        Ok(s) => assert!(s.reprojection_rms_px > 1.0, "an exact pose in front of the camera: {s:?}"),
+        Err(e) => panic!("unexpected error {e}"),
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(64))]
+    #[test]
+    fn random_non_coplanar_sets_are_recovered(
+        seed in any::<u64>(), n in 4usize..12, angle in 0.0..1.2f64,
+    ) {
+        let k = camera();
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let model: Vec<Point3> = (0..n)
+            .map(|_| Point3::new(rng.random_range(-0.06..0.06), rng.random_range(-0.06..0.06), rng.random_range(-0.06..0.06)))
+            .collect();
+        let shape = init::model_shape(&model);
+        prop_assume!(shape.flatness > 0.1);
+        let truth = random_pose(&mut rng, angle.max(1e-3));
+        let image = project_all(&k, &truth, &model);
+        let s = estimate(&k, &model, &image, &PoseOptions::default()).unwrap();
+        let (dr, dt) = errors(&s.camera_T_model, &truth);
+        prop_assert!(dr < 1e-8 && dt < 1e-8, "{} rad {} m", dr, dt);
+    }
+}

@@ -10,11 +10,13 @@
 //! Lengths are in metres, angles in radians, image coordinates in pixels unless a name says otherwise.
 
 pub mod camera;
+pub mod projective;
 pub mod rotation;
 pub mod se3;
 pub mod twist;
 
 pub use camera::{CameraError, Intrinsics, ProjectiveCamera};
+pub use projective::{ProjectiveBasis, ProjectiveError};
 pub use se3::{Pose, skew};
 pub use twist::Twist;
 

@@ -10,6 +10,7 @@
 //! Lengths are in metres, angles in radians, image coordinates in pixels unless a name says otherwise.
 
 pub mod camera;
+pub mod polyhedron;
 pub mod rotation;
 pub mod se3;
 pub mod twist;

@@ -44,6 +44,9 @@ pub struct PoseOptions {
     pub refine: bool,
     /// Maximum Levenberg–Marquardt iterations.
     pub max_refine_iterations: usize,
+    /// The refinement stops after a Gauss–Newton step smaller than this (`|ω| + |v| / distance`, radians):
+    /// convergence is quadratic on exact data, so the remaining error is of the order of its square.
+    pub step_tolerance: f64,
     /// A refined solution with a larger RMS reprojection error (pixels) is treated as a failed start: other
     /// starts are tried, and [`track`] restarts from scratch.
     pub fallback_rms_px: f64,
@@ -66,6 +69,7 @@ impl Default for PoseOptions {
             init_tolerance: 1e-6,
             refine: true,
             max_refine_iterations: 30,
+            step_tolerance: 1e-6,
             fallback_rms_px: 2.0,
             ambiguity_rms_px: 1.0,
             coplanar_threshold: 0.05,
@@ -179,8 +183,8 @@ fn covariance(normal: &Matrix6, sse: f64, n: usize, pixel_sigma: Option<f64>) ->
         Some(s) => s * s,
         None => sse / ((2 * n).saturating_sub(6).max(1)) as f64,
     };
-    match normal.cholesky() {
-        Some(c) => c.inverse() * sigma2,
+    match refine::inverse6(normal) {
+        Some(inv) => inv * sigma2,
         None => Matrix6::from_element(f64::INFINITY),
     }
 }
@@ -256,14 +260,6 @@ impl Candidates {
         }
     }
 
-    fn sort(&mut self) {
-        self.items[..self.len].sort_by(|a, b| {
-            let (a, b) =
-                (a.map_or(f64::INFINITY, |c| c.refined.sse), b.map_or(f64::INFINITY, |c| c.refined.sse));
-            a.total_cmp(&b)
-        });
-    }
-
     fn best(&self) -> Option<Candidate> {
         self.items[..self.len]
             .iter()
@@ -294,7 +290,7 @@ fn add_start(
     out: &mut Candidates,
 ) {
     let refined = if options.refine {
-        refine::refine(k, model, image, start, options.max_refine_iterations)
+        refine::refine(k, model, image, start, options.max_refine_iterations, options.step_tolerance)
     } else {
         refine::normal_equations(k, model, image, start).map(|(normal, _, sse)| Refined {
             pose: *start,
@@ -354,7 +350,6 @@ fn solve_candidates(
             }
         }
     }
-    out.sort();
     Ok(out)
 }
 
@@ -400,7 +395,10 @@ pub fn estimate(
     }
     let best_pose = best.refined.pose.to_pose();
     let mut alternatives: Vec<PoseAlternative> = Vec::new();
-    for c in cands.iter().skip(1) {
+    let mut order: [usize; MAX_CANDIDATES] = std::array::from_fn(|i| i);
+    let sse_of = |i: usize| cands.items[i].map_or(f64::INFINITY, |c| c.refined.sse);
+    order[..cands.len].sort_by(|&a, &b| sse_of(a).total_cmp(&sse_of(b)));
+    for c in order[..cands.len].iter().filter_map(|&i| cands.items[i].as_ref()) {
         let r = rms(c.refined.sse, n);
         if r > best_rms + options.ambiguity_rms_px {
             continue;
@@ -450,7 +448,8 @@ pub fn track_with_options<const N: usize>(
     if !prev.is_finite() {
         return Err(PoseError::NotFinite { what: "previous pose", index: 0 });
     }
-    if let Some(r) = refine::refine(intrinsics, model, image, &prev, options.max_refine_iterations)
+    if let Some(r) =
+        refine::refine(intrinsics, model, image, &prev, options.max_refine_iterations, options.step_tolerance)
         && r.converged
         && rms(r.sse, N) <= options.fallback_rms_px
     {

@@ -119,24 +119,105 @@ pub(crate) fn point_jacobian(k: &Intrinsics, r: &Mat3, p: &Point3, c: &Vec3) -> 
 }
 
 /// The Gauss–Newton normal matrix `JᵀJ` (px² per unit perturbation²), gradient `Jᵀr` and the sum of squared
-/// residuals at `pose`; `None` when a point is not in front of the camera.
+/// residuals at `pose`; `None` when a point is not in front of the camera. Plain arrays with fixed bounds
+/// (nalgebra's generic `tr_mul` measured about 2x slower here).
 pub(crate) fn normal_equations(
     k: &Intrinsics,
     model: &[Point3],
     image: &[Point2],
     pose: &RigidPose,
 ) -> Option<(Mat6, Vec6, f64)> {
-    let mut h = Mat6::zeros();
-    let mut g = Vec6::zeros();
+    let mut h = [[0.0f64; 6]; 6];
+    let mut g = [0.0f64; 6];
     let mut s = 0.0;
     for (p, q) in model.iter().zip(image) {
         let (r, c) = residual(k, pose, p, q)?;
         let j = point_jacobian(k, &pose.r, p, &c);
-        h += j.tr_mul(&j);
-        g += j.tr_mul(&r);
+        let j0: [f64; 6] = std::array::from_fn(|i| j[(0, i)]);
+        let j1: [f64; 6] = std::array::from_fn(|i| j[(1, i)]);
+        for a in 0..6 {
+            g[a] += j0[a] * r[0] + j1[a] * r[1];
+            for b in 0..6 {
+                h[a][b] += j0[a] * j0[b] + j1[a] * j1[b];
+            }
+        }
         s += r.norm_squared();
     }
-    (s.is_finite()).then_some((h, g, s))
+    if !s.is_finite() {
+        return None;
+    }
+    let hm = Mat6::from_fn(|a, b| h[a][b]);
+    Some((hm, Vec6::from(g), s))
+}
+
+/// The `L D Lᵀ` factor of a symmetric 6×6 matrix (unit lower `L` below the diagonal, `1 / D` on it), `None`
+/// unless positive definite with pivots above `1e-14 ×` the largest diagonal entry. Hand-written without
+/// square roots: nalgebra's `Cholesky` took about 60% of a 4-point refinement (generic loops and copies).
+#[inline]
+pub(crate) fn cholesky6(a: &Mat6) -> Option<[[f64; 6]; 6]> {
+    let mut l = [[0.0f64; 6]; 6];
+    for i in 0..6 {
+        for j in 0..6 {
+            l[i][j] = a[(i, j)];
+        }
+    }
+    let scale = (0..6).map(|i| l[i][i]).fold(0.0, f64::max);
+    if !(scale > 0.0 && scale.is_finite()) {
+        return None;
+    }
+    for j in 0..6 {
+        let d = l[j][j];
+        if d <= 1e-14 * scale || d.is_nan() {
+            return None;
+        }
+        let inv = 1.0 / d;
+        l[j][j] = inv;
+        // Trailing update with the unscaled column, then scale it.
+        for c in j + 1..6 {
+            let lcj = l[c][j] * inv;
+            for i in c..6 {
+                l[i][c] -= l[i][j] * lcj;
+            }
+        }
+        for i in j + 1..6 {
+            l[i][j] *= inv;
+        }
+    }
+    Some(l)
+}
+
+/// Solves `L D Lᵀ x = b` with the factor of [`cholesky6`].
+#[inline]
+pub(crate) fn cholesky6_solve(l: &[[f64; 6]; 6], b: &Vec6) -> Vec6 {
+    let mut y = [0.0f64; 6];
+    for i in 0..6 {
+        let mut sum = b[i];
+        for m in 0..i {
+            sum -= l[i][m] * y[m];
+        }
+        y[i] = sum;
+    }
+    let mut x = [0.0f64; 6];
+    for i in (0..6).rev() {
+        let mut sum = y[i] * l[i][i];
+        for m in i + 1..6 {
+            sum -= l[m][i] * x[m];
+        }
+        x[i] = sum;
+    }
+    Vec6::from(x)
+}
+
+/// The inverse of a symmetric positive-definite 6×6 matrix, `None` when it is not.
+pub(crate) fn inverse6(a: &Mat6) -> Option<Mat6> {
+    let l = cholesky6(a)?;
+    let mut inv = Mat6::zeros();
+    for c in 0..6 {
+        let mut e = Vec6::zeros();
+        e[c] = 1.0;
+        inv.set_column(c, &cholesky6_solve(&l, &e));
+    }
+    Some((inv + inv.transpose()) * 0.5)
 }
 
 /// The outcome of a refinement.
@@ -154,7 +235,8 @@ pub(crate) struct Refined {
     pub converged: bool,
 }
 
-/// Refines `start` by Levenberg–Marquardt (Gauss–Newton first, Marquardt damping when a step fails).
+/// Refines `start` by Levenberg–Marquardt (Gauss–Newton first, Marquardt damping when a step fails), until a
+/// step is smaller than `step_tolerance` (`|ω| + |v|/depth`, radians) or the cost stops decreasing.
 /// `None` when a model point is not in front of the camera at `start` or the normal matrix is degenerate.
 pub(crate) fn refine(
     k: &Intrinsics,
@@ -162,6 +244,7 @@ pub(crate) fn refine(
     image: &[Point2],
     start: &RigidPose,
     max_iterations: usize,
+    step_tolerance: f64,
 ) -> Option<Refined> {
     let mut pose = *start;
     let (mut h, mut g, mut sse) = normal_equations(k, model, image, &pose)?;
@@ -174,6 +257,7 @@ pub(crate) fn refine(
             converged = true;
             break;
         }
+        // The normal equations are evaluated at each candidate, so an accepted step needs no second pass.
         let mut accepted = None;
         for _ in 0..12 {
             let mut a = h;
@@ -182,43 +266,62 @@ pub(crate) fn refine(
                     a[(i, i)] += lambda * (h[(i, i)] + 1e-12);
                 }
             }
-            let Some(chol) = a.cholesky() else {
+            let Some(l) = cholesky6(&a) else {
                 lambda = if lambda == 0.0 { 1e-6 } else { lambda * 10.0 };
                 continue;
             };
-            let delta = -chol.solve(&g);
+            let delta = -cholesky6_solve(&l, &g);
             let cand = pose.retract(&delta);
-            let cand_sse = sum_squares(k, model, image, &cand);
-            if cand_sse <= sse {
-                accepted = Some((delta, cand, cand_sse));
+            if lambda == 0.0 && scaled_norm(&delta, depth) < step_tolerance {
+                // A Gauss–Newton step this small: take it and stop (the normal matrix of the previous pose
+                // differs from the final one by O(step); only the cost is re-evaluated).
+                iterations += 1;
+                let final_sse = sum_squares(k, model, image, &cand);
+                if final_sse.is_finite() {
+                    return finish(cand, final_sse, h, iterations, true);
+                }
+                return finish(pose, sse, h, iterations - 1, true);
+            }
+            if let Some((h2, g2, s2)) = normal_equations(k, model, image, &cand)
+                && s2 <= sse
+            {
+                accepted = Some((delta, cand, h2, g2, s2));
                 lambda = if lambda < 1e-9 { 0.0 } else { lambda * 0.1 };
                 break;
             }
             lambda = if lambda == 0.0 { 1e-4 } else { lambda * 10.0 };
         }
-        let Some((delta, cand, cand_sse)) = accepted else {
+        let Some((delta, cand, h2, g2, s2)) = accepted else {
             // No step decreases the cost: a minimum to the working precision.
             converged = true;
             break;
         };
         iterations += 1;
-        let step = delta.fixed_rows::<3>(0).norm() / depth + delta.fixed_rows::<3>(3).norm();
-        let decrease = sse - cand_sse;
+        let step = scaled_norm(&delta, depth);
+        let decrease = sse - s2;
         pose = cand;
-        sse = cand_sse;
-        if step < 1e-10 || decrease <= 1e-12 * sse {
+        (h, g, sse) = (h2, g2, s2);
+        // Gauss–Newton converges quadratically on exact data and fast on small residuals: after a step below
+        // 1e-8 the remaining error is orders of magnitude below that.
+        if step < step_tolerance || decrease <= 1e-12 * sse {
             converged = true;
             break;
         }
-        let (h2, g2, s2) = normal_equations(k, model, image, &pose)?;
-        h = h2;
-        g = g2;
-        sse = s2;
     }
-    if h.iter().any(|v| !v.is_finite()) || !pose.is_finite() {
+    finish(pose, sse, h, iterations, converged)
+}
+
+fn finish(pose: RigidPose, sse: f64, normal: Mat6, iterations: usize, converged: bool) -> Option<Refined> {
+    if normal.iter().any(|v| !v.is_finite()) || !pose.is_finite() {
         return None;
     }
-    Some(Refined { pose, sse, normal: h, iterations, converged })
+    Some(Refined { pose, sse, normal, iterations, converged })
+}
+
+/// The size of a perturbation: `|ω| + |v| / depth` (radians; metres per metre of distance).
+#[inline]
+fn scaled_norm(delta: &Vec6, depth: f64) -> f64 {
+    delta.fixed_rows::<3>(0).norm() / depth + delta.fixed_rows::<3>(3).norm()
 }
 
 #[cfg(test)]
@@ -246,6 +349,20 @@ mod tests {
                 j.column(i)
             );
         }
+    }
+
+    #[test]
+    fn cholesky_solves_and_inverts() {
+        let m = nalgebra::Matrix6::from_fn(|i, j| {
+            ((i * 7 + j * 3) % 5) as f64 - 2.0 + if i == j { 0.5 } else { 0.0 }
+        });
+        let a = m * m.transpose() + Mat6::identity();
+        let b = Vec6::new(1.0, -2.0, 3.0, 0.5, -0.25, 4.0);
+        let x = cholesky6_solve(&cholesky6(&a).unwrap(), &b);
+        assert!((a * x - b).norm() < 1e-12);
+        assert!((inverse6(&a).unwrap() * a - Mat6::identity()).norm() < 1e-12);
+        assert!(cholesky6(&(-a)).is_none());
+        assert!(cholesky6(&Mat6::zeros()).is_none());
     }
 
     #[test]

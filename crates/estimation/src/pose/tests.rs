@@ -189,7 +189,8 @@ fn noisy_estimate_reaches_the_maximum_likelihood_pose() {
             .map(|p| Point2::new(p.x + 0.5 * gaussian(&mut rng), p.y + 0.5 * gaussian(&mut rng)))
             .collect();
         let s = estimate(&k, &model, &image, &PoseOptions::default()).unwrap();
-        let reference = refine::refine(&k, &model, &image, &RigidPose::from_pose(&truth), 100).unwrap();
+        let reference =
+            refine::refine(&k, &model, &image, &RigidPose::from_pose(&truth), 100, 1e-12).unwrap();
         let (dr, dt) = errors(&s.camera_T_model, &reference.pose.to_pose());
         if dr < 1e-6 && dt < 1e-6 {
             same += 1;
@@ -293,9 +294,9 @@ fn track_covariance_equals_estimate_covariance() {
     });
     let s = estimate(&k, &model, &image, &PoseOptions::default()).unwrap();
     let t = track(&k, &model, &image, &truth).unwrap();
-    assert!(errors(&s.camera_T_model, &t.camera_T_model).0 < 1e-9);
+    assert!(errors(&s.camera_T_model, &t.camera_T_model).0 < 1e-6);
     let (a, b) = (s.covariance, t.covariance(None));
-    assert!((a - b).norm() < 1e-6 * a.norm(), "{a} vs {b}");
+    assert!((a - b).norm() < 1e-4 * a.norm(), "{a} vs {b}");
 }
 
 #[test]

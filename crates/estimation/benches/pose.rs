@@ -1,0 +1,118 @@
+//! Pose benchmarks on the reference setup of issue 3: 4 points on a 10 cm regular tetrahedron, depth 0.6–1.2 m,
+//! rotation up to 45°, f = 800 px, 640×480, 0.5 px Gaussian noise. Each iteration solves one of 256
+//! pre-generated problems in turn, so the figure is a mean over poses, not one lucky case.
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use estimation::pose::{self, PoseMethod, PoseOptions};
+use geometry::{Intrinsics, Point2, Point3, Pose, Vec3};
+use nalgebra::{Translation3, UnitQuaternion};
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use std::hint::black_box;
+
+fn gaussian(rng: &mut ChaCha8Rng) -> f64 {
+    let u1: f64 = rng.random_range(f64::EPSILON..1.0);
+    let u2: f64 = rng.random_range(0.0..1.0);
+    (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).cos()
+}
+
+fn random_pose(rng: &mut ChaCha8Rng) -> Pose {
+    let axis = loop {
+        let a =
+            Vec3::new(rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0));
+        if a.norm() > 0.1 && a.norm() <= 1.0 {
+            break a.normalize();
+        }
+    };
+    let z = rng.random_range(0.6..1.2);
+    let (u, v) = (rng.random_range(-240.0..240.0), rng.random_range(-160.0..160.0));
+    Pose::from_parts(
+        Translation3::new(u * z / 800.0, v * z / 800.0, z),
+        UnitQuaternion::from_scaled_axis(axis * rng.random_range(0.0..45f64.to_radians())),
+    )
+}
+
+fn noisy<const N: usize>(
+    k: &Intrinsics,
+    pose: &Pose,
+    model: &[Point3; N],
+    rng: &mut ChaCha8Rng,
+) -> [Point2; N] {
+    std::array::from_fn(|i| {
+        let p = k.project(&(pose * model[i])).unwrap();
+        Point2::new(p.x + 0.5 * gaussian(rng), p.y + 0.5 * gaussian(rng))
+    })
+}
+
+fn tetrahedron() -> [Point3; 4] {
+    let s = 0.1 / (2.0 * 2f64.sqrt());
+    [Point3::new(s, s, s), Point3::new(s, -s, -s), Point3::new(-s, s, -s), Point3::new(-s, -s, s)]
+}
+
+fn benches(c: &mut Criterion) {
+    let k = Intrinsics::centred(800.0, 640, 480);
+    let model = tetrahedron();
+    let mut rng = ChaCha8Rng::seed_from_u64(42);
+    // (image, previous-frame pose): the previous frame is the truth moved by a small servo step.
+    let problems: Vec<([Point2; 4], Pose)> = (0..256)
+        .map(|_| {
+            let truth = random_pose(&mut rng);
+            let step = geometry::se3::exp(&geometry::Vec6::new(0.002, -0.001, 0.003, 0.01, -0.008, 0.012));
+            (noisy(&k, &truth, &model, &mut rng), truth * step)
+        })
+        .collect();
+    for (name, method) in [("paraperspective", PoseMethod::Paraperspective), ("posit", PoseMethod::Posit)] {
+        let options = PoseOptions { method, ..PoseOptions::default() };
+        let mut i = 0;
+        c.bench_function(&format!("estimate/4 points/{name}"), |b| {
+            b.iter(|| {
+                i = (i + 1) % problems.len();
+                black_box(pose::estimate(&k, &model, &problems[i].0, black_box(&options)).unwrap())
+            })
+        });
+    }
+    let mut i = 0;
+    c.bench_function("track/4 points/warm", |b| {
+        b.iter(|| {
+            i = (i + 1) % problems.len();
+            let (image, previous) = &problems[i];
+            black_box(pose::track(&k, &model, image, black_box(previous)).unwrap())
+        })
+    });
+    // n = 6, 10, 20 random points in a 10 cm cube.
+    for n in [6usize, 10, 20] {
+        let sets: Vec<(Vec<Point3>, Vec<Point2>)> = (0..64)
+            .map(|_| {
+                let model: Vec<Point3> = (0..n)
+                    .map(|_| {
+                        Point3::new(
+                            rng.random_range(-0.05..0.05),
+                            rng.random_range(-0.05..0.05),
+                            rng.random_range(-0.05..0.05),
+                        )
+                    })
+                    .collect();
+                let truth = random_pose(&mut rng);
+                let image = model
+                    .iter()
+                    .map(|p| {
+                        let q = k.project(&(truth * p)).unwrap();
+                        Point2::new(q.x + 0.5 * gaussian(&mut rng), q.y + 0.5 * gaussian(&mut rng))
+                    })
+                    .collect();
+                (model, image)
+            })
+            .collect();
+        let options = PoseOptions::default();
+        let mut i = 0;
+        c.bench_function(&format!("estimate/{n} points/paraperspective"), |b| {
+            b.iter(|| {
+                i = (i + 1) % sets.len();
+                black_box(pose::estimate(&k, &sets[i].0, &sets[i].1, &options).unwrap())
+            })
+        });
+    }
+}
+
+criterion_group!(pose_benches, benches);
+criterion_main!(pose_benches);

@@ -11,7 +11,11 @@
 //! model (body) frame: `camera_T_model ← camera_T_model · exp(δ)`, `δ = (v, ω)` (metres, radians).
 
 mod init;
+mod p3p;
 mod refine;
+mod robust;
+
+pub use robust::{RobustOptions, RobustSolution};
 
 use geometry::{CameraError, Intrinsics, Point2, Point3, Pose};
 use init::{Approximation, ModelShape};
@@ -169,6 +173,14 @@ pub enum PoseError {
     /// Every solution puts a model point on or behind the camera.
     #[error("no solution has all the model points in front of the camera")]
     BehindCamera,
+    /// The robust estimator found too few correspondences that agree on one pose.
+    #[error("only {found} correspondences agree on one pose, at least {need} are needed")]
+    TooFewInliers {
+        /// Inliers found.
+        found: usize,
+        /// Inliers needed.
+        need: usize,
+    },
     /// The iterations did not reach a pose that explains the image.
     #[error("no convergence: the best pose found reprojects with {rms_px:.3} px RMS")]
     NoConvergence {
@@ -232,7 +244,7 @@ struct Candidate {
 }
 
 /// At most this many candidates are kept (two coplanar branches plus fallback starts).
-const MAX_CANDIDATES: usize = 8;
+const MAX_CANDIDATES: usize = 10;
 
 /// A fixed-capacity list of candidates, sorted by cost on demand.
 #[derive(Debug, Clone, Copy)]
@@ -350,7 +362,44 @@ fn solve_candidates(
             }
         }
     }
+    let good = out.best().is_some_and(|c| rms(c.refined.sse, model.len()) <= options.fallback_rms_px);
+    if !good {
+        p3p_starts(k, model, image, options, &mut out);
+    }
     Ok(out)
+}
+
+/// Fallback starts: P3P on the four triples of the first four points, each solution scored on all points;
+/// the best few are refined.
+fn p3p_starts(
+    k: &Intrinsics,
+    model: &[Point3],
+    image: &[Point2],
+    options: &PoseOptions,
+    out: &mut Candidates,
+) {
+    const TRIPLES: [[usize; 3]; 4] = [[0, 1, 2], [0, 1, 3], [0, 2, 3], [1, 2, 3]];
+    let ray = |q: &Point2| {
+        let (x, y) = k.normalize(q);
+        geometry::Vec3::new(x, y, 1.0).normalize()
+    };
+    let mut scored =
+        [(f64::INFINITY, RigidPose { r: geometry::Mat3::identity(), t: geometry::Vec3::zeros() }); 16];
+    let mut m = 0;
+    for t in &TRIPLES {
+        let (sols, count) = p3p::p3p(&t.map(|i| ray(&image[i])), &t.map(|i| model[i]));
+        for pose in &sols[..count] {
+            let sse = refine::sum_squares(k, model, image, pose);
+            if sse.is_finite() {
+                scored[m] = (sse, *pose);
+                m += 1;
+            }
+        }
+    }
+    scored[..m].sort_by(|a, b| a.0.total_cmp(&b.0));
+    for (_, pose) in scored[..m].iter().take(4) {
+        add_start(k, model, image, pose, 0, options, out);
+    }
 }
 
 /// The error when no candidate is acceptable.
@@ -474,6 +523,17 @@ pub fn track_with_options<const N: usize>(
         return Err(PoseError::NoConvergence { rms_px: rms(chosen.refined.sse, N) });
     }
     Ok(tracked(&chosen.refined, chosen.init_iterations + chosen.refined.iterations, true, N))
+}
+
+/// The pose from correspondences that include outliers: seeded RANSAC over P3P (Lambda Twist structure), MSAC
+/// scoring, then Levenberg–Marquardt on the consensus set until it stops changing.
+pub fn robust(
+    intrinsics: &Intrinsics,
+    model_points: &[Point3],
+    image_points: &[Point2],
+    options: &RobustOptions,
+) -> Result<RobustSolution, PoseError> {
+    robust::robust(intrinsics, model_points, image_points, options)
 }
 
 fn tracked(r: &Refined, iterations: usize, restarted: bool, n: usize) -> TrackedPose {

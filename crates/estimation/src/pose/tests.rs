@@ -373,3 +373,109 @@ proptest! {
         prop_assert!(dr < 1e-8 && dt < 1e-8, "{} rad {} m", dr, dt);
     }
 }
+
+/// 20 random points in a 10 cm cube, their noisy pixels with a fraction replaced by uniform outliers; the
+/// outlier mask is returned.
+fn outlier_problem(
+    rng: &mut ChaCha8Rng,
+    n: usize,
+    outliers: f64,
+) -> (Vec<Point3>, Vec<Point2>, Vec<bool>, Pose) {
+    let k = camera();
+    let model: Vec<Point3> = (0..n)
+        .map(|_| {
+            Point3::new(
+                rng.random_range(-0.05..0.05),
+                rng.random_range(-0.05..0.05),
+                rng.random_range(-0.05..0.05),
+            )
+        })
+        .collect();
+    let truth = random_pose(rng, 45f64.to_radians());
+    let n_out = (n as f64 * outliers).round() as usize;
+    let mut is_outlier = vec![false; n];
+    for o in is_outlier.iter_mut().take(n_out) {
+        *o = true;
+    }
+    let image = model
+        .iter()
+        .zip(&is_outlier)
+        .map(|(p, &out)| {
+            let q = k.project(&(truth * p)).unwrap();
+            if out {
+                loop {
+                    let r = Point2::new(rng.random_range(0.0..640.0), rng.random_range(0.0..480.0));
+                    if (r - q).norm() > 10.0 {
+                        break r;
+                    }
+                }
+            } else {
+                Point2::new(q.x + 0.5 * gaussian(rng), q.y + 0.5 * gaussian(rng))
+            }
+        })
+        .collect();
+    (model, image, is_outlier, truth)
+}
+
+#[test]
+fn robust_finds_the_inliers_with_30_percent_outliers() {
+    let k = camera();
+    let mut rng = ChaCha8Rng::seed_from_u64(9);
+    let (mut true_inliers, mut found_inliers, mut false_inliers) = (0, 0, 0);
+    for trial in 0..100 {
+        let (model, image, is_outlier, truth) = outlier_problem(&mut rng, 20, 0.3);
+        let options = RobustOptions { seed: trial, ..Default::default() };
+        let r = robust(&k, &model, &image, &options).unwrap();
+        for (&inl, &out) in r.inliers.iter().zip(&is_outlier) {
+            if !out {
+                true_inliers += 1;
+                found_inliers += inl as usize;
+            } else {
+                false_inliers += inl as usize;
+            }
+        }
+        let (dr, dt) = errors(&r.solution.camera_T_model, &truth);
+        assert!(dr < 3f64.to_radians() && dt < 0.02, "trial {trial}: {dr} rad {dt} m");
+        // Same seed, same answer.
+        assert_eq!(robust(&k, &model, &image, &options).unwrap(), r);
+    }
+    let recall = found_inliers as f64 / true_inliers as f64;
+    assert!(recall >= 0.99, "recall {recall}");
+    assert!(false_inliers <= 5, "{false_inliers} outliers accepted");
+}
+
+#[test]
+fn robust_without_outliers_equals_estimate() {
+    let k = camera();
+    let mut rng = ChaCha8Rng::seed_from_u64(10);
+    let (model, image, _, _) = outlier_problem(&mut rng, 12, 0.0);
+    let r = robust(&k, &model, &image, &RobustOptions::default()).unwrap();
+    let s = estimate(&k, &model, &image, &PoseOptions::default()).unwrap();
+    assert_eq!(r.inlier_count, 12);
+    assert!(errors(&r.solution.camera_T_model, &s.camera_T_model).0 < 1e-6);
+}
+
+#[test]
+fn robust_reports_too_few_inliers() {
+    let k = camera();
+    let mut rng = ChaCha8Rng::seed_from_u64(12);
+    let (model, image, _, _) = outlier_problem(&mut rng, 10, 1.0);
+    let options = RobustOptions { threshold_px: 0.01, ..Default::default() };
+    assert!(matches!(robust(&k, &model, &image, &options), Err(PoseError::TooFewInliers { .. })));
+}
+
+#[test]
+fn p3p_fallback_starts_recover_the_pose() {
+    let k = camera();
+    let model = tetrahedron();
+    let mut rng = ChaCha8Rng::seed_from_u64(13);
+    for _ in 0..50 {
+        let truth = random_pose(&mut rng, 45f64.to_radians());
+        let image = project_all(&k, &truth, &model);
+        let mut c = Candidates::new();
+        p3p_starts(&k, &model, &image, &PoseOptions::default(), &mut c);
+        let best = c.best().unwrap();
+        let (dr, dt) = errors(&best.refined.pose.to_pose(), &truth);
+        assert!(dr < 1e-9 && dt < 1e-9);
+    }
+}

@@ -128,7 +128,7 @@ pub(crate) fn p3p(y: &[Vec3; 3], x: &[Point3; 3]) -> ([RigidPose; 4], usize) {
     let a23 = (x[1] - x[2]).norm_squared();
     let area = (x[1] - x[0]).cross(&(x[2] - x[0])).norm_squared();
     let amax = a12.max(a13).max(a23);
-    if !(amax > 0.0) || area <= 1e-16 * amax * amax {
+    if amax.is_nan() || amax <= 0.0 || area <= 1e-16 * amax * amax {
         return (out, 0);
     }
     let m12 = Mat3::new(1.0, -b12, 0.0, -b12, 1.0, 0.0, 0.0, 0.0, 0.0);
@@ -163,18 +163,18 @@ pub(crate) fn p3p(y: &[Vec3; 3], x: &[Point3; 3]) -> ([RigidPose; 4], usize) {
         let (p, q) = plane_basis(&e3);
         let (f11, f12, f22) = (p.dot(&(d0 * p)), p.dot(&(d0 * q)), q.dot(&(d0 * q)));
         let norm = f11.abs() + f12.abs() + f22.abs();
-        if !(norm > 0.0) {
+        if norm.is_nan() || norm <= 0.0 {
             continue;
         }
         let disc = (f12 * f12 - f11 * f22) / (norm * norm);
-        if disc > best_disc {
-            if let Some([u, v]) = form_nulls(f11, f12, f22) {
-                // Line (α, β) in the (p, q) plane ⇒ plane normal ⊥ (α p + β q) and ⊥ e3.
-                let n1 = e3.cross(&(p * u.x + q * u.y));
-                let n2 = e3.cross(&(p * v.x + q * v.y));
-                planes = Some([n1.normalize(), n2.normalize()]);
-                best_disc = disc;
-            }
+        if disc > best_disc
+            && let Some([u, v]) = form_nulls(f11, f12, f22)
+        {
+            // Line (α, β) in the (p, q) plane ⇒ plane normal ⊥ (α p + β q) and ⊥ e3.
+            let n1 = e3.cross(&(p * u.x + q * u.y));
+            let n2 = e3.cross(&(p * v.x + q * v.y));
+            planes = Some([n1.normalize(), n2.normalize()]);
+            best_disc = disc;
         }
     }
     let Some(planes) = planes else {
@@ -199,7 +199,7 @@ pub(crate) fn p3p(y: &[Vec3; 3], x: &[Point3; 3]) -> ([RigidPose; 4], usize) {
         for dvec in dirs {
             let d = b1 * dvec.x + b2 * dvec.y;
             let quad = d.dot(&(msum * d));
-            if !(quad > 0.0) {
+            if quad.is_nan() || quad <= 0.0 {
                 continue;
             }
             let mut l = d * (asum / quad).sqrt();

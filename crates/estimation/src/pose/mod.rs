@@ -11,7 +11,11 @@
 //! model (body) frame: `camera_T_model ← camera_T_model · exp(δ)`, `δ = (v, ω)` (metres, radians).
 
 mod init;
+mod p3p;
 mod refine;
+mod robust;
+
+pub use robust::{RobustOptions, RobustSolution};
 
 use geometry::{CameraError, Intrinsics, Point2, Point3, Pose};
 use init::{Approximation, ModelShape};
@@ -44,6 +48,9 @@ pub struct PoseOptions {
     pub refine: bool,
     /// Maximum Levenberg–Marquardt iterations.
     pub max_refine_iterations: usize,
+    /// The refinement stops after a Gauss–Newton step smaller than this (`|ω| + |v| / distance`, radians):
+    /// convergence is quadratic on exact data, so the remaining error is of the order of its square.
+    pub step_tolerance: f64,
     /// A refined solution with a larger RMS reprojection error (pixels) is treated as a failed start: other
     /// starts are tried, and [`track`] restarts from scratch.
     pub fallback_rms_px: f64,
@@ -66,6 +73,7 @@ impl Default for PoseOptions {
             init_tolerance: 1e-6,
             refine: true,
             max_refine_iterations: 30,
+            step_tolerance: 1e-6,
             fallback_rms_px: 2.0,
             ambiguity_rms_px: 1.0,
             coplanar_threshold: 0.05,
@@ -165,6 +173,14 @@ pub enum PoseError {
     /// Every solution puts a model point on or behind the camera.
     #[error("no solution has all the model points in front of the camera")]
     BehindCamera,
+    /// The robust estimator found too few correspondences that agree on one pose.
+    #[error("only {found} correspondences agree on one pose, at least {need} are needed")]
+    TooFewInliers {
+        /// Inliers found.
+        found: usize,
+        /// Inliers needed.
+        need: usize,
+    },
     /// The iterations did not reach a pose that explains the image.
     #[error("no convergence: the best pose found reprojects with {rms_px:.3} px RMS")]
     NoConvergence {
@@ -179,8 +195,8 @@ fn covariance(normal: &Matrix6, sse: f64, n: usize, pixel_sigma: Option<f64>) ->
         Some(s) => s * s,
         None => sse / ((2 * n).saturating_sub(6).max(1)) as f64,
     };
-    match normal.cholesky() {
-        Some(c) => c.inverse() * sigma2,
+    match refine::inverse6(normal) {
+        Some(inv) => inv * sigma2,
         None => Matrix6::from_element(f64::INFINITY),
     }
 }
@@ -228,7 +244,7 @@ struct Candidate {
 }
 
 /// At most this many candidates are kept (two coplanar branches plus fallback starts).
-const MAX_CANDIDATES: usize = 8;
+const MAX_CANDIDATES: usize = 10;
 
 /// A fixed-capacity list of candidates, sorted by cost on demand.
 #[derive(Debug, Clone, Copy)]
@@ -254,14 +270,6 @@ impl Candidates {
         {
             *worst = c;
         }
-    }
-
-    fn sort(&mut self) {
-        self.items[..self.len].sort_by(|a, b| {
-            let (a, b) =
-                (a.map_or(f64::INFINITY, |c| c.refined.sse), b.map_or(f64::INFINITY, |c| c.refined.sse));
-            a.total_cmp(&b)
-        });
     }
 
     fn best(&self) -> Option<Candidate> {
@@ -294,7 +302,7 @@ fn add_start(
     out: &mut Candidates,
 ) {
     let refined = if options.refine {
-        refine::refine(k, model, image, start, options.max_refine_iterations)
+        refine::refine(k, model, image, start, options.max_refine_iterations, options.step_tolerance)
     } else {
         refine::normal_equations(k, model, image, start).map(|(normal, _, sse)| Refined {
             pose: *start,
@@ -354,8 +362,44 @@ fn solve_candidates(
             }
         }
     }
-    out.sort();
+    let good = out.best().is_some_and(|c| rms(c.refined.sse, model.len()) <= options.fallback_rms_px);
+    if !good {
+        p3p_starts(k, model, image, options, &mut out);
+    }
     Ok(out)
+}
+
+/// Fallback starts: P3P on the four triples of the first four points, each solution scored on all points;
+/// the best few are refined.
+fn p3p_starts(
+    k: &Intrinsics,
+    model: &[Point3],
+    image: &[Point2],
+    options: &PoseOptions,
+    out: &mut Candidates,
+) {
+    const TRIPLES: [[usize; 3]; 4] = [[0, 1, 2], [0, 1, 3], [0, 2, 3], [1, 2, 3]];
+    let ray = |q: &Point2| {
+        let (x, y) = k.normalize(q);
+        geometry::Vec3::new(x, y, 1.0).normalize()
+    };
+    let mut scored =
+        [(f64::INFINITY, RigidPose { r: geometry::Mat3::identity(), t: geometry::Vec3::zeros() }); 16];
+    let mut m = 0;
+    for t in &TRIPLES {
+        let (sols, count) = p3p::p3p(&t.map(|i| ray(&image[i])), &t.map(|i| model[i]));
+        for pose in &sols[..count] {
+            let sse = refine::sum_squares(k, model, image, pose);
+            if sse.is_finite() {
+                scored[m] = (sse, *pose);
+                m += 1;
+            }
+        }
+    }
+    scored[..m].sort_by(|a, b| a.0.total_cmp(&b.0));
+    for (_, pose) in scored[..m].iter().take(4) {
+        add_start(k, model, image, pose, 0, options, out);
+    }
 }
 
 /// The error when no candidate is acceptable.
@@ -400,7 +444,10 @@ pub fn estimate(
     }
     let best_pose = best.refined.pose.to_pose();
     let mut alternatives: Vec<PoseAlternative> = Vec::new();
-    for c in cands.iter().skip(1) {
+    let mut order: [usize; MAX_CANDIDATES] = std::array::from_fn(|i| i);
+    let sse_of = |i: usize| cands.items[i].map_or(f64::INFINITY, |c| c.refined.sse);
+    order[..cands.len].sort_by(|&a, &b| sse_of(a).total_cmp(&sse_of(b)));
+    for c in order[..cands.len].iter().filter_map(|&i| cands.items[i].as_ref()) {
         let r = rms(c.refined.sse, n);
         if r > best_rms + options.ambiguity_rms_px {
             continue;
@@ -450,7 +497,8 @@ pub fn track_with_options<const N: usize>(
     if !prev.is_finite() {
         return Err(PoseError::NotFinite { what: "previous pose", index: 0 });
     }
-    if let Some(r) = refine::refine(intrinsics, model, image, &prev, options.max_refine_iterations)
+    if let Some(r) =
+        refine::refine(intrinsics, model, image, &prev, options.max_refine_iterations, options.step_tolerance)
         && r.converged
         && rms(r.sse, N) <= options.fallback_rms_px
     {
@@ -475,6 +523,17 @@ pub fn track_with_options<const N: usize>(
         return Err(PoseError::NoConvergence { rms_px: rms(chosen.refined.sse, N) });
     }
     Ok(tracked(&chosen.refined, chosen.init_iterations + chosen.refined.iterations, true, N))
+}
+
+/// The pose from correspondences that include outliers: seeded RANSAC over P3P (Lambda Twist structure), MSAC
+/// scoring, then Levenberg–Marquardt on the consensus set until it stops changing.
+pub fn robust(
+    intrinsics: &Intrinsics,
+    model_points: &[Point3],
+    image_points: &[Point2],
+    options: &RobustOptions,
+) -> Result<RobustSolution, PoseError> {
+    robust::robust(intrinsics, model_points, image_points, options)
 }
 
 fn tracked(r: &Refined, iterations: usize, restarted: bool, n: usize) -> TrackedPose {

@@ -1,0 +1,421 @@
+//! Camera parameterisations refined on reprojection error, a small fixed-size Levenberg–Marquardt, the
+//! multi-start strategy of the constrained models and a scaled-orthographic (POSIT) pose used for starts.
+//!
+//! Everything here works on normalised coordinates (see `dlt.rs`): object points `X̄ = s_o (X − c_o)`,
+//! image points `ū = s_i (u − c_i)`. A similarity of the object and of the image keeps the form
+//! `K [R | t]` with square pixels, so the constrained models are refined in these coordinates too; residuals
+//! are converted to pixels by `1/s_i`.
+
+use nalgebra::{Cholesky, Matrix3, Matrix3x4, Rotation3, SMatrix, SVector, Vector2, Vector3, Vector4};
+
+/// A camera parameterisation with `D` local degrees of freedom.
+pub(crate) trait Param<const D: usize>: Copy {
+    /// Projection of a normalised homogeneous object point and its Jacobian w.r.t. the local parameters.
+    fn project_jacobian(&self, x: &Vector4<f64>) -> Option<(Vector2<f64>, SMatrix<f64, 2, D>)>;
+    /// Projection only.
+    fn project(&self, x: &Vector4<f64>) -> Option<Vector2<f64>>;
+    /// The parameters moved by a local step; `None` when the result is not a valid camera.
+    fn retract(&self, delta: &SVector<f64, D>) -> Option<Self>;
+    /// The 3×4 camera on normalised coordinates.
+    fn camera(&self) -> Matrix3x4<f64>;
+}
+
+/// The general projective camera: 12 entries, unit Frobenius norm (11 degrees of freedom; the scale
+/// direction has zero Jacobian and is removed by renormalising after each step).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct Projective(pub Matrix3x4<f64>);
+
+impl Param<12> for Projective {
+    #[inline]
+    fn project_jacobian(&self, x: &Vector4<f64>) -> Option<(Vector2<f64>, SMatrix<f64, 2, 12>)> {
+        let p = self.0 * x;
+        if p.z.abs() < 1e-12 {
+            return None;
+        }
+        let iz = 1.0 / p.z;
+        let (u, v) = (p.x * iz, p.y * iz);
+        let mut j = SMatrix::<f64, 2, 12>::zeros();
+        for k in 0..4 {
+            j[(0, k)] = x[k] * iz;
+            j[(1, 4 + k)] = x[k] * iz;
+            j[(0, 8 + k)] = -u * x[k] * iz;
+            j[(1, 8 + k)] = -v * x[k] * iz;
+        }
+        Some((Vector2::new(u, v), j))
+    }
+    #[inline]
+    fn project(&self, x: &Vector4<f64>) -> Option<Vector2<f64>> {
+        let p = self.0 * x;
+        (p.z.abs() >= 1e-12).then(|| Vector2::new(p.x / p.z, p.y / p.z))
+    }
+    fn retract(&self, d: &SVector<f64, 12>) -> Option<Self> {
+        let m = self.0 + Matrix3x4::from_fn(|r, c| d[4 * r + c]);
+        let n = m.norm();
+        (n.is_finite() && n > 0.0).then(|| Projective(m / n))
+    }
+    fn camera(&self) -> Matrix3x4<f64> {
+        self.0
+    }
+}
+
+/// A finite camera `K [R | t]` with square pixels and zero skew, `K = [[f, 0, cx], [0, f, cy], [0, 0, 1]]`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct Pinhole {
+    pub f: f64,
+    pub cx: f64,
+    pub cy: f64,
+    pub r: Matrix3<f64>,
+    pub t: Vector3<f64>,
+}
+
+impl Pinhole {
+    /// Projection and the full 2×9 Jacobian w.r.t. `(f, cx, cy, ω, t)`, `R ← R exp([ω]×)`.
+    #[inline]
+    fn full_jacobian(&self, x: &Vector4<f64>) -> Option<(Vector2<f64>, SMatrix<f64, 2, 9>)> {
+        let xe = Vector3::new(x.x, x.y, x.z) / x.w;
+        let y = self.r * xe + self.t;
+        if y.z <= 1e-9 {
+            return None;
+        }
+        let iz = 1.0 / y.z;
+        let (xn, yn) = (y.x * iz, y.y * iz);
+        let f = self.f;
+        // d(u,v)/dY.
+        let a = SMatrix::<f64, 2, 3>::new(f * iz, 0.0, -f * xn * iz, 0.0, f * iz, -f * yn * iz);
+        // dY/dω = −R [X]×.
+        let dy_dw = -self.r * geometry::skew(&xe);
+        let aw = a * dy_dw;
+        let mut j = SMatrix::<f64, 2, 9>::zeros();
+        j[(0, 0)] = xn;
+        j[(1, 0)] = yn;
+        j[(0, 1)] = 1.0;
+        j[(1, 2)] = 1.0;
+        j.fixed_view_mut::<2, 3>(0, 3).copy_from(&aw);
+        j.fixed_view_mut::<2, 3>(0, 6).copy_from(&a);
+        Some((Vector2::new(f * xn + self.cx, f * yn + self.cy), j))
+    }
+
+    #[inline]
+    fn project_point(&self, x: &Vector4<f64>) -> Option<Vector2<f64>> {
+        let xe = Vector3::new(x.x, x.y, x.z) / x.w;
+        let y = self.r * xe + self.t;
+        (y.z > 1e-9).then(|| Vector2::new(self.f * y.x / y.z + self.cx, self.f * y.y / y.z + self.cy))
+    }
+
+    fn moved(&self, df: f64, dcx: f64, dcy: f64, dw: Vector3<f64>, dt: Vector3<f64>) -> Option<Self> {
+        let f = self.f + df;
+        if !(f > 0.0 && f.is_finite()) {
+            return None;
+        }
+        let r = self.r * Rotation3::new(dw).into_inner();
+        Some(Pinhole { f, cx: self.cx + dcx, cy: self.cy + dcy, r, t: self.t + dt })
+    }
+
+    fn matrix(&self) -> Matrix3x4<f64> {
+        let k = Matrix3::new(self.f, 0.0, self.cx, 0.0, self.f, self.cy, 0.0, 0.0, 1.0);
+        let mut rt = Matrix3x4::zeros();
+        rt.fixed_view_mut::<3, 3>(0, 0).copy_from(&self.r);
+        rt.fixed_view_mut::<3, 1>(0, 3).copy_from(&self.t);
+        k * rt
+    }
+}
+
+/// Square pixels, free principal point: 9 degrees of freedom `(f, cx, cy, ω, t)`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct SquarePixels(pub Pinhole);
+
+impl Param<9> for SquarePixels {
+    #[inline]
+    fn project_jacobian(&self, x: &Vector4<f64>) -> Option<(Vector2<f64>, SMatrix<f64, 2, 9>)> {
+        self.0.full_jacobian(x)
+    }
+    #[inline]
+    fn project(&self, x: &Vector4<f64>) -> Option<Vector2<f64>> {
+        self.0.project_point(x)
+    }
+    fn retract(&self, d: &SVector<f64, 9>) -> Option<Self> {
+        let dw = Vector3::new(d[3], d[4], d[5]);
+        let dt = Vector3::new(d[6], d[7], d[8]);
+        self.0.moved(d[0], d[1], d[2], dw, dt).map(SquarePixels)
+    }
+    fn camera(&self) -> Matrix3x4<f64> {
+        self.0.matrix()
+    }
+}
+
+/// Square pixels, principal point fixed (at the image centre): 7 degrees of freedom `(f, ω, t)`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct FocalOnly(pub Pinhole);
+
+impl Param<7> for FocalOnly {
+    #[inline]
+    fn project_jacobian(&self, x: &Vector4<f64>) -> Option<(Vector2<f64>, SMatrix<f64, 2, 7>)> {
+        let (p, j9) = self.0.full_jacobian(x)?;
+        let mut j = SMatrix::<f64, 2, 7>::zeros();
+        j.fixed_view_mut::<2, 1>(0, 0).copy_from(&j9.fixed_view::<2, 1>(0, 0));
+        j.fixed_view_mut::<2, 6>(0, 1).copy_from(&j9.fixed_view::<2, 6>(0, 3));
+        Some((p, j))
+    }
+    #[inline]
+    fn project(&self, x: &Vector4<f64>) -> Option<Vector2<f64>> {
+        self.0.project_point(x)
+    }
+    fn retract(&self, d: &SVector<f64, 7>) -> Option<Self> {
+        let dw = Vector3::new(d[1], d[2], d[3]);
+        let dt = Vector3::new(d[4], d[5], d[6]);
+        self.0.moved(d[0], 0.0, 0.0, dw, dt).map(FocalOnly)
+    }
+    fn camera(&self) -> Matrix3x4<f64> {
+        self.0.matrix()
+    }
+}
+
+/// Normalised correspondences `x[i] ↔ u[i]` restricted to `idx`.
+#[derive(Clone, Copy)]
+pub(crate) struct Obs<'a> {
+    pub x: &'a [Vector4<f64>],
+    pub u: &'a [Vector2<f64>],
+    pub idx: &'a [usize],
+}
+
+/// Sum of squared residuals (normalised image units); infinite when a point does not project.
+pub(crate) fn cost<const D: usize, P: Param<D>>(p: &P, obs: &Obs) -> f64 {
+    let mut c = 0.0;
+    for &i in obs.idx {
+        match p.project(&obs.x[i]) {
+            Some(q) => c += (q - obs.u[i]).norm_squared(),
+            None => return f64::INFINITY,
+        }
+    }
+    c
+}
+
+/// `JᵀJ`, `Jᵀr` and the cost at `p`; `None` when a point does not project.
+pub(crate) fn normal_equations<const D: usize, P: Param<D>>(
+    p: &P,
+    obs: &Obs,
+) -> Option<(SMatrix<f64, D, D>, SVector<f64, D>, f64)> {
+    let mut jtj = SMatrix::<f64, D, D>::zeros();
+    let mut jtr = SVector::<f64, D>::zeros();
+    let mut c = 0.0;
+    for &i in obs.idx {
+        let (q, j) = p.project_jacobian(&obs.x[i])?;
+        let r = q - obs.u[i];
+        c += r.norm_squared();
+        jtj += j.transpose() * j;
+        jtr += j.transpose() * r;
+    }
+    Some((jtj, jtr, c))
+}
+
+/// The outcome of [`levenberg_marquardt`].
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Fit<P> {
+    pub param: P,
+    /// Sum of squared residuals, normalised image units.
+    pub cost: f64,
+}
+
+/// Levenberg–Marquardt (Marquardt's diagonal scaling) from `p0`, at most `max_iter` iterations.
+/// Allocation-free: every matrix is fixed-size.
+pub(crate) fn levenberg_marquardt<const D: usize, P: Param<D>>(
+    p0: P,
+    obs: &Obs,
+    max_iter: usize,
+) -> Option<Fit<P>> {
+    let (mut jtj, mut jtr, mut c) = normal_equations(&p0, obs)?;
+    let mut p = p0;
+    let mut lambda = 1e-3;
+    let mut iterations = 0;
+    while iterations < max_iter {
+        iterations += 1;
+        let mut a = jtj;
+        for k in 0..D {
+            a[(k, k)] += lambda * jtj[(k, k)].max(1e-12);
+        }
+        let Some(ch) = Cholesky::new(a) else {
+            lambda *= 10.0;
+            continue;
+        };
+        let delta = -ch.solve(&jtr);
+        let next = p.retract(&delta).and_then(|q| normal_equations(&q, obs).map(|ne| (q, ne)));
+        match next {
+            Some((q, (jtj2, jtr2, c2))) if c2 < c => {
+                let decrease = (c - c2) / c.max(1e-300);
+                p = q;
+                (jtj, jtr, c) = (jtj2, jtr2, c2);
+                lambda = (lambda / 5.0).max(1e-12);
+                if decrease < 1e-12 || c < 1e-28 {
+                    break;
+                }
+            }
+            _ => {
+                lambda *= 8.0;
+                if lambda > 1e12 {
+                    break;
+                }
+            }
+        }
+    }
+    Some(Fit { param: p, cost: c })
+}
+
+/// Runs a few iterations from every start, then continues the best two to convergence; the best fit.
+pub(crate) fn multi_start<const D: usize, P: Param<D>>(starts: &[P], obs: &Obs) -> Option<Fit<P>> {
+    let mut screened: Vec<Fit<P>> = starts.iter().filter_map(|s| levenberg_marquardt(*s, obs, 6)).collect();
+    screened.sort_by(|a, b| a.cost.total_cmp(&b.cost));
+    screened
+        .iter()
+        .take(2)
+        .filter_map(|f| levenberg_marquardt(f.param, obs, 200))
+        .min_by(|a, b| a.cost.total_cmp(&b.cost))
+}
+
+/// Scaled-orthographic pose iterated to full perspective (POSIT, DeMenthon & Davis), generalised so that
+/// the reference point is the origin of the (normalised) object frame, whose image is solved for.
+/// Image points are normalised coordinates `(u − c)/f`. Returns `(R, t)` of `camera_T_object`.
+pub(crate) fn posit(obs: &Obs, f: f64, cx: f64, cy: f64) -> Option<(Matrix3<f64>, Vector3<f64>)> {
+    // A = [X_i, 1] (n×4): least squares via the 4×4 normal matrix, fixed for all iterations.
+    let mut ata = nalgebra::Matrix4::<f64>::zeros();
+    for &i in obs.idx {
+        let a = obs.x[i] / obs.x[i].w;
+        ata += a * a.transpose();
+    }
+    let ch = ata.cholesky()?;
+    let mut r = Matrix3::identity();
+    let mut t = Vector3::new(0.0, 0.0, 1.0);
+    let mut eps_scale = 0.0; // ε_i = k·X_i / t_z; zero at the first (weak-perspective) step.
+    let mut k = Vector3::zeros();
+    for _ in 0..20 {
+        let mut bx = Vector4::zeros();
+        let mut by = Vector4::zeros();
+        for &i in obs.idx {
+            let a = obs.x[i] / obs.x[i].w;
+            let e = 1.0 + eps_scale * k.dot(&Vector3::new(a.x, a.y, a.z));
+            let xn = (obs.u[i].x - cx) / f;
+            let yn = (obs.u[i].y - cy) / f;
+            bx += a * (xn * e);
+            by += a * (yn * e);
+        }
+        let sx = ch.solve(&bx);
+        let sy = ch.solve(&by);
+        let ii = Vector3::new(sx.x, sx.y, sx.z);
+        let jj = Vector3::new(sy.x, sy.y, sy.z);
+        let (ni, nj) = (ii.norm(), jj.norm());
+        if !(ni > 0.0 && nj > 0.0) {
+            return None;
+        }
+        let tz = 2.0 / (ni + nj);
+        let i_row = ii / ni;
+        let j_row = jj / nj;
+        let k_row = i_row.cross(&j_row);
+        let m = Matrix3::from_rows(&[i_row.transpose(), j_row.transpose(), k_row.transpose()]);
+        r = geometry::rotation::nearest_rotation(&m);
+        t = Vector3::new(sx.w * tz, sy.w * tz, tz);
+        let k_new = Vector3::new(r[(2, 0)], r[(2, 1)], r[(2, 2)]);
+        let change = (k_new - k).norm() + (1.0 / tz - eps_scale).abs();
+        k = k_new;
+        eps_scale = 1.0 / tz;
+        if change < 1e-10 {
+            break;
+        }
+    }
+    (r.iter().all(|v| v.is_finite()) && t.z > 0.0).then_some((r, t))
+}
+
+/// The parameter covariance factor `(JᵀJ)⁻¹` (pseudo-inverse without the `gauge` smallest directions).
+pub(crate) fn covariance_factor<const D: usize>(
+    jtj: &SMatrix<f64, D, D>,
+    gauge: usize,
+) -> SMatrix<f64, D, D> {
+    // Once per alignment, so a dynamic matrix is fine here.
+    let eig = nalgebra::DMatrix::from_fn(D, D, |r, c| jtj[(r, c)]).symmetric_eigen();
+    let mut order: [usize; D] = std::array::from_fn(|i| i);
+    order.sort_by(|&a, &b| eig.eigenvalues[a].total_cmp(&eig.eigenvalues[b]));
+    let mut inv = SMatrix::<f64, D, D>::zeros();
+    let lmax = eig.eigenvalues.max();
+    for &k in order.iter().skip(gauge) {
+        let l = eig.eigenvalues[k];
+        let v = SVector::<f64, D>::from_fn(|r, _| eig.eigenvectors[(r, k)]);
+        // A direction the data do not constrain gets a huge variance.
+        let w = if l > 1e-14 * lmax { 1.0 / l } else { 1e30 };
+        inv += v * v.transpose() * w;
+    }
+    inv
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sample_pinhole() -> Pinhole {
+        Pinhole {
+            f: 19.0,
+            cx: 0.3,
+            cy: -0.2,
+            r: Rotation3::new(Vector3::new(0.3, -0.5, 0.2)).into_inner(),
+            t: Vector3::new(0.1, -0.2, 12.0),
+        }
+    }
+
+    fn numeric<const D: usize, P: Param<D>>(p: &P, x: &Vector4<f64>) -> SMatrix<f64, 2, D> {
+        let mut j = SMatrix::<f64, 2, D>::zeros();
+        for k in 0..D {
+            let mut d = SVector::<f64, D>::zeros();
+            let h = 1e-6;
+            d[k] = h;
+            let a = p.retract(&d).unwrap().project(x).unwrap();
+            d[k] = -h;
+            let b = p.retract(&d).unwrap().project(x).unwrap();
+            j.set_column(k, &((a - b) / (2.0 * h)));
+        }
+        j
+    }
+
+    #[test]
+    fn jacobians_match_finite_differences() {
+        let x = Vector4::new(0.7, -1.1, 0.4, 1.0);
+        let p = sample_pinhole();
+        let sq = SquarePixels(p);
+        let (_, j) = sq.project_jacobian(&x).unwrap();
+        assert!((j - numeric(&sq, &x)).norm() < 1e-6 * j.norm(), "{j} {}", numeric(&sq, &x));
+        let fo = FocalOnly(p);
+        let (_, j) = fo.project_jacobian(&x).unwrap();
+        assert!((j - numeric(&fo, &x)).norm() < 1e-6 * j.norm());
+        // The projective one: no renormalisation inside the finite difference (it is scale invariant).
+        let pr = Projective(p.matrix() / p.matrix().norm());
+        let (_, j) = pr.project_jacobian(&x).unwrap();
+        let jn = numeric(&pr, &x);
+        // Renormalisation removes the component along m; compare on the complement.
+        let m = SVector::<f64, 12>::from_fn(|k, _| pr.0[(k / 4, k % 4)]);
+        let proj = SMatrix::<f64, 12, 12>::identity() - m * m.transpose();
+        assert!((j * proj - jn * proj).norm() < 1e-6 * j.norm());
+        assert!((j * m).norm() < 1e-12 * j.norm(), "no change along the scale direction");
+    }
+
+    #[test]
+    fn posit_recovers_a_pose_and_lm_converges_from_it() {
+        let truth = sample_pinhole();
+        let x: Vec<Vector4<f64>> = (0..12)
+            .map(|i| {
+                let a = i as f64;
+                Vector4::new((a * 1.3).sin(), (a * 2.1).cos(), (a * 0.7).sin() * 0.8, 1.0)
+            })
+            .collect();
+        let u: Vec<Vector2<f64>> = x.iter().map(|p| truth.project_point(p).unwrap()).collect();
+        let idx: Vec<usize> = (0..12).collect();
+        let obs = Obs { x: &x, u: &u, idx: &idx };
+        let (r, t) = posit(&obs, truth.f, truth.cx, truth.cy).unwrap();
+        assert!((r - truth.r).norm() < 1e-6, "{r} vs {}", truth.r);
+        assert!((t - truth.t).norm() < 1e-5 * truth.t.norm());
+        // From a wrong focal length, LM finds the exact camera again.
+        let (r, t) = posit(&obs, 1.5 * truth.f, truth.cx, truth.cy).unwrap();
+        let start = FocalOnly(Pinhole { f: 1.5 * truth.f, r, t, ..truth });
+        let fit = multi_start(&[start], &obs).unwrap();
+        assert!(fit.cost < 1e-20, "{}", fit.cost);
+        assert!((fit.param.0.f - truth.f).abs() < 1e-8);
+        let start = SquarePixels(Pinhole { cx: 0.0, cy: 0.0, ..fit.param.0 });
+        let fit = multi_start(&[start], &obs).unwrap();
+        assert!((fit.param.0.cx - truth.cx).abs() < 1e-8 && fit.cost < 1e-20);
+    }
+}

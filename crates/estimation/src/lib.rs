@@ -2,3 +2,5 @@
 //! body from one image, and hand-eye calibration.
 
 pub mod pose;
+pub mod alignment;
+pub mod ransac;

@@ -1,1 +1,17 @@
-//! Eye-to-hand visual servoing: image Jacobians and the control law (pure, no I/O).
+//! Eye-to-hand visual servoing (pure, no I/O): the image Jacobian of gripper marks seen by a fixed
+//! camera, the control law `T = g Ĵ⁺ (s* − s)` with its Jacobian modes, and the servo step.
+//!
+//! The gripper twist `T = (V, Ω)` is the gripper's body twist expressed in its own frame G; image
+//! coordinates are pixels; `camera_T_gripper` maps G into the camera frame C (design brief, section 2).
+
+pub mod control;
+pub mod jacobian;
+pub mod path;
+pub mod step;
+pub mod tracking;
+
+pub use control::{AdaptiveGain, Solver, TwistLimits};
+pub use jacobian::{JacobianError, image_jacobian, mark_jacobian, project_marks, stacked_jacobian};
+pub use path::PosePath;
+pub use step::{Goal, JacobianMode, Servo, ServoConfig, ServoState, Status, StepOutput, StopReason};
+pub use tracking::{GaussNewtonTracker, PoseTracker, TrackError, estimate_pose};

@@ -1,0 +1,216 @@
+//! The control law `T = g Ĵ⁺ (s* − s)`: normal equations, a damped pseudo-inverse, the adaptive gain and
+//! the velocity and acceleration limits.
+
+use geometry::Vec6;
+use nalgebra::{Matrix2x6, Matrix6, Vector2};
+
+/// How the least-squares twist was solved.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Solver {
+    /// Cholesky factorization of `JᵀJ` (well-conditioned, the usual case).
+    Cholesky,
+    /// Damped pseudo-inverse through the eigen-decomposition of `JᵀJ` (equal to a damped SVD of J:
+    /// each singular value `σ` is inverted as `σ/(σ² + μ²)`), near rank deficiency.
+    DampedSvd,
+}
+
+/// `JᵀJ` and `Jᵀe` of the stacked Jacobian and an error vector, accumulated mark by mark.
+#[inline]
+pub fn normal_equations<const N: usize>(
+    jacobian: &[Matrix2x6<f64>; N],
+    error: &[Vector2<f64>; N],
+) -> (Matrix6<f64>, Vec6) {
+    let mut jtj = Matrix6::zeros();
+    let mut jte = Vec6::zeros();
+    for j in 0..N {
+        let jt = jacobian[j].transpose();
+        jtj += jt * jacobian[j];
+        jte += jt * error[j];
+    }
+    (jtj, jte)
+}
+
+/// The least-squares solution `x = (JᵀJ)⁻¹ Jᵀe = J⁺e` by Cholesky when the system is well conditioned
+/// (estimated reciprocal condition number of `JᵀJ` above `min_rcond`), otherwise the damped pseudo-inverse
+/// `Σ v_i (v_iᵀ Jᵀe) / (λ_i + μ²)` with `μ² = damping² · λ_max` (`λ_i` the eigenvalues of `JᵀJ`).
+pub fn solve_least_squares(jtj: &Matrix6<f64>, jte: &Vec6, min_rcond: f64, damping: f64) -> (Vec6, Solver) {
+    if let Some(ch) = jtj.cholesky() {
+        let l = ch.l_dirty();
+        let (mut lo, mut hi) = (f64::INFINITY, 0.0f64);
+        for i in 0..6 {
+            let d = l[(i, i)];
+            lo = lo.min(d);
+            hi = hi.max(d);
+        }
+        // (min L_ii / max L_ii)² bounds the reciprocal condition number from above; cheap and adequate.
+        if lo > 0.0 && (lo / hi).powi(2) > min_rcond {
+            return (ch.solve(jte), Solver::Cholesky);
+        }
+    }
+    let eig = jtj.symmetric_eigen();
+    let lmax = eig.eigenvalues.amax();
+    let mu2 = damping * damping * lmax.max(f64::MIN_POSITIVE);
+    let mut x = Vec6::zeros();
+    for i in 0..6 {
+        let v = eig.eigenvectors.column(i);
+        let lam = eig.eigenvalues[i].max(0.0);
+        x += v * (v.dot(jte) / (lam + mu2));
+    }
+    (x, Solver::DampedSvd)
+}
+
+/// A gain (1/s) high far from the goal and low near it, so that pixel noise averages out at the end:
+/// `g(x) = near + (far − near)(1 − exp(−x / scale_px))`, `x` the RMS image error (pixels).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AdaptiveGain {
+    /// Gain far from the goal (1/s).
+    pub far: f64,
+    /// Gain at the goal (1/s).
+    pub near: f64,
+    /// Error at which the gain is 63% of the way from `near` to `far` (pixels).
+    pub scale_px: f64,
+}
+
+impl Default for AdaptiveGain {
+    fn default() -> Self {
+        Self { far: 6.0, near: 1.0, scale_px: 10.0 }
+    }
+}
+
+impl AdaptiveGain {
+    /// The gain at an RMS error of `error_px` pixels (1/s).
+    #[inline]
+    pub fn at(&self, error_px: f64) -> f64 {
+        self.near + (self.far - self.near) * (1.0 - (-error_px / self.scale_px.max(1e-9)).exp())
+    }
+}
+
+/// Limits on the commanded gripper twist: speeds and accelerations (m/s, rad/s, m/s², rad/s²).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TwistLimits {
+    /// Largest linear speed (m/s).
+    pub linear_speed: f64,
+    /// Largest angular speed (rad/s).
+    pub angular_speed: f64,
+    /// Largest linear acceleration (m/s²).
+    pub linear_accel: f64,
+    /// Largest angular acceleration (rad/s²).
+    pub angular_accel: f64,
+}
+
+impl Default for TwistLimits {
+    fn default() -> Self {
+        Self { linear_speed: 0.25, angular_speed: 1.0, linear_accel: 1.0, angular_accel: 4.0 }
+    }
+}
+
+impl TwistLimits {
+    /// The twist closest in direction to `desired` within the speed limits, reached from `previous` within
+    /// the acceleration limits over `dt` seconds. Both scalings are uniform (the direction is kept).
+    #[inline]
+    pub fn apply(&self, desired: &Vec6, previous: &Vec6, dt: f64) -> Vec6 {
+        let speed = scale_to(desired, self.linear_speed, self.angular_speed);
+        let wanted = desired * speed;
+        let change = wanted - previous;
+        let accel = scale_to(&change, self.linear_accel * dt, self.angular_accel * dt);
+        previous + change * accel
+    }
+}
+
+/// The factor `≤ 1` that brings the linear and angular norms of `x` within `lin` and `ang`.
+#[inline]
+fn scale_to(x: &Vec6, lin: f64, ang: f64) -> f64 {
+    let (l, a) = (x.fixed_rows::<3>(0).norm(), x.fixed_rows::<3>(3).norm());
+    let mut s: f64 = 1.0;
+    if l > lin {
+        s = s.min(lin / l);
+    }
+    if a > ang {
+        s = s.min(ang / a);
+    }
+    s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::DMatrix;
+
+    fn random_j(seed: u64) -> [Matrix2x6<f64>; 4] {
+        use rand::{RngExt, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        std::array::from_fn(|_| Matrix2x6::from_fn(|_, _| rng.random_range(-500.0..500.0)))
+    }
+
+    #[test]
+    fn cholesky_solution_equals_the_svd_pseudo_inverse() {
+        let j = random_j(1);
+        let e: [Vector2<f64>; 4] = std::array::from_fn(|i| Vector2::new(i as f64 - 1.5, 2.0 - i as f64));
+        let (jtj, jte) = normal_equations(&j, &e);
+        let (x, solver) = solve_least_squares(&jtj, &jte, 1e-10, 1e-3);
+        assert_eq!(solver, Solver::Cholesky);
+        let mut big = DMatrix::zeros(8, 6);
+        let mut ev = nalgebra::DVector::zeros(8);
+        for i in 0..4 {
+            big.fixed_view_mut::<2, 6>(2 * i, 0).copy_from(&j[i]);
+            ev.fixed_rows_mut::<2>(2 * i).copy_from(&e[i]);
+        }
+        let pinv = big.clone().pseudo_inverse(1e-12).unwrap();
+        let expected = pinv * ev;
+        assert!((x - Vec6::from_column_slice(expected.as_slice())).norm() < 1e-9 * expected.norm());
+    }
+
+    #[test]
+    fn rank_deficient_systems_use_the_damped_pseudo_inverse() {
+        // Two marks only: rank 4, JᵀJ singular.
+        let j = random_j(2);
+        let j2 = [j[0], j[1], j[0], j[1]];
+        let e = [
+            Vector2::new(1.0, 2.0),
+            Vector2::new(-1.0, 0.5),
+            Vector2::new(1.0, 2.0),
+            Vector2::new(-1.0, 0.5),
+        ];
+        let (jtj, jte) = normal_equations(&j2, &e);
+        let (x, solver) = solve_least_squares(&jtj, &jte, 1e-10, 1e-4);
+        assert_eq!(solver, Solver::DampedSvd);
+        assert!(x.iter().all(|v| v.is_finite()));
+        // The damped solution is (nearly) the minimum-norm least-squares one: it fits the reachable error.
+        let mut big = DMatrix::zeros(8, 6);
+        let mut ev = nalgebra::DVector::zeros(8);
+        for i in 0..4 {
+            big.fixed_view_mut::<2, 6>(2 * i, 0).copy_from(&j2[i]);
+            ev.fixed_rows_mut::<2>(2 * i).copy_from(&e[i]);
+        }
+        let min_norm = big.pseudo_inverse(1e-9).unwrap() * ev;
+        let diff = (x - Vec6::from_column_slice(min_norm.as_slice())).norm();
+        assert!(diff < 1e-3 * min_norm.norm(), "{diff}");
+    }
+
+    #[test]
+    fn gain_is_high_far_and_low_near() {
+        let g = AdaptiveGain { far: 6.0, near: 1.0, scale_px: 10.0 };
+        assert!((g.at(0.0) - 1.0).abs() < 1e-12);
+        assert!(g.at(1000.0) > 5.999);
+        assert!(g.at(5.0) < g.at(20.0));
+    }
+
+    #[test]
+    fn limits_keep_the_direction_and_bound_speed_and_acceleration() {
+        let lim =
+            TwistLimits { linear_speed: 0.1, angular_speed: 0.5, linear_accel: 1.0, angular_accel: 2.0 };
+        let desired = Vec6::new(1.0, 0.0, 0.0, 0.0, 0.0, 1.0);
+        let mut t = Vec6::zeros();
+        for _ in 0..100 {
+            let next = lim.apply(&desired, &t, 0.01);
+            let d = next - t;
+            assert!(d.fixed_rows::<3>(0).norm() <= 0.01 + 1e-12);
+            assert!(d.fixed_rows::<3>(3).norm() <= 0.02 + 1e-12);
+            t = next;
+        }
+        assert!((t - Vec6::new(0.1, 0.0, 0.0, 0.0, 0.0, 0.1)).norm() < 1e-12, "{t}");
+    }
+}

@@ -1,0 +1,505 @@
+//! The servo core: one fixed-size, allocation-free step from the measured marks to the gripper twist.
+//!
+//! Inputs: the measured pixels of the `N` marks, the goal image `s*`, the controller's intrinsics guess,
+//! the marks' model in G and the previous state (previous pose, twist, filters). Output: the gripper's
+//! body twist `T = (V, Ω)` in G and a status (running, converged, or stopped with a reason).
+
+use crate::control::{AdaptiveGain, Solver, TwistLimits, normal_equations, solve_least_squares};
+use crate::jacobian::{image_jacobian, project_marks};
+use crate::path::PosePath;
+use crate::tracking::{PoseTracker, TrackError};
+use geometry::{Intrinsics, Point2, Point3, Pose, Twist, Vec3, Vec6};
+use nalgebra::{Matrix2x6, Vector2};
+
+/// Which image Jacobian `Ĵ` the control law inverts.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum JacobianMode {
+    /// Exact, rebuilt every frame from the tracked pose (the paper's method).
+    Current,
+    /// Constant, at the goal pose.
+    Desired,
+    /// Constant, at the pose of the first frame.
+    Initial,
+    /// `½ (J_current + J_desired)` (Malis).
+    Mean,
+    /// The default: follow an image path planned from the interpolated goal pose with the exact Jacobian,
+    /// then switch to the paper's law (`current`) at the end of the path.
+    Planned,
+}
+
+impl JacobianMode {
+    /// Every mode, in table order.
+    pub const ALL: [JacobianMode; 5] =
+        [Self::Current, Self::Desired, Self::Initial, Self::Mean, Self::Planned];
+
+    /// The mode's name as written in scenario files and on the command line.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Self::Current => "current",
+            Self::Desired => "desired",
+            Self::Initial => "initial",
+            Self::Mean => "mean",
+            Self::Planned => "planned",
+        }
+    }
+}
+
+impl std::str::FromStr for JacobianMode {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        Self::ALL.into_iter().find(|m| m.name() == s).ok_or_else(|| {
+            format!("unknown Jacobian mode `{s}`; use current, desired, initial, mean or planned")
+        })
+    }
+}
+
+/// The servo's parameters (units in the names).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ServoConfig {
+    /// Which Jacobian the law inverts.
+    pub mode: JacobianMode,
+    /// The adaptive gain of the law `T = g Ĵ⁺ (s* − s)` (1/s).
+    pub gain: AdaptiveGain,
+    /// Speed and acceleration limits of the commanded twist.
+    pub limits: TwistLimits,
+    /// Control period (s).
+    pub period_s: f64,
+    /// Relative damping `μ/σ_max` of the pseudo-inverse used when `JᵀJ` is ill-conditioned.
+    pub damping: f64,
+    /// Reciprocal condition number of `JᵀJ` below which the damped pseudo-inverse is used.
+    pub min_rcond: f64,
+    /// Standard deviation of the pixel noise on the measured marks (px); sets the convergence test.
+    pub noise_px: f64,
+    /// Convergence tolerance on the filtered RMS image error, beyond the noise floor (px).
+    pub tolerance_px: f64,
+    /// Smoothing factor of the exponential filter on the error for the convergence test (0, 1];
+    /// `None`: 1 without noise, 0.03 with noise.
+    pub filter_alpha: Option<f64>,
+    /// Iteration budget.
+    pub max_iterations: u32,
+    /// Stop when the marks' centroid has moved this far away from the camera since the start (m).
+    pub max_retreat_m: f64,
+    /// Stop when a mark comes closer than this to the camera (m).
+    pub min_depth_m: f64,
+    /// Stop when a measured mark is closer than this to the image border (px).
+    pub border_margin_px: f64,
+    /// Stop when the filtered error exceeds `growth_factor ×` its smallest value `+ growth_margin_px`.
+    pub growth_factor: f64,
+    /// See `growth_factor` (px).
+    pub growth_margin_px: f64,
+    /// Planned mode: fraction of the speed limits the path's reference moves at.
+    pub path_speed_fraction: f64,
+    /// Planned mode: the reference waits while the marks lag it by more than this (RMS px).
+    pub path_lag_px: f64,
+    /// Planned mode: feedback gain on the path tracking error (1/s).
+    pub path_gain: f64,
+}
+
+impl Default for ServoConfig {
+    fn default() -> Self {
+        Self {
+            mode: JacobianMode::Planned,
+            gain: AdaptiveGain::default(),
+            limits: TwistLimits::default(),
+            period_s: 0.04,
+            damping: 1e-3,
+            min_rcond: 1e-12,
+            noise_px: 0.0,
+            tolerance_px: 0.01,
+            filter_alpha: None,
+            max_iterations: 3000,
+            max_retreat_m: 0.3,
+            min_depth_m: 0.05,
+            border_margin_px: 0.0,
+            growth_factor: 2.0,
+            growth_margin_px: 20.0,
+            path_speed_fraction: 0.5,
+            path_lag_px: 4.0,
+            path_gain: 5.0,
+        }
+    }
+}
+
+impl ServoConfig {
+    /// The effective smoothing factor of the convergence filter.
+    pub fn alpha(&self) -> f64 {
+        self.filter_alpha.unwrap_or(if self.noise_px > 0.0 { 0.03 } else { 1.0 }).clamp(1e-4, 1.0)
+    }
+
+    /// The convergence threshold on the filtered RMS error (px): `tolerance + 1.5 σ √(α/(2−α))`, the
+    /// tolerance plus 1.5 times the noise left in the filtered error.
+    pub fn convergence_threshold_px(&self) -> f64 {
+        let a = self.alpha();
+        self.tolerance_px + 1.5 * self.noise_px * (a / (2.0 - a)).sqrt()
+    }
+
+    /// Checks that every parameter is finite and in range; the name of the first bad one.
+    pub fn validate(&self) -> Result<(), &'static str> {
+        let pos = |v: f64| v.is_finite() && v > 0.0;
+        let nonneg = |v: f64| v.is_finite() && v >= 0.0;
+        let checks: [(bool, &'static str); 14] = [
+            (pos(self.gain.far) && nonneg(self.gain.near) && pos(self.gain.scale_px), "gain"),
+            (pos(self.limits.linear_speed) && pos(self.limits.angular_speed), "limits"),
+            (pos(self.limits.linear_accel) && pos(self.limits.angular_accel), "limits"),
+            (pos(self.period_s), "period_s"),
+            (pos(self.damping), "damping"),
+            (pos(self.min_rcond) && self.min_rcond < 1.0, "min_rcond"),
+            (nonneg(self.noise_px), "noise_px"),
+            (pos(self.tolerance_px), "tolerance_px"),
+            (self.filter_alpha.is_none_or(|a| a > 0.0 && a <= 1.0), "filter_alpha"),
+            (pos(self.max_retreat_m), "max_retreat_m"),
+            (nonneg(self.min_depth_m) && nonneg(self.border_margin_px), "min_depth_m"),
+            (self.growth_factor.is_finite() && self.growth_factor >= 1.0, "growth_factor"),
+            (nonneg(self.growth_margin_px), "growth_margin_px"),
+            (
+                pos(self.path_speed_fraction)
+                    && self.path_speed_fraction <= 1.0
+                    && pos(self.path_lag_px)
+                    && pos(self.path_gain),
+                "path_speed_fraction",
+            ),
+        ];
+        match checks.iter().find(|c| !c.0) {
+            Some(c) => Err(c.1),
+            None => Ok(()),
+        }
+    }
+}
+
+/// Why the servo stopped without converging.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(tag = "reason", rename_all = "snake_case")]
+pub enum StopReason {
+    /// The image error grew well beyond its smallest value.
+    ErrorGrowing {
+        /// The filtered RMS error (px).
+        error_px: f64,
+        /// Its smallest value so far (px).
+        best_px: f64,
+    },
+    /// A measured mark left the image (or came closer to its border than the margin).
+    MarkLeftImage {
+        /// Index of the mark.
+        mark: usize,
+    },
+    /// A mark came too close to (or behind) the camera.
+    DepthTooSmall {
+        /// Its estimated depth (m).
+        depth_m: f64,
+    },
+    /// The gripper retreated from the camera beyond the limit.
+    Retreat {
+        /// Increase of the centroid's depth since the start (m).
+        retreat_m: f64,
+    },
+    /// The iteration budget is spent.
+    IterationBudget,
+    /// The pose could not be tracked.
+    PoseLost,
+    /// A measured mark is NaN or infinite.
+    BadMeasurement,
+}
+
+impl StopReason {
+    /// A short name (`error_growing`, `mark_left_image`, …) for reports.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Self::ErrorGrowing { .. } => "error_growing",
+            Self::MarkLeftImage { .. } => "mark_left_image",
+            Self::DepthTooSmall { .. } => "depth_too_small",
+            Self::Retreat { .. } => "retreat",
+            Self::IterationBudget => "iteration_budget",
+            Self::PoseLost => "pose_lost",
+            Self::BadMeasurement => "bad_measurement",
+        }
+    }
+}
+
+/// Where the servo is after a step.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(tag = "status", rename_all = "snake_case")]
+pub enum Status {
+    /// Still moving.
+    Running,
+    /// The filtered image error is within the noise-aware threshold.
+    Converged,
+    /// Stopped without converging.
+    Stopped(StopReason),
+}
+
+/// The goal: the goal image `s*` and the pose that the controller believes produces it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Goal<const N: usize> {
+    /// The goal pixels of the marks, `s*`.
+    pub image: [Point2; N],
+    /// `camera_T_gripper` at the goal, as estimated with the controller's intrinsics (for the `desired`,
+    /// `mean` and `planned` modes).
+    pub camera_T_gripper: Pose,
+}
+
+/// The servo's memory between steps (fixed-size, `Copy`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ServoState<const N: usize> {
+    /// Steps taken in this phase.
+    pub iteration: u32,
+    /// The last tracked `camera_T_gripper` (the warm start of the next step).
+    pub camera_T_gripper: Pose,
+    /// The pose at the first step of the phase.
+    pub initial: Option<Pose>,
+    /// The last commanded twist (G, m/s and rad/s).
+    pub twist: Vec6,
+    /// Exponentially filtered error `s* − s` (or path error) per mark (px).
+    pub filtered: [Vector2<f64>; N],
+    /// Smallest filtered RMS error so far (px).
+    pub best_px: f64,
+    /// The marks' centroid depth at the first step (m).
+    pub start_depth_m: f64,
+    /// Planned mode: path parameter in [0, 1] and whether the law has switched to `current`.
+    pub tau: f64,
+    /// Planned mode: the path, set at the first step.
+    pub path: Option<PosePath>,
+    /// Planned mode: the final law is active.
+    pub switched: bool,
+}
+
+impl<const N: usize> ServoState<N> {
+    /// A fresh state from an initial pose estimate (for example [`crate::tracking::estimate_pose`]).
+    pub fn new(camera_T_gripper: Pose) -> Self {
+        Self {
+            iteration: 0,
+            camera_T_gripper,
+            initial: None,
+            twist: Vec6::zeros(),
+            filtered: [Vector2::zeros(); N],
+            best_px: f64::INFINITY,
+            start_depth_m: 0.0,
+            tau: 0.0,
+            path: None,
+            switched: false,
+        }
+    }
+
+    /// The state for a new phase (a new goal): the pose estimate and the current twist are kept.
+    pub fn restart(&self) -> Self {
+        Self { twist: self.twist, ..Self::new(self.camera_T_gripper) }
+    }
+}
+
+/// What one step produced.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepOutput {
+    /// The commanded gripper body twist (in G); zero unless running.
+    pub twist: Twist,
+    /// Running, converged or stopped.
+    pub status: Status,
+    /// RMS of the measured `s* − s` (px).
+    pub error_px: f64,
+    /// The filtered RMS error the convergence and growth tests use (px).
+    pub filtered_px: f64,
+    /// The gain used (1/s).
+    pub gain: f64,
+    /// How the pseudo-inverse was computed.
+    pub solver: Solver,
+    /// The tracked `camera_T_gripper`.
+    pub camera_T_gripper: Pose,
+    /// Smallest estimated mark depth (m).
+    pub min_depth_m: f64,
+    /// Planned mode: the path parameter (1 elsewhere).
+    pub tau: f64,
+}
+
+/// The servo: its parameters, the marks' model in G, the controller's intrinsics and the goal.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Servo<const N: usize> {
+    /// Parameters.
+    pub config: ServoConfig,
+    /// The marks in the gripper frame G (m).
+    pub marks: [Point3; N],
+    /// The controller's intrinsics (a guess; not necessarily the true ones).
+    pub intrinsics: Intrinsics,
+    /// The goal.
+    pub goal: Goal<N>,
+}
+
+fn rms<const N: usize>(e: &[Vector2<f64>; N]) -> f64 {
+    (e.iter().map(|v| v.norm_squared()).sum::<f64>() / N.max(1) as f64).sqrt()
+}
+
+impl<const N: usize> Servo<N> {
+    /// The twist of one step for the measured marks `image` (px); updates `state`.
+    pub fn step<P: PoseTracker<N>>(
+        &self,
+        state: &mut ServoState<N>,
+        image: &[Point2; N],
+        tracker: &mut P,
+    ) -> StepOutput {
+        let cfg = &self.config;
+        let k = &self.intrinsics;
+        let mut out = StepOutput {
+            twist: Twist::default(),
+            status: Status::Running,
+            error_px: f64::NAN,
+            filtered_px: f64::NAN,
+            gain: 0.0,
+            solver: Solver::Cholesky,
+            camera_T_gripper: state.camera_T_gripper,
+            min_depth_m: f64::NAN,
+            tau: if cfg.mode == JacobianMode::Planned { state.tau } else { 1.0 },
+        };
+        let stop = |mut out: StepOutput, state: &mut ServoState<N>, reason: StopReason| {
+            out.status = Status::Stopped(reason);
+            state.twist = Vec6::zeros();
+            out
+        };
+        if image.iter().any(|p| !p.x.is_finite() || !p.y.is_finite()) {
+            return stop(out, state, StopReason::BadMeasurement);
+        }
+        for (j, p) in image.iter().enumerate() {
+            if k.border_margin(p) < cfg.border_margin_px {
+                return stop(out, state, StopReason::MarkLeftImage { mark: j });
+            }
+        }
+        let pose = match tracker.track(k, &self.marks, image, &state.camera_T_gripper) {
+            Ok(p) => p,
+            Err(TrackError::Projection(_)) => {
+                return stop(out, state, StopReason::DepthTooSmall { depth_m: 0.0 });
+            }
+            Err(_) => return stop(out, state, StopReason::PoseLost),
+        };
+        state.camera_T_gripper = pose;
+        out.camera_T_gripper = pose;
+        let mut min_depth = f64::INFINITY;
+        let mut centroid = Vec3::zeros();
+        for m in &self.marks {
+            let p = pose * m;
+            min_depth = min_depth.min(p.z);
+            centroid += p.coords;
+        }
+        let depth = centroid.z / N as f64;
+        out.min_depth_m = min_depth;
+        if min_depth < cfg.min_depth_m {
+            return stop(out, state, StopReason::DepthTooSmall { depth_m: min_depth });
+        }
+        let first = state.iteration == 0;
+        if first {
+            state.initial = Some(pose);
+            state.start_depth_m = depth;
+        }
+        if depth - state.start_depth_m > cfg.max_retreat_m {
+            return stop(out, state, StopReason::Retreat { retreat_m: depth - state.start_depth_m });
+        }
+
+        // The error to the goal and the reference the law tracks.
+        let e_goal: [Vector2<f64>; N] = std::array::from_fn(|j| self.goal.image[j] - image[j]);
+        out.error_px = rms(&e_goal);
+        let planned = cfg.mode == JacobianMode::Planned && !state.switched;
+        let dt = cfg.period_s;
+        let (jac_pose_a, jac_pose_b) = match cfg.mode {
+            JacobianMode::Current | JacobianMode::Planned => (pose, None),
+            JacobianMode::Desired => (self.goal.camera_T_gripper, None),
+            JacobianMode::Initial => (state.initial.unwrap_or(pose), None),
+            JacobianMode::Mean => (pose, Some(self.goal.camera_T_gripper)),
+        };
+        let mut jac = match image_jacobian(k, &jac_pose_a, &self.marks) {
+            Ok(j) => j,
+            Err(_) => return stop(out, state, StopReason::DepthTooSmall { depth_m: min_depth }),
+        };
+        if let Some(b) = jac_pose_b {
+            match image_jacobian(k, &b, &self.marks) {
+                Ok(jb) => {
+                    for j in 0..N {
+                        jac[j] = (jac[j] + jb[j]) * 0.5;
+                    }
+                }
+                Err(_) => return stop(out, state, StopReason::DepthTooSmall { depth_m: min_depth }),
+            }
+        }
+
+        let (desired, e_ref) = if planned {
+            let path = *state
+                .path
+                .get_or_insert_with(|| PosePath::new(&pose, &self.goal.camera_T_gripper, &self.marks));
+            let (angle, travel) = path.length();
+            let f = cfg.path_speed_fraction;
+            let steps = (angle / (f * cfg.limits.angular_speed * dt))
+                .max(travel / (f * cfg.limits.linear_speed * dt));
+            let dtau = 1.0 / steps.max(1.0);
+            let s_old = match project_marks(k, &path.at(state.tau), &self.marks) {
+                Ok(s) => s,
+                Err(_) => return stop(out, state, StopReason::DepthTooSmall { depth_m: min_depth }),
+            };
+            let lag: [Vector2<f64>; N] = std::array::from_fn(|j| s_old[j] - image[j]);
+            let tau_old = state.tau;
+            if rms(&lag) < cfg.path_lag_px + 3.0 * cfg.noise_px {
+                state.tau = (state.tau + dtau).min(1.0);
+            }
+            let s_new = match project_marks(k, &path.at(state.tau), &self.marks) {
+                Ok(s) => s,
+                Err(_) => return stop(out, state, StopReason::DepthTooSmall { depth_m: min_depth }),
+            };
+            out.tau = state.tau;
+            let moved = state.tau > tau_old;
+            // Feed-forward of the reference's motion plus feedback on the tracking error.
+            let v: [Vector2<f64>; N] = std::array::from_fn(|j| {
+                let ff = if moved { (s_new[j] - s_old[j]) / dt } else { Vector2::zeros() };
+                ff + (s_new[j] - image[j]) * cfg.path_gain
+            });
+            let e_track: [Vector2<f64>; N] = std::array::from_fn(|j| s_new[j] - image[j]);
+            if state.tau >= 1.0 && rms(&e_track) < cfg.path_lag_px {
+                state.switched = true;
+                state.best_px = f64::INFINITY;
+                state.filtered = e_goal;
+            }
+            out.gain = cfg.path_gain;
+            (v, e_track)
+        } else {
+            let g = cfg.gain.at(out.error_px);
+            out.gain = g;
+            (std::array::from_fn(|j| e_goal[j] * g), e_goal)
+        };
+
+        // Filters and tests on the reference error.
+        let alpha = cfg.alpha();
+        if first {
+            state.filtered = e_ref;
+        } else {
+            for j in 0..N {
+                state.filtered[j] += (e_ref[j] - state.filtered[j]) * alpha;
+            }
+        }
+        let filtered = rms(&state.filtered);
+        out.filtered_px = filtered;
+        state.best_px = state.best_px.min(filtered);
+        let final_law = cfg.mode != JacobianMode::Planned || state.switched;
+        let settled = state.iteration as f64 >= 1.0 / alpha;
+        if final_law && settled && filtered <= cfg.convergence_threshold_px() {
+            state.twist = Vec6::zeros();
+            out.status = Status::Converged;
+            state.iteration += 1;
+            return out;
+        }
+        if filtered > cfg.growth_factor * state.best_px + cfg.growth_margin_px {
+            return stop(out, state, StopReason::ErrorGrowing { error_px: filtered, best_px: state.best_px });
+        }
+        if state.iteration >= cfg.max_iterations {
+            return stop(out, state, StopReason::IterationBudget);
+        }
+
+        let (t, solver) = self.law(&jac, &desired);
+        out.solver = solver;
+        let t = cfg.limits.apply(&t, &state.twist, dt);
+        state.twist = t;
+        state.iteration += 1;
+        out.twist = Twist::from_vector(&t);
+        out
+    }
+
+    /// `Ĵ⁺ v` for the desired image velocity `v` (px/s).
+    #[inline]
+    fn law(&self, jac: &[Matrix2x6<f64>; N], v: &[Vector2<f64>; N]) -> (Vec6, Solver) {
+        let (jtj, jtv) = normal_equations(jac, v);
+        solve_least_squares(&jtj, &jtv, self.config.min_rcond, self.config.damping)
+    }
+}

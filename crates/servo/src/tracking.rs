@@ -1,0 +1,225 @@
+//! Where the gripper's pose comes from: the [`PoseTracker`] trait (warm-started, fixed-size), a Gauss–Newton
+//! tracker on the reprojection error that reuses the image Jacobian, and a multi-start initializer.
+//!
+//! The servo step takes any `PoseTracker`; the project's pose estimator (`estimation::pose::track`, the
+//! paper's ref. [10]) plugs in through it. [`GaussNewtonTracker`] is the built-in one: the Jacobian of the
+//! reprojection error with respect to a body perturbation `camera_T_gripper · exp(δ)` is exactly the
+//! image Jacobian of [`crate::jacobian`], so each iteration is one 6×6 Cholesky solve.
+
+use crate::control::{normal_equations, solve_least_squares};
+use crate::jacobian::{JacobianError, image_jacobian, project_marks};
+use geometry::{Intrinsics, Point2, Point3, Pose, Vec3, se3};
+use nalgebra::{Translation3, UnitQuaternion, Vector2};
+
+/// Reasons a pose cannot be tracked or estimated.
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+pub enum TrackError {
+    /// The pose puts a mark behind the camera.
+    #[error("{0}")]
+    Projection(#[from] JacobianError),
+    /// An image point or the previous pose is not finite.
+    #[error("a measured mark or the previous pose is not finite")]
+    NotFinite,
+    /// The iterations did not reduce the reprojection error to a plausible level.
+    #[error("pose lost: reprojection error {rms_px:.2} px RMS")]
+    Lost {
+        /// The final RMS reprojection error (pixels).
+        rms_px: f64,
+    },
+}
+
+/// A warm-started pose estimator for `N` marks: `camera_T_gripper` from the marks' model (in G), their
+/// pixels and the previous pose.
+pub trait PoseTracker<const N: usize> {
+    /// The pose that best explains `image`, starting from `previous`.
+    fn track(
+        &mut self,
+        intrinsics: &Intrinsics,
+        model: &[Point3; N],
+        image: &[Point2; N],
+        previous: &Pose,
+    ) -> Result<Pose, TrackError>;
+}
+
+/// Gauss–Newton on the reprojection error, warm-started from the previous pose; allocation-free.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GaussNewtonTracker {
+    /// Largest number of iterations per call.
+    pub max_iterations: usize,
+    /// Stop when the update's norm falls below this (m and rad).
+    pub step_tolerance: f64,
+    /// Declare the pose lost above this RMS reprojection error (pixels).
+    pub max_rms_px: f64,
+}
+
+impl Default for GaussNewtonTracker {
+    fn default() -> Self {
+        Self { max_iterations: 6, step_tolerance: 1e-9, max_rms_px: 20.0 }
+    }
+}
+
+impl GaussNewtonTracker {
+    /// Refines `start` and returns the pose with its RMS reprojection error (pixels).
+    #[inline]
+    pub fn refine<const N: usize>(
+        &self,
+        k: &Intrinsics,
+        model: &[Point3; N],
+        image: &[Point2; N],
+        start: &Pose,
+    ) -> Result<(Pose, f64), TrackError> {
+        let mut pose = *start;
+        for _ in 0..self.max_iterations {
+            let proj = project_marks(k, &pose, model)?;
+            let jac = image_jacobian(k, &pose, model)?;
+            let e: [Vector2<f64>; N] = std::array::from_fn(|j| image[j] - proj[j]);
+            let (jtj, jte) = normal_equations(&jac, &e);
+            let (delta, _) = solve_least_squares(&jtj, &jte, 1e-12, 1e-6);
+            // Keep each update moderate so a far start cannot jump behind the camera.
+            let n = delta.norm();
+            let delta = if n > 0.5 { delta * (0.5 / n) } else { delta };
+            pose *= se3::exp(&delta);
+            if n < self.step_tolerance {
+                break;
+            }
+        }
+        let proj = project_marks(k, &pose, model)?;
+        let ss: f64 = (0..N).map(|j| (image[j] - proj[j]).norm_squared()).sum();
+        Ok((pose, (ss / N.max(1) as f64).sqrt()))
+    }
+}
+
+impl<const N: usize> PoseTracker<N> for GaussNewtonTracker {
+    #[inline]
+    fn track(
+        &mut self,
+        intrinsics: &Intrinsics,
+        model: &[Point3; N],
+        image: &[Point2; N],
+        previous: &Pose,
+    ) -> Result<Pose, TrackError> {
+        if image.iter().any(|p| !p.x.is_finite() || !p.y.is_finite())
+            || !previous.translation.vector.iter().all(|v| v.is_finite())
+        {
+            return Err(TrackError::NotFinite);
+        }
+        let (pose, rms) = self.refine(intrinsics, model, image, previous)?;
+        if rms > self.max_rms_px || !rms.is_finite() {
+            return Err(TrackError::Lost { rms_px: rms });
+        }
+        Ok(pose)
+    }
+}
+
+/// A pose from scratch (no previous pose): a weak-perspective guess of depth and position, refined by
+/// Gauss–Newton from 72 orientations (the cube's 24 rotations, each turned by 0, 30 and 60 degrees about
+/// the optical axis); the pose of least reprojection error, with that error (pixels RMS).
+///
+/// An interim global initializer for the servo loop until `estimation::pose::estimate` is wired in.
+pub fn estimate_pose<const N: usize>(
+    k: &Intrinsics,
+    model: &[Point3; N],
+    image: &[Point2; N],
+) -> Result<(Pose, f64), TrackError> {
+    if N < 3 || image.iter().any(|p| !p.x.is_finite() || !p.y.is_finite()) {
+        return Err(TrackError::NotFinite);
+    }
+    let c3 = model.iter().fold(Vec3::zeros(), |a, p| a + p.coords) / N as f64;
+    let norm: [(f64, f64); N] = std::array::from_fn(|j| k.normalize(&image[j]));
+    let c2 = norm.iter().fold((0.0, 0.0), |a, p| (a.0 + p.0, a.1 + p.1));
+    let c2 = (c2.0 / N as f64, c2.1 / N as f64);
+    let r3 = model.iter().map(|p| (p.coords - c3).norm()).sum::<f64>() / N as f64;
+    let r2 =
+        norm.iter().map(|p| ((p.0 - c2.0).powi(2) + (p.1 - c2.1).powi(2)).sqrt()).sum::<f64>() / N as f64;
+    let z = if r2 > 1e-12 { r3 / r2 } else { 1.0 };
+    let centre = Vec3::new(c2.0 * z, c2.1 * z, z);
+    let gn = GaussNewtonTracker { max_iterations: 40, step_tolerance: 1e-12, max_rms_px: f64::INFINITY };
+    let mut best: Option<(Pose, f64)> = None;
+    for r in cube_rotations() {
+        for turn in [0.0f64, 30.0, 60.0] {
+            let q = UnitQuaternion::from_axis_angle(&Vec3::z_axis(), turn.to_radians()) * r;
+            let start = Pose::from_parts(Translation3::from(centre - q * c3), q);
+            if let Ok((pose, rms)) = gn.refine(k, model, image, &start)
+                && rms.is_finite()
+                && best.is_none_or(|(_, b)| rms < b)
+            {
+                best = Some((pose, rms));
+            }
+        }
+    }
+    best.ok_or(TrackError::Lost { rms_px: f64::INFINITY })
+}
+
+/// The 24 rotations that map the cube onto itself.
+fn cube_rotations() -> [UnitQuaternion<f64>; 24] {
+    let mut out = [UnitQuaternion::identity(); 24];
+    let mut n = 0;
+    let axes = [Vec3::x(), -Vec3::x(), Vec3::y(), -Vec3::y(), Vec3::z(), -Vec3::z()];
+    for zdir in axes {
+        for xdir in axes {
+            if zdir.dot(&xdir).abs() < 0.5 {
+                let ydir = zdir.cross(&xdir);
+                let m = nalgebra::Matrix3::from_columns(&[xdir, ydir, zdir]);
+                out[n] = UnitQuaternion::from_rotation_matrix(&nalgebra::Rotation3::from_matrix_unchecked(m));
+                n += 1;
+            }
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use geometry::Vec6;
+
+    fn model() -> [Point3; 4] {
+        [
+            Point3::new(0.05, 0.04, -0.06),
+            Point3::new(-0.05, 0.04, -0.09),
+            Point3::new(-0.05, -0.04, -0.06),
+            Point3::new(0.04, -0.05, -0.11),
+        ]
+    }
+
+    #[test]
+    fn tracking_recovers_the_pose_from_a_nearby_start() {
+        let k = Intrinsics::centred(800.0, 640, 480);
+        let truth = se3::exp(&Vec6::new(0.03, -0.02, 0.7, 0.4, -0.3, 2.0));
+        let image = project_marks(&k, &truth, &model()).unwrap();
+        let start = truth * se3::exp(&Vec6::new(0.01, 0.01, -0.02, 0.05, -0.03, 0.04));
+        let pose = GaussNewtonTracker::default().track(&k, &model(), &image, &start).unwrap();
+        let (dr, dt) = se3::distance(&pose, &truth);
+        assert!(dr < 1e-9 && dt < 1e-9, "{dr} {dt}");
+    }
+
+    #[test]
+    fn estimation_from_scratch_finds_the_pose_at_any_orientation() {
+        let k = Intrinsics::centred(800.0, 640, 480);
+        for (i, w) in
+            [[0.0, 0.0, 3.1], [0.5, -0.4, -2.0], [2.5, 0.3, 0.1], [0.2, 0.2, 1.57]].iter().enumerate()
+        {
+            let truth = se3::exp(&Vec6::new(0.05, 0.02 * i as f64, 0.8, w[0], w[1], w[2]));
+            // Only orientations where all marks are in front of the camera.
+            let image = project_marks(&k, &truth, &model()).unwrap();
+            let (pose, rms) = estimate_pose(&k, &model(), &image).unwrap();
+            let (dr, dt) = se3::distance(&pose, &truth);
+            assert!(rms < 1e-6 && dr < 1e-6 && dt < 1e-6, "case {i}: {rms} {dr} {dt}");
+        }
+    }
+
+    #[test]
+    fn a_wild_image_is_lost_not_a_panic() {
+        let k = Intrinsics::centred(800.0, 640, 480);
+        let truth = se3::exp(&Vec6::new(0.0, 0.0, 0.7, 0.0, 0.0, 0.0));
+        let mut image = project_marks(&k, &truth, &model()).unwrap();
+        image[0].x += 300.0;
+        let r = GaussNewtonTracker::default().track(&k, &model(), &image, &truth);
+        assert!(matches!(r, Err(TrackError::Lost { .. })));
+        image[1].y = f64::NAN;
+        assert_eq!(
+            GaussNewtonTracker::default().track(&k, &model(), &image, &truth),
+            Err(TrackError::NotFinite)
+        );
+    }
+}

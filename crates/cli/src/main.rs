@@ -5,6 +5,7 @@
 
 mod error;
 mod io;
+mod run;
 
 use clap::{Parser, Subcommand};
 use error::CliError;
@@ -18,11 +19,16 @@ struct Cli {
 }
 
 #[derive(Subcommand)]
-enum Command {}
+enum Command {
+    /// Run the whole grasp in simulation (pre-grasp, grasp, closing); writes report.json and trace.csv.
+    Run(run::RunArgs),
+}
 
 fn main() {
     let cli = Cli::parse();
-    let result: Result<(), CliError> = match cli.command {};
+    let result: Result<(), CliError> = match cli.command {
+        Command::Run(args) => run::run(args),
+    };
     if let Err(e) = result {
         eprintln!("servograsp: {e}");
         std::process::exit(e.exit_code());

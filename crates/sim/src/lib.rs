@@ -1,1 +1,11 @@
 //! The simulator: scene, renderer, simulated arm and camera, and the grasp loop.
+//!
+//! A scenario ([`scenario::Scenario`], TOML) describes the arm with its kinematic errors, the fixed camera
+//! (true and guessed intrinsics, noise, dropped frames), the object, the grasp, the gripper and its
+//! marks, the start and the servo's parameters; [`simulate::run`] plays the grasp (pre-grasp, grasp,
+//! closing) and returns a [`report::Report`] and a per-iteration trace.
+
+pub mod collision;
+pub mod report;
+pub mod scenario;
+pub mod simulate;

@@ -1,0 +1,76 @@
+//! `servograsp run`: the whole grasp in simulation (pre-grasp, grasp, closing), with a report and a trace.
+
+use crate::error::CliError;
+use crate::io::read_text;
+use servo::JacobianMode;
+use sim::scenario::Scenario;
+use std::path::PathBuf;
+
+/// Arguments of `servograsp run`.
+#[derive(clap::Args, Debug)]
+pub struct RunArgs {
+    /// Scenario file (TOML); the built-in default when absent.
+    #[arg(long)]
+    pub scenario: Option<String>,
+    /// Override the scenario's Jacobian mode: current, desired, initial, mean or planned.
+    #[arg(long)]
+    pub jacobian: Option<String>,
+    /// Directory for report.json and trace.csv.
+    #[arg(long, default_value = "servograsp-run")]
+    pub out: PathBuf,
+}
+
+/// Runs the simulation; `Err(Failed)` (exit 3) when the servo stopped without converging.
+pub fn run(args: RunArgs) -> Result<(), CliError> {
+    let scenario = match &args.scenario {
+        Some(path) => {
+            let text = read_text(path)?;
+            Scenario::from_toml(&text).map_err(|e| CliError::BadInput(format!("scenario `{path}`: {e}")))?
+        }
+        None => Scenario::default(),
+    };
+    let mode = match &args.jacobian {
+        Some(m) => Some(m.parse::<JacobianMode>().map_err(|e| CliError::field("--jacobian", e))?),
+        None => None,
+    };
+    let outcome = sim::simulate::run(&scenario, mode).map_err(|e| match e {
+        sim::simulate::SimError::BadScenario(m) => CliError::BadInput(format!("scenario: {m}")),
+        sim::simulate::SimError::Infeasible(m) => CliError::BadInput(format!("scenario: {m}")),
+    })?;
+    std::fs::create_dir_all(&args.out)
+        .map_err(|e| CliError::BadInput(format!("cannot create `{}`: {e}", args.out.display())))?;
+    let report_path = args.out.join("report.json");
+    let text = serde_json::to_string_pretty(&outcome.report)
+        .map_err(|e| CliError::Failed(format!("cannot encode the report: {e}")))?;
+    std::fs::write(&report_path, text + "\n")
+        .map_err(|e| CliError::BadInput(format!("cannot write `{}`: {e}", report_path.display())))?;
+    let trace_path = args.out.join("trace.csv");
+    std::fs::write(&trace_path, sim::report::trace_csv(&outcome.trace, scenario.servo.period_s))
+        .map_err(|e| CliError::BadInput(format!("cannot write `{}`: {e}", trace_path.display())))?;
+
+    let r = &outcome.report;
+    println!("scenario: {} (jacobian: {})", scenario.name, outcome.mode.name());
+    println!(
+        "{} after {} iterations; initial error {:.1} px, final image error {:.3} px (measured {:.3} px)",
+        if r.converged { "converged".to_string() } else { format!("stopped ({})", r.stop_reason) },
+        r.iterations,
+        outcome.initial_error_px,
+        r.final_image_error_px,
+        r.final_measured_error_px,
+    );
+    println!(
+        "grasp error {:.2} mm, {:.3} deg (depth {:.2} mm); largest depth change {:.3} m; closest to border {:.1} px; collisions {}",
+        r.grasp_error.translation_mm,
+        r.grasp_error.rotation_deg,
+        r.grasp_error.depth_mm,
+        r.largest_depth_change_m,
+        r.min_margin_to_image_border_px,
+        r.collisions,
+    );
+    println!("wrote {} and {}", report_path.display(), trace_path.display());
+    if r.converged {
+        Ok(())
+    } else {
+        Err(CliError::Failed(format!("the servo stopped without converging: {}", r.stop_reason)))
+    }
+}

@@ -1,0 +1,97 @@
+//! A simple collision check: oriented boxes (separating-axis test) for the fingers, the palm and the
+//! object, and the table plane `z = 0` of W.
+
+use geometry::{Mat3, Point3, Pose, Vec3};
+
+/// An oriented box: centre and axes in W, half extents (m).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Obb {
+    /// Centre (W).
+    pub centre: Vec3,
+    /// Axes as columns (W).
+    pub axes: Mat3,
+    /// Half extents along the axes (m).
+    pub half: Vec3,
+}
+
+impl Obb {
+    /// The box `[centre ± half]` given in a frame `f`, placed by `base_T_f`.
+    pub fn new(base_T_f: &Pose, centre: Vec3, half: Vec3) -> Self {
+        Self {
+            centre: (base_T_f * Point3::from(centre)).coords,
+            axes: base_T_f.rotation.to_rotation_matrix().into_inner(),
+            half,
+        }
+    }
+
+    /// The eight corners (W).
+    pub fn corners(&self) -> [Vec3; 8] {
+        std::array::from_fn(|i| {
+            let s = Vec3::new(
+                if i & 1 == 0 { -1.0 } else { 1.0 },
+                if i & 2 == 0 { -1.0 } else { 1.0 },
+                if i & 4 == 0 { -1.0 } else { 1.0 },
+            );
+            self.centre + self.axes * s.component_mul(&self.half)
+        })
+    }
+
+    /// The depth of the deepest point below the plane `z = 0` (m, 0 when above).
+    pub fn below_table(&self) -> f64 {
+        self.corners().iter().map(|c| -c.z).fold(0.0, f64::max)
+    }
+
+    /// The penetration depth of two boxes (m): the smallest overlap over the 15 separating axes, 0 when
+    /// they are apart or just touching.
+    pub fn penetration(&self, other: &Obb) -> f64 {
+        let d = other.centre - self.centre;
+        let mut axes = [Vec3::zeros(); 15];
+        for i in 0..3 {
+            axes[i] = self.axes.column(i).into_owned();
+            axes[3 + i] = other.axes.column(i).into_owned();
+            for j in 0..3 {
+                axes[6 + 3 * i + j] = self.axes.column(i).cross(&other.axes.column(j));
+            }
+        }
+        let mut min_overlap = f64::INFINITY;
+        for a in axes {
+            let n = a.norm();
+            if n < 1e-9 {
+                continue;
+            }
+            let a = a / n;
+            let ra: f64 = (0..3).map(|i| self.half[i] * self.axes.column(i).dot(&a).abs()).sum();
+            let rb: f64 = (0..3).map(|i| other.half[i] * other.axes.column(i).dot(&a).abs()).sum();
+            let overlap = ra + rb - d.dot(&a).abs();
+            if overlap <= 0.0 {
+                return 0.0;
+            }
+            min_overlap = min_overlap.min(overlap);
+        }
+        min_overlap
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::{Translation3, UnitQuaternion};
+
+    #[test]
+    fn boxes_overlap_touch_and_separate() {
+        let a = Obb::new(&Pose::identity(), Vec3::zeros(), Vec3::new(0.1, 0.1, 0.1));
+        let b = Obb::new(&Pose::translation(0.15, 0.0, 0.0), Vec3::zeros(), Vec3::new(0.1, 0.1, 0.1));
+        assert!((a.penetration(&b) - 0.05).abs() < 1e-12);
+        let c = Obb::new(&Pose::translation(0.2, 0.0, 0.0), Vec3::zeros(), Vec3::new(0.1, 0.1, 0.1));
+        assert_eq!(a.penetration(&c), 0.0);
+        // A box turned 45 degrees: its corner reaches 0.1·√2 along x.
+        let turned = Pose::from_parts(
+            Translation3::new(0.25, 0.0, 0.0),
+            UnitQuaternion::from_axis_angle(&Vec3::z_axis(), std::f64::consts::FRAC_PI_4),
+        );
+        let d = Obb::new(&turned, Vec3::zeros(), Vec3::new(0.1, 0.1, 0.1));
+        assert!((a.penetration(&d) - (0.1 + 0.1 * 2f64.sqrt() - 0.25)).abs() < 1e-9);
+        let low = Obb::new(&Pose::translation(0.0, 0.0, 0.05), Vec3::zeros(), Vec3::new(0.1, 0.1, 0.1));
+        assert!((low.below_table() - 0.05).abs() < 1e-12);
+    }
+}

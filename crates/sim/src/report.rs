@@ -1,0 +1,113 @@
+//! The run's report (`report.json`) and its per-iteration trace (CSV).
+
+use std::fmt::Write;
+
+/// The true final gripper pose against the planned grasp.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct GraspError {
+    /// Distance between the gripper origins (mm).
+    pub translation_mm: f64,
+    /// Rotation angle between the gripper frames (deg).
+    pub rotation_deg: f64,
+    /// Absolute component of the translation error along the camera's optical axis (mm).
+    pub depth_mm: f64,
+}
+
+/// Wall-clock timings (microseconds).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Timings {
+    /// The whole simulated run, set-up included.
+    pub total: f64,
+    /// Median of one servo step (pose tracking, Jacobian, control law).
+    pub servo_step_median: f64,
+    /// Slowest servo step.
+    pub servo_step_max: f64,
+    /// The from-scratch pose estimates (start and goals).
+    pub pose_initialization: f64,
+}
+
+/// `report.json`: the fields listed in the issue, in that order.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Report {
+    /// Both servo phases (pre-grasp, grasp) converged and the fingers closed.
+    pub converged: bool,
+    /// `"converged"`, or why the run stopped (a servo reason, `joint_limit`, `mark_behind_camera`).
+    pub stop_reason: String,
+    /// Servo iterations over both phases (frames with a measurement).
+    pub iterations: u32,
+    /// RMS over the marks of their true image positions against `s*` of the last phase (px).
+    pub final_image_error_px: f64,
+    /// RMS of the last measured marks against `s*` (px).
+    pub final_measured_error_px: f64,
+    /// RMS of `s*` against the true projection of the marks at the planned grasp (px).
+    pub goal_error_px: f64,
+    /// The true final gripper pose against the planned grasp.
+    pub grasp_error: GraspError,
+    /// Largest change of the marks' centroid depth (camera frame) from the start (m).
+    pub largest_depth_change_m: f64,
+    /// Closest approach of a true mark to the image border (px; negative: outside).
+    pub min_margin_to_image_border_px: f64,
+    /// Collision events (a finger or the palm entering the object or the table).
+    pub collisions: u32,
+    /// Timings.
+    pub timings_us: Timings,
+}
+
+/// One row of the per-iteration trace.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TraceRow {
+    /// 1 = pre-grasp, 2 = grasp.
+    pub phase: u8,
+    /// Control period index since the start.
+    pub tick: u32,
+    /// Whether the frame was dropped.
+    pub dropped: bool,
+    /// Planned mode: the path parameter.
+    pub tau: f64,
+    /// Measured marks (px; NaN when dropped).
+    pub s: [[f64; 2]; 4],
+    /// True marks (px).
+    pub s_true: [[f64; 2]; 4],
+    /// Goal image (px).
+    pub s_goal: [[f64; 2]; 4],
+    /// RMS of the true marks against `s*` (px).
+    pub error_px: f64,
+    /// The twist applied to the arm in this period (G; m/s, rad/s).
+    pub twist: [f64; 6],
+    /// Joint angles after the period (rad).
+    pub joints: [f64; 6],
+}
+
+/// The trace as CSV text with a header line.
+pub fn trace_csv(rows: &[TraceRow], period_s: f64) -> String {
+    let mut out = String::with_capacity(rows.len() * 400 + 400);
+    out.push_str("phase,tick,time_s,dropped,tau");
+    for name in ["s", "s_true", "s_goal"] {
+        for j in 0..4 {
+            let _ = write!(out, ",{name}_u{j},{name}_v{j}");
+        }
+    }
+    out.push_str(",error_px,vx,vy,vz,wx,wy,wz,q0,q1,q2,q3,q4,q5\n");
+    for r in rows {
+        let _ = write!(
+            out,
+            "{},{},{:.3},{},{:.5}",
+            r.phase,
+            r.tick,
+            r.tick as f64 * period_s,
+            r.dropped as u8,
+            r.tau
+        );
+        for set in [&r.s, &r.s_true, &r.s_goal] {
+            for p in set.iter() {
+                let _ = write!(out, ",{:.4},{:.4}", p[0], p[1]);
+            }
+        }
+        let _ = write!(out, ",{:.5}", r.error_px);
+        for v in r.twist.iter().chain(r.joints.iter()) {
+            let _ = write!(out, ",{v:.6}");
+        }
+        out.push('\n');
+    }
+    out
+}

@@ -1,0 +1,413 @@
+//! Scenario files (TOML): robot, camera, object, grasp, gripper and marks, start, noise, errors, servo.
+//!
+//! Every table and key is optional (the built-in default fills the rest) and every table rejects unknown
+//! keys, so a typo is an error that names the key. The format is documented in `docs/servo.md`.
+//! Frames: W is the arm's base, on the table top (`z = 0`, z up); C the fixed camera; O the object;
+//! G the gripper (z along the approach, y along the closing direction, origin between the finger pads).
+
+use geometry::{Intrinsics, Mat3, Point3, Pose, Vec3};
+use nalgebra::{Translation3, UnitQuaternion};
+use servo::ServoConfig;
+
+/// A whole scenario.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Scenario {
+    /// A short name, reported in the summary.
+    pub name: String,
+    /// The arm and its kinematic errors.
+    pub arm: ArmSpec,
+    /// The fixed camera: true and guessed intrinsics, placement, noise.
+    pub camera: CameraSpec,
+    /// The object to grasp (a box on the table).
+    pub object: ObjectSpec,
+    /// The planned grasp `D = object_T_gripper` and the pre-grasp.
+    pub grasp: GraspSpec,
+    /// The gripper's geometry and its marks.
+    pub gripper: GripperSpec,
+    /// Where the gripper starts.
+    pub start: StartSpec,
+    /// The servo's parameters (see `servo::ServoConfig`).
+    pub servo: ServoConfig,
+}
+
+/// The arm: a UR5e, its control period and latency, and the true arm's deviation from the controller's
+/// model.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ArmSpec {
+    /// The arm model; only `"ur5e"` (published DH parameters).
+    pub model: String,
+    /// Distance from the flange to the gripper frame G along the flange's z axis (m).
+    pub tool_length_m: f64,
+    /// Relative error of the link lengths of the true arm against the model (0.05 = 5%).
+    pub link_length_error: f64,
+    /// Error of the joint offsets of the true arm against the model (deg).
+    pub joint_offset_error_deg: f64,
+    /// Commands reach the arm this many control periods after the image they come from.
+    pub latency_periods: u32,
+    /// Largest damping of the damped least squares (rad/s per m/s).
+    pub max_damping: f64,
+    /// Smallest singular value of the arm Jacobian below which damping starts.
+    pub singular_threshold: f64,
+    /// The inverse-kinematics seed for the pre-grasp (deg).
+    pub seed_joints_deg: [f64; 6],
+}
+
+impl Default for ArmSpec {
+    fn default() -> Self {
+        Self {
+            model: "ur5e".into(),
+            tool_length_m: 0.15,
+            link_length_error: 0.0,
+            joint_offset_error_deg: 0.0,
+            latency_periods: 0,
+            max_damping: 0.05,
+            singular_threshold: 0.02,
+            seed_joints_deg: [0.0, -90.0, 90.0, -90.0, -90.0, 0.0],
+        }
+    }
+}
+
+/// Pinhole intrinsics in a scenario file.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct IntrinsicsSpec {
+    /// Focal length along u (px).
+    pub fx: f64,
+    /// Focal length along v (px).
+    pub fy: f64,
+    /// Principal point u (px).
+    pub cx: f64,
+    /// Principal point v (px).
+    pub cy: f64,
+    /// Image width (px).
+    pub width: u32,
+    /// Image height (px).
+    pub height: u32,
+}
+
+impl IntrinsicsSpec {
+    /// As geometry intrinsics (zero skew).
+    pub fn intrinsics(&self) -> Intrinsics {
+        Intrinsics::new(self.fx, self.fy, self.cx, self.cy, self.width, self.height)
+    }
+}
+
+/// The fixed camera.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CameraSpec {
+    /// The true intrinsics.
+    pub intrinsics: IntrinsicsSpec,
+    /// The controller's intrinsics, when given explicitly (otherwise the true ones with the errors below).
+    pub guess: Option<IntrinsicsSpec>,
+    /// Relative error of the controller's focal lengths (0.2 = 20% too long).
+    pub focal_error: f64,
+    /// Error of the controller's principal point (px).
+    pub principal_point_error_px: [f64; 2],
+    /// The camera centre in W (m).
+    pub position_m: [f64; 3],
+    /// The point in W the optical axis passes through (m).
+    pub look_at_m: [f64; 3],
+    /// A direction in W the image's u axis (camera x) should follow.
+    pub x_axis_hint: [f64; 3],
+    /// Standard deviation of the Gaussian noise on each measured mark coordinate (px).
+    pub noise_px: f64,
+    /// Probability that a frame is dropped (the arm then keeps the previous command).
+    pub drop_rate: f64,
+    /// Seed of the noise and of the dropped frames.
+    pub seed: u64,
+}
+
+impl Default for CameraSpec {
+    fn default() -> Self {
+        Self {
+            intrinsics: IntrinsicsSpec {
+                fx: 800.0,
+                fy: 800.0,
+                cx: 319.5,
+                cy: 239.5,
+                width: 640,
+                height: 480,
+            },
+            guess: None,
+            focal_error: 0.0,
+            principal_point_error_px: [0.0, 0.0],
+            position_m: [0.45, -0.1, 0.8],
+            look_at_m: [0.45, 0.1, 0.17],
+            x_axis_hint: [1.0, 0.0, 0.0],
+            noise_px: 0.5,
+            drop_rate: 0.0,
+            seed: 1,
+        }
+    }
+}
+
+impl CameraSpec {
+    /// `base_T_camera` from the centre, the look-at point and the x-axis hint.
+    pub fn base_T_camera(&self) -> Result<Pose, &'static str> {
+        let c = Vec3::from(self.position_m);
+        let z = Vec3::from(self.look_at_m) - c;
+        if z.norm() < 1e-9 {
+            return Err("camera.look_at_m equals camera.position_m");
+        }
+        let z = z.normalize();
+        let hint = Vec3::from(self.x_axis_hint);
+        let x = hint - z * hint.dot(&z);
+        if x.norm() < 1e-6 {
+            return Err("camera.x_axis_hint is parallel to the optical axis");
+        }
+        let x = x.normalize();
+        let y = z.cross(&x);
+        let r = Mat3::from_columns(&[x, y, z]);
+        let q = UnitQuaternion::from_rotation_matrix(&nalgebra::Rotation3::from_matrix_unchecked(r));
+        Ok(Pose::from_parts(Translation3::from(c), q))
+    }
+
+    /// The controller's intrinsics.
+    pub fn controller_intrinsics(&self) -> Intrinsics {
+        if let Some(g) = &self.guess {
+            return g.intrinsics();
+        }
+        let k = self.intrinsics.intrinsics();
+        Intrinsics {
+            fx: k.fx * (1.0 + self.focal_error),
+            fy: k.fy * (1.0 + self.focal_error),
+            cx: k.cx + self.principal_point_error_px[0],
+            cy: k.cy + self.principal_point_error_px[1],
+            ..k
+        }
+    }
+}
+
+/// The object: a box standing on the table.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ObjectSpec {
+    /// Box size along the object's x, y, z (m).
+    pub size_m: [f64; 3],
+    /// Position of the box's footprint centre on the table, in W (m).
+    pub position_m: [f64; 2],
+    /// Rotation about the vertical (deg).
+    pub yaw_deg: f64,
+}
+
+impl Default for ObjectSpec {
+    fn default() -> Self {
+        Self { size_m: [0.04, 0.05, 0.06], position_m: [0.45, 0.1], yaw_deg: 0.0 }
+    }
+}
+
+impl ObjectSpec {
+    /// `base_T_object`: the object frame O at the box's centre.
+    pub fn base_T_object(&self) -> Pose {
+        Pose::from_parts(
+            Translation3::new(self.position_m[0], self.position_m[1], self.size_m[2] / 2.0),
+            UnitQuaternion::from_axis_angle(&Vec3::z_axis(), self.yaw_deg.to_radians()),
+        )
+    }
+}
+
+/// The planned grasp.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct GraspSpec {
+    /// The gripper origin at the grasp, in O (m).
+    pub position_m: [f64; 3],
+    /// The gripper orientation at the grasp, roll-pitch-yaw in O (deg; `[180, 0, 0]`: approach from above).
+    pub rpy_deg: [f64; 3],
+    /// The pre-grasp backs off this far along the approach axis (m).
+    pub pre_grasp_distance_m: f64,
+    /// Gaussian noise added to the goal image `s*` (px), to emulate an estimated goal image; 0 = exact.
+    pub goal_noise_px: f64,
+}
+
+impl Default for GraspSpec {
+    fn default() -> Self {
+        Self {
+            position_m: [0.0, 0.0, 0.0],
+            rpy_deg: [180.0, 0.0, 0.0],
+            pre_grasp_distance_m: 0.1,
+            goal_noise_px: 0.0,
+        }
+    }
+}
+
+impl GraspSpec {
+    /// `D = object_T_gripper` at the grasp.
+    pub fn object_T_grasp(&self) -> Pose {
+        let [r, p, y] = self.rpy_deg.map(f64::to_radians);
+        Pose::from_parts(
+            Translation3::from(Vec3::from(self.position_m)),
+            geometry::rotation::from_rpy(r, p, y),
+        )
+    }
+}
+
+/// The gripper: a palm and two parallel fingers (boxes in G), and the marks.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct GripperSpec {
+    /// The marks in G (m); exactly 4.
+    pub marks_m: Vec<[f64; 3]>,
+    /// Distance between the finger pads when open (m).
+    pub opening_m: f64,
+    /// Finger size: thickness along y, width along x, length along z (m).
+    pub finger_m: [f64; 3],
+    /// How far the fingertips reach beyond G along z (m).
+    pub fingertip_m: f64,
+    /// Palm size along x, y, z (m); it sits right behind the fingers.
+    pub palm_m: [f64; 3],
+}
+
+impl Default for GripperSpec {
+    fn default() -> Self {
+        Self {
+            marks_m: vec![
+                [0.05, 0.04, -0.07],
+                [-0.05, 0.04, -0.10],
+                [-0.05, -0.04, -0.07],
+                [0.04, -0.05, -0.12],
+            ],
+            opening_m: 0.09,
+            finger_m: [0.01, 0.02, 0.05],
+            fingertip_m: 0.015,
+            palm_m: [0.06, 0.11, 0.02],
+        }
+    }
+}
+
+impl GripperSpec {
+    /// The 4 marks as points (G).
+    pub fn marks(&self) -> Result<[Point3; 4], String> {
+        if self.marks_m.len() != 4 {
+            return Err(format!("gripper.marks_m: need exactly 4 marks, got {}", self.marks_m.len()));
+        }
+        Ok(std::array::from_fn(|j| Point3::from(self.marks_m[j])))
+    }
+}
+
+/// Where the gripper starts, relative to the pre-grasp pose: turned about the axis parallel to the
+/// camera's optical axis through the marks' centroid, then by `rotation_deg`, then translated, all in C.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct StartSpec {
+    /// Rotation about the optical axis through the marks' centroid (deg).
+    pub about_optical_axis_deg: f64,
+    /// A further rotation vector in C's axes, about the marks' centroid (deg).
+    pub rotation_deg: [f64; 3],
+    /// A translation in C (m).
+    pub translation_m: [f64; 3],
+    /// When above 0: a random rotation of uniform angle in `[0, max]` (deg) about a uniform random axis,
+    /// and a translation of up to `random_max_translation_m` per axis, drawn with `random_seed`
+    /// (redrawn until the start is reachable, in view and collision-free).
+    pub random_max_rotation_deg: f64,
+    /// See `random_max_rotation_deg` (m).
+    pub random_max_translation_m: f64,
+    /// See `random_max_rotation_deg`.
+    pub random_seed: u64,
+    /// Start from these joint angles instead (deg).
+    pub joints_deg: Option<[f64; 6]>,
+}
+
+impl Default for StartSpec {
+    fn default() -> Self {
+        Self {
+            about_optical_axis_deg: 0.0,
+            rotation_deg: [10.0, -10.0, 50.0],
+            translation_m: [0.06, -0.04, -0.15],
+            random_max_rotation_deg: 0.0,
+            random_max_translation_m: 0.05,
+            random_seed: 1,
+            joints_deg: None,
+        }
+    }
+}
+
+impl Default for Scenario {
+    fn default() -> Self {
+        Self {
+            name: "default (tutorial-ibvs-4pts counterpart, non-coplanar marks)".into(),
+            arm: ArmSpec::default(),
+            camera: CameraSpec::default(),
+            object: ObjectSpec::default(),
+            grasp: GraspSpec::default(),
+            gripper: GripperSpec::default(),
+            start: StartSpec::default(),
+            servo: ServoConfig::default(),
+        }
+    }
+}
+
+impl Scenario {
+    /// Parses a scenario from TOML text; the error names the bad key.
+    pub fn from_toml(text: &str) -> Result<Self, String> {
+        let s: Scenario = toml::from_str(text).map_err(|e| e.to_string().replace('\n', " "))?;
+        s.validate()?;
+        Ok(s)
+    }
+
+    /// Checks values that parsing cannot (finite, positive, in range); the message names the key.
+    pub fn validate(&self) -> Result<(), String> {
+        if self.arm.model != "ur5e" {
+            return Err(format!("arm.model: unknown arm `{}`; only \"ur5e\" is available", self.arm.model));
+        }
+        self.camera.intrinsics.intrinsics().validate().map_err(|e| format!("camera.intrinsics: {e}"))?;
+        self.camera.controller_intrinsics().validate().map_err(|e| format!("camera.guess: {e}"))?;
+        self.camera.base_T_camera().map_err(|e| e.to_string())?;
+        let fin = |name: &str, v: f64, lo: f64| -> Result<(), String> {
+            if !v.is_finite() || v < lo {
+                Err(format!("{name}: must be a finite number >= {lo}, got {v}"))
+            } else {
+                Ok(())
+            }
+        };
+        fin("camera.noise_px", self.camera.noise_px, 0.0)?;
+        fin("grasp.goal_noise_px", self.grasp.goal_noise_px, 0.0)?;
+        fin("grasp.pre_grasp_distance_m", self.grasp.pre_grasp_distance_m, 0.0)?;
+        fin("arm.tool_length_m", self.arm.tool_length_m, 0.0)?;
+        fin("arm.max_damping", self.arm.max_damping, 0.0)?;
+        fin("arm.singular_threshold", self.arm.singular_threshold, 0.0)?;
+        fin("gripper.opening_m", self.gripper.opening_m, 0.0)?;
+        if !(0.0..1.0).contains(&self.camera.drop_rate) {
+            return Err(format!("camera.drop_rate: must be in [0, 1), got {}", self.camera.drop_rate));
+        }
+        if self.object.size_m.iter().any(|v| !v.is_finite() || *v <= 0.0) {
+            return Err("object.size_m: sizes must be positive".into());
+        }
+        self.gripper.marks()?;
+        self.servo.validate().map_err(|k| format!("servo.{k}: invalid value"))?;
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_typo_names_the_key() {
+        let e = Scenario::from_toml("[camera]\nnoise_pix = 0.5\n").unwrap_err();
+        assert!(e.contains("noise_pix"), "{e}");
+        let e = Scenario::from_toml("[servo]\nmode = \"exact\"\n").unwrap_err();
+        assert!(e.contains("exact"), "{e}");
+        let e = Scenario::from_toml("[camera]\nnoise_px = -1.0\n").unwrap_err();
+        assert!(e.contains("camera.noise_px"), "{e}");
+    }
+
+    #[test]
+    fn an_empty_file_is_the_default() {
+        assert_eq!(Scenario::from_toml("").unwrap(), Scenario::default());
+    }
+
+    #[test]
+    fn the_camera_looks_at_its_target() {
+        let cam = CameraSpec::default();
+        let base_T_camera = cam.base_T_camera().unwrap();
+        let target = base_T_camera.inverse() * Point3::from(cam.look_at_m);
+        assert!(target.x.abs() < 1e-12 && target.y.abs() < 1e-12 && target.z > 0.0);
+        let x_in_base = base_T_camera.rotation * Vec3::x();
+        assert!((x_in_base - Vec3::x()).norm() < 1e-12);
+    }
+}

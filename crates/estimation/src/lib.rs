@@ -1,2 +1,4 @@
 //! Estimators of servograsp: the projective camera `M` and the goal image (alignment), the pose of a rigid
 //! body from one image, and hand-eye calibration.
+
+pub mod handeye;

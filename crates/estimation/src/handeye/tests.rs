@@ -1,0 +1,290 @@
+//! Tests of the hand-eye solvers: noise-free exactness of every method in both setups, accuracy under noise,
+//! the data checks.
+
+use super::synthetic::{self, ISSUE_NOISE, NOISE_FREE};
+use super::*;
+use geometry::se3::distance;
+
+fn errors(setup: Setup, method: Method, data: &synthetic::Stations) -> (f64, f64, f64, f64) {
+    let s = solve(setup, &data.robot_poses, &data.camera_poses, &Options { method, noise: None }).unwrap();
+    let (rx, tx) = distance(&s.x, &data.x);
+    let (rz, tz) = distance(&s.z, &data.z);
+    (rx, tx, rz, tz)
+}
+
+#[test]
+fn every_method_is_exact_without_noise() {
+    for setup in [Setup::EyeToHand, Setup::EyeInHand] {
+        for seed in 0..5 {
+            for n in [3, 5, 20] {
+                let data = synthetic::stations(setup, n, &NOISE_FREE, 100 + seed);
+                for method in Method::ALL {
+                    let (rx, tx, rz, tz) = errors(setup, method, &data);
+                    assert!(
+                        rx < 1e-9 && tx < 1e-9 && rz < 1e-9 && tz < 1e-9,
+                        "{setup:?} {method} n={n} seed={seed}: X {rx:.2e} rad {tx:.2e} m, Z {rz:.2e} rad {tz:.2e} m"
+                    );
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn outputs_are_named_by_what_they_map() {
+    let data = synthetic::stations(Setup::EyeToHand, 12, &NOISE_FREE, 3);
+    let c = calibrate_eye_to_hand(&data.robot_poses, &data.camera_poses, Method::DornaikaHoraud).unwrap();
+    // A point on the target, seen by the camera at station 4, mapped into the base two ways.
+    let p_target = nalgebra::Point3::new(0.01, -0.02, 0.03);
+    let via_gripper = data.robot_poses[4] * c.gripper_T_target * p_target;
+    let via_camera = c.base_T_camera * data.camera_poses[4] * p_target;
+    assert!((via_gripper - via_camera).norm() < 1e-12);
+    assert!(c.residuals.translation_max_m < 1e-12 && c.warnings.is_empty() && c.noise.is_none());
+
+    let data = synthetic::stations(Setup::EyeInHand, 12, &NOISE_FREE, 4);
+    let c = calibrate_eye_in_hand(&data.robot_poses, &data.camera_poses, Method::DornaikaHoraud).unwrap();
+    let via_camera = data.robot_poses[4] * c.gripper_T_camera * data.camera_poses[4] * p_target;
+    let direct = c.base_T_target * p_target;
+    assert!((via_camera - direct).norm() < 1e-12);
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(|a, b| a.total_cmp(b));
+    v[v.len() / 2]
+}
+
+/// Medians over trials of (X rot deg, X mm, Z rot deg, Z mm).
+fn accuracy(setup: Setup, method: Method, trials: u64) -> [f64; 4] {
+    let mut e: [Vec<f64>; 4] = Default::default();
+    for seed in 0..trials {
+        let data = synthetic::stations(setup, 20, &ISSUE_NOISE, 1000 + seed);
+        let (rx, tx, rz, tz) = errors(setup, method, &data);
+        e[0].push(rx.to_degrees());
+        e[1].push(tx * 1e3);
+        e[2].push(rz.to_degrees());
+        e[3].push(tz * 1e3);
+    }
+    e.map(median)
+}
+
+#[test]
+fn methods_are_accurate_under_the_issue_noise() {
+    // 30 trials (the 200-trial table is in docs/handeye.md): loose bounds that every sane method meets, and the
+    // maximum-likelihood method clearly better than the closed forms on the eye-to-hand camera translation.
+    for setup in [Setup::EyeToHand, Setup::EyeInHand] {
+        let dh = accuracy(setup, Method::DornaikaHoraud, 30);
+        let ml = accuracy(setup, Method::MaximumLikelihood, 30);
+        for method in Method::ALL {
+            let a = accuracy(setup, method, 30);
+            assert!(a[0] < 0.3 && a[2] < 0.3 && a[1] < 5.0 && a[3] < 8.0, "{setup:?} {method}: {a:?}");
+        }
+        assert!(ml[0] < dh[0] && ml[2] < dh[2] && ml[3] < dh[3], "{setup:?}: ML {ml:?} vs DH {dh:?}");
+    }
+}
+
+#[test]
+fn known_noise_gives_the_same_answer_as_estimated_noise() {
+    let data = synthetic::stations(Setup::EyeToHand, 20, &ISSUE_NOISE, 77);
+    let est =
+        calibrate_eye_to_hand(&data.robot_poses, &data.camera_poses, Method::MaximumLikelihood).unwrap();
+    let known = calibrate_eye_to_hand_with(
+        &data.robot_poses,
+        &data.camera_poses,
+        &Options { method: Method::MaximumLikelihood, noise: Some(ISSUE_NOISE) },
+    )
+    .unwrap();
+    let (r, t) = distance(&est.gripper_T_target, &known.gripper_T_target);
+    assert!(r < 0.05f64.to_radians() && t < 0.5e-3, "{r} {t}");
+    // The estimated levels are of the right size (sums are what the data identify).
+    let n = est.noise.unwrap();
+    let sr = (n.robot_rotation_rad.powi(2) + n.camera_rotation_rad.powi(2)).sqrt();
+    let st = (n.robot_translation_m.powi(2) + n.camera_translation_m.powi(2)).sqrt();
+    let (sr0, st0) =
+        (ISSUE_NOISE.robot_rotation_rad * 2f64.sqrt(), ISSUE_NOISE.robot_translation_m * 2f64.sqrt());
+    assert!(sr > 0.5 * sr0 && sr < 2.0 * sr0 && st > 0.5 * st0 && st < 2.0 * st0, "{n:?}");
+}
+
+#[test]
+fn too_few_or_mismatched_stations_are_errors() {
+    let data = synthetic::stations(Setup::EyeToHand, 5, &NOISE_FREE, 1);
+    let e = calibrate_eye_to_hand(&data.robot_poses[..2], &data.camera_poses[..2], Method::TsaiLenz);
+    assert_eq!(e.unwrap_err(), HandEyeError::TooFewStations { given: 2, needed: 3 });
+    let e = calibrate_eye_to_hand(&data.robot_poses, &data.camera_poses[..4], Method::TsaiLenz);
+    assert_eq!(e.unwrap_err(), HandEyeError::LengthMismatch { robot: 5, camera: 4 });
+    let c = calibrate_eye_to_hand(&data.robot_poses, &data.camera_poses, Method::TsaiLenz).unwrap();
+    assert_eq!(c.warnings, vec![HandEyeWarning::FewStations { given: 5 }]);
+    let mut bad = data.robot_poses.clone();
+    bad[2].translation.vector.x = f64::NAN;
+    let e = calibrate_eye_to_hand(&bad, &data.camera_poses, Method::TsaiLenz);
+    assert_eq!(e.unwrap_err(), HandEyeError::NonFinite { which: "robot", index: 2 });
+}
+
+/// Stations whose motions all rotate about (nearly) one axis of the gripper frame.
+fn one_axis_stations(setup: Setup, wobble_deg: f64) -> synthetic::Stations {
+    let mut data = synthetic::stations(setup, 10, &NOISE_FREE, 5);
+    let g0 = data.robot_poses[0];
+    let axis = geometry::Vec3::new(0.3, -0.5, 0.8).normalize();
+    for i in 0..10 {
+        let wob = geometry::Vec3::new(0.0, (i % 2) as f64, ((i + 1) % 2) as f64) * wobble_deg.to_radians();
+        let rot = nalgebra::UnitQuaternion::from_scaled_axis(axis * (0.2 * i as f64) + wob);
+        let g =
+            g0 * Pose::from_parts(geometry::Vec3::new(0.05 * i as f64, 0.02, -0.01 * i as f64).into(), rot);
+        data.robot_poses[i] = g;
+        data.camera_poses[i] = match setup {
+            Setup::EyeToHand => data.z.inverse() * g * data.x,
+            Setup::EyeInHand => data.x.inverse() * g.inverse() * data.z,
+        };
+    }
+    data
+}
+
+#[test]
+fn parallel_rotation_axes_are_an_error_and_near_parallel_a_warning() {
+    for setup in [Setup::EyeToHand, Setup::EyeInHand] {
+        let d = one_axis_stations(setup, 0.0);
+        let e = solve(setup, &d.robot_poses, &d.camera_poses, &Options::default()).unwrap_err();
+        assert!(matches!(e, HandEyeError::ParallelAxes { spread_deg } if spread_deg < 1.0), "{e:?}");
+        let d = one_axis_stations(setup, 2.0);
+        let s = solve(setup, &d.robot_poses, &d.camera_poses, &Options::default()).unwrap();
+        assert!(
+            s.warnings.iter().any(|w| matches!(w, HandEyeWarning::SmallAxisSpread { .. })),
+            "{:?}",
+            s.warnings
+        );
+    }
+}
+
+#[test]
+fn pure_translations_are_an_error() {
+    let mut data = synthetic::stations(Setup::EyeToHand, 6, &NOISE_FREE, 9);
+    for i in 0..6 {
+        let g = Pose::from_parts(
+            (data.robot_poses[0].translation.vector + geometry::Vec3::new(0.01 * i as f64, 0.0, 0.0)).into(),
+            data.robot_poses[0].rotation,
+        );
+        data.robot_poses[i] = g;
+        data.camera_poses[i] = data.z.inverse() * g * data.x;
+    }
+    let e = calibrate_eye_to_hand(&data.robot_poses, &data.camera_poses, Method::Shah).unwrap_err();
+    assert!(matches!(e, HandEyeError::NoRotation { .. }), "{e:?}");
+}
+
+#[test]
+fn swapped_setups_and_inverted_poses_are_detected() {
+    let data = synthetic::stations(Setup::EyeInHand, 15, &ISSUE_NOISE, 11);
+    let e =
+        calibrate_eye_to_hand(&data.robot_poses, &data.camera_poses, Method::MaximumLikelihood).unwrap_err();
+    assert!(matches!(e, HandEyeError::LooksInverted { setup: "eye-to-hand", .. }), "{e:?}");
+    let data = synthetic::stations(Setup::EyeToHand, 15, &ISSUE_NOISE, 12);
+    let inverted: Vec<Pose> = data.camera_poses.iter().map(|p| p.inverse()).collect();
+    let e = calibrate_eye_to_hand(&data.robot_poses, &inverted, Method::MaximumLikelihood).unwrap_err();
+    assert!(matches!(e, HandEyeError::LooksInverted { .. }), "{e:?}");
+    // Shuffled camera poses: the motions do not match.
+    let mut shuffled = data.camera_poses.clone();
+    shuffled.reverse();
+    let e = calibrate_eye_to_hand(&data.robot_poses, &shuffled, Method::MaximumLikelihood).unwrap_err();
+    assert!(matches!(e, HandEyeError::MotionsDoNotMatch { .. }), "{e:?}");
+}
+
+#[test]
+fn an_outlier_station_is_flagged() {
+    for setup in [Setup::EyeToHand, Setup::EyeInHand] {
+        let mut data = synthetic::stations(setup, 20, &ISSUE_NOISE, 21);
+        let clean = solve(setup, &data.robot_poses, &data.camera_poses, &Options::default()).unwrap();
+        assert!(clean.warnings.is_empty(), "{:?}", clean.warnings);
+        // Station 7's camera pose off by 3 degrees and 2 cm.
+        data.camera_poses[7] *=
+            geometry::se3::exp(&geometry::Vec6::new(0.02, 0.0, 0.0, 0.0, 3f64.to_radians(), 0.0));
+        let s = solve(setup, &data.robot_poses, &data.camera_poses, &Options::default()).unwrap();
+        let flagged: Vec<usize> = s
+            .warnings
+            .iter()
+            .filter_map(|w| match w {
+                HandEyeWarning::OutlierStation { index, .. } => Some(*index),
+                _ => None,
+            })
+            .collect();
+        assert_eq!(flagged, vec![7], "{setup:?}: {:?}", s.warnings);
+    }
+}
+
+#[test]
+fn method_names_round_trip() {
+    for m in Method::ALL {
+        assert_eq!(Method::from_name(m.name()), Some(m));
+    }
+    assert_eq!(Method::from_name("opencv"), None);
+    assert_eq!(Setup::from_name("eye-in-hand"), Some(Setup::EyeInHand));
+    assert_eq!(Setup::from_name(Setup::EyeToHand.name()), Some(Setup::EyeToHand));
+}
+
+/// The accuracy table of docs/handeye.md for the Rust side (200 trials; run by hand:
+/// `cargo test -p servograsp-estimation --release handeye::tests::accuracy_table -- --ignored --nocapture`).
+#[test]
+#[ignore]
+fn accuracy_table() {
+    let trials: u64 = std::env::var("TRIALS").ok().and_then(|s| s.parse().ok()).unwrap_or(200);
+    for setup in [Setup::EyeToHand, Setup::EyeInHand] {
+        for method in Method::ALL {
+            let a = accuracy(setup, method, trials);
+            println!(
+                "{:12} {:26} X {:.3} deg {:.3} mm   Z {:.3} deg {:.3} mm",
+                setup.name(),
+                method.name(),
+                a[0],
+                a[1],
+                a[2],
+                a[3]
+            );
+        }
+        let mut e: [Vec<f64>; 4] = Default::default();
+        for seed in 0..trials {
+            let data = synthetic::stations(setup, 20, &ISSUE_NOISE, 1000 + seed);
+            let s = solve(
+                setup,
+                &data.robot_poses,
+                &data.camera_poses,
+                &Options { method: Method::MaximumLikelihood, noise: Some(ISSUE_NOISE) },
+            )
+            .unwrap();
+            let (rx, tx) = distance(&s.x, &data.x);
+            let (rz, tz) = distance(&s.z, &data.z);
+            e[0].push(rx.to_degrees());
+            e[1].push(tx * 1e3);
+            e[2].push(rz.to_degrees());
+            e[3].push(tz * 1e3);
+        }
+        println!("{:12} {:26} {:?}", setup.name(), "ML known noise", e.map(median));
+    }
+}
+
+/// Prints the Cramér–Rao bound (rms angle and distance) of both unknowns, averaged over trials.
+#[test]
+#[ignore]
+fn cramer_rao_table() {
+    for setup in [Setup::EyeToHand, Setup::EyeInHand] {
+        let mut acc = [0.0; 4];
+        let trials = 200;
+        for seed in 0..trials {
+            let data = synthetic::stations(setup, 20, &NOISE_FREE, 1000 + seed);
+            let b: Vec<Pose> = match setup {
+                Setup::EyeToHand => data.camera_poses.clone(),
+                Setup::EyeInHand => data.camera_poses.iter().map(|p| p.inverse()).collect(),
+            };
+            let c = ml::cramer_rao(&b, setup == Setup::EyeInHand, &data.x, &ISSUE_NOISE).unwrap();
+            let tr = |o: usize| (c[(o, o)] + c[(o + 1, o + 1)] + c[(o + 2, o + 2)]).sqrt();
+            acc[0] += tr(3).to_degrees();
+            acc[1] += tr(0) * 1e3;
+            acc[2] += tr(9).to_degrees();
+            acc[3] += tr(6) * 1e3;
+        }
+        println!(
+            "{} CRB rms: X {:.3} deg {:.3} mm  Z {:.3} deg {:.3} mm",
+            setup.name(),
+            acc[0] / trials as f64,
+            acc[1] / trials as f64,
+            acc[2] / trials as f64,
+            acc[3] / trials as f64
+        );
+    }
+}

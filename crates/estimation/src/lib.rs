@@ -4,3 +4,4 @@
 pub mod pose;
 pub mod alignment;
 pub mod ransac;
+pub mod handeye;

@@ -1,1 +1,43 @@
-fn main() {}
+//! Planning time per object: the built-in polyhedra and a 200-face prism (a 198-gon extruded), one core.
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use geometry::polyhedron::{BUILTIN_NAMES, Polyhedron};
+use planning::{Gripper, PlanOptions, plan_grasps};
+use std::hint::black_box;
+
+/// A prism over a regular `sides`-gon of circumradius `r` (metres), `sides + 2` faces.
+fn polygon_prism(sides: usize, r: f64, depth: f64) -> Polyhedron {
+    let profile: Vec<[f64; 2]> = (0..sides)
+        .map(|k| {
+            let t = std::f64::consts::TAU * k as f64 / sides as f64;
+            [r * t.cos(), r * (1.0 + t.sin())]
+        })
+        .collect();
+    Polyhedron::prism(&profile, depth).unwrap()
+}
+
+fn bench(c: &mut Criterion) {
+    let gripper = Gripper::default();
+    let options = PlanOptions::default();
+    let mut objects: Vec<(String, Polyhedron)> =
+        BUILTIN_NAMES.iter().map(|n| (n.to_string(), Polyhedron::builtin(n).unwrap())).collect();
+    objects.push(("prism-200-faces".into(), polygon_prism(198, 0.03, 0.05)));
+    for (name, object) in &objects {
+        let plan = plan_grasps(object, &gripper, &options).unwrap();
+        assert!(!plan.grasps.is_empty(), "{name}: no grasp");
+        c.bench_function(&format!("plan/{name} ({} faces)", object.faces().len()), |b| {
+            b.iter(|| plan_grasps(black_box(object), &gripper, &options).unwrap())
+        });
+    }
+    // The ε evaluation alone (64 wrenches in 6-D) on the box's best grasp.
+    let object = Polyhedron::builtin("box").unwrap();
+    let g = plan_grasps(&object, &gripper, &options).unwrap().grasps.remove(0);
+    let com = object.centre_of_mass();
+    let lambda = object.max_distance_from(&com);
+    c.bench_function("epsilon/two 4-vertex patches, 8-edge pyramids", |b| {
+        b.iter(|| planning::quality::epsilon(black_box(&g.contacts), 0.5, 8, &com, lambda))
+    });
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);

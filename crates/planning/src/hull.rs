@@ -1,0 +1,372 @@
+//! Exact convex hulls in `D` dimensions (beneath–beyond with simplicial facets), used on 6-D wrench sets.
+//!
+//! No crate on crates.io gave a usable N-dimensional hull here: `qhull` 0.4 generates its bindings with
+//! bindgen and needs libclang at build time, `chull` works in 2-D and 3-D only. This is the textbook
+//! incremental algorithm: start from a full-dimensional simplex, add the points one at a time (furthest first);
+//! the facets a new point sees are removed and the horizon ridges (those of exactly one visible facet) are coned
+//! to the point. Facet hyperplanes are oriented with a point strictly inside the first simplex. A point within
+//! `tolerance` of every facet it would see is taken as on the hull and dropped (it cannot move a facet by more
+//! than the tolerance).
+
+use std::collections::HashMap;
+
+/// Why a hull could not be built.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum HullError {
+    /// The points span an affine subspace of dimension `rank` < D (no full-dimensional hull).
+    #[error("the points span only {rank} of {dim} dimensions")]
+    Flat {
+        /// Dimension of the points' affine span.
+        rank: usize,
+        /// The space's dimension D.
+        dim: usize,
+    },
+    /// A coordinate is NaN or infinite.
+    #[error("a point has a non-finite coordinate")]
+    NonFinite,
+}
+
+/// One facet: `D` vertex indices (sorted) and its hyperplane `normal · x = offset`, unit `normal` pointing out.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Facet<const D: usize> {
+    /// Indices of the facet's vertices in the input, ascending.
+    pub vertices: [usize; D],
+    /// Outward unit normal.
+    pub normal: [f64; D],
+    /// Offset: `normal · x ≤ offset` for every point of the hull.
+    pub offset: f64,
+}
+
+/// The convex hull of a point set, as simplicial facets.
+#[derive(Debug, Clone)]
+pub struct Hull<const D: usize> {
+    /// The facets (a triangulation of the hull's boundary).
+    pub facets: Vec<Facet<D>>,
+    /// A point strictly inside the hull.
+    pub interior: [f64; D],
+}
+
+fn dot<const D: usize>(a: &[f64; D], b: &[f64; D]) -> f64 {
+    let mut s = 0.0;
+    for i in 0..D {
+        s += a[i] * b[i];
+    }
+    s
+}
+
+/// The unit normal of the hyperplane through `D` points, or `None` when they are affinely dependent
+/// (Gaussian elimination with full pivoting on the `D − 1` difference rows).
+fn hyperplane<const D: usize>(pts: &[[f64; D]; D], scale: f64) -> Option<[f64; D]> {
+    let mut m = [[0.0; D]; D];
+    for r in 1..D {
+        for c in 0..D {
+            m[r - 1][c] = pts[r][c] - pts[0][c];
+        }
+    }
+    let rows = D - 1;
+    let mut col_of = [0usize; D];
+    let mut perm = [0usize; D];
+    for (i, p) in perm.iter_mut().enumerate() {
+        *p = i;
+    }
+    for k in 0..rows {
+        // Full pivot over the remaining sub-matrix.
+        let (mut br, mut bc, mut bv) = (k, k, 0.0);
+        for r in k..rows {
+            for c in k..D {
+                let v = m[r][perm[c]].abs();
+                if v > bv {
+                    (br, bc, bv) = (r, c, v);
+                }
+            }
+        }
+        if bv <= 1e-13 * scale {
+            return None;
+        }
+        m.swap(k, br);
+        perm.swap(k, bc);
+        let pc = perm[k];
+        col_of[k] = pc;
+        for r in 0..rows {
+            if r != k {
+                let f = m[r][pc] / m[k][pc];
+                if f != 0.0 {
+                    for c in 0..D {
+                        m[r][c] -= f * m[k][c];
+                    }
+                }
+            }
+        }
+    }
+    // The free column is perm[D − 1]; set its component to 1, solve the diagonal system.
+    let free = perm[D - 1];
+    let mut n = [0.0; D];
+    n[free] = 1.0;
+    for k in 0..rows {
+        let pc = col_of[k];
+        n[pc] = -m[k][free] / m[k][pc];
+    }
+    let len = dot(&n, &n).sqrt();
+    if !(len.is_finite() && len > 0.0) {
+        return None;
+    }
+    for v in n.iter_mut() {
+        *v /= len;
+    }
+    Some(n)
+}
+
+fn make_facet<const D: usize>(
+    points: &[[f64; D]],
+    mut vertices: [usize; D],
+    interior: &[f64; D],
+    scale: f64,
+) -> Option<Facet<D>> {
+    vertices.sort_unstable();
+    let pts: [[f64; D]; D] = std::array::from_fn(|i| points[vertices[i]]);
+    let mut normal = hyperplane(&pts, scale)?;
+    let mut offset = dot(&normal, &pts[0]);
+    if dot(&normal, interior) > offset {
+        for v in normal.iter_mut() {
+            *v = -*v;
+        }
+        offset = -offset;
+    }
+    Some(Facet { vertices, normal, offset })
+}
+
+/// Picks `D + 1` affinely independent points greedily (each the furthest from the span of those before);
+/// returns them or the rank reached.
+fn initial_simplex<const D: usize>(points: &[[f64; D]], tol: f64) -> Result<Vec<usize>, usize> {
+    let mut centroid = [0.0; D];
+    for p in points {
+        for i in 0..D {
+            centroid[i] += p[i] / points.len() as f64;
+        }
+    }
+    let far = |q: &[f64; D]| (0..D).map(|i| (q[i] - centroid[i]).powi(2)).sum::<f64>();
+    let first =
+        (0..points.len()).max_by(|&a, &b| far(&points[a]).total_cmp(&far(&points[b]))).ok_or(0usize)?;
+    let mut chosen = vec![first];
+    let mut basis: Vec<[f64; D]> = Vec::new(); // orthonormal directions of the span so far
+    while chosen.len() < D + 1 {
+        let o = points[first];
+        let residual = |p: &[f64; D]| {
+            let mut r = [0.0; D];
+            for i in 0..D {
+                r[i] = p[i] - o[i];
+            }
+            for b in &basis {
+                let s = dot(&r, b);
+                for i in 0..D {
+                    r[i] -= s * b[i];
+                }
+            }
+            r
+        };
+        let (best, dist) = (0..points.len())
+            .map(|k| {
+                let r = residual(&points[k]);
+                (k, dot(&r, &r).sqrt())
+            })
+            .max_by(|a, b| a.1.total_cmp(&b.1))
+            .unwrap_or((0, 0.0));
+        if dist <= tol {
+            return Err(basis.len());
+        }
+        let mut r = residual(&points[best]);
+        // Re-orthogonalise once for accuracy.
+        for b in &basis {
+            let s = dot(&r, b);
+            for i in 0..D {
+                r[i] -= s * b[i];
+            }
+        }
+        let len = dot(&r, &r).sqrt();
+        for v in r.iter_mut() {
+            *v /= len;
+        }
+        basis.push(r);
+        chosen.push(best);
+    }
+    Ok(chosen)
+}
+
+impl<const D: usize> Hull<D> {
+    /// The convex hull of `points`. Points within `tolerance` (in the points' units; `0` picks
+    /// `1e-10 ×` the largest coordinate magnitude) outside the current hull are treated as on it.
+    pub fn new(points: &[[f64; D]], tolerance: f64) -> Result<Self, HullError> {
+        if points.iter().flatten().any(|v| !v.is_finite()) {
+            return Err(HullError::NonFinite);
+        }
+        let scale = points.iter().flatten().fold(0.0f64, |m, v| m.max(v.abs())).max(1e-300);
+        let tol = if tolerance > 0.0 { tolerance } else { 1e-10 * scale };
+        let simplex = initial_simplex(points, tol.max(1e-9 * scale))
+            .map_err(|rank| HullError::Flat { rank, dim: D })?;
+        let mut interior = [0.0; D];
+        for &k in &simplex {
+            for i in 0..D {
+                interior[i] += points[k][i] / (D + 1) as f64;
+            }
+        }
+        let mut facets: Vec<Facet<D>> = Vec::with_capacity(64);
+        for skip in 0..=D {
+            let mut v = [0usize; D];
+            let mut j = 0;
+            for (k, &p) in simplex.iter().enumerate() {
+                if k != skip {
+                    v[j] = p;
+                    j += 1;
+                }
+            }
+            let f = make_facet(points, v, &interior, scale).ok_or(HullError::Flat { rank: D - 1, dim: D })?;
+            facets.push(f);
+        }
+        // Remaining points, furthest from the interior point first (fewer facets created and destroyed).
+        let mut order: Vec<usize> = (0..points.len()).filter(|k| !simplex.contains(k)).collect();
+        let d2 = |k: usize| (0..D).map(|i| (points[k][i] - interior[i]).powi(2)).sum::<f64>();
+        order.sort_by(|&a, &b| d2(b).total_cmp(&d2(a)));
+        let mut ridges: HashMap<[usize; D], (usize, u32)> = HashMap::new();
+        let mut visible: Vec<usize> = Vec::new();
+        for &p in &order {
+            visible.clear();
+            for (fi, f) in facets.iter().enumerate() {
+                if dot(&f.normal, &points[p]) - f.offset > tol {
+                    visible.push(fi);
+                }
+            }
+            if visible.is_empty() {
+                continue;
+            }
+            ridges.clear();
+            for &fi in &visible {
+                let f = &facets[fi];
+                for skip in 0..D {
+                    // Ridge key: the D − 1 other vertices, padded with usize::MAX (keys stay sorted).
+                    let mut key = [usize::MAX; D];
+                    let mut j = 0;
+                    for (k, &v) in f.vertices.iter().enumerate() {
+                        if k != skip {
+                            key[j] = v;
+                            j += 1;
+                        }
+                    }
+                    ridges.entry(key).or_insert((fi, 0)).1 += 1;
+                }
+            }
+            let mut new_facets: Vec<Facet<D>> = Vec::new();
+            for (key, &(_, count)) in ridges.iter() {
+                if count == 1 {
+                    let mut v = *key;
+                    v[D - 1] = p;
+                    if let Some(f) = make_facet(points, v, &interior, scale) {
+                        new_facets.push(f);
+                    }
+                }
+            }
+            // Remove visible facets (descending indices so swap_remove keeps the others valid).
+            visible.sort_unstable_by(|a, b| b.cmp(a));
+            for &fi in &visible {
+                facets.swap_remove(fi);
+            }
+            facets.extend(new_facets);
+        }
+        Ok(Self { facets, interior })
+    }
+
+    /// The signed distance from `x` to the hull's boundary, positive inside: `min over facets (offset − n·x)`.
+    pub fn depth(&self, x: &[f64; D]) -> f64 {
+        self.facets.iter().map(|f| f.offset - dot(&f.normal, x)).fold(f64::INFINITY, f64::min)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{RngExt, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    fn check_supporting<const D: usize>(h: &Hull<D>, pts: &[[f64; D]]) {
+        for f in &h.facets {
+            for p in pts {
+                assert!(dot(&f.normal, p) <= f.offset + 1e-9, "a point lies beyond a facet");
+            }
+            for &v in &f.vertices {
+                assert!((dot(&f.normal, &pts[v]) - f.offset).abs() < 1e-9);
+            }
+        }
+    }
+
+    #[test]
+    fn hypercube_inradius_is_one() {
+        let pts: Vec<[f64; 6]> =
+            (0..64).map(|m| std::array::from_fn(|i| if m >> i & 1 == 1 { 1.0 } else { -1.0 })).collect();
+        let h = Hull::new(&pts, 0.0).unwrap();
+        check_supporting(&h, &pts);
+        assert!((h.depth(&[0.0; 6]) - 1.0).abs() < 1e-12);
+        // Every facet lies on one of the 12 cube hyperplanes.
+        for f in &h.facets {
+            let big = f.normal.iter().filter(|v| (v.abs() - 1.0).abs() < 1e-9).count();
+            assert_eq!(big, 1);
+        }
+    }
+
+    #[test]
+    fn cross_polytope_inradius() {
+        // conv(±a_i e_i) has facets sum_i s_i x_i / a_i = 1; inradius 1/sqrt(sum 1/a_i^2).
+        let a = [1.0, 2.0, 0.5, 3.0, 1.5, 0.7];
+        let mut pts = Vec::new();
+        for i in 0..6 {
+            for s in [-1.0, 1.0] {
+                let mut p = [0.0; 6];
+                p[i] = s * a[i];
+                pts.push(p);
+            }
+        }
+        let h = Hull::new(&pts, 0.0).unwrap();
+        check_supporting(&h, &pts);
+        assert_eq!(h.facets.len(), 64);
+        let expected = 1.0 / a.iter().map(|x| 1.0 / (x * x)).sum::<f64>().sqrt();
+        assert!((h.depth(&[0.0; 6]) - expected).abs() < 1e-12);
+    }
+
+    #[test]
+    fn flat_sets_are_reported() {
+        let pts: Vec<[f64; 6]> = (0..20).map(|k| [k as f64, (k * k) as f64, 0.0, 1.0, 0.0, 0.0]).collect();
+        assert!(matches!(Hull::new(&pts, 0.0), Err(HullError::Flat { rank: 2, dim: 6 })));
+    }
+
+    #[test]
+    fn random_hulls_support_every_point_and_match_sampled_support() {
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        for _ in 0..5 {
+            let pts: Vec<[f64; 6]> =
+                (0..60).map(|_| std::array::from_fn(|_| rng.random_range(-1.0..1.0))).collect();
+            let h = Hull::new(&pts, 0.0).unwrap();
+            check_supporting(&h, &pts);
+            // Every input point is inside or on the hull, and the hull's facets are supporting planes that
+            // touch the set; a random direction's support value is never below the hull's depth at 0.
+            let eps = h.depth(&[0.0; 6]);
+            for _ in 0..2000 {
+                let mut u: [f64; 6] = std::array::from_fn(|_| rng.random_range(-1.0..1.0));
+                let n = dot(&u, &u).sqrt();
+                u.iter_mut().for_each(|v| *v /= n);
+                let support = pts.iter().map(|p| dot(&u, p)).fold(f64::NEG_INFINITY, f64::max);
+                assert!(support >= eps - 1e-12);
+            }
+        }
+    }
+
+    #[test]
+    fn square_and_cube_in_low_dimensions() {
+        let sq = [[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0], [0.5, 0.5], [0.2, 0.9]];
+        let h = Hull::<2>::new(&sq, 0.0).unwrap();
+        assert_eq!(h.facets.len(), 4);
+        assert!((h.depth(&[0.5, 0.5]) - 0.5).abs() < 1e-12);
+        let cube: Vec<[f64; 3]> =
+            (0..8).map(|m| std::array::from_fn(|i| (m >> i & 1) as f64)).chain([[0.5, 0.5, 0.5]]).collect();
+        let h = Hull::<3>::new(&cube, 0.0).unwrap();
+        assert_eq!(h.facets.len(), 12);
+        check_supporting(&h, &cube);
+    }
+}

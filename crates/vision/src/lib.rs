@@ -1,1 +1,6 @@
 //! Images and what is found in them: the gripper marks, line segments, junctions, matching.
+
+pub mod image;
+pub mod marks;
+
+pub use image::{GrayImage, ImageError, RgbImage};

@@ -1,0 +1,71 @@
+//! Mark detection and tracking on a 640x480 frame: 4 disks of radius 8 px, background 40, marks 220, noise 5.
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use geometry::Point2;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal};
+use std::hint::black_box;
+use vision::GrayImage;
+use vision::marks::{Detector, MarkConfig, Tracker, select_alike};
+
+/// A frame with disks of radius 8 at `centres` (box-filtered by 8x8 supersampling) and Gaussian noise.
+fn frame(centres: &[(f64, f64)], sigma: f64, seed: u64) -> GrayImage {
+    let (w, h) = (640usize, 480usize);
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let noise = Normal::new(0.0, sigma).unwrap();
+    let mut img = GrayImage::filled(w, h, 0);
+    for v in 0..h {
+        for u in 0..w {
+            let mut val = 40.0;
+            for &(cu, cv) in centres {
+                let (du, dv) = (u as f64 - cu, v as f64 - cv);
+                if du.abs() > 10.0 || dv.abs() > 10.0 {
+                    continue;
+                }
+                let mut inside = 0;
+                for i in 0..8 {
+                    for j in 0..8 {
+                        let x = du - 0.5 + (i as f64 + 0.5) / 8.0;
+                        let y = dv - 0.5 + (j as f64 + 0.5) / 8.0;
+                        inside += (x * x + y * y <= 64.0) as i32;
+                    }
+                }
+                val += 180.0 * inside as f64 / 64.0;
+            }
+            let n: f64 = noise.sample(&mut rng);
+            img.set(u, v, (val + n).round().clamp(0.0, 255.0) as u8);
+        }
+    }
+    img
+}
+
+fn bench(c: &mut Criterion) {
+    let a = [(250.3, 180.6), (390.7, 190.2), (320.1, 300.9), (300.5, 240.4)];
+    let b: Vec<(f64, f64)> = a.iter().map(|&(u, v)| (u + 1.3, v - 0.8)).collect();
+    let (fa, fb) = (frame(&a, 5.0, 1), frame(&b, 5.0, 2));
+    let cfg = MarkConfig::default();
+    let mut det = Detector::new(&cfg).unwrap();
+    assert_eq!(select_alike(det.detect(&fa), 4).unwrap().len(), 4);
+    c.bench_function("detect_640x480_4_marks", |bch| {
+        bch.iter(|| black_box(det.detect(black_box(&fa)).len()))
+    });
+    let initial = select_alike(det.detect(&fa), 4).unwrap();
+    let mut tracker = Tracker::new(&initial, &cfg).unwrap();
+    let mut flip = false;
+    c.bench_function("track_4_marks", |bch| {
+        bch.iter(|| {
+            flip = !flip;
+            let img = if flip { &fb } else { &fa };
+            let out = tracker.update(black_box(img), None);
+            black_box(out.iter().flatten().count())
+        })
+    });
+    let predicted: Vec<Point2> = initial.iter().map(|b| b.centre).collect();
+    c.bench_function("track_4_marks_predicted", |bch| {
+        bch.iter(|| black_box(tracker.update(black_box(&fa), Some(&predicted)).iter().flatten().count()))
+    });
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);

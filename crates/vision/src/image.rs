@@ -1,0 +1,267 @@
+//! 8-bit grayscale and RGB images, row-major, and their I/O (PNG, JPEG, PGM/PPM) through the `image` crate.
+//!
+//! Pixel `(u, v)` = column `u`, row `v`; its centre is at the integer coordinates `(u, v)` (design brief, section 0).
+
+use std::path::Path;
+
+/// Reasons an image cannot be made, read or written.
+#[derive(Debug, thiserror::Error)]
+pub enum ImageError {
+    /// The file could not be opened or decoded (missing, not an image, truncated, unsupported format).
+    #[error("cannot read image `{path}`: {reason}")]
+    Unreadable {
+        /// The file's path.
+        path: String,
+        /// What the decoder or the file system said.
+        reason: String,
+    },
+    /// The image has no pixels.
+    #[error("image `{0}` is empty (0 pixels); give an image with at least one pixel")]
+    Empty(String),
+    /// The pixel buffer does not match the size.
+    #[error("pixel buffer of {len} bytes does not match {width}x{height}x{channels}")]
+    SizeMismatch {
+        /// Width, pixels.
+        width: usize,
+        /// Height, pixels.
+        height: usize,
+        /// Channels per pixel.
+        channels: usize,
+        /// Bytes given.
+        len: usize,
+    },
+    /// The image could not be written.
+    #[error("cannot write image `{path}`: {reason}")]
+    Unwritable {
+        /// The file's path.
+        path: String,
+        /// What the encoder or the file system said.
+        reason: String,
+    },
+}
+
+/// An 8-bit grayscale image, row-major, `data[v * width + u]`.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct GrayImage {
+    width: usize,
+    height: usize,
+    data: Vec<u8>,
+}
+
+impl GrayImage {
+    /// A `width × height` image filled with `value`.
+    pub fn filled(width: usize, height: usize, value: u8) -> Self {
+        Self { width, height, data: vec![value; width * height] }
+    }
+
+    /// An image from row-major pixels; an error when `data.len() != width * height`.
+    pub fn from_vec(width: usize, height: usize, data: Vec<u8>) -> Result<Self, ImageError> {
+        if data.len() != width * height {
+            return Err(ImageError::SizeMismatch { width, height, channels: 1, len: data.len() });
+        }
+        Ok(Self { width, height, data })
+    }
+
+    /// Width, pixels.
+    #[inline]
+    pub fn width(&self) -> usize {
+        self.width
+    }
+
+    /// Height, pixels.
+    #[inline]
+    pub fn height(&self) -> usize {
+        self.height
+    }
+
+    /// The row-major pixels.
+    #[inline]
+    pub fn data(&self) -> &[u8] {
+        &self.data
+    }
+
+    /// The row-major pixels, mutable.
+    #[inline]
+    pub fn data_mut(&mut self) -> &mut [u8] {
+        &mut self.data
+    }
+
+    /// The pixel at column `u`, row `v` (panics outside the image, like slice indexing).
+    #[inline]
+    pub fn get(&self, u: usize, v: usize) -> u8 {
+        self.data[v * self.width + u]
+    }
+
+    /// Sets the pixel at column `u`, row `v`.
+    #[inline]
+    pub fn set(&mut self, u: usize, v: usize, value: u8) {
+        self.data[v * self.width + u] = value;
+    }
+
+    /// Row `v` as a slice.
+    #[inline]
+    pub fn row(&self, v: usize) -> &[u8] {
+        &self.data[v * self.width..(v + 1) * self.width]
+    }
+
+    /// Reads a PNG, JPEG, PGM or PPM file (colour is converted to luma); an error when unreadable or empty.
+    pub fn open(path: impl AsRef<Path>) -> Result<Self, ImageError> {
+        let path = path.as_ref();
+        let name = path.display().to_string();
+        let img = ::image::ImageReader::open(path)
+            .map_err(|e| ImageError::Unreadable { path: name.clone(), reason: e.to_string() })?
+            .with_guessed_format()
+            .map_err(|e| ImageError::Unreadable { path: name.clone(), reason: e.to_string() })?
+            .decode()
+            .map_err(|e| ImageError::Unreadable { path: name.clone(), reason: e.to_string() })?;
+        let luma = img.to_luma8();
+        let (w, h) = (luma.width() as usize, luma.height() as usize);
+        if w == 0 || h == 0 {
+            return Err(ImageError::Empty(name));
+        }
+        Self::from_vec(w, h, luma.into_raw())
+    }
+
+    /// Decodes an in-memory PNG, JPEG, PGM or PPM file.
+    pub fn decode(bytes: &[u8]) -> Result<Self, ImageError> {
+        let name = "<memory>".to_string();
+        let img = ::image::load_from_memory(bytes)
+            .map_err(|e| ImageError::Unreadable { path: name.clone(), reason: e.to_string() })?;
+        let luma = img.to_luma8();
+        let (w, h) = (luma.width() as usize, luma.height() as usize);
+        if w == 0 || h == 0 {
+            return Err(ImageError::Empty(name));
+        }
+        Self::from_vec(w, h, luma.into_raw())
+    }
+
+    /// Writes the image; the format follows the extension (`.png`, `.pgm`, `.jpg`/`.jpeg`).
+    pub fn save(&self, path: impl AsRef<Path>) -> Result<(), ImageError> {
+        save_buffer(path.as_ref(), &self.data, self.width, self.height, ::image::ExtendedColorType::L8)
+    }
+}
+
+/// An 8-bit RGB image, row-major, `data[3 (v * width + u) + c]`.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct RgbImage {
+    width: usize,
+    height: usize,
+    data: Vec<u8>,
+}
+
+impl RgbImage {
+    /// An image from row-major interleaved RGB pixels; an error when `data.len() != 3 width height`.
+    pub fn from_vec(width: usize, height: usize, data: Vec<u8>) -> Result<Self, ImageError> {
+        if data.len() != 3 * width * height {
+            return Err(ImageError::SizeMismatch { width, height, channels: 3, len: data.len() });
+        }
+        Ok(Self { width, height, data })
+    }
+
+    /// Width, pixels.
+    pub fn width(&self) -> usize {
+        self.width
+    }
+
+    /// Height, pixels.
+    pub fn height(&self) -> usize {
+        self.height
+    }
+
+    /// The interleaved RGB bytes.
+    pub fn data(&self) -> &[u8] {
+        &self.data
+    }
+
+    /// The pixel `[r, g, b]` at column `u`, row `v`.
+    pub fn get(&self, u: usize, v: usize) -> [u8; 3] {
+        let i = 3 * (v * self.width + u);
+        [self.data[i], self.data[i + 1], self.data[i + 2]]
+    }
+
+    /// Luma (Rec. 709 weights 0.2126, 0.7152, 0.0722, as the `image` crate's decoder) of every pixel.
+    pub fn to_gray(&self) -> GrayImage {
+        let data = self
+            .data
+            .chunks_exact(3)
+            .map(|p| {
+                let y = 0.2126 * p[0] as f32 + 0.7152 * p[1] as f32 + 0.0722 * p[2] as f32;
+                y.round().clamp(0.0, 255.0) as u8
+            })
+            .collect();
+        GrayImage { width: self.width, height: self.height, data }
+    }
+
+    /// Writes the image; the format follows the extension (`.png`, `.ppm`, `.jpg`/`.jpeg`).
+    pub fn save(&self, path: impl AsRef<Path>) -> Result<(), ImageError> {
+        save_buffer(path.as_ref(), &self.data, self.width, self.height, ::image::ExtendedColorType::Rgb8)
+    }
+}
+
+fn save_buffer(
+    path: &Path,
+    data: &[u8],
+    width: usize,
+    height: usize,
+    colour: ::image::ExtendedColorType,
+) -> Result<(), ImageError> {
+    let name = path.display().to_string();
+    if width == 0 || height == 0 {
+        return Err(ImageError::Empty(name));
+    }
+    ::image::save_buffer(path, data, width as u32, height as u32, colour)
+        .map_err(|e| ImageError::Unwritable { path: name, reason: e.to_string() })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn ramp() -> GrayImage {
+        let mut img = GrayImage::filled(7, 5, 0);
+        for v in 0..5 {
+            for u in 0..7 {
+                img.set(u, v, (u * 30 + v * 7) as u8);
+            }
+        }
+        img
+    }
+
+    #[test]
+    fn png_and_pgm_round_trip_exactly() {
+        let dir = std::env::temp_dir().join(format!("servograsp-image-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let img = ramp();
+        for ext in ["png", "pgm"] {
+            let p = dir.join(format!("ramp.{ext}"));
+            img.save(&p).unwrap();
+            assert_eq!(GrayImage::open(&p).unwrap(), img, "{ext}");
+        }
+        let jpg = dir.join("ramp.jpg");
+        img.save(&jpg).unwrap();
+        let back = GrayImage::open(&jpg).unwrap();
+        assert_eq!((back.width(), back.height()), (7, 5));
+        let rgb = RgbImage::from_vec(2, 1, vec![255, 0, 0, 10, 20, 30]).unwrap();
+        let p = dir.join("rgb.ppm");
+        rgb.save(&p).unwrap();
+        let g = GrayImage::open(&p).unwrap();
+        assert_eq!(g.width(), 2);
+        assert!((g.get(0, 0) as i32 - 54).abs() <= 1, "luma of red: {}", g.get(0, 0));
+        assert_eq!(rgb.to_gray().get(0, 0), g.get(0, 0));
+        std::fs::remove_dir_all(&dir).ok();
+    }
+
+    #[test]
+    fn unreadable_and_empty_images_are_errors() {
+        assert!(matches!(GrayImage::open("/nonexistent/x.png"), Err(ImageError::Unreadable { .. })));
+        assert!(matches!(GrayImage::decode(b"not an image"), Err(ImageError::Unreadable { .. })));
+        // A PGM header declaring 0 x 0 pixels.
+        match GrayImage::decode(b"P5\n0 0\n255\n") {
+            Err(ImageError::Empty(_)) | Err(ImageError::Unreadable { .. }) => {}
+            other => panic!("expected an error, got {other:?}"),
+        }
+        assert!(GrayImage::from_vec(3, 3, vec![0; 8]).is_err());
+        let e = GrayImage::filled(0, 0, 0).save(std::env::temp_dir().join("servograsp-empty.png"));
+        assert!(matches!(e, Err(ImageError::Empty(_))));
+    }
+}

@@ -1,0 +1,275 @@
+//! Labelling at start: which image blob is which mark `B_j`. The 4 marks look alike, so every one of the
+//! 24 assignments gets a pose (iterative weak perspective, then Levenberg–Marquardt on the reprojection
+//! error) and the assignment with the lowest reprojection error wins; it is ambiguous when the runner-up is
+//! almost as good.
+//!
+//! The small pose routine here serves labelling only; the project's pose estimator is `estimation::pose`.
+
+use super::MarkError;
+use geometry::{Intrinsics, Mat3, Point2, Point3, Pose, Vec3};
+use nalgebra::{Matrix6, Vector6};
+
+/// The outcome of labelling 4 image marks.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Labelling {
+    /// `order[j]` = index of the image point that is mark `B_j`.
+    pub order: [usize; 4],
+    /// The pose `camera_T_gripper` for this labelling.
+    pub camera_T_gripper: Pose,
+    /// RMS reprojection error of the best labelling, pixels.
+    pub error: f64,
+    /// RMS reprojection error of the second-best labelling, pixels.
+    pub runner_up: f64,
+}
+
+impl Labelling {
+    /// Whether the runner-up labelling is within a factor `ratio` of the best (then the labelling is not
+    /// trustworthy: choose a less symmetric mark layout or move the gripper).
+    pub fn is_ambiguous(&self, ratio: f64) -> bool {
+        self.runner_up < ratio * self.error.max(0.05)
+    }
+}
+
+/// Labels 4 image points (pixels, any order) as the marks `model[j]` (gripper frame, metres).
+pub fn label_marks(image: &[Point2], model: &[Point3], k: &Intrinsics) -> Result<Labelling, MarkError> {
+    label_impl(image, model, k, None)
+}
+
+/// Labels as [`label_marks`], keeping only labellings whose pose is within `max_angle` radians of the
+/// `prior` `camera_T_gripper` that the arm's rough kinematics give.
+pub fn label_marks_near(
+    image: &[Point2],
+    model: &[Point3],
+    k: &Intrinsics,
+    prior: &Pose,
+    max_angle: f64,
+) -> Result<Labelling, MarkError> {
+    label_impl(image, model, k, Some((prior, max_angle)))
+}
+
+fn label_impl(
+    image: &[Point2],
+    model: &[Point3],
+    k: &Intrinsics,
+    prior: Option<(&Pose, f64)>,
+) -> Result<Labelling, MarkError> {
+    if image.len() != 4 || model.len() != 4 {
+        return Err(MarkError::BadLabellingInput("give exactly 4 of each"));
+    }
+    let d = Mat3::from_rows(&[
+        (model[1] - model[0]).transpose(),
+        (model[2] - model[0]).transpose(),
+        (model[3] - model[0]).transpose(),
+    ]);
+    let scale = d.norm().max(1e-12);
+    if d.determinant().abs() < 1e-6 * scale.powi(3) {
+        return Err(MarkError::BadLabellingInput("the model marks are coplanar"));
+    }
+    let norm: Vec<(f64, f64)> = image.iter().map(|p| k.normalize(p)).collect();
+    let mut results: Vec<([usize; 4], Pose, f64)> = Vec::with_capacity(24);
+    for order in permutations4() {
+        let x = [norm[order[0]], norm[order[1]], norm[order[2]], norm[order[3]]];
+        let m = [model[0], model[1], model[2], model[3]];
+        if let Some(pose) = pose4(&m, &x) {
+            let err = rms_pixels(&pose, &m, &x, k);
+            let plausible = prior.is_none_or(|(p, a)| pose.rotation.angle_to(&p.rotation) <= a);
+            if err.is_finite() && plausible {
+                results.push((order, pose, err));
+            }
+        }
+    }
+    results.sort_by(|a, b| a.2.total_cmp(&b.2));
+    let Some(&(order, camera_T_gripper, error)) = results.first() else {
+        return Err(MarkError::NoPose);
+    };
+    let runner_up = results.get(1).map_or(f64::INFINITY, |r| r.2);
+    Ok(Labelling { order, camera_T_gripper, error, runner_up })
+}
+
+fn permutations4() -> Vec<[usize; 4]> {
+    let mut out = Vec::with_capacity(24);
+    for a in 0..4 {
+        for b in 0..4 {
+            for c in 0..4 {
+                for d in 0..4 {
+                    if a != b && a != c && a != d && b != c && b != d && c != d {
+                        out.push([a, b, c, d]);
+                    }
+                }
+            }
+        }
+    }
+    out
+}
+
+fn rms_pixels(pose: &Pose, m: &[Point3; 4], x: &[(f64, f64); 4], k: &Intrinsics) -> f64 {
+    let mut s = 0.0;
+    for (p, &(xn, yn)) in m.iter().zip(x) {
+        let c = pose * p;
+        if c.z <= 0.0 {
+            return f64::INFINITY;
+        }
+        let (du, dv) = (k.fx * (c.x / c.z - xn), k.fy * (c.y / c.z - yn));
+        s += du * du + dv * dv;
+    }
+    (s / 4.0).sqrt()
+}
+
+/// Pose from 4 non-coplanar points and their normalized image coordinates: iterative weak perspective
+/// (DeMenthon–Davis POSIT, design brief section 3) then Levenberg–Marquardt; `None` when it ends behind
+/// the camera.
+fn pose4(m: &[Point3; 4], x: &[(f64, f64); 4]) -> Option<Pose> {
+    let a =
+        Mat3::from_rows(&[(m[1] - m[0]).transpose(), (m[2] - m[0]).transpose(), (m[3] - m[0]).transpose()]);
+    let bm = a.try_inverse()?;
+    let mut eps = [0.0f64; 3];
+    let mut pose = Pose::identity();
+    for _ in 0..30 {
+        let xs = Vec3::new(
+            x[1].0 * (1.0 + eps[0]) - x[0].0,
+            x[2].0 * (1.0 + eps[1]) - x[0].0,
+            x[3].0 * (1.0 + eps[2]) - x[0].0,
+        );
+        let ys = Vec3::new(
+            x[1].1 * (1.0 + eps[0]) - x[0].1,
+            x[2].1 * (1.0 + eps[1]) - x[0].1,
+            x[3].1 * (1.0 + eps[2]) - x[0].1,
+        );
+        let (i, j) = (bm * xs, bm * ys);
+        let (ni, nj) = (i.norm(), j.norm());
+        if ni < 1e-12 || nj < 1e-12 {
+            return None;
+        }
+        let tz = 2.0 / (ni + nj);
+        let (i, j) = (i / ni, j / nj);
+        let kk = i.cross(&j);
+        let r = geometry::rotation::nearest_rotation(&Mat3::from_rows(&[
+            i.transpose(),
+            j.transpose(),
+            kk.transpose(),
+        ]));
+        let t = Vec3::new(x[0].0 * tz, x[0].1 * tz, tz) - r * m[0].coords;
+        pose = geometry::se3::pose_from_parts(&r, &t);
+        let k3 = r.row(2).transpose();
+        let new: [f64; 3] = std::array::from_fn(|q| k3.dot(&(m[q + 1] - m[0])) / tz);
+        let change = (0..3).map(|q| (new[q] - eps[q]).abs()).fold(0.0, f64::max);
+        eps = new;
+        if change < 1e-8 {
+            break;
+        }
+    }
+    // Levenberg–Marquardt on the normalized reprojection error, body-frame updates pose ← pose · exp(δ).
+    let mut lambda = 1e-3;
+    let mut cost = cost4(&pose, m, x)?;
+    for _ in 0..20 {
+        let mut jtj = Matrix6::zeros();
+        let mut jte = Vector6::zeros();
+        for (p, &(xn, yn)) in m.iter().zip(x) {
+            let c = pose * p;
+            let (r, iz) = (pose.rotation.to_rotation_matrix().into_inner(), 1.0 / c.z);
+            let pi = nalgebra::Matrix2x3::new(iz, 0.0, -c.x * iz * iz, 0.0, iz, -c.y * iz * iz);
+            let mut g = nalgebra::Matrix3x6::zeros();
+            g.fixed_view_mut::<3, 3>(0, 0).copy_from(&Mat3::identity());
+            g.fixed_view_mut::<3, 3>(0, 3).copy_from(&(-geometry::skew(&p.coords)));
+            let jac = pi * r * g;
+            let e = nalgebra::Vector2::new(c.x * iz - xn, c.y * iz - yn);
+            jtj += jac.transpose() * jac;
+            jte += jac.transpose() * e;
+        }
+        let mut improved = false;
+        for _ in 0..8 {
+            let mut a = jtj;
+            for q in 0..6 {
+                a[(q, q)] += lambda * (1.0 + jtj[(q, q)]);
+            }
+            let Some(ch) = a.cholesky() else {
+                lambda *= 10.0;
+                continue;
+            };
+            let delta = -ch.solve(&jte);
+            let trial = pose * geometry::se3::exp(&delta);
+            match cost4(&trial, m, x) {
+                Some(c) if c < cost => {
+                    pose = trial;
+                    let done = cost - c < 1e-16;
+                    cost = c;
+                    lambda = (lambda * 0.3).max(1e-9);
+                    improved = !done;
+                    break;
+                }
+                _ => lambda *= 10.0,
+            }
+        }
+        if !improved {
+            break;
+        }
+    }
+    (0..4).all(|q| (pose * m[q]).z > 0.0).then_some(pose)
+}
+
+fn cost4(pose: &Pose, m: &[Point3; 4], x: &[(f64, f64); 4]) -> Option<f64> {
+    let mut s = 0.0;
+    for (p, &(xn, yn)) in m.iter().zip(x) {
+        let c = pose * p;
+        if c.z <= 1e-9 {
+            return None;
+        }
+        s += (c.x / c.z - xn).powi(2) + (c.y / c.z - yn).powi(2);
+    }
+    Some(s)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use geometry::rotation::from_axis_angle;
+
+    /// Tetrahedral marks (6 × 4 cm base, apex 5 cm), design brief section 2.
+    pub(crate) fn marks() -> [Point3; 4] {
+        [
+            Point3::new(-0.03, -0.02, 0.0),
+            Point3::new(0.04, -0.01, 0.0),
+            Point3::new(-0.005, 0.03, 0.0),
+            Point3::new(0.01, 0.0, -0.05),
+        ]
+    }
+
+    #[test]
+    fn finds_the_true_labelling_for_many_poses() {
+        let k = Intrinsics::centred(800.0, 640, 480);
+        let m = marks();
+        let mut min_runner_up = f64::INFINITY;
+        for trial in 0..30 {
+            let a = trial as f64 * 0.7;
+            let axis = Vec3::new(a.sin(), a.cos(), 0.4 + 0.1 * (trial % 3) as f64).normalize();
+            let rot = from_axis_angle(
+                &axis,
+                0.3 + 0.1 * (trial % 7) as f64 + std::f64::consts::PI * (trial % 2) as f64,
+            );
+            let pose = Pose::from_parts(nalgebra::Translation3::new(0.02 * a.cos(), -0.03, 0.7), rot);
+            let proj: Vec<Point2> = m.iter().map(|p| k.project(&(pose * p)).unwrap()).collect();
+            // Shuffle: image index i holds mark perm[i].
+            let perm = [[2, 0, 3, 1], [3, 2, 1, 0], [1, 3, 0, 2]][trial % 3];
+            let mut img = vec![Point2::origin(); 4];
+            for i in 0..4 {
+                img[i] = proj[perm[i]];
+            }
+            let lab = label_marks(&img, &m, &k).unwrap();
+            for j in 0..4 {
+                assert_eq!(perm[lab.order[j]], j, "trial {trial}: {lab:?}");
+            }
+            assert!(lab.error < 1e-6, "trial {trial}: {lab:?}");
+            min_runner_up = min_runner_up.min(lab.runner_up);
+            // A kinematic prior 20 degrees off still selects the true labelling.
+            let prior = pose * geometry::se3::exp(&geometry::Vec6::new(0.01, 0.0, 0.02, 0.2, -0.25, 0.1));
+            let near = label_marks_near(&img, &m, &k, &prior, 0.6).unwrap();
+            assert_eq!(near.order, lab.order);
+            assert!(geometry::se3::distance(&lab.camera_T_gripper, &pose).0 < 1e-6);
+        }
+        // Noise-free, the true labelling always wins; with 4 marks the runner-up can come within a few
+        // tenths of a pixel (8 equations, 6 unknowns), hence the kinematic prior.
+        assert!(min_runner_up > 0.15, "runner-up {min_runner_up}");
+        let flat = [m[0], m[1], m[2], Point3::new(0.01, 0.01, 0.0)];
+        assert!(label_marks(&[Point2::origin(); 4], &flat, &k).is_err());
+    }
+}

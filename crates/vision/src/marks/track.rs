@@ -1,0 +1,281 @@
+//! Frame-to-frame tracking of `n` marks with identity kept: a windowed search around each predicted
+//! position, conflicts resolved so that two marks never take the same blob, lost marks predicted from the
+//! visible ones and recovered by re-detection.
+
+use super::detect::Detector;
+use super::measure::{Blob, Measurer};
+use super::{MarkConfig, MarkError};
+use crate::image::GrayImage;
+use geometry::Point2;
+use nalgebra::Vector2;
+
+#[derive(Debug, Clone, Copy)]
+struct Track {
+    /// Last measured (or predicted, when lost) position.
+    pos: Point2,
+    /// Image velocity, pixels per frame.
+    vel: Vector2<f64>,
+    /// The last measurement, for the size and contrast gates.
+    last: Blob,
+    /// Frames since the last measurement.
+    lost: u32,
+}
+
+/// Follows `n` marks through a sequence; mark `i` keeps index `i`.
+#[derive(Debug, Clone)]
+pub struct Tracker {
+    measurer: Measurer,
+    detector: Detector,
+    tracks: Vec<Track>,
+    /// Positions of the last frame in which every mark was seen (reference for predicting lost ones).
+    reference: Vec<Point2>,
+    found: Vec<Option<Blob>>,
+    out: Vec<Option<Point2>>,
+    frame: u64,
+}
+
+impl Tracker {
+    /// Starts tracking the given blobs (mark `i` = `initial[i]`, e.g. after labelling).
+    pub fn new(initial: &[Blob], cfg: &MarkConfig) -> Result<Self, MarkError> {
+        cfg.validate()?;
+        if initial.is_empty() {
+            return Err(MarkError::TooFew { found: 0, expected: 1 });
+        }
+        let tracks = initial
+            .iter()
+            .map(|b| Track { pos: b.centre, vel: Vector2::zeros(), last: *b, lost: 0 })
+            .collect();
+        Ok(Self {
+            measurer: Measurer::new(cfg),
+            detector: Detector::new(cfg)?,
+            tracks,
+            reference: initial.iter().map(|b| b.centre).collect(),
+            found: vec![None; initial.len()],
+            out: vec![None; initial.len()],
+            frame: 0,
+        })
+    }
+
+    /// Number of marks tracked.
+    pub fn len(&self) -> usize {
+        self.tracks.len()
+    }
+
+    /// Whether no mark is tracked (never: a tracker starts with at least one).
+    pub fn is_empty(&self) -> bool {
+        self.tracks.is_empty()
+    }
+
+    /// The last measurement of each mark (`None` while it is lost).
+    pub fn blobs(&self) -> &[Option<Blob>] {
+        &self.found
+    }
+
+    /// Tracks one frame. `predicted` (one per mark, pixels) are where the servo loop expects the marks from
+    /// its last command; without it a constant-velocity prediction is used. Returns each mark's centre, or
+    /// `None` for a mark not seen in this frame (hidden, out of the image, or merged with another blob).
+    pub fn update(&mut self, img: &GrayImage, predicted: Option<&[Point2]>) -> &[Option<Point2>] {
+        self.frame += 1;
+        let n = self.tracks.len();
+        let cfg = *self.measurer.config();
+        for i in 0..n {
+            let t = self.tracks[i];
+            let p = match predicted {
+                Some(p) if p.len() == n && p[i].x.is_finite() && p[i].y.is_finite() => p[i],
+                _ if t.lost == 0 => t.pos + t.vel,
+                _ => self.predict_lost(i).unwrap_or(t.pos),
+            };
+            let radius = if t.lost == 0 { cfg.search_radius } else { 2.0 * cfg.search_radius };
+            self.found[i] = search(&mut self.measurer, img, p, radius, &t.last);
+        }
+        // Two marks never share a blob: the one whose prediction is farther gives it up.
+        for i in 0..n {
+            for j in i + 1..n {
+                if let (Some(a), Some(b)) = (self.found[i], self.found[j])
+                    && (a.centre - b.centre).norm() < 0.5 * (a.radius + b.radius)
+                {
+                    let di = (a.centre - self.tracks[i].pos).norm();
+                    let dj = (b.centre - self.tracks[j].pos).norm();
+                    if di <= dj {
+                        self.found[j] = None;
+                    } else {
+                        self.found[i] = None;
+                    }
+                }
+            }
+        }
+        // Re-detection over the whole image for marks lost for a while (every 5th frame).
+        let long_lost = (0..n).any(|i| self.found[i].is_none() && self.tracks[i].lost >= 2);
+        if long_lost && self.frame.is_multiple_of(5) {
+            self.redetect(img);
+        }
+        for i in 0..n {
+            let t = &mut self.tracks[i];
+            match self.found[i] {
+                Some(b) => {
+                    t.vel = if t.lost == 0 { b.centre - t.pos } else { Vector2::zeros() };
+                    t.pos = b.centre;
+                    t.last = b;
+                    t.lost = 0;
+                }
+                None => {
+                    t.lost += 1;
+                }
+            }
+            self.out[i] = self.found[i].map(|b| b.centre);
+        }
+        if self.found.iter().all(|f| f.is_some()) {
+            for i in 0..n {
+                self.reference[i] = self.tracks[i].pos;
+            }
+        } else {
+            for i in 0..n {
+                if self.found[i].is_none()
+                    && let Some(p) = self.predict_lost(i)
+                {
+                    self.tracks[i].pos = p;
+                }
+            }
+        }
+        &self.out
+    }
+
+    /// Predicts mark `i` from the visible marks by the similarity (2 visible) or affine map (3 or more)
+    /// taking their reference positions to their current ones.
+    fn predict_lost(&self, i: usize) -> Option<Point2> {
+        let vis: Vec<usize> =
+            (0..self.tracks.len()).filter(|&j| j != i && self.tracks[j].lost == 0).collect();
+        let r = &self.reference;
+        if vis.len() >= 3 {
+            // Least-squares affine map: [u v 1] A = [u' v'].
+            let mut ata = nalgebra::Matrix3::zeros();
+            let mut atb = nalgebra::Matrix3x2::zeros();
+            for &j in &vis {
+                let a = nalgebra::Vector3::new(r[j].x, r[j].y, 1.0);
+                let b = self.tracks[j].pos;
+                ata += a * a.transpose();
+                atb += a * nalgebra::RowVector2::new(b.x, b.y);
+            }
+            let m = ata.try_inverse()? * atb;
+            let q = nalgebra::RowVector3::new(r[i].x, r[i].y, 1.0) * m;
+            return Some(Point2::new(q[0], q[1]));
+        }
+        if vis.len() == 2 {
+            let (a, b) = (vis[0], vis[1]);
+            let (ra, rb, ca, cb) = (r[a], r[b], self.tracks[a].pos, self.tracks[b].pos);
+            let (dr, dc) = (rb - ra, cb - ca);
+            let den = dr.norm_squared();
+            if den < 1e-9 {
+                return None;
+            }
+            // Complex ratio dc / dr = similarity.
+            let (s, c) = ((dr.x * dc.y - dr.y * dc.x) / den, (dr.x * dc.x + dr.y * dc.y) / den);
+            let q = r[i] - ra;
+            return Some(ca + Vector2::new(c * q.x - s * q.y, s * q.x + c * q.y));
+        }
+        None
+    }
+
+    /// Re-detects lost marks over the whole image: each takes the unused mark-like blob nearest to its
+    /// predicted position that matches its size and contrast.
+    fn redetect(&mut self, img: &GrayImage) {
+        let n = self.tracks.len();
+        let blobs = self.detector.detect(img).to_vec();
+        for i in 0..n {
+            if self.found[i].is_some() {
+                continue;
+            }
+            let p = self.predict_lost(i).unwrap_or(self.tracks[i].pos);
+            let last = self.tracks[i].last;
+            let mut best: Option<(f64, Blob)> = None;
+            for b in &blobs {
+                let used = self.found.iter().flatten().any(|f| (f.centre - b.centre).norm() < f.radius);
+                if used || !alike(b, &last) {
+                    continue;
+                }
+                let d = (b.centre - p).norm();
+                if d < 4.0 * self.measurer.config().search_radius && best.is_none_or(|(bd, _)| d < bd) {
+                    best = Some((d, *b));
+                }
+            }
+            self.found[i] = best.map(|(_, b)| b);
+        }
+    }
+}
+
+fn alike(b: &Blob, last: &Blob) -> bool {
+    let ar = b.area / last.area;
+    let cr = b.contrast / last.contrast;
+    (0.5..2.0).contains(&ar) && (0.5..2.0).contains(&cr)
+}
+
+/// Searches the square of half-width `radius` around `p` for the blob nearest to `p` that is alike `last`.
+fn search(m: &mut Measurer, img: &GrayImage, p: Point2, radius: f64, last: &Blob) -> Option<Blob> {
+    let (w, h) = (img.width() as i64, img.height() as i64);
+    let thr = (last.background + 0.5 * last.contrast).clamp(0.0, 255.0) as u8;
+    let pu = p.x.round() as i64;
+    let pv = p.y.round() as i64;
+    if pu < -(radius as i64) || pv < -(radius as i64) || pu >= w + radius as i64 || pv >= h + radius as i64 {
+        return None;
+    }
+    let accept = |b: &Blob| alike(b, last);
+    // The pixel nearest to the prediction first: usually inside the mark.
+    let (cu, cv) = (pu.clamp(0, w - 1), pv.clamp(0, h - 1));
+    if img.get(cu as usize, cv as usize) >= thr
+        && let Ok(b) = m.measure(img, (cu as usize, cv as usize), last.background)
+        && accept(&b)
+        && (b.centre - p).norm() < 0.5 * b.radius
+    {
+        return Some(b);
+    }
+    // Sparse scan of the window, seeds ordered by distance to the prediction.
+    let stride = ((0.9 * last.radius).floor() as i64).max(1);
+    let r = radius.ceil() as i64;
+    let mut best: Option<(f64, Blob)> = None;
+    let mut ring = 0;
+    while ring * stride <= r {
+        // Seeds on the square ring at Chebyshev distance `ring * stride`.
+        let d = ring * stride;
+        let mut visit = |su: i64, sv: i64, best: &mut Option<(f64, Blob)>| {
+            if su < 0 || sv < 0 || su >= w || sv >= h || img.get(su as usize, sv as usize) < thr {
+                return;
+            }
+            if let Some((_, b)) = best
+                && (b.centre.x - su as f64).powi(2) + (b.centre.y - sv as f64).powi(2)
+                    <= (b.radius + 1.0).powi(2)
+            {
+                return;
+            }
+            if let Ok(b) = m.measure(img, (su as usize, sv as usize), last.background)
+                && accept(&b)
+            {
+                let dist = (b.centre - p).norm();
+                if best.is_none_or(|(bd, _)| dist < bd) {
+                    *best = Some((dist, b));
+                }
+            }
+        };
+        if d == 0 {
+            visit(pu, pv, &mut best);
+        } else {
+            let mut k = -d;
+            while k <= d {
+                visit(pu + k, pv - d, &mut best);
+                visit(pu + k, pv + d, &mut best);
+                if k != -d && k != d {
+                    visit(pu - d, pv + k, &mut best);
+                    visit(pu + d, pv + k, &mut best);
+                }
+                k += stride;
+            }
+        }
+        // A blob found closer than the next ring of seeds cannot be beaten by farther seeds' blobs by much.
+        if let Some((bd, b)) = best
+            && bd < 0.5 * b.radius
+        {
+            break;
+        }
+        ring += 1;
+    }
+    best.map(|(_, b)| b)
+}

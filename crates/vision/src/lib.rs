@@ -1,1 +1,5 @@
 //! Images and what is found in them: the gripper marks, line segments, junctions, matching.
+
+pub mod junctions;
+pub mod network;
+pub mod segments;

@@ -1,0 +1,267 @@
+//! Straight line segments of an 8-bit grayscale image, sub-pixel and validated a contrario.
+//!
+//! Pipeline (see `docs/localization.md`):
+//! 1. Sobel gradient; non-maximum suppression along the quantized gradient direction; each edge pixel gets a
+//!    sub-pixel position on the ridge of the gradient magnitude (parabola through three samples).
+//! 2. Edge pixels are linked into chains that follow the edge tangent and keep the gradient polarity.
+//! 3. Chains are cut into straight pieces by growing a total-least-squares line while every new sub-pixel point
+//!    stays within `fit_tolerance` of it (EDLines-style, linear time).
+//! 4. Near-collinear pieces separated by a small gap are merged (one TLS fit over the union of their points).
+//! 5. Each piece is validated a contrario (Desolneux-Moisan-Morel, as in LSD and EDLines): along the segment,
+//!    count the pixels whose gradient direction agrees with the segment normal within 22.5 degrees; keep the
+//!    segment when the number of false alarms `N_tests * B(n, k, 1/8)` is at most `10^log_eps`.
+//!
+//! Pixel convention (ALGORITHMS.md section 0): the centre of the pixel in column j, row i is `(u, v) = (j, i)`.
+
+mod edges;
+mod fit;
+mod nfa;
+
+use geometry::Point2;
+use thiserror::Error;
+
+/// A borrowed row-major 8-bit grayscale image: `data[v * stride + u]` is the pixel in column u, row v.
+#[derive(Clone, Copy, Debug)]
+pub struct GrayView<'a> {
+    width: usize,
+    height: usize,
+    stride: usize,
+    data: &'a [u8],
+}
+
+impl<'a> GrayView<'a> {
+    /// A view of a tightly packed image (`stride == width`).
+    pub fn new(width: usize, height: usize, data: &'a [u8]) -> Result<Self, SegmentError> {
+        Self::with_stride(width, height, width, data)
+    }
+
+    /// A view whose rows start `stride` bytes apart.
+    pub fn with_stride(
+        width: usize,
+        height: usize,
+        stride: usize,
+        data: &'a [u8],
+    ) -> Result<Self, SegmentError> {
+        if width < 3 || height < 3 {
+            return Err(SegmentError::TooSmall { width, height });
+        }
+        if stride < width {
+            return Err(SegmentError::BadStride { stride, width });
+        }
+        let needed = (height - 1) * stride + width;
+        if data.len() < needed {
+            return Err(SegmentError::BufferTooShort { needed, got: data.len() });
+        }
+        if width > i32::MAX as usize / 2 || height > i32::MAX as usize / 2 {
+            return Err(SegmentError::TooLarge { width, height });
+        }
+        Ok(Self { width, height, stride, data })
+    }
+
+    /// Width in pixels.
+    pub fn width(&self) -> usize {
+        self.width
+    }
+
+    /// Height in pixels.
+    pub fn height(&self) -> usize {
+        self.height
+    }
+
+    /// Row `v` (exactly `width` pixels).
+    pub fn row(&self, v: usize) -> &'a [u8] {
+        &self.data[v * self.stride..v * self.stride + self.width]
+    }
+}
+
+/// Errors of the segment detector.
+#[derive(Debug, Error, Clone, PartialEq)]
+pub enum SegmentError {
+    /// The image is smaller than 3x3.
+    #[error("image is {width}x{height}; the segment detector needs at least 3x3 pixels")]
+    TooSmall {
+        /// Width in pixels.
+        width: usize,
+        /// Height in pixels.
+        height: usize,
+    },
+    /// The image is too large for 32-bit pixel indices.
+    #[error("image is {width}x{height}; at most 2^30 pixels per side are supported")]
+    TooLarge {
+        /// Width in pixels.
+        width: usize,
+        /// Height in pixels.
+        height: usize,
+    },
+    /// The row stride is smaller than the width.
+    #[error("row stride {stride} is smaller than the width {width}")]
+    BadStride {
+        /// Stride in bytes.
+        stride: usize,
+        /// Width in pixels.
+        width: usize,
+    },
+    /// The buffer holds fewer bytes than the image needs.
+    #[error("pixel buffer holds {got} bytes, the image needs {needed}")]
+    BufferTooShort {
+        /// Bytes needed.
+        needed: usize,
+        /// Bytes given.
+        got: usize,
+    },
+    /// A parameter is out of range.
+    #[error("segment parameter `{name}` {what}")]
+    BadParameter {
+        /// The parameter's field name in [`SegmentParams`].
+        name: &'static str,
+        /// What is wrong with it.
+        what: &'static str,
+    },
+}
+
+/// Tuning of the detector; the defaults suit 8-bit images with noise up to sigma ~5 gray levels.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SegmentParams {
+    /// Smallest gradient magnitude of an edge pixel, gray levels per pixel.
+    pub gradient_threshold: f64,
+    /// Shortest segment kept, pixels.
+    pub min_length: f64,
+    /// Largest distance of a sub-pixel edge point from the line being grown, pixels.
+    pub fit_tolerance: f64,
+    /// Merge two pieces when their directions differ by less than this, degrees.
+    pub merge_angle_deg: f64,
+    /// ... and the gap between their facing end points is below this, pixels.
+    pub merge_gap: f64,
+    /// Keep a segment when log10 of its number of false alarms is at most this (0: one false alarm per image).
+    pub log_eps: f64,
+}
+
+impl Default for SegmentParams {
+    fn default() -> Self {
+        Self {
+            gradient_threshold: 5.0,
+            min_length: 12.0,
+            fit_tolerance: 1.0,
+            merge_angle_deg: 3.0,
+            merge_gap: 3.0,
+            log_eps: 0.0,
+        }
+    }
+}
+
+impl SegmentParams {
+    /// Checks every field; the error names the first bad one.
+    pub fn validate(&self) -> Result<(), SegmentError> {
+        let bad = |name, what| Err(SegmentError::BadParameter { name, what });
+        if !(self.gradient_threshold.is_finite() && self.gradient_threshold > 0.0) {
+            return bad("gradient_threshold", "must be a positive number of gray levels per pixel");
+        }
+        if !(self.min_length.is_finite() && self.min_length >= 3.0) {
+            return bad("min_length", "must be at least 3 pixels");
+        }
+        if !(self.fit_tolerance.is_finite() && self.fit_tolerance > 0.0) {
+            return bad("fit_tolerance", "must be a positive distance in pixels");
+        }
+        if !(self.merge_angle_deg.is_finite() && (0.0..45.0).contains(&self.merge_angle_deg)) {
+            return bad("merge_angle_deg", "must be in [0, 45) degrees");
+        }
+        if !(self.merge_gap.is_finite() && self.merge_gap >= 0.0) {
+            return bad("merge_gap", "must be a non-negative distance in pixels");
+        }
+        if !self.log_eps.is_finite() {
+            return bad("log_eps", "must be a finite number");
+        }
+        Ok(())
+    }
+}
+
+/// A detected line segment in pixel coordinates.
+///
+/// Orientation: walking from `p0` to `p1` with direction `d`, the image gets brighter towards `(-d.y, d.x)`
+/// (the right-hand side on screen, where v points down): the gradient polarity is kept.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Segment {
+    /// First end point, pixels.
+    pub p0: Point2,
+    /// Second end point, pixels.
+    pub p1: Point2,
+    /// Unit normal of the supporting line, pointing towards the brighter side.
+    pub normal: [f64; 2],
+    /// Offset of the supporting line: points x on it satisfy `normal . x = offset`.
+    pub offset: f64,
+    /// Root-mean-square distance of the fitted sub-pixel edge points to the line, pixels.
+    pub rms: f64,
+    /// Mean gradient magnitude along the segment, gray levels per pixel.
+    pub contrast: f64,
+    /// log10 of the number of false alarms (more negative: more meaningful).
+    pub log_nfa: f64,
+}
+
+impl Segment {
+    /// Length in pixels.
+    pub fn length(&self) -> f64 {
+        (self.p1 - self.p0).norm()
+    }
+
+    /// Unit direction from `p0` to `p1`.
+    pub fn direction(&self) -> [f64; 2] {
+        [self.normal[1], -self.normal[0]]
+    }
+
+    /// Signed distance of a point from the supporting line (positive on the brighter side), pixels.
+    pub fn signed_distance(&self, p: &Point2) -> f64 {
+        self.normal[0] * p.x + self.normal[1] * p.y - self.offset
+    }
+
+    /// Midpoint, pixels.
+    pub fn midpoint(&self) -> Point2 {
+        Point2::new(0.5 * (self.p0.x + self.p1.x), 0.5 * (self.p0.y + self.p1.y))
+    }
+}
+
+/// A reusable segment detector: owns its working buffers, so repeated calls on images of one size allocate
+/// nothing beyond the growth of the output vector.
+#[derive(Debug, Default)]
+pub struct SegmentDetector {
+    params: SegmentParams,
+    work: edges::EdgeMap,
+    fitter: fit::Fitter,
+    nfa: nfa::Nfa,
+}
+
+impl SegmentDetector {
+    /// A detector with the given parameters (checked).
+    pub fn new(params: SegmentParams) -> Result<Self, SegmentError> {
+        params.validate()?;
+        Ok(Self { params, ..Default::default() })
+    }
+
+    /// The parameters in use.
+    pub fn params(&self) -> &SegmentParams {
+        &self.params
+    }
+
+    /// Detects the segments of `image` into `out` (cleared first).
+    pub fn detect_into(&mut self, image: &GrayView<'_>, out: &mut Vec<Segment>) {
+        out.clear();
+        self.work.compute(image, self.params.gradient_threshold);
+        self.nfa.prepare(image.width(), image.height());
+        self.fitter.run(&mut self.work, &self.params, &self.nfa, out);
+    }
+
+    /// Detects the segments of `image`.
+    pub fn detect(&mut self, image: &GrayView<'_>) -> Vec<Segment> {
+        let mut out = Vec::new();
+        self.detect_into(image, &mut out);
+        out
+    }
+}
+
+/// One-shot convenience: detects the segments of a `width x height` row-major 8-bit image with default
+/// parameters.
+pub fn detect_segments(width: usize, height: usize, data: &[u8]) -> Result<Vec<Segment>, SegmentError> {
+    let view = GrayView::new(width, height, data)?;
+    let mut det = SegmentDetector::new(SegmentParams::default())?;
+    Ok(det.detect(&view))
+}

@@ -1,0 +1,71 @@
+//! Segment detector against the true projected edges of rendered polyhedra.
+
+mod support;
+
+use support::scene::{self, MatchStats, SceneOptions};
+use vision::segments::{GrayView, SegmentDetector, SegmentError, SegmentParams};
+
+fn as_arrays(segs: &[vision::segments::Segment]) -> Vec<[f64; 4]> {
+    segs.iter().map(|s| [s.p0.x, s.p0.y, s.p1.x, s.p1.y]).collect()
+}
+
+fn run(solids: &[scene::Solid], frames: u64, opts: SceneOptions) -> MatchStats {
+    let mut det = SegmentDetector::new(SegmentParams::default()).unwrap();
+    let mut stats = MatchStats::default();
+    for (k, solid) in solids.iter().enumerate() {
+        for seed in 0..frames {
+            let sc = scene::render(solid, 1000 * k as u64 + seed, opts);
+            let view = GrayView::new(scene::W, scene::H, &sc.pixels).unwrap();
+            let segs = det.detect(&view);
+            scene::match_segments(&as_arrays(&segs), &sc.edges, &mut stats);
+        }
+    }
+    stats
+}
+
+fn solids() -> Vec<scene::Solid> {
+    vec![scene::cuboid(0.15, 0.12, 0.09), scene::wedge(0.16, 0.12, 0.10)]
+}
+
+#[test]
+fn segments_lie_on_true_edges_with_noise_and_clutter() {
+    let st = run(&solids(), 4, SceneOptions { noise_sigma: 3.0, clutter: 12 });
+    let med = scene::median(&st.dists);
+    let found = st.coverage.iter().filter(|&&c| c > 0.5).count() as f64 / st.coverage.len() as f64;
+    eprintln!("median {med:.3} px, p90 {:.3}, found {found:.3}", scene::percentile(&st.dists, 90.0));
+    assert!(med <= 0.2, "median distance {med}");
+    assert!(found >= 0.95, "edges found {found}");
+}
+
+#[test]
+fn few_false_detections_on_noise_only_scenes() {
+    let st = run(&solids(), 4, SceneOptions { noise_sigma: 3.0, clutter: 0 });
+    let false_per_image = (st.segments - st.matched) as f64 / 8.0;
+    eprintln!("segments {} matched {} false/image {false_per_image}", st.segments, st.matched);
+    assert!(false_per_image <= 1.0, "false detections per image {false_per_image}");
+}
+
+#[test]
+fn pure_noise_gives_almost_nothing() {
+    use rand::{RngExt, SeedableRng};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+    let px: Vec<u8> = (0..scene::W * scene::H).map(|_| rng.random_range(0..=255u8)).collect();
+    let mut det = SegmentDetector::new(SegmentParams::default()).unwrap();
+    let segs = det.detect(&GrayView::new(scene::W, scene::H, &px).unwrap());
+    assert!(segs.len() <= 1, "{} segments on uniform noise", segs.len());
+}
+
+#[test]
+fn bad_input_is_a_typed_error() {
+    assert!(matches!(GrayView::new(2, 5, &[0; 10]), Err(SegmentError::TooSmall { .. })));
+    assert!(matches!(
+        GrayView::new(4, 4, &[0; 15]),
+        Err(SegmentError::BufferTooShort { needed: 16, got: 15 })
+    ));
+    assert!(matches!(GrayView::with_stride(4, 4, 3, &[0; 16]), Err(SegmentError::BadStride { .. })));
+    let p = SegmentParams { min_length: f64::NAN, ..Default::default() };
+    assert!(matches!(SegmentDetector::new(p), Err(SegmentError::BadParameter { name: "min_length", .. })));
+    let flat = vec![128u8; 100];
+    let mut det = SegmentDetector::new(SegmentParams::default()).unwrap();
+    assert!(det.detect(&GrayView::new(10, 10, &flat).unwrap()).is_empty());
+}

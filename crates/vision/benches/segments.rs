@@ -1,7 +1,6 @@
 //! Segment detection speed on 640x480 rendered polyhedra with noise sigma 3 and clutter.
 
 #[path = "../tests/support/scene.rs"]
-#[allow(dead_code, unused_imports)]
 mod scene;
 
 use criterion::{Criterion, criterion_group, criterion_main};

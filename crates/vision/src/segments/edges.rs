@@ -29,6 +29,10 @@ pub(crate) struct EdgeMap {
     /// `[start, end)` ranges into `chain_points`.
     pub chains: Vec<(u32, u32)>,
     back: Vec<u32>,
+    /// Edge pixels in raster order.
+    edge_list: Vec<u32>,
+    /// Pixels whose gradient exceeds the threshold, raster order.
+    candidates: Vec<u32>,
 }
 
 impl EdgeMap {
@@ -36,84 +40,84 @@ impl EdgeMap {
     pub fn compute(&mut self, image: &GrayView<'_>, threshold: f64) {
         let (w, h) = (image.width(), image.height());
         let n = w * h;
-        self.width = w;
-        self.height = h;
-        self.gx.resize(n, 0);
-        self.gy.resize(n, 0);
-        self.m2.clear();
-        self.m2.resize(n, 0);
-        self.flag.clear();
-        self.flag.resize(n, NONE);
-        self.sub.resize(n, [0.0; 2]);
-        self.sobel(image);
+        if (self.width, self.height) != (w, h) || self.flag.len() != n {
+            // New size: fresh buffers. Border pixels keep a zero gradient for good.
+            self.width = w;
+            self.height = h;
+            self.gx = vec![0; n];
+            self.gy = vec![0; n];
+            self.m2 = vec![0; n];
+            self.flag = vec![NONE; n];
+            self.sub = vec![[0.0; 2]; n];
+            self.edge_list.clear();
+        } else {
+            // Same size: only the pixels flagged last time need resetting.
+            for &i in &self.edge_list {
+                self.flag[i as usize] = NONE;
+            }
+        }
         let t = (threshold * 8.0).min(4000.0);
-        self.suppress((t * t) as u32);
+        let t2 = (t * t) as u32;
+        self.sobel(image, t2);
+        self.suppress();
         self.link();
     }
 
-    fn sobel(&mut self, image: &GrayView<'_>) {
-        let (w, h) = (self.width, self.height);
-        for v in 1..h - 1 {
-            let r0 = image.row(v - 1);
-            let r1 = image.row(v);
-            let r2 = image.row(v + 1);
-            let base = v * w;
-            let gx = &mut self.gx[base + 1..base + w - 1];
-            let gy = &mut self.gy[base + 1..base + w - 1];
-            let m2 = &mut self.m2[base + 1..base + w - 1];
-            for k in 0..w - 2 {
-                // k is u - 1.
-                let a = r0[k] as i32;
-                let b = r0[k + 1] as i32;
-                let c = r0[k + 2] as i32;
-                let d = r1[k] as i32;
-                let f = r1[k + 2] as i32;
-                let g = r2[k] as i32;
-                let hh = r2[k + 1] as i32;
-                let i = r2[k + 2] as i32;
-                let x = (c + 2 * f + i) - (a + 2 * d + g);
-                let y = (g + 2 * hh + i) - (a + 2 * b + c);
-                gx[k] = x as i16;
-                gy[k] = y as i16;
-                m2[k] = (x * x + y * y) as u32;
+    fn sobel(&mut self, image: &GrayView<'_>, t2: u32) {
+        self.candidates.clear();
+        self.candidates.resize(self.width * self.height + 1, 0);
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::arch::is_x86_feature_detected!("avx2") {
+                // SAFETY: the CPU supports AVX2 (checked just above).
+                let count = unsafe {
+                    sobel_avx2(image, t2, &mut self.gx, &mut self.gy, &mut self.m2, &mut self.candidates)
+                };
+                self.candidates.truncate(count);
+                return;
             }
         }
+        let count = sobel_generic(image, t2, &mut self.gx, &mut self.gy, &mut self.m2, &mut self.candidates);
+        self.candidates.truncate(count);
     }
 
-    fn suppress(&mut self, t2: u32) {
-        let (w, h) = (self.width, self.height);
-        let wi = w as isize;
-        for v in 1..h - 1 {
+    /// Non-maximum suppression over the candidate pixels (gradient above the threshold).
+    fn suppress(&mut self) {
+        let w = self.width;
+        self.edge_list.clear();
+        for ci in 0..self.candidates.len() {
+            let idx = self.candidates[ci] as usize;
+            let (v, u) = (idx / w, idx % w);
             let base = v * w;
-            for u in 1..w - 1 {
-                let idx = base + u;
-                let m = self.m2[idx];
-                if m <= t2 {
-                    continue;
-                }
-                let x = self.gx[idx] as i32;
-                let y = self.gy[idx] as i32;
+            let up = &self.m2[base - w..base];
+            let mid = &self.m2[base..base + w];
+            let down = &self.m2[base + w..base + 2 * w];
+            let gxr = &self.gx[base..base + w];
+            let gyr = &self.gy[base..base + w];
+            {
+                let m = mid[u];
+                let x = gxr[u] as i32;
+                let y = gyr[u] as i32;
                 let (ax, ay) = (x.abs(), y.abs());
-                let (su, sv): (isize, isize) = if ay * 1024 <= ax * TAN_22_5_Q10 {
-                    (1, 0)
+                // Neighbours before (a) and after (b) along the quantized gradient direction (su, sv).
+                let (ma, mb, su, sv) = if ay * 1024 <= ax * TAN_22_5_Q10 {
+                    (mid[u - 1], mid[u + 1], 1.0f32, 0.0f32)
                 } else if ax * 1024 <= ay * TAN_22_5_Q10 {
-                    (0, 1)
+                    (up[u], down[u], 0.0, 1.0)
                 } else if (x > 0) == (y > 0) {
-                    (1, 1)
+                    (up[u - 1], down[u + 1], 1.0, 1.0)
                 } else {
-                    (1, -1)
+                    (down[u - 1], up[u + 1], 1.0, -1.0)
                 };
-                let step = sv * wi + su;
-                let ma = self.m2[(idx as isize - step) as usize];
-                let mb = self.m2[(idx as isize + step) as usize];
                 if !(m > ma && m >= mb) {
                     continue;
                 }
                 self.flag[idx] = EDGE;
+                self.edge_list.push(idx as u32);
                 let (sa, s, sb) = ((ma as f32).sqrt(), (m as f32).sqrt(), (mb as f32).sqrt());
                 let den = sa - 2.0 * s + sb;
                 let off = if den < 0.0 { (0.5 * (sa - sb) / den).clamp(-0.5, 0.5) } else { 0.0 };
-                self.sub[idx] = [u as f32 + off * su as f32, v as f32 + off * sv as f32];
+                self.sub[idx] = [u as f32 + off * su, v as f32 + off * sv];
             }
         }
     }
@@ -122,8 +126,9 @@ impl EdgeMap {
     fn link(&mut self) {
         self.chain_points.clear();
         self.chains.clear();
-        let n = self.width * self.height;
-        for start in 0..n {
+        let edges = std::mem::take(&mut self.edge_list);
+        for &start in &edges {
+            let start = start as usize;
             if self.flag[start] != EDGE {
                 continue;
             }
@@ -148,6 +153,7 @@ impl EdgeMap {
                 self.chain_points.truncate(begin);
             }
         }
+        self.edge_list = edges;
     }
 
     /// Unit edge tangent at a pixel: the gradient turned by +90 degrees.
@@ -201,4 +207,67 @@ impl EdgeMap {
             cur = best;
         }
     }
+}
+
+/// Sobel derivatives and squared magnitude of the interior pixels; appends the indices of pixels whose squared
+/// magnitude exceeds `t2` to `cand` (which must hold `w * h + 1` entries) and returns their count.
+#[inline(always)]
+fn sobel_generic(
+    image: &GrayView<'_>,
+    t2: u32,
+    gx: &mut [i16],
+    gy: &mut [i16],
+    m2: &mut [u32],
+    cand: &mut [u32],
+) -> usize {
+    let (w, h) = (image.width(), image.height());
+    let n = w - 2;
+    let mut count = 0;
+    for v in 1..h - 1 {
+        let r0 = &image.row(v - 1)[..n + 2];
+        let r1 = &image.row(v)[..n + 2];
+        let r2 = &image.row(v + 1)[..n + 2];
+        let base = v * w + 1;
+        let gxr = &mut gx[base..base + n];
+        let gyr = &mut gy[base..base + n];
+        let mr = &mut m2[base..base + n];
+        for k in 0..n {
+            let a = r0[k] as i32;
+            let b = r0[k + 1] as i32;
+            let c = r0[k + 2] as i32;
+            let d = r1[k] as i32;
+            let f = r1[k + 2] as i32;
+            let g = r2[k] as i32;
+            let hh = r2[k + 1] as i32;
+            let i = r2[k + 2] as i32;
+            let x = (c + 2 * f + i) - (a + 2 * d + g);
+            let y = (g + 2 * hh + i) - (a + 2 * b + c);
+            gxr[k] = x as i16;
+            gyr[k] = y as i16;
+            mr[k] = (x * x + y * y) as u32;
+        }
+        // Branch-free compaction of the pixels above the threshold.
+        let cr = &mut cand[count..count + n + 1];
+        let mut c = 0;
+        for k in 0..n {
+            cr[c] = (base + k) as u32;
+            c += (mr[k] > t2) as usize;
+        }
+        count += c;
+    }
+    count
+}
+
+/// [`sobel_generic`] compiled for AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn sobel_avx2(
+    image: &GrayView<'_>,
+    t2: u32,
+    gx: &mut [i16],
+    gy: &mut [i16],
+    m2: &mut [u32],
+    cand: &mut [u32],
+) -> usize {
+    sobel_generic(image, t2, gx, gy, m2, cand)
 }

@@ -58,11 +58,24 @@ impl LineSums {
         let cxx = (self.sxx * inv - mx * mx).max(0.0);
         let cyy = (self.syy * inv - my * my).max(0.0);
         let cxy = self.sxy * inv - mx * my;
-        let theta = 0.5 * (2.0 * cxy).atan2(cxx - cyy);
-        let (s, c) = theta.sin_cos();
-        let n = [-s, c];
+        // Smallest eigenvalue and its eigenvector (the normal) of [[cxx, cxy], [cxy, cyy]], without trigonometry.
         let half = 0.5 * (cxx + cyy);
-        let var = (half - (0.25 * (cxx - cyy) * (cxx - cyy) + cxy * cxy).sqrt()).max(0.0);
+        let root = (0.25 * (cxx - cyy) * (cxx - cyy) + cxy * cxy).sqrt();
+        let var = (half - root).max(0.0);
+        let lam = half - root;
+        // (cxy, lam - cxx) and (lam - cyy, cxy) are both eigenvectors; take the longer one.
+        let (ax, ay) = (cxy, lam - cxx);
+        let (bx, by) = (lam - cyy, cxy);
+        let (la, lb) = (ax * ax + ay * ay, bx * bx + by * by);
+        let n = if la.max(lb) <= 1e-300 {
+            [0.0, 1.0]
+        } else if la >= lb {
+            let r = la.sqrt();
+            [ax / r, ay / r]
+        } else {
+            let r = lb.sqrt();
+            [bx / r, by / r]
+        };
         Line { n, c: n[0] * mx + n[1] * my, var }
     }
 }

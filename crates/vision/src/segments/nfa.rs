@@ -87,7 +87,7 @@ mod tests {
     fn tail_matches_direct_sum() {
         let t = table(60);
         for &(n, k, p) in
-            &[(10usize, 3usize, 0.125), (40, 20, 0.125), (60, 60, 0.125), (25, 1, 0.3), (7, 7, 0.5)]
+            &[(10usize, 3usize, 0.125f64), (40, 20, 0.125), (60, 60, 0.125), (25, 1, 0.3), (7, 7, 0.5)]
         {
             let mut direct = 0.0;
             for i in k..=n {

@@ -69,3 +69,19 @@ fn bad_input_is_a_typed_error() {
     let mut det = SegmentDetector::new(SegmentParams::default()).unwrap();
     assert!(det.detect(&GrayView::new(10, 10, &flat).unwrap()).is_empty());
 }
+
+#[test]
+fn noise_estimate_is_within_ten_percent_on_rendered_scenes() {
+    let mut det = SegmentDetector::new(SegmentParams::default()).unwrap();
+    for &sigma in &[3.0, 6.0, 10.0] {
+        let sc = scene::render(
+            &scene::cuboid(0.15, 0.12, 0.09),
+            11,
+            SceneOptions { noise_sigma: sigma, clutter: 12 },
+        );
+        let est = det.estimate_noise(&GrayView::new(scene::W, scene::H, &sc.pixels).unwrap());
+        assert!((est / sigma - 1.0).abs() < 0.1, "sigma {sigma}: estimated {est}");
+    }
+    let flat = vec![90u8; scene::W * scene::H];
+    assert_eq!(det.estimate_noise(&GrayView::new(scene::W, scene::H, &flat).unwrap()), 0.0);
+}

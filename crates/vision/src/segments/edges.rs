@@ -271,3 +271,38 @@ fn sobel_avx2(
 ) -> usize {
     sobel_generic(image, t2, gx, gy, m2, cand)
 }
+
+/// Robust estimate of the standard deviation of additive white noise (gray levels): the median absolute response
+/// to Immerkaer's mask `[1 -2 1; -2 4 -2; 1 -2 1]` (which cancels planar intensity; its response to noise has
+/// standard deviation 6 sigma), on every other row. The median ignores edges as long as they cover less than half
+/// of the image.
+pub(crate) fn noise_sigma(image: &GrayView<'_>, hist: &mut Vec<u32>) -> f64 {
+    const BINS: usize = 4096;
+    hist.clear();
+    hist.resize(BINS, 0);
+    let (w, h) = (image.width(), image.height());
+    let mut count = 0u64;
+    for v in (1..h - 1).step_by(2) {
+        let (r0, r1, r2) = (image.row(v - 1), image.row(v), image.row(v + 1));
+        for u in 1..w - 1 {
+            let s = r0[u - 1] as i32 + r0[u + 1] as i32 + r2[u - 1] as i32 + r2[u + 1] as i32
+                - 2 * (r0[u] as i32 + r2[u] as i32 + r1[u - 1] as i32 + r1[u + 1] as i32)
+                + 4 * r1[u] as i32;
+            hist[(s.unsigned_abs() as usize).min(BINS - 1)] += 1;
+        }
+        count += (w - 2) as u64;
+    }
+    // Median of |response|, linearly interpolated inside its bin (responses are integers).
+    let half = count as f64 / 2.0;
+    let mut acc = 0.0;
+    for (b, &c) in hist.iter().enumerate() {
+        let next = acc + c as f64;
+        if next >= half && c > 0 {
+            let median = b as f64 - 0.5 + (half - acc) / c as f64;
+            // |N(0, (6 sigma)^2)| has median 0.6745 * 6 sigma.
+            return median.max(0.0) / (0.674_489_750 * 6.0);
+        }
+        acc = next;
+    }
+    0.0
+}

@@ -133,6 +133,10 @@ pub struct SegmentParams {
     pub merge_angle_deg: f64,
     /// ... and the gap between their facing end points is below this, pixels.
     pub merge_gap: f64,
+    /// The gradient threshold is raised to this many standard deviations of the Sobel derivative noise, the
+    /// noise being estimated from the image (median absolute Laplacian-type response, Immerkaer's mask); 0 turns
+    /// the adaptation off.
+    pub noise_factor: f64,
     /// Keep a segment when log10 of its number of false alarms is at most this (0: one false alarm per image).
     pub log_eps: f64,
 }
@@ -145,6 +149,7 @@ impl Default for SegmentParams {
             fit_tolerance: 1.0,
             merge_angle_deg: 3.0,
             merge_gap: 3.0,
+            noise_factor: 3.5,
             log_eps: 0.0,
         }
     }
@@ -168,6 +173,9 @@ impl SegmentParams {
         }
         if !(self.merge_gap.is_finite() && self.merge_gap >= 0.0) {
             return bad("merge_gap", "must be a non-negative distance in pixels");
+        }
+        if !(self.noise_factor.is_finite() && self.noise_factor >= 0.0) {
+            return bad("noise_factor", "must be a non-negative number of standard deviations");
         }
         if !self.log_eps.is_finite() {
             return bad("log_eps", "must be a finite number");
@@ -228,6 +236,7 @@ pub struct SegmentDetector {
     work: edges::EdgeMap,
     fitter: fit::Fitter,
     nfa: nfa::Nfa,
+    noise_hist: Vec<u32>,
 }
 
 impl SegmentDetector {
@@ -245,9 +254,20 @@ impl SegmentDetector {
     /// Detects the segments of `image` into `out` (cleared first).
     pub fn detect_into(&mut self, image: &GrayView<'_>, out: &mut Vec<Segment>) {
         out.clear();
-        self.work.compute(image, self.params.gradient_threshold);
+        let mut threshold = self.params.gradient_threshold;
+        if self.params.noise_factor > 0.0 {
+            // Sobel derivative noise per component, gray levels per pixel: sigma * sqrt(12) / 8.
+            let sigma = edges::noise_sigma(image, &mut self.noise_hist);
+            threshold = threshold.max(self.params.noise_factor * sigma * 12f64.sqrt() / 8.0);
+        }
+        self.work.compute(image, threshold);
         self.nfa.prepare(image.width(), image.height());
         self.fitter.run(&mut self.work, &self.params, &self.nfa, out);
+    }
+
+    /// The image noise standard deviation estimated by the detector (gray levels), as used for the threshold.
+    pub fn estimate_noise(&mut self, image: &GrayView<'_>) -> f64 {
+        edges::noise_sigma(image, &mut self.noise_hist)
     }
 
     /// Detects the segments of `image`.

@@ -311,6 +311,8 @@ pub struct MatchStats {
     pub matched: usize,
     /// Per true edge: fraction of its length covered by matched segments.
     pub coverage: Vec<f64>,
+    /// Matched segments per true edge, summed over edges.
+    pub fragments: usize,
 }
 
 pub fn match_segments(segs: &[[f64; 4]], gt: &[[f64; 4]], stats: &mut MatchStats) {
@@ -351,6 +353,7 @@ pub fn match_segments(segs: &[[f64; 4]], gt: &[[f64; 4]], stats: &mut MatchStats
         }
     }
     for iv in &mut cover {
+        stats.fragments += iv.len();
         iv.sort_by(|a, b| a.0.total_cmp(&b.0));
         let mut tot = 0.0;
         let mut cur: Option<(f64, f64)> = None;

@@ -1,0 +1,93 @@
+//! Segment quality and speed on rendered polyhedra (box and wedge, random poses), against the true projected
+//! edges: the figures of `docs/localization.md`.
+//!
+//! `cargo run --release -p servograsp-vision --example segment_quality [-- FRAMES]`; add
+//! `--features compare-lsdetect` (and `RAYON_NUM_THREADS=1`) for the `lsdetect` crate side by side.
+
+#[path = "../tests/support/scene.rs"]
+mod scene;
+
+use std::time::Instant;
+use vision::segments::{GrayView, SegmentDetector, SegmentParams};
+
+type Detector = Box<dyn FnMut(&[u8]) -> Vec<[f64; 4]>>;
+
+fn detectors() -> Vec<(&'static str, Detector)> {
+    let mut det = SegmentDetector::new(SegmentParams::default()).expect("default parameters");
+    let mut out = Vec::new();
+    #[allow(unused_mut)]
+    let mut v: Vec<(&'static str, Detector)> = vec![(
+        "servograsp",
+        Box::new(move |px: &[u8]| {
+            let view = GrayView::new(scene::W, scene::H, px).expect("image");
+            det.detect_into(&view, &mut out);
+            out.iter().map(|s| [s.p0.x, s.p0.y, s.p1.x, s.p1.y]).collect()
+        }),
+    )];
+    #[cfg(feature = "compare-lsdetect")]
+    v.push((
+        "lsdetect 0.4 (scale 0.8)",
+        Box::new(|px: &[u8]| {
+            lsdetect::detect(px, scene::W, scene::H, lsdetect::SCALE)
+                .expect("image")
+                .iter()
+                .map(|s| [s.x1, s.y1, s.x2, s.y2])
+                .collect()
+        }),
+    ));
+    #[cfg(feature = "compare-lsdetect")]
+    v.push((
+        "lsdetect 0.4 (scale 1)",
+        Box::new(|px: &[u8]| {
+            lsdetect::detect(px, scene::W, scene::H, 1.0)
+                .expect("image")
+                .iter()
+                .map(|s| [s.x1, s.y1, s.x2, s.y2])
+                .collect()
+        }),
+    ));
+    v
+}
+
+fn main() {
+    let frames: u64 = std::env::args().nth(1).and_then(|a| a.parse().ok()).unwrap_or(30);
+    let solids = [scene::cuboid(0.15, 0.12, 0.09), scene::wedge(0.16, 0.12, 0.10)];
+    println!(
+        "| sigma | clutter | detector | ms (median) | segments/img | matched/img | dist median px | dist p90 px | \
+         edges found | fragments/edge | unmatched/img |"
+    );
+    println!("|---|---|---|---|---|---|---|---|---|---|---|");
+    for &(sigma, clutter) in &[(0.0, 0usize), (3.0, 0), (3.0, 12), (10.0, 12)] {
+        let opts = scene::SceneOptions { noise_sigma: sigma, clutter };
+        let scenes: Vec<scene::Scene> = solids
+            .iter()
+            .enumerate()
+            .flat_map(|(k, s)| (0..frames).map(move |i| scene::render(s, 1000 * k as u64 + i, opts)))
+            .collect();
+        for (name, mut det) in detectors() {
+            let mut stats = scene::MatchStats::default();
+            let mut times = Vec::new();
+            for sc in &scenes {
+                let _ = det(&sc.pixels);
+                let t0 = Instant::now();
+                let segs = det(&sc.pixels);
+                times.push(t0.elapsed().as_secs_f64() * 1e3);
+                scene::match_segments(&segs, &sc.edges, &mut stats);
+            }
+            let n = scenes.len() as f64;
+            let found =
+                stats.coverage.iter().filter(|&&c| c > 0.5).count() as f64 / stats.coverage.len() as f64;
+            println!(
+                "| {sigma} | {clutter} | {name} | {:.2} | {:.1} | {:.1} | {:.3} | {:.3} | {:.1}% | {:.2} | {:.2} |",
+                scene::median(&times),
+                stats.segments as f64 / n,
+                stats.matched as f64 / n,
+                scene::median(&stats.dists),
+                scene::percentile(&stats.dists, 90.0),
+                100.0 * found,
+                stats.fragments as f64 / stats.coverage.len() as f64,
+                (stats.segments - stats.matched) as f64 / n,
+            );
+        }
+    }
+}

@@ -1,1 +1,444 @@
-//! Junctions.
+//! Junctions from segment end points: L, T, Y (fork) and arrow, with the vertex at the least-squares
+//! intersection of the supporting lines.
+//!
+//! Two end points of different segments belong to one junction when their supporting lines cross within
+//! `radius` of both (and the lines differ in direction by at least `min_angle_deg`); clusters are the connected
+//! components of that relation (union-find). An end point whose line meets the interior of another segment
+//! within `radius` makes that segment pass through the junction (the bar of a T). The type follows from the
+//! rays leaving the vertex along its segments (ALGORITHMS.md section 5 step 2): two rays make an L; three make a
+//! T when the largest angular gap between consecutive rays is 180 degrees within `collinear_tol_deg`, an arrow
+//! when it is larger, a fork (Y) when all gaps are below 180 degrees; four or more make a multiple junction.
+
+use crate::segments::Segment;
+use geometry::Point2;
+use thiserror::Error;
+
+/// The shape of a junction.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum JunctionKind {
+    /// Two segments meeting at a corner.
+    L,
+    /// Three rays, two of them collinear (often an occlusion: a weak vertex).
+    T,
+    /// Three rays, every angle between neighbours below 180 degrees.
+    Fork,
+    /// Three rays, one angle between neighbours above 180 degrees.
+    Arrow,
+    /// Four or more rays.
+    Multi,
+}
+
+/// One end of a segment: `end` 0 is `p0`, 1 is `p1`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub struct SegmentEnd {
+    /// Index of the segment in the slice given to [`find_junctions`].
+    pub segment: usize,
+    /// 0 for `p0`, 1 for `p1`.
+    pub end: u8,
+}
+
+/// A junction of segments.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Junction {
+    /// Least-squares intersection of the supporting lines, pixels.
+    pub position: Point2,
+    /// The shape.
+    pub kind: JunctionKind,
+    /// Segment ends that meet here.
+    pub ends: Vec<SegmentEnd>,
+    /// Segments whose interior passes through the junction (the bar of a T).
+    pub through: Vec<usize>,
+    /// Root-mean-square distance of `position` to the supporting lines, pixels.
+    pub residual: f64,
+    /// Unit directions of the rays leaving the vertex, sorted by angle `atan2(v, u)`.
+    pub rays: Vec<[f64; 2]>,
+}
+
+/// Tuning of the junction search.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct JunctionParams {
+    /// Largest distance from an end point to the junction vertex, pixels.
+    pub radius: f64,
+    /// Smallest angle between the supporting lines of two segments that meet, degrees.
+    pub min_angle_deg: f64,
+    /// Tolerance on 180 degrees that makes three rays a T, degrees.
+    pub collinear_tol_deg: f64,
+}
+
+impl Default for JunctionParams {
+    fn default() -> Self {
+        Self { radius: 6.0, min_angle_deg: 12.0, collinear_tol_deg: 8.0 }
+    }
+}
+
+/// Errors of the junction search.
+#[derive(Debug, Error, Clone, PartialEq)]
+pub enum JunctionError {
+    /// A parameter is out of range.
+    #[error("junction parameter `{name}` {what}")]
+    BadParameter {
+        /// The field name in [`JunctionParams`].
+        name: &'static str,
+        /// What is wrong with it.
+        what: &'static str,
+    },
+}
+
+impl JunctionParams {
+    /// Checks every field; the error names the first bad one.
+    pub fn validate(&self) -> Result<(), JunctionError> {
+        let bad = |name, what| Err(JunctionError::BadParameter { name, what });
+        if !(self.radius.is_finite() && self.radius > 0.0) {
+            return bad("radius", "must be a positive distance in pixels");
+        }
+        if !(self.min_angle_deg.is_finite() && (0.0..90.0).contains(&self.min_angle_deg)) {
+            return bad("min_angle_deg", "must be in [0, 90) degrees");
+        }
+        if !(self.collinear_tol_deg.is_finite() && (0.0..60.0).contains(&self.collinear_tol_deg)) {
+            return bad("collinear_tol_deg", "must be in [0, 60) degrees");
+        }
+        Ok(())
+    }
+}
+
+/// Union-find with path halving and union by size.
+#[derive(Clone, Debug, Default)]
+pub struct UnionFind {
+    parent: Vec<u32>,
+    size: Vec<u32>,
+}
+
+impl UnionFind {
+    /// `n` singletons.
+    pub fn new(n: usize) -> Self {
+        Self { parent: (0..n as u32).collect(), size: vec![1; n] }
+    }
+
+    /// The representative of `x`'s set.
+    pub fn find(&mut self, mut x: usize) -> usize {
+        while self.parent[x] as usize != x {
+            let g = self.parent[self.parent[x] as usize];
+            self.parent[x] = g;
+            x = g as usize;
+        }
+        x
+    }
+
+    /// Joins the sets of `a` and `b`; returns false when they were already one.
+    pub fn union(&mut self, a: usize, b: usize) -> bool {
+        let (mut ra, mut rb) = (self.find(a), self.find(b));
+        if ra == rb {
+            return false;
+        }
+        if self.size[ra] < self.size[rb] {
+            std::mem::swap(&mut ra, &mut rb);
+        }
+        self.parent[rb] = ra as u32;
+        self.size[ra] += self.size[rb];
+        true
+    }
+}
+
+fn end_point(s: &Segment, end: u8) -> Point2 {
+    if end == 0 { s.p0 } else { s.p1 }
+}
+
+/// Intersection of the supporting lines of two segments; None when they are parallel.
+fn intersect(a: &Segment, b: &Segment) -> Option<Point2> {
+    let det = a.normal[0] * b.normal[1] - a.normal[1] * b.normal[0];
+    if det.abs() < 1e-9 {
+        return None;
+    }
+    let x = (a.offset * b.normal[1] - a.normal[1] * b.offset) / det;
+    let y = (a.normal[0] * b.offset - a.offset * b.normal[0]) / det;
+    Some(Point2::new(x, y))
+}
+
+/// |sin| of the angle between the supporting lines of two segments.
+fn sin_between(a: &Segment, b: &Segment) -> f64 {
+    (a.normal[0] * b.normal[1] - a.normal[1] * b.normal[0]).abs()
+}
+
+/// Finds the junctions of `segments` (see the module documentation).
+pub fn find_junctions(segments: &[Segment], params: &JunctionParams) -> Result<Vec<Junction>, JunctionError> {
+    params.validate()?;
+    let r = params.radius;
+    let r2 = r * r;
+    let sin_min = params.min_angle_deg.to_radians().sin();
+    let n_ends = 2 * segments.len();
+    let mut uf = UnionFind::new(n_ends);
+    let ep = |i: usize| end_point(&segments[i / 2], (i % 2) as u8);
+    // End point pairs.
+    for i in 0..n_ends {
+        let (si, pi) = (i / 2, ep(i));
+        for j in i + 1..n_ends {
+            let sj = j / 2;
+            if si == sj {
+                continue;
+            }
+            let pj = ep(j);
+            if (pi - pj).norm_squared() > 4.0 * r2 {
+                continue;
+            }
+            let (a, b) = (&segments[si], &segments[sj]);
+            if sin_between(a, b) < sin_min {
+                continue;
+            }
+            let Some(x) = intersect(a, b) else { continue };
+            if (x - pi).norm_squared() <= r2 && (x - pj).norm_squared() <= r2 {
+                uf.union(i, j);
+            }
+        }
+    }
+    // Clusters of end points.
+    let mut cluster_of = vec![usize::MAX; n_ends];
+    let mut clusters: Vec<Vec<usize>> = Vec::new();
+    for i in 0..n_ends {
+        let root = uf.find(i);
+        if cluster_of[root] == usize::MAX {
+            cluster_of[root] = clusters.len();
+            clusters.push(Vec::new());
+        }
+        let c = cluster_of[root];
+        cluster_of[i] = c;
+        clusters[c].push(i);
+    }
+    // Segments passing through a cluster (T bars): an end point's line meets another segment's interior.
+    let mut through: Vec<Vec<usize>> = vec![Vec::new(); clusters.len()];
+    for i in 0..n_ends {
+        let (si, pi) = (i / 2, ep(i));
+        let c = cluster_of[i];
+        for (sb, b) in segments.iter().enumerate() {
+            if sb == si || through[c].contains(&sb) || clusters[c].iter().any(|&e| e / 2 == sb) {
+                continue;
+            }
+            let a = &segments[si];
+            if sin_between(a, b) < sin_min || b.signed_distance(&pi).abs() > r {
+                continue;
+            }
+            let Some(x) = intersect(a, b) else { continue };
+            if (x - pi).norm_squared() > r2 {
+                continue;
+            }
+            let d = b.direction();
+            let t = (x.x - b.p0.x) * d[0] + (x.y - b.p0.y) * d[1];
+            if t >= r && t <= b.length() - r {
+                through[c].push(sb);
+            }
+        }
+    }
+    let mut out = Vec::new();
+    for (c, members) in clusters.iter().enumerate() {
+        if members.len() < 2 && through[c].is_empty() {
+            continue;
+        }
+        // A segment with both ends in one cluster is too short to tell a direction: skip the cluster's use
+        // of it.
+        let ends: Vec<SegmentEnd> = members
+            .iter()
+            .filter(|&&e| !members.contains(&(e ^ 1)))
+            .map(|&e| SegmentEnd { segment: e / 2, end: (e % 2) as u8 })
+            .collect();
+        if ends.len() + through[c].len() < 2 || (ends.is_empty()) {
+            continue;
+        }
+        if let Some(j) = build(segments, ends, through[c].clone(), params) {
+            out.push(j);
+        }
+    }
+    Ok(out)
+}
+
+/// The vertex, rays and type of one cluster.
+fn build(
+    segments: &[Segment],
+    ends: Vec<SegmentEnd>,
+    through: Vec<usize>,
+    params: &JunctionParams,
+) -> Option<Junction> {
+    let lines = ends.iter().map(|e| e.segment).chain(through.iter().copied());
+    // Normal equations of sum (n . x - c)^2.
+    let (mut a11, mut a12, mut a22, mut b1, mut b2) = (0.0, 0.0, 0.0, 0.0, 0.0);
+    let mut count = 0.0;
+    for s in lines.clone() {
+        let sg = &segments[s];
+        let (n, c) = (sg.normal, sg.offset);
+        a11 += n[0] * n[0];
+        a12 += n[0] * n[1];
+        a22 += n[1] * n[1];
+        b1 += n[0] * c;
+        b2 += n[1] * c;
+        count += 1.0;
+    }
+    let det = a11 * a22 - a12 * a12;
+    // det / count^2 is the mean squared sine between lines, up to a factor: reject near-parallel sets.
+    if det < 1e-6 * count * count {
+        return None;
+    }
+    let position = Point2::new((a22 * b1 - a12 * b2) / det, (a11 * b2 - a12 * b1) / det);
+    let residual =
+        (lines.map(|s| segments[s].signed_distance(&position).powi(2)).sum::<f64>() / count).sqrt();
+    let mut rays: Vec<[f64; 2]> = Vec::new();
+    for e in &ends {
+        let d = segments[e.segment].direction();
+        rays.push(if e.end == 0 { d } else { [-d[0], -d[1]] });
+    }
+    for &s in &through {
+        let d = segments[s].direction();
+        rays.push(d);
+        rays.push([-d[0], -d[1]]);
+    }
+    rays.sort_by(|a, b| a[1].atan2(a[0]).total_cmp(&b[1].atan2(b[0])));
+    let kind = classify(&rays, params.collinear_tol_deg.to_radians());
+    Some(Junction { position, kind, ends, through, residual, rays })
+}
+
+/// The type of a junction from its rays sorted by angle.
+fn classify(rays: &[[f64; 2]], tol: f64) -> JunctionKind {
+    use std::f64::consts::PI;
+    match rays.len() {
+        0..=2 => JunctionKind::L,
+        3 => {
+            let ang: Vec<f64> = rays.iter().map(|r| r[1].atan2(r[0])).collect();
+            let gaps = [ang[1] - ang[0], ang[2] - ang[1], 2.0 * PI - (ang[2] - ang[0])];
+            let max = gaps.iter().copied().fold(0.0, f64::max);
+            if (max - PI).abs() <= tol {
+                JunctionKind::T
+            } else if max > PI {
+                JunctionKind::Arrow
+            } else {
+                JunctionKind::Fork
+            }
+        }
+        _ => JunctionKind::Multi,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A segment from a to b (the brighter side does not matter here).
+    fn seg(a: [f64; 2], b: [f64; 2]) -> Segment {
+        let l = ((b[0] - a[0]).powi(2) + (b[1] - a[1]).powi(2)).sqrt();
+        let d = [(b[0] - a[0]) / l, (b[1] - a[1]) / l];
+        let normal = [-d[1], d[0]];
+        Segment {
+            p0: Point2::new(a[0], a[1]),
+            p1: Point2::new(b[0], b[1]),
+            normal,
+            offset: normal[0] * a[0] + normal[1] * a[1],
+            rms: 0.0,
+            contrast: 50.0,
+            log_nfa: -10.0,
+        }
+    }
+
+    /// A segment along the ray from `v` at angle `deg`, starting `gap` px from `v`, `len` px long.
+    fn ray(v: [f64; 2], deg: f64, gap: f64, len: f64, reversed: bool) -> Segment {
+        let (s, c) = deg.to_radians().sin_cos();
+        let a = [v[0] + gap * c, v[1] + gap * s];
+        let b = [v[0] + (gap + len) * c, v[1] + (gap + len) * s];
+        if reversed { seg(b, a) } else { seg(a, b) }
+    }
+
+    fn one(segs: &[Segment]) -> Junction {
+        let js = find_junctions(segs, &JunctionParams::default()).unwrap();
+        assert_eq!(js.len(), 1, "{js:?}");
+        js.into_iter().next().unwrap()
+    }
+
+    #[test]
+    fn kinds_and_exact_vertices() {
+        let v = [100.3, 57.9];
+        let cases: [(&[f64], JunctionKind); 4] = [
+            (&[10.0, 100.0], JunctionKind::L),
+            (&[0.0, 120.0, 240.0], JunctionKind::Fork),
+            (&[0.0, 40.0, 90.0], JunctionKind::Arrow),
+            (&[0.0, 100.0, 200.0, 290.0], JunctionKind::Multi),
+        ];
+        for (angles, kind) in cases {
+            for rev in [false, true] {
+                let segs: Vec<Segment> = angles
+                    .iter()
+                    .enumerate()
+                    .map(|(k, &a)| ray(v, a + 7.0, 2.0 + k as f64, 40.0, rev))
+                    .collect();
+                let j = one(&segs);
+                assert_eq!(j.kind, kind, "{angles:?}");
+                assert!((j.position - Point2::new(v[0], v[1])).norm() < 1e-9);
+                assert!(j.residual < 1e-9);
+                assert_eq!(j.ends.len(), angles.len());
+            }
+        }
+    }
+
+    #[test]
+    fn t_from_a_bar_and_a_stem() {
+        let v = [50.0, 50.0];
+        let bar = seg([10.0, 50.0], [90.0, 50.0]);
+        let stem = ray(v, 80.0, 3.0, 30.0, false);
+        let j = one(&[bar, stem]);
+        assert_eq!(j.kind, JunctionKind::T);
+        assert_eq!(j.through, vec![0]);
+        assert!((j.position - Point2::new(50.0, 50.0)).norm() < 1e-9);
+    }
+
+    #[test]
+    fn t_from_three_ends_with_two_collinear() {
+        let v = [20.0, 30.0];
+        let segs =
+            [ray(v, 0.0, 2.0, 30.0, false), ray(v, 180.0, 2.0, 30.0, true), ray(v, 95.0, 2.0, 30.0, false)];
+        // The two collinear ends are not paired with each other (parallel lines) but both pair with the stem.
+        let j = one(&segs);
+        assert_eq!(j.kind, JunctionKind::T);
+    }
+
+    #[test]
+    fn far_or_parallel_ends_make_no_junction() {
+        let v = [0.0, 0.0];
+        let far = [ray(v, 0.0, 8.0, 30.0, false), ray(v, 90.0, 8.0, 30.0, false)];
+        assert!(find_junctions(&far, &JunctionParams::default()).unwrap().is_empty());
+        let parallel = [seg([0.0, 0.0], [30.0, 0.0]), seg([32.0, 0.5], [60.0, 0.5])];
+        assert!(find_junctions(&parallel, &JunctionParams::default()).unwrap().is_empty());
+    }
+
+    #[test]
+    fn least_squares_vertex_with_inconsistent_lines() {
+        // Three lines that do not meet at one point: the vertex minimizes the squared distances.
+        let segs =
+            [seg([1.0, 0.0], [40.0, 0.0]), seg([0.0, 1.0], [0.0, 40.0]), seg([2.0, 2.0], [30.0, 30.0])];
+        let j = one(&segs);
+        let p = j.position;
+        let cost = |q: Point2| segs.iter().map(|s| s.signed_distance(&q).powi(2)).sum::<f64>();
+        for (dx, dy) in [(1e-4, 0.0), (-1e-4, 0.0), (0.0, 1e-4), (0.0, -1e-4)] {
+            assert!(cost(Point2::new(p.x + dx, p.y + dy)) > cost(p));
+        }
+    }
+
+    #[test]
+    fn bad_parameters_are_named() {
+        let p = JunctionParams { radius: -1.0, ..Default::default() };
+        assert_eq!(
+            find_junctions(&[], &p),
+            Err(JunctionError::BadParameter {
+                name: "radius",
+                what: "must be a positive distance in pixels"
+            })
+        );
+    }
+
+    #[test]
+    fn union_find_joins() {
+        let mut uf = UnionFind::new(5);
+        assert!(uf.union(0, 1));
+        assert!(uf.union(3, 4));
+        assert!(!uf.union(1, 0));
+        assert_eq!(uf.find(0), uf.find(1));
+        assert_ne!(uf.find(0), uf.find(3));
+        assert!(uf.union(1, 4));
+        assert_eq!(uf.find(0), uf.find(3));
+    }
+}

@@ -198,6 +198,21 @@ impl EdgeMap {
             }
             self.flag[best] = USED;
             out.push(best as u32);
+            // Edge pixels next to both the current and the chosen pixel, ahead of the current one, are the
+            // other half of a staircase (edges near 45 degrees): absorb them so that they do not start a
+            // parallel duplicate chain.
+            let (bu, bv) = ((best % self.width) as isize, (best / self.width) as isize);
+            let (cu, cv) = ((cur % self.width) as isize, (cur / self.width) as isize);
+            for &(ou, ov) in OFF.iter() {
+                let (nu, nv) = (cu + ou, cv + ov);
+                if (nu - bu).abs() > 1 || (nv - bv).abs() > 1 || (ou as f32 * dx + ov as f32 * dy) <= 0.0 {
+                    continue;
+                }
+                let nb = (nv * wi + nu) as usize;
+                if self.flag[nb] == EDGE {
+                    self.flag[nb] = USED;
+                }
+            }
             let (tx, ty) = self.tangent(best);
             if tx * dx + ty * dy >= 0.0 {
                 (dx, dy) = (tx, ty);

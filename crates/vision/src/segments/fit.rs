@@ -240,11 +240,15 @@ impl Fitter {
                     if cos < cos_max {
                         continue;
                     }
-                    // q follows p: gap from p's end b to q's start a along p's direction.
+                    // Gap between the two intervals along p's direction (negative when they overlap:
+                    // duplicates, e.g. both halves of a staircase edge).
                     let d = p.dir();
-                    let gap = (q.a[0] - p.b[0]) * d[0] + (q.a[1] - p.b[1]) * d[1];
-                    let lateral = (q.a[0] - p.b[0]) * p.line.n[0] + (q.a[1] - p.b[1]) * p.line.n[1];
-                    if !(-1.5..=gap_max).contains(&gap) || lateral.abs() > off_tol {
+                    let along = |e: [f64; 2]| (e[0] - p.a[0]) * d[0] + (e[1] - p.a[1]) * d[1];
+                    let (qa, qb) = (along(q.a), along(q.b));
+                    let (pa, pb) = (0.0, along(p.b));
+                    let gap = (qa.min(qb) - pb).max(pa - qa.max(qb));
+                    let lateral = p.line.dist(q.a).max(p.line.dist(q.b));
+                    if gap > gap_max || lateral > off_tol {
                         continue;
                     }
                     let sums = p.sums.merged(&q.sums);
@@ -256,8 +260,14 @@ impl Fitter {
                     if [p.a, p.b, q.a, q.b].iter().any(|&e| line.dist(e) > off_tol) {
                         continue;
                     }
-                    let a = project(&line, p.a);
-                    let b = project(&line, q.b);
+                    // New ends: the extreme projections along the merged direction.
+                    let dm = [line.n[1], -line.n[0]];
+                    let ends = [p.a, p.b, q.a, q.b];
+                    let key = |e: &[f64; 2]| e[0] * dm[0] + e[1] * dm[1];
+                    let lo = ends.iter().min_by(|x, y| key(x).total_cmp(&key(y))).copied().unwrap_or(p.a);
+                    let hi = ends.iter().max_by(|x, y| key(x).total_cmp(&key(y))).copied().unwrap_or(p.b);
+                    let a = project(&line, lo);
+                    let b = project(&line, hi);
                     let g = [p.g[0] + q.g[0], p.g[1] + q.g[1]];
                     self.pieces[x] = Piece { sums, line, a, b, g, alive: true };
                     self.pieces[y].alive = false;

@@ -1,0 +1,76 @@
+//! Junctions on rendered polyhedra against the true projected vertices.
+
+mod support;
+
+use support::scene::{self, SceneOptions, TrueKind};
+use vision::junctions::{JunctionKind, JunctionParams, find_junctions};
+use vision::segments::{GrayView, SegmentDetector, SegmentParams};
+
+/// True rays at vertex `p` from the visible edges: None when the view is close to a type boundary (two rays
+/// within 20 degrees, or the largest gap within 15 degrees of 180).
+fn general_position(p: [f64; 2], edges: &[[f64; 4]]) -> bool {
+    let mut ang = Vec::new();
+    for e in edges {
+        let (a, b) = ([e[0], e[1]], [e[2], e[3]]);
+        let close = |q: [f64; 2]| (q[0] - p[0]).hypot(q[1] - p[1]) < 1e-9;
+        if close(a) {
+            ang.push((b[1] - a[1]).atan2(b[0] - a[0]));
+        } else if close(b) {
+            ang.push((a[1] - b[1]).atan2(a[0] - b[0]));
+        }
+    }
+    ang.sort_by(|a, b| a.total_cmp(b));
+    let n = ang.len();
+    let tau = std::f64::consts::TAU;
+    let gaps: Vec<f64> =
+        (0..n).map(|i| if i + 1 < n { ang[i + 1] - ang[i] } else { tau - (ang[n - 1] - ang[0]) }).collect();
+    let max = gaps.iter().copied().fold(0.0, f64::max);
+    let min = gaps.iter().copied().fold(tau, f64::min);
+    min > 20f64.to_radians() && (n < 3 || (max - std::f64::consts::PI).abs() > 15f64.to_radians())
+}
+
+#[test]
+fn rendered_polyhedra_give_their_visible_corners() {
+    let mut det = SegmentDetector::new(SegmentParams::default()).unwrap();
+    let solids = [scene::cuboid(0.15, 0.12, 0.09), scene::wedge(0.16, 0.12, 0.10)];
+    let (mut total, mut found) = (0usize, 0usize);
+    let mut errors = Vec::new();
+    for (k, solid) in solids.iter().enumerate() {
+        for seed in 0..8u64 {
+            let sc = scene::render(
+                solid,
+                500 + 100 * k as u64 + seed,
+                SceneOptions { noise_sigma: 3.0, clutter: 12 },
+            );
+            let segs = det.detect(&GrayView::new(scene::W, scene::H, &sc.pixels).unwrap());
+            let js = find_junctions(&segs, &JunctionParams::default()).unwrap();
+            for &(p, kind) in &sc.vertices {
+                if !general_position(p, &sc.edges) {
+                    continue;
+                }
+                total += 1;
+                let want = match kind {
+                    TrueKind::L => JunctionKind::L,
+                    TrueKind::Fork => JunctionKind::Fork,
+                    TrueKind::Arrow => JunctionKind::Arrow,
+                };
+                let best = js
+                    .iter()
+                    .map(|j| ((j.position.x - p[0]).hypot(j.position.y - p[1]), j.kind))
+                    .min_by(|a, b| a.0.total_cmp(&b.0));
+                match best {
+                    Some((d, kind)) if d <= 1.0 && kind == want => {
+                        found += 1;
+                        errors.push(d);
+                    }
+                    other => eprintln!("solid {k} seed {seed}: vertex {p:?} {want:?}: nearest {other:?}"),
+                }
+            }
+        }
+    }
+    let rate = found as f64 / total as f64;
+    eprintln!("{found}/{total} vertices found, median error {:.3} px", scene::median(&errors));
+    assert!(total >= 60);
+    assert!(rate >= 0.9, "found {found} of {total}");
+    assert!(scene::median(&errors) < 0.5);
+}

@@ -4,3 +4,6 @@ pub mod image;
 pub mod marks;
 
 pub use image::{GrayImage, ImageError, RgbImage};
+pub mod junctions;
+pub mod network;
+pub mod segments;

@@ -1,0 +1,323 @@
+//! Sobel gradient, non-maximum suppression with sub-pixel ridge positions, and edge chains.
+
+use super::GrayView;
+
+/// Edge flag values.
+const NONE: u8 = 0;
+const EDGE: u8 = 1;
+const USED: u8 = 2;
+
+/// tan(22.5 deg) in parts per 1024, for the direction sectors of the non-maximum suppression.
+const TAN_22_5_Q10: i32 = 424;
+
+/// Working buffers: gradient, edge flags, sub-pixel positions and the chains found in one image.
+#[derive(Debug, Default)]
+pub(crate) struct EdgeMap {
+    pub width: usize,
+    pub height: usize,
+    /// Sobel derivative along u (8 x gray levels per pixel).
+    pub gx: Vec<i16>,
+    /// Sobel derivative along v.
+    pub gy: Vec<i16>,
+    /// Squared Sobel magnitude.
+    m2: Vec<u32>,
+    flag: Vec<u8>,
+    /// Sub-pixel ridge position of each edge pixel (valid where an edge was found).
+    pub sub: Vec<[f32; 2]>,
+    /// Pixel indices of all chains, concatenated.
+    pub chain_points: Vec<u32>,
+    /// `[start, end)` ranges into `chain_points`.
+    pub chains: Vec<(u32, u32)>,
+    back: Vec<u32>,
+    /// Edge pixels in raster order.
+    edge_list: Vec<u32>,
+    /// Pixels whose gradient exceeds the threshold, raster order.
+    candidates: Vec<u32>,
+}
+
+impl EdgeMap {
+    /// Gradient, edges and chains of `image`; `threshold` in gray levels per pixel.
+    pub fn compute(&mut self, image: &GrayView<'_>, threshold: f64) {
+        let (w, h) = (image.width(), image.height());
+        let n = w * h;
+        if (self.width, self.height) != (w, h) || self.flag.len() != n {
+            // New size: fresh buffers. Border pixels keep a zero gradient for good.
+            self.width = w;
+            self.height = h;
+            self.gx = vec![0; n];
+            self.gy = vec![0; n];
+            self.m2 = vec![0; n];
+            self.flag = vec![NONE; n];
+            self.sub = vec![[0.0; 2]; n];
+            self.edge_list.clear();
+        } else {
+            // Same size: only the pixels flagged last time need resetting.
+            for &i in &self.edge_list {
+                self.flag[i as usize] = NONE;
+            }
+        }
+        let t = (threshold * 8.0).min(4000.0);
+        let t2 = (t * t) as u32;
+        self.sobel(image, t2);
+        self.suppress();
+        self.link();
+    }
+
+    fn sobel(&mut self, image: &GrayView<'_>, t2: u32) {
+        self.candidates.clear();
+        self.candidates.resize(self.width * self.height + 1, 0);
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::arch::is_x86_feature_detected!("avx2") {
+                // SAFETY: the CPU supports AVX2 (checked just above).
+                let count = unsafe {
+                    sobel_avx2(image, t2, &mut self.gx, &mut self.gy, &mut self.m2, &mut self.candidates)
+                };
+                self.candidates.truncate(count);
+                return;
+            }
+        }
+        let count = sobel_generic(image, t2, &mut self.gx, &mut self.gy, &mut self.m2, &mut self.candidates);
+        self.candidates.truncate(count);
+    }
+
+    /// Non-maximum suppression over the candidate pixels (gradient above the threshold).
+    fn suppress(&mut self) {
+        let w = self.width;
+        self.edge_list.clear();
+        for ci in 0..self.candidates.len() {
+            let idx = self.candidates[ci] as usize;
+            let (v, u) = (idx / w, idx % w);
+            let base = v * w;
+            let up = &self.m2[base - w..base];
+            let mid = &self.m2[base..base + w];
+            let down = &self.m2[base + w..base + 2 * w];
+            let gxr = &self.gx[base..base + w];
+            let gyr = &self.gy[base..base + w];
+            {
+                let m = mid[u];
+                let x = gxr[u] as i32;
+                let y = gyr[u] as i32;
+                let (ax, ay) = (x.abs(), y.abs());
+                // Neighbours before (a) and after (b) along the quantized gradient direction (su, sv).
+                let (ma, mb, su, sv) = if ay * 1024 <= ax * TAN_22_5_Q10 {
+                    (mid[u - 1], mid[u + 1], 1.0f32, 0.0f32)
+                } else if ax * 1024 <= ay * TAN_22_5_Q10 {
+                    (up[u], down[u], 0.0, 1.0)
+                } else if (x > 0) == (y > 0) {
+                    (up[u - 1], down[u + 1], 1.0, 1.0)
+                } else {
+                    (down[u - 1], up[u + 1], 1.0, -1.0)
+                };
+                if !(m > ma && m >= mb) {
+                    continue;
+                }
+                self.flag[idx] = EDGE;
+                self.edge_list.push(idx as u32);
+                let (sa, s, sb) = ((ma as f32).sqrt(), (m as f32).sqrt(), (mb as f32).sqrt());
+                let den = sa - 2.0 * s + sb;
+                let off = if den < 0.0 { (0.5 * (sa - sb) / den).clamp(-0.5, 0.5) } else { 0.0 };
+                self.sub[idx] = [u as f32 + off * su, v as f32 + off * sv];
+            }
+        }
+    }
+
+    /// Links edge pixels into chains along the edge tangent, keeping the gradient polarity.
+    fn link(&mut self) {
+        self.chain_points.clear();
+        self.chains.clear();
+        let edges = std::mem::take(&mut self.edge_list);
+        for &start in &edges {
+            let start = start as usize;
+            if self.flag[start] != EDGE {
+                continue;
+            }
+            self.flag[start] = USED;
+            let (tx, ty) = self.tangent(start);
+            let begin = self.chain_points.len();
+            // Backward half first (collected in `back`, reversed), then the start, then the forward half.
+            let mut back = std::mem::take(&mut self.back);
+            back.clear();
+            self.walk(start, -tx, -ty, &mut back);
+            self.chain_points.extend(back.iter().rev());
+            self.chain_points.push(start as u32);
+            let mut fwd = std::mem::take(&mut back);
+            fwd.clear();
+            self.walk(start, tx, ty, &mut fwd);
+            self.chain_points.extend_from_slice(&fwd);
+            self.back = fwd;
+            let end = self.chain_points.len();
+            if end - begin >= 3 {
+                self.chains.push((begin as u32, end as u32));
+            } else {
+                self.chain_points.truncate(begin);
+            }
+        }
+        self.edge_list = edges;
+    }
+
+    /// Unit edge tangent at a pixel: the gradient turned by +90 degrees.
+    fn tangent(&self, idx: usize) -> (f32, f32) {
+        let (x, y) = (self.gx[idx] as f32, self.gy[idx] as f32);
+        let r = (x * x + y * y).sqrt().max(1e-6);
+        (-y / r, x / r)
+    }
+
+    fn walk(&mut self, start: usize, mut dx: f32, mut dy: f32, out: &mut Vec<u32>) {
+        const OFF: [(isize, isize); 8] =
+            [(1, 0), (1, 1), (0, 1), (-1, 1), (-1, 0), (-1, -1), (0, -1), (1, -1)];
+        const INV_SQRT2: f32 = std::f32::consts::FRAC_1_SQRT_2;
+        let wi = self.width as isize;
+        let mut cur = start;
+        loop {
+            let (gcx, gcy) = (self.gx[cur] as f32, self.gy[cur] as f32);
+            let gc = (gcx * gcx + gcy * gcy).sqrt();
+            let mut best = usize::MAX;
+            let mut best_score = 0.25f32;
+            for (k, &(ou, ov)) in OFF.iter().enumerate() {
+                let nb = (cur as isize + ov * wi + ou) as usize;
+                if self.flag[nb] != EDGE {
+                    continue;
+                }
+                let s = if k % 2 == 1 { INV_SQRT2 } else { 1.0 };
+                let score = (ou as f32 * dx + ov as f32 * dy) * s;
+                if score <= best_score {
+                    continue;
+                }
+                let (gnx, gny) = (self.gx[nb] as f32, self.gy[nb] as f32);
+                let gn = (gnx * gnx + gny * gny).sqrt();
+                // Same polarity, directions within 45 degrees.
+                if gnx * gcx + gny * gcy < 0.707 * gn * gc {
+                    continue;
+                }
+                best = nb;
+                best_score = score;
+            }
+            if best == usize::MAX {
+                return;
+            }
+            self.flag[best] = USED;
+            out.push(best as u32);
+            // Edge pixels next to both the current and the chosen pixel, ahead of the current one, are the
+            // other half of a staircase (edges near 45 degrees): absorb them so that they do not start a
+            // parallel duplicate chain.
+            let (bu, bv) = ((best % self.width) as isize, (best / self.width) as isize);
+            let (cu, cv) = ((cur % self.width) as isize, (cur / self.width) as isize);
+            for &(ou, ov) in OFF.iter() {
+                let (nu, nv) = (cu + ou, cv + ov);
+                if (nu - bu).abs() > 1 || (nv - bv).abs() > 1 || (ou as f32 * dx + ov as f32 * dy) <= 0.0 {
+                    continue;
+                }
+                let nb = (nv * wi + nu) as usize;
+                if self.flag[nb] == EDGE {
+                    self.flag[nb] = USED;
+                }
+            }
+            let (tx, ty) = self.tangent(best);
+            if tx * dx + ty * dy >= 0.0 {
+                (dx, dy) = (tx, ty);
+            } else {
+                (dx, dy) = (-tx, -ty);
+            }
+            cur = best;
+        }
+    }
+}
+
+/// Sobel derivatives and squared magnitude of the interior pixels; appends the indices of pixels whose squared
+/// magnitude exceeds `t2` to `cand` (which must hold `w * h + 1` entries) and returns their count.
+#[inline(always)]
+fn sobel_generic(
+    image: &GrayView<'_>,
+    t2: u32,
+    gx: &mut [i16],
+    gy: &mut [i16],
+    m2: &mut [u32],
+    cand: &mut [u32],
+) -> usize {
+    let (w, h) = (image.width(), image.height());
+    let n = w - 2;
+    let mut count = 0;
+    for v in 1..h - 1 {
+        let r0 = &image.row(v - 1)[..n + 2];
+        let r1 = &image.row(v)[..n + 2];
+        let r2 = &image.row(v + 1)[..n + 2];
+        let base = v * w + 1;
+        let gxr = &mut gx[base..base + n];
+        let gyr = &mut gy[base..base + n];
+        let mr = &mut m2[base..base + n];
+        for k in 0..n {
+            let a = r0[k] as i32;
+            let b = r0[k + 1] as i32;
+            let c = r0[k + 2] as i32;
+            let d = r1[k] as i32;
+            let f = r1[k + 2] as i32;
+            let g = r2[k] as i32;
+            let hh = r2[k + 1] as i32;
+            let i = r2[k + 2] as i32;
+            let x = (c + 2 * f + i) - (a + 2 * d + g);
+            let y = (g + 2 * hh + i) - (a + 2 * b + c);
+            gxr[k] = x as i16;
+            gyr[k] = y as i16;
+            mr[k] = (x * x + y * y) as u32;
+        }
+        // Branch-free compaction of the pixels above the threshold.
+        let cr = &mut cand[count..count + n + 1];
+        let mut c = 0;
+        for k in 0..n {
+            cr[c] = (base + k) as u32;
+            c += (mr[k] > t2) as usize;
+        }
+        count += c;
+    }
+    count
+}
+
+/// [`sobel_generic`] compiled for AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn sobel_avx2(
+    image: &GrayView<'_>,
+    t2: u32,
+    gx: &mut [i16],
+    gy: &mut [i16],
+    m2: &mut [u32],
+    cand: &mut [u32],
+) -> usize {
+    sobel_generic(image, t2, gx, gy, m2, cand)
+}
+
+/// Robust estimate of the standard deviation of additive white noise (gray levels): the median absolute response
+/// to Immerkaer's mask `[1 -2 1; -2 4 -2; 1 -2 1]` (which cancels planar intensity; its response to noise has
+/// standard deviation 6 sigma), on every other row. The median ignores edges as long as they cover less than half
+/// of the image.
+pub(crate) fn noise_sigma(image: &GrayView<'_>, hist: &mut Vec<u32>) -> f64 {
+    const BINS: usize = 4096;
+    hist.clear();
+    hist.resize(BINS, 0);
+    let (w, h) = (image.width(), image.height());
+    let mut count = 0u64;
+    for v in (1..h - 1).step_by(2) {
+        let (r0, r1, r2) = (image.row(v - 1), image.row(v), image.row(v + 1));
+        for u in 1..w - 1 {
+            let s = r0[u - 1] as i32 + r0[u + 1] as i32 + r2[u - 1] as i32 + r2[u + 1] as i32
+                - 2 * (r0[u] as i32 + r2[u] as i32 + r1[u - 1] as i32 + r1[u + 1] as i32)
+                + 4 * r1[u] as i32;
+            hist[(s.unsigned_abs() as usize).min(BINS - 1)] += 1;
+        }
+        count += (w - 2) as u64;
+    }
+    // Median of |response|, linearly interpolated inside its bin (responses are integers).
+    let half = count as f64 / 2.0;
+    let mut acc = 0.0;
+    for (b, &c) in hist.iter().enumerate() {
+        let next = acc + c as f64;
+        if next >= half && c > 0 {
+            let median = b as f64 - 0.5 + (half - acc) / c as f64;
+            // |N(0, (6 sigma)^2)| has median 0.6745 * 6 sigma.
+            return median.max(0.0) / (0.674_489_750 * 6.0);
+        }
+        acc = next;
+    }
+    0.0
+}

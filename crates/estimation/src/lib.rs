@@ -1,7 +1,7 @@
 //! Estimators of servograsp: the projective camera `M` and the goal image (alignment), the pose of a rigid
 //! body from one image, and hand-eye calibration.
 
-pub mod pose;
 pub mod alignment;
-pub mod ransac;
 pub mod handeye;
+pub mod pose;
+pub mod ransac;

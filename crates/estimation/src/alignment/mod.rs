@@ -43,7 +43,7 @@ use crate::ransac::{RansacOptions, RansacProblem, ransac};
 use dlt::Normalised;
 use geometry::{Intrinsics, Point2, Point3, Pose, ProjectiveBasis, ProjectiveCamera, ProjectiveError};
 use models::{FocalOnly, Obs, Param, Pinhole, Projective, SquarePixels};
-use nalgebra::{Matrix2, Matrix3, Matrix3x4, SMatrix, Vector2, Vector4};
+use nalgebra::{Matrix2, Matrix3, Matrix3x4, SMatrix, SVector, Vector2, Vector4};
 
 /// Which camera `M · P` is estimated.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
@@ -291,10 +291,11 @@ impl Fitted {
             p: &P,
             obs: &Obs,
             points: &[Vector4<f64>],
-            gauge: usize,
+            gauge: Option<&SVector<f64, D>>,
         ) -> Option<Vec<(Vector2<f64>, Matrix2<f64>)>> {
             let (jtj, _, _) = models::normal_equations(p, obs)?;
-            let c = models::covariance_factor(&jtj, gauge);
+            // An unconstrained direction gives an unbounded covariance.
+            let c = models::covariance_factor(&jtj, gauge).unwrap_or_else(|| SMatrix::identity() * 1e30);
             points
                 .iter()
                 .map(|x| {
@@ -304,9 +305,12 @@ impl Fitted {
                 .collect()
         }
         match self {
-            Fitted::Projective(p) => go(p, obs, points, 1),
-            Fitted::SquarePixels(p) => go(p, obs, points, 0),
-            Fitted::FocalOnly(p) => go(p, obs, points, 0),
+            Fitted::Projective(p) => {
+                let m = SVector::<f64, 12>::from_fn(|k, _| p.0[(k / 4, k % 4)]);
+                go(p, obs, points, Some(&(m / m.norm())))
+            }
+            Fitted::SquarePixels(p) => go(p, obs, points, None),
+            Fitted::FocalOnly(p) => go(p, obs, points, None),
         }
     }
 }

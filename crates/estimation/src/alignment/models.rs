@@ -202,8 +202,19 @@ pub(crate) fn normal_equations<const D: usize, P: Param<D>>(
         let (q, j) = p.project_jacobian(&obs.x[i])?;
         let r = q - obs.u[i];
         c += r.norm_squared();
-        jtj += j.transpose() * j;
-        jtr += j.transpose() * r;
+        // Upper triangle only (symmetric rank-2 update), mirrored below at the end.
+        for a in 0..D {
+            let (ja0, ja1) = (j[(0, a)], j[(1, a)]);
+            jtr[a] += ja0 * r.x + ja1 * r.y;
+            for b in a..D {
+                jtj[(a, b)] += ja0 * j[(0, b)] + ja1 * j[(1, b)];
+            }
+        }
+    }
+    for a in 0..D {
+        for b in 0..a {
+            jtj[(a, b)] = jtj[(b, a)];
+        }
     }
     Some((jtj, jtr, c))
 }
@@ -282,7 +293,7 @@ pub(crate) fn posit(obs: &Obs, f: f64, cx: f64, cy: f64) -> Option<(Matrix3<f64>
         ata += a * a.transpose();
     }
     let ch = ata.cholesky()?;
-    let mut r = Matrix3::identity();
+    let mut rows = Matrix3::identity();
     let mut t = Vector3::new(0.0, 0.0, 1.0);
     let mut eps_scale = 0.0; // ε_i = k·X_i / t_z; zero at the first (weak-perspective) step.
     let mut k = Vector3::zeros();
@@ -308,11 +319,9 @@ pub(crate) fn posit(obs: &Obs, f: f64, cx: f64, cy: f64) -> Option<(Matrix3<f64>
         let tz = 2.0 / (ni + nj);
         let i_row = ii / ni;
         let j_row = jj / nj;
-        let k_row = i_row.cross(&j_row);
-        let m = Matrix3::from_rows(&[i_row.transpose(), j_row.transpose(), k_row.transpose()]);
-        r = geometry::rotation::nearest_rotation(&m);
+        let k_new = i_row.cross(&j_row).normalize();
+        rows = Matrix3::from_rows(&[i_row.transpose(), j_row.transpose(), k_new.transpose()]);
         t = Vector3::new(sx.w * tz, sy.w * tz, tz);
-        let k_new = Vector3::new(r[(2, 0)], r[(2, 1)], r[(2, 2)]);
         let change = (k_new - k).norm() + (1.0 / tz - eps_scale).abs();
         k = k_new;
         eps_scale = 1.0 / tz;
@@ -320,28 +329,28 @@ pub(crate) fn posit(obs: &Obs, f: f64, cx: f64, cy: f64) -> Option<(Matrix3<f64>
             break;
         }
     }
+    // The nearest rotation once, at the end (the iteration only needs k = i × j).
+    let r = geometry::rotation::nearest_rotation(&rows);
     (r.iter().all(|v| v.is_finite()) && t.z > 0.0).then_some((r, t))
 }
 
-/// The parameter covariance factor `(JᵀJ)⁻¹` (pseudo-inverse without the `gauge` smallest directions).
+/// The parameter covariance factor `(JᵀJ)⁻¹`; with a unit `gauge` direction `g` (`J g = 0`, the scale of
+/// the projective camera), the pseudo-inverse `(JᵀJ + g gᵀ)⁻¹ − g gᵀ`. `None` when `JᵀJ` is singular
+/// (a direction the data do not constrain).
 pub(crate) fn covariance_factor<const D: usize>(
     jtj: &SMatrix<f64, D, D>,
-    gauge: usize,
-) -> SMatrix<f64, D, D> {
-    // Once per alignment, so a dynamic matrix is fine here.
-    let eig = nalgebra::DMatrix::from_fn(D, D, |r, c| jtj[(r, c)]).symmetric_eigen();
-    let mut order: [usize; D] = std::array::from_fn(|i| i);
-    order.sort_by(|&a, &b| eig.eigenvalues[a].total_cmp(&eig.eigenvalues[b]));
-    let mut inv = SMatrix::<f64, D, D>::zeros();
-    let lmax = eig.eigenvalues.max();
-    for &k in order.iter().skip(gauge) {
-        let l = eig.eigenvalues[k];
-        let v = SVector::<f64, D>::from_fn(|r, _| eig.eigenvectors[(r, k)]);
-        // A direction the data do not constrain gets a huge variance.
-        let w = if l > 1e-14 * lmax { 1.0 / l } else { 1e30 };
-        inv += v * v.transpose() * w;
+    gauge: Option<&SVector<f64, D>>,
+) -> Option<SMatrix<f64, D, D>> {
+    let scale = (0..D).map(|k| jtj[(k, k)]).fold(0.0, f64::max);
+    let gg = gauge.map(|g| g * g.transpose()).unwrap_or_else(SMatrix::zeros);
+    // Scale-free regularisation check: a pivot far below the largest diagonal entry is a null direction.
+    let a = jtj + gg * scale;
+    let ch = Cholesky::new(a)?;
+    let l = ch.l();
+    if (0..D).any(|k| l[(k, k)] * l[(k, k)] < 1e-14 * scale) {
+        return None;
     }
-    inv
+    Some(ch.inverse() - gg / scale)
 }
 
 #[cfg(test)]

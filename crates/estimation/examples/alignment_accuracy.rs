@@ -1,0 +1,143 @@
+//! Monte Carlo accuracy of the goal image `s*` on the setup of issue 2 (f = 800 px, 10 cm object at 0.6 m,
+//! marks 12 cm off the object, 0.5 px noise, 500 trials per row): median and 90th percentile of the
+//! per-mark error against the true projection of `D B_j`, for 6, 8, 12, 20 points and each model; then
+//! 30% wrong correspondences among 20 points; then a principal point 20 px off the image centre.
+//!
+//! Run: `cargo run --release -p servograsp-estimation --example alignment_accuracy [trials]`
+
+use estimation::alignment::scene::{SceneConfig, scene};
+use estimation::alignment::{AlignOptions, CameraModel, align};
+
+fn percentile(v: &mut [f64], q: f64) -> f64 {
+    v.sort_by(|a, b| a.total_cmp(b));
+    let k = ((v.len() - 1) as f64 * q).round() as usize;
+    v[k]
+}
+
+struct Row {
+    median: f64,
+    p90: f64,
+    all_inliers: f64,
+    clean: f64,
+    failures: usize,
+    sigma_ratio: f64,
+}
+
+fn run(cfg: &SceneConfig, model: CameraModel, robust: bool, trials: u64) -> Row {
+    let mut errs = Vec::new();
+    let (mut all_in, mut clean, mut failures) = (0, 0, 0);
+    let (mut e2, mut s2) = (0.0, 0.0);
+    for seed in 0..trials {
+        let s = scene(cfg, seed);
+        let opts = AlignOptions { model, robust, seed, ..AlignOptions::default() };
+        match align(&s.input, &opts) {
+            Ok(a) => {
+                for (j, p) in a.goal_image_points.iter().enumerate() {
+                    let e = (p - s.true_goal[j]).norm();
+                    errs.push(e);
+                    e2 += e * e;
+                    s2 += a.goal_sigma_px[j].powi(2);
+                }
+                let truth: Vec<usize> = (0..cfg.n_points).filter(|i| !s.outliers.contains(i)).collect();
+                if truth.iter().all(|i| a.inliers.contains(i)) {
+                    all_in += 1;
+                }
+                if a.inliers == truth {
+                    clean += 1;
+                }
+            }
+            Err(_) => failures += 1,
+        }
+    }
+    let n = trials as f64;
+    Row {
+        median: percentile(&mut errs, 0.5),
+        p90: percentile(&mut errs, 0.9),
+        all_inliers: 100.0 * all_in as f64 / n,
+        clean: 100.0 * clean as f64 / n,
+        failures,
+        sigma_ratio: (e2 / s2).sqrt(),
+    }
+}
+
+fn main() {
+    let trials: u64 = std::env::args().nth(1).and_then(|s| s.parse().ok()).unwrap_or(500);
+    println!(
+        "## s* error, 0.5 px noise, {trials} trials (median / p90, px; all correspondences right, robust off)\n"
+    );
+    println!(
+        "| points | projective (11 dof) | square-pixels (9 dof) | focal-only (7 dof) | square / projective median |"
+    );
+    println!("|---|---|---|---|---|");
+    for n in [6, 8, 12, 20] {
+        let cfg = SceneConfig { n_points: n, ..SceneConfig::default() };
+        let rows: Vec<Row> = CameraModel::ALL.iter().map(|&m| run(&cfg, m, false, trials)).collect();
+        let cells: Vec<String> = rows
+            .iter()
+            .map(|r| {
+                let fail = if r.failures > 0 { format!(" ({} failed)", r.failures) } else { String::new() };
+                format!("{:.2} / {:.2}{fail}", r.median, r.p90)
+            })
+            .collect();
+        println!(
+            "| {n} | {} | {} | {} | {:.2} |",
+            cells[0],
+            cells[1],
+            cells[2],
+            rows[1].median / rows[0].median
+        );
+    }
+
+    println!("\n## Predicted vs actual: RMS error / RMS goal_sigma_px (1 = calibrated sigmas)\n");
+    println!("| points | projective | square-pixels | focal-only |");
+    println!("|---|---|---|---|");
+    for n in [6, 8, 12, 20] {
+        let cfg = SceneConfig { n_points: n, ..SceneConfig::default() };
+        let r: Vec<String> = CameraModel::ALL
+            .iter()
+            .map(|&m| format!("{:.2}", run(&cfg, m, false, trials).sigma_ratio))
+            .collect();
+        println!("| {n} | {} | {} | {} |", r[0], r[1], r[2]);
+    }
+
+    println!("\n## 20 points, robust (default options): without and with 30% wrong correspondences\n");
+    println!(
+        "| model | no outliers: median / p90 | 30% wrong: median / p90 | all inliers found | inliers exact | failures |"
+    );
+    println!("|---|---|---|---|---|---|");
+    for m in CameraModel::ALL {
+        let base = run(&SceneConfig { n_points: 20, ..SceneConfig::default() }, m, true, trials);
+        let out = run(
+            &SceneConfig { n_points: 20, outlier_fraction: 0.3, ..SceneConfig::default() },
+            m,
+            true,
+            trials,
+        );
+        println!(
+            "| {} | {:.2} / {:.2} | {:.2} / {:.2} | {:.1}% | {:.1}% | {} |",
+            m.name(),
+            base.median,
+            base.p90,
+            out.median,
+            out.p90,
+            out.all_inliers,
+            out.clean,
+            out.failures
+        );
+    }
+
+    println!("\n## True principal point 20 px off the image centre (median / p90, px)\n");
+    println!("| points | projective | square-pixels | focal-only |");
+    println!("|---|---|---|---|");
+    for n in [6, 12, 20] {
+        let cfg = SceneConfig { n_points: n, principal_offset_px: (16.0, -12.0), ..SceneConfig::default() };
+        let r: Vec<String> = CameraModel::ALL
+            .iter()
+            .map(|&m| {
+                let r = run(&cfg, m, false, trials);
+                format!("{:.2} / {:.2}", r.median, r.p90)
+            })
+            .collect();
+        println!("| {n} | {} | {} | {} |", r[0], r[1], r[2]);
+    }
+}

@@ -1,0 +1,164 @@
+//! Integration tests of `servograsp align`: the built binary on files and standard input, good and bad input.
+
+use estimation::alignment::scene::{SceneConfig, scene};
+use serde_json::{Value, json};
+use std::io::Write;
+use std::process::{Command, Output, Stdio};
+
+fn input_json(noise_px: f64, model: Option<&str>) -> (Value, Vec<[f64; 2]>) {
+    let s = scene(&SceneConfig { n_points: 12, noise_px, ..SceneConfig::default() }, 3);
+    let mut v = json!({
+        "object_points": s.input.object_points.iter().map(|p| [p.x, p.y, p.z]).collect::<Vec<_>>(),
+        "image_points": s.input.image_points.iter().map(|p| p.map(|q| [q.x, q.y])).collect::<Vec<_>>(),
+        "gripper_points": s.input.gripper_points.iter().map(|p| [p.x, p.y, p.z]).collect::<Vec<_>>(),
+        "object_T_gripper": geometry::se3::to_rows(&s.input.object_T_gripper),
+        "image_size": [640, 480],
+    });
+    if let Some(m) = model {
+        v["model"] = json!(m);
+    }
+    (v, s.true_goal.iter().map(|p| [p.x, p.y]).collect())
+}
+
+fn run_stdin(text: &str) -> Output {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_servograsp"))
+        .args(["align", "--input", "-"])
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    child.stdin.take().unwrap().write_all(text.as_bytes()).unwrap();
+    child.wait_with_output().unwrap()
+}
+
+fn run_file(name: &str, text: &str) -> Output {
+    let path = std::env::temp_dir().join(format!("servograsp-align-{}-{name}.json", std::process::id()));
+    std::fs::write(&path, text).unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_servograsp"))
+        .args(["align", "--input", path.to_str().unwrap()])
+        .output()
+        .unwrap();
+    std::fs::remove_file(&path).ok();
+    out
+}
+
+fn assert_bad_input(out: &Output, needle: &str) {
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "stderr: {stderr}");
+    assert!(out.stdout.is_empty(), "stdout must be empty: {}", String::from_utf8_lossy(&out.stdout));
+    assert_eq!(stderr.trim_end().lines().count(), 1, "one line on stderr: {stderr}");
+    assert!(stderr.contains(needle), "stderr `{stderr}` should mention `{needle}`");
+}
+
+#[test]
+fn noise_free_goal_matches_the_true_projection_for_every_model() {
+    for model in [None, Some("projective"), Some("square-pixels"), Some("focal-only")] {
+        let (v, truth) = input_json(0.0, model);
+        let out = run_file(model.unwrap_or("default"), &v.to_string());
+        assert_eq!(out.status.code(), Some(0), "{}", String::from_utf8_lossy(&out.stderr));
+        let o: Value = serde_json::from_slice(&out.stdout).unwrap();
+        let goal = o["goal_image_points"].as_array().unwrap();
+        assert_eq!(goal.len(), 4);
+        for (g, t) in goal.iter().zip(&truth) {
+            let (u, w) = (g[0].as_f64().unwrap(), g[1].as_f64().unwrap());
+            assert!((u - t[0]).hypot(w - t[1]) < 1e-6, "{model:?}: {g} vs {t:?}");
+        }
+        let keys: Vec<&str> = o.as_object().unwrap().keys().map(|k| k.as_str()).collect();
+        for k in [
+            "goal_image_points",
+            "goal_sigma_px",
+            "projective_camera",
+            "camera_matrix",
+            "intrinsics",
+            "model",
+            "inliers",
+            "reprojection_rms_px",
+            "warnings",
+        ] {
+            assert!(keys.contains(&k), "missing output key {k}");
+        }
+        assert_eq!(keys.len(), 9);
+        assert_eq!(o["inliers"].as_array().unwrap().len(), 12);
+        assert_eq!(o["projective_camera"].as_array().unwrap().len(), 3);
+        let fx = o["intrinsics"]["fx"].as_f64().unwrap();
+        assert!((fx - 800.0).abs() < 1e-4, "{fx}");
+        // camera_matrix normalisation: last row's first three entries have unit norm.
+        let r = &o["camera_matrix"][2];
+        let n = (0..3).map(|i| r[i].as_f64().unwrap().powi(2)).sum::<f64>().sqrt();
+        assert!((n - 1.0).abs() < 1e-9);
+    }
+}
+
+#[test]
+fn standard_input_and_null_image_points() {
+    let (mut v, truth) = input_json(0.0, Some("focal-only"));
+    v["image_points"][0] = Value::Null;
+    v["image_points"][5] = Value::Null;
+    let out = run_stdin(&v.to_string());
+    assert_eq!(out.status.code(), Some(0), "{}", String::from_utf8_lossy(&out.stderr));
+    let o: Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(o["model"], "focal-only");
+    let inl: Vec<u64> = o["inliers"].as_array().unwrap().iter().map(|x| x.as_u64().unwrap()).collect();
+    assert_eq!(inl, vec![1, 2, 3, 4, 6, 7, 8, 9, 10, 11]);
+    let g = &o["goal_image_points"][2];
+    assert!((g[0].as_f64().unwrap() - truth[2][0]).abs() < 1e-6);
+}
+
+#[test]
+fn bad_inputs_name_the_field_and_exit_2() {
+    let (v, _) = input_json(0.5, None);
+    let mut bad = v.clone();
+    bad["object_pionts"] = json!([]);
+    assert_bad_input(&run_stdin(&bad.to_string()), "object_pionts");
+
+    let mut bad = v.clone();
+    bad["object_points"][2] = json!([0.1, 0.2]);
+    assert_bad_input(&run_stdin(&bad.to_string()), "object_points[2]");
+
+    let mut bad = v.clone();
+    bad.as_object_mut().unwrap().remove("image_size");
+    assert_bad_input(&run_stdin(&bad.to_string()), "image_size");
+
+    let mut bad = v.clone();
+    bad["model"] = json!("affine");
+    assert_bad_input(&run_stdin(&bad.to_string()), "model");
+
+    let mut bad = v.clone();
+    bad["object_T_gripper"][0][0] = json!(2.0);
+    assert_bad_input(&run_stdin(&bad.to_string()), "object_T_gripper");
+
+    let mut bad = v.clone();
+    bad["image_points"].as_array_mut().unwrap().pop();
+    assert_bad_input(&run_stdin(&bad.to_string()), "image_points");
+
+    let mut bad = v.clone();
+    for i in 6..12 {
+        bad["image_points"][i] = Value::Null;
+    }
+    bad["image_points"][0] = Value::Null;
+    assert_bad_input(&run_stdin(&bad.to_string()), "image_points");
+
+    let mut bad = v.clone();
+    for p in bad["object_points"].as_array_mut().unwrap() {
+        p[2] = json!(0.0);
+    }
+    assert_bad_input(&run_stdin(&bad.to_string()), "object_points");
+
+    let mut bad = v.clone();
+    bad["image_size"] = json!([640, -1]);
+    assert_bad_input(&run_stdin(&bad.to_string()), "image_size");
+
+    let mut bad = v.clone();
+    bad["image_size"] = json!([0, 480]);
+    assert_bad_input(&run_stdin(&bad.to_string()), "image_size");
+
+    assert_bad_input(&run_stdin("{\"object_points\": [1, 2"), "invalid JSON");
+    assert_bad_input(&run_stdin("[1, 2, 3]"), "JSON object");
+
+    let out = Command::new(env!("CARGO_BIN_EXE_servograsp"))
+        .args(["align", "--input", "/nonexistent/servograsp-align.json"])
+        .output()
+        .unwrap();
+    assert_bad_input(&out, "/nonexistent/servograsp-align.json");
+}

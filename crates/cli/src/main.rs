@@ -3,6 +3,7 @@
 //! Every subcommand reads JSON or TOML and writes JSON. Exit codes (design brief, section 0): 0 done;
 //! 2 bad input (one line on stderr names the field); 3 the task could not be done with valid input.
 
+mod align;
 mod error;
 mod io;
 mod run;
@@ -22,12 +23,15 @@ struct Cli {
 enum Command {
     /// Run the whole grasp in simulation (pre-grasp, grasp, closing); writes report.json and trace.csv.
     Run(run::RunArgs),
+    /// Projective alignment: the camera M and the goal image s* of the gripper marks (JSON in and out).
+    Align(align::AlignArgs),
 }
 
 fn main() {
     let cli = Cli::parse();
     let result: Result<(), CliError> = match cli.command {
         Command::Run(args) => run::run(args),
+        Command::Align(args) => align::run(args),
     };
     if let Err(e) = result {
         eprintln!("servograsp: {e}");

@@ -5,6 +5,7 @@
 
 mod error;
 mod io;
+mod pose;
 
 use clap::{Parser, Subcommand};
 use error::CliError;
@@ -18,11 +19,16 @@ struct Cli {
 }
 
 #[derive(Subcommand)]
-enum Command {}
+enum Command {
+    /// Pose of a rigid body from n >= 4 model points and their pixels (calibrated camera).
+    Pose(pose::PoseArgs),
+}
 
 fn main() {
     let cli = Cli::parse();
-    let result: Result<(), CliError> = match cli.command {};
+    let result: Result<(), CliError> = match cli.command {
+        Command::Pose(args) => pose::run(args),
+    };
     if let Err(e) = result {
         eprintln!("servograsp: {e}");
         std::process::exit(e.exit_code());

@@ -1,0 +1,158 @@
+//! `servograsp pose`: the pose of a rigid body from n ≥ 4 model points and their pixels (calibrated camera).
+//!
+//! Input (JSON, a file or `-` for standard input):
+//! `{"intrinsics": {"fx", "fy", "cx", "cy", "skew"?}, "model_points": [[x, y, z], ...] (metres, model frame),
+//! "image_points": [[u, v], ...] (pixels), "method"?: "paraperspective" | "posit" | "robust",
+//! "threshold_px"?: f, "seed"?: n}` (the last two for `robust`).
+//! Output: `{"camera_T_model": 4×4 rows, "reprojection_rms_px", "iterations", "alternatives": [{"camera_T_model",
+//! "reprojection_rms_px"}], "covariance": 6×6 rows over (v, ω) in the model frame, "inliers"?: [bool]}`.
+
+use crate::error::CliError;
+use crate::io::{print_json, read_json};
+use estimation::pose::{self, PoseError, PoseMethod, PoseOptions, PoseSolution, RobustOptions};
+use geometry::{Intrinsics, Point2, Point3};
+use serde::{Deserialize, Serialize};
+
+/// Arguments of `servograsp pose`.
+#[derive(clap::Args, Debug)]
+pub struct PoseArgs {
+    /// The input JSON file (`-` = standard input).
+    #[arg(long)]
+    pub input: String,
+}
+
+/// Pinhole intrinsics of the input (pixels).
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct IntrinsicsInput {
+    fx: f64,
+    fy: f64,
+    cx: f64,
+    cy: f64,
+    #[serde(default)]
+    skew: f64,
+}
+
+/// The estimation method of the input.
+#[derive(Debug, Clone, Copy, Default, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "kebab-case")]
+enum Method {
+    #[default]
+    Paraperspective,
+    Posit,
+    Robust,
+}
+
+/// The input document.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Input {
+    intrinsics: IntrinsicsInput,
+    model_points: Vec<[f64; 3]>,
+    image_points: Vec<[f64; 2]>,
+    #[serde(default)]
+    method: Option<Method>,
+    #[serde(default)]
+    threshold_px: Option<f64>,
+    #[serde(default)]
+    seed: Option<u64>,
+}
+
+#[derive(Debug, Serialize)]
+struct AlternativeOutput {
+    camera_T_model: [[f64; 4]; 4],
+    reprojection_rms_px: f64,
+}
+
+#[derive(Debug, Serialize)]
+struct Output {
+    camera_T_model: [[f64; 4]; 4],
+    reprojection_rms_px: f64,
+    iterations: usize,
+    alternatives: Vec<AlternativeOutput>,
+    covariance: [[f64; 6]; 6],
+    #[serde(skip_serializing_if = "Option::is_none")]
+    inliers: Option<Vec<bool>>,
+}
+
+/// Maps a pose error to the command line's error, naming the input field.
+fn map_error(e: PoseError) -> CliError {
+    match &e {
+        PoseError::TooFewPoints { .. } => CliError::field("model_points", e),
+        PoseError::LengthMismatch { .. } => CliError::field("image_points", e),
+        PoseError::NotFinite { what, index } => {
+            let field = if *what == "model point" { "model_points" } else { "image_points" };
+            CliError::field(&format!("{field}[{index}]"), e)
+        }
+        PoseError::Intrinsics(_) => CliError::field("intrinsics", e),
+        PoseError::DegenerateModel => CliError::field("model_points", e),
+        PoseError::DegenerateImage => CliError::field("image_points", e),
+        PoseError::BehindCamera | PoseError::NoConvergence { .. } | PoseError::TooFewInliers { .. } => {
+            CliError::Failed(format!("no pose: {e}"))
+        }
+    }
+}
+
+fn rows6(m: &pose::Matrix6) -> [[f64; 6]; 6] {
+    std::array::from_fn(|i| std::array::from_fn(|j| m[(i, j)]))
+}
+
+fn output(s: &PoseSolution, inliers: Option<Vec<bool>>) -> Output {
+    Output {
+        camera_T_model: geometry::se3::to_rows(&s.camera_T_model),
+        reprojection_rms_px: s.reprojection_rms_px,
+        iterations: s.iterations,
+        alternatives: s
+            .alternatives
+            .iter()
+            .map(|a| AlternativeOutput {
+                camera_T_model: geometry::se3::to_rows(&a.camera_T_model),
+                reprojection_rms_px: a.reprojection_rms_px,
+            })
+            .collect(),
+        covariance: rows6(&s.covariance),
+        inliers,
+    }
+}
+
+/// Runs `servograsp pose`.
+pub fn run(args: PoseArgs) -> Result<(), CliError> {
+    let input: Input = read_json(&args.input)?;
+    let k = &input.intrinsics;
+    let intrinsics = Intrinsics { skew: k.skew, ..Intrinsics::new(k.fx, k.fy, k.cx, k.cy, 640, 480) };
+    let model: Vec<Point3> = input.model_points.iter().map(|p| Point3::new(p[0], p[1], p[2])).collect();
+    let image: Vec<Point2> = input.image_points.iter().map(|p| Point2::new(p[0], p[1])).collect();
+    let method = input.method.unwrap_or_default();
+    if method != Method::Robust && (input.threshold_px.is_some() || input.seed.is_some()) {
+        let field = if input.threshold_px.is_some() { "threshold_px" } else { "seed" };
+        return Err(CliError::field(
+            field,
+            "only used with \"method\": \"robust\"; remove it or set the method",
+        ));
+    }
+    let out = match method {
+        Method::Paraperspective | Method::Posit => {
+            let pose_method =
+                if method == Method::Posit { PoseMethod::Posit } else { PoseMethod::Paraperspective };
+            let options = PoseOptions { method: pose_method, ..PoseOptions::default() };
+            let s = pose::estimate(&intrinsics, &model, &image, &options).map_err(map_error)?;
+            output(&s, None)
+        }
+        Method::Robust => {
+            let mut options = RobustOptions::default();
+            if let Some(t) = input.threshold_px {
+                if !(t.is_finite() && t > 0.0) {
+                    return Err(CliError::field(
+                        "threshold_px",
+                        format!("must be a positive number of pixels, got {t}"),
+                    ));
+                }
+                options.threshold_px = t;
+            }
+            options.seed = input.seed.unwrap_or(0);
+            let r = pose::robust(&intrinsics, &model, &image, &options).map_err(map_error)?;
+            output(&r.solution, Some(r.inliers))
+        }
+    };
+    print_json(&out)
+}

@@ -1,0 +1,325 @@
+//! Monte-Carlo accuracy of `estimation::pose` on the reference setup of issue 3, against Levenberg–Marquardt
+//! started at the true pose on the same data. Run by hand, in release:
+//!
+//! ```text
+//! cargo run --release -p servograsp-estimation --example pose_accuracy -- [trials] [seed]
+//! ```
+//!
+//! Reference setup: 4 points on a regular tetrahedron with 10 cm edges, depth 0.6–1.2 m, rotation up to 45°
+//! about a random axis, f = 800 px, 640×480, Gaussian pixel noise σ = 0.5 px. Also: n = 6, 10, 20 points in a
+//! 10 cm cube, a 10 cm square of marks, and the robust estimator on 20 points with 30% outliers.
+
+use estimation::pose::{self, PoseMethod, PoseOptions, RobustOptions};
+use geometry::{Intrinsics, Point2, Point3, Pose, Vec3};
+use nalgebra::{Translation3, UnitQuaternion};
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use std::time::Instant;
+
+fn gaussian(rng: &mut ChaCha8Rng) -> f64 {
+    let u1: f64 = rng.random_range(f64::EPSILON..1.0);
+    let u2: f64 = rng.random_range(0.0..1.0);
+    (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).cos()
+}
+
+fn random_pose(rng: &mut ChaCha8Rng) -> Pose {
+    let axis = loop {
+        let a =
+            Vec3::new(rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0));
+        if a.norm() > 0.1 && a.norm() <= 1.0 {
+            break a.normalize();
+        }
+    };
+    let z = rng.random_range(0.6..1.2);
+    let (u, v) = (rng.random_range(-240.0..240.0), rng.random_range(-160.0..160.0));
+    Pose::from_parts(
+        Translation3::new(u * z / 800.0, v * z / 800.0, z),
+        UnitQuaternion::from_scaled_axis(axis * rng.random_range(0.0..45f64.to_radians())),
+    )
+}
+
+fn tetrahedron() -> Vec<Point3> {
+    let s = 0.1 / (2.0 * 2f64.sqrt());
+    vec![Point3::new(s, s, s), Point3::new(s, -s, -s), Point3::new(-s, s, -s), Point3::new(-s, -s, s)]
+}
+
+fn square() -> Vec<Point3> {
+    vec![
+        Point3::new(-0.05, -0.05, 0.0),
+        Point3::new(0.05, -0.05, 0.0),
+        Point3::new(0.05, 0.05, 0.0),
+        Point3::new(-0.05, 0.05, 0.0),
+    ]
+}
+
+fn cube_points(rng: &mut ChaCha8Rng, n: usize) -> Vec<Point3> {
+    (0..n)
+        .map(|_| {
+            Point3::new(
+                rng.random_range(-0.05..0.05),
+                rng.random_range(-0.05..0.05),
+                rng.random_range(-0.05..0.05),
+            )
+        })
+        .collect()
+}
+
+fn sse(k: &Intrinsics, pose: &Pose, model: &[Point3], image: &[Point2]) -> f64 {
+    model
+        .iter()
+        .zip(image)
+        .map(|(p, q)| k.project(&(pose * p)).map_or(f64::INFINITY, |r| (r - q).norm_squared()))
+        .sum()
+}
+
+fn percentile(v: &mut [f64], p: f64) -> f64 {
+    v.sort_by(f64::total_cmp);
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v[((v.len() - 1) as f64 * p).round() as usize]
+}
+
+#[derive(Default)]
+struct Stats {
+    rot_deg: Vec<f64>,
+    trans_mm: Vec<f64>,
+}
+
+impl Stats {
+    fn push(&mut self, est: &Pose, truth: &Pose) {
+        let (dr, dt) = geometry::se3::distance(est, truth);
+        self.rot_deg.push(dr.to_degrees());
+        self.trans_mm.push(dt * 1000.0);
+    }
+    fn row(&mut self) -> (f64, f64, f64, f64) {
+        let (r50, r95) = (percentile(&mut self.rot_deg, 0.5), percentile(&mut self.rot_deg, 0.95));
+        let (t50, t95) = (percentile(&mut self.trans_mm, 0.5), percentile(&mut self.trans_mm, 0.95));
+        (r50, r95, t50, t95)
+    }
+}
+
+/// One scenario: our estimate against LM from the truth; prints one table row per method.
+fn scenario(
+    name: &str,
+    trials: usize,
+    seed: u64,
+    make_model: &mut dyn FnMut(&mut ChaCha8Rng) -> Vec<Point3>,
+    methods: &[(&str, PoseOptions)],
+) {
+    let k = Intrinsics::new(800.0, 800.0, 319.5, 239.5, 640, 480);
+    let lm_from_truth = PoseOptions::default();
+    for (mname, options) in methods {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let (mut ours, mut reference) = (Stats::default(), Stats::default());
+        let (mut gross, mut gross_unique, mut errors, mut ambiguous) = (0, 0, 0, 0);
+        let mut noise_free_worst: f64 = 0.0;
+        let mut iterations = 0usize;
+        let start = Instant::now();
+        let mut solve_time = 0.0;
+        for _ in 0..trials {
+            let model = make_model(&mut rng);
+            let truth = random_pose(&mut rng);
+            let clean: Vec<Point2> = model.iter().map(|p| k.project(&(truth * p)).unwrap()).collect();
+            let image: Vec<Point2> = clean
+                .iter()
+                .map(|p| Point2::new(p.x + 0.5 * gaussian(&mut rng), p.y + 0.5 * gaussian(&mut rng)))
+                .collect();
+            // Noise-free exactness.
+            if let Ok(s) = pose::estimate(&k, &model, &clean, options) {
+                let (dr, dt) = geometry::se3::distance(&s.camera_T_model, &truth);
+                noise_free_worst = noise_free_worst.max(dr).max(dt / truth.translation.vector.norm());
+            } else {
+                noise_free_worst = f64::INFINITY;
+            }
+            let t0 = Instant::now();
+            let result = pose::estimate(&k, &model, &image, options);
+            solve_time += t0.elapsed().as_secs_f64();
+            // Levenberg–Marquardt from the true pose on the same data (track = warm-started LM).
+            let reference_pose = match pose::track_with_options(
+                &k,
+                &<[Point3; 4]>::try_from(&model[..4]).unwrap(),
+                &<[Point2; 4]>::try_from(&image[..4]).unwrap(),
+                &truth,
+                &PoseOptions { fallback_rms_px: f64::INFINITY, ..lm_from_truth },
+            ) {
+                Ok(t) if model.len() == 4 => t.camera_T_model,
+                _ => {
+                    // n > 4: the LM refinement of estimate started at the truth.
+                    lm_from_truth_n(&k, &model, &image, &truth)
+                }
+            };
+            reference.push(&reference_pose, &truth);
+            match result {
+                Ok(s) => {
+                    iterations += s.iterations;
+                    ambiguous += (!s.alternatives.is_empty()) as usize;
+                    let (dr, _) = geometry::se3::distance(&s.camera_T_model, &truth);
+                    if dr.to_degrees() > 10.0 {
+                        gross += 1;
+                        if sse(&k, &s.camera_T_model, &model, &image) > sse(&k, &truth, &model, &image) {
+                            gross_unique += 1;
+                        }
+                    }
+                    ours.push(&s.camera_T_model, &truth);
+                }
+                Err(_) => errors += 1,
+            }
+        }
+        let (r50, r95, t50, t95) = ours.row();
+        let (q50, q95, u50, u95) = reference.row();
+        println!(
+            "| {name} | {mname} | {r50:.3} / {r95:.3} | {t50:.2} / {t95:.2} | {q50:.3} / {q95:.3} | {u50:.2} / {u95:.2} | \
+             {gross} ({gross_unique}) | {errors} | {ambiguous} | {:.1e} | {:.1} | {:.2} |",
+            noise_free_worst,
+            iterations as f64 / trials as f64,
+            solve_time / trials as f64 * 1e6,
+        );
+        let _ = start;
+    }
+}
+
+/// Levenberg–Marquardt on all points started at the true pose (the maximum-likelihood reference).
+fn lm_from_truth_n(k: &Intrinsics, model: &[Point3], image: &[Point2], truth: &Pose) -> Pose {
+    // `robust` refines from its best sample; here we need a start at the truth, which `track` gives for
+    // fixed N. Dispatch on the sizes used below.
+    macro_rules! fixed {
+        ($($n:literal),*) => {
+            match model.len() {
+                $($n => {
+                    let m: [Point3; $n] = model.try_into().unwrap();
+                    let q: [Point2; $n] = image.try_into().unwrap();
+                    let o = PoseOptions { fallback_rms_px: f64::INFINITY, ..PoseOptions::default() };
+                    pose::track_with_options(k, &m, &q, truth, &o).map(|t| t.camera_T_model).unwrap_or(*truth)
+                })*
+                _ => *truth,
+            }
+        };
+    }
+    fixed!(4, 6, 10, 20)
+}
+
+fn robust_scenario(trials: usize, seed: u64) {
+    let k = Intrinsics::new(800.0, 800.0, 319.5, 239.5, 640, 480);
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let (mut inl_total, mut inl_found, mut out_accepted, mut out_total) = (0usize, 0usize, 0usize, 0usize);
+    let mut stats = Stats::default();
+    let mut reference = Stats::default();
+    let mut samples = 0usize;
+    let mut time = 0.0;
+    let mut failures = 0;
+    for trial in 0..trials {
+        let model = cube_points(&mut rng, 20);
+        let truth = random_pose(&mut rng);
+        let outlier: Vec<bool> = (0..20).map(|i| i < 6).collect();
+        let image: Vec<Point2> = model
+            .iter()
+            .zip(&outlier)
+            .map(|(p, &o)| {
+                let q = k.project(&(truth * p)).unwrap();
+                if o {
+                    loop {
+                        let r = Point2::new(rng.random_range(-0.5..639.5), rng.random_range(-0.5..479.5));
+                        if (r - q).norm() > 10.0 {
+                            break r;
+                        }
+                    }
+                } else {
+                    Point2::new(q.x + 0.5 * gaussian(&mut rng), q.y + 0.5 * gaussian(&mut rng))
+                }
+            })
+            .collect();
+        let options = RobustOptions { seed: trial as u64, ..RobustOptions::default() };
+        let t0 = Instant::now();
+        let r = pose::robust(&k, &model, &image, &options);
+        time += t0.elapsed().as_secs_f64();
+        let inl_model: Vec<Point3> =
+            model.iter().zip(&outlier).filter(|(_, o)| !**o).map(|(p, _)| *p).collect();
+        let inl_image: Vec<Point2> =
+            image.iter().zip(&outlier).filter(|(_, o)| !**o).map(|(p, _)| *p).collect();
+        let m: [Point3; 14] = inl_model.try_into().unwrap();
+        let q: [Point2; 14] = inl_image.try_into().unwrap();
+        let o = PoseOptions { fallback_rms_px: f64::INFINITY, ..PoseOptions::default() };
+        if let Ok(t) = pose::track_with_options(&k, &m, &q, &truth, &o) {
+            reference.push(&t.camera_T_model, &truth);
+        }
+        match r {
+            Ok(r) => {
+                samples += r.samples;
+                for (&i, &o) in r.inliers.iter().zip(&outlier) {
+                    if o {
+                        out_total += 1;
+                        out_accepted += i as usize;
+                    } else {
+                        inl_total += 1;
+                        inl_found += i as usize;
+                    }
+                }
+                stats.push(&r.solution.camera_T_model, &truth);
+            }
+            Err(_) => failures += 1,
+        }
+    }
+    let (r50, r95, t50, t95) = stats.row();
+    let (q50, q95, u50, u95) = reference.row();
+    println!(
+        "| robust, 20 points, 30% outliers | P3P RANSAC + LM | {r50:.3} / {r95:.3} | {t50:.2} / {t95:.2} | \
+         {q50:.3} / {q95:.3} | {u50:.2} / {u95:.2} | recall {:.4}, outliers accepted {:.4} | {failures} | \
+         samples {:.1} | | | {:.2} |",
+        inl_found as f64 / inl_total as f64,
+        out_accepted as f64 / out_total.max(1) as f64,
+        samples as f64 / trials as f64,
+        time / trials as f64 * 1e6,
+    );
+}
+
+fn main() {
+    let mut args = std::env::args().skip(1);
+    let trials: usize = args.next().map_or(20_000, |s| s.parse().expect("trials: a number"));
+    let seed: u64 = args.next().map_or(1, |s| s.parse().expect("seed: a number"));
+    println!("trials per row: {trials}, seed {seed}");
+    println!(
+        "| points | method | rotation error median / 95% (deg) | translation error median / 95% (mm) | \
+         LM from truth: rotation | LM from truth: translation | > 10 deg (fitting worse than the truth) | \
+         errors | with alternatives | noise-free worst relative error | iterations | wall us/solve |"
+    );
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|");
+    let para = PoseOptions::default();
+    let posit = PoseOptions { method: PoseMethod::Posit, ..PoseOptions::default() };
+    let raw = PoseOptions { refine: false, ..PoseOptions::default() };
+    let raw_posit = PoseOptions { refine: false, method: PoseMethod::Posit, ..PoseOptions::default() };
+    scenario(
+        "tetrahedron, 4",
+        trials,
+        seed,
+        &mut |_| tetrahedron(),
+        &[
+            ("paraperspective + LM", para),
+            ("POSIT + LM", posit),
+            ("paraperspective only", raw),
+            ("POSIT only", raw_posit),
+        ],
+    );
+    for n in [6usize, 10, 20] {
+        scenario(
+            &format!("cube, {n}"),
+            trials / 4,
+            seed + n as u64,
+            &mut |rng| loop {
+                let m = cube_points(rng, n);
+                // Skip the rare nearly-flat random draws (they would take the coplanar path).
+                let c = m.iter().fold(Vec3::zeros(), |a, p| a + p.coords) / n as f64;
+                let s = m
+                    .iter()
+                    .fold(geometry::Mat3::zeros(), |a, p| a + (p.coords - c) * (p.coords - c).transpose());
+                let e = s.symmetric_eigenvalues();
+                if e.min() / e.max() > 0.05 {
+                    break m;
+                }
+            },
+            &[("paraperspective + LM", para)],
+        );
+    }
+    scenario("square (coplanar), 4", trials, seed + 100, &mut |_| square(), &[("coplanar POSIT + LM", para)]);
+    robust_scenario(trials / 4, seed + 200);
+}

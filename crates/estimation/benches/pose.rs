@@ -79,6 +79,59 @@ fn benches(c: &mut Criterion) {
             black_box(pose::track(&k, &model, image, black_box(previous)).unwrap())
         })
     });
+    // Coplanar: a 10 cm square of marks (both branches refined).
+    let square = [
+        Point3::new(-0.05, -0.05, 0.0),
+        Point3::new(0.05, -0.05, 0.0),
+        Point3::new(0.05, 0.05, 0.0),
+        Point3::new(-0.05, 0.05, 0.0),
+    ];
+    let square_images: Vec<[Point2; 4]> =
+        (0..256).map(|_| noisy(&k, &random_pose(&mut rng), &square, &mut rng)).collect();
+    let options = PoseOptions::default();
+    let mut i = 0;
+    c.bench_function("estimate/4 points coplanar/square", |b| {
+        b.iter(|| {
+            i = (i + 1) % square_images.len();
+            black_box(pose::estimate(&k, &square, &square_images[i], &options).unwrap())
+        })
+    });
+    // Robust: 20 points in a 10 cm cube, 30% uniform outliers.
+    let robust_sets: Vec<(Vec<Point3>, Vec<Point2>)> = (0..64)
+        .map(|_| {
+            let model: Vec<Point3> = (0..20)
+                .map(|_| {
+                    Point3::new(
+                        rng.random_range(-0.05..0.05),
+                        rng.random_range(-0.05..0.05),
+                        rng.random_range(-0.05..0.05),
+                    )
+                })
+                .collect();
+            let truth = random_pose(&mut rng);
+            let image = model
+                .iter()
+                .enumerate()
+                .map(|(j, p)| {
+                    if j < 6 {
+                        Point2::new(rng.random_range(-0.5..639.5), rng.random_range(-0.5..479.5))
+                    } else {
+                        let q = k.project(&(truth * p)).unwrap();
+                        Point2::new(q.x + 0.5 * gaussian(&mut rng), q.y + 0.5 * gaussian(&mut rng))
+                    }
+                })
+                .collect();
+            (model, image)
+        })
+        .collect();
+    let robust_options = pose::RobustOptions::default();
+    let mut i = 0;
+    c.bench_function("robust/20 points 30% outliers", |b| {
+        b.iter(|| {
+            i = (i + 1) % robust_sets.len();
+            black_box(pose::robust(&k, &robust_sets[i].0, &robust_sets[i].1, &robust_options).unwrap())
+        })
+    });
     // n = 6, 10, 20 random points in a 10 cm cube.
     for n in [6usize, 10, 20] {
         let sets: Vec<(Vec<Point3>, Vec<Point2>)> = (0..64)

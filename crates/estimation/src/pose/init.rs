@@ -54,10 +54,26 @@ pub(crate) fn model_shape(model: &[Point3]) -> ModelShape {
     ModelShape { s_inv, s, flatness, linearity }
 }
 
-/// Normalised image coordinates of a pixel.
-#[inline]
-fn norm(k: &Intrinsics, q: &Point2) -> (f64, f64) {
-    k.normalize(q)
+/// Up to this many points, normalised image coordinates live on the stack.
+const STACK_POINTS: usize = 32;
+
+/// Calls `f` with the normalised image coordinates `(x/z, y/z)` of `image` (on the stack for small sets).
+fn with_normalized<R>(k: &Intrinsics, image: &[Point2], f: impl FnOnce(&[(f64, f64)]) -> R) -> R {
+    let (ifx, ify) = (1.0 / k.fx, 1.0 / k.fy);
+    let norm = |q: &Point2| {
+        let yn = (q.y - k.cy) * ify;
+        ((q.x - k.cx - k.skew * yn) * ifx, yn)
+    };
+    if image.len() <= STACK_POINTS {
+        let mut buf = [(0.0, 0.0); STACK_POINTS];
+        for (b, q) in buf.iter_mut().zip(image) {
+            *b = norm(q);
+        }
+        f(&buf[..image.len()])
+    } else {
+        let v: Vec<(f64, f64)> = image.iter().map(norm).collect();
+        f(&v)
+    }
 }
 
 /// A rotation near `m` (rows i, j, k), by Newton's polar iteration `R ← ½(R + R⁻ᵀ)`; `None` when singular or
@@ -100,8 +116,21 @@ pub(crate) fn non_coplanar(
     max_iterations: usize,
     tolerance: f64,
 ) -> Option<(RigidPose, usize)> {
+    with_normalized(k, image, |xy| {
+        non_coplanar_normalized(approx, model, xy, s_inv, max_iterations, tolerance)
+    })
+}
+
+fn non_coplanar_normalized(
+    approx: Approximation,
+    model: &[Point3],
+    xy: &[(f64, f64)],
+    s_inv: &Mat3,
+    max_iterations: usize,
+    tolerance: f64,
+) -> Option<(RigidPose, usize)> {
     let p0 = model[0];
-    let (x0, y0) = norm(k, &image[0]);
+    let (x0, y0) = xy[0];
     // k / t_z of the previous iteration: ε = kz · d.
     let mut kz = Vec3::zeros();
     let mut out = None;
@@ -110,9 +139,8 @@ pub(crate) fn non_coplanar(
         iterations += 1;
         let mut sx = Vec3::zeros();
         let mut sy = Vec3::zeros();
-        for (p, q) in model[1..].iter().zip(&image[1..]) {
+        for (p, &(x, y)) in model[1..].iter().zip(&xy[1..]) {
             let d = p - p0;
-            let (x, y) = norm(k, q);
             let e1 = 1.0 + kz.dot(&d);
             match approx {
                 Approximation::WeakPerspective => {
@@ -193,8 +221,20 @@ pub(crate) fn coplanar(
     max_iterations: usize,
     tolerance: f64,
 ) -> [Option<(RigidPose, usize)>; 4] {
+    with_normalized(k, image, |xy| coplanar_normalized(k, model, image, xy, shape, max_iterations, tolerance))
+}
+
+fn coplanar_normalized(
+    k: &Intrinsics,
+    model: &[Point3],
+    image: &[Point2],
+    xy: &[(f64, f64)],
+    shape: &ModelShape,
+    max_iterations: usize,
+    tolerance: f64,
+) -> [Option<(RigidPose, usize)>; 4] {
     let p0 = model[0];
-    let (x0, y0) = norm(k, &image[0]);
+    let (x0, y0) = xy[0];
     let eig = shape.s.symmetric_eigen();
     // Sort eigenvalues: the smallest is the plane normal.
     let mut idx = [0usize, 1, 2];
@@ -220,9 +260,8 @@ pub(crate) fn coplanar(
             iterations += 1;
             let mut sx = Vec3::zeros();
             let mut sy = Vec3::zeros();
-            for (p, q) in model[1..].iter().zip(&image[1..]) {
+            for (p, &(x, y)) in model[1..].iter().zip(&xy[1..]) {
                 let d = p - p0;
-                let (x, y) = norm(k, q);
                 let e = 1.0 + kz.dot(&d);
                 sx += d * (x * e - x0);
                 sy += d * (y * e - y0);

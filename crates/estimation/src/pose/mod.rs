@@ -44,6 +44,10 @@ pub struct PoseOptions {
     pub max_init_iterations: usize,
     /// The loop stops when the perspective corrections `εᵢ` change by less than this (dimensionless).
     pub init_tolerance: f64,
+    /// With [`Self::refine`], the non-coplanar loop stops already at this change: Levenberg–Marquardt finishes
+    /// the job faster than more iterations would (measured: docs/pose.md). The coplanar loop keeps
+    /// `init_tolerance`, its branches need it.
+    pub refined_init_tolerance: f64,
     /// Refine on pixel reprojection error (Levenberg–Marquardt); without it the result is the raw iteration.
     pub refine: bool,
     /// Maximum Levenberg–Marquardt iterations.
@@ -71,6 +75,7 @@ impl Default for PoseOptions {
             method: PoseMethod::Paraperspective,
             max_init_iterations: 30,
             init_tolerance: 1e-6,
+            refined_init_tolerance: 1e-2,
             refine: true,
             max_refine_iterations: 30,
             step_tolerance: 1e-6,
@@ -117,7 +122,8 @@ pub struct TrackedPose {
     pub iterations: usize,
     /// Whether the warm start diverged and the pose was computed from scratch.
     pub restarted: bool,
-    /// The Gauss–Newton normal matrix `JᵀJ` at the solution (px² per unit of `δ`²).
+    /// The Gauss–Newton normal matrix `J_cᵀJ_c` at the solution for the perturbation in the *camera* frame,
+    /// `camera_T_model ← exp(δ_c)·camera_T_model` (px² per unit of `δ_c`²; cheaper to form than the body one).
     pub normal_matrix: Matrix6,
     /// Sum of squared pixel residuals (px²).
     pub residual_sum_squares: f64,
@@ -129,7 +135,8 @@ impl TrackedPose {
     /// Covariance of the body perturbation `δ = (v, ω)` (metres², radians²) for image noise `pixel_sigma`
     /// (pixels), or the noise estimated from the residuals when `None`.
     pub fn covariance(&self, pixel_sigma: Option<f64>) -> Matrix6 {
-        covariance(&self.normal_matrix, self.residual_sum_squares, self.points, pixel_sigma)
+        let pose = RigidPose::from_pose(&self.camera_T_model);
+        covariance(&self.normal_matrix, &pose, self.residual_sum_squares, self.points, pixel_sigma)
     }
 }
 
@@ -189,8 +196,16 @@ pub enum PoseError {
     },
 }
 
-/// `σ² (JᵀJ)⁻¹`, `σ²` given or `Σr² / (2n − 6)`; infinite entries when `JᵀJ` is singular.
-fn covariance(normal: &Matrix6, sse: f64, n: usize, pixel_sigma: Option<f64>) -> Matrix6 {
+/// The body-frame covariance `σ² (JᵀJ)⁻¹` from the camera-frame normal matrix at `pose`; `σ²` given or
+/// `Σr² / (2n − 6)`; infinite entries when `JᵀJ` is singular.
+fn covariance(
+    normal_camera: &Matrix6,
+    pose: &RigidPose,
+    sse: f64,
+    n: usize,
+    pixel_sigma: Option<f64>,
+) -> Matrix6 {
+    let normal = &refine::to_body(normal_camera, pose);
     let sigma2 = match pixel_sigma {
         Some(s) => s * s,
         None => sse / ((2 * n).saturating_sub(6).max(1)) as f64,
@@ -236,15 +251,36 @@ fn image_degenerate(image: &[Point2]) -> bool {
     tr.is_nan() || tr <= 0.0 || det <= 1e-12 * tr * tr
 }
 
-/// A solution candidate: a refined pose and the starting method's iterations.
+/// A solution candidate: a refined pose and the starting method's iterations (kept small: the normal matrix
+/// is recomputed for the chosen one only).
 #[derive(Debug, Clone, Copy)]
 struct Candidate {
-    refined: Refined,
+    refined: Lite,
     init_iterations: usize,
 }
 
+/// A refinement's outcome without its normal matrix.
+#[derive(Debug, Clone, Copy)]
+struct Lite {
+    pose: RigidPose,
+    sse: f64,
+    iterations: usize,
+    converged: bool,
+}
+
+impl Lite {
+    fn of(r: &Refined) -> Self {
+        Self { pose: r.pose, sse: r.sse, iterations: r.iterations, converged: r.converged }
+    }
+}
+
+/// The normal matrix `JᵀJ` at a candidate's pose (zero-filled if it cannot be evaluated).
+fn normal_at(k: &Intrinsics, model: &[Point3], image: &[Point2], c: &Lite) -> Matrix6 {
+    refine::normal_equations(k, model, image, &c.pose).map_or(Matrix6::from_element(f64::NAN), |(h, _, _)| h)
+}
+
 /// At most this many candidates are kept (two coplanar branches plus fallback starts).
-const MAX_CANDIDATES: usize = 10;
+const MAX_CANDIDATES: usize = 8;
 
 /// A fixed-capacity list of candidates, sorted by cost on demand.
 #[derive(Debug, Clone, Copy)]
@@ -313,7 +349,7 @@ fn add_start(
         })
     };
     match refined {
-        Some(refined) => out.push(Candidate { refined, init_iterations }),
+        Some(refined) => out.push(Candidate { refined: Lite::of(&refined), init_iterations }),
         None => out.behind = true,
     }
 }
@@ -335,13 +371,14 @@ fn solve_candidates(
     let mut out = Candidates::new();
     let it = options.max_init_iterations;
     let tol = options.init_tolerance;
+    let tol_nc = if options.refine { options.refined_init_tolerance.max(tol) } else { tol };
     match shape.s_inv {
         Some(s_inv) if shape.flatness >= options.coplanar_threshold => {
             let approx = match options.method {
                 PoseMethod::Paraperspective => Approximation::Paraperspective,
                 PoseMethod::Posit => Approximation::WeakPerspective,
             };
-            if let Some((start, n)) = init::non_coplanar(approx, k, model, image, &s_inv, it, tol) {
+            if let Some((start, n)) = init::non_coplanar(approx, k, model, image, &s_inv, it, tol_nc) {
                 add_start(k, model, image, &start, n, options, &mut out);
             }
             let good = out.best().is_some_and(|c| rms(c.refined.sse, model.len()) <= options.fallback_rms_px);
@@ -351,7 +388,7 @@ fn solve_candidates(
                     Approximation::Paraperspective => Approximation::WeakPerspective,
                     Approximation::WeakPerspective => Approximation::Paraperspective,
                 };
-                if let Some((start, n)) = init::non_coplanar(other, k, model, image, &s_inv, it, tol) {
+                if let Some((start, n)) = init::non_coplanar(other, k, model, image, &s_inv, it, tol_nc) {
                     add_start(k, model, image, &start, n, options, &mut out);
                 }
             }
@@ -465,7 +502,13 @@ pub fn estimate(
         camera_T_model: best_pose,
         reprojection_rms_px: best_rms,
         iterations: best.init_iterations + best.refined.iterations,
-        covariance: covariance(&best.refined.normal, best.refined.sse, n, options.pixel_sigma),
+        covariance: covariance(
+            &normal_at(intrinsics, model_points, image_points, &best.refined),
+            &best.refined.pose,
+            best.refined.sse,
+            n,
+            options.pixel_sigma,
+        ),
         alternatives,
     })
 }
@@ -522,7 +565,14 @@ pub fn track_with_options<const N: usize>(
     if !chosen.refined.converged && rms(chosen.refined.sse, N) > options.fallback_rms_px {
         return Err(PoseError::NoConvergence { rms_px: rms(chosen.refined.sse, N) });
     }
-    Ok(tracked(&chosen.refined, chosen.init_iterations + chosen.refined.iterations, true, N))
+    let full = Refined {
+        pose: chosen.refined.pose,
+        sse: chosen.refined.sse,
+        normal: normal_at(intrinsics, model, image, &chosen.refined),
+        iterations: chosen.refined.iterations,
+        converged: chosen.refined.converged,
+    };
+    Ok(tracked(&full, chosen.init_iterations + chosen.refined.iterations, true, N))
 }
 
 /// The pose from correspondences that include outliers: seeded RANSAC over P3P (Lambda Twist structure), MSAC

@@ -1,10 +1,11 @@
 //! Levenberg–Marquardt refinement of a pose on pixel reprojection error, allocation-free for any number of
 //! points: the 6×6 normal equations are accumulated point by point.
 //!
-//! Parametrisation: a body perturbation `δ = (v, ω)` of `camera_T_model = (R, t)`, applied as
-//! `R ← R·exp([ω]×)`, `t ← t + R v` (to first order the body twist of ALGORITHMS.md section 0). The Jacobian of
-//! the pixel of model point `P` is the section-2 image Jacobian with `P` in place of `B_j`:
-//! `J = Π R [I₃ | −[P]×]`, `Π` the 2×3 derivative of the projection at the camera-frame point.
+//! Parametrisation: inside the solver, a perturbation `δ_c = (v, ω)` in the camera frame, applied as
+//! `R ← exp([ω]×)·R`, `t ← exp([ω]×)·t + v` (to first order `camera_T_model ← exp(δ_c)·camera_T_model`). The
+//! Jacobian of the pixel of a point at `c = R P + t` is then `J_c = Π [I₃ | −[c]×]`, `Π` the 2×3 derivative of the
+//! projection: cheaper than the body form. The body (model-frame) form of ALGORITHMS.md sections 0 and 2,
+//! `J = Π R [I₃ | −[P]×]`, is `J_c · Ad(camera_T_model)`; [`to_body`] converts normal matrices for covariances.
 
 use geometry::{Intrinsics, Mat3, Mat6, Point2, Point3, Pose, Vec3, Vec6};
 use nalgebra::{Matrix2x6, Rotation3, Translation3, UnitQuaternion, Vector2};
@@ -30,12 +31,13 @@ impl RigidPose {
         Pose::from_parts(Translation3::from(self.t), q)
     }
 
-    /// The transform moved by the body perturbation `δ = (v, ω)`: `(R exp([ω]×), t + R v)`.
+    /// The transform moved by the camera-frame perturbation `δ_c = (v, ω)`: `(exp([ω]×) R, exp([ω]×) t + v)`.
     #[inline]
     pub fn retract(&self, delta: &Vec6) -> Self {
         let v = Vec3::new(delta[0], delta[1], delta[2]);
         let w = Vec3::new(delta[3], delta[4], delta[5]);
-        Self { r: self.r * rodrigues(&w), t: self.t + self.r * v }
+        let e = rodrigues(&w);
+        Self { r: e * self.r, t: e * self.t + v }
     }
 
     /// Whether every entry is finite.
@@ -89,33 +91,25 @@ pub(crate) fn sum_squares(k: &Intrinsics, model: &[Point3], image: &[Point2], po
     if s.is_finite() { s } else { f64::INFINITY }
 }
 
-/// The 2×6 Jacobian of the pixel of model point `p` with respect to the body perturbation, given the
-/// camera-frame point `c = R p + t`.
+/// The 2×6 Jacobian of the pixel of the camera-frame point `c` with respect to the camera-frame perturbation:
+/// `Π [I₃ | −[c]×]`, whose rotational part is `(c × aᵢ)ᵀ` for the rows `aᵢ` of `Π`.
 #[inline]
-pub(crate) fn point_jacobian(k: &Intrinsics, r: &Mat3, p: &Point3, c: &Vec3) -> Matrix2x6<f64> {
+pub(crate) fn point_jacobian(k: &Intrinsics, c: &Vec3) -> Matrix2x6<f64> {
     let iz = 1.0 / c.z;
     let (xn, yn) = (c.x * iz, c.y * iz);
     // Π = d(u, v)/d(x, y, z).
-    let p00 = k.fx * iz;
-    let p01 = k.skew * iz;
-    let p02 = -(k.fx * xn + k.skew * yn) * iz;
-    let p11 = k.fy * iz;
-    let p12 = -k.fy * yn * iz;
-    // A = Π R (2×3), rows a0, a1.
-    let a0 = Vec3::new(
-        p00 * r[(0, 0)] + p01 * r[(1, 0)] + p02 * r[(2, 0)],
-        p00 * r[(0, 1)] + p01 * r[(1, 1)] + p02 * r[(2, 1)],
-        p00 * r[(0, 2)] + p01 * r[(1, 2)] + p02 * r[(2, 2)],
-    );
-    let a1 = Vec3::new(
-        p11 * r[(1, 0)] + p12 * r[(2, 0)],
-        p11 * r[(1, 1)] + p12 * r[(2, 1)],
-        p11 * r[(1, 2)] + p12 * r[(2, 2)],
-    );
-    // −a [P]× = (P × a)ᵀ.
-    let b0 = p.coords.cross(&a0);
-    let b1 = p.coords.cross(&a1);
+    let a0 = Vec3::new(k.fx * iz, k.skew * iz, -(k.fx * xn + k.skew * yn) * iz);
+    let a1 = Vec3::new(0.0, k.fy * iz, -k.fy * yn * iz);
+    let b0 = c.cross(&a0);
+    let b1 = c.cross(&a1);
     Matrix2x6::new(a0.x, a0.y, a0.z, b0.x, b0.y, b0.z, a1.x, a1.y, a1.z, b1.x, b1.y, b1.z)
+}
+
+/// The normal matrix of the body (model-frame) perturbation from that of the camera-frame one:
+/// `Adᵀ H_c Ad` with `Ad = [[R, [t]×R], [0, R]]` (a body twist δ moves the pose as the camera twist `Ad δ`).
+pub(crate) fn to_body(normal_camera: &Mat6, pose: &RigidPose) -> Mat6 {
+    let ad = geometry::se3::twist_transform(&pose.to_pose());
+    ad.transpose() * normal_camera * ad
 }
 
 /// The Gauss–Newton normal matrix `JᵀJ` (px² per unit perturbation²), gradient `Jᵀr` and the sum of squared
@@ -132,7 +126,7 @@ pub(crate) fn normal_equations(
     let mut s = 0.0;
     for (p, q) in model.iter().zip(image) {
         let (r, c) = residual(k, pose, p, q)?;
-        let j = point_jacobian(k, &pose.r, p, &c);
+        let j = point_jacobian(k, &c);
         let j0: [f64; 6] = std::array::from_fn(|i| j[(0, i)]);
         let j1: [f64; 6] = std::array::from_fn(|i| j[(1, i)]);
         for a in 0..6 {
@@ -227,7 +221,7 @@ pub(crate) struct Refined {
     pub pose: RigidPose,
     /// Sum of squared pixel residuals at `pose`, px².
     pub sse: f64,
-    /// Normal matrix `JᵀJ` at (or one negligible step before) `pose`.
+    /// Normal matrix `J_cᵀJ_c` of the camera-frame perturbation at (or one negligible step before) `pose`.
     pub normal: Mat6,
     /// Accepted iterations.
     pub iterations: usize,
@@ -250,14 +244,12 @@ pub(crate) fn refine(
     let (mut h, mut g, mut sse) = normal_equations(k, model, image, &pose)?;
     let mut lambda = 0.0f64;
     let mut iterations = 0;
-    let mut converged = false;
     let depth = pose.t.norm().max(1e-9);
     while iterations < max_iterations {
         if sse <= 1e-28 {
-            converged = true;
-            break;
+            return finish(pose, sse, h, iterations, true);
         }
-        // The normal equations are evaluated at each candidate, so an accepted step needs no second pass.
+        // The normal equations are evaluated at each candidate: an accepted step needs no second pass.
         let mut accepted = None;
         for _ in 0..12 {
             let mut a = h;
@@ -272,43 +264,52 @@ pub(crate) fn refine(
             };
             let delta = -cholesky6_solve(&l, &g);
             let cand = pose.retract(&delta);
-            if lambda == 0.0 && scaled_norm(&delta, depth) < step_tolerance {
-                // A Gauss–Newton step this small: take it and stop (the normal matrix of the previous pose
-                // differs from the final one by O(step); only the cost is re-evaluated).
-                iterations += 1;
-                let final_sse = sum_squares(k, model, image, &cand);
-                if final_sse.is_finite() {
-                    return finish(cand, final_sse, h, iterations, true);
-                }
-                return finish(pose, sse, h, iterations - 1, true);
+            let step = scaled_norm(&delta, depth);
+            if lambda == 0.0 && step < step_tolerance {
+                return take_last_step(k, model, image, (pose, sse), cand, h, iterations);
             }
             if let Some((h2, g2, s2)) = normal_equations(k, model, image, &cand)
                 && s2 <= sse
             {
-                accepted = Some((delta, cand, h2, g2, s2));
+                accepted = Some((step, cand, h2, g2, s2));
                 lambda = if lambda < 1e-9 { 0.0 } else { lambda * 0.1 };
                 break;
             }
             lambda = if lambda == 0.0 { 1e-4 } else { lambda * 10.0 };
         }
-        let Some((delta, cand, h2, g2, s2)) = accepted else {
+        let Some((step, cand, h2, g2, s2)) = accepted else {
             // No step decreases the cost: a minimum to the working precision.
-            converged = true;
-            break;
+            return finish(pose, sse, h, iterations, true);
         };
         iterations += 1;
-        let step = scaled_norm(&delta, depth);
         let decrease = sse - s2;
-        pose = cand;
-        (h, g, sse) = (h2, g2, s2);
-        // Gauss–Newton converges quadratically on exact data and fast on small residuals: after a step below
-        // 1e-8 the remaining error is orders of magnitude below that.
+        (pose, h, g, sse) = (cand, h2, g2, s2);
+        // Gauss–Newton converges quadratically on exact data and fast on small residuals: the error left after
+        // a step below tolerance is of the order of its square.
         if step < step_tolerance || decrease <= 1e-12 * sse {
-            converged = true;
-            break;
+            return finish(pose, sse, h, iterations, true);
         }
     }
-    finish(pose, sse, h, iterations, converged)
+    finish(pose, sse, h, iterations, false)
+}
+
+/// Takes a final step below tolerance without re-forming the normal equations (only the cost is evaluated);
+/// keeps `current` if the step cannot be evaluated.
+fn take_last_step(
+    k: &Intrinsics,
+    model: &[Point3],
+    image: &[Point2],
+    current: (RigidPose, f64),
+    cand: RigidPose,
+    h: Mat6,
+    iterations: usize,
+) -> Option<Refined> {
+    let final_sse = sum_squares(k, model, image, &cand);
+    if final_sse.is_finite() {
+        finish(cand, final_sse, h, iterations + 1, true)
+    } else {
+        finish(current.0, current.1, h, iterations, true)
+    }
 }
 
 fn finish(pose: RigidPose, sse: f64, normal: Mat6, iterations: usize, converged: bool) -> Option<Refined> {
@@ -335,7 +336,7 @@ mod tests {
         let p = Point3::new(0.04, -0.03, 0.05);
         let obs = Point2::new(0.0, 0.0);
         let (_, c) = residual(&k, &pose, &p, &obs).unwrap();
-        let j = point_jacobian(&k, &pose.r, &p, &c);
+        let j = point_jacobian(&k, &c);
         let h = 1e-6;
         for i in 0..6 {
             let mut d = Vec6::zeros();
@@ -349,6 +350,35 @@ mod tests {
                 j.column(i)
             );
         }
+    }
+
+    #[test]
+    fn body_normal_matrix_matches_finite_differences_of_the_body_twist() {
+        // J_body by finite differences of camera_T_model · exp(δ) (geometry's SE(3) exponential), compared
+        // with to_body of the analytic camera-frame normal matrix.
+        let k = Intrinsics::new(800.0, 790.0, 320.0, 240.0, 640, 480);
+        let pose = geometry::se3::exp(&Vec6::new(0.05, -0.02, 0.8, 0.3, -0.5, 0.2));
+        let rp = RigidPose::from_pose(&pose);
+        let model =
+            [Point3::new(0.04, -0.03, 0.05), Point3::new(-0.05, 0.02, 0.0), Point3::new(0.0, 0.06, -0.04)];
+        let image = [Point2::origin(); 3];
+        let (hc, _, _) = normal_equations(&k, &model, &image, &rp).unwrap();
+        let hb = to_body(&hc, &rp);
+        let eps = 1e-6;
+        let pixel = |pose: &Pose, p: &Point3| k.project(&(pose * p)).unwrap().coords;
+        let mut fd = Mat6::zeros();
+        for p in &model {
+            let mut j = nalgebra::Matrix2x6::<f64>::zeros();
+            for i in 0..6 {
+                let mut d = Vec6::zeros();
+                d[i] = eps;
+                let plus = pixel(&(pose * geometry::se3::exp(&d)), p);
+                let minus = pixel(&(pose * geometry::se3::exp(&(-d))), p);
+                j.set_column(i, &((plus - minus) / (2.0 * eps)));
+            }
+            fd += j.transpose() * j;
+        }
+        assert!((hb - fd).norm() < 1e-5 * fd.norm(), "{hb} vs {fd}");
     }
 
     #[test]

@@ -174,7 +174,7 @@ pub(crate) fn robust(
         camera_T_model: r.pose.to_pose(),
         reprojection_rms_px: rms(r.sse, used),
         iterations,
-        covariance: covariance(&r.normal, r.sse, used, options.pose.pixel_sigma),
+        covariance: covariance(&r.normal, &r.pose, r.sse, used, options.pose.pixel_sigma),
         alternatives: Vec::new(),
     };
     Ok(RobustSolution { solution, inliers: mask, inlier_count, samples })

@@ -7,6 +7,7 @@ mod align;
 mod error;
 mod io;
 mod run;
+mod pose;
 
 use clap::{Parser, Subcommand};
 use error::CliError;
@@ -25,6 +26,8 @@ enum Command {
     Run(run::RunArgs),
     /// Projective alignment: the camera M and the goal image s* of the gripper marks (JSON in and out).
     Align(align::AlignArgs),
+    /// Pose of a rigid body from n >= 4 model points and their pixels (calibrated camera).
+    Pose(pose::PoseArgs),
 }
 
 fn main() {
@@ -32,6 +35,7 @@ fn main() {
     let result: Result<(), CliError> = match cli.command {
         Command::Run(args) => run::run(args),
         Command::Align(args) => align::run(args),
+        Command::Pose(args) => pose::run(args),
     };
     if let Err(e) = result {
         eprintln!("servograsp: {e}");

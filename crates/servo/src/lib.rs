@@ -14,4 +14,7 @@ pub use control::{AdaptiveGain, Solver, TwistLimits};
 pub use jacobian::{JacobianError, image_jacobian, mark_jacobian, project_marks, stacked_jacobian};
 pub use path::PosePath;
 pub use step::{Goal, JacobianMode, Servo, ServoConfig, ServoState, Status, StepOutput, StopReason};
-pub use tracking::{GaussNewtonTracker, PoseTracker, TrackError, estimate_pose};
+pub use tracking::{
+    GaussNewtonTracker, ParaperspectiveTracker, PoseTracker, TrackError, estimate_pose,
+    estimate_pose_multistart,
+};

@@ -256,7 +256,7 @@ pub struct ServoState<const N: usize> {
     pub best_px: f64,
     /// The marks' centroid depth at the first step (m).
     pub start_depth_m: f64,
-    /// Planned mode: path parameter in [0, 1] and whether the law has switched to `current`.
+    /// Planned mode: the path's time parameter σ in [0, 1] (the pose parameter is `3σ² − 2σ³`).
     pub tau: f64,
     /// Planned mode: the path, set at the first step.
     pub path: Option<PosePath>,
@@ -306,7 +306,7 @@ pub struct StepOutput {
     pub camera_T_gripper: Pose,
     /// Smallest estimated mark depth (m).
     pub min_depth_m: f64,
-    /// Planned mode: the path parameter (1 elsewhere).
+    /// Planned mode: the path's time parameter σ (1 elsewhere).
     pub tau: f64,
 }
 
@@ -321,6 +321,13 @@ pub struct Servo<const N: usize> {
     pub intrinsics: Intrinsics,
     /// The goal.
     pub goal: Goal<N>,
+}
+
+/// `3σ² − 2σ³`: a time scaling from 0 to 1 with zero slope at both ends.
+#[inline]
+fn smoothstep(sigma: f64) -> f64 {
+    let s = sigma.clamp(0.0, 1.0);
+    s * s * (3.0 - 2.0 * s)
 }
 
 fn rms<const N: usize>(e: &[Vector2<f64>; N]) -> f64 {
@@ -422,20 +429,24 @@ impl<const N: usize> Servo<N> {
                 .path
                 .get_or_insert_with(|| PosePath::new(&pose, &self.goal.camera_T_gripper, &self.marks));
             let (angle, travel) = path.length();
-            let f = cfg.path_speed_fraction;
-            let steps = (angle / (f * cfg.limits.angular_speed * dt))
-                .max(travel / (f * cfg.limits.linear_speed * dt));
-            let dtau = 1.0 / steps.max(1.0);
-            let s_old = match project_marks(k, &path.at(state.tau), &self.marks) {
+            let (f, l) = (cfg.path_speed_fraction, &cfg.limits);
+            // The path is timed by the smoothstep τ = 3σ² − 2σ³ of a time parameter σ: zero speed at both
+            // ends, peak speed 1.5 L/T and peak acceleration 6 L/T², both kept within `f ×` the limits.
+            let duration = (1.5 * angle / (f * l.angular_speed))
+                .max(1.5 * travel / (f * l.linear_speed))
+                .max((6.0 * angle / (f * l.angular_accel)).sqrt())
+                .max((6.0 * travel / (f * l.linear_accel)).sqrt());
+            let dsigma = (dt / duration.max(dt)).min(1.0);
+            let s_old = match project_marks(k, &path.at(smoothstep(state.tau)), &self.marks) {
                 Ok(s) => s,
                 Err(_) => return stop(out, state, StopReason::DepthTooSmall { depth_m: min_depth }),
             };
             let lag: [Vector2<f64>; N] = std::array::from_fn(|j| s_old[j] - image[j]);
             let tau_old = state.tau;
             if rms(&lag) < cfg.path_lag_px + 3.0 * cfg.noise_px {
-                state.tau = (state.tau + dtau).min(1.0);
+                state.tau = (state.tau + dsigma).min(1.0);
             }
-            let s_new = match project_marks(k, &path.at(state.tau), &self.marks) {
+            let s_new = match project_marks(k, &path.at(smoothstep(state.tau)), &self.marks) {
                 Ok(s) => s,
                 Err(_) => return stop(out, state, StopReason::DepthTooSmall { depth_m: min_depth }),
             };

@@ -1,13 +1,15 @@
 //! Where the gripper's pose comes from: the [`PoseTracker`] trait (warm-started, fixed-size), a Gauss–Newton
 //! tracker on the reprojection error that reuses the image Jacobian, and a multi-start initializer.
 //!
-//! The servo step takes any `PoseTracker`; the project's pose estimator (`estimation::pose::track`, the
-//! paper's ref. [10]) plugs in through it. [`GaussNewtonTracker`] is the built-in one: the Jacobian of the
-//! reprojection error with respect to a body perturbation `camera_T_gripper · exp(δ)` is exactly the
-//! image Jacobian of [`crate::jacobian`], so each iteration is one 6×6 Cholesky solve.
+//! The servo step takes any `PoseTracker`. [`ParaperspectiveTracker`] is the project's pose estimator
+//! (`estimation::pose::track`: warm-started refinement, restarting from the paraperspective method of the
+//! paper's ref. [10] when it diverges) and the default. [`GaussNewtonTracker`] is a lean alternative: the
+//! Jacobian of the reprojection error with respect to a body perturbation `camera_T_gripper · exp(δ)` is
+//! exactly the image Jacobian of [`crate::jacobian`], so each iteration is one 6×6 Cholesky solve.
 
 use crate::control::{normal_equations, solve_least_squares};
 use crate::jacobian::{JacobianError, image_jacobian, project_marks};
+use estimation::pose::{self, PoseError, PoseOptions};
 use geometry::{Intrinsics, Point2, Point3, Pose, Vec3, se3};
 use nalgebra::{Translation3, UnitQuaternion, Vector2};
 
@@ -20,6 +22,9 @@ pub enum TrackError {
     /// An image point or the previous pose is not finite.
     #[error("a measured mark or the previous pose is not finite")]
     NotFinite,
+    /// The pose estimator failed (degenerate image, no convergence).
+    #[error("the pose estimator failed: {0}")]
+    Estimator(&'static str),
     /// The iterations did not reduce the reprojection error to a plausible level.
     #[error("pose lost: reprojection error {rms_px:.2} px RMS")]
     Lost {
@@ -111,12 +116,64 @@ impl<const N: usize> PoseTracker<N> for GaussNewtonTracker {
     }
 }
 
+/// The project's pose estimator, `estimation::pose::track_with_options` (the paper's method).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct ParaperspectiveTracker {
+    /// Options of the estimator.
+    pub options: PoseOptions,
+}
+
+fn estimator_error(e: &PoseError) -> TrackError {
+    match e {
+        PoseError::NoConvergence { rms_px } => TrackError::Lost { rms_px: *rms_px },
+        PoseError::NotFinite { .. } => TrackError::NotFinite,
+        PoseError::BehindCamera => TrackError::Estimator("no solution has all marks in front of the camera"),
+        PoseError::DegenerateImage => TrackError::Estimator("the marks' image is degenerate"),
+        PoseError::DegenerateModel => TrackError::Estimator("the marks are collinear"),
+        _ => TrackError::Estimator("invalid input"),
+    }
+}
+
+impl<const N: usize> PoseTracker<N> for ParaperspectiveTracker {
+    #[inline]
+    fn track(
+        &mut self,
+        intrinsics: &Intrinsics,
+        model: &[Point3; N],
+        image: &[Point2; N],
+        previous: &Pose,
+    ) -> Result<Pose, TrackError> {
+        pose::track_with_options(intrinsics, model, image, previous, &self.options)
+            .map(|t| t.camera_T_model)
+            .map_err(|e| estimator_error(&e))
+    }
+}
+
+/// A pose from scratch: `estimation::pose::estimate` (paraperspective or coplanar POSIT, then
+/// Levenberg–Marquardt), or [`estimate_pose_multistart`] when that fails or fits worse; the pose with
+/// its RMS reprojection error (pixels).
+pub fn estimate_pose<const N: usize>(
+    k: &Intrinsics,
+    model: &[Point3; N],
+    image: &[Point2; N],
+) -> Result<(Pose, f64), TrackError> {
+    let primary = pose::estimate(k, model, image, &PoseOptions::default());
+    match primary {
+        Ok(sol) if sol.reprojection_rms_px < 1.0 => Ok((sol.camera_T_model, sol.reprojection_rms_px)),
+        Ok(sol) => match estimate_pose_multistart(k, model, image) {
+            Ok(m) if m.1 < sol.reprojection_rms_px => Ok(m),
+            _ => Ok((sol.camera_T_model, sol.reprojection_rms_px)),
+        },
+        Err(e) => estimate_pose_multistart(k, model, image).map_err(|_| estimator_error(&e)),
+    }
+}
+
 /// A pose from scratch (no previous pose): a weak-perspective guess of depth and position, refined by
 /// Gauss–Newton from 72 orientations (the cube's 24 rotations, each turned by 0, 30 and 60 degrees about
 /// the optical axis); the pose of least reprojection error, with that error (pixels RMS).
 ///
-/// An interim global initializer for the servo loop until `estimation::pose::estimate` is wired in.
-pub fn estimate_pose<const N: usize>(
+/// A fallback of [`estimate_pose`] (and a cross-check of it in the tests).
+pub fn estimate_pose_multistart<const N: usize>(
     k: &Intrinsics,
     model: &[Point3; N],
     image: &[Point2; N],
@@ -202,9 +259,13 @@ mod tests {
             let truth = se3::exp(&Vec6::new(0.05, 0.02 * i as f64, 0.8, w[0], w[1], w[2]));
             // Only orientations where all marks are in front of the camera.
             let image = project_marks(&k, &truth, &model()).unwrap();
-            let (pose, rms) = estimate_pose(&k, &model(), &image).unwrap();
-            let (dr, dt) = se3::distance(&pose, &truth);
-            assert!(rms < 1e-6 && dr < 1e-6 && dt < 1e-6, "case {i}: {rms} {dr} {dt}");
+            for (pose, rms) in [
+                estimate_pose(&k, &model(), &image).unwrap(),
+                estimate_pose_multistart(&k, &model(), &image).unwrap(),
+            ] {
+                let (dr, dt) = se3::distance(&pose, &truth);
+                assert!(rms < 1e-6 && dr < 1e-6 && dt < 1e-6, "case {i}: {rms} {dr} {dt}");
+            }
         }
     }
 
@@ -221,5 +282,33 @@ mod tests {
             GaussNewtonTracker::default().track(&k, &model(), &image, &truth),
             Err(TrackError::NotFinite)
         );
+    }
+}
+
+#[cfg(test)]
+mod estimator_tests {
+    use super::*;
+    use geometry::Vec6;
+
+    #[test]
+    fn the_paraperspective_tracker_agrees_with_gauss_newton() {
+        let k = Intrinsics::centred(800.0, 640, 480);
+        let model = [
+            Point3::new(0.05, 0.04, -0.06),
+            Point3::new(-0.05, 0.04, -0.09),
+            Point3::new(-0.05, -0.04, -0.06),
+            Point3::new(0.04, -0.05, -0.11),
+        ];
+        let truth = se3::exp(&Vec6::new(0.03, -0.02, 0.7, 0.4, -0.3, 2.0));
+        let mut image = project_marks(&k, &truth, &model).unwrap();
+        image[0].x += 0.4;
+        image[2].y -= 0.3;
+        let start = truth * se3::exp(&Vec6::new(0.01, 0.01, -0.02, 0.05, -0.03, 0.04));
+        let a = ParaperspectiveTracker::default().track(&k, &model, &image, &start).unwrap();
+        let b = GaussNewtonTracker { max_iterations: 30, ..Default::default() }
+            .track(&k, &model, &image, &start)
+            .unwrap();
+        let (dr, dt) = se3::distance(&a, &b);
+        assert!(dr < 1e-7 && dt < 1e-7, "{dr} {dt}");
     }
 }

@@ -34,7 +34,7 @@ fn run(mode: JacobianMode, start: Pose, goal: Pose) -> Run {
     let servo =
         Servo { config, marks: m, intrinsics: k, goal: Goal { image: s_goal, camera_T_gripper: goal_est } };
     let mut state = ServoState::new(start_est);
-    let mut tracker = GaussNewtonTracker::default();
+    let mut tracker = ParaperspectiveTracker::default();
     let mut pose = start;
     let c = Point3::from(m.iter().fold(Vec3::zeros(), |a, p| a + p.coords) / 4.0);
     let z0 = (start * c).z;

@@ -76,6 +76,8 @@ pub struct TraceRow {
     pub twist: [f64; 6],
     /// Joint angles after the period (rad).
     pub joints: [f64; 6],
+    /// Deepest penetration of a finger or the palm into the object or the table (mm).
+    pub penetration_mm: f64,
 }
 
 /// The trace as CSV text with a header line.
@@ -87,7 +89,7 @@ pub fn trace_csv(rows: &[TraceRow], period_s: f64) -> String {
             let _ = write!(out, ",{name}_u{j},{name}_v{j}");
         }
     }
-    out.push_str(",error_px,vx,vy,vz,wx,wy,wz,q0,q1,q2,q3,q4,q5\n");
+    out.push_str(",error_px,vx,vy,vz,wx,wy,wz,q0,q1,q2,q3,q4,q5,penetration_mm\n");
     for r in rows {
         let _ = write!(
             out,
@@ -107,6 +109,7 @@ pub fn trace_csv(rows: &[TraceRow], period_s: f64) -> String {
         for v in r.twist.iter().chain(r.joints.iter()) {
             let _ = write!(out, ",{v:.6}");
         }
+        let _ = write!(out, ",{:.4}", r.penetration_mm);
         out.push('\n');
     }
     out

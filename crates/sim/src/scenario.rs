@@ -27,8 +27,21 @@ pub struct Scenario {
     pub gripper: GripperSpec,
     /// Where the gripper starts.
     pub start: StartSpec,
+    /// Where the servo's per-frame pose comes from.
+    pub pose_tracker: TrackerKind,
     /// The servo's parameters (see `servo::ServoConfig`).
     pub servo: ServoConfig,
+}
+
+/// The servo's pose tracker.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum TrackerKind {
+    /// `estimation::pose::track`: warm-started, restarting from paraperspective (the paper's method).
+    #[default]
+    Paraperspective,
+    /// `servo::GaussNewtonTracker`: warm-started Gauss–Newton only.
+    GaussNewton,
 }
 
 /// The arm: a UR5e, its control period and latency, and the true arm's deviation from the controller's
@@ -271,7 +284,7 @@ impl Default for GripperSpec {
                 [0.04, -0.05, -0.12],
             ],
             opening_m: 0.09,
-            finger_m: [0.01, 0.02, 0.05],
+            finger_m: [0.01, 0.02, 0.06],
             fingertip_m: 0.015,
             palm_m: [0.06, 0.11, 0.02],
         }
@@ -335,6 +348,7 @@ impl Default for Scenario {
             grasp: GraspSpec::default(),
             gripper: GripperSpec::default(),
             start: StartSpec::default(),
+            pose_tracker: TrackerKind::default(),
             servo: ServoConfig::default(),
         }
     }

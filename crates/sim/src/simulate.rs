@@ -11,8 +11,10 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 use robot::Arm;
+use crate::scenario::TrackerKind;
 use servo::{
-    GaussNewtonTracker, Goal, JacobianMode, Servo, ServoState, Status, estimate_pose, project_marks,
+    GaussNewtonTracker, Goal, JacobianMode, ParaperspectiveTracker, PoseTracker, Servo, ServoState, Status,
+    TrackError, estimate_pose, project_marks,
 };
 use std::collections::VecDeque;
 use std::time::Instant;
@@ -208,6 +210,28 @@ impl World {
     }
 }
 
+/// The scenario's choice of pose tracker.
+enum AnyTracker {
+    Paraperspective(ParaperspectiveTracker),
+    GaussNewton(GaussNewtonTracker),
+}
+
+impl PoseTracker<4> for AnyTracker {
+    #[inline]
+    fn track(
+        &mut self,
+        k: &Intrinsics,
+        model: &[Point3; 4],
+        image: &[Point2; 4],
+        previous: &Pose,
+    ) -> Result<Pose, TrackError> {
+        match self {
+            AnyTracker::Paraperspective(t) => t.track(k, model, image, previous),
+            AnyTracker::GaussNewton(t) => t.track(k, model, image, previous),
+        }
+    }
+}
+
 /// Runs a scenario (with an optional override of the Jacobian mode).
 pub fn run(scenario: &Scenario, mode: Option<JacobianMode>) -> Result<Outcome, SimError> {
     let t_start = Instant::now();
@@ -261,7 +285,10 @@ pub fn run(scenario: &Scenario, mode: Option<JacobianMode>) -> Result<Outcome, S
         exact_goals.push(exact);
     }
 
-    let mut tracker = GaussNewtonTracker::default();
+    let mut tracker = match sc.pose_tracker {
+        TrackerKind::Paraperspective => AnyTracker::Paraperspective(ParaperspectiveTracker::default()),
+        TrackerKind::GaussNewton => AnyTracker::GaussNewton(GaussNewtonTracker::default()),
+    };
     let mut trace = Vec::new();
     let mut step_times = Vec::new();
     let mut queue: VecDeque<geometry::Vec6> =
@@ -362,6 +389,7 @@ pub fn run(scenario: &Scenario, mode: Option<JacobianMode>) -> Result<Outcome, S
                 error_px: rms(&s_after, &goal.image),
                 twist: std::array::from_fn(|i| applied[i]),
                 joints: q,
+                penetration_mm: pen * 1e3,
             });
             if world.true_arm.check_limits(&q).is_err() {
                 stop_reason = "joint_limit".into();

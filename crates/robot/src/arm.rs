@@ -162,7 +162,7 @@ impl Arm {
     }
 
     /// Numerical inverse kinematics from `seed` (damped Newton on the body twist `log(current⁻¹ target)`):
-    /// joint angles with `forward(q) = base_T_gripper` to 1e-10 m / rad, within the joint limits.
+    /// joint angles in (−π, π] with `forward(q) = base_T_gripper` to 1e-10 m / rad, within the joint limits.
     pub fn inverse(&self, base_T_gripper: &Pose, seed: &[f64; 6]) -> Result<[f64; 6], ArmError> {
         let mut q = *seed;
         let mut residual = (f64::INFINITY, f64::INFINITY);
@@ -172,6 +172,10 @@ impl Arm {
             let (rt, rr) = (xi.fixed_rows::<3>(0).norm(), xi.fixed_rows::<3>(3).norm());
             residual = (rt, rr);
             if rt < 1e-10 && rr < 1e-10 {
+                // Joints are periodic: return the angles in (−π, π], the middle of every joint's range.
+                for v in q.iter_mut() {
+                    *v = wrap_angle(*v);
+                }
                 self.check_limits(&q)?;
                 return Ok(q);
             }
@@ -189,6 +193,13 @@ impl Arm {
         }
         Err(ArmError::IkFailed { translation_m: residual.0, rotation_rad: residual.1 })
     }
+}
+
+/// An angle wrapped into (−π, π] (rad).
+pub fn wrap_angle(a: f64) -> f64 {
+    use std::f64::consts::{PI, TAU};
+    let w = a.rem_euclid(TAU);
+    if w > PI { w - TAU } else { w }
 }
 
 #[cfg(test)]

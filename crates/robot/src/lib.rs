@@ -9,5 +9,5 @@
 pub mod arm;
 pub mod dh;
 
-pub use arm::{Arm, ArmError, JointVelocities};
+pub use arm::{Arm, ArmError, JointVelocities, wrap_angle};
 pub use dh::DhLink;

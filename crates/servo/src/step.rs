@@ -363,6 +363,8 @@ impl<const N: usize> Servo<N> {
         if image.iter().any(|p| !p.x.is_finite() || !p.y.is_finite()) {
             return stop(out, state, StopReason::BadMeasurement);
         }
+        let e_goal: [Vector2<f64>; N] = std::array::from_fn(|j| self.goal.image[j] - image[j]);
+        out.error_px = rms(&e_goal);
         for (j, p) in image.iter().enumerate() {
             if k.border_margin(p) < cfg.border_margin_px {
                 return stop(out, state, StopReason::MarkLeftImage { mark: j });
@@ -398,9 +400,7 @@ impl<const N: usize> Servo<N> {
             return stop(out, state, StopReason::Retreat { retreat_m: depth - state.start_depth_m });
         }
 
-        // The error to the goal and the reference the law tracks.
-        let e_goal: [Vector2<f64>; N] = std::array::from_fn(|j| self.goal.image[j] - image[j]);
-        out.error_px = rms(&e_goal);
+        // The reference the law tracks.
         let planned = cfg.mode == JacobianMode::Planned && !state.switched;
         let dt = cfg.period_s;
         let (jac_pose_a, jac_pose_b) = match cfg.mode {

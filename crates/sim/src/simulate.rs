@@ -5,13 +5,13 @@
 use crate::collision::Obb;
 use crate::report::{GraspError, Report, Timings, TraceRow};
 use crate::scenario::Scenario;
+use crate::scenario::TrackerKind;
 use geometry::{Intrinsics, Point2, Point3, Pose, Vec3, se3};
 use nalgebra::{Translation3, UnitQuaternion};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 use robot::Arm;
-use crate::scenario::TrackerKind;
 use servo::{
     GaussNewtonTracker, Goal, JacobianMode, ParaperspectiveTracker, PoseTracker, Servo, ServoState, Status,
     TrackError, estimate_pose, project_marks,

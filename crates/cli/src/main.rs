@@ -3,6 +3,7 @@
 //! Every subcommand reads JSON or TOML and writes JSON. Exit codes (design brief, section 0): 0 done;
 //! 2 bad input (one line on stderr names the field); 3 the task could not be done with valid input.
 
+mod calibrate;
 mod error;
 mod io;
 
@@ -18,11 +19,16 @@ struct Cli {
 }
 
 #[derive(Subcommand)]
-enum Command {}
+enum Command {
+    /// Hand-eye calibration (eye-to-hand or eye-in-hand) from robot and camera poses.
+    Calibrate(calibrate::CalibrateArgs),
+}
 
 fn main() {
     let cli = Cli::parse();
-    let result: Result<(), CliError> = match cli.command {};
+    let result: Result<(), CliError> = match cli.command {
+        Command::Calibrate(args) => calibrate::run(args),
+    };
     if let Err(e) = result {
         eprintln!("servograsp: {e}");
         std::process::exit(e.exit_code());

@@ -168,12 +168,12 @@ fn weights(b: &[Pose], b_inverted: bool, x: &Pose, var: &Variances) -> Vec<Mat6>
 
 fn cost(a_inv: &[Pose], b: &[Pose], w: &[Mat6], x: &Pose, z: &Pose) -> f64 {
     let x_inv = x.inverse();
-    a_inv
-        .iter()
-        .zip(b)
-        .zip(w)
-        .map(|((ai, bi), wi)| residual(&x_inv, ai, z, bi).dot(&(wi * residual(&x_inv, ai, z, bi))))
-        .sum()
+    let mut c = 0.0;
+    for ((ai, bi), wi) in a_inv.iter().zip(b).zip(w) {
+        let r = residual(&x_inv, ai, z, bi);
+        c += r.dot(&(wi * r));
+    }
+    c
 }
 
 /// Levenberg–Marquardt on `Σ r_iᵀ W_i r_i` from `(x, z)`, weights held fixed.
@@ -214,7 +214,7 @@ fn minimise(a_inv: &[Pose], b: &[Pose], w: &[Mat6], x: &mut Pose, z: &mut Pose, 
             let z_new = *z * geometry::se3::exp(&step.fixed_rows::<6>(6).into_owned());
             let c_new = cost(a_inv, b, w, &x_new, &z_new);
             if c_new <= c {
-                converged = c - c_new <= 1e-12 * c || step.norm() < 1e-14;
+                converged = c - c_new <= 1e-10 * c || step.norm() < 1e-13;
                 *x = x_new;
                 *z = z_new;
                 c = c_new;
@@ -243,13 +243,15 @@ pub fn refine(
     let (mut x, mut z) = init;
     let rounds = if noise.is_some() { 1 } else { 2 };
     let mut var = Variances([0.0; 4]);
-    for _ in 0..rounds {
+    for round in 0..rounds {
         var = match noise {
             Some(m) => Variances::from_model(m),
             None => estimate_variances(a, b, b_inverted, &x, &z),
         };
         let w = weights(b, b_inverted, &x, &var);
-        minimise(&a_inv, b, &w, &mut x, &mut z, 20);
+        // The first of two rounds only needs to bring the residuals near their final size.
+        let max_iter = if round + 1 < rounds { 4 } else { 20 };
+        minimise(&a_inv, b, &w, &mut x, &mut z, max_iter);
     }
     (x, z, var.to_model())
 }

@@ -1,0 +1,133 @@
+//! `servograsp calibrate`: noise-free round trips in both setups and every method, and bad inputs.
+
+use estimation::handeye::{Method, Setup, synthetic};
+use geometry::se3::{distance, from_rows, to_rows};
+use serde_json::{Value, json};
+use std::io::Write;
+use std::process::{Command, Output, Stdio};
+
+fn run(input: &str, args: &[&str]) -> Output {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_servograsp"))
+        .arg("calibrate")
+        .args(["--input", "-"])
+        .args(args)
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    child.stdin.take().unwrap().write_all(input.as_bytes()).unwrap();
+    child.wait_with_output().unwrap()
+}
+
+fn input(setup: Option<Setup>, data: &synthetic::Stations) -> Value {
+    let mut v = json!({
+        "robot_poses": data.robot_poses.iter().map(to_rows).collect::<Vec<_>>(),
+        "camera_poses": data.camera_poses.iter().map(to_rows).collect::<Vec<_>>(),
+    });
+    if let Some(s) = setup {
+        v["setup"] = json!(s.name());
+    }
+    v
+}
+
+fn pose(v: &Value) -> geometry::Pose {
+    let rows: [[f64; 4]; 4] = serde_json::from_value(v.clone()).unwrap();
+    from_rows(&rows).unwrap()
+}
+
+fn bad_input(input: &str, args: &[&str], needle: &str) {
+    let out = run(input, args);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    assert!(out.stdout.is_empty());
+    assert_eq!(stderr.trim_end().lines().count(), 1, "{stderr}");
+    assert!(stderr.contains(needle), "expected `{needle}` in: {stderr}");
+}
+
+#[test]
+fn eye_to_hand_round_trip_for_every_method() {
+    let data = synthetic::stations(Setup::EyeToHand, 12, &synthetic::NOISE_FREE, 1);
+    let text = input(Some(Setup::EyeToHand), &data).to_string();
+    for m in Method::ALL {
+        let out = run(&text, &["--method", m.name()]);
+        assert_eq!(out.status.code(), Some(0), "{}", String::from_utf8_lossy(&out.stderr));
+        let v: Value = serde_json::from_slice(&out.stdout).unwrap();
+        let (rx, tx) = distance(&pose(&v["gripper_T_target"]), &data.x);
+        let (rz, tz) = distance(&pose(&v["base_T_camera"]), &data.z);
+        assert!(rx < 1e-9 && tx < 1e-9 && rz < 1e-9 && tz < 1e-9, "{m}");
+        assert_eq!(v["method"], m.name());
+        assert!(v["residuals"]["translation_max_m"].as_f64().unwrap() < 1e-9);
+        assert_eq!(v["residuals"]["per_station"].as_array().unwrap().len(), 12);
+        assert!(v.get("gripper_T_camera").is_none());
+    }
+}
+
+#[test]
+fn eye_in_hand_with_the_setup_flag() {
+    let data = synthetic::stations(Setup::EyeInHand, 15, &synthetic::ISSUE_NOISE, 2);
+    let out = run(&input(None, &data).to_string(), &["--setup", "eye-in-hand"]);
+    assert_eq!(out.status.code(), Some(0), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: Value = serde_json::from_slice(&out.stdout).unwrap();
+    let (rx, tx) = distance(&pose(&v["gripper_T_camera"]), &data.x);
+    let (rz, tz) = distance(&pose(&v["base_T_target"]), &data.z);
+    assert!(rx < 0.5f64.to_radians() && tx < 5e-3 && rz < 0.5f64.to_radians() && tz < 5e-3);
+    assert_eq!(v["setup"], "eye-in-hand");
+    assert!(v["noise"]["camera_translation_m"].is_number());
+}
+
+#[test]
+fn warnings_go_to_the_output_and_stderr() {
+    let data = synthetic::stations(Setup::EyeToHand, 4, &synthetic::NOISE_FREE, 3);
+    let out = run(&input(Some(Setup::EyeToHand), &data).to_string(), &["--method", "shah"]);
+    assert_eq!(out.status.code(), Some(0));
+    let v: Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert!(v["warnings"][0].as_str().unwrap().contains("only 4 stations"));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("warning: only 4 stations"));
+}
+
+#[test]
+fn bad_inputs_are_exit_code_2_with_one_line() {
+    let data = synthetic::stations(Setup::EyeToHand, 8, &synthetic::NOISE_FREE, 4);
+    let good = input(Some(Setup::EyeToHand), &data);
+    // A typo in a key.
+    let mut v = good.clone();
+    v["robot_pose"] = v["robot_poses"].clone();
+    bad_input(&v.to_string(), &[], "robot_pose");
+    // Not JSON.
+    bad_input("{", &[], "invalid JSON");
+    // No setup anywhere.
+    bad_input(&input(None, &data).to_string(), &[], "setup");
+    // A setup that disagrees with the flag.
+    bad_input(&good.to_string(), &["--setup", "eye-in-hand"], "make them agree");
+    bad_input(&good.to_string(), &["--setup", "eye-on-hand"], "not a setup");
+    // An unknown method.
+    bad_input(&good.to_string(), &["--method", "opencv"], "not a method");
+    // A matrix that is not a rigid transform names its index.
+    let mut v = good.clone();
+    v["camera_poses"][3][0][0] = json!(2.0);
+    bad_input(&v.to_string(), &[], "camera_poses[3]");
+    // Too few stations, mismatched lengths.
+    let mut v = good.clone();
+    v["robot_poses"] = json!(v["robot_poses"].as_array().unwrap()[..2]);
+    v["camera_poses"] = json!(v["camera_poses"].as_array().unwrap()[..2]);
+    bad_input(&v.to_string(), &[], "at least 3");
+    let mut v = good.clone();
+    v["camera_poses"] = json!(v["camera_poses"].as_array().unwrap()[..7]);
+    bad_input(&v.to_string(), &[], "8 robot poses but 7 camera poses");
+    // Eye-in-hand data declared eye-to-hand.
+    let eih = synthetic::stations(Setup::EyeInHand, 10, &synthetic::ISSUE_NOISE, 5);
+    bad_input(&input(Some(Setup::EyeToHand), &eih).to_string(), &[], "look inverted");
+    // Bad noise levels.
+    let mut v = good.clone();
+    v["noise"] = json!({"robot_rotation_rad": -1.0, "robot_translation_m": 0.0,
+                        "camera_rotation_rad": 0.0, "camera_translation_m": 0.0});
+    bad_input(&v.to_string(), &[], "noise");
+    // A missing file.
+    let out = Command::new(env!("CARGO_BIN_EXE_servograsp"))
+        .args(["calibrate", "--input", "/nonexistent/stations.json"])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(out.stdout.is_empty());
+}

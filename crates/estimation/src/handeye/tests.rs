@@ -258,33 +258,44 @@ fn accuracy_table() {
     }
 }
 
-/// Prints the Cramér–Rao bound (rms angle and distance) of both unknowns, averaged over trials.
+/// Prints the Cramér–Rao bound of both unknowns: the median error of an efficient estimator (Gaussian samples
+/// of each trial's bound), as rotation angle and distance, over the trials of `accuracy_table`.
 #[test]
 #[ignore]
 fn cramer_rao_table() {
+    use rand::SeedableRng;
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
     for setup in [Setup::EyeToHand, Setup::EyeInHand] {
-        let mut acc = [0.0; 4];
-        let trials = 200;
-        for seed in 0..trials {
+        let mut e: [Vec<f64>; 4] = Default::default();
+        for seed in 0..200 {
             let data = synthetic::stations(setup, 20, &NOISE_FREE, 1000 + seed);
             let b: Vec<Pose> = match setup {
                 Setup::EyeToHand => data.camera_poses.clone(),
                 Setup::EyeInHand => data.camera_poses.iter().map(|p| p.inverse()).collect(),
             };
             let c = ml::cramer_rao(&b, setup == Setup::EyeInHand, &data.x, &ISSUE_NOISE).unwrap();
-            let tr = |o: usize| (c[(o, o)] + c[(o + 1, o + 1)] + c[(o + 2, o + 2)]).sqrt();
-            acc[0] += tr(3).to_degrees();
-            acc[1] += tr(0) * 1e3;
-            acc[2] += tr(9).to_degrees();
-            acc[3] += tr(6) * 1e3;
+            let l = nalgebra::Cholesky::new(c).unwrap().l();
+            for _ in 0..50 {
+                let g = nalgebra::SVector::<f64, 12>::from_fn(|_, _| {
+                    let p = synthetic::perturb(&Pose::identity(), 0.0, 1.0, &mut rng);
+                    p.translation.vector.x
+                });
+                let d = l * g;
+                let norm3 = |o: usize| (d[o].powi(2) + d[o + 1].powi(2) + d[o + 2].powi(2)).sqrt();
+                e[0].push(norm3(3).to_degrees());
+                e[1].push(norm3(0) * 1e3);
+                e[2].push(norm3(9).to_degrees());
+                e[3].push(norm3(6) * 1e3);
+            }
         }
+        let m = e.map(median);
         println!(
-            "{} CRB rms: X {:.3} deg {:.3} mm  Z {:.3} deg {:.3} mm",
+            "{} Cramér-Rao median: X {:.3} deg {:.3} mm  Z {:.3} deg {:.3} mm",
             setup.name(),
-            acc[0] / trials as f64,
-            acc[1] / trials as f64,
-            acc[2] / trials as f64,
-            acc[3] / trials as f64
+            m[0],
+            m[1],
+            m[2],
+            m[3]
         );
     }
 }

@@ -4,6 +4,7 @@
 //! 2 bad input (one line on stderr names the field); 3 the task could not be done with valid input.
 
 mod align;
+mod calibrate;
 mod error;
 mod io;
 mod run;
@@ -28,6 +29,8 @@ enum Command {
     Align(align::AlignArgs),
     /// Pose of a rigid body from n >= 4 model points and their pixels (calibrated camera).
     Pose(pose::PoseArgs),
+    /// Hand-eye calibration (eye-to-hand or eye-in-hand) from robot and camera poses.
+    Calibrate(calibrate::CalibrateArgs),
 }
 
 fn main() {
@@ -36,6 +39,7 @@ fn main() {
         Command::Run(args) => run::run(args),
         Command::Align(args) => align::run(args),
         Command::Pose(args) => pose::run(args),
+        Command::Calibrate(args) => calibrate::run(args),
     };
     if let Err(e) = result {
         eprintln!("servograsp: {e}");

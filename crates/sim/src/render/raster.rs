@@ -1,0 +1,264 @@
+//! Scan conversion of convex polygons and disks (ellipses in the image) into float colour and inverse-depth
+//! buffers, with anti-aliasing by analytic edge coverage.
+
+use geometry::{Intrinsics, Mat3, Point3, Vec3};
+
+/// Near clipping plane, metres.
+const NEAR: f64 = 1e-3;
+
+/// The frame being drawn: `CH` floats per pixel and one inverse depth (0 = nothing drawn).
+pub(crate) struct Frame<'a, const CH: usize> {
+    pub w: usize,
+    pub h: usize,
+    pub color: &'a mut [f32],
+    pub depth: &'a mut [f32],
+}
+
+impl<const CH: usize> Frame<'_, CH> {
+    /// Blends `col` with coverage `alpha` at pixel `i` if `iz` is nearer than what is there; pixels
+    /// at least half covered also write the depth.
+    #[inline]
+    fn blend(&mut self, i: usize, alpha: f32, iz: f32, col: &[f32; CH], tolerance: f32) {
+        if iz * (1.0 + tolerance) < self.depth[i] {
+            return;
+        }
+        let px = &mut self.color[i * CH..(i + 1) * CH];
+        if alpha >= 1.0 {
+            px.copy_from_slice(col);
+        } else {
+            for c in 0..CH {
+                px[c] += alpha * (col[c] - px[c]);
+            }
+        }
+        if alpha >= 0.5 && iz > self.depth[i] {
+            self.depth[i] = iz;
+        }
+    }
+}
+
+/// Draws a convex planar polygon given in the camera frame (clipped at the near plane).
+pub(crate) fn polygon<const CH: usize>(
+    fb: &mut Frame<'_, CH>,
+    k: &Intrinsics,
+    verts: &[Point3],
+    col: &[f32; CH],
+) {
+    // Clip against z = NEAR (Sutherland–Hodgman, one plane).
+    let mut clipped: [Point3; 24] = [Point3::origin(); 24];
+    let mut n = 0;
+    for i in 0..verts.len() {
+        let (a, b) = (verts[i], verts[(i + 1) % verts.len()]);
+        let (ina, inb) = (a.z >= NEAR, b.z >= NEAR);
+        if ina && n < 24 {
+            clipped[n] = a;
+            n += 1;
+        }
+        if ina != inb && n < 24 {
+            let t = (NEAR - a.z) / (b.z - a.z);
+            clipped[n] = a + (b - a) * t;
+            n += 1;
+        }
+    }
+    if n < 3 {
+        return;
+    }
+    let poly = &clipped[..n];
+    // Plane n·X = d in the camera frame; inverse depth 1/z = (n_x x̄ + n_y ȳ + n_z) / d, linear in (u, v).
+    let normal = (poly[1] - poly[0]).cross(&(poly[2] - poly[0]));
+    let mut normal = normal;
+    for i in 2..n - 1 {
+        if normal.norm() > 1e-18 {
+            break;
+        }
+        normal = (poly[i] - poly[0]).cross(&(poly[i + 1] - poly[0]));
+    }
+    let d = normal.dot(&poly[0].coords);
+    if d.abs() < 1e-15 {
+        return; // seen edge-on
+    }
+    let (izu, izv, iz0) = inverse_depth_plane(k, &normal, d);
+    // Projected vertices and edge lines a u + b v + c ≥ 0 inside, with (a, b) unit.
+    let mut px = [(0.0f64, 0.0f64); 24];
+    for i in 0..n {
+        let p = poly[i];
+        px[i] = (k.fx * p.x / p.z + k.skew * p.y / p.z + k.cx, k.fy * p.y / p.z + k.cy);
+    }
+    let mut area = 0.0;
+    for i in 0..n {
+        let (a, b) = (px[i], px[(i + 1) % n]);
+        area += a.0 * b.1 - b.0 * a.1;
+    }
+    if area.abs() < 1e-12 {
+        return;
+    }
+    let sign = area.signum();
+    let mut edges = [(0.0f64, 0.0f64, 0.0f64); 24];
+    for i in 0..n {
+        let (a, b) = (px[i], px[(i + 1) % n]);
+        let (ea, eb) = (-(b.1 - a.1) * sign, (b.0 - a.0) * sign);
+        let len = ea.hypot(eb);
+        if len < 1e-12 {
+            edges[i] = (0.0, 0.0, 1.0);
+            continue;
+        }
+        edges[i] = (ea / len, eb / len, -(ea * a.0 + eb * a.1) / len);
+    }
+    let edges = &edges[..n];
+    let (mut umin, mut umax, mut vmin, mut vmax) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
+    for &(u, v) in &px[..n] {
+        umin = umin.min(u);
+        umax = umax.max(u);
+        vmin = vmin.min(v);
+        vmax = vmax.max(v);
+    }
+    let v0 = (vmin - 1.0).floor().max(0.0) as usize;
+    let v1 = ((vmax + 1.0).ceil()).min(fb.h as f64 - 1.0);
+    if v1 < 0.0 || umax < -1.0 || umin > fb.w as f64 {
+        return;
+    }
+    let v1 = v1 as usize;
+    let wmax = fb.w as f64 - 1.0;
+    for v in v0..=v1 {
+        let vf = v as f64;
+        // The u-interval of any coverage (all d > −0.5) and of full coverage (all d ≥ 0.5).
+        let (mut lo_any, mut hi_any, mut lo_full, mut hi_full) = (0.0f64, wmax, 0.0f64, wmax);
+        for &(a, b, c) in edges {
+            let r = b * vf + c;
+            if a.abs() < 1e-12 {
+                if r <= -0.5 {
+                    lo_any = f64::MAX;
+                }
+                if r < 0.5 {
+                    lo_full = f64::MAX;
+                }
+            } else if a > 0.0 {
+                lo_any = lo_any.max((-0.5 - r) / a);
+                lo_full = lo_full.max((0.5 - r) / a);
+            } else {
+                hi_any = hi_any.min((-0.5 - r) / a);
+                hi_full = hi_full.min((0.5 - r) / a);
+            }
+        }
+        if lo_any > hi_any {
+            continue;
+        }
+        let ua = lo_any.ceil().max(0.0) as usize;
+        let ub = hi_any.floor().min(wmax) as usize;
+        let (fa, fbu) = if lo_full <= hi_full {
+            (lo_full.ceil().max(0.0) as usize, hi_full.floor().min(wmax) as usize)
+        } else {
+            (1, 0)
+        };
+        let row = v * fb.w;
+        let izr = izv * vf + iz0;
+        for u in ua..=ub {
+            let iz = (izu * u as f64 + izr) as f32;
+            if fa <= fbu && u >= fa && u <= fbu {
+                fb.blend(row + u, 1.0, iz, col, 0.0);
+                continue;
+            }
+            let uf = u as f64;
+            let mut cov = 1.0f64;
+            for &(a, b, c) in edges {
+                cov *= (a * uf + b * vf + c + 0.5).clamp(0.0, 1.0);
+            }
+            if cov > 0.0 {
+                fb.blend(row + u, cov as f32, iz, col, 0.0);
+            }
+        }
+    }
+}
+
+/// Coefficients of `1/z = izu u + izv v + iz0` over the plane `n·X = d` (camera frame).
+fn inverse_depth_plane(k: &Intrinsics, n: &Vec3, d: f64) -> (f64, f64, f64) {
+    // x̄ = (u − cx − skew ȳ)/fx, ȳ = (v − cy)/fy.
+    let (a, b, c) = (n.x / d, n.y / d, n.z / d);
+    let yv = 1.0 / k.fy;
+    let xu = 1.0 / k.fx;
+    let xv = -k.skew / (k.fx * k.fy);
+    let x0 = (-k.cx + k.skew * k.cy / k.fy) / k.fx;
+    let y0 = -k.cy / k.fy;
+    (a * xu, a * xv + b * yv, a * x0 + b * y0 + c)
+}
+
+/// Draws a one-sided disk (centre `c`, normal `n`, radius `r`, camera frame): its image is the ellipse
+/// `pᵀ Q p ≤ 0`, `Q = H⁻ᵀ diag(1, 1, −1) H⁻¹`, `H = K [r e1 | r e2 | c]`; coverage from the first-order
+/// distance `−f/|∇f|` to the conic, which is centrally symmetric about the ellipse's centre.
+pub(crate) fn disk<const CH: usize>(
+    fb: &mut Frame<'_, CH>,
+    k: &Intrinsics,
+    c: &Point3,
+    n: &Vec3,
+    r: f64,
+    col: [f32; CH],
+) {
+    if n.dot(&c.coords) >= 0.0 {
+        return; // seen from behind or edge-on
+    }
+    let e1 = n.cross(&if n.x.abs() < 0.9 { Vec3::x() } else { Vec3::y() }).normalize();
+    let e2 = n.cross(&e1);
+    // The disk must lie in front of the camera: its nearest point along z.
+    let zmin = c.z - r * (e1.z.hypot(e2.z));
+    if zmin <= NEAR {
+        return;
+    }
+    let km = k.matrix();
+    let h = km * Mat3::from_columns(&[e1 * r, e2 * r, c.coords]);
+    let Some(hi) = h.try_inverse() else { return };
+    let q = hi.transpose() * Mat3::from_diagonal(&Vec3::new(1.0, 1.0, -1.0)) * hi;
+    let a2 = nalgebra::Matrix2::new(q[(0, 0)], q[(0, 1)], q[(1, 0)], q[(1, 1)]);
+    let bvec = nalgebra::Vector2::new(q[(0, 2)], q[(1, 2)]);
+    let Some(a2i) = a2.try_inverse() else { return };
+    let centre = -(a2i * bvec);
+    let kk = -(q[(2, 2)] - bvec.dot(&(a2i * bvec)));
+    if kk <= 0.0 || a2.determinant() <= 0.0 {
+        return;
+    }
+    // f(p) = (p − centre)ᵀ A (p − centre) − 1 with A = A2 / kk.
+    let a = a2 / kk;
+    let ai = a2i * kk;
+    let (hu, hv) = (ai[(0, 0)].sqrt() + 1.5, ai[(1, 1)].sqrt() + 1.5);
+    let u0 = (centre.x - hu).floor().max(0.0);
+    let u1 = (centre.x + hu).ceil().min(fb.w as f64 - 1.0);
+    let v0 = (centre.y - hv).floor().max(0.0);
+    let v1 = (centre.y + hv).ceil().min(fb.h as f64 - 1.0);
+    if u1 < u0 || v1 < v0 {
+        return;
+    }
+    let (izu, izv, iz0) = inverse_depth_plane(k, n, n.dot(&c.coords));
+    let (auu, auv, avv) = (a[(0, 0)], a[(0, 1)], a[(1, 1)]);
+    for v in v0 as usize..=v1 as usize {
+        let qv = v as f64 - centre.y;
+        for u in u0 as usize..=u1 as usize {
+            let qu = u as f64 - centre.x;
+            let (gu, gv) = (auu * qu + auv * qv, auv * qu + avv * qv);
+            let f = qu * gu + qv * gv - 1.0;
+            let grad = 2.0 * gu.hypot(gv);
+            let dist = if grad > 1e-12 { -f / grad } else { 1.0 };
+            let cov = (dist + 0.5).clamp(0.0, 1.0);
+            if cov > 0.0 {
+                let iz = (izu * u as f64 + izv * v as f64 + iz0) as f32;
+                fb.blend(v * fb.w + u, cov as f32, iz, &col, 2e-3);
+            }
+        }
+    }
+}
+
+/// The centre of the image ellipse of a disk (centre `c`, normal `n`, radius `r`, camera frame), pixels;
+/// `None` when the disk is not entirely in front of the camera. This is the analytic reference for
+/// centroid accuracy: the centre of symmetry (and centroid) of the projected disk, not the projection of
+/// the disk's centre (they differ by up to a few hundredths of a pixel when the disk is tilted).
+pub fn disk_image_centre(k: &Intrinsics, c: &Point3, n: &Vec3, r: f64) -> Option<geometry::Point2> {
+    let n = n.try_normalize(1e-300)?;
+    let e1 = n.cross(&if n.x.abs() < 0.9 { Vec3::x() } else { Vec3::y() }).normalize();
+    let e2 = n.cross(&e1);
+    if c.z - r * e1.z.hypot(e2.z) <= NEAR {
+        return None;
+    }
+    let h = k.matrix() * Mat3::from_columns(&[e1 * r, e2 * r, c.coords]);
+    let hi = h.try_inverse()?;
+    let q = hi.transpose() * Mat3::from_diagonal(&Vec3::new(1.0, 1.0, -1.0)) * hi;
+    let a2 = nalgebra::Matrix2::new(q[(0, 0)], q[(0, 1)], q[(1, 0)], q[(1, 1)]);
+    let centre = -(a2.try_inverse()? * nalgebra::Vector2::new(q[(0, 2)], q[(1, 2)]));
+    Some(geometry::Point2::new(centre.x, centre.y))
+}

@@ -9,3 +9,4 @@ pub mod collision;
 pub mod report;
 pub mod scenario;
 pub mod simulate;
+pub mod render;

@@ -1,0 +1,73 @@
+//! The most object-like component of rendered scenes with clutter is the polyhedron.
+
+mod support;
+
+use support::scene::{self, SceneOptions};
+use vision::junctions::{JunctionParams, find_junctions};
+use vision::network::{ComponentPrior, Network, NodeKind};
+use vision::segments::{GrayView, SegmentDetector, SegmentParams};
+
+/// Scenes (out of 16, box and wedge, sigma 3, 20 clutter shapes) whose best component is the one holding the
+/// most true vertices (junction within 1 px); with a prior, it is the one predicted by a rough projection (centre off by 30 px).
+fn run(with_prior: bool) -> usize {
+    let mut det = SegmentDetector::new(SegmentParams::default()).unwrap();
+    let solids = [scene::cuboid(0.15, 0.12, 0.09), scene::wedge(0.16, 0.12, 0.10)];
+    let (mut scenes, mut good, mut found, mut total) = (0, 0, 0, 0);
+    for (k, solid) in solids.iter().enumerate() {
+        for seed in 0..8u64 {
+            let sc = scene::render(
+                solid,
+                900 + 100 * k as u64 + seed,
+                SceneOptions { noise_sigma: 3.0, clutter: 20 },
+            );
+            let segs = det.detect(&GrayView::new(scene::W, scene::H, &sc.pixels).unwrap());
+            let js = find_junctions(&segs, &JunctionParams::default()).unwrap();
+            let net = Network::build(&segs, &js);
+            let (cu, cv) = (0.5 * (sc.bbox[0] + sc.bbox[2]), 0.5 * (sc.bbox[1] + sc.bbox[3]));
+            let prior = ComponentPrior {
+                vertices: sc.vertices.len(),
+                edges: sc.edges.len(),
+                centre: geometry::Point2::new(cu + 30.0, cv - 10.0),
+                radius: 0.5 * (sc.bbox[2] - sc.bbox[0]).hypot(sc.bbox[3] - sc.bbox[1]),
+            };
+            let best = &net.components[net.best_component(with_prior.then_some(&prior)).unwrap()];
+            // True vertices with a junction node of a component within 1 px.
+            let hits = |c: &vision::network::Component| {
+                sc.vertices
+                    .iter()
+                    .filter(|(p, _)| {
+                        c.nodes.iter().any(|&n| {
+                            matches!(net.nodes[n].kind, NodeKind::Junction(_))
+                                && (net.nodes[n].position.x - p[0]).hypot(net.nodes[n].position.y - p[1])
+                                    <= 1.0
+                        })
+                    })
+                    .count()
+            };
+            let most = net.components.iter().map(hits).max().unwrap_or(0);
+            let hit = hits(best);
+            scenes += 1;
+            let ok = hit > 0 && hit == most;
+            good += ok as usize;
+            found += hit;
+            total += sc.vertices.len();
+            if !ok {
+                eprintln!(
+                    "solid {k} seed {seed}: best component has {hit} of {} vertices, another {most}",
+                    sc.vertices.len()
+                );
+            }
+        }
+    }
+    eprintln!(
+        "prior {with_prior}: {good}/{scenes} scenes, {found}/{total} true vertices in the chosen component"
+    );
+    good
+}
+
+#[test]
+fn best_component_is_the_object_in_cluttered_scenes() {
+    // Without a prior a wedge seen from two faces looks much like a clutter quadrilateral: 15 of 16 measured.
+    assert!(run(false) >= 14);
+    assert_eq!(run(true), 16);
+}

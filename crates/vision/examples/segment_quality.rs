@@ -49,14 +49,22 @@ fn detectors() -> Vec<(&'static str, Detector)> {
     v
 }
 
+/// CPU time of this process, seconds (all threads), so that the figures hold on a loaded machine.
+fn thread_cpu_seconds() -> Option<f64> {
+    let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+    // SAFETY: `ts` is a valid, writable timespec for the duration of the call.
+    let rc = unsafe { libc::clock_gettime(libc::CLOCK_PROCESS_CPUTIME_ID, &mut ts) };
+    (rc == 0).then(|| ts.tv_sec as f64 + ts.tv_nsec as f64 * 1e-9)
+}
+
 fn main() {
     let frames: u64 = std::env::args().nth(1).and_then(|a| a.parse().ok()).unwrap_or(30);
     let solids = [scene::cuboid(0.15, 0.12, 0.09), scene::wedge(0.16, 0.12, 0.10)];
     println!(
-        "| sigma | clutter | detector | ms (median) | segments/img | matched/img | dist median px | dist p90 px | \
+        "| sigma | clutter | detector | ms wall (median) | ms CPU (median) | segments/img | matched/img | dist median px | dist p90 px | \
          edges found | fragments/edge | unmatched/img |"
     );
-    println!("|---|---|---|---|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|");
     for &(sigma, clutter) in &[(0.0, 0usize), (3.0, 0), (3.0, 12), (10.0, 12)] {
         let opts = scene::SceneOptions { noise_sigma: sigma, clutter };
         let scenes: Vec<scene::Scene> = solids
@@ -66,20 +74,25 @@ fn main() {
             .collect();
         for (name, mut det) in detectors() {
             let mut stats = scene::MatchStats::default();
-            let mut times = Vec::new();
+            let (mut times, mut cpu) = (Vec::new(), Vec::new());
             for sc in &scenes {
                 let _ = det(&sc.pixels);
+                let c0 = thread_cpu_seconds();
                 let t0 = Instant::now();
                 let segs = det(&sc.pixels);
                 times.push(t0.elapsed().as_secs_f64() * 1e3);
+                if let (Some(a), Some(b)) = (c0, thread_cpu_seconds()) {
+                    cpu.push((b - a) * 1e3);
+                }
                 scene::match_segments(&segs, &sc.edges, &mut stats);
             }
             let n = scenes.len() as f64;
             let found =
                 stats.coverage.iter().filter(|&&c| c > 0.5).count() as f64 / stats.coverage.len() as f64;
             println!(
-                "| {sigma} | {clutter} | {name} | {:.2} | {:.1} | {:.1} | {:.3} | {:.3} | {:.1}% | {:.2} | {:.2} |",
+                "| {sigma} | {clutter} | {name} | {:.2} | {:.2} | {:.1} | {:.1} | {:.3} | {:.3} | {:.1}% | {:.2} | {:.2} |",
                 scene::median(&times),
+                scene::median(&cpu),
                 stats.segments as f64 / n,
                 stats.matched as f64 / n,
                 scene::median(&stats.dists),

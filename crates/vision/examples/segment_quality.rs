@@ -50,11 +50,11 @@ fn detectors() -> Vec<(&'static str, Detector)> {
 }
 
 /// CPU time of this process, seconds (all threads), so that the figures hold on a loaded machine.
-fn thread_cpu_seconds() -> Option<f64> {
+fn process_cpu_seconds() -> Option<f64> {
     let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
     // SAFETY: `ts` is a valid, writable timespec for the duration of the call.
     let rc = unsafe { libc::clock_gettime(libc::CLOCK_PROCESS_CPUTIME_ID, &mut ts) };
-    (rc == 0).then(|| ts.tv_sec as f64 + ts.tv_nsec as f64 * 1e-9)
+    (rc == 0).then_some(ts.tv_sec as f64 + ts.tv_nsec as f64 * 1e-9)
 }
 
 fn main() {
@@ -77,11 +77,11 @@ fn main() {
             let (mut times, mut cpu) = (Vec::new(), Vec::new());
             for sc in &scenes {
                 let _ = det(&sc.pixels);
-                let c0 = thread_cpu_seconds();
+                let c0 = process_cpu_seconds();
                 let t0 = Instant::now();
                 let segs = det(&sc.pixels);
                 times.push(t0.elapsed().as_secs_f64() * 1e3);
-                if let (Some(a), Some(b)) = (c0, thread_cpu_seconds()) {
+                if let (Some(a), Some(b)) = (c0, process_cpu_seconds()) {
                     cpu.push((b - a) * 1e3);
                 }
                 scene::match_segments(&segs, &sc.edges, &mut stats);

@@ -59,7 +59,11 @@ fn process_cpu_seconds() -> Option<f64> {
 
 fn main() {
     let frames: u64 = std::env::args().nth(1).and_then(|a| a.parse().ok()).unwrap_or(30);
-    let solids = [scene::cuboid(0.15, 0.12, 0.09), scene::wedge(0.16, 0.12, 0.10)];
+    let solids = [
+        scene::cuboid(0.15, 0.12, 0.09),
+        scene::wedge(0.16, 0.12, 0.10),
+        scene::l_block(0.16, 0.07, 0.10, 0.06, 0.09),
+    ];
     println!(
         "| sigma | clutter | detector | ms wall (median) | ms CPU (median) | segments/img | matched/img | dist median px | dist p90 px | \
          edges found | fragments/edge | unmatched/img |"

@@ -32,7 +32,11 @@ fn general_position(p: [f64; 2], edges: &[[f64; 4]]) -> bool {
 #[test]
 fn rendered_polyhedra_give_their_visible_corners() {
     let mut det = SegmentDetector::new(SegmentParams::default()).unwrap();
-    let solids = [scene::cuboid(0.15, 0.12, 0.09), scene::wedge(0.16, 0.12, 0.10)];
+    let solids = [
+        scene::cuboid(0.15, 0.12, 0.09),
+        scene::wedge(0.16, 0.12, 0.10),
+        scene::l_block(0.16, 0.07, 0.10, 0.06, 0.09),
+    ];
     let (mut total, mut found) = (0usize, 0usize);
     let mut errors = Vec::new();
     for (k, solid) in solids.iter().enumerate() {

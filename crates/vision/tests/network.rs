@@ -7,11 +7,15 @@ use vision::junctions::{JunctionParams, find_junctions};
 use vision::network::{ComponentPrior, Network, NodeKind};
 use vision::segments::{GrayView, SegmentDetector, SegmentParams};
 
-/// Scenes (out of 16, box and wedge, sigma 3, 20 clutter shapes) whose best component is the one holding the
+/// Scenes (out of 24: box, wedge and L-block, sigma 3, 20 clutter shapes) whose best component is the one holding the
 /// most true vertices (junction within 1 px); with a prior, it is the one predicted by a rough projection (centre off by 30 px).
 fn run(with_prior: bool) -> usize {
     let mut det = SegmentDetector::new(SegmentParams::default()).unwrap();
-    let solids = [scene::cuboid(0.15, 0.12, 0.09), scene::wedge(0.16, 0.12, 0.10)];
+    let solids = [
+        scene::cuboid(0.15, 0.12, 0.09),
+        scene::wedge(0.16, 0.12, 0.10),
+        scene::l_block(0.16, 0.07, 0.10, 0.06, 0.09),
+    ];
     let (mut scenes, mut good, mut found, mut total) = (0, 0, 0, 0);
     for (k, solid) in solids.iter().enumerate() {
         for seed in 0..8u64 {
@@ -67,7 +71,7 @@ fn run(with_prior: bool) -> usize {
 
 #[test]
 fn best_component_is_the_object_in_cluttered_scenes() {
-    // Without a prior a wedge seen from two faces looks much like a clutter quadrilateral: 15 of 16 measured.
-    assert!(run(false) >= 14);
-    assert_eq!(run(true), 16);
+    // Without a prior a wedge seen from two faces looks much like a clutter quadrilateral: 23 of 24 measured.
+    assert!(run(false) >= 22);
+    assert_eq!(run(true), 24);
 }

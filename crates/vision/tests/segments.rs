@@ -24,7 +24,11 @@ fn run(solids: &[scene::Solid], frames: u64, opts: SceneOptions) -> MatchStats {
 }
 
 fn solids() -> Vec<scene::Solid> {
-    vec![scene::cuboid(0.15, 0.12, 0.09), scene::wedge(0.16, 0.12, 0.10)]
+    vec![
+        scene::cuboid(0.15, 0.12, 0.09),
+        scene::wedge(0.16, 0.12, 0.10),
+        scene::l_block(0.16, 0.07, 0.10, 0.06, 0.09),
+    ]
 }
 
 #[test]
@@ -40,7 +44,7 @@ fn segments_lie_on_true_edges_with_noise_and_clutter() {
 #[test]
 fn few_false_detections_on_noise_only_scenes() {
     let st = run(&solids(), 4, SceneOptions { noise_sigma: 3.0, clutter: 0 });
-    let false_per_image = (st.segments - st.matched) as f64 / 8.0;
+    let false_per_image = (st.segments - st.matched) as f64 / 12.0;
     eprintln!("segments {} matched {} false/image {false_per_image}", st.segments, st.matched);
     assert!(false_per_image <= 1.0, "false detections per image {false_per_image}");
 }

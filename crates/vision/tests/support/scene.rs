@@ -19,6 +19,8 @@ pub const F: f64 = 800.0;
 pub struct Solid {
     pub vertices: Vec<[f64; 3]>,
     pub faces: Vec<Vec<usize>>,
+    /// Convex solids are drawn with tiny-skia (front faces never overlap); others are ray-cast.
+    pub convex: bool,
 }
 
 /// An axis-aligned box centred at the origin.
@@ -42,7 +44,7 @@ pub fn cuboid(a: f64, b: f64, c: f64) -> Solid {
         vec![1, 2, 6, 5],
         vec![0, 4, 7, 3],
     ];
-    Solid { vertices, faces }
+    Solid { vertices, faces, convex: true }
 }
 
 /// A wedge (triangular prism): right triangle of legs a (x) and c (z), extruded along y by b.
@@ -56,8 +58,49 @@ pub fn wedge(a: f64, b: f64, c: f64) -> Solid {
         vec![0, 3, 5, 2], // back x = -a/2
         vec![1, 2, 5, 4], // slanted
     ];
-    let s = Solid { vertices, faces };
+    let s = Solid { vertices, faces, convex: true };
     fix_orientation(s)
+}
+
+/// An L-shaped block (non-convex): the L profile in the x-z plane (a x c foot, a2 x d upright), extruded along y
+/// by b, centred near the origin.
+pub fn l_block(a: f64, a2: f64, b: f64, c: f64, d: f64) -> Solid {
+    let prof = [[0.0, 0.0], [a, 0.0], [a, c], [a2, c], [a2, c + d], [0.0, c + d]]; // (x, z), counter-clockwise
+    let (ox, oz, h) = (a / 2.0, (c + d) / 2.0, b / 2.0);
+    let mut vertices = Vec::new();
+    for &y in &[-h, h] {
+        for p in &prof {
+            vertices.push([p[0] - ox, y, p[1] - oz]);
+        }
+    }
+    let n = prof.len();
+    let mut faces: Vec<Vec<usize>> = vec![(0..n).collect(), (n..2 * n).collect()];
+    let mut outward = vec![[0.0, -1.0, 0.0], [0.0, 1.0, 0.0]];
+    for k in 0..n {
+        let q = (k + 1) % n;
+        faces.push(vec![k, q, n + q, n + k]);
+        let (dx, dz) = (prof[q][0] - prof[k][0], prof[q][1] - prof[k][1]);
+        // Counter-clockwise in (x, z) with z up: the outside of edge (dx, dz) is (dz, -dx).
+        outward.push([dz, 0.0, -dx]);
+    }
+    for (f, out) in faces.iter_mut().zip(&outward) {
+        if dot(newell(&vertices, f), *out) < 0.0 {
+            f.reverse();
+        }
+    }
+    Solid { vertices, faces, convex: false }
+}
+
+/// Newell's normal of a planar polygon (counter-clockwise: points outwards).
+pub fn newell(vs: &[[f64; 3]], f: &[usize]) -> [f64; 3] {
+    let mut n = [0.0; 3];
+    for i in 0..f.len() {
+        let (p, q) = (vs[f[i]], vs[f[(i + 1) % f.len()]]);
+        n[0] += (p[1] - q[1]) * (p[2] + q[2]);
+        n[1] += (p[2] - q[2]) * (p[0] + q[0]);
+        n[2] += (p[0] - q[0]) * (p[1] + q[1]);
+    }
+    n
 }
 
 /// Reorders each face so that it is counter-clockwise seen from outside (convex solids: outside = away from
@@ -176,8 +219,8 @@ pub fn render(solid: &Solid, seed: u64, opts: SceneOptions) -> Scene {
             uv.iter().all(|p| p[0] > 20.0 && p[0] < W as f64 - 20.0 && p[1] > 20.0 && p[1] < H as f64 - 20.0);
         let mut visible = Vec::new();
         for (fi, f) in solid.faces.iter().enumerate() {
-            let (a, b, c) = (cam[f[0]], cam[f[1]], cam[f[2]]);
-            let nrm = cross(sub(b, a), sub(c, a));
+            let a = cam[f[0]];
+            let nrm = newell(&cam, f);
             let cosang = -dot(nrm, a) / (dot(nrm, nrm).sqrt() * dot(a, a).sqrt());
             if cosang.abs() < 0.15 {
                 ok = false;
@@ -190,7 +233,6 @@ pub fn render(solid: &Solid, seed: u64, opts: SceneOptions) -> Scene {
             break (uv, cam, visible);
         }
     };
-    let _ = cam;
     let ss = 4.0f32;
     let mut pm = Pixmap::new((W * 4) as u32, (H * 4) as u32).expect("pixmap");
     pm.fill(tiny_skia::Color::from_rgba8(30, 30, 30, 255));
@@ -239,22 +281,24 @@ pub fn render(solid: &Solid, seed: u64, opts: SceneOptions) -> Scene {
     }
     // Faces: distinct gray levels (adjacent faces differ by >= 30).
     const GRAYS: [u8; 5] = [225, 165, 115, 195, 140];
-    for (k, &fi) in visible.iter().enumerate() {
-        let g = GRAYS[k % GRAYS.len()];
-        paint.set_color_rgba8(g, g, g, 255);
-        let mut pb = PathBuilder::new();
-        for (i, &vi) in solid.faces[fi].iter().enumerate() {
-            let (x, y) = (uv[vi][0] as f32 + 0.5, uv[vi][1] as f32 + 0.5);
-            if i == 0 { pb.move_to(x, y) } else { pb.line_to(x, y) }
+    if solid.convex {
+        for (k, &fi) in visible.iter().enumerate() {
+            let g = GRAYS[k % GRAYS.len()];
+            paint.set_color_rgba8(g, g, g, 255);
+            let mut pb = PathBuilder::new();
+            for (i, &vi) in solid.faces[fi].iter().enumerate() {
+                let (x, y) = (uv[vi][0] as f32 + 0.5, uv[vi][1] as f32 + 0.5);
+                if i == 0 { pb.move_to(x, y) } else { pb.line_to(x, y) }
+            }
+            pb.close();
+            let p = pb.finish().expect("face path");
+            pm.fill_path(&p, &paint, FillRule::Winding, tr, None);
         }
-        pb.close();
-        let p = pb.finish().expect("face path");
-        pm.fill_path(&p, &paint, FillRule::Winding, tr, None);
     }
-    // 4x4 box downsampling, noise, rounding.
+    // 4x4 box downsampling.
     let data = pm.data();
     let big_w = W * 4;
-    let mut pixels = vec![0u8; W * H];
+    let mut clean = vec![0f64; W * H];
     for v in 0..H {
         for u in 0..W {
             let mut s = 0u32;
@@ -264,36 +308,19 @@ pub fn render(solid: &Solid, seed: u64, opts: SceneOptions) -> Scene {
                     s += data[(row + u * 4 + du) * 4] as u32;
                 }
             }
-            let x = s as f64 / 16.0 + opts.noise_sigma * gauss(&mut rng);
-            pixels[v * W + u] = x.round().clamp(0.0, 255.0) as u8;
+            clean[v * W + u] = s as f64 / 16.0;
         }
     }
-    // Ground truth: edges of visible faces, and visible vertices with their kind.
-    let mut edges_idx: Vec<(usize, usize)> = Vec::new();
-    for &fi in &visible {
-        let f = &solid.faces[fi];
-        for i in 0..f.len() {
-            let (a, b) = (f[i], f[(i + 1) % f.len()]);
-            let e = (a.min(b), a.max(b));
-            if !edges_idx.contains(&e) {
-                edges_idx.push(e);
-            }
-        }
-    }
-    let edges = edges_idx.iter().map(|&(a, b)| [uv[a][0], uv[a][1], uv[b][0], uv[b][1]]).collect();
-    let mut vertices = Vec::new();
-    for vi in 0..solid.vertices.len() {
-        let deg = edges_idx.iter().filter(|&&(a, b)| a == vi || b == vi).count();
-        let faces_vis = visible.iter().filter(|&&fi| solid.faces[fi].contains(&vi)).count();
-        let faces_all = solid.faces.iter().filter(|f| f.contains(&vi)).count();
-        let kind = match deg {
-            0 | 1 => continue,
-            2 => TrueKind::L,
-            _ if faces_vis == faces_all => TrueKind::Fork,
-            _ => TrueKind::Arrow,
-        };
-        vertices.push((uv[vi], kind));
-    }
+    let (edges, vertices) = if solid.convex {
+        convex_truth(solid, &uv, &visible)
+    } else {
+        raycast(solid, &cam, &uv, &mut clean);
+        sampled_truth(solid, &cam, &uv)
+    };
+    let pixels = clean
+        .iter()
+        .map(|&x| (x + opts.noise_sigma * gauss(&mut rng)).round().clamp(0.0, 255.0) as u8)
+        .collect();
     let mut bbox = [f64::MAX, f64::MAX, f64::MIN, f64::MIN];
     for p in &uv {
         bbox = [bbox[0].min(p[0]), bbox[1].min(p[1]), bbox[2].max(p[0]), bbox[3].max(p[1])];
@@ -386,4 +413,201 @@ pub fn percentile(x: &[f64], q: f64) -> f64 {
     let mut v = x.to_vec();
     v.sort_by(|a, b| a.total_cmp(b));
     if v.is_empty() { f64::NAN } else { v[((v.len() - 1) as f64 * q / 100.0).round() as usize] }
+}
+
+/// Ground truth of a convex solid: the edges of the visible faces; vertex kinds from the face topology.
+fn convex_truth(
+    solid: &Solid,
+    uv: &[[f64; 2]],
+    visible: &[usize],
+) -> (Vec<[f64; 4]>, Vec<([f64; 2], TrueKind)>) {
+    let mut edges_idx: Vec<(usize, usize)> = Vec::new();
+    for &fi in visible {
+        let f = &solid.faces[fi];
+        for i in 0..f.len() {
+            let (a, b) = (f[i], f[(i + 1) % f.len()]);
+            let e = (a.min(b), a.max(b));
+            if !edges_idx.contains(&e) {
+                edges_idx.push(e);
+            }
+        }
+    }
+    let edges = edges_idx.iter().map(|&(a, b)| [uv[a][0], uv[a][1], uv[b][0], uv[b][1]]).collect();
+    let mut vertices = Vec::new();
+    for vi in 0..solid.vertices.len() {
+        let deg = edges_idx.iter().filter(|&&(a, b)| a == vi || b == vi).count();
+        let faces_vis = visible.iter().filter(|&&fi| solid.faces[fi].contains(&vi)).count();
+        let faces_all = solid.faces.iter().filter(|f| f.contains(&vi)).count();
+        let kind = match deg {
+            0 | 1 => continue,
+            2 => TrueKind::L,
+            _ if faces_vis == faces_all => TrueKind::Fork,
+            _ => TrueKind::Arrow,
+        };
+        vertices.push((uv[vi], kind));
+    }
+    (edges, vertices)
+}
+
+/// Gray level of a face of a non-convex solid, by the direction of its normal in the object frame (faces with
+/// one normal share a gray, so coplanar faces show no seam): x faces 235/215, y 170/150, z 115/100.
+fn face_gray(solid: &Solid, f: usize) -> f64 {
+    let n = newell(&solid.vertices, &solid.faces[f]);
+    let k = (0..3).max_by(|&i, &j| n[i].abs().total_cmp(&n[j].abs())).unwrap_or(0);
+    const G: [[f64; 2]; 3] = [[235.0, 215.0], [170.0, 150.0], [115.0, 100.0]];
+    G[k][(n[k] < 0.0) as usize]
+}
+
+/// Nearest face hit by the ray through camera point direction `r` (camera frame), with its depth parameter.
+fn first_hit(solid: &Solid, cam: &[[f64; 3]], r: [f64; 3], skip: &[usize]) -> Option<(usize, f64)> {
+    let mut best: Option<(usize, f64)> = None;
+    for (fi, f) in solid.faces.iter().enumerate() {
+        if skip.contains(&fi) {
+            continue;
+        }
+        let n = newell(cam, f);
+        let den = dot(n, r);
+        if den.abs() < 1e-12 {
+            continue;
+        }
+        let t = dot(n, cam[f[0]]) / den;
+        if t <= 0.0 || best.is_some_and(|b| b.1 <= t) {
+            continue;
+        }
+        let x = [r[0] * t, r[1] * t, r[2] * t];
+        // Point in polygon: drop the dominant axis of the normal, crossing number.
+        let k = (0..3).max_by(|&i, &j| n[i].abs().total_cmp(&n[j].abs())).unwrap_or(2);
+        let (i0, i1) = ((k + 1) % 3, (k + 2) % 3);
+        let mut inside = false;
+        for e in 0..f.len() {
+            let (p, q) = (cam[f[e]], cam[f[(e + 1) % f.len()]]);
+            if (p[i1] > x[i1]) != (q[i1] > x[i1]) {
+                let xc = p[i0] + (x[i1] - p[i1]) / (q[i1] - p[i1]) * (q[i0] - p[i0]);
+                if x[i0] < xc {
+                    inside = !inside;
+                }
+            }
+        }
+        if inside {
+            best = Some((fi, t));
+        }
+    }
+    best
+}
+
+fn ray(u: f64, v: f64) -> [f64; 3] {
+    let (cx, cy) = ((W as f64 - 1.0) / 2.0, (H as f64 - 1.0) / 2.0);
+    [(u - cx) / F, (v - cy) / F, 1.0]
+}
+
+/// Composites a non-convex solid over `img` by ray casting 4x4 samples per pixel over its bounding box.
+fn raycast(solid: &Solid, cam: &[[f64; 3]], uv: &[[f64; 2]], img: &mut [f64]) {
+    let (mut u0, mut v0, mut u1, mut v1) = (f64::MAX, f64::MAX, f64::MIN, f64::MIN);
+    for p in uv {
+        (u0, v0, u1, v1) = (u0.min(p[0]), v0.min(p[1]), u1.max(p[0]), v1.max(p[1]));
+    }
+    let grays: Vec<f64> = (0..solid.faces.len()).map(|f| face_gray(solid, f)).collect();
+    for v in (v0.floor() as usize).saturating_sub(1)..=((v1.ceil() as usize) + 1).min(H - 1) {
+        for u in (u0.floor() as usize).saturating_sub(1)..=((u1.ceil() as usize) + 1).min(W - 1) {
+            let (mut sum, mut hits) = (0.0, 0);
+            for sv in 0..4 {
+                for su in 0..4 {
+                    let (x, y) = (u as f64 - 0.375 + 0.25 * su as f64, v as f64 - 0.375 + 0.25 * sv as f64);
+                    if let Some((f, _)) = first_hit(solid, cam, ray(x, y), &[]) {
+                        sum += grays[f];
+                        hits += 1;
+                    }
+                }
+            }
+            let i = v * W + u;
+            img[i] = sum / 16.0 + img[i] * (16 - hits) as f64 / 16.0;
+        }
+    }
+}
+
+/// Ground truth of a non-convex solid by sampling: the visible runs of each edge (an edge shows when one of its
+/// faces is front-facing and its two faces differ in gray or one is back-facing, and nothing lies in front of it),
+/// and the visible vertices with their kind from the rays of the visible edges leaving them.
+fn sampled_truth(
+    solid: &Solid,
+    cam: &[[f64; 3]],
+    uv: &[[f64; 2]],
+) -> (Vec<[f64; 4]>, Vec<([f64; 2], TrueKind)>) {
+    let mut pairs: Vec<(usize, usize, Vec<usize>)> = Vec::new();
+    for (fi, f) in solid.faces.iter().enumerate() {
+        for i in 0..f.len() {
+            let (a, b) = (f[i].min(f[(i + 1) % f.len()]), f[i].max(f[(i + 1) % f.len()]));
+            match pairs.iter_mut().find(|p| p.0 == a && p.1 == b) {
+                Some(p) => p.2.push(fi),
+                None => pairs.push((a, b, vec![fi])),
+            }
+        }
+    }
+    let front = |fi: usize| dot(newell(cam, &solid.faces[fi]), cam[solid.faces[fi][0]]) < 0.0;
+    let mut edges = Vec::new();
+    // Per vertex: directions of visible edges leaving it.
+    let mut rays: Vec<Vec<[f64; 2]>> = vec![Vec::new(); solid.vertices.len()];
+    for (a, b, fs) in &pairs {
+        let shows = fs.iter().any(|&f| front(f))
+            && (fs.len() < 2
+                || !(front(fs[0]) && front(fs[1]))
+                || face_gray(solid, fs[0]) != face_gray(solid, fs[1]));
+        if !shows {
+            continue;
+        }
+        let (pa, pb) = (uv[*a], uv[*b]);
+        let len = (pb[0] - pa[0]).hypot(pb[1] - pa[1]);
+        let n = (len * 4.0).ceil() as usize;
+        let visible_at = |t: f64| {
+            let x = [
+                cam[*a][0] + t * (cam[*b][0] - cam[*a][0]),
+                cam[*a][1] + t * (cam[*b][1] - cam[*a][1]),
+                cam[*a][2] + t * (cam[*b][2] - cam[*a][2]),
+            ];
+            let r = [x[0] / x[2], x[1] / x[2], 1.0];
+            match first_hit(solid, cam, r, fs) {
+                Some((_, t_hit)) => t_hit >= x[2] * (1.0 - 1e-9),
+                None => true,
+            }
+        };
+        let mut run: Option<f64> = None;
+        for k in 0..=n {
+            let t = k as f64 / n as f64;
+            let vis = visible_at(t.clamp(1e-6, 1.0 - 1e-6));
+            match (vis, run) {
+                (true, None) => run = Some(t),
+                (false, Some(t0)) | (true, Some(t0)) if !vis || k == n => {
+                    let t1 = if vis { t } else { (k - 1) as f64 / n as f64 };
+                    if (t1 - t0) * len > 2.0 {
+                        let p = |t: f64| [pa[0] + t * (pb[0] - pa[0]), pa[1] + t * (pb[1] - pa[1])];
+                        let (p0, p1) = (p(t0), p(t1));
+                        edges.push([p0[0], p0[1], p1[0], p1[1]]);
+                        if t0 == 0.0 {
+                            rays[*a].push([pb[0] - pa[0], pb[1] - pa[1]]);
+                        }
+                        if t1 == 1.0 {
+                            rays[*b].push([pa[0] - pb[0], pa[1] - pb[1]]);
+                        }
+                    }
+                    run = None;
+                }
+                _ => {}
+            }
+        }
+    }
+    let mut vertices = Vec::new();
+    for (vi, rs) in rays.iter().enumerate() {
+        let kind = match rs.len() {
+            2 => TrueKind::L,
+            3 => {
+                let mut ang: Vec<f64> = rs.iter().map(|r| r[1].atan2(r[0])).collect();
+                ang.sort_by(|x, y| x.total_cmp(y));
+                let gaps = [ang[1] - ang[0], ang[2] - ang[1], std::f64::consts::TAU - (ang[2] - ang[0])];
+                if gaps.iter().any(|&g| g > std::f64::consts::PI) { TrueKind::Arrow } else { TrueKind::Fork }
+            }
+            _ => continue,
+        };
+        vertices.push((uv[vi], kind));
+    }
+    (edges, vertices)
 }

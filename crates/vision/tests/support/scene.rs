@@ -415,12 +415,11 @@ pub fn percentile(x: &[f64], q: f64) -> f64 {
     if v.is_empty() { f64::NAN } else { v[((v.len() - 1) as f64 * q / 100.0).round() as usize] }
 }
 
+/// Visible edges (u0, v0, u1, v1) and visible vertices with their kind.
+type Truth = (Vec<[f64; 4]>, Vec<([f64; 2], TrueKind)>);
+
 /// Ground truth of a convex solid: the edges of the visible faces; vertex kinds from the face topology.
-fn convex_truth(
-    solid: &Solid,
-    uv: &[[f64; 2]],
-    visible: &[usize],
-) -> (Vec<[f64; 4]>, Vec<([f64; 2], TrueKind)>) {
+fn convex_truth(solid: &Solid, uv: &[[f64; 2]], visible: &[usize]) -> Truth {
     let mut edges_idx: Vec<(usize, usize)> = Vec::new();
     for &fi in visible {
         let f = &solid.faces[fi];
@@ -528,11 +527,7 @@ fn raycast(solid: &Solid, cam: &[[f64; 3]], uv: &[[f64; 2]], img: &mut [f64]) {
 /// Ground truth of a non-convex solid by sampling: the visible runs of each edge (an edge shows when one of its
 /// faces is front-facing and its two faces differ in gray or one is back-facing, and nothing lies in front of it),
 /// and the visible vertices with their kind from the rays of the visible edges leaving them.
-fn sampled_truth(
-    solid: &Solid,
-    cam: &[[f64; 3]],
-    uv: &[[f64; 2]],
-) -> (Vec<[f64; 4]>, Vec<([f64; 2], TrueKind)>) {
+fn sampled_truth(solid: &Solid, cam: &[[f64; 3]], uv: &[[f64; 2]]) -> Truth {
     let mut pairs: Vec<(usize, usize, Vec<usize>)> = Vec::new();
     for (fi, f) in solid.faces.iter().enumerate() {
         for i in 0..f.len() {

@@ -296,7 +296,7 @@ fn build(
 }
 
 /// The type of a junction from its rays sorted by angle.
-fn classify(rays: &[[f64; 2]], tol: f64) -> JunctionKind {
+pub(crate) fn classify(rays: &[[f64; 2]], tol: f64) -> JunctionKind {
     use std::f64::consts::PI;
     match rays.len() {
         0..=2 => JunctionKind::L,

@@ -3,3 +3,4 @@
 pub mod junctions;
 pub mod network;
 pub mod segments;
+pub mod wireframe;

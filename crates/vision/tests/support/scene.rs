@@ -153,6 +153,10 @@ pub struct Scene {
     pub vertices: Vec<([f64; 2], TrueKind)>,
     /// Bounding box of the object: (umin, vmin, umax, vmax).
     pub bbox: [f64; 4],
+    /// The pose: camera-frame point = rotation * object point + translation (metres).
+    pub rotation: [[f64; 3]; 3],
+    /// Translation of the pose, metres.
+    pub translation: [f64; 3],
 }
 
 /// Options of a scene.
@@ -197,7 +201,7 @@ fn gauss(rng: &mut ChaCha8Rng) -> f64 {
 pub fn render(solid: &Solid, seed: u64, opts: SceneOptions) -> Scene {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let (cx, cy) = ((W as f64 - 1.0) / 2.0, (H as f64 - 1.0) / 2.0);
-    let (uv, cam, visible) = loop {
+    let (uv, cam, visible, rotation, translation) = loop {
         let r = rotation(&mut rng);
         let z = rng.random_range(0.6..1.0);
         let t = [rng.random_range(-0.1..0.1) * z, rng.random_range(-0.08..0.08) * z, z];
@@ -230,7 +234,7 @@ pub fn render(solid: &Solid, seed: u64, opts: SceneOptions) -> Scene {
             }
         }
         if ok {
-            break (uv, cam, visible);
+            break (uv, cam, visible, r, t);
         }
     };
     let ss = 4.0f32;
@@ -325,7 +329,7 @@ pub fn render(solid: &Solid, seed: u64, opts: SceneOptions) -> Scene {
     for p in &uv {
         bbox = [bbox[0].min(p[0]), bbox[1].min(p[1]), bbox[2].max(p[0]), bbox[3].max(p[1])];
     }
-    Scene { pixels, edges, vertices, bbox }
+    Scene { pixels, edges, vertices, bbox, rotation, translation }
 }
 
 /// Matching statistics of detected segments against the true edges (as the OpenCV peer script does: angle
@@ -458,7 +462,7 @@ fn face_gray(solid: &Solid, f: usize) -> f64 {
 }
 
 /// Nearest face hit by the ray through camera point direction `r` (camera frame), with its depth parameter.
-fn first_hit(solid: &Solid, cam: &[[f64; 3]], r: [f64; 3], skip: &[usize]) -> Option<(usize, f64)> {
+pub fn first_hit(solid: &Solid, cam: &[[f64; 3]], r: [f64; 3], skip: &[usize]) -> Option<(usize, f64)> {
     let mut best: Option<(usize, f64)> = None;
     for (fi, f) in solid.faces.iter().enumerate() {
         if skip.contains(&fi) {
@@ -574,7 +578,13 @@ fn sampled_truth(solid: &Solid, cam: &[[f64; 3]], uv: &[[f64; 2]]) -> Truth {
                 (false, Some(t0)) | (true, Some(t0)) if !vis || k == n => {
                     let t1 = if vis { t } else { (k - 1) as f64 / n as f64 };
                     if (t1 - t0) * len > 2.0 {
-                        let p = |t: f64| [pa[0] + t * (pb[0] - pa[0]), pa[1] + t * (pb[1] - pa[1])];
+                        // The image of the 3-D point at parameter t (perspective: not linear in t).
+                        let p = |t: f64| {
+                            let x: Vec<f64> =
+                                (0..3).map(|i| cam[*a][i] + t * (cam[*b][i] - cam[*a][i])).collect();
+                            let (cx, cy) = ((W as f64 - 1.0) / 2.0, (H as f64 - 1.0) / 2.0);
+                            [F * x[0] / x[2] + cx, F * x[1] / x[2] + cy]
+                        };
                         let (p0, p1) = (p(t0), p(t1));
                         edges.push([p0[0], p0[1], p1[0], p1[1]]);
                         if t0 == 0.0 {

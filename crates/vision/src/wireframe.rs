@@ -1,0 +1,406 @@
+//! The model side of matching: a polyhedron's wire frame projected with a (rough) camera, hidden edges removed.
+//!
+//! Input is a minimal local model, [`Polyhedron`] (vertices in metres in the object frame, faces as planar
+//! polygons listed counter-clockwise seen from outside); the project's model format (`geometry::polyhedron`,
+//! another branch) converts to it.
+//!
+//! An edge shows in the image when one of its faces is front-facing and the other is back-facing (silhouette)
+//! or front-facing on another plane (crease). Its visible parts are found exactly, in the edge's own parameter
+//! `s` in [0, 1]: for every front-facing face not incident to the edge, the edge is hidden where its point lies
+//! behind the face's plane (one interval, the plane equation is linear in `s`) and its projection lies inside the
+//! face's projection (intervals between the crossings of the edge with the planes through the camera centre and
+//! the face's sides; works for non-convex faces). Vertices show when no face hides them; their junction type
+//! follows from the visible edges leaving them, as for image junctions.
+
+use crate::junctions::{JunctionKind, classify};
+use geometry::camera::Intrinsics;
+use geometry::{Point2, Point3, Pose};
+use thiserror::Error;
+
+/// A polyhedron: vertices (metres, object frame) and faces (vertex indices, counter-clockwise seen from outside).
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Polyhedron {
+    /// Vertex positions, metres, object frame.
+    pub vertices: Vec<[f64; 3]>,
+    /// Faces: planar polygons of at least 3 vertex indices, counter-clockwise seen from outside.
+    pub faces: Vec<Vec<usize>>,
+}
+
+/// Why a wire frame cannot be projected.
+#[derive(Debug, Error, Clone, PartialEq)]
+pub enum WireframeError {
+    /// A face has fewer than three vertices.
+    #[error("face {0} has fewer than 3 vertices")]
+    FaceTooSmall(usize),
+    /// A face refers to a vertex that does not exist.
+    #[error("face {face} refers to vertex {vertex}, but the model has {count} vertices")]
+    BadIndex {
+        /// The face.
+        face: usize,
+        /// The vertex index.
+        vertex: usize,
+        /// Number of vertices.
+        count: usize,
+    },
+    /// A face has no area (collinear vertices) or a coordinate is not finite.
+    #[error("face {0} is degenerate (zero area or non-finite coordinates)")]
+    Degenerate(usize),
+    /// A vertex is on or behind the camera's focal plane.
+    #[error("vertex {0} is not in front of the camera")]
+    BehindCamera(usize),
+}
+
+/// The visible part of a model edge in the image.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ProjectedEdge {
+    /// First model vertex of the edge.
+    pub a: usize,
+    /// Second model vertex.
+    pub b: usize,
+    /// Parameters of the visible part along the 3-D edge from `a` (0) to `b` (1).
+    pub s0: f64,
+    /// End of the visible part.
+    pub s1: f64,
+    /// Image of the point at `s0`, pixels.
+    pub p0: Point2,
+    /// Image of the point at `s1`, pixels.
+    pub p1: Point2,
+    /// True when one of the edge's faces is back-facing (an occluding contour).
+    pub silhouette: bool,
+}
+
+/// A model vertex in the image.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ProjectedVertex {
+    /// Model vertex index.
+    pub index: usize,
+    /// Image position, pixels.
+    pub position: Point2,
+    /// The expected junction type, from the visible edges leaving the vertex (None: fewer than two).
+    pub kind: Option<JunctionKind>,
+}
+
+/// The predicted image of a model.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct WireframeView {
+    /// Visible edge parts.
+    pub edges: Vec<ProjectedEdge>,
+    /// Visible vertices with at least one visible edge part ending at them.
+    pub vertices: Vec<ProjectedVertex>,
+}
+
+fn v3(p: [f64; 3]) -> Point3 {
+    Point3::new(p[0], p[1], p[2])
+}
+
+/// Newell normal of a polygon (points outwards for a counter-clockwise face).
+fn newell(pts: &[Point3]) -> nalgebra::Vector3<f64> {
+    let mut n = nalgebra::Vector3::zeros();
+    for i in 0..pts.len() {
+        let (p, q) = (pts[i], pts[(i + 1) % pts.len()]);
+        n.x += (p.y - q.y) * (p.z + q.z);
+        n.y += (p.z - q.z) * (p.x + q.x);
+        n.z += (p.x - q.x) * (p.y + q.y);
+    }
+    n
+}
+
+/// Projects the visible wire frame of `model` seen by a camera with `intrinsics` at `camera_T_object`.
+/// Collinear tolerance for T-type vertices: `collinear_tol_deg` (as in [`crate::junctions::JunctionParams`]).
+pub fn project_wireframe(
+    model: &Polyhedron,
+    intrinsics: &Intrinsics,
+    camera_T_object: &Pose,
+    collinear_tol_deg: f64,
+) -> Result<WireframeView, WireframeError> {
+    let nv = model.vertices.len();
+    for (fi, f) in model.faces.iter().enumerate() {
+        if f.len() < 3 {
+            return Err(WireframeError::FaceTooSmall(fi));
+        }
+        if let Some(&v) = f.iter().find(|&&v| v >= nv) {
+            return Err(WireframeError::BadIndex { face: fi, vertex: v, count: nv });
+        }
+    }
+    let cam: Vec<Point3> = model.vertices.iter().map(|&p| camera_T_object * v3(p)).collect();
+    for (i, p) in cam.iter().enumerate() {
+        if !(p.z > 0.0 && p.z.is_finite() && p.x.is_finite() && p.y.is_finite()) {
+            return Err(WireframeError::BehindCamera(i));
+        }
+    }
+    let proj = |p: &Point3| intrinsics.denormalize(p.x / p.z, p.y / p.z);
+    // Face planes in the camera frame: n . x = d, n outwards; front-facing when the camera (origin) is outside.
+    let mut planes = Vec::with_capacity(model.faces.len());
+    for (fi, f) in model.faces.iter().enumerate() {
+        let pts: Vec<Point3> = f.iter().map(|&i| cam[i]).collect();
+        let n = newell(&pts);
+        let norm = n.norm();
+        if !(norm.is_finite() && norm > 1e-15) {
+            return Err(WireframeError::Degenerate(fi));
+        }
+        let n = n / norm;
+        let d = pts.iter().map(|p| n.dot(&p.coords)).sum::<f64>() / pts.len() as f64;
+        planes.push((n, d));
+    }
+    let front: Vec<bool> = planes.iter().map(|(_, d)| *d < 0.0).collect();
+    // Edges with their faces.
+    let mut edges: Vec<(usize, usize, Vec<usize>)> = Vec::new();
+    for (fi, f) in model.faces.iter().enumerate() {
+        for i in 0..f.len() {
+            let (p, q) = (f[i], f[(i + 1) % f.len()]);
+            let (a, b) = (p.min(q), p.max(q));
+            match edges.iter_mut().find(|e| e.0 == a && e.1 == b) {
+                Some(e) => e.2.push(fi),
+                None => edges.push((a, b, vec![fi])),
+            }
+        }
+    }
+    let mut view = WireframeView::default();
+    let mut rays: Vec<Vec<[f64; 2]>> = vec![Vec::new(); nv];
+    for (a, b, fs) in &edges {
+        let any_front = fs.iter().any(|&f| front[f]);
+        let all_front = fs.iter().all(|&f| front[f]);
+        let coplanar = fs.len() == 2 && planes[fs[0]].0.dot(&planes[fs[1]].0) > 1.0 - 1e-9;
+        if !any_front || (all_front && coplanar) {
+            continue;
+        }
+        let silhouette = !all_front || fs.len() < 2;
+        let (pa, pb) = (cam[*a], cam[*b]);
+        let mut hidden: Vec<(f64, f64)> = Vec::new();
+        for (fi, f) in model.faces.iter().enumerate() {
+            if !front[fi] || fs.contains(&fi) {
+                continue;
+            }
+            hidden_by_face(&cam, f, planes[fi], pa, pb, *a, *b, &mut hidden);
+        }
+        for (s0, s1) in complement(hidden) {
+            let at = |s: f64| Point3::from(pa.coords + s * (pb.coords - pa.coords));
+            let (p0, p1) = (proj(&at(s0)), proj(&at(s1)));
+            if (p1 - p0).norm() < 1e-6 {
+                continue;
+            }
+            if s0 == 0.0 {
+                rays[*a].push([p1.x - p0.x, p1.y - p0.y]);
+            }
+            if s1 == 1.0 {
+                rays[*b].push([p0.x - p1.x, p0.y - p1.y]);
+            }
+            view.edges.push(ProjectedEdge { a: *a, b: *b, s0, s1, p0, p1, silhouette });
+        }
+    }
+    let tol = collinear_tol_deg.to_radians();
+    for (i, rs) in rays.iter_mut().enumerate() {
+        if rs.is_empty() {
+            continue;
+        }
+        for r in rs.iter_mut() {
+            let l = (r[0] * r[0] + r[1] * r[1]).sqrt();
+            *r = [r[0] / l, r[1] / l];
+        }
+        rs.sort_by(|p, q| p[1].atan2(p[0]).total_cmp(&q[1].atan2(q[0])));
+        let kind = (rs.len() >= 2).then(|| classify(rs, tol));
+        view.vertices.push(ProjectedVertex { index: i, position: proj(&cam[i]), kind });
+    }
+    Ok(view)
+}
+
+/// Appends the parameter intervals of edge `pa -> pb` hidden by face `f` (camera frame; plane `(n, d)`).
+fn hidden_by_face(
+    cam: &[Point3],
+    f: &[usize],
+    (n, d): (nalgebra::Vector3<f64>, f64),
+    pa: Point3,
+    pb: Point3,
+    a: usize,
+    b: usize,
+    out: &mut Vec<(f64, f64)>,
+) {
+    let dir = pb.coords - pa.coords;
+    // Behind the plane (opposite side from the camera, which has n . 0 - d = -d > 0): n . x - d < 0.
+    let (ga, gb) = (n.dot(&pa.coords) - d, n.dot(&dir));
+    let eps = 1e-12;
+    let (lo, hi) = if gb.abs() < 1e-15 {
+        if ga < -eps { (0.0, 1.0) } else { return }
+    } else {
+        let s = -ga / gb;
+        if gb > 0.0 { (0.0, s.min(1.0)) } else { (s.max(0.0), 1.0) }
+    };
+    if hi - lo <= 0.0 {
+        return;
+    }
+    // Crossings with the planes through the camera centre and each side of the face.
+    let mut cuts = vec![lo, hi];
+    for i in 0..f.len() {
+        let (p, q) = (cam[f[i]].coords, cam[f[(i + 1) % f.len()]].coords);
+        // A side sharing a vertex with the edge crosses it only at that vertex: nothing new inside (0, 1).
+        if f[i] == a || f[i] == b || f[(i + 1) % f.len()] == a || f[(i + 1) % f.len()] == b {
+            continue;
+        }
+        let m = p.cross(&q);
+        let den = m.dot(&dir);
+        if den.abs() > 1e-18 {
+            let s = -m.dot(&pa.coords) / den;
+            if s > lo && s < hi {
+                cuts.push(s);
+            }
+        }
+    }
+    cuts.sort_by(|x, y| x.total_cmp(y));
+    for w in cuts.windows(2) {
+        if w[1] - w[0] <= 1e-12 {
+            continue;
+        }
+        let mid = Point3::from(pa.coords + 0.5 * (w[0] + w[1]) * dir);
+        if ray_inside(cam, f, n, &mid) {
+            out.push((w[0], w[1]));
+        }
+    }
+}
+
+/// Whether the ray from the camera centre through `x` meets the polygon `f` (plane normal `n`).
+fn ray_inside(cam: &[Point3], f: &[usize], n: nalgebra::Vector3<f64>, x: &Point3) -> bool {
+    // Intersect the ray with the face plane, then a crossing-number test in the plane's dominant projection.
+    let d = n.dot(&cam[f[0]].coords);
+    let den = n.dot(&x.coords);
+    if den.abs() < 1e-18 {
+        return false;
+    }
+    let t = d / den;
+    if t <= 0.0 {
+        return false;
+    }
+    let y = x.coords * t;
+    let k = (0..3).max_by(|&i, &j| n[i].abs().total_cmp(&n[j].abs())).unwrap_or(2);
+    let (i0, i1) = ((k + 1) % 3, (k + 2) % 3);
+    let mut inside = false;
+    for e in 0..f.len() {
+        let (p, q) = (cam[f[e]].coords, cam[f[(e + 1) % f.len()]].coords);
+        if (p[i1] > y[i1]) != (q[i1] > y[i1]) {
+            let xc = p[i0] + (y[i1] - p[i1]) / (q[i1] - p[i1]) * (q[i0] - p[i0]);
+            if y[i0] < xc {
+                inside = !inside;
+            }
+        }
+    }
+    inside
+}
+
+/// The parts of [0, 1] not covered by `hidden`.
+fn complement(mut hidden: Vec<(f64, f64)>) -> Vec<(f64, f64)> {
+    hidden.sort_by(|x, y| x.0.total_cmp(&y.0));
+    let mut out = Vec::new();
+    let mut cur = 0.0;
+    for (s0, s1) in hidden {
+        if s0 > cur + 1e-9 {
+            out.push((cur, s0));
+        }
+        cur = f64::max(cur, s1);
+    }
+    if cur < 1.0 - 1e-9 {
+        out.push((cur, 1.0));
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use geometry::se3::pose_from_parts;
+
+    fn cube() -> Polyhedron {
+        let v = |x: f64, y: f64, z: f64| [x * 0.05, y * 0.05, z * 0.05];
+        Polyhedron {
+            vertices: vec![
+                v(-1.0, -1.0, -1.0),
+                v(1.0, -1.0, -1.0),
+                v(1.0, 1.0, -1.0),
+                v(-1.0, 1.0, -1.0),
+                v(-1.0, -1.0, 1.0),
+                v(1.0, -1.0, 1.0),
+                v(1.0, 1.0, 1.0),
+                v(-1.0, 1.0, 1.0),
+            ],
+            faces: vec![
+                vec![0, 3, 2, 1],
+                vec![4, 5, 6, 7],
+                vec![0, 1, 5, 4],
+                vec![2, 3, 7, 6],
+                vec![1, 2, 6, 5],
+                vec![0, 4, 7, 3],
+            ],
+        }
+    }
+
+    fn look(rx: f64, ry: f64, z: f64) -> Pose {
+        let r = nalgebra::Rotation3::from_euler_angles(rx, ry, 0.3);
+        pose_from_parts(r.matrix(), &nalgebra::Vector3::new(0.01, -0.02, z))
+    }
+
+    #[test]
+    fn cube_in_general_view_shows_nine_full_edges_and_seven_vertices() {
+        let k = Intrinsics::centred(800.0, 640, 480);
+        let view = project_wireframe(&cube(), &k, &look(0.6, 0.7, 0.7), 8.0).unwrap();
+        assert_eq!(view.edges.len(), 9);
+        assert!(view.edges.iter().all(|e| e.s0 == 0.0 && e.s1 == 1.0));
+        assert_eq!(view.edges.iter().filter(|e| e.silhouette).count(), 6);
+        assert_eq!(view.vertices.len(), 7);
+        let count = |k: JunctionKind| view.vertices.iter().filter(|v| v.kind == Some(k)).count();
+        assert_eq!(
+            (count(JunctionKind::Fork), count(JunctionKind::Arrow), count(JunctionKind::L)),
+            (1, 3, 3)
+        );
+    }
+
+    #[test]
+    fn a_face_on_view_shows_one_square() {
+        let k = Intrinsics::centred(800.0, 640, 480);
+        let pose = pose_from_parts(&nalgebra::Matrix3::identity(), &nalgebra::Vector3::new(0.0, 0.0, 0.5));
+        let view = project_wireframe(&cube(), &k, &pose, 8.0).unwrap();
+        // Only the face z = -0.05 faces the camera: its 4 edges, all silhouettes, 4 L vertices.
+        assert_eq!(view.edges.len(), 4);
+        assert!(view.vertices.iter().all(|v| v.kind == Some(JunctionKind::L)));
+    }
+
+    #[test]
+    fn an_occluded_edge_is_cut_where_the_occluder_covers_it() {
+        // A big square plate in front of a long thin bar: the bar's visible edges are cut at the plate's
+        // projected border.
+        let mut m = Polyhedron { vertices: Vec::new(), faces: Vec::new() };
+        // Plate: one face at z = 0.4 (camera frame = object frame here), facing the camera (normal -z).
+        m.vertices.extend([[-0.05, -0.05, 0.4], [0.05, -0.05, 0.4], [0.05, 0.05, 0.4], [-0.05, 0.05, 0.4]]);
+        m.faces.push(vec![0, 3, 2, 1]);
+        // Bar: a single horizontal face at z = 0.6 from x = -0.2 to 0.2, facing the camera.
+        m.vertices.extend([[-0.2, -0.01, 0.6], [0.2, -0.01, 0.6], [0.2, 0.01, 0.6], [-0.2, 0.01, 0.6]]);
+        m.faces.push(vec![4, 7, 6, 5]);
+        let k = Intrinsics::centred(800.0, 640, 480);
+        let view = project_wireframe(&m, &k, &Pose::identity(), 8.0).unwrap();
+        let long: Vec<&ProjectedEdge> = view.edges.iter().filter(|e| (e.a, e.b) == (4, 5)).collect();
+        assert_eq!(long.len(), 2);
+        // The plate's border x = +-0.05 at z = 0.4 projects to u = cx +- 100; the bar point seen there is at
+        // x = +-0.075 at z = 0.6, s = (0.2 -+ 0.075) / 0.4.
+        let mut cuts: Vec<f64> = long.iter().flat_map(|e| [e.s0, e.s1]).collect();
+        cuts.sort_by(|a, b| a.total_cmp(b));
+        let want = [0.0, 0.125 / 0.4, 0.275 / 0.4, 1.0];
+        for (c, w) in cuts.iter().zip(want) {
+            assert!((c - w).abs() < 1e-9, "{cuts:?}");
+        }
+    }
+
+    #[test]
+    fn bad_models_are_typed_errors() {
+        let k = Intrinsics::centred(800.0, 640, 480);
+        let pose = look(0.6, 0.7, 0.7);
+        let mut m = cube();
+        m.faces[2] = vec![0, 1];
+        assert_eq!(project_wireframe(&m, &k, &pose, 8.0), Err(WireframeError::FaceTooSmall(2)));
+        let mut m = cube();
+        m.faces[1][0] = 99;
+        assert!(matches!(
+            project_wireframe(&m, &k, &pose, 8.0),
+            Err(WireframeError::BadIndex { face: 1, .. })
+        ));
+        let behind = look(0.6, 0.7, -0.7);
+        assert!(matches!(project_wireframe(&cube(), &k, &behind, 8.0), Err(WireframeError::BehindCamera(_))));
+    }
+}

@@ -5,5 +5,6 @@ pub mod junctions;
 pub mod marks;
 pub mod network;
 pub mod segments;
+pub mod wireframe;
 
 pub use image::{GrayImage, ImageError, RgbImage};

@@ -20,25 +20,44 @@ struct Row {
     all_inliers: f64,
     clean: f64,
     failures: usize,
-    sigma_ratio: f64,
+    /// Share of marks whose error is within 2 goal_sigma_px (≈ 98% for a calibrated isotropic sigma).
+    within_2_sigma: f64,
+    /// Share of alignments with a warning.
+    warned: f64,
 }
 
 fn run(cfg: &SceneConfig, model: CameraModel, robust: bool, trials: u64) -> Row {
+    run_with(cfg, model, robust, trials, false)
+}
+
+/// `drop_wrong`: remove the wrong correspondences (mark them unseen) first: the oracle reference.
+fn run_with(cfg: &SceneConfig, model: CameraModel, robust: bool, trials: u64, drop_wrong: bool) -> Row {
     let mut errs = Vec::new();
     let (mut all_in, mut clean, mut failures) = (0, 0, 0);
-    let (mut e2, mut s2) = (0.0, 0.0);
+    let (mut within, mut marks, mut warned) = (0, 0, 0);
     for seed in 0..trials {
-        let s = scene(cfg, seed);
+        let mut s = scene(cfg, seed);
+        if drop_wrong {
+            for &i in &s.outliers {
+                s.input.image_points[i] = None;
+            }
+        }
         let opts = AlignOptions { model, robust, seed, ..AlignOptions::default() };
         match align(&s.input, &opts) {
             Ok(a) => {
                 for (j, p) in a.goal_image_points.iter().enumerate() {
                     let e = (p - s.true_goal[j]).norm();
                     errs.push(e);
-                    e2 += e * e;
-                    s2 += a.goal_sigma_px[j].powi(2);
+                    marks += 1;
+                    if e <= 2.0 * a.goal_sigma_px[j] {
+                        within += 1;
+                    }
+                }
+                if !a.warnings.is_empty() {
+                    warned += 1;
                 }
                 let truth: Vec<usize> = (0..cfg.n_points).filter(|i| !s.outliers.contains(i)).collect();
+                let truth = if drop_wrong { a.inliers.clone() } else { truth };
                 if truth.iter().all(|i| a.inliers.contains(i)) {
                     all_in += 1;
                 }
@@ -56,7 +75,8 @@ fn run(cfg: &SceneConfig, model: CameraModel, robust: bool, trials: u64) -> Row 
         all_inliers: 100.0 * all_in as f64 / n,
         clean: 100.0 * clean as f64 / n,
         failures,
-        sigma_ratio: (e2 / s2).sqrt(),
+        within_2_sigma: 100.0 * within as f64 / marks.max(1) as f64,
+        warned: 100.0 * warned as f64 / n,
     }
 }
 
@@ -69,6 +89,7 @@ fn main() {
         "| points | projective (11 dof) | square-pixels (9 dof) | focal-only (7 dof) | square / projective median |"
     );
     println!("|---|---|---|---|---|");
+    let mut sigma_rows = Vec::new();
     for n in [6, 8, 12, 20] {
         let cfg = SceneConfig { n_points: n, ..SceneConfig::default() };
         let rows: Vec<Row> = CameraModel::ALL.iter().map(|&m| run(&cfg, m, false, trials)).collect();
@@ -79,51 +100,45 @@ fn main() {
                 format!("{:.2} / {:.2}{fail}", r.median, r.p90)
             })
             .collect();
-        println!(
-            "| {n} | {} | {} | {} | {:.2} |",
-            cells[0],
-            cells[1],
-            cells[2],
-            rows[1].median / rows[0].median
-        );
+        let ratio = rows[1].median / rows[0].median;
+        println!("| {n} | {} | {} | {} | {ratio:.2} |", cells[0], cells[1], cells[2]);
+        sigma_rows.push((n, rows));
     }
 
-    println!("\n## Predicted vs actual: RMS error / RMS goal_sigma_px (1 = calibrated sigmas)\n");
+    println!(
+        "\n## goal_sigma_px: share of marks within 2 sigma (≈ 98% if calibrated) / share of runs with a warning\n"
+    );
     println!("| points | projective | square-pixels | focal-only |");
     println!("|---|---|---|---|");
-    for n in [6, 8, 12, 20] {
-        let cfg = SceneConfig { n_points: n, ..SceneConfig::default() };
-        let r: Vec<String> = CameraModel::ALL
-            .iter()
-            .map(|&m| format!("{:.2}", run(&cfg, m, false, trials).sigma_ratio))
-            .collect();
-        println!("| {n} | {} | {} | {} |", r[0], r[1], r[2]);
+    for (n, rows) in &sigma_rows {
+        let c: Vec<String> =
+            rows.iter().map(|r| format!("{:.1}% / {:.0}%", r.within_2_sigma, r.warned)).collect();
+        println!("| {n} | {} | {} | {} |", c[0], c[1], c[2]);
     }
 
-    println!("\n## 20 points, robust (default options): without and with 30% wrong correspondences\n");
+    println!("\n## 20 points, robust (default options) with wrong correspondences (median / p90, px)\n");
     println!(
-        "| model | no outliers: median / p90 | 30% wrong: median / p90 | all inliers found | inliers exact | failures |"
+        "| model | wrong | with them, robust | the right ones alone | all inliers found | inliers exact | failures |"
     );
-    println!("|---|---|---|---|---|---|");
-    for m in CameraModel::ALL {
-        let base = run(&SceneConfig { n_points: 20, ..SceneConfig::default() }, m, true, trials);
-        let out = run(
-            &SceneConfig { n_points: 20, outlier_fraction: 0.3, ..SceneConfig::default() },
-            m,
-            true,
-            trials,
-        );
-        println!(
-            "| {} | {:.2} / {:.2} | {:.2} / {:.2} | {:.1}% | {:.1}% | {} |",
-            m.name(),
-            base.median,
-            base.p90,
-            out.median,
-            out.p90,
-            out.all_inliers,
-            out.clean,
-            out.failures
-        );
+    println!("|---|---|---|---|---|---|---|");
+    for fraction in [0.0, 0.3, 0.4] {
+        for m in CameraModel::ALL {
+            let cfg = SceneConfig { n_points: 20, outlier_fraction: fraction, ..SceneConfig::default() };
+            let out = run(&cfg, m, true, trials);
+            let oracle = run_with(&cfg, m, false, trials, true);
+            println!(
+                "| {} | {:.0}% | {:.2} / {:.2} | {:.2} / {:.2} | {:.1}% | {:.1}% | {} |",
+                m.name(),
+                100.0 * fraction,
+                out.median,
+                out.p90,
+                oracle.median,
+                oracle.p90,
+                out.all_inliers,
+                out.clean,
+                out.failures
+            );
+        }
     }
 
     println!("\n## True principal point 20 px off the image centre (median / p90, px)\n");

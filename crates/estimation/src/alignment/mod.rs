@@ -108,7 +108,9 @@ pub struct AlignInput {
 /// Settings of [`align`].
 #[derive(Debug, Clone, PartialEq)]
 pub struct AlignOptions {
-    /// The camera model estimated.
+    /// The camera model estimated. Default [`CameraModel::FocalOnly`]: the most accurate `s*` at every
+    /// point count on the issue-2 setup, also with the true principal point 20 px off the image centre
+    /// (see `docs/alignment.md`); an F-test warns when the data reject the centred principal point.
     pub model: CameraModel,
     /// Reject wrong correspondences with LO-MSAC (otherwise every seen point is used).
     pub robust: bool,
@@ -129,7 +131,7 @@ pub struct AlignOptions {
 impl Default for AlignOptions {
     fn default() -> Self {
         Self {
-            model: CameraModel::SquarePixels,
+            model: CameraModel::FocalOnly,
             robust: true,
             inlier_threshold_px: 3.0,
             confidence: 0.999,
@@ -586,6 +588,11 @@ pub fn align(input: &AlignInput, options: &AlignOptions) -> Result<Alignment, Al
     };
 
     let mut warnings = Vec::new();
+    if let Fitted::FocalOnly(fo) = fitted {
+        if let Some(w) = principal_point_test(&fo, &obs, cost_n, s_img, &nz.image) {
+            warnings.push(w);
+        }
+    }
     if noise_gain > options.warn_noise_gain {
         warnings.push(format!(
             "model `{}` is poorly constrained by these {} points: image noise is amplified up to {:.1}x in the goal \
@@ -629,6 +636,54 @@ pub fn align(input: &AlignInput, options: &AlignOptions) -> Result<Alignment, Al
         goal_sigma_px,
         noise_gain,
         warnings,
+    })
+}
+
+/// Upper 0.1% points of the F(2, r) distribution, by residual degrees of freedom `r` (a table lookup at
+/// the largest tabulated `r` not above the actual one, which is conservative).
+const F2_999: [(usize, f64); 16] = [
+    (1, 1998.5),
+    (2, 999.0),
+    (3, 148.5),
+    (4, 61.25),
+    (5, 37.12),
+    (6, 27.0),
+    (7, 21.69),
+    (8, 18.49),
+    (9, 16.39),
+    (10, 14.91),
+    (12, 12.97),
+    (15, 11.34),
+    (20, 9.95),
+    (30, 8.77),
+    (60, 7.77),
+    (120, 7.32),
+];
+
+/// For the focal-only model: an F-test (0.1% false alarms) of the principal point at the image centre
+/// against a free one (square-pixels refined from the focal-only solution). A warning when rejected.
+fn principal_point_test(
+    fo: &FocalOnly,
+    obs: &Obs,
+    cost_fo: f64,
+    s_img: f64,
+    image: &ImageNormaliser,
+) -> Option<String> {
+    let r = (2 * obs.idx.len()).checked_sub(9).filter(|&r| r > 0)?;
+    let sq = models::levenberg_marquardt(SquarePixels(fo.0), obs, 50)?;
+    if !(sq.cost > 0.0 && sq.cost < cost_fo) {
+        return None;
+    }
+    let f = ((cost_fo - sq.cost) / 2.0) / (sq.cost / r as f64);
+    let crit = F2_999.iter().rev().find(|(k, _)| *k <= r).map(|x| x.1).unwrap_or(F2_999[0].1);
+    (f > crit).then(|| {
+        let (cx, cy) = (sq.param.0.cx / s_img + image.centre.x, sq.param.0.cy / s_img + image.centre.y);
+        let (dx, dy) = (sq.param.0.cx - fo.0.cx, sq.param.0.cy - fo.0.cy);
+        format!(
+            "the data reject a principal point at the image centre (F = {f:.1} > {crit:.1}): it looks like ({cx:.1}, {cy:.1}), ({:.1}, {:.1}) px off; consider model `square-pixels`",
+            dx / s_img,
+            dy / s_img
+        )
     })
 }
 

@@ -203,3 +203,27 @@ fn align_exact_is_one_call() {
     assert!(max_goal_error(&a, &s.true_goal) < 1e-6);
     assert!((a.intrinsics.unwrap().fx - 800.0).abs() < 1e-6);
 }
+
+#[test]
+fn an_off_centre_principal_point_is_flagged_for_focal_only() {
+    let opts = AlignOptions { model: CameraModel::FocalOnly, ..AlignOptions::default() };
+    // A 10 cm object at 0.6 m hardly constrains the principal point (it trades against the rotation, which
+    // is also why focal-only tolerates an off-centre one); a 30 cm object does.
+    let cfg = SceneConfig {
+        n_points: 20,
+        principal_offset_px: (60.0, -45.0),
+        object_size_m: 0.3,
+        ..SceneConfig::default()
+    };
+    let flagged = (0..10).filter(|&seed| {
+        let a = align(&scene(&cfg, seed).input, &opts).unwrap();
+        a.warnings.iter().any(|w| w.contains("principal point"))
+    });
+    assert!(flagged.count() >= 8);
+    let cfg = SceneConfig { n_points: 20, ..SceneConfig::default() };
+    let false_alarms = (0..20).filter(|&seed| {
+        let a = align(&scene(&cfg, seed).input, &opts).unwrap();
+        a.warnings.iter().any(|w| w.contains("principal point"))
+    });
+    assert_eq!(false_alarms.count(), 0);
+}

@@ -588,10 +588,10 @@ pub fn align(input: &AlignInput, options: &AlignOptions) -> Result<Alignment, Al
     };
 
     let mut warnings = Vec::new();
-    if let Fitted::FocalOnly(fo) = fitted {
-        if let Some(w) = principal_point_test(&fo, &obs, cost_n, s_img, &nz.image) {
-            warnings.push(w);
-        }
+    if let Fitted::FocalOnly(fo) = fitted
+        && let Some(w) = principal_point_test(&fo, &obs, cost_n, s_img, &nz.image)
+    {
+        warnings.push(w);
     }
     if noise_gain > options.warn_noise_gain {
         warnings.push(format!(

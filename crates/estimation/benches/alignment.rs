@@ -3,22 +3,94 @@
 //! from 20 points with 30% wrong correspondences, for each model (basis chosen once, as in a servo loop,
 //! and chosen inside the call).
 //!
+//! Each case is measured twice: wall-clock time (criterion's default) and the thread's CPU time
+//! (`clock_gettime(CLOCK_THREAD_CPUTIME_ID)`, ids prefixed `cpu/`), which does not count time spent
+//! descheduled, so it stays meaningful on a shared, loaded machine.
+//!
 //! Run: `cargo bench -p servograsp-estimation --bench alignment -- --warm-up-time 1 --measurement-time 3`
 
-use criterion::{Criterion, criterion_group, criterion_main};
+use criterion::measurement::{Measurement, ValueFormatter, WallTime};
+use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use estimation::alignment::scene::{SceneConfig, scene};
 use estimation::alignment::{AlignOptions, CameraModel, align, dlt, dlt_svd};
 use geometry::{Point2, ProjectiveBasis};
 use std::hint::black_box;
 
-fn benches(c: &mut Criterion) {
+/// CPU time of the calling thread, nanoseconds.
+struct ThreadCpu;
+
+fn thread_cpu_ns() -> u64 {
+    let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+    // SAFETY: `ts` is a valid, writable timespec; the clock id is a constant supported by Linux.
+    unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
+    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
+}
+
+struct NanosFormatter;
+
+impl ValueFormatter for NanosFormatter {
+    fn scale_values(&self, ns: f64, values: &mut [f64]) -> &'static str {
+        let (factor, unit) = if ns < 1e3 {
+            (1.0, "ns")
+        } else if ns < 1e6 {
+            (1e-3, "µs")
+        } else {
+            (1e-6, "ms")
+        };
+        for v in values {
+            *v *= factor;
+        }
+        unit
+    }
+    fn scale_throughputs(&self, _typical: f64, _t: &Throughput, _values: &mut [f64]) -> &'static str {
+        "ns"
+    }
+    fn scale_for_machines(&self, _values: &mut [f64]) -> &'static str {
+        "ns"
+    }
+}
+
+impl Measurement for ThreadCpu {
+    type Intermediate = u64;
+    type Value = u64;
+    fn start(&self) -> u64 {
+        thread_cpu_ns()
+    }
+    fn end(&self, start: u64) -> u64 {
+        thread_cpu_ns().saturating_sub(start)
+    }
+    fn add(&self, a: &u64, b: &u64) -> u64 {
+        a + b
+    }
+    fn zero(&self) -> u64 {
+        0
+    }
+    fn to_f64(&self, v: &u64) -> f64 {
+        *v as f64
+    }
+    fn formatter(&self) -> &dyn ValueFormatter {
+        &NanosFormatter
+    }
+}
+
+fn wall(c: &mut Criterion<WallTime>) {
+    benches(c, "");
+}
+
+fn cpu(c: &mut Criterion<ThreadCpu>) {
+    benches(c, "cpu/");
+}
+
+fn benches<M: Measurement + 'static>(c: &mut Criterion<M>, prefix: &str) {
     let s = scene(&SceneConfig { n_points: 20, ..SceneConfig::default() }, 1);
     let img: Vec<Point2> = s.input.image_points.iter().flatten().copied().collect();
-    c.bench_function("dlt/20 points", |b| b.iter(|| dlt(black_box(&s.input.object_points), black_box(&img))));
-    c.bench_function("dlt_svd/20 points (reference)", |b| {
+    c.bench_function(&format!("{prefix}dlt/20 points"), |b| {
+        b.iter(|| dlt(black_box(&s.input.object_points), black_box(&img)))
+    });
+    c.bench_function(&format!("{prefix}dlt_svd/20 points (reference)"), |b| {
         b.iter(|| dlt_svd(black_box(&s.input.object_points), black_box(&img)))
     });
-    c.bench_function("basis/choose among 20 points", |b| {
+    c.bench_function(&format!("{prefix}basis/choose among 20 points"), |b| {
         b.iter(|| ProjectiveBasis::choose(black_box(&s.input.object_points)))
     });
 
@@ -27,21 +99,28 @@ fn benches(c: &mut Criterion) {
     for model in CameraModel::ALL {
         let opts = AlignOptions { model, basis: Some(basis), ..AlignOptions::default() };
         assert_eq!(align(&s.input, &opts).unwrap().inliers.len(), 14);
-        c.bench_function(&format!("align/20 points, 30% wrong, {} (basis given)", model.name()), |b| {
-            b.iter(|| align(black_box(&s.input), black_box(&opts)))
-        });
+        c.bench_function(
+            &format!("{prefix}align/20 points, 30% wrong, {} (basis given)", model.name()),
+            |b| b.iter(|| align(black_box(&s.input), black_box(&opts))),
+        );
     }
     let opts = AlignOptions::default();
     c.bench_function(
-        &format!("align/20 points, 30% wrong, {} (default, basis chosen)", opts.model.name()),
+        &format!("{prefix}align/20 points, 30% wrong, {} (default, basis chosen)", opts.model.name()),
         |b| b.iter(|| align(black_box(&s.input), black_box(&opts))),
     );
     let clean = scene(&SceneConfig { n_points: 20, ..SceneConfig::default() }, 1);
     let opts = AlignOptions { robust: false, basis: Some(basis), ..AlignOptions::default() };
-    c.bench_function(&format!("align/20 points, no outliers, robust off, {}", opts.model.name()), |b| {
-        b.iter(|| align(black_box(&clean.input), black_box(&opts)))
-    });
+    c.bench_function(
+        &format!("{prefix}align/20 points, no outliers, robust off, {}", opts.model.name()),
+        |b| b.iter(|| align(black_box(&clean.input), black_box(&opts))),
+    );
 }
 
-criterion_group!(alignment, benches);
-criterion_main!(alignment);
+criterion_group!(alignment_wall, wall);
+criterion_group! {
+    name = alignment_cpu;
+    config = Criterion::default().with_measurement(ThreadCpu);
+    targets = cpu
+}
+criterion_main!(alignment_wall, alignment_cpu);

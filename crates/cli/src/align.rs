@@ -78,10 +78,10 @@ fn parse(value: &Value, place: &str) -> Result<(AlignInput, CameraModel), CliErr
 /// Maps a library error to the command line's: bad input names its field (exit 2), the rest exit 3.
 fn cli_error(e: AlignError) -> CliError {
     match &e {
-        AlignError::Basis(ProjectiveError::TooFewPoints { .. }) => {
-            CliError::field("object_points", format!("{e}; give at least 6 points, not all coplanar"))
+        AlignError::Basis(inner @ ProjectiveError::TooFewPoints { .. }) => {
+            CliError::field("object_points", format!("{inner}; give at least 6 points, not all coplanar"))
         }
-        AlignError::Basis(_) => CliError::field("object_points", e),
+        AlignError::Basis(inner) => CliError::field("object_points", inner),
         AlignError::LengthMismatch { .. } | AlignError::TooFewCorrespondences { .. } => {
             CliError::field("image_points", e)
         }

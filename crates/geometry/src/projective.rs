@@ -39,6 +39,9 @@ pub enum ProjectiveError {
         /// Index of the point in the input.
         index: usize,
     },
+    /// The points' extent is zero or overflows (all points equal, or coordinates near `f64::MAX`).
+    #[error("the object points have no usable extent (RMS distance from their centroid {0:e} m)")]
+    BadExtent(f64),
     /// Three of the chosen basis points are collinear (no five points of the set avoid it).
     #[error(
         "object points {indices:?} are collinear (relative area {measure:.1e} < {COLLINEARITY_TOLERANCE:.0e}): \
@@ -133,10 +136,15 @@ fn min_volume(p: &[Point3], idx: &[usize; 5]) -> (f64, [usize; 4]) {
 }
 
 fn check_finite(points: &[Point3]) -> Result<(), ProjectiveError> {
-    match points.iter().position(|p| !p.coords.iter().all(|v| v.is_finite())) {
-        Some(index) => Err(ProjectiveError::NotFinite { index }),
-        None => Ok(()),
+    if let Some(index) = points.iter().position(|p| !p.coords.iter().all(|v| v.is_finite())) {
+        return Err(ProjectiveError::NotFinite { index });
     }
+    let (c, _) = normaliser(points);
+    let rms = (points.iter().map(|p| (p - c).norm_squared()).sum::<f64>() / points.len() as f64).sqrt();
+    if !(rms.is_finite() && rms > 1e-150 && rms < 1e150) {
+        return Err(ProjectiveError::BadExtent(rms));
+    }
+    Ok(())
 }
 
 /// The basis-change matrix `H(Q) = [Q_1..Q_4] diag(λ)`, `λ = [Q_1..Q_4]⁻¹ Q_5`, which maps
@@ -413,6 +421,13 @@ mod tests {
         assert!(ProjectiveBasis::choose(&nearly).is_ok());
         let line: Vec<Point3> = (0..7).map(|i| Point3::new(i as f64, 2.0 * i as f64, 0.5)).collect();
         assert!(matches!(ProjectiveBasis::choose(&line), Err(ProjectiveError::Collinear { .. })));
+        assert!(matches!(
+            ProjectiveBasis::choose(&[Point3::new(1.0, 2.0, 3.0); 7]),
+            Err(ProjectiveError::BadExtent(_))
+        ));
+        let mut huge = pts.clone();
+        huge[0].x = 1e300;
+        assert!(matches!(ProjectiveBasis::choose(&huge), Err(ProjectiveError::BadExtent(_))));
         let mut bad = pts.clone();
         bad[3].y = f64::NAN;
         assert_eq!(ProjectiveBasis::choose(&bad), Err(ProjectiveError::NotFinite { index: 3 }));

@@ -213,7 +213,7 @@ pub enum AlignError {
         got: usize,
     },
     /// The seen points do not determine a camera (coplanar or otherwise degenerate).
-    #[error("the seen object points are degenerate for camera estimation: {0}")]
+    #[error("the correspondences are degenerate for camera estimation: {0}")]
     Degenerate(&'static str),
     /// No camera is consistent with at least six correspondences.
     #[error("no camera agrees with at least 6 correspondences within {threshold_px} px")]
@@ -458,7 +458,9 @@ pub fn align(input: &AlignInput, options: &AlignOptions) -> Result<Alignment, Al
             lo_steps: 4,
             seed: options.seed,
         };
-        let r = ransac(&problem, &ropts).ok_or(AlignError::Degenerate("no minimal sample gave a camera"))?;
+        let r = ransac(&problem, &ropts).ok_or(AlignError::Degenerate(
+            "no 6 of the correspondences determine a camera (image points coincident or collinear?)",
+        ))?;
         if r.inliers.len() < 6 {
             return Err(AlignError::NoConsensus { threshold_px: options.inlier_threshold_px });
         }

@@ -111,21 +111,23 @@ fn thirty_percent_wrong_correspondences_are_all_rejected() {
 
 #[test]
 fn sigmas_are_consistent_with_the_errors() {
-    // Over many noisy trials, the RMS goal error is close to the RMS of the predicted sigmas.
+    // Over many noisy trials, the RMS goal error is close to the RMS of the predicted sigmas, for each model
+    // (the projective one exercises the gauge-fixed pseudo-inverse).
     let cfg = SceneConfig { n_points: 20, ..SceneConfig::default() };
-    let (mut err2, mut sig2, mut m) = (0.0, 0.0, 0);
-    for seed in 0..60 {
-        let s = scene(&cfg, 1000 + seed);
-        let a = align(&s.input, &AlignOptions { model: CameraModel::FocalOnly, ..AlignOptions::default() })
-            .unwrap();
-        for (j, p) in a.goal_image_points.iter().enumerate() {
-            err2 += (p - s.true_goal[j]).norm_squared();
-            sig2 += a.goal_sigma_px[j].powi(2);
-            m += 1;
+    for model in CameraModel::ALL {
+        let (mut err2, mut sig2, mut m) = (0.0, 0.0, 0);
+        for seed in 0..60 {
+            let s = scene(&cfg, 1000 + seed);
+            let a = align(&s.input, &AlignOptions { model, ..AlignOptions::default() }).unwrap();
+            for (j, p) in a.goal_image_points.iter().enumerate() {
+                err2 += (p - s.true_goal[j]).norm_squared();
+                sig2 += a.goal_sigma_px[j].powi(2);
+                m += 1;
+            }
         }
+        let ratio = (err2 / sig2).sqrt();
+        assert!(ratio > 0.7 && ratio < 1.4, "{model:?}: RMS error / RMS sigma = {ratio} over {m} marks");
     }
-    let ratio = (err2 / sig2).sqrt();
-    assert!(ratio > 0.7 && ratio < 1.4, "RMS error / RMS sigma = {ratio} over {m} marks");
 }
 
 #[test]
@@ -226,4 +228,47 @@ fn an_off_centre_principal_point_is_flagged_for_focal_only() {
         a.warnings.iter().any(|w| w.contains("principal point"))
     });
     assert_eq!(false_alarms.count(), 0);
+}
+
+/// The multi-start refinement reaches the minimum that an LM started at the true camera finds (the
+/// maximum-likelihood estimate), at 6 points where a single start often stops in a local minimum.
+#[test]
+fn constrained_models_reach_the_minimum_found_from_the_truth() {
+    let cfg = SceneConfig { n_points: 6, ..SceneConfig::default() };
+    for model in [CameraModel::FocalOnly, CameraModel::SquarePixels] {
+        let mut worse = 0;
+        for seed in 0..100 {
+            let s = scene(&cfg, 5000 + seed);
+            let opts = AlignOptions { model, robust: false, ..AlignOptions::default() };
+            let a = align(&s.input, &opts).unwrap();
+            // The true camera on normalised coordinates.
+            let obj: Vec<Point3> = s.input.object_points.clone();
+            let img: Vec<Point2> = s.input.image_points.iter().flatten().copied().collect();
+            let nz = dlt::Normalised::new(&obj, &img);
+            let (si, so) = (nz.image.scale, nz.object.scale);
+            let k = s.intrinsics;
+            let r = s.camera_T_object.rotation.to_rotation_matrix().into_inner();
+            let t = (r * nz.object.centre.coords + s.camera_T_object.translation.vector) * so;
+            let truth = Pinhole {
+                f: k.fx * si,
+                cx: (k.cx - nz.image.centre.x) * si,
+                cy: (k.cy - nz.image.centre.y) * si,
+                r,
+                t,
+            };
+            let idx: Vec<usize> = (0..6).collect();
+            let obs = Obs { x: &nz.x, u: &nz.u, idx: &idx };
+            let best = match model {
+                CameraModel::FocalOnly => {
+                    models::levenberg_marquardt(FocalOnly(truth), &obs, 200).unwrap().cost
+                }
+                _ => models::levenberg_marquardt(SquarePixels(truth), &obs, 200).unwrap().cost,
+            };
+            let rms_truth = (best / 6.0).sqrt() / si;
+            if a.reprojection_rms_px > rms_truth * (1.0 + 1e-6) + 1e-9 {
+                worse += 1;
+            }
+        }
+        assert!(worse <= 2, "{model:?}: {worse} of 100 above the minimum found from the truth");
+    }
 }

@@ -55,6 +55,10 @@ pub struct PoseOptions {
     /// The refinement stops after a Gauss–Newton step smaller than this (`|ω| + |v| / distance`, radians):
     /// convergence is quadratic on exact data, so the remaining error is of the order of its square.
     pub step_tolerance: f64,
+    /// The same for [`track`]'s warm-started refinement. Looser by default (1e-4): the error left is then about
+    /// 1e-8 rad and 1e-8 of the distance, six orders below the noise of 0.5 px images, for one Gauss–Newton
+    /// iteration less per frame. Set it to `step_tolerance` for noise-free exactness to 1e-12.
+    pub track_step_tolerance: f64,
     /// A refined solution with a larger RMS reprojection error (pixels) is treated as a failed start: other
     /// starts are tried, and [`track`] restarts from scratch.
     pub fallback_rms_px: f64,
@@ -79,6 +83,7 @@ impl Default for PoseOptions {
             refine: true,
             max_refine_iterations: 30,
             step_tolerance: 1e-6,
+            track_step_tolerance: 1e-4,
             fallback_rms_px: 2.0,
             ambiguity_rms_px: 1.0,
             coplanar_threshold: 0.05,
@@ -540,9 +545,14 @@ pub fn track_with_options<const N: usize>(
     if !prev.is_finite() {
         return Err(PoseError::NotFinite { what: "previous pose", index: 0 });
     }
-    if let Some(r) =
-        refine::refine(intrinsics, model, image, &prev, options.max_refine_iterations, options.step_tolerance)
-        && r.converged
+    if let Some(r) = refine::refine(
+        intrinsics,
+        model,
+        image,
+        &prev,
+        options.max_refine_iterations,
+        options.track_step_tolerance,
+    ) && r.converged
         && rms(r.sse, N) <= options.fallback_rms_px
     {
         return Ok(tracked(&r, r.iterations, false, N));

@@ -124,6 +124,7 @@ pub(crate) fn normal_equations(
     let mut h = [[0.0f64; 6]; 6];
     let mut g = [0.0f64; 6];
     let mut s = 0.0;
+    let sparse = k.skew == 0.0;
     for (p, q) in model.iter().zip(image) {
         let (r, c) = residual(k, pose, p, q)?;
         let j = point_jacobian(k, &c);
@@ -131,8 +132,24 @@ pub(crate) fn normal_equations(
         let j1: [f64; 6] = std::array::from_fn(|i| j[(1, i)]);
         for a in 0..6 {
             g[a] += j0[a] * r[0] + j1[a] * r[1];
+        }
+        if sparse {
+            // Without skew j0[1] = j1[0] = 0: rows 0 and 1 take one product each, the rest the upper
+            // triangle (about 30 products instead of 72). Only the upper triangle is read.
             for b in 0..6 {
-                h[a][b] += j0[a] * j0[b] + j1[a] * j1[b];
+                h[0][b] += j0[0] * j0[b];
+                h[1][b] += j1[1] * j1[b];
+            }
+            for a in 2..6 {
+                for b in a..6 {
+                    h[a][b] += j0[a] * j0[b] + j1[a] * j1[b];
+                }
+            }
+        } else {
+            for a in 0..6 {
+                for b in a..6 {
+                    h[a][b] += j0[a] * j0[b] + j1[a] * j1[b];
+                }
             }
         }
         s += r.norm_squared();
@@ -140,7 +157,7 @@ pub(crate) fn normal_equations(
     if !s.is_finite() {
         return None;
     }
-    let hm = Mat6::from_fn(|a, b| h[a][b]);
+    let hm = Mat6::from_fn(|a, b| if a <= b { h[a][b] } else { h[b][a] });
     Some((hm, Vec6::from(g), s))
 }
 

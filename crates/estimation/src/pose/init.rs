@@ -290,10 +290,11 @@ fn coplanar_normalized(
                 let score = if prev_k.is_none() {
                     if s == sign { 1.0 } else { -1.0 }
                 } else {
-                    match assemble(&ri, &rj, &rk, tz, x0, y0, &p0) {
-                        Some(pose) => -super::refine::sum_squares(k, model, image, &pose),
-                        None => f64::NEG_INFINITY,
-                    }
+                    // Scored with the rows as they are (orthogonal up to the weak-perspective error): enough
+                    // to choose a sign, and no orthonormalisation per candidate.
+                    let r = Mat3::from_rows(&[ri.transpose(), rj.transpose(), rk.transpose()]);
+                    let pose = RigidPose { r, t: Vec3::new(x0, y0, 1.0) * tz - r * p0.coords };
+                    -super::refine::sum_squares(k, model, image, &pose)
                 };
                 if best.is_none_or(|bst| score > bst.0) {
                     best = Some((score, ri, rj, rk, tz));

@@ -479,3 +479,23 @@ fn p3p_fallback_starts_recover_the_pose() {
         assert!(dr < 1e-9 && dt < 1e-9);
     }
 }
+
+#[test]
+fn skewed_intrinsics_are_handled_exactly() {
+    let k = Intrinsics { skew: 2.5, ..Intrinsics::new(810.0, 790.0, 322.0, 241.0, 640, 480) };
+    let model = tetrahedron();
+    let mut rng = ChaCha8Rng::seed_from_u64(14);
+    for _ in 0..100 {
+        let truth = random_pose(&mut rng, 45f64.to_radians());
+        let image = project_all(&k, &truth, &model);
+        let s = estimate(&k, &model, &image, &PoseOptions::default()).unwrap();
+        let (dr, dt) = errors(&s.camera_T_model, &truth);
+        assert!(dr < 1e-9 && dt < 1e-9, "{dr} {dt}");
+        let img: [Point2; 4] = std::array::from_fn(|i| image[i]);
+        let previous =
+            truth * geometry::se3::exp(&geometry::Vec6::new(0.003, 0.002, -0.004, 0.02, 0.01, -0.015));
+        let t = track(&k, &model, &img, &previous).unwrap();
+        let (dr, dt) = errors(&t.camera_T_model, &truth);
+        assert!(dr < 1e-7 && dt < 1e-7, "{dr} {dt}");
+    }
+}

@@ -108,7 +108,7 @@ fn scenario(
     methods: &[(&str, PoseOptions)],
 ) {
     let k = Intrinsics::new(800.0, 800.0, 319.5, 239.5, 640, 480);
-    let lm_from_truth = PoseOptions::default();
+    let lm_from_truth = reference_options();
     for (mname, options) in methods {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let (mut ours, mut reference) = (Stats::default(), Stats::default());
@@ -141,7 +141,7 @@ fn scenario(
                 &<[Point3; 4]>::try_from(&model[..4]).unwrap(),
                 &<[Point2; 4]>::try_from(&image[..4]).unwrap(),
                 &truth,
-                &PoseOptions { fallback_rms_px: f64::INFINITY, ..lm_from_truth },
+                &lm_from_truth,
             ) {
                 Ok(t) if model.len() == 4 => t.camera_T_model,
                 _ => {
@@ -179,6 +179,61 @@ fn scenario(
     }
 }
 
+/// Levenberg–Marquardt from the true pose, iterated to a 1e-12 step, never restarted: the maximum-likelihood
+/// reference.
+fn reference_options() -> PoseOptions {
+    PoseOptions {
+        fallback_rms_px: f64::INFINITY,
+        track_step_tolerance: 1e-12,
+        step_tolerance: 1e-12,
+        max_refine_iterations: 100,
+        ..PoseOptions::default()
+    }
+}
+
+/// `track` warm-started from the previous frame (the truth moved by a servo step of 2–3 mm and 0.6–0.9°),
+/// with the default tolerance, against the maximum-likelihood reference.
+fn track_scenario(trials: usize, seed: u64) {
+    let k = Intrinsics::new(800.0, 800.0, 319.5, 239.5, 640, 480);
+    let model: [Point3; 4] = tetrahedron().try_into().unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let (mut ours, mut reference) = (Stats::default(), Stats::default());
+    let (mut restarts, mut worst_rot, mut worst_rel) = (0usize, 0.0f64, 0.0f64);
+    let mut noise_free_worst: f64 = 0.0;
+    let step = geometry::se3::exp(&geometry::Vec6::new(0.002, -0.001, 0.003, 0.01, -0.008, 0.012));
+    let mut iterations = 0;
+    for _ in 0..trials {
+        let truth = random_pose(&mut rng);
+        let clean: [Point2; 4] = std::array::from_fn(|i| k.project(&(truth * model[i])).unwrap());
+        let image: [Point2; 4] = std::array::from_fn(|i| {
+            Point2::new(clean[i].x + 0.5 * gaussian(&mut rng), clean[i].y + 0.5 * gaussian(&mut rng))
+        });
+        let previous = truth * step;
+        if let Ok(t) = pose::track(&k, &model, &clean, &previous) {
+            let (dr, dt) = geometry::se3::distance(&t.camera_T_model, &truth);
+            noise_free_worst = noise_free_worst.max(dr).max(dt / truth.translation.vector.norm());
+        }
+        let t = pose::track(&k, &model, &image, &previous).expect("track");
+        let r =
+            pose::track_with_options(&k, &model, &image, &truth, &reference_options()).expect("reference");
+        iterations += t.iterations;
+        restarts += t.restarted as usize;
+        let (dr, dt) = geometry::se3::distance(&t.camera_T_model, &r.camera_T_model);
+        worst_rot = worst_rot.max(dr);
+        worst_rel = worst_rel.max(dt / truth.translation.vector.norm());
+        ours.push(&t.camera_T_model, &truth);
+        reference.push(&r.camera_T_model, &truth);
+    }
+    let (r50, r95, t50, t95) = ours.row();
+    let (q50, q95, u50, u95) = reference.row();
+    println!(
+        "| tetrahedron, 4 | track (warm, default tolerance) | {r50:.3} / {r95:.3} | {t50:.2} / {t95:.2} | {q50:.3} / {q95:.3} | \
+         {u50:.2} / {u95:.2} | restarts {restarts} | 0 | worst distance to the ML pose {worst_rot:.1e} rad, {worst_rel:.1e} rel. | \
+         {noise_free_worst:.1e} | {:.1} | |",
+        iterations as f64 / trials as f64
+    );
+}
+
 /// Levenberg–Marquardt on all points started at the true pose (the maximum-likelihood reference).
 fn lm_from_truth_n(k: &Intrinsics, model: &[Point3], image: &[Point2], truth: &Pose) -> Pose {
     // `robust` refines from its best sample; here we need a start at the truth, which `track` gives for
@@ -189,8 +244,7 @@ fn lm_from_truth_n(k: &Intrinsics, model: &[Point3], image: &[Point2], truth: &P
                 $($n => {
                     let m: [Point3; $n] = model.try_into().unwrap();
                     let q: [Point2; $n] = image.try_into().unwrap();
-                    let o = PoseOptions { fallback_rms_px: f64::INFINITY, ..PoseOptions::default() };
-                    pose::track_with_options(k, &m, &q, truth, &o).map(|t| t.camera_T_model).unwrap_or(*truth)
+                    pose::track_with_options(k, &m, &q, truth, &reference_options()).map(|t| t.camera_T_model).unwrap_or(*truth)
                 })*
                 _ => *truth,
             }
@@ -239,8 +293,7 @@ fn robust_scenario(trials: usize, seed: u64) {
             image.iter().zip(&outlier).filter(|(_, o)| !**o).map(|(p, _)| *p).collect();
         let m: [Point3; 14] = inl_model.try_into().unwrap();
         let q: [Point2; 14] = inl_image.try_into().unwrap();
-        let o = PoseOptions { fallback_rms_px: f64::INFINITY, ..PoseOptions::default() };
-        if let Ok(t) = pose::track_with_options(&k, &m, &q, &truth, &o) {
+        if let Ok(t) = pose::track_with_options(&k, &m, &q, &truth, &reference_options()) {
             reference.push(&t.camera_T_model, &truth);
         }
         match r {
@@ -300,6 +353,7 @@ fn main() {
             ("POSIT only", raw_posit),
         ],
     );
+    track_scenario(trials, seed + 50);
     for n in [6usize, 10, 20] {
         scenario(
             &format!("cube, {n}"),

@@ -118,6 +118,11 @@ fn main() {
         let (image, previous) = &tetra_problems[i % n];
         black_box(pose::track(&k, &tetra, image, black_box(previous)).unwrap());
     });
+    let exact = PoseOptions { track_step_tolerance: options.step_tolerance, ..options };
+    measure("track, tetrahedron (4 points, warm, track_step_tolerance = 1e-6)", 400_000, |i| {
+        let (image, previous) = &tetra_problems[i % n];
+        black_box(pose::track_with_options(&k, &tetra, image, black_box(previous), &exact).unwrap());
+    });
     measure("estimate, square (coplanar, 4 points)", 50_000, |i| {
         black_box(pose::estimate(&k, &square, &square_images[i % 256], black_box(&options)).unwrap());
     });

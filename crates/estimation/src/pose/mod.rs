@@ -55,9 +55,11 @@ pub struct PoseOptions {
     /// The refinement stops after a Gauss–Newton step smaller than this (`|ω| + |v| / distance`, radians):
     /// convergence is quadratic on exact data, so the remaining error is of the order of its square.
     pub step_tolerance: f64,
-    /// The same for [`track`]'s warm-started refinement. Looser by default (1e-4): the error left is then about
-    /// 1e-8 rad and 1e-8 of the distance, six orders below the noise of 0.5 px images, for one Gauss–Newton
-    /// iteration less per frame. Set it to `step_tolerance` for noise-free exactness to 1e-12.
+    /// The same for [`track`]'s warm-started refinement. Looser by default (1e-3): the last step is taken
+    /// without re-forming the normal equations once it is below this, which saves one of three Gauss–Newton
+    /// evaluations per frame; the error left is below 1e-6 (radians, and relative in translation) on exact
+    /// data, three to four orders below the error that 0.5 px image noise causes (docs/pose.md). Set it to
+    /// `step_tolerance` (1e-6) for the estimator's exactness (1e-9 and better).
     pub track_step_tolerance: f64,
     /// A refined solution with a larger RMS reprojection error (pixels) is treated as a failed start: other
     /// starts are tried, and [`track`] restarts from scratch.
@@ -83,7 +85,7 @@ impl Default for PoseOptions {
             refine: true,
             max_refine_iterations: 30,
             step_tolerance: 1e-6,
-            track_step_tolerance: 1e-4,
+            track_step_tolerance: 1e-3,
             fallback_rms_px: 2.0,
             ambiguity_rms_px: 1.0,
             coplanar_threshold: 0.05,

@@ -243,15 +243,21 @@ fn track_follows_small_motions_without_restart() {
     let k = camera();
     let model = tetrahedron();
     let mut rng = ChaCha8Rng::seed_from_u64(7);
+    let exact = PoseOptions { track_step_tolerance: 1e-6, ..PoseOptions::default() };
     for _ in 0..200 {
         let truth = random_pose(&mut rng, 45f64.to_radians());
         let image: [Point2; 4] = std::array::from_fn(|i| k.project(&(truth * model[i])).unwrap());
         let nudge = geometry::se3::exp(&geometry::Vec6::new(0.005, -0.004, 0.01, 0.03, -0.02, 0.04));
         let previous = truth * nudge;
+        // Default tolerance (1e-3 on the last step): within 1e-6 of the exact pose.
         let t = track(&k, &model, &image, &previous).unwrap();
         assert!(!t.restarted);
         let (dr, dt) = errors(&t.camera_T_model, &truth);
-        assert!(dr < 1e-9 && dt < 1e-9, "{dr} {dt}");
+        assert!(dr < 1e-6 && dt < 1e-6 * truth.translation.vector.norm(), "{dr} {dt}");
+        // The estimator's tolerance: exact.
+        let t = track_with_options(&k, &model, &image, &previous, &exact).unwrap();
+        let (dr, dt) = errors(&t.camera_T_model, &truth);
+        assert!(dr < 1e-9 && dt < 1e-9 * truth.translation.vector.norm(), "{dr} {dt}");
     }
 }
 

@@ -401,24 +401,11 @@ fn solve_candidates(
             }
         }
         _ => {
-            let starts = init::coplanar(k, model, image, &shape, it, tol);
-            for (start, n) in starts[..2].iter().flatten() {
+            // Both converged branches and their first-iteration poses: the iterations of the two branches
+            // can drift into the same minimum, and skipping the first-iteration starts when they do not
+            // measurably lost the true pose in 4 of 20,000 noise-free cases.
+            for (start, n) in init::coplanar(k, model, image, &shape, it, tol).iter().flatten() {
                 add_start(k, model, image, start, *n, options, &mut out);
-            }
-            // The first-iteration poses of the branches only when the converged branches did not reach two
-            // distinct minima (both iterations can drift into the same one).
-            let distinct = out.len == 2
-                && match (&out.items[0], &out.items[1]) {
-                    (Some(a), Some(b)) => {
-                        let (ra, rb) = (a.refined.pose.r, b.refined.pose.r);
-                        (ra - rb).norm() > 1e-6
-                    }
-                    _ => false,
-                };
-            if !distinct {
-                for (start, n) in starts[2..].iter().flatten() {
-                    add_start(k, model, image, start, *n, options, &mut out);
-                }
             }
         }
     }

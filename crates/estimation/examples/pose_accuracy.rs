@@ -112,7 +112,7 @@ fn scenario(
     for (mname, options) in methods {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let (mut ours, mut reference) = (Stats::default(), Stats::default());
-        let (mut gross, mut gross_unique, mut errors, mut ambiguous) = (0, 0, 0, 0);
+        let (mut gross, mut gross_unique, mut errors, mut ambiguous, mut gross_alt) = (0, 0, 0, 0, 0);
         let mut noise_free_worst: f64 = 0.0;
         let mut iterations = 0usize;
         let start = Instant::now();
@@ -160,6 +160,12 @@ fn scenario(
                         if sse(&k, &s.camera_T_model, &model, &image) > sse(&k, &truth, &model, &image) {
                             gross_unique += 1;
                         }
+                        if s.alternatives
+                            .iter()
+                            .any(|a| geometry::se3::distance(&a.camera_T_model, &truth).0.to_degrees() < 10.0)
+                        {
+                            gross_alt += 1;
+                        }
                     }
                     ours.push(&s.camera_T_model, &truth);
                 }
@@ -176,6 +182,11 @@ fn scenario(
             solve_time / trials as f64 * 1e6,
         );
         let _ = start;
+        if gross > 0 {
+            println!(
+                "  ({name}, {mname}: of the {gross} views > 10 deg off, {gross_alt} have an alternative within 10 deg)"
+            );
+        }
     }
 }
 

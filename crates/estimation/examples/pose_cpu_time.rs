@@ -126,6 +126,27 @@ fn main() {
     measure("estimate, square (coplanar, 4 points)", 50_000, |i| {
         black_box(pose::estimate(&k, &square, &square_images[i % 256], black_box(&options)).unwrap());
     });
+    for npts in [6usize, 10, 20] {
+        let sets: Vec<(Vec<Point3>, Vec<Point2>)> = (0..64)
+            .map(|_| {
+                let model: Vec<Point3> = (0..npts)
+                    .map(|_| {
+                        Point3::new(
+                            rng.random_range(-0.05..0.05),
+                            rng.random_range(-0.05..0.05),
+                            rng.random_range(-0.05..0.05),
+                        )
+                    })
+                    .collect();
+                let image = noisy(&k, &random_pose(&mut rng), &model, &mut rng);
+                (model, image)
+            })
+            .collect();
+        measure(&format!("estimate, {npts} points in a 10 cm cube"), 100_000, |i| {
+            let (m, q) = &sets[i % sets.len()];
+            black_box(pose::estimate(&k, m, q, black_box(&options)).unwrap());
+        });
+    }
     measure("robust, 20 points, 30% outliers", 5_000, |i| {
         let (m, q) = &robust_sets[i % robust_sets.len()];
         black_box(pose::robust(&k, m, q, black_box(&robust_options)).unwrap());

@@ -112,7 +112,8 @@ fn scenario(
     for (mname, options) in methods {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let (mut ours, mut reference) = (Stats::default(), Stats::default());
-        let (mut gross, mut gross_unique, mut errors, mut ambiguous, mut gross_alt) = (0, 0, 0, 0, 0);
+        let (mut gross, mut gross_unique, mut errors, mut ambiguous, mut gross_alt, mut missed) =
+            (0, 0, 0, 0, 0, 0);
         let mut noise_free_worst: f64 = 0.0;
         let mut iterations = 0usize;
         let start = Instant::now();
@@ -165,6 +166,13 @@ fn scenario(
                             .any(|a| geometry::se3::distance(&a.camera_T_model, &truth).0.to_degrees() < 10.0)
                         {
                             gross_alt += 1;
+                        } else {
+                            // The minimum near the truth fits within the ambiguity margin but was not returned?
+                            let n = model.len() as f64;
+                            let rms_ref = (sse(&k, &reference_pose, &model, &image) / n).sqrt();
+                            if rms_ref <= s.reprojection_rms_px + options.ambiguity_rms_px {
+                                missed += 1;
+                            }
                         }
                     }
                     ours.push(&s.camera_T_model, &truth);
@@ -184,7 +192,8 @@ fn scenario(
         let _ = start;
         if gross > 0 {
             println!(
-                "  ({name}, {mname}: of the {gross} views > 10 deg off, {gross_alt} have an alternative within 10 deg)"
+                "  ({name}, {mname}: of the {gross} views > 10 deg off, {gross_alt} have an alternative within 10 deg; \
+                 {missed} others have the minimum near the truth within the ambiguity margin but not returned)"
             );
         }
     }

@@ -55,6 +55,12 @@ pub struct PoseOptions {
     /// The refinement stops after a Gauss–Newton step smaller than this (`|ω| + |v| / distance`, radians):
     /// convergence is quadratic on exact data, so the remaining error is of the order of its square.
     pub step_tolerance: f64,
+    /// The same for [`track`]'s warm-started refinement. Looser by default (1e-3): the last step is taken
+    /// without re-forming the normal equations once it is below this, which saves one of three Gauss–Newton
+    /// evaluations per frame; the error left is below 1e-6 (radians, and relative in translation) on exact
+    /// data, three to four orders below the error that 0.5 px image noise causes (docs/pose.md). Set it to
+    /// `step_tolerance` (1e-6) for the estimator's exactness (1e-9 and better).
+    pub track_step_tolerance: f64,
     /// A refined solution with a larger RMS reprojection error (pixels) is treated as a failed start: other
     /// starts are tried, and [`track`] restarts from scratch.
     pub fallback_rms_px: f64,
@@ -79,6 +85,7 @@ impl Default for PoseOptions {
             refine: true,
             max_refine_iterations: 30,
             step_tolerance: 1e-6,
+            track_step_tolerance: 1e-3,
             fallback_rms_px: 2.0,
             ambiguity_rms_px: 1.0,
             coplanar_threshold: 0.05,
@@ -394,8 +401,11 @@ fn solve_candidates(
             }
         }
         _ => {
-            for (start, n) in init::coplanar(k, model, image, &shape, it, tol).into_iter().flatten() {
-                add_start(k, model, image, &start, n, options, &mut out);
+            // Both converged branches and their first-iteration poses: the iterations of the two branches
+            // can drift into the same minimum, and skipping the first-iteration starts when they do not
+            // measurably lost the true pose in 4 of 20,000 noise-free cases.
+            for (start, n) in init::coplanar(k, model, image, &shape, it, tol).iter().flatten() {
+                add_start(k, model, image, start, *n, options, &mut out);
             }
         }
     }
@@ -540,9 +550,14 @@ pub fn track_with_options<const N: usize>(
     if !prev.is_finite() {
         return Err(PoseError::NotFinite { what: "previous pose", index: 0 });
     }
-    if let Some(r) =
-        refine::refine(intrinsics, model, image, &prev, options.max_refine_iterations, options.step_tolerance)
-        && r.converged
+    if let Some(r) = refine::refine(
+        intrinsics,
+        model,
+        image,
+        &prev,
+        options.max_refine_iterations,
+        options.track_step_tolerance,
+    ) && r.converged
         && rms(r.sse, N) <= options.fallback_rms_px
     {
         return Ok(tracked(&r, r.iterations, false, N));

@@ -6,6 +6,7 @@
 mod error;
 mod io;
 mod run;
+mod step;
 
 use clap::{Parser, Subcommand};
 use error::CliError;
@@ -22,12 +23,15 @@ struct Cli {
 enum Command {
     /// Run the whole grasp in simulation (pre-grasp, grasp, closing); writes report.json and trace.csv.
     Run(run::RunArgs),
+    /// One servo step: measured marks, goal image, intrinsics guess and previous state in (JSON), twist out.
+    Step(step::StepArgs),
 }
 
 fn main() {
     let cli = Cli::parse();
     let result: Result<(), CliError> = match cli.command {
         Command::Run(args) => run::run(args),
+        Command::Step(args) => step::run(args),
     };
     if let Err(e) = result {
         eprintln!("servograsp: {e}");

@@ -75,7 +75,7 @@ pub struct AdaptiveGain {
 
 impl Default for AdaptiveGain {
     fn default() -> Self {
-        Self { far: 6.0, near: 1.0, scale_px: 10.0 }
+        Self { far: 6.0, near: 0.5, scale_px: 5.0 }
     }
 }
 

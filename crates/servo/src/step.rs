@@ -60,7 +60,8 @@ impl std::str::FromStr for JacobianMode {
 pub struct ServoConfig {
     /// Which Jacobian the law inverts.
     pub mode: JacobianMode,
-    /// The adaptive gain of the law `T = g Ĵ⁺ (s* − s)` (1/s).
+    /// The adaptive gain of the law `T = g Ĵ⁺ (s* − s)` (1/s), a function of the filtered RMS error; without
+    /// noise (`noise_px = 0`) the far gain throughout.
     pub gain: AdaptiveGain,
     /// Speed and acceleration limits of the commanded twist.
     pub limits: TwistLimits,
@@ -75,7 +76,7 @@ pub struct ServoConfig {
     /// Convergence tolerance on the filtered RMS image error, beyond the noise floor (px).
     pub tolerance_px: f64,
     /// Smoothing factor of the exponential filter on the error for the convergence test (0, 1];
-    /// `None`: 1 without noise, 0.03 with noise.
+    /// `None`: 1 without noise, 0.02 with noise.
     pub filter_alpha: Option<f64>,
     /// Iteration budget.
     pub max_iterations: u32,
@@ -125,7 +126,7 @@ impl Default for ServoConfig {
 impl ServoConfig {
     /// The effective smoothing factor of the convergence filter.
     pub fn alpha(&self) -> f64 {
-        self.filter_alpha.unwrap_or(if self.noise_px > 0.0 { 0.03 } else { 1.0 }).clamp(1e-4, 1.0)
+        self.filter_alpha.unwrap_or(if self.noise_px > 0.0 { 0.02 } else { 1.0 }).clamp(1e-4, 1.0)
     }
 
     /// The convergence threshold on the filtered RMS error (px): `tolerance + 1.5 σ √(α/(2−α))`, the
@@ -466,7 +467,10 @@ impl<const N: usize> Servo<N> {
             out.gain = cfg.path_gain;
             (v, e_track)
         } else {
-            let g = cfg.gain.at(out.error_px);
+            // The gain follows the filtered error (the raw one never falls below the noise); without noise
+            // there is nothing to average out and the far gain is kept.
+            let x = if first { out.error_px } else { rms(&state.filtered) };
+            let g = if cfg.noise_px > 0.0 { cfg.gain.at(x) } else { cfg.gain.far };
             out.gain = g;
             (std::array::from_fn(|j| e_goal[j] * g), e_goal)
         };

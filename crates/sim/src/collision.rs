@@ -86,11 +86,11 @@ mod tests {
         assert_eq!(a.penetration(&c), 0.0);
         // A box turned 45 degrees: its corner reaches 0.1·√2 along x.
         let turned = Pose::from_parts(
-            Translation3::new(0.25, 0.0, 0.0),
+            Translation3::new(0.22, 0.0, 0.0),
             UnitQuaternion::from_axis_angle(&Vec3::z_axis(), std::f64::consts::FRAC_PI_4),
         );
         let d = Obb::new(&turned, Vec3::zeros(), Vec3::new(0.1, 0.1, 0.1));
-        assert!((a.penetration(&d) - (0.1 + 0.1 * 2f64.sqrt() - 0.25)).abs() < 1e-9);
+        assert!((a.penetration(&d) - (0.1 + 0.1 * 2f64.sqrt() - 0.22)).abs() < 1e-9);
         let low = Obb::new(&Pose::translation(0.0, 0.0, 0.05), Vec3::zeros(), Vec3::new(0.1, 0.1, 0.1));
         assert!((low.below_table() - 0.05).abs() < 1e-12);
     }

@@ -1,0 +1,217 @@
+//! `servograsp step --input FILE`: one servo step, JSON in / JSON out, for a real robot's loop to call.
+//!
+//! The caller keeps the returned `state` and passes it back with the next frame's marks.
+
+use crate::error::CliError;
+use crate::io::{print_json, read_json};
+use geometry::se3::{from_rows, to_rows};
+use geometry::{Intrinsics, Point2, Point3, Pose, Vec6};
+use nalgebra::Vector2;
+use servo::{
+    Goal, ParaperspectiveTracker, PosePath, Servo, ServoConfig, ServoState, Solver, Status, estimate_pose,
+};
+
+/// Arguments of `servograsp step`.
+#[derive(clap::Args, Debug)]
+pub struct StepArgs {
+    /// The step's input (JSON; `-` for standard input).
+    #[arg(long)]
+    pub input: String,
+}
+
+/// Intrinsics in the input (pixels).
+#[derive(serde::Deserialize, Debug)]
+#[serde(deny_unknown_fields)]
+struct IntrinsicsIn {
+    fx: f64,
+    fy: f64,
+    cx: f64,
+    cy: f64,
+    #[serde(default)]
+    skew: f64,
+    width: u32,
+    height: u32,
+}
+
+/// The servo's memory between steps, as JSON.
+#[derive(serde::Deserialize, serde::Serialize, Debug, Default)]
+#[serde(deny_unknown_fields)]
+struct StateJson {
+    iteration: u32,
+    initial_camera_T_gripper: Option<[[f64; 4]; 4]>,
+    twist: [f64; 6],
+    filtered_px: Vec<[f64; 2]>,
+    best_px: Option<f64>,
+    start_depth_m: f64,
+    tau: f64,
+    switched: bool,
+}
+
+/// One step's input.
+#[derive(serde::Deserialize, Debug)]
+#[serde(deny_unknown_fields)]
+struct StepInput {
+    /// The controller's intrinsics guess.
+    intrinsics: IntrinsicsIn,
+    /// The marks in the gripper frame G (m), 4 to 8 of them.
+    marks: Vec<[f64; 3]>,
+    /// Their measured pixels, same order.
+    image: Vec<[f64; 2]>,
+    /// The goal image s* (pixels), same order.
+    goal_image: Vec<[f64; 2]>,
+    /// The previous `camera_T_gripper` (4×4 rows); estimated from scratch when absent.
+    camera_T_gripper: Option<[[f64; 4]; 4]>,
+    /// `camera_T_gripper` at the goal; estimated from `goal_image` when absent.
+    goal_camera_T_gripper: Option<[[f64; 4]; 4]>,
+    /// Servo parameters (`servo::ServoConfig`; every key optional).
+    #[serde(default)]
+    config: ServoConfig,
+    /// The `state` of the previous step's output; a fresh start when absent.
+    state: Option<StateJson>,
+}
+
+#[derive(serde::Serialize)]
+struct TwistOut {
+    linear: [f64; 3],
+    angular: [f64; 3],
+}
+
+#[derive(serde::Serialize)]
+struct StepOutputJson {
+    /// The gripper's body twist in G (m/s, rad/s).
+    twist: TwistOut,
+    status: &'static str,
+    stop_reason: Option<servo::StopReason>,
+    error_px: f64,
+    filtered_px: f64,
+    gain: f64,
+    solver: Solver,
+    camera_T_gripper: [[f64; 4]; 4],
+    goal_camera_T_gripper: [[f64; 4]; 4],
+    min_depth_m: f64,
+    tau: f64,
+    state: StateJson,
+}
+
+fn pose(rows: &[[f64; 4]; 4], field: &str) -> Result<Pose, CliError> {
+    from_rows(rows).map_err(|e| CliError::field(field, e))
+}
+
+fn step_n<const N: usize>(input: &StepInput) -> Result<StepOutputJson, CliError> {
+    let k = Intrinsics {
+        fx: input.intrinsics.fx,
+        fy: input.intrinsics.fy,
+        cx: input.intrinsics.cx,
+        cy: input.intrinsics.cy,
+        skew: input.intrinsics.skew,
+        width: input.intrinsics.width,
+        height: input.intrinsics.height,
+    };
+    k.validate().map_err(|e| CliError::field("intrinsics", e))?;
+    input.config.validate().map_err(|f| CliError::field(&format!("config.{f}"), "invalid value"))?;
+    let finite = |v: &[f64], name: &str| -> Result<(), CliError> {
+        if v.iter().all(|x| x.is_finite()) {
+            Ok(())
+        } else {
+            Err(CliError::field(name, "values must be finite numbers"))
+        }
+    };
+    for (name, list) in [("image", &input.image), ("goal_image", &input.goal_image)] {
+        if list.len() != N {
+            return Err(CliError::field(
+                name,
+                format!("{} points for {N} marks; give one per mark", list.len()),
+            ));
+        }
+        finite(&list.concat(), name)?;
+    }
+    finite(&input.marks.concat(), "marks")?;
+    let marks: [Point3; N] = std::array::from_fn(|j| Point3::from(input.marks[j]));
+    let image: [Point2; N] = std::array::from_fn(|j| Point2::from(input.image[j]));
+    let goal_image: [Point2; N] = std::array::from_fn(|j| Point2::from(input.goal_image[j]));
+    let goal_pose = match &input.goal_camera_T_gripper {
+        Some(r) => pose(r, "goal_camera_T_gripper")?,
+        None => estimate_pose(&k, &marks, &goal_image).map_err(|e| CliError::field("goal_image", e))?.0,
+    };
+    let previous = match &input.camera_T_gripper {
+        Some(r) => pose(r, "camera_T_gripper")?,
+        None => estimate_pose(&k, &marks, &image).map_err(|e| CliError::field("image", e))?.0,
+    };
+    let mut state = ServoState::<N>::new(previous);
+    if let Some(s) = &input.state {
+        state.iteration = s.iteration;
+        state.initial = s
+            .initial_camera_T_gripper
+            .as_ref()
+            .map(|r| pose(r, "state.initial_camera_T_gripper"))
+            .transpose()?;
+        finite(&s.twist, "state.twist")?;
+        state.twist = Vec6::from(s.twist);
+        if !s.filtered_px.is_empty() {
+            if s.filtered_px.len() != N {
+                return Err(CliError::field("state.filtered_px", format!("needs {N} entries")));
+            }
+            finite(&s.filtered_px.concat(), "state.filtered_px")?;
+            state.filtered = std::array::from_fn(|j| Vector2::from(s.filtered_px[j]));
+        }
+        state.best_px = s.best_px.unwrap_or(f64::INFINITY);
+        state.start_depth_m = s.start_depth_m;
+        state.tau = s.tau.clamp(0.0, 1.0);
+        state.switched = s.switched;
+        // The planned path starts at the first step's pose.
+        if let Some(start) = state.initial {
+            state.path = Some(PosePath::new(&start, &goal_pose, &marks));
+        }
+    }
+    let servo = Servo {
+        config: input.config,
+        marks,
+        intrinsics: k,
+        goal: Goal { image: goal_image, camera_T_gripper: goal_pose },
+    };
+    let mut tracker = ParaperspectiveTracker::default();
+    let out = servo.step(&mut state, &image, &mut tracker);
+    let t = out.twist;
+    let (status, stop_reason) = match out.status {
+        Status::Running => ("running", None),
+        Status::Converged => ("converged", None),
+        Status::Stopped(r) => ("stopped", Some(r)),
+    };
+    Ok(StepOutputJson {
+        twist: TwistOut { linear: t.linear.into(), angular: t.angular.into() },
+        status,
+        stop_reason,
+        error_px: out.error_px,
+        filtered_px: out.filtered_px,
+        gain: out.gain,
+        solver: out.solver,
+        camera_T_gripper: to_rows(&out.camera_T_gripper),
+        goal_camera_T_gripper: to_rows(&goal_pose),
+        min_depth_m: out.min_depth_m,
+        tau: out.tau,
+        state: StateJson {
+            iteration: state.iteration,
+            initial_camera_T_gripper: state.initial.map(|p| to_rows(&p)),
+            twist: std::array::from_fn(|i| state.twist[i]),
+            filtered_px: state.filtered.iter().map(|v| [v.x, v.y]).collect(),
+            best_px: state.best_px.is_finite().then_some(state.best_px),
+            start_depth_m: state.start_depth_m,
+            tau: state.tau,
+            switched: state.switched,
+        },
+    })
+}
+
+/// Runs one step and prints its JSON output.
+pub fn run(args: StepArgs) -> Result<(), CliError> {
+    let input: StepInput = read_json(&args.input)?;
+    let out = match input.marks.len() {
+        4 => step_n::<4>(&input)?,
+        5 => step_n::<5>(&input)?,
+        6 => step_n::<6>(&input)?,
+        7 => step_n::<7>(&input)?,
+        8 => step_n::<8>(&input)?,
+        n => return Err(CliError::field("marks", format!("{n} marks given; 4 to 8 are supported"))),
+    };
+    print_json(&out)
+}

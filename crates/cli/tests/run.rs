@@ -1,0 +1,85 @@
+//! `servograsp run`: the default scenario converges and writes its report and trace; bad input exits 2.
+
+use std::process::Command;
+
+fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_servograsp"))
+}
+
+fn tmp(name: &str) -> std::path::PathBuf {
+    let d = std::env::temp_dir().join(format!("servograsp-cli-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+#[test]
+fn default_run_converges_and_writes_report_and_trace() {
+    let out_dir = tmp("default");
+    let out = bin().args(["run", "--out"]).arg(&out_dir).output().unwrap();
+    assert_eq!(out.status.code(), Some(0), "{}", String::from_utf8_lossy(&out.stderr));
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out_dir.join("report.json")).unwrap()).unwrap();
+    assert_eq!(report["converged"], true);
+    assert_eq!(report["stop_reason"], "converged");
+    assert_eq!(report["collisions"], 0);
+    assert!(report["final_image_error_px"].as_f64().unwrap() < 0.3);
+    assert!(report["grasp_error"]["translation_mm"].as_f64().unwrap() < 3.0);
+    for key in [
+        "iterations",
+        "final_measured_error_px",
+        "goal_error_px",
+        "largest_depth_change_m",
+        "min_margin_to_image_border_px",
+        "timings_us",
+    ] {
+        assert!(report.get(key).is_some(), "missing {key}");
+    }
+    let trace = std::fs::read_to_string(out_dir.join("trace.csv")).unwrap();
+    let mut lines = trace.lines();
+    let header = lines.next().unwrap();
+    assert!(header.starts_with("phase,tick,time_s"));
+    let n = header.split(',').count();
+    assert!(lines.clone().count() > 10);
+    assert!(lines.all(|l| l.split(',').count() == n));
+    assert!(String::from_utf8_lossy(&out.stdout).contains("converged"));
+}
+
+#[test]
+fn current_at_180_degrees_stops_with_exit_3_and_a_reason() {
+    let out_dir = tmp("c180");
+    let scenario = concat!(env!("CARGO_MANIFEST_DIR"), "/../../scenarios/rotate-180.toml");
+    let out = bin()
+        .args(["run", "--scenario", scenario, "--jacobian", "current", "--out"])
+        .arg(&out_dir)
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(3));
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out_dir.join("report.json")).unwrap()).unwrap();
+    assert_eq!(report["converged"], false);
+    assert!(report["largest_depth_change_m"].as_f64().unwrap() < 0.5);
+    assert!(!report["stop_reason"].as_str().unwrap().is_empty());
+}
+
+fn assert_bad_input(args: &[&str], needle: &str) {
+    let out = bin().args(args).output().unwrap();
+    assert_eq!(out.status.code(), Some(2), "{args:?}");
+    assert!(out.stdout.is_empty());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(err.trim_end().lines().count(), 1, "{err}");
+    assert!(err.contains(needle), "{err}");
+}
+
+#[test]
+fn bad_input_exits_2_with_one_line() {
+    let dir = tmp("bad");
+    std::fs::create_dir_all(&dir).unwrap();
+    let typo = dir.join("typo.toml");
+    std::fs::write(&typo, "[camera]\nnoise_pix = 0.5\n").unwrap();
+    assert_bad_input(&["run", "--scenario", typo.to_str().unwrap()], "noise_pix");
+    assert_bad_input(&["run", "--scenario", "/nonexistent/scenario.toml"], "cannot read");
+    assert_bad_input(&["run", "--jacobian", "exact"], "--jacobian");
+    let bad = dir.join("bad.toml");
+    std::fs::write(&bad, "[gripper]\nmarks_m = [[0.0, 0.0, 0.0]]\n").unwrap();
+    assert_bad_input(&["run", "--scenario", bad.to_str().unwrap()], "marks_m");
+}

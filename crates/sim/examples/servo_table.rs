@@ -1,0 +1,268 @@
+//! Prints the tables of `docs/servo.md`: every Jacobian mode on every standard scenario, the robustness to
+//! calibration and arm errors, the noise statistics, 1,000 random starts, and the grasp error against the
+//! goal image's error.
+//!
+//! `cargo run --release -p servograsp-sim --example servo_table -- [SECTION...]` from the repository root;
+//! sections: `modes`, `robust`, `noise`, `straight`, `random`, `goal` (all when none is given).
+
+use servo::JacobianMode;
+use sim::scenario::Scenario;
+use sim::simulate::{Outcome, run};
+
+const SCENARIOS: [&str; 7] =
+    ["default", "tutorial-ibvs-4pts", "rotate-90", "rotate-160", "rotate-180", "random-120", "non-coplanar"];
+
+fn load(name: &str) -> Scenario {
+    let path = format!("scenarios/{name}.toml");
+    let text = std::fs::read_to_string(&path)
+        .unwrap_or_else(|e| panic!("{path}: {e} (run from the repository root)"));
+    Scenario::from_toml(&text).unwrap_or_else(|e| panic!("{path}: {e}"))
+}
+
+fn status(o: &Outcome) -> String {
+    if o.report.converged { "yes".into() } else { format!("no ({})", o.report.stop_reason) }
+}
+
+fn lateral_mm(o: &Outcome) -> f64 {
+    let g = &o.report.grasp_error;
+    (g.translation_mm.powi(2) - g.depth_mm.powi(2)).max(0.0).sqrt()
+}
+
+fn modes() {
+    println!(
+        "| scenario | mode | converged | iterations | largest depth change (m) | closest to border (px) | final image error (px) | grasp error (mm / deg) | collisions |"
+    );
+    println!("|---|---|---|---|---|---|---|---|---|");
+    for name in SCENARIOS {
+        let sc = load(name);
+        for mode in JacobianMode::ALL {
+            let o = run(&sc, Some(mode)).expect("scenario runs");
+            let r = &o.report;
+            println!(
+                "| {name} | {} | {} | {} | {:.3} | {:.1} | {:.3} | {:.2} / {:.3} | {} |",
+                mode.name(),
+                status(&o),
+                r.iterations,
+                r.largest_depth_change_m,
+                r.min_margin_to_image_border_px,
+                r.final_image_error_px,
+                r.grasp_error.translation_mm,
+                r.grasp_error.rotation_deg,
+                r.collisions
+            );
+        }
+    }
+}
+
+fn robust() {
+    println!(
+        "Focal length +20%, principal point off by (30, 30) px, link lengths 5%, joint offsets 0.5 deg:"
+    );
+    println!();
+    println!(
+        "| scenario | mode | converged | iterations | final image error (px) | grasp error (mm / deg) | collisions |"
+    );
+    println!("|---|---|---|---|---|---|---|");
+    for name in SCENARIOS {
+        let mut sc = load(name);
+        sc.camera.focal_error = 0.2;
+        sc.camera.principal_point_error_px = [30.0, 30.0];
+        sc.arm.link_length_error = 0.05;
+        sc.arm.joint_offset_error_deg = 0.5;
+        for mode in [JacobianMode::Planned, JacobianMode::Mean, JacobianMode::Current] {
+            let o = run(&sc, Some(mode)).expect("scenario runs");
+            let r = &o.report;
+            println!(
+                "| {name} | {} | {} | {} | {:.3} | {:.2} / {:.3} | {} |",
+                mode.name(),
+                status(&o),
+                r.iterations,
+                r.final_image_error_px,
+                r.grasp_error.translation_mm,
+                r.grasp_error.rotation_deg,
+                r.collisions
+            );
+        }
+    }
+}
+
+fn percentile(v: &mut [f64], p: f64) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[((v.len() - 1) as f64 * p).round() as usize]
+}
+
+fn noise() {
+    let seeds = 20;
+    println!("Default mode, 0.5 px noise, exact goal image, {seeds} noise seeds per scenario:");
+    println!();
+    println!(
+        "| scenario | converged | final image error (px): median / max | grasp translation (mm): median / max | rotation (deg): median / max | iterations: median |"
+    );
+    println!("|---|---|---|---|---|---|");
+    for name in SCENARIOS {
+        let (mut e, mut t, mut r, mut it) = (vec![], vec![], vec![], vec![]);
+        let mut ok = 0;
+        for seed in 0..seeds {
+            let mut sc = load(name);
+            sc.camera.seed = 100 + seed;
+            let o = run(&sc, None).expect("scenario runs");
+            if o.report.converged {
+                ok += 1;
+            }
+            e.push(o.report.final_image_error_px);
+            t.push(o.report.grasp_error.translation_mm);
+            r.push(o.report.grasp_error.rotation_deg);
+            it.push(o.report.iterations as f64);
+        }
+        println!(
+            "| {name} | {ok}/{seeds} | {:.3} / {:.3} | {:.2} / {:.2} | {:.3} / {:.3} | {:.0} |",
+            percentile(&mut e, 0.5),
+            percentile(&mut e, 1.0),
+            percentile(&mut t, 0.5),
+            percentile(&mut t, 1.0),
+            percentile(&mut r, 0.5),
+            percentile(&mut r, 1.0),
+            percentile(&mut it, 0.5)
+        );
+    }
+}
+
+/// Largest distance of a true mark from the straight segment between its first and goal positions in the
+/// pre-grasp phase, and whether the image error decreased at every step.
+fn straightness(o: &Outcome) -> (f64, bool) {
+    let rows: Vec<_> = o.trace.iter().filter(|r| r.phase == 1).collect();
+    let Some(first) = rows.first() else { return (f64::NAN, false) };
+    let mut dev: f64 = 0.0;
+    let mut monotone = true;
+    let mut last = f64::INFINITY;
+    for r in &rows {
+        for j in 0..4 {
+            let a = nalgebra::Vector2::from(first.s_true[j]);
+            let b = nalgebra::Vector2::from(r.s_goal[j]);
+            let p = nalgebra::Vector2::from(r.s_true[j]);
+            let d = b - a;
+            let t = ((p - a).dot(&d) / d.norm_squared().max(1e-12)).clamp(0.0, 1.0);
+            dev = dev.max((p - (a + d * t)).norm());
+        }
+        if r.error_px > last + 1e-9 {
+            monotone = false;
+        }
+        last = r.error_px;
+    }
+    (dev, monotone)
+}
+
+fn straight() {
+    println!(
+        "Noise-free, pre-grasp phase: largest deviation of a mark from its straight image path, monotonic error:"
+    );
+    println!();
+    println!("| scenario | mode | converged | largest deviation (px) | error decreases monotonically |");
+    println!("|---|---|---|---|---|");
+    for name in ["default", "tutorial-ibvs-4pts", "rotate-90"] {
+        for mode in JacobianMode::ALL {
+            let mut sc = load(name);
+            sc.camera.noise_px = 0.0;
+            let o = run(&sc, Some(mode)).expect("scenario runs");
+            let (dev, mono) = straightness(&o);
+            println!(
+                "| {name} | {} | {} | {dev:.2} | {} |",
+                mode.name(),
+                status(&o),
+                if mono { "yes" } else { "no" }
+            );
+        }
+    }
+}
+
+fn random() {
+    let n = 1000;
+    println!("{n} random starts (rotation up to 120 deg about a random axis, up to 5 cm), 0.5 px noise:");
+    println!();
+    println!(
+        "| mode | converged | stop reasons | iterations: median | largest depth change (m): max | collisions |"
+    );
+    println!("|---|---|---|---|---|---|");
+    for mode in JacobianMode::ALL {
+        let mut ok = 0;
+        let mut reasons = std::collections::BTreeMap::<String, usize>::new();
+        let (mut it, mut dz, mut coll) = (vec![], vec![], 0);
+        for seed in 0..n {
+            let mut sc = load("random-120");
+            sc.start.random_seed = 1000 + seed;
+            sc.camera.seed = 1000 + seed;
+            let o = run(&sc, Some(mode)).expect("scenario runs");
+            if o.report.converged {
+                ok += 1;
+                it.push(o.report.iterations as f64);
+            } else {
+                *reasons.entry(o.report.stop_reason.clone()).or_default() += 1;
+            }
+            dz.push(o.report.largest_depth_change_m);
+            coll += o.report.collisions;
+        }
+        let reasons: Vec<String> = reasons.iter().map(|(k, v)| format!("{k}: {v}")).collect();
+        println!(
+            "| {} | {ok}/{n} | {} | {:.0} | {:.3} | {coll} |",
+            mode.name(),
+            if reasons.is_empty() { "-".into() } else { reasons.join(", ") },
+            if it.is_empty() { f64::NAN } else { percentile(&mut it, 0.5) },
+            percentile(&mut dz, 1.0)
+        );
+    }
+}
+
+fn goal() {
+    let seeds = 20;
+    println!(
+        "Default scenario and mode, 0.5 px noise on the marks, noise on the goal image s* ({seeds} seeds):"
+    );
+    println!();
+    println!(
+        "| goal noise (px) | goal_error_px: median | lateral error (mm): median / max | depth error (mm): median / max | rotation (deg): median / max |"
+    );
+    println!("|---|---|---|---|---|");
+    for sigma in [0.0, 0.5, 1.0, 2.0, 4.0] {
+        let (mut g, mut lat, mut dep, mut rot) = (vec![], vec![], vec![], vec![]);
+        for seed in 0..seeds {
+            let mut sc = load("default");
+            sc.grasp.goal_noise_px = sigma;
+            sc.camera.seed = 200 + seed;
+            let o = run(&sc, None).expect("scenario runs");
+            g.push(o.report.goal_error_px);
+            lat.push(lateral_mm(&o));
+            dep.push(o.report.grasp_error.depth_mm);
+            rot.push(o.report.grasp_error.rotation_deg);
+        }
+        println!(
+            "| {sigma} | {:.2} | {:.2} / {:.2} | {:.2} / {:.2} | {:.3} / {:.3} |",
+            percentile(&mut g, 0.5),
+            percentile(&mut lat, 0.5),
+            percentile(&mut lat, 1.0),
+            percentile(&mut dep, 0.5),
+            percentile(&mut dep, 1.0),
+            percentile(&mut rot, 0.5),
+            percentile(&mut rot, 1.0)
+        );
+    }
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let want = |s: &str| args.is_empty() || args.iter().any(|a| a == s);
+    let sections: [(&str, fn()); 6] = [
+        ("modes", modes),
+        ("robust", robust),
+        ("noise", noise),
+        ("straight", straight),
+        ("random", random),
+        ("goal", goal),
+    ];
+    for (name, f) in sections {
+        if want(name) {
+            println!("### {name}\n");
+            f();
+            println!();
+        }
+    }
+}

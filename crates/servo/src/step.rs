@@ -129,11 +129,13 @@ impl ServoConfig {
         self.filter_alpha.unwrap_or(if self.noise_px > 0.0 { 0.02 } else { 1.0 }).clamp(1e-4, 1.0)
     }
 
-    /// The convergence threshold on the filtered RMS error (px): `tolerance + 1.5 σ √(α/(2−α))`, the
-    /// tolerance plus 1.5 times the noise left in the filtered error.
-    pub fn convergence_threshold_px(&self) -> f64 {
+    /// The convergence threshold (px) on the RMS over `n` marks of the filtered error projected onto the
+    /// range of the Jacobian: `tolerance + 1.2 σ_f √(6/n)` with `σ_f = σ √(α/(2−α))` the noise left per
+    /// coordinate after the filter; `σ_f √(6/n)` is the RMS of pure noise projected onto 6 of 2n dimensions.
+    pub fn convergence_threshold_px(&self, n: usize) -> f64 {
         let a = self.alpha();
-        self.tolerance_px + 1.5 * self.noise_px * (a / (2.0 - a)).sqrt()
+        let sigma_f = self.noise_px * (a / (2.0 - a)).sqrt();
+        self.tolerance_px + 1.2 * sigma_f * (6.0 / n.max(3) as f64).sqrt()
     }
 
     /// Checks that every parameter is finite and in range; the name of the first bad one.
@@ -297,8 +299,10 @@ pub struct StepOutput {
     pub status: Status,
     /// RMS of the measured `s* − s` (px).
     pub error_px: f64,
-    /// The filtered RMS error the convergence and growth tests use (px).
+    /// The filtered RMS error the growth test uses (px).
     pub filtered_px: f64,
+    /// Its part in the range of the Jacobian, which the convergence test uses (px RMS).
+    pub projected_px: f64,
     /// The gain used (1/s).
     pub gain: f64,
     /// How the pseudo-inverse was computed.
@@ -350,6 +354,7 @@ impl<const N: usize> Servo<N> {
             status: Status::Running,
             error_px: f64::NAN,
             filtered_px: f64::NAN,
+            projected_px: f64::NAN,
             gain: 0.0,
             solver: Solver::Cholesky,
             camera_T_gripper: state.camera_T_gripper,
@@ -487,9 +492,16 @@ impl<const N: usize> Servo<N> {
         let filtered = rms(&state.filtered);
         out.filtered_px = filtered;
         state.best_px = state.best_px.min(filtered);
+        // The convergence test looks at the part of the filtered error the law can remove: its projection
+        // onto the range of Ĵ, `‖P ē‖² = (Ĵᵀē)ᵀ (ĴᵀĴ)⁻¹ Ĵᵀē`. An inconsistent goal image (an estimated s*) leaves a
+        // residual in the left null space of Ĵ that no motion removes.
+        let (jtj, jtf) = normal_equations(&jac, &state.filtered);
+        let (xf, _) = solve_least_squares(&jtj, &jtf, cfg.min_rcond, cfg.damping);
+        let projected = (xf.dot(&jtf).max(0.0) / N as f64).sqrt();
+        out.projected_px = projected;
         let final_law = cfg.mode != JacobianMode::Planned || state.switched;
         let settled = state.iteration as f64 >= 1.0 / alpha;
-        if final_law && settled && filtered <= cfg.convergence_threshold_px() {
+        if final_law && settled && projected <= cfg.convergence_threshold_px(N) {
             state.twist = Vec6::zeros();
             out.status = Status::Converged;
             state.iteration += 1;

@@ -9,6 +9,7 @@ mod error;
 mod io;
 mod run;
 mod pose;
+mod step;
 
 use clap::{Parser, Subcommand};
 use error::CliError;
@@ -31,6 +32,8 @@ enum Command {
     Pose(pose::PoseArgs),
     /// Hand-eye calibration (eye-to-hand or eye-in-hand) from robot and camera poses.
     Calibrate(calibrate::CalibrateArgs),
+    /// One servo step: measured marks, goal image, intrinsics guess and previous state in (JSON), twist out.
+    Step(step::StepArgs),
 }
 
 fn main() {
@@ -40,6 +43,7 @@ fn main() {
         Command::Align(args) => align::run(args),
         Command::Pose(args) => pose::run(args),
         Command::Calibrate(args) => calibrate::run(args),
+        Command::Step(args) => step::run(args),
     };
     if let Err(e) = result {
         eprintln!("servograsp: {e}");

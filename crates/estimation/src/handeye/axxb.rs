@@ -119,14 +119,24 @@ pub fn daniilidis(m: &[Motion]) -> Result<Pose, HandEyeError> {
         let ad = quat::mul(&Vector4::new(0.0, mo.ta.x, mo.ta.y, mo.ta.z), &a) * 0.5;
         let bd = quat::mul(&Vector4::new(0.0, mo.tb.x, mo.tb.y, mo.tb.z), &b) * 0.5;
         let (av, bv, adv, bdv) = (quat::vector(&a), quat::vector(&b), quat::vector(&ad), quat::vector(&bd));
-        let mut t = SMatrix::<f64, 6, 8>::zeros();
-        t.fixed_view_mut::<3, 1>(0, 0).copy_from(&(av - bv));
-        t.fixed_view_mut::<3, 3>(0, 1).copy_from(&skew(&(av + bv)));
-        t.fixed_view_mut::<3, 1>(3, 0).copy_from(&(adv - bdv));
-        t.fixed_view_mut::<3, 3>(3, 1).copy_from(&skew(&(adv + bdv)));
-        t.fixed_view_mut::<3, 1>(3, 4).copy_from(&(av - bv));
-        t.fixed_view_mut::<3, 3>(3, 5).copy_from(&skew(&(av + bv)));
-        s += t.transpose() * t;
+        // T = [[U, 0], [U', U]] with U = [a − b, [a + b]×], U' = [a' − b', [a' + b']×] (3×4), so
+        // TᵀT = [[UᵀU + U'ᵀU', U'ᵀU], [UᵀU', UᵀU]].
+        let mut u = SMatrix::<f64, 3, 4>::zeros();
+        u.fixed_view_mut::<3, 1>(0, 0).copy_from(&(av - bv));
+        u.fixed_view_mut::<3, 3>(0, 1).copy_from(&skew(&(av + bv)));
+        let mut ud = SMatrix::<f64, 3, 4>::zeros();
+        ud.fixed_view_mut::<3, 1>(0, 0).copy_from(&(adv - bdv));
+        ud.fixed_view_mut::<3, 3>(0, 1).copy_from(&skew(&(adv + bdv)));
+        let utu = u.transpose() * u;
+        let cross = ud.transpose() * u;
+        let mut b00 = s.fixed_view_mut::<4, 4>(0, 0);
+        b00 += utu + ud.transpose() * ud;
+        let mut b01 = s.fixed_view_mut::<4, 4>(0, 4);
+        b01 += cross;
+        let mut b10 = s.fixed_view_mut::<4, 4>(4, 0);
+        b10 += cross.transpose();
+        let mut b11 = s.fixed_view_mut::<4, 4>(4, 4);
+        b11 += utu;
     }
     let eig = s.symmetric_eigen();
     let mut idx: [usize; 8] = [0, 1, 2, 3, 4, 5, 6, 7];
@@ -263,7 +273,7 @@ pub fn horaud_nonlinear(m: &[Motion], init: &Pose) -> Pose {
             break;
         }
     }
-    Pose::from_parts(Translation3::from(t), UnitQuaternion::from_matrix(&r))
+    Pose::from_parts(Translation3::from(t), quat::of_rotation(&r))
 }
 
 /// `Z` from `X` and the stations `A_i X = Z B_i`: `R_Z` = the chordal mean of `R_{A_i} R_X R_{B_i}ᵀ`, then
@@ -275,7 +285,7 @@ pub fn z_from_x(a: &[Pose], b: &[Pose], x: &Pose) -> Pose {
         h += zi;
     }
     let rz = geometry::rotation::nearest_rotation(&h);
-    let qz = UnitQuaternion::from_matrix(&rz);
+    let qz = quat::of_rotation(&rz);
     let mut tz = Vec3::zeros();
     for (ai, bi) in a.iter().zip(b) {
         tz += ai.rotation * x.translation.vector + ai.translation.vector - qz * bi.translation.vector;

@@ -123,7 +123,7 @@ pub fn shah(a: &[Pose], b: &[Pose]) -> Result<(Pose, Pose), HandEyeError> {
     let vz = unvec9(&v_t.row(k).transpose().into_owned());
     let rx = scaled_rotation(&vx)?;
     let rz = scaled_rotation(&vz)?;
-    finish(a, b, UnitQuaternion::from_matrix(&rx), UnitQuaternion::from_matrix(&rz))
+    finish(a, b, quat::of_rotation(&rx), quat::of_rotation(&rz))
 }
 
 /// `m += w · (R_Bᵀ ⊗ R_Aᵀ)`: block `(i, j)` is `R_B[j, i] R_Aᵀ`.
@@ -214,8 +214,8 @@ pub fn li(a: &[Pose], b: &[Pose]) -> Result<(Pose, Pose), HandEyeError> {
         return Err(HandEyeError::Degenerate("Li: the linear system is singular"));
     }
     Ok((
-        Pose::from_parts(Translation3::from(tx), UnitQuaternion::from_matrix(&rx)),
-        Pose::from_parts(Translation3::from(tz), UnitQuaternion::from_matrix(&rz)),
+        Pose::from_parts(Translation3::from(tx), quat::of_rotation(&rx)),
+        Pose::from_parts(Translation3::from(tz), quat::of_rotation(&rz)),
     ))
 }
 

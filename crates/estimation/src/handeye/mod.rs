@@ -42,6 +42,7 @@ mod axzb;
 mod checks;
 pub mod ml;
 mod quat;
+pub mod reprojection;
 pub mod synthetic;
 
 use geometry::Pose;
@@ -416,7 +417,7 @@ pub fn solve(
                 _ => axxb::horaud_rotation(&m)?,
             };
             let tx = axxb::translation(&m, &rx)?;
-            let mut x = Pose::from_parts(tx.into(), nalgebra::UnitQuaternion::from_matrix(&rx));
+            let mut x = Pose::from_parts(tx.into(), quat::of_rotation(&rx));
             if options.method == Method::HoraudDornaikaNonlinear {
                 x = axxb::horaud_nonlinear(&m, &x);
             }

@@ -18,6 +18,14 @@ pub fn from_wxyz(v: &Vector4<f64>) -> UnitQuaternion<f64> {
     UnitQuaternion::from_quaternion(Quaternion::new(v[0], v[1], v[2], v[3]))
 }
 
+/// The unit quaternion of a matrix that is already a rotation (to round-off): Shepperd's formulas, then
+/// normalised. (nalgebra's `UnitQuaternion::from_matrix` iterates and is several times slower.)
+#[inline]
+pub fn of_rotation(m: &geometry::Mat3) -> UnitQuaternion<f64> {
+    let q = UnitQuaternion::from_rotation_matrix(&nalgebra::Rotation3::from_matrix_unchecked(*m));
+    UnitQuaternion::new_normalize(*q.quaternion())
+}
+
 /// `Q(r)`: the matrix of left multiplication, `r ⊗ p = Q(r) p`.
 #[inline]
 pub fn left(r: &Vector4<f64>) -> Matrix4<f64> {

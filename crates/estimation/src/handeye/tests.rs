@@ -299,3 +299,140 @@ fn cramer_rao_table() {
         );
     }
 }
+
+mod pixels {
+    use super::*;
+    use crate::handeye::reprojection::{ImagePoints, project, refine};
+    use geometry::{Intrinsics, Point3, Vec3};
+    use nalgebra::UnitQuaternion;
+
+    /// A camera pose looking from `eye` at `at` (z forward).
+    fn look_at(eye: Vec3, at: Vec3) -> Pose {
+        let z = (at - eye).normalize();
+        let x = z.cross(&Vec3::z()).normalize();
+        let y = z.cross(&x);
+        let r = nalgebra::Rotation3::from_basis_unchecked(&[x, y, z]);
+        Pose::from_parts(eye.into(), UnitQuaternion::from_rotation_matrix(&r))
+    }
+
+    /// Stations whose camera sees the target: eye-to-hand camera at (1.2, 0, 0.6) looking at the workspace;
+    /// eye-in-hand camera looking along the tool at a target 0.3-0.6 m below.
+    fn scene(setup: Setup, seed: u64) -> synthetic::Stations {
+        let mut d = synthetic::stations(setup, 20, &NOISE_FREE, seed);
+        match setup {
+            Setup::EyeToHand => d.z = look_at(Vec3::new(1.2, 0.05, 0.6), Vec3::new(0.5, 0.0, 0.4)),
+            Setup::EyeInHand => {
+                d.x = Pose::from_parts(Vec3::new(0.03, -0.02, 0.05).into(), UnitQuaternion::identity());
+                d.z = Pose::from_parts(Vec3::new(0.5, 0.0, -0.1).into(), UnitQuaternion::identity());
+            }
+        }
+        d.camera_poses = d
+            .robot_poses
+            .iter()
+            .map(|g| match setup {
+                Setup::EyeToHand => d.z.inverse() * g * d.x,
+                Setup::EyeInHand => d.x.inverse() * g.inverse() * d.z,
+            })
+            .collect();
+        d
+    }
+
+    fn target() -> Vec<Point3> {
+        let mut p = Vec::new();
+        for i in 0..3 {
+            for j in 0..3 {
+                p.push(Point3::new(
+                    0.1 * (i as f64 - 1.0),
+                    0.1 * (j as f64 - 1.0),
+                    0.02 * ((i + j) % 2) as f64,
+                ));
+            }
+        }
+        p.push(Point3::new(0.0, 0.0, 0.06));
+        p
+    }
+
+    #[test]
+    fn noise_free_pixels_give_the_exact_unknowns() {
+        let k = Intrinsics::new(800.0, 800.0, 320.0, 240.0, 640, 480);
+        let pts = target();
+        for setup in [Setup::EyeToHand, Setup::EyeInHand] {
+            let d = scene(setup, 31);
+            let pixels: Vec<_> = d.camera_poses.iter().map(|c| project(&k, c, &pts)).collect();
+            let images =
+                ImagePoints { intrinsics: &k, target_points: &pts, pixels: &pixels, pixel_sigma: 0.5 };
+            let bump = geometry::se3::exp(&geometry::Vec6::new(0.003, -0.002, 0.004, 0.01, -0.02, 0.015));
+            for robot_noise in [(0.0, 0.0), (0.1f64.to_radians(), 0.5e-3)] {
+                let r =
+                    refine(setup, &d.robot_poses, &images, robot_noise, (d.x * bump, d.z * bump)).unwrap();
+                let (rx, tx) = distance(&r.x, &d.x);
+                let (rz, tz) = distance(&r.z, &d.z);
+                assert!(rx < 1e-9 && tx < 1e-9 && rz < 1e-9 && tz < 1e-9, "{setup:?} {rx} {tx} {rz} {tz}");
+                assert!(r.rms_pixels < 1e-6);
+            }
+        }
+    }
+
+    #[test]
+    fn noisy_pixels_and_robot_poses_fit_at_the_noise_level() {
+        let k = Intrinsics::new(800.0, 800.0, 320.0, 240.0, 640, 480);
+        let pts = target();
+        let sigma = 0.5;
+        let robot_noise = (0.1f64.to_radians(), 0.5e-3);
+        use rand::SeedableRng;
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(8);
+        for setup in [Setup::EyeToHand, Setup::EyeInHand] {
+            let d = scene(setup, 41);
+            let pixels: Vec<Vec<_>> = d
+                .camera_poses
+                .iter()
+                .map(|c| {
+                    project(&k, c, &pts)
+                        .into_iter()
+                        .map(|p| {
+                            p.map(|p| {
+                                let n = synthetic::perturb(&Pose::identity(), 0.0, sigma, &mut rng)
+                                    .translation
+                                    .vector;
+                                geometry::Point2::new(p.x + n.x, p.y + n.y)
+                            })
+                        })
+                        .collect()
+                })
+                .collect();
+            let robot: Vec<Pose> = d
+                .robot_poses
+                .iter()
+                .map(|g| synthetic::perturb(g, robot_noise.0, robot_noise.1, &mut rng))
+                .collect();
+            let images =
+                ImagePoints { intrinsics: &k, target_points: &pts, pixels: &pixels, pixel_sigma: sigma };
+            let bump = geometry::se3::exp(&geometry::Vec6::new(0.003, -0.002, 0.004, 0.01, -0.02, 0.015));
+            let r = refine(setup, &robot, &images, robot_noise, (d.x * bump, d.z * bump)).unwrap();
+            // The fit is at the noise level, and the unknowns near the truth.
+            assert!(r.rms_pixels > 0.35 && r.rms_pixels < 0.55, "{setup:?}: {}", r.rms_pixels);
+            let (rx, tx) = distance(&r.x, &d.x);
+            let (rz, tz) = distance(&r.z, &d.z);
+            assert!(
+                rx < 0.3f64.to_radians() && tx < 3e-3 && rz < 0.3f64.to_radians() && tz < 5e-3,
+                "{setup:?}"
+            );
+            // The corrected robot poses are closer to the truth than the measured ones, on average.
+            let err = |ps: &[Pose]| ps.iter().zip(&d.robot_poses).map(|(p, g)| distance(p, g).0).sum::<f64>();
+            assert!(err(&r.robot_poses) < err(&robot), "{setup:?}");
+        }
+    }
+
+    #[test]
+    fn bad_image_points_are_errors() {
+        let k = Intrinsics::new(800.0, 800.0, 320.0, 240.0, 640, 480);
+        let pts = target();
+        let d = scene(Setup::EyeToHand, 3);
+        let pixels: Vec<_> = d.camera_poses.iter().map(|c| project(&k, c, &pts)).collect();
+        let short = &pixels[..5];
+        let images = ImagePoints { intrinsics: &k, target_points: &pts, pixels: short, pixel_sigma: 0.5 };
+        assert!(refine(Setup::EyeToHand, &d.robot_poses, &images, (0.0, 0.0), (d.x, d.z)).is_err());
+        let images = ImagePoints { intrinsics: &k, target_points: &pts, pixels: &pixels, pixel_sigma: 0.0 };
+        assert!(refine(Setup::EyeToHand, &d.robot_poses, &images, (0.0, 0.0), (d.x, d.z)).is_err());
+    }
+}

@@ -38,6 +38,36 @@ struct NoiseJson {
     camera_translation_m: f64,
 }
 
+/// Pinhole intrinsics (pixels).
+#[derive(Deserialize, Debug, Clone, Copy)]
+#[serde(deny_unknown_fields)]
+struct IntrinsicsJson {
+    fx: f64,
+    fy: f64,
+    cx: f64,
+    cy: f64,
+    #[serde(default)]
+    skew: f64,
+}
+
+/// The target's image points, for the final refinement on reprojection error.
+#[derive(Deserialize, Debug)]
+#[serde(deny_unknown_fields)]
+struct ImagePointsJson {
+    intrinsics: IntrinsicsJson,
+    /// Target points in the target frame (metres).
+    target_points: Vec<[f64; 3]>,
+    /// Per station, the pixel `[u, v]` of every target point, or `null` when not seen.
+    pixels: Vec<Vec<Option<[f64; 2]>>>,
+    /// Pixel noise per coordinate (pixels).
+    #[serde(default = "one")]
+    pixel_sigma: f64,
+}
+
+fn one() -> f64 {
+    1.0
+}
+
 #[derive(Deserialize, Debug)]
 #[serde(deny_unknown_fields)]
 struct Input {
@@ -46,6 +76,8 @@ struct Input {
     camera_poses: Vec<[[f64; 4]; 4]>,
     #[serde(default)]
     noise: Option<NoiseJson>,
+    #[serde(default)]
+    image_points: Option<ImagePointsJson>,
 }
 
 #[derive(Serialize)]
@@ -71,6 +103,9 @@ struct EyeToHandJson {
     base_T_camera: [[f64; 4]; 4],
     residuals: ResidualsJson,
     noise: Option<NoiseJson>,
+    /// RMS reprojection error after the refinement on image points (pixels), when they were given.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    reprojection_rms_px: Option<f64>,
     warnings: Vec<String>,
 }
 
@@ -82,6 +117,9 @@ struct EyeInHandJson {
     base_T_target: [[f64; 4]; 4],
     residuals: ResidualsJson,
     noise: Option<NoiseJson>,
+    /// RMS reprojection error after the refinement on image points (pixels), when they were given.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    reprojection_rms_px: Option<f64>,
     warnings: Vec<String>,
 }
 
@@ -151,6 +189,60 @@ fn map_error(e: HandEyeError) -> CliError {
     }
 }
 
+/// The final refinement on the target's pixels (robot poses free within the given robot noise, else fixed).
+fn refine_on_pixels(
+    setup: Setup,
+    robot: &[Pose],
+    ip: &ImagePointsJson,
+    noise: Option<&NoiseModel>,
+    s: &handeye::Solution,
+) -> Result<handeye::reprojection::Refined, CliError> {
+    let k = ip.intrinsics;
+    if ![k.fx, k.fy, k.cx, k.cy, k.skew].iter().all(|v| v.is_finite()) || k.fx <= 0.0 || k.fy <= 0.0 {
+        return Err(CliError::field(
+            "image_points.intrinsics",
+            "fx, fy must be positive and all entries finite",
+        ));
+    }
+    if ip.pixels.len() != robot.len() {
+        return Err(CliError::field(
+            "image_points.pixels",
+            format!("{} lists for {} stations: give one list per station", ip.pixels.len(), robot.len()),
+        ));
+    }
+    if let Some(i) = ip.pixels.iter().position(|p| p.len() != ip.target_points.len()) {
+        return Err(CliError::field(
+            &format!("image_points.pixels[{i}]"),
+            format!(
+                "{} pixels for {} target points (use null for unseen points)",
+                ip.pixels[i].len(),
+                ip.target_points.len()
+            ),
+        ));
+    }
+    if !(ip.pixel_sigma.is_finite() && ip.pixel_sigma > 0.0) {
+        return Err(CliError::field("image_points.pixel_sigma", "must be a positive number of pixels"));
+    }
+    let mut intrinsics = geometry::Intrinsics::new(k.fx, k.fy, k.cx, k.cy, 0, 0);
+    intrinsics.skew = k.skew;
+    let points: Vec<geometry::Point3> =
+        ip.target_points.iter().map(|p| geometry::Point3::new(p[0], p[1], p[2])).collect();
+    let pixels: Vec<Vec<Option<geometry::Point2>>> = ip
+        .pixels
+        .iter()
+        .map(|st| st.iter().map(|p| p.map(|p| geometry::Point2::new(p[0], p[1]))).collect())
+        .collect();
+    let images = handeye::reprojection::ImagePoints {
+        intrinsics: &intrinsics,
+        target_points: &points,
+        pixels: &pixels,
+        pixel_sigma: ip.pixel_sigma,
+    };
+    let robot_noise = noise.map(|n| (n.robot_rotation_rad, n.robot_translation_m)).unwrap_or((0.0, 0.0));
+    handeye::reprojection::refine(setup, robot, &images, robot_noise, (s.x, s.z))
+        .map_err(|e| CliError::field("image_points", e))
+}
+
 /// Runs `servograsp calibrate`.
 pub fn run(args: CalibrateArgs) -> Result<(), CliError> {
     let method = Method::from_name(&args.method).ok_or_else(|| {
@@ -181,7 +273,15 @@ pub fn run(args: CalibrateArgs) -> Result<(), CliError> {
         None => None,
     };
     let options = Options { method, noise };
-    let s = handeye::solve(setup, &robot, &camera, &options).map_err(map_error)?;
+    let mut s = handeye::solve(setup, &robot, &camera, &options).map_err(map_error)?;
+    let mut reprojection_rms_px = None;
+    if let Some(ip) = &input.image_points {
+        let refined = refine_on_pixels(setup, &robot, ip, noise.as_ref(), &s)?;
+        reprojection_rms_px = Some(refined.rms_pixels);
+        s.x = refined.x;
+        s.z = refined.z;
+        s.residuals = handeye::station_residuals(setup, &robot, &camera, &s.x, &s.z);
+    }
     let warnings: Vec<String> = s.warnings.iter().map(|w| w.to_string()).collect();
     for w in &warnings {
         eprintln!("servograsp: warning: {w}");
@@ -196,6 +296,7 @@ pub fn run(args: CalibrateArgs) -> Result<(), CliError> {
             base_T_camera: to_rows(&s.z),
             residuals,
             noise,
+            reprojection_rms_px,
             warnings,
         }),
         Setup::EyeInHand => print_json(&EyeInHandJson {
@@ -205,6 +306,7 @@ pub fn run(args: CalibrateArgs) -> Result<(), CliError> {
             base_T_target: to_rows(&s.z),
             residuals,
             noise,
+            reprojection_rms_px,
             warnings,
         }),
     }

@@ -131,3 +131,70 @@ fn bad_inputs_are_exit_code_2_with_one_line() {
     assert_eq!(out.status.code(), Some(2));
     assert!(out.stdout.is_empty());
 }
+
+/// Eye-to-hand stations whose fixed camera (at (1.2, 0.05, 0.6) m) looks at the workspace, with a 10-point
+/// target, its pixels (f = 800 px) and camera poses perturbed by 0.2° and 2 mm.
+fn pixel_scene() -> (Value, synthetic::Stations) {
+    use nalgebra::{Rotation3, UnitQuaternion};
+    let mut d = synthetic::stations(Setup::EyeToHand, 15, &synthetic::NOISE_FREE, 9);
+    let eye = geometry::Vec3::new(1.2, 0.05, 0.6);
+    let z = (geometry::Vec3::new(0.5, 0.0, 0.4) - eye).normalize();
+    let x = z.cross(&geometry::Vec3::z()).normalize();
+    let r = Rotation3::from_basis_unchecked(&[x, z.cross(&x), z]);
+    d.z = geometry::Pose::from_parts(eye.into(), UnitQuaternion::from_rotation_matrix(&r));
+    let truth: Vec<geometry::Pose> = d.robot_poses.iter().map(|g| d.z.inverse() * g * d.x).collect();
+    let pts: Vec<[f64; 3]> = (0..9)
+        .map(|k| [0.1 * ((k % 3) as f64 - 1.0), 0.1 * ((k / 3) as f64 - 1.0), 0.02 * (k % 2) as f64])
+        .chain([[0.0, 0.0, 0.06]])
+        .collect();
+    let pixels: Vec<Vec<[f64; 2]>> = truth
+        .iter()
+        .map(|c| {
+            pts.iter()
+                .map(|p| {
+                    let q = c * geometry::Point3::new(p[0], p[1], p[2]);
+                    [800.0 * q.x / q.z + 320.0, 800.0 * q.y / q.z + 240.0]
+                })
+                .collect()
+        })
+        .collect();
+    let bump = geometry::se3::exp(&geometry::Vec6::new(0.002, -0.001, 0.001, 0.003, -0.002, 0.001));
+    d.camera_poses = truth.iter().map(|c| c * bump).collect();
+    let mut v = input(Some(Setup::EyeToHand), &d);
+    v["image_points"] = json!({"intrinsics": {"fx": 800.0, "fy": 800.0, "cx": 320.0, "cy": 240.0},
+                               "target_points": pts, "pixels": pixels, "pixel_sigma": 0.5});
+    (v, d)
+}
+
+#[test]
+fn image_points_refine_to_the_exact_unknowns() {
+    let (v, d) = pixel_scene();
+    let out = run(&v.to_string(), &["--method", "dornaika-horaud"]);
+    assert_eq!(out.status.code(), Some(0), "{}", String::from_utf8_lossy(&out.stderr));
+    let o: Value = serde_json::from_slice(&out.stdout).unwrap();
+    let (rx, tx) = distance(&pose(&o["gripper_T_target"]), &d.x);
+    let (rz, tz) = distance(&pose(&o["base_T_camera"]), &d.z);
+    assert!(rx < 1e-9 && tx < 1e-9 && rz < 1e-9 && tz < 1e-9, "{rx} {tx} {rz} {tz}");
+    assert!(o["reprojection_rms_px"].as_f64().unwrap() < 1e-6);
+    // Without the image points the biased camera poses give a biased answer.
+    let mut v2 = v.clone();
+    v2.as_object_mut().unwrap().remove("image_points");
+    let o: Value =
+        serde_json::from_slice(&run(&v2.to_string(), &["--method", "dornaika-horaud"]).stdout).unwrap();
+    assert!(distance(&pose(&o["gripper_T_target"]), &d.x).1 > 1e-4);
+    assert!(o.get("reprojection_rms_px").is_none());
+}
+
+#[test]
+fn bad_image_points_are_exit_code_2() {
+    let (v, _) = pixel_scene();
+    let mut b = v.clone();
+    b["image_points"]["pixels"][2] = json!([[1.0, 2.0]]);
+    bad_input(&b.to_string(), &[], "image_points.pixels[2]");
+    let mut b = v.clone();
+    b["image_points"]["pixel_sigma"] = json!(0.0);
+    bad_input(&b.to_string(), &[], "pixel_sigma");
+    let mut b = v.clone();
+    b["image_points"]["intrinsics"]["f"] = json!(800.0);
+    bad_input(&b.to_string(), &[], "unknown field `f`");
+}

@@ -448,5 +448,20 @@ pub fn solve(
     Ok(Solution { x, z, residuals, warnings, noise })
 }
 
+/// Per-station residuals of given unknowns (`X`, `Z` as in [`Solution`]) against the measured camera poses.
+pub fn station_residuals(
+    setup: Setup,
+    robot_poses: &[Pose],
+    camera_poses: &[Pose],
+    x: &Pose,
+    z: &Pose,
+) -> Residuals {
+    let b: Vec<Pose> = match setup {
+        Setup::EyeToHand => camera_poses.to_vec(),
+        Setup::EyeInHand => camera_poses.iter().map(|p| p.inverse()).collect(),
+    };
+    checks::residuals(robot_poses, &b, x, z, setup == Setup::EyeInHand)
+}
+
 #[cfg(test)]
 mod tests;

@@ -248,9 +248,10 @@ def criterion_medians():
     out = {}
     for setup in ("eye-to-hand", "eye-in-hand"):
         for m in SG_METHODS:
-            p = os.path.join(ROOT, "target", "criterion", f"handeye_{setup}_20", m, "new", "estimates.json")
-            if os.path.exists(p):
-                out[(setup, m)] = json.load(open(p))["median"]["point_estimate"] / 1e3
+            for clock, group in (("cpu", "handeye-cpu"), ("wall", "handeye")):
+                p = os.path.join(ROOT, "target", "criterion", f"{group}_{setup}_20", m, "new", "estimates.json")
+                if os.path.exists(p):
+                    out[(setup, m, clock)] = json.load(open(p))["median"]["point_estimate"] / 1e3
     return out
 
 
@@ -295,10 +296,11 @@ def main():
                         errs[k][1].append(t)
                 if lib == "opencv":
                     us = float(np.median([time_us(opencv_args(setup, tr[0], tr[1], m)) for tr in trials[:3]]))
+                    wall = None
                 else:
-                    us = speeds.get((setup, m))
-                rec = {"us_per_call": us}
-                row = [lib, m, us]
+                    us, wall = speeds.get((setup, m, "cpu")), speeds.get((setup, m, "wall"))
+                rec = {"us_per_call": us, "wall_us_per_call": wall}
+                row = [lib, m, us, wall]
                 for k in names:
                     r, t = np.array(errs[k][0]), np.array(errs[k][1])
                     rec[k] = {"rot_med_deg": float(np.median(r)), "rot_p90_deg": float(np.percentile(r, 90)),
@@ -306,7 +308,7 @@ def main():
                     row += [rec[k]["rot_med_deg"], rec[k]["mm_med"], rec[k]["rot_p90_deg"], rec[k]["mm_p90"]]
                 results[f"{setup}/{lib}/{m}"] = rec
                 rows.append(row)
-        hdr = ["library", "method", "us/call"]
+        hdr = ["library", "method", "cpu us", "wall us"]
         for k in names:
             hdr += [f"{k} deg", "mm", "deg p90", "mm p90"]
         print_table(f"{setup}: median (and 90th percentile) error of both unknowns, {a.trials} trials", hdr, rows)
@@ -319,9 +321,10 @@ def main():
                 bt = min(recs, key=lambda m: recs[m]["mm_med"])
                 print(f"   best {lib:10} {k:17} rotation {recs[br]['rot_med_deg']:.3f} deg ({br}), "
                       f"translation {recs[bt]['mm_med']:.3f} mm ({bt})")
-    print("\nus/call: OpenCV = CPU time per call (process_time, one thread, as compare.py); servograsp = criterion "
-          "median wall time of estimation::handeye::solve (with --bench; '-' otherwise). servograsp's accuracy "
-          "runs through the `servograsp calibrate` binary on the same JSON-encoded data.")
+    print("\ncpu us: CPU time per call; OpenCV: process_time, one thread, as compare.py; servograsp: criterion median "
+          "of estimation::handeye::solve on the thread CPU clock (with --bench; '-' otherwise). wall us: criterion's "
+          "wall-clock median. servograsp's accuracy runs through the `servograsp calibrate` binary on the same "
+          "JSON-encoded data.")
     if a.json:
         with open(a.json, "w") as f:
             json.dump({"trials": a.trials, "stations": a.stations, "seed": a.seed, "opencv": cv2.__version__,

@@ -436,3 +436,15 @@ mod pixels {
         assert!(refine(Setup::EyeToHand, &d.robot_poses, &images, (0.0, 0.0), (d.x, d.z)).is_err());
     }
 }
+
+#[test]
+fn clean_noisy_data_gives_no_warnings() {
+    // 40 trials per setup of the issue's data: no false outlier or spread warnings.
+    for setup in [Setup::EyeToHand, Setup::EyeInHand] {
+        for seed in 0..40 {
+            let data = synthetic::stations(setup, 20, &ISSUE_NOISE, 5000 + seed);
+            let s = solve(setup, &data.robot_poses, &data.camera_poses, &Options::default()).unwrap();
+            assert!(s.warnings.is_empty(), "{setup:?} seed {seed}: {:?}", s.warnings);
+        }
+    }
+}

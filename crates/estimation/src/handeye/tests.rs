@@ -448,3 +448,22 @@ fn clean_noisy_data_gives_no_warnings() {
         }
     }
 }
+
+mod properties {
+    use super::*;
+    use proptest::prelude::*;
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(24))]
+        /// Noise-free stations of any seed and count (3 to 24): every method recovers both unknowns.
+        #[test]
+        fn noise_free_exactness(seed in 0u64..1_000_000, n in 3usize..25, in_hand in any::<bool>()) {
+            let setup = if in_hand { Setup::EyeInHand } else { Setup::EyeToHand };
+            let data = synthetic::stations(setup, n, &NOISE_FREE, seed);
+            for method in Method::ALL {
+                let (rx, tx, rz, tz) = errors(setup, method, &data);
+                prop_assert!(rx < 1e-9 && tx < 1e-9 && rz < 1e-9 && tz < 1e-9, "{} n={}: {} {} {} {}", method, n, rx, tx, rz, tz);
+            }
+        }
+    }
+}

@@ -72,7 +72,7 @@ fn station_maps(setup: Setup, x: &Pose, z: &Pose, t: &Pose, c: &Pose) -> (Mat6x1
 
 /// Pixel residuals and `Σ Lᵀ L`, `Σ Lᵀ e` in the camera-frame twist `ε` of one station; `None` when a point is
 /// behind the camera.
-fn station_normal(
+pub(super) fn station_normal(
     images: &ImagePoints,
     i: usize,
     c: &Pose,

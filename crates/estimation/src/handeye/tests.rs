@@ -423,6 +423,94 @@ mod pixels {
         }
     }
 
+    /// The camera pose that minimises the reprojection error (Gauss–Newton from `init`): calibrated PnP.
+    fn pnp(k: &Intrinsics, pts: &[Point3], pixels: &[Option<geometry::Point2>], init: &Pose) -> Pose {
+        let one = [pixels.to_vec()];
+        let images = ImagePoints { intrinsics: k, target_points: pts, pixels: &one, pixel_sigma: 1.0 };
+        let mut c = *init;
+        for _ in 0..10 {
+            let (_, _, m, g) = crate::handeye::reprojection::station_normal(&images, 0, &c, true).unwrap();
+            let step = -m.cholesky().unwrap().solve(&g);
+            c = geometry::se3::exp(&step) * c;
+            if step.norm() < 1e-12 {
+                break;
+            }
+        }
+        c
+    }
+
+    /// Pose-level maximum likelihood (camera poses from PnP) against the refinement on pixels, eye-to-hand, 20
+    /// stations, 10 target points, 0.5 px and robot noise 0.1°, 0.5 mm; run by hand:
+    /// `cargo test -p servograsp-estimation --release handeye::tests::pixels::pixel_refinement_table -- --ignored --nocapture`.
+    #[test]
+    #[ignore]
+    fn pixel_refinement_table() {
+        use rand::SeedableRng;
+        let k = Intrinsics::new(800.0, 800.0, 320.0, 240.0, 640, 480);
+        let pts = target();
+        let (sigma, robot_noise) = (0.5, (0.1f64.to_radians(), 0.5e-3));
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(99);
+        for setup in [Setup::EyeToHand, Setup::EyeInHand] {
+            let mut e: [[Vec<f64>; 4]; 2] = Default::default();
+            for seed in 0..100 {
+                let d = scene(setup, 7000 + seed);
+                let pixels: Vec<Vec<_>> = d
+                    .camera_poses
+                    .iter()
+                    .map(|c| {
+                        project(&k, c, &pts)
+                            .into_iter()
+                            .map(|p| {
+                                p.map(|p| {
+                                    let n = synthetic::perturb(&Pose::identity(), 0.0, sigma, &mut rng)
+                                        .translation
+                                        .vector;
+                                    geometry::Point2::new(p.x + n.x, p.y + n.y)
+                                })
+                            })
+                            .collect()
+                    })
+                    .collect();
+                let robot: Vec<Pose> = d
+                    .robot_poses
+                    .iter()
+                    .map(|g| synthetic::perturb(g, robot_noise.0, robot_noise.1, &mut rng))
+                    .collect();
+                let camera: Vec<Pose> =
+                    d.camera_poses.iter().zip(&pixels).map(|(c, px)| pnp(&k, &pts, px, c)).collect();
+                let ml = solve(setup, &robot, &camera, &Options::default()).unwrap();
+                let images =
+                    ImagePoints { intrinsics: &k, target_points: &pts, pixels: &pixels, pixel_sigma: sigma };
+                let r = refine(setup, &robot, &images, robot_noise, (ml.x, ml.z)).unwrap();
+                for (row, (x, z)) in [(ml.x, ml.z), (r.x, r.z)].into_iter().enumerate() {
+                    let (rx, tx) = distance(&x, &d.x);
+                    let (rz, tz) = distance(&z, &d.z);
+                    e[row][0].push(rx.to_degrees());
+                    e[row][1].push(tx * 1e3);
+                    e[row][2].push(rz.to_degrees());
+                    e[row][3].push(tz * 1e3);
+                }
+            }
+            let [a, b] = e.map(|v| v.map(median));
+            println!(
+                "{} pose-level ML (PnP poses): X {:.3} deg {:.3} mm  Z {:.3} deg {:.3} mm",
+                setup.name(),
+                a[0],
+                a[1],
+                a[2],
+                a[3]
+            );
+            println!(
+                "{} pixel refinement         : X {:.3} deg {:.3} mm  Z {:.3} deg {:.3} mm",
+                setup.name(),
+                b[0],
+                b[1],
+                b[2],
+                b[3]
+            );
+        }
+    }
+
     #[test]
     fn bad_image_points_are_errors() {
         let k = Intrinsics::new(800.0, 800.0, 320.0, 240.0, 640, 480);

@@ -42,6 +42,7 @@ mod axzb;
 mod checks;
 pub mod ml;
 mod quat;
+pub mod reprojection;
 pub mod synthetic;
 
 use geometry::Pose;
@@ -416,7 +417,7 @@ pub fn solve(
                 _ => axxb::horaud_rotation(&m)?,
             };
             let tx = axxb::translation(&m, &rx)?;
-            let mut x = Pose::from_parts(tx.into(), nalgebra::UnitQuaternion::from_matrix(&rx));
+            let mut x = Pose::from_parts(tx.into(), quat::of_rotation(&rx));
             if options.method == Method::HoraudDornaikaNonlinear {
                 x = axxb::horaud_nonlinear(&m, &x);
             }
@@ -445,6 +446,21 @@ pub fn solve(
     let residuals = checks::residuals(a, &b, &x, &z, b_inverted);
     warnings.extend(checks::outliers(&residuals));
     Ok(Solution { x, z, residuals, warnings, noise })
+}
+
+/// Per-station residuals of given unknowns (`X`, `Z` as in [`Solution`]) against the measured camera poses.
+pub fn station_residuals(
+    setup: Setup,
+    robot_poses: &[Pose],
+    camera_poses: &[Pose],
+    x: &Pose,
+    z: &Pose,
+) -> Residuals {
+    let b: Vec<Pose> = match setup {
+        Setup::EyeToHand => camera_poses.to_vec(),
+        Setup::EyeInHand => camera_poses.iter().map(|p| p.inverse()).collect(),
+    };
+    checks::residuals(robot_poses, &b, x, z, setup == Setup::EyeInHand)
 }
 
 #[cfg(test)]

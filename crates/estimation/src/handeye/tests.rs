@@ -299,3 +299,259 @@ fn cramer_rao_table() {
         );
     }
 }
+
+mod pixels {
+    use super::*;
+    use crate::handeye::reprojection::{ImagePoints, project, refine};
+    use geometry::{Intrinsics, Point3, Vec3};
+    use nalgebra::UnitQuaternion;
+
+    /// A camera pose looking from `eye` at `at` (z forward).
+    fn look_at(eye: Vec3, at: Vec3) -> Pose {
+        let z = (at - eye).normalize();
+        let x = z.cross(&Vec3::z()).normalize();
+        let y = z.cross(&x);
+        let r = nalgebra::Rotation3::from_basis_unchecked(&[x, y, z]);
+        Pose::from_parts(eye.into(), UnitQuaternion::from_rotation_matrix(&r))
+    }
+
+    /// Stations whose camera sees the target: eye-to-hand camera at (1.2, 0, 0.6) looking at the workspace;
+    /// eye-in-hand camera looking along the tool at a target 0.3-0.6 m below.
+    fn scene(setup: Setup, seed: u64) -> synthetic::Stations {
+        let mut d = synthetic::stations(setup, 20, &NOISE_FREE, seed);
+        match setup {
+            Setup::EyeToHand => d.z = look_at(Vec3::new(1.2, 0.05, 0.6), Vec3::new(0.5, 0.0, 0.4)),
+            Setup::EyeInHand => {
+                d.x = Pose::from_parts(Vec3::new(0.03, -0.02, 0.05).into(), UnitQuaternion::identity());
+                d.z = Pose::from_parts(Vec3::new(0.5, 0.0, -0.1).into(), UnitQuaternion::identity());
+            }
+        }
+        d.camera_poses = d
+            .robot_poses
+            .iter()
+            .map(|g| match setup {
+                Setup::EyeToHand => d.z.inverse() * g * d.x,
+                Setup::EyeInHand => d.x.inverse() * g.inverse() * d.z,
+            })
+            .collect();
+        d
+    }
+
+    fn target() -> Vec<Point3> {
+        let mut p = Vec::new();
+        for i in 0..3 {
+            for j in 0..3 {
+                p.push(Point3::new(
+                    0.1 * (i as f64 - 1.0),
+                    0.1 * (j as f64 - 1.0),
+                    0.02 * ((i + j) % 2) as f64,
+                ));
+            }
+        }
+        p.push(Point3::new(0.0, 0.0, 0.06));
+        p
+    }
+
+    #[test]
+    fn noise_free_pixels_give_the_exact_unknowns() {
+        let k = Intrinsics::new(800.0, 800.0, 320.0, 240.0, 640, 480);
+        let pts = target();
+        for setup in [Setup::EyeToHand, Setup::EyeInHand] {
+            let d = scene(setup, 31);
+            let pixels: Vec<_> = d.camera_poses.iter().map(|c| project(&k, c, &pts)).collect();
+            let images =
+                ImagePoints { intrinsics: &k, target_points: &pts, pixels: &pixels, pixel_sigma: 0.5 };
+            let bump = geometry::se3::exp(&geometry::Vec6::new(0.003, -0.002, 0.004, 0.01, -0.02, 0.015));
+            for robot_noise in [(0.0, 0.0), (0.1f64.to_radians(), 0.5e-3)] {
+                let r =
+                    refine(setup, &d.robot_poses, &images, robot_noise, (d.x * bump, d.z * bump)).unwrap();
+                let (rx, tx) = distance(&r.x, &d.x);
+                let (rz, tz) = distance(&r.z, &d.z);
+                assert!(rx < 1e-9 && tx < 1e-9 && rz < 1e-9 && tz < 1e-9, "{setup:?} {rx} {tx} {rz} {tz}");
+                assert!(r.rms_pixels < 1e-6);
+            }
+        }
+    }
+
+    #[test]
+    fn noisy_pixels_and_robot_poses_fit_at_the_noise_level() {
+        let k = Intrinsics::new(800.0, 800.0, 320.0, 240.0, 640, 480);
+        let pts = target();
+        let sigma = 0.5;
+        let robot_noise = (0.1f64.to_radians(), 0.5e-3);
+        use rand::SeedableRng;
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(8);
+        for setup in [Setup::EyeToHand, Setup::EyeInHand] {
+            let d = scene(setup, 41);
+            let pixels: Vec<Vec<_>> = d
+                .camera_poses
+                .iter()
+                .map(|c| {
+                    project(&k, c, &pts)
+                        .into_iter()
+                        .map(|p| {
+                            p.map(|p| {
+                                let n = synthetic::perturb(&Pose::identity(), 0.0, sigma, &mut rng)
+                                    .translation
+                                    .vector;
+                                geometry::Point2::new(p.x + n.x, p.y + n.y)
+                            })
+                        })
+                        .collect()
+                })
+                .collect();
+            let robot: Vec<Pose> = d
+                .robot_poses
+                .iter()
+                .map(|g| synthetic::perturb(g, robot_noise.0, robot_noise.1, &mut rng))
+                .collect();
+            let images =
+                ImagePoints { intrinsics: &k, target_points: &pts, pixels: &pixels, pixel_sigma: sigma };
+            let bump = geometry::se3::exp(&geometry::Vec6::new(0.003, -0.002, 0.004, 0.01, -0.02, 0.015));
+            let r = refine(setup, &robot, &images, robot_noise, (d.x * bump, d.z * bump)).unwrap();
+            // The fit is at the noise level, and the unknowns near the truth.
+            assert!(r.rms_pixels > 0.35 && r.rms_pixels < 0.55, "{setup:?}: {}", r.rms_pixels);
+            let (rx, tx) = distance(&r.x, &d.x);
+            let (rz, tz) = distance(&r.z, &d.z);
+            assert!(
+                rx < 0.3f64.to_radians() && tx < 3e-3 && rz < 0.3f64.to_radians() && tz < 5e-3,
+                "{setup:?}"
+            );
+            // The corrected robot poses are closer to the truth than the measured ones, on average.
+            let err = |ps: &[Pose]| ps.iter().zip(&d.robot_poses).map(|(p, g)| distance(p, g).0).sum::<f64>();
+            assert!(err(&r.robot_poses) < err(&robot), "{setup:?}");
+        }
+    }
+
+    /// The camera pose that minimises the reprojection error (Gauss–Newton from `init`): calibrated PnP.
+    fn pnp(k: &Intrinsics, pts: &[Point3], pixels: &[Option<geometry::Point2>], init: &Pose) -> Pose {
+        let one = [pixels.to_vec()];
+        let images = ImagePoints { intrinsics: k, target_points: pts, pixels: &one, pixel_sigma: 1.0 };
+        let mut c = *init;
+        for _ in 0..10 {
+            let (_, _, m, g) = crate::handeye::reprojection::station_normal(&images, 0, &c, true).unwrap();
+            let step = -m.cholesky().unwrap().solve(&g);
+            c = geometry::se3::exp(&step) * c;
+            if step.norm() < 1e-12 {
+                break;
+            }
+        }
+        c
+    }
+
+    /// Pose-level maximum likelihood (camera poses from PnP) against the refinement on pixels, eye-to-hand, 20
+    /// stations, 10 target points, 0.5 px and robot noise 0.1°, 0.5 mm; run by hand:
+    /// `cargo test -p servograsp-estimation --release handeye::tests::pixels::pixel_refinement_table -- --ignored --nocapture`.
+    #[test]
+    #[ignore]
+    fn pixel_refinement_table() {
+        use rand::SeedableRng;
+        let k = Intrinsics::new(800.0, 800.0, 320.0, 240.0, 640, 480);
+        let pts = target();
+        let (sigma, robot_noise) = (0.5, (0.1f64.to_radians(), 0.5e-3));
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(99);
+        for setup in [Setup::EyeToHand, Setup::EyeInHand] {
+            let mut e: [[Vec<f64>; 4]; 2] = Default::default();
+            for seed in 0..100 {
+                let d = scene(setup, 7000 + seed);
+                let pixels: Vec<Vec<_>> = d
+                    .camera_poses
+                    .iter()
+                    .map(|c| {
+                        project(&k, c, &pts)
+                            .into_iter()
+                            .map(|p| {
+                                p.map(|p| {
+                                    let n = synthetic::perturb(&Pose::identity(), 0.0, sigma, &mut rng)
+                                        .translation
+                                        .vector;
+                                    geometry::Point2::new(p.x + n.x, p.y + n.y)
+                                })
+                            })
+                            .collect()
+                    })
+                    .collect();
+                let robot: Vec<Pose> = d
+                    .robot_poses
+                    .iter()
+                    .map(|g| synthetic::perturb(g, robot_noise.0, robot_noise.1, &mut rng))
+                    .collect();
+                let camera: Vec<Pose> =
+                    d.camera_poses.iter().zip(&pixels).map(|(c, px)| pnp(&k, &pts, px, c)).collect();
+                let ml = solve(setup, &robot, &camera, &Options::default()).unwrap();
+                let images =
+                    ImagePoints { intrinsics: &k, target_points: &pts, pixels: &pixels, pixel_sigma: sigma };
+                let r = refine(setup, &robot, &images, robot_noise, (ml.x, ml.z)).unwrap();
+                for (row, (x, z)) in [(ml.x, ml.z), (r.x, r.z)].into_iter().enumerate() {
+                    let (rx, tx) = distance(&x, &d.x);
+                    let (rz, tz) = distance(&z, &d.z);
+                    e[row][0].push(rx.to_degrees());
+                    e[row][1].push(tx * 1e3);
+                    e[row][2].push(rz.to_degrees());
+                    e[row][3].push(tz * 1e3);
+                }
+            }
+            let [a, b] = e.map(|v| v.map(median));
+            println!(
+                "{} pose-level ML (PnP poses): X {:.3} deg {:.3} mm  Z {:.3} deg {:.3} mm",
+                setup.name(),
+                a[0],
+                a[1],
+                a[2],
+                a[3]
+            );
+            println!(
+                "{} pixel refinement         : X {:.3} deg {:.3} mm  Z {:.3} deg {:.3} mm",
+                setup.name(),
+                b[0],
+                b[1],
+                b[2],
+                b[3]
+            );
+        }
+    }
+
+    #[test]
+    fn bad_image_points_are_errors() {
+        let k = Intrinsics::new(800.0, 800.0, 320.0, 240.0, 640, 480);
+        let pts = target();
+        let d = scene(Setup::EyeToHand, 3);
+        let pixels: Vec<_> = d.camera_poses.iter().map(|c| project(&k, c, &pts)).collect();
+        let short = &pixels[..5];
+        let images = ImagePoints { intrinsics: &k, target_points: &pts, pixels: short, pixel_sigma: 0.5 };
+        assert!(refine(Setup::EyeToHand, &d.robot_poses, &images, (0.0, 0.0), (d.x, d.z)).is_err());
+        let images = ImagePoints { intrinsics: &k, target_points: &pts, pixels: &pixels, pixel_sigma: 0.0 };
+        assert!(refine(Setup::EyeToHand, &d.robot_poses, &images, (0.0, 0.0), (d.x, d.z)).is_err());
+    }
+}
+
+#[test]
+fn clean_noisy_data_gives_no_warnings() {
+    // 40 trials per setup of the issue's data: no false outlier or spread warnings.
+    for setup in [Setup::EyeToHand, Setup::EyeInHand] {
+        for seed in 0..40 {
+            let data = synthetic::stations(setup, 20, &ISSUE_NOISE, 5000 + seed);
+            let s = solve(setup, &data.robot_poses, &data.camera_poses, &Options::default()).unwrap();
+            assert!(s.warnings.is_empty(), "{setup:?} seed {seed}: {:?}", s.warnings);
+        }
+    }
+}
+
+mod properties {
+    use super::*;
+    use proptest::prelude::*;
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(24))]
+        /// Noise-free stations of any seed and count (3 to 24): every method recovers both unknowns.
+        #[test]
+        fn noise_free_exactness(seed in 0u64..1_000_000, n in 3usize..25, in_hand in any::<bool>()) {
+            let setup = if in_hand { Setup::EyeInHand } else { Setup::EyeToHand };
+            let data = synthetic::stations(setup, n, &NOISE_FREE, seed);
+            for method in Method::ALL {
+                let (rx, tx, rz, tz) = errors(setup, method, &data);
+                prop_assert!(rx < 1e-9 && tx < 1e-9 && rz < 1e-9 && tz < 1e-9, "{} n={}: {} {} {} {}", method, n, rx, tx, rz, tz);
+            }
+        }
+    }
+}

@@ -5,6 +5,7 @@
 
 mod error;
 mod io;
+mod plan;
 
 use clap::{Parser, Subcommand};
 use error::CliError;
@@ -18,11 +19,16 @@ struct Cli {
 }
 
 #[derive(Subcommand)]
-enum Command {}
+enum Command {
+    /// Plan grasps of a polyhedral object off line (gripper frame at the grasp, in the object frame).
+    Plan(plan::PlanArgs),
+}
 
 fn main() {
     let cli = Cli::parse();
-    let result: Result<(), CliError> = match cli.command {};
+    let result: Result<(), CliError> = match cli.command {
+        Command::Plan(args) => plan::run(args),
+    };
     if let Err(e) = result {
         eprintln!("servograsp: {e}");
         std::process::exit(e.exit_code());

@@ -8,8 +8,6 @@
 //! `tolerance` of every facet it would see is taken as on the hull and dropped (it cannot move a facet by more
 //! than the tolerance).
 
-use std::collections::HashMap;
-
 /// Why a hull could not be built.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum HullError {
@@ -55,7 +53,8 @@ fn dot<const D: usize>(a: &[f64; D], b: &[f64; D]) -> f64 {
 }
 
 /// The unit normal of the hyperplane through `D` points, or `None` when they are affinely dependent
-/// (Gaussian elimination with full pivoting on the `D − 1` difference rows).
+/// (Gauss–Jordan elimination with partial pivoting on the `D − 1` difference rows; the one column without a
+/// pivot is the free variable of the null vector).
 fn hyperplane<const D: usize>(pts: &[[f64; D]; D], scale: f64) -> Option<[f64; D]> {
     let mut m = [[0.0; D]; D];
     for r in 1..D {
@@ -64,47 +63,55 @@ fn hyperplane<const D: usize>(pts: &[[f64; D]; D], scale: f64) -> Option<[f64; D
         }
     }
     let rows = D - 1;
-    let mut col_of = [0usize; D];
-    let mut perm = [0usize; D];
-    for (i, p) in perm.iter_mut().enumerate() {
-        *p = i;
-    }
-    for k in 0..rows {
-        // Full pivot over the remaining sub-matrix.
-        let (mut br, mut bc, mut bv) = (k, k, 0.0);
-        for r in k..rows {
-            for c in k..D {
-                let v = m[r][perm[c]].abs();
-                if v > bv {
-                    (br, bc, bv) = (r, c, v);
-                }
+    let mut pivot_col = [usize::MAX; D]; // pivot column of each reduced row
+    let mut free = usize::MAX;
+    let mut r = 0;
+    let tiny = 1e-13 * scale;
+    for c in 0..D {
+        if r == rows {
+            if free == usize::MAX {
+                free = c;
+            }
+            break;
+        }
+        let (mut br, mut bv) = (r, m[r][c].abs());
+        for rr in r + 1..rows {
+            if m[rr][c].abs() > bv {
+                (br, bv) = (rr, m[rr][c].abs());
             }
         }
-        if bv <= 1e-13 * scale {
-            return None;
+        if bv <= tiny {
+            if free != usize::MAX {
+                return None; // two free columns: rank below D − 1
+            }
+            free = c;
+            continue;
         }
-        m.swap(k, br);
-        perm.swap(k, bc);
-        let pc = perm[k];
-        col_of[k] = pc;
-        for r in 0..rows {
-            if r != k {
-                let f = m[r][pc] / m[k][pc];
+        m.swap(r, br);
+        let inv = 1.0 / m[r][c];
+        for cc in c..D {
+            m[r][cc] *= inv;
+        }
+        for rr in 0..rows {
+            if rr != r {
+                let f = m[rr][c];
                 if f != 0.0 {
-                    for c in 0..D {
-                        m[r][c] -= f * m[k][c];
+                    for cc in c..D {
+                        m[rr][cc] -= f * m[r][cc];
                     }
                 }
             }
         }
+        pivot_col[r] = c;
+        r += 1;
     }
-    // The free column is perm[D − 1]; set its component to 1, solve the diagonal system.
-    let free = perm[D - 1];
+    if r < rows || free == usize::MAX {
+        return None;
+    }
     let mut n = [0.0; D];
     n[free] = 1.0;
     for k in 0..rows {
-        let pc = col_of[k];
-        n[pc] = -m[k][free] / m[k][pc];
+        n[pivot_col[k]] = -m[k][free];
     }
     let len = dot(&n, &n).sqrt();
     if !(len.is_finite() && len > 0.0) {
@@ -226,18 +233,21 @@ impl<const D: usize> Hull<D> {
         let mut order: Vec<usize> = (0..points.len()).filter(|k| !simplex.contains(k)).collect();
         let d2 = |k: usize| (0..D).map(|i| (points[k][i] - interior[i]).powi(2)).sum::<f64>();
         order.sort_by(|&a, &b| d2(b).total_cmp(&d2(a)));
-        let mut ridges: HashMap<[usize; D], (usize, u32)> = HashMap::new();
+        let mut ridges: Vec<([usize; D], usize)> = Vec::new();
         let mut visible: Vec<usize> = Vec::new();
+        let mut new_facets: Vec<Facet<D>> = Vec::new();
         for &p in &order {
             visible.clear();
+            let q = &points[p];
             for (fi, f) in facets.iter().enumerate() {
-                if dot(&f.normal, &points[p]) - f.offset > tol {
+                if dot(&f.normal, q) - f.offset > tol {
                     visible.push(fi);
                 }
             }
             if visible.is_empty() {
                 continue;
             }
+            // Ridges of the visible facets; those that occur once are the horizon (sorting, no hashing).
             ridges.clear();
             for &fi in &visible {
                 let f = &facets[fi];
@@ -251,25 +261,32 @@ impl<const D: usize> Hull<D> {
                             j += 1;
                         }
                     }
-                    ridges.entry(key).or_insert((fi, 0)).1 += 1;
+                    ridges.push((key, fi));
                 }
             }
-            let mut new_facets: Vec<Facet<D>> = Vec::new();
-            for (key, &(_, count)) in ridges.iter() {
-                if count == 1 {
-                    let mut v = *key;
+            ridges.sort_unstable_by_key(|r| r.0);
+            new_facets.clear();
+            let mut i = 0;
+            while i < ridges.len() {
+                let mut j = i + 1;
+                while j < ridges.len() && ridges[j].0 == ridges[i].0 {
+                    j += 1;
+                }
+                if j - i == 1 {
+                    let mut v = ridges[i].0;
                     v[D - 1] = p;
                     if let Some(f) = make_facet(points, v, &interior, scale) {
                         new_facets.push(f);
                     }
                 }
+                i = j;
             }
             // Remove visible facets (descending indices so swap_remove keeps the others valid).
             visible.sort_unstable_by(|a, b| b.cmp(a));
             for &fi in &visible {
                 facets.swap_remove(fi);
             }
-            facets.extend(new_facets);
+            facets.extend_from_slice(&new_facets);
         }
         Ok(Self { facets, interior })
     }

@@ -130,8 +130,8 @@ impl Default for PlanOptions<'_> {
             table: None,
             camera: None,
             reachable: None,
-            max_epsilon_evaluations: 12,
-            max_grasps: 10,
+            max_epsilon_evaluations: 6,
+            max_grasps: 6,
             weights: Weights::default(),
         }
     }
@@ -484,11 +484,20 @@ pub fn plan_grasps(
             }
         }
     }
-    // ε for the best candidates by the secondary criteria.
+    // ε for the best candidates by the secondary criteria, the best of each face pair first (diversity),
+    // then the next best overall.
     candidates.sort_by(|a, b| b.pre_score.total_cmp(&a.pre_score));
+    let mut seen_pairs = std::collections::BTreeSet::new();
+    let (mut first, mut rest): (Vec<Candidate>, Vec<Candidate>) = (Vec::new(), Vec::new());
+    for c in candidates {
+        let mut key = [c.grasp.contacts[0].face, c.grasp.contacts[1].face];
+        key.sort_unstable();
+        if seen_pairs.insert(key) { first.push(c) } else { rest.push(c) }
+    }
+    first.extend(rest);
     let mut grasps = Vec::new();
     let mut evaluations = 0;
-    for cand in candidates.into_iter().take(options.max_epsilon_evaluations.max(options.max_grasps)) {
+    for cand in first.into_iter().take(options.max_epsilon_evaluations.max(options.max_grasps)) {
         let mut g = cand.grasp;
         evaluations += 1;
         g.epsilon = quality::epsilon(&g.contacts, options.friction, options.pyramid_edges, &com, lambda);

@@ -544,8 +544,9 @@ pub fn marks_visible(
     (0..4).all(|a| (a + 1..4).all(|b| (pixels[a] - pixels[b]).norm() >= cam.min_mark_separation))
 }
 
-/// The quality of a given grasp pose (e.g. the pose actually reached after servoing): each pad is closed along
-/// ∓y onto the first face it meets; the contact patch is the pad footprint clipped to that face. ε and the
+/// The quality of a given grasp pose (e.g. the pose actually reached after servoing): each pad presses along ∓y
+/// on the face where the closing axis through the gripper's origin leaves the solid on its side (the nearest
+/// face facing the pad); the contact patch is the pad footprint clipped to that face. ε and the
 /// score are 0 when a pad misses the object, when the opening is out of the jaw range, or when the squeeze
 /// direction at a contact leaves the friction cone (angle to the face's inward normal above atan μ).
 pub fn evaluate_grasp(
@@ -569,8 +570,9 @@ pub fn evaluate_grasp(
     let mut in_cones = true;
     let mut ts = [0.0; 2];
     for (s, sign) in [(0usize, 1.0), (1, -1.0)] {
-        // The pad on the `sign` side moves along −sign·y; the face it meets first: among faces facing it
-        // (n · sign y > 0) whose projected polygon contains the pad centre, the one with the largest sign·t.
+        // The pad on the `sign` side presses along −sign·y on the face through which the closing axis leaves
+        // the solid on that side: among faces facing the pad (n · sign y > 0) whose projection contains the pad
+        // centre and which lie on that side of the origin (sign·t ≥ 0), the nearest one.
         let mut best: Option<(usize, f64)> = None;
         for f in 0..object.faces().len() {
             let n = object.face_normal(f);
@@ -587,7 +589,10 @@ pub fn evaluate_grasp(
                 continue;
             }
             let t = (object.face_offset(f) - n.dot(&o)) / n.dot(&y);
-            if best.is_none_or(|(_, bt)| sign * t > sign * bt) {
+            if sign * t < -1e-9 {
+                continue;
+            }
+            if best.is_none_or(|(_, bt)| sign * t < sign * bt) {
                 best = Some((f, t));
             }
         }

@@ -203,6 +203,11 @@ impl<const D: usize> Hull<D> {
     /// The convex hull of `points`. Points within `tolerance` (in the points' units; `0` picks
     /// `1e-10 ×` the largest coordinate magnitude) outside the current hull are treated as on it.
     pub fn new(points: &[[f64; D]], tolerance: f64) -> Result<Self, HullError> {
+        Self::build(points, tolerance, true)
+    }
+
+    /// [`Self::new`], optionally without the fast adjacency path (for testing the two against each other).
+    fn build(points: &[[f64; D]], tolerance: f64, fast: bool) -> Result<Self, HullError> {
         if points.iter().flatten().any(|v| !v.is_finite()) {
             return Err(HullError::NonFinite);
         }
@@ -233,6 +238,9 @@ impl<const D: usize> Hull<D> {
         let mut order: Vec<usize> = (0..points.len()).filter(|k| !simplex.contains(k)).collect();
         let d2 = |k: usize| (0..D).map(|i| (points[k][i] - interior[i]).powi(2)).sum::<f64>();
         order.sort_by(|&a, &b| d2(b).total_cmp(&d2(a)));
+        if fast && let Some(facets) = build_adjacent(points, &facets, &order, &interior, tol) {
+            return Ok(Self { facets, interior });
+        }
         let mut ridges: Vec<([usize; D], usize)> = Vec::new();
         let mut visible: Vec<usize> = Vec::new();
         let mut new_facets: Vec<Facet<D>> = Vec::new();
@@ -295,6 +303,230 @@ impl<const D: usize> Hull<D> {
     pub fn depth(&self, x: &[f64; D]) -> f64 {
         self.facets.iter().map(|f| f.offset - dot(&f.normal, x)).fold(f64::INFINITY, f64::min)
     }
+}
+
+/// A facet with its neighbours: `neighbors[k]` is the facet across the ridge opposite `vertices[k]`.
+#[derive(Clone, Copy)]
+struct Node<const D: usize> {
+    vertices: [usize; D],
+    neighbors: [usize; D],
+    normal: [f64; D],
+    offset: f64,
+    alive: bool,
+}
+
+/// Beneath–beyond with facet adjacency: the horizon is read off the neighbours of the visible facets and each
+/// new facet's hyperplane comes from the pencil of the two facets at its horizon ridge,
+/// `n ∝ −dist_G n_F + dist_F n_G` (O(D) per facet, oriented outwards by construction). Returns `None` when the
+/// horizon is not a closed manifold (a tolerance-induced degeneracy); the caller then uses the simple method.
+fn build_adjacent<const D: usize>(
+    points: &[[f64; D]],
+    initial: &[Facet<D>],
+    order: &[usize],
+    interior: &[f64; D],
+    tol: f64,
+) -> Option<Vec<Facet<D>>> {
+    if points.len() > 128 {
+        return None;
+    }
+    let mut nodes: Vec<Node<D>> = Vec::with_capacity(1024);
+    // Initial simplex: facet i omits simplex vertex s_i; it meets facet j across the ridge omitting s_i, s_j.
+    let all: Vec<usize> = {
+        let mut v: Vec<usize> = initial.iter().flat_map(|f| f.vertices).collect();
+        v.sort_unstable();
+        v.dedup();
+        v
+    };
+    let omitted =
+        |f: &Facet<D>| *all.iter().find(|v| !f.vertices.contains(v)).expect("simplex facet omits one vertex");
+    for f in initial {
+        let mut neighbors = [usize::MAX; D];
+        for (k, v) in f.vertices.iter().enumerate() {
+            neighbors[k] = initial.iter().position(|g| omitted(g) == *v)?;
+        }
+        nodes.push(Node { vertices: f.vertices, neighbors, normal: f.normal, offset: f.offset, alive: true });
+    }
+    let mut free: Vec<usize> = Vec::new();
+    // Conflict lists (Quickhull): each point outside the hull waits in the outside set of one facet it sees.
+    let mut outside: Vec<Vec<usize>> = vec![Vec::new(); nodes.len()];
+    for &p in order {
+        if let Some(i) = (0..nodes.len()).find(|&i| dot(&nodes[i].normal, &points[p]) - nodes[i].offset > tol)
+        {
+            outside[i].push(p);
+        }
+    }
+    let mut is_visible: Vec<bool> = vec![false; nodes.len()];
+    let mut dist: Vec<f64> = vec![0.0; nodes.len()];
+    let mut visible: Vec<usize> = Vec::new();
+    let mut stack: Vec<usize> = Vec::new();
+    let mut created: Vec<usize> = Vec::new();
+    let mut orphans: Vec<usize> = Vec::new();
+    // (the D − 2 vertex set as a bit mask, facet, slot): point indices are below 128 on this path.
+    let mut keys: Vec<(u128, usize, usize)> = Vec::new();
+    let mut table: Vec<(u128, usize, usize)> = Vec::new();
+    let mut seen: Vec<u32> = vec![0; nodes.len()];
+    let mut stamp = 0u32;
+    let mut cursor = 0usize;
+    // The next facet with a non-empty outside set; its furthest point.
+    while let Some(start) = (0..nodes.len())
+        .map(|k| (cursor + k) % nodes.len())
+        .find(|&i| nodes[i].alive && !outside[i].is_empty())
+    {
+        cursor = start;
+        let p = *outside[start]
+            .iter()
+            .max_by(|&&a, &&b| {
+                let n = &nodes[start];
+                (dot(&n.normal, &points[a]) - n.offset).total_cmp(&(dot(&n.normal, &points[b]) - n.offset))
+            })
+            .expect("non-empty");
+        let q = &points[p];
+        // Visible facets: flood fill from `start` over neighbours.
+        stamp += 1;
+        visible.clear();
+        stack.clear();
+        stack.push(start);
+        seen[start] = stamp;
+        while let Some(f) = stack.pop() {
+            let d = dot(&nodes[f].normal, q) - nodes[f].offset;
+            dist[f] = d;
+            if d > tol {
+                visible.push(f);
+                is_visible[f] = true;
+                for k in 0..D {
+                    let g = nodes[f].neighbors[k];
+                    if seen[g] != stamp {
+                        seen[g] = stamp;
+                        stack.push(g);
+                    }
+                }
+            }
+        }
+        if visible.is_empty() {
+            // Cannot happen (p was outside `start`), but never loop forever.
+            outside[start].retain(|&x| x != p);
+            continue;
+        }
+        created.clear();
+        keys.clear();
+        for vi in 0..visible.len() {
+            let f = visible[vi];
+            for k in 0..D {
+                let g = nodes[f].neighbors[k];
+                if is_visible[g] {
+                    continue;
+                }
+                // Horizon ridge: F's vertices without vertices[k]; the new facet puts p in slot k.
+                let (df, dg) = (dist[f], dist[g]);
+                let (a, b) = (-dg, df);
+                let mut normal = [0.0; D];
+                for c in 0..D {
+                    normal[c] = a * nodes[f].normal[c] + b * nodes[g].normal[c];
+                }
+                let mut offset = a * nodes[f].offset + b * nodes[g].offset;
+                let len = dot(&normal, &normal).sqrt();
+                if !(len > 0.0 && len.is_finite()) {
+                    return None;
+                }
+                for v in normal.iter_mut() {
+                    *v /= len;
+                }
+                offset /= len;
+                let mut vertices = nodes[f].vertices;
+                vertices[k] = p;
+                let mut neighbors = [usize::MAX; D];
+                neighbors[k] = g;
+                let node = Node { vertices, neighbors, normal, offset, alive: true };
+                let id = if let Some(id) = free.pop() {
+                    nodes[id] = node;
+                    id
+                } else {
+                    nodes.push(node);
+                    is_visible.push(false);
+                    dist.push(0.0);
+                    seen.push(0);
+                    outside.push(Vec::new());
+                    nodes.len() - 1
+                };
+                // G now meets the new facet instead of F.
+                let slot = nodes[g].neighbors.iter().position(|&x| x == f)?;
+                nodes[g].neighbors[slot] = id;
+                created.push(id);
+                for j in 0..D {
+                    if j == k {
+                        continue;
+                    }
+                    let mut key = 0u128;
+                    for (jj, &v) in vertices.iter().enumerate() {
+                        if jj != j && jj != k {
+                            key |= 1u128 << v;
+                        }
+                    }
+                    keys.push((key, id, j));
+                }
+            }
+        }
+        // New facets meet each other across ridges that contain p: match equal keys, exactly in pairs, in an
+        // open-addressing table (a key is a non-empty vertex set, so 0 marks an empty slot).
+        let cap = (2 * keys.len()).next_power_of_two().max(16);
+        table.clear();
+        table.resize(cap, (0, usize::MAX, 0));
+        let shift = 64 - cap.trailing_zeros();
+        for &(key, f, slot) in &keys {
+            let h = ((key as u64) ^ ((key >> 64) as u64)).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+            let mut at = (h >> shift) as usize;
+            loop {
+                let e = table[at];
+                if e.0 == 0 {
+                    table[at] = (key, f, slot);
+                    break;
+                }
+                if e.0 == key {
+                    if e.1 == usize::MAX {
+                        return None; // a third facet on this ridge: not a manifold horizon
+                    }
+                    nodes[e.1].neighbors[e.2] = f;
+                    nodes[f].neighbors[slot] = e.1;
+                    table[at].1 = usize::MAX;
+                    break;
+                }
+                at = (at + 1) & (cap - 1);
+            }
+        }
+        if table.iter().any(|e| e.0 != 0 && e.1 != usize::MAX) {
+            return None; // an unmatched ridge
+        }
+        // Retire the visible facets; hand their outside points to the new facets (or drop them: inside).
+        orphans.clear();
+        for &f in &visible {
+            nodes[f].alive = false;
+            is_visible[f] = false;
+            orphans.append(&mut outside[f]);
+        }
+        for &x in &orphans {
+            if x == p {
+                continue;
+            }
+            if let Some(&c) =
+                created.iter().find(|&&c| dot(&nodes[c].normal, &points[x]) - nodes[c].offset > tol)
+            {
+                outside[c].push(x);
+            }
+        }
+        free.extend(visible.iter().copied());
+    }
+    let _ = interior;
+    Some(
+        nodes
+            .iter()
+            .filter(|n| n.alive)
+            .map(|n| {
+                let mut vertices = n.vertices;
+                vertices.sort_unstable();
+                Facet { vertices, normal: n.normal, offset: n.offset }
+            })
+            .collect(),
+    )
 }
 
 #[cfg(test)]
@@ -385,5 +617,31 @@ mod tests {
         let h = Hull::<3>::new(&cube, 0.0).unwrap();
         assert_eq!(h.facets.len(), 12);
         check_supporting(&h, &cube);
+    }
+
+    #[test]
+    fn fast_and_simple_paths_agree() {
+        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        for n in [20usize, 64, 100] {
+            let pts: Vec<[f64; 6]> =
+                (0..n).map(|_| std::array::from_fn(|_| rng.random_range(-1.0..1.0))).collect();
+            let a = Hull::build(&pts, 0.0, true).unwrap();
+            let b = Hull::build(&pts, 0.0, false).unwrap();
+            check_supporting(&a, &pts);
+            check_supporting(&b, &pts);
+            // Random points are in general position: the same simplicial facets either way.
+            let key = |h: &Hull<6>| {
+                let mut v: Vec<[usize; 6]> = h.facets.iter().map(|f| f.vertices).collect();
+                v.sort_unstable();
+                v
+            };
+            assert_eq!(key(&a), key(&b), "n = {n}");
+            assert!((a.depth(&[0.0; 6]) - b.depth(&[0.0; 6])).abs() < 1e-12);
+        }
+        // More than 128 points: the simple path, still exact.
+        let pts: Vec<[f64; 6]> =
+            (0..150).map(|_| std::array::from_fn(|_| rng.random_range(-1.0..1.0))).collect();
+        let h = Hull::new(&pts, 0.0).unwrap();
+        check_supporting(&h, &pts);
     }
 }

@@ -366,13 +366,12 @@ fn build_adjacent<const D: usize>(
     let mut table: Vec<(u128, usize, usize)> = Vec::new();
     let mut seen: Vec<u32> = vec![0; nodes.len()];
     let mut stamp = 0u32;
-    let mut cursor = 0usize;
-    // The next facet with a non-empty outside set; its furthest point.
-    while let Some(start) = (0..nodes.len())
-        .map(|k| (cursor + k) % nodes.len())
-        .find(|&i| nodes[i].alive && !outside[i].is_empty())
-    {
-        cursor = start;
+    // Facets that may have a non-empty outside set (stale entries are skipped when popped).
+    let mut pending: Vec<usize> = (0..nodes.len()).filter(|&i| !outside[i].is_empty()).collect();
+    while let Some(start) = pending.pop() {
+        if !nodes[start].alive || outside[start].is_empty() {
+            continue;
+        }
         let p = *outside[start]
             .iter()
             .max_by(|&&a, &&b| {
@@ -405,6 +404,7 @@ fn build_adjacent<const D: usize>(
         if visible.is_empty() {
             // Cannot happen (p was outside `start`), but never loop forever.
             outside[start].retain(|&x| x != p);
+            pending.push(start);
             continue;
         }
         created.clear();
@@ -472,6 +472,7 @@ fn build_adjacent<const D: usize>(
         table.clear();
         table.resize(cap, (0, usize::MAX, 0));
         let shift = 64 - cap.trailing_zeros();
+        let mut matched = 0usize;
         for &(key, f, slot) in &keys {
             let h = ((key as u64) ^ ((key >> 64) as u64)).wrapping_mul(0x9E37_79B9_7F4A_7C15);
             let mut at = (h >> shift) as usize;
@@ -488,12 +489,13 @@ fn build_adjacent<const D: usize>(
                     nodes[e.1].neighbors[e.2] = f;
                     nodes[f].neighbors[slot] = e.1;
                     table[at].1 = usize::MAX;
+                    matched += 1;
                     break;
                 }
                 at = (at + 1) & (cap - 1);
             }
         }
-        if table.iter().any(|e| e.0 != 0 && e.1 != usize::MAX) {
+        if 2 * matched != keys.len() {
             return None; // an unmatched ridge
         }
         // Retire the visible facets; hand their outside points to the new facets (or drop them: inside).
@@ -510,6 +512,9 @@ fn build_adjacent<const D: usize>(
             if let Some(&c) =
                 created.iter().find(|&&c| dot(&nodes[c].normal, &points[x]) - nodes[c].offset > tol)
             {
+                if outside[c].is_empty() {
+                    pending.push(c);
+                }
                 outside[c].push(x);
             }
         }

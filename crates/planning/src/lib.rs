@@ -130,8 +130,8 @@ impl Default for PlanOptions<'_> {
             table: None,
             camera: None,
             reachable: None,
-            max_epsilon_evaluations: 6,
-            max_grasps: 6,
+            max_epsilon_evaluations: 10,
+            max_grasps: 10,
             weights: Weights::default(),
         }
     }

@@ -1,0 +1,43 @@
+//! CPU time of `plan_grasps` per object (user + system time from /proc, so it is not inflated by other
+//! processes on a loaded machine): `cargo run --release -p servograsp-planning --example plan_profile`.
+use geometry::polyhedron::{BUILTIN_NAMES, Polyhedron};
+use planning::{Gripper, PlanOptions, plan_grasps};
+
+fn cpu_seconds() -> f64 {
+    let s = std::fs::read_to_string("/proc/self/stat").expect("Linux /proc");
+    let f: Vec<&str> = s.rsplit(')').next().unwrap_or("").split_whitespace().collect();
+    (f[11].parse::<f64>().unwrap_or(0.0) + f[12].parse::<f64>().unwrap_or(0.0)) / 100.0
+}
+
+fn main() {
+    let profile: Vec<[f64; 2]> = (0..198)
+        .map(|k| {
+            let t = std::f64::consts::TAU * k as f64 / 198.0;
+            [0.03 * t.cos(), 0.03 * (1.0 + t.sin())]
+        })
+        .collect();
+    let mut objects: Vec<(String, Polyhedron)> =
+        BUILTIN_NAMES.iter().map(|n| (n.to_string(), Polyhedron::builtin(n).unwrap())).collect();
+    objects.push(("prism-200-faces".into(), Polyhedron::prism(&profile, 0.05).unwrap()));
+    let gripper = Gripper::default();
+    let options = PlanOptions::default();
+    println!("| object | faces | CPU ms per plan | samples | epsilon evaluations | grasps | best epsilon |");
+    println!("|---|---|---|---|---|---|---|");
+    for (name, object) in &objects {
+        let reps = 40;
+        let c0 = cpu_seconds();
+        let mut plan = plan_grasps(object, &gripper, &options).unwrap();
+        for _ in 1..reps {
+            plan = plan_grasps(object, &gripper, &options).unwrap();
+        }
+        let ms = (cpu_seconds() - c0) / reps as f64 * 1e3;
+        println!(
+            "| {name} | {} | {ms:.1} | {} | {} | {} | {:.4} |",
+            object.faces().len(),
+            plan.samples,
+            plan.epsilon_evaluations,
+            plan.grasps.len(),
+            plan.grasps.first().map_or(0.0, |g| g.epsilon)
+        );
+    }
+}

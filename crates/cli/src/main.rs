@@ -10,6 +10,7 @@ mod io;
 mod run;
 mod pose;
 mod step;
+mod plan;
 
 use clap::{Parser, Subcommand};
 use error::CliError;
@@ -34,6 +35,8 @@ enum Command {
     Calibrate(calibrate::CalibrateArgs),
     /// One servo step: measured marks, goal image, intrinsics guess and previous state in (JSON), twist out.
     Step(step::StepArgs),
+    /// Plan grasps of a polyhedral object off line (gripper frame at the grasp, in the object frame).
+    Plan(plan::PlanArgs),
 }
 
 fn main() {
@@ -44,6 +47,7 @@ fn main() {
         Command::Pose(args) => pose::run(args),
         Command::Calibrate(args) => calibrate::run(args),
         Command::Step(args) => step::run(args),
+        Command::Plan(args) => plan::run(args),
     };
     if let Err(e) = result {
         eprintln!("servograsp: {e}");

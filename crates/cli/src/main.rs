@@ -5,6 +5,9 @@
 
 mod error;
 mod io;
+mod marks;
+mod render;
+mod track;
 
 use clap::{Parser, Subcommand};
 use error::CliError;
@@ -18,11 +21,22 @@ struct Cli {
 }
 
 #[derive(Subcommand)]
-enum Command {}
+enum Command {
+    /// Find the gripper's white marks in one image.
+    Marks(marks::MarksArgs),
+    /// Follow the marks through a sequence of images, one JSON line per frame.
+    Track(track::TrackArgs),
+    /// Render the default simulated scene to an image file.
+    Render(render::RenderArgs),
+}
 
 fn main() {
     let cli = Cli::parse();
-    let result: Result<(), CliError> = match cli.command {};
+    let result: Result<(), CliError> = match cli.command {
+        Command::Marks(a) => marks::run(a),
+        Command::Track(a) => track::run(a),
+        Command::Render(a) => render::run(a),
+    };
     if let Err(e) = result {
         eprintln!("servograsp: {e}");
         std::process::exit(e.exit_code());

@@ -220,7 +220,7 @@ pub fn default_scene() -> DefaultScene {
     let intrinsics = Intrinsics::centred(800.0, 640, 480);
     // Camera looking down at the table origin from (0, -0.45, 0.8): x right, y down in the image.
     let eye = Point3::new(0.0, -0.45, 0.8);
-    let target = Point3::new(0.0, 0.0, 0.05);
+    let target = Point3::new(0.0, 0.0, 0.17);
     let world_T_camera = look_at(&eye, &target, &Vec3::z());
     let mut scene = Scene::empty(intrinsics, world_T_camera.inverse(), 25.0);
     scene.light = Light { direction: Vec3::new(0.4, -0.3, 1.0), intensity: 150.0, ambient: 50.0 };

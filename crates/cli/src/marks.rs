@@ -1,0 +1,84 @@
+//! `servograsp marks`: find the gripper's white marks in one image.
+
+use crate::error::CliError;
+use crate::io::print_json;
+use vision::GrayImage;
+use vision::marks::{Detector, MarkConfig, MarkError, select_alike};
+
+/// Find mark-like blobs (bright disks) in an image file (PNG, JPEG, PGM/PPM).
+#[derive(clap::Args, Debug)]
+pub struct MarksArgs {
+    /// The image file.
+    #[arg(long)]
+    pub image: String,
+    /// Return the N blobs that best fit a set of alike marks (exit 3 if there are none).
+    #[arg(long)]
+    pub expect: Option<usize>,
+    #[command(flatten)]
+    pub detection: DetectionArgs,
+}
+
+/// Detection parameters shared by `marks` and `track`.
+#[derive(clap::Args, Debug, Clone)]
+pub struct DetectionArgs {
+    /// Smallest mark radius, pixels.
+    #[arg(long, default_value_t = MarkConfig::default().min_radius)]
+    pub min_radius: f64,
+    /// Largest mark radius, pixels.
+    #[arg(long, default_value_t = MarkConfig::default().max_radius)]
+    pub max_radius: f64,
+    /// Least contrast of a mark over its surroundings, gray levels.
+    #[arg(long, default_value_t = MarkConfig::default().min_contrast)]
+    pub min_contrast: f64,
+}
+
+impl DetectionArgs {
+    /// The mark configuration, validated.
+    pub fn config(&self) -> Result<MarkConfig, CliError> {
+        let cfg = MarkConfig {
+            min_radius: self.min_radius,
+            max_radius: self.max_radius,
+            min_contrast: self.min_contrast,
+            ..MarkConfig::default()
+        };
+        cfg.validate().map_err(|e| {
+            CliError::BadInput(format!("{e}; check --min-radius, --max-radius, --min-contrast"))
+        })?;
+        Ok(cfg)
+    }
+}
+
+/// Reads an image, mapping its errors to bad input.
+pub fn open_image(path: &str) -> Result<GrayImage, CliError> {
+    GrayImage::open(path).map_err(|e| CliError::BadInput(format!("{e}")))
+}
+
+/// Maps a selection failure to exit code 3 with the reason.
+pub fn selection_failed(e: MarkError, path: &str) -> CliError {
+    CliError::Failed(format!("{path}: {e}"))
+}
+
+#[derive(serde::Serialize)]
+struct Output {
+    marks: Vec<[f64; 2]>,
+    areas: Vec<f64>,
+}
+
+/// Runs the subcommand.
+pub fn run(args: MarksArgs) -> Result<(), CliError> {
+    let cfg = args.detection.config()?;
+    let img = open_image(&args.image)?;
+    let mut det = Detector::new(&cfg).map_err(|e| CliError::BadInput(e.to_string()))?;
+    let mut blobs = det.detect(&img).to_vec();
+    if let Some(n) = args.expect {
+        if n == 0 {
+            return Err(CliError::field("--expect", "must be at least 1"));
+        }
+        blobs = select_alike(&blobs, n).map_err(|e| selection_failed(e, &args.image))?;
+    }
+    let out = Output {
+        marks: blobs.iter().map(|b| [b.centre.x, b.centre.y]).collect(),
+        areas: blobs.iter().map(|b| b.area).collect(),
+    };
+    print_json(&out)
+}

@@ -1,0 +1,132 @@
+//! `servograsp render`, `marks` and `track` end to end on rendered frames, and their bad-input cases.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_servograsp"))
+}
+
+fn tmpdir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("servograsp-cli-{name}-{}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn run(args: &[&str]) -> Output {
+    bin().args(args).output().unwrap()
+}
+
+fn json(out: &Output) -> serde_json::Value {
+    assert!(out.status.success(), "stderr: {}", String::from_utf8_lossy(&out.stderr));
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
+fn points(v: &serde_json::Value) -> Vec<[f64; 2]> {
+    v.as_array().unwrap().iter().map(|p| [p[0].as_f64().unwrap(), p[1].as_f64().unwrap()]).collect()
+}
+
+fn assert_bad(out: &Output, code: i32) {
+    assert_eq!(out.status.code(), Some(code), "stderr: {}", String::from_utf8_lossy(&out.stderr));
+    assert!(out.stdout.is_empty());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(err.trim_end().lines().count(), 1, "stderr: {err}");
+}
+
+fn render(dir: &Path, name: &str, seed: u64) -> Vec<[f64; 2]> {
+    let p = dir.join(name);
+    let out = run(&["render", "--out", p.to_str().unwrap(), "--seed", &seed.to_string(), "--noise", "3"]);
+    points(&json(&out)["marks"])
+}
+
+#[test]
+fn marks_finds_the_rendered_marks_at_their_analytic_centres() {
+    let dir = tmpdir("marks");
+    let truth = render(&dir, "f.png", 1);
+    let img = dir.join("f.png");
+    let out = json(&run(&["marks", "--image", img.to_str().unwrap(), "--expect", "4"]));
+    let found = points(&out["marks"]);
+    assert_eq!(found.len(), 4);
+    assert_eq!(out["areas"].as_array().unwrap().len(), 4);
+    for t in &truth {
+        let d = found.iter().map(|f| (f[0] - t[0]).hypot(f[1] - t[1])).fold(f64::INFINITY, f64::min);
+        assert!(d < 0.1, "mark {t:?} found {d} px off");
+    }
+    // Too many expected: exit 3 with the reason.
+    let out = run(&["marks", "--image", img.to_str().unwrap(), "--expect", "7"]);
+    assert_bad(&out, 3);
+    assert!(String::from_utf8_lossy(&out.stderr).contains("expected 7"));
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn track_keeps_each_mark_in_its_place_and_labels_with_a_model() {
+    let dir = tmpdir("track");
+    let mut truths = Vec::new();
+    for i in 0..3 {
+        truths.push(render(&dir, &format!("frame{i}.png"), 10 + i));
+    }
+    let pattern = format!("{}/frame*.png", dir.display());
+    let model = dir.join("model.json");
+    let marks: Vec<String> =
+        [[-0.03, -0.02, -0.031], [0.04, -0.01, -0.031], [-0.005, 0.03, -0.031], [0.01, 0.0, -0.081]]
+            .iter()
+            .map(|m| format!("[{}, {}, {}]", m[0], m[1], m[2]))
+            .collect();
+    std::fs::write(
+        &model,
+        format!(
+            r#"{{"intrinsics": {{"fx": 800, "fy": 800, "cx": 319.5, "cy": 239.5}}, "marks": [{}]}}"#,
+            marks.join(",")
+        ),
+    )
+    .unwrap();
+    let out = run(&["track", "--images", &pattern, "--model", model.to_str().unwrap()]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let text = String::from_utf8(out.stdout).unwrap();
+    let lines: Vec<serde_json::Value> = text.lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    assert_eq!(lines.len(), 3);
+    for (i, l) in lines.iter().enumerate() {
+        assert_eq!(l["frame"], format!("frame{i}.png"));
+        let got = points(&l["marks"]);
+        // With the model, mark j of the output is B_j, which the renderer lists in the same order.
+        for (g, t) in got.iter().zip(&truths[i]) {
+            assert!((g[0] - t[0]).hypot(g[1] - t[1]) < 0.1, "frame {i}: {g:?} vs {t:?}");
+        }
+    }
+    // Bad inputs: no file matches; a typo in the model.
+    assert_bad(&run(&["track", "--images", &format!("{}/none*.png", dir.display())]), 2);
+    std::fs::write(&model, r#"{"intrinsics": {"fx": 800, "fy": 800, "cx": 319.5, "cy": 239.5}, "mark": []}"#)
+        .unwrap();
+    let out = run(&["track", "--images", &pattern, "--model", model.to_str().unwrap()]);
+    assert_bad(&out, 2);
+    assert!(String::from_utf8_lossy(&out.stderr).contains("mark"));
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn unreadable_empty_and_invalid_inputs_are_clear_errors() {
+    let dir = tmpdir("bad");
+    let missing = dir.join("missing.png");
+    assert_bad(&run(&["marks", "--image", missing.to_str().unwrap()]), 2);
+    let garbage = dir.join("garbage.png");
+    std::fs::write(&garbage, b"not an image").unwrap();
+    let out = run(&["marks", "--image", garbage.to_str().unwrap()]);
+    assert_bad(&out, 2);
+    assert!(String::from_utf8_lossy(&out.stderr).contains("garbage.png"));
+    let empty = dir.join("empty.pgm");
+    std::fs::write(&empty, b"").unwrap();
+    assert_bad(&run(&["marks", "--image", empty.to_str().unwrap()]), 2);
+    // A blank image: no marks, and with --expect a task failure (exit 3).
+    let blank = dir.join("blank.pgm");
+    let mut pgm = b"P5\n64 48\n255\n".to_vec();
+    pgm.extend(std::iter::repeat_n(40u8, 64 * 48));
+    std::fs::write(&blank, &pgm).unwrap();
+    let out = json(&run(&["marks", "--image", blank.to_str().unwrap()]));
+    assert!(out["marks"].as_array().unwrap().is_empty());
+    assert_bad(&run(&["marks", "--image", blank.to_str().unwrap(), "--expect", "4"]), 3);
+    assert_bad(&run(&["marks", "--image", blank.to_str().unwrap(), "--min-radius=-1"]), 2);
+    assert_bad(&run(&["render", "--out", dir.join("x.png").to_str().unwrap(), "--noise=-2"]), 2);
+    assert_bad(&run(&["render", "--out", "/nonexistent-dir/x.png"]), 2);
+    std::fs::remove_dir_all(&dir).ok();
+}

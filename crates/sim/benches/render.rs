@@ -4,21 +4,72 @@ use criterion::{Criterion, criterion_group, criterion_main};
 use sim::render::{RenderOptions, Renderer, default_scene};
 use std::hint::black_box;
 
-fn bench(c: &mut Criterion) {
+fn bench<M: criterion::measurement::Measurement + 'static>(c: &mut Criterion<M>, tag: &str) {
     let scene = default_scene().scene;
     let mut r = Renderer::new();
     let mut seed = 0;
-    c.bench_function("render_default_640x480_noise5", |b| {
+    c.bench_function(&format!("{tag}/render_default_640x480_noise5"), |b| {
         b.iter(|| {
             seed += 1;
             let opts = RenderOptions { noise_sigma: 5.0, seed, ..Default::default() };
             black_box(r.render_gray(black_box(&scene), &opts).unwrap().data()[0])
         })
     });
-    c.bench_function("render_default_640x480_no_noise", |b| {
+    c.bench_function(&format!("{tag}/render_default_640x480_no_noise"), |b| {
         b.iter(|| black_box(r.render_gray(black_box(&scene), &RenderOptions::default()).unwrap().data()[0]))
     });
 }
 
-criterion_group!(benches, bench);
-criterion_main!(benches);
+/// Criterion measurement of this thread's CPU time (`/proc/thread-self/schedstat`, nanoseconds): on a
+/// shared machine it excludes the time other processes hold the core, which wall time does not.
+struct CpuTime;
+
+fn thread_cpu_ns() -> u64 {
+    std::fs::read_to_string("/proc/thread-self/schedstat")
+        .ok()
+        .and_then(|s| s.split_whitespace().next().and_then(|v| v.parse().ok()))
+        .unwrap_or(0)
+}
+
+impl criterion::measurement::Measurement for CpuTime {
+    type Intermediate = u64;
+    type Value = u64;
+    fn start(&self) -> u64 {
+        thread_cpu_ns()
+    }
+    fn end(&self, i: u64) -> u64 {
+        thread_cpu_ns().saturating_sub(i)
+    }
+    fn add(&self, a: &u64, b: &u64) -> u64 {
+        a + b
+    }
+    fn zero(&self) -> u64 {
+        0
+    }
+    fn to_f64(&self, v: &u64) -> f64 {
+        *v as f64
+    }
+    fn formatter(&self) -> &dyn criterion::measurement::ValueFormatter {
+        criterion::measurement::WallTime.formatter()
+    }
+}
+
+fn cpu() -> Criterion<CpuTime> {
+    Criterion::default().with_measurement(CpuTime)
+}
+
+fn bench_wall(c: &mut Criterion) {
+    bench(c, "wall");
+}
+
+fn bench_cpu(c: &mut Criterion<CpuTime>) {
+    bench(c, "cpu");
+}
+
+criterion_group!(wall, bench_wall);
+criterion_group! {
+    name = cpu_time;
+    config = cpu();
+    targets = bench_cpu
+}
+criterion_main!(wall, cpu_time);

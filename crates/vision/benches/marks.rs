@@ -40,20 +40,20 @@ fn frame(centres: &[(f64, f64)], sigma: f64, seed: u64) -> GrayImage {
     img
 }
 
-fn bench(c: &mut Criterion) {
+fn bench<M: criterion::measurement::Measurement + 'static>(c: &mut Criterion<M>, tag: &str) {
     let a = [(250.3, 180.6), (390.7, 190.2), (320.1, 300.9), (300.5, 240.4)];
     let b: Vec<(f64, f64)> = a.iter().map(|&(u, v)| (u + 1.3, v - 0.8)).collect();
     let (fa, fb) = (frame(&a, 5.0, 1), frame(&b, 5.0, 2));
     let cfg = MarkConfig::default();
     let mut det = Detector::new(&cfg).unwrap();
     assert_eq!(select_alike(det.detect(&fa), 4).unwrap().len(), 4);
-    c.bench_function("detect_640x480_4_marks", |bch| {
+    c.bench_function(&format!("{tag}/detect_640x480_4_marks"), |bch| {
         bch.iter(|| black_box(det.detect(black_box(&fa)).len()))
     });
     let initial = select_alike(det.detect(&fa), 4).unwrap();
     let mut tracker = Tracker::new(&initial, &cfg).unwrap();
     let mut flip = false;
-    c.bench_function("track_4_marks", |bch| {
+    c.bench_function(&format!("{tag}/track_4_marks"), |bch| {
         bch.iter(|| {
             flip = !flip;
             let img = if flip { &fb } else { &fa };
@@ -62,10 +62,61 @@ fn bench(c: &mut Criterion) {
         })
     });
     let predicted: Vec<Point2> = initial.iter().map(|b| b.centre).collect();
-    c.bench_function("track_4_marks_predicted", |bch| {
+    c.bench_function(&format!("{tag}/track_4_marks_predicted"), |bch| {
         bch.iter(|| black_box(tracker.update(black_box(&fa), Some(&predicted)).iter().flatten().count()))
     });
 }
 
-criterion_group!(benches, bench);
-criterion_main!(benches);
+/// Criterion measurement of this thread's CPU time (`/proc/thread-self/schedstat`, nanoseconds): on a
+/// shared machine it excludes the time other processes hold the core, which wall time does not.
+struct CpuTime;
+
+fn thread_cpu_ns() -> u64 {
+    std::fs::read_to_string("/proc/thread-self/schedstat")
+        .ok()
+        .and_then(|s| s.split_whitespace().next().and_then(|v| v.parse().ok()))
+        .unwrap_or(0)
+}
+
+impl criterion::measurement::Measurement for CpuTime {
+    type Intermediate = u64;
+    type Value = u64;
+    fn start(&self) -> u64 {
+        thread_cpu_ns()
+    }
+    fn end(&self, i: u64) -> u64 {
+        thread_cpu_ns().saturating_sub(i)
+    }
+    fn add(&self, a: &u64, b: &u64) -> u64 {
+        a + b
+    }
+    fn zero(&self) -> u64 {
+        0
+    }
+    fn to_f64(&self, v: &u64) -> f64 {
+        *v as f64
+    }
+    fn formatter(&self) -> &dyn criterion::measurement::ValueFormatter {
+        criterion::measurement::WallTime.formatter()
+    }
+}
+
+fn cpu() -> Criterion<CpuTime> {
+    Criterion::default().with_measurement(CpuTime)
+}
+
+fn bench_wall(c: &mut Criterion) {
+    bench(c, "wall");
+}
+
+fn bench_cpu(c: &mut Criterion<CpuTime>) {
+    bench(c, "cpu");
+}
+
+criterion_group!(wall, bench_wall);
+criterion_group! {
+    name = cpu_time;
+    config = cpu();
+    targets = bench_cpu
+}
+criterion_main!(wall, cpu_time);

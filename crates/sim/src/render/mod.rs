@@ -71,13 +71,19 @@ impl Renderer {
         opts.validate()?;
         let k = &scene.intrinsics;
         let (w, h) = (k.width as usize, k.height as usize);
-        self.color.clear();
         let bg = scene.background;
-        for _ in 0..w * h {
-            self.color.extend_from_slice(&bg[..CH]);
+        self.color.resize(w * h * CH, 0.0);
+        if CH == 1 {
+            self.color.fill(bg[0]);
+        } else {
+            for px in self.color.chunks_exact_mut(CH) {
+                px.copy_from_slice(&bg[..CH]);
+            }
         }
-        self.depth.clear();
+        self.color.truncate(w * h * CH);
         self.depth.resize(w * h, 0.0);
+        self.depth.truncate(w * h);
+        self.depth.fill(0.0);
         let mut fb = raster::Frame::<CH> { w, h, color: &mut self.color, depth: &mut self.depth };
         let cam = &scene.camera_T_world;
         let cam_centre_world = cam.inverse_transform_point(&Point3::origin());

@@ -151,21 +151,35 @@ pub(crate) fn polygon<const CH: usize>(
         };
         let row = v * fb.w;
         let izr = izv * vf + iz0;
-        for u in ua..=ub {
-            let iz = (izu * u as f64 + izr) as f32;
-            if fa <= fbu && u >= fa && u <= fbu {
-                fb.blend(row + u, 1.0, iz, col, 0.0);
-                continue;
-            }
+        let edge_pixel = |fb: &mut Frame<'_, CH>, u: usize| {
             let uf = u as f64;
             let mut cov = 1.0f64;
             for &(a, b, c) in edges {
                 cov *= (a * uf + b * vf + c + 0.5).clamp(0.0, 1.0);
             }
             if cov > 0.0 {
-                fb.blend(row + u, cov as f32, iz, col, 0.0);
+                fb.blend(row + u, cov as f32, (izu * uf + izr) as f32, col, 0.0);
+            }
+        };
+        if fa > fbu {
+            (ua..=ub).for_each(|u| edge_pixel(fb, u));
+            continue;
+        }
+        (ua..fa.min(ub + 1)).for_each(|u| edge_pixel(fb, u));
+        // Fully covered span: depth test and copy.
+        let (s0, s1) = (fa.max(ua), fbu.min(ub));
+        if s0 <= s1 {
+            let depth = &mut fb.depth[row + s0..=row + s1];
+            let color = &mut fb.color[(row + s0) * CH..(row + s1 + 1) * CH];
+            for (j, (d, px)) in depth.iter_mut().zip(color.chunks_exact_mut(CH)).enumerate() {
+                let iz = (izu * (s0 + j) as f64 + izr) as f32;
+                if iz >= *d {
+                    *d = iz;
+                    px.copy_from_slice(col);
+                }
             }
         }
+        (fbu.max(ua.saturating_sub(1)) + 1..=ub).for_each(|u| edge_pixel(fb, u));
     }
 }
 

@@ -223,3 +223,25 @@ fn centroid_accuracy_2000_frames() {
         println!("sigma {sigma}: {n} centres, median {m:.4} px, 90th {p90:.4}, max {max:.4}, lost {lost}");
     }
 }
+
+#[test]
+fn noise_is_gaussian_with_the_requested_sigma() {
+    assert!((post::inverse_normal_cdf(0.975) - 1.959964).abs() < 1e-6);
+    assert!((post::inverse_normal_cdf(0.001) + 3.090232).abs() < 1e-6);
+    let s = Scene::empty(Intrinsics::centred(800.0, 320, 240), Pose::identity(), 100.0);
+    let img = Renderer::new()
+        .render_gray(&s, &RenderOptions { noise_sigma: 10.0, seed: 3, ..Default::default() })
+        .unwrap();
+    let n = img.data().len() as f64;
+    let mean = img.data().iter().map(|&v| v as f64).sum::<f64>() / n;
+    let var = img.data().iter().map(|&v| (v as f64 - mean).powi(2)).sum::<f64>() / n;
+    let kurt = img.data().iter().map(|&v| (v as f64 - mean).powi(4)).sum::<f64>() / n / (var * var);
+    // Rounding adds 1/12 to the variance.
+    assert!((mean - 100.0).abs() < 0.1, "mean {mean}");
+    assert!((var - 100.0 - 1.0 / 12.0).abs() < 1.5, "variance {var}");
+    assert!((kurt - 3.0).abs() < 0.1, "kurtosis {kurt}");
+    // Neighbouring pixels are uncorrelated.
+    let d = img.data();
+    let cov = d.windows(2).map(|p| (p[0] as f64 - mean) * (p[1] as f64 - mean)).sum::<f64>() / (n - 1.0);
+    assert!(cov.abs() < 1.0, "covariance of neighbours {cov}");
+}

@@ -67,15 +67,18 @@ fn bench<M: criterion::measurement::Measurement + 'static>(c: &mut Criterion<M>,
     });
 }
 
-/// Criterion measurement of this thread's CPU time (`/proc/thread-self/schedstat`, nanoseconds): on a
-/// shared machine it excludes the time other processes hold the core, which wall time does not.
+/// Criterion measurement of this thread's CPU time (`CLOCK_THREAD_CPUTIME_ID`, nanoseconds): on a shared
+/// machine it excludes the time other processes hold the core, which wall time does not.
 struct CpuTime;
 
 fn thread_cpu_ns() -> u64 {
-    std::fs::read_to_string("/proc/thread-self/schedstat")
-        .ok()
-        .and_then(|s| s.split_whitespace().next().and_then(|v| v.parse().ok()))
-        .unwrap_or(0)
+    let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+    // SAFETY: `ts` is a valid, writable timespec; the call only writes it.
+    let rc = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
+    if rc != 0 {
+        return 0;
+    }
+    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
 }
 
 impl criterion::measurement::Measurement for CpuTime {

@@ -245,3 +245,174 @@ fn noise_is_gaussian_with_the_requested_sigma() {
     let cov = d.windows(2).map(|p| (p[0] as f64 - mean) * (p[1] as f64 - mean)).sum::<f64>() / (n - 1.0);
     assert!(cov.abs() < 1.0, "covariance of neighbours {cov}");
 }
+
+/// Tracks `frames` frames of `scene_at(f) -> (scene, truth)`, where `truth[i]` is mark `i`'s analytic
+/// centre or `None` when it is hidden; checks that every visible mark keeps its identity (within 0.3 px)
+/// and that no hidden mark is reported; returns how many visible mark-frames were reported lost.
+fn track_sequence(
+    frames: usize,
+    sigma: f32,
+    scene_at: impl Fn(usize) -> (Scene, Vec<Option<Point2>>),
+) -> usize {
+    let cfg = MarkConfig::default();
+    let mut r = Renderer::new();
+    let mut tracker: Option<Tracker> = None;
+    let mut lost = 0;
+    for f in 0..frames {
+        let (s, truth) = scene_at(f);
+        let img = r
+            .render_gray(&s, &RenderOptions { noise_sigma: sigma, seed: f as u64, ..Default::default() })
+            .unwrap();
+        let tr = tracker.get_or_insert_with(|| {
+            let mut det = Detector::new(&cfg).unwrap();
+            let blobs = det.detect(&img).to_vec();
+            let init: Vec<_> = truth
+                .iter()
+                .map(|t| {
+                    let t = t.expect("all marks visible in the first frame");
+                    *blobs
+                        .iter()
+                        .min_by(|a, b| (a.centre - t).norm().total_cmp(&(b.centre - t).norm()))
+                        .unwrap()
+                })
+                .collect();
+            Tracker::new(&init, &cfg).unwrap()
+        });
+        let out = tr.update(&img, None).to_vec();
+        for (i, (o, t)) in out.iter().zip(&truth).enumerate() {
+            match (o, t) {
+                (Some(p), Some(t)) => assert!((p - t).norm() < 0.3, "frame {f}, mark {i}: {p} vs {t}"),
+                (None, Some(_)) => lost += 1,
+                (Some(p), None) => panic!("frame {f}: hidden mark {i} reported at {p}"),
+                (None, None) => {}
+            }
+        }
+    }
+    lost
+}
+
+fn flat_disks(k: Intrinsics, disks: &[(Point2, f64)], bg: f32) -> (Scene, Vec<Option<Point2>>) {
+    let mut s = Scene::empty(k, Pose::identity(), bg);
+    for (p, r_px) in disks {
+        let (x, y) = k.normalize(p);
+        s.disks.push(Disk {
+            centre: Point3::new(x, y, 1.0),
+            normal: -Vec3::z(),
+            radius: r_px / k.fx,
+            intensity: 220.0,
+        });
+    }
+    let truth = disks.iter().map(|(p, _)| Some(*p)).collect();
+    (s, truth)
+}
+
+#[test]
+fn identity_is_kept_when_the_gripper_turns_180_degrees() {
+    let k = Intrinsics::centred(800.0, 320, 240);
+    let marks = DEFAULT_MARKS.map(|m| Point3::new(m[0], m[1], m[2]));
+    let lost = track_sequence(60, 5.0, |f| {
+        // A turn by 180 degrees about the optical axis (3 degrees a frame) while drifting sideways.
+        let angle = std::f64::consts::PI * f as f64 / 59.0;
+        let pose = Pose::from_parts(
+            Translation3::new(0.01 * f as f64 / 59.0, 0.0, 0.7),
+            UnitQuaternion::from_euler_angles(0.15, -0.1, angle),
+        );
+        let mut s = Scene::empty(k, Pose::identity(), 40.0);
+        let normal = pose.rotation * -Vec3::z();
+        for b in &marks {
+            s.disks.push(Disk { centre: pose * b, normal, radius: 0.0056, intensity: 220.0 });
+        }
+        let truth = s.disks.iter().map(|d| disk_image_centre(&k, &d.centre, &d.normal, d.radius)).collect();
+        (s, truth)
+    });
+    assert_eq!(lost, 0);
+}
+
+#[test]
+fn identity_is_kept_when_marks_pass_close() {
+    let k = Intrinsics::centred(800.0, 240, 160);
+    // Two marks of radius 8 px cross on parallel tracks 20 px apart (4 px between edges), 2 px a frame;
+    // a third stands still next to the crossing point.
+    let lost = track_sequence(50, 5.0, |f| {
+        let x = 2.0 * f as f64;
+        flat_disks(
+            k,
+            &[
+                (Point2::new(50.0 + x, 70.0), 8.0),
+                (Point2::new(190.0 - x, 90.0), 8.0),
+                (Point2::new(120.0, 110.5), 8.0),
+            ],
+            40.0,
+        )
+    });
+    assert_eq!(lost, 0);
+}
+
+#[test]
+fn a_hidden_mark_is_reported_lost_then_recovered() {
+    let k = Intrinsics::centred(800.0, 240, 160);
+    // Three marks translate together; mark 1 is hidden (behind an occluder) in frames 10..20.
+    let lost = track_sequence(40, 5.0, |f| {
+        let d = Vector2d(1.5 * f as f64, 0.5 * f as f64);
+        let marks = [Point2::new(40.0, 40.0), Point2::new(90.0, 55.0), Point2::new(60.0, 95.0)];
+        let (mut s, mut truth) =
+            flat_disks(k, &marks.map(|m| (Point2::new(m.x + d.0, m.y + d.1), 8.0)), 40.0);
+        if (10..20).contains(&f) {
+            // An occluding box 0.5 m from the camera over mark 1.
+            let (x, y) = k.normalize(&truth[1].unwrap());
+            let at = Pose::from_parts(Translation3::new(x * 0.5, y * 0.5, 0.5), UnitQuaternion::identity());
+            s.meshes.push(Mesh::cuboid(at, Vec3::new(0.02, 0.02, 0.01), [0.2, 0.2, 0.2]));
+            truth[1] = None;
+        }
+        (s, truth)
+    });
+    // Recovered on the first frames after it reappears (at most 1 frame late).
+    assert!(lost <= 1, "lost {lost} visible mark-frames");
+}
+
+#[derive(Clone, Copy)]
+struct Vector2d(f64, f64);
+
+#[test]
+fn distractors_next_to_the_marks_are_not_taken() {
+    let k = Intrinsics::centred(800.0, 240, 160);
+    // Marks of radius 8 px moving 1.5 px a frame; a specular spot (radius 2.5 px), a larger bright disk
+    // (radius 16 px) and a faint disk pass close by.
+    let mut r = Renderer::new();
+    let cfg = MarkConfig::default();
+    let mut tracker: Option<Tracker> = None;
+    for f in 0..40 {
+        let x = 1.5 * f as f64;
+        let marks = [(Point2::new(40.0 + x, 40.0), 8.0), (Point2::new(40.0 + x, 110.0), 8.0)];
+        let (mut s, truth) = flat_disks(k, &marks, 40.0);
+        let (extra, _) = flat_disks(
+            k,
+            &[
+                (Point2::new(200.0 - x, 60.0), 2.5),
+                (Point2::new(200.0 - 1.2 * x, 118.0), 16.0),
+                (Point2::new(120.0, 75.0), 8.0),
+            ],
+            40.0,
+        );
+        s.disks.extend(extra.disks);
+        s.disks[4].intensity = 80.0; // faint
+        let img =
+            r.render_gray(&s, &RenderOptions { noise_sigma: 5.0, seed: f, ..Default::default() }).unwrap();
+        if f == 0 {
+            let mut det = Detector::new(&cfg).unwrap();
+            let blobs = det.detect(&img).to_vec();
+            let two = select_alike(&blobs, 2).unwrap();
+            let mut init = two.clone();
+            init.sort_by(|a, b| a.centre.y.total_cmp(&b.centre.y));
+            for (b, t) in init.iter().zip(&truth) {
+                assert!((b.centre - t.unwrap()).norm() < 0.1, "selected {b:?}");
+            }
+            tracker = Some(Tracker::new(&init, &cfg).unwrap());
+        }
+        let out = tracker.as_mut().unwrap().update(&img, None);
+        for (o, t) in out.iter().zip(&truth) {
+            let p = o.unwrap_or_else(|| panic!("frame {f}: mark lost"));
+            assert!((p - t.unwrap()).norm() < 0.3, "frame {f}: {p} vs {t:?}");
+        }
+    }
+}

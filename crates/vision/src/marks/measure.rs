@@ -167,35 +167,60 @@ impl Measurer {
         let mut s = (n / std::f64::consts::PI).sqrt();
         let mut b = background;
         let mut a = peak - background;
-        // Window half-extents of the ellipse ρ ≤ s + EDGE + 2 along u and v.
-        let (eu, ev) = ((cuu / sd).sqrt(), (cvv / sd).sqrt());
+        // Half-extent along v of the ellipse ρ ≤ R is R √(C_vv / √det C).
+        let ev = (cvv / sd).sqrt();
         let mut residual = f64::INFINITY;
-        for _ in 0..6 {
-            let outer = s + EDGE + 2.0;
-            let (r_in, r_out) = (s - EDGE, s + EDGE);
-            let (r_in2, r_out2, outer2) = (r_in.max(0.0).powi(2), r_out * r_out, outer * outer);
-            let u0 = ((c.x - outer * eu).floor() as i64).max(0);
-            let u1 = ((c.x + outer * eu).ceil() as i64).min(w as i64 - 1);
+        let r_out_max = s + EDGE + 2.0;
+        for iter in 0..8 {
+            // Pass 0 visits the whole window (background, contrast and edge); later passes only the edge
+            // ring, row by row over the spans where s − EDGE < ρ < s + EDGE.
+            let full = iter == 0;
+            let outer = if full { r_out_max } else { s + EDGE };
+            let (r_in, r_out) = ((s - EDGE).max(0.0), s + EDGE);
+            let (r_in2, r_out2, outer2) = (r_in * r_in, r_out * r_out, outer * outer);
             let v0 = ((c.y - outer * ev).floor() as i64).max(0);
             let v1 = ((c.y + outer * ev).ceil() as i64).min(h as i64 - 1);
-            let (mut h00, mut h01, mut h02, mut h11, mut h12, mut h22) = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
-            let (mut g0, mut g1, mut g2, mut ee, mut n_ring) = (0.0, 0.0, 0.0, 0.0, 0.0);
+            let mut acc = Accum::default();
             let (mut s_in, mut n_in, mut s_out, mut n_out) = (0.0, 0.0, 0.0, 0.0);
             for iv in v0..=v1 {
                 let qv = iv as f64 - c.y;
+                // ρ² = nuu qu² + 2 nuv qu qv + nvv qv²: the u-span where ρ² ≤ outer² (and ≥ r_in²).
+                let (pb, pc) = (nuv * qv / nuu, nvv * qv * qv / nuu);
+                let disc_out = pb * pb - pc + outer2 / nuu;
+                if disc_out < 0.0 {
+                    continue;
+                }
+                let half_out = disc_out.sqrt();
+                let lo = ((c.x - pb - half_out).floor() as i64).max(0);
+                let hi = ((c.x - pb + half_out).ceil() as i64).min(w as i64 - 1);
+                let disc_in = pb * pb - pc + r_in2 / nuu;
+                // Interior span skipped in the ring passes.
+                let (skip_lo, skip_hi) = if !full && disc_in > 0.0 {
+                    let half_in = disc_in.sqrt();
+                    ((c.x - pb - half_in).ceil() as i64, (c.x - pb + half_in).floor() as i64)
+                } else {
+                    (1, 0)
+                };
                 let row = &data[iv as usize * w..(iv as usize + 1) * w];
                 let (lv, in_box_v) = (iv - bv, (iv - bv) >= 0 && (iv - bv) < side as i64);
-                for iu in u0..=u1 {
+                let mut iu = lo;
+                while iu <= hi {
+                    if iu == skip_lo && skip_hi >= skip_lo {
+                        iu = skip_hi + 1;
+                        continue;
+                    }
                     let qu = iu as f64 - c.x;
                     let (nq0, nq1) = (nuu * qu + nuv * qv, nuv * qu + nvv * qv);
                     let rho2 = qu * nq0 + qv * nq1;
+                    let val = row[iu as usize];
+                    iu += 1;
                     if rho2 > outer2 {
                         continue;
                     }
-                    let val = row[iu as usize];
-                    // Bright pixels of another blob (above threshold, not in this blob's mask) are skipped.
-                    if val >= thr {
-                        let lu = iu - bu;
+                    // Bright pixels of another blob (above threshold, not in this blob's mask) are skipped;
+                    // the interior (ρ ≤ s − EDGE) is this blob's own.
+                    if val >= thr && rho2 > r_in2 {
+                        let lu = iu - 1 - bu;
                         let own = in_box_v
                             && lu >= 0
                             && (lu as usize) < side
@@ -212,46 +237,35 @@ impl Measurer {
                         s_out += val;
                         n_out += 1.0;
                     } else {
-                        let rho = rho2.sqrt().max(1e-9);
-                        // Smoothstep edge: x = (s − ρ)/EDGE ∈ (−1, 1), S = ½ + ¾x − ¼x³, S' = ¾(1 − x²)/EDGE.
-                        let x = (s - rho) / EDGE;
-                        let sm = 0.5 + 0.75 * x - 0.25 * x * x * x;
-                        let ds = 0.75 * (1.0 - x * x) / EDGE;
-                        let e = val - (b + a * sm);
-                        let k = a * ds / rho;
-                        let (j0, j1, j2) = (k * nq0, k * nq1, a * ds);
-                        h00 += j0 * j0;
-                        h01 += j0 * j1;
-                        h02 += j0 * j2;
-                        h11 += j1 * j1;
-                        h12 += j1 * j2;
-                        h22 += j2 * j2;
-                        g0 += j0 * e;
-                        g1 += j1 * e;
-                        g2 += j2 * e;
-                        ee += e * e;
-                        n_ring += 1.0;
+                        acc.add(val, rho2, nq0, nq1, s, a, b);
                     }
                 }
             }
-            if n_in < 1.0 || n_out < 4.0 || n_ring < 8.0 {
+            if full {
+                if n_in < 1.0 || n_out < 4.0 {
+                    return Err(Reject::BadFit);
+                }
+                b = s_out / n_out;
+                a = s_in / n_in - b;
+                if a < self.cfg.min_contrast * 0.5 {
+                    return Err(Reject::BadFit);
+                }
+            }
+            if acc.n < 8.0 {
                 return Err(Reject::BadFit);
             }
-            residual = (ee / n_ring).sqrt() / a.abs().max(1.0);
-            let m = nalgebra::Matrix3::new(h00, h01, h02, h01, h11, h12, h02, h12, h22);
-            let Some(step) = m.cholesky().map(|ch| ch.solve(&nalgebra::Vector3::new(g0, g1, g2))) else {
+            residual = (acc.ee / acc.n).sqrt() / a.abs().max(1.0);
+            let Some(step) = acc.solve() else {
                 return Err(Reject::BadFit);
             };
             let (du, dv, ds) = (step.x.clamp(-1.0, 1.0), step.y.clamp(-1.0, 1.0), step.z.clamp(-1.0, 1.0));
             c.x += du;
             c.y += dv;
             s += ds;
-            b = s_out / n_out;
-            a = s_in / n_in - b;
-            if a < self.cfg.min_contrast * 0.5 || s < 0.5 * self.cfg.min_radius {
+            if s < 0.5 * self.cfg.min_radius {
                 return Err(Reject::BadFit);
             }
-            if du.abs().max(dv.abs()) < 1e-4 && ds.abs() < 1e-3 {
+            if !full && du.abs().max(dv.abs()) < 5e-3 && ds.abs() < 2e-2 {
                 break;
             }
         }
@@ -272,6 +286,47 @@ impl Measurer {
             fill,
             residual,
         })
+    }
+}
+
+/// Gauss–Newton normal equations of the edge fit in (c_u, c_v, s).
+#[derive(Default)]
+struct Accum {
+    h: [f64; 6],
+    g: [f64; 3],
+    ee: f64,
+    n: f64,
+}
+
+impl Accum {
+    /// Adds an edge-ring pixel of value `val` at `ρ² = rho2` with `N q = (nq0, nq1)`.
+    #[inline]
+    fn add(&mut self, val: f64, rho2: f64, nq0: f64, nq1: f64, s: f64, a: f64, b: f64) {
+        let rho = rho2.sqrt().max(1e-9);
+        // Smoothstep edge: x = (s − ρ)/EDGE ∈ (−1, 1), S = ½ + ¾x − ¼x³, S' = ¾(1 − x²)/EDGE.
+        let x = (s - rho) / EDGE;
+        let sm = 0.5 + 0.75 * x - 0.25 * x * x * x;
+        let ds = 0.75 * (1.0 - x * x) / EDGE;
+        let e = val - (b + a * sm);
+        let k = a * ds / rho;
+        let (j0, j1, j2) = (k * nq0, k * nq1, a * ds);
+        self.h[0] += j0 * j0;
+        self.h[1] += j0 * j1;
+        self.h[2] += j0 * j2;
+        self.h[3] += j1 * j1;
+        self.h[4] += j1 * j2;
+        self.h[5] += j2 * j2;
+        self.g[0] += j0 * e;
+        self.g[1] += j1 * e;
+        self.g[2] += j2 * e;
+        self.ee += e * e;
+        self.n += 1.0;
+    }
+
+    fn solve(&self) -> Option<nalgebra::Vector3<f64>> {
+        let h = &self.h;
+        let m = nalgebra::Matrix3::new(h[0], h[1], h[2], h[1], h[3], h[4], h[2], h[4], h[5]);
+        m.cholesky().map(|ch| ch.solve(&nalgebra::Vector3::new(self.g[0], self.g[1], self.g[2])))
     }
 }
 

@@ -115,12 +115,12 @@ impl Measurer {
         let local = |uu: i64, vv: i64| ((vv - bv) as usize) * side + (uu - bu) as usize;
         self.mask[local(u as i64, v as i64)] = 1;
         self.stack.push(local(u as i64, v as i64) as u32);
-        let (mut n, mut su, mut sv, mut suu, mut suv, mut svv) = (0.0f64, 0.0, 0.0, 0.0, 0.0, 0.0);
+        let (mut n, mut su, mut sv, mut suu, mut suv, mut svv) = (0i64, 0i64, 0i64, 0i64, 0i64, 0i64);
         let data = img.data();
         while let Some(i) = self.stack.pop() {
             let (lu, lv) = ((i as usize % side) as i64, (i as usize / side) as i64);
-            let (du, dv) = ((lu - half) as f64, (lv - half) as f64);
-            n += 1.0;
+            let (du, dv) = (lu - half, lv - half);
+            n += 1;
             su += du;
             sv += dv;
             suu += du * du;
@@ -141,6 +141,8 @@ impl Measurer {
                 }
             }
         }
+        let (n, su, sv) = (n as f64, su as f64, sv as f64);
+        let (suu, suv, svv) = (suu as f64, suv as f64, svv as f64);
         let min_area = std::f64::consts::PI * self.cfg.min_radius * self.cfg.min_radius * 0.7;
         if n < min_area.max(3.0) {
             return Err(Reject::TooSmall);
@@ -194,14 +196,21 @@ impl Measurer {
                 let lo = ((c.x - pb - half_out).floor() as i64).max(0);
                 let hi = ((c.x - pb + half_out).ceil() as i64).min(w as i64 - 1);
                 let disc_in = pb * pb - pc + r_in2 / nuu;
-                // Interior span skipped in the ring passes.
-                let (skip_lo, skip_hi) = if !full && disc_in > 0.0 {
+                // The interior span (ρ ≤ s − EDGE, this blob's own pixels): skipped in the ring passes,
+                // summed as integers in the full pass.
+                let (skip_lo, skip_hi) = if disc_in > 0.0 {
                     let half_in = disc_in.sqrt();
-                    ((c.x - pb - half_in).ceil() as i64, (c.x - pb + half_in).floor() as i64)
+                    let (a0, a1) = ((c.x - pb - half_in).ceil() as i64, (c.x - pb + half_in).floor() as i64);
+                    (a0.max(lo), a1.min(hi))
                 } else {
                     (1, 0)
                 };
                 let row = &data[iv as usize * w..(iv as usize + 1) * w];
+                if full && skip_hi >= skip_lo {
+                    let sum: u32 = row[skip_lo as usize..=skip_hi as usize].iter().map(|&x| x as u32).sum();
+                    s_in += sum as f64;
+                    n_in += (skip_hi - skip_lo + 1) as f64;
+                }
                 let (lv, in_box_v) = (iv - bv, (iv - bv) >= 0 && (iv - bv) < side as i64);
                 let mut iu = lo;
                 while iu <= hi {
@@ -231,6 +240,7 @@ impl Measurer {
                     }
                     let val = val as f64;
                     if rho2 <= r_in2 {
+                        // An interior pixel just outside the integer span (rounding at its ends).
                         s_in += val;
                         n_in += 1.0;
                     } else if rho2 >= r_out2 {

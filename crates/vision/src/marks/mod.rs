@@ -29,7 +29,8 @@ pub use track::Tracker;
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct MarkConfig {
-    /// Smallest mark radius looked for, pixels (sets the seed-scan stride).
+    /// Smallest mark radius looked for, pixels (sets the seed-scan stride `⌊1.2 min_radius⌋`; an ellipse
+    /// whose minor semi-axis is at least 0.75 `min_radius` is still seeded).
     pub min_radius: f64,
     /// Largest mark radius, pixels (bigger bright regions are rejected).
     pub max_radius: f64,
@@ -48,7 +49,7 @@ pub struct MarkConfig {
 impl Default for MarkConfig {
     fn default() -> Self {
         Self {
-            min_radius: 4.0,
+            min_radius: 5.0,
             max_radius: 25.0,
             min_contrast: 40.0,
             min_aspect: 0.4,

@@ -183,7 +183,12 @@ impl Measurer {
             let v0 = ((c.y - outer * ev).floor() as i64).max(0);
             let v1 = ((c.y + outer * ev).ceil() as i64).min(h as i64 - 1);
             let mut acc = Accum::default();
-            let (mut s_in, mut n_in, mut s_out, mut n_out) = (0.0, 0.0, 0.0, 0.0);
+            let (mut s_in, mut n_in, mut s_out, mut n_out) = (0.0f64, 0.0f64, 0.0f64, 0.0f64);
+            let (cx32, nuu32, nuv32, nvv32) =
+                ((c.x - c.x.floor()) as f32, nuu as f32, nuv as f32, nvv as f32);
+            let cxi = c.x.floor() as i64;
+            let (r_in2f, r_out2f, outer2f) = (r_in2 as f32, r_out2 as f32, outer2 as f32);
+            let (s32, a32, b32) = (s as f32, a as f32, b as f32);
             for iv in v0..=v1 {
                 let qv = iv as f64 - c.y;
                 // ρ² = nuu qu² + 2 nuv qu qv + nvv qv²: the u-span where ρ² ≤ outer² (and ≥ r_in²).
@@ -206,6 +211,7 @@ impl Measurer {
                     (1, 0)
                 };
                 let row = &data[iv as usize * w..(iv as usize + 1) * w];
+                let qv32 = qv as f32;
                 if full && skip_hi >= skip_lo {
                     let sum: u32 = row[skip_lo as usize..=skip_hi as usize].iter().map(|&x| x as u32).sum();
                     s_in += sum as f64;
@@ -218,17 +224,17 @@ impl Measurer {
                         iu = skip_hi + 1;
                         continue;
                     }
-                    let qu = iu as f64 - c.x;
-                    let (nq0, nq1) = (nuu * qu + nuv * qv, nuv * qu + nvv * qv);
-                    let rho2 = qu * nq0 + qv * nq1;
+                    let qu = (iu - cxi) as f32 - cx32;
+                    let (nq0, nq1) = (nuu32 * qu + nuv32 * qv32, nuv32 * qu + nvv32 * qv32);
+                    let rho2 = qu * nq0 + qv32 * nq1;
                     let val = row[iu as usize];
                     iu += 1;
-                    if rho2 > outer2 {
+                    if rho2 > outer2f {
                         continue;
                     }
                     // Bright pixels of another blob (above threshold, not in this blob's mask) are skipped;
                     // the interior (ρ ≤ s − EDGE) is this blob's own.
-                    if val >= thr && rho2 > r_in2 {
+                    if val >= thr && rho2 > r_in2f {
                         let lu = iu - 1 - bu;
                         let own = in_box_v
                             && lu >= 0
@@ -238,16 +244,15 @@ impl Measurer {
                             continue;
                         }
                     }
-                    let val = val as f64;
-                    if rho2 <= r_in2 {
+                    if rho2 <= r_in2f {
                         // An interior pixel just outside the integer span (rounding at its ends).
-                        s_in += val;
+                        s_in += val as f64;
                         n_in += 1.0;
-                    } else if rho2 >= r_out2 {
-                        s_out += val;
+                    } else if rho2 >= r_out2f {
+                        s_out += val as f64;
                         n_out += 1.0;
                     } else {
-                        acc.add(val, rho2, nq0, nq1, s, a, b);
+                        acc.add(val as f32, rho2, nq0, nq1, s32, a32, b32);
                     }
                 }
             }
@@ -264,7 +269,7 @@ impl Measurer {
             if acc.n < 8.0 {
                 return Err(Reject::BadFit);
             }
-            residual = (acc.ee / acc.n).sqrt() / a.abs().max(1.0);
+            residual = (acc.ee / acc.n).sqrt() as f64 / a.abs().max(1.0);
             let Some(step) = acc.solve() else {
                 return Err(Reject::BadFit);
             };
@@ -299,26 +304,28 @@ impl Measurer {
     }
 }
 
-/// Gauss–Newton normal equations of the edge fit in (c_u, c_v, s).
+/// Gauss–Newton normal equations of the edge fit in (c_u, c_v, s), accumulated in `f32` (the per-pixel
+/// terms are small and there are about a hundred of them; the step needs no more precision).
 #[derive(Default)]
 struct Accum {
-    h: [f64; 6],
-    g: [f64; 3],
-    ee: f64,
-    n: f64,
+    h: [f32; 6],
+    g: [f32; 3],
+    ee: f32,
+    n: f32,
 }
 
 impl Accum {
     /// Adds an edge-ring pixel of value `val` at `ρ² = rho2` with `N q = (nq0, nq1)`.
     #[inline]
-    fn add(&mut self, val: f64, rho2: f64, nq0: f64, nq1: f64, s: f64, a: f64, b: f64) {
-        let rho = rho2.sqrt().max(1e-9);
+    fn add(&mut self, val: f32, rho2: f32, nq0: f32, nq1: f32, s: f32, a: f32, b: f32) {
+        let inv = 1.0 / rho2.sqrt().max(1e-6);
+        let rho = rho2 * inv;
         // Smoothstep edge: x = (s − ρ)/EDGE ∈ (−1, 1), S = ½ + ¾x − ¼x³, S' = ¾(1 − x²)/EDGE.
-        let x = (s - rho) / EDGE;
+        let x = (s - rho) * (1.0 / EDGE as f32);
         let sm = 0.5 + 0.75 * x - 0.25 * x * x * x;
-        let ds = 0.75 * (1.0 - x * x) / EDGE;
+        let ds = 0.75 * (1.0 - x * x) * (1.0 / EDGE as f32);
         let e = val - (b + a * sm);
-        let k = a * ds / rho;
+        let k = a * ds * inv;
         let (j0, j1, j2) = (k * nq0, k * nq1, a * ds);
         self.h[0] += j0 * j0;
         self.h[1] += j0 * j1;
@@ -334,9 +341,10 @@ impl Accum {
     }
 
     fn solve(&self) -> Option<nalgebra::Vector3<f64>> {
-        let h = &self.h;
+        let h = self.h.map(|v| v as f64);
         let m = nalgebra::Matrix3::new(h[0], h[1], h[2], h[1], h[3], h[4], h[2], h[4], h[5]);
-        m.cholesky().map(|ch| ch.solve(&nalgebra::Vector3::new(self.g[0], self.g[1], self.g[2])))
+        m.cholesky()
+            .map(|ch| ch.solve(&nalgebra::Vector3::new(self.g[0] as f64, self.g[1] as f64, self.g[2] as f64)))
     }
 }
 

@@ -141,9 +141,99 @@ impl Measurer {
                 }
             }
         }
-        let (n, su, sv) = (n as f64, su as f64, sv as f64);
-        let (suu, suv, svv) = (suu as f64, suv as f64, svv as f64);
+        let m = Moments {
+            n: n as f64,
+            su: su as f64,
+            sv: sv as f64,
+            suu: suu as f64,
+            suv: suv as f64,
+            svv: svv as f64,
+        };
+        self.finish(img, &m, (u as f64, v as f64), background, peak - background, thr, Some((bu, bv)))
+    }
+
+    /// Re-measures a blob seen before (`last`) near `guess`, without flood fill: the centroid of the pixels
+    /// above `last`'s threshold inside a circle around the guess (moved to the centroid up to 3 times),
+    /// then the same shape checks and edge fit as [`Self::measure`]. For tracking; errors send the caller
+    /// back to the seeded search.
+    pub fn refine(&mut self, img: &GrayImage, guess: Point2, last: &Blob) -> Result<Blob, Reject> {
+        let (w, h) = (img.width() as i64, img.height() as i64);
+        let thr = (last.background + 0.5 * last.contrast).ceil().clamp(1.0, 255.0) as u8;
+        let r = last.radius / last.aspect.max(0.2).sqrt() + 2.5;
+        let r2 = (r * r) as i64;
+        let ri = r.ceil() as i64;
+        let mut c = guess;
+        let data = img.data();
+        for _ in 0..3 {
+            let (cu, cv) = (c.x.round() as i64, c.y.round() as i64);
+            if cu - ri < 0 || cv - ri < 0 || cu + ri >= w || cv + ri >= h {
+                return Err(Reject::TooLarge);
+            }
+            let (mut n, mut su, mut sv, mut suu, mut suv, mut svv) = (0i64, 0i64, 0i64, 0i64, 0i64, 0i64);
+            for dv in -ri..=ri {
+                let row = &data[((cv + dv) * w) as usize..((cv + dv + 1) * w) as usize];
+                let span = ((r2 - dv * dv) as f64).sqrt() as i64;
+                let (mut rn, mut rs, mut rss) = (0i64, 0i64, 0i64);
+                for du in -span..=span {
+                    let on = (row[(cu + du) as usize] >= thr) as i64;
+                    rn += on;
+                    rs += on * du;
+                    rss += on * du * du;
+                }
+                n += rn;
+                su += rs;
+                suu += rss;
+                sv += rn * dv;
+                suv += rs * dv;
+                svv += rn * dv * dv;
+            }
+            if (n as f64) < 0.4 * last.area {
+                return Err(Reject::NoContrast);
+            }
+            let (mu, mv) = (su as f64 / n as f64, sv as f64 / n as f64);
+            let moved = (cu as f64 + mu - c.x).hypot(cv as f64 + mv - c.y);
+            c = Point2::new(cu as f64 + mu, cv as f64 + mv);
+            if moved < 0.5 {
+                let m = Moments {
+                    n: n as f64,
+                    su: su as f64,
+                    sv: sv as f64,
+                    suu: suu as f64,
+                    suv: suv as f64,
+                    svv: svv as f64,
+                };
+                return self.finish(
+                    img,
+                    &m,
+                    (cu as f64, cv as f64),
+                    last.background,
+                    last.contrast,
+                    thr,
+                    None,
+                );
+            }
+        }
+        Err(Reject::BadFit)
+    }
+
+    /// Shape checks and the edge fit, from the moments of the thresholded blob about `origin`; `mask` is
+    /// the origin of the flood-fill mask box when there is one.
+    fn finish(
+        &self,
+        img: &GrayImage,
+        m: &Moments,
+        origin: (f64, f64),
+        background: f64,
+        contrast: f64,
+        thr: u8,
+        mask: Option<(i64, i64)>,
+    ) -> Result<Blob, Reject> {
         let min_area = std::f64::consts::PI * self.cfg.min_radius * self.cfg.min_radius * 0.7;
+        let Moments { n, su, sv, suu, suv, svv } = *m;
+        let (u, v) = origin;
+        let data = img.data();
+        let (w, h) = (img.width(), img.height());
+        let side = 2 * self.half + 1;
         if n < min_area.max(3.0) {
             return Err(Reject::TooSmall);
         }
@@ -165,10 +255,10 @@ impl Measurer {
         // Normalized shape N = C⁻¹ √det C (det N = 1): ρ(q) = √(qᵀ N q) is the equivalent-circle distance.
         let sd = det.sqrt();
         let (nuu, nuv, nvv) = (cvv / sd, -cuv / sd, cuu / sd);
-        let mut c = Point2::new(u as f64 + mu, v as f64 + mv);
+        let mut c = Point2::new(u + mu, v + mv);
         let mut s = (n / std::f64::consts::PI).sqrt();
         let mut b = background;
-        let mut a = peak - background;
+        let mut a = contrast;
         // Half-extent along v of the ellipse ρ ≤ R is R √(C_vv / √det C).
         let ev = (cvv / sd).sqrt();
         let mut residual = f64::INFINITY;
@@ -217,6 +307,7 @@ impl Measurer {
                     s_in += sum as f64;
                     n_in += (skip_hi - skip_lo + 1) as f64;
                 }
+                let (bu, bv) = mask.unwrap_or((0, 0));
                 let (lv, in_box_v) = (iv - bv, (iv - bv) >= 0 && (iv - bv) < side as i64);
                 let mut iu = lo;
                 while iu <= hi {
@@ -236,10 +327,16 @@ impl Measurer {
                     // the interior (ρ ≤ s − EDGE) is this blob's own.
                     if val >= thr && rho2 > r_in2f {
                         let lu = iu - 1 - bu;
-                        let own = in_box_v
-                            && lu >= 0
-                            && (lu as usize) < side
-                            && self.mask[lv as usize * side + lu as usize] != 0;
+                        // Without a mask (tracking), bright pixels in the edge ring are this blob's own.
+                        let own = match mask {
+                            Some(_) => {
+                                in_box_v
+                                    && lu >= 0
+                                    && (lu as usize) < side
+                                    && self.mask[lv as usize * side + lu as usize] != 0
+                            }
+                            None => rho2 < r_out2f,
+                        };
                         if !own {
                             continue;
                         }
@@ -302,6 +399,17 @@ impl Measurer {
             residual,
         })
     }
+}
+
+/// Pixel count and first and second moments of a thresholded blob, about an integer origin.
+#[derive(Debug, Clone, Copy)]
+struct Moments {
+    n: f64,
+    su: f64,
+    sv: f64,
+    suu: f64,
+    suv: f64,
+    svv: f64,
 }
 
 /// Gauss–Newton normal equations of the edge fit in (c_u, c_v, s), accumulated in `f32` (the per-pixel

@@ -219,6 +219,13 @@ fn search(m: &mut Measurer, img: &GrayImage, p: Point2, radius: f64, last: &Blob
         return None;
     }
     let accept = |b: &Blob| alike(b, last);
+    // Fast path: the blob seen last, re-measured around the prediction.
+    if let Ok(b) = m.refine(img, p, last)
+        && accept(&b)
+        && (b.centre - p).norm() < 0.5 * b.radius.max(last.radius)
+    {
+        return Some(b);
+    }
     // The pixel nearest to the prediction first: usually inside the mark.
     let (cu, cv) = (pu.clamp(0, w - 1), pv.clamp(0, h - 1));
     if img.get(cu as usize, cv as usize) >= thr

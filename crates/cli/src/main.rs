@@ -11,6 +11,9 @@ mod run;
 mod pose;
 mod step;
 mod plan;
+mod marks;
+mod render;
+mod track;
 
 use clap::{Parser, Subcommand};
 use error::CliError;
@@ -37,6 +40,12 @@ enum Command {
     Step(step::StepArgs),
     /// Plan grasps of a polyhedral object off line (gripper frame at the grasp, in the object frame).
     Plan(plan::PlanArgs),
+    /// Find the gripper's white marks in one image.
+    Marks(marks::MarksArgs),
+    /// Follow the marks through a sequence of images, one JSON line per frame.
+    Track(track::TrackArgs),
+    /// Render the default simulated scene to an image file.
+    Render(render::RenderArgs),
 }
 
 fn main() {
@@ -48,6 +57,9 @@ fn main() {
         Command::Calibrate(args) => calibrate::run(args),
         Command::Step(args) => step::run(args),
         Command::Plan(args) => plan::run(args),
+        Command::Marks(a) => marks::run(a),
+        Command::Track(a) => track::run(a),
+        Command::Render(a) => render::run(a),
     };
     if let Err(e) = result {
         eprintln!("servograsp: {e}");

@@ -115,12 +115,12 @@ impl Measurer {
         let local = |uu: i64, vv: i64| ((vv - bv) as usize) * side + (uu - bu) as usize;
         self.mask[local(u as i64, v as i64)] = 1;
         self.stack.push(local(u as i64, v as i64) as u32);
-        let (mut n, mut su, mut sv, mut suu, mut suv, mut svv) = (0.0f64, 0.0, 0.0, 0.0, 0.0, 0.0);
+        let (mut n, mut su, mut sv, mut suu, mut suv, mut svv) = (0i64, 0i64, 0i64, 0i64, 0i64, 0i64);
         let data = img.data();
         while let Some(i) = self.stack.pop() {
             let (lu, lv) = ((i as usize % side) as i64, (i as usize / side) as i64);
-            let (du, dv) = ((lu - half) as f64, (lv - half) as f64);
-            n += 1.0;
+            let (du, dv) = (lu - half, lv - half);
+            n += 1;
             su += du;
             sv += dv;
             suu += du * du;
@@ -141,7 +141,99 @@ impl Measurer {
                 }
             }
         }
+        let m = Moments {
+            n: n as f64,
+            su: su as f64,
+            sv: sv as f64,
+            suu: suu as f64,
+            suv: suv as f64,
+            svv: svv as f64,
+        };
+        self.finish(img, &m, (u as f64, v as f64), background, peak - background, thr, Some((bu, bv)))
+    }
+
+    /// Re-measures a blob seen before (`last`) near `guess`, without flood fill: the centroid of the pixels
+    /// above `last`'s threshold inside a circle around the guess (moved to the centroid up to 3 times),
+    /// then the same shape checks and edge fit as [`Self::measure`]. For tracking; errors send the caller
+    /// back to the seeded search.
+    pub fn refine(&mut self, img: &GrayImage, guess: Point2, last: &Blob) -> Result<Blob, Reject> {
+        let (w, h) = (img.width() as i64, img.height() as i64);
+        let thr = (last.background + 0.5 * last.contrast).ceil().clamp(1.0, 255.0) as u8;
+        let r = last.radius / last.aspect.max(0.2).sqrt() + 2.5;
+        let r2 = (r * r) as i64;
+        let ri = r.ceil() as i64;
+        let mut c = guess;
+        let data = img.data();
+        for _ in 0..3 {
+            let (cu, cv) = (c.x.round() as i64, c.y.round() as i64);
+            if cu - ri < 0 || cv - ri < 0 || cu + ri >= w || cv + ri >= h {
+                return Err(Reject::TooLarge);
+            }
+            let (mut n, mut su, mut sv, mut suu, mut suv, mut svv) = (0i64, 0i64, 0i64, 0i64, 0i64, 0i64);
+            for dv in -ri..=ri {
+                let row = &data[((cv + dv) * w) as usize..((cv + dv + 1) * w) as usize];
+                let span = ((r2 - dv * dv) as f64).sqrt() as i64;
+                let (mut rn, mut rs, mut rss) = (0i64, 0i64, 0i64);
+                for du in -span..=span {
+                    let on = (row[(cu + du) as usize] >= thr) as i64;
+                    rn += on;
+                    rs += on * du;
+                    rss += on * du * du;
+                }
+                n += rn;
+                su += rs;
+                suu += rss;
+                sv += rn * dv;
+                suv += rs * dv;
+                svv += rn * dv * dv;
+            }
+            if (n as f64) < 0.4 * last.area {
+                return Err(Reject::NoContrast);
+            }
+            let (mu, mv) = (su as f64 / n as f64, sv as f64 / n as f64);
+            let moved = (cu as f64 + mu - c.x).hypot(cv as f64 + mv - c.y);
+            c = Point2::new(cu as f64 + mu, cv as f64 + mv);
+            if moved < 0.5 {
+                let m = Moments {
+                    n: n as f64,
+                    su: su as f64,
+                    sv: sv as f64,
+                    suu: suu as f64,
+                    suv: suv as f64,
+                    svv: svv as f64,
+                };
+                return self.finish(
+                    img,
+                    &m,
+                    (cu as f64, cv as f64),
+                    last.background,
+                    last.contrast,
+                    thr,
+                    None,
+                );
+            }
+        }
+        Err(Reject::BadFit)
+    }
+
+    /// Shape checks and the edge fit, from the moments of the thresholded blob about `origin`; `mask` is
+    /// the origin of the flood-fill mask box when there is one.
+    fn finish(
+        &self,
+        img: &GrayImage,
+        m: &Moments,
+        origin: (f64, f64),
+        background: f64,
+        contrast: f64,
+        thr: u8,
+        mask: Option<(i64, i64)>,
+    ) -> Result<Blob, Reject> {
         let min_area = std::f64::consts::PI * self.cfg.min_radius * self.cfg.min_radius * 0.7;
+        let Moments { n, su, sv, suu, suv, svv } = *m;
+        let (u, v) = origin;
+        let data = img.data();
+        let (w, h) = (img.width(), img.height());
+        let side = 2 * self.half + 1;
         if n < min_area.max(3.0) {
             return Err(Reject::TooSmall);
         }
@@ -163,95 +255,129 @@ impl Measurer {
         // Normalized shape N = C⁻¹ √det C (det N = 1): ρ(q) = √(qᵀ N q) is the equivalent-circle distance.
         let sd = det.sqrt();
         let (nuu, nuv, nvv) = (cvv / sd, -cuv / sd, cuu / sd);
-        let mut c = Point2::new(u as f64 + mu, v as f64 + mv);
+        let mut c = Point2::new(u + mu, v + mv);
         let mut s = (n / std::f64::consts::PI).sqrt();
         let mut b = background;
-        let mut a = peak - background;
-        // Window half-extents of the ellipse ρ ≤ s + EDGE + 2 along u and v.
-        let (eu, ev) = ((cuu / sd).sqrt(), (cvv / sd).sqrt());
+        let mut a = contrast;
+        // Half-extent along v of the ellipse ρ ≤ R is R √(C_vv / √det C).
+        let ev = (cvv / sd).sqrt();
         let mut residual = f64::INFINITY;
-        for _ in 0..6 {
-            let outer = s + EDGE + 2.0;
-            let (r_in, r_out) = (s - EDGE, s + EDGE);
-            let (r_in2, r_out2, outer2) = (r_in.max(0.0).powi(2), r_out * r_out, outer * outer);
-            let u0 = ((c.x - outer * eu).floor() as i64).max(0);
-            let u1 = ((c.x + outer * eu).ceil() as i64).min(w as i64 - 1);
+        let r_out_max = s + EDGE + 2.0;
+        for iter in 0..8 {
+            // Pass 0 visits the whole window (background, contrast and edge); later passes only the edge
+            // ring, row by row over the spans where s − EDGE < ρ < s + EDGE.
+            let full = iter == 0;
+            let outer = if full { r_out_max } else { s + EDGE };
+            let (r_in, r_out) = ((s - EDGE).max(0.0), s + EDGE);
+            let (r_in2, r_out2, outer2) = (r_in * r_in, r_out * r_out, outer * outer);
             let v0 = ((c.y - outer * ev).floor() as i64).max(0);
             let v1 = ((c.y + outer * ev).ceil() as i64).min(h as i64 - 1);
-            let (mut h00, mut h01, mut h02, mut h11, mut h12, mut h22) = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
-            let (mut g0, mut g1, mut g2, mut ee, mut n_ring) = (0.0, 0.0, 0.0, 0.0, 0.0);
-            let (mut s_in, mut n_in, mut s_out, mut n_out) = (0.0, 0.0, 0.0, 0.0);
+            let mut acc = Accum::default();
+            let (mut s_in, mut n_in, mut s_out, mut n_out) = (0.0f64, 0.0f64, 0.0f64, 0.0f64);
+            let (cx32, nuu32, nuv32, nvv32) =
+                ((c.x - c.x.floor()) as f32, nuu as f32, nuv as f32, nvv as f32);
+            let cxi = c.x.floor() as i64;
+            let (r_in2f, r_out2f, outer2f) = (r_in2 as f32, r_out2 as f32, outer2 as f32);
+            let (s32, a32, b32) = (s as f32, a as f32, b as f32);
             for iv in v0..=v1 {
                 let qv = iv as f64 - c.y;
+                // ρ² = nuu qu² + 2 nuv qu qv + nvv qv²: the u-span where ρ² ≤ outer² (and ≥ r_in²).
+                let (pb, pc) = (nuv * qv / nuu, nvv * qv * qv / nuu);
+                let disc_out = pb * pb - pc + outer2 / nuu;
+                if disc_out < 0.0 {
+                    continue;
+                }
+                let half_out = disc_out.sqrt();
+                let lo = ((c.x - pb - half_out).floor() as i64).max(0);
+                let hi = ((c.x - pb + half_out).ceil() as i64).min(w as i64 - 1);
+                let disc_in = pb * pb - pc + r_in2 / nuu;
+                // The interior span (ρ ≤ s − EDGE, this blob's own pixels): skipped in the ring passes,
+                // summed as integers in the full pass.
+                let (skip_lo, skip_hi) = if disc_in > 0.0 {
+                    let half_in = disc_in.sqrt();
+                    let (a0, a1) = ((c.x - pb - half_in).ceil() as i64, (c.x - pb + half_in).floor() as i64);
+                    (a0.max(lo), a1.min(hi))
+                } else {
+                    (1, 0)
+                };
                 let row = &data[iv as usize * w..(iv as usize + 1) * w];
+                let qv32 = qv as f32;
+                if full && skip_hi >= skip_lo {
+                    let sum: u32 = row[skip_lo as usize..=skip_hi as usize].iter().map(|&x| x as u32).sum();
+                    s_in += sum as f64;
+                    n_in += (skip_hi - skip_lo + 1) as f64;
+                }
+                let (bu, bv) = mask.unwrap_or((0, 0));
                 let (lv, in_box_v) = (iv - bv, (iv - bv) >= 0 && (iv - bv) < side as i64);
-                for iu in u0..=u1 {
-                    let qu = iu as f64 - c.x;
-                    let (nq0, nq1) = (nuu * qu + nuv * qv, nuv * qu + nvv * qv);
-                    let rho2 = qu * nq0 + qv * nq1;
-                    if rho2 > outer2 {
+                let mut iu = lo;
+                while iu <= hi {
+                    if iu == skip_lo && skip_hi >= skip_lo {
+                        iu = skip_hi + 1;
                         continue;
                     }
+                    let qu = (iu - cxi) as f32 - cx32;
+                    let (nq0, nq1) = (nuu32 * qu + nuv32 * qv32, nuv32 * qu + nvv32 * qv32);
+                    let rho2 = qu * nq0 + qv32 * nq1;
                     let val = row[iu as usize];
-                    // Bright pixels of another blob (above threshold, not in this blob's mask) are skipped.
-                    if val >= thr {
-                        let lu = iu - bu;
-                        let own = in_box_v
-                            && lu >= 0
-                            && (lu as usize) < side
-                            && self.mask[lv as usize * side + lu as usize] != 0;
+                    iu += 1;
+                    if rho2 > outer2f {
+                        continue;
+                    }
+                    // Bright pixels of another blob (above threshold, not in this blob's mask) are skipped;
+                    // the interior (ρ ≤ s − EDGE) is this blob's own.
+                    if val >= thr && rho2 > r_in2f {
+                        let lu = iu - 1 - bu;
+                        // Without a mask (tracking), bright pixels in the edge ring are this blob's own.
+                        let own = match mask {
+                            Some(_) => {
+                                in_box_v
+                                    && lu >= 0
+                                    && (lu as usize) < side
+                                    && self.mask[lv as usize * side + lu as usize] != 0
+                            }
+                            None => rho2 < r_out2f,
+                        };
                         if !own {
                             continue;
                         }
                     }
-                    let val = val as f64;
-                    if rho2 <= r_in2 {
-                        s_in += val;
+                    if rho2 <= r_in2f {
+                        // An interior pixel just outside the integer span (rounding at its ends).
+                        s_in += val as f64;
                         n_in += 1.0;
-                    } else if rho2 >= r_out2 {
-                        s_out += val;
+                    } else if rho2 >= r_out2f {
+                        s_out += val as f64;
                         n_out += 1.0;
                     } else {
-                        let rho = rho2.sqrt().max(1e-9);
-                        // Smoothstep edge: x = (s − ρ)/EDGE ∈ (−1, 1), S = ½ + ¾x − ¼x³, S' = ¾(1 − x²)/EDGE.
-                        let x = (s - rho) / EDGE;
-                        let sm = 0.5 + 0.75 * x - 0.25 * x * x * x;
-                        let ds = 0.75 * (1.0 - x * x) / EDGE;
-                        let e = val - (b + a * sm);
-                        let k = a * ds / rho;
-                        let (j0, j1, j2) = (k * nq0, k * nq1, a * ds);
-                        h00 += j0 * j0;
-                        h01 += j0 * j1;
-                        h02 += j0 * j2;
-                        h11 += j1 * j1;
-                        h12 += j1 * j2;
-                        h22 += j2 * j2;
-                        g0 += j0 * e;
-                        g1 += j1 * e;
-                        g2 += j2 * e;
-                        ee += e * e;
-                        n_ring += 1.0;
+                        acc.add(val as f32, rho2, nq0, nq1, s32, a32, b32);
                     }
                 }
             }
-            if n_in < 1.0 || n_out < 4.0 || n_ring < 8.0 {
+            if full {
+                if n_in < 1.0 || n_out < 4.0 {
+                    return Err(Reject::BadFit);
+                }
+                b = s_out / n_out;
+                a = s_in / n_in - b;
+                if a < self.cfg.min_contrast * 0.5 {
+                    return Err(Reject::BadFit);
+                }
+            }
+            if acc.n < 8.0 {
                 return Err(Reject::BadFit);
             }
-            residual = (ee / n_ring).sqrt() / a.abs().max(1.0);
-            let m = nalgebra::Matrix3::new(h00, h01, h02, h01, h11, h12, h02, h12, h22);
-            let Some(step) = m.cholesky().map(|ch| ch.solve(&nalgebra::Vector3::new(g0, g1, g2))) else {
+            residual = (acc.ee / acc.n).sqrt() as f64 / a.abs().max(1.0);
+            let Some(step) = acc.solve() else {
                 return Err(Reject::BadFit);
             };
             let (du, dv, ds) = (step.x.clamp(-1.0, 1.0), step.y.clamp(-1.0, 1.0), step.z.clamp(-1.0, 1.0));
             c.x += du;
             c.y += dv;
             s += ds;
-            b = s_out / n_out;
-            a = s_in / n_in - b;
-            if a < self.cfg.min_contrast * 0.5 || s < 0.5 * self.cfg.min_radius {
+            if s < 0.5 * self.cfg.min_radius {
                 return Err(Reject::BadFit);
             }
-            if du.abs().max(dv.abs()) < 1e-4 && ds.abs() < 1e-3 {
+            if !full && du.abs().max(dv.abs()) < 5e-3 && ds.abs() < 2e-2 {
                 break;
             }
         }
@@ -272,6 +398,61 @@ impl Measurer {
             fill,
             residual,
         })
+    }
+}
+
+/// Pixel count and first and second moments of a thresholded blob, about an integer origin.
+#[derive(Debug, Clone, Copy)]
+struct Moments {
+    n: f64,
+    su: f64,
+    sv: f64,
+    suu: f64,
+    suv: f64,
+    svv: f64,
+}
+
+/// Gauss–Newton normal equations of the edge fit in (c_u, c_v, s), accumulated in `f32` (the per-pixel
+/// terms are small and there are about a hundred of them; the step needs no more precision).
+#[derive(Default)]
+struct Accum {
+    h: [f32; 6],
+    g: [f32; 3],
+    ee: f32,
+    n: f32,
+}
+
+impl Accum {
+    /// Adds an edge-ring pixel of value `val` at `ρ² = rho2` with `N q = (nq0, nq1)`.
+    #[inline]
+    fn add(&mut self, val: f32, rho2: f32, nq0: f32, nq1: f32, s: f32, a: f32, b: f32) {
+        let inv = 1.0 / rho2.sqrt().max(1e-6);
+        let rho = rho2 * inv;
+        // Smoothstep edge: x = (s − ρ)/EDGE ∈ (−1, 1), S = ½ + ¾x − ¼x³, S' = ¾(1 − x²)/EDGE.
+        let x = (s - rho) * (1.0 / EDGE as f32);
+        let sm = 0.5 + 0.75 * x - 0.25 * x * x * x;
+        let ds = 0.75 * (1.0 - x * x) * (1.0 / EDGE as f32);
+        let e = val - (b + a * sm);
+        let k = a * ds * inv;
+        let (j0, j1, j2) = (k * nq0, k * nq1, a * ds);
+        self.h[0] += j0 * j0;
+        self.h[1] += j0 * j1;
+        self.h[2] += j0 * j2;
+        self.h[3] += j1 * j1;
+        self.h[4] += j1 * j2;
+        self.h[5] += j2 * j2;
+        self.g[0] += j0 * e;
+        self.g[1] += j1 * e;
+        self.g[2] += j2 * e;
+        self.ee += e * e;
+        self.n += 1.0;
+    }
+
+    fn solve(&self) -> Option<nalgebra::Vector3<f64>> {
+        let h = self.h.map(|v| v as f64);
+        let m = nalgebra::Matrix3::new(h[0], h[1], h[2], h[1], h[3], h[4], h[2], h[4], h[5]);
+        m.cholesky()
+            .map(|ch| ch.solve(&nalgebra::Vector3::new(self.g[0] as f64, self.g[1] as f64, self.g[2] as f64)))
     }
 }
 

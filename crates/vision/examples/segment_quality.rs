@@ -69,6 +69,8 @@ fn main() {
          edges found | fragments/edge | unmatched/img |"
     );
     println!("|---|---|---|---|---|---|---|---|---|---|---|---|");
+    let names = ["box", "wedge", "L-block"];
+    let mut per_solid = Vec::new();
     for &(sigma, clutter) in &[(0.0, 0usize), (3.0, 0), (3.0, 12), (10.0, 12)] {
         let opts = scene::SceneOptions { noise_sigma: sigma, clutter };
         let scenes: Vec<scene::Scene> = solids
@@ -76,6 +78,19 @@ fn main() {
             .enumerate()
             .flat_map(|(k, s)| (0..frames).map(move |i| scene::render(s, 1000 * k as u64 + i, opts)))
             .collect();
+        if (sigma, clutter) == (3.0, 12) {
+            let mut det = SegmentDetector::new(SegmentParams::default()).expect("default parameters");
+            for (k, name) in names.iter().enumerate() {
+                let mut stats = scene::MatchStats::default();
+                for sc in &scenes[k * frames as usize..(k + 1) * frames as usize] {
+                    let view = GrayView::new(scene::W, scene::H, &sc.pixels).expect("image");
+                    let segs: Vec<[f64; 4]> =
+                        det.detect(&view).iter().map(|s| [s.p0.x, s.p0.y, s.p1.x, s.p1.y]).collect();
+                    scene::match_segments(&segs, &sc.edges, &mut stats);
+                }
+                per_solid.push((name, scene::median(&stats.dists), scene::percentile(&stats.dists, 90.0)));
+            }
+        }
         for (name, mut det) in detectors() {
             let mut stats = scene::MatchStats::default();
             let (mut times, mut cpu) = (Vec::new(), Vec::new());
@@ -106,5 +121,11 @@ fn main() {
                 (stats.segments - stats.matched) as f64 / n,
             );
         }
+    }
+    println!();
+    println!("| solid (servograsp, sigma 3, clutter 12) | dist median px | dist p90 px |");
+    println!("|---|---|---|");
+    for (name, med, p90) in per_solid {
+        println!("| {name} | {med:.3} | {p90:.3} |");
     }
 }

@@ -13,6 +13,7 @@
 //! follows from the visible edges leaving them, as for image junctions.
 
 use crate::junctions::{JunctionKind, classify};
+use crate::network::ComponentPrior;
 use geometry::camera::Intrinsics;
 use geometry::{Point2, Point3, Pose};
 use thiserror::Error;
@@ -88,6 +89,21 @@ pub struct WireframeView {
     pub edges: Vec<ProjectedEdge>,
     /// Visible vertices with at least one visible edge part ending at them.
     pub vertices: Vec<ProjectedVertex>,
+}
+
+impl WireframeView {
+    /// What this predicted view says about the object's image component: the numbers of visible vertices and
+    /// of visible edge parts, the centre and radius of the visible vertices (pixels). None when nothing shows.
+    pub fn component_prior(&self) -> Option<ComponentPrior> {
+        if self.vertices.is_empty() {
+            return None;
+        }
+        let n = self.vertices.len() as f64;
+        let (sx, sy) = self.vertices.iter().fold((0.0, 0.0), |a, v| (a.0 + v.position.x, a.1 + v.position.y));
+        let centre = Point2::new(sx / n, sy / n);
+        let radius = self.vertices.iter().map(|v| (v.position - centre).norm()).fold(0.0, f64::max);
+        Some(ComponentPrior { vertices: self.vertices.len(), edges: self.edges.len(), centre, radius })
+    }
 }
 
 fn v3(p: [f64; 3]) -> Point3 {

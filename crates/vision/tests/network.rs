@@ -2,13 +2,15 @@
 
 mod support;
 
+use geometry::camera::Intrinsics;
 use support::scene::{self, SceneOptions};
 use vision::junctions::{JunctionParams, find_junctions};
-use vision::network::{ComponentPrior, Network, NodeKind};
+use vision::network::{Network, NodeKind};
 use vision::segments::{GrayView, SegmentDetector, SegmentParams};
+use vision::wireframe::{Polyhedron, project_wireframe};
 
 /// Scenes (out of 24: box, wedge and L-block, sigma 3, 20 clutter shapes) whose best component is the one holding the
-/// most true vertices (junction within 1 px); with a prior, it is the one predicted by a rough projection (centre off by 30 px).
+/// most true vertices (junction within 1 px); with a prior, from the model projected with a rough camera.
 fn run(with_prior: bool) -> usize {
     let mut det = SegmentDetector::new(SegmentParams::default()).unwrap();
     let solids = [
@@ -27,13 +29,19 @@ fn run(with_prior: bool) -> usize {
             let segs = det.detect(&GrayView::new(scene::W, scene::H, &sc.pixels).unwrap());
             let js = find_junctions(&segs, &JunctionParams::default()).unwrap();
             let net = Network::build(&segs, &js);
-            let (cu, cv) = (0.5 * (sc.bbox[0] + sc.bbox[2]), 0.5 * (sc.bbox[1] + sc.bbox[3]));
-            let prior = ComponentPrior {
-                vertices: sc.vertices.len(),
-                edges: sc.edges.len(),
-                centre: geometry::Point2::new(cu + 30.0, cv - 10.0),
-                radius: 0.5 * (sc.bbox[2] - sc.bbox[0]).hypot(sc.bbox[3] - sc.bbox[1]),
-            };
+            // The prior comes from the model's wire frame seen by a rough camera: focal length +10%, pose off by
+            // 10 degrees about a seeded axis and 5 cm.
+            let model = Polyhedron { vertices: solid.vertices.clone(), faces: solid.faces.clone() };
+            let rough_k = Intrinsics::centred(1.1 * scene::F, scene::W as u32, scene::H as u32);
+            let r = nalgebra::Matrix3::from_fn(|i, j| sc.rotation[i][j]);
+            let axis =
+                nalgebra::Unit::new_normalize(nalgebra::Vector3::new(1.0, 0.5 + 0.1 * seed as f64, -0.3));
+            let dr = nalgebra::Rotation3::from_axis_angle(&axis, 10f64.to_radians());
+            let dt = nalgebra::Vector3::new(0.03, -0.03, 0.028);
+            let t = nalgebra::Vector3::new(sc.translation[0], sc.translation[1], sc.translation[2]) + dt;
+            let rough_pose = geometry::se3::pose_from_parts(&(dr.matrix() * r), &t);
+            let prior =
+                project_wireframe(&model, &rough_k, &rough_pose, 8.0).unwrap().component_prior().unwrap();
             let best = &net.components[net.best_component(with_prior.then_some(&prior)).unwrap()];
             // True vertices with a junction node of a component within 1 px.
             let hits = |c: &vision::network::Component| {

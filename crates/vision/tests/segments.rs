@@ -89,3 +89,67 @@ fn noise_estimate_is_within_ten_percent_on_rendered_scenes() {
     let flat = vec![90u8; scene::W * scene::H];
     assert_eq!(det.estimate_noise(&GrayView::new(scene::W, scene::H, &flat).unwrap()), 0.0);
 }
+
+/// An ideal straight step edge, anti-aliased by exact-enough area coverage (16x16 samples per pixel): the
+/// pixels where `n . (u, v) > c` are bright.
+fn step_image(w: usize, h: usize, angle: f64, c: f64) -> Vec<u8> {
+    let (nx, ny) = (angle.cos(), angle.sin());
+    let mut px = vec![0u8; w * h];
+    for v in 0..h {
+        for u in 0..w {
+            let mut cover = 0.0f64;
+            for i in 0..16 {
+                for j in 0..16 {
+                    let (x, y) =
+                        (u as f64 - 0.5 + (j as f64 + 0.5) / 16.0, v as f64 - 0.5 + (i as f64 + 0.5) / 16.0);
+                    if nx * x + ny * y > c {
+                        cover += 1.0 / 256.0;
+                    }
+                }
+            }
+            px[v * w + u] = (60.0 + 120.0 * cover).round() as u8;
+        }
+    }
+    px
+}
+
+proptest::proptest! {
+    #![proptest_config(proptest::prelude::ProptestConfig { cases: 24, ..Default::default() })]
+
+    /// A noise-free step edge at any angle and sub-pixel offset is found as one segment on the true line.
+    #[test]
+    fn ideal_step_edge_is_found_on_the_true_line(angle in 0.0..std::f64::consts::TAU, offset in -3.0..3.0f64) {
+        let (w, h) = (80, 80);
+        let (nx, ny) = (angle.cos(), angle.sin());
+        let c = nx * 39.5 + ny * 39.5 + offset;
+        let px = step_image(w, h, angle, c);
+        let mut det = SegmentDetector::new(SegmentParams::default()).unwrap();
+        let segs = det.detect(&GrayView::new(w, h, &px).unwrap());
+        let long: Vec<_> = segs.iter().filter(|s| s.length() > 40.0).collect();
+        proptest::prop_assert_eq!(long.len(), 1, "{:?}", segs);
+        let s = long[0];
+        for p in [s.p0, s.p1] {
+            let d = nx * p.x + ny * p.y - c;
+            proptest::prop_assert!(d.abs() < 0.1, "end point {:?} is {} px off", p, d);
+        }
+        // The normal points to the bright side.
+        proptest::prop_assert!(s.normal[0] * nx + s.normal[1] * ny > 0.99);
+    }
+}
+
+#[test]
+fn a_strided_view_gives_the_same_segments_as_a_packed_copy() {
+    let sc =
+        scene::render(&scene::cuboid(0.15, 0.12, 0.09), 42, SceneOptions { noise_sigma: 3.0, clutter: 12 });
+    let stride = scene::W + 13;
+    let mut padded = vec![255u8; stride * scene::H];
+    for v in 0..scene::H {
+        padded[v * stride..v * stride + scene::W]
+            .copy_from_slice(&sc.pixels[v * scene::W..(v + 1) * scene::W]);
+    }
+    let mut det = SegmentDetector::new(SegmentParams::default()).unwrap();
+    let a = det.detect(&GrayView::new(scene::W, scene::H, &sc.pixels).unwrap());
+    let b = det.detect(&GrayView::with_stride(scene::W, scene::H, stride, &padded).unwrap());
+    assert!(!a.is_empty());
+    assert_eq!(a, b);
+}

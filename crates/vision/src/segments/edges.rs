@@ -7,9 +7,6 @@ const NONE: u8 = 0;
 const EDGE: u8 = 1;
 const USED: u8 = 2;
 
-/// tan(22.5 deg) in parts per 1024, for the direction sectors of the non-maximum suppression.
-const TAN_22_5_Q10: i32 = 424;
-
 /// Working buffers: gradient, edge flags, sub-pixel positions and the chains found in one image.
 #[derive(Debug, Default)]
 pub(crate) struct EdgeMap {
@@ -88,6 +85,11 @@ impl EdgeMap {
         for ci in 0..self.candidates.len() {
             let idx = self.candidates[ci] as usize;
             let (v, u) = (idx / w, idx % w);
+            // Pixels next to the border see its zero gradient as a neighbour: their sub-pixel position would
+            // be biased, so edges stop one pixel inside.
+            if u < 2 || v < 2 || u + 2 >= w || v + 2 >= self.height {
+                continue;
+            }
             let base = v * w;
             let up = &self.m2[base - w..base];
             let mid = &self.m2[base..base + w];
@@ -100,14 +102,13 @@ impl EdgeMap {
                 let y = gyr[u] as i32;
                 let (ax, ay) = (x.abs(), y.abs());
                 // Neighbours before (a) and after (b) along the quantized gradient direction (su, sv).
-                let (ma, mb, su, sv) = if ay * 1024 <= ax * TAN_22_5_Q10 {
+                // Two sectors only, horizontal and vertical: along a diagonal the samples are sqrt(2) apart and
+                // the chain keeps pixels of some phases only, which biased the sub-pixel line by up to 0.27 px
+                // for edges near 45 degrees (measured on ideal steps; 0.002 px with these two sectors).
+                let (ma, mb, su, sv) = if ay <= ax {
                     (mid[u - 1], mid[u + 1], 1.0f32, 0.0f32)
-                } else if ax * 1024 <= ay * TAN_22_5_Q10 {
-                    (up[u], down[u], 0.0, 1.0)
-                } else if (x > 0) == (y > 0) {
-                    (up[u - 1], down[u + 1], 1.0, 1.0)
                 } else {
-                    (down[u - 1], up[u + 1], 1.0, -1.0)
+                    (up[u], down[u], 0.0, 1.0)
                 };
                 if !(m > ma && m >= mb) {
                     continue;

@@ -28,8 +28,9 @@ pub(crate) struct EdgeMap {
     back: Vec<u32>,
     /// Edge pixels in raster order.
     edge_list: Vec<u32>,
-    /// Pixels whose gradient exceeds the threshold, raster order.
+    /// Pixels whose gradient exceeds the threshold, raster order (the first `n_candidates`).
     candidates: Vec<u32>,
+    n_candidates: usize,
 }
 
 impl EdgeMap {
@@ -61,28 +62,30 @@ impl EdgeMap {
     }
 
     fn sobel(&mut self, image: &GrayView<'_>, t2: u32) {
-        self.candidates.clear();
-        self.candidates.resize(self.width * self.height + 1, 0);
+        // The candidate buffer keeps its length (no zero-fill per image); `n_candidates` says how much is valid.
+        let len = self.width * self.height + 1;
+        if self.candidates.len() != len {
+            self.candidates = vec![0; len];
+        }
         #[cfg(target_arch = "x86_64")]
         {
             if std::arch::is_x86_feature_detected!("avx2") {
                 // SAFETY: the CPU supports AVX2 (checked just above).
-                let count = unsafe {
+                self.n_candidates = unsafe {
                     sobel_avx2(image, t2, &mut self.gx, &mut self.gy, &mut self.m2, &mut self.candidates)
                 };
-                self.candidates.truncate(count);
                 return;
             }
         }
-        let count = sobel_generic(image, t2, &mut self.gx, &mut self.gy, &mut self.m2, &mut self.candidates);
-        self.candidates.truncate(count);
+        self.n_candidates =
+            sobel_generic(image, t2, &mut self.gx, &mut self.gy, &mut self.m2, &mut self.candidates);
     }
 
     /// Non-maximum suppression over the candidate pixels (gradient above the threshold).
     fn suppress(&mut self) {
         let w = self.width;
         self.edge_list.clear();
-        for ci in 0..self.candidates.len() {
+        for ci in 0..self.n_candidates {
             let idx = self.candidates[ci] as usize;
             let (v, u) = (idx / w, idx % w);
             // Pixels next to the border see its zero gradient as a neighbour: their sub-pixel position would
@@ -290,7 +293,7 @@ fn sobel_avx2(
 
 /// Robust estimate of the standard deviation of additive white noise (gray levels): the median absolute response
 /// to Immerkaer's mask `[1 -2 1; -2 4 -2; 1 -2 1]` (which cancels planar intensity; its response to noise has
-/// standard deviation 6 sigma), on every other row. The median ignores edges as long as they cover less than half
+/// standard deviation 6 sigma), on every fourth row and every other column. The median ignores edges as long as they cover less than half
 /// of the image.
 pub(crate) fn noise_sigma(image: &GrayView<'_>, hist: &mut Vec<u32>) -> f64 {
     const BINS: usize = 4096;
@@ -298,15 +301,15 @@ pub(crate) fn noise_sigma(image: &GrayView<'_>, hist: &mut Vec<u32>) -> f64 {
     hist.resize(BINS, 0);
     let (w, h) = (image.width(), image.height());
     let mut count = 0u64;
-    for v in (1..h - 1).step_by(2) {
+    for v in (1..h - 1).step_by(4) {
         let (r0, r1, r2) = (image.row(v - 1), image.row(v), image.row(v + 1));
-        for u in 1..w - 1 {
+        for u in (1..w - 1).step_by(2) {
             let s = r0[u - 1] as i32 + r0[u + 1] as i32 + r2[u - 1] as i32 + r2[u + 1] as i32
                 - 2 * (r0[u] as i32 + r2[u] as i32 + r1[u - 1] as i32 + r1[u + 1] as i32)
                 + 4 * r1[u] as i32;
             hist[(s.unsigned_abs() as usize).min(BINS - 1)] += 1;
         }
-        count += (w - 2) as u64;
+        count += (w - 2).div_ceil(2) as u64;
     }
     // Median of |response|, linearly interpolated inside its bin (responses are integers).
     let half = count as f64 / 2.0;

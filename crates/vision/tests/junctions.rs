@@ -78,3 +78,54 @@ fn rendered_polyhedra_give_their_visible_corners() {
     assert!(rate >= 0.9, "found {found} of {total}");
     assert!(scene::median(&errors) < 0.5);
 }
+
+/// Occlusions of the L-block make T junctions where an edge disappears behind a face: the ends of the sampled
+/// visible runs that are not model vertices.
+#[test]
+fn occlusions_of_the_l_block_give_t_junctions() {
+    let mut det = SegmentDetector::new(SegmentParams::default()).unwrap();
+    let solid = scene::l_block(0.16, 0.07, 0.10, 0.06, 0.09);
+    let (mut total, mut found) = (0, 0);
+    for seed in 0..16u64 {
+        let sc = scene::render(&solid, 3000 + seed, SceneOptions { noise_sigma: 3.0, clutter: 0 });
+        let segs = det.detect(&GrayView::new(scene::W, scene::H, &sc.pixels).unwrap());
+        let js = find_junctions(&segs, &JunctionParams::default()).unwrap();
+        let vertex_near =
+            |p: [f64; 2]| sc.vertices.iter().any(|(q, _)| (q[0] - p[0]).hypot(q[1] - p[1]) < 3.0);
+        for e in &sc.edges {
+            for p in [[e[0], e[1]], [e[2], e[3]]] {
+                // Occlusion ends only, and long enough stems to be detected.
+                if vertex_near(p) || (e[2] - e[0]).hypot(e[3] - e[1]) < 20.0 {
+                    continue;
+                }
+                total += 1;
+                let hit = js.iter().any(|j| {
+                    j.kind == JunctionKind::T && (j.position.x - p[0]).hypot(j.position.y - p[1]) <= 1.5
+                });
+                found += hit as usize;
+                if !hit {
+                    let near: Vec<_> = js
+                        .iter()
+                        .filter(|j| (j.position.x - p[0]).hypot(j.position.y - p[1]) < 6.0)
+                        .map(|j| (j.kind, j.position, j.ends.len(), j.through.len()))
+                        .collect();
+                    let sg: Vec<_> = segs
+                        .iter()
+                        .filter(|s| {
+                            (s.p0.x - p[0]).hypot(s.p0.y - p[1]) < 8.0
+                                || (s.p1.x - p[0]).hypot(s.p1.y - p[1]) < 8.0
+                        })
+                        .map(|s| (s.p0, s.p1))
+                        .collect();
+                    eprintln!(
+                        "seed {seed}: occlusion end {p:?} without a T junction; near {near:?} segs {sg:?}"
+                    );
+                }
+            }
+        }
+    }
+    eprintln!("{found}/{total} occlusion T junctions");
+    // Measured 3 of 5: the other two are typed L (the stem's segment is missing or joins the bar at a corner).
+    assert!(total >= 5);
+    assert!(found >= 3, "{found} of {total}");
+}

@@ -452,13 +452,19 @@ fn convex_truth(solid: &Solid, uv: &[[f64; 2]], visible: &[usize]) -> Truth {
     (edges, vertices)
 }
 
-/// Gray level of a face of a non-convex solid, by the direction of its normal in the object frame (faces with
-/// one normal share a gray, so coplanar faces show no seam): x faces 235/215, y 170/150, z 115/100.
+/// Gray level of a face of a non-convex solid, by the direction of its normal in the object frame: x faces
+/// 235/215, y 170/150, z 115/100; parallel faces with the same normal (the two tops of an L-block) differ by 25,
+/// so that an occluding contour between them shows.
 fn face_gray(solid: &Solid, f: usize) -> f64 {
-    let n = newell(&solid.vertices, &solid.faces[f]);
-    let k = (0..3).max_by(|&i, &j| n[i].abs().total_cmp(&n[j].abs())).unwrap_or(0);
+    let class = |f: usize| {
+        let n = newell(&solid.vertices, &solid.faces[f]);
+        let k = (0..3).max_by(|&i, &j| n[i].abs().total_cmp(&n[j].abs())).unwrap_or(0);
+        (k, n[k] < 0.0)
+    };
+    let (k, neg) = class(f);
+    let rank = (0..f).filter(|&g| class(g) == (k, neg)).count();
     const G: [[f64; 2]; 3] = [[235.0, 215.0], [170.0, 150.0], [115.0, 100.0]];
-    G[k][(n[k] < 0.0) as usize]
+    G[k][neg as usize] + 25.0 * (rank % 2) as f64
 }
 
 /// Nearest face hit by the ray through camera point direction `r` (camera frame), with its depth parameter.

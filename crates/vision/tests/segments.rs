@@ -67,6 +67,7 @@ fn bad_input_is_a_typed_error() {
         Err(SegmentError::BufferTooShort { needed: 16, got: 15 })
     ));
     assert!(matches!(GrayView::with_stride(4, 4, 3, &[0; 16]), Err(SegmentError::BadStride { .. })));
+    assert!(matches!(GrayView::new(1 << 17, 1 << 16, &[0; 16]), Err(SegmentError::TooLarge { .. })));
     let p = SegmentParams { min_length: f64::NAN, ..Default::default() };
     assert!(matches!(SegmentDetector::new(p), Err(SegmentError::BadParameter { name: "min_length", .. })));
     let flat = vec![128u8; 100];

@@ -48,12 +48,13 @@ impl<'a> GrayView<'a> {
         if stride < width {
             return Err(SegmentError::BadStride { stride, width });
         }
-        let needed = (height - 1) * stride + width;
+        let too_large = width.checked_mul(height).is_none_or(|n| n >= u32::MAX as usize);
+        let needed = (height - 1).checked_mul(stride).and_then(|n| n.checked_add(width));
+        let Some(needed) = needed.filter(|_| !too_large) else {
+            return Err(SegmentError::TooLarge { width, height });
+        };
         if data.len() < needed {
             return Err(SegmentError::BufferTooShort { needed, got: data.len() });
-        }
-        if width > i32::MAX as usize / 2 || height > i32::MAX as usize / 2 {
-            return Err(SegmentError::TooLarge { width, height });
         }
         Ok(Self { width, height, stride, data })
     }
@@ -86,7 +87,7 @@ pub enum SegmentError {
         height: usize,
     },
     /// The image is too large for 32-bit pixel indices.
-    #[error("image is {width}x{height}; at most 2^30 pixels per side are supported")]
+    #[error("image is {width}x{height}; at most 2^32 - 1 pixels are supported")]
     TooLarge {
         /// Width in pixels.
         width: usize,

@@ -452,9 +452,9 @@ fn convex_truth(solid: &Solid, uv: &[[f64; 2]], visible: &[usize]) -> Truth {
     (edges, vertices)
 }
 
-/// Gray level of a face of a non-convex solid, by the direction of its normal in the object frame: x faces
-/// 235/215, y 170/150, z 115/100; parallel faces with the same normal (the two tops of an L-block) differ by 25,
-/// so that an occluding contour between them shows.
+/// Gray level of a face of a non-convex solid, by the axis of its normal in the object frame and its rank among
+/// the faces with the same normal (for the L-block: the two +x faces, the two tops): x 240/212, y 180, z 125/100.
+/// Faces on one axis with opposite normals are never visible together; any two visible faces differ by >= 25.
 fn face_gray(solid: &Solid, f: usize) -> f64 {
     let class = |f: usize| {
         let n = newell(&solid.vertices, &solid.faces[f]);
@@ -463,8 +463,8 @@ fn face_gray(solid: &Solid, f: usize) -> f64 {
     };
     let (k, neg) = class(f);
     let rank = (0..f).filter(|&g| class(g) == (k, neg)).count();
-    const G: [[f64; 2]; 3] = [[235.0, 215.0], [170.0, 150.0], [115.0, 100.0]];
-    G[k][neg as usize] + 25.0 * (rank % 2) as f64
+    const G: [[f64; 2]; 3] = [[240.0, 212.0], [180.0, 180.0], [125.0, 100.0]];
+    G[k][rank % 2]
 }
 
 /// Nearest face hit by the ray through camera point direction `r` (camera frame), with its depth parameter.

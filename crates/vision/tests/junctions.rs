@@ -125,7 +125,7 @@ fn occlusions_of_the_l_block_give_t_junctions() {
         }
     }
     eprintln!("{found}/{total} occlusion T junctions");
-    // Measured 3 of 5: the other two are typed L (the stem's segment is missing or joins the bar at a corner).
+    // Measured 3 of 5: the other two come out as L or multi junctions (the silhouette turns at the occlusion).
     assert!(total >= 5);
     assert!(found >= 3, "{found} of {total}");
 }

@@ -12,6 +12,19 @@
 //!    segment when the number of false alarms `N_tests * B(n, k, 1/8)` is at most `10^log_eps`.
 //!
 //! Pixel convention (ALGORITHMS.md section 0): the centre of the pixel in column j, row i is `(u, v) = (j, i)`.
+//!
+//! ```
+//! use vision::segments::{GrayView, SegmentDetector, SegmentParams};
+//! // A 64x48 image, dark left of the column boundary u = 20.5, bright right of it.
+//! let (w, h) = (64, 48);
+//! let pixels: Vec<u8> = (0..w * h).map(|i| if i % w > 20 { 200 } else { 50 }).collect();
+//! let mut detector = SegmentDetector::new(SegmentParams::default()).unwrap();
+//! let segments = detector.detect(&GrayView::new(w, h, &pixels).unwrap());
+//! assert_eq!(segments.len(), 1);
+//! let s = &segments[0];
+//! assert!((s.p0.x - 20.5).abs() < 0.01 && (s.p1.x - 20.5).abs() < 0.01);
+//! assert!(s.normal[0] > 0.99); // the brighter side is towards +u
+//! ```
 
 mod edges;
 mod fit;

@@ -161,8 +161,109 @@ fn sin_between(a: &Segment, b: &Segment) -> f64 {
     (a.normal[0] * b.normal[1] - a.normal[1] * b.normal[0]).abs()
 }
 
+/// A uniform grid of ids over the plane (cells of side `cell`, pixels).
+#[derive(Clone, Debug)]
+struct Grid {
+    cell: f64,
+    ox: f64,
+    oy: f64,
+    nx: usize,
+    ny: usize,
+    cells: Vec<Vec<u32>>,
+}
+
+impl Grid {
+    /// A grid covering `points` (finite), with cells of at least `cell` pixels (larger when the extent is huge).
+    fn new(points: impl Iterator<Item = Point2>, cell: f64) -> Grid {
+        let (mut x0, mut y0, mut x1, mut y1) =
+            (f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY);
+        for p in points {
+            (x0, y0, x1, y1) = (x0.min(p.x), y0.min(p.y), x1.max(p.x), y1.max(p.y));
+        }
+        if x0 > x1 {
+            (x0, y0, x1, y1) = (0.0, 0.0, 0.0, 0.0);
+        }
+        let mut cell = cell;
+        let dims = |c: f64| (((x1 - x0) / c) as usize + 1, ((y1 - y0) / c) as usize + 1);
+        while {
+            let (nx, ny) = dims(cell);
+            nx.saturating_mul(ny) > 1 << 20
+        } {
+            cell *= 2.0;
+        }
+        let (nx, ny) = dims(cell);
+        Grid { cell, ox: x0, oy: y0, nx, ny, cells: vec![Vec::new(); nx * ny] }
+    }
+
+    fn clone_empty(&self) -> Grid {
+        Grid { cells: Vec::new(), ..*self }
+    }
+
+    fn coords(&self, p: Point2) -> Option<(usize, usize)> {
+        let (fx, fy) = ((p.x - self.ox) / self.cell, (p.y - self.oy) / self.cell);
+        if !(fx >= 0.0 && fy >= 0.0) || fx >= self.nx as f64 || fy >= self.ny as f64 {
+            return None;
+        }
+        Some((fx as usize, fy as usize))
+    }
+
+    fn insert(&mut self, p: Point2, id: u32) {
+        if let Some((x, y)) = self.coords(p) {
+            self.cells[y * self.nx + x].push(id);
+        }
+    }
+
+    /// Inserts `id` in the cell of `p` and its eight neighbours (once per cell when called along a path).
+    fn insert_around(&mut self, p: Point2, id: u32) {
+        let (fx, fy) = ((p.x - self.ox) / self.cell, (p.y - self.oy) / self.cell);
+        if !(fx.is_finite() && fy.is_finite()) {
+            return;
+        }
+        let (cx, cy) = (fx.floor() as i64, fy.floor() as i64);
+        for y in cy - 1..=cy + 1 {
+            for x in cx - 1..=cx + 1 {
+                if x < 0 || y < 0 || x >= self.nx as i64 || y >= self.ny as i64 {
+                    continue;
+                }
+                let list = &mut self.cells[y as usize * self.nx + x as usize];
+                if !list.contains(&id) {
+                    list.push(id);
+                }
+            }
+        }
+    }
+
+    /// The ids in the cell of `p`.
+    fn cell_list(&self, p: Point2, out: &mut Vec<u32>) {
+        out.clear();
+        if let Some((x, y)) = self.coords(p) {
+            out.extend_from_slice(&self.cells[y * self.nx + x]);
+        }
+    }
+
+    /// The ids in the cell of `p` and its eight neighbours.
+    fn neighbours(&self, p: Point2, out: &mut Vec<u32>) {
+        out.clear();
+        let Some((cx, cy)) = self.coords(p) else { return };
+        for y in cy.saturating_sub(1)..=(cy + 1).min(self.ny - 1) {
+            for x in cx.saturating_sub(1)..=(cx + 1).min(self.nx - 1) {
+                out.extend_from_slice(&self.cells[y * self.nx + x]);
+            }
+        }
+    }
+}
+
 /// Finds the junctions of `segments` (see the module documentation).
 pub fn find_junctions(segments: &[Segment], params: &JunctionParams) -> Result<Vec<Junction>, JunctionError> {
+    find_junctions_grid(segments, params, 2.0 * params.radius)
+}
+
+/// [`find_junctions`] with grid cells of at least `cell` pixels (a huge cell makes it the brute-force search).
+fn find_junctions_grid(
+    segments: &[Segment],
+    params: &JunctionParams,
+    cell: f64,
+) -> Result<Vec<Junction>, JunctionError> {
     params.validate()?;
     let r = params.radius;
     let r2 = r * r;
@@ -170,12 +271,33 @@ pub fn find_junctions(segments: &[Segment], params: &JunctionParams) -> Result<V
     let n_ends = 2 * segments.len();
     let mut uf = UnionFind::new(n_ends);
     let ep = |i: usize| end_point(&segments[i / 2], (i % 2) as u8);
-    // End point pairs.
+    let finite = |s: &Segment| {
+        s.p0.x.is_finite()
+            && s.p0.y.is_finite()
+            && s.p1.x.is_finite()
+            && s.p1.y.is_finite()
+            && s.offset.is_finite()
+    };
+    // Uniform grids (cell 2r) keep both searches linear in the number of segments.
+    let mut grid =
+        Grid::new(segments.iter().filter(|s| finite(s)).flat_map(|s| [s.p0, s.p1]), cell.max(2.0 * r));
+    for i in 0..n_ends {
+        if finite(&segments[i / 2]) {
+            grid.insert(ep(i), i as u32);
+        }
+    }
+    // End point pairs: at most 2r apart, so in neighbouring cells.
+    let mut near = Vec::new();
     for i in 0..n_ends {
         let (si, pi) = (i / 2, ep(i));
-        for j in i + 1..n_ends {
+        if !finite(&segments[si]) {
+            continue;
+        }
+        grid.neighbours(pi, &mut near);
+        for &j in &near {
+            let j = j as usize;
             let sj = j / 2;
-            if si == sj {
+            if j <= i || si == sj {
                 continue;
             }
             let pj = ep(j);
@@ -206,11 +328,32 @@ pub fn find_junctions(segments: &[Segment], params: &JunctionParams) -> Result<V
         clusters[c].push(i);
     }
     // Segments passing through a cluster (T bars): an end point's line meets another segment's interior.
+    // Each segment is registered in the cells around its samples (every r along it): a segment passing within
+    // r of a point is then listed in the point's cell.
+    let mut bars = Grid { cells: vec![Vec::new(); grid.cells.len()], ..grid.clone_empty() };
+    for (sb, b) in segments.iter().enumerate() {
+        if !finite(b) {
+            continue;
+        }
+        let steps = (b.length() / r).ceil().max(1.0) as usize;
+        for k in 0..=steps {
+            let t = k as f64 / steps as f64;
+            let q = Point2::new(b.p0.x + t * (b.p1.x - b.p0.x), b.p0.y + t * (b.p1.y - b.p0.y));
+            bars.insert_around(q, sb as u32);
+        }
+    }
     let mut through: Vec<Vec<usize>> = vec![Vec::new(); clusters.len()];
+    let mut cands = Vec::new();
     for i in 0..n_ends {
         let (si, pi) = (i / 2, ep(i));
         let c = cluster_of[i];
-        for (sb, b) in segments.iter().enumerate() {
+        if !finite(&segments[si]) {
+            continue;
+        }
+        bars.cell_list(pi, &mut cands);
+        for &sb in &cands {
+            let sb = sb as usize;
+            let b = &segments[sb];
             if sb == si || through[c].contains(&sb) || clusters[c].iter().any(|&e| e / 2 == sb) {
                 continue;
             }
@@ -428,6 +571,32 @@ mod tests {
                 what: "must be a positive distance in pixels"
             })
         );
+    }
+
+    #[test]
+    fn grid_search_equals_brute_force_on_random_segments() {
+        use rand::{RngExt, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        // Many short segments in a small area: lots of near ends, T candidates and cluster merges.
+        let segs: Vec<Segment> = (0..400)
+            .map(|_| {
+                let a = [rng.random_range(0.0..300.0), rng.random_range(0.0..200.0)];
+                let ang: f64 = rng.random_range(0.0..std::f64::consts::TAU);
+                let l = rng.random_range(8.0..60.0);
+                seg(a, [a[0] + l * ang.cos(), a[1] + l * ang.sin()])
+            })
+            .collect();
+        let p = JunctionParams::default();
+        let norm = |mut js: Vec<Junction>| {
+            for j in &mut js {
+                j.through.sort();
+            }
+            js
+        };
+        let fast = norm(find_junctions(&segs, &p).unwrap());
+        let brute = norm(find_junctions_grid(&segs, &p, 1e9).unwrap());
+        assert!(fast.len() > 50);
+        assert_eq!(fast, brute);
     }
 
     #[test]

@@ -69,6 +69,30 @@ impl ValueFormatter for CpuFormatter {
     }
 }
 
+/// `n` seeded random segments of 8 to 60 px in a 640x480 image.
+fn random_segments(n: usize) -> Vec<vision::segments::Segment> {
+    use rand::{RngExt, SeedableRng};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+    (0..n)
+        .map(|_| {
+            let a = [rng.random_range(0.0..640.0), rng.random_range(0.0..480.0)];
+            let ang: f64 = rng.random_range(0.0..std::f64::consts::TAU);
+            let l: f64 = rng.random_range(8.0..60.0);
+            let d = [ang.cos(), ang.sin()];
+            let normal = [-d[1], d[0]];
+            vision::segments::Segment {
+                p0: geometry::Point2::new(a[0], a[1]),
+                p1: geometry::Point2::new(a[0] + l * d[0], a[1] + l * d[1]),
+                normal,
+                offset: normal[0] * a[0] + normal[1] * a[1],
+                rms: 0.0,
+                contrast: 30.0,
+                log_nfa: -5.0,
+            }
+        })
+        .collect()
+}
+
 fn bench_wall(c: &mut Criterion) {
     bench(c, "");
 }
@@ -98,6 +122,15 @@ fn bench<M: Measurement + 'static>(c: &mut Criterion<M>, prefix: &str) {
         b.iter(|| {
             let js = find_junctions(black_box(&segs), &params).unwrap();
             let net = Network::build(&segs, &js);
+            black_box(net.best_component(None))
+        })
+    });
+    // Scaling: 1000 random short segments over a 640x480 image (a textured real image).
+    let random = random_segments(1000);
+    c.bench_function(&format!("{prefix}junctions_and_network_1000_random_segments"), |b| {
+        b.iter(|| {
+            let js = find_junctions(black_box(&random), &params).unwrap();
+            let net = Network::build(&random, &js);
             black_box(net.best_component(None))
         })
     });

@@ -213,7 +213,8 @@ impl Grid {
         }
     }
 
-    /// Inserts `id` in the cell of `p` and its eight neighbours (once per cell when called along a path).
+    /// Inserts `id` in the cell of `p` and its eight neighbours, once per cell as long as all the insertions of
+    /// one id come in a row.
     fn insert_around(&mut self, p: Point2, id: u32) {
         let (fx, fy) = ((p.x - self.ox) / self.cell, (p.y - self.oy) / self.cell);
         if !(fx.is_finite() && fy.is_finite()) {
@@ -225,8 +226,9 @@ impl Grid {
                 if x < 0 || y < 0 || x >= self.nx as i64 || y >= self.ny as i64 {
                     continue;
                 }
+                // The insertions of one id come in a row, so a cell that has it has it last.
                 let list = &mut self.cells[y as usize * self.nx + x as usize];
-                if !list.contains(&id) {
+                if list.last() != Some(&id) {
                     list.push(id);
                 }
             }

@@ -271,9 +271,9 @@ pub(crate) fn levenberg_marquardt<const D: usize, P: Param<D>>(
     Some(Fit { param: p, cost: c })
 }
 
-/// Runs a few iterations from every start, then continues the best two to convergence; the best fit.
+/// Runs 3 iterations from every start, then continues the best two to convergence; the best fit.
 pub(crate) fn multi_start<const D: usize, P: Param<D>>(starts: &[P], obs: &Obs) -> Option<Fit<P>> {
-    let mut screened: Vec<Fit<P>> = starts.iter().filter_map(|s| levenberg_marquardt(*s, obs, 6)).collect();
+    let mut screened: Vec<Fit<P>> = starts.iter().filter_map(|s| levenberg_marquardt(*s, obs, 3)).collect();
     screened.sort_by(|a, b| a.cost.total_cmp(&b.cost));
     screened
         .iter()

@@ -1,6 +1,6 @@
 //! Frames, rigid transforms, twists and cameras for servograsp.
 //!
-//! Conventions (see `docs/CONVENTIONS.md`, taken from the design brief, section 0):
+//! Conventions (see `docs/CONVENTIONS.md`):
 //! - `a_T_b` maps coordinates of frame `b` into frame `a`: `X_a = a_T_b * X_b`.
 //! - A twist `T = (V, Ω)` is a *body* twist of the moving frame, expressed in that frame:
 //!   `ṫ = R V`, `Ṙ = R [Ω]×`; one step is `a_T_b ← a_T_b · exp(T Δt)`.

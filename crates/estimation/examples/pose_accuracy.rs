@@ -2,7 +2,7 @@
 //! started at the true pose on the same data. Run by hand, in release:
 //!
 //! ```text
-//! cargo run --release -p servograsp-estimation --example pose_accuracy -- [trials] [seed]
+//! cargo run --release -p servograsp-estimation --example pose_accuracy -- [trials] [seed] [scenario]
 //! ```
 //!
 //! Reference setup: 4 points on a regular tetrahedron with 10 cm edges, depth 0.6–1.2 m, rotation up to 45°
@@ -99,6 +99,13 @@ impl Stats {
     }
 }
 
+static ONLY: std::sync::OnceLock<String> = std::sync::OnceLock::new();
+
+/// Whether the scenario `name` is selected by the optional third argument.
+fn selected(name: &str) -> bool {
+    ONLY.get().is_none_or(|o| name.contains(o.as_str()))
+}
+
 /// One scenario: our estimate against LM from the truth; prints one table row per method.
 fn scenario(
     name: &str,
@@ -108,6 +115,9 @@ fn scenario(
     methods: &[(&str, PoseOptions)],
 ) {
     let k = Intrinsics::new(800.0, 800.0, 319.5, 239.5, 640, 480);
+    if !selected(name) {
+        return;
+    }
     let lm_from_truth = reference_options();
     for (mname, options) in methods {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
@@ -170,7 +180,10 @@ fn scenario(
                             // The minimum near the truth fits within the ambiguity margin but was not returned?
                             let n = model.len() as f64;
                             let rms_ref = (sse(&k, &reference_pose, &model, &image) / n).sqrt();
-                            if rms_ref <= s.reprojection_rms_px + options.ambiguity_rms_px {
+                            let near = |p: &Pose| geometry::se3::distance(p, &reference_pose).0 < 1e-3;
+                            let found = near(&s.camera_T_model)
+                                || s.alternatives.iter().any(|a| near(&a.camera_T_model));
+                            if rms_ref <= s.reprojection_rms_px + options.ambiguity_rms_px && !found {
                                 missed += 1;
                             }
                         }
@@ -193,7 +206,7 @@ fn scenario(
         if gross > 0 {
             println!(
                 "  ({name}, {mname}: of the {gross} views > 10 deg off, {gross_alt} have an alternative within 10 deg; \
-                 {missed} others have the minimum near the truth within the ambiguity margin but not returned)"
+                 {missed} others have the minimum that LM from the truth reaches within the ambiguity margin but not returned)"
             );
         }
     }
@@ -214,6 +227,9 @@ fn reference_options() -> PoseOptions {
 /// `track` warm-started from the previous frame (the truth moved by a servo step of 2–3 mm and 0.6–0.9°),
 /// with the default tolerance, against the maximum-likelihood reference.
 fn track_scenario(trials: usize, seed: u64) {
+    if !selected("track") {
+        return;
+    }
     let k = Intrinsics::new(800.0, 800.0, 319.5, 239.5, 640, 480);
     let model: [Point3; 4] = tetrahedron().try_into().unwrap();
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
@@ -274,6 +290,9 @@ fn lm_from_truth_n(k: &Intrinsics, model: &[Point3], image: &[Point2], truth: &P
 }
 
 fn robust_scenario(trials: usize, seed: u64) {
+    if !selected("robust") {
+        return;
+    }
     let k = Intrinsics::new(800.0, 800.0, 319.5, 239.5, 640, 480);
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let (mut inl_total, mut inl_found, mut out_accepted, mut out_total) = (0usize, 0usize, 0usize, 0usize);
@@ -350,6 +369,9 @@ fn main() {
     let mut args = std::env::args().skip(1);
     let trials: usize = args.next().map_or(20_000, |s| s.parse().expect("trials: a number"));
     let seed: u64 = args.next().map_or(1, |s| s.parse().expect("seed: a number"));
+    // Optional: only the rows whose scenario name contains this text.
+    let only = args.next().unwrap_or_default();
+    ONLY.set(only).unwrap();
     println!("trials per row: {trials}, seed {seed}");
     println!(
         "| points | method | rotation error median / 95% (deg) | translation error median / 95% (mm) | \

@@ -1,7 +1,7 @@
 //! Pose of a rigid body from n ≥ 4 point correspondences with a calibrated camera: `camera_T_model` from model
 //! points (metres, model frame) and their pixels.
 //!
-//! - [`estimate`]: from scratch. Iterative paraperspective (the paper's ref. [10], default) or iterative weak
+//! - [`estimate`]: from scratch. Iterative paraperspective (the paper's ref. \[10\], default) or iterative weak
 //!   perspective (POSIT) for non-coplanar points, coplanar POSIT with both branches for flat point sets, then
 //!   Levenberg–Marquardt on pixel reprojection error, and the pose covariance from the final Jacobian.
 //! - [`track`]: the servo loop's hot path. Warm-started from the previous frame's pose, fixed-size and
@@ -28,7 +28,7 @@ pub type Matrix6 = geometry::Mat6;
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum PoseMethod {
-    /// Iterative paraperspective (Horaud, Christy, Dornaika 1997; the paper's ref. [10]).
+    /// Iterative paraperspective (Horaud, Christy, Dornaika 1997; the paper's ref. \[10\]).
     #[default]
     Paraperspective,
     /// Iterative weak perspective, POSIT (DeMenthon, Davis 1995).

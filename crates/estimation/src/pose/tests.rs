@@ -505,3 +505,33 @@ fn skewed_intrinsics_are_handled_exactly() {
         assert!(dr < 1e-7 && dt < 1e-7, "{dr} {dt}");
     }
 }
+
+#[test]
+fn noisy_coplanar_views_fit_at_least_as_well_as_lm_from_truth() {
+    // The best answer never fits worse than Levenberg–Marquardt started at the true pose, and when that
+    // minimum is within the ambiguity margin it is returned (as the best or an alternative).
+    let k = camera();
+    let model = square();
+    let mut rng = ChaCha8Rng::seed_from_u64(15);
+    let options = PoseOptions::default();
+    for _ in 0..300 {
+        let truth = random_pose(&mut rng, 45f64.to_radians());
+        let image: Vec<Point2> = project_all(&k, &truth, &model)
+            .into_iter()
+            .map(|p| Point2::new(p.x + 0.5 * gaussian(&mut rng), p.y + 0.5 * gaussian(&mut rng)))
+            .collect();
+        let s = estimate(&k, &model, &image, &options).unwrap();
+        let reference =
+            refine::refine(&k, &model, &image, &RigidPose::from_pose(&truth), 100, 1e-12).unwrap();
+        let ref_rms = rms(reference.sse, 4);
+        assert!(s.reprojection_rms_px <= ref_rms + 1e-9, "{} > {ref_rms}", s.reprojection_rms_px);
+        if ref_rms <= s.reprojection_rms_px + options.ambiguity_rms_px {
+            let rp = reference.pose.to_pose();
+            let near = |p: &Pose| errors(p, &rp).0 < 1e-4;
+            assert!(
+                near(&s.camera_T_model) || s.alternatives.iter().any(|a| near(&a.camera_T_model)),
+                "the minimum near the truth (rms {ref_rms}) is missing"
+            );
+        }
+    }
+}

@@ -55,9 +55,10 @@ pub struct PoseOptions {
     /// The refinement stops after a Gauss–Newton step smaller than this (`|ω| + |v| / distance`, radians):
     /// convergence is quadratic on exact data, so the remaining error is of the order of its square.
     pub step_tolerance: f64,
-    /// The same for [`track`]'s warm-started refinement. Looser by default (1e-3): the last step is taken
-    /// without re-forming the normal equations once it is below this, which saves one of three Gauss–Newton
-    /// evaluations per frame; the error left is below 1e-6 (radians, and relative in translation) on exact
+    /// The same for [`track`]'s warm-started refinement while it converges fast (each step at least ten times
+    /// smaller than the one before; otherwise `step_tolerance` applies). Looser by default (1e-3): the last
+    /// step is taken without re-forming the normal equations once it is below this, which saves one of three
+    /// Gauss–Newton evaluations per frame; the error left is below 1e-6 (radians, and relative in translation) on exact
     /// data, three to four orders below the error that 0.5 px image noise causes (docs/pose.md). Set it to
     /// `step_tolerance` (1e-6) for the estimator's exactness (1e-9 and better).
     pub track_step_tolerance: f64,
@@ -345,7 +346,7 @@ fn add_start(
     out: &mut Candidates,
 ) {
     let refined = if options.refine {
-        refine::refine(k, model, image, start, options.max_refine_iterations, options.step_tolerance)
+        refine::refine(k, model, image, start, options.max_refine_iterations, options.step_tolerance, 0.0)
     } else {
         refine::normal_equations(k, model, image, start).map(|(normal, _, sse)| Refined {
             pose: *start,
@@ -556,6 +557,7 @@ pub fn track_with_options<const N: usize>(
         image,
         &prev,
         options.max_refine_iterations,
+        options.step_tolerance,
         options.track_step_tolerance,
     ) && r.converged
         && rms(r.sse, N) <= options.fallback_rms_px

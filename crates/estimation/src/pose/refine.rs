@@ -247,7 +247,8 @@ pub(crate) struct Refined {
 }
 
 /// Refines `start` by Levenberg–Marquardt (Gauss–Newton first, Marquardt damping when a step fails), until a
-/// step is smaller than `step_tolerance` (`|ω| + |v|/depth`, radians) or the cost stops decreasing.
+/// step is smaller than `step_tolerance` (`|ω| + |v|/depth`, radians), or smaller than `fast_tolerance` while
+/// converging fast, or the cost stops decreasing.
 /// `None` when a model point is not in front of the camera at `start` or the normal matrix is degenerate.
 pub(crate) fn refine(
     k: &Intrinsics,
@@ -256,8 +257,11 @@ pub(crate) fn refine(
     start: &RigidPose,
     max_iterations: usize,
     step_tolerance: f64,
+    fast_tolerance: f64,
 ) -> Option<Refined> {
     let mut pose = *start;
+    // The size of the last accepted step, to tell fast (quadratic) convergence from slow.
+    let mut last_step: Option<f64> = None;
     let (mut h, mut g, mut sse) = normal_equations(k, model, image, &pose)?;
     let mut lambda = 0.0f64;
     let mut iterations = 0;
@@ -282,7 +286,11 @@ pub(crate) fn refine(
             let delta = -cholesky6_solve(&l, &g);
             let cand = pose.retract(&delta);
             let step = scaled_norm(&delta, depth);
-            if lambda == 0.0 && step < step_tolerance {
+            // Take a small Gauss–Newton step without re-forming the normal equations and stop: below
+            // `step_tolerance` always; below `fast_tolerance` when the steps shrink at least tenfold per
+            // iteration (the error left is then of the order of the step times that ratio, or its square).
+            let fast = step < fast_tolerance && last_step.is_some_and(|p| step < 0.1 * p);
+            if lambda == 0.0 && (step < step_tolerance || fast) {
                 return take_last_step(k, model, image, (pose, sse), cand, h, iterations);
             }
             if let Some((h2, g2, s2)) = normal_equations(k, model, image, &cand)
@@ -301,6 +309,7 @@ pub(crate) fn refine(
         iterations += 1;
         let decrease = sse - s2;
         (pose, h, g, sse) = (cand, h2, g2, s2);
+        last_step = Some(step);
         // Gauss–Newton converges quadratically on exact data and fast on small residuals: the error left after
         // a step below tolerance is of the order of its square.
         if step < step_tolerance || decrease <= 1e-12 * sse {

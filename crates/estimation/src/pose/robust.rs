@@ -153,9 +153,15 @@ pub(crate) fn robust(
         if m.len() < 4 {
             return Err(PoseError::TooFewInliers { found: m.len(), need: 4 });
         }
-        let Some(r) =
-            refine::refine(k, &m, &q, &pose, options.pose.max_refine_iterations, options.pose.step_tolerance)
-        else {
+        let Some(r) = refine::refine(
+            k,
+            &m,
+            &q,
+            &pose,
+            options.pose.max_refine_iterations,
+            options.pose.step_tolerance,
+            0.0,
+        ) else {
             break;
         };
         pose = r.pose;

@@ -190,7 +190,7 @@ fn noisy_estimate_reaches_the_maximum_likelihood_pose() {
             .collect();
         let s = estimate(&k, &model, &image, &PoseOptions::default()).unwrap();
         let reference =
-            refine::refine(&k, &model, &image, &RigidPose::from_pose(&truth), 100, 1e-12).unwrap();
+            refine::refine(&k, &model, &image, &RigidPose::from_pose(&truth), 100, 1e-12, 1e-12).unwrap();
         let (dr, dt) = errors(&s.camera_T_model, &reference.pose.to_pose());
         if dr < 1e-6 && dt < 1e-6 {
             same += 1;
@@ -522,7 +522,7 @@ fn noisy_coplanar_views_fit_at_least_as_well_as_lm_from_truth() {
             .collect();
         let s = estimate(&k, &model, &image, &options).unwrap();
         let reference =
-            refine::refine(&k, &model, &image, &RigidPose::from_pose(&truth), 100, 1e-12).unwrap();
+            refine::refine(&k, &model, &image, &RigidPose::from_pose(&truth), 100, 1e-12, 1e-12).unwrap();
         let ref_rms = rms(reference.sse, 4);
         assert!(s.reprojection_rms_px <= ref_rms + 1e-9, "{} > {ref_rms}", s.reprojection_rms_px);
         if ref_rms <= s.reprojection_rms_px + options.ambiguity_rms_px {
@@ -533,5 +533,30 @@ fn noisy_coplanar_views_fit_at_least_as_well_as_lm_from_truth() {
                 "the minimum near the truth (rms {ref_rms}) is missing"
             );
         }
+    }
+}
+
+#[test]
+fn track_keeps_the_coplanar_branch_it_is_on() {
+    // An ambiguous square view: tracking from near either branch stays on that branch.
+    let k = camera();
+    let model = square();
+    let truth = Pose::from_parts(
+        Translation3::new(0.0, 0.0, 1.5),
+        UnitQuaternion::from_scaled_axis(Vec3::new(0.15, 0.0, 0.0)),
+    );
+    let image: [Point2; 4] = std::array::from_fn(|i| k.project(&(truth * model[i])).unwrap());
+    let s = estimate(&k, &model, &image, &PoseOptions::default()).unwrap();
+    let other = s.alternatives[0].camera_T_model;
+    let nudge = geometry::se3::exp(&geometry::Vec6::new(0.001, -0.001, 0.002, 0.005, 0.004, -0.003));
+    for branch in [truth, other] {
+        let t = track(&k, &model, &image, &(branch * nudge)).unwrap();
+        let e = errors(&t.camera_T_model, &branch).0;
+        assert!(
+            e < 1e-4,
+            "left the branch: {e} rad, restarted {}, rms {}",
+            t.restarted,
+            t.reprojection_rms_px
+        );
     }
 }

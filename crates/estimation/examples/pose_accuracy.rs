@@ -417,5 +417,17 @@ fn main() {
         );
     }
     scenario("square (coplanar), 4", trials, seed + 100, &mut |_| square(), &[("coplanar POSIT + LM", para)]);
+    // Nearly coplanar marks: the square with one corner raised by 1.5 cm.
+    scenario(
+        "near-planar square (one corner +1.5 cm), 4",
+        trials,
+        seed + 150,
+        &mut |_| {
+            let mut m = square();
+            m[2].z = 0.015;
+            m
+        },
+        &[("paraperspective + LM", para)],
+    );
     robust_scenario(trials / 4, seed + 200);
 }

@@ -410,12 +410,21 @@ fn solve_candidates(
             }
         }
     }
+    // Nearly (not exactly) coplanar points: the plane's starts ignore the small relief, and a wrong minimum
+    // can fit within the fallback threshold (a square with one corner raised 1.5 cm lost the noise-free pose
+    // in some views): add the P3P starts, whose minima include the true one.
+    let near_planar = shape.flatness < NEAR_PLANAR && shape.flatness > EXACTLY_PLANAR;
     let good = out.best().is_some_and(|c| rms(c.refined.sse, model.len()) <= options.fallback_rms_px);
-    if !good {
+    if !good || near_planar {
         p3p_starts(k, model, image, options, &mut out);
     }
     Ok(out)
 }
+
+/// Point sets flatter than this (and not exactly planar) also get the P3P starts.
+const NEAR_PLANAR: f64 = 0.2;
+/// Flatness below this counts as exactly planar (rounding of coplanar coordinates).
+const EXACTLY_PLANAR: f64 = 1e-6;
 
 /// Fallback starts: P3P on the four triples of the first four points, each solution scored on all points;
 /// the best few are refined.

@@ -410,10 +410,10 @@ fn solve_candidates(
             }
         }
     }
-    // Nearly (not exactly) coplanar points: the plane's starts ignore the small relief, and a wrong minimum
+    // Nearly (not exactly) coplanar points, on the coplanar path: the plane's starts ignore the small relief, and a wrong minimum
     // can fit within the fallback threshold (a square with one corner raised 1.5 cm lost the noise-free pose
     // in some views): add the P3P starts, whose minima include the true one.
-    let near_planar = shape.flatness < NEAR_PLANAR && shape.flatness > EXACTLY_PLANAR;
+    let near_planar = shape.flatness < options.coplanar_threshold && shape.flatness > EXACTLY_PLANAR;
     let good = out.best().is_some_and(|c| rms(c.refined.sse, model.len()) <= options.fallback_rms_px);
     if !good || near_planar {
         p3p_starts(k, model, image, options, &mut out);
@@ -421,8 +421,6 @@ fn solve_candidates(
     Ok(out)
 }
 
-/// Point sets flatter than this (and not exactly planar) also get the P3P starts.
-const NEAR_PLANAR: f64 = 0.2;
 /// Flatness below this counts as exactly planar (rounding of coplanar coordinates).
 const EXACTLY_PLANAR: f64 = 1e-6;
 

@@ -560,3 +560,19 @@ fn track_keeps_the_coplanar_branch_it_is_on() {
         );
     }
 }
+
+#[test]
+fn nearly_coplanar_marks_noise_free_are_exact() {
+    // A 10 cm square with one corner raised 1.5 cm: flat enough for the coplanar starts, not coplanar.
+    let k = camera();
+    let mut model = square();
+    model[2].z = 0.015;
+    let mut rng = ChaCha8Rng::seed_from_u64(16);
+    for _ in 0..2000 {
+        let truth = random_pose(&mut rng, 45f64.to_radians());
+        let image = project_all(&k, &truth, &model);
+        let s = estimate(&k, &model, &image, &PoseOptions::default()).unwrap();
+        let (dr, dt) = errors(&s.camera_T_model, &truth);
+        assert!(dr < 1e-9 && dt < 1e-9, "{dr} rad {dt} m");
+    }
+}

@@ -1,7 +1,7 @@
 //! Pose of a rigid body from n ≥ 4 point correspondences with a calibrated camera: `camera_T_model` from model
 //! points (metres, model frame) and their pixels.
 //!
-//! - [`estimate`]: from scratch. Iterative paraperspective (the paper's ref. [10], default) or iterative weak
+//! - [`estimate`]: from scratch. Iterative paraperspective (the paper's ref. \[10\], default) or iterative weak
 //!   perspective (POSIT) for non-coplanar points, coplanar POSIT with both branches for flat point sets, then
 //!   Levenberg–Marquardt on pixel reprojection error, and the pose covariance from the final Jacobian.
 //! - [`track`]: the servo loop's hot path. Warm-started from the previous frame's pose, fixed-size and
@@ -28,7 +28,7 @@ pub type Matrix6 = geometry::Mat6;
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum PoseMethod {
-    /// Iterative paraperspective (Horaud, Christy, Dornaika 1997; the paper's ref. [10]).
+    /// Iterative paraperspective (Horaud, Christy, Dornaika 1997; the paper's ref. \[10\]).
     #[default]
     Paraperspective,
     /// Iterative weak perspective, POSIT (DeMenthon, Davis 1995).
@@ -55,9 +55,10 @@ pub struct PoseOptions {
     /// The refinement stops after a Gauss–Newton step smaller than this (`|ω| + |v| / distance`, radians):
     /// convergence is quadratic on exact data, so the remaining error is of the order of its square.
     pub step_tolerance: f64,
-    /// The same for [`track`]'s warm-started refinement. Looser by default (1e-3): the last step is taken
-    /// without re-forming the normal equations once it is below this, which saves one of three Gauss–Newton
-    /// evaluations per frame; the error left is below 1e-6 (radians, and relative in translation) on exact
+    /// The same for [`track`]'s warm-started refinement while it converges fast (each step at least ten times
+    /// smaller than the one before; otherwise `step_tolerance` applies). Looser by default (1e-3): the last
+    /// step is taken without re-forming the normal equations once it is below this, which saves one of three
+    /// Gauss–Newton evaluations per frame; the error left is below 1e-6 (radians, and relative in translation) on exact
     /// data, three to four orders below the error that 0.5 px image noise causes (docs/pose.md). Set it to
     /// `step_tolerance` (1e-6) for the estimator's exactness (1e-9 and better).
     pub track_step_tolerance: f64,
@@ -345,7 +346,7 @@ fn add_start(
     out: &mut Candidates,
 ) {
     let refined = if options.refine {
-        refine::refine(k, model, image, start, options.max_refine_iterations, options.step_tolerance)
+        refine::refine(k, model, image, start, options.max_refine_iterations, options.step_tolerance, 0.0)
     } else {
         refine::normal_equations(k, model, image, start).map(|(normal, _, sse)| Refined {
             pose: *start,
@@ -409,12 +410,19 @@ fn solve_candidates(
             }
         }
     }
+    // Nearly (not exactly) coplanar points, on the coplanar path: the plane's starts ignore the small relief, and a wrong minimum
+    // can fit within the fallback threshold (a square with one corner raised 1.5 cm lost the noise-free pose
+    // in some views): add the P3P starts, whose minima include the true one.
+    let near_planar = shape.flatness < options.coplanar_threshold && shape.flatness > EXACTLY_PLANAR;
     let good = out.best().is_some_and(|c| rms(c.refined.sse, model.len()) <= options.fallback_rms_px);
-    if !good {
+    if !good || near_planar {
         p3p_starts(k, model, image, options, &mut out);
     }
     Ok(out)
 }
+
+/// Flatness below this counts as exactly planar (rounding of coplanar coordinates).
+const EXACTLY_PLANAR: f64 = 1e-6;
 
 /// Fallback starts: P3P on the four triples of the first four points, each solution scored on all points;
 /// the best few are refined.
@@ -556,6 +564,7 @@ pub fn track_with_options<const N: usize>(
         image,
         &prev,
         options.max_refine_iterations,
+        options.step_tolerance,
         options.track_step_tolerance,
     ) && r.converged
         && rms(r.sse, N) <= options.fallback_rms_px

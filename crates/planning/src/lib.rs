@@ -204,7 +204,7 @@ pub struct GraspPlan {
     pub skipped_filters: Vec<String>,
     /// Number of (centre, angle) samples examined.
     pub samples: usize,
-    /// Number of ε evaluations made.
+    /// Number of ε evaluations made (hull computations; samples with identical patches share one).
     pub epsilon_evaluations: usize,
     /// The table used (object frame).
     pub table: Table,
@@ -497,10 +497,27 @@ pub fn plan_grasps(
     first.extend(rest);
     let mut grasps = Vec::new();
     let mut evaluations = 0;
+    // Samples whose patches have the same corner sets (ψ and ψ + π; ψ + π/2 for square pads) share their
+    // wrench set and hence ε: computed once (corners rounded to 1 nm).
+    let mut cache: Vec<(Vec<i64>, f64)> = Vec::new();
     for cand in first.into_iter().take(options.max_epsilon_evaluations.max(options.max_grasps)) {
         let mut g = cand.grasp;
-        evaluations += 1;
-        g.epsilon = quality::epsilon(&g.contacts, options.friction, options.pyramid_edges, &com, lambda);
+        let mut key: Vec<i64> = Vec::with_capacity(24);
+        for c in &g.contacts {
+            let mut corners: Vec<[i64; 3]> =
+                c.patch.iter().map(|p| [p.x, p.y, p.z].map(|v| (v * 1e9).round() as i64)).collect();
+            corners.sort_unstable();
+            key.extend(corners.iter().flatten());
+        }
+        g.epsilon = match cache.iter().find(|(k, _)| *k == key) {
+            Some(&(_, e)) => e,
+            None => {
+                evaluations += 1;
+                let e = quality::epsilon(&g.contacts, options.friction, options.pyramid_edges, &com, lambda);
+                cache.push((key, e));
+                e
+            }
+        };
         if g.epsilon <= 0.0 {
             reject("no_force_closure");
             continue;

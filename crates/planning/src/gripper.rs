@@ -211,12 +211,14 @@ impl Gripper {
 
     /// The volumes swept during a grasp, conservative boxes in the gripper frame at the grasp pose: the
     /// approach (jaws open at `pregrasp`, moving `standoff` metres along +z to the grasp pose) and the closing
-    /// from `pregrasp` down to `opening` (pad surfaces recessed by the pad compliance). Returns the two fingers'
-    /// closing boxes, the two fingers' approach boxes and the palm's approach box.
-    pub fn swept_boxes(&self, opening: f64, pregrasp: f64, standoff: f64) -> [GripperBox; 5] {
+    /// from `pregrasp` down to `opening`. Every box is grown by `clearance` on all sides, except that the closing
+    /// boxes' faces towards the object stay `pad_compliance + clearance` behind the pad surfaces (the pads
+    /// themselves touch the faces). Returns the two fingers' closing boxes, the two fingers' approach boxes and
+    /// the palm's approach box.
+    pub fn swept_boxes(&self, opening: f64, pregrasp: f64, standoff: f64, clearance: f64) -> [GripperBox; 5] {
         let (h, o) = (0.5 * opening, 0.5 * pregrasp);
         let (tp, tf, fw) = (self.pad_thickness, self.finger_thickness, 0.5 * self.finger_width);
-        let c = self.pad_compliance;
+        let c = self.pad_compliance + 2.0 * clearance;
         let (zt, zp) = (self.fingertip_z(), self.palm_front_z());
         let close = |s: f64| GripperBox {
             min: Vec3::new(-fw, if s > 0.0 { h + c } else { -o - tp - tf }, zp),
@@ -231,7 +233,11 @@ impl Gripper {
             min: Vec3::new(-0.5 * px, -0.5 * py, zp - pz - standoff),
             max: Vec3::new(0.5 * px, 0.5 * py, zp),
         };
-        [close(1.0), close(-1.0), approach(1.0), approach(-1.0), palm]
+        let grow = |b: GripperBox| GripperBox {
+            min: b.min - Vec3::repeat(clearance),
+            max: b.max + Vec3::repeat(clearance),
+        };
+        [close(1.0), close(-1.0), approach(1.0), approach(-1.0), palm].map(grow)
     }
 }
 
@@ -278,7 +284,7 @@ mod tests {
         assert_eq!(palm.max.z, f1.min.z);
         assert!(palm.max.z < 0.0 && f1.max.z == g.pad_height / 2.0);
         // Swept boxes contain the parts at the grasp and at the pre-grasp opening.
-        let sw = g.swept_boxes(0.04, 0.06, 0.1);
+        let sw = g.swept_boxes(0.04, 0.06, 0.1, 0.0);
         for part in g.parts(0.04, g.pad_compliance).iter().chain(g.parts(0.06, 0.0).iter()) {
             let inside = |b: &GripperBox| part.corners().iter().all(|c| b.contains(c));
             assert!(sw.iter().any(inside), "{part:?}");

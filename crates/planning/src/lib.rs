@@ -102,6 +102,9 @@ pub struct PlanOptions<'a> {
     pub approach_clearance: f64,
     /// Smallest height of any gripper part above the table.
     pub table_margin: f64,
+    /// Smallest distance between the object and any gripper part other than the pads (collision boxes are grown
+    /// by it), so that touching contacts are rejected whatever the rounding.
+    pub object_clearance: f64,
     /// The table (object frame); `None`: the object rests on [`Polyhedron::lowest_face`].
     pub table: Option<Table>,
     /// The fixed camera for the mark-visibility filter; `None` skips the filter.
@@ -127,6 +130,7 @@ impl Default for PlanOptions<'_> {
             standoff: 0.1,
             approach_clearance: 0.01,
             table_margin: 0.002,
+            object_clearance: 0.0005,
             table: None,
             camera: None,
             reachable: None,
@@ -155,6 +159,7 @@ impl PlanOptions<'_> {
             ("standoff", self.standoff),
             ("approach_clearance", self.approach_clearance),
             ("table_margin", self.table_margin),
+            ("object_clearance", self.object_clearance),
         ] {
             if !(v.is_finite() && v >= 0.0) {
                 return bad(f, "must be a finite length >= 0");
@@ -218,7 +223,6 @@ struct PairFrame {
     y: Vec3,
     e1: Vec3,
     e2: Vec3,
-    poly: [Vec<P2>; 2],
 }
 
 impl PairFrame {
@@ -255,6 +259,80 @@ struct Candidate {
     pre_score: f64,
 }
 
+/// A maximal set of edge-connected coplanar faces (a triangulated OBJ's side), treated as one contact surface.
+struct Region {
+    faces: Vec<usize>,
+    normal: Vec3,
+    offset: f64,
+    /// Directed boundary edges (vertex indices) of the region.
+    boundary: Vec<[usize; 2]>,
+    /// Triangles of the member faces.
+    tris: Vec<[usize; 3]>,
+}
+
+/// Groups faces into coplanar regions (same plane within 1e-9 in normal and 1e-9 m in offset).
+fn coplanar_regions(object: &Polyhedron) -> (Vec<Region>, Vec<usize>) {
+    let nf = object.faces().len();
+    let mut parent: Vec<usize> = (0..nf).collect();
+    fn find(p: &mut [usize], mut i: usize) -> usize {
+        while p[i] != i {
+            p[i] = p[p[i]];
+            i = p[i];
+        }
+        i
+    }
+    let mut edge_face: std::collections::HashMap<(usize, usize), usize> = std::collections::HashMap::new();
+    for (f, face) in object.faces().iter().enumerate() {
+        for k in 0..face.len() {
+            edge_face.insert((face[k], face[(k + 1) % face.len()]), f);
+        }
+    }
+    let coplanar = |a: usize, b: usize| {
+        object.face_normal(a).dot(&object.face_normal(b)) > 1.0 - 1e-9
+            && (object.face_offset(a) - object.face_offset(b)).abs() < 1e-9
+    };
+    for (&(a, b), &f) in &edge_face {
+        if let Some(&g) = edge_face.get(&(b, a))
+            && coplanar(f, g)
+        {
+            let (rf, rg) = (find(&mut parent, f), find(&mut parent, g));
+            parent[rf] = rg;
+        }
+    }
+    let mut index = vec![usize::MAX; nf];
+    let mut regions: Vec<Region> = Vec::new();
+    let mut face_region = vec![0; nf];
+    for f in 0..nf {
+        let r = find(&mut parent, f);
+        if index[r] == usize::MAX {
+            index[r] = regions.len();
+            regions.push(Region {
+                faces: Vec::new(),
+                normal: object.face_normal(f),
+                offset: object.face_offset(f),
+                boundary: Vec::new(),
+                tris: Vec::new(),
+            });
+        }
+        regions[index[r]].faces.push(f);
+        face_region[f] = index[r];
+    }
+    for (f, face) in object.faces().iter().enumerate() {
+        let r = face_region[f];
+        for k in 0..face.len() {
+            let (a, b) = (face[k], face[(k + 1) % face.len()]);
+            let inner = edge_face.get(&(b, a)).is_some_and(|&g| face_region[g] == r);
+            if !inner {
+                regions[r].boundary.push([a, b]);
+            }
+        }
+    }
+    for (t, &f) in object.triangles().iter().zip(object.triangle_faces()) {
+        regions[face_region[f]].tris.push(*t);
+    }
+    (regions, face_region)
+}
+
 /// Plans grasps of `object` (object frame) with `gripper`; see the crate documentation for the method.
 pub fn plan_grasps(
     object: &Polyhedron,
@@ -286,63 +364,72 @@ pub fn plan_grasps(
     let w = options.weights;
     // Both finger assignments matter only when the gripper's asymmetry (its marks) or the arm is checked.
     let ordered = options.camera.is_some() || options.reachable.is_some();
-    let nf = object.faces().len();
-    let face_pts: Vec<Vec<Point3>> = (0..nf).map(|f| object.face_points(f)).collect();
-    let mut face_tris: Vec<Vec<[usize; 3]>> = vec![Vec::new(); nf];
-    for (t, &f) in object.triangles().iter().zip(object.triangle_faces()) {
-        face_tris[f].push(*t);
-    }
+    let (regions, _) = coplanar_regions(object);
+    let nr = regions.len();
     let mut candidates: Vec<Candidate> = Vec::new();
     let mut samples = 0usize;
-    for f1 in 0..nf {
-        for f2 in 0..nf {
-            if f1 == f2 || (!ordered && f2 < f1) {
+    for r1 in 0..nr {
+        for r2 in 0..nr {
+            if r1 == r2 || (!ordered && r2 < r1) {
                 continue;
             }
-            let (n1, n2) = (object.face_normal(f1), object.face_normal(f2));
+            let (n1, n2) = (regions[r1].normal, regions[r2].normal);
             if n1.dot(&-n2) < cos_cone {
-                if f2 > f1 {
+                if r2 > r1 {
                     reject("friction_cone");
                 }
                 continue;
             }
             let y = (n1 - n2).normalize();
             let (e1, e2) = plane_basis(&y);
-            // f1's normal is along +y: counter-clockwise after projection; f2's is reversed.
-            let p1 = project(&face_pts[f1], &e1, &e2);
-            let mut p2 = project(&face_pts[f2], &e1, &e2);
-            p2.reverse();
+            let proj = |v: usize| {
+                let p = object.vertices()[v].coords;
+                [p.dot(&e1), p.dot(&e2)]
+            };
+            // Member polygons, counter-clockwise after projection, and boundary segments of both regions.
+            let members = [r1, r2].map(|r| {
+                regions[r]
+                    .faces
+                    .iter()
+                    .map(|&f| {
+                        let mut poly: Vec<P2> = object.faces()[f].iter().map(|&v| proj(v)).collect();
+                        if plane::area(&poly) < 0.0 {
+                            poly.reverse();
+                        }
+                        (f, poly)
+                    })
+                    .collect::<Vec<_>>()
+            });
+            let boundary = [r1, r2]
+                .map(|r| regions[r].boundary.iter().map(|e| (proj(e[0]), proj(e[1]))).collect::<Vec<_>>());
             let pf = PairFrame {
-                f: [f1, f2],
+                f: [regions[r1].faces[0], regions[r2].faces[0]],
                 n: [n1, n2],
-                d: [object.face_offset(f1), object.face_offset(f2)],
+                d: [regions[r1].offset, regions[r2].offset],
                 y,
                 e1,
                 e2,
-                poly: [p1, p2],
             };
-            // Overlap of the projected faces: clip triangles of one by triangles of the other.
-            let tri2d = |f: usize| -> Vec<Vec<P2>> {
-                face_tris[f]
-                    .iter()
-                    .map(|t| {
-                        let mut tri = project(
-                            &[object.vertices()[t[0]], object.vertices()[t[1]], object.vertices()[t[2]]],
-                            &e1,
-                            &e2,
-                        );
-                        if plane::area(&tri) < 0.0 {
-                            tri.reverse();
-                        }
-                        tri
-                    })
-                    .collect()
-            };
-            let pieces: Vec<Vec<P2>> = if plane::is_convex(&pf.poly[0]) && plane::is_convex(&pf.poly[1]) {
-                let c = plane::clip_convex(&pf.poly[0], &pf.poly[1]);
+            // Overlap of the projected regions: direct clipping of two convex faces, else triangle by triangle.
+            let single_convex = |k: usize| members[k].len() == 1 && plane::is_convex(&members[k][0].1);
+            let pieces: Vec<Vec<P2>> = if single_convex(0) && single_convex(1) {
+                let c = plane::clip_convex(&members[0][0].1, &members[1][0].1);
                 if c.len() >= 3 { vec![c] } else { vec![] }
             } else {
-                let (t1, t2) = (tri2d(f1), tri2d(f2));
+                let tri2d = |r: usize| -> Vec<Vec<P2>> {
+                    regions[r]
+                        .tris
+                        .iter()
+                        .map(|t| {
+                            let mut tri = vec![proj(t[0]), proj(t[1]), proj(t[2])];
+                            if plane::area(&tri) < 0.0 {
+                                tri.reverse();
+                            }
+                            tri
+                        })
+                        .collect()
+                };
+                let (t1, t2) = (tri2d(r1), tri2d(r2));
                 let mut out = Vec::new();
                 for a in &t1 {
                     for b in &t2 {
@@ -403,8 +490,8 @@ pub fn plan_grasps(
                     let rect: [P2; 4] = [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0)].map(|(a, b)| {
                         [c[0] + a * pw * x2[0] + b * ph * z2[0], c[1] + a * pw * x2[1] + b * ph * z2[1]]
                     });
-                    let m1 = plane::containment_margin(&rect, &pf.poly[0]);
-                    let m2 = plane::containment_margin(&rect, &pf.poly[1]);
+                    let m1 = plane::region_margin(&rect, members[0].iter().map(|m| &m.1[..]), &boundary[0]);
+                    let m2 = plane::region_margin(&rect, members[1].iter().map(|m| &m.1[..]), &boundary[1]);
                     let (Some(m1), Some(m2)) = (m1, m2) else {
                         reject("pad_off_face");
                         continue;
@@ -431,7 +518,8 @@ pub fn plan_grasps(
                     let pose = geometry::se3::pose_from_parts(&rot, &origin);
                     // Collisions: closing and approach sweeps against the object, every box against the table.
                     let pregrasp = (smax + 2.0 * options.approach_clearance).min(gripper.opening_max);
-                    let boxes = gripper.swept_boxes(opening, pregrasp, options.standoff);
+                    let boxes =
+                        gripper.swept_boxes(opening, pregrasp, options.standoff, options.object_clearance);
                     if boxes.iter().any(|b| box_clearance(&table, &pose, b) < options.table_margin) {
                         reject("collision_table");
                         continue;
@@ -458,7 +546,11 @@ pub fn plan_grasps(
                             .map(|&q| Point3::from(pf.lift(q) + pf.y * pf.t_on(s, q)))
                             .collect(),
                         normal: -pf.n[s],
-                        face: pf.f[s],
+                        // The member face under the pad centre.
+                        face: members[s]
+                            .iter()
+                            .find(|m| geometry::polyhedron::point_in_polygon_2d(c, &m.1))
+                            .map_or(pf.f[s], |m| m.0),
                     });
                     let com_distance = (com.coords - origin).cross(&pf.y).norm();
                     let approach = rot.column(2).into_owned();
@@ -583,6 +675,7 @@ pub fn evaluate_grasp(
     let rect: [P2; 4] = [[-pw, -ph], [pw, -ph], [pw, ph], [-pw, ph]];
     let lift = |q: P2| o + x * q[0] + z * q[1];
     let cos_cone = options.friction.atan().cos();
+    let (_, face_region) = coplanar_regions(object);
     let mut contacts = Vec::new();
     let mut in_cones = true;
     let mut ts = [0.0; 2];
@@ -624,7 +717,7 @@ pub fn evaluate_grasp(
         // Patch: the pad footprint clipped to the face (via its triangles), convex hull, lifted onto the face.
         let mut pts: Vec<P2> = Vec::new();
         for (tri, &tf) in object.triangles().iter().zip(object.triangle_faces()) {
-            if tf != f {
+            if face_region[tf] != face_region[f] {
                 continue;
             }
             let mut t2: Vec<P2> = tri

@@ -124,6 +124,31 @@ pub fn containment_margin(inner: &[P2], outer: &[P2]) -> Option<f64> {
     Some(m)
 }
 
+/// Whether the convex polygon `inner` lies inside a region given as a union of simple polygons (`members`,
+/// tiling it) with outer `boundary` segments, and if so the smallest distance between `inner`'s boundary and the
+/// region's; `None` otherwise.
+pub fn region_margin<'a>(
+    inner: &[P2],
+    members: impl Iterator<Item = &'a [P2]> + Clone,
+    boundary: &[(P2, P2)],
+) -> Option<f64> {
+    if !inner.iter().all(|&p| members.clone().any(|m| geometry::polyhedron::point_in_polygon_2d(p, m))) {
+        return None;
+    }
+    let mut m = f64::INFINITY;
+    for i in 0..inner.len() {
+        let (a, b) = (inner[i], inner[(i + 1) % inner.len()]);
+        for &(c, d) in boundary {
+            let dist = segment_distance(a, b, c, d);
+            if dist == 0.0 {
+                return None;
+            }
+            m = m.min(dist);
+        }
+    }
+    Some(m)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -188,3 +188,33 @@ fn reachability_and_camera_filters_apply_when_given() {
         }
     }
 }
+
+#[test]
+fn a_triangulated_box_plans_like_the_polygon_box() {
+    // Each rectangle of the box split into two triangles (as an OBJ export would): coplanar triangles form one
+    // contact region, so the grasps and their ε match the polygon model's.
+    let boxed = Polyhedron::builtin("box").unwrap();
+    let faces: Vec<Vec<usize>> = boxed
+        .faces()
+        .iter()
+        .flat_map(|f| (1..f.len() - 1).map(move |k| vec![f[0], f[k], f[k + 1]]))
+        .collect();
+    let tri = Polyhedron::new(boxed.vertices().to_vec(), faces).unwrap();
+    assert_eq!(tri.faces().len(), 12);
+    let (gripper, options) = (Gripper::default(), PlanOptions::default());
+    let a = plan_grasps(&boxed, &gripper, &options).unwrap();
+    let b = plan_grasps(&tri, &gripper, &options).unwrap();
+    assert!(!b.grasps.is_empty());
+    assert!((a.grasps[0].epsilon - b.grasps[0].epsilon).abs() < 1e-12);
+    assert!(
+        (a.grasps[0].score - b.grasps[0].score).abs() < 1e-12,
+        "{:?} vs {:?}",
+        (a.grasps[0].score, a.grasps[0].margin, a.grasps[0].approach_tilt),
+        (b.grasps[0].score, b.grasps[0].margin, b.grasps[0].approach_tilt)
+    );
+    for g in &b.grasps {
+        assert!(sampled_collision_free(&tri, &gripper, &b.table, &g.object_T_gripper, g.opening));
+        let e = evaluate_grasp(&tri, &gripper, &g.object_T_gripper, &options).unwrap();
+        assert!((e.epsilon - g.epsilon).abs() < 1e-9 * (1.0 + g.epsilon));
+    }
+}

@@ -16,12 +16,21 @@ fn polygon_prism(sides: usize, r: f64, depth: f64) -> Polyhedron {
     Polyhedron::prism(&profile, depth).unwrap()
 }
 
+/// The `sides`-gon prism of [`Polyhedron::prism`] with every face split into triangles (fans), as an OBJ export
+/// would give it: `4 sides − 4` triangles.
+fn triangulated(p: &Polyhedron) -> Polyhedron {
+    let faces: Vec<Vec<usize>> =
+        p.faces().iter().flat_map(|f| (1..f.len() - 1).map(move |k| vec![f[0], f[k], f[k + 1]])).collect();
+    Polyhedron::new(p.vertices().to_vec(), faces).unwrap()
+}
+
 fn bench(c: &mut Criterion) {
     let gripper = Gripper::default();
     let options = PlanOptions::default();
     let mut objects: Vec<(String, Polyhedron)> =
         BUILTIN_NAMES.iter().map(|n| (n.to_string(), Polyhedron::builtin(n).unwrap())).collect();
     objects.push(("prism-200-faces".into(), polygon_prism(198, 0.03, 0.05)));
+    objects.push(("triangulated-prism".into(), triangulated(&polygon_prism(50, 0.03, 0.05))));
     for (name, object) in &objects {
         let plan = plan_grasps(object, &gripper, &options).unwrap();
         assert!(!plan.grasps.is_empty(), "{name}: no grasp");

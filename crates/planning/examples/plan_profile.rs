@@ -9,6 +9,14 @@ fn cpu_seconds() -> f64 {
     (f[11].parse::<f64>().unwrap_or(0.0) + f[12].parse::<f64>().unwrap_or(0.0)) / 100.0
 }
 
+/// The `sides`-gon prism of [`Polyhedron::prism`] with every face split into triangles (fans), as an OBJ export
+/// would give it: `4 sides − 4` triangles.
+fn triangulated(p: &Polyhedron) -> Polyhedron {
+    let faces: Vec<Vec<usize>> =
+        p.faces().iter().flat_map(|f| (1..f.len() - 1).map(move |k| vec![f[0], f[k], f[k + 1]])).collect();
+    Polyhedron::new(p.vertices().to_vec(), faces).unwrap()
+}
+
 fn main() {
     let profile: Vec<[f64; 2]> = (0..198)
         .map(|k| {
@@ -19,6 +27,13 @@ fn main() {
     let mut objects: Vec<(String, Polyhedron)> =
         BUILTIN_NAMES.iter().map(|n| (n.to_string(), Polyhedron::builtin(n).unwrap())).collect();
     objects.push(("prism-200-faces".into(), Polyhedron::prism(&profile, 0.05).unwrap()));
+    let profile50: Vec<[f64; 2]> = (0..50)
+        .map(|k| {
+            let t = std::f64::consts::TAU * k as f64 / 50.0;
+            [0.03 * t.cos(), 0.03 * (1.0 + t.sin())]
+        })
+        .collect();
+    objects.push(("triangulated-prism".into(), triangulated(&Polyhedron::prism(&profile50, 0.05).unwrap())));
     let gripper = Gripper::default();
     let options = PlanOptions::default();
     println!("| object | faces | CPU ms per plan | samples | epsilon evaluations | grasps | best epsilon |");

@@ -218,3 +218,26 @@ fn a_triangulated_box_plans_like_the_polygon_box() {
         assert!((e.epsilon - g.epsilon).abs() < 1e-9 * (1.0 + g.epsilon));
     }
 }
+
+#[test]
+fn invalid_options_are_typed_errors() {
+    let object = Polyhedron::builtin("box").unwrap();
+    let g = Gripper::default();
+    for (opts, field) in [
+        (PlanOptions { friction: 0.0, ..PlanOptions::default() }, "friction"),
+        (PlanOptions { friction: f64::NAN, ..PlanOptions::default() }, "friction"),
+        (PlanOptions { pyramid_edges: 2, ..PlanOptions::default() }, "pyramid_edges"),
+        (PlanOptions { centre_spacing: 0.0, ..PlanOptions::default() }, "centre_spacing"),
+        (PlanOptions { standoff: -1.0, ..PlanOptions::default() }, "standoff"),
+    ] {
+        match plan_grasps(&object, &g, &opts) {
+            Err(planning::PlanError::InvalidOptions { field: f, .. }) => assert_eq!(f, field),
+            other => panic!("{field}: {:?}", other.map(|p| p.grasps.len())),
+        }
+    }
+    let bad = Gripper { opening_max: -0.1, ..Gripper::default() };
+    assert!(matches!(
+        plan_grasps(&object, &bad, &PlanOptions::default()),
+        Err(planning::PlanError::Gripper(_))
+    ));
+}

@@ -32,8 +32,8 @@ impl Detector {
     /// All mark-like blobs of the image (shape checks passed), in scan order.
     ///
     /// Seeds: every `stride`-th pixel (`stride = ⌊1.2 min_radius⌋`, so each mark holds a seed in its inner
-    /// half) that is brighter by `min_contrast` than the darkest of the four pixels `max_radius + 2` away
-    /// along the rows and columns. Seeds inside an already measured blob or a rejected region are skipped.
+    /// half) that is brighter by `min_contrast` than both pixels `max_radius + 2` away along its row, or
+    /// than both along its column. Seeds inside an already measured blob or a rejected region are skipped.
     pub fn detect(&mut self, img: &GrayImage) -> &[Blob] {
         self.blobs.clear();
         self.rejected.clear();
@@ -41,7 +41,7 @@ impl Detector {
         let (w, h) = (img.width(), img.height());
         let stride = ((1.2 * cfg.min_radius).floor() as usize).max(1);
         let d = cfg.max_radius.ceil() as usize + 2;
-        let contrast = cfg.min_contrast.ceil() as i32;
+        let contrast = cfg.min_contrast.ceil().min(255.0) as i32;
         let data = img.data();
         let mut v = stride / 2;
         while v < h {
@@ -50,17 +50,16 @@ impl Detector {
             let down = if v + d < h { Some(&data[(v + d) * w..(v + d + 1) * w]) } else { None };
             let mut u = stride / 2;
             while u < w {
-                let val = row[u] as i32;
-                if val < contrast {
-                    u += stride;
-                    continue;
-                }
-                let lim = (val - contrast) as u8;
-                // The darkest neighbour must be at most `val - contrast`.
-                let dark = (u >= d && row[u - d] <= lim)
-                    || (u + d < w && row[u + d] <= lim)
-                    || up.is_some_and(|r| r[u] <= lim)
-                    || down.is_some_and(|r| r[u] <= lim);
+                // Branch-free test (the background sits near any threshold, so branches would mispredict):
+                // darker by `min_contrast` on both sides along the row, or on both sides along the column; a
+                // side outside the image counts as black (0).
+                let val = row[u] as i16;
+                let lim = val - contrast as i16;
+                let left = if u >= d { row[u - d] as i16 } else { 0 };
+                let right = if u + d < w { row[u + d] as i16 } else { 0 };
+                let top = up.map_or(0, |r| r[u] as i16);
+                let bottom = down.map_or(0, |r| r[u] as i16);
+                let dark = ((left <= lim) & (right <= lim)) | ((top <= lim) & (bottom <= lim));
                 if dark && !self.covered(u as f64, v as f64) {
                     let mut bg = 255u8;
                     if u >= d {

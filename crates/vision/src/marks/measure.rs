@@ -323,32 +323,30 @@ impl Measurer {
                     if rho2 > outer2f {
                         continue;
                     }
-                    // Bright pixels of another blob (above threshold, not in this blob's mask) are skipped;
-                    // the interior (ρ ≤ s − EDGE) is this blob's own.
-                    if val >= thr && rho2 > r_in2f {
-                        let lu = iu - 1 - bu;
-                        // Without a mask (tracking), bright pixels in the edge ring are this blob's own.
-                        let own = match mask {
-                            Some(_) => {
-                                in_box_v
-                                    && lu >= 0
-                                    && (lu as usize) < side
-                                    && self.mask[lv as usize * side + lu as usize] != 0
-                            }
-                            None => rho2 < r_out2f,
-                        };
-                        if !own {
-                            continue;
-                        }
-                    }
+                    // Bright pixels of another blob (above threshold, not in this blob's flood-fill mask)
+                    // are skipped. Without a mask (tracking), bright pixels of the edge ring are this
+                    // blob's own and those of the outer band are not. The interior is always its own.
+                    let lu = iu - 1 - bu;
+                    let in_mask = || {
+                        in_box_v
+                            && lu >= 0
+                            && (lu as usize) < side
+                            && self.mask[lv as usize * side + lu as usize] != 0
+                    };
                     if rho2 <= r_in2f {
                         // An interior pixel just outside the integer span (rounding at its ends).
                         s_in += val as f64;
                         n_in += 1.0;
                     } else if rho2 >= r_out2f {
+                        if val >= thr && (mask.is_none() || !in_mask()) {
+                            continue;
+                        }
                         s_out += val as f64;
                         n_out += 1.0;
                     } else {
+                        if mask.is_some() && val >= thr && !in_mask() {
+                            continue;
+                        }
                         acc.add(val as f32, rho2, nq0, nq1, s32, a32, b32);
                     }
                 }

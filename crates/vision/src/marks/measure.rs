@@ -173,13 +173,17 @@ impl Measurer {
             for dv in -ri..=ri {
                 let row = &data[((cv + dv) * w) as usize..((cv + dv + 1) * w) as usize];
                 let span = ((r2 - dv * dv) as f64).sqrt() as i64;
-                let (mut rn, mut rs, mut rss) = (0i64, 0i64, 0i64);
-                for du in -span..=span {
-                    let on = (row[(cu + du) as usize] >= thr) as i64;
+                // Branch-free sums over the row's span (vectorizable): count, Σ du, Σ du².
+                let seg = &row[(cu - span) as usize..=(cu + span) as usize];
+                let (mut rn, mut rs, mut rss) = (0i32, 0i32, 0i32);
+                for (j, &px) in seg.iter().enumerate() {
+                    let du = j as i32 - span as i32;
+                    let on = (px >= thr) as i32;
                     rn += on;
                     rs += on * du;
                     rss += on * du * du;
                 }
+                let (rn, rs, rss) = (rn as i64, rs as i64, rss as i64);
                 n += rn;
                 su += rs;
                 suu += rss;

@@ -3,7 +3,8 @@
 //!
 //! Method (details in `docs/marks.md`):
 //! 1. **Seeds**: a sparse scan (stride ≈ 1.2 × the smallest mark radius) keeps pixels brighter by
-//!    `min_contrast` than the darkest of four samples one mark-diameter away (a locally adaptive test).
+//!    `min_contrast` than both samples `max_radius + 2` away along the row, or both along the column (a
+//!    locally adaptive test).
 //! 2. **Blob**: from a seed, hill-climb to the local maximum, threshold half-way between the local background
 //!    and that peak, flood-fill (4-connected) inside a box, take the area and second moments: the shape
 //!    checks (area, aspect ratio, fill of the moment ellipse) reject specular spots, edges and other blobs.

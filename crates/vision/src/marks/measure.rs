@@ -281,77 +281,85 @@ impl Measurer {
             let (cx32, nuu32, nuv32, nvv32) =
                 ((c.x - c.x.floor()) as f32, nuu as f32, nuv as f32, nvv as f32);
             let cxi = c.x.floor() as i64;
-            let (r_in2f, r_out2f, outer2f) = (r_in2 as f32, r_out2 as f32, outer2 as f32);
             let (s32, a32, b32) = (s as f32, a as f32, b as f32);
             for iv in v0..=v1 {
                 let qv = iv as f64 - c.y;
-                // ρ² = nuu qu² + 2 nuv qu qv + nvv qv²: the u-span where ρ² ≤ outer² (and ≥ r_in²).
+                // ρ² = nuu qu² + 2 nuv qu qv + nvv qv²: u-spans of ρ² ≤ r² for the outer, ring and inner radii.
                 let (pb, pc) = (nuv * qv / nuu, nvv * qv * qv / nuu);
                 let disc_out = pb * pb - pc + outer2 / nuu;
                 if disc_out < 0.0 {
                     continue;
                 }
-                let half_out = disc_out.sqrt();
-                let lo = ((c.x - pb - half_out).floor() as i64).max(0);
-                let hi = ((c.x - pb + half_out).ceil() as i64).min(w as i64 - 1);
-                let disc_in = pb * pb - pc + r_in2 / nuu;
-                // The interior span (ρ ≤ s − EDGE, this blob's own pixels): skipped in the ring passes,
-                // summed as integers in the full pass.
-                let (skip_lo, skip_hi) = if disc_in > 0.0 {
-                    let half_in = disc_in.sqrt();
-                    let (a0, a1) = ((c.x - pb - half_in).ceil() as i64, (c.x - pb + half_in).floor() as i64);
-                    (a0.max(lo), a1.min(hi))
-                } else {
-                    (1, 0)
+                // Inclusive u-span of the pixels with ρ² ≤ r², clipped to the image; empty when lo > hi.
+                let wmax = w as i64 - 1;
+                let span = |r2: f64| -> (i64, i64) {
+                    let disc = pb * pb - pc + r2 / nuu;
+                    if disc < 0.0 {
+                        return (1, 0);
+                    }
+                    let hw = disc.sqrt();
+                    (((c.x - pb - hw).ceil() as i64).max(0), ((c.x - pb + hw).floor() as i64).min(wmax))
                 };
+                let (o_lo, o_hi) = span(outer2);
+                let (r_lo, r_hi) = span(r_out2);
+                let (i_lo, i_hi) = if r_in > 0.0 { span(r_in2) } else { (1, 0) };
                 let row = &data[iv as usize * w..(iv as usize + 1) * w];
                 let qv32 = qv as f32;
-                if full && skip_hi >= skip_lo {
-                    let sum: u32 = row[skip_lo as usize..=skip_hi as usize].iter().map(|&x| x as u32).sum();
-                    s_in += sum as f64;
-                    n_in += (skip_hi - skip_lo + 1) as f64;
-                }
                 let (bu, bv) = mask.unwrap_or((0, 0));
                 let (lv, in_box_v) = (iv - bv, (iv - bv) >= 0 && (iv - bv) < side as i64);
-                let mut iu = lo;
-                while iu <= hi {
-                    if iu == skip_lo && skip_hi >= skip_lo {
-                        iu = skip_hi + 1;
-                        continue;
+                // Bright pixels of another blob (above threshold, not in this blob's flood-fill mask) are
+                // skipped. Without a mask (tracking), bright pixels of the edge ring are this blob's own and
+                // those of the outer band are not. The interior is always its own.
+                let in_mask = |iu: i64| {
+                    let lu = iu - bu;
+                    in_box_v
+                        && lu >= 0
+                        && (lu as usize) < side
+                        && self.mask[lv as usize * side + lu as usize] != 0
+                };
+                if full {
+                    // Interior: integer sum. Outer band (outside the ring): integer sums of own pixels.
+                    if i_hi >= i_lo {
+                        let sum: u32 = row[i_lo as usize..=i_hi as usize].iter().map(|&x| x as u32).sum();
+                        s_in += sum as f64;
+                        n_in += (i_hi - i_lo + 1) as f64;
                     }
-                    let qu = (iu - cxi) as f32 - cx32;
-                    let (nq0, nq1) = (nuu32 * qu + nuv32 * qv32, nuv32 * qu + nvv32 * qv32);
-                    let rho2 = qu * nq0 + qv32 * nq1;
-                    let val = row[iu as usize];
-                    iu += 1;
-                    if rho2 > outer2f {
-                        continue;
-                    }
-                    // Bright pixels of another blob (above threshold, not in this blob's flood-fill mask)
-                    // are skipped. Without a mask (tracking), bright pixels of the edge ring are this
-                    // blob's own and those of the outer band are not. The interior is always its own.
-                    let lu = iu - 1 - bu;
-                    let in_mask = || {
-                        in_box_v
-                            && lu >= 0
-                            && (lu as usize) < side
-                            && self.mask[lv as usize * side + lu as usize] != 0
+                    let mut band = |lo: i64, hi: i64| {
+                        for iu in lo..=hi {
+                            let val = row[iu as usize];
+                            if val >= thr && (mask.is_none() || !in_mask(iu)) {
+                                continue;
+                            }
+                            s_out += val as f64;
+                            n_out += 1.0;
+                        }
                     };
-                    if rho2 <= r_in2f {
-                        // An interior pixel just outside the integer span (rounding at its ends).
-                        s_in += val as f64;
-                        n_in += 1.0;
-                    } else if rho2 >= r_out2f {
-                        if val >= thr && (mask.is_none() || !in_mask()) {
-                            continue;
-                        }
-                        s_out += val as f64;
-                        n_out += 1.0;
+                    if r_hi >= r_lo {
+                        band(o_lo, r_lo - 1);
+                        band(r_hi + 1, o_hi);
                     } else {
-                        if mask.is_some() && val >= thr && !in_mask() {
+                        band(o_lo, o_hi);
+                    }
+                }
+                // Edge ring: the ring span minus the interior span.
+                let mut ring = |lo: i64, hi: i64| {
+                    for iu in lo..=hi {
+                        let val = row[iu as usize];
+                        if mask.is_some() && val >= thr && !in_mask(iu) {
                             continue;
                         }
+                        let qu = (iu - cxi) as f32 - cx32;
+                        let (nq0, nq1) = (nuu32 * qu + nuv32 * qv32, nuv32 * qu + nvv32 * qv32);
+                        let rho2 = qu * nq0 + qv32 * nq1;
                         acc.add(val as f32, rho2, nq0, nq1, s32, a32, b32);
+                    }
+                };
+                if r_hi >= r_lo {
+                    if i_hi >= i_lo {
+                        ring(r_lo, i_lo - 1);
+                        ring(i_hi + 1, r_hi);
+                    } else {
+                        ring(r_lo, r_hi);
                     }
                 }
             }
@@ -432,6 +440,9 @@ impl Accum {
         let rho = rho2 * inv;
         // Smoothstep edge: x = (s − ρ)/EDGE ∈ (−1, 1), S = ½ + ¾x − ¼x³, S' = ¾(1 − x²)/EDGE.
         let x = (s - rho) * (1.0 / EDGE as f32);
+        if x.abs() >= 1.0 {
+            return; // outside the ring by rounding of its span: no slope there
+        }
         let sm = 0.5 + 0.75 * x - 0.25 * x * x * x;
         let ds = 0.75 * (1.0 - x * x) * (1.0 / EDGE as f32);
         let e = val - (b + a * sm);

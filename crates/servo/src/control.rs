@@ -31,33 +31,85 @@ pub fn normal_equations<const N: usize>(
     (jtj, jte)
 }
 
+/// `JᵀJ` of the stacked Jacobian, accumulated mark by mark.
+#[inline]
+pub fn normal_matrix<const N: usize>(jacobian: &[Matrix2x6<f64>; N]) -> Matrix6<f64> {
+    let mut jtj = Matrix6::zeros();
+    for j in &jacobian[..] {
+        jtj += j.transpose() * j;
+    }
+    jtj
+}
+
+/// `Jᵀv` of the stacked Jacobian and a per-mark vector.
+#[inline]
+pub fn transpose_times<const N: usize>(jacobian: &[Matrix2x6<f64>; N], v: &[Vector2<f64>; N]) -> Vec6 {
+    let mut out = Vec6::zeros();
+    for j in 0..N {
+        out += jacobian[j].transpose() * v[j];
+    }
+    out
+}
+
+/// A factorization of `JᵀJ` that solves `JᵀJ x = Jᵀv` for several right-hand sides (see
+/// [`solve_least_squares`] for the choice between Cholesky and the damped pseudo-inverse).
+#[derive(Debug, Clone, Copy)]
+pub enum LeastSquares {
+    /// The Cholesky factor.
+    Cholesky(nalgebra::Cholesky<f64, nalgebra::Const<6>>),
+    /// Eigenvectors and the damped inverse eigenvalues `1/(λ_i + μ²)`.
+    Damped(Matrix6<f64>, Vec6),
+}
+
+impl LeastSquares {
+    /// Factors `jtj`: Cholesky when its estimated reciprocal condition number exceeds `min_rcond`,
+    /// otherwise the damped eigen-decomposition with `μ² = damping² · λ_max`.
+    #[inline]
+    pub fn new(jtj: &Matrix6<f64>, min_rcond: f64, damping: f64) -> Self {
+        if let Some(ch) = jtj.cholesky() {
+            let l = ch.l_dirty();
+            let (mut lo, mut hi) = (f64::INFINITY, 0.0f64);
+            for i in 0..6 {
+                let d = l[(i, i)];
+                lo = lo.min(d);
+                hi = hi.max(d);
+            }
+            // (min L_ii / max L_ii)² bounds the reciprocal condition number from above; cheap and adequate.
+            if lo > 0.0 && (lo / hi).powi(2) > min_rcond {
+                return Self::Cholesky(ch);
+            }
+        }
+        let eig = jtj.symmetric_eigen();
+        let lmax = eig.eigenvalues.amax();
+        let mu2 = damping * damping * lmax.max(f64::MIN_POSITIVE);
+        let inv = eig.eigenvalues.map(|l| 1.0 / (l.max(0.0) + mu2));
+        Self::Damped(eig.eigenvectors, inv)
+    }
+
+    /// The solution `x` of `JᵀJ x = rhs` (damped near rank deficiency).
+    #[inline]
+    pub fn solve(&self, rhs: &Vec6) -> Vec6 {
+        match self {
+            Self::Cholesky(ch) => ch.solve(rhs),
+            Self::Damped(v, inv) => v * (v.transpose() * rhs).component_mul(inv),
+        }
+    }
+
+    /// Which method was used.
+    pub fn solver(&self) -> Solver {
+        match self {
+            Self::Cholesky(_) => Solver::Cholesky,
+            Self::Damped(..) => Solver::DampedSvd,
+        }
+    }
+}
+
 /// The least-squares solution `x = (JᵀJ)⁻¹ Jᵀe = J⁺e` by Cholesky when the system is well conditioned
 /// (estimated reciprocal condition number of `JᵀJ` above `min_rcond`), otherwise the damped pseudo-inverse
 /// `Σ v_i (v_iᵀ Jᵀe) / (λ_i + μ²)` with `μ² = damping² · λ_max` (`λ_i` the eigenvalues of `JᵀJ`).
 pub fn solve_least_squares(jtj: &Matrix6<f64>, jte: &Vec6, min_rcond: f64, damping: f64) -> (Vec6, Solver) {
-    if let Some(ch) = jtj.cholesky() {
-        let l = ch.l_dirty();
-        let (mut lo, mut hi) = (f64::INFINITY, 0.0f64);
-        for i in 0..6 {
-            let d = l[(i, i)];
-            lo = lo.min(d);
-            hi = hi.max(d);
-        }
-        // (min L_ii / max L_ii)² bounds the reciprocal condition number from above; cheap and adequate.
-        if lo > 0.0 && (lo / hi).powi(2) > min_rcond {
-            return (ch.solve(jte), Solver::Cholesky);
-        }
-    }
-    let eig = jtj.symmetric_eigen();
-    let lmax = eig.eigenvalues.amax();
-    let mu2 = damping * damping * lmax.max(f64::MIN_POSITIVE);
-    let mut x = Vec6::zeros();
-    for i in 0..6 {
-        let v = eig.eigenvectors.column(i);
-        let lam = eig.eigenvalues[i].max(0.0);
-        x += v * (v.dot(jte) / (lam + mu2));
-    }
-    (x, Solver::DampedSvd)
+    let f = LeastSquares::new(jtj, min_rcond, damping);
+    (f.solve(jte), f.solver())
 }
 
 /// A gain (1/s) high far from the goal and low near it, so that pixel noise averages out at the end:

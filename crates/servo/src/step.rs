@@ -4,12 +4,12 @@
 //! the marks' model in G and the previous state (previous pose, twist, filters). Output: the gripper's
 //! body twist `T = (V, Ω)` in G and a status (running, converged, or stopped with a reason).
 
-use crate::control::{AdaptiveGain, Solver, TwistLimits, normal_equations, solve_least_squares};
+use crate::control::{AdaptiveGain, LeastSquares, Solver, TwistLimits, normal_matrix, transpose_times};
 use crate::jacobian::{image_jacobian, project_marks};
 use crate::path::PosePath;
 use crate::tracking::{PoseTracker, TrackError};
 use geometry::{Intrinsics, Point2, Point3, Pose, Twist, Vec3, Vec6};
-use nalgebra::{Matrix2x6, Vector2};
+use nalgebra::Vector2;
 
 /// Which image Jacobian `Ĵ` the control law inverts.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
@@ -495,13 +495,14 @@ impl<const N: usize> Servo<N> {
         // The convergence test looks at the part of the filtered error the law can remove: its projection
         // onto the range of Ĵ, `‖P ē‖² = (Ĵᵀē)ᵀ (ĴᵀĴ)⁻¹ Ĵᵀē`. An inconsistent goal image (an estimated s*) leaves a
         // residual in the left null space of Ĵ that no motion removes.
-        let (jtj, jtf) = normal_equations(&jac, &state.filtered);
-        let (xf, _) = solve_least_squares(&jtj, &jtf, cfg.min_rcond, cfg.damping);
-        let projected = (xf.dot(&jtf).max(0.0) / N as f64).sqrt();
-        out.projected_px = projected;
+        let factor = LeastSquares::new(&normal_matrix(&jac), cfg.min_rcond, cfg.damping);
         let final_law = cfg.mode != JacobianMode::Planned || state.switched;
         let settled = state.iteration as f64 >= 1.0 / alpha;
-        if final_law && settled && projected <= cfg.convergence_threshold_px(N) {
+        if final_law && settled {
+            let jtf = transpose_times(&jac, &state.filtered);
+            out.projected_px = (factor.solve(&jtf).dot(&jtf).max(0.0) / N as f64).sqrt();
+        }
+        if final_law && settled && out.projected_px <= cfg.convergence_threshold_px(N) {
             state.twist = Vec6::zeros();
             out.status = Status::Converged;
             state.iteration += 1;
@@ -514,19 +515,12 @@ impl<const N: usize> Servo<N> {
             return stop(out, state, StopReason::IterationBudget);
         }
 
-        let (t, solver) = self.law(&jac, &desired);
-        out.solver = solver;
+        let t = factor.solve(&transpose_times(&jac, &desired));
+        out.solver = factor.solver();
         let t = cfg.limits.apply(&t, &state.twist, dt);
         state.twist = t;
         state.iteration += 1;
         out.twist = Twist::from_vector(&t);
         out
-    }
-
-    /// `Ĵ⁺ v` for the desired image velocity `v` (px/s).
-    #[inline]
-    fn law(&self, jac: &[Matrix2x6<f64>; N], v: &[Vector2<f64>; N]) -> (Vec6, Solver) {
-        let (jtj, jtv) = normal_equations(jac, v);
-        solve_least_squares(&jtj, &jtv, self.config.min_rcond, self.config.damping)
     }
 }

@@ -3,10 +3,17 @@
 //! Every subcommand reads JSON or TOML and writes JSON. Exit codes (design brief, section 0): 0 done;
 //! 2 bad input (one line on stderr names the field); 3 the task could not be done with valid input.
 
+mod align;
+mod calibrate;
 mod error;
 mod io;
 mod run;
+mod pose;
 mod step;
+mod plan;
+mod marks;
+mod render;
+mod track;
 
 use clap::{Parser, Subcommand};
 use error::CliError;
@@ -23,15 +30,36 @@ struct Cli {
 enum Command {
     /// Run the whole grasp in simulation (pre-grasp, grasp, closing); writes report.json and trace.csv.
     Run(run::RunArgs),
+    /// Projective alignment: the camera M and the goal image s* of the gripper marks (JSON in and out).
+    Align(align::AlignArgs),
+    /// Pose of a rigid body from n >= 4 model points and their pixels (calibrated camera).
+    Pose(pose::PoseArgs),
+    /// Hand-eye calibration (eye-to-hand or eye-in-hand) from robot and camera poses.
+    Calibrate(calibrate::CalibrateArgs),
     /// One servo step: measured marks, goal image, intrinsics guess and previous state in (JSON), twist out.
     Step(step::StepArgs),
+    /// Plan grasps of a polyhedral object off line (gripper frame at the grasp, in the object frame).
+    Plan(plan::PlanArgs),
+    /// Find the gripper's white marks in one image.
+    Marks(marks::MarksArgs),
+    /// Follow the marks through a sequence of images, one JSON line per frame.
+    Track(track::TrackArgs),
+    /// Render the default simulated scene to an image file.
+    Render(render::RenderArgs),
 }
 
 fn main() {
     let cli = Cli::parse();
     let result: Result<(), CliError> = match cli.command {
         Command::Run(args) => run::run(args),
+        Command::Align(args) => align::run(args),
+        Command::Pose(args) => pose::run(args),
+        Command::Calibrate(args) => calibrate::run(args),
         Command::Step(args) => step::run(args),
+        Command::Plan(args) => plan::run(args),
+        Command::Marks(a) => marks::run(a),
+        Command::Track(a) => track::run(a),
+        Command::Render(a) => render::run(a),
     };
     if let Err(e) = result {
         eprintln!("servograsp: {e}");

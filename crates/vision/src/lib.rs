@@ -1,1 +1,10 @@
 //! Images and what is found in them: the gripper marks, line segments, junctions, matching.
+
+pub mod image;
+pub mod junctions;
+pub mod marks;
+pub mod network;
+pub mod segments;
+pub mod wireframe;
+
+pub use image::{GrayImage, ImageError, RgbImage};

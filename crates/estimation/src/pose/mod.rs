@@ -11,7 +11,11 @@
 //! model (body) frame: `camera_T_model ← camera_T_model · exp(δ)`, `δ = (v, ω)` (metres, radians).
 
 mod init;
+mod p3p;
 mod refine;
+mod robust;
+
+pub use robust::{RobustOptions, RobustSolution};
 
 use geometry::{CameraError, Intrinsics, Point2, Point3, Pose};
 use init::{Approximation, ModelShape};
@@ -40,10 +44,23 @@ pub struct PoseOptions {
     pub max_init_iterations: usize,
     /// The loop stops when the perspective corrections `εᵢ` change by less than this (dimensionless).
     pub init_tolerance: f64,
+    /// With [`Self::refine`], the non-coplanar loop stops already at this change: Levenberg–Marquardt finishes
+    /// the job faster than more iterations would (measured: docs/pose.md). The coplanar loop keeps
+    /// `init_tolerance`, its branches need it.
+    pub refined_init_tolerance: f64,
     /// Refine on pixel reprojection error (Levenberg–Marquardt); without it the result is the raw iteration.
     pub refine: bool,
     /// Maximum Levenberg–Marquardt iterations.
     pub max_refine_iterations: usize,
+    /// The refinement stops after a Gauss–Newton step smaller than this (`|ω| + |v| / distance`, radians):
+    /// convergence is quadratic on exact data, so the remaining error is of the order of its square.
+    pub step_tolerance: f64,
+    /// The same for [`track`]'s warm-started refinement. Looser by default (1e-3): the last step is taken
+    /// without re-forming the normal equations once it is below this, which saves one of three Gauss–Newton
+    /// evaluations per frame; the error left is below 1e-6 (radians, and relative in translation) on exact
+    /// data, three to four orders below the error that 0.5 px image noise causes (docs/pose.md). Set it to
+    /// `step_tolerance` (1e-6) for the estimator's exactness (1e-9 and better).
+    pub track_step_tolerance: f64,
     /// A refined solution with a larger RMS reprojection error (pixels) is treated as a failed start: other
     /// starts are tried, and [`track`] restarts from scratch.
     pub fallback_rms_px: f64,
@@ -64,8 +81,11 @@ impl Default for PoseOptions {
             method: PoseMethod::Paraperspective,
             max_init_iterations: 30,
             init_tolerance: 1e-6,
+            refined_init_tolerance: 1e-2,
             refine: true,
             max_refine_iterations: 30,
+            step_tolerance: 1e-6,
+            track_step_tolerance: 1e-3,
             fallback_rms_px: 2.0,
             ambiguity_rms_px: 1.0,
             coplanar_threshold: 0.05,
@@ -109,7 +129,8 @@ pub struct TrackedPose {
     pub iterations: usize,
     /// Whether the warm start diverged and the pose was computed from scratch.
     pub restarted: bool,
-    /// The Gauss–Newton normal matrix `JᵀJ` at the solution (px² per unit of `δ`²).
+    /// The Gauss–Newton normal matrix `J_cᵀJ_c` at the solution for the perturbation in the *camera* frame,
+    /// `camera_T_model ← exp(δ_c)·camera_T_model` (px² per unit of `δ_c`²; cheaper to form than the body one).
     pub normal_matrix: Matrix6,
     /// Sum of squared pixel residuals (px²).
     pub residual_sum_squares: f64,
@@ -121,7 +142,8 @@ impl TrackedPose {
     /// Covariance of the body perturbation `δ = (v, ω)` (metres², radians²) for image noise `pixel_sigma`
     /// (pixels), or the noise estimated from the residuals when `None`.
     pub fn covariance(&self, pixel_sigma: Option<f64>) -> Matrix6 {
-        covariance(&self.normal_matrix, self.residual_sum_squares, self.points, pixel_sigma)
+        let pose = RigidPose::from_pose(&self.camera_T_model);
+        covariance(&self.normal_matrix, &pose, self.residual_sum_squares, self.points, pixel_sigma)
     }
 }
 
@@ -165,6 +187,14 @@ pub enum PoseError {
     /// Every solution puts a model point on or behind the camera.
     #[error("no solution has all the model points in front of the camera")]
     BehindCamera,
+    /// The robust estimator found too few correspondences that agree on one pose.
+    #[error("only {found} correspondences agree on one pose, at least {need} are needed")]
+    TooFewInliers {
+        /// Inliers found.
+        found: usize,
+        /// Inliers needed.
+        need: usize,
+    },
     /// The iterations did not reach a pose that explains the image.
     #[error("no convergence: the best pose found reprojects with {rms_px:.3} px RMS")]
     NoConvergence {
@@ -173,14 +203,22 @@ pub enum PoseError {
     },
 }
 
-/// `σ² (JᵀJ)⁻¹`, `σ²` given or `Σr² / (2n − 6)`; infinite entries when `JᵀJ` is singular.
-fn covariance(normal: &Matrix6, sse: f64, n: usize, pixel_sigma: Option<f64>) -> Matrix6 {
+/// The body-frame covariance `σ² (JᵀJ)⁻¹` from the camera-frame normal matrix at `pose`; `σ²` given or
+/// `Σr² / (2n − 6)`; infinite entries when `JᵀJ` is singular.
+fn covariance(
+    normal_camera: &Matrix6,
+    pose: &RigidPose,
+    sse: f64,
+    n: usize,
+    pixel_sigma: Option<f64>,
+) -> Matrix6 {
+    let normal = &refine::to_body(normal_camera, pose);
     let sigma2 = match pixel_sigma {
         Some(s) => s * s,
         None => sse / ((2 * n).saturating_sub(6).max(1)) as f64,
     };
-    match normal.cholesky() {
-        Some(c) => c.inverse() * sigma2,
+    match refine::inverse6(normal) {
+        Some(inv) => inv * sigma2,
         None => Matrix6::from_element(f64::INFINITY),
     }
 }
@@ -220,11 +258,32 @@ fn image_degenerate(image: &[Point2]) -> bool {
     tr.is_nan() || tr <= 0.0 || det <= 1e-12 * tr * tr
 }
 
-/// A solution candidate: a refined pose and the starting method's iterations.
+/// A solution candidate: a refined pose and the starting method's iterations (kept small: the normal matrix
+/// is recomputed for the chosen one only).
 #[derive(Debug, Clone, Copy)]
 struct Candidate {
-    refined: Refined,
+    refined: Lite,
     init_iterations: usize,
+}
+
+/// A refinement's outcome without its normal matrix.
+#[derive(Debug, Clone, Copy)]
+struct Lite {
+    pose: RigidPose,
+    sse: f64,
+    iterations: usize,
+    converged: bool,
+}
+
+impl Lite {
+    fn of(r: &Refined) -> Self {
+        Self { pose: r.pose, sse: r.sse, iterations: r.iterations, converged: r.converged }
+    }
+}
+
+/// The normal matrix `JᵀJ` at a candidate's pose (zero-filled if it cannot be evaluated).
+fn normal_at(k: &Intrinsics, model: &[Point3], image: &[Point2], c: &Lite) -> Matrix6 {
+    refine::normal_equations(k, model, image, &c.pose).map_or(Matrix6::from_element(f64::NAN), |(h, _, _)| h)
 }
 
 /// At most this many candidates are kept (two coplanar branches plus fallback starts).
@@ -254,14 +313,6 @@ impl Candidates {
         {
             *worst = c;
         }
-    }
-
-    fn sort(&mut self) {
-        self.items[..self.len].sort_by(|a, b| {
-            let (a, b) =
-                (a.map_or(f64::INFINITY, |c| c.refined.sse), b.map_or(f64::INFINITY, |c| c.refined.sse));
-            a.total_cmp(&b)
-        });
     }
 
     fn best(&self) -> Option<Candidate> {
@@ -294,7 +345,7 @@ fn add_start(
     out: &mut Candidates,
 ) {
     let refined = if options.refine {
-        refine::refine(k, model, image, start, options.max_refine_iterations)
+        refine::refine(k, model, image, start, options.max_refine_iterations, options.step_tolerance)
     } else {
         refine::normal_equations(k, model, image, start).map(|(normal, _, sse)| Refined {
             pose: *start,
@@ -305,7 +356,7 @@ fn add_start(
         })
     };
     match refined {
-        Some(refined) => out.push(Candidate { refined, init_iterations }),
+        Some(refined) => out.push(Candidate { refined: Lite::of(&refined), init_iterations }),
         None => out.behind = true,
     }
 }
@@ -327,13 +378,14 @@ fn solve_candidates(
     let mut out = Candidates::new();
     let it = options.max_init_iterations;
     let tol = options.init_tolerance;
+    let tol_nc = if options.refine { options.refined_init_tolerance.max(tol) } else { tol };
     match shape.s_inv {
         Some(s_inv) if shape.flatness >= options.coplanar_threshold => {
             let approx = match options.method {
                 PoseMethod::Paraperspective => Approximation::Paraperspective,
                 PoseMethod::Posit => Approximation::WeakPerspective,
             };
-            if let Some((start, n)) = init::non_coplanar(approx, k, model, image, &s_inv, it, tol) {
+            if let Some((start, n)) = init::non_coplanar(approx, k, model, image, &s_inv, it, tol_nc) {
                 add_start(k, model, image, &start, n, options, &mut out);
             }
             let good = out.best().is_some_and(|c| rms(c.refined.sse, model.len()) <= options.fallback_rms_px);
@@ -343,19 +395,58 @@ fn solve_candidates(
                     Approximation::Paraperspective => Approximation::WeakPerspective,
                     Approximation::WeakPerspective => Approximation::Paraperspective,
                 };
-                if let Some((start, n)) = init::non_coplanar(other, k, model, image, &s_inv, it, tol) {
+                if let Some((start, n)) = init::non_coplanar(other, k, model, image, &s_inv, it, tol_nc) {
                     add_start(k, model, image, &start, n, options, &mut out);
                 }
             }
         }
         _ => {
-            for (start, n) in init::coplanar(k, model, image, &shape, it, tol).into_iter().flatten() {
-                add_start(k, model, image, &start, n, options, &mut out);
+            // Both converged branches and their first-iteration poses: the iterations of the two branches
+            // can drift into the same minimum, and skipping the first-iteration starts when they do not
+            // measurably lost the true pose in 4 of 20,000 noise-free cases.
+            for (start, n) in init::coplanar(k, model, image, &shape, it, tol).iter().flatten() {
+                add_start(k, model, image, start, *n, options, &mut out);
             }
         }
     }
-    out.sort();
+    let good = out.best().is_some_and(|c| rms(c.refined.sse, model.len()) <= options.fallback_rms_px);
+    if !good {
+        p3p_starts(k, model, image, options, &mut out);
+    }
     Ok(out)
+}
+
+/// Fallback starts: P3P on the four triples of the first four points, each solution scored on all points;
+/// the best few are refined.
+fn p3p_starts(
+    k: &Intrinsics,
+    model: &[Point3],
+    image: &[Point2],
+    options: &PoseOptions,
+    out: &mut Candidates,
+) {
+    const TRIPLES: [[usize; 3]; 4] = [[0, 1, 2], [0, 1, 3], [0, 2, 3], [1, 2, 3]];
+    let ray = |q: &Point2| {
+        let (x, y) = k.normalize(q);
+        geometry::Vec3::new(x, y, 1.0).normalize()
+    };
+    let mut scored =
+        [(f64::INFINITY, RigidPose { r: geometry::Mat3::identity(), t: geometry::Vec3::zeros() }); 16];
+    let mut m = 0;
+    for t in &TRIPLES {
+        let (sols, count) = p3p::p3p(&t.map(|i| ray(&image[i])), &t.map(|i| model[i]));
+        for pose in &sols[..count] {
+            let sse = refine::sum_squares(k, model, image, pose);
+            if sse.is_finite() {
+                scored[m] = (sse, *pose);
+                m += 1;
+            }
+        }
+    }
+    scored[..m].sort_by(|a, b| a.0.total_cmp(&b.0));
+    for (_, pose) in scored[..m].iter().take(4) {
+        add_start(k, model, image, pose, 0, options, out);
+    }
 }
 
 /// The error when no candidate is acceptable.
@@ -400,7 +491,10 @@ pub fn estimate(
     }
     let best_pose = best.refined.pose.to_pose();
     let mut alternatives: Vec<PoseAlternative> = Vec::new();
-    for c in cands.iter().skip(1) {
+    let mut order: [usize; MAX_CANDIDATES] = std::array::from_fn(|i| i);
+    let sse_of = |i: usize| cands.items[i].map_or(f64::INFINITY, |c| c.refined.sse);
+    order[..cands.len].sort_by(|&a, &b| sse_of(a).total_cmp(&sse_of(b)));
+    for c in order[..cands.len].iter().filter_map(|&i| cands.items[i].as_ref()) {
         let r = rms(c.refined.sse, n);
         if r > best_rms + options.ambiguity_rms_px {
             continue;
@@ -418,7 +512,13 @@ pub fn estimate(
         camera_T_model: best_pose,
         reprojection_rms_px: best_rms,
         iterations: best.init_iterations + best.refined.iterations,
-        covariance: covariance(&best.refined.normal, best.refined.sse, n, options.pixel_sigma),
+        covariance: covariance(
+            &normal_at(intrinsics, model_points, image_points, &best.refined),
+            &best.refined.pose,
+            best.refined.sse,
+            n,
+            options.pixel_sigma,
+        ),
         alternatives,
     })
 }
@@ -450,8 +550,14 @@ pub fn track_with_options<const N: usize>(
     if !prev.is_finite() {
         return Err(PoseError::NotFinite { what: "previous pose", index: 0 });
     }
-    if let Some(r) = refine::refine(intrinsics, model, image, &prev, options.max_refine_iterations)
-        && r.converged
+    if let Some(r) = refine::refine(
+        intrinsics,
+        model,
+        image,
+        &prev,
+        options.max_refine_iterations,
+        options.track_step_tolerance,
+    ) && r.converged
         && rms(r.sse, N) <= options.fallback_rms_px
     {
         return Ok(tracked(&r, r.iterations, false, N));
@@ -474,7 +580,25 @@ pub fn track_with_options<const N: usize>(
     if !chosen.refined.converged && rms(chosen.refined.sse, N) > options.fallback_rms_px {
         return Err(PoseError::NoConvergence { rms_px: rms(chosen.refined.sse, N) });
     }
-    Ok(tracked(&chosen.refined, chosen.init_iterations + chosen.refined.iterations, true, N))
+    let full = Refined {
+        pose: chosen.refined.pose,
+        sse: chosen.refined.sse,
+        normal: normal_at(intrinsics, model, image, &chosen.refined),
+        iterations: chosen.refined.iterations,
+        converged: chosen.refined.converged,
+    };
+    Ok(tracked(&full, chosen.init_iterations + chosen.refined.iterations, true, N))
+}
+
+/// The pose from correspondences that include outliers: seeded RANSAC over P3P (Lambda Twist structure), MSAC
+/// scoring, then Levenberg–Marquardt on the consensus set until it stops changing.
+pub fn robust(
+    intrinsics: &Intrinsics,
+    model_points: &[Point3],
+    image_points: &[Point2],
+    options: &RobustOptions,
+) -> Result<RobustSolution, PoseError> {
+    robust::robust(intrinsics, model_points, image_points, options)
 }
 
 fn tracked(r: &Refined, iterations: usize, restarted: bool, n: usize) -> TrackedPose {

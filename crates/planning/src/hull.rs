@@ -1,0 +1,652 @@
+//! Exact convex hulls in `D` dimensions (beneath–beyond with simplicial facets), used on 6-D wrench sets.
+//!
+//! No crate on crates.io gave a usable N-dimensional hull here: `qhull` 0.4 generates its bindings with
+//! bindgen and needs libclang at build time, `chull` works in 2-D and 3-D only. This is the textbook
+//! incremental algorithm: start from a full-dimensional simplex, add the points one at a time (furthest first);
+//! the facets a new point sees are removed and the horizon ridges (those of exactly one visible facet) are coned
+//! to the point. Facet hyperplanes are oriented with a point strictly inside the first simplex. A point within
+//! `tolerance` of every facet it would see is taken as on the hull and dropped (it cannot move a facet by more
+//! than the tolerance).
+
+/// Why a hull could not be built.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum HullError {
+    /// The points span an affine subspace of dimension `rank` < D (no full-dimensional hull).
+    #[error("the points span only {rank} of {dim} dimensions")]
+    Flat {
+        /// Dimension of the points' affine span.
+        rank: usize,
+        /// The space's dimension D.
+        dim: usize,
+    },
+    /// A coordinate is NaN or infinite.
+    #[error("a point has a non-finite coordinate")]
+    NonFinite,
+}
+
+/// One facet: `D` vertex indices (sorted) and its hyperplane `normal · x = offset`, unit `normal` pointing out.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Facet<const D: usize> {
+    /// Indices of the facet's vertices in the input, ascending.
+    pub vertices: [usize; D],
+    /// Outward unit normal.
+    pub normal: [f64; D],
+    /// Offset: `normal · x ≤ offset` for every point of the hull.
+    pub offset: f64,
+}
+
+/// The convex hull of a point set, as simplicial facets.
+#[derive(Debug, Clone)]
+pub struct Hull<const D: usize> {
+    /// The facets (a triangulation of the hull's boundary).
+    pub facets: Vec<Facet<D>>,
+    /// A point strictly inside the hull.
+    pub interior: [f64; D],
+}
+
+fn dot<const D: usize>(a: &[f64; D], b: &[f64; D]) -> f64 {
+    let mut s = 0.0;
+    for i in 0..D {
+        s += a[i] * b[i];
+    }
+    s
+}
+
+/// The unit normal of the hyperplane through `D` points, or `None` when they are affinely dependent
+/// (Gauss–Jordan elimination with partial pivoting on the `D − 1` difference rows; the one column without a
+/// pivot is the free variable of the null vector).
+fn hyperplane<const D: usize>(pts: &[[f64; D]; D], scale: f64) -> Option<[f64; D]> {
+    let mut m = [[0.0; D]; D];
+    for r in 1..D {
+        for c in 0..D {
+            m[r - 1][c] = pts[r][c] - pts[0][c];
+        }
+    }
+    let rows = D - 1;
+    let mut pivot_col = [usize::MAX; D]; // pivot column of each reduced row
+    let mut free = usize::MAX;
+    let mut r = 0;
+    let tiny = 1e-13 * scale;
+    for c in 0..D {
+        if r == rows {
+            if free == usize::MAX {
+                free = c;
+            }
+            break;
+        }
+        let (mut br, mut bv) = (r, m[r][c].abs());
+        for rr in r + 1..rows {
+            if m[rr][c].abs() > bv {
+                (br, bv) = (rr, m[rr][c].abs());
+            }
+        }
+        if bv <= tiny {
+            if free != usize::MAX {
+                return None; // two free columns: rank below D − 1
+            }
+            free = c;
+            continue;
+        }
+        m.swap(r, br);
+        let inv = 1.0 / m[r][c];
+        for cc in c..D {
+            m[r][cc] *= inv;
+        }
+        for rr in 0..rows {
+            if rr != r {
+                let f = m[rr][c];
+                if f != 0.0 {
+                    for cc in c..D {
+                        m[rr][cc] -= f * m[r][cc];
+                    }
+                }
+            }
+        }
+        pivot_col[r] = c;
+        r += 1;
+    }
+    if r < rows || free == usize::MAX {
+        return None;
+    }
+    let mut n = [0.0; D];
+    n[free] = 1.0;
+    for k in 0..rows {
+        n[pivot_col[k]] = -m[k][free];
+    }
+    let len = dot(&n, &n).sqrt();
+    if !(len.is_finite() && len > 0.0) {
+        return None;
+    }
+    for v in n.iter_mut() {
+        *v /= len;
+    }
+    Some(n)
+}
+
+fn make_facet<const D: usize>(
+    points: &[[f64; D]],
+    mut vertices: [usize; D],
+    interior: &[f64; D],
+    scale: f64,
+) -> Option<Facet<D>> {
+    vertices.sort_unstable();
+    let pts: [[f64; D]; D] = std::array::from_fn(|i| points[vertices[i]]);
+    let mut normal = hyperplane(&pts, scale)?;
+    let mut offset = dot(&normal, &pts[0]);
+    if dot(&normal, interior) > offset {
+        for v in normal.iter_mut() {
+            *v = -*v;
+        }
+        offset = -offset;
+    }
+    Some(Facet { vertices, normal, offset })
+}
+
+/// Picks `D + 1` affinely independent points greedily (each the furthest from the span of those before);
+/// returns them or the rank reached.
+fn initial_simplex<const D: usize>(points: &[[f64; D]], tol: f64) -> Result<Vec<usize>, usize> {
+    let mut centroid = [0.0; D];
+    for p in points {
+        for i in 0..D {
+            centroid[i] += p[i] / points.len() as f64;
+        }
+    }
+    let far = |q: &[f64; D]| (0..D).map(|i| (q[i] - centroid[i]).powi(2)).sum::<f64>();
+    let first =
+        (0..points.len()).max_by(|&a, &b| far(&points[a]).total_cmp(&far(&points[b]))).ok_or(0usize)?;
+    let mut chosen = vec![first];
+    let mut basis: Vec<[f64; D]> = Vec::new(); // orthonormal directions of the span so far
+    while chosen.len() < D + 1 {
+        let o = points[first];
+        let residual = |p: &[f64; D]| {
+            let mut r = [0.0; D];
+            for i in 0..D {
+                r[i] = p[i] - o[i];
+            }
+            for b in &basis {
+                let s = dot(&r, b);
+                for i in 0..D {
+                    r[i] -= s * b[i];
+                }
+            }
+            r
+        };
+        let (best, dist) = (0..points.len())
+            .map(|k| {
+                let r = residual(&points[k]);
+                (k, dot(&r, &r).sqrt())
+            })
+            .max_by(|a, b| a.1.total_cmp(&b.1))
+            .unwrap_or((0, 0.0));
+        if dist <= tol {
+            return Err(basis.len());
+        }
+        let mut r = residual(&points[best]);
+        // Re-orthogonalise once for accuracy.
+        for b in &basis {
+            let s = dot(&r, b);
+            for i in 0..D {
+                r[i] -= s * b[i];
+            }
+        }
+        let len = dot(&r, &r).sqrt();
+        for v in r.iter_mut() {
+            *v /= len;
+        }
+        basis.push(r);
+        chosen.push(best);
+    }
+    Ok(chosen)
+}
+
+impl<const D: usize> Hull<D> {
+    /// The convex hull of `points`. Points within `tolerance` (in the points' units; `0` picks
+    /// `1e-10 ×` the largest coordinate magnitude) outside the current hull are treated as on it.
+    pub fn new(points: &[[f64; D]], tolerance: f64) -> Result<Self, HullError> {
+        Self::build(points, tolerance, true)
+    }
+
+    /// [`Self::new`], optionally without the fast adjacency path (for testing the two against each other).
+    fn build(points: &[[f64; D]], tolerance: f64, fast: bool) -> Result<Self, HullError> {
+        if points.iter().flatten().any(|v| !v.is_finite()) {
+            return Err(HullError::NonFinite);
+        }
+        let scale = points.iter().flatten().fold(0.0f64, |m, v| m.max(v.abs())).max(1e-300);
+        let tol = if tolerance > 0.0 { tolerance } else { 1e-10 * scale };
+        let simplex = initial_simplex(points, tol.max(1e-9 * scale))
+            .map_err(|rank| HullError::Flat { rank, dim: D })?;
+        let mut interior = [0.0; D];
+        for &k in &simplex {
+            for i in 0..D {
+                interior[i] += points[k][i] / (D + 1) as f64;
+            }
+        }
+        let mut facets: Vec<Facet<D>> = Vec::with_capacity(64);
+        for skip in 0..=D {
+            let mut v = [0usize; D];
+            let mut j = 0;
+            for (k, &p) in simplex.iter().enumerate() {
+                if k != skip {
+                    v[j] = p;
+                    j += 1;
+                }
+            }
+            let f = make_facet(points, v, &interior, scale).ok_or(HullError::Flat { rank: D - 1, dim: D })?;
+            facets.push(f);
+        }
+        // Remaining points, furthest from the interior point first (fewer facets created and destroyed).
+        let mut order: Vec<usize> = (0..points.len()).filter(|k| !simplex.contains(k)).collect();
+        let d2 = |k: usize| (0..D).map(|i| (points[k][i] - interior[i]).powi(2)).sum::<f64>();
+        order.sort_by(|&a, &b| d2(b).total_cmp(&d2(a)));
+        if fast && let Some(facets) = build_adjacent(points, &facets, &order, &interior, tol) {
+            return Ok(Self { facets, interior });
+        }
+        let mut ridges: Vec<([usize; D], usize)> = Vec::new();
+        let mut visible: Vec<usize> = Vec::new();
+        let mut new_facets: Vec<Facet<D>> = Vec::new();
+        for &p in &order {
+            visible.clear();
+            let q = &points[p];
+            for (fi, f) in facets.iter().enumerate() {
+                if dot(&f.normal, q) - f.offset > tol {
+                    visible.push(fi);
+                }
+            }
+            if visible.is_empty() {
+                continue;
+            }
+            // Ridges of the visible facets; those that occur once are the horizon (sorting, no hashing).
+            ridges.clear();
+            for &fi in &visible {
+                let f = &facets[fi];
+                for skip in 0..D {
+                    // Ridge key: the D − 1 other vertices, padded with usize::MAX (keys stay sorted).
+                    let mut key = [usize::MAX; D];
+                    let mut j = 0;
+                    for (k, &v) in f.vertices.iter().enumerate() {
+                        if k != skip {
+                            key[j] = v;
+                            j += 1;
+                        }
+                    }
+                    ridges.push((key, fi));
+                }
+            }
+            ridges.sort_unstable_by_key(|r| r.0);
+            new_facets.clear();
+            let mut i = 0;
+            while i < ridges.len() {
+                let mut j = i + 1;
+                while j < ridges.len() && ridges[j].0 == ridges[i].0 {
+                    j += 1;
+                }
+                if j - i == 1 {
+                    let mut v = ridges[i].0;
+                    v[D - 1] = p;
+                    if let Some(f) = make_facet(points, v, &interior, scale) {
+                        new_facets.push(f);
+                    }
+                }
+                i = j;
+            }
+            // Remove visible facets (descending indices so swap_remove keeps the others valid).
+            visible.sort_unstable_by(|a, b| b.cmp(a));
+            for &fi in &visible {
+                facets.swap_remove(fi);
+            }
+            facets.extend_from_slice(&new_facets);
+        }
+        Ok(Self { facets, interior })
+    }
+
+    /// The signed distance from `x` to the hull's boundary, positive inside: `min over facets (offset − n·x)`.
+    pub fn depth(&self, x: &[f64; D]) -> f64 {
+        self.facets.iter().map(|f| f.offset - dot(&f.normal, x)).fold(f64::INFINITY, f64::min)
+    }
+}
+
+/// A facet with its neighbours: `neighbors[k]` is the facet across the ridge opposite `vertices[k]`.
+#[derive(Clone, Copy)]
+struct Node<const D: usize> {
+    vertices: [usize; D],
+    neighbors: [usize; D],
+    normal: [f64; D],
+    offset: f64,
+    alive: bool,
+}
+
+/// Beneath–beyond with facet adjacency: the horizon is read off the neighbours of the visible facets and each
+/// new facet's hyperplane comes from the pencil of the two facets at its horizon ridge,
+/// `n ∝ −dist_G n_F + dist_F n_G` (O(D) per facet, oriented outwards by construction). Returns `None` when the
+/// horizon is not a closed manifold (a tolerance-induced degeneracy); the caller then uses the simple method.
+fn build_adjacent<const D: usize>(
+    points: &[[f64; D]],
+    initial: &[Facet<D>],
+    order: &[usize],
+    interior: &[f64; D],
+    tol: f64,
+) -> Option<Vec<Facet<D>>> {
+    if points.len() > 128 {
+        return None;
+    }
+    let mut nodes: Vec<Node<D>> = Vec::with_capacity(1024);
+    // Initial simplex: facet i omits simplex vertex s_i; it meets facet j across the ridge omitting s_i, s_j.
+    let all: Vec<usize> = {
+        let mut v: Vec<usize> = initial.iter().flat_map(|f| f.vertices).collect();
+        v.sort_unstable();
+        v.dedup();
+        v
+    };
+    let omitted =
+        |f: &Facet<D>| *all.iter().find(|v| !f.vertices.contains(v)).expect("simplex facet omits one vertex");
+    for f in initial {
+        let mut neighbors = [usize::MAX; D];
+        for (k, v) in f.vertices.iter().enumerate() {
+            neighbors[k] = initial.iter().position(|g| omitted(g) == *v)?;
+        }
+        nodes.push(Node { vertices: f.vertices, neighbors, normal: f.normal, offset: f.offset, alive: true });
+    }
+    let mut free: Vec<usize> = Vec::new();
+    // Conflict lists (Quickhull): each point outside the hull waits in the outside set of one facet it sees.
+    let mut outside: Vec<Vec<usize>> = vec![Vec::new(); nodes.len()];
+    for &p in order {
+        if let Some(i) = (0..nodes.len()).find(|&i| dot(&nodes[i].normal, &points[p]) - nodes[i].offset > tol)
+        {
+            outside[i].push(p);
+        }
+    }
+    let mut is_visible: Vec<bool> = vec![false; nodes.len()];
+    let mut dist: Vec<f64> = vec![0.0; nodes.len()];
+    let mut visible: Vec<usize> = Vec::new();
+    let mut stack: Vec<usize> = Vec::new();
+    let mut created: Vec<usize> = Vec::new();
+    let mut orphans: Vec<usize> = Vec::new();
+    // (the D − 2 vertex set as a bit mask, facet, slot): point indices are below 128 on this path.
+    let mut keys: Vec<(u128, usize, usize)> = Vec::new();
+    let mut table: Vec<(u128, usize, usize)> = Vec::new();
+    let mut seen: Vec<u32> = vec![0; nodes.len()];
+    let mut stamp = 0u32;
+    // Facets that may have a non-empty outside set (stale entries are skipped when popped).
+    let mut pending: Vec<usize> = (0..nodes.len()).filter(|&i| !outside[i].is_empty()).collect();
+    while let Some(start) = pending.pop() {
+        if !nodes[start].alive || outside[start].is_empty() {
+            continue;
+        }
+        let p = *outside[start]
+            .iter()
+            .max_by(|&&a, &&b| {
+                let n = &nodes[start];
+                (dot(&n.normal, &points[a]) - n.offset).total_cmp(&(dot(&n.normal, &points[b]) - n.offset))
+            })
+            .expect("non-empty");
+        let q = &points[p];
+        // Visible facets: flood fill from `start` over neighbours.
+        stamp += 1;
+        visible.clear();
+        stack.clear();
+        stack.push(start);
+        seen[start] = stamp;
+        while let Some(f) = stack.pop() {
+            let d = dot(&nodes[f].normal, q) - nodes[f].offset;
+            dist[f] = d;
+            if d > tol {
+                visible.push(f);
+                is_visible[f] = true;
+                for k in 0..D {
+                    let g = nodes[f].neighbors[k];
+                    if seen[g] != stamp {
+                        seen[g] = stamp;
+                        stack.push(g);
+                    }
+                }
+            }
+        }
+        if visible.is_empty() {
+            // Cannot happen (p was outside `start`), but never loop forever.
+            outside[start].retain(|&x| x != p);
+            pending.push(start);
+            continue;
+        }
+        created.clear();
+        keys.clear();
+        for vi in 0..visible.len() {
+            let f = visible[vi];
+            for k in 0..D {
+                let g = nodes[f].neighbors[k];
+                if is_visible[g] {
+                    continue;
+                }
+                // Horizon ridge: F's vertices without vertices[k]; the new facet puts p in slot k.
+                let (df, dg) = (dist[f], dist[g]);
+                let (a, b) = (-dg, df);
+                let mut normal = [0.0; D];
+                for c in 0..D {
+                    normal[c] = a * nodes[f].normal[c] + b * nodes[g].normal[c];
+                }
+                let mut offset = a * nodes[f].offset + b * nodes[g].offset;
+                let len = dot(&normal, &normal).sqrt();
+                if !(len > 0.0 && len.is_finite()) {
+                    return None;
+                }
+                for v in normal.iter_mut() {
+                    *v /= len;
+                }
+                offset /= len;
+                let mut vertices = nodes[f].vertices;
+                vertices[k] = p;
+                let mut neighbors = [usize::MAX; D];
+                neighbors[k] = g;
+                let node = Node { vertices, neighbors, normal, offset, alive: true };
+                let id = if let Some(id) = free.pop() {
+                    nodes[id] = node;
+                    id
+                } else {
+                    nodes.push(node);
+                    is_visible.push(false);
+                    dist.push(0.0);
+                    seen.push(0);
+                    outside.push(Vec::new());
+                    nodes.len() - 1
+                };
+                // G now meets the new facet instead of F.
+                let slot = nodes[g].neighbors.iter().position(|&x| x == f)?;
+                nodes[g].neighbors[slot] = id;
+                created.push(id);
+                for j in 0..D {
+                    if j == k {
+                        continue;
+                    }
+                    let mut key = 0u128;
+                    for (jj, &v) in vertices.iter().enumerate() {
+                        if jj != j && jj != k {
+                            key |= 1u128 << v;
+                        }
+                    }
+                    keys.push((key, id, j));
+                }
+            }
+        }
+        // New facets meet each other across ridges that contain p: match equal keys, exactly in pairs, in an
+        // open-addressing table (a key is a non-empty vertex set, so 0 marks an empty slot).
+        let cap = (2 * keys.len()).next_power_of_two().max(16);
+        table.clear();
+        table.resize(cap, (0, usize::MAX, 0));
+        let shift = 64 - cap.trailing_zeros();
+        let mut matched = 0usize;
+        for &(key, f, slot) in &keys {
+            let h = ((key as u64) ^ ((key >> 64) as u64)).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+            let mut at = (h >> shift) as usize;
+            loop {
+                let e = table[at];
+                if e.0 == 0 {
+                    table[at] = (key, f, slot);
+                    break;
+                }
+                if e.0 == key {
+                    if e.1 == usize::MAX {
+                        return None; // a third facet on this ridge: not a manifold horizon
+                    }
+                    nodes[e.1].neighbors[e.2] = f;
+                    nodes[f].neighbors[slot] = e.1;
+                    table[at].1 = usize::MAX;
+                    matched += 1;
+                    break;
+                }
+                at = (at + 1) & (cap - 1);
+            }
+        }
+        if 2 * matched != keys.len() {
+            return None; // an unmatched ridge
+        }
+        // Retire the visible facets; hand their outside points to the new facets (or drop them: inside).
+        orphans.clear();
+        for &f in &visible {
+            nodes[f].alive = false;
+            is_visible[f] = false;
+            orphans.append(&mut outside[f]);
+        }
+        for &x in &orphans {
+            if x == p {
+                continue;
+            }
+            if let Some(&c) =
+                created.iter().find(|&&c| dot(&nodes[c].normal, &points[x]) - nodes[c].offset > tol)
+            {
+                if outside[c].is_empty() {
+                    pending.push(c);
+                }
+                outside[c].push(x);
+            }
+        }
+        free.extend(visible.iter().copied());
+    }
+    let _ = interior;
+    Some(
+        nodes
+            .iter()
+            .filter(|n| n.alive)
+            .map(|n| {
+                let mut vertices = n.vertices;
+                vertices.sort_unstable();
+                Facet { vertices, normal: n.normal, offset: n.offset }
+            })
+            .collect(),
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{RngExt, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    fn check_supporting<const D: usize>(h: &Hull<D>, pts: &[[f64; D]]) {
+        for f in &h.facets {
+            for p in pts {
+                assert!(dot(&f.normal, p) <= f.offset + 1e-9, "a point lies beyond a facet");
+            }
+            for &v in &f.vertices {
+                assert!((dot(&f.normal, &pts[v]) - f.offset).abs() < 1e-9);
+            }
+        }
+    }
+
+    #[test]
+    fn hypercube_inradius_is_one() {
+        let pts: Vec<[f64; 6]> =
+            (0..64).map(|m| std::array::from_fn(|i| if m >> i & 1 == 1 { 1.0 } else { -1.0 })).collect();
+        let h = Hull::new(&pts, 0.0).unwrap();
+        check_supporting(&h, &pts);
+        assert!((h.depth(&[0.0; 6]) - 1.0).abs() < 1e-12);
+        // Every facet lies on one of the 12 cube hyperplanes.
+        for f in &h.facets {
+            let big = f.normal.iter().filter(|v| (v.abs() - 1.0).abs() < 1e-9).count();
+            assert_eq!(big, 1);
+        }
+    }
+
+    #[test]
+    fn cross_polytope_inradius() {
+        // conv(±a_i e_i) has facets sum_i s_i x_i / a_i = 1; inradius 1/sqrt(sum 1/a_i^2).
+        let a = [1.0, 2.0, 0.5, 3.0, 1.5, 0.7];
+        let mut pts = Vec::new();
+        for i in 0..6 {
+            for s in [-1.0, 1.0] {
+                let mut p = [0.0; 6];
+                p[i] = s * a[i];
+                pts.push(p);
+            }
+        }
+        let h = Hull::new(&pts, 0.0).unwrap();
+        check_supporting(&h, &pts);
+        assert_eq!(h.facets.len(), 64);
+        let expected = 1.0 / a.iter().map(|x| 1.0 / (x * x)).sum::<f64>().sqrt();
+        assert!((h.depth(&[0.0; 6]) - expected).abs() < 1e-12);
+    }
+
+    #[test]
+    fn flat_sets_are_reported() {
+        let pts: Vec<[f64; 6]> = (0..20).map(|k| [k as f64, (k * k) as f64, 0.0, 1.0, 0.0, 0.0]).collect();
+        assert!(matches!(Hull::new(&pts, 0.0), Err(HullError::Flat { rank: 2, dim: 6 })));
+    }
+
+    #[test]
+    fn random_hulls_support_every_point_and_match_sampled_support() {
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        for _ in 0..5 {
+            let pts: Vec<[f64; 6]> =
+                (0..60).map(|_| std::array::from_fn(|_| rng.random_range(-1.0..1.0))).collect();
+            let h = Hull::new(&pts, 0.0).unwrap();
+            check_supporting(&h, &pts);
+            // Every input point is inside or on the hull, and the hull's facets are supporting planes that
+            // touch the set; a random direction's support value is never below the hull's depth at 0.
+            let eps = h.depth(&[0.0; 6]);
+            for _ in 0..2000 {
+                let mut u: [f64; 6] = std::array::from_fn(|_| rng.random_range(-1.0..1.0));
+                let n = dot(&u, &u).sqrt();
+                u.iter_mut().for_each(|v| *v /= n);
+                let support = pts.iter().map(|p| dot(&u, p)).fold(f64::NEG_INFINITY, f64::max);
+                assert!(support >= eps - 1e-12);
+            }
+        }
+    }
+
+    #[test]
+    fn square_and_cube_in_low_dimensions() {
+        let sq = [[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0], [0.5, 0.5], [0.2, 0.9]];
+        let h = Hull::<2>::new(&sq, 0.0).unwrap();
+        assert_eq!(h.facets.len(), 4);
+        assert!((h.depth(&[0.5, 0.5]) - 0.5).abs() < 1e-12);
+        let cube: Vec<[f64; 3]> =
+            (0..8).map(|m| std::array::from_fn(|i| (m >> i & 1) as f64)).chain([[0.5, 0.5, 0.5]]).collect();
+        let h = Hull::<3>::new(&cube, 0.0).unwrap();
+        assert_eq!(h.facets.len(), 12);
+        check_supporting(&h, &cube);
+    }
+
+    #[test]
+    fn fast_and_simple_paths_agree() {
+        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        for n in [20usize, 64, 100] {
+            let pts: Vec<[f64; 6]> =
+                (0..n).map(|_| std::array::from_fn(|_| rng.random_range(-1.0..1.0))).collect();
+            let a = Hull::build(&pts, 0.0, true).unwrap();
+            let b = Hull::build(&pts, 0.0, false).unwrap();
+            check_supporting(&a, &pts);
+            check_supporting(&b, &pts);
+            // Random points are in general position: the same simplicial facets either way.
+            let key = |h: &Hull<6>| {
+                let mut v: Vec<[usize; 6]> = h.facets.iter().map(|f| f.vertices).collect();
+                v.sort_unstable();
+                v
+            };
+            assert_eq!(key(&a), key(&b), "n = {n}");
+            assert!((a.depth(&[0.0; 6]) - b.depth(&[0.0; 6])).abs() < 1e-12);
+        }
+        // More than 128 points: the simple path, still exact.
+        let pts: Vec<[f64; 6]> =
+            (0..150).map(|_| std::array::from_fn(|_| rng.random_range(-1.0..1.0))).collect();
+        let h = Hull::new(&pts, 0.0).unwrap();
+        check_supporting(&h, &pts);
+    }
+}

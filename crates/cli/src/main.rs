@@ -7,12 +7,12 @@ mod align;
 mod calibrate;
 mod error;
 mod io;
-mod run;
-mod pose;
-mod step;
-mod plan;
 mod marks;
+mod plan;
+mod pose;
 mod render;
+mod run;
+mod step;
 mod track;
 
 use clap::{Parser, Subcommand};

@@ -3,7 +3,7 @@
 //! goal image's error.
 //!
 //! `cargo run --release -p servograsp-sim --example servo_table -- [SECTION...]` from the repository root;
-//! sections: `modes`, `robust`, `noise`, `straight`, `random`, `goal` (all when none is given).
+//! sections: `modes`, `robust`, `noise`, `straight`, `random`, `goal`, `alignment` (all when none is given).
 
 use servo::JacobianMode;
 use sim::scenario::Scenario;
@@ -243,6 +243,49 @@ fn goal() {
             percentile(&mut dep, 1.0),
             percentile(&mut rot, 0.5),
             percentile(&mut rot, 1.0)
+        );
+    }
+}
+
+fn alignment() {
+    let seeds = 10;
+    println!(
+        "Default scenario and mode, s* and K from the alignment (focal-only model) of n object points with 0.5 px noise ({seeds} seeds):"
+    );
+    println!();
+    println!(
+        "| object points | converged | goal_error_px: median | lateral error (mm): median / max | depth error (mm): median / max | rotation (deg): median |"
+    );
+    println!("|---|---|---|---|---|---|");
+    for n in [6, 8, 12, 20] {
+        let (mut g, mut lat, mut dep, mut rot) = (vec![], vec![], vec![], vec![]);
+        let mut ok = 0;
+        for seed in 0..seeds {
+            let mut sc = load("default");
+            sc.grasp.goal_source = sim::scenario::GoalSource::Alignment;
+            sc.grasp.object_points = n;
+            sc.camera.seed = 300 + seed;
+            let Ok(o) = run(&sc, None) else { continue };
+            if o.report.converged {
+                ok += 1;
+            }
+            g.push(o.report.goal_error_px);
+            lat.push(lateral_mm(&o));
+            dep.push(o.report.grasp_error.depth_mm);
+            rot.push(o.report.grasp_error.rotation_deg);
+        }
+        if g.is_empty() {
+            println!("| {n} | 0/{seeds} (alignment failed) | - | - | - | - |");
+            continue;
+        }
+        println!(
+            "| {n} | {ok}/{seeds} | {:.2} | {:.2} / {:.2} | {:.2} / {:.2} | {:.3} |",
+            percentile(&mut g, 0.5),
+            percentile(&mut lat, 0.5),
+            percentile(&mut lat, 1.0),
+            percentile(&mut dep, 0.5),
+            percentile(&mut dep, 1.0),
+            percentile(&mut rot, 0.5)
         );
     }
 }

@@ -6,7 +6,7 @@
 //! closing) and returns a [`report::Report`] and a per-iteration trace.
 
 pub mod collision;
+pub mod render;
 pub mod report;
 pub mod scenario;
 pub mod simulate;
-pub mod render;

@@ -213,6 +213,28 @@ impl Default for ObjectSpec {
 }
 
 impl ObjectSpec {
+    /// The box's 8 corners (the first five with no four coplanar) then its 12 edge midpoints, in O (m).
+    pub fn points(&self) -> Vec<Point3> {
+        let h = Vec3::from(self.size_m) / 2.0;
+        // Corners in an order whose first five have no four coplanar (a projective basis for n ≥ 6).
+        let mut out: Vec<Point3> = [0usize, 3, 5, 6, 7, 1, 2, 4]
+            .into_iter()
+            .map(|i| {
+                let s = |b: usize| if i & b == 0 { -1.0 } else { 1.0 };
+                Point3::new(s(1) * h.x, s(2) * h.y, s(4) * h.z)
+            })
+            .collect();
+        for a in 0..3 {
+            for (u, v) in [(-1.0, -1.0), (1.0, -1.0), (-1.0, 1.0), (1.0, 1.0)] {
+                let mut p = Vec3::zeros();
+                p[(a + 1) % 3] = u * h[(a + 1) % 3];
+                p[(a + 2) % 3] = v * h[(a + 2) % 3];
+                out.push(Point3::from(p));
+            }
+        }
+        out
+    }
+
     /// `base_T_object`: the object frame O at the box's centre.
     pub fn base_T_object(&self) -> Pose {
         Pose::from_parts(
@@ -232,8 +254,29 @@ pub struct GraspSpec {
     pub rpy_deg: [f64; 3],
     /// The pre-grasp backs off this far along the approach axis (m).
     pub pre_grasp_distance_m: f64,
-    /// Gaussian noise added to the goal image `s*` (px), to emulate an estimated goal image; 0 = exact.
+    /// Gaussian noise added to the goal image `s*` (px), to emulate an estimated goal image; 0 = exact
+    /// (with `goal_source = "truth"`).
     pub goal_noise_px: f64,
+    /// Where `s*` comes from: `"truth"` (the marks at the grasp through the true camera, plus
+    /// `goal_noise_px`) or `"alignment"` (`estimation::alignment::align` from the object's points seen with
+    /// `object_point_noise_px`; the controller's intrinsics are then the K it recovers, unless
+    /// `camera.guess` is given).
+    pub goal_source: GoalSource,
+    /// Alignment: how many object points are seen (6 to 20: the box's 8 corners, then its 12 edge midpoints).
+    pub object_points: usize,
+    /// Alignment: Gaussian noise on the object points' pixels (px).
+    pub object_point_noise_px: f64,
+}
+
+/// Where the goal image comes from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum GoalSource {
+    /// The true projection (plus `goal_noise_px`).
+    #[default]
+    Truth,
+    /// The projective alignment of the object's points.
+    Alignment,
 }
 
 impl Default for GraspSpec {
@@ -243,6 +286,9 @@ impl Default for GraspSpec {
             rpy_deg: [180.0, 0.0, 0.0],
             pre_grasp_distance_m: 0.1,
             goal_noise_px: 0.0,
+            goal_source: GoalSource::Truth,
+            object_points: 20,
+            object_point_noise_px: 0.5,
         }
     }
 }
@@ -391,6 +437,10 @@ impl Scenario {
             return Err("object.size_m: sizes must be positive".into());
         }
         self.gripper.marks()?;
+        if !(6..=20).contains(&self.grasp.object_points) {
+            return Err(format!("grasp.object_points: must be 6 to 20, got {}", self.grasp.object_points));
+        }
+        fin("grasp.object_point_noise_px", self.grasp.object_point_noise_px, 0.0)?;
         self.servo.validate().map_err(|k| format!("servo.{k}: invalid value"))?;
         Ok(())
     }

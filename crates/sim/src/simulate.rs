@@ -5,7 +5,8 @@
 use crate::collision::Obb;
 use crate::report::{GraspError, Report, Timings, TraceRow};
 use crate::scenario::Scenario;
-use crate::scenario::TrackerKind;
+use crate::scenario::{GoalSource, TrackerKind};
+use estimation::alignment::{AlignInput, AlignOptions, align};
 use geometry::{Intrinsics, Point2, Point3, Pose, Vec3, se3};
 use nalgebra::{Translation3, UnitQuaternion};
 use rand::{RngExt, SeedableRng};
@@ -268,17 +269,62 @@ pub fn run(scenario: &Scenario, mode: Option<JacobianMode>) -> Result<Outcome, S
         s.map(|p| Point2::new(p.x + n.sample(rng), p.y + n.sample(rng)))
     };
 
-    // Goal images through the true camera (until the alignment lands), with the optional goal noise.
+    // Goal images: through the true camera (plus the optional goal noise), or from the alignment.
     let mut t_init = 0.0;
     let mut goals = Vec::with_capacity(2);
     let mut exact_goals = Vec::with_capacity(2);
-    for target in [world.base_T_pregrasp, world.base_T_grasp] {
+    let targets = [world.base_T_pregrasp, world.base_T_grasp];
+    let mut k_guess = world.k_guess;
+    let mut aligned: Option<[[Point2; 4]; 2]> = None;
+    if sc.grasp.goal_source == GoalSource::Alignment {
+        let onoise = Normal::new(0.0, sc.grasp.object_point_noise_px.max(1e-300))
+            .map_err(|e| SimError::BadScenario(e.to_string()))?;
+        let object_points: Vec<Point3> =
+            sc.object.points().into_iter().take(sc.grasp.object_points).collect();
+        let camera_T_object = world.camera_T_base * world.base_T_object;
+        let image_points: Vec<Option<Point2>> = object_points
+            .iter()
+            .map(|p| {
+                world.k_true.project(&(camera_T_object * p)).ok().map(|q| {
+                    if sc.grasp.object_point_noise_px > 0.0 {
+                        Point2::new(q.x + onoise.sample(&mut rng), q.y + onoise.sample(&mut rng))
+                    } else {
+                        q
+                    }
+                })
+            })
+            .collect();
+        let mut out = [[Point2::origin(); 4]; 2];
+        for (i, target) in targets.iter().enumerate() {
+            let input = AlignInput {
+                object_points: object_points.clone(),
+                image_points: image_points.clone(),
+                gripper_points: world.marks.to_vec(),
+                object_T_gripper: world.base_T_object.inverse() * target,
+                image_size: (world.k_true.width, world.k_true.height),
+            };
+            let a = align(&input, &AlignOptions::default())
+                .map_err(|e| SimError::Infeasible(format!("alignment: {e}")))?;
+            out[i] = std::array::from_fn(|j| a.goal_image_points[j]);
+            if i == 1
+                && sc.camera.guess.is_none()
+                && let Some(k) = a.intrinsics
+            {
+                k_guess = k;
+            }
+        }
+        aligned = Some(out);
+    }
+    for (i, target) in targets.iter().enumerate() {
         let exact = world
-            .true_image(&target)
+            .true_image(target)
             .ok_or_else(|| SimError::Infeasible("a mark is behind the camera at the goal".into()))?;
-        let image = noisy(&exact, &goal_noise, sc.grasp.goal_noise_px, &mut rng);
+        let image = match &aligned {
+            Some(a) => a[i],
+            None => noisy(&exact, &goal_noise, sc.grasp.goal_noise_px, &mut rng),
+        };
         let t0 = Instant::now();
-        let (pose, _) = estimate_pose(&world.k_guess, &world.marks, &image)
+        let (pose, _) = estimate_pose(&k_guess, &world.marks, &image)
             .map_err(|e| SimError::Infeasible(format!("no pose for the goal image: {e}")))?;
         t_init += t0.elapsed().as_secs_f64();
         goals.push(Goal { image, camera_T_gripper: pose });
@@ -312,7 +358,7 @@ pub fn run(scenario: &Scenario, mode: Option<JacobianMode>) -> Result<Outcome, S
 
     'phases: for (pi, goal) in goals.iter().enumerate() {
         phase = pi as u8 + 1;
-        let servo = Servo { config, marks: world.marks, intrinsics: world.k_guess, goal: *goal };
+        let servo = Servo { config, marks: world.marks, intrinsics: k_guess, goal: *goal };
         loop {
             let base_T_g = world.true_arm.forward(&q);
             let Some(s_true) = world.true_image(&base_T_g) else {
@@ -334,7 +380,7 @@ pub fn run(scenario: &Scenario, mode: Option<JacobianMode>) -> Result<Outcome, S
                     Some(st) => st,
                     None => {
                         let t0 = Instant::now();
-                        let (p, _) = estimate_pose(&world.k_guess, &world.marks, &s)
+                        let (p, _) = estimate_pose(&k_guess, &world.marks, &s)
                             .map_err(|e| SimError::Infeasible(format!("no pose at the start: {e}")))?;
                         t_init += t0.elapsed().as_secs_f64();
                         state.insert(ServoState::new(p))

@@ -293,13 +293,14 @@ fn alignment() {
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let want = |s: &str| args.is_empty() || args.iter().any(|a| a == s);
-    let sections: [(&str, fn()); 6] = [
+    let sections: [(&str, fn()); 7] = [
         ("modes", modes),
         ("robust", robust),
         ("noise", noise),
         ("straight", straight),
         ("random", random),
         ("goal", goal),
+        ("alignment", alignment),
     ];
     for (name, f) in sections {
         if want(name) {

@@ -4,11 +4,12 @@
 //! 2 bad input (one line on stderr names the field); 3 the task could not be done with valid input.
 
 mod align;
+mod batch;
 mod calibrate;
 mod error;
 mod io;
-mod run;
 mod pose;
+mod run;
 
 use clap::{Parser, Subcommand};
 use error::CliError;
@@ -31,6 +32,8 @@ enum Command {
     Pose(pose::PoseArgs),
     /// Hand-eye calibration (eye-to-hand or eye-in-hand) from robot and camera poses.
     Calibrate(calibrate::CalibrateArgs),
+    /// Monte Carlo batch of simulated grasps comparing the Jacobian modes; writes summary.json and summary.md.
+    Batch(batch::BatchArgs),
 }
 
 fn main() {
@@ -40,6 +43,7 @@ fn main() {
         Command::Align(args) => align::run(args),
         Command::Pose(args) => pose::run(args),
         Command::Calibrate(args) => calibrate::run(args),
+        Command::Batch(args) => batch::run(args),
     };
     if let Err(e) = result {
         eprintln!("servograsp: {e}");

@@ -15,7 +15,7 @@ pub struct RunArgs {
     /// Override the scenario's Jacobian mode: current, desired, initial, mean or planned.
     #[arg(long)]
     pub jacobian: Option<String>,
-    /// Directory for report.json and trace.csv.
+    /// Directory for report.json, trace.csv, the plots, the camera views and index.html.
     #[arg(long, default_value = "servograsp-run")]
     pub out: PathBuf,
 }
@@ -67,7 +67,10 @@ pub fn run(args: RunArgs) -> Result<(), CliError> {
         r.min_margin_to_image_border_px,
         r.collisions,
     );
+    let pictures =
+        report::write_run(&args.out, &scenario, &outcome).map_err(|e| CliError::Failed(e.to_string()))?;
     println!("wrote {} and {}", report_path.display(), trace_path.display());
+    println!("wrote {} pictures and index.html in {}", pictures.len() - 1, args.out.display());
     if r.converged {
         Ok(())
     } else {

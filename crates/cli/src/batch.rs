@@ -1,0 +1,209 @@
+//! `servograsp batch`: Monte Carlo trials of the simulated grasp, comparing the Jacobian modes.
+//!
+//! Every trial perturbs the base scenario from its own seed (`sim::batch::draw_trial`: object pose, start
+//! pose, calibration and kinematic errors, pixel noise), and every mode runs the same trials, so the
+//! results (and `summary.json`) depend on the seed only, not on the number of threads.
+
+use crate::error::CliError;
+use crate::io::read_text;
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use rayon::prelude::*;
+use report::batch::{BatchSummary, RunRecord};
+use servo::JacobianMode;
+use sim::batch::{Perturbation, draw_trial};
+use sim::scenario::Scenario;
+use sim::simulate::SimError;
+use std::path::PathBuf;
+use std::time::Instant;
+
+/// Arguments of `servograsp batch`.
+#[derive(clap::Args, Debug)]
+pub struct BatchArgs {
+    /// Number of trials (each run with every mode asked).
+    #[arg(long)]
+    pub trials: u64,
+    /// Batch seed (trial i draws from a generator seeded by the seed and i only).
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Comma-separated Jacobian modes (current, desired, initial, mean, planned); all when absent.
+    #[arg(long)]
+    pub jacobian: Option<String>,
+    /// Where the measured marks come from: only `ideal` (projected true marks plus noise) for now.
+    #[arg(long, default_value = "ideal")]
+    pub observations: String,
+    /// Worker threads; all cores when absent.
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Base scenario file (TOML); the built-in default when absent. Its start is replaced by the draws.
+    #[arg(long)]
+    pub scenario: Option<String>,
+    /// Perturbation ranges (JSON file with any of the keys of `sim::batch::Perturbation`); defaults
+    /// otherwise.
+    #[arg(long)]
+    pub perturbation: Option<String>,
+    /// Largest start rotation (deg), overriding the perturbation file.
+    #[arg(long)]
+    pub max_rotation_deg: Option<f64>,
+    /// Output directory for summary.json, summary.md, runs.csv and the histograms.
+    #[arg(long)]
+    pub out: PathBuf,
+}
+
+/// Redraws of a trial before it counts as infeasible.
+const MAX_DRAWS: u32 = 100;
+
+/// Width of the start-rotation bins of the summary (deg).
+const BIN_DEG: f64 = 30.0;
+
+fn parse_modes(text: Option<&str>) -> Result<Vec<JacobianMode>, CliError> {
+    let Some(text) = text else { return Ok(JacobianMode::ALL.to_vec()) };
+    let mut modes = Vec::new();
+    for name in text.split(',').map(str::trim) {
+        let m = name.parse::<JacobianMode>().map_err(|e| CliError::field("--jacobian", e))?;
+        if modes.contains(&m) {
+            return Err(CliError::field("--jacobian", format!("mode `{name}` given twice")));
+        }
+        modes.push(m);
+    }
+    Ok(modes)
+}
+
+/// Runs the batch.
+pub fn run(args: BatchArgs) -> Result<(), CliError> {
+    if args.trials == 0 {
+        return Err(CliError::field("--trials", "must be at least 1"));
+    }
+    match args.observations.as_str() {
+        "ideal" => {}
+        "rendered" => {
+            return Err(CliError::field(
+                "--observations",
+                "`rendered` needs rendered frames inside the servo loop, not available yet; use `ideal`",
+            ));
+        }
+        other => return Err(CliError::field("--observations", format!("unknown `{other}`; use `ideal`"))),
+    }
+    if args.threads == Some(0) {
+        return Err(CliError::field("--threads", "must be at least 1"));
+    }
+    let modes = parse_modes(args.jacobian.as_deref())?;
+    let base = match &args.scenario {
+        Some(path) => {
+            let text = read_text(path)?;
+            Scenario::from_toml(&text).map_err(|e| CliError::BadInput(format!("scenario `{path}`: {e}")))?
+        }
+        None => Scenario::default(),
+    };
+    let mut ranges = match &args.perturbation {
+        Some(path) => {
+            let text = read_text(path)?;
+            serde_json::from_str::<Perturbation>(&text)
+                .map_err(|e| CliError::BadInput(format!("perturbation `{path}`: {e}")))?
+        }
+        None => Perturbation::default(),
+    };
+    if let Some(r) = args.max_rotation_deg {
+        ranges.max_rotation_deg = r;
+    }
+    ranges.validate().map_err(|e| CliError::BadInput(format!("perturbation: {e}")))?;
+    // An invalid base is bad input; catch it before spawning the workers.
+    sim::simulate::World::new(&base).map_err(|e| CliError::BadInput(format!("scenario: {e}")))?;
+    std::fs::create_dir_all(&args.out)
+        .map_err(|e| CliError::BadInput(format!("cannot create `{}`: {e}", args.out.display())))?;
+
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(args.threads.unwrap_or(0))
+        .build()
+        .map_err(|e| CliError::Failed(format!("cannot start the worker threads: {e}")))?;
+    let bar = ProgressBar::with_draw_target(Some(args.trials), ProgressDrawTarget::stderr());
+    bar.set_style(
+        ProgressStyle::with_template("{elapsed_precise} [{bar:40}] {pos}/{len} trials, eta {eta}")
+            .map_err(|e| CliError::Failed(format!("progress bar: {e}")))?
+            .progress_chars("=> "),
+    );
+    let t0 = Instant::now();
+    // One task per trial: draw it, then run every mode on it. Collecting keeps the trial order.
+    let results: Vec<Result<Vec<RunRecord>, SimError>> = pool.install(|| {
+        (0..args.trials)
+            .into_par_iter()
+            .map(|i| {
+                let out = run_trial(&base, &ranges, args.seed, i, &modes);
+                bar.inc(1);
+                out
+            })
+            .collect()
+    });
+    bar.finish_and_clear();
+    let wall = t0.elapsed().as_secs_f64();
+
+    let mut records = Vec::with_capacity(results.len() * modes.len());
+    let mut infeasible = 0u64;
+    for r in results {
+        match r {
+            Ok(rs) => records.extend(rs),
+            Err(SimError::Infeasible(_)) => infeasible += 1,
+            Err(SimError::BadScenario(m)) => return Err(CliError::BadInput(format!("scenario: {m}"))),
+        }
+    }
+    let names: Vec<String> = modes.iter().map(|m| m.name().to_string()).collect();
+    let summary = BatchSummary {
+        seed: args.seed,
+        trials: args.trials,
+        infeasible_trials: infeasible,
+        observations: args.observations.clone(),
+        scenario: base.name.clone(),
+        perturbation: ranges,
+        modes: report::batch::summarize_modes(&records, &names, ranges.max_rotation_deg, BIN_DEG),
+    };
+    let write = |name: &str, text: String| -> Result<(), CliError> {
+        let p = args.out.join(name);
+        std::fs::write(&p, text)
+            .map_err(|e| CliError::BadInput(format!("cannot write `{}`: {e}", p.display())))
+    };
+    let json = serde_json::to_string_pretty(&summary)
+        .map_err(|e| CliError::Failed(format!("cannot encode the summary: {e}")))?;
+    write("summary.json", json + "\n")?;
+    write("summary.md", report::batch::summary_markdown(&summary))?;
+    write("runs.csv", report::batch::records_csv(&records))?;
+    let hists = report::batch::write_histograms(&args.out, &records, &names)
+        .map_err(|e| CliError::Failed(e.to_string()))?;
+
+    let threads = pool.current_num_threads();
+    println!(
+        "{} trials ({} infeasible) x {} modes in {:.1} s on {} threads",
+        args.trials,
+        infeasible,
+        modes.len(),
+        wall,
+        threads
+    );
+    for m in &summary.modes {
+        println!(
+            "{:>8}: success {:5.1}%, mark left the image {:5.1}%, median iterations {}",
+            m.mode,
+            m.success_rate * 100.0,
+            m.mark_left_image_share * 100.0,
+            m.iterations.map_or("-".into(), |q| format!("{:.0}", q.median)),
+        );
+    }
+    println!("wrote summary.json, summary.md, runs.csv, {} in {}", hists.join(", "), args.out.display());
+    Ok(())
+}
+
+/// Draws trial `i` and runs it with every mode.
+fn run_trial(
+    base: &Scenario,
+    ranges: &Perturbation,
+    seed: u64,
+    i: u64,
+    modes: &[JacobianMode],
+) -> Result<Vec<RunRecord>, SimError> {
+    let trial = draw_trial(base, ranges, seed, i, MAX_DRAWS)?;
+    modes
+        .iter()
+        .map(|&m| {
+            let outcome = sim::simulate::run(&trial.scenario, Some(m))?;
+            Ok(RunRecord::new(i, trial.start_rotation_deg, &outcome))
+        })
+        .collect()
+}

@@ -1,0 +1,130 @@
+//! The camera's first and last views of a run (the paper's Figure 3, bottom): the scene rendered by
+//! `sim::render` (table, object, gripper with its marks) with the goal marks of both phases, the tracked
+//! marks and their image paths drawn over it.
+
+use crate::ReportError;
+use crate::font::FAMILY;
+use geometry::{Point3, Pose, Vec3};
+use plotters::prelude::*;
+use sim::render::{Light, Mesh, RenderOptions, Renderer, Scene};
+use sim::scenario::Scenario;
+use sim::simulate::{Outcome, World};
+use std::path::Path;
+
+/// Radius of the rendered marks (m).
+const MARK_RADIUS_M: f64 = 0.007;
+
+/// Colours of the four marks' paths.
+const MARK_COLORS: [RGBColor; 4] =
+    [RGBColor(255, 80, 80), RGBColor(80, 220, 80), RGBColor(90, 160, 255), RGBColor(255, 200, 40)];
+
+/// The scene seen by the scenario's true camera with the gripper at `base_T_gripper`.
+pub fn scene(world: &World, base_T_gripper: &Pose) -> Scene {
+    let mut s = Scene::empty(world.k_true, world.camera_T_base, 30.0);
+    s.light = Light { direction: Vec3::new(0.3, -0.2, 1.0), intensity: 150.0, ambient: 55.0 };
+    let table = {
+        let o = world.base_T_object.translation.vector;
+        Pose::translation(o.x, o.y, -0.01)
+    };
+    s.meshes.push(Mesh::cuboid(table, Vec3::new(1.2, 1.0, 0.02), [0.55, 0.45, 0.35]));
+    let size = world.scenario.object.size_m;
+    s.meshes.push(Mesh::cuboid(world.base_T_object, Vec3::from(size), [0.7, 0.2, 0.2]));
+    let marks: Vec<Point3> = world.marks.to_vec();
+    s.add_gripper(base_T_gripper, &marks, MARK_RADIUS_M);
+    s
+}
+
+/// Renders the view at `base_T_gripper` and overlays the goal marks, the marks' image paths up to row
+/// `upto` of the trace and the marks at that row; an RGB buffer (`width × height × 3`).
+fn overlay_view(
+    world: &World,
+    outcome: &Outcome,
+    base_T_gripper: &Pose,
+    marks_now: &[[f64; 2]; 4],
+    upto: usize,
+    title: &str,
+) -> Result<(Vec<u8>, u32, u32), ReportError> {
+    let mut renderer = Renderer::new();
+    let img = renderer
+        .render_rgb(&scene(world, base_T_gripper), &RenderOptions::default())
+        .map_err(|e| ReportError::draw(title, e))?;
+    let (w, h) = (img.width() as u32, img.height() as u32);
+    let mut buf = img.data().to_vec();
+    {
+        let root = BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area();
+        let e = |x: &dyn std::fmt::Display| ReportError::draw(title, x);
+        // Pixel (u, v) has its centre at (u, v) (section 0), the backend's pixel (u, v) too.
+        let px = |p: &[f64; 2]| (p[0].round() as i32, p[1].round() as i32);
+        let tr = &outcome.trace[..upto.min(outcome.trace.len())];
+        for j in 0..4 {
+            let pts: Vec<(i32, i32)> = tr
+                .iter()
+                .map(|r| r.s_true[j])
+                .filter(|p| p[0].is_finite() && p[1].is_finite())
+                .map(|p| px(&p))
+                .collect();
+            if pts.len() > 1 {
+                root.draw(&PathElement::new(pts, MARK_COLORS[j].stroke_width(2))).map_err(|x| e(&x))?;
+            }
+        }
+        // Goals: the pre-grasp's (phase 1) as crosses, the grasp's (phase 2) as squares.
+        let mut goals: Vec<(u8, [[f64; 2]; 4])> = Vec::new();
+        for r in &outcome.trace {
+            if !goals.iter().any(|g| g.0 == r.phase) {
+                goals.push((r.phase, r.s_goal));
+            }
+        }
+        for (phase, g) in &goals {
+            for (j, p) in g.iter().enumerate() {
+                let c = px(p);
+                let col = MARK_COLORS[j];
+                if *phase == 1 {
+                    root.draw(&Cross::new(c, 7, col.stroke_width(2))).map_err(|x| e(&x))?;
+                } else {
+                    root.draw(&Rectangle::new([(c.0 - 6, c.1 - 6), (c.0 + 6, c.1 + 6)], col.stroke_width(2)))
+                        .map_err(|x| e(&x))?;
+                }
+            }
+        }
+        for (j, p) in marks_now.iter().enumerate() {
+            if p[0].is_finite() && p[1].is_finite() {
+                root.draw(&Circle::new(px(p), 9, MARK_COLORS[j].stroke_width(2))).map_err(|x| e(&x))?;
+            }
+        }
+        let style = (FAMILY, 16).into_font().color(&WHITE);
+        root.draw(&Text::new(title.to_string(), (8, 6), style.clone())).map_err(|x| e(&x))?;
+        root.draw(&Text::new(
+            "circles: marks   lines: image paths   x: pre-grasp goal   squares: grasp goal".to_string(),
+            (8, h as i32 - 22),
+            style,
+        ))
+        .map_err(|x| e(&x))?;
+        root.present().map_err(|x| e(&x))?;
+    }
+    Ok((buf, w, h))
+}
+
+fn save_png(path: &Path, buf: &[u8], w: u32, h: u32) -> Result<(), ReportError> {
+    image::save_buffer(path, buf, w, h, image::ExtendedColorType::Rgb8)
+        .map_err(|e| ReportError::write(path, e))
+}
+
+/// Writes `view_first.png` and `view_last.png` into `dir`; returns the file names.
+pub fn write_views(dir: &Path, scenario: &Scenario, outcome: &Outcome) -> Result<Vec<String>, ReportError> {
+    crate::font::ensure()?;
+    let world = World::new(scenario).map_err(|e| ReportError::draw("the views", e))?;
+    let q0 = crate::plots::start_joints(&world)?;
+    let start = world.true_arm.forward(&q0);
+    let s0 = world.true_image(&start).map_or([[f64::NAN; 2]; 4], |s| s.map(|p| [p.x, p.y]));
+    let (buf, w, h) = overlay_view(&world, outcome, &start, &s0, 0, "first view")?;
+    save_png(&dir.join("view_first.png"), &buf, w, h)?;
+    let (last_pose, last_marks) = match outcome.trace.last() {
+        Some(r) => (world.true_arm.forward(&r.joints), r.s_true),
+        None => (start, s0),
+    };
+    let title =
+        format!("last view ({} iterations, {})", outcome.report.iterations, outcome.report.stop_reason);
+    let (buf, w, h) = overlay_view(&world, outcome, &last_pose, &last_marks, outcome.trace.len(), &title)?;
+    save_png(&dir.join("view_last.png"), &buf, w, h)?;
+    Ok(vec!["view_first.png".into(), "view_last.png".into()])
+}

@@ -499,7 +499,8 @@ mod tests {
     #[test]
     fn bins_count_every_finite_value() {
         let c = bin_counts(&[0.0, 0.5, 1.0, 2.0, f64::NAN, -5.0], 0.0, 1.0, 2);
-        assert_eq!(c, vec![2 + 1, 2]);
+        // 0 and -5 (clamped) in the first bin; 0.5, 1.0 and 2.0 (clamped) in the second.
+        assert_eq!(c, vec![2, 3]);
     }
 
     #[test]

@@ -58,3 +58,34 @@ pub fn write_run(
     files.push("index.html".into());
     Ok(files)
 }
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn a_run_writes_every_picture_and_an_index_that_shows_them() {
+        let sc = sim::scenario::Scenario::default();
+        let outcome = sim::simulate::run(&sc, Some(servo::JacobianMode::Current)).unwrap();
+        let dir = std::env::temp_dir().join(format!("report-run-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let files = super::write_run(&dir, &sc, &outcome).unwrap();
+        let html = std::fs::read_to_string(dir.join("index.html")).unwrap();
+        for stem in ["error", "twist", "joints", "path3d"] {
+            let png = std::fs::read(dir.join(format!("{stem}.png"))).unwrap();
+            assert_eq!(&png[1..4], b"PNG");
+            let svg = std::fs::read_to_string(dir.join(format!("{stem}.svg"))).unwrap();
+            assert!(svg.contains("<svg") && svg.contains("<text"), "{stem}.svg has no text");
+            assert!(html.contains(&format!("src=\"{stem}.png\"")));
+            assert!(html.contains(&format!("href=\"{stem}.svg\"")));
+        }
+        for f in ["view_first.png", "view_last.png"] {
+            assert!(files.contains(&f.to_string()));
+            assert!(html.contains(&format!("src=\"{f}\"")));
+            let png = std::fs::read(dir.join(f)).unwrap();
+            let img = image::load_from_memory(&png).unwrap();
+            assert_eq!((img.width(), img.height()), (640, 480), "{f}");
+        }
+        assert!(html.contains("current"));
+        assert!(html.contains(&format!("{}", outcome.report.iterations)));
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+}

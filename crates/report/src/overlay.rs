@@ -128,3 +128,33 @@ pub fn write_views(dir: &Path, scenario: &Scenario, outcome: &Outcome) -> Result
     save_png(&dir.join("view_last.png"), &buf, w, h)?;
     Ok(vec!["view_first.png".into(), "view_last.png".into()])
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_rendered_marks_sit_inside_the_drawn_circles() {
+        let sc = Scenario::default();
+        let outcome = sim::simulate::run(&sc, None).unwrap();
+        let world = World::new(&sc).unwrap();
+        let start = world.true_arm.forward(&crate::plots::start_joints(&world).unwrap());
+        let s0 = world.true_image(&start).unwrap().map(|p| [p.x, p.y]);
+        let (buf, w, _) = overlay_view(&world, &outcome, &start, &s0, 0, "t").unwrap();
+        let at = |u: i32, v: i32| {
+            let i = 3 * (v as usize * w as usize + u as usize);
+            [buf[i], buf[i + 1], buf[i + 2]]
+        };
+        for (j, p) in s0.iter().enumerate() {
+            let (u, v) = (p[0].round() as i32, p[1].round() as i32);
+            // The renderer's white disk at the projected mark ...
+            let c = at(u, v);
+            assert!(c.iter().all(|&x| x > 150), "mark {j} at ({u}, {v}): {c:?}");
+            // ... and the overlay's ring of radius 9 px around it, in the mark's colour.
+            let ring = [at(u + 9, v), at(u - 9, v), at(u, v + 9), at(u, v - 9)];
+            let col = MARK_COLORS[j];
+            let hits = ring.iter().filter(|c| **c == [col.0, col.1, col.2]).count();
+            assert!(hits >= 3, "mark {j}: ring {ring:?}");
+        }
+    }
+}

@@ -1,7 +1,7 @@
 //! Integration tests of `servograsp batch`: a small batch, the same summary on 1 and 2 threads, bad input.
 
 use serde_json::Value;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 fn out_dir(name: &str) -> PathBuf {
@@ -14,7 +14,7 @@ fn batch(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_servograsp")).arg("batch").args(args).output().unwrap()
 }
 
-fn run_small(threads: &str, dir: &PathBuf) -> Value {
+fn run_small(threads: &str, dir: &Path) -> Value {
     let out = batch(&[
         "--trials",
         "6",

@@ -4,6 +4,7 @@
 //! 2 bad input (one line on stderr names the field); 3 the task could not be done with valid input.
 
 mod align;
+mod batch;
 mod calibrate;
 mod error;
 mod io;
@@ -46,6 +47,8 @@ enum Command {
     Track(track::TrackArgs),
     /// Render the default simulated scene to an image file.
     Render(render::RenderArgs),
+    /// Monte Carlo batch of simulated grasps comparing the Jacobian modes; writes summary.json and summary.md.
+    Batch(batch::BatchArgs),
 }
 
 fn main() {
@@ -60,6 +63,7 @@ fn main() {
         Command::Marks(a) => marks::run(a),
         Command::Track(a) => track::run(a),
         Command::Render(a) => render::run(a),
+        Command::Batch(args) => batch::run(args),
     };
     if let Err(e) = result {
         eprintln!("servograsp: {e}");

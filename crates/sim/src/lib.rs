@@ -5,6 +5,7 @@
 //! marks, the start and the servo's parameters; [`simulate::run`] plays the grasp (pre-grasp, grasp,
 //! closing) and returns a [`report::Report`] and a per-iteration trace.
 
+pub mod batch;
 pub mod collision;
 pub mod render;
 pub mod report;

@@ -20,6 +20,11 @@ pub trait RansacProblem {
     fn sample_size(&self) -> usize;
     /// The model of a minimal sample, or `None` when the sample is degenerate.
     fn fit_minimal(&self, sample: &[usize]) -> Option<Self::Model>;
+    /// Every model of a minimal sample, appended to `out` (cleared by the caller). Override it for
+    /// solvers with several solutions per sample (P3P); the default appends [`Self::fit_minimal`]'s.
+    fn fit_minimal_all(&self, sample: &[usize], out: &mut Vec<Self::Model>) {
+        out.extend(self.fit_minimal(sample));
+    }
     /// Squared residual of datum `i` under `model`, in the squared units of [`RansacOptions::threshold`].
     fn residual_sq(&self, model: &Self::Model, i: usize) -> f64;
     /// A non-minimal fit on `inliers` (local optimisation), starting from `model`; `None` disables it.
@@ -71,7 +76,9 @@ pub struct RansacResult<M> {
     pub iterations: usize,
 }
 
-fn msac_cost<P: RansacProblem>(problem: &P, model: &P::Model, t2: f64) -> (f64, usize) {
+/// MSAC cost and inlier count of `model`; the cost is `+∞` as soon as it exceeds `bound` (early exit: such a
+/// model can never beat the best one).
+fn msac_cost<P: RansacProblem>(problem: &P, model: &P::Model, t2: f64, bound: f64) -> (f64, usize) {
     let mut cost = 0.0;
     let mut count = 0;
     for i in 0..problem.num_data() {
@@ -81,6 +88,9 @@ fn msac_cost<P: RansacProblem>(problem: &P, model: &P::Model, t2: f64) -> (f64, 
             count += 1;
         } else {
             cost += t2;
+        }
+        if cost > bound {
+            return (f64::INFINITY, count);
         }
     }
     (cost, count)
@@ -104,6 +114,7 @@ pub fn ransac<P: RansacProblem>(problem: &P, options: &RansacOptions) -> Option<
     let mut sample = [0usize; MAX_SAMPLE];
     let mut best: Option<(P::Model, f64, usize)> = None;
     let mut inliers = Vec::with_capacity(n);
+    let mut models = Vec::new();
     let mut bound = options.max_iterations;
     let mut iterations = 0;
     while iterations < bound.max(options.min_iterations).min(options.max_iterations) {
@@ -117,45 +128,49 @@ pub fn ransac<P: RansacProblem>(problem: &P, options: &RansacOptions) -> Option<
                 }
             };
         }
-        let Some(model) = problem.fit_minimal(&sample[..s]) else { continue };
-        let (cost, count) = msac_cost(problem, &model, t2);
-        if best.as_ref().is_some_and(|b| cost >= b.1) {
-            continue;
-        }
-        let mut candidate = (model, cost, count);
-        // Local optimisation: iterated least squares on the inliers, threshold shrinking from 2t to t.
-        for step in 0..options.lo_steps {
-            let k = if step == 0 {
-                2.0
-            } else if step == 1 {
-                1.5
+        models.clear();
+        problem.fit_minimal_all(&sample[..s], &mut models);
+        for model in models.drain(..) {
+            let bound_cost = best.as_ref().map_or(f64::INFINITY, |b| b.1);
+            let (cost, count) = msac_cost(problem, &model, t2, bound_cost);
+            if best.is_some() && cost >= bound_cost {
+                continue;
+            }
+            let mut candidate = (model, cost, count);
+            // Local optimisation: iterated least squares on the inliers, threshold shrinking from 2t to t.
+            for step in 0..options.lo_steps {
+                let k = if step == 0 {
+                    2.0
+                } else if step == 1 {
+                    1.5
+                } else {
+                    1.0
+                };
+                collect_inliers(problem, &candidate.0, k * k * t2, &mut inliers);
+                if inliers.len() < s {
+                    break;
+                }
+                let Some(refit) = problem.fit_nonminimal(&candidate.0, &inliers) else { break };
+                let (c, m) = msac_cost(problem, &refit, t2, f64::INFINITY);
+                if c < candidate.1 {
+                    candidate = (refit, c, m);
+                } else if step > 0 {
+                    break;
+                }
+            }
+            let w = candidate.2 as f64 / n as f64;
+            best = Some(candidate);
+            // Adaptive bound: samples needed to draw an all-inlier one with the given confidence.
+            let p_good = w.powi(s as i32);
+            bound = if p_good >= 1.0 - 1e-12 {
+                0
+            } else if p_good <= 0.0 {
+                options.max_iterations
             } else {
-                1.0
+                let k = (1.0 - options.confidence).ln() / (1.0 - p_good).ln();
+                if k.is_finite() { k.ceil() as usize } else { options.max_iterations }
             };
-            collect_inliers(problem, &candidate.0, k * k * t2, &mut inliers);
-            if inliers.len() < s {
-                break;
-            }
-            let Some(refit) = problem.fit_nonminimal(&candidate.0, &inliers) else { break };
-            let (c, m) = msac_cost(problem, &refit, t2);
-            if c < candidate.1 {
-                candidate = (refit, c, m);
-            } else if step > 0 {
-                break;
-            }
         }
-        let w = candidate.2 as f64 / n as f64;
-        best = Some(candidate);
-        // Adaptive bound: samples needed to draw an all-inlier one with the given confidence.
-        let p_good = w.powi(s as i32);
-        bound = if p_good >= 1.0 - 1e-12 {
-            0
-        } else if p_good <= 0.0 {
-            options.max_iterations
-        } else {
-            let k = (1.0 - options.confidence).ln() / (1.0 - p_good).ln();
-            if k.is_finite() { k.ceil() as usize } else { options.max_iterations }
-        };
     }
     let (model, cost, _) = best?;
     collect_inliers(problem, &model, t2, &mut inliers);

@@ -1,11 +1,10 @@
 //! A seeded RANSAC (MSAC scoring) around the P3P solver, with Levenberg–Marquardt on the consensus set.
-//! Written inside the pose module for now; the generic `estimation::ransac` may replace the sampling loop.
+//! The sampling loop is the project's generic [`crate::ransac`]; this module supplies the P3P problem.
 
 use super::refine::{self, RigidPose};
 use super::{PoseError, PoseOptions, PoseSolution, covariance, p3p, rms, validate};
+use crate::ransac::{RansacOptions, RansacProblem, ransac};
 use geometry::{Intrinsics, Point2, Point3, Vec3};
-use rand::{RngExt, SeedableRng};
-use rand_chacha::ChaCha8Rng;
 
 /// Options of [`robust`](super::robust).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -47,33 +46,44 @@ pub struct RobustSolution {
     pub samples: usize,
 }
 
-/// MSAC cost `Σ min(r², τ²)` of a pose with early exit once it exceeds `bound`, and its inlier count.
-fn score(
-    k: &Intrinsics,
-    model: &[Point3],
-    image: &[Point2],
-    pose: &RigidPose,
-    tau2: f64,
-    bound: f64,
-) -> (f64, usize) {
-    let mut cost = 0.0;
-    let mut inliers = 0;
-    for (p, q) in model.iter().zip(image) {
-        let r2 = match refine::residual(k, pose, p, q) {
+/// Robust pose as a [`RansacProblem`]: a minimal sample is three correspondences, each giving up to four
+/// P3P poses; the residual is the squared reprojection error (`+∞` behind the camera).
+struct PoseProblem<'a> {
+    k: &'a Intrinsics,
+    model: &'a [Point3],
+    image: &'a [Point2],
+    rays: Vec<Vec3>,
+}
+
+impl PoseProblem<'_> {
+    fn p3p(&self, sample: &[usize]) -> ([RigidPose; 4], usize) {
+        let idx = [sample[0], sample[1], sample[2]];
+        p3p::p3p(&idx.map(|i| self.rays[i]), &idx.map(|i| self.model[i]))
+    }
+}
+
+impl RansacProblem for PoseProblem<'_> {
+    type Model = RigidPose;
+    fn num_data(&self) -> usize {
+        self.model.len()
+    }
+    fn sample_size(&self) -> usize {
+        3
+    }
+    fn fit_minimal(&self, sample: &[usize]) -> Option<RigidPose> {
+        let (sols, count) = self.p3p(sample);
+        sols[..count].first().copied()
+    }
+    fn fit_minimal_all(&self, sample: &[usize], out: &mut Vec<RigidPose>) {
+        let (sols, count) = self.p3p(sample);
+        out.extend_from_slice(&sols[..count]);
+    }
+    fn residual_sq(&self, pose: &RigidPose, i: usize) -> f64 {
+        match refine::residual(self.k, pose, &self.model[i], &self.image[i]) {
             Some((r, _)) => r.norm_squared(),
             None => f64::INFINITY,
-        };
-        if r2 < tau2 {
-            cost += r2;
-            inliers += 1;
-        } else {
-            cost += tau2;
-        }
-        if cost > bound {
-            return (f64::INFINITY, inliers);
         }
     }
-    (cost, inliers)
 }
 
 /// The inlier mask of a pose.
@@ -93,7 +103,6 @@ pub(crate) fn robust(
     options: &RobustOptions,
 ) -> Result<RobustSolution, PoseError> {
     validate(k, model, image)?;
-    let n = model.len();
     let tau2 = options.threshold_px * options.threshold_px;
     let rays: Vec<Vec3> = image
         .iter()
@@ -102,48 +111,20 @@ pub(crate) fn robust(
             Vec3::new(x, y, 1.0).normalize()
         })
         .collect();
-    let mut rng = ChaCha8Rng::seed_from_u64(options.seed);
-    let mut best: Option<(RigidPose, f64, usize)> = None;
-    let mut needed = options.max_samples;
-    let mut samples = 0;
-    let log_fail = (1.0 - options.confidence.clamp(0.0, 1.0 - 1e-12)).ln();
-    while samples < needed.min(options.max_samples) {
-        samples += 1;
-        let i0 = rng.random_range(0..n);
-        let mut i1 = rng.random_range(0..n - 1);
-        if i1 >= i0 {
-            i1 += 1;
-        }
-        let (lo, hi) = (i0.min(i1), i0.max(i1));
-        let mut i2 = rng.random_range(0..n - 2);
-        if i2 >= lo {
-            i2 += 1;
-        }
-        if i2 >= hi {
-            i2 += 1;
-        }
-        let idx = [i0, i1, i2];
-        let (sols, count) = p3p::p3p(&idx.map(|i| rays[i]), &idx.map(|i| model[i]));
-        for pose in &sols[..count] {
-            let bound = best.map_or(f64::INFINITY, |b| b.1);
-            let (cost, inliers) = score(k, model, image, pose, tau2, bound);
-            if cost < bound {
-                best = Some((*pose, cost, inliers));
-                let w = inliers as f64 / n as f64;
-                let p_good = w * w * w;
-                needed = if p_good >= 1.0 - 1e-12 {
-                    samples
-                } else if p_good <= 0.0 {
-                    options.max_samples
-                } else {
-                    ((log_fail / (1.0 - p_good).ln()).ceil() as usize).max(1)
-                };
-            }
-        }
-    }
-    let Some((mut pose, _, _)) = best else {
+    let problem = PoseProblem { k, model, image, rays };
+    // No local optimisation inside the loop: the consensus set is refined once, below, with LM.
+    let ransac_options = RansacOptions {
+        threshold: options.threshold_px,
+        confidence: options.confidence.clamp(0.0, 1.0 - 1e-12),
+        max_iterations: options.max_samples,
+        min_iterations: 0,
+        lo_steps: 0,
+        seed: options.seed,
+    };
+    let Some(found) = ransac(&problem, &ransac_options) else {
         return Err(PoseError::TooFewInliers { found: 0, need: 4 });
     };
+    let (mut pose, samples) = (found.model, found.iterations);
     // Local optimisation: refine on the consensus set until it stops changing.
     let mut mask = inlier_mask(k, model, image, &pose, tau2);
     let mut refined = None;

@@ -1,13 +1,11 @@
 //! Labelling at start: which image blob is which mark `B_j`. The 4 marks look alike, so every one of the
-//! 24 assignments gets a pose (iterative weak perspective, then Levenberg–Marquardt on the reprojection
-//! error) and the assignment with the lowest reprojection error wins; it is ambiguous when the runner-up is
-//! almost as good.
-//!
-//! The small pose routine here serves labelling only; the project's pose estimator is `estimation::pose`.
+//! 24 assignments gets a pose from the project's estimator (`estimation::pose::estimate`, or
+//! `estimation::pose::track` warm-started from the kinematic prior) and the assignment with the lowest RMS
+//! reprojection error wins; it is ambiguous when the runner-up is almost as good.
 
 use super::MarkError;
-use geometry::{Intrinsics, Mat3, Point2, Point3, Pose, Vec3};
-use nalgebra::{Matrix6, Vector6};
+use estimation::pose::{self, PoseOptions};
+use geometry::{Intrinsics, Mat3, Point2, Point3, Pose};
 
 /// The outcome of labelling 4 image marks.
 #[derive(Debug, Clone, PartialEq)]
@@ -65,15 +63,20 @@ fn label_impl(
     if d.determinant().abs() < 1e-6 * scale.powi(3) {
         return Err(MarkError::BadLabellingInput("the model marks are coplanar"));
     }
-    let norm: Vec<(f64, f64)> = image.iter().map(|p| k.normalize(p)).collect();
+    let m = [model[0], model[1], model[2], model[3]];
     let mut results: Vec<([usize; 4], Pose, f64)> = Vec::with_capacity(24);
     for order in permutations4() {
-        let x = [norm[order[0]], norm[order[1]], norm[order[2]], norm[order[3]]];
-        let m = [model[0], model[1], model[2], model[3]];
-        if let Some(pose) = pose4(&m, &x) {
-            let err = rms_pixels(&pose, &m, &x, k);
+        let x = order.map(|i| image[i]);
+        // With a prior, warm-start from it (the solution nearest the prior); otherwise from scratch.
+        let found = match prior {
+            Some((p, _)) => pose::track(k, &m, &x, p).map(|t| (t.camera_T_model, t.reprojection_rms_px)),
+            None => pose::estimate(k, &m, &x, &PoseOptions::default())
+                .map(|s| (s.camera_T_model, s.reprojection_rms_px)),
+        };
+        if let Ok((pose, err)) = found {
+            let in_front = m.iter().all(|q| (pose * q).z > 0.0);
             let plausible = prior.is_none_or(|(p, a)| pose.rotation.angle_to(&p.rotation) <= a);
-            if err.is_finite() && plausible {
+            if err.is_finite() && in_front && plausible {
                 results.push((order, pose, err));
             }
         }
@@ -102,126 +105,10 @@ fn permutations4() -> Vec<[usize; 4]> {
     out
 }
 
-fn rms_pixels(pose: &Pose, m: &[Point3; 4], x: &[(f64, f64); 4], k: &Intrinsics) -> f64 {
-    let mut s = 0.0;
-    for (p, &(xn, yn)) in m.iter().zip(x) {
-        let c = pose * p;
-        if c.z <= 0.0 {
-            return f64::INFINITY;
-        }
-        let (du, dv) = (k.fx * (c.x / c.z - xn), k.fy * (c.y / c.z - yn));
-        s += du * du + dv * dv;
-    }
-    (s / 4.0).sqrt()
-}
-
-/// Pose from 4 non-coplanar points and their normalized image coordinates: iterative weak perspective
-/// (DeMenthon–Davis POSIT, design brief section 3) then Levenberg–Marquardt; `None` when it ends behind
-/// the camera.
-fn pose4(m: &[Point3; 4], x: &[(f64, f64); 4]) -> Option<Pose> {
-    let a =
-        Mat3::from_rows(&[(m[1] - m[0]).transpose(), (m[2] - m[0]).transpose(), (m[3] - m[0]).transpose()]);
-    let bm = a.try_inverse()?;
-    let mut eps = [0.0f64; 3];
-    let mut pose = Pose::identity();
-    for _ in 0..30 {
-        let xs = Vec3::new(
-            x[1].0 * (1.0 + eps[0]) - x[0].0,
-            x[2].0 * (1.0 + eps[1]) - x[0].0,
-            x[3].0 * (1.0 + eps[2]) - x[0].0,
-        );
-        let ys = Vec3::new(
-            x[1].1 * (1.0 + eps[0]) - x[0].1,
-            x[2].1 * (1.0 + eps[1]) - x[0].1,
-            x[3].1 * (1.0 + eps[2]) - x[0].1,
-        );
-        let (i, j) = (bm * xs, bm * ys);
-        let (ni, nj) = (i.norm(), j.norm());
-        if ni < 1e-12 || nj < 1e-12 {
-            return None;
-        }
-        let tz = 2.0 / (ni + nj);
-        let (i, j) = (i / ni, j / nj);
-        let kk = i.cross(&j);
-        let r = geometry::rotation::nearest_rotation(&Mat3::from_rows(&[
-            i.transpose(),
-            j.transpose(),
-            kk.transpose(),
-        ]));
-        let t = Vec3::new(x[0].0 * tz, x[0].1 * tz, tz) - r * m[0].coords;
-        pose = geometry::se3::pose_from_parts(&r, &t);
-        let k3 = r.row(2).transpose();
-        let new: [f64; 3] = std::array::from_fn(|q| k3.dot(&(m[q + 1] - m[0])) / tz);
-        let change = (0..3).map(|q| (new[q] - eps[q]).abs()).fold(0.0, f64::max);
-        eps = new;
-        if change < 1e-8 {
-            break;
-        }
-    }
-    // Levenberg–Marquardt on the normalized reprojection error, body-frame updates pose ← pose · exp(δ).
-    let mut lambda = 1e-3;
-    let mut cost = cost4(&pose, m, x)?;
-    for _ in 0..20 {
-        let mut jtj = Matrix6::zeros();
-        let mut jte = Vector6::zeros();
-        for (p, &(xn, yn)) in m.iter().zip(x) {
-            let c = pose * p;
-            let (r, iz) = (pose.rotation.to_rotation_matrix().into_inner(), 1.0 / c.z);
-            let pi = nalgebra::Matrix2x3::new(iz, 0.0, -c.x * iz * iz, 0.0, iz, -c.y * iz * iz);
-            let mut g = nalgebra::Matrix3x6::zeros();
-            g.fixed_view_mut::<3, 3>(0, 0).copy_from(&Mat3::identity());
-            g.fixed_view_mut::<3, 3>(0, 3).copy_from(&(-geometry::skew(&p.coords)));
-            let jac = pi * r * g;
-            let e = nalgebra::Vector2::new(c.x * iz - xn, c.y * iz - yn);
-            jtj += jac.transpose() * jac;
-            jte += jac.transpose() * e;
-        }
-        let mut improved = false;
-        for _ in 0..8 {
-            let mut a = jtj;
-            for q in 0..6 {
-                a[(q, q)] += lambda * (1.0 + jtj[(q, q)]);
-            }
-            let Some(ch) = a.cholesky() else {
-                lambda *= 10.0;
-                continue;
-            };
-            let delta = -ch.solve(&jte);
-            let trial = pose * geometry::se3::exp(&delta);
-            match cost4(&trial, m, x) {
-                Some(c) if c < cost => {
-                    pose = trial;
-                    let done = cost - c < 1e-16;
-                    cost = c;
-                    lambda = (lambda * 0.3).max(1e-9);
-                    improved = !done;
-                    break;
-                }
-                _ => lambda *= 10.0,
-            }
-        }
-        if !improved {
-            break;
-        }
-    }
-    (0..4).all(|q| (pose * m[q]).z > 0.0).then_some(pose)
-}
-
-fn cost4(pose: &Pose, m: &[Point3; 4], x: &[(f64, f64); 4]) -> Option<f64> {
-    let mut s = 0.0;
-    for (p, &(xn, yn)) in m.iter().zip(x) {
-        let c = pose * p;
-        if c.z <= 1e-9 {
-            return None;
-        }
-        s += (c.x / c.z - xn).powi(2) + (c.y / c.z - yn).powi(2);
-    }
-    Some(s)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+    use geometry::Vec3;
     use geometry::rotation::from_axis_angle;
 
     /// Tetrahedral marks (6 × 4 cm base, apex 5 cm), design brief section 2.

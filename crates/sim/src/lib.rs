@@ -5,8 +5,9 @@
 //! marks, the start and the servo's parameters; [`simulate::run`] plays the grasp (pre-grasp, grasp,
 //! closing) and returns a [`report::Report`] and a per-iteration trace.
 
+pub mod calibration;
 pub mod collision;
+pub mod render;
 pub mod report;
 pub mod scenario;
 pub mod simulate;
-pub mod render;

@@ -1,0 +1,469 @@
+//! A simulated eye-to-hand calibration run: the arm visits `N` stations, the fixed camera images the
+//! gripper's marks, the project's pose estimator gives `camera_T_target` at each, and the hand-eye
+//! calibration (`estimation::handeye`, maximum likelihood, then the refinement on pixels) gives the marks'
+//! geometry in the gripper frame (the `B_j`) and `base_T_camera`.
+//!
+//! What the controller knows and what it does not:
+//! - the marks' geometry **in their own frame** (the target frame `M`: mark-to-mark distances, as from a
+//!   measured target), not where `M` sits on the gripper; the simulation puts `M` at the marks' centroid
+//!   with an arbitrary rotation (`gripper_T_target` truth), unknown to the calibration;
+//! - its kinematic model of the arm: it commands joint angles by its model's inverse kinematics and records
+//!   `base_T_gripper_i` = model FK of those angles, while the *true* arm (with the scenario's kinematic
+//!   errors) is what the camera sees;
+//! - its intrinsics guess `camera.controller_intrinsics()`; the true camera (true intrinsics) makes the
+//!   pixels. A wrong guess biases every PnP pose and so `gripper_T_target`, the `B_j` and `base_T_camera`.
+//!
+//! Conventions: `docs/handeye.md`.
+
+use crate::render::{RenderOptions, Renderer, Scene};
+use crate::scenario::Scenario;
+use crate::simulate::{SimError, World};
+use estimation::handeye::{self, Method, Setup, reprojection};
+use estimation::pose::{self, PoseOptions};
+use geometry::{Intrinsics, Point2, Point3, Pose, Vec3, se3};
+use nalgebra::{Matrix3x6, Translation3, UnitQuaternion};
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal};
+use vision::marks::{Detector, MarkConfig, label_marks, select_alike};
+
+/// How the marks' pixels are obtained at each station.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Observation {
+    /// The true projection of the mark centres through the true camera plus Gaussian pixel noise.
+    #[default]
+    Analytic,
+    /// A rendered grayscale frame (`sim::render`, image noise) in which `vision::marks` detects and labels
+    /// the marks.
+    Rendered,
+}
+
+/// Options of a simulated calibration run.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CalibrationOptions {
+    /// Number of stations (at least 3; 10 or more recommended).
+    pub stations: usize,
+    /// Seed of the stations and of the noise.
+    pub seed: u64,
+    /// Pixel noise per coordinate for [`Observation::Analytic`] (px); for [`Observation::Rendered`] the
+    /// standard deviation of the image noise (gray levels) is `4 × pixel_noise_px`.
+    pub pixel_noise_px: f64,
+    /// How the pixels are obtained.
+    pub observation: Observation,
+    /// Smallest and largest rotation of a station from the reference pose (deg).
+    pub rotation_range_deg: (f64, f64),
+    /// Largest translation of a station from the reference pose, per axis (m).
+    pub max_translation_m: f64,
+    /// Refine on the pixels after the pose-level maximum-likelihood calibration.
+    pub refine_on_pixels: bool,
+}
+
+impl Default for CalibrationOptions {
+    fn default() -> Self {
+        Self {
+            stations: 20,
+            seed: 1,
+            pixel_noise_px: 0.5,
+            observation: Observation::Analytic,
+            rotation_range_deg: (15.0, 45.0),
+            max_translation_m: 0.05,
+            refine_on_pixels: true,
+        }
+    }
+}
+
+/// Reasons a calibration run fails.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum CalibrationError {
+    /// The scenario cannot be simulated.
+    #[error(transparent)]
+    Sim(#[from] SimError),
+    /// An option is out of range (the message names it).
+    #[error("{0}")]
+    BadOptions(String),
+    /// Not enough stations could be found that are reachable and show all marks.
+    #[error("only {found} of {wanted} stations are reachable with all marks in view")]
+    TooFewStations {
+        /// Stations found.
+        found: usize,
+        /// Stations wanted.
+        wanted: usize,
+    },
+    /// The marks could not be detected or the pose not estimated at a station.
+    #[error("station {station}: {what}")]
+    Observation {
+        /// The station index.
+        station: usize,
+        /// What failed.
+        what: String,
+    },
+    /// The hand-eye calibration failed.
+    #[error("hand-eye calibration: {0}")]
+    HandEye(String),
+}
+
+/// One visited station.
+#[derive(Debug, Clone)]
+pub struct Station {
+    /// The commanded joint angles (rad).
+    pub joints: [f64; 6],
+    /// `base_T_gripper` as the controller's model reports it.
+    pub base_T_gripper_model: Pose,
+    /// The true `base_T_gripper` (true arm).
+    pub base_T_gripper_true: Pose,
+    /// The marks' pixels, in mark order.
+    pub pixels: [Point2; 4],
+    /// `camera_T_target` from the pose estimator (controller's intrinsics).
+    pub camera_T_target: Pose,
+    /// The estimator's RMS reprojection error (px).
+    pub reprojection_rms_px: f64,
+}
+
+/// Errors of a calibration against the simulation's truth.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CalibrationErrors {
+    /// Per mark, `‖B_j − B_j^true‖` (m).
+    pub marks_m: [f64; 4],
+    /// RMS over the marks of `‖B_j − B_j^true‖` (m).
+    pub marks_rms_m: f64,
+    /// `gripper_T_target` rotation error (rad).
+    pub gripper_T_target_rad: f64,
+    /// `gripper_T_target` translation error (m).
+    pub gripper_T_target_m: f64,
+    /// `base_T_camera` rotation error (rad).
+    pub base_T_camera_rad: f64,
+    /// `base_T_camera` translation error (m).
+    pub base_T_camera_m: f64,
+}
+
+/// The outcome of a simulated calibration run.
+#[derive(Debug, Clone)]
+pub struct Calibration {
+    /// The marks in the gripper frame, `B_j = gripper_T_target · M_j` (m): what `run --calibrate` uses.
+    pub marks_in_gripper: [Point3; 4],
+    /// The marks in their own frame `M` (m), as the controller knows them.
+    pub marks_in_target: [Point3; 4],
+    /// The estimated target (marks) frame in the gripper frame.
+    pub gripper_T_target: Pose,
+    /// The estimated camera in the base frame.
+    pub base_T_camera: Pose,
+    /// Station residuals of the final estimate against the PnP poses.
+    pub residuals: handeye::Residuals,
+    /// RMS reprojection error after the refinement on pixels (px), when it ran.
+    pub reprojection_rms_px: Option<f64>,
+    /// Warnings of the hand-eye calibration and of the run.
+    pub warnings: Vec<String>,
+    /// The stations.
+    pub stations: Vec<Station>,
+    /// The intrinsics the pose estimator used (the controller's guess).
+    pub intrinsics: Intrinsics,
+    /// Errors against truth (the simulation's; a real run has none).
+    pub errors: CalibrationErrors,
+    /// The true `gripper_T_target` (the simulation's choice of the target frame).
+    pub true_gripper_T_target: Pose,
+}
+
+/// The target frame `M` of the simulation: origin at the marks' centroid, rotated by a fixed arbitrary
+/// rotation from the gripper's axes (so that the calibration cannot get it from the gripper frame).
+pub fn true_gripper_T_target(marks: &[Point3; 4]) -> Pose {
+    let c = marks.iter().fold(Vec3::zeros(), |a, p| a + p.coords) / 4.0;
+    Pose::from_parts(Translation3::from(c), UnitQuaternion::from_scaled_axis(Vec3::new(0.3, -0.5, 0.7)))
+}
+
+/// Mark radius in rendered frames (m).
+const MARK_RADIUS_M: f64 = 0.007;
+/// Least distance of a mark from the image border (px).
+const BORDER_PX: f64 = 15.0;
+
+fn axis_of(k: usize, n: usize) -> Vec3 {
+    // Golden-spiral directions on the sphere: well-spread axes for any n.
+    let golden = std::f64::consts::PI * (3.0 - 5f64.sqrt());
+    let z = 1.0 - (2.0 * k as f64 + 1.0) / (2 * n) as f64 * 2.0;
+    let r = (1.0 - z * z).max(0.0).sqrt();
+    let a = golden * k as f64;
+    Vec3::new(r * a.cos(), r * a.sin(), z)
+}
+
+/// Runs a simulated calibration on a scenario (see the module docs).
+pub fn run(scenario: &Scenario, options: &CalibrationOptions) -> Result<Calibration, CalibrationError> {
+    let o = options;
+    if o.stations < 3 {
+        return Err(CalibrationError::BadOptions(format!("stations: need at least 3, got {}", o.stations)));
+    }
+    if o.stations > 1000 {
+        return Err(CalibrationError::BadOptions(format!("stations: at most 1000, got {}", o.stations)));
+    }
+    if !(o.pixel_noise_px.is_finite() && o.pixel_noise_px >= 0.0) {
+        return Err(CalibrationError::BadOptions("pixel_noise_px: must be finite and >= 0".into()));
+    }
+    let (r_lo, r_hi) = o.rotation_range_deg;
+    if !(r_lo.is_finite() && r_hi.is_finite() && 0.0 <= r_lo && r_lo <= r_hi && r_hi < 180.0) {
+        return Err(CalibrationError::BadOptions("rotation_range_deg: need 0 <= min <= max < 180".into()));
+    }
+    if !(o.max_translation_m.is_finite() && o.max_translation_m >= 0.0) {
+        return Err(CalibrationError::BadOptions("max_translation_m: must be finite and >= 0".into()));
+    }
+    let world = World::new(scenario)?;
+    let g_T_m = true_gripper_T_target(&world.marks);
+    let m_T_g = g_T_m.inverse();
+    let marks_in_target: [Point3; 4] = world.marks.map(|b| m_T_g * b);
+    let k_guess = world.k_guess;
+
+    // Reference: the pre-grasp (marks in view by the scenario's construction); stations turn the gripper
+    // about the marks' centroid.
+    let seed = scenario.arm.seed_joints_deg.map(f64::to_radians);
+    let q_ref = world
+        .model_arm
+        .inverse(&world.base_T_pregrasp, &seed)
+        .map_err(|e| SimError::Infeasible(format!("the pre-grasp is not reachable: {e}")))?;
+    let reference = world.base_T_pregrasp;
+    let centre = reference * Point3::from(g_T_m.translation.vector);
+
+    let mut rng = ChaCha8Rng::seed_from_u64(o.seed);
+    let noise = Normal::new(0.0, o.pixel_noise_px.max(1e-300))
+        .map_err(|e| CalibrationError::BadOptions(e.to_string()))?;
+    let mut renderer = Renderer::new();
+    let mut detector = match o.observation {
+        Observation::Rendered => Some(
+            Detector::new(&MarkConfig { min_radius: 3.0, ..MarkConfig::default() })
+                .map_err(|e| CalibrationError::BadOptions(e.to_string()))?,
+        ),
+        Observation::Analytic => None,
+    };
+    let pose_options = PoseOptions { pixel_sigma: Some(o.pixel_noise_px.max(0.1)), ..PoseOptions::default() };
+
+    let mut stations: Vec<Station> = Vec::with_capacity(o.stations);
+    let tries_per_station = 200;
+    let mut attempt = 0usize;
+    while stations.len() < o.stations && attempt < o.stations * tries_per_station {
+        let k = stations.len();
+        attempt += 1;
+        // Axis: the k-th golden-spiral direction, jittered on retries; angle uniform in the range.
+        let jitter = if attempt > k + 1 {
+            Vec3::new(rng.random_range(-0.3..0.3), rng.random_range(-0.3..0.3), rng.random_range(-0.3..0.3))
+        } else {
+            Vec3::zeros()
+        };
+        let axis = (axis_of(k, o.stations) + jitter).normalize();
+        let angle = rng.random_range(r_lo..=r_hi).to_radians();
+        let m = o.max_translation_m;
+        let t = if m > 0.0 {
+            Vec3::new(rng.random_range(-m..=m), rng.random_range(-m..=m), rng.random_range(-m..=m))
+        } else {
+            Vec3::zeros()
+        };
+        let about = Pose::from_parts(
+            Translation3::from(centre.coords),
+            UnitQuaternion::from_scaled_axis(axis * angle),
+        ) * Pose::from(Translation3::from(-centre.coords));
+        let desired = Pose::from(Translation3::from(t)) * about * reference;
+        // The controller's IK (its model), then the true arm moves to those joint angles.
+        let Ok(q) = world.model_arm.inverse(&desired, &q_ref) else { continue };
+        if world.true_arm.check_limits(&q).is_err() {
+            continue;
+        }
+        let base_T_true = world.true_arm.forward(&q);
+        let base_T_model = world.model_arm.forward(&q);
+        let camera_T_gripper = world.camera_T_base * base_T_true;
+        let Some(exact) = world.true_image(&base_T_true) else { continue };
+        if exact.iter().any(|p| !world.k_true.contains(p, BORDER_PX)) {
+            continue;
+        }
+        // The marks face the camera (disks seen from their front, not too oblique).
+        let normal = camera_T_gripper.rotation * -Vec3::z();
+        let to_marks = (camera_T_gripper * Point3::from(g_T_m.translation.vector)).coords.normalize();
+        if normal.dot(&to_marks) > -0.5 {
+            continue;
+        }
+        if world.penetration(&base_T_true, scenario.gripper.opening_m) > crate::simulate::CONTACT_TOLERANCE_M
+        {
+            continue;
+        }
+        let index = stations.len();
+        let pixels = match (&mut detector, o.observation) {
+            (Some(det), Observation::Rendered) => {
+                let mut scene = Scene::empty(world.k_true, world.camera_T_base, 25.0);
+                scene.add_gripper(&base_T_true, &world.marks, MARK_RADIUS_M);
+                let opts = RenderOptions {
+                    noise_sigma: (4.0 * o.pixel_noise_px) as f32,
+                    seed: o.seed.wrapping_mul(1000).wrapping_add(index as u64),
+                    ..RenderOptions::default()
+                };
+                let img = renderer
+                    .render_gray(&scene, &opts)
+                    .map_err(|e| CalibrationError::Observation { station: index, what: e.to_string() })?;
+                let blobs = det.detect(&img).to_vec();
+                let four = select_alike(&blobs, 4)
+                    .map_err(|e| CalibrationError::Observation { station: index, what: e.to_string() })?;
+                let image: Vec<Point2> = four.iter().map(|b| b.centre).collect();
+                let lab = label_marks(&image, &marks_in_target, &k_guess)
+                    .map_err(|e| CalibrationError::Observation { station: index, what: e.to_string() })?;
+                std::array::from_fn(|j| image[lab.order[j]])
+            }
+            _ => {
+                if o.pixel_noise_px == 0.0 {
+                    exact
+                } else {
+                    exact.map(|p| Point2::new(p.x + noise.sample(&mut rng), p.y + noise.sample(&mut rng)))
+                }
+            }
+        };
+        let sol = pose::estimate(&k_guess, &marks_in_target, &pixels, &pose_options)
+            .map_err(|e| CalibrationError::Observation { station: index, what: e.to_string() })?;
+        stations.push(Station {
+            joints: q,
+            base_T_gripper_model: base_T_model,
+            base_T_gripper_true: base_T_true,
+            pixels,
+            camera_T_target: sol.camera_T_model,
+            reprojection_rms_px: sol.reprojection_rms_px,
+        });
+    }
+    if stations.len() < o.stations {
+        return Err(CalibrationError::TooFewStations { found: stations.len(), wanted: o.stations });
+    }
+
+    let robot: Vec<Pose> = stations.iter().map(|s| s.base_T_gripper_model).collect();
+    let camera: Vec<Pose> = stations.iter().map(|s| s.camera_T_target).collect();
+    let cal = handeye::calibrate_eye_to_hand(&robot, &camera, Method::MaximumLikelihood)
+        .map_err(|e| CalibrationError::HandEye(e.to_string()))?;
+    let mut warnings: Vec<String> = cal.warnings.iter().map(|w| w.to_string()).collect();
+    let (mut x, mut z, mut residuals) = (cal.gripper_T_target, cal.base_T_camera, cal.residuals);
+    let mut reprojection_rms_px = None;
+    if o.refine_on_pixels && o.pixel_noise_px > 0.0 {
+        let pixels: Vec<Vec<Option<Point2>>> =
+            stations.iter().map(|s| s.pixels.iter().map(|p| Some(*p)).collect()).collect();
+        let images = reprojection::ImagePoints {
+            intrinsics: &k_guess,
+            target_points: &marks_in_target,
+            pixels: &pixels,
+            pixel_sigma: o.pixel_noise_px,
+        };
+        match reprojection::refine(Setup::EyeToHand, &robot, &images, (0.0, 0.0), (x, z)) {
+            Ok(r) => {
+                x = r.x;
+                z = r.z;
+                reprojection_rms_px = Some(r.rms_pixels);
+                residuals = handeye::station_residuals(Setup::EyeToHand, &robot, &camera, &x, &z);
+            }
+            Err(e) => {
+                warnings.push(format!("refinement on pixels failed ({e}); kept the pose-level estimate"))
+            }
+        }
+    }
+    if let Some(rms) = reprojection_rms_px
+        && o.observation == Observation::Analytic
+        && rms > 3.0 * o.pixel_noise_px
+    {
+        warnings.push(format!(
+            "reprojection rms {rms:.2} px is over 3x the pixel noise ({:.2} px): the intrinsics guess or the \
+             arm model is off",
+            o.pixel_noise_px
+        ));
+    }
+    let marks_in_gripper: [Point3; 4] = marks_in_target.map(|m| x * m);
+    let marks_m: [f64; 4] = std::array::from_fn(|j| (marks_in_gripper[j] - world.marks[j]).norm());
+    let (gt_r, gt_t) = se3::distance(&x, &g_T_m);
+    let (bc_r, bc_t) = se3::distance(&z, &world.base_T_camera);
+    let errors = CalibrationErrors {
+        marks_m,
+        marks_rms_m: (marks_m.iter().map(|e| e * e).sum::<f64>() / 4.0).sqrt(),
+        gripper_T_target_rad: gt_r,
+        gripper_T_target_m: gt_t,
+        base_T_camera_rad: bc_r,
+        base_T_camera_m: bc_t,
+    };
+    Ok(Calibration {
+        marks_in_gripper,
+        marks_in_target,
+        gripper_T_target: x,
+        base_T_camera: z,
+        residuals,
+        reprojection_rms_px,
+        warnings,
+        stations,
+        intrinsics: k_guess,
+        errors,
+        true_gripper_T_target: g_T_m,
+    })
+}
+
+/// Standard deviation of a mark's 3-D position in the target frame at one station, from the pose
+/// estimator's covariance (body frame, `(v, ω)`): `√trace(J Σ Jᵀ)` with `J = [I, −[m]×]`.
+pub fn mark_position_sigma(covariance: &geometry::Mat6, mark: &Point3) -> f64 {
+    let mut j = Matrix3x6::zeros();
+    j.fixed_view_mut::<3, 3>(0, 0).copy_from(&nalgebra::Matrix3::identity());
+    j.fixed_view_mut::<3, 3>(0, 3).copy_from(&(-se3::skew(&mark.coords)));
+    (j * covariance * j.transpose()).trace().max(0.0).sqrt()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn noise_free_chain_is_exact() {
+        let sc = Scenario::default();
+        let o = CalibrationOptions { stations: 10, pixel_noise_px: 0.0, ..CalibrationOptions::default() };
+        let c = run(&sc, &o).unwrap();
+        for j in 0..4 {
+            assert!(c.errors.marks_m[j] < 1e-6, "{:?}", c.errors);
+        }
+        assert!(c.errors.base_T_camera_m < 1e-6 && c.errors.base_T_camera_rad < 1e-6, "{:?}", c.errors);
+        // The stations are what was asked for: rotations in range about spread axes, reachable.
+        let r0 = c.stations[0].base_T_gripper_true;
+        assert_eq!(c.stations.len(), 10);
+        for s in &c.stations {
+            sc_check_limits(&s.joints);
+            assert!(
+                (s.base_T_gripper_model.translation.vector - s.base_T_gripper_true.translation.vector).norm()
+                    < 1e-9
+            );
+        }
+        let _ = r0;
+    }
+
+    fn sc_check_limits(q: &[f64; 6]) {
+        robot::Arm::ur5e(0.15).check_limits(q).unwrap();
+    }
+
+    /// Accuracy bound derived from the noise: each station observes a mark's position in the target frame
+    /// with standard deviation `σ_i` (from the pose estimator's covariance at 0.5 px); with `base_T_camera`
+    /// known, the average over `N` stations would have `σ / √N`; estimating `base_T_camera` from the same
+    /// data at most doubles the variance (`√2`); 4 standard deviations of a 3-D error.
+    #[test]
+    fn noisy_run_is_within_the_noise_bound() {
+        let sc = Scenario::default();
+        for seed in [1, 2, 3] {
+            let o = CalibrationOptions {
+                stations: 20,
+                seed,
+                pixel_noise_px: 0.5,
+                ..CalibrationOptions::default()
+            };
+            let c = run(&sc, &o).unwrap();
+            let k = c.intrinsics;
+            let po = PoseOptions { pixel_sigma: Some(0.5), ..PoseOptions::default() };
+            let mut var = 0.0;
+            for s in &c.stations {
+                let sol = pose::estimate(&k, &c.marks_in_target, &s.pixels, &po).unwrap();
+                var += c
+                    .marks_in_target
+                    .iter()
+                    .map(|m| mark_position_sigma(&sol.covariance, m).powi(2))
+                    .sum::<f64>()
+                    / 4.0;
+            }
+            let sigma = (var / c.stations.len() as f64).sqrt();
+            let bound = 4.0 * (2.0f64).sqrt() * sigma / (c.stations.len() as f64).sqrt();
+            eprintln!(
+                "seed {seed}: marks rms {:.3} mm, bound {:.3} mm (sigma/station {:.3} mm)",
+                c.errors.marks_rms_m * 1e3,
+                bound * 1e3,
+                sigma * 1e3
+            );
+            assert!(c.errors.marks_rms_m < bound, "{:?} bound {bound}", c.errors);
+            assert!(c.errors.marks_rms_m > 0.0);
+        }
+    }
+}

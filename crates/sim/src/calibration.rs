@@ -410,31 +410,129 @@ mod tests {
             assert!(c.errors.marks_m[j] < 1e-6, "{:?}", c.errors);
         }
         assert!(c.errors.base_T_camera_m < 1e-6 && c.errors.base_T_camera_rad < 1e-6, "{:?}", c.errors);
-        // The stations are what was asked for: rotations in range about spread axes, reachable.
-        let r0 = c.stations[0].base_T_gripper_true;
+        // The stations are what was asked for: reachable within the joint limits, rotations in range from
+        // the reference, about well-spread axes.
         assert_eq!(c.stations.len(), 10);
+        let world = World::new(&sc).unwrap();
+        let mut axes = Vec::new();
         for s in &c.stations {
-            sc_check_limits(&s.joints);
-            assert!(
-                (s.base_T_gripper_model.translation.vector - s.base_T_gripper_true.translation.vector).norm()
-                    < 1e-9
-            );
+            world.true_arm.check_limits(&s.joints).unwrap();
+            let d = s.base_T_gripper_true * world.base_T_pregrasp.inverse();
+            let angle = d.rotation.angle().to_degrees();
+            assert!((15.0 - 1e-6..=45.0 + 1e-6).contains(&angle), "{angle}");
+            axes.push(d.rotation.axis().unwrap().into_inner());
         }
-        let _ = r0;
+        let largest = axes
+            .iter()
+            .flat_map(|a| axes.iter().map(move |b| a.dot(b).abs().min(1.0).acos().to_degrees()))
+            .fold(0.0, f64::max);
+        assert!(largest > 60.0, "{largest}");
+        assert!(c.warnings.is_empty(), "{:?}", c.warnings);
     }
 
-    fn sc_check_limits(q: &[f64; 6]) {
-        robot::Arm::ur5e(0.15).check_limits(q).unwrap();
+    #[test]
+    fn rendered_frames_and_the_detector_give_the_marks() {
+        let sc = Scenario::default();
+        let o = CalibrationOptions {
+            stations: 10,
+            observation: Observation::Rendered,
+            pixel_noise_px: 0.5,
+            ..CalibrationOptions::default()
+        };
+        let c = run(&sc, &o).unwrap();
+        assert!(c.errors.marks_rms_m < 2e-3, "{:?}", c.errors);
+        for s in &c.stations {
+            let exact = World::new(&sc).unwrap().true_image(&s.base_T_gripper_true).unwrap();
+            for j in 0..4 {
+                assert!((s.pixels[j] - exact[j]).norm() < 1.5, "{:?} vs {:?}", s.pixels, exact);
+            }
+        }
     }
 
-    /// Accuracy bound derived from the noise: each station observes a mark's position in the target frame
-    /// with standard deviation `σ_i` (from the pose estimator's covariance at 0.5 px); with `base_T_camera`
-    /// known, the average over `N` stations would have `σ / √N`; estimating `base_T_camera` from the same
-    /// data at most doubles the variance (`√2`); 4 standard deviations of a 3-D error.
+    #[test]
+    fn kinematic_errors_and_a_wrong_focal_bias_the_result() {
+        let mut sc = Scenario::default();
+        sc.arm.link_length_error = 0.002;
+        sc.arm.joint_offset_error_deg = 0.1;
+        let o = CalibrationOptions { stations: 10, pixel_noise_px: 0.0, ..CalibrationOptions::default() };
+        let c = run(&sc, &o).unwrap();
+        assert!(c.errors.marks_rms_m > 1e-5, "{:?}", c.errors);
+        let mut sc = Scenario::default();
+        sc.camera.focal_error = 0.05;
+        let c = run(&sc, &o).unwrap();
+        assert!(c.errors.base_T_camera_m > 1e-3, "{:?}", c.errors);
+    }
+
+    #[test]
+    fn bad_options_are_typed_errors() {
+        let sc = Scenario::default();
+        let bad = |o: CalibrationOptions| run(&sc, &o).unwrap_err();
+        let d = CalibrationOptions::default();
+        assert!(matches!(bad(CalibrationOptions { stations: 2, ..d }), CalibrationError::BadOptions(_)));
+        assert!(matches!(
+            bad(CalibrationOptions { pixel_noise_px: f64::NAN, ..d }),
+            CalibrationError::BadOptions(_)
+        ));
+        assert!(matches!(
+            bad(CalibrationOptions { rotation_range_deg: (50.0, 10.0), ..d }),
+            CalibrationError::BadOptions(_)
+        ));
+    }
+
+    /// Predicted error of the `B_j` from the noise: with exact robot poses the unknowns are `X` =
+    /// `gripper_T_target` and `Z` = `base_T_camera` (12 parameters) seen through `8 N` pixel coordinates of
+    /// standard deviation `σ`; the maximum-likelihood estimate has covariance `σ² (JᵀJ)⁻¹` (J: the pixels'
+    /// Jacobian at the truth, central differences), and `B_j = X M_j` its first-order image. Returns the
+    /// predicted RMS over the marks of `‖B_j − B_j^true‖`.
+    fn predicted_marks_rms(c: &Calibration, k: &Intrinsics, sigma: f64) -> f64 {
+        let x0 = c.true_gripper_T_target;
+        let z0 = World::new(&Scenario::default()).unwrap().base_T_camera;
+        let at = |p: &[f64; 12]| {
+            let dx = geometry::Vec6::from_column_slice(&p[..6]);
+            let dz = geometry::Vec6::from_column_slice(&p[6..]);
+            (x0 * se3::exp(&dx), z0 * se3::exp(&dz))
+        };
+        let pixels = |p: &[f64; 12]| -> Vec<f64> {
+            let (x, z) = at(p);
+            let mut out = Vec::new();
+            for s in &c.stations {
+                for m in &c.marks_in_target {
+                    let u = k.project(&(z.inverse() * s.base_T_gripper_model * x * m)).unwrap();
+                    out.extend([u.x, u.y]);
+                }
+            }
+            out
+        };
+        let h = 1e-6;
+        let rows = 8 * c.stations.len();
+        let mut jac = nalgebra::DMatrix::<f64>::zeros(rows, 12);
+        let mut jb = [nalgebra::SMatrix::<f64, 3, 12>::zeros(); 4];
+        for q in 0..12 {
+            let (mut pp, mut pm) = ([0.0; 12], [0.0; 12]);
+            pp[q] = h;
+            pm[q] = -h;
+            let (a, b) = (pixels(&pp), pixels(&pm));
+            for r in 0..rows {
+                jac[(r, q)] = (a[r] - b[r]) / (2.0 * h);
+            }
+            let (xp, xm) = (at(&pp).0, at(&pm).0);
+            for (j, m) in c.marks_in_target.iter().enumerate() {
+                let d = (xp * m - xm * m) / (2.0 * h);
+                jb[j].set_column(q, &d);
+            }
+        }
+        let cov = (jac.transpose() * &jac).try_inverse().unwrap() * (sigma * sigma);
+        let cov = nalgebra::SMatrix::<f64, 12, 12>::from_iterator(cov.iter().copied());
+        (jb.iter().map(|b| (b * cov * b.transpose()).trace()).sum::<f64>() / 4.0).sqrt()
+    }
+
+    /// A noisy run (0.5 px, exact kinematics and intrinsics) ends within 3 predicted standard deviations
+    /// (`predicted_marks_rms`, from the noise alone), and the mean over seeds near the prediction.
     #[test]
     fn noisy_run_is_within_the_noise_bound() {
         let sc = Scenario::default();
-        for seed in [1, 2, 3] {
+        let mut ratios = Vec::new();
+        for seed in [1, 2, 3, 4] {
             let o = CalibrationOptions {
                 stations: 20,
                 seed,
@@ -442,28 +540,16 @@ mod tests {
                 ..CalibrationOptions::default()
             };
             let c = run(&sc, &o).unwrap();
-            let k = c.intrinsics;
-            let po = PoseOptions { pixel_sigma: Some(0.5), ..PoseOptions::default() };
-            let mut var = 0.0;
-            for s in &c.stations {
-                let sol = pose::estimate(&k, &c.marks_in_target, &s.pixels, &po).unwrap();
-                var += c
-                    .marks_in_target
-                    .iter()
-                    .map(|m| mark_position_sigma(&sol.covariance, m).powi(2))
-                    .sum::<f64>()
-                    / 4.0;
-            }
-            let sigma = (var / c.stations.len() as f64).sqrt();
-            let bound = 4.0 * (2.0f64).sqrt() * sigma / (c.stations.len() as f64).sqrt();
+            let predicted = predicted_marks_rms(&c, &c.intrinsics.clone(), 0.5);
             eprintln!(
-                "seed {seed}: marks rms {:.3} mm, bound {:.3} mm (sigma/station {:.3} mm)",
+                "seed {seed}: marks rms {:.4} mm, predicted {:.4} mm",
                 c.errors.marks_rms_m * 1e3,
-                bound * 1e3,
-                sigma * 1e3
+                predicted * 1e3
             );
-            assert!(c.errors.marks_rms_m < bound, "{:?} bound {bound}", c.errors);
-            assert!(c.errors.marks_rms_m > 0.0);
+            assert!(c.errors.marks_rms_m < 3.0 * predicted, "{:?} predicted {predicted}", c.errors);
+            ratios.push(c.errors.marks_rms_m / predicted);
         }
+        let mean = ratios.iter().sum::<f64>() / ratios.len() as f64;
+        assert!((0.3..2.0).contains(&mean), "error / predicted: {ratios:?}");
     }
 }

@@ -16,8 +16,28 @@ use serde::{Deserialize, Serialize};
 #[derive(clap::Args, Debug)]
 pub struct CalibrateArgs {
     /// Input JSON file (`-` for standard input).
+    #[arg(long, required_unless_present = "simulate", conflicts_with = "simulate")]
+    pub input: Option<String>,
+    /// Run a simulated eye-to-hand calibration on a scenario instead (`sim::calibration`): prints the
+    /// same names plus `marks_in_gripper` and the errors against the simulation's truth.
     #[arg(long)]
-    pub input: String,
+    pub simulate: bool,
+    /// Scenario TOML for `--simulate` (default: the built-in default scenario).
+    #[arg(long, requires = "simulate")]
+    pub scenario: Option<String>,
+    /// Number of stations for `--simulate`.
+    #[arg(long, default_value_t = 20, requires = "simulate")]
+    pub stations: usize,
+    /// Seed of the stations and the noise for `--simulate`.
+    #[arg(long, default_value_t = 1, requires = "simulate")]
+    pub seed: u64,
+    /// Pixel noise per coordinate for `--simulate` (px; default: the scenario's `camera.noise_px`).
+    #[arg(long, requires = "simulate")]
+    pub noise_px: Option<f64>,
+    /// With `--simulate`: render frames and detect the marks (`vision::marks`) instead of noisy analytic
+    /// projections.
+    #[arg(long, requires = "simulate")]
+    pub render: bool,
     /// `eye-to-hand` (fixed camera, target on the gripper) or `eye-in-hand` (camera on the gripper); overrides
     /// nothing: it must agree with the input's `setup` when both are given.
     #[arg(long)]
@@ -252,7 +272,16 @@ pub fn run(args: CalibrateArgs) -> Result<(), CliError> {
             format!("`{}` is not a method; use one of {}", args.method, names.join(", ")),
         )
     })?;
-    let input: Input = read_json(&args.input)?;
+    if args.simulate {
+        if args.setup.as_deref().is_some_and(|s| s != "eye-to-hand") {
+            return Err(CliError::field("--setup", "--simulate runs the eye-to-hand setup only"));
+        }
+        if method != Method::MaximumLikelihood {
+            return Err(CliError::field("--method", "--simulate uses maximum-likelihood only"));
+        }
+        return simulate(&args);
+    }
+    let input: Input = read_json(args.input.as_deref().unwrap_or("-"))?;
     let setup = setup_of(args.setup.as_deref(), input.setup.as_deref())?;
     let robot = poses("robot_poses", &input.robot_poses)?;
     let camera = poses("camera_poses", &input.camera_poses)?;
@@ -310,4 +339,95 @@ pub fn run(args: CalibrateArgs) -> Result<(), CliError> {
             warnings,
         }),
     }
+}
+
+#[derive(Serialize)]
+struct ErrorsJson {
+    marks_m: [f64; 4],
+    marks_rms_m: f64,
+    gripper_T_target_deg: f64,
+    gripper_T_target_m: f64,
+    base_T_camera_deg: f64,
+    base_T_camera_m: f64,
+}
+
+#[derive(Serialize)]
+struct SimulatedJson {
+    setup: &'static str,
+    method: &'static str,
+    scenario: String,
+    stations: usize,
+    seed: u64,
+    pixel_noise_px: f64,
+    observation: &'static str,
+    /// The marks in the gripper frame `B_j` (m): what `servograsp run --calibrate` uses.
+    marks_in_gripper: [[f64; 3]; 4],
+    /// The marks in their own (target) frame (m).
+    marks_in_target: [[f64; 3]; 4],
+    gripper_T_target: [[f64; 4]; 4],
+    base_T_camera: [[f64; 4]; 4],
+    residuals: ResidualsJson,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    reprojection_rms_px: Option<f64>,
+    /// The intrinsics the pose estimator used (the controller's guess) `[fx, fy, cx, cy]`.
+    intrinsics_used: [f64; 4],
+    errors: ErrorsJson,
+    warnings: Vec<String>,
+}
+
+/// `servograsp calibrate --simulate`.
+fn simulate(args: &CalibrateArgs) -> Result<(), CliError> {
+    use sim::calibration::{self, CalibrationError, CalibrationOptions, Observation};
+    let scenario = match &args.scenario {
+        Some(path) => {
+            let text = std::fs::read_to_string(path)
+                .map_err(|e| CliError::BadInput(format!("scenario `{path}`: {e}")))?;
+            sim::scenario::Scenario::from_toml(&text)
+                .map_err(|e| CliError::BadInput(format!("scenario `{path}`: {e}")))?
+        }
+        None => sim::scenario::Scenario::default(),
+    };
+    let observation = if args.render { Observation::Rendered } else { Observation::Analytic };
+    let options = CalibrationOptions {
+        stations: args.stations,
+        seed: args.seed,
+        pixel_noise_px: args.noise_px.unwrap_or(scenario.camera.noise_px),
+        observation,
+        ..CalibrationOptions::default()
+    };
+    let c = calibration::run(&scenario, &options).map_err(|e| match e {
+        CalibrationError::BadOptions(m) => CliError::BadInput(m),
+        CalibrationError::Sim(e) => CliError::BadInput(format!("scenario: {e}")),
+        e => CliError::Failed(format!("simulated calibration failed: {e}")),
+    })?;
+    for w in &c.warnings {
+        eprintln!("servograsp: warning: {w}");
+    }
+    let p3 = |p: &[geometry::Point3; 4]| p.map(|p| [p.x, p.y, p.z]);
+    let k = c.intrinsics;
+    print_json(&SimulatedJson {
+        setup: Setup::EyeToHand.name(),
+        method: Method::MaximumLikelihood.name(),
+        scenario: scenario.name.clone(),
+        stations: c.stations.len(),
+        seed: args.seed,
+        pixel_noise_px: options.pixel_noise_px,
+        observation: if args.render { "rendered" } else { "analytic" },
+        marks_in_gripper: p3(&c.marks_in_gripper),
+        marks_in_target: p3(&c.marks_in_target),
+        gripper_T_target: to_rows(&c.gripper_T_target),
+        base_T_camera: to_rows(&c.base_T_camera),
+        residuals: residuals_json(&c.residuals),
+        reprojection_rms_px: c.reprojection_rms_px,
+        intrinsics_used: [k.fx, k.fy, k.cx, k.cy],
+        errors: ErrorsJson {
+            marks_m: c.errors.marks_m,
+            marks_rms_m: c.errors.marks_rms_m,
+            gripper_T_target_deg: c.errors.gripper_T_target_rad.to_degrees(),
+            gripper_T_target_m: c.errors.gripper_T_target_m,
+            base_T_camera_deg: c.errors.base_T_camera_rad.to_degrees(),
+            base_T_camera_m: c.errors.base_T_camera_m,
+        },
+        warnings: c.warnings.clone(),
+    })
 }

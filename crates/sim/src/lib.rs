@@ -7,7 +7,7 @@
 
 pub mod calibration;
 pub mod collision;
-pub mod render;
 pub mod report;
 pub mod scenario;
 pub mod simulate;
+pub mod render;

@@ -6,6 +6,7 @@
 //! closing) and returns a [`report::Report`] and a per-iteration trace.
 
 pub mod batch;
+pub mod calibration;
 pub mod collision;
 pub mod render;
 pub mod report;

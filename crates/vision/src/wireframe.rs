@@ -1,8 +1,7 @@
 //! The model side of matching: a polyhedron's wire frame projected with a (rough) camera, hidden edges removed.
 //!
-//! Input is a minimal local model, [`Polyhedron`] (vertices in metres in the object frame, faces as planar
-//! polygons listed counter-clockwise seen from outside); the project's model format (`geometry::polyhedron`,
-//! another branch) converts to it.
+//! Input is the project's model, [`geometry::polyhedron::Polyhedron`] (vertices in metres in the object frame,
+//! faces as planar polygons listed counter-clockwise seen from outside; validated when it is built).
 //!
 //! An edge shows in the image when one of its faces is front-facing and the other is back-facing (silhouette)
 //! or front-facing on another plane (crease). Its visible parts are found exactly, in the edge's own parameter
@@ -15,35 +14,13 @@
 use crate::junctions::{JunctionKind, classify};
 use crate::network::ComponentPrior;
 use geometry::camera::Intrinsics;
+use geometry::polyhedron::Polyhedron;
 use geometry::{Point2, Point3, Pose};
 use thiserror::Error;
-
-/// A polyhedron: vertices (metres, object frame) and faces (vertex indices, counter-clockwise seen from outside).
-#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct Polyhedron {
-    /// Vertex positions, metres, object frame.
-    pub vertices: Vec<[f64; 3]>,
-    /// Faces: planar polygons of at least 3 vertex indices, counter-clockwise seen from outside.
-    pub faces: Vec<Vec<usize>>,
-}
 
 /// Why a wire frame cannot be projected.
 #[derive(Debug, Error, Clone, PartialEq)]
 pub enum WireframeError {
-    /// A face has fewer than three vertices.
-    #[error("face {0} has fewer than 3 vertices")]
-    FaceTooSmall(usize),
-    /// A face refers to a vertex that does not exist.
-    #[error("face {face} refers to vertex {vertex}, but the model has {count} vertices")]
-    BadIndex {
-        /// The face.
-        face: usize,
-        /// The vertex index.
-        vertex: usize,
-        /// Number of vertices.
-        count: usize,
-    },
     /// A face has no area (collinear vertices) or a coordinate is not finite.
     #[error("face {0} is degenerate (zero area or non-finite coordinates)")]
     Degenerate(usize),
@@ -106,10 +83,6 @@ impl WireframeView {
     }
 }
 
-fn v3(p: [f64; 3]) -> Point3 {
-    Point3::new(p[0], p[1], p[2])
-}
-
 /// Newell normal of a polygon (points outwards for a counter-clockwise face).
 fn newell(pts: &[Point3]) -> nalgebra::Vector3<f64> {
     let mut n = nalgebra::Vector3::zeros();
@@ -130,16 +103,8 @@ pub fn project_wireframe(
     camera_T_object: &Pose,
     collinear_tol_deg: f64,
 ) -> Result<WireframeView, WireframeError> {
-    let nv = model.vertices.len();
-    for (fi, f) in model.faces.iter().enumerate() {
-        if f.len() < 3 {
-            return Err(WireframeError::FaceTooSmall(fi));
-        }
-        if let Some(&v) = f.iter().find(|&&v| v >= nv) {
-            return Err(WireframeError::BadIndex { face: fi, vertex: v, count: nv });
-        }
-    }
-    let cam: Vec<Point3> = model.vertices.iter().map(|&p| camera_T_object * v3(p)).collect();
+    let nv = model.vertices().len();
+    let cam: Vec<Point3> = model.vertices().iter().map(|p| camera_T_object * p).collect();
     for (i, p) in cam.iter().enumerate() {
         if !(p.z > 0.0 && p.z.is_finite() && p.x.is_finite() && p.y.is_finite()) {
             return Err(WireframeError::BehindCamera(i));
@@ -147,8 +112,8 @@ pub fn project_wireframe(
     }
     let proj = |p: &Point3| intrinsics.denormalize(p.x / p.z, p.y / p.z);
     // Face planes in the camera frame: n . x = d, n outwards; front-facing when the camera (origin) is outside.
-    let mut planes = Vec::with_capacity(model.faces.len());
-    for (fi, f) in model.faces.iter().enumerate() {
+    let mut planes = Vec::with_capacity(model.faces().len());
+    for (fi, f) in model.faces().iter().enumerate() {
         let pts: Vec<Point3> = f.iter().map(|&i| cam[i]).collect();
         let n = newell(&pts);
         let norm = n.norm();
@@ -162,7 +127,7 @@ pub fn project_wireframe(
     let front: Vec<bool> = planes.iter().map(|(_, d)| *d < 0.0).collect();
     // Edges with their faces.
     let mut edges: Vec<(usize, usize, Vec<usize>)> = Vec::new();
-    for (fi, f) in model.faces.iter().enumerate() {
+    for (fi, f) in model.faces().iter().enumerate() {
         for i in 0..f.len() {
             let (p, q) = (f[i], f[(i + 1) % f.len()]);
             let (a, b) = (p.min(q), p.max(q));
@@ -184,7 +149,7 @@ pub fn project_wireframe(
         let silhouette = !all_front || fs.len() < 2;
         let (pa, pb) = (cam[*a], cam[*b]);
         let mut hidden: Vec<(f64, f64)> = Vec::new();
-        for (fi, f) in model.faces.iter().enumerate() {
+        for (fi, f) in model.faces().iter().enumerate() {
             if !front[fi] || fs.contains(&fi) {
                 continue;
             }
@@ -324,28 +289,36 @@ mod tests {
     use super::*;
     use geometry::se3::pose_from_parts;
 
+    /// An axis-aligned box `[x0, x1] x [y0, y1] x [z0, z1]`, vertices from index `base`.
+    fn box_faces(lo: [f64; 3], hi: [f64; 3], base: usize) -> (Vec<Point3>, Vec<Vec<usize>>) {
+        let v = |x: usize, y: usize, z: usize| {
+            Point3::new([lo[0], hi[0]][x], [lo[1], hi[1]][y], [lo[2], hi[2]][z])
+        };
+        let vertices = vec![
+            v(0, 0, 0),
+            v(1, 0, 0),
+            v(1, 1, 0),
+            v(0, 1, 0),
+            v(0, 0, 1),
+            v(1, 0, 1),
+            v(1, 1, 1),
+            v(0, 1, 1),
+        ];
+        let f = |a: [usize; 4]| a.iter().map(|i| i + base).collect::<Vec<_>>();
+        let faces = vec![
+            f([0, 3, 2, 1]),
+            f([4, 5, 6, 7]),
+            f([0, 1, 5, 4]),
+            f([2, 3, 7, 6]),
+            f([1, 2, 6, 5]),
+            f([0, 4, 7, 3]),
+        ];
+        (vertices, faces)
+    }
+
     fn cube() -> Polyhedron {
-        let v = |x: f64, y: f64, z: f64| [x * 0.05, y * 0.05, z * 0.05];
-        Polyhedron {
-            vertices: vec![
-                v(-1.0, -1.0, -1.0),
-                v(1.0, -1.0, -1.0),
-                v(1.0, 1.0, -1.0),
-                v(-1.0, 1.0, -1.0),
-                v(-1.0, -1.0, 1.0),
-                v(1.0, -1.0, 1.0),
-                v(1.0, 1.0, 1.0),
-                v(-1.0, 1.0, 1.0),
-            ],
-            faces: vec![
-                vec![0, 3, 2, 1],
-                vec![4, 5, 6, 7],
-                vec![0, 1, 5, 4],
-                vec![2, 3, 7, 6],
-                vec![1, 2, 6, 5],
-                vec![0, 4, 7, 3],
-            ],
-        }
+        let (v, f) = box_faces([-0.05; 3], [0.05; 3], 0);
+        Polyhedron::new(v, f).unwrap()
     }
 
     fn look(rx: f64, ry: f64, z: f64) -> Pose {
@@ -380,18 +353,17 @@ mod tests {
 
     #[test]
     fn an_occluded_edge_is_cut_where_the_occluder_covers_it() {
-        // A big square plate in front of a long thin bar: the bar's visible edges are cut at the plate's
-        // projected border.
-        let mut m = Polyhedron { vertices: Vec::new(), faces: Vec::new() };
-        // Plate: one face at z = 0.4 (camera frame = object frame here), facing the camera (normal -z).
-        m.vertices.extend([[-0.05, -0.05, 0.4], [0.05, -0.05, 0.4], [0.05, 0.05, 0.4], [-0.05, 0.05, 0.4]]);
-        m.faces.push(vec![0, 3, 2, 1]);
-        // Bar: a single horizontal face at z = 0.6 from x = -0.2 to 0.2, facing the camera.
-        m.vertices.extend([[-0.2, -0.01, 0.6], [0.2, -0.01, 0.6], [0.2, 0.01, 0.6], [-0.2, 0.01, 0.6]]);
-        m.faces.push(vec![4, 7, 6, 5]);
+        // A thin square plate in front of a long thin bar: the bar's visible edges are cut at the plate's
+        // projected border. Camera frame = object frame.
+        let (mut v, mut f) = box_faces([-0.05, -0.05, 0.4], [0.05, 0.05, 0.41], 0);
+        let (v2, f2) = box_faces([-0.2, -0.01, 0.6], [0.2, 0.01, 0.61], 8);
+        v.extend(v2);
+        f.extend(f2);
+        let m = Polyhedron::new(v, f).unwrap();
         let k = Intrinsics::centred(800.0, 640, 480);
         let view = project_wireframe(&m, &k, &Pose::identity(), 8.0).unwrap();
-        let long: Vec<&ProjectedEdge> = view.edges.iter().filter(|e| (e.a, e.b) == (4, 5)).collect();
+        // The bar's front lower edge: vertices 8 (-0.2, -0.01, 0.6) and 9 (0.2, -0.01, 0.6).
+        let long: Vec<&ProjectedEdge> = view.edges.iter().filter(|e| (e.a, e.b) == (8, 9)).collect();
         assert_eq!(long.len(), 2);
         // The plate's border x = +-0.05 at z = 0.4 projects to u = cx +- 100; the bar point seen there is at
         // x = +-0.075 at z = 0.6, s = (0.2 -+ 0.075) / 0.4.
@@ -404,18 +376,8 @@ mod tests {
     }
 
     #[test]
-    fn bad_models_are_typed_errors() {
+    fn a_model_behind_the_camera_is_a_typed_error() {
         let k = Intrinsics::centred(800.0, 640, 480);
-        let pose = look(0.6, 0.7, 0.7);
-        let mut m = cube();
-        m.faces[2] = vec![0, 1];
-        assert_eq!(project_wireframe(&m, &k, &pose, 8.0), Err(WireframeError::FaceTooSmall(2)));
-        let mut m = cube();
-        m.faces[1][0] = 99;
-        assert!(matches!(
-            project_wireframe(&m, &k, &pose, 8.0),
-            Err(WireframeError::BadIndex { face: 1, .. })
-        ));
         let behind = look(0.6, 0.7, -0.7);
         assert!(matches!(project_wireframe(&cube(), &k, &behind, 8.0), Err(WireframeError::BehindCamera(_))));
     }

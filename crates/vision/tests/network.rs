@@ -3,11 +3,12 @@
 mod support;
 
 use geometry::camera::Intrinsics;
+use geometry::polyhedron::Polyhedron;
 use support::scene::{self, SceneOptions};
 use vision::junctions::{JunctionParams, find_junctions};
 use vision::network::{Network, NodeKind};
 use vision::segments::{GrayView, SegmentDetector, SegmentParams};
-use vision::wireframe::{Polyhedron, project_wireframe};
+use vision::wireframe::project_wireframe;
 
 /// Scenes (out of 24: box, wedge and L-block, sigma 3, 20 clutter shapes) whose best component is the one holding the
 /// most true vertices (junction within 1 px); with a prior, from the model projected with a rough camera.
@@ -31,7 +32,8 @@ fn run(with_prior: bool) -> usize {
             let net = Network::build(&segs, &js);
             // The prior comes from the model's wire frame seen by a rough camera: focal length +10%, pose off by
             // 10 degrees about a seeded axis and 5 cm.
-            let model = Polyhedron { vertices: solid.vertices.clone(), faces: solid.faces.clone() };
+            let pts = solid.vertices.iter().map(|p| geometry::Point3::new(p[0], p[1], p[2])).collect();
+            let model = Polyhedron::new(pts, solid.faces.clone()).unwrap();
             let rough_k = Intrinsics::centred(1.1 * scene::F, scene::W as u32, scene::H as u32);
             let r = nalgebra::Matrix3::from_fn(|i, j| sc.rotation[i][j]);
             let axis =

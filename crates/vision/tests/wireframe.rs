@@ -4,9 +4,10 @@
 mod support;
 
 use geometry::camera::Intrinsics;
+use geometry::polyhedron::Polyhedron;
 use support::scene::{self, SceneOptions, TrueKind};
 use vision::junctions::JunctionKind;
-use vision::wireframe::{Polyhedron, project_wireframe};
+use vision::wireframe::project_wireframe;
 
 #[test]
 fn visible_edges_and_vertices_match_the_sampled_truth() {
@@ -18,7 +19,8 @@ fn visible_edges_and_vertices_match_the_sampled_truth() {
     let k = Intrinsics::centred(scene::F, scene::W as u32, scene::H as u32);
     let mut checked_vertices = 0;
     for (si, solid) in solids.iter().enumerate() {
-        let model = Polyhedron { vertices: solid.vertices.clone(), faces: solid.faces.clone() };
+        let pts = solid.vertices.iter().map(|p| geometry::Point3::new(p[0], p[1], p[2])).collect();
+        let model = Polyhedron::new(pts, solid.faces.clone()).unwrap();
         for seed in 0..6u64 {
             let sc = scene::render(
                 solid,

@@ -2,7 +2,9 @@
 
 pub mod image;
 pub mod junctions;
+pub mod locate;
 pub mod marks;
+pub mod matching;
 pub mod network;
 pub mod segments;
 pub mod wireframe;

@@ -1,0 +1,108 @@
+//! Localization rate on rendered scenes: each built-in polyhedron in N random poses (default 50), 12 clutter
+//! shapes, noise sigma 3, camera guess off by 10% in focal length and 10 deg / 5 cm in pose.
+//! `cargo run -p servograsp-vision --example locate_rate -- 50`
+
+#[path = "../tests/support/scene.rs"]
+#[allow(missing_docs)]
+mod scene;
+
+use geometry::camera::Intrinsics;
+use geometry::polyhedron::{BUILTIN_NAMES, Polyhedron};
+use geometry::se3::pose_from_parts;
+use geometry::{Point2, Pose, Vec3};
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use scene::{SceneOptions, Solid};
+use vision::locate::{LocateParams, locate};
+use vision::segments::GrayView;
+
+fn cpu_ms() -> f64 {
+    let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+    // SAFETY: valid pointer to a timespec; CLOCK_PROCESS_CPUTIME_ID is always available on Linux.
+    unsafe { libc::clock_gettime(libc::CLOCK_PROCESS_CPUTIME_ID, &mut ts) };
+    ts.tv_sec as f64 * 1e3 + ts.tv_nsec as f64 * 1e-6
+}
+
+/// A random unit vector.
+fn unit(rng: &mut ChaCha8Rng) -> Vec3 {
+    loop {
+        let v =
+            Vec3::new(rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0));
+        let n = v.norm();
+        if n > 0.1 && n <= 1.0 {
+            return v / n;
+        }
+    }
+}
+
+fn main() {
+    let n: u64 = std::env::args().nth(1).and_then(|a| a.parse().ok()).unwrap_or(50);
+    let k_true = Intrinsics::centred(scene::F, scene::W as u32, scene::H as u32);
+    let k_guess = Intrinsics::centred(scene::F * 1.1, scene::W as u32, scene::H as u32);
+    println!(
+        "| object | scenes | correct | wrong returned as success | failed (typed) | s* median err px | ms CPU median | ms CPU p90 |"
+    );
+    println!("|---|---|---|---|---|---|---|---|");
+    for name in BUILTIN_NAMES {
+        let model = Polyhedron::builtin(name).unwrap();
+        let c = model.centre_of_mass();
+        // Centre the model on the origin for the scene renderer (its random poses turn about the origin).
+        let shift = Pose::translation(-c.x, -c.y, -c.z);
+        let solid = Solid {
+            vertices: model.vertices().iter().map(|p| [p.x - c.x, p.y - c.y, p.z - c.z]).collect(),
+            faces: model.faces().to_vec(),
+            convex: model.is_convex(),
+        };
+        let (mut correct, mut wrong, mut failed) = (0, 0, 0);
+        let (mut errs, mut times) = (Vec::new(), Vec::new());
+        for seed in 0..n {
+            let sc = scene::render(&solid, 9000 + seed, SceneOptions { noise_sigma: 3.0, clutter: 12 });
+            let r = nalgebra::Matrix3::from_fn(|i, j| sc.rotation[i][j]);
+            let t = Vec3::new(sc.translation[0], sc.translation[1], sc.translation[2]);
+            let truth = pose_from_parts(&r, &t) * shift;
+            let mut rng = ChaCha8Rng::seed_from_u64(seed * 7 + 1);
+            let dr = nalgebra::UnitQuaternion::from_scaled_axis(unit(&mut rng) * 10f64.to_radians());
+            let guess = Pose::from_parts(
+                nalgebra::Translation3::from(truth.translation.vector + unit(&mut rng) * 0.05),
+                dr * truth.rotation,
+            );
+            let img = GrayView::new(scene::W, scene::H, &sc.pixels).unwrap();
+            let t0 = cpu_ms();
+            let res = locate(&img, &model, &k_guess, &guess, &LocateParams::default());
+            times.push(cpu_ms() - t0);
+            let proj = |p: &geometry::Point3| {
+                let q = truth * p;
+                k_true.denormalize(q.x / q.z, q.y / q.z)
+            };
+            match res {
+                Ok(l) => {
+                    let loc = &l.localization;
+                    let ok = loc.matches.len() >= 6
+                        && loc.matches.iter().all(|(i, p)| (proj(&model.vertices()[*i]) - p).norm() < 2.0);
+                    if ok {
+                        correct += 1;
+                    } else {
+                        wrong += 1;
+                    }
+                    // s*: the goal image of all model vertices through M against their true projection.
+                    let m = loc.alignment.camera_matrix;
+                    for v in model.vertices() {
+                        let h = m * nalgebra::Vector4::new(v.x, v.y, v.z, 1.0);
+                        errs.push((Point2::new(h.x / h.z, h.y / h.z) - proj(v)).norm());
+                    }
+                }
+                Err(_) => failed += 1,
+            }
+        }
+        errs.sort_by(|a, b| a.total_cmp(b));
+        times.sort_by(|a, b| a.total_cmp(b));
+        let med = |x: &[f64]| if x.is_empty() { f64::NAN } else { x[x.len() / 2] };
+        let p90 = times[(times.len() * 9 / 10).min(times.len() - 1)];
+        println!(
+            "| {name} | {n} | {correct} | {wrong} | {failed} | {:.2} | {:.1} | {:.1} |",
+            med(&errs),
+            med(&times),
+            p90
+        );
+    }
+}

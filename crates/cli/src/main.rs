@@ -7,12 +7,13 @@ mod align;
 mod calibrate;
 mod error;
 mod io;
-mod run;
-mod pose;
-mod step;
-mod plan;
+mod locate;
 mod marks;
+mod plan;
+mod pose;
 mod render;
+mod run;
+mod step;
 mod track;
 
 use clap::{Parser, Subcommand};
@@ -44,6 +45,8 @@ enum Command {
     Marks(marks::MarksArgs),
     /// Follow the marks through a sequence of images, one JSON line per frame.
     Track(track::TrackArgs),
+    /// Find the object's model in one image from a rough camera guess: vertex matches and M.
+    Locate(locate::LocateArgs),
     /// Render the default simulated scene to an image file.
     Render(render::RenderArgs),
 }
@@ -53,6 +56,7 @@ fn main() {
     let result: Result<(), CliError> = match cli.command {
         Command::Run(args) => run::run(args),
         Command::Align(args) => align::run(args),
+        Command::Locate(args) => locate::run(args),
         Command::Pose(args) => pose::run(args),
         Command::Calibrate(args) => calibrate::run(args),
         Command::Step(args) => step::run(args),

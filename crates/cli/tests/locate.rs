@@ -1,0 +1,134 @@
+//! `servograsp locate` on a rendered scene (the vision crate's test scenes), and its failures.
+
+#[path = "../../vision/tests/support/scene.rs"]
+#[allow(missing_docs)]
+mod scene;
+
+use geometry::polyhedron::Polyhedron;
+use std::path::PathBuf;
+use std::process::{Command, Output};
+
+fn bin(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_servograsp")).args(args).output().unwrap()
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("servograsp-locate-{}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d.join(name)
+}
+
+/// Writes the scene image, the model and a guess (focal +10%, pose off by ~10 deg / 5 cm); returns the truth.
+fn setup(seed: u64) -> (Vec<PathBuf>, scene::Scene, Polyhedron) {
+    let model = Polyhedron::builtin("house").unwrap();
+    let c = model.centre_of_mass();
+    let vs: Vec<[f64; 3]> = model.vertices().iter().map(|p| [p.x - c.x, p.y - c.y, p.z - c.z]).collect();
+    let centred = Polyhedron::new(
+        vs.iter().map(|p| geometry::Point3::new(p[0], p[1], p[2])).collect(),
+        model.faces().to_vec(),
+    )
+    .unwrap();
+    let solid = scene::Solid { vertices: vs, faces: model.faces().to_vec(), convex: model.is_convex() };
+    let sc = scene::render(&solid, seed, scene::SceneOptions { noise_sigma: 3.0, clutter: 12 });
+    let img = vision::GrayImage::from_vec(scene::W, scene::H, sc.pixels.clone()).unwrap();
+    let ip = tmp(&format!("scene{seed}.png"));
+    img.save(&ip).unwrap();
+    let mp = tmp("house.json");
+    std::fs::write(&mp, centred.to_json_string()).unwrap();
+    let r = nalgebra::Matrix3::from_fn(|i, j| sc.rotation[i][j]);
+    let dr = nalgebra::Rotation3::from_euler_angles(0.1, -0.12, 0.08).into_inner();
+    let t = [sc.translation[0] + 0.03, sc.translation[1] - 0.03, sc.translation[2] + 0.03];
+    let g = dr * r;
+    let rows: Vec<[f64; 4]> = (0..3)
+        .map(|i| [g[(i, 0)], g[(i, 1)], g[(i, 2)], t[i]])
+        .chain(std::iter::once([0.0, 0.0, 0.0, 1.0]))
+        .collect();
+    let guess = serde_json::json!({
+        "intrinsics": {"fx": scene::F * 1.1, "fy": scene::F * 1.1, "cx": 319.5, "cy": 239.5},
+        "camera_T_object": rows,
+    });
+    let gp = tmp("guess.json");
+    std::fs::write(&gp, guess.to_string()).unwrap();
+    (vec![ip, mp, gp], sc, centred)
+}
+
+#[test]
+fn locates_the_house_and_prints_matches_m_and_the_goal_image() {
+    let (p, sc, model) = setup(31);
+    let grasp = tmp("grasp.json");
+    std::fs::write(
+        &grasp,
+        r#"{"object_T_gripper": [[1,0,0,0],[0,1,0,0],[0,0,1,0.02],[0,0,0,1]],
+            "gripper_points": [[0.02,0,0],[-0.02,0,0],[0,0.02,0.01],[0,-0.02,0.02]]}"#,
+    )
+    .unwrap();
+    let overlay = tmp("overlay.png");
+    let s = |x: &PathBuf| x.to_str().unwrap().to_string();
+    let o = bin(&[
+        "locate",
+        "--image",
+        &s(&p[0]),
+        "--model",
+        &s(&p[1]),
+        "--camera-guess",
+        &s(&p[2]),
+        "--grasp",
+        &s(&grasp),
+        "--overlay",
+        &s(&overlay),
+    ]);
+    assert_eq!(o.status.code(), Some(0), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let matches = v["matches"].as_array().unwrap();
+    assert!(matches.len() >= 6);
+    // Every match is the true projection of its vertex (independent: the scene's own pose and focal length).
+    let r = nalgebra::Matrix3::from_fn(|i, j| sc.rotation[i][j]);
+    let t = nalgebra::Vector3::new(sc.translation[0], sc.translation[1], sc.translation[2]);
+    for m in matches {
+        let i = m[0].as_u64().unwrap() as usize;
+        let q = r * model.vertices()[i].coords + t;
+        let (u, w) = (scene::F * q.x / q.z + 319.5, scene::F * q.y / q.z + 239.5);
+        let (mu, mv) = (m[1][0].as_f64().unwrap(), m[1][1].as_f64().unwrap());
+        assert!((mu - u).hypot(mv - w) < 1.5, "vertex {i}: ({mu}, {mv}) vs ({u}, {w})");
+    }
+    assert!(v["inlier_rms_px"].as_f64().unwrap() < 1.0);
+    assert_eq!(v["camera_matrix"].as_array().unwrap().len(), 3);
+    assert_eq!(v["goal_image_points"].as_array().unwrap().len(), 4);
+    let ov = vision::GrayImage::open(&overlay).unwrap();
+    assert_eq!((ov.width(), ov.height()), (scene::W, scene::H));
+}
+
+#[test]
+fn an_image_without_the_object_exits_3_saying_why() {
+    let (p, _, _) = setup(32);
+    let blank = tmp("blank.png");
+    vision::GrayImage::filled(scene::W, scene::H, 40).save(&blank).unwrap();
+    let s = |x: &PathBuf| x.to_str().unwrap().to_string();
+    let o = bin(&["locate", "--image", &s(&blank), "--model", &s(&p[1]), "--camera-guess", &s(&p[2])]);
+    assert_eq!(o.status.code(), Some(3));
+    assert!(o.stdout.is_empty());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("localization failed"), "{err}");
+}
+
+#[test]
+fn bad_inputs_exit_2_with_one_line() {
+    let (p, _, _) = setup(33);
+    let s = |x: &PathBuf| x.to_str().unwrap().to_string();
+    let typo = tmp("typo.json");
+    std::fs::write(&typo, r#"{"intrinsics": {"fx": 1, "fy": 1, "cx": 0, "cy": 0}, "camera_T_objekt": []}"#)
+        .unwrap();
+    let bad_model = tmp("bad.json");
+    std::fs::write(&bad_model, r#"{"vertices": [[0,0,0]], "faces": []}"#).unwrap();
+    for args in [
+        vec!["locate", "--image", "/nonexistent.png", "--model", &s(&p[1]), "--camera-guess", &s(&p[2])],
+        vec!["locate", "--image", &s(&p[0]), "--model", &s(&bad_model), "--camera-guess", &s(&p[2])],
+        vec!["locate", "--image", &s(&p[0]), "--model", &s(&p[1]), "--camera-guess", &s(&typo)],
+    ] {
+        let o = bin(&args);
+        assert_eq!(o.status.code(), Some(2), "{args:?}");
+        assert!(o.stdout.is_empty());
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(err.trim_end().lines().count(), 1, "{err}");
+    }
+}

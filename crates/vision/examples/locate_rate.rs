@@ -40,9 +40,9 @@ fn main() {
     let k_true = Intrinsics::centred(scene::F, scene::W as u32, scene::H as u32);
     let k_guess = Intrinsics::centred(scene::F * 1.1, scene::W as u32, scene::H as u32);
     println!(
-        "| object | scenes | correct | wrong returned as success | failed (typed) | s* median err px | ms CPU median | ms CPU p90 |"
+        "| object | scenes | correct | wrong returned as success | of which M off > 5 px | failed (typed) | s* median err px | ms CPU median | ms CPU p90 |"
     );
-    println!("|---|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|---|");
     for name in BUILTIN_NAMES {
         let model = Polyhedron::builtin(name).unwrap();
         let c = model.centre_of_mass();
@@ -53,7 +53,7 @@ fn main() {
             faces: model.faces().to_vec(),
             convex: model.is_convex(),
         };
-        let (mut correct, mut wrong, mut failed) = (0, 0, 0);
+        let (mut correct, mut wrong, mut failed, mut wrong_far) = (0, 0, 0, 0);
         let (mut errs, mut times) = (Vec::new(), Vec::new());
         for seed in 0..n {
             let sc = scene::render(&solid, 9000 + seed, SceneOptions { noise_sigma: 3.0, clutter: 12 });
@@ -79,16 +79,22 @@ fn main() {
                     let loc = &l.localization;
                     let ok = loc.matches.len() >= 6
                         && loc.matches.iter().all(|(i, p)| (proj(&model.vertices()[*i]) - p).norm() < 2.0);
+                    // s*: the goal image of all model vertices through M against their true projection.
+                    let m = loc.alignment.camera_matrix;
+                    let mut worst = 0.0f64;
+                    for v in model.vertices() {
+                        let h = m * nalgebra::Vector4::new(v.x, v.y, v.z, 1.0);
+                        let e = (Point2::new(h.x / h.z, h.y / h.z) - proj(v)).norm();
+                        worst = worst.max(e);
+                        errs.push(e);
+                    }
                     if ok {
                         correct += 1;
                     } else {
                         wrong += 1;
-                    }
-                    // s*: the goal image of all model vertices through M against their true projection.
-                    let m = loc.alignment.camera_matrix;
-                    for v in model.vertices() {
-                        let h = m * nalgebra::Vector4::new(v.x, v.y, v.z, 1.0);
-                        errs.push((Point2::new(h.x / h.z, h.y / h.z) - proj(v)).norm());
+                        if worst > 5.0 {
+                            wrong_far += 1;
+                        }
                     }
                 }
                 Err(_) => failed += 1,
@@ -99,7 +105,7 @@ fn main() {
         let med = |x: &[f64]| if x.is_empty() { f64::NAN } else { x[x.len() / 2] };
         let p90 = times[(times.len() * 9 / 10).min(times.len() - 1)];
         println!(
-            "| {name} | {n} | {correct} | {wrong} | {failed} | {:.2} | {:.1} | {:.1} |",
+            "| {name} | {n} | {correct} | {wrong} | {wrong_far} | {failed} | {:.2} | {:.1} | {:.1} |",
             med(&errs),
             med(&times),
             p90

@@ -312,10 +312,22 @@ fn verify(
         }
         a = fit(model, &matches, image_size, true)?;
     }
-    matches.retain(|(i, _)| a.inliers.contains(i));
+    // Keep the inliers that fit M tightly (half the association radius): a junction displaced by clutter
+    // or an occlusion can pass the 3 px consensus and still not be the vertex.
+    let m = a.camera_matrix;
+    let residual = |i: usize, p: &Point2| {
+        let v = model.vertices()[i];
+        let h = m * nalgebra::Vector4::new(v.x, v.y, v.z, 1.0);
+        (Point2::new(h.x / h.z, h.y / h.z) - p).norm()
+    };
+    matches.retain(|(i, p)| a.inliers.contains(i) && residual(*i, p) <= 0.5 * params.verify_tol_px);
     let (k, pose) = (a.intrinsics?, a.camera_T_object?);
     let view = project_wireframe(model, &k, &pose, params.collinear_tol_deg).ok()?;
-    let rms = a.reprojection_rms_px;
+    let rms = if matches.is_empty() {
+        f64::INFINITY
+    } else {
+        (matches.iter().map(|(i, p)| residual(*i, p).powi(2)).sum::<f64>() / matches.len() as f64).sqrt()
+    };
     let support = edge_support(&view, segments, params.support_tol_px);
     Some(Localization { matches, alignment: a, inlier_rms_px: rms, edge_support: support, view })
 }

@@ -8,12 +8,12 @@ mod calibrate;
 mod error;
 mod io;
 mod locate;
-mod marks;
-mod plan;
-mod pose;
-mod render;
 mod run;
+mod pose;
 mod step;
+mod plan;
+mod marks;
+mod render;
 mod track;
 
 use clap::{Parser, Subcommand};

@@ -11,7 +11,8 @@ fn step(input: &serde_json::Value) -> (Option<i32>, String, String) {
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
-    child.stdin.take().unwrap().write_all(input.to_string().as_bytes()).unwrap();
+    // The command may exit before reading its input (a bad flag): a closed pipe is not a test failure.
+    let _ = child.stdin.take().unwrap().write_all(input.to_string().as_bytes());
     let out = child.wait_with_output().unwrap();
     (
         out.status.code(),

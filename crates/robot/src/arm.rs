@@ -187,7 +187,8 @@ impl Arm {
             let g = j.transpose() * xi;
             let mut improved = false;
             for _ in 0..20 {
-                let a = jtj + Matrix6::from_diagonal(&(jtj.diagonal() * lambda)) + Matrix6::identity() * 1e-12;
+                let a =
+                    jtj + Matrix6::from_diagonal(&(jtj.diagonal() * lambda)) + Matrix6::identity() * 1e-12;
                 let Some(chol) = a.cholesky() else {
                     lambda *= 10.0;
                     continue;

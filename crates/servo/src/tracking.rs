@@ -304,11 +304,18 @@ mod estimator_tests {
         image[0].x += 0.4;
         image[2].y -= 0.3;
         let start = truth * se3::exp(&Vec6::new(0.01, 0.01, -0.02, 0.05, -0.03, 0.04));
-        let a = ParaperspectiveTracker::default().track(&k, &model, &image, &start).unwrap();
         let b = GaussNewtonTracker { max_iterations: 30, ..Default::default() }
             .track(&k, &model, &image, &start)
             .unwrap();
+        // With the estimator's exact tolerance the two minimisers agree to round-off ...
+        let exact = PoseOptions { track_step_tolerance: 1e-6, ..PoseOptions::default() };
+        let a = ParaperspectiveTracker { options: exact }.track(&k, &model, &image, &start).unwrap();
         let (dr, dt) = se3::distance(&a, &b);
-        assert!(dr < 1e-7 && dt < 1e-7, "{dr} {dt}");
+        assert!(dr < 1e-7 && dt < 1e-7, "exact: {dr} {dt}");
+        // ... and with the default (fast) tolerance within its documented bound (docs/pose.md: up to
+        // 1.3e-5 rad and 1e-6 relative), far below what 0.5 px of noise does to the pose.
+        let a = ParaperspectiveTracker::default().track(&k, &model, &image, &start).unwrap();
+        let (dr, dt) = se3::distance(&a, &b);
+        assert!(dr < 2e-5 && dt < 1e-6, "default: {dr} {dt}");
     }
 }

@@ -3,34 +3,12 @@
 //! pre-generated problems in turn, so the figure is a mean over poses, not one lucky case.
 
 use criterion::{Criterion, criterion_group, criterion_main};
+use estimation::pose::reference::{gaussian, random_pose};
 use estimation::pose::{self, PoseMethod, PoseOptions};
-use geometry::{Intrinsics, Point2, Point3, Pose, Vec3};
-use nalgebra::{Translation3, UnitQuaternion};
+use geometry::{Intrinsics, Point2, Point3, Pose};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::hint::black_box;
-
-fn gaussian(rng: &mut ChaCha8Rng) -> f64 {
-    let u1: f64 = rng.random_range(f64::EPSILON..1.0);
-    let u2: f64 = rng.random_range(0.0..1.0);
-    (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).cos()
-}
-
-fn random_pose(rng: &mut ChaCha8Rng) -> Pose {
-    let axis = loop {
-        let a =
-            Vec3::new(rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0));
-        if a.norm() > 0.1 && a.norm() <= 1.0 {
-            break a.normalize();
-        }
-    };
-    let z = rng.random_range(0.6..1.2);
-    let (u, v) = (rng.random_range(-240.0..240.0), rng.random_range(-160.0..160.0));
-    Pose::from_parts(
-        Translation3::new(u * z / 800.0, v * z / 800.0, z),
-        UnitQuaternion::from_scaled_axis(axis * rng.random_range(0.0..45f64.to_radians())),
-    )
-}
 
 fn noisy<const N: usize>(
     k: &Intrinsics,

@@ -9,34 +9,12 @@
 //! about a random axis, f = 800 px, 640×480, Gaussian pixel noise σ = 0.5 px. Also: n = 6, 10, 20 points in a
 //! 10 cm cube, a 10 cm square of marks, and the robust estimator on 20 points with 30% outliers.
 
+use estimation::pose::reference::{gaussian, random_pose};
 use estimation::pose::{self, PoseMethod, PoseOptions, RobustOptions};
 use geometry::{Intrinsics, Point2, Point3, Pose, Vec3};
-use nalgebra::{Translation3, UnitQuaternion};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::time::Instant;
-
-fn gaussian(rng: &mut ChaCha8Rng) -> f64 {
-    let u1: f64 = rng.random_range(f64::EPSILON..1.0);
-    let u2: f64 = rng.random_range(0.0..1.0);
-    (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).cos()
-}
-
-fn random_pose(rng: &mut ChaCha8Rng) -> Pose {
-    let axis = loop {
-        let a =
-            Vec3::new(rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0));
-        if a.norm() > 0.1 && a.norm() <= 1.0 {
-            break a.normalize();
-        }
-    };
-    let z = rng.random_range(0.6..1.2);
-    let (u, v) = (rng.random_range(-240.0..240.0), rng.random_range(-160.0..160.0));
-    Pose::from_parts(
-        Translation3::new(u * z / 800.0, v * z / 800.0, z),
-        UnitQuaternion::from_scaled_axis(axis * rng.random_range(0.0..45f64.to_radians())),
-    )
-}
 
 fn tetrahedron() -> Vec<Point3> {
     let s = 0.1 / (2.0 * 2f64.sqrt());

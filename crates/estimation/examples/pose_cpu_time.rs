@@ -3,9 +3,9 @@
 //! for a core on a loaded machine (criterion measures wall time). Same problems as `benches/pose.rs`.
 //! Run by hand, in release: `cargo run --release -p servograsp-estimation --example pose_cpu_time`.
 
+use estimation::pose::reference::{gaussian, random_pose};
 use estimation::pose::{self, PoseOptions, RobustOptions};
-use geometry::{Intrinsics, Point2, Point3, Pose, Vec3};
-use nalgebra::{Translation3, UnitQuaternion};
+use geometry::{Intrinsics, Point2, Point3, Pose};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::hint::black_box;
@@ -16,28 +16,6 @@ fn cpu_ns() -> u64 {
         .ok()
         .and_then(|s| s.split_whitespace().next().and_then(|v| v.parse().ok()))
         .expect("/proc/thread-self/schedstat (Linux) is readable")
-}
-
-fn gaussian(rng: &mut ChaCha8Rng) -> f64 {
-    let u1: f64 = rng.random_range(f64::EPSILON..1.0);
-    let u2: f64 = rng.random_range(0.0..1.0);
-    (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).cos()
-}
-
-fn random_pose(rng: &mut ChaCha8Rng) -> Pose {
-    let axis = loop {
-        let a =
-            Vec3::new(rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0));
-        if a.norm() > 0.1 && a.norm() <= 1.0 {
-            break a.normalize();
-        }
-    };
-    let z = rng.random_range(0.6..1.2);
-    let (u, v) = (rng.random_range(-240.0..240.0), rng.random_range(-160.0..160.0));
-    Pose::from_parts(
-        Translation3::new(u * z / 800.0, v * z / 800.0, z),
-        UnitQuaternion::from_scaled_axis(axis * rng.random_range(0.0..45f64.to_radians())),
-    )
 }
 
 fn noisy(k: &Intrinsics, pose: &Pose, model: &[Point3], rng: &mut ChaCha8Rng) -> Vec<Point2> {

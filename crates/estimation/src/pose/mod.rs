@@ -12,6 +12,7 @@
 
 mod init;
 mod p3p;
+pub mod reference;
 mod refine;
 mod robust;
 

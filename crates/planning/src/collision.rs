@@ -36,6 +36,14 @@ impl Table {
     pub fn height(&self, p: &Point3) -> f64 {
         self.normal.dot(&p.coords) - self.offset
     }
+
+    /// The plane `z = 0` of the arm's base frame W (the table top in the simulator's scenarios), expressed in
+    /// the object frame of an object at `base_T_object`.
+    pub fn base_plane(base_T_object: &Pose) -> Self {
+        // A point p (object frame) is on the plane when (R p + t)_z = 0, i.e. (Rᵀ e_z) · p = −t_z.
+        let normal = base_T_object.rotation.inverse() * Vec3::z();
+        Self { normal, offset: -base_T_object.translation.vector.z }
+    }
 }
 
 /// The object as a triangle mesh for parry's queries (object frame).

@@ -18,10 +18,14 @@ pub mod gripper;
 pub mod hull;
 pub mod plane;
 pub mod quality;
+pub mod reach;
+pub mod reached;
 
 pub use collision::Table;
 pub use gripper::{Gripper, GripperBox, GripperError};
 pub use quality::Contact;
+pub use reach::{ArmJoints, ArmView};
+pub use reached::{ReachedGrasp, check_reached_grasp};
 
 use collision::{ObjectCollider, box_clearance};
 use geometry::polyhedron::{Polyhedron, plane_basis};
@@ -59,6 +63,24 @@ pub struct CameraView {
     pub min_mark_separation: f64,
     /// Smallest distance of a mark's image to the image border, pixels.
     pub border_margin: f64,
+}
+
+impl CameraView {
+    /// The view of a camera placed at `base_T_camera` in the arm's base frame, the object at `base_T_object`.
+    pub fn from_base(
+        intrinsics: Intrinsics,
+        base_T_camera: &Pose,
+        base_T_object: &Pose,
+        min_mark_separation: f64,
+        border_margin: f64,
+    ) -> Self {
+        Self {
+            intrinsics,
+            camera_T_object: base_T_camera.inverse() * base_T_object,
+            min_mark_separation,
+            border_margin,
+        }
+    }
 }
 
 /// Weights of the score `w_ε ε + w_m min(1, margin/half pad) − w_c d(COM, axis)/λ − w_t tilt/π`.
@@ -109,8 +131,11 @@ pub struct PlanOptions<'a> {
     pub table: Option<Table>,
     /// The fixed camera for the mark-visibility filter; `None` skips the filter.
     pub camera: Option<CameraView>,
-    /// Reachability of a grasp pose by the arm; `None` skips the filter.
+    /// A custom reachability predicate on `object_T_gripper`, applied before the other filters; `None`: none.
     pub reachable: Option<Reachability<'a>>,
+    /// The arm for the reachability filter (inverse kinematics of the pre-grasp, backed off by `standoff`, and
+    /// of the grasp, within joint limits, away from singularities); `None` skips the filter.
+    pub arm: Option<ArmView>,
     /// How many feasible candidates (best by the secondary criteria) get an ε evaluation.
     pub max_epsilon_evaluations: usize,
     /// How many grasps to return.
@@ -134,6 +159,7 @@ impl Default for PlanOptions<'_> {
             table: None,
             camera: None,
             reachable: None,
+            arm: None,
             max_epsilon_evaluations: 10,
             max_grasps: 10,
             weights: Weights::default(),
@@ -173,6 +199,18 @@ impl PlanOptions<'_> {
         {
             return bad("table", "the normal must be a unit vector and the offset finite");
         }
+        if let Some(a) = &self.arm {
+            a.validate().map_err(|what| PlanError::InvalidOptions { field: "arm", what: what.into() })?;
+        }
+        if let Some(c) = &self.camera {
+            c.intrinsics.validate().map_err(|e| PlanError::InvalidOptions {
+                field: "camera",
+                what: format!("intrinsics: {e}"),
+            })?;
+            if !(c.min_mark_separation.is_finite() && c.border_margin.is_finite()) {
+                return bad("camera", "the mark separation and border margin must be finite");
+            }
+        }
         Ok(())
     }
 }
@@ -196,6 +234,8 @@ pub struct Grasp {
     pub com_distance: f64,
     /// Angle between the approach (gripper +z) and straight down onto the table, radians.
     pub approach_tilt: f64,
+    /// The arm's joint solutions at the pre-grasp and the grasp, when an arm was given.
+    pub joints: Option<ArmJoints>,
 }
 
 /// The planner's result.
@@ -211,6 +251,9 @@ pub struct GraspPlan {
     pub samples: usize,
     /// Number of ε evaluations made (hull computations; samples with identical patches share one).
     pub epsilon_evaluations: usize,
+    /// Candidates that passed the geometric tests but were not put through the caller's filters and ε because
+    /// enough better ones had been found (0 when no grasp is returned: then every candidate was examined).
+    pub unexamined: usize,
     /// The table used (object frame).
     pub table: Table,
 }
@@ -348,7 +391,7 @@ pub fn plan_grasps(
     let mut rejected: BTreeMap<&'static str, usize> = BTreeMap::new();
     let mut reject = |r: &'static str| *rejected.entry(r).or_insert(0) += 1;
     let mut skipped = Vec::new();
-    if options.reachable.is_none() {
+    if options.reachable.is_none() && options.arm.is_none() {
         skipped.push("reachability: no arm model given (needs a scenario)".to_string());
     }
     if options.camera.is_none() {
@@ -363,7 +406,7 @@ pub fn plan_grasps(
     let min_clear = 0.001_f64.min(options.approach_clearance);
     let w = options.weights;
     // Both finger assignments matter only when the gripper's asymmetry (its marks) or the arm is checked.
-    let ordered = options.camera.is_some() || options.reachable.is_some();
+    let ordered = options.camera.is_some() || options.reachable.is_some() || options.arm.is_some();
     let (regions, _) = coplanar_regions(object);
     let nr = regions.len();
     let mut candidates: Vec<Candidate> = Vec::new();
@@ -528,18 +571,6 @@ pub fn plan_grasps(
                         reject("collision_object");
                         continue;
                     }
-                    if let Some(reach) = options.reachable
-                        && !reach(&pose)
-                    {
-                        reject("unreachable");
-                        continue;
-                    }
-                    if let Some(cam) = &options.camera
-                        && !marks_visible(gripper, &pose, cam, &collider)
-                    {
-                        reject("marks_not_visible");
-                        continue;
-                    }
                     let contacts = [0usize, 1].map(|s| Contact {
                         patch: rect
                             .iter()
@@ -569,6 +600,7 @@ pub fn plan_grasps(
                             margin,
                             com_distance,
                             approach_tilt,
+                            joints: None,
                         },
                         pre_score,
                     });
@@ -577,22 +609,72 @@ pub fn plan_grasps(
         }
     }
     // ε for the best candidates by the secondary criteria, the best of each face pair first (diversity),
-    // then the next best overall.
+    // then the next best overall. The caller's filters (predicate, camera, arm) are applied lazily in that
+    // order, so that the costly inverse kinematics runs only on candidates that could be returned.
     candidates.sort_by(|a, b| b.pre_score.total_cmp(&a.pre_score));
+    let wanted = options.max_epsilon_evaluations.max(options.max_grasps);
+    let passes = |g: &mut Grasp, reject: &mut dyn FnMut(&'static str)| -> bool {
+        if let Some(reach) = options.reachable
+            && !reach(&g.object_T_gripper)
+        {
+            reject("unreachable");
+            return false;
+        }
+        if let Some(cam) = &options.camera {
+            let pre = g.object_T_gripper * Pose::translation(0.0, 0.0, -options.standoff);
+            if !marks_visible(gripper, &g.object_T_gripper, cam, &collider)
+                || !marks_visible(gripper, &pre, cam, &collider)
+            {
+                reject("marks_not_visible");
+                return false;
+            }
+        }
+        if let Some(arm) = &options.arm {
+            match arm.solve(&g.object_T_gripper, options.standoff) {
+                Ok(j) => g.joints = Some(j),
+                Err(reach::Unreachable::NearSingular) => {
+                    reject("near_singular");
+                    return false;
+                }
+                Err(_) => {
+                    reject("unreachable");
+                    return false;
+                }
+            }
+        }
+        true
+    };
+    let mut examined = vec![false; candidates.len()];
+    let mut selected: Vec<Candidate> = Vec::new();
     let mut seen_pairs = std::collections::BTreeSet::new();
-    let (mut first, mut rest): (Vec<Candidate>, Vec<Candidate>) = (Vec::new(), Vec::new());
-    for c in candidates {
-        let mut key = [c.grasp.contacts[0].face, c.grasp.contacts[1].face];
+    let pair_key = |g: &Grasp| {
+        let mut key = [g.contacts[0].face, g.contacts[1].face];
         key.sort_unstable();
-        if seen_pairs.insert(key) { first.push(c) } else { rest.push(c) }
+        key
+    };
+    // Pass 1: the best passing candidate of each face pair; pass 2: the best of the rest.
+    for pass in 0..2 {
+        for (i, cand) in candidates.iter_mut().enumerate() {
+            if selected.len() >= wanted {
+                break;
+            }
+            if examined[i] || (pass == 0 && seen_pairs.contains(&pair_key(&cand.grasp))) {
+                continue;
+            }
+            examined[i] = true;
+            if passes(&mut cand.grasp, &mut reject) {
+                seen_pairs.insert(pair_key(&cand.grasp));
+                selected.push(Candidate { grasp: cand.grasp.clone(), pre_score: cand.pre_score });
+            }
+        }
     }
-    first.extend(rest);
+    let unexamined = examined.iter().filter(|e| !**e).count();
     let mut grasps = Vec::new();
     let mut evaluations = 0;
     // Samples whose patches have the same corner sets (ψ and ψ + π; ψ + π/2 for square pads) share their
     // wrench set and hence ε: computed once (corners rounded to 1 nm).
     let mut cache: Vec<(Vec<i64>, f64)> = Vec::new();
-    for cand in first.into_iter().take(options.max_epsilon_evaluations.max(options.max_grasps)) {
+    for cand in selected {
         let mut g = cand.grasp;
         let mut key: Vec<i64> = Vec::with_capacity(24);
         for c in &g.contacts {
@@ -625,6 +707,7 @@ pub fn plan_grasps(
         skipped_filters: skipped,
         samples,
         epsilon_evaluations: evaluations,
+        unexamined,
         table,
     })
 }
@@ -677,6 +760,7 @@ pub fn evaluate_grasp(
     let cos_cone = options.friction.atan().cos();
     let (_, face_region) = coplanar_regions(object);
     let mut contacts = Vec::new();
+    let mut normal_angles = Vec::new();
     let mut in_cones = true;
     let mut ts = [0.0; 2];
     for (s, sign) in [(0usize, 1.0), (1, -1.0)] {
@@ -707,13 +791,23 @@ pub fn evaluate_grasp(
             }
         }
         let Some((f, t)) = best else {
-            return Ok(GraspEvaluation { epsilon: 0.0, in_friction_cones: false, opening: 0.0, contacts });
+            return Ok(GraspEvaluation {
+                epsilon: 0.0,
+                in_friction_cones: false,
+                opening: 0.0,
+                contacts,
+                normal_angles,
+            });
         };
         ts[s] = t;
         let n = object.face_normal(f);
-        if (-n).dot(&(-y * sign)) < cos_cone {
+        let squeeze = -y * sign;
+        let cos_angle = (-n).dot(&squeeze);
+        if cos_angle < cos_cone {
             in_cones = false;
         }
+        // atan2 of sine and cosine: accurate near 0, where acos loses half the digits.
+        normal_angles.push((-n).cross(&squeeze).norm().atan2(cos_angle));
         // Patch: the pad footprint clipped to the face (via its triangles), convex hull, lifted onto the face.
         let mut pts: Vec<P2> = Vec::new();
         for (tri, &tf) in object.triangles().iter().zip(object.triangle_faces()) {
@@ -750,7 +844,7 @@ pub fn evaluate_grasp(
     } else {
         0.0
     };
-    Ok(GraspEvaluation { epsilon, in_friction_cones: in_cones, opening, contacts })
+    Ok(GraspEvaluation { epsilon, in_friction_cones: in_cones, opening, contacts, normal_angles })
 }
 
 /// The quality of a grasp at a given pose ([`evaluate_grasp`]).
@@ -762,6 +856,9 @@ pub struct GraspEvaluation {
     pub in_friction_cones: bool,
     /// Distance between the contacted faces along the closing axis at the gripper's origin, metres.
     pub opening: f64,
-    /// The contacts found (up to 2).
+    /// The contacts found (up to 2): `contacts[0]` under the +y pad, `contacts[1]` under the −y pad.
     pub contacts: Vec<Contact>,
+    /// For each contact found, the angle between the face's inward normal and the pad's squeeze direction
+    /// (∓y), radians; inside the friction cone when at most atan μ.
+    pub normal_angles: Vec<f64>,
 }

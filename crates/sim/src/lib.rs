@@ -8,7 +8,9 @@
 pub mod batch;
 pub mod calibration;
 pub mod collision;
+pub mod goal;
 pub mod render;
 pub mod report;
 pub mod scenario;
 pub mod simulate;
+pub mod world;

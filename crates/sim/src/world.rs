@@ -1,0 +1,207 @@
+//! The simulated world of a scenario: the true and the modelled arm, the camera, the object, the grasp and
+//! the marks; the start pose, and the collision check of fingers and palm against the object and the table.
+
+use crate::collision::Obb;
+use crate::scenario::Scenario;
+use geometry::{Intrinsics, Point2, Point3, Pose, Vec3};
+use nalgebra::{Translation3, UnitQuaternion};
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use robot::Arm;
+use servo::project_marks;
+
+/// Penetrations deeper than this count as collisions (m).
+pub const CONTACT_TOLERANCE_M: f64 = 5e-4;
+
+/// Reasons a scenario cannot be simulated.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum SimError {
+    /// A value of the scenario is invalid (the message names the key).
+    #[error("{0}")]
+    BadScenario(String),
+    /// The scenario's geometry cannot be realised (unreachable pose, marks out of view at the start).
+    #[error("{0}")]
+    Infeasible(String),
+}
+
+/// The fixed parts of a simulated world, built from a scenario.
+#[derive(Debug, Clone)]
+pub struct World {
+    /// The simulated (true) arm.
+    pub true_arm: Arm,
+    /// The controller's model of the arm.
+    pub model_arm: Arm,
+    /// The camera in W.
+    pub base_T_camera: Pose,
+    /// Its inverse.
+    pub camera_T_base: Pose,
+    /// True intrinsics.
+    pub k_true: Intrinsics,
+    /// The controller's intrinsics.
+    pub k_guess: Intrinsics,
+    /// The object in W.
+    pub base_T_object: Pose,
+    /// The planned grasp in W.
+    pub base_T_grasp: Pose,
+    /// The pre-grasp in W.
+    pub base_T_pregrasp: Pose,
+    /// The marks in G.
+    pub marks: [Point3; 4],
+    /// The scenario.
+    pub scenario: Scenario,
+}
+
+impl World {
+    /// Builds the world of a scenario.
+    pub fn new(scenario: &Scenario) -> Result<Self, SimError> {
+        scenario.validate().map_err(SimError::BadScenario)?;
+        let a = &scenario.arm;
+        let model_arm = Arm::ur5e(a.tool_length_m);
+        let true_arm = model_arm.with_errors(a.link_length_error, a.joint_offset_error_deg.to_radians());
+        let base_T_camera = scenario.camera.base_T_camera().map_err(|e| SimError::BadScenario(e.into()))?;
+        let base_T_object = scenario.object.base_T_object();
+        let base_T_grasp = base_T_object * scenario.grasp.object_T_grasp();
+        let base_T_pregrasp =
+            base_T_grasp * Pose::translation(0.0, 0.0, -scenario.grasp.pre_grasp_distance_m);
+        Ok(Self {
+            true_arm,
+            model_arm,
+            camera_T_base: base_T_camera.inverse(),
+            base_T_camera,
+            k_true: scenario.camera.intrinsics.intrinsics(),
+            k_guess: scenario.camera.controller_intrinsics(),
+            base_T_object,
+            base_T_grasp,
+            base_T_pregrasp,
+            marks: scenario.gripper.marks().map_err(SimError::BadScenario)?,
+            scenario: scenario.clone(),
+        })
+    }
+
+    /// The deepest penetration of a finger or the palm into the object or the table (m), fingers open by
+    /// `opening` (m).
+    pub fn penetration(&self, base_T_gripper: &Pose, opening: f64) -> f64 {
+        let g = &self.scenario.gripper;
+        let [ft, fw, fl] = g.finger_m;
+        let zc = g.fingertip_m - fl / 2.0;
+        let half_f = Vec3::new(fw / 2.0, ft / 2.0, fl / 2.0);
+        let left = Obb::new(base_T_gripper, Vec3::new(0.0, opening / 2.0 + ft / 2.0, zc), half_f);
+        let right = Obb::new(base_T_gripper, Vec3::new(0.0, -opening / 2.0 - ft / 2.0, zc), half_f);
+        let [px, py, pz] = g.palm_m;
+        let palm = Obb::new(
+            base_T_gripper,
+            Vec3::new(0.0, 0.0, g.fingertip_m - fl - pz / 2.0),
+            Vec3::new(px / 2.0, py / 2.0, pz / 2.0),
+        );
+        let s = self.scenario.object.size_m;
+        let object =
+            Obb::new(&self.base_T_object, Vec3::zeros(), Vec3::new(s[0] / 2.0, s[1] / 2.0, s[2] / 2.0));
+        [left, right, palm].iter().map(|b| b.penetration(&object).max(b.below_table())).fold(0.0, f64::max)
+    }
+
+    /// The marks' true pixels at a gripper pose in W.
+    pub fn true_image(&self, base_T_gripper: &Pose) -> Option<[Point2; 4]> {
+        project_marks(&self.k_true, &(self.camera_T_base * base_T_gripper), &self.marks).ok()
+    }
+
+    /// The marks' centroid in G (m).
+    pub fn marks_centroid(&self) -> Point3 {
+        Point3::from(self.marks.iter().fold(Vec3::zeros(), |a, p| a + p.coords) / 4.0)
+    }
+
+    /// A start pose (W) from the scenario's `[start]` relative to the pre-grasp, with its joint angles.
+    pub fn start(&self, q_pre: &[f64; 6]) -> Result<[f64; 6], SimError> {
+        let st = &self.scenario.start;
+        if let Some(j) = st.joints_deg {
+            let q = j.map(f64::to_radians);
+            self.true_arm
+                .check_limits(&q)
+                .map_err(|e| SimError::Infeasible(format!("start.joints_deg: {e}")))?;
+            return Ok(q);
+        }
+        let c_T_pre = self.camera_T_base * self.base_T_pregrasp;
+        let c = (c_T_pre * self.marks_centroid()).coords;
+        let about = |w: Vec3| {
+            Pose::from_parts(Translation3::from(c), UnitQuaternion::from_scaled_axis(w))
+                * Pose::from(Translation3::from(-c))
+        };
+        let fixed = Pose::from(Translation3::from(Vec3::from(st.translation_m)))
+            * about(Vec3::from(st.rotation_deg.map(f64::to_radians)))
+            * about(Vec3::z() * st.about_optical_axis_deg.to_radians());
+        let mut rng = ChaCha8Rng::seed_from_u64(st.random_seed);
+        let mut last = String::new();
+        let tries = if st.random_max_rotation_deg > 0.0 { 1000 } else { 1 };
+        for _ in 0..tries {
+            let extra = if st.random_max_rotation_deg > 0.0 {
+                let axis = loop {
+                    let v = Vec3::new(
+                        rng.random_range(-1.0..1.0),
+                        rng.random_range(-1.0..1.0),
+                        rng.random_range(-1.0..1.0),
+                    );
+                    if v.norm() > 0.1 && v.norm() <= 1.0 {
+                        break v.normalize();
+                    }
+                };
+                let angle = rng.random_range(0.0..=st.random_max_rotation_deg).to_radians();
+                let m = st.random_max_translation_m;
+                let t =
+                    Vec3::new(rng.random_range(-m..=m), rng.random_range(-m..=m), rng.random_range(-m..=m));
+                Pose::from(Translation3::from(t)) * about(axis * angle)
+            } else {
+                Pose::identity()
+            };
+            let base_T_start = self.base_T_camera * extra * fixed * c_T_pre;
+            match self.feasible_start(&base_T_start, q_pre) {
+                Ok(q) => return Ok(q),
+                Err(e) => last = e,
+            }
+        }
+        Err(SimError::Infeasible(format!("start: {last}")))
+    }
+
+    fn feasible_start(&self, base_T_start: &Pose, q_pre: &[f64; 6]) -> Result<[f64; 6], String> {
+        let q = self
+            .true_arm
+            .inverse(base_T_start, q_pre)
+            .map_err(|e| format!("the start pose is not reachable ({e})"))?;
+        let s = self.true_image(base_T_start).ok_or("a mark is behind the camera at the start")?;
+        if s.iter().any(|p| !self.k_true.contains(p, 5.0)) {
+            return Err(format!(
+                "a mark is outside the image at the start ({:?})",
+                s.map(|p| (p.x.round(), p.y.round()))
+            ));
+        }
+        if self.penetration(base_T_start, self.scenario.gripper.opening_m) > CONTACT_TOLERANCE_M {
+            return Err("the gripper collides at the start".into());
+        }
+        Ok(q)
+    }
+
+    /// Closes the fingers (coupled, symmetric) at `base_T_gripper` until the first pad touches the object,
+    /// checking every millimetre of the stroke; returns the number of new collisions (`in_collision` carries
+    /// the contact state across calls), or the stop reason when the object is wider than the opening.
+    pub fn close_fingers(&self, base_T_gripper: &Pose, in_collision: &mut bool) -> Result<u32, &'static str> {
+        let sc = &self.scenario;
+        let gripper_T_object = base_T_gripper.inverse() * self.base_T_object;
+        let y = gripper_T_object.rotation.inverse() * Vec3::y();
+        let s = sc.object.size_m;
+        let half = (0..3).map(|i| s[i] / 2.0 * y[i].abs()).sum::<f64>();
+        let c = gripper_T_object.translation.vector.y;
+        let width = 2.0 * (c + half).abs().max((c - half).abs());
+        if width >= sc.gripper.opening_m {
+            return Err("object_wider_than_opening");
+        }
+        let mut collisions = 0;
+        let mut w = sc.gripper.opening_m;
+        while w > width {
+            w = (w - 1e-3).max(width);
+            let colliding = self.penetration(base_T_gripper, w) > CONTACT_TOLERANCE_M;
+            if colliding && !*in_collision {
+                collisions += 1;
+            }
+            *in_collision = colliding;
+        }
+        Ok(collisions)
+    }
+}

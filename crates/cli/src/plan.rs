@@ -3,8 +3,9 @@
 use crate::error::CliError;
 use crate::io::{print_json, read_json, read_text};
 use geometry::polyhedron::Polyhedron;
-use planning::{Gripper, PlanOptions, plan_grasps};
+use planning::{ArmView, CameraView, Gripper, PlanOptions, Table, plan_grasps};
 use serde::Serialize;
+use sim::scenario::Scenario;
 use std::collections::BTreeMap;
 
 /// Arguments of `servograsp plan`.
@@ -13,21 +14,44 @@ pub struct PlanArgs {
     /// Object model: a JSON file `{"vertices", "faces"}` (metres, faces counter-clockwise seen from outside),
     /// an OBJ file (`.obj`), `-` for JSON on standard input, or `builtin:NAME` (box, l-block, house, wedge,
     /// u-block).
+    /// Required without `--scenario`; with it the scenario gives the object.
     #[arg(long)]
-    pub object: String,
+    pub object: Option<String>,
     /// Gripper model (JSON, see docs/planning.md); the built-in default gripper when absent.
     #[arg(long)]
     pub gripper: Option<String>,
     /// Coulomb friction coefficient at the pads.
     #[arg(long, default_value_t = 0.5)]
     pub friction: f64,
+    /// Scenario (TOML, the simulator's format): the object placed as it says, its gripper (unless
+    /// `--gripper`), and the arm-reachability and mark-visibility filters.
+    #[arg(long)]
+    pub scenario: Option<String>,
+    /// With a scenario: the smallest distance between two marks' images (px).
+    #[arg(long, default_value_t = 20.0)]
+    pub min_mark_separation: f64,
+    /// With a scenario: the smallest distance of a mark's image to the image border (px).
+    #[arg(long, default_value_t = 10.0)]
+    pub border_margin: f64,
 }
+
+/// Smallest distance of every joint to its limits at the grasp and the pre-grasp, with a scenario (deg).
+const JOINT_MARGIN_DEG: f64 = 5.0;
+
+/// Lowest height above the table of the arm's elbow, wrists and flange (DH frame origins), with a scenario (m).
+const MIN_JOINT_HEIGHT_M: f64 = 0.05;
 
 #[derive(Serialize)]
 struct ContactOut {
     face: usize,
     normal: [f64; 3],
     patch: Vec<[f64; 3]>,
+}
+
+#[derive(Serialize)]
+struct JointsOut {
+    pregrasp_rad: [f64; 6],
+    grasp_rad: [f64; 6],
 }
 
 #[derive(Serialize)]
@@ -39,7 +63,18 @@ struct GraspOut {
     margin: f64,
     com_distance: f64,
     approach_tilt: f64,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    joints: Option<JointsOut>,
     contacts: Vec<ContactOut>,
+}
+
+#[derive(Serialize)]
+struct ScenarioOut {
+    name: String,
+    base_T_object: [[f64; 4]; 4],
+    standoff: f64,
+    min_mark_separation: f64,
+    border_margin: f64,
 }
 
 #[derive(Serialize)]
@@ -56,6 +91,9 @@ struct PlanOut {
     table: TableOut,
     samples: usize,
     epsilon_evaluations: usize,
+    unexamined: usize,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    scenario: Option<ScenarioOut>,
 }
 
 fn load_object(spec: &str) -> Result<Polyhedron, CliError> {
@@ -71,6 +109,38 @@ fn load_object(spec: &str) -> Result<Polyhedron, CliError> {
     }
 }
 
+/// The scenario's object (object frame, metres): its box, centred on the object frame's origin.
+fn scenario_object(sc: &Scenario) -> Result<Polyhedron, CliError> {
+    let [x, y, z] = sc.object.size_m.map(|v| 0.5 * v);
+    // A prism over the (x, z) rectangle, extruded ±y/2: the box of `ObjectSpec::size_m` centred on the origin.
+    Polyhedron::prism(&[[-x, -z], [x, -z], [x, z], [-x, z]], 2.0 * y)
+        .map_err(|e| CliError::field("object.size_m", e))
+}
+
+/// The scenario's gripper as the planner's model: the simulator's fingers are rigid boxes `finger_m`
+/// (thickness along y, width along x, length along z) reaching `fingertip_m` beyond G, the palm `palm_m` right
+/// behind them; the pads are taken as the fingers' inner faces (no separate pad, no compliance).
+fn scenario_gripper(sc: &Scenario) -> Result<Gripper, CliError> {
+    let g = &sc.gripper;
+    let [ft, fw, fl] = g.finger_m;
+    let marks = g.marks().map_err(CliError::BadInput)?;
+    let gripper = Gripper {
+        opening_min: 0.0,
+        opening_max: g.opening_m,
+        pad_width: fw,
+        pad_height: 2.0 * g.fingertip_m,
+        pad_thickness: 0.0,
+        pad_compliance: 0.0,
+        finger_width: fw,
+        finger_thickness: ft,
+        finger_length: fl,
+        palm_size: g.palm_m,
+        marks: marks.map(|p| [p.x, p.y, p.z]),
+    };
+    gripper.validate().map_err(|e| CliError::field("scenario gripper", e))?;
+    Ok(gripper)
+}
+
 /// Runs `servograsp plan`: prints the grasps best first; exit code 3 when none is feasible.
 pub fn run(args: PlanArgs) -> Result<(), CliError> {
     if !(args.friction.is_finite() && args.friction > 0.0) {
@@ -79,16 +149,74 @@ pub fn run(args: PlanArgs) -> Result<(), CliError> {
             format!("must be a positive number, got {}", args.friction),
         ));
     }
-    let object = load_object(&args.object)?;
-    let gripper = match &args.gripper {
+    let scenario = match &args.scenario {
         Some(path) => {
+            let text = read_text(path)?;
+            Some(
+                Scenario::from_toml(&text)
+                    .map_err(|e| CliError::BadInput(format!("scenario `{path}`: {e}")))?,
+            )
+        }
+        None => None,
+    };
+    let object = match (&args.object, &scenario) {
+        (Some(_), Some(_)) => {
+            return Err(CliError::field(
+                "--object",
+                "cannot be combined with --scenario (it gives the object)",
+            ));
+        }
+        (Some(spec), None) => load_object(spec)?,
+        (None, Some(sc)) => scenario_object(sc)?,
+        (None, None) => return Err(CliError::field("--object", "required (or give --scenario)")),
+    };
+    let gripper = match (&args.gripper, &scenario) {
+        (Some(path), _) => {
             let g: Gripper = read_json(path)?;
             g.validate().map_err(|e| CliError::field("--gripper", e))?;
             g
         }
-        None => Gripper::default(),
+        (None, Some(sc)) => scenario_gripper(sc)?,
+        (None, None) => Gripper::default(),
     };
-    let options = PlanOptions { friction: args.friction, ..PlanOptions::default() };
+    let mut options = PlanOptions { friction: args.friction, ..PlanOptions::default() };
+    let mut scenario_out = None;
+    if let Some(sc) = &scenario {
+        for (name, v) in
+            [("--min-mark-separation", args.min_mark_separation), ("--border-margin", args.border_margin)]
+        {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(CliError::field(name, format!("must be a finite number >= 0, got {v}")));
+            }
+        }
+        // The simulator's world: its true arm (the one whose inverse kinematics it checks before servoing),
+        // the camera and the object in the base frame W, the table top at z = 0 of W.
+        let world = sim::world::World::new(sc).map_err(|e| CliError::BadInput(format!("scenario: {e}")))?;
+        options.arm = Some(ArmView {
+            arm: world.true_arm.clone(),
+            base_T_object: world.base_T_object,
+            seed: sc.arm.seed_joints_deg.map(f64::to_radians),
+            joint_margin: JOINT_MARGIN_DEG.to_radians(),
+            min_singular_value: sc.arm.singular_threshold,
+            min_joint_height: MIN_JOINT_HEIGHT_M,
+        });
+        options.camera = Some(CameraView::from_base(
+            world.k_true,
+            &world.base_T_camera,
+            &world.base_T_object,
+            args.min_mark_separation,
+            args.border_margin,
+        ));
+        options.table = Some(Table::base_plane(&world.base_T_object));
+        options.standoff = sc.grasp.pre_grasp_distance_m;
+        scenario_out = Some(ScenarioOut {
+            name: sc.name.clone(),
+            base_T_object: geometry::se3::to_rows(&world.base_T_object),
+            standoff: options.standoff,
+            min_mark_separation: args.min_mark_separation,
+            border_margin: args.border_margin,
+        });
+    }
     let plan = plan_grasps(&object, &gripper, &options).map_err(|e| CliError::BadInput(e.to_string()))?;
     let v3 = |v: &geometry::Vec3| [v.x, v.y, v.z];
     let out = PlanOut {
@@ -103,6 +231,7 @@ pub fn run(args: PlanArgs) -> Result<(), CliError> {
                 margin: g.margin,
                 com_distance: g.com_distance,
                 approach_tilt: g.approach_tilt,
+                joints: g.joints.map(|j| JointsOut { pregrasp_rad: j.pregrasp, grasp_rad: j.grasp }),
                 contacts: g
                     .contacts
                     .iter()
@@ -119,6 +248,8 @@ pub fn run(args: PlanArgs) -> Result<(), CliError> {
         table: TableOut { normal: v3(&plan.table.normal), offset: plan.table.offset },
         samples: plan.samples,
         epsilon_evaluations: plan.epsilon_evaluations,
+        unexamined: plan.unexamined,
+        scenario: scenario_out,
     };
     print_json(&out)?;
     if plan.grasps.is_empty() {

@@ -636,6 +636,10 @@ pub fn plan_grasps(
                     reject("near_singular");
                     return false;
                 }
+                Err(reach::Unreachable::JointBelowTable) => {
+                    reject("arm_below_table");
+                    return false;
+                }
                 Err(_) => {
                     reject("unreachable");
                     return false;

@@ -7,7 +7,7 @@
 //! value of the arm's body Jacobian at both must be at least `min_singular_value` (the servo's damped least
 //! squares starts damping below its singular threshold). A cheap necessary condition is tried first: no DH link
 //! can move the origin by more than `√(a² + d²)`, so a pose farther from the base than the sum of those and the
-//! tool offset is unreachable whatever the joints.
+//! tool offset is unreachable whatever the joints. Optionally, the arm's joints must stay above the table.
 
 use geometry::Pose;
 use robot::Arm;
@@ -26,6 +26,11 @@ pub struct ArmView {
     pub joint_margin: f64,
     /// Smallest singular value of the body Jacobian at both solutions (0 disables the test).
     pub min_singular_value: f64,
+    /// Lowest height above the base plane `z = 0` (the table top in the simulator) allowed for the origins of
+    /// the DH frames after the shoulder (elbow, wrists, flange) at both solutions (m); `f64::NEG_INFINITY`
+    /// disables the test. It rejects the kinematically valid "shoulder flipped" solutions that put the upper arm
+    /// through the table, which the inverse kinematics finds from some seeds.
+    pub min_joint_height: f64,
 }
 
 /// Joint solutions of a reachable grasp (rad, each in (−π, π]).
@@ -46,6 +51,8 @@ pub enum Unreachable {
     NoSolution,
     /// A solution exists but the Jacobian's smallest singular value is below the threshold.
     NearSingular,
+    /// A solution exists but an arm joint is below the allowed height (through the table).
+    JointBelowTable,
 }
 
 impl ArmView {
@@ -73,6 +80,13 @@ impl ArmView {
             if !inside {
                 return Err(Unreachable::NoSolution);
             }
+            let mut frame = Pose::identity();
+            for (k, (l, &qk)) in self.arm.links.iter().zip(q.iter()).enumerate() {
+                frame *= l.transform(qk);
+                if k >= 1 && frame.translation.vector.z < self.min_joint_height {
+                    return Err(Unreachable::JointBelowTable);
+                }
+            }
             if self.min_singular_value > 0.0 {
                 let s = self.arm.jacobian_gripper(q).singular_values().min();
                 if s.is_nan() || s < self.min_singular_value {
@@ -96,6 +110,9 @@ impl ArmView {
         }
         if !(self.joint_margin.is_finite() && self.joint_margin >= 0.0) {
             return Err("joint_margin must be a finite angle >= 0");
+        }
+        if self.min_joint_height.is_nan() || self.min_joint_height == f64::INFINITY {
+            return Err("min_joint_height must be a number below +infinity");
         }
         if !(self.min_singular_value.is_finite() && self.min_singular_value >= 0.0) {
             return Err("min_singular_value must be finite and >= 0");

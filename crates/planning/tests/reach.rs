@@ -14,6 +14,7 @@ fn arm_view(base_T_object: Pose) -> ArmView {
         seed: [0.0, -90.0, 90.0, -90.0, -90.0, 0.0].map(f64::to_radians),
         joint_margin: 5f64.to_radians(),
         min_singular_value: 0.02,
+        min_joint_height: 0.05,
     }
 }
 

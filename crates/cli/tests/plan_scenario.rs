@@ -1,0 +1,94 @@
+//! Integration tests of `servograsp plan --scenario`: the object placed as the scenario says, the arm and
+//! camera filters applied.
+
+use std::process::{Command, Output};
+
+fn run(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_servograsp")).arg("plan").args(args).output().expect("the binary runs")
+}
+
+fn tmp(name: &str, text: &str) -> String {
+    let dir = std::env::temp_dir().join(format!("servograsp-plan-scenario-test-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let p = dir.join(name);
+    std::fs::write(&p, text).unwrap();
+    p.to_string_lossy().into_owned()
+}
+
+fn assert_bad_input(out: &Output, needle: &str) {
+    assert_eq!(out.status.code(), Some(2), "stderr: {}", String::from_utf8_lossy(&out.stderr));
+    assert!(out.stdout.is_empty());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(err.trim_end().lines().count(), 1, "{err}");
+    assert!(err.contains(needle), "{err}");
+}
+
+fn rows(v: &serde_json::Value) -> [[f64; 4]; 4] {
+    serde_json::from_value(v.clone()).unwrap()
+}
+
+fn joints(v: &serde_json::Value) -> [f64; 6] {
+    serde_json::from_value(v.clone()).unwrap()
+}
+
+#[test]
+fn a_scenario_applies_the_arm_and_camera_filters() {
+    let text = "[object]\nposition_m = [0.5, 0.05]\nyaw_deg = 30.0\n";
+    let out = run(&["--scenario", &tmp("s.toml", text)]);
+    assert_eq!(out.status.code(), Some(0), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert!(v["skipped_filters"].as_array().unwrap().is_empty(), "{}", v["skipped_filters"]);
+    let scenario = sim::scenario::Scenario::from_toml(text).unwrap();
+    let base_T_object = geometry::se3::from_rows(&rows(&v["scenario"]["base_T_object"])).unwrap();
+    let (dr, dt) = geometry::se3::distance(&base_T_object, &scenario.object.base_T_object());
+    assert!(dr < 1e-12 && dt < 1e-12);
+    let arm = robot::Arm::ur5e(scenario.arm.tool_length_m);
+    let base_T_camera = scenario.camera.base_T_camera().unwrap();
+    let k = scenario.camera.intrinsics.intrinsics();
+    let marks = scenario.gripper.marks().unwrap();
+    let grasps = v["grasps"].as_array().unwrap();
+    assert!(!grasps.is_empty());
+    for g in grasps {
+        let d = geometry::se3::from_rows(&rows(&g["object_T_gripper"])).unwrap();
+        let base_T_grasp = base_T_object * d;
+        let base_T_pre = base_T_grasp * geometry::Pose::translation(0.0, 0.0, -0.1);
+        // Independent checks: the joints reproduce the grasp and the pre-grasp; the marks are in the image.
+        for (q, target) in [
+            (joints(&g["joints"]["grasp_rad"]), base_T_grasp),
+            (joints(&g["joints"]["pregrasp_rad"]), base_T_pre),
+        ] {
+            let (dr, dt) = geometry::se3::distance(&arm.forward(&q), &target);
+            assert!(dr < 1e-8 && dt < 1e-8, "{dr} {dt}");
+            for b in &marks {
+                let px = k.project(&(base_T_camera.inverse() * target * b)).unwrap();
+                assert!(k.contains(&px, 10.0), "{px:?}");
+            }
+        }
+        // Nothing below the table top: the gripper origin is above it.
+        assert!(base_T_grasp.translation.vector.z > 0.0);
+    }
+}
+
+#[test]
+fn an_object_out_of_reach_exits_3_with_the_counts() {
+    // The object 2 m from the base, the camera above it: the marks are seen, the arm cannot reach.
+    let text = "[object]\nposition_m = [2.0, 0.0]\n[camera]\nposition_m = [2.0, -0.2, 0.8]\nlook_at_m = [2.0, 0.0, 0.03]\n";
+    let out = run(&["--scenario", &tmp("far.toml", text)]);
+    assert_eq!(out.status.code(), Some(3), "{}", String::from_utf8_lossy(&out.stderr));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("no feasible grasp") && err.contains("unreachable"), "{err}");
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert!(v["grasps"].as_array().unwrap().is_empty());
+    assert!(v["rejected"]["unreachable"].as_u64().unwrap() > 0);
+    assert_eq!(v["unexamined"], 0);
+}
+
+#[test]
+fn bad_scenario_inputs_exit_2_with_one_line() {
+    let ok = tmp("ok.toml", "");
+    assert_bad_input(&run(&["--scenario", &ok, "--object", "builtin:box"]), "--object");
+    assert_bad_input(&run(&[]), "--object");
+    assert_bad_input(&run(&["--scenario", &tmp("typo.toml", "[object]\nsize = [0.1, 0.1, 0.1]\n")]), "size");
+    assert_bad_input(&run(&["--scenario", "/nonexistent/s.toml"]), "cannot read");
+    assert_bad_input(&run(&["--scenario", &ok, "--border-margin=-3"]), "--border-margin");
+}

@@ -1,7 +1,13 @@
-//! A simple collision check: oriented boxes (separating-axis test) for the fingers, the palm and the
-//! object, and the table plane `z = 0` of W.
+//! Collision checks: oriented boxes (the fingers and the palm) against the table plane `z = 0` of W, against
+//! each other (separating-axis test) and against the polyhedral object (parry3d's contact query on the
+//! object's triangle mesh, plus an inside test for a box buried in it).
 
+use geometry::polyhedron::Polyhedron;
 use geometry::{Mat3, Point3, Pose, Vec3};
+use nalgebra::{Rotation3, UnitQuaternion};
+use parry3d_f64::math::Pose as GPose;
+use parry3d_f64::shape::{Cuboid, TriMesh};
+use planning::collision::to_parry_pose;
 
 /// An oriented box: centre and axes in W, half extents (m).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -72,10 +78,55 @@ impl Obb {
     }
 }
 
+/// The polyhedral object placed in W, for penetration queries.
+#[derive(Debug, Clone)]
+pub struct ObjectCollider {
+    object: Polyhedron,
+    mesh: TriMesh,
+    object_T_base: Pose,
+}
+
+impl ObjectCollider {
+    /// The collider of a (validated) polyhedron at `base_T_object`.
+    pub fn new(object: &Polyhedron, base_T_object: &Pose) -> Self {
+        let gv = |v: &Point3| parry3d_f64::math::Vector::new(v.x, v.y, v.z);
+        let vertices = object.vertices().iter().map(gv).collect();
+        let indices = object.triangles().iter().map(|t| [t[0] as u32, t[1] as u32, t[2] as u32]).collect();
+        let mesh =
+            TriMesh::new(vertices, indices).expect("a validated polyhedron gives a valid triangle mesh");
+        Self { object: object.clone(), mesh, object_T_base: base_T_object.inverse() }
+    }
+
+    /// The penetration depth of a box into the object (m): the deepest contact with the object's surface,
+    /// or the box's smallest half extent when its centre lies inside the object with no surface contact;
+    /// 0 when apart or touching.
+    pub fn penetration(&self, b: &Obb) -> f64 {
+        let rotation = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(b.axes));
+        let object_T_box = self.object_T_base * Pose::from_parts(b.centre.into(), rotation);
+        let cuboid = Cuboid::new(parry3d_f64::math::Vector::new(b.half.x, b.half.y, b.half.z));
+        let contact = parry3d_f64::query::contact(
+            &to_parry_pose(&object_T_box),
+            &cuboid,
+            &GPose::IDENTITY,
+            &self.mesh,
+            0.0,
+        );
+        match contact {
+            Ok(Some(c)) if c.dist < 0.0 => -c.dist,
+            Ok(Some(_)) => 0.0,
+            // No surface contact: either apart, or buried (centre inside).
+            Ok(None) | Err(_) => {
+                let centre = Point3::from(object_T_box.translation.vector);
+                if self.object.contains_point(&centre) { b.half.min() } else { 0.0 }
+            }
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
-    use nalgebra::{Translation3, UnitQuaternion};
+    use nalgebra::Translation3;
 
     #[test]
     fn boxes_overlap_touch_and_separate() {
@@ -93,5 +144,32 @@ mod tests {
         assert!((a.penetration(&d) - (0.1 + 0.1 * 2f64.sqrt() - 0.22)).abs() < 1e-9);
         let low = Obb::new(&Pose::translation(0.0, 0.0, 0.05), Vec3::zeros(), Vec3::new(0.1, 0.1, 0.1));
         assert!((low.below_table() - 0.05).abs() < 1e-12);
+    }
+
+    #[test]
+    fn the_object_collider_agrees_with_the_box_test_on_a_cuboid() {
+        // A 0.2 m cube at a random-ish pose, probed by boxes at several offsets: the mesh contact depth equals
+        // the separating-axis depth of the two boxes for shallow penetrations.
+        let base_T_object = Pose::from_parts(
+            Translation3::new(0.3, -0.1, 0.1),
+            UnitQuaternion::from_euler_angles(0.1, -0.2, 0.7),
+        );
+        let cube = Polyhedron::prism(&[[-0.1, -0.1], [0.1, -0.1], [0.1, 0.1], [-0.1, 0.1]], 0.2).unwrap();
+        let collider = ObjectCollider::new(&cube, &base_T_object);
+        let object_box = Obb::new(&base_T_object, Vec3::zeros(), Vec3::repeat(0.1));
+        for (i, gap) in [-0.004, -0.002, -0.0005, 0.001, 0.01].into_iter().enumerate() {
+            let probe_pose = base_T_object
+                * Pose::from_parts(
+                    Translation3::new(0.1 + 0.02 + gap, 0.01 * i as f64, -0.02),
+                    UnitQuaternion::from_euler_angles(0.0, 0.0, 0.05 * i as f64),
+                );
+            let probe = Obb::new(&probe_pose, Vec3::zeros(), Vec3::new(0.02, 0.03, 0.01));
+            let expected = probe.penetration(&object_box);
+            let got = collider.penetration(&probe);
+            assert!((got - expected).abs() < 1e-6, "gap {gap}: mesh {got} vs boxes {expected}");
+        }
+        // A small box buried inside the cube.
+        let inside = Obb::new(&base_T_object, Vec3::new(0.01, 0.0, 0.0), Vec3::repeat(0.01));
+        assert!(collider.penetration(&inside) >= 0.01 - 1e-12);
     }
 }

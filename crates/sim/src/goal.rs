@@ -86,7 +86,8 @@ fn aligned_goals(
     let sc = &world.scenario;
     let sigma = sc.grasp.object_point_noise_px;
     let onoise = Normal::new(0.0, sigma.max(1e-300)).map_err(|e| SimError::BadScenario(e.to_string()))?;
-    let object_points: Vec<Point3> = sc.object.points().into_iter().take(sc.grasp.object_points).collect();
+    let object_points: Vec<Point3> =
+        sc.object.points(&world.object).into_iter().take(sc.grasp.object_points).collect();
     let camera_T_object = world.camera_T_base * world.base_T_object;
     let image_points: Vec<Option<Point2>> = object_points
         .iter()

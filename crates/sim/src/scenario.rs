@@ -5,6 +5,7 @@
 //! Frames: W is the arm's base, on the table top (`z = 0`, z up); C the fixed camera; O the object;
 //! G the gripper (z along the approach, y along the closing direction, origin between the finger pads).
 
+use geometry::polyhedron::Polyhedron;
 use geometry::{Intrinsics, Mat3, Point3, Pose, Vec3};
 use nalgebra::{Translation3, UnitQuaternion};
 use servo::ServoConfig;
@@ -194,13 +195,20 @@ impl CameraSpec {
     }
 }
 
-/// The object: a box standing on the table.
+/// The object: a polyhedron standing on the table (`z = 0` of W) with its lowest vertex, turned by `yaw_deg`
+/// about the vertical.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ObjectSpec {
-    /// Box size along the object's x, y, z (m).
+    /// The shape: `"cuboid"` (a box of `size_m`, its frame O at its centre) or a built-in polyhedron
+    /// (`"box"`, `"l-block"`, `"house"`, `"wedge"`, `"u-block"`; see `geometry::polyhedron`), unless `model`
+    /// is given.
+    pub shape: String,
+    /// A model file (JSON `{"vertices", "faces"}` or OBJ, metres, object frame); overrides `shape`.
+    pub model: Option<String>,
+    /// Cuboid size along the object's x, y, z (m); only for `shape = "cuboid"`.
     pub size_m: [f64; 3],
-    /// Position of the box's footprint centre on the table, in W (m).
+    /// Position of the object's frame origin projected on the table, in W (m).
     pub position_m: [f64; 2],
     /// Rotation about the vertical (deg).
     pub yaw_deg: f64,
@@ -208,13 +216,56 @@ pub struct ObjectSpec {
 
 impl Default for ObjectSpec {
     fn default() -> Self {
-        Self { size_m: [0.04, 0.05, 0.06], position_m: [0.45, 0.1], yaw_deg: 0.0 }
+        Self {
+            shape: "cuboid".into(),
+            model: None,
+            size_m: [0.04, 0.05, 0.06],
+            position_m: [0.45, 0.1],
+            yaw_deg: 0.0,
+        }
     }
 }
 
 impl ObjectSpec {
-    /// The box's 8 corners (the first five with no four coplanar) then its 12 edge midpoints, in O (m).
-    pub fn points(&self) -> Vec<Point3> {
+    /// The object's polyhedron (object frame O, metres); the error names the key.
+    pub fn polyhedron(&self) -> Result<Polyhedron, String> {
+        if let Some(path) = &self.model {
+            let text = std::fs::read_to_string(path)
+                .map_err(|e| format!("object.model: cannot read `{path}`: {e}"))?;
+            let parsed = if path.to_ascii_lowercase().ends_with(".obj") {
+                Polyhedron::from_obj_str(&text)
+            } else {
+                Polyhedron::from_json_str(&text)
+            };
+            return parsed.map_err(|e| format!("object.model: `{path}`: {e}"));
+        }
+        if self.shape == "cuboid" {
+            if self.size_m.iter().any(|v| !v.is_finite() || *v <= 0.0) {
+                return Err("object.size_m: sizes must be positive".into());
+            }
+            let [x, y, z] = self.size_m.map(|v| v / 2.0);
+            let profile = [[-x, -z], [x, -z], [x, z], [-x, z]];
+            return Polyhedron::prism(&profile, 2.0 * y).map_err(|e| format!("object.size_m: {e}"));
+        }
+        Polyhedron::builtin(&self.shape).map_err(|_| {
+            format!(
+                "object.shape: unknown shape `{}`; use \"cuboid\", one of {}, or give object.model",
+                self.shape,
+                geometry::polyhedron::BUILTIN_NAMES.map(|n| format!("\"{n}\"")).join(", ")
+            )
+        })
+    }
+
+    /// The object's points seen by the alignment, in O (m): for a cuboid its 8 corners (the first five with
+    /// no four coplanar) then its 12 edge midpoints; otherwise the polyhedron's vertices then its edges'
+    /// midpoints.
+    pub fn points(&self, object: &Polyhedron) -> Vec<Point3> {
+        if self.shape != "cuboid" || self.model.is_some() {
+            let v = object.vertices();
+            let mut out = v.to_vec();
+            out.extend(object.edges().iter().map(|&[a, b]| Point3::from((v[a].coords + v[b].coords) / 2.0)));
+            return out;
+        }
         let h = Vec3::from(self.size_m) / 2.0;
         // Corners in an order whose first five have no four coplanar (a projective basis for n ≥ 6).
         let mut out: Vec<Point3> = [0usize, 3, 5, 6, 7, 1, 2, 4]
@@ -235,10 +286,12 @@ impl ObjectSpec {
         out
     }
 
-    /// `base_T_object`: the object frame O at the box's centre.
-    pub fn base_T_object(&self) -> Pose {
+    /// `base_T_object`: O turned by `yaw_deg` about the vertical, its origin above `position_m`, lifted so
+    /// that the object's lowest vertex touches the table.
+    pub fn base_T_object(&self, object: &Polyhedron) -> Pose {
+        let z_min = object.vertices().iter().map(|v| v.z).fold(f64::INFINITY, f64::min);
         Pose::from_parts(
-            Translation3::new(self.position_m[0], self.position_m[1], self.size_m[2] / 2.0),
+            Translation3::new(self.position_m[0], self.position_m[1], -z_min),
             UnitQuaternion::from_axis_angle(&Vec3::z_axis(), self.yaw_deg.to_radians()),
         )
     }
@@ -433,12 +486,14 @@ impl Scenario {
         if !(0.0..1.0).contains(&self.camera.drop_rate) {
             return Err(format!("camera.drop_rate: must be in [0, 1), got {}", self.camera.drop_rate));
         }
-        if self.object.size_m.iter().any(|v| !v.is_finite() || *v <= 0.0) {
-            return Err("object.size_m: sizes must be positive".into());
-        }
+        let object = self.object.polyhedron()?;
         self.gripper.marks()?;
-        if !(6..=20).contains(&self.grasp.object_points) {
-            return Err(format!("grasp.object_points: must be 6 to 20, got {}", self.grasp.object_points));
+        let available = self.object.points(&object).len().min(20);
+        if !(6..=available).contains(&self.grasp.object_points) {
+            return Err(format!(
+                "grasp.object_points: must be 6 to {available} for this object, got {}",
+                self.grasp.object_points
+            ));
         }
         fin("grasp.object_point_noise_px", self.grasp.object_point_noise_px, 0.0)?;
         self.servo.validate().map_err(|k| format!("servo.{k}: invalid value"))?;
@@ -458,6 +513,27 @@ mod tests {
         assert!(e.contains("exact"), "{e}");
         let e = Scenario::from_toml("[camera]\nnoise_px = -1.0\n").unwrap_err();
         assert!(e.contains("camera.noise_px"), "{e}");
+    }
+
+    #[test]
+    fn objects_are_cuboids_builtins_or_model_files() {
+        let e = Scenario::from_toml("[object]\nshape = \"hose\"\n").unwrap_err();
+        assert!(e.contains("object.shape") && e.contains("house"), "{e}");
+        let e = Scenario::from_toml("[object]\nmodel = \"/nonexistent/model.json\"\n").unwrap_err();
+        assert!(e.contains("object.model"), "{e}");
+        let s = Scenario::from_toml("[object]\nshape = \"u-block\"\n").unwrap();
+        let object = s.object.polyhedron().unwrap();
+        // Standing on the table: its lowest vertex at z = 0 of W.
+        let base_T_object = s.object.base_T_object(&object);
+        let z_min = object.vertices().iter().map(|v| (base_T_object * v).z).fold(f64::INFINITY, f64::min);
+        assert!(z_min.abs() < 1e-12);
+        assert_eq!(s.object.points(&object).len(), object.vertices().len() + object.edges().len());
+        // The default cuboid is centred on its frame, with the basis-friendly point order.
+        let c = ObjectSpec::default();
+        let cube = c.polyhedron().unwrap();
+        assert!((cube.volume() - 0.04 * 0.05 * 0.06).abs() < 1e-12);
+        assert!((c.base_T_object(&cube).translation.z - 0.03).abs() < 1e-12);
+        assert_eq!(c.points(&cube).len(), 20);
     }
 
     #[test]

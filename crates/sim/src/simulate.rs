@@ -228,7 +228,7 @@ pub fn run(scenario: &Scenario, mode: Option<JacobianMode>) -> Result<Outcome, S
     if converged {
         phase = 3;
         match world.close_fingers(&base_T_g, &mut in_collision) {
-            Ok(n) => collisions += n,
+            Ok((_width, n)) => collisions += n,
             Err(reason) => {
                 stop_reason = reason.into();
                 converged = false;

@@ -1,8 +1,9 @@
 //! The simulated world of a scenario: the true and the modelled arm, the camera, the object, the grasp and
 //! the marks; the start pose, and the collision check of fingers and palm against the object and the table.
 
-use crate::collision::Obb;
+use crate::collision::{Obb, ObjectCollider};
 use crate::scenario::Scenario;
+use geometry::polyhedron::Polyhedron;
 use geometry::{Intrinsics, Point2, Point3, Pose, Vec3};
 use nalgebra::{Translation3, UnitQuaternion};
 use rand::{RngExt, SeedableRng};
@@ -39,6 +40,10 @@ pub struct World {
     pub k_true: Intrinsics,
     /// The controller's intrinsics.
     pub k_guess: Intrinsics,
+    /// The object's polyhedron (O, m).
+    pub object: Polyhedron,
+    /// The object placed in W, for collision queries.
+    pub collider: ObjectCollider,
     /// The object in W.
     pub base_T_object: Pose,
     /// The planned grasp in W.
@@ -59,7 +64,8 @@ impl World {
         let model_arm = Arm::ur5e(a.tool_length_m);
         let true_arm = model_arm.with_errors(a.link_length_error, a.joint_offset_error_deg.to_radians());
         let base_T_camera = scenario.camera.base_T_camera().map_err(|e| SimError::BadScenario(e.into()))?;
-        let base_T_object = scenario.object.base_T_object();
+        let object = scenario.object.polyhedron().map_err(SimError::BadScenario)?;
+        let base_T_object = scenario.object.base_T_object(&object);
         let base_T_grasp = base_T_object * scenario.grasp.object_T_grasp();
         let base_T_pregrasp =
             base_T_grasp * Pose::translation(0.0, 0.0, -scenario.grasp.pre_grasp_distance_m);
@@ -70,6 +76,8 @@ impl World {
             base_T_camera,
             k_true: scenario.camera.intrinsics.intrinsics(),
             k_guess: scenario.camera.controller_intrinsics(),
+            collider: ObjectCollider::new(&object, &base_T_object),
+            object,
             base_T_object,
             base_T_grasp,
             base_T_pregrasp,
@@ -78,9 +86,9 @@ impl World {
         })
     }
 
-    /// The deepest penetration of a finger or the palm into the object or the table (m), fingers open by
-    /// `opening` (m).
-    pub fn penetration(&self, base_T_gripper: &Pose, opening: f64) -> f64 {
+    /// The two fingers and the palm as boxes in W, fingers open by `opening` (m): `[+y finger, −y finger,
+    /// palm]`.
+    pub fn gripper_boxes(&self, base_T_gripper: &Pose, opening: f64) -> [Obb; 3] {
         let g = &self.scenario.gripper;
         let [ft, fw, fl] = g.finger_m;
         let zc = g.fingertip_m - fl / 2.0;
@@ -93,10 +101,16 @@ impl World {
             Vec3::new(0.0, 0.0, g.fingertip_m - fl - pz / 2.0),
             Vec3::new(px / 2.0, py / 2.0, pz / 2.0),
         );
-        let s = self.scenario.object.size_m;
-        let object =
-            Obb::new(&self.base_T_object, Vec3::zeros(), Vec3::new(s[0] / 2.0, s[1] / 2.0, s[2] / 2.0));
-        [left, right, palm].iter().map(|b| b.penetration(&object).max(b.below_table())).fold(0.0, f64::max)
+        [left, right, palm]
+    }
+
+    /// The deepest penetration of a finger or the palm into the object or the table (m), fingers open by
+    /// `opening` (m).
+    pub fn penetration(&self, base_T_gripper: &Pose, opening: f64) -> f64 {
+        self.gripper_boxes(base_T_gripper, opening)
+            .iter()
+            .map(|b| self.collider.penetration(b).max(b.below_table()))
+            .fold(0.0, f64::max)
     }
 
     /// The marks' true pixels at a gripper pose in W.
@@ -178,30 +192,46 @@ impl World {
         Ok(q)
     }
 
-    /// Closes the fingers (coupled, symmetric) at `base_T_gripper` until the first pad touches the object,
-    /// checking every millimetre of the stroke; returns the number of new collisions (`in_collision` carries
-    /// the contact state across calls), or the stop reason when the object is wider than the opening.
-    pub fn close_fingers(&self, base_T_gripper: &Pose, in_collision: &mut bool) -> Result<u32, &'static str> {
-        let sc = &self.scenario;
-        let gripper_T_object = base_T_gripper.inverse() * self.base_T_object;
-        let y = gripper_T_object.rotation.inverse() * Vec3::y();
-        let s = sc.object.size_m;
-        let half = (0..3).map(|i| s[i] / 2.0 * y[i].abs()).sum::<f64>();
-        let c = gripper_T_object.translation.vector.y;
-        let width = 2.0 * (c + half).abs().max((c - half).abs());
-        if width >= sc.gripper.opening_m {
+    /// Closes the fingers (coupled, symmetric) at `base_T_gripper` until the first finger touches the object:
+    /// 1 mm steps, then bisection to 10 µm. Returns the opening at contact (m) and the number of new collisions
+    /// on the way (`in_collision` carries the contact state across calls), or the stop reason: the object
+    /// already touched with the jaws fully open (`object_wider_than_opening`), or nothing between the jaws
+    /// (`nothing_between_fingers`).
+    pub fn close_fingers(
+        &self,
+        base_T_gripper: &Pose,
+        in_collision: &mut bool,
+    ) -> Result<(f64, u32), &'static str> {
+        let opening = self.scenario.gripper.opening_m;
+        let touch = |w: f64| {
+            let [l, r, _] = self.gripper_boxes(base_T_gripper, w);
+            self.collider.penetration(&l).max(self.collider.penetration(&r)) > 0.0
+        };
+        if touch(opening) {
             return Err("object_wider_than_opening");
         }
         let mut collisions = 0;
-        let mut w = sc.gripper.opening_m;
-        while w > width {
-            w = (w - 1e-3).max(width);
-            let colliding = self.penetration(base_T_gripper, w) > CONTACT_TOLERANCE_M;
+        let (mut open, mut w) = (opening, opening);
+        loop {
+            if w <= 0.0 {
+                return Err("nothing_between_fingers");
+            }
+            w = (w - 1e-3).max(0.0);
+            // Palm (or a finger's back) entering the object or the table on the way is a collision.
+            let colliding = self.penetration(base_T_gripper, w) > CONTACT_TOLERANCE_M && !touch(w);
             if colliding && !*in_collision {
                 collisions += 1;
             }
             *in_collision = colliding;
+            if touch(w) {
+                break;
+            }
+            open = w;
         }
-        Ok(collisions)
+        while open - w > 1e-5 {
+            let mid = 0.5 * (open + w);
+            if touch(mid) { w = mid } else { open = mid }
+        }
+        Ok((open, collisions))
     }
 }

@@ -109,14 +109,6 @@ fn load_object(spec: &str) -> Result<Polyhedron, CliError> {
     }
 }
 
-/// The scenario's object (object frame, metres): its box, centred on the object frame's origin.
-fn scenario_object(sc: &Scenario) -> Result<Polyhedron, CliError> {
-    let [x, y, z] = sc.object.size_m.map(|v| 0.5 * v);
-    // A prism over the (x, z) rectangle, extruded ±y/2: the box of `ObjectSpec::size_m` centred on the origin.
-    Polyhedron::prism(&[[-x, -z], [x, -z], [x, z], [-x, z]], 2.0 * y)
-        .map_err(|e| CliError::field("object.size_m", e))
-}
-
 /// The scenario's gripper as the planner's model: the simulator's fingers are rigid boxes `finger_m`
 /// (thickness along y, width along x, length along z) reaching `fingertip_m` beyond G, the palm `palm_m` right
 /// behind them; the pads are taken as the fingers' inner faces (no separate pad, no compliance).
@@ -159,7 +151,15 @@ pub fn run(args: PlanArgs) -> Result<(), CliError> {
         }
         None => None,
     };
-    let object = match (&args.object, &scenario) {
+    // The simulator's world: its true arm (the one whose inverse kinematics it checks before servoing), the
+    // object's polyhedron placed in the base frame W, the camera, the table top at z = 0 of W.
+    let world = match &scenario {
+        Some(sc) => {
+            Some(sim::world::World::new(sc).map_err(|e| CliError::BadInput(format!("scenario: {e}")))?)
+        }
+        None => None,
+    };
+    let object = match (&args.object, &world) {
         (Some(_), Some(_)) => {
             return Err(CliError::field(
                 "--object",
@@ -167,7 +167,7 @@ pub fn run(args: PlanArgs) -> Result<(), CliError> {
             ));
         }
         (Some(spec), None) => load_object(spec)?,
-        (None, Some(sc)) => scenario_object(sc)?,
+        (None, Some(w)) => w.object.clone(),
         (None, None) => return Err(CliError::field("--object", "required (or give --scenario)")),
     };
     let gripper = match (&args.gripper, &scenario) {
@@ -181,7 +181,7 @@ pub fn run(args: PlanArgs) -> Result<(), CliError> {
     };
     let mut options = PlanOptions { friction: args.friction, ..PlanOptions::default() };
     let mut scenario_out = None;
-    if let Some(sc) = &scenario {
+    if let (Some(sc), Some(world)) = (&scenario, &world) {
         for (name, v) in
             [("--min-mark-separation", args.min_mark_separation), ("--border-margin", args.border_margin)]
         {
@@ -189,9 +189,6 @@ pub fn run(args: PlanArgs) -> Result<(), CliError> {
                 return Err(CliError::field(name, format!("must be a finite number >= 0, got {v}")));
             }
         }
-        // The simulator's world: its true arm (the one whose inverse kinematics it checks before servoing),
-        // the camera and the object in the base frame W, the table top at z = 0 of W.
-        let world = sim::world::World::new(sc).map_err(|e| CliError::BadInput(format!("scenario: {e}")))?;
         options.arm = Some(ArmView {
             arm: world.true_arm.clone(),
             base_T_object: world.base_T_object,
@@ -209,6 +206,8 @@ pub fn run(args: PlanArgs) -> Result<(), CliError> {
         ));
         options.table = Some(Table::base_plane(&world.base_T_object));
         options.standoff = sc.grasp.pre_grasp_distance_m;
+        // The simulator approaches with the jaws fully open.
+        options.approach_clearance = gripper.opening_max;
         scenario_out = Some(ScenarioOut {
             name: sc.name.clone(),
             base_T_object: geometry::se3::to_rows(&world.base_T_object),

@@ -40,7 +40,10 @@ fn a_scenario_applies_the_arm_and_camera_filters() {
     assert!(v["skipped_filters"].as_array().unwrap().is_empty(), "{}", v["skipped_filters"]);
     let scenario = sim::scenario::Scenario::from_toml(text).unwrap();
     let base_T_object = geometry::se3::from_rows(&rows(&v["scenario"]["base_T_object"])).unwrap();
-    let (dr, dt) = geometry::se3::distance(&base_T_object, &scenario.object.base_T_object());
+    let (dr, dt) = geometry::se3::distance(
+        &base_T_object,
+        &scenario.object.base_T_object(&scenario.object.polyhedron().unwrap()),
+    );
     assert!(dr < 1e-12 && dt < 1e-12);
     let arm = robot::Arm::ur5e(scenario.arm.tool_length_m);
     let base_T_camera = scenario.camera.base_T_camera().unwrap();
@@ -66,6 +69,31 @@ fn a_scenario_applies_the_arm_and_camera_filters() {
         }
         // Nothing below the table top: the gripper origin is above it.
         assert!(base_T_grasp.translation.vector.z > 0.0);
+    }
+}
+
+#[test]
+fn every_builtin_shape_gets_a_grasp_the_simulator_finds_collision_free() {
+    for shape in ["cuboid", "box", "l-block", "house", "wedge", "u-block"] {
+        let text = format!("[object]\nshape = \"{shape}\"\n[grasp]\nobject_points = 6\n");
+        let out = run(&["--scenario", &tmp(&format!("{shape}.toml"), &text)]);
+        assert_eq!(out.status.code(), Some(0), "{shape}: {}", String::from_utf8_lossy(&out.stderr));
+        let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        let grasps = v["grasps"].as_array().unwrap();
+        assert!(!grasps.is_empty());
+        // Independent check with the simulator's own collision model (its finger and palm boxes against the
+        // object's mesh and the table): no penetration along the approach with the jaws fully open.
+        let scenario = sim::scenario::Scenario::from_toml(&text).unwrap();
+        let world = sim::world::World::new(&scenario).unwrap();
+        for g in grasps {
+            let d = geometry::se3::from_rows(&rows(&g["object_T_gripper"])).unwrap();
+            for k in 0..=20 {
+                let back = scenario.grasp.pre_grasp_distance_m * k as f64 / 20.0;
+                let pose = world.base_T_object * d * geometry::Pose::translation(0.0, 0.0, -back);
+                let p = world.penetration(&pose, scenario.gripper.opening_m);
+                assert!(p <= 0.0, "{shape}: penetration {p} at {back} m before the grasp");
+            }
+        }
     }
 }
 

@@ -118,6 +118,9 @@ pub struct PlanOptions<'a> {
     pub centre_spacing: f64,
     /// Largest number of contact centres per face pair (the spacing grows to respect it).
     pub max_centres_per_pair: usize,
+    /// How many times a face pair without any candidate is sampled again on a grid twice as fine (with four
+    /// times `max_centres_per_pair`).
+    pub refinements: usize,
     /// Distance travelled along the approach before the grasp pose (collision-checked).
     pub standoff: f64,
     /// Clearance between each open pad and its face before closing.
@@ -152,6 +155,7 @@ impl Default for PlanOptions<'_> {
             approach_angles: 12,
             centre_spacing: 0.005,
             max_centres_per_pair: 16,
+            refinements: 2,
             standoff: 0.1,
             approach_clearance: 0.01,
             table_margin: 0.002,
@@ -176,6 +180,9 @@ impl PlanOptions<'_> {
         }
         if self.pyramid_edges < 3 {
             return bad("pyramid_edges", "must be at least 3");
+        }
+        if self.refinements > 4 {
+            return bad("refinements", "at most 4 (each multiplies the centres by 4)");
         }
         if self.approach_angles == 0 || self.max_centres_per_pair == 0 || self.max_grasps == 0 {
             return bad("approach_angles", "sample counts must be positive");
@@ -411,201 +418,235 @@ pub fn plan_grasps(
     let nr = regions.len();
     let mut candidates: Vec<Candidate> = Vec::new();
     let mut samples = 0usize;
-    for r1 in 0..nr {
-        for r2 in 0..nr {
-            if r1 == r2 || (!ordered && r2 < r1) {
-                continue;
-            }
-            let (n1, n2) = (regions[r1].normal, regions[r2].normal);
-            if n1.dot(&-n2) < cos_cone {
-                if r2 > r1 {
-                    reject("friction_cone");
+    // When no candidate at all is found, the whole object is sampled again on a grid twice as fine (four times
+    // as many centres), up to `refinements` times: narrow faces get a chance without slowing the other objects.
+    for level in 0..=options.refinements {
+        for r1 in 0..nr {
+            for r2 in 0..nr {
+                if r1 == r2 || (!ordered && r2 < r1) {
+                    continue;
                 }
-                continue;
-            }
-            let y = (n1 - n2).normalize();
-            let (e1, e2) = plane_basis(&y);
-            let proj = |v: usize| {
-                let p = object.vertices()[v].coords;
-                [p.dot(&e1), p.dot(&e2)]
-            };
-            // Member polygons, counter-clockwise after projection, and boundary segments of both regions.
-            let members = [r1, r2].map(|r| {
-                regions[r]
-                    .faces
-                    .iter()
-                    .map(|&f| {
-                        let mut poly: Vec<P2> = object.faces()[f].iter().map(|&v| proj(v)).collect();
-                        if plane::area(&poly) < 0.0 {
-                            poly.reverse();
-                        }
-                        (f, poly)
-                    })
-                    .collect::<Vec<_>>()
-            });
-            let boundary = [r1, r2]
-                .map(|r| regions[r].boundary.iter().map(|e| (proj(e[0]), proj(e[1]))).collect::<Vec<_>>());
-            let pf = PairFrame {
-                f: [regions[r1].faces[0], regions[r2].faces[0]],
-                n: [n1, n2],
-                d: [regions[r1].offset, regions[r2].offset],
-                y,
-                e1,
-                e2,
-            };
-            // Overlap of the projected regions: direct clipping of two convex faces, else triangle by triangle.
-            let single_convex = |k: usize| members[k].len() == 1 && plane::is_convex(&members[k][0].1);
-            let pieces: Vec<Vec<P2>> = if single_convex(0) && single_convex(1) {
-                let c = plane::clip_convex(&members[0][0].1, &members[1][0].1);
-                if c.len() >= 3 { vec![c] } else { vec![] }
-            } else {
-                let tri2d = |r: usize| -> Vec<Vec<P2>> {
-                    regions[r]
-                        .tris
-                        .iter()
-                        .map(|t| {
-                            let mut tri = vec![proj(t[0]), proj(t[1]), proj(t[2])];
-                            if plane::area(&tri) < 0.0 {
-                                tri.reverse();
-                            }
-                            tri
-                        })
-                        .collect()
+                let (n1, n2) = (regions[r1].normal, regions[r2].normal);
+                if n1.dot(&-n2) < cos_cone {
+                    if level == 0 && r2 > r1 {
+                        reject("friction_cone");
+                    }
+                    continue;
+                }
+                let y = (n1 - n2).normalize();
+                let (e1, e2) = plane_basis(&y);
+                let proj = |v: usize| {
+                    let p = object.vertices()[v].coords;
+                    [p.dot(&e1), p.dot(&e2)]
                 };
-                let (t1, t2) = (tri2d(r1), tri2d(r2));
-                let mut out = Vec::new();
-                for a in &t1 {
-                    for b in &t2 {
-                        let c = plane::clip_convex(a, b);
-                        if c.len() >= 3 && plane::area(&c) > 0.0 {
-                            out.push(c);
+                // Member polygons, counter-clockwise after projection, and boundary segments of both regions.
+                let members = [r1, r2].map(|r| {
+                    regions[r]
+                        .faces
+                        .iter()
+                        .map(|&f| {
+                            let mut poly: Vec<P2> = object.faces()[f].iter().map(|&v| proj(v)).collect();
+                            if plane::area(&poly) < 0.0 {
+                                poly.reverse();
+                            }
+                            (f, poly)
+                        })
+                        .collect::<Vec<_>>()
+                });
+                let boundary = [r1, r2].map(|r| {
+                    regions[r].boundary.iter().map(|e| (proj(e[0]), proj(e[1]))).collect::<Vec<_>>()
+                });
+                let pf = PairFrame {
+                    f: [regions[r1].faces[0], regions[r2].faces[0]],
+                    n: [n1, n2],
+                    d: [regions[r1].offset, regions[r2].offset],
+                    y,
+                    e1,
+                    e2,
+                };
+                // Overlap of the projected regions: direct clipping of two convex faces, else triangle by triangle.
+                let single_convex = |k: usize| members[k].len() == 1 && plane::is_convex(&members[k][0].1);
+                let pieces: Vec<Vec<P2>> = if single_convex(0) && single_convex(1) {
+                    let c = plane::clip_convex(&members[0][0].1, &members[1][0].1);
+                    if c.len() >= 3 { vec![c] } else { vec![] }
+                } else {
+                    let tri2d = |r: usize| -> Vec<Vec<P2>> {
+                        regions[r]
+                            .tris
+                            .iter()
+                            .map(|t| {
+                                let mut tri = vec![proj(t[0]), proj(t[1]), proj(t[2])];
+                                if plane::area(&tri) < 0.0 {
+                                    tri.reverse();
+                                }
+                                tri
+                            })
+                            .collect()
+                    };
+                    let (t1, t2) = (tri2d(r1), tri2d(r2));
+                    let mut out = Vec::new();
+                    for a in &t1 {
+                        for b in &t2 {
+                            let c = plane::clip_convex(a, b);
+                            if c.len() >= 3 && plane::area(&c) > 0.0 {
+                                out.push(c);
+                            }
+                        }
+                    }
+                    out
+                };
+                let overlap: f64 = pieces.iter().map(|p| plane::area(p)).sum();
+                if overlap < pad_area {
+                    if level == 0 {
+                        reject("overlap_too_small");
+                    }
+                    continue;
+                }
+                // Contact centres: a grid over the overlap, its centroid and the centre of mass's projection.
+                let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
+                let (mut gx, mut gy) = (0.0, 0.0);
+                for p in &pieces {
+                    let (a, g) = (plane::area(p), plane::centroid(p));
+                    gx += a * g[0];
+                    gy += a * g[1];
+                    for q in p {
+                        for i in 0..2 {
+                            lo[i] = lo[i].min(q[i]);
+                            hi[i] = hi[i].max(q[i]);
                         }
                     }
                 }
-                out
-            };
-            let overlap: f64 = pieces.iter().map(|p| plane::area(p)).sum();
-            if overlap < pad_area {
-                reject("overlap_too_small");
-                continue;
-            }
-            // Contact centres: a grid over the overlap, its centroid and the centre of mass's projection.
-            let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
-            let (mut gx, mut gy) = (0.0, 0.0);
-            for p in &pieces {
-                let (a, g) = (plane::area(p), plane::centroid(p));
-                gx += a * g[0];
-                gy += a * g[1];
-                for q in p {
-                    for i in 0..2 {
-                        lo[i] = lo[i].min(q[i]);
-                        hi[i] = hi[i].max(q[i]);
+                let inside_overlap =
+                    |q: P2| pieces.iter().any(|p| geometry::polyhedron::point_in_polygon_2d(q, p));
+                {
+                    let mut centres: Vec<P2> = Vec::new();
+                    let com2 = [com.coords.dot(&e1), com.coords.dot(&e2)];
+                    for q in [com2, [gx / overlap, gy / overlap]] {
+                        if level == 0 && inside_overlap(q) {
+                            centres.push(q);
+                        }
+                    }
+                    let scale = (1usize << level) as f64;
+                    let cap = options.max_centres_per_pair << (2 * level);
+                    let spacing = (options.centre_spacing / scale).max((overlap / cap as f64).sqrt());
+                    let (nx, ny) = (
+                        ((hi[0] - lo[0]) / spacing).floor() as usize,
+                        ((hi[1] - lo[1]) / spacing).floor() as usize,
+                    );
+                    let (ox, oy) = (
+                        0.5 * (hi[0] - lo[0] - nx as f64 * spacing),
+                        0.5 * (hi[1] - lo[1] - ny as f64 * spacing),
+                    );
+                    for i in 0..=nx {
+                        for j in 0..=ny {
+                            let q = [lo[0] + ox + i as f64 * spacing, lo[1] + oy + j as f64 * spacing];
+                            if centres.len() < cap + 2 && inside_overlap(q) {
+                                centres.push(q);
+                            }
+                        }
+                    }
+                    for &c in &centres {
+                        for k in 0..options.approach_angles {
+                            samples += 1;
+                            let psi = std::f64::consts::TAU * k as f64 / options.approach_angles as f64;
+                            let (rot, x2, z2) = rotation_of(&pf, psi);
+                            let rect: [P2; 4] =
+                                [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0)].map(|(a, b)| {
+                                    [
+                                        c[0] + a * pw * x2[0] + b * ph * z2[0],
+                                        c[1] + a * pw * x2[1] + b * ph * z2[1],
+                                    ]
+                                });
+                            let m1 = plane::region_margin(
+                                &rect,
+                                members[0].iter().map(|m| &m.1[..]),
+                                &boundary[0],
+                            );
+                            let m2 = plane::region_margin(
+                                &rect,
+                                members[1].iter().map(|m| &m.1[..]),
+                                &boundary[1],
+                            );
+                            let (Some(m1), Some(m2)) = (m1, m2) else {
+                                reject("pad_off_face");
+                                continue;
+                            };
+                            let seps: [f64; 4] = rect.map(|q| pf.t_on(0, q) - pf.t_on(1, q));
+                            let (smin, smax) = seps
+                                .iter()
+                                .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &s| (a.min(s), b.max(s)));
+                            if smin <= 0.0 {
+                                reject("faces_not_opposed");
+                                continue;
+                            }
+                            if smax - smin > 2.0 * gripper.pad_compliance + 1e-12 {
+                                reject("pad_not_flush");
+                                continue;
+                            }
+                            let opening = pf.t_on(0, c) - pf.t_on(1, c);
+                            if smin < gripper.opening_min || smax > gripper.opening_max - 2.0 * min_clear {
+                                reject("jaw_range");
+                                continue;
+                            }
+                            let mid = 0.5 * (pf.t_on(0, c) + pf.t_on(1, c));
+                            let origin = pf.lift(c) + pf.y * mid;
+                            let pose = geometry::se3::pose_from_parts(&rot, &origin);
+                            // Collisions: closing and approach sweeps against the object, every box against the table.
+                            let pregrasp = (smax + 2.0 * options.approach_clearance).min(gripper.opening_max);
+                            let boxes = gripper.swept_boxes(
+                                opening,
+                                pregrasp,
+                                options.standoff,
+                                options.object_clearance,
+                            );
+                            if boxes.iter().any(|b| box_clearance(&table, &pose, b) < options.table_margin) {
+                                reject("collision_table");
+                                continue;
+                            }
+                            if boxes.iter().any(|b| collider.box_hits(&pose, b)) {
+                                reject("collision_object");
+                                continue;
+                            }
+                            let contacts = [0usize, 1].map(|s| Contact {
+                                patch: rect
+                                    .iter()
+                                    .map(|&q| Point3::from(pf.lift(q) + pf.y * pf.t_on(s, q)))
+                                    .collect(),
+                                normal: -pf.n[s],
+                                // The member face under the pad centre.
+                                face: members[s]
+                                    .iter()
+                                    .find(|m| geometry::polyhedron::point_in_polygon_2d(c, &m.1))
+                                    .map_or(pf.f[s], |m| m.0),
+                            });
+                            let com_distance = (com.coords - origin).cross(&pf.y).norm();
+                            let approach = rot.column(2).into_owned();
+                            let approach_tilt = approach.dot(&-table.normal).clamp(-1.0, 1.0).acos();
+                            let margin = m1.min(m2);
+                            let pre_score = w.margin * (margin / pw.min(ph)).min(1.0)
+                                - w.com_distance * com_distance / lambda
+                                - w.approach_tilt * approach_tilt / std::f64::consts::PI;
+                            candidates.push(Candidate {
+                                grasp: Grasp {
+                                    object_T_gripper: pose,
+                                    epsilon: 0.0,
+                                    score: 0.0,
+                                    opening,
+                                    contacts,
+                                    margin,
+                                    com_distance,
+                                    approach_tilt,
+                                    joints: None,
+                                },
+                                pre_score,
+                            });
+                        }
                     }
                 }
             }
-            let inside_overlap =
-                |q: P2| pieces.iter().any(|p| geometry::polyhedron::point_in_polygon_2d(q, p));
-            let mut centres: Vec<P2> = Vec::new();
-            let com2 = [com.coords.dot(&e1), com.coords.dot(&e2)];
-            for q in [com2, [gx / overlap, gy / overlap]] {
-                if inside_overlap(q) {
-                    centres.push(q);
-                }
-            }
-            let spacing = options.centre_spacing.max((overlap / options.max_centres_per_pair as f64).sqrt());
-            let (nx, ny) =
-                (((hi[0] - lo[0]) / spacing).floor() as usize, ((hi[1] - lo[1]) / spacing).floor() as usize);
-            let (ox, oy) =
-                (0.5 * (hi[0] - lo[0] - nx as f64 * spacing), 0.5 * (hi[1] - lo[1] - ny as f64 * spacing));
-            for i in 0..=nx {
-                for j in 0..=ny {
-                    let q = [lo[0] + ox + i as f64 * spacing, lo[1] + oy + j as f64 * spacing];
-                    if centres.len() < options.max_centres_per_pair + 2 && inside_overlap(q) {
-                        centres.push(q);
-                    }
-                }
-            }
-            for &c in &centres {
-                for k in 0..options.approach_angles {
-                    samples += 1;
-                    let psi = std::f64::consts::TAU * k as f64 / options.approach_angles as f64;
-                    let (rot, x2, z2) = rotation_of(&pf, psi);
-                    let rect: [P2; 4] = [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0)].map(|(a, b)| {
-                        [c[0] + a * pw * x2[0] + b * ph * z2[0], c[1] + a * pw * x2[1] + b * ph * z2[1]]
-                    });
-                    let m1 = plane::region_margin(&rect, members[0].iter().map(|m| &m.1[..]), &boundary[0]);
-                    let m2 = plane::region_margin(&rect, members[1].iter().map(|m| &m.1[..]), &boundary[1]);
-                    let (Some(m1), Some(m2)) = (m1, m2) else {
-                        reject("pad_off_face");
-                        continue;
-                    };
-                    let seps: [f64; 4] = rect.map(|q| pf.t_on(0, q) - pf.t_on(1, q));
-                    let (smin, smax) = seps
-                        .iter()
-                        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &s| (a.min(s), b.max(s)));
-                    if smin <= 0.0 {
-                        reject("faces_not_opposed");
-                        continue;
-                    }
-                    if smax - smin > 2.0 * gripper.pad_compliance + 1e-12 {
-                        reject("pad_not_flush");
-                        continue;
-                    }
-                    let opening = pf.t_on(0, c) - pf.t_on(1, c);
-                    if smin < gripper.opening_min || smax > gripper.opening_max - 2.0 * min_clear {
-                        reject("jaw_range");
-                        continue;
-                    }
-                    let mid = 0.5 * (pf.t_on(0, c) + pf.t_on(1, c));
-                    let origin = pf.lift(c) + pf.y * mid;
-                    let pose = geometry::se3::pose_from_parts(&rot, &origin);
-                    // Collisions: closing and approach sweeps against the object, every box against the table.
-                    let pregrasp = (smax + 2.0 * options.approach_clearance).min(gripper.opening_max);
-                    let boxes =
-                        gripper.swept_boxes(opening, pregrasp, options.standoff, options.object_clearance);
-                    if boxes.iter().any(|b| box_clearance(&table, &pose, b) < options.table_margin) {
-                        reject("collision_table");
-                        continue;
-                    }
-                    if boxes.iter().any(|b| collider.box_hits(&pose, b)) {
-                        reject("collision_object");
-                        continue;
-                    }
-                    let contacts = [0usize, 1].map(|s| Contact {
-                        patch: rect
-                            .iter()
-                            .map(|&q| Point3::from(pf.lift(q) + pf.y * pf.t_on(s, q)))
-                            .collect(),
-                        normal: -pf.n[s],
-                        // The member face under the pad centre.
-                        face: members[s]
-                            .iter()
-                            .find(|m| geometry::polyhedron::point_in_polygon_2d(c, &m.1))
-                            .map_or(pf.f[s], |m| m.0),
-                    });
-                    let com_distance = (com.coords - origin).cross(&pf.y).norm();
-                    let approach = rot.column(2).into_owned();
-                    let approach_tilt = approach.dot(&-table.normal).clamp(-1.0, 1.0).acos();
-                    let margin = m1.min(m2);
-                    let pre_score = w.margin * (margin / pw.min(ph)).min(1.0)
-                        - w.com_distance * com_distance / lambda
-                        - w.approach_tilt * approach_tilt / std::f64::consts::PI;
-                    candidates.push(Candidate {
-                        grasp: Grasp {
-                            object_T_gripper: pose,
-                            epsilon: 0.0,
-                            score: 0.0,
-                            opening,
-                            contacts,
-                            margin,
-                            com_distance,
-                            approach_tilt,
-                            joints: None,
-                        },
-                        pre_score,
-                    });
-                }
-            }
+        }
+        if !candidates.is_empty() {
+            break;
         }
     }
     // ε for the best candidates by the secondary criteria, the best of each face pair first (diversity),

@@ -1,9 +1,13 @@
-//! Planning time per object: the built-in polyhedra and a 200-face prism (a 198-gon extruded), one core.
+//! Planning time per object: the built-in polyhedra and a 200-face prism (a 198-gon extruded), one core; with
+//! default options (no arm, no camera) and with the simulator's scene (its gripper, arm and camera filters).
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use geometry::polyhedron::{BUILTIN_NAMES, Polyhedron};
 use planning::{Gripper, PlanOptions, plan_grasps};
 use std::hint::black_box;
+
+#[path = "../examples/common/scene.rs"]
+mod scene;
 
 /// A prism over a regular `sides`-gon of circumradius `r` (metres), `sides + 2` faces.
 fn polygon_prism(sides: usize, r: f64, depth: f64) -> Polyhedron {
@@ -36,6 +40,12 @@ fn bench(c: &mut Criterion) {
         assert!(!plan.grasps.is_empty(), "{name}: no grasp");
         c.bench_function(&format!("plan/{name} ({} faces)", object.faces().len()), |b| {
             b.iter(|| plan_grasps(black_box(object), &gripper, &options).unwrap())
+        });
+        // With the simulator's scene: its gripper, the arm (inverse kinematics) and camera filters.
+        let (scene_gripper, scene) = scene::scene_options(object);
+        assert!(!plan_grasps(object, &scene_gripper, &scene).unwrap().grasps.is_empty(), "{name}: no grasp");
+        c.bench_function(&format!("plan-scene/{name} ({} faces)", object.faces().len()), |b| {
+            b.iter(|| plan_grasps(black_box(object), &scene_gripper, &scene).unwrap())
         });
     }
     // The ε evaluation alone (64 wrenches in 6-D) on the box's best grasp.

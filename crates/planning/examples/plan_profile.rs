@@ -3,6 +3,10 @@
 use geometry::polyhedron::{BUILTIN_NAMES, Polyhedron};
 use planning::{Gripper, PlanOptions, plan_grasps};
 
+#[path = "common/scene.rs"]
+mod scene;
+use scene::scene_options;
+
 fn cpu_seconds() -> f64 {
     let s = std::fs::read_to_string("/proc/self/stat").expect("Linux /proc");
     let f: Vec<&str> = s.rsplit(')').next().unwrap_or("").split_whitespace().collect();
@@ -34,25 +38,33 @@ fn main() {
         })
         .collect();
     objects.push(("triangulated-prism".into(), triangulated(&Polyhedron::prism(&profile50, 0.05).unwrap())));
-    let gripper = Gripper::default();
-    let options = PlanOptions::default();
-    println!("| object | faces | CPU ms per plan | samples | epsilon evaluations | grasps | best epsilon |");
-    println!("|---|---|---|---|---|---|---|");
+    let default_gripper = Gripper::default();
+    let default_options = PlanOptions::default();
+    println!(
+        "| object | faces | setup | CPU ms per plan | samples | ε evaluations | unexamined | grasps | best ε |"
+    );
+    println!("|---|---|---|---|---|---|---|---|---|");
     for (name, object) in &objects {
-        let reps = 40;
-        let c0 = cpu_seconds();
-        let mut plan = plan_grasps(object, &gripper, &options).unwrap();
-        for _ in 1..reps {
-            plan = plan_grasps(object, &gripper, &options).unwrap();
+        let (scene_gripper, scene) = scene_options(object);
+        for (setup, gripper, options) in
+            [("default", &default_gripper, &default_options), ("scene", &scene_gripper, &scene)]
+        {
+            let reps = 40;
+            let c0 = cpu_seconds();
+            let mut plan = plan_grasps(object, gripper, options).unwrap();
+            for _ in 1..reps {
+                plan = plan_grasps(object, gripper, options).unwrap();
+            }
+            let ms = (cpu_seconds() - c0) / reps as f64 * 1e3;
+            println!(
+                "| {name} | {} | {setup} | {ms:.1} | {} | {} | {} | {} | {:.4} |",
+                object.faces().len(),
+                plan.samples,
+                plan.epsilon_evaluations,
+                plan.unexamined,
+                plan.grasps.len(),
+                plan.grasps.first().map_or(0.0, |g| g.epsilon)
+            );
         }
-        let ms = (cpu_seconds() - c0) / reps as f64 * 1e3;
-        println!(
-            "| {name} | {} | {ms:.1} | {} | {} | {} | {:.4} |",
-            object.faces().len(),
-            plan.samples,
-            plan.epsilon_evaluations,
-            plan.grasps.len(),
-            plan.grasps.first().map_or(0.0, |g| g.epsilon)
-        );
     }
 }

@@ -9,6 +9,7 @@ pub mod batch;
 pub mod calibration;
 pub mod collision;
 pub mod goal;
+pub mod grasp;
 pub mod render;
 pub mod report;
 pub mod scenario;

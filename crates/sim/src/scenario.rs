@@ -301,7 +301,13 @@ impl ObjectSpec {
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct GraspSpec {
-    /// The gripper origin at the grasp, in O (m).
+    /// Where the grasp `D` comes from: `"planned"` (the off-line planner, `planning::plan_grasps`, with the
+    /// scenario's arm, camera and gripper: the best reachable grasp whose marks are in view) or `"fixed"`
+    /// (`position_m` and `rpy_deg` below).
+    pub source: GraspSource,
+    /// The planner's friction coefficient μ (planned grasps; also used for the final grasp check).
+    pub friction: f64,
+    /// The gripper origin at the grasp, in O (m); only for `source = "fixed"`.
     pub position_m: [f64; 3],
     /// The gripper orientation at the grasp, roll-pitch-yaw in O (deg; `[180, 0, 0]`: approach from above).
     pub rpy_deg: [f64; 3],
@@ -315,10 +321,22 @@ pub struct GraspSpec {
     /// `object_point_noise_px`; the controller's intrinsics are then the K it recovers, unless
     /// `camera.guess` is given).
     pub goal_source: GoalSource,
-    /// Alignment: how many object points are seen (6 to 20: the box's 8 corners, then its 12 edge midpoints).
+    /// Alignment: how many object points are seen (6 to 20, fewer if the object has fewer: the first of
+    /// [`ObjectSpec::points`]).
     pub object_points: usize,
     /// Alignment: Gaussian noise on the object points' pixels (px).
     pub object_point_noise_px: f64,
+}
+
+/// Where the grasp comes from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum GraspSource {
+    /// Planned off line (`planning::plan_grasps`).
+    #[default]
+    Planned,
+    /// Given by `grasp.position_m` and `grasp.rpy_deg`.
+    Fixed,
 }
 
 /// Where the goal image comes from.
@@ -335,6 +353,8 @@ pub enum GoalSource {
 impl Default for GraspSpec {
     fn default() -> Self {
         Self {
+            source: GraspSource::Planned,
+            friction: 0.5,
             position_m: [0.0, 0.0, 0.0],
             rpy_deg: [180.0, 0.0, 0.0],
             pre_grasp_distance_m: 0.1,
@@ -384,13 +404,37 @@ impl Default for GripperSpec {
             ],
             opening_m: 0.09,
             finger_m: [0.01, 0.02, 0.06],
-            fingertip_m: 0.015,
+            fingertip_m: 0.01,
             palm_m: [0.06, 0.11, 0.02],
         }
     }
 }
 
 impl GripperSpec {
+    /// The same gripper in the planner's model (`planning::Gripper`): G between the pads, each finger's inner
+    /// 2 mm taken as its pad, the pads as tall as the finger's part beyond G (`2 · fingertip_m`), fully open at
+    /// `opening_m`.
+    pub fn planning_gripper(&self) -> Result<planning::Gripper, String> {
+        let [ft, fw, fl] = self.finger_m;
+        let pad_thickness = (0.2 * ft).min(0.002);
+        let marks = self.marks()?;
+        let g = planning::Gripper {
+            opening_min: 0.0,
+            opening_max: self.opening_m,
+            pad_width: fw,
+            pad_height: 2.0 * self.fingertip_m,
+            pad_thickness,
+            pad_compliance: 0.5 * pad_thickness,
+            finger_width: fw,
+            finger_thickness: ft - pad_thickness,
+            finger_length: fl,
+            palm_size: self.palm_m,
+            marks: marks.map(|m| [m.x, m.y, m.z]),
+        };
+        g.validate().map_err(|e| format!("gripper: {e}"))?;
+        Ok(g)
+    }
+
     /// The 4 marks as points (G).
     pub fn marks(&self) -> Result<[Point3; 4], String> {
         if self.marks_m.len() != 4 {
@@ -488,12 +532,14 @@ impl Scenario {
         }
         let object = self.object.polyhedron()?;
         self.gripper.marks()?;
-        let available = self.object.points(&object).len().min(20);
-        if !(6..=available).contains(&self.grasp.object_points) {
-            return Err(format!(
-                "grasp.object_points: must be 6 to {available} for this object, got {}",
-                self.grasp.object_points
-            ));
+        if !(6..=20).contains(&self.grasp.object_points) {
+            return Err(format!("grasp.object_points: must be 6 to 20, got {}", self.grasp.object_points));
+        }
+        if self.object.points(&object).len() < 6 {
+            return Err("object: the alignment needs a model with at least 6 points".into());
+        }
+        if !(self.grasp.friction.is_finite() && self.grasp.friction > 0.0) {
+            return Err(format!("grasp.friction: must be a positive number, got {}", self.grasp.friction));
         }
         fin("grasp.object_point_noise_px", self.grasp.object_point_noise_px, 0.0)?;
         self.servo.validate().map_err(|k| format!("servo.{k}: invalid value"))?;

@@ -2,6 +2,7 @@
 //! the marks; the start pose, and the collision check of fingers and palm against the object and the table.
 
 use crate::collision::{Obb, ObjectCollider};
+use crate::grasp::{self, Cell};
 use crate::scenario::Scenario;
 use geometry::polyhedron::Polyhedron;
 use geometry::{Intrinsics, Point2, Point3, Pose, Vec3};
@@ -46,8 +47,12 @@ pub struct World {
     pub collider: ObjectCollider,
     /// The object in W.
     pub base_T_object: Pose,
-    /// The planned grasp in W.
+    /// The grasp in W.
     pub base_T_grasp: Pose,
+    /// The grasp `D` in O.
+    pub object_T_grasp: Pose,
+    /// The planner's grasp (contacts, quality), when the scenario plans it.
+    pub planned_grasp: Option<planning::Grasp>,
     /// The pre-grasp in W.
     pub base_T_pregrasp: Pose,
     /// The marks in G.
@@ -66,7 +71,15 @@ impl World {
         let base_T_camera = scenario.camera.base_T_camera().map_err(|e| SimError::BadScenario(e.into()))?;
         let object = scenario.object.polyhedron().map_err(SimError::BadScenario)?;
         let base_T_object = scenario.object.base_T_object(&object);
-        let base_T_grasp = base_T_object * scenario.grasp.object_T_grasp();
+        let k_guess = scenario.camera.controller_intrinsics();
+        let cell = Cell {
+            arm: &model_arm,
+            base_T_object: &base_T_object,
+            base_T_camera: &base_T_camera,
+            intrinsics: &k_guess,
+        };
+        let (object_T_grasp, planned_grasp) = grasp::grasp(scenario, &object, &cell)?;
+        let base_T_grasp = base_T_object * object_T_grasp;
         let base_T_pregrasp =
             base_T_grasp * Pose::translation(0.0, 0.0, -scenario.grasp.pre_grasp_distance_m);
         Ok(Self {
@@ -75,11 +88,13 @@ impl World {
             camera_T_base: base_T_camera.inverse(),
             base_T_camera,
             k_true: scenario.camera.intrinsics.intrinsics(),
-            k_guess: scenario.camera.controller_intrinsics(),
+            k_guess,
             collider: ObjectCollider::new(&object, &base_T_object),
             object,
             base_T_object,
             base_T_grasp,
+            object_T_grasp,
+            planned_grasp,
             base_T_pregrasp,
             marks: scenario.gripper.marks().map_err(SimError::BadScenario)?,
             scenario: scenario.clone(),

@@ -15,6 +15,10 @@ pub struct RunArgs {
     /// Override the scenario's Jacobian mode: current, desired, initial, mean or planned.
     #[arg(long)]
     pub jacobian: Option<String>,
+    /// Take the marks' geometry in the gripper frame from a simulated hand-eye calibration run (the
+    /// scenario's `gripper.calibration_stations` stations) instead of the scenario's exact `marks_m`.
+    #[arg(long)]
+    pub calibrate: bool,
     /// Directory for report.json, trace.csv, the plots, the camera views and index.html.
     #[arg(long, default_value = "servograsp-run")]
     pub out: PathBuf,
@@ -22,13 +26,16 @@ pub struct RunArgs {
 
 /// Runs the simulation; `Err(Failed)` (exit 3) when the servo stopped without converging.
 pub fn run(args: RunArgs) -> Result<(), CliError> {
-    let scenario = match &args.scenario {
+    let mut scenario = match &args.scenario {
         Some(path) => {
             let text = read_text(path)?;
             Scenario::from_toml(&text).map_err(|e| CliError::BadInput(format!("scenario `{path}`: {e}")))?
         }
         None => Scenario::default(),
     };
+    if args.calibrate {
+        scenario.gripper.marks_from = sim::scenario::MarksSource::Calibration;
+    }
     let mode = match &args.jacobian {
         Some(m) => Some(m.parse::<JacobianMode>().map_err(|e| CliError::field("--jacobian", e))?),
         None => None,
@@ -67,6 +74,16 @@ pub fn run(args: RunArgs) -> Result<(), CliError> {
         r.min_margin_to_image_border_px,
         r.collisions,
     );
+    if let Some(c) = &r.calibration {
+        println!(
+            "hand-eye calibration ({} stations): marks off by {:.2} mm RMS ({:.2} mm worst); camera {:.3} deg, {:.2} mm",
+            c.stations,
+            c.marks_rms_error_mm,
+            c.marks_max_error_mm,
+            c.base_T_camera_error_deg,
+            c.base_T_camera_error_mm
+        );
+    }
     let pictures =
         report::write_run(&args.out, &scenario, &outcome).map_err(|e| CliError::Failed(e.to_string()))?;
     println!("wrote {} and {}", report_path.display(), trace_path.display());

@@ -83,3 +83,34 @@ fn bad_input_exits_2_with_one_line() {
     std::fs::write(&bad, "[gripper]\nmarks_m = [[0.0, 0.0, 0.0]]\n").unwrap();
     assert_bad_input(&["run", "--scenario", bad.to_str().unwrap()], "marks_m");
 }
+
+#[test]
+fn a_planned_grasp_of_a_polyhedron_with_calibrated_marks_converges() {
+    let dir = tmp("lblock");
+    std::fs::create_dir_all(&dir).unwrap();
+    let scenario = dir.join("l-block.toml");
+    std::fs::write(&scenario, "[object]\nshape = \"l-block\"\n").unwrap();
+    let out_dir = dir.join("out");
+    let out = bin()
+        .args(["run", "--calibrate", "--scenario", scenario.to_str().unwrap(), "--out"])
+        .arg(&out_dir)
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(0), "{}", String::from_utf8_lossy(&out.stderr));
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out_dir.join("report.json")).unwrap()).unwrap();
+    assert_eq!(report["converged"], true);
+    assert_eq!(report["collisions"], 0);
+    let grasp = &report["grasp"];
+    assert_eq!(grasp["source"], "planned");
+    assert!(grasp["epsilon"].as_f64().unwrap() > 0.0);
+    // The fingers closed on the object near the planned opening.
+    let (planned, closed) =
+        (grasp["planned_opening_mm"].as_f64().unwrap(), grasp["closed_opening_mm"].as_f64().unwrap());
+    assert!((planned - closed).abs() < 2.0, "planned {planned} mm, closed {closed} mm");
+    let cal = &report["calibration"];
+    assert_eq!(cal["stations"], 20);
+    let e = cal["marks_rms_error_mm"].as_f64().unwrap();
+    assert!(e > 0.0 && e < 1.0, "{e}");
+    assert!(String::from_utf8_lossy(&out.stdout).contains("hand-eye calibration"));
+}

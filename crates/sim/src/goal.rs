@@ -67,7 +67,7 @@ impl Goals {
         let mut pose_seconds = 0.0;
         let mut goal = |image: [Point2; 4]| -> Result<Goal<4>, SimError> {
             let t0 = Instant::now();
-            let (pose, _) = estimate_pose(&intrinsics, &world.marks, &image)
+            let (pose, _) = estimate_pose(&intrinsics, &world.controller_marks, &image)
                 .map_err(|e| SimError::Infeasible(format!("no pose for the goal image: {e}")))?;
             pose_seconds += t0.elapsed().as_secs_f64();
             Ok(Goal { image, camera_T_gripper: pose })
@@ -104,7 +104,7 @@ fn aligned_goals(
         let input = AlignInput {
             object_points: object_points.clone(),
             image_points: image_points.clone(),
-            gripper_points: world.marks.to_vec(),
+            gripper_points: world.controller_marks.to_vec(),
             object_T_gripper: world.base_T_object.inverse() * target,
             image_size: (world.k_true.width, world.k_true.height),
         };

@@ -51,6 +51,28 @@ pub struct Report {
     pub collisions: u32,
     /// Timings.
     pub timings_us: Timings,
+    /// The grasp that was servoed to, and how the fingers closed.
+    pub grasp: GraspReport,
+    /// The simulated hand-eye calibration behind the controller's marks (`run --calibrate`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub calibration: Option<crate::world::CalibrationSummary>,
+}
+
+/// The grasp of a run.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct GraspReport {
+    /// `"planned"` or `"fixed"`.
+    pub source: String,
+    /// `D = object_T_gripper` (4x4, rows, m).
+    pub object_T_gripper: [[f64; 4]; 4],
+    /// The planner's Ferrari–Canny ε (planned grasps).
+    pub epsilon: Option<f64>,
+    /// The planner's score (planned grasps).
+    pub score: Option<f64>,
+    /// The planned distance between the pads at the grasp (mm; planned grasps).
+    pub planned_opening_mm: Option<f64>,
+    /// The distance between the pads where the closing fingers touched the object (mm), when they closed.
+    pub closed_opening_mm: Option<f64>,
 }
 
 /// One row of the per-iteration trace.

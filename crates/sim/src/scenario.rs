@@ -328,6 +328,17 @@ pub struct GraspSpec {
     pub object_point_noise_px: f64,
 }
 
+/// Where the controller's marks geometry comes from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum MarksSource {
+    /// The scenario's `gripper.marks_m` (exact).
+    #[default]
+    Scenario,
+    /// A simulated hand-eye calibration run.
+    Calibration,
+}
+
 /// Where the grasp comes from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "lowercase")]
@@ -381,8 +392,14 @@ impl GraspSpec {
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct GripperSpec {
-    /// The marks in G (m); exactly 4.
+    /// The marks in G (m); exactly 4: the truth the simulator renders.
     pub marks_m: Vec<[f64; 3]>,
+    /// What the controller believes the marks' positions in G to be: `"scenario"` (`marks_m`, exact) or
+    /// `"calibration"` (a simulated hand-eye calibration run, `sim::calibration`, with
+    /// `calibration_stations` stations; `servograsp run --calibrate`).
+    pub marks_from: MarksSource,
+    /// Stations of the simulated hand-eye calibration (`marks_from = "calibration"`).
+    pub calibration_stations: usize,
     /// Distance between the finger pads when open (m).
     pub opening_m: f64,
     /// Finger size: thickness along y, width along x, length along z (m).
@@ -402,6 +419,8 @@ impl Default for GripperSpec {
                 [-0.05, -0.04, -0.07],
                 [0.04, -0.05, -0.12],
             ],
+            marks_from: MarksSource::Scenario,
+            calibration_stations: 20,
             opening_m: 0.09,
             finger_m: [0.01, 0.02, 0.06],
             fingertip_m: 0.01,
@@ -532,6 +551,12 @@ impl Scenario {
         }
         let object = self.object.polyhedron()?;
         self.gripper.marks()?;
+        if !(3..=1000).contains(&self.gripper.calibration_stations) {
+            return Err(format!(
+                "gripper.calibration_stations: must be 3 to 1000, got {}",
+                self.gripper.calibration_stations
+            ));
+        }
         if !(6..=20).contains(&self.grasp.object_points) {
             return Err(format!("grasp.object_points: must be 6 to 20, got {}", self.grasp.object_points));
         }

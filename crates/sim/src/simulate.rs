@@ -3,7 +3,7 @@
 //! intrinsics guess and its (inexact) model of the arm.
 
 use crate::goal::Goals;
-use crate::report::{GraspError, Report, Timings, TraceRow};
+use crate::report::{GraspError, GraspReport, Report, Timings, TraceRow};
 use crate::scenario::Scenario;
 use crate::scenario::TrackerKind;
 pub use crate::world::{CONTACT_TOLERANCE_M, SimError, World};
@@ -131,7 +131,7 @@ pub fn run(scenario: &Scenario, mode: Option<JacobianMode>) -> Result<Outcome, S
 
     'phases: for (pi, goal) in goals.iter().enumerate() {
         phase = pi as u8 + 1;
-        let servo = Servo { config, marks: world.marks, intrinsics: k_guess, goal: *goal };
+        let servo = Servo { config, marks: world.controller_marks, intrinsics: k_guess, goal: *goal };
         loop {
             let base_T_g = world.true_arm.forward(&q);
             let Some(s_true) = world.true_image(&base_T_g) else {
@@ -153,7 +153,7 @@ pub fn run(scenario: &Scenario, mode: Option<JacobianMode>) -> Result<Outcome, S
                     Some(st) => st,
                     None => {
                         let t0 = Instant::now();
-                        let (p, _) = estimate_pose(&k_guess, &world.marks, &s)
+                        let (p, _) = estimate_pose(&k_guess, &world.controller_marks, &s)
                             .map_err(|e| SimError::Infeasible(format!("no pose at the start: {e}")))?;
                         t_init += t0.elapsed().as_secs_f64();
                         state.insert(ServoState::new(p))
@@ -225,10 +225,14 @@ pub fn run(scenario: &Scenario, mode: Option<JacobianMode>) -> Result<Outcome, S
 
     // Close the fingers (coupled, symmetric) until the first pad touches the object.
     let base_T_g = world.true_arm.forward(&q);
+    let mut closed_opening = None;
     if converged {
         phase = 3;
         match world.close_fingers(&base_T_g, &mut in_collision) {
-            Ok((_width, n)) => collisions += n,
+            Ok((width, n)) => {
+                collisions += n;
+                closed_opening = Some(width);
+            }
             Err(reason) => {
                 stop_reason = reason.into();
                 converged = false;
@@ -264,6 +268,15 @@ pub fn run(scenario: &Scenario, mode: Option<JacobianMode>) -> Result<Outcome, S
             servo_step_max: step_times.last().copied().unwrap_or(f64::NAN) * 1e6,
             pose_initialization: t_init * 1e6,
         },
+        grasp: GraspReport {
+            source: if world.planned_grasp.is_some() { "planned" } else { "fixed" }.into(),
+            object_T_gripper: se3::to_rows(&world.object_T_grasp),
+            epsilon: world.planned_grasp.as_ref().map(|g| g.epsilon),
+            score: world.planned_grasp.as_ref().map(|g| g.score),
+            planned_opening_mm: world.planned_grasp.as_ref().map(|g| g.opening * 1e3),
+            closed_opening_mm: closed_opening.map(|w| w * 1e3),
+        },
+        calibration: world.calibration,
     };
     Ok(Outcome { report, trace, phase, initial_error_px, mode: config.mode })
 }

@@ -1,9 +1,10 @@
 //! The simulated world of a scenario: the true and the modelled arm, the camera, the object, the grasp and
 //! the marks; the start pose, and the collision check of fingers and palm against the object and the table.
 
+use crate::calibration::{self, CalibrationOptions};
 use crate::collision::{Obb, ObjectCollider};
 use crate::grasp::{self, Cell};
-use crate::scenario::Scenario;
+use crate::scenario::{MarksSource, Scenario};
 use geometry::polyhedron::Polyhedron;
 use geometry::{Intrinsics, Point2, Point3, Pose, Vec3};
 use nalgebra::{Translation3, UnitQuaternion};
@@ -24,6 +25,24 @@ pub enum SimError {
     /// The scenario's geometry cannot be realised (unreachable pose, marks out of view at the start).
     #[error("{0}")]
     Infeasible(String),
+}
+
+/// What `run --calibrate` reports of its simulated hand-eye calibration (errors against the simulation's
+/// truth).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct CalibrationSummary {
+    /// Stations used.
+    pub stations: usize,
+    /// RMS over the marks of the error of their calibrated positions in G (mm).
+    pub marks_rms_error_mm: f64,
+    /// Largest such error (mm).
+    pub marks_max_error_mm: f64,
+    /// Rotation error of the calibrated `base_T_camera` (deg).
+    pub base_T_camera_error_deg: f64,
+    /// Translation error of the calibrated `base_T_camera` (mm).
+    pub base_T_camera_error_mm: f64,
+    /// RMS reprojection error after the refinement on pixels (px).
+    pub reprojection_rms_px: Option<f64>,
 }
 
 /// The fixed parts of a simulated world, built from a scenario.
@@ -55,8 +74,12 @@ pub struct World {
     pub planned_grasp: Option<planning::Grasp>,
     /// The pre-grasp in W.
     pub base_T_pregrasp: Pose,
-    /// The marks in G.
+    /// The true marks in G (what the camera sees).
     pub marks: [Point3; 4],
+    /// The marks in G as the controller knows them (the scenario's, or a hand-eye calibration's).
+    pub controller_marks: [Point3; 4],
+    /// The simulated hand-eye calibration behind `controller_marks`, when the scenario asks for one.
+    pub calibration: Option<CalibrationSummary>,
     /// The scenario.
     pub scenario: Scenario,
 }
@@ -70,6 +93,31 @@ impl World {
         let true_arm = model_arm.with_errors(a.link_length_error, a.joint_offset_error_deg.to_radians());
         let base_T_camera = scenario.camera.base_T_camera().map_err(|e| SimError::BadScenario(e.into()))?;
         let object = scenario.object.polyhedron().map_err(SimError::BadScenario)?;
+        let marks = scenario.gripper.marks().map_err(SimError::BadScenario)?;
+        let (controller_marks, calibration) = match scenario.gripper.marks_from {
+            MarksSource::Scenario => (marks, None),
+            MarksSource::Calibration => {
+                let mut plain = scenario.clone();
+                plain.gripper.marks_from = MarksSource::Scenario;
+                let options = CalibrationOptions {
+                    stations: scenario.gripper.calibration_stations,
+                    seed: scenario.camera.seed,
+                    pixel_noise_px: scenario.camera.noise_px,
+                    ..CalibrationOptions::default()
+                };
+                let cal = calibration::run(&plain, &options)
+                    .map_err(|e| SimError::Infeasible(format!("hand-eye calibration: {e}")))?;
+                let summary = CalibrationSummary {
+                    stations: cal.stations.len(),
+                    marks_rms_error_mm: cal.errors.marks_rms_m * 1e3,
+                    marks_max_error_mm: cal.errors.marks_m.iter().fold(0.0f64, |a, &b| a.max(b)) * 1e3,
+                    base_T_camera_error_deg: cal.errors.base_T_camera_rad.to_degrees(),
+                    base_T_camera_error_mm: cal.errors.base_T_camera_m * 1e3,
+                    reprojection_rms_px: cal.reprojection_rms_px,
+                };
+                (cal.marks_in_gripper, Some(summary))
+            }
+        };
         let base_T_object = scenario.object.base_T_object(&object);
         let k_guess = scenario.camera.controller_intrinsics();
         let cell = Cell {
@@ -96,7 +144,9 @@ impl World {
             object_T_grasp,
             planned_grasp,
             base_T_pregrasp,
-            marks: scenario.gripper.marks().map_err(SimError::BadScenario)?,
+            marks,
+            controller_marks,
+            calibration,
             scenario: scenario.clone(),
         })
     }

@@ -20,19 +20,20 @@ pub struct PlanArgs {
     /// Gripper model (JSON, see docs/planning.md); the built-in default gripper when absent.
     #[arg(long)]
     pub gripper: Option<String>,
-    /// Coulomb friction coefficient at the pads.
-    #[arg(long, default_value_t = 0.5)]
-    pub friction: f64,
+    /// Coulomb friction coefficient at the pads (default: the scenario's `grasp.friction`, else 0.5).
+    #[arg(long)]
+    pub friction: Option<f64>,
     /// Scenario (TOML, the simulator's format): the object placed as it says, its gripper (unless
     /// `--gripper`), and the arm-reachability and mark-visibility filters.
     #[arg(long)]
     pub scenario: Option<String>,
-    /// With a scenario: the smallest distance between two marks' images (px).
-    #[arg(long, default_value_t = 20.0)]
-    pub min_mark_separation: f64,
-    /// With a scenario: the smallest distance of a mark's image to the image border (px).
-    #[arg(long, default_value_t = 10.0)]
-    pub border_margin: f64,
+    /// With a scenario: the smallest distance between two marks' images (px; default: the simulator's 20).
+    #[arg(long)]
+    pub min_mark_separation: Option<f64>,
+    /// With a scenario: the smallest distance of a mark's image to the image border (px; default: the
+    /// simulator's 30).
+    #[arg(long)]
+    pub border_margin: Option<f64>,
 }
 
 /// Smallest distance of every joint to its limits at the grasp and the pre-grasp, with a scenario (deg).
@@ -40,6 +41,9 @@ const JOINT_MARGIN_DEG: f64 = 5.0;
 
 /// Lowest height above the table of the arm's elbow, wrists and flange (DH frame origins), with a scenario (m).
 const MIN_JOINT_HEIGHT_M: f64 = 0.05;
+
+/// Clearance between the object and the fingers and palm, with a scenario (m; as `sim::grasp::plan`).
+const OBJECT_CLEARANCE_M: f64 = 0.003;
 
 #[derive(Serialize)]
 struct ContactOut {
@@ -73,6 +77,7 @@ struct ScenarioOut {
     name: String,
     base_T_object: [[f64; 4]; 4],
     standoff: f64,
+    friction: f64,
     min_mark_separation: f64,
     border_margin: f64,
 }
@@ -109,37 +114,34 @@ fn load_object(spec: &str) -> Result<Polyhedron, CliError> {
     }
 }
 
-/// The scenario's gripper as the planner's model: the simulator's fingers are rigid boxes `finger_m`
-/// (thickness along y, width along x, length along z) reaching `fingertip_m` beyond G, the palm `palm_m` right
-/// behind them; the pads are taken as the fingers' inner faces (no separate pad, no compliance).
-fn scenario_gripper(sc: &Scenario) -> Result<Gripper, CliError> {
-    let g = &sc.gripper;
-    let [ft, fw, fl] = g.finger_m;
-    let marks = g.marks().map_err(CliError::BadInput)?;
-    let gripper = Gripper {
-        opening_min: 0.0,
-        opening_max: g.opening_m,
-        pad_width: fw,
-        pad_height: 2.0 * g.fingertip_m,
-        pad_thickness: 0.0,
-        pad_compliance: 0.0,
-        finger_width: fw,
-        finger_thickness: ft,
-        finger_length: fl,
-        palm_size: g.palm_m,
-        marks: marks.map(|p| [p.x, p.y, p.z]),
-    };
-    gripper.validate().map_err(|e| CliError::field("scenario gripper", e))?;
-    Ok(gripper)
+/// The scenario's cell as the off-line planner knows it (as `sim::grasp::plan`): the object placed on the
+/// table, the controller's arm model, the nominal camera placement and the controller's intrinsics.
+struct Cell {
+    object: Polyhedron,
+    base_T_object: geometry::Pose,
+    base_T_camera: geometry::Pose,
+    intrinsics: geometry::Intrinsics,
+    arm: robot::Arm,
+}
+
+fn scenario_cell(sc: &Scenario) -> Result<Cell, CliError> {
+    let bad = |e: String| CliError::BadInput(format!("scenario: {e}"));
+    let object = sc.object.polyhedron().map_err(bad)?;
+    Ok(Cell {
+        base_T_object: sc.object.base_T_object(&object),
+        object,
+        base_T_camera: sc.camera.base_T_camera().map_err(|e| bad(e.to_string()))?,
+        intrinsics: sc.camera.controller_intrinsics(),
+        arm: robot::Arm::ur5e(sc.arm.tool_length_m),
+    })
 }
 
 /// Runs `servograsp plan`: prints the grasps best first; exit code 3 when none is feasible.
 pub fn run(args: PlanArgs) -> Result<(), CliError> {
-    if !(args.friction.is_finite() && args.friction > 0.0) {
-        return Err(CliError::field(
-            "--friction",
-            format!("must be a positive number, got {}", args.friction),
-        ));
+    if let Some(mu) = args.friction
+        && !(mu.is_finite() && mu > 0.0)
+    {
+        return Err(CliError::field("--friction", format!("must be a positive number, got {mu}")));
     }
     let scenario = match &args.scenario {
         Some(path) => {
@@ -151,15 +153,11 @@ pub fn run(args: PlanArgs) -> Result<(), CliError> {
         }
         None => None,
     };
-    // The simulator's world: its true arm (the one whose inverse kinematics it checks before servoing), the
-    // object's polyhedron placed in the base frame W, the camera, the table top at z = 0 of W.
-    let world = match &scenario {
-        Some(sc) => {
-            Some(sim::world::World::new(sc).map_err(|e| CliError::BadInput(format!("scenario: {e}")))?)
-        }
+    let cell = match &scenario {
+        Some(sc) => Some(scenario_cell(sc)?),
         None => None,
     };
-    let object = match (&args.object, &world) {
+    let object = match (&args.object, &cell) {
         (Some(_), Some(_)) => {
             return Err(CliError::field(
                 "--object",
@@ -167,7 +165,7 @@ pub fn run(args: PlanArgs) -> Result<(), CliError> {
             ));
         }
         (Some(spec), None) => load_object(spec)?,
-        (None, Some(w)) => w.object.clone(),
+        (None, Some(c)) => c.object.clone(),
         (None, None) => return Err(CliError::field("--object", "required (or give --scenario)")),
     };
     let gripper = match (&args.gripper, &scenario) {
@@ -176,44 +174,50 @@ pub fn run(args: PlanArgs) -> Result<(), CliError> {
             g.validate().map_err(|e| CliError::field("--gripper", e))?;
             g
         }
-        (None, Some(sc)) => scenario_gripper(sc)?,
+        (None, Some(sc)) => {
+            sc.gripper.planning_gripper().map_err(|e| CliError::BadInput(format!("scenario: {e}")))?
+        }
         (None, None) => Gripper::default(),
     };
-    let mut options = PlanOptions { friction: args.friction, ..PlanOptions::default() };
+    let friction = args.friction.or(scenario.as_ref().map(|sc| sc.grasp.friction)).unwrap_or(0.5);
+    let mut options = PlanOptions { friction, ..PlanOptions::default() };
     let mut scenario_out = None;
-    if let (Some(sc), Some(world)) = (&scenario, &world) {
-        for (name, v) in
-            [("--min-mark-separation", args.min_mark_separation), ("--border-margin", args.border_margin)]
-        {
+    if let (Some(sc), Some(cell)) = (&scenario, &cell) {
+        let min_sep = args.min_mark_separation.unwrap_or(sim::grasp::MIN_MARK_SEPARATION_PX);
+        let margin = args.border_margin.unwrap_or(sim::grasp::MIN_BORDER_MARGIN_PX);
+        for (name, v) in [("--min-mark-separation", min_sep), ("--border-margin", margin)] {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(CliError::field(name, format!("must be a finite number >= 0, got {v}")));
             }
         }
         options.arm = Some(ArmView {
-            arm: world.true_arm.clone(),
-            base_T_object: world.base_T_object,
+            arm: cell.arm.clone(),
+            base_T_object: cell.base_T_object,
             seed: sc.arm.seed_joints_deg.map(f64::to_radians),
             joint_margin: JOINT_MARGIN_DEG.to_radians(),
             min_singular_value: sc.arm.singular_threshold,
             min_joint_height: MIN_JOINT_HEIGHT_M,
         });
         options.camera = Some(CameraView::from_base(
-            world.k_true,
-            &world.base_T_camera,
-            &world.base_T_object,
-            args.min_mark_separation,
-            args.border_margin,
+            cell.intrinsics,
+            &cell.base_T_camera,
+            &cell.base_T_object,
+            min_sep,
+            margin,
         ));
-        options.table = Some(Table::base_plane(&world.base_T_object));
+        options.table = Some(Table::base_plane(&cell.base_T_object));
         options.standoff = sc.grasp.pre_grasp_distance_m;
+        // As `sim::grasp::plan`: 3 mm between the object and the fingers and palm.
+        options.object_clearance = OBJECT_CLEARANCE_M;
         // The simulator approaches with the jaws fully open.
         options.approach_clearance = gripper.opening_max;
         scenario_out = Some(ScenarioOut {
             name: sc.name.clone(),
-            base_T_object: geometry::se3::to_rows(&world.base_T_object),
+            base_T_object: geometry::se3::to_rows(&cell.base_T_object),
             standoff: options.standoff,
-            min_mark_separation: args.min_mark_separation,
-            border_margin: args.border_margin,
+            friction,
+            min_mark_separation: min_sep,
+            border_margin: margin,
         });
     }
     let plan = plan_grasps(&object, &gripper, &options).map_err(|e| CliError::BadInput(e.to_string()))?;

@@ -22,8 +22,11 @@ pub struct Blob {
     pub aspect: f64,
     /// Thresholded area over the area of the moment ellipse (1 for an ellipse).
     pub fill: f64,
-    /// RMS residual of the edge fit over the contrast.
+    /// RMS residual of the edge fit over the contrast (kept from the last fit while tracking).
     pub residual: f64,
+    /// Shape `N = C⁻¹ √det C` of the blob's moment ellipse (covariance `C`, det N = 1), as
+    /// `[N_uu, N_uv, N_vv]`: `√(qᵀ N q)` is the distance from the centre in equivalent-circle radii.
+    pub shape: [f64; 3],
 }
 
 /// Why a seed did not give a mark-like blob.
@@ -52,6 +55,14 @@ pub struct Measurer {
 
 /// Half-width of the smooth edge of the template, pixels.
 const EDGE: f64 = 1.0;
+
+/// Half-width of the soft threshold of [`Measurer::refine`], as a fraction of the contrast: the weight
+/// ramps from 0 at `b + (½ − RAMP) a` to 1 at `b + (½ + RAMP) a`.
+const RAMP: f64 = 0.5;
+
+/// Largest half-width of the tracking window's rows, pixels (wider blobs are re-measured by flood fill;
+/// keeps the per-row sums of [`soft_pass`] within `i32`: 255 × 121 × 61² < 2³¹).
+const MAX_TRACK_HALF_WIDTH: f64 = 60.0;
 
 impl Measurer {
     /// Scratch for blobs up to `cfg.max_radius`.
@@ -152,70 +163,103 @@ impl Measurer {
         self.finish(img, &m, (u as f64, v as f64), background, peak - background, thr, Some((bu, bv)))
     }
 
-    /// Re-measures a blob seen before (`last`) near `guess`, without flood fill: the centroid of the pixels
-    /// above `last`'s threshold inside a circle around the guess (moved to the centroid up to 3 times),
-    /// then the same shape checks and edge fit as [`Self::measure`]. For tracking; errors send the caller
-    /// back to the seeded search.
+    /// Re-measures a blob seen before (`last`) near `guess`, for tracking: no flood fill and no model fit.
+    ///
+    /// The centre is the centroid of the soft-thresholded image `w = clamp((I − lo) / (hi − lo), 0, 1)`,
+    /// `lo, hi = b + (½ ∓ RAMP) a` from `last`'s background `b` and contrast `a` (a locally adaptive
+    /// threshold), over the ellipse `ρ ≤ s + 1.2` of `last`'s shape and radius `s` about the current
+    /// estimate. The weight saturates inside the mark and vanishes on the background, so the pixels that
+    /// carry noise are mostly the edge ones, as in the edge fit; it is a centrally symmetric function of a
+    /// centrally symmetric image, so its centroid is the blob's centre whatever the blur, and a window
+    /// centred on it does not bias it. One pass when the estimate was within 0.4 px of the result, else
+    /// it re-centres (the first pass also takes the centroid over a window 2 px wider, so a guess up to
+    /// about 3 px off needs 2 passes). Integer sums, no allocation.
+    ///
+    /// The background is re-estimated from the band `s + 1.2 < ρ ≤ s + 2.2` (its pixels above half
+    /// contrast, another blob's, left out) and the contrast from the interior `ρ ≤ s − 1.2`; the area,
+    /// radius, shape, aspect and fill come from the soft moments; `residual` is `last`'s (no fit is made).
+    /// Errors send the caller back to the seeded search and [`Self::measure`].
     pub fn refine(&mut self, img: &GrayImage, guess: Point2, last: &Blob) -> Result<Blob, Reject> {
-        let (w, h) = (img.width() as i64, img.height() as i64);
-        let thr = (last.background + 0.5 * last.contrast).ceil().clamp(1.0, 255.0) as u8;
-        let r = last.radius / last.aspect.max(0.2).sqrt() + 2.5;
-        let r2 = (r * r) as i64;
-        let ri = r.ceil() as i64;
+        let (b, a, s) = (last.background, last.contrast, last.radius);
+        let finite = [b, a, s, guess.x, guess.y, last.shape[0], last.shape[1], last.shape[2]];
+        if finite.iter().any(|v| !v.is_finite()) || a < 4.0 {
+            return Err(Reject::NoContrast);
+        }
+        // The widest window's half-extent along u is (s + 4.2) √N_vv; bounding it keeps the row sums in i32.
+        let [nuu, _, nvv] = last.shape;
+        if !(s > 0.5 && nuu > 0.0 && nvv > 0.0 && (s + 4.2) * nvv.sqrt() < MAX_TRACK_HALF_WIDTH) {
+            return Err(Reject::TooLarge);
+        }
+        let lo = (b + (0.5 - RAMP) * a).round().clamp(0.0, 254.0) as i32;
+        let hi = ((b + (0.5 + RAMP) * a).round() as i32).clamp(lo + 1, 255);
+        let mid = ((b + 0.5 * a).round() as i32).clamp(lo, hi);
+        let range = (hi - lo) as f64;
         let mut c = guess;
-        let data = img.data();
-        for _ in 0..3 {
-            let (cu, cv) = (c.x.round() as i64, c.y.round() as i64);
-            if cu - ri < 0 || cv - ri < 0 || cu + ri >= w || cv + ri >= h {
+        for iter in 0..4 {
+            let radii =
+                Radii { inner: s - 1.2, window: s + 1.2, outer: s + 2.2 + if iter == 0 { 2.0 } else { 0.0 } };
+            let Some(p) = soft_pass(img, c, last.shape, &radii, (lo, hi, mid)) else {
                 return Err(Reject::TooLarge);
-            }
-            let (mut n, mut su, mut sv, mut suu, mut suv, mut svv) = (0i64, 0i64, 0i64, 0i64, 0i64, 0i64);
-            for dv in -ri..=ri {
-                let row = &data[((cv + dv) * w) as usize..((cv + dv + 1) * w) as usize];
-                let span = ((r2 - dv * dv) as f64).sqrt() as i64;
-                // Branch-free sums over the row's span (vectorizable): count, Σ du, Σ du².
-                let seg = &row[(cu - span) as usize..=(cu + span) as usize];
-                let (mut rn, mut rs, mut rss) = (0i32, 0i32, 0i32);
-                for (j, &px) in seg.iter().enumerate() {
-                    let du = j as i32 - span as i32;
-                    let on = (px >= thr) as i32;
-                    rn += on;
-                    rs += on * du;
-                    rss += on * du * du;
-                }
-                let (rn, rs, rss) = (rn as i64, rs as i64, rss as i64);
-                n += rn;
-                su += rs;
-                suu += rss;
-                sv += rn * dv;
-                suv += rs * dv;
-                svv += rn * dv * dv;
-            }
-            if (n as f64) < 0.4 * last.area {
+            };
+            let t = &p.t;
+            if (t.m as f64) < 0.3 * range * last.area {
                 return Err(Reject::NoContrast);
             }
-            let (mu, mv) = (su as f64 / n as f64, sv as f64 / n as f64);
-            let moved = (cu as f64 + mu - c.x).hypot(cv as f64 + mv - c.y);
-            c = Point2::new(cu as f64 + mu, cv as f64 + mv);
-            if moved < 0.5 {
-                let m = Moments {
-                    n: n as f64,
-                    su: su as f64,
-                    sv: sv as f64,
-                    suu: suu as f64,
-                    suv: suv as f64,
-                    svv: svv as f64,
-                };
-                return self.finish(
-                    img,
-                    &m,
-                    (cu as f64, cv as f64),
-                    last.background,
-                    last.contrast,
-                    thr,
-                    None,
+            let m = t.m as f64;
+            let (mu, mv) = (t.mu as f64 / m, t.mv as f64 / m);
+            let ct = Point2::new(p.origin.0 as f64 + mu, p.origin.1 as f64 + mv);
+            if (ct - c).norm() > 0.4 {
+                // Re-centre on the centroid over the wider window (which holds the whole blob when the
+                // guess was off by less than its margin).
+                let mo = (t.m + p.band_m) as f64;
+                c = Point2::new(
+                    p.origin.0 as f64 + (t.mu + p.band_mu) as f64 / mo,
+                    p.origin.1 as f64 + (t.mv + p.band_mv) as f64 / mo,
                 );
+                continue;
             }
+            let area = m / range;
+            let radius = (area / std::f64::consts::PI).sqrt();
+            let (cuu, cuv, cvv) = (
+                t.muu as f64 / m - mu * mu + 1.0 / 12.0,
+                t.muv as f64 / m - mu * mv,
+                t.mvv as f64 / m - mv * mv + 1.0 / 12.0,
+            );
+            let det = cuu * cvv - cuv * cuv;
+            if det.is_nan() || det <= 0.0 || p.n_bg < 8 || p.n_in < 4 {
+                return Err(Reject::BadShape);
+            }
+            let sd = det.sqrt();
+            let tr = cuu + cvv;
+            let disc = (0.25 * tr * tr - det).max(0.0).sqrt();
+            let aspect = ((0.5 * tr - disc) / (0.5 * tr + disc)).sqrt();
+            let fill = area / (4.0 * std::f64::consts::PI * sd);
+            let min_area = std::f64::consts::PI * self.cfg.min_radius * self.cfg.min_radius * 0.7;
+            if area < min_area.max(3.0) {
+                return Err(Reject::TooSmall);
+            }
+            if aspect < self.cfg.min_aspect || fill < self.cfg.fill_range.0 || fill > self.cfg.fill_range.1 {
+                return Err(Reject::BadShape);
+            }
+            let background = p.s_bg as f64 / p.n_bg as f64;
+            let contrast = p.s_in as f64 / p.n_in as f64 - background;
+            if contrast < 0.5 * self.cfg.min_contrast {
+                return Err(Reject::NoContrast);
+            }
+            if radius > self.cfg.max_radius {
+                return Err(Reject::TooLarge);
+            }
+            return Ok(Blob {
+                centre: ct,
+                area,
+                radius,
+                contrast,
+                background,
+                aspect,
+                fill,
+                residual: last.residual,
+                shape: [cvv / sd, -cuv / sd, cuu / sd],
+            });
         }
         Err(Reject::BadFit)
     }
@@ -407,6 +451,7 @@ impl Measurer {
             aspect,
             fill,
             residual,
+            shape: [nuu, nuv, nvv],
         })
     }
 }
@@ -467,6 +512,170 @@ impl Accum {
         m.cholesky()
             .map(|ch| ch.solve(&nalgebra::Vector3::new(self.g[0] as f64, self.g[1] as f64, self.g[2] as f64)))
     }
+}
+
+/// Radii of the windows of [`soft_pass`] (in `ρ`, the shape's equivalent-circle distance), pixels.
+struct Radii {
+    /// Interior (contrast): `ρ ≤ inner`.
+    inner: f64,
+    /// Centroid window: `ρ ≤ window`.
+    window: f64,
+    /// Outer limit of the background band `window < ρ ≤ outer`.
+    outer: f64,
+}
+
+/// Soft-threshold moments over a window (`w` in gray levels, `0..=hi − lo`; `du, dv` about an integer
+/// origin): Σ w, Σ w du, Σ w dv, Σ w du², Σ w du dv, Σ w dv².
+#[derive(Debug, Default, Clone, Copy)]
+struct SoftSums {
+    m: i64,
+    mu: i64,
+    mv: i64,
+    muu: i64,
+    muv: i64,
+    mvv: i64,
+}
+
+/// What one pass of [`Measurer::refine`] sums.
+#[derive(Debug, Default, Clone, Copy)]
+struct Pass {
+    /// Integer origin of `du, dv` (the pixel nearest the window's centre).
+    origin: (i64, i64),
+    /// Soft moments over the centroid window.
+    t: SoftSums,
+    /// Σ w, Σ w du, Σ w dv over the background band.
+    band_m: i64,
+    band_mu: i64,
+    band_mv: i64,
+    /// Count and sum of the interior pixels.
+    n_in: i64,
+    s_in: i64,
+    /// Count and sum of the band's pixels below half contrast.
+    n_bg: i64,
+    s_bg: i64,
+}
+
+/// `⌊x⌋` and `⌈x⌉` for |x| < 2⁶², without the libm call that `f64::floor` costs on baseline x86-64.
+#[inline]
+fn ifloor(x: f64) -> i64 {
+    let t = x as i64;
+    t - ((t as f64) > x) as i64
+}
+
+#[inline]
+fn iceil(x: f64) -> i64 {
+    let t = x as i64;
+    t + ((t as f64) < x) as i64
+}
+
+/// One pass of [`Measurer::refine`]: the windows are the ellipses `ρ(q) = √(qᵀ N q) ≤ r` about `c`
+/// (`shape` = `N`, det 1), walked row by row over analytic spans; `None` when the outer window leaves the
+/// image. Branch-free integer loops over each span (vectorized by the compiler).
+fn soft_pass(
+    img: &GrayImage,
+    c: Point2,
+    shape: [f64; 3],
+    radii: &Radii,
+    thr: (i32, i32, i32),
+) -> Option<Pass> {
+    let (lo, hi, mid) = thr;
+    let (lo16, range16, mid16) = (lo as i16, (hi - lo) as i16, mid as i16);
+    let (w, h) = (img.width() as i64, img.height() as i64);
+    let data = img.data();
+    let [nuu, nuv, nvv] = shape;
+    let (cu, cv) = (c.x.round() as i64, c.y.round() as i64);
+    let mut p = Pass { origin: (cu, cv), ..Default::default() };
+    // Half-extent along v of ρ ≤ r is r √(N_uu / det N) = r √N_uu.
+    let ext = radii.outer * nuu.sqrt();
+    let (v0, v1) = (iceil(c.y - ext), ifloor(c.y + ext));
+    if v0 < 0 || v1 >= h {
+        return None;
+    }
+    // Squared radii over N_uu (the spans' discriminants).
+    let inv_nuu = 1.0 / nuu;
+    let (out2, win2, in2) = (
+        radii.outer.powi(2) * inv_nuu,
+        radii.window.powi(2) * inv_nuu,
+        radii.inner.max(0.0).powi(2) * inv_nuu,
+    );
+    for iv in v0..=v1 {
+        let qv = iv as f64 - c.y;
+        // ρ² = nuu (qu + pb)² − nuu pb² + nvv qv²: the span of ρ² ≤ r² is qu ∈ −pb ± √(pb² − pc + r²/nuu).
+        let (pb, pc) = (nuv * qv * inv_nuu, nvv * qv * qv * inv_nuu);
+        let base = pb * pb - pc;
+        let span = |r2: f64| -> (i64, i64) {
+            let d = base + r2;
+            if d < 0.0 {
+                return (1, 0);
+            }
+            let hw = d.sqrt();
+            (iceil(c.x - pb - hw), ifloor(c.x - pb + hw))
+        };
+        let (o_lo, o_hi) = span(out2);
+        if o_hi < o_lo {
+            continue;
+        }
+        if o_lo < 0 || o_hi >= w {
+            return None;
+        }
+        let row = &data[(iv * w) as usize..((iv + 1) * w) as usize];
+        let dv = iv - cv;
+        let (t_lo, t_hi) = span(win2);
+        if t_hi >= t_lo {
+            let seg = &row[t_lo as usize..=t_hi as usize];
+            let off = (t_lo - cu) as i32;
+            let (mut rm, mut rmu, mut rmuu) = (0i32, 0i32, 0i32);
+            for (j, &px) in seg.iter().enumerate() {
+                // i16 products (|du| ≤ 61, w ≤ 255, |w du| < 2¹⁵) widened to i32: multiply-add vector code.
+                let du = (j as i32 + off) as i16;
+                let wt = (px as i16 - lo16).clamp(0, range16);
+                let wdu = wt * du;
+                rm += wt as i32;
+                rmu += wdu as i32;
+                rmuu += wdu as i32 * du as i32;
+            }
+            let (rm, rmu) = (rm as i64, rmu as i64);
+            p.t.m += rm;
+            p.t.mu += rmu;
+            p.t.mv += rm * dv;
+            p.t.muu += rmuu as i64;
+            p.t.muv += rmu * dv;
+            p.t.mvv += rm * dv * dv;
+            let (i_lo, i_hi) = span(in2);
+            if i_hi >= i_lo && radii.inner > 0.0 {
+                p.n_in += i_hi - i_lo + 1;
+                p.s_in += row[i_lo as usize..=i_hi as usize].iter().map(|&x| x as u32).sum::<u32>() as i64;
+            }
+        }
+        let mut band = |a: i64, b: i64| {
+            if b < a {
+                return;
+            }
+            let off = (a - cu) as i32;
+            let (mut rm, mut rmu, mut nb, mut sb) = (0i32, 0i32, 0i32, 0i32);
+            for (j, &px) in row[a as usize..=b as usize].iter().enumerate() {
+                let x = px as i16;
+                let wt = (x - lo16).clamp(0, range16);
+                rm += wt as i32;
+                rmu += (wt * (j as i32 + off) as i16) as i32;
+                let dark = (x < mid16) as i32;
+                nb += dark;
+                sb += dark * x as i32;
+            }
+            p.band_m += rm as i64;
+            p.band_mu += rmu as i64;
+            p.band_mv += rm as i64 * dv;
+            p.n_bg += nb as i64;
+            p.s_bg += sb as i64;
+        };
+        if t_hi >= t_lo {
+            band(o_lo, t_lo - 1);
+            band(t_hi + 1, o_hi);
+        } else {
+            band(o_lo, o_hi);
+        }
+    }
+    Some(p)
 }
 
 #[inline]
@@ -549,5 +758,50 @@ pub(crate) mod tests {
         assert_eq!(m.measure(&img, (100, 100), 40.0), Err(Reject::TooLarge));
         assert_eq!(m.measure(&img, (50, 20), 40.0), Err(Reject::TooSmall));
         assert_eq!(m.measure(&img, (50, 45), 40.0), Err(Reject::NoContrast));
+    }
+}
+
+#[cfg(test)]
+mod refine_tests {
+    use super::tests::disk_image;
+    use super::*;
+    use rand::SeedableRng;
+    use rand_distr::{Distribution, Normal};
+
+    fn noisy(img: &GrayImage, sigma: f64, rng: &mut rand_chacha::ChaCha8Rng) -> GrayImage {
+        let n = Normal::new(0.0, sigma).unwrap();
+        let mut out = img.clone();
+        for p in out.data_mut() {
+            *p = (*p as f64 + n.sample(rng)).round().clamp(0.0, 255.0) as u8;
+        }
+        out
+    }
+
+    #[test]
+    fn refine_compare() {
+        let m = &mut Measurer::new(&MarkConfig::default());
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        for sigma in [0.0, 5.0, 20.0] {
+            let (mut ef, mut er) = (Vec::new(), Vec::new());
+            for k in 0..100 {
+                let (cu, cv) = (30.0 + (k as f64 * 0.618) % 1.0, 30.0 + (k as f64 * 0.382) % 1.0);
+                let clean = disk_image(64, 64, cu, cv, 8.0, 40.0, 220.0);
+                let img = noisy(&clean, sigma, &mut rng);
+                let t = Point2::new(cu, cv);
+                let Ok(bf) = m.measure(&img, (30, 30), 40.0) else { continue };
+                let br = m.refine(&img, Point2::new(cu + 1.7, cv - 1.2), &bf).unwrap();
+                ef.push((bf.centre - t).norm());
+                er.push((br.centre - t).norm());
+            }
+            ef.sort_by(f64::total_cmp);
+            er.sort_by(f64::total_cmp);
+            println!(
+                "sigma {sigma}: fit median {:.4} max {:.4}; refine median {:.4} max {:.4}",
+                ef[ef.len() / 2],
+                ef[ef.len() - 1],
+                er[er.len() / 2],
+                er[er.len() - 1]
+            );
+        }
     }
 }

@@ -51,6 +51,8 @@ pub struct Measurer {
     half: usize,
     mask: Vec<u8>,
     stack: Vec<u32>,
+    /// Per-row spans (outer, window, interior) of the tracking windows.
+    spans: Vec<[i32; 6]>,
 }
 
 /// Half-width of the smooth edge of the template, pixels.
@@ -69,7 +71,13 @@ impl Measurer {
     pub fn new(cfg: &MarkConfig) -> Self {
         let half = cfg.max_radius.ceil() as usize + 5;
         let side = 2 * half + 1;
-        Self { cfg: *cfg, half, mask: vec![0; side * side], stack: Vec::with_capacity(side * side) }
+        Self {
+            cfg: *cfg,
+            half,
+            mask: vec![0; side * side],
+            stack: Vec::with_capacity(side * side),
+            spans: vec![[0; 6]; 2 * MAX_TRACK_HALF_WIDTH as usize + 2],
+        }
     }
 
     /// The configuration.
@@ -185,9 +193,11 @@ impl Measurer {
         if finite.iter().any(|v| !v.is_finite()) || a < 4.0 {
             return Err(Reject::NoContrast);
         }
-        // The widest window's half-extent along u is (s + 4.2) √N_vv; bounding it keeps the row sums in i32.
+        // The widest window's half-extents are (s + 4.2) √N_vv along u and (s + 4.2) √N_uu along v: bounding
+        // them keeps the row sums in i32 and the rows within the span buffer.
         let [nuu, _, nvv] = last.shape;
-        if !(s > 0.5 && nuu > 0.0 && nvv > 0.0 && (s + 4.2) * nvv.sqrt() < MAX_TRACK_HALF_WIDTH) {
+        let half = (s + 4.2) * nvv.max(nuu).sqrt();
+        if !(s > 0.5 && nuu > 0.0 && nvv > 0.0 && half < MAX_TRACK_HALF_WIDTH) {
             return Err(Reject::TooLarge);
         }
         let lo = (b + (0.5 - RAMP) * a).round().clamp(0.0, 254.0) as i32;
@@ -198,7 +208,7 @@ impl Measurer {
         for iter in 0..4 {
             let radii =
                 Radii { inner: s - 1.2, window: s + 1.2, outer: s + 2.2 + if iter == 0 { 2.0 } else { 0.0 } };
-            let Some(p) = soft_pass(img, c, last.shape, &radii, (lo, hi, mid)) else {
+            let Some(p) = soft_pass(img, c, last.shape, &radii, (lo, hi, mid), &mut self.spans) else {
                 return Err(Reject::TooLarge);
             };
             let t = &p.t;
@@ -555,17 +565,17 @@ struct Pass {
     s_bg: i64,
 }
 
-/// `⌊x⌋` and `⌈x⌉` for |x| < 2⁶², without the libm call that `f64::floor` costs on baseline x86-64.
+/// `⌊x⌋` and `⌈x⌉` for −4096 < x < 2³¹ − 4096 (one addition and one truncating conversion, not the libm
+/// call that `f64::floor` costs on baseline x86-64); outside that range they are off by at most one, which
+/// only matters for windows that [`soft_pass`] rejects anyway.
 #[inline]
 fn ifloor(x: f64) -> i64 {
-    let t = x as i64;
-    t - ((t as f64) > x) as i64
+    (x + 4096.0) as i64 - 4096
 }
 
 #[inline]
 fn iceil(x: f64) -> i64 {
-    let t = x as i64;
-    t + ((t as f64) < x) as i64
+    4096 - (4096.0 - x) as i64
 }
 
 /// One pass of [`Measurer::refine`]: the windows are the ellipses `ρ(q) = √(qᵀ N q) ≤ r` about `c`
@@ -577,6 +587,41 @@ fn soft_pass(
     shape: [f64; 3],
     radii: &Radii,
     thr: (i32, i32, i32),
+    spans: &mut [[i32; 6]],
+) -> Option<Pass> {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU supports AVX2 (checked just above).
+            return unsafe { soft_pass_avx2(img, c, shape, radii, thr, spans) };
+        }
+    }
+    soft_pass_generic(img, c, shape, radii, thr, spans)
+}
+
+/// [`soft_pass_generic`] compiled for AVX2 (wider vector lanes for the pixel loops).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn soft_pass_avx2(
+    img: &GrayImage,
+    c: Point2,
+    shape: [f64; 3],
+    radii: &Radii,
+    thr: (i32, i32, i32),
+    spans: &mut [[i32; 6]],
+) -> Option<Pass> {
+    soft_pass_generic(img, c, shape, radii, thr, spans)
+}
+
+/// The body of [`soft_pass`].
+#[inline(always)]
+fn soft_pass_generic(
+    img: &GrayImage,
+    c: Point2,
+    shape: [f64; 3],
+    radii: &Radii,
+    thr: (i32, i32, i32),
+    spans: &mut [[i32; 6]],
 ) -> Option<Pass> {
     let (lo, hi, mid) = thr;
     let (lo16, range16, mid16) = (lo as i16, (hi - lo) as i16, mid as i16);
@@ -588,30 +633,38 @@ fn soft_pass(
     // Half-extent along v of ρ ≤ r is r √(N_uu / det N) = r √N_uu.
     let ext = radii.outer * nuu.sqrt();
     let (v0, v1) = (iceil(c.y - ext), ifloor(c.y + ext));
-    if v0 < 0 || v1 >= h {
+    if v0 < 0 || v1 >= h || v1 < v0 || (v1 - v0) as usize >= spans.len() {
         return None;
     }
+    let rows = &mut spans[..=(v1 - v0) as usize];
     // Squared radii over N_uu (the spans' discriminants).
     let inv_nuu = 1.0 / nuu;
-    let (out2, win2, in2) = (
+    let r2 = [
         radii.outer.powi(2) * inv_nuu,
         radii.window.powi(2) * inv_nuu,
         radii.inner.max(0.0).powi(2) * inv_nuu,
-    );
-    for iv in v0..=v1 {
-        let qv = iv as f64 - c.y;
+    ];
+    // All the rows' spans first (independent square roots, pipelined), then the pixels.
+    for (k, sp) in rows.iter_mut().enumerate() {
+        let qv = (v0 + k as i64) as f64 - c.y;
         // ρ² = nuu (qu + pb)² − nuu pb² + nvv qv²: the span of ρ² ≤ r² is qu ∈ −pb ± √(pb² − pc + r²/nuu).
-        let (pb, pc) = (nuv * qv * inv_nuu, nvv * qv * qv * inv_nuu);
-        let base = pb * pb - pc;
-        let span = |r2: f64| -> (i64, i64) {
+        let pb = nuv * qv * inv_nuu;
+        let base = pb * pb - nvv * qv * qv * inv_nuu;
+        let x0 = c.x - pb;
+        for (i, &r2) in r2.iter().enumerate() {
             let d = base + r2;
-            if d < 0.0 {
-                return (1, 0);
-            }
-            let hw = d.sqrt();
-            (iceil(c.x - pb - hw), ifloor(c.x - pb + hw))
-        };
-        let (o_lo, o_hi) = span(out2);
+            let hw = d.max(0.0).sqrt();
+            let empty = d < 0.0;
+            sp[2 * i] = if empty { 1 } else { iceil(x0 - hw) as i32 };
+            sp[2 * i + 1] = if empty { 0 } else { ifloor(x0 + hw) as i32 };
+        }
+    }
+    if radii.inner <= 0.0 {
+        rows.iter_mut().for_each(|sp| (sp[4], sp[5]) = (1, 0));
+    }
+    for (k, sp) in rows.iter().enumerate() {
+        let iv = v0 + k as i64;
+        let [o_lo, o_hi, t_lo, t_hi, i_lo, i_hi] = sp.map(|x| x as i64);
         if o_hi < o_lo {
             continue;
         }
@@ -620,7 +673,7 @@ fn soft_pass(
         }
         let row = &data[(iv * w) as usize..((iv + 1) * w) as usize];
         let dv = iv - cv;
-        let (t_lo, t_hi) = span(win2);
+        let (mut bm, mut bmu, mut nb, mut sb) = (0i32, 0i32, 0i32, 0i32);
         if t_hi >= t_lo {
             let seg = &row[t_lo as usize..=t_hi as usize];
             let off = (t_lo - cu) as i32;
@@ -641,41 +694,48 @@ fn soft_pass(
             p.t.muu += rmuu as i64;
             p.t.muv += rmu * dv;
             p.t.mvv += rm * dv * dv;
-            let (i_lo, i_hi) = span(in2);
-            if i_hi >= i_lo && radii.inner > 0.0 {
+            if i_hi >= i_lo {
                 p.n_in += i_hi - i_lo + 1;
                 p.s_in += row[i_lo as usize..=i_hi as usize].iter().map(|&x| x as u32).sum::<u32>() as i64;
             }
-        }
-        let mut band = |a: i64, b: i64| {
-            if b < a {
-                return;
+            for (a, b) in [(o_lo, t_lo - 1), (t_hi + 1, o_hi)] {
+                band_sums(row, a, b, cu, (lo16, range16, mid16), (&mut bm, &mut bmu, &mut nb, &mut sb));
             }
-            let off = (a - cu) as i32;
-            let (mut rm, mut rmu, mut nb, mut sb) = (0i32, 0i32, 0i32, 0i32);
-            for (j, &px) in row[a as usize..=b as usize].iter().enumerate() {
-                let x = px as i16;
-                let wt = (x - lo16).clamp(0, range16);
-                rm += wt as i32;
-                rmu += (wt * (j as i32 + off) as i16) as i32;
-                let dark = (x < mid16) as i32;
-                nb += dark;
-                sb += dark * x as i32;
-            }
-            p.band_m += rm as i64;
-            p.band_mu += rmu as i64;
-            p.band_mv += rm as i64 * dv;
-            p.n_bg += nb as i64;
-            p.s_bg += sb as i64;
-        };
-        if t_hi >= t_lo {
-            band(o_lo, t_lo - 1);
-            band(t_hi + 1, o_hi);
         } else {
-            band(o_lo, o_hi);
+            band_sums(row, o_lo, o_hi, cu, (lo16, range16, mid16), (&mut bm, &mut bmu, &mut nb, &mut sb));
         }
+        p.band_m += bm as i64;
+        p.band_mu += bmu as i64;
+        p.band_mv += bm as i64 * dv;
+        p.n_bg += nb as i64;
+        p.s_bg += sb as i64;
     }
     Some(p)
+}
+
+/// Adds the background band's pixels `row[a..=b]` to Σ w, Σ w du (`du = u − cu`) and to the count and sum of
+/// the pixels below `mid`. Short spans: a plain loop.
+#[inline(always)]
+fn band_sums(
+    row: &[u8],
+    a: i64,
+    b: i64,
+    cu: i64,
+    thr: (i16, i16, i16),
+    acc: (&mut i32, &mut i32, &mut i32, &mut i32),
+) {
+    let (lo16, range16, mid16) = thr;
+    let mut u = a;
+    while u <= b {
+        let x = row[u as usize] as i16;
+        let wt = (x - lo16).clamp(0, range16);
+        *acc.0 += wt as i32;
+        *acc.1 += (wt * (u - cu) as i16) as i32;
+        let dark = (x < mid16) as i32;
+        *acc.2 += dark;
+        *acc.3 += dark * x as i32;
+        u += 1;
+    }
 }
 
 #[inline]

@@ -837,31 +837,62 @@ mod refine_tests {
         out
     }
 
-    #[test]
-    fn refine_compare() {
+    /// Median and maximum centre error of [`Measurer::measure`] (edge fit) and of [`Measurer::refine`]
+    /// (soft centroid, from a guess 2 px off) over 100 disks of radius 8 at sub-pixel centres.
+    fn errors(sigma: f64) -> ((f64, f64), (f64, f64)) {
         let m = &mut Measurer::new(&MarkConfig::default());
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
-        for sigma in [0.0, 5.0, 20.0] {
-            let (mut ef, mut er) = (Vec::new(), Vec::new());
-            for k in 0..100 {
-                let (cu, cv) = (30.0 + (k as f64 * 0.618) % 1.0, 30.0 + (k as f64 * 0.382) % 1.0);
-                let clean = disk_image(64, 64, cu, cv, 8.0, 40.0, 220.0);
-                let img = noisy(&clean, sigma, &mut rng);
-                let t = Point2::new(cu, cv);
-                let Ok(bf) = m.measure(&img, (30, 30), 40.0) else { continue };
-                let br = m.refine(&img, Point2::new(cu + 1.7, cv - 1.2), &bf).unwrap();
-                ef.push((bf.centre - t).norm());
-                er.push((br.centre - t).norm());
-            }
-            ef.sort_by(f64::total_cmp);
-            er.sort_by(f64::total_cmp);
-            println!(
-                "sigma {sigma}: fit median {:.4} max {:.4}; refine median {:.4} max {:.4}",
-                ef[ef.len() / 2],
-                ef[ef.len() - 1],
-                er[er.len() / 2],
-                er[er.len() - 1]
+        let (mut ef, mut er) = (Vec::new(), Vec::new());
+        for k in 0..100 {
+            let (cu, cv) = (30.0 + (k as f64 * 0.618) % 1.0, 30.0 + (k as f64 * 0.382) % 1.0);
+            let img = noisy(&disk_image(64, 64, cu, cv, 8.0, 40.0, 220.0), sigma, &mut rng);
+            let t = Point2::new(cu, cv);
+            let bf = m.measure(&img, (30, 30), 40.0).unwrap();
+            let br = m.refine(&img, Point2::new(cu + 1.7, cv - 1.2), &bf).unwrap();
+            // The same from a guess 0.2 px off (one pass) agrees.
+            let b1 = m.refine(&img, Point2::new(br.centre.x + 0.2, br.centre.y), &bf).unwrap();
+            assert!(
+                (b1.centre - br.centre).norm() < 0.02 + sigma * 1e-3,
+                "{:?} vs {:?}",
+                b1.centre,
+                br.centre
             );
+            // Background from about 60 band pixels, contrast from about 150 interior ones.
+            let (db, da) = ((br.background - 40.0).abs(), (br.contrast - 180.0).abs());
+            assert!(db < 1.0 + 0.4 * sigma && da < 2.0 + 0.5 * sigma, "{br:?}");
+            // The soft area loses about 0.4 σ / a of the interior to the weight's clamp at 1.
+            let dr = (br.radius - 8.0).abs();
+            assert!(dr < 0.1 + 0.015 * sigma && br.aspect > 0.9 && (br.fill - 1.0).abs() < 0.1, "{br:?}");
+            ef.push((bf.centre - t).norm());
+            er.push((br.centre - t).norm());
         }
+        let stats = |v: &mut Vec<f64>| {
+            v.sort_by(f64::total_cmp);
+            (v[v.len() / 2], v[v.len() - 1])
+        };
+        (stats(&mut ef), stats(&mut er))
+    }
+
+    #[test]
+    fn refine_is_exact_without_noise_and_as_accurate_as_the_fit_with_noise() {
+        let (_, (med, max)) = errors(0.0);
+        assert!(med < 0.005 && max < 0.01, "noise-free: median {med}, max {max}");
+        for (sigma, bound) in [(5.0, 0.015), (20.0, 0.05)] {
+            let ((fit, _), (med, _)) = errors(sigma);
+            assert!(med < bound && med < 1.3 * fit, "sigma {sigma}: refine {med} (fit {fit})");
+        }
+    }
+
+    #[test]
+    fn refine_rejects_a_vanished_or_far_blob_and_a_window_off_the_image() {
+        let m = &mut Measurer::new(&MarkConfig::default());
+        let img = disk_image(64, 64, 30.2, 30.6, 8.0, 40.0, 220.0);
+        let last = m.measure(&img, (30, 30), 40.0).unwrap();
+        let flat = GrayImage::filled(64, 64, 40);
+        assert!(m.refine(&flat, last.centre, &last).is_err());
+        // 12 px off: the windows do not converge onto it within the passes, or land on a cut blob.
+        assert!(m.refine(&img, Point2::new(5.0, 30.0), &last).is_err());
+        assert_eq!(m.refine(&img, Point2::new(60.0, 30.0), &last), Err(Reject::TooLarge));
+        assert_eq!(m.refine(&img, Point2::new(f64::NAN, 30.0), &last), Err(Reject::NoContrast));
     }
 }

@@ -140,67 +140,75 @@ impl Tracker {
         &self.out
     }
 
-    /// Predicts mark `i` from the visible marks by the similarity (2 visible) or affine map (3 or more)
-    /// taking their reference positions to their current ones.
+    /// Predicts mark `i` from the visible marks (see [`predict_from_visible`]).
     fn predict_lost(&self, i: usize) -> Option<Point2> {
-        let vis: Vec<usize> =
-            (0..self.tracks.len()).filter(|&j| j != i && self.tracks[j].lost == 0).collect();
-        let r = &self.reference;
-        if vis.len() >= 3 {
-            // Least-squares affine map: [u v 1] A = [u' v'].
-            let mut ata = nalgebra::Matrix3::zeros();
-            let mut atb = nalgebra::Matrix3x2::zeros();
-            for &j in &vis {
-                let a = nalgebra::Vector3::new(r[j].x, r[j].y, 1.0);
-                let b = self.tracks[j].pos;
-                ata += a * a.transpose();
-                atb += a * nalgebra::RowVector2::new(b.x, b.y);
-            }
-            let m = ata.try_inverse()? * atb;
-            let q = nalgebra::RowVector3::new(r[i].x, r[i].y, 1.0) * m;
-            return Some(Point2::new(q[0], q[1]));
-        }
-        if vis.len() == 2 {
-            let (a, b) = (vis[0], vis[1]);
-            let (ra, rb, ca, cb) = (r[a], r[b], self.tracks[a].pos, self.tracks[b].pos);
-            let (dr, dc) = (rb - ra, cb - ca);
-            let den = dr.norm_squared();
-            if den < 1e-9 {
-                return None;
-            }
-            // Complex ratio dc / dr = similarity.
-            let (s, c) = ((dr.x * dc.y - dr.y * dc.x) / den, (dr.x * dc.x + dr.y * dc.y) / den);
-            let q = r[i] - ra;
-            return Some(ca + Vector2::new(c * q.x - s * q.y, s * q.x + c * q.y));
-        }
-        None
+        predict_from_visible(&self.tracks, &self.reference, i)
     }
 
     /// Re-detects lost marks over the whole image: each takes the unused mark-like blob nearest to its
     /// predicted position that matches its size and contrast.
     fn redetect(&mut self, img: &GrayImage) {
         let n = self.tracks.len();
-        let blobs = self.detector.detect(img).to_vec();
+        let max_dist = 4.0 * self.measurer.config().search_radius;
+        let blobs = self.detector.detect(img);
         for i in 0..n {
             if self.found[i].is_some() {
                 continue;
             }
-            let p = self.predict_lost(i).unwrap_or(self.tracks[i].pos);
+            let p = predict_from_visible(&self.tracks, &self.reference, i).unwrap_or(self.tracks[i].pos);
             let last = self.tracks[i].last;
             let mut best: Option<(f64, Blob)> = None;
-            for b in &blobs {
+            for b in blobs {
                 let used = self.found.iter().flatten().any(|f| (f.centre - b.centre).norm() < f.radius);
                 if used || !alike(b, &last) {
                     continue;
                 }
                 let d = (b.centre - p).norm();
-                if d < 4.0 * self.measurer.config().search_radius && best.is_none_or(|(bd, _)| d < bd) {
+                if d < max_dist && best.is_none_or(|(bd, _)| d < bd) {
                     best = Some((d, *b));
                 }
             }
             self.found[i] = best.map(|(_, b)| b);
         }
     }
+}
+
+/// Predicts mark `i` from the marks visible now (`lost == 0`) by the similarity (2 visible) or the
+/// least-squares affine map (3 or more) taking their `reference` positions to their current ones; `None`
+/// with fewer than 2 visible or a degenerate set. Allocation-free.
+fn predict_from_visible(tracks: &[Track], reference: &[Point2], i: usize) -> Option<Point2> {
+    let visible = || (0..tracks.len()).filter(move |&j| j != i && tracks[j].lost == 0);
+    let r = reference;
+    let count = visible().count();
+    if count >= 3 {
+        // Least-squares affine map: [u v 1] A = [u' v'].
+        let mut ata = nalgebra::Matrix3::zeros();
+        let mut atb = nalgebra::Matrix3x2::zeros();
+        for j in visible() {
+            let a = nalgebra::Vector3::new(r[j].x, r[j].y, 1.0);
+            let b = tracks[j].pos;
+            ata += a * a.transpose();
+            atb += a * nalgebra::RowVector2::new(b.x, b.y);
+        }
+        let m = ata.try_inverse()? * atb;
+        let q = nalgebra::RowVector3::new(r[i].x, r[i].y, 1.0) * m;
+        return Some(Point2::new(q[0], q[1]));
+    }
+    if count == 2 {
+        let mut it = visible();
+        let (a, b) = (it.next()?, it.next()?);
+        let (ra, rb, ca, cb) = (r[a], r[b], tracks[a].pos, tracks[b].pos);
+        let (dr, dc) = (rb - ra, cb - ca);
+        let den = dr.norm_squared();
+        if den < 1e-9 {
+            return None;
+        }
+        // Complex ratio dc / dr = similarity.
+        let (s, c) = ((dr.x * dc.y - dr.y * dc.x) / den, (dr.x * dc.x + dr.y * dc.y) / den);
+        let q = r[i] - ra;
+        return Some(ca + Vector2::new(c * q.x - s * q.y, s * q.x + c * q.y));
+    }
+    None
 }
 
 fn alike(b: &Blob, last: &Blob) -> bool {
@@ -285,4 +293,127 @@ fn search(m: &mut Measurer, img: &GrayImage, p: Point2, radius: f64, last: &Blob
         ring += 1;
     }
     best.map(|(_, b)| b)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::marks::Detector;
+    use rand::SeedableRng;
+    use rand_distr::{Distribution, Normal};
+
+    /// A `w`×`h` frame: background 40, disks of radius 8 at 220 (8×8 supersampled), then a dark occluder
+    /// (gray 25, box `[u0, u1) × [v0, v1)`) in front, then Gaussian noise.
+    fn frame(
+        w: usize,
+        h: usize,
+        disks: &[Point2],
+        occluder: Option<(usize, usize, usize, usize)>,
+        sigma: f64,
+        seed: u64,
+    ) -> GrayImage {
+        let mut img = GrayImage::filled(w, h, 0);
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        let noise = Normal::new(0.0, sigma).unwrap();
+        for v in 0..h {
+            for u in 0..w {
+                let mut val = 40.0;
+                for d in disks {
+                    let (du, dv) = (u as f64 - d.x, v as f64 - d.y);
+                    if du.abs() > 10.0 || dv.abs() > 10.0 {
+                        continue;
+                    }
+                    let mut inside = 0;
+                    for i in 0..8 {
+                        for j in 0..8 {
+                            let x = du - 0.5 + (i as f64 + 0.5) / 8.0;
+                            let y = dv - 0.5 + (j as f64 + 0.5) / 8.0;
+                            inside += (x * x + y * y <= 64.0) as i32;
+                        }
+                    }
+                    val += 180.0 * inside as f64 / 64.0;
+                }
+                if let Some((u0, u1, v0, v1)) = occluder
+                    && (u0..u1).contains(&u)
+                    && (v0..v1).contains(&v)
+                {
+                    val = 25.0;
+                }
+                img.set(u, v, (val + noise.sample(&mut rng)).round().clamp(0.0, 255.0) as u8);
+            }
+        }
+        img
+    }
+
+    /// The 4 marks of frame `f`: a quadrilateral translating 1.5 px and turning 1° a frame.
+    fn marks_at(f: usize) -> [Point2; 4] {
+        let (a, t) = (f as f64 * 1f64.to_radians(), 1.5 * f as f64);
+        let base = [(-30.0, -20.0), (35.0, -25.0), (25.0, 30.0), (-20.0, 28.0)];
+        base.map(|(x, y)| {
+            Point2::new(90.0 + t + a.cos() * x - a.sin() * y, 80.0 + 0.4 * t + a.sin() * x + a.cos() * y)
+        })
+    }
+
+    fn start(img: &GrayImage, truth: &[Point2]) -> Tracker {
+        let cfg = MarkConfig::default();
+        let blobs = Detector::new(&cfg).unwrap().detect(img).to_vec();
+        let init: Vec<Blob> = truth
+            .iter()
+            .map(|t| {
+                *blobs.iter().min_by(|a, b| (a.centre - t).norm().total_cmp(&(b.centre - t).norm())).unwrap()
+            })
+            .collect();
+        Tracker::new(&init, &cfg).unwrap()
+    }
+
+    #[test]
+    fn a_mark_hidden_for_10_frames_is_none_then_recovered_with_identities_kept() {
+        let (w, h) = (240, 180);
+        let hidden = 10..20;
+        let mut tracker = None;
+        for f in 0..40 {
+            let truth = marks_at(f);
+            // A dark occluder over mark 2 in the hidden frames (the mark wholly behind it).
+            let occ = hidden.contains(&f).then(|| {
+                let p = truth[2];
+                (p.x as usize - 12, p.x as usize + 13, p.y as usize - 12, p.y as usize + 13)
+            });
+            let img = frame(w, h, &truth, occ, 5.0, f as u64);
+            let tr = tracker.get_or_insert_with(|| start(&img, &truth));
+            let out = tr.update(&img, None).to_vec();
+            assert_eq!(out.len(), 4);
+            for (i, (o, t)) in out.iter().zip(&truth).enumerate() {
+                if i == 2 && hidden.contains(&f) {
+                    assert!(o.is_none(), "frame {f}: hidden mark reported at {o:?}");
+                    assert!(tr.blobs()[2].is_none());
+                    continue;
+                }
+                let p = o.unwrap_or_else(|| panic!("frame {f}: visible mark {i} lost"));
+                assert!((p - t).norm() < 0.1, "frame {f}, mark {i}: {p} vs {t}");
+            }
+        }
+    }
+
+    #[test]
+    fn servo_predictions_are_followed_and_a_wrong_blob_is_never_taken() {
+        // Marks jump 6 px a frame (beyond what the last velocity predicts) but the prediction is given.
+        let (w, h) = (240, 180);
+        let mut tracker = None;
+        for f in 0..12 {
+            let truth = marks_at(4 * f);
+            let img = frame(w, h, &truth, None, 5.0, 100 + f as u64);
+            let tr = tracker.get_or_insert_with(|| start(&img, &truth));
+            // The servo loop's prediction: off by up to about a pixel.
+            let predicted: Vec<Point2> =
+                truth.iter().enumerate().map(|(i, t)| t + Vector2::new(0.7 - 0.3 * i as f64, -0.5)).collect();
+            let out = tr.update(&img, Some(&predicted)).to_vec();
+            for (o, t) in out.iter().zip(&truth) {
+                assert!((o.expect("tracked") - t).norm() < 0.1, "frame {f}");
+            }
+        }
+        // A frame with every mark gone: all lost, nothing invented.
+        let tr = tracker.as_mut().unwrap();
+        let empty = frame(w, h, &[], None, 5.0, 999);
+        assert!(tr.update(&empty, None).iter().all(|o| o.is_none()));
+    }
 }

@@ -53,6 +53,8 @@ fn bench<M: criterion::measurement::Measurement + 'static>(c: &mut Criterion<M>,
     let initial = select_alike(det.detect(&fa), 4).unwrap();
     let mut tracker = Tracker::new(&initial, &cfg).unwrap();
     let mut flip = false;
+    // Frames alternate between two positions 1.5 px apart, so the constant-velocity prediction is always
+    // 3 px off (the worst case for the fast path: 2 passes).
     c.bench_function(&format!("{tag}/track_4_marks"), |bch| {
         bch.iter(|| {
             flip = !flip;
@@ -61,6 +63,26 @@ fn bench<M: criterion::measurement::Measurement + 'static>(c: &mut Criterion<M>,
             black_box(out.iter().flatten().count())
         })
     });
+    // A smooth periodic motion (32 frames, up to 1.2 px and 0.6 px a frame): the constant-velocity
+    // prediction is then within a few tenths of a pixel, as in a servo run.
+    let path: Vec<GrayImage> = (0..32)
+        .map(|k| {
+            let ph = 2.0 * std::f64::consts::PI * k as f64 / 32.0;
+            let c: Vec<(f64, f64)> =
+                a.iter().map(|&(u, v)| (u + 6.0 * ph.sin(), v + 3.0 * ph.cos())).collect();
+            frame(&c, 5.0, 10 + k)
+        })
+        .collect();
+    let mut smooth = Tracker::new(&select_alike(det.detect(&path[0]), 4).unwrap(), &cfg).unwrap();
+    let mut k = 0;
+    c.bench_function(&format!("{tag}/track_4_marks_smooth"), |bch| {
+        bch.iter(|| {
+            k = (k + 1) % path.len();
+            let out = smooth.update(black_box(&path[k]), None);
+            black_box(out.iter().flatten().count())
+        })
+    });
+    assert!(smooth.update(&path[(k + 1) % path.len()], None).iter().all(|o| o.is_some()));
     let predicted: Vec<Point2> = initial.iter().map(|b| b.centre).collect();
     c.bench_function(&format!("{tag}/track_4_marks_predicted"), |bch| {
         bch.iter(|| black_box(tracker.update(black_box(&fa), Some(&predicted)).iter().flatten().count()))

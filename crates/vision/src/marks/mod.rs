@@ -13,6 +13,10 @@
 //!    (intensity-weighted, over the locally adaptive threshold). The template is centrally symmetric, so its
 //!    fixed point is the blob's centre of symmetry whatever the blur; it weighs only the pixels that carry
 //!    position information (the edge), which halves the noise of a plain weighted centroid.
+//! 4. **Tracking**: around the predicted position, the centroid of the soft-thresholded image
+//!    `clamp(I − b, 0, a)` (an intensity-weighted centroid over the mark's own adaptive threshold) over a
+//!    tight elliptic window, with integer sums and no fit; the seeded search with the edge fit only when
+//!    that fails ([`Measurer::refine`], [`Tracker`]).
 //!
 //! Pixel coordinates: the centre of pixel (column `u`, row `v`) is at `(u, v)`.
 

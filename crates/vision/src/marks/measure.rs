@@ -895,4 +895,62 @@ mod refine_tests {
         assert_eq!(m.refine(&img, Point2::new(60.0, 30.0), &last), Err(Reject::TooLarge));
         assert_eq!(m.refine(&img, Point2::new(f64::NAN, 30.0), &last), Err(Reject::NoContrast));
     }
+
+    /// Separable Gaussian blur of standard deviation `sigma` px (kernel ±3σ, edges clamped).
+    fn blur(img: &GrayImage, sigma: f64) -> GrayImage {
+        let r = (3.0 * sigma).ceil() as i64;
+        let k: Vec<f64> = (-r..=r).map(|i| (-0.5 * (i as f64 / sigma).powi(2)).exp()).collect();
+        let sum: f64 = k.iter().sum();
+        let (w, h) = (img.width() as i64, img.height() as i64);
+        let pass = |src: &[f64], du: i64, dv: i64| -> Vec<f64> {
+            let mut out = vec![0.0; src.len()];
+            for v in 0..h {
+                for u in 0..w {
+                    let mut acc = 0.0;
+                    for (j, kj) in k.iter().enumerate() {
+                        let o = j as i64 - r;
+                        let (uu, vv) = ((u + o * du).clamp(0, w - 1), (v + o * dv).clamp(0, h - 1));
+                        acc += kj * src[(vv * w + uu) as usize];
+                    }
+                    out[(v * w + u) as usize] = acc / sum;
+                }
+            }
+            out
+        };
+        let src: Vec<f64> = img.data().iter().map(|&x| x as f64).collect();
+        let out = pass(&pass(&src, 1, 0), 0, 1);
+        let mut res = img.clone();
+        for (d, s) in res.data_mut().iter_mut().zip(out) {
+            *d = s.round().clamp(0.0, 255.0) as u8;
+        }
+        res
+    }
+
+    #[test]
+    fn refine_stays_centred_on_blurred_disks() {
+        let m = &mut Measurer::new(&MarkConfig::default());
+        for (k, blur_sigma) in [0.7, 1.0, 1.5].into_iter().enumerate() {
+            let (cu, cv) = (30.31 + 0.2 * k as f64, 29.77 + 0.15 * k as f64);
+            let img = blur(&disk_image(64, 64, cu, cv, 8.0, 40.0, 220.0), blur_sigma);
+            let last = m.measure(&img, (30, 30), 40.0).unwrap();
+            let b = m.refine(&img, Point2::new(cu - 1.5, cv + 1.0), &last).unwrap();
+            let err = (b.centre - Point2::new(cu, cv)).norm();
+            let fit = (last.centre - Point2::new(cu, cv)).norm();
+            // Measured: refine 0.0069 / 0.0019 / 0.0126 px, the edge fit 0.0065 / 0.0027 / 0.0179 px.
+            assert!(
+                err < 0.015 && err < fit + 0.005,
+                "blur {blur_sigma}: {:?}, error {err} (fit {fit})",
+                b.centre
+            );
+            // And from its own result, frame after frame (the shape and thresholds it passes on; the band's
+            // background then includes the blurred edge's tail, a few gray levels high): it settles.
+            let mut bk = b;
+            for _ in 0..20 {
+                bk = m.refine(&img, bk.centre, &bk).unwrap();
+            }
+            let errk = (bk.centre - Point2::new(cu, cv)).norm();
+            // Measured: settles at 0.0114 / 0.0079 / 0.0223 px (the window s + 1.2 cuts a blurred edge's tail).
+            assert!(errk < 0.025, "blur {blur_sigma}: {bk:?}, error {errk}");
+        }
+    }
 }

@@ -40,10 +40,14 @@ fn main() {
     let k_true = Intrinsics::centred(scene::F, scene::W as u32, scene::H as u32);
     let k_guess = Intrinsics::centred(scene::F * 1.1, scene::W as u32, scene::H as u32);
     println!(
-        "| object | scenes | correct | wrong returned as success | of which M off > 5 px | failed (typed) | s* median err px | ms CPU median | ms CPU p90 |"
+        "| object | scenes | correct | wrong returned as success | of which M off > 2 px | failed (typed) | vertex matches median | s* median err px | s* p90 err px | ms CPU median | ms CPU p90 |"
     );
-    println!("|---|---|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|");
+    let only = std::env::var("LOCATE_ONLY").ok();
     for name in BUILTIN_NAMES {
+        if only.as_deref().is_some_and(|o| o != name) {
+            continue;
+        }
         let model = Polyhedron::builtin(name).unwrap();
         let c = model.centre_of_mass();
         // Centre the model on the origin for the scene renderer (its random poses turn about the origin).
@@ -54,7 +58,7 @@ fn main() {
             convex: model.is_convex(),
         };
         let (mut correct, mut wrong, mut failed, mut wrong_far) = (0, 0, 0, 0);
-        let (mut errs, mut times) = (Vec::new(), Vec::new());
+        let (mut errs, mut times, mut n_vertex) = (Vec::new(), Vec::new(), Vec::new());
         for seed in 0..n {
             let sc = scene::render(&solid, 9000 + seed, SceneOptions { noise_sigma: 3.0, clutter: 12 });
             let r = nalgebra::Matrix3::from_fn(|i, j| sc.rotation[i][j]);
@@ -77,8 +81,19 @@ fn main() {
             match res {
                 Ok(l) => {
                     let loc = &l.localization;
-                    let ok = loc.matches.len() >= 6
-                        && loc.matches.iter().all(|(i, p)| (proj(&model.vertices()[*i]) - p).norm() < 2.0);
+                    // A line match is right when both segment ends are within 2 px of the edge's true image line.
+                    let line_ok = |lm: &vision::matching::LineMatch| {
+                        let s = &l.segments[lm.segment];
+                        let (a, b) =
+                            (proj(&model.vertices()[lm.edge[0]]), proj(&model.vertices()[lm.edge[1]]));
+                        let d = (b - a).normalize();
+                        let dist = |p: &Point2| ((p.x - a.x) * d.y - (p.y - a.y) * d.x).abs();
+                        dist(&s.p0) < 2.0 && dist(&s.p1) < 2.0
+                    };
+                    let ok = loc.correspondences() >= 6
+                        && loc.matches.iter().all(|(i, p)| (proj(&model.vertices()[*i]) - p).norm() < 2.0)
+                        && loc.line_matches.iter().all(line_ok);
+                    n_vertex.push(loc.matches.len() as f64);
                     // s*: the goal image of all model vertices through M against their true projection.
                     let m = loc.alignment.camera_matrix;
                     let mut worst = 0.0f64;
@@ -88,25 +103,46 @@ fn main() {
                         worst = worst.max(e);
                         errs.push(e);
                     }
+                    if std::env::var("LOCATE_DEBUG").is_ok() && !ok {
+                        let e: Vec<String> = loc
+                            .matches
+                            .iter()
+                            .map(|(i, p)| format!("{i}:{:.2}", (proj(&model.vertices()[*i]) - p).norm()))
+                            .collect();
+                        eprintln!(
+                            "{name} seed {seed}: WRONG worst M {worst:.2} support {:.2} rms {:.2} lines {} {e:?}",
+                            loc.edge_support,
+                            loc.inlier_rms_px,
+                            loc.line_matches.iter().filter(|x| !line_ok(x)).count()
+                        );
+                    }
                     if ok {
                         correct += 1;
                     } else {
                         wrong += 1;
-                        if worst > 5.0 {
+                        if worst > 2.0 {
                             wrong_far += 1;
                         }
                     }
                 }
-                Err(_) => failed += 1,
+                Err(e) => {
+                    if std::env::var("LOCATE_DEBUG").is_ok() {
+                        eprintln!("{name} seed {seed}: FAIL {e}");
+                    }
+                    failed += 1
+                }
             }
         }
         errs.sort_by(|a, b| a.total_cmp(b));
+        n_vertex.sort_by(|a, b| a.total_cmp(b));
         times.sort_by(|a, b| a.total_cmp(b));
         let med = |x: &[f64]| if x.is_empty() { f64::NAN } else { x[x.len() / 2] };
         let p90 = times[(times.len() * 9 / 10).min(times.len() - 1)];
         println!(
-            "| {name} | {n} | {correct} | {wrong} | {wrong_far} | {failed} | {:.2} | {:.1} | {:.1} |",
+            "| {name} | {n} | {correct} | {wrong} | {wrong_far} | {failed} | {} | {:.2} | {:.2} | {:.1} | {:.1} |",
+            med(&n_vertex),
             med(&errs),
+            if errs.is_empty() { f64::NAN } else { errs[(errs.len() * 9 / 10).min(errs.len() - 1)] },
             med(&times),
             p90
         );

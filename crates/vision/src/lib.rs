@@ -1,5 +1,6 @@
 //! Images and what is found in them: the gripper marks, line segments, junctions, matching.
 
+pub mod camfit;
 pub mod image;
 pub mod junctions;
 pub mod locate;

@@ -2,7 +2,7 @@
 //! matching against the model's predicted wire frame, `M`.
 
 use crate::junctions::{Junction, JunctionError, JunctionParams, find_junctions};
-use crate::matching::{ImagePoint, Localization, MatchError, MatchParams, match_model};
+use crate::matching::{ImagePoint, Localization, MatchError, MatchParams, match_model_seeded};
 use crate::network::{Network, NodeKind};
 use crate::segments::{GrayView, Segment, SegmentDetector, SegmentError, SegmentParams};
 use crate::wireframe::project_wireframe;
@@ -82,6 +82,8 @@ pub fn locate(
     }
     let tried = if params.components_tried == 0 { 3 } else { params.components_tried };
     let size = (image.width() as u32, image.height() as u32);
+    let all: Vec<ImagePoint> =
+        junctions.iter().map(|j| ImagePoint { position: j.position, kind: j.kind }).collect();
     let mut first_err = None;
     for &c in order.iter().take(tried) {
         let pts: Vec<ImagePoint> = network.components[c]
@@ -94,11 +96,12 @@ pub fn locate(
                 NodeKind::Free(_) => None,
             })
             .collect();
-        match match_model(
+        match match_model_seeded(
             model,
             intrinsics_guess,
             camera_T_object_guess,
             &pts,
+            &all,
             &segments,
             size,
             &params.matching,
@@ -111,5 +114,7 @@ pub fn locate(
             }
         }
     }
-    Err(LocateError::Matching(first_err.unwrap_or(MatchError::NoHypothesis { need: 6 })))
+    Err(LocateError::Matching(
+        first_err.unwrap_or(MatchError::NoHypothesis { need: params.matching.min_seed_matches }),
+    ))
 }

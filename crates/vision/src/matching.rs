@@ -1,4 +1,5 @@
-//! Network-to-network matching: image junctions against the model's predicted vertices, verified through `M`.
+//! Network-to-network matching: image junctions and segments against the model's predicted wire frame,
+//! verified through `M`.
 //!
 //! Seeded hypothesise-and-verify. The wire frame is projected with the rough camera ([`project_wireframe`]).
 //! A **seed** pairs one visible predicted edge (two visible vertices `i, j` joined by a fully visible edge)
@@ -6,22 +7,32 @@
 //! scale in `[1/max_scale, max_scale]` and a rotation below `max_rotation_deg` (the guess is rough, not wrong).
 //! It moves every predicted vertex; each one finds its nearest junction within `seed_tol_px`, one point per
 //! vertex found, one more half point when the junction types agree. The best-scoring seeds (at least
-//! `min_matches` vertices) are **verified**: `M` is fitted to the vertex matches with
-//! [`estimation::alignment::align`] (robust, focal-only), the whole model is re-projected with the recovered
-//! camera (hidden lines removed), the visible vertices are re-associated with junctions within
-//! `verify_tol_px` and `M` is refitted (twice). A hypothesis is accepted when at least `min_matches` vertices
-//! match, the inlier RMS is at most `max_rms_px`, and at least `min_edge_support` of the predicted visible edge
-//! length lies on detected segments (within `support_tol_px`, direction within 5 degrees). Among accepted
-//! hypotheses the one with most matches and support wins; ties (symmetric objects) go to the pose closest to
-//! the guess. Nothing accepted: [`MatchError::NotVerified`], never a result.
+//! `min_seed_matches` vertices) are **verified**:
+//! 1. a first camera: with 6 or more seed pairs [`estimation::alignment::align`] (robust, focal-only), else
+//!    (or when it fails) the focal-only pinhole fitted to the seed pairs from the guess ([`fit_view`]);
+//! 2. three rounds, association radius `verify_tol_px`, then 2/3 and 1/2 of it: the whole model re-projected
+//!    with the current camera (hidden lines removed), visible vertices associated with mutually nearest
+//!    junctions, detected segments with the visible edges they lie on (direction within `line_angle_deg`,
+//!    both ends within the radius of the edge's line and inside its extent), and the camera refitted to both
+//!    kinds of correspondence (robust, Huber);
+//! 3. the same once more with the final radius `match_tol_px`; every returned vertex match and every returned
+//!    segment lies within `match_tol_px` of its image through the final `M`.
+//!
+//! A hypothesis is accepted when at least `min_vertex_matches` vertices match, vertices plus matched edges
+//! (edges with at least one segment on them) number at least `min_matches`, the vertex RMS is at most
+//! `max_rms_px`, and at least `min_edge_support` of the predicted visible edge length lies on detected
+//! segments (within `support_tol_px`, direction within 5 degrees). Among accepted hypotheses the one with most
+//! correspondences and support wins; ties (symmetric objects) go to the pose closest to the guess. Nothing
+//! accepted: [`MatchError::NotVerified`], never a result.
 
+use crate::camfit::{LineObs, PinholeView, PointObs, fit_view};
 use crate::junctions::JunctionKind;
 use crate::segments::Segment;
 use crate::wireframe::{WireframeError, WireframeView, project_wireframe};
 use estimation::alignment::{AlignInput, AlignOptions, Alignment, CameraModel, align};
 use geometry::camera::Intrinsics;
 use geometry::polyhedron::Polyhedron;
-use geometry::{Point2, Pose};
+use geometry::{Point2, Point3, Pose, ProjectiveBasis};
 use thiserror::Error;
 
 /// Tuning of [`match_model`].
@@ -36,11 +47,23 @@ pub struct MatchParams {
     pub max_rotation_deg: f64,
     /// Seeds verified (best scores first).
     pub max_hypotheses: usize,
-    /// Association radius after fitting `M`, pixels.
+    /// Fewest vertices a seed must put on junctions.
+    pub min_seed_matches: usize,
+    /// First association radius of the verification, pixels.
     pub verify_tol_px: f64,
+    /// Final association radius: largest distance of a returned match to its image through `M`, pixels.
+    pub match_tol_px: f64,
+    /// Largest angle between a segment and the model edge it is matched with, degrees.
+    pub line_angle_deg: f64,
+    /// Shortest segment used as a line correspondence, pixels.
+    pub min_line_length_px: f64,
+    /// Huber threshold of the camera fit, pixels.
+    pub huber_px: f64,
     /// Fewest vertex matches of an accepted localization.
+    pub min_vertex_matches: usize,
+    /// Fewest correspondences (vertex matches plus matched edges) of an accepted localization.
     pub min_matches: usize,
-    /// Largest inlier RMS reprojection error, pixels.
+    /// Largest vertex RMS reprojection error, pixels.
     pub max_rms_px: f64,
     /// Distance of a predicted edge point to a supporting segment, pixels.
     pub support_tol_px: f64,
@@ -57,11 +80,17 @@ impl Default for MatchParams {
             max_scale: 1.4,
             max_rotation_deg: 30.0,
             max_hypotheses: 12,
+            min_seed_matches: 4,
             verify_tol_px: 3.0,
+            match_tol_px: 1.0,
+            line_angle_deg: 4.0,
+            min_line_length_px: 8.0,
+            huber_px: 1.0,
+            min_vertex_matches: 4,
             min_matches: 6,
-            max_rms_px: 1.5,
+            max_rms_px: 1.0,
             support_tol_px: 1.5,
-            min_edge_support: 0.7,
+            min_edge_support: 0.85,
             collinear_tol_deg: 8.0,
         }
     }
@@ -76,19 +105,57 @@ pub struct ImagePoint {
     pub kind: JunctionKind,
 }
 
+/// A detected segment lying on the image of a model edge.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct LineMatch {
+    /// The model edge's vertices.
+    pub edge: [usize; 2],
+    /// Index of the segment in the slice given to the matcher.
+    pub segment: usize,
+}
+
 /// A verified localization.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Localization {
-    /// `(model vertex index, image position)`, ascending by vertex index.
+    /// `(model vertex index, image position)`, ascending by vertex index: junctions within
+    /// [`MatchParams::match_tol_px`] of the vertex's image through `M`.
     pub matches: Vec<(usize, Point2)>,
-    /// The alignment fitted to the matches (`camera_matrix` acts on object coordinates).
+    /// Segments on model edges, each within `match_tol_px` of the edge's image through `M`.
+    pub line_matches: Vec<LineMatch>,
+    /// The camera: `camera_matrix` (acting on object coordinates), its intrinsics and `camera_T_object`,
+    /// fitted to the vertex and line matches (focal-only pinhole); `inliers` are the matched vertices. The goal
+    /// image fields are empty (no gripper here: see [`Localization::goal_image`]).
     pub alignment: Alignment,
-    /// RMS reprojection error over the matches, pixels.
+    /// RMS reprojection error over the vertex matches, pixels.
     pub inlier_rms_px: f64,
+    /// RMS distance of the matched segments' ends to their edges' images, pixels.
+    pub line_rms_px: f64,
     /// Fraction of the predicted visible edge length lying on detected segments.
     pub edge_support: f64,
     /// The model's predicted view through the recovered camera.
     pub view: WireframeView,
+}
+
+impl Localization {
+    /// Number of correspondences: vertex matches plus model edges with at least one matched segment.
+    pub fn correspondences(&self) -> usize {
+        let mut edges: Vec<[usize; 2]> = self.line_matches.iter().map(|l| l.edge).collect();
+        edges.sort_unstable();
+        edges.dedup();
+        self.matches.len() + edges.len()
+    }
+
+    /// Image of an object point (metres, object frame) through `M`; None at or behind the camera.
+    pub fn project(&self, p: &Point3) -> Option<Point2> {
+        let h = self.alignment.camera_matrix * nalgebra::Vector4::new(p.x, p.y, p.z, 1.0);
+        (h.z > 1e-12).then(|| Point2::new(h.x / h.z, h.y / h.z))
+    }
+
+    /// The goal image `s*_j = M D B_j` of gripper marks `B_j` (gripper frame) at the grasp
+    /// `D = object_T_gripper`; None when a mark is at or behind the camera.
+    pub fn goal_image(&self, object_T_gripper: &Pose, gripper_points: &[Point3]) -> Option<Vec<Point2>> {
+        gripper_points.iter().map(|b| self.project(&(object_T_gripper * b))).collect()
+    }
 }
 
 /// Why no localization was returned.
@@ -121,21 +188,23 @@ pub enum MatchError {
     },
     /// Hypotheses were tried and none was verified.
     #[error(
-        "no hypothesis verified (best: {best_matches} vertex matches, {best_support:.2} of the edges supported, \
-         rms {best_rms:.2} px)"
+        "no hypothesis verified (best: {best_matches} vertex and {best_lines} edge matches, {best_support:.2} of \
+         the edges supported, rms {best_rms:.2} px)"
     )]
     NotVerified {
         /// Vertex matches of the best hypothesis.
         best_matches: usize,
+        /// Model edges with a matched segment, of the best hypothesis.
+        best_lines: usize,
         /// Its edge support.
         best_support: f64,
-        /// Its RMS, pixels.
+        /// Its vertex RMS, pixels.
         best_rms: f64,
     },
 }
 
 /// Finds the model in the image (module documentation). `junctions`: the candidate image vertices (usually
-/// those of the chosen network component); `segments`: all detected segments (edge support);
+/// those of the chosen network component); `segments`: all detected segments (line matches, edge support);
 /// `image_size`: width, height.
 pub fn match_model(
     model: &Polyhedron,
@@ -146,53 +215,140 @@ pub fn match_model(
     image_size: (u32, u32),
     params: &MatchParams,
 ) -> Result<Localization, MatchError> {
-    let need = params.min_matches.max(6);
+    match_model_seeded(
+        model,
+        intrinsics_guess,
+        camera_T_object_guess,
+        junctions,
+        junctions,
+        segments,
+        image_size,
+        params,
+    )
+}
+
+/// A verified hypothesis before it is packaged.
+struct Candidate {
+    cam: PinholeView,
+    matches: Vec<(usize, Point2)>,
+    lines: Vec<LineMatch>,
+    rms: f64,
+    line_rms: f64,
+    support: f64,
+    view: WireframeView,
+}
+
+impl Candidate {
+    fn edges(&self) -> usize {
+        let mut e: Vec<[usize; 2]> = self.lines.iter().map(|l| l.edge).collect();
+        e.sort_unstable();
+        e.dedup();
+        e.len()
+    }
+}
+
+/// [`match_model`] with seeds from `seed_junctions` (for example the object's network component) and the
+/// verification's associations from `junctions` (for example all junctions of the image, so that a vertex
+/// cut off the component still counts).
+#[allow(clippy::too_many_arguments)]
+pub fn match_model_seeded(
+    model: &Polyhedron,
+    intrinsics_guess: &Intrinsics,
+    camera_T_object_guess: &Pose,
+    seed_junctions: &[ImagePoint],
+    junctions: &[ImagePoint],
+    segments: &[Segment],
+    image_size: (u32, u32),
+    params: &MatchParams,
+) -> Result<Localization, MatchError> {
+    let need = params.min_vertex_matches.max(3);
     let view = project_wireframe(model, intrinsics_guess, camera_T_object_guess, params.collinear_tol_deg)?;
     if view.vertices.len() < need {
         return Err(MatchError::TooFewPredicted { got: view.vertices.len(), need });
     }
-    if junctions.len() < need {
-        return Err(MatchError::TooFewJunctions { got: junctions.len(), need });
+    if seed_junctions.len() < need {
+        return Err(MatchError::TooFewJunctions { got: seed_junctions.len(), need });
     }
-    let seeds = seeds(&view, junctions, params);
+    let seeds = seeds(&view, seed_junctions, params);
     if seeds.is_empty() {
-        return Err(MatchError::NoHypothesis { need });
+        return Err(MatchError::NoHypothesis { need: params.min_seed_matches.max(need) });
     }
-    let mut best: Option<(f64, f64, Localization)> = None;
-    let mut best_fail = (0usize, 0.0f64, f64::INFINITY);
+    let guess = PinholeView { intrinsics: *intrinsics_guess, camera_T_object: *camera_T_object_guess };
+    let mut best: Option<(f64, f64, Candidate)> = None;
+    let mut best_fail = (0usize, 0usize, 0.0f64, f64::INFINITY);
     for (_, pairs) in seeds.iter().take(params.max_hypotheses) {
-        let Some(loc) = verify(model, pairs, junctions, segments, image_size, params) else { continue };
-        let ok = loc.matches.len() >= need
-            && loc.inlier_rms_px <= params.max_rms_px
-            && loc.edge_support >= params.min_edge_support;
+        let pairs: Vec<(usize, Point2)> =
+            pairs.iter().map(|&(i, k)| (i, seed_junctions[k].position)).collect();
+        let Some(c) = verify(model, &guess, &pairs, junctions, segments, image_size, params) else {
+            continue;
+        };
+        let n_edges = c.edges();
+        let ok = c.matches.len() >= need
+            && c.matches.len() + n_edges >= params.min_matches.max(6)
+            && c.rms <= params.max_rms_px
+            && c.support >= params.min_edge_support;
         if !ok {
-            if loc.matches.len() > best_fail.0 {
-                best_fail = (loc.matches.len(), loc.edge_support, loc.inlier_rms_px);
+            if (c.matches.len(), n_edges) > (best_fail.0, best_fail.1) {
+                best_fail = (c.matches.len(), n_edges, c.support, c.rms);
             }
             continue;
         }
-        let score = loc.matches.len() as f64 + 4.0 * loc.edge_support;
-        let dist = loc
-            .alignment
-            .camera_T_object
-            .map(|p| (p.rotation.inverse() * camera_T_object_guess.rotation).angle())
-            .unwrap_or(f64::INFINITY);
+        let score = (c.matches.len() + n_edges) as f64 + 4.0 * c.support;
+        let dist = (c.cam.camera_T_object.rotation.inverse() * camera_T_object_guess.rotation).angle();
         let better = match &best {
             None => true,
-            Some((s, d, _)) => score > s + 0.5 || ((score - s).abs() <= 0.5 && dist < *d),
+            Some((s, d, _)) => score > s + 1.0 || ((score - s).abs() <= 1.0 && dist < *d),
         };
         if better {
-            best = Some((score, dist, loc));
+            best = Some((score, dist, c));
         }
     }
-    match best {
-        Some((_, _, loc)) => Ok(loc),
-        None => Err(MatchError::NotVerified {
-            best_matches: best_fail.0,
-            best_support: best_fail.1,
-            best_rms: best_fail.2,
-        }),
-    }
+    let not_verified = MatchError::NotVerified {
+        best_matches: best_fail.0,
+        best_lines: best_fail.1,
+        best_support: best_fail.2,
+        best_rms: best_fail.3,
+    };
+    let Some((_, _, c)) = best else { return Err(not_verified) };
+    let alignment = package(model, &c).ok_or(not_verified)?;
+    Ok(Localization {
+        matches: c.matches,
+        line_matches: c.lines,
+        alignment,
+        inlier_rms_px: c.rms,
+        line_rms_px: c.line_rms,
+        edge_support: c.support,
+        view: c.view,
+    })
+}
+
+/// The fitted pinhole as an [`Alignment`] (focal-only model, no gripper points).
+fn package(model: &Polyhedron, c: &Candidate) -> Option<Alignment> {
+    let camera_matrix = c.cam.camera_matrix();
+    // The vertices of some models (a triangular prism) hold no five points without four coplanar: add the face
+    // centroids and the centre of mass to choose from.
+    let basis = ProjectiveBasis::choose(model.vertices()).ok().or_else(|| {
+        let mut pts = model.vertices().to_vec();
+        pts.extend((0..model.faces().len()).map(|f| model.face_centroid(f)));
+        pts.push(model.centre_of_mass());
+        ProjectiveBasis::choose(&pts).ok()
+    })?;
+    Some(Alignment {
+        model: CameraModel::FocalOnly,
+        projective_camera: camera_matrix * basis.inverse(),
+        basis,
+        camera_matrix,
+        intrinsics: Some(c.cam.intrinsics),
+        camera_T_object: Some(c.cam.camera_T_object),
+        inliers: c.matches.iter().map(|m| m.0).collect(),
+        reprojection_rms_px: c.rms,
+        projective_gripper_points: Vec::new(),
+        goal_image_points: Vec::new(),
+        goal_covariances: Vec::new(),
+        goal_sigma_px: Vec::new(),
+        noise_gain: 0.0,
+        warnings: Vec::new(),
+    })
 }
 
 /// Seeds, best first: (score, (model vertex, junction index) pairs).
@@ -206,6 +362,7 @@ fn seeds(
     let (smin, smax) = (1.0 / params.max_scale, params.max_scale);
     let max_rot = params.max_rotation_deg.to_radians();
     let tol2 = params.seed_tol_px * params.seed_tol_px;
+    let min_pairs = params.min_seed_matches.max(params.min_vertex_matches).max(3);
     for e in view.edges.iter().filter(|e| e.s0 == 0.0 && e.s1 == 1.0) {
         let (Some(pa), Some(pb)) = (pos(e.a), pos(e.b)) else { continue };
         let d = pb - pa;
@@ -250,7 +407,7 @@ fn seeds(
                         pairs.push((v.index, k));
                     }
                 }
-                if pairs.len() >= params.min_matches.max(6) {
+                if pairs.len() >= min_pairs {
                     out.push((score, pairs));
                 }
             }
@@ -270,66 +427,115 @@ fn seeds(
     unique
 }
 
-fn fit(
+/// A first camera from the seed pairs: `align` (robust, focal-only) with 6 or more, else the pinhole fitted
+/// from the guess.
+fn first_camera(
     model: &Polyhedron,
+    guess: &PinholeView,
     pairs: &[(usize, Point2)],
     image_size: (u32, u32),
-    robust: bool,
-) -> Option<Alignment> {
-    let n = model.vertices().len();
-    let mut image_points = vec![None; n];
-    for &(i, p) in pairs {
-        image_points[i] = Some(p);
+) -> Option<PinholeView> {
+    if pairs.len() >= 6 {
+        let n = model.vertices().len();
+        let mut image_points = vec![None; n];
+        for &(i, p) in pairs {
+            image_points[i] = Some(p);
+        }
+        let input = AlignInput {
+            object_points: model.vertices().to_vec(),
+            image_points,
+            gripper_points: Vec::new(),
+            object_T_gripper: Pose::identity(),
+            image_size,
+        };
+        let options = AlignOptions { model: CameraModel::FocalOnly, robust: true, ..AlignOptions::default() };
+        if let Ok(a) = align(&input, &options)
+            && let (Some(k), Some(pose)) = (a.intrinsics, a.camera_T_object)
+        {
+            // Keep the guess's principal point and aspect ratio (the fit below moves the pose to match).
+            let g = guess.intrinsics;
+            let intrinsics = Intrinsics { fx: k.fx, fy: k.fx * g.fy / g.fx, ..g };
+            return Some(PinholeView { intrinsics, camera_T_object: pose });
+        }
     }
-    let input = AlignInput {
-        object_points: model.vertices().to_vec(),
-        image_points,
-        gripper_points: Vec::new(),
-        object_T_gripper: Pose::identity(),
-        image_size,
-    };
-    let options = AlignOptions { model: CameraModel::FocalOnly, robust, ..AlignOptions::default() };
-    align(&input, &options).ok()
+    let pts: Vec<PointObs> =
+        pairs.iter().map(|&(i, p)| PointObs { object: model.vertices()[i], image: p }).collect();
+    fit_view(&pts, &[], guess, 3.0, 50)
+}
+
+/// Point and line correspondences of `view` (seen through `cam`) within `tol`.
+fn correspondences(
+    view: &WireframeView,
+    junctions: &[ImagePoint],
+    segments: &[Segment],
+    tol: f64,
+    params: &MatchParams,
+) -> (Vec<(usize, Point2)>, Vec<LineMatch>) {
+    (associate(view, junctions, tol), associate_lines(view, segments, tol, params))
+}
+
+fn observations(
+    model: &Polyhedron,
+    segments: &[Segment],
+    pm: &[(usize, Point2)],
+    lm: &[LineMatch],
+) -> (Vec<PointObs>, Vec<LineObs>) {
+    let v = model.vertices();
+    let pts = pm.iter().map(|&(i, p)| PointObs { object: v[i], image: p }).collect();
+    let lines = lm
+        .iter()
+        .map(|l| {
+            let s = &segments[l.segment];
+            LineObs { a: v[l.edge[0]], b: v[l.edge[1]], p0: s.p0, p1: s.p1 }
+        })
+        .collect();
+    (pts, lines)
 }
 
 fn verify(
     model: &Polyhedron,
-    seed: &[(usize, usize)],
+    guess: &PinholeView,
+    pairs: &[(usize, Point2)],
     junctions: &[ImagePoint],
     segments: &[Segment],
     image_size: (u32, u32),
     params: &MatchParams,
-) -> Option<Localization> {
-    let pairs: Vec<(usize, Point2)> = seed.iter().map(|&(i, k)| (i, junctions[k].position)).collect();
-    let mut a = fit(model, &pairs, image_size, true)?;
-    let mut matches: Vec<(usize, Point2)> = Vec::new();
-    for _ in 0..2 {
-        let (k, pose) = (a.intrinsics?, a.camera_T_object?);
-        let view = project_wireframe(model, &k, &pose, params.collinear_tol_deg).ok()?;
-        matches = associate(&view, junctions, params.verify_tol_px);
-        if matches.len() < 6 {
-            return None;
-        }
-        a = fit(model, &matches, image_size, true)?;
-    }
-    // Keep the inliers that fit M tightly (half the association radius): a junction displaced by clutter
-    // or an occlusion can pass the 3 px consensus and still not be the vertex.
-    let m = a.camera_matrix;
-    let residual = |i: usize, p: &Point2| {
-        let v = model.vertices()[i];
-        let h = m * nalgebra::Vector4::new(v.x, v.y, v.z, 1.0);
-        (Point2::new(h.x / h.z, h.y / h.z) - p).norm()
+) -> Option<Candidate> {
+    let mut cam = first_camera(model, guess, pairs, image_size)?;
+    let t = params.verify_tol_px;
+    let project = |cam: &PinholeView| {
+        project_wireframe(model, &cam.intrinsics, &cam.camera_T_object, params.collinear_tol_deg).ok()
     };
-    matches.retain(|(i, p)| a.inliers.contains(i) && residual(*i, p) <= 0.5 * params.verify_tol_px);
-    let (k, pose) = (a.intrinsics?, a.camera_T_object?);
-    let view = project_wireframe(model, &k, &pose, params.collinear_tol_deg).ok()?;
+    for tol in [t, t * 2.0 / 3.0, t * 0.5, params.match_tol_px] {
+        let view = project(&cam)?;
+        let (pm, lm) = correspondences(&view, junctions, segments, tol, params);
+        let (pts, lines) = observations(model, segments, &pm, &lm);
+        cam = fit_view(&pts, &lines, &cam, params.huber_px, 30)?;
+    }
+    let view = project(&cam)?;
+    let tol = params.match_tol_px;
+    let (mut matches, mut lines) = correspondences(&view, junctions, segments, tol, params);
+    let v = model.vertices();
+    let res = |i: usize, p: &Point2| cam.project(&v[i]).map(|q| (q - p).norm()).unwrap_or(f64::INFINITY);
+    matches.retain(|(i, p)| res(*i, p) <= tol);
+    let line_d = |l: &LineMatch| {
+        let s = &segments[l.segment];
+        cam.line_distances(&LineObs { a: v[l.edge[0]], b: v[l.edge[1]], p0: s.p0, p1: s.p1 })
+    };
+    lines.retain(|l| line_d(l).is_some_and(|d| d[0].abs() <= tol && d[1].abs() <= tol));
     let rms = if matches.is_empty() {
         f64::INFINITY
     } else {
-        (matches.iter().map(|(i, p)| residual(*i, p).powi(2)).sum::<f64>() / matches.len() as f64).sqrt()
+        (matches.iter().map(|(i, p)| res(*i, p).powi(2)).sum::<f64>() / matches.len() as f64).sqrt()
+    };
+    let line_rms = if lines.is_empty() {
+        0.0
+    } else {
+        let s: f64 = lines.iter().filter_map(line_d).map(|d| d[0] * d[0] + d[1] * d[1]).sum();
+        (s / (2 * lines.len()) as f64).sqrt()
     };
     let support = edge_support(&view, segments, params.support_tol_px);
-    Some(Localization { matches, alignment: a, inlier_rms_px: rms, edge_support: support, view })
+    Some(Candidate { cam, matches, lines, rms, line_rms, support, view })
 }
 
 /// Each visible predicted vertex with its nearest junction within `tol` (mutually nearest).
@@ -353,6 +559,53 @@ fn associate(view: &WireframeView, junctions: &[ImagePoint], tol: f64) -> Vec<(u
         }
     }
     out.sort_by_key(|m| m.0);
+    out
+}
+
+/// Each segment (at least `min_line_length_px` long) with the visible predicted edge part it lies on: direction
+/// within `line_angle_deg`, both ends within `tol` of the edge's line and within its extent (`tol` beyond its
+/// ends); the closest such edge.
+fn associate_lines(
+    view: &WireframeView,
+    segments: &[Segment],
+    tol: f64,
+    params: &MatchParams,
+) -> Vec<LineMatch> {
+    let cos_tol = params.line_angle_deg.to_radians().cos();
+    let mut out = Vec::new();
+    for (si, s) in segments.iter().enumerate() {
+        if s.length() < params.min_line_length_px {
+            continue;
+        }
+        let sd = s.direction();
+        let mut best: Option<(f64, [usize; 2])> = None;
+        for e in &view.edges {
+            let d = e.p1 - e.p0;
+            let len = d.norm();
+            if len < params.min_line_length_px {
+                continue;
+            }
+            let dir = d / len;
+            if (sd[0] * dir.x + sd[1] * dir.y).abs() < cos_tol {
+                continue;
+            }
+            let n = [-dir.y, dir.x];
+            let mut worst = 0.0f64;
+            let mut inside = true;
+            for p in [s.p0, s.p1] {
+                let r = p - e.p0;
+                let along = r.x * dir.x + r.y * dir.y;
+                worst = worst.max((r.x * n[0] + r.y * n[1]).abs());
+                inside &= along >= -tol && along <= len + tol;
+            }
+            if inside && worst <= tol && best.is_none_or(|b| worst < b.0) {
+                best = Some((worst, [e.a, e.b]));
+            }
+        }
+        if let Some((_, edge)) = best {
+            out.push(LineMatch { edge, segment: si });
+        }
+    }
     out
 }
 

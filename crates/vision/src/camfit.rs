@@ -1,0 +1,292 @@
+//! A pinhole camera `K [R | t]` fitted to point and line correspondences (robust Levenberg–Marquardt).
+//!
+//! The camera is the focal-only model of [`estimation::alignment::CameraModel::FocalOnly`] (7 dof): the
+//! pose (6) and one focal scale applied to `fx` and `fy` together, the principal point kept. Residuals, in
+//! pixels: for a point correspondence the 2-D reprojection error; for a line correspondence (a model edge
+//! `a b` and an image segment `p0 p1` on its image) the two distances of `p0` and `p1` to the projected line
+//! through `a` and `b`. A segment only needs to lie on the edge's line, so partly hidden or broken edges count
+//! fully. Each residual is weighted by Huber's function (threshold `huber_px`), re-weighted every iteration.
+//! The Jacobian is taken by forward differences (7 parameters).
+
+use geometry::camera::Intrinsics;
+use geometry::{Point2, Point3, Pose};
+use nalgebra::{SMatrix, SVector, UnitQuaternion, Vector3};
+
+/// An object point and its image.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PointObs {
+    /// Object point, object frame (metres).
+    pub object: Point3,
+    /// Its image, pixels.
+    pub image: Point2,
+}
+
+/// A model edge (two object points) and an image segment lying on its image.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LineObs {
+    /// First point of the 3-D edge, object frame.
+    pub a: Point3,
+    /// Second point of the 3-D edge.
+    pub b: Point3,
+    /// First end of the image segment, pixels.
+    pub p0: Point2,
+    /// Second end of the image segment, pixels.
+    pub p1: Point2,
+}
+
+/// A pinhole camera seeing the object.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PinholeView {
+    /// Intrinsics.
+    pub intrinsics: Intrinsics,
+    /// Object frame to camera frame.
+    pub camera_T_object: Pose,
+}
+
+impl PinholeView {
+    /// Image of an object point; None on or behind the focal plane.
+    pub fn project(&self, p: &Point3) -> Option<Point2> {
+        let q = self.camera_T_object * p;
+        (q.z > 1e-9).then(|| self.intrinsics.denormalize(q.x / q.z, q.y / q.z))
+    }
+
+    /// Signed distances of `p0` and `p1` to the image of the line through `a` and `b`.
+    pub fn line_distances(&self, l: &LineObs) -> Option<[f64; 2]> {
+        let (pa, pb) = (self.project(&l.a)?, self.project(&l.b)?);
+        let d = pb - pa;
+        let len = d.norm();
+        if len < 1e-9 {
+            return None;
+        }
+        let n = [-d.y / len, d.x / len];
+        let dist = |p: &Point2| n[0] * (p.x - pa.x) + n[1] * (p.y - pa.y);
+        Some([dist(&l.p0), dist(&l.p1)])
+    }
+
+    /// The 3x4 camera matrix `K [R | t]` (object coordinates to pixels).
+    pub fn camera_matrix(&self) -> nalgebra::Matrix3x4<f64> {
+        let rt = self.camera_T_object.to_homogeneous().fixed_view::<3, 4>(0, 0).into_owned();
+        self.intrinsics.matrix() * rt
+    }
+
+    /// This view moved by `delta = (rotation vector, translation, log focal scale)`.
+    fn moved(&self, delta: &SVector<f64, 7>) -> PinholeView {
+        let w = Vector3::new(delta[0], delta[1], delta[2]);
+        let dq = UnitQuaternion::from_scaled_axis(w);
+        let mut pose = self.camera_T_object;
+        pose.rotation = dq * pose.rotation;
+        pose.translation.vector += Vector3::new(delta[3], delta[4], delta[5]);
+        let s = delta[6].exp();
+        let mut k = self.intrinsics;
+        k.fx *= s;
+        k.fy *= s;
+        PinholeView { intrinsics: k, camera_T_object: pose }
+    }
+}
+
+/// Residuals of `view` on the observations, appended to `out` (2 per point, 2 per line); false when a point
+/// is behind the camera or an edge projects to a point.
+fn residuals(view: &PinholeView, points: &[PointObs], lines: &[LineObs], out: &mut Vec<f64>) -> bool {
+    out.clear();
+    for p in points {
+        let Some(q) = view.project(&p.object) else { return false };
+        out.push(q.x - p.image.x);
+        out.push(q.y - p.image.y);
+    }
+    for l in lines {
+        let Some(d) = view.line_distances(l) else { return false };
+        out.extend_from_slice(&d);
+    }
+    true
+}
+
+/// Huber weight of a residual pair (points: their 2-D norm; lines: each distance alone).
+fn weights(r: &[f64], n_points: usize, k: f64, w: &mut Vec<f64>) {
+    w.clear();
+    let hub = |e: f64| if e <= k { 1.0 } else { k / e };
+    for i in 0..n_points {
+        let e = r[2 * i].hypot(r[2 * i + 1]);
+        let h = hub(e);
+        w.push(h);
+        w.push(h);
+    }
+    for &x in &r[2 * n_points..] {
+        w.push(hub(x.abs()));
+    }
+}
+
+/// Robust cost: the Huber function of every residual (pairs for points), summed.
+fn cost(r: &[f64], n_points: usize, k: f64) -> f64 {
+    let rho = |e: f64| if e <= k { 0.5 * e * e } else { k * e - 0.5 * k * k };
+    let mut c = 0.0;
+    for i in 0..n_points {
+        c += rho(r[2 * i].hypot(r[2 * i + 1]));
+    }
+    for &x in &r[2 * n_points..] {
+        c += rho(x.abs());
+    }
+    c
+}
+
+/// Fits the focal-only pinhole camera to the observations from `start` (module documentation).
+/// `huber_px`: the Huber threshold, pixels. None when there are fewer residuals than 7, a step leaves a
+/// point behind the camera at the start, or the normal equations are singular from the start.
+pub fn fit_view(
+    points: &[PointObs],
+    lines: &[LineObs],
+    start: &PinholeView,
+    huber_px: f64,
+    max_iterations: usize,
+) -> Option<PinholeView> {
+    let m = 2 * (points.len() + lines.len());
+    if m < 7 {
+        return None;
+    }
+    let mut cur = *start;
+    let (mut r, mut rj, mut w) = (Vec::with_capacity(m), Vec::with_capacity(m), Vec::with_capacity(m));
+    if !residuals(&cur, points, lines, &mut r) {
+        return None;
+    }
+    let mut c = cost(&r, points.len(), huber_px);
+    let mut jac = vec![[0.0f64; 7]; m];
+    let mut lambda = 1e-3;
+    let steps = [1e-6, 1e-6, 1e-6, 1e-6, 1e-6, 1e-6, 1e-6];
+    for _ in 0..max_iterations {
+        weights(&r, points.len(), huber_px, &mut w);
+        for (j, h) in steps.iter().enumerate() {
+            let mut d = SVector::<f64, 7>::zeros();
+            d[j] = *h;
+            if !residuals(&cur.moved(&d), points, lines, &mut rj) {
+                return Some(cur);
+            }
+            for (row, (a, b)) in jac.iter_mut().zip(rj.iter().zip(&r)) {
+                row[j] = (a - b) / h;
+            }
+        }
+        let mut a = SMatrix::<f64, 7, 7>::zeros();
+        let mut g = SVector::<f64, 7>::zeros();
+        for ((row, ri), wi) in jac.iter().zip(&r).zip(&w) {
+            let jr = SVector::<f64, 7>::from_row_slice(row);
+            a += (jr * jr.transpose()) * *wi;
+            g += jr * (*wi * ri);
+        }
+        let mut improved = false;
+        while lambda < 1e10 {
+            let mut damped = a;
+            for i in 0..7 {
+                damped[(i, i)] += lambda * a[(i, i)].max(1e-12);
+            }
+            let Some(ch) = damped.cholesky() else {
+                lambda *= 10.0;
+                continue;
+            };
+            let delta = -ch.solve(&g);
+            let cand = cur.moved(&delta);
+            if residuals(&cand, points, lines, &mut rj) {
+                let cc = cost(&rj, points.len(), huber_px);
+                if cc < c {
+                    let rel = (c - cc) / c.max(1e-300);
+                    cur = cand;
+                    std::mem::swap(&mut r, &mut rj);
+                    c = cc;
+                    lambda = (lambda * 0.1).max(1e-9);
+                    improved = rel > 1e-10;
+                    break;
+                }
+            }
+            lambda *= 10.0;
+        }
+        if !improved {
+            break;
+        }
+    }
+    Some(cur)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use geometry::se3::pose_from_parts;
+
+    fn cube_points() -> Vec<Point3> {
+        (0..8)
+            .map(|i| {
+                Point3::new(
+                    (i & 1) as f64 * 0.1 - 0.05,
+                    ((i >> 1) & 1) as f64 * 0.1 - 0.05,
+                    ((i >> 2) & 1) as f64 * 0.1 - 0.05,
+                )
+            })
+            .collect()
+    }
+
+    fn truth() -> PinholeView {
+        let r = nalgebra::Rotation3::from_euler_angles(0.5, -0.4, 0.3);
+        PinholeView {
+            intrinsics: Intrinsics::centred(800.0, 640, 480),
+            camera_T_object: pose_from_parts(r.matrix(), &Vector3::new(0.02, -0.01, 0.7)),
+        }
+    }
+
+    fn rough(t: &PinholeView) -> PinholeView {
+        let mut s =
+            t.moved(&SVector::<f64, 7>::from_column_slice(&[0.1, -0.08, 0.05, 0.02, -0.03, 0.04, 0.1]));
+        s.intrinsics.cx = t.intrinsics.cx;
+        s
+    }
+
+    #[test]
+    fn exact_points_recover_the_camera_from_a_rough_start() {
+        let t = truth();
+        let pts: Vec<PointObs> =
+            cube_points().iter().map(|p| PointObs { object: *p, image: t.project(p).unwrap() }).collect();
+        let fit = fit_view(&pts, &[], &rough(&t), 1.0, 50).unwrap();
+        for p in cube_points() {
+            assert!((fit.project(&p).unwrap() - t.project(&p).unwrap()).norm() < 1e-6);
+        }
+        assert!((fit.intrinsics.fx - 800.0).abs() < 1e-3, "{}", fit.intrinsics.fx);
+    }
+
+    #[test]
+    fn four_points_and_lines_recover_the_camera() {
+        // Four points alone do not fix the 7-dof camera robustly; segments on three more edges (short pieces in
+        // the middle of each edge, not at its ends) complete it.
+        let t = truth();
+        let c = cube_points();
+        let pts: Vec<PointObs> =
+            c[..4].iter().map(|p| PointObs { object: *p, image: t.project(p).unwrap() }).collect();
+        let edges = [(4, 5), (5, 7), (6, 7), (0, 4), (1, 5), (2, 6)];
+        let lines: Vec<LineObs> = edges
+            .iter()
+            .map(|&(a, b)| {
+                let (pa, pb) = (t.project(&c[a]).unwrap(), t.project(&c[b]).unwrap());
+                LineObs { a: c[a], b: c[b], p0: pa + (pb - pa) * 0.3, p1: pa + (pb - pa) * 0.6 }
+            })
+            .collect();
+        let fit = fit_view(&pts, &lines, &rough(&t), 1.0, 100).unwrap();
+        for p in &c {
+            assert!((fit.project(p).unwrap() - t.project(p).unwrap()).norm() < 1e-5);
+        }
+    }
+
+    #[test]
+    fn an_outlier_point_is_down_weighted() {
+        let t = truth();
+        let mut pts: Vec<PointObs> =
+            cube_points().iter().map(|p| PointObs { object: *p, image: t.project(p).unwrap() }).collect();
+        pts[3].image.x += 15.0;
+        let fit = fit_view(&pts, &[], &rough(&t), 1.0, 100).unwrap();
+        // Huber's weights leave a small pull of the outlier: well below a pixel on the others.
+        for p in &pts[..3] {
+            assert!((fit.project(&p.object).unwrap() - p.image).norm() < 0.5);
+        }
+    }
+
+    #[test]
+    fn too_few_residuals_is_none() {
+        let t = truth();
+        let c = cube_points();
+        let pts = [PointObs { object: c[0], image: t.project(&c[0]).unwrap() }];
+        assert!(fit_view(&pts, &[], &t, 1.0, 10).is_none());
+    }
+}

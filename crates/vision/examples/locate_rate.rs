@@ -72,7 +72,11 @@ fn main() {
             );
             let img = GrayView::new(scene::W, scene::H, &sc.pixels).unwrap();
             let t0 = cpu_ms();
-            let res = locate(&img, &model, &k_guess, &guess, &LocateParams::default());
+            let mut params = LocateParams::default();
+            if let Ok(v) = std::env::var("MIN_SUPPORT") {
+                params.matching.min_edge_support = v.parse().unwrap();
+            }
+            let res = locate(&img, &model, &k_guess, &guess, &params);
             times.push(cpu_ms() - t0);
             let proj = |p: &geometry::Point3| {
                 let q = truth * p;
@@ -115,6 +119,23 @@ fn main() {
                             loc.inlier_rms_px,
                             loc.line_matches.iter().filter(|x| !line_ok(x)).count()
                         );
+                    }
+                    if std::env::var("EDGE_DEBUG").is_ok() && loc.edge_support < 0.9 {
+                        for e in &loc.view.edges {
+                            let one = vision::wireframe::WireframeView { edges: vec![*e], vertices: vec![] };
+                            let sup = vision::matching::edge_support(&one, &l.segments, 1.5);
+                            if sup < 0.8 {
+                                eprintln!(
+                                    "   {name} {seed} edge {}-{} [{:.2},{:.2}] len {:.1} sil {} support {sup:.2}",
+                                    e.a,
+                                    e.b,
+                                    e.s0,
+                                    e.s1,
+                                    (e.p1 - e.p0).norm(),
+                                    e.silhouette
+                                );
+                            }
+                        }
                     }
                     if ok {
                         correct += 1;

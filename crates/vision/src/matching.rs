@@ -516,6 +516,24 @@ fn verify(
     let tol = params.match_tol_px;
     let (mut matches, mut lines) = correspondences(&view, junctions, segments, tol, params);
     let v = model.vertices();
+    // Leave-one-out: each vertex match must lie within the final radius of its image through the camera
+    // fitted to all the other matches (a junction displaced by clutter or an occlusion pulls the camera
+    // towards itself when it is in the fit). A match that cannot be checked so is dropped.
+    let (pts, lobs) = observations(model, segments, &matches, &lines);
+    let keep: Vec<bool> = (0..pts.len())
+        .map(|k| {
+            let others: Vec<PointObs> =
+                pts.iter().enumerate().filter(|&(j, _)| j != k).map(|(_, p)| *p).collect();
+            fit_view(&others, &lobs, &cam, params.huber_px, 30)
+                .and_then(|c| c.project(&pts[k].object))
+                .is_some_and(|q| (q - pts[k].image).norm() <= tol)
+        })
+        .collect();
+    let mut it = keep.iter();
+    matches.retain(|_| *it.next().unwrap_or(&false));
+    let (pts, lobs) = observations(model, segments, &matches, &lines);
+    let cam = fit_view(&pts, &lobs, &cam, params.huber_px, 30)?;
+    let view = project(&cam)?;
     let res = |i: usize, p: &Point2| cam.project(&v[i]).map(|q| (q - p).norm()).unwrap_or(f64::INFINITY);
     matches.retain(|(i, p)| res(*i, p) <= tol);
     let line_d = |l: &LineMatch| {
@@ -609,17 +627,22 @@ fn associate_lines(
     out
 }
 
-/// Fraction of the visible predicted edge length within `tol` of a detected segment of similar direction.
+/// Fraction of the visible predicted edge length within `tol` of a detected segment of similar direction
+/// (within 5 degrees). Only edge parts long enough for the segment detector to find them count (at least
+/// [`SUPPORT_MIN_LENGTH_PX`]), each without [`SUPPORT_END_MARGIN_PX`] at both ends (where segments stop short of a
+/// corner); 0 when no edge part is that long.
 pub fn edge_support(view: &WireframeView, segments: &[Segment], tol: f64) -> f64 {
     let cos_tol = 5f64.to_radians().cos();
     let (mut total, mut on) = (0.0, 0.0);
     for e in &view.edges {
         let d = e.p1 - e.p0;
-        let len = d.norm();
-        if len < 3.0 {
+        let full = d.norm();
+        if full < SUPPORT_MIN_LENGTH_PX {
             continue;
         }
-        let dir = d / len;
+        let dir = d / full;
+        let p0 = e.p0 + dir * SUPPORT_END_MARGIN_PX;
+        let len = full - 2.0 * SUPPORT_END_MARGIN_PX;
         let cands: Vec<&Segment> = segments
             .iter()
             .filter(|s| {
@@ -629,7 +652,7 @@ pub fn edge_support(view: &WireframeView, segments: &[Segment], tol: f64) -> f64
             .collect();
         let n = (len / 2.0).ceil() as usize;
         for i in 0..n {
-            let p = e.p0 + d * ((i as f64 + 0.5) / n as f64);
+            let p = p0 + dir * (len * (i as f64 + 0.5) / n as f64);
             total += len / n as f64;
             let hit = cands.iter().any(|s| {
                 let sd = s.direction();
@@ -643,3 +666,8 @@ pub fn edge_support(view: &WireframeView, segments: &[Segment], tol: f64) -> f64
     }
     if total > 0.0 { on / total } else { 0.0 }
 }
+
+/// Shortest visible edge part counted by [`edge_support`], pixels.
+pub const SUPPORT_MIN_LENGTH_PX: f64 = 24.0;
+/// Length left out at each end of an edge part by [`edge_support`], pixels.
+pub const SUPPORT_END_MARGIN_PX: f64 = 4.0;

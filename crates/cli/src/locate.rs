@@ -3,13 +3,12 @@
 use crate::error::CliError;
 use crate::io::{print_json, read_json, read_text};
 use clap::Args;
-use estimation::alignment::{AlignInput, AlignOptions, CameraModel, align};
+use geometry::Point3;
 use geometry::camera::Intrinsics;
 use geometry::polyhedron::Polyhedron;
-use geometry::{Point2, Point3};
-use vision::locate::{LocateParams, Located, locate};
+use vision::GrayImage;
+use vision::locate::{LocateParams, locate};
 use vision::segments::GrayView;
-use vision::{GrayImage, RgbImage};
 
 /// Arguments of `servograsp locate`.
 #[derive(Args, Debug)]
@@ -26,7 +25,8 @@ pub struct LocateArgs {
     /// Optional grasp: `{"object_T_gripper": [[4x4]], "gripper_points": [[x,y,z],...]}`; adds the goal image.
     #[arg(long)]
     pub grasp: Option<String>,
-    /// Write an overlay PNG: segments (green), junctions (red), the matched model (blue), matches (yellow).
+    /// Write an overlay PNG: segments (green), junctions (red), the matched model (blue), segments matched to
+    /// model edges (cyan), vertex matches (yellow).
     #[arg(long)]
     pub overlay: Option<String>,
 }
@@ -93,68 +93,32 @@ pub fn run(args: LocateArgs) -> Result<(), CliError> {
         "matches": loc.matches.iter().map(|(i, p)| serde_json::json!([i, [p.x, p.y]])).collect::<Vec<_>>(),
         "camera_matrix": rows3x4(&loc.alignment.camera_matrix),
         "inlier_rms_px": loc.inlier_rms_px,
+        "line_matches": loc
+            .line_matches
+            .iter()
+            .map(|l| {
+                let sg = &located.segments[l.segment];
+                serde_json::json!({"edge": l.edge, "segment": [[sg.p0.x, sg.p0.y], [sg.p1.x, sg.p1.y]]})
+            })
+            .collect::<Vec<_>>(),
+        "line_rms_px": loc.line_rms_px,
         "edge_support": loc.edge_support,
     });
     if let Some(gr) = grasp {
         let object_T_gripper = geometry::se3::from_rows(&gr.object_T_gripper)
             .map_err(|e| CliError::field("object_T_gripper", e))?;
-        let mut image_points = vec![None; model.vertices().len()];
-        for &(i, p) in &loc.matches {
-            image_points[i] = Some(p);
-        }
-        let input = AlignInput {
-            object_points: model.vertices().to_vec(),
-            image_points,
-            gripper_points: gr.gripper_points.iter().map(|p| Point3::new(p[0], p[1], p[2])).collect(),
-            object_T_gripper,
-            image_size: (w, h),
-        };
-        let a = align(&input, &AlignOptions { model: CameraModel::FocalOnly, ..AlignOptions::default() })
-            .map_err(|e| CliError::Failed(format!("goal image: {e}")))?;
-        out["goal_image_points"] =
-            serde_json::json!(a.goal_image_points.iter().map(|p| [p.x, p.y]).collect::<Vec<_>>());
-        out["goal_sigma_px"] = serde_json::json!(a.goal_sigma_px);
+        let gripper_points: Vec<Point3> =
+            gr.gripper_points.iter().map(|p| Point3::new(p[0], p[1], p[2])).collect();
+        let goal = loc
+            .goal_image(&object_T_gripper, &gripper_points)
+            .ok_or_else(|| CliError::Failed("goal image: a gripper mark is behind the camera".into()))?;
+        out["goal_image_points"] = serde_json::json!(goal.iter().map(|p| [p.x, p.y]).collect::<Vec<_>>());
     }
     if let Some(path) = &args.overlay {
-        draw_overlay(&image, &located)?
+        vision::locate::overlay(&view, &located)
+            .map_err(|e| CliError::Failed(format!("overlay: {e}")))?
             .save(path)
             .map_err(|e| CliError::Failed(format!("overlay `{path}`: {e}")))?;
     }
     print_json(&out)
-}
-
-fn draw_line(buf: &mut [u8], w: usize, h: usize, a: Point2, b: Point2, c: [u8; 3]) {
-    let n = (b - a).norm().ceil().max(1.0) as usize * 2;
-    for i in 0..=n {
-        let p = a + (b - a) * (i as f64 / n as f64);
-        let (u, v) = (p.x.round(), p.y.round());
-        if u >= 0.0 && v >= 0.0 && (u as usize) < w && (v as usize) < h {
-            let o = 3 * (v as usize * w + u as usize);
-            buf[o..o + 3].copy_from_slice(&c);
-        }
-    }
-}
-
-fn draw_cross(buf: &mut [u8], w: usize, h: usize, p: Point2, r: f64, c: [u8; 3]) {
-    draw_line(buf, w, h, Point2::new(p.x - r, p.y), Point2::new(p.x + r, p.y), c);
-    draw_line(buf, w, h, Point2::new(p.x, p.y - r), Point2::new(p.x, p.y + r), c);
-}
-
-/// The overlay: the image in gray, segments green, junctions red, the matched model blue, matches yellow.
-fn draw_overlay(image: &GrayImage, l: &Located) -> Result<RgbImage, CliError> {
-    let (w, h) = (image.width(), image.height());
-    let mut buf: Vec<u8> = image.data().iter().flat_map(|&g| [g / 2, g / 2, g / 2]).collect();
-    for s in &l.segments {
-        draw_line(&mut buf, w, h, s.p0, s.p1, [0, 220, 0]);
-    }
-    for j in &l.junctions {
-        draw_cross(&mut buf, w, h, j.position, 3.0, [230, 0, 0]);
-    }
-    for e in &l.localization.view.edges {
-        draw_line(&mut buf, w, h, e.p0, e.p1, [60, 120, 255]);
-    }
-    for (_, p) in &l.localization.matches {
-        draw_cross(&mut buf, w, h, *p, 5.0, [255, 230, 0]);
-    }
-    RgbImage::from_vec(w, h, buf).map_err(|e| CliError::Failed(format!("overlay: {e}")))
 }

@@ -20,7 +20,11 @@ fn tmp(name: &str) -> PathBuf {
 
 /// Writes the scene image, the model and a guess (focal +10%, pose off by ~10 deg / 5 cm); returns the truth.
 fn setup(seed: u64) -> (Vec<PathBuf>, scene::Scene, Polyhedron) {
-    let model = Polyhedron::builtin("house").unwrap();
+    setup_model("house", seed)
+}
+
+fn setup_model(name: &str, seed: u64) -> (Vec<PathBuf>, scene::Scene, Polyhedron) {
+    let model = Polyhedron::builtin(name).unwrap();
     let c = model.centre_of_mass();
     let vs: Vec<[f64; 3]> = model.vertices().iter().map(|p| [p.x - c.x, p.y - c.y, p.z - c.z]).collect();
     let centred = Polyhedron::new(
@@ -31,9 +35,9 @@ fn setup(seed: u64) -> (Vec<PathBuf>, scene::Scene, Polyhedron) {
     let solid = scene::Solid { vertices: vs, faces: model.faces().to_vec(), convex: model.is_convex() };
     let sc = scene::render(&solid, seed, scene::SceneOptions { noise_sigma: 3.0, clutter: 12 });
     let img = vision::GrayImage::from_vec(scene::W, scene::H, sc.pixels.clone()).unwrap();
-    let ip = tmp(&format!("scene{seed}.png"));
+    let ip = tmp(&format!("scene-{name}-{seed}.png"));
     img.save(&ip).unwrap();
-    let mp = tmp("house.json");
+    let mp = tmp(&format!("{name}.json"));
     std::fs::write(&mp, centred.to_json_string()).unwrap();
     let r = nalgebra::Matrix3::from_fn(|i, j| sc.rotation[i][j]);
     let dr = nalgebra::Rotation3::from_euler_angles(0.1, -0.12, 0.08).into_inner();
@@ -47,7 +51,7 @@ fn setup(seed: u64) -> (Vec<PathBuf>, scene::Scene, Polyhedron) {
         "intrinsics": {"fx": scene::F * 1.1, "fy": scene::F * 1.1, "cx": 319.5, "cy": 239.5},
         "camera_T_object": rows,
     });
-    let gp = tmp("guess.json");
+    let gp = tmp(&format!("guess-{name}-{seed}.json"));
     std::fs::write(&gp, guess.to_string()).unwrap();
     (vec![ip, mp, gp], sc, centred)
 }
@@ -96,6 +100,55 @@ fn locates_the_house_and_prints_matches_m_and_the_goal_image() {
     assert_eq!(v["goal_image_points"].as_array().unwrap().len(), 4);
     let ov = vision::GrayImage::open(&overlay).unwrap();
     assert_eq!((ov.width(), ov.height()), (scene::W, scene::H));
+}
+
+#[test]
+fn locates_the_wedge_from_five_vertices_and_its_edges_with_the_true_goal_image() {
+    // The wedge often shows only 5 of its 6 vertices: the camera comes from vertex and line matches.
+    let (p, sc, model) = setup_model("wedge", 41);
+    let grasp = tmp("grasp-wedge.json");
+    std::fs::write(
+        &grasp,
+        r#"{"object_T_gripper": [[1,0,0,0],[0,1,0,0],[0,0,1,0.03],[0,0,0,1]],
+            "gripper_points": [[0.02,0,0],[-0.02,0,0],[0,0.02,0.01],[0,-0.02,0.02]]}"#,
+    )
+    .unwrap();
+    let s = |x: &PathBuf| x.to_str().unwrap().to_string();
+    let o = bin(&[
+        "locate",
+        "--image",
+        &s(&p[0]),
+        "--model",
+        &s(&p[1]),
+        "--camera-guess",
+        &s(&p[2]),
+        "--grasp",
+        &s(&grasp),
+    ]);
+    assert_eq!(o.status.code(), Some(0), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let r = nalgebra::Matrix3::from_fn(|i, j| sc.rotation[i][j]);
+    let t = nalgebra::Vector3::new(sc.translation[0], sc.translation[1], sc.translation[2]);
+    let proj = |x: nalgebra::Vector3<f64>| {
+        let q = r * x + t;
+        (scene::F * q.x / q.z + 319.5, scene::F * q.y / q.z + 239.5)
+    };
+    let matches = v["matches"].as_array().unwrap();
+    let lines = v["line_matches"].as_array().unwrap();
+    assert!(matches.len() >= 4 && matches.len() + lines.len() >= 6, "{v}");
+    for m in matches {
+        let (u, w) = proj(model.vertices()[m[0].as_u64().unwrap() as usize].coords);
+        assert!((m[1][0].as_f64().unwrap() - u).hypot(m[1][1].as_f64().unwrap() - w) < 1.5);
+    }
+    // Goal image against the true projection of the marks (centred model: object_T_gripper acts on it).
+    let marks = [[0.02, 0.0, 0.0], [-0.02, 0.0, 0.0], [0.0, 0.02, 0.01], [0.0, -0.02, 0.02]];
+    let goal = v["goal_image_points"].as_array().unwrap();
+    assert_eq!(goal.len(), 4);
+    for (g, b) in goal.iter().zip(marks) {
+        let (u, w) = proj(nalgebra::Vector3::new(b[0], b[1], b[2] + 0.03));
+        let e = (g[0].as_f64().unwrap() - u).hypot(g[1].as_f64().unwrap() - w);
+        assert!(e < 1.0, "goal error {e} px");
+    }
 }
 
 #[test]

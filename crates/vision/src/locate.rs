@@ -1,14 +1,15 @@
 //! Object localization from one image, one call: segments, junctions, network, the object's component,
 //! matching against the model's predicted wire frame, `M`.
 
+use crate::image::{ImageError, RgbImage};
 use crate::junctions::{Junction, JunctionError, JunctionParams, find_junctions};
 use crate::matching::{ImagePoint, Localization, MatchError, MatchParams, match_model_seeded};
 use crate::network::{Network, NodeKind};
 use crate::segments::{GrayView, Segment, SegmentDetector, SegmentError, SegmentParams};
 use crate::wireframe::project_wireframe;
-use geometry::Pose;
 use geometry::camera::Intrinsics;
 use geometry::polyhedron::Polyhedron;
+use geometry::{Point2, Pose};
 use thiserror::Error;
 
 /// Tuning of [`locate`].
@@ -117,4 +118,55 @@ pub fn locate(
     Err(LocateError::Matching(
         first_err.unwrap_or(MatchError::NoHypothesis { need: params.matching.min_seed_matches }),
     ))
+}
+
+fn draw_line(buf: &mut [u8], w: usize, h: usize, a: Point2, b: Point2, c: [u8; 3]) {
+    if !(a.x.is_finite() && a.y.is_finite() && b.x.is_finite() && b.y.is_finite()) {
+        return;
+    }
+    // At most two samples per pixel of length, clipped to a bound far outside any image.
+    let n = ((b - a).norm().ceil().min(1e5) as usize).max(1) * 2;
+    for i in 0..=n {
+        let p = a + (b - a) * (i as f64 / n as f64);
+        let (u, v) = (p.x.round(), p.y.round());
+        if u >= 0.0 && v >= 0.0 && (u as usize) < w && (v as usize) < h {
+            let o = 3 * (v as usize * w + u as usize);
+            buf[o..o + 3].copy_from_slice(&c);
+        }
+    }
+}
+
+fn draw_cross(buf: &mut [u8], w: usize, h: usize, p: Point2, r: f64, c: [u8; 3]) {
+    draw_line(buf, w, h, Point2::new(p.x - r, p.y), Point2::new(p.x + r, p.y), c);
+    draw_line(buf, w, h, Point2::new(p.x, p.y - r), Point2::new(p.x, p.y + r), c);
+}
+
+/// The localization overlay (the paper's Figure 3): the image darkened to half its gray, every detected
+/// segment green, junctions as red crosses, the model's visible wire frame through the recovered `M` blue,
+/// segments matched to model edges cyan, vertex matches as yellow crosses. Same size as `image`.
+pub fn overlay(image: &GrayView<'_>, located: &Located) -> Result<RgbImage, ImageError> {
+    let (w, h) = (image.width(), image.height());
+    let mut buf = Vec::with_capacity(3 * w * h);
+    for v in 0..h {
+        buf.extend(image.row(v)[..w].iter().flat_map(|&g| [g / 2, g / 2, g / 2]));
+    }
+    for s in &located.segments {
+        draw_line(&mut buf, w, h, s.p0, s.p1, [0, 200, 0]);
+    }
+    for j in &located.junctions {
+        draw_cross(&mut buf, w, h, j.position, 3.0, [230, 0, 0]);
+    }
+    let loc = &located.localization;
+    for e in &loc.view.edges {
+        draw_line(&mut buf, w, h, e.p0, e.p1, [60, 120, 255]);
+    }
+    for l in &loc.line_matches {
+        if let Some(s) = located.segments.get(l.segment) {
+            draw_line(&mut buf, w, h, s.p0, s.p1, [0, 230, 230]);
+        }
+    }
+    for (_, p) in &loc.matches {
+        draw_cross(&mut buf, w, h, *p, 5.0, [255, 230, 0]);
+    }
+    RgbImage::from_vec(w, h, buf)
 }

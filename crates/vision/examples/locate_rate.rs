@@ -5,14 +5,12 @@
 #[path = "../tests/support/scene.rs"]
 #[allow(missing_docs)]
 mod scene;
+#[path = "../tests/support/locate_scene.rs"]
+#[allow(missing_docs)]
+mod locate_scene;
 
-use geometry::camera::Intrinsics;
-use geometry::polyhedron::{BUILTIN_NAMES, Polyhedron};
-use geometry::se3::pose_from_parts;
-use geometry::{Point2, Pose, Vec3};
-use rand::{RngExt, SeedableRng};
-use rand_chacha::ChaCha8Rng;
-use scene::{SceneOptions, Solid};
+use geometry::polyhedron::BUILTIN_NAMES;
+use geometry::Point2;
 use vision::locate::{LocateParams, locate};
 use vision::segments::GrayView;
 
@@ -23,65 +21,35 @@ fn cpu_ms() -> f64 {
     ts.tv_sec as f64 * 1e3 + ts.tv_nsec as f64 * 1e-6
 }
 
-/// A random unit vector.
-fn unit(rng: &mut ChaCha8Rng) -> Vec3 {
-    loop {
-        let v =
-            Vec3::new(rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0));
-        let n = v.norm();
-        if n > 0.1 && n <= 1.0 {
-            return v / n;
-        }
-    }
-}
-
 fn main() {
     let n: u64 = std::env::args().nth(1).and_then(|a| a.parse().ok()).unwrap_or(50);
-    let k_true = Intrinsics::centred(scene::F, scene::W as u32, scene::H as u32);
-    let k_guess = Intrinsics::centred(scene::F * 1.1, scene::W as u32, scene::H as u32);
     println!(
         "| object | scenes | correct | wrong returned as success | of which M off > 2 px | failed (typed) | vertex matches median | s* median err px | s* p90 err px | ms CPU median | ms CPU p90 |"
     );
     println!("|---|---|---|---|---|---|---|---|---|---|---|");
     let only = std::env::var("LOCATE_ONLY").ok();
+    if std::env::var("CROSS").is_ok() {
+        cross(n);
+        return;
+    }
     for name in BUILTIN_NAMES {
         if only.as_deref().is_some_and(|o| o != name) {
             continue;
         }
-        let model = Polyhedron::builtin(name).unwrap();
-        let c = model.centre_of_mass();
-        // Centre the model on the origin for the scene renderer (its random poses turn about the origin).
-        let shift = Pose::translation(-c.x, -c.y, -c.z);
-        let solid = Solid {
-            vertices: model.vertices().iter().map(|p| [p.x - c.x, p.y - c.y, p.z - c.z]).collect(),
-            faces: model.faces().to_vec(),
-            convex: model.is_convex(),
-        };
         let (mut correct, mut wrong, mut failed, mut wrong_far) = (0, 0, 0, 0);
         let (mut errs, mut times, mut n_vertex) = (Vec::new(), Vec::new(), Vec::new());
         for seed in 0..n {
-            let sc = scene::render(&solid, 9000 + seed, SceneOptions { noise_sigma: 3.0, clutter: 12 });
-            let r = nalgebra::Matrix3::from_fn(|i, j| sc.rotation[i][j]);
-            let t = Vec3::new(sc.translation[0], sc.translation[1], sc.translation[2]);
-            let truth = pose_from_parts(&r, &t) * shift;
-            let mut rng = ChaCha8Rng::seed_from_u64(seed * 7 + 1);
-            let dr = nalgebra::UnitQuaternion::from_scaled_axis(unit(&mut rng) * 10f64.to_radians());
-            let guess = Pose::from_parts(
-                nalgebra::Translation3::from(truth.translation.vector + unit(&mut rng) * 0.05),
-                dr * truth.rotation,
-            );
+            let case = locate_scene::case(name, seed);
+            let (model, sc, guess, k_guess) = (&case.model, &case.scene, case.guess, case.k_guess);
             let img = GrayView::new(scene::W, scene::H, &sc.pixels).unwrap();
             let t0 = cpu_ms();
             let mut params = LocateParams::default();
             if let Ok(v) = std::env::var("MIN_SUPPORT") {
                 params.matching.min_edge_support = v.parse().unwrap();
             }
-            let res = locate(&img, &model, &k_guess, &guess, &params);
+            let res = locate(&img, model, &k_guess, &guess, &params);
             times.push(cpu_ms() - t0);
-            let proj = |p: &geometry::Point3| {
-                let q = truth * p;
-                k_true.denormalize(q.x / q.z, q.y / q.z)
-            };
+            let proj = |p: &geometry::Point3| case.project(p);
             match res {
                 Ok(l) => {
                     let loc = &l.localization;
@@ -167,5 +135,32 @@ fn main() {
             med(&times),
             p90
         );
+    }
+}
+
+/// Every built-in model looked for in the scenes of every other built-in: each success is a wrong
+/// localization (`CROSS=1`).
+fn cross(n: u64) {
+    println!("| model | scenes of the other objects | returned as success (all wrong) |");
+    println!("|---|---|---|");
+    for name in BUILTIN_NAMES {
+        let model = geometry::polyhedron::Polyhedron::builtin(name).unwrap();
+        let (mut tried, mut wrong) = (0, 0);
+        for other in BUILTIN_NAMES.iter().filter(|o| **o != name) {
+            for seed in 0..n {
+                let case = locate_scene::case(other, seed);
+                let img = GrayView::new(scene::W, scene::H, &case.scene.pixels).unwrap();
+                // The guess: the other object's guessed pose (where the object is) for this model.
+                let res = locate(&img, &model, &case.k_guess, &case.guess, &LocateParams::default());
+                tried += 1;
+                if let Ok(l) = res {
+                    wrong += 1;
+                    if std::env::var("LOCATE_DEBUG").is_ok() {
+                        eprintln!("{name} in {other} {seed}: support {:.2} {} matches {} lines", l.localization.edge_support, l.localization.matches.len(), l.localization.line_matches.len());
+                    }
+                }
+            }
+        }
+        println!("| {name} | {tried} | {wrong} |");
     }
 }

@@ -4,12 +4,12 @@
 //!
 //! Each benchmark runs twice: wall time and this thread's CPU time (`cpu/` prefix; holds on a loaded machine).
 
-#[path = "../tests/support/scene.rs"]
-mod scene;
-#[path = "../tests/support/locate_scene.rs"]
-mod locate_scene;
 #[path = "support/cpu_time.rs"]
 mod cpu_time;
+#[path = "../tests/support/locate_scene.rs"]
+mod locate_scene;
+#[path = "../tests/support/scene.rs"]
+mod scene;
 
 use criterion::measurement::Measurement;
 use criterion::{Criterion, criterion_group, criterion_main};

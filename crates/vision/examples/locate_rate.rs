@@ -2,15 +2,15 @@
 //! shapes, noise sigma 3, camera guess off by 10% in focal length and 10 deg / 5 cm in pose.
 //! `cargo run -p servograsp-vision --example locate_rate -- 50`
 
-#[path = "../tests/support/scene.rs"]
-#[allow(missing_docs)]
-mod scene;
 #[path = "../tests/support/locate_scene.rs"]
 #[allow(missing_docs)]
 mod locate_scene;
+#[path = "../tests/support/scene.rs"]
+#[allow(missing_docs)]
+mod scene;
 
-use geometry::polyhedron::BUILTIN_NAMES;
 use geometry::Point2;
+use geometry::polyhedron::BUILTIN_NAMES;
 use vision::locate::{LocateParams, locate};
 use vision::segments::GrayView;
 
@@ -38,12 +38,16 @@ fn main() {
         }
         let (mut correct, mut wrong, mut failed, mut wrong_far) = (0, 0, 0, 0);
         let (mut errs, mut times, mut n_vertex) = (Vec::new(), Vec::new(), Vec::new());
+        let mut grads: Vec<f64> = Vec::new();
         for seed in 0..n {
             let case = locate_scene::case(name, seed);
             let (model, sc, guess, k_guess) = (&case.model, &case.scene, case.guess, case.k_guess);
             let img = GrayView::new(scene::W, scene::H, &sc.pixels).unwrap();
             let t0 = cpu_ms();
             let mut params = LocateParams::default();
+            if let Ok(v) = std::env::var("MIN_GRADIENT") {
+                params.matching.min_gradient_support = v.parse().unwrap();
+            }
             if let Ok(v) = std::env::var("MIN_SUPPORT") {
                 params.matching.min_edge_support = v.parse().unwrap();
             }
@@ -106,6 +110,9 @@ fn main() {
                         }
                     }
                     if ok {
+                        grads.push(loc.gradient_support.unwrap_or(f64::NAN));
+                    }
+                    if ok {
                         correct += 1;
                     } else {
                         wrong += 1;
@@ -123,6 +130,10 @@ fn main() {
             }
         }
         errs.sort_by(|a, b| a.total_cmp(b));
+        grads.sort_by(|a, b| a.total_cmp(b));
+        if std::env::var("LOCATE_DEBUG").is_ok() {
+            eprintln!("{name}: gradient support of correct ones, lowest: {:?}", &grads[..grads.len().min(5)]);
+        }
         n_vertex.sort_by(|a, b| a.total_cmp(b));
         times.sort_by(|a, b| a.total_cmp(b));
         let med = |x: &[f64]| if x.is_empty() { f64::NAN } else { x[x.len() / 2] };
@@ -156,7 +167,13 @@ fn cross(n: u64) {
                 if let Ok(l) = res {
                     wrong += 1;
                     if std::env::var("LOCATE_DEBUG").is_ok() {
-                        eprintln!("{name} in {other} {seed}: support {:.2} {} matches {} lines", l.localization.edge_support, l.localization.matches.len(), l.localization.line_matches.len());
+                        eprintln!(
+                            "{name} in {other} {seed}: gradient {:?} support {:.2} {} matches {} lines",
+                            l.localization.gradient_support,
+                            l.localization.edge_support,
+                            l.localization.matches.len(),
+                            l.localization.line_matches.len()
+                        );
                     }
                 }
             }

@@ -3,7 +3,7 @@
 
 use crate::image::{ImageError, RgbImage};
 use crate::junctions::{Junction, JunctionError, JunctionParams, find_junctions};
-use crate::matching::{ImagePoint, Localization, MatchError, MatchParams, match_model_seeded};
+use crate::matching::{GradientCheck, ImagePoint, Localization, MatchError, MatchParams, match_model_seeded};
 use crate::network::{Network, NodeKind};
 use crate::segments::{GrayView, Segment, SegmentDetector, SegmentError, SegmentParams};
 use crate::wireframe::project_wireframe;
@@ -67,6 +67,7 @@ pub fn locate(
 ) -> Result<Located, LocateError> {
     let mut det = SegmentDetector::new(params.segments)?;
     let segments = det.detect(image);
+    let gradient = GradientCheck { image: *image, threshold: det.last_threshold() };
     let junctions = find_junctions(&segments, &params.junctions)?;
     let network = Network::build(&segments, &junctions);
     let view =
@@ -104,6 +105,7 @@ pub fn locate(
             &pts,
             &all,
             &segments,
+            Some(&gradient),
             size,
             &params.matching,
         ) {

@@ -27,7 +27,7 @@
 
 use crate::camfit::{LineObs, PinholeView, PointObs, fit_view};
 use crate::junctions::JunctionKind;
-use crate::segments::Segment;
+use crate::segments::{GrayView, Segment};
 use crate::wireframe::{WireframeError, WireframeView, project_wireframe};
 use estimation::alignment::{AlignInput, AlignOptions, Alignment, CameraModel, align};
 use geometry::camera::Intrinsics;
@@ -71,6 +71,9 @@ pub struct MatchParams {
     pub min_edge_support: f64,
     /// Collinear tolerance of T-type predicted vertices, degrees (as the junction search).
     pub collinear_tol_deg: f64,
+    /// Least fraction of the sample points along the whole visible predicted wire frame where the image has an
+    /// edge of the predicted direction ([`gradient_support`]; checked when an image is given).
+    pub min_gradient_support: f64,
 }
 
 impl Default for MatchParams {
@@ -92,6 +95,7 @@ impl Default for MatchParams {
             support_tol_px: 1.5,
             min_edge_support: 0.85,
             collinear_tol_deg: 8.0,
+            min_gradient_support: 0.97,
         }
     }
 }
@@ -132,6 +136,9 @@ pub struct Localization {
     pub line_rms_px: f64,
     /// Fraction of the predicted visible edge length lying on detected segments.
     pub edge_support: f64,
+    /// Fraction of the whole visible wire frame on image edges ([`gradient_support`]); None when no image was
+    /// given to the matcher.
+    pub gradient_support: Option<f64>,
     /// The model's predicted view through the recovered camera.
     pub view: WireframeView,
 }
@@ -222,6 +229,7 @@ pub fn match_model(
         junctions,
         junctions,
         segments,
+        None,
         image_size,
         params,
     )
@@ -235,6 +243,7 @@ struct Candidate {
     rms: f64,
     line_rms: f64,
     support: f64,
+    gradient: Option<f64>,
     view: WireframeView,
 }
 
@@ -247,9 +256,10 @@ impl Candidate {
     }
 }
 
-/// [`match_model`] with seeds from `seed_junctions` (for example the object's network component) and the
+/// [`match_model`] with seeds from `seed_junctions` (for example the object's network component), the
 /// verification's associations from `junctions` (for example all junctions of the image, so that a vertex
-/// cut off the component still counts).
+/// cut off the component still counts), and, when `gradient` is given, the check that the whole visible wire
+/// frame lies on image edges ([`gradient_support`] at least [`MatchParams::min_gradient_support`]).
 #[allow(clippy::too_many_arguments)]
 pub fn match_model_seeded(
     model: &Polyhedron,
@@ -258,6 +268,7 @@ pub fn match_model_seeded(
     seed_junctions: &[ImagePoint],
     junctions: &[ImagePoint],
     segments: &[Segment],
+    gradient: Option<&GradientCheck<'_>>,
     image_size: (u32, u32),
     params: &MatchParams,
 ) -> Result<Localization, MatchError> {
@@ -279,17 +290,19 @@ pub fn match_model_seeded(
     for (_, pairs) in seeds.iter().take(params.max_hypotheses) {
         let pairs: Vec<(usize, Point2)> =
             pairs.iter().map(|&(i, k)| (i, seed_junctions[k].position)).collect();
-        let Some(c) = verify(model, &guess, &pairs, junctions, segments, image_size, params) else {
+        let Some(mut c) = verify(model, &guess, &pairs, junctions, segments, image_size, params) else {
             continue;
         };
+        c.gradient = gradient.map(|g| gradient_support(&c.view, g));
         let n_edges = c.edges();
-        let ok = c.matches.len() >= need
+        let ok = c.gradient.is_none_or(|g| g >= params.min_gradient_support)
+            && c.matches.len() >= need
             && c.matches.len() + n_edges >= params.min_matches.max(6)
             && c.rms <= params.max_rms_px
             && c.support >= params.min_edge_support;
         if !ok {
             if (c.matches.len(), n_edges) > (best_fail.0, best_fail.1) {
-                best_fail = (c.matches.len(), n_edges, c.support, c.rms);
+                best_fail = (c.matches.len(), n_edges, c.gradient.unwrap_or(c.support).min(c.support), c.rms);
             }
             continue;
         }
@@ -318,6 +331,7 @@ pub fn match_model_seeded(
         inlier_rms_px: c.rms,
         line_rms_px: c.line_rms,
         edge_support: c.support,
+        gradient_support: c.gradient,
         view: c.view,
     })
 }
@@ -553,7 +567,7 @@ fn verify(
         (s / (2 * lines.len()) as f64).sqrt()
     };
     let support = edge_support(&view, segments, params.support_tol_px);
-    Some(Candidate { cam, matches, lines, rms, line_rms, support, view })
+    Some(Candidate { cam, matches, lines, rms, line_rms, support, gradient: None, view })
 }
 
 /// Each visible predicted vertex with its nearest junction within `tol` (mutually nearest).
@@ -671,3 +685,65 @@ pub fn edge_support(view: &WireframeView, segments: &[Segment], tol: f64) -> f64
 pub const SUPPORT_MIN_LENGTH_PX: f64 = 24.0;
 /// Length left out at each end of an edge part by [`edge_support`], pixels.
 pub const SUPPORT_END_MARGIN_PX: f64 = 4.0;
+
+/// The image evidence for [`gradient_support`]: the gray image and the gradient magnitude an edge must reach
+/// (gray levels per pixel, Sobel / 8; for example [`crate::segments::SegmentDetector::last_threshold`]).
+#[derive(Clone, Copy, Debug)]
+pub struct GradientCheck<'a> {
+    /// The image the segments were detected in.
+    pub image: GrayView<'a>,
+    /// Smallest gradient component across an edge, gray levels per pixel.
+    pub threshold: f64,
+}
+
+/// Fraction of the sample points along the whole visible predicted wire frame (one per pixel of every edge
+/// part, 1.5 px at each end left out) where the image has an edge of the predicted direction: the 3x3 Sobel
+/// gradient (divided by 8) at the nearest pixel, or at the pixel one step either side across the edge, has
+/// a component across the edge of at least `threshold` and is within 22.5 degrees of the edge normal. Unlike
+/// [`edge_support`] it also checks edges too short to give a segment. 0 when nothing shows.
+pub fn gradient_support(view: &WireframeView, check: &GradientCheck<'_>) -> f64 {
+    let img = &check.image;
+    let (w, h) = (img.width() as isize, img.height() as isize);
+    let px = |u: isize, v: isize| img.row(v as usize)[u as usize] as f64;
+    let sobel = |u: isize, v: isize| -> Option<(f64, f64)> {
+        if u < 1 || v < 1 || u >= w - 1 || v >= h - 1 {
+            return None;
+        }
+        let gu = (px(u + 1, v - 1) + 2.0 * px(u + 1, v) + px(u + 1, v + 1))
+            - (px(u - 1, v - 1) + 2.0 * px(u - 1, v) + px(u - 1, v + 1));
+        let gv = (px(u - 1, v + 1) + 2.0 * px(u, v + 1) + px(u + 1, v + 1))
+            - (px(u - 1, v - 1) + 2.0 * px(u, v - 1) + px(u + 1, v - 1));
+        Some((gu / 8.0, gv / 8.0))
+    };
+    let cos_tol = 22.5f64.to_radians().cos();
+    let margin = 1.5;
+    let (mut total, mut on) = (0usize, 0usize);
+    for e in &view.edges {
+        let d = e.p1 - e.p0;
+        let len = d.norm();
+        if len <= 2.0 * margin + 1.0 {
+            continue;
+        }
+        let dir = d / len;
+        let n = [-dir.y, dir.x];
+        let samples = (len - 2.0 * margin).floor() as usize;
+        // The pixel step across the edge: along the dominant axis of its normal.
+        let step =
+            if n[0].abs() >= n[1].abs() { (n[0].signum() as isize, 0) } else { (0, n[1].signum() as isize) };
+        for i in 0..samples {
+            let p = e.p0 + dir * (margin + 0.5 + i as f64);
+            let (u, v) = (p.x.round() as isize, p.y.round() as isize);
+            total += 1;
+            let hit = (-1..=1).any(|k| {
+                sobel(u + k * step.0, v + k * step.1).is_some_and(|(gu, gv)| {
+                    let across = (gu * n[0] + gv * n[1]).abs();
+                    across >= check.threshold && across >= cos_tol * gu.hypot(gv)
+                })
+            });
+            if hit {
+                on += 1;
+            }
+        }
+    }
+    if total > 0 { on as f64 / total as f64 } else { 0.0 }
+}

@@ -57,4 +57,3 @@ impl ValueFormatter for CpuFormatter {
         "ns cpu"
     }
 }
-

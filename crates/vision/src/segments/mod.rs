@@ -251,6 +251,7 @@ pub struct SegmentDetector {
     fitter: fit::Fitter,
     nfa: nfa::Nfa,
     noise_hist: Vec<u32>,
+    threshold: f64,
 }
 
 impl SegmentDetector {
@@ -274,9 +275,16 @@ impl SegmentDetector {
             let sigma = edges::noise_sigma(image, &mut self.noise_hist);
             threshold = threshold.max(self.params.noise_factor * sigma * 12f64.sqrt() / 8.0);
         }
+        self.threshold = threshold;
         self.work.compute(image, threshold);
         self.nfa.prepare(image.width(), image.height());
         self.fitter.run(&mut self.work, &self.params, &self.nfa, out);
+    }
+
+    /// The gradient threshold (gray levels per pixel, Sobel / 8) of the last [`SegmentDetector::detect_into`]
+    /// call, after its noise adaptation; 0 before the first call.
+    pub fn last_threshold(&self) -> f64 {
+        self.threshold
     }
 
     /// The image noise standard deviation estimated by the detector (gray levels), as used for the threshold.

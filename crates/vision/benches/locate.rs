@@ -6,15 +6,14 @@
 
 #[path = "support/cpu_time.rs"]
 mod cpu_time;
-#[path = "../tests/support/locate_scene.rs"]
-mod locate_scene;
-#[path = "../tests/support/scene.rs"]
-mod scene;
+#[path = "../tests/support/mod.rs"]
+mod support;
 
 use criterion::measurement::Measurement;
 use criterion::{Criterion, criterion_group, criterion_main};
 use geometry::polyhedron::BUILTIN_NAMES;
 use std::hint::black_box;
+use support::{locate_scene, scene};
 use vision::locate::{LocateParams, locate};
 use vision::segments::GrayView;
 

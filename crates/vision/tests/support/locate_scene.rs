@@ -4,7 +4,7 @@
 //! Needs `mod scene;` (tests/support/scene.rs) declared next to it.
 #![allow(dead_code)]
 
-use crate::scene;
+use super::scene;
 use geometry::camera::Intrinsics;
 use geometry::polyhedron::Polyhedron;
 use geometry::se3::pose_from_parts;

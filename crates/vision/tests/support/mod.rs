@@ -1,1 +1,2 @@
+pub mod locate_scene;
 pub mod scene;

@@ -1,6 +1,14 @@
 //! Localization rate on rendered scenes: each built-in polyhedron in N random poses (default 50), 12 clutter
 //! shapes, noise sigma 3, camera guess off by 10% in focal length and 10 deg / 5 cm in pose.
 //! `cargo run -p servograsp-vision --example locate_rate -- 50`
+//!
+//! **Correct**: at least 6 correspondences (vertex matches plus model edges with a matched segment), every
+//! vertex match within 2 px of its vertex's true image and both ends of every matched segment within 2 px of
+//! its edge's true image line. **Wrong**: any other success. s* error: every model vertex (hidden ones too)
+//! through the returned `camera_matrix` against its true image.
+//!
+//! Environment: `CROSS=1` looks for every model in the scenes of the other objects instead (every success is
+//! wrong); `LOCATE_ONLY=name` one object; `LOCATE_DEBUG=1` prints every failure and wrong result.
 
 #[path = "../tests/support/locate_scene.rs"]
 #[allow(missing_docs)]
@@ -23,15 +31,15 @@ fn cpu_ms() -> f64 {
 
 fn main() {
     let n: u64 = std::env::args().nth(1).and_then(|a| a.parse().ok()).unwrap_or(50);
-    println!(
-        "| object | scenes | correct | wrong returned as success | of which M off > 2 px | failed (typed) | vertex matches median | s* median err px | s* p90 err px | ms CPU median | ms CPU p90 |"
-    );
-    println!("|---|---|---|---|---|---|---|---|---|---|---|");
     let only = std::env::var("LOCATE_ONLY").ok();
     if std::env::var("CROSS").is_ok() {
         cross(n);
         return;
     }
+    println!(
+        "| object | scenes | correct | wrong returned as success | of which M off > 2 px | failed (typed) | vertex matches median | s* median err px | s* p90 err px | ms CPU median | ms CPU p90 |"
+    );
+    println!("|---|---|---|---|---|---|---|---|---|---|---|");
     for name in BUILTIN_NAMES {
         if only.as_deref().is_some_and(|o| o != name) {
             continue;
@@ -44,13 +52,7 @@ fn main() {
             let (model, sc, guess, k_guess) = (&case.model, &case.scene, case.guess, case.k_guess);
             let img = GrayView::new(scene::W, scene::H, &sc.pixels).unwrap();
             let t0 = cpu_ms();
-            let mut params = LocateParams::default();
-            if let Ok(v) = std::env::var("MIN_GRADIENT") {
-                params.matching.min_gradient_support = v.parse().unwrap();
-            }
-            if let Ok(v) = std::env::var("MIN_SUPPORT") {
-                params.matching.min_edge_support = v.parse().unwrap();
-            }
+            let params = LocateParams::default();
             let res = locate(&img, model, &k_guess, &guess, &params);
             times.push(cpu_ms() - t0);
             let proj = |p: &geometry::Point3| case.project(p);
@@ -91,23 +93,6 @@ fn main() {
                             loc.inlier_rms_px,
                             loc.line_matches.iter().filter(|x| !line_ok(x)).count()
                         );
-                    }
-                    if std::env::var("EDGE_DEBUG").is_ok() && loc.edge_support < 0.9 {
-                        for e in &loc.view.edges {
-                            let one = vision::wireframe::WireframeView { edges: vec![*e], vertices: vec![] };
-                            let sup = vision::matching::edge_support(&one, &l.segments, 1.5);
-                            if sup < 0.8 {
-                                eprintln!(
-                                    "   {name} {seed} edge {}-{} [{:.2},{:.2}] len {:.1} sil {} support {sup:.2}",
-                                    e.a,
-                                    e.b,
-                                    e.s0,
-                                    e.s1,
-                                    (e.p1 - e.p0).norm(),
-                                    e.silhouette
-                                );
-                            }
-                        }
                     }
                     if ok {
                         grads.push(loc.gradient_support.unwrap_or(f64::NAN));

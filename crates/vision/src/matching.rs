@@ -524,7 +524,10 @@ fn verify(
         let view = project(&cam)?;
         let (pm, lm) = correspondences(&view, junctions, segments, tol, params);
         let (pts, lines) = observations(model, segments, &pm, &lm);
-        cam = fit_view(&pts, &lines, &cam, params.huber_px, 30)?;
+        // A round with too few correspondences keeps the camera (the final tests decide).
+        if let Some(c) = fit_view(&pts, &lines, &cam, params.huber_px, 30) {
+            cam = c;
+        }
     }
     let view = project(&cam)?;
     let tol = params.match_tol_px;

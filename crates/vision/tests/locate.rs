@@ -105,3 +105,46 @@ fn the_overlay_shows_the_matches_in_yellow_on_an_image_of_the_same_size() {
     let px = img.get(0, 0);
     assert!(px == [g / 2, g / 2, g / 2] || px[1] >= 200 || px[0] >= 230, "{px:?}");
 }
+
+#[test]
+fn a_junction_displaced_by_two_pixels_is_never_returned_as_a_match() {
+    use vision::junctions::{JunctionParams, find_junctions};
+    use vision::matching::{ImagePoint, MatchParams, match_model_seeded};
+    for (name, seed) in [("box", 0), ("house", 1), ("u-block", 3)] {
+        let c = case(name, seed);
+        let mut det = SegmentDetector::new(SegmentParams::default()).unwrap();
+        let segments = det.detect(&view(&c));
+        let junctions = find_junctions(&segments, &JunctionParams::default()).unwrap();
+        let mut pts: Vec<ImagePoint> =
+            junctions.iter().map(|j| ImagePoint { position: j.position, kind: j.kind }).collect();
+        // Every junction within 0.5 px of a true vertex image moves 2 px, one at a time.
+        let truth = project_wireframe(&c.model, &c.k_true, &c.truth, 8.0).unwrap();
+        let mut moved = 0;
+        for v in &truth.vertices {
+            let Some(k) = pts.iter().position(|p| (p.position - v.position).norm() < 0.5) else { continue };
+            let original = pts[k].position;
+            pts[k].position += nalgebra::Vector2::new(1.2, -1.6);
+            let check = GradientCheck { image: view(&c), threshold: det.last_threshold() };
+            let r = match_model_seeded(
+                &c.model,
+                &c.k_guess,
+                &c.guess,
+                &pts,
+                &pts,
+                &segments,
+                Some(&check),
+                (scene::W as u32, scene::H as u32),
+                &MatchParams::default(),
+            );
+            if let Ok(l) = r {
+                for (i, p) in &l.matches {
+                    let e = (c.project(&c.model.vertices()[*i]) - p).norm();
+                    assert!(e < 1.0, "{name} {seed}: vertex {i} returned {e:.2} px from its image");
+                }
+            }
+            pts[k].position = original;
+            moved += 1;
+        }
+        assert!(moved >= 4, "{name} {seed}: only {moved} junctions on true vertices");
+    }
+}

@@ -103,6 +103,7 @@ pub fn run(args: LocateArgs) -> Result<(), CliError> {
             .collect::<Vec<_>>(),
         "line_rms_px": loc.line_rms_px,
         "edge_support": loc.edge_support,
+        "gradient_support": loc.gradient_support,
     });
     if let Some(gr) = grasp {
         let object_T_gripper = geometry::se3::from_rows(&gr.object_T_gripper)

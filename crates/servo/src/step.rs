@@ -96,6 +96,12 @@ pub struct ServoConfig {
     pub path_lag_px: f64,
     /// Planned mode: feedback gain on the path tracking error (1/s).
     pub path_gain: f64,
+    /// Averaging before stopping (px): once the convergence test passes, the law's per-step gain decreases
+    /// as `1/(c + k)` (`c = 1/(near · period)`, so it starts at the near gain), which makes the final pose
+    /// the average of all the frames since, and the servo converges when the pixel noise left in that
+    /// average, `σ √(6/(n m))` RMS over the marks for `m` frames' worth of averaging, is below this.
+    /// 0 (or no noise): converge as soon as the test passes.
+    pub finish_px: f64,
 }
 
 impl Default for ServoConfig {
@@ -119,6 +125,7 @@ impl Default for ServoConfig {
             path_speed_fraction: 0.5,
             path_lag_px: 4.0,
             path_gain: 5.0,
+            finish_px: 0.03,
         }
     }
 }
@@ -138,11 +145,37 @@ impl ServoConfig {
         self.tolerance_px + 1.2 * sigma_f * (6.0 / n.max(3) as f64).sqrt()
     }
 
+    /// The finishing phase's `c`: its per-step gain is `1/(c + k)` at its `k`-th step, `c = 1/(near · period)`
+    /// (at least 1).
+    pub fn finish_offset(&self) -> f64 {
+        (1.0 / (self.gain.near * self.period_s)).clamp(1.0, 1e6)
+    }
+
+    /// Frames of averaging needed so that the noise left is `finish_px` RMS over `n` marks:
+    /// `6 σ² / (n finish²)` (0 without noise or with `finish_px = 0`).
+    pub fn finish_frames(&self, n: usize) -> f64 {
+        if self.noise_px > 0.0 && self.finish_px > 0.0 {
+            6.0 * self.noise_px * self.noise_px / (n.max(3) as f64 * self.finish_px * self.finish_px)
+        } else {
+            0.0
+        }
+    }
+
+    /// Frames' worth of averaging after `k` finishing steps: the loop at the constant gain `1/c` holds the
+    /// noise of about `2c` frames (variance `σ²/(2c)`); then `e_k = ((c − 1) e_0 − Σ nᵢ)/(c + k − 1)`, whose
+    /// variance is `σ² ((c − 1)²/(2c) + k)/(c + k − 1)²`.
+    pub fn finish_averaged_frames(&self, k: u32) -> f64 {
+        let c = self.finish_offset();
+        let k = k as f64;
+        let denom = (c - 1.0).powi(2) / (2.0 * c) + k;
+        if denom <= 0.0 { f64::INFINITY } else { (c + k - 1.0).powi(2) / denom }
+    }
+
     /// Checks that every parameter is finite and in range; the name of the first bad one.
     pub fn validate(&self) -> Result<(), &'static str> {
         let pos = |v: f64| v.is_finite() && v > 0.0;
         let nonneg = |v: f64| v.is_finite() && v >= 0.0;
-        let checks: [(bool, &'static str); 14] = [
+        let checks: [(bool, &'static str); 15] = [
             (pos(self.gain.far) && nonneg(self.gain.near) && pos(self.gain.scale_px), "gain"),
             (pos(self.limits.linear_speed) && pos(self.limits.angular_speed), "limits"),
             (pos(self.limits.linear_accel) && pos(self.limits.angular_accel), "limits"),
@@ -163,6 +196,7 @@ impl ServoConfig {
                     && pos(self.path_gain),
                 "path_speed_fraction",
             ),
+            (nonneg(self.finish_px), "finish_px"),
         ];
         match checks.iter().find(|c| !c.0) {
             Some(c) => Err(c.1),
@@ -194,7 +228,7 @@ pub enum StopReason {
     },
     /// The gripper retreated from the camera beyond the limit.
     Retreat {
-        /// Increase of the centroid's depth since the start (m).
+        /// Depth of the marks' centroid beyond the farther of its depths at the start and at the goal (m).
         retreat_m: f64,
     },
     /// The iteration budget is spent.
@@ -265,6 +299,8 @@ pub struct ServoState<const N: usize> {
     pub path: Option<PosePath>,
     /// Planned mode: the final law is active.
     pub switched: bool,
+    /// Steps taken in the finishing (averaging) phase of the final law; 0 before it.
+    pub finish_steps: u32,
 }
 
 impl<const N: usize> ServoState<N> {
@@ -281,6 +317,7 @@ impl<const N: usize> ServoState<N> {
             tau: 0.0,
             path: None,
             switched: false,
+            finish_steps: 0,
         }
     }
 
@@ -402,8 +439,15 @@ impl<const N: usize> Servo<N> {
             state.initial = Some(pose);
             state.start_depth_m = depth;
         }
-        if depth - state.start_depth_m > cfg.max_retreat_m {
-            return stop(out, state, StopReason::Retreat { retreat_m: depth - state.start_depth_m });
+        // A retreat is a move away from the camera beyond the farther of the start and the goal: a goal
+        // farther than the start is no runaway, and depths estimated with a wrong focal length (a K recovered
+        // from a poorly constrained alignment) are all scaled alike, the goal's included.
+        let goal_depth =
+            self.marks.iter().map(|m| (self.goal.camera_T_gripper * m).z).sum::<f64>() / N as f64;
+        let reference_depth =
+            if goal_depth.is_finite() { state.start_depth_m.max(goal_depth) } else { state.start_depth_m };
+        if depth - reference_depth > cfg.max_retreat_m {
+            return stop(out, state, StopReason::Retreat { retreat_m: depth - reference_depth });
         }
 
         // The reference the law tracks.
@@ -502,11 +546,37 @@ impl<const N: usize> Servo<N> {
             let jtf = transpose_times(&jac, &state.filtered);
             out.projected_px = (factor.solve(&jtf).dot(&jtf).max(0.0) / N as f64).sqrt();
         }
-        if final_law && settled && out.projected_px <= cfg.convergence_threshold_px(N) {
-            state.twist = Vec6::zeros();
-            out.status = Status::Converged;
-            state.iteration += 1;
-            return out;
+        // Converged, or averaging before stopping: once the test passes the per-step gain falls as
+        // 1/(c + k), so that the pose reached is the average over all the frames since, until the noise left
+        // is below `finish_px` (see `ServoConfig::finish_px`). A filtered error well above the threshold
+        // (something moved) ends the averaging.
+        let threshold = cfg.convergence_threshold_px(N);
+        let finishing = final_law
+            && settled
+            && (out.projected_px <= threshold
+                || (state.finish_steps > 0 && out.projected_px <= 3.0 * threshold));
+        let mut desired = desired;
+        let mut factor = factor;
+        if finishing {
+            if cfg.finish_averaged_frames(state.finish_steps) >= cfg.finish_frames(N) {
+                state.twist = Vec6::zeros();
+                out.status = Status::Converged;
+                state.iteration += 1;
+                return out;
+            }
+            let g = 1.0 / ((cfg.finish_offset() + state.finish_steps as f64) * dt);
+            out.gain = g;
+            desired = std::array::from_fn(|j| e_goal[j] * g);
+            // The Jacobian at the goal pose: one tracked from this frame's pixels is correlated with this
+            // frame's noise, and `E[Ĵ⁺(n) n] ≠ 0` biases the average (0.06 px, 0.4 mm along the optical axis
+            // on the coplanar square, whose tracked pose is the noisiest); at the goal the two agree.
+            if let Ok(jg) = image_jacobian(k, &self.goal.camera_T_gripper, &self.marks) {
+                jac = jg;
+                factor = LeastSquares::new(&normal_matrix(&jac), cfg.min_rcond, cfg.damping);
+            }
+            state.finish_steps += 1;
+        } else {
+            state.finish_steps = 0;
         }
         if filtered > cfg.growth_factor * state.best_px + cfg.growth_margin_px {
             return stop(out, state, StopReason::ErrorGrowing { error_px: filtered, best_px: state.best_px });

@@ -1,0 +1,166 @@
+//! The accuracy tables of `docs/servo.md`: final true image error and grasp error over noise seeds on every
+//! standard scenario (default mode, 0.5 px noise, exact goal image), and the alignment-driven goal against
+//! the number of object points.
+//!
+//! `cargo run --release -p servograsp-sim --example servo_accuracy -- [noise|alignment] [SEEDS] [--verbose]`
+//! from the repository root (both sections and 20 seeds when not given).
+
+use sim::scenario::{GoalSource, Scenario};
+use sim::simulate::{Outcome, run};
+
+const SCENARIOS: [&str; 7] =
+    ["default", "tutorial-ibvs-4pts", "rotate-90", "rotate-160", "rotate-180", "random-120", "non-coplanar"];
+
+fn load(name: &str) -> Scenario {
+    let path = format!("scenarios/{name}.toml");
+    let text = std::fs::read_to_string(&path)
+        .unwrap_or_else(|e| panic!("{path}: {e} (run from the repository root)"));
+    Scenario::from_toml(&text).unwrap_or_else(|e| panic!("{path}: {e}"))
+}
+
+fn lateral_mm(o: &Outcome) -> f64 {
+    let g = &o.report.grasp_error;
+    (g.translation_mm.powi(2) - g.depth_mm.powi(2)).max(0.0).sqrt()
+}
+
+fn percentile(v: &[f64], p: f64) -> f64 {
+    let mut v = v.to_vec();
+    v.sort_by(f64::total_cmp);
+    v[((v.len() - 1) as f64 * p).round() as usize]
+}
+
+/// Median and max of a column.
+fn mm(v: &[f64], digits: usize) -> String {
+    format!("{:.*} / {:.*}", digits, percentile(v, 0.5), digits, percentile(v, 1.0))
+}
+
+fn noise(seeds: u64, verbose: bool) {
+    println!("Default mode, 0.5 px noise on the marks, exact goal image, {seeds} noise seeds per scenario:");
+    println!();
+    println!(
+        "| scenario | converged | final image error (px): median / max | grasp translation (mm): median / max | depth (mm): median / max | lateral (mm): median / max | rotation (deg): median / max | iterations: median |"
+    );
+    println!("|---|---|---|---|---|---|---|---|");
+    for name in SCENARIOS {
+        let (mut e, mut t, mut d, mut l, mut r, mut it) = (vec![], vec![], vec![], vec![], vec![], vec![]);
+        let mut ok = 0;
+        for seed in 0..seeds {
+            let mut sc = load(name);
+            sc.camera.seed = 100 + seed;
+            let o = run(&sc, None).expect("scenario runs");
+            if o.report.converged {
+                ok += 1;
+            }
+            let g = &o.report.grasp_error;
+            if verbose {
+                eprintln!(
+                    "{name} seed {}: {} {} it, image {:.3} px, {:.2} mm (depth {:.2}), {:.3} deg",
+                    100 + seed,
+                    o.report.stop_reason,
+                    o.report.iterations,
+                    o.report.final_image_error_px,
+                    g.translation_mm,
+                    g.depth_mm,
+                    g.rotation_deg
+                );
+            }
+            e.push(o.report.final_image_error_px);
+            t.push(g.translation_mm);
+            d.push(g.depth_mm);
+            l.push(lateral_mm(&o));
+            r.push(g.rotation_deg);
+            it.push(o.report.iterations as f64);
+        }
+        println!(
+            "| {name} | {ok}/{seeds} | {} | {} | {} | {} | {} | {:.0} |",
+            mm(&e, 3),
+            mm(&t, 2),
+            mm(&d, 2),
+            mm(&l, 2),
+            mm(&r, 3),
+            percentile(&it, 0.5)
+        );
+    }
+}
+
+fn alignment(seeds: u64, verbose: bool) {
+    println!(
+        "Default scenario and mode, s* and K from the alignment of n object points with 0.5 px noise ({seeds} seeds):"
+    );
+    println!();
+    println!(
+        "| object points | converged | goal_error_px: median / max | lateral error (mm): median / max | depth error (mm): median / max | rotation (deg): median / max |"
+    );
+    println!("|---|---|---|---|---|---|");
+    for n in [6, 8, 12, 20] {
+        let (mut g, mut lat, mut dep, mut rot) = (vec![], vec![], vec![], vec![]);
+        let mut ok = 0;
+        let mut failed = 0;
+        for seed in 0..seeds {
+            let mut sc = load("default");
+            sc.grasp.goal_source = GoalSource::Alignment;
+            sc.grasp.object_points = n;
+            sc.camera.seed = 300 + seed;
+            let o = match run(&sc, None) {
+                Ok(o) => o,
+                Err(e) => {
+                    failed += 1;
+                    if verbose {
+                        eprintln!("n {n} seed {}: {e}", 300 + seed);
+                    }
+                    continue;
+                }
+            };
+            if o.report.converged {
+                ok += 1;
+            }
+            if verbose {
+                eprintln!(
+                    "n {n} seed {}: {} {} it, goal {:.2} px, lateral {:.2} mm, depth {:.2} mm, {:.3} deg",
+                    300 + seed,
+                    o.report.stop_reason,
+                    o.report.iterations,
+                    o.report.goal_error_px,
+                    lateral_mm(&o),
+                    o.report.grasp_error.depth_mm,
+                    o.report.grasp_error.rotation_deg
+                );
+            }
+            g.push(o.report.goal_error_px);
+            lat.push(lateral_mm(&o));
+            dep.push(o.report.grasp_error.depth_mm);
+            rot.push(o.report.grasp_error.rotation_deg);
+        }
+        if g.is_empty() {
+            println!("| {n} | 0/{seeds} (alignment failed {failed}) | - | - | - | - |");
+            continue;
+        }
+        let fail = if failed > 0 { format!(" ({failed} without a goal)") } else { String::new() };
+        println!(
+            "| {n} | {ok}/{seeds}{fail} | {} | {} | {} | {} |",
+            mm(&g, 2),
+            mm(&lat, 2),
+            mm(&dep, 2),
+            mm(&rot, 3)
+        );
+    }
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let verbose = args.iter().any(|a| a == "--verbose");
+    let seeds = args.iter().find_map(|a| a.parse::<u64>().ok());
+    let named: Vec<&String> =
+        args.iter().filter(|a| a.parse::<u64>().is_err() && *a != "--verbose").collect();
+    let want = |s: &str| named.is_empty() || named.iter().any(|a| *a == s);
+    if want("noise") {
+        println!("### noise\n");
+        noise(seeds.unwrap_or(20), verbose);
+        println!();
+    }
+    if want("alignment") {
+        println!("### alignment\n");
+        alignment(seeds.unwrap_or(10), verbose);
+        println!();
+    }
+}

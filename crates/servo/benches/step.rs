@@ -53,6 +53,29 @@ fn bench(c: &mut Criterion) {
             });
         }
     }
+    // The finishing (averaging) phase near the goal: the law uses the Jacobian at the goal pose.
+    let near_goal = Goal { image: project_marks(&k, &truth, &marks).unwrap(), camera_T_gripper: truth };
+    let servo = Servo {
+        config: ServoConfig { mode: JacobianMode::Current, noise_px: 0.5, ..Default::default() },
+        marks,
+        intrinsics: k,
+        goal: near_goal,
+    };
+    let mut finishing = ServoState::new(previous);
+    finishing.iteration = 200;
+    finishing.finish_steps = 10;
+    finishing.best_px = 0.1;
+    assert_eq!(
+        servo.step(&mut finishing.clone(), &image, &mut ParaperspectiveTracker::default()).status,
+        Status::Running
+    );
+    group.bench_function("step_4_marks_current_finishing", |b| {
+        let mut tracker = ParaperspectiveTracker::default();
+        b.iter(|| {
+            let mut state = finishing;
+            black_box(servo.step(&mut state, black_box(&image), &mut tracker))
+        })
+    });
     group.bench_function("pose_track_4_marks", |b| {
         b.iter(|| estimation::pose::track(&k, &marks, black_box(&image), black_box(&previous)))
     });

@@ -68,6 +68,32 @@ fn main() {
             println!("step, mode {}, tracker {name}: {:.0} ns CPU time (best of 5 x {n})", mode.name(), best);
         }
     }
+    // The finishing (averaging) phase near the goal: the law uses the Jacobian at the goal pose.
+    let near_goal = Goal { image: project_marks(&k, &truth, &marks).unwrap(), camera_T_gripper: truth };
+    let servo = Servo {
+        config: ServoConfig { mode: JacobianMode::Current, noise_px: 0.5, ..Default::default() },
+        marks,
+        intrinsics: k,
+        goal: near_goal,
+    };
+    let mut finishing = ServoState::new(previous);
+    finishing.iteration = 200;
+    finishing.finish_steps = 10;
+    finishing.best_px = 0.1;
+    assert_eq!(
+        servo.step(&mut finishing.clone(), &image, &mut ParaperspectiveTracker::default()).status,
+        Status::Running
+    );
+    let mut best = f64::INFINITY;
+    for _ in 0..5 {
+        let t0 = cpu_ns().unwrap();
+        for _ in 0..n {
+            let mut state = finishing;
+            black_box(servo.step(&mut state, black_box(&image), &mut ParaperspectiveTracker::default()));
+        }
+        best = best.min((cpu_ns().unwrap() - t0) as f64 / n as f64);
+    }
+    println!("step, mode current, finishing phase, tracker estimation::pose::track: {best:.0} ns CPU time");
     let mut best = f64::INFINITY;
     for _ in 0..5 {
         let t0 = cpu_ns().unwrap();

@@ -453,7 +453,11 @@ impl<const N: usize> Servo<N> {
         // The reference the law tracks.
         let planned = cfg.mode == JacobianMode::Planned && !state.switched;
         let dt = cfg.period_s;
+        // In the finishing phase the law uses the Jacobian at the goal (see below).
+        let finishing_already =
+            state.finish_steps > 0 && (cfg.mode != JacobianMode::Planned || state.switched);
         let (jac_pose_a, jac_pose_b) = match cfg.mode {
+            _ if finishing_already => (self.goal.camera_T_gripper, None),
             JacobianMode::Current | JacobianMode::Planned => (pose, None),
             JacobianMode::Desired => (self.goal.camera_T_gripper, None),
             JacobianMode::Initial => (state.initial.unwrap_or(pose), None),
@@ -570,7 +574,8 @@ impl<const N: usize> Servo<N> {
             // The Jacobian at the goal pose: one tracked from this frame's pixels is correlated with this
             // frame's noise, and `E[Ĵ⁺(n) n] ≠ 0` biases the average (0.06 px, 0.4 mm along the optical axis
             // on the coplanar square, whose tracked pose is the noisiest); at the goal the two agree.
-            if let Ok(jg) = image_jacobian(k, &self.goal.camera_T_gripper, &self.marks) {
+            if !finishing_already && let Ok(jg) = image_jacobian(k, &self.goal.camera_T_gripper, &self.marks)
+            {
                 jac = jg;
                 factor = LeastSquares::new(&normal_matrix(&jac), cfg.min_rcond, cfg.damping);
             }

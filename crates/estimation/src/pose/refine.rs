@@ -46,12 +46,14 @@ impl RigidPose {
     }
 }
 
-/// `exp([w]×)` by Rodrigues' formula (series near zero).
+/// `exp([w]×)` by Rodrigues' formula (series below 0.01 rad: the refinement's steps, no trigonometry).
 #[inline]
 pub(crate) fn rodrigues(w: &Vec3) -> Mat3 {
     let theta2 = w.norm_squared();
-    let (a, b) = if theta2 < 1e-8 {
-        (1.0 - theta2 / 6.0, 0.5 - theta2 / 24.0)
+    let (a, b) = if theta2 < 1e-4 {
+        // sin θ/θ and (1 − cos θ)/θ² to θ⁴: the first omitted terms, θ⁶/5040 and θ⁶/40320, are below 2e-16.
+        let t4 = theta2 * theta2;
+        (1.0 - theta2 / 6.0 + t4 / 120.0, 0.5 - theta2 / 24.0 + t4 / 720.0)
     } else {
         let theta = theta2.sqrt();
         (theta.sin() / theta, (1.0 - theta.cos()) / theta2)
@@ -423,7 +425,13 @@ mod tests {
 
     #[test]
     fn rodrigues_is_a_rotation_and_matches_nalgebra() {
-        for w in [Vec3::new(0.3, -0.2, 1.1), Vec3::new(1e-6, 2e-6, -1e-6), Vec3::zeros()] {
+        for w in [
+            Vec3::new(0.3, -0.2, 1.1),
+            Vec3::new(0.006, -0.0057, 0.0049),
+            Vec3::new(0.0058, -0.0058, 0.0058),
+            Vec3::new(1e-6, 2e-6, -1e-6),
+            Vec3::zeros(),
+        ] {
             let r = rodrigues(&w);
             let expected = Rotation3::from_scaled_axis(w).into_inner();
             assert!((r - expected).norm() < 1e-14);

@@ -89,13 +89,14 @@ fn alignment(seeds: u64, verbose: bool) {
     );
     println!();
     println!(
-        "| object points | converged | goal_error_px: median / max | lateral error (mm): median / max | depth error (mm): median / max | rotation (deg): median / max |"
+        "| object points | converged | goal_error_px: median / max | lateral error (mm): median / max | depth error (mm): median / max | rotation (deg): median / max | collisions |"
     );
-    println!("|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|");
     for n in [6, 8, 12, 20] {
         let (mut g, mut lat, mut dep, mut rot) = (vec![], vec![], vec![], vec![]);
         let mut ok = 0;
         let mut failed = 0;
+        let mut collisions = 0;
         for seed in 0..seeds {
             let mut sc = load("default");
             sc.grasp.goal_source = GoalSource::Alignment;
@@ -114,12 +115,14 @@ fn alignment(seeds: u64, verbose: bool) {
             if o.report.converged {
                 ok += 1;
             }
+            collisions += o.report.collisions;
             if verbose {
                 eprintln!(
-                    "n {n} seed {}: {} {} it, goal {:.2} px, lateral {:.2} mm, depth {:.2} mm, {:.3} deg",
+                    "n {n} seed {}: {} {} it, {} collisions, goal {:.2} px, lateral {:.2} mm, depth {:.2} mm, {:.3} deg",
                     300 + seed,
                     o.report.stop_reason,
                     o.report.iterations,
+                    o.report.collisions,
                     o.report.goal_error_px,
                     lateral_mm(&o),
                     o.report.grasp_error.depth_mm,
@@ -132,12 +135,12 @@ fn alignment(seeds: u64, verbose: bool) {
             rot.push(o.report.grasp_error.rotation_deg);
         }
         if g.is_empty() {
-            println!("| {n} | 0/{seeds} (alignment failed {failed}) | - | - | - | - |");
+            println!("| {n} | 0/{seeds} (alignment failed {failed}) | - | - | - | - | - |");
             continue;
         }
         let fail = if failed > 0 { format!(" ({failed} without a goal)") } else { String::new() };
         println!(
-            "| {n} | {ok}/{seeds}{fail} | {} | {} | {} | {} |",
+            "| {n} | {ok}/{seeds}{fail} | {} | {} | {} | {} | {collisions} |",
             mm(&g, 2),
             mm(&lat, 2),
             mm(&dep, 2),

@@ -1,0 +1,124 @@
+//! The end of the servo on a kinematic gripper (the commanded body twist is applied exactly) with pixel
+//! noise: the averaging before stopping (`ServoConfig::finish_px`) and the retreat test against a goal
+//! farther from the camera than the start.
+
+use geometry::{Intrinsics, Point2, Point3, Pose, Vec6, se3};
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use servo::*;
+
+fn marks() -> [Point3; 4] {
+    [
+        Point3::new(0.05, 0.04, -0.06),
+        Point3::new(-0.05, 0.04, -0.10),
+        Point3::new(-0.05, -0.04, -0.06),
+        Point3::new(0.04, -0.05, -0.11),
+    ]
+}
+
+/// A standard normal sample (Box–Muller).
+fn gauss(rng: &mut ChaCha8Rng) -> f64 {
+    let u1: f64 = rng.random_range(f64::MIN_POSITIVE..1.0);
+    let u2: f64 = rng.random_range(0.0..1.0);
+    (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).cos()
+}
+
+struct End {
+    status: Status,
+    iterations: u32,
+    finish_steps: u32,
+    /// RMS of the true marks against s* (px).
+    final_px: f64,
+    /// Translation error of the true pose against the goal (m).
+    translation_m: f64,
+}
+
+/// Servo from `start` to `goal` with the true intrinsics and `noise_px` of Gaussian noise on the marks.
+fn run(config: ServoConfig, start: Pose, goal: Pose, seed: u64) -> End {
+    let k = Intrinsics::centred(800.0, 640, 480);
+    let m = marks();
+    let s_goal = project_marks(&k, &goal, &m).unwrap();
+    let (goal_est, _) = estimate_pose(&k, &m, &s_goal).unwrap();
+    let servo =
+        Servo { config, marks: m, intrinsics: k, goal: Goal { image: s_goal, camera_T_gripper: goal_est } };
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let sigma = config.noise_px;
+    let mut noisy =
+        |s: [Point2; 4]| s.map(|p| Point2::new(p.x + sigma * gauss(&mut rng), p.y + sigma * gauss(&mut rng)));
+    let mut pose = start;
+    let (start_est, _) = estimate_pose(&k, &m, &noisy(project_marks(&k, &start, &m).unwrap())).unwrap();
+    let mut state = ServoState::new(start_est);
+    let mut tracker = ParaperspectiveTracker::default();
+    loop {
+        let s = noisy(project_marks(&k, &pose, &m).unwrap());
+        let finish_steps = state.finish_steps;
+        let out = servo.step(&mut state, &s, &mut tracker);
+        if out.status != Status::Running {
+            let sf = project_marks(&k, &pose, &m).unwrap();
+            let e = (0..4).map(|j| (sf[j] - s_goal[j]).norm_squared()).sum::<f64>() / 4.0;
+            return End {
+                status: out.status,
+                iterations: state.iteration,
+                finish_steps,
+                final_px: e.sqrt(),
+                translation_m: se3::distance(&pose, &goal).1,
+            };
+        }
+        pose = out.twist.integrate(&pose, config.period_s);
+    }
+}
+
+fn goal() -> Pose {
+    se3::exp(&Vec6::new(0.02, -0.01, 0.75, 0.2, -0.1, 0.3))
+}
+
+#[test]
+fn averaging_before_stopping_reaches_the_noise_floor_it_promises() {
+    let start = goal() * se3::exp(&Vec6::new(0.03, -0.02, 0.04, 0.1, 0.05, -0.2));
+    let config = ServoConfig { mode: JacobianMode::Current, noise_px: 0.5, ..Default::default() };
+    let plain = ServoConfig { finish_px: 0.0, ..config };
+    let (mut sum_avg, mut sum_plain) = (0.0, 0.0);
+    for seed in 0..6 {
+        let a = run(config, start, goal(), seed);
+        assert_eq!(a.status, Status::Converged, "seed {seed}");
+        // It stops exactly when the averaged frames reach the promise, not before.
+        assert!(config.finish_averaged_frames(a.finish_steps) >= config.finish_frames(4));
+        assert!(config.finish_averaged_frames(a.finish_steps - 1) < config.finish_frames(4));
+        // finish_px = 0.03 promises 0.03 px RMS of noise left (a chi distribution with 6 degrees of freedom
+        // scaled to that RMS: 0.1 px is beyond 3 times the RMS).
+        assert!(a.final_px < 0.1, "seed {seed}: {} px", a.final_px);
+        let p = run(plain, start, goal(), seed);
+        assert_eq!(p.status, Status::Converged, "seed {seed}");
+        assert_eq!(p.finish_steps, 0);
+        assert!(p.iterations < a.iterations);
+        sum_avg += a.final_px * a.final_px;
+        sum_plain += p.final_px * p.final_px;
+        assert!(a.translation_m < 2e-3, "seed {seed}: {} m", a.translation_m);
+    }
+    let (rms_avg, rms_plain) = ((sum_avg / 6.0).sqrt(), (sum_plain / 6.0).sqrt());
+    assert!(rms_avg < 0.05, "averaged: {rms_avg} px RMS over the seeds");
+    assert!(rms_avg < 0.7 * rms_plain, "averaged {rms_avg} px against {rms_plain} px without averaging");
+}
+
+#[test]
+fn without_noise_there_is_nothing_to_average() {
+    let config = ServoConfig { mode: JacobianMode::Current, ..Default::default() };
+    assert_eq!(config.finish_frames(4), 0.0);
+    let start = goal() * se3::exp(&Vec6::new(0.03, -0.02, 0.04, 0.1, 0.05, -0.2));
+    let e = run(config, start, goal(), 0);
+    assert_eq!(e.status, Status::Converged);
+    assert_eq!(e.finish_steps, 0);
+    assert!(e.final_px < 0.02, "{}", e.final_px);
+}
+
+#[test]
+fn a_goal_farther_than_the_start_is_no_retreat() {
+    // The goal 0.35 m farther from the camera than the start: beyond max_retreat_m (0.3) from the start,
+    // but a move to the goal, not a runaway.
+    let far = Pose::translation(0.0, 0.0, 0.35) * goal();
+    let config = ServoConfig { mode: JacobianMode::Current, ..Default::default() };
+    assert!(config.max_retreat_m < 0.35);
+    let e = run(config, goal(), far, 0);
+    assert_eq!(e.status, Status::Converged);
+    assert!(e.final_px < 0.02, "{}", e.final_px);
+}

@@ -413,7 +413,8 @@ impl<const N: usize> Servo<N> {
                 return stop(out, state, StopReason::MarkLeftImage { mark: j });
             }
         }
-        let pose = match tracker.track(k, &self.marks, image, &state.camera_T_gripper) {
+        let previous = state.camera_T_gripper;
+        let pose = match tracker.track(k, &self.marks, image, &previous) {
             Ok(p) => p,
             Err(TrackError::Projection(_)) => {
                 return stop(out, state, StopReason::DepthTooSmall { depth_m: 0.0 });
@@ -453,31 +454,34 @@ impl<const N: usize> Servo<N> {
         // The reference the law tracks.
         let planned = cfg.mode == JacobianMode::Planned && !state.switched;
         let dt = cfg.period_s;
-        // In the finishing phase the law uses the Jacobian at the goal (see below).
+        // In the finishing phase the Jacobian is built at the previous frame's pose (see below).
         let finishing_already =
             state.finish_steps > 0 && (cfg.mode != JacobianMode::Planned || state.switched);
-        let (jac_pose_a, jac_pose_b) = match cfg.mode {
-            _ if finishing_already => (self.goal.camera_T_gripper, None),
-            JacobianMode::Current | JacobianMode::Planned => (pose, None),
-            JacobianMode::Desired => (self.goal.camera_T_gripper, None),
-            JacobianMode::Initial => (state.initial.unwrap_or(pose), None),
-            JacobianMode::Mean => (pose, Some(self.goal.camera_T_gripper)),
-        };
-        let mut jac = match image_jacobian(k, &jac_pose_a, &self.marks) {
-            Ok(j) => j,
-            Err(_) => return stop(out, state, StopReason::DepthTooSmall { depth_m: min_depth }),
-        };
-        if let Some(b) = jac_pose_b {
-            match image_jacobian(k, &b, &self.marks) {
-                Ok(jb) => {
-                    for j in 0..N {
-                        jac[j] = (jac[j] + jb[j]) * 0.5;
-                    }
+        let mode_jacobian = |at: &Pose| -> Option<[nalgebra::Matrix2x6<f64>; N]> {
+            let (a, b) = match cfg.mode {
+                JacobianMode::Current | JacobianMode::Planned => (*at, None),
+                JacobianMode::Desired => (self.goal.camera_T_gripper, None),
+                JacobianMode::Initial => (state.initial.unwrap_or(*at), None),
+                JacobianMode::Mean => (*at, Some(self.goal.camera_T_gripper)),
+            };
+            let mut jac = image_jacobian(k, &a, &self.marks).ok()?;
+            if let Some(b) = b {
+                let jb = image_jacobian(k, &b, &self.marks).ok()?;
+                for j in 0..N {
+                    jac[j] = (jac[j] + jb[j]) * 0.5;
                 }
-                Err(_) => return stop(out, state, StopReason::DepthTooSmall { depth_m: min_depth }),
             }
-        }
+            Some(jac)
+        };
+        let Some(mut jac) = mode_jacobian(if finishing_already { &previous } else { &pose }) else {
+            return stop(out, state, StopReason::DepthTooSmall { depth_m: min_depth });
+        };
 
+        let factor = LeastSquares::new(&normal_matrix(&jac), cfg.min_rcond, cfg.damping);
+        let projected_rms = |e: &[Vector2<f64>; N]| {
+            let jte = transpose_times(&jac, e);
+            (factor.solve(&jte).dot(&jte).max(0.0) / N as f64).sqrt()
+        };
         let (desired, e_ref) = if planned {
             let path = *state
                 .path
@@ -520,9 +524,11 @@ impl<const N: usize> Servo<N> {
             out.gain = cfg.path_gain;
             (v, e_track)
         } else {
-            // The gain follows the filtered error (the raw one never falls below the noise); without noise
-            // there is nothing to average out and the far gain is kept.
-            let x = if first { out.error_px } else { rms(&state.filtered) };
+            // The gain follows the filtered error (the raw one never falls below the noise), projected onto
+            // the range of Ĵ (an inconsistent goal image's residual, which no motion removes, would keep the
+            // gain high and pass the noise through); without noise there is nothing to average out and the
+            // far gain is kept.
+            let x = if first { out.error_px } else { projected_rms(&state.filtered) };
             let g = if cfg.noise_px > 0.0 { cfg.gain.at(x) } else { cfg.gain.far };
             out.gain = g;
             (std::array::from_fn(|j| e_goal[j] * g), e_goal)
@@ -543,25 +549,29 @@ impl<const N: usize> Servo<N> {
         // The convergence test looks at the part of the filtered error the law can remove: its projection
         // onto the range of Ĵ, `‖P ē‖² = (Ĵᵀē)ᵀ (ĴᵀĴ)⁻¹ Ĵᵀē`. An inconsistent goal image (an estimated s*) leaves a
         // residual in the left null space of Ĵ that no motion removes.
-        let factor = LeastSquares::new(&normal_matrix(&jac), cfg.min_rcond, cfg.damping);
         let final_law = cfg.mode != JacobianMode::Planned || state.switched;
         let settled = state.iteration as f64 >= 1.0 / alpha;
         if final_law && settled {
-            let jtf = transpose_times(&jac, &state.filtered);
-            out.projected_px = (factor.solve(&jtf).dot(&jtf).max(0.0) / N as f64).sqrt();
+            out.projected_px = projected_rms(&state.filtered);
         }
         // Converged, or averaging before stopping: once the test passes the per-step gain falls as
         // 1/(c + k), so that the pose reached is the average over all the frames since, until the noise left
-        // is below `finish_px` (see `ServoConfig::finish_px`). A filtered error well above the threshold
-        // (something moved) ends the averaging.
+        // is below `finish_px` (see `ServoConfig::finish_px`). The averaging goes on while the filtered error
+        // stays within 3 thresholds of its smallest value since the averaging began; the projected error is
+        // not asked again: with an
+        // inconsistent (estimated) goal image its residual, seen through each frame's noisy Jacobian, leaks
+        // into the projection by a few per cent and would end the averaging at random.
         let threshold = cfg.convergence_threshold_px(N);
         let finishing = final_law
             && settled
             && (out.projected_px <= threshold
-                || (state.finish_steps > 0 && out.projected_px <= 3.0 * threshold));
+                || (state.finish_steps > 0 && filtered <= state.best_px + 3.0 * threshold));
         let mut desired = desired;
         let mut factor = factor;
         if finishing {
+            if state.finish_steps == 0 {
+                state.best_px = filtered;
+            }
             if cfg.finish_averaged_frames(state.finish_steps) >= cfg.finish_frames(N) {
                 state.twist = Vec6::zeros();
                 out.status = Status::Converged;
@@ -571,12 +581,18 @@ impl<const N: usize> Servo<N> {
             let g = 1.0 / ((cfg.finish_offset() + state.finish_steps as f64) * dt);
             out.gain = g;
             desired = std::array::from_fn(|j| e_goal[j] * g);
-            // The Jacobian at the goal pose: one tracked from this frame's pixels is correlated with this
-            // frame's noise, and `E[Ĵ⁺(n) n] ≠ 0` biases the average (0.06 px, 0.4 mm along the optical axis
-            // on the coplanar square, whose tracked pose is the noisiest); at the goal the two agree.
-            if !finishing_already && let Ok(jg) = image_jacobian(k, &self.goal.camera_T_gripper, &self.marks)
+            // The Jacobian at the previous frame's tracked pose: the one tracked from this frame's pixels is
+            // correlated with this frame's noise, and `E[Ĵ⁺(n) n] ≠ 0` biases the average (0.06 px, 0.4 mm
+            // along the optical axis on the coplanar square, whose tracked pose is the noisiest); the
+            // previous frame's noise is independent of this frame's. (Not the goal pose's Jacobian: an
+            // estimated goal image can give a wrong goal pose, the tracked one stays right.)
+            let tracked =
+                matches!(cfg.mode, JacobianMode::Current | JacobianMode::Planned | JacobianMode::Mean);
+            if !finishing_already
+                && tracked
+                && let Some(jp) = mode_jacobian(&previous)
             {
-                jac = jg;
+                jac = jp;
                 factor = LeastSquares::new(&normal_matrix(&jac), cfg.min_rcond, cfg.damping);
             }
             state.finish_steps += 1;

@@ -289,7 +289,7 @@ pub struct ServoState<const N: usize> {
     pub twist: Vec6,
     /// Exponentially filtered error `s* − s` (or path error) per mark (px).
     pub filtered: [Vector2<f64>; N],
-    /// Smallest filtered RMS error so far (px).
+    /// Smallest filtered RMS error so far (px); since the start of the finishing phase once it began.
     pub best_px: f64,
     /// The marks' centroid depth at the first step (m).
     pub start_depth_m: f64,

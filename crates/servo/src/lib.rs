@@ -10,7 +10,7 @@ pub mod path;
 pub mod step;
 pub mod tracking;
 
-pub use control::{AdaptiveGain, Solver, TwistLimits};
+pub use control::{AdaptiveGain, Ldlt6, Solver, TwistLimits};
 pub use jacobian::{JacobianError, image_jacobian, mark_jacobian, project_marks, stacked_jacobian};
 pub use path::PosePath;
 pub use step::{Goal, JacobianMode, Servo, ServoConfig, ServoState, Status, StepOutput, StopReason};

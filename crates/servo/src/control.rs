@@ -21,34 +21,35 @@ pub fn normal_equations<const N: usize>(
     jacobian: &[Matrix2x6<f64>; N],
     error: &[Vector2<f64>; N],
 ) -> (Matrix6<f64>, Vec6) {
-    let mut jtj = Matrix6::zeros();
-    let mut jte = Vec6::zeros();
-    for j in 0..N {
-        let jt = jacobian[j].transpose();
-        jtj += jt * jacobian[j];
-        jte += jt * error[j];
-    }
-    (jtj, jte)
+    (normal_matrix(jacobian), transpose_times(jacobian, error))
 }
 
-/// `JᵀJ` of the stacked Jacobian, accumulated mark by mark.
+/// `JᵀJ` of the stacked Jacobian, accumulated mark by mark (upper triangle on plain arrays, then mirrored:
+/// nalgebra's generic `Jᵀ J` products were not inlined here and took most of the control law's time).
 #[inline]
 pub fn normal_matrix<const N: usize>(jacobian: &[Matrix2x6<f64>; N]) -> Matrix6<f64> {
-    let mut jtj = Matrix6::zeros();
-    for j in &jacobian[..] {
-        jtj += j.transpose() * j;
+    let mut h = [[0.0f64; 6]; 6];
+    for j in jacobian {
+        for a in 0..6 {
+            let (ja0, ja1) = (j[(0, a)], j[(1, a)]);
+            for b in a..6 {
+                h[a][b] += ja0 * j[(0, b)] + ja1 * j[(1, b)];
+            }
+        }
     }
-    jtj
+    Matrix6::from_fn(|a, b| if a <= b { h[a][b] } else { h[b][a] })
 }
 
 /// `Jᵀv` of the stacked Jacobian and a per-mark vector.
 #[inline]
 pub fn transpose_times<const N: usize>(jacobian: &[Matrix2x6<f64>; N], v: &[Vector2<f64>; N]) -> Vec6 {
-    let mut out = Vec6::zeros();
-    for j in 0..N {
-        out += jacobian[j].transpose() * v[j];
+    let mut out = [0.0f64; 6];
+    for (j, e) in jacobian.iter().zip(v) {
+        for (a, o) in out.iter_mut().enumerate() {
+            *o += j[(0, a)] * e.x + j[(1, a)] * e.y;
+        }
     }
-    out
+    Vec6::from(out)
 }
 
 /// The `L D Lᵀ` factorization of a symmetric positive-definite 6×6 matrix (unit lower `L`, pivots `D`),
@@ -322,6 +323,25 @@ mod tests {
         assert!(Ldlt6::new(&(-jtj)).is_none());
         assert!(Ldlt6::new(&Matrix6::zeros()).is_none());
         assert!(Ldlt6::new(&Matrix6::from_element(f64::NAN)).is_none());
+    }
+
+    #[test]
+    fn normal_equations_match_the_stacked_products() {
+        let j = random_j(4);
+        let e: [Vector2<f64>; 4] =
+            std::array::from_fn(|i| Vector2::new(0.5 * i as f64 - 1.0, 1.5 - i as f64));
+        let (jtj, jte) = normal_equations(&j, &e);
+        let mut big = DMatrix::zeros(8, 6);
+        let mut ev = nalgebra::DVector::zeros(8);
+        for i in 0..4 {
+            big.fixed_view_mut::<2, 6>(2 * i, 0).copy_from(&j[i]);
+            ev.fixed_rows_mut::<2>(2 * i).copy_from(&e[i]);
+        }
+        let expected_h = Matrix6::from_column_slice((big.transpose() * &big).as_slice());
+        let expected_g = big.transpose() * ev;
+        assert!((jtj - expected_h).norm() < 1e-9 * expected_h.norm());
+        assert!((jte - Vec6::from_column_slice(expected_g.as_slice())).norm() < 1e-9 * expected_g.norm());
+        assert_eq!(jtj, jtj.transpose());
     }
 
     #[test]

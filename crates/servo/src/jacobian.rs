@@ -7,8 +7,8 @@
 //! `Π_j = [[fx/z, s/z, −(fx x + s y)/z²], [0, fy/z, −fy y/z²]]` (the paper's eq. 7; for `s = 0` it equals
 //! `−diag(fx, fy) L(x̄, ȳ, z) cVg`, the Chaumette–Hutchinson interaction matrix with the eye-to-hand sign).
 
-use geometry::{Intrinsics, Point2, Point3, Pose, skew};
-use nalgebra::{DMatrix, Matrix2x6, Matrix3, Matrix3x6};
+use geometry::{Intrinsics, Point2, Point3, Pose};
+use nalgebra::{DMatrix, Matrix2x6, Matrix3, Vector3};
 
 /// Reasons a Jacobian or projection cannot be computed.
 #[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
@@ -47,18 +47,16 @@ fn mark_jacobian_with(
         return Err(JacobianError::BehindCamera { mark: index, z: p.z });
     }
     let iz = 1.0 / p.z;
-    let pi = nalgebra::Matrix2x3::new(
-        k.fx * iz,
-        k.skew * iz,
-        -(k.fx * p.x + k.skew * p.y) * iz * iz,
-        0.0,
-        k.fy * iz,
-        -k.fy * p.y * iz * iz,
-    );
-    let mut d = Matrix3x6::zeros();
-    d.fixed_view_mut::<3, 3>(0, 0).copy_from(r);
-    d.fixed_view_mut::<3, 3>(0, 3).copy_from(&(-(r * skew(&mark.coords))));
-    Ok(pi * d)
+    // Rows of Π, then of A = Π R; the rotational block −A [B]× has the rows (B × aᵢ)ᵀ. Written out: the
+    // generic nalgebra products (Π · [R | −R[B]×]) were not inlined and took most of the time.
+    let pi0 = Vector3::new(k.fx * iz, k.skew * iz, -(k.fx * p.x + k.skew * p.y) * iz * iz);
+    let pi1 = Vector3::new(0.0, k.fy * iz, -k.fy * p.y * iz * iz);
+    let a0 = r.tr_mul(&pi0);
+    let a1 = r.tr_mul(&pi1);
+    let b = &mark.coords;
+    let c0 = b.cross(&a0);
+    let c1 = b.cross(&a1);
+    Ok(Matrix2x6::new(a0.x, a0.y, a0.z, c0.x, c0.y, c0.z, a1.x, a1.y, a1.z, c1.x, c1.y, c1.z))
 }
 
 /// The per-mark Jacobians of `N` marks (rows `2j, 2j+1` of the stacked 2N×6 matrix), fixed-size.

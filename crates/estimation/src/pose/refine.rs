@@ -58,8 +58,20 @@ pub(crate) fn rodrigues(w: &Vec3) -> Mat3 {
         let theta = theta2.sqrt();
         (theta.sin() / theta, (1.0 - theta.cos()) / theta2)
     };
-    let k = geometry::skew(w);
-    Mat3::identity() + k * a + k * k * b
+    // I + a [w]× + b [w]×², with [w]×² = w wᵀ − θ² I, entry by entry.
+    let d = 1.0 - b * theta2;
+    let (x, y, z) = (w.x, w.y, w.z);
+    Mat3::new(
+        d + b * x * x,
+        b * x * y - a * z,
+        b * x * z + a * y,
+        b * x * y + a * z,
+        d + b * y * y,
+        b * y * z - a * x,
+        b * x * z - a * y,
+        b * y * z + a * x,
+        d + b * z * z,
+    )
 }
 
 /// The pixel residual `π(R P + t) − observed` and the camera-frame point, or `None` when `z ≤ 0`.

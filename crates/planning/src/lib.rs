@@ -9,9 +9,14 @@
 //!    footprint must lie inside both projected faces (the overlap eroded by the pad), the faces must be flush
 //!    with the pads within the pad compliance, and the separation within the jaw range.
 //! 3. **Filters**: no collision of fingers and palm with the object (parry3d) or the table, along the approach
-//!    and the closing; then an optional reachability predicate and an optional mark-visibility test.
+//!    and the closing; then, lazily in ranking order, an optional reachability predicate, an optional
+//!    mark-visibility test at the grasp and the pre-grasp ([`CameraView`]) and an optional arm ([`ArmView`]:
+//!    inverse kinematics of the pre-grasp and the grasp within joint limits, away from singularities, the
+//!    joints above the table; the solutions are returned in [`Grasp::joints`]).
 //! 4. **Quality**: the Ferrari–Canny ε with patch contacts and friction pyramids on an exact 6-D hull, plus
 //!    secondary criteria (margin, distance of the centre of mass to the grasp axis, approach tilt).
+//!
+//! After servoing, [`check_reached_grasp`] tells whether the grasp still holds at the pose actually reached.
 
 pub mod collision;
 pub mod gripper;

@@ -249,3 +249,34 @@ fn a_reached_pose_shifted_off_the_object_does_not_hold() {
     assert!(!r.holds && r.epsilon == 0.0);
     assert_eq!(r.failure, Some("pad_misses_object"));
 }
+
+proptest::proptest! {
+    #![proptest_config(proptest::prelude::ProptestConfig::with_cases(64))]
+    /// For any small rotation of the reached pose about the cube grasp's origin, each contact normal's angle is
+    /// the tilt of the closing axis, `acos(R y · y)` (computed independently), the cone verdict is `tilt ≤ atan μ`,
+    /// and a pose outside the cones scores ε = 0.
+    #[test]
+    fn the_cone_verdict_follows_the_tilt_of_the_closing_axis(
+        w in proptest::array::uniform3(-0.7..0.7f64), mu in 0.2..0.9f64
+    ) {
+        let object = cube(0.03);
+        let gripper = Gripper::default();
+        let planned = across_x();
+        let turn = Pose::rotation(Vec3::from(w));
+        let tilt = (turn.rotation * Vec3::y()).dot(&Vec3::y()).clamp(-1.0, 1.0).acos();
+        proptest::prop_assume!(tilt < 35f64.to_radians() && (tilt - mu.atan()).abs() > 1e-6);
+        let reached = planned * turn;
+        let r = check_reached_grasp(&object, &planned, &reached, &gripper, mu).unwrap();
+        proptest::prop_assert_eq!(r.normal_angles.len(), 2);
+        for (a, m) in r.normal_angles.iter().zip(&r.cone_margins) {
+            proptest::prop_assert!((a - tilt).abs() < 1e-9, "{} vs {}", a, tilt);
+            proptest::prop_assert!((m - (mu.atan() - tilt)).abs() < 1e-9);
+        }
+        proptest::prop_assert_eq!(r.in_friction_cones, tilt <= mu.atan());
+        if !r.in_friction_cones {
+            proptest::prop_assert!(!r.holds && r.epsilon == 0.0);
+            proptest::prop_assert_eq!(r.failure, Some("friction_cone"));
+        }
+        proptest::prop_assert!((r.rotation_error_rad - Vec3::from(w).norm()).abs() < 1e-9);
+    }
+}

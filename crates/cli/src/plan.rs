@@ -3,8 +3,9 @@
 use crate::error::CliError;
 use crate::io::{print_json, read_json, read_text};
 use geometry::polyhedron::Polyhedron;
-use planning::{ArmView, CameraView, Gripper, PlanOptions, Table, plan_grasps};
+use planning::{Gripper, PlanOptions, plan_grasps};
 use serde::Serialize;
+use sim::grasp::Cell;
 use sim::scenario::Scenario;
 use std::collections::BTreeMap;
 
@@ -35,15 +36,6 @@ pub struct PlanArgs {
     #[arg(long)]
     pub border_margin: Option<f64>,
 }
-
-/// Smallest distance of every joint to its limits at the grasp and the pre-grasp, with a scenario (deg).
-const JOINT_MARGIN_DEG: f64 = 5.0;
-
-/// Lowest height above the table of the arm's elbow, wrists and flange (DH frame origins), with a scenario (m).
-const MIN_JOINT_HEIGHT_M: f64 = 0.05;
-
-/// Clearance between the object and the fingers and palm, with a scenario (m; as `sim::grasp::plan`).
-const OBJECT_CLEARANCE_M: f64 = 0.003;
 
 #[derive(Serialize)]
 struct ContactOut {
@@ -114,28 +106,6 @@ fn load_object(spec: &str) -> Result<Polyhedron, CliError> {
     }
 }
 
-/// The scenario's cell as the off-line planner knows it (as `sim::grasp::plan`): the object placed on the
-/// table, the controller's arm model, the nominal camera placement and the controller's intrinsics.
-struct Cell {
-    object: Polyhedron,
-    base_T_object: geometry::Pose,
-    base_T_camera: geometry::Pose,
-    intrinsics: geometry::Intrinsics,
-    arm: robot::Arm,
-}
-
-fn scenario_cell(sc: &Scenario) -> Result<Cell, CliError> {
-    let bad = |e: String| CliError::BadInput(format!("scenario: {e}"));
-    let object = sc.object.polyhedron().map_err(bad)?;
-    Ok(Cell {
-        base_T_object: sc.object.base_T_object(&object),
-        object,
-        base_T_camera: sc.camera.base_T_camera().map_err(|e| bad(e.to_string()))?,
-        intrinsics: sc.camera.controller_intrinsics(),
-        arm: robot::Arm::ur5e(sc.arm.tool_length_m),
-    })
-}
-
 /// Runs `servograsp plan`: prints the grasps best first; exit code 3 when none is feasible.
 pub fn run(args: PlanArgs) -> Result<(), CliError> {
     if let Some(mu) = args.friction
@@ -154,7 +124,7 @@ pub fn run(args: PlanArgs) -> Result<(), CliError> {
         None => None,
     };
     let cell = match &scenario {
-        Some(sc) => Some(scenario_cell(sc)?),
+        Some(sc) => Some(Cell::of(sc).map_err(|e| CliError::BadInput(format!("scenario: {e}")))?),
         None => None,
     };
     let object = match (&args.object, &cell) {
@@ -190,27 +160,8 @@ pub fn run(args: PlanArgs) -> Result<(), CliError> {
                 return Err(CliError::field(name, format!("must be a finite number >= 0, got {v}")));
             }
         }
-        options.arm = Some(ArmView {
-            arm: cell.arm.clone(),
-            base_T_object: cell.base_T_object,
-            seed: sc.arm.seed_joints_deg.map(f64::to_radians),
-            joint_margin: JOINT_MARGIN_DEG.to_radians(),
-            min_singular_value: sc.arm.singular_threshold,
-            min_joint_height: MIN_JOINT_HEIGHT_M,
-        });
-        options.camera = Some(CameraView::from_base(
-            cell.intrinsics,
-            &cell.base_T_camera,
-            &cell.base_T_object,
-            min_sep,
-            margin,
-        ));
-        options.table = Some(Table::base_plane(&cell.base_T_object));
-        options.standoff = sc.grasp.pre_grasp_distance_m;
-        // As `sim::grasp::plan`: 3 mm between the object and the fingers and palm.
-        options.object_clearance = OBJECT_CLEARANCE_M;
-        // The simulator approaches with the jaws fully open.
-        options.approach_clearance = gripper.opening_max;
+        options = sim::grasp::options(sc, cell, &gripper, min_sep, margin);
+        options.friction = friction;
         scenario_out = Some(ScenarioOut {
             name: sc.name.clone(),
             base_T_object: geometry::se3::to_rows(&cell.base_T_object),

@@ -74,6 +74,21 @@ pub fn run(args: RunArgs) -> Result<(), CliError> {
         r.min_margin_to_image_border_px,
         r.collisions,
     );
+    if let Some(h) = &r.grasp.reached {
+        let margin = h.cone_margins_deg.iter().copied().fold(f64::INFINITY, f64::min);
+        println!(
+            "grasp ({}): {} at the reached pose, epsilon {:.3} (planned {:.3}), friction-cone margin {:.1} deg",
+            r.grasp.source,
+            if h.holds {
+                "holds".to_string()
+            } else {
+                format!("fails ({})", h.failure.as_deref().unwrap_or("?"))
+            },
+            h.epsilon,
+            h.planned_epsilon,
+            margin
+        );
+    }
     if let Some(c) = &r.calibration {
         println!(
             "hand-eye calibration ({} stations): marks off by {:.2} mm RMS ({:.2} mm worst); camera {:.3} deg, {:.2} mm",

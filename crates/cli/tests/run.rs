@@ -108,6 +108,11 @@ fn a_planned_grasp_of_a_polyhedron_with_calibrated_marks_converges() {
     let (planned, closed) =
         (grasp["planned_opening_mm"].as_f64().unwrap(), grasp["closed_opening_mm"].as_f64().unwrap());
     assert!((planned - closed).abs() < 2.0, "planned {planned} mm, closed {closed} mm");
+    // The grasp holds at the pose reached: contact normals inside the friction cones.
+    assert_eq!(grasp["reached"]["holds"], true);
+    for m in grasp["reached"]["cone_margins_deg"].as_array().unwrap() {
+        assert!(m.as_f64().unwrap() > 0.0);
+    }
     let cal = &report["calibration"];
     assert_eq!(cal["stations"], 20);
     let e = cal["marks_rms_error_mm"].as_f64().unwrap();

@@ -73,6 +73,47 @@ pub struct GraspReport {
     pub planned_opening_mm: Option<f64>,
     /// The distance between the pads where the closing fingers touched the object (mm), when they closed.
     pub closed_opening_mm: Option<f64>,
+    /// Whether the grasp holds at the pose actually reached (`planning::check_reached_grasp`), when the
+    /// fingers closed.
+    pub reached: Option<GraspHold>,
+}
+
+/// The grasp at the pose reached after servoing: do the contact normals stay inside the friction cones?
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct GraspHold {
+    /// Both pads on the object, the opening within the jaw range, both normals inside their cones and
+    /// force closure.
+    pub holds: bool,
+    /// Why not (`pad_misses_object`, `jaw_range`, `friction_cone`, `no_force_closure`); `None` when it holds.
+    pub failure: Option<String>,
+    /// Ferrari–Canny ε at the reached pose (0 when it does not hold).
+    pub epsilon: f64,
+    /// ε at the planned pose.
+    pub planned_epsilon: f64,
+    /// Half-angle of the friction cones, `atan μ` (deg).
+    pub cone_half_angle_deg: f64,
+    /// Per contact: angle between the face's inward normal and the squeeze direction (deg).
+    pub normal_angles_deg: Vec<f64>,
+    /// Per contact: cone half-angle minus normal angle (deg; negative outside the cone).
+    pub cone_margins_deg: Vec<f64>,
+    /// Per contact: the share of the pad's area on its face.
+    pub pad_coverage: Vec<f64>,
+}
+
+impl From<&planning::ReachedGrasp> for GraspHold {
+    fn from(r: &planning::ReachedGrasp) -> Self {
+        let deg = |v: &[f64]| v.iter().map(|a| a.to_degrees()).collect();
+        Self {
+            holds: r.holds,
+            failure: r.failure.map(str::to_string),
+            epsilon: r.epsilon,
+            planned_epsilon: r.planned_epsilon,
+            cone_half_angle_deg: r.cone_half_angle.to_degrees(),
+            normal_angles_deg: deg(&r.normal_angles),
+            cone_margins_deg: deg(&r.cone_margins),
+            pad_coverage: r.pad_coverage.clone(),
+        }
+    }
 }
 
 /// One row of the per-iteration trace.

@@ -3,7 +3,7 @@
 //! intrinsics guess and its (inexact) model of the arm.
 
 use crate::goal::Goals;
-use crate::report::{GraspError, GraspReport, Report, Timings, TraceRow};
+use crate::report::{GraspError, GraspHold, GraspReport, Report, Timings, TraceRow};
 use crate::scenario::Scenario;
 use crate::scenario::TrackerKind;
 pub use crate::world::{CONTACT_TOLERANCE_M, SimError, World};
@@ -240,6 +240,18 @@ pub fn run(scenario: &Scenario, mode: Option<JacobianMode>) -> Result<Outcome, S
         }
     }
 
+    // Does the grasp hold at the pose reached? (Contacts at the reached pose inside the friction cones.)
+    let reached = match (closed_opening, sc.gripper.planning_gripper()) {
+        (Some(_), Ok(gripper)) => planning::check_reached_grasp(
+            &world.object,
+            &world.object_T_grasp,
+            &(world.base_T_object.inverse() * base_T_g),
+            &gripper,
+            sc.grasp.friction,
+        )
+        .ok(),
+        _ => None,
+    };
     let s_final = world.true_image(&base_T_g).unwrap_or([Point2::new(f64::NAN, f64::NAN); 4]);
     let gi = (phase.clamp(1, 2) - 1) as usize;
     let (rot, trans) = se3::distance(&base_T_g, &world.base_T_grasp);
@@ -275,6 +287,7 @@ pub fn run(scenario: &Scenario, mode: Option<JacobianMode>) -> Result<Outcome, S
             score: world.planned_grasp.as_ref().map(|g| g.score),
             planned_opening_mm: world.planned_grasp.as_ref().map(|g| g.opening * 1e3),
             closed_opening_mm: closed_opening.map(|w| w * 1e3),
+            reached: reached.as_ref().map(GraspHold::from),
         },
         calibration: world.calibration,
     };

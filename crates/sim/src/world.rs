@@ -121,12 +121,13 @@ impl World {
         let base_T_object = scenario.object.base_T_object(&object);
         let k_guess = scenario.camera.controller_intrinsics();
         let cell = Cell {
-            arm: &model_arm,
-            base_T_object: &base_T_object,
-            base_T_camera: &base_T_camera,
-            intrinsics: &k_guess,
+            object: object.clone(),
+            base_T_object,
+            base_T_camera,
+            intrinsics: k_guess,
+            arm: model_arm.clone(),
         };
-        let (object_T_grasp, planned_grasp) = grasp::grasp(scenario, &object, &cell)?;
+        let (object_T_grasp, planned_grasp) = grasp::grasp(scenario, &cell)?;
         let base_T_grasp = base_T_object * object_T_grasp;
         let base_T_pregrasp =
             base_T_grasp * Pose::translation(0.0, 0.0, -scenario.grasp.pre_grasp_distance_m);

@@ -45,6 +45,9 @@ struct StateJson {
     start_depth_m: f64,
     tau: f64,
     switched: bool,
+    /// Steps taken in the finishing (averaging) phase; absent = 0.
+    #[serde(default)]
+    finish_steps: u32,
 }
 
 /// One step's input.
@@ -158,6 +161,7 @@ fn step_n<const N: usize>(input: &StepInput) -> Result<StepOutputJson, CliError>
         state.start_depth_m = s.start_depth_m;
         state.tau = s.tau.clamp(0.0, 1.0);
         state.switched = s.switched;
+        state.finish_steps = s.finish_steps;
         // The planned path starts at the first step's pose.
         if let Some(start) = state.initial {
             state.path = Some(PosePath::new(&start, &goal_pose, &marks));
@@ -198,6 +202,7 @@ fn step_n<const N: usize>(input: &StepInput) -> Result<StepOutputJson, CliError>
             start_depth_m: state.start_depth_m,
             tau: state.tau,
             switched: state.switched,
+            finish_steps: state.finish_steps,
         },
     })
 }

@@ -76,6 +76,26 @@ fn a_step_moves_toward_the_goal_and_chains_through_its_state() {
 }
 
 #[test]
+fn the_finishing_phase_carries_over_between_calls() {
+    // With pixel noise the final law averages before it stops; its step count must survive the JSON round trip,
+    // or a robot loop calling `step` would average for ever.
+    let mut v = input(image([0.0, 0.0, 0.8], 0.0), None);
+    v["config"] = serde_json::json!({"mode": "current", "noise_px": 0.5});
+    let (code, out, err) = step(&v);
+    assert_eq!(code, Some(0), "{err}");
+    let first: serde_json::Value = serde_json::from_str(&out).unwrap();
+    let mut state = first["state"].clone();
+    state["iteration"] = serde_json::json!(1000);
+    state["finish_steps"] = serde_json::json!(7);
+    v["state"] = state;
+    let (code, out, err) = step(&v);
+    assert_eq!(code, Some(0), "{err}");
+    let second: serde_json::Value = serde_json::from_str(&out).unwrap();
+    let n = second["state"]["finish_steps"].as_u64().unwrap();
+    assert!(n == 8 || second["status"] == "converged", "{out}");
+}
+
+#[test]
 fn bad_step_input_exits_2_with_one_line() {
     for (bad, needle) in [
         (serde_json::json!({"intrinsics": {"fx": 800.0}}), "invalid JSON"),

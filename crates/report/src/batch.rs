@@ -31,6 +31,8 @@ pub struct RunRecord {
     pub grasp_rotation_deg: f64,
     /// A true mark left the image at some point (or the servo stopped because a measured one did).
     pub mark_left_image: bool,
+    /// Rendered observations: frames in which a mark was not found (0 with ideal observations).
+    pub frames_with_lost_mark: u32,
 }
 
 impl RunRecord {
@@ -48,6 +50,7 @@ impl RunRecord {
             grasp_translation_mm: r.grasp_error.translation_mm,
             grasp_rotation_deg: r.grasp_error.rotation_deg,
             mark_left_image: r.min_margin_to_image_border_px < 0.0 || r.stop_reason == "mark_left_image",
+            frames_with_lost_mark: r.frames_with_lost_mark,
         }
     }
 }
@@ -114,6 +117,8 @@ pub struct ModeSummary {
     pub grasp_rotation_deg: Option<Quantiles>,
     /// Share of all runs in which a mark left the image.
     pub mark_left_image_share: f64,
+    /// Share of all runs with a frame in which the tracker lost a mark (rendered observations).
+    pub mark_lost_share: f64,
     /// How many runs ended for each reason (`converged` included).
     pub stop_reasons: BTreeMap<String, usize>,
     /// Success and field-of-view losses by start rotation.
@@ -130,7 +135,8 @@ pub struct BatchSummary {
     pub trials: u64,
     /// Trials with no feasible draw (not run).
     pub infeasible_trials: u64,
-    /// Where the measured marks come from (`ideal`: projected true marks plus noise).
+    /// Where the measured marks come from (`ideal`: projected true marks plus noise; `rendered`: tracked
+    /// in rendered frames).
     pub observations: String,
     /// The base scenario's name.
     pub scenario: String,
@@ -200,6 +206,7 @@ pub fn summarize_modes(
                 grasp_translation_mm: quantiles(ok.iter().map(|r| r.grasp_translation_mm)),
                 grasp_rotation_deg: quantiles(ok.iter().map(|r| r.grasp_rotation_deg)),
                 mark_left_image_share: share(rs.iter().filter(|r| r.mark_left_image).count(), rs.len()),
+                mark_lost_share: share(rs.iter().filter(|r| r.frames_with_lost_mark > 0).count(), rs.len()),
                 stop_reasons,
                 by_rotation,
             }
@@ -245,12 +252,12 @@ pub fn summary_markdown(s: &BatchSummary) -> String {
     out.push_str(
         "Iterations and errors: median / 90th percentile over the converged runs.\n\n\
          | mode | runs | success | iterations | final image error (px) | grasp error (mm) | grasp error (deg) | \
-         mark left the image |\n|---|---|---|---|---|---|---|---|\n",
+         mark left the image | mark lost by the tracker |\n|---|---|---|---|---|---|---|---|---|\n",
     );
     for m in &s.modes {
         let _ = writeln!(
             out,
-            "| {} | {} | {} | {} | {} | {} | {} | {} |",
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {} |",
             m.mode,
             m.runs,
             pct(m.success_rate),
@@ -258,7 +265,8 @@ pub fn summary_markdown(s: &BatchSummary) -> String {
             q(&m.final_image_error_px, 3),
             q(&m.grasp_translation_mm, 2),
             q(&m.grasp_rotation_deg, 3),
-            pct(m.mark_left_image_share)
+            pct(m.mark_left_image_share),
+            pct(m.mark_lost_share)
         );
     }
     out.push_str("\n## Stop reasons\n\n| mode | reasons |\n|---|---|\n");
@@ -294,12 +302,12 @@ pub fn summary_markdown(s: &BatchSummary) -> String {
 pub fn records_csv(records: &[RunRecord]) -> String {
     let mut out = String::from(
         "trial,mode,start_rotation_deg,converged,stop_reason,iterations,final_image_error_px,\
-         grasp_translation_mm,grasp_rotation_deg,mark_left_image\n",
+         grasp_translation_mm,grasp_rotation_deg,mark_left_image,frames_with_lost_mark\n",
     );
     for r in records {
         let _ = writeln!(
             out,
-            "{},{},{:.4},{},{},{},{:.6},{:.4},{:.5},{}",
+            "{},{},{:.4},{},{},{},{:.6},{:.4},{:.5},{},{}",
             r.trial,
             r.mode,
             r.start_rotation_deg,
@@ -309,7 +317,8 @@ pub fn records_csv(records: &[RunRecord]) -> String {
             r.final_image_error_px,
             r.grasp_translation_mm,
             r.grasp_rotation_deg,
-            r.mark_left_image as u8
+            r.mark_left_image as u8,
+            r.frames_with_lost_mark
         );
     }
     out
@@ -453,6 +462,7 @@ mod tests {
             grasp_translation_mm: 0.1,
             grasp_rotation_deg: 0.01,
             mark_left_image: left,
+            frames_with_lost_mark: if left { 3 } else { 0 },
         }
     }
 
@@ -484,6 +494,8 @@ mod tests {
         assert_eq!(s[1].runs, 3);
         assert!((s[1].success_rate - 1.0 / 3.0).abs() < 1e-12);
         assert!((s[1].mark_left_image_share - 2.0 / 3.0).abs() < 1e-12);
+        assert!((s[1].mark_lost_share - 2.0 / 3.0).abs() < 1e-12);
+        assert_eq!(s[0].mark_lost_share, 0.0);
         assert_eq!(s[1].stop_reasons["mark_left_image"], 2);
         assert_eq!(s[1].by_rotation.len(), 2);
         // 120 deg falls in the last (closed) bin.

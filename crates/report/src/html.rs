@@ -41,6 +41,20 @@ pub fn index_html(scenario: &Scenario, outcome: &Outcome, files: &[String]) -> S
             "servo step (median / max)",
             format!("{:.1} / {:.1} µs", r.timings_us.servo_step_median, r.timings_us.servo_step_max),
         ),
+        ("observations", r.observations.clone()),
+        ("frames with a mark lost", r.frames_with_lost_mark.to_string()),
+        ("largest measured-mark error (against the truth)", format!("{:.3} px", r.max_mark_error_px)),
+        (
+            "render a frame (median)",
+            r.timings_us.render_median.map_or(String::new(), |t| format!("{:.0} µs", t)),
+        ),
+        (
+            "track the marks (median / max)",
+            match (r.timings_us.marks_median, r.timings_us.marks_max) {
+                (Some(a), Some(b)) => format!("{a:.1} / {b:.1} µs"),
+                _ => String::new(),
+            },
+        ),
         ("simulated run, total", format!("{:.1} ms", r.timings_us.total / 1e3)),
     ];
     rows.retain(|(_, v)| !v.is_empty());

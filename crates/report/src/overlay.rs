@@ -4,35 +4,17 @@
 
 use crate::ReportError;
 use crate::font::FAMILY;
-use geometry::{Point3, Pose, Vec3};
+use geometry::Pose;
 use plotters::prelude::*;
-use sim::render::{Light, Mesh, RenderOptions, Renderer, Scene};
+use sim::render::{RenderOptions, Renderer};
+use sim::view::scene;
 use sim::scenario::Scenario;
 use sim::simulate::{Outcome, World};
 use std::path::Path;
 
-/// Radius of the rendered marks (m).
-const MARK_RADIUS_M: f64 = 0.007;
-
 /// Colours of the four marks' paths.
 const MARK_COLORS: [RGBColor; 4] =
     [RGBColor(255, 80, 80), RGBColor(80, 220, 80), RGBColor(90, 160, 255), RGBColor(255, 200, 40)];
-
-/// The scene seen by the scenario's true camera with the gripper at `base_T_gripper`.
-pub fn scene(world: &World, base_T_gripper: &Pose) -> Scene {
-    let mut s = Scene::empty(world.k_true, world.camera_T_base, 30.0);
-    s.light = Light { direction: Vec3::new(0.3, -0.2, 1.0), intensity: 150.0, ambient: 55.0 };
-    let table = {
-        let o = world.base_T_object.translation.vector;
-        Pose::translation(o.x, o.y, -0.01)
-    };
-    s.meshes.push(Mesh::cuboid(table, Vec3::new(1.2, 1.0, 0.02), [0.55, 0.45, 0.35]));
-    let size = world.scenario.object.size_m;
-    s.meshes.push(Mesh::cuboid(world.base_T_object, Vec3::from(size), [0.7, 0.2, 0.2]));
-    let marks: Vec<Point3> = world.marks.to_vec();
-    s.add_gripper(base_T_gripper, &marks, MARK_RADIUS_M);
-    s
-}
 
 /// Renders the view at `base_T_gripper` and overlays the goal marks, the marks' image paths up to row
 /// `upto` of the trace and the marks at that row; an RGB buffer (`width × height × 3`).

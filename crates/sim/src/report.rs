@@ -24,6 +24,15 @@ pub struct Timings {
     pub servo_step_max: f64,
     /// The from-scratch pose estimates (start and goals).
     pub pose_initialization: f64,
+    /// Rendered observations: median time to render one camera frame (`null` with ideal observations).
+    pub render_median: Option<f64>,
+    /// Rendered observations: median time to track the marks in one frame.
+    pub marks_median: Option<f64>,
+    /// Rendered observations: slowest mark tracking of one frame.
+    pub marks_max: Option<f64>,
+    /// Rendered observations: whole-image detection, selection and labelling of the first frame (and of
+    /// any re-labelling).
+    pub marks_detection: Option<f64>,
 }
 
 /// `report.json`: the fields listed in the issue, in that order.
@@ -49,6 +58,13 @@ pub struct Report {
     pub min_margin_to_image_border_px: f64,
     /// Collision events (a finger or the palm entering the object or the table).
     pub collisions: u32,
+    /// Where the measured marks came from: `"rendered"` or `"ideal"`.
+    pub observations: String,
+    /// Rendered observations: frames in which at least one mark was not found (lost or hidden).
+    pub frames_with_lost_mark: u32,
+    /// Largest distance of a measured mark from its true projection over the run (px; a diagnostic from
+    /// the ground truth, not used by the loop; a mark taking another's place shows as tens of pixels).
+    pub max_mark_error_px: f64,
     /// Timings.
     pub timings_us: Timings,
 }

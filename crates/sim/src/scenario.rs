@@ -131,6 +131,61 @@ pub struct CameraSpec {
     pub drop_rate: f64,
     /// Seed of the noise and of the dropped frames.
     pub seed: u64,
+    /// Where the servo's measured marks come from: `"rendered"` (camera frames rendered, marks detected,
+    /// labelled and tracked) or `"ideal"` (the true projections plus `noise_px`).
+    pub observations: Observations,
+    /// Rendered observations: Gaussian noise of the rendered frames (gray levels).
+    pub image_noise: f64,
+    /// Rendered observations: radius of the gripper's white marks (m).
+    pub mark_radius_m: f64,
+    /// Rendered observations: frames in a row with a mark lost after which the run stops (`marks_lost`).
+    pub max_lost_frames: u32,
+    /// Rendered observations: hide one mark behind an occluder for some frames.
+    pub hide_mark: Option<HideMark>,
+}
+
+/// Where the servo's measured marks come from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Observations {
+    /// Rendered camera frames: marks detected and labelled in the first frame, then tracked.
+    #[default]
+    Rendered,
+    /// The marks' true projections plus Gaussian pixel noise (`camera.noise_px`).
+    Ideal,
+}
+
+impl Observations {
+    /// The name used in scenario files and on the command line.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Self::Rendered => "rendered",
+            Self::Ideal => "ideal",
+        }
+    }
+}
+
+impl std::str::FromStr for Observations {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "rendered" => Ok(Self::Rendered),
+            "ideal" => Ok(Self::Ideal),
+            _ => Err(format!("unknown observations `{s}`; use rendered or ideal")),
+        }
+    }
+}
+
+/// An occluder in front of one mark for a number of frames (rendered observations).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct HideMark {
+    /// The mark hidden, 1 to 4 (`B_1` .. `B_4`).
+    pub mark: usize,
+    /// The first hidden frame (frames counted from 0, dropped ones included).
+    pub first_frame: u32,
+    /// How many frames it stays hidden.
+    pub frames: u32,
 }
 
 impl Default for CameraSpec {
@@ -153,6 +208,11 @@ impl Default for CameraSpec {
             noise_px: 0.5,
             drop_rate: 0.0,
             seed: 1,
+            observations: Observations::Rendered,
+            image_noise: 3.0,
+            mark_radius_m: 0.005,
+            max_lost_frames: 25,
+            hide_mark: None,
         }
     }
 }
@@ -430,6 +490,19 @@ impl Scenario {
         fin("arm.max_damping", self.arm.max_damping, 0.0)?;
         fin("arm.singular_threshold", self.arm.singular_threshold, 0.0)?;
         fin("gripper.opening_m", self.gripper.opening_m, 0.0)?;
+        fin("camera.image_noise", self.camera.image_noise, 0.0)?;
+        if self.camera.image_noise > 100.0 {
+            return Err(format!("camera.image_noise: must be at most 100, got {}", self.camera.image_noise));
+        }
+        let r = self.camera.mark_radius_m;
+        if !(r.is_finite() && r > 0.0005 && r < 0.1) {
+            return Err(format!("camera.mark_radius_m: must be between 0.0005 and 0.1 m, got {r}"));
+        }
+        if let Some(h) = &self.camera.hide_mark
+            && !(1..=4).contains(&h.mark)
+        {
+            return Err(format!("camera.hide_mark.mark: must be 1 to 4, got {}", h.mark));
+        }
         if !(0.0..1.0).contains(&self.camera.drop_rate) {
             return Err(format!("camera.drop_rate: must be in [0, 1), got {}", self.camera.drop_rate));
         }

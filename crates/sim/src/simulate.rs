@@ -1,11 +1,21 @@
 //! The simulated grasp: a fixed camera watches the gripper of a simulated arm; the servo drives it to the
-//! pre-grasp, then to the grasp; then the fingers close. The controller sees only noisy mark pixels, its
-//! intrinsics guess and its (inexact) model of the arm.
+//! pre-grasp, then to the grasp; then the fingers close. The controller sees only mark pixels (tracked in
+//! rendered frames, or noisy analytic projections with `camera.observations = "ideal"`), its intrinsics
+//! guess and its (inexact) model of the arm.
+//!
+//! **A lost mark** (rendered observations: hidden, out of the image, not found by the tracker). The servo
+//! step is fixed-size over the 4 marks, so while a mark is missing the loop holds the last command (the
+//! arm keeps its twist, within the acceleration limits already applied to it), dead-reckons the pose
+//! estimate with that twist (`camera_T_gripper · exp(T dt)`) and feeds the tracker the marks predicted
+//! from it; the tracker predicts the missing mark from the visible ones and re-detects it over the whole
+//! image every 5th frame. When all 4 are back the servo resumes; after `camera.max_lost_frames` frames in a
+//! row with a mark missing the run stops with `marks_lost`.
 
 use crate::goal::Goals;
+use crate::observe::{RenderedCamera, median};
 use crate::report::{GraspError, Report, Timings, TraceRow};
 use crate::scenario::Scenario;
-use crate::scenario::TrackerKind;
+use crate::scenario::{Observations, TrackerKind};
 pub use crate::world::{CONTACT_TOLERANCE_M, SimError, World};
 use geometry::{Intrinsics, Point2, Point3, Pose, Vec3, se3};
 use rand::{RngExt, SeedableRng};
@@ -65,9 +75,28 @@ impl PoseTracker<4> for AnyTracker {
 
 /// Runs a scenario (with an optional override of the Jacobian mode).
 pub fn run(scenario: &Scenario, mode: Option<JacobianMode>) -> Result<Outcome, SimError> {
+    run_with(scenario, mode, None)
+}
+
+/// Runs a scenario with optional overrides of the Jacobian mode and of the observation source.
+pub fn run_with(
+    scenario: &Scenario,
+    mode: Option<JacobianMode>,
+    observations: Option<Observations>,
+) -> Result<Outcome, SimError> {
     let t_start = Instant::now();
-    let world = World::new(scenario)?;
+    let mut world = World::new(scenario)?;
+    if let Some(o) = observations {
+        world.scenario.camera.observations = o;
+    }
+    let world = world;
     let sc = &world.scenario;
+    let rendered = sc.camera.observations == Observations::Rendered;
+    let mut camera = if rendered {
+        Some(RenderedCamera::new(&world).map_err(|e| SimError::BadScenario(e.to_string()))?)
+    } else {
+        None
+    };
     let mut config = sc.servo;
     if let Some(m) = mode {
         config.mode = m;
@@ -128,6 +157,13 @@ pub fn run(scenario: &Scenario, mode: Option<JacobianMode>) -> Result<Outcome, S
     let mut converged = true;
     let mut phase = 1u8;
     let budget = config.max_iterations.saturating_mul(4).max(100);
+    // Rendered observations: the marks predicted for the next frame, the reprojection offsets of the last
+    // measurement, the current run of frames with a mark missing, and diagnostics against the truth.
+    let mut predicted: Option<[Point2; 4]> = None;
+    let mut offsets = [nalgebra::Vector2::<f64>::zeros(); 4];
+    let mut lost_run = 0u32;
+    let mut frames_with_lost_mark = 0u32;
+    let mut max_mark_error: f64 = 0.0;
 
     'phases: for (pi, goal) in goals.iter().enumerate() {
         phase = pi as u8 + 1;
@@ -144,41 +180,108 @@ pub fn run(scenario: &Scenario, mode: Option<JacobianMode>) -> Result<Outcome, S
             }
             let dropped = rng.random::<f64>() < sc.camera.drop_rate;
             let mut measured = [[f64::NAN; 2]; 4];
-            let twist = if dropped {
-                state.map_or(geometry::Vec6::zeros(), |s| s.twist)
-            } else {
-                let s = noisy(&s_true, &noise, sc.camera.noise_px, &mut rng);
-                measured = pairs(&s);
-                let st = match &mut state {
-                    Some(st) => st,
-                    None => {
-                        let t0 = Instant::now();
-                        let (p, _) = estimate_pose(&k_guess, &world.marks, &s)
-                            .map_err(|e| SimError::Infeasible(format!("no pose at the start: {e}")))?;
-                        t_init += t0.elapsed().as_secs_f64();
-                        state.insert(ServoState::new(p))
+            // The marks seen in this frame: all 4, or None while one is missing (rendered only).
+            let seen = match (&mut camera, dropped) {
+                (_, true) => None,
+                (None, false) => {
+                    let s = noisy(&s_true, &noise, sc.camera.noise_px, &mut rng);
+                    for j in 0..4 {
+                        max_mark_error = max_mark_error.max((s[j] - s_true[j]).norm());
                     }
-                };
-                let t0 = Instant::now();
-                let out = servo.step(st, &s, &mut tracker);
-                step_times.push(t0.elapsed().as_secs_f64());
-                iterations += 1;
-                last_measured = out.error_px;
-                match out.status {
-                    Status::Running => out.twist.to_vector(),
-                    Status::Converged => {
-                        *st = st.restart();
-                        continue 'phases;
+                    Some(s)
+                }
+                (Some(cam), false) => {
+                    let prior = world.camera_T_base * world.model_arm.forward(&q);
+                    let found = match cam.observe(
+                        tick,
+                        &base_T_g,
+                        predicted.as_ref(),
+                        &prior,
+                        &k_guess,
+                        &world.marks,
+                    ) {
+                        Ok(f) => f,
+                        Err(_) => {
+                            stop_reason = "marks_not_found".into();
+                            converged = false;
+                            break 'phases;
+                        }
+                    };
+                    for (j, f) in found.iter().enumerate() {
+                        if let Some(p) = f {
+                            measured[j] = [p.x, p.y];
+                            max_mark_error = max_mark_error.max((p - s_true[j]).norm());
+                        }
                     }
-                    Status::Stopped(r) => {
-                        stop_reason = r.name().into();
-                        converged = false;
-                        break 'phases;
+                    if found.iter().all(Option::is_some) {
+                        lost_run = 0;
+                        Some(found.map(|p| p.unwrap_or(Point2::origin())))
+                    } else {
+                        lost_run += 1;
+                        frames_with_lost_mark += 1;
+                        if lost_run > sc.camera.max_lost_frames {
+                            stop_reason = "marks_lost".into();
+                            converged = false;
+                            break 'phases;
+                        }
+                        None
+                    }
+                }
+            };
+            let twist = match seen {
+                None => state.map_or(geometry::Vec6::zeros(), |s| s.twist),
+                Some(s) => {
+                    measured = pairs(&s);
+                    let st = match &mut state {
+                        Some(st) => st,
+                        None => {
+                            let t0 = Instant::now();
+                            let (p, _) = estimate_pose(&k_guess, &world.marks, &s)
+                                .map_err(|e| SimError::Infeasible(format!("no pose at the start: {e}")))?;
+                            t_init += t0.elapsed().as_secs_f64();
+                            state.insert(ServoState::new(p))
+                        }
+                    };
+                    let t0 = Instant::now();
+                    let out = servo.step(st, &s, &mut tracker);
+                    step_times.push(t0.elapsed().as_secs_f64());
+                    iterations += 1;
+                    last_measured = out.error_px;
+                    if rendered
+                        && let Ok(r) = servo::project_marks(&k_guess, &st.camera_T_gripper, &world.marks)
+                    {
+                        for j in 0..4 {
+                            offsets[j] = s[j] - r[j];
+                        }
+                    }
+                    match out.status {
+                        Status::Running => out.twist.to_vector(),
+                        Status::Converged => {
+                            *st = st.restart();
+                            predicted = None;
+                            continue 'phases;
+                        }
+                        Status::Stopped(r) => {
+                            stop_reason = r.name().into();
+                            converged = false;
+                            break 'phases;
+                        }
                     }
                 }
             };
             queue.push_back(twist);
             let applied = queue.pop_front().unwrap_or(twist);
+            if rendered && let Some(st) = &mut state {
+                // The pose expected at the next frame after the command applied in this period; without a
+                // measurement in this frame it also replaces the pose estimate (dead reckoning).
+                let next = st.camera_T_gripper * se3::exp(&(applied * dt));
+                if seen.is_none() {
+                    st.camera_T_gripper = next;
+                }
+                predicted = servo::project_marks(&k_guess, &next, &world.marks)
+                    .ok()
+                    .map(|r| std::array::from_fn(|j| r[j] + offsets[j]));
+            }
             let qd = world
                 .model_arm
                 .joint_velocities(&q, &applied, sc.arm.max_damping, sc.arm.singular_threshold)
@@ -242,7 +345,17 @@ pub fn run(scenario: &Scenario, mode: Option<JacobianMode>) -> Result<Outcome, S
     let axis = world.base_T_camera.rotation * Vec3::z();
     let depth = (base_T_g.translation.vector - world.base_T_grasp.translation.vector).dot(&axis).abs();
     step_times.sort_by(f64::total_cmp);
-    let median = step_times.get(step_times.len() / 2).copied().unwrap_or(f64::NAN);
+    let median_step = step_times.get(step_times.len() / 2).copied().unwrap_or(f64::NAN);
+    let us = |v: Option<f64>| v.map(|x| x * 1e6);
+    let (render_median, marks_median, marks_max, marks_detection) = match &mut camera {
+        Some(c) => (
+            us(median(&mut c.render_seconds)),
+            us(median(&mut c.track_seconds)),
+            us(c.track_seconds.last().copied()),
+            Some(c.detect_seconds * 1e6),
+        ),
+        None => (None, None, None, None),
+    };
     let report = Report {
         converged,
         stop_reason,
@@ -258,11 +371,18 @@ pub fn run(scenario: &Scenario, mode: Option<JacobianMode>) -> Result<Outcome, S
         largest_depth_change_m: largest_dz,
         min_margin_to_image_border_px: min_margin,
         collisions,
+        observations: sc.camera.observations.name().into(),
+        frames_with_lost_mark,
+        max_mark_error_px: max_mark_error,
         timings_us: Timings {
             total: t_start.elapsed().as_secs_f64() * 1e6,
-            servo_step_median: median * 1e6,
+            servo_step_median: median_step * 1e6,
             servo_step_max: step_times.last().copied().unwrap_or(f64::NAN) * 1e6,
             pose_initialization: t_init * 1e6,
+            render_median,
+            marks_median,
+            marks_max,
+            marks_detection,
         },
     };
     Ok(Outcome { report, trace, phase, initial_error_px, mode: config.mode })

@@ -52,7 +52,9 @@ fn robust_to_the_approximate_calibration_and_arm() {
 
 #[test]
 fn noise_free_exact_goal_gives_a_sub_millimetre_grasp() {
+    // Noise-free analytic projections (rendered frames carry the renderer's noise and centroid errors).
     let mut sc = Scenario::default();
+    sc.camera.observations = sim::scenario::Observations::Ideal;
     sc.camera.noise_px = 0.0;
     let o = run(&sc, None).unwrap();
     assert!(o.report.converged);

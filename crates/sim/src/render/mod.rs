@@ -53,6 +53,22 @@ impl Renderer {
         GrayImage::from_vec(w, h, out).map_err(|e| RenderError::BadCamera(e.to_string()))
     }
 
+    /// Renders `scene` as an 8-bit grayscale image into `img`, reusing its buffer when it has the
+    /// camera's size (no allocation per frame then).
+    pub fn render_gray_into(
+        &mut self,
+        scene: &Scene,
+        opts: &RenderOptions,
+        img: &mut GrayImage,
+    ) -> Result<(), RenderError> {
+        let (w, h) = self.draw::<1>(scene, opts)?;
+        if img.width() != w || img.height() != h {
+            *img = GrayImage::filled(w, h, 0);
+        }
+        post::quantize(&self.color, img.data_mut(), opts.noise_sigma, opts.seed);
+        Ok(())
+    }
+
     /// Renders `scene` as an 8-bit RGB image.
     pub fn render_rgb(&mut self, scene: &Scene, opts: &RenderOptions) -> Result<RgbImage, RenderError> {
         let (w, h) = self.draw::<3>(scene, opts)?;

@@ -7,9 +7,9 @@ use crate::font::FAMILY;
 use geometry::Pose;
 use plotters::prelude::*;
 use sim::render::{RenderOptions, Renderer};
-use sim::view::scene;
 use sim::scenario::Scenario;
 use sim::simulate::{Outcome, World};
+use sim::view::scene;
 use std::path::Path;
 
 /// Colours of the four marks' paths.

@@ -11,7 +11,7 @@ use rayon::prelude::*;
 use report::batch::{BatchSummary, RunRecord};
 use servo::JacobianMode;
 use sim::batch::{Perturbation, draw_trial};
-use sim::scenario::Scenario;
+use sim::scenario::{Observations, Scenario};
 use sim::simulate::SimError;
 use std::path::PathBuf;
 use std::time::Instant;
@@ -28,9 +28,10 @@ pub struct BatchArgs {
     /// Comma-separated Jacobian modes (current, desired, initial, mean, planned); all when absent.
     #[arg(long)]
     pub jacobian: Option<String>,
-    /// Where the measured marks come from: only `ideal` (projected true marks plus noise) for now.
-    #[arg(long, default_value = "ideal")]
-    pub observations: String,
+    /// Where the measured marks come from: `ideal` (projected true marks plus noise) or `rendered`
+    /// (rendered frames, marks detected and tracked); the base scenario's `camera.observations` when absent.
+    #[arg(long)]
+    pub observations: Option<String>,
     /// Worker threads; all cores when absent.
     #[arg(long)]
     pub threads: Option<usize>,
@@ -73,27 +74,24 @@ pub fn run(args: BatchArgs) -> Result<(), CliError> {
     if args.trials == 0 {
         return Err(CliError::field("--trials", "must be at least 1"));
     }
-    match args.observations.as_str() {
-        "ideal" => {}
-        "rendered" => {
-            return Err(CliError::field(
-                "--observations",
-                "`rendered` needs rendered frames inside the servo loop, not available yet; use `ideal`",
-            ));
-        }
-        other => return Err(CliError::field("--observations", format!("unknown `{other}`; use `ideal`"))),
-    }
+    let observations = match &args.observations {
+        Some(o) => Some(o.parse::<Observations>().map_err(|e| CliError::field("--observations", e))?),
+        None => None,
+    };
     if args.threads == Some(0) {
         return Err(CliError::field("--threads", "must be at least 1"));
     }
     let modes = parse_modes(args.jacobian.as_deref())?;
-    let base = match &args.scenario {
+    let mut base = match &args.scenario {
         Some(path) => {
             let text = read_text(path)?;
             Scenario::from_toml(&text).map_err(|e| CliError::BadInput(format!("scenario `{path}`: {e}")))?
         }
         None => Scenario::default(),
     };
+    if let Some(o) = observations {
+        base.camera.observations = o;
+    }
     let mut ranges = match &args.perturbation {
         Some(path) => {
             let text = read_text(path)?;
@@ -150,7 +148,7 @@ pub fn run(args: BatchArgs) -> Result<(), CliError> {
         seed: args.seed,
         trials: args.trials,
         infeasible_trials: infeasible,
-        observations: args.observations.clone(),
+        observations: base.camera.observations.name().to_string(),
         scenario: base.name.clone(),
         perturbation: ranges,
         modes: report::batch::summarize_modes(&records, &names, ranges.max_rotation_deg, BIN_DEG),

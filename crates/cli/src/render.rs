@@ -1,27 +1,33 @@
-//! `servograsp render`: render the built-in default scene to an image file.
+//! `servograsp render`: render a scenario's first camera frame (the default scenario when none is given)
+//! to an image file.
 
 use crate::error::CliError;
-use crate::io::print_json;
-use sim::render::{RenderOptions, Renderer, default_scene, disk_image_centre};
+use crate::io::{print_json, read_text};
+use sim::render::{RenderOptions, Renderer, disk_image_centre};
+use sim::scenario::Scenario;
+use sim::simulate::{SimError, World};
 
-/// Render the default scene (table, object, clutter, gripper with 4 marks) seen by the fixed camera.
+/// Render a scenario's first frame (table, object, gripper with its 4 marks) seen by its true camera.
 #[derive(clap::Args, Debug)]
 pub struct RenderArgs {
+    /// Scenario file (TOML); the built-in default when absent.
+    #[arg(long)]
+    pub scenario: Option<String>,
     /// Output image (.png, .pgm/.ppm or .jpg).
     #[arg(long)]
     pub out: String,
-    /// Gaussian noise, gray levels.
-    #[arg(long, default_value_t = 2.0)]
-    pub noise: f32,
+    /// Gaussian noise, gray levels (the scenario's `camera.image_noise` when absent).
+    #[arg(long)]
+    pub noise: Option<f32>,
     /// Gaussian blur, pixels.
     #[arg(long, default_value_t = 0.0)]
     pub blur: f32,
     /// Radial distortion k1.
     #[arg(long, default_value_t = 0.0)]
     pub k1: f64,
-    /// Noise seed.
-    #[arg(long, default_value_t = 0)]
-    pub seed: u64,
+    /// Noise seed (the seed of the run's first frame when absent, so the image is the one the loop sees).
+    #[arg(long)]
+    pub seed: Option<u64>,
     /// Write RGB instead of grayscale.
     #[arg(long)]
     pub rgb: bool,
@@ -32,31 +38,40 @@ struct Output<'a> {
     out: &'a str,
     width: u32,
     height: u32,
-    /// Analytic image centres of the marks B_1..B_4 (without distortion).
+    /// Analytic image centres of the marks B_1..B_4 (without distortion; null when not in front).
     marks: Vec<Option<[f64; 2]>>,
 }
 
 /// Runs the subcommand.
 pub fn run(args: RenderArgs) -> Result<(), CliError> {
-    let d = default_scene();
+    let scenario = match &args.scenario {
+        Some(path) => {
+            let text = read_text(path)?;
+            Scenario::from_toml(&text).map_err(|e| CliError::BadInput(format!("scenario `{path}`: {e}")))?
+        }
+        None => Scenario::default(),
+    };
+    let bad_scenario = |e: SimError| CliError::BadInput(format!("scenario: {e}"));
+    let world = World::new(&scenario).map_err(bad_scenario)?;
+    let start = sim::view::start_pose(&world).map_err(bad_scenario)?;
+    let scene = sim::view::scene(&world, &start);
     let opts = RenderOptions {
-        noise_sigma: args.noise,
+        noise_sigma: args.noise.unwrap_or(scenario.camera.image_noise as f32),
         blur_sigma: args.blur,
         distortion: [args.k1, 0.0],
-        seed: args.seed,
+        seed: args.seed.unwrap_or_else(|| sim::observe::frame_seed(scenario.camera.seed, 0)),
     };
     let mut r = Renderer::new();
     let bad = |e: sim::render::RenderError| CliError::BadInput(format!("{e}; check --noise, --blur, --k1"));
     let written = if args.rgb {
-        r.render_rgb(&d.scene, &opts).map_err(bad)?.save(&args.out)
+        r.render_rgb(&scene, &opts).map_err(bad)?.save(&args.out)
     } else {
-        r.render_gray(&d.scene, &opts).map_err(bad)?.save(&args.out)
+        r.render_gray(&scene, &opts).map_err(bad)?.save(&args.out)
     };
     written.map_err(|e| CliError::BadInput(format!("{e}; check --out")))?;
-    let cam = &d.scene.camera_T_world;
-    let k = &d.scene.intrinsics;
-    let marks = d
-        .scene
+    let cam = &scene.camera_T_world;
+    let k = &scene.intrinsics;
+    let marks = scene
         .disks
         .iter()
         .map(|disk| {

@@ -3,7 +3,7 @@
 use crate::error::CliError;
 use crate::io::read_text;
 use servo::JacobianMode;
-use sim::scenario::Scenario;
+use sim::scenario::{Observations, Scenario};
 use std::path::PathBuf;
 
 /// Arguments of `servograsp run`.
@@ -15,6 +15,10 @@ pub struct RunArgs {
     /// Override the scenario's Jacobian mode: current, desired, initial, mean or planned.
     #[arg(long)]
     pub jacobian: Option<String>,
+    /// Where the measured marks come from: `rendered` (rendered frames, marks detected and tracked; the
+    /// default) or `ideal` (analytic projections plus noise, fast); overrides `camera.observations`.
+    #[arg(long)]
+    pub observations: Option<String>,
     /// Directory for report.json, trace.csv, the plots, the camera views and index.html.
     #[arg(long, default_value = "servograsp-run")]
     pub out: PathBuf,
@@ -22,7 +26,7 @@ pub struct RunArgs {
 
 /// Runs the simulation; `Err(Failed)` (exit 3) when the servo stopped without converging.
 pub fn run(args: RunArgs) -> Result<(), CliError> {
-    let scenario = match &args.scenario {
+    let mut scenario = match &args.scenario {
         Some(path) => {
             let text = read_text(path)?;
             Scenario::from_toml(&text).map_err(|e| CliError::BadInput(format!("scenario `{path}`: {e}")))?
@@ -33,6 +37,10 @@ pub fn run(args: RunArgs) -> Result<(), CliError> {
         Some(m) => Some(m.parse::<JacobianMode>().map_err(|e| CliError::field("--jacobian", e))?),
         None => None,
     };
+    if let Some(o) = &args.observations {
+        scenario.camera.observations =
+            o.parse::<Observations>().map_err(|e| CliError::field("--observations", e))?;
+    }
     let outcome = sim::simulate::run(&scenario, mode).map_err(|e| match e {
         sim::simulate::SimError::BadScenario(m) => CliError::BadInput(format!("scenario: {m}")),
         sim::simulate::SimError::Infeasible(m) => CliError::BadInput(format!("scenario: {m}")),
@@ -49,7 +57,12 @@ pub fn run(args: RunArgs) -> Result<(), CliError> {
         .map_err(|e| CliError::BadInput(format!("cannot write `{}`: {e}", trace_path.display())))?;
 
     let r = &outcome.report;
-    println!("scenario: {} (jacobian: {})", scenario.name, outcome.mode.name());
+    println!(
+        "scenario: {} (jacobian: {}, observations: {})",
+        scenario.name,
+        outcome.mode.name(),
+        outcome.report.observations
+    );
     println!(
         "{} after {} iterations; initial error {:.1} px, final image error {:.3} px (measured {:.3} px)",
         if r.converged { "converged".to_string() } else { format!("stopped ({})", r.stop_reason) },
@@ -67,6 +80,16 @@ pub fn run(args: RunArgs) -> Result<(), CliError> {
         r.min_margin_to_image_border_px,
         r.collisions,
     );
+    let t = &r.timings_us;
+    if let (Some(render), Some(marks)) = (t.render_median, t.marks_median) {
+        println!(
+            "rendered frames: {:.2} ms to render, {:.1} us to track the marks (median); frames with a mark lost {}; largest mark error {:.3} px",
+            render / 1e3,
+            marks,
+            r.frames_with_lost_mark,
+            r.max_mark_error_px
+        );
+    }
     let pictures =
         report::write_run(&args.out, &scenario, &outcome).map_err(|e| CliError::Failed(e.to_string()))?;
     println!("wrote {} and {}", report_path.display(), trace_path.display());

@@ -22,6 +22,8 @@ fn run_small(threads: &str, dir: &Path) -> Value {
         "5",
         "--jacobian",
         "current,desired",
+        "--observations",
+        "ideal",
         "--threads",
         threads,
         "--out",
@@ -81,6 +83,8 @@ fn the_summary_is_the_same_on_one_and_two_threads() {
         "6",
         "--jacobian",
         "current,desired",
+        "--observations",
+        "ideal",
         "--out",
         d3.to_str().unwrap(),
     ]);
@@ -90,6 +94,41 @@ fn the_summary_is_the_same_on_one_and_two_threads() {
         std::fs::read_to_string(d3.join("runs.csv")).unwrap()
     );
     for d in [d1, d2, d3] {
+        let _ = std::fs::remove_dir_all(d);
+    }
+}
+
+#[test]
+fn a_rendered_batch_gives_the_same_summary_on_one_and_two_threads() {
+    let (d1, d2) = (out_dir("r1"), out_dir("r2"));
+    let go = |threads: &str, d: &Path| {
+        let out = batch(&[
+            "--trials",
+            "2",
+            "--seed",
+            "3",
+            "--jacobian",
+            "planned",
+            "--observations",
+            "rendered",
+            "--threads",
+            threads,
+            "--out",
+            d.to_str().unwrap(),
+        ]);
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        std::fs::read_to_string(d.join("summary.json")).unwrap()
+    };
+    let (s1, s2) = (go("1", &d1), go("2", &d2));
+    assert_eq!(s1, s2);
+    let v: Value = serde_json::from_str(&s1).unwrap();
+    assert_eq!(v["observations"], "rendered");
+    let m = &v["modes"][0];
+    assert_eq!(m["mode"], "planned");
+    assert!(m["mark_lost_share"].as_f64().is_some());
+    let csv = std::fs::read_to_string(d1.join("runs.csv")).unwrap();
+    assert!(csv.lines().next().unwrap().ends_with("frames_with_lost_mark"));
+    for d in [d1, d2] {
         let _ = std::fs::remove_dir_all(d);
     }
 }
@@ -110,7 +149,6 @@ fn bad_input_exits_2_with_one_line() {
     assert_bad_input(&["--trials", "0", "--out", o], "--trials");
     assert_bad_input(&["--trials", "2", "--jacobian", "current,exact", "--out", o], "exact");
     assert_bad_input(&["--trials", "2", "--jacobian", "current,current", "--out", o], "twice");
-    assert_bad_input(&["--trials", "2", "--observations", "rendered", "--out", o], "--observations");
     assert_bad_input(&["--trials", "2", "--observations", "camera", "--out", o], "--observations");
     assert_bad_input(&["--trials", "2", "--threads", "0", "--out", o], "--threads");
     assert_bad_input(&["--trials", "2", "--max-rotation-deg", "200", "--out", o], "max_rotation_deg");

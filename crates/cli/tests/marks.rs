@@ -69,7 +69,8 @@ fn track_keeps_each_mark_in_its_place_and_labels_with_a_model() {
     let pattern = format!("{}/frame*.png", dir.display());
     let model = dir.join("model.json");
     let marks: Vec<String> =
-        [[-0.03, -0.02, -0.031], [0.04, -0.01, -0.031], [-0.005, 0.03, -0.031], [0.01, 0.0, -0.081]]
+        // The default scenario's marks (`render` draws its first frame).
+        [[0.05, 0.04, -0.07], [-0.05, 0.04, -0.10], [-0.05, -0.04, -0.07], [0.04, -0.05, -0.12]]
             .iter()
             .map(|m| format!("[{}, {}, {}]", m[0], m[1], m[2]))
             .collect();

@@ -42,6 +42,38 @@ fn default_run_converges_and_writes_report_and_trace() {
     assert!(lines.clone().count() > 10);
     assert!(lines.all(|l| l.split(',').count() == n));
     assert!(String::from_utf8_lossy(&out.stdout).contains("converged"));
+    // Rendered observations are the default: their timings are reported.
+    assert_eq!(report["observations"], "rendered");
+    assert_eq!(report["frames_with_lost_mark"], 0);
+    assert!(report["max_mark_error_px"].as_f64().unwrap() < 0.5);
+    for key in ["render_median", "marks_median", "marks_max", "marks_detection"] {
+        assert!(report["timings_us"][key].as_f64().unwrap() > 0.0, "{key}");
+    }
+}
+
+#[test]
+fn ideal_observations_skip_the_rendering() {
+    let out_dir = tmp("ideal");
+    let out = bin().args(["run", "--observations", "ideal", "--out"]).arg(&out_dir).output().unwrap();
+    assert_eq!(out.status.code(), Some(0), "{}", String::from_utf8_lossy(&out.stderr));
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out_dir.join("report.json")).unwrap()).unwrap();
+    assert_eq!(report["observations"], "ideal");
+    assert!(report["timings_us"]["render_median"].is_null());
+}
+
+#[test]
+fn a_hidden_mark_is_reported_lost_and_the_run_converges() {
+    let dir = tmp("hidden");
+    std::fs::create_dir_all(&dir).unwrap();
+    let sc = dir.join("hide.toml");
+    std::fs::write(&sc, "[camera]\nhide_mark = { mark = 3, first_frame = 40, frames = 10 }\n").unwrap();
+    let out = bin().args(["run", "--scenario", sc.to_str().unwrap(), "--out"]).arg(&dir).output().unwrap();
+    assert_eq!(out.status.code(), Some(0), "{}", String::from_utf8_lossy(&out.stderr));
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("report.json")).unwrap()).unwrap();
+    let lost = report["frames_with_lost_mark"].as_u64().unwrap();
+    assert!((10..=12).contains(&lost), "{lost}");
 }
 
 #[test]
@@ -82,4 +114,10 @@ fn bad_input_exits_2_with_one_line() {
     let bad = dir.join("bad.toml");
     std::fs::write(&bad, "[gripper]\nmarks_m = [[0.0, 0.0, 0.0]]\n").unwrap();
     assert_bad_input(&["run", "--scenario", bad.to_str().unwrap()], "marks_m");
+    assert_bad_input(&["run", "--observations", "camera"], "--observations");
+    let hide = dir.join("hide.toml");
+    std::fs::write(&hide, "[camera]\nhide_mark = { mark = 5, first_frame = 0, frames = 1 }\n").unwrap();
+    assert_bad_input(&["run", "--scenario", hide.to_str().unwrap()], "camera.hide_mark.mark");
+    std::fs::write(&hide, "[camera]\nhide_mark = { mark = 2, first = 0, frames = 1 }\n").unwrap();
+    assert_bad_input(&["run", "--scenario", hide.to_str().unwrap()], "first");
 }

@@ -5,7 +5,7 @@
 //! [`View`] keeps the scene between frames and only moves the gripper's parts (no allocation per frame).
 
 use crate::render::{Disk, Light, Mesh, Scene};
-use crate::world::World;
+use crate::world::{SimError, World};
 use geometry::{Point3, Pose, Vec3};
 use nalgebra::{Translation3, UnitQuaternion};
 
@@ -23,6 +23,16 @@ pub fn scene(world: &World, base_T_gripper: &Pose) -> Scene {
     let mut v = View::new(world);
     v.set_gripper(base_T_gripper);
     v.scene
+}
+
+/// The gripper's pose (W) at the scenario's start, the first frame of a run.
+pub fn start_pose(world: &World) -> Result<Pose, SimError> {
+    let seed = world.scenario.arm.seed_joints_deg.map(f64::to_radians);
+    let q_pre = world
+        .true_arm
+        .inverse(&world.base_T_pregrasp, &seed)
+        .map_err(|e| SimError::Infeasible(format!("the pre-grasp is not reachable: {e}")))?;
+    Ok(world.true_arm.forward(&world.start(&q_pre)?))
 }
 
 /// The object's mesh in W.
@@ -176,16 +186,10 @@ mod tests {
     use crate::render::{RenderOptions, Renderer, disk_image_centre};
     use crate::scenario::Scenario;
 
-    fn start_pose(world: &World) -> Pose {
-        let seed = world.scenario.arm.seed_joints_deg.map(f64::to_radians);
-        let q_pre = world.true_arm.inverse(&world.base_T_pregrasp, &seed).unwrap();
-        world.true_arm.forward(&world.start(&q_pre).unwrap())
-    }
-
     #[test]
     fn the_marks_are_white_where_the_true_camera_projects_them_and_the_occluder_hides_one() {
         let world = World::new(&Scenario::default()).unwrap();
-        let g = start_pose(&world);
+        let g = start_pose(&world).unwrap();
         let mut v = View::new(&world);
         v.set_gripper(&g);
         let s = world.true_image(&g).unwrap();
@@ -217,7 +221,7 @@ mod tests {
     #[test]
     fn the_scene_function_and_the_moved_view_agree() {
         let world = World::new(&Scenario::default()).unwrap();
-        let g = start_pose(&world);
+        let g = start_pose(&world).unwrap();
         let mut v = View::new(&world);
         v.set_gripper(&Pose::translation(0.3, 0.0, 0.5));
         v.set_gripper(&g);

@@ -1,4 +1,6 @@
-//! Rendering a 640x480 frame: the default scene with noise sigma 5, and 4 marks on a flat background.
+//! Rendering a 640x480 frame: the built-in default scene with noise sigma 5; and the default scenario's
+//! first frame as the servo loop renders it (`sim::view::View`, noise of the scenario's `camera.image_noise`,
+//! into a reused image).
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use sim::render::{RenderOptions, Renderer, default_scene};
@@ -17,6 +19,19 @@ fn bench<M: criterion::measurement::Measurement + 'static>(c: &mut Criterion<M>,
     });
     c.bench_function(&format!("{tag}/render_default_640x480_no_noise"), |b| {
         b.iter(|| black_box(r.render_gray(black_box(&scene), &RenderOptions::default()).unwrap().data()[0]))
+    });
+    let world = sim::world::World::new(&sim::scenario::Scenario::default()).unwrap();
+    let mut view = sim::view::View::new(&world);
+    view.set_gripper(&sim::view::start_pose(&world).unwrap());
+    let noise = world.scenario.camera.image_noise as f32;
+    let mut img = vision::GrayImage::filled(640, 480, 0);
+    c.bench_function(&format!("{tag}/render_scenario_first_frame_640x480"), |b| {
+        b.iter(|| {
+            seed += 1;
+            let opts = RenderOptions { noise_sigma: noise, seed, ..Default::default() };
+            r.render_gray_into(black_box(&view.scene), &opts, &mut img).unwrap();
+            black_box(img.data()[0])
+        })
     });
 }
 

@@ -4,7 +4,8 @@
 //! Each trial draws from its own generator, seeded from the batch seed and the trial index only
 //! ([`trial_seed`]), so a batch gives the same trials whatever the order or the thread they run on.
 
-use crate::scenario::Scenario;
+use crate::observe::RenderedCamera;
+use crate::scenario::{Observations, Scenario};
 use crate::simulate::{SimError, World};
 use geometry::Vec3;
 use rand::{RngExt, SeedableRng};
@@ -102,7 +103,8 @@ pub fn trial_seed(seed: u64, index: u64) -> u64 {
 }
 
 /// Draws trial `index` of a batch: perturbs `base`, redrawing (up to `max_draws` times) until the
-/// pre-grasp and the grasp are reachable and the start is reachable, in view and collision-free.
+/// pre-grasp and the grasp are reachable and the start is reachable, in view and collision-free (with
+/// rendered observations also: its 4 marks found and labelled in the first rendered frame).
 /// `Err(Infeasible)` when no draw could be realised; `Err(BadScenario)` for an invalid base or ranges.
 pub fn draw_trial(
     base: &Scenario,
@@ -179,7 +181,16 @@ fn check(s: &Scenario) -> Result<(), SimError> {
         .true_arm
         .inverse(&world.base_T_grasp, &q_pre)
         .map_err(|e| SimError::Infeasible(format!("the grasp is not reachable: {e}")))?;
-    world.start(&q_pre)?;
+    let q = world.start(&q_pre)?;
+    if s.camera.observations == Observations::Rendered {
+        // The camera must see (find and label) the 4 marks in the first frame, as the loop will.
+        let mut cam = RenderedCamera::new(&world)
+            .map_err(|e| SimError::BadScenario(format!("rendered camera: {e}")))?;
+        let prior = world.camera_T_base * world.model_arm.forward(&q);
+        let g = world.true_arm.forward(&q);
+        cam.observe(0, &g, None, &prior, &world.k_guess, &world.marks)
+            .map_err(|e| SimError::Infeasible(format!("the first rendered frame: {e}")))?;
+    }
     for target in [world.base_T_pregrasp, world.base_T_grasp] {
         let s = world
             .true_image(&target)

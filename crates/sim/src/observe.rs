@@ -24,9 +24,29 @@ pub enum ObserveError {
     /// The frame could not be rendered.
     #[error("cannot render the frame: {0}")]
     Render(String),
-    /// The first frame does not show 4 alike marks, or they cannot be labelled.
-    #[error("the marks cannot be found and labelled: {0}")]
-    Marks(#[from] MarkError),
+    /// The first frame does not show 4 alike marks.
+    #[error("the marks cannot be found: {0}")]
+    NotFound(MarkError),
+    /// The 4 marks found cannot be labelled (no plausible pose for any assignment).
+    #[error("the marks cannot be labelled: {0}")]
+    NotLabelled(MarkError),
+}
+
+impl ObserveError {
+    /// The stop reason of a run that fails here: `marks_not_found` or `marks_not_labelled`.
+    pub fn stop_reason(&self) -> &'static str {
+        match self {
+            Self::Render(_) | Self::NotFound(_) => "marks_not_found",
+            Self::NotLabelled(_) => "marks_not_labelled",
+        }
+    }
+}
+
+/// The detection and tracking parameters of the rendered camera: the defaults, but marks down to 3 px in
+/// radius and seen at up to about 72 deg from their normal (aspect 0.3), so that a gripper turned far from
+/// the camera is still seen while its marks are.
+pub fn mark_config() -> MarkConfig {
+    MarkConfig { min_radius: 3.0, min_aspect: 0.3, ..MarkConfig::default() }
 }
 
 /// A simulated camera giving the marks' pixels from rendered frames.
@@ -52,13 +72,13 @@ pub struct RenderedCamera {
 impl RenderedCamera {
     /// The camera of a world (noise, seed and the hidden mark from the scenario's `[camera]`).
     pub fn new(world: &World) -> Result<Self, ObserveError> {
-        let config = MarkConfig::default();
+        let config = mark_config();
         let cam = &world.scenario.camera;
         Ok(Self {
             view: View::new(world),
             renderer: crate::render::Renderer::new(),
             image: GrayImage::filled(world.k_true.width as usize, world.k_true.height as usize, 0),
-            detector: Detector::new(&config)?,
+            detector: Detector::new(&config).map_err(ObserveError::NotFound)?,
             config,
             tracker: None,
             noise: cam.image_noise as f32,
@@ -118,7 +138,7 @@ impl RenderedCamera {
         self.detect_seconds += t1.elapsed().as_secs_f64();
         let blobs = labelled?;
         let out = blobs.map(|b| Some(b.centre));
-        self.tracker = Some(Tracker::new(&blobs, &self.config)?);
+        self.tracker = Some(Tracker::new(&blobs, &self.config).map_err(ObserveError::NotFound)?);
         Ok(out)
     }
 
@@ -128,16 +148,18 @@ impl RenderedCamera {
         prior: &Pose,
         k: &Intrinsics,
         model: &[Point3; 4],
-    ) -> Result<[Blob; 4], MarkError> {
+    ) -> Result<[Blob; 4], ObserveError> {
         let blobs = self.detector.detect(&self.image);
-        let chosen = select_alike(blobs, 4)?;
+        let chosen = select_alike(blobs, 4).map_err(ObserveError::NotFound)?;
         let centres: Vec<Point2> = chosen.iter().map(|b| b.centre).collect();
         let order = match label_marks_near(&centres, model, k, prior, LABEL_MAX_ANGLE_RAD) {
             Ok(l) => l.order,
             // Coplanar marks (a square plate is symmetric: no image-only labelling exists): the arm
             // model's rough pose alone decides, when it does so clearly.
-            Err(MarkError::BadLabellingInput(_)) => label_by_prior(&centres, model, k, prior)?,
-            Err(e) => return Err(e),
+            Err(MarkError::BadLabellingInput(_)) => {
+                label_by_prior(&centres, model, k, prior).map_err(ObserveError::NotLabelled)?
+            }
+            Err(e) => return Err(ObserveError::NotLabelled(e)),
         };
         Ok(order.map(|i| chosen[i]))
     }

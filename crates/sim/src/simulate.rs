@@ -201,8 +201,8 @@ pub fn run_with(
                         &world.marks,
                     ) {
                         Ok(f) => f,
-                        Err(_) => {
-                            stop_reason = "marks_not_found".into();
+                        Err(e) => {
+                            stop_reason = e.stop_reason().into();
                             converged = false;
                             break 'phases;
                         }

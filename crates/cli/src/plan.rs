@@ -3,8 +3,9 @@
 use crate::error::CliError;
 use crate::io::{print_json, read_json, read_text};
 use geometry::polyhedron::Polyhedron;
-use planning::{Gripper, PlanOptions, plan_grasps};
+use planning::{ArmView, CameraView, Gripper, PlanOptions, Table, plan_grasps};
 use serde::Serialize;
+use sim::scenario::Scenario;
 use std::collections::BTreeMap;
 
 /// Arguments of `servograsp plan`.
@@ -13,21 +14,48 @@ pub struct PlanArgs {
     /// Object model: a JSON file `{"vertices", "faces"}` (metres, faces counter-clockwise seen from outside),
     /// an OBJ file (`.obj`), `-` for JSON on standard input, or `builtin:NAME` (box, l-block, house, wedge,
     /// u-block).
+    /// Required without `--scenario`; with it the scenario gives the object.
     #[arg(long)]
-    pub object: String,
+    pub object: Option<String>,
     /// Gripper model (JSON, see docs/planning.md); the built-in default gripper when absent.
     #[arg(long)]
     pub gripper: Option<String>,
-    /// Coulomb friction coefficient at the pads.
-    #[arg(long, default_value_t = 0.5)]
-    pub friction: f64,
+    /// Coulomb friction coefficient at the pads (default: the scenario's `grasp.friction`, else 0.5).
+    #[arg(long)]
+    pub friction: Option<f64>,
+    /// Scenario (TOML, the simulator's format): the object placed as it says, its gripper (unless
+    /// `--gripper`), and the arm-reachability and mark-visibility filters.
+    #[arg(long)]
+    pub scenario: Option<String>,
+    /// With a scenario: the smallest distance between two marks' images (px; default: the simulator's 20).
+    #[arg(long)]
+    pub min_mark_separation: Option<f64>,
+    /// With a scenario: the smallest distance of a mark's image to the image border (px; default: the
+    /// simulator's 30).
+    #[arg(long)]
+    pub border_margin: Option<f64>,
 }
+
+/// Smallest distance of every joint to its limits at the grasp and the pre-grasp, with a scenario (deg).
+const JOINT_MARGIN_DEG: f64 = 5.0;
+
+/// Lowest height above the table of the arm's elbow, wrists and flange (DH frame origins), with a scenario (m).
+const MIN_JOINT_HEIGHT_M: f64 = 0.05;
+
+/// Clearance between the object and the fingers and palm, with a scenario (m; as `sim::grasp::plan`).
+const OBJECT_CLEARANCE_M: f64 = 0.003;
 
 #[derive(Serialize)]
 struct ContactOut {
     face: usize,
     normal: [f64; 3],
     patch: Vec<[f64; 3]>,
+}
+
+#[derive(Serialize)]
+struct JointsOut {
+    pregrasp_rad: [f64; 6],
+    grasp_rad: [f64; 6],
 }
 
 #[derive(Serialize)]
@@ -39,7 +67,19 @@ struct GraspOut {
     margin: f64,
     com_distance: f64,
     approach_tilt: f64,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    joints: Option<JointsOut>,
     contacts: Vec<ContactOut>,
+}
+
+#[derive(Serialize)]
+struct ScenarioOut {
+    name: String,
+    base_T_object: [[f64; 4]; 4],
+    standoff: f64,
+    friction: f64,
+    min_mark_separation: f64,
+    border_margin: f64,
 }
 
 #[derive(Serialize)]
@@ -56,6 +96,9 @@ struct PlanOut {
     table: TableOut,
     samples: usize,
     epsilon_evaluations: usize,
+    unexamined: usize,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    scenario: Option<ScenarioOut>,
 }
 
 fn load_object(spec: &str) -> Result<Polyhedron, CliError> {
@@ -71,24 +114,112 @@ fn load_object(spec: &str) -> Result<Polyhedron, CliError> {
     }
 }
 
+/// The scenario's cell as the off-line planner knows it (as `sim::grasp::plan`): the object placed on the
+/// table, the controller's arm model, the nominal camera placement and the controller's intrinsics.
+struct Cell {
+    object: Polyhedron,
+    base_T_object: geometry::Pose,
+    base_T_camera: geometry::Pose,
+    intrinsics: geometry::Intrinsics,
+    arm: robot::Arm,
+}
+
+fn scenario_cell(sc: &Scenario) -> Result<Cell, CliError> {
+    let bad = |e: String| CliError::BadInput(format!("scenario: {e}"));
+    let object = sc.object.polyhedron().map_err(bad)?;
+    Ok(Cell {
+        base_T_object: sc.object.base_T_object(&object),
+        object,
+        base_T_camera: sc.camera.base_T_camera().map_err(|e| bad(e.to_string()))?,
+        intrinsics: sc.camera.controller_intrinsics(),
+        arm: robot::Arm::ur5e(sc.arm.tool_length_m),
+    })
+}
+
 /// Runs `servograsp plan`: prints the grasps best first; exit code 3 when none is feasible.
 pub fn run(args: PlanArgs) -> Result<(), CliError> {
-    if !(args.friction.is_finite() && args.friction > 0.0) {
-        return Err(CliError::field(
-            "--friction",
-            format!("must be a positive number, got {}", args.friction),
-        ));
+    if let Some(mu) = args.friction
+        && !(mu.is_finite() && mu > 0.0)
+    {
+        return Err(CliError::field("--friction", format!("must be a positive number, got {mu}")));
     }
-    let object = load_object(&args.object)?;
-    let gripper = match &args.gripper {
+    let scenario = match &args.scenario {
         Some(path) => {
+            let text = read_text(path)?;
+            Some(
+                Scenario::from_toml(&text)
+                    .map_err(|e| CliError::BadInput(format!("scenario `{path}`: {e}")))?,
+            )
+        }
+        None => None,
+    };
+    let cell = match &scenario {
+        Some(sc) => Some(scenario_cell(sc)?),
+        None => None,
+    };
+    let object = match (&args.object, &cell) {
+        (Some(_), Some(_)) => {
+            return Err(CliError::field(
+                "--object",
+                "cannot be combined with --scenario (it gives the object)",
+            ));
+        }
+        (Some(spec), None) => load_object(spec)?,
+        (None, Some(c)) => c.object.clone(),
+        (None, None) => return Err(CliError::field("--object", "required (or give --scenario)")),
+    };
+    let gripper = match (&args.gripper, &scenario) {
+        (Some(path), _) => {
             let g: Gripper = read_json(path)?;
             g.validate().map_err(|e| CliError::field("--gripper", e))?;
             g
         }
-        None => Gripper::default(),
+        (None, Some(sc)) => {
+            sc.gripper.planning_gripper().map_err(|e| CliError::BadInput(format!("scenario: {e}")))?
+        }
+        (None, None) => Gripper::default(),
     };
-    let options = PlanOptions { friction: args.friction, ..PlanOptions::default() };
+    let friction = args.friction.or(scenario.as_ref().map(|sc| sc.grasp.friction)).unwrap_or(0.5);
+    let mut options = PlanOptions { friction, ..PlanOptions::default() };
+    let mut scenario_out = None;
+    if let (Some(sc), Some(cell)) = (&scenario, &cell) {
+        let min_sep = args.min_mark_separation.unwrap_or(sim::grasp::MIN_MARK_SEPARATION_PX);
+        let margin = args.border_margin.unwrap_or(sim::grasp::MIN_BORDER_MARGIN_PX);
+        for (name, v) in [("--min-mark-separation", min_sep), ("--border-margin", margin)] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(CliError::field(name, format!("must be a finite number >= 0, got {v}")));
+            }
+        }
+        options.arm = Some(ArmView {
+            arm: cell.arm.clone(),
+            base_T_object: cell.base_T_object,
+            seed: sc.arm.seed_joints_deg.map(f64::to_radians),
+            joint_margin: JOINT_MARGIN_DEG.to_radians(),
+            min_singular_value: sc.arm.singular_threshold,
+            min_joint_height: MIN_JOINT_HEIGHT_M,
+        });
+        options.camera = Some(CameraView::from_base(
+            cell.intrinsics,
+            &cell.base_T_camera,
+            &cell.base_T_object,
+            min_sep,
+            margin,
+        ));
+        options.table = Some(Table::base_plane(&cell.base_T_object));
+        options.standoff = sc.grasp.pre_grasp_distance_m;
+        // As `sim::grasp::plan`: 3 mm between the object and the fingers and palm.
+        options.object_clearance = OBJECT_CLEARANCE_M;
+        // The simulator approaches with the jaws fully open.
+        options.approach_clearance = gripper.opening_max;
+        scenario_out = Some(ScenarioOut {
+            name: sc.name.clone(),
+            base_T_object: geometry::se3::to_rows(&cell.base_T_object),
+            standoff: options.standoff,
+            friction,
+            min_mark_separation: min_sep,
+            border_margin: margin,
+        });
+    }
     let plan = plan_grasps(&object, &gripper, &options).map_err(|e| CliError::BadInput(e.to_string()))?;
     let v3 = |v: &geometry::Vec3| [v.x, v.y, v.z];
     let out = PlanOut {
@@ -103,6 +234,7 @@ pub fn run(args: PlanArgs) -> Result<(), CliError> {
                 margin: g.margin,
                 com_distance: g.com_distance,
                 approach_tilt: g.approach_tilt,
+                joints: g.joints.map(|j| JointsOut { pregrasp_rad: j.pregrasp, grasp_rad: j.grasp }),
                 contacts: g
                     .contacts
                     .iter()
@@ -119,6 +251,8 @@ pub fn run(args: PlanArgs) -> Result<(), CliError> {
         table: TableOut { normal: v3(&plan.table.normal), offset: plan.table.offset },
         samples: plan.samples,
         epsilon_evaluations: plan.epsilon_evaluations,
+        unexamined: plan.unexamined,
+        scenario: scenario_out,
     };
     print_json(&out)?;
     if plan.grasps.is_empty() {

@@ -19,6 +19,10 @@ pub struct RunArgs {
     /// default) or `ideal` (analytic projections plus noise, fast); overrides `camera.observations`.
     #[arg(long)]
     pub observations: Option<String>,
+    /// Take the marks' geometry in the gripper frame from a simulated hand-eye calibration run (the
+    /// scenario's `gripper.calibration_stations` stations) instead of the scenario's exact `marks_m`.
+    #[arg(long)]
+    pub calibrate: bool,
     /// Directory for report.json, trace.csv, the plots, the camera views and index.html.
     #[arg(long, default_value = "servograsp-run")]
     pub out: PathBuf,
@@ -33,6 +37,9 @@ pub fn run(args: RunArgs) -> Result<(), CliError> {
         }
         None => Scenario::default(),
     };
+    if args.calibrate {
+        scenario.gripper.marks_from = sim::scenario::MarksSource::Calibration;
+    }
     let mode = match &args.jacobian {
         Some(m) => Some(m.parse::<JacobianMode>().map_err(|e| CliError::field("--jacobian", e))?),
         None => None,
@@ -88,6 +95,16 @@ pub fn run(args: RunArgs) -> Result<(), CliError> {
             marks,
             r.frames_with_lost_mark,
             r.max_mark_error_px
+        );
+    }
+    if let Some(c) = &r.calibration {
+        println!(
+            "hand-eye calibration ({} stations): marks off by {:.2} mm RMS ({:.2} mm worst); camera {:.3} deg, {:.2} mm",
+            c.stations,
+            c.marks_rms_error_mm,
+            c.marks_max_error_mm,
+            c.base_T_camera_error_deg,
+            c.base_T_camera_error_mm
         );
     }
     let pictures =

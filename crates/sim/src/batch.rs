@@ -188,7 +188,7 @@ fn check(s: &Scenario) -> Result<(), SimError> {
             .map_err(|e| SimError::BadScenario(format!("rendered camera: {e}")))?;
         let prior = world.camera_T_base * world.model_arm.forward(&q);
         let g = world.true_arm.forward(&q);
-        cam.observe(0, &g, None, &prior, &world.k_guess, &world.marks)
+        cam.observe(0, &g, None, &prior, &world.k_guess, &world.controller_marks)
             .map_err(|e| SimError::Infeasible(format!("the first rendered frame: {e}")))?;
     }
     for target in [world.base_T_pregrasp, world.base_T_grasp] {

@@ -5,6 +5,7 @@
 //! Frames: W is the arm's base, on the table top (`z = 0`, z up); C the fixed camera; O the object;
 //! G the gripper (z along the approach, y along the closing direction, origin between the finger pads).
 
+use geometry::polyhedron::Polyhedron;
 use geometry::{Intrinsics, Mat3, Point3, Pose, Vec3};
 use nalgebra::{Translation3, UnitQuaternion};
 use servo::ServoConfig;
@@ -254,13 +255,20 @@ impl CameraSpec {
     }
 }
 
-/// The object: a box standing on the table.
+/// The object: a polyhedron standing on the table (`z = 0` of W) with its lowest vertex, turned by `yaw_deg`
+/// about the vertical.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ObjectSpec {
-    /// Box size along the object's x, y, z (m).
+    /// The shape: `"cuboid"` (a box of `size_m`, its frame O at its centre) or a built-in polyhedron
+    /// (`"box"`, `"l-block"`, `"house"`, `"wedge"`, `"u-block"`; see `geometry::polyhedron`), unless `model`
+    /// is given.
+    pub shape: String,
+    /// A model file (JSON `{"vertices", "faces"}` or OBJ, metres, object frame); overrides `shape`.
+    pub model: Option<String>,
+    /// Cuboid size along the object's x, y, z (m); only for `shape = "cuboid"`.
     pub size_m: [f64; 3],
-    /// Position of the box's footprint centre on the table, in W (m).
+    /// Position of the object's frame origin projected on the table, in W (m).
     pub position_m: [f64; 2],
     /// Rotation about the vertical (deg).
     pub yaw_deg: f64,
@@ -268,13 +276,56 @@ pub struct ObjectSpec {
 
 impl Default for ObjectSpec {
     fn default() -> Self {
-        Self { size_m: [0.04, 0.05, 0.06], position_m: [0.45, 0.1], yaw_deg: 0.0 }
+        Self {
+            shape: "cuboid".into(),
+            model: None,
+            size_m: [0.04, 0.05, 0.06],
+            position_m: [0.45, 0.1],
+            yaw_deg: 0.0,
+        }
     }
 }
 
 impl ObjectSpec {
-    /// The box's 8 corners (the first five with no four coplanar) then its 12 edge midpoints, in O (m).
-    pub fn points(&self) -> Vec<Point3> {
+    /// The object's polyhedron (object frame O, metres); the error names the key.
+    pub fn polyhedron(&self) -> Result<Polyhedron, String> {
+        if let Some(path) = &self.model {
+            let text = std::fs::read_to_string(path)
+                .map_err(|e| format!("object.model: cannot read `{path}`: {e}"))?;
+            let parsed = if path.to_ascii_lowercase().ends_with(".obj") {
+                Polyhedron::from_obj_str(&text)
+            } else {
+                Polyhedron::from_json_str(&text)
+            };
+            return parsed.map_err(|e| format!("object.model: `{path}`: {e}"));
+        }
+        if self.shape == "cuboid" {
+            if self.size_m.iter().any(|v| !v.is_finite() || *v <= 0.0) {
+                return Err("object.size_m: sizes must be positive".into());
+            }
+            let [x, y, z] = self.size_m.map(|v| v / 2.0);
+            let profile = [[-x, -z], [x, -z], [x, z], [-x, z]];
+            return Polyhedron::prism(&profile, 2.0 * y).map_err(|e| format!("object.size_m: {e}"));
+        }
+        Polyhedron::builtin(&self.shape).map_err(|_| {
+            format!(
+                "object.shape: unknown shape `{}`; use \"cuboid\", one of {}, or give object.model",
+                self.shape,
+                geometry::polyhedron::BUILTIN_NAMES.map(|n| format!("\"{n}\"")).join(", ")
+            )
+        })
+    }
+
+    /// The object's points seen by the alignment, in O (m): for a cuboid its 8 corners (the first five with
+    /// no four coplanar) then its 12 edge midpoints; otherwise the polyhedron's vertices then its edges'
+    /// midpoints.
+    pub fn points(&self, object: &Polyhedron) -> Vec<Point3> {
+        if self.shape != "cuboid" || self.model.is_some() {
+            let v = object.vertices();
+            let mut out = v.to_vec();
+            out.extend(object.edges().iter().map(|&[a, b]| Point3::from((v[a].coords + v[b].coords) / 2.0)));
+            return out;
+        }
         let h = Vec3::from(self.size_m) / 2.0;
         // Corners in an order whose first five have no four coplanar (a projective basis for n ≥ 6).
         let mut out: Vec<Point3> = [0usize, 3, 5, 6, 7, 1, 2, 4]
@@ -295,10 +346,12 @@ impl ObjectSpec {
         out
     }
 
-    /// `base_T_object`: the object frame O at the box's centre.
-    pub fn base_T_object(&self) -> Pose {
+    /// `base_T_object`: O turned by `yaw_deg` about the vertical, its origin above `position_m`, lifted so
+    /// that the object's lowest vertex touches the table.
+    pub fn base_T_object(&self, object: &Polyhedron) -> Pose {
+        let z_min = object.vertices().iter().map(|v| v.z).fold(f64::INFINITY, f64::min);
         Pose::from_parts(
-            Translation3::new(self.position_m[0], self.position_m[1], self.size_m[2] / 2.0),
+            Translation3::new(self.position_m[0], self.position_m[1], -z_min),
             UnitQuaternion::from_axis_angle(&Vec3::z_axis(), self.yaw_deg.to_radians()),
         )
     }
@@ -308,7 +361,13 @@ impl ObjectSpec {
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct GraspSpec {
-    /// The gripper origin at the grasp, in O (m).
+    /// Where the grasp `D` comes from: `"planned"` (the off-line planner, `planning::plan_grasps`, with the
+    /// scenario's arm, camera and gripper: the best reachable grasp whose marks are in view) or `"fixed"`
+    /// (`position_m` and `rpy_deg` below).
+    pub source: GraspSource,
+    /// The planner's friction coefficient μ (planned grasps; also used for the final grasp check).
+    pub friction: f64,
+    /// The gripper origin at the grasp, in O (m); only for `source = "fixed"`.
     pub position_m: [f64; 3],
     /// The gripper orientation at the grasp, roll-pitch-yaw in O (deg; `[180, 0, 0]`: approach from above).
     pub rpy_deg: [f64; 3],
@@ -322,10 +381,33 @@ pub struct GraspSpec {
     /// `object_point_noise_px`; the controller's intrinsics are then the K it recovers, unless
     /// `camera.guess` is given).
     pub goal_source: GoalSource,
-    /// Alignment: how many object points are seen (6 to 20: the box's 8 corners, then its 12 edge midpoints).
+    /// Alignment: how many object points are seen (6 to 20, fewer if the object has fewer: the first of
+    /// [`ObjectSpec::points`]).
     pub object_points: usize,
     /// Alignment: Gaussian noise on the object points' pixels (px).
     pub object_point_noise_px: f64,
+}
+
+/// Where the controller's marks geometry comes from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum MarksSource {
+    /// The scenario's `gripper.marks_m` (exact).
+    #[default]
+    Scenario,
+    /// A simulated hand-eye calibration run.
+    Calibration,
+}
+
+/// Where the grasp comes from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum GraspSource {
+    /// Planned off line (`planning::plan_grasps`).
+    #[default]
+    Planned,
+    /// Given by `grasp.position_m` and `grasp.rpy_deg`.
+    Fixed,
 }
 
 /// Where the goal image comes from.
@@ -342,6 +424,8 @@ pub enum GoalSource {
 impl Default for GraspSpec {
     fn default() -> Self {
         Self {
+            source: GraspSource::Planned,
+            friction: 0.5,
             position_m: [0.0, 0.0, 0.0],
             rpy_deg: [180.0, 0.0, 0.0],
             pre_grasp_distance_m: 0.1,
@@ -368,8 +452,14 @@ impl GraspSpec {
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct GripperSpec {
-    /// The marks in G (m); exactly 4.
+    /// The marks in G (m); exactly 4: the truth the simulator renders.
     pub marks_m: Vec<[f64; 3]>,
+    /// What the controller believes the marks' positions in G to be: `"scenario"` (`marks_m`, exact) or
+    /// `"calibration"` (a simulated hand-eye calibration run, `sim::calibration`, with
+    /// `calibration_stations` stations; `servograsp run --calibrate`).
+    pub marks_from: MarksSource,
+    /// Stations of the simulated hand-eye calibration (`marks_from = "calibration"`).
+    pub calibration_stations: usize,
     /// Distance between the finger pads when open (m).
     pub opening_m: f64,
     /// Finger size: thickness along y, width along x, length along z (m).
@@ -389,15 +479,41 @@ impl Default for GripperSpec {
                 [-0.05, -0.04, -0.07],
                 [0.04, -0.05, -0.12],
             ],
+            marks_from: MarksSource::Scenario,
+            calibration_stations: 20,
             opening_m: 0.09,
             finger_m: [0.01, 0.02, 0.06],
-            fingertip_m: 0.015,
+            fingertip_m: 0.01,
             palm_m: [0.06, 0.11, 0.02],
         }
     }
 }
 
 impl GripperSpec {
+    /// The same gripper in the planner's model (`planning::Gripper`): G between the pads, each finger's inner
+    /// 2 mm taken as its pad, the pads as tall as the finger's part beyond G (`2 · fingertip_m`), fully open at
+    /// `opening_m`.
+    pub fn planning_gripper(&self) -> Result<planning::Gripper, String> {
+        let [ft, fw, fl] = self.finger_m;
+        let pad_thickness = (0.2 * ft).min(0.002);
+        let marks = self.marks()?;
+        let g = planning::Gripper {
+            opening_min: 0.0,
+            opening_max: self.opening_m,
+            pad_width: fw,
+            pad_height: 2.0 * self.fingertip_m,
+            pad_thickness,
+            pad_compliance: 0.5 * pad_thickness,
+            finger_width: fw,
+            finger_thickness: ft - pad_thickness,
+            finger_length: fl,
+            palm_size: self.palm_m,
+            marks: marks.map(|m| [m.x, m.y, m.z]),
+        };
+        g.validate().map_err(|e| format!("gripper: {e}"))?;
+        Ok(g)
+    }
+
     /// The 4 marks as points (G).
     pub fn marks(&self) -> Result<[Point3; 4], String> {
         if self.marks_m.len() != 4 {
@@ -506,12 +622,22 @@ impl Scenario {
         if !(0.0..1.0).contains(&self.camera.drop_rate) {
             return Err(format!("camera.drop_rate: must be in [0, 1), got {}", self.camera.drop_rate));
         }
-        if self.object.size_m.iter().any(|v| !v.is_finite() || *v <= 0.0) {
-            return Err("object.size_m: sizes must be positive".into());
-        }
+        let object = self.object.polyhedron()?;
         self.gripper.marks()?;
+        if !(3..=1000).contains(&self.gripper.calibration_stations) {
+            return Err(format!(
+                "gripper.calibration_stations: must be 3 to 1000, got {}",
+                self.gripper.calibration_stations
+            ));
+        }
         if !(6..=20).contains(&self.grasp.object_points) {
             return Err(format!("grasp.object_points: must be 6 to 20, got {}", self.grasp.object_points));
+        }
+        if self.object.points(&object).len() < 6 {
+            return Err("object: the alignment needs a model with at least 6 points".into());
+        }
+        if !(self.grasp.friction.is_finite() && self.grasp.friction > 0.0) {
+            return Err(format!("grasp.friction: must be a positive number, got {}", self.grasp.friction));
         }
         fin("grasp.object_point_noise_px", self.grasp.object_point_noise_px, 0.0)?;
         self.servo.validate().map_err(|k| format!("servo.{k}: invalid value"))?;
@@ -531,6 +657,27 @@ mod tests {
         assert!(e.contains("exact"), "{e}");
         let e = Scenario::from_toml("[camera]\nnoise_px = -1.0\n").unwrap_err();
         assert!(e.contains("camera.noise_px"), "{e}");
+    }
+
+    #[test]
+    fn objects_are_cuboids_builtins_or_model_files() {
+        let e = Scenario::from_toml("[object]\nshape = \"hose\"\n").unwrap_err();
+        assert!(e.contains("object.shape") && e.contains("house"), "{e}");
+        let e = Scenario::from_toml("[object]\nmodel = \"/nonexistent/model.json\"\n").unwrap_err();
+        assert!(e.contains("object.model"), "{e}");
+        let s = Scenario::from_toml("[object]\nshape = \"u-block\"\n").unwrap();
+        let object = s.object.polyhedron().unwrap();
+        // Standing on the table: its lowest vertex at z = 0 of W.
+        let base_T_object = s.object.base_T_object(&object);
+        let z_min = object.vertices().iter().map(|v| (base_T_object * v).z).fold(f64::INFINITY, f64::min);
+        assert!(z_min.abs() < 1e-12);
+        assert_eq!(s.object.points(&object).len(), object.vertices().len() + object.edges().len());
+        // The default cuboid is centred on its frame, with the basis-friendly point order.
+        let c = ObjectSpec::default();
+        let cube = c.polyhedron().unwrap();
+        assert!((cube.volume() - 0.04 * 0.05 * 0.06).abs() < 1e-12);
+        assert!((c.base_T_object(&cube).translation.z - 0.03).abs() < 1e-12);
+        assert_eq!(c.points(&cube).len(), 20);
     }
 
     #[test]

@@ -13,7 +13,7 @@
 
 use crate::goal::Goals;
 use crate::observe::{RenderedCamera, median};
-use crate::report::{GraspError, Report, Timings, TraceRow};
+use crate::report::{GraspError, GraspReport, Report, Timings, TraceRow};
 use crate::scenario::Scenario;
 use crate::scenario::{Observations, TrackerKind};
 pub use crate::world::{CONTACT_TOLERANCE_M, SimError, World};
@@ -167,7 +167,7 @@ pub fn run_with(
 
     'phases: for (pi, goal) in goals.iter().enumerate() {
         phase = pi as u8 + 1;
-        let servo = Servo { config, marks: world.marks, intrinsics: k_guess, goal: *goal };
+        let servo = Servo { config, marks: world.controller_marks, intrinsics: k_guess, goal: *goal };
         loop {
             let base_T_g = world.true_arm.forward(&q);
             let Some(s_true) = world.true_image(&base_T_g) else {
@@ -198,7 +198,7 @@ pub fn run_with(
                         predicted.as_ref(),
                         &prior,
                         &k_guess,
-                        &world.marks,
+                        &world.controller_marks,
                     ) {
                         Ok(f) => f,
                         Err(e) => {
@@ -236,7 +236,7 @@ pub fn run_with(
                         Some(st) => st,
                         None => {
                             let t0 = Instant::now();
-                            let (p, _) = estimate_pose(&k_guess, &world.marks, &s)
+                            let (p, _) = estimate_pose(&k_guess, &world.controller_marks, &s)
                                 .map_err(|e| SimError::Infeasible(format!("no pose at the start: {e}")))?;
                             t_init += t0.elapsed().as_secs_f64();
                             state.insert(ServoState::new(p))
@@ -248,7 +248,8 @@ pub fn run_with(
                     iterations += 1;
                     last_measured = out.error_px;
                     if rendered
-                        && let Ok(r) = servo::project_marks(&k_guess, &st.camera_T_gripper, &world.marks)
+                        && let Ok(r) =
+                            servo::project_marks(&k_guess, &st.camera_T_gripper, &world.controller_marks)
                     {
                         for j in 0..4 {
                             offsets[j] = s[j] - r[j];
@@ -278,7 +279,7 @@ pub fn run_with(
                 if seen.is_none() {
                     st.camera_T_gripper = next;
                 }
-                predicted = servo::project_marks(&k_guess, &next, &world.marks)
+                predicted = servo::project_marks(&k_guess, &next, &world.controller_marks)
                     .ok()
                     .map(|r| std::array::from_fn(|j| r[j] + offsets[j]));
             }
@@ -328,10 +329,14 @@ pub fn run_with(
 
     // Close the fingers (coupled, symmetric) until the first pad touches the object.
     let base_T_g = world.true_arm.forward(&q);
+    let mut closed_opening = None;
     if converged {
         phase = 3;
         match world.close_fingers(&base_T_g, &mut in_collision) {
-            Ok(n) => collisions += n,
+            Ok((width, n)) => {
+                collisions += n;
+                closed_opening = Some(width);
+            }
             Err(reason) => {
                 stop_reason = reason.into();
                 converged = false;
@@ -384,6 +389,15 @@ pub fn run_with(
             marks_max,
             marks_detection,
         },
+        grasp: GraspReport {
+            source: if world.planned_grasp.is_some() { "planned" } else { "fixed" }.into(),
+            object_T_gripper: se3::to_rows(&world.object_T_grasp),
+            epsilon: world.planned_grasp.as_ref().map(|g| g.epsilon),
+            score: world.planned_grasp.as_ref().map(|g| g.score),
+            planned_opening_mm: world.planned_grasp.as_ref().map(|g| g.opening * 1e3),
+            closed_opening_mm: closed_opening.map(|w| w * 1e3),
+        },
+        calibration: world.calibration,
     };
     Ok(Outcome { report, trace, phase, initial_error_px, mode: config.mode })
 }

@@ -35,10 +35,32 @@ pub fn start_pose(world: &World) -> Result<Pose, SimError> {
     Ok(world.true_arm.forward(&world.start(&q_pre)?))
 }
 
-/// The object's mesh in W.
+/// The object's mesh in W: its polyhedron's faces, each as one polygon when it is convex (no seams), as
+/// its triangles otherwise (the renderer draws convex polygons), counter-clockwise seen from outside.
 fn object_mesh(world: &World) -> Mesh {
-    let size = world.scenario.object.size_m;
-    Mesh::cuboid(world.base_T_object, Vec3::from(size), [0.7, 0.2, 0.2])
+    let poly = &world.object;
+    let mut faces = Vec::with_capacity(poly.faces().len());
+    for i in 0..poly.faces().len() {
+        let n = poly.face_normal(i);
+        let mut pts = poly.face_points(i);
+        if crate::render::polygon_normal(&pts).dot(&n) < 0.0 {
+            pts.reverse();
+        }
+        let m = pts.len();
+        let convex = (0..m).all(|k| {
+            let (a, b, c) = (pts[k], pts[(k + 1) % m], pts[(k + 2) % m]);
+            (b - a).cross(&(c - b)).dot(&n) >= -1e-12
+        });
+        if convex {
+            faces.push(pts);
+        } else {
+            let v = poly.vertices();
+            for (t, _) in poly.triangles().iter().zip(poly.triangle_faces()).filter(|(_, f)| **f == i) {
+                faces.push(t.iter().map(|&k| v[k]).collect());
+            }
+        }
+    }
+    Mesh { world_T_mesh: world.base_T_object, faces, albedo: [0.7, 0.2, 0.2] }
 }
 
 /// A box of full sizes `size` centred at `centre` (G), with its vertices baked into G.
@@ -65,13 +87,13 @@ fn gripper_parts(world: &World) -> Vec<Mesh> {
     let [px, py, pz] = g.palm_m;
     let palm_back = g.fingertip_m - fl - pz;
     parts.push(part(Vec3::new(0.0, 0.0, palm_back + pz / 2.0), Vec3::new(px, py, pz)));
-    // A plate behind the palm under the marks' footprint (marks may sit beyond the palm's edge).
+    // A plate flush with the palm's back face, under the marks' footprint (marks may sit beyond the palm's
+    // edge), on the fingers' side of that face; posts carry the marks further back.
     let marks = &world.marks;
-    let behind: Vec<&Point3> = marks.iter().filter(|b| b.z < palm_back - 1e-4).collect();
+    let behind: Vec<&Point3> = marks.iter().filter(|b| b.z <= palm_back + 1e-4).collect();
     if behind.is_empty() {
         return parts;
     }
-    let plate_back = behind.iter().map(|b| b.z).fold(palm_back - PLATE_M, f64::max);
     let r = world.scenario.camera.mark_radius_m;
     let (mut lo, mut hi) = (Vec3::new(-px / 2.0, -py / 2.0, 0.0), Vec3::new(px / 2.0, py / 2.0, 0.0));
     for b in &behind {
@@ -80,11 +102,12 @@ fn gripper_parts(world: &World) -> Vec<Mesh> {
     }
     let c = (lo + hi) / 2.0;
     parts.push(part(
-        Vec3::new(c.x, c.y, (palm_back + plate_back) / 2.0),
-        Vec3::new(hi.x - lo.x, hi.y - lo.y, palm_back - plate_back),
+        Vec3::new(c.x, c.y, palm_back + PLATE_M / 2.0),
+        Vec3::new(hi.x - lo.x, hi.y - lo.y, PLATE_M),
     ));
     for b in behind {
-        let len = plate_back - b.z - 1e-3;
+        // From the back face to just under the disk.
+        let len = palm_back - b.z - 1e-3;
         if len > 1e-3 {
             let s = (0.8 * r).max(0.002);
             parts.push(part(Vec3::new(b.x, b.y, b.z + 1e-3 + len / 2.0), Vec3::new(s, s, len)));

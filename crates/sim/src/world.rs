@@ -1,8 +1,11 @@
 //! The simulated world of a scenario: the true and the modelled arm, the camera, the object, the grasp and
 //! the marks; the start pose, and the collision check of fingers and palm against the object and the table.
 
-use crate::collision::Obb;
-use crate::scenario::Scenario;
+use crate::calibration::{self, CalibrationOptions};
+use crate::collision::{Obb, ObjectCollider};
+use crate::grasp::{self, Cell};
+use crate::scenario::{MarksSource, Scenario};
+use geometry::polyhedron::Polyhedron;
 use geometry::{Intrinsics, Point2, Point3, Pose, Vec3};
 use nalgebra::{Translation3, UnitQuaternion};
 use rand::{RngExt, SeedableRng};
@@ -24,6 +27,24 @@ pub enum SimError {
     Infeasible(String),
 }
 
+/// What `run --calibrate` reports of its simulated hand-eye calibration (errors against the simulation's
+/// truth).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct CalibrationSummary {
+    /// Stations used.
+    pub stations: usize,
+    /// RMS over the marks of the error of their calibrated positions in G (mm).
+    pub marks_rms_error_mm: f64,
+    /// Largest such error (mm).
+    pub marks_max_error_mm: f64,
+    /// Rotation error of the calibrated `base_T_camera` (deg).
+    pub base_T_camera_error_deg: f64,
+    /// Translation error of the calibrated `base_T_camera` (mm).
+    pub base_T_camera_error_mm: f64,
+    /// RMS reprojection error after the refinement on pixels (px).
+    pub reprojection_rms_px: Option<f64>,
+}
+
 /// The fixed parts of a simulated world, built from a scenario.
 #[derive(Debug, Clone)]
 pub struct World {
@@ -39,14 +60,26 @@ pub struct World {
     pub k_true: Intrinsics,
     /// The controller's intrinsics.
     pub k_guess: Intrinsics,
+    /// The object's polyhedron (O, m).
+    pub object: Polyhedron,
+    /// The object placed in W, for collision queries.
+    pub collider: ObjectCollider,
     /// The object in W.
     pub base_T_object: Pose,
-    /// The planned grasp in W.
+    /// The grasp in W.
     pub base_T_grasp: Pose,
+    /// The grasp `D` in O.
+    pub object_T_grasp: Pose,
+    /// The planner's grasp (contacts, quality), when the scenario plans it.
+    pub planned_grasp: Option<planning::Grasp>,
     /// The pre-grasp in W.
     pub base_T_pregrasp: Pose,
-    /// The marks in G.
+    /// The true marks in G (what the camera sees).
     pub marks: [Point3; 4],
+    /// The marks in G as the controller knows them (the scenario's, or a hand-eye calibration's).
+    pub controller_marks: [Point3; 4],
+    /// The simulated hand-eye calibration behind `controller_marks`, when the scenario asks for one.
+    pub calibration: Option<CalibrationSummary>,
     /// The scenario.
     pub scenario: Scenario,
 }
@@ -59,8 +92,42 @@ impl World {
         let model_arm = Arm::ur5e(a.tool_length_m);
         let true_arm = model_arm.with_errors(a.link_length_error, a.joint_offset_error_deg.to_radians());
         let base_T_camera = scenario.camera.base_T_camera().map_err(|e| SimError::BadScenario(e.into()))?;
-        let base_T_object = scenario.object.base_T_object();
-        let base_T_grasp = base_T_object * scenario.grasp.object_T_grasp();
+        let object = scenario.object.polyhedron().map_err(SimError::BadScenario)?;
+        let marks = scenario.gripper.marks().map_err(SimError::BadScenario)?;
+        let (controller_marks, calibration) = match scenario.gripper.marks_from {
+            MarksSource::Scenario => (marks, None),
+            MarksSource::Calibration => {
+                let mut plain = scenario.clone();
+                plain.gripper.marks_from = MarksSource::Scenario;
+                let options = CalibrationOptions {
+                    stations: scenario.gripper.calibration_stations,
+                    seed: scenario.camera.seed,
+                    pixel_noise_px: scenario.camera.noise_px,
+                    ..CalibrationOptions::default()
+                };
+                let cal = calibration::run(&plain, &options)
+                    .map_err(|e| SimError::Infeasible(format!("hand-eye calibration: {e}")))?;
+                let summary = CalibrationSummary {
+                    stations: cal.stations.len(),
+                    marks_rms_error_mm: cal.errors.marks_rms_m * 1e3,
+                    marks_max_error_mm: cal.errors.marks_m.iter().fold(0.0f64, |a, &b| a.max(b)) * 1e3,
+                    base_T_camera_error_deg: cal.errors.base_T_camera_rad.to_degrees(),
+                    base_T_camera_error_mm: cal.errors.base_T_camera_m * 1e3,
+                    reprojection_rms_px: cal.reprojection_rms_px,
+                };
+                (cal.marks_in_gripper, Some(summary))
+            }
+        };
+        let base_T_object = scenario.object.base_T_object(&object);
+        let k_guess = scenario.camera.controller_intrinsics();
+        let cell = Cell {
+            arm: &model_arm,
+            base_T_object: &base_T_object,
+            base_T_camera: &base_T_camera,
+            intrinsics: &k_guess,
+        };
+        let (object_T_grasp, planned_grasp) = grasp::grasp(scenario, &object, &cell)?;
+        let base_T_grasp = base_T_object * object_T_grasp;
         let base_T_pregrasp =
             base_T_grasp * Pose::translation(0.0, 0.0, -scenario.grasp.pre_grasp_distance_m);
         Ok(Self {
@@ -69,18 +136,24 @@ impl World {
             camera_T_base: base_T_camera.inverse(),
             base_T_camera,
             k_true: scenario.camera.intrinsics.intrinsics(),
-            k_guess: scenario.camera.controller_intrinsics(),
+            k_guess,
+            collider: ObjectCollider::new(&object, &base_T_object),
+            object,
             base_T_object,
             base_T_grasp,
+            object_T_grasp,
+            planned_grasp,
             base_T_pregrasp,
-            marks: scenario.gripper.marks().map_err(SimError::BadScenario)?,
+            marks,
+            controller_marks,
+            calibration,
             scenario: scenario.clone(),
         })
     }
 
-    /// The deepest penetration of a finger or the palm into the object or the table (m), fingers open by
-    /// `opening` (m).
-    pub fn penetration(&self, base_T_gripper: &Pose, opening: f64) -> f64 {
+    /// The two fingers and the palm as boxes in W, fingers open by `opening` (m): `[+y finger, −y finger,
+    /// palm]`.
+    pub fn gripper_boxes(&self, base_T_gripper: &Pose, opening: f64) -> [Obb; 3] {
         let g = &self.scenario.gripper;
         let [ft, fw, fl] = g.finger_m;
         let zc = g.fingertip_m - fl / 2.0;
@@ -93,10 +166,16 @@ impl World {
             Vec3::new(0.0, 0.0, g.fingertip_m - fl - pz / 2.0),
             Vec3::new(px / 2.0, py / 2.0, pz / 2.0),
         );
-        let s = self.scenario.object.size_m;
-        let object =
-            Obb::new(&self.base_T_object, Vec3::zeros(), Vec3::new(s[0] / 2.0, s[1] / 2.0, s[2] / 2.0));
-        [left, right, palm].iter().map(|b| b.penetration(&object).max(b.below_table())).fold(0.0, f64::max)
+        [left, right, palm]
+    }
+
+    /// The deepest penetration of a finger or the palm into the object or the table (m), fingers open by
+    /// `opening` (m).
+    pub fn penetration(&self, base_T_gripper: &Pose, opening: f64) -> f64 {
+        self.gripper_boxes(base_T_gripper, opening)
+            .iter()
+            .map(|b| self.collider.penetration(b).max(b.below_table()))
+            .fold(0.0, f64::max)
     }
 
     /// The marks' true pixels at a gripper pose in W.
@@ -178,30 +257,46 @@ impl World {
         Ok(q)
     }
 
-    /// Closes the fingers (coupled, symmetric) at `base_T_gripper` until the first pad touches the object,
-    /// checking every millimetre of the stroke; returns the number of new collisions (`in_collision` carries
-    /// the contact state across calls), or the stop reason when the object is wider than the opening.
-    pub fn close_fingers(&self, base_T_gripper: &Pose, in_collision: &mut bool) -> Result<u32, &'static str> {
-        let sc = &self.scenario;
-        let gripper_T_object = base_T_gripper.inverse() * self.base_T_object;
-        let y = gripper_T_object.rotation.inverse() * Vec3::y();
-        let s = sc.object.size_m;
-        let half = (0..3).map(|i| s[i] / 2.0 * y[i].abs()).sum::<f64>();
-        let c = gripper_T_object.translation.vector.y;
-        let width = 2.0 * (c + half).abs().max((c - half).abs());
-        if width >= sc.gripper.opening_m {
+    /// Closes the fingers (coupled, symmetric) at `base_T_gripper` until the first finger touches the object:
+    /// 1 mm steps, then bisection to 10 µm. Returns the opening at contact (m) and the number of new collisions
+    /// on the way (`in_collision` carries the contact state across calls), or the stop reason: the object
+    /// already touched with the jaws fully open (`object_wider_than_opening`), or nothing between the jaws
+    /// (`nothing_between_fingers`).
+    pub fn close_fingers(
+        &self,
+        base_T_gripper: &Pose,
+        in_collision: &mut bool,
+    ) -> Result<(f64, u32), &'static str> {
+        let opening = self.scenario.gripper.opening_m;
+        let touch = |w: f64| {
+            let [l, r, _] = self.gripper_boxes(base_T_gripper, w);
+            self.collider.penetration(&l).max(self.collider.penetration(&r)) > 0.0
+        };
+        if touch(opening) {
             return Err("object_wider_than_opening");
         }
         let mut collisions = 0;
-        let mut w = sc.gripper.opening_m;
-        while w > width {
-            w = (w - 1e-3).max(width);
-            let colliding = self.penetration(base_T_gripper, w) > CONTACT_TOLERANCE_M;
+        let (mut open, mut w) = (opening, opening);
+        loop {
+            if w <= 0.0 {
+                return Err("nothing_between_fingers");
+            }
+            w = (w - 1e-3).max(0.0);
+            // Palm (or a finger's back) entering the object or the table on the way is a collision.
+            let colliding = self.penetration(base_T_gripper, w) > CONTACT_TOLERANCE_M && !touch(w);
             if colliding && !*in_collision {
                 collisions += 1;
             }
             *in_collision = colliding;
+            if touch(w) {
+                break;
+            }
+            open = w;
         }
-        Ok(collisions)
+        while open - w > 1e-5 {
+            let mid = 0.5 * (open + w);
+            if touch(mid) { w = mid } else { open = mid }
+        }
+        Ok((open, collisions))
     }
 }

@@ -1,18 +1,24 @@
 //! Localization rate on rendered scenes: each built-in polyhedron in N random poses (default 50), 12 clutter
 //! shapes, noise sigma 3, camera guess off by 10% in focal length and 10 deg / 5 cm in pose.
 //! `cargo run -p servograsp-vision --example locate_rate -- 50`
+//!
+//! **Correct**: at least 6 correspondences (vertex matches plus model edges with a matched segment), every
+//! vertex match within 2 px of its vertex's true image and both ends of every matched segment within 2 px of
+//! its edge's true image line. **Wrong**: any other success. s* error: every model vertex (hidden ones too)
+//! through the returned `camera_matrix` against its true image.
+//!
+//! Environment: `CROSS=1` looks for every model in the scenes of the other objects instead (every success is
+//! wrong); `LOCATE_ONLY=name` one object; `LOCATE_DEBUG=1` prints every failure and wrong result.
 
+#[path = "../tests/support/locate_scene.rs"]
+#[allow(missing_docs)]
+mod locate_scene;
 #[path = "../tests/support/scene.rs"]
 #[allow(missing_docs)]
 mod scene;
 
-use geometry::camera::Intrinsics;
-use geometry::polyhedron::{BUILTIN_NAMES, Polyhedron};
-use geometry::se3::pose_from_parts;
-use geometry::{Point2, Pose, Vec3};
-use rand::{RngExt, SeedableRng};
-use rand_chacha::ChaCha8Rng;
-use scene::{SceneOptions, Solid};
+use geometry::Point2;
+use geometry::polyhedron::BUILTIN_NAMES;
 use vision::locate::{LocateParams, locate};
 use vision::segments::GrayView;
 
@@ -23,62 +29,49 @@ fn cpu_ms() -> f64 {
     ts.tv_sec as f64 * 1e3 + ts.tv_nsec as f64 * 1e-6
 }
 
-/// A random unit vector.
-fn unit(rng: &mut ChaCha8Rng) -> Vec3 {
-    loop {
-        let v =
-            Vec3::new(rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0));
-        let n = v.norm();
-        if n > 0.1 && n <= 1.0 {
-            return v / n;
-        }
-    }
-}
-
 fn main() {
     let n: u64 = std::env::args().nth(1).and_then(|a| a.parse().ok()).unwrap_or(50);
-    let k_true = Intrinsics::centred(scene::F, scene::W as u32, scene::H as u32);
-    let k_guess = Intrinsics::centred(scene::F * 1.1, scene::W as u32, scene::H as u32);
+    let only = std::env::var("LOCATE_ONLY").ok();
+    if std::env::var("CROSS").is_ok() {
+        cross(n);
+        return;
+    }
     println!(
-        "| object | scenes | correct | wrong returned as success | of which M off > 5 px | failed (typed) | s* median err px | ms CPU median | ms CPU p90 |"
+        "| object | scenes | correct | wrong returned as success | of which M off > 2 px | failed (typed) | vertex matches median | s* median err px | s* p90 err px | ms CPU median | ms CPU p90 |"
     );
-    println!("|---|---|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|");
     for name in BUILTIN_NAMES {
-        let model = Polyhedron::builtin(name).unwrap();
-        let c = model.centre_of_mass();
-        // Centre the model on the origin for the scene renderer (its random poses turn about the origin).
-        let shift = Pose::translation(-c.x, -c.y, -c.z);
-        let solid = Solid {
-            vertices: model.vertices().iter().map(|p| [p.x - c.x, p.y - c.y, p.z - c.z]).collect(),
-            faces: model.faces().to_vec(),
-            convex: model.is_convex(),
-        };
+        if only.as_deref().is_some_and(|o| o != name) {
+            continue;
+        }
         let (mut correct, mut wrong, mut failed, mut wrong_far) = (0, 0, 0, 0);
-        let (mut errs, mut times) = (Vec::new(), Vec::new());
+        let (mut errs, mut times, mut n_vertex) = (Vec::new(), Vec::new(), Vec::new());
+        let mut grads: Vec<f64> = Vec::new();
         for seed in 0..n {
-            let sc = scene::render(&solid, 9000 + seed, SceneOptions { noise_sigma: 3.0, clutter: 12 });
-            let r = nalgebra::Matrix3::from_fn(|i, j| sc.rotation[i][j]);
-            let t = Vec3::new(sc.translation[0], sc.translation[1], sc.translation[2]);
-            let truth = pose_from_parts(&r, &t) * shift;
-            let mut rng = ChaCha8Rng::seed_from_u64(seed * 7 + 1);
-            let dr = nalgebra::UnitQuaternion::from_scaled_axis(unit(&mut rng) * 10f64.to_radians());
-            let guess = Pose::from_parts(
-                nalgebra::Translation3::from(truth.translation.vector + unit(&mut rng) * 0.05),
-                dr * truth.rotation,
-            );
+            let case = locate_scene::case(name, seed);
+            let (model, sc, guess, k_guess) = (&case.model, &case.scene, case.guess, case.k_guess);
             let img = GrayView::new(scene::W, scene::H, &sc.pixels).unwrap();
             let t0 = cpu_ms();
-            let res = locate(&img, &model, &k_guess, &guess, &LocateParams::default());
+            let params = LocateParams::default();
+            let res = locate(&img, model, &k_guess, &guess, &params);
             times.push(cpu_ms() - t0);
-            let proj = |p: &geometry::Point3| {
-                let q = truth * p;
-                k_true.denormalize(q.x / q.z, q.y / q.z)
-            };
+            let proj = |p: &geometry::Point3| case.project(p);
             match res {
                 Ok(l) => {
                     let loc = &l.localization;
-                    let ok = loc.matches.len() >= 6
-                        && loc.matches.iter().all(|(i, p)| (proj(&model.vertices()[*i]) - p).norm() < 2.0);
+                    // A line match is right when both segment ends are within 2 px of the edge's true image line.
+                    let line_ok = |lm: &vision::matching::LineMatch| {
+                        let s = &l.segments[lm.segment];
+                        let (a, b) =
+                            (proj(&model.vertices()[lm.edge[0]]), proj(&model.vertices()[lm.edge[1]]));
+                        let d = (b - a).normalize();
+                        let dist = |p: &Point2| ((p.x - a.x) * d.y - (p.y - a.y) * d.x).abs();
+                        dist(&s.p0) < 2.0 && dist(&s.p1) < 2.0
+                    };
+                    let ok = loc.correspondences() >= 6
+                        && loc.matches.iter().all(|(i, p)| (proj(&model.vertices()[*i]) - p).norm() < 2.0)
+                        && loc.line_matches.iter().all(line_ok);
+                    n_vertex.push(loc.matches.len() as f64);
                     // s*: the goal image of all model vertices through M against their true projection.
                     let m = loc.alignment.camera_matrix;
                     let mut worst = 0.0f64;
@@ -88,27 +81,88 @@ fn main() {
                         worst = worst.max(e);
                         errs.push(e);
                     }
+                    if std::env::var("LOCATE_DEBUG").is_ok() && !ok {
+                        let e: Vec<String> = loc
+                            .matches
+                            .iter()
+                            .map(|(i, p)| format!("{i}:{:.2}", (proj(&model.vertices()[*i]) - p).norm()))
+                            .collect();
+                        eprintln!(
+                            "{name} seed {seed}: WRONG worst M {worst:.2} support {:.2} rms {:.2} lines {} {e:?}",
+                            loc.edge_support,
+                            loc.inlier_rms_px,
+                            loc.line_matches.iter().filter(|x| !line_ok(x)).count()
+                        );
+                    }
+                    if ok {
+                        grads.push(loc.gradient_support.unwrap_or(f64::NAN));
+                    }
                     if ok {
                         correct += 1;
                     } else {
                         wrong += 1;
-                        if worst > 5.0 {
+                        if worst > 2.0 {
                             wrong_far += 1;
                         }
                     }
                 }
-                Err(_) => failed += 1,
+                Err(e) => {
+                    if std::env::var("LOCATE_DEBUG").is_ok() {
+                        eprintln!("{name} seed {seed}: FAIL {e}");
+                    }
+                    failed += 1
+                }
             }
         }
         errs.sort_by(|a, b| a.total_cmp(b));
+        grads.sort_by(|a, b| a.total_cmp(b));
+        if std::env::var("LOCATE_DEBUG").is_ok() {
+            eprintln!("{name}: gradient support of correct ones, lowest: {:?}", &grads[..grads.len().min(5)]);
+        }
+        n_vertex.sort_by(|a, b| a.total_cmp(b));
         times.sort_by(|a, b| a.total_cmp(b));
         let med = |x: &[f64]| if x.is_empty() { f64::NAN } else { x[x.len() / 2] };
         let p90 = times[(times.len() * 9 / 10).min(times.len() - 1)];
         println!(
-            "| {name} | {n} | {correct} | {wrong} | {wrong_far} | {failed} | {:.2} | {:.1} | {:.1} |",
+            "| {name} | {n} | {correct} | {wrong} | {wrong_far} | {failed} | {} | {:.2} | {:.2} | {:.1} | {:.1} |",
+            med(&n_vertex),
             med(&errs),
+            if errs.is_empty() { f64::NAN } else { errs[(errs.len() * 9 / 10).min(errs.len() - 1)] },
             med(&times),
             p90
         );
+    }
+}
+
+/// Every built-in model looked for in the scenes of every other built-in: each success is a wrong
+/// localization (`CROSS=1`).
+fn cross(n: u64) {
+    println!("| model | scenes of the other objects | returned as success (all wrong) |");
+    println!("|---|---|---|");
+    for name in BUILTIN_NAMES {
+        let model = geometry::polyhedron::Polyhedron::builtin(name).unwrap();
+        let (mut tried, mut wrong) = (0, 0);
+        for other in BUILTIN_NAMES.iter().filter(|o| **o != name) {
+            for seed in 0..n {
+                let case = locate_scene::case(other, seed);
+                let img = GrayView::new(scene::W, scene::H, &case.scene.pixels).unwrap();
+                // The guess: the other object's guessed pose (where the object is) for this model.
+                let res = locate(&img, &model, &case.k_guess, &case.guess, &LocateParams::default());
+                tried += 1;
+                if let Ok(l) = res {
+                    wrong += 1;
+                    if std::env::var("LOCATE_DEBUG").is_ok() {
+                        eprintln!(
+                            "{name} in {other} {seed}: gradient {:?} support {:.2} {} matches {} lines",
+                            l.localization.gradient_support,
+                            l.localization.edge_support,
+                            l.localization.matches.len(),
+                            l.localization.line_matches.len()
+                        );
+                    }
+                }
+            }
+        }
+        println!("| {name} | {tried} | {wrong} |");
     }
 }

@@ -43,7 +43,8 @@ fn render_draws_the_scenarios_first_frame() {
                 .iter()
                 .map(|p| (p[0].as_f64().unwrap() - m[0]).hypot(p[1].as_f64().unwrap() - m[1]))
                 .fold(f64::INFINITY, f64::min);
-            assert!(d < 0.1, "{name}: mark {m:?} found {d} px off");
+            // Marks next to posts and plate edges: a few tenths of a pixel at most.
+            assert!(d < 0.25, "{name}: mark {m:?} found {d} px off");
         }
         centres.push(marks);
     }

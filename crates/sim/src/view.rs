@@ -97,8 +97,8 @@ fn gripper_parts(world: &World) -> Vec<Mesh> {
     let r = world.scenario.camera.mark_radius_m;
     let (mut lo, mut hi) = (Vec3::new(-px / 2.0, -py / 2.0, 0.0), Vec3::new(px / 2.0, py / 2.0, 0.0));
     for b in &behind {
-        lo = lo.inf(&Vec3::new(b.x - 1.5 * r, b.y - 1.5 * r, 0.0));
-        hi = hi.sup(&Vec3::new(b.x + 1.5 * r, b.y + 1.5 * r, 0.0));
+        lo = lo.inf(&Vec3::new(b.x - 3.0 * r, b.y - 3.0 * r, 0.0));
+        hi = hi.sup(&Vec3::new(b.x + 3.0 * r, b.y + 3.0 * r, 0.0));
     }
     let c = (lo + hi) / 2.0;
     parts.push(part(

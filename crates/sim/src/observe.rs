@@ -18,6 +18,11 @@ use vision::marks::{Blob, Detector, MarkConfig, MarkError, Tracker, label_marks_
 /// are implausible.
 pub const LABEL_MAX_ANGLE_RAD: f64 = 0.6;
 
+/// The noise the servo expects on tracked marks (px per coordinate) when `servo.noise_px` is 0: the
+/// tracker's centroid error is 0.01–0.03 px at image noise σ 3–5 (docs/marks.md), with a margin for the
+/// bias next to posts and plate edges. (`camera.noise_px` is the analytic noise of ideal observations.)
+pub const RENDERED_MARK_NOISE_PX: f64 = 0.05;
+
 /// Why the marks could not be observed.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum ObserveError {

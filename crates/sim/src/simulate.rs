@@ -102,7 +102,8 @@ pub fn run_with(
         config.mode = m;
     }
     if config.noise_px == 0.0 {
-        config.noise_px = sc.camera.noise_px;
+        // The noise the servo expects on its marks: the analytic noise, or the tracker's centroid noise.
+        config.noise_px = if rendered { crate::observe::RENDERED_MARK_NOISE_PX } else { sc.camera.noise_px };
     }
     let dt = config.period_s;
     let seed = world.scenario.arm.seed_joints_deg.map(f64::to_radians);

@@ -74,6 +74,10 @@ pub fn index_html(scenario: &Scenario, outcome: &Outcome, files: &[String]) -> S
             "The camera's first view: the marks (circles), the goal marks of the pre-grasp (x) and the grasp (squares)",
         ),
         ("view_last", "The camera's last view, with the marks' image paths"),
+        (
+            "localization",
+            "The object localized in one image: segments, junctions and the matched wire frame (paper's Figure 3)",
+        ),
         ("error", "RMS image error per iteration (log scale)"),
         ("twist", "Velocity screw applied to the arm (gripper frame)"),
         ("joints", "Joint angles"),

@@ -108,7 +108,23 @@ pub fn write_views(dir: &Path, scenario: &Scenario, outcome: &Outcome) -> Result
         format!("last view ({} iterations, {})", outcome.report.iterations, outcome.report.stop_reason);
     let (buf, w, h) = overlay_view(&world, outcome, &last_pose, &last_marks, outcome.trace.len(), &title)?;
     save_png(&dir.join("view_last.png"), &buf, w, h)?;
-    Ok(vec!["view_first.png".into(), "view_last.png".into()])
+    let mut files = vec!["view_first.png".to_string(), "view_last.png".to_string()];
+    if let Some(name) = write_localization(dir, outcome)? {
+        files.push(name);
+    }
+    Ok(files)
+}
+
+/// Writes `localization.png` (the paper's Figure 3: segments, junctions and the matched model over the
+/// frame the object was localized in) when the run localized its object; returns the file name.
+pub fn write_localization(dir: &Path, outcome: &Outcome) -> Result<Option<String>, ReportError> {
+    let Some(l) = &outcome.localization else { return Ok(None) };
+    let view = vision::segments::GrayView::new(l.image.width(), l.image.height(), l.image.data())
+        .map_err(|e| ReportError::draw("localization overlay", e))?;
+    let rgb = vision::locate::overlay(&view, &l.located).map_err(|e| ReportError::draw("localization overlay", e))?;
+    let path = dir.join("localization.png");
+    rgb.save(&path).map_err(|e| ReportError::write(&path, e))?;
+    Ok(Some("localization.png".into()))
 }
 
 #[cfg(test)]

@@ -4,7 +4,16 @@
 //! or the projective alignment `s* = M·P·D·B_j` of the object's points.
 
 use crate::scenario::GoalSource;
+use crate::observe::frame_seed;
+use crate::render::{RenderOptions, Renderer};
+use crate::view;
 use crate::world::{SimError, World};
+use geometry::{Pose, Vec3};
+use nalgebra::{Translation3, UnitQuaternion};
+use rand::{RngExt, SeedableRng};
+use vision::GrayImage;
+use vision::locate::{LocateParams, Located, locate};
+use vision::segments::GrayView;
 use estimation::alignment::{AlignInput, AlignOptions, align};
 use geometry::{Intrinsics, Point2, Point3};
 use rand_chacha::ChaCha8Rng;
@@ -23,6 +32,21 @@ pub struct Goals {
     pub intrinsics: Intrinsics,
     /// Time spent estimating the goal poses (s).
     pub pose_seconds: f64,
+    /// The localization behind `s*` (`goal_source = "localization"`).
+    pub localization: Option<ObjectLocalization>,
+}
+
+/// The object localized in the first rendered frame.
+#[derive(Debug, Clone)]
+pub struct ObjectLocalization {
+    /// The frame (true camera, the gripper out of sight).
+    pub image: GrayImage,
+    /// What `vision::locate` found.
+    pub located: Located,
+    /// The camera guess it started from (`camera_T_object`).
+    pub camera_T_object_guess: Pose,
+    /// Time of the localization (s).
+    pub seconds: f64,
 }
 
 /// Adds Gaussian noise of standard deviation `sigma` to each coordinate (nothing when `sigma` is 0).
@@ -40,6 +64,7 @@ impl Goals {
         let sc = &world.scenario;
         let targets = [world.base_T_pregrasp, world.base_T_grasp];
         let mut intrinsics = world.k_guess;
+        let mut localization = None;
         let mut exact = [[Point2::origin(); 4]; 2];
         for (i, target) in targets.iter().enumerate() {
             exact[i] = world
@@ -53,6 +78,16 @@ impl Goals {
                     *s = add_noise(s, sc.grasp.goal_noise_px, rng)?;
                 }
                 out
+            }
+            GoalSource::Localization => {
+                let (images, k, loc) = localized_goals(world)?;
+                if sc.camera.guess.is_none()
+                    && let Some(k) = k
+                {
+                    intrinsics = k;
+                }
+                localization = Some(loc);
+                images
             }
             GoalSource::Alignment => {
                 let (images, k) = aligned_goals(world, rng)?;
@@ -73,7 +108,7 @@ impl Goals {
             Ok(Goal { image, camera_T_gripper: pose })
         };
         let goals = [goal(images[0])?, goal(images[1])?];
-        Ok(Self { goals, exact, intrinsics, pose_seconds })
+        Ok(Self { goals, exact, intrinsics, pose_seconds, localization })
     }
 }
 
@@ -116,4 +151,59 @@ fn aligned_goals(
         }
     }
     Ok((out, k))
+}
+
+/// The rough camera guess of the localization: the true `camera_T_object` turned by
+/// `localization_guess_rotation_deg` about a random axis through the object's origin and shifted by
+/// `localization_guess_translation_m` in a random direction (drawn from the camera's seed).
+pub fn camera_guess(world: &World) -> Pose {
+    let sc = &world.scenario;
+    let mut rng = ChaCha8Rng::seed_from_u64(sc.camera.seed ^ 0x6c6f_6361_6c69_7a65);
+    let mut unit = || loop {
+        let v = Vec3::new(rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0));
+        if v.norm() > 0.1 && v.norm() <= 1.0 {
+            break v.normalize();
+        }
+    };
+    let axis = unit();
+    let shift = unit() * sc.grasp.localization_guess_translation_m;
+    let turn = UnitQuaternion::from_scaled_axis(axis * sc.grasp.localization_guess_rotation_deg.to_radians());
+    let camera_T_object = world.camera_T_base * world.base_T_object;
+    Pose::from_parts(Translation3::from(camera_T_object.translation.vector + shift), camera_T_object.rotation * turn)
+}
+
+/// `s*` of the pre-grasp and the grasp from the object localized in a frame taken before the arm enters the
+/// view (the gripper parked out of sight, as a cell takes its reference image), the intrinsics of the fitted
+/// `M`, and the localization.
+fn localized_goals(
+    world: &World,
+) -> Result<([[Point2; 4]; 2], Option<Intrinsics>, ObjectLocalization), SimError> {
+    let sc = &world.scenario;
+    let t0 = Instant::now();
+    // The arm parked: the gripper 5 m under the table, out of sight.
+    let parked = Pose::translation(0.0, 0.0, -5.0);
+    let options = RenderOptions {
+        noise_sigma: sc.camera.image_noise as f32,
+        seed: frame_seed(sc.camera.seed, 0),
+        ..Default::default()
+    };
+    let image = Renderer::new()
+        .render_gray(&view::scene(world, &parked), &options)
+        .map_err(|e| SimError::Infeasible(format!("localization: cannot render the first frame: {e}")))?;
+    let gray = GrayView::new(image.width(), image.height(), image.data())
+        .map_err(|e| SimError::Infeasible(format!("localization: {e}")))?;
+    let guess = camera_guess(world);
+    let located = locate(&gray, &world.object, &world.k_guess, &guess, &LocateParams::default())
+        .map_err(|e| SimError::Infeasible(format!("localization failed: {e}")))?;
+    let loc = &located.localization;
+    let mut out = [[Point2::origin(); 4]; 2];
+    for (i, target) in [world.base_T_pregrasp, world.base_T_grasp].iter().enumerate() {
+        let s = loc
+            .goal_image(&(world.base_T_object.inverse() * target), &world.controller_marks)
+            .ok_or_else(|| SimError::Infeasible("localization: a goal mark is behind the camera".into()))?;
+        out[i] = std::array::from_fn(|j| s[j]);
+    }
+    let k = loc.alignment.intrinsics;
+    let seconds = t0.elapsed().as_secs_f64();
+    Ok((out, k, ObjectLocalization { image, located, camera_T_object_guess: guess, seconds }))
 }

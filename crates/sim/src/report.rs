@@ -72,6 +72,30 @@ pub struct Report {
     /// The simulated hand-eye calibration behind the controller's marks (`run --calibrate`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub calibration: Option<crate::world::CalibrationSummary>,
+    /// The object localization behind `s*` (`grasp.goal_source = "localization"`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub localization: Option<LocalizationReport>,
+}
+
+/// What the localization of the object in the first frame found.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct LocalizationReport {
+    /// Model vertices matched to image junctions.
+    pub vertex_matches: usize,
+    /// Model edges matched to image segments.
+    pub line_matches: usize,
+    /// RMS of the matched junctions against their images through `M` (px).
+    pub inlier_rms_px: f64,
+    /// RMS distance of the matched segments' ends to their edges' images through `M` (px).
+    pub line_rms_px: f64,
+    /// Share of the visible wire frame on image edges.
+    pub gradient_support: Option<f64>,
+    /// Rotation error of the camera guess the localization started from (deg).
+    pub guess_error_deg: f64,
+    /// Translation error of that guess (mm).
+    pub guess_error_mm: f64,
+    /// Time of the localization, rendering included (ms).
+    pub ms: f64,
 }
 
 /// The grasp of a run.

@@ -379,8 +379,14 @@ pub struct GraspSpec {
     /// Where `s*` comes from: `"truth"` (the marks at the grasp through the true camera, plus
     /// `goal_noise_px`) or `"alignment"` (`estimation::alignment::align` from the object's points seen with
     /// `object_point_noise_px`; the controller's intrinsics are then the K it recovers, unless
-    /// `camera.guess` is given).
+    /// `camera.guess` is given) or `"localization"` (the object localized in the first rendered frame,
+    /// `s* = M·D·B_j`; the controller's intrinsics are the K of `M`, unless `camera.guess` is given).
     pub goal_source: GoalSource,
+    /// Localization: the rough camera guess is the true `camera_T_object` turned by this angle about a random
+    /// axis (deg)...
+    pub localization_guess_rotation_deg: f64,
+    /// ...and shifted by this distance in a random direction (m).
+    pub localization_guess_translation_m: f64,
     /// Alignment: how many object points are seen (6 to 20, fewer if the object has fewer: the first of
     /// [`ObjectSpec::points`]).
     pub object_points: usize,
@@ -417,6 +423,9 @@ pub enum GoalSource {
     /// The true projection (plus `goal_noise_px`).
     #[default]
     Truth,
+    /// The object localized in the first rendered frame (`vision::locate`): `s* = M·D·B_j` with the
+    /// camera matrix `M` fitted to the matched model vertices and edges.
+    Localization,
     /// The projective alignment of the object's points.
     Alignment,
 }
@@ -431,6 +440,8 @@ impl Default for GraspSpec {
             pre_grasp_distance_m: 0.1,
             goal_noise_px: 0.0,
             goal_source: GoalSource::Truth,
+            localization_guess_rotation_deg: 10.0,
+            localization_guess_translation_m: 0.05,
             object_points: 20,
             object_point_noise_px: 0.5,
         }
@@ -640,6 +651,8 @@ impl Scenario {
             return Err(format!("grasp.friction: must be a positive number, got {}", self.grasp.friction));
         }
         fin("grasp.object_point_noise_px", self.grasp.object_point_noise_px, 0.0)?;
+        fin("grasp.localization_guess_rotation_deg", self.grasp.localization_guess_rotation_deg, 0.0)?;
+        fin("grasp.localization_guess_translation_m", self.grasp.localization_guess_translation_m, 0.0)?;
         self.servo.validate().map_err(|k| format!("servo.{k}: invalid value"))?;
         Ok(())
     }

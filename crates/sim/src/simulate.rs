@@ -13,7 +13,7 @@
 
 use crate::goal::Goals;
 use crate::observe::{RenderedCamera, median};
-use crate::report::{GraspError, GraspHold, GraspReport, Report, Timings, TraceRow};
+use crate::report::{GraspError, GraspHold, GraspReport, LocalizationReport, Report, Timings, TraceRow};
 use crate::scenario::Scenario;
 use crate::scenario::{Observations, TrackerKind};
 pub use crate::world::{CONTACT_TOLERANCE_M, SimError, World};
@@ -41,6 +41,8 @@ pub struct Outcome {
     pub initial_error_px: f64,
     /// The Jacobian mode used.
     pub mode: JacobianMode,
+    /// The object localization behind `s*` (`grasp.goal_source = "localization"`), for the overlay.
+    pub localization: Option<crate::goal::ObjectLocalization>,
 }
 
 fn rms(a: &[Point2; 4], b: &[Point2; 4]) -> f64 {
@@ -132,6 +134,7 @@ pub fn run_with(
     let mut t_init = goals.pose_seconds;
     let k_guess = goals.intrinsics;
     let exact_goals = goals.exact;
+    let localization = goals.localization;
     let goals = goals.goals;
 
     let mut tracker = match sc.pose_tracker {
@@ -412,6 +415,20 @@ pub fn run_with(
             reached: reached.as_ref().map(GraspHold::from),
         },
         calibration: world.calibration,
+        localization: localization.as_ref().map(|l| {
+            let loc = &l.located.localization;
+            let (rot, trans) = se3::distance(&l.camera_T_object_guess, &(world.camera_T_base * world.base_T_object));
+            LocalizationReport {
+                vertex_matches: loc.matches.len(),
+                line_matches: loc.line_matches.len(),
+                inlier_rms_px: loc.inlier_rms_px,
+                line_rms_px: loc.line_rms_px,
+                gradient_support: loc.gradient_support,
+                guess_error_deg: rot.to_degrees(),
+                guess_error_mm: trans * 1e3,
+                ms: l.seconds * 1e3,
+            }
+        }),
     };
-    Ok(Outcome { report, trace, phase, initial_error_px, mode: config.mode })
+    Ok(Outcome { report, trace, phase, initial_error_px, mode: config.mode, localization })
 }

@@ -60,7 +60,7 @@ fn object_mesh(world: &World) -> Mesh {
             }
         }
     }
-    Mesh { world_T_mesh: world.base_T_object, faces, albedo: [0.7, 0.2, 0.2] }
+    Mesh { world_T_mesh: world.base_T_object, faces, albedo: [0.85, 0.75, 0.6] }
 }
 
 /// A box of full sizes `size` centred at `centre` (G), with its vertices baked into G.

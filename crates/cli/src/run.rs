@@ -112,6 +112,12 @@ pub fn run(args: RunArgs) -> Result<(), CliError> {
             r.max_mark_error_px
         );
     }
+    if let Some(l) = &r.localization {
+        println!(
+            "object localized in one image: {} vertex and {} edge matches, {:.2} px RMS, goal image off by {:.2} px ({:.0} ms)",
+            l.vertex_matches, l.line_matches, l.inlier_rms_px, r.goal_error_px, l.ms
+        );
+    }
     if let Some(c) = &r.calibration {
         println!(
             "hand-eye calibration ({} stations): marks off by {:.2} mm RMS ({:.2} mm worst); camera {:.3} deg, {:.2} mm",

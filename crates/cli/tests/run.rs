@@ -23,7 +23,13 @@ fn default_run_converges_and_writes_report_and_trace() {
     assert_eq!(report["stop_reason"], "converged");
     assert_eq!(report["collisions"], 0);
     assert!(report["final_image_error_px"].as_f64().unwrap() < 0.3);
-    assert!(report["grasp_error"]["translation_mm"].as_f64().unwrap() < 3.0);
+    // The goal image comes from the object localized in one image: the grasp error follows its error
+    // (mostly along the optical axis), a few millimetres here.
+    assert!(report["grasp_error"]["translation_mm"].as_f64().unwrap() < 10.0);
+    let loc = &report["localization"];
+    assert!(loc["vertex_matches"].as_u64().unwrap() + loc["line_matches"].as_u64().unwrap() >= 6);
+    assert!(report["goal_error_px"].as_f64().unwrap() < 1.5);
+    assert!(out_dir.join("localization.png").exists());
     for key in [
         "iterations",
         "final_measured_error_px",

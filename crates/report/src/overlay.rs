@@ -121,7 +121,8 @@ pub fn write_localization(dir: &Path, outcome: &Outcome) -> Result<Option<String
     let Some(l) = &outcome.localization else { return Ok(None) };
     let view = vision::segments::GrayView::new(l.image.width(), l.image.height(), l.image.data())
         .map_err(|e| ReportError::draw("localization overlay", e))?;
-    let rgb = vision::locate::overlay(&view, &l.located).map_err(|e| ReportError::draw("localization overlay", e))?;
+    let rgb = vision::locate::overlay(&view, &l.located)
+        .map_err(|e| ReportError::draw("localization overlay", e))?;
     let path = dir.join("localization.png");
     rgb.save(&path).map_err(|e| ReportError::write(&path, e))?;
     Ok(Some("localization.png".into()))

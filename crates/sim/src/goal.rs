@@ -3,23 +3,23 @@
 //! `s*` comes from the scenario's `grasp.goal_source`: the true projection of the marks (plus optional noise),
 //! or the projective alignment `s* = M·P·D·B_j` of the object's points.
 
-use crate::scenario::GoalSource;
 use crate::observe::frame_seed;
 use crate::render::{RenderOptions, Renderer};
+use crate::scenario::GoalSource;
 use crate::view;
 use crate::world::{SimError, World};
+use estimation::alignment::{AlignInput, AlignOptions, align};
+use geometry::{Intrinsics, Point2, Point3};
 use geometry::{Pose, Vec3};
 use nalgebra::{Translation3, UnitQuaternion};
 use rand::{RngExt, SeedableRng};
-use vision::GrayImage;
-use vision::locate::{LocateParams, Located, locate};
-use vision::segments::GrayView;
-use estimation::alignment::{AlignInput, AlignOptions, align};
-use geometry::{Intrinsics, Point2, Point3};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 use servo::{Goal, estimate_pose};
 use std::time::Instant;
+use vision::GrayImage;
+use vision::locate::{LocateParams, Located, locate};
+use vision::segments::GrayView;
 
 /// The goals of one grasp: pre-grasp (index 0) and grasp (index 1).
 #[derive(Debug, Clone)]
@@ -160,7 +160,8 @@ pub fn camera_guess(world: &World) -> Pose {
     let sc = &world.scenario;
     let mut rng = ChaCha8Rng::seed_from_u64(sc.camera.seed ^ 0x6c6f_6361_6c69_7a65);
     let mut unit = || loop {
-        let v = Vec3::new(rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0));
+        let v =
+            Vec3::new(rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0));
         if v.norm() > 0.1 && v.norm() <= 1.0 {
             break v.normalize();
         }
@@ -169,15 +170,21 @@ pub fn camera_guess(world: &World) -> Pose {
     let shift = unit() * sc.grasp.localization_guess_translation_m;
     let turn = UnitQuaternion::from_scaled_axis(axis * sc.grasp.localization_guess_rotation_deg.to_radians());
     let camera_T_object = world.camera_T_base * world.base_T_object;
-    Pose::from_parts(Translation3::from(camera_T_object.translation.vector + shift), camera_T_object.rotation * turn)
+    Pose::from_parts(
+        Translation3::from(camera_T_object.translation.vector + shift),
+        camera_T_object.rotation * turn,
+    )
 }
+
+/// The goal images of the pre-grasp and the grasp, the intrinsics of `M`, and the localization.
+type LocalizedGoals = ([[Point2; 4]; 2], Option<Intrinsics>, ObjectLocalization);
 
 /// `s*` of the pre-grasp and the grasp from the object localized in a frame taken before the arm enters the
 /// view (the gripper parked out of sight, as a cell takes its reference image), the intrinsics of the fitted
 /// `M`, and the localization.
 fn localized_goals(
     world: &World,
-) -> Result<([[Point2; 4]; 2], Option<Intrinsics>, ObjectLocalization), SimError> {
+) -> Result<LocalizedGoals, SimError> {
     let sc = &world.scenario;
     let t0 = Instant::now();
     // The arm parked: the gripper 5 m under the table, out of sight.

@@ -421,10 +421,10 @@ pub enum GraspSource {
 #[serde(rename_all = "kebab-case")]
 pub enum GoalSource {
     /// The true projection (plus `goal_noise_px`).
-    #[default]
     Truth,
     /// The object localized in the first rendered frame (`vision::locate`): `s* = M·D·B_j` with the
     /// camera matrix `M` fitted to the matched model vertices and edges.
+    #[default]
     Localization,
     /// The projective alignment of the object's points.
     Alignment,
@@ -439,7 +439,7 @@ impl Default for GraspSpec {
             rpy_deg: [180.0, 0.0, 0.0],
             pre_grasp_distance_m: 0.1,
             goal_noise_px: 0.0,
-            goal_source: GoalSource::Truth,
+            goal_source: GoalSource::Localization,
             localization_guess_rotation_deg: 10.0,
             localization_guess_translation_m: 0.05,
             object_points: 20,

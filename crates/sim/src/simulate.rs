@@ -417,7 +417,8 @@ pub fn run_with(
         calibration: world.calibration,
         localization: localization.as_ref().map(|l| {
             let loc = &l.located.localization;
-            let (rot, trans) = se3::distance(&l.camera_T_object_guess, &(world.camera_T_base * world.base_T_object));
+            let (rot, trans) =
+                se3::distance(&l.camera_T_object_guess, &(world.camera_T_base * world.base_T_object));
             LocalizationReport {
                 vertex_matches: loc.matches.len(),
                 line_matches: loc.line_matches.len(),

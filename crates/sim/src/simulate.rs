@@ -9,7 +9,8 @@
 //! estimate with that twist (`camera_T_gripper · exp(T dt)`) and feeds the tracker the marks predicted
 //! from it; the tracker predicts the missing mark from the visible ones and re-detects it over the whole
 //! image every 5th frame. When all 4 are back the servo resumes; after `camera.max_lost_frames` frames in a
-//! row with a mark missing the run stops with `marks_lost`.
+//! row with a mark missing the run stops with `marks_lost`, and at once with `mark_left_image` when the
+//! missing mark's predicted position is outside the image.
 
 use crate::goal::Goals;
 use crate::observe::{RenderedCamera, median};
@@ -220,6 +221,15 @@ pub fn run_with(
                     } else {
                         lost_run += 1;
                         frames_with_lost_mark += 1;
+                        // A missing mark predicted out of the image has left it: stop as the servo would.
+                        let left = predicted.as_ref().is_some_and(|p| {
+                            (0..4).any(|j| found[j].is_none() && k_guess.border_margin(&p[j]) < 0.0)
+                        });
+                        if left {
+                            stop_reason = "mark_left_image".into();
+                            converged = false;
+                            break 'phases;
+                        }
                         if lost_run > sc.camera.max_lost_frames {
                             stop_reason = "marks_lost".into();
                             converged = false;

@@ -421,6 +421,12 @@ impl<const N: usize> Servo<N> {
             }
             Err(_) => return stop(out, state, StopReason::PoseLost),
         };
+        // Kept a unit quaternion: the pose is the next frame's warm start, and a norm error fed back frame
+        // after frame scales the model, which a tracker absorbs in depth (a drift to a false retreat).
+        let pose = Pose::from_parts(
+            pose.translation,
+            nalgebra::UnitQuaternion::new_normalize(*pose.rotation.quaternion()),
+        );
         state.camera_T_gripper = pose;
         out.camera_T_gripper = pose;
         let mut min_depth = f64::INFINITY;

@@ -122,3 +122,49 @@ fn a_goal_farther_than_the_start_is_no_retreat() {
     assert_eq!(e.status, Status::Converged);
     assert!(e.final_px < 0.02, "{}", e.final_px);
 }
+
+#[test]
+fn a_static_gripper_keeps_its_tracked_depth_through_a_long_finishing_phase() {
+    // Batch trial 2 of `servograsp batch --jacobian planned --seed 1`: the true gripper stays at the goal,
+    // the marks carry 0.8 px of noise and the controller's focal length is 6.7% short. The tracked pose
+    // (fed back as each frame's warm start) used to drift in depth from 0.58 m to 0.90 m over ~400 frames
+    // — a quaternion norm error amplified frame after frame — until the retreat test stopped the servo.
+    let k_true = Intrinsics::centred(800.0, 640, 480);
+    let k_guess = Intrinsics::new(746.1, 746.1, 324.1, 239.7, 640, 480);
+    let m = marks();
+    let axis = nalgebra::Unit::new_normalize(geometry::Vec3::new(0.9, 0.3, -0.2));
+    for angle_deg in [120.0f64, 170.0] {
+        let truth = Pose::from_parts(
+            nalgebra::Translation3::new(0.03, -0.02, 0.6),
+            nalgebra::UnitQuaternion::from_axis_angle(&axis, angle_deg.to_radians()),
+        );
+        let clean = project_marks(&k_true, &truth, &m).unwrap();
+        let (goal_est, _) = estimate_pose(&k_guess, &m, &clean).unwrap();
+        let config = ServoConfig {
+            mode: JacobianMode::Current,
+            noise_px: 0.8,
+            finish_px: 1e-3,
+            max_iterations: 10_000,
+            ..Default::default()
+        };
+        let servo = Servo {
+            config,
+            marks: m,
+            intrinsics: k_guess,
+            goal: Goal { image: clean, camera_T_gripper: goal_est },
+        };
+        let depth = |p: &Pose| m.iter().map(|x| (p * x).z).sum::<f64>() / 4.0;
+        let reference = depth(&goal_est);
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let mut state = ServoState::new(goal_est);
+        let mut tracker = ParaperspectiveTracker::default();
+        for i in 0..1600 {
+            let s = clean.map(|p| Point2::new(p.x + 0.8 * gauss(&mut rng), p.y + 0.8 * gauss(&mut rng)));
+            let out = servo.step(&mut state, &s, &mut tracker);
+            assert_eq!(out.status, Status::Running, "{angle_deg} deg, step {i}");
+            let dz = depth(&state.camera_T_gripper) - reference;
+            assert!(dz.abs() < 0.03, "{angle_deg} deg, step {i}: tracked depth off by {dz:.3} m");
+        }
+        assert!(state.finish_steps > 1500, "{angle_deg} deg: {} finishing steps", state.finish_steps);
+    }
+}

@@ -20,15 +20,22 @@ pub(crate) struct RigidPose {
 }
 
 impl RigidPose {
-    /// The working form of a [`Pose`].
+    /// The working form of a [`Pose`]; its quaternion is renormalized first (a `UnitQuaternion` off unit
+    /// norm by `ε` gives a matrix that scales the model by about `1 + 2ε`, which the fit absorbs in depth).
     pub fn from_pose(pose: &Pose) -> Self {
-        Self { r: pose.rotation.to_rotation_matrix().into_inner(), t: pose.translation.vector }
+        let q = UnitQuaternion::new_normalize(*pose.rotation.quaternion());
+        Self { r: q.to_rotation_matrix().into_inner(), t: pose.translation.vector }
     }
 
-    /// The [`Pose`] of this transform (the rotation must be orthonormal to rounding).
+    /// The [`Pose`] of this transform (the rotation must be orthonormal to rounding), with a unit quaternion.
+    ///
+    /// nalgebra's `from_rotation_matrix` does not normalize its result: without the renormalization a tracking
+    /// loop that feeds each pose back as the next warm start amplified the norm error by up to ~9% per frame
+    /// (at rotations around 120°–180°), from rounding to 5e-2 in 400 frames, and the tracked depth of a static
+    /// object drifted by 0.3 m (servo retreats).
     pub fn to_pose(self) -> Pose {
         let q = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(self.r));
-        Pose::from_parts(Translation3::from(self.t), q)
+        Pose::from_parts(Translation3::from(self.t), UnitQuaternion::new_normalize(q.into_inner()))
     }
 
     /// The transform moved by the camera-frame perturbation `δ_c = (v, ω)`: `(exp([ω]×) R, exp([ω]×) t + v)`.

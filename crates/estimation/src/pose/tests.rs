@@ -576,3 +576,38 @@ fn nearly_coplanar_marks_noise_free_are_exact() {
         assert!(dr < 1e-9 && dt < 1e-9, "{dr} rad {dt} m");
     }
 }
+
+#[test]
+fn track_fed_its_own_output_keeps_a_unit_quaternion_and_the_depth() {
+    // A servo loop feeds each frame's tracked pose back as the next warm start. The solver works on a
+    // rotation matrix; converting it back to a quaternion without renormalizing let the quaternion's norm
+    // error grow by ~9% per frame (4e-16 to 5e-2 in 400 frames), and a non-unit quaternion's matrix scales
+    // the model, which the fit absorbs in the depth: a static gripper drifted from 0.58 m to 0.90 m.
+    let k = camera();
+    let k_guess = Intrinsics::new(746.0, 746.0, 324.0, 239.7, 640, 480);
+    let model = [
+        Point3::new(0.05, 0.04, -0.07),
+        Point3::new(-0.05, 0.04, -0.1),
+        Point3::new(-0.05, -0.04, -0.07),
+        Point3::new(0.04, -0.05, -0.12),
+    ];
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    for angle in [30.0, 120.0, 170.0, 178.0] {
+        let r = random_pose(&mut rng, 1e-9);
+        let axis = nalgebra::Unit::new_normalize(Vec3::new(0.3, -0.8, 0.5));
+        let truth =
+            Pose::from_parts(r.translation, UnitQuaternion::from_axis_angle(&axis, f64::to_radians(angle)));
+        let clean: [Point2; 4] = std::array::from_fn(|i| k.project(&(truth * model[i])).unwrap());
+        let mut pose = track(&k_guess, &model, &clean, &truth).unwrap().camera_T_model;
+        let reference = pose.translation.vector.z;
+        for frame in 0..1500 {
+            let image =
+                clean.map(|p| Point2::new(p.x + 0.8 * gaussian(&mut rng), p.y + 0.8 * gaussian(&mut rng)));
+            pose = track(&k_guess, &model, &image, &pose).unwrap().camera_T_model;
+            let norm_error = (pose.rotation.quaternion().norm() - 1.0).abs();
+            assert!(norm_error < 1e-12, "{angle} deg, frame {frame}: |q| − 1 = {norm_error:e}");
+            let dz = pose.translation.vector.z - reference;
+            assert!(dz.abs() < 0.05, "{angle} deg, frame {frame}: depth drifted by {dz} m");
+        }
+    }
+}

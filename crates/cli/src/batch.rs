@@ -11,7 +11,7 @@ use rayon::prelude::*;
 use report::batch::{BatchSummary, RunRecord};
 use servo::JacobianMode;
 use sim::batch::{Perturbation, draw_trial};
-use sim::scenario::{Observations, Scenario};
+use sim::scenario::{GraspSource, Observations, Scenario};
 use sim::simulate::SimError;
 use std::path::PathBuf;
 use std::time::Instant;
@@ -87,7 +87,13 @@ pub fn run(args: BatchArgs) -> Result<(), CliError> {
             let text = read_text(path)?;
             Scenario::from_toml(&text).map_err(|e| CliError::BadInput(format!("scenario `{path}`: {e}")))?
         }
-        None => Scenario::default(),
+        // The batch compares servo laws: its built-in base servos to the exact goal image (give a scenario
+        // with `grasp.goal_source = "localization"` to localize the object in every trial).
+        None => {
+            let mut s = Scenario::default();
+            s.grasp.goal_source = sim::scenario::GoalSource::Truth;
+            s
+        }
     };
     if let Some(o) = observations {
         base.camera.observations = o;
@@ -105,7 +111,16 @@ pub fn run(args: BatchArgs) -> Result<(), CliError> {
     }
     ranges.validate().map_err(|e| CliError::BadInput(format!("perturbation: {e}")))?;
     // An invalid base is bad input; catch it before spawning the workers.
-    sim::simulate::World::new(&base).map_err(|e| CliError::BadInput(format!("scenario: {e}")))?;
+    let world = sim::simulate::World::new(&base).map_err(|e| CliError::BadInput(format!("scenario: {e}")))?;
+    // Plan once per object shape, not per trial: every trial servos to the base's planned grasp D (object
+    // frame); draws where it is not reachable are redrawn.
+    if base.grasp.source == GraspSource::Planned {
+        let d = world.object_T_grasp;
+        let (r, p, y) = geometry::rotation::to_rpy(&d.rotation);
+        base.grasp.source = GraspSource::Fixed;
+        base.grasp.position_m = d.translation.vector.into();
+        base.grasp.rpy_deg = [r.to_degrees(), p.to_degrees(), y.to_degrees()];
+    }
     std::fs::create_dir_all(&args.out)
         .map_err(|e| CliError::BadInput(format!("cannot create `{}`: {e}", args.out.display())))?;
 

@@ -182,9 +182,7 @@ type LocalizedGoals = ([[Point2; 4]; 2], Option<Intrinsics>, ObjectLocalization)
 /// `s*` of the pre-grasp and the grasp from the object localized in a frame taken before the arm enters the
 /// view (the gripper parked out of sight, as a cell takes its reference image), the intrinsics of the fitted
 /// `M`, and the localization.
-fn localized_goals(
-    world: &World,
-) -> Result<LocalizedGoals, SimError> {
+fn localized_goals(world: &World) -> Result<LocalizedGoals, SimError> {
     let sc = &world.scenario;
     let t0 = Instant::now();
     // The arm parked: the gripper 5 m under the table, out of sight.

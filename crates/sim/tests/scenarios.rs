@@ -1,7 +1,7 @@
 //! The standard scenarios in `scenarios/`: they parse, and the default strategy converges on every one of
 //! them without collision, also with the approximate calibration and arm of the robustness target.
 
-use sim::scenario::Scenario;
+use sim::scenario::{GoalSource, Scenario};
 use sim::simulate::run;
 
 fn scenarios() -> Vec<(String, Scenario)> {
@@ -34,7 +34,13 @@ fn the_default_strategy_converges_on_every_standard_scenario() {
         assert!(r.converged, "{name}: {}", r.stop_reason);
         assert_eq!(r.collisions, 0, "{name}");
         assert!(r.final_image_error_px < 0.25, "{name}: {}", r.final_image_error_px);
-        assert!(r.grasp_error.translation_mm < 3.0, "{name}: {:?}", r.grasp_error);
+        if sc.grasp.goal_source == GoalSource::Localization {
+            // The goal image of a localized object: the grasp error follows its error.
+            assert!(r.goal_error_px < 1.5, "{name}: {}", r.goal_error_px);
+            assert!(r.grasp_error.translation_mm < 10.0, "{name}: {:?}", r.grasp_error);
+        } else {
+            assert!(r.grasp_error.translation_mm < 3.0, "{name}: {:?}", r.grasp_error);
+        }
     }
 }
 
@@ -56,6 +62,7 @@ fn noise_free_exact_goal_gives_a_sub_millimetre_grasp() {
     let mut sc = Scenario::default();
     sc.camera.observations = sim::scenario::Observations::Ideal;
     sc.camera.noise_px = 0.0;
+    sc.grasp.goal_source = GoalSource::Truth;
     let o = run(&sc, None).unwrap();
     assert!(o.report.converged);
     assert!(o.report.final_image_error_px < 0.01, "{}", o.report.final_image_error_px);

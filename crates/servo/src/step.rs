@@ -171,6 +171,12 @@ impl ServoConfig {
         if denom <= 0.0 { f64::INFINITY } else { (c + k - 1.0).powi(2) / denom }
     }
 
+    /// The same parameters without the averaging before stopping (`finish_px = 0`): for an intermediate goal
+    /// (a pre-grasp) that needs no sub-pixel accuracy, since the next phase's averaging sets the final pose.
+    pub fn without_finishing(&self) -> Self {
+        Self { finish_px: 0.0, ..*self }
+    }
+
     /// Checks that every parameter is finite and in range; the name of the first bad one.
     pub fn validate(&self) -> Result<(), &'static str> {
         let pos = |v: f64| v.is_finite() && v > 0.0;

@@ -76,7 +76,7 @@ fn goal() -> Pose {
 fn averaging_before_stopping_reaches_the_noise_floor_it_promises() {
     let start = goal() * se3::exp(&Vec6::new(0.03, -0.02, 0.04, 0.1, 0.05, -0.2));
     let config = ServoConfig { mode: JacobianMode::Current, noise_px: 0.5, ..Default::default() };
-    let plain = ServoConfig { finish_px: 0.0, ..config };
+    let plain = config.without_finishing();
     let (mut sum_avg, mut sum_plain) = (0.0, 0.0);
     for seed in 0..6 {
         let a = run(config, start, goal(), seed);

@@ -131,6 +131,7 @@ pub fn run(scenario: &Scenario, mode: Option<JacobianMode>) -> Result<Outcome, S
 
     'phases: for (pi, goal) in goals.iter().enumerate() {
         phase = pi as u8 + 1;
+        let config = if pi + 1 < goals.len() { config.without_finishing() } else { config };
         let servo = Servo { config, marks: world.controller_marks, intrinsics: k_guess, goal: *goal };
         loop {
             let base_T_g = world.true_arm.forward(&q);

@@ -21,7 +21,8 @@ pub(crate) struct RigidPose {
 
 impl RigidPose {
     /// The working form of a [`Pose`]; its quaternion is renormalized first (a `UnitQuaternion` off unit
-    /// norm by `ε` gives a matrix that scales the model by about `1 + 2ε`, which the fit absorbs in depth).
+    /// norm by `ε` gives a matrix that is no longer a rotation: it scales the model, by up to about
+    /// `1 + 2ε`, which the fit absorbs in depth).
     pub fn from_pose(pose: &Pose) -> Self {
         let q = UnitQuaternion::new_normalize(*pose.rotation.quaternion());
         Self { r: q.to_rotation_matrix().into_inner(), t: pose.translation.vector }

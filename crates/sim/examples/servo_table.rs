@@ -16,7 +16,12 @@ fn load(name: &str) -> Scenario {
     let path = format!("scenarios/{name}.toml");
     let text = std::fs::read_to_string(&path)
         .unwrap_or_else(|e| panic!("{path}: {e} (run from the repository root)"));
-    Scenario::from_toml(&text).unwrap_or_else(|e| panic!("{path}: {e}"))
+    let mut sc = Scenario::from_toml(&text).unwrap_or_else(|e| panic!("{path}: {e}"));
+    // The servo's benchmark conditions: analytic mark noise (`camera.noise_px`) and the exact goal image
+    // (the default scenario localizes its object and renders its frames).
+    sc.camera.observations = sim::scenario::Observations::Ideal;
+    sc.grasp.goal_source = sim::scenario::GoalSource::Truth;
+    sc
 }
 
 fn status(o: &Outcome) -> String {

@@ -8,11 +8,12 @@ use sim::scenario::{GoalSource, Scenario};
 use sim::simulate::run;
 
 /// A standard scenario with ideal observations (the analytic 0.5 px mark noise these targets are set for;
-/// rendered frames are tested in `observations.rs`).
+/// rendered frames are tested in `observations.rs`) and the exact goal image.
 fn load(name: &str) -> Scenario {
     let path = format!("{}/../../scenarios/{name}.toml", env!("CARGO_MANIFEST_DIR"));
     let mut sc = Scenario::from_toml(&std::fs::read_to_string(&path).unwrap()).unwrap();
     sc.camera.observations = sim::scenario::Observations::Ideal;
+    sc.grasp.goal_source = GoalSource::Truth;
     sc
 }
 

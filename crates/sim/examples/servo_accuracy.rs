@@ -5,23 +5,12 @@
 //! `cargo run --release -p servograsp-sim --example servo_accuracy -- [noise|alignment] [SEEDS] [--verbose]`
 //! from the repository root (both sections and 20 seeds when not given).
 
-use sim::scenario::{GoalSource, Scenario};
+use sim::scenario::GoalSource;
 use sim::simulate::{Outcome, run};
 
-const SCENARIOS: [&str; 7] =
-    ["default", "tutorial-ibvs-4pts", "rotate-90", "rotate-160", "rotate-180", "random-120", "non-coplanar"];
-
-fn load(name: &str) -> Scenario {
-    let path = format!("scenarios/{name}.toml");
-    let text = std::fs::read_to_string(&path)
-        .unwrap_or_else(|e| panic!("{path}: {e} (run from the repository root)"));
-    let mut sc = Scenario::from_toml(&text).unwrap_or_else(|e| panic!("{path}: {e}"));
-    // The servo's benchmark conditions: analytic mark noise (`camera.noise_px`) and the exact goal image
-    // (the default scenario localizes its object and renders its frames).
-    sc.camera.observations = sim::scenario::Observations::Ideal;
-    sc.grasp.goal_source = sim::scenario::GoalSource::Truth;
-    sc
-}
+#[path = "support/standard.rs"]
+mod standard;
+use standard::{SCENARIOS, load};
 
 fn lateral_mm(o: &Outcome) -> f64 {
     let g = &o.report.grasp_error;

@@ -6,23 +6,11 @@
 //! sections: `modes`, `robust`, `noise`, `straight`, `random`, `goal`, `alignment` (all when none is given).
 
 use servo::JacobianMode;
-use sim::scenario::Scenario;
 use sim::simulate::{Outcome, run};
 
-const SCENARIOS: [&str; 7] =
-    ["default", "tutorial-ibvs-4pts", "rotate-90", "rotate-160", "rotate-180", "random-120", "non-coplanar"];
-
-fn load(name: &str) -> Scenario {
-    let path = format!("scenarios/{name}.toml");
-    let text = std::fs::read_to_string(&path)
-        .unwrap_or_else(|e| panic!("{path}: {e} (run from the repository root)"));
-    let mut sc = Scenario::from_toml(&text).unwrap_or_else(|e| panic!("{path}: {e}"));
-    // The servo's benchmark conditions: analytic mark noise (`camera.noise_px`) and the exact goal image
-    // (the default scenario localizes its object and renders its frames).
-    sc.camera.observations = sim::scenario::Observations::Ideal;
-    sc.grasp.goal_source = sim::scenario::GoalSource::Truth;
-    sc
-}
+#[path = "support/standard.rs"]
+mod standard;
+use standard::{SCENARIOS, load};
 
 fn status(o: &Outcome) -> String {
     if o.report.converged { "yes".into() } else { format!("no ({})", o.report.stop_reason) }

@@ -9,75 +9,19 @@
 //!
 //! Run: `cargo bench -p servograsp-estimation --bench alignment -- --warm-up-time 1 --measurement-time 3`
 
-use criterion::measurement::{Measurement, ValueFormatter, WallTime};
-use criterion::{Criterion, Throughput, criterion_group, criterion_main};
+use benchtime::CpuTime;
+use criterion::measurement::{Measurement, WallTime};
+use criterion::{Criterion, criterion_group, criterion_main};
 use estimation::alignment::scene::{SceneConfig, scene};
 use estimation::alignment::{AlignOptions, CameraModel, align, dlt, dlt_svd};
 use geometry::{Point2, ProjectiveBasis};
 use std::hint::black_box;
 
-/// CPU time of the calling thread, nanoseconds.
-struct ThreadCpu;
-
-fn thread_cpu_ns() -> u64 {
-    let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
-    // SAFETY: `ts` is a valid, writable timespec; the clock id is a constant supported by Linux.
-    unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
-    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
-}
-
-struct NanosFormatter;
-
-impl ValueFormatter for NanosFormatter {
-    fn scale_values(&self, ns: f64, values: &mut [f64]) -> &'static str {
-        let (factor, unit) = if ns < 1e3 {
-            (1.0, "ns")
-        } else if ns < 1e6 {
-            (1e-3, "µs")
-        } else {
-            (1e-6, "ms")
-        };
-        for v in values {
-            *v *= factor;
-        }
-        unit
-    }
-    fn scale_throughputs(&self, _typical: f64, _t: &Throughput, _values: &mut [f64]) -> &'static str {
-        "ns"
-    }
-    fn scale_for_machines(&self, _values: &mut [f64]) -> &'static str {
-        "ns"
-    }
-}
-
-impl Measurement for ThreadCpu {
-    type Intermediate = u64;
-    type Value = u64;
-    fn start(&self) -> u64 {
-        thread_cpu_ns()
-    }
-    fn end(&self, start: u64) -> u64 {
-        thread_cpu_ns().saturating_sub(start)
-    }
-    fn add(&self, a: &u64, b: &u64) -> u64 {
-        a + b
-    }
-    fn zero(&self) -> u64 {
-        0
-    }
-    fn to_f64(&self, v: &u64) -> f64 {
-        *v as f64
-    }
-    fn formatter(&self) -> &dyn ValueFormatter {
-        &NanosFormatter
-    }
-}
-
 fn wall(c: &mut Criterion<WallTime>) {
     benches(c, "");
 }
 
-fn cpu(c: &mut Criterion<ThreadCpu>) {
+fn cpu(c: &mut Criterion<CpuTime>) {
     benches(c, "cpu/");
 }
 
@@ -120,7 +64,7 @@ fn benches<M: Measurement + 'static>(c: &mut Criterion<M>, prefix: &str) {
 criterion_group!(alignment_wall, wall);
 criterion_group! {
     name = alignment_cpu;
-    config = Criterion::default().with_measurement(ThreadCpu);
+    config = Criterion::default().with_measurement(CpuTime);
     targets = cpu
 }
 criterion_main!(alignment_wall, alignment_cpu);

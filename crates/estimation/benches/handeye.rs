@@ -5,87 +5,11 @@
 //! (`CLOCK_THREAD_CPUTIME_ID`), which other load on a shared machine inflates far less — the clock the OpenCV
 //! figures of `bench/handeye_opencv.py` use (`process_time`).
 
-use criterion::measurement::{Measurement, ValueFormatter};
-use criterion::{Criterion, Throughput, criterion_group, criterion_main};
+use benchtime::CpuTime;
+use criterion::measurement::Measurement;
+use criterion::{Criterion, criterion_group, criterion_main};
 use estimation::handeye::{Method, Options, Setup, reprojection, solve, synthetic};
 use std::hint::black_box;
-
-#[repr(C)]
-struct Timespec {
-    tv_sec: i64,
-    tv_nsec: i64,
-}
-
-unsafe extern "C" {
-    fn clock_gettime(clock: i32, ts: *mut Timespec) -> i32;
-}
-
-/// Nanoseconds of CPU time of the calling thread.
-fn thread_cpu_ns() -> u64 {
-    const CLOCK_THREAD_CPUTIME_ID: i32 = 3;
-    let mut ts = Timespec { tv_sec: 0, tv_nsec: 0 };
-    // SAFETY: `ts` is a valid, writable timespec (64-bit Linux layout) and the clock id exists on Linux.
-    let rc = unsafe { clock_gettime(CLOCK_THREAD_CPUTIME_ID, &mut ts) };
-    assert_eq!(rc, 0, "clock_gettime(CLOCK_THREAD_CPUTIME_ID) failed");
-    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
-}
-
-/// Criterion measurement: thread CPU time in nanoseconds.
-struct ThreadCpuTime;
-
-struct NsFormatter;
-
-impl ValueFormatter for NsFormatter {
-    fn scale_values(&self, ns: f64, values: &mut [f64]) -> &'static str {
-        let (factor, unit) = if ns < 1e3 {
-            (1.0, "ns")
-        } else if ns < 1e6 {
-            (1e-3, "µs (cpu)")
-        } else {
-            (1e-6, "ms (cpu)")
-        };
-        values.iter_mut().for_each(|v| *v *= factor);
-        unit
-    }
-
-    fn scale_throughputs(&self, _: f64, _: &Throughput, values: &mut [f64]) -> &'static str {
-        values.iter_mut().for_each(|v| *v = 1e9 / *v);
-        "calls/s"
-    }
-
-    fn scale_for_machines(&self, _: &mut [f64]) -> &'static str {
-        "ns"
-    }
-}
-
-impl Measurement for ThreadCpuTime {
-    type Intermediate = u64;
-    type Value = u64;
-
-    fn start(&self) -> u64 {
-        thread_cpu_ns()
-    }
-
-    fn end(&self, start: u64) -> u64 {
-        thread_cpu_ns().saturating_sub(start)
-    }
-
-    fn add(&self, a: &u64, b: &u64) -> u64 {
-        a + b
-    }
-
-    fn zero(&self) -> u64 {
-        0
-    }
-
-    fn to_f64(&self, v: &u64) -> f64 {
-        *v as f64
-    }
-
-    fn formatter(&self) -> &dyn ValueFormatter {
-        &NsFormatter
-    }
-}
 
 fn bench<M: Measurement + 'static>(c: &mut Criterion<M>, tag: &str) {
     for setup in [Setup::EyeToHand, Setup::EyeInHand] {
@@ -151,14 +75,14 @@ fn wall(c: &mut Criterion) {
     bench(c, "handeye");
 }
 
-fn cpu(c: &mut Criterion<ThreadCpuTime>) {
+fn cpu(c: &mut Criterion<CpuTime>) {
     bench(c, "handeye-cpu");
 }
 
 criterion_group!(wall_clock, wall);
 criterion_group! {
     name = cpu_clock;
-    config = Criterion::default().with_measurement(ThreadCpuTime);
+    config = Criterion::default().with_measurement(CpuTime);
     targets = cpu
 }
 criterion_main!(wall_clock, cpu_clock);

@@ -3,8 +3,8 @@
 //! Measured in CPU time of the benchmarking thread (`CLOCK_THREAD_CPUTIME_ID`), so that other processes on a
 //! loaded machine do not inflate the figures; criterion's "time" lines are CPU time.
 
-use criterion::measurement::{Measurement, ValueFormatter};
-use criterion::{Criterion, Throughput, criterion_group, criterion_main};
+use benchtime::CpuTime;
+use criterion::{Criterion, criterion_group, criterion_main};
 use geometry::polyhedron::{BUILTIN_NAMES, Polyhedron};
 use planning::{Gripper, PlanOptions, plan_grasps};
 use std::hint::black_box;
@@ -29,72 +29,6 @@ fn triangulated(p: &Polyhedron) -> Polyhedron {
     let faces: Vec<Vec<usize>> =
         p.faces().iter().flat_map(|f| (1..f.len() - 1).map(move |k| vec![f[0], f[k], f[k + 1]])).collect();
     Polyhedron::new(p.vertices().to_vec(), faces).unwrap()
-}
-
-/// CPU time of the calling thread, nanoseconds.
-fn thread_cpu_ns() -> u64 {
-    let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
-    // SAFETY: `ts` is a valid, writable timespec and CLOCK_THREAD_CPUTIME_ID is supported on Linux.
-    let rc = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
-    assert_eq!(rc, 0, "clock_gettime(CLOCK_THREAD_CPUTIME_ID) failed");
-    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
-}
-
-/// Criterion measurement: the benchmarking thread's CPU time.
-struct CpuTime;
-
-/// Formats nanoseconds of CPU time.
-struct CpuFormatter;
-
-impl ValueFormatter for CpuFormatter {
-    fn scale_values(&self, ns: f64, values: &mut [f64]) -> &'static str {
-        let (factor, unit) = if ns < 1e3 {
-            (1.0, "ns cpu")
-        } else if ns < 1e6 {
-            (1e-3, "µs cpu")
-        } else if ns < 1e9 {
-            (1e-6, "ms cpu")
-        } else {
-            (1e-9, "s cpu")
-        };
-        values.iter_mut().for_each(|v| *v *= factor);
-        unit
-    }
-    fn scale_throughputs(&self, _typical: f64, throughput: &Throughput, values: &mut [f64]) -> &'static str {
-        let n = match *throughput {
-            Throughput::Elements(e) | Throughput::ElementsAndBytes { elements: e, .. } => e as f64,
-            Throughput::Bytes(b) | Throughput::BytesDecimal(b) => b as f64,
-            Throughput::Bits(b) => b as f64,
-        };
-        values.iter_mut().for_each(|v| *v = n * 1e9 / *v);
-        "per cpu-second"
-    }
-    fn scale_for_machines(&self, _values: &mut [f64]) -> &'static str {
-        "ns"
-    }
-}
-
-impl Measurement for CpuTime {
-    type Intermediate = u64;
-    type Value = u64;
-    fn start(&self) -> u64 {
-        thread_cpu_ns()
-    }
-    fn end(&self, start: u64) -> u64 {
-        thread_cpu_ns() - start
-    }
-    fn add(&self, a: &u64, b: &u64) -> u64 {
-        a + b
-    }
-    fn zero(&self) -> u64 {
-        0
-    }
-    fn to_f64(&self, v: &u64) -> f64 {
-        *v as f64
-    }
-    fn formatter(&self) -> &dyn ValueFormatter {
-        &CpuFormatter
-    }
 }
 
 fn bench(c: &mut Criterion<CpuTime>) {

@@ -2,6 +2,7 @@
 //! first frame as the servo loop renders it (`sim::view::View`, noise of the scenario's `camera.image_noise`,
 //! into a reused image).
 
+use benchtime::CpuTime;
 use criterion::{Criterion, criterion_group, criterion_main};
 use sim::render::{RenderOptions, Renderer, default_scene};
 use std::hint::black_box;
@@ -33,43 +34,6 @@ fn bench<M: criterion::measurement::Measurement + 'static>(c: &mut Criterion<M>,
             black_box(img.data()[0])
         })
     });
-}
-
-/// Criterion measurement of this thread's CPU time (`CLOCK_THREAD_CPUTIME_ID`, nanoseconds): on a shared
-/// machine it excludes the time other processes hold the core, which wall time does not.
-struct CpuTime;
-
-fn thread_cpu_ns() -> u64 {
-    let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
-    // SAFETY: `ts` is a valid, writable timespec; the call only writes it.
-    let rc = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
-    if rc != 0 {
-        return 0;
-    }
-    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
-}
-
-impl criterion::measurement::Measurement for CpuTime {
-    type Intermediate = u64;
-    type Value = u64;
-    fn start(&self) -> u64 {
-        thread_cpu_ns()
-    }
-    fn end(&self, i: u64) -> u64 {
-        thread_cpu_ns().saturating_sub(i)
-    }
-    fn add(&self, a: &u64, b: &u64) -> u64 {
-        a + b
-    }
-    fn zero(&self) -> u64 {
-        0
-    }
-    fn to_f64(&self, v: &u64) -> f64 {
-        *v as f64
-    }
-    fn formatter(&self) -> &dyn criterion::measurement::ValueFormatter {
-        criterion::measurement::WallTime.formatter()
-    }
 }
 
 fn cpu() -> Criterion<CpuTime> {

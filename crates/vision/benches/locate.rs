@@ -4,11 +4,10 @@
 //!
 //! Each benchmark runs twice: wall time and this thread's CPU time (`cpu/` prefix; holds on a loaded machine).
 
-#[path = "support/cpu_time.rs"]
-mod cpu_time;
 #[path = "../tests/support/mod.rs"]
 mod support;
 
+use benchtime::CpuTime;
 use criterion::measurement::Measurement;
 use criterion::{Criterion, criterion_group, criterion_main};
 use geometry::polyhedron::BUILTIN_NAMES;
@@ -21,7 +20,7 @@ fn bench_wall(c: &mut Criterion) {
     bench(c, "");
 }
 
-fn bench_cpu(c: &mut Criterion<cpu_time::CpuTime>) {
+fn bench_cpu(c: &mut Criterion<CpuTime>) {
     bench(c, "cpu/");
 }
 
@@ -50,7 +49,7 @@ fn bench<M: Measurement + 'static>(c: &mut Criterion<M>, prefix: &str) {
 criterion_group!(wall, bench_wall);
 criterion_group! {
     name = cpu;
-    config = Criterion::default().with_measurement(cpu_time::CpuTime);
+    config = Criterion::default().with_measurement(CpuTime);
     targets = bench_cpu
 }
 criterion_main!(wall, cpu);

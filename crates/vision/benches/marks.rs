@@ -1,5 +1,6 @@
 //! Mark detection and tracking on a 640x480 frame: 4 disks of radius 8 px, background 40, marks 220, noise 5.
 
+use benchtime::CpuTime;
 use criterion::{Criterion, criterion_group, criterion_main};
 use geometry::Point2;
 use rand::SeedableRng;
@@ -87,43 +88,6 @@ fn bench<M: criterion::measurement::Measurement + 'static>(c: &mut Criterion<M>,
     c.bench_function(&format!("{tag}/track_4_marks_predicted"), |bch| {
         bch.iter(|| black_box(tracker.update(black_box(&fa), Some(&predicted)).iter().flatten().count()))
     });
-}
-
-/// Criterion measurement of this thread's CPU time (`CLOCK_THREAD_CPUTIME_ID`, nanoseconds): on a shared
-/// machine it excludes the time other processes hold the core, which wall time does not.
-struct CpuTime;
-
-fn thread_cpu_ns() -> u64 {
-    let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
-    // SAFETY: `ts` is a valid, writable timespec; the call only writes it.
-    let rc = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
-    if rc != 0 {
-        return 0;
-    }
-    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
-}
-
-impl criterion::measurement::Measurement for CpuTime {
-    type Intermediate = u64;
-    type Value = u64;
-    fn start(&self) -> u64 {
-        thread_cpu_ns()
-    }
-    fn end(&self, i: u64) -> u64 {
-        thread_cpu_ns().saturating_sub(i)
-    }
-    fn add(&self, a: &u64, b: &u64) -> u64 {
-        a + b
-    }
-    fn zero(&self) -> u64 {
-        0
-    }
-    fn to_f64(&self, v: &u64) -> f64 {
-        *v as f64
-    }
-    fn formatter(&self) -> &dyn criterion::measurement::ValueFormatter {
-        criterion::measurement::WallTime.formatter()
-    }
 }
 
 fn cpu() -> Criterion<CpuTime> {

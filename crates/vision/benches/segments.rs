@@ -4,12 +4,10 @@
 //! Each benchmark runs twice: wall time (criterion's default) and this thread's CPU time (`cpu/` prefix), which
 //! holds on a shared, loaded machine where wall time counts the time other processes hold the core.
 
-#[path = "support/cpu_time.rs"]
-mod cpu_time;
 #[path = "../tests/support/scene.rs"]
 mod scene;
 
-use cpu_time::CpuTime;
+use benchtime::CpuTime;
 use criterion::measurement::Measurement;
 use criterion::{Criterion, criterion_group, criterion_main};
 use std::hint::black_box;

@@ -120,6 +120,13 @@ fn bad_input_exits_2_with_one_line() {
     let bad = dir.join("bad.toml");
     std::fs::write(&bad, "[gripper]\nmarks_m = [[0.0, 0.0, 0.0]]\n").unwrap();
     assert_bad_input(&["run", "--scenario", bad.to_str().unwrap()], "marks_m");
+    let shape = dir.join("shape.toml");
+    std::fs::write(&shape, "[object]\nshape = \"hose\"\n").unwrap();
+    assert_bad_input(&["run", "--scenario", shape.to_str().unwrap()], "object.shape");
+    // A localization that cannot be verified is an error that says so, never a goal image.
+    let unverified = dir.join("unverified.toml");
+    std::fs::write(&unverified, "[object]\nshape = \"house\"\n").unwrap();
+    assert_bad_input(&["run", "--scenario", unverified.to_str().unwrap()], "localization failed");
     assert_bad_input(&["run", "--observations", "camera"], "--observations");
     let hide = dir.join("hide.toml");
     std::fs::write(&hide, "[camera]\nhide_mark = { mark = 5, first_frame = 0, frames = 1 }\n").unwrap();

@@ -3,5 +3,6 @@
 
 pub mod alignment;
 pub mod handeye;
+pub mod lm;
 pub mod pose;
 pub mod ransac;

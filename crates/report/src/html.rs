@@ -14,8 +14,25 @@ pub fn escape(s: &str) -> String {
 
 /// The page's HTML.
 pub fn index_html(scenario: &Scenario, outcome: &Outcome, files: &[String]) -> String {
+    let mut h = String::from(
+        "<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n<title>servograsp run</title>\n\
+         <style>body{font-family:sans-serif;margin:2em;max-width:1400px}table{border-collapse:collapse}\
+         td{border:1px solid #ccc;padding:4px 10px}figure{display:inline-block;margin:8px;vertical-align:top}\
+         img{max-width:660px;border:1px solid #ddd}</style>\n</head>\n<body>\n<h1>servograsp run</h1>\n<table>\n",
+    );
+    for (k, v) in &summary_rows(scenario, outcome) {
+        let _ = writeln!(h, "<tr><td>{k}</td><td>{v}</td></tr>");
+    }
+    h.push_str("</table>\n<p>Files: <a href=\"report.json\">report.json</a>, <a href=\"trace.csv\">trace.csv</a></p>\n");
+    h.push_str(&figures(files));
+    h.push_str("</body>\n</html>\n");
+    h
+}
+
+/// The summary table's rows (name, HTML-escaped value), empty values left out.
+fn summary_rows(scenario: &Scenario, outcome: &Outcome) -> Vec<(&'static str, String)> {
     let r = &outcome.report;
-    let mut rows: Vec<(&str, String)> = vec![
+    let mut rows: Vec<(&'static str, String)> = vec![
         ("scenario", escape(&scenario.name)),
         ("Jacobian mode", outcome.mode.name().into()),
         (
@@ -58,16 +75,12 @@ pub fn index_html(scenario: &Scenario, outcome: &Outcome, files: &[String]) -> S
         ("simulated run, total", format!("{:.1} ms", r.timings_us.total / 1e3)),
     ];
     rows.retain(|(_, v)| !v.is_empty());
-    let mut h = String::from(
-        "<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n<title>servograsp run</title>\n\
-         <style>body{font-family:sans-serif;margin:2em;max-width:1400px}table{border-collapse:collapse}\
-         td{border:1px solid #ccc;padding:4px 10px}figure{display:inline-block;margin:8px;vertical-align:top}\
-         img{max-width:660px;border:1px solid #ddd}</style>\n</head>\n<body>\n<h1>servograsp run</h1>\n<table>\n",
-    );
-    for (k, v) in &rows {
-        let _ = writeln!(h, "<tr><td>{k}</td><td>{v}</td></tr>");
-    }
-    h.push_str("</table>\n<p>Files: <a href=\"report.json\">report.json</a>, <a href=\"trace.csv\">trace.csv</a></p>\n");
+    rows
+}
+
+/// The pictures among `files`, each PNG inline with a link to its SVG where there is one.
+fn figures(files: &[String]) -> String {
+    let mut h = String::new();
     let captions = [
         (
             "view_first",
@@ -95,7 +108,6 @@ pub fn index_html(scenario: &Scenario, outcome: &Outcome, files: &[String]) -> S
             "<figure><img src=\"{png}\" alt=\"{stem}\"><figcaption>{caption}{link}</figcaption></figure>"
         );
     }
-    h.push_str("</body>\n</html>\n");
     h
 }
 

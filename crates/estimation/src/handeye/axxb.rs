@@ -6,6 +6,7 @@
 
 use super::HandEyeError;
 use super::quat;
+use crate::lm::{self, LeastSquares, LmOptions};
 use geometry::{Mat3, Pose, Vec3, skew};
 use nalgebra::{Matrix4, SMatrix, SVector, Translation3, UnitQuaternion, Vector4};
 
@@ -192,32 +193,55 @@ fn quadratic_roots(a: f64, b: f64, c: f64) -> Result<(f64, f64), HandEyeError> {
 /// updating the rotation on SO(3) (`R ← R exp([δ]×)`). The weights are the inverse mean squared residuals at
 /// `init` (so both terms count alike).
 pub fn horaud_nonlinear(m: &[Motion], init: &Pose) -> Pose {
-    let mut r = init.rotation.to_rotation_matrix().into_inner();
-    let mut t = init.translation.vector;
-    let cost_parts = |r: &Mat3, t: &Vec3| {
-        let (mut cr, mut ct) = (0.0, 0.0);
-        for mo in m {
-            cr += (mo.ra * r - r * mo.rb).norm_squared();
-            ct += ((mo.ra - Mat3::identity()) * t - r * mo.tb + mo.ta).norm_squared();
-        }
-        (cr, ct)
-    };
-    let (cr0, ct0) = cost_parts(&r, &t);
+    let r = init.rotation.to_rotation_matrix().into_inner();
+    let t = init.translation.vector;
+    let (cr0, ct0) = motion_residuals(m, &r, &t);
     let n = m.len().max(1) as f64;
     let floor = 1e-30;
-    let wr = 1.0 / (cr0 / n).max(floor);
-    let wt = 1.0 / (ct0 / n).max(floor);
-    let cost = |r: &Mat3, t: &Vec3| {
-        let (cr, ct) = cost_parts(r, t);
-        wr * cr + wt * ct
+    let problem = MotionFit { m, wr: 1.0 / (cr0 / n).max(floor), wt: 1.0 / (ct0 / n).max(floor) };
+    let options = LmOptions {
+        lambda: 1e-6,
+        max_iterations: 30,
+        max_tries: 10,
+        damping_floor: 1e-12,
+        relative_tolerance: 1e-14,
+        step_tolerance: 1e-15,
     };
-    let mut c = cost(&r, &t);
-    let mut lambda = 1e-6;
-    let gens = [skew(&Vec3::x()), skew(&Vec3::y()), skew(&Vec3::z())];
-    for _ in 0..30 {
+    let (r, t) = lm::minimize(&problem, (r, t), &options).map_or((r, t), |fit| fit.param);
+    Pose::from_parts(Translation3::from(t), quat::of_rotation(&r))
+}
+
+/// `(Σ ‖R_A R_X − R_X R_B‖², Σ ‖(R_A − I) t_X − R_X t_B + t_A‖²)` over the motions.
+fn motion_residuals(m: &[Motion], r: &Mat3, t: &Vec3) -> (f64, f64) {
+    let (mut cr, mut ct) = (0.0, 0.0);
+    for mo in m {
+        cr += (mo.ra * r - r * mo.rb).norm_squared();
+        ct += ((mo.ra - Mat3::identity()) * t - r * mo.tb + mo.ta).norm_squared();
+    }
+    (cr, ct)
+}
+
+/// Horaud–Dornaika's weighted rotation and translation residuals, over `(R_X, t_X)` with the step
+/// `(δ, δt)`: `R ← R exp([δ]×)`, `t ← t + δt`.
+struct MotionFit<'a> {
+    m: &'a [Motion],
+    wr: f64,
+    wt: f64,
+}
+
+impl LeastSquares<6> for MotionFit<'_> {
+    type Param = (Mat3, Vec3);
+
+    fn cost(&self, (r, t): &(Mat3, Vec3)) -> Option<f64> {
+        let (cr, ct) = motion_residuals(self.m, r, t);
+        Some(self.wr * cr + self.wt * ct)
+    }
+
+    fn normal_equations(&self, (r, t): &(Mat3, Vec3)) -> Option<(SMatrix<f64, 6, 6>, SVector<f64, 6>)> {
+        let gens = [skew(&Vec3::x()), skew(&Vec3::y()), skew(&Vec3::z())];
         let mut h = SMatrix::<f64, 6, 6>::zeros();
         let mut g = SVector::<f64, 6>::zeros();
-        for mo in m {
+        for mo in self.m {
             // Rotation residual (9) and its Jacobian wrt δ (R ← R exp([δ]×)).
             let e = mo.ra * r - r * mo.rb;
             let mut jr = SMatrix::<f64, 9, 3>::zeros();
@@ -226,54 +250,28 @@ pub fn horaud_nonlinear(m: &[Motion], init: &Pose) -> Pose {
                 jr.column_mut(k).copy_from_slice(d.as_slice());
             }
             let er = SVector::<f64, 9>::from_column_slice(e.as_slice());
-            let hrr = jr.transpose() * jr * wr;
-            let grr = jr.transpose() * er * wr;
+            let hrr = jr.transpose() * jr * self.wr;
+            let grr = jr.transpose() * er * self.wr;
             // Translation residual (3): (R_A − I) t − R t_B + t_A; d/dδ = R [t_B]×, d/dt = R_A − I.
             let et = (mo.ra - Mat3::identity()) * t - r * mo.tb + mo.ta;
-            let jd = r * skew(&mo.tb);
-            let jt = mo.ra - Mat3::identity();
             let mut j = SMatrix::<f64, 3, 6>::zeros();
-            j.fixed_view_mut::<3, 3>(0, 0).copy_from(&jd);
-            j.fixed_view_mut::<3, 3>(0, 3).copy_from(&jt);
-            h += j.transpose() * j * wt;
-            g += j.transpose() * et * wt;
+            j.fixed_view_mut::<3, 3>(0, 0).copy_from(&(r * skew(&mo.tb)));
+            j.fixed_view_mut::<3, 3>(0, 3).copy_from(&(mo.ra - Mat3::identity()));
+            h += j.transpose() * j * self.wt;
+            g += j.transpose() * et * self.wt;
             let mut hr = h.fixed_view_mut::<3, 3>(0, 0);
             hr += hrr;
             let mut gr = g.fixed_rows_mut::<3>(0);
             gr += grr;
         }
-        let mut improved = false;
-        for _ in 0..10 {
-            let mut hd = h;
-            for k in 0..6 {
-                hd[(k, k)] += lambda * h[(k, k)].max(1e-12);
-            }
-            let Some(ch) = hd.cholesky() else {
-                lambda *= 10.0;
-                continue;
-            };
-            let step = -ch.solve(&g);
-            let dr = Vec3::new(step[0], step[1], step[2]);
-            let r_new = r * UnitQuaternion::from_scaled_axis(dr).to_rotation_matrix().into_inner();
-            let t_new = t + Vec3::new(step[3], step[4], step[5]);
-            let c_new = cost(&r_new, &t_new);
-            if c_new <= c {
-                let small = step.norm() < 1e-15;
-                r = r_new;
-                t = t_new;
-                let done = (c - c_new) <= 1e-14 * c || small;
-                c = c_new;
-                lambda = (lambda * 0.1).max(1e-12);
-                improved = !done;
-                break;
-            }
-            lambda *= 10.0;
-        }
-        if !improved {
-            break;
-        }
+        Some((h, g))
     }
-    Pose::from_parts(Translation3::from(t), quat::of_rotation(&r))
+
+    fn retract(&self, (r, t): &(Mat3, Vec3), step: &SVector<f64, 6>) -> (Mat3, Vec3) {
+        let dr = Vec3::new(step[0], step[1], step[2]);
+        let r_new = r * UnitQuaternion::from_scaled_axis(dr).to_rotation_matrix().into_inner();
+        (r_new, t + Vec3::new(step[3], step[4], step[5]))
+    }
 }
 
 /// `Z` from `X` and the stations `A_i X = Z B_i`: `R_Z` = the chordal mean of `R_{A_i} R_X R_{B_i}ᵀ`, then

@@ -14,6 +14,7 @@
 //! once with the re-estimated levels.
 
 use super::NoiseModel;
+use crate::lm::{self, LeastSquares, LmOptions};
 use geometry::se3::{log, twist_transform};
 use geometry::{Mat6, Pose, Vec6, skew};
 use nalgebra::{SMatrix, SVector};
@@ -179,13 +180,42 @@ fn cost(a_inv: &[Pose], b: &[Pose], w: &[Mat6], x: &Pose, z: &Pose) -> f64 {
 /// Levenberg–Marquardt on `Σ r_iᵀ W_i r_i` from `(x, z)`, weights held fixed.
 fn minimise(a_inv: &[Pose], b: &[Pose], w: &[Mat6], x: &mut Pose, z: &mut Pose, max_iter: usize) {
     let b_inv_ad: Vec<Mat6> = b.iter().map(|bi| twist_transform(&bi.inverse())).collect();
-    let mut c = cost(a_inv, b, w, x, z);
-    let mut lambda = 1e-6;
-    for _ in 0..max_iter {
+    let problem = StationFit { a_inv, b, w, b_inv_ad };
+    let options = LmOptions {
+        lambda: 1e-6,
+        max_iterations: max_iter,
+        max_tries: 8,
+        damping_floor: 1e-300,
+        relative_tolerance: 1e-10,
+        step_tolerance: 1e-13,
+    };
+    if let Some(fit) = lm::minimize(&problem, (*x, *z), &options) {
+        (*x, *z) = fit.param;
+    }
+}
+
+/// The weighted station residuals over `(X, Z)`, with the steps `(δx, δz)`: `X ← X exp(δx)`,
+/// `Z ← Z exp(δz)`.
+struct StationFit<'a> {
+    a_inv: &'a [Pose],
+    b: &'a [Pose],
+    w: &'a [Mat6],
+    /// `Ad(B_i⁻¹)`.
+    b_inv_ad: Vec<Mat6>,
+}
+
+impl LeastSquares<12> for StationFit<'_> {
+    type Param = (Pose, Pose);
+
+    fn cost(&self, (x, z): &(Pose, Pose)) -> Option<f64> {
+        Some(cost(self.a_inv, self.b, self.w, x, z))
+    }
+
+    fn normal_equations(&self, (x, z): &(Pose, Pose)) -> Option<(Mat12, Vec12)> {
         let x_inv = x.inverse();
         let mut h = Mat12::zeros();
         let mut g = Vec12::zeros();
-        for (((ai, bi), wi), adb) in a_inv.iter().zip(b).zip(w).zip(&b_inv_ad) {
+        for (((ai, bi), wi), adb) in self.a_inv.iter().zip(self.b).zip(self.w).zip(&self.b_inv_ad) {
             let r = residual(&x_inv, ai, z, bi);
             let half = ad(&r) * 0.5;
             // r(δx, δz) ≈ r − (I − ½ad r) δx + (I + ½ad r) Ad(B⁻¹) δz.
@@ -198,35 +228,14 @@ fn minimise(a_inv: &[Pose], b: &[Pose], w: &[Mat6], x: &mut Pose, z: &mut Pose, 
             h += jtw * j;
             g += jtw * r;
         }
-        let mut accepted = false;
-        let mut converged = false;
-        for _ in 0..8 {
-            let mut hd = h;
-            for k in 0..12 {
-                hd[(k, k)] += lambda * h[(k, k)].max(1e-300);
-            }
-            let Some(ch) = hd.cholesky() else {
-                lambda *= 10.0;
-                continue;
-            };
-            let step = -ch.solve(&g);
-            let x_new = *x * geometry::se3::exp(&step.fixed_rows::<6>(0).into_owned());
-            let z_new = *z * geometry::se3::exp(&step.fixed_rows::<6>(6).into_owned());
-            let c_new = cost(a_inv, b, w, &x_new, &z_new);
-            if c_new <= c {
-                converged = c - c_new <= 1e-10 * c || step.norm() < 1e-13;
-                *x = x_new;
-                *z = z_new;
-                c = c_new;
-                lambda = (lambda * 0.1).max(1e-12);
-                accepted = true;
-                break;
-            }
-            lambda *= 10.0;
-        }
-        if !accepted || converged {
-            break;
-        }
+        Some((h, g))
+    }
+
+    fn retract(&self, (x, z): &(Pose, Pose), step: &Vec12) -> (Pose, Pose) {
+        (
+            *x * geometry::se3::exp(&step.fixed_rows::<6>(0).into_owned()),
+            *z * geometry::se3::exp(&step.fixed_rows::<6>(6).into_owned()),
+        )
     }
 }
 

@@ -135,17 +135,122 @@ fn total_cost(
     Some(c)
 }
 
-/// Refines `(x, z)` on the reprojection error of `images`, with the robot poses `a` (`base_T_gripper_i`) free
-/// within their noise `(rotation rad, translation m per axis)`; `(0, 0)` keeps them fixed.
-pub fn refine(
+/// The per-station blocks of the normal equations of the robot-pose corrections `δa_i`: `(H_pa, H_aa, g_a)`.
+type StationBlock = (SMatrix<f64, 12, 6>, Mat6, Vec6);
+
+/// The reprojection problem of [`refine`]: the measured robot poses, the image points and the robot-pose prior.
+struct PixelFit<'a> {
     setup: Setup,
-    a: &[Pose],
-    images: &ImagePoints,
-    robot_noise: (f64, f64),
-    init: (Pose, Pose),
-) -> Result<Refined, HandEyeError> {
-    let n = a.len();
-    if images.pixels.len() != n {
+    a: &'a [Pose],
+    images: &'a ImagePoints<'a>,
+    /// `Σ_A⁻¹`, or `None` when the robot poses are held fixed.
+    prior: Option<Mat6>,
+}
+
+impl PixelFit<'_> {
+    /// The normal equations of `(δx, δz)` and, with a prior, the station blocks of `δa_i`.
+    fn normal_equations(
+        &self,
+        x: &Pose,
+        z: &Pose,
+        t: &[Pose],
+    ) -> Result<(Mat12, Vec12, Vec<StationBlock>), HandEyeError> {
+        let mut hpp = Mat12::zeros();
+        let mut gp = Vec12::zeros();
+        let mut blocks = Vec::with_capacity(if self.prior.is_some() { t.len() } else { 0 });
+        for i in 0..t.len() {
+            let cam = camera_T_target(self.setup, x, z, &t[i]);
+            let (_, _, m, g) = station_normal(self.images, i, &cam, true)
+                .ok_or(HandEyeError::Degenerate("image points: a target point fell behind the camera"))?;
+            let (ep, ea) = station_maps(self.setup, x, z, &t[i], &cam);
+            hpp += ep.transpose() * m * ep;
+            gp += ep.transpose() * g;
+            if let Some(pinv) = &self.prior {
+                let d = log(&(self.a[i].inverse() * t[i]));
+                blocks.push((
+                    ep.transpose() * m * ea,
+                    ea.transpose() * m * ea + pinv,
+                    ea.transpose() * g + pinv * d,
+                ));
+            }
+        }
+        Ok((hpp, gp, blocks))
+    }
+
+    /// The damped step of `(δx, δz)` with the station blocks eliminated (Schur complement), and the inverses of
+    /// the damped station blocks; `None` when a damped system is singular.
+    fn schur_step(
+        &self,
+        hpp: &Mat12,
+        gp: &Vec12,
+        blocks: &[StationBlock],
+        lambda: f64,
+    ) -> Option<(Vec12, Vec<Mat6>)> {
+        let mut hr = *hpp;
+        let mut gr = *gp;
+        for k in 0..12 {
+            hr[(k, k)] += lambda * hpp[(k, k)].max(1e-300);
+        }
+        let mut haa_inv = Vec::with_capacity(blocks.len());
+        for (hpa, haa, ga) in blocks {
+            let mut hd = *haa;
+            for k in 0..6 {
+                hd[(k, k)] += lambda * haa[(k, k)];
+            }
+            let inv = hd.try_inverse()?;
+            hr -= hpa * inv * hpa.transpose();
+            gr -= hpa * inv * ga;
+            haa_inv.push(inv);
+        }
+        let step = -hr.cholesky()?.solve(&gr);
+        Some((step, haa_inv))
+    }
+
+    /// `(X, Z, T_i)` moved by the step, the station corrections back-substituted.
+    fn apply(
+        &self,
+        (x, z, t): (&Pose, &Pose, &[Pose]),
+        step: &Vec12,
+        blocks: &[StationBlock],
+        haa_inv: &[Mat6],
+    ) -> (Pose, Pose, Vec<Pose>) {
+        let x_new = x * exp(&step.fixed_rows::<6>(0).into_owned());
+        let z_new = z * exp(&step.fixed_rows::<6>(6).into_owned());
+        let t_new: Vec<Pose> = if self.prior.is_some() {
+            t.iter()
+                .zip(blocks)
+                .zip(haa_inv)
+                .map(|((ti, (hpa, _, ga)), inv)| ti * exp(&(-(inv * (ga + hpa.transpose() * step)))))
+                .collect()
+        } else {
+            t.to_vec()
+        };
+        (x_new, z_new, t_new)
+    }
+
+    /// The whole cost; `None` when a point falls behind the camera.
+    fn cost(&self, x: &Pose, z: &Pose, t: &[Pose]) -> Option<f64> {
+        total_cost(self.setup, self.images, self.a, t, x, z, self.prior.as_ref())
+    }
+
+    /// The root mean square reprojection error (pixels, per coordinate) over the points seen.
+    fn rms_pixels(&self, x: &Pose, z: &Pose, t: &[Pose]) -> f64 {
+        let (mut sq, mut count) = (0.0, 0usize);
+        for i in 0..t.len() {
+            let cam = camera_T_target(self.setup, x, z, &t[i]);
+            if let Some((c, k, _, _)) = station_normal(self.images, i, &cam, false) {
+                sq += c * self.images.pixel_sigma * self.images.pixel_sigma;
+                count += k;
+            }
+        }
+        (sq / (2 * count.max(1)) as f64).sqrt()
+    }
+}
+
+/// Checks that the image points fit the stations: one list per station, one entry per target point, a
+/// positive pixel noise.
+fn check_image_points(images: &ImagePoints, stations: usize) -> Result<(), HandEyeError> {
+    if images.pixels.len() != stations {
         return Err(HandEyeError::Degenerate("image points: one list of pixels per station is needed"));
     }
     if !(images.pixel_sigma.is_finite() && images.pixel_sigma > 0.0) {
@@ -154,87 +259,51 @@ pub fn refine(
     if images.pixels.iter().any(|p| p.len() != images.target_points.len()) {
         return Err(HandEyeError::Degenerate("image points: one pixel (or null) per target point is needed"));
     }
-    let prior = if robot_noise.0 > 0.0 && robot_noise.1 > 0.0 {
+    Ok(())
+}
+
+/// `Σ_A⁻¹` of the robot noise `(rotation rad, translation m per axis)`, `None` when either is zero.
+fn robot_prior(robot_noise: (f64, f64)) -> Option<Mat6> {
+    (robot_noise.0 > 0.0 && robot_noise.1 > 0.0).then(|| {
         let (sr, st) = (robot_noise.0.powi(2), robot_noise.1.powi(2));
-        Some(Mat6::from_diagonal(&Vec6::new(1.0 / st, 1.0 / st, 1.0 / st, 1.0 / sr, 1.0 / sr, 1.0 / sr)))
-    } else {
-        None
-    };
+        Mat6::from_diagonal(&Vec6::new(1.0 / st, 1.0 / st, 1.0 / st, 1.0 / sr, 1.0 / sr, 1.0 / sr))
+    })
+}
+
+/// Refines `(x, z)` on the reprojection error of `images`, with the robot poses `a` (`base_T_gripper_i`) free
+/// within their noise `(rotation rad, translation m per axis)`; `(0, 0)` keeps them fixed.
+///
+/// Levenberg–Marquardt as in [`crate::lm`], with the step of the station corrections eliminated from each
+/// damped system (so it does not fit that driver's fixed-size step).
+pub fn refine(
+    setup: Setup,
+    a: &[Pose],
+    images: &ImagePoints,
+    robot_noise: (f64, f64),
+    init: (Pose, Pose),
+) -> Result<Refined, HandEyeError> {
+    check_image_points(images, a.len())?;
+    let fit = PixelFit { setup, a, images, prior: robot_prior(robot_noise) };
     let (mut x, mut z) = init;
     let mut t: Vec<Pose> = a.to_vec();
-    let mut cost = total_cost(setup, images, a, &t, &x, &z, prior.as_ref())
+    let mut cost = fit
+        .cost(&x, &z, &t)
         .ok_or(HandEyeError::Degenerate("image points: a target point is behind the camera at the start"))?;
     let mut lambda = 1e-4;
     for _ in 0..30 {
-        // Per-station blocks.
-        let mut hpp = Mat12::zeros();
-        let mut gp = Vec12::zeros();
-        let mut blocks: Vec<(SMatrix<f64, 12, 6>, Mat6, Vec6)> = Vec::with_capacity(n);
-        for i in 0..n {
-            let cam = camera_T_target(setup, &x, &z, &t[i]);
-            let (_, _, m, g) = station_normal(images, i, &cam, true)
-                .ok_or(HandEyeError::Degenerate("image points: a target point fell behind the camera"))?;
-            let (ep, ea) = station_maps(setup, &x, &z, &t[i], &cam);
-            hpp += ep.transpose() * m * ep;
-            gp += ep.transpose() * g;
-            if let Some(pinv) = &prior {
-                let d = log(&(a[i].inverse() * t[i]));
-                let hpa = ep.transpose() * m * ea;
-                let haa = ea.transpose() * m * ea + pinv;
-                let ga = ea.transpose() * g + pinv * d;
-                blocks.push((hpa, haa, ga));
-            }
-        }
+        let (hpp, gp, blocks) = fit.normal_equations(&x, &z, &t)?;
         let mut accepted = false;
         let mut converged = false;
         for _ in 0..8 {
-            // Damped Schur complement.
-            let mut hr = hpp;
-            let mut gr = gp;
-            for k in 0..12 {
-                hr[(k, k)] += lambda * hpp[(k, k)].max(1e-300);
-            }
-            let mut haa_inv = Vec::with_capacity(blocks.len());
-            let mut ok = true;
-            for (hpa, haa, ga) in &blocks {
-                let mut hd = *haa;
-                for k in 0..6 {
-                    hd[(k, k)] += lambda * haa[(k, k)];
-                }
-                let Some(inv) = hd.try_inverse() else {
-                    ok = false;
-                    break;
-                };
-                hr -= hpa * inv * hpa.transpose();
-                gr -= hpa * inv * ga;
-                haa_inv.push(inv);
-            }
-            let step = if ok { hr.cholesky().map(|c| -c.solve(&gr)) } else { None };
-            let Some(step) = step else {
+            let Some((step, haa_inv)) = fit.schur_step(&hpp, &gp, &blocks, lambda) else {
                 lambda *= 10.0;
                 continue;
             };
-            let x_new = x * exp(&step.fixed_rows::<6>(0).into_owned());
-            let z_new = z * exp(&step.fixed_rows::<6>(6).into_owned());
-            let t_new: Vec<Pose> = if prior.is_some() {
-                t.iter()
-                    .zip(&blocks)
-                    .zip(&haa_inv)
-                    .map(|((ti, (hpa, _, ga)), inv)| {
-                        let sa = -(inv * (ga + hpa.transpose() * step));
-                        ti * exp(&sa)
-                    })
-                    .collect()
-            } else {
-                t.clone()
-            };
-            match total_cost(setup, images, a, &t_new, &x_new, &z_new, prior.as_ref()) {
+            let (x_new, z_new, t_new) = fit.apply((&x, &z, &t), &step, &blocks, &haa_inv);
+            match fit.cost(&x_new, &z_new, &t_new) {
                 Some(c_new) if c_new <= cost => {
                     converged = cost - c_new <= 1e-12 * cost || step.norm() < 1e-14;
-                    x = x_new;
-                    z = z_new;
-                    t = t_new;
-                    cost = c_new;
+                    (x, z, t, cost) = (x_new, z_new, t_new, c_new);
                     lambda = (lambda * 0.1).max(1e-12);
                     accepted = true;
                     break;
@@ -246,16 +315,7 @@ pub fn refine(
             break;
         }
     }
-    let mut sq = 0.0;
-    let mut count = 0usize;
-    for i in 0..n {
-        let cam = camera_T_target(setup, &x, &z, &t[i]);
-        if let Some((c, k, _, _)) = station_normal(images, i, &cam, false) {
-            sq += c * images.pixel_sigma * images.pixel_sigma;
-            count += k;
-        }
-    }
-    let rms_pixels = (sq / (2 * count.max(1)) as f64).sqrt();
+    let rms_pixels = fit.rms_pixels(&x, &z, &t);
     Ok(Refined { x, z, robot_poses: t, rms_pixels })
 }
 

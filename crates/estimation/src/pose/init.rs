@@ -224,6 +224,122 @@ pub(crate) fn coplanar(
     with_normalized(k, image, |xy| coplanar_normalized(k, model, image, xy, shape, max_iterations, tolerance))
 }
 
+/// One iteration's rows `i`, `j`, `k` of the rotation and the depth `tz` of the reference point.
+type Rows = (Vec3, Vec3, Vec3, f64);
+
+/// The model plane of a coplanar point set: the pseudo-inverse of its scatter restricted to the plane, and the
+/// plane's normal (the scatter's smallest eigenvector); `None` when the points do not span a plane.
+fn model_plane(shape: &ModelShape) -> Option<(Mat3, Vec3)> {
+    let eig = shape.s.symmetric_eigen();
+    // Sort eigenvalues: the smallest is the plane normal.
+    let mut idx = [0usize, 1, 2];
+    idx.sort_by(|&a, &b| eig.eigenvalues[b].total_cmp(&eig.eigenvalues[a]));
+    let (e1, e2) = (eig.eigenvalues[idx[0]], eig.eigenvalues[idx[1]]);
+    if !(e2 > 0.0 && e1 > 0.0) {
+        return None;
+    }
+    let v1 = eig.eigenvectors.column(idx[0]).into_owned();
+    let v2 = eig.eigenvectors.column(idx[1]).into_owned();
+    let u = eig.eigenvectors.column(idx[2]).into_owned();
+    Some((v1 * v1.transpose() / e1 + v2 * v2.transpose() / e2, u))
+}
+
+/// The rows of the candidate `(I, J) = (I0 + s λ u, J0 + s μ u)`, or `None` when they are degenerate.
+fn candidate_rows(i0: &Vec3, j0: &Vec3, u: &Vec3, lambda: f64, mu: f64, s: f64) -> Option<Rows> {
+    let ii = i0 + u * (s * lambda);
+    let jj = j0 + u * (s * mu);
+    let (ni, nj) = (ii.norm(), jj.norm());
+    if !(ni > 0.0 && nj > 0.0) {
+        return None;
+    }
+    let (ri, rj) = (ii / ni, jj / nj);
+    let rk = ri.cross(&rj);
+    let nk = rk.norm();
+    if nk <= 0.0 {
+        return None;
+    }
+    Some((ri, rj, rk / nk, 2.0 / (ni + nj)))
+}
+
+/// The coplanar POSIT iteration of one branch (`sign` picks the branch at the first iteration; after that the
+/// candidate that reprojects better continues it). Returns the converged rows with the iteration count, and
+/// the first iteration's (weak-perspective) rows.
+struct CoplanarBranch<'a> {
+    k: &'a Intrinsics,
+    model: &'a [Point3],
+    image: &'a [Point2],
+    xy: &'a [(f64, f64)],
+    pinv: Mat3,
+    u: Vec3,
+}
+
+impl CoplanarBranch<'_> {
+    /// The candidate rows of one iteration at the current `kz` (the rotation's third row over `tz`).
+    fn iterate(&self, kz: &Vec3, sign: f64, first: bool) -> Option<Rows> {
+        let (p0, (x0, y0)) = (self.model[0], self.xy[0]);
+        let mut sx = Vec3::zeros();
+        let mut sy = Vec3::zeros();
+        for (p, &(x, y)) in self.model[1..].iter().zip(&self.xy[1..]) {
+            let d = p - p0;
+            let e = 1.0 + kz.dot(&d);
+            sx += d * (x * e - x0);
+            sy += d * (y * e - y0);
+        }
+        let i0 = self.pinv * sx;
+        let j0 = self.pinv * sy;
+        let (lambda, mu) = branch_roots(j0.norm_squared() - i0.norm_squared(), -i0.dot(&j0));
+        // The two candidates of this iteration; keep the one continuing this branch.
+        let mut best: Option<(f64, Rows)> = None;
+        for s in [sign, -sign] {
+            let Some(rows) = candidate_rows(&i0, &j0, &self.u, lambda, mu, s) else {
+                continue;
+            };
+            let (ri, rj, rk, tz) = rows;
+            // Keep the candidate that reprojects better (first iteration: this branch's sign).
+            let score = if first {
+                if s == sign { 1.0 } else { -1.0 }
+            } else {
+                // Scored with the rows as they are (orthogonal up to the weak-perspective error): enough
+                // to choose a sign, and no orthonormalisation per candidate.
+                let r = Mat3::from_rows(&[ri.transpose(), rj.transpose(), rk.transpose()]);
+                let pose = RigidPose { r, t: Vec3::new(x0, y0, 1.0) * tz - r * p0.coords };
+                -super::refine::sum_squares(self.k, self.model, self.image, &pose)
+            };
+            if best.is_none_or(|bst| score > bst.0) {
+                best = Some((score, rows));
+            }
+        }
+        best.map(|(_, rows)| rows).filter(|rows| rows.3 > 0.0 && rows.3.is_finite())
+    }
+
+    /// Runs the branch to convergence: `(final rows and iterations, first iteration's rows)`; the final rows
+    /// are `None` when an iteration fails.
+    fn run(&self, sign: f64, max_iterations: usize, tolerance: f64) -> (Option<(Rows, usize)>, Option<Rows>) {
+        let p0 = self.model[0];
+        let mut kz = Vec3::zeros();
+        let (mut out, mut weak) = (None, None);
+        let mut iterations = 0;
+        while iterations < max_iterations.max(1) {
+            iterations += 1;
+            let Some(rows) = self.iterate(&kz, sign, iterations == 1) else {
+                return (None, weak);
+            };
+            let new_kz = rows.2 / rows.3;
+            let dk = new_kz - kz;
+            let change = self.model[1..].iter().map(|p| dk.dot(&(p - p0)).abs()).fold(0.0, f64::max);
+            kz = new_kz;
+            out = Some(rows);
+            if iterations == 1 {
+                weak = Some(rows);
+            }
+            if change < tolerance {
+                break;
+            }
+        }
+        (out.map(|rows| (rows, iterations)), weak)
+    }
+}
+
 fn coplanar_normalized(
     k: &Intrinsics,
     model: &[Point3],
@@ -233,98 +349,20 @@ fn coplanar_normalized(
     max_iterations: usize,
     tolerance: f64,
 ) -> [Option<(RigidPose, usize)>; 4] {
-    let p0 = model[0];
-    let (x0, y0) = xy[0];
-    let eig = shape.s.symmetric_eigen();
-    // Sort eigenvalues: the smallest is the plane normal.
-    let mut idx = [0usize, 1, 2];
-    idx.sort_by(|&a, &b| eig.eigenvalues[b].total_cmp(&eig.eigenvalues[a]));
-    let (e1, e2) = (eig.eigenvalues[idx[0]], eig.eigenvalues[idx[1]]);
-    if !(e2 > 0.0 && e1 > 0.0) {
+    let Some((pinv, u)) = model_plane(shape) else {
         return [None; 4];
-    }
-    let v1 = eig.eigenvectors.column(idx[0]).into_owned();
-    let v2 = eig.eigenvectors.column(idx[1]).into_owned();
-    let u = eig.eigenvectors.column(idx[2]).into_owned();
-    // Pseudo-inverse restricted to the plane.
-    let pinv = v1 * v1.transpose() / e1 + v2 * v2.transpose() / e2;
+    };
+    let (p0, (x0, y0)) = (model[0], xy[0]);
+    let branch = CoplanarBranch { k, model, image, xy, pinv, u };
     let mut result = [None; 4];
     for b in 0..2 {
         let sign = if b == 0 { 1.0 } else { -1.0 };
-        let mut kz = Vec3::zeros();
-        let mut prev_k: Option<Vec3> = None;
-        let mut out = None;
-        let mut iterations = 0;
-        let mut failed = false;
-        while iterations < max_iterations.max(1) {
-            iterations += 1;
-            let mut sx = Vec3::zeros();
-            let mut sy = Vec3::zeros();
-            for (p, &(x, y)) in model[1..].iter().zip(&xy[1..]) {
-                let d = p - p0;
-                let e = 1.0 + kz.dot(&d);
-                sx += d * (x * e - x0);
-                sy += d * (y * e - y0);
-            }
-            let i0 = pinv * sx;
-            let j0 = pinv * sy;
-            let (lambda, mu) = branch_roots(j0.norm_squared() - i0.norm_squared(), -i0.dot(&j0));
-            // The two candidates of this iteration; keep the one continuing this branch.
-            let mut best: Option<(f64, Vec3, Vec3, Vec3, f64)> = None;
-            for s in [sign, -sign] {
-                let ii = i0 + u * (s * lambda);
-                let jj = j0 + u * (s * mu);
-                let (ni, nj) = (ii.norm(), jj.norm());
-                if !(ni > 0.0 && nj > 0.0) {
-                    continue;
-                }
-                let (ri, rj) = (ii / ni, jj / nj);
-                let rk = ri.cross(&rj);
-                let nk = rk.norm();
-                if nk <= 0.0 {
-                    continue;
-                }
-                let rk = rk / nk;
-                let tz = 2.0 / (ni + nj);
-                // Keep the candidate that reprojects better (first iteration: this branch's sign).
-                let score = if prev_k.is_none() {
-                    if s == sign { 1.0 } else { -1.0 }
-                } else {
-                    // Scored with the rows as they are (orthogonal up to the weak-perspective error): enough
-                    // to choose a sign, and no orthonormalisation per candidate.
-                    let r = Mat3::from_rows(&[ri.transpose(), rj.transpose(), rk.transpose()]);
-                    let pose = RigidPose { r, t: Vec3::new(x0, y0, 1.0) * tz - r * p0.coords };
-                    -super::refine::sum_squares(k, model, image, &pose)
-                };
-                if best.is_none_or(|bst| score > bst.0) {
-                    best = Some((score, ri, rj, rk, tz));
-                }
-            }
-            let Some((_, ri, rj, rk, tz)) = best else {
-                failed = true;
-                break;
-            };
-            if !(tz > 0.0 && tz.is_finite()) {
-                failed = true;
-                break;
-            }
-            let new_kz = rk / tz;
-            let dk = new_kz - kz;
-            let change = model[1..].iter().map(|p| dk.dot(&(p - p0)).abs()).fold(0.0, f64::max);
-            kz = new_kz;
-            prev_k = Some(rk);
-            out = Some((ri, rj, rk, tz));
-            if iterations == 1 {
-                // The weak-perspective pose of this branch, a second start for the refinement.
-                result[2 + b] = assemble(&ri, &rj, &rk, tz, x0, y0, &p0).map(|p| (p, 1));
-            }
-            if change < tolerance {
-                break;
-            }
-        }
-        if !failed && let Some((ri, rj, rk, tz)) = out {
-            result[b] = assemble(&ri, &rj, &rk, tz, x0, y0, &p0).map(|p| (p, iterations));
-        }
+        let (end, weak) = branch.run(sign, max_iterations, tolerance);
+        // The weak-perspective pose of this branch, a second start for the refinement.
+        result[2 + b] =
+            weak.and_then(|(ri, rj, rk, tz)| assemble(&ri, &rj, &rk, tz, x0, y0, &p0)).map(|p| (p, 1));
+        result[b] =
+            end.and_then(|((ri, rj, rk, tz), n)| assemble(&ri, &rj, &rk, tz, x0, y0, &p0).map(|p| (p, n)));
     }
     result
 }

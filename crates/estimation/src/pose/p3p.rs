@@ -115,110 +115,154 @@ fn plane_basis(n: &Vec3) -> (Vec3, Vec3) {
     (b1, n.cross(&b1))
 }
 
-/// Up to four poses `camera_T_model` mapping the three model points onto the three unit rays `y` (camera
-/// frame). Returns the poses and their count.
-pub(crate) fn p3p(y: &[Vec3; 3], x: &[Point3; 3]) -> ([RigidPose; 4], usize) {
-    let mut out = [RigidPose { r: Mat3::identity(), t: Vec3::zeros() }; 4];
-    let mut count = 0;
-    let b12 = y[0].dot(&y[1]);
-    let b13 = y[0].dot(&y[2]);
-    let b23 = y[1].dot(&y[2]);
-    let a12 = (x[0] - x[1]).norm_squared();
-    let a13 = (x[0] - x[2]).norm_squared();
-    let a23 = (x[1] - x[2]).norm_squared();
-    let area = (x[1] - x[0]).cross(&(x[2] - x[0])).norm_squared();
-    let amax = a12.max(a13).max(a23);
-    if amax.is_nan() || amax <= 0.0 || area <= 1e-16 * amax * amax {
-        return (out, 0);
+/// The P3P equations `λᵢ² + λⱼ² − 2bᵢⱼλᵢλⱼ = aᵢⱼ` for the depths `λ` along the rays: `bᵢⱼ` the rays'
+/// cosines, `aᵢⱼ` the squared model distances, written as the quadrics `λᵀ Mᵢⱼ λ = aᵢⱼ`.
+struct P3pEquations {
+    /// `(b12, b13, b23)`.
+    b: (f64, f64, f64),
+    /// `(a12, a13, a23)`.
+    a: (f64, f64, f64),
+    /// `D1 = M12 a23 − M23 a12` and `D2 = M13 a23 − M23 a13`: both vanish on every solution.
+    d1: Mat3,
+    d2: Mat3,
+    /// `M12 + M13 + M23` and `a12 + a13 + a23`, which fix the scale of a solution direction.
+    msum: Mat3,
+    asum: f64,
+}
+
+impl P3pEquations {
+    /// The equations, or `None` for a degenerate (collinear or coincident) model triangle.
+    fn new(y: &[Vec3; 3], x: &[Point3; 3]) -> Option<Self> {
+        let (b12, b13, b23) = (y[0].dot(&y[1]), y[0].dot(&y[2]), y[1].dot(&y[2]));
+        let a12 = (x[0] - x[1]).norm_squared();
+        let a13 = (x[0] - x[2]).norm_squared();
+        let a23 = (x[1] - x[2]).norm_squared();
+        let area = (x[1] - x[0]).cross(&(x[2] - x[0])).norm_squared();
+        let amax = a12.max(a13).max(a23);
+        if amax.is_nan() || amax <= 0.0 || area <= 1e-16 * amax * amax {
+            return None;
+        }
+        let m12 = Mat3::new(1.0, -b12, 0.0, -b12, 1.0, 0.0, 0.0, 0.0, 0.0);
+        let m13 = Mat3::new(1.0, 0.0, -b13, 0.0, 0.0, 0.0, -b13, 0.0, 1.0);
+        let m23 = Mat3::new(0.0, 0.0, 0.0, 0.0, 1.0, -b23, 0.0, -b23, 1.0);
+        Some(Self {
+            b: (b12, b13, b23),
+            a: (a12, a13, a23),
+            d1: m12 * a23 - m23 * a12,
+            d2: m13 * a23 - m23 * a13,
+            msum: m12 + m13 + m23,
+            asum: a12 + a13 + a23,
+        })
     }
-    let m12 = Mat3::new(1.0, -b12, 0.0, -b12, 1.0, 0.0, 0.0, 0.0, 0.0);
-    let m13 = Mat3::new(1.0, 0.0, -b13, 0.0, 0.0, 0.0, -b13, 0.0, 1.0);
-    let m23 = Mat3::new(0.0, 0.0, 0.0, 0.0, 1.0, -b23, 0.0, -b23, 1.0);
-    let msum = m12 + m13 + m23;
-    let asum = a12 + a13 + a23;
-    let d1 = m12 * a23 - m23 * a12;
-    let d2 = m13 * a23 - m23 * a13;
-    // det(D1 + γ D2) = det D1 + γ tr(adj(D1) D2) + γ² tr(D1 adj(D2)) + γ³ det D2.
-    let c0 = d1.determinant();
-    let c1 = (adjugate(&d1) * d2).trace();
-    let c2 = (d1 * adjugate(&d2)).trace();
-    let c3 = d2.determinant();
-    let (roots, nroots) = real_roots_cubic(c3, c2, c1, c0);
-    // Prefer the root that makes D0 a real pair of planes with the best-separated planes.
-    let mut planes: Option<[Vec3; 2]> = None;
-    let mut best_disc = 0.0;
-    for &gamma in &roots[..nroots] {
-        let d0 = d1 + d2 * gamma;
-        // Null vector: the largest cross product of two rows.
-        let r0 = d0.row(0).transpose();
-        let r1 = d0.row(1).transpose();
-        let r2 = d0.row(2).transpose();
-        let cands = [r0.cross(&r1), r0.cross(&r2), r1.cross(&r2)];
-        let e3 = cands.iter().max_by(|a, b| a.norm_squared().total_cmp(&b.norm_squared())).unwrap();
-        let ne = e3.norm();
-        if !(ne > 0.0 && ne.is_finite()) {
-            continue;
+
+    /// The pair of planes through the origin that the degenerate conic `D1 + γ D2` splits into, for the root
+    /// `γ` of `det(D1 + γ D2) = 0` whose planes are best separated.
+    fn plane_pair(&self) -> Option<[Vec3; 2]> {
+        let (d1, d2) = (&self.d1, &self.d2);
+        // det(D1 + γ D2) = det D1 + γ tr(adj(D1) D2) + γ² tr(D1 adj(D2)) + γ³ det D2.
+        let c0 = d1.determinant();
+        let c1 = (adjugate(d1) * d2).trace();
+        let c2 = (d1 * adjugate(d2)).trace();
+        let c3 = d2.determinant();
+        let (roots, nroots) = real_roots_cubic(c3, c2, c1, c0);
+        let mut planes = None;
+        let mut best_disc = 0.0;
+        for &gamma in &roots[..nroots] {
+            if let Some((pair, disc)) = split_degenerate_conic(&(d1 + d2 * gamma))
+                && disc > best_disc
+            {
+                planes = Some(pair);
+                best_disc = disc;
+            }
         }
-        let e3 = e3 / ne;
-        let (p, q) = plane_basis(&e3);
-        let (f11, f12, f22) = (p.dot(&(d0 * p)), p.dot(&(d0 * q)), q.dot(&(d0 * q)));
-        let norm = f11.abs() + f12.abs() + f22.abs();
-        if norm.is_nan() || norm <= 0.0 {
-            continue;
-        }
-        let disc = (f12 * f12 - f11 * f22) / (norm * norm);
-        if disc > best_disc
-            && let Some([u, v]) = form_nulls(f11, f12, f22)
-        {
-            // Line (α, β) in the (p, q) plane ⇒ plane normal ⊥ (α p + β q) and ⊥ e3.
-            let n1 = e3.cross(&(p * u.x + q * u.y));
-            let n2 = e3.cross(&(p * v.x + q * v.y));
-            planes = Some([n1.normalize(), n2.normalize()]);
-            best_disc = disc;
-        }
+        planes
     }
-    let Some(planes) = planes else {
-        return (out, 0);
-    };
-    let mut lambdas: [Vec3; 4] = [Vec3::zeros(); 4];
-    let mut nl = 0;
-    for n in &planes {
+
+    /// The positive depth vectors `λ` on the plane with normal `n`, appended to `lambdas[..*nl]`.
+    fn depths_on_plane(&self, n: &Vec3, lambdas: &mut [Vec3; 4], nl: &mut usize) {
         if !n.iter().all(|v| v.is_finite()) {
-            continue;
+            return;
         }
         let (b1, b2) = plane_basis(n);
         // D1 and D2 are proportional on the plane; use the larger restriction.
         let restrict = |d: &Mat3| (b1.dot(&(d * b1)), b1.dot(&(d * b2)), b2.dot(&(d * b2)));
-        let f_a = restrict(&d1);
-        let f_b = restrict(&d2);
+        let f_a = restrict(&self.d1);
+        let f_b = restrict(&self.d2);
         let mag = |f: &(f64, f64, f64)| f.0.abs() + f.1.abs() + f.2.abs();
         let f = if mag(&f_a) >= mag(&f_b) { f_a } else { f_b };
         let Some(dirs) = form_nulls(f.0, f.1, f.2) else {
-            continue;
+            return;
         };
         for dvec in dirs {
             let d = b1 * dvec.x + b2 * dvec.y;
-            let quad = d.dot(&(msum * d));
+            let quad = d.dot(&(self.msum * d));
             if quad.is_nan() || quad <= 0.0 {
                 continue;
             }
-            let mut l = d * (asum / quad).sqrt();
+            let mut l = d * (self.asum / quad).sqrt();
             if l.x < 0.0 {
                 l = -l;
             }
             if l.x <= 0.0 || l.y <= 0.0 || l.z <= 0.0 {
                 continue;
             }
+            let (b12, b13, b23) = self.b;
+            let (a12, a13, a23) = self.a;
             let l = polish(l, b12, b13, b23, a12, a13, a23);
             if l.iter().all(|v| *v > 0.0 && v.is_finite())
-                && lambdas[..nl].iter().all(|o| (o - l).norm() > 1e-9 * l.norm())
-                && nl < 4
+                && lambdas[..*nl].iter().all(|o| (o - l).norm() > 1e-9 * l.norm())
+                && *nl < 4
             {
-                lambdas[nl] = l;
-                nl += 1;
+                lambdas[*nl] = l;
+                *nl += 1;
             }
         }
     }
+}
+
+/// The two planes (unit normals) of a degenerate conic `D0` (rank 2) and how well they are separated (the
+/// normalized discriminant of `D0` restricted to the plane orthogonal to its null vector), or `None` when the
+/// conic is not a real pair of planes.
+fn split_degenerate_conic(d0: &Mat3) -> Option<([Vec3; 2], f64)> {
+    // Null vector: the largest cross product of two rows.
+    let r0 = d0.row(0).transpose();
+    let r1 = d0.row(1).transpose();
+    let r2 = d0.row(2).transpose();
+    let cands = [r0.cross(&r1), r0.cross(&r2), r1.cross(&r2)];
+    let e3 = cands.iter().max_by(|a, b| a.norm_squared().total_cmp(&b.norm_squared()))?;
+    let ne = e3.norm();
+    if !(ne > 0.0 && ne.is_finite()) {
+        return None;
+    }
+    let e3 = e3 / ne;
+    let (p, q) = plane_basis(&e3);
+    let (f11, f12, f22) = (p.dot(&(d0 * p)), p.dot(&(d0 * q)), q.dot(&(d0 * q)));
+    let norm = f11.abs() + f12.abs() + f22.abs();
+    if norm.is_nan() || norm <= 0.0 {
+        return None;
+    }
+    let disc = (f12 * f12 - f11 * f22) / (norm * norm);
+    let [u, v] = form_nulls(f11, f12, f22)?;
+    // Line (α, β) in the (p, q) plane ⇒ plane normal ⊥ (α p + β q) and ⊥ e3.
+    let n1 = e3.cross(&(p * u.x + q * u.y));
+    let n2 = e3.cross(&(p * v.x + q * v.y));
+    Some(([n1.normalize(), n2.normalize()], disc))
+}
+
+/// Up to four poses `camera_T_model` mapping the three model points onto the three unit rays `y` (camera
+/// frame). Returns the poses and their count.
+pub(crate) fn p3p(y: &[Vec3; 3], x: &[Point3; 3]) -> ([RigidPose; 4], usize) {
+    let mut out = [RigidPose { r: Mat3::identity(), t: Vec3::zeros() }; 4];
+    let Some(planes) = P3pEquations::new(y, x).and_then(|eq| eq.plane_pair().map(|pl| (eq, pl))) else {
+        return (out, 0);
+    };
+    let (eq, planes) = planes;
+    let mut lambdas: [Vec3; 4] = [Vec3::zeros(); 4];
+    let mut nl = 0;
+    for n in &planes {
+        eq.depths_on_plane(n, &mut lambdas, &mut nl);
+    }
+    let mut count = 0;
     for l in &lambdas[..nl] {
         let c = [y[0] * l.x, y[1] * l.y, y[2] * l.z];
         if let Some(pose) = align_triangles(&c, x) {

@@ -36,6 +36,12 @@ impl<const CH: usize> Frame<'_, CH> {
     }
 }
 
+/// Most vertices a drawn polygon may have after clipping.
+const MAX_VERTS: usize = 24;
+
+/// An edge line `a u + b v + c ≥ 0` inside the polygon, with `(a, b)` unit.
+type EdgeLine = (f64, f64, f64);
+
 /// Draws a convex planar polygon given in the camera frame (clipped at the near plane).
 pub(crate) fn polygon<const CH: usize>(
     fb: &mut Frame<'_, CH>,
@@ -43,144 +49,179 @@ pub(crate) fn polygon<const CH: usize>(
     verts: &[Point3],
     col: &[f32; CH],
 ) {
-    // Clip against z = NEAR (Sutherland–Hodgman, one plane).
-    let mut clipped: [Point3; 24] = [Point3::origin(); 24];
+    let mut clipped = [Point3::origin(); MAX_VERTS];
+    let n = clip_near(verts, &mut clipped);
+    if n < 3 {
+        return;
+    }
+    let poly = &clipped[..n];
+    let Some((normal, d)) = supporting_plane(poly) else {
+        return; // seen edge-on
+    };
+    let depth_plane = inverse_depth_plane(k, &normal, d);
+    let mut px = [(0.0f64, 0.0f64); MAX_VERTS];
+    for (q, p) in px.iter_mut().zip(poly) {
+        *q = (k.fx * p.x / p.z + k.skew * p.y / p.z + k.cx, k.fy * p.y / p.z + k.cy);
+    }
+    let px = &px[..n];
+    let mut edges = [(0.0f64, 0.0f64, 0.0f64); MAX_VERTS];
+    if !edge_lines(px, &mut edges[..n]) {
+        return;
+    }
+    let Some((v0, v1)) = row_range(px, fb.w, fb.h) else {
+        return;
+    };
+    for v in v0..=v1 {
+        scan_row(fb, v, &edges[..n], depth_plane, col);
+    }
+}
+
+/// Clips a polygon against `z = NEAR` (Sutherland–Hodgman, one plane); returns the clipped vertex count.
+fn clip_near(verts: &[Point3], clipped: &mut [Point3; MAX_VERTS]) -> usize {
     let mut n = 0;
     for i in 0..verts.len() {
         let (a, b) = (verts[i], verts[(i + 1) % verts.len()]);
         let (ina, inb) = (a.z >= NEAR, b.z >= NEAR);
-        if ina && n < 24 {
+        if ina && n < MAX_VERTS {
             clipped[n] = a;
             n += 1;
         }
-        if ina != inb && n < 24 {
+        if ina != inb && n < MAX_VERTS {
             let t = (NEAR - a.z) / (b.z - a.z);
             clipped[n] = a + (b - a) * t;
             n += 1;
         }
     }
-    if n < 3 {
-        return;
-    }
-    let poly = &clipped[..n];
-    // Plane n·X = d in the camera frame; inverse depth 1/z = (n_x x̄ + n_y ȳ + n_z) / d, linear in (u, v).
-    let normal = (poly[1] - poly[0]).cross(&(poly[2] - poly[0]));
-    let mut normal = normal;
-    for i in 2..n - 1 {
+    n
+}
+
+/// The polygon's plane `n·X = d` (camera frame), or `None` when it passes through the camera centre.
+fn supporting_plane(poly: &[Point3]) -> Option<(Vec3, f64)> {
+    let mut normal = (poly[1] - poly[0]).cross(&(poly[2] - poly[0]));
+    for i in 2..poly.len() - 1 {
         if normal.norm() > 1e-18 {
             break;
         }
         normal = (poly[i] - poly[0]).cross(&(poly[i + 1] - poly[0]));
     }
     let d = normal.dot(&poly[0].coords);
-    if d.abs() < 1e-15 {
-        return; // seen edge-on
-    }
-    let (izu, izv, iz0) = inverse_depth_plane(k, &normal, d);
-    // Projected vertices and edge lines a u + b v + c ≥ 0 inside, with (a, b) unit.
-    let mut px = [(0.0f64, 0.0f64); 24];
-    for i in 0..n {
-        let p = poly[i];
-        px[i] = (k.fx * p.x / p.z + k.skew * p.y / p.z + k.cx, k.fy * p.y / p.z + k.cy);
-    }
+    (d.abs() >= 1e-15).then_some((normal, d))
+}
+
+/// The edge lines of a projected polygon, oriented inwards; `false` when it has no area.
+fn edge_lines(px: &[(f64, f64)], edges: &mut [EdgeLine]) -> bool {
+    let n = px.len();
     let mut area = 0.0;
     for i in 0..n {
         let (a, b) = (px[i], px[(i + 1) % n]);
         area += a.0 * b.1 - b.0 * a.1;
     }
     if area.abs() < 1e-12 {
-        return;
+        return false;
     }
     let sign = area.signum();
-    let mut edges = [(0.0f64, 0.0f64, 0.0f64); 24];
     for i in 0..n {
         let (a, b) = (px[i], px[(i + 1) % n]);
         let (ea, eb) = (-(b.1 - a.1) * sign, (b.0 - a.0) * sign);
         let len = ea.hypot(eb);
-        if len < 1e-12 {
-            edges[i] = (0.0, 0.0, 1.0);
-            continue;
-        }
-        edges[i] = (ea / len, eb / len, -(ea * a.0 + eb * a.1) / len);
+        edges[i] =
+            if len < 1e-12 { (0.0, 0.0, 1.0) } else { (ea / len, eb / len, -(ea * a.0 + eb * a.1) / len) };
     }
-    let edges = &edges[..n];
+    true
+}
+
+/// The image rows a projected polygon may cover, or `None` when it is outside a `w × h` image.
+fn row_range(px: &[(f64, f64)], w: usize, h: usize) -> Option<(usize, usize)> {
     let (mut umin, mut umax, mut vmin, mut vmax) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
-    for &(u, v) in &px[..n] {
+    for &(u, v) in px {
         umin = umin.min(u);
         umax = umax.max(u);
         vmin = vmin.min(v);
         vmax = vmax.max(v);
     }
     let v0 = (vmin - 1.0).floor().max(0.0) as usize;
-    let v1 = ((vmax + 1.0).ceil()).min(fb.h as f64 - 1.0);
-    if v1 < 0.0 || umax < -1.0 || umin > fb.w as f64 {
+    let v1 = ((vmax + 1.0).ceil()).min(h as f64 - 1.0);
+    if v1 < 0.0 || umax < -1.0 || umin > w as f64 {
+        return None;
+    }
+    Some((v0, v1 as usize))
+}
+
+/// The u-interval of any coverage (all edge distances > −0.5) and of full coverage (all ≥ 0.5) in row `v`.
+fn row_spans(edges: &[EdgeLine], vf: f64, wmax: f64) -> ((f64, f64), (f64, f64)) {
+    let (mut lo_any, mut hi_any, mut lo_full, mut hi_full) = (0.0f64, wmax, 0.0f64, wmax);
+    for &(a, b, c) in edges {
+        let r = b * vf + c;
+        if a.abs() < 1e-12 {
+            if r <= -0.5 {
+                lo_any = f64::MAX;
+            }
+            if r < 0.5 {
+                lo_full = f64::MAX;
+            }
+        } else if a > 0.0 {
+            lo_any = lo_any.max((-0.5 - r) / a);
+            lo_full = lo_full.max((0.5 - r) / a);
+        } else {
+            hi_any = hi_any.min((-0.5 - r) / a);
+            hi_full = hi_full.min((0.5 - r) / a);
+        }
+    }
+    ((lo_any, hi_any), (lo_full, hi_full))
+}
+
+/// Draws row `v` of a polygon: anti-aliased edge pixels by the product of the edges' coverages, and the
+/// fully covered span by a depth test and a copy.
+fn scan_row<const CH: usize>(
+    fb: &mut Frame<'_, CH>,
+    v: usize,
+    edges: &[EdgeLine],
+    (izu, izv, iz0): (f64, f64, f64),
+    col: &[f32; CH],
+) {
+    let vf = v as f64;
+    let wmax = fb.w as f64 - 1.0;
+    let ((lo_any, hi_any), (lo_full, hi_full)) = row_spans(edges, vf, wmax);
+    if lo_any > hi_any {
         return;
     }
-    let v1 = v1 as usize;
-    let wmax = fb.w as f64 - 1.0;
-    for v in v0..=v1 {
-        let vf = v as f64;
-        // The u-interval of any coverage (all d > −0.5) and of full coverage (all d ≥ 0.5).
-        let (mut lo_any, mut hi_any, mut lo_full, mut hi_full) = (0.0f64, wmax, 0.0f64, wmax);
+    let ua = lo_any.ceil().max(0.0) as usize;
+    let ub = hi_any.floor().min(wmax) as usize;
+    let (fa, fbu) = if lo_full <= hi_full {
+        (lo_full.ceil().max(0.0) as usize, hi_full.floor().min(wmax) as usize)
+    } else {
+        (1, 0)
+    };
+    let row = v * fb.w;
+    let izr = izv * vf + iz0;
+    let edge_pixel = |fb: &mut Frame<'_, CH>, u: usize| {
+        let uf = u as f64;
+        let mut cov = 1.0f64;
         for &(a, b, c) in edges {
-            let r = b * vf + c;
-            if a.abs() < 1e-12 {
-                if r <= -0.5 {
-                    lo_any = f64::MAX;
-                }
-                if r < 0.5 {
-                    lo_full = f64::MAX;
-                }
-            } else if a > 0.0 {
-                lo_any = lo_any.max((-0.5 - r) / a);
-                lo_full = lo_full.max((0.5 - r) / a);
-            } else {
-                hi_any = hi_any.min((-0.5 - r) / a);
-                hi_full = hi_full.min((0.5 - r) / a);
-            }
+            cov *= (a * uf + b * vf + c + 0.5).clamp(0.0, 1.0);
         }
-        if lo_any > hi_any {
-            continue;
+        if cov > 0.0 {
+            fb.blend(row + u, cov as f32, (izu * uf + izr) as f32, col, 0.0);
         }
-        let ua = lo_any.ceil().max(0.0) as usize;
-        let ub = hi_any.floor().min(wmax) as usize;
-        let (fa, fbu) = if lo_full <= hi_full {
-            (lo_full.ceil().max(0.0) as usize, hi_full.floor().min(wmax) as usize)
-        } else {
-            (1, 0)
-        };
-        let row = v * fb.w;
-        let izr = izv * vf + iz0;
-        let edge_pixel = |fb: &mut Frame<'_, CH>, u: usize| {
-            let uf = u as f64;
-            let mut cov = 1.0f64;
-            for &(a, b, c) in edges {
-                cov *= (a * uf + b * vf + c + 0.5).clamp(0.0, 1.0);
-            }
-            if cov > 0.0 {
-                fb.blend(row + u, cov as f32, (izu * uf + izr) as f32, col, 0.0);
-            }
-        };
-        if fa > fbu {
-            (ua..=ub).for_each(|u| edge_pixel(fb, u));
-            continue;
-        }
-        (ua..fa.min(ub + 1)).for_each(|u| edge_pixel(fb, u));
-        // Fully covered span: depth test and copy.
-        let (s0, s1) = (fa.max(ua), fbu.min(ub));
-        if s0 <= s1 {
-            let depth = &mut fb.depth[row + s0..=row + s1];
-            let color = &mut fb.color[(row + s0) * CH..(row + s1 + 1) * CH];
-            for (j, (d, px)) in depth.iter_mut().zip(color.chunks_exact_mut(CH)).enumerate() {
-                let iz = (izu * (s0 + j) as f64 + izr) as f32;
-                if iz >= *d {
-                    *d = iz;
-                    px.copy_from_slice(col);
-                }
-            }
-        }
-        (fbu.max(ua.saturating_sub(1)) + 1..=ub).for_each(|u| edge_pixel(fb, u));
+    };
+    if fa > fbu {
+        (ua..=ub).for_each(|u| edge_pixel(fb, u));
+        return;
     }
+    (ua..fa.min(ub + 1)).for_each(|u| edge_pixel(fb, u));
+    let (s0, s1) = (fa.max(ua), fbu.min(ub));
+    if s0 <= s1 {
+        let depth = &mut fb.depth[row + s0..=row + s1];
+        let color = &mut fb.color[(row + s0) * CH..(row + s1 + 1) * CH];
+        for (j, (d, px)) in depth.iter_mut().zip(color.chunks_exact_mut(CH)).enumerate() {
+            let iz = (izu * (s0 + j) as f64 + izr) as f32;
+            if iz >= *d {
+                *d = iz;
+                px.copy_from_slice(col);
+            }
+        }
+    }
+    (fbu.max(ua.saturating_sub(1)) + 1..=ub).for_each(|u| edge_pixel(fb, u));
 }
 
 /// Coefficients of `1/z = izu u + izv v + iz0` over the plane `n·X = d` (camera frame).

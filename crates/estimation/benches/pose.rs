@@ -1,30 +1,24 @@
-//! Pose benchmarks on the reference setup of issue 3: 4 points on a 10 cm regular tetrahedron, depth 0.6–1.2 m,
-//! rotation up to 45°, f = 800 px, 640×480, 0.5 px Gaussian noise. Each iteration solves one of 256
+//! Pose benchmarks on the reference setup (docs/pose.md): 4 points on a 10 cm regular tetrahedron, depth
+//! 0.6–1.2 m, rotation up to 45°, f = 800 px, 640×480, 0.5 px Gaussian noise. Each iteration solves one of 256
 //! pre-generated problems in turn, so the figure is a mean over poses, not one lucky case.
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use estimation::pose::reference::{gaussian, random_pose};
 use estimation::pose::{self, PoseMethod, PoseOptions};
-use geometry::{Intrinsics, Point2, Point3, Pose};
-use rand::{RngExt, SeedableRng};
+use geometry::{Intrinsics, Point2, Pose};
+use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use std::hint::black_box;
+use testkit::pose_setup::{cube_problems, noisy, random_pose, square, tetrahedron};
 
-fn noisy<const N: usize>(
-    k: &Intrinsics,
-    pose: &Pose,
-    model: &[Point3; N],
-    rng: &mut ChaCha8Rng,
-) -> [Point2; N] {
-    std::array::from_fn(|i| {
-        let p = k.project(&(pose * model[i])).unwrap();
-        Point2::new(p.x + 0.5 * gaussian(rng), p.y + 0.5 * gaussian(rng))
-    })
-}
-
-fn tetrahedron() -> [Point3; 4] {
-    let s = 0.1 / (2.0 * 2f64.sqrt());
-    [Point3::new(s, s, s), Point3::new(s, -s, -s), Point3::new(-s, s, -s), Point3::new(-s, -s, s)]
+/// Cycles through `problems`, one per iteration.
+fn bench_cycling<T>(c: &mut Criterion, name: &str, problems: &[T], mut f: impl FnMut(&T)) {
+    let mut i = 0;
+    c.bench_function(name, |b| {
+        b.iter(|| {
+            i = (i + 1) % problems.len();
+            f(&problems[i])
+        })
+    });
 }
 
 fn benches(c: &mut Criterion) {
@@ -32,115 +26,41 @@ fn benches(c: &mut Criterion) {
     let model = tetrahedron();
     let mut rng = ChaCha8Rng::seed_from_u64(42);
     // (image, previous-frame pose): the previous frame is the truth moved by a small servo step.
+    let step = geometry::se3::exp(&geometry::Vec6::new(0.002, -0.001, 0.003, 0.01, -0.008, 0.012));
     let problems: Vec<([Point2; 4], Pose)> = (0..256)
         .map(|_| {
             let truth = random_pose(&mut rng);
-            let step = geometry::se3::exp(&geometry::Vec6::new(0.002, -0.001, 0.003, 0.01, -0.008, 0.012));
-            (noisy(&k, &truth, &model, &mut rng), truth * step)
+            (noisy(&k, &truth, &model, 0.5, &mut rng).try_into().expect("4 pixels"), truth * step)
         })
         .collect();
     for (name, method) in [("paraperspective", PoseMethod::Paraperspective), ("posit", PoseMethod::Posit)] {
         let options = PoseOptions { method, ..PoseOptions::default() };
-        let mut i = 0;
-        c.bench_function(&format!("estimate/4 points/{name}"), |b| {
-            b.iter(|| {
-                i = (i + 1) % problems.len();
-                black_box(pose::estimate(&k, &model, &problems[i].0, black_box(&options)).unwrap())
-            })
+        bench_cycling(c, &format!("estimate/4 points/{name}"), &problems, |(image, _)| {
+            black_box(pose::estimate(&k, &model, image, black_box(&options)).unwrap());
         });
     }
-    let mut i = 0;
-    c.bench_function("track/4 points/warm", |b| {
-        b.iter(|| {
-            i = (i + 1) % problems.len();
-            let (image, previous) = &problems[i];
-            black_box(pose::track(&k, &model, image, black_box(previous)).unwrap())
-        })
+    bench_cycling(c, "track/4 points/warm", &problems, |(image, previous)| {
+        black_box(pose::track(&k, &model, image, black_box(previous)).unwrap());
     });
     // Coplanar: a 10 cm square of marks (both branches refined).
-    let square = [
-        Point3::new(-0.05, -0.05, 0.0),
-        Point3::new(0.05, -0.05, 0.0),
-        Point3::new(0.05, 0.05, 0.0),
-        Point3::new(-0.05, 0.05, 0.0),
-    ];
-    let square_images: Vec<[Point2; 4]> =
-        (0..256).map(|_| noisy(&k, &random_pose(&mut rng), &square, &mut rng)).collect();
+    let square = square();
+    let square_images: Vec<Vec<Point2>> =
+        (0..256).map(|_| noisy(&k, &random_pose(&mut rng), &square, 0.5, &mut rng)).collect();
     let options = PoseOptions::default();
-    let mut i = 0;
-    c.bench_function("estimate/4 points coplanar/square", |b| {
-        b.iter(|| {
-            i = (i + 1) % square_images.len();
-            black_box(pose::estimate(&k, &square, &square_images[i], &options).unwrap())
-        })
+    bench_cycling(c, "estimate/4 points coplanar/square", &square_images, |image| {
+        black_box(pose::estimate(&k, &square, image, &options).unwrap());
     });
     // Robust: 20 points in a 10 cm cube, 30% uniform outliers.
-    let robust_sets: Vec<(Vec<Point3>, Vec<Point2>)> = (0..64)
-        .map(|_| {
-            let model: Vec<Point3> = (0..20)
-                .map(|_| {
-                    Point3::new(
-                        rng.random_range(-0.05..0.05),
-                        rng.random_range(-0.05..0.05),
-                        rng.random_range(-0.05..0.05),
-                    )
-                })
-                .collect();
-            let truth = random_pose(&mut rng);
-            let image = model
-                .iter()
-                .enumerate()
-                .map(|(j, p)| {
-                    if j < 6 {
-                        Point2::new(rng.random_range(-0.5..639.5), rng.random_range(-0.5..479.5))
-                    } else {
-                        let q = k.project(&(truth * p)).unwrap();
-                        Point2::new(q.x + 0.5 * gaussian(&mut rng), q.y + 0.5 * gaussian(&mut rng))
-                    }
-                })
-                .collect();
-            (model, image)
-        })
-        .collect();
+    let robust_sets = cube_problems(&k, &mut rng, 64, 20, 6);
     let robust_options = pose::RobustOptions::default();
-    let mut i = 0;
-    c.bench_function("robust/20 points 30% outliers", |b| {
-        b.iter(|| {
-            i = (i + 1) % robust_sets.len();
-            black_box(pose::robust(&k, &robust_sets[i].0, &robust_sets[i].1, &robust_options).unwrap())
-        })
+    bench_cycling(c, "robust/20 points 30% outliers", &robust_sets, |(m, q)| {
+        black_box(pose::robust(&k, m, q, &robust_options).unwrap());
     });
     // n = 6, 10, 20 random points in a 10 cm cube.
     for n in [6usize, 10, 20] {
-        let sets: Vec<(Vec<Point3>, Vec<Point2>)> = (0..64)
-            .map(|_| {
-                let model: Vec<Point3> = (0..n)
-                    .map(|_| {
-                        Point3::new(
-                            rng.random_range(-0.05..0.05),
-                            rng.random_range(-0.05..0.05),
-                            rng.random_range(-0.05..0.05),
-                        )
-                    })
-                    .collect();
-                let truth = random_pose(&mut rng);
-                let image = model
-                    .iter()
-                    .map(|p| {
-                        let q = k.project(&(truth * p)).unwrap();
-                        Point2::new(q.x + 0.5 * gaussian(&mut rng), q.y + 0.5 * gaussian(&mut rng))
-                    })
-                    .collect();
-                (model, image)
-            })
-            .collect();
-        let options = PoseOptions::default();
-        let mut i = 0;
-        c.bench_function(&format!("estimate/{n} points/paraperspective"), |b| {
-            b.iter(|| {
-                i = (i + 1) % sets.len();
-                black_box(pose::estimate(&k, &sets[i].0, &sets[i].1, &options).unwrap())
-            })
+        let sets = cube_problems(&k, &mut rng, 64, n, 0);
+        bench_cycling(c, &format!("estimate/{n} points/paraperspective"), &sets, |(m, q)| {
+            black_box(pose::estimate(&k, m, q, &options).unwrap());
         });
     }
 }

@@ -9,38 +9,12 @@
 //! about a random axis, f = 800 px, 640×480, Gaussian pixel noise σ = 0.5 px. Also: n = 6, 10, 20 points in a
 //! 10 cm cube, a 10 cm square of marks, and the robust estimator on 20 points with 30% outliers.
 
-use estimation::pose::reference::{gaussian, random_pose};
 use estimation::pose::{self, PoseMethod, PoseOptions, RobustOptions};
 use geometry::{Intrinsics, Point2, Point3, Pose, Vec3};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::time::Instant;
-
-fn tetrahedron() -> Vec<Point3> {
-    let s = 0.1 / (2.0 * 2f64.sqrt());
-    vec![Point3::new(s, s, s), Point3::new(s, -s, -s), Point3::new(-s, s, -s), Point3::new(-s, -s, s)]
-}
-
-fn square() -> Vec<Point3> {
-    vec![
-        Point3::new(-0.05, -0.05, 0.0),
-        Point3::new(0.05, -0.05, 0.0),
-        Point3::new(0.05, 0.05, 0.0),
-        Point3::new(-0.05, 0.05, 0.0),
-    ]
-}
-
-fn cube_points(rng: &mut ChaCha8Rng, n: usize) -> Vec<Point3> {
-    (0..n)
-        .map(|_| {
-            Point3::new(
-                rng.random_range(-0.05..0.05),
-                rng.random_range(-0.05..0.05),
-                rng.random_range(-0.05..0.05),
-            )
-        })
-        .collect()
-}
+use testkit::pose_setup::{gaussian, random_pose};
 
 fn sse(k: &Intrinsics, pose: &Pose, model: &[Point3], image: &[Point2]) -> f64 {
     model
@@ -209,7 +183,7 @@ fn track_scenario(trials: usize, seed: u64) {
         return;
     }
     let k = Intrinsics::new(800.0, 800.0, 319.5, 239.5, 640, 480);
-    let model: [Point3; 4] = tetrahedron().try_into().unwrap();
+    let model = testkit::pose_setup::tetrahedron();
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let (mut ours, mut reference) = (Stats::default(), Stats::default());
     let (mut restarts, mut worst_rot, mut worst_rel) = (0usize, 0.0f64, 0.0f64);
@@ -280,7 +254,7 @@ fn robust_scenario(trials: usize, seed: u64) {
     let mut time = 0.0;
     let mut failures = 0;
     for trial in 0..trials {
-        let model = cube_points(&mut rng, 20);
+        let model = testkit::pose_setup::cube_points(&mut rng, 20, 0.05);
         let truth = random_pose(&mut rng);
         let outlier: Vec<bool> = (0..20).map(|i| i < 6).collect();
         let image: Vec<Point2> = model
@@ -365,7 +339,7 @@ fn main() {
         "tetrahedron, 4",
         trials,
         seed,
-        &mut |_| tetrahedron(),
+        &mut |_| testkit::pose_setup::tetrahedron().to_vec(),
         &[
             ("paraperspective + LM", para),
             ("POSIT + LM", posit),
@@ -380,7 +354,7 @@ fn main() {
             trials / 4,
             seed + n as u64,
             &mut |rng| loop {
-                let m = cube_points(rng, n);
+                let m = testkit::pose_setup::cube_points(rng, n, 0.05);
                 // Skip the rare nearly-flat random draws (they would take the coplanar path).
                 let c = m.iter().fold(Vec3::zeros(), |a, p| a + p.coords) / n as f64;
                 let s = m
@@ -394,14 +368,20 @@ fn main() {
             &[("paraperspective + LM", para)],
         );
     }
-    scenario("square (coplanar), 4", trials, seed + 100, &mut |_| square(), &[("coplanar POSIT + LM", para)]);
+    scenario(
+        "square (coplanar), 4",
+        trials,
+        seed + 100,
+        &mut |_| testkit::pose_setup::square().to_vec(),
+        &[("coplanar POSIT + LM", para)],
+    );
     // Nearly coplanar marks: the square with one corner raised by 1.5 cm.
     scenario(
         "near-planar square (one corner +1.5 cm), 4",
         trials,
         seed + 150,
         &mut |_| {
-            let mut m = square();
+            let mut m = testkit::pose_setup::square().to_vec();
             m[2].z = 0.015;
             m
         },

@@ -12,7 +12,6 @@
 
 mod init;
 mod p3p;
-pub mod reference;
 mod refine;
 mod robust;
 

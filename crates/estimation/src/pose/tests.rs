@@ -8,57 +8,9 @@ use proptest::prelude::*;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-fn camera() -> Intrinsics {
-    Intrinsics::new(800.0, 800.0, 319.5, 239.5, 640, 480)
-}
-
-/// A regular tetrahedron with 10 cm edges, centred on the origin.
-fn tetrahedron() -> [Point3; 4] {
-    let s = 0.1 / (2.0 * 2f64.sqrt());
-    [Point3::new(s, s, s), Point3::new(s, -s, -s), Point3::new(-s, s, -s), Point3::new(-s, -s, s)]
-}
-
-/// A 10 cm square of marks.
-fn square() -> [Point3; 4] {
-    [
-        Point3::new(-0.05, -0.05, 0.0),
-        Point3::new(0.05, -0.05, 0.0),
-        Point3::new(0.05, 0.05, 0.0),
-        Point3::new(-0.05, 0.05, 0.0),
-    ]
-}
-
-/// A random pose of the reference setup: rotation up to `max_angle` about a random axis, depth 0.6–1.2 m,
-/// the model's origin projecting well inside the 640×480 image.
-fn random_pose(rng: &mut ChaCha8Rng, max_angle: f64) -> Pose {
-    let axis = loop {
-        let a =
-            Vec3::new(rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0));
-        let n = a.norm();
-        if n > 0.1 && n <= 1.0 {
-            break a / n;
-        }
-    };
-    let angle = rng.random_range(0.0..max_angle);
-    let z = rng.random_range(0.6..1.2);
-    let u = rng.random_range(-240.0..240.0);
-    let v = rng.random_range(-160.0..160.0);
-    Pose::from_parts(
-        Translation3::new(u * z / 800.0, v * z / 800.0, z),
-        UnitQuaternion::from_scaled_axis(axis * angle),
-    )
-}
-
-fn gaussian(rng: &mut ChaCha8Rng) -> f64 {
-    // Box–Muller.
-    let u1: f64 = rng.random_range(f64::EPSILON..1.0);
-    let u2: f64 = rng.random_range(0.0..1.0);
-    (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).cos()
-}
-
-fn project_all(k: &Intrinsics, pose: &Pose, model: &[Point3]) -> Vec<Point2> {
-    model.iter().map(|p| k.project(&(pose * p)).unwrap()).collect()
-}
+use testkit::pose_setup::{
+    camera, gaussian, project as project_all, random_pose_within as random_pose, square, tetrahedron,
+};
 
 fn errors(a: &Pose, b: &Pose) -> (f64, f64) {
     geometry::se3::distance(a, b)

@@ -398,15 +398,7 @@ mod tests {
             Vec3::new(rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0));
         let pose = Pose::new(Vec3::new(0.02, -0.01, 0.6), axis);
         let cam = ProjectiveCamera::from_parts(&k, &pose);
-        let obj: Vec<Point3> = (0..n)
-            .map(|_| {
-                Point3::new(
-                    rng.random_range(-0.05..0.05),
-                    rng.random_range(-0.05..0.05),
-                    rng.random_range(-0.05..0.05),
-                )
-            })
-            .collect();
+        let obj = testkit::pose_setup::cube_points(&mut rng, n, 0.05);
         let img = obj
             .iter()
             .map(|p| {

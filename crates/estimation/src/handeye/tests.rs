@@ -383,28 +383,7 @@ mod pixels {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(8);
         for setup in [Setup::EyeToHand, Setup::EyeInHand] {
             let d = scene(setup, 41);
-            let pixels: Vec<Vec<_>> = d
-                .camera_poses
-                .iter()
-                .map(|c| {
-                    project(&k, c, &pts)
-                        .into_iter()
-                        .map(|p| {
-                            p.map(|p| {
-                                let n = synthetic::perturb(&Pose::identity(), 0.0, sigma, &mut rng)
-                                    .translation
-                                    .vector;
-                                geometry::Point2::new(p.x + n.x, p.y + n.y)
-                            })
-                        })
-                        .collect()
-                })
-                .collect();
-            let robot: Vec<Pose> = d
-                .robot_poses
-                .iter()
-                .map(|g| synthetic::perturb(g, robot_noise.0, robot_noise.1, &mut rng))
-                .collect();
+            let (pixels, robot) = noisy_observations(&d, &k, &pts, sigma, robot_noise, &mut rng);
             let images =
                 ImagePoints { intrinsics: &k, target_points: &pts, pixels: &pixels, pixel_sigma: sigma };
             let bump = geometry::se3::exp(&geometry::Vec6::new(0.003, -0.002, 0.004, 0.01, -0.02, 0.015));
@@ -421,6 +400,36 @@ mod pixels {
             let err = |ps: &[Pose]| ps.iter().zip(&d.robot_poses).map(|(p, g)| distance(p, g).0).sum::<f64>();
             assert!(err(&r.robot_poses) < err(&robot), "{setup:?}");
         }
+    }
+
+    /// The stations' target pixels with Gaussian noise `sigma` (px) and the robot poses perturbed by
+    /// `robot_noise` (rad, m).
+    fn noisy_observations(
+        d: &synthetic::Stations,
+        k: &Intrinsics,
+        pts: &[Point3],
+        sigma: f64,
+        robot_noise: (f64, f64),
+        rng: &mut rand_chacha::ChaCha8Rng,
+    ) -> (Vec<Vec<Option<geometry::Point2>>>, Vec<Pose>) {
+        let pixels = d
+            .camera_poses
+            .iter()
+            .map(|c| {
+                project(k, c, pts)
+                    .into_iter()
+                    .map(|p| {
+                        p.map(|p| {
+                            let n = synthetic::perturb(&Pose::identity(), 0.0, sigma, rng).translation.vector;
+                            geometry::Point2::new(p.x + n.x, p.y + n.y)
+                        })
+                    })
+                    .collect()
+            })
+            .collect();
+        let robot =
+            d.robot_poses.iter().map(|g| synthetic::perturb(g, robot_noise.0, robot_noise.1, rng)).collect();
+        (pixels, robot)
     }
 
     /// The camera pose that minimises the reprojection error (Gauss–Newton from `init`): calibrated PnP.
@@ -454,28 +463,7 @@ mod pixels {
             let mut e: [[Vec<f64>; 4]; 2] = Default::default();
             for seed in 0..100 {
                 let d = scene(setup, 7000 + seed);
-                let pixels: Vec<Vec<_>> = d
-                    .camera_poses
-                    .iter()
-                    .map(|c| {
-                        project(&k, c, &pts)
-                            .into_iter()
-                            .map(|p| {
-                                p.map(|p| {
-                                    let n = synthetic::perturb(&Pose::identity(), 0.0, sigma, &mut rng)
-                                        .translation
-                                        .vector;
-                                    geometry::Point2::new(p.x + n.x, p.y + n.y)
-                                })
-                            })
-                            .collect()
-                    })
-                    .collect();
-                let robot: Vec<Pose> = d
-                    .robot_poses
-                    .iter()
-                    .map(|g| synthetic::perturb(g, robot_noise.0, robot_noise.1, &mut rng))
-                    .collect();
+                let (pixels, robot) = noisy_observations(&d, &k, &pts, sigma, robot_noise, &mut rng);
                 let camera: Vec<Pose> =
                     d.camera_poses.iter().zip(&pixels).map(|(c, px)| pnp(&k, &pts, px, c)).collect();
                 let ml = solve(setup, &robot, &camera, &Options::default()).unwrap();

@@ -9,7 +9,8 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use testkit::pose_setup::{
-    camera, gaussian, project as project_all, random_pose_within as random_pose, square, tetrahedron,
+    camera, cube_points, gaussian, project as project_all, random_pose_within as random_pose, square,
+    tetrahedron,
 };
 
 fn errors(a: &Pose, b: &Pose) -> (f64, f64) {
@@ -65,15 +66,7 @@ fn more_points_noise_free_are_exact() {
     let mut rng = ChaCha8Rng::seed_from_u64(3);
     for n in [5usize, 6, 10, 20] {
         for _ in 0..50 {
-            let model: Vec<Point3> = (0..n)
-                .map(|_| {
-                    Point3::new(
-                        rng.random_range(-0.05..0.05),
-                        rng.random_range(-0.05..0.05),
-                        rng.random_range(-0.05..0.05),
-                    )
-                })
-                .collect();
+            let model = cube_points(&mut rng, n, 0.05);
             let truth = random_pose(&mut rng, 45f64.to_radians());
             let image = project_all(&k, &truth, &model);
             let s = estimate(&k, &model, &image, &PoseOptions::default()).unwrap();
@@ -340,15 +333,7 @@ fn outlier_problem(
     outliers: f64,
 ) -> (Vec<Point3>, Vec<Point2>, Vec<bool>, Pose) {
     let k = camera();
-    let model: Vec<Point3> = (0..n)
-        .map(|_| {
-            Point3::new(
-                rng.random_range(-0.05..0.05),
-                rng.random_range(-0.05..0.05),
-                rng.random_range(-0.05..0.05),
-            )
-        })
-        .collect();
+    let model = cube_points(rng, n, 0.05);
     let truth = random_pose(rng, 45f64.to_radians());
     let n_out = (n as f64 * outliers).round() as usize;
     let mut is_outlier = vec![false; n];

@@ -120,6 +120,20 @@ impl Arm {
     /// Joint velocities for a gripper body twist (in G) by damped least squares,
     /// `q̇ = Jᵀ (J Jᵀ + λ² I)⁻¹ T`, with `λ` growing as the smallest singular value of J falls below
     /// `singular_threshold` (Nakamura–Hanafusa), then scaled down uniformly to respect the speed limits.
+    ///
+    /// ```
+    /// use geometry::Vec6;
+    /// use robot::Arm;
+    ///
+    /// let arm = Arm::ur5e(0.15);
+    /// let q = [0.3, -1.2, 1.4, -1.8, -1.57, 0.4];
+    /// // 5 cm/s along the gripper's approach axis z (a body twist in G: (v, ω), m/s and rad/s).
+    /// let twist = Vec6::new(0.0, 0.0, 0.05, 0.0, 0.0, 0.0);
+    /// let qd = arm.joint_velocities(&q, &twist, 0.05, 0.02).unwrap();
+    /// // Away from singularities the joints reproduce the twist: J_G q̇ = T.
+    /// let reproduced = arm.jacobian_gripper(&q) * Vec6::from_row_slice(&qd);
+    /// assert!((reproduced - twist).norm() < 1e-6);
+    /// ```
     pub fn joint_velocities(
         &self,
         q: &[f64; 6],

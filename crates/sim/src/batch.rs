@@ -6,7 +6,7 @@
 
 use crate::observe::RenderedCamera;
 use crate::scenario::{Observations, Scenario};
-use crate::simulate::{SimError, World};
+use crate::world::{SimError, World};
 use geometry::Vec3;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -184,12 +184,17 @@ fn check(s: &Scenario) -> Result<(), SimError> {
     let q = world.start(&q_pre)?;
     if s.camera.observations == Observations::Rendered {
         // The camera must see (find and label) the 4 marks in the first frame, as the loop will.
-        let mut cam = RenderedCamera::new(&world)
+        let mut cam = RenderedCamera::new(&world);
+        let mut acquirer = cell::Acquirer::new(&cell::mark_config())
             .map_err(|e| SimError::BadScenario(format!("rendered camera: {e}")))?;
         let prior = world.camera_T_base * world.model_arm.forward(&q);
         let g = world.true_arm.forward(&q);
-        cam.observe(0, &g, None, &prior, &world.k_guess, &world.controller_marks)
-            .map_err(|e| SimError::Infeasible(format!("the first rendered frame: {e}")))?;
+        let first =
+            |e: &dyn std::fmt::Display| SimError::Infeasible(format!("the first rendered frame: {e}"));
+        let image = cam.render(0, &g).map_err(|e| first(&e))?;
+        acquirer
+            .acquire(image, &world.controller_marks, &world.k_guess, Some(&prior))
+            .map_err(|e| first(&e))?;
     }
     for target in [world.base_T_pregrasp, world.base_T_grasp] {
         let s = world

@@ -17,7 +17,7 @@
 
 use crate::render::{RenderOptions, Renderer, Scene};
 use crate::scenario::Scenario;
-use crate::simulate::{SimError, World};
+use crate::world::{SimError, World};
 use estimation::handeye::{self, Method, Setup, reprojection};
 use estimation::pose::{self, PoseOptions};
 use geometry::{Intrinsics, Point2, Point3, Pose, Vec3, se3};
@@ -275,8 +275,7 @@ pub fn run(scenario: &Scenario, options: &CalibrationOptions) -> Result<Calibrat
         if normal.dot(&to_marks) > -0.5 {
             continue;
         }
-        if world.penetration(&base_T_true, scenario.gripper.opening_m) > crate::simulate::CONTACT_TOLERANCE_M
-        {
+        if world.penetration(&base_T_true, scenario.gripper.opening_m) > crate::world::CONTACT_TOLERANCE_M {
             continue;
         }
         let index = stations.len();

@@ -8,6 +8,7 @@ use crate::render::{RenderOptions, Renderer};
 use crate::scenario::GoalSource;
 use crate::view;
 use crate::world::{SimError, World};
+use cell::goal::localized_goal_image;
 use estimation::alignment::{AlignInput, AlignOptions, align};
 use geometry::{Intrinsics, Point2, Point3};
 use geometry::{Pose, Vec3};
@@ -15,7 +16,6 @@ use nalgebra::{Translation3, UnitQuaternion};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
-use servo::{Goal, estimate_pose};
 use std::time::Instant;
 use vision::GrayImage;
 use vision::locate::{LocateParams, Located, locate};
@@ -24,8 +24,9 @@ use vision::segments::GrayView;
 /// The goals of one grasp: pre-grasp (index 0) and grasp (index 1).
 #[derive(Debug, Clone)]
 pub struct Goals {
-    /// The controller's goals: `s*` and the gripper pose estimated from it (camera frame).
-    pub goals: [Goal<4>; 2],
+    /// The controller's goals: `s*` of the pre-grasp and the grasp with the gripper poses estimated from
+    /// them (camera frame).
+    pub goals: cell::Goals,
     /// The true projections of the marks at the pre-grasp and the grasp (px).
     pub exact: [[Point2; 4]; 2],
     /// The controller's intrinsics (the scenario's guess, or the K the alignment recovers).
@@ -81,33 +82,23 @@ impl Goals {
             }
             GoalSource::Localization => {
                 let (images, k, loc) = localized_goals(world)?;
-                if sc.camera.guess.is_none()
-                    && let Some(k) = k
-                {
-                    intrinsics = k;
-                }
+                intrinsics =
+                    cell::goal::controller_intrinsics(sc.camera.guess.map(|_| intrinsics), k, intrinsics);
                 localization = Some(loc);
                 images
             }
             GoalSource::Alignment => {
                 let (images, k) = aligned_goals(world, rng)?;
-                if sc.camera.guess.is_none()
-                    && let Some(k) = k
-                {
-                    intrinsics = k;
-                }
+                intrinsics =
+                    cell::goal::controller_intrinsics(sc.camera.guess.map(|_| intrinsics), k, intrinsics);
                 images
             }
         };
-        let mut pose_seconds = 0.0;
-        let mut goal = |image: [Point2; 4]| -> Result<Goal<4>, SimError> {
-            let t0 = Instant::now();
-            let (pose, _) = estimate_pose(&intrinsics, &world.controller_marks, &image)
-                .map_err(|e| SimError::Infeasible(format!("no pose for the goal image: {e}")))?;
-            pose_seconds += t0.elapsed().as_secs_f64();
-            Ok(Goal { image, camera_T_gripper: pose })
-        };
-        let goals = [goal(images[0])?, goal(images[1])?];
+        let t0 = Instant::now();
+        let goals =
+            cell::Goals::from_images(&intrinsics, &world.controller_marks, Some(&images[0]), &images[1])
+                .map_err(|e| SimError::Infeasible(e.to_string()))?;
+        let pose_seconds = t0.elapsed().as_secs_f64();
         Ok(Self { goals, exact, intrinsics, pose_seconds, localization })
     }
 }
@@ -203,10 +194,9 @@ fn localized_goals(world: &World) -> Result<LocalizedGoals, SimError> {
     let loc = &located.localization;
     let mut out = [[Point2::origin(); 4]; 2];
     for (i, target) in [world.base_T_pregrasp, world.base_T_grasp].iter().enumerate() {
-        let s = loc
-            .goal_image(&(world.base_T_object.inverse() * target), &world.controller_marks)
-            .ok_or_else(|| SimError::Infeasible("localization: a goal mark is behind the camera".into()))?;
-        out[i] = std::array::from_fn(|j| s[j]);
+        out[i] =
+            localized_goal_image(loc, &(world.base_T_object.inverse() * target), &world.controller_marks)
+                .map_err(|e| SimError::Infeasible(e.to_string()))?;
     }
     let k = loc.alignment.intrinsics;
     let seconds = t0.elapsed().as_secs_f64();

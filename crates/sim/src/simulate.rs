@@ -1,31 +1,25 @@
-//! The simulated grasp: a fixed camera watches the gripper of a simulated arm; the servo drives it to the
-//! pre-grasp, then to the grasp; then the fingers close. The controller sees only mark pixels (tracked in
-//! rendered frames, or noisy analytic projections with `camera.observations = "ideal"`), its intrinsics
-//! guess and its (inexact) model of the arm.
-//!
-//! **A lost mark** (rendered observations: hidden, out of the image, not found by the tracker). The servo
-//! step is fixed-size over the 4 marks, so while a mark is missing the loop holds the last command (the
-//! arm keeps its twist, within the acceleration limits already applied to it), dead-reckons the pose
-//! estimate with that twist (`camera_T_gripper · exp(T dt)`) and feeds the tracker the marks predicted
-//! from it; the tracker predicts the missing mark from the visible ones and re-detects it over the whole
-//! image every 5th frame. When all 4 are back the servo resumes; after `camera.max_lost_frames` frames in a
-//! row with a mark missing the run stops with `marks_lost`, and at once with `mark_left_image` when the
-//! missing mark's predicted position is outside the image.
+//! The simulated grasp: a fixed camera watches the gripper of a simulated arm, and the cell runtime's
+//! controller (`cell::Controller`) drives it to the pre-grasp, then to the grasp; then the fingers close.
+//! This module is the driver: its camera renders frames (or, with `camera.observations = "ideal"`, gives
+//! noisy analytic projections of the marks), its arm integrates the commanded twists (with the scenario's
+//! latency), and it records the truth (trace, collisions, errors). The controller sees only the frames, its
+//! intrinsics guess and its (inexact) model of the arm; the loop's logic (acquisition, tracking, the
+//! lost-mark policy, the phases, the stop reasons) is the controller's.
 
-use crate::goal::Goals;
+use crate::goal::{Goals, ObjectLocalization};
 use crate::observe::{RenderedCamera, median};
 use crate::report::{GraspError, GraspHold, GraspReport, LocalizationReport, Report, Timings, TraceRow};
 use crate::scenario::Scenario;
 use crate::scenario::{Observations, TrackerKind};
 pub use crate::world::{CONTACT_TOLERANCE_M, SimError, World};
-use geometry::{Intrinsics, Point2, Point3, Pose, Vec3, se3};
+use cell::{
+    ArmPrior, CellConfig, Controller, Frame, Observation, Output, PoseTrackerKind, Status, StopReason,
+};
+use geometry::{Point2, Pose, Vec3, Vec6, se3};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
-use servo::{
-    GaussNewtonTracker, JacobianMode, ParaperspectiveTracker, PoseTracker, Servo, ServoState, Status,
-    TrackError, estimate_pose,
-};
+use servo::JacobianMode;
 use std::collections::VecDeque;
 use std::time::Instant;
 
@@ -54,31 +48,72 @@ fn pairs(s: &[Point2; 4]) -> [[f64; 2]; 4] {
     s.map(|p| [p.x, p.y])
 }
 
-/// The scenario's choice of pose tracker.
-enum AnyTracker {
-    Paraperspective(ParaperspectiveTracker),
-    GaussNewton(GaussNewtonTracker),
-}
-
-impl PoseTracker<4> for AnyTracker {
-    #[inline]
-    fn track(
-        &mut self,
-        k: &Intrinsics,
-        model: &[Point3; 4],
-        image: &[Point2; 4],
-        previous: &Pose,
-    ) -> Result<Pose, TrackError> {
-        match self {
-            AnyTracker::Paraperspective(t) => t.track(k, model, image, previous),
-            AnyTracker::GaussNewton(t) => t.track(k, model, image, previous),
-        }
-    }
-}
-
 /// Runs a scenario (with an optional override of the Jacobian mode).
 pub fn run(scenario: &Scenario, mode: Option<JacobianMode>) -> Result<Outcome, SimError> {
     run_with(scenario, mode, None)
+}
+
+/// How the servo loop ended.
+enum End {
+    Converged,
+    Stopped(&'static str),
+}
+
+/// Figures the loop gathers against the truth, and its timings.
+#[derive(Default)]
+struct Tally {
+    largest_dz: f64,
+    min_margin: f64,
+    collisions: u32,
+    in_collision: bool,
+    max_mark_error: f64,
+    last_measured: f64,
+    step_times: Vec<f64>,
+    track_times: Vec<f64>,
+    detect_seconds: f64,
+    pose_init_seconds: f64,
+}
+
+/// The simulated cell around the controller: the true arm at joints `q`, its command latency, the camera.
+struct Cell<'w> {
+    world: &'w World,
+    camera: Option<RenderedCamera>,
+    controller: Controller,
+    rng: ChaCha8Rng,
+    noise: Normal<f64>,
+    q: [f64; 6],
+    queue: VecDeque<Vec6>,
+    tick: u32,
+    phase: u8,
+    z0: f64,
+    tally: Tally,
+    trace: Vec<TraceRow>,
+}
+
+/// The controller's configuration for a world: the scenario's servo parameters (with the mode override),
+/// the noise it expects on its marks, the loss policy, the latency and the pose tracker.
+fn cell_config(world: &World, mode: Option<JacobianMode>) -> CellConfig {
+    let sc = &world.scenario;
+    let rendered = sc.camera.observations == Observations::Rendered;
+    let mut servo = sc.servo;
+    if let Some(m) = mode {
+        servo.mode = m;
+    }
+    if servo.noise_px == 0.0 {
+        // The noise the servo expects on its marks: the analytic noise, or the tracker's centroid noise.
+        servo.noise_px = if rendered { cell::acquire::TRACKED_MARK_NOISE_PX } else { sc.camera.noise_px };
+    }
+    CellConfig {
+        servo,
+        max_lost_frames: sc.camera.max_lost_frames,
+        latency_periods: sc.arm.latency_periods,
+        max_frames: None,
+        pose_tracker: match sc.pose_tracker {
+            TrackerKind::Paraperspective => PoseTrackerKind::Paraperspective,
+            TrackerKind::GaussNewton => PoseTrackerKind::GaussNewton,
+        },
+        marks: cell::mark_config(),
+    }
 }
 
 /// Runs a scenario with optional overrides of the Jacobian mode and of the observation source.
@@ -94,22 +129,8 @@ pub fn run_with(
     }
     let world = world;
     let sc = &world.scenario;
-    let rendered = sc.camera.observations == Observations::Rendered;
-    let mut camera = if rendered {
-        Some(RenderedCamera::new(&world).map_err(|e| SimError::BadScenario(e.to_string()))?)
-    } else {
-        None
-    };
-    let mut config = sc.servo;
-    if let Some(m) = mode {
-        config.mode = m;
-    }
-    if config.noise_px == 0.0 {
-        // The noise the servo expects on its marks: the analytic noise, or the tracker's centroid noise.
-        config.noise_px = if rendered { crate::observe::RENDERED_MARK_NOISE_PX } else { sc.camera.noise_px };
-    }
-    let dt = config.period_s;
-    let seed = world.scenario.arm.seed_joints_deg.map(f64::to_radians);
+    let config = cell_config(&world, mode);
+    let seed = sc.arm.seed_joints_deg.map(f64::to_radians);
     let q_pre = world
         .true_arm
         .inverse(&world.base_T_pregrasp, &seed)
@@ -118,248 +139,270 @@ pub fn run_with(
         .true_arm
         .inverse(&world.base_T_grasp, &q_pre)
         .map_err(|e| SimError::Infeasible(format!("the grasp is not reachable: {e}")))?;
-    let mut q = world.start(&q_pre)?;
-
+    let q = world.start(&q_pre)?;
     let mut rng = ChaCha8Rng::seed_from_u64(sc.camera.seed);
     let noise =
         Normal::new(0.0, sc.camera.noise_px.max(1e-300)).map_err(|e| SimError::BadScenario(e.to_string()))?;
-    let noisy = |s: &[Point2; 4], n: &Normal<f64>, sigma: f64, rng: &mut ChaCha8Rng| -> [Point2; 4] {
-        if sigma == 0.0 {
-            return *s;
-        }
-        s.map(|p| Point2::new(p.x + n.sample(rng), p.y + n.sample(rng)))
-    };
-
     // Goal images: through the true camera (plus the optional goal noise), or from the alignment.
     let goals = Goals::new(&world, &mut rng)?;
-    let mut t_init = goals.pose_seconds;
-    let k_guess = goals.intrinsics;
-    let exact_goals = goals.exact;
-    let localization = goals.localization;
-    let goals = goals.goals;
-
-    let mut tracker = match sc.pose_tracker {
-        TrackerKind::Paraperspective => AnyTracker::Paraperspective(ParaperspectiveTracker::default()),
-        TrackerKind::GaussNewton => AnyTracker::GaussNewton(GaussNewtonTracker::default()),
-    };
-    let mut trace = Vec::new();
-    let mut step_times = Vec::new();
-    let mut queue: VecDeque<geometry::Vec6> =
-        std::iter::repeat_n(geometry::Vec6::zeros(), sc.arm.latency_periods as usize).collect();
-    let mut state: Option<ServoState<4>> = None;
-    let c_marks = world.marks_centroid();
+    let controller = Controller::new(config, goals.goals, goals.intrinsics, world.controller_marks)
+        .map_err(|e| SimError::BadScenario(e.to_string()))?
+        .with_arm_prior(ArmPrior { arm: world.model_arm.clone(), camera_T_base: world.camera_T_base });
     let start_pose = world.true_arm.forward(&q);
-    let z0 = (world.camera_T_base * start_pose * c_marks).z;
-    let initial_error_px = world.true_image(&start_pose).map_or(f64::NAN, |s| rms(&s, &goals[0].image));
-    let mut largest_dz: f64 = 0.0;
-    let mut min_margin = f64::INFINITY;
-    let mut collisions = 0u32;
-    let mut in_collision = false;
-    let mut iterations = 0u32;
-    let mut tick = 0u32;
-    let mut last_measured = f64::NAN;
-    let mut stop_reason = String::from("converged");
-    let mut converged = true;
-    let mut phase = 1u8;
-    let budget = config.max_iterations.saturating_mul(4).max(100);
-    // Rendered observations: the marks predicted for the next frame, the reprojection offsets of the last
-    // measurement, the current run of frames with a mark missing, and diagnostics against the truth.
-    let mut predicted: Option<[Point2; 4]> = None;
-    let mut offsets = [nalgebra::Vector2::<f64>::zeros(); 4];
-    let mut lost_run = 0u32;
-    let mut frames_with_lost_mark = 0u32;
-    let mut max_mark_error: f64 = 0.0;
+    let first_goal = goals.goals.phases().next().unwrap_or(&goals.goals.grasp).image;
+    let initial_error_px = world.true_image(&start_pose).map_or(f64::NAN, |s| rms(&s, &first_goal));
+    let mut cell = Cell {
+        world: &world,
+        camera: (sc.camera.observations == Observations::Rendered).then(|| RenderedCamera::new(&world)),
+        controller,
+        rng,
+        noise,
+        q,
+        queue: std::iter::repeat_n(Vec6::zeros(), sc.arm.latency_periods as usize).collect(),
+        tick: 0,
+        phase: 1,
+        z0: (world.camera_T_base * start_pose * world.marks_centroid()).z,
+        tally: Tally { min_margin: f64::INFINITY, last_measured: f64::NAN, ..Tally::default() },
+        trace: Vec::new(),
+    };
+    let end = cell.servo_loop()?;
+    let mut outcome = cell.finish(end, &goals, config.servo.mode, t_start);
+    outcome.initial_error_px = initial_error_px;
+    outcome.localization = goals.localization;
+    Ok(outcome)
+}
 
-    'phases: for (pi, goal) in goals.iter().enumerate() {
-        phase = pi as u8 + 1;
-        let config = if pi + 1 < goals.len() { config.without_finishing() } else { config };
-        let servo = Servo { config, marks: world.controller_marks, intrinsics: k_guess, goal: *goal };
+impl Cell<'_> {
+    /// Frames until the controller converges or something stops the run.
+    fn servo_loop(&mut self) -> Result<End, SimError> {
         loop {
-            let base_T_g = world.true_arm.forward(&q);
-            let Some(s_true) = world.true_image(&base_T_g) else {
-                stop_reason = "mark_behind_camera".into();
-                converged = false;
-                break 'phases;
+            self.phase = self.controller.phase().number();
+            let base_T_g = self.world.true_arm.forward(&self.q);
+            let Some(s_true) = self.world.true_image(&base_T_g) else {
+                return Ok(End::Stopped("mark_behind_camera"));
             };
             for p in &s_true {
-                min_margin = min_margin.min(world.k_true.border_margin(p));
+                self.tally.min_margin = self.tally.min_margin.min(self.world.k_true.border_margin(p));
             }
-            let dropped = rng.random::<f64>() < sc.camera.drop_rate;
-            let mut measured = [[f64::NAN; 2]; 4];
-            // The marks seen in this frame: all 4, or None while one is missing (rendered only).
-            let seen = match (&mut camera, dropped) {
-                (_, true) => None,
-                (None, false) => {
-                    let s = noisy(&s_true, &noise, sc.camera.noise_px, &mut rng);
-                    for j in 0..4 {
-                        max_mark_error = max_mark_error.max((s[j] - s_true[j]).norm());
-                    }
-                    Some(s)
-                }
-                (Some(cam), false) => {
-                    let prior = world.camera_T_base * world.model_arm.forward(&q);
-                    let found = match cam.observe(
-                        tick,
-                        &base_T_g,
-                        predicted.as_ref(),
-                        &prior,
-                        &k_guess,
-                        &world.controller_marks,
-                    ) {
-                        Ok(f) => f,
-                        Err(e) => {
-                            stop_reason = e.stop_reason().into();
-                            converged = false;
-                            break 'phases;
-                        }
-                    };
-                    for (j, f) in found.iter().enumerate() {
-                        if let Some(p) = f {
-                            measured[j] = [p.x, p.y];
-                            max_mark_error = max_mark_error.max((p - s_true[j]).norm());
-                        }
-                    }
-                    if found.iter().all(Option::is_some) {
-                        lost_run = 0;
-                        Some(found.map(|p| p.unwrap_or(Point2::origin())))
-                    } else {
-                        lost_run += 1;
-                        frames_with_lost_mark += 1;
-                        // A missing mark predicted out of the image has left it: stop as the servo would.
-                        let left = predicted.as_ref().is_some_and(|p| {
-                            (0..4).any(|j| found[j].is_none() && k_guess.border_margin(&p[j]) < 0.0)
-                        });
-                        if left {
-                            stop_reason = "mark_left_image".into();
-                            converged = false;
-                            break 'phases;
-                        }
-                        if lost_run > sc.camera.max_lost_frames {
-                            stop_reason = "marks_lost".into();
-                            converged = false;
-                            break 'phases;
-                        }
-                        None
-                    }
-                }
+            let dropped = self.rng.random::<f64>() < self.world.scenario.camera.drop_rate;
+            let Some(out) = self.frame(dropped, &s_true, &base_T_g) else {
+                return Ok(End::Stopped("marks_not_found"));
             };
-            let twist = match seen {
-                None => state.map_or(geometry::Vec6::zeros(), |s| s.twist),
-                Some(s) => {
-                    measured = pairs(&s);
-                    let st = match &mut state {
-                        Some(st) => st,
-                        None => {
-                            let t0 = Instant::now();
-                            let (p, _) = estimate_pose(&k_guess, &world.controller_marks, &s)
-                                .map_err(|e| SimError::Infeasible(format!("no pose at the start: {e}")))?;
-                            t_init += t0.elapsed().as_secs_f64();
-                            state.insert(ServoState::new(p))
-                        }
-                    };
-                    let t0 = Instant::now();
-                    let out = servo.step(st, &s, &mut tracker);
-                    step_times.push(t0.elapsed().as_secs_f64());
-                    iterations += 1;
-                    last_measured = out.error_px;
-                    if rendered
-                        && let Ok(r) =
-                            servo::project_marks(&k_guess, &st.camera_T_gripper, &world.controller_marks)
-                    {
-                        for j in 0..4 {
-                            offsets[j] = s[j] - r[j];
-                        }
-                    }
-                    match out.status {
-                        Status::Running => out.twist.to_vector(),
-                        Status::Converged => {
-                            *st = st.restart();
-                            predicted = None;
-                            continue 'phases;
-                        }
-                        Status::Stopped(r) => {
-                            stop_reason = r.name().into();
-                            converged = false;
-                            break 'phases;
-                        }
-                    }
+            self.tally.record(&out, &s_true);
+            match out.status {
+                Status::Running => {}
+                Status::PreGraspReached => continue,
+                Status::Converged => return Ok(End::Converged),
+                Status::Stopped(StopReason::NoInitialPose(e)) => {
+                    return Err(SimError::Infeasible(format!("no pose at the start: {e}")));
                 }
-            };
-            queue.push_back(twist);
-            let applied = queue.pop_front().unwrap_or(twist);
-            if rendered && let Some(st) = &mut state {
-                // The pose expected at the next frame after the command applied in this period; without a
-                // measurement in this frame it also replaces the pose estimate (dead reckoning).
-                let next = st.camera_T_gripper * se3::exp(&(applied * dt));
-                if seen.is_none() {
-                    st.camera_T_gripper = next;
-                }
-                predicted = servo::project_marks(&k_guess, &next, &world.controller_marks)
-                    .ok()
-                    .map(|r| std::array::from_fn(|j| r[j] + offsets[j]));
+                Status::Stopped(r) => return Ok(End::Stopped(r.name())),
             }
-            let qd = world
-                .model_arm
-                .joint_velocities(&q, &applied, sc.arm.max_damping, sc.arm.singular_threshold)
-                .map_err(|e| SimError::Infeasible(format!("arm: {e}")))?;
-            for i in 0..6 {
-                q[i] += qd[i] * dt;
+            self.move_arm(&out, dropped, &s_true)?;
+            if self.world.true_arm.check_limits(&self.q).is_err() {
+                return Ok(End::Stopped("joint_limit"));
             }
-            tick += 1;
-            let base_T_g = world.true_arm.forward(&q);
-            let dz = ((world.camera_T_base * base_T_g * c_marks).z - z0).abs();
-            largest_dz = largest_dz.max(dz);
-            let pen = world.penetration(&base_T_g, sc.gripper.opening_m);
-            let colliding = pen > CONTACT_TOLERANCE_M;
-            if colliding && !in_collision {
-                collisions += 1;
-            }
-            in_collision = colliding;
-            let s_after = world.true_image(&base_T_g).unwrap_or(s_true);
-            trace.push(TraceRow {
-                phase,
-                tick,
-                dropped,
-                tau: state.map_or(0.0, |s| s.tau),
-                s: measured,
-                s_true: pairs(&s_after),
-                s_goal: pairs(&goal.image),
-                error_px: rms(&s_after, &goal.image),
-                twist: std::array::from_fn(|i| applied[i]),
-                joints: q,
-                penetration_mm: pen * 1e3,
-            });
-            if world.true_arm.check_limits(&q).is_err() {
-                stop_reason = "joint_limit".into();
-                converged = false;
-                break 'phases;
-            }
-            if tick >= budget {
-                stop_reason = "iteration_budget".into();
-                converged = false;
-                break 'phases;
+            if let Status::Stopped(r) = self.controller.status() {
+                return Ok(End::Stopped(r.name()));
             }
         }
     }
 
-    // Close the fingers (coupled, symmetric) until the first pad touches the object.
-    let base_T_g = world.true_arm.forward(&q);
-    let mut closed_opening = None;
-    if converged {
-        phase = 3;
-        match world.close_fingers(&base_T_g, &mut in_collision) {
-            Ok((width, n)) => {
-                collisions += n;
-                closed_opening = Some(width);
+    /// This frame's observation handed to the controller: noisy analytic marks, or a rendered image
+    /// (`None` when it cannot be rendered).
+    fn frame(&mut self, dropped: bool, s_true: &[Point2; 4], base_T_g: &Pose) -> Option<Output> {
+        let observation = match (&mut self.camera, dropped) {
+            (_, true) => Observation::Missing,
+            (None, false) => {
+                let sigma = self.world.scenario.camera.noise_px;
+                let s = if sigma == 0.0 {
+                    *s_true
+                } else {
+                    s_true.map(|p| {
+                        Point2::new(
+                            p.x + self.noise.sample(&mut self.rng),
+                            p.y + self.noise.sample(&mut self.rng),
+                        )
+                    })
+                };
+                Observation::Marks(s.map(Some))
             }
-            Err(reason) => {
-                stop_reason = reason.into();
-                converged = false;
+            (Some(cam), false) => Observation::Image(cam.render(self.tick, base_T_g).ok()?),
+        };
+        let frame = Frame {
+            stamp_s: self.tick as f64 * self.world.scenario.servo.period_s,
+            observation,
+            joints: Some(self.q),
+        };
+        Some(self.controller.on_frame(&frame))
+    }
+
+    /// The arm executes the twist commanded `latency_periods` ago for one period; the truth is recorded.
+    fn move_arm(&mut self, out: &Output, dropped: bool, s_true: &[Point2; 4]) -> Result<(), SimError> {
+        let (world, sc) = (self.world, &self.world.scenario);
+        let twist = out.twist.to_vector();
+        self.queue.push_back(twist);
+        let applied = self.queue.pop_front().unwrap_or(twist);
+        let qd = world
+            .model_arm
+            .joint_velocities(&self.q, &applied, sc.arm.max_damping, sc.arm.singular_threshold)
+            .map_err(|e| SimError::Infeasible(format!("arm: {e}")))?;
+        let dt = sc.servo.period_s;
+        for i in 0..6 {
+            self.q[i] += qd[i] * dt;
+        }
+        self.tick += 1;
+        let base_T_g = world.true_arm.forward(&self.q);
+        let dz = ((world.camera_T_base * base_T_g * world.marks_centroid()).z - self.z0).abs();
+        self.tally.largest_dz = self.tally.largest_dz.max(dz);
+        let pen = world.penetration(&base_T_g, sc.gripper.opening_m);
+        let colliding = pen > CONTACT_TOLERANCE_M;
+        if colliding && !self.tally.in_collision {
+            self.tally.collisions += 1;
+        }
+        self.tally.in_collision = colliding;
+        let s_after = world.true_image(&base_T_g).unwrap_or(*s_true);
+        let goal = self.controller.goal().image;
+        self.trace.push(TraceRow {
+            phase: self.phase,
+            tick: self.tick,
+            dropped,
+            tau: out.tau,
+            s: out.measured.map(|m| m.map_or([f64::NAN; 2], |p| [p.x, p.y])),
+            s_true: pairs(&s_after),
+            s_goal: pairs(&goal),
+            error_px: rms(&s_after, &goal),
+            twist: std::array::from_fn(|i| applied[i]),
+            joints: self.q,
+            penetration_mm: pen * 1e3,
+        });
+        Ok(())
+    }
+}
+
+impl Tally {
+    /// A frame's measurements against the truth, and its timings.
+    fn record(&mut self, out: &Output, s_true: &[Point2; 4]) {
+        for (j, m) in out.measured.iter().enumerate() {
+            if let Some(p) = m {
+                self.max_mark_error = self.max_mark_error.max((p - s_true[j]).norm());
             }
+        }
+        if out.step.is_some() {
+            self.last_measured = out.error_px;
+        }
+        let t = &out.timing;
+        self.step_times.extend(t.step_s);
+        self.track_times.extend(t.marks.track_s);
+        self.detect_seconds += t.marks.detect_s.unwrap_or(0.0);
+        self.pose_init_seconds += t.pose_init_s.unwrap_or(0.0);
+    }
+}
+
+impl Cell<'_> {
+    /// Closes the fingers after convergence and writes the report.
+    fn finish(mut self, end: End, goals: &Goals, mode: JacobianMode, t_start: Instant) -> Outcome {
+        let world = self.world;
+        let base_T_g = world.true_arm.forward(&self.q);
+        let (mut converged, mut stop_reason) = match end {
+            End::Converged => (true, "converged"),
+            End::Stopped(r) => (false, r),
+        };
+        // Close the fingers (coupled, symmetric) until the first pad touches the object.
+        let mut closed_opening = None;
+        if converged {
+            self.phase = 3;
+            match world.close_fingers(&base_T_g, &mut self.tally.in_collision) {
+                Ok((width, n)) => {
+                    self.tally.collisions += n;
+                    closed_opening = Some(width);
+                }
+                Err(reason) => {
+                    stop_reason = reason;
+                    converged = false;
+                }
+            }
+        }
+        let timings = self.timings(goals.pose_seconds, t_start);
+        let report = Report {
+            converged,
+            stop_reason: stop_reason.into(),
+            iterations: self.controller.iterations(),
+            final_image_error_px: final_error(world, &base_T_g, self.phase, &goals.goals),
+            final_measured_error_px: self.tally.last_measured,
+            goal_error_px: rms(&goals.goals.grasp.image, &goals.exact[1]),
+            grasp_error: grasp_error(world, &base_T_g),
+            largest_depth_change_m: self.tally.largest_dz,
+            min_margin_to_image_border_px: self.tally.min_margin,
+            collisions: self.tally.collisions,
+            observations: world.scenario.camera.observations.name().into(),
+            frames_with_lost_mark: self.controller.frames_with_lost_mark(),
+            max_mark_error_px: self.tally.max_mark_error,
+            timings_us: timings,
+            grasp: grasp_report(world, &base_T_g, closed_opening),
+            calibration: world.calibration,
+            localization: goals.localization.as_ref().map(|l| localization_report(world, l)),
+        };
+        Outcome {
+            report,
+            trace: self.trace,
+            phase: self.phase,
+            initial_error_px: f64::NAN,
+            mode,
+            localization: None,
         }
     }
 
-    // Does the grasp hold at the pose reached? (Contacts at the reached pose inside the friction cones.)
+    fn timings(&mut self, goal_pose_seconds: f64, t_start: Instant) -> Timings {
+        let t = &mut self.tally;
+        t.step_times.sort_by(f64::total_cmp);
+        let median_step = t.step_times.get(t.step_times.len() / 2).copied().unwrap_or(f64::NAN);
+        let us = |v: Option<f64>| v.map(|x| x * 1e6);
+        let (render_median, marks_median, marks_max, marks_detection) = match &mut self.camera {
+            Some(c) => (
+                us(median(&mut c.render_seconds)),
+                us(median(&mut t.track_times)),
+                us(t.track_times.last().copied()),
+                Some(t.detect_seconds * 1e6),
+            ),
+            None => (None, None, None, None),
+        };
+        Timings {
+            total: t_start.elapsed().as_secs_f64() * 1e6,
+            servo_step_median: median_step * 1e6,
+            servo_step_max: t.step_times.last().copied().unwrap_or(f64::NAN) * 1e6,
+            pose_initialization: (goal_pose_seconds + t.pose_init_seconds) * 1e6,
+            render_median,
+            marks_median,
+            marks_max,
+            marks_detection,
+        }
+    }
+}
+
+/// RMS of the true marks at `base_T_g` against `s*` of the phase the run ended in (the grasp's once
+/// closing).
+fn final_error(world: &World, base_T_g: &Pose, phase: u8, goals: &cell::Goals) -> f64 {
+    let s_final = world.true_image(base_T_g).unwrap_or([Point2::new(f64::NAN, f64::NAN); 4]);
+    let goal = match (phase, &goals.pre_grasp) {
+        (1, Some(pre)) => pre,
+        _ => &goals.grasp,
+    };
+    rms(&s_final, &goal.image)
+}
+
+/// The true final gripper pose against the planned grasp.
+fn grasp_error(world: &World, base_T_g: &Pose) -> GraspError {
+    let (rot, trans) = se3::distance(base_T_g, &world.base_T_grasp);
+    let axis = world.base_T_camera.rotation * Vec3::z();
+    let depth = (base_T_g.translation.vector - world.base_T_grasp.translation.vector).dot(&axis).abs();
+    GraspError { translation_mm: trans * 1e3, rotation_deg: rot.to_degrees(), depth_mm: depth * 1e3 }
+}
+
+/// The grasp: planned or fixed, its quality, and whether it holds at the pose reached (contacts at the
+/// reached pose inside the friction cones).
+fn grasp_report(world: &World, base_T_g: &Pose, closed_opening: Option<f64>) -> GraspReport {
+    let sc = &world.scenario;
     let reached = match (closed_opening, sc.gripper.planning_gripper()) {
         (Some(_), Ok(gripper)) => planning::check_reached_grasp(
             &world.object,
@@ -371,76 +414,28 @@ pub fn run_with(
         .ok(),
         _ => None,
     };
-    let s_final = world.true_image(&base_T_g).unwrap_or([Point2::new(f64::NAN, f64::NAN); 4]);
-    let gi = (phase.clamp(1, 2) - 1) as usize;
-    let (rot, trans) = se3::distance(&base_T_g, &world.base_T_grasp);
-    let axis = world.base_T_camera.rotation * Vec3::z();
-    let depth = (base_T_g.translation.vector - world.base_T_grasp.translation.vector).dot(&axis).abs();
-    step_times.sort_by(f64::total_cmp);
-    let median_step = step_times.get(step_times.len() / 2).copied().unwrap_or(f64::NAN);
-    let us = |v: Option<f64>| v.map(|x| x * 1e6);
-    let (render_median, marks_median, marks_max, marks_detection) = match &mut camera {
-        Some(c) => (
-            us(median(&mut c.render_seconds)),
-            us(median(&mut c.track_seconds)),
-            us(c.track_seconds.last().copied()),
-            Some(c.detect_seconds * 1e6),
-        ),
-        None => (None, None, None, None),
-    };
-    let report = Report {
-        converged,
-        stop_reason,
-        iterations,
-        final_image_error_px: rms(&s_final, &goals[gi].image),
-        final_measured_error_px: last_measured,
-        goal_error_px: rms(&goals[1].image, &exact_goals[1]),
-        grasp_error: GraspError {
-            translation_mm: trans * 1e3,
-            rotation_deg: rot.to_degrees(),
-            depth_mm: depth * 1e3,
-        },
-        largest_depth_change_m: largest_dz,
-        min_margin_to_image_border_px: min_margin,
-        collisions,
-        observations: sc.camera.observations.name().into(),
-        frames_with_lost_mark,
-        max_mark_error_px: max_mark_error,
-        timings_us: Timings {
-            total: t_start.elapsed().as_secs_f64() * 1e6,
-            servo_step_median: median_step * 1e6,
-            servo_step_max: step_times.last().copied().unwrap_or(f64::NAN) * 1e6,
-            pose_initialization: t_init * 1e6,
-            render_median,
-            marks_median,
-            marks_max,
-            marks_detection,
-        },
-        grasp: GraspReport {
-            source: if world.planned_grasp.is_some() { "planned" } else { "fixed" }.into(),
-            object_T_gripper: se3::to_rows(&world.object_T_grasp),
-            epsilon: world.planned_grasp.as_ref().map(|g| g.epsilon),
-            score: world.planned_grasp.as_ref().map(|g| g.score),
-            planned_opening_mm: world.planned_grasp.as_ref().map(|g| g.opening * 1e3),
-            closed_opening_mm: closed_opening.map(|w| w * 1e3),
-            reached: reached.as_ref().map(GraspHold::from),
-        },
-        calibration: world.calibration,
-        localization: localization.as_ref().map(|l| {
-            let loc = &l.located.localization;
-            let (rot, trans) =
-                se3::distance(&l.camera_T_object_guess, &(world.camera_T_base * world.base_T_object));
-            LocalizationReport {
-                vertex_matches: loc.matches.len(),
-                line_matches: loc.line_matches.len(),
-                inlier_rms_px: loc.inlier_rms_px,
-                line_rms_px: loc.line_rms_px,
-                gradient_support: loc.gradient_support,
-                guess_error_deg: rot.to_degrees(),
-                guess_error_mm: trans * 1e3,
-                ms: l.seconds * 1e3,
-            }
-        }),
-    };
-    Ok(Outcome { report, trace, phase, initial_error_px, mode: config.mode, localization })
+    GraspReport {
+        source: if world.planned_grasp.is_some() { "planned" } else { "fixed" }.into(),
+        object_T_gripper: se3::to_rows(&world.object_T_grasp),
+        epsilon: world.planned_grasp.as_ref().map(|g| g.epsilon),
+        score: world.planned_grasp.as_ref().map(|g| g.score),
+        planned_opening_mm: world.planned_grasp.as_ref().map(|g| g.opening * 1e3),
+        closed_opening_mm: closed_opening.map(|w| w * 1e3),
+        reached: reached.as_ref().map(GraspHold::from),
+    }
+}
+
+fn localization_report(world: &World, l: &ObjectLocalization) -> LocalizationReport {
+    let loc = &l.located.localization;
+    let (rot, trans) = se3::distance(&l.camera_T_object_guess, &(world.camera_T_base * world.base_T_object));
+    LocalizationReport {
+        vertex_matches: loc.matches.len(),
+        line_matches: loc.line_matches.len(),
+        inlier_rms_px: loc.inlier_rms_px,
+        line_rms_px: loc.line_rms_px,
+        gradient_support: loc.gradient_support,
+        guess_error_deg: rot.to_degrees(),
+        guess_error_mm: trans * 1e3,
+        ms: l.seconds * 1e3,
+    }
 }

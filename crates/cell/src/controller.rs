@@ -1,0 +1,368 @@
+//! The grasp loop as a small state machine: phases pre-grasp → grasp → close, fed one frame at a time.
+//!
+//! Each frame: the marks (measured, or found and tracked in the image), the loss policy (hold the twist
+//! while a mark is missing), one servo step `T = g Ĵ⁺ (s* − s)` (`servo::Servo::step`, pose tracked warm),
+//! and the twist to command. Converging at the pre-grasp switches to the grasp (the pose estimate and the
+//! twist are kept); converging at the grasp ends the loop in the close phase (the driver closes the fingers).
+//! In images, the pose expected at the next frame after the command in effect (`camera_T_gripper ·
+//! exp(T dt)`) predicts where the tracker looks, and replaces the pose estimate while a mark is missing
+//! (dead reckoning).
+
+use crate::config::CellConfig;
+use crate::error::CellError;
+use crate::goal::Goals;
+use crate::observe::{MarkTiming, Observation, Observer};
+use crate::pose_tracker::AnyPoseTracker;
+use crate::stop::StopReason;
+use geometry::{Intrinsics, Point2, Point3, Pose, Twist, Vec6, se3};
+use robot::Arm;
+use servo::{Goal, Servo, ServoState, StepOutput, estimate_pose};
+use std::collections::VecDeque;
+use std::time::Instant;
+
+/// The loop's phase.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Phase {
+    /// Servoing to the pre-grasp (backed off along the approach axis).
+    PreGrasp,
+    /// Servoing to the grasp.
+    Grasp,
+    /// At the grasp: the fingers close (the driver's part).
+    Close,
+}
+
+impl Phase {
+    /// 1, 2 or 3, as in reports and traces.
+    pub fn number(&self) -> u8 {
+        match self {
+            Self::PreGrasp => 1,
+            Self::Grasp => 2,
+            Self::Close => 3,
+        }
+    }
+}
+
+/// Where the loop is after a frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Status {
+    /// Servoing: send the twist.
+    Running,
+    /// The pre-grasp is reached; the next frame starts the grasp phase (no command this frame).
+    PreGraspReached,
+    /// The grasp is reached: close the fingers (the twist is zero from now on).
+    Converged,
+    /// Stopped without converging (the twist is zero from now on).
+    Stopped(StopReason),
+}
+
+impl Status {
+    /// `running`, `pre_grasp_reached`, `converged` or `stopped`.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Self::Running => "running",
+            Self::PreGraspReached => "pre_grasp_reached",
+            Self::Converged => "converged",
+            Self::Stopped(_) => "stopped",
+        }
+    }
+}
+
+/// One frame in.
+#[derive(Debug, Clone, Copy)]
+pub struct Frame<'a> {
+    /// Time stamp (s); carried to the output (the predictions use `servo.period_s`).
+    pub stamp_s: f64,
+    /// The image, the measured marks, or nothing.
+    pub observation: Observation<'a>,
+    /// The arm's joint readings (rad), when available: with an [`ArmPrior`] they give the rough pose that
+    /// the first image's labelling keeps near.
+    pub joints: Option<[f64; 6]>,
+}
+
+/// Seconds spent on one frame.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Timing {
+    /// The marks (detection or tracking in the image).
+    pub marks: MarkTiming,
+    /// The first pose estimate (the frame that starts the servo).
+    pub pose_init_s: Option<f64>,
+    /// The servo step.
+    pub step_s: Option<f64>,
+}
+
+/// One frame out.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Output {
+    /// The frame's time stamp (s).
+    pub stamp_s: f64,
+    /// The gripper's body twist to command, in G (m/s, rad/s); zero unless running.
+    pub twist: Twist,
+    /// Running, pre-grasp reached, converged or stopped.
+    pub status: Status,
+    /// The phase this frame served.
+    pub phase: Phase,
+    /// The marks measured in this frame (px; `None`: not seen).
+    pub measured: [Option<Point2>; 4],
+    /// RMS of the measured `s* − s` (px); NaN without a servo step in this frame.
+    pub error_px: f64,
+    /// Planned mode: the path's time parameter after this frame (0 before the first step).
+    pub tau: f64,
+    /// The servo step of this frame, when one was taken.
+    pub step: Option<StepOutput>,
+    /// Seconds spent.
+    pub timing: Timing,
+}
+
+/// The arm's rough kinematics and the camera's pose in the arm's base frame: with joint readings they give
+/// the prior `camera_T_gripper = camera_T_base · base_T_gripper(q)` that the first labelling keeps near.
+#[derive(Debug, Clone)]
+pub struct ArmPrior {
+    /// The controller's model of the arm.
+    pub arm: Arm,
+    /// The camera's pose guess, `camera_T_base`.
+    pub camera_T_base: Pose,
+}
+
+/// The grasp loop fed one frame at a time.
+#[derive(Debug, Clone)]
+pub struct Controller {
+    config: CellConfig,
+    goals: Goals,
+    intrinsics: Intrinsics,
+    marks: [Point3; 4],
+    arm: Option<ArmPrior>,
+    servo: Servo<4>,
+    phase: Phase,
+    status: Status,
+    state: Option<ServoState<4>>,
+    pose_tracker: AnyPoseTracker,
+    observer: Observer,
+    queue: VecDeque<Vec6>,
+    frames: u32,
+    iterations: u32,
+}
+
+/// What a servo step asks for.
+enum Step {
+    Twist(Vec6),
+    PhaseDone,
+}
+
+impl Controller {
+    /// A controller servoing to `goals` with the controller's intrinsics `intrinsics` and the marks' model
+    /// `marks` (G, m, `B_1..B_4`).
+    pub fn new(
+        config: CellConfig,
+        goals: Goals,
+        intrinsics: Intrinsics,
+        marks: [Point3; 4],
+    ) -> Result<Self, CellError> {
+        config.validate()?;
+        intrinsics.validate().map_err(CellError::Intrinsics)?;
+        if let Some(j) = marks.iter().position(|m| !m.iter().all(|v| v.is_finite())) {
+            return Err(CellError::MarkModel(j));
+        }
+        let phase = if goals.pre_grasp.is_some() { Phase::PreGrasp } else { Phase::Grasp };
+        let goal = goals.pre_grasp.unwrap_or(goals.grasp);
+        Ok(Self {
+            servo: Self::servo_for(&config, phase, goal, intrinsics, marks),
+            queue: std::iter::repeat_n(Vec6::zeros(), config.latency_periods as usize).collect(),
+            observer: Observer::new(&config.marks, config.max_lost_frames).map_err(CellError::Marks)?,
+            pose_tracker: AnyPoseTracker::new(config.pose_tracker),
+            config,
+            goals,
+            intrinsics,
+            marks,
+            arm: None,
+            phase,
+            status: Status::Running,
+            state: None,
+            frames: 0,
+            iterations: 0,
+        })
+    }
+
+    /// The same controller with the arm's rough kinematics for the first labelling.
+    pub fn with_arm_prior(mut self, prior: ArmPrior) -> Self {
+        self.arm = Some(prior);
+        self
+    }
+
+    /// The servo of a phase: the pre-grasp needs no averaging before stopping (the grasp's sets the pose).
+    fn servo_for(
+        config: &CellConfig,
+        phase: Phase,
+        goal: Goal<4>,
+        k: Intrinsics,
+        marks: [Point3; 4],
+    ) -> Servo<4> {
+        let config = if phase == Phase::PreGrasp { config.servo.without_finishing() } else { config.servo };
+        Servo { config, marks, intrinsics: k, goal }
+    }
+
+    /// The current phase.
+    pub fn phase(&self) -> Phase {
+        self.phase
+    }
+
+    /// The status after the last frame: running, converged or stopped (a frame budget spent by the last
+    /// command shows here before the next frame).
+    pub fn status(&self) -> Status {
+        self.status
+    }
+
+    /// The goal being servoed to.
+    pub fn goal(&self) -> &Goal<4> {
+        &self.servo.goal
+    }
+
+    /// The goals.
+    pub fn goals(&self) -> &Goals {
+        &self.goals
+    }
+
+    /// The servo's state (`None` before the first measured frame).
+    pub fn state(&self) -> Option<&ServoState<4>> {
+        self.state.as_ref()
+    }
+
+    /// Servo steps taken.
+    pub fn iterations(&self) -> u32 {
+        self.iterations
+    }
+
+    /// Frames commanded.
+    pub fn frames(&self) -> u32 {
+        self.frames
+    }
+
+    /// Frames with a mark missing.
+    pub fn frames_with_lost_mark(&self) -> u32 {
+        self.observer.frames_with_lost_mark
+    }
+
+    /// One frame: the twist to command and the status.
+    pub fn on_frame(&mut self, frame: &Frame<'_>) -> Output {
+        let mut out = Output {
+            stamp_s: frame.stamp_s,
+            twist: Twist::default(),
+            status: self.status,
+            phase: self.phase,
+            measured: [None; 4],
+            error_px: f64::NAN,
+            tau: self.state.map_or(0.0, |s| s.tau),
+            step: None,
+            timing: Timing::default(),
+        };
+        if self.status != Status::Running {
+            return out;
+        }
+        let seen = match self.measure(frame, &mut out) {
+            Ok(s) => s,
+            Err(r) => return self.stop(out, r),
+        };
+        let twist = match seen {
+            None => self.state.map_or(Vec6::zeros(), |s| s.twist),
+            Some(s) => match self.servo_step(&s, &mut out) {
+                Ok(Step::Twist(t)) => t,
+                Ok(Step::PhaseDone) => return self.finish_phase(out),
+                Err(r) => return self.stop(out, r),
+            },
+        };
+        self.command(twist, seen.is_some(), &mut out);
+        out
+    }
+
+    fn measure(&mut self, frame: &Frame<'_>, out: &mut Output) -> Result<Option<[Point2; 4]>, StopReason> {
+        let arm = &self.arm;
+        let prior = || match (arm, frame.joints) {
+            (Some(a), Some(q)) => Some(a.camera_T_base * a.arm.forward(&q)),
+            _ => None,
+        };
+        self.observer.observe(
+            &frame.observation,
+            &mut out.measured,
+            &mut out.timing.marks,
+            prior,
+            &self.intrinsics,
+            &self.marks,
+        )
+    }
+
+    fn servo_step(&mut self, s: &[Point2; 4], out: &mut Output) -> Result<Step, StopReason> {
+        let st = match &mut self.state {
+            Some(st) => st,
+            None => {
+                let t0 = Instant::now();
+                let (p, _) =
+                    estimate_pose(&self.intrinsics, &self.marks, s).map_err(StopReason::NoInitialPose)?;
+                out.timing.pose_init_s = Some(t0.elapsed().as_secs_f64());
+                self.state.insert(ServoState::new(p))
+            }
+        };
+        let t0 = Instant::now();
+        let step = self.servo.step(st, s, &mut self.pose_tracker);
+        out.timing.step_s = Some(t0.elapsed().as_secs_f64());
+        self.iterations += 1;
+        out.step = Some(step);
+        out.error_px = step.error_px;
+        out.tau = st.tau;
+        if self.observer.tracks_images() {
+            self.observer.set_offsets(s, &self.intrinsics, &st.camera_T_gripper, &self.marks);
+        }
+        match step.status {
+            servo::Status::Running => Ok(Step::Twist(step.twist.to_vector())),
+            servo::Status::Converged => {
+                *st = st.restart();
+                self.observer.predicted = None;
+                Ok(Step::PhaseDone)
+            }
+            servo::Status::Stopped(r) => Err(StopReason::Servo(r)),
+        }
+    }
+
+    fn finish_phase(&mut self, mut out: Output) -> Output {
+        if self.phase == Phase::PreGrasp {
+            self.phase = Phase::Grasp;
+            self.servo =
+                Self::servo_for(&self.config, self.phase, self.goals.grasp, self.intrinsics, self.marks);
+            out.status = Status::PreGraspReached;
+        } else {
+            self.phase = Phase::Close;
+            self.status = Status::Converged;
+            out.status = Status::Converged;
+        }
+        out
+    }
+
+    fn stop(&mut self, mut out: Output, reason: StopReason) -> Output {
+        self.status = Status::Stopped(reason);
+        out.status = self.status;
+        out
+    }
+
+    /// Commands `twist`: the latency queue, the next frame's prediction (images), the frame budget.
+    fn command(&mut self, twist: Vec6, measured: bool, out: &mut Output) {
+        self.queue.push_back(twist);
+        let applied = self.queue.pop_front().unwrap_or(twist);
+        if self.observer.tracks_images()
+            && let Some(st) = &mut self.state
+        {
+            // The pose expected at the next frame after the command applied in this period; without a
+            // measurement in this frame it also replaces the pose estimate (dead reckoning).
+            let next = st.camera_T_gripper * se3::exp(&(applied * self.config.servo.period_s));
+            if !measured {
+                st.camera_T_gripper = next;
+            }
+            self.observer.predict(&self.intrinsics, &next, &self.marks);
+        }
+        self.frames += 1;
+        if self.frames >= self.config.frame_budget() {
+            self.status = Status::Stopped(StopReason::FrameBudget);
+        }
+        out.twist = Twist::from_vector(&twist);
+        out.status = Status::Running;
+        out.tau = self.state.map_or(0.0, |s| s.tau);
+    }
+}

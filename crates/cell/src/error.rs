@@ -1,0 +1,24 @@
+//! Why a controller cannot be built.
+
+use geometry::CameraError;
+use vision::marks::MarkError;
+
+/// A bad parameter of [`crate::Controller::new`].
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum CellError {
+    /// A servo parameter is invalid (its name under `servo`).
+    #[error("servo.{0}: invalid value")]
+    Servo(&'static str),
+    /// The mark detection parameters are invalid.
+    #[error("marks: {0}")]
+    Marks(#[source] MarkError),
+    /// `max_frames` is 0.
+    #[error("max_frames: give at least 1")]
+    MaxFrames,
+    /// The controller's intrinsics are invalid.
+    #[error("intrinsics: {0}")]
+    Intrinsics(#[source] CameraError),
+    /// A mark of the model (G) is not finite.
+    #[error("marks model: mark {0} is not finite")]
+    MarkModel(usize),
+}

@@ -1,0 +1,50 @@
+//! The choice of pose tracker behind the servo step.
+
+use geometry::{Intrinsics, Point2, Point3, Pose};
+use servo::{GaussNewtonTracker, ParaperspectiveTracker, PoseTracker, TrackError};
+
+/// Which pose tracker the servo step uses (names as in scenario files).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum PoseTrackerKind {
+    /// `estimation::pose::track`: warm-started, restarting from paraperspective (the paper's method).
+    #[default]
+    Paraperspective,
+    /// `servo::GaussNewtonTracker`: warm-started Gauss–Newton only.
+    GaussNewton,
+}
+
+/// A pose tracker of either kind.
+#[derive(Debug, Clone)]
+pub enum AnyPoseTracker {
+    /// See [`PoseTrackerKind::Paraperspective`].
+    Paraperspective(ParaperspectiveTracker),
+    /// See [`PoseTrackerKind::GaussNewton`].
+    GaussNewton(GaussNewtonTracker),
+}
+
+impl AnyPoseTracker {
+    /// A fresh tracker of the given kind.
+    pub fn new(kind: PoseTrackerKind) -> Self {
+        match kind {
+            PoseTrackerKind::Paraperspective => Self::Paraperspective(ParaperspectiveTracker::default()),
+            PoseTrackerKind::GaussNewton => Self::GaussNewton(GaussNewtonTracker::default()),
+        }
+    }
+}
+
+impl PoseTracker<4> for AnyPoseTracker {
+    #[inline]
+    fn track(
+        &mut self,
+        k: &Intrinsics,
+        model: &[Point3; 4],
+        image: &[Point2; 4],
+        previous: &Pose,
+    ) -> Result<Pose, TrackError> {
+        match self {
+            Self::Paraperspective(t) => t.track(k, model, image, previous),
+            Self::GaussNewton(t) => t.track(k, model, image, previous),
+        }
+    }
+}

@@ -3,9 +3,9 @@
 use crate::error::CliError;
 use crate::io::{print_json, read_json, read_text};
 use clap::Args;
-use geometry::Point3;
 use geometry::camera::Intrinsics;
 use geometry::polyhedron::Polyhedron;
+use geometry::{Point2, Point3};
 use vision::GrayImage;
 use vision::locate::{LocateParams, locate};
 use vision::segments::GrayView;
@@ -38,6 +38,9 @@ struct IntrinsicsFile {
     fy: f64,
     cx: f64,
     cy: f64,
+    /// Lens distortion (OpenCV's `k1, k2, p1, p2, k3`), taken as known; none when absent.
+    #[serde(default)]
+    distortion: geometry::Distortion,
 }
 
 #[derive(serde::Deserialize)]
@@ -76,7 +79,7 @@ pub fn run(args: LocateArgs) -> Result<(), CliError> {
     let guess: GuessFile = read_json(&args.camera_guess)?;
     let (w, h) = (image.width() as u32, image.height() as u32);
     let g = &guess.intrinsics;
-    let k = Intrinsics::new(g.fx, g.fy, g.cx, g.cy, w, h);
+    let k = Intrinsics::new(g.fx, g.fy, g.cx, g.cy, w, h).with_distortion(g.distortion);
     k.validate().map_err(|e| CliError::field("intrinsics", e))?;
     let pose = geometry::se3::from_rows(&guess.camera_T_object)
         .map_err(|e| CliError::field("camera_T_object", e))?;
@@ -89,8 +92,13 @@ pub fn run(args: LocateArgs) -> Result<(), CliError> {
     let located = locate(&view, &model, &k, &pose, &LocateParams::default())
         .map_err(|e| CliError::Failed(format!("localization failed: {e}")))?;
     let loc = &located.localization;
+    // Pixels out are the image's: the search ran on the pinhole image when the camera has distortion.
+    let seen = |p: &Point2| {
+        let q = k.distort_pixel(p);
+        [q.x, q.y]
+    };
     let mut out = serde_json::json!({
-        "matches": loc.matches.iter().map(|(i, p)| serde_json::json!([i, [p.x, p.y]])).collect::<Vec<_>>(),
+        "matches": loc.matches.iter().map(|(i, p)| serde_json::json!([i, seen(p)])).collect::<Vec<_>>(),
         "camera_matrix": rows3x4(&loc.alignment.camera_matrix),
         "inlier_rms_px": loc.inlier_rms_px,
         "line_matches": loc
@@ -98,7 +106,7 @@ pub fn run(args: LocateArgs) -> Result<(), CliError> {
             .iter()
             .map(|l| {
                 let sg = &located.segments[l.segment];
-                serde_json::json!({"edge": l.edge, "segment": [[sg.p0.x, sg.p0.y], [sg.p1.x, sg.p1.y]]})
+                serde_json::json!({"edge": l.edge, "segment": [seen(&sg.p0), seen(&sg.p1)]})
             })
             .collect::<Vec<_>>(),
         "line_rms_px": loc.line_rms_px,
@@ -113,10 +121,15 @@ pub fn run(args: LocateArgs) -> Result<(), CliError> {
         let goal = loc
             .goal_image(&object_T_gripper, &gripper_points)
             .ok_or_else(|| CliError::Failed("goal image: a gripper mark is behind the camera".into()))?;
-        out["goal_image_points"] = serde_json::json!(goal.iter().map(|p| [p.x, p.y]).collect::<Vec<_>>());
+        out["goal_image_points"] = serde_json::json!(goal.iter().map(seen).collect::<Vec<_>>());
     }
     if let Some(path) = &args.overlay {
-        vision::locate::overlay(&view, &located)
+        let pinhole = match &located.pinhole_image {
+            Some(p) => GrayView::new(image.width(), image.height(), p)
+                .map_err(|e| CliError::Failed(format!("overlay: {e}")))?,
+            None => view,
+        };
+        vision::locate::overlay(&pinhole, &located)
             .map_err(|e| CliError::Failed(format!("overlay: {e}")))?
             .save(path)
             .map_err(|e| CliError::Failed(format!("overlay `{path}`: {e}")))?;

@@ -31,6 +31,9 @@ struct IntrinsicsInput {
     cy: f64,
     #[serde(default)]
     skew: f64,
+    /// Lens distortion (OpenCV's `k1, k2, p1, p2, k3`); the image points are undistorted first.
+    #[serde(default)]
+    distortion: geometry::Distortion,
 }
 
 /// The estimation method of the input.
@@ -119,9 +122,24 @@ fn output(s: &PoseSolution, inliers: Option<Vec<bool>>) -> Output {
 pub fn run(args: PoseArgs) -> Result<(), CliError> {
     let input: Input = read_json(&args.input)?;
     let k = &input.intrinsics;
-    let intrinsics = Intrinsics { skew: k.skew, ..Intrinsics::new(k.fx, k.fy, k.cx, k.cy, 640, 480) };
+    let seen_k = Intrinsics { skew: k.skew, ..Intrinsics::new(k.fx, k.fy, k.cx, k.cy, 640, 480) }
+        .with_distortion(k.distortion);
+    seen_k.validate().map_err(|e| CliError::field("intrinsics", e))?;
+    let intrinsics = seen_k.pinhole();
     let model: Vec<Point3> = input.model_points.iter().map(|p| Point3::new(p[0], p[1], p[2])).collect();
-    let image: Vec<Point2> = input.image_points.iter().map(|p| Point2::new(p[0], p[1])).collect();
+    let image = input
+        .image_points
+        .iter()
+        .enumerate()
+        .map(|(i, p)| {
+            seen_k.undistort_pixel(&Point2::new(p[0], p[1])).ok_or_else(|| {
+                CliError::field(
+                    &format!("image_points[{i}]"),
+                    "beyond the lens's usable field (cannot undistort)",
+                )
+            })
+        })
+        .collect::<Result<Vec<Point2>, CliError>>()?;
     let method = input.method.unwrap_or_default();
     if method != Method::Robust && (input.threshold_px.is_some() || input.seed.is_some()) {
         let field = if input.threshold_px.is_some() { "threshold_px" } else { "seed" };

@@ -50,6 +50,8 @@ pub fn run(args: RunArgs) -> Result<(), CliError> {
     }
     let outcome = sim::simulate::run(&scenario, mode).map_err(|e| match e {
         sim::simulate::SimError::BadScenario(m) => CliError::BadInput(format!("scenario: {m}")),
+        // A localization that cannot be verified is valid input and a task not done (exit 3).
+        sim::simulate::SimError::Infeasible(m) if m.starts_with("localization") => CliError::Failed(m),
         sim::simulate::SimError::Infeasible(m) => CliError::BadInput(format!("scenario: {m}")),
     })?;
     std::fs::create_dir_all(&args.out)

@@ -31,6 +31,9 @@ struct IntrinsicsIn {
     skew: f64,
     width: u32,
     height: u32,
+    /// Lens distortion (OpenCV's `k1, k2, p1, p2, k3`); measured and goal pixels are undistorted first.
+    #[serde(default)]
+    distortion: geometry::Distortion,
 }
 
 /// The servo's memory between steps, as JSON.
@@ -100,6 +103,21 @@ fn pose(rows: &[[f64; 4]; 4], field: &str) -> Result<Pose, CliError> {
     from_rows(rows).map_err(|e| CliError::field(field, e))
 }
 
+/// The pinhole pixels of seen pixels (the same points when the camera has no distortion).
+fn undistorted<const N: usize>(
+    k: &Intrinsics,
+    pts: &[[f64; 2]],
+    name: &str,
+) -> Result<[Point2; N], CliError> {
+    let mut out = [Point2::origin(); N];
+    for (j, (o, p)) in out.iter_mut().zip(pts).enumerate() {
+        *o = k.undistort_pixel(&Point2::from(*p)).ok_or_else(|| {
+            CliError::field(&format!("{name}[{j}]"), "beyond the lens's usable field (cannot undistort)")
+        })?;
+    }
+    Ok(out)
+}
+
 fn step_n<const N: usize>(input: &StepInput) -> Result<StepOutputJson, CliError> {
     let k = Intrinsics {
         fx: input.intrinsics.fx,
@@ -109,6 +127,7 @@ fn step_n<const N: usize>(input: &StepInput) -> Result<StepOutputJson, CliError>
         skew: input.intrinsics.skew,
         width: input.intrinsics.width,
         height: input.intrinsics.height,
+        distortion: input.intrinsics.distortion,
     };
     k.validate().map_err(|e| CliError::field("intrinsics", e))?;
     input.config.validate().map_err(|f| CliError::field(&format!("config.{f}"), "invalid value"))?;
@@ -130,8 +149,10 @@ fn step_n<const N: usize>(input: &StepInput) -> Result<StepOutputJson, CliError>
     }
     finite(&input.marks.concat(), "marks")?;
     let marks: [Point3; N] = std::array::from_fn(|j| Point3::from(input.marks[j]));
-    let image: [Point2; N] = std::array::from_fn(|j| Point2::from(input.image[j]));
-    let goal_image: [Point2; N] = std::array::from_fn(|j| Point2::from(input.goal_image[j]));
+    let image: [Point2; N] = undistorted(&k, &input.image, "image")?;
+    let goal_image: [Point2; N] = undistorted(&k, &input.goal_image, "goal_image")?;
+    // From here on pixels are the pinhole camera's.
+    let k = k.pinhole();
     let goal_pose = match &input.goal_camera_T_gripper {
         Some(r) => pose(r, "goal_camera_T_gripper")?,
         None => estimate_pose(&k, &marks, &goal_image).map_err(|e| CliError::field("goal_image", e))?.0,

@@ -109,6 +109,21 @@ fn assert_bad_input(args: &[&str], needle: &str) {
 }
 
 #[test]
+fn an_unverifiable_localization_exits_3_with_one_line() {
+    // A localization that cannot be verified is valid input and a task not done, never a goal image.
+    let dir = std::env::temp_dir().join(format!("servograsp-run-unverified-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let unverified = dir.join("unverified.toml");
+    std::fs::write(&unverified, "[object]\nshape = \"house\"\n").unwrap();
+    let out = bin().args(["run", "--scenario", unverified.to_str().unwrap()]).output().unwrap();
+    assert_eq!(out.status.code(), Some(3));
+    assert!(out.stdout.is_empty());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(err.trim_end().lines().count(), 1, "{err}");
+    assert!(err.contains("localization failed"), "{err}");
+}
+
+#[test]
 fn bad_input_exits_2_with_one_line() {
     let dir = tmp("bad");
     std::fs::create_dir_all(&dir).unwrap();
@@ -123,10 +138,6 @@ fn bad_input_exits_2_with_one_line() {
     let shape = dir.join("shape.toml");
     std::fs::write(&shape, "[object]\nshape = \"hose\"\n").unwrap();
     assert_bad_input(&["run", "--scenario", shape.to_str().unwrap()], "object.shape");
-    // A localization that cannot be verified is an error that says so, never a goal image.
-    let unverified = dir.join("unverified.toml");
-    std::fs::write(&unverified, "[object]\nshape = \"house\"\n").unwrap();
-    assert_bad_input(&["run", "--scenario", unverified.to_str().unwrap()], "localization failed");
     assert_bad_input(&["run", "--observations", "camera"], "--observations");
     let hide = dir.join("hide.toml");
     std::fs::write(&hide, "[camera]\nhide_mark = { mark = 5, first_frame = 0, frames = 1 }\n").unwrap();

@@ -1,6 +1,7 @@
-//! Cameras: pinhole intrinsics, projection and back-projection, and the 3×4 projective camera with its
-//! RQ decomposition into `K [R | t]`.
+//! Cameras: pinhole intrinsics with optional lens distortion, projection and back-projection, and the 3×4
+//! projective camera with its RQ decomposition into `K [R | t]`.
 
+use crate::distortion::Distortion;
 use crate::{Mat3, Point2, Point3, Vec3};
 use nalgebra::{Matrix3x4, Vector4};
 
@@ -18,7 +19,11 @@ pub enum CameraError {
     NotFinite,
 }
 
-/// Pinhole intrinsics: `u = fx x/z + skew y/z + cx`, `v = fy y/z + cy` (pixels), with the image size.
+/// Intrinsics: `u = fx x_d + skew y_d + cx`, `v = fy y_d + cy` (pixels), with `(x_d, y_d)` the normalized
+/// coordinates `(x/z, y/z)` after the lens [`Distortion`] (none by default: a pinhole camera), and the image
+/// size. [`Self::normalize`] and [`Self::denormalize`] are the pinhole part only; [`Self::project`],
+/// [`Self::backproject`] and [`Self::ray`] include the distortion; [`Self::undistort_pixel`] maps a seen
+/// pixel to the pixel a pinhole camera with the same `K` would see.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Intrinsics {
     /// Focal length along u, pixels (the paper's `a_u`).
@@ -38,6 +43,9 @@ pub struct Intrinsics {
     /// Image height, pixels.
     #[serde(default = "default_height")]
     pub height: u32,
+    /// Lens distortion (OpenCV's `k1, k2, p1, p2, k3`); none when absent.
+    #[serde(default, skip_serializing_if = "Distortion::is_none")]
+    pub distortion: Distortion,
 }
 
 fn default_width() -> u32 {
@@ -50,7 +58,12 @@ fn default_height() -> u32 {
 impl Intrinsics {
     /// Intrinsics with zero skew for a `width × height` image.
     pub fn new(fx: f64, fy: f64, cx: f64, cy: f64, width: u32, height: u32) -> Self {
-        Self { fx, fy, cx, cy, skew: 0.0, width, height }
+        Self { fx, fy, cx, cy, skew: 0.0, width, height, distortion: Distortion::NONE }
+    }
+
+    /// The same intrinsics with lens distortion `d`.
+    pub fn with_distortion(self, d: Distortion) -> Self {
+        Self { distortion: d, ..self }
     }
 
     /// Square pixels with focal length `f` and the principal point at the image centre
@@ -68,6 +81,9 @@ impl Intrinsics {
         if self.fx <= 0.0 || self.fy <= 0.0 {
             return Err(CameraError::InvalidIntrinsics("focal lengths must be positive"));
         }
+        if !self.distortion.is_finite() {
+            return Err(CameraError::InvalidIntrinsics("a distortion coefficient is not finite"));
+        }
         Ok(())
     }
 
@@ -76,19 +92,55 @@ impl Intrinsics {
         Mat3::new(self.fx, self.skew, self.cx, 0.0, self.fy, self.cy, 0.0, 0.0, 1.0)
     }
 
-    /// Intrinsics from an upper-triangular `K` (scaled so that `K[2,2] = 1`) and an image size.
+    /// Intrinsics from an upper-triangular `K` (scaled so that `K[2,2] = 1`) and an image size (no
+    /// distortion).
     pub fn from_matrix(k: &Mat3, width: u32, height: u32) -> Self {
         let k = k / k[(2, 2)];
-        Self { fx: k[(0, 0)], fy: k[(1, 1)], cx: k[(0, 2)], cy: k[(1, 2)], skew: k[(0, 1)], width, height }
+        let (fx, fy, cx, cy) = (k[(0, 0)], k[(1, 1)], k[(0, 2)], k[(1, 2)]);
+        Self { skew: k[(0, 1)], ..Self::new(fx, fy, cx, cy, width, height) }
     }
 
-    /// Pixel of normalized image coordinates `(x̄, ȳ) = (x/z, y/z)`.
+    /// Whether the camera has lens distortion.
+    #[inline]
+    pub fn is_distorted(&self) -> bool {
+        !self.distortion.is_none()
+    }
+
+    /// The seen pixel of a pinhole pixel (the pixel `K (x, y, 1)` of the same ray, without distortion).
+    #[inline]
+    pub fn distort_pixel(&self, pinhole: &Point2) -> Point2 {
+        if !self.is_distorted() {
+            return *pinhole;
+        }
+        let (x, y) = self.normalize(pinhole);
+        let (xd, yd) = self.distortion.distort(x, y);
+        self.denormalize(xd, yd)
+    }
+
+    /// The pinhole pixel of a seen pixel (inverse of [`Self::distort_pixel`]); `None` beyond the lens's usable
+    /// field, where the distortion model folds back.
+    #[inline]
+    pub fn undistort_pixel(&self, seen: &Point2) -> Option<Point2> {
+        if !self.is_distorted() {
+            return Some(*seen);
+        }
+        let (xd, yd) = self.normalize(seen);
+        let (x, y) = self.distortion.undistort(xd, yd)?;
+        Some(self.denormalize(x, y))
+    }
+
+    /// The same intrinsics without distortion (the pinhole camera of [`Self::undistort_pixel`]).
+    pub fn pinhole(&self) -> Self {
+        Self { distortion: Distortion::NONE, ..*self }
+    }
+
+    /// Pixel of normalized image coordinates `(x̄, ȳ) = (x/z, y/z)` through the pinhole part (no distortion).
     #[inline]
     pub fn denormalize(&self, xn: f64, yn: f64) -> Point2 {
         Point2::new(self.fx * xn + self.skew * yn + self.cx, self.fy * yn + self.cy)
     }
 
-    /// Normalized image coordinates `(x/z, y/z)` of a pixel (inverse of [`Self::denormalize`]).
+    /// Normalized image coordinates of a pixel through the pinhole part (inverse of [`Self::denormalize`]).
     #[inline]
     pub fn normalize(&self, pixel: &Point2) -> (f64, f64) {
         let yn = (pixel.y - self.cy) / self.fy;
@@ -96,24 +148,32 @@ impl Intrinsics {
         (xn, yn)
     }
 
-    /// Projects a point in the camera frame (metres) to pixels; an error when `z ≤ 0`.
+    /// Projects a point in the camera frame (metres) to pixels, distortion included; an error when `z ≤ 0`.
     #[inline]
     pub fn project(&self, p_camera: &Point3) -> Result<Point2, CameraError> {
         if p_camera.z <= 0.0 || !p_camera.z.is_finite() {
             return Err(CameraError::BehindCamera(p_camera.z));
         }
-        Ok(self.denormalize(p_camera.x / p_camera.z, p_camera.y / p_camera.z))
+        let (x, y) = self.distortion.distort(p_camera.x / p_camera.z, p_camera.y / p_camera.z);
+        Ok(self.denormalize(x, y))
     }
 
-    /// The camera-frame point at depth `z` (metres, along the optical axis) seen at `pixel`.
+    /// Undistorted normalized coordinates of a seen pixel (the pinhole ones beyond the lens's usable field).
+    fn ray_coordinates(&self, pixel: &Point2) -> (f64, f64) {
+        let (xd, yd) = self.normalize(pixel);
+        self.distortion.undistort(xd, yd).unwrap_or((xd, yd))
+    }
+
+    /// The camera-frame point at depth `z` (metres, along the optical axis) seen at `pixel` (distortion
+    /// removed).
     pub fn backproject(&self, pixel: &Point2, z: f64) -> Point3 {
-        let (xn, yn) = self.normalize(pixel);
+        let (xn, yn) = self.ray_coordinates(pixel);
         Point3::new(xn * z, yn * z, z)
     }
 
-    /// The unit ray through a pixel, in the camera frame.
+    /// The unit ray through a seen pixel, in the camera frame (distortion removed).
     pub fn ray(&self, pixel: &Point2) -> Vec3 {
-        let (xn, yn) = self.normalize(pixel);
+        let (xn, yn) = self.ray_coordinates(pixel);
         Vec3::new(xn, yn, 1.0).normalize()
     }
 
@@ -245,7 +305,44 @@ mod tests {
         assert!(Intrinsics::new(-1.0, 1.0, 0.0, 0.0, 1, 1).validate().is_err());
     }
 
+    #[test]
+    fn distorted_projection_round_trips_and_keeps_the_json_format() {
+        let d = Distortion::from_opencv([-0.21, 0.05, 0.0012, -0.0008, 0.01]);
+        let k = Intrinsics::new(800.0, 790.0, 321.0, 238.5, 640, 480).with_distortion(d);
+        let p = Point3::new(0.2, -0.13, 0.7);
+        let px = k.project(&p).unwrap();
+        let pin = k.pinhole().project(&p).unwrap();
+        assert!((px - pin).norm() > 1.0, "the distortion moves the point");
+        assert_relative_eq!(k.distort_pixel(&pin), px, epsilon = 1e-9);
+        assert_relative_eq!(k.undistort_pixel(&px).unwrap(), pin, epsilon = 1e-8);
+        assert_relative_eq!(k.backproject(&px, 0.7), p, epsilon = 1e-10);
+        assert_relative_eq!(k.ray(&px), p.coords.normalize(), epsilon = 1e-10);
+        // JSON: absent means none, and none is not written.
+        let plain: Intrinsics =
+            serde_json::from_str(r#"{"fx": 800, "fy": 800, "cx": 320, "cy": 240}"#).unwrap();
+        assert!(!plain.is_distorted());
+        assert!(!serde_json::to_string(&plain).unwrap().contains("distortion"));
+        let back: Intrinsics = serde_json::from_str(&serde_json::to_string(&k).unwrap()).unwrap();
+        assert_eq!(back, k);
+        let bad = k.with_distortion(Distortion { k2: f64::NAN, ..d });
+        assert!(bad.validate().is_err());
+    }
+
     proptest! {
+        #[test]
+        fn distorted_pixels_round_trip(
+            k1 in -0.3..0.3f64, k2 in -0.1..0.1f64, p1 in -0.003..0.003f64, p2 in -0.003..0.003f64,
+            u in 0.0..640.0f64, v in 0.0..480.0f64,
+        ) {
+            let k = Intrinsics::centred(700.0, 640, 480)
+                .with_distortion(Distortion { k1, k2, p1, p2, k3: 0.0 });
+            let seen = Point2::new(u, v);
+            let pin = k.undistort_pixel(&seen).expect("inside the usable field at these coefficients");
+            prop_assert!((k.distort_pixel(&pin) - seen).norm() < 1e-7);
+            let z = 0.8;
+            prop_assert!((k.project(&k.backproject(&seen, z)).unwrap() - seen).norm() < 1e-7);
+        }
+
         #[test]
         fn rq_recovers_a_finite_camera(
             f in 300.0..2000.0f64, aspect in 0.8..1.2f64, s in -5.0..5.0f64,

@@ -10,6 +10,7 @@
 //! Lengths are in metres, angles in radians, image coordinates in pixels unless a name says otherwise.
 
 pub mod camera;
+pub mod distortion;
 pub mod polyhedron;
 pub mod projective;
 pub mod rotation;
@@ -17,6 +18,7 @@ pub mod se3;
 pub mod twist;
 
 pub use camera::{CameraError, Intrinsics, ProjectiveCamera};
+pub use distortion::Distortion;
 pub use projective::{ProjectiveBasis, ProjectiveError};
 pub use se3::{Pose, skew};
 pub use twist::Twist;

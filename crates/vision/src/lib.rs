@@ -1,6 +1,7 @@
 //! Images and what is found in them: the gripper marks, line segments, junctions, matching.
 
 pub mod camfit;
+pub mod gates;
 pub mod image;
 pub mod junctions;
 pub mod locate;
@@ -8,6 +9,7 @@ pub mod marks;
 pub mod matching;
 pub mod network;
 pub mod segments;
+pub mod undistort;
 pub mod wireframe;
 
 pub use image::{GrayImage, ImageError, RgbImage};

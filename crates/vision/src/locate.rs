@@ -6,6 +6,7 @@ use crate::junctions::{Junction, JunctionError, JunctionParams, find_junctions};
 use crate::matching::{GradientCheck, ImagePoint, Localization, MatchError, MatchParams, match_model_seeded};
 use crate::network::{Network, NodeKind};
 use crate::segments::{GrayView, Segment, SegmentDetector, SegmentError, SegmentParams};
+use crate::undistort::undistort_image;
 use crate::wireframe::project_wireframe;
 use geometry::camera::Intrinsics;
 use geometry::polyhedron::Polyhedron;
@@ -36,8 +37,12 @@ pub struct Located {
     pub network: Network,
     /// Index of the component the object was found in.
     pub component: usize,
-    /// The verified localization.
+    /// The verified localization. With a distorted camera every pixel here (segments, junctions, matches,
+    /// `M`) is the pinhole camera's (`intrinsics_guess.pinhole()`): `intrinsics_guess.distort_pixel` maps it
+    /// to the image.
     pub localization: Localization,
+    /// With a distorted camera, the undistorted image the search ran on (row-major, the input's size).
+    pub pinhole_image: Option<Vec<u8>>,
 }
 
 /// Why [`locate`] failed.
@@ -57,8 +62,28 @@ pub enum LocateError {
     Matching(#[from] MatchError),
 }
 
-/// Localizes `model` in `image` from a rough camera guess (intrinsics and `camera_T_object`).
+/// Localizes `model` in `image` from a rough camera guess (intrinsics and `camera_T_object`). A guess with
+/// lens distortion takes it as known: the image is undistorted first ([`undistort_image`]) and the search runs
+/// on the pinhole image (see [`Located::localization`]).
 pub fn locate(
+    image: &GrayView<'_>,
+    model: &Polyhedron,
+    intrinsics_guess: &Intrinsics,
+    camera_T_object_guess: &Pose,
+    params: &LocateParams,
+) -> Result<Located, LocateError> {
+    if !intrinsics_guess.is_distorted() {
+        return locate_pinhole(image, model, intrinsics_guess, camera_T_object_guess, params);
+    }
+    let pixels = undistort_image(image, intrinsics_guess);
+    let view = GrayView::new(image.width(), image.height(), &pixels)?;
+    let k = intrinsics_guess.pinhole();
+    let mut located = locate_pinhole(&view, model, &k, camera_T_object_guess, params)?;
+    located.pinhole_image = Some(pixels);
+    Ok(located)
+}
+
+fn locate_pinhole(
     image: &GrayView<'_>,
     model: &Polyhedron,
     intrinsics_guess: &Intrinsics,
@@ -110,7 +135,14 @@ pub fn locate(
             &params.matching,
         ) {
             Ok(localization) => {
-                return Ok(Located { segments, junctions, network, component: c, localization });
+                return Ok(Located {
+                    segments,
+                    junctions,
+                    network,
+                    component: c,
+                    localization,
+                    pinhole_image: None,
+                });
             }
             Err(e) => {
                 first_err.get_or_insert(e);

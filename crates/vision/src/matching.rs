@@ -74,6 +74,8 @@ pub struct MatchParams {
     /// Least fraction of the sample points along the whole visible predicted wire frame where the image has an
     /// edge of the predicted direction ([`gradient_support`]; checked when an image is given).
     pub min_gradient_support: f64,
+    /// Sanity limits on every accepted camera ([`crate::gates`]).
+    pub gates: crate::gates::GateParams,
 }
 
 impl Default for MatchParams {
@@ -96,6 +98,7 @@ impl Default for MatchParams {
             min_edge_support: 0.85,
             collinear_tol_deg: 8.0,
             min_gradient_support: 0.97,
+            gates: crate::gates::GateParams::default(),
         }
     }
 }
@@ -295,7 +298,9 @@ pub fn match_model_seeded(
         };
         c.gradient = gradient.map(|g| gradient_support(&c.view, g));
         let n_edges = c.edges();
-        let ok = c.gradient.is_none_or(|g| g >= params.min_gradient_support)
+        let sane = crate::gates::check(&c.cam, &guess, model, image_size, &params.gates).is_ok();
+        let ok = sane
+            && c.gradient.is_none_or(|g| g >= params.min_gradient_support)
             && c.matches.len() >= need
             && c.matches.len() + n_edges >= params.min_matches.max(6)
             && c.rms <= params.max_rms_px

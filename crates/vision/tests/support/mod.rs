@@ -1,2 +1,3 @@
+pub mod independent;
 pub mod locate_scene;
 pub mod scene;

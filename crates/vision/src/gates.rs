@@ -1,0 +1,139 @@
+//! Sanity gates on a fitted camera: whatever the image evidence says, a localization is returned only with a
+//! camera that a rough guess of it makes plausible.
+//!
+//! A camera `K [R | t]` passes when (all of):
+//! - its focal length is within `[1/max_focal_ratio, max_focal_ratio]` (default 0.5x–2x) of the guess's;
+//! - its principal point lies inside the image;
+//! - every model vertex is in front of it, at least `min_depth_m` (1 mm) from its centre;
+//! - the depth of the model's centre of mass is within `[1/max_depth_ratio, max_depth_ratio]` (default 1/3–3)
+//!   of the guess's.
+//!
+//! A symmetric object has several correct poses, any of which may pass; a camera millions of pixels long, or
+//! an object kilometres away (a symmetric view fitted through a degenerate configuration), never does.
+
+use crate::camfit::PinholeView;
+use geometry::polyhedron::Polyhedron;
+
+/// Limits of [`check`].
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct GateParams {
+    /// Largest ratio between the fitted and the guessed focal length (either way).
+    pub max_focal_ratio: f64,
+    /// Largest ratio between the fitted and the guessed depth of the object's centre of mass (either way).
+    pub max_depth_ratio: f64,
+    /// Smallest depth of any model vertex, metres.
+    pub min_depth_m: f64,
+}
+
+impl Default for GateParams {
+    fn default() -> Self {
+        Self { max_focal_ratio: 2.0, max_depth_ratio: 3.0, min_depth_m: 1e-3 }
+    }
+}
+
+/// Why a camera was refused.
+#[derive(Clone, Copy, Debug, PartialEq, thiserror::Error)]
+pub enum GateError {
+    /// The focal length is out of range of the guess's.
+    #[error("focal length {focal:.1} px is not within {ratio}x of the guess's {guess:.1} px")]
+    Focal {
+        /// Fitted focal length (fx), pixels.
+        focal: f64,
+        /// Guessed focal length (fx), pixels.
+        guess: f64,
+        /// The allowed ratio.
+        ratio: f64,
+    },
+    /// The principal point is outside the image.
+    #[error("principal point ({0:.1}, {1:.1}) outside the image")]
+    PrincipalPoint(f64, f64),
+    /// A model vertex is behind the camera (or too close).
+    #[error("a model vertex is at depth {0:.4} m (behind or at the camera)")]
+    Behind(f64),
+    /// The object's depth is out of range of the guess's.
+    #[error("object at depth {depth:.3} m, not within {ratio}x of the guess's {guess:.3} m")]
+    Depth {
+        /// Fitted depth of the centre of mass, metres.
+        depth: f64,
+        /// Guessed depth, metres.
+        guess: f64,
+        /// The allowed ratio.
+        ratio: f64,
+    },
+    /// A parameter is not finite.
+    #[error("the camera is not finite")]
+    NotFinite,
+}
+
+/// Checks `camera` against the `guess` (module documentation) for `model` seen in a `width x height` image.
+pub fn check(
+    camera: &PinholeView,
+    guess: &PinholeView,
+    model: &Polyhedron,
+    image_size: (u32, u32),
+    params: &GateParams,
+) -> Result<(), GateError> {
+    let k = &camera.intrinsics;
+    let m = camera.camera_matrix();
+    if m.iter().any(|v| !v.is_finite()) || k.validate().is_err() {
+        return Err(GateError::NotFinite);
+    }
+    let (f, fg) = (k.fx, guess.intrinsics.fx);
+    let ratio = params.max_focal_ratio;
+    if f < fg / ratio || f > fg * ratio {
+        return Err(GateError::Focal { focal: f, guess: fg, ratio });
+    }
+    let (w, h) = (image_size.0 as f64, image_size.1 as f64);
+    if k.cx < -0.5 || k.cx > w - 0.5 || k.cy < -0.5 || k.cy > h - 0.5 {
+        return Err(GateError::PrincipalPoint(k.cx, k.cy));
+    }
+    for v in model.vertices() {
+        let z = (camera.camera_T_object * v).z;
+        if z.is_nan() || z < params.min_depth_m {
+            return Err(GateError::Behind(z));
+        }
+    }
+    let c = model.centre_of_mass();
+    let (depth, dg) = ((camera.camera_T_object * c).z, (guess.camera_T_object * c).z);
+    let ratio = params.max_depth_ratio;
+    if dg > 0.0 && (depth.is_nan() || depth < dg / ratio || depth > dg * ratio) {
+        return Err(GateError::Depth { depth, guess: dg, ratio });
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use geometry::Pose;
+    use geometry::camera::Intrinsics;
+
+    fn view(f: f64, z: f64) -> PinholeView {
+        PinholeView {
+            intrinsics: Intrinsics::centred(f, 640, 480),
+            camera_T_object: Pose::translation(0.0, 0.0, z),
+        }
+    }
+
+    #[test]
+    fn plausible_cameras_pass_and_absurd_ones_are_refused() {
+        let model = Polyhedron::builtin("box").unwrap();
+        let (size, p) = ((640, 480), GateParams::default());
+        let guess = view(800.0, 0.8);
+        assert_eq!(check(&view(900.0, 0.9), &guess, &model, size, &p), Ok(()));
+        assert_eq!(check(&view(1599.0, 2.3), &guess, &model, size, &p), Ok(()));
+        // The symmetric-view failure: f = 5.6e9 px at 5,558 km.
+        assert!(matches!(
+            check(&view(5.6e9, 5.558e6), &guess, &model, size, &p),
+            Err(GateError::Focal { .. })
+        ));
+        assert!(matches!(check(&view(390.0, 0.8), &guess, &model, size, &p), Err(GateError::Focal { .. })));
+        assert!(matches!(check(&view(800.0, 2.5), &guess, &model, size, &p), Err(GateError::Depth { .. })));
+        assert!(matches!(check(&view(800.0, -0.02), &guess, &model, size, &p), Err(GateError::Behind(_))));
+        let mut off = view(800.0, 0.8);
+        off.intrinsics.cx = 700.0;
+        assert!(matches!(check(&off, &guess, &model, size, &p), Err(GateError::PrincipalPoint(..))));
+        assert_eq!(check(&view(f64::NAN, 0.8), &guess, &model, size, &p), Err(GateError::NotFinite));
+    }
+}

@@ -171,7 +171,13 @@ pub fn run(args: PlanArgs) -> Result<(), CliError> {
             border_margin: margin,
         });
     }
-    let plan = plan_grasps(&object, &gripper, &options).map_err(|e| CliError::BadInput(e.to_string()))?;
+    let plan =
+        plan_grasps(&object, &gripper, &options).map_err(|e| match (e.is_model_error(), &args.scenario) {
+            // A model the planner refuses (too many faces, a vertex on no face, several solids): bad input, named.
+            (true, None) => CliError::field("--object", e),
+            (true, Some(_)) => CliError::field("object", e),
+            (false, _) => CliError::BadInput(e.to_string()),
+        })?;
     let v3 = |v: &geometry::Vec3| [v.x, v.y, v.z];
     let out = PlanOut {
         grasps: plan

@@ -1,5 +1,6 @@
-//! Planning time per object: the built-in polyhedra and a 200-face prism (a 198-gon extruded), one core; with
-//! default options (no arm, no camera) and with the simulator's scene (its gripper, arm and camera filters).
+//! Planning time per object: the built-in polyhedra, a 200-face prism (a 198-gon extruded) and large
+//! triangulated models (20,172 faces), one core; with default options (no arm, no camera) and with the
+//! simulator's scene (its gripper, arm and camera filters).
 //! Measured in CPU time of the benchmarking thread (`CLOCK_THREAD_CPUTIME_ID`), so that other processes on a
 //! loaded machine do not inflate the figures; criterion's "time" lines are CPU time.
 
@@ -11,6 +12,9 @@ use std::hint::black_box;
 
 #[path = "../examples/common/scene.rs"]
 mod scene;
+
+#[path = "../examples/common/meshes.rs"]
+mod meshes;
 
 /// A prism over a regular `sides`-gon of circumradius `r` (metres), `sides + 2` faces.
 fn polygon_prism(sides: usize, r: f64, depth: f64) -> Polyhedron {
@@ -51,6 +55,26 @@ fn bench(c: &mut Criterion<CpuTime>) {
             b.iter(|| plan_grasps(black_box(object), &scene_gripper, &scene).unwrap())
         });
     }
+    // Large triangulated models (a CAD export's fine grids): a 5 × 4 × 8 cm box of 20,172 triangles, which
+    // plans like the polygon box, and the same grid on a sphere (20,172 facets, none large enough for a pad).
+    let mut large = c.benchmark_group("plan-large");
+    large.sample_size(10);
+    for (name, spherical) in [("grid-box", false), ("sphere-ish", true)] {
+        let object = meshes::grid_box([0.05, 0.04, 0.08], meshes::grid_for(20_000), spherical);
+        let plan = plan_grasps(&object, &gripper, &options).unwrap();
+        assert_eq!(plan.grasps.is_empty(), spherical, "{name}");
+        large.bench_function(format!("{name} ({} faces)", object.faces().len()), |b| {
+            b.iter(|| plan_grasps(black_box(&object), &gripper, &options).unwrap())
+        });
+        if !spherical {
+            let (scene_gripper, scene) = scene::scene_options(&object);
+            assert!(!plan_grasps(&object, &scene_gripper, &scene).unwrap().grasps.is_empty(), "{name}: scene");
+            large.bench_function(format!("{name}-scene ({} faces)", object.faces().len()), |b| {
+                b.iter(|| plan_grasps(black_box(&object), &scene_gripper, &scene).unwrap())
+            });
+        }
+    }
+    large.finish();
     // The ε evaluation alone (64 wrenches in 6-D) on the box's best grasp.
     let object = Polyhedron::builtin("box").unwrap();
     let g = plan_grasps(&object, &gripper, &options).unwrap().grasps.remove(0);

@@ -1,4 +1,6 @@
-//! Collision queries of gripper boxes against the object (parry3d-f64) and against the table (a half-space).
+//! The object's collision mesh (parry3d-f64): gripper boxes against it, its penetration depth by any box,
+//! and segments (lines of sight) through it. The one collider of the workspace: the simulator places it in
+//! its world.
 //!
 //! parry3d-f64 0.31 works in glam types, not nalgebra: poses are converted at this boundary only, with the
 //! quaternion's components passed by name (`i, j, k, w` → `x, y, z, w`); nalgebra's `coords` storage order is
@@ -11,6 +13,8 @@ use parry3d_f64::math::{Pose as GPose, Rot3 as GRot, Vector as GVec};
 use parry3d_f64::query::{Ray, RayCast};
 use parry3d_f64::shape::{Cuboid, TriMesh};
 
+pub use crate::table::{Table, box_clearance};
+
 /// A nalgebra vector as a glam vector.
 fn gv(v: &Vec3) -> GVec {
     GVec::new(v.x, v.y, v.z)
@@ -22,44 +26,22 @@ pub fn to_parry_pose(p: &Pose) -> GPose {
     GPose::from_parts(gv(&p.translation.vector), GRot::from_xyzw(q.i, q.j, q.k, q.w))
 }
 
-/// The table: the half-space below the plane `normal · x = offset` (object frame, `normal` unit, pointing up).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Table {
-    /// Upward unit normal, object frame.
-    pub normal: Vec3,
-    /// Offset of the table's surface, metres.
-    pub offset: f64,
-}
-
-impl Table {
-    /// Height of a point above the table, metres (negative below).
-    pub fn height(&self, p: &Point3) -> f64 {
-        self.normal.dot(&p.coords) - self.offset
-    }
-
-    /// The plane `z = 0` of the arm's base frame W (the table top in the simulator's scenarios), expressed in
-    /// the object frame of an object at `base_T_object`.
-    pub fn base_plane(base_T_object: &Pose) -> Self {
-        // A point p (object frame) is on the plane when (R p + t)_z = 0, i.e. (Rᵀ e_z) · p = −t_z.
-        let normal = base_T_object.rotation.inverse() * Vec3::z();
-        Self { normal, offset: -base_T_object.translation.vector.z }
-    }
-}
-
-/// The object as a triangle mesh for parry's queries (object frame).
+/// The object as a triangle mesh for parry's queries (object frame), with the model for inside tests.
+#[derive(Debug, Clone)]
 pub struct ObjectCollider {
     mesh: TriMesh,
+    object: Polyhedron,
 }
 
 impl ObjectCollider {
-    /// The collider of a validated polyhedron.
+    /// The collider of a validated polyhedron (its triangulation; parry builds a bounding-volume hierarchy).
     pub fn new(object: &Polyhedron) -> Self {
         let vertices = object.vertices().iter().map(|v| gv(&v.coords)).collect();
         let indices = object.triangles().iter().map(|t| [t[0] as u32, t[1] as u32, t[2] as u32]).collect();
         // A validated polyhedron has at least 4 non-degenerate faces, so the mesh is never empty.
         let mesh =
             TriMesh::new(vertices, indices).expect("a validated polyhedron gives a valid triangle mesh");
-        Self { mesh }
+        Self { mesh, object: object.clone() }
     }
 
     /// Whether a gripper box at `object_T_gripper` touches the object's surface.
@@ -72,6 +54,29 @@ impl ObjectCollider {
             .unwrap_or(true)
     }
 
+    /// The penetration depth (m) of the box `half` (half extents along its axes) centred at `object_T_box`: the
+    /// deepest contact with the object's surface, or the box's smallest half extent when its centre lies inside
+    /// the object with no surface contact (winding number); 0 when apart or touching.
+    pub fn penetration(&self, object_T_box: &Pose, half: &Vec3) -> f64 {
+        let cuboid = Cuboid::new(gv(half));
+        let contact = parry3d_f64::query::contact(
+            &to_parry_pose(object_T_box),
+            &cuboid,
+            &GPose::IDENTITY,
+            &self.mesh,
+            0.0,
+        );
+        match contact {
+            Ok(Some(c)) if c.dist < 0.0 => -c.dist,
+            Ok(Some(_)) => 0.0,
+            // No surface contact: either apart, or buried (centre inside).
+            Ok(None) | Err(_) => {
+                let centre = Point3::from(object_T_box.translation.vector);
+                if self.object.contains_point(&centre) { half.min() } else { 0.0 }
+            }
+        }
+    }
+
     /// Whether the open segment from `a` to `b` (object frame) crosses the object's surface.
     pub fn segment_blocked(&self, a: &Point3, b: &Point3) -> bool {
         let d = b - a;
@@ -82,12 +87,4 @@ impl ObjectCollider {
         let ray = Ray::new(gv(&a.coords), gv(&(d / len)));
         self.mesh.cast_local_ray(&ray, len * (1.0 - 1e-9), false).is_some_and(|t| t > 1e-9)
     }
-}
-
-/// The lowest height above the table of a gripper box's corners at `object_T_gripper`, metres.
-pub fn box_clearance(table: &Table, object_T_gripper: &Pose, b: &GripperBox) -> f64 {
-    b.corners()
-        .iter()
-        .map(|c| table.height(&(object_T_gripper * Point3::from(*c))))
-        .fold(f64::INFINITY, f64::min)
 }

@@ -221,88 +221,119 @@ impl<const D: usize> Hull<D> {
                 interior[i] += points[k][i] / (D + 1) as f64;
             }
         }
-        let mut facets: Vec<Facet<D>> = Vec::with_capacity(64);
-        for skip in 0..=D {
-            let mut v = [0usize; D];
-            let mut j = 0;
-            for (k, &p) in simplex.iter().enumerate() {
-                if k != skip {
-                    v[j] = p;
-                    j += 1;
-                }
-            }
-            let f = make_facet(points, v, &interior, scale).ok_or(HullError::Flat { rank: D - 1, dim: D })?;
-            facets.push(f);
-        }
+        let facets = simplex_facets(points, &simplex, &interior, scale)?;
         // Remaining points, furthest from the interior point first (fewer facets created and destroyed).
         let mut order: Vec<usize> = (0..points.len()).filter(|k| !simplex.contains(k)).collect();
         let d2 = |k: usize| (0..D).map(|i| (points[k][i] - interior[i]).powi(2)).sum::<f64>();
         order.sort_by(|&a, &b| d2(b).total_cmp(&d2(a)));
-        if fast && let Some(facets) = build_adjacent(points, &facets, &order, &interior, tol) {
+        if fast && let Some(facets) = build_adjacent(points, &facets, &order, tol) {
             return Ok(Self { facets, interior });
         }
-        let mut ridges: Vec<([usize; D], usize)> = Vec::new();
-        let mut visible: Vec<usize> = Vec::new();
-        let mut new_facets: Vec<Facet<D>> = Vec::new();
-        for &p in &order {
-            visible.clear();
-            let q = &points[p];
-            for (fi, f) in facets.iter().enumerate() {
-                if dot(&f.normal, q) - f.offset > tol {
-                    visible.push(fi);
-                }
-            }
-            if visible.is_empty() {
-                continue;
-            }
-            // Ridges of the visible facets; those that occur once are the horizon (sorting, no hashing).
-            ridges.clear();
-            for &fi in &visible {
-                let f = &facets[fi];
-                for skip in 0..D {
-                    // Ridge key: the D − 1 other vertices, padded with usize::MAX (keys stay sorted).
-                    let mut key = [usize::MAX; D];
-                    let mut j = 0;
-                    for (k, &v) in f.vertices.iter().enumerate() {
-                        if k != skip {
-                            key[j] = v;
-                            j += 1;
-                        }
-                    }
-                    ridges.push((key, fi));
-                }
-            }
-            ridges.sort_unstable_by_key(|r| r.0);
-            new_facets.clear();
-            let mut i = 0;
-            while i < ridges.len() {
-                let mut j = i + 1;
-                while j < ridges.len() && ridges[j].0 == ridges[i].0 {
-                    j += 1;
-                }
-                if j - i == 1 {
-                    let mut v = ridges[i].0;
-                    v[D - 1] = p;
-                    if let Some(f) = make_facet(points, v, &interior, scale) {
-                        new_facets.push(f);
-                    }
-                }
-                i = j;
-            }
-            // Remove visible facets (descending indices so swap_remove keeps the others valid).
-            visible.sort_unstable_by(|a, b| b.cmp(a));
-            for &fi in &visible {
-                facets.swap_remove(fi);
-            }
-            facets.extend_from_slice(&new_facets);
-        }
-        Ok(Self { facets, interior })
+        Ok(Self { facets: beneath_beyond(points, facets, &order, &interior, scale, tol), interior })
     }
 
     /// The signed distance from `x` to the hull's boundary, positive inside: `min over facets (offset − n·x)`.
     pub fn depth(&self, x: &[f64; D]) -> f64 {
         self.facets.iter().map(|f| f.offset - dot(&f.normal, x)).fold(f64::INFINITY, f64::min)
     }
+}
+
+/// The `D + 1` facets of the initial simplex (facet `skip` omits simplex vertex `skip`).
+fn simplex_facets<const D: usize>(
+    points: &[[f64; D]],
+    simplex: &[usize],
+    interior: &[f64; D],
+    scale: f64,
+) -> Result<Vec<Facet<D>>, HullError> {
+    let mut facets: Vec<Facet<D>> = Vec::with_capacity(64);
+    for skip in 0..=D {
+        let mut v = [0usize; D];
+        let mut j = 0;
+        for (k, &p) in simplex.iter().enumerate() {
+            if k != skip {
+                v[j] = p;
+                j += 1;
+            }
+        }
+        facets.push(make_facet(points, v, interior, scale).ok_or(HullError::Flat { rank: D - 1, dim: D })?);
+    }
+    Ok(facets)
+}
+
+/// Plain beneath–beyond: each point in `order` removes the facets it sees and cones the horizon ridges (those
+/// of exactly one visible facet) to itself, hyperplanes by Gauss–Jordan elimination.
+fn beneath_beyond<const D: usize>(
+    points: &[[f64; D]],
+    mut facets: Vec<Facet<D>>,
+    order: &[usize],
+    interior: &[f64; D],
+    scale: f64,
+    tol: f64,
+) -> Vec<Facet<D>> {
+    let mut ridges: Vec<([usize; D], usize)> = Vec::new();
+    let mut visible: Vec<usize> = Vec::new();
+    let mut new_facets: Vec<Facet<D>> = Vec::new();
+    for &p in order {
+        visible.clear();
+        let q = &points[p];
+        for (fi, f) in facets.iter().enumerate() {
+            if dot(&f.normal, q) - f.offset > tol {
+                visible.push(fi);
+            }
+        }
+        if visible.is_empty() {
+            continue;
+        }
+        visible_ridges(&facets, &visible, &mut ridges);
+        new_facets.clear();
+        let mut i = 0;
+        while i < ridges.len() {
+            let mut j = i + 1;
+            while j < ridges.len() && ridges[j].0 == ridges[i].0 {
+                j += 1;
+            }
+            if j - i == 1 {
+                let mut v = ridges[i].0;
+                v[D - 1] = p;
+                if let Some(f) = make_facet(points, v, interior, scale) {
+                    new_facets.push(f);
+                }
+            }
+            i = j;
+        }
+        // Remove visible facets (descending indices so swap_remove keeps the others valid).
+        visible.sort_unstable_by(|a, b| b.cmp(a));
+        for &fi in &visible {
+            facets.swap_remove(fi);
+        }
+        facets.extend_from_slice(&new_facets);
+    }
+    facets
+}
+
+/// The ridges of the visible facets, sorted by key (the `D − 1` other vertices, padded with `usize::MAX` so
+/// that keys stay sorted): a key that occurs once is a horizon ridge (sorting, no hashing).
+fn visible_ridges<const D: usize>(
+    facets: &[Facet<D>],
+    visible: &[usize],
+    ridges: &mut Vec<([usize; D], usize)>,
+) {
+    ridges.clear();
+    for &fi in visible {
+        let f = &facets[fi];
+        for skip in 0..D {
+            let mut key = [usize::MAX; D];
+            let mut j = 0;
+            for (k, &v) in f.vertices.iter().enumerate() {
+                if k != skip {
+                    key[j] = v;
+                    j += 1;
+                }
+            }
+            ridges.push((key, fi));
+        }
+    }
+    ridges.sort_unstable_by_key(|r| r.0);
 }
 
 /// A facet with its neighbours: `neighbors[k]` is the facet across the ridge opposite `vertices[k]`.
@@ -318,112 +349,159 @@ struct Node<const D: usize> {
 /// Beneath–beyond with facet adjacency: the horizon is read off the neighbours of the visible facets and each
 /// new facet's hyperplane comes from the pencil of the two facets at its horizon ridge,
 /// `n ∝ −dist_G n_F + dist_F n_G` (O(D) per facet, oriented outwards by construction). Returns `None` when the
-/// horizon is not a closed manifold (a tolerance-induced degeneracy); the caller then uses the simple method.
+/// horizon is not a closed manifold (a tolerance-induced degeneracy) or there are more than 128 points; the
+/// caller then uses the simple method.
 fn build_adjacent<const D: usize>(
     points: &[[f64; D]],
     initial: &[Facet<D>],
     order: &[usize],
-    interior: &[f64; D],
     tol: f64,
 ) -> Option<Vec<Facet<D>>> {
     if points.len() > 128 {
         return None;
     }
-    let mut nodes: Vec<Node<D>> = Vec::with_capacity(1024);
-    // Initial simplex: facet i omits simplex vertex s_i; it meets facet j across the ridge omitting s_i, s_j.
-    let all: Vec<usize> = {
-        let mut v: Vec<usize> = initial.iter().flat_map(|f| f.vertices).collect();
-        v.sort_unstable();
-        v.dedup();
-        v
-    };
-    let omitted =
-        |f: &Facet<D>| *all.iter().find(|v| !f.vertices.contains(v)).expect("simplex facet omits one vertex");
-    for f in initial {
-        let mut neighbors = [usize::MAX; D];
-        for (k, v) in f.vertices.iter().enumerate() {
-            neighbors[k] = initial.iter().position(|g| omitted(g) == *v)?;
-        }
-        nodes.push(Node { vertices: f.vertices, neighbors, normal: f.normal, offset: f.offset, alive: true });
-    }
-    let mut free: Vec<usize> = Vec::new();
-    // Conflict lists (Quickhull): each point outside the hull waits in the outside set of one facet it sees.
-    let mut outside: Vec<Vec<usize>> = vec![Vec::new(); nodes.len()];
-    for &p in order {
-        if let Some(i) = (0..nodes.len()).find(|&i| dot(&nodes[i].normal, &points[p]) - nodes[i].offset > tol)
-        {
-            outside[i].push(p);
-        }
-    }
-    let mut is_visible: Vec<bool> = vec![false; nodes.len()];
-    let mut dist: Vec<f64> = vec![0.0; nodes.len()];
-    let mut visible: Vec<usize> = Vec::new();
-    let mut stack: Vec<usize> = Vec::new();
-    let mut created: Vec<usize> = Vec::new();
-    let mut orphans: Vec<usize> = Vec::new();
-    // (the D − 2 vertex set as a bit mask, facet, slot): point indices are below 128 on this path.
-    let mut keys: Vec<(u128, usize, usize)> = Vec::new();
-    let mut table: Vec<(u128, usize, usize)> = Vec::new();
-    let mut seen: Vec<u32> = vec![0; nodes.len()];
-    let mut stamp = 0u32;
-    // Facets that may have a non-empty outside set (stale entries are skipped when popped).
-    let mut pending: Vec<usize> = (0..nodes.len()).filter(|&i| !outside[i].is_empty()).collect();
-    while let Some(start) = pending.pop() {
-        if !nodes[start].alive || outside[start].is_empty() {
+    let mut state = Adjacent::new(points, initial, order, tol)?;
+    while let Some(start) = state.pending.pop() {
+        if !state.nodes[start].alive || state.outside[start].is_empty() {
             continue;
         }
-        let p = *outside[start]
-            .iter()
-            .max_by(|&&a, &&b| {
-                let n = &nodes[start];
-                (dot(&n.normal, &points[a]) - n.offset).total_cmp(&(dot(&n.normal, &points[b]) - n.offset))
-            })
-            .expect("non-empty");
-        let q = &points[p];
-        // Visible facets: flood fill from `start` over neighbours.
-        stamp += 1;
-        visible.clear();
-        stack.clear();
-        stack.push(start);
-        seen[start] = stamp;
-        while let Some(f) = stack.pop() {
-            let d = dot(&nodes[f].normal, q) - nodes[f].offset;
-            dist[f] = d;
+        let p = state.furthest_outside(points, start);
+        state.flood_visible(start, &points[p], tol);
+        if state.visible.is_empty() {
+            // Cannot happen (p was outside `start`), but never loop forever.
+            state.outside[start].retain(|&x| x != p);
+            state.pending.push(start);
+            continue;
+        }
+        state.cone_horizon(p)?;
+        state.link_new_facets()?;
+        state.retire_visible(points, p, tol);
+    }
+    Some(state.facets())
+}
+
+/// The state of [`build_adjacent`]: the facets with their neighbours, the conflict lists, and scratch space.
+struct Adjacent<const D: usize> {
+    nodes: Vec<Node<D>>,
+    free: Vec<usize>,
+    /// Conflict lists (Quickhull): each point outside the hull waits in the outside set of one facet it sees.
+    outside: Vec<Vec<usize>>,
+    is_visible: Vec<bool>,
+    dist: Vec<f64>,
+    visible: Vec<usize>,
+    stack: Vec<usize>,
+    created: Vec<usize>,
+    orphans: Vec<usize>,
+    /// (the D − 2 vertex set as a bit mask, facet, slot): point indices are below 128 on this path.
+    keys: Vec<(u128, usize, usize)>,
+    table: Vec<(u128, usize, usize)>,
+    seen: Vec<u32>,
+    stamp: u32,
+    /// Facets that may have a non-empty outside set (stale entries are skipped when popped).
+    pending: Vec<usize>,
+}
+
+impl<const D: usize> Adjacent<D> {
+    /// The initial simplex with its adjacency (facet i omits simplex vertex s_i; it meets facet j across the
+    /// ridge omitting s_i, s_j) and the points' conflict lists.
+    fn new(points: &[[f64; D]], initial: &[Facet<D>], order: &[usize], tol: f64) -> Option<Self> {
+        let mut all: Vec<usize> = initial.iter().flat_map(|f| f.vertices).collect();
+        all.sort_unstable();
+        all.dedup();
+        let omitted = |f: &Facet<D>| {
+            *all.iter().find(|v| !f.vertices.contains(v)).expect("simplex facet omits one vertex")
+        };
+        let mut nodes: Vec<Node<D>> = Vec::with_capacity(1024);
+        for f in initial {
+            let mut neighbors = [usize::MAX; D];
+            for (k, v) in f.vertices.iter().enumerate() {
+                neighbors[k] = initial.iter().position(|g| omitted(g) == *v)?;
+            }
+            nodes.push(Node {
+                vertices: f.vertices,
+                neighbors,
+                normal: f.normal,
+                offset: f.offset,
+                alive: true,
+            });
+        }
+        let mut outside: Vec<Vec<usize>> = vec![Vec::new(); nodes.len()];
+        for &p in order {
+            if let Some(i) =
+                (0..nodes.len()).find(|&i| dot(&nodes[i].normal, &points[p]) - nodes[i].offset > tol)
+            {
+                outside[i].push(p);
+            }
+        }
+        let n = nodes.len();
+        let pending = (0..n).filter(|&i| !outside[i].is_empty()).collect();
+        Some(Self {
+            nodes,
+            free: Vec::new(),
+            outside,
+            is_visible: vec![false; n],
+            dist: vec![0.0; n],
+            visible: Vec::new(),
+            stack: Vec::new(),
+            created: Vec::new(),
+            orphans: Vec::new(),
+            keys: Vec::new(),
+            table: Vec::new(),
+            seen: vec![0; n],
+            stamp: 0,
+            pending,
+        })
+    }
+
+    /// The point of `start`'s outside set furthest beyond its hyperplane.
+    fn furthest_outside(&self, points: &[[f64; D]], start: usize) -> usize {
+        let n = &self.nodes[start];
+        let beyond = |a: usize| dot(&n.normal, &points[a]) - n.offset;
+        *self.outside[start].iter().max_by(|&&a, &&b| beyond(a).total_cmp(&beyond(b))).expect("non-empty")
+    }
+
+    /// The facets `q` sees: flood fill from `start` over neighbours (distances kept in `dist`).
+    fn flood_visible(&mut self, start: usize, q: &[f64; D], tol: f64) {
+        self.stamp += 1;
+        self.visible.clear();
+        self.stack.clear();
+        self.stack.push(start);
+        self.seen[start] = self.stamp;
+        while let Some(f) = self.stack.pop() {
+            let d = dot(&self.nodes[f].normal, q) - self.nodes[f].offset;
+            self.dist[f] = d;
             if d > tol {
-                visible.push(f);
-                is_visible[f] = true;
+                self.visible.push(f);
+                self.is_visible[f] = true;
                 for k in 0..D {
-                    let g = nodes[f].neighbors[k];
-                    if seen[g] != stamp {
-                        seen[g] = stamp;
-                        stack.push(g);
+                    let g = self.nodes[f].neighbors[k];
+                    if self.seen[g] != self.stamp {
+                        self.seen[g] = self.stamp;
+                        self.stack.push(g);
                     }
                 }
             }
         }
-        if visible.is_empty() {
-            // Cannot happen (p was outside `start`), but never loop forever.
-            outside[start].retain(|&x| x != p);
-            pending.push(start);
-            continue;
-        }
-        created.clear();
-        keys.clear();
-        for vi in 0..visible.len() {
-            let f = visible[vi];
+    }
+
+    /// A new facet through `p` for every horizon ridge (a visible facet F, an invisible neighbour G), its
+    /// hyperplane from the pencil of F and G; the ridges containing `p` are queued in `keys`.
+    fn cone_horizon(&mut self, p: usize) -> Option<()> {
+        self.created.clear();
+        self.keys.clear();
+        for vi in 0..self.visible.len() {
+            let f = self.visible[vi];
             for k in 0..D {
-                let g = nodes[f].neighbors[k];
-                if is_visible[g] {
+                let g = self.nodes[f].neighbors[k];
+                if self.is_visible[g] {
                     continue;
                 }
                 // Horizon ridge: F's vertices without vertices[k]; the new facet puts p in slot k.
-                let (df, dg) = (dist[f], dist[g]);
-                let (a, b) = (-dg, df);
+                let (a, b) = (-self.dist[g], self.dist[f]);
                 let mut normal = [0.0; D];
                 for c in 0..D {
-                    normal[c] = a * nodes[f].normal[c] + b * nodes[g].normal[c];
+                    normal[c] = a * self.nodes[f].normal[c] + b * self.nodes[g].normal[c];
                 }
-                let mut offset = a * nodes[f].offset + b * nodes[g].offset;
                 let len = dot(&normal, &normal).sqrt();
                 if !(len > 0.0 && len.is_finite()) {
                     return None;
@@ -431,98 +509,106 @@ fn build_adjacent<const D: usize>(
                 for v in normal.iter_mut() {
                     *v /= len;
                 }
-                offset /= len;
-                let mut vertices = nodes[f].vertices;
+                let offset = (a * self.nodes[f].offset + b * self.nodes[g].offset) / len;
+                let mut vertices = self.nodes[f].vertices;
                 vertices[k] = p;
                 let mut neighbors = [usize::MAX; D];
                 neighbors[k] = g;
-                let node = Node { vertices, neighbors, normal, offset, alive: true };
-                let id = if let Some(id) = free.pop() {
-                    nodes[id] = node;
-                    id
-                } else {
-                    nodes.push(node);
-                    is_visible.push(false);
-                    dist.push(0.0);
-                    seen.push(0);
-                    outside.push(Vec::new());
-                    nodes.len() - 1
-                };
+                let id = self.allocate(Node { vertices, neighbors, normal, offset, alive: true });
                 // G now meets the new facet instead of F.
-                let slot = nodes[g].neighbors.iter().position(|&x| x == f)?;
-                nodes[g].neighbors[slot] = id;
-                created.push(id);
-                for j in 0..D {
-                    if j == k {
-                        continue;
-                    }
+                let slot = self.nodes[g].neighbors.iter().position(|&x| x == f)?;
+                self.nodes[g].neighbors[slot] = id;
+                self.created.push(id);
+                for j in (0..D).filter(|&j| j != k) {
                     let mut key = 0u128;
                     for (jj, &v) in vertices.iter().enumerate() {
                         if jj != j && jj != k {
                             key |= 1u128 << v;
                         }
                     }
-                    keys.push((key, id, j));
+                    self.keys.push((key, id, j));
                 }
             }
         }
-        // New facets meet each other across ridges that contain p: match equal keys, exactly in pairs, in an
-        // open-addressing table (a key is a non-empty vertex set, so 0 marks an empty slot).
-        let cap = (2 * keys.len()).next_power_of_two().max(16);
-        table.clear();
-        table.resize(cap, (0, usize::MAX, 0));
+        Some(())
+    }
+
+    /// Stores a node in a free slot or a new one.
+    fn allocate(&mut self, node: Node<D>) -> usize {
+        if let Some(id) = self.free.pop() {
+            self.nodes[id] = node;
+            return id;
+        }
+        self.nodes.push(node);
+        self.is_visible.push(false);
+        self.dist.push(0.0);
+        self.seen.push(0);
+        self.outside.push(Vec::new());
+        self.nodes.len() - 1
+    }
+
+    /// New facets meet each other across ridges that contain p: equal keys matched exactly in pairs, in an
+    /// open-addressing table (a key is a non-empty vertex set, so 0 marks an empty slot). `None` when a ridge
+    /// has one or three new facets (not a manifold horizon).
+    fn link_new_facets(&mut self) -> Option<()> {
+        let cap = (2 * self.keys.len()).next_power_of_two().max(16);
+        self.table.clear();
+        self.table.resize(cap, (0, usize::MAX, 0));
         let shift = 64 - cap.trailing_zeros();
         let mut matched = 0usize;
-        for &(key, f, slot) in &keys {
+        for &(key, f, slot) in &self.keys {
             let h = ((key as u64) ^ ((key >> 64) as u64)).wrapping_mul(0x9E37_79B9_7F4A_7C15);
             let mut at = (h >> shift) as usize;
             loop {
-                let e = table[at];
+                let e = self.table[at];
                 if e.0 == 0 {
-                    table[at] = (key, f, slot);
+                    self.table[at] = (key, f, slot);
                     break;
                 }
                 if e.0 == key {
                     if e.1 == usize::MAX {
-                        return None; // a third facet on this ridge: not a manifold horizon
+                        return None; // a third facet on this ridge
                     }
-                    nodes[e.1].neighbors[e.2] = f;
-                    nodes[f].neighbors[slot] = e.1;
-                    table[at].1 = usize::MAX;
+                    self.nodes[e.1].neighbors[e.2] = f;
+                    self.nodes[f].neighbors[slot] = e.1;
+                    self.table[at].1 = usize::MAX;
                     matched += 1;
                     break;
                 }
                 at = (at + 1) & (cap - 1);
             }
         }
-        if 2 * matched != keys.len() {
-            return None; // an unmatched ridge
+        (2 * matched == self.keys.len()).then_some(()) // else an unmatched ridge
+    }
+
+    /// Retires the visible facets and hands their outside points to the new facets (or drops them: inside).
+    fn retire_visible(&mut self, points: &[[f64; D]], p: usize, tol: f64) {
+        self.orphans.clear();
+        for &f in &self.visible {
+            self.nodes[f].alive = false;
+            self.is_visible[f] = false;
+            self.orphans.append(&mut self.outside[f]);
         }
-        // Retire the visible facets; hand their outside points to the new facets (or drop them: inside).
-        orphans.clear();
-        for &f in &visible {
-            nodes[f].alive = false;
-            is_visible[f] = false;
-            orphans.append(&mut outside[f]);
-        }
-        for &x in &orphans {
+        for &x in &self.orphans {
             if x == p {
                 continue;
             }
+            let nodes = &self.nodes;
             if let Some(&c) =
-                created.iter().find(|&&c| dot(&nodes[c].normal, &points[x]) - nodes[c].offset > tol)
+                self.created.iter().find(|&&c| dot(&nodes[c].normal, &points[x]) - nodes[c].offset > tol)
             {
-                if outside[c].is_empty() {
-                    pending.push(c);
+                if self.outside[c].is_empty() {
+                    self.pending.push(c);
                 }
-                outside[c].push(x);
+                self.outside[c].push(x);
             }
         }
-        free.extend(visible.iter().copied());
+        self.free.extend(self.visible.iter().copied());
     }
-    let _ = interior;
-    Some(
-        nodes
+
+    /// The live facets, vertices sorted.
+    fn facets(&self) -> Vec<Facet<D>> {
+        self.nodes
             .iter()
             .filter(|n| n.alive)
             .map(|n| {
@@ -530,8 +616,8 @@ fn build_adjacent<const D: usize>(
                 vertices.sort_unstable();
                 Facet { vertices, normal: n.normal, offset: n.offset }
             })
-            .collect(),
-    )
+            .collect()
+    }
 }
 
 #[cfg(test)]

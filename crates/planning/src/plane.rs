@@ -149,6 +149,53 @@ pub fn region_margin<'a>(
     Some(m)
 }
 
+/// The 2-D bounding box `(lo, hi)` of a point set.
+pub fn bounds(points: &[P2]) -> (P2, P2) {
+    points.iter().fold(([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]), |(lo, hi), q| {
+        ([lo[0].min(q[0]), lo[1].min(q[1])], [hi[0].max(q[0]), hi[1].max(q[1])])
+    })
+}
+
+/// The intersection of two sets of counter-clockwise triangles: the pieces of positive area of every pair,
+/// in the order (first set, then second). Only pairs whose bounding boxes meet are clipped; above 1,024
+/// pairs they are found through a bounding-volume hierarchy over the second set (parry3d-f64's `Bvh`), so
+/// the cost follows the pieces, not the product of the sizes.
+pub fn clip_triangle_sets(a: &[Vec<P2>], b: &[Vec<P2>]) -> Vec<Vec<P2>> {
+    use parry3d_f64::bounding_volume::Aabb;
+    use parry3d_f64::math::Vector;
+    use parry3d_f64::partitioning::{Bvh, BvhBuildStrategy};
+    let boxes_b: Vec<(P2, P2)> = b.iter().map(|t| bounds(t)).collect();
+    let meet = |p: &(P2, P2), q: &(P2, P2)| (0..2).all(|k| p.0[k] <= q.1[k] && q.0[k] <= p.1[k]);
+    let to_aabb =
+        |(lo, hi): (P2, P2)| Aabb::new(Vector::new(lo[0], lo[1], 0.0), Vector::new(hi[0], hi[1], 0.0));
+    let bvh = (a.len() * b.len() > 1024).then(|| {
+        Bvh::from_leaves(BvhBuildStrategy::Binned, &boxes_b.iter().map(|&p| to_aabb(p)).collect::<Vec<_>>())
+    });
+    let mut out = Vec::new();
+    let mut candidates: Vec<usize> = Vec::new();
+    for ta in a {
+        let box_a = bounds(ta);
+        candidates.clear();
+        match &bvh {
+            Some(tree) => {
+                candidates.extend(tree.intersect_aabb(&to_aabb(box_a)).map(|k| k as usize));
+                candidates.sort_unstable();
+            }
+            None => candidates.extend(0..b.len()),
+        }
+        for &k in &candidates {
+            if !meet(&box_a, &boxes_b[k]) {
+                continue;
+            }
+            let c = clip_convex(ta, &b[k]);
+            if c.len() >= 3 && area(&c) > 0.0 {
+                out.push(c);
+            }
+        }
+    }
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -178,5 +225,28 @@ mod tests {
         assert!(containment_margin(&straddle, &outer).is_none());
         let across = [[0.6, 0.8], [1.4, 0.8], [0.8, 1.4]];
         assert!(containment_margin(&across, &outer).is_none());
+    }
+
+    #[test]
+    fn triangle_sets_clip_like_all_pairs_with_or_without_the_hierarchy() {
+        // Two fine triangulations of overlapping squares: the pieces' total area is the squares' overlap,
+        // both below and above the size where the bounding-volume hierarchy takes over.
+        let grid = |n: usize, o: f64| -> Vec<Vec<P2>> {
+            let h = 1.0 / n as f64;
+            let mut t = Vec::new();
+            for i in 0..n {
+                for j in 0..n {
+                    let (x, y) = (o + i as f64 * h, o + j as f64 * h);
+                    t.push(vec![[x, y], [x + h, y], [x + h, y + h]]);
+                    t.push(vec![[x, y], [x + h, y + h], [x, y + h]]);
+                }
+            }
+            t
+        };
+        for n in [3, 30] {
+            let pieces = clip_triangle_sets(&grid(n, 0.0), &grid(n + 1, 0.25));
+            let total: f64 = pieces.iter().map(|p| area(p)).sum();
+            assert!((total - 0.75 * 0.75).abs() < 1e-12, "{n}: {total}");
+        }
     }
 }

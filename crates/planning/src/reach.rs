@@ -66,7 +66,7 @@ impl ArmView {
     /// `standoff` along the approach (−z of the gripper).
     pub fn solve(&self, object_T_gripper: &Pose, standoff: f64) -> Result<ArmJoints, Unreachable> {
         let base_T_grasp = self.base_T_object * object_T_gripper;
-        let base_T_pre = base_T_grasp * Pose::translation(0.0, 0.0, -standoff);
+        let base_T_pre = crate::Grasp::pre_grasp_of(&base_T_grasp, standoff);
         let reach = self.max_reach();
         if base_T_grasp.translation.vector.norm() > reach || base_T_pre.translation.vector.norm() > reach {
             return Err(Unreachable::OutOfReach);

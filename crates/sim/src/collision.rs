@@ -1,13 +1,11 @@
 //! Collision checks: oriented boxes (the fingers and the palm) against the table plane `z = 0` of W, against
-//! each other (separating-axis test) and against the polyhedral object (parry3d's contact query on the
-//! object's triangle mesh, plus an inside test for a box buried in it).
+//! each other (separating-axis test) and against the polyhedral object (the planner's collider,
+//! `planning::ObjectCollider`: parry3d's contact query on the object's triangle mesh, plus an inside test for a
+//! box buried in it).
 
 use geometry::polyhedron::Polyhedron;
 use geometry::{Mat3, Point3, Pose, Vec3};
 use nalgebra::{Rotation3, UnitQuaternion};
-use parry3d_f64::math::Pose as GPose;
-use parry3d_f64::shape::{Cuboid, TriMesh};
-use planning::collision::to_parry_pose;
 
 /// An oriented box: centre and axes in W, half extents (m).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -78,23 +76,18 @@ impl Obb {
     }
 }
 
-/// The polyhedral object placed in W, for penetration queries.
+/// The polyhedral object placed in W, for penetration queries: the planner's collider
+/// (`planning::ObjectCollider`, the one collision mesh of the workspace) and the object's placement.
 #[derive(Debug, Clone)]
 pub struct ObjectCollider {
-    object: Polyhedron,
-    mesh: TriMesh,
+    collider: planning::ObjectCollider,
     object_T_base: Pose,
 }
 
 impl ObjectCollider {
     /// The collider of a (validated) polyhedron at `base_T_object`.
     pub fn new(object: &Polyhedron, base_T_object: &Pose) -> Self {
-        let gv = |v: &Point3| parry3d_f64::math::Vector::new(v.x, v.y, v.z);
-        let vertices = object.vertices().iter().map(gv).collect();
-        let indices = object.triangles().iter().map(|t| [t[0] as u32, t[1] as u32, t[2] as u32]).collect();
-        let mesh =
-            TriMesh::new(vertices, indices).expect("a validated polyhedron gives a valid triangle mesh");
-        Self { object: object.clone(), mesh, object_T_base: base_T_object.inverse() }
+        Self { collider: planning::ObjectCollider::new(object), object_T_base: base_T_object.inverse() }
     }
 
     /// The penetration depth of a box into the object (m): the deepest contact with the object's surface,
@@ -103,23 +96,7 @@ impl ObjectCollider {
     pub fn penetration(&self, b: &Obb) -> f64 {
         let rotation = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(b.axes));
         let object_T_box = self.object_T_base * Pose::from_parts(b.centre.into(), rotation);
-        let cuboid = Cuboid::new(parry3d_f64::math::Vector::new(b.half.x, b.half.y, b.half.z));
-        let contact = parry3d_f64::query::contact(
-            &to_parry_pose(&object_T_box),
-            &cuboid,
-            &GPose::IDENTITY,
-            &self.mesh,
-            0.0,
-        );
-        match contact {
-            Ok(Some(c)) if c.dist < 0.0 => -c.dist,
-            Ok(Some(_)) => 0.0,
-            // No surface contact: either apart, or buried (centre inside).
-            Ok(None) | Err(_) => {
-                let centre = Point3::from(object_T_box.translation.vector);
-                if self.object.contains_point(&centre) { b.half.min() } else { 0.0 }
-            }
-        }
+        self.collider.penetration(&object_T_box, &b.half)
     }
 }
 

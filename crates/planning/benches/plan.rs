@@ -68,7 +68,10 @@ fn bench(c: &mut Criterion<CpuTime>) {
         });
         if !spherical {
             let (scene_gripper, scene) = scene::scene_options(&object);
-            assert!(!plan_grasps(&object, &scene_gripper, &scene).unwrap().grasps.is_empty(), "{name}: scene");
+            assert!(
+                !plan_grasps(&object, &scene_gripper, &scene).unwrap().grasps.is_empty(),
+                "{name}: scene"
+            );
             large.bench_function(format!("{name}-scene ({} faces)", object.faces().len()), |b| {
                 b.iter(|| plan_grasps(black_box(&object), &scene_gripper, &scene).unwrap())
             });

@@ -26,7 +26,7 @@ pub enum PlanError {
     TooManyFaces {
         /// Number of faces of the model.
         faces: usize,
-        /// The largest number accepted ([`crate::model::MAX_FACES`]).
+        /// The largest number accepted (`MAX_FACES` of the model module).
         max: usize,
     },
     /// A vertex belongs to no face: it would change the centre of mass's torque scale λ (and hence ε).

@@ -1,10 +1,12 @@
 //! The grasp at a given pose (e.g. the pose reached after servoing): the faces the pads close on, the contact
 //! patches and their ε.
 
+use crate::error::PlanError;
+use crate::gripper::Gripper;
+use crate::options::PlanOptions;
 use crate::plane::{self, P2};
 use crate::quality::{self, Contact};
 use crate::region::{Regions, coplanar_regions};
-use crate::{Gripper, PlanError, PlanOptions};
 use geometry::polyhedron::Polyhedron;
 use geometry::{Point3, Pose, Vec3};
 

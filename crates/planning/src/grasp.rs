@@ -2,7 +2,6 @@
 
 use crate::collision::Table;
 use crate::quality::Contact;
-use crate::reach::ArmJoints;
 use geometry::Pose;
 use std::collections::BTreeMap;
 
@@ -13,7 +12,7 @@ pub struct Grasp {
     pub object_T_gripper: Pose,
     /// Ferrari–Canny ε (dimensionless: unit total normal force, torques divided by λ).
     pub epsilon: f64,
-    /// The score (weights in [`crate::Weights`]); 0 when the contacts leave the friction cones.
+    /// The score (weights in `PlanOptions::weights`); 0 when the contacts leave the friction cones.
     pub score: f64,
     /// Distance between the pad surfaces at the grasp, metres.
     pub opening: f64,
@@ -43,12 +42,21 @@ impl Grasp {
     }
 }
 
+/// Joint solutions of a reachable grasp (rad, each in (−π, π]).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct ArmJoints {
+    /// At the pre-grasp (backed off along the approach by the standoff).
+    pub pregrasp: [f64; 6],
+    /// At the grasp.
+    pub grasp: [f64; 6],
+}
+
 /// The planner's result.
 #[derive(Debug, Clone, PartialEq)]
 pub struct GraspPlan {
     /// Feasible grasps, best score first (empty when none is feasible).
     pub grasps: Vec<Grasp>,
-    /// Why candidates were dropped: reason ([`crate::Reject::name`]) → count (regions or face pairs for
+    /// Why candidates were dropped: reason ([`crate::reject::Reject::name`]) → count (regions or face pairs for
     /// region- and pair-level reasons, samples otherwise).
     pub rejected: BTreeMap<&'static str, usize>,
     /// Filters that were not applied and why.

@@ -1,12 +1,12 @@
 //! The object models the planner accepts: at most [`MAX_FACES`] faces, every vertex on a face, one solid.
 //!
-//! [`crate::geometry`]'s `Polyhedron` already guarantees a closed, consistently oriented, manifold surface with
+//! `geometry::polyhedron::Polyhedron` already guarantees a closed, consistently oriented, manifold surface with
 //! planar simple faces. The planner needs more: an unreferenced vertex changes the torque scale λ (the largest
 //! vertex distance from the centre of mass, hence ε: a vertex 8 m away turns the box's 0.138 into 0.0008), and
 //! two disjoint solids are not one rigid object a gripper can hold by two faces. A hollow solid (a cavity
 //! bounded by an inward-facing surface, negative volume) is one object and accepted.
 
-use crate::PlanError;
+use crate::error::PlanError;
 use geometry::polyhedron::Polyhedron;
 
 /// The largest face count the planner accepts. Planning is near-linear in the face count (coplanar faces are

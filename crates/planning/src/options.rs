@@ -1,7 +1,7 @@
 //! The planner's settings: friction, sampling, clearances, the table and the caller's filters.
 
-use crate::PlanError;
 use crate::collision::Table;
+use crate::error::PlanError;
 use crate::reach::ArmView;
 use crate::visibility::CameraView;
 use geometry::Pose;
@@ -53,7 +53,7 @@ pub struct PlanOptions<'a> {
     /// Smallest distance between the object and any gripper part other than the pads (collision boxes are grown
     /// by it), so that touching contacts are rejected whatever the rounding.
     pub object_clearance: f64,
-    /// The table (object frame); `None`: the object rests on [`Polyhedron::lowest_face`].
+    /// The table (object frame); `None`: the object rests on [`geometry::polyhedron::Polyhedron::lowest_face`].
     pub table: Option<Table>,
     /// The fixed camera for the mark-visibility filter; `None` skips the filter.
     pub camera: Option<CameraView>,

@@ -9,6 +9,8 @@
 //! can move the origin by more than `√(a² + d²)`, so a pose farther from the base than the sum of those and the
 //! tool offset is unreachable whatever the joints. Optionally, the arm's joints must stay above the table.
 
+pub use crate::grasp::ArmJoints;
+use crate::grasp::Grasp;
 use geometry::Pose;
 use robot::Arm;
 
@@ -31,15 +33,6 @@ pub struct ArmView {
     /// disables the test. It rejects the kinematically valid "shoulder flipped" solutions that put the upper arm
     /// through the table, which the inverse kinematics finds from some seeds.
     pub min_joint_height: f64,
-}
-
-/// Joint solutions of a reachable grasp (rad, each in (−π, π]).
-#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
-pub struct ArmJoints {
-    /// At the pre-grasp (backed off along the approach by the standoff).
-    pub pregrasp: [f64; 6],
-    /// At the grasp.
-    pub grasp: [f64; 6],
 }
 
 /// Why a grasp is not reachable.
@@ -66,7 +59,7 @@ impl ArmView {
     /// `standoff` along the approach (−z of the gripper).
     pub fn solve(&self, object_T_gripper: &Pose, standoff: f64) -> Result<ArmJoints, Unreachable> {
         let base_T_grasp = self.base_T_object * object_T_gripper;
-        let base_T_pre = crate::Grasp::pre_grasp_of(&base_T_grasp, standoff);
+        let base_T_pre = Grasp::pre_grasp_of(&base_T_grasp, standoff);
         let reach = self.max_reach();
         if base_T_grasp.translation.vector.norm() > reach || base_T_pre.translation.vector.norm() > reach {
             return Err(Unreachable::OutOfReach);

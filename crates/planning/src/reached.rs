@@ -1,13 +1,17 @@
 //! Does the grasp still hold at the pose actually reached after servoing?
 //!
 //! [`check_reached_grasp`] closes the jaws along the gripper's y axis at the reached pose, finds the faces the
-//! pads land on ([`crate::evaluate_grasp`]: each pad presses on the face where the closing axis through the
+//! pads land on (`evaluate_grasp`: each pad presses on the face where the closing axis through the
 //! gripper's origin leaves the solid on its side, its patch the pad footprint on that face) and reports, for the
 //! run report: the angle of each contact normal to the squeeze direction against the friction cone's half-angle
 //! `atan μ` (and the margin between them), the Ferrari–Canny ε at the reached pose (0 outside the cones), how
 //! much of each pad touches its face, and the alignment error between the planned and the reached pose.
 
-use crate::{Gripper, PlanError, PlanOptions, evaluate_grasp, plane};
+use crate::error::PlanError;
+use crate::evaluate::evaluate_grasp;
+use crate::gripper::Gripper;
+use crate::options::PlanOptions;
+use crate::plane;
 use geometry::polyhedron::Polyhedron;
 use geometry::{Pose, se3};
 

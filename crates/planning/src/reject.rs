@@ -1,5 +1,5 @@
 //! Why a candidate grasp is dropped: one typed reason per test of the planner, counted in
-//! [`crate::GraspPlan::rejected`] under its [`Reject::name`].
+//! `GraspPlan::rejected` under its [`Reject::name`].
 
 use std::collections::BTreeMap;
 

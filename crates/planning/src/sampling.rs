@@ -5,11 +5,12 @@
 
 use crate::collision::{ObjectCollider, Table, box_clearance};
 use crate::grasp::{Candidate, Grasp};
+use crate::gripper::Gripper;
+use crate::options::PlanOptions;
 use crate::pairing::{FacePair, PairFrame};
 use crate::plane::{self, P2};
 use crate::quality::Contact;
 use crate::reject::Reject;
-use crate::{Gripper, PlanOptions};
 use geometry::{Mat3, Point3, Pose};
 
 /// What every sample of one planning run needs.

@@ -1,7 +1,7 @@
 //! The table the object stands on: a half-space below a plane (object frame), and gripper boxes' heights
 //! above it.
 
-use crate::PlanError;
+use crate::error::PlanError;
 use crate::gripper::GripperBox;
 use geometry::polyhedron::Polyhedron;
 use geometry::{Point3, Pose, Vec3};

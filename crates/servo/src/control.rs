@@ -226,20 +226,72 @@ impl Default for TwistLimits {
 impl TwistLimits {
     /// The twist closest in direction to `desired` within the speed limits, reached from `previous` within
     /// the acceleration limits over `dt` seconds. Both scalings are uniform (the direction is kept).
+    ///
+    /// The speed limits hold for every output, whatever `previous` is (they win over the acceleration
+    /// limit: from a `previous` above them the output is scaled back onto them); from a `previous` within
+    /// them the output is a convex combination of `previous` and the speed-limited `desired`, so the final
+    /// scaling does nothing and the acceleration limits hold too. A non-finite input gives the zero twist.
     #[inline]
     pub fn apply(&self, desired: &Vec6, previous: &Vec6, dt: f64) -> Vec6 {
         let speed = scale_to(desired, self.linear_speed, self.angular_speed);
         let wanted = desired * speed;
         let change = wanted - previous;
         let accel = scale_to(&change, self.linear_accel * dt, self.angular_accel * dt);
-        previous + change * accel
+        self.clamp_speed(&(previous + change * accel))
     }
+
+    /// `twist` scaled uniformly into the speed limits (unchanged when within them); zero when not finite.
+    #[inline]
+    pub fn clamp_speed(&self, twist: &Vec6) -> Vec6 {
+        let out = twist * scale_to(twist, self.linear_speed, self.angular_speed);
+        if out.iter().all(|v| v.is_finite()) { out } else { Vec6::zeros() }
+    }
+
+    /// Whether `twist` is finite and within the speed limits (with a relative slack of `1e-12`).
+    pub fn admits(&self, twist: &Vec6) -> bool {
+        let (l, a) = block_norms(twist);
+        l <= self.linear_speed * (1.0 + 1e-12) && a <= self.angular_speed * (1.0 + 1e-12)
+    }
+}
+
+/// The braking schedule of the law `T = g Ĵ⁺ e`: the factor `≤ 1` on `T` (equivalently on the gain) that
+/// keeps the speed within `√(2 β a d)` of the remaining distance `d = ‖V‖/g` (the pose error the law
+/// estimates, first order), for the linear and the angular parts (`a` their acceleration limits, `β =
+/// fraction/2`). Near the goal, where `g d` is below that, the factor is 1 (the exponential law, asking for a
+/// deceleration `g² d ≤ fraction · a`); farther away the speed follows the braking curve, whose
+/// deceleration is `β a`. Either way the law never asks for more than `fraction · a`, so the acceleration
+/// limits never cut its deceleration short (which overshoots the goal): `min(1, √(fraction · a / (g ‖V‖)))`.
+#[inline]
+pub fn braking_scale(twist: &Vec6, gain: f64, limits: &TwistLimits, fraction: f64) -> f64 {
+    let (v, w) = block_norms(twist);
+    let part = |speed: f64, accel: f64| {
+        let demand = gain * speed;
+        if demand > fraction * accel { (fraction * accel / demand).sqrt() } else { 1.0 }
+    };
+    let s = part(v, limits.linear_accel).min(part(w, limits.angular_accel));
+    if s.is_finite() { s } else { 1.0 }
+}
+
+/// The Euclidean norms of the linear and angular halves of `x`, without overflow for huge entries (NaN
+/// when an entry is NaN).
+#[inline]
+fn block_norms(x: &Vec6) -> (f64, f64) {
+    let norm = |v: nalgebra::Vector3<f64>| {
+        let n = v.norm();
+        if n.is_finite() || n.is_nan() {
+            return n;
+        }
+        // Overflowed: rescale by the largest entry (infinite when an entry is).
+        let m = v.amax();
+        if m.is_finite() { m * (v / m).norm() } else { m }
+    };
+    (norm(x.fixed_rows::<3>(0).into_owned()), norm(x.fixed_rows::<3>(3).into_owned()))
 }
 
 /// The factor `≤ 1` that brings the linear and angular norms of `x` within `lin` and `ang`.
 #[inline]
 fn scale_to(x: &Vec6, lin: f64, ang: f64) -> f64 {
-    let (l, a) = (x.fixed_rows::<3>(0).norm(), x.fixed_rows::<3>(3).norm());
+    let (l, a) = block_norms(x);
     let mut s: f64 = 1.0;
     if l > lin {
         s = s.min(lin / l);
@@ -342,6 +394,34 @@ mod tests {
         assert!((jtj - expected_h).norm() < 1e-9 * expected_h.norm());
         assert!((jte - Vec6::from_column_slice(expected_g.as_slice())).norm() < 1e-9 * expected_g.norm());
         assert_eq!(jtj, jtj.transpose());
+    }
+
+    #[test]
+    fn braking_keeps_the_asked_deceleration_within_the_limit() {
+        // The law T = g Ĵ⁺e along a line: V = g d, and with the braking factor V' = b V. Its deceleration
+        // at distance d is dV'/dt = (dV'/dd) V' (finite differences), which must stay within 0.9 a.
+        let lim = TwistLimits::default();
+        let g = 6.0;
+        let speed = |d: f64| {
+            let t = Vec6::new(g * d, 0.0, 0.0, 0.0, 0.0, 0.0);
+            t[0] * braking_scale(&t, g, &lim, 0.9)
+        };
+        let mut worst: f64 = 0.0;
+        for i in 1..2000 {
+            let d = i as f64 * 1e-4;
+            let h = 1e-7;
+            let decel = (speed(d + h) - speed(d - h)) / (2.0 * h) * speed(d);
+            worst = worst.max(decel);
+            // The braking curve above the switch, the exponential law below it.
+            let switch = 0.9 * lim.linear_accel / (g * g);
+            let expected = if d < switch { g * d } else { (0.9 * lim.linear_accel * d).sqrt() };
+            assert!((speed(d) - expected).abs() < 1e-12, "{d}");
+        }
+        assert!(worst <= 0.9 * lim.linear_accel * (1.0 + 1e-6) && worst > 0.85, "{worst}");
+        // Angular: the same with 4 rad/s².
+        let t = Vec6::new(0.0, 0.0, 0.0, 0.0, 0.0, 3.0);
+        assert!((braking_scale(&t, g, &lim, 0.9) - (0.9f64 * 4.0 / 18.0).sqrt()).abs() < 1e-12);
+        assert_eq!(braking_scale(&Vec6::zeros(), g, &lim, 0.9), 1.0);
     }
 
     #[test]

@@ -6,15 +6,25 @@
 
 pub mod control;
 pub mod jacobian;
+pub mod keepout;
 pub mod path;
+pub mod predictor;
+pub mod safety;
 pub mod step;
+pub mod supervisor;
 pub mod tracking;
+pub mod watchdog;
 
 pub use control::{AdaptiveGain, Ldlt6, Solver, TwistLimits};
 pub use jacobian::{JacobianError, image_jacobian, mark_jacobian, project_marks, stacked_jacobian};
+pub use keepout::{Corridor, Intrusion, KeepOut, OrientedBox, Plane};
 pub use path::PosePath;
+pub use predictor::{PredictorError, SmithPredictor};
+pub use safety::{StepError, check_image, check_state, decelerate_to_rest, steps_to_rest};
 pub use step::{Goal, JacobianMode, Servo, ServoConfig, ServoState, Status, StepOutput, StopReason};
+pub use supervisor::{SupervisedOutput, Supervisor, SupervisorConfig};
 pub use tracking::{
     GaussNewtonTracker, ParaperspectiveTracker, PoseTracker, TrackError, estimate_pose,
     estimate_pose_multistart,
 };
+pub use watchdog::{FrameWatchdog, Freshness};

@@ -4,9 +4,12 @@
 //! the marks' model in G and the previous state (previous pose, twist, filters). Output: the gripper's
 //! body twist `T = (V, Ω)` in G and a status (running, converged, or stopped with a reason).
 
-use crate::control::{AdaptiveGain, LeastSquares, Solver, TwistLimits, normal_matrix, transpose_times};
+use crate::control::{
+    AdaptiveGain, LeastSquares, Solver, TwistLimits, braking_scale, normal_matrix, transpose_times,
+};
 use crate::jacobian::{image_jacobian, project_marks};
 use crate::path::PosePath;
+use crate::safety::decelerate_to_rest;
 use crate::tracking::{PoseTracker, TrackError};
 use geometry::{Intrinsics, Point2, Point3, Pose, Twist, Vec3, Vec6};
 use nalgebra::Vector2;
@@ -102,6 +105,11 @@ pub struct ServoConfig {
     /// average, `σ √(6/(n m))` RMS over the marks for `m` frames' worth of averaging, is below this.
     /// 0 (or no noise): converge as soon as the test passes.
     pub finish_px: f64,
+    /// Braking (the paper's law, not the planned path): the gain is lowered where needed so that the
+    /// deceleration the law asks for stays within this fraction of the acceleration limits (see
+    /// [`crate::control::braking_scale`]): the limits then never cut a deceleration short, the cause of an
+    /// overshoot. 0: off.
+    pub braking: f64,
 }
 
 impl Default for ServoConfig {
@@ -126,6 +134,7 @@ impl Default for ServoConfig {
             path_lag_px: 4.0,
             path_gain: 5.0,
             finish_px: 0.03,
+            braking: 0.9,
         }
     }
 }
@@ -181,7 +190,7 @@ impl ServoConfig {
     pub fn validate(&self) -> Result<(), &'static str> {
         let pos = |v: f64| v.is_finite() && v > 0.0;
         let nonneg = |v: f64| v.is_finite() && v >= 0.0;
-        let checks: [(bool, &'static str); 15] = [
+        let checks: [(bool, &'static str); 16] = [
             (pos(self.gain.far) && nonneg(self.gain.near) && pos(self.gain.scale_px), "gain"),
             (pos(self.limits.linear_speed) && pos(self.limits.angular_speed), "limits"),
             (pos(self.limits.linear_accel) && pos(self.limits.angular_accel), "limits"),
@@ -203,6 +212,7 @@ impl ServoConfig {
                 "path_speed_fraction",
             ),
             (nonneg(self.finish_px), "finish_px"),
+            (nonneg(self.braking) && self.braking <= 1.0, "braking"),
         ];
         match checks.iter().find(|c| !c.0) {
             Some(c) => Err(c.1),
@@ -336,7 +346,9 @@ impl<const N: usize> ServoState<N> {
 /// What one step produced.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct StepOutput {
-    /// The commanded gripper body twist (in G); zero unless running.
+    /// The commanded gripper body twist (in G). Unless running, the next period of the stop: the previous
+    /// twist decelerated within the acceleration limits (zero when within one period's deceleration, as
+    /// at convergence).
     pub twist: Twist,
     /// Running, converged or stopped.
     pub status: Status,
@@ -404,9 +416,12 @@ impl<const N: usize> Servo<N> {
             min_depth_m: f64::NAN,
             tau: if cfg.mode == JacobianMode::Planned { state.tau } else { 1.0 },
         };
+        // Stopped: the twist is the next period of the stop, within the acceleration limits (zero from a
+        // twist within one period's deceleration).
         let stop = |mut out: StepOutput, state: &mut ServoState<N>, reason: StopReason| {
             out.status = Status::Stopped(reason);
-            state.twist = Vec6::zeros();
+            state.twist = decelerate_to_rest(&state.twist, &cfg.limits, cfg.period_s);
+            out.twist = Twist::from_vector(&state.twist);
             out
         };
         if image.iter().any(|p| !p.x.is_finite() || !p.y.is_finite()) {
@@ -525,7 +540,7 @@ impl<const N: usize> Servo<N> {
             // Feed-forward of the reference's motion plus feedback on the tracking error.
             let v: [Vector2<f64>; N] = std::array::from_fn(|j| {
                 let ff = if moved { (s_new[j] - s_old[j]) / dt } else { Vector2::zeros() };
-                ff + (s_new[j] - image[j]) * cfg.path_gain
+                ff + (s_old[j] - image[j]) * cfg.path_gain
             });
             let e_track: [Vector2<f64>; N] = std::array::from_fn(|j| s_new[j] - image[j]);
             if state.tau >= 1.0 && rms(&e_track) < cfg.path_lag_px {
@@ -585,7 +600,8 @@ impl<const N: usize> Servo<N> {
                 state.best_px = filtered;
             }
             if cfg.finish_averaged_frames(state.finish_steps) >= cfg.finish_frames(N) {
-                state.twist = Vec6::zeros();
+                state.twist = decelerate_to_rest(&state.twist, &cfg.limits, dt);
+                out.twist = Twist::from_vector(&state.twist);
                 out.status = Status::Converged;
                 state.iteration += 1;
                 return out;
@@ -618,8 +634,13 @@ impl<const N: usize> Servo<N> {
             return stop(out, state, StopReason::IterationBudget);
         }
 
-        let t = factor.solve(&transpose_times(&jac, &desired));
+        let mut t = factor.solve(&transpose_times(&jac, &desired));
         out.solver = factor.solver();
+        if final_law && cfg.braking > 0.0 {
+            let b = braking_scale(&t, out.gain, &cfg.limits, cfg.braking);
+            t *= b;
+            out.gain *= b;
+        }
         let t = cfg.limits.apply(&t, &state.twist, dt);
         state.twist = t;
         state.iteration += 1;

@@ -1,0 +1,286 @@
+//! The keep-out: the servo stops before the predicted gripper would pass below the table plane, or into
+//! the object outside the planned approach corridor, or past the grasp along it.
+//!
+//! All in one frame W (the arm's base, say); the gripper is a set of points in G (the corners of its
+//! fingers and palm). The corridor is the planned final approach: the gripper moves along the grasp
+//! pose's +z (the approach axis, `docs/ARCHITECTURE.md`) onto the grasp; a gripper whose pose is within
+//! `radius_m` of that axis, within `max_angle_rad` of the grasp's rotation, and between `length_m` before
+//! the grasp and `overshoot_m` past it is *in* the corridor, where its jaws may enter the object's
+//! (inflated) bounding box: that is how a grasp is made.
+
+use geometry::{Point3, Pose, Vec3, Vec6, se3};
+
+/// A plane in W: the points `x` with `normal · x ≥ offset_m` are on its allowed side.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Plane {
+    /// Unit normal, toward the allowed side (up, for a table).
+    pub normal: Vec3,
+    /// `normal · x` on the plane (m).
+    pub offset_m: f64,
+}
+
+/// An oriented box in W.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct OrientedBox {
+    /// The box's frame (its centre and axes) in W.
+    pub world_T_box: Pose,
+    /// Half of its extents along its axes (m).
+    pub half_extents: Vec3,
+}
+
+/// The planned approach corridor.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Corridor {
+    /// The grasp pose of G in W; the approach runs along its +z.
+    pub world_T_grasp: Pose,
+    /// Largest distance of G's origin from the approach axis (m).
+    pub radius_m: f64,
+    /// Largest rotation from the grasp's (rad).
+    pub max_angle_rad: f64,
+    /// How far before the grasp the corridor begins, along the approach (m).
+    pub length_m: f64,
+    /// How far G may pass the grasp along the approach (m).
+    pub overshoot_m: f64,
+}
+
+/// The keep-out's world.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct KeepOut {
+    /// The table's surface.
+    pub table: Plane,
+    /// Every gripper point must stay this far above the table (m).
+    pub table_margin_m: f64,
+    /// The object's bounding box.
+    pub object: OrientedBox,
+    /// The box grown by this on every side (m).
+    pub object_margin_m: f64,
+    /// The planned final approach.
+    pub corridor: Corridor,
+}
+
+/// What the gripper would hit.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(tag = "keep_out", rename_all = "snake_case")]
+pub enum Intrusion {
+    /// A gripper point below the table plane plus its margin.
+    BelowTable {
+        /// Index of the point.
+        point: usize,
+        /// How far below (m).
+        depth_m: f64,
+    },
+    /// A gripper point inside the grown object box, the gripper outside the corridor.
+    IntoObject {
+        /// Index of the point.
+        point: usize,
+        /// How deep inside (m).
+        depth_m: f64,
+    },
+    /// The gripper on the approach axis but past the grasp by more than the corridor allows.
+    PastGrasp {
+        /// How far past the grasp (m).
+        past_m: f64,
+    },
+}
+
+/// Where G stands against the corridor: (lateral distance from the axis, signed travel past the grasp,
+/// rotation from the grasp's), m, m, rad.
+fn corridor_coordinates(c: &Corridor, world_T_gripper: &Pose) -> (f64, f64, f64) {
+    let grasp_T_gripper = c.world_T_grasp.inverse() * world_T_gripper;
+    let p = grasp_T_gripper.translation.vector;
+    (p.xy().norm(), p.z, grasp_T_gripper.rotation.angle())
+}
+
+impl KeepOut {
+    /// Whether the gripper at `world_T_gripper` is in the approach corridor (see the module's doc).
+    pub fn in_corridor(&self, world_T_gripper: &Pose) -> bool {
+        let c = &self.corridor;
+        let (lateral, along, angle) = corridor_coordinates(c, world_T_gripper);
+        lateral <= c.radius_m && angle <= c.max_angle_rad && along >= -c.length_m && along <= c.overshoot_m
+    }
+
+    /// The first intrusion of the gripper, with its `points` (in G), at `world_T_gripper`; `None` if none.
+    pub fn intrusion(&self, world_T_gripper: &Pose, points: &[Point3]) -> Option<Intrusion> {
+        let c = &self.corridor;
+        let (lateral, along, angle) = corridor_coordinates(c, world_T_gripper);
+        if lateral <= c.radius_m && angle <= c.max_angle_rad && along > c.overshoot_m {
+            return Some(Intrusion::PastGrasp { past_m: along });
+        }
+        let t = &self.table;
+        for (i, g) in points.iter().enumerate() {
+            let height = t.normal.dot(&(world_T_gripper * g).coords) - t.offset_m;
+            if height < self.table_margin_m {
+                return Some(Intrusion::BelowTable { point: i, depth_m: self.table_margin_m - height });
+            }
+        }
+        if self.in_corridor(world_T_gripper) {
+            return None;
+        }
+        let b = &self.object;
+        let to_box = b.world_T_box.inverse() * world_T_gripper;
+        for (i, g) in points.iter().enumerate() {
+            let local = to_box * g;
+            let inside = (0..3).map(|a| b.half_extents[a] + self.object_margin_m - local[a].abs());
+            let depth = inside.fold(f64::INFINITY, f64::min);
+            if depth > 0.0 {
+                return Some(Intrusion::IntoObject { point: i, depth_m: depth });
+            }
+        }
+        None
+    }
+
+    /// The first intrusion on the motion from `world_T_gripper` under the body twist `twist` (G) over
+    /// `horizon_s`, checked at `samples` evenly spaced times in `(0, horizon_s]`, with its time (s).
+    pub fn intrusion_along(
+        &self,
+        world_T_gripper: &Pose,
+        twist: &Vec6,
+        horizon_s: f64,
+        samples: u32,
+        points: &[Point3],
+    ) -> Option<(f64, Intrusion)> {
+        let n = samples.max(1);
+        (1..=n).find_map(|i| {
+            let t = horizon_s * i as f64 / n as f64;
+            self.intrusion(&(world_T_gripper * se3::exp(&(twist * t))), points).map(|x| (t, x))
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::{Translation3, UnitQuaternion};
+    use proptest::prelude::*;
+
+    /// A 4×5×6 cm box on a table at z = 0 (W = base), grasped from above: the grasp's +z points down.
+    fn world() -> KeepOut {
+        let object = OrientedBox {
+            world_T_box: Pose::from_parts(Translation3::new(0.5, 0.1, 0.03), UnitQuaternion::identity()),
+            half_extents: Vec3::new(0.02, 0.025, 0.03),
+        };
+        let down = UnitQuaternion::from_axis_angle(&Vec3::x_axis(), std::f64::consts::PI);
+        KeepOut {
+            table: Plane { normal: Vec3::z(), offset_m: 0.0 },
+            table_margin_m: 0.002,
+            object,
+            object_margin_m: 0.005,
+            corridor: Corridor {
+                world_T_grasp: Pose::from_parts(Translation3::new(0.5, 0.1, 0.04), down),
+                radius_m: 0.01,
+                max_angle_rad: 0.1,
+                length_m: 0.15,
+                overshoot_m: 0.002,
+            },
+        }
+    }
+
+    /// Fingertips and palm corners in G (z along the approach: the tips lead).
+    fn points() -> [Point3; 6] {
+        [
+            Point3::new(0.0, 0.04, 0.02),
+            Point3::new(0.0, -0.04, 0.02),
+            Point3::new(0.01, 0.04, -0.04),
+            Point3::new(-0.01, -0.04, -0.04),
+            Point3::new(0.03, 0.03, -0.06),
+            Point3::new(-0.03, -0.03, -0.06),
+        ]
+    }
+
+    fn gripper_at(k: &KeepOut, offset: &Vec6) -> Pose {
+        k.corridor.world_T_grasp * se3::exp(offset)
+    }
+
+    fn any_pose() -> impl Strategy<Value = Pose> {
+        (prop::array::uniform3(-1.0..1.0f64), prop::array::uniform3(-3.0..3.0f64)).prop_map(|(t, r)| {
+            Pose::from_parts(
+                Translation3::from(Vec3::from(t)),
+                UnitQuaternion::from_scaled_axis(Vec3::from(r)),
+            )
+        })
+    }
+
+    proptest! {
+        #[test]
+        fn the_verdict_does_not_depend_on_the_frame(
+            offset in prop::array::uniform6(-0.08..0.08f64),
+            w in any_pose(),
+        ) {
+            let k = world();
+            let g = gripper_at(&k, &Vec6::from(offset).component_mul(&Vec6::new(1.0, 1.0, 1.0, 5.0, 5.0, 5.0)));
+            // The same world seen from another frame W' (W'_T_W = w).
+            let moved = KeepOut {
+                table: Plane {
+                    normal: w.rotation * k.table.normal,
+                    offset_m: k.table.offset_m + (w.rotation * k.table.normal).dot(&w.translation.vector),
+                },
+                object: OrientedBox { world_T_box: w * k.object.world_T_box, ..k.object },
+                corridor: Corridor { world_T_grasp: w * k.corridor.world_T_grasp, ..k.corridor },
+                ..k
+            };
+            let a = k.intrusion(&g, &points());
+            let b = moved.intrusion(&(w * g), &points());
+            prop_assert_eq!(std::mem::discriminant(&a.unwrap_or(Intrusion::PastGrasp { past_m: 0.0 })),
+                std::mem::discriminant(&b.unwrap_or(Intrusion::PastGrasp { past_m: 0.0 })));
+            prop_assert_eq!(a.is_some(), b.is_some());
+        }
+
+        #[test]
+        fn lowering_the_gripper_never_clears_the_table(
+            offset in prop::array::uniform6(-0.1..0.1f64),
+            drop in 0.0..0.2f64,
+        ) {
+            let k = world();
+            let g = gripper_at(&k, &Vec6::from(offset));
+            if matches!(k.intrusion(&g, &points()), Some(Intrusion::BelowTable { .. })) {
+                let lower = Pose::from_parts(Translation3::new(0.0, 0.0, -drop), UnitQuaternion::identity()) * g;
+                let low = k.intrusion(&lower, &points());
+                prop_assert!(matches!(low, Some(Intrusion::BelowTable { .. })), "{:?}", low);
+            }
+        }
+
+        #[test]
+        fn inside_the_corridor_the_jaws_may_enter_the_box_and_outside_they_may_not(
+            along in -0.15..0.0f64,
+            lateral in 0.02..0.05f64,
+            heading in 0.0..std::f64::consts::TAU,
+        ) {
+            let k = world();
+            // On the axis, the planned rotation: allowed (the fingertips straddle the box).
+            let on = gripper_at(&k, &Vec6::new(0.0, 0.0, along, 0.0, 0.0, 0.0));
+            prop_assert_eq!(k.intrusion(&on, &points()), None);
+            // Beside the axis at the grasp's height, a point at G's origin would sit in the grown box.
+            let (s, c) = heading.sin_cos();
+            let off = gripper_at(&k, &Vec6::new(lateral * 0.3 * c, lateral * 0.3 * s, 0.0, 0.0, 0.0, 0.0));
+            let inside = [Point3::origin()];
+            let v = k.intrusion(&off, &inside);
+            if lateral * 0.3 > k.corridor.radius_m {
+                prop_assert!(matches!(v, Some(Intrusion::IntoObject { .. })), "{:?}", v);
+            } else {
+                prop_assert_eq!(v, None);
+            }
+        }
+    }
+
+    #[test]
+    fn a_descent_toward_the_table_is_caught_when_it_would_cross() {
+        let k = world();
+        // Away from the object, fingertips 10 cm above the table, moving down (G's +z is down) at 0.25 m/s:
+        // the tips reach the margin after (0.10 − 0.002)/0.25 = 0.392 s.
+        let g = Pose::from_parts(Translation3::new(0.2, -0.2, 0.12), k.corridor.world_T_grasp.rotation);
+        let twist = Vec6::new(0.0, 0.0, 0.25, 0.0, 0.0, 0.0);
+        let (t, x) = k.intrusion_along(&g, &twist, 1.0, 1000, &points()).unwrap();
+        assert!((t - 0.393).abs() < 1.5e-3, "{t}");
+        assert!(matches!(x, Intrusion::BelowTable { point: 0 | 1, .. }), "{x:?}");
+        assert!(k.intrusion_along(&g, &twist, 0.3, 300, &points()).is_none());
+    }
+
+    #[test]
+    fn passing_the_grasp_along_the_axis_is_an_intrusion() {
+        let k = world();
+        let at = gripper_at(&k, &Vec6::new(0.0, 0.0, 0.0015, 0.0, 0.0, 0.0));
+        assert_eq!(k.intrusion(&at, &points()), None);
+        let past = gripper_at(&k, &Vec6::new(0.0, 0.0, 0.004, 0.0, 0.0, 0.0));
+        assert!(matches!(k.intrusion(&past, &points()), Some(Intrusion::PastGrasp { .. })));
+    }
+}

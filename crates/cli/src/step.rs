@@ -174,7 +174,8 @@ fn step_n<const N: usize>(input: &StepInput) -> Result<StepOutputJson, CliError>
         goal: Goal { image: goal_image, camera_T_gripper: goal_pose },
     };
     let mut tracker = ParaperspectiveTracker::default();
-    let out = servo.step_checked(&mut state, &image, &mut tracker).map_err(|e| CliError::field("state", e))?;
+    let out =
+        servo.step_checked(&mut state, &image, &mut tracker).map_err(|e| CliError::field("state", e))?;
     let t = out.twist;
     let (status, stop_reason) = match out.status {
         Status::Running => ("running", None),

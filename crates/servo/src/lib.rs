@@ -8,17 +8,20 @@ pub mod control;
 pub mod jacobian;
 pub mod keepout;
 pub mod path;
+pub mod pose_noise;
 pub mod predictor;
 pub mod safety;
 pub mod step;
 pub mod supervisor;
 pub mod tracking;
 pub mod watchdog;
+pub mod waypoint;
 
 pub use control::{AdaptiveGain, Ldlt6, Solver, TwistLimits};
 pub use jacobian::{JacobianError, image_jacobian, mark_jacobian, project_marks, stacked_jacobian};
 pub use keepout::{Corridor, Intrusion, KeepOut, OrientedBox, Plane};
 pub use path::PosePath;
+pub use pose_noise::{frames_for_pose_std, pose_covariance};
 pub use predictor::{PredictorError, SmithPredictor};
 pub use safety::{StepError, check_image, check_state, decelerate_to_rest, steps_to_rest};
 pub use step::{Goal, JacobianMode, Servo, ServoConfig, ServoState, Status, StepOutput, StopReason};
@@ -28,3 +31,4 @@ pub use tracking::{
     estimate_pose_multistart,
 };
 pub use watchdog::{FrameWatchdog, Freshness};
+pub use waypoint::PassThrough;

@@ -9,6 +9,7 @@ use crate::control::{
 };
 use crate::jacobian::{image_jacobian, project_marks};
 use crate::path::PosePath;
+use crate::pose_noise::{frames_for_pose_std, pose_covariance};
 use crate::safety::decelerate_to_rest;
 use crate::tracking::{PoseTracker, TrackError};
 use geometry::{Intrinsics, Point2, Point3, Pose, Twist, Vec3, Vec6};
@@ -110,6 +111,13 @@ pub struct ServoConfig {
     /// [`crate::control::braking_scale`]): the limits then never cut a deceleration short, the cause of an
     /// overshoot. 0: off.
     pub braking: f64,
+    /// Averaging before stopping, in pose terms: the finishing phase may also end once the averaged pose's
+    /// translation and rotation errors have RMS values below these (m, deg; both > 0 to be used): after
+    /// `max(tr Σ_tt / std_m², tr Σ_rr / std_rad²)` frames' worth of averaging, `Σ = σ² (ĴᵀĴ)⁻¹` the pose
+    /// covariance of one frame ([`crate::pose_noise`]). Half the grasp tolerance is the natural value.
+    pub finish_std_m: f64,
+    /// See `finish_std_m` (deg).
+    pub finish_std_deg: f64,
 }
 
 impl Default for ServoConfig {
@@ -135,6 +143,8 @@ impl Default for ServoConfig {
             path_gain: 5.0,
             finish_px: 0.03,
             braking: 0.9,
+            finish_std_m: 0.0,
+            finish_std_deg: 0.0,
         }
     }
 }
@@ -190,7 +200,7 @@ impl ServoConfig {
     pub fn validate(&self) -> Result<(), &'static str> {
         let pos = |v: f64| v.is_finite() && v > 0.0;
         let nonneg = |v: f64| v.is_finite() && v >= 0.0;
-        let checks: [(bool, &'static str); 16] = [
+        let checks: [(bool, &'static str); 17] = [
             (pos(self.gain.far) && nonneg(self.gain.near) && pos(self.gain.scale_px), "gain"),
             (pos(self.limits.linear_speed) && pos(self.limits.angular_speed), "limits"),
             (pos(self.limits.linear_accel) && pos(self.limits.angular_accel), "limits"),
@@ -213,6 +223,7 @@ impl ServoConfig {
             ),
             (nonneg(self.finish_px), "finish_px"),
             (nonneg(self.braking) && self.braking <= 1.0, "braking"),
+            (nonneg(self.finish_std_m) && nonneg(self.finish_std_deg), "finish_std_m"),
         ];
         match checks.iter().find(|c| !c.0) {
             Some(c) => Err(c.1),
@@ -599,7 +610,13 @@ impl<const N: usize> Servo<N> {
             if state.finish_steps == 0 {
                 state.best_px = filtered;
             }
-            if cfg.finish_averaged_frames(state.finish_steps) >= cfg.finish_frames(N) {
+            let mut needed = cfg.finish_frames(N);
+            if cfg.finish_std_m > 0.0 && cfg.finish_std_deg > 0.0 {
+                let cov = pose_covariance(&factor, cfg.noise_px);
+                needed =
+                    needed.min(frames_for_pose_std(&cov, cfg.finish_std_m, cfg.finish_std_deg.to_radians()));
+            }
+            if cfg.finish_averaged_frames(state.finish_steps) >= needed {
                 state.twist = decelerate_to_rest(&state.twist, &cfg.limits, dt);
                 out.twist = Twist::from_vector(&state.twist);
                 out.status = Status::Converged;

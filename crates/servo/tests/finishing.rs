@@ -31,6 +31,8 @@ struct End {
     final_px: f64,
     /// Translation error of the true pose against the goal (m).
     translation_m: f64,
+    /// Rotation error of the true pose against the goal (rad).
+    rotation_rad: f64,
 }
 
 /// Servo from `start` to `goal` with the true intrinsics and `noise_px` of Gaussian noise on the marks.
@@ -62,6 +64,7 @@ fn run(config: ServoConfig, start: Pose, goal: Pose, seed: u64) -> End {
                 finish_steps,
                 final_px: e.sqrt(),
                 translation_m: se3::distance(&pose, &goal).1,
+                rotation_rad: se3::distance(&pose, &goal).0,
             };
         }
         pose = out.twist.integrate(&pose, config.period_s);
@@ -98,6 +101,44 @@ fn averaging_before_stopping_reaches_the_noise_floor_it_promises() {
     let (rms_avg, rms_plain) = ((sum_avg / 6.0).sqrt(), (sum_plain / 6.0).sqrt());
     assert!(rms_avg < 0.05, "averaged: {rms_avg} px RMS over the seeds");
     assert!(rms_avg < 0.7 * rms_plain, "averaged {rms_avg} px against {rms_plain} px without averaging");
+}
+
+#[test]
+fn at_1_px_the_pose_criterion_stops_sooner_within_the_grasp_tolerance() {
+    // Averaging until the averaged pose's RMS errors are half the grasp tolerance (0.5 mm, 0.05 deg)
+    // instead of until 0.03 px of image noise is left: the tolerance, not the pixels, sets the wait.
+    let start = goal() * se3::exp(&Vec6::new(0.03, -0.02, 0.04, 0.1, 0.05, -0.2));
+    let pixels = ServoConfig { mode: JacobianMode::Current, noise_px: 1.0, ..Default::default() };
+    let pose = ServoConfig { finish_std_m: 0.5e-3, finish_std_deg: 0.05, ..pixels };
+    let (mut t_sq, mut r_sq) = (0.0, 0.0);
+    let seeds = 8;
+    let mut lines = Vec::new();
+    for seed in 0..seeds {
+        let a = run(pose, start, goal(), 40 + seed);
+        let p = run(pixels, start, goal(), 40 + seed);
+        let line = format!(
+            "seed {seed}: {:?} after {} periods ({} finishing), {:.3} mm, {:.4} deg; pixel criterion {} periods",
+            a.status,
+            a.iterations,
+            a.finish_steps,
+            a.translation_m * 1e3,
+            a.rotation_rad.to_degrees(),
+            p.iterations
+        );
+        eprintln!("{line}");
+        let ok = a.status == Status::Converged
+            && a.translation_m < 1e-3
+            && a.rotation_rad.to_degrees() < 0.1
+            && a.iterations < p.iterations;
+        if !ok {
+            lines.push(line);
+        }
+        t_sq += a.translation_m.powi(2);
+        r_sq += a.rotation_rad.powi(2);
+    }
+    let (t_rms, r_rms) = ((t_sq / seeds as f64).sqrt(), (r_sq / seeds as f64).sqrt());
+    eprintln!("RMS over {seeds} seeds: {:.3} mm, {:.4} deg", t_rms * 1e3, r_rms.to_degrees());
+    assert!(lines.is_empty(), "{lines:#?}");
 }
 
 #[test]

@@ -60,6 +60,9 @@ pub struct ArmSpec {
     pub joint_offset_error_deg: f64,
     /// Commands reach the arm this many control periods after the image they come from.
     pub latency_periods: u32,
+    /// The same latency in seconds, any value `>= 0` (not only whole periods); excludes `latency_periods`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub latency_s: Option<f64>,
     /// Largest damping of the damped least squares (rad/s per m/s).
     pub max_damping: f64,
     /// Smallest singular value of the arm Jacobian below which damping starts.
@@ -76,9 +79,30 @@ impl Default for ArmSpec {
             link_length_error: 0.0,
             joint_offset_error_deg: 0.0,
             latency_periods: 0,
+            latency_s: None,
             max_damping: 0.05,
             singular_threshold: 0.02,
             seed_joints_deg: [0.0, -90.0, 90.0, -90.0, -90.0, 0.0],
+        }
+    }
+}
+
+impl ArmSpec {
+    /// The latency from an image to the arm's action (s): `latency_s`, or `latency_periods` periods.
+    pub fn latency_seconds(&self, period_s: f64) -> f64 {
+        self.latency_s.unwrap_or(self.latency_periods as f64 * period_s)
+    }
+
+    /// `latency_s` is a finite number `>= 0` and not given with `latency_periods`.
+    pub fn validate_latency(&self) -> Result<(), String> {
+        match self.latency_s {
+            Some(_) if self.latency_periods > 0 => {
+                Err("arm.latency_s and arm.latency_periods exclude each other; give one".into())
+            }
+            Some(l) if !(l.is_finite() && l >= 0.0) => {
+                Err(format!("arm.latency_s: must be a finite number >= 0, got {l}"))
+            }
+            _ => Ok(()),
         }
     }
 }
@@ -654,6 +678,7 @@ impl Scenario {
         fin("grasp.localization_guess_rotation_deg", self.grasp.localization_guess_rotation_deg, 0.0)?;
         fin("grasp.localization_guess_translation_m", self.grasp.localization_guess_translation_m, 0.0)?;
         self.servo.validate().map_err(|k| format!("servo.{k}: invalid value"))?;
+        self.arm.validate_latency()?;
         Ok(())
     }
 }
@@ -691,6 +716,19 @@ mod tests {
         assert!((cube.volume() - 0.04 * 0.05 * 0.06).abs() < 1e-12);
         assert!((c.base_T_object(&cube).translation.z - 0.03).abs() < 1e-12);
         assert_eq!(c.points(&cube).len(), 20);
+    }
+
+    #[test]
+    fn latency_is_given_in_periods_or_in_seconds_not_both() {
+        let s = Scenario::from_toml("[arm]\nlatency_s = 0.13\n").unwrap();
+        assert!((s.arm.latency_seconds(0.04) - 0.13).abs() < 1e-15);
+        let s = Scenario::from_toml("[arm]\nlatency_periods = 3\n").unwrap();
+        assert!((s.arm.latency_seconds(0.04) - 0.12).abs() < 1e-15);
+        assert_eq!(s.arm.latency_s, None);
+        let e = Scenario::from_toml("[arm]\nlatency_periods = 3\nlatency_s = 0.1\n").unwrap_err();
+        assert!(e.contains("exclude each other"), "{e}");
+        let e = Scenario::from_toml("[arm]\nlatency_s = -0.1\n").unwrap_err();
+        assert!(e.contains("arm.latency_s"), "{e}");
     }
 
     #[test]

@@ -3,7 +3,7 @@
 use crate::error::CliError;
 use crate::io::print_json;
 use vision::GrayImage;
-use vision::marks::{Detector, MarkConfig, MarkError, select_alike};
+use vision::marks::{Detector, MarkConfig, MarkError, MarkFinder};
 
 /// Find mark-like blobs (bright disks) in an image file (PNG, JPEG, PGM/PPM).
 #[derive(clap::Args, Debug)]
@@ -11,7 +11,8 @@ pub struct MarksArgs {
     /// The image file.
     #[arg(long)]
     pub image: String,
-    /// Return the N blobs that best fit a set of alike marks (exit 3 if there are none).
+    /// Return the N blobs that best fit a set of alike marks, searched down to radius 1.5 px (exit 3 if
+    /// there are none).
     #[arg(long)]
     pub expect: Option<usize>,
     #[command(flatten)]
@@ -68,14 +69,15 @@ struct Output {
 pub fn run(args: MarksArgs) -> Result<(), CliError> {
     let cfg = args.detection.config()?;
     let img = open_image(&args.image)?;
-    let mut det = Detector::new(&cfg).map_err(|e| CliError::BadInput(e.to_string()))?;
-    let mut blobs = det.detect(&img).to_vec();
-    if let Some(n) = args.expect {
-        if n == 0 {
-            return Err(CliError::field("--expect", "must be at least 1"));
-        }
-        blobs = select_alike(&blobs, n).map_err(|e| selection_failed(e, &args.image))?;
-    }
+    let blobs = match args.expect {
+        Some(0) => return Err(CliError::field("--expect", "must be at least 1")),
+        // The set at any size: coarse-to-fine passes until n alike marks are found.
+        Some(n) => MarkFinder::new(&cfg)
+            .map_err(|e| CliError::BadInput(e.to_string()))?
+            .find(&img, n)
+            .map_err(|e| selection_failed(e, &args.image))?,
+        None => Detector::new(&cfg).map_err(|e| CliError::BadInput(e.to_string()))?.detect(&img).to_vec(),
+    };
     let out = Output {
         marks: blobs.iter().map(|b| [b.centre.x, b.centre.y]).collect(),
         areas: blobs.iter().map(|b| b.area).collect(),

@@ -4,7 +4,7 @@ use crate::error::CliError;
 use crate::io::read_json;
 use crate::marks::{DetectionArgs, open_image, selection_failed};
 use geometry::{Intrinsics, Point3};
-use vision::marks::{Detector, Tracker, label_marks, select_alike};
+use vision::marks::{MarkFinder, Tracker, label_marks};
 
 /// Follow the marks through image files (sorted by name), one JSON line per frame.
 #[derive(clap::Args, Debug)]
@@ -69,9 +69,8 @@ pub fn run(args: TrackArgs) -> Result<(), CliError> {
         let tr = match tracker.as_mut() {
             Some(t) => t,
             None => {
-                let mut det = Detector::new(&cfg).map_err(|e| CliError::BadInput(e.to_string()))?;
-                let mut blobs =
-                    select_alike(det.detect(&img), args.expect).map_err(|e| selection_failed(e, path))?;
+                let mut finder = MarkFinder::new(&cfg).map_err(|e| CliError::BadInput(e.to_string()))?;
+                let mut blobs = finder.find(&img, args.expect).map_err(|e| selection_failed(e, path))?;
                 if let Some(m) = &model {
                     let pts: Vec<_> = blobs.iter().map(|b| b.centre).collect();
                     let marks: Vec<Point3> = m.marks.iter().map(|p| Point3::new(p[0], p[1], p[2])).collect();

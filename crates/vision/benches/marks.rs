@@ -1,4 +1,5 @@
-//! Mark detection and tracking on a 640x480 frame: 4 disks of radius 8 px, background 40, marks 220, noise 5.
+//! Mark detection and tracking on a 640x480 frame: 4 disks of radius 8 px, background 40, marks 220, noise 5;
+//! and on the independent generator's cluttered frames (`tests/data/marks`, from `bench/imagegen/plates.py`).
 
 use benchtime::CpuTime;
 use criterion::{Criterion, criterion_group, criterion_main};
@@ -8,7 +9,7 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 use std::hint::black_box;
 use vision::GrayImage;
-use vision::marks::{Detector, MarkConfig, Tracker, select_alike};
+use vision::marks::{Detector, MarkConfig, MarkFinder, Tracker, select_alike};
 
 /// A frame with disks of radius 8 at `centres` (box-filtered by 8x8 supersampling) and Gaussian noise.
 fn frame(centres: &[(f64, f64)], sigma: f64, seed: u64) -> GrayImage {
@@ -51,6 +52,10 @@ fn bench<M: criterion::measurement::Measurement + 'static>(c: &mut Criterion<M>,
     c.bench_function(&format!("{tag}/detect_640x480_4_marks"), |bch| {
         bch.iter(|| black_box(det.detect(black_box(&fa)).len()))
     });
+    let mut finder = MarkFinder::new(&cfg).unwrap();
+    c.bench_function(&format!("{tag}/find_640x480_4_marks"), |bch| {
+        bch.iter(|| black_box(finder.find(black_box(&fa), 4).map(|m| m.len()).unwrap_or(0)))
+    });
     let initial = select_alike(det.detect(&fa), 4).unwrap();
     let mut tracker = Tracker::new(&initial, &cfg).unwrap();
     let mut flip = false;
@@ -90,16 +95,51 @@ fn bench<M: criterion::measurement::Measurement + 'static>(c: &mut Criterion<M>,
     });
 }
 
+/// A fixture of `bench/imagegen/plates.py` (a photograph with clutter, the plate seen obliquely, JPEG).
+fn fixture(name: &str) -> GrayImage {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/marks").join(name);
+    GrayImage::open(&path).expect("fixture image")
+}
+
+/// Detection and tracking on the independent generator's cluttered frames.
+fn bench_cluttered<M: criterion::measurement::Measurement + 'static>(c: &mut Criterion<M>, tag: &str) {
+    let cfg = MarkConfig::default();
+    let mut finder = MarkFinder::new(&cfg).unwrap();
+    let single = fixture("singles/tune_000.jpg");
+    assert_eq!(finder.find(&single, 4).unwrap().len(), 4);
+    c.bench_function(&format!("{tag}/find_4_marks_cluttered_640x480"), |bch| {
+        bch.iter(|| black_box(finder.find(black_box(&single), 4).map(|m| m.len()).unwrap_or(0)))
+    });
+    // The 16 frames of a sequence (motion up to 15 px a frame, the plate turning to 73 deg), tracked in a
+    // loop (a fresh tracker each lap, started from the first frame's marks).
+    let frames: Vec<GrayImage> = (0..16).map(|k| fixture(&format!("tune_seq0/f{k:03}.jpg"))).collect();
+    let first = finder.find(&frames[0], 4).unwrap();
+    let mut tracker = Tracker::new(&first, &cfg).unwrap();
+    let mut k = 0;
+    c.bench_function(&format!("{tag}/track_4_marks_cluttered_sequence"), |bch| {
+        bch.iter(|| {
+            k += 1;
+            if k == frames.len() {
+                k = 0;
+                tracker = Tracker::new(&first, &cfg).unwrap();
+            }
+            black_box(tracker.update(black_box(&frames[k]), None).iter().flatten().count())
+        })
+    });
+}
+
 fn cpu() -> Criterion<CpuTime> {
     Criterion::default().with_measurement(CpuTime)
 }
 
 fn bench_wall(c: &mut Criterion) {
     bench(c, "wall");
+    bench_cluttered(c, "wall");
 }
 
 fn bench_cpu(c: &mut Criterion<CpuTime>) {
     bench(c, "cpu");
+    bench_cluttered(c, "cpu");
 }
 
 criterion_group!(wall, bench_wall);

@@ -13,7 +13,10 @@
 //!    (intensity-weighted, over the locally adaptive threshold). The template is centrally symmetric, so its
 //!    fixed point is the blob's centre of symmetry whatever the blur; it weighs only the pixels that carry
 //!    position information (the edge), which halves the noise of a plain weighted centroid.
-//! 4. **Tracking**: around the predicted position, the centroid of the soft-thresholded image
+//! 4. **A set at any size** ([`MarkFinder`]): passes from coarse to fine seed grids (smallest radius × 0.6
+//!    each, down to 1.5 px) until the candidates hold `n` blobs alike in size, contrast, background and
+//!    shape ([`select_consistent`]: disks on one plane have alike image ellipses).
+//! 5. **Tracking**: around the predicted position, the centroid of the soft-thresholded image
 //!    `clamp(I − b, 0, a)` (an intensity-weighted centroid over the mark's own adaptive threshold) over a
 //!    tight elliptic window, with integer sums and no fit; the seeded search with the edge fit only when
 //!    that fails ([`Measurer::refine`], [`Tracker`]).
@@ -21,11 +24,13 @@
 //! Pixel coordinates: the centre of pixel (column `u`, row `v`) is at `(u, v)`.
 
 mod detect;
+mod find;
 mod label;
 mod measure;
 mod track;
 
 pub use detect::{Detector, select_alike};
+pub use find::{MarkFinder, select_consistent};
 pub use label::{Labelling, label_marks, label_marks_near};
 pub use measure::{Blob, Measurer};
 pub use track::Tracker;
@@ -41,7 +46,8 @@ pub struct MarkConfig {
     pub max_radius: f64,
     /// Least contrast of a mark over its local background, gray levels.
     pub min_contrast: f64,
-    /// Least ratio of minor to major axis of the moment ellipse (1 = circle).
+    /// Least ratio of minor to major axis of the moment ellipse (1 = circle; 0.25: a disk seen 15° from
+    /// grazing).
     pub min_aspect: f64,
     /// Least and greatest ratio of the area to the area of the moment ellipse (1 for an ellipse).
     pub fill_range: (f64, f64),
@@ -57,7 +63,7 @@ impl Default for MarkConfig {
             min_radius: 5.0,
             max_radius: 25.0,
             min_contrast: 40.0,
-            min_aspect: 0.4,
+            min_aspect: 0.25,
             fill_range: (0.8, 1.2),
             max_residual: 0.35,
             search_radius: 24.0,

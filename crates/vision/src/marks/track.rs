@@ -41,6 +41,9 @@ impl Tracker {
         if initial.is_empty() {
             return Err(MarkError::TooFew { found: 0, expected: 1 });
         }
+        // Thresholds relative to the marks' own size: a mark may shrink to half its first radius.
+        let smallest = initial.iter().map(|b| b.radius).fold(f64::INFINITY, f64::min);
+        let cfg = &MarkConfig { min_radius: cfg.min_radius.min(0.5 * smallest).max(1.0), ..*cfg };
         let tracks = initial
             .iter()
             .map(|b| Track { pos: b.centre, vel: Vector2::zeros(), last: *b, lost: 0 })
@@ -74,21 +77,83 @@ impl Tracker {
     /// Tracks one frame. `predicted` (one per mark, pixels) are where the servo loop expects the marks from
     /// its last command; without it a constant-velocity prediction is used. Returns each mark's centre, or
     /// `None` for a mark not seen in this frame (hidden, out of the image, or merged with another blob).
+    ///
+    /// Marks seen in the last frame are searched first; a lost mark is then searched around its position
+    /// predicted from the marks found in this frame (the affine map or similarity from the last frame in
+    /// which all were seen), and taken back only when the blob is near that prediction (within 2 radii or
+    /// 0.2 of its distance to the nearest found mark) and alike the found marks in shape.
     pub fn update(&mut self, img: &GrayImage, predicted: Option<&[Point2]>) -> &[Option<Point2>] {
         self.frame += 1;
         let n = self.tracks.len();
         let cfg = *self.measurer.config();
+        let given = |i: usize| match predicted {
+            Some(p) if p.len() == n && p[i].x.is_finite() && p[i].y.is_finite() => Some(p[i]),
+            _ => None,
+        };
         for i in 0..n {
             let t = self.tracks[i];
-            let p = match predicted {
-                Some(p) if p.len() == n && p[i].x.is_finite() && p[i].y.is_finite() => p[i],
-                _ if t.lost == 0 => t.pos + t.vel,
-                _ => self.predict_lost(i).unwrap_or(t.pos),
-            };
-            let radius = if t.lost == 0 { cfg.search_radius } else { 2.0 * cfg.search_radius };
-            self.found[i] = search(&mut self.measurer, img, p, radius, &t.last);
+            self.found[i] = None;
+            if t.lost == 0 {
+                let p = given(i).unwrap_or(t.pos + t.vel);
+                self.found[i] = search(&mut self.measurer, img, p, cfg.search_radius, &t.last);
+            }
         }
-        // Two marks never share a blob: the one whose prediction is farther gives it up.
+        self.resolve_conflicts();
+        for i in 0..n {
+            let t = self.tracks[i];
+            if t.lost == 0 {
+                continue;
+            }
+            self.current();
+            let p = given(i).or_else(|| predict_from_visible(&self.reference, &self.out, i)).unwrap_or(t.pos);
+            self.found[i] = search(&mut self.measurer, img, p, 2.0 * cfg.search_radius, &t.last)
+                .filter(|b| plausible(b, p, &self.found, i));
+        }
+        self.resolve_conflicts();
+        // Re-detection over the whole image for marks lost for a while (every 5th frame).
+        let long_lost = (0..n).any(|i| self.found[i].is_none() && self.tracks[i].lost >= 2);
+        if long_lost && self.frame.is_multiple_of(5) {
+            self.redetect(img);
+        }
+        self.current();
+        for i in 0..n {
+            let t = &mut self.tracks[i];
+            match self.found[i] {
+                Some(b) => {
+                    t.vel = if t.lost == 0 { b.centre - t.pos } else { Vector2::zeros() };
+                    t.pos = b.centre;
+                    t.last = b;
+                    t.lost = 0;
+                }
+                None => t.lost += 1,
+            }
+        }
+        if self.found.iter().all(|f| f.is_some()) {
+            for i in 0..n {
+                self.reference[i] = self.tracks[i].pos;
+            }
+        } else {
+            for i in 0..n {
+                if self.found[i].is_none()
+                    && let Some(p) = predict_from_visible(&self.reference, &self.out, i)
+                {
+                    self.tracks[i].pos = p;
+                }
+            }
+        }
+        &self.out
+    }
+
+    /// Copies the found centres into the output slots.
+    fn current(&mut self) {
+        for (o, f) in self.out.iter_mut().zip(&self.found) {
+            *o = f.map(|b| b.centre);
+        }
+    }
+
+    /// Two marks never share a blob: the one whose last position is farther gives it up.
+    fn resolve_conflicts(&mut self) {
+        let n = self.tracks.len();
         for i in 0..n {
             for j in i + 1..n {
                 if let (Some(a), Some(b)) = (self.found[i], self.found[j])
@@ -104,63 +169,25 @@ impl Tracker {
                 }
             }
         }
-        // Re-detection over the whole image for marks lost for a while (every 5th frame).
-        let long_lost = (0..n).any(|i| self.found[i].is_none() && self.tracks[i].lost >= 2);
-        if long_lost && self.frame.is_multiple_of(5) {
-            self.redetect(img);
-        }
-        for i in 0..n {
-            let t = &mut self.tracks[i];
-            match self.found[i] {
-                Some(b) => {
-                    t.vel = if t.lost == 0 { b.centre - t.pos } else { Vector2::zeros() };
-                    t.pos = b.centre;
-                    t.last = b;
-                    t.lost = 0;
-                }
-                None => {
-                    t.lost += 1;
-                }
-            }
-            self.out[i] = self.found[i].map(|b| b.centre);
-        }
-        if self.found.iter().all(|f| f.is_some()) {
-            for i in 0..n {
-                self.reference[i] = self.tracks[i].pos;
-            }
-        } else {
-            for i in 0..n {
-                if self.found[i].is_none()
-                    && let Some(p) = self.predict_lost(i)
-                {
-                    self.tracks[i].pos = p;
-                }
-            }
-        }
-        &self.out
-    }
-
-    /// Predicts mark `i` from the visible marks (see [`predict_from_visible`]).
-    fn predict_lost(&self, i: usize) -> Option<Point2> {
-        predict_from_visible(&self.tracks, &self.reference, i)
     }
 
     /// Re-detects lost marks over the whole image: each takes the unused mark-like blob nearest to its
-    /// predicted position that matches its size and contrast.
+    /// predicted position that matches its size and contrast and passes [`plausible`].
     fn redetect(&mut self, img: &GrayImage) {
         let n = self.tracks.len();
         let max_dist = 4.0 * self.measurer.config().search_radius;
+        self.current();
         let blobs = self.detector.detect(img);
         for i in 0..n {
             if self.found[i].is_some() {
                 continue;
             }
-            let p = predict_from_visible(&self.tracks, &self.reference, i).unwrap_or(self.tracks[i].pos);
+            let p = predict_from_visible(&self.reference, &self.out, i).unwrap_or(self.tracks[i].pos);
             let last = self.tracks[i].last;
             let mut best: Option<(f64, Blob)> = None;
             for b in blobs {
                 let used = self.found.iter().flatten().any(|f| (f.centre - b.centre).norm() < f.radius);
-                if used || !alike(b, &last) {
+                if used || !alike(b, &last) || !plausible(b, p, &self.found, i) {
                     continue;
                 }
                 let d = (b.centre - p).norm();
@@ -173,20 +200,44 @@ impl Tracker {
     }
 }
 
-/// Predicts mark `i` from the marks visible now (`lost == 0`) by the similarity (2 visible) or the
-/// least-squares affine map (3 or more) taking their `reference` positions to their current ones; `None`
-/// with fewer than 2 visible or a degenerate set. Allocation-free.
-fn predict_from_visible(tracks: &[Track], reference: &[Point2], i: usize) -> Option<Point2> {
-    let visible = || (0..tracks.len()).filter(move |&j| j != i && tracks[j].lost == 0);
+/// Whether blob `b` may be lost mark `i` predicted at `p`, given the marks found now: within 2 radii of
+/// `p` or 0.2 of the distance from `p` to the nearest found mark (whichever is larger), and, when marks are
+/// found, of a shape within 0.35 (relative Frobenius distance of `N`) of their mean shape: the marks lie on
+/// one body, so they turn together.
+fn plausible(b: &Blob, p: Point2, found: &[Option<Blob>], i: usize) -> bool {
+    let others = || found.iter().enumerate().filter(move |(j, _)| *j != i).filter_map(|(_, f)| f.as_ref());
+    let nearest = others().map(|f| (f.centre - p).norm()).fold(f64::INFINITY, f64::min);
+    let gate = (2.0 * b.radius).max(if nearest.is_finite() { 0.2 * nearest } else { f64::INFINITY });
+    if (b.centre - p).norm() > gate {
+        return false;
+    }
+    let count = others().count();
+    if count == 0 {
+        return true;
+    }
+    let mut mean = [0.0; 3];
+    for f in others() {
+        for (m, s) in mean.iter_mut().zip(f.shape) {
+            *m += s / count as f64;
+        }
+    }
+    let frob = |s: [f64; 3]| (s[0] * s[0] + 2.0 * s[1] * s[1] + s[2] * s[2]).sqrt();
+    frob([b.shape[0] - mean[0], b.shape[1] - mean[1], b.shape[2] - mean[2]]) <= 0.35 * frob(mean)
+}
+
+/// Predicts mark `i` from the marks found now (`current`) by the similarity (2 found) or the least-squares
+/// affine map (3 or more) taking their `reference` positions to their current ones; `None` with fewer than
+/// 2 found or a degenerate set. Allocation-free.
+fn predict_from_visible(reference: &[Point2], current: &[Option<Point2>], i: usize) -> Option<Point2> {
+    let visible = || (0..current.len()).filter(move |&j| j != i).filter_map(|j| current[j].map(|c| (j, c)));
     let r = reference;
     let count = visible().count();
     if count >= 3 {
         // Least-squares affine map: [u v 1] A = [u' v'].
         let mut ata = nalgebra::Matrix3::zeros();
         let mut atb = nalgebra::Matrix3x2::zeros();
-        for j in visible() {
+        for (j, b) in visible() {
             let a = nalgebra::Vector3::new(r[j].x, r[j].y, 1.0);
-            let b = tracks[j].pos;
             ata += a * a.transpose();
             atb += a * nalgebra::RowVector2::new(b.x, b.y);
         }
@@ -196,8 +247,8 @@ fn predict_from_visible(tracks: &[Track], reference: &[Point2], i: usize) -> Opt
     }
     if count == 2 {
         let mut it = visible();
-        let (a, b) = (it.next()?, it.next()?);
-        let (ra, rb, ca, cb) = (r[a], r[b], tracks[a].pos, tracks[b].pos);
+        let ((a, ca), (b, cb)) = (it.next()?, it.next()?);
+        let (ra, rb) = (r[a], r[b]);
         let (dr, dc) = (rb - ra, cb - ca);
         let den = dr.norm_squared();
         if den < 1e-9 {

@@ -1,0 +1,186 @@
+//! Finding the `n` marks of a set at any size the camera gives: whole-image detection from coarse to fine
+//! seed grids, and the selection of the `n` blobs that are most alike one another (size, contrast,
+//! background, and shape: the marks lie on one plane, so their image ellipses are alike).
+
+use super::detect::Detector;
+use super::measure::Blob;
+use super::{MarkConfig, MarkError};
+use crate::image::GrayImage;
+
+/// Ratio of the smallest mark radius of one pass to the previous one's.
+const SCALE_STEP: f64 = 0.6;
+
+/// Smallest radius the finest pass looks for, pixels (a 4:1 ellipse of this equivalent radius has a minor
+/// semi-axis of 0.75 px).
+const FINEST_RADIUS: f64 = 1.5;
+
+/// Candidates kept for the set search (the most regular ones).
+const MAX_CANDIDATES: usize = 24;
+
+/// Greatest spread of a set's shapes: `‖N_i − N̄‖ / ‖N̄‖` (Frobenius) for every mark.
+const MAX_SHAPE_SPREAD: f64 = 0.35;
+
+/// Finds a set of alike marks over a whole image; reuses its detectors from call to call.
+#[derive(Debug, Clone)]
+pub struct MarkFinder {
+    /// One detector per pass, from the configured smallest radius down to [`FINEST_RADIUS`].
+    passes: Vec<Detector>,
+    candidates: Vec<Blob>,
+}
+
+impl MarkFinder {
+    /// A finder for `cfg` (validated): the first pass uses `cfg` itself, each next one looks for marks
+    /// 0.6 times smaller (a seed grid 0.6 times finer), down to radius 1.5 px.
+    pub fn new(cfg: &MarkConfig) -> Result<Self, MarkError> {
+        cfg.validate()?;
+        let mut passes = vec![Detector::new(cfg)?];
+        let mut r = cfg.min_radius * SCALE_STEP;
+        while r >= FINEST_RADIUS - 1e-9 {
+            passes.push(Detector::new(&MarkConfig { min_radius: r, ..*cfg })?);
+            r *= SCALE_STEP;
+        }
+        Ok(Self { passes, candidates: Vec::with_capacity(64) })
+    }
+
+    /// The `n` marks, sorted by `v` then `u`: the passes run from coarse to fine until the candidates hold a
+    /// consistent set ([`select_consistent`]) whose marks are large enough that an alike mark could not have
+    /// been missed by the pass; the last pass's set or reason otherwise.
+    pub fn find(&mut self, img: &GrayImage, n: usize) -> Result<Vec<Blob>, MarkError> {
+        self.candidates.clear();
+        let mut last = Err(MarkError::TooFew { found: 0, expected: n });
+        for det in &mut self.passes {
+            for b in det.detect(img) {
+                let known = self
+                    .candidates
+                    .iter()
+                    .any(|c| (c.centre - b.centre).norm() < 0.5 * c.radius.min(b.radius));
+                if !known {
+                    self.candidates.push(*b);
+                }
+            }
+            last = select_consistent(&self.candidates, n);
+            // A set is final when a mark alike its largest one (radius ratio up to √2.5) could not have
+            // been missed by this pass (smallest area 0.7 π min_radius²); else a finer pass may find it.
+            let limit = det.config().min_radius * 0.7f64.sqrt();
+            if let Ok(set) = &last
+                && set.iter().map(|b| b.radius).fold(0.0, f64::max) / 2.5f64.sqrt() >= limit
+            {
+                return last;
+            }
+        }
+        last
+    }
+
+    /// All candidates of the last [`Self::find`].
+    pub fn candidates(&self) -> &[Blob] {
+        &self.candidates
+    }
+}
+
+/// Per-blob features of the set score: log-area, log-contrast, log-background, shape `N`, irregularity.
+struct Features {
+    area: f64,
+    contrast: f64,
+    background: f64,
+    shape: [f64; 3],
+    irregular: f64,
+}
+
+impl Features {
+    fn of(b: &Blob) -> Self {
+        Self {
+            area: b.area.ln(),
+            contrast: b.contrast.max(1.0).ln(),
+            background: (b.background.max(0.0) + 16.0).ln(),
+            shape: b.shape,
+            irregular: b.residual + 0.3 * (b.fill - 1.0).abs(),
+        }
+    }
+}
+
+/// Frobenius norm of a symmetric 2×2 `[a, b, c]`.
+fn frob(s: [f64; 3]) -> f64 {
+    (s[0] * s[0] + 2.0 * s[1] * s[1] + s[2] * s[2]).sqrt()
+}
+
+/// Score of a set (lower is better) and its largest shape spread.
+fn score(f: &[Features], idx: &[usize]) -> (f64, f64) {
+    let m = idx.len() as f64;
+    let mean = |g: &dyn Fn(&Features) -> f64| idx.iter().map(|&i| g(&f[i])).sum::<f64>() / m;
+    let (ma, mc, mb) = (mean(&|x| x.area), mean(&|x| x.contrast), mean(&|x| x.background));
+    let ms = [mean(&|x| x.shape[0]), mean(&|x| x.shape[1]), mean(&|x| x.shape[2])];
+    let norm = frob(ms).max(1e-9);
+    let mut total = 0.0;
+    let mut spread = 0.0f64;
+    for &i in idx {
+        let x = &f[i];
+        let ds = frob([x.shape[0] - ms[0], x.shape[1] - ms[1], x.shape[2] - ms[2]]) / norm;
+        spread = spread.max(ds);
+        total += ((x.area - ma) / 0.15).powi(2)
+            + ((x.contrast - mc) / 0.15).powi(2)
+            + ((x.background - mb) / 0.3).powi(2)
+            + (ds / 0.1).powi(2)
+            + (x.irregular / 0.1).powi(2);
+    }
+    (total, spread)
+}
+
+/// The `n` blobs most alike one another in size, contrast, background and shape (the image ellipses of
+/// disks on one plane are alike), sorted by `v` then `u`. An error when there are fewer than `n` blobs or
+/// the best set is not consistent: area ratio above 2.5, contrast ratio above 2, or a shape further than
+/// 0.35 (relative Frobenius distance of `N`) from the set's mean.
+pub fn select_consistent(blobs: &[Blob], n: usize) -> Result<Vec<Blob>, MarkError> {
+    if n == 0 {
+        return Ok(Vec::new());
+    }
+    if blobs.len() < n {
+        return Err(MarkError::TooFew { found: blobs.len(), expected: n });
+    }
+    let mut cand: Vec<Blob> = blobs.to_vec();
+    cand.sort_by(|a, b| Features::of(a).irregular.total_cmp(&Features::of(b).irregular));
+    cand.truncate(MAX_CANDIDATES.max(n));
+    let feats: Vec<Features> = cand.iter().map(Features::of).collect();
+    let k = cand.len();
+    let mut idx: Vec<usize> = (0..n).collect();
+    let mut best: Option<(f64, f64, Vec<usize>)> = None;
+    loop {
+        let (s, spread) = score(&feats, &idx);
+        if best.as_ref().is_none_or(|(bs, _, _)| s < *bs) {
+            best = Some((s, spread, idx.clone()));
+        }
+        if !next_combination(&mut idx, k) {
+            break;
+        }
+    }
+    let (_, spread, set) = best.ok_or(MarkError::TooFew { found: 0, expected: n })?;
+    let mut out: Vec<Blob> = set.iter().map(|&i| cand[i]).collect();
+    let ar = ratio(out.iter().map(|b| b.area));
+    let cr = ratio(out.iter().map(|b| b.contrast));
+    if ar > 2.5 || cr > 2.0 || spread > MAX_SHAPE_SPREAD {
+        return Err(MarkError::NotAlike { expected: n, area_ratio: ar, contrast_ratio: cr });
+    }
+    out.sort_by(|a, b| a.centre.y.total_cmp(&b.centre.y).then(a.centre.x.total_cmp(&b.centre.x)));
+    Ok(out)
+}
+
+/// Advances `idx` (strictly increasing, below `k`) to the next combination; false after the last.
+fn next_combination(idx: &mut [usize], k: usize) -> bool {
+    let n = idx.len();
+    let mut i = n;
+    while i > 0 {
+        i -= 1;
+        if idx[i] < k - n + i {
+            idx[i] += 1;
+            for j in i + 1..n {
+                idx[j] = idx[j - 1] + 1;
+            }
+            return true;
+        }
+    }
+    false
+}
+
+fn ratio(vals: impl Iterator<Item = f64>) -> f64 {
+    let (lo, hi) = vals.fold((f64::INFINITY, 0.0f64), |(lo, hi), v| (lo.min(v), hi.max(v)));
+    hi / lo.max(1e-9)
+}

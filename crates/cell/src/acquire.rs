@@ -140,7 +140,7 @@ mod tests {
     }
 
     fn k() -> Intrinsics {
-        Intrinsics { fx: 800.0, fy: 800.0, cx: 320.0, cy: 240.0, skew: 0.0, width: 640, height: 480 }
+        Intrinsics::new(800.0, 800.0, 320.0, 240.0, 640, 480)
     }
 
     #[test]

@@ -13,7 +13,7 @@
 //! use cell::{CellConfig, Controller, Frame, Goals, Observation, Status};
 //! use geometry::{Intrinsics, Point3, Pose};
 //!
-//! let k = Intrinsics { fx: 800.0, fy: 800.0, cx: 320.0, cy: 240.0, skew: 0.0, width: 640, height: 480 };
+//! let k = Intrinsics::new(800.0, 800.0, 320.0, 240.0, 640, 480);
 //! // Four marks on the gripper (G, m), not coplanar.
 //! let marks = [
 //!     Point3::new(0.03, 0.0, 0.0),

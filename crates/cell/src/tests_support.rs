@@ -4,7 +4,7 @@ use geometry::{Intrinsics, Point3, Pose, Vec3};
 use nalgebra::{Translation3, UnitQuaternion};
 
 pub(crate) fn k() -> Intrinsics {
-    Intrinsics { fx: 800.0, fy: 780.0, cx: 322.0, cy: 238.0, skew: 0.0, width: 640, height: 480 }
+    Intrinsics::new(800.0, 780.0, 322.0, 238.0, 640, 480)
 }
 
 /// Four marks on a gripper (G, m), not coplanar.

@@ -8,7 +8,7 @@ use nalgebra::{Translation3, UnitQuaternion};
 use vision::GrayImage;
 
 fn k() -> Intrinsics {
-    Intrinsics { fx: 800.0, fy: 790.0, cx: 320.0, cy: 240.0, skew: 0.0, width: 640, height: 480 }
+    Intrinsics::new(800.0, 790.0, 320.0, 240.0, 640, 480)
 }
 
 fn marks() -> [Point3; 4] {

@@ -14,6 +14,9 @@ const SCALE_STEP: f64 = 0.6;
 /// semi-axis of 0.75 px).
 const FINEST_RADIUS: f64 = 1.5;
 
+/// Greatest score per mark of a set that ends the passes early (see [`MarkFinder::find`]).
+const FINAL_SCORE: f64 = 4.0;
+
 /// Candidates kept for the set search (the most regular ones).
 const MAX_CANDIDATES: usize = 24;
 
@@ -30,13 +33,18 @@ pub struct MarkFinder {
 
 impl MarkFinder {
     /// A finder for `cfg` (validated): the first pass uses `cfg` itself, each next one looks for marks
-    /// 0.6 times smaller (a seed grid 0.6 times finer), down to radius 1.5 px.
+    /// 0.6 times smaller (a seed grid 0.6 times finer, a seed test and blob box scaled alike), down to
+    /// radius 1.5 px.
     pub fn new(cfg: &MarkConfig) -> Result<Self, MarkError> {
         cfg.validate()?;
         let mut passes = vec![Detector::new(cfg)?];
         let mut r = cfg.min_radius * SCALE_STEP;
         while r >= FINEST_RADIUS - 1e-9 {
-            passes.push(Detector::new(&MarkConfig { min_radius: r, ..*cfg })?);
+            // The blobs new to this pass have radii up to r / 0.6 (the larger ones were the previous passes'),
+            // so up to 2 r / 0.6 in semi-major axis at aspect 4:1: the seed test's reach (max_radius + 2)
+            // and the flood-fill box follow, so that a mark near the plate's edge is still seeded.
+            let max_radius = cfg.max_radius.min(3.4 * r).max(r);
+            passes.push(Detector::new(&MarkConfig { min_radius: r, max_radius, ..*cfg })?);
             r *= SCALE_STEP;
         }
         Ok(Self { passes, candidates: Vec::with_capacity(64) })
@@ -58,15 +66,19 @@ impl MarkFinder {
                     self.candidates.push(*b);
                 }
             }
-            last = select_consistent(&self.candidates, n);
-            // A set is final when a mark alike its largest one (radius ratio up to √2.5) could not have
-            // been missed by this pass (smallest area 0.7 π min_radius²); else a finer pass may find it.
+            let best = best_set(&self.candidates, n);
+            // A set is final when it is closely alike (score per mark at most FINAL_SCORE) and a mark alike
+            // its largest one (radius ratio up to √2.5) could not have been missed by this pass (smallest
+            // area 0.7 π min_radius²); else a finer pass may find a better one.
             let limit = det.config().min_radius * 0.7f64.sqrt();
-            if let Ok(set) = &last
-                && set.iter().map(|b| b.radius).fold(0.0, f64::max) / 2.5f64.sqrt() >= limit
-            {
-                return last;
+            if let Ok((set, score)) = &best {
+                if *score <= FINAL_SCORE
+                    && set.iter().map(|b| b.radius).fold(0.0, f64::max) / 2.5f64.sqrt() >= limit
+                {
+                    return Ok(set.clone());
+                }
             }
+            last = best.map(|(set, _)| set);
         }
         last
     }
@@ -130,8 +142,13 @@ fn score(f: &[Features], idx: &[usize]) -> (f64, f64) {
 /// the best set is not consistent: area ratio above 2.5, contrast ratio above 2, or a shape further than
 /// 0.35 (relative Frobenius distance of `N`) from the set's mean.
 pub fn select_consistent(blobs: &[Blob], n: usize) -> Result<Vec<Blob>, MarkError> {
+    best_set(blobs, n).map(|(set, _)| set)
+}
+
+/// [`select_consistent`] with the set's score per mark (lower is more alike).
+fn best_set(blobs: &[Blob], n: usize) -> Result<(Vec<Blob>, f64), MarkError> {
     if n == 0 {
-        return Ok(Vec::new());
+        return Ok((Vec::new(), 0.0));
     }
     if blobs.len() < n {
         return Err(MarkError::TooFew { found: blobs.len(), expected: n });
@@ -152,7 +169,7 @@ pub fn select_consistent(blobs: &[Blob], n: usize) -> Result<Vec<Blob>, MarkErro
             break;
         }
     }
-    let (_, spread, set) = best.ok_or(MarkError::TooFew { found: 0, expected: n })?;
+    let (total, spread, set) = best.ok_or(MarkError::TooFew { found: 0, expected: n })?;
     let mut out: Vec<Blob> = set.iter().map(|&i| cand[i]).collect();
     let ar = ratio(out.iter().map(|b| b.area));
     let cr = ratio(out.iter().map(|b| b.contrast));
@@ -160,7 +177,7 @@ pub fn select_consistent(blobs: &[Blob], n: usize) -> Result<Vec<Blob>, MarkErro
         return Err(MarkError::NotAlike { expected: n, area_ratio: ar, contrast_ratio: cr });
     }
     out.sort_by(|a, b| a.centre.y.total_cmp(&b.centre.y).then(a.centre.x.total_cmp(&b.centre.x)));
-    Ok(out)
+    Ok((out, total / n as f64))
 }
 
 /// Advances `idx` (strictly increasing, below `k`) to the next combination; false after the last.

@@ -22,6 +22,13 @@
 //!    that fails ([`Measurer::refine`], [`Tracker`]).
 //!
 //! Pixel coordinates: the centre of pixel (column `u`, row `v`) is at `(u, v)`.
+//!
+//! **Lens distortion.** Every centre reported here (detection, [`Blob::centre`], [`Tracker::update`]) is in
+//! the *distorted* pixel coordinates of the image as it was taken: the marks are measured where they are
+//! imaged, and a distorted disk is still a centrally symmetric blob to first order over its few pixels. The
+//! caller undistorts the centres with its camera model (`geometry::Intrinsics` once it carries distortion)
+//! before using them as image points `s`; predictions given to [`Tracker::update`] must be distorted
+//! likewise.
 
 mod detect;
 mod find;

@@ -111,12 +111,6 @@ fn gripper_parts(world: &World) -> Vec<Mesh> {
         if len > 1e-3 {
             let s = (0.8 * r).max(0.002);
             parts.push(part(Vec3::new(b.x, b.y, b.z + 1e-3 + len / 2.0), Vec3::new(s, s, len)));
-            // A cap under the disk, 3 radii beyond it on every side, so that the disk never straddles the
-            // post's edge: its surroundings are uniform, as on the plate (the marks' centroids take their
-            // background from a band about 2 px around the disk).
-            let cap = 6.0 * r;
-            let t = PLATE_M.min(len / 2.0);
-            parts.push(part(Vec3::new(b.x, b.y, b.z + 1e-3 + t / 2.0), Vec3::new(cap, cap, t)));
         }
     }
     parts

@@ -124,6 +124,8 @@ pub fn run(args: AlignArgs) -> Result<(), CliError> {
     let (input, model) = parse(&value, &place)?;
     let options = AlignOptions { model, ..AlignOptions::default() };
     let a = align(&input, &options).map_err(cli_error)?;
+    estimation::quality::check_alignment(&a, &input, &options)
+        .map_err(|e| CliError::Failed(format!("alignment not trusted: {e}")))?;
     // JSON cannot hold NaN or infinity: an unbounded sigma is written as null by serde_json.
     print_json(&output(&a))
 }

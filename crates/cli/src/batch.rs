@@ -5,7 +5,7 @@
 //! results (and `summary.json`) depend on the seed only, not on the number of threads.
 
 use crate::error::CliError;
-use crate::io::read_text;
+use crate::io::{plain_serde_message, print_line, read_text, write_text};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use rayon::prelude::*;
 use report::batch::{BatchSummary, RunRecord};
@@ -53,6 +53,12 @@ pub struct BatchArgs {
 /// Redraws of a trial before it counts as infeasible.
 const MAX_DRAWS: u32 = 100;
 
+/// Largest number of trials of one batch (a 10^6-trial batch already takes days of CPU).
+pub const MAX_TRIALS: u64 = 1_000_000;
+
+/// Largest number of worker threads.
+pub const MAX_THREADS: usize = 256;
+
 /// Width of the start-rotation bins of the summary (deg).
 const BIN_DEG: f64 = 30.0;
 
@@ -69,19 +75,25 @@ fn parse_modes(text: Option<&str>) -> Result<Vec<JacobianMode>, CliError> {
     Ok(modes)
 }
 
-/// Runs the batch.
-pub fn run(args: BatchArgs) -> Result<(), CliError> {
-    if args.trials == 0 {
-        return Err(CliError::field("--trials", "must be at least 1"));
+/// Checks the flags' counts against their bounds.
+fn check_counts(args: &BatchArgs) -> Result<(), CliError> {
+    if !(1..=MAX_TRIALS).contains(&args.trials) {
+        return Err(CliError::field("--trials", format!("must be 1 to {MAX_TRIALS}, got {}", args.trials)));
     }
+    if let Some(n) = args.threads
+        && !(1..=MAX_THREADS).contains(&n)
+    {
+        return Err(CliError::field("--threads", format!("must be 1 to {MAX_THREADS}, got {n}")));
+    }
+    Ok(())
+}
+
+/// The base scenario (with the `--observations` override) and the validated perturbation ranges.
+fn load_inputs(args: &BatchArgs) -> Result<(Scenario, Perturbation), CliError> {
     let observations = match &args.observations {
         Some(o) => Some(o.parse::<Observations>().map_err(|e| CliError::field("--observations", e))?),
         None => None,
     };
-    if args.threads == Some(0) {
-        return Err(CliError::field("--threads", "must be at least 1"));
-    }
-    let modes = parse_modes(args.jacobian.as_deref())?;
     let mut base = match &args.scenario {
         Some(path) => {
             let text = read_text(path)?;
@@ -101,8 +113,9 @@ pub fn run(args: BatchArgs) -> Result<(), CliError> {
     let mut ranges = match &args.perturbation {
         Some(path) => {
             let text = read_text(path)?;
-            serde_json::from_str::<Perturbation>(&text)
-                .map_err(|e| CliError::BadInput(format!("perturbation `{path}`: {e}")))?
+            serde_json::from_str::<Perturbation>(&text).map_err(|e| {
+                CliError::BadInput(format!("perturbation `{path}`: {}", plain_serde_message(&e.to_string())))
+            })?
         }
         None => Perturbation::default(),
     };
@@ -110,8 +123,19 @@ pub fn run(args: BatchArgs) -> Result<(), CliError> {
         ranges.max_rotation_deg = r;
     }
     ranges.validate().map_err(|e| CliError::BadInput(format!("perturbation: {e}")))?;
+    Ok((base, ranges))
+}
+
+/// Runs the batch.
+pub fn run(args: BatchArgs) -> Result<(), CliError> {
+    check_counts(&args)?;
+    let modes = parse_modes(args.jacobian.as_deref())?;
+    let (mut base, ranges) = load_inputs(&args)?;
     // An invalid base is bad input; catch it before spawning the workers.
-    let world = sim::simulate::World::new(&base).map_err(|e| CliError::BadInput(format!("scenario: {e}")))?;
+    let world = sim::simulate::World::new(&base).map_err(|e| match e {
+        SimError::BadScenario(m) => CliError::BadInput(format!("scenario: {m}")),
+        SimError::Infeasible(m) => CliError::Failed(format!("scenario cannot be run: {m}")),
+    })?;
     // Plan once per object shape, not per trial: every trial servos to the base's planned grasp D (object
     // frame); draws where it is not reachable are redrawn.
     if base.grasp.source == GraspSource::Planned {
@@ -149,6 +173,21 @@ pub fn run(args: BatchArgs) -> Result<(), CliError> {
     bar.finish_and_clear();
     let wall = t0.elapsed().as_secs_f64();
 
+    let threads = pool.current_num_threads();
+    finish(&args, &base, ranges, &modes, results, wall, threads)
+}
+
+/// Writes the summary, the runs and the histograms, then prints the rates; exit code 3 when no trial was
+/// feasible.
+fn finish(
+    args: &BatchArgs,
+    base: &Scenario,
+    ranges: Perturbation,
+    modes: &[JacobianMode],
+    results: Vec<Result<Vec<RunRecord>, SimError>>,
+    wall: f64,
+    threads: usize,
+) -> Result<(), CliError> {
     let mut records = Vec::with_capacity(results.len() * modes.len());
     let mut infeasible = 0u64;
     for r in results {
@@ -168,39 +207,46 @@ pub fn run(args: BatchArgs) -> Result<(), CliError> {
         perturbation: ranges,
         modes: report::batch::summarize_modes(&records, &names, ranges.max_rotation_deg, BIN_DEG),
     };
-    let write = |name: &str, text: String| -> Result<(), CliError> {
-        let p = args.out.join(name);
-        std::fs::write(&p, text)
-            .map_err(|e| CliError::BadInput(format!("cannot write `{}`: {e}", p.display())))
-    };
+    let write = |name: &str, text: String| write_text(&args.out.join(name), &text);
     let json = serde_json::to_string_pretty(&summary)
         .map_err(|e| CliError::Failed(format!("cannot encode the summary: {e}")))?;
     write("summary.json", json + "\n")?;
     write("summary.md", report::batch::summary_markdown(&summary))?;
     write("runs.csv", report::batch::records_csv(&records))?;
+    if infeasible == args.trials {
+        // No trial could be drawn: the summary says so, and there are no rates to print.
+        return Err(CliError::Failed(format!(
+            "no feasible trial in {} (each redrawn up to {MAX_DRAWS} times); wrote summary.json in {}; \
+             narrow the perturbation ranges",
+            args.trials,
+            args.out.display()
+        )));
+    }
     let hists = report::batch::write_histograms(&args.out, &records, &names)
         .map_err(|e| CliError::Failed(e.to_string()))?;
 
-    let threads = pool.current_num_threads();
-    println!(
+    print_line(&format!(
         "{} trials ({} infeasible) x {} modes in {:.1} s on {} threads",
         args.trials,
         infeasible,
         modes.len(),
         wall,
         threads
-    );
+    ))?;
     for m in &summary.modes {
-        println!(
+        print_line(&format!(
             "{:>8}: success {:5.1}%, mark left the image {:5.1}%, median iterations {}",
             m.mode,
             m.success_rate * 100.0,
             m.mark_left_image_share * 100.0,
             m.iterations.map_or("-".into(), |q| format!("{:.0}", q.median)),
-        );
+        ))?;
     }
-    println!("wrote summary.json, summary.md, runs.csv, {} in {}", hists.join(", "), args.out.display());
-    Ok(())
+    print_line(&format!(
+        "wrote summary.json, summary.md, runs.csv, {} in {}",
+        hists.join(", "),
+        args.out.display()
+    ))
 }
 
 /// Draws trial `i` and runs it with every mode.

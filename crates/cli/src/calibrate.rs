@@ -240,6 +240,20 @@ fn refine_on_pixels(
             ),
         ));
     }
+    if ip.pixels.iter().flatten().all(|p| p.is_none()) {
+        return Err(CliError::field(
+            "image_points.pixels",
+            "no pixel is given (every entry is null): give the pixels of the target points seen, or drop image_points",
+        ));
+    }
+    if let Some((i, _)) = ip
+        .pixels
+        .iter()
+        .enumerate()
+        .find(|(_, st)| st.iter().flatten().any(|p| !p.iter().all(|v| v.is_finite())))
+    {
+        return Err(CliError::field(&format!("image_points.pixels[{i}]"), "a pixel is not a finite number"));
+    }
     if !(ip.pixel_sigma.is_finite() && ip.pixel_sigma > 0.0) {
         return Err(CliError::field("image_points.pixel_sigma", "must be a positive number of pixels"));
     }
@@ -261,6 +275,26 @@ fn refine_on_pixels(
     let robot_noise = noise.map(|n| (n.robot_rotation_rad, n.robot_translation_m)).unwrap_or((0.0, 0.0));
     handeye::reprojection::refine(setup, robot, &images, robot_noise, (s.x, s.z))
         .map_err(|e| CliError::field("image_points", e))
+}
+
+/// The stated noise levels, checked.
+fn parse_noise(noise: Option<NoiseJson>) -> Result<Option<NoiseModel>, CliError> {
+    Ok(match noise {
+        Some(n) => {
+            let v =
+                [n.robot_rotation_rad, n.robot_translation_m, n.camera_rotation_rad, n.camera_translation_m];
+            if v.iter().any(|x| !x.is_finite() || *x < 0.0) || v.iter().all(|x| *x == 0.0) {
+                return Err(CliError::field("noise", "levels must be finite, non-negative and not all zero"));
+            }
+            Some(NoiseModel {
+                robot_rotation_rad: n.robot_rotation_rad,
+                robot_translation_m: n.robot_translation_m,
+                camera_rotation_rad: n.camera_rotation_rad,
+                camera_translation_m: n.camera_translation_m,
+            })
+        }
+        None => None,
+    })
 }
 
 /// Runs `servograsp calibrate`.
@@ -285,22 +319,7 @@ pub fn run(args: CalibrateArgs) -> Result<(), CliError> {
     let setup = setup_of(args.setup.as_deref(), input.setup.as_deref())?;
     let robot = poses("robot_poses", &input.robot_poses)?;
     let camera = poses("camera_poses", &input.camera_poses)?;
-    let noise = match input.noise {
-        Some(n) => {
-            let v =
-                [n.robot_rotation_rad, n.robot_translation_m, n.camera_rotation_rad, n.camera_translation_m];
-            if v.iter().any(|x| !x.is_finite() || *x < 0.0) || v.iter().all(|x| *x == 0.0) {
-                return Err(CliError::field("noise", "levels must be finite, non-negative and not all zero"));
-            }
-            Some(NoiseModel {
-                robot_rotation_rad: n.robot_rotation_rad,
-                robot_translation_m: n.robot_translation_m,
-                camera_rotation_rad: n.camera_rotation_rad,
-                camera_translation_m: n.camera_translation_m,
-            })
-        }
-        None => None,
-    };
+    let noise = parse_noise(input.noise)?;
     let options = Options { method, noise };
     let mut s = handeye::solve(setup, &robot, &camera, &options).map_err(map_error)?;
     let mut reprojection_rms_px = None;
@@ -311,13 +330,16 @@ pub fn run(args: CalibrateArgs) -> Result<(), CliError> {
         s.z = refined.z;
         s.residuals = handeye::station_residuals(setup, &robot, &camera, &s.x, &s.z);
     }
-    let warnings: Vec<String> = s.warnings.iter().map(|w| w.to_string()).collect();
-    for w in &warnings {
-        eprintln!("servograsp: warning: {w}");
+    let untrusted =
+        |e: estimation::quality::QualityError| CliError::Failed(format!("calibration not trusted: {e}"));
+    estimation::quality::check_handeye(&s.residuals, noise.as_ref()).map_err(untrusted)?;
+    if let (Some(rms), Some(ip)) = (reprojection_rms_px, &input.image_points) {
+        estimation::quality::check_handeye_pixels(rms, ip.pixel_sigma).map_err(untrusted)?;
     }
+    let warnings: Vec<String> = s.warnings.iter().map(|w| w.to_string()).collect();
     let residuals = residuals_json(&s.residuals);
     let noise = noise_json(&s.noise);
-    match setup {
+    let printed = match setup {
         Setup::EyeToHand => print_json(&EyeToHandJson {
             setup: setup.name(),
             method: method.name(),
@@ -326,7 +348,7 @@ pub fn run(args: CalibrateArgs) -> Result<(), CliError> {
             residuals,
             noise,
             reprojection_rms_px,
-            warnings,
+            warnings: warnings.clone(),
         }),
         Setup::EyeInHand => print_json(&EyeInHandJson {
             setup: setup.name(),
@@ -336,9 +358,15 @@ pub fn run(args: CalibrateArgs) -> Result<(), CliError> {
             residuals,
             noise,
             reprojection_rms_px,
-            warnings,
+            warnings: warnings.clone(),
         }),
+    };
+    printed?;
+    // Warnings (also in the output) go to stderr only on success, so that an error stays one line.
+    for w in &warnings {
+        eprintln!("servograsp: warning: {w}");
     }
+    Ok(())
 }
 
 #[derive(Serialize)]
@@ -400,9 +428,6 @@ fn simulate(args: &CalibrateArgs) -> Result<(), CliError> {
         CalibrationError::Sim(e) => CliError::BadInput(format!("scenario: {e}")),
         e => CliError::Failed(format!("simulated calibration failed: {e}")),
     })?;
-    for w in &c.warnings {
-        eprintln!("servograsp: warning: {w}");
-    }
     let p3 = |p: &[geometry::Point3; 4]| p.map(|p| [p.x, p.y, p.z]);
     let k = c.intrinsics;
     print_json(&SimulatedJson {
@@ -429,5 +454,9 @@ fn simulate(args: &CalibrateArgs) -> Result<(), CliError> {
             base_T_camera_m: c.errors.base_T_camera_m,
         },
         warnings: c.warnings.clone(),
-    })
+    })?;
+    for w in &c.warnings {
+        eprintln!("servograsp: warning: {w}");
+    }
+    Ok(())
 }

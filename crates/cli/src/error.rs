@@ -9,6 +9,10 @@ pub enum CliError {
     /// Valid input, but the task could not be done (exit code 3).
     #[error("{0}")]
     Failed(String),
+    /// Standard output was closed by its reader (`servograsp ... | head -1`): the command stops quietly with
+    /// exit code 0, as Unix tools do.
+    #[error("standard output closed")]
+    OutputClosed,
 }
 
 impl CliError {
@@ -17,11 +21,25 @@ impl CliError {
         match self {
             CliError::BadInput(_) => 2,
             CliError::Failed(_) => 3,
+            CliError::OutputClosed => 0,
         }
     }
 
     /// A bad-input error naming a field.
     pub fn field(field: &str, what: impl std::fmt::Display) -> Self {
         CliError::BadInput(format!("field `{field}`: {what}"))
+    }
+
+    /// The one line printed on standard error (none when the output was closed): line breaks of a wrapped
+    /// message are joined so that the error stays on one line.
+    pub fn line(&self) -> Option<String> {
+        match self {
+            CliError::OutputClosed => None,
+            e => {
+                let text = e.to_string();
+                let parts: Vec<&str> = text.lines().map(str::trim).filter(|l| !l.is_empty()).collect();
+                Some(format!("servograsp: {}", parts.join(" ")))
+            }
+        }
     }
 }

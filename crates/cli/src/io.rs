@@ -1,19 +1,32 @@
-//! Reading inputs (a file or `-` for standard input) and writing JSON outputs.
+//! Reading inputs (a file or `-` for standard input) and writing outputs: standard output through one
+//! function that turns a closed pipe into [`CliError::OutputClosed`], files written whole or not at all
+//! (a temporary file in the same directory, then a rename).
 
 use crate::error::CliError;
 use serde::de::DeserializeOwned;
-use std::io::Read;
+use std::io::{Read, Write};
+use std::path::{Path, PathBuf};
 
-/// The text of `path`, or of standard input when `path` is `-`.
+/// Largest input text read (bytes): every JSON, TOML or model input of the command line is far smaller.
+pub const MAX_INPUT_BYTES: u64 = 256 << 20;
+
+/// The text of `path`, or of standard input when `path` is `-` (at most [`MAX_INPUT_BYTES`]).
 pub fn read_text(path: &str) -> Result<String, CliError> {
+    let place = if path == "-" { "standard input".to_string() } else { format!("`{path}`") };
     let mut text = String::new();
-    if path == "-" {
-        std::io::stdin()
-            .read_to_string(&mut text)
-            .map_err(|e| CliError::BadInput(format!("cannot read standard input: {e}")))?;
+    let read = if path == "-" {
+        std::io::stdin().take(MAX_INPUT_BYTES + 1).read_to_string(&mut text)
     } else {
-        text = std::fs::read_to_string(path)
+        let file = std::fs::File::open(path)
             .map_err(|e| CliError::BadInput(format!("cannot read `{path}`: {e}; check the path")))?;
+        file.take(MAX_INPUT_BYTES + 1).read_to_string(&mut text)
+    };
+    read.map_err(|e| CliError::BadInput(format!("cannot read {place}: {e}")))?;
+    if text.len() as u64 > MAX_INPUT_BYTES {
+        return Err(CliError::BadInput(format!(
+            "{place} is larger than {} MiB, the largest input read",
+            MAX_INPUT_BYTES >> 20
+        )));
     }
     Ok(text)
 }
@@ -23,7 +36,90 @@ pub fn read_json<T: DeserializeOwned>(path: &str) -> Result<T, CliError> {
     let text = read_text(path)?;
     serde_json::from_str(&text).map_err(|e| {
         let place = if path == "-" { "standard input".to_string() } else { format!("`{path}`") };
-        CliError::BadInput(format!("invalid JSON input in {place}: {e}"))
+        CliError::BadInput(format!("invalid JSON input in {place}: {}", plain_serde_message(&e.to_string())))
+    })
+}
+
+/// A serde message without the Rust type names serde puts in it (`expected struct StepInput with 8
+/// elements` becomes `expected an object with 8 fields`).
+pub fn plain_serde_message(text: &str) -> String {
+    let mut out = replace_type_names(text, "struct ", "an object");
+    out = replace_type_names(&out, "enum ", "a name");
+    out.replace(" elements", " fields")
+}
+
+/// Replaces every `keyword Name` (a Rust type name after `keyword`) with `phrase`.
+fn replace_type_names(text: &str, keyword: &str, phrase: &str) -> String {
+    let mut out = String::with_capacity(text.len());
+    let mut rest = text;
+    while let Some(i) = rest.find(keyword) {
+        let after = &rest[i + keyword.len()..];
+        let len = after.find(|c: char| !(c.is_alphanumeric() || c == '_')).unwrap_or(after.len());
+        out.push_str(&rest[..i]);
+        if len > 0 && after.starts_with(|c: char| c.is_ascii_uppercase()) {
+            out.push_str(phrase);
+        } else {
+            out.push_str(&rest[i..i + keyword.len() + len]);
+        }
+        rest = &after[len..];
+    }
+    out.push_str(rest);
+    out
+}
+
+/// Pinhole intrinsics as the command line's JSON inputs give them (pixels); unknown keys are refused, so a
+/// typo names the key.
+#[derive(Debug, Clone, Copy, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct IntrinsicsFile {
+    /// Focal length along u (px).
+    pub fx: f64,
+    /// Focal length along v (px).
+    pub fy: f64,
+    /// Principal point u (px).
+    pub cx: f64,
+    /// Principal point v (px).
+    pub cy: f64,
+    /// Skew (px); 0 when absent.
+    #[serde(default)]
+    pub skew: f64,
+    /// Image width (px); 640 when absent.
+    #[serde(default = "default_width")]
+    pub width: u32,
+    /// Image height (px); 480 when absent.
+    #[serde(default = "default_height")]
+    pub height: u32,
+}
+
+fn default_width() -> u32 {
+    640
+}
+
+fn default_height() -> u32 {
+    480
+}
+
+impl IntrinsicsFile {
+    /// As geometry intrinsics.
+    pub fn intrinsics(&self) -> geometry::Intrinsics {
+        geometry::Intrinsics {
+            fx: self.fx,
+            fy: self.fy,
+            cx: self.cx,
+            cy: self.cy,
+            skew: self.skew,
+            width: self.width,
+            height: self.height,
+        }
+    }
+}
+
+/// Writes one line on standard output; a closed pipe is [`CliError::OutputClosed`].
+pub fn print_line(text: &str) -> Result<(), CliError> {
+    let mut out = std::io::stdout().lock();
+    writeln!(out, "{text}").and_then(|()| out.flush()).map_err(|e| match e.kind() {
+        std::io::ErrorKind::BrokenPipe => CliError::OutputClosed,
+        _ => CliError::Failed(format!("cannot write standard output: {e}")),
     })
 }
 
@@ -31,6 +127,85 @@ pub fn read_json<T: DeserializeOwned>(path: &str) -> Result<T, CliError> {
 pub fn print_json<T: serde::Serialize>(value: &T) -> Result<(), CliError> {
     let text = serde_json::to_string_pretty(value)
         .map_err(|e| CliError::Failed(format!("cannot encode the output as JSON: {e}")))?;
-    println!("{text}");
-    Ok(())
+    print_line(&text)
+}
+
+/// A temporary path next to `path` with the same extension (so that encoders choosing the format by the
+/// extension pick the same one).
+fn temporary_path(path: &Path) -> PathBuf {
+    let name = path.file_name().map_or_else(|| "out".into(), |n| n.to_string_lossy().into_owned());
+    let tmp = match path.extension() {
+        Some(ext) => format!(".{name}.{}.tmp.{}", std::process::id(), ext.to_string_lossy()),
+        None => format!(".{name}.{}.tmp", std::process::id()),
+    };
+    path.with_file_name(tmp)
+}
+
+/// Writes a file whole or not at all: `write` fills a temporary file next to `path`, which is then renamed
+/// over `path`; on any error the temporary file is removed and `path` is left as it was.
+pub fn write_atomically<E: std::fmt::Display>(
+    path: &Path,
+    write: impl FnOnce(&Path) -> Result<(), E>,
+) -> Result<(), String> {
+    let tmp = temporary_path(path);
+    // Messages name the file asked for, not the temporary one.
+    let named = |e: String| e.replace(&tmp.display().to_string(), &path.display().to_string());
+    let done = write(&tmp).map_err(|e| named(e.to_string())).and_then(|()| {
+        std::fs::rename(&tmp, path).map_err(|e| format!("cannot write `{}`: {e}", path.display()))
+    });
+    if done.is_err() {
+        std::fs::remove_file(&tmp).ok();
+    }
+    done
+}
+
+/// The image formats written by extension (`vision::GrayImage::save`).
+pub const IMAGE_EXTENSIONS: [&str; 5] = ["png", "jpg", "jpeg", "pgm", "ppm"];
+
+/// Checks that an output image path has an extension the encoder writes, before any work is done.
+pub fn check_image_path(flag: &str, path: &str) -> Result<(), CliError> {
+    let ext = Path::new(path).extension().map(|e| e.to_string_lossy().to_ascii_lowercase());
+    match ext {
+        Some(e) if IMAGE_EXTENSIONS.contains(&e.as_str()) => Ok(()),
+        _ => Err(CliError::field(
+            flag,
+            format!("cannot write `{path}`: give a file name ending in .{}", IMAGE_EXTENSIONS.join(", .")),
+        )),
+    }
+}
+
+/// Writes text to a file whole or not at all; the error names the file (exit code 2: a bad output path).
+pub fn write_text(path: &Path, text: &str) -> Result<(), CliError> {
+    write_atomically(path, |tmp| {
+        std::fs::write(tmp, text).map_err(|e| format!("cannot write `{}`: {e}", path.display()))
+    })
+    .map_err(CliError::BadInput)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn serde_messages_lose_their_type_names() {
+        let m = plain_serde_message("invalid length 2, expected struct StepInput with 8 elements at line 1");
+        assert_eq!(m, "invalid length 2, expected an object with 8 fields at line 1");
+        assert_eq!(plain_serde_message("missing field `fx`"), "missing field `fx`");
+    }
+
+    #[test]
+    fn a_failed_write_leaves_no_file() {
+        let dir = std::env::temp_dir().join(format!("servograsp-io-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let target = dir.join("x.bmp");
+        let r = write_atomically(&target, |tmp| {
+            std::fs::write(tmp, b"partial").unwrap();
+            Err::<(), _>("unsupported format")
+        });
+        assert!(r.is_err());
+        assert_eq!(std::fs::read_dir(&dir).unwrap().count(), 0, "the temporary file is removed");
+        write_text(&target, "whole").unwrap();
+        assert_eq!(std::fs::read_to_string(&target).unwrap(), "whole");
+        std::fs::remove_dir_all(&dir).ok();
+    }
 }

@@ -1,7 +1,7 @@
 //! `servograsp locate`: the object's model found in one image from a rough camera guess.
 
 use crate::error::CliError;
-use crate::io::{print_json, read_json, read_text};
+use crate::io::{check_image_path, print_json, read_json, read_text, write_atomically};
 use clap::Args;
 use geometry::Point3;
 use geometry::camera::Intrinsics;
@@ -70,6 +70,9 @@ fn load_model(path: &str) -> Result<Polyhedron, CliError> {
 
 /// Runs `servograsp locate`.
 pub fn run(args: LocateArgs) -> Result<(), CliError> {
+    if let Some(path) = &args.overlay {
+        check_image_path("--overlay", path)?;
+    }
     let image = GrayImage::open(&args.image)
         .map_err(|e| CliError::BadInput(format!("image `{}`: {e}", args.image)))?;
     let model = load_model(&args.model)?;
@@ -116,10 +119,11 @@ pub fn run(args: LocateArgs) -> Result<(), CliError> {
         out["goal_image_points"] = serde_json::json!(goal.iter().map(|p| [p.x, p.y]).collect::<Vec<_>>());
     }
     if let Some(path) = &args.overlay {
-        vision::locate::overlay(&view, &located)
-            .map_err(|e| CliError::Failed(format!("overlay: {e}")))?
-            .save(path)
-            .map_err(|e| CliError::Failed(format!("overlay `{path}`: {e}")))?;
+        let picture = vision::locate::overlay(&view, &located)
+            .map_err(|e| CliError::Failed(format!("overlay: {e}")))?;
+        // Written whole or not at all: an unsupported extension leaves no file behind.
+        write_atomically(std::path::Path::new(path), |tmp| picture.save(tmp))
+            .map_err(|e| CliError::field("--overlay", format!("cannot write `{path}`: {e}")))?;
     }
     print_json(&out)
 }

@@ -54,8 +54,45 @@ enum Command {
     Batch(batch::BatchArgs),
 }
 
+/// One line for a command-line parser error: its first line, without clap's `error: ` prefix, and where
+/// to find the usage.
+fn parser_error_line(e: &clap::Error) -> String {
+    let text = e.to_string();
+    let first = text.lines().map(str::trim).find(|l| !l.is_empty()).unwrap_or("invalid arguments");
+    let first = first.strip_prefix("error: ").unwrap_or(first);
+    format!("servograsp: {first}; see `servograsp --help`")
+}
+
 fn main() {
-    let cli = Cli::parse();
+    // A panic is a bug; it still ends with one line on standard error.
+    std::panic::set_hook(Box::new(|info| {
+        let what = info
+            .payload()
+            .downcast_ref::<&str>()
+            .map(|s| s.to_string())
+            .or_else(|| info.payload().downcast_ref::<String>().cloned())
+            .unwrap_or_default();
+        let place = info.location().map(|l| format!(" at {}:{}", l.file(), l.line())).unwrap_or_default();
+        eprintln!("servograsp: internal error{place}: {}", what.replace('\n', " "));
+    }));
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        Err(e) => match e.kind() {
+            clap::error::ErrorKind::DisplayHelp | clap::error::ErrorKind::DisplayVersion => {
+                // Help and version go to standard output; a closed pipe there is not an error.
+                e.print().ok();
+                std::process::exit(0);
+            }
+            clap::error::ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand => {
+                eprintln!("servograsp: a subcommand is missing; see `servograsp --help`");
+                std::process::exit(2);
+            }
+            _ => {
+                eprintln!("{}", parser_error_line(&e));
+                std::process::exit(2);
+            }
+        },
+    };
     let result: Result<(), CliError> = match cli.command {
         Command::Run(args) => run::run(args),
         Command::Align(args) => align::run(args),
@@ -70,7 +107,9 @@ fn main() {
         Command::Batch(args) => batch::run(args),
     };
     if let Err(e) = result {
-        eprintln!("servograsp: {e}");
+        if let Some(line) = e.line() {
+            eprintln!("{line}");
+        }
         std::process::exit(e.exit_code());
     }
 }

@@ -10,6 +10,7 @@
 use crate::error::CliError;
 use crate::io::{print_json, read_json};
 use estimation::pose::{self, PoseError, PoseMethod, PoseOptions, PoseSolution, RobustOptions};
+use estimation::quality::POSE_MAX_RMS_PX;
 use geometry::{Intrinsics, Point2, Point3};
 use serde::{Deserialize, Serialize};
 
@@ -115,6 +116,12 @@ fn output(s: &PoseSolution, inliers: Option<Vec<bool>>) -> Output {
     }
 }
 
+/// The quality gate on the pose's RMS reprojection error (`estimation::quality`): exit code 3 above it.
+fn gate(rms_px: f64, max_px: f64) -> Result<(), CliError> {
+    estimation::quality::check_pose(rms_px, max_px)
+        .map_err(|e| CliError::Failed(format!("pose not trusted: {e}")))
+}
+
 /// Runs `servograsp pose`.
 pub fn run(args: PoseArgs) -> Result<(), CliError> {
     let input: Input = read_json(&args.input)?;
@@ -136,6 +143,7 @@ pub fn run(args: PoseArgs) -> Result<(), CliError> {
                 if method == Method::Posit { PoseMethod::Posit } else { PoseMethod::Paraperspective };
             let options = PoseOptions { method: pose_method, ..PoseOptions::default() };
             let s = pose::estimate(&intrinsics, &model, &image, &options).map_err(map_error)?;
+            gate(s.reprojection_rms_px, POSE_MAX_RMS_PX)?;
             output(&s, None)
         }
         Method::Robust => {
@@ -151,6 +159,8 @@ pub fn run(args: PoseArgs) -> Result<(), CliError> {
             }
             options.seed = input.seed.unwrap_or(0);
             let r = pose::robust(&intrinsics, &model, &image, &options).map_err(map_error)?;
+            // Over the inliers, which reproject within the threshold each.
+            gate(r.solution.reprojection_rms_px, options.threshold_px.max(POSE_MAX_RMS_PX))?;
             output(&r.solution, Some(r.inliers))
         }
     };

@@ -2,7 +2,7 @@
 //! to an image file.
 
 use crate::error::CliError;
-use crate::io::{print_json, read_text};
+use crate::io::{check_image_path, print_json, read_text, write_atomically};
 use sim::render::{RenderOptions, Renderer, disk_image_centre};
 use sim::scenario::Scenario;
 use sim::simulate::{SimError, World};
@@ -44,6 +44,7 @@ struct Output<'a> {
 
 /// Runs the subcommand.
 pub fn run(args: RenderArgs) -> Result<(), CliError> {
+    check_image_path("--out", &args.out)?;
     let scenario = match &args.scenario {
         Some(path) => {
             let text = read_text(path)?;
@@ -63,10 +64,13 @@ pub fn run(args: RenderArgs) -> Result<(), CliError> {
     };
     let mut r = Renderer::new();
     let bad = |e: sim::render::RenderError| CliError::BadInput(format!("{e}; check --noise, --blur, --k1"));
+    let out = std::path::Path::new(&args.out);
     let written = if args.rgb {
-        r.render_rgb(&scene, &opts).map_err(bad)?.save(&args.out)
+        let img = r.render_rgb(&scene, &opts).map_err(bad)?;
+        write_atomically(out, |tmp| img.save(tmp))
     } else {
-        r.render_gray(&scene, &opts).map_err(bad)?.save(&args.out)
+        let img = r.render_gray(&scene, &opts).map_err(bad)?;
+        write_atomically(out, |tmp| img.save(tmp))
     };
     written.map_err(|e| CliError::BadInput(format!("{e}; check --out")))?;
     let cam = &scene.camera_T_world;

@@ -1,7 +1,7 @@
 //! `servograsp run`: the whole grasp in simulation (pre-grasp, grasp, closing), with a report and a trace.
 
 use crate::error::CliError;
-use crate::io::read_text;
+use crate::io::{print_line, read_text, write_text};
 use servo::JacobianMode;
 use sim::scenario::{Observations, Scenario};
 use std::path::PathBuf;
@@ -50,35 +50,53 @@ pub fn run(args: RunArgs) -> Result<(), CliError> {
     }
     let outcome = sim::simulate::run(&scenario, mode).map_err(|e| match e {
         sim::simulate::SimError::BadScenario(m) => CliError::BadInput(format!("scenario: {m}")),
-        sim::simulate::SimError::Infeasible(m) => CliError::BadInput(format!("scenario: {m}")),
+        // Valid input, but the task cannot be done (an unreachable pose, marks out of view): exit code 3.
+        sim::simulate::SimError::Infeasible(m) => CliError::Failed(format!("scenario cannot be run: {m}")),
     })?;
     std::fs::create_dir_all(&args.out)
         .map_err(|e| CliError::BadInput(format!("cannot create `{}`: {e}", args.out.display())))?;
     let report_path = args.out.join("report.json");
     let text = serde_json::to_string_pretty(&outcome.report)
         .map_err(|e| CliError::Failed(format!("cannot encode the report: {e}")))?;
-    std::fs::write(&report_path, text + "\n")
-        .map_err(|e| CliError::BadInput(format!("cannot write `{}`: {e}", report_path.display())))?;
+    write_text(&report_path, &(text + "\n"))?;
     let trace_path = args.out.join("trace.csv");
-    std::fs::write(&trace_path, sim::report::trace_csv(&outcome.trace, scenario.servo.period_s))
-        .map_err(|e| CliError::BadInput(format!("cannot write `{}`: {e}", trace_path.display())))?;
-
+    write_text(&trace_path, &sim::report::trace_csv(&outcome.trace, scenario.servo.period_s))?;
+    let pictures =
+        report::write_run(&args.out, &scenario, &outcome).map_err(|e| CliError::Failed(e.to_string()))?;
+    let mut lines = summary_lines(&scenario, &outcome);
+    lines.push(format!("wrote {} and {}", report_path.display(), trace_path.display()));
+    lines.push(format!("wrote {} pictures and index.html in {}", pictures.len() - 1, args.out.display()));
+    // Every file is written before the summary is printed, so a closed standard output loses nothing.
+    for line in &lines {
+        print_line(line)?;
+    }
     let r = &outcome.report;
-    println!(
+    if r.converged {
+        Ok(())
+    } else {
+        Err(CliError::Failed(format!("the servo stopped without converging: {}", r.stop_reason)))
+    }
+}
+
+/// The printed summary of a run, one entry per line.
+fn summary_lines(scenario: &Scenario, outcome: &sim::simulate::Outcome) -> Vec<String> {
+    let mut lines = Vec::new();
+    let r = &outcome.report;
+    lines.push(format!(
         "scenario: {} (jacobian: {}, observations: {})",
         scenario.name,
         outcome.mode.name(),
         outcome.report.observations
-    );
-    println!(
+    ));
+    lines.push(format!(
         "{} after {} iterations; initial error {:.1} px, final image error {:.3} px (measured {:.3} px)",
         if r.converged { "converged".to_string() } else { format!("stopped ({})", r.stop_reason) },
         r.iterations,
         outcome.initial_error_px,
         r.final_image_error_px,
         r.final_measured_error_px,
-    );
-    println!(
+    ));
+    lines.push(format!(
         "grasp error {:.2} mm, {:.3} deg (depth {:.2} mm); largest depth change {:.3} m; closest to border {:.1} px; collisions {}",
         r.grasp_error.translation_mm,
         r.grasp_error.rotation_deg,
@@ -86,10 +104,10 @@ pub fn run(args: RunArgs) -> Result<(), CliError> {
         r.largest_depth_change_m,
         r.min_margin_to_image_border_px,
         r.collisions,
-    );
+    ));
     if let Some(h) = &r.grasp.reached {
         let margin = h.cone_margins_deg.iter().copied().fold(f64::INFINITY, f64::min);
-        println!(
+        lines.push(format!(
             "grasp ({}): {} at the reached pose, epsilon {:.3} (planned {:.3}), friction-cone margin {:.1} deg",
             r.grasp.source,
             if h.holds {
@@ -100,41 +118,33 @@ pub fn run(args: RunArgs) -> Result<(), CliError> {
             h.epsilon,
             h.planned_epsilon,
             margin
-        );
+        ));
     }
     let t = &r.timings_us;
     if let (Some(render), Some(marks)) = (t.render_median, t.marks_median) {
-        println!(
+        lines.push(format!(
             "rendered frames: {:.2} ms to render, {:.1} us to track the marks (median); frames with a mark lost {}; largest mark error {:.3} px",
             render / 1e3,
             marks,
             r.frames_with_lost_mark,
             r.max_mark_error_px
-        );
+        ));
     }
     if let Some(l) = &r.localization {
-        println!(
+        lines.push(format!(
             "object localized in one image: {} vertex and {} edge matches, {:.2} px RMS, goal image off by {:.2} px ({:.0} ms)",
             l.vertex_matches, l.line_matches, l.inlier_rms_px, r.goal_error_px, l.ms
-        );
+        ));
     }
     if let Some(c) = &r.calibration {
-        println!(
+        lines.push(format!(
             "hand-eye calibration ({} stations): marks off by {:.2} mm RMS ({:.2} mm worst); camera {:.3} deg, {:.2} mm",
             c.stations,
             c.marks_rms_error_mm,
             c.marks_max_error_mm,
             c.base_T_camera_error_deg,
             c.base_T_camera_error_mm
-        );
+        ));
     }
-    let pictures =
-        report::write_run(&args.out, &scenario, &outcome).map_err(|e| CliError::Failed(e.to_string()))?;
-    println!("wrote {} and {}", report_path.display(), trace_path.display());
-    println!("wrote {} pictures and index.html in {}", pictures.len() - 1, args.out.display());
-    if r.converged {
-        Ok(())
-    } else {
-        Err(CliError::Failed(format!("the servo stopped without converging: {}", r.stop_reason)))
-    }
+    lines
 }

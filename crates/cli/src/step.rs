@@ -110,7 +110,8 @@ fn step_n<const N: usize>(input: &StepInput) -> Result<StepOutputJson, CliError>
         width: input.intrinsics.width,
         height: input.intrinsics.height,
     };
-    k.validate().map_err(|e| CliError::field("intrinsics", e))?;
+    check_intrinsics(&k)?;
+    sim::scenario::check_servo_config("config", &input.config).map_err(CliError::BadInput)?;
     input.config.validate().map_err(|f| CliError::field(&format!("config.{f}"), "invalid value"))?;
     let finite = |v: &[f64], name: &str| -> Result<(), CliError> {
         if v.iter().all(|x| x.is_finite()) {
@@ -132,10 +133,25 @@ fn step_n<const N: usize>(input: &StepInput) -> Result<StepOutputJson, CliError>
     let marks: [Point3; N] = std::array::from_fn(|j| Point3::from(input.marks[j]));
     let image: [Point2; N] = std::array::from_fn(|j| Point2::from(input.image[j]));
     let goal_image: [Point2; N] = std::array::from_fn(|j| Point2::from(input.goal_image[j]));
+    check_goal_image(&goal_image)?;
     let goal_pose = match &input.goal_camera_T_gripper {
         Some(r) => pose(r, "goal_camera_T_gripper")?,
-        None => estimate_pose(&k, &marks, &goal_image).map_err(|e| CliError::field("goal_image", e))?.0,
+        None => {
+            let (p, rms) =
+                estimate_pose(&k, &marks, &goal_image).map_err(|e| CliError::field("goal_image", e))?;
+            if !(rms <= GOAL_MAX_RMS_PX) {
+                return Err(CliError::field(
+                    "goal_image",
+                    format!(
+                        "no pose of the marks projects onto it: the best fits with {rms:.1} px RMS (at most \
+                         {GOAL_MAX_RMS_PX} px); check that the goal image lists the marks in the order of `marks`"
+                    ),
+                ));
+            }
+            p
+        }
     };
+    check_goal_depths(&goal_pose, &marks, input.goal_camera_T_gripper.is_some())?;
     let previous = match &input.camera_T_gripper {
         Some(r) => pose(r, "camera_T_gripper")?,
         None => estimate_pose(&k, &marks, &image).map_err(|e| CliError::field("image", e))?.0,
@@ -205,6 +221,69 @@ fn step_n<const N: usize>(input: &StepInput) -> Result<StepOutputJson, CliError>
             finish_steps: state.finish_steps,
         },
     })
+}
+
+/// Largest side of the image in a step's intrinsics (px).
+const MAX_IMAGE_SIDE: u32 = 1 << 16;
+
+/// Largest RMS reprojection error (px) of the goal pose estimated from the goal image: above it the goal
+/// image is not an image of the marks (a wrong order, a typo).
+const GOAL_MAX_RMS_PX: f64 = 20.0;
+
+/// Smallest distance between two goal marks' pixels (px).
+const GOAL_MIN_SEPARATION_PX: f64 = 1.0;
+
+/// The intrinsics' checks: finite, positive focal lengths, an image of 1 to [`MAX_IMAGE_SIDE`] px a side.
+fn check_intrinsics(k: &Intrinsics) -> Result<(), CliError> {
+    k.validate().map_err(|e| CliError::field("intrinsics", e))?;
+    for (side, v) in [("width", k.width), ("height", k.height)] {
+        if !(1..=MAX_IMAGE_SIDE).contains(&v) {
+            return Err(CliError::field(
+                &format!("intrinsics.{side}"),
+                format!("must be 1 to {MAX_IMAGE_SIDE} px, got {v}"),
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// Refuses a goal image whose marks coincide: the servo cannot tell them apart.
+fn check_goal_image<const N: usize>(goal: &[Point2; N]) -> Result<(), CliError> {
+    for i in 0..N {
+        for j in i + 1..N {
+            let d = (goal[i] - goal[j]).norm();
+            if d < GOAL_MIN_SEPARATION_PX {
+                return Err(CliError::field(
+                    "goal_image",
+                    format!(
+                        "marks {} and {} are {d:.2} px apart (at least {GOAL_MIN_SEPARATION_PX} px); give distinct \
+                         points",
+                        i + 1,
+                        j + 1
+                    ),
+                ));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Refuses a goal pose that puts a mark behind (or on) the camera's image plane.
+fn check_goal_depths<const N: usize>(goal: &Pose, marks: &[Point3; N], given: bool) -> Result<(), CliError> {
+    let field = if given { "goal_camera_T_gripper" } else { "goal_image" };
+    for (j, m) in marks.iter().enumerate() {
+        let z = (goal * m).z;
+        if !(z > 0.0) {
+            return Err(CliError::field(
+                field,
+                format!(
+                    "the goal puts mark {} behind the camera (depth {z:.3} m); the goal must be in front",
+                    j + 1
+                ),
+            ));
+        }
+    }
+    Ok(())
 }
 
 /// Runs one step and prints its JSON output.

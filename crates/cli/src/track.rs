@@ -1,9 +1,9 @@
 //! `servograsp track`: follow the marks through a sequence of image files.
 
 use crate::error::CliError;
-use crate::io::read_json;
+use crate::io::{IntrinsicsFile, print_line, read_json};
 use crate::marks::{DetectionArgs, open_image, selection_failed};
-use geometry::{Intrinsics, Point3};
+use geometry::Point3;
 use vision::marks::{Detector, Tracker, label_marks, select_alike};
 
 /// Follow the marks through image files (sorted by name), one JSON line per frame.
@@ -26,7 +26,7 @@ pub struct TrackArgs {
 #[derive(serde::Deserialize)]
 #[serde(deny_unknown_fields)]
 struct Model {
-    intrinsics: Intrinsics,
+    intrinsics: IntrinsicsFile,
     marks: Vec<[f64; 3]>,
 }
 
@@ -36,6 +36,23 @@ struct Line<'a> {
     marks: Vec<Option<[f64; 2]>>,
 }
 
+/// Refuses a sequence whose frames differ in size (read from the headers, before any line is printed).
+fn check_sizes(paths: &[String]) -> Result<(), CliError> {
+    let size = |p: &String| vision::image::dimensions(p).map_err(|e| CliError::BadInput(e.to_string()));
+    let first = size(&paths[0])?;
+    for path in &paths[1..] {
+        let s = size(path)?;
+        if s != first {
+            return Err(CliError::BadInput(format!(
+                "image `{path}` is {}x{} pixels but the sequence's first frame `{}` is {}x{}; every frame must \
+                 have the same size",
+                s.0, s.1, paths[0], first.0, first.1
+            )));
+        }
+    }
+    Ok(())
+}
+
 /// Runs the subcommand.
 pub fn run(args: TrackArgs) -> Result<(), CliError> {
     let cfg = args.detection.config()?;
@@ -43,8 +60,9 @@ pub fn run(args: TrackArgs) -> Result<(), CliError> {
         return Err(CliError::field("--expect", "must be at least 1"));
     }
     let model: Option<Model> = args.model.as_deref().map(read_json).transpose()?;
-    if let Some(m) = &model {
-        m.intrinsics.validate().map_err(|e| CliError::field("intrinsics", e))?;
+    let k = model.as_ref().map(|m| m.intrinsics.intrinsics());
+    if let (Some(m), Some(k)) = (&model, &k) {
+        k.validate().map_err(|e| CliError::field("intrinsics", e))?;
         if m.marks.len() != args.expect || args.expect != 4 {
             return Err(CliError::field(
                 "marks",
@@ -63,7 +81,10 @@ pub fn run(args: TrackArgs) -> Result<(), CliError> {
     if paths.is_empty() {
         return Err(CliError::field("--images", format!("no file matches `{}`", args.images)));
     }
+    check_sizes(&paths)?;
     let mut tracker: Option<Tracker> = None;
+    // Warnings are printed once every frame is done, so that an error stays the only line on stderr.
+    let mut warnings = Vec::new();
     for path in &paths {
         let img = open_image(path)?;
         let tr = match tracker.as_mut() {
@@ -72,16 +93,15 @@ pub fn run(args: TrackArgs) -> Result<(), CliError> {
                 let mut det = Detector::new(&cfg).map_err(|e| CliError::BadInput(e.to_string()))?;
                 let mut blobs =
                     select_alike(det.detect(&img), args.expect).map_err(|e| selection_failed(e, path))?;
-                if let Some(m) = &model {
+                if let (Some(m), Some(k)) = (&model, &k) {
                     let pts: Vec<_> = blobs.iter().map(|b| b.centre).collect();
                     let marks: Vec<Point3> = m.marks.iter().map(|p| Point3::new(p[0], p[1], p[2])).collect();
-                    let lab =
-                        label_marks(&pts, &marks, &m.intrinsics).map_err(|e| selection_failed(e, path))?;
+                    let lab = label_marks(&pts, &marks, k).map_err(|e| selection_failed(e, path))?;
                     if lab.is_ambiguous(3.0) {
-                        eprintln!(
+                        warnings.push(format!(
                             "servograsp: warning: labelling of {path} is ambiguous (best {:.3} px, runner-up {:.3} px)",
                             lab.error, lab.runner_up
-                        );
+                        ));
                     }
                     blobs = lab.order.iter().map(|&i| blobs[i]).collect();
                 }
@@ -93,7 +113,10 @@ pub fn run(args: TrackArgs) -> Result<(), CliError> {
             std::path::Path::new(path).file_name().map_or(path.clone(), |n| n.to_string_lossy().into_owned());
         let line = Line { frame: &name, marks: out.iter().map(|p| p.map(|p| [p.x, p.y])).collect() };
         let text = serde_json::to_string(&line).map_err(|e| CliError::Failed(e.to_string()))?;
-        println!("{text}");
+        print_line(&text)?;
+    }
+    for w in &warnings {
+        eprintln!("{w}");
     }
     Ok(())
 }

@@ -123,10 +123,15 @@ fn bad_input_exits_2_with_one_line() {
     let shape = dir.join("shape.toml");
     std::fs::write(&shape, "[object]\nshape = \"hose\"\n").unwrap();
     assert_bad_input(&["run", "--scenario", shape.to_str().unwrap()], "object.shape");
-    // A localization that cannot be verified is an error that says so, never a goal image.
+    // A localization that cannot be verified is an error that says so, never a goal image: valid input, a
+    // task that cannot be done (exit 3, one line).
     let unverified = dir.join("unverified.toml");
     std::fs::write(&unverified, "[object]\nshape = \"house\"\n").unwrap();
-    assert_bad_input(&["run", "--scenario", unverified.to_str().unwrap()], "localization failed");
+    let out = bin().args(["run", "--scenario", unverified.to_str().unwrap()]).output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(3), "{err}");
+    assert_eq!(err.trim_end().lines().count(), 1, "{err}");
+    assert!(err.contains("localization failed"), "{err}");
     assert_bad_input(&["run", "--observations", "camera"], "--observations");
     let hide = dir.join("hide.toml");
     std::fs::write(&hide, "[camera]\nhide_mark = { mark = 5, first_frame = 0, frames = 1 }\n").unwrap();

@@ -4,4 +4,5 @@
 pub mod alignment;
 pub mod handeye;
 pub mod pose;
+pub mod quality;
 pub mod ransac;

@@ -52,33 +52,47 @@ impl Default for Perturbation {
 }
 
 impl Perturbation {
-    /// Checks that every range is finite and non-negative (and the rotation at most 180 deg); the message
-    /// names the field.
+    /// Checks that every range is finite, non-negative and at most its bound ([`Perturbation::BOUNDS`]);
+    /// the message names the field and gives the range.
     pub fn validate(&self) -> Result<(), String> {
-        let fields = [
-            ("max_rotation_deg", self.max_rotation_deg),
-            ("max_translation_m", self.max_translation_m),
-            ("object_shift_m", self.object_shift_m),
-            ("object_yaw_deg", self.object_yaw_deg),
-            ("focal_error", self.focal_error),
-            ("principal_point_px", self.principal_point_px),
-            ("link_length_error", self.link_length_error),
-            ("joint_offset_deg", self.joint_offset_deg),
-            ("max_noise_px", self.max_noise_px),
+        let values = [
+            self.max_rotation_deg,
+            self.max_translation_m,
+            self.object_shift_m,
+            self.object_yaw_deg,
+            self.focal_error,
+            self.principal_point_px,
+            self.link_length_error,
+            self.joint_offset_deg,
+            self.max_noise_px,
         ];
-        for (name, v) in fields {
-            if !v.is_finite() || v < 0.0 {
-                return Err(format!("{name}: must be a finite number >= 0, got {v}"));
+        for ((name, max), v) in Self::BOUNDS.into_iter().zip(values) {
+            if !(v.is_finite() && (0.0..=max).contains(&v)) {
+                return Err(format!(
+                    "{name}: must be a finite number in [0, {max}], got {}",
+                    crate::scenario::number(v)
+                ));
             }
-        }
-        if self.max_rotation_deg > 180.0 {
-            return Err(format!("max_rotation_deg: at most 180, got {}", self.max_rotation_deg));
         }
         if self.focal_error >= 0.9 {
             return Err(format!("focal_error: must be below 0.9, got {}", self.focal_error));
         }
         Ok(())
     }
+
+    /// The largest value of every range, by field name: a draw must leave the scenario valid (the object
+    /// on the table near the arm, the focal lengths positive, the link lengths within 50%).
+    pub const BOUNDS: [(&'static str, f64); 9] = [
+        ("max_rotation_deg", 180.0),
+        ("max_translation_m", 1.0),
+        ("object_shift_m", 1.0),
+        ("object_yaw_deg", 180.0),
+        ("focal_error", 0.9),
+        ("principal_point_px", 1000.0),
+        ("link_length_error", 0.5),
+        ("joint_offset_deg", 180.0),
+        ("max_noise_px", 100.0),
+    ];
 }
 
 /// One randomised trial: the scenario to run and what was drawn.
@@ -264,5 +278,9 @@ mod tests {
         let r = Perturbation { object_yaw_deg: f64::NAN, ..Perturbation::default() };
         let e = draw_trial(&Scenario::default(), &r, 1, 0, 1).unwrap_err();
         assert!(e.to_string().contains("object_yaw_deg"), "{e}");
+        // Huge ranges are refused with their bound, not drawn (a range of width 2e308 is not finite).
+        let r = Perturbation { max_translation_m: 1e308, ..Perturbation::default() };
+        let e = draw_trial(&Scenario::default(), &r, 1, 0, 1).unwrap_err();
+        assert!(e.to_string().contains("max_translation_m: must be a finite number in [0, 1]"), "{e}");
     }
 }

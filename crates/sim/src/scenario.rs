@@ -595,14 +595,14 @@ impl Scenario {
         Ok(s)
     }
 
-    /// Checks values that parsing cannot (finite, positive, in range); the message names the key.
+    /// Checks values that parsing cannot (finite, positive, in range, sizes bounded); the message names the
+    /// key and the accepted range.
     pub fn validate(&self) -> Result<(), String> {
         if self.arm.model != "ur5e" {
             return Err(format!("arm.model: unknown arm `{}`; only \"ur5e\" is available", self.arm.model));
         }
-        self.camera.intrinsics.intrinsics().validate().map_err(|e| format!("camera.intrinsics: {e}"))?;
-        self.camera.controller_intrinsics().validate().map_err(|e| format!("camera.guess: {e}"))?;
-        self.camera.base_T_camera().map_err(|e| e.to_string())?;
+        self.validate_camera()?;
+        self.validate_geometry()?;
         let fin = |name: &str, v: f64, lo: f64| -> Result<(), String> {
             if !v.is_finite() || v < lo {
                 Err(format!("{name}: must be a finite number >= {lo}, got {v}"))
@@ -610,29 +610,12 @@ impl Scenario {
                 Ok(())
             }
         };
-        fin("camera.noise_px", self.camera.noise_px, 0.0)?;
         fin("grasp.goal_noise_px", self.grasp.goal_noise_px, 0.0)?;
         fin("grasp.pre_grasp_distance_m", self.grasp.pre_grasp_distance_m, 0.0)?;
         fin("arm.tool_length_m", self.arm.tool_length_m, 0.0)?;
         fin("arm.max_damping", self.arm.max_damping, 0.0)?;
         fin("arm.singular_threshold", self.arm.singular_threshold, 0.0)?;
         fin("gripper.opening_m", self.gripper.opening_m, 0.0)?;
-        fin("camera.image_noise", self.camera.image_noise, 0.0)?;
-        if self.camera.image_noise > 100.0 {
-            return Err(format!("camera.image_noise: must be at most 100, got {}", self.camera.image_noise));
-        }
-        let r = self.camera.mark_radius_m;
-        if !(r.is_finite() && r > 0.0005 && r < 0.1) {
-            return Err(format!("camera.mark_radius_m: must be between 0.0005 and 0.1 m, got {r}"));
-        }
-        if let Some(h) = &self.camera.hide_mark
-            && !(1..=4).contains(&h.mark)
-        {
-            return Err(format!("camera.hide_mark.mark: must be 1 to 4, got {}", h.mark));
-        }
-        if !(0.0..1.0).contains(&self.camera.drop_rate) {
-            return Err(format!("camera.drop_rate: must be in [0, 1), got {}", self.camera.drop_rate));
-        }
         let object = self.object.polyhedron()?;
         self.gripper.marks()?;
         if !(3..=1000).contains(&self.gripper.calibration_stations) {
@@ -653,9 +636,249 @@ impl Scenario {
         fin("grasp.object_point_noise_px", self.grasp.object_point_noise_px, 0.0)?;
         fin("grasp.localization_guess_rotation_deg", self.grasp.localization_guess_rotation_deg, 0.0)?;
         fin("grasp.localization_guess_translation_m", self.grasp.localization_guess_translation_m, 0.0)?;
+        check_servo_config("servo", &self.servo)?;
         self.servo.validate().map_err(|k| format!("servo.{k}: invalid value"))?;
         Ok(())
     }
+
+    /// The camera's checks: intrinsics and image size (at most [`MAX_IMAGE_SIDE`] a side and
+    /// [`MAX_IMAGE_PIXELS`] pixels), placement, noise.
+    fn validate_camera(&self) -> Result<(), String> {
+        let c = &self.camera;
+        check_image_size("camera.intrinsics", &c.intrinsics)?;
+        if let Some(g) = &c.guess {
+            check_image_size("camera.guess", g)?;
+        }
+        c.intrinsics.intrinsics().validate().map_err(|e| format!("camera.intrinsics: {e}"))?;
+        in_range("camera.focal_error", c.focal_error, Bound::Open(-0.9), Bound::Closed(10.0))?;
+        for (i, v) in c.principal_point_error_px.iter().enumerate() {
+            in_range(
+                &format!("camera.principal_point_error_px[{i}]"),
+                *v,
+                Bound::Closed(-1e4),
+                Bound::Closed(1e4),
+            )?;
+        }
+        c.controller_intrinsics().validate().map_err(|e| format!("camera.guess: {e}"))?;
+        for (name, v) in
+            [("position_m", c.position_m), ("look_at_m", c.look_at_m), ("x_axis_hint", c.x_axis_hint)]
+        {
+            finite_array(&format!("camera.{name}"), &v, MAX_COORDINATE_M)?;
+        }
+        c.base_T_camera().map_err(|e| e.to_string())?;
+        in_range("camera.noise_px", c.noise_px, Bound::Closed(0.0), Bound::Closed(100.0))?;
+        in_range("camera.image_noise", c.image_noise, Bound::Closed(0.0), Bound::Closed(100.0))?;
+        let r = c.mark_radius_m;
+        if !(r.is_finite() && r > 0.0005 && r < 0.1) {
+            return Err(format!("camera.mark_radius_m: must be between 0.0005 and 0.1 m, got {r}"));
+        }
+        if let Some(h) = &c.hide_mark
+            && !(1..=4).contains(&h.mark)
+        {
+            return Err(format!("camera.hide_mark.mark: must be 1 to 4, got {}", h.mark));
+        }
+        if !(0.0..1.0).contains(&c.drop_rate) {
+            return Err(format!("camera.drop_rate: must be in [0, 1), got {}", c.drop_rate));
+        }
+        Ok(())
+    }
+
+    /// The checks of the arm, object, grasp, gripper and start values: finite, and bounded where a huge
+    /// value would make the simulation allocate or draw without bound.
+    fn validate_geometry(&self) -> Result<(), String> {
+        let a = &self.arm;
+        if a.latency_periods > MAX_LATENCY_PERIODS {
+            return Err(format!(
+                "arm.latency_periods: must be 0 to {MAX_LATENCY_PERIODS}, got {}",
+                a.latency_periods
+            ));
+        }
+        in_range("arm.link_length_error", a.link_length_error, Bound::Closed(-0.5), Bound::Closed(0.5))?;
+        in_range(
+            "arm.joint_offset_error_deg",
+            a.joint_offset_error_deg,
+            Bound::Closed(-180.0),
+            Bound::Closed(180.0),
+        )?;
+        finite_array("arm.seed_joints_deg", &a.seed_joints_deg, MAX_ANGLE_DEG)?;
+        let o = &self.object;
+        finite_array("object.position_m", &o.position_m, MAX_COORDINATE_M)?;
+        in_range("object.yaw_deg", o.yaw_deg, Bound::Closed(-MAX_ANGLE_DEG), Bound::Closed(MAX_ANGLE_DEG))?;
+        finite_array("grasp.position_m", &self.grasp.position_m, MAX_COORDINATE_M)?;
+        finite_array("grasp.rpy_deg", &self.grasp.rpy_deg, MAX_ANGLE_DEG)?;
+        let g = &self.gripper;
+        for (i, m) in g.marks_m.iter().enumerate() {
+            finite_array(&format!("gripper.marks_m[{i}]"), m, MAX_COORDINATE_M)?;
+        }
+        finite_array("gripper.finger_m", &g.finger_m, MAX_COORDINATE_M)?;
+        finite_array("gripper.palm_m", &g.palm_m, MAX_COORDINATE_M)?;
+        in_range(
+            "gripper.fingertip_m",
+            g.fingertip_m,
+            Bound::Closed(-MAX_COORDINATE_M),
+            Bound::Closed(MAX_COORDINATE_M),
+        )?;
+        let st = &self.start;
+        in_range(
+            "start.about_optical_axis_deg",
+            st.about_optical_axis_deg,
+            Bound::Closed(-MAX_ANGLE_DEG),
+            Bound::Closed(MAX_ANGLE_DEG),
+        )?;
+        finite_array("start.rotation_deg", &st.rotation_deg, MAX_ANGLE_DEG)?;
+        finite_array("start.translation_m", &st.translation_m, MAX_COORDINATE_M)?;
+        in_range(
+            "start.random_max_rotation_deg",
+            st.random_max_rotation_deg,
+            Bound::Closed(0.0),
+            Bound::Closed(180.0),
+        )?;
+        in_range(
+            "start.random_max_translation_m",
+            st.random_max_translation_m,
+            Bound::Closed(0.0),
+            Bound::Closed(1.0),
+        )?;
+        if let Some(j) = &st.joints_deg {
+            finite_array("start.joints_deg", j, MAX_ANGLE_DEG)?;
+        }
+        Ok(())
+    }
+}
+
+/// Largest side of a scenario camera's image (px).
+pub const MAX_IMAGE_SIDE: u32 = 8192;
+
+/// Largest number of pixels of a scenario camera's image (4096 x 4096; a rendered frame of this size takes
+/// about 150 MB).
+pub const MAX_IMAGE_PIXELS: u64 = 1 << 24;
+
+/// Largest command latency (control periods).
+pub const MAX_LATENCY_PERIODS: u32 = 1000;
+
+/// Largest iteration budget of the servo (`servo.max_iterations`): the trace holds one row per iteration.
+pub const MAX_ITERATIONS: u32 = 100_000;
+
+/// Largest magnitude of a coordinate or a size in a scenario (m).
+pub const MAX_COORDINATE_M: f64 = 100.0;
+
+/// Largest magnitude of an angle in a scenario (deg).
+pub const MAX_ANGLE_DEG: f64 = 3600.0;
+
+/// A number as the messages print it: plain, or in exponent form when very large or very small (`1e308`,
+/// not 309 digits).
+pub fn number(v: f64) -> String {
+    if v != 0.0 && v.is_finite() && !(1e-4..1e6).contains(&v.abs()) {
+        format!("{v:e}")
+    } else {
+        format!("{v}")
+    }
+}
+
+/// One end of an accepted range.
+#[derive(Debug, Clone, Copy)]
+enum Bound {
+    /// The value itself is accepted.
+    Closed(f64),
+    /// The value itself is refused.
+    Open(f64),
+}
+
+/// Checks that `v` is finite and within `[lo, hi]` (brackets as the bounds say); the message gives the
+/// range.
+fn in_range(name: &str, v: f64, lo: Bound, hi: Bound) -> Result<(), String> {
+    let ok_lo = match lo {
+        Bound::Closed(l) => v >= l,
+        Bound::Open(l) => v > l,
+    };
+    let ok_hi = match hi {
+        Bound::Closed(h) => v <= h,
+        Bound::Open(h) => v < h,
+    };
+    if v.is_finite() && ok_lo && ok_hi {
+        return Ok(());
+    }
+    let (l, lb) = match lo {
+        Bound::Closed(l) => (l, '['),
+        Bound::Open(l) => (l, '('),
+    };
+    let (h, hb) = match hi {
+        Bound::Closed(h) => (h, ']'),
+        Bound::Open(h) => (h, ')'),
+    };
+    Err(format!("{name}: must be a finite number in {lb}{l}, {h}{hb}, got {}", number(v)))
+}
+
+/// Checks that every entry of `v` is finite and at most `max` in magnitude.
+fn finite_array(name: &str, v: &[f64], max: f64) -> Result<(), String> {
+    for (i, x) in v.iter().enumerate() {
+        if !(x.is_finite() && x.abs() <= max) {
+            return Err(format!(
+                "{name}[{i}]: must be a finite number in [-{max}, {max}], got {}",
+                number(*x)
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// Checks a camera's image size: 1 to [`MAX_IMAGE_SIDE`] a side, at most [`MAX_IMAGE_PIXELS`] pixels.
+fn check_image_size(name: &str, k: &IntrinsicsSpec) -> Result<(), String> {
+    for (side, v) in [("width", k.width), ("height", k.height)] {
+        if !(1..=MAX_IMAGE_SIDE).contains(&v) {
+            return Err(format!("{name}.{side}: must be 1 to {MAX_IMAGE_SIDE} px, got {v}"));
+        }
+    }
+    let pixels = k.width as u64 * k.height as u64;
+    if pixels > MAX_IMAGE_PIXELS {
+        return Err(format!(
+            "{name}: {}x{} is {pixels} pixels; at most {MAX_IMAGE_PIXELS} (4096x4096) are rendered",
+            k.width, k.height
+        ));
+    }
+    Ok(())
+}
+
+/// Checks every servo parameter against its accepted range; the message names the key under `prefix`
+/// (`servo` in scenarios, `config` in `servograsp step`) and gives the range.
+pub fn check_servo_config(prefix: &str, c: &ServoConfig) -> Result<(), String> {
+    use Bound::{Closed, Open};
+    let checks: [(&str, f64, Bound, Bound); 20] = [
+        ("gain.far", c.gain.far, Open(0.0), Closed(1e3)),
+        ("gain.near", c.gain.near, Closed(0.0), Closed(1e3)),
+        ("gain.scale_px", c.gain.scale_px, Open(0.0), Closed(1e6)),
+        ("limits.linear_speed", c.limits.linear_speed, Open(0.0), Closed(1e3)),
+        ("limits.angular_speed", c.limits.angular_speed, Open(0.0), Closed(1e3)),
+        ("limits.linear_accel", c.limits.linear_accel, Open(0.0), Closed(1e4)),
+        ("limits.angular_accel", c.limits.angular_accel, Open(0.0), Closed(1e4)),
+        ("period_s", c.period_s, Open(0.0), Closed(10.0)),
+        ("damping", c.damping, Open(0.0), Closed(1e3)),
+        ("min_rcond", c.min_rcond, Open(0.0), Open(1.0)),
+        ("noise_px", c.noise_px, Closed(0.0), Closed(100.0)),
+        ("tolerance_px", c.tolerance_px, Open(0.0), Closed(1e4)),
+        ("max_retreat_m", c.max_retreat_m, Open(0.0), Closed(MAX_COORDINATE_M)),
+        ("min_depth_m", c.min_depth_m, Closed(0.0), Closed(MAX_COORDINATE_M)),
+        ("border_margin_px", c.border_margin_px, Closed(0.0), Closed(1e4)),
+        ("growth_factor", c.growth_factor, Closed(1.0), Closed(1e6)),
+        ("growth_margin_px", c.growth_margin_px, Closed(0.0), Closed(1e6)),
+        ("path_speed_fraction", c.path_speed_fraction, Open(0.0), Closed(1.0)),
+        ("path_lag_px", c.path_lag_px, Open(0.0), Closed(1e4)),
+        ("path_gain", c.path_gain, Open(0.0), Closed(1e3)),
+    ];
+    for (name, v, lo, hi) in checks {
+        in_range(&format!("{prefix}.{name}"), v, lo, hi)?;
+    }
+    in_range(&format!("{prefix}.finish_px"), c.finish_px, Closed(0.0), Closed(1e3))?;
+    if let Some(a) = c.filter_alpha {
+        in_range(&format!("{prefix}.filter_alpha"), a, Open(0.0), Closed(1.0))?;
+    }
+    if c.max_iterations > MAX_ITERATIONS {
+        return Err(format!(
+            "{prefix}.max_iterations: must be 0 to {MAX_ITERATIONS}, got {}",
+            c.max_iterations
+        ));
+    }
+    Ok(())
 }
 
 #[cfg(test)]

@@ -30,6 +30,21 @@ pub enum ImageError {
         /// Bytes given.
         len: usize,
     },
+    /// The image has more pixels than the decoder's budget ([`MAX_DECODED_PIXELS`]), read from its header
+    /// before anything is decoded.
+    #[error(
+        "image `{path}` is {width}x{height} pixels; at most {max} pixels are decoded (e.g. 8192x4882); give a smaller image"
+    )]
+    TooLarge {
+        /// The file's path.
+        path: String,
+        /// Width in the header, pixels.
+        width: u32,
+        /// Height in the header, pixels.
+        height: u32,
+        /// The budget, pixels.
+        max: u64,
+    },
     /// The image could not be written.
     #[error("cannot write image `{path}`: {reason}")]
     Unwritable {
@@ -38,6 +53,53 @@ pub enum ImageError {
         /// What the encoder or the file system said.
         reason: String,
     },
+}
+
+/// The decoded-pixel budget of every image read ([`GrayImage::open`], [`GrayImage::decode`]): 40 million
+/// pixels (an 8K UHD frame is 33 million), about 0.4 GB of working memory in the localization.
+pub const MAX_DECODED_PIXELS: u64 = 40_000_000;
+
+/// Decodes an image after checking its header's size against [`MAX_DECODED_PIXELS`]; the decoder's own
+/// allocation limit is set as well, so a header that lies cannot make it allocate more.
+fn decode_within_budget<R: std::io::BufRead + std::io::Seek>(
+    open: impl Fn() -> Result<::image::ImageReader<R>, std::io::Error>,
+    name: &str,
+) -> Result<::image::DynamicImage, ImageError> {
+    let unreadable = |reason: String| ImageError::Unreadable { path: name.to_string(), reason };
+    let reader = || {
+        open()
+            .map_err(|e| unreadable(e.to_string()))?
+            .with_guessed_format()
+            .map_err(|e| unreadable(e.to_string()))
+    };
+    let (width, height) = reader()?.into_dimensions().map_err(|e| unreadable(e.to_string()))?;
+    if width == 0 || height == 0 {
+        return Err(ImageError::Empty(name.to_string()));
+    }
+    if width as u64 * height as u64 > MAX_DECODED_PIXELS {
+        return Err(ImageError::TooLarge { path: name.to_string(), width, height, max: MAX_DECODED_PIXELS });
+    }
+    let mut limits = ::image::Limits::default();
+    limits.max_image_width = Some(width);
+    limits.max_image_height = Some(height);
+    // The largest decoded buffer: 16-bit RGBA.
+    limits.max_alloc = Some(8 * MAX_DECODED_PIXELS);
+    let mut r = reader()?;
+    r.limits(limits);
+    r.decode().map_err(|e| unreadable(e.to_string()))
+}
+
+/// The width and height of an image file from its header only (nothing is decoded).
+pub fn dimensions(path: impl AsRef<Path>) -> Result<(u32, u32), ImageError> {
+    let path = path.as_ref();
+    let name = path.display().to_string();
+    let unreadable = |reason: String| ImageError::Unreadable { path: name.clone(), reason };
+    ::image::ImageReader::open(path)
+        .map_err(|e| unreadable(e.to_string()))?
+        .with_guessed_format()
+        .map_err(|e| unreadable(e.to_string()))?
+        .into_dimensions()
+        .map_err(|e| unreadable(e.to_string()))
 }
 
 /// An 8-bit grayscale image, row-major, `data[v * width + u]`.
@@ -108,12 +170,7 @@ impl GrayImage {
     pub fn open(path: impl AsRef<Path>) -> Result<Self, ImageError> {
         let path = path.as_ref();
         let name = path.display().to_string();
-        let img = ::image::ImageReader::open(path)
-            .map_err(|e| ImageError::Unreadable { path: name.clone(), reason: e.to_string() })?
-            .with_guessed_format()
-            .map_err(|e| ImageError::Unreadable { path: name.clone(), reason: e.to_string() })?
-            .decode()
-            .map_err(|e| ImageError::Unreadable { path: name.clone(), reason: e.to_string() })?;
+        let img = decode_within_budget(|| ::image::ImageReader::open(path), &name)?;
         let luma = img.to_luma8();
         let (w, h) = (luma.width() as usize, luma.height() as usize);
         if w == 0 || h == 0 {
@@ -125,8 +182,7 @@ impl GrayImage {
     /// Decodes an in-memory PNG, JPEG, PGM or PPM file.
     pub fn decode(bytes: &[u8]) -> Result<Self, ImageError> {
         let name = "<memory>".to_string();
-        let img = ::image::load_from_memory(bytes)
-            .map_err(|e| ImageError::Unreadable { path: name.clone(), reason: e.to_string() })?;
+        let img = decode_within_budget(|| Ok(::image::ImageReader::new(std::io::Cursor::new(bytes))), &name)?;
         let luma = img.to_luma8();
         let (w, h) = (luma.width() as usize, luma.height() as usize);
         if w == 0 || h == 0 {
@@ -261,6 +317,11 @@ mod tests {
             other => panic!("expected an error, got {other:?}"),
         }
         assert!(GrayImage::from_vec(3, 3, vec![0; 8]).is_err());
+        // A 20000 x 20000 header is refused before any pixel is decoded.
+        match GrayImage::decode(b"P5\n20000 20000\n255\n") {
+            Err(ImageError::TooLarge { width: 20000, height: 20000, .. }) => {}
+            other => panic!("expected TooLarge, got {other:?}"),
+        }
         let e = GrayImage::filled(0, 0, 0).save(std::env::temp_dir().join("servograsp-empty.png"));
         assert!(matches!(e, Err(ImageError::Empty(_))));
     }

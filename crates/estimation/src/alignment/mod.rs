@@ -229,6 +229,25 @@ pub enum AlignError {
     BadOption(&'static str),
 }
 
+/// Smallest spread of the seen image points across their principal direction (px RMS): below it they lie
+/// on one line (or one point) and determine no camera.
+pub const MIN_IMAGE_SPREAD_PX: f64 = 1.0;
+
+/// Refuses collinear (or coincident) image points: their scatter's smaller principal axis must be at
+/// least [`MIN_IMAGE_SPREAD_PX`] RMS.
+fn check_image_spread(img: &[Point2]) -> Result<(), AlignError> {
+    let n = img.len() as f64;
+    let c = img.iter().fold(Vector2::zeros(), |a, p| a + p.coords) / n;
+    let cov = img.iter().fold(Matrix2::zeros(), |a, p| {
+        let d = p.coords - c;
+        a + d * d.transpose()
+    }) / n;
+    if cov.symmetric_eigenvalues().min().max(0.0).sqrt() < MIN_IMAGE_SPREAD_PX {
+        return Err(AlignError::Degenerate("the seen image points are collinear (or coincide)"));
+    }
+    Ok(())
+}
+
 /// The DLT as a RANSAC problem on normalised correspondences.
 struct DltProblem<'a> {
     x: &'a [Vector4<f64>],
@@ -443,6 +462,7 @@ pub fn align(input: &AlignInput, options: &AlignOptions) -> Result<Alignment, Al
             return Err(AlignError::Degenerate("the seen object points are coplanar"));
         }
     }
+    check_image_spread(&img)?;
     let s_img = nz.image.scale;
     let threshold = options.inlier_threshold_px * s_img;
     let all: Vec<usize> = (0..seen.len()).collect();

@@ -139,7 +139,7 @@ fn step_n<const N: usize>(input: &StepInput) -> Result<StepOutputJson, CliError>
         None => {
             let (p, rms) =
                 estimate_pose(&k, &marks, &goal_image).map_err(|e| CliError::field("goal_image", e))?;
-            if !(rms <= GOAL_MAX_RMS_PX) {
+            if rms.is_nan() || rms > GOAL_MAX_RMS_PX {
                 return Err(CliError::field(
                     "goal_image",
                     format!(
@@ -273,7 +273,7 @@ fn check_goal_depths<const N: usize>(goal: &Pose, marks: &[Point3; N], given: bo
     let field = if given { "goal_camera_T_gripper" } else { "goal_image" };
     for (j, m) in marks.iter().enumerate() {
         let z = (goal * m).z;
-        if !(z > 0.0) {
+        if z.is_nan() || z <= 0.0 {
             return Err(CliError::field(
                 field,
                 format!(

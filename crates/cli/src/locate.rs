@@ -1,7 +1,7 @@
 //! `servograsp locate`: the object's model found in one image from a rough camera guess.
 
 use crate::error::CliError;
-use crate::io::{print_json, read_json, read_text};
+use crate::io::{check_image_path, print_json, read_json, read_text, write_atomically};
 use clap::Args;
 use geometry::camera::Intrinsics;
 use geometry::polyhedron::Polyhedron;
@@ -73,6 +73,9 @@ fn load_model(path: &str) -> Result<Polyhedron, CliError> {
 
 /// Runs `servograsp locate`.
 pub fn run(args: LocateArgs) -> Result<(), CliError> {
+    if let Some(path) = &args.overlay {
+        check_image_path("--overlay", path)?;
+    }
     let image = GrayImage::open(&args.image)
         .map_err(|e| CliError::BadInput(format!("image `{}`: {e}", args.image)))?;
     let model = load_model(&args.model)?;
@@ -129,10 +132,11 @@ pub fn run(args: LocateArgs) -> Result<(), CliError> {
                 .map_err(|e| CliError::Failed(format!("overlay: {e}")))?,
             None => view,
         };
-        vision::locate::overlay(&pinhole, &located)
-            .map_err(|e| CliError::Failed(format!("overlay: {e}")))?
-            .save(path)
-            .map_err(|e| CliError::Failed(format!("overlay `{path}`: {e}")))?;
+        let picture = vision::locate::overlay(&pinhole, &located)
+            .map_err(|e| CliError::Failed(format!("overlay: {e}")))?;
+        // Written whole or not at all: an unsupported extension leaves no file behind.
+        write_atomically(std::path::Path::new(path), |tmp| picture.save(tmp))
+            .map_err(|e| CliError::field("--overlay", format!("cannot write `{path}`: {e}")))?;
     }
     print_json(&out)
 }

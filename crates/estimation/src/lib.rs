@@ -5,4 +5,5 @@ pub mod alignment;
 pub mod handeye;
 pub mod lm;
 pub mod pose;
+pub mod quality;
 pub mod ransac;

@@ -1,0 +1,48 @@
+//! Over the wire on loopback: the simulated cell (`ros2 sim`) and the servo node (`ros2 servo`) as two
+//! ROS 2 nodes (two DDS participants in this process, as two processes would be), and the default
+//! scenario's grasp converging through them; then the servo's final zero twist on stop.
+
+use ros2::cell_node::{CellOptions, run_cell};
+use ros2::controller::{MarksServo, RunStatus};
+use ros2::servo_node::{ServoNodeOptions, run_servo};
+use ros2::sim_cell::SimCell;
+use sim::scenario::Scenario;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+/// A DDS domain of this test run's own (ports differ per domain), so concurrent runs do not meet.
+fn domain() -> u16 {
+    100 + (std::process::id() % 100) as u16
+}
+
+#[test]
+fn the_default_scenario_converges_over_the_wire() {
+    let mut cell = SimCell::new(&Scenario::default()).unwrap();
+    let start = cell.state();
+    let goal = *cell.goal();
+    let domain = domain();
+    let stop_servo = Arc::new(AtomicBool::new(false));
+    let servo = {
+        let stop = stop_servo.clone();
+        std::thread::spawn(move || {
+            let mut controller = MarksServo::new(&goal).unwrap();
+            let opts = ServoNodeOptions { domain, frame_id: "g".into(), ..ServoNodeOptions::default() };
+            run_servo(&opts, &mut controller, &stop).unwrap()
+        })
+    };
+    let opts =
+        CellOptions { domain, lockstep: true, until_done: true, max_frames: 2000, ..CellOptions::default() };
+    let report = run_cell(&mut cell, &opts, &AtomicBool::new(false)).unwrap();
+    stop_servo.store(true, Ordering::SeqCst);
+    let summary = servo.join().unwrap();
+    eprintln!("start {start:?}\ncell {report:?}\nservo {summary:?}");
+    assert_eq!(report.servo_status, "converged", "{report:?}");
+    assert_eq!(summary.status, RunStatus::Converged);
+    // `run` on this scenario: final image error below 0.1 px, grasp error a few mm (docs/experiments.md);
+    // the goal image comes from the localization, so the grasp error is bounded by the goal's error.
+    assert!(report.state.image_error_px < 0.5, "{report:?}");
+    assert!(report.state.image_error_px < start.image_error_px / 100.0);
+    assert!(report.state.grasp_error_mm < 10.0 && report.state.grasp_error_deg < 2.0, "{report:?}");
+    assert!(summary.final_twist_acknowledged, "{summary:?}");
+    assert!(summary.twists >= summary.images);
+}

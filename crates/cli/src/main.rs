@@ -13,6 +13,7 @@ mod marks;
 mod plan;
 mod pose;
 mod render;
+mod ros2;
 mod run;
 mod step;
 mod track;
@@ -52,6 +53,8 @@ enum Command {
     Render(render::RenderArgs),
     /// Monte Carlo batch of simulated grasps comparing the Jacobian modes; writes summary.json and summary.md.
     Batch(batch::BatchArgs),
+    /// ROS 2 over DDS (no ROS install): `servo` (the servo node) and `sim` (the simulated cell).
+    Ros2(ros2::Ros2Args),
 }
 
 fn main() {
@@ -68,6 +71,7 @@ fn main() {
         Command::Track(a) => track::run(a),
         Command::Render(a) => render::run(a),
         Command::Batch(args) => batch::run(args),
+        Command::Ros2(args) => ros2::run(args),
     };
     if let Err(e) = result {
         eprintln!("servograsp: {e}");

@@ -297,7 +297,11 @@ pub fn run_servo(
     };
     while !stop.load(Ordering::SeqCst) {
         // Wake at least every 20 ms for the stop flag and the watchdog (which fires within 0.22 s).
-        poll.poll(&mut events, Some(Duration::from_millis(20)))?;
+        match poll.poll(&mut events, Some(Duration::from_millis(20))) {
+            // A signal (SIGINT, SIGTERM) interrupts the wait: the loop condition sees the flag.
+            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
+            r => r?,
+        }
         s.drain()?;
         s.watchdog()?;
     }

@@ -178,9 +178,9 @@ def main():
         stdout=subprocess.PIPE, text=True)
 
     dp = DomainParticipant(args.domain)
-    img_qos = Qos(Policy.Reliability.Reliable(duration=0) if args.reliable else Policy.Reliability.BestEffort,
+    img_qos = Qos(Policy.Reliability.Reliable(max_blocking_time=0) if args.reliable else Policy.Reliability.BestEffort,
                   Policy.History.KeepLast(2), Policy.Durability.Volatile)
-    cmd_qos = Qos(Policy.Reliability.Reliable(duration=int(1e9)), Policy.History.KeepLast(10),
+    cmd_qos = Qos(Policy.Reliability.Reliable(max_blocking_time=int(1e9)), Policy.History.KeepLast(10),
                   Policy.Durability.Volatile)
     w_img = DataWriter(dp, Topic(dp, "rt" + topics["image"], Image), qos=img_qos)
     w_info = DataWriter(dp, Topic(dp, "rt" + topics["info"], CameraInfo), qos=img_qos)

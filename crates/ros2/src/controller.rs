@@ -137,7 +137,7 @@ impl MarksServo {
             Ok(l) => l.order,
             // Coplanar marks: no image-only labelling exists; the goal pose decides when it does so clearly.
             Err(MarkError::BadLabellingInput(_)) => {
-                sim::observe::label_by_prior(&centres, &self.goal.marks, k, prior)
+                cell::label_by_prior(&centres, &self.goal.marks, k, prior)
                     .map_err(|_| "marks_not_labelled")?
             }
             Err(_) => return Err("marks_not_labelled"),

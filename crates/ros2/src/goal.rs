@@ -103,9 +103,9 @@ pub struct GoalSpec {
 }
 
 /// The detection parameters used when the file gives none: the defaults, but marks down to 3 px in radius
-/// and seen at up to about 72 deg from their normal (as `sim::observe::mark_config`).
+/// and seen at up to about 72 deg from their normal (as `cell::mark_config`).
 pub fn default_mark_detection() -> MarkConfig {
-    sim::observe::mark_config()
+    cell::mark_config()
 }
 
 impl GoalSpec {

@@ -76,7 +76,7 @@ impl SimCell {
         let mut config = sc.servo;
         if config.noise_px == 0.0 {
             // The node's marks are tracked in rendered frames (as `run`'s rendered observations).
-            config.noise_px = sim::observe::RENDERED_MARK_NOISE_PX;
+            config.noise_px = cell::acquire::TRACKED_MARK_NOISE_PX;
         }
         let goal = GoalSpec {
             intrinsics: goals.intrinsics,

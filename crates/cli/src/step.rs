@@ -1,6 +1,9 @@
 //! `servograsp step --input FILE`: one servo step, JSON in / JSON out, for a real robot's loop to call.
 //!
-//! The caller keeps the returned `state` and passes it back with the next frame's marks.
+//! The caller keeps the returned `state` and passes it back with the next frame's marks. With `--stream`
+//! the whole loop runs in the process instead, fed with JSON lines ([`stream`]).
+
+mod stream;
 
 use crate::error::CliError;
 use crate::io::{print_json, read_json};
@@ -14,9 +17,13 @@ use servo::{
 /// Arguments of `servograsp step`.
 #[derive(clap::Args, Debug)]
 pub struct StepArgs {
-    /// The step's input (JSON; `-` for standard input).
+    /// The step's input (JSON; `-` for standard input); with `--stream`, the setup (else the first line).
+    #[arg(long, required_unless_present = "stream")]
+    pub input: Option<String>,
+    /// Run the grasp loop on JSON lines: one frame per line on standard input (marks or an image path, and
+    /// a time stamp), one line out (twist, status); the state stays in the process.
     #[arg(long)]
-    pub input: String,
+    pub stream: bool,
 }
 
 /// Intrinsics in the input (pixels).
@@ -209,7 +216,13 @@ fn step_n<const N: usize>(input: &StepInput) -> Result<StepOutputJson, CliError>
 
 /// Runs one step and prints its JSON output.
 pub fn run(args: StepArgs) -> Result<(), CliError> {
-    let input: StepInput = read_json(&args.input)?;
+    if args.stream {
+        return stream::run(args.input.as_deref());
+    }
+    let Some(path) = args.input.as_deref() else {
+        return Err(CliError::BadInput("give `--input FILE` (or `--stream`)".into()));
+    };
+    let input: StepInput = read_json(path)?;
     let out = match input.marks.len() {
         4 => step_n::<4>(&input)?,
         5 => step_n::<5>(&input)?,

@@ -1,0 +1,69 @@
+//! A Controller loop over recorded marks: each line of the recording is one frame's time stamp and the 4
+//! marks' pixels (`stamp_s u1 v1 u2 v2 u3 v3 u4 v4`, `-` for a mark not seen). Without a file argument it
+//! replays a short recording made here (a gripper drifting past the goal, one mark hidden for 3 frames).
+//!
+//! `cargo run -p servograsp-cell --example replay_marks [-- FILE]`
+
+use cell::{CellConfig, Controller, Frame, Goals, Observation};
+use geometry::{Intrinsics, Point2, Point3, Pose};
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let k = Intrinsics { fx: 800.0, fy: 790.0, cx: 320.0, cy: 240.0, skew: 0.0, width: 640, height: 480 };
+    let marks = [
+        Point3::new(0.04, 0.0, 0.0),
+        Point3::new(0.0, 0.04, 0.0),
+        Point3::new(-0.04, 0.0, 0.015),
+        Point3::new(0.0, -0.04, 0.03),
+    ];
+    let goal = servo::project_marks(&k, &Pose::translation(0.0, 0.0, 0.5), &marks)?;
+    let goals = Goals::from_images(&k, &marks, None, &goal)?;
+    let mut controller = Controller::new(CellConfig::default(), goals, k, marks)?;
+    let text = match std::env::args().nth(1) {
+        Some(path) => std::fs::read_to_string(path)?,
+        None => recording(&k, &marks)?,
+    };
+    for line in text.lines().filter(|l| !l.trim().is_empty()) {
+        let f: Vec<&str> = line.split_whitespace().collect();
+        if f.len() != 9 {
+            return Err(format!("a line needs 9 fields: {line}").into());
+        }
+        let mut seen = [None; 4];
+        for (j, m) in seen.iter_mut().enumerate() {
+            if f[1 + 2 * j] != "-" {
+                *m = Some(Point2::new(f[1 + 2 * j].parse()?, f[2 + 2 * j].parse()?));
+            }
+        }
+        let frame = Frame { stamp_s: f[0].parse()?, observation: Observation::Marks(seen), joints: None };
+        let out = controller.on_frame(&frame);
+        let v = out.twist.linear;
+        println!(
+            "{:.2} s  {:<8} error {:>7.3} px  v = ({:+.4}, {:+.4}, {:+.4}) m/s",
+            out.stamp_s,
+            out.status.name(),
+            out.error_px,
+            v.x,
+            v.y,
+            v.z
+        );
+    }
+    Ok(())
+}
+
+/// A recording: the marks of a gripper drifting 1 mm per frame along x past the goal, mark 2 hidden in
+/// frames 5 to 7.
+fn recording(k: &Intrinsics, marks: &[Point3; 4]) -> Result<String, servo::JacobianError> {
+    let mut out = String::new();
+    for i in 0..12 {
+        let s = servo::project_marks(k, &Pose::translation(0.006 - 0.001 * i as f64, 0.0, 0.5), marks)?;
+        out += &format!("{:.2}", i as f64 * 0.04);
+        for (j, p) in s.iter().enumerate() {
+            if j == 1 && (5..8).contains(&i) {
+                out += " - -";
+            } else {
+                out += &format!(" {:.3} {:.3}", p.x, p.y);
+            }
+        }
+        out += "\n";
+    }
+    Ok(out)
+}

@@ -345,8 +345,8 @@ class Scene:
         if np.any(self.dist != 0):
             uu, vv = np.meshgrid(np.arange(w, dtype=np.float32), np.arange(h, dtype=np.float32))
             pts = np.stack([uu.ravel(), vv.ravel()], -1).reshape(-1, 1, 2)
-            und = cv2.undistortPointsIter(pts, self.k, self.dist, None, self.k,
-                                          (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 40, 1e-6))
+            und = cv2.undistortPoints(pts, self.k, self.dist, None, None, self.k,
+                                      (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 40, 1e-6))
             und = und.reshape(h, w, 2).astype(np.float32)
             img = cv2.remap(img, und[..., 0], und[..., 1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
         blur = rng.uniform(0.0, self.args.blur) * max(1.0, w / 640)

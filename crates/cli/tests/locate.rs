@@ -185,3 +185,32 @@ fn bad_inputs_exit_2_with_one_line() {
         assert_eq!(err.trim_end().lines().count(), 1, "{err}");
     }
 }
+
+#[test]
+fn a_guess_with_lens_distortion_goes_through_the_undistorted_image_and_a_bad_key_is_bad_input() {
+    let (p, sc, model) = setup(31);
+    let s = |x: &PathBuf| x.to_str().unwrap().to_string();
+    let mut guess: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&p[2]).unwrap()).unwrap();
+    // A lens this close to a pinhole moves no pixel by more than 0.01 px: the matches stay on the truth.
+    guess["intrinsics"]["distortion"] = serde_json::json!({"k1": 1e-4, "p2": 1e-6});
+    let gp = tmp("guess-distorted.json");
+    std::fs::write(&gp, guess.to_string()).unwrap();
+    let o = bin(&["locate", "--image", &s(&p[0]), "--model", &s(&p[1]), "--camera-guess", &s(&gp)]);
+    assert_eq!(o.status.code(), Some(0), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let r = nalgebra::Matrix3::from_fn(|i, j| sc.rotation[i][j]);
+    let t = nalgebra::Vector3::new(sc.translation[0], sc.translation[1], sc.translation[2]);
+    for m in v["matches"].as_array().unwrap() {
+        let i = m[0].as_u64().unwrap() as usize;
+        let q = r * model.vertices()[i].coords + t;
+        let (u, w) = (scene::F * q.x / q.z + 319.5, scene::F * q.y / q.z + 239.5);
+        let (mu, mv) = (m[1][0].as_f64().unwrap(), m[1][1].as_f64().unwrap());
+        assert!((mu - u).hypot(mv - w) < 1.5, "vertex {i}: ({mu}, {mv}) vs ({u}, {w})");
+    }
+    guess["intrinsics"]["distortion"] = serde_json::json!({"k9": 0.1});
+    std::fs::write(&gp, guess.to_string()).unwrap();
+    let o = bin(&["locate", "--image", &s(&p[0]), "--model", &s(&p[1]), "--camera-guess", &s(&gp)]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("k9"), "{}", String::from_utf8_lossy(&o.stderr));
+}

@@ -1,6 +1,7 @@
 //! Images and what is found in them: the gripper marks, line segments, junctions, matching.
 
 pub mod camfit;
+pub mod edgefit;
 pub mod gates;
 pub mod image;
 pub mod junctions;

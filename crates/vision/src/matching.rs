@@ -26,6 +26,7 @@
 //! accepted: [`MatchError::NotVerified`], never a result.
 
 use crate::camfit::{LineObs, PinholeView, PointObs, fit_view};
+use crate::edgefit::{EdgeSearch, refine};
 use crate::junctions::JunctionKind;
 use crate::segments::{GrayView, Segment};
 use crate::wireframe::{WireframeError, WireframeView, project_wireframe};
@@ -76,6 +77,9 @@ pub struct MatchParams {
     pub min_gradient_support: f64,
     /// Sanity limits on every accepted camera ([`crate::gates`]).
     pub gates: crate::gates::GateParams,
+    /// Refit the accepted camera to every edge pixel ([`crate::edgefit`]; off by default: on the independent
+    /// scenes it raised the goal error, docs/localization.md).
+    pub final_edge_fit: bool,
 }
 
 impl Default for MatchParams {
@@ -99,6 +103,7 @@ impl Default for MatchParams {
             collinear_tol_deg: 8.0,
             min_gradient_support: 0.97,
             gates: crate::gates::GateParams::default(),
+            final_edge_fit: false,
         }
     }
 }
@@ -327,7 +332,10 @@ pub fn match_model_seeded(
         best_support: best_fail.2,
         best_rms: best_fail.3,
     };
-    let Some((_, _, c)) = best else { return Err(not_verified) };
+    let Some((_, _, mut c)) = best else { return Err(not_verified) };
+    if let Some(g) = gradient.filter(|_| params.final_edge_fit) {
+        polish(model, &mut c, &guess, g, segments, image_size, params);
+    }
     let alignment = package(model, &c).ok_or(not_verified)?;
     Ok(Localization {
         matches: c.matches,
@@ -339,6 +347,53 @@ pub fn match_model_seeded(
         gradient_support: c.gradient,
         view: c.view,
     })
+}
+
+/// The final fit to every edge pixel ([`crate::edgefit`]) of the accepted hypothesis, kept when it passes the
+/// gates, moves no visible vertex by more than `match_tol_px` and keeps every returned vertex match and segment
+/// within `match_tol_px` of its image.
+fn polish(
+    model: &Polyhedron,
+    c: &mut Candidate,
+    guess: &PinholeView,
+    g: &GradientCheck<'_>,
+    segments: &[Segment],
+    image_size: (u32, u32),
+    params: &MatchParams,
+) {
+    let search = EdgeSearch { step_px: 1.0, search_px: 2.0, end_px: 3.0, threshold: g.threshold };
+    let Some(cam) = refine(model, &c.cam, &c.view, &c.matches, &g.image, &search, params.huber_px) else {
+        return;
+    };
+    let (v, tol) = (model.vertices(), params.match_tol_px);
+    let near = |a: Option<Point2>, b: &Point2| a.is_some_and(|q| (q - b).norm() <= tol);
+    let moved_ok = c.view.vertices.iter().all(|x| near(cam.project(&v[x.index]), &x.position));
+    let matches_ok = c.matches.iter().all(|(i, p)| near(cam.project(&v[*i]), p));
+    let lines_ok = c.lines.iter().all(|l| {
+        let s = &segments[l.segment];
+        let d = cam.line_distances(&LineObs { a: v[l.edge[0]], b: v[l.edge[1]], p0: s.p0, p1: s.p1 });
+        d.is_some_and(|d| d[0].abs() <= tol && d[1].abs() <= tol)
+    });
+    let sane = crate::gates::check(&cam, guess, model, image_size, &params.gates).is_ok();
+    let Ok(view) = project_wireframe(model, &cam.intrinsics, &cam.camera_T_object, params.collinear_tol_deg)
+    else {
+        return;
+    };
+    if moved_ok && matches_ok && lines_ok && sane {
+        let res =
+            |(i, p): &(usize, Point2)| cam.project(&v[*i]).map_or(f64::INFINITY, |q| (q - p).norm_squared());
+        c.rms = (c.matches.iter().map(res).sum::<f64>() / c.matches.len().max(1) as f64).sqrt();
+        let line_sq = |l: &LineMatch| {
+            let s = &segments[l.segment];
+            let d = cam.line_distances(&LineObs { a: v[l.edge[0]], b: v[l.edge[1]], p0: s.p0, p1: s.p1 });
+            d.map_or(0.0, |d| d[0] * d[0] + d[1] * d[1])
+        };
+        if !c.lines.is_empty() {
+            c.line_rms = (c.lines.iter().map(line_sq).sum::<f64>() / (2 * c.lines.len()) as f64).sqrt();
+        }
+        c.cam = cam;
+        c.view = view;
+    }
 }
 
 /// The fitted pinhole as an [`Alignment`] (focal-only model, no gripper points).

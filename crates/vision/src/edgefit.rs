@@ -1,0 +1,195 @@
+//! The final fit to every edge pixel (moving edges, as RAPiD and later model-based edge trackers): along each
+//! visible predicted edge, one sample per `step_px`; at each sample the image is searched along the edge's
+//! normal, within `search_px`, for the largest derivative across the edge (bilinear samples half a pixel
+//! either side, averaged over three positions along the edge; sub-pixel by a parabola through the three
+//! values around the maximum). A sample whose maximum is at least `threshold` and not at the end of the
+//! search range is an **edge point**: its distance to the image of the model edge's line is one residual of
+//! the camera fit ([`crate::camfit::fit_view`], Huber weights).
+//!
+//! Noise model: each edge point's position across the edge has an independent error of standard deviation
+//! `sigma_e` (image noise over the edge's contrast, JPEG, blur asymmetry), with outliers (clutter edges
+//! within the search range) handled by the Huber weights. With `n` edge points the camera's error falls as
+//! `sigma_e / sqrt(n)` against `sigma_v` over `sqrt(4-9)` vertices for the vertex-only fit.
+
+use crate::camfit::{LineObs, PinholeView, PointObs, fit_view};
+use crate::segments::GrayView;
+use crate::wireframe::WireframeView;
+use geometry::Point2;
+use geometry::polyhedron::Polyhedron;
+
+/// Tuning of [`edge_points`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct EdgeSearch {
+    /// Distance between samples along an edge, pixels.
+    pub step_px: f64,
+    /// Half-width of the search along the normal, pixels.
+    pub search_px: f64,
+    /// Left out at both ends of every visible edge part (corners mix two edges), pixels.
+    pub end_px: f64,
+    /// Smallest derivative across the edge, gray levels per pixel.
+    pub threshold: f64,
+}
+
+fn bilinear(img: &GrayView<'_>, p: Point2) -> Option<f64> {
+    let (w, h) = (img.width() as f64, img.height() as f64);
+    if !(p.x >= 0.0 && p.y >= 0.0 && p.x < w - 1.0 && p.y < h - 1.0) {
+        return None;
+    }
+    let (x0, y0) = (p.x.floor() as usize, p.y.floor() as usize);
+    let (fx, fy) = (p.x - x0 as f64, p.y - y0 as f64);
+    let (r0, r1) = (img.row(y0), img.row(y0 + 1));
+    let top = r0[x0] as f64 * (1.0 - fx) + r0[x0 + 1] as f64 * fx;
+    let bottom = r1[x0] as f64 * (1.0 - fx) + r1[x0 + 1] as f64 * fx;
+    Some(top * (1.0 - fy) + bottom * fy)
+}
+
+/// The derivative across the edge (normal `n`, tangent `d`) at `q`, averaged over three positions along it.
+fn derivative(
+    img: &GrayView<'_>,
+    q: Point2,
+    n: nalgebra::Vector2<f64>,
+    d: nalgebra::Vector2<f64>,
+) -> Option<f64> {
+    let mut s = 0.0;
+    for t in [-1.0, 0.0, 1.0] {
+        let c = q + d * t;
+        s += bilinear(img, c + n * 0.5)? - bilinear(img, c - n * 0.5)?;
+    }
+    Some(s / 3.0)
+}
+
+/// Edge points along the visible edges of `view` (module documentation), as line observations of the model
+/// edges (both ends of each observation at the edge point).
+pub fn edge_points(
+    model: &Polyhedron,
+    view: &WireframeView,
+    img: &GrayView<'_>,
+    p: &EdgeSearch,
+) -> Vec<LineObs> {
+    let v = model.vertices();
+    let mut out = Vec::new();
+    let k = p.search_px.ceil() as i32;
+    for e in &view.edges {
+        let len = (e.p1 - e.p0).norm();
+        if len < 2.0 * p.end_px + p.step_px {
+            continue;
+        }
+        let d = (e.p1 - e.p0) / len;
+        let n = nalgebra::Vector2::new(-d.y, d.x);
+        let samples = ((len - 2.0 * p.end_px) / p.step_px).floor() as usize;
+        for i in 0..=samples {
+            let q = e.p0 + d * (p.end_px + i as f64 * p.step_px);
+            let g: Option<Vec<f64>> = (-k..=k).map(|s| derivative(img, q + n * s as f64, n, d)).collect();
+            let Some(g) = g else { continue };
+            let (best, gmax) =
+                g.iter().enumerate().fold((0, 0.0), |b, (j, x)| if x.abs() > b.1 { (j, x.abs()) } else { b });
+            if gmax < p.threshold || best == 0 || best + 1 == g.len() {
+                continue;
+            }
+            let (a, b, c) = (g[best - 1].abs(), gmax, g[best + 1].abs());
+            let den = a - 2.0 * b + c;
+            let off = if den < 0.0 { 0.5 * (a - c) / den } else { 0.0 };
+            let at = q + n * ((best as i32 - k) as f64 + off);
+            out.push(LineObs { a: v[e.a], b: v[e.b], p0: at, p1: at });
+        }
+    }
+    out
+}
+
+/// The camera refitted to the vertex matches and every edge point found around its predicted wire frame
+/// (`view`, through `cam`); None when too few edge points are found or the fit fails.
+pub fn refine(
+    model: &Polyhedron,
+    cam: &PinholeView,
+    view: &WireframeView,
+    matches: &[(usize, Point2)],
+    img: &GrayView<'_>,
+    search: &EdgeSearch,
+    huber_px: f64,
+) -> Option<PinholeView> {
+    let lines = edge_points(model, view, img, search);
+    if lines.len() < 12 {
+        return None;
+    }
+    let pts: Vec<PointObs> =
+        matches.iter().map(|&(i, image)| PointObs { object: model.vertices()[i], image }).collect();
+    fit_view(&pts, &lines, cam, huber_px, 20)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::wireframe::project_wireframe;
+    use geometry::Pose;
+    use geometry::camera::Intrinsics;
+
+    /// The convex polygon of the visible vertices (the silhouette of a box seen from above its top face),
+    /// filled by an inside test at 4x4 samples per pixel: gray 200 on 60.
+    fn draw(cam: &PinholeView, model: &Polyhedron, w: usize, h: usize) -> Vec<u8> {
+        let view = project_wireframe(model, &cam.intrinsics, &cam.camera_T_object, 8.0).unwrap();
+        let poly: Vec<Point2> = view.vertices.iter().map(|v| v.position).collect();
+        let c = poly.iter().fold(Point2::origin(), |a, p| a + p.coords / poly.len() as f64);
+        let mut ring = poly.clone();
+        ring.sort_by(|a, b| (a.y - c.y).atan2(a.x - c.x).total_cmp(&(b.y - c.y).atan2(b.x - c.x)));
+        let inside = |p: Point2| {
+            (0..ring.len()).all(|i| (ring[(i + 1) % ring.len()] - ring[i]).perp(&(p - ring[i])) >= 0.0)
+        };
+        let mut img = vec![60u8; w * h];
+        for y in 0..h {
+            for x in 0..w {
+                let mut n = 0;
+                for sy in 0..4 {
+                    for sx in 0..4 {
+                        let p = Point2::new(
+                            x as f64 - 0.375 + sx as f64 * 0.25,
+                            y as f64 - 0.375 + sy as f64 * 0.25,
+                        );
+                        n += inside(p) as u32;
+                    }
+                }
+                img[y * w + x] = (60 + n * 140 / 16) as u8;
+            }
+        }
+        img
+    }
+
+    #[test]
+    fn edge_points_lie_on_the_silhouette_and_refinement_recovers_the_camera() {
+        let model = Polyhedron::builtin("box").unwrap();
+        let (w, h) = (200usize, 160usize);
+        let k = Intrinsics::centred(300.0, w as u32, h as u32);
+        // Looking straight down the box's z axis: its silhouette is the 5 x 4 cm rectangle of its top.
+        let r = nalgebra::UnitQuaternion::from_euler_angles(std::f64::consts::PI, 0.0, 0.2);
+        let truth = PinholeView {
+            intrinsics: k,
+            camera_T_object: Pose::from_parts(nalgebra::Translation3::new(0.003, -0.002, 0.35), r),
+        };
+        let img = draw(&truth, &model, w, h);
+        let view_img = GrayView::new(w, h, &img).unwrap();
+        let view = project_wireframe(&model, &k, &truth.camera_T_object, 8.0).unwrap();
+        let search = EdgeSearch { step_px: 2.0, search_px: 3.0, end_px: 3.0, threshold: 20.0 };
+        let pts = edge_points(&model, &view, &view_img, &search);
+        assert!(pts.len() > 40, "{}", pts.len());
+        for l in &pts {
+            let d = truth.line_distances(l).unwrap();
+            assert!(d[0].abs() < 0.1, "edge point {:.3} px off its true edge", d[0]);
+        }
+        // From a camera 1.5 px off, the edge points bring it back.
+        let start = PinholeView {
+            camera_T_object: Pose::translation(0.0015, 0.0, 0.0) * truth.camera_T_object,
+            ..truth
+        };
+        let v0 = project_wireframe(&model, &k, &start.camera_T_object, 8.0).unwrap();
+        let fit = refine(&model, &start, &v0, &[], &view_img, &search, 1.0).unwrap();
+        // One planar face leaves the focal length and the depth nearly exchangeable: 0.25 px, from 1.3 px.
+        for vx in &view.vertices {
+            let before = (start.project(&model.vertices()[vx.index]).unwrap() - vx.position).norm();
+            let e = (fit.project(&model.vertices()[vx.index]).unwrap() - vx.position).norm();
+            assert!(
+                before > 1.0 && e < 0.25,
+                "vertex {}: {before:.2} px, {e:.3} px after refinement",
+                vx.index
+            );
+        }
+    }
+}

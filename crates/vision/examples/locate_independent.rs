@@ -3,7 +3,7 @@
 //! model vertex, hidden ones too), thread CPU time per `locate` call. One row per directory.
 //!
 //! `cargo run --release -p servograsp-vision --example locate_independent -- DIR [DIR ...]`
-//! (`LOCATE_DEBUG=1` prints every failure and wrong success).
+//! (`LOCATE_DEBUG=1` prints every failure; `FINAL_EDGE_FIT=1` turns on `MatchParams::final_edge_fit`).
 
 #[path = "../tests/support/independent.rs"]
 #[allow(missing_docs)]
@@ -23,6 +23,8 @@ fn quantile(v: &mut [f64], q: f64) -> f64 {
 
 fn main() {
     let debug = std::env::var("LOCATE_DEBUG").is_ok();
+    let mut params = LocateParams::default();
+    params.matching.final_edge_fit = std::env::var("FINAL_EDGE_FIT").is_ok();
     println!(
         "| set | scenes | localized | % | wrong successes | failed | goal error median px | goal error max px | ms CPU median | ms CPU max |"
     );
@@ -34,7 +36,7 @@ fn main() {
         for s in &scenes {
             let view = GrayView::new(s.image.width(), s.image.height(), s.image.data()).unwrap();
             let t0 = benchtime::thread_cpu_ns();
-            let r = locate(&view, &s.model, &s.k_guess, &s.guess, &LocateParams::default());
+            let r = locate(&view, &s.model, &s.k_guess, &s.guess, &params);
             ms.push((benchtime::thread_cpu_ns() - t0) * 1e-6);
             match judge(s, &r) {
                 Verdict::Localized { goal_error_px } => {

@@ -182,6 +182,11 @@ fn in_images_it_finds_labels_and_tracks_the_marks() {
             observation: Observation::Image(&img),
             joints: None,
         });
+        if out.status == Status::Converged {
+            // Tracked all the way: the servo reached the goal from the marks it found and followed.
+            assert!(i >= 10, "converged at frame {i}");
+            break;
+        }
         assert_eq!(out.status, Status::Running, "frame {i}");
         for j in 0..4 {
             let m = out.measured[j].expect("every mark seen");

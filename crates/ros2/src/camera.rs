@@ -62,8 +62,7 @@ impl Camera {
             d[..info.d.len()].copy_from_slice(&info.d);
         }
         let (w, h) = if info.width > 0 && info.height > 0 { (info.width, info.height) } else { image_size };
-        let intrinsics =
-            Intrinsics { fx: k[0], fy: k[4], cx: k[2], cy: k[5], skew: k[1], width: w, height: h };
+        let intrinsics = Intrinsics { skew: k[1], ..Intrinsics::new(k[0], k[4], k[2], k[5], w, h) };
         Ok(Self { intrinsics, d })
     }
 

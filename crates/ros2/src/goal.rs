@@ -54,7 +54,7 @@ pub struct IntrinsicsJson {
 
 impl From<IntrinsicsJson> for Intrinsics {
     fn from(i: IntrinsicsJson) -> Self {
-        Intrinsics { fx: i.fx, fy: i.fy, cx: i.cx, cy: i.cy, skew: i.skew, width: i.width, height: i.height }
+        Intrinsics { skew: i.skew, ..Intrinsics::new(i.fx, i.fy, i.cx, i.cy, i.width, i.height) }
     }
 }
 

@@ -81,7 +81,7 @@ impl SimCell {
         let goal = GoalSpec {
             intrinsics: goals.intrinsics,
             marks: world.controller_marks,
-            goal_image: goals.goals[1].image,
+            goal_image: goals.goals.grasp.image,
             goal_camera_T_gripper: None,
             config,
             mark_detection: default_mark_detection(),

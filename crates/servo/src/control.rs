@@ -302,6 +302,23 @@ fn scale_to(x: &Vec6, lin: f64, ang: f64) -> f64 {
     s
 }
 
+/// One period of the stop for lost marks: the twist after `previous` on the way to rest, as fast as the
+/// acceleration limits allow, direction kept, within the speed limits (from a `previous` above them, onto
+/// them first). Repeated, it reaches exactly zero after [`steps_to_rest`] periods and stays there.
+pub fn decelerate_to_rest(previous: &Vec6, limits: &TwistLimits, dt: f64) -> Vec6 {
+    limits.apply(&Vec6::zeros(), previous, dt)
+}
+
+/// The number of periods [`decelerate_to_rest`] takes from `previous` (within the speed limits) to zero:
+/// `⌈max(‖V‖ / (a_lin dt), ‖Ω‖ / (a_ang dt))⌉`.
+pub fn steps_to_rest(previous: &Vec6, limits: &TwistLimits, dt: f64) -> u32 {
+    let t = limits.clamp_speed(previous);
+    let lin = t.fixed_rows::<3>(0).norm() / (limits.linear_accel * dt);
+    let ang = t.fixed_rows::<3>(3).norm() / (limits.angular_accel * dt);
+    // The tiny slack absorbs the rounding of the repeated subtraction.
+    (lin.max(ang) - 1e-9).ceil().max(0.0) as u32
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -1,10 +1,14 @@
 //! The servo's refusals and its stop: non-finite inputs are refused with a typed error (never turned into
 //! a twist), and lost marks get a deceleration to rest within the acceleration limits.
 
+#[cfg(test)]
 use crate::control::TwistLimits;
+pub use crate::control::{decelerate_to_rest, steps_to_rest};
 use crate::step::{Servo, ServoState, StepOutput};
 use crate::tracking::PoseTracker;
-use geometry::{Point2, Pose, Vec6};
+#[cfg(test)]
+use geometry::Vec6;
+use geometry::{Point2, Pose};
 
 /// Why a step refused its input (nothing was commanded; the caller keeps the previous state).
 #[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
@@ -96,23 +100,6 @@ impl<const N: usize> Servo<N> {
         check_state(state)?;
         Ok(self.step(state, image, tracker))
     }
-}
-
-/// One period of the stop for lost marks: the twist after `previous` on the way to rest, as fast as the
-/// acceleration limits allow, direction kept, within the speed limits (from a `previous` above them, onto
-/// them first). Repeated, it reaches exactly zero after [`steps_to_rest`] periods and stays there.
-pub fn decelerate_to_rest(previous: &Vec6, limits: &TwistLimits, dt: f64) -> Vec6 {
-    limits.apply(&Vec6::zeros(), previous, dt)
-}
-
-/// The number of periods [`decelerate_to_rest`] takes from `previous` (within the speed limits) to zero:
-/// `⌈max(‖V‖ / (a_lin dt), ‖Ω‖ / (a_ang dt))⌉`.
-pub fn steps_to_rest(previous: &Vec6, limits: &TwistLimits, dt: f64) -> u32 {
-    let t = limits.clamp_speed(previous);
-    let lin = t.fixed_rows::<3>(0).norm() / (limits.linear_accel * dt);
-    let ang = t.fixed_rows::<3>(3).norm() / (limits.angular_accel * dt);
-    // The tiny slack absorbs the rounding of the repeated subtraction.
-    (lin.max(ang) - 1e-9).ceil().max(0.0) as u32
 }
 
 #[cfg(test)]

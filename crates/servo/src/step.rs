@@ -5,12 +5,12 @@
 //! body twist `T = (V, Ω)` in G and a status (running, converged, or stopped with a reason).
 
 use crate::control::{
-    AdaptiveGain, LeastSquares, Solver, TwistLimits, braking_scale, normal_matrix, transpose_times,
+    AdaptiveGain, LeastSquares, Solver, TwistLimits, braking_scale, decelerate_to_rest, normal_matrix,
+    transpose_times,
 };
 use crate::jacobian::{image_jacobian, project_marks};
 use crate::path::PosePath;
 use crate::pose_noise::{frames_for_pose_std, pose_covariance};
-use crate::safety::decelerate_to_rest;
 use crate::tracking::{PoseTracker, TrackError};
 use geometry::{Intrinsics, Point2, Point3, Pose, Twist, Vec3, Vec6};
 use nalgebra::Vector2;

@@ -89,6 +89,9 @@ pub struct IntrinsicsFile {
     /// Image height (px); 480 when absent.
     #[serde(default = "default_height")]
     pub height: u32,
+    /// Lens distortion (OpenCV's `k1, k2, p1, p2, k3`); none when absent.
+    #[serde(default)]
+    pub distortion: geometry::Distortion,
 }
 
 fn default_width() -> u32 {
@@ -110,6 +113,7 @@ impl IntrinsicsFile {
             skew: self.skew,
             width: self.width,
             height: self.height,
+            distortion: self.distortion,
         }
     }
 }

@@ -8,7 +8,7 @@ use cell::{CellConfig, Controller, Frame, Goals, Observation};
 use geometry::{Intrinsics, Point2, Point3, Pose};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let k = Intrinsics { fx: 800.0, fy: 790.0, cx: 320.0, cy: 240.0, skew: 0.0, width: 640, height: 480 };
+    let k = Intrinsics::new(800.0, 790.0, 320.0, 240.0, 640, 480);
     let marks = [
         Point3::new(0.04, 0.0, 0.0),
         Point3::new(0.0, 0.04, 0.0),

@@ -71,12 +71,11 @@ impl MarkFinder {
             // its largest one (radius ratio up to √2.5) could not have been missed by this pass (smallest
             // area 0.7 π min_radius²); else a finer pass may find a better one.
             let limit = det.config().min_radius * 0.7f64.sqrt();
-            if let Ok((set, score)) = &best {
-                if *score <= FINAL_SCORE
-                    && set.iter().map(|b| b.radius).fold(0.0, f64::max) / 2.5f64.sqrt() >= limit
-                {
-                    return Ok(set.clone());
-                }
+            if let Ok((set, score)) = &best
+                && *score <= FINAL_SCORE
+                && set.iter().map(|b| b.radius).fold(0.0, f64::max) / 2.5f64.sqrt() >= limit
+            {
+                return Ok(set.clone());
             }
             last = best.map(|(set, _)| set);
         }

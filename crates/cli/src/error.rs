@@ -1,6 +1,6 @@
 //! The command line's errors and their exit codes.
 
-/// What went wrong in a subcommand; each maps to an exit code of the design brief (section 0).
+/// What went wrong in a subcommand; each maps to an exit code of docs/CONVENTIONS.md.
 #[derive(Debug, thiserror::Error)]
 pub enum CliError {
     /// Bad input: a file that cannot be read or parsed, a field with a wrong value (exit code 2).

@@ -1,6 +1,6 @@
 //! `servograsp`: grasp an object seen by one fixed, uncalibrated camera.
 //!
-//! Every subcommand reads JSON or TOML and writes JSON. Exit codes (design brief, section 0): 0 done;
+//! Every subcommand reads JSON or TOML and writes JSON. Exit codes (docs/CONVENTIONS.md): 0 done;
 //! 2 bad input (one line on stderr names the field); 3 the task could not be done with valid input.
 
 mod align;

@@ -1,6 +1,6 @@
 //! The parallel-jaw gripper model: jaw range, pads, fingers, palm and marks, in the gripper frame.
 //!
-//! Gripper frame (design brief, section 0): origin midway between the finger pads, z along the approach (from
+//! Gripper frame (docs/CONVENTIONS.md): origin midway between the finger pads, z along the approach (from
 //! the palm towards the fingertips), y along the closing direction (the pads move along +y and −y), x = y × z.
 //! The pads' contact surfaces are the planes `y = ±opening/2`; each pad spans `x ∈ ±pad_width/2`,
 //! `z ∈ ±pad_height/2` and sits at the fingertip, so the fingertips end at `z = pad_height/2`.

@@ -1,4 +1,4 @@
-//! The eye-to-hand image Jacobian of gripper marks seen by a fixed camera (design brief, section 2).
+//! The eye-to-hand image Jacobian of gripper marks seen by a fixed camera (the paper, section 3).
 //!
 //! A mark `B_j` (gripper frame G) is at `p_j = R B_j + t` in the camera frame C, with `camera_T_gripper =
 //! (R, t)`, and at pixel `u = fx x/z + s y/z + cx`, `v = fy y/z + cy`. For the gripper's body twist
@@ -155,7 +155,7 @@ mod tests {
 
     #[test]
     fn equals_the_interaction_matrix_form() {
-        // J_j = −diag(fx, fy) L(x̄, ȳ, z) cVg (design brief, section 2), zero skew.
+        // J_j = −diag(fx, fy) L(x̄, ȳ, z) cVg (the paper, section 3), zero skew.
         let k = Intrinsics::new(800.0, 760.0, 320.0, 240.0, 640, 480);
         let pose = se3::exp(&Vec6::new(0.05, -0.02, 0.8, 0.3, -0.2, 0.9));
         let b = Point3::new(0.04, -0.03, -0.07);

@@ -2,7 +2,7 @@
 //! camera, the control law `T = g Ĵ⁺ (s* − s)` with its Jacobian modes, and the servo step.
 //!
 //! The gripper twist `T = (V, Ω)` is the gripper's body twist expressed in its own frame G; image
-//! coordinates are pixels; `camera_T_gripper` maps G into the camera frame C (design brief, section 2).
+//! coordinates are pixels; `camera_T_gripper` maps G into the camera frame C (docs/CONVENTIONS.md).
 
 pub mod control;
 pub mod jacobian;

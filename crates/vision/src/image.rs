@@ -1,6 +1,6 @@
 //! 8-bit grayscale and RGB images, row-major, and their I/O (PNG, JPEG, PGM/PPM) through the `image` crate.
 //!
-//! Pixel `(u, v)` = column `u`, row `v`; its centre is at the integer coordinates `(u, v)` (design brief, section 0).
+//! Pixel `(u, v)` = column `u`, row `v`; its centre is at the integer coordinates `(u, v)` (docs/CONVENTIONS.md).
 
 use std::path::Path;
 

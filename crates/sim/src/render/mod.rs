@@ -3,7 +3,7 @@
 //! anti-aliased (analytic edge coverage), with occlusion by an inverse-depth buffer, then optional blur,
 //! radial lens distortion and Gaussian noise, deterministic for a seed.
 //!
-//! Pixel coordinates follow the design brief, section 0: the centre of pixel (column `u`, row `v`) is at
+//! Pixel coordinates follow docs/CONVENTIONS.md: the centre of pixel (column `u`, row `v`) is at
 //! `(u, v)`. Lengths are in metres.
 
 mod post;

@@ -165,7 +165,7 @@ impl Scene {
         Ok(())
     }
 
-    /// Adds a gripper (body and two fingers as boxes, gripper frame per the design brief: z = approach,
+    /// Adds a gripper (body and two fingers as boxes, gripper frame per docs/CONVENTIONS.md: z = approach,
     /// y = closing direction) and one white disk per mark `B_j` (gripper frame) facing −z (away from the
     /// fingers), of radius `mark_radius` metres.
     pub fn add_gripper(&mut self, world_T_gripper: &Pose, marks: &[Point3], mark_radius: f64) {

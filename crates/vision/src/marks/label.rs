@@ -111,7 +111,7 @@ mod tests {
     use geometry::Vec3;
     use geometry::rotation::from_axis_angle;
 
-    /// Tetrahedral marks (6 × 4 cm base, apex 5 cm), design brief section 2.
+    /// Tetrahedral marks (6 × 4 cm base, apex 5 cm), as in docs/marks.md.
     pub(crate) fn marks() -> [Point3; 4] {
         [
             Point3::new(-0.03, -0.02, 0.0),

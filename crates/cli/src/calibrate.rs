@@ -405,7 +405,7 @@ struct SimulatedJson {
 
 /// `servograsp calibrate --simulate`.
 fn simulate(args: &CalibrateArgs) -> Result<(), CliError> {
-    use sim::calibration::{self, CalibrationError, CalibrationOptions, Observation};
+    use sim::calibration::{CalibrationError, CalibrationOptions, Observation};
     let scenario = match &args.scenario {
         Some(path) => {
             let text = std::fs::read_to_string(path)
@@ -423,7 +423,7 @@ fn simulate(args: &CalibrateArgs) -> Result<(), CliError> {
         observation,
         ..CalibrationOptions::default()
     };
-    let c = calibration::run(&scenario, &options).map_err(|e| match e {
+    let c = sim::world::calibrate(&scenario, &options).map_err(|e| match e {
         CalibrationError::BadOptions(m) => CliError::BadInput(m),
         CalibrationError::Sim(e) => CliError::BadInput(format!("scenario: {e}")),
         e => CliError::Failed(format!("simulated calibration failed: {e}")),

@@ -15,9 +15,8 @@
 //!
 //! Conventions: `docs/handeye.md`.
 
+use crate::error::SimError;
 use crate::render::{RenderOptions, Renderer, Scene};
-use crate::scenario::Scenario;
-use crate::world::{SimError, World};
 use estimation::handeye::{self, Method, Setup, reprojection};
 use estimation::pose::{self, PoseOptions};
 use geometry::{Intrinsics, Point2, Point3, Pose, Vec3, se3};
@@ -25,6 +24,8 @@ use nalgebra::{Matrix3x6, Translation3, UnitQuaternion};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
+use robot::Arm;
+use servo::project_marks;
 use vision::marks::{Detector, MarkConfig, label_marks, select_alike};
 
 /// How the marks' pixels are obtained at each station.
@@ -184,9 +185,32 @@ fn axis_of(k: usize, n: usize) -> Vec3 {
     Vec3::new(r * a.cos(), r * a.sin(), z)
 }
 
-/// Runs a simulated calibration on a scenario (see the module docs).
-pub fn run(scenario: &Scenario, options: &CalibrationOptions) -> Result<Calibration, CalibrationError> {
-    let o = options;
+/// What a calibration run needs of the simulated cell (`world::World::bench` builds it): the true arm
+/// (what the camera sees), the controller's arm model, the camera, both intrinsics, the true marks, the
+/// reference pose and the collision test of the gripper.
+pub struct Bench<'a> {
+    /// The simulated (true) arm.
+    pub true_arm: &'a Arm,
+    /// The controller's model of the arm (its IK commands the stations; its FK is the robot data).
+    pub model_arm: &'a Arm,
+    /// The camera in the base frame W.
+    pub base_T_camera: Pose,
+    /// True intrinsics (they make the pixels).
+    pub k_true: Intrinsics,
+    /// The controller's intrinsics (the pose estimator's).
+    pub k_guess: Intrinsics,
+    /// The true marks in G (m).
+    pub marks: [Point3; 4],
+    /// The reference pose in W the stations turn about (the pre-grasp: marks in view).
+    pub base_T_reference: Pose,
+    /// Joint angles seeding the reference's IK (rad).
+    pub seed_joints: [f64; 6],
+    /// Whether the gripper at a pose in W collides with the object or the table.
+    pub collides: &'a dyn Fn(&Pose) -> bool,
+}
+
+/// Refuses options out of range (the message names the option).
+pub fn check_options(o: &CalibrationOptions) -> Result<(), CalibrationError> {
     if o.stations < 3 {
         return Err(CalibrationError::BadOptions(format!("stations: need at least 3, got {}", o.stations)));
     }
@@ -203,48 +227,41 @@ pub fn run(scenario: &Scenario, options: &CalibrationOptions) -> Result<Calibrat
     if !(o.max_translation_m.is_finite() && o.max_translation_m >= 0.0) {
         return Err(CalibrationError::BadOptions("max_translation_m: must be finite and >= 0".into()));
     }
-    let world = World::new(scenario)?;
-    let g_T_m = true_gripper_T_target(&world.marks);
-    let m_T_g = g_T_m.inverse();
-    let marks_in_target: [Point3; 4] = world.marks.map(|b| m_T_g * b);
-    let k_guess = world.k_guess;
+    Ok(())
+}
 
-    // Reference: the pre-grasp (marks in view by the scenario's construction); stations turn the gripper
-    // about the marks' centroid.
-    let seed = scenario.arm.seed_joints_deg.map(f64::to_radians);
-    let q_ref = world
-        .model_arm
-        .inverse(&world.base_T_pregrasp, &seed)
-        .map_err(|e| SimError::Infeasible(format!("the pre-grasp is not reachable: {e}")))?;
-    let reference = world.base_T_pregrasp;
-    let centre = reference * Point3::from(g_T_m.translation.vector);
+/// The stations' draw: poses turned about the marks' centroid from the reference, and what makes them
+/// acceptable.
+struct Stations<'a> {
+    bench: &'a Bench<'a>,
+    options: &'a CalibrationOptions,
+    camera_T_base: Pose,
+    gripper_T_target: Pose,
+    marks_in_target: [Point3; 4],
+    q_ref: [f64; 6],
+    centre: Point3,
+}
 
-    let mut rng = ChaCha8Rng::seed_from_u64(o.seed);
-    let noise = Normal::new(0.0, o.pixel_noise_px.max(1e-300))
-        .map_err(|e| CalibrationError::BadOptions(e.to_string()))?;
-    let mut renderer = Renderer::new();
-    let mut detector = match o.observation {
-        Observation::Rendered => Some(
-            Detector::new(&MarkConfig { min_radius: 3.0, ..MarkConfig::default() })
-                .map_err(|e| CalibrationError::BadOptions(e.to_string()))?,
-        ),
-        Observation::Analytic => None,
-    };
-    let pose_options = PoseOptions { pixel_sigma: Some(o.pixel_noise_px.max(0.1)), ..PoseOptions::default() };
+/// A reachable station before its observation: joint angles, true and modelled gripper poses, exact pixels.
+struct Reached {
+    q: [f64; 6],
+    base_T_true: Pose,
+    base_T_model: Pose,
+    exact: [Point2; 4],
+}
 
-    let mut stations: Vec<Station> = Vec::with_capacity(o.stations);
-    let tries_per_station = 200;
-    let mut attempt = 0usize;
-    while stations.len() < o.stations && attempt < o.stations * tries_per_station {
-        let k = stations.len();
-        attempt += 1;
-        // Axis: the k-th golden-spiral direction, jittered on retries; angle uniform in the range.
+impl Stations<'_> {
+    /// The `k`-th station's desired gripper pose: the `k`-th golden-spiral axis (jittered on retries), an
+    /// angle uniform in the range and a translation uniform per axis.
+    fn desired(&self, rng: &mut ChaCha8Rng, k: usize, attempt: usize) -> Pose {
+        let o = self.options;
         let jitter = if attempt > k + 1 {
             Vec3::new(rng.random_range(-0.3..0.3), rng.random_range(-0.3..0.3), rng.random_range(-0.3..0.3))
         } else {
             Vec3::zeros()
         };
         let axis = (axis_of(k, o.stations) + jitter).normalize();
+        let (r_lo, r_hi) = o.rotation_range_deg;
         let angle = rng.random_range(r_lo..=r_hi).to_radians();
         let m = o.max_translation_m;
         let t = if m > 0.0 {
@@ -252,76 +269,132 @@ pub fn run(scenario: &Scenario, options: &CalibrationOptions) -> Result<Calibrat
         } else {
             Vec3::zeros()
         };
-        let about = Pose::from_parts(
-            Translation3::from(centre.coords),
-            UnitQuaternion::from_scaled_axis(axis * angle),
-        ) * Pose::from(Translation3::from(-centre.coords));
-        let desired = Pose::from(Translation3::from(t)) * about * reference;
-        // The controller's IK (its model), then the true arm moves to those joint angles.
-        let Ok(q) = world.model_arm.inverse(&desired, &q_ref) else { continue };
-        if world.true_arm.check_limits(&q).is_err() {
-            continue;
-        }
-        let base_T_true = world.true_arm.forward(&q);
-        let base_T_model = world.model_arm.forward(&q);
-        let camera_T_gripper = world.camera_T_base * base_T_true;
-        let Some(exact) = world.true_image(&base_T_true) else { continue };
-        if exact.iter().any(|p| !world.k_true.contains(p, BORDER_PX)) {
-            continue;
+        let c = self.centre.coords;
+        let about = Pose::from_parts(Translation3::from(c), UnitQuaternion::from_scaled_axis(axis * angle))
+            * Pose::from(Translation3::from(-c));
+        Pose::from(Translation3::from(t)) * about * self.bench.base_T_reference
+    }
+
+    /// The controller's IK of a desired pose, the true arm moved to those joint angles; `None` when out of
+    /// reach or limits, a mark near the border, the marks seen too obliquely, or the gripper colliding.
+    fn reach(&self, desired: &Pose) -> Option<Reached> {
+        let b = self.bench;
+        let q = b.model_arm.inverse(desired, &self.q_ref).ok()?;
+        b.true_arm.check_limits(&q).ok()?;
+        let base_T_true = b.true_arm.forward(&q);
+        let base_T_model = b.model_arm.forward(&q);
+        let camera_T_gripper = self.camera_T_base * base_T_true;
+        let exact = project_marks(&b.k_true, &camera_T_gripper, &b.marks).ok()?;
+        if exact.iter().any(|p| !b.k_true.contains(p, BORDER_PX)) {
+            return None;
         }
         // The marks face the camera (disks seen from their front, not too oblique).
         let normal = camera_T_gripper.rotation * -Vec3::z();
-        let to_marks = (camera_T_gripper * Point3::from(g_T_m.translation.vector)).coords.normalize();
-        if normal.dot(&to_marks) > -0.5 {
-            continue;
+        let to_marks =
+            (camera_T_gripper * Point3::from(self.gripper_T_target.translation.vector)).coords.normalize();
+        if normal.dot(&to_marks) > -0.5 || (b.collides)(&base_T_true) {
+            return None;
         }
-        if world.penetration(&base_T_true, scenario.gripper.opening_m) > crate::world::CONTACT_TOLERANCE_M {
-            continue;
-        }
-        let index = stations.len();
-        let pixels = match (&mut detector, o.observation) {
+        Some(Reached { q, base_T_true, base_T_model, exact })
+    }
+
+    /// The marks' pixels at station `index`: detected and labelled in a rendered frame, or the exact ones
+    /// plus Gaussian noise.
+    fn observe(
+        &self,
+        at: &Reached,
+        index: usize,
+        detector: &mut Option<Detector>,
+        renderer: &mut Renderer,
+        rng: &mut ChaCha8Rng,
+        noise: &Normal<f64>,
+    ) -> Result<[Point2; 4], CalibrationError> {
+        let o = self.options;
+        let failed =
+            |e: &dyn std::fmt::Display| CalibrationError::Observation { station: index, what: e.to_string() };
+        match (detector, o.observation) {
             (Some(det), Observation::Rendered) => {
-                let mut scene = Scene::empty(world.k_true, world.camera_T_base, 25.0);
-                scene.add_gripper(&base_T_true, &world.marks, MARK_RADIUS_M);
+                let b = self.bench;
+                let mut scene = Scene::empty(b.k_true, self.camera_T_base, 25.0);
+                scene.add_gripper(&at.base_T_true, &b.marks, MARK_RADIUS_M);
                 let opts = RenderOptions {
                     noise_sigma: (4.0 * o.pixel_noise_px) as f32,
                     seed: o.seed.wrapping_mul(1000).wrapping_add(index as u64),
                     ..RenderOptions::default()
                 };
-                let img = renderer
-                    .render_gray(&scene, &opts)
-                    .map_err(|e| CalibrationError::Observation { station: index, what: e.to_string() })?;
+                let img = renderer.render_gray(&scene, &opts).map_err(|e| failed(&e))?;
                 let blobs = det.detect(&img).to_vec();
-                let four = select_alike(&blobs, 4)
-                    .map_err(|e| CalibrationError::Observation { station: index, what: e.to_string() })?;
+                let four = select_alike(&blobs, 4).map_err(|e| failed(&e))?;
                 let image: Vec<Point2> = four.iter().map(|b| b.centre).collect();
-                let lab = label_marks(&image, &marks_in_target, &k_guess)
-                    .map_err(|e| CalibrationError::Observation { station: index, what: e.to_string() })?;
-                std::array::from_fn(|j| image[lab.order[j]])
+                let lab = label_marks(&image, &self.marks_in_target, &b.k_guess).map_err(|e| failed(&e))?;
+                Ok(std::array::from_fn(|j| image[lab.order[j]]))
             }
-            _ => {
-                if o.pixel_noise_px == 0.0 {
-                    exact
-                } else {
-                    exact.map(|p| Point2::new(p.x + noise.sample(&mut rng), p.y + noise.sample(&mut rng)))
-                }
-            }
-        };
-        let sol = pose::estimate(&k_guess, &marks_in_target, &pixels, &pose_options)
-            .map_err(|e| CalibrationError::Observation { station: index, what: e.to_string() })?;
-        stations.push(Station {
-            joints: q,
-            base_T_gripper_model: base_T_model,
-            base_T_gripper_true: base_T_true,
-            pixels,
-            camera_T_target: sol.camera_T_model,
-            reprojection_rms_px: sol.reprojection_rms_px,
-        });
-    }
-    if stations.len() < o.stations {
-        return Err(CalibrationError::TooFewStations { found: stations.len(), wanted: o.stations });
+            _ if o.pixel_noise_px == 0.0 => Ok(at.exact),
+            _ => Ok(at.exact.map(|p| Point2::new(p.x + noise.sample(rng), p.y + noise.sample(rng)))),
+        }
     }
 
+    /// Visits stations until the options' number is found (at most 200 tries per station), each observed
+    /// and its `camera_T_target` estimated with the controller's intrinsics.
+    fn visit(&self) -> Result<Vec<Station>, CalibrationError> {
+        let o = self.options;
+        let mut rng = ChaCha8Rng::seed_from_u64(o.seed);
+        let noise = Normal::new(0.0, o.pixel_noise_px.max(1e-300))
+            .map_err(|e| CalibrationError::BadOptions(e.to_string()))?;
+        let mut renderer = Renderer::new();
+        let mut detector = match o.observation {
+            Observation::Rendered => Some(
+                Detector::new(&MarkConfig { min_radius: 3.0, ..MarkConfig::default() })
+                    .map_err(|e| CalibrationError::BadOptions(e.to_string()))?,
+            ),
+            Observation::Analytic => None,
+        };
+        let pose_options =
+            PoseOptions { pixel_sigma: Some(o.pixel_noise_px.max(0.1)), ..PoseOptions::default() };
+        let mut stations: Vec<Station> = Vec::with_capacity(o.stations);
+        let tries_per_station = 200;
+        let mut attempt = 0usize;
+        while stations.len() < o.stations && attempt < o.stations * tries_per_station {
+            attempt += 1;
+            let desired = self.desired(&mut rng, stations.len(), attempt);
+            let Some(at) = self.reach(&desired) else { continue };
+            let index = stations.len();
+            let pixels = self.observe(&at, index, &mut detector, &mut renderer, &mut rng, &noise)?;
+            let sol = pose::estimate(&self.bench.k_guess, &self.marks_in_target, &pixels, &pose_options)
+                .map_err(|e| CalibrationError::Observation { station: index, what: e.to_string() })?;
+            stations.push(Station {
+                joints: at.q,
+                base_T_gripper_model: at.base_T_model,
+                base_T_gripper_true: at.base_T_true,
+                pixels,
+                camera_T_target: sol.camera_T_model,
+                reprojection_rms_px: sol.reprojection_rms_px,
+            });
+        }
+        if stations.len() < o.stations {
+            return Err(CalibrationError::TooFewStations { found: stations.len(), wanted: o.stations });
+        }
+        Ok(stations)
+    }
+}
+
+/// The hand-eye estimate `(gripper_T_target, base_T_camera)` with its station residuals, the pixel RMS of
+/// the refinement when it ran, and the warnings.
+struct Solved {
+    x: Pose,
+    z: Pose,
+    residuals: handeye::Residuals,
+    reprojection_rms_px: Option<f64>,
+    warnings: Vec<String>,
+}
+
+/// Maximum-likelihood eye-to-hand calibration on the stations, then (with noise) the refinement on pixels.
+fn solve(
+    stations: &[Station],
+    marks_in_target: &[Point3; 4],
+    k_guess: &Intrinsics,
+    o: &CalibrationOptions,
+) -> Result<Solved, CalibrationError> {
     let robot: Vec<Pose> = stations.iter().map(|s| s.base_T_gripper_model).collect();
     let camera: Vec<Pose> = stations.iter().map(|s| s.camera_T_target).collect();
     let cal = handeye::calibrate_eye_to_hand(&robot, &camera, Method::MaximumLikelihood)
@@ -333,8 +406,8 @@ pub fn run(scenario: &Scenario, options: &CalibrationOptions) -> Result<Calibrat
         let pixels: Vec<Vec<Option<Point2>>> =
             stations.iter().map(|s| s.pixels.iter().map(|p| Some(*p)).collect()).collect();
         let images = reprojection::ImagePoints {
-            intrinsics: &k_guess,
-            target_points: &marks_in_target,
+            intrinsics: k_guess,
+            target_points: marks_in_target,
             pixels: &pixels,
             pixel_sigma: o.pixel_noise_px,
         };
@@ -360,30 +433,67 @@ pub fn run(scenario: &Scenario, options: &CalibrationOptions) -> Result<Calibrat
             o.pixel_noise_px
         ));
     }
-    let marks_in_gripper: [Point3; 4] = marks_in_target.map(|m| x * m);
-    let marks_m: [f64; 4] = std::array::from_fn(|j| (marks_in_gripper[j] - world.marks[j]).norm());
-    let (gt_r, gt_t) = se3::distance(&x, &g_T_m);
-    let (bc_r, bc_t) = se3::distance(&z, &world.base_T_camera);
-    let errors = CalibrationErrors {
+    Ok(Solved { x, z, residuals, reprojection_rms_px, warnings })
+}
+
+/// The errors of an estimate against the simulation's truth.
+fn errors_against_truth(
+    marks_in_gripper: &[Point3; 4],
+    solved: &Solved,
+    bench: &Bench,
+    true_gripper_T_target: &Pose,
+) -> CalibrationErrors {
+    let marks_m: [f64; 4] = std::array::from_fn(|j| (marks_in_gripper[j] - bench.marks[j]).norm());
+    let (gt_r, gt_t) = se3::distance(&solved.x, true_gripper_T_target);
+    let (bc_r, bc_t) = se3::distance(&solved.z, &bench.base_T_camera);
+    CalibrationErrors {
         marks_m,
         marks_rms_m: (marks_m.iter().map(|e| e * e).sum::<f64>() / 4.0).sqrt(),
         gripper_T_target_rad: gt_r,
         gripper_T_target_m: gt_t,
         base_T_camera_rad: bc_r,
         base_T_camera_m: bc_t,
+    }
+}
+
+/// Runs a simulated calibration on a cell (see the module docs); `world::calibrate` runs it on a
+/// scenario's world.
+pub fn run(bench: &Bench, options: &CalibrationOptions) -> Result<Calibration, CalibrationError> {
+    check_options(options)?;
+    let gripper_T_target = true_gripper_T_target(&bench.marks);
+    let target_T_gripper = gripper_T_target.inverse();
+    let marks_in_target: [Point3; 4] = bench.marks.map(|b| target_T_gripper * b);
+    // Reference: the pre-grasp (marks in view by the scenario's construction); stations turn the gripper
+    // about the marks' centroid.
+    let q_ref = bench
+        .model_arm
+        .inverse(&bench.base_T_reference, &bench.seed_joints)
+        .map_err(|e| SimError::Infeasible(format!("the pre-grasp is not reachable: {e}")))?;
+    let draw = Stations {
+        bench,
+        options,
+        camera_T_base: bench.base_T_camera.inverse(),
+        gripper_T_target,
+        marks_in_target,
+        q_ref,
+        centre: bench.base_T_reference * Point3::from(gripper_T_target.translation.vector),
     };
+    let stations = draw.visit()?;
+    let solved = solve(&stations, &marks_in_target, &bench.k_guess, options)?;
+    let marks_in_gripper: [Point3; 4] = marks_in_target.map(|m| solved.x * m);
+    let errors = errors_against_truth(&marks_in_gripper, &solved, bench, &gripper_T_target);
     Ok(Calibration {
         marks_in_gripper,
         marks_in_target,
-        gripper_T_target: x,
-        base_T_camera: z,
-        residuals,
-        reprojection_rms_px,
-        warnings,
+        gripper_T_target: solved.x,
+        base_T_camera: solved.z,
+        residuals: solved.residuals,
+        reprojection_rms_px: solved.reprojection_rms_px,
+        warnings: solved.warnings,
         stations,
-        intrinsics: k_guess,
+        intrinsics: bench.k_guess,
         errors,
-        true_gripper_T_target: g_T_m,
+        true_gripper_T_target: gripper_T_target,
     })
 }
 
@@ -399,6 +509,8 @@ pub fn mark_position_sigma(covariance: &geometry::Mat6, mark: &Point3) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::scenario::Scenario;
+    use crate::world::{World, calibrate as run};
 
     #[test]
     fn noise_free_chain_is_exact() {

@@ -3,8 +3,8 @@
 //! the scenario. `servograsp plan --scenario` and `servograsp run` both plan through [`options`], so they
 //! agree by construction.
 
+use crate::error::SimError;
 use crate::scenario::{GraspSource, Scenario};
-use crate::world::SimError;
 use geometry::polyhedron::Polyhedron;
 use geometry::{Intrinsics, Pose};
 use planning::{ArmView, CameraView, Grasp, GraspPlan, Gripper, PlanOptions, Table, plan_grasps};

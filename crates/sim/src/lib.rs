@@ -8,6 +8,7 @@
 pub mod batch;
 pub mod calibration;
 pub mod collision;
+pub mod error;
 pub mod goal;
 pub mod grasp;
 pub mod observe;

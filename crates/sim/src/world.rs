@@ -1,8 +1,9 @@
 //! The simulated world of a scenario: the true and the modelled arm, the camera, the object, the grasp and
 //! the marks; the start pose, and the collision check of fingers and palm against the object and the table.
 
-use crate::calibration::{self, CalibrationOptions};
+use crate::calibration::{self, Bench, Calibration, CalibrationError, CalibrationOptions};
 use crate::collision::{Obb, ObjectCollider};
+pub use crate::error::SimError;
 use crate::grasp::{self, Cell};
 use crate::scenario::{MarksSource, Scenario};
 use geometry::polyhedron::Polyhedron;
@@ -15,17 +16,6 @@ use servo::project_marks;
 
 /// Penetrations deeper than this count as collisions (m).
 pub const CONTACT_TOLERANCE_M: f64 = 5e-4;
-
-/// Reasons a scenario cannot be simulated.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub enum SimError {
-    /// A value of the scenario is invalid (the message names the key).
-    #[error("{0}")]
-    BadScenario(String),
-    /// The scenario's geometry cannot be realised (unreachable pose, marks out of view at the start).
-    #[error("{0}")]
-    Infeasible(String),
-}
 
 /// What `run --calibrate` reports of its simulated hand-eye calibration (errors against the simulation's
 /// truth).
@@ -43,6 +33,27 @@ pub struct CalibrationSummary {
     pub base_T_camera_error_mm: f64,
     /// RMS reprojection error after the refinement on pixels (px).
     pub reprojection_rms_px: Option<f64>,
+}
+
+impl CalibrationSummary {
+    /// The summary of a simulated calibration.
+    pub fn of(cal: &Calibration) -> Self {
+        Self {
+            stations: cal.stations.len(),
+            marks_rms_error_mm: cal.errors.marks_rms_m * 1e3,
+            marks_max_error_mm: cal.errors.marks_m.iter().fold(0.0f64, |a, &b| a.max(b)) * 1e3,
+            base_T_camera_error_deg: cal.errors.base_T_camera_rad.to_degrees(),
+            base_T_camera_error_mm: cal.errors.base_T_camera_m * 1e3,
+            reprojection_rms_px: cal.reprojection_rms_px,
+        }
+    }
+}
+
+/// Runs a simulated hand-eye calibration on a scenario's world ([`World::calibrate`]); options out of
+/// range are refused before the world is built.
+pub fn calibrate(scenario: &Scenario, options: &CalibrationOptions) -> Result<Calibration, CalibrationError> {
+    calibration::check_options(options)?;
+    World::new(scenario)?.calibrate(options)
 }
 
 /// The fixed parts of a simulated world, built from a scenario.
@@ -85,8 +96,28 @@ pub struct World {
 }
 
 impl World {
-    /// Builds the world of a scenario.
+    /// Builds the world of a scenario; with `marks_from = "calibration"` the controller's marks come from a
+    /// simulated hand-eye calibration in that world.
     pub fn new(scenario: &Scenario) -> Result<Self, SimError> {
+        let mut world = Self::with_scenario_marks(scenario)?;
+        if scenario.gripper.marks_from == MarksSource::Calibration {
+            let options = CalibrationOptions {
+                stations: scenario.gripper.calibration_stations,
+                seed: scenario.camera.seed,
+                pixel_noise_px: scenario.camera.noise_px,
+                ..CalibrationOptions::default()
+            };
+            let cal = world
+                .calibrate(&options)
+                .map_err(|e| SimError::Infeasible(format!("hand-eye calibration: {e}")))?;
+            world.calibration = Some(CalibrationSummary::of(&cal));
+            world.controller_marks = cal.marks_in_gripper;
+        }
+        Ok(world)
+    }
+
+    /// The world with the controller knowing the scenario's marks (no calibration).
+    fn with_scenario_marks(scenario: &Scenario) -> Result<Self, SimError> {
         scenario.validate().map_err(SimError::BadScenario)?;
         let a = &scenario.arm;
         let model_arm = Arm::ur5e(a.tool_length_m);
@@ -94,30 +125,6 @@ impl World {
         let base_T_camera = scenario.camera.base_T_camera().map_err(|e| SimError::BadScenario(e.into()))?;
         let object = scenario.object.polyhedron().map_err(SimError::BadScenario)?;
         let marks = scenario.gripper.marks().map_err(SimError::BadScenario)?;
-        let (controller_marks, calibration) = match scenario.gripper.marks_from {
-            MarksSource::Scenario => (marks, None),
-            MarksSource::Calibration => {
-                let mut plain = scenario.clone();
-                plain.gripper.marks_from = MarksSource::Scenario;
-                let options = CalibrationOptions {
-                    stations: scenario.gripper.calibration_stations,
-                    seed: scenario.camera.seed,
-                    pixel_noise_px: scenario.camera.noise_px,
-                    ..CalibrationOptions::default()
-                };
-                let cal = calibration::run(&plain, &options)
-                    .map_err(|e| SimError::Infeasible(format!("hand-eye calibration: {e}")))?;
-                let summary = CalibrationSummary {
-                    stations: cal.stations.len(),
-                    marks_rms_error_mm: cal.errors.marks_rms_m * 1e3,
-                    marks_max_error_mm: cal.errors.marks_m.iter().fold(0.0f64, |a, &b| a.max(b)) * 1e3,
-                    base_T_camera_error_deg: cal.errors.base_T_camera_rad.to_degrees(),
-                    base_T_camera_error_mm: cal.errors.base_T_camera_m * 1e3,
-                    reprojection_rms_px: cal.reprojection_rms_px,
-                };
-                (cal.marks_in_gripper, Some(summary))
-            }
-        };
         let base_T_object = scenario.object.base_T_object(&object);
         let k_guess = scenario.camera.controller_intrinsics();
         let cell = Cell {
@@ -146,10 +153,30 @@ impl World {
             planned_grasp,
             base_T_pregrasp,
             marks,
-            controller_marks,
-            calibration,
+            controller_marks: marks,
+            calibration: None,
             scenario: scenario.clone(),
         })
+    }
+
+    /// Runs a simulated hand-eye calibration in this world: the true arm and camera make the pixels, the
+    /// controller's arm model and intrinsics estimate, the stations turn about the pre-grasp.
+    pub fn calibrate(&self, options: &CalibrationOptions) -> Result<Calibration, CalibrationError> {
+        let opening = self.scenario.gripper.opening_m;
+        let collides =
+            |base_T_gripper: &Pose| self.penetration(base_T_gripper, opening) > CONTACT_TOLERANCE_M;
+        let bench = Bench {
+            true_arm: &self.true_arm,
+            model_arm: &self.model_arm,
+            base_T_camera: self.base_T_camera,
+            k_true: self.k_true,
+            k_guess: self.k_guess,
+            marks: self.marks,
+            base_T_reference: self.base_T_pregrasp,
+            seed_joints: self.scenario.arm.seed_joints_deg.map(f64::to_radians),
+            collides: &collides,
+        };
+        calibration::run(&bench, options)
     }
 
     /// The two fingers and the palm as boxes in W, fingers open by `opening` (m): `[+y finger, −y finger,

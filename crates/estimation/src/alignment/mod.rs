@@ -421,9 +421,8 @@ fn check_finite3(field: &'static str, points: &[Point3]) -> Result<(), AlignErro
     }
 }
 
-/// Estimates `M` and the goal image of the gripper marks (see the module doc). One call does it all; with
-/// true correspondences and `robust: false` it is the simulator's `s*` and `K` guess.
-pub fn align(input: &AlignInput, options: &AlignOptions) -> Result<Alignment, AlignError> {
+/// Refuses options and inputs that [`align`] cannot use (sizes, ranges, lengths, non-finite coordinates).
+fn check_input(input: &AlignInput, options: &AlignOptions) -> Result<(), AlignError> {
     let (w, h) = input.image_size;
     if w == 0 || h == 0 {
         return Err(AlignError::BadImageSize(w, h));
@@ -440,13 +439,13 @@ pub fn align(input: &AlignInput, options: &AlignOptions) -> Result<Alignment, Al
     }
     check_finite3("object_points", &input.object_points)?;
     check_finite2(&input.image_points)?;
-    check_finite3("gripper_points", &input.gripper_points)?;
-    let basis = match options.basis {
-        Some(b) => b,
-        None => ProjectiveBasis::choose(&input.object_points)?,
-    };
+    check_finite3("gripper_points", &input.gripper_points)
+}
 
-    // The seen correspondences.
+/// The seen correspondences (indices into the input), normalised; refuses fewer than six, coplanar object
+/// points and collinear image points.
+fn seen_correspondences(input: &AlignInput) -> Result<(Vec<usize>, Normalised), AlignError> {
+    let n = input.object_points.len();
     let seen: Vec<usize> = (0..n).filter(|&i| input.image_points[i].is_some()).collect();
     if seen.len() < 6 {
         return Err(AlignError::TooFewCorrespondences { got: seen.len() });
@@ -454,21 +453,25 @@ pub fn align(input: &AlignInput, options: &AlignOptions) -> Result<Alignment, Al
     let obj: Vec<Point3> = seen.iter().map(|&i| input.object_points[i]).collect();
     let img: Vec<Point2> = seen.iter().filter_map(|&i| input.image_points[i]).collect();
     let nz = Normalised::new(&obj, &img);
-    {
-        // Coplanar seen points leave the camera undetermined.
-        let cov = nz.x.iter().fold(Matrix3::zeros(), |a, x| a + x.xyz() * x.xyz().transpose());
-        let eig = cov.symmetric_eigenvalues();
-        if eig.min() < 1e-9 * eig.max() {
-            return Err(AlignError::Degenerate("the seen object points are coplanar"));
-        }
+    // Coplanar seen points leave the camera undetermined.
+    let cov = nz.x.iter().fold(Matrix3::zeros(), |a, x| a + x.xyz() * x.xyz().transpose());
+    let eig = cov.symmetric_eigenvalues();
+    if eig.min() < 1e-9 * eig.max() {
+        return Err(AlignError::Degenerate("the seen object points are coplanar"));
     }
     check_image_spread(&img)?;
-    let s_img = nz.image.scale;
-    let threshold = options.inlier_threshold_px * s_img;
-    let all: Vec<usize> = (0..seen.len()).collect();
+    Ok((seen, nz))
+}
 
-    // Initial camera on normalised coordinates and its inliers.
-    let (c0, mut inl) = if options.robust && seen.len() > 6 {
+/// The initial camera on normalised coordinates and its inliers: LO-MSAC over the minimal DLT when robust
+/// (and more than six points), else the DLT on every point.
+fn initial_camera(
+    nz: &Normalised,
+    options: &AlignOptions,
+    threshold: f64,
+) -> Result<(Matrix3x4<f64>, Vec<usize>), AlignError> {
+    let all: Vec<usize> = (0..nz.x.len()).collect();
+    if options.robust && nz.x.len() > 6 {
         let problem = DltProblem { x: &nz.x, u: &nz.u };
         let ropts = RansacOptions {
             threshold,
@@ -485,89 +488,89 @@ pub fn align(input: &AlignInput, options: &AlignOptions) -> Result<Alignment, Al
             return Err(AlignError::NoConsensus { threshold_px: options.inlier_threshold_px });
         }
         let m = dlt::dlt_normalised(&nz.x, &nz.u, &r.inliers).unwrap_or(r.model);
-        (m, r.inliers)
+        Ok((m, r.inliers))
     } else {
         let m = dlt::dlt_normalised(&nz.x, &nz.u, &all)
             .ok_or(AlignError::Degenerate("the DLT has no solution"))?;
-        (m, all.clone())
-    };
+        Ok((m, all))
+    }
+}
 
-    // Principal point (image centre) and a ladder of focal lengths for the starts, in normalised units.
-    let (ucx, ucy) = geometry::camera::image_centre(w, h);
-    let centre = nz.image.apply(&Point2::new(ucx, ucy));
-    let size = w.max(h) as f64;
-    let ladder: Vec<f64> = [0.5, 0.8, 1.25, 2.0, 3.2].iter().map(|k| k * size * s_img).collect();
+/// Re-classifies every point with the refined camera and refines again while the inlier set changes (at
+/// most three rounds).
+fn reclassify(
+    nz: &Normalised,
+    threshold: f64,
+    fitted: &mut Fitted,
+    inl: &mut Vec<usize>,
+) -> Result<(), AlignError> {
+    for _ in 0..3 {
+        let cam = fitted.camera();
+        let next: Vec<usize> = (0..nz.x.len())
+            .filter(|&i| dlt::residual_sq(&cam, &nz.x[i], &nz.u[i]) < threshold * threshold)
+            .collect();
+        if next == *inl || next.len() < 6 {
+            break;
+        }
+        *inl = next;
+        let obs = Obs { x: &nz.x, u: &nz.u, idx: inl };
+        *fitted = polish(fitted, &obs)
+            .ok_or(AlignError::RefinementFailed("refinement on the new inliers failed"))?;
+    }
+    Ok(())
+}
 
-    let mut fitted = {
-        let obs = Obs { x: &nz.x, u: &nz.u, idx: &inl };
-        refine(options.model, &obs, &c0, centre, &ladder)
-            .ok_or(AlignError::RefinementFailed("no start of the model converged with the object in front"))?
-    };
-    if options.robust {
-        // Re-classify with the refined camera; refine again when the inlier set changed.
-        for _ in 0..3 {
-            let cam = fitted.camera();
-            let next: Vec<usize> = all
-                .iter()
-                .copied()
-                .filter(|&i| dlt::residual_sq(&cam, &nz.x[i], &nz.u[i]) < threshold * threshold)
-                .collect();
-            if next == inl || next.len() < 6 {
-                break;
+/// Re-inclusion: a rejected point within 3 thresholds may be an inlier that the model, fitted without it,
+/// predicts poorly (high leverage, e.g. the 11-dof model with few points). Accepts it when the model
+/// refitted with it explains it and every other inlier within the threshold; repeats until none is accepted.
+fn reinclude(nz: &Normalised, threshold: f64, fitted: &mut Fitted, inl: &mut Vec<usize>) {
+    let t2 = threshold * threshold;
+    loop {
+        let cam = fitted.camera();
+        let mut cands: Vec<(f64, usize)> = (0..nz.x.len())
+            .filter(|i| !inl.contains(i))
+            .map(|i| (dlt::residual_sq(&cam, &nz.x[i], &nz.u[i]), i))
+            .filter(|(r2, _)| *r2 < 9.0 * t2)
+            .collect();
+        cands.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let accepted = cands.iter().find_map(|&(_, c)| {
+            let mut trial = inl.clone();
+            trial.push(c);
+            trial.sort_unstable();
+            let obs = Obs { x: &nz.x, u: &nz.u, idx: &trial };
+            let f2 = polish(fitted, &obs)?;
+            let cam2 = f2.camera();
+            trial.iter().all(|&i| dlt::residual_sq(&cam2, &nz.x[i], &nz.u[i]) < t2).then_some((f2, trial))
+        });
+        match accepted {
+            Some((f2, trial)) => {
+                *fitted = f2;
+                *inl = trial;
             }
-            inl = next;
-            let obs = Obs { x: &nz.x, u: &nz.u, idx: &inl };
-            fitted = polish(&fitted, &obs)
-                .ok_or(AlignError::RefinementFailed("refinement on the new inliers failed"))?;
+            None => break,
         }
     }
-    if options.robust {
-        // Re-inclusion: a rejected point within 3 thresholds may be an inlier that the model, fitted without
-        // it, predicts poorly (high leverage, e.g. the 11-dof model with few points). Accept it when the
-        // model refitted with it explains it and every other inlier within the threshold.
-        let t2 = threshold * threshold;
-        loop {
-            let cam = fitted.camera();
-            let mut cands: Vec<(f64, usize)> = all
-                .iter()
-                .filter(|i| !inl.contains(i))
-                .map(|&i| (dlt::residual_sq(&cam, &nz.x[i], &nz.u[i]), i))
-                .filter(|(r2, _)| *r2 < 9.0 * t2)
-                .collect();
-            cands.sort_by(|a, b| a.0.total_cmp(&b.0));
-            let mut accepted = false;
-            for &(_, c) in &cands {
-                let mut trial = inl.clone();
-                trial.push(c);
-                trial.sort_unstable();
-                let obs = Obs { x: &nz.x, u: &nz.u, idx: &trial };
-                if let Some(f2) = polish(&fitted, &obs) {
-                    let cam2 = f2.camera();
-                    if trial.iter().all(|&i| dlt::residual_sq(&cam2, &nz.x[i], &nz.u[i]) < t2) {
-                        fitted = f2;
-                        inl = trial;
-                        accepted = true;
-                        break;
-                    }
-                }
-            }
-            if !accepted {
-                break;
-            }
-        }
-    }
-    let obs = Obs { x: &nz.x, u: &nz.u, idx: &inl };
-    let cost_n = fitted.cost(&obs);
-    if !cost_n.is_finite() {
-        return Err(AlignError::RefinementFailed("an inlier projects to infinity"));
-    }
+}
 
-    // Back to object metres → pixels.
-    let cam_obj = nz.denormalise(&fitted.camera());
-    let camera_matrix = ProjectiveCamera { matrix: cam_obj }.normalized().matrix;
-    let projective_camera = camera_matrix * basis.inverse();
+/// The goal image `s*_j = M · (P D B_j)` with its covariances (from the model's parameter covariance and
+/// the residual-estimated noise `sigma2_px`, pixels²).
+struct Goal {
+    projective_gripper_points: Vec<Vector4<f64>>,
+    goal_image_points: Vec<Point2>,
+    goal_covariances: Vec<Matrix2<f64>>,
+    goal_sigma_px: Vec<f64>,
+    noise_gain: f64,
+}
 
-    // Goal image: M · (P D B_j), and covariances from the model's parameter covariance.
+fn goal_image(
+    input: &AlignInput,
+    basis: &ProjectiveBasis,
+    projective_camera: &Matrix3x4<f64>,
+    nz: &Normalised,
+    fitted: &Fitted,
+    obs: &Obs,
+    sigma2_px: f64,
+) -> Result<Goal, AlignError> {
     let marks: Vec<Point3> = input.gripper_points.iter().map(|b| input.object_T_gripper * b).collect();
     let projective_gripper_points: Vec<Vector4<f64>> = marks.iter().map(|m| basis.coordinates(m)).collect();
     let goal_image_points: Vec<Point2> = projective_gripper_points
@@ -578,18 +581,25 @@ pub fn align(input: &AlignInput, options: &AlignOptions) -> Result<Alignment, Al
         })
         .collect();
     let marks_n: Vec<Vector4<f64>> = marks.iter().map(|m| nz.object.apply(m)).collect();
-    let dof = options.model.dof();
-    let redundancy = 2 * inl.len() as isize - dof as isize;
-    let sigma2_px = if redundancy > 0 { cost_n / (s_img * s_img) / redundancy as f64 } else { f64::NAN };
     let prop = fitted
-        .propagate(&obs, &marks_n)
+        .propagate(obs, &marks_n)
         .ok_or(AlignError::RefinementFailed("a gripper mark is behind the recovered camera"))?;
     let goal_covariances: Vec<Matrix2<f64>> = prop.iter().map(|(_, g)| g * sigma2_px).collect();
     let goal_sigma_px: Vec<f64> = goal_covariances.iter().map(|c| c.trace().max(0.0).sqrt()).collect();
     let noise_gain = prop.iter().map(|(_, g)| g.trace().max(0.0).sqrt()).fold(0.0, f64::max);
+    Ok(Goal { projective_gripper_points, goal_image_points, goal_covariances, goal_sigma_px, noise_gain })
+}
 
-    // Intrinsics and pose.
-    let (intrinsics, camera_T_object) = match fitted.pinhole() {
+/// The intrinsics and `camera_T_object`, in pixels and object metres: the constrained models' own `K`,
+/// `R`, `t`; for the projective model the RQ decomposition of `camera_matrix` (none when it fails).
+fn intrinsics_and_pose(
+    fitted: &Fitted,
+    nz: &Normalised,
+    camera_matrix: &Matrix3x4<f64>,
+    (w, h): (u32, u32),
+) -> (Option<Intrinsics>, Option<Pose>) {
+    let s_img = nz.image.scale;
+    match fitted.pinhole() {
         Some(p) => {
             let f = p.f / s_img;
             let cx = p.cx / s_img + nz.image.centre.x;
@@ -600,46 +610,116 @@ pub fn align(input: &AlignInput, options: &AlignOptions) -> Result<Alignment, Al
             let t = p.t / so - p.r * nz.object.centre.coords;
             (Some(k), Some(geometry::se3::pose_from_parts(&p.r, &t)))
         }
-        None => match (ProjectiveCamera { matrix: camera_matrix }).decompose() {
+        None => match (ProjectiveCamera { matrix: *camera_matrix }).decompose() {
             Ok(parts) => (
                 Some(Intrinsics::from_matrix(&parts.k, w, h)),
                 Some(geometry::se3::pose_from_parts(&parts.rotation, &parts.translation)),
             ),
             Err(_) => (None, None),
         },
-    };
+    }
+}
 
+/// What the fit says about its own reliability, for [`Alignment::warnings`].
+struct FitQuality {
+    cost_n: f64,
+    s_img: f64,
+    noise_gain: f64,
+    redundancy: isize,
+    inliers: usize,
+    seen: usize,
+}
+
+/// The human-readable warnings: a rejected centred principal point, a poorly constrained model, too few
+/// residual degrees of freedom, a majority of rejected correspondences.
+fn warnings(
+    fitted: &Fitted,
+    obs: &Obs,
+    nz: &Normalised,
+    q: &FitQuality,
+    options: &AlignOptions,
+) -> Vec<String> {
     let mut warnings = Vec::new();
     if let Fitted::FocalOnly(fo) = fitted
-        && let Some(w) = principal_point_test(&fo, &obs, cost_n, s_img, &nz.image)
+        && let Some(w) = principal_point_test(fo, obs, q.cost_n, q.s_img, &nz.image)
     {
         warnings.push(w);
     }
-    if noise_gain > options.warn_noise_gain {
+    if q.noise_gain > options.warn_noise_gain {
         warnings.push(format!(
             "model `{}` is poorly constrained by these {} points: image noise is amplified up to {:.1}x in the goal \
              image; use more points, spread in depth, or a more constrained model",
             options.model.name(),
-            inl.len(),
-            noise_gain
+            q.inliers,
+            q.noise_gain
         ));
     }
-    if redundancy < 4 {
+    if q.redundancy < 4 {
         warnings.push(format!(
             "only {} residual degrees of freedom ({} points, {} parameters): goal_sigma_px, estimated from the \
              residuals, is unreliable",
-            redundancy.max(0),
-            inl.len(),
-            dof
+            q.redundancy.max(0),
+            q.inliers,
+            options.model.dof()
         ));
     }
-    if options.robust && inl.len() < seen.len() {
-        let out = seen.len() - inl.len();
-        if 2 * out > seen.len() {
-            warnings.push(format!("{out} of {} correspondences were rejected as wrong", seen.len()));
+    if options.robust && q.inliers < q.seen {
+        let out = q.seen - q.inliers;
+        if 2 * out > q.seen {
+            warnings.push(format!("{out} of {} correspondences were rejected as wrong", q.seen));
         }
     }
-    if !goal_image_points.iter().all(|p| p.x.is_finite() && p.y.is_finite()) {
+    warnings
+}
+
+/// Estimates `M` and the goal image of the gripper marks (see the module doc). One call does it all; with
+/// true correspondences and `robust: false` it is the simulator's `s*` and `K` guess.
+pub fn align(input: &AlignInput, options: &AlignOptions) -> Result<Alignment, AlignError> {
+    check_input(input, options)?;
+    let (w, h) = input.image_size;
+    let basis = match options.basis {
+        Some(b) => b,
+        None => ProjectiveBasis::choose(&input.object_points)?,
+    };
+    let (seen, nz) = seen_correspondences(input)?;
+    let s_img = nz.image.scale;
+    let threshold = options.inlier_threshold_px * s_img;
+    let (c0, mut inl) = initial_camera(&nz, options, threshold)?;
+
+    // Principal point (image centre) and a ladder of focal lengths for the starts, in normalised units.
+    let (ucx, ucy) = geometry::camera::image_centre(w, h);
+    let centre = nz.image.apply(&Point2::new(ucx, ucy));
+    let size = w.max(h) as f64;
+    let ladder: Vec<f64> = [0.5, 0.8, 1.25, 2.0, 3.2].iter().map(|k| k * size * s_img).collect();
+    let mut fitted = refine(options.model, &Obs { x: &nz.x, u: &nz.u, idx: &inl }, &c0, centre, &ladder)
+        .ok_or(AlignError::RefinementFailed("no start of the model converged with the object in front"))?;
+    if options.robust {
+        reclassify(&nz, threshold, &mut fitted, &mut inl)?;
+        reinclude(&nz, threshold, &mut fitted, &mut inl);
+    }
+    let obs = Obs { x: &nz.x, u: &nz.u, idx: &inl };
+    let cost_n = fitted.cost(&obs);
+    if !cost_n.is_finite() {
+        return Err(AlignError::RefinementFailed("an inlier projects to infinity"));
+    }
+
+    // Back to object metres → pixels.
+    let camera_matrix = ProjectiveCamera { matrix: nz.denormalise(&fitted.camera()) }.normalized().matrix;
+    let projective_camera = camera_matrix * basis.inverse();
+    let redundancy = 2 * inl.len() as isize - options.model.dof() as isize;
+    let sigma2_px = if redundancy > 0 { cost_n / (s_img * s_img) / redundancy as f64 } else { f64::NAN };
+    let goal = goal_image(input, &basis, &projective_camera, &nz, &fitted, &obs, sigma2_px)?;
+    let (intrinsics, camera_T_object) = intrinsics_and_pose(&fitted, &nz, &camera_matrix, (w, h));
+    let quality = FitQuality {
+        cost_n,
+        s_img,
+        noise_gain: goal.noise_gain,
+        redundancy,
+        inliers: inl.len(),
+        seen: seen.len(),
+    };
+    let warnings = warnings(&fitted, &obs, &nz, &quality, options);
+    if !goal.goal_image_points.iter().all(|p| p.x.is_finite() && p.y.is_finite()) {
         return Err(AlignError::RefinementFailed("a gripper mark projects to infinity"));
     }
 
@@ -652,11 +732,11 @@ pub fn align(input: &AlignInput, options: &AlignOptions) -> Result<Alignment, Al
         camera_T_object,
         inliers: inl.iter().map(|&i| seen[i]).collect(),
         reprojection_rms_px: (cost_n / inl.len() as f64).sqrt() / s_img,
-        projective_gripper_points,
-        goal_image_points,
-        goal_covariances,
-        goal_sigma_px,
-        noise_gain,
+        projective_gripper_points: goal.projective_gripper_points,
+        goal_image_points: goal.goal_image_points,
+        goal_covariances: goal.goal_covariances,
+        goal_sigma_px: goal.goal_sigma_px,
+        noise_gain: goal.noise_gain,
         warnings,
     })
 }

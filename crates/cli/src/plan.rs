@@ -106,13 +106,8 @@ fn load_object(spec: &str) -> Result<Polyhedron, CliError> {
     }
 }
 
-/// Runs `servograsp plan`: prints the grasps best first; exit code 3 when none is feasible.
-pub fn run(args: PlanArgs) -> Result<(), CliError> {
-    if let Some(mu) = args.friction
-        && !(mu.is_finite() && mu > 0.0)
-    {
-        return Err(CliError::field("--friction", format!("must be a positive number, got {mu}")));
-    }
+/// The `--scenario` and its cell, when given.
+fn load_scenario(args: &PlanArgs) -> Result<(Option<Scenario>, Option<Cell>), CliError> {
     let scenario = match &args.scenario {
         Some(path) => {
             let text = read_text(path)?;
@@ -127,7 +122,12 @@ pub fn run(args: PlanArgs) -> Result<(), CliError> {
         Some(sc) => Some(Cell::of(sc).map_err(|e| CliError::BadInput(format!("scenario: {e}")))?),
         None => None,
     };
-    let object = match (&args.object, &cell) {
+    Ok((scenario, cell))
+}
+
+/// The object: `--object` or the scenario's, not both.
+fn load_object_of(args: &PlanArgs, cell: Option<&Cell>) -> Result<Polyhedron, CliError> {
+    Ok(match (&args.object, cell) {
         (Some(_), Some(_)) => {
             return Err(CliError::field(
                 "--object",
@@ -137,8 +137,12 @@ pub fn run(args: PlanArgs) -> Result<(), CliError> {
         (Some(spec), None) => load_object(spec)?,
         (None, Some(c)) => c.object.clone(),
         (None, None) => return Err(CliError::field("--object", "required (or give --scenario)")),
-    };
-    let gripper = match (&args.gripper, &scenario) {
+    })
+}
+
+/// The gripper: `--gripper`, else the scenario's, else the default.
+fn load_gripper(args: &PlanArgs, scenario: Option<&Scenario>) -> Result<Gripper, CliError> {
+    Ok(match (&args.gripper, scenario) {
         (Some(path), _) => {
             let g: Gripper = read_json(path)?;
             g.validate().map_err(|e| CliError::field("--gripper", e))?;
@@ -148,38 +152,13 @@ pub fn run(args: PlanArgs) -> Result<(), CliError> {
             sc.gripper.planning_gripper().map_err(|e| CliError::BadInput(format!("scenario: {e}")))?
         }
         (None, None) => Gripper::default(),
-    };
-    let friction = args.friction.or(scenario.as_ref().map(|sc| sc.grasp.friction)).unwrap_or(0.5);
-    let mut options = PlanOptions { friction, ..PlanOptions::default() };
-    let mut scenario_out = None;
-    if let (Some(sc), Some(cell)) = (&scenario, &cell) {
-        let min_sep = args.min_mark_separation.unwrap_or(sim::grasp::MIN_MARK_SEPARATION_PX);
-        let margin = args.border_margin.unwrap_or(sim::grasp::MIN_BORDER_MARGIN_PX);
-        for (name, v) in [("--min-mark-separation", min_sep), ("--border-margin", margin)] {
-            if !(v.is_finite() && v >= 0.0) {
-                return Err(CliError::field(name, format!("must be a finite number >= 0, got {v}")));
-            }
-        }
-        options = sim::grasp::options(sc, cell, &gripper, min_sep, margin);
-        options.friction = friction;
-        scenario_out = Some(ScenarioOut {
-            name: sc.name.clone(),
-            base_T_object: geometry::se3::to_rows(&cell.base_T_object),
-            standoff: options.standoff,
-            friction,
-            min_mark_separation: min_sep,
-            border_margin: margin,
-        });
-    }
-    let plan =
-        plan_grasps(&object, &gripper, &options).map_err(|e| match (e.is_model_error(), &args.scenario) {
-            // A model the planner refuses (too many faces, a vertex on no face, several solids): bad input, named.
-            (true, None) => CliError::field("--object", e),
-            (true, Some(_)) => CliError::field("object", e),
-            (false, _) => CliError::BadInput(e.to_string()),
-        })?;
+    })
+}
+
+/// The JSON answer of `plan`.
+fn plan_out(plan: &planning::GraspPlan, scenario: Option<ScenarioOut>) -> PlanOut {
     let v3 = |v: &geometry::Vec3| [v.x, v.y, v.z];
-    let out = PlanOut {
+    PlanOut {
         grasps: plan
             .grasps
             .iter()
@@ -209,8 +188,50 @@ pub fn run(args: PlanArgs) -> Result<(), CliError> {
         samples: plan.samples,
         epsilon_evaluations: plan.epsilon_evaluations,
         unexamined: plan.unexamined,
-        scenario: scenario_out,
-    };
+        scenario,
+    }
+}
+
+/// Runs `servograsp plan`: prints the grasps best first; exit code 3 when none is feasible.
+pub fn run(args: PlanArgs) -> Result<(), CliError> {
+    if let Some(mu) = args.friction
+        && !(mu.is_finite() && mu > 0.0)
+    {
+        return Err(CliError::field("--friction", format!("must be a positive number, got {mu}")));
+    }
+    let (scenario, cell) = load_scenario(&args)?;
+    let object = load_object_of(&args, cell.as_ref())?;
+    let gripper = load_gripper(&args, scenario.as_ref())?;
+    let friction = args.friction.or(scenario.as_ref().map(|sc| sc.grasp.friction)).unwrap_or(0.5);
+    let mut options = PlanOptions { friction, ..PlanOptions::default() };
+    let mut scenario_out = None;
+    if let (Some(sc), Some(cell)) = (&scenario, &cell) {
+        let min_sep = args.min_mark_separation.unwrap_or(sim::grasp::MIN_MARK_SEPARATION_PX);
+        let margin = args.border_margin.unwrap_or(sim::grasp::MIN_BORDER_MARGIN_PX);
+        for (name, v) in [("--min-mark-separation", min_sep), ("--border-margin", margin)] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(CliError::field(name, format!("must be a finite number >= 0, got {v}")));
+            }
+        }
+        options = sim::grasp::options(sc, cell, &gripper, min_sep, margin);
+        options.friction = friction;
+        scenario_out = Some(ScenarioOut {
+            name: sc.name.clone(),
+            base_T_object: geometry::se3::to_rows(&cell.base_T_object),
+            standoff: options.standoff,
+            friction,
+            min_mark_separation: min_sep,
+            border_margin: margin,
+        });
+    }
+    let plan =
+        plan_grasps(&object, &gripper, &options).map_err(|e| match (e.is_model_error(), &args.scenario) {
+            // A model the planner refuses (too many faces, a vertex on no face, several solids): bad input, named.
+            (true, None) => CliError::field("--object", e),
+            (true, Some(_)) => CliError::field("object", e),
+            (false, _) => CliError::BadInput(e.to_string()),
+        })?;
+    let out = plan_out(&plan, scenario_out);
     print_json(&out)?;
     if plan.grasps.is_empty() {
         let counts: Vec<String> = plan.rejected.iter().map(|(k, v)| format!("{k}: {v}")).collect();

@@ -11,7 +11,8 @@ use geometry::se3::{from_rows, to_rows};
 use geometry::{Intrinsics, Point2, Point3, Pose, Vec6};
 use nalgebra::Vector2;
 use servo::{
-    Goal, ParaperspectiveTracker, PosePath, Servo, ServoConfig, ServoState, Solver, Status, estimate_pose,
+    Goal, ParaperspectiveTracker, PosePath, Servo, ServoConfig, ServoState, Solver, Status, StepOutput,
+    estimate_pose,
 };
 
 /// Arguments of `servograsp step`.
@@ -125,6 +126,98 @@ fn undistorted<const N: usize>(
     Ok(out)
 }
 
+/// Checks that every value is finite; the error names the field.
+fn finite(v: &[f64], name: &str) -> Result<(), CliError> {
+    if v.iter().all(|x| x.is_finite()) {
+        Ok(())
+    } else {
+        Err(CliError::field(name, "values must be finite numbers"))
+    }
+}
+
+/// The marks (G, m), and the measured and goal images undistorted to pinhole pixels, checked.
+fn points<const N: usize>(input: &StepInput, k: &Intrinsics) -> Result<StepPoints<N>, CliError> {
+    for (name, list) in [("image", &input.image), ("goal_image", &input.goal_image)] {
+        if list.len() != N {
+            return Err(CliError::field(
+                name,
+                format!("{} points for {N} marks; give one per mark", list.len()),
+            ));
+        }
+        finite(&list.concat(), name)?;
+    }
+    finite(&input.marks.concat(), "marks")?;
+    let marks: [Point3; N] = std::array::from_fn(|j| Point3::from(input.marks[j]));
+    let image: [Point2; N] = undistorted(k, &input.image, "image")?;
+    let goal_image: [Point2; N] = undistorted(k, &input.goal_image, "goal_image")?;
+    check_goal_image(&goal_image)?;
+    Ok(StepPoints { marks, image, goal_image })
+}
+
+/// The step's marks and pixels (pinhole pixels).
+struct StepPoints<const N: usize> {
+    marks: [Point3; N],
+    image: [Point2; N],
+    goal_image: [Point2; N],
+}
+
+/// The goal pose `camera_T_gripper*`: given, or estimated from the goal image (which must be an image of
+/// the marks within [`GOAL_MAX_RMS_PX`]).
+fn goal_pose<const N: usize>(input: &StepInput, k: &Intrinsics, p: &StepPoints<N>) -> Result<Pose, CliError> {
+    let goal_pose = match &input.goal_camera_T_gripper {
+        Some(r) => pose(r, "goal_camera_T_gripper")?,
+        None => {
+            let (pose, rms) =
+                estimate_pose(k, &p.marks, &p.goal_image).map_err(|e| CliError::field("goal_image", e))?;
+            if rms.is_nan() || rms > GOAL_MAX_RMS_PX {
+                return Err(CliError::field(
+                    "goal_image",
+                    format!(
+                        "no pose of the marks projects onto it: the best fits with {rms:.1} px RMS (at most \
+                         {GOAL_MAX_RMS_PX} px); check that the goal image lists the marks in the order of `marks`"
+                    ),
+                ));
+            }
+            pose
+        }
+    };
+    check_goal_depths(&goal_pose, &p.marks, input.goal_camera_T_gripper.is_some())?;
+    Ok(goal_pose)
+}
+
+/// The servo state carried from the previous step (fresh at the previous pose when absent).
+fn restore_state<const N: usize>(
+    input: &StepInput,
+    previous: Pose,
+    goal_pose: &Pose,
+    marks: &[Point3; N],
+) -> Result<ServoState<N>, CliError> {
+    let mut state = ServoState::<N>::new(previous);
+    let Some(s) = &input.state else { return Ok(state) };
+    state.iteration = s.iteration;
+    state.initial =
+        s.initial_camera_T_gripper.as_ref().map(|r| pose(r, "state.initial_camera_T_gripper")).transpose()?;
+    finite(&s.twist, "state.twist")?;
+    state.twist = Vec6::from(s.twist);
+    if !s.filtered_px.is_empty() {
+        if s.filtered_px.len() != N {
+            return Err(CliError::field("state.filtered_px", format!("needs {N} entries")));
+        }
+        finite(&s.filtered_px.concat(), "state.filtered_px")?;
+        state.filtered = std::array::from_fn(|j| Vector2::from(s.filtered_px[j]));
+    }
+    state.best_px = s.best_px.unwrap_or(f64::INFINITY);
+    state.start_depth_m = s.start_depth_m;
+    state.tau = s.tau.clamp(0.0, 1.0);
+    state.switched = s.switched;
+    state.finish_steps = s.finish_steps;
+    // The planned path starts at the first step's pose.
+    if let Some(start) = state.initial {
+        state.path = Some(PosePath::new(&start, goal_pose, marks));
+    }
+    Ok(state)
+}
+
 fn step_n<const N: usize>(input: &StepInput) -> Result<StepOutputJson, CliError> {
     let k = Intrinsics {
         fx: input.intrinsics.fx,
@@ -139,94 +232,36 @@ fn step_n<const N: usize>(input: &StepInput) -> Result<StepOutputJson, CliError>
     check_intrinsics(&k)?;
     sim::scenario::check_servo_config("config", &input.config).map_err(CliError::BadInput)?;
     input.config.validate().map_err(|f| CliError::field(&format!("config.{f}"), "invalid value"))?;
-    let finite = |v: &[f64], name: &str| -> Result<(), CliError> {
-        if v.iter().all(|x| x.is_finite()) {
-            Ok(())
-        } else {
-            Err(CliError::field(name, "values must be finite numbers"))
-        }
-    };
-    for (name, list) in [("image", &input.image), ("goal_image", &input.goal_image)] {
-        if list.len() != N {
-            return Err(CliError::field(
-                name,
-                format!("{} points for {N} marks; give one per mark", list.len()),
-            ));
-        }
-        finite(&list.concat(), name)?;
-    }
-    finite(&input.marks.concat(), "marks")?;
-    let marks: [Point3; N] = std::array::from_fn(|j| Point3::from(input.marks[j]));
-    let image: [Point2; N] = undistorted(&k, &input.image, "image")?;
-    let goal_image: [Point2; N] = undistorted(&k, &input.goal_image, "goal_image")?;
-    check_goal_image(&goal_image)?;
+    let p = points::<N>(input, &k)?;
     // From here on pixels are the pinhole camera's.
     let k = k.pinhole();
-    let goal_pose = match &input.goal_camera_T_gripper {
-        Some(r) => pose(r, "goal_camera_T_gripper")?,
-        None => {
-            let (p, rms) =
-                estimate_pose(&k, &marks, &goal_image).map_err(|e| CliError::field("goal_image", e))?;
-            if rms.is_nan() || rms > GOAL_MAX_RMS_PX {
-                return Err(CliError::field(
-                    "goal_image",
-                    format!(
-                        "no pose of the marks projects onto it: the best fits with {rms:.1} px RMS (at most \
-                         {GOAL_MAX_RMS_PX} px); check that the goal image lists the marks in the order of `marks`"
-                    ),
-                ));
-            }
-            p
-        }
-    };
-    check_goal_depths(&goal_pose, &marks, input.goal_camera_T_gripper.is_some())?;
+    let goal_pose = goal_pose(input, &k, &p)?;
     let previous = match &input.camera_T_gripper {
         Some(r) => pose(r, "camera_T_gripper")?,
-        None => estimate_pose(&k, &marks, &image).map_err(|e| CliError::field("image", e))?.0,
+        None => estimate_pose(&k, &p.marks, &p.image).map_err(|e| CliError::field("image", e))?.0,
     };
-    let mut state = ServoState::<N>::new(previous);
-    if let Some(s) = &input.state {
-        state.iteration = s.iteration;
-        state.initial = s
-            .initial_camera_T_gripper
-            .as_ref()
-            .map(|r| pose(r, "state.initial_camera_T_gripper"))
-            .transpose()?;
-        finite(&s.twist, "state.twist")?;
-        state.twist = Vec6::from(s.twist);
-        if !s.filtered_px.is_empty() {
-            if s.filtered_px.len() != N {
-                return Err(CliError::field("state.filtered_px", format!("needs {N} entries")));
-            }
-            finite(&s.filtered_px.concat(), "state.filtered_px")?;
-            state.filtered = std::array::from_fn(|j| Vector2::from(s.filtered_px[j]));
-        }
-        state.best_px = s.best_px.unwrap_or(f64::INFINITY);
-        state.start_depth_m = s.start_depth_m;
-        state.tau = s.tau.clamp(0.0, 1.0);
-        state.switched = s.switched;
-        state.finish_steps = s.finish_steps;
-        // The planned path starts at the first step's pose.
-        if let Some(start) = state.initial {
-            state.path = Some(PosePath::new(&start, &goal_pose, &marks));
-        }
-    }
+    let mut state = restore_state(input, previous, &goal_pose, &p.marks)?;
     let servo = Servo {
         config: input.config,
-        marks,
+        marks: p.marks,
         intrinsics: k,
-        goal: Goal { image: goal_image, camera_T_gripper: goal_pose },
+        goal: Goal { image: p.goal_image, camera_T_gripper: goal_pose },
     };
     let mut tracker = ParaperspectiveTracker::default();
     let out =
-        servo.step_checked(&mut state, &image, &mut tracker).map_err(|e| CliError::field("state", e))?;
+        servo.step_checked(&mut state, &p.image, &mut tracker).map_err(|e| CliError::field("state", e))?;
+    Ok(output(&out, &state, &goal_pose))
+}
+
+/// The step's JSON answer: the twist, status and diagnostics, and the state to pass to the next step.
+fn output<const N: usize>(out: &StepOutput, state: &ServoState<N>, goal_pose: &Pose) -> StepOutputJson {
     let t = out.twist;
     let (status, stop_reason) = match out.status {
         Status::Running => ("running", None),
         Status::Converged => ("converged", None),
         Status::Stopped(r) => ("stopped", Some(r)),
     };
-    Ok(StepOutputJson {
+    StepOutputJson {
         twist: TwistOut { linear: t.linear.into(), angular: t.angular.into() },
         status,
         stop_reason,
@@ -235,7 +270,7 @@ fn step_n<const N: usize>(input: &StepInput) -> Result<StepOutputJson, CliError>
         gain: out.gain,
         solver: out.solver,
         camera_T_gripper: to_rows(&out.camera_T_gripper),
-        goal_camera_T_gripper: to_rows(&goal_pose),
+        goal_camera_T_gripper: to_rows(goal_pose),
         min_depth_m: out.min_depth_m,
         tau: out.tau,
         state: StateJson {
@@ -249,7 +284,7 @@ fn step_n<const N: usize>(input: &StepInput) -> Result<StepOutputJson, CliError>
             switched: state.switched,
             finish_steps: state.finish_steps,
         },
-    })
+    }
 }
 
 /// Largest side of the image in a step's intrinsics (px).

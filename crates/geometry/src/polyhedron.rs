@@ -282,6 +282,109 @@ pub fn triangulate_2d(poly: &[[f64; 2]]) -> Option<Vec<[usize; 3]>> {
     Some(out)
 }
 
+/// Checks face `fi` (at least 3 distinct valid indices, not degenerate, planar within `1e-6 size`, a simple
+/// polygon) and gives its outward unit normal (Newell), its area and its triangles (indices into the face).
+fn face_geometry(
+    fi: usize,
+    face: &[usize],
+    vertices: &[Point3],
+    size: f64,
+) -> Result<(Vec3, f64, Vec<[usize; 3]>), PolyhedronError> {
+    let plane_tol = 1e-6 * size;
+    if face.len() < 3 {
+        return Err(PolyhedronError::FaceTooSmall { face: fi, len: face.len() });
+    }
+    for (k, &i) in face.iter().enumerate() {
+        if i >= vertices.len() {
+            return Err(PolyhedronError::BadIndex { face: fi, index: i, vertex_count: vertices.len() });
+        }
+        if face[..k].contains(&i) {
+            return Err(PolyhedronError::RepeatedVertex { face: fi, vertex: i });
+        }
+    }
+    let pts: Vec<Point3> = face.iter().map(|&i| vertices[i]).collect();
+    let nw = newell(&pts);
+    let area = 0.5 * nw.norm();
+    if area <= 1e-12 * size * size {
+        return Err(PolyhedronError::DegenerateFace { face: fi, area });
+    }
+    let n = nw / (2.0 * area);
+    let centroid = pts.iter().fold(Vec3::zeros(), |s, p| s + p.coords) / pts.len() as f64;
+    let deviation = pts.iter().map(|p| (p.coords - centroid).dot(&n).abs()).fold(0.0, f64::max);
+    if deviation > plane_tol {
+        return Err(PolyhedronError::NonPlanarFace { face: fi, deviation, tolerance: plane_tol });
+    }
+    let (u, w) = plane_basis(&n);
+    let poly: Vec<[f64; 2]> =
+        pts.iter().map(|p| [(p.coords - centroid).dot(&u), (p.coords - centroid).dot(&w)]).collect();
+    // Simple polygon: no two non-adjacent edges meet.
+    let m = poly.len();
+    for a in 0..m {
+        for b in a + 1..m {
+            if b == a + 1 || (a == 0 && b == m - 1) {
+                continue;
+            }
+            if segments_intersect_2d(poly[a], poly[(a + 1) % m], poly[b], poly[(b + 1) % m]) {
+                return Err(PolyhedronError::SelfIntersectingFace { face: fi });
+            }
+        }
+    }
+    let tris = triangulate_2d(&poly).ok_or(PolyhedronError::SelfIntersectingFace { face: fi })?;
+    Ok((n, area, tris))
+}
+
+/// The undirected edges, sorted, of a closed, consistently oriented 2-manifold: every directed edge once,
+/// and its reverse once.
+fn manifold_edges(faces: &[Vec<usize>]) -> Result<Vec<[usize; 2]>, PolyhedronError> {
+    let mut directed: HashMap<(usize, usize), usize> = HashMap::new();
+    let mut undirected: HashMap<(usize, usize), usize> = HashMap::new();
+    for (fi, face) in faces.iter().enumerate() {
+        for k in 0..face.len() {
+            let (a, b) = (face[k], face[(k + 1) % face.len()]);
+            let key = (a.min(b), a.max(b));
+            let count = undirected.entry(key).or_insert(0);
+            *count += 1;
+            if *count > 2 {
+                return Err(PolyhedronError::NonManifoldEdge { edge: [key.0, key.1], count: *count });
+            }
+            if let Some(&other) = directed.get(&(a, b)) {
+                return Err(PolyhedronError::InconsistentOrientation { edge: [a, b], faces: [other, fi] });
+            }
+            directed.insert((a, b), fi);
+        }
+    }
+    let mut open: Vec<(&(usize, usize), &usize)> =
+        directed.iter().filter(|((a, b), _)| !directed.contains_key(&(*b, *a))).collect();
+    open.sort();
+    if let Some(((a, b), f)) = open.first() {
+        return Err(PolyhedronError::OpenSurface { edge: [*a, *b], face: **f });
+    }
+    let mut edges: Vec<[usize; 2]> = undirected.keys().map(|&(a, b)| [a, b]).collect();
+    edges.sort_unstable();
+    Ok(edges)
+}
+
+/// Volume and centre of mass from signed tetrahedra on the triangles (reference point `o`); a non-positive
+/// volume means inward-facing faces.
+fn volume_and_centre(
+    vertices: &[Point3],
+    triangles: &[[usize; 3]],
+    o: Vec3,
+) -> Result<(f64, Point3), PolyhedronError> {
+    let mut volume = 0.0;
+    let mut moment = Vec3::zeros();
+    for t in triangles {
+        let (a, b, c) = (vertices[t[0]].coords - o, vertices[t[1]].coords - o, vertices[t[2]].coords - o);
+        let v = a.dot(&b.cross(&c)) / 6.0;
+        volume += v;
+        moment += (a + b + c) * (v / 4.0);
+    }
+    if volume <= 0.0 {
+        return Err(PolyhedronError::InwardOrientation { volume });
+    }
+    Ok((volume, Point3::from(o + moment / volume)))
+}
+
 impl Polyhedron {
     /// Builds and validates a polyhedron from vertices (metres, object frame) and faces (indices,
     /// counter-clockwise seen from outside).
@@ -298,55 +401,12 @@ impl Polyhedron {
                 (lo.inf(&v.coords), hi.sup(&v.coords))
             });
         let size = (hi - lo).norm().max(1e-12);
-        let plane_tol = 1e-6 * size;
         let mut normals = Vec::with_capacity(faces.len());
         let mut areas = Vec::with_capacity(faces.len());
         let mut triangles = Vec::new();
         let mut triangle_face = Vec::new();
         for (fi, face) in faces.iter().enumerate() {
-            if face.len() < 3 {
-                return Err(PolyhedronError::FaceTooSmall { face: fi, len: face.len() });
-            }
-            for (k, &i) in face.iter().enumerate() {
-                if i >= vertices.len() {
-                    return Err(PolyhedronError::BadIndex {
-                        face: fi,
-                        index: i,
-                        vertex_count: vertices.len(),
-                    });
-                }
-                if face[..k].contains(&i) {
-                    return Err(PolyhedronError::RepeatedVertex { face: fi, vertex: i });
-                }
-            }
-            let pts: Vec<Point3> = face.iter().map(|&i| vertices[i]).collect();
-            let nw = newell(&pts);
-            let area = 0.5 * nw.norm();
-            if area <= 1e-12 * size * size {
-                return Err(PolyhedronError::DegenerateFace { face: fi, area });
-            }
-            let n = nw / (2.0 * area);
-            let centroid = pts.iter().fold(Vec3::zeros(), |s, p| s + p.coords) / pts.len() as f64;
-            let deviation = pts.iter().map(|p| (p.coords - centroid).dot(&n).abs()).fold(0.0, f64::max);
-            if deviation > plane_tol {
-                return Err(PolyhedronError::NonPlanarFace { face: fi, deviation, tolerance: plane_tol });
-            }
-            let (u, w) = plane_basis(&n);
-            let poly: Vec<[f64; 2]> =
-                pts.iter().map(|p| [(p.coords - centroid).dot(&u), (p.coords - centroid).dot(&w)]).collect();
-            // Simple polygon: no two non-adjacent edges meet.
-            let m = poly.len();
-            for a in 0..m {
-                for b in a + 1..m {
-                    if b == a + 1 || (a == 0 && b == m - 1) {
-                        continue;
-                    }
-                    if segments_intersect_2d(poly[a], poly[(a + 1) % m], poly[b], poly[(b + 1) % m]) {
-                        return Err(PolyhedronError::SelfIntersectingFace { face: fi });
-                    }
-                }
-            }
-            let tris = triangulate_2d(&poly).ok_or(PolyhedronError::SelfIntersectingFace { face: fi })?;
+            let (n, area, tris) = face_geometry(fi, face, &vertices, size)?;
             for t in tris {
                 triangles.push([face[t[0]], face[t[1]], face[t[2]]]);
                 triangle_face.push(fi);
@@ -354,49 +414,8 @@ impl Polyhedron {
             normals.push(n);
             areas.push(area);
         }
-        // Edges: every directed edge once, and its reverse once.
-        let mut directed: HashMap<(usize, usize), usize> = HashMap::new();
-        let mut undirected: HashMap<(usize, usize), usize> = HashMap::new();
-        for (fi, face) in faces.iter().enumerate() {
-            for k in 0..face.len() {
-                let (a, b) = (face[k], face[(k + 1) % face.len()]);
-                let key = (a.min(b), a.max(b));
-                let count = undirected.entry(key).or_insert(0);
-                *count += 1;
-                if *count > 2 {
-                    return Err(PolyhedronError::NonManifoldEdge { edge: [key.0, key.1], count: *count });
-                }
-                if let Some(&other) = directed.get(&(a, b)) {
-                    return Err(PolyhedronError::InconsistentOrientation {
-                        edge: [a, b],
-                        faces: [other, fi],
-                    });
-                }
-                directed.insert((a, b), fi);
-            }
-        }
-        let mut open: Vec<(&(usize, usize), &usize)> =
-            directed.iter().filter(|((a, b), _)| !directed.contains_key(&(*b, *a))).collect();
-        open.sort();
-        if let Some(((a, b), f)) = open.first() {
-            return Err(PolyhedronError::OpenSurface { edge: [*a, *b], face: **f });
-        }
-        let mut edges: Vec<[usize; 2]> = undirected.keys().map(|&(a, b)| [a, b]).collect();
-        edges.sort_unstable();
-        // Volume and centre of mass from signed tetrahedra (reference point: the bounding-box centre).
-        let o = (lo + hi) * 0.5;
-        let mut volume = 0.0;
-        let mut moment = Vec3::zeros();
-        for t in &triangles {
-            let (a, b, c) = (vertices[t[0]].coords - o, vertices[t[1]].coords - o, vertices[t[2]].coords - o);
-            let v = a.dot(&b.cross(&c)) / 6.0;
-            volume += v;
-            moment += (a + b + c) * (v / 4.0);
-        }
-        if volume <= 0.0 {
-            return Err(PolyhedronError::InwardOrientation { volume });
-        }
-        let centre_of_mass = Point3::from(o + moment / volume);
+        let edges = manifold_edges(&faces)?;
+        let (volume, centre_of_mass) = volume_and_centre(&vertices, &triangles, (lo + hi) * 0.5)?;
         Ok(Self { vertices, faces, edges, normals, areas, triangles, triangle_face, volume, centre_of_mass })
     }
 

@@ -268,112 +268,17 @@ fn find_junctions_grid(
 ) -> Result<Vec<Junction>, JunctionError> {
     params.validate()?;
     let r = params.radius;
-    let r2 = r * r;
-    let sin_min = params.min_angle_deg.to_radians().sin();
-    let n_ends = 2 * segments.len();
-    let mut uf = UnionFind::new(n_ends);
-    let ep = |i: usize| end_point(&segments[i / 2], (i % 2) as u8);
-    let finite = |s: &Segment| {
-        s.p0.x.is_finite()
-            && s.p0.y.is_finite()
-            && s.p1.x.is_finite()
-            && s.p1.y.is_finite()
-            && s.offset.is_finite()
-    };
+    let search = Search { segments, r, r2: r * r, sin_min: params.min_angle_deg.to_radians().sin() };
     // Uniform grids (cell 2r) keep both searches linear in the number of segments.
     let mut grid =
         Grid::new(segments.iter().filter(|s| finite(s)).flat_map(|s| [s.p0, s.p1]), cell.max(2.0 * r));
-    for i in 0..n_ends {
-        if finite(&segments[i / 2]) {
-            grid.insert(ep(i), i as u32);
+    for i in 0..2 * segments.len() {
+        if search.finite_end(i) {
+            grid.insert(search.end(i), i as u32);
         }
     }
-    // End point pairs: at most 2r apart, so in neighbouring cells.
-    let mut near = Vec::new();
-    for i in 0..n_ends {
-        let (si, pi) = (i / 2, ep(i));
-        if !finite(&segments[si]) {
-            continue;
-        }
-        grid.neighbours(pi, &mut near);
-        for &j in &near {
-            let j = j as usize;
-            let sj = j / 2;
-            if j <= i || si == sj {
-                continue;
-            }
-            let pj = ep(j);
-            if (pi - pj).norm_squared() > 4.0 * r2 {
-                continue;
-            }
-            let (a, b) = (&segments[si], &segments[sj]);
-            if sin_between(a, b) < sin_min {
-                continue;
-            }
-            let Some(x) = intersect(a, b) else { continue };
-            if (x - pi).norm_squared() <= r2 && (x - pj).norm_squared() <= r2 {
-                uf.union(i, j);
-            }
-        }
-    }
-    // Clusters of end points.
-    let mut cluster_of = vec![usize::MAX; n_ends];
-    let mut clusters: Vec<Vec<usize>> = Vec::new();
-    for i in 0..n_ends {
-        let root = uf.find(i);
-        if cluster_of[root] == usize::MAX {
-            cluster_of[root] = clusters.len();
-            clusters.push(Vec::new());
-        }
-        let c = cluster_of[root];
-        cluster_of[i] = c;
-        clusters[c].push(i);
-    }
-    // Segments passing through a cluster (T bars): an end point's line meets another segment's interior.
-    // Each segment is registered in the cells around its samples (every r along it): a segment passing within
-    // r of a point is then listed in the point's cell.
-    let mut bars = Grid { cells: vec![Vec::new(); grid.cells.len()], ..grid.clone_empty() };
-    for (sb, b) in segments.iter().enumerate() {
-        if !finite(b) {
-            continue;
-        }
-        let steps = (b.length() / r).ceil().max(1.0) as usize;
-        for k in 0..=steps {
-            let t = k as f64 / steps as f64;
-            let q = Point2::new(b.p0.x + t * (b.p1.x - b.p0.x), b.p0.y + t * (b.p1.y - b.p0.y));
-            bars.insert_around(q, sb as u32);
-        }
-    }
-    let mut through: Vec<Vec<usize>> = vec![Vec::new(); clusters.len()];
-    let mut cands = Vec::new();
-    for i in 0..n_ends {
-        let (si, pi) = (i / 2, ep(i));
-        let c = cluster_of[i];
-        if !finite(&segments[si]) {
-            continue;
-        }
-        bars.cell_list(pi, &mut cands);
-        for &sb in &cands {
-            let sb = sb as usize;
-            let b = &segments[sb];
-            if sb == si || through[c].contains(&sb) || clusters[c].iter().any(|&e| e / 2 == sb) {
-                continue;
-            }
-            let a = &segments[si];
-            if sin_between(a, b) < sin_min || b.signed_distance(&pi).abs() > r {
-                continue;
-            }
-            let Some(x) = intersect(a, b) else { continue };
-            if (x - pi).norm_squared() > r2 {
-                continue;
-            }
-            let d = b.direction();
-            let t = (x.x - b.p0.x) * d[0] + (x.y - b.p0.y) * d[1];
-            if t >= r && t <= b.length() - r {
-                through[c].push(sb);
-            }
-        }
-    }
+    let (cluster_of, clusters) = search.end_clusters(&grid);
+    let through = search.through(&grid, &cluster_of, &clusters);
     let mut out = Vec::new();
     for (c, members) in clusters.iter().enumerate() {
         if members.len() < 2 && through[c].is_empty() {
@@ -394,6 +299,133 @@ fn find_junctions_grid(
         }
     }
     Ok(out)
+}
+
+/// Whether a segment's coordinates are all finite (the others take no part in any junction).
+fn finite(s: &Segment) -> bool {
+    s.p0.x.is_finite()
+        && s.p0.y.is_finite()
+        && s.p1.x.is_finite()
+        && s.p1.y.is_finite()
+        && s.offset.is_finite()
+}
+
+/// The junction search over segment ends `i` (end `i % 2` of segment `i / 2`) within radius `r`.
+struct Search<'a> {
+    segments: &'a [Segment],
+    r: f64,
+    r2: f64,
+    sin_min: f64,
+}
+
+impl Search<'_> {
+    fn end(&self, i: usize) -> Point2 {
+        end_point(&self.segments[i / 2], (i % 2) as u8)
+    }
+
+    fn finite_end(&self, i: usize) -> bool {
+        finite(&self.segments[i / 2])
+    }
+
+    /// Clusters of end points: two ends at most 2r apart, of segments at least the minimum angle apart,
+    /// whose lines meet within r of both, are in one cluster (transitively). Returns each end's cluster
+    /// and each cluster's ends.
+    fn end_clusters(&self, grid: &Grid) -> (Vec<usize>, Vec<Vec<usize>>) {
+        let segments = self.segments;
+        let n_ends = 2 * segments.len();
+        let mut uf = UnionFind::new(n_ends);
+        // End point pairs: at most 2r apart, so in neighbouring cells.
+        let mut near = Vec::new();
+        for i in 0..n_ends {
+            let (si, pi) = (i / 2, self.end(i));
+            if !self.finite_end(i) {
+                continue;
+            }
+            grid.neighbours(pi, &mut near);
+            for &j in &near {
+                let j = j as usize;
+                let sj = j / 2;
+                if j <= i || si == sj {
+                    continue;
+                }
+                let pj = self.end(j);
+                if (pi - pj).norm_squared() > 4.0 * self.r2 {
+                    continue;
+                }
+                let (a, b) = (&segments[si], &segments[sj]);
+                if sin_between(a, b) < self.sin_min {
+                    continue;
+                }
+                let Some(x) = intersect(a, b) else { continue };
+                if (x - pi).norm_squared() <= self.r2 && (x - pj).norm_squared() <= self.r2 {
+                    uf.union(i, j);
+                }
+            }
+        }
+        let mut cluster_of = vec![usize::MAX; n_ends];
+        let mut clusters: Vec<Vec<usize>> = Vec::new();
+        for i in 0..n_ends {
+            let root = uf.find(i);
+            if cluster_of[root] == usize::MAX {
+                cluster_of[root] = clusters.len();
+                clusters.push(Vec::new());
+            }
+            let c = cluster_of[root];
+            cluster_of[i] = c;
+            clusters[c].push(i);
+        }
+        (cluster_of, clusters)
+    }
+
+    /// Segments passing through each cluster (T bars): an end point's line meets another segment's interior
+    /// (at least r from its ends) within r of the end point. Each segment is registered in the cells around
+    /// its samples (every r along it): a segment passing within r of a point is then listed in the point's
+    /// cell.
+    fn through(&self, grid: &Grid, cluster_of: &[usize], clusters: &[Vec<usize>]) -> Vec<Vec<usize>> {
+        let (segments, r) = (self.segments, self.r);
+        let mut bars = Grid { cells: vec![Vec::new(); grid.cells.len()], ..grid.clone_empty() };
+        for (sb, b) in segments.iter().enumerate() {
+            if !finite(b) {
+                continue;
+            }
+            let steps = (b.length() / r).ceil().max(1.0) as usize;
+            for k in 0..=steps {
+                let t = k as f64 / steps as f64;
+                let q = Point2::new(b.p0.x + t * (b.p1.x - b.p0.x), b.p0.y + t * (b.p1.y - b.p0.y));
+                bars.insert_around(q, sb as u32);
+            }
+        }
+        let mut through: Vec<Vec<usize>> = vec![Vec::new(); clusters.len()];
+        let mut cands = Vec::new();
+        for (i, &c) in cluster_of.iter().enumerate() {
+            let (si, pi) = (i / 2, self.end(i));
+            if !self.finite_end(i) {
+                continue;
+            }
+            bars.cell_list(pi, &mut cands);
+            for &sb in &cands {
+                let sb = sb as usize;
+                let b = &segments[sb];
+                if sb == si || through[c].contains(&sb) || clusters[c].iter().any(|&e| e / 2 == sb) {
+                    continue;
+                }
+                let a = &segments[si];
+                if sin_between(a, b) < self.sin_min || b.signed_distance(&pi).abs() > r {
+                    continue;
+                }
+                let Some(x) = intersect(a, b) else { continue };
+                if (x - pi).norm_squared() > self.r2 {
+                    continue;
+                }
+                let d = b.direction();
+                let t = (x.x - b.p0.x) * d[0] + (x.y - b.p0.y) * d[1];
+                if t >= r && t <= b.length() - r {
+                    through[c].push(sb);
+                }
+            }
+        }
+        through
+    }
 }
 
 /// The vertex, rays and type of one cluster.

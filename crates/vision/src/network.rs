@@ -126,84 +126,13 @@ impl Network {
     /// Builds the graph of `segments` and their `junctions` (from [`crate::junctions::find_junctions`] on
     /// the same segments) and scores its components.
     pub fn build(segments: &[Segment], junctions: &[Junction]) -> Network {
-        let mut nodes: Vec<Node> = Vec::new();
-        let mut end_node = vec![usize::MAX; 2 * segments.len()];
-        for (ji, j) in junctions.iter().enumerate() {
-            let id = nodes.len();
-            nodes.push(Node { position: j.position, kind: NodeKind::Junction(ji), degree: 0, component: 0 });
-            for e in &j.ends {
-                if e.segment < segments.len() {
-                    end_node[2 * e.segment + e.end as usize] = id;
-                }
-            }
-        }
-        // Junctions lying on a segment's interior, by position along it.
-        let mut on_segment: Vec<Vec<(f64, usize)>> = vec![Vec::new(); segments.len()];
-        for (ji, j) in junctions.iter().enumerate() {
-            for &s in &j.through {
-                if let Some(seg) = segments.get(s) {
-                    let d = seg.direction();
-                    let t = (j.position.x - seg.p0.x) * d[0] + (j.position.y - seg.p0.y) * d[1];
-                    on_segment[s].push((t, ji));
-                }
-            }
-        }
-        let mut edges = Vec::new();
-        for (s, seg) in segments.iter().enumerate() {
-            let mut chain = Vec::with_capacity(2 + on_segment[s].len());
-            for end in 0..2u8 {
-                let slot = 2 * s + end as usize;
-                if end_node[slot] == usize::MAX {
-                    end_node[slot] = nodes.len();
-                    let position = if end == 0 { seg.p0 } else { seg.p1 };
-                    let kind = NodeKind::Free(SegmentEnd { segment: s, end });
-                    nodes.push(Node { position, kind, degree: 0, component: 0 });
-                }
-            }
-            chain.push(end_node[2 * s]);
-            on_segment[s].sort_by(|a, b| a.0.total_cmp(&b.0));
-            chain.extend(on_segment[s].iter().map(|&(_, ji)| ji));
-            chain.push(end_node[2 * s + 1]);
-            for w in chain.windows(2) {
-                if w[0] == w[1] {
-                    continue;
-                }
-                let length = (nodes[w[0]].position - nodes[w[1]].position).norm();
-                edges.push(Edge { a: w[0], b: w[1], segment: s, length });
-            }
-        }
+        let (mut nodes, mut end_node) = junction_nodes(segments, junctions);
+        let edges = segment_edges(segments, junctions, &mut nodes, &mut end_node);
         for e in &edges {
             nodes[e.a].degree += 1;
             nodes[e.b].degree += 1;
         }
-        let mut uf = UnionFind::new(nodes.len());
-        for e in &edges {
-            uf.union(e.a, e.b);
-        }
-        let mut index = vec![usize::MAX; nodes.len()];
-        let mut groups: Vec<(Vec<usize>, Vec<usize>)> = Vec::new();
-        for n in 0..nodes.len() {
-            let r = uf.find(n);
-            if index[r] == usize::MAX {
-                index[r] = groups.len();
-                groups.push((Vec::new(), Vec::new()));
-            }
-            groups[index[r]].0.push(n);
-        }
-        for (ei, e) in edges.iter().enumerate() {
-            groups[index[uf.find(e.a)]].1.push(ei);
-        }
-        let mut components: Vec<Component> = groups
-            .into_iter()
-            .filter(|g| !g.1.is_empty())
-            .map(|(ns, es)| summarize(&nodes, &edges, junctions, ns, es))
-            .collect();
-        components.sort_by(|a, b| b.score.total_cmp(&a.score));
-        for (ci, c) in components.iter().enumerate() {
-            for &n in &c.nodes {
-                nodes[n].component = ci;
-            }
-        }
+        let components = components(&mut nodes, &edges, junctions);
         Network { nodes, edges, components }
     }
 
@@ -228,6 +157,103 @@ impl Network {
                 .max_by(|&a, &b| self.score_with_prior(a, p).total_cmp(&self.score_with_prior(b, p))),
         }
     }
+}
+
+/// One node per junction (node `ji` is junction `ji`), and for each segment end (`2 s + end`) the node of the
+/// junction it belongs to (`usize::MAX` when none).
+fn junction_nodes(segments: &[Segment], junctions: &[Junction]) -> (Vec<Node>, Vec<usize>) {
+    let mut nodes: Vec<Node> = Vec::new();
+    let mut end_node = vec![usize::MAX; 2 * segments.len()];
+    for (ji, j) in junctions.iter().enumerate() {
+        let id = nodes.len();
+        nodes.push(Node { position: j.position, kind: NodeKind::Junction(ji), degree: 0, component: 0 });
+        for e in &j.ends {
+            if e.segment < segments.len() {
+                end_node[2 * e.segment + e.end as usize] = id;
+            }
+        }
+    }
+    (nodes, end_node)
+}
+
+/// The edges along each segment: from its first end's node through the junctions on its interior (by position
+/// along it) to its second end's node; ends in no junction get a free node.
+fn segment_edges(
+    segments: &[Segment],
+    junctions: &[Junction],
+    nodes: &mut Vec<Node>,
+    end_node: &mut [usize],
+) -> Vec<Edge> {
+    // Junctions lying on a segment's interior, by position along it.
+    let mut on_segment: Vec<Vec<(f64, usize)>> = vec![Vec::new(); segments.len()];
+    for (ji, j) in junctions.iter().enumerate() {
+        for &s in &j.through {
+            if let Some(seg) = segments.get(s) {
+                let d = seg.direction();
+                let t = (j.position.x - seg.p0.x) * d[0] + (j.position.y - seg.p0.y) * d[1];
+                on_segment[s].push((t, ji));
+            }
+        }
+    }
+    let mut edges = Vec::new();
+    for (s, seg) in segments.iter().enumerate() {
+        let mut chain = Vec::with_capacity(2 + on_segment[s].len());
+        for end in 0..2u8 {
+            let slot = 2 * s + end as usize;
+            if end_node[slot] == usize::MAX {
+                end_node[slot] = nodes.len();
+                let position = if end == 0 { seg.p0 } else { seg.p1 };
+                let kind = NodeKind::Free(SegmentEnd { segment: s, end });
+                nodes.push(Node { position, kind, degree: 0, component: 0 });
+            }
+        }
+        chain.push(end_node[2 * s]);
+        on_segment[s].sort_by(|a, b| a.0.total_cmp(&b.0));
+        chain.extend(on_segment[s].iter().map(|&(_, ji)| ji));
+        chain.push(end_node[2 * s + 1]);
+        for w in chain.windows(2) {
+            if w[0] == w[1] {
+                continue;
+            }
+            let length = (nodes[w[0]].position - nodes[w[1]].position).norm();
+            edges.push(Edge { a: w[0], b: w[1], segment: s, length });
+        }
+    }
+    edges
+}
+
+/// The connected components with at least one edge, scored and ordered by decreasing score; sets each
+/// node's component.
+fn components(nodes: &mut [Node], edges: &[Edge], junctions: &[Junction]) -> Vec<Component> {
+    let mut uf = UnionFind::new(nodes.len());
+    for e in edges {
+        uf.union(e.a, e.b);
+    }
+    let mut index = vec![usize::MAX; nodes.len()];
+    let mut groups: Vec<(Vec<usize>, Vec<usize>)> = Vec::new();
+    for n in 0..nodes.len() {
+        let r = uf.find(n);
+        if index[r] == usize::MAX {
+            index[r] = groups.len();
+            groups.push((Vec::new(), Vec::new()));
+        }
+        groups[index[r]].0.push(n);
+    }
+    for (ei, e) in edges.iter().enumerate() {
+        groups[index[uf.find(e.a)]].1.push(ei);
+    }
+    let mut components: Vec<Component> = groups
+        .into_iter()
+        .filter(|g| !g.1.is_empty())
+        .map(|(ns, es)| summarize(nodes, edges, junctions, ns, es))
+        .collect();
+    components.sort_by(|a, b| b.score.total_cmp(&a.score));
+    for (ci, c) in components.iter().enumerate() {
+        for &n in &c.nodes {
+            nodes[n].component = ci;
+        }
+    }
+    components
 }
 
 fn summarize(

@@ -111,32 +111,9 @@ pub fn project_wireframe(
         }
     }
     let proj = |p: &Point3| intrinsics.denormalize(p.x / p.z, p.y / p.z);
-    // Face planes in the camera frame: n . x = d, n outwards; front-facing when the camera (origin) is outside.
-    let mut planes = Vec::with_capacity(model.faces().len());
-    for (fi, f) in model.faces().iter().enumerate() {
-        let pts: Vec<Point3> = f.iter().map(|&i| cam[i]).collect();
-        let n = newell(&pts);
-        let norm = n.norm();
-        if !(norm.is_finite() && norm > 1e-15) {
-            return Err(WireframeError::Degenerate(fi));
-        }
-        let n = n / norm;
-        let d = pts.iter().map(|p| n.dot(&p.coords)).sum::<f64>() / pts.len() as f64;
-        planes.push((n, d));
-    }
+    let planes = face_planes(model, &cam)?;
     let front: Vec<bool> = planes.iter().map(|(_, d)| *d < 0.0).collect();
-    // Edges with their faces.
-    let mut edges: Vec<(usize, usize, Vec<usize>)> = Vec::new();
-    for (fi, f) in model.faces().iter().enumerate() {
-        for i in 0..f.len() {
-            let (p, q) = (f[i], f[(i + 1) % f.len()]);
-            let (a, b) = (p.min(q), p.max(q));
-            match edges.iter_mut().find(|e| e.0 == a && e.1 == b) {
-                Some(e) => e.2.push(fi),
-                None => edges.push((a, b, vec![fi])),
-            }
-        }
-    }
+    let edges = edges_with_faces(model);
     let mut view = WireframeView::default();
     let mut rays: Vec<Vec<[f64; 2]>> = vec![Vec::new(); nv];
     for (a, b, fs) in &edges {
@@ -170,7 +147,56 @@ pub fn project_wireframe(
             view.edges.push(ProjectedEdge { a: *a, b: *b, s0, s1, p0, p1, silhouette });
         }
     }
-    let tol = collinear_tol_deg.to_radians();
+    view.vertices = vertices(rays, &cam, &proj, collinear_tol_deg.to_radians());
+    Ok(view)
+}
+
+/// Face planes in the camera frame: `n · x = d`, `n` outwards (unit, Newell's normal), `d` the mean over the
+/// face's vertices; a face is front-facing when the camera (origin) is outside, `d < 0`.
+fn face_planes(
+    model: &Polyhedron,
+    cam: &[Point3],
+) -> Result<Vec<(nalgebra::Vector3<f64>, f64)>, WireframeError> {
+    let mut planes = Vec::with_capacity(model.faces().len());
+    for (fi, f) in model.faces().iter().enumerate() {
+        let pts: Vec<Point3> = f.iter().map(|&i| cam[i]).collect();
+        let n = newell(&pts);
+        let norm = n.norm();
+        if !(norm.is_finite() && norm > 1e-15) {
+            return Err(WireframeError::Degenerate(fi));
+        }
+        let n = n / norm;
+        let d = pts.iter().map(|p| n.dot(&p.coords)).sum::<f64>() / pts.len() as f64;
+        planes.push((n, d));
+    }
+    Ok(planes)
+}
+
+/// The model's edges `(a, b)` with `a < b`, each with the faces it borders, in order of first appearance.
+fn edges_with_faces(model: &Polyhedron) -> Vec<(usize, usize, Vec<usize>)> {
+    let mut edges: Vec<(usize, usize, Vec<usize>)> = Vec::new();
+    for (fi, f) in model.faces().iter().enumerate() {
+        for i in 0..f.len() {
+            let (p, q) = (f[i], f[(i + 1) % f.len()]);
+            let (a, b) = (p.min(q), p.max(q));
+            match edges.iter_mut().find(|e| e.0 == a && e.1 == b) {
+                Some(e) => e.2.push(fi),
+                None => edges.push((a, b, vec![fi])),
+            }
+        }
+    }
+    edges
+}
+
+/// The visible vertices: those with a visible edge leaving them, their image position and, with two rays
+/// or more (unit image directions, sorted by angle), their type.
+fn vertices(
+    mut rays: Vec<Vec<[f64; 2]>>,
+    cam: &[Point3],
+    proj: &dyn Fn(&Point3) -> Point2,
+    tol: f64,
+) -> Vec<ProjectedVertex> {
+    let mut out = Vec::new();
     for (i, rs) in rays.iter_mut().enumerate() {
         if rs.is_empty() {
             continue;
@@ -181,9 +207,9 @@ pub fn project_wireframe(
         }
         rs.sort_by(|p, q| p[1].atan2(p[0]).total_cmp(&q[1].atan2(q[0])));
         let kind = (rs.len() >= 2).then(|| classify(rs, tol));
-        view.vertices.push(ProjectedVertex { index: i, position: proj(&cam[i]), kind });
+        out.push(ProjectedVertex { index: i, position: proj(&cam[i]), kind });
     }
-    Ok(view)
+    out
 }
 
 /// Appends the parameter intervals of edge `pa -> pb` hidden by face `f` (camera frame; plane `(n, d)`).

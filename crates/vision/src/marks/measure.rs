@@ -97,7 +97,20 @@ impl Measurer {
         if w < 3 || h < 3 {
             return Err(Reject::TooLarge);
         }
-        // Hill-climb on the 3x3 mean to the blob's interior.
+        let (u, v, best) = self.climb(img, seed);
+        let peak = best / 9.0;
+        if peak - background < self.cfg.min_contrast {
+            return Err(Reject::NoContrast);
+        }
+        let threshold = 0.5 * (background + peak);
+        let thr = threshold.ceil().clamp(0.0, 255.0) as u8;
+        let (m, (bu, bv)) = self.flood(img, (u, v), thr)?;
+        self.finish(img, &m, (u as f64, v as f64), background, peak - background, thr, Some((bu, bv)))
+    }
+
+    /// Hill-climbs from `seed` on the 3x3 sum to the blob's interior: the pixel reached and its 3x3 sum.
+    fn climb(&self, img: &GrayImage, seed: (usize, usize)) -> (usize, usize, f64) {
+        let (w, h) = (img.width(), img.height());
         let (mut u, mut v) = (seed.0.clamp(1, w - 2), seed.1.clamp(1, h - 2));
         let mut best = box3(img, u, v);
         for _ in 0..(2.0 * self.cfg.max_radius) as usize {
@@ -118,14 +131,19 @@ impl Measurer {
                 break;
             }
         }
-        let peak = best / 9.0;
-        if peak - background < self.cfg.min_contrast {
-            return Err(Reject::NoContrast);
-        }
-        let threshold = 0.5 * (background + peak);
-        let thr = threshold.ceil().clamp(0.0, 255.0) as u8;
+        (u, v, best)
+    }
 
-        // Flood fill inside the box centred on the peak.
+    /// Flood fill of the pixels `>= thr` from `(u, v)` inside the box centred on it (the mask): the
+    /// moments about `(u, v)` and the box's origin; [`Reject::TooLarge`] when the fill reaches the box's or
+    /// the image's border.
+    fn flood(
+        &mut self,
+        img: &GrayImage,
+        (u, v): (usize, usize),
+        thr: u8,
+    ) -> Result<(Moments, (i64, i64)), Reject> {
+        let (w, h) = (img.width(), img.height());
         let half = self.half as i64;
         let side = 2 * self.half + 1;
         let (bu, bv) = (u as i64 - half, v as i64 - half);
@@ -168,7 +186,7 @@ impl Measurer {
             suv: suv as f64,
             svv: svv as f64,
         };
-        self.finish(img, &m, (u as f64, v as f64), background, peak - background, thr, Some((bu, bv)))
+        Ok((m, (bu, bv)))
     }
 
     /// Re-measures a blob seen before (`last`) near `guess`, for tracking: no flood fill and no model fit.
@@ -228,50 +246,59 @@ impl Measurer {
                 );
                 continue;
             }
-            let area = m / range;
-            let radius = (area / std::f64::consts::PI).sqrt();
-            let (cuu, cuv, cvv) = (
-                t.muu as f64 / m - mu * mu + 1.0 / 12.0,
-                t.muv as f64 / m - mu * mv,
-                t.mvv as f64 / m - mv * mv + 1.0 / 12.0,
-            );
-            let det = cuu * cvv - cuv * cuv;
-            if det.is_nan() || det <= 0.0 || p.n_bg < 8 || p.n_in < 4 {
-                return Err(Reject::BadShape);
-            }
-            let sd = det.sqrt();
-            let tr = cuu + cvv;
-            let disc = (0.25 * tr * tr - det).max(0.0).sqrt();
-            let aspect = ((0.5 * tr - disc) / (0.5 * tr + disc)).sqrt();
-            let fill = area / (4.0 * std::f64::consts::PI * sd);
-            let min_area = std::f64::consts::PI * self.cfg.min_radius * self.cfg.min_radius * 0.7;
-            if area < min_area.max(3.0) {
-                return Err(Reject::TooSmall);
-            }
-            if aspect < self.cfg.min_aspect || fill < self.cfg.fill_range.0 || fill > self.cfg.fill_range.1 {
-                return Err(Reject::BadShape);
-            }
-            let background = p.s_bg as f64 / p.n_bg as f64;
-            let contrast = p.s_in as f64 / p.n_in as f64 - background;
-            if contrast < 0.5 * self.cfg.min_contrast {
-                return Err(Reject::NoContrast);
-            }
-            if radius > self.cfg.max_radius {
-                return Err(Reject::TooLarge);
-            }
-            return Ok(Blob {
-                centre: ct,
-                area,
-                radius,
-                contrast,
-                background,
-                aspect,
-                fill,
-                residual: last.residual,
-                shape: [cvv / sd, -cuv / sd, cuu / sd],
-            });
+            return self.soft_blob(&p, ct, range, last);
         }
         Err(Reject::BadFit)
+    }
+
+    /// The blob of a converged soft pass centred at `ct`: area, radius and shape from the soft moments,
+    /// background and contrast from the band and the interior, with the shape and size checks.
+    fn soft_blob(&self, p: &Pass, ct: Point2, range: f64, last: &Blob) -> Result<Blob, Reject> {
+        let t = &p.t;
+        let m = t.m as f64;
+        let (mu, mv) = (t.mu as f64 / m, t.mv as f64 / m);
+        let area = m / range;
+        let radius = (area / std::f64::consts::PI).sqrt();
+        let (cuu, cuv, cvv) = (
+            t.muu as f64 / m - mu * mu + 1.0 / 12.0,
+            t.muv as f64 / m - mu * mv,
+            t.mvv as f64 / m - mv * mv + 1.0 / 12.0,
+        );
+        let det = cuu * cvv - cuv * cuv;
+        if det.is_nan() || det <= 0.0 || p.n_bg < 8 || p.n_in < 4 {
+            return Err(Reject::BadShape);
+        }
+        let sd = det.sqrt();
+        let tr = cuu + cvv;
+        let disc = (0.25 * tr * tr - det).max(0.0).sqrt();
+        let aspect = ((0.5 * tr - disc) / (0.5 * tr + disc)).sqrt();
+        let fill = area / (4.0 * std::f64::consts::PI * sd);
+        let min_area = std::f64::consts::PI * self.cfg.min_radius * self.cfg.min_radius * 0.7;
+        if area < min_area.max(3.0) {
+            return Err(Reject::TooSmall);
+        }
+        if aspect < self.cfg.min_aspect || fill < self.cfg.fill_range.0 || fill > self.cfg.fill_range.1 {
+            return Err(Reject::BadShape);
+        }
+        let background = p.s_bg as f64 / p.n_bg as f64;
+        let contrast = p.s_in as f64 / p.n_in as f64 - background;
+        if contrast < 0.5 * self.cfg.min_contrast {
+            return Err(Reject::NoContrast);
+        }
+        if radius > self.cfg.max_radius {
+            return Err(Reject::TooLarge);
+        }
+        Ok(Blob {
+            centre: ct,
+            area,
+            radius,
+            contrast,
+            background,
+            aspect,
+            fill,
+            residual: last.residual,
+            shape: [cvv / sd, -cuv / sd, cuu / sd],
+        })
     }
 
     /// Shape checks and the edge fit, from the moments of the thresholded blob about `origin`; `mask` is
@@ -286,12 +313,40 @@ impl Measurer {
         thr: u8,
         mask: Option<(i64, i64)>,
     ) -> Result<Blob, Reject> {
+        let e = self.ellipse(m)?;
+        let (u, v) = origin;
+        let mut fit = EdgeFit {
+            c: Point2::new(u + e.mu, v + e.mv),
+            s: (m.n / std::f64::consts::PI).sqrt(),
+            a: contrast,
+            b: background,
+        };
+        let residual = self.edge_fit(img, &e, &mut fit, thr, mask)?;
+        // Gauss–Newton converges in 2-4 steps from the moment centroid; the residual judges the fit.
+        let c = fit.c;
+        if residual.is_nan() || residual > self.cfg.max_residual || !c.x.is_finite() || !c.y.is_finite() {
+            return Err(Reject::BadFit);
+        }
+        if fit.s > self.cfg.max_radius {
+            return Err(Reject::TooLarge);
+        }
+        Ok(Blob {
+            centre: c,
+            area: std::f64::consts::PI * fit.s * fit.s,
+            radius: fit.s,
+            contrast: fit.a,
+            background: fit.b,
+            aspect: e.aspect,
+            fill: e.fill,
+            residual,
+            shape: e.shape,
+        })
+    }
+
+    /// The moment ellipse of a thresholded blob, with the area, aspect and fill checks.
+    fn ellipse(&self, m: &Moments) -> Result<Ellipse, Reject> {
         let min_area = std::f64::consts::PI * self.cfg.min_radius * self.cfg.min_radius * 0.7;
         let Moments { n, su, sv, suu, suv, svv } = *m;
-        let (u, v) = origin;
-        let data = img.data();
-        let (w, h) = (img.width(), img.height());
-        let side = 2 * self.half + 1;
         if n < min_area.max(3.0) {
             return Err(Reject::TooSmall);
         }
@@ -312,158 +367,240 @@ impl Measurer {
         }
         // Normalized shape N = C⁻¹ √det C (det N = 1): ρ(q) = √(qᵀ N q) is the equivalent-circle distance.
         let sd = det.sqrt();
-        let (nuu, nuv, nvv) = (cvv / sd, -cuv / sd, cuu / sd);
-        let mut c = Point2::new(u + mu, v + mv);
-        let mut s = (n / std::f64::consts::PI).sqrt();
-        let mut b = background;
-        let mut a = contrast;
         // Half-extent along v of the ellipse ρ ≤ R is R √(C_vv / √det C).
         let ev = (cvv / sd).sqrt();
+        Ok(Ellipse { mu, mv, aspect, fill, shape: [cvv / sd, -cuv / sd, cuu / sd], ev })
+    }
+
+    /// Gauss–Newton on the smooth-edge template (centre, radius; background and contrast from the first
+    /// pass): at most 8 passes, until the step is below 5 mpx and 20 mpx in radius. Returns the last
+    /// pass's residual over the contrast.
+    fn edge_fit(
+        &self,
+        img: &GrayImage,
+        e: &Ellipse,
+        fit: &mut EdgeFit,
+        thr: u8,
+        mask: Option<(i64, i64)>,
+    ) -> Result<f64, Reject> {
         let mut residual = f64::INFINITY;
-        let r_out_max = s + EDGE + 2.0;
+        let r_out_max = fit.s + EDGE + 2.0;
         for iter in 0..8 {
             // Pass 0 visits the whole window (background, contrast and edge); later passes only the edge
             // ring, row by row over the spans where s − EDGE < ρ < s + EDGE.
             let full = iter == 0;
-            let outer = if full { r_out_max } else { s + EDGE };
-            let (r_in, r_out) = ((s - EDGE).max(0.0), s + EDGE);
-            let (r_in2, r_out2, outer2) = (r_in * r_in, r_out * r_out, outer * outer);
-            let v0 = ((c.y - outer * ev).floor() as i64).max(0);
-            let v1 = ((c.y + outer * ev).ceil() as i64).min(h as i64 - 1);
-            let mut acc = Accum::default();
-            let (mut s_in, mut n_in, mut s_out, mut n_out) = (0.0f64, 0.0f64, 0.0f64, 0.0f64);
-            let (cx32, nuu32, nuv32, nvv32) =
-                ((c.x - c.x.floor()) as f32, nuu as f32, nuv as f32, nvv as f32);
-            let cxi = c.x.floor() as i64;
-            let (s32, a32, b32) = (s as f32, a as f32, b as f32);
-            for iv in v0..=v1 {
-                let qv = iv as f64 - c.y;
-                // ρ² = nuu qu² + 2 nuv qu qv + nvv qv²: u-spans of ρ² ≤ r² for the outer, ring and inner radii.
-                let (pb, pc) = (nuv * qv / nuu, nvv * qv * qv / nuu);
-                let disc_out = pb * pb - pc + outer2 / nuu;
-                if disc_out < 0.0 {
-                    continue;
-                }
-                // Inclusive u-span of the pixels with ρ² ≤ r², clipped to the image; empty when lo > hi.
-                let wmax = w as i64 - 1;
-                let span = |r2: f64| -> (i64, i64) {
-                    let disc = pb * pb - pc + r2 / nuu;
-                    if disc < 0.0 {
-                        return (1, 0);
-                    }
-                    let hw = disc.sqrt();
-                    (((c.x - pb - hw).ceil() as i64).max(0), ((c.x - pb + hw).floor() as i64).min(wmax))
-                };
-                let (o_lo, o_hi) = span(outer2);
-                let (r_lo, r_hi) = span(r_out2);
-                let (i_lo, i_hi) = if r_in > 0.0 { span(r_in2) } else { (1, 0) };
-                let row = &data[iv as usize * w..(iv as usize + 1) * w];
-                let qv32 = qv as f32;
-                let (bu, bv) = mask.unwrap_or((0, 0));
-                let (lv, in_box_v) = (iv - bv, (iv - bv) >= 0 && (iv - bv) < side as i64);
-                // Bright pixels of another blob (above threshold, not in this blob's flood-fill mask) are
-                // skipped. Without a mask (tracking), bright pixels of the edge ring are this blob's own and
-                // those of the outer band are not. The interior is always its own.
-                let in_mask = |iu: i64| {
-                    let lu = iu - bu;
-                    in_box_v
-                        && lu >= 0
-                        && (lu as usize) < side
-                        && self.mask[lv as usize * side + lu as usize] != 0
-                };
-                if full {
-                    // Interior: integer sum. Outer band (outside the ring): integer sums of own pixels.
-                    if i_hi >= i_lo {
-                        let sum: u32 = row[i_lo as usize..=i_hi as usize].iter().map(|&x| x as u32).sum();
-                        s_in += sum as f64;
-                        n_in += (i_hi - i_lo + 1) as f64;
-                    }
-                    let mut band = |lo: i64, hi: i64| {
-                        for iu in lo..=hi {
-                            let val = row[iu as usize];
-                            if val >= thr && (mask.is_none() || !in_mask(iu)) {
-                                continue;
-                            }
-                            s_out += val as f64;
-                            n_out += 1.0;
-                        }
-                    };
-                    if r_hi >= r_lo {
-                        band(o_lo, r_lo - 1);
-                        band(r_hi + 1, o_hi);
-                    } else {
-                        band(o_lo, o_hi);
-                    }
-                }
-                // Edge ring: the ring span minus the interior span.
-                let mut ring = |lo: i64, hi: i64| {
-                    for iu in lo..=hi {
-                        let val = row[iu as usize];
-                        if mask.is_some() && val >= thr && !in_mask(iu) {
-                            continue;
-                        }
-                        let qu = (iu - cxi) as f32 - cx32;
-                        let (nq0, nq1) = (nuu32 * qu + nuv32 * qv32, nuv32 * qu + nvv32 * qv32);
-                        let rho2 = qu * nq0 + qv32 * nq1;
-                        acc.add(val as f32, rho2, nq0, nq1, s32, a32, b32);
-                    }
-                };
-                if r_hi >= r_lo {
-                    if i_hi >= i_lo {
-                        ring(r_lo, i_lo - 1);
-                        ring(i_hi + 1, r_hi);
-                    } else {
-                        ring(r_lo, r_hi);
-                    }
-                }
-            }
+            let sums = self.edge_pass(img, e, fit, if full { Some(r_out_max) } else { None }, thr, mask);
             if full {
-                if n_in < 1.0 || n_out < 4.0 {
+                if sums.n_in < 1.0 || sums.n_out < 4.0 {
                     return Err(Reject::BadFit);
                 }
-                b = s_out / n_out;
-                a = s_in / n_in - b;
-                if a < self.cfg.min_contrast * 0.5 {
+                fit.b = sums.s_out / sums.n_out;
+                fit.a = sums.s_in / sums.n_in - fit.b;
+                if fit.a < self.cfg.min_contrast * 0.5 {
                     return Err(Reject::BadFit);
                 }
             }
+            let acc = &sums.acc;
             if acc.n < 8.0 {
                 return Err(Reject::BadFit);
             }
-            residual = (acc.ee / acc.n).sqrt() as f64 / a.abs().max(1.0);
+            residual = (acc.ee / acc.n).sqrt() as f64 / fit.a.abs().max(1.0);
             let Some(step) = acc.solve() else {
                 return Err(Reject::BadFit);
             };
             let (du, dv, ds) = (step.x.clamp(-1.0, 1.0), step.y.clamp(-1.0, 1.0), step.z.clamp(-1.0, 1.0));
-            c.x += du;
-            c.y += dv;
-            s += ds;
-            if s < 0.5 * self.cfg.min_radius {
+            fit.c.x += du;
+            fit.c.y += dv;
+            fit.s += ds;
+            if fit.s < 0.5 * self.cfg.min_radius {
                 return Err(Reject::BadFit);
             }
             if !full && du.abs().max(dv.abs()) < 5e-3 && ds.abs() < 2e-2 {
                 break;
             }
         }
-        // Gauss–Newton converges in 2-4 steps from the moment centroid; the residual judges the fit.
-        if residual.is_nan() || residual > self.cfg.max_residual || !c.x.is_finite() || !c.y.is_finite() {
-            return Err(Reject::BadFit);
-        }
-        if s > self.cfg.max_radius {
-            return Err(Reject::TooLarge);
-        }
-        Ok(Blob {
-            centre: c,
-            area: std::f64::consts::PI * s * s,
-            radius: s,
-            contrast: a,
-            background: b,
-            aspect,
-            fill,
-            residual,
-            shape: [nuu, nuv, nvv],
-        })
+        Ok(residual)
     }
+
+    /// One pass of the edge fit over the rows of the window: the normal equations over the edge ring, and
+    /// with `full = Some(outer)` the interior's and the outer band's sums too.
+    fn edge_pass(
+        &self,
+        img: &GrayImage,
+        e: &Ellipse,
+        fit: &EdgeFit,
+        full: Option<f64>,
+        thr: u8,
+        mask: Option<(i64, i64)>,
+    ) -> EdgeSums {
+        let (c, s) = (fit.c, fit.s);
+        let [nuu, nuv, nvv] = e.shape;
+        let outer = full.unwrap_or(s + EDGE);
+        let (r_in, r_out) = ((s - EDGE).max(0.0), s + EDGE);
+        let h = img.height();
+        let v0 = ((c.y - outer * e.ev).floor() as i64).max(0);
+        let v1 = ((c.y + outer * e.ev).ceil() as i64).min(h as i64 - 1);
+        let pass = RowPass {
+            c,
+            shape: e.shape,
+            r2: (outer * outer, r_out * r_out, r_in * r_in),
+            r_in,
+            full: full.is_some(),
+            q32: ((c.x - c.x.floor()) as f32, nuu as f32, nuv as f32, nvv as f32),
+            cxi: c.x.floor() as i64,
+            sab32: (s as f32, fit.a as f32, fit.b as f32),
+            thr,
+            mask,
+        };
+        let mut sums = EdgeSums::default();
+        for iv in v0..=v1 {
+            self.edge_row(img, iv, &pass, &mut sums);
+        }
+        sums
+    }
+
+    /// Adds one row of the window to the edge fit's sums.
+    #[inline(always)]
+    fn edge_row(&self, img: &GrayImage, iv: i64, pass: &RowPass, sums: &mut EdgeSums) {
+        let (data, w) = (img.data(), img.width());
+        let side = 2 * self.half + 1;
+        let qv = iv as f64 - pass.c.y;
+        let Some([(o_lo, o_hi), (r_lo, r_hi), (i_lo, i_hi)]) = edge_spans(pass, qv, w) else {
+            return;
+        };
+        let row = &data[iv as usize * w..(iv as usize + 1) * w];
+        let qv32 = qv as f32;
+        let (mask, thr) = (pass.mask, pass.thr);
+        let (bu, bv) = mask.unwrap_or((0, 0));
+        let (lv, in_box_v) = (iv - bv, (iv - bv) >= 0 && (iv - bv) < side as i64);
+        // Bright pixels of another blob (above threshold, not in this blob's flood-fill mask) are
+        // skipped. Without a mask (tracking), bright pixels of the edge ring are this blob's own and
+        // those of the outer band are not. The interior is always its own.
+        let in_mask = |iu: i64| {
+            let lu = iu - bu;
+            in_box_v && lu >= 0 && (lu as usize) < side && self.mask[lv as usize * side + lu as usize] != 0
+        };
+        if pass.full {
+            // Interior: integer sum. Outer band (outside the ring): integer sums of own pixels.
+            if i_hi >= i_lo {
+                let sum: u32 = row[i_lo as usize..=i_hi as usize].iter().map(|&x| x as u32).sum();
+                sums.s_in += sum as f64;
+                sums.n_in += (i_hi - i_lo + 1) as f64;
+            }
+            let mut band = |lo: i64, hi: i64| {
+                for iu in lo..=hi {
+                    let val = row[iu as usize];
+                    if val >= thr && (mask.is_none() || !in_mask(iu)) {
+                        continue;
+                    }
+                    sums.s_out += val as f64;
+                    sums.n_out += 1.0;
+                }
+            };
+            if r_hi >= r_lo {
+                band(o_lo, r_lo - 1);
+                band(r_hi + 1, o_hi);
+            } else {
+                band(o_lo, o_hi);
+            }
+        }
+        // Edge ring: the ring span minus the interior span.
+        let (cx32, nuu32, nuv32, nvv32) = pass.q32;
+        let (s32, a32, b32) = pass.sab32;
+        let (cxi, acc) = (pass.cxi, &mut sums.acc);
+        let mut ring = |lo: i64, hi: i64| {
+            for iu in lo..=hi {
+                let val = row[iu as usize];
+                if mask.is_some() && val >= thr && !in_mask(iu) {
+                    continue;
+                }
+                let qu = (iu - cxi) as f32 - cx32;
+                let (nq0, nq1) = (nuu32 * qu + nuv32 * qv32, nuv32 * qu + nvv32 * qv32);
+                let rho2 = qu * nq0 + qv32 * nq1;
+                acc.add(val as f32, rho2, nq0, nq1, s32, a32, b32);
+            }
+        };
+        if r_hi >= r_lo {
+            if i_hi >= i_lo {
+                ring(r_lo, i_lo - 1);
+                ring(i_hi + 1, r_hi);
+            } else {
+                ring(r_lo, r_hi);
+            }
+        }
+    }
+}
+
+/// The inclusive u-spans of the outer, ring and inner ellipses of an edge-fit pass on the row at `qv`
+/// from the centre, clipped to the image (empty when lo > hi); `None` when the row misses the outer one.
+#[inline(always)]
+fn edge_spans(pass: &RowPass, qv: f64, w: usize) -> Option<[(i64, i64); 3]> {
+    let c = pass.c;
+    let [nuu, nuv, nvv] = pass.shape;
+    let (outer2, r_out2, r_in2) = pass.r2;
+    // ρ² = nuu qu² + 2 nuv qu qv + nvv qv²: u-spans of ρ² ≤ r² for the outer, ring and inner radii.
+    let (pb, pc) = (nuv * qv / nuu, nvv * qv * qv / nuu);
+    let disc_out = pb * pb - pc + outer2 / nuu;
+    if disc_out < 0.0 {
+        return None;
+    }
+    let wmax = w as i64 - 1;
+    let span = |r2: f64| -> (i64, i64) {
+        let disc = pb * pb - pc + r2 / nuu;
+        if disc < 0.0 {
+            return (1, 0);
+        }
+        let hw = disc.sqrt();
+        (((c.x - pb - hw).ceil() as i64).max(0), ((c.x - pb + hw).floor() as i64).min(wmax))
+    };
+    let inner = if pass.r_in > 0.0 { span(r_in2) } else { (1, 0) };
+    Some([span(outer2), span(r_out2), inner])
+}
+
+/// The moment ellipse of a thresholded blob: centroid about the origin, aspect, fill, normalized shape
+/// `N` (`[N_uu, N_uv, N_vv]`) and the half-extent along v of `ρ ≤ 1`.
+struct Ellipse {
+    mu: f64,
+    mv: f64,
+    aspect: f64,
+    fill: f64,
+    shape: [f64; 3],
+    ev: f64,
+}
+
+/// The edge fit's current estimate: centre (px), radius (px), contrast and background (gray levels).
+struct EdgeFit {
+    c: Point2,
+    s: f64,
+    a: f64,
+    b: f64,
+}
+
+/// The constants of one edge-fit pass over the rows.
+struct RowPass {
+    c: Point2,
+    shape: [f64; 3],
+    /// Squared outer, ring and inner radii.
+    r2: (f64, f64, f64),
+    r_in: f64,
+    full: bool,
+    /// Fractional centre, `N_uu`, `N_uv`, `N_vv` in `f32`.
+    q32: (f32, f32, f32, f32),
+    cxi: i64,
+    /// Radius, contrast and background in `f32`.
+    sab32: (f32, f32, f32),
+    thr: u8,
+    mask: Option<(i64, i64)>,
+}
+
+/// The sums of one edge-fit pass.
+#[derive(Default)]
+struct EdgeSums {
+    acc: Accum,
+    s_in: f64,
+    n_in: f64,
+    s_out: f64,
+    n_out: f64,
 }
 
 /// Pixel count and first and second moments of a thresholded blob, about an integer origin.
@@ -627,7 +764,7 @@ fn soft_pass_generic(
     let (lo16, range16, mid16) = (lo as i16, (hi - lo) as i16, mid as i16);
     let (w, h) = (img.width() as i64, img.height() as i64);
     let data = img.data();
-    let [nuu, nuv, nvv] = shape;
+    let nuu = shape[0];
     let (cu, cv) = (c.x.round() as i64, c.y.round() as i64);
     let mut p = Pass { origin: (cu, cv), ..Default::default() };
     // Half-extent along v of ρ ≤ r is r √(N_uu / det N) = r √N_uu.
@@ -637,31 +774,7 @@ fn soft_pass_generic(
         return None;
     }
     let rows = &mut spans[..=(v1 - v0) as usize];
-    // Squared radii over N_uu (the spans' discriminants).
-    let inv_nuu = 1.0 / nuu;
-    let r2 = [
-        radii.outer.powi(2) * inv_nuu,
-        radii.window.powi(2) * inv_nuu,
-        radii.inner.max(0.0).powi(2) * inv_nuu,
-    ];
-    // All the rows' spans first (independent square roots, pipelined), then the pixels.
-    for (k, sp) in rows.iter_mut().enumerate() {
-        let qv = (v0 + k as i64) as f64 - c.y;
-        // ρ² = nuu (qu + pb)² − nuu pb² + nvv qv²: the span of ρ² ≤ r² is qu ∈ −pb ± √(pb² − pc + r²/nuu).
-        let pb = nuv * qv * inv_nuu;
-        let base = pb * pb - nvv * qv * qv * inv_nuu;
-        let x0 = c.x - pb;
-        for (i, &r2) in r2.iter().enumerate() {
-            let d = base + r2;
-            let hw = d.max(0.0).sqrt();
-            let empty = d < 0.0;
-            sp[2 * i] = if empty { 1 } else { iceil(x0 - hw) as i32 };
-            sp[2 * i + 1] = if empty { 0 } else { ifloor(x0 + hw) as i32 };
-        }
-    }
-    if radii.inner <= 0.0 {
-        rows.iter_mut().for_each(|sp| (sp[4], sp[5]) = (1, 0));
-    }
+    row_spans(rows, v0, c, shape, radii);
     for (k, sp) in rows.iter().enumerate() {
         let iv = v0 + k as i64;
         let [o_lo, o_hi, t_lo, t_hi, i_lo, i_hi] = sp.map(|x| x as i64);
@@ -711,6 +824,38 @@ fn soft_pass_generic(
         p.s_bg += sb as i64;
     }
     Some(p)
+}
+
+/// The rows' spans of [`soft_pass`] from row `v0` on: per row the inclusive u-spans `[lo, hi]` of the
+/// outer, window and inner ellipses (empty as `(1, 0)`). All the rows' spans first (independent square
+/// roots, pipelined), then the pixels.
+#[inline(always)]
+fn row_spans(rows: &mut [[i32; 6]], v0: i64, c: Point2, shape: [f64; 3], radii: &Radii) {
+    let [nuu, nuv, nvv] = shape;
+    // Squared radii over N_uu (the spans' discriminants).
+    let inv_nuu = 1.0 / nuu;
+    let r2 = [
+        radii.outer.powi(2) * inv_nuu,
+        radii.window.powi(2) * inv_nuu,
+        radii.inner.max(0.0).powi(2) * inv_nuu,
+    ];
+    for (k, sp) in rows.iter_mut().enumerate() {
+        let qv = (v0 + k as i64) as f64 - c.y;
+        // ρ² = nuu (qu + pb)² − nuu pb² + nvv qv²: the span of ρ² ≤ r² is qu ∈ −pb ± √(pb² − pc + r²/nuu).
+        let pb = nuv * qv * inv_nuu;
+        let base = pb * pb - nvv * qv * qv * inv_nuu;
+        let x0 = c.x - pb;
+        for (i, &r2) in r2.iter().enumerate() {
+            let d = base + r2;
+            let hw = d.max(0.0).sqrt();
+            let empty = d < 0.0;
+            sp[2 * i] = if empty { 1 } else { iceil(x0 - hw) as i32 };
+            sp[2 * i + 1] = if empty { 0 } else { ifloor(x0 + hw) as i32 };
+        }
+    }
+    if radii.inner <= 0.0 {
+        rows.iter_mut().for_each(|sp| (sp[4], sp[5]) = (1, 0));
+    }
 }
 
 /// Adds the background band's pixels `row[a..=b]` to Σ w, Σ w du (`du = u − cu`) and to the count and sum of

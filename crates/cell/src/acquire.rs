@@ -62,6 +62,23 @@ impl Acquirer {
         let order = label(&centres, model, k, prior)?;
         Ok(order.map(|i| chosen[i]))
     }
+
+    /// As [`Self::acquire`], labelling near the goal pose `goal` within `max_angle_rad`
+    /// ([`crate::label_near_goal`]): for a camera-only cell, coplanar marks too.
+    pub fn acquire_near_goal(
+        &mut self,
+        image: &GrayImage,
+        model: &[Point3; 4],
+        k: &Intrinsics,
+        goal: &Pose,
+        max_angle_rad: f64,
+    ) -> Result<[Blob; 4], AcquireError> {
+        let chosen = select_alike(self.detector.detect(image), 4).map_err(AcquireError::NotFound)?;
+        let centres: [Point2; 4] = std::array::from_fn(|i| chosen[i].centre);
+        let order = crate::label_near_goal(&centres, model, k, goal, max_angle_rad)
+            .map_err(AcquireError::NotLabelled)?;
+        Ok(order.map(|i| chosen[i]))
+    }
 }
 
 /// `order[j]`: the index of the image point that is mark `B_j`.

@@ -8,6 +8,7 @@
 //! exp(T dt)`) predicts where the tracker looks, and replaces the pose estimate while a mark is missing
 //! (dead reckoning).
 
+use crate::camera_only::CameraOnly;
 use crate::config::CellConfig;
 use crate::error::CellError;
 use crate::goal::Goals;
@@ -132,6 +133,7 @@ pub struct Controller {
     intrinsics: Intrinsics,
     marks: [Point3; 4],
     arm: Option<ArmPrior>,
+    camera_only: Option<CameraOnly>,
     servo: Servo<4>,
     phase: Phase,
     status: Status,
@@ -175,6 +177,7 @@ impl Controller {
             intrinsics,
             marks,
             arm: None,
+            camera_only: None,
             phase,
             status: Status::Running,
             state: None,
@@ -186,6 +189,14 @@ impl Controller {
     /// The same controller with the arm's rough kinematics for the first labelling.
     pub fn with_arm_prior(mut self, prior: ArmPrior) -> Self {
         self.arm = Some(prior);
+        self
+    }
+
+    /// The same controller for a cell without joint readings ([`CameraOnly`]): the first image's marks
+    /// labelled near the goal pose, a zero twist while a mark is missing.
+    pub fn camera_only(mut self, rules: CameraOnly) -> Self {
+        self.camera_only = Some(rules);
+        self.observer.near_goal = Some(rules.label_max_angle_rad);
         self
     }
 
@@ -263,6 +274,7 @@ impl Controller {
             Err(r) => return self.stop(out, r),
         };
         let twist = match seen {
+            None if self.camera_only.is_some() => Vec6::zeros(),
             None => self.state.map_or(Vec6::zeros(), |s| s.twist),
             Some(s) => match self.servo_step(&s, &mut out) {
                 Ok(Step::Twist(t)) => t,
@@ -276,9 +288,10 @@ impl Controller {
 
     fn measure(&mut self, frame: &Frame<'_>, out: &mut Output) -> Result<Option<[Point2; 4]>, StopReason> {
         let arm = &self.arm;
+        let goal = self.camera_only.map(|_| self.servo.goal.camera_T_gripper);
         let prior = || match (arm, frame.joints) {
             (Some(a), Some(q)) => Some(a.camera_T_base * a.arm.forward(&q)),
-            _ => None,
+            _ => goal,
         };
         self.observer.observe(
             &frame.observation,

@@ -37,10 +37,12 @@
 //! ```
 
 pub mod acquire;
+pub mod camera_only;
 pub mod config;
 pub mod controller;
 pub mod error;
 pub mod goal;
+pub mod label_near_goal;
 pub mod observe;
 pub mod pose_tracker;
 pub mod stop;
@@ -48,10 +50,12 @@ pub mod stop;
 mod tests_support;
 
 pub use acquire::{AcquireError, Acquirer, label_by_prior, mark_config};
+pub use camera_only::CameraOnly;
 pub use config::CellConfig;
 pub use controller::{ArmPrior, Controller, Frame, Output, Phase, Status, Timing};
 pub use error::CellError;
 pub use goal::{GoalError, Goals};
+pub use label_near_goal::label_near_goal;
 pub use observe::{MarkTiming, Observation};
 pub use pose_tracker::{AnyPoseTracker, PoseTrackerKind};
 pub use stop::StopReason;

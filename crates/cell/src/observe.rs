@@ -49,6 +49,8 @@ pub(crate) struct Observer {
     pub predicted: Option<[Point2; 4]>,
     /// The measured marks minus their reprojection at the tracked pose, in the last measured frame.
     offsets: [Vector2<f64>; 4],
+    /// Camera-only cells: the prior is the goal pose, labelled within this angle (rad).
+    pub near_goal: Option<f64>,
 }
 
 impl Observer {
@@ -62,6 +64,7 @@ impl Observer {
             frames_with_lost_mark: 0,
             predicted: None,
             offsets: [Vector2::zeros(); 4],
+            near_goal: None,
         })
     }
 
@@ -119,7 +122,10 @@ impl Observer {
             timing.track_s = Some(t0.elapsed().as_secs_f64());
             return Ok(std::array::from_fn(|j| out[j]));
         }
-        let acquired = self.acquirer.acquire(image, model, k, prior().as_ref());
+        let acquired = match (self.near_goal, prior()) {
+            (Some(angle), Some(goal)) => self.acquirer.acquire_near_goal(image, model, k, &goal, angle),
+            (_, prior) => self.acquirer.acquire(image, model, k, prior.as_ref()),
+        };
         timing.detect_s = Some(t0.elapsed().as_secs_f64());
         let blobs = acquired.map_err(|e| match e {
             AcquireError::NotFound(_) => StopReason::MarksNotFound,

@@ -4,7 +4,7 @@
 use crate::error::CliError;
 use crate::io::{print_json, read_text};
 use ros2::cell_node::{CellOptions, run_cell};
-use ros2::controller::MarksServo;
+use ros2::controller::CellServo;
 use ros2::goal::GoalSpec;
 use ros2::servo_node::{ServoNodeOptions, run_servo};
 use ros2::sim_cell::SimCell;
@@ -99,7 +99,7 @@ fn install_signals() -> Result<(), CliError> {
 
 fn servo(a: ServoArgs) -> Result<(), CliError> {
     let goal = GoalSpec::read(&a.goal).map_err(|e| CliError::BadInput(e.to_string()))?;
-    let mut controller = MarksServo::new(&goal).map_err(|e| CliError::BadInput(format!("goal file: {e}")))?;
+    let mut controller = CellServo::new(&goal).map_err(|e| CliError::BadInput(format!("goal file: {e}")))?;
     let opts = ServoNodeOptions {
         image_topic: a.image_topic,
         camera_info_topic: a.camera_info_topic,

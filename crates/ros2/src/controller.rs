@@ -1,17 +1,18 @@
 //! What the servo node drives: a [`FrameController`] turns each camera frame into a twist and a status.
 //!
-//! [`MarksServo`] is the ADAPTER built from today's library pieces (mark detection, selection and labelling
-//! from the goal file alone, the marks tracker, `servo::Servo::step`); it is to be replaced by the cell
-//! runtime's controller, which owns acquisition, tracking, the loss policy and the phases. The node only
-//! relies on the trait.
+//! [`CellServo`] is the cell runtime's controller (`cell::Controller`) in its camera-only mode: it owns the
+//! marks' acquisition (labelled near the goal pose: the goal file alone, no joint readings), tracking, the
+//! loss policy (a zero twist while a mark is missing) and the servo step. This module only maps the
+//! runtime's output to the node's status, retries the acquisition when it fails (a node keeps serving
+//! until it is stopped), and gives the runtime pinhole images (a distorted camera's frames are rectified,
+//! [`crate::rectify`]). The node only relies on the trait.
 
 use crate::camera::Camera;
 use crate::goal::GoalSpec;
-use geometry::{Point2, Pose, se3};
-use nalgebra::Vector2;
-use servo::{Goal, ParaperspectiveTracker, Servo, ServoState, Status, estimate_pose};
+use crate::rectify::Rectifier;
+use cell::{CameraOnly, CellConfig, CellError, Controller, Frame, Goals, Observation, Status, StopReason};
+use servo::{Goal, estimate_pose};
 use vision::GrayImage;
-use vision::marks::{Blob, Detector, MarkError, Tracker, label_marks_near, select_alike};
 
 /// The node-level status of a controller.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
@@ -35,7 +36,7 @@ pub struct NodeOutput {
     /// RMS image error `s* − s` (px); NaN when the marks are not measured in this frame.
     pub error_px: f64,
     /// Why it stopped (`status` stopped), or why the twist is zero while running (`marks_not_found`,
-    /// `marks_lost`); `None` otherwise.
+    /// `marks_not_labelled`, `marks_lost`, `no_initial_pose`); `None` otherwise.
     pub stop_reason: Option<String>,
 }
 
@@ -53,63 +54,64 @@ pub trait FrameController {
     fn set_camera(&mut self, camera: Camera);
 }
 
-/// Largest angle between a labelling's pose and the goal pose (rad): the gripper starts up to 60 deg from
-/// the goal about any axis, with a margin.
-pub const LABEL_MAX_ANGLE_RAD: f64 = 75.0 * std::f64::consts::PI / 180.0;
-
 /// Frames in a row with a mark lost after which the marks are acquired again over the whole image.
 pub const REACQUIRE_AFTER_FRAMES: u32 = 10;
 
-/// The adapter: detect, label and track the 4 marks, one servo step per frame (replaced by the cell
-/// runtime's controller).
-#[derive(Debug)]
-pub struct MarksServo {
-    goal: GoalSpec,
-    camera: Camera,
-    servo: Servo<4>,
-    detector: Detector,
-    tracker: Option<Tracker>,
-    state: Option<ServoState<4>>,
-    pose_tracker: ParaperspectiveTracker,
-    /// Where the marks are expected in the next frame (camera pixels).
-    predicted: Option<[Point2; 4]>,
-    offsets: [Vector2<f64>; 4],
-    lost_run: u32,
-}
-
-/// Why the adapter cannot start.
+/// Why the controller cannot start.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum ControllerError {
     /// The goal image gives no pose with these marks and intrinsics.
     #[error("no gripper pose fits goal_image with these marks and intrinsics: {0}")]
     GoalPose(String),
-    /// The mark detection parameters are invalid.
-    #[error("mark_detection: {0}")]
-    Marks(MarkError),
+    /// A parameter of the cell runtime is invalid (the goal file's `config` or `mark_detection`).
+    #[error(transparent)]
+    Cell(#[from] CellError),
 }
 
-impl MarksServo {
-    /// The adapter for a goal, with the goal file's intrinsics (no distortion) until [`FrameController::set_camera`].
+/// The servo node's controller: `cell::Controller` (camera-only) for the goal file's goal.
+#[derive(Debug, Clone)]
+pub struct CellServo {
+    goal: GoalSpec,
+    camera: Camera,
+    /// The controller as built, before any frame: the acquisition restarts from it.
+    fresh: Controller,
+    controller: Controller,
+    rectifier: Option<Rectifier>,
+    pinhole: GrayImage,
+}
+
+/// The runtime's parameters for the node: the goal file's servo and mark parameters; the marks acquired
+/// again after [`REACQUIRE_AFTER_FRAMES`] frames with a mark lost.
+pub fn cell_config(goal: &GoalSpec) -> CellConfig {
+    CellConfig {
+        servo: goal.config,
+        marks: goal.mark_detection,
+        max_lost_frames: REACQUIRE_AFTER_FRAMES,
+        ..CellConfig::default()
+    }
+}
+
+impl CellServo {
+    /// The controller for a goal, with the goal file's intrinsics (no distortion) until
+    /// [`FrameController::set_camera`].
     pub fn new(goal: &GoalSpec) -> Result<Self, ControllerError> {
         let camera = Camera::pinhole(goal.intrinsics);
+        let fresh = Self::controller_for(goal, &camera)?;
         Ok(Self {
             goal: *goal,
             camera,
-            servo: Self::servo_for(goal, &camera)?,
-            detector: Detector::new(&goal.mark_detection).map_err(ControllerError::Marks)?,
-            tracker: None,
-            state: None,
-            pose_tracker: ParaperspectiveTracker::default(),
-            predicted: None,
-            offsets: [Vector2::zeros(); 4],
-            lost_run: 0,
+            controller: fresh.clone(),
+            fresh,
+            rectifier: None,
+            pinhole: GrayImage::filled(1, 1, 0),
         })
     }
 
-    fn servo_for(goal: &GoalSpec, camera: &Camera) -> Result<Servo<4>, ControllerError> {
+    /// The runtime for a camera: `s*` in its ideal pinhole pixels, the goal pose from the file when it is
+    /// for these intrinsics, estimated from `s*` otherwise.
+    fn controller_for(goal: &GoalSpec, camera: &Camera) -> Result<Controller, ControllerError> {
         let k = camera.intrinsics;
         let image = goal.goal_image.map(|p| camera.undistort(&p));
-        // The file's goal pose is for its own intrinsics; with another camera it is estimated again.
         let camera_T_gripper = match goal.goal_camera_T_gripper {
             Some(p) if *camera == Camera::pinhole(goal.intrinsics) => p,
             _ => {
@@ -118,112 +120,84 @@ impl MarksServo {
                     .0
             }
         };
-        Ok(Servo {
-            config: goal.config,
-            marks: goal.marks,
-            intrinsics: k,
-            goal: Goal { image, camera_T_gripper },
-        })
+        let goals = Goals { pre_grasp: None, grasp: Goal { image, camera_T_gripper } };
+        Ok(Controller::new(cell_config(goal), goals, k, goal.marks)?.camera_only(CameraOnly::default()))
     }
 
-    /// Whole-image detection, selection of 4 alike blobs and labelling near the goal pose.
-    fn acquire(&mut self, image: &GrayImage) -> Result<[Blob; 4], &'static str> {
-        let blobs = self.detector.detect(image);
-        let chosen = select_alike(blobs, 4).map_err(|_| "marks_not_found")?;
-        let centres: Vec<Point2> = chosen.iter().map(|b| self.camera.undistort(&b.centre)).collect();
-        let k = &self.servo.intrinsics;
-        let prior = &self.servo.goal.camera_T_gripper;
-        let order = match label_marks_near(&centres, &self.goal.marks, k, prior, LABEL_MAX_ANGLE_RAD) {
-            Ok(l) => l.order,
-            // Coplanar marks: no image-only labelling exists; the goal pose decides when it does so clearly.
-            Err(MarkError::BadLabellingInput(_)) => {
-                cell::label_by_prior(&centres, &self.goal.marks, k, prior)
-                    .map_err(|_| "marks_not_labelled")?
-            }
-            Err(_) => return Err("marks_not_labelled"),
-        };
-        Ok(order.map(|i| chosen[i]))
-    }
-
-    /// The marks of this frame (camera pixels), acquiring them first when not tracked.
-    fn measure(&mut self, image: &GrayImage) -> Result<[Point2; 4], &'static str> {
-        if let Some(tr) = &mut self.tracker {
-            let found = tr.update(image, self.predicted.as_ref().map(|p| p.as_slice()));
-            if found.iter().all(Option::is_some) {
-                self.lost_run = 0;
-                return Ok(std::array::from_fn(|j| found[j].unwrap_or(Point2::origin())));
-            }
-            self.lost_run += 1;
-            if self.lost_run > REACQUIRE_AFTER_FRAMES {
-                self.tracker = None;
-                self.state = None;
-                self.predicted = None;
-            }
-            return Err("marks_lost");
-        }
-        let blobs = self.acquire(image)?;
-        self.tracker = Some(Tracker::new(&blobs, &self.goal.mark_detection).map_err(|_| "marks_not_found")?);
-        self.lost_run = 0;
-        Ok(blobs.map(|b| b.centre))
-    }
-
-    /// The marks expected at the next frame after `twist_G` acts for one period, plus the last offsets
-    /// between measured and reprojected marks (camera pixels).
-    fn predict(&mut self, measured: &[Point2; 4], twist_G: &geometry::Vec6) {
-        let Some(st) = &self.state else { return };
-        let k = &self.servo.intrinsics;
-        if let Ok(r) = servo::project_marks(k, &st.camera_T_gripper, &self.goal.marks) {
-            for j in 0..4 {
-                self.offsets[j] = measured[j] - r[j];
-            }
-        }
-        let next: Pose = st.camera_T_gripper * se3::exp(&(twist_G * self.goal.config.period_s));
-        self.predicted = servo::project_marks(k, &next, &self.goal.marks)
-            .ok()
-            .map(|r| std::array::from_fn(|j| self.camera.distort(&(r[j] + self.offsets[j]))));
+    /// The runtime fed so far (for reports and tests).
+    pub fn runtime(&self) -> &Controller {
+        &self.controller
     }
 }
 
-impl FrameController for MarksServo {
-    fn on_frame(&mut self, _stamp_s: f64, image: &GrayImage) -> NodeOutput {
-        let raw = match self.measure(image) {
-            Ok(s) => s,
-            Err(reason) => return NodeOutput::zero(RunStatus::Running, Some(reason)),
-        };
-        let s = raw.map(|p| self.camera.undistort(&p));
-        let k = self.servo.intrinsics;
-        let st = match &mut self.state {
-            Some(st) => st,
-            None => match estimate_pose(&k, &self.goal.marks, &s) {
-                Ok((p, _)) => self.state.insert(ServoState::new(p)),
-                Err(_) => return NodeOutput::zero(RunStatus::Running, Some("pose_lost")),
-            },
-        };
-        let out = self.servo.step(st, &s, &mut self.pose_tracker);
-        let (status, reason, twist) = match out.status {
-            Status::Running => (RunStatus::Running, None, out.twist.to_vector()),
-            Status::Converged => (RunStatus::Converged, None, geometry::Vec6::zeros()),
-            Status::Stopped(r) => (RunStatus::Stopped, Some(r.name().to_string()), geometry::Vec6::zeros()),
-        };
-        self.predict(&s, &twist);
-        NodeOutput {
-            twist_G: std::array::from_fn(|i| twist[i]),
-            status,
-            error_px: out.error_px,
-            stop_reason: reason,
+/// Whether a stop is one the node retries from a fresh acquisition (the marks not seen, not labelled,
+/// lost, or no pose from the first ones): a node keeps serving; any other stop is final.
+pub fn retries(reason: &StopReason) -> bool {
+    matches!(
+        reason,
+        StopReason::MarksNotFound
+            | StopReason::MarksNotLabelled
+            | StopReason::MarksLost { .. }
+            | StopReason::NoInitialPose(_)
+    )
+}
+
+/// The node's view of one runtime output.
+pub fn node_output(out: &cell::Output) -> NodeOutput {
+    let twist_G: [f64; 6] = std::array::from_fn(|i| out.twist.to_vector()[i]);
+    match out.status {
+        Status::Running | Status::PreGraspReached => {
+            let lost = out.measured.iter().any(Option::is_none);
+            NodeOutput {
+                twist_G: if lost { [0.0; 6] } else { twist_G },
+                status: RunStatus::Running,
+                error_px: out.error_px,
+                stop_reason: lost.then(|| "marks_lost".to_string()),
+            }
         }
+        Status::Converged => {
+            NodeOutput { error_px: out.error_px, ..NodeOutput::zero(RunStatus::Converged, None) }
+        }
+        Status::Stopped(r) => {
+            let status = if retries(&r) { RunStatus::Running } else { RunStatus::Stopped };
+            NodeOutput { error_px: out.error_px, ..NodeOutput::zero(status, Some(r.name())) }
+        }
+    }
+}
+
+impl FrameController for CellServo {
+    fn on_frame(&mut self, stamp_s: f64, image: &GrayImage) -> NodeOutput {
+        let (w, h) = (image.width(), image.height());
+        let image = if self.camera.is_distorted() {
+            if !self.rectifier.as_ref().is_some_and(|r| r.fits(&self.camera, w, h)) {
+                self.rectifier = Some(Rectifier::new(&self.camera, w, h));
+            }
+            if let Some(r) = &self.rectifier {
+                r.apply(image, &mut self.pinhole);
+            }
+            &self.pinhole
+        } else {
+            image
+        };
+        let frame = Frame { stamp_s, observation: Observation::Image(image), joints: None };
+        let out = self.controller.on_frame(&frame);
+        if let Status::Stopped(r) = out.status
+            && retries(&r)
+        {
+            self.controller = self.fresh.clone();
+        }
+        node_output(&out)
     }
 
     fn set_camera(&mut self, camera: Camera) {
         if camera == self.camera {
             return;
         }
-        if let Ok(servo) = Self::servo_for(&self.goal, &camera) {
+        if let Ok(c) = Self::controller_for(&self.goal, &camera) {
+            // The pose and the filtered errors were in the old camera's pixels: start afresh.
             self.camera = camera;
-            self.servo = servo;
-            // The pose and the filtered errors were in the old camera's pixels: start the servo afresh.
-            self.state = None;
-            self.predicted = None;
+            self.controller = c.clone();
+            self.fresh = c;
         }
     }
 }

@@ -5,7 +5,8 @@
 //!   `std_msgs/String` status (JSON) out, with a watchdog and a final zero twist on SIGINT/SIGTERM.
 //! - [`cell_node`]: the simulated cell (`servograsp ros2 sim`): rendered frames and `CameraInfo` out,
 //!   twists in, integrated on the simulated arm, `sensor_msgs/JointState` out.
-//! - [`controller`]: what the servo node drives per frame ([`controller::FrameController`]).
+//! - [`controller`]: what the servo node drives per frame ([`controller::FrameController`]): the cell
+//!   runtime's `cell::Controller`; [`rectify`]: pinhole images of a distorted camera.
 //! - [`msg`] (the messages' CDR layout), [`decode`] (mono8, rgb8, bgr8), [`camera`] (`CameraInfo`,
 //!   plumb-bob distortion), [`goal`] (the goal file), [`transport`] (topics, types, QoS), [`signal`].
 //!
@@ -17,6 +18,7 @@ pub mod controller;
 pub mod decode;
 pub mod goal;
 pub mod msg;
+pub mod rectify;
 pub mod servo_node;
 pub mod signal;
 pub mod sim_cell;

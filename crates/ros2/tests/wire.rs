@@ -3,7 +3,7 @@
 //! scenario's grasp converging through them; then the servo's final zero twist on stop.
 
 use ros2::cell_node::{CellOptions, run_cell};
-use ros2::controller::{MarksServo, RunStatus};
+use ros2::controller::{CellServo, RunStatus};
 use ros2::servo_node::{ServoNodeOptions, run_servo};
 use ros2::sim_cell::SimCell;
 use sim::scenario::Scenario;
@@ -25,7 +25,7 @@ fn the_default_scenario_converges_over_the_wire() {
     let servo = {
         let stop = stop_servo.clone();
         std::thread::spawn(move || {
-            let mut controller = MarksServo::new(&goal).unwrap();
+            let mut controller = CellServo::new(&goal).unwrap();
             let opts = ServoNodeOptions { domain, frame_id: "g".into(), ..ServoNodeOptions::default() };
             run_servo(&opts, &mut controller, &stop).unwrap()
         })

@@ -5,7 +5,7 @@
 //! results (and `summary.json`) depend on the seed only, not on the number of threads.
 
 use crate::error::CliError;
-use crate::io::{plain_serde_message, print_line, read_text, write_text};
+use crate::io::{plain_serde_message, print_line, read_text, write_files_atomically, write_text};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use rayon::prelude::*;
 use report::batch::{BatchSummary, RunRecord};
@@ -95,10 +95,7 @@ fn load_inputs(args: &BatchArgs) -> Result<(Scenario, Perturbation), CliError> {
         None => None,
     };
     let mut base = match &args.scenario {
-        Some(path) => {
-            let text = read_text(path)?;
-            Scenario::from_toml(&text).map_err(|e| CliError::BadInput(format!("scenario `{path}`: {e}")))?
-        }
+        Some(path) => crate::io::read_scenario(path)?,
         // The batch compares servo laws: its built-in base servos to the exact goal image (give a scenario
         // with `grasp.goal_source = "localization"` to localize the object in every trial).
         None => {
@@ -222,8 +219,9 @@ fn finish(
             args.out.display()
         )));
     }
-    let hists = report::batch::write_histograms(&args.out, &records, &names)
-        .map_err(|e| CliError::Failed(e.to_string()))?;
+    let hists =
+        write_files_atomically(&args.out, |dir| report::batch::write_histograms(dir, &records, &names))
+            .map_err(CliError::Failed)?;
 
     print_line(&format!(
         "{} trials ({} infeasible) x {} modes in {:.1} s on {} threads",

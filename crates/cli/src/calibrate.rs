@@ -407,12 +407,7 @@ struct SimulatedJson {
 fn simulate(args: &CalibrateArgs) -> Result<(), CliError> {
     use sim::calibration::{self, CalibrationError, CalibrationOptions, Observation};
     let scenario = match &args.scenario {
-        Some(path) => {
-            let text = std::fs::read_to_string(path)
-                .map_err(|e| CliError::BadInput(format!("scenario `{path}`: {e}")))?;
-            sim::scenario::Scenario::from_toml(&text)
-                .map_err(|e| CliError::BadInput(format!("scenario `{path}`: {e}")))?
-        }
+        Some(path) => crate::io::read_scenario(path)?,
         None => sim::scenario::Scenario::default(),
     };
     let observation = if args.render { Observation::Rendered } else { Observation::Analytic };

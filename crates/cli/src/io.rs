@@ -45,7 +45,60 @@ pub fn read_json<T: DeserializeOwned>(path: &str) -> Result<T, CliError> {
 pub fn plain_serde_message(text: &str) -> String {
     let mut out = replace_type_names(text, "struct ", "an object");
     out = replace_type_names(&out, "enum ", "a name");
-    out.replace(" elements", " fields")
+    out = out.replace(" elements", " fields");
+    for (rust, plain) in PRIMITIVE_NAMES {
+        for end in ["", ",", " "] {
+            let (from, to) = (format!("expected {rust}{end}"), format!("expected {plain}{end}"));
+            if end.is_empty() {
+                if out.ends_with(&from) {
+                    out.truncate(out.len() - from.len());
+                    out.push_str(&to);
+                }
+            } else {
+                out = out.replace(&from, &to);
+            }
+        }
+    }
+    shorten_long_numbers(&out)
+}
+
+/// Serde's names of primitive types and what they are called in messages.
+const PRIMITIVE_NAMES: [(&str, &str); 10] = [
+    ("u8", "a whole number from 0 to 255"),
+    ("u16", "a whole number from 0 to 65535"),
+    ("u32", "a whole number from 0 to 4294967295"),
+    ("u64", "a whole number from 0 to 18446744073709551615"),
+    ("usize", "a whole number from 0 to 18446744073709551615"),
+    ("i32", "a whole number from -2147483648 to 2147483647"),
+    ("i64", "a whole number"),
+    ("f32", "a number"),
+    ("f64", "a number"),
+    ("bool", "true or false"),
+];
+
+/// Numbers of more than 24 characters between backticks (serde prints `1e308` with all its digits) are
+/// shown in exponent form.
+fn shorten_long_numbers(text: &str) -> String {
+    let parts: Vec<&str> = text.split('`').collect();
+    let mut out = String::with_capacity(text.len());
+    for (i, part) in parts.iter().enumerate() {
+        if i > 0 {
+            out.push('`');
+        }
+        match part.parse::<f64>() {
+            Ok(v) if i % 2 == 1 && part.len() > 24 => out.push_str(&format!("{v:e}")),
+            _ => out.push_str(part),
+        }
+    }
+    out
+}
+
+/// Reads and validates a scenario file (TOML); the error names the file, the key and the accepted range,
+/// in plain words.
+pub fn read_scenario(path: &str) -> Result<sim::scenario::Scenario, CliError> {
+    let text = read_text(path)?;
+    sim::scenario::Scenario::from_toml(&text)
+        .map_err(|e| CliError::BadInput(format!("scenario `{path}`: {}", plain_serde_message(&e))))
 }
 
 /// Replaces every `keyword Name` (a Rust type name after `keyword`) with `phrase`.
@@ -163,6 +216,31 @@ pub fn write_atomically<E: std::fmt::Display>(
     done
 }
 
+/// Writes the files that `write` puts into a directory, each whole or not at all: `write` fills a fresh
+/// temporary directory inside `dir`, whose files are then renamed into `dir` one by one (a rename within a
+/// directory tree is atomic); the temporary directory is removed in every case.
+pub fn write_files_atomically<T, E: std::fmt::Display>(
+    dir: &Path,
+    write: impl FnOnce(&Path) -> Result<T, E>,
+) -> Result<T, String> {
+    let stage = dir.join(format!(".servograsp-tmp.{}", std::process::id()));
+    std::fs::create_dir_all(&stage).map_err(|e| format!("cannot write into `{}`: {e}", dir.display()))?;
+    let named = |e: String| e.replace(&stage.display().to_string(), &dir.display().to_string());
+    let done = write(&stage).map_err(|e| named(e.to_string())).and_then(|value| {
+        let entries =
+            std::fs::read_dir(&stage).map_err(|e| format!("cannot write into `{}`: {e}", dir.display()))?;
+        for entry in entries {
+            let entry = entry.map_err(|e| format!("cannot write into `{}`: {e}", dir.display()))?;
+            let target = dir.join(entry.file_name());
+            std::fs::rename(entry.path(), &target)
+                .map_err(|e| format!("cannot write `{}`: {e}", target.display()))?;
+        }
+        Ok(value)
+    });
+    std::fs::remove_dir_all(&stage).ok();
+    done
+}
+
 /// The image formats written by extension (`vision::GrayImage::save`).
 pub const IMAGE_EXTENSIONS: [&str; 5] = ["png", "jpg", "jpeg", "pgm", "ppm"];
 
@@ -195,6 +273,19 @@ mod tests {
         let m = plain_serde_message("invalid length 2, expected struct StepInput with 8 elements at line 1");
         assert_eq!(m, "invalid length 2, expected an object with 8 fields at line 1");
         assert_eq!(plain_serde_message("missing field `fx`"), "missing field `fx`");
+        let big = format!("invalid type: floating point `1{}.0`, expected u32", "0".repeat(308));
+        assert_eq!(
+            plain_serde_message(&big),
+            "invalid type: floating point `1e308`, expected a whole number from 0 to 4294967295"
+        );
+        assert_eq!(
+            plain_serde_message("invalid type: string \"x\", expected f64 at line 1"),
+            "invalid type: string \"x\", expected a number at line 1"
+        );
+        assert_eq!(
+            plain_serde_message("expected u8, got `-1`"),
+            "expected a whole number from 0 to 255, got `-1`"
+        );
     }
 
     #[test]
@@ -210,6 +301,27 @@ mod tests {
         assert_eq!(std::fs::read_dir(&dir).unwrap().count(), 0, "the temporary file is removed");
         write_text(&target, "whole").unwrap();
         assert_eq!(std::fs::read_to_string(&target).unwrap(), "whole");
+        std::fs::remove_dir_all(&dir).ok();
+    }
+
+    #[test]
+    fn files_written_into_a_directory_appear_whole_or_not_at_all() {
+        let dir = std::env::temp_dir().join(format!("servograsp-io-dir-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let r = write_files_atomically(&dir, |stage| {
+            std::fs::write(stage.join("a.png"), b"whole").unwrap();
+            Err::<(), _>(format!("cannot draw `{}`", stage.join("b.png").display()))
+        });
+        let e = r.unwrap_err();
+        assert!(e.contains(&dir.join("b.png").display().to_string()), "{e}");
+        assert_eq!(std::fs::read_dir(&dir).unwrap().count(), 0, "nothing is left on failure");
+        let n =
+            write_files_atomically(&dir, |stage| std::fs::write(stage.join("a.png"), b"whole").map(|()| 1))
+                .unwrap();
+        assert_eq!(n, 1);
+        let names: Vec<_> = std::fs::read_dir(&dir).unwrap().map(|e| e.unwrap().file_name()).collect();
+        assert_eq!(names, vec![std::ffi::OsString::from("a.png")]);
+        assert_eq!(std::fs::read(dir.join("a.png")).unwrap(), b"whole");
         std::fs::remove_dir_all(&dir).ok();
     }
 }

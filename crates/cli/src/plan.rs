@@ -6,7 +6,6 @@ use geometry::polyhedron::Polyhedron;
 use planning::{Gripper, PlanOptions, plan_grasps};
 use serde::Serialize;
 use sim::grasp::Cell;
-use sim::scenario::Scenario;
 use std::collections::BTreeMap;
 
 /// Arguments of `servograsp plan`.
@@ -114,13 +113,7 @@ pub fn run(args: PlanArgs) -> Result<(), CliError> {
         return Err(CliError::field("--friction", format!("must be a positive number, got {mu}")));
     }
     let scenario = match &args.scenario {
-        Some(path) => {
-            let text = read_text(path)?;
-            Some(
-                Scenario::from_toml(&text)
-                    .map_err(|e| CliError::BadInput(format!("scenario `{path}`: {e}")))?,
-            )
-        }
+        Some(path) => Some(crate::io::read_scenario(path)?),
         None => None,
     };
     let cell = match &scenario {

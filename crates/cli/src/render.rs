@@ -2,7 +2,7 @@
 //! to an image file.
 
 use crate::error::CliError;
-use crate::io::{check_image_path, print_json, read_text, write_atomically};
+use crate::io::{check_image_path, print_json, write_atomically};
 use sim::render::{RenderOptions, Renderer, disk_image_centre};
 use sim::scenario::Scenario;
 use sim::simulate::{SimError, World};
@@ -46,10 +46,7 @@ struct Output<'a> {
 pub fn run(args: RenderArgs) -> Result<(), CliError> {
     check_image_path("--out", &args.out)?;
     let scenario = match &args.scenario {
-        Some(path) => {
-            let text = read_text(path)?;
-            Scenario::from_toml(&text).map_err(|e| CliError::BadInput(format!("scenario `{path}`: {e}")))?
-        }
+        Some(path) => crate::io::read_scenario(path)?,
         None => Scenario::default(),
     };
     let bad_scenario = |e: SimError| CliError::BadInput(format!("scenario: {e}"));

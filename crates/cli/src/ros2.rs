@@ -2,7 +2,7 @@
 //! directly; no ROS install). Topics, types, QoS and frames: docs/ros2.md.
 
 use crate::error::CliError;
-use crate::io::{print_json, read_text};
+use crate::io::{print_json, write_text};
 use ros2::cell_node::{CellOptions, run_cell};
 use ros2::controller::MarksServo;
 use ros2::goal::GoalSpec;
@@ -117,15 +117,14 @@ fn servo(a: ServoArgs) -> Result<(), CliError> {
 
 fn sim(a: SimArgs) -> Result<(), CliError> {
     let scenario = match &a.scenario {
-        Some(path) => Scenario::from_toml(&read_text(path)?)
-            .map_err(|e| CliError::BadInput(format!("scenario `{path}`: {e}")))?,
+        Some(path) => crate::io::read_scenario(path)?,
         None => Scenario::default(),
     };
     let mut cell = SimCell::new(&scenario).map_err(|e| CliError::BadInput(format!("scenario: {e}")))?;
     if let Some(path) = &a.write_goal {
         let text = serde_json::to_string_pretty(&cell.goal().to_json())
             .map_err(|e| CliError::Failed(format!("cannot encode the goal file: {e}")))?;
-        std::fs::write(path, text).map_err(|e| CliError::BadInput(format!("cannot write `{path}`: {e}")))?;
+        write_text(std::path::Path::new(path), &text)?;
     }
     let opts = CellOptions {
         image_topic: a.image_topic,

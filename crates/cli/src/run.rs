@@ -1,7 +1,7 @@
 //! `servograsp run`: the whole grasp in simulation (pre-grasp, grasp, closing), with a report and a trace.
 
 use crate::error::CliError;
-use crate::io::{print_line, read_text, write_text};
+use crate::io::{print_line, write_files_atomically, write_text};
 use servo::JacobianMode;
 use sim::scenario::{Observations, Scenario};
 use std::path::PathBuf;
@@ -31,10 +31,7 @@ pub struct RunArgs {
 /// Runs the simulation; `Err(Failed)` (exit 3) when the servo stopped without converging.
 pub fn run(args: RunArgs) -> Result<(), CliError> {
     let mut scenario = match &args.scenario {
-        Some(path) => {
-            let text = read_text(path)?;
-            Scenario::from_toml(&text).map_err(|e| CliError::BadInput(format!("scenario `{path}`: {e}")))?
-        }
+        Some(path) => crate::io::read_scenario(path)?,
         None => Scenario::default(),
     };
     if args.calibrate {
@@ -63,8 +60,8 @@ pub fn run(args: RunArgs) -> Result<(), CliError> {
     write_text(&report_path, &(text + "\n"))?;
     let trace_path = args.out.join("trace.csv");
     write_text(&trace_path, &sim::report::trace_csv(&outcome.trace, scenario.servo.period_s))?;
-    let pictures =
-        report::write_run(&args.out, &scenario, &outcome).map_err(|e| CliError::Failed(e.to_string()))?;
+    let pictures = write_files_atomically(&args.out, |dir| report::write_run(dir, &scenario, &outcome))
+        .map_err(CliError::Failed)?;
     let mut lines = summary_lines(&scenario, &outcome);
     lines.push(format!("wrote {} and {}", report_path.display(), trace_path.display()));
     lines.push(format!("wrote {} pictures and index.html in {}", pictures.len() - 1, args.out.display()));

@@ -163,3 +163,35 @@ fn bad_inputs_name_the_field_and_exit_2() {
         .unwrap();
     assert_bad_input(&out, "/nonexistent/servograsp-align.json");
 }
+
+#[test]
+fn one_wrong_correspondence_is_dropped_or_refused_and_collinear_points_are_degenerate() {
+    // One pixel moved 60 px: a trusted answer leaves it out and fits the rest within the 3 px threshold,
+    // with a goal image close to the truth; anything else is exit 3 with one line. Never a wrong camera
+    // with exit 0.
+    for model in [None, Some("projective"), Some("square-pixels")] {
+        let (mut v, truth) = input_json(0.3, model);
+        v["image_points"][4][0] = json!(v["image_points"][4][0].as_f64().unwrap() + 60.0);
+        let out = run_stdin(&v.to_string());
+        let err = String::from_utf8_lossy(&out.stderr);
+        match out.status.code() {
+            Some(0) => {
+                let o: Value = serde_json::from_slice(&out.stdout).unwrap();
+                assert!(o["reprojection_rms_px"].as_f64().unwrap() <= 3.0, "{model:?}: {o}");
+                assert!(!o["inliers"].as_array().unwrap().contains(&json!(4)), "{model:?}: {o}");
+                for (g, t) in o["goal_image_points"].as_array().unwrap().iter().zip(&truth) {
+                    let d = (g[0].as_f64().unwrap() - t[0]).hypot(g[1].as_f64().unwrap() - t[1]);
+                    assert!(d < 5.0, "{model:?}: goal off by {d} px");
+                }
+            }
+            Some(3) => assert_eq!(err.trim_end().lines().count(), 1, "{err}"),
+            c => panic!("{model:?}: exit {c:?}: {err}"),
+        }
+    }
+    // Every image point on one line (f would collapse): refused as degenerate, named.
+    let (mut v, _) = input_json(0.0, None);
+    let n = v["image_points"].as_array().unwrap().len();
+    v["image_points"] =
+        json!((0..n).map(|i| [100.0 + 10.0 * i as f64, 100.0 + 5.0 * i as f64]).collect::<Vec<_>>());
+    assert_bad_input(&run_stdin(&v.to_string()), "collinear");
+}

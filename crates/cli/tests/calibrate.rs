@@ -199,3 +199,23 @@ fn bad_image_points_are_exit_code_2() {
     b["image_points"]["intrinsics"]["f"] = json!(800.0);
     bad_input(&b.to_string(), &[], "unknown field `f`");
 }
+
+#[test]
+fn no_pixel_at_all_is_bad_input_and_wrong_pixels_are_not_trusted() {
+    let (v, _) = pixel_scene();
+    // Every pixel null: nothing to refine on, refused rather than "0.0 px".
+    let mut b = v.clone();
+    let stations = b["image_points"]["pixels"].as_array().unwrap().len();
+    b["image_points"]["pixels"] = json!(vec![vec![Value::Null; 10]; stations]);
+    bad_input(&b.to_string(), &[], "no pixel");
+    // Pixels of another camera (focal length halved): the refined residuals are far above 3 x pixel_sigma,
+    // so the result is not trusted (exit 3, one line with the figure), never exit 0.
+    let mut b = v.clone();
+    b["image_points"]["intrinsics"]["fx"] = json!(400.0);
+    b["image_points"]["intrinsics"]["fy"] = json!(400.0);
+    let out = run(&b.to_string(), &["--method", "dornaika-horaud"]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(3), "{err}");
+    assert_eq!(err.trim_end().lines().count(), 1, "{err}");
+    assert!(err.contains("not trusted") && err.contains("above the gate"), "{err}");
+}

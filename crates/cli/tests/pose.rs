@@ -161,3 +161,24 @@ fn an_impossible_task_exits_3() {
     assert_eq!(err.trim_end().lines().count(), 1);
     assert!(err.contains("no pose"), "{err}");
 }
+
+#[test]
+fn random_pixels_are_not_trusted_by_any_method() {
+    // Pixels unrelated to the model: every method either finds no pose or one whose RMS fails the gate.
+    let (model, _, _) = problem();
+    let image: Vec<[f64; 2]> =
+        [[12.0, 400.0], [600.0, 30.0], [320.0, 470.0], [90.0, 95.0], [500.0, 300.0]].to_vec();
+    for method in ["paraperspective", "posit", "robust"] {
+        let input = format!(
+            r#"{{"intrinsics": {{"fx": 800, "fy": 800, "cx": 319.5, "cy": 239.5}}, "model_points": {},
+                "image_points": {}, "method": "{method}"}}"#,
+            serde_json::to_string(&model).unwrap(),
+            serde_json::to_string(&image).unwrap()
+        );
+        let (code, out, err) = run(&input);
+        assert_eq!(code, 3, "{method}: stderr {err}, stdout {out}");
+        assert!(out.is_empty(), "{method}: {out}");
+        assert_eq!(err.trim_end().lines().count(), 1, "{method}: {err}");
+        assert!(err.contains("no pose") || err.contains("not trusted"), "{method}: {err}");
+    }
+}

@@ -260,3 +260,81 @@ fn step_refuses_degenerate_goals_and_sizes() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(!err.contains("StepInput") && !err.contains("struct"), "{err}");
 }
+
+/// The unit cube's JSON with `extra` vertices and the faces of `copies` cubes shifted 0.3 m apart.
+fn cube_model(copies: usize, extra: &[[f64; 3]]) -> String {
+    let corners = [[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0], [0, 0, 1], [1, 0, 1], [1, 1, 1], [0, 1, 1]];
+    let quads = [[0, 3, 2, 1], [4, 5, 6, 7], [0, 1, 5, 4], [1, 2, 6, 5], [2, 3, 7, 6], [3, 0, 4, 7]];
+    let mut vertices: Vec<[f64; 3]> = Vec::new();
+    let mut faces: Vec<[usize; 4]> = Vec::new();
+    for c in 0..copies {
+        let shift = 0.3 * c as f64;
+        faces.extend(quads.iter().map(|q| q.map(|i| i + vertices.len())));
+        vertices.extend(
+            corners.iter().map(|p| [0.1 * p[0] as f64 + shift, 0.08 * p[1] as f64, 0.06 * p[2] as f64]),
+        );
+    }
+    vertices.extend_from_slice(extra);
+    serde_json::json!({"vertices": vertices, "faces": faces}).to_string()
+}
+
+#[test]
+fn a_model_the_planner_refuses_is_bad_input_in_plan_and_in_run() {
+    let cases = [
+        ("stray.json", cube_model(1, &[[8.0, 0.0, 0.0]]), "vertex 8 belongs to no face"),
+        ("two.json", cube_model(2, &[]), "2 disjoint solids"),
+    ];
+    for (name, model, needle) in cases {
+        let m = tmp(name);
+        std::fs::write(&m, model).unwrap();
+        refused(&run(&["plan", "--object", &s(&m)]), 2, &["--object", needle]);
+        let sc = scenario(
+            &format!("{name}.toml"),
+            &format!("[object]\nmodel = \"{}\"\n[camera]\nobservations = \"ideal\"\n", s(&m)),
+        );
+        refused(&run(&["plan", "--scenario", &sc]), 2, &["object", needle]);
+        // The same model in a scenario: bad input (exit 2) in `run` too, not "no feasible grasp" (exit 3).
+        refused(&run(&["run", "--scenario", &sc, "--out", &s(&tmp("run-model"))]), 2, &["object", needle]);
+    }
+}
+
+#[test]
+fn scenario_parse_errors_name_the_key_in_plain_words_on_one_line() {
+    let cases = [
+        ("gain.toml", "[servo]\ngain = 1e308\n", ["servo.gain (line 2", "`1e308`"]),
+        ("latency_float.toml", "[arm]\nlatency_periods = 4e9\n", ["arm.latency_periods", "whole number"]),
+        ("latency_neg.toml", "[arm]\nlatency_periods = -1\n", ["arm.latency_periods", "from 0 to"]),
+        ("width.toml", "[camera.intrinsics]\nwidth = \"x\"\n", ["camera.intrinsics.width", "whole number"]),
+    ];
+    for (name, text, needles) in cases {
+        let p = scenario(name, text);
+        for args in
+            [vec!["run", "--scenario", &p], vec!["batch", "--trials", "1", "--scenario", &p, "--out", "x"]]
+        {
+            let o = run(&args);
+            refused(&o, 2, &needles);
+            let err = String::from_utf8_lossy(&o.stderr);
+            for rust in ["u32", "u64", "f64", "struct ", "TOML parse error", "^^^"] {
+                assert!(!err.contains(rust), "`{rust}` in {err}");
+            }
+        }
+    }
+}
+
+#[test]
+fn a_run_leaves_whole_files_and_no_temporary_ones() {
+    let out = tmp("run-whole");
+    let o = run(&["run", "--observations", "ideal", "--out", &s(&out)]);
+    assert_eq!(o.status.code(), Some(0), "{}", String::from_utf8_lossy(&o.stderr));
+    let names: Vec<String> = std::fs::read_dir(&out)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    assert!(names.iter().all(|n| !n.starts_with('.')), "temporary files left: {names:?}");
+    for n in ["report.json", "trace.csv", "index.html", "error.png", "view_first.png"] {
+        assert!(names.iter().any(|x| x == n), "{n} missing from {names:?}");
+    }
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    assert_eq!(report["converged"], serde_json::json!(true));
+}

@@ -88,12 +88,16 @@ pub fn options(
     }
 }
 
-/// Plans the grasps of a scenario's cell, best first (empty when none is feasible).
+/// Plans the grasps of a scenario's cell, best first (empty when none is feasible). Every planner error is
+/// about the scenario (a model the planner refuses, an impossible option or gripper): `BadScenario`, as
+/// `servograsp plan` reports it; only an empty plan is infeasible (see [`plan`]).
 pub fn plan_all(scenario: &Scenario, cell: &Cell) -> Result<GraspPlan, SimError> {
     let gripper = scenario.gripper.planning_gripper().map_err(SimError::BadScenario)?;
     let options = options(scenario, cell, &gripper, MIN_MARK_SEPARATION_PX, MIN_BORDER_MARGIN_PX);
-    plan_grasps(&cell.object, &gripper, &options)
-        .map_err(|e| SimError::Infeasible(format!("grasp planning: {e}")))
+    plan_grasps(&cell.object, &gripper, &options).map_err(|e| {
+        let key = if e.is_model_error() { "object" } else { "grasp planning" };
+        SimError::BadScenario(format!("{key}: {e}"))
+    })
 }
 
 /// The best planned grasp of a scenario's cell, with the planner's rejection counts in the error when none

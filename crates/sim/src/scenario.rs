@@ -614,7 +614,7 @@ impl Default for Scenario {
 impl Scenario {
     /// Parses a scenario from TOML text; the error names the bad key.
     pub fn from_toml(text: &str) -> Result<Self, String> {
-        let s: Scenario = toml::from_str(text).map_err(|e| e.to_string().replace('\n', " "))?;
+        let s: Scenario = toml::from_str(text).map_err(|e| toml_error_line(text, &e))?;
         s.validate()?;
         Ok(s)
     }
@@ -906,8 +906,41 @@ pub fn check_servo_config(prefix: &str, c: &ServoConfig) -> Result<(), String> {
     Ok(())
 }
 
+/// A TOML error on one line: `key (line L, column C): message`, the key being the dotted name of the
+/// value at the error's position (its table header and the name before `=`), without the multi-line source
+/// excerpt of the parser's own message.
+fn toml_error_line(text: &str, e: &toml::de::Error) -> String {
+    let message = e.message().trim().replace('\n', " ");
+    let Some(span) = e.span() else { return message };
+    let before = text.get(..span.start).unwrap_or(text);
+    let line = before.matches('\n').count() + 1;
+    let column = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
+    let key = text.lines().nth(line - 1).and_then(|l| l.split_once('=')).map(|(k, _)| k.trim());
+    let table = text
+        .lines()
+        .take(line - 1)
+        .filter_map(|l| l.trim().strip_prefix('[').and_then(|h| h.split(']').next()))
+        .last()
+        .map(|h| h.trim_matches('[').trim());
+    let name = match (table, key) {
+        (Some(t), Some(k)) if !t.is_empty() && !k.is_empty() => format!("{t}.{k} "),
+        (None, Some(k)) if !k.is_empty() => format!("{k} "),
+        _ => String::new(),
+    };
+    format!("{name}(line {line}, column {column}): {message}")
+}
+
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn a_parse_error_names_the_key_and_its_position_on_one_line() {
+        let e = super::Scenario::from_toml("name = \"x\"\n[servo]\ngain = 1e308\n").unwrap_err();
+        assert!(e.starts_with("servo.gain (line 3, column 8): invalid type: floating point"), "{e}");
+        assert!(!e.contains('\n'), "{e}");
+        let e = super::Scenario::from_toml("[arm]\nlatency_periods = 4e9").unwrap_err();
+        assert!(e.starts_with("arm.latency_periods (line 2, column 19)"), "{e}");
+    }
+
     use super::*;
 
     #[test]

@@ -30,7 +30,7 @@ pub struct EdgeSearch {
     pub threshold: f64,
 }
 
-fn bilinear(img: &GrayView<'_>, p: Point2) -> Option<f64> {
+pub(crate) fn bilinear(img: &GrayView<'_>, p: Point2) -> Option<f64> {
     let (w, h) = (img.width() as f64, img.height() as f64);
     if !(p.x >= 0.0 && p.y >= 0.0 && p.x < w - 1.0 && p.y < h - 1.0) {
         return None;
@@ -44,7 +44,7 @@ fn bilinear(img: &GrayView<'_>, p: Point2) -> Option<f64> {
 }
 
 /// The derivative across the edge (normal `n`, tangent `d`) at `q`, averaged over three positions along it.
-fn derivative(
+pub(crate) fn derivative(
     img: &GrayView<'_>,
     q: Point2,
     n: nalgebra::Vector2<f64>,

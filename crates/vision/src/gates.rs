@@ -6,7 +6,12 @@
 //! - its principal point lies inside the image;
 //! - every model vertex is in front of it, at least `min_depth_m` (1 mm) from its centre;
 //! - the depth of the model's centre of mass is within `[1/max_depth_ratio, max_depth_ratio]` (default 1/3–3)
-//!   of the guess's.
+//!   of the guess's;
+//! - the image of the model's centre of mass is within `max_lateral_m` of the guess's, measured at the guess's
+//!   depth (default 8 cm: a look-alike elsewhere in the scene, such as another box, is not the object);
+//! - its rotation differs from the guess's by at most `max_turn_deg` (default 40 degrees: the guess is rough,
+//!   not wrong; a symmetric object's other correct poses, turned by 90 or 180 degrees, are the guess's
+//!   symmetric twins and are not returned).
 //!
 //! A symmetric object has several correct poses, any of which may pass; a camera millions of pixels long, or
 //! an object kilometres away (a symmetric view fitted through a degenerate configuration), never does.
@@ -24,11 +29,22 @@ pub struct GateParams {
     pub max_depth_ratio: f64,
     /// Smallest depth of any model vertex, metres.
     pub min_depth_m: f64,
+    /// Largest distance between the fitted and the guessed images of the object's centre of mass, in metres at
+    /// the guess's depth (pixels times depth over focal length).
+    pub max_lateral_m: f64,
+    /// Largest rotation between the fitted and the guessed `camera_T_object`, degrees.
+    pub max_turn_deg: f64,
 }
 
 impl Default for GateParams {
     fn default() -> Self {
-        Self { max_focal_ratio: 2.0, max_depth_ratio: 3.0, min_depth_m: 1e-3 }
+        Self {
+            max_focal_ratio: 2.0,
+            max_depth_ratio: 3.0,
+            min_depth_m: 1e-3,
+            max_lateral_m: 0.08,
+            max_turn_deg: 40.0,
+        }
     }
 }
 
@@ -61,6 +77,12 @@ pub enum GateError {
         /// The allowed ratio.
         ratio: f64,
     },
+    /// The object's image is too far from the guess's.
+    #[error("the object's image is {0:.3} m (at the guess's depth) from the guess's")]
+    Lateral(f64),
+    /// The pose is turned too far from the guess's.
+    #[error("the pose is turned {0:.1} degrees from the guess's")]
+    Turned(f64),
     /// A parameter is not finite.
     #[error("the camera is not finite")]
     NotFinite,
@@ -100,6 +122,17 @@ pub fn check(
     if dg > 0.0 && (depth.is_nan() || depth < dg / ratio || depth > dg * ratio) {
         return Err(GateError::Depth { depth, guess: dg, ratio });
     }
+    if let (Some(a), Some(b)) = (camera.project(&c), guess.project(&c)) {
+        let lateral = (a - b).norm() * dg / guess.intrinsics.fx;
+        if lateral.is_nan() || lateral > params.max_lateral_m {
+            return Err(GateError::Lateral(lateral));
+        }
+    }
+    let turn =
+        (camera.camera_T_object.rotation.inverse() * guess.camera_T_object.rotation).angle().to_degrees();
+    if turn.is_nan() || turn > params.max_turn_deg {
+        return Err(GateError::Turned(turn));
+    }
     Ok(())
 }
 
@@ -135,5 +168,20 @@ mod tests {
         off.intrinsics.cx = 700.0;
         assert!(matches!(check(&off, &guess, &model, size, &p), Err(GateError::PrincipalPoint(..))));
         assert_eq!(check(&view(f64::NAN, 0.8), &guess, &model, size, &p), Err(GateError::NotFinite));
+        // A symmetric twin: the box turned 180 degrees about its axis.
+        let mut twin = view(800.0, 0.8);
+        twin.camera_T_object.rotation =
+            nalgebra::UnitQuaternion::from_euler_angles(0.0, 0.0, std::f64::consts::PI);
+        assert!(
+            matches!(check(&twin, &guess, &model, size, &p), Err(GateError::Turned(t)) if (t - 180.0).abs() < 1e-6)
+        );
+        // A look-alike 12 cm to the side (100 px at 0.8 m and 800 px).
+        let aside = PinholeView { camera_T_object: Pose::translation(0.12, 0.0, 0.8), ..guess };
+        assert!(
+            matches!(check(&aside, &guess, &model, size, &p), Err(GateError::Lateral(l)) if (l - 0.12).abs() < 1e-3)
+        );
+        let mut near = view(800.0, 0.8);
+        near.camera_T_object.rotation = nalgebra::UnitQuaternion::from_euler_angles(0.3, 0.0, 0.0);
+        assert_eq!(check(&near, &guess, &model, size, &p), Ok(()));
     }
 }

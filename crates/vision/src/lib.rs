@@ -2,7 +2,9 @@
 
 pub mod camfit;
 pub mod edgefit;
+pub mod evidence;
 pub mod gates;
+pub mod guess_search;
 pub mod image;
 pub mod junctions;
 pub mod locate;

@@ -1,6 +1,8 @@
 //! Object localization from one image, one call: segments, junctions, network, the object's component,
 //! matching against the model's predicted wire frame, `M`.
 
+use crate::camfit::PinholeView;
+use crate::guess_search::{GuessSearch, match_guess};
 use crate::image::{ImageError, RgbImage};
 use crate::junctions::{Junction, JunctionError, JunctionParams, find_junctions};
 use crate::matching::{GradientCheck, ImagePoint, Localization, MatchError, MatchParams, match_model_seeded};
@@ -149,9 +151,35 @@ fn locate_pinhole(
             }
         }
     }
+    if let Some(localization) =
+        from_guess(model, intrinsics_guess, camera_T_object_guess, &all, &segments, &gradient, params)
+    {
+        let component = order[0];
+        return Ok(Located { segments, junctions, network, component, localization, pinhole_image: None });
+    }
     Err(LocateError::Matching(
         first_err.unwrap_or(MatchError::NoHypothesis { need: params.matching.min_seed_matches }),
     ))
+}
+
+/// The junction-free localization from the guess ([`match_guess`]), when [`MatchParams::guess_search`] is on.
+fn from_guess(
+    model: &Polyhedron,
+    intrinsics_guess: &Intrinsics,
+    camera_T_object_guess: &Pose,
+    junctions: &[ImagePoint],
+    segments: &[Segment],
+    gradient: &GradientCheck<'_>,
+    params: &LocateParams,
+) -> Option<Localization> {
+    if !params.matching.guess_search {
+        return None;
+    }
+    let guess = PinholeView { intrinsics: *intrinsics_guess, camera_T_object: *camera_T_object_guess };
+    let search =
+        GuessSearch { collinear_tol_deg: params.matching.collinear_tol_deg, ..GuessSearch::default() };
+    let size = (gradient.image.width() as u32, gradient.image.height() as u32);
+    match_guess(model, &guess, junctions, segments, gradient, size, &params.matching, &search)
 }
 
 fn draw_line(buf: &mut [u8], w: usize, h: usize, a: Point2, b: Point2, c: [u8; 3]) {

@@ -80,6 +80,12 @@ pub struct MatchParams {
     /// Refit the accepted camera to every edge pixel ([`crate::edgefit`]; off by default: on the independent
     /// scenes it raised the goal error, docs/localization.md).
     pub final_edge_fit: bool,
+    /// Verification by edge evidence along the projected model ([`crate::evidence`]; used when an image is
+    /// given to the matcher).
+    pub evidence: crate::evidence::EvidenceParams,
+    /// When no junction hypothesis is verified, search and refine the guess itself against the image's edges
+    /// ([`crate::guess_search`]; needs the image).
+    pub guess_search: bool,
 }
 
 impl Default for MatchParams {
@@ -104,6 +110,8 @@ impl Default for MatchParams {
             min_gradient_support: 0.97,
             gates: crate::gates::GateParams::default(),
             final_edge_fit: false,
+            evidence: crate::evidence::EvidenceParams::default(),
+            guess_search: true,
         }
     }
 }
@@ -149,6 +157,8 @@ pub struct Localization {
     pub gradient_support: Option<f64>,
     /// The model's predicted view through the recovered camera.
     pub view: WireframeView,
+    /// The edge evidence of the predicted view ([`crate::evidence`]); None when no image was given.
+    pub edge_evidence: Option<crate::evidence::Evidence>,
 }
 
 impl Localization {
@@ -244,23 +254,45 @@ pub fn match_model(
 }
 
 /// A verified hypothesis before it is packaged.
-struct Candidate {
-    cam: PinholeView,
-    matches: Vec<(usize, Point2)>,
-    lines: Vec<LineMatch>,
-    rms: f64,
-    line_rms: f64,
-    support: f64,
-    gradient: Option<f64>,
-    view: WireframeView,
+pub(crate) struct Candidate {
+    pub(crate) cam: PinholeView,
+    pub(crate) matches: Vec<(usize, Point2)>,
+    pub(crate) lines: Vec<LineMatch>,
+    pub(crate) rms: f64,
+    pub(crate) line_rms: f64,
+    pub(crate) support: f64,
+    pub(crate) gradient: Option<f64>,
+    pub(crate) evidence: Option<crate::evidence::Evidence>,
+    pub(crate) view: WireframeView,
 }
 
 impl Candidate {
-    fn edges(&self) -> usize {
+    pub(crate) fn edges(&self) -> usize {
         let mut e: Vec<[usize; 2]> = self.lines.iter().map(|l| l.edge).collect();
         e.sort_unstable();
         e.dedup();
         e.len()
+    }
+
+    /// Edge evidence and gradient support measured in `g`'s image.
+    pub(crate) fn measure(&mut self, g: &GradientCheck<'_>, params: &MatchParams) {
+        self.gradient = Some(gradient_support(&self.view, g));
+        self.evidence = Some(crate::evidence::measure(&self.view, &g.image, g.threshold, &params.evidence));
+    }
+
+    /// The image evidence test: the edge evidence accepts it ([`crate::evidence::Evidence::accepted`]), or
+    /// the segment and gradient supports reach [`MatchParams::min_edge_support`] and
+    /// [`MatchParams::min_gradient_support`] (without an image: the segment support alone).
+    pub(crate) fn evidence_ok(&self, params: &MatchParams) -> bool {
+        let supports = self.support >= params.min_edge_support
+            && self.gradient.is_none_or(|g| g >= params.min_gradient_support);
+        supports || self.evidence.is_some_and(|e| e.accepted(&params.evidence))
+    }
+
+    /// Fraction of the predicted edges the image shows: the edge evidence's support when measured, else the
+    /// segment support.
+    pub(crate) fn shown(&self) -> f64 {
+        self.evidence.map_or(self.support, |e| e.support)
     }
 }
 
@@ -301,22 +333,23 @@ pub fn match_model_seeded(
         let Some(mut c) = verify(model, &guess, &pairs, junctions, segments, image_size, params) else {
             continue;
         };
-        c.gradient = gradient.map(|g| gradient_support(&c.view, g));
+        if let Some(g) = gradient {
+            c.measure(g, params);
+        }
         let n_edges = c.edges();
         let sane = crate::gates::check(&c.cam, &guess, model, image_size, &params.gates).is_ok();
         let ok = sane
-            && c.gradient.is_none_or(|g| g >= params.min_gradient_support)
+            && c.evidence_ok(params)
             && c.matches.len() >= need
             && c.matches.len() + n_edges >= params.min_matches.max(6)
-            && c.rms <= params.max_rms_px
-            && c.support >= params.min_edge_support;
+            && c.rms <= params.max_rms_px;
         if !ok {
             if (c.matches.len(), n_edges) > (best_fail.0, best_fail.1) {
-                best_fail = (c.matches.len(), n_edges, c.gradient.unwrap_or(c.support).min(c.support), c.rms);
+                best_fail = (c.matches.len(), n_edges, c.shown(), c.rms);
             }
             continue;
         }
-        let score = (c.matches.len() + n_edges) as f64 + 4.0 * c.support;
+        let score = (c.matches.len() + n_edges) as f64 + 4.0 * c.shown();
         let dist = (c.cam.camera_T_object.rotation.inverse() * camera_T_object_guess.rotation).angle();
         let better = match &best {
             None => true,
@@ -336,8 +369,13 @@ pub fn match_model_seeded(
     if let Some(g) = gradient.filter(|_| params.final_edge_fit) {
         polish(model, &mut c, &guess, g, segments, image_size, params);
     }
-    let alignment = package(model, &c).ok_or(not_verified)?;
-    Ok(Localization {
+    finish(model, c).ok_or(not_verified)
+}
+
+/// The accepted candidate as a [`Localization`]; None when no projective basis can be chosen.
+pub(crate) fn finish(model: &Polyhedron, c: Candidate) -> Option<Localization> {
+    let alignment = package(model, &c)?;
+    Some(Localization {
         matches: c.matches,
         line_matches: c.lines,
         alignment,
@@ -345,8 +383,54 @@ pub fn match_model_seeded(
         line_rms_px: c.line_rms,
         edge_support: c.support,
         gradient_support: c.gradient,
+        edge_evidence: c.evidence,
         view: c.view,
     })
+}
+
+/// The candidate of a given camera: its view, the junctions and segments within `match_tol_px` of it, their
+/// RMS and the segment support (no refit).
+pub(crate) fn candidate_at(
+    model: &Polyhedron,
+    cam: PinholeView,
+    junctions: &[ImagePoint],
+    segments: &[Segment],
+    params: &MatchParams,
+) -> Option<Candidate> {
+    let view =
+        project_wireframe(model, &cam.intrinsics, &cam.camera_T_object, params.collinear_tol_deg).ok()?;
+    let (matches, lines) = correspondences(&view, junctions, segments, params.match_tol_px, params);
+    let (rms, line_rms) = residual_rms(model, &cam, segments, &matches, &lines);
+    let support = edge_support(&view, segments, params.support_tol_px);
+    Some(Candidate { cam, matches, lines, rms, line_rms, support, gradient: None, evidence: None, view })
+}
+
+/// RMS of the vertex matches (infinite without any) and of the matched segments' ends, pixels.
+fn residual_rms(
+    model: &Polyhedron,
+    cam: &PinholeView,
+    segments: &[Segment],
+    matches: &[(usize, Point2)],
+    lines: &[LineMatch],
+) -> (f64, f64) {
+    let v = model.vertices();
+    let res = |i: usize, p: &Point2| cam.project(&v[i]).map(|q| (q - p).norm()).unwrap_or(f64::INFINITY);
+    let line_d = |l: &LineMatch| {
+        let s = &segments[l.segment];
+        cam.line_distances(&LineObs { a: v[l.edge[0]], b: v[l.edge[1]], p0: s.p0, p1: s.p1 })
+    };
+    let rms = if matches.is_empty() {
+        f64::INFINITY
+    } else {
+        (matches.iter().map(|(i, p)| res(*i, p).powi(2)).sum::<f64>() / matches.len() as f64).sqrt()
+    };
+    let line_rms = if lines.is_empty() {
+        0.0
+    } else {
+        let s: f64 = lines.iter().filter_map(line_d).map(|d| d[0] * d[0] + d[1] * d[1]).sum();
+        (s / (2 * lines.len()) as f64).sqrt()
+    };
+    (rms, line_rms)
 }
 
 /// The final fit to every edge pixel ([`crate::edgefit`]) of the accepted hypothesis, kept when it passes the
@@ -618,19 +702,9 @@ fn verify(
         cam.line_distances(&LineObs { a: v[l.edge[0]], b: v[l.edge[1]], p0: s.p0, p1: s.p1 })
     };
     lines.retain(|l| line_d(l).is_some_and(|d| d[0].abs() <= tol && d[1].abs() <= tol));
-    let rms = if matches.is_empty() {
-        f64::INFINITY
-    } else {
-        (matches.iter().map(|(i, p)| res(*i, p).powi(2)).sum::<f64>() / matches.len() as f64).sqrt()
-    };
-    let line_rms = if lines.is_empty() {
-        0.0
-    } else {
-        let s: f64 = lines.iter().filter_map(line_d).map(|d| d[0] * d[0] + d[1] * d[1]).sum();
-        (s / (2 * lines.len()) as f64).sqrt()
-    };
+    let (rms, line_rms) = residual_rms(model, &cam, segments, &matches, &lines);
     let support = edge_support(&view, segments, params.support_tol_px);
-    Some(Candidate { cam, matches, lines, rms, line_rms, support, gradient: None, view })
+    Some(Candidate { cam, matches, lines, rms, line_rms, support, gradient: None, evidence: None, view })
 }
 
 /// Each visible predicted vertex with its nearest junction within `tol` (mutually nearest).

@@ -1,0 +1,341 @@
+//! Hypotheses that need no junction: the guess itself, searched and refined against the image's edges.
+//!
+//! 1. **Coarse search** on an image level where the object's predicted image is about [`LEVEL_OBJECT_PX`]
+//!    across (the image averaged over `k x k` blocks, so pixels scale with the object): the guess's wire frame
+//!    under a set of focal scales (the focal scale search: `focal_scales`, covering a focal length off by up
+//!    to 25% either way), small rotations about the object's centre (`rotation_deg` about each camera axis)
+//!    and every image shift within the guess's translation uncertainty (`max_shift_m` at the object's depth),
+//!    scored by the oriented edge strength under its samples (one of four orientation maps, dilated by one
+//!    level pixel, capped at twice the edge threshold). The best `hypotheses` (scale, rotation, shift) go on.
+//! 2. **Refinement by moving edges** at full resolution ([`crate::edgefit::edge_points`]): the search along
+//!    each predicted edge's normal starts at the coarse level's uncertainty and shrinks to 1.5 px; after each
+//!    search the 7-dof camera (pose and focal scale) is refitted to every edge point (Huber).
+//!
+//! Verification (edge evidence, gates, correspondences) is the matcher's ([`crate::matching`]).
+
+use crate::camfit::{PinholeView, fit_view};
+use crate::edgefit::{EdgeSearch, edge_points};
+use crate::matching::{
+    Candidate, GradientCheck, ImagePoint, Localization, MatchParams, candidate_at, finish,
+};
+use crate::segments::{GrayView, Segment};
+use crate::wireframe::{WireframeView, project_wireframe};
+use geometry::polyhedron::Polyhedron;
+use nalgebra::{UnitQuaternion, Vector2, Vector3};
+
+/// Size of the object's predicted image on the coarse search's level, pixels.
+pub const LEVEL_OBJECT_PX: f64 = 64.0;
+
+/// Tuning of [`search`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct GuessSearch {
+    /// Focal scales tried (true focal over guessed).
+    pub focal_scales: Vec<f64>,
+    /// Rotation tried about each camera axis (either way, and none), degrees.
+    pub rotation_deg: f64,
+    /// Largest translation error of the guess, metres.
+    pub max_shift_m: f64,
+    /// Hypotheses refined.
+    pub hypotheses: usize,
+    /// Collinear tolerance of the projected wire frame, degrees.
+    pub collinear_tol_deg: f64,
+}
+
+impl Default for GuessSearch {
+    fn default() -> Self {
+        Self {
+            focal_scales: vec![0.8, 0.87, 0.95, 1.03, 1.12, 1.22, 1.33],
+            rotation_deg: 7.0,
+            max_shift_m: 0.06,
+            hypotheses: 6,
+            collinear_tol_deg: 8.0,
+        }
+    }
+}
+
+impl GuessSearch {
+    /// The focal ratios (fitted over guessed) a refined hypothesis may have: the scales searched, 10% beyond
+    /// either end.
+    pub fn focal_range(&self) -> (f64, f64) {
+        let lo = self.focal_scales.iter().copied().fold(f64::INFINITY, f64::min);
+        let hi = self.focal_scales.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        (lo / 1.1, hi * 1.1)
+    }
+}
+
+/// Four maps of edge strength by orientation (normals at 0, 45, 90, 135 degrees) on one image level.
+struct OrientedMaps {
+    w: usize,
+    h: usize,
+    maps: [Vec<f32>; 4],
+}
+
+impl OrientedMaps {
+    /// The level `k` of `img` (block averages), Sobel gradient, binned by orientation, capped at `cap`
+    /// (gray levels per full-resolution pixel), dilated by one pixel.
+    fn new(img: &GrayView<'_>, k: usize, cap: f64) -> Self {
+        let (w, h) = (img.width() / k, img.height() / k);
+        let mut g = vec![0f32; w * h];
+        for v in 0..h {
+            for y in 0..k {
+                let row = img.row(v * k + y);
+                for u in 0..w {
+                    g[v * w + u] += row[u * k..u * k + k].iter().map(|&x| x as f32).sum::<f32>();
+                }
+            }
+        }
+        let norm = 1.0 / (k * k) as f32;
+        g.iter_mut().for_each(|x| *x *= norm);
+        let mut maps: [Vec<f32>; 4] = std::array::from_fn(|_| vec![0f32; w * h]);
+        let scale = 1.0 / (8.0 * k as f32 * cap as f32);
+        let at = |u: usize, v: usize| g[v * w + u];
+        for v in 1..h.saturating_sub(1) {
+            for u in 1..w - 1 {
+                let gx = at(u + 1, v - 1) + 2.0 * at(u + 1, v) + at(u + 1, v + 1)
+                    - at(u - 1, v - 1)
+                    - 2.0 * at(u - 1, v)
+                    - at(u - 1, v + 1);
+                let gy = at(u - 1, v + 1) + 2.0 * at(u, v + 1) + at(u + 1, v + 1)
+                    - at(u - 1, v - 1)
+                    - 2.0 * at(u, v - 1)
+                    - at(u + 1, v - 1);
+                let m = (gx * gx + gy * gy).sqrt();
+                if m <= 0.0 {
+                    continue;
+                }
+                let b = bin(gx as f64, gy as f64);
+                maps[b][v * w + u] = (m * scale).min(1.0);
+            }
+        }
+        for m in &mut maps {
+            dilate(m, w, h);
+        }
+        Self { w, h, maps }
+    }
+
+    /// Score of samples `(position on this level, orientation bin)` shifted by `(dx, dy)` level pixels.
+    fn score(&self, samples: &[(f64, f64, usize)], dx: f64, dy: f64) -> f64 {
+        let mut s = 0.0f32;
+        for &(x, y, b) in samples {
+            let (u, v) = ((x + dx).round(), (y + dy).round());
+            if u >= 0.0 && v >= 0.0 && (u as usize) < self.w && (v as usize) < self.h {
+                s += self.maps[b][v as usize * self.w + u as usize];
+            }
+        }
+        s as f64 / samples.len().max(1) as f64
+    }
+}
+
+/// Orientation bin (0, 45, 90, 135 degrees, modulo 180) of a direction.
+fn bin(x: f64, y: f64) -> usize {
+    let a = y.atan2(x).rem_euclid(std::f64::consts::PI);
+    ((a / std::f64::consts::FRAC_PI_4).round() as usize) % 4
+}
+
+/// 3x3 maximum filter, in place.
+fn dilate(m: &mut [f32], w: usize, h: usize) {
+    let src = m.to_vec();
+    let mut tmp = vec![0f32; w * h];
+    for v in 0..h {
+        for u in 0..w {
+            let (a, b) = (u.saturating_sub(1), (u + 1).min(w - 1));
+            tmp[v * w + u] = src[v * w + a..=v * w + b].iter().copied().fold(0.0, f32::max);
+        }
+    }
+    for v in 0..h {
+        for u in 0..w {
+            let (a, b) = (v.saturating_sub(1), (v + 1).min(h - 1));
+            m[v * w + u] = (a..=b).map(|r| tmp[r * w + u]).fold(0.0, f32::max);
+        }
+    }
+}
+
+/// Samples of a predicted view on level `k`: one every two level pixels along every visible edge part.
+fn level_samples(view: &WireframeView, k: usize) -> Vec<(f64, f64, usize)> {
+    let mut out = Vec::new();
+    let kf = k as f64;
+    for e in &view.edges {
+        let d = (e.p1 - e.p0) / kf;
+        let len = d.norm();
+        if len < 2.0 {
+            continue;
+        }
+        let b = bin(-d.y, d.x);
+        let n = (len / 2.0).floor() as usize;
+        for i in 0..n {
+            let p = e.p0 / kf + d * ((i as f64 + 0.5) / n as f64);
+            out.push((p.x - 0.5 + 0.5 / kf, p.y - 0.5 + 0.5 / kf, b));
+        }
+    }
+    out
+}
+
+/// The predicted image's size (largest extent of the visible vertices), pixels.
+pub fn object_px(view: &WireframeView) -> f64 {
+    let (mut lo, mut hi) = (Vector2::repeat(f64::INFINITY), Vector2::repeat(f64::NEG_INFINITY));
+    for v in &view.vertices {
+        lo = lo.inf(&v.position.coords);
+        hi = hi.sup(&v.position.coords);
+    }
+    (hi - lo).max().max(0.0)
+}
+
+/// The guess turned by `r` about the object's centre (camera frame) with its focal length scaled by `s`.
+fn variant(model: &Polyhedron, guess: &PinholeView, r: &UnitQuaternion<f64>, s: f64) -> PinholeView {
+    let c = guess.camera_T_object * model.centre_of_mass();
+    let mut pose = guess.camera_T_object;
+    pose.rotation = r * pose.rotation;
+    pose.translation.vector = r * (pose.translation.vector - c.coords) + c.coords;
+    let mut k = guess.intrinsics;
+    k.fx *= s;
+    k.fy *= s;
+    PinholeView { intrinsics: k, camera_T_object: pose }
+}
+
+/// `cam` with its object's image shifted by `(du, dv)` pixels (the object moved at its depth).
+fn shifted(model: &Polyhedron, cam: &PinholeView, du: f64, dv: f64) -> PinholeView {
+    let z = (cam.camera_T_object * model.centre_of_mass()).z;
+    let mut out = *cam;
+    out.camera_T_object.translation.vector +=
+        Vector3::new(du * z / cam.intrinsics.fx, dv * z / cam.intrinsics.fy, 0.0);
+    out
+}
+
+/// The coarse search (module documentation): the best hypotheses, best first, with their level factor.
+fn coarse(
+    model: &Polyhedron,
+    guess: &PinholeView,
+    img: &GrayView<'_>,
+    threshold: f64,
+    p: &GuessSearch,
+) -> (Vec<PinholeView>, usize) {
+    let Ok(v0) = project_wireframe(model, &guess.intrinsics, &guess.camera_T_object, p.collinear_tol_deg)
+    else {
+        return (Vec::new(), 1);
+    };
+    let size = object_px(&v0);
+    let k = ((size / LEVEL_OBJECT_PX).round() as usize).clamp(1, 8);
+    let maps = OrientedMaps::new(img, k, 2.0 * threshold);
+    let z = (guess.camera_T_object * model.centre_of_mass()).z.max(1e-3);
+    let range = (p.max_shift_m * guess.intrinsics.fx / z / k as f64).min((maps.w.max(maps.h)) as f64);
+    let a = p.rotation_deg.to_radians();
+    let mut rots = vec![UnitQuaternion::identity()];
+    for ax in [Vector3::x_axis(), Vector3::y_axis(), Vector3::z_axis()] {
+        rots.push(UnitQuaternion::from_axis_angle(&ax, a));
+        rots.push(UnitQuaternion::from_axis_angle(&ax, -a));
+    }
+    let mut found: Vec<(f64, PinholeView)> = Vec::new();
+    let steps = (range / 2.0).ceil() as i32;
+    for &s in &p.focal_scales {
+        for r in &rots {
+            let cam = variant(model, guess, r, s);
+            let Ok(view) =
+                project_wireframe(model, &cam.intrinsics, &cam.camera_T_object, p.collinear_tol_deg)
+            else {
+                continue;
+            };
+            let samples = level_samples(&view, k);
+            let mut best = (f64::NEG_INFINITY, 0.0, 0.0);
+            for iy in -steps..=steps {
+                for ix in -steps..=steps {
+                    let (dx, dy) = (2.0 * ix as f64, 2.0 * iy as f64);
+                    let sc = maps.score(&samples, dx, dy);
+                    if sc > best.0 {
+                        best = (sc, dx, dy);
+                    }
+                }
+            }
+            let kf = k as f64;
+            found.push((best.0, shifted(model, &cam, best.1 * kf, best.2 * kf)));
+        }
+    }
+    found.sort_by(|x, y| y.0.total_cmp(&x.0));
+    (found.into_iter().take(p.hypotheses).map(|f| f.1).collect(), k)
+}
+
+/// Refines `start` by moving edges (module documentation), the search starting at `first_px`.
+pub fn refine(
+    model: &Polyhedron,
+    start: &PinholeView,
+    img: &GrayView<'_>,
+    threshold: f64,
+    first_px: f64,
+    collinear_tol_deg: f64,
+) -> Option<PinholeView> {
+    let mut cam = *start;
+    let mut r = first_px.max(1.5);
+    loop {
+        let view = project_wireframe(model, &cam.intrinsics, &cam.camera_T_object, collinear_tol_deg).ok()?;
+        let step = (object_px(&view) / 120.0).max(1.0);
+        let search = EdgeSearch { step_px: step, search_px: r, end_px: 3.0, threshold };
+        let lines = edge_points(model, &view, img, &search);
+        if lines.len() < 12 {
+            return None;
+        }
+        cam = fit_view(&[], &lines, &cam, (r / 2.0).max(1.0), 15)?;
+        if r <= 1.5 {
+            return Some(cam);
+        }
+        r = (r * 0.6).max(1.5);
+    }
+}
+
+/// Junction-free hypotheses from the guess (module documentation), refined, in the coarse search's order.
+pub fn search(
+    model: &Polyhedron,
+    guess: &PinholeView,
+    img: &GrayView<'_>,
+    threshold: f64,
+    p: &GuessSearch,
+) -> Vec<PinholeView> {
+    let (starts, k) = coarse(model, guess, img, threshold, p);
+    let first = 2.0 * k as f64 + 4.0;
+    let mut out: Vec<PinholeView> = Vec::new();
+    for s in &starts {
+        let Some(c) = refine(model, s, img, threshold, first, p.collinear_tol_deg) else { continue };
+        let dup = out.iter().any(|o| {
+            model.vertices().iter().all(|v| match (o.project(v), c.project(v)) {
+                (Some(a), Some(b)) => (a - b).norm() < 0.5,
+                _ => false,
+            })
+        });
+        if !dup {
+            out.push(c);
+        }
+    }
+    out
+}
+
+/// A localization from the guess alone: the hypotheses of [`search`], each taken with the junctions and
+/// segments within `match_tol_px` of its wire frame ([`crate::matching`]), accepted by the edge evidence, the
+/// sanity gates and at least `min_matches` correspondences; the one whose edges the image shows best. None
+/// when no hypothesis is accepted.
+#[allow(clippy::too_many_arguments)]
+pub fn match_guess(
+    model: &Polyhedron,
+    guess: &PinholeView,
+    junctions: &[ImagePoint],
+    segments: &[Segment],
+    gradient: &GradientCheck<'_>,
+    image_size: (u32, u32),
+    params: &MatchParams,
+    search_params: &GuessSearch,
+) -> Option<Localization> {
+    let cams = search(model, guess, &gradient.image, gradient.threshold, search_params);
+    let mut best: Option<Candidate> = None;
+    for cam in cams {
+        let Some(mut c) = candidate_at(model, cam, junctions, segments, params) else { continue };
+        c.measure(gradient, params);
+        let ratio = c.cam.intrinsics.fx / guess.intrinsics.fx;
+        let (lo, hi) = search_params.focal_range();
+        let ok = crate::gates::check(&c.cam, guess, model, image_size, &params.gates).is_ok()
+            && (lo..=hi).contains(&ratio)
+            && c.evidence_ok(params)
+            && c.matches.len() + c.edges() >= params.min_matches.max(6)
+            && (c.matches.is_empty() || c.rms <= params.max_rms_px);
+        if ok && best.as_ref().is_none_or(|b| c.shown() > b.shown()) {
+            best = Some(c);
+        }
+    }
+    finish(model, best?)
+}

@@ -6,6 +6,7 @@ use geometry::polyhedron::Polyhedron;
 use planning::{Gripper, PlanOptions, plan_grasps};
 use serde::Serialize;
 use sim::grasp::Cell;
+use sim::scenario::Scenario;
 use std::collections::BTreeMap;
 
 /// Arguments of `servograsp plan`.

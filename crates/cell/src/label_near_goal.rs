@@ -87,6 +87,11 @@ mod tests {
         ]
     }
 
+    /// The plate's layout on posts of different heights (not coplanar).
+    fn posts() -> [Point3; 4] {
+        plate().map(|p| p + Vec3::new(0.0, 0.0, 0.01 * (p.x + p.y + 0.08) / 0.08))
+    }
+
     fn goal() -> Pose {
         pose_at(0.0, 0.0, 0.55, [0.0, 0.0, 0.0])
     }
@@ -108,6 +113,14 @@ mod tests {
             assert_eq!(s, [0, 1, 2, 3]);
             assert!(all[..i].iter().all(|b| b != a));
         }
+    }
+
+    #[test]
+    fn a_symmetric_layout_is_refused_rather_than_mislabelled() {
+        // 4 marks in a cross, nearly symmetric under a quarter turn about z: two labellings fit alike.
+        let p = start(Vec3::z(), 0.3, Vec3::zeros());
+        let s = servo::project_marks(&k(), &p, &marks()).unwrap();
+        assert_eq!(label_near_goal(&s, &marks(), &k(), &goal(), 1.3), Err(MarkError::NoPose));
     }
 
     #[test]
@@ -135,7 +148,7 @@ mod tests {
             perm in 0usize..24, coplanar in prop::bool::ANY,
         ) {
             let axis = Vec3::new(ax, ay, if sign { az } else { -az });
-            let model = if coplanar { plate() } else { marks() };
+            let model = if coplanar { plate() } else { posts() };
             let p = start(axis, angle_deg.to_radians(), Vec3::new(dx, dy, dz));
             let s = servo::project_marks(&k(), &p, &model).unwrap();
             let order = permutations().nth(perm).unwrap();

@@ -35,22 +35,8 @@ fn controller(rules: Option<CameraOnly>) -> Controller {
     }
 }
 
-/// White disks of radius `r` px centred at `s` on a dark frame; each pixel's value is the disk's covered
-/// fraction along the radial distance (a one-pixel linear edge).
 fn image_of(s: &[Point2; 4], r: f64) -> GrayImage {
-    let mut img = GrayImage::filled(640, 480, 25);
-    for p in s {
-        for v in (p.y - r - 1.0).max(0.0) as usize..=((p.y + r + 1.0) as usize).min(479) {
-            for u in (p.x - r - 1.0).max(0.0) as usize..=((p.x + r + 1.0) as usize).min(639) {
-                let d = (Point2::new(u as f64, v as f64) - p).norm();
-                let cover = (r + 0.5 - d).clamp(0.0, 1.0);
-                if cover > 0.0 {
-                    img.set(u, v, (25.0 + cover * 200.0).round() as u8);
-                }
-            }
-        }
-    }
-    img
+    GrayImage::from_vec(640, 480, testkit::disks::draw_disks(640, 480, 25, 225, s, r)).unwrap()
 }
 
 fn start(axis: [f64; 3], angle_deg: f64, shift: [f64; 3]) -> Pose {

@@ -201,3 +201,100 @@ impl FrameController for CellServo {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use geometry::{Intrinsics, Point3, Pose, Vec3, se3};
+    use nalgebra::{Translation3, UnitQuaternion};
+
+    /// 4 disks printed on a plate (coplanar), an irregular quadrilateral (G, m).
+    fn plate() -> [Point3; 4] {
+        [
+            Point3::new(-0.038, -0.030, 0.0),
+            Point3::new(0.036, -0.038, 0.0),
+            Point3::new(0.040, 0.034, 0.0),
+            Point3::new(-0.030, 0.040, 0.0),
+        ]
+    }
+
+    fn goal_pose() -> Pose {
+        Pose::translation(0.0, 0.0, 0.5)
+    }
+
+    /// The camera's frame: the marks drawn at the pixels the (distorted) camera sees them.
+    fn frame(camera: &Camera, camera_T_gripper: &Pose) -> GrayImage {
+        let s = servo::project_marks(&camera.intrinsics, camera_T_gripper, &plate()).unwrap();
+        let seen = s.map(|p| camera.distort(&p));
+        GrayImage::from_vec(640, 480, testkit::disks::draw_disks(640, 480, 30, 220, &seen, 6.0)).unwrap()
+    }
+
+    /// The goal file of the camera: a 5 % wrong intrinsics guess (the CameraInfo's replace it), `s*` as
+    /// the camera sees the marks at the goal pose.
+    fn goal_for(camera: &Camera) -> GoalSpec {
+        let s = servo::project_marks(&camera.intrinsics, &goal_pose(), &plate()).unwrap();
+        GoalSpec {
+            intrinsics: Intrinsics::new(760.0, 760.0, 322.0, 236.0, 640, 480),
+            marks: plate(),
+            goal_image: s.map(|p| camera.distort(&p)),
+            goal_camera_T_gripper: None,
+            config: servo::ServoConfig::default(),
+            mark_detection: crate::goal::default_mark_detection(),
+        }
+    }
+
+    #[test]
+    fn a_plate_40_deg_off_converges_with_and_without_lens_distortion() {
+        let k = Intrinsics::new(800.0, 800.0, 319.5, 239.5, 640, 480);
+        let dt = servo::ServoConfig::default().period_s;
+        for d in [[0.0; 5], [-0.25, 0.08, 0.001, -0.001, 0.0]] {
+            let camera = Camera { intrinsics: k, d };
+            let mut node = CellServo::new(&goal_for(&camera)).unwrap();
+            node.set_camera(camera);
+            let turn = UnitQuaternion::from_scaled_axis(Vec3::new(0.4, -1.0, 0.3).normalize() * 0.7);
+            let mut g = Pose::from_parts(Translation3::new(0.04, -0.03, 0.53), turn);
+            let mut last = None;
+            for i in 0..400 {
+                let out = node.on_frame(i as f64 * dt, &frame(&camera, &g));
+                assert_ne!(out.status, RunStatus::Stopped, "{out:?}");
+                if out.status == RunStatus::Converged {
+                    last = Some(out);
+                    break;
+                }
+                assert_eq!(out.stop_reason, None, "frame {i}");
+                g *= se3::exp(&(geometry::Vec6::from_column_slice(&out.twist_G) * dt));
+            }
+            let out = last.expect("converged");
+            assert!(out.error_px < 0.5 && out.twist_G == [0.0; 6], "{out:?}");
+            let (dr, dt_m) = se3::distance(&g, &goal_pose());
+            assert!(dr < 0.01 && dt_m < 0.003, "d = {d:?}: {dr} rad, {dt_m} m from the goal");
+            // Converged stays converged: a zero twist for the next frame.
+            let next = node.on_frame(9.0, &frame(&camera, &g));
+            assert_eq!((next.status, next.twist_G), (RunStatus::Converged, [0.0; 6]));
+        }
+    }
+
+    #[test]
+    fn without_marks_it_keeps_acquiring_and_a_lost_mark_gives_a_zero_twist() {
+        let camera = Camera::pinhole(Intrinsics::new(800.0, 800.0, 319.5, 239.5, 640, 480));
+        let mut node = CellServo::new(&goal_for(&camera)).unwrap();
+        node.set_camera(camera);
+        let blank = GrayImage::filled(640, 480, 30);
+        for _ in 0..3 {
+            let out = node.on_frame(0.0, &blank);
+            assert_eq!(
+                (out.status, out.stop_reason.as_deref()),
+                (RunStatus::Running, Some("marks_not_found"))
+            );
+            assert_eq!(out.twist_G, [0.0; 6]);
+        }
+        let g = Pose::translation(0.03, 0.0, 0.5);
+        let out = node.on_frame(0.04, &frame(&camera, &g));
+        assert_eq!((out.status, out.stop_reason.as_deref()), (RunStatus::Running, None));
+        assert!(out.twist_G[0] < 0.0, "back towards x = 0: {out:?}");
+        // The marks vanish: a zero twist, marks_lost, and after 10 frames the acquisition starts again.
+        let reasons: Vec<Option<String>> = (0..12).map(|_| node.on_frame(0.08, &blank).stop_reason).collect();
+        assert!(reasons[..10].iter().all(|r| r.as_deref() == Some("marks_lost")), "{reasons:?}");
+        assert_eq!(reasons[11].as_deref(), Some("marks_not_found"), "{reasons:?}");
+    }
+}

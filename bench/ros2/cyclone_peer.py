@@ -525,7 +525,7 @@ class Run:
             "watchdog_zero": all(m == 0 for _, m in self.watchdog) and bool(wd),
             "resumed_after_pause": len(self.got) > resumed_from + 1,
             "shutdown_status_seen": final, "exit_code": code, "exit_s": round(exit_s, 3),
-            "node": node, "node_stderr": err.strip()[-300:],
+            "node": node, "node_stderr": err.strip()[-300:], "_latencies_ms": lat,
         }
 
 
@@ -583,8 +583,14 @@ def main():
     for i, spec in enumerate(runs):
         r = Run(spec, args, tmp, seed=i).execute()
         r["targets_met"] = met(r)
-        print(json.dumps(r), flush=True)
+        print(json.dumps({k: v for k, v in r.items() if k != "_latencies_ms"}), flush=True)
         results.append(r)
+    pooled = {}
+    for enc in ("mono8", "rgb8", "bgr8"):
+        lat = [x for r in results if r["encoding"] == enc for x in r["_latencies_ms"]]
+        if lat:
+            pooled[enc] = {"frames": len(lat), "p50": percentile(lat, 0.5), "p99": percentile(lat, 0.99),
+                           "over_10ms": sum(x > 10.0 for x in lat)}
     lat = [r["published_to_twist_ms"]["p99"] for r in results if r["published_to_twist_ms"]["p99"] is not None]
     summary = {
         "runs": len(results), "targets_met": sum(r["targets_met"] for r in results),
@@ -595,6 +601,7 @@ def main():
         "worst_final_rms_px": max(r["final_rms_px"] for r in results),
         "worst_watchdog_s": max((r["watchdog_first_s"] or float("inf")) for r in results),
         "longest_exit_s": max(r["exit_s"] for r in results),
+        "published_to_twist_ms_pooled": pooled,
     }
     print(json.dumps({"summary": summary}), flush=True)
     ok = all(r["targets_met"] for r in results) and summary["worst_p99_ms"] is not None \

@@ -70,15 +70,21 @@ pub fn decode_into(msg: &Image, out: &mut GrayImage) -> Result<(), DecodeError> 
         let row = &mut dst[v * w..(v + 1) * w];
         match rgb {
             None => row.copy_from_slice(src),
-            Some([r, g, b]) => {
-                for (o, p) in row.iter_mut().zip(src.chunks_exact(3)) {
-                    let y = 0.2126 * p[r] as f32 + 0.7152 * p[g] as f32 + 0.0722 * p[b] as f32;
-                    *o = y.round().clamp(0.0, 255.0) as u8;
-                }
-            }
+            Some([0, _, _]) => luma::<0, 2>(row, src),
+            Some(_) => luma::<2, 0>(row, src),
         }
     }
     Ok(())
+}
+
+/// The Rec. 709 luma of 3-byte pixels with red at byte `R` and blue at byte `B` (green in the middle), as
+/// `RgbImage::to_gray` computes it; the channel order fixed at compile time and `floor(y + 0.5)` (y ≥ 0)
+/// instead of `round` let the loop vectorize.
+fn luma<const R: usize, const B: usize>(row: &mut [u8], src: &[u8]) {
+    for (o, p) in row.iter_mut().zip(src.chunks_exact(3)) {
+        let y = 0.2126 * p[R] as f32 + 0.7152 * p[1] as f32 + 0.0722 * p[B] as f32;
+        *o = (y + 0.5) as u8;
+    }
 }
 
 /// Encodes a gray image as a `mono8` message body (`step` = width).
@@ -114,13 +120,19 @@ mod tests {
 
     #[test]
     fn rgb8_and_bgr8_give_the_luma_of_the_vision_crate() {
-        let rgb: Vec<u8> = (0..4 * 3 * 3).map(|i| (i * 37 % 251) as u8).collect();
-        let expected = RgbImage::from_vec(4, 3, rgb.clone()).unwrap().to_gray();
+        // Every value in every channel, with the others varied, plus the extremes.
+        let mut rgb: Vec<u8> = (0..256 * 3)
+            .flat_map(|i| [(i % 256) as u8, (i * 37 % 256) as u8, (i * 101 % 256) as u8])
+            .collect();
+        rgb.extend_from_slice(&[255, 255, 255, 0, 0, 0, 255, 0, 255, 0, 255, 0]);
+        let (w, h) = (rgb.len() / 3 / 4, 4);
+        let expected = RgbImage::from_vec(w, h, rgb.clone()).unwrap().to_gray();
         let mut g = GrayImage::filled(1, 1, 0);
-        decode_into(&msg("rgb8", 4, 3, 12, rgb.clone()), &mut g).unwrap();
+        let step = 3 * w as u32;
+        decode_into(&msg("rgb8", w as u32, h as u32, step, rgb.clone()), &mut g).unwrap();
         assert_eq!(g, expected);
         let bgr: Vec<u8> = rgb.chunks_exact(3).flat_map(|p| [p[2], p[1], p[0]]).collect();
-        decode_into(&msg("bgr8", 4, 3, 12, bgr), &mut g).unwrap();
+        decode_into(&msg("bgr8", w as u32, h as u32, step, bgr), &mut g).unwrap();
         assert_eq!(g, expected);
     }
 

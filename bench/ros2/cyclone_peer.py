@@ -453,6 +453,15 @@ class Run:
 
     def execute(self):
         node = subprocess.Popen(self.command(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        try:
+            return self.drive(node)
+        finally:
+            # On any error, no node is left behind to answer the next run's images.
+            if node.poll() is None:
+                node.kill()
+                node.wait()
+
+    def drive(self, node):
         peer = Peer(self.domain, self.topics, self.spec.reliable)
         t0 = time.time()
         while time.time() - t0 < 20 and not peer.matched():

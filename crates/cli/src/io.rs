@@ -67,57 +67,6 @@ fn replace_type_names(text: &str, keyword: &str, phrase: &str) -> String {
     out
 }
 
-/// Pinhole intrinsics as the command line's JSON inputs give them (pixels); unknown keys are refused, so a
-/// typo names the key.
-#[derive(Debug, Clone, Copy, serde::Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct IntrinsicsFile {
-    /// Focal length along u (px).
-    pub fx: f64,
-    /// Focal length along v (px).
-    pub fy: f64,
-    /// Principal point u (px).
-    pub cx: f64,
-    /// Principal point v (px).
-    pub cy: f64,
-    /// Skew (px); 0 when absent.
-    #[serde(default)]
-    pub skew: f64,
-    /// Image width (px); 640 when absent.
-    #[serde(default = "default_width")]
-    pub width: u32,
-    /// Image height (px); 480 when absent.
-    #[serde(default = "default_height")]
-    pub height: u32,
-    /// Lens distortion (OpenCV's `k1, k2, p1, p2, k3`); none when absent.
-    #[serde(default)]
-    pub distortion: geometry::Distortion,
-}
-
-fn default_width() -> u32 {
-    640
-}
-
-fn default_height() -> u32 {
-    480
-}
-
-impl IntrinsicsFile {
-    /// As geometry intrinsics.
-    pub fn intrinsics(&self) -> geometry::Intrinsics {
-        geometry::Intrinsics {
-            fx: self.fx,
-            fy: self.fy,
-            cx: self.cx,
-            cy: self.cy,
-            skew: self.skew,
-            width: self.width,
-            height: self.height,
-            distortion: self.distortion,
-        }
-    }
-}
-
 /// Writes one line on standard output; a closed pipe is [`CliError::OutputClosed`].
 pub fn print_line(text: &str) -> Result<(), CliError> {
     let mut out = std::io::stdout().lock();

@@ -33,20 +33,9 @@ pub struct LocateArgs {
 
 #[derive(serde::Deserialize)]
 #[serde(deny_unknown_fields)]
-struct IntrinsicsFile {
-    fx: f64,
-    fy: f64,
-    cx: f64,
-    cy: f64,
-    /// Lens distortion (OpenCV's `k1, k2, p1, p2, k3`), taken as known; none when absent.
-    #[serde(default)]
-    distortion: geometry::Distortion,
-}
-
-#[derive(serde::Deserialize)]
-#[serde(deny_unknown_fields)]
 struct GuessFile {
-    intrinsics: IntrinsicsFile,
+    /// The intrinsics guess; its image size is the image's.
+    intrinsics: Intrinsics,
     camera_T_object: [[f64; 4]; 4],
 }
 
@@ -81,8 +70,7 @@ pub fn run(args: LocateArgs) -> Result<(), CliError> {
     let model = load_model(&args.model)?;
     let guess: GuessFile = read_json(&args.camera_guess)?;
     let (w, h) = (image.width() as u32, image.height() as u32);
-    let g = &guess.intrinsics;
-    let k = Intrinsics::new(g.fx, g.fy, g.cx, g.cy, w, h).with_distortion(g.distortion);
+    let k = Intrinsics { width: w, height: h, ..guess.intrinsics };
     k.validate().map_err(|e| CliError::field("intrinsics", e))?;
     let pose = geometry::se3::from_rows(&guess.camera_T_object)
         .map_err(|e| CliError::field("camera_T_object", e))?;

@@ -27,23 +27,6 @@ pub struct StepArgs {
     pub stream: bool,
 }
 
-/// Intrinsics in the input (pixels).
-#[derive(serde::Deserialize, Debug)]
-#[serde(deny_unknown_fields)]
-struct IntrinsicsIn {
-    fx: f64,
-    fy: f64,
-    cx: f64,
-    cy: f64,
-    #[serde(default)]
-    skew: f64,
-    width: u32,
-    height: u32,
-    /// Lens distortion (OpenCV's `k1, k2, p1, p2, k3`); measured and goal pixels are undistorted first.
-    #[serde(default)]
-    distortion: geometry::Distortion,
-}
-
 /// The servo's memory between steps, as JSON.
 #[derive(serde::Deserialize, serde::Serialize, Debug, Default)]
 #[serde(deny_unknown_fields)]
@@ -66,7 +49,7 @@ struct StateJson {
 #[serde(deny_unknown_fields)]
 struct StepInput {
     /// The controller's intrinsics guess.
-    intrinsics: IntrinsicsIn,
+    intrinsics: Intrinsics,
     /// The marks in the gripper frame G (m), 4 to 8 of them.
     marks: Vec<[f64; 3]>,
     /// Their measured pixels, same order.
@@ -219,16 +202,7 @@ fn restore_state<const N: usize>(
 }
 
 fn step_n<const N: usize>(input: &StepInput) -> Result<StepOutputJson, CliError> {
-    let k = Intrinsics {
-        fx: input.intrinsics.fx,
-        fy: input.intrinsics.fy,
-        cx: input.intrinsics.cx,
-        cy: input.intrinsics.cy,
-        skew: input.intrinsics.skew,
-        width: input.intrinsics.width,
-        height: input.intrinsics.height,
-        distortion: input.intrinsics.distortion,
-    };
+    let k = input.intrinsics;
     check_intrinsics(&k)?;
     sim::scenario::check_servo_config("config", &input.config).map_err(CliError::BadInput)?;
     input.config.validate().map_err(|f| CliError::field(&format!("config.{f}"), "invalid value"))?;

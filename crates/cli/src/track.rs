@@ -1,7 +1,7 @@
 //! `servograsp track`: follow the marks through a sequence of image files.
 
 use crate::error::CliError;
-use crate::io::{IntrinsicsFile, print_line, read_json};
+use crate::io::{print_line, read_json};
 use crate::marks::{DetectionArgs, open_image, selection_failed};
 use geometry::Point3;
 use vision::marks::{MarkFinder, Tracker, label_marks};
@@ -26,7 +26,7 @@ pub struct TrackArgs {
 #[derive(serde::Deserialize)]
 #[serde(deny_unknown_fields)]
 struct Model {
-    intrinsics: IntrinsicsFile,
+    intrinsics: geometry::Intrinsics,
     marks: Vec<[f64; 3]>,
 }
 
@@ -60,7 +60,7 @@ pub fn run(args: TrackArgs) -> Result<(), CliError> {
         return Err(CliError::field("--expect", "must be at least 1"));
     }
     let model: Option<Model> = args.model.as_deref().map(read_json).transpose()?;
-    let k = model.as_ref().map(|m| m.intrinsics.intrinsics());
+    let k = model.as_ref().map(|m| m.intrinsics);
     if let (Some(m), Some(k)) = (&model, &k) {
         k.validate().map_err(|e| CliError::field("intrinsics", e))?;
         if m.marks.len() != args.expect || args.expect != 4 {

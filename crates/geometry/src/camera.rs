@@ -24,7 +24,11 @@ pub enum CameraError {
 /// size. [`Self::normalize`] and [`Self::denormalize`] are the pinhole part only; [`Self::project`],
 /// [`Self::backproject`] and [`Self::ray`] include the distortion; [`Self::undistort_pixel`] maps a seen
 /// pixel to the pixel a pinhole camera with the same `K` would see.
+///
+/// As JSON: `{"fx", "fy", "cx", "cy", "skew" (0 when absent), "width" (640), "height" (480), "distortion"
+/// (none)}`; unknown keys are refused, so a typo names the key.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Intrinsics {
     /// Focal length along u, pixels (the paper's `a_u`).
     pub fx: f64,
@@ -285,6 +289,24 @@ pub fn rq3(a: &Mat3) -> (Mat3, Mat3) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The JSON form: the keys of the command line's and the goal file's inputs, defaults for the optional
+    /// ones, skew and distortion kept, unknown keys refused, and a lossless round trip.
+    #[test]
+    fn json_keys_defaults_and_round_trip() {
+        let k: Intrinsics = serde_json::from_str(r#"{"fx": 800, "fy": 810, "cx": 320, "cy": 240}"#).unwrap();
+        assert_eq!(k, Intrinsics::new(800.0, 810.0, 320.0, 240.0, 640, 480));
+        let text = r#"{"fx": 800, "fy": 810, "cx": 320, "cy": 240, "skew": 0.5, "width": 1280, "height": 960,
+                       "distortion": {"k1": -0.1}}"#;
+        let k: Intrinsics = serde_json::from_str(text).unwrap();
+        assert_eq!((k.skew, k.width, k.height, k.distortion.k1), (0.5, 1280, 960, -0.1));
+        let back: Intrinsics = serde_json::from_str(&serde_json::to_string(&k).unwrap()).unwrap();
+        assert_eq!(back, k);
+        let e =
+            serde_json::from_str::<Intrinsics>(r#"{"fx": 800, "fy": 800, "cx": 320, "cy": 240, "fz": 1}"#)
+                .unwrap_err();
+        assert!(e.to_string().contains("fz"), "{e}");
+    }
     use crate::se3::{self, Pose};
     use approx::assert_relative_eq;
     use proptest::prelude::*;

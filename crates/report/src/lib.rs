@@ -53,7 +53,7 @@ pub fn write_run(
     outcome: &sim::simulate::Outcome,
 ) -> Result<Vec<String>, ReportError> {
     let mut files = plots::write_run_plots(dir, scenario, outcome)?;
-    files.extend(overlay::write_views(dir, scenario, outcome)?);
+    files.extend(overlay::write_views(dir, outcome)?);
     html::write_index(dir, scenario, outcome, &files)?;
     files.push("index.html".into());
     Ok(files)

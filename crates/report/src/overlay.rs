@@ -7,7 +7,6 @@ use crate::font::FAMILY;
 use geometry::Pose;
 use plotters::prelude::*;
 use sim::render::{RenderOptions, Renderer};
-use sim::scenario::Scenario;
 use sim::simulate::{Outcome, World};
 use sim::view::scene;
 use std::path::Path;
@@ -92,13 +91,13 @@ fn save_png(path: &Path, buf: &[u8], w: u32, h: u32) -> Result<(), ReportError> 
 }
 
 /// Writes `view_first.png` and `view_last.png` into `dir`; returns the file names.
-pub fn write_views(dir: &Path, scenario: &Scenario, outcome: &Outcome) -> Result<Vec<String>, ReportError> {
+/// The scene is the outcome's world, at the run's start and last joint angles.
+pub fn write_views(dir: &Path, outcome: &Outcome) -> Result<Vec<String>, ReportError> {
     crate::font::ensure()?;
-    let world = World::new(scenario).map_err(|e| ReportError::draw("the views", e))?;
-    let q0 = crate::plots::start_joints(&world)?;
-    let start = world.true_arm.forward(&q0);
+    let world = &outcome.world;
+    let start = world.true_arm.forward(&outcome.start_joints);
     let s0 = world.true_image(&start).map_or([[f64::NAN; 2]; 4], |s| s.map(|p| [p.x, p.y]));
-    let (buf, w, h) = overlay_view(&world, outcome, &start, &s0, 0, "first view")?;
+    let (buf, w, h) = overlay_view(world, outcome, &start, &s0, 0, "first view")?;
     save_png(&dir.join("view_first.png"), &buf, w, h)?;
     let (last_pose, last_marks) = match outcome.trace.last() {
         Some(r) => (world.true_arm.forward(&r.joints), r.s_true),
@@ -106,7 +105,7 @@ pub fn write_views(dir: &Path, scenario: &Scenario, outcome: &Outcome) -> Result
     };
     let title =
         format!("last view ({} iterations, {})", outcome.report.iterations, outcome.report.stop_reason);
-    let (buf, w, h) = overlay_view(&world, outcome, &last_pose, &last_marks, outcome.trace.len(), &title)?;
+    let (buf, w, h) = overlay_view(world, outcome, &last_pose, &last_marks, outcome.trace.len(), &title)?;
     save_png(&dir.join("view_last.png"), &buf, w, h)?;
     let mut files = vec!["view_first.png".to_string(), "view_last.png".to_string()];
     if let Some(name) = write_localization(dir, outcome)? {
@@ -131,15 +130,16 @@ pub fn write_localization(dir: &Path, outcome: &Outcome) -> Result<Option<String
 #[cfg(test)]
 mod tests {
     use super::*;
+    use sim::scenario::Scenario;
 
     #[test]
     fn the_rendered_marks_sit_inside_the_drawn_circles() {
         let sc = Scenario::default();
         let outcome = sim::simulate::run(&sc, None).unwrap();
-        let world = World::new(&sc).unwrap();
-        let start = world.true_arm.forward(&crate::plots::start_joints(&world).unwrap());
+        let world = &outcome.world;
+        let start = world.true_arm.forward(&outcome.start_joints);
         let s0 = world.true_image(&start).unwrap().map(|p| [p.x, p.y]);
-        let (buf, w, _) = overlay_view(&world, &outcome, &start, &s0, 0, "t").unwrap();
+        let (buf, w, _) = overlay_view(world, &outcome, &start, &s0, 0, "t").unwrap();
         let at = |u: i32, v: i32| {
             let i = 3 * (v as usize * w as usize + u as usize);
             [buf[i], buf[i + 1], buf[i + 2]]

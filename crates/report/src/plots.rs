@@ -6,7 +6,7 @@ use crate::font::FAMILY;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use sim::scenario::Scenario;
-use sim::simulate::{Outcome, World};
+use sim::simulate::Outcome;
 use std::path::Path;
 
 /// The series of a run that the plots show.
@@ -30,21 +30,11 @@ pub struct RunSeries {
     pub pregrasp_m: [f64; 3],
 }
 
-/// The start joint angles of a run of `scenario` (the same computation as `sim::simulate::run`).
-pub fn start_joints(world: &World) -> Result<[f64; 6], ReportError> {
-    let seed = world.scenario.arm.seed_joints_deg.map(f64::to_radians);
-    let q_pre = world
-        .true_arm
-        .inverse(&world.base_T_pregrasp, &seed)
-        .map_err(|e| ReportError::draw("the start", e))?;
-    world.start(&q_pre).map_err(|e| ReportError::draw("the start", e))
-}
-
 impl RunSeries {
-    /// Extracts the series of a run.
+    /// Extracts the series of a run (the world it played in is the outcome's).
     pub fn new(scenario: &Scenario, outcome: &Outcome) -> Result<Self, ReportError> {
-        let world = World::new(scenario).map_err(|e| ReportError::draw("the run", e))?;
-        let q0 = start_joints(&world)?;
+        let world = &outcome.world;
+        let q0 = outcome.start_joints;
         let dt = scenario.servo.period_s;
         let origin = |q: &[f64; 6]| {
             let v = world.true_arm.forward(q).translation.vector;

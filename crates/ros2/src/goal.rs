@@ -38,38 +38,12 @@ fn field(key: &str, reason: impl std::fmt::Display) -> GoalError {
     GoalError::Field { key: key.into(), reason: reason.to_string() }
 }
 
-/// Intrinsics as written in the file (pixels).
-#[derive(Debug, Clone, Copy, serde::Deserialize, serde::Serialize)]
-#[serde(deny_unknown_fields)]
-pub struct IntrinsicsJson {
-    fx: f64,
-    fy: f64,
-    cx: f64,
-    cy: f64,
-    #[serde(default)]
-    skew: f64,
-    width: u32,
-    height: u32,
-}
-
-impl From<IntrinsicsJson> for Intrinsics {
-    fn from(i: IntrinsicsJson) -> Self {
-        Intrinsics { skew: i.skew, ..Intrinsics::new(i.fx, i.fy, i.cx, i.cy, i.width, i.height) }
-    }
-}
-
-impl From<Intrinsics> for IntrinsicsJson {
-    fn from(i: Intrinsics) -> Self {
-        Self { fx: i.fx, fy: i.fy, cx: i.cx, cy: i.cy, skew: i.skew, width: i.width, height: i.height }
-    }
-}
-
 /// The file's JSON.
 #[derive(Debug, Clone, serde::Deserialize, serde::Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct GoalJson {
     /// The controller's intrinsics guess.
-    pub intrinsics: IntrinsicsJson,
+    pub intrinsics: Intrinsics,
     /// The 4 marks in G (m).
     pub marks: Vec<[f64; 3]>,
     /// s* (px), same order.
@@ -124,7 +98,7 @@ impl GoalSpec {
 
     /// Checks the file's values.
     pub fn from_json(j: &GoalJson) -> Result<Self, GoalError> {
-        let intrinsics = Intrinsics::from(j.intrinsics);
+        let intrinsics = j.intrinsics;
         intrinsics.validate().map_err(|e| field("intrinsics", e))?;
         j.config.validate().map_err(|f| field(&format!("config.{f}"), "invalid value"))?;
         let md = j.mark_detection.unwrap_or_else(default_mark_detection);
@@ -162,7 +136,7 @@ impl GoalSpec {
     /// The goal as file JSON.
     pub fn to_json(&self) -> GoalJson {
         GoalJson {
-            intrinsics: self.intrinsics.into(),
+            intrinsics: self.intrinsics,
             marks: self.marks.iter().map(|p| [p.x, p.y, p.z]).collect(),
             goal_image: self.goal_image.iter().map(|p| [p.x, p.y]).collect(),
             goal_camera_T_gripper: self.goal_camera_T_gripper.as_ref().map(to_rows),

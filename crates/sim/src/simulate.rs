@@ -38,6 +38,10 @@ pub struct Outcome {
     pub mode: JacobianMode,
     /// The object localization behind `s*` (`grasp.goal_source = "localization"`), for the overlay.
     pub localization: Option<crate::goal::ObjectLocalization>,
+    /// The world the run played in (true arm, camera, object, grasp): what the report draws from.
+    pub world: std::sync::Arc<World>,
+    /// The true arm's joint angles at the start (rad).
+    pub start_joints: [f64; 6],
 }
 
 fn rms(a: &[Point2; 4], b: &[Point2; 4]) -> f64 {
@@ -76,7 +80,7 @@ struct Tally {
 
 /// The simulated cell around the controller: the true arm at joints `q`, its command latency, the camera.
 struct Cell<'w> {
-    world: &'w World,
+    world: &'w std::sync::Arc<World>,
     camera: Option<RenderedCamera>,
     controller: Controller,
     rng: ChaCha8Rng,
@@ -127,7 +131,7 @@ pub fn run_with(
     if let Some(o) = observations {
         world.scenario.camera.observations = o;
     }
-    let world = world;
+    let world = std::sync::Arc::new(world);
     let sc = &world.scenario;
     let config = cell_config(&world, mode);
     let seed = sc.arm.seed_joints_deg.map(f64::to_radians);
@@ -169,6 +173,7 @@ pub fn run_with(
     let mut outcome = cell.finish(end, &goals, config.servo.mode, t_start);
     outcome.initial_error_px = initial_error_px;
     outcome.localization = goals.localization;
+    outcome.start_joints = q;
     Ok(outcome)
 }
 
@@ -350,6 +355,8 @@ impl Cell<'_> {
             initial_error_px: f64::NAN,
             mode,
             localization: None,
+            world: std::sync::Arc::clone(world),
+            start_joints: [f64::NAN; 6],
         }
     }
 

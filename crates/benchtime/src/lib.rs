@@ -70,6 +70,35 @@ impl ValueFormatter for CpuFormatter {
     }
 }
 
+/// The `main` of a benchmark file with two groups: the `wall` targets measured in wall time and the `cpu`
+/// targets in the thread's CPU time (by default `Criterion::default().with_measurement(CpuTime)`, or the
+/// given `Criterion<CpuTime>`).
+///
+/// ```ignore
+/// fn wall(c: &mut criterion::Criterion) { /* ... */ }
+/// fn cpu(c: &mut criterion::Criterion<benchtime::CpuTime>) { /* ... */ }
+/// benchtime::wall_and_cpu_main!(wall, cpu);
+/// ```
+#[macro_export]
+macro_rules! wall_and_cpu_main {
+    ($wall:path, $cpu:path) => {
+        $crate::wall_and_cpu_main!(
+            $wall,
+            $cpu,
+            criterion::Criterion::default().with_measurement($crate::CpuTime)
+        );
+    };
+    ($wall:path, $cpu:path, $config:expr) => {
+        criterion::criterion_group!(wall_clock, $wall);
+        criterion::criterion_group! {
+            name = cpu_clock;
+            config = $config;
+            targets = $cpu
+        }
+        criterion::criterion_main!(wall_clock, cpu_clock);
+    };
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -1,9 +1,11 @@
 //! Integration tests of `servograsp align`: the built binary on files and standard input, good and bad input.
 
+use common::assert_bad_input;
 use estimation::alignment::scene::{SceneConfig, scene};
 use serde_json::{Value, json};
-use std::io::Write;
-use std::process::{Command, Output, Stdio};
+use std::process::{Command, Output};
+
+mod common;
 
 fn input_json(noise_px: f64, model: Option<&str>) -> (Value, Vec<[f64; 2]>) {
     let s = scene(&SceneConfig { n_points: 12, noise_px, ..SceneConfig::default() }, 3);
@@ -21,16 +23,7 @@ fn input_json(noise_px: f64, model: Option<&str>) -> (Value, Vec<[f64; 2]>) {
 }
 
 fn run_stdin(text: &str) -> Output {
-    let mut child = Command::new(env!("CARGO_BIN_EXE_servograsp"))
-        .args(["align", "--input", "-"])
-        .stdin(Stdio::piped())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    // The command may exit before reading its input (a bad flag): a closed pipe is not a test failure.
-    let _ = child.stdin.take().unwrap().write_all(text.as_bytes());
-    child.wait_with_output().unwrap()
+    common::servograsp_stdin(&["align", "--input", "-"], text)
 }
 
 fn run_file(name: &str, text: &str) -> Output {
@@ -42,14 +35,6 @@ fn run_file(name: &str, text: &str) -> Output {
         .unwrap();
     std::fs::remove_file(&path).ok();
     out
-}
-
-fn assert_bad_input(out: &Output, needle: &str) {
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(out.status.code(), Some(2), "stderr: {stderr}");
-    assert!(out.stdout.is_empty(), "stdout must be empty: {}", String::from_utf8_lossy(&out.stdout));
-    assert_eq!(stderr.trim_end().lines().count(), 1, "one line on stderr: {stderr}");
-    assert!(stderr.contains(needle), "stderr `{stderr}` should mention `{needle}`");
 }
 
 #[test]

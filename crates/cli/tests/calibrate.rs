@@ -3,22 +3,14 @@
 use estimation::handeye::{Method, Setup, synthetic};
 use geometry::se3::{distance, from_rows, to_rows};
 use serde_json::{Value, json};
-use std::io::Write;
-use std::process::{Command, Output, Stdio};
+use std::process::{Command, Output};
+
+mod common;
 
 fn run(input: &str, args: &[&str]) -> Output {
-    let mut child = Command::new(env!("CARGO_BIN_EXE_servograsp"))
-        .arg("calibrate")
-        .args(["--input", "-"])
-        .args(args)
-        .stdin(Stdio::piped())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    // The command may exit before reading its input (a bad flag): a closed pipe is not a test failure.
-    let _ = child.stdin.take().unwrap().write_all(input.as_bytes());
-    child.wait_with_output().unwrap()
+    let mut all = vec!["calibrate", "--input", "-"];
+    all.extend_from_slice(args);
+    common::servograsp_stdin(&all, input)
 }
 
 fn input(setup: Option<Setup>, data: &synthetic::Stations) -> Value {
@@ -38,12 +30,7 @@ fn pose(v: &Value) -> geometry::Pose {
 }
 
 fn bad_input(input: &str, args: &[&str], needle: &str) {
-    let out = run(input, args);
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(out.status.code(), Some(2), "{stderr}");
-    assert!(out.stdout.is_empty());
-    assert_eq!(stderr.trim_end().lines().count(), 1, "{stderr}");
-    assert!(stderr.contains(needle), "expected `{needle}` in: {stderr}");
+    common::assert_bad_input(&run(input, args), needle);
 }
 
 #[test]

@@ -1,25 +1,19 @@
 //! Integration tests of `servograsp plan`.
 
-use std::process::{Command, Output};
+use std::process::Output;
+
+mod common;
+
+use common::assert_bad_input;
 
 fn run(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_servograsp")).arg("plan").args(args).output().expect("the binary runs")
+    let mut all = vec!["plan"];
+    all.extend_from_slice(args);
+    common::servograsp(&all)
 }
 
 fn tmp(name: &str, text: &str) -> String {
-    let dir = std::env::temp_dir().join(format!("servograsp-plan-test-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let p = dir.join(name);
-    std::fs::write(&p, text).unwrap();
-    p.to_string_lossy().into_owned()
-}
-
-fn assert_bad_input(out: &Output, needle: &str) {
-    assert_eq!(out.status.code(), Some(2), "stderr: {}", String::from_utf8_lossy(&out.stderr));
-    assert!(out.stdout.is_empty());
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(err.trim_end().lines().count(), 1, "{err}");
-    assert!(err.contains(needle), "{err}");
+    common::tmp_file("plan", name, text)
 }
 
 const CUBE: &str = r#"{"vertices": [[-0.02,-0.02,0],[0.02,-0.02,0],[0.02,0.02,0],[-0.02,0.02,0],

@@ -1,20 +1,12 @@
 //! Integration tests of `servograsp pose`: the built binary on JSON inputs, good and bad.
 
-use std::io::Write;
-use std::process::{Command, Stdio};
+use std::process::Command;
+
+mod common;
 
 /// Runs `servograsp pose --input -` on `input`; returns (exit code, stdout, stderr).
 fn run(input: &str) -> (i32, String, String) {
-    let mut child = Command::new(env!("CARGO_BIN_EXE_servograsp"))
-        .args(["pose", "--input", "-"])
-        .stdin(Stdio::piped())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("the binary runs");
-    // The command may exit before reading its input (a bad flag): a closed pipe is not a test failure.
-    let _ = child.stdin.take().unwrap().write_all(input.as_bytes());
-    let out = child.wait_with_output().unwrap();
+    let out = common::servograsp_stdin(&["pose", "--input", "-"], input);
     (
         out.status.code().unwrap_or(-1),
         String::from_utf8(out.stdout).unwrap(),

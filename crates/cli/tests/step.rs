@@ -1,19 +1,9 @@
 //! `servograsp step`: one servo step JSON in / JSON out, chained through its state.
 
-use std::io::Write;
-use std::process::{Command, Stdio};
+mod common;
 
 fn step(input: &serde_json::Value) -> (Option<i32>, String, String) {
-    let mut child = Command::new(env!("CARGO_BIN_EXE_servograsp"))
-        .args(["step", "--input", "-"])
-        .stdin(Stdio::piped())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    // The command may exit before reading its input (a bad flag): a closed pipe is not a test failure.
-    let _ = child.stdin.take().unwrap().write_all(input.to_string().as_bytes());
-    let out = child.wait_with_output().unwrap();
+    let out = common::servograsp_stdin(&["step", "--input", "-"], &input.to_string());
     (
         out.status.code(),
         String::from_utf8_lossy(&out.stdout).into(),

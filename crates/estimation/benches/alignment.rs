@@ -10,8 +10,8 @@
 //! Run: `cargo bench -p servograsp-estimation --bench alignment -- --warm-up-time 1 --measurement-time 3`
 
 use benchtime::CpuTime;
+use criterion::Criterion;
 use criterion::measurement::{Measurement, WallTime};
-use criterion::{Criterion, criterion_group, criterion_main};
 use estimation::alignment::scene::{SceneConfig, scene};
 use estimation::alignment::{AlignOptions, CameraModel, align, dlt, dlt_svd};
 use geometry::{Point2, ProjectiveBasis};
@@ -61,10 +61,4 @@ fn benches<M: Measurement + 'static>(c: &mut Criterion<M>, prefix: &str) {
     );
 }
 
-criterion_group!(alignment_wall, wall);
-criterion_group! {
-    name = alignment_cpu;
-    config = Criterion::default().with_measurement(CpuTime);
-    targets = cpu
-}
-criterion_main!(alignment_wall, alignment_cpu);
+benchtime::wall_and_cpu_main!(wall, cpu);

@@ -6,8 +6,8 @@
 //! figures of `bench/handeye_opencv.py` use (`process_time`).
 
 use benchtime::CpuTime;
+use criterion::Criterion;
 use criterion::measurement::Measurement;
-use criterion::{Criterion, criterion_group, criterion_main};
 use estimation::handeye::{Method, Options, Setup, reprojection, solve, synthetic};
 use std::hint::black_box;
 
@@ -79,10 +79,4 @@ fn cpu(c: &mut Criterion<CpuTime>) {
     bench(c, "handeye-cpu");
 }
 
-criterion_group!(wall_clock, wall);
-criterion_group! {
-    name = cpu_clock;
-    config = Criterion::default().with_measurement(CpuTime);
-    targets = cpu
-}
-criterion_main!(wall_clock, cpu_clock);
+benchtime::wall_and_cpu_main!(wall, cpu);

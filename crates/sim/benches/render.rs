@@ -3,7 +3,7 @@
 //! into a reused image).
 
 use benchtime::CpuTime;
-use criterion::{Criterion, criterion_group, criterion_main};
+use criterion::Criterion;
 use sim::render::{RenderOptions, Renderer, default_scene};
 use std::hint::black_box;
 
@@ -48,10 +48,4 @@ fn bench_cpu(c: &mut Criterion<CpuTime>) {
     bench(c, "cpu");
 }
 
-criterion_group!(wall, bench_wall);
-criterion_group! {
-    name = cpu_time;
-    config = cpu();
-    targets = bench_cpu
-}
-criterion_main!(wall, cpu_time);
+benchtime::wall_and_cpu_main!(bench_wall, bench_cpu, cpu());

@@ -12,4 +12,5 @@
 //! assert_eq!(pixels.len(), 4);
 //! ```
 
+pub mod disk;
 pub mod pose_setup;

@@ -8,8 +8,8 @@
 mod support;
 
 use benchtime::CpuTime;
+use criterion::Criterion;
 use criterion::measurement::Measurement;
-use criterion::{Criterion, criterion_group, criterion_main};
 use geometry::polyhedron::BUILTIN_NAMES;
 use std::hint::black_box;
 use support::{locate_scene, scene};
@@ -46,10 +46,4 @@ fn bench<M: Measurement + 'static>(c: &mut Criterion<M>, prefix: &str) {
     }
 }
 
-criterion_group!(wall, bench_wall);
-criterion_group! {
-    name = cpu;
-    config = Criterion::default().with_measurement(CpuTime);
-    targets = bench_cpu
-}
-criterion_main!(wall, cpu);
+benchtime::wall_and_cpu_main!(bench_wall, bench_cpu);

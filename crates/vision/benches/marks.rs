@@ -2,7 +2,7 @@
 //! and on the independent generator's cluttered frames (`tests/data/marks`, from `bench/imagegen/plates.py`).
 
 use benchtime::CpuTime;
-use criterion::{Criterion, criterion_group, criterion_main};
+use criterion::Criterion;
 use geometry::Point2;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -25,14 +25,7 @@ fn frame(centres: &[(f64, f64)], sigma: f64, seed: u64) -> GrayImage {
                 if du.abs() > 10.0 || dv.abs() > 10.0 {
                     continue;
                 }
-                let mut inside = 0;
-                for i in 0..8 {
-                    for j in 0..8 {
-                        let x = du - 0.5 + (i as f64 + 0.5) / 8.0;
-                        let y = dv - 0.5 + (j as f64 + 0.5) / 8.0;
-                        inside += (x * x + y * y <= 64.0) as i32;
-                    }
-                }
+                let inside = testkit::disk::subpixels_inside(du, dv, 8.0, 8);
                 val += 180.0 * inside as f64 / 64.0;
             }
             let n: f64 = noise.sample(&mut rng);
@@ -142,10 +135,4 @@ fn bench_cpu(c: &mut Criterion<CpuTime>) {
     bench_cluttered(c, "cpu");
 }
 
-criterion_group!(wall, bench_wall);
-criterion_group! {
-    name = cpu_time;
-    config = cpu();
-    targets = bench_cpu
-}
-criterion_main!(wall, cpu_time);
+benchtime::wall_and_cpu_main!(bench_wall, bench_cpu, cpu());

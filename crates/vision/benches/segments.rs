@@ -8,8 +8,8 @@
 mod scene;
 
 use benchtime::CpuTime;
+use criterion::Criterion;
 use criterion::measurement::Measurement;
-use criterion::{Criterion, criterion_group, criterion_main};
 use std::hint::black_box;
 use vision::junctions::{JunctionParams, find_junctions};
 use vision::network::Network;
@@ -92,10 +92,4 @@ fn bench<M: Measurement + 'static>(c: &mut Criterion<M>, prefix: &str) {
     });
 }
 
-criterion_group!(wall, bench_wall);
-criterion_group! {
-    name = cpu;
-    config = Criterion::default().with_measurement(CpuTime);
-    targets = bench_cpu
-}
-criterion_main!(wall, cpu);
+benchtime::wall_and_cpu_main!(bench_wall, bench_cpu);

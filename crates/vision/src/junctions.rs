@@ -497,21 +497,7 @@ pub(crate) fn classify(rays: &[[f64; 2]], tol: f64) -> JunctionKind {
 mod tests {
     use super::*;
 
-    /// A segment from a to b (the brighter side does not matter here).
-    fn seg(a: [f64; 2], b: [f64; 2]) -> Segment {
-        let l = ((b[0] - a[0]).powi(2) + (b[1] - a[1]).powi(2)).sqrt();
-        let d = [(b[0] - a[0]) / l, (b[1] - a[1]) / l];
-        let normal = [-d[1], d[0]];
-        Segment {
-            p0: Point2::new(a[0], a[1]),
-            p1: Point2::new(b[0], b[1]),
-            normal,
-            offset: normal[0] * a[0] + normal[1] * a[1],
-            rms: 0.0,
-            contrast: 50.0,
-            log_nfa: -10.0,
-        }
-    }
+    use crate::segments::test_segment as seg;
 
     /// A segment along the ray from `v` at angle `deg`, starting `gap` px from `v`, `len` px long.
     fn ray(v: [f64; 2], deg: f64, gap: f64, len: f64, reversed: bool) -> Segment {

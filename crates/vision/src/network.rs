@@ -311,20 +311,7 @@ mod tests {
     use super::*;
     use crate::junctions::{JunctionParams, find_junctions};
 
-    fn seg(a: [f64; 2], b: [f64; 2]) -> Segment {
-        let l = ((b[0] - a[0]).powi(2) + (b[1] - a[1]).powi(2)).sqrt();
-        let d = [(b[0] - a[0]) / l, (b[1] - a[1]) / l];
-        let normal = [-d[1], d[0]];
-        Segment {
-            p0: Point2::new(a[0], a[1]),
-            p1: Point2::new(b[0], b[1]),
-            normal,
-            offset: normal[0] * a[0] + normal[1] * a[1],
-            rms: 0.0,
-            contrast: 50.0,
-            log_nfa: -10.0,
-        }
-    }
+    use crate::segments::test_segment as seg;
 
     /// A segment between two points, shortened by `gap` px at both ends (as detected segments stop short of
     /// corners).

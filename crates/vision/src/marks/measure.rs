@@ -908,14 +908,7 @@ pub(crate) mod tests {
                 if (du.abs() - 1.0).max(0.0).hypot((dv.abs() - 1.0).max(0.0)) > r {
                     continue;
                 }
-                let mut inside = 0;
-                for i in 0..16 {
-                    for j in 0..16 {
-                        let x = du - 0.5 + (i as f64 + 0.5) / 16.0;
-                        let y = dv - 0.5 + (j as f64 + 0.5) / 16.0;
-                        inside += (x * x + y * y <= r * r) as i32;
-                    }
-                }
+                let inside = testkit::disk::subpixels_inside(du, dv, r, 16);
                 let val = bg + (fg - bg) * inside as f64 / 256.0;
                 img.set(u, v, val.round() as u8);
             }

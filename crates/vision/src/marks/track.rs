@@ -374,14 +374,7 @@ mod tests {
                     if du.abs() > 10.0 || dv.abs() > 10.0 {
                         continue;
                     }
-                    let mut inside = 0;
-                    for i in 0..8 {
-                        for j in 0..8 {
-                            let x = du - 0.5 + (i as f64 + 0.5) / 8.0;
-                            let y = dv - 0.5 + (j as f64 + 0.5) / 8.0;
-                            inside += (x * x + y * y <= 64.0) as i32;
-                        }
-                    }
+                    let inside = testkit::disk::subpixels_inside(du, dv, 8.0, 8);
                     val += 180.0 * inside as f64 / 64.0;
                 }
                 if let Some((u0, u1, v0, v1)) = occluder

@@ -307,3 +307,21 @@ pub fn detect_segments(width: usize, height: usize, data: &[u8]) -> Result<Vec<S
     let mut det = SegmentDetector::new(SegmentParams::default())?;
     Ok(det.detect(&view))
 }
+
+/// A segment from `a` to `b` with plausible fit statistics, for the unit tests of the stages that consume
+/// segments (the brighter side does not matter there).
+#[cfg(test)]
+pub(crate) fn test_segment(a: [f64; 2], b: [f64; 2]) -> Segment {
+    let l = ((b[0] - a[0]).powi(2) + (b[1] - a[1]).powi(2)).sqrt();
+    let d = [(b[0] - a[0]) / l, (b[1] - a[1]) / l];
+    let normal = [-d[1], d[0]];
+    Segment {
+        p0: Point2::new(a[0], a[1]),
+        p1: Point2::new(b[0], b[1]),
+        normal,
+        offset: normal[0] * a[0] + normal[1] * a[1],
+        rms: 0.0,
+        contrast: 50.0,
+        log_nfa: -10.0,
+    }
+}

@@ -98,7 +98,7 @@ fn rows3x4(m: &nalgebra::Matrix3x4<f64>) -> Vec<[f64; 4]> {
     (0..3).map(|r| [m[(r, 0)], m[(r, 1)], m[(r, 2)], m[(r, 3)]]).collect()
 }
 
-/// The output document (keys as in issue 2).
+/// The output document (keys as in docs/alignment.md).
 fn output(a: &Alignment) -> Value {
     let intrinsics = match a.intrinsics {
         Some(k) => serde_json::json!({ "fx": k.fx, "fy": k.fy, "cx": k.cx, "cy": k.cy }),

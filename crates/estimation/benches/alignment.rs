@@ -1,4 +1,4 @@
-//! Speed of the alignment estimators on the setup of issue 2 (one core):
+//! Speed of the alignment estimators on the reference setup of docs/alignment.md (one core):
 //! the Hartley-normalised DLT from 20 points (and its SVD reference), and the robust + refined `align`
 //! from 20 points with 30% wrong correspondences, for each model (basis chosen once, as in a servo loop,
 //! and chosen inside the call).

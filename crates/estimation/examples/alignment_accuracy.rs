@@ -1,4 +1,4 @@
-//! Monte Carlo accuracy of the goal image `s*` on the setup of issue 2 (f = 800 px, 10 cm object at 0.6 m,
+//! Monte Carlo accuracy of the goal image `s*` on the reference setup of docs/alignment.md (f = 800 px, 10 cm object at 0.6 m,
 //! marks 12 cm off the object, 0.5 px noise, 500 trials per row): median and 90th percentile of the
 //! per-mark error against the true projection of `D B_j`, for 6, 8, 12, 20 points and each model; then
 //! 30% wrong correspondences among 20 points; then a principal point 20 px off the image centre.

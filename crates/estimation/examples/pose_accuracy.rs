@@ -1,4 +1,4 @@
-//! Monte-Carlo accuracy of `estimation::pose` on the reference setup of issue 3, against Levenberg–Marquardt
+//! Monte-Carlo accuracy of `estimation::pose` on the reference setup of docs/pose.md, against Levenberg–Marquardt
 //! started at the true pose on the same data. Run by hand, in release:
 //!
 //! ```text

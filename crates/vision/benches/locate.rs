@@ -1,6 +1,6 @@
 //! Speed of the whole object localization (`vision::locate::locate`: segments, junctions, network, matching,
 //! verification) on 640x480 rendered scenes: each built-in polyhedron, noise sigma 3, 12 clutter shapes, the
-//! rough camera guess of issue 6 (focal +10%, pose off by 10 degrees / 5 cm). Eight scenes per object, cycled.
+//! rough camera guess of docs/localization.md (focal +10%, pose off by 10 degrees / 5 cm). Eight scenes per object, cycled.
 //!
 //! Each benchmark runs twice: wall time and this thread's CPU time (`cpu/` prefix; holds on a loaded machine).
 

@@ -109,7 +109,7 @@ pub struct AlignInput {
 #[derive(Debug, Clone, PartialEq)]
 pub struct AlignOptions {
     /// The camera model estimated. Default [`CameraModel::FocalOnly`]: the most accurate `s*` at every
-    /// point count on the issue-2 setup, also with the true principal point 20 px off the image centre
+    /// point count on the reference setup of docs/alignment.md, also with the true principal point 20 px off the image centre
     /// (see `docs/alignment.md`); an F-test warns when the data reject the centred principal point.
     pub model: CameraModel,
     /// Reject wrong correspondences with LO-MSAC (otherwise every seen point is used).

@@ -1,4 +1,4 @@
-//! Synthetic alignment problems on the setup of issue 2, for tests, benchmarks and the accuracy table:
+//! Synthetic alignment problems on the reference setup of docs/alignment.md, for tests, benchmarks and the accuracy table:
 //! a pinhole camera (f = 800 px, 640×480, principal point at the image centre unless offset), object
 //! points uniform in a 10 cm cube whose centre is at 0.6 m depth (random orientation, up to 5 cm off the
 //! optical axis), a gripper whose origin is 12 cm from the object's centre in a random direction, carrying

@@ -20,7 +20,7 @@ pub const NOISE_FREE: NoiseModel = NoiseModel {
     camera_translation_m: 0.0,
 };
 
-/// The noise of issue 8's targets: 0.1° and 0.5 mm per axis on both pose sets.
+/// The noise of the accuracy targets of docs/handeye.md: 0.1° and 0.5 mm per axis on both pose sets.
 pub const ISSUE_NOISE: NoiseModel = NoiseModel {
     robot_rotation_rad: 0.1 * std::f64::consts::PI / 180.0,
     robot_translation_m: 0.5e-3,

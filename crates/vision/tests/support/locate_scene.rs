@@ -1,5 +1,5 @@
 //! Localization test cases: a built-in polyhedron rendered by `scene.rs` in a random pose, with the rough
-//! camera guess of issue 6 (focal length +10%, pose rotated 10 degrees about a random axis and moved 5 cm in
+//! camera guess of the localization benchmark (focal length +10%, pose rotated 10 degrees about a random axis and moved 5 cm in
 //! a random direction). Shared by the `locate_rate` example, the `locate` bench and the tests.
 //! Needs `mod scene;` (tests/support/scene.rs) declared next to it.
 #![allow(dead_code)]

@@ -12,5 +12,6 @@
 //! assert_eq!(pixels.len(), 4);
 //! ```
 
+pub mod disk;
 pub mod disks;
 pub mod pose_setup;

@@ -1,6 +1,6 @@
 //! Speed of the whole object localization (`vision::locate::locate`: segments, junctions, network, matching,
 //! verification) on 640x480 rendered scenes: each built-in polyhedron, noise sigma 3, 12 clutter shapes, the
-//! rough camera guess of issue 6 (focal +10%, pose off by 10 degrees / 5 cm). Eight scenes per object, cycled.
+//! rough camera guess of docs/localization.md (focal +10%, pose off by 10 degrees / 5 cm). Eight scenes per object, cycled.
 //!
 //! Each benchmark runs twice: wall time and this thread's CPU time (`cpu/` prefix; holds on a loaded machine).
 
@@ -8,8 +8,8 @@
 mod support;
 
 use benchtime::CpuTime;
+use criterion::Criterion;
 use criterion::measurement::Measurement;
-use criterion::{Criterion, criterion_group, criterion_main};
 use geometry::polyhedron::BUILTIN_NAMES;
 use std::hint::black_box;
 use support::{locate_scene, scene};
@@ -46,10 +46,4 @@ fn bench<M: Measurement + 'static>(c: &mut Criterion<M>, prefix: &str) {
     }
 }
 
-criterion_group!(wall, bench_wall);
-criterion_group! {
-    name = cpu;
-    config = Criterion::default().with_measurement(CpuTime);
-    targets = bench_cpu
-}
-criterion_main!(wall, cpu);
+benchtime::wall_and_cpu_main!(bench_wall, bench_cpu);

@@ -44,8 +44,10 @@ pub fn read_json<T: DeserializeOwned>(path: &str) -> Result<T, CliError> {
 /// elements` becomes `expected an object with 8 fields`).
 pub fn plain_serde_message(text: &str) -> String {
     let mut out = replace_type_names(text, "struct ", "an object");
+    if out != text {
+        out = out.replace(" elements", " fields");
+    }
     out = replace_type_names(&out, "enum ", "a name");
-    out = out.replace(" elements", " fields");
     for (rust, plain) in PRIMITIVE_NAMES {
         for end in ["", ",", " "] {
             let (from, to) = (format!("expected {rust}{end}"), format!("expected {plain}{end}"));

@@ -1,7 +1,7 @@
 //! `servograsp locate`: the object's model found in one image from a rough camera guess.
 
 use crate::error::CliError;
-use crate::io::{check_image_path, print_json, read_json, read_text, write_atomically};
+use crate::io::{check_image_path, plain_serde_message, print_json, read_json, read_text, write_atomically};
 use clap::Args;
 use geometry::camera::Intrinsics;
 use geometry::polyhedron::Polyhedron;
@@ -68,7 +68,7 @@ fn load_model(path: &str) -> Result<Polyhedron, CliError> {
     } else {
         Polyhedron::from_json_str(&text)
     };
-    m.map_err(|e| CliError::BadInput(format!("model `{path}`: {e}")))
+    m.map_err(|e| CliError::BadInput(format!("model `{path}`: {}", plain_serde_message(&e.to_string()))))
 }
 
 /// Runs `servograsp locate`.

@@ -214,3 +214,17 @@ fn a_guess_with_lens_distortion_goes_through_the_undistorted_image_and_a_bad_key
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("k9"), "{}", String::from_utf8_lossy(&o.stderr));
 }
+
+/// Writes the seed inputs of the whole-binary fuzzing of `locate` (`bench/fuzz_cli.py`): the house scene of
+/// the test above, its model and its guess. Run with `cargo test -p servograsp --test locate -- --ignored`.
+#[test]
+#[ignore]
+fn write_fuzz_seeds() {
+    let (p, _, _) = setup(31);
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../bench/fuzz_seeds");
+    std::fs::create_dir_all(&dir).unwrap();
+    let img = vision::GrayImage::open(&p[0]).unwrap();
+    img.save(dir.join("house.jpg")).unwrap();
+    std::fs::copy(&p[1], dir.join("house.json")).unwrap();
+    std::fs::copy(&p[2], dir.join("house.guess.json")).unwrap();
+}

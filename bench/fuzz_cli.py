@@ -8,12 +8,13 @@ the message) and the worst peak RSS of one run (`wait4`).
     python3 bench/fuzz_cli.py --bin target/release/servograsp --runs 1000 --extra 100 [--seed 1]
         [--timeout 30] [--only run,batch,locate] [--save DIR]
 
-`--runs` runs each of `run`, `batch` and `locate`; `--extra` runs each of `step`, `pose` and `plan`. The
+`--runs` runs each of `run`, `batch` and `locate`; `--extra` runs each of `step`, `pose`, `align` and
+`plan`. The
 variants are cheap ones that still read every input class: `--observations ideal`, one-trial batches with one
 Jacobian mode on one thread, 640x480 localization images. Standard library only (CI has Python 3.11 and
 nothing else).
 """
-import argparse, json, os, random, re, resource, signal, struct, subprocess, sys, tempfile, time, zlib
+import argparse, json, math, os, random, re, resource, signal, struct, subprocess, sys, tempfile, time, zlib
 
 NASTY = ["nan", "inf", "-inf", "1e308", "-1e308", "1e-300", "0", "-0.0", "-1", "4294967296", "4e9", "1e30",
          "18446744073709551615", "0.5", "100000"]
@@ -24,7 +25,7 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 LOCATE = os.path.join(ROOT, "crates/vision/tests/data/locate")
 SEEDS = os.path.join(ROOT, "bench/fuzz_seeds")
 MAIN = ("run", "batch", "locate")
-EXTRA = ("step", "pose", "plan")
+EXTRA = ("step", "pose", "align", "plan")
 # What a message must not contain: Rust type names, the TOML parser's source excerpt.
 LEAKS = re.compile(r"expected (struct|enum) [A-Z]|expected [ui](8|16|32|64|size)\b|expected f(32|64)\b|"
                    r"TOML parse error|\^\^\^|panicked")
@@ -106,6 +107,24 @@ CUBE = json.dumps({"vertices": [[0, 0, 0], [0.1, 0, 0], [0.1, 0.1, 0], [0, 0.1, 
                   indent=1)
 
 
+def align_seed():
+    """12 object points of a box seen by a pinhole camera (f = 800 px, 0.7 m away, turned 0.4 rad)."""
+    obj = [[x, y, z] for x in (0, 0.1) for y in (0, 0.08) for z in (0, 0.06)]
+    obj += [[0.05, 0, 0], [0, 0.04, 0], [0.05, 0.08, 0.06], [0.1, 0.04, 0.06]]
+    c, s = math.cos(0.4), math.sin(0.4)
+
+    def project(p):
+        x, y, z = c * p[0] - s * p[1] + 0.02, s * p[0] + c * p[1] - 0.03, p[2] + 0.7
+        return [800 * x / z + 319.5, 800 * y / z + 239.5]
+    return json.dumps({"object_points": obj, "image_points": [project(p) for p in obj],
+                       "gripper_points": [[0, 0, -0.1], [0.02, 0, -0.1], [0, 0.02, -0.1], [0, 0, -0.12]],
+                       "object_T_gripper": [[1, 0, 0, 0.05], [0, 1, 0, 0.04], [0, 0, 1, 0.2], [0, 0, 0, 1]],
+                       "image_size": [640, 480]}, indent=1)
+
+
+ALIGN = align_seed()
+
+
 def make_input(cmd, rng, tmp):
     """The argument list of one fuzzed run of `cmd` and a description of what was mutated; writes the files."""
     out = os.path.join(tmp, "out")
@@ -144,10 +163,10 @@ def make_input(cmd, rng, tmp):
         return ["locate", "--image", img, "--model", m, "--camera-guess", g], {"image": img, "guess": g,
                                                                               "model": m}[which]
     house = open(os.path.join(SEEDS, "house.json")).read()
-    seed, suffix = {"step": (STEP, ".json"), "pose": (POSE, ".json"),
+    seed, suffix = {"step": (STEP, ".json"), "pose": (POSE, ".json"), "align": (ALIGN, ".json"),
                     "plan": (rng.choice([CUBE, house]), ".json")}[cmd]
     p = put("in" + suffix, mutate_text(seed, rng, True))
-    flag = {"step": "--input", "pose": "--input", "plan": "--object"}[cmd]
+    flag = "--object" if cmd == "plan" else "--input"
     return [cmd, flag, p], p
 
 
@@ -200,7 +219,7 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--bin", default=os.path.join(ROOT, "target/release/servograsp"))
     ap.add_argument("--runs", type=int, default=1000, help="runs of each of run, batch, locate")
-    ap.add_argument("--extra", type=int, default=100, help="runs of each of step, pose, plan")
+    ap.add_argument("--extra", type=int, default=100, help="runs of each of step, pose, align, plan")
     ap.add_argument("--only", default=None, help="comma-separated commands to fuzz")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--timeout", type=float, default=30.0)

@@ -7,8 +7,10 @@ use serde::de::DeserializeOwned;
 use std::io::{Read, Write};
 use std::path::{Path, PathBuf};
 
-/// Largest input text read (bytes): every JSON, TOML or model input of the command line is far smaller.
-pub const MAX_INPUT_BYTES: u64 = 256 << 20;
+/// Largest input text read (bytes): every JSON, TOML or model input of the command line is far smaller (a
+/// 100,000-face model, the planner's limit, is a few MB). Parsed JSON takes up to about 45 bytes of memory
+/// per input byte (`[0],[0],...` read as a JSON value), so this bound keeps the worst input under 1 GB.
+pub const MAX_INPUT_BYTES: u64 = 16 << 20;
 
 /// The text of `path`, or of standard input when `path` is `-` (at most [`MAX_INPUT_BYTES`]).
 pub fn read_text(path: &str) -> Result<String, CliError> {
@@ -49,19 +51,24 @@ pub fn plain_serde_message(text: &str) -> String {
     }
     out = replace_type_names(&out, "enum ", "a name");
     for (rust, plain) in PRIMITIVE_NAMES {
-        for end in ["", ",", " "] {
-            let (from, to) = (format!("expected {rust}{end}"), format!("expected {plain}{end}"));
-            if end.is_empty() {
-                if out.ends_with(&from) {
-                    out.truncate(out.len() - from.len());
-                    out.push_str(&to);
-                }
-            } else {
-                out = out.replace(&from, &to);
-            }
-        }
+        out = replace_word(&out, &format!("expected {rust}"), &format!("expected {plain}"));
     }
     shorten_long_numbers(&out)
+}
+
+/// Replaces every `from` that is not followed by a letter, digit or `_` with `to`.
+fn replace_word(text: &str, from: &str, to: &str) -> String {
+    let mut out = String::with_capacity(text.len());
+    let mut rest = text;
+    while let Some(i) = rest.find(from) {
+        let after = &rest[i + from.len()..];
+        out.push_str(&rest[..i]);
+        let whole = !after.starts_with(|c: char| c.is_alphanumeric() || c == '_');
+        out.push_str(if whole { to } else { from });
+        rest = after;
+    }
+    out.push_str(rest);
+    out
 }
 
 /// Serde's names of primitive types and what they are called in messages.
@@ -288,6 +295,11 @@ mod tests {
             plain_serde_message("expected u8, got `-1`"),
             "expected a whole number from 0 to 255, got `-1`"
         );
+        assert_eq!(
+            plain_serde_message("invalid type: null, expected f64; expected [x, y, z]"),
+            "invalid type: null, expected a number; expected [x, y, z]"
+        );
+        assert_eq!(plain_serde_message("expected u8x or u32_t"), "expected u8x or u32_t");
     }
 
     #[test]

@@ -110,6 +110,20 @@ fn batch_sizes_and_ranges_are_bounded() {
         2,
         &["--threads", "256"],
     );
+    // Every perturbation key at 1e308 (and at infinity, which JSON spells 1e400) names itself and its range.
+    for (key, max) in sim::batch::Perturbation::BOUNDS {
+        for value in ["1e308", "1e400", "-1"] {
+            let p = tmp(&format!("huge-{key}.json"));
+            std::fs::write(&p, format!(r#"{{"{key}": {value}}}"#)).unwrap();
+            let o = run(&["batch", "--trials", "2", "--perturbation", &s(&p), "--out", &out]);
+            if value == "1e400" {
+                // serde_json refuses a number beyond f64 at parse time, with its position.
+                refused(&o, 2, &["perturbation", "out of range"]);
+            } else {
+                refused(&o, 2, &[key, &format!("[0, {max}]")]);
+            }
+        }
+    }
     let p = tmp("huge.json");
     std::fs::write(&p, r#"{"max_translation_m": 1e308}"#).unwrap();
     refused(
@@ -337,4 +351,31 @@ fn a_run_leaves_whole_files_and_no_temporary_ones() {
     let report: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
     assert_eq!(report["converged"], serde_json::json!(true));
+}
+
+#[test]
+fn an_input_beyond_the_size_bound_is_refused_before_parsing() {
+    // 17 MiB of `[0],`: read as a JSON value it would take about 0.8 GB; refused from its size.
+    let p = tmp("big.json");
+    let mut text = String::from("{\"object_points\": [");
+    text.push_str(&"[0],".repeat((17 << 20) / 4));
+    text.push_str("[0]]}");
+    std::fs::write(&p, text).unwrap();
+    refused(&run(&["align", "--input", &s(&p)]), 2, &["larger than 16 MiB"]);
+    std::fs::remove_file(&p).ok();
+}
+
+#[test]
+fn a_null_coordinate_is_named_in_plain_words() {
+    // Found by bench/fuzz_cli.py: `expected f64;` leaked serde's type name.
+    let input = serde_json::json!({
+        "object_points": [[0.0, 0.0, 0.0], [0.1, null, 0.0], [0.1, 0.1, 0.0], [0.0, 0.1, 0.0], [0.0, 0.0, 0.1], [0.1, 0.0, 0.1]],
+        "image_points": [[1.0, 2.0], [3.0, 4.0], [5.0, 6.0], [7.0, 8.0], [9.0, 1.0], [2.0, 3.0]],
+        "gripper_points": [[0.0, 0.0, -0.1], [0.02, 0.0, -0.1], [0.0, 0.02, -0.1], [0.0, 0.0, -0.12]],
+        "object_T_gripper": [[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0.2], [0, 0, 0, 1]],
+        "image_size": [640, 480],
+    });
+    let o = run_stdin(&["align", "--input", "-"], &input.to_string());
+    refused(&o, 2, &["object_points[1]", "expected a number"]);
+    assert!(!String::from_utf8_lossy(&o.stderr).contains("f64"));
 }

@@ -1,23 +1,26 @@
 //! The grasp loop as a small state machine: phases pre-grasp → grasp → close, fed one frame at a time.
 //!
-//! Each frame: the marks (measured, or found and tracked in the image), the loss policy (hold the twist
-//! while a mark is missing), one servo step `T = g Ĵ⁺ (s* − s)` (`servo::Servo::step`, pose tracked warm),
-//! and the twist to command. Converging at the pre-grasp switches to the grasp (the pose estimate and the
-//! twist are kept); converging at the grasp ends the loop in the close phase (the driver closes the fingers).
-//! In images, the pose expected at the next frame after the command in effect (`camera_T_gripper ·
-//! exp(T dt)`) predicts where the tracker looks, and replaces the pose estimate while a mark is missing
-//! (dead reckoning).
+//! Each frame: the marks (measured, or found and tracked in the image), the loss policy, one supervised
+//! servo step `T = g Ĵ⁺ (s* − s)` (`servo::Supervisor`: the input checks, the stale-frame watchdog on the
+//! frame stamps, and the Smith predictor that servos on the pose at the moment the command acts, for any
+//! latency in seconds), the keep-out ([`crate::guard`]) and the twist to command. While a mark is missing
+//! the twist decelerates to rest within the acceleration limits and then waits at rest (never dead
+//! reckoning at speed). The pre-grasp is a pass-through waypoint (`servo::PassThrough`): once the marks are
+//! within a few pixels of its goal image the grasp's goal is taken, the pose estimate and the twist kept
+//! (without the rule, converging at the pre-grasp switches). Converging at the grasp ends the loop in the
+//! close phase (the driver closes the fingers). In images, the pose predicted for the next frame from the
+//! commands in effect predicts where the tracker looks.
 
 use crate::config::CellConfig;
 use crate::error::CellError;
 use crate::goal::Goals;
+use crate::guard::KeepOutGuard;
 use crate::observe::{MarkTiming, Observation, Observer};
 use crate::pose_tracker::AnyPoseTracker;
 use crate::stop::StopReason;
-use geometry::{Intrinsics, Point2, Point3, Pose, Twist, Vec6, se3};
+use geometry::{Intrinsics, Point2, Point3, Pose, Twist, Vec6};
 use robot::Arm;
-use servo::{Goal, Servo, ServoState, StepOutput, estimate_pose};
-use std::collections::VecDeque;
+use servo::{Goal, Servo, ServoState, StepError, StepOutput, Supervisor, SupervisorConfig, estimate_pose};
 use std::time::Instant;
 
 /// The loop's phase.
@@ -135,10 +138,10 @@ pub struct Controller {
     servo: Servo<4>,
     phase: Phase,
     status: Status,
-    state: Option<ServoState<4>>,
+    supervisor: Option<Supervisor<4>>,
+    keep_out: Option<KeepOutGuard>,
     pose_tracker: AnyPoseTracker,
     observer: Observer,
-    queue: VecDeque<Vec6>,
     frames: u32,
     iterations: u32,
 }
@@ -167,7 +170,6 @@ impl Controller {
         let goal = goals.pre_grasp.unwrap_or(goals.grasp);
         Ok(Self {
             servo: Self::servo_for(&config, phase, goal, intrinsics, marks),
-            queue: std::iter::repeat_n(Vec6::zeros(), config.latency_periods as usize).collect(),
             observer: Observer::new(&config.marks, config.max_lost_frames).map_err(CellError::Marks)?,
             pose_tracker: AnyPoseTracker::new(config.pose_tracker),
             config,
@@ -177,7 +179,8 @@ impl Controller {
             arm: None,
             phase,
             status: Status::Running,
-            state: None,
+            supervisor: None,
+            keep_out: None,
             frames: 0,
             iterations: 0,
         })
@@ -186,6 +189,13 @@ impl Controller {
     /// The same controller with the arm's rough kinematics for the first labelling.
     pub fn with_arm_prior(mut self, prior: ArmPrior) -> Self {
         self.arm = Some(prior);
+        self
+    }
+
+    /// The same controller with a keep-out: a twist whose motion (then the stop) would pass below the table
+    /// or into the object outside the approach corridor stops the loop instead (`keep_out`).
+    pub fn with_keep_out(mut self, guard: KeepOutGuard) -> Self {
+        self.keep_out = Some(guard);
         self
     }
 
@@ -224,7 +234,7 @@ impl Controller {
 
     /// The servo's state (`None` before the first measured frame).
     pub fn state(&self) -> Option<&ServoState<4>> {
-        self.state.as_ref()
+        self.supervisor.as_ref().map(|s| &s.state)
     }
 
     /// Servo steps taken.
@@ -242,8 +252,15 @@ impl Controller {
         self.observer.frames_with_lost_mark
     }
 
-    /// One frame: the twist to command and the status.
+    /// One frame, commanded at its own time stamp: the twist to command and the status.
     pub fn on_frame(&mut self, frame: &Frame<'_>) -> Output {
+        self.on_frame_at(frame, frame.stamp_s)
+    }
+
+    /// One frame at loop time `now_s` (s, the frames' clock; `>=` the frame's stamp): the twist to command
+    /// now and the status. A frame whose stamp was seen before is no news (the watchdog decelerates, then
+    /// gives the zero twist after `stale_periods` periods).
+    pub fn on_frame_at(&mut self, frame: &Frame<'_>, now_s: f64) -> Output {
         let mut out = Output {
             stamp_s: frame.stamp_s,
             twist: Twist::default(),
@@ -251,7 +268,7 @@ impl Controller {
             phase: self.phase,
             measured: [None; 4],
             error_px: f64::NAN,
-            tau: self.state.map_or(0.0, |s| s.tau),
+            tau: self.state().map_or(0.0, |s| s.tau),
             step: None,
             timing: Timing::default(),
         };
@@ -263,15 +280,40 @@ impl Controller {
             Err(r) => return self.stop(out, r),
         };
         let twist = match seen {
-            None => self.state.map_or(Vec6::zeros(), |s| s.twist),
-            Some(s) => match self.servo_step(&s, &mut out) {
+            None => self.decelerate(now_s),
+            Some(s) => match self.servo_step(&s, frame.stamp_s, now_s, &mut out) {
                 Ok(Step::Twist(t)) => t,
                 Ok(Step::PhaseDone) => return self.finish_phase(out),
                 Err(r) => return self.stop(out, r),
             },
         };
-        self.command(twist, seen.is_some(), &mut out);
+        if let Some(r) = self.keep_out_intrusion(&twist) {
+            return self.stop(out, StopReason::KeepOut(r));
+        }
+        self.command(twist, now_s, &mut out);
         out
+    }
+
+    /// Without marks: the deceleration to rest within the acceleration limits, then rest.
+    fn decelerate(&mut self, now_s: f64) -> Vec6 {
+        self.supervisor
+            .as_mut()
+            .map_or(Vec6::zeros(), |s| s.without_marks(&self.servo, now_s).twist.to_vector())
+    }
+
+    /// The keep-out's verdict on commanding `twist` from the pose it acts on.
+    fn keep_out_intrusion(&self, twist: &Vec6) -> Option<servo::Intrusion> {
+        let (guard, sup) = (self.keep_out.as_ref()?, self.supervisor.as_ref()?);
+        let cfg = &self.config.servo;
+        guard.check(&sup.state.camera_T_gripper, twist, &cfg.limits, cfg.period_s)
+    }
+
+    /// The supervised loop's parameters.
+    fn supervisor_config(&self) -> SupervisorConfig {
+        SupervisorConfig {
+            latency_s: self.config.latency_seconds(),
+            stale_periods: self.config.stale_periods,
+        }
     }
 
     fn measure(&mut self, frame: &Frame<'_>, out: &mut Output) -> Result<Option<[Point2; 4]>, StopReason> {
@@ -290,35 +332,73 @@ impl Controller {
         )
     }
 
-    fn servo_step(&mut self, s: &[Point2; 4], out: &mut Output) -> Result<Step, StopReason> {
-        let st = match &mut self.state {
-            Some(st) => st,
+    fn servo_step(
+        &mut self,
+        s: &[Point2; 4],
+        frame_s: f64,
+        now_s: f64,
+        out: &mut Output,
+    ) -> Result<Step, StopReason> {
+        let loop_config = self.supervisor_config();
+        let sup = match &mut self.supervisor {
+            Some(sup) => sup,
             None => {
                 let t0 = Instant::now();
                 let (p, _) =
                     estimate_pose(&self.intrinsics, &self.marks, s).map_err(StopReason::NoInitialPose)?;
                 out.timing.pose_init_s = Some(t0.elapsed().as_secs_f64());
-                self.state.insert(ServoState::new(p))
+                let sup = Supervisor::new(ServoState::new(p), loop_config)
+                    .map_err(|_| StopReason::Refused(StepError::Config { field: "latency_s" }))?;
+                self.supervisor.insert(sup)
             }
         };
         let t0 = Instant::now();
-        let step = self.servo.step(st, s, &mut self.pose_tracker);
+        let supervised =
+            sup.step(&self.servo, s, frame_s, now_s, &mut self.pose_tracker).map_err(|e| match e {
+                StepError::NonFiniteImage { .. } => StopReason::Servo(servo::StopReason::BadMeasurement),
+                e => StopReason::Refused(e),
+            })?;
+        let Some(step) = supervised.step else {
+            // The frame is no news: the watchdog's deceleration or zero twist.
+            return Ok(Step::Twist(supervised.twist.to_vector()));
+        };
         out.timing.step_s = Some(t0.elapsed().as_secs_f64());
         self.iterations += 1;
         out.step = Some(step);
         out.error_px = step.error_px;
-        out.tau = st.tau;
-        if self.observer.tracks_images() {
-            self.observer.set_offsets(s, &self.intrinsics, &st.camera_T_gripper, &self.marks);
+        out.tau = sup.state.tau;
+        if self.observer.tracks_images()
+            && let Some((_, tracked)) = sup.frame_pose()
+        {
+            self.observer.set_offsets(s, &self.intrinsics, &tracked, &self.marks);
         }
         match step.status {
-            servo::Status::Running => Ok(Step::Twist(step.twist.to_vector())),
+            servo::Status::Running => {
+                self.pass_waypoint(s);
+                Ok(Step::Twist(step.twist.to_vector()))
+            }
             servo::Status::Converged => {
-                *st = st.restart();
+                sup.state = sup.state.restart();
                 self.observer.predicted = None;
                 Ok(Step::PhaseDone)
             }
             servo::Status::Stopped(r) => Err(StopReason::Servo(r)),
+        }
+    }
+
+    /// The pre-grasp as a pass-through waypoint: once the marks `s` are close enough to its goal image, the
+    /// next frame servos to the grasp (this frame's twist, toward the pre-grasp, is still sent).
+    fn pass_waypoint(&mut self, s: &[Point2; 4]) {
+        let Some(rule) = self.config.pass_through else { return };
+        if self.phase != Phase::PreGrasp
+            || !rule.reached(&self.servo.goal.image, s, self.config.servo.noise_px)
+        {
+            return;
+        }
+        self.phase = Phase::Grasp;
+        self.servo = Self::servo_for(&self.config, self.phase, self.goals.grasp, self.intrinsics, self.marks);
+        if let Some(sup) = &mut self.supervisor {
+            sup.state = sup.state.restart();
         }
     }
 
@@ -342,19 +422,13 @@ impl Controller {
         out
     }
 
-    /// Commands `twist`: the latency queue, the next frame's prediction (images), the frame budget.
-    fn command(&mut self, twist: Vec6, measured: bool, out: &mut Output) {
-        self.queue.push_back(twist);
-        let applied = self.queue.pop_front().unwrap_or(twist);
+    /// Commands `twist`: the next frame's prediction (images), the frame budget.
+    fn command(&mut self, twist: Vec6, now_s: f64, out: &mut Output) {
         if self.observer.tracks_images()
-            && let Some(st) = &mut self.state
+            && let Some(next) =
+                self.supervisor.as_ref().and_then(|s| s.pose_at(now_s + self.config.servo.period_s))
         {
-            // The pose expected at the next frame after the command applied in this period; without a
-            // measurement in this frame it also replaces the pose estimate (dead reckoning).
-            let next = st.camera_T_gripper * se3::exp(&(applied * self.config.servo.period_s));
-            if !measured {
-                st.camera_T_gripper = next;
-            }
+            // The pose predicted for the next frame from the commands in effect (the latency included).
             self.observer.predict(&self.intrinsics, &next, &self.marks);
         }
         self.frames += 1;
@@ -363,6 +437,6 @@ impl Controller {
         }
         out.twist = Twist::from_vector(&twist);
         out.status = Status::Running;
-        out.tau = self.state.map_or(0.0, |s| s.tau);
+        out.tau = self.state().map_or(0.0, |s| s.tau);
     }
 }

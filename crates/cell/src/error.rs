@@ -18,6 +18,12 @@ pub enum CellError {
     /// The controller's intrinsics are invalid.
     #[error("intrinsics: {0}")]
     Intrinsics(#[source] CameraError),
+    /// `latency_s` is negative or not finite.
+    #[error("latency_s: must be a finite number >= 0")]
+    Latency,
+    /// The pass-through rule's threshold is not a positive number.
+    #[error("pass_through: blend_px must be > 0 and noise_factor >= 0")]
+    PassThrough,
     /// A mark of the model (G) is not finite.
     #[error("marks model: mark {0} is not finite")]
     MarkModel(usize),

@@ -1,6 +1,6 @@
 //! Why the grasp loop stopped without converging.
 
-use servo::TrackError;
+use servo::{Intrusion, StepError, TrackError};
 
 /// Why the controller stopped (typed; [`StopReason::name`] gives the short name reports use).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -26,6 +26,11 @@ pub enum StopReason {
     FrameBudget,
     /// No pose could be estimated from the first measured marks.
     NoInitialPose(TrackError),
+    /// The twist's motion, then the stop, would enter the keep-out (below the table, or into the object
+    /// outside the approach corridor, or past the grasp along it).
+    KeepOut(Intrusion),
+    /// The supervised step refused its input (a time stamp, the state or a parameter).
+    Refused(StepError),
 }
 
 impl StopReason {
@@ -39,6 +44,8 @@ impl StopReason {
             Self::MarkPredictedOutside { .. } => "mark_left_image",
             Self::FrameBudget => "iteration_budget",
             Self::NoInitialPose(_) => "no_initial_pose",
+            Self::KeepOut(_) => "keep_out",
+            Self::Refused(_) => "refused",
         }
     }
 }
@@ -47,6 +54,8 @@ impl std::fmt::Display for StopReason {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
             Self::NoInitialPose(e) => write!(f, "no pose at the start: {e}"),
+            Self::KeepOut(i) => write!(f, "keep-out: {i:?}"),
+            Self::Refused(e) => write!(f, "refused: {e}"),
             other => f.write_str(other.name()),
         }
     }
@@ -66,6 +75,8 @@ impl serde::Serialize for StopReason {
             Self::MarksLost { frames } => m.serialize_entry("frames", frames)?,
             Self::MarkPredictedOutside { mark } => m.serialize_entry("mark", mark)?,
             Self::NoInitialPose(e) => m.serialize_entry("detail", &e.to_string())?,
+            Self::KeepOut(i) => m.serialize_entry("intrusion", i)?,
+            Self::Refused(e) => m.serialize_entry("detail", &e.to_string())?,
             _ => {}
         }
         m.end()

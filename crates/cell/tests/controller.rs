@@ -81,23 +81,29 @@ fn it_servos_to_the_pre_grasp_then_to_the_grasp() {
 }
 
 #[test]
-fn a_missing_mark_holds_the_twist_then_stops_the_loop() {
+fn a_missing_mark_decelerates_to_rest_then_stops_the_loop() {
     let grasp = pose(0.0, 0.0, 0.5, [0.0, 0.0, 0.0]);
     let config = CellConfig { max_lost_frames: 3, ..CellConfig::default() };
+    let limits = config.servo.limits;
+    let dt = config.servo.period_s;
     let mut c = controller(None, &grasp, config);
     let start = pose(0.03, 0.0, 0.55, [0.0, 0.2, 0.0]);
     let first = c.on_frame(&marks_frame(0.0, project(&start)));
     assert_eq!(first.status, Status::Running);
-    let held = first.twist.to_vector();
-    assert!(held.norm() > 0.0);
+    let mut previous = first.twist.to_vector();
+    assert!(previous.norm() > 0.0);
     let mut partial = project(&start).map(Some);
     partial[2] = None;
     for i in 1..=3 {
         let out =
             c.on_frame(&Frame { stamp_s: i as f64, observation: Observation::Marks(partial), joints: None });
         assert_eq!(out.status, Status::Running);
-        assert_eq!(out.twist.to_vector(), held, "the twist is held while a mark is missing");
+        // The stop within the acceleration limits, not the last twist held (no dead reckoning at speed).
+        let t = out.twist.to_vector();
+        assert_eq!(t, servo::decelerate_to_rest(&previous, &limits, dt), "frame {i}");
+        assert!(t.norm() < previous.norm() || t.norm() == 0.0);
         assert!(out.step.is_none());
+        previous = t;
     }
     let out = c.on_frame(&Frame { stamp_s: 4.0, observation: Observation::Marks(partial), joints: None });
     assert_eq!(out.status, Status::Stopped(StopReason::MarksLost { frames: 4 }));
@@ -107,14 +113,15 @@ fn a_missing_mark_holds_the_twist_then_stops_the_loop() {
 }
 
 #[test]
-fn a_dropped_frame_holds_and_the_frame_budget_stops() {
+fn a_dropped_frame_decelerates_and_the_frame_budget_stops() {
     let grasp = pose(0.0, 0.0, 0.5, [0.0, 0.0, 0.0]);
     let config = CellConfig { max_frames: Some(3), ..CellConfig::default() };
     let mut c = controller(None, &grasp, config);
     let start = pose(0.03, 0.01, 0.55, [0.1, 0.0, 0.0]);
     let a = c.on_frame(&marks_frame(0.0, project(&start)));
     let b = c.on_frame(&Frame { stamp_s: 0.04, observation: Observation::Missing, joints: None });
-    assert_eq!(b.twist, a.twist);
+    let d = CellConfig::default().servo;
+    assert_eq!(b.twist.to_vector(), servo::decelerate_to_rest(&a.twist.to_vector(), &d.limits, d.period_s));
     assert_eq!(b.measured, [None; 4]);
     let last = c.on_frame(&marks_frame(0.08, project(&start)));
     // The third command is the last one the budget allows: it is sent, and the loop is stopped after it.

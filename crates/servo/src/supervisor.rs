@@ -94,6 +94,18 @@ impl<const N: usize, const H: usize> Supervisor<N, H> {
         &self.predictor
     }
 
+    /// The pose tracked in the newest servoed frame and that frame's time stamp (s).
+    pub fn frame_pose(&self) -> Option<(f64, Pose)> {
+        self.frame_pose
+    }
+
+    /// `camera_T_gripper` predicted at time `t_s` (s) from the newest tracked frame and the commands
+    /// recorded since (`None` before the first tracked frame): where to look for the marks in a frame
+    /// taken at `t_s`.
+    pub fn pose_at(&self, t_s: f64) -> Option<Pose> {
+        self.frame_pose.map(|(t, p)| p * self.predictor.motion_between(t, t_s))
+    }
+
     /// One period with the newest frame `image`, taken at `frame_s`, at loop time `now_s` (both s, on one
     /// clock). Refuses non-finite input, a frame stamped after `now_s` and a bad configuration with a typed
     /// error, commanding nothing and changing nothing.

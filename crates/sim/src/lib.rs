@@ -10,6 +10,7 @@ pub mod calibration;
 pub mod collision;
 pub mod goal;
 pub mod grasp;
+pub mod keep_out;
 pub mod observe;
 pub mod render;
 pub mod report;

@@ -7,6 +7,7 @@
 //! lost-mark policy, the phases, the stop reasons) is the controller's.
 
 use crate::goal::{Goals, ObjectLocalization};
+use crate::keep_out::keep_out_guard;
 use crate::observe::{RenderedCamera, median};
 use crate::report::{GraspError, GraspHold, GraspReport, LocalizationReport, Report, Timings, TraceRow};
 use crate::scenario::Scenario;
@@ -82,7 +83,7 @@ struct Cell<'w> {
     rng: ChaCha8Rng,
     noise: Normal<f64>,
     q: [f64; 6],
-    queue: VecDeque<Vec6>,
+    arm: DelayLine,
     tick: u32,
     phase: u8,
     z0: f64,
@@ -113,6 +114,44 @@ fn cell_config(world: &World, mode: Option<JacobianMode>) -> CellConfig {
             TrackerKind::GaussNewton => PoseTrackerKind::GaussNewton,
         },
         marks: cell::mark_config(),
+        latency_s: sc.arm.latency_s,
+        ..CellConfig::default()
+    }
+}
+
+/// The commands on their way to the arm: each acts `latency_s` after its issue, until the next one acts
+/// (a true continuous delay: fractions of a period included).
+struct DelayLine {
+    latency_s: f64,
+    /// The command acting now.
+    acting: Vec6,
+    /// The commands issued and not acting yet, with the time they start to act (s).
+    pending: VecDeque<(f64, Vec6)>,
+}
+
+impl DelayLine {
+    /// The command issued at `now_s`, then the pieces `(duration, twist)` of the period `[now_s, now_s +
+    /// dt)` in order.
+    fn period(&mut self, now_s: f64, dt: f64, twist: Vec6) -> Vec<(f64, Vec6)> {
+        self.pending.push_back((now_s + self.latency_s, twist));
+        let end = now_s + dt;
+        let mut pieces = Vec::with_capacity(2);
+        let mut t = now_s;
+        // A command acts from its start; the slack absorbs the rounding of whole-period latencies.
+        while let Some(&(start, next)) = self.pending.front() {
+            if start > end - 1e-9 * dt {
+                break;
+            }
+            let start = start.max(t);
+            if start > t + 1e-9 * dt {
+                pieces.push((start - t, self.acting));
+            }
+            t = start;
+            self.acting = next;
+            self.pending.pop_front();
+        }
+        pieces.push((end - t, self.acting));
+        pieces
     }
 }
 
@@ -147,7 +186,8 @@ pub fn run_with(
     let goals = Goals::new(&world, &mut rng)?;
     let controller = Controller::new(config, goals.goals, goals.intrinsics, world.controller_marks)
         .map_err(|e| SimError::BadScenario(e.to_string()))?
-        .with_arm_prior(ArmPrior { arm: world.model_arm.clone(), camera_T_base: world.camera_T_base });
+        .with_arm_prior(ArmPrior { arm: world.model_arm.clone(), camera_T_base: world.camera_T_base })
+        .with_keep_out(keep_out_guard(&world, &goals.goals.grasp.camera_T_gripper));
     let start_pose = world.true_arm.forward(&q);
     let first_goal = goals.goals.phases().next().unwrap_or(&goals.goals.grasp).image;
     let initial_error_px = world.true_image(&start_pose).map_or(f64::NAN, |s| rms(&s, &first_goal));
@@ -158,7 +198,11 @@ pub fn run_with(
         rng,
         noise,
         q,
-        queue: std::iter::repeat_n(Vec6::zeros(), sc.arm.latency_periods as usize).collect(),
+        arm: DelayLine {
+            latency_s: sc.arm.latency_seconds(sc.servo.period_s),
+            acting: Vec6::zeros(),
+            pending: VecDeque::new(),
+        },
         tick: 0,
         phase: 1,
         z0: (world.camera_T_base * start_pose * world.marks_centroid()).z,
@@ -237,19 +281,21 @@ impl Cell<'_> {
         Some(self.controller.on_frame(&frame))
     }
 
-    /// The arm executes the twist commanded `latency_periods` ago for one period; the truth is recorded.
+    /// The arm executes for one period the commands acting in it (each `latency` after its issue); the
+    /// truth is recorded.
     fn move_arm(&mut self, out: &Output, dropped: bool, s_true: &[Point2; 4]) -> Result<(), SimError> {
         let (world, sc) = (self.world, &self.world.scenario);
-        let twist = out.twist.to_vector();
-        self.queue.push_back(twist);
-        let applied = self.queue.pop_front().unwrap_or(twist);
-        let qd = world
-            .model_arm
-            .joint_velocities(&self.q, &applied, sc.arm.max_damping, sc.arm.singular_threshold)
-            .map_err(|e| SimError::Infeasible(format!("arm: {e}")))?;
         let dt = sc.servo.period_s;
-        for i in 0..6 {
-            self.q[i] += qd[i] * dt;
+        let mut applied = Vec6::zeros();
+        for (duration, twist) in self.arm.period(self.tick as f64 * dt, dt, out.twist.to_vector()) {
+            let qd = world
+                .model_arm
+                .joint_velocities(&self.q, &twist, sc.arm.max_damping, sc.arm.singular_threshold)
+                .map_err(|e| SimError::Infeasible(format!("arm: {e}")))?;
+            for i in 0..6 {
+                self.q[i] += qd[i] * duration;
+            }
+            applied = twist;
         }
         self.tick += 1;
         let base_T_g = world.true_arm.forward(&self.q);

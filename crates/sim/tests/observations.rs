@@ -68,7 +68,8 @@ fn one_mark_hidden_for_10_frames_the_loop_converges() {
 
 #[test]
 fn identity_kept_and_no_frame_lost_over_the_standard_scenarios() {
-    for (name, sc) in scenarios() {
+    // The scenarios that hide a mark on purpose lose frames by design (tests/safety.rs runs them).
+    for (name, sc) in scenarios().into_iter().filter(|(_, sc)| sc.camera.hide_mark.is_none()) {
         let o = run_with(&sc, None, Some(Observations::Rendered)).unwrap();
         let r = &o.report;
         println!(

@@ -64,7 +64,8 @@ fn current_stops_early_with_a_reason_instead_of_running_away() {
         let o = run(&load(name), Some(JacobianMode::Current)).unwrap();
         let r = &o.report;
         assert!(!r.converged, "{name}");
-        assert_eq!(r.stop_reason, "retreat", "{name}");
+        // The keep-out (the predicted gripper below the table) stops it before the retreat test does.
+        assert!(["retreat", "keep_out"].contains(&r.stop_reason.as_str()), "{name}: {}", r.stop_reason);
         assert!(r.largest_depth_change_m < 0.5, "{name}: {}", r.largest_depth_change_m);
         assert!(r.iterations < 100, "{name}: {}", r.iterations);
     }

@@ -87,6 +87,7 @@ fn config(setup: &Setup) -> CellConfig {
         max_frames: l.max_frames.or(d.max_frames),
         pose_tracker: l.pose_tracker.unwrap_or(d.pose_tracker),
         marks: l.detection.unwrap_or(d.marks),
+        ..d
     }
 }
 

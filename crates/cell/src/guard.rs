@@ -1,0 +1,143 @@
+//! The keep-out guard of the loop: before a twist is sent, the gripper's motion under it followed by the
+//! stop (the deceleration to rest within the acceleration limits, `servo::decelerate_to_rest`) is
+//! predicted from the pose the command acts on, and the loop stops instead when that motion would pass
+//! below the table or into the object outside the planned approach corridor (`servo::KeepOut`). A pose
+//! already inside (the estimate's noise puts a gripper resting at the grasp a few millimetres past it now
+//! and then) may move out: only a motion that goes deeper than where it starts is refused.
+
+use geometry::{Point3, Pose, Vec6, se3};
+use servo::{Intrusion, KeepOut, TwistLimits, decelerate_to_rest, steps_to_rest};
+
+/// The keep-out in the arm's base frame W and what the controller needs to place the gripper in it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct KeepOutGuard {
+    /// The table, the object and the approach corridor, in W.
+    pub keep_out: KeepOut,
+    /// The camera's pose in W as the controller knows it, `base_T_camera`.
+    pub base_T_camera: Pose,
+    /// The gripper's outline: the corners of its fingers and palm, in G (m).
+    pub points: Vec<Point3>,
+}
+
+/// Checks per control period of the predicted motion.
+const SUBSTEPS: u32 = 2;
+
+impl KeepOutGuard {
+    /// The first intrusion of the motion from `camera_T_gripper` (the pose the command acts on) under
+    /// `twist` (G) for one period `dt`, then under the stop; `None` if the motion is clear.
+    pub fn check(
+        &self,
+        camera_T_gripper: &Pose,
+        twist: &Vec6,
+        limits: &TwistLimits,
+        dt: f64,
+    ) -> Option<Intrusion> {
+        let mut pose = self.base_T_camera * camera_T_gripper;
+        let start = self.keep_out.intrusion(&pose, &self.points);
+        let mut t = *twist;
+        let periods = steps_to_rest(twist, limits, dt) + 1;
+        for _ in 0..periods {
+            if t == Vec6::zeros() {
+                break;
+            }
+            let step = se3::exp(&(t * (dt / SUBSTEPS as f64)));
+            for _ in 0..SUBSTEPS {
+                pose *= step;
+                if let Some(i) = self.keep_out.intrusion(&pose, &self.points)
+                    && !no_deeper(&start, &i)
+                {
+                    return Some(i);
+                }
+            }
+            t = decelerate_to_rest(&t, limits, dt);
+        }
+        None
+    }
+}
+
+/// The kind of an intrusion and how deep it is (m).
+fn depth(i: &Intrusion) -> (u8, f64) {
+    match i {
+        Intrusion::BelowTable { depth_m, .. } => (0, *depth_m),
+        Intrusion::IntoObject { depth_m, .. } => (1, *depth_m),
+        Intrusion::PastGrasp { past_m } => (2, *past_m),
+    }
+}
+
+/// Whether `i` is of the kind the motion started in and no deeper (within 0.1 mm).
+fn no_deeper(start: &Option<Intrusion>, i: &Intrusion) -> bool {
+    let (kind, d) = depth(i);
+    start.as_ref().map(depth).is_some_and(|(k0, d0)| k0 == kind && d <= d0 + 1e-4)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use geometry::Vec3;
+    use nalgebra::{Translation3, UnitQuaternion};
+    use servo::{Corridor, OrientedBox, Plane};
+
+    /// A 4 cm cube on the table at z = 0 under a camera looking straight down from 1 m; grasped from above.
+    fn guard() -> KeepOutGuard {
+        let down = UnitQuaternion::from_axis_angle(&Vec3::x_axis(), std::f64::consts::PI);
+        let keep_out = KeepOut {
+            table: Plane { normal: Vec3::z(), offset_m: 0.0 },
+            table_margin_m: 0.0,
+            object: OrientedBox {
+                world_T_box: Pose::translation(0.0, 0.0, 0.02),
+                half_extents: Vec3::new(0.02, 0.02, 0.02),
+            },
+            object_margin_m: 0.003,
+            corridor: Corridor {
+                world_T_grasp: Pose::from_parts(Translation3::new(0.0, 0.0, 0.03), down),
+                radius_m: 0.01,
+                max_angle_rad: 0.1,
+                length_m: 0.15,
+                overshoot_m: 0.005,
+            },
+        };
+        let base_T_camera = Pose::from_parts(Translation3::new(0.0, 0.0, 1.0), down);
+        // A fingertip 1 cm beyond G and a palm corner behind it.
+        let points = vec![Point3::new(0.0, 0.0, 0.01), Point3::new(0.03, 0.0, -0.05)];
+        KeepOutGuard { keep_out, base_T_camera, points }
+    }
+
+    #[test]
+    fn a_motion_that_cannot_stop_before_the_table_is_refused_and_a_slow_one_is_not() {
+        let g = guard();
+        let lim = TwistLimits::default();
+        let dt = 0.04;
+        // G 5 cm beside the corridor, 3 cm above its grasp height: moving down (+z in G) at 0.25 m/s needs
+        // 0.01 m in the first period and 0.031 m to stop: the fingertip (1 cm beyond G, 6 cm over the table)
+        // passes into the object's box grown by 3 mm (top at 4.3 cm)...
+        let camera_T_base = g.base_T_camera.inverse();
+        let beside = camera_T_base
+            * Pose::from_parts(
+                Translation3::new(0.05, 0.0, 0.07),
+                g.keep_out.corridor.world_T_grasp.rotation,
+            );
+        let fast = Vec6::new(0.0, 0.0, 0.25, 0.0, 0.0, 0.0);
+        assert!(g.check(&beside, &fast, &lim, dt).is_none(), "5 cm beside the cube: clear");
+        // ...over the cube's edge, outside the corridor (2 cm off its axis): into the object.
+        let over_edge = camera_T_base
+            * Pose::from_parts(
+                Translation3::new(0.02, 0.0, 0.07),
+                g.keep_out.corridor.world_T_grasp.rotation,
+            );
+        assert!(matches!(g.check(&over_edge, &fast, &lim, dt), Some(Intrusion::IntoObject { .. })));
+        // The same start at 2 cm/s stops after 0.8 mm: clear.
+        let slow = Vec6::new(0.0, 0.0, 0.02, 0.0, 0.0, 0.0);
+        assert!(g.check(&over_edge, &slow, &lim, dt).is_none());
+        // On the corridor's axis the jaws may enter the box, but not run past the grasp by 5 mm.
+        let on_axis = camera_T_base * g.keep_out.corridor.world_T_grasp * Pose::translation(0.0, 0.0, -0.02);
+        assert!(g.check(&on_axis, &slow, &lim, dt).is_none());
+        assert!(matches!(g.check(&on_axis, &fast, &lim, dt), Some(Intrusion::PastGrasp { .. })));
+        // Past the grasp already (a noisy estimate): backing out is allowed, going deeper is not.
+        let past = camera_T_base * g.keep_out.corridor.world_T_grasp * Pose::translation(0.0, 0.0, 0.008);
+        let back = Vec6::new(0.0, 0.0, -0.05, 0.0, 0.0, 0.0);
+        assert!(g.check(&past, &back, &lim, dt).is_none());
+        assert!(matches!(g.check(&past, &slow, &lim, dt), Some(Intrusion::PastGrasp { .. })));
+        // At rest nothing moves.
+        assert!(g.check(&over_edge, &Vec6::zeros(), &lim, dt).is_none());
+    }
+}

@@ -33,6 +33,9 @@ pub struct RunRecord {
     pub mark_left_image: bool,
     /// Rendered observations: frames in which a mark was not found (0 with ideal observations).
     pub frames_with_lost_mark: u32,
+    /// Robot time to grasp (s; `report.json`'s `robot_time_s`).
+    #[serde(default)]
+    pub robot_time_s: f64,
 }
 
 impl RunRecord {
@@ -51,6 +54,7 @@ impl RunRecord {
             grasp_rotation_deg: r.grasp_error.rotation_deg,
             mark_left_image: r.min_margin_to_image_border_px < 0.0 || r.stop_reason == "mark_left_image",
             frames_with_lost_mark: r.frames_with_lost_mark,
+            robot_time_s: r.robot_time_s,
         }
     }
 }
@@ -109,6 +113,9 @@ pub struct ModeSummary {
     pub success_rate: f64,
     /// Iterations of the converged runs.
     pub iterations: Option<Quantiles>,
+    /// Robot time to grasp of the converged runs (s).
+    #[serde(default)]
+    pub robot_time_s: Option<Quantiles>,
     /// Final image error of the converged runs (px).
     pub final_image_error_px: Option<Quantiles>,
     /// Grasp translation error of the converged runs (mm).
@@ -202,6 +209,7 @@ pub fn summarize_modes(
                 converged: ok.len(),
                 success_rate: share(ok.len(), rs.len()),
                 iterations: quantiles(ok.iter().map(|r| r.iterations as f64)),
+                robot_time_s: quantiles(ok.iter().map(|r| r.robot_time_s)),
                 final_image_error_px: quantiles(ok.iter().map(|r| r.final_image_error_px)),
                 grasp_translation_mm: quantiles(ok.iter().map(|r| r.grasp_translation_mm)),
                 grasp_rotation_deg: quantiles(ok.iter().map(|r| r.grasp_rotation_deg)),
@@ -250,18 +258,20 @@ pub fn summary_markdown(s: &BatchSummary) -> String {
         p.max_noise_px
     );
     out.push_str(
-        "Iterations and errors: median / 90th percentile over the converged runs.\n\n\
-         | mode | runs | success | iterations | final image error (px) | grasp error (mm) | grasp error (deg) | \
-         mark left the image | mark lost by the tracker |\n|---|---|---|---|---|---|---|---|---|\n",
+        "Iterations, robot time to grasp and errors: median / 90th percentile over the converged runs.\n\n\
+         | mode | runs | success | iterations | robot time to grasp (s) | final image error (px) | \
+         grasp error (mm) | grasp error (deg) | mark left the image | mark lost by the tracker |\n\
+         |---|---|---|---|---|---|---|---|---|---|\n",
     );
     for m in &s.modes {
         let _ = writeln!(
             out,
-            "| {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
             m.mode,
             m.runs,
             pct(m.success_rate),
             q(&m.iterations, 0),
+            q(&m.robot_time_s, 2),
             q(&m.final_image_error_px, 3),
             q(&m.grasp_translation_mm, 2),
             q(&m.grasp_rotation_deg, 3),
@@ -302,12 +312,12 @@ pub fn summary_markdown(s: &BatchSummary) -> String {
 pub fn records_csv(records: &[RunRecord]) -> String {
     let mut out = String::from(
         "trial,mode,start_rotation_deg,converged,stop_reason,iterations,final_image_error_px,\
-         grasp_translation_mm,grasp_rotation_deg,mark_left_image,frames_with_lost_mark\n",
+         grasp_translation_mm,grasp_rotation_deg,mark_left_image,frames_with_lost_mark,robot_time_s\n",
     );
     for r in records {
         let _ = writeln!(
             out,
-            "{},{},{:.4},{},{},{},{:.6},{:.4},{:.5},{},{}",
+            "{},{},{:.4},{},{},{},{:.6},{:.4},{:.5},{},{},{:.2}",
             r.trial,
             r.mode,
             r.start_rotation_deg,
@@ -318,7 +328,8 @@ pub fn records_csv(records: &[RunRecord]) -> String {
             r.grasp_translation_mm,
             r.grasp_rotation_deg,
             r.mark_left_image as u8,
-            r.frames_with_lost_mark
+            r.frames_with_lost_mark,
+            r.robot_time_s
         );
     }
     out
@@ -463,6 +474,7 @@ mod tests {
             grasp_rotation_deg: 0.01,
             mark_left_image: left,
             frames_with_lost_mark: if left { 3 } else { 0 },
+            robot_time_s: 0.04 * it as f64,
         }
     }
 

@@ -40,6 +40,7 @@ fn summary_rows(scenario: &Scenario, outcome: &Outcome) -> Vec<(&'static str, St
             if r.converged { "converged".into() } else { format!("stopped ({})", escape(&r.stop_reason)) },
         ),
         ("iterations", r.iterations.to_string()),
+        ("robot time to grasp", format!("{:.2} s", r.robot_time_s)),
         ("initial image error", format!("{:.2} px", outcome.initial_error_px)),
         ("final image error (true marks)", format!("{:.4} px", r.final_image_error_px)),
         ("final image error (measured)", format!("{:.4} px", r.final_measured_error_px)),

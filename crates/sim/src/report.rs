@@ -75,6 +75,34 @@ pub struct Report {
     /// The object localization behind `s*` (`grasp.goal_source = "localization"`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub localization: Option<LocalizationReport>,
+    /// The scenario's name.
+    #[serde(default)]
+    pub scenario: String,
+    /// The Jacobian mode the servo ran (`current`, `desired`, `initial`, `mean` or `planned`).
+    #[serde(default)]
+    pub jacobian_mode: String,
+    /// The seeds of the run's random draws.
+    #[serde(default)]
+    pub seeds: Seeds,
+    /// Angle of the start's rotation relative to the pre-grasp, as drawn (deg).
+    #[serde(default)]
+    pub start_rotation_deg: f64,
+    /// Robot time to grasp (s): control periods commanded from the first frame until the servo
+    /// converged at the grasp (or stopped), times the period; the fingers' closing is not counted.
+    #[serde(default)]
+    pub robot_time_s: f64,
+    /// The version of the tool that wrote the report.
+    #[serde(default)]
+    pub tool_version: String,
+}
+
+/// The seeds of a run.
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Seeds {
+    /// The camera's (pixel noise, dropped frames, goal noise).
+    pub camera: u64,
+    /// The random start's (`start.random_seed`).
+    pub start: u64,
 }
 
 /// What the localization of the object in the first frame found.

@@ -9,7 +9,9 @@
 use crate::goal::{Goals, ObjectLocalization};
 use crate::keep_out::keep_out_guard;
 use crate::observe::{RenderedCamera, median};
-use crate::report::{GraspError, GraspHold, GraspReport, LocalizationReport, Report, Timings, TraceRow};
+use crate::report::{
+    GraspError, GraspHold, GraspReport, LocalizationReport, Report, Seeds, Timings, TraceRow,
+};
 use crate::scenario::Scenario;
 use crate::scenario::{Observations, TrackerKind};
 pub use crate::world::{CONTACT_TOLERANCE_M, SimError, World};
@@ -87,6 +89,7 @@ struct Cell<'w> {
     tick: u32,
     phase: u8,
     z0: f64,
+    start_rotation_deg: f64,
     tally: Tally,
     trace: Vec<TraceRow>,
 }
@@ -206,6 +209,7 @@ pub fn run_with(
         tick: 0,
         phase: 1,
         z0: (world.camera_T_base * start_pose * world.marks_centroid()).z,
+        start_rotation_deg: se3::distance(&start_pose, &world.base_T_pregrasp).0.to_degrees(),
         tally: Tally { min_margin: f64::INFINITY, last_measured: f64::NAN, ..Tally::default() },
         trace: Vec::new(),
     };
@@ -388,6 +392,12 @@ impl Cell<'_> {
             grasp: grasp_report(world, &base_T_g, closed_opening),
             calibration: world.calibration,
             localization: goals.localization.as_ref().map(|l| localization_report(world, l)),
+            scenario: world.scenario.name.clone(),
+            jacobian_mode: mode.name().into(),
+            seeds: Seeds { camera: world.scenario.camera.seed, start: world.scenario.start.random_seed },
+            start_rotation_deg: self.start_rotation_deg,
+            robot_time_s: self.tick as f64 * world.scenario.servo.period_s,
+            tool_version: env!("CARGO_PKG_VERSION").into(),
         };
         Outcome {
             report,

@@ -11,6 +11,7 @@ pub mod collision;
 pub mod error;
 pub mod goal;
 pub mod grasp;
+pub mod keep_out;
 pub mod observe;
 pub mod render;
 pub mod report;

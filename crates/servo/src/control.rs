@@ -191,7 +191,7 @@ pub struct AdaptiveGain {
 
 impl Default for AdaptiveGain {
     fn default() -> Self {
-        Self { far: 6.0, near: 0.5, scale_px: 5.0 }
+        Self { far: 6.0, near: 2.0, scale_px: 5.0 }
     }
 }
 

@@ -80,7 +80,8 @@ pub struct ServoConfig {
     /// Convergence tolerance on the filtered RMS image error, beyond the noise floor (px).
     pub tolerance_px: f64,
     /// Smoothing factor of the exponential filter on the error for the convergence test (0, 1];
-    /// `None`: 1 without noise, 0.02 with noise.
+    /// `None`: 1 without noise, 0.1 with noise (the filter predicts the motion, so it does not lag the
+    /// approach; the averaging before stopping, `finish_px`, removes the noise left).
     pub filter_alpha: Option<f64>,
     /// Iteration budget.
     pub max_iterations: u32,
@@ -138,7 +139,7 @@ impl Default for ServoConfig {
             border_margin_px: 0.0,
             growth_factor: 2.0,
             growth_margin_px: 20.0,
-            path_speed_fraction: 0.5,
+            path_speed_fraction: 0.9,
             path_lag_px: 4.0,
             path_gain: 5.0,
             finish_px: 0.03,
@@ -152,7 +153,7 @@ impl Default for ServoConfig {
 impl ServoConfig {
     /// The effective smoothing factor of the convergence filter.
     pub fn alpha(&self) -> f64 {
-        self.filter_alpha.unwrap_or(if self.noise_px > 0.0 { 0.02 } else { 1.0 }).clamp(1e-4, 1.0)
+        self.filter_alpha.unwrap_or(if self.noise_px > 0.0 { 0.1 } else { 1.0 }).clamp(1e-4, 1.0)
     }
 
     /// The convergence threshold (px) on the RMS over `n` marks of the filtered error projected onto the
@@ -401,6 +402,11 @@ fn smoothstep(sigma: f64) -> f64 {
     s * s * (3.0 - 2.0 * s)
 }
 
+/// Whether the paper's law (not the planned path) serves this step.
+fn final_law_now<const N: usize>(cfg: &ServoConfig, state: &ServoState<N>) -> bool {
+    cfg.mode != JacobianMode::Planned || state.switched
+}
+
 fn rms<const N: usize>(e: &[Vector2<f64>; N]) -> f64 {
     (e.iter().map(|v| v.norm_squared()).sum::<f64>() / N.max(1) as f64).sqrt()
 }
@@ -572,12 +578,19 @@ impl<const N: usize> Servo<N> {
             (std::array::from_fn(|j| e_goal[j] * g), e_goal)
         };
 
-        // Filters and tests on the reference error.
+        // Filters and tests on the reference error. Under the paper's law the filter first predicts the
+        // error's change under the last command, `ė = −Ĵ T` (the marks move by `Ĵ T dt` in a period), then
+        // blends the measurement in: it averages the noise over frames without lagging the motion, so the
+        // convergence test need not wait for a slow average to forget the approach.
         let alpha = cfg.alpha();
         if first {
             state.filtered = e_ref;
         } else {
+            let predict = final_law_now(cfg, state);
             for j in 0..N {
+                if predict {
+                    state.filtered[j] -= jac[j] * state.twist * dt;
+                }
                 state.filtered[j] += (e_ref[j] - state.filtered[j]) * alpha;
             }
         }

@@ -411,8 +411,29 @@ fn rms<const N: usize>(e: &[Vector2<f64>; N]) -> f64 {
     (e.iter().map(|v| v.norm_squared()).sum::<f64>() / N.max(1) as f64).sqrt()
 }
 
+/// Image-space errors of the `N` marks (px).
+type Errors<const N: usize> = [Vector2<f64>; N];
+/// The stacked image Jacobian of the `N` marks.
+type Jacobian<const N: usize> = [nalgebra::Matrix2x6<f64>; N];
+
+/// What the tracking stage found in this frame.
+struct Tracked<const N: usize> {
+    /// `s* − s` of the measured marks (px).
+    e_goal: Errors<N>,
+    /// The pose tracked in this frame and the previous frame's.
+    pose: Pose,
+    previous: Pose,
+    /// Smallest estimated mark depth (m).
+    min_depth: f64,
+    /// The phase's first step.
+    first: bool,
+}
+
 impl<const N: usize> Servo<N> {
-    /// The twist of one step for the measured marks `image` (px); updates `state`.
+    /// The twist of one step for the measured marks `image` (px); updates `state`. The stages: tracking
+    /// and the geometric stop tests ([`Self::track_stage`]), the reference the law follows (the planned
+    /// path, or `s*` at the scheduled gain), the motion-predicting error filter, the convergence test and
+    /// the averaging before stopping ([`Self::finish_stage`]), then the law within the limits.
     pub fn step<P: PoseTracker<N>>(
         &self,
         state: &mut ServoState<N>,
@@ -420,8 +441,56 @@ impl<const N: usize> Servo<N> {
         tracker: &mut P,
     ) -> StepOutput {
         let cfg = &self.config;
-        let k = &self.intrinsics;
-        let mut out = StepOutput {
+        let mut out = self.blank_output(state);
+        let t = match self.track_stage(state, image, tracker, &mut out) {
+            Ok(t) => t,
+            Err(r) => return self.stop(out, state, r),
+        };
+        // In the finishing phase the Jacobian is built at the previous frame's pose (see `finish_stage`).
+        let finishing_already = state.finish_steps > 0 && final_law_now(cfg, state);
+        let at = if finishing_already { &t.previous } else { &t.pose };
+        let Some(jac) = self.mode_jacobian(state, at) else {
+            return self.stop(out, state, StopReason::DepthTooSmall { depth_m: t.min_depth });
+        };
+        let factor = LeastSquares::new(&normal_matrix(&jac), cfg.min_rcond, cfg.damping);
+        let planned = cfg.mode == JacobianMode::Planned && !state.switched;
+        let (desired, e_ref) = if planned {
+            match self.planned_reference(state, &t, image, &mut out) {
+                Ok(r) => r,
+                Err(r) => return self.stop(out, state, r),
+            }
+        } else {
+            self.law_reference(state, &t, &jac, &factor, &mut out)
+        };
+        let filtered = self.filter_stage(state, &e_ref, &jac, t.first, &mut out);
+        let final_law = final_law_now(cfg, state);
+        let settled = state.iteration as f64 >= 1.0 / cfg.alpha();
+        if final_law && settled {
+            out.projected_px = projected_rms(&jac, &factor, &state.filtered);
+        }
+        let (mut desired, mut jac, mut factor) = (desired, jac, factor);
+        let testable = final_law && settled;
+        if self.finish_stage(state, &t, &mut desired, &mut jac, &mut factor, testable, &mut out) {
+            state.twist = decelerate_to_rest(&state.twist, &cfg.limits, cfg.period_s);
+            out.twist = Twist::from_vector(&state.twist);
+            out.status = Status::Converged;
+            state.iteration += 1;
+            return out;
+        }
+        if filtered > cfg.growth_factor * state.best_px + cfg.growth_margin_px {
+            let r = StopReason::ErrorGrowing { error_px: filtered, best_px: state.best_px };
+            return self.stop(out, state, r);
+        }
+        if state.iteration >= cfg.max_iterations {
+            return self.stop(out, state, StopReason::IterationBudget);
+        }
+        self.command(state, &desired, &jac, &factor, final_law, &mut out);
+        out
+    }
+
+    /// The output before anything is known.
+    fn blank_output(&self, state: &ServoState<N>) -> StepOutput {
+        StepOutput {
             twist: Twist::default(),
             status: Status::Running,
             error_px: f64::NAN,
@@ -431,33 +500,43 @@ impl<const N: usize> Servo<N> {
             solver: Solver::Cholesky,
             camera_T_gripper: state.camera_T_gripper,
             min_depth_m: f64::NAN,
-            tau: if cfg.mode == JacobianMode::Planned { state.tau } else { 1.0 },
-        };
-        // Stopped: the twist is the next period of the stop, within the acceleration limits (zero from a
-        // twist within one period's deceleration).
-        let stop = |mut out: StepOutput, state: &mut ServoState<N>, reason: StopReason| {
-            out.status = Status::Stopped(reason);
-            state.twist = decelerate_to_rest(&state.twist, &cfg.limits, cfg.period_s);
-            out.twist = Twist::from_vector(&state.twist);
-            out
-        };
-        if image.iter().any(|p| !p.x.is_finite() || !p.y.is_finite()) {
-            return stop(out, state, StopReason::BadMeasurement);
+            tau: if self.config.mode == JacobianMode::Planned { state.tau } else { 1.0 },
         }
-        let e_goal: [Vector2<f64>; N] = std::array::from_fn(|j| self.goal.image[j] - image[j]);
+    }
+
+    /// Stopped: the twist is the next period of the stop, within the acceleration limits (zero from a
+    /// twist within one period's deceleration).
+    fn stop(&self, mut out: StepOutput, state: &mut ServoState<N>, reason: StopReason) -> StepOutput {
+        let cfg = &self.config;
+        out.status = Status::Stopped(reason);
+        state.twist = decelerate_to_rest(&state.twist, &cfg.limits, cfg.period_s);
+        out.twist = Twist::from_vector(&state.twist);
+        out
+    }
+
+    /// The measurement checks, the pose tracked warm from the previous one, and the depth and retreat
+    /// tests.
+    fn track_stage<P: PoseTracker<N>>(
+        &self,
+        state: &mut ServoState<N>,
+        image: &[Point2; N],
+        tracker: &mut P,
+        out: &mut StepOutput,
+    ) -> Result<Tracked<N>, StopReason> {
+        let (cfg, k) = (&self.config, &self.intrinsics);
+        if image.iter().any(|p| !p.x.is_finite() || !p.y.is_finite()) {
+            return Err(StopReason::BadMeasurement);
+        }
+        let e_goal: Errors<N> = std::array::from_fn(|j| self.goal.image[j] - image[j]);
         out.error_px = rms(&e_goal);
-        for (j, p) in image.iter().enumerate() {
-            if k.border_margin(p) < cfg.border_margin_px {
-                return stop(out, state, StopReason::MarkLeftImage { mark: j });
-            }
+        if let Some(mark) = image.iter().position(|p| k.border_margin(p) < cfg.border_margin_px) {
+            return Err(StopReason::MarkLeftImage { mark });
         }
         let previous = state.camera_T_gripper;
         let pose = match tracker.track(k, &self.marks, image, &previous) {
             Ok(p) => p,
-            Err(TrackError::Projection(_)) => {
-                return stop(out, state, StopReason::DepthTooSmall { depth_m: 0.0 });
-            }
-            Err(_) => return stop(out, state, StopReason::PoseLost),
+            Err(TrackError::Projection(_)) => return Err(StopReason::DepthTooSmall { depth_m: 0.0 }),
+            Err(_) => return Err(StopReason::PoseLost),
         };
         // Kept a unit quaternion: the pose is the next frame's warm start, and a norm error fed back frame
         // after frame scales the model, which a tracker absorbs in depth (a drift to a false retreat).
@@ -467,17 +546,10 @@ impl<const N: usize> Servo<N> {
         );
         state.camera_T_gripper = pose;
         out.camera_T_gripper = pose;
-        let mut min_depth = f64::INFINITY;
-        let mut centroid = Vec3::zeros();
-        for m in &self.marks {
-            let p = pose * m;
-            min_depth = min_depth.min(p.z);
-            centroid += p.coords;
-        }
-        let depth = centroid.z / N as f64;
+        let (min_depth, depth) = self.depths(&pose);
         out.min_depth_m = min_depth;
         if min_depth < cfg.min_depth_m {
-            return stop(out, state, StopReason::DepthTooSmall { depth_m: min_depth });
+            return Err(StopReason::DepthTooSmall { depth_m: min_depth });
         }
         let first = state.iteration == 0;
         if first {
@@ -487,109 +559,133 @@ impl<const N: usize> Servo<N> {
         // A retreat is a move away from the camera beyond the farther of the start and the goal: a goal
         // farther than the start is no runaway, and depths estimated with a wrong focal length (a K recovered
         // from a poorly constrained alignment) are all scaled alike, the goal's included.
-        let goal_depth =
-            self.marks.iter().map(|m| (self.goal.camera_T_gripper * m).z).sum::<f64>() / N as f64;
+        let goal_depth = self.depths(&self.goal.camera_T_gripper).1;
         let reference_depth =
             if goal_depth.is_finite() { state.start_depth_m.max(goal_depth) } else { state.start_depth_m };
         if depth - reference_depth > cfg.max_retreat_m {
-            return stop(out, state, StopReason::Retreat { retreat_m: depth - reference_depth });
+            return Err(StopReason::Retreat { retreat_m: depth - reference_depth });
         }
+        Ok(Tracked { e_goal, pose, previous, min_depth, first })
+    }
 
-        // The reference the law tracks.
-        let planned = cfg.mode == JacobianMode::Planned && !state.switched;
+    /// The smallest depth of the marks and the depth of their centroid at `camera_T_gripper` (m).
+    fn depths(&self, camera_T_gripper: &Pose) -> (f64, f64) {
+        let mut min_depth = f64::INFINITY;
+        let mut centroid = Vec3::zeros();
+        for m in &self.marks {
+            let p = camera_T_gripper * m;
+            min_depth = min_depth.min(p.z);
+            centroid += p.coords;
+        }
+        (min_depth, centroid.z / N as f64)
+    }
+
+    /// The mode's Jacobian with the tracked pose at `at` (`None` for a mark at or behind the camera).
+    fn mode_jacobian(&self, state: &ServoState<N>, at: &Pose) -> Option<Jacobian<N>> {
+        let goal = self.goal.camera_T_gripper;
+        let (a, b) = match self.config.mode {
+            JacobianMode::Current | JacobianMode::Planned => (*at, None),
+            JacobianMode::Desired => (goal, None),
+            JacobianMode::Initial => (state.initial.unwrap_or(*at), None),
+            JacobianMode::Mean => (*at, Some(goal)),
+        };
+        let mut jac = image_jacobian(&self.intrinsics, &a, &self.marks).ok()?;
+        if let Some(b) = b {
+            let jb = image_jacobian(&self.intrinsics, &b, &self.marks).ok()?;
+            for j in 0..N {
+                jac[j] = (jac[j] + jb[j]) * 0.5;
+            }
+        }
+        Some(jac)
+    }
+
+    /// Planned mode: the law's input (feed-forward of the reference's image motion plus feedback on the
+    /// tracking error) and the tracking error, the path advanced while the marks keep up with it.
+    fn planned_reference(
+        &self,
+        state: &mut ServoState<N>,
+        t: &Tracked<N>,
+        image: &[Point2; N],
+        out: &mut StepOutput,
+    ) -> Result<(Errors<N>, Errors<N>), StopReason> {
+        let (cfg, k) = (&self.config, &self.intrinsics);
         let dt = cfg.period_s;
-        // In the finishing phase the Jacobian is built at the previous frame's pose (see below).
-        let finishing_already =
-            state.finish_steps > 0 && (cfg.mode != JacobianMode::Planned || state.switched);
-        let mode_jacobian = |at: &Pose| -> Option<[nalgebra::Matrix2x6<f64>; N]> {
-            let (a, b) = match cfg.mode {
-                JacobianMode::Current | JacobianMode::Planned => (*at, None),
-                JacobianMode::Desired => (self.goal.camera_T_gripper, None),
-                JacobianMode::Initial => (state.initial.unwrap_or(*at), None),
-                JacobianMode::Mean => (*at, Some(self.goal.camera_T_gripper)),
-            };
-            let mut jac = image_jacobian(k, &a, &self.marks).ok()?;
-            if let Some(b) = b {
-                let jb = image_jacobian(k, &b, &self.marks).ok()?;
-                for j in 0..N {
-                    jac[j] = (jac[j] + jb[j]) * 0.5;
-                }
-            }
-            Some(jac)
-        };
-        let Some(mut jac) = mode_jacobian(if finishing_already { &previous } else { &pose }) else {
-            return stop(out, state, StopReason::DepthTooSmall { depth_m: min_depth });
-        };
+        let path = *state
+            .path
+            .get_or_insert_with(|| PosePath::new(&t.pose, &self.goal.camera_T_gripper, &self.marks));
+        let (angle, travel) = path.length();
+        let (f, l) = (cfg.path_speed_fraction, &cfg.limits);
+        // The path is timed by the smoothstep τ = 3σ² − 2σ³ of a time parameter σ: zero speed at both
+        // ends, peak speed 1.5 L/T and peak acceleration 6 L/T², both kept within `f ×` the limits.
+        let duration = (1.5 * angle / (f * l.angular_speed))
+            .max(1.5 * travel / (f * l.linear_speed))
+            .max((6.0 * angle / (f * l.angular_accel)).sqrt())
+            .max((6.0 * travel / (f * l.linear_accel)).sqrt());
+        let dsigma = (dt / duration.max(dt)).min(1.0);
+        let behind = StopReason::DepthTooSmall { depth_m: t.min_depth };
+        let s_old = project_marks(k, &path.at(smoothstep(state.tau)), &self.marks).map_err(|_| behind)?;
+        let lag: Errors<N> = std::array::from_fn(|j| s_old[j] - image[j]);
+        let tau_old = state.tau;
+        if rms(&lag) < cfg.path_lag_px + 3.0 * cfg.noise_px {
+            state.tau = (state.tau + dsigma).min(1.0);
+        }
+        let s_new = project_marks(k, &path.at(smoothstep(state.tau)), &self.marks).map_err(|_| behind)?;
+        out.tau = state.tau;
+        let moved = state.tau > tau_old;
+        let v: Errors<N> = std::array::from_fn(|j| {
+            let ff = if moved { (s_new[j] - s_old[j]) / dt } else { Vector2::zeros() };
+            ff + (s_old[j] - image[j]) * cfg.path_gain
+        });
+        let e_track: Errors<N> = std::array::from_fn(|j| s_new[j] - image[j]);
+        if state.tau >= 1.0 && rms(&e_track) < cfg.path_lag_px {
+            state.switched = true;
+            state.best_px = f64::INFINITY;
+            state.filtered = t.e_goal;
+        }
+        out.gain = cfg.path_gain;
+        Ok((v, e_track))
+    }
 
-        let factor = LeastSquares::new(&normal_matrix(&jac), cfg.min_rcond, cfg.damping);
-        let projected_rms = |e: &[Vector2<f64>; N]| {
-            let jte = transpose_times(&jac, e);
-            (factor.solve(&jte).dot(&jte).max(0.0) / N as f64).sqrt()
-        };
-        let (desired, e_ref) = if planned {
-            let path = *state
-                .path
-                .get_or_insert_with(|| PosePath::new(&pose, &self.goal.camera_T_gripper, &self.marks));
-            let (angle, travel) = path.length();
-            let (f, l) = (cfg.path_speed_fraction, &cfg.limits);
-            // The path is timed by the smoothstep τ = 3σ² − 2σ³ of a time parameter σ: zero speed at both
-            // ends, peak speed 1.5 L/T and peak acceleration 6 L/T², both kept within `f ×` the limits.
-            let duration = (1.5 * angle / (f * l.angular_speed))
-                .max(1.5 * travel / (f * l.linear_speed))
-                .max((6.0 * angle / (f * l.angular_accel)).sqrt())
-                .max((6.0 * travel / (f * l.linear_accel)).sqrt());
-            let dsigma = (dt / duration.max(dt)).min(1.0);
-            let s_old = match project_marks(k, &path.at(smoothstep(state.tau)), &self.marks) {
-                Ok(s) => s,
-                Err(_) => return stop(out, state, StopReason::DepthTooSmall { depth_m: min_depth }),
-            };
-            let lag: [Vector2<f64>; N] = std::array::from_fn(|j| s_old[j] - image[j]);
-            let tau_old = state.tau;
-            if rms(&lag) < cfg.path_lag_px + 3.0 * cfg.noise_px {
-                state.tau = (state.tau + dsigma).min(1.0);
-            }
-            let s_new = match project_marks(k, &path.at(smoothstep(state.tau)), &self.marks) {
-                Ok(s) => s,
-                Err(_) => return stop(out, state, StopReason::DepthTooSmall { depth_m: min_depth }),
-            };
-            out.tau = state.tau;
-            let moved = state.tau > tau_old;
-            // Feed-forward of the reference's motion plus feedback on the tracking error.
-            let v: [Vector2<f64>; N] = std::array::from_fn(|j| {
-                let ff = if moved { (s_new[j] - s_old[j]) / dt } else { Vector2::zeros() };
-                ff + (s_old[j] - image[j]) * cfg.path_gain
-            });
-            let e_track: [Vector2<f64>; N] = std::array::from_fn(|j| s_new[j] - image[j]);
-            if state.tau >= 1.0 && rms(&e_track) < cfg.path_lag_px {
-                state.switched = true;
-                state.best_px = f64::INFINITY;
-                state.filtered = e_goal;
-            }
-            out.gain = cfg.path_gain;
-            (v, e_track)
-        } else {
-            // The gain follows the filtered error (the raw one never falls below the noise), projected onto
-            // the range of Ĵ (an inconsistent goal image's residual, which no motion removes, would keep the
-            // gain high and pass the noise through); without noise there is nothing to average out and the
-            // far gain is kept.
-            let x = if first { out.error_px } else { projected_rms(&state.filtered) };
-            let g = if cfg.noise_px > 0.0 { cfg.gain.at(x) } else { cfg.gain.far };
-            out.gain = g;
-            (std::array::from_fn(|j| e_goal[j] * g), e_goal)
-        };
+    /// The paper's law: `g (s* − s)` and `s* − s`. The gain follows the filtered error (the raw one never
+    /// falls below the noise), projected onto the range of Ĵ (an inconsistent goal image's residual, which
+    /// no motion removes, would keep the gain high and pass the noise through); without noise there is
+    /// nothing to average out and the far gain is kept.
+    fn law_reference(
+        &self,
+        state: &ServoState<N>,
+        t: &Tracked<N>,
+        jac: &Jacobian<N>,
+        factor: &LeastSquares,
+        out: &mut StepOutput,
+    ) -> (Errors<N>, Errors<N>) {
+        let cfg = &self.config;
+        let x = if t.first { out.error_px } else { projected_rms(jac, factor, &state.filtered) };
+        let g = if cfg.noise_px > 0.0 { cfg.gain.at(x) } else { cfg.gain.far };
+        out.gain = g;
+        (std::array::from_fn(|j| t.e_goal[j] * g), t.e_goal)
+    }
 
-        // Filters and tests on the reference error. Under the paper's law the filter first predicts the
-        // error's change under the last command, `ė = −Ĵ T` (the marks move by `Ĵ T dt` in a period), then
-        // blends the measurement in: it averages the noise over frames without lagging the motion, so the
-        // convergence test need not wait for a slow average to forget the approach.
+    /// The error filter: under the paper's law it first predicts the error's change under the last
+    /// command, `ė = −Ĵ T` (the marks move by `Ĵ T dt` in a period), then blends the measurement in: it
+    /// averages the noise over frames without lagging the motion, so the convergence test need not wait
+    /// for a slow average to forget the approach. Returns the filtered RMS error (px).
+    fn filter_stage(
+        &self,
+        state: &mut ServoState<N>,
+        e_ref: &Errors<N>,
+        jac: &Jacobian<N>,
+        first: bool,
+        out: &mut StepOutput,
+    ) -> f64 {
+        let cfg = &self.config;
         let alpha = cfg.alpha();
         if first {
-            state.filtered = e_ref;
+            state.filtered = *e_ref;
         } else {
             let predict = final_law_now(cfg, state);
             for j in 0..N {
                 if predict {
-                    state.filtered[j] -= jac[j] * state.twist * dt;
+                    state.filtered[j] -= jac[j] * state.twist * cfg.period_s;
                 }
                 state.filtered[j] += (e_ref[j] - state.filtered[j]) * alpha;
             }
@@ -597,84 +693,99 @@ impl<const N: usize> Servo<N> {
         let filtered = rms(&state.filtered);
         out.filtered_px = filtered;
         state.best_px = state.best_px.min(filtered);
-        // The convergence test looks at the part of the filtered error the law can remove: its projection
-        // onto the range of Ĵ, `‖P ē‖² = (Ĵᵀē)ᵀ (ĴᵀĴ)⁻¹ Ĵᵀē`. An inconsistent goal image (an estimated s*) leaves a
-        // residual in the left null space of Ĵ that no motion removes.
-        let final_law = cfg.mode != JacobianMode::Planned || state.switched;
-        let settled = state.iteration as f64 >= 1.0 / alpha;
-        if final_law && settled {
-            out.projected_px = projected_rms(&state.filtered);
-        }
-        // Converged, or averaging before stopping: once the test passes the per-step gain falls as
-        // 1/(c + k), so that the pose reached is the average over all the frames since, until the noise left
-        // is below `finish_px` (see `ServoConfig::finish_px`). The averaging goes on while the filtered error
-        // stays within 3 thresholds of its smallest value since the averaging began; the projected error is
-        // not asked again: with an
-        // inconsistent (estimated) goal image its residual, seen through each frame's noisy Jacobian, leaks
-        // into the projection by a few per cent and would end the averaging at random.
+        filtered
+    }
+
+    /// The convergence test and the averaging before stopping (`true`: converged; the law's input, its
+    /// Jacobian and factorization are replaced while averaging). The test looks at the part of the filtered
+    /// error the law can remove: its projection onto the range of Ĵ, `‖P ē‖² = (Ĵᵀē)ᵀ (ĴᵀĴ)⁻¹ Ĵᵀē` (an
+    /// inconsistent goal image, an estimated s*, leaves a residual in the left null space of Ĵ that no motion
+    /// removes). Once it passes the per-step gain falls as 1/(c + k), so that the pose reached is the
+    /// average over all the frames since, until the noise left is below `finish_px` (see
+    /// `ServoConfig::finish_px`). The averaging goes on while the filtered error stays within 3 thresholds
+    /// of its smallest value since the averaging began; the projected error is not asked again: with an
+    /// inconsistent goal image its residual, seen through each frame's noisy Jacobian, leaks into the
+    /// projection by a few per cent and would end the averaging at random.
+    #[allow(clippy::too_many_arguments)]
+    fn finish_stage(
+        &self,
+        state: &mut ServoState<N>,
+        t: &Tracked<N>,
+        desired: &mut Errors<N>,
+        jac: &mut Jacobian<N>,
+        factor: &mut LeastSquares,
+        testable: bool,
+        out: &mut StepOutput,
+    ) -> bool {
+        let cfg = &self.config;
         let threshold = cfg.convergence_threshold_px(N);
-        let finishing = final_law
-            && settled
+        let filtered = out.filtered_px;
+        let finishing = testable
             && (out.projected_px <= threshold
                 || (state.finish_steps > 0 && filtered <= state.best_px + 3.0 * threshold));
-        let mut desired = desired;
-        let mut factor = factor;
-        if finishing {
-            if state.finish_steps == 0 {
-                state.best_px = filtered;
-            }
-            let mut needed = cfg.finish_frames(N);
-            if cfg.finish_std_m > 0.0 && cfg.finish_std_deg > 0.0 {
-                let cov = pose_covariance(&factor, cfg.noise_px);
-                needed =
-                    needed.min(frames_for_pose_std(&cov, cfg.finish_std_m, cfg.finish_std_deg.to_radians()));
-            }
-            if cfg.finish_averaged_frames(state.finish_steps) >= needed {
-                state.twist = decelerate_to_rest(&state.twist, &cfg.limits, dt);
-                out.twist = Twist::from_vector(&state.twist);
-                out.status = Status::Converged;
-                state.iteration += 1;
-                return out;
-            }
-            let g = 1.0 / ((cfg.finish_offset() + state.finish_steps as f64) * dt);
-            out.gain = g;
-            desired = std::array::from_fn(|j| e_goal[j] * g);
-            // The Jacobian at the previous frame's tracked pose: the one tracked from this frame's pixels is
-            // correlated with this frame's noise, and `E[Ĵ⁺(n) n] ≠ 0` biases the average (0.06 px, 0.4 mm
-            // along the optical axis on the coplanar square, whose tracked pose is the noisiest); the
-            // previous frame's noise is independent of this frame's. (Not the goal pose's Jacobian: an
-            // estimated goal image can give a wrong goal pose, the tracked one stays right.)
-            let tracked =
-                matches!(cfg.mode, JacobianMode::Current | JacobianMode::Planned | JacobianMode::Mean);
-            if !finishing_already
-                && tracked
-                && let Some(jp) = mode_jacobian(&previous)
-            {
-                jac = jp;
-                factor = LeastSquares::new(&normal_matrix(&jac), cfg.min_rcond, cfg.damping);
-            }
-            state.finish_steps += 1;
-        } else {
+        if !finishing {
             state.finish_steps = 0;
+            return false;
         }
-        if filtered > cfg.growth_factor * state.best_px + cfg.growth_margin_px {
-            return stop(out, state, StopReason::ErrorGrowing { error_px: filtered, best_px: state.best_px });
+        if state.finish_steps == 0 {
+            state.best_px = filtered;
         }
-        if state.iteration >= cfg.max_iterations {
-            return stop(out, state, StopReason::IterationBudget);
+        let mut needed = cfg.finish_frames(N);
+        if cfg.finish_std_m > 0.0 && cfg.finish_std_deg > 0.0 {
+            let cov = pose_covariance(factor, cfg.noise_px);
+            needed = needed.min(frames_for_pose_std(&cov, cfg.finish_std_m, cfg.finish_std_deg.to_radians()));
         }
+        if cfg.finish_averaged_frames(state.finish_steps) >= needed {
+            return true;
+        }
+        let g = 1.0 / ((cfg.finish_offset() + state.finish_steps as f64) * cfg.period_s);
+        out.gain = g;
+        *desired = std::array::from_fn(|j| t.e_goal[j] * g);
+        // The Jacobian at the previous frame's tracked pose: the one tracked from this frame's pixels is
+        // correlated with this frame's noise, and `E[Ĵ⁺(n) n] ≠ 0` biases the average (0.06 px, 0.4 mm
+        // along the optical axis on the coplanar square, whose tracked pose is the noisiest); the
+        // previous frame's noise is independent of this frame's. (Not the goal pose's Jacobian: an
+        // estimated goal image can give a wrong goal pose, the tracked one stays right.)
+        let tracked = matches!(cfg.mode, JacobianMode::Current | JacobianMode::Planned | JacobianMode::Mean);
+        let first_finish = state.finish_steps == 0;
+        state.finish_steps += 1;
+        if first_finish
+            && tracked
+            && let Some(jp) = self.mode_jacobian(state, &t.previous)
+        {
+            *factor = LeastSquares::new(&normal_matrix(&jp), cfg.min_rcond, cfg.damping);
+            *jac = jp;
+        }
+        false
+    }
 
-        let mut t = factor.solve(&transpose_times(&jac, &desired));
+    /// The law `T = Ĵ⁺ desired`, braked (the paper's law) and kept within the limits; updates the state.
+    fn command(
+        &self,
+        state: &mut ServoState<N>,
+        desired: &Errors<N>,
+        jac: &Jacobian<N>,
+        factor: &LeastSquares,
+        final_law: bool,
+        out: &mut StepOutput,
+    ) {
+        let cfg = &self.config;
+        let mut t = factor.solve(&transpose_times(jac, desired));
         out.solver = factor.solver();
         if final_law && cfg.braking > 0.0 {
             let b = braking_scale(&t, out.gain, &cfg.limits, cfg.braking);
             t *= b;
             out.gain *= b;
         }
-        let t = cfg.limits.apply(&t, &state.twist, dt);
+        let t = cfg.limits.apply(&t, &state.twist, cfg.period_s);
         state.twist = t;
         state.iteration += 1;
         out.twist = Twist::from_vector(&t);
-        out
     }
+}
+
+/// The RMS over the marks of `e` projected onto the range of `Ĵ` (px).
+fn projected_rms<const N: usize>(jac: &Jacobian<N>, factor: &LeastSquares, e: &Errors<N>) -> f64 {
+    let jte = transpose_times(jac, e);
+    (factor.solve(&jte).dot(&jte).max(0.0) / N as f64).sqrt()
 }

@@ -3,7 +3,8 @@
 //! model vertex, hidden ones too), thread CPU time per `locate` call. One row per directory.
 //!
 //! `cargo run --release -p servograsp-vision --example locate_independent -- DIR [DIR ...]`
-//! (`LOCATE_DEBUG=1` prints every failure; `FINAL_EDGE_FIT=1` turns on `MatchParams::final_edge_fit`).
+//! (`LOCATE_DEBUG=1` prints every failure; `FINAL_EDGE_FIT=1` turns on `MatchParams::final_edge_fit`;
+//! `EVIDENCE_MIN_SUPPORT=x`, `EVIDENCE_MIN_RATIO=x`, `EVIDENCE_MIN_GRADIENT=x` set `MatchParams::evidence`'s acceptance limits).
 
 #[path = "../tests/support/independent.rs"]
 #[allow(missing_docs)]
@@ -25,6 +26,15 @@ fn main() {
     let debug = std::env::var("LOCATE_DEBUG").is_ok();
     let mut params = LocateParams::default();
     params.matching.final_edge_fit = std::env::var("FINAL_EDGE_FIT").is_ok();
+    if let Some(v) = std::env::var("EVIDENCE_MIN_SUPPORT").ok().and_then(|v| v.parse().ok()) {
+        params.matching.evidence.min_support = v;
+    }
+    if let Some(v) = std::env::var("EVIDENCE_MIN_RATIO").ok().and_then(|v| v.parse().ok()) {
+        params.matching.evidence.min_ratio = v;
+    }
+    if let Some(v) = std::env::var("EVIDENCE_MIN_GRADIENT").ok().and_then(|v| v.parse().ok()) {
+        params.matching.evidence.min_gradient_support = v;
+    }
     println!(
         "| set | scenes | localized | % | wrong successes | failed | goal error median px | goal error max px | ms CPU median | ms CPU max |"
     );

@@ -84,9 +84,24 @@ impl PinholeView {
     }
 }
 
-/// Residuals of `view` on the observations, appended to `out` (2 per point, 2 per line); false when a point
-/// is behind the camera or an edge projects to a point.
-fn residuals(view: &PinholeView, points: &[PointObs], lines: &[LineObs], out: &mut Vec<f64>) -> bool {
+/// A prior on the focal length: the residual `ln(f / focal) / sigma_log`, in the units of a pixel residual.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FocalPrior {
+    /// The prior's focal length (fx), pixels.
+    pub focal: f64,
+    /// Its standard deviation on the log of the focal length (0.1: 10%).
+    pub sigma_log: f64,
+}
+
+/// Residuals of `view` on the observations, appended to `out` (2 per point, 2 per line, then the prior's);
+/// false when a point is behind the camera or an edge projects to a point.
+fn residuals(
+    view: &PinholeView,
+    points: &[PointObs],
+    lines: &[LineObs],
+    prior: Option<&FocalPrior>,
+    out: &mut Vec<f64>,
+) -> bool {
     out.clear();
     for p in points {
         let Some(q) = view.project(&p.object) else { return false };
@@ -96,6 +111,9 @@ fn residuals(view: &PinholeView, points: &[PointObs], lines: &[LineObs], out: &m
     for l in lines {
         let Some(d) = view.line_distances(l) else { return false };
         out.extend_from_slice(&d);
+    }
+    if let Some(p) = prior {
+        out.push((view.intrinsics.fx / p.focal).ln() / p.sigma_log);
     }
     true
 }
@@ -138,13 +156,27 @@ pub fn fit_view(
     huber_px: f64,
     max_iterations: usize,
 ) -> Option<PinholeView> {
-    let m = 2 * (points.len() + lines.len());
+    fit_view_prior(points, lines, start, huber_px, max_iterations, None)
+}
+
+/// [`fit_view`] with an optional prior on the focal length (one more residual, Huber-weighted as a line
+/// distance): with few or nearly coplanar observations the focal length and the depth are nearly exchangeable
+/// and the prior keeps the focal length where the guess (or a focal search) put it.
+pub fn fit_view_prior(
+    points: &[PointObs],
+    lines: &[LineObs],
+    start: &PinholeView,
+    huber_px: f64,
+    max_iterations: usize,
+    prior: Option<&FocalPrior>,
+) -> Option<PinholeView> {
+    let m = 2 * (points.len() + lines.len()) + prior.is_some() as usize;
     if m < 7 {
         return None;
     }
     let mut cur = *start;
     let (mut r, mut rj, mut w) = (Vec::with_capacity(m), Vec::with_capacity(m), Vec::with_capacity(m));
-    if !residuals(&cur, points, lines, &mut r) {
+    if !residuals(&cur, points, lines, prior, &mut r) {
         return None;
     }
     let mut c = cost(&r, points.len(), huber_px);
@@ -156,7 +188,7 @@ pub fn fit_view(
         for (j, h) in steps.iter().enumerate() {
             let mut d = SVector::<f64, 7>::zeros();
             d[j] = *h;
-            if !residuals(&cur.moved(&d), points, lines, &mut rj) {
+            if !residuals(&cur.moved(&d), points, lines, prior, &mut rj) {
                 return Some(cur);
             }
             for (row, (a, b)) in jac.iter_mut().zip(rj.iter().zip(&r)) {
@@ -182,7 +214,7 @@ pub fn fit_view(
             };
             let delta = -ch.solve(&g);
             let cand = cur.moved(&delta);
-            if residuals(&cand, points, lines, &mut rj) {
+            if residuals(&cand, points, lines, prior, &mut rj) {
                 let cc = cost(&rj, points.len(), huber_px);
                 if cc < c {
                     let rel = (c - cc) / c.max(1e-300);
@@ -233,6 +265,23 @@ mod tests {
             t.moved(&SVector::<f64, 7>::from_column_slice(&[0.1, -0.08, 0.05, 0.02, -0.03, 0.04, 0.1]));
         s.intrinsics.cx = t.intrinsics.cx;
         s
+    }
+
+    #[test]
+    fn a_focal_prior_is_exact_at_the_truth_and_holds_the_focal_length_when_tight() {
+        let t = truth();
+        let pts: Vec<PointObs> =
+            cube_points().iter().map(|p| PointObs { object: *p, image: t.project(p).unwrap() }).collect();
+        // A prior at the true focal length leaves the noise-free solution where it is.
+        let at_truth = FocalPrior { focal: 800.0, sigma_log: 0.1 };
+        let fit = fit_view_prior(&pts, &[], &rough(&t), 1.0, 50, Some(&at_truth)).unwrap();
+        for p in cube_points() {
+            assert!((fit.project(&p).unwrap() - t.project(&p).unwrap()).norm() < 1e-6);
+        }
+        // A tight prior 20% off holds the focal length there (the pose takes up the rest).
+        let tight = FocalPrior { focal: 960.0, sigma_log: 1e-4 };
+        let fit = fit_view_prior(&pts, &[], &rough(&t), 1.0, 50, Some(&tight)).unwrap();
+        assert!((fit.intrinsics.fx / 960.0 - 1.0).abs() < 2e-3, "{}", fit.intrinsics.fx);
     }
 
     #[test]

@@ -117,7 +117,7 @@ pub fn refine(
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use crate::wireframe::project_wireframe;
     use geometry::Pose;
@@ -125,7 +125,7 @@ mod tests {
 
     /// The convex polygon of the visible vertices (the silhouette of a box seen from above its top face),
     /// filled by an inside test at 4x4 samples per pixel: gray 200 on 60.
-    fn draw(cam: &PinholeView, model: &Polyhedron, w: usize, h: usize) -> Vec<u8> {
+    pub(crate) fn draw(cam: &PinholeView, model: &Polyhedron, w: usize, h: usize) -> Vec<u8> {
         let view = project_wireframe(model, &cam.intrinsics, &cam.camera_T_object, 8.0).unwrap();
         let poly: Vec<Point2> = view.vertices.iter().map(|v| v.position).collect();
         let c = poly.iter().fold(Point2::origin(), |a, p| a + p.coords / poly.len() as f64);

@@ -51,6 +51,15 @@ pub struct EvidenceParams {
     pub min_support: f64,
     /// Least contrast ratio of an accepted hypothesis.
     pub min_ratio: f64,
+    /// Least fraction of the whole visible wire frame on image edges of the predicted direction
+    /// ([`crate::matching::gradient_support`], one sample per pixel, unweighted) of an accepted hypothesis: a
+    /// model that shares most of its edges with another object's (a wedge in an L block) is refused by
+    /// the edges it does not share.
+    pub min_gradient_support: f64,
+    /// Shortest interior edge part that can be contradicted, pixels.
+    pub contradiction_px: f64,
+    /// Least supported fraction of an interior edge part that is not contradicted.
+    pub contradiction_support: f64,
 }
 
 impl Default for EvidenceParams {
@@ -63,8 +72,11 @@ impl Default for EvidenceParams {
             shift_px: 4.0,
             contrast_px: 2.5,
             min_weight: 0.25,
-            min_support: 0.6,
+            min_support: 0.7,
             min_ratio: 3.0,
+            min_gradient_support: 0.94,
+            contradiction_px: 10.0,
+            contradiction_support: 0.25,
         }
     }
 }
@@ -80,6 +92,9 @@ pub struct Evidence {
     pub weight: f64,
     /// Samples read.
     pub samples: usize,
+    /// Interior (not silhouette) edge parts at least `contradiction_px` long with less than
+    /// `contradiction_support` of their samples supported.
+    pub contradicted: usize,
 }
 
 impl Evidence {
@@ -96,7 +111,10 @@ impl Evidence {
 
     /// The acceptance test of the module documentation.
     pub fn accepted(&self, p: &EvidenceParams) -> bool {
-        self.samples > 0 && self.support >= p.min_support && self.ratio() >= p.min_ratio
+        self.samples > 0
+            && self.contradicted == 0
+            && self.support >= p.min_support
+            && self.ratio() >= p.min_ratio
     }
 }
 
@@ -161,6 +179,13 @@ pub fn measure(view: &WireframeView, img: &GrayView<'_>, threshold: f64, p: &Evi
         let contrast = (diff / read as f64).abs();
         let w = (contrast / (4.0 * threshold.max(1e-6))).clamp(p.min_weight, 1.0) * usable / read as f64;
         let near = |o: f64, c: f64| (o - c).abs() <= p.window_px;
+        let on = offsets.iter().filter(|o| o.is_some_and(|o| near(o, 0.0))).count();
+        if !e.silhouette
+            && usable >= p.contradiction_px
+            && (on as f64) < p.contradiction_support * read as f64
+        {
+            ev.contradicted += 1;
+        }
         for o in offsets {
             ev.samples += 1;
             ev.weight += w;
@@ -175,4 +200,72 @@ pub fn measure(view: &WireframeView, img: &GrayView<'_>, threshold: f64, p: &Evi
         ev.shifted = plus.max(minus) / ev.weight;
     }
     ev
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::camfit::PinholeView;
+    use crate::edgefit::tests::draw;
+    use crate::wireframe::project_wireframe;
+    use geometry::Pose;
+    use geometry::camera::Intrinsics;
+    use geometry::polyhedron::Polyhedron;
+
+    const W: usize = 200;
+    const H: usize = 160;
+
+    fn truth() -> PinholeView {
+        let r = nalgebra::UnitQuaternion::from_euler_angles(std::f64::consts::PI, 0.0, 0.2);
+        PinholeView {
+            intrinsics: Intrinsics::centred(300.0, W as u32, H as u32),
+            camera_T_object: Pose::from_parts(nalgebra::Translation3::new(0.003, -0.002, 0.35), r),
+        }
+    }
+
+    fn view_of(cam: &PinholeView, model: &Polyhedron) -> WireframeView {
+        project_wireframe(model, &cam.intrinsics, &cam.camera_T_object, 8.0).unwrap()
+    }
+
+    #[test]
+    fn the_true_wire_frame_is_accepted_and_a_shifted_one_is_not() {
+        let model = Polyhedron::builtin("box").unwrap();
+        let img = draw(&truth(), &model, W, H);
+        let g = GrayView::new(W, H, &img).unwrap();
+        let p = EvidenceParams::default();
+        let at = measure(&view_of(&truth(), &model), &g, 10.0, &p);
+        assert!(at.support > 0.95 && at.shifted < 0.05 && at.accepted(&p), "{at:?}");
+        // 3 px to the side (1 cm at 0.35 m and 300 px... 0.0035 m): the vertical edges leave their peaks.
+        let off = PinholeView {
+            camera_T_object: Pose::translation(0.0035, 0.0035, 0.0) * truth().camera_T_object,
+            ..truth()
+        };
+        let e = measure(&view_of(&off, &model), &g, 10.0, &p);
+        assert!(e.support < 0.2 && !e.accepted(&p), "{e:?}");
+    }
+
+    #[test]
+    fn clutter_is_refused_and_a_low_contrast_edge_weighs_less_without_vetoing() {
+        let model = Polyhedron::builtin("box").unwrap();
+        let view = view_of(&truth(), &model);
+        let p = EvidenceParams::default();
+        // Clutter: 3 x 3 px blocks of pseudo-random gray.
+        let mut img = vec![0u8; W * H];
+        for (i, px) in img.iter_mut().enumerate() {
+            let (u, v) = ((i % W) / 3, (i / W) / 3);
+            let x = ((u as u32 * 7919 + v as u32 * 104729) ^ 0x9e37).wrapping_mul(2654435761);
+            *px = (x >> 24) as u8;
+        }
+        let g = GrayView::new(W, H, &img).unwrap();
+        let e = measure(&view, &g, 10.0, &p);
+        assert!(!e.accepted(&p) && e.ratio() < 2.0, "{e:?}");
+        // The object 200 on 60 against 66 on 60 (threshold 2: face contrast 6 over 4 x 2): the same support,
+        // three quarters of the weight.
+        let hi = draw(&truth(), &model, W, H);
+        let lo: Vec<u8> = hi.iter().map(|&v| 60 + ((v as u32 - 60) * 6 / 140) as u8).collect();
+        let (gh, gl) = (GrayView::new(W, H, &hi).unwrap(), GrayView::new(W, H, &lo).unwrap());
+        let (eh, el) = (measure(&view, &gh, 2.0, &p), measure(&view, &gl, 2.0, &p));
+        assert!(el.accepted(&p) && el.support > 0.95, "{el:?}");
+        assert!(el.weight < 0.8 * eh.weight, "{} vs {}", el.weight, eh.weight);
+    }
 }

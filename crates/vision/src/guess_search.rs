@@ -13,7 +13,7 @@
 //!
 //! Verification (edge evidence, gates, correspondences) is the matcher's ([`crate::matching`]).
 
-use crate::camfit::{PinholeView, fit_view};
+use crate::camfit::{FocalPrior, LineObs, PinholeView, PointObs, fit_view_prior};
 use crate::edgefit::{EdgeSearch, edge_points};
 use crate::matching::{
     Candidate, GradientCheck, ImagePoint, Localization, MatchParams, candidate_at, finish,
@@ -22,6 +22,10 @@ use crate::segments::{GrayView, Segment};
 use crate::wireframe::{WireframeView, project_wireframe};
 use geometry::polyhedron::Polyhedron;
 use nalgebra::{UnitQuaternion, Vector2, Vector3};
+
+/// Standard deviation of the focal prior of the refinement, on the log of the focal length: the focal search's
+/// step is 9%.
+pub const FOCAL_PRIOR_SIGMA: f64 = 0.1;
 
 /// Size of the object's predicted image on the coarse search's level, pixels.
 pub const LEVEL_OBJECT_PX: f64 = 64.0;
@@ -263,6 +267,7 @@ pub fn refine(
     collinear_tol_deg: f64,
 ) -> Option<PinholeView> {
     let mut cam = *start;
+    let prior = FocalPrior { focal: start.intrinsics.fx, sigma_log: FOCAL_PRIOR_SIGMA };
     let mut r = first_px.max(1.5);
     loop {
         let view = project_wireframe(model, &cam.intrinsics, &cam.camera_T_object, collinear_tol_deg).ok()?;
@@ -272,7 +277,7 @@ pub fn refine(
         if lines.len() < 12 {
             return None;
         }
-        cam = fit_view(&[], &lines, &cam, (r / 2.0).max(1.0), 15)?;
+        cam = fit_view_prior(&[], &lines, &cam, (r / 2.0).max(1.0), 15, Some(&prior))?;
         if r <= 1.5 {
             return Some(cam);
         }
@@ -307,8 +312,10 @@ pub fn search(
 }
 
 /// A localization from the guess alone: the hypotheses of [`search`], each taken with the junctions and
-/// segments within `match_tol_px` of its wire frame ([`crate::matching`]), accepted by the edge evidence, the
-/// sanity gates and at least `min_matches` correspondences; the one whose edges the image shows best. None
+/// segments within `match_tol_px` of its wire frame ([`crate::matching`]) and refitted to them and to every
+/// edge point within 1.5 px, accepted by the edge evidence, the sanity gates, a focal ratio within
+/// [`GuessSearch::focal_range`], at least `min_vertex_matches` vertex matches and at least `min_matches`
+/// correspondences; the one whose edges the image shows best. None
 /// when no hypothesis is accepted.
 #[allow(clippy::too_many_arguments)]
 pub fn match_guess(
@@ -324,7 +331,13 @@ pub fn match_guess(
     let cams = search(model, guess, &gradient.image, gradient.threshold, search_params);
     let mut best: Option<Candidate> = None;
     for cam in cams {
+        let prior = FocalPrior { focal: cam.intrinsics.fx, sigma_log: FOCAL_PRIOR_SIGMA };
         let Some(mut c) = candidate_at(model, cam, junctions, segments, params) else { continue };
+        for _ in 0..2 {
+            let Some(cam) = final_fit(model, &c, segments, gradient, &prior) else { break };
+            let Some(next) = candidate_at(model, cam, junctions, segments, params) else { break };
+            c = next;
+        }
         c.measure(gradient, params);
         let ratio = c.cam.intrinsics.fx / guess.intrinsics.fx;
         let (lo, hi) = search_params.focal_range();
@@ -332,10 +345,68 @@ pub fn match_guess(
             && (lo..=hi).contains(&ratio)
             && c.evidence_ok(params)
             && c.matches.len() + c.edges() >= params.min_matches.max(6)
+            && c.matches.len() >= params.min_vertex_matches
             && (c.matches.is_empty() || c.rms <= params.max_rms_px);
         if ok && best.as_ref().is_none_or(|b| c.shown() > b.shown()) {
             best = Some(c);
         }
     }
     finish(model, best?)
+}
+
+/// The camera refitted to everything the candidate's wire frame finds: its vertex matches, its matched
+/// segments and the edge points within 1.5 px of its edges (Huber 1 px, with the focal prior).
+fn final_fit(
+    model: &Polyhedron,
+    c: &Candidate,
+    segments: &[Segment],
+    gradient: &GradientCheck<'_>,
+    prior: &FocalPrior,
+) -> Option<PinholeView> {
+    let step = (object_px(&c.view) / 120.0).max(1.0);
+    let search = EdgeSearch { step_px: step, search_px: 1.5, end_px: 3.0, threshold: gradient.threshold };
+    let mut lines = edge_points(model, &c.view, &gradient.image, &search);
+    let v = model.vertices();
+    lines.extend(c.lines.iter().map(|l| {
+        let s = &segments[l.segment];
+        LineObs { a: v[l.edge[0]], b: v[l.edge[1]], p0: s.p0, p1: s.p1 }
+    }));
+    let pts: Vec<PointObs> = c.matches.iter().map(|&(i, image)| PointObs { object: v[i], image }).collect();
+    fit_view_prior(&pts, &lines, &c.cam, 1.0, 20, Some(prior))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::edgefit::tests::draw;
+    use geometry::Pose;
+    use geometry::camera::Intrinsics;
+
+    #[test]
+    fn a_guess_shifted_turned_and_with_the_focal_length_off_is_found_without_junctions() {
+        let model = Polyhedron::builtin("box").unwrap();
+        let (w, h) = (320usize, 240usize);
+        let r = UnitQuaternion::from_euler_angles(std::f64::consts::PI, 0.0, 0.2);
+        let truth = PinholeView {
+            intrinsics: Intrinsics::centred(400.0, w as u32, h as u32),
+            camera_T_object: Pose::from_parts(nalgebra::Translation3::new(0.01, -0.005, 0.35), r),
+        };
+        let img = draw(&truth, &model, w, h);
+        let g = GrayView::new(w, h, &img).unwrap();
+        // 2 cm to the side, turned 6 degrees about the optical axis, focal length 20% long.
+        let turn = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), 6f64.to_radians());
+        let mut guess = variant(&model, &truth, &turn, 1.2);
+        guess.camera_T_object.translation.vector += Vector3::new(0.02, 0.0, 0.0);
+        let found = search(&model, &guess, &g, 10.0, &GuessSearch::default());
+        let view = project_wireframe(&model, &truth.intrinsics, &truth.camera_T_object, 8.0).unwrap();
+        let err = |c: &PinholeView| {
+            view.vertices
+                .iter()
+                .map(|v| (c.project(&model.vertices()[v.index]).unwrap() - v.position).norm())
+                .fold(0.0, f64::max)
+        };
+        let best = found.iter().map(err).fold(f64::INFINITY, f64::min);
+        assert!(best < 0.3, "best hypothesis {best:.2} px off ({} found)", found.len());
+        assert!(err(&guess) > 15.0, "the guess is {:.1} px off", err(&guess));
+    }
 }

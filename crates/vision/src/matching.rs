@@ -21,7 +21,9 @@
 //! A hypothesis is accepted when at least `min_vertex_matches` vertices match, vertices plus matched edges
 //! (edges with at least one segment on them) number at least `min_matches`, the vertex RMS is at most
 //! `max_rms_px`, and at least `min_edge_support` of the predicted visible edge length lies on detected
-//! segments (within `support_tol_px`, direction within 5 degrees). Among accepted hypotheses the one with most
+//! segments (within `support_tol_px`, direction within 5 degrees) and, when the image is given, the gradient
+//! support at least `min_gradient_support`; or, instead of both supports, when the edge evidence along the
+//! projected model accepts it ([`crate::evidence`]). Among accepted hypotheses the one with most
 //! correspondences and support wins; ties (symmetric objects) go to the pose closest to the guess. Nothing
 //! accepted: [`MatchError::NotVerified`], never a result.
 
@@ -280,13 +282,15 @@ impl Candidate {
         self.evidence = Some(crate::evidence::measure(&self.view, &g.image, g.threshold, &params.evidence));
     }
 
-    /// The image evidence test: the edge evidence accepts it ([`crate::evidence::Evidence::accepted`]), or
+    /// The image evidence test: the edge evidence accepts it ([`crate::evidence::Evidence::accepted`]) and the
+    /// gradient support reaches [`crate::evidence::EvidenceParams::min_gradient_support`], or
     /// the segment and gradient supports reach [`MatchParams::min_edge_support`] and
     /// [`MatchParams::min_gradient_support`] (without an image: the segment support alone).
     pub(crate) fn evidence_ok(&self, params: &MatchParams) -> bool {
         let supports = self.support >= params.min_edge_support
             && self.gradient.is_none_or(|g| g >= params.min_gradient_support);
-        supports || self.evidence.is_some_and(|e| e.accepted(&params.evidence))
+        let gradient = self.gradient.is_none_or(|g| g >= params.evidence.min_gradient_support);
+        supports || (gradient && self.evidence.is_some_and(|e| e.accepted(&params.evidence)))
     }
 
     /// Fraction of the predicted edges the image shows: the edge evidence's support when measured, else the

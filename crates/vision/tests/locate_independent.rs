@@ -1,5 +1,5 @@
 //! `locate` on the committed scenes of the independent generator (`bench/imagegen/scenes.py`,
-//! `tests/data/locate/`): never a wrong success, and the generator's truth agrees with our camera model
+//! `tests/data/locate/`): never a wrong success, at least a floor of localized scenes per set, and the generator's truth agrees with our camera model
 //! (its lens distortion is OpenCV's `projectPoints`, an independent implementation of the same model).
 //! The rates on larger generated sets are the `locate_independent` example's (docs/localization.md).
 
@@ -26,10 +26,15 @@ fn run_set(set: &str) -> (usize, usize) {
     (localized, scenes.len())
 }
 
+/// Localized fixtures of the edge-evidence method (docs/localization.md), less one per set for slack:
+/// a regression below these fails.
+const FLOORS: [(&str, usize); 3] = [("dev", 1), ("dev-focal25", 0), ("heldout", 0)];
+
 #[test]
-fn independent_scenes_give_no_wrong_success() {
-    for set in ["dev", "dev-focal25", "heldout"] {
+fn independent_scenes_give_no_wrong_success_and_localize_at_least_the_floor() {
+    for (set, floor) in FLOORS {
         let (ok, n) = run_set(set);
-        eprintln!("{set}: {ok} of {n} localized");
+        eprintln!("{set}: {ok} of {n} localized (floor {floor})");
+        assert!(ok >= floor, "{set}: {ok} of {n} localized, below the floor of {floor}");
     }
 }

@@ -91,7 +91,7 @@ fn a_plate_60_deg_off_is_labelled_near_the_goal_and_servoed_there() {
 }
 
 #[test]
-fn a_missing_mark_gives_a_zero_twist_instead_of_holding() {
+fn a_missing_mark_gives_a_zero_twist_in_a_camera_only_cell() {
     let g = start([0.0, 1.0, 0.0], 20.0, [0.02, 0.0, 0.0]);
     let s = servo::project_marks(&k(), &g, &plate()).unwrap();
     let mut hidden = s.map(Some);
@@ -100,9 +100,16 @@ fn a_missing_mark_gives_a_zero_twist_instead_of_holding() {
         let mut c = controller(rules);
         let out =
             c.on_frame(&Frame { stamp_s: 0.0, observation: Observation::Marks(s.map(Some)), joints: None });
-        assert!(out.twist.to_vector().norm() > 0.0);
+        let before = out.twist.to_vector().norm();
+        assert!(before > 0.0);
         let out = c.on_frame(&Frame { stamp_s: 0.04, observation: Observation::Marks(hidden), joints: None });
         assert_eq!(out.status, Status::Running);
-        assert_eq!(out.twist.to_vector().norm() == 0.0, zero, "camera only: {zero}");
+        let after = out.twist.to_vector().norm();
+        if zero {
+            assert_eq!(after, 0.0, "camera only: a zero twist");
+        } else {
+            // Otherwise the twist decelerates toward rest within the acceleration limits; it never grows.
+            assert!(after <= before, "decelerating: {after} after {before}");
+        }
     }
 }

@@ -48,6 +48,7 @@ fn the_stream_servos_a_free_flying_gripper_to_the_grasp() {
     writeln!(stdin, "{}", setup(&goal)).unwrap();
     let dt = 0.04;
     let mut statuses = Vec::new();
+    let mut phases = Vec::new();
     for i in 0..3000 {
         let line = serde_json::json!({"stamp_s": i as f64 * dt, "marks": project(&g)});
         writeln!(stdin, "{line}").unwrap();
@@ -57,6 +58,7 @@ fn the_stream_servos_a_free_flying_gripper_to_the_grasp() {
         let v: serde_json::Value = serde_json::from_str(&answer).unwrap();
         assert!((v["stamp_s"].as_f64().unwrap() - i as f64 * dt).abs() < 1e-9, "the stamp comes back");
         let status = v["status"].as_str().unwrap().to_string();
+        phases.push(v["phase"].as_str().unwrap().to_string());
         if status == "running" {
             let t: Vec<f64> = ["linear", "angular"]
                 .iter()
@@ -73,7 +75,10 @@ fn the_stream_servos_a_free_flying_gripper_to_the_grasp() {
     drop(stdin);
     assert!(child.wait().unwrap().success());
     assert_eq!(statuses.last().map(String::as_str), Some("converged"), "{:?}", statuses.last());
-    assert!(statuses.iter().any(|s| s == "pre_grasp_reached"));
+    // The pre-grasp is passed through (or reached), then the grasp is servoed to.
+    let first_grasp = phases.iter().position(|p| p == "grasp").expect("the grasp phase");
+    assert!(phases[..first_grasp].iter().all(|p| p == "pre_grasp"), "{:?}", &phases[..first_grasp]);
+    assert!(first_grasp > 0);
     let (rot, trans) = se3::distance(&g, &goal);
     assert!(trans < 1e-4 && rot < 1e-3, "{trans} m, {rot} rad from the goal");
 }

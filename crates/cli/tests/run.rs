@@ -114,7 +114,8 @@ fn an_unverifiable_localization_exits_3_with_one_line() {
     let dir = std::env::temp_dir().join(format!("servograsp-run-unverified-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let unverified = dir.join("unverified.toml");
-    std::fs::write(&unverified, "[object]\nshape = \"house\"\n").unwrap();
+    // The controller's focal length is 60% long: beyond the localization's focal scale search (0.8-1.33).
+    std::fs::write(&unverified, "[object]\nshape = \"house\"\n[camera]\nfocal_error = 0.6\n").unwrap();
     let out = bin().args(["run", "--scenario", unverified.to_str().unwrap()]).output().unwrap();
     assert_eq!(out.status.code(), Some(3));
     assert!(out.stdout.is_empty());

@@ -5,7 +5,8 @@
 //! results (and `summary.json`) depend on the seed only, not on the number of threads.
 
 use crate::error::CliError;
-use crate::io::{plain_serde_message, print_line, read_text, write_files_atomically, write_text};
+use crate::io::{print_line, read_text, write_files_atomically, write_text};
+use crate::messages::plain_serde_message;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use rayon::prelude::*;
 use report::batch::{BatchSummary, RunRecord};

@@ -32,12 +32,12 @@ impl CliError {
 
     /// The one line printed on standard error (none when the output was closed): line breaks of a wrapped
     /// message are joined so that the error stays on one line, and serde's Rust type names are replaced by
-    /// plain words (`crate::io::plain_serde_message`) whatever path the message took.
+    /// plain words (`crate::messages::plain_serde_message`) whatever path the message took.
     pub fn line(&self) -> Option<String> {
         match self {
             CliError::OutputClosed => None,
             e => {
-                let text = crate::io::plain_serde_message(&e.to_string());
+                let text = crate::messages::plain_serde_message(&e.to_string());
                 let parts: Vec<&str> = text.lines().map(str::trim).filter(|l| !l.is_empty()).collect();
                 Some(format!("servograsp: {}", parts.join(" ")))
             }

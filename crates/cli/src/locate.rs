@@ -1,7 +1,8 @@
 //! `servograsp locate`: the object's model found in one image from a rough camera guess.
 
 use crate::error::CliError;
-use crate::io::{check_image_path, plain_serde_message, print_json, read_json, read_text, write_atomically};
+use crate::io::{check_image_path, print_json, read_json, read_text, write_atomically};
+use crate::messages::plain_serde_message;
 use clap::Args;
 use geometry::camera::Intrinsics;
 use geometry::polyhedron::Polyhedron;

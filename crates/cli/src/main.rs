@@ -10,6 +10,7 @@ mod error;
 mod io;
 mod locate;
 mod marks;
+mod messages;
 mod plan;
 mod pose;
 mod render;

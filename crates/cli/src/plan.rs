@@ -95,7 +95,7 @@ struct PlanOut {
 
 fn load_object(spec: &str) -> Result<Polyhedron, CliError> {
     let bad = |e: geometry::polyhedron::PolyhedronError| {
-        CliError::field("--object", crate::io::plain_serde_message(&e.to_string()))
+        CliError::field("--object", crate::messages::plain_serde_message(&e.to_string()))
     };
     if let Some(name) = spec.strip_prefix("builtin:") {
         return Polyhedron::builtin(name).map_err(bad);

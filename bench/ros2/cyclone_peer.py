@@ -36,6 +36,7 @@ import signal
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from dataclasses import dataclass
 
@@ -46,6 +47,7 @@ if "--multicast" not in sys.argv:
     os.environ.setdefault("CYCLONEDDS_URI", CYCLONE_URI)
 
 import numpy as np  # noqa: E402
+from cyclonedds.core import InstanceState, ReadCondition, SampleState, ViewState, WaitSet  # noqa: E402
 from cyclonedds.domain import DomainParticipant  # noqa: E402
 from cyclonedds.idl import IdlStruct  # noqa: E402
 from cyclonedds.idl._machinery import BytesMachine  # noqa: E402
@@ -54,6 +56,7 @@ from cyclonedds.pub import DataWriter  # noqa: E402
 from cyclonedds.qos import Policy, Qos  # noqa: E402
 from cyclonedds.sub import DataReader  # noqa: E402
 from cyclonedds.topic import Topic  # noqa: E402
+from cyclonedds.util import duration  # noqa: E402
 
 
 @dataclass
@@ -306,6 +309,33 @@ class Peer:
                                [1.0, 0, 0, 0, 1.0, 0, 0, 0, 1.0], kk[:3] + [0.0] + kk[3:6] + [0.0] + kk[6:] + [0.0],
                                0, 0, RegionOfInterest(0, 0, 0, 0, False))
 
+        self.received, self.lock, self.done = [], threading.Lock(), threading.Event()
+        self.receiver = threading.Thread(target=self.receive, name="twist-receiver", daemon=True)
+        self.receiver.start()
+
+    def receive(self):
+        """The receiving thread: blocks in a WaitSet on the twist and status readers (the GIL is released while
+        it waits) and takes each sample as it arrives, stamped then. So a twist's arrival is timed whatever the
+        main thread is doing (rendering, publishing, sleeping): polling from the frame loop alone took twists
+        only while it waited for one, and a loop behind its schedule left them queued for whole frames."""
+        ws = WaitSet(self.dp)
+        mask = SampleState.NotRead | ViewState.Any | InstanceState.Any
+        for r in (self.r_twist, self.r_status):
+            ws.attach(ReadCondition(r, mask))
+        while not self.done.is_set():
+            ws.wait(duration(milliseconds=20))
+            now = time.perf_counter()
+            # Samples without data (the node's writers disposed on exit) are skipped.
+            twists = [(now, t) for t in self.r_twist.take(N=100) if isinstance(t, TwistStamped)]
+            statuses = [json.loads(s.data) for s in self.r_status.take(N=100) if isinstance(s, String)]
+            if twists or statuses:
+                with self.lock:
+                    self.received.append((twists, statuses))
+
+    def close(self):
+        self.done.set()
+        self.receiver.join(timeout=2)
+
     def matched(self):
         return bool(self.r_twist.get_matched_publications() and self.w_img.get_matched_subscriptions())
 
@@ -321,11 +351,10 @@ class Peer:
         return (stamp.sec, stamp.nanosec), t_write, time.perf_counter()
 
     def take(self):
-        """(twists as (received perf time, message), statuses as dicts)."""
-        now = time.perf_counter()
-        # Samples without data (the node's writers disposed on exit) are skipped.
-        twists = [(now, t) for t in self.r_twist.take(N=100) if isinstance(t, TwistStamped)]
-        return twists, [json.loads(s.data) for s in self.r_status.take(N=100) if isinstance(s, String)]
+        """(twists as (received perf time, message), statuses as dicts) received since the last call."""
+        with self.lock:
+            got, self.received = self.received, []
+        return [t for tw, _ in got for t in tw], [s for _, st in got for s in st]
 
 
 @dataclass
@@ -365,6 +394,8 @@ class Run:
         self.watchdog = []
         self.converged_seen, self.nonzero_after_converged = False, 0
         self.write_ms = []
+        self.write_called = {}  # stamp -> perf time of the image's `write` call
+        self.wall = time.time() - time.perf_counter()  # perf time + wall = time.time() (the capture's clock)
 
     def command(self):
         cmd = [self.args.binary, "ros2", "servo", "--goal", self.goal_path]
@@ -410,13 +441,14 @@ class Run:
         self.step_gripper()
         key, t_write, t_pub = peer.publish(render(self.pose, self.rng), self.spec.encoding)
         self.sent[key] = t_pub
+        self.write_called[key] = t_write
         self.write_ms.append((t_pub - t_write) * 1e3)
         while time.perf_counter() < deadline:
             twists, statuses = peer.take()
             self.absorb(twists, statuses)
             if key in self.got:
                 break
-            time.sleep(0.0002)
+            time.sleep(0.0005)
         if self.reached_t is None and self.first_twist_t is not None and self.rms() <= 0.5:
             self.reached_t = time.perf_counter() - self.first_twist_t
 
@@ -452,6 +484,7 @@ class Run:
             time.sleep(0.0005)
 
     def execute(self):
+        capture = start_capture(f"{self.args.capture}-{self.spec.name}.pcap") if self.args.capture else None
         node = subprocess.Popen(self.command(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         try:
             return self.drive(node)
@@ -460,6 +493,20 @@ class Run:
             if node.poll() is None:
                 node.kill()
                 node.wait()
+            if capture is not None:
+                capture.send_signal(signal.SIGINT)
+                capture.wait(timeout=10)
+            if self.args.legs:
+                self.write_legs()
+
+    def write_legs(self):
+        """One JSON line per image: its stamp, `write` called and returned, its twist taken (time.time())."""
+        with open(f"{self.args.legs}-{self.spec.name}.jsonl", "w") as f:
+            for key, t_pub in self.sent.items():
+                got = self.got.get(key)
+                f.write(json.dumps({"stamp": list(key), "write_called": self.write_called[key] + self.wall,
+                                    "write_returned": t_pub + self.wall,
+                                    "twist_taken": None if got is None else got + self.wall}) + "\n")
 
     def drive(self, node):
         peer = Peer(self.domain, self.topics, self.spec.reliable)
@@ -481,6 +528,7 @@ class Run:
         final = self.final(peer, node)
         exit_s = time.perf_counter() - t_int
         out, err = node.communicate(timeout=10)
+        peer.close()
         return self.result(discovery_s, resumed_from, final, exit_s, node.returncode, out, err)
 
     def servo_fixed(self, peer, frames):
@@ -538,6 +586,16 @@ class Run:
         }
 
 
+def start_capture(path):
+    """tcpdump on the loopback interface (UDP, whole packets) into `path`; returns once it listens."""
+    cap = subprocess.Popen(["tcpdump", "-i", "lo", "-s", "0", "-B", "65536", "-U", "-w", path, "udp"],
+                           stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    line = cap.stderr.readline()
+    if "listening" not in line:
+        raise SystemExit(f"tcpdump did not start: {line.strip()}")
+    return cap
+
+
 def matrix():
     """Starts 25-60 deg about various axes (G) and 3-8 cm off; encodings and image QoS; all options changed."""
     starts = [
@@ -579,9 +637,16 @@ def main():
     ap.add_argument("--only", help="comma-separated run names")
     ap.add_argument("--outliers", action="store_true",
                     help="print each run's frames answered after more than 5 ms (to stderr)")
+    ap.add_argument("--capture", metavar="PREFIX",
+                    help="record each run's loopback UDP traffic with tcpdump into PREFIX-RUN.pcap (root; "
+                         "bench/ros2/wire_legs.py reads it)")
+    ap.add_argument("--legs", metavar="PREFIX",
+                    help="write each run's per-image peer times (time.time()) to PREFIX-RUN.jsonl")
     ap.add_argument("--multicast", action="store_true",
                     help="Cyclone DDS's default discovery (multicast) instead of unicast to 127.0.0.1")
     args = ap.parse_args()
+    # The receiving thread gets the GIL back within 0.5 ms of a twist's arrival (Python's default: 5 ms).
+    sys.setswitchinterval(0.0005)
     runs = matrix()
     if args.only:
         runs = [r for r in runs if r.name in args.only.split(",")]

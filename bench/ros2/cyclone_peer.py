@@ -544,7 +544,14 @@ class Run:
         while time.perf_counter() < deadline and node.poll() is None:
             self.absorb(*peer.take())
             time.sleep(0.005)
-        self.absorb(*peer.take())
+        # The receiving thread may still be taking the last samples the node wrote before it exited.
+        grace = time.perf_counter() + 0.5
+        while time.perf_counter() < grace and not self.shutdown_seen():
+            self.absorb(*peer.take())
+            time.sleep(0.005)
+        return self.shutdown_seen()
+
+    def shutdown_seen(self):
         return any(s.get("stop_reason") == "shutdown" for s in self.statuses)
 
     def result(self, discovery_s, resumed_from, final, exit_s, code, out, err):

@@ -15,7 +15,8 @@ plays the cell around the node:
   `camera_T_gripper <- camera_T_gripper exp(T dt)` (T the body twist in G); a twist stamped more than 0.1 s
   ago is ignored.
 
-Per run it measures: image published -> twist received (matched by stamp), the true marks' RMS error
+Per run it measures: image published -> twist received (matched by stamp; a thread of its own takes the
+twists as they arrive, so the frame loop's rendering and sleeping do not delay them), the true marks' RMS error
 against s* and when it first reaches 0.5 px after the first twist (limit 30 s), the watchdog's zero twist
 after the images pause for 0.5 s while the node is running (and that servoing resumes), and the stop:
 SIGINT, the final zero twist (`stop_reason` shutdown), exit code and time to exit. `--matrix` runs the
@@ -24,8 +25,11 @@ option non-default (`--domain 3`, other topic names, another `--frame-id`); it p
 and a summary, and exits 1 when a target is missed.
 
     python3 -m venv /tmp/ros2-peer-venv && /tmp/ros2-peer-venv/bin/pip install cyclonedds numpy
-    /tmp/ros2-peer-venv/bin/python bench/ros2/cyclone_peer.py --binary target/release/servograsp --matrix
+    chrt -f 20 /tmp/ros2-peer-venv/bin/python bench/ros2/cyclone_peer.py --binary target/release/servograsp --matrix
 
+`chrt -f 20` (root) runs the peer and the node it starts at a real-time priority, so that a machine busy with
+other work does not decide the latency's tail (docs/ros2.md). `--capture PREFIX --legs PREFIX` record each run's
+loopback traffic (tcpdump) and the peer's per-image times, for the per-leg figures of bench/ros2/wire_legs.py.
 Discovery uses unicast to 127.0.0.1 (CYCLONEDDS_URI below), so it works without multicast on loopback.
 """
 

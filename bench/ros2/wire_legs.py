@@ -16,6 +16,7 @@ stamp, `write` called and returned, twist taken, all in `time.time()`), it adds 
 `write` called to the first fragment on the wire, and the twist on the wire to the twist taken by the peer.
 
     python3 bench/ros2/wire_legs.py capture.pcap --peer legs.jsonl
+    python3 bench/ros2/wire_legs.py --self-test   # the parser on a synthetic capture of known times
 """
 
 import argparse
@@ -157,13 +158,61 @@ def stats(v):
     return {"n": len(v), "p50": pct(v, 0.5), "p99": pct(v, 0.99), "max": pct(v, 1.0)}
 
 
-def main():
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("pcap")
-    ap.add_argument("--peer", help="JSON lines of the peer's per-frame times (cyclone_peer.py --legs)")
-    ap.add_argument("--list", action="store_true", help="one line per image (to stderr)")
-    args = ap.parse_args()
-    images, twists, counts = parse(args.pcap)
+def synthetic_capture(path, peer_path):
+    """A capture with known times, built from the RTPS and pcap layouts: one 120,000-byte image sample in two
+    DATA_FRAGs (t = 100.000 s and 100.002 s), its twist (same stamp) at 100.0035 s, a status string at
+    100.0036 s; and the peer's times for that image (write called 99.9995 s, returned 100.0025 s, twist taken
+    100.004 s)."""
+    stamp = (1_800_000_000, 123_456_789)
+    writer_img, writer_twist = bytes([0, 0, 0x12, 0x03]), bytes([0, 0, 0x14, 0x03])
+
+    def datagram(t, submessage):
+        rtps = b"RTPS" + bytes([2, 5, 1, 16]) + bytes(12) + submessage
+        udp = struct.pack(">HHHH", 40000, 7413, 8 + len(rtps), 0) + rtps
+        ip = struct.pack(">BBHHHBBH4s4s", 0x45, 0, 20 + len(udp), 0, 0, 64, 17, 0, bytes([127, 0, 0, 1]),
+                         bytes([127, 0, 0, 1])) + udp
+        frame = bytes(12) + b"\x08\x00" + ip
+        sec = int(t)
+        return struct.pack("<IIII", sec, round((t - sec) * 1e6), len(frame), len(frame)) + frame
+
+    def sub(sid, body):
+        return struct.pack("<BBH", sid, 0x05, len(body)) + body
+
+    sample = struct.pack("<4siI", bytes([0, 1, 0, 0]), *stamp) + bytes(120_000 - 12)
+    frags = [sub(DATA_FRAG, struct.pack("<HH4s4siIIHHI", 0, 28, bytes(4), writer_img, 0, 7, k + 1, 1, 60_000,
+                                          len(sample)) + sample[k * 60_000:(k + 1) * 60_000]) for k in (0, 1)]
+    twist = struct.pack("<4siII8s4x", bytes([0, 1, 0, 0]), *stamp, 8, b"gripper\0") + bytes(48)
+    status = struct.pack("<4sI", bytes([0, 1, 0, 0]), 60) + b'{"status": "running"}'.ljust(60, b" ")
+    with open(path, "wb") as f:
+        f.write(struct.pack("<IHHiIII", 0xA1B2C3D4, 2, 4, 0, 0, 262_144, 1))
+        f.write(datagram(100.000, frags[0]))
+        f.write(datagram(100.002, frags[1]))
+        f.write(datagram(100.0035, sub(DATA, struct.pack("<HH4s4siI", 0, 16, bytes(4), writer_twist, 0, 3) + twist)))
+        f.write(datagram(100.0036, sub(DATA, struct.pack("<HH4s4siI", 0, 16, bytes(4), writer_twist, 0, 4) + status)))
+    with open(peer_path, "w") as f:
+        f.write(json.dumps({"stamp": list(stamp), "write_called": 99.9995, "write_returned": 100.0025,
+                            "twist_taken": 100.004}) + "\n")
+
+
+def self_test():
+    """The legs of the synthetic capture are its known times (to the capture's microseconds)."""
+    import tempfile
+    d = tempfile.mkdtemp()
+    cap, peer = f"{d}/t.pcap", f"{d}/t.jsonl"
+    synthetic_capture(cap, peer)
+    out = legs(cap, peer)
+    want = {"image_on_wire_ms": 2.0, "last_fragment_to_twist_on_wire_ms": 1.5,
+            "write_called_to_first_fragment_ms": 0.5, "twist_on_wire_to_taken_ms": 0.5,
+            "write_returned_to_twist_taken_ms": 1.5}
+    bad = {k: out[k]["p50"] for k, v in want.items() if out[k]["n"] != 1 or abs(out[k]["p50"] - v) > 0.002}
+    if out["images_complete_on_wire"] != 1 or out["twists_on_wire"] != 1 or bad:
+        raise SystemExit(f"self-test failed: {bad or out}")
+    print("wire_legs self-test: 1 passed, 0 failed")
+
+
+def legs(pcap, peer_path=None, listing=False):
+    """The per-leg figures of a capture (and of the peer's per-image times when given)."""
+    images, twists, counts = parse(pcap)
     big = {k: v for k, v in images.items() if v["size"] > 100_000 and v["stamp"] is not None}
     complete = {k: v for k, v in big.items() if len(v["frags"]) * v["fsize"] >= v["size"]}
     wire = [(v["last"] - v["first"]) * 1e3 for v in complete.values()]
@@ -178,8 +227,8 @@ def main():
                      None if tw is None else (tw["wire"] - v["last"]) * 1e3))
     out = {"images": len(big), "images_complete_on_wire": len(complete), "twists_on_wire": len(twists),
            "image_on_wire_ms": stats(wire), "last_fragment_to_twist_on_wire_ms": stats(node), "counts": counts}
-    if args.peer:
-        peer = [json.loads(line) for line in open(args.peer)]
+    if peer_path:
+        peer = [json.loads(line) for line in open(peer_path)]
         pub, back, total = [], [], []
         for p in peer:
             st = tuple(p["stamp"])
@@ -194,12 +243,27 @@ def main():
         out["write_called_to_first_fragment_ms"] = stats(pub)
         out["twist_on_wire_to_taken_ms"] = stats(back)
         out["write_returned_to_twist_taken_ms"] = stats(total)
-    if args.list:
+    if listing:
         t0 = min(r[0] for r in rows) if rows else 0
         for r in sorted(rows):
             print(json.dumps({"t": round(r[0] - t0, 3), "stamp": r[1], "wire_ms": round(r[2], 2),
                               "node_ms": None if r[3] is None else round(r[3], 2)}), file=sys.stderr)
-    print(json.dumps(out))
+    return out
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("pcap", nargs="?")
+    ap.add_argument("--peer", help="JSON lines of the peer's per-frame times (cyclone_peer.py --legs)")
+    ap.add_argument("--list", action="store_true", help="one line per image (to stderr)")
+    ap.add_argument("--self-test", action="store_true", help="check the parser on a synthetic capture")
+    args = ap.parse_args()
+    if args.self_test:
+        self_test()
+        return
+    if not args.pcap:
+        ap.error("a capture file is needed")
+    print(json.dumps(legs(args.pcap, args.peer, args.list)))
 
 
 if __name__ == "__main__":

@@ -498,6 +498,7 @@ class Run:
                 node.kill()
                 node.wait()
             if capture is not None:
+                time.sleep(1.0)  # tcpdump writes what it has taken when stopped; give it the last packets
                 capture.send_signal(signal.SIGINT)
                 capture.wait(timeout=10)
             if self.args.legs:

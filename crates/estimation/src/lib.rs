@@ -3,6 +3,7 @@
 
 pub mod alignment;
 pub mod handeye;
+pub mod linalg;
 pub mod lm;
 pub mod pose;
 pub mod quality;

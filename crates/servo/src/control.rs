@@ -1,6 +1,7 @@
 //! The control law `T = g Ĵ⁺ (s* − s)`: normal equations, a damped pseudo-inverse, the adaptive gain and
 //! the velocity and acceleration limits.
 
+use estimation::linalg::Ldlt6;
 use geometry::Vec6;
 use nalgebra::{Matrix2x6, Matrix6, Vector2};
 
@@ -50,73 +51,6 @@ pub fn transpose_times<const N: usize>(jacobian: &[Matrix2x6<f64>; N], v: &[Vect
         }
     }
     Vec6::from(out)
-}
-
-/// The `L D Lᵀ` factorization of a symmetric positive-definite 6×6 matrix (unit lower `L`, pivots `D`),
-/// written out for the fixed size: nalgebra's generic `Cholesky` took about twice as long here.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Ldlt6 {
-    /// `L` below the diagonal (row-major), the pivots `d_i` on it.
-    l: [[f64; 6]; 6],
-}
-
-impl Ldlt6 {
-    /// Factors `a` (only its lower triangle is read); `None` unless every pivot is positive and finite.
-    #[inline]
-    pub fn new(a: &Matrix6<f64>) -> Option<Self> {
-        let mut l = [[0.0f64; 6]; 6];
-        for i in 0..6 {
-            for j in 0..=i {
-                l[i][j] = a[(i, j)];
-            }
-        }
-        for j in 0..6 {
-            let d = l[j][j];
-            if !(d > 0.0 && d.is_finite()) {
-                return None;
-            }
-            let inv = 1.0 / d;
-            for c in j + 1..6 {
-                let lcj = l[c][j] * inv;
-                for i in c..6 {
-                    l[i][c] -= l[i][j] * lcj;
-                }
-            }
-            for i in j + 1..6 {
-                l[i][j] *= inv;
-            }
-        }
-        Some(Self { l })
-    }
-
-    /// The pivots `d_i` (the squares of the Cholesky factor's diagonal).
-    #[inline]
-    pub fn pivots(&self) -> [f64; 6] {
-        std::array::from_fn(|i| self.l[i][i])
-    }
-
-    /// The solution of `L D Lᵀ x = b`.
-    #[inline]
-    pub fn solve(&self, b: &Vec6) -> Vec6 {
-        let l = &self.l;
-        let mut y = [0.0f64; 6];
-        for i in 0..6 {
-            let mut sum = b[i];
-            for m in 0..i {
-                sum -= l[i][m] * y[m];
-            }
-            y[i] = sum;
-        }
-        let mut x = [0.0f64; 6];
-        for i in (0..6).rev() {
-            let mut sum = y[i] / l[i][i];
-            for m in i + 1..6 {
-                sum -= l[m][i] * x[m];
-            }
-            x[i] = sum;
-        }
-        Vec6::from(x)
-    }
 }
 
 /// A factorization of `JᵀJ` that solves `JᵀJ x = Jᵀv` for several right-hand sides (see
@@ -373,25 +307,6 @@ mod tests {
         let min_norm = big.pseudo_inverse(1e-9).unwrap() * ev;
         let diff = (x - Vec6::from_column_slice(min_norm.as_slice())).norm();
         assert!(diff < 1e-3 * min_norm.norm(), "{diff}");
-    }
-
-    #[test]
-    fn ldlt_solves_like_nalgebra_cholesky_and_rejects_indefinite_matrices() {
-        let j = random_j(3);
-        let (jtj, _) = normal_equations(&j, &[Vector2::zeros(); 4]);
-        let b = Vec6::new(1.0, -2.0, 3.0, 0.5, -0.25, 4.0);
-        let x = Ldlt6::new(&jtj).unwrap().solve(&b);
-        let expected = jtj.cholesky().unwrap().solve(&b);
-        assert!((x - expected).norm() < 1e-10 * expected.norm(), "{x} vs {expected}");
-        assert!((jtj * x - b).norm() < 1e-9 * b.norm());
-        let ch = jtj.cholesky().unwrap().l();
-        let d = Ldlt6::new(&jtj).unwrap().pivots();
-        for i in 0..6 {
-            assert!((d[i] - ch[(i, i)].powi(2)).abs() < 1e-9 * d[i]);
-        }
-        assert!(Ldlt6::new(&(-jtj)).is_none());
-        assert!(Ldlt6::new(&Matrix6::zeros()).is_none());
-        assert!(Ldlt6::new(&Matrix6::from_element(f64::NAN)).is_none());
     }
 
     #[test]

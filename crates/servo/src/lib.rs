@@ -11,13 +11,14 @@ pub mod path;
 pub mod pose_noise;
 pub mod predictor;
 pub mod safety;
+pub mod state_json;
 pub mod step;
 pub mod supervisor;
 pub mod tracking;
 pub mod watchdog;
 pub mod waypoint;
 
-pub use control::{AdaptiveGain, Ldlt6, Solver, TwistLimits};
+pub use control::{AdaptiveGain, Solver, TwistLimits};
 pub use jacobian::{JacobianError, image_jacobian, mark_jacobian, project_marks, stacked_jacobian};
 pub use keepout::{Corridor, Intrusion, KeepOut, OrientedBox, Plane};
 pub use path::PosePath;

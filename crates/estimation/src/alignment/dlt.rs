@@ -10,6 +10,8 @@
 use geometry::{Point2, Point3};
 use nalgebra::{Matrix3, Matrix3x4, Matrix4, SMatrix, SVector, Vector2, Vector4};
 
+use crate::linalg::Cholesky;
+
 /// `x̄ = s (x − c)` on image points (pixels), to unit RMS distance from the centroid.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ImageNormaliser {
@@ -112,52 +114,6 @@ fn normal_matrix(x: &[Vector4<f64>], u: &[Vector2<f64>], idx: &[usize]) -> M12 {
     ata
 }
 
-/// Cholesky factor `L` (lower, `A = L Lᵀ`) of a symmetric positive definite `N×N` matrix; `None` if not.
-/// Hand-written on arrays: 3x faster than the generic routine at these sizes (12×12: the DLT's hot path).
-#[inline]
-fn cholesky<const N: usize>(a: &[[f64; N]; N]) -> Option<[[f64; N]; N]> {
-    let mut l = [[0.0; N]; N];
-    for j in 0..N {
-        let mut d = a[j][j];
-        for k in 0..j {
-            d -= l[j][k] * l[j][k];
-        }
-        if d.is_nan() || d <= 0.0 {
-            return None;
-        }
-        let d = d.sqrt();
-        l[j][j] = d;
-        let inv = 1.0 / d;
-        for i in j + 1..N {
-            let mut s = a[i][j];
-            for k in 0..j {
-                s -= l[i][k] * l[j][k];
-            }
-            l[i][j] = s * inv;
-        }
-    }
-    Some(l)
-}
-
-/// Solves `L Lᵀ x = b` in place.
-#[inline]
-fn cholesky_solve<const N: usize>(l: &[[f64; N]; N], b: &mut [f64; N]) {
-    for i in 0..N {
-        let mut s = b[i];
-        for k in 0..i {
-            s -= l[i][k] * b[k];
-        }
-        b[i] = s / l[i][i];
-    }
-    for i in (0..N).rev() {
-        let mut s = b[i];
-        for k in i + 1..N {
-            s -= l[k][i] * b[k];
-        }
-        b[i] = s / l[i][i];
-    }
-}
-
 /// Inverse iteration for the eigenvector of the smallest eigenvalue of a symmetric PSD `A`, from `v`
 /// (unit); `None` when it does not converge to `1e-13` in 40 steps.
 fn inverse_iteration<const N: usize>(a: &[[f64; N]; N], mut v: [f64; N]) -> Option<[f64; N]> {
@@ -166,10 +122,10 @@ fn inverse_iteration<const N: usize>(a: &[[f64; N]; N], mut v: [f64; N]) -> Opti
     for i in 0..N {
         shifted[i][i] += 1e-13 * trace;
     }
-    let l = cholesky(&shifted)?;
+    let l = Cholesky::new(&shifted)?;
     for _ in 0..40 {
         let mut w = v;
-        cholesky_solve(&l, &mut w);
+        l.solve_in_place(&mut w);
         let n = w.iter().map(|x| x * x).sum::<f64>().sqrt();
         if !(n.is_finite() && n > 0.0) {
             return None;
@@ -200,12 +156,12 @@ fn smallest_eigenvector(ata: &M12) -> Option<V12> {
     let sv = -ata.fixed_view::<4, 4>(4, 8).into_owned();
     let sw = ata.fixed_view::<4, 4>(8, 8).into_owned();
     // Start: minimise over m₁, m₂ exactly for a given m₃ (S m₁ = S_u m₃), then the 4×4 Schur complement.
-    let start = cholesky(&to_array(&s)).and_then(|l| {
+    let start = Cholesky::new(&to_array(&s)).and_then(|l| {
         let solve_cols = |m: &nalgebra::Matrix4<f64>| {
             let mut out = nalgebra::Matrix4::zeros();
             for c in 0..4 {
                 let mut b = [m[(0, c)], m[(1, c)], m[(2, c)], m[(3, c)]];
-                cholesky_solve(&l, &mut b);
+                l.solve_in_place(&mut b);
                 out.set_column(c, &Vector4::from(b));
             }
             out

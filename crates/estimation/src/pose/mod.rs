@@ -218,8 +218,8 @@ fn covariance(
         Some(s) => s * s,
         None => sse / ((2 * n).saturating_sub(6).max(1)) as f64,
     };
-    match refine::inverse6(normal) {
-        Some(inv) => inv * sigma2,
+    match crate::linalg::Ldlt6::with_relative_pivot(normal, refine::PIVOT_FLOOR) {
+        Some(f) => f.inverse() * sigma2,
         None => Matrix6::from_element(f64::INFINITY),
     }
 }

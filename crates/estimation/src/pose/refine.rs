@@ -7,8 +7,14 @@
 //! projection: cheaper than the body form. The body (model-frame) form of ALGORITHMS.md sections 0 and 2,
 //! `J = Π R [I₃ | −[P]×]`, is `J_c · Ad(camera_T_model)`; [`to_body`] converts normal matrices for covariances.
 
+use geometry::camera::in_front;
 use geometry::{Intrinsics, Mat3, Mat6, Point2, Point3, Pose, Vec3, Vec6};
 use nalgebra::{Matrix2x6, Rotation3, Translation3, UnitQuaternion, Vector2};
+
+use crate::linalg::Ldlt6;
+
+/// The smallest pivot of a normal matrix the refinement factors, relative to its largest diagonal entry.
+pub(crate) const PIVOT_FLOOR: f64 = 1e-14;
 
 /// A rigid transform as a rotation matrix and a translation (metres), the working form of the solvers.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -91,7 +97,7 @@ pub(crate) fn residual(
     observed: &Point2,
 ) -> Option<(Vector2<f64>, Vec3)> {
     let c = pose.r * p.coords + pose.t;
-    if c.z <= 0.0 || !c.z.is_finite() {
+    if !in_front(c.z) {
         return None;
     }
     let iz = 1.0 / c.z;
@@ -183,76 +189,6 @@ pub(crate) fn normal_equations(
     Some((hm, Vec6::from(g), s))
 }
 
-/// The `L D Lᵀ` factor of a symmetric 6×6 matrix (unit lower `L` below the diagonal, `1 / D` on it), `None`
-/// unless positive definite with pivots above `1e-14 ×` the largest diagonal entry. Hand-written without
-/// square roots: nalgebra's `Cholesky` took about 60% of a 4-point refinement (generic loops and copies).
-#[inline]
-pub(crate) fn cholesky6(a: &Mat6) -> Option<[[f64; 6]; 6]> {
-    let mut l = [[0.0f64; 6]; 6];
-    for i in 0..6 {
-        for j in 0..6 {
-            l[i][j] = a[(i, j)];
-        }
-    }
-    let scale = (0..6).map(|i| l[i][i]).fold(0.0, f64::max);
-    if !(scale > 0.0 && scale.is_finite()) {
-        return None;
-    }
-    for j in 0..6 {
-        let d = l[j][j];
-        if d <= 1e-14 * scale || d.is_nan() {
-            return None;
-        }
-        let inv = 1.0 / d;
-        l[j][j] = inv;
-        // Trailing update with the unscaled column, then scale it.
-        for c in j + 1..6 {
-            let lcj = l[c][j] * inv;
-            for i in c..6 {
-                l[i][c] -= l[i][j] * lcj;
-            }
-        }
-        for i in j + 1..6 {
-            l[i][j] *= inv;
-        }
-    }
-    Some(l)
-}
-
-/// Solves `L D Lᵀ x = b` with the factor of [`cholesky6`].
-#[inline]
-pub(crate) fn cholesky6_solve(l: &[[f64; 6]; 6], b: &Vec6) -> Vec6 {
-    let mut y = [0.0f64; 6];
-    for i in 0..6 {
-        let mut sum = b[i];
-        for m in 0..i {
-            sum -= l[i][m] * y[m];
-        }
-        y[i] = sum;
-    }
-    let mut x = [0.0f64; 6];
-    for i in (0..6).rev() {
-        let mut sum = y[i] * l[i][i];
-        for m in i + 1..6 {
-            sum -= l[m][i] * x[m];
-        }
-        x[i] = sum;
-    }
-    Vec6::from(x)
-}
-
-/// The inverse of a symmetric positive-definite 6×6 matrix, `None` when it is not.
-pub(crate) fn inverse6(a: &Mat6) -> Option<Mat6> {
-    let l = cholesky6(a)?;
-    let mut inv = Mat6::zeros();
-    for c in 0..6 {
-        let mut e = Vec6::zeros();
-        e[c] = 1.0;
-        inv.set_column(c, &cholesky6_solve(&l, &e));
-    }
-    Some((inv + inv.transpose()) * 0.5)
-}
-
 /// The outcome of a refinement.
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct Refined {
@@ -301,11 +237,11 @@ pub(crate) fn refine(
                     a[(i, i)] += lambda * (h[(i, i)] + 1e-12);
                 }
             }
-            let Some(l) = cholesky6(&a) else {
+            let Some(l) = Ldlt6::with_relative_pivot(&a, PIVOT_FLOOR) else {
                 lambda = if lambda == 0.0 { 1e-6 } else { lambda * 10.0 };
                 continue;
             };
-            let delta = -cholesky6_solve(&l, &g);
+            let delta = -l.solve(&g);
             let cand = pose.retract(&delta);
             let step = scaled_norm(&delta, depth);
             // Take a small Gauss–Newton step without re-forming the normal equations and stop: below
@@ -427,20 +363,6 @@ mod tests {
             fd += j.transpose() * j;
         }
         assert!((hb - fd).norm() < 1e-5 * fd.norm(), "{hb} vs {fd}");
-    }
-
-    #[test]
-    fn cholesky_solves_and_inverts() {
-        let m = nalgebra::Matrix6::from_fn(|i, j| {
-            ((i * 7 + j * 3) % 5) as f64 - 2.0 + if i == j { 0.5 } else { 0.0 }
-        });
-        let a = m * m.transpose() + Mat6::identity();
-        let b = Vec6::new(1.0, -2.0, 3.0, 0.5, -0.25, 4.0);
-        let x = cholesky6_solve(&cholesky6(&a).unwrap(), &b);
-        assert!((a * x - b).norm() < 1e-12);
-        assert!((inverse6(&a).unwrap() * a - Mat6::identity()).norm() < 1e-12);
-        assert!(cholesky6(&(-a)).is_none());
-        assert!(cholesky6(&Mat6::zeros()).is_none());
     }
 
     #[test]

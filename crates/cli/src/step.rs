@@ -8,8 +8,8 @@ mod stream;
 use crate::error::CliError;
 use crate::io::{print_json, read_json};
 use geometry::se3::{from_rows, to_rows};
-use geometry::{Intrinsics, Point2, Point3, Pose, Vec6};
-use nalgebra::Vector2;
+use geometry::{Intrinsics, Point2, Point3, Pose};
+use serde::Deserialize;
 use servo::{
     Goal, ParaperspectiveTracker, PosePath, Servo, ServoConfig, ServoState, Solver, Status, StepOutput,
     estimate_pose,
@@ -25,23 +25,6 @@ pub struct StepArgs {
     /// a time stamp), one line out (twist, status); the state stays in the process.
     #[arg(long)]
     pub stream: bool,
-}
-
-/// The servo's memory between steps, as JSON.
-#[derive(serde::Deserialize, serde::Serialize, Debug, Default)]
-#[serde(deny_unknown_fields)]
-struct StateJson {
-    iteration: u32,
-    initial_camera_T_gripper: Option<[[f64; 4]; 4]>,
-    twist: [f64; 6],
-    filtered_px: Vec<[f64; 2]>,
-    best_px: Option<f64>,
-    start_depth_m: f64,
-    tau: f64,
-    switched: bool,
-    /// Steps taken in the finishing (averaging) phase; absent = 0.
-    #[serde(default)]
-    finish_steps: u32,
 }
 
 /// One step's input.
@@ -63,8 +46,9 @@ struct StepInput {
     /// Servo parameters (`servo::ServoConfig`; every key optional).
     #[serde(default)]
     config: ServoConfig,
-    /// The `state` of the previous step's output; a fresh start when absent.
-    state: Option<StateJson>,
+    /// The `state` of the previous step's output (`servo::ServoState` as JSON, read once the number of
+    /// marks is known); a fresh start when absent.
+    state: Option<serde_json::Value>,
 }
 
 #[derive(serde::Serialize)]
@@ -74,7 +58,7 @@ struct TwistOut {
 }
 
 #[derive(serde::Serialize)]
-struct StepOutputJson {
+struct StepOutputJson<const N: usize> {
     /// The gripper's body twist in G (m/s, rad/s).
     twist: TwistOut,
     status: &'static str,
@@ -87,7 +71,7 @@ struct StepOutputJson {
     goal_camera_T_gripper: [[f64; 4]; 4],
     min_depth_m: f64,
     tau: f64,
-    state: StateJson,
+    state: ServoState<N>,
 }
 
 fn pose(rows: &[[f64; 4]; 4], field: &str) -> Result<Pose, CliError> {
@@ -175,25 +159,9 @@ fn restore_state<const N: usize>(
     goal_pose: &Pose,
     marks: &[Point3; N],
 ) -> Result<ServoState<N>, CliError> {
-    let mut state = ServoState::<N>::new(previous);
-    let Some(s) = &input.state else { return Ok(state) };
-    state.iteration = s.iteration;
-    state.initial =
-        s.initial_camera_T_gripper.as_ref().map(|r| pose(r, "state.initial_camera_T_gripper")).transpose()?;
-    finite(&s.twist, "state.twist")?;
-    state.twist = Vec6::from(s.twist);
-    if !s.filtered_px.is_empty() {
-        if s.filtered_px.len() != N {
-            return Err(CliError::field("state.filtered_px", format!("needs {N} entries")));
-        }
-        finite(&s.filtered_px.concat(), "state.filtered_px")?;
-        state.filtered = std::array::from_fn(|j| Vector2::from(s.filtered_px[j]));
-    }
-    state.best_px = s.best_px.unwrap_or(f64::INFINITY);
-    state.start_depth_m = s.start_depth_m;
-    state.tau = s.tau.clamp(0.0, 1.0);
-    state.switched = s.switched;
-    state.finish_steps = s.finish_steps;
+    let Some(s) = &input.state else { return Ok(ServoState::<N>::new(previous)) };
+    let mut state = ServoState::<N>::deserialize(s).map_err(|e| CliError::field("state", e))?;
+    state.camera_T_gripper = previous;
     // The planned path starts at the first step's pose.
     if let Some(start) = state.initial {
         state.path = Some(PosePath::new(&start, goal_pose, marks));
@@ -201,7 +169,7 @@ fn restore_state<const N: usize>(
     Ok(state)
 }
 
-fn step_n<const N: usize>(input: &StepInput) -> Result<StepOutputJson, CliError> {
+fn step_n<const N: usize>(input: &StepInput) -> Result<(), CliError> {
     let k = input.intrinsics;
     check_intrinsics(&k)?;
     sim::scenario::check_servo_config("config", &input.config).map_err(CliError::BadInput)?;
@@ -224,11 +192,11 @@ fn step_n<const N: usize>(input: &StepInput) -> Result<StepOutputJson, CliError>
     let mut tracker = ParaperspectiveTracker::default();
     let out =
         servo.step_checked(&mut state, &p.image, &mut tracker).map_err(|e| CliError::field("state", e))?;
-    Ok(output(&out, &state, &goal_pose))
+    print_json(&output(&out, &state, &goal_pose))
 }
 
 /// The step's JSON answer: the twist, status and diagnostics, and the state to pass to the next step.
-fn output<const N: usize>(out: &StepOutput, state: &ServoState<N>, goal_pose: &Pose) -> StepOutputJson {
+fn output<const N: usize>(out: &StepOutput, state: &ServoState<N>, goal_pose: &Pose) -> StepOutputJson<N> {
     let t = out.twist;
     let (status, stop_reason) = match out.status {
         Status::Running => ("running", None),
@@ -247,17 +215,7 @@ fn output<const N: usize>(out: &StepOutput, state: &ServoState<N>, goal_pose: &P
         goal_camera_T_gripper: to_rows(goal_pose),
         min_depth_m: out.min_depth_m,
         tau: out.tau,
-        state: StateJson {
-            iteration: state.iteration,
-            initial_camera_T_gripper: state.initial.map(|p| to_rows(&p)),
-            twist: std::array::from_fn(|i| state.twist[i]),
-            filtered_px: state.filtered.iter().map(|v| [v.x, v.y]).collect(),
-            best_px: state.best_px.is_finite().then_some(state.best_px),
-            start_depth_m: state.start_depth_m,
-            tau: state.tau,
-            switched: state.switched,
-            finish_steps: state.finish_steps,
-        },
+        state: *state,
     }
 }
 
@@ -333,13 +291,12 @@ pub fn run(args: StepArgs) -> Result<(), CliError> {
         return Err(CliError::BadInput("give `--input FILE` (or `--stream`)".into()));
     };
     let input: StepInput = read_json(path)?;
-    let out = match input.marks.len() {
-        4 => step_n::<4>(&input)?,
-        5 => step_n::<5>(&input)?,
-        6 => step_n::<6>(&input)?,
-        7 => step_n::<7>(&input)?,
-        8 => step_n::<8>(&input)?,
-        n => return Err(CliError::field("marks", format!("{n} marks given; 4 to 8 are supported"))),
-    };
-    print_json(&out)
+    match input.marks.len() {
+        4 => step_n::<4>(&input),
+        5 => step_n::<5>(&input),
+        6 => step_n::<6>(&input),
+        7 => step_n::<7>(&input),
+        8 => step_n::<8>(&input),
+        n => Err(CliError::field("marks", format!("{n} marks given; 4 to 8 are supported"))),
+    }
 }

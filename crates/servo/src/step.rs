@@ -304,30 +304,41 @@ pub struct Goal<const N: usize> {
     pub camera_T_gripper: Pose,
 }
 
-/// The servo's memory between steps (fixed-size, `Copy`).
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// The servo's memory between steps (fixed-size, `Copy`). As JSON (the `state` of `servograsp step`), see
+/// [`crate::state_json`]: the tracked pose and the path are not written; a read state has the identity pose
+/// and no path until the caller sets them.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct ServoState<const N: usize> {
     /// Steps taken in this phase.
     pub iteration: u32,
     /// The last tracked `camera_T_gripper` (the warm start of the next step).
+    #[serde(skip, default = "crate::state_json::untracked_pose")]
     pub camera_T_gripper: Pose,
     /// The pose at the first step of the phase.
+    #[serde(rename = "initial_camera_T_gripper", with = "crate::state_json::pose_rows")]
     pub initial: Option<Pose>,
     /// The last commanded twist (G, m/s and rad/s).
+    #[serde(with = "crate::state_json::vec6")]
     pub twist: Vec6,
     /// Exponentially filtered error `s* − s` (or path error) per mark (px).
+    #[serde(rename = "filtered_px", with = "crate::state_json::per_mark_px")]
     pub filtered: [Vector2<f64>; N],
     /// Smallest filtered RMS error so far (px); since the start of the finishing phase once it began.
+    #[serde(with = "crate::state_json::best_px")]
     pub best_px: f64,
     /// The marks' centroid depth at the first step (m).
     pub start_depth_m: f64,
     /// Planned mode: the path's time parameter σ in [0, 1] (the pose parameter is `3σ² − 2σ³`).
+    #[serde(deserialize_with = "crate::state_json::clamped_tau")]
     pub tau: f64,
     /// Planned mode: the path, set at the first step.
+    #[serde(skip)]
     pub path: Option<PosePath>,
     /// Planned mode: the final law is active.
     pub switched: bool,
     /// Steps taken in the finishing (averaging) phase of the final law; 0 before it.
+    #[serde(default)]
     pub finish_steps: u32,
 }
 
@@ -434,6 +445,33 @@ impl<const N: usize> Servo<N> {
     /// and the geometric stop tests ([`Self::track_stage`]), the reference the law follows (the planned
     /// path, or `s*` at the scheduled gain), the motion-predicting error filter, the convergence test and
     /// the averaging before stopping ([`Self::finish_stage`]), then the law within the limits.
+    ///
+    /// ```
+    /// use geometry::{Intrinsics, Point3, Pose};
+    /// use servo::{Goal, ParaperspectiveTracker, Servo, ServoConfig, ServoState, Status, project_marks};
+    ///
+    /// let k = Intrinsics::new(800.0, 800.0, 320.0, 240.0, 640, 480);
+    /// // Four marks on the gripper (G, m), not coplanar; the goal: G 0.5 m in front of the camera.
+    /// let marks = [
+    ///     Point3::new(0.03, 0.0, 0.0),
+    ///     Point3::new(0.0, 0.03, 0.0),
+    ///     Point3::new(-0.03, 0.0, 0.01),
+    ///     Point3::new(0.0, -0.03, 0.02),
+    /// ];
+    /// let goal_pose = Pose::translation(0.0, 0.0, 0.5);
+    /// let goal = Goal { image: project_marks(&k, &goal_pose, &marks).unwrap(), camera_T_gripper: goal_pose };
+    /// let servo = Servo { config: ServoConfig::default(), marks, intrinsics: k, goal };
+    ///
+    /// // The gripper 2 cm to the right of the goal (camera x): one step of T = g Ĵ⁺ (s* − s).
+    /// let now = Pose::translation(0.02, 0.0, 0.5);
+    /// let image = project_marks(&k, &now, &marks).unwrap();
+    /// let mut state = ServoState::new(now);
+    /// let out = servo.step(&mut state, &image, &mut ParaperspectiveTracker::default());
+    /// assert_eq!(out.status, Status::Running);
+    /// // G is aligned with the camera here, so the body twist moves it back along −x.
+    /// assert!(out.twist.linear.x < 0.0 && out.twist.linear.x.abs() > 10.0 * out.twist.linear.y.abs());
+    /// assert_eq!(state.iteration, 1);
+    /// ```
     pub fn step<P: PoseTracker<N>>(
         &self,
         state: &mut ServoState<N>,

@@ -19,6 +19,23 @@ pub enum CameraError {
     NotFinite,
 }
 
+/// Whether a camera-frame point can be projected: its depth `z` (metres) is positive and finite. The one
+/// depth rule of every projection in the workspace ([`Intrinsics::project`], [`Intrinsics::project_pinhole`],
+/// [`ProjectiveCamera::project_in_front`]).
+#[inline]
+pub fn in_front(z: f64) -> bool {
+    z > 0.0 && z.is_finite()
+}
+
+/// The normalized image coordinates `(x/z, y/z)` of a camera-frame point [`in_front`] of the camera.
+#[inline]
+pub fn normalized(p_camera: &Point3) -> Result<(f64, f64), CameraError> {
+    if !in_front(p_camera.z) {
+        return Err(CameraError::BehindCamera(p_camera.z));
+    }
+    Ok((p_camera.x / p_camera.z, p_camera.y / p_camera.z))
+}
+
 /// Intrinsics: `u = fx x_d + skew y_d + cx`, `v = fy y_d + cy` (pixels), with `(x_d, y_d)` the normalized
 /// coordinates `(x/z, y/z)` after the lens [`Distortion`] (none by default: a pinhole camera), and the image
 /// size. [`Self::normalize`] and [`Self::denormalize`] are the pinhole part only; [`Self::project`],
@@ -152,13 +169,20 @@ impl Intrinsics {
         (xn, yn)
     }
 
-    /// Projects a point in the camera frame (metres) to pixels, distortion included; an error when `z ≤ 0`.
+    /// Projects a point in the camera frame (metres) to pixels, distortion included; an error unless it is
+    /// [`in_front`] of the camera.
     #[inline]
     pub fn project(&self, p_camera: &Point3) -> Result<Point2, CameraError> {
-        if p_camera.z <= 0.0 || !p_camera.z.is_finite() {
-            return Err(CameraError::BehindCamera(p_camera.z));
-        }
-        let (x, y) = self.distortion.distort(p_camera.x / p_camera.z, p_camera.y / p_camera.z);
+        let (x, y) = normalized(p_camera)?;
+        let (x, y) = self.distortion.distort(x, y);
+        Ok(self.denormalize(x, y))
+    }
+
+    /// Projects a point in the camera frame (metres) through the pinhole part only (no distortion: the
+    /// undistorted image the servo loop and the camera fits work in); an error unless it is [`in_front`].
+    #[inline]
+    pub fn project_pinhole(&self, p_camera: &Point3) -> Result<Point2, CameraError> {
+        let (x, y) = normalized(p_camera)?;
         Ok(self.denormalize(x, y))
     }
 
@@ -251,6 +275,17 @@ impl ProjectiveCamera {
     #[inline]
     pub fn project(&self, x: &Point3) -> Result<Point2, CameraError> {
         self.project_h(&x.to_homogeneous())
+    }
+
+    /// Projects a Euclidean point seen in front of a [`Self::normalized`] camera (whose third coordinate is
+    /// then the depth): an error unless that coordinate is [`in_front`].
+    #[inline]
+    pub fn project_in_front(&self, x: &Point3) -> Result<Point2, CameraError> {
+        let p = self.matrix * x.to_homogeneous();
+        if !in_front(p.z) {
+            return Err(CameraError::BehindCamera(p.z));
+        }
+        Ok(Point2::new(p.x / p.z, p.y / p.z))
     }
 
     /// RQ decomposition `M = λ K [R | t]` of a finite camera, with `K` upper triangular, positive diagonal
@@ -363,6 +398,29 @@ mod tests {
             prop_assert!((k.distort_pixel(&pin) - seen).norm() < 1e-7);
             let z = 0.8;
             prop_assert!((k.project(&k.backproject(&seen, z)).unwrap() - seen).norm() < 1e-7);
+        }
+
+        #[test]
+        fn the_three_projections_agree_and_share_one_depth_rule(
+            f in 300.0..2000.0f64, s in -5.0..5.0f64,
+            w in prop::array::uniform3(-3.0..3.0f64), t in prop::array::uniform3(-1.0..1.0f64),
+            p in prop::array::uniform3(-2.0..2.0f64),
+        ) {
+            let k = Intrinsics { skew: s, ..Intrinsics::new(f, 0.97 * f, 320.0, 240.0, 640, 480) };
+            let camera_T_object: Pose = se3::exp(&crate::Vec6::new(t[0], t[1], t[2], w[0], w[1], w[2]));
+            let p = Point3::new(p[0], p[1], p[2]);
+            let c = camera_T_object * p;
+            let cam = ProjectiveCamera::from_parts(&k.matrix(), &camera_T_object);
+            match (k.project(&c), k.project_pinhole(&c), cam.project_in_front(&p)) {
+                (Ok(a), Ok(b), Ok(m)) => {
+                    prop_assert!(c.z > 0.0);
+                    prop_assert_eq!(a, b);
+                    // M X = K (R X + t): the same pixel up to rounding, relative to the pixel's size.
+                    prop_assert!((a - m).norm() <= 1e-9 * a.coords.norm().max(1.0) / c.z.min(1.0));
+                }
+                (Err(_), Err(_), Err(_)) => prop_assert!(c.z <= 0.0),
+                other => prop_assert!(false, "the depth rules disagree at z = {}: {:?}", c.z, other),
+            }
         }
 
         #[test]

@@ -43,7 +43,7 @@ fn mark_jacobian_with(
     index: usize,
 ) -> Result<Matrix2x6<f64>, JacobianError> {
     let p = r * mark.coords + camera_T_gripper.translation.vector;
-    if p.z <= 0.0 || !p.z.is_finite() {
+    if !geometry::camera::in_front(p.z) {
         return Err(JacobianError::BehindCamera { mark: index, z: p.z });
     }
     let iz = 1.0 / p.z;
@@ -99,10 +99,8 @@ pub fn project_marks<const N: usize>(
     let mut out = [Point2::origin(); N];
     for j in 0..N {
         let p = camera_T_gripper * marks[j];
-        if p.z <= 0.0 || !p.z.is_finite() {
-            return Err(JacobianError::BehindCamera { mark: j, z: p.z });
-        }
-        out[j] = intrinsics.denormalize(p.x / p.z, p.y / p.z);
+        out[j] =
+            intrinsics.project_pinhole(&p).map_err(|_| JacobianError::BehindCamera { mark: j, z: p.z })?;
     }
     Ok(out)
 }

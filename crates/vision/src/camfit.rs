@@ -46,8 +46,7 @@ pub struct PinholeView {
 impl PinholeView {
     /// Image of an object point; None on or behind the focal plane.
     pub fn project(&self, p: &Point3) -> Option<Point2> {
-        let q = self.camera_T_object * p;
-        (q.z > 1e-9).then(|| self.intrinsics.denormalize(q.x / q.z, q.y / q.z))
+        self.intrinsics.project_pinhole(&(self.camera_T_object * p)).ok()
     }
 
     /// Signed distances of `p0` and `p1` to the image of the line through `a` and `b`.

@@ -174,8 +174,7 @@ impl Localization {
 
     /// Image of an object point (metres, object frame) through `M`; None at or behind the camera.
     pub fn project(&self, p: &Point3) -> Option<Point2> {
-        let h = self.alignment.camera_matrix * nalgebra::Vector4::new(p.x, p.y, p.z, 1.0);
-        (h.z > 1e-12).then(|| Point2::new(h.x / h.z, h.y / h.z))
+        geometry::ProjectiveCamera { matrix: self.alignment.camera_matrix }.project_in_front(p).ok()
     }
 
     /// The goal image `s*_j = M D B_j` of gripper marks `B_j` (gripper frame) at the grasp

@@ -106,7 +106,7 @@ pub fn project_wireframe(
     let nv = model.vertices().len();
     let cam: Vec<Point3> = model.vertices().iter().map(|p| camera_T_object * p).collect();
     for (i, p) in cam.iter().enumerate() {
-        if !(p.z > 0.0 && p.z.is_finite() && p.x.is_finite() && p.y.is_finite()) {
+        if !(geometry::camera::in_front(p.z) && p.x.is_finite() && p.y.is_finite()) {
             return Err(WireframeError::BehindCamera(i));
         }
     }

@@ -6,6 +6,7 @@
 //! `K [R | t]` with square pixels, so the constrained models are refined in these coordinates too; residuals
 //! are converted to pixels by `1/s_i`.
 
+use geometry::camera::in_front;
 use nalgebra::{Cholesky, Matrix3, Matrix3x4, Rotation3, SMatrix, SVector, Vector2, Vector3, Vector4};
 
 /// A camera parameterisation with `D` local degrees of freedom.
@@ -74,7 +75,7 @@ impl Pinhole {
     fn full_jacobian(&self, x: &Vector4<f64>) -> Option<(Vector2<f64>, SMatrix<f64, 2, 9>)> {
         let xe = Vector3::new(x.x, x.y, x.z) / x.w;
         let y = self.r * xe + self.t;
-        if y.z <= 1e-9 {
+        if !in_front(y.z) {
             return None;
         }
         let iz = 1.0 / y.z;
@@ -99,7 +100,7 @@ impl Pinhole {
     fn project_point(&self, x: &Vector4<f64>) -> Option<Vector2<f64>> {
         let xe = Vector3::new(x.x, x.y, x.z) / x.w;
         let y = self.r * xe + self.t;
-        (y.z > 1e-9).then(|| Vector2::new(self.f * y.x / y.z + self.cx, self.f * y.y / y.z + self.cy))
+        in_front(y.z).then(|| Vector2::new(self.f * y.x / y.z + self.cx, self.f * y.y / y.z + self.cy))
     }
 
     fn moved(&self, df: f64, dcx: f64, dcy: f64, dw: Vector3<f64>, dt: Vector3<f64>) -> Option<Self> {

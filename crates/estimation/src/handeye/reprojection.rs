@@ -84,11 +84,7 @@ pub(super) fn station_normal(
     for (p, u) in images.target_points.iter().zip(&images.pixels[i]) {
         let Some(u) = u else { continue };
         let q = c * p;
-        if q.z <= 1e-9 {
-            return None;
-        }
-        let (xn, yn) = (q.x / q.z, q.y / q.z);
-        let pred = k.denormalize(xn, yn);
+        let pred = k.project_pinhole(&q).ok()?;
         let e = nalgebra::Vector2::new(pred.x - u.x, pred.y - u.y);
         cost += w * e.norm_squared();
         count += 1;
@@ -321,11 +317,5 @@ pub fn refine(
 
 /// Projects the target points of a station: the pixels of `camera_T_target · P_j` (for tests and simulations).
 pub fn project(intrinsics: &Intrinsics, camera_T_target: &Pose, points: &[Point3]) -> Vec<Option<Point2>> {
-    points
-        .iter()
-        .map(|p| {
-            let q = camera_T_target * p;
-            (q.z > 1e-9).then(|| intrinsics.denormalize(q.x / q.z, q.y / q.z))
-        })
-        .collect()
+    points.iter().map(|p| intrinsics.project_pinhole(&(camera_T_target * p)).ok()).collect()
 }

@@ -16,6 +16,7 @@ pub mod projective;
 pub mod rotation;
 pub mod se3;
 pub mod twist;
+pub mod union_find;
 
 pub use camera::{CameraError, Intrinsics, ProjectiveCamera};
 pub use distortion::Distortion;

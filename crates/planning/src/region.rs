@@ -6,6 +6,7 @@
 //! region with holes keeps its member faces.
 
 use geometry::polyhedron::{Polyhedron, plane_basis, point_in_polygon_2d, triangulate_2d};
+use geometry::union_find::UnionFind;
 use geometry::{Point3, Vec3};
 use std::collections::HashMap;
 
@@ -56,14 +57,6 @@ impl Region {
     }
 }
 
-fn find(parent: &mut [usize], mut i: usize) -> usize {
-    while parent[i] != i {
-        parent[i] = parent[parent[i]];
-        i = parent[i];
-    }
-    i
-}
-
 /// Groups faces into coplanar regions (same plane within 1e-9 in normal and 1e-9 m in offset).
 pub(crate) fn coplanar_regions(object: &Polyhedron) -> Regions {
     let nf = object.faces().len();
@@ -77,20 +70,19 @@ pub(crate) fn coplanar_regions(object: &Polyhedron) -> Regions {
         object.face_normal(a).dot(&object.face_normal(b)) > 1.0 - 1e-9
             && (object.face_offset(a) - object.face_offset(b)).abs() < 1e-9
     };
-    let mut parent: Vec<usize> = (0..nf).collect();
+    let mut sets = UnionFind::new(nf);
     for (&(a, b), &f) in &edge_face {
         if let Some(&g) = edge_face.get(&(b, a))
             && coplanar(f, g)
         {
-            let (rf, rg) = (find(&mut parent, f), find(&mut parent, g));
-            parent[rf] = rg;
+            sets.union(f, g);
         }
     }
     let mut index = vec![usize::MAX; nf];
     let mut of_face = vec![0; nf];
     let mut members: Vec<Vec<usize>> = Vec::new();
     for f in 0..nf {
-        let r = find(&mut parent, f);
+        let r = sets.find(f);
         if index[r] == usize::MAX {
             index[r] = members.len();
             members.push(Vec::new());

@@ -11,6 +11,7 @@
 
 use crate::segments::Segment;
 use geometry::Point2;
+use geometry::union_find::UnionFind;
 use thiserror::Error;
 
 /// The shape of a junction.
@@ -100,44 +101,6 @@ impl JunctionParams {
             return bad("collinear_tol_deg", "must be in [0, 60) degrees");
         }
         Ok(())
-    }
-}
-
-/// Union-find with path halving and union by size.
-#[derive(Clone, Debug, Default)]
-pub struct UnionFind {
-    parent: Vec<u32>,
-    size: Vec<u32>,
-}
-
-impl UnionFind {
-    /// `n` singletons.
-    pub fn new(n: usize) -> Self {
-        Self { parent: (0..n as u32).collect(), size: vec![1; n] }
-    }
-
-    /// The representative of `x`'s set.
-    pub fn find(&mut self, mut x: usize) -> usize {
-        while self.parent[x] as usize != x {
-            let g = self.parent[self.parent[x] as usize];
-            self.parent[x] = g;
-            x = g as usize;
-        }
-        x
-    }
-
-    /// Joins the sets of `a` and `b`; returns false when they were already one.
-    pub fn union(&mut self, a: usize, b: usize) -> bool {
-        let (mut ra, mut rb) = (self.find(a), self.find(b));
-        if ra == rb {
-            return false;
-        }
-        if self.size[ra] < self.size[rb] {
-            std::mem::swap(&mut ra, &mut rb);
-        }
-        self.parent[rb] = ra as u32;
-        self.size[ra] += self.size[rb];
-        true
     }
 }
 
@@ -617,17 +580,5 @@ mod tests {
         let brute = norm(find_junctions_grid(&segs, &p, 1e9).unwrap());
         assert!(fast.len() > 50);
         assert_eq!(fast, brute);
-    }
-
-    #[test]
-    fn union_find_joins() {
-        let mut uf = UnionFind::new(5);
-        assert!(uf.union(0, 1));
-        assert!(uf.union(3, 4));
-        assert!(!uf.union(1, 0));
-        assert_eq!(uf.find(0), uf.find(1));
-        assert_ne!(uf.find(0), uf.find(3));
-        assert!(uf.union(1, 4));
-        assert_eq!(uf.find(0), uf.find(3));
     }
 }

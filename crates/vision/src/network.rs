@@ -14,9 +14,10 @@
 //! `2 |V_j - V*| / V* + 2 |E - E*| / E* + 4 min(1, |centroid - centre*| / radius*)`, where `V_j` counts the
 //! junction nodes.
 
-use crate::junctions::{Junction, JunctionKind, SegmentEnd, UnionFind};
+use crate::junctions::{Junction, JunctionKind, SegmentEnd};
 use crate::segments::Segment;
 use geometry::Point2;
+use geometry::union_find::UnionFind;
 
 /// What a network node stands for.
 #[derive(Clone, Copy, Debug, PartialEq)]

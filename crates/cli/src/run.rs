@@ -49,7 +49,7 @@ pub fn run(args: RunArgs) -> Result<(), CliError> {
         sim::simulate::SimError::BadScenario(m) => CliError::BadInput(format!("scenario: {m}")),
         // Valid input, but the task cannot be done (an unverifiable localization, an unreachable pose, marks
         // out of view): exit code 3.
-        sim::simulate::SimError::Infeasible(m) if m.starts_with("localization") => CliError::Failed(m),
+        sim::simulate::SimError::Infeasible(m) if m.is_localization() => CliError::Failed(m.to_string()),
         sim::simulate::SimError::Infeasible(m) => CliError::Failed(format!("scenario cannot be run: {m}")),
     })?;
     std::fs::create_dir_all(&args.out)

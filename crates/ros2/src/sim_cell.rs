@@ -6,6 +6,7 @@ use crate::goal::{GoalSpec, default_mark_detection};
 use geometry::{Intrinsics, Point2, Vec6, se3};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
+use sim::error::{BadScenario, Infeasible};
 use sim::render::{RenderOptions, Renderer};
 use sim::scenario::Scenario;
 use sim::view::View;
@@ -67,11 +68,7 @@ impl SimCell {
         let sc = &world.scenario;
         let mut rng = ChaCha8Rng::seed_from_u64(sc.camera.seed);
         let goals = sim::goal::Goals::new(&world, &mut rng)?;
-        let seed = sc.arm.seed_joints_deg.map(f64::to_radians);
-        let q_pre = world
-            .true_arm
-            .inverse(&world.base_T_pregrasp, &seed)
-            .map_err(|e| SimError::Infeasible(format!("the pre-grasp is not reachable: {e}")))?;
+        let q_pre = world.pregrasp_joints()?;
         let q = world.start(&q_pre)?;
         let mut config = sc.servo;
         if config.noise_px == 0.0 {
@@ -135,7 +132,7 @@ impl SimCell {
         };
         self.renderer
             .render_gray_into(&self.view.scene, &opts, &mut self.image)
-            .map_err(|e| SimError::BadScenario(e.to_string()))?;
+            .map_err(|e| SimError::from(BadScenario::Render(e)))?;
         self.frames += 1;
         Ok(&self.image)
     }
@@ -149,7 +146,7 @@ impl SimCell {
             .world
             .model_arm
             .joint_velocities(&self.q, &t, arm.max_damping, arm.singular_threshold)
-            .map_err(|e| SimError::Infeasible(format!("arm: {e}")))?;
+            .map_err(|e| SimError::from(Infeasible::Arm(e)))?;
         let next: [f64; 6] = std::array::from_fn(|i| self.q[i] + qd[i] * dt);
         if self.world.true_arm.check_limits(&next).is_err() {
             self.joint_limit = true;

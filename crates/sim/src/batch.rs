@@ -4,6 +4,7 @@
 //! Each trial draws from its own generator, seeded from the batch seed and the trial index only
 //! ([`trial_seed`]), so a batch gives the same trials whatever the order or the thread they run on.
 
+use crate::error::{BadScenario, Infeasible};
 use crate::observe::RenderedCamera;
 use crate::scenario::{Observations, Scenario};
 use crate::world::{SimError, World};
@@ -127,21 +128,23 @@ pub fn draw_trial(
     index: u64,
     max_draws: u32,
 ) -> Result<Trial, SimError> {
-    ranges.validate().map_err(SimError::BadScenario)?;
-    base.validate().map_err(SimError::BadScenario)?;
+    ranges.validate().map_err(BadScenario::Invalid)?;
+    base.validate().map_err(BadScenario::Invalid)?;
     let mut rng = ChaCha8Rng::seed_from_u64(trial_seed(seed, index));
-    let mut last = String::from("no draw");
-    for attempt in 0..max_draws.max(1) {
+    let mut attempt = 0;
+    loop {
         let (scenario, angle) = perturb(base, ranges, &mut rng);
         match check(&scenario) {
             Ok(()) => {
                 return Ok(Trial { index, scenario, start_rotation_deg: angle, rejected_draws: attempt });
             }
-            Err(SimError::BadScenario(m)) => return Err(SimError::BadScenario(m)),
-            Err(SimError::Infeasible(m)) => last = m,
+            Err(SimError::BadScenario(m)) => return Err(m.into()),
+            Err(SimError::Infeasible(last)) if attempt + 1 >= max_draws.max(1) => {
+                return Err(Infeasible::NoFeasibleDraw { index, max_draws, last: Box::new(last) }.into());
+            }
+            Err(SimError::Infeasible(_)) => attempt += 1,
         }
     }
-    Err(SimError::Infeasible(format!("trial {index}: no feasible draw in {max_draws}: {last}")))
 }
 
 fn sym(rng: &mut ChaCha8Rng, m: f64) -> f64 {
@@ -186,36 +189,24 @@ fn perturb(base: &Scenario, r: &Perturbation, rng: &mut ChaCha8Rng) -> (Scenario
 /// Whether a scenario can be realised: the checks `simulate::run` makes before servoing.
 fn check(s: &Scenario) -> Result<(), SimError> {
     let world = World::new(s)?;
-    let seed = s.arm.seed_joints_deg.map(f64::to_radians);
-    let q_pre = world
-        .true_arm
-        .inverse(&world.base_T_pregrasp, &seed)
-        .map_err(|e| SimError::Infeasible(format!("the pre-grasp is not reachable: {e}")))?;
-    world
-        .true_arm
-        .inverse(&world.base_T_grasp, &q_pre)
-        .map_err(|e| SimError::Infeasible(format!("the grasp is not reachable: {e}")))?;
+    let q_pre = world.pregrasp_joints()?;
+    world.grasp_joints(&q_pre)?;
     let q = world.start(&q_pre)?;
     if s.camera.observations == Observations::Rendered {
         // The camera must see (find and label) the 4 marks in the first frame, as the loop will.
         let mut cam = RenderedCamera::new(&world);
-        let mut acquirer = cell::Acquirer::new(&cell::mark_config())
-            .map_err(|e| SimError::BadScenario(format!("rendered camera: {e}")))?;
+        let mut acquirer = cell::Acquirer::new(&cell::mark_config()).map_err(BadScenario::MarkDetector)?;
         let prior = world.camera_T_base * world.model_arm.forward(&q);
         let g = world.true_arm.forward(&q);
-        let first =
-            |e: &dyn std::fmt::Display| SimError::Infeasible(format!("the first rendered frame: {e}"));
-        let image = cam.render(0, &g).map_err(|e| first(&e))?;
+        let image = cam.render(0, &g).map_err(Infeasible::FirstFrameRender)?;
         acquirer
             .acquire(image, &world.controller_marks, &world.k_guess, Some(&prior))
-            .map_err(|e| first(&e))?;
+            .map_err(Infeasible::FirstFrameMarks)?;
     }
     for target in [world.base_T_pregrasp, world.base_T_grasp] {
-        let s = world
-            .true_image(&target)
-            .ok_or_else(|| SimError::Infeasible("a mark is behind the camera at the goal".into()))?;
+        let s = world.true_image(&target).ok_or(Infeasible::MarkBehindAtGoal)?;
         if s.iter().any(|p| !world.k_true.contains(p, 5.0)) {
-            return Err(SimError::Infeasible("a mark is outside the image at the goal".into()));
+            return Err(Infeasible::MarkOutsideAtGoal.into());
         }
     }
     Ok(())

@@ -15,7 +15,7 @@
 //!
 //! Conventions: `docs/handeye.md`.
 
-use crate::error::SimError;
+use crate::error::{Infeasible, SimError};
 use crate::render::{RenderOptions, Renderer, Scene};
 use estimation::handeye::{self, Method, Setup, reprojection};
 use estimation::pose::{self, PoseOptions};
@@ -468,7 +468,7 @@ pub fn run(bench: &Bench, options: &CalibrationOptions) -> Result<Calibration, C
     let q_ref = bench
         .model_arm
         .inverse(&bench.base_T_reference, &bench.seed_joints)
-        .map_err(|e| SimError::Infeasible(format!("the pre-grasp is not reachable: {e}")))?;
+        .map_err(|e| SimError::from(Infeasible::PreGraspUnreachable(e)))?;
     let draw = Stations {
         bench,
         options,

@@ -1,12 +1,181 @@
-//! Why a scenario cannot be simulated.
+//! Why a scenario cannot be simulated: a bad scenario (exit 2 in the CLI) or geometry that cannot be
+//! realised (exit 3), each with a typed reason that keeps its cause as the error's source.
+
+use crate::calibration::CalibrationError;
+use crate::observe::ObserveError;
+use crate::render::RenderError;
+use cell::{AcquireError, CellError, GoalError};
+use estimation::alignment::AlignError;
+use planning::PlanError;
+use robot::ArmError;
+use servo::TrackError;
+use vision::locate::LocateError;
+use vision::segments::SegmentError;
 
 /// Reasons a scenario cannot be simulated.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum SimError {
-    /// A value of the scenario is invalid (the message names the key).
-    #[error("{0}")]
-    BadScenario(String),
+    /// A value of the scenario is invalid.
+    #[error(transparent)]
+    BadScenario(#[from] BadScenario),
     /// The scenario's geometry cannot be realised (unreachable pose, marks out of view at the start).
+    #[error(transparent)]
+    Infeasible(#[from] Infeasible),
+}
+
+/// A scenario the simulator refuses: the message names the key when it is one value.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum BadScenario {
+    /// A value fails the scenario's checks (the message names the key and the accepted range).
     #[error("{0}")]
-    Infeasible(String),
+    Invalid(String),
+    /// The planner refuses the object model.
+    #[error("object: {0}")]
+    ObjectModel(#[source] PlanError),
+    /// The planner refuses its options or the gripper.
+    #[error("grasp planning: {0}")]
+    Planner(#[source] PlanError),
+    /// The mark detector of the rendered camera refuses its parameters.
+    #[error("rendered camera: {0}")]
+    MarkDetector(#[source] AcquireError),
+    /// A noise level is not a valid standard deviation.
+    #[error("{0}")]
+    Noise(#[source] rand_distr::NormalError),
+    /// The cell's controller refuses the scenario's servo, mark or camera settings.
+    #[error("{0}")]
+    Controller(#[source] CellError),
+    /// A frame of the scene cannot be rendered.
+    #[error("{0}")]
+    Render(#[source] RenderError),
+}
+
+/// Why a scenario's geometry cannot be realised.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum Infeasible {
+    /// No joint solution for the pre-grasp from the seed joints.
+    #[error("the pre-grasp is not reachable: {0}")]
+    PreGraspUnreachable(#[source] ArmError),
+    /// No joint solution for the grasp from the pre-grasp's.
+    #[error("the grasp is not reachable: {0}")]
+    GraspUnreachable(#[source] ArmError),
+    /// The scenario's start joints are outside the arm's limits.
+    #[error("start.joints_deg: {0}")]
+    StartJoints(#[source] ArmError),
+    /// No start pose satisfies the start's constraints (the last draw's reason).
+    #[error("start: {0}")]
+    Start(#[source] StartRejected),
+    /// The simulated hand-eye calibration failed.
+    #[error("hand-eye calibration: {0}")]
+    Calibration(#[source] Box<CalibrationError>),
+    /// A mark is behind the camera at the pre-grasp or the grasp.
+    #[error("a mark is behind the camera at the goal")]
+    MarkBehindAtGoal,
+    /// A mark is outside the image (less 5 px) at the pre-grasp or the grasp.
+    #[error("a mark is outside the image at the goal")]
+    MarkOutsideAtGoal,
+    /// The first rendered frame cannot be rendered.
+    #[error("the first rendered frame: {0}")]
+    FirstFrameRender(#[source] ObserveError),
+    /// The marks cannot be found and labelled in the first rendered frame.
+    #[error("the first rendered frame: {0}")]
+    FirstFrameMarks(#[source] AcquireError),
+    /// The alignment of the object's points gives no goal image.
+    #[error("alignment: {0}")]
+    Alignment(#[source] AlignError),
+    /// The localization frame cannot be rendered.
+    #[error("localization: cannot render the first frame: {0}")]
+    LocalizationRender(#[source] RenderError),
+    /// The localization frame is not a valid gray image.
+    #[error("localization: {0}")]
+    LocalizationImage(#[source] SegmentError),
+    /// The object was not localized in its frame.
+    #[error("localization failed: {0}")]
+    LocalizationFailed(#[source] LocateError),
+    /// The goal images give no goal (pose) for the controller.
+    #[error("{0}")]
+    Goal(#[source] GoalError),
+    /// The planner found no feasible grasp; the counts of its rejection reasons.
+    #[error("grasp planning found no feasible grasp ({})", counts(.rejected))]
+    NoGrasp {
+        /// Rejections by reason name.
+        rejected: Vec<(&'static str, usize)>,
+    },
+    /// No pose could be estimated from the marks in the first frame.
+    #[error("no pose at the start: {0}")]
+    NoInitialPose(#[source] TrackError),
+    /// The arm model gives no joint velocities for the commanded twist.
+    #[error("arm: {0}")]
+    Arm(#[source] ArmError),
+    /// A batch trial found no feasible perturbation of its scenario in `max_draws` draws.
+    #[error("trial {index}: no feasible draw in {max_draws}: {last}")]
+    NoFeasibleDraw {
+        /// The trial's index.
+        index: u64,
+        /// Draws tried.
+        max_draws: u32,
+        /// The last draw's reason.
+        #[source]
+        last: Box<Infeasible>,
+    },
+}
+
+impl Infeasible {
+    /// Whether the object's localization failed (the CLI's `run` prints these without the scenario prefix).
+    pub fn is_localization(&self) -> bool {
+        matches!(self, Self::LocalizationRender(_) | Self::LocalizationImage(_) | Self::LocalizationFailed(_))
+    }
+}
+
+/// Why a drawn start pose was refused.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum StartRejected {
+    /// No joint solution for the start pose from the pre-grasp's.
+    #[error("the start pose is not reachable ({0})")]
+    Unreachable(#[source] ArmError),
+    /// A mark is behind the camera.
+    #[error("a mark is behind the camera at the start")]
+    MarkBehind,
+    /// A mark is outside the image less 5 px (the marks' pixels, rounded).
+    #[error("a mark is outside the image at the start ({0:?})")]
+    MarkOutside([(f64, f64); 4]),
+    /// The gripper collides with the object or the table.
+    #[error("the gripper collides at the start")]
+    Collides,
+}
+
+/// `reason: count, …` of a planner's rejections.
+fn counts(rejected: &[(&'static str, usize)]) -> String {
+    let parts: Vec<String> = rejected.iter().map(|(k, v)| format!("{k}: {v}")).collect();
+    parts.join(", ")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::error::Error as _;
+
+    #[test]
+    fn messages_read_as_before_and_keep_their_source() {
+        let arm = ArmError::Invalid("singular damped system");
+        let e = SimError::from(Infeasible::PreGraspUnreachable(arm.clone()));
+        assert_eq!(e.to_string(), format!("the pre-grasp is not reachable: {arm}"));
+        assert_eq!(e.source().map(|s| s.to_string()), Some(arm.to_string()));
+        let draw = Infeasible::NoFeasibleDraw {
+            index: 3,
+            max_draws: 20,
+            last: Box::new(Infeasible::Start(StartRejected::MarkOutside([(1.0, 2.0); 4]))),
+        };
+        assert_eq!(
+            draw.to_string(),
+            "trial 3: no feasible draw in 20: start: a mark is outside the image at the start ([(1.0, 2.0), \
+             (1.0, 2.0), (1.0, 2.0), (1.0, 2.0)])"
+        );
+        let none = Infeasible::NoGrasp { rejected: vec![("face_too_small", 2), ("collision", 5)] };
+        assert_eq!(
+            none.to_string(),
+            "grasp planning found no feasible grasp (face_too_small: 2, collision: 5)"
+        );
+        assert!(Infeasible::LocalizationFailed(LocateError::NoComponent).is_localization());
+        assert!(!Infeasible::MarkBehindAtGoal.is_localization());
+    }
 }

@@ -3,6 +3,7 @@
 //! `s*` comes from the scenario's `grasp.goal_source`: the true projection of the marks (plus optional noise),
 //! or the projective alignment `s* = M·P·D·B_j` of the object's points.
 
+use crate::error::{BadScenario, Infeasible};
 use crate::observe::frame_seed;
 use crate::render::{RenderOptions, Renderer};
 use crate::scenario::GoalSource;
@@ -55,7 +56,7 @@ pub fn add_noise(s: &[Point2; 4], sigma: f64, rng: &mut ChaCha8Rng) -> Result<[P
     if sigma == 0.0 {
         return Ok(*s);
     }
-    let n = Normal::new(0.0, sigma).map_err(|e| SimError::BadScenario(e.to_string()))?;
+    let n = Normal::new(0.0, sigma).map_err(BadScenario::Noise)?;
     Ok(s.map(|p| Point2::new(p.x + n.sample(rng), p.y + n.sample(rng))))
 }
 
@@ -68,9 +69,7 @@ impl Goals {
         let mut localization = None;
         let mut exact = [[Point2::origin(); 4]; 2];
         for (i, target) in targets.iter().enumerate() {
-            exact[i] = world
-                .true_image(target)
-                .ok_or_else(|| SimError::Infeasible("a mark is behind the camera at the goal".into()))?;
+            exact[i] = world.true_image(target).ok_or(Infeasible::MarkBehindAtGoal)?;
         }
         let images = match sc.grasp.goal_source {
             GoalSource::Truth => {
@@ -97,7 +96,7 @@ impl Goals {
         let t0 = Instant::now();
         let goals =
             cell::Goals::from_images(&intrinsics, &world.controller_marks, Some(&images[0]), &images[1])
-                .map_err(|e| SimError::Infeasible(e.to_string()))?;
+                .map_err(Infeasible::Goal)?;
         let pose_seconds = t0.elapsed().as_secs_f64();
         Ok(Self { goals, exact, intrinsics, pose_seconds, localization })
     }
@@ -111,7 +110,7 @@ fn aligned_goals(
 ) -> Result<([[Point2; 4]; 2], Option<Intrinsics>), SimError> {
     let sc = &world.scenario;
     let sigma = sc.grasp.object_point_noise_px;
-    let onoise = Normal::new(0.0, sigma.max(1e-300)).map_err(|e| SimError::BadScenario(e.to_string()))?;
+    let onoise = Normal::new(0.0, sigma.max(1e-300)).map_err(BadScenario::Noise)?;
     let object_points: Vec<Point3> =
         sc.object.points(&world.object).into_iter().take(sc.grasp.object_points).collect();
     let camera_T_object = world.camera_T_base * world.base_T_object;
@@ -134,8 +133,7 @@ fn aligned_goals(
             object_T_gripper: world.base_T_object.inverse() * target,
             image_size: (world.k_true.width, world.k_true.height),
         };
-        let a = align(&input, &AlignOptions::default())
-            .map_err(|e| SimError::Infeasible(format!("alignment: {e}")))?;
+        let a = align(&input, &AlignOptions::default()).map_err(Infeasible::Alignment)?;
         out[i] = std::array::from_fn(|j| a.goal_image_points[j]);
         if i == 1 {
             k = a.intrinsics;
@@ -185,18 +183,18 @@ fn localized_goals(world: &World) -> Result<LocalizedGoals, SimError> {
     };
     let image = Renderer::new()
         .render_gray(&view::scene(world, &parked), &options)
-        .map_err(|e| SimError::Infeasible(format!("localization: cannot render the first frame: {e}")))?;
-    let gray = GrayView::new(image.width(), image.height(), image.data())
-        .map_err(|e| SimError::Infeasible(format!("localization: {e}")))?;
+        .map_err(Infeasible::LocalizationRender)?;
+    let gray =
+        GrayView::new(image.width(), image.height(), image.data()).map_err(Infeasible::LocalizationImage)?;
     let guess = camera_guess(world);
     let located = locate(&gray, &world.object, &world.k_guess, &guess, &LocateParams::default())
-        .map_err(|e| SimError::Infeasible(format!("localization failed: {e}")))?;
+        .map_err(Infeasible::LocalizationFailed)?;
     let loc = &located.localization;
     let mut out = [[Point2::origin(); 4]; 2];
     for (i, target) in [world.base_T_pregrasp, world.base_T_grasp].iter().enumerate() {
         out[i] =
             localized_goal_image(loc, &(world.base_T_object.inverse() * target), &world.controller_marks)
-                .map_err(|e| SimError::Infeasible(e.to_string()))?;
+                .map_err(Infeasible::Goal)?;
     }
     let k = loc.alignment.intrinsics;
     let seconds = t0.elapsed().as_secs_f64();

@@ -3,7 +3,7 @@
 //! the scenario. `servograsp plan --scenario` and `servograsp run` both plan through [`options`], so they
 //! agree by construction.
 
-use crate::error::SimError;
+use crate::error::{BadScenario, Infeasible, SimError};
 use crate::scenario::{GraspSource, Scenario};
 use geometry::polyhedron::Polyhedron;
 use geometry::{Intrinsics, Pose};
@@ -92,11 +92,10 @@ pub fn options(
 /// about the scenario (a model the planner refuses, an impossible option or gripper): `BadScenario`, as
 /// `servograsp plan` reports it; only an empty plan is infeasible (see [`plan`]).
 pub fn plan_all(scenario: &Scenario, cell: &Cell) -> Result<GraspPlan, SimError> {
-    let gripper = scenario.gripper.planning_gripper().map_err(SimError::BadScenario)?;
+    let gripper = scenario.gripper.planning_gripper().map_err(BadScenario::Invalid)?;
     let options = options(scenario, cell, &gripper, MIN_MARK_SEPARATION_PX, MIN_BORDER_MARGIN_PX);
     plan_grasps(&cell.object, &gripper, &options).map_err(|e| {
-        let key = if e.is_model_error() { "object" } else { "grasp planning" };
-        SimError::BadScenario(format!("{key}: {e}"))
+        if e.is_model_error() { BadScenario::ObjectModel(e) } else { BadScenario::Planner(e) }.into()
     })
 }
 
@@ -105,8 +104,7 @@ pub fn plan_all(scenario: &Scenario, cell: &Cell) -> Result<GraspPlan, SimError>
 pub fn plan(scenario: &Scenario, cell: &Cell) -> Result<Grasp, SimError> {
     let result = plan_all(scenario, cell)?;
     result.grasps.into_iter().next().ok_or_else(|| {
-        let counts: Vec<String> = result.rejected.iter().map(|(k, v)| format!("{k}: {v}")).collect();
-        SimError::Infeasible(format!("grasp planning found no feasible grasp ({})", counts.join(", ")))
+        Infeasible::NoGrasp { rejected: result.rejected.iter().map(|(k, v)| (*k, *v)).collect() }.into()
     })
 }
 

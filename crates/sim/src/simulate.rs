@@ -6,6 +6,7 @@
 //! intrinsics guess and its (inexact) model of the arm; the loop's logic (acquisition, tracking, the
 //! lost-mark policy, the phases, the stop reasons) is the controller's.
 
+use crate::error::{BadScenario, Infeasible};
 use crate::goal::{Goals, ObjectLocalization};
 use crate::keep_out::keep_out_guard;
 use crate::observe::{RenderedCamera, median};
@@ -176,23 +177,15 @@ pub fn run_with(
     let world = std::sync::Arc::new(world);
     let sc = &world.scenario;
     let config = cell_config(&world, mode);
-    let seed = sc.arm.seed_joints_deg.map(f64::to_radians);
-    let q_pre = world
-        .true_arm
-        .inverse(&world.base_T_pregrasp, &seed)
-        .map_err(|e| SimError::Infeasible(format!("the pre-grasp is not reachable: {e}")))?;
-    world
-        .true_arm
-        .inverse(&world.base_T_grasp, &q_pre)
-        .map_err(|e| SimError::Infeasible(format!("the grasp is not reachable: {e}")))?;
+    let q_pre = world.pregrasp_joints()?;
+    world.grasp_joints(&q_pre)?;
     let q = world.start(&q_pre)?;
     let mut rng = ChaCha8Rng::seed_from_u64(sc.camera.seed);
-    let noise =
-        Normal::new(0.0, sc.camera.noise_px.max(1e-300)).map_err(|e| SimError::BadScenario(e.to_string()))?;
+    let noise = Normal::new(0.0, sc.camera.noise_px.max(1e-300)).map_err(BadScenario::Noise)?;
     // Goal images: through the true camera (plus the optional goal noise), or from the alignment.
     let goals = Goals::new(&world, &mut rng)?;
     let controller = Controller::new(config, goals.goals, goals.intrinsics, world.controller_marks)
-        .map_err(|e| SimError::BadScenario(e.to_string()))?
+        .map_err(BadScenario::Controller)?
         .with_arm_prior(ArmPrior { arm: world.model_arm.clone(), camera_T_base: world.camera_T_base })
         .with_keep_out(keep_out_guard(&world, &goals.goals.grasp.camera_T_gripper));
     let start_pose = world.true_arm.forward(&q);
@@ -247,7 +240,7 @@ impl Cell<'_> {
                 Status::PreGraspReached => continue,
                 Status::Converged => return Ok(End::Converged),
                 Status::Stopped(StopReason::NoInitialPose(e)) => {
-                    return Err(SimError::Infeasible(format!("no pose at the start: {e}")));
+                    return Err(Infeasible::NoInitialPose(e).into());
                 }
                 Status::Stopped(r) => return Ok(End::Stopped(r.name())),
             }
@@ -300,7 +293,7 @@ impl Cell<'_> {
             let qd = world
                 .model_arm
                 .joint_velocities(&self.q, &twist, sc.arm.max_damping, sc.arm.singular_threshold)
-                .map_err(|e| SimError::Infeasible(format!("arm: {e}")))?;
+                .map_err(Infeasible::Arm)?;
             for i in 0..6 {
                 self.q[i] += qd[i] * duration;
             }

@@ -27,11 +27,7 @@ pub fn scene(world: &World, base_T_gripper: &Pose) -> Scene {
 
 /// The gripper's pose (W) at the scenario's start, the first frame of a run.
 pub fn start_pose(world: &World) -> Result<Pose, SimError> {
-    let seed = world.scenario.arm.seed_joints_deg.map(f64::to_radians);
-    let q_pre = world
-        .true_arm
-        .inverse(&world.base_T_pregrasp, &seed)
-        .map_err(|e| SimError::Infeasible(format!("the pre-grasp is not reachable: {e}")))?;
+    let q_pre = world.pregrasp_joints()?;
     Ok(world.true_arm.forward(&world.start(&q_pre)?))
 }
 

@@ -4,6 +4,7 @@
 use crate::calibration::{self, Bench, Calibration, CalibrationError, CalibrationOptions};
 use crate::collision::{Obb, ObjectCollider};
 pub use crate::error::SimError;
+use crate::error::{BadScenario, Infeasible, StartRejected};
 use crate::grasp::{self, Cell};
 use crate::scenario::{MarksSource, Scenario};
 use geometry::polyhedron::Polyhedron;
@@ -107,9 +108,7 @@ impl World {
                 pixel_noise_px: scenario.camera.noise_px,
                 ..CalibrationOptions::default()
             };
-            let cal = world
-                .calibrate(&options)
-                .map_err(|e| SimError::Infeasible(format!("hand-eye calibration: {e}")))?;
+            let cal = world.calibrate(&options).map_err(|e| Infeasible::Calibration(Box::new(e)))?;
             world.calibration = Some(CalibrationSummary::of(&cal));
             world.controller_marks = cal.marks_in_gripper;
         }
@@ -118,13 +117,13 @@ impl World {
 
     /// The world with the controller knowing the scenario's marks (no calibration).
     fn with_scenario_marks(scenario: &Scenario) -> Result<Self, SimError> {
-        scenario.validate().map_err(SimError::BadScenario)?;
+        scenario.validate().map_err(BadScenario::Invalid)?;
         let a = &scenario.arm;
         let model_arm = Arm::ur5e(a.tool_length_m);
         let true_arm = model_arm.with_errors(a.link_length_error, a.joint_offset_error_deg.to_radians());
-        let base_T_camera = scenario.camera.base_T_camera().map_err(|e| SimError::BadScenario(e.into()))?;
-        let object = scenario.object.polyhedron().map_err(SimError::BadScenario)?;
-        let marks = scenario.gripper.marks().map_err(SimError::BadScenario)?;
+        let base_T_camera = scenario.camera.base_T_camera().map_err(|e| BadScenario::Invalid(e.into()))?;
+        let object = scenario.object.polyhedron().map_err(BadScenario::Invalid)?;
+        let marks = scenario.gripper.marks().map_err(BadScenario::Invalid)?;
         let base_T_object = scenario.object.base_T_object(&object);
         let k_guess = scenario.camera.controller_intrinsics();
         let cell = Cell {
@@ -137,7 +136,7 @@ impl World {
         let (object_T_grasp, planned_grasp) = grasp::grasp(scenario, &cell)?;
         let base_T_grasp = base_T_object * object_T_grasp;
         let base_T_pregrasp =
-            base_T_grasp * Pose::translation(0.0, 0.0, -scenario.grasp.pre_grasp_distance_m);
+            planning::Grasp::pre_grasp_of(&base_T_grasp, scenario.grasp.pre_grasp_distance_m);
         Ok(Self {
             true_arm,
             model_arm,
@@ -221,9 +220,7 @@ impl World {
         let st = &self.scenario.start;
         if let Some(j) = st.joints_deg {
             let q = j.map(f64::to_radians);
-            self.true_arm
-                .check_limits(&q)
-                .map_err(|e| SimError::Infeasible(format!("start.joints_deg: {e}")))?;
+            self.true_arm.check_limits(&q).map_err(Infeasible::StartJoints)?;
             return Ok(q);
         }
         let c_T_pre = self.camera_T_base * self.base_T_pregrasp;
@@ -236,10 +233,9 @@ impl World {
             * about(Vec3::from(st.rotation_deg.map(f64::to_radians)))
             * about(Vec3::z() * st.about_optical_axis_deg.to_radians());
         let mut rng = ChaCha8Rng::seed_from_u64(st.random_seed);
-        let mut last = String::new();
         let tries = if st.random_max_rotation_deg > 0.0 { 1000 } else { 1 };
-        for _ in 0..tries {
-            let extra = if st.random_max_rotation_deg > 0.0 {
+        let mut draw = || {
+            if st.random_max_rotation_deg > 0.0 {
                 let axis = loop {
                     let v = Vec3::new(
                         rng.random_range(-1.0..1.0),
@@ -257,32 +253,39 @@ impl World {
                 Pose::from(Translation3::from(t)) * about(axis * angle)
             } else {
                 Pose::identity()
-            };
-            let base_T_start = self.base_T_camera * extra * fixed * c_T_pre;
-            match self.feasible_start(&base_T_start, q_pre) {
-                Ok(q) => return Ok(q),
-                Err(e) => last = e,
             }
+        };
+        let mut result = self.feasible_start(&(self.base_T_camera * draw() * fixed * c_T_pre), q_pre);
+        for _ in 1..tries {
+            if result.is_ok() {
+                break;
+            }
+            result = self.feasible_start(&(self.base_T_camera * draw() * fixed * c_T_pre), q_pre);
         }
-        Err(SimError::Infeasible(format!("start: {last}")))
+        Ok(result.map_err(Infeasible::Start)?)
     }
 
-    fn feasible_start(&self, base_T_start: &Pose, q_pre: &[f64; 6]) -> Result<[f64; 6], String> {
-        let q = self
-            .true_arm
-            .inverse(base_T_start, q_pre)
-            .map_err(|e| format!("the start pose is not reachable ({e})"))?;
-        let s = self.true_image(base_T_start).ok_or("a mark is behind the camera at the start")?;
+    fn feasible_start(&self, base_T_start: &Pose, q_pre: &[f64; 6]) -> Result<[f64; 6], StartRejected> {
+        let q = self.true_arm.inverse(base_T_start, q_pre).map_err(StartRejected::Unreachable)?;
+        let s = self.true_image(base_T_start).ok_or(StartRejected::MarkBehind)?;
         if s.iter().any(|p| !self.k_true.contains(p, 5.0)) {
-            return Err(format!(
-                "a mark is outside the image at the start ({:?})",
-                s.map(|p| (p.x.round(), p.y.round()))
-            ));
+            return Err(StartRejected::MarkOutside(s.map(|p| (p.x.round(), p.y.round()))));
         }
         if self.penetration(base_T_start, self.scenario.gripper.opening_m) > CONTACT_TOLERANCE_M {
-            return Err("the gripper collides at the start".into());
+            return Err(StartRejected::Collides);
         }
         Ok(q)
+    }
+
+    /// The true arm's joints at the pre-grasp: the inverse kinematics from the scenario's seed joints.
+    pub fn pregrasp_joints(&self) -> Result<[f64; 6], SimError> {
+        let seed = self.scenario.arm.seed_joints_deg.map(f64::to_radians);
+        Ok(self.true_arm.inverse(&self.base_T_pregrasp, &seed).map_err(Infeasible::PreGraspUnreachable)?)
+    }
+
+    /// The true arm's joints at the grasp: the inverse kinematics from the pre-grasp's joints `q_pre`.
+    pub fn grasp_joints(&self, q_pre: &[f64; 6]) -> Result<[f64; 6], SimError> {
+        Ok(self.true_arm.inverse(&self.base_T_grasp, q_pre).map_err(Infeasible::GraspUnreachable)?)
     }
 
     /// Closes the fingers (coupled, symmetric) at `base_T_gripper` until the first finger touches the object:

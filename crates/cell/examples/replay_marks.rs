@@ -4,37 +4,13 @@
 //!
 //! `cargo run -p servograsp-cell --example replay_marks [-- FILE]`
 
-use cell::{CellConfig, Controller, Frame, Goals, Observation};
+use cell::{CellConfig, Controller, Frame, Goals, Observation, Output};
 use geometry::{Intrinsics, Point2, Point3, Pose};
 
+#[cfg_attr(test, allow(dead_code))]
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let k = Intrinsics::new(800.0, 790.0, 320.0, 240.0, 640, 480);
-    let marks = [
-        Point3::new(0.04, 0.0, 0.0),
-        Point3::new(0.0, 0.04, 0.0),
-        Point3::new(-0.04, 0.0, 0.015),
-        Point3::new(0.0, -0.04, 0.03),
-    ];
-    let goal = servo::project_marks(&k, &Pose::translation(0.0, 0.0, 0.5), &marks)?;
-    let goals = Goals::from_images(&k, &marks, None, &goal)?;
-    let mut controller = Controller::new(CellConfig::default(), goals, k, marks)?;
-    let text = match std::env::args().nth(1) {
-        Some(path) => std::fs::read_to_string(path)?,
-        None => recording(&k, &marks)?,
-    };
-    for line in text.lines().filter(|l| !l.trim().is_empty()) {
-        let f: Vec<&str> = line.split_whitespace().collect();
-        if f.len() != 9 {
-            return Err(format!("a line needs 9 fields: {line}").into());
-        }
-        let mut seen = [None; 4];
-        for (j, m) in seen.iter_mut().enumerate() {
-            if f[1 + 2 * j] != "-" {
-                *m = Some(Point2::new(f[1 + 2 * j].parse()?, f[2 + 2 * j].parse()?));
-            }
-        }
-        let frame = Frame { stamp_s: f[0].parse()?, observation: Observation::Marks(seen), joints: None };
-        let out = controller.on_frame(&frame);
+    let recording = std::env::args().nth(1).map(std::fs::read_to_string).transpose()?;
+    for out in replay(recording)? {
         let v = out.twist.linear;
         println!(
             "{:.2} s  {:<8} error {:>7.3} px  v = ({:+.4}, {:+.4}, {:+.4}) m/s",
@@ -47,6 +23,40 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         );
     }
     Ok(())
+}
+
+/// The controller's output for each frame of a recording (the one made here when `None`).
+fn replay(recording: Option<String>) -> Result<Vec<Output>, Box<dyn std::error::Error>> {
+    let k = Intrinsics::new(800.0, 790.0, 320.0, 240.0, 640, 480);
+    let marks = [
+        Point3::new(0.04, 0.0, 0.0),
+        Point3::new(0.0, 0.04, 0.0),
+        Point3::new(-0.04, 0.0, 0.015),
+        Point3::new(0.0, -0.04, 0.03),
+    ];
+    let goal = servo::project_marks(&k, &Pose::translation(0.0, 0.0, 0.5), &marks)?;
+    let goals = Goals::from_images(&k, &marks, None, &goal)?;
+    let mut controller = Controller::new(CellConfig::default(), goals, k, marks)?;
+    let text = match recording {
+        Some(text) => text,
+        None => recording(&k, &marks)?,
+    };
+    let mut outputs = Vec::new();
+    for line in text.lines().filter(|l| !l.trim().is_empty()) {
+        let f: Vec<&str> = line.split_whitespace().collect();
+        if f.len() != 9 {
+            return Err(format!("a line needs 9 fields: {line}").into());
+        }
+        let mut seen = [None; 4];
+        for (j, m) in seen.iter_mut().enumerate() {
+            if f[1 + 2 * j] != "-" {
+                *m = Some(Point2::new(f[1 + 2 * j].parse()?, f[2 + 2 * j].parse()?));
+            }
+        }
+        let frame = Frame { stamp_s: f[0].parse()?, observation: Observation::Marks(seen), joints: None };
+        outputs.push(controller.on_frame(&frame));
+    }
+    Ok(outputs)
 }
 
 /// A recording: the marks of a gripper drifting 1 mm per frame along x past the goal, mark 2 hidden in
@@ -66,4 +76,19 @@ fn recording(k: &Intrinsics, marks: &[Point3; 4]) -> Result<String, servo::Jacob
         out += "\n";
     }
     Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    /// The recording made here: the gripper drifts from 6 mm right of the goal to 5 mm left of it, so the
+    /// commanded motion along x turns from leftwards to rightwards; no frame stops the loop.
+    #[test]
+    fn the_replay_follows_the_drift_past_the_goal() {
+        let outputs = super::replay(None).unwrap();
+        assert_eq!(outputs.len(), 12);
+        assert!(outputs.iter().all(|o| !matches!(o.status, cell::Status::Stopped(_))));
+        let (first, last) = (&outputs[0], &outputs[11]);
+        assert!(first.twist.linear.x < 0.0 && last.twist.linear.x > 0.0, "{first:?} {last:?}");
+        assert!(super::replay(Some("0.0 1 2".into())).is_err(), "a short line is refused");
+    }
 }

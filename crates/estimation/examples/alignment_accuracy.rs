@@ -80,8 +80,13 @@ fn run_with(cfg: &SceneConfig, model: CameraModel, robust: bool, trials: u64, dr
     }
 }
 
+#[cfg_attr(test, allow(dead_code))]
 fn main() {
-    let trials: u64 = std::env::args().nth(1).and_then(|s| s.parse().ok()).unwrap_or(500);
+    tables(std::env::args().nth(1).and_then(|s| s.parse().ok()).unwrap_or(500));
+}
+
+/// The tables for `trials` trials per row.
+fn tables(trials: u64) {
     println!(
         "## s* error, 0.5 px noise, {trials} trials (median / p90, px; all correspondences right, robust off)\n"
     );
@@ -154,5 +159,14 @@ fn main() {
             })
             .collect();
         println!("| {n} | {} | {} | {} |", r[0], r[1], r[2]);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    /// The harness runs end to end (2 trials per row; the figures come from `cargo run --release`).
+    #[test]
+    fn the_tables_run() {
+        super::tables(2);
     }
 }

@@ -317,12 +317,17 @@ fn robust_scenario(trials: usize, seed: u64) {
     );
 }
 
+#[cfg_attr(test, allow(dead_code))]
 fn main() {
     let mut args = std::env::args().skip(1);
     let trials: usize = args.next().map_or(20_000, |s| s.parse().expect("trials: a number"));
     let seed: u64 = args.next().map_or(1, |s| s.parse().expect("seed: a number"));
     // Optional: only the rows whose scenario name contains this text.
-    let only = args.next().unwrap_or_default();
+    tables(trials, seed, args.next().unwrap_or_default());
+}
+
+/// The table for `trials` trials per row from `seed`, only the rows whose name contains `only`.
+fn tables(trials: usize, seed: u64, only: String) {
     ONLY.set(only).unwrap();
     println!("trials per row: {trials}, seed {seed}");
     println!(
@@ -388,4 +393,13 @@ fn main() {
         &[("paraperspective + LM", para)],
     );
     robust_scenario(trials / 4, seed + 200);
+}
+
+#[cfg(test)]
+mod tests {
+    /// The harness runs end to end (8 trials per row; the figures come from `cargo run --release`).
+    #[test]
+    fn the_table_runs() {
+        super::tables(8, 1, String::new());
+    }
 }

@@ -11,8 +11,12 @@ use rand_chacha::ChaCha8Rng;
 use std::hint::black_box;
 use testkit::pose_setup::{cube_problems, noisy, random_pose, square, tetrahedron};
 
+/// Calls per measurement are divided by this (1 for the figures; the test's smoke run sets more).
+static CALL_DIVISOR: std::sync::OnceLock<usize> = std::sync::OnceLock::new();
+
 /// Median over 7 rounds of the CPU time per call of `f` over `calls` calls (cycling through problems).
 fn measure(name: &str, calls: usize, mut f: impl FnMut(usize)) {
+    let calls = calls.div_ceil(*CALL_DIVISOR.get().unwrap_or(&1));
     let mut per_call: Vec<f64> = (0..7)
         .map(|_| {
             let t0 = thread_cpu_ns();
@@ -26,7 +30,13 @@ fn measure(name: &str, calls: usize, mut f: impl FnMut(usize)) {
     println!("| {name} | {:.0} | {:.0} | {:.0} |", per_call[3], per_call[0], per_call[6]);
 }
 
+#[cfg_attr(test, allow(dead_code))]
 fn main() {
+    table();
+}
+
+/// The table of CPU times per call.
+fn table() {
     let k = Intrinsics::centred(800.0, 640, 480);
     let (tetra, square) = (tetrahedron(), square());
     let mut rng = ChaCha8Rng::seed_from_u64(42);
@@ -71,4 +81,14 @@ fn main() {
         let (m, q) = &robust_sets[i % robust_sets.len()];
         black_box(pose::robust(&k, m, q, black_box(&robust_options)).unwrap());
     });
+}
+
+#[cfg(test)]
+mod tests {
+    /// The harness runs end to end (calls divided by 5,000; the figures come from `cargo run --release`).
+    #[test]
+    fn the_table_runs() {
+        super::CALL_DIVISOR.set(5_000).unwrap();
+        super::table();
+    }
 }

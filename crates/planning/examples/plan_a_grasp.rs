@@ -7,9 +7,18 @@
 use geometry::polyhedron::Polyhedron;
 use planning::{Gripper, PlanOptions, plan_grasps};
 
+#[cfg_attr(test, allow(dead_code))]
 fn main() -> Result<(), Box<dyn std::error::Error>> {
+    plan_and_print(std::env::args().nth(1)).map(|_| ())
+}
+
+/// Plans the model of `path` (the built-in box when `None`) and prints the best grasp; returns it with the
+/// standoff of its pre-grasp.
+fn plan_and_print(
+    path: Option<String>,
+) -> Result<Option<(planning::Grasp, f64)>, Box<dyn std::error::Error>> {
     // 1. The object model (metres, object frame; faces counter-clockwise seen from outside).
-    let object = match std::env::args().nth(1) {
+    let object = match path {
         Some(path) if path.ends_with(".obj") => Polyhedron::from_obj_str(&std::fs::read_to_string(path)?)?,
         Some(path) => Polyhedron::from_json_str(&std::fs::read_to_string(path)?)?,
         None => Polyhedron::builtin("box")?,
@@ -23,7 +32,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let plan = plan_grasps(&object, &gripper, &options)?;
     let Some(best) = plan.grasps.first() else {
         println!("no feasible grasp; rejected: {:?}", plan.rejected);
-        return Ok(());
+        return Ok(None);
     };
     // 4. Read the best grasp: D (gripper frame at the grasp, in the object frame), ε, the pad opening, the
     //    contacted faces, and the pre-grasp the servoing aims at first (10 cm back along the approach).
@@ -41,5 +50,23 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     println!("pre-grasp origin (object frame, m): {:?}", pre.translation.vector.as_slice());
     // 5. The bookkeeping: samples tried, hulls computed, and the reasons (typed `planning::Reject`) others failed.
     println!("{} samples, {} ε hulls; rejected: {:?}", plan.samples, plan.epsilon_evaluations, plan.rejected);
-    Ok(())
+    Ok(Some((best.clone(), options.standoff)))
+}
+
+#[cfg(test)]
+mod tests {
+    /// The built-in box: a force-closure grasp on two opposite faces, its pre-grasp 10 cm back along the
+    /// gripper's approach axis (z of G).
+    #[test]
+    fn the_box_gets_an_antipodal_grasp_and_its_pre_grasp() {
+        let (best, standoff) = super::plan_and_print(None).unwrap().expect("a grasp of the box");
+        assert!(best.epsilon > 0.0);
+        let object = geometry::polyhedron::Polyhedron::builtin("box").unwrap();
+        let (n0, n1) = (object.face_normal(best.contacts[0].face), object.face_normal(best.contacts[1].face));
+        assert!(n0.dot(&n1) < -0.999, "opposite faces: {n0} {n1}");
+        let d = best.object_T_gripper;
+        let back = d.translation.vector - d.rotation * geometry::Vec3::z() * standoff;
+        assert!((best.pre_grasp(standoff).translation.vector - back).norm() < 1e-12);
+        assert!(super::plan_and_print(Some("/nonexistent/model.json".into())).is_err());
+    }
 }

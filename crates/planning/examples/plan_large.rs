@@ -11,9 +11,14 @@ fn cpu_seconds() -> f64 {
     (f[11].parse::<f64>().unwrap_or(0.0) + f[12].parse::<f64>().unwrap_or(0.0)) / 100.0
 }
 
+#[cfg_attr(test, allow(dead_code))]
 fn main() {
     let sizes: Vec<usize> = std::env::args().skip(1).filter_map(|a| a.parse().ok()).collect();
-    let sizes = if sizes.is_empty() { vec![2_000, 8_000, 20_000] } else { sizes };
+    table(if sizes.is_empty() { vec![2_000, 8_000, 20_000] } else { sizes });
+}
+
+/// The table for models of about `sizes` faces.
+fn table(sizes: Vec<usize>) {
     let (gripper, options) = (Gripper::default(), PlanOptions::default());
     println!("| model | faces | build CPU s | plan CPU s | grasps | best ε |");
     println!("|---|---|---|---|---|---|");
@@ -35,5 +40,14 @@ fn main() {
                 c2 - c1
             );
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    /// The harness runs end to end (models of about 200 faces; the figures come from `cargo run --release`).
+    #[test]
+    fn the_table_runs() {
+        super::table(vec![200]);
     }
 }

@@ -21,7 +21,13 @@ fn triangulated(p: &Polyhedron) -> Polyhedron {
     Polyhedron::new(p.vertices().to_vec(), faces).unwrap()
 }
 
+#[cfg_attr(test, allow(dead_code))]
 fn main() {
+    table(40);
+}
+
+/// The table, each figure over `reps` plans.
+fn table(reps: usize) {
     let profile: Vec<[f64; 2]> = (0..198)
         .map(|k| {
             let t = std::f64::consts::TAU * k as f64 / 198.0;
@@ -49,7 +55,6 @@ fn main() {
         for (setup, gripper, options) in
             [("default", &default_gripper, &default_options), ("scene", &scene_gripper, &scene)]
         {
-            let reps = 40;
             let c0 = cpu_seconds();
             let mut plan = plan_grasps(object, gripper, options).unwrap();
             for _ in 1..reps {
@@ -66,5 +71,14 @@ fn main() {
                 plan.grasps.first().map_or(0.0, |g| g.epsilon)
             );
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    /// The harness runs end to end (one plan per row; the figures come from `cargo run --release`).
+    #[test]
+    fn the_table_runs() {
+        super::table(1);
     }
 }

@@ -13,7 +13,13 @@ fn cpu_ns() -> Option<u64> {
     text.split_whitespace().next()?.parse().ok()
 }
 
+#[cfg_attr(test, allow(dead_code))]
 fn main() {
+    measure(200_000);
+}
+
+/// The figures, each the best of 5 rounds of `n` calls.
+fn measure(n: usize) {
     let k = Intrinsics::centred(800.0, 640, 480);
     let marks = [
         Point3::new(0.05, 0.04, -0.07),
@@ -31,7 +37,6 @@ fn main() {
     }
     let previous = truth * se3::exp(&Vec6::new(0.001, -0.001, 0.002, 0.002, 0.001, -0.003));
     let goal = Goal { image: goal_image, camera_T_gripper: goal_pose };
-    let n = 200_000;
     for mode in [JacobianMode::Current, JacobianMode::Planned] {
         let servo = Servo {
             config: ServoConfig { mode, noise_px: 0.5, ..Default::default() },
@@ -103,4 +108,13 @@ fn main() {
         best = best.min((cpu_ns().unwrap() - t0) as f64 / n as f64);
     }
     println!("estimation::pose::track alone: {best:.0} ns CPU time");
+}
+
+#[cfg(test)]
+mod tests {
+    /// The harness runs end to end (rounds of 10 calls; the figures come from `cargo run --release`).
+    #[test]
+    fn the_measurement_runs() {
+        super::measure(10);
+    }
 }

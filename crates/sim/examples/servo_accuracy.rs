@@ -143,8 +143,13 @@ fn alignment(seeds: u64, verbose: bool) {
     }
 }
 
+#[cfg_attr(test, allow(dead_code))]
 fn main() {
-    let args: Vec<String> = std::env::args().skip(1).collect();
+    tables(&std::env::args().skip(1).collect::<Vec<_>>());
+}
+
+/// The sections named in `args` (all when none is), over the seeds `args` gives.
+fn tables(args: &[String]) {
     let verbose = args.iter().any(|a| a == "--verbose");
     let seeds = args.iter().find_map(|a| a.parse::<u64>().ok());
     let named: Vec<&String> =
@@ -159,5 +164,14 @@ fn main() {
         println!("### alignment\n");
         alignment(seeds.unwrap_or(10), verbose);
         println!();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    /// The harness runs end to end (one seed per row; the figures come from `cargo run --release`).
+    #[test]
+    fn the_tables_run() {
+        super::tables(&["1".to_string()]);
     }
 }

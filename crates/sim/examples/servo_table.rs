@@ -12,6 +12,14 @@ use sim::simulate::{Outcome, run};
 mod standard;
 use standard::{SCENARIOS, load};
 
+/// Seeds and draws per row are divided by this (1 for the figures; the test's smoke run sets more).
+static SEED_DIVISOR: std::sync::OnceLock<u64> = std::sync::OnceLock::new();
+
+/// `n` seeds or draws, divided by [`SEED_DIVISOR`] (at least 1).
+fn scaled(n: u64) -> u64 {
+    n.div_ceil(*SEED_DIVISOR.get().unwrap_or(&1))
+}
+
 fn status(o: &Outcome) -> String {
     if o.report.converged { "yes".into() } else { format!("no ({})", o.report.stop_reason) }
 }
@@ -85,7 +93,7 @@ fn percentile(v: &mut [f64], p: f64) -> f64 {
 }
 
 fn noise() {
-    let seeds = 20;
+    let seeds = scaled(20);
     println!("Default mode, 0.5 px noise, exact goal image, {seeds} noise seeds per scenario:");
     println!();
     println!(
@@ -169,7 +177,7 @@ fn straight() {
 }
 
 fn random() {
-    let n = 1000;
+    let n = scaled(1000);
     println!("{n} random starts (rotation up to 120 deg about a random axis, up to 5 cm), 0.5 px noise:");
     println!();
     println!(
@@ -206,7 +214,7 @@ fn random() {
 }
 
 fn goal() {
-    let seeds = 20;
+    let seeds = scaled(20);
     println!(
         "Default scenario and mode, 0.5 px noise on the marks, noise on the goal image s* ({seeds} seeds):"
     );
@@ -241,7 +249,7 @@ fn goal() {
 }
 
 fn alignment() {
-    let seeds = 10;
+    let seeds = scaled(10);
     println!(
         "Default scenario and mode, s* and K from the alignment (focal-only model) of n object points with 0.5 px noise ({seeds} seeds):"
     );
@@ -283,8 +291,13 @@ fn alignment() {
     }
 }
 
+#[cfg_attr(test, allow(dead_code))]
 fn main() {
-    let args: Vec<String> = std::env::args().skip(1).collect();
+    tables(&std::env::args().skip(1).collect::<Vec<_>>());
+}
+
+/// The sections named in `args` (all when none is).
+fn tables(args: &[String]) {
     let want = |s: &str| args.is_empty() || args.iter().any(|a| a == s);
     let sections: [(&str, fn()); 7] = [
         ("modes", modes),
@@ -301,5 +314,15 @@ fn main() {
             f();
             println!();
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    /// The harness runs end to end (one seed or draw per row; the figures come from `cargo run --release`).
+    #[test]
+    fn the_tables_run() {
+        super::SEED_DIVISOR.set(1_000).unwrap();
+        super::tables(&[]);
     }
 }

@@ -22,7 +22,14 @@ fn quantile(v: &mut [f64], q: f64) -> f64 {
     v[((v.len() - 1) as f64 * q).round() as usize]
 }
 
+#[cfg_attr(test, allow(dead_code))]
 fn main() {
+    let dirs: Vec<String> = std::env::args().skip(1).collect();
+    table(&dirs);
+}
+
+/// One row per directory of scenes.
+fn table(dirs: &[String]) {
     let debug = std::env::var("LOCATE_DEBUG").is_ok();
     let mut params = LocateParams::default();
     params.matching.final_edge_fit = std::env::var("FINAL_EDGE_FIT").is_ok();
@@ -39,8 +46,8 @@ fn main() {
         "| set | scenes | localized | % | wrong successes | failed | goal error median px | goal error max px | ms CPU median | ms CPU max |"
     );
     println!("|---|---|---|---|---|---|---|---|---|---|");
-    for dir in std::env::args().skip(1) {
-        let scenes = load_dir(std::path::Path::new(&dir));
+    for dir in dirs {
+        let scenes = load_dir(std::path::Path::new(dir));
         let (mut ok, mut wrong, mut failed) = (0, 0, 0);
         let (mut goal, mut ms) = (Vec::new(), Vec::new());
         for s in &scenes {
@@ -74,5 +81,15 @@ fn main() {
             quantile(&mut goal, 0.5),
             quantile(&mut ms, 0.5),
         );
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    /// The harness runs end to end on the committed `heldout` fixtures (5 scenes; the figures of
+    /// docs/localization.md come from `cargo run --release` on every set).
+    #[test]
+    fn the_table_runs() {
+        super::table(&[independent::fixtures().join("heldout").display().to_string()]);
     }
 }

@@ -29,13 +29,18 @@ fn cpu_ms() -> f64 {
     ts.tv_sec as f64 * 1e3 + ts.tv_nsec as f64 * 1e-6
 }
 
+#[cfg_attr(test, allow(dead_code))]
 fn main() {
     let n: u64 = std::env::args().nth(1).and_then(|a| a.parse().ok()).unwrap_or(50);
-    let only = std::env::var("LOCATE_ONLY").ok();
     if std::env::var("CROSS").is_ok() {
         cross(n);
         return;
     }
+    table(n, std::env::var("LOCATE_ONLY").ok());
+}
+
+/// The table over `n` scenes per object (only the object `only` when given).
+fn table(n: u64, only: Option<String>) {
     println!(
         "| object | scenes | correct | wrong returned as success | of which M off > 2 px | failed (typed) | vertex matches median | s* median err px | s* p90 err px | ms CPU median | ms CPU p90 |"
     );
@@ -164,5 +169,14 @@ fn cross(n: u64) {
             }
         }
         println!("| {name} | {tried} | {wrong} |");
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    /// The harness runs end to end (one scene of the box; the figures come from `cargo run --release`).
+    #[test]
+    fn the_table_runs() {
+        super::table(1, Some("box".into()));
     }
 }

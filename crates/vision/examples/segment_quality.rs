@@ -57,8 +57,13 @@ fn process_cpu_seconds() -> Option<f64> {
     (rc == 0).then_some(ts.tv_sec as f64 + ts.tv_nsec as f64 * 1e-9)
 }
 
+#[cfg_attr(test, allow(dead_code))]
 fn main() {
-    let frames: u64 = std::env::args().nth(1).and_then(|a| a.parse().ok()).unwrap_or(30);
+    table(std::env::args().nth(1).and_then(|a| a.parse().ok()).unwrap_or(30));
+}
+
+/// The table over `frames` frames per row.
+fn table(frames: u64) {
     let solids = [
         scene::cuboid(0.15, 0.12, 0.09),
         scene::wedge(0.16, 0.12, 0.10),
@@ -127,5 +132,14 @@ fn main() {
     println!("|---|---|---|");
     for (name, med, p90) in per_solid {
         println!("| {name} | {med:.3} | {p90:.3} |");
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    /// The harness runs end to end (one frame per row; the figures come from `cargo run --release`).
+    #[test]
+    fn the_table_runs() {
+        super::table(1);
     }
 }

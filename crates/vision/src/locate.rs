@@ -67,6 +67,58 @@ pub enum LocateError {
 /// Localizes `model` in `image` from a rough camera guess (intrinsics and `camera_T_object`). A guess with
 /// lens distortion takes it as known: the image is undistorted first ([`undistort_image`]) and the search runs
 /// on the pinhole image (see [`Located::localization`]).
+///
+/// ```
+/// use geometry::polyhedron::Polyhedron;
+/// use geometry::{Intrinsics, Point2, Pose};
+/// use nalgebra::{Translation3, UnitQuaternion};
+/// use vision::GrayImage;
+/// use vision::locate::{LocateParams, locate};
+/// use vision::segments::GrayView;
+///
+/// // The built-in box (8 × 5 × 4 cm) seen 0.45 m away, each face painted flat with its own shade.
+/// let model = Polyhedron::builtin("box").unwrap();
+/// let k = Intrinsics::new(800.0, 800.0, 319.5, 239.5, 640, 480);
+/// let camera_T_object = Pose::from_parts(
+///     Translation3::new(0.0, 0.0, 0.45),
+///     UnitQuaternion::from_euler_angles(2.3, 0.5, 0.6),
+/// );
+/// let mut image = GrayImage::filled(640, 480, 30);
+/// for (f, face) in model.faces().iter().enumerate() {
+///     let n = camera_T_object.rotation * model.face_normal(f);
+///     let c = camera_T_object * model.vertices()[face[0]];
+///     if n.dot(&c.coords) >= 0.0 {
+///         continue; // a back face
+///     }
+///     let px: Vec<Point2> =
+///         face.iter().map(|&v| k.project(&(camera_T_object * model.vertices()[v])).unwrap()).collect();
+///     let shade = (80.0 + 170.0 * n.z.abs()) as u8;
+///     for v in 0..480 {
+///         for u in 0..640 {
+///             let side = |i: usize| {
+///                 let (a, b) = (px[i], px[(i + 1) % px.len()]);
+///                 (b.x - a.x) * (v as f64 - a.y) - (b.y - a.y) * (u as f64 - a.x)
+///             };
+///             let inside = (0..px.len()).all(|i| side(i) <= 0.0) || (0..px.len()).all(|i| side(i) >= 0.0);
+///             if inside {
+///                 image.set(u, v, shade);
+///             }
+///         }
+///     }
+/// }
+/// // The guess: the true pose turned by 3° and shifted by 1 cm.
+/// let guess = Pose::translation(0.01, 0.0, 0.0)
+///     * camera_T_object
+///     * Pose::from_parts(Translation3::identity(), UnitQuaternion::from_euler_angles(0.05, 0.0, 0.0));
+/// let view = GrayView::new(640, 480, image.data()).unwrap();
+/// let located = locate(&view, &model, &k, &guess, &LocateParams::default()).unwrap();
+/// // The fitted 3×4 camera M puts every model vertex within 2 px of its true image.
+/// for p in model.vertices() {
+///     let truth = k.project(&(camera_T_object * p)).unwrap();
+///     let seen = located.localization.project(p).unwrap();
+///     assert!((seen - truth).norm() < 2.0, "{seen} vs {truth}");
+/// }
+/// ```
 pub fn locate(
     image: &GrayView<'_>,
     model: &Polyhedron,

@@ -6,13 +6,12 @@ use sim::scenario::Scenario;
 pub const SCENARIOS: [&str; 7] =
     ["default", "tutorial-ibvs-4pts", "rotate-90", "rotate-160", "rotate-180", "random-120", "non-coplanar"];
 
-/// Loads `scenarios/{name}.toml` (run from the repository root) under the servo's benchmark conditions:
+/// Loads `scenarios/{name}.toml` of the repository under the servo's benchmark conditions:
 /// analytic mark noise (`camera.noise_px`) and the exact goal image (the default scenario localizes its object
 /// and renders its frames).
 pub fn load(name: &str) -> Scenario {
-    let path = format!("scenarios/{name}.toml");
-    let text = std::fs::read_to_string(&path)
-        .unwrap_or_else(|e| panic!("{path}: {e} (run from the repository root)"));
+    let path = format!("{}/../../scenarios/{name}.toml", env!("CARGO_MANIFEST_DIR"));
+    let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{path}: {e}"));
     let mut sc = Scenario::from_toml(&text).unwrap_or_else(|e| panic!("{path}: {e}"));
     sc.camera.observations = sim::scenario::Observations::Ideal;
     sc.grasp.goal_source = sim::scenario::GoalSource::Truth;

@@ -15,6 +15,7 @@
 //!
 //! Conventions: `docs/handeye.md`.
 
+pub use crate::error::CalibrationError;
 use crate::error::{Infeasible, SimError};
 use crate::render::{RenderOptions, Renderer, Scene};
 use estimation::handeye::{self, Method, Setup, reprojection};
@@ -71,36 +72,6 @@ impl Default for CalibrationOptions {
             refine_on_pixels: true,
         }
     }
-}
-
-/// Reasons a calibration run fails.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub enum CalibrationError {
-    /// The scenario cannot be simulated.
-    #[error(transparent)]
-    Sim(#[from] SimError),
-    /// An option is out of range (the message names it).
-    #[error("{0}")]
-    BadOptions(String),
-    /// Not enough stations could be found that are reachable and show all marks.
-    #[error("only {found} of {wanted} stations are reachable with all marks in view")]
-    TooFewStations {
-        /// Stations found.
-        found: usize,
-        /// Stations wanted.
-        wanted: usize,
-    },
-    /// The marks could not be detected or the pose not estimated at a station.
-    #[error("station {station}: {what}")]
-    Observation {
-        /// The station index.
-        station: usize,
-        /// What failed.
-        what: String,
-    },
-    /// The hand-eye calibration failed.
-    #[error("hand-eye calibration: {0}")]
-    HandEye(String),
 }
 
 /// One visited station.

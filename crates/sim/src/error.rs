@@ -1,8 +1,6 @@
 //! Why a scenario cannot be simulated: a bad scenario (exit 2 in the CLI) or geometry that cannot be
 //! realised (exit 3), each with a typed reason that keeps its cause as the error's source.
 
-use crate::calibration::CalibrationError;
-use crate::observe::ObserveError;
 use crate::render::RenderError;
 use cell::{AcquireError, CellError, GoalError};
 use estimation::alignment::AlignError;
@@ -141,6 +139,44 @@ pub enum StartRejected {
     /// The gripper collides with the object or the table.
     #[error("the gripper collides at the start")]
     Collides,
+}
+
+/// Reasons a calibration run fails.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum CalibrationError {
+    /// The scenario cannot be simulated.
+    #[error(transparent)]
+    Sim(#[from] SimError),
+    /// An option is out of range (the message names it).
+    #[error("{0}")]
+    BadOptions(String),
+    /// Not enough stations could be found that are reachable and show all marks.
+    #[error("only {found} of {wanted} stations are reachable with all marks in view")]
+    TooFewStations {
+        /// Stations found.
+        found: usize,
+        /// Stations wanted.
+        wanted: usize,
+    },
+    /// The marks could not be detected or the pose not estimated at a station.
+    #[error("station {station}: {what}")]
+    Observation {
+        /// The station index.
+        station: usize,
+        /// What failed.
+        what: String,
+    },
+    /// The hand-eye calibration failed.
+    #[error("hand-eye calibration: {0}")]
+    HandEye(String),
+}
+
+/// Why a frame could not be rendered.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ObserveError {
+    /// The frame could not be rendered.
+    #[error("cannot render the frame: {0}")]
+    Render(#[source] RenderError),
 }
 
 /// `reason: count, …` of a planner's rejections.

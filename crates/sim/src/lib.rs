@@ -17,5 +17,6 @@ pub mod render;
 pub mod report;
 pub mod scenario;
 pub mod simulate;
+pub mod stop;
 pub mod view;
 pub mod world;

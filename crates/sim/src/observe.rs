@@ -2,20 +2,13 @@
 //! (the renderer's noise instead of analytic pixel noise). What the controller does with the frames (find,
 //! label and track the marks) is the cell runtime's (`cell::Controller`): nothing here measures the marks.
 
+pub use crate::error::ObserveError;
 use crate::scenario::HideMark;
 use crate::view::View;
 use crate::world::World;
 use geometry::Pose;
 use std::time::Instant;
 use vision::GrayImage;
-
-/// Why a frame could not be rendered.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub enum ObserveError {
-    /// The frame could not be rendered.
-    #[error("cannot render the frame: {0}")]
-    Render(String),
-}
 
 /// A simulated camera rendering the scene's frames.
 #[derive(Debug)]
@@ -68,7 +61,7 @@ impl RenderedCamera {
         };
         self.renderer
             .render_gray_into(&self.view.scene, &opts, &mut self.image)
-            .map_err(|e| ObserveError::Render(e.to_string()))?;
+            .map_err(ObserveError::Render)?;
         self.render_seconds.push(t0.elapsed().as_secs_f64());
         Ok(&self.image)
     }

@@ -15,6 +15,7 @@ use crate::report::{
 };
 use crate::scenario::Scenario;
 use crate::scenario::{Observations, TrackerKind};
+use crate::stop::RunStop;
 pub use crate::world::{CONTACT_TOLERANCE_M, SimError, World};
 use cell::{
     ArmPrior, CellConfig, Controller, Frame, Observation, Output, PoseTrackerKind, Status, StopReason,
@@ -64,7 +65,7 @@ pub fn run(scenario: &Scenario, mode: Option<JacobianMode>) -> Result<Outcome, S
 /// How the servo loop ended.
 enum End {
     Converged,
-    Stopped(&'static str),
+    Stopped(RunStop),
 }
 
 /// Figures the loop gathers against the truth, and its timings.
@@ -225,14 +226,14 @@ impl Cell<'_> {
             self.phase = self.controller.phase().number();
             let base_T_g = self.world.true_arm.forward(&self.q);
             let Some(s_true) = self.world.true_image(&base_T_g) else {
-                return Ok(End::Stopped("mark_behind_camera"));
+                return Ok(End::Stopped(RunStop::MarkBehindCamera));
             };
             for p in &s_true {
                 self.tally.min_margin = self.tally.min_margin.min(self.world.k_true.border_margin(p));
             }
             let dropped = self.rng.random::<f64>() < self.world.scenario.camera.drop_rate;
             let Some(out) = self.frame(dropped, &s_true, &base_T_g) else {
-                return Ok(End::Stopped("marks_not_found"));
+                return Ok(End::Stopped(RunStop::MarksNotFound));
             };
             self.tally.record(&out, &s_true);
             match out.status {
@@ -242,14 +243,14 @@ impl Cell<'_> {
                 Status::Stopped(StopReason::NoInitialPose(e)) => {
                     return Err(Infeasible::NoInitialPose(e).into());
                 }
-                Status::Stopped(r) => return Ok(End::Stopped(r.name())),
+                Status::Stopped(r) => return Ok(End::Stopped(RunStop::Cell(r))),
             }
             self.move_arm(&out, dropped, &s_true)?;
             if self.world.true_arm.check_limits(&self.q).is_err() {
-                return Ok(End::Stopped("joint_limit"));
+                return Ok(End::Stopped(RunStop::JointLimit));
             }
             if let Status::Stopped(r) = self.controller.status() {
-                return Ok(End::Stopped(r.name()));
+                return Ok(End::Stopped(RunStop::Cell(r)));
             }
         }
     }
@@ -354,7 +355,7 @@ impl Cell<'_> {
         let base_T_g = world.true_arm.forward(&self.q);
         let (mut converged, mut stop_reason) = match end {
             End::Converged => (true, "converged"),
-            End::Stopped(r) => (false, r),
+            End::Stopped(r) => (false, r.name()),
         };
         // Close the fingers (coupled, symmetric) until the first pad touches the object.
         let mut closed_opening = None;
@@ -366,7 +367,7 @@ impl Cell<'_> {
                     closed_opening = Some(width);
                 }
                 Err(reason) => {
-                    stop_reason = reason;
+                    stop_reason = RunStop::Fingers(reason).name();
                     converged = false;
                 }
             }

@@ -7,6 +7,7 @@ pub use crate::error::SimError;
 use crate::error::{BadScenario, Infeasible, StartRejected};
 use crate::grasp::{self, Cell};
 use crate::scenario::{MarksSource, Scenario};
+use crate::stop::FingerStop;
 use geometry::polyhedron::Polyhedron;
 use geometry::{Intrinsics, Point2, Point3, Pose, Vec3};
 use nalgebra::{Translation3, UnitQuaternion};
@@ -290,27 +291,26 @@ impl World {
 
     /// Closes the fingers (coupled, symmetric) at `base_T_gripper` until the first finger touches the object:
     /// 1 mm steps, then bisection to 10 µm. Returns the opening at contact (m) and the number of new collisions
-    /// on the way (`in_collision` carries the contact state across calls), or the stop reason: the object
-    /// already touched with the jaws fully open (`object_wider_than_opening`), or nothing between the jaws
-    /// (`nothing_between_fingers`).
+    /// on the way (`in_collision` carries the contact state across calls), or why there is no grasp: the
+    /// object already touched with the jaws fully open, or nothing between the jaws.
     pub fn close_fingers(
         &self,
         base_T_gripper: &Pose,
         in_collision: &mut bool,
-    ) -> Result<(f64, u32), &'static str> {
+    ) -> Result<(f64, u32), FingerStop> {
         let opening = self.scenario.gripper.opening_m;
         let touch = |w: f64| {
             let [l, r, _] = self.gripper_boxes(base_T_gripper, w);
             self.collider.penetration(&l).max(self.collider.penetration(&r)) > 0.0
         };
         if touch(opening) {
-            return Err("object_wider_than_opening");
+            return Err(FingerStop::ObjectWiderThanOpening);
         }
         let mut collisions = 0;
         let (mut open, mut w) = (opening, opening);
         loop {
             if w <= 0.0 {
-                return Err("nothing_between_fingers");
+                return Err(FingerStop::NothingBetweenFingers);
             }
             w = (w - 1e-3).max(0.0);
             // Palm (or a finger's back) entering the object or the table on the way is a collision.

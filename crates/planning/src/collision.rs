@@ -21,7 +21,7 @@ fn gv(v: &Vec3) -> GVec {
 }
 
 /// A nalgebra pose as a parry (glam) pose.
-pub fn to_parry_pose(p: &Pose) -> GPose {
+pub(crate) fn to_parry_pose(p: &Pose) -> GPose {
     let q = p.rotation.quaternion();
     GPose::from_parts(gv(&p.translation.vector), GRot::from_xyzw(q.i, q.j, q.k, q.w))
 }

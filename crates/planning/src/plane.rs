@@ -31,7 +31,7 @@ pub fn centroid(poly: &[P2]) -> P2 {
 
 /// The intersection of a polygon with a convex counter-clockwise polygon `clip` (Sutherland–Hodgman);
 /// convex when `subject` is convex.
-pub fn clip_convex(subject: &[P2], clip: &[P2]) -> Vec<P2> {
+pub(crate) fn clip_convex(subject: &[P2], clip: &[P2]) -> Vec<P2> {
     let mut out: Vec<P2> = subject.to_vec();
     for i in 0..clip.len() {
         if out.is_empty() {
@@ -55,7 +55,7 @@ pub fn clip_convex(subject: &[P2], clip: &[P2]) -> Vec<P2> {
 }
 
 /// Convex hull (counter-clockwise, no collinear points) of a point set (Andrew's monotone chain).
-pub fn convex_hull(points: &[P2]) -> Vec<P2> {
+pub(crate) fn convex_hull(points: &[P2]) -> Vec<P2> {
     let mut pts = points.to_vec();
     pts.sort_by(|a, b| a[0].total_cmp(&b[0]).then(a[1].total_cmp(&b[1])));
     pts.dedup();
@@ -94,7 +94,7 @@ fn point_segment_distance(p: P2, a: P2, b: P2) -> f64 {
 }
 
 /// Distance between two segments of the plane (0 if they meet).
-pub fn segment_distance(a: P2, b: P2, c: P2, d: P2) -> f64 {
+pub(crate) fn segment_distance(a: P2, b: P2, c: P2, d: P2) -> f64 {
     if geometry::polyhedron::segments_intersect_2d(a, b, c, d) {
         return 0.0;
     }
@@ -106,7 +106,7 @@ pub fn segment_distance(a: P2, b: P2, c: P2, d: P2) -> f64 {
 
 /// Whether the convex polygon `inner` lies inside the simple polygon `outer`, and if so the smallest distance
 /// between their boundaries (how far `inner` can slide in any direction and stay inside); `None` otherwise.
-pub fn containment_margin(inner: &[P2], outer: &[P2]) -> Option<f64> {
+pub(crate) fn containment_margin(inner: &[P2], outer: &[P2]) -> Option<f64> {
     if !inner.iter().all(|&p| geometry::polyhedron::point_in_polygon_2d(p, outer)) {
         return None;
     }
@@ -127,7 +127,7 @@ pub fn containment_margin(inner: &[P2], outer: &[P2]) -> Option<f64> {
 /// Whether the convex polygon `inner` lies inside a region given as a union of simple polygons (`members`,
 /// tiling it) with outer `boundary` segments, and if so the smallest distance between `inner`'s boundary and the
 /// region's; `None` otherwise.
-pub fn region_margin<'a>(
+pub(crate) fn region_margin<'a>(
     inner: &[P2],
     members: impl Iterator<Item = &'a [P2]> + Clone,
     boundary: &[(P2, P2)],
@@ -160,7 +160,7 @@ pub fn bounds(points: &[P2]) -> (P2, P2) {
 /// in the order (first set, then second). Only pairs whose bounding boxes meet are clipped; above 1,024
 /// pairs they are found through a bounding-volume hierarchy over the second set (parry3d-f64's `Bvh`), so
 /// the cost follows the pieces, not the product of the sizes.
-pub fn clip_triangle_sets(a: &[Vec<P2>], b: &[Vec<P2>]) -> Vec<Vec<P2>> {
+pub(crate) fn clip_triangle_sets(a: &[Vec<P2>], b: &[Vec<P2>]) -> Vec<Vec<P2>> {
     use parry3d_f64::bounding_volume::Aabb;
     use parry3d_f64::math::Vector;
     use parry3d_f64::partitioning::{Bvh, BvhBuildStrategy};

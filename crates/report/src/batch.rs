@@ -337,7 +337,7 @@ pub fn records_csv(records: &[RunRecord]) -> String {
 
 /// Counts of `values` in `bins` equal bins over `[lo, hi]` (values outside are clamped into the end bins;
 /// non-finite values are skipped).
-pub fn bin_counts(values: &[f64], lo: f64, hi: f64, bins: usize) -> Vec<usize> {
+pub(crate) fn bin_counts(values: &[f64], lo: f64, hi: f64, bins: usize) -> Vec<usize> {
     let n = bins.max(1);
     let mut c = vec![0usize; n];
     let w = (hi - lo) / n as f64;

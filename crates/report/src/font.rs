@@ -11,7 +11,7 @@ pub const DEJAVU_SANS: &[u8] = include_bytes!("../assets/DejaVuSans.ttf");
 pub const FAMILY: &str = "sans-serif";
 
 /// Registers the embedded font under [`FAMILY`] (once per process); an error when the font is invalid.
-pub fn ensure() -> Result<(), crate::ReportError> {
+pub(crate) fn ensure() -> Result<(), crate::ReportError> {
     static DONE: OnceLock<bool> = OnceLock::new();
     let ok = *DONE.get_or_init(|| {
         let a = plotters::style::register_font(FAMILY, FontStyle::Normal, DEJAVU_SANS).is_ok();

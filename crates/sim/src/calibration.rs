@@ -137,7 +137,7 @@ pub struct Calibration {
 
 /// The target frame `M` of the simulation: origin at the marks' centroid, rotated by a fixed arbitrary
 /// rotation from the gripper's axes (so that the calibration cannot get it from the gripper frame).
-pub fn true_gripper_T_target(marks: &[Point3; 4]) -> Pose {
+pub(crate) fn true_gripper_T_target(marks: &[Point3; 4]) -> Pose {
     let c = marks.iter().fold(Vec3::zeros(), |a, p| a + p.coords) / 4.0;
     Pose::from_parts(Translation3::from(c), UnitQuaternion::from_scaled_axis(Vec3::new(0.3, -0.5, 0.7)))
 }
@@ -181,7 +181,7 @@ pub struct Bench<'a> {
 }
 
 /// Refuses options out of range (the message names the option).
-pub fn check_options(o: &CalibrationOptions) -> Result<(), CalibrationError> {
+pub(crate) fn check_options(o: &CalibrationOptions) -> Result<(), CalibrationError> {
     if o.stations < 3 {
         return Err(CalibrationError::BadOptions(format!("stations: need at least 3, got {}", o.stations)));
     }

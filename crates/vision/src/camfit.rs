@@ -161,6 +161,10 @@ pub fn fit_view(
 /// [`fit_view`] with an optional prior on the focal length (one more residual, Huber-weighted as a line
 /// distance): with few or nearly coplanar observations the focal length and the depth are nearly exchangeable
 /// and the prior keeps the focal length where the guess (or a focal search) put it.
+///
+/// Levenberg–Marquardt written here rather than through `estimation::lm`: the Huber weights are re-computed
+/// at each iteration and the 7-column Jacobian is taken by finite differences over a variable number of
+/// residuals, neither of which that driver's problem form has.
 pub fn fit_view_prior(
     points: &[PointObs],
     lines: &[LineObs],

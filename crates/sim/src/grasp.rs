@@ -95,7 +95,8 @@ pub fn plan_all(scenario: &Scenario, cell: &Cell) -> Result<GraspPlan, SimError>
     let gripper = scenario.gripper.planning_gripper().map_err(BadScenario::Invalid)?;
     let options = options(scenario, cell, &gripper, MIN_MARK_SEPARATION_PX, MIN_BORDER_MARGIN_PX);
     plan_grasps(&cell.object, &gripper, &options).map_err(|e| {
-        if e.is_model_error() { BadScenario::ObjectModel(e) } else { BadScenario::Planner(e) }.into()
+        let reason = if e.is_model_error() { BadScenario::ObjectModel(e) } else { BadScenario::Planner(e) };
+        reason.into()
     })
 }
 

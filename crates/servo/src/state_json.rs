@@ -7,12 +7,12 @@
 use geometry::Pose;
 use geometry::se3::{from_rows, to_rows};
 use nalgebra::Vector2;
-use serde::de::Error as _;
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
 
 /// `Option<Pose>` as `Option<[[f64; 4]; 4]>` (rows of the homogeneous matrix), checked to be rigid.
 pub(crate) mod pose_rows {
     use super::*;
+    use serde::de::Error as _;
 
     pub fn serialize<S: Serializer>(v: &Option<Pose>, s: S) -> Result<S::Ok, S::Error> {
         v.as_ref().map(to_rows).serialize(s)
@@ -28,6 +28,7 @@ pub(crate) mod pose_rows {
 pub(crate) mod vec6 {
     use super::*;
     use geometry::Vec6;
+    use serde::de::Error as _;
 
     pub fn serialize<S: Serializer>(v: &Vec6, s: S) -> Result<S::Ok, S::Error> {
         <[f64; 6]>::from(*v).serialize(s)
@@ -45,6 +46,7 @@ pub(crate) mod vec6 {
 /// `N` per-mark pixel vectors as a list of `[u, v]`; an empty list reads as zeros.
 pub(crate) mod per_mark_px {
     use super::*;
+    use serde::de::Error as _;
 
     pub fn serialize<S: Serializer, const N: usize>(v: &[Vector2<f64>; N], s: S) -> Result<S::Ok, S::Error> {
         let list: Vec<[f64; 2]> = v.iter().map(|p| [p.x, p.y]).collect();

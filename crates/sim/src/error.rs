@@ -8,6 +8,7 @@ use planning::PlanError;
 use robot::ArmError;
 use servo::TrackError;
 use vision::locate::LocateError;
+use vision::marks::MarkError;
 use vision::segments::SegmentError;
 
 /// Reasons a scenario cannot be simulated.
@@ -35,7 +36,7 @@ pub enum BadScenario {
     Planner(#[source] PlanError),
     /// The mark detector of the rendered camera refuses its parameters.
     #[error("rendered camera: {0}")]
-    MarkDetector(#[source] AcquireError),
+    MarkDetector(#[source] MarkError),
     /// A noise level is not a valid standard deviation.
     #[error("{0}")]
     Noise(#[source] rand_distr::NormalError),

@@ -81,14 +81,16 @@ fn recording(k: &Intrinsics, marks: &[Point3; 4]) -> Result<String, servo::Jacob
 #[cfg(test)]
 mod tests {
     /// The recording made here: the gripper drifts from 6 mm right of the goal to 5 mm left of it, so the
-    /// commanded motion along x turns from leftwards to rightwards; no frame stops the loop.
+    /// image error falls to the goal and grows past it; the first twist moves the gripper left (−x); no frame
+    /// stops the loop.
     #[test]
     fn the_replay_follows_the_drift_past_the_goal() {
         let outputs = super::replay(None).unwrap();
         assert_eq!(outputs.len(), 12);
         assert!(outputs.iter().all(|o| !matches!(o.status, cell::Status::Stopped(_))));
-        let (first, last) = (&outputs[0], &outputs[11]);
-        assert!(first.twist.linear.x < 0.0 && last.twist.linear.x > 0.0, "{first:?} {last:?}");
+        let e: Vec<f64> = outputs.iter().map(|o| o.error_px).collect();
+        assert!(e[4] < e[0] && e[11] > e[8], "{e:?}");
+        assert!(outputs[0].twist.linear.x < 0.0, "{:?}", outputs[0].twist);
         assert!(super::replay(Some("0.0 1 2".into())).is_err(), "a short line is refused");
     }
 }

@@ -14,12 +14,12 @@
 //! `marks.txt`; without DIR the example first makes them in a temporary directory with the simulator: the
 //! built-in default cell with the `box` model, the object rendered with the gripper out of view, the
 //! camera guess 10° and 5 cm off, and the marks seen by the true camera as the gripper approaches the
-//! pre-grasp.
+//! pre-grasp along its approach axis.
 
 use cell::{CellConfig, Controller, Frame, Goals, Observation, Output};
 use geometry::polyhedron::Polyhedron;
 use geometry::se3::{from_rows, to_rows};
-use geometry::{Intrinsics, Point2, Point3, Pose};
+use geometry::{Intrinsics, Point2, Pose};
 use planning::plan_grasps;
 use sim::grasp::{Cell, MIN_BORDER_MARGIN_PX, MIN_MARK_SEPARATION_PX};
 use sim::scenario::Scenario;
@@ -41,8 +41,9 @@ struct GuessFile {
 
 /// What the four stages give.
 struct Summary {
-    /// The planned grasp `D` and its pre-grasp (object frame).
+    /// The planned grasp `D` (object frame).
     object_T_grasp: Pose,
+    /// Its pre-grasp (object frame).
     object_T_pregrasp: Pose,
     /// The goal images at the pre-grasp and the grasp (px).
     goals: Goals,
@@ -140,8 +141,8 @@ fn parse_frame(line: &str) -> Result<Frame, Box<dyn Error>> {
 }
 
 /// Makes the three input files in `dir` with the simulated cell: the rendered object, the camera guess, and
-/// the marks the true camera sees as the gripper moves 5 cm along its approach to the pre-grasp (15 frames
-/// at 25 Hz).
+/// the marks the true camera sees as the gripper moves along its approach from 6 cm to 1 cm before the
+/// pre-grasp (15 frames at 25 Hz).
 fn make_inputs(scenario: &Scenario, dir: &Path) -> Result<PathBuf, Box<dyn Error>> {
     std::fs::create_dir_all(dir)?;
     let world = sim::world::World::new(scenario)?;
@@ -154,7 +155,7 @@ fn make_inputs(scenario: &Scenario, dir: &Path) -> Result<PathBuf, Box<dyn Error
     std::fs::write(dir.join("guess.json"), serde_json::to_string_pretty(&guess)?)?;
     let mut text = String::new();
     for i in 0..15 {
-        let back = 0.05 * (1.0 - i as f64 / 14.0);
+        let back = 0.01 + 0.05 * (1.0 - i as f64 / 14.0);
         let base_T_gripper = world.base_T_pregrasp * Pose::translation(0.0, 0.0, -back);
         let s = world.true_image(&base_T_gripper).ok_or("a mark is behind the camera")?;
         text += &format!("{:.2}", i as f64 * 0.04);

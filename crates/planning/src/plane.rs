@@ -106,7 +106,7 @@ pub(crate) fn segment_distance(a: P2, b: P2, c: P2, d: P2) -> f64 {
 
 /// Whether the convex polygon `inner` lies inside the simple polygon `outer`, and if so the smallest distance
 /// between their boundaries (how far `inner` can slide in any direction and stay inside); `None` otherwise.
-pub(crate) fn containment_margin(inner: &[P2], outer: &[P2]) -> Option<f64> {
+pub fn containment_margin(inner: &[P2], outer: &[P2]) -> Option<f64> {
     if !inner.iter().all(|&p| geometry::polyhedron::point_in_polygon_2d(p, outer)) {
         return None;
     }

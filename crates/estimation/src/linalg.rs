@@ -74,9 +74,23 @@ impl Ldlt6 {
         self.d
     }
 
-    /// The solution of `L D Lᵀ x = b`.
+    /// The solution of `L D Lᵀ x = b` (multiplying by the reciprocal pivots).
     #[inline]
     pub fn solve(&self, b: &Vec6) -> Vec6 {
+        self.back_substitute(&self.forward(b), |y, i| y * self.l[i][i])
+    }
+
+    /// The solution of `L D Lᵀ x = b` dividing by the pivots: equal to [`Self::solve`] up to the last bit. The
+    /// control law keeps this rounding, so that its twists, and the servo figures of docs/, stay bit for bit
+    /// those measured before the solvers shared this home.
+    #[inline]
+    pub fn solve_by_division(&self, b: &Vec6) -> Vec6 {
+        self.back_substitute(&self.forward(b), |y, i| y / self.d[i])
+    }
+
+    /// `y = L⁻¹ b`.
+    #[inline]
+    fn forward(&self, b: &Vec6) -> [f64; 6] {
         let l = &self.l;
         let mut y = [0.0f64; 6];
         for i in 0..6 {
@@ -86,9 +100,16 @@ impl Ldlt6 {
             }
             y[i] = sum;
         }
+        y
+    }
+
+    /// `x = L⁻ᵀ D⁻¹ y`, with `D⁻¹` applied to each `y_i` by `scale`.
+    #[inline]
+    fn back_substitute(&self, y: &[f64; 6], scale: impl Fn(f64, usize) -> f64) -> Vec6 {
+        let l = &self.l;
         let mut x = [0.0f64; 6];
         for i in (0..6).rev() {
-            let mut sum = y[i] * l[i][i];
+            let mut sum = scale(y[i], i);
             for m in i + 1..6 {
                 sum -= l[m][i] * x[m];
             }
@@ -195,6 +216,8 @@ mod tests {
             prop_assert!((f.inverse() * a - Mat6::identity()).norm() < 1e-8);
             let g = Ldlt6::with_relative_pivot(&a, 1e-14).unwrap();
             prop_assert_eq!(g.solve(&b), f.solve(&b));
+            let x = f.solve(&b);
+            prop_assert!((f.solve_by_division(&b) - x).norm() <= 1e-12 * x.norm().max(1.0));
         }
 
         #[test]

@@ -88,7 +88,7 @@ impl LeastSquares {
     #[inline]
     pub fn solve(&self, rhs: &Vec6) -> Vec6 {
         match self {
-            Self::Cholesky(f) => f.solve(rhs),
+            Self::Cholesky(f) => f.solve_by_division(rhs),
             Self::Damped(v, inv) => v * (v.transpose() * rhs).component_mul(inv),
         }
     }

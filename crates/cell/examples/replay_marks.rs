@@ -26,7 +26,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
 }
 
 /// The controller's output for each frame of a recording (the one made here when `None`).
-fn replay(recording: Option<String>) -> Result<Vec<Output>, Box<dyn std::error::Error>> {
+fn replay(recorded: Option<String>) -> Result<Vec<Output>, Box<dyn std::error::Error>> {
     let k = Intrinsics::new(800.0, 790.0, 320.0, 240.0, 640, 480);
     let marks = [
         Point3::new(0.04, 0.0, 0.0),
@@ -37,7 +37,7 @@ fn replay(recording: Option<String>) -> Result<Vec<Output>, Box<dyn std::error::
     let goal = servo::project_marks(&k, &Pose::translation(0.0, 0.0, 0.5), &marks)?;
     let goals = Goals::from_images(&k, &marks, None, &goal)?;
     let mut controller = Controller::new(CellConfig::default(), goals, k, marks)?;
-    let text = match recording {
+    let text = match recorded {
         Some(text) => text,
         None => recording(&k, &marks)?,
     };

@@ -126,7 +126,7 @@ fn run(scenario: &Scenario, dir: &Path) -> Result<Summary, Box<dyn Error>> {
 }
 
 /// One recorded frame: `stamp_s u1 v1 u2 v2 u3 v3 u4 v4`, `- -` for a mark not seen.
-fn parse_frame(line: &str) -> Result<Frame, Box<dyn Error>> {
+fn parse_frame(line: &str) -> Result<Frame<'static>, Box<dyn Error>> {
     let f: Vec<&str> = line.split_whitespace().collect();
     if f.len() != 9 {
         return Err(format!("a line needs 9 fields: {line}").into());

@@ -15,7 +15,8 @@
 //!
 //! Conventions: `docs/handeye.md`.
 
-use crate::error::SimError;
+pub use crate::error::CalibrationError;
+use crate::error::{Infeasible, SimError};
 use crate::render::{RenderOptions, Renderer, Scene};
 use estimation::handeye::{self, Method, Setup, reprojection};
 use estimation::pose::{self, PoseOptions};
@@ -71,36 +72,6 @@ impl Default for CalibrationOptions {
             refine_on_pixels: true,
         }
     }
-}
-
-/// Reasons a calibration run fails.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub enum CalibrationError {
-    /// The scenario cannot be simulated.
-    #[error(transparent)]
-    Sim(#[from] SimError),
-    /// An option is out of range (the message names it).
-    #[error("{0}")]
-    BadOptions(String),
-    /// Not enough stations could be found that are reachable and show all marks.
-    #[error("only {found} of {wanted} stations are reachable with all marks in view")]
-    TooFewStations {
-        /// Stations found.
-        found: usize,
-        /// Stations wanted.
-        wanted: usize,
-    },
-    /// The marks could not be detected or the pose not estimated at a station.
-    #[error("station {station}: {what}")]
-    Observation {
-        /// The station index.
-        station: usize,
-        /// What failed.
-        what: String,
-    },
-    /// The hand-eye calibration failed.
-    #[error("hand-eye calibration: {0}")]
-    HandEye(String),
 }
 
 /// One visited station.
@@ -166,7 +137,7 @@ pub struct Calibration {
 
 /// The target frame `M` of the simulation: origin at the marks' centroid, rotated by a fixed arbitrary
 /// rotation from the gripper's axes (so that the calibration cannot get it from the gripper frame).
-pub fn true_gripper_T_target(marks: &[Point3; 4]) -> Pose {
+pub(crate) fn true_gripper_T_target(marks: &[Point3; 4]) -> Pose {
     let c = marks.iter().fold(Vec3::zeros(), |a, p| a + p.coords) / 4.0;
     Pose::from_parts(Translation3::from(c), UnitQuaternion::from_scaled_axis(Vec3::new(0.3, -0.5, 0.7)))
 }
@@ -210,7 +181,7 @@ pub struct Bench<'a> {
 }
 
 /// Refuses options out of range (the message names the option).
-pub fn check_options(o: &CalibrationOptions) -> Result<(), CalibrationError> {
+pub(crate) fn check_options(o: &CalibrationOptions) -> Result<(), CalibrationError> {
     if o.stations < 3 {
         return Err(CalibrationError::BadOptions(format!("stations: need at least 3, got {}", o.stations)));
     }
@@ -468,7 +439,7 @@ pub fn run(bench: &Bench, options: &CalibrationOptions) -> Result<Calibration, C
     let q_ref = bench
         .model_arm
         .inverse(&bench.base_T_reference, &bench.seed_joints)
-        .map_err(|e| SimError::Infeasible(format!("the pre-grasp is not reachable: {e}")))?;
+        .map_err(|e| SimError::from(Infeasible::PreGraspUnreachable(e)))?;
     let draw = Stations {
         bench,
         options,

@@ -6,6 +6,7 @@
 //! intrinsics guess and its (inexact) model of the arm; the loop's logic (acquisition, tracking, the
 //! lost-mark policy, the phases, the stop reasons) is the controller's.
 
+use crate::error::{BadScenario, Infeasible};
 use crate::goal::{Goals, ObjectLocalization};
 use crate::keep_out::keep_out_guard;
 use crate::observe::{RenderedCamera, median};
@@ -14,6 +15,7 @@ use crate::report::{
 };
 use crate::scenario::Scenario;
 use crate::scenario::{Observations, TrackerKind};
+use crate::stop::RunStop;
 pub use crate::world::{CONTACT_TOLERANCE_M, SimError, World};
 use cell::{
     ArmPrior, CellConfig, Controller, Frame, Observation, Output, PoseTrackerKind, Status, StopReason,
@@ -63,7 +65,7 @@ pub fn run(scenario: &Scenario, mode: Option<JacobianMode>) -> Result<Outcome, S
 /// How the servo loop ended.
 enum End {
     Converged,
-    Stopped(&'static str),
+    Stopped(RunStop),
 }
 
 /// Figures the loop gathers against the truth, and its timings.
@@ -176,23 +178,15 @@ pub fn run_with(
     let world = std::sync::Arc::new(world);
     let sc = &world.scenario;
     let config = cell_config(&world, mode);
-    let seed = sc.arm.seed_joints_deg.map(f64::to_radians);
-    let q_pre = world
-        .true_arm
-        .inverse(&world.base_T_pregrasp, &seed)
-        .map_err(|e| SimError::Infeasible(format!("the pre-grasp is not reachable: {e}")))?;
-    world
-        .true_arm
-        .inverse(&world.base_T_grasp, &q_pre)
-        .map_err(|e| SimError::Infeasible(format!("the grasp is not reachable: {e}")))?;
+    let q_pre = world.pregrasp_joints()?;
+    world.grasp_joints(&q_pre)?;
     let q = world.start(&q_pre)?;
     let mut rng = ChaCha8Rng::seed_from_u64(sc.camera.seed);
-    let noise =
-        Normal::new(0.0, sc.camera.noise_px.max(1e-300)).map_err(|e| SimError::BadScenario(e.to_string()))?;
+    let noise = Normal::new(0.0, sc.camera.noise_px.max(1e-300)).map_err(BadScenario::Noise)?;
     // Goal images: through the true camera (plus the optional goal noise), or from the alignment.
     let goals = Goals::new(&world, &mut rng)?;
     let controller = Controller::new(config, goals.goals, goals.intrinsics, world.controller_marks)
-        .map_err(|e| SimError::BadScenario(e.to_string()))?
+        .map_err(BadScenario::Controller)?
         .with_arm_prior(ArmPrior { arm: world.model_arm.clone(), camera_T_base: world.camera_T_base })
         .with_keep_out(keep_out_guard(&world, &goals.goals.grasp.camera_T_gripper));
     let start_pose = world.true_arm.forward(&q);
@@ -232,14 +226,14 @@ impl Cell<'_> {
             self.phase = self.controller.phase().number();
             let base_T_g = self.world.true_arm.forward(&self.q);
             let Some(s_true) = self.world.true_image(&base_T_g) else {
-                return Ok(End::Stopped("mark_behind_camera"));
+                return Ok(End::Stopped(RunStop::MarkBehindCamera));
             };
             for p in &s_true {
                 self.tally.min_margin = self.tally.min_margin.min(self.world.k_true.border_margin(p));
             }
             let dropped = self.rng.random::<f64>() < self.world.scenario.camera.drop_rate;
             let Some(out) = self.frame(dropped, &s_true, &base_T_g) else {
-                return Ok(End::Stopped("marks_not_found"));
+                return Ok(End::Stopped(RunStop::MarksNotFound));
             };
             self.tally.record(&out, &s_true);
             match out.status {
@@ -247,16 +241,16 @@ impl Cell<'_> {
                 Status::PreGraspReached => continue,
                 Status::Converged => return Ok(End::Converged),
                 Status::Stopped(StopReason::NoInitialPose(e)) => {
-                    return Err(SimError::Infeasible(format!("no pose at the start: {e}")));
+                    return Err(Infeasible::NoInitialPose(e).into());
                 }
-                Status::Stopped(r) => return Ok(End::Stopped(r.name())),
+                Status::Stopped(r) => return Ok(End::Stopped(RunStop::Cell(r))),
             }
             self.move_arm(&out, dropped, &s_true)?;
             if self.world.true_arm.check_limits(&self.q).is_err() {
-                return Ok(End::Stopped("joint_limit"));
+                return Ok(End::Stopped(RunStop::JointLimit));
             }
             if let Status::Stopped(r) = self.controller.status() {
-                return Ok(End::Stopped(r.name()));
+                return Ok(End::Stopped(RunStop::Cell(r)));
             }
         }
     }
@@ -300,7 +294,7 @@ impl Cell<'_> {
             let qd = world
                 .model_arm
                 .joint_velocities(&self.q, &twist, sc.arm.max_damping, sc.arm.singular_threshold)
-                .map_err(|e| SimError::Infeasible(format!("arm: {e}")))?;
+                .map_err(Infeasible::Arm)?;
             for i in 0..6 {
                 self.q[i] += qd[i] * duration;
             }
@@ -361,7 +355,7 @@ impl Cell<'_> {
         let base_T_g = world.true_arm.forward(&self.q);
         let (mut converged, mut stop_reason) = match end {
             End::Converged => (true, "converged"),
-            End::Stopped(r) => (false, r),
+            End::Stopped(r) => (false, r.name()),
         };
         // Close the fingers (coupled, symmetric) until the first pad touches the object.
         let mut closed_opening = None;
@@ -373,7 +367,7 @@ impl Cell<'_> {
                     closed_opening = Some(width);
                 }
                 Err(reason) => {
-                    stop_reason = reason;
+                    stop_reason = RunStop::Fingers(reason).name();
                     converged = false;
                 }
             }

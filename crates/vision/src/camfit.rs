@@ -46,8 +46,7 @@ pub struct PinholeView {
 impl PinholeView {
     /// Image of an object point; None on or behind the focal plane.
     pub fn project(&self, p: &Point3) -> Option<Point2> {
-        let q = self.camera_T_object * p;
-        (q.z > 1e-9).then(|| self.intrinsics.denormalize(q.x / q.z, q.y / q.z))
+        self.intrinsics.project_pinhole(&(self.camera_T_object * p)).ok()
     }
 
     /// Signed distances of `p0` and `p1` to the image of the line through `a` and `b`.
@@ -162,6 +161,10 @@ pub fn fit_view(
 /// [`fit_view`] with an optional prior on the focal length (one more residual, Huber-weighted as a line
 /// distance): with few or nearly coplanar observations the focal length and the depth are nearly exchangeable
 /// and the prior keeps the focal length where the guess (or a focal search) put it.
+///
+/// Levenberg–Marquardt written here rather than through `estimation::lm`: the Huber weights are re-computed
+/// at each iteration and the 7-column Jacobian is taken by finite differences over a variable number of
+/// residuals, neither of which that driver's problem form has.
 pub fn fit_view_prior(
     points: &[PointObs],
     lines: &[LineObs],

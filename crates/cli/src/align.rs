@@ -2,7 +2,7 @@
 //! object's points and their image (schema in `docs/alignment.md`).
 
 use crate::error::CliError;
-use crate::io::{print_json, read_json};
+use crate::io::{parse_json, place_of, print_json, read_text};
 use estimation::alignment::{AlignError, AlignInput, AlignOptions, Alignment, CameraModel, align};
 use geometry::{Point2, Point3, ProjectiveError};
 use serde::de::DeserializeOwned;
@@ -117,15 +117,20 @@ fn output(a: &Alignment) -> Value {
     })
 }
 
-/// Runs `servograsp align`.
-pub fn run(args: AlignArgs) -> Result<(), CliError> {
-    let value: Value = read_json(&args.input)?;
-    let place = if args.input == "-" { "standard input".to_string() } else { format!("`{}`", args.input) };
-    let (input, model) = parse(&value, &place)?;
+/// The answer of `align` to an input document read from `place`: the camera `M` and the goal image, once
+/// the quality gate (`estimation::quality::check_alignment`) has passed.
+pub fn answer(text: &str, place: &str) -> Result<Value, CliError> {
+    let value: Value = parse_json(text, place)?;
+    let (input, model) = parse(&value, place)?;
     let options = AlignOptions { model, ..AlignOptions::default() };
     let a = align(&input, &options).map_err(cli_error)?;
     estimation::quality::check_alignment(&a, &input, &options)
         .map_err(|e| CliError::Failed(format!("alignment not trusted: {e}")))?;
     // JSON cannot hold NaN or infinity: an unbounded sigma is written as null by serde_json.
-    print_json(&output(&a))
+    Ok(output(&a))
+}
+
+/// Runs `servograsp align`.
+pub fn run(args: AlignArgs) -> Result<(), CliError> {
+    print_json(&answer(&read_text(&args.input)?, &place_of(&args.input))?)
 }

@@ -89,6 +89,19 @@ fn check_counts(args: &BatchArgs) -> Result<(), CliError> {
     Ok(())
 }
 
+/// The perturbation ranges read from `path` (any of the keys of `sim::batch::Perturbation`, the defaults for
+/// the others), with the `--max-rotation-deg` override, checked against their bounds.
+pub fn parse_perturbation(text: &str, path: &str, max_rotation_deg: Option<f64>) -> Result<Perturbation, CliError> {
+    let mut ranges = serde_json::from_str::<Perturbation>(text).map_err(|e| {
+        CliError::BadInput(format!("perturbation `{path}`: {}", plain_serde_message(&e.to_string())))
+    })?;
+    if let Some(r) = max_rotation_deg {
+        ranges.max_rotation_deg = r;
+    }
+    ranges.validate().map_err(|e| CliError::BadInput(format!("perturbation: {e}")))?;
+    Ok(ranges)
+}
+
 /// The base scenario (with the `--observations` override) and the validated perturbation ranges.
 fn load_inputs(args: &BatchArgs) -> Result<(Scenario, Perturbation), CliError> {
     let observations = match &args.observations {
@@ -108,19 +121,10 @@ fn load_inputs(args: &BatchArgs) -> Result<(Scenario, Perturbation), CliError> {
     if let Some(o) = observations {
         base.camera.observations = o;
     }
-    let mut ranges = match &args.perturbation {
-        Some(path) => {
-            let text = read_text(path)?;
-            serde_json::from_str::<Perturbation>(&text).map_err(|e| {
-                CliError::BadInput(format!("perturbation `{path}`: {}", plain_serde_message(&e.to_string())))
-            })?
-        }
-        None => Perturbation::default(),
+    let ranges = match &args.perturbation {
+        Some(path) => parse_perturbation(&read_text(path)?, path, args.max_rotation_deg)?,
+        None => parse_perturbation("{}", "the defaults", args.max_rotation_deg)?,
     };
-    if let Some(r) = args.max_rotation_deg {
-        ranges.max_rotation_deg = r;
-    }
-    ranges.validate().map_err(|e| CliError::BadInput(format!("perturbation: {e}")))?;
     Ok((base, ranges))
 }
 

@@ -6,7 +6,7 @@
 //! `gripper_T_camera` and `base_T_target` in place of the two poses. Conventions: `docs/handeye.md`.
 
 use crate::error::CliError;
-use crate::io::{print_json, read_json};
+use crate::io::{parse_json, place_of, print_json, read_text};
 use estimation::handeye::{self, HandEyeError, Method, NoiseModel, Options, Setup};
 use geometry::Pose;
 use geometry::se3::{from_rows, to_rows};
@@ -115,8 +115,9 @@ struct ResidualsJson {
     per_station: Vec<StationJson>,
 }
 
+/// The answer of an eye-to-hand calibration.
 #[derive(Serialize)]
-struct EyeToHandJson {
+pub struct EyeToHandJson {
     setup: &'static str,
     method: &'static str,
     gripper_T_target: [[f64; 4]; 4],
@@ -129,8 +130,9 @@ struct EyeToHandJson {
     warnings: Vec<String>,
 }
 
+/// The answer of an eye-in-hand calibration.
 #[derive(Serialize)]
-struct EyeInHandJson {
+pub struct EyeInHandJson {
     setup: &'static str,
     method: &'static str,
     gripper_T_camera: [[f64; 4]; 4],
@@ -315,8 +317,46 @@ pub fn run(args: CalibrateArgs) -> Result<(), CliError> {
         }
         return simulate(&args);
     }
-    let input: Input = read_json(args.input.as_deref().unwrap_or("-"))?;
-    let setup = setup_of(args.setup.as_deref(), input.setup.as_deref())?;
+    let path = args.input.as_deref().unwrap_or("-");
+    let answer = answer(&read_text(path)?, &place_of(path), args.setup.as_deref(), method)?;
+    print_json(&answer)?;
+    // Warnings (also in the output) go to stderr only on success, so that an error stays one line.
+    for w in answer.warnings() {
+        eprintln!("servograsp: warning: {w}");
+    }
+    Ok(())
+}
+
+/// The answer of `calibrate`: the two unknown poses of the setup, the residuals and the data warnings.
+#[derive(Serialize)]
+#[serde(untagged)]
+pub enum Calibration {
+    /// Fixed camera, target on the gripper.
+    EyeToHand(EyeToHandJson),
+    /// Camera on the gripper.
+    EyeInHand(EyeInHandJson),
+}
+
+impl Calibration {
+    /// The warnings on the data (also in the answer).
+    pub fn warnings(&self) -> &[String] {
+        match self {
+            Calibration::EyeToHand(c) => &c.warnings,
+            Calibration::EyeInHand(c) => &c.warnings,
+        }
+    }
+}
+
+/// The answer of `calibrate` with `method` to an input document read from `place` (`setup_flag`: the
+/// `--setup` flag), once the quality gates on the pose-level and pixel-level residuals have passed.
+pub fn answer(
+    text: &str,
+    place: &str,
+    setup_flag: Option<&str>,
+    method: Method,
+) -> Result<Calibration, CliError> {
+    let input: Input = parse_json(text, place)?;
+    let setup = setup_of(setup_flag, input.setup.as_deref())?;
     let robot = poses("robot_poses", &input.robot_poses)?;
     let camera = poses("camera_poses", &input.camera_poses)?;
     let noise = parse_noise(input.noise)?;
@@ -339,8 +379,8 @@ pub fn run(args: CalibrateArgs) -> Result<(), CliError> {
     let warnings: Vec<String> = s.warnings.iter().map(|w| w.to_string()).collect();
     let residuals = residuals_json(&s.residuals);
     let noise = noise_json(&s.noise);
-    let printed = match setup {
-        Setup::EyeToHand => print_json(&EyeToHandJson {
+    Ok(match setup {
+        Setup::EyeToHand => Calibration::EyeToHand(EyeToHandJson {
             setup: setup.name(),
             method: method.name(),
             gripper_T_target: to_rows(&s.x),
@@ -348,9 +388,9 @@ pub fn run(args: CalibrateArgs) -> Result<(), CliError> {
             residuals,
             noise,
             reprojection_rms_px,
-            warnings: warnings.clone(),
+            warnings,
         }),
-        Setup::EyeInHand => print_json(&EyeInHandJson {
+        Setup::EyeInHand => Calibration::EyeInHand(EyeInHandJson {
             setup: setup.name(),
             method: method.name(),
             gripper_T_camera: to_rows(&s.x),
@@ -358,15 +398,9 @@ pub fn run(args: CalibrateArgs) -> Result<(), CliError> {
             residuals,
             noise,
             reprojection_rms_px,
-            warnings: warnings.clone(),
+            warnings,
         }),
-    };
-    printed?;
-    // Warnings (also in the output) go to stderr only on success, so that an error stays one line.
-    for w in &warnings {
-        eprintln!("servograsp: warning: {w}");
-    }
-    Ok(())
+    })
 }
 
 #[derive(Serialize)]

@@ -15,7 +15,7 @@ pub const MAX_INPUT_BYTES: u64 = 16 << 20;
 
 /// The text of `path`, or of standard input when `path` is `-` (at most [`MAX_INPUT_BYTES`]).
 pub fn read_text(path: &str) -> Result<String, CliError> {
-    let place = if path == "-" { "standard input".to_string() } else { format!("`{path}`") };
+    let place = place_of(path);
     let mut text = String::new();
     let read = if path == "-" {
         std::io::stdin().take(MAX_INPUT_BYTES + 1).read_to_string(&mut text)
@@ -34,11 +34,15 @@ pub fn read_text(path: &str) -> Result<String, CliError> {
     Ok(text)
 }
 
-/// Parses JSON input from `path` (`-` = stdin); serde's message names the field and the position.
-pub fn read_json<T: DeserializeOwned>(path: &str) -> Result<T, CliError> {
-    let text = read_text(path)?;
-    serde_json::from_str(&text).map_err(|e| {
-        let place = if path == "-" { "standard input".to_string() } else { format!("`{path}`") };
+/// How messages name an input: `` `path` ``, or `standard input` for `-`.
+pub fn place_of(path: &str) -> String {
+    if path == "-" { "standard input".to_string() } else { format!("`{path}`") }
+}
+
+/// Parses a JSON document read from `place` (as [`place_of`] names it); serde's message names the field and
+/// the position, in plain words.
+pub fn parse_json<T: DeserializeOwned>(text: &str, place: &str) -> Result<T, CliError> {
+    serde_json::from_str(text).map_err(|e| {
         CliError::BadInput(format!("invalid JSON input in {place}: {}", plain_serde_message(&e.to_string())))
     })
 }
@@ -46,8 +50,13 @@ pub fn read_json<T: DeserializeOwned>(path: &str) -> Result<T, CliError> {
 /// Reads and validates a scenario file (TOML); the error names the file, the key and the accepted range,
 /// in plain words.
 pub fn read_scenario(path: &str) -> Result<sim::scenario::Scenario, CliError> {
-    let text = read_text(path)?;
-    sim::scenario::Scenario::from_toml(&text)
+    parse_scenario(&read_text(path)?, path)
+}
+
+/// Parses and validates the scenario TOML read from `path`; the error names the file, the key and the
+/// accepted range.
+pub fn parse_scenario(text: &str, path: &str) -> Result<sim::scenario::Scenario, CliError> {
+    sim::scenario::Scenario::from_toml(text)
         .map_err(|e| CliError::BadInput(format!("scenario `{path}`: {}", plain_serde_message(&e))))
 }
 

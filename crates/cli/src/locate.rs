@@ -1,12 +1,12 @@
 //! `servograsp locate`: the object's model found in one image from a rough camera guess.
 
 use crate::error::CliError;
-use crate::io::{check_image_path, print_json, read_json, read_text, write_atomically};
+use crate::io::{check_image_path, parse_json, place_of, print_json, read_text, write_atomically};
 use crate::messages::plain_serde_message;
 use clap::Args;
 use geometry::camera::Intrinsics;
 use geometry::polyhedron::Polyhedron;
-use geometry::{Point2, Point3};
+use geometry::{Point2, Point3, Pose};
 use vision::GrayImage;
 use vision::locate::{LocateParams, locate};
 use vision::segments::GrayView;
@@ -51,14 +51,36 @@ fn rows3x4(m: &nalgebra::Matrix3x4<f64>) -> Vec<[f64; 4]> {
     (0..3).map(|r| [m[(r, 0)], m[(r, 1)], m[(r, 2)], m[(r, 3)]]).collect()
 }
 
-fn load_model(path: &str) -> Result<Polyhedron, CliError> {
-    let text = read_text(path)?;
+/// The object model read from `path` (Wavefront OBJ by the `.obj` extension, else JSON).
+pub fn parse_model(text: &str, path: &str) -> Result<Polyhedron, CliError> {
     let m = if path.to_ascii_lowercase().ends_with(".obj") {
-        Polyhedron::from_obj_str(&text)
+        Polyhedron::from_obj_str(text)
     } else {
-        Polyhedron::from_json_str(&text)
+        Polyhedron::from_json_str(text)
     };
     m.map_err(|e| CliError::BadInput(format!("model `{path}`: {}", plain_serde_message(&e.to_string()))))
+}
+
+/// The camera guess read from `place` for an image of `size` pixels: its intrinsics (with the image's size)
+/// and `camera_T_object`, checked.
+pub fn parse_guess(text: &str, place: &str, size: (u32, u32)) -> Result<(Intrinsics, Pose), CliError> {
+    let guess: GuessFile = parse_json(text, place)?;
+    let k = Intrinsics { width: size.0, height: size.1, ..guess.intrinsics };
+    k.validate().map_err(|e| CliError::field("intrinsics", e))?;
+    let pose = geometry::se3::from_rows(&guess.camera_T_object)
+        .map_err(|e| CliError::field("camera_T_object", e))?;
+    Ok((k, pose))
+}
+
+/// The grasp read from `place`: `object_T_gripper` and the gripper's marks (G, m), checked.
+pub fn parse_grasp(text: &str, place: &str) -> Result<(Pose, Vec<Point3>), CliError> {
+    let gr: GraspFile = parse_json(text, place)?;
+    let object_T_gripper =
+        geometry::se3::from_rows(&gr.object_T_gripper).map_err(|e| CliError::field("object_T_gripper", e))?;
+    if !gr.gripper_points.iter().flatten().all(|x| x.is_finite()) {
+        return Err(CliError::field("gripper_points", "values must be finite numbers"));
+    }
+    Ok((object_T_gripper, gr.gripper_points.iter().map(|p| Point3::new(p[0], p[1], p[2])).collect()))
 }
 
 /// Runs `servograsp locate`.
@@ -68,15 +90,11 @@ pub fn run(args: LocateArgs) -> Result<(), CliError> {
     }
     let image = GrayImage::open(&args.image)
         .map_err(|e| CliError::BadInput(format!("image `{}`: {e}", args.image)))?;
-    let model = load_model(&args.model)?;
-    let guess: GuessFile = read_json(&args.camera_guess)?;
-    let (w, h) = (image.width() as u32, image.height() as u32);
-    let k = Intrinsics { width: w, height: h, ..guess.intrinsics };
-    k.validate().map_err(|e| CliError::field("intrinsics", e))?;
-    let pose = geometry::se3::from_rows(&guess.camera_T_object)
-        .map_err(|e| CliError::field("camera_T_object", e))?;
-    let grasp: Option<GraspFile> = match &args.grasp {
-        Some(p) => Some(read_json(p)?),
+    let model = parse_model(&read_text(&args.model)?, &args.model)?;
+    let size = (image.width() as u32, image.height() as u32);
+    let (k, pose) = parse_guess(&read_text(&args.camera_guess)?, &place_of(&args.camera_guess), size)?;
+    let grasp = match &args.grasp {
+        Some(p) => Some(parse_grasp(&read_text(p)?, &place_of(p))?),
         None => None,
     };
     let view = GrayView::new(image.width(), image.height(), image.data())
@@ -105,11 +123,7 @@ pub fn run(args: LocateArgs) -> Result<(), CliError> {
         "edge_support": loc.edge_support,
         "gradient_support": loc.gradient_support,
     });
-    if let Some(gr) = grasp {
-        let object_T_gripper = geometry::se3::from_rows(&gr.object_T_gripper)
-            .map_err(|e| CliError::field("object_T_gripper", e))?;
-        let gripper_points: Vec<Point3> =
-            gr.gripper_points.iter().map(|p| Point3::new(p[0], p[1], p[2])).collect();
+    if let Some((object_T_gripper, gripper_points)) = grasp {
         let goal = loc
             .goal_image(&object_T_gripper, &gripper_points)
             .ok_or_else(|| CliError::Failed("goal image: a gripper mark is behind the camera".into()))?;

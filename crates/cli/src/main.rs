@@ -3,24 +3,9 @@
 //! Every subcommand reads JSON or TOML and writes JSON. Exit codes (docs/CONVENTIONS.md): 0 done;
 //! 2 bad input (one line on stderr names the field); 3 the task could not be done with valid input.
 
-mod align;
-mod batch;
-mod calibrate;
-mod error;
-mod io;
-mod locate;
-mod marks;
-mod messages;
-mod plan;
-mod pose;
-mod render;
-mod ros2;
-mod run;
-mod step;
-mod track;
-
 use clap::{Parser, Subcommand};
-use error::CliError;
+use servograsp::CliError;
+use servograsp::{align, batch, calibrate, locate, marks, plan, pose, render, ros2, run, step, track};
 
 /// Command-line interface of servograsp.
 #[derive(Parser)]

@@ -15,6 +15,7 @@ pub struct MarksArgs {
     /// there are none).
     #[arg(long)]
     pub expect: Option<usize>,
+    /// The mark detection parameters.
     #[command(flatten)]
     pub detection: DetectionArgs,
 }

@@ -1,7 +1,7 @@
 //! `servograsp plan`: off-line grasp planning for the parallel-jaw gripper on a polyhedral object.
 
 use crate::error::CliError;
-use crate::io::{print_json, read_json, read_text};
+use crate::io::{parse_json, place_of, print_json, read_text};
 use geometry::polyhedron::Polyhedron;
 use planning::{Gripper, PlanOptions, plan_grasps};
 use serde::Serialize;
@@ -94,18 +94,33 @@ struct PlanOut {
 }
 
 fn load_object(spec: &str) -> Result<Polyhedron, CliError> {
-    let bad = |e: geometry::polyhedron::PolyhedronError| {
-        CliError::field("--object", crate::messages::plain_serde_message(&e.to_string()))
-    };
-    if let Some(name) = spec.strip_prefix("builtin:") {
-        return Polyhedron::builtin(name).map_err(bad);
+    match spec.strip_prefix("builtin:") {
+        Some(name) => Polyhedron::builtin(name).map_err(bad_object),
+        None => parse_object(&read_text(spec)?, spec),
     }
-    let text = read_text(spec)?;
-    if spec.to_ascii_lowercase().ends_with(".obj") {
-        Polyhedron::from_obj_str(&text).map_err(bad)
+}
+
+fn bad_object(e: geometry::polyhedron::PolyhedronError) -> CliError {
+    CliError::field("--object", crate::messages::plain_serde_message(&e.to_string()))
+}
+
+/// The `--object` model read from `path` (Wavefront OBJ by the `.obj` extension, else JSON), checked as
+/// the planner needs it (one closed solid, every vertex on a face, at most the planner's face count).
+pub fn parse_object(text: &str, path: &str) -> Result<Polyhedron, CliError> {
+    let object = if path.to_ascii_lowercase().ends_with(".obj") {
+        Polyhedron::from_obj_str(text).map_err(bad_object)?
     } else {
-        Polyhedron::from_json_str(&text).map_err(bad)
-    }
+        Polyhedron::from_json_str(text).map_err(bad_object)?
+    };
+    planning::model::check_model(&object).map_err(|e| CliError::field("--object", e))?;
+    Ok(object)
+}
+
+/// The `--gripper` document read from `place`, checked.
+pub fn parse_gripper(text: &str, place: &str) -> Result<Gripper, CliError> {
+    let g: Gripper = parse_json(text, place)?;
+    g.validate().map_err(|e| CliError::field("--gripper", e))?;
+    Ok(g)
 }
 
 /// The `--scenario` and its cell, when given.
@@ -139,11 +154,7 @@ fn load_object_of(args: &PlanArgs, cell: Option<&Cell>) -> Result<Polyhedron, Cl
 /// The gripper: `--gripper`, else the scenario's, else the default.
 fn load_gripper(args: &PlanArgs, scenario: Option<&Scenario>) -> Result<Gripper, CliError> {
     Ok(match (&args.gripper, scenario) {
-        (Some(path), _) => {
-            let g: Gripper = read_json(path)?;
-            g.validate().map_err(|e| CliError::field("--gripper", e))?;
-            g
-        }
+        (Some(path), _) => parse_gripper(&read_text(path)?, &place_of(path))?,
         (None, Some(sc)) => {
             sc.gripper.planning_gripper().map_err(|e| CliError::BadInput(format!("scenario: {e}")))?
         }

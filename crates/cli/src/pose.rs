@@ -8,7 +8,7 @@
 //! "reprojection_rms_px"}], "covariance": 6×6 rows over (v, ω) in the model frame, "inliers"?: [bool]}`.
 
 use crate::error::CliError;
-use crate::io::{print_json, read_json};
+use crate::io::{parse_json, place_of, print_json, read_text};
 use estimation::pose::{self, PoseError, PoseMethod, PoseOptions, PoseSolution, RobustOptions};
 use estimation::quality::POSE_MAX_RMS_PX;
 use geometry::{Intrinsics, Point2, Point3};
@@ -68,8 +68,9 @@ struct AlternativeOutput {
     reprojection_rms_px: f64,
 }
 
+/// The answer of `pose` (the keys of the module's documentation).
 #[derive(Debug, Serialize)]
-struct Output {
+pub struct Output {
     camera_T_model: [[f64; 4]; 4],
     reprojection_rms_px: f64,
     iterations: usize,
@@ -127,7 +128,13 @@ fn gate(rms_px: f64, max_px: f64) -> Result<(), CliError> {
 
 /// Runs `servograsp pose`.
 pub fn run(args: PoseArgs) -> Result<(), CliError> {
-    let input: Input = read_json(&args.input)?;
+    print_json(&answer(&read_text(&args.input)?, &place_of(&args.input))?)
+}
+
+/// The answer of `pose` to an input document read from `place`, once the quality gate on its reprojection
+/// error has passed.
+pub fn answer(text: &str, place: &str) -> Result<Output, CliError> {
+    let input: Input = parse_json(text, place)?;
     let k = &input.intrinsics;
     let seen_k = Intrinsics { skew: k.skew, ..Intrinsics::new(k.fx, k.fy, k.cx, k.cy, 640, 480) }
         .with_distortion(k.distortion);
@@ -182,5 +189,5 @@ pub fn run(args: PoseArgs) -> Result<(), CliError> {
             output(&r.solution, Some(r.inliers))
         }
     };
-    print_json(&out)
+    Ok(out)
 }

@@ -2,10 +2,10 @@
 //! directly; no ROS install). Topics, types, QoS and frames: docs/ros2.md.
 
 use crate::error::CliError;
-use crate::io::{print_json, write_text};
+use crate::io::{parse_json, place_of, print_json, read_text, write_text};
 use ros2::cell_node::{CellOptions, run_cell};
 use ros2::controller::CellServo;
-use ros2::goal::GoalSpec;
+use ros2::goal::{GoalJson, GoalSpec};
 use ros2::servo_node::{ServoNodeOptions, run_servo};
 use ros2::sim_cell::SimCell;
 use sim::scenario::Scenario;
@@ -97,9 +97,18 @@ fn install_signals() -> Result<(), CliError> {
         .map_err(|e| CliError::Failed(format!("cannot install the SIGINT/SIGTERM handler: {e}")))
 }
 
+/// The servo node's controller for the goal file read from `path` (at most `io::MAX_INPUT_BYTES`), checked.
+pub fn parse_goal(text: &str, path: &str) -> Result<CellServo, CliError> {
+    let j: GoalJson = parse_json(text, &place_of(path))?;
+    // Each servo key with its accepted range, as in scenarios and `step`.
+    sim::scenario::check_servo_config("config", &j.config)
+        .map_err(|e| CliError::BadInput(format!("`{path}`: {e}")))?;
+    let goal = GoalSpec::from_json(&j).map_err(|e| CliError::BadInput(format!("`{path}`: {e}")))?;
+    CellServo::new(&goal).map_err(|e| CliError::BadInput(format!("`{path}`: {e}")))
+}
+
 fn servo(a: ServoArgs) -> Result<(), CliError> {
-    let goal = GoalSpec::read(&a.goal).map_err(|e| CliError::BadInput(e.to_string()))?;
-    let mut controller = CellServo::new(&goal).map_err(|e| CliError::BadInput(format!("goal file: {e}")))?;
+    let mut controller = parse_goal(&read_text(&a.goal)?, &a.goal)?;
     let opts = ServoNodeOptions {
         image_topic: a.image_topic,
         camera_info_topic: a.camera_info_topic,

@@ -3,10 +3,10 @@
 //! The caller keeps the returned `state` and passes it back with the next frame's marks. With `--stream`
 //! the whole loop runs in the process instead, fed with JSON lines ([`stream`]).
 
-mod stream;
+pub mod stream;
 
 use crate::error::CliError;
-use crate::io::{print_json, read_json};
+use crate::io::{parse_json, place_of, print_json, read_text};
 use geometry::se3::{from_rows, to_rows};
 use geometry::{Intrinsics, Point2, Point3, Pose, Vec6};
 use nalgebra::Vector2;
@@ -73,8 +73,9 @@ struct TwistOut {
     angular: [f64; 3],
 }
 
+/// The answer of one step: the twist, the status, diagnostics and the state for the next step.
 #[derive(serde::Serialize)]
-struct StepOutputJson {
+pub struct StepOutputJson {
     /// The gripper's body twist in G (m/s, rad/s).
     twist: TwistOut,
     status: &'static str,
@@ -332,14 +333,19 @@ pub fn run(args: StepArgs) -> Result<(), CliError> {
     let Some(path) = args.input.as_deref() else {
         return Err(CliError::BadInput("give `--input FILE` (or `--stream`)".into()));
     };
-    let input: StepInput = read_json(path)?;
-    let out = match input.marks.len() {
-        4 => step_n::<4>(&input)?,
-        5 => step_n::<5>(&input)?,
-        6 => step_n::<6>(&input)?,
-        7 => step_n::<7>(&input)?,
-        8 => step_n::<8>(&input)?,
-        n => return Err(CliError::field("marks", format!("{n} marks given; 4 to 8 are supported"))),
-    };
-    print_json(&out)
+    print_json(&answer(&read_text(path)?, &place_of(path))?)
+}
+
+/// The answer of one step to an input document read from `place` (the marks, their image, the goal, the
+/// intrinsics guess and the previous state), once the goal has passed its checks.
+pub fn answer(text: &str, place: &str) -> Result<StepOutputJson, CliError> {
+    let input: StepInput = parse_json(text, place)?;
+    match input.marks.len() {
+        4 => step_n::<4>(&input),
+        5 => step_n::<5>(&input),
+        6 => step_n::<6>(&input),
+        7 => step_n::<7>(&input),
+        8 => step_n::<8>(&input),
+        n => Err(CliError::field("marks", format!("{n} marks given; 4 to 8 are supported"))),
+    }
 }

@@ -1,7 +1,7 @@
 //! `servograsp track`: follow the marks through a sequence of image files.
 
 use crate::error::CliError;
-use crate::io::{print_line, read_json};
+use crate::io::{parse_json, place_of, print_line, read_text};
 use crate::marks::{DetectionArgs, open_image, selection_failed};
 use geometry::Point3;
 use vision::marks::{MarkFinder, Tracker, label_marks};
@@ -19,13 +19,16 @@ pub struct TrackArgs {
     /// first frame is labelled so that the output lists B_1..B_4 in this order.
     #[arg(long)]
     pub model: Option<String>,
+    /// The mark detection parameters.
     #[command(flatten)]
     pub detection: DetectionArgs,
 }
 
+/// The `--model` file: the intrinsics guess and the marks in the gripper frame (m), for the first frame's
+/// labelling.
 #[derive(serde::Deserialize)]
 #[serde(deny_unknown_fields)]
-struct Model {
+pub struct Model {
     intrinsics: geometry::Intrinsics,
     marks: Vec<[f64; 3]>,
 }
@@ -53,23 +56,34 @@ fn check_sizes(paths: &[String]) -> Result<(), CliError> {
     Ok(())
 }
 
+/// The `--model` document read from `place`, checked for labelling `expect` marks: valid intrinsics, 4
+/// finite marks.
+pub fn parse_model(text: &str, place: &str, expect: usize) -> Result<Model, CliError> {
+    let m: Model = parse_json(text, place)?;
+    m.intrinsics.validate().map_err(|e| CliError::field("intrinsics", e))?;
+    if m.marks.len() != expect || expect != 4 {
+        return Err(CliError::field(
+            "marks",
+            format!("labelling needs 4 marks and --expect 4, got {}", m.marks.len()),
+        ));
+    }
+    if !m.marks.iter().flatten().all(|x| x.is_finite()) {
+        return Err(CliError::field("marks", "values must be finite numbers"));
+    }
+    Ok(m)
+}
+
 /// Runs the subcommand.
 pub fn run(args: TrackArgs) -> Result<(), CliError> {
     let cfg = args.detection.config()?;
     if args.expect == 0 {
         return Err(CliError::field("--expect", "must be at least 1"));
     }
-    let model: Option<Model> = args.model.as_deref().map(read_json).transpose()?;
+    let model = match args.model.as_deref() {
+        Some(path) => Some(parse_model(&read_text(path)?, &place_of(path), args.expect)?),
+        None => None,
+    };
     let k = model.as_ref().map(|m| m.intrinsics);
-    if let (Some(m), Some(k)) = (&model, &k) {
-        k.validate().map_err(|e| CliError::field("intrinsics", e))?;
-        if m.marks.len() != args.expect || args.expect != 4 {
-            return Err(CliError::field(
-                "marks",
-                format!("labelling needs 4 marks and --expect 4, got {}", m.marks.len()),
-            ));
-        }
-    }
     let paths: Vec<String> = glob::glob(&args.images)
         .map_err(|e| CliError::field("--images", format!("bad pattern: {e}")))?
         .filter_map(|p| p.ok())

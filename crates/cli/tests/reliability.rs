@@ -379,3 +379,82 @@ fn a_null_coordinate_is_named_in_plain_words() {
     refused(&o, 2, &["object_points[1]", "expected a number"]);
     assert!(!String::from_utf8_lossy(&o.stderr).contains("f64"));
 }
+
+/// The pose example of docs/pose.md, as a file.
+fn pose_example() -> String {
+    let p = tmp("pose-example.json");
+    std::fs::write(
+        &p,
+        r#"{"intrinsics": {"fx": 800, "fy": 800, "cx": 319.5, "cy": 239.5},
+            "model_points": [[0, 0, 0], [0.1, 0, 0], [0, 0.1, 0], [0, 0, 0.1]],
+            "image_points": [[339.5, 229.5], [436.0, 228.0], [340.1, 326.2], [341.3, 231.0]]}"#,
+    )
+    .unwrap();
+    s(&p)
+}
+
+#[test]
+fn every_printing_command_ends_quietly_on_a_closed_standard_output() {
+    let frames = tmp("closed-frames");
+    std::fs::create_dir_all(&frames).unwrap();
+    let frame = s(&frames.join("f0.png"));
+    assert_eq!(run(&["render", "--out", &frame]).status.code(), Some(0));
+    let pattern = format!("{}/f*.png", frames.display());
+    let pose = pose_example();
+    let rendered = s(&tmp("closed-render.png"));
+    let out = s(&tmp("closed-run"));
+    let commands: [&[&str]; 7] = [
+        &["render", "--out", &rendered],
+        &["marks", "--image", &frame],
+        &["track", "--images", &pattern],
+        &["pose", "--input", &pose],
+        &["calibrate", "--simulate", "--stations", "6"],
+        &["plan", "--object", "builtin:house"],
+        &["run", "--observations", "ideal", "--out", &out],
+    ];
+    for args in commands {
+        let (reader, writer) = std::io::pipe().unwrap();
+        drop(reader);
+        let o = bin().args(args).stdin(Stdio::null()).stdout(writer).stderr(Stdio::piped()).output().unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(0), "{args:?}: {err}");
+        // Warnings of a successful command may go to stderr; never a panic or an error.
+        assert!(!err.contains("internal error") && !err.contains("cannot write"), "{args:?}: {err}");
+    }
+}
+
+#[test]
+fn servo_keys_are_named_with_their_range_in_every_input() {
+    // Scenarios: `[servo]`.
+    for (text, needles) in [
+        ("[servo]\nborder_margin_px = nan\n", ["servo.border_margin_px", "[0, 10000]"]),
+        ("[servo]\npath_lag_px = 0\n", ["servo.path_lag_px", "(0, 10000]"]),
+        ("[servo]\ndamping = 0.0\n", ["servo.damping", "(0, 1000]"]),
+    ] {
+        let p = scenario("servo-range.toml", text);
+        refused(&run(&["run", "--scenario", &p, "--out", &s(&tmp("never"))]), 2, &needles);
+    }
+    // `step`'s, `step --stream`'s and the ROS 2 goal file's `config`.
+    let goal = serde_json::json!([[420.0, 310.0], [240.0, 310.0], [240.0, 170.0], [400.0, 160.0]]);
+    let mut input: serde_json::Value = serde_json::from_str(&step_input(640, goal.clone())).unwrap();
+    input["config"] = serde_json::json!({"path_lag_px": 0.0});
+    refused(&run_stdin(&["step", "--input", "-"], &input.to_string()), 2, &["config.path_lag_px", "(0, 10000]"]);
+    let mut setup = input.clone();
+    setup.as_object_mut().unwrap().remove("image");
+    setup["config"] = serde_json::json!({"border_margin_px": -1.0});
+    let o = run_stdin(&["step", "--stream"], &format!("{setup}\n"));
+    refused(&o, 2, &["config.border_margin_px", "[0, 10000]"]);
+    let g = tmp("goal-range.json");
+    setup["config"] = serde_json::json!({"min_depth_m": -1.0});
+    std::fs::write(&g, setup.to_string()).unwrap();
+    refused(&run(&["ros2", "servo", "--goal", &s(&g)]), 2, &["config.min_depth_m", "[0, 100]"]);
+}
+
+#[test]
+fn latency_of_fifty_million_periods_is_refused_with_its_bound() {
+    // 5e7 periods took 2.3 GB before the bound; as a float it is a parse error naming the key.
+    for (name, text) in [("lat-int.toml", "[arm]\nlatency_periods = 50000000\n"), ("lat-float.toml", "[arm]\nlatency_periods = 5e7\n")] {
+        let p = scenario(name, text);
+        refused(&run(&["run", "--scenario", &p, "--out", &s(&tmp("never"))]), 2, &["arm.latency_periods"]);
+    }
+}

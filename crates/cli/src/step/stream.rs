@@ -65,7 +65,7 @@ struct TwistOut {
 
 /// One output line.
 #[derive(serde::Serialize)]
-struct FrameOut {
+pub struct FrameOut {
     stamp_s: f64,
     /// `running`, `pre_grasp_reached`, `converged` or `stopped`.
     status: &'static str,
@@ -96,13 +96,16 @@ fn points(v: &[[f64; 2]; 4]) -> [Point2; 4] {
 }
 
 /// The controller of a setup line or file (`place` names it in errors).
-fn controller(text: &str, place: &str) -> Result<Controller, CliError> {
+pub fn controller(text: &str, place: &str) -> Result<Controller, CliError> {
     let setup: Setup =
         serde_json::from_str(text).map_err(|e| CliError::BadInput(format!("{place}: invalid setup: {e}")))?;
     let bad = |field: &str, what: &dyn std::fmt::Display| {
         CliError::BadInput(format!("{place}: field `{field}`: {what}"))
     };
     setup.intrinsics.validate().map_err(|e| bad("intrinsics", &e))?;
+    // Each servo key with its accepted range, as in scenarios and `step`.
+    sim::scenario::check_servo_config("config", &setup.config)
+        .map_err(|e| CliError::BadInput(format!("{place}: {e}")))?;
     let marks: [Point3; 4] = setup.marks.map(Point3::from);
     let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
     if !finite(setup.marks.as_flattened()) {
@@ -155,8 +158,8 @@ fn output(out: &Output) -> FrameOut {
     }
 }
 
-/// One frame line through the controller.
-fn step_line(c: &mut Controller, line: &str, n: usize) -> Result<FrameOut, CliError> {
+/// One frame line (the `n`-th of the stream) through the controller.
+pub fn step_line(c: &mut Controller, line: &str, n: usize) -> Result<FrameOut, CliError> {
     let f = frame_in(line, n)?;
     if !f.stamp_s.is_finite() {
         return Err(CliError::BadInput(format!("line {n}: field `stamp_s`: must be a finite number")));

@@ -91,7 +91,11 @@ fn check_counts(args: &BatchArgs) -> Result<(), CliError> {
 
 /// The perturbation ranges read from `path` (any of the keys of `sim::batch::Perturbation`, the defaults for
 /// the others), with the `--max-rotation-deg` override, checked against their bounds.
-pub fn parse_perturbation(text: &str, path: &str, max_rotation_deg: Option<f64>) -> Result<Perturbation, CliError> {
+pub fn parse_perturbation(
+    text: &str,
+    path: &str,
+    max_rotation_deg: Option<f64>,
+) -> Result<Perturbation, CliError> {
     let mut ranges = serde_json::from_str::<Perturbation>(text).map_err(|e| {
         CliError::BadInput(format!("perturbation `{path}`: {}", plain_serde_message(&e.to_string())))
     })?;

@@ -348,7 +348,8 @@ fn doc_examples() -> &'static [String] {
 fn read_doc_examples() -> Vec<String> {
     let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../../docs");
     let mut out = Vec::new();
-    let mut paths: Vec<_> = std::fs::read_dir(dir).unwrap().filter_map(|e| e.ok()).map(|e| e.path()).collect();
+    let mut paths: Vec<_> =
+        std::fs::read_dir(dir).unwrap().filter_map(|e| e.ok()).map(|e| e.path()).collect();
     paths.sort();
     for path in paths.iter().filter(|p| p.extension().is_some_and(|x| x == "md")) {
         let text = std::fs::read_to_string(path).unwrap();
@@ -372,7 +373,8 @@ fn with_docs(mut seeds: Vec<String>) -> Vec<String> {
 const FX: f64 = 800.0;
 const CX: f64 = 319.5;
 const CY: f64 = 239.5;
-const MARKS: [[f64; 3]; 4] = [[0.05, 0.04, -0.07], [-0.05, 0.04, -0.10], [-0.05, -0.04, -0.07], [0.04, -0.05, -0.12]];
+const MARKS: [[f64; 3]; 4] =
+    [[0.05, 0.04, -0.07], [-0.05, 0.04, -0.10], [-0.05, -0.04, -0.07], [0.04, -0.05, -0.12]];
 
 fn intrinsics_json() -> Value {
     json!({"fx": FX, "fy": FX, "cx": CX, "cy": CY, "width": 640, "height": 480})
@@ -444,7 +446,9 @@ fn align_seeds() -> Vec<String> {
     let base = json!({"object_points": object, "image_points": image, "gripper_points": MARKS,
                       "object_T_gripper": rows(&object_T_gripper), "image_size": [640, 480]});
     let mut seeds = vec![base.clone()];
-    for (key, value) in [("model", json!("square-pixels")), ("model", json!("focal-only")), ("image_points", json!(partial))] {
+    for (key, value) in
+        [("model", json!("square-pixels")), ("model", json!("focal-only")), ("image_points", json!(partial))]
+    {
         let mut v = base.clone();
         v[key] = value;
         seeds.push(v);
@@ -459,11 +463,15 @@ fn calibrate_seeds() -> Vec<String> {
     let stations: Vec<_> = (0..8)
         .map(|i| {
             let a = i as f64;
-            iso([0.3 * (a * 0.7).sin(), 0.4 * (a * 1.3).cos(), 0.5 * a - 1.0], [0.4 + 0.05 * a, 0.1 * (a * 0.9).sin(), 0.3])
+            iso(
+                [0.3 * (a * 0.7).sin(), 0.4 * (a * 1.3).cos(), 0.5 * a - 1.0],
+                [0.4 + 0.05 * a, 0.1 * (a * 0.9).sin(), 0.3],
+            )
         })
         .collect();
     let target = [[0.0, 0.0, 0.0], [0.03, 0.0, 0.0], [0.0, 0.03, 0.0], [0.03, 0.03, 0.01]];
-    let camera_T_target: Vec<_> = stations.iter().map(|g| base_T_camera.inverse() * g * gripper_T_target).collect();
+    let camera_T_target: Vec<_> =
+        stations.iter().map(|g| base_T_camera.inverse() * g * gripper_T_target).collect();
     let eye_to_hand = json!({"setup": "eye-to-hand", "robot_poses": stations.iter().map(rows).collect::<Vec<_>>(),
                              "camera_poses": camera_T_target.iter().map(rows).collect::<Vec<_>>()});
     let mut with_pixels = eye_to_hand.clone();
@@ -526,7 +534,11 @@ fn goal_seeds() -> Vec<String> {
 }
 
 fn locate_seeds() -> (Vec<String>, Vec<String>) {
-    let house = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../../bench/fuzz_seeds/house.guess.json")).unwrap();
+    let house = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../bench/fuzz_seeds/house.guess.json"
+    ))
+    .unwrap();
     let guess = json!({"intrinsics": {"fx": FX, "fy": FX, "cx": CX, "cy": CY}, "camera_T_object": rows(&gripper_now())});
     let grasp = json!({"object_T_gripper": rows(&gripper_goal()), "gripper_points": MARKS});
     (with_docs(vec![house, guess.to_string()]), with_docs(vec![grasp.to_string()]))

@@ -438,7 +438,11 @@ fn servo_keys_are_named_with_their_range_in_every_input() {
     let goal = serde_json::json!([[420.0, 310.0], [240.0, 310.0], [240.0, 170.0], [400.0, 160.0]]);
     let mut input: serde_json::Value = serde_json::from_str(&step_input(640, goal.clone())).unwrap();
     input["config"] = serde_json::json!({"path_lag_px": 0.0});
-    refused(&run_stdin(&["step", "--input", "-"], &input.to_string()), 2, &["config.path_lag_px", "(0, 10000]"]);
+    refused(
+        &run_stdin(&["step", "--input", "-"], &input.to_string()),
+        2,
+        &["config.path_lag_px", "(0, 10000]"],
+    );
     let mut setup = input.clone();
     setup.as_object_mut().unwrap().remove("image");
     setup["config"] = serde_json::json!({"border_margin_px": -1.0});
@@ -453,7 +457,10 @@ fn servo_keys_are_named_with_their_range_in_every_input() {
 #[test]
 fn latency_of_fifty_million_periods_is_refused_with_its_bound() {
     // 5e7 periods took 2.3 GB before the bound; as a float it is a parse error naming the key.
-    for (name, text) in [("lat-int.toml", "[arm]\nlatency_periods = 50000000\n"), ("lat-float.toml", "[arm]\nlatency_periods = 5e7\n")] {
+    for (name, text) in [
+        ("lat-int.toml", "[arm]\nlatency_periods = 50000000\n"),
+        ("lat-float.toml", "[arm]\nlatency_periods = 5e7\n"),
+    ] {
         let p = scenario(name, text);
         refused(&run(&["run", "--scenario", &p, "--out", &s(&tmp("never"))]), 2, &["arm.latency_periods"]);
     }

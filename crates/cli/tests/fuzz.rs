@@ -281,7 +281,10 @@ fn image_seed(kind: usize) -> Vec<u8> {
         }
     }
     let ext = ["png", "pgm", "jpg"][kind];
-    let path = std::env::temp_dir().join(format!("servograsp-fuzz-{}-seed.{ext}", std::process::id()));
+    // One file per call: the properties run on several threads.
+    static CALLS: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+    let n = CALLS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    let path = std::env::temp_dir().join(format!("servograsp-fuzz-{}-{n}-seed.{ext}", std::process::id()));
     img.save(&path).unwrap();
     let bytes = std::fs::read(&path).unwrap();
     std::fs::remove_file(&path).ok();

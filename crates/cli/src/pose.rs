@@ -5,7 +5,8 @@
 //! "image_points": [[u, v], ...] (pixels), "method"?: "paraperspective" | "posit" | "robust",
 //! "threshold_px"?: f, "seed"?: n}` (the last two for `robust`).
 //! Output: `{"camera_T_model": 4×4 rows, "reprojection_rms_px", "iterations", "alternatives": [{"camera_T_model",
-//! "reprojection_rms_px"}], "covariance": 6×6 rows over (v, ω) in the model frame, "inliers"?: [bool]}`.
+//! "reprojection_rms_px"}], "covariance": 6×6 rows over (v, ω) in the model frame (null when undefined: a singular normal matrix, as from
+//! 4 coplanar inliers), "inliers"?: [bool]}`.
 
 use crate::error::CliError;
 use crate::io::{parse_json, place_of, print_json, read_text};
@@ -75,7 +76,8 @@ pub struct Output {
     reprojection_rms_px: f64,
     iterations: usize,
     alternatives: Vec<AlternativeOutput>,
-    covariance: [[f64; 6]; 6],
+    /// `None` (null) when undefined: the estimator gives infinite entries for a singular normal matrix.
+    covariance: Option<[[f64; 6]; 6]>,
     #[serde(skip_serializing_if = "Option::is_none")]
     inliers: Option<Vec<bool>>,
 }
@@ -115,7 +117,7 @@ fn output(s: &PoseSolution, inliers: Option<Vec<bool>>) -> Output {
                 reprojection_rms_px: a.reprojection_rms_px,
             })
             .collect(),
-        covariance: rows6(&s.covariance),
+        covariance: s.covariance.iter().all(|v| v.is_finite()).then(|| rows6(&s.covariance)),
         inliers,
     }
 }

@@ -579,7 +579,9 @@ proptest! {
         match servograsp::pose::answer(&text, "fuzz") {
             Ok(out) => {
                 let v = serde_json::to_value(&out).unwrap();
-                prop_assert!(finite(&v["camera_T_model"]) && finite(&v["covariance"]), "{v}");
+                // The covariance is null where it is undefined (a singular normal matrix), else finite.
+                prop_assert!(finite(&v["camera_T_model"]), "{v}");
+                prop_assert!(v["covariance"].is_null() || finite(&v["covariance"]), "{v}");
                 let gate = field_of(&text, "threshold_px").unwrap_or(0.0).max(estimation::quality::POSE_MAX_RMS_PX);
                 prop_assert!(v["reprojection_rms_px"].as_f64().is_some_and(|r| r <= gate), "{v}");
             }

@@ -5,10 +5,11 @@
 //! "image_points": [[u, v], ...] (pixels), "method"?: "paraperspective" | "posit" | "robust",
 //! "threshold_px"?: f, "seed"?: n}` (the last two for `robust`).
 //! Output: `{"camera_T_model": 4×4 rows, "reprojection_rms_px", "iterations", "alternatives": [{"camera_T_model",
-//! "reprojection_rms_px"}], "covariance": 6×6 rows over (v, ω) in the model frame, "inliers"?: [bool]}`.
+//! "reprojection_rms_px"}], "covariance": 6×6 rows over (v, ω) in the model frame (null when undefined: a singular normal matrix, as from
+//! 4 coplanar inliers), "inliers"?: [bool]}`.
 
 use crate::error::CliError;
-use crate::io::{print_json, read_json};
+use crate::io::{parse_json, place_of, print_json, read_text};
 use estimation::pose::{self, PoseError, PoseMethod, PoseOptions, PoseSolution, RobustOptions};
 use estimation::quality::POSE_MAX_RMS_PX;
 use geometry::{Intrinsics, Point2, Point3};
@@ -68,13 +69,15 @@ struct AlternativeOutput {
     reprojection_rms_px: f64,
 }
 
+/// The answer of `pose` (the keys of the module's documentation).
 #[derive(Debug, Serialize)]
-struct Output {
+pub struct Output {
     camera_T_model: [[f64; 4]; 4],
     reprojection_rms_px: f64,
     iterations: usize,
     alternatives: Vec<AlternativeOutput>,
-    covariance: [[f64; 6]; 6],
+    /// `None` (null) when undefined: the estimator gives infinite entries for a singular normal matrix.
+    covariance: Option<[[f64; 6]; 6]>,
     #[serde(skip_serializing_if = "Option::is_none")]
     inliers: Option<Vec<bool>>,
 }
@@ -114,7 +117,7 @@ fn output(s: &PoseSolution, inliers: Option<Vec<bool>>) -> Output {
                 reprojection_rms_px: a.reprojection_rms_px,
             })
             .collect(),
-        covariance: rows6(&s.covariance),
+        covariance: s.covariance.iter().all(|v| v.is_finite()).then(|| rows6(&s.covariance)),
         inliers,
     }
 }
@@ -127,7 +130,13 @@ fn gate(rms_px: f64, max_px: f64) -> Result<(), CliError> {
 
 /// Runs `servograsp pose`.
 pub fn run(args: PoseArgs) -> Result<(), CliError> {
-    let input: Input = read_json(&args.input)?;
+    print_json(&answer(&read_text(&args.input)?, &place_of(&args.input))?)
+}
+
+/// The answer of `pose` to an input document read from `place`, once the quality gate on its reprojection
+/// error has passed.
+pub fn answer(text: &str, place: &str) -> Result<Output, CliError> {
+    let input: Input = parse_json(text, place)?;
     let k = &input.intrinsics;
     let seen_k = Intrinsics { skew: k.skew, ..Intrinsics::new(k.fx, k.fy, k.cx, k.cy, 640, 480) }
         .with_distortion(k.distortion);
@@ -182,5 +191,5 @@ pub fn run(args: PoseArgs) -> Result<(), CliError> {
             output(&r.solution, Some(r.inliers))
         }
     };
-    print_json(&out)
+    Ok(out)
 }

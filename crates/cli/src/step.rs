@@ -3,10 +3,10 @@
 //! The caller keeps the returned `state` and passes it back with the next frame's marks. With `--stream`
 //! the whole loop runs in the process instead, fed with JSON lines ([`stream`]).
 
-mod stream;
+pub mod stream;
 
 use crate::error::CliError;
-use crate::io::{print_json, read_json};
+use crate::io::{parse_json, place_of, print_json, read_text};
 use geometry::se3::{from_rows, to_rows};
 use geometry::{Intrinsics, Point2, Point3, Pose};
 use serde::Deserialize;
@@ -57,6 +57,7 @@ struct TwistOut {
     angular: [f64; 3],
 }
 
+/// The answer of one step: the twist, the status, diagnostics and the state for the next step.
 #[derive(serde::Serialize)]
 struct StepOutputJson<const N: usize> {
     /// The gripper's body twist in G (m/s, rad/s).
@@ -169,7 +170,7 @@ fn restore_state<const N: usize>(
     Ok(state)
 }
 
-fn step_n<const N: usize>(input: &StepInput) -> Result<(), CliError> {
+fn step_n<const N: usize>(input: &StepInput) -> Result<serde_json::Value, CliError> {
     let k = input.intrinsics;
     check_intrinsics(&k)?;
     sim::scenario::check_servo_config("config", &input.config).map_err(CliError::BadInput)?;
@@ -192,7 +193,8 @@ fn step_n<const N: usize>(input: &StepInput) -> Result<(), CliError> {
     let mut tracker = ParaperspectiveTracker::default();
     let out =
         servo.step_checked(&mut state, &p.image, &mut tracker).map_err(|e| CliError::field("state", e))?;
-    print_json(&output(&out, &state, &goal_pose))
+    serde_json::to_value(output(&out, &state, &goal_pose))
+        .map_err(|e| CliError::Failed(format!("the step's answer cannot be written as JSON: {e}")))
 }
 
 /// The step's JSON answer: the twist, status and diagnostics, and the state to pass to the next step.
@@ -290,7 +292,14 @@ pub fn run(args: StepArgs) -> Result<(), CliError> {
     let Some(path) = args.input.as_deref() else {
         return Err(CliError::BadInput("give `--input FILE` (or `--stream`)".into()));
     };
-    let input: StepInput = read_json(path)?;
+    print_json(&answer(&read_text(path)?, &place_of(path))?)
+}
+
+/// The JSON answer of one step (twist, status, diagnostics and the state for the next step) to an input
+/// document read from `place` (the marks, their image, the goal, the intrinsics guess and the previous
+/// state), once the goal has passed its checks.
+pub fn answer(text: &str, place: &str) -> Result<serde_json::Value, CliError> {
+    let input: StepInput = parse_json(text, place)?;
     match input.marks.len() {
         4 => step_n::<4>(&input),
         5 => step_n::<5>(&input),

@@ -90,6 +90,6 @@ mod tests {
     /// docs/localization.md come from `cargo run --release` on every set).
     #[test]
     fn the_table_runs() {
-        super::table(&[independent::fixtures().join("heldout").display().to_string()]);
+        super::table(&[super::independent::fixtures().join("heldout").display().to_string()]);
     }
 }

@@ -68,7 +68,10 @@ pub enum LocateError {
 /// lens distortion takes it as known: the image is undistorted first ([`undistort_image`]) and the search runs
 /// on the pinhole image (see [`Located::localization`]).
 ///
-/// ```
+/// A usage sketch (compiled, not run: an image painted with flat, aliased faces does not pass the edge
+/// evidence check; `tests/locate.rs` runs the method on rendered scenes):
+///
+/// ```no_run
 /// use geometry::polyhedron::Polyhedron;
 /// use geometry::{Intrinsics, Point2, Pose};
 /// use nalgebra::{Translation3, UnitQuaternion};
@@ -76,11 +79,11 @@ pub enum LocateError {
 /// use vision::locate::{LocateParams, locate};
 /// use vision::segments::GrayView;
 ///
-/// // The built-in box (8 × 5 × 4 cm) seen 0.45 m away, each face painted flat with its own shade.
+/// // The built-in box (8 × 5 × 4 cm) seen 0.3 m away, each face painted flat with its own shade.
 /// let model = Polyhedron::builtin("box").unwrap();
 /// let k = Intrinsics::new(800.0, 800.0, 319.5, 239.5, 640, 480);
 /// let camera_T_object = Pose::from_parts(
-///     Translation3::new(0.0, 0.0, 0.45),
+///     Translation3::new(0.0, 0.0, 0.3),
 ///     UnitQuaternion::from_euler_angles(2.3, 0.5, 0.6),
 /// );
 /// let mut image = GrayImage::filled(640, 480, 30);
@@ -92,7 +95,7 @@ pub enum LocateError {
 ///     }
 ///     let px: Vec<Point2> =
 ///         face.iter().map(|&v| k.project(&(camera_T_object * model.vertices()[v])).unwrap()).collect();
-///     let shade = (80.0 + 170.0 * n.z.abs()) as u8;
+///     let shade = (90 + 50 * (f % 4)) as u8;
 ///     for v in 0..480 {
 ///         for u in 0..640 {
 ///             let side = |i: usize| {

@@ -124,7 +124,7 @@ def entry_for(rel, set_name, seq, index, centres, info, hidden, p):
     }
 
 
-def singles(out_dir, set_name, seed, count, entries):
+def singles(out_dir, set_name, seed, count, entries, prefix=None):
     rng = np.random.default_rng(seed)
     for k in range(count):
         r, t = random_single_pose(rng)
@@ -135,7 +135,7 @@ def singles(out_dir, set_name, seed, count, entries):
         img, centres = ps.expose([(r, t)], ps.lighting(rng, p["light"]), bg, None, 0)
         ps.highlights(img, rng, 2, pr.project(pr.homography(r, t), pr.MARKS * 1.6))
         data, ext = ps.degrade(img, rng, p["noise"], p["quality"])
-        rel = f"singles/{set_name}_{k:03d}.{ext}"
+        rel = f"singles/{prefix or set_name}_{k:03d}.{ext}"
         info = ps.mark_info(r, t)
         write_frame(out_dir, rel, data, entries, entry_for(rel, set_name, None, k, centres, info, [False] * 4, p))
 
@@ -206,6 +206,9 @@ def main():
     ap.add_argument("--out", help="output directory")
     ap.add_argument("--full", action="store_true", help="the full sets (not committed) instead of the fixtures")
     ap.add_argument("--check", action="store_true", help="verify the ground truth against image moments")
+    ap.add_argument("--extra-tune", type=int, default=0, metavar="N",
+                    help="write only N further tuning singles (`singles/tune_x*`, seed 5000, set tune): more frames to "
+                         "tune on, never the held-out ones")
     a = ap.parse_args()
     if a.check:
         sys.exit(0 if check() < 0.01 else 1)
@@ -217,13 +220,17 @@ def main():
     else:
         n_single, n_seq, seq_len = 6, 1, 16
     centred = not a.full
+    if a.extra_tune:
+        n_single, n_seq = 0, 0
+        singles(a.out, "tune", 5000, a.extra_tune, entries, prefix="tune_x")
     singles(a.out, "tune", 1000, n_single, entries)
     singles(a.out, "held", 2000, n_single, entries)
     for i in range(n_seq):
         sequence(a.out, f"tune_seq{i}", "tune", 3000 + i, seq_len, i % 2 == 1, entries, centred)
         sequence(a.out, f"held_seq{i}", "held", 4000 + i, seq_len, i % 2 == 0, entries, centred)
     truth = {
-        "generator": "bench/imagegen/plates.py" + (" --full" if a.full else ""),
+        "generator": "bench/imagegen/plates.py" + (" --full" if a.full else "")
+                     + (f" --extra-tune {a.extra_tune}" if a.extra_tune else ""),
         "truth": "centre of the image ellipse of each printed disk (conic H^-T C H^-1), mean over the "
                  "sub-exposure poses; not the projection of the disk's centre",
         "pixel_convention": "the centre of pixel (u, v) is at (u, v)",

@@ -15,6 +15,10 @@ pub struct MarksArgs {
     /// there are none).
     #[arg(long)]
     pub expect: Option<usize>,
+    /// Camera intrinsics JSON (`{"fx", "fy", "cx", "cy", "distortion": {...}}`): with lens distortion, the
+    /// centres printed are undistorted (the pixels a camera with the same K and no distortion would see).
+    #[arg(long)]
+    pub intrinsics: Option<String>,
     #[command(flatten)]
     pub detection: DetectionArgs,
 }
@@ -54,6 +58,30 @@ pub fn open_image(path: &str) -> Result<GrayImage, CliError> {
     GrayImage::open(path).map_err(|e| CliError::BadInput(format!("{e}")))
 }
 
+/// Reads and validates a camera's intrinsics (the `--intrinsics` file).
+pub fn read_intrinsics(path: &str) -> Result<geometry::Intrinsics, CliError> {
+    let k: geometry::Intrinsics = crate::io::read_json(path)?;
+    k.validate().map_err(|e| CliError::BadInput(format!("`{path}`: {e}")))?;
+    Ok(k)
+}
+
+/// The pinhole pixel of a measured centre `p` of `path` (itself without distortion).
+pub fn undistorted(
+    k: Option<&geometry::Intrinsics>,
+    p: geometry::Point2,
+    path: &str,
+) -> Result<[f64; 2], CliError> {
+    let Some(k) = k else { return Ok([p.x, p.y]) };
+    let q = k.undistort_pixel(&p).ok_or_else(|| {
+        CliError::Failed(format!(
+            "{path}: the mark at ({:.2}, {:.2}) is beyond the lens's usable field (cannot undistort it); check the \
+             distortion coefficients",
+            p.x, p.y
+        ))
+    })?;
+    Ok([q.x, q.y])
+}
+
 /// Maps a selection failure to exit code 3 with the reason.
 pub fn selection_failed(e: MarkError, path: &str) -> CliError {
     CliError::Failed(format!("{path}: {e}"))
@@ -68,6 +96,7 @@ struct Output {
 /// Runs the subcommand.
 pub fn run(args: MarksArgs) -> Result<(), CliError> {
     let cfg = args.detection.config()?;
+    let k = args.intrinsics.as_deref().map(read_intrinsics).transpose()?;
     let img = open_image(&args.image)?;
     let blobs = match args.expect {
         Some(0) => return Err(CliError::field("--expect", "must be at least 1")),
@@ -79,7 +108,10 @@ pub fn run(args: MarksArgs) -> Result<(), CliError> {
         None => Detector::new(&cfg).map_err(|e| CliError::BadInput(e.to_string()))?.detect(&img).to_vec(),
     };
     let out = Output {
-        marks: blobs.iter().map(|b| [b.centre.x, b.centre.y]).collect(),
+        marks: blobs
+            .iter()
+            .map(|b| undistorted(k.as_ref(), b.centre, &args.image))
+            .collect::<Result<_, _>>()?,
         areas: blobs.iter().map(|b| b.area).collect(),
     };
     print_json(&out)

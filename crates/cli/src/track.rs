@@ -2,7 +2,7 @@
 
 use crate::error::CliError;
 use crate::io::{print_line, read_json};
-use crate::marks::{DetectionArgs, open_image, selection_failed};
+use crate::marks::{DetectionArgs, open_image, read_intrinsics, selection_failed};
 use geometry::Point3;
 use vision::marks::{MarkFinder, Tracker, label_marks};
 
@@ -19,6 +19,10 @@ pub struct TrackArgs {
     /// first frame is labelled so that the output lists B_1..B_4 in this order.
     #[arg(long)]
     pub model: Option<String>,
+    /// Camera intrinsics JSON (as `marks --intrinsics`), when there is no `--model`: with lens distortion,
+    /// the centres printed are undistorted (so are those of `--model`'s intrinsics).
+    #[arg(long, conflicts_with = "model")]
+    pub intrinsics: Option<String>,
     #[command(flatten)]
     pub detection: DetectionArgs,
 }
@@ -60,6 +64,7 @@ pub fn run(args: TrackArgs) -> Result<(), CliError> {
         return Err(CliError::field("--expect", "must be at least 1"));
     }
     let model: Option<Model> = args.model.as_deref().map(read_json).transpose()?;
+    let camera = args.intrinsics.as_deref().map(read_intrinsics).transpose()?;
     let k = model.as_ref().map(|m| m.intrinsics);
     if let (Some(m), Some(k)) = (&model, &k) {
         k.validate().map_err(|e| CliError::field("intrinsics", e))?;
@@ -93,9 +98,17 @@ pub fn run(args: TrackArgs) -> Result<(), CliError> {
                 let mut finder = MarkFinder::new(&cfg).map_err(|e| CliError::BadInput(e.to_string()))?;
                 let mut blobs = finder.find(&img, args.expect).map_err(|e| selection_failed(e, path))?;
                 if let (Some(m), Some(k)) = (&model, &k) {
-                    let pts: Vec<_> = blobs.iter().map(|b| b.centre).collect();
+                    // Labelled in pinhole pixels (the model's projection has no distortion).
+                    let pts = blobs
+                        .iter()
+                        .map(|b| {
+                            crate::marks::undistorted(Some(k), b.centre, path)
+                                .map(|p| geometry::Point2::new(p[0], p[1]))
+                        })
+                        .collect::<Result<Vec<_>, _>>()?;
                     let marks: Vec<Point3> = m.marks.iter().map(|p| Point3::new(p[0], p[1], p[2])).collect();
-                    let lab = label_marks(&pts, &marks, k).map_err(|e| selection_failed(e, path))?;
+                    let lab =
+                        label_marks(&pts, &marks, &k.pinhole()).map_err(|e| selection_failed(e, path))?;
                     if lab.is_ambiguous(3.0) {
                         warnings.push(format!(
                             "servograsp: warning: labelling of {path} is ambiguous (best {:.3} px, runner-up {:.3} px)",
@@ -104,7 +117,9 @@ pub fn run(args: TrackArgs) -> Result<(), CliError> {
                     }
                     blobs = lab.order.iter().map(|&i| blobs[i]).collect();
                 }
-                tracker.insert(Tracker::new(&blobs, &cfg).map_err(|e| CliError::BadInput(e.to_string()))?)
+                let mut t = Tracker::new(&blobs, &cfg).map_err(|e| CliError::BadInput(e.to_string()))?;
+                t.set_camera(camera.or(k)).map_err(|e| CliError::BadInput(e.to_string()))?;
+                tracker.insert(t)
             }
         };
         let out = tr.update(&img, None);

@@ -107,6 +107,56 @@ fn track_keeps_each_mark_in_its_place_and_labels_with_a_model() {
 }
 
 #[test]
+fn with_distorted_intrinsics_marks_and_track_print_pinhole_pixels() {
+    let dir = tmpdir("distortion");
+    render(&dir, "frame0.png", 5);
+    render(&dir, "frame1.png", 6);
+    let img = dir.join("frame0.png");
+    let k = dir.join("k.json");
+    std::fs::write(
+        &k,
+        r#"{"fx": 800, "fy": 800, "cx": 319.5, "cy": 239.5, "distortion": {"k1": -0.3, "k2": 0.1, "p1": 0.002}}"#,
+    )
+    .unwrap();
+    let cam = geometry::Intrinsics::new(800.0, 800.0, 319.5, 239.5, 640, 480)
+        .with_distortion(geometry::Distortion::from_opencv([-0.3, 0.1, 0.002, 0.0, 0.0]));
+    let seen = points(&json(&run(&["marks", "--image", img.to_str().unwrap(), "--expect", "4"]))["marks"]);
+    let args =
+        ["marks", "--image", img.to_str().unwrap(), "--expect", "4", "--intrinsics", k.to_str().unwrap()];
+    let pinhole = points(&json(&run(&args))["marks"]);
+    // Round trip: distorting the printed pinhole pixels gives the measured ones back.
+    let mut moved = 0.0f64;
+    for (p, s) in pinhole.iter().zip(&seen) {
+        let back = cam.distort_pixel(&geometry::Point2::new(p[0], p[1]));
+        assert!((back.x - s[0]).hypot(back.y - s[1]) < 1e-6, "{p:?} -> {back} vs {s:?}");
+        moved = moved.max((p[0] - s[0]).hypot(p[1] - s[1]));
+    }
+    assert!(moved > 0.5, "the distortion moved the marks by {moved} px only");
+    let pattern = format!("{}/frame*.png", dir.display());
+    let lines = |extra: &[&str]| -> Vec<Vec<[f64; 2]>> {
+        let mut a = vec!["track", "--images", &pattern];
+        a.extend_from_slice(extra);
+        let out = run(&a);
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        let text = String::from_utf8(out.stdout).unwrap();
+        text.lines()
+            .map(|l| points(&serde_json::from_str::<serde_json::Value>(l).unwrap()["marks"]))
+            .collect()
+    };
+    let (plain, undist) = (lines(&[]), lines(&["--intrinsics", k.to_str().unwrap()]));
+    for (fp, fu) in plain.iter().zip(&undist) {
+        for (s, p) in fp.iter().zip(fu) {
+            let back = cam.distort_pixel(&geometry::Point2::new(p[0], p[1]));
+            assert!((back.x - s[0]).hypot(back.y - s[1]) < 1e-6);
+        }
+    }
+    // A typo in the intrinsics is bad input.
+    std::fs::write(&k, r#"{"fx": 800, "fy": 800, "cx": 319.5, "cy": 239.5, "distorsion": {}}"#).unwrap();
+    assert_bad(&run(&args), 2);
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
 fn unreadable_empty_and_invalid_inputs_are_clear_errors() {
     let dir = tmpdir("bad");
     let missing = dir.join("missing.png");

@@ -11,6 +11,8 @@ pub struct Detector {
     measurer: Measurer,
     blobs: Vec<Blob>,
     rejected: Vec<(i32, i32, i32)>,
+    /// The seed test of one row (1 where it passes).
+    dark: Vec<u8>,
 }
 
 impl Detector {
@@ -21,6 +23,7 @@ impl Detector {
             measurer: Measurer::new(cfg),
             blobs: Vec::with_capacity(64),
             rejected: Vec::with_capacity(64),
+            dark: Vec::new(),
         })
     }
 
@@ -41,54 +44,56 @@ impl Detector {
         let (w, h) = (img.width(), img.height());
         let stride = ((1.2 * cfg.min_radius).floor() as usize).max(1);
         let d = cfg.max_radius.ceil() as usize + 2;
-        let contrast = cfg.min_contrast.ceil().min(255.0) as i32;
+        let contrast = cfg.min_contrast.ceil().clamp(1.0, 255.0) as u8;
         let data = img.data();
+        let mut dark = std::mem::take(&mut self.dark);
+        dark.resize(w, 0);
         let mut v = stride / 2;
         while v < h {
             let row = &data[v * w..(v + 1) * w];
             let up = if v >= d { Some(&data[(v - d) * w..(v - d + 1) * w]) } else { None };
             let down = if v + d < h { Some(&data[(v + d) * w..(v + d + 1) * w]) } else { None };
+            seed_test(row, up, down, d, contrast, &mut dark);
             let mut u = stride / 2;
             while u < w {
-                // Branch-free test (the background sits near any threshold, so branches would mispredict):
-                // darker by `min_contrast` on both sides along the row, or on both sides along the column; a
-                // side outside the image counts as black (0).
-                let val = row[u] as i16;
-                let lim = val - contrast as i16;
-                let left = if u >= d { row[u - d] as i16 } else { 0 };
-                let right = if u + d < w { row[u + d] as i16 } else { 0 };
-                let top = up.map_or(0, |r| r[u] as i16);
-                let bottom = down.map_or(0, |r| r[u] as i16);
-                let dark = ((left <= lim) & (right <= lim)) | ((top <= lim) & (bottom <= lim));
-                if dark && !self.covered(u as f64, v as f64) {
-                    let mut bg = 255u8;
-                    if u >= d {
-                        bg = bg.min(row[u - d]);
-                    }
-                    if u + d < w {
-                        bg = bg.min(row[u + d]);
-                    }
-                    if let Some(r) = up {
-                        bg = bg.min(r[u]);
-                    }
-                    if let Some(r) = down {
-                        bg = bg.min(r[u]);
-                    }
-                    match self.measurer.measure(img, (u, v), bg as f64) {
-                        Ok(b) if !self.covered(b.centre.x, b.centre.y) => self.blobs.push(b),
-                        Ok(_) => {}
-                        Err(_) => {
-                            // Skip later seeds near a failed one (a region that is not a mark).
-                            let r = (stride as i32).max(2);
-                            self.rejected.push((u as i32, v as i32, r));
-                        }
-                    }
+                if dark[u] != 0 && !self.covered(u as f64, v as f64) {
+                    self.seed(img, (u, v), d, stride);
                 }
                 u += stride;
             }
             v += stride;
         }
+        self.dark = dark;
         &self.blobs
+    }
+
+    /// Measures the blob of seed `(u, v)` (its background: the darkest of the seed test's samples `d` px
+    /// away inside the image), keeping it when it is not inside a blob already measured, or marking the
+    /// seed's neighbourhood rejected.
+    fn seed(&mut self, img: &GrayImage, (u, v): (usize, usize), d: usize, stride: usize) {
+        let (w, h) = (img.width(), img.height());
+        let mut bg = 255u8;
+        if u >= d {
+            bg = bg.min(img.get(u - d, v));
+        }
+        if u + d < w {
+            bg = bg.min(img.get(u + d, v));
+        }
+        if v >= d {
+            bg = bg.min(img.get(u, v - d));
+        }
+        if v + d < h {
+            bg = bg.min(img.get(u, v + d));
+        }
+        match self.measurer.measure(img, (u, v), bg as f64) {
+            Ok(b) if !self.covered(b.centre.x, b.centre.y) => self.blobs.push(b),
+            Ok(_) => {}
+            Err(_) => {
+                // Skip later seeds near a failed one (a region that is not a mark).
+                let r = (stride as i32).max(2);
+                self.rejected.push((u as i32, v as i32, r));
+            }
+        }
     }
 
     fn covered(&self, u: f64, v: f64) -> bool {
@@ -99,6 +104,66 @@ impl Detector {
                 .rejected
                 .iter()
                 .any(|&(ru, rv, r)| (u - ru as f64).abs() <= r as f64 && (v - rv as f64).abs() <= r as f64)
+    }
+}
+
+/// The seed test of one image row, for every pixel `u` (`out[u]` = 1 when it passes): `row[u]` is brighter by
+/// `c` than both `row[u ∓ d]`, or than both `up[u]` and `down[u]` (the rows `d` above and below); a sample
+/// outside the image counts as black. Contiguous byte loops (vectorized; an AVX2 build is chosen at run
+/// time): testing the whole row costs less than testing the strided seeds one by one.
+fn seed_test(row: &[u8], up: Option<&[u8]>, down: Option<&[u8]>, d: usize, c: u8, out: &mut [u8]) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU supports AVX2 (checked just above).
+            return unsafe { seed_test_avx2(row, up, down, d, c, out) };
+        }
+    }
+    seed_test_generic(row, up, down, d, c, out)
+}
+
+/// [`seed_test_generic`] compiled for AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn seed_test_avx2(row: &[u8], up: Option<&[u8]>, down: Option<&[u8]>, d: usize, c: u8, out: &mut [u8]) {
+    seed_test_generic(row, up, down, d, c, out)
+}
+
+/// The body of [`seed_test`].
+#[inline(always)]
+fn seed_test_generic(row: &[u8], up: Option<&[u8]>, down: Option<&[u8]>, d: usize, c: u8, out: &mut [u8]) {
+    let w = row.len();
+    let out = &mut out[..w];
+    // `x` brighter by `c` than `y`: x ⊖ y ≥ c (saturating; c ≥ 1, so x ≤ y fails).
+    let above = |x: u8, y: u8| (x.saturating_sub(y) >= c) as u8;
+    let zeros = [0u8; 0];
+    let (a, b) = (up.unwrap_or(&zeros), down.unwrap_or(&zeros));
+    match (a.len() == w, b.len() == w) {
+        (true, true) => out.iter_mut().zip(row).zip(a.iter().zip(b)).for_each(|((o, &x), (&t, &bt))| {
+            *o = above(x, t) & above(x, bt);
+        }),
+        (true, false) => {
+            out.iter_mut().zip(row).zip(a).for_each(|((o, &x), &t)| *o = above(x, t) & above(x, 0))
+        }
+        (false, true) => {
+            out.iter_mut().zip(row).zip(b).for_each(|((o, &x), &t)| *o = above(x, t) & above(x, 0))
+        }
+        (false, false) => out.iter_mut().zip(row).for_each(|(o, &x)| *o = above(x, 0)),
+    }
+    // Along the row: the middle with both sides inside the image, then the two borders.
+    if w > 2 * d {
+        // Equal-length slices, indexed: the loop vectorizes.
+        let n = w - 2 * d;
+        let (o, mid, left, right) = (&mut out[d..d + n], &row[d..d + n], &row[..n], &row[2 * d..2 * d + n]);
+        for i in 0..n {
+            o[i] |= above(mid[i], left[i]) & above(mid[i], right[i]);
+        }
+    }
+    let first = d.min(w);
+    for u in (0..first).chain(w.saturating_sub(d).max(first)..w) {
+        let l = if u >= d { row[u - d] } else { 0 };
+        let r = if u + d < w { row[u + d] } else { 0 };
+        out[u] |= above(row[u], l) & above(row[u], r);
     }
 }
 

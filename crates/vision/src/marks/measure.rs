@@ -226,7 +226,8 @@ impl Measurer {
         for iter in 0..4 {
             let radii =
                 Radii { inner: s - 1.2, window: s + 1.2, outer: s + 2.2 + if iter == 0 { 2.0 } else { 0.0 } };
-            let Some(p) = soft_pass(img, c, last.shape, &radii, (lo, hi, mid), &mut self.spans) else {
+            let thr = SoftThr { lo, hi, mid };
+            let Some(p) = soft_pass(img, c, last.shape, &radii, &thr, &mut self.spans) else {
                 return Err(Reject::TooLarge);
             };
             let t = &p.t;
@@ -452,16 +453,45 @@ impl Measurer {
             thr,
             mask,
         };
-        let mut sums = EdgeSums::default();
-        for iv in v0..=v1 {
-            self.edge_row(img, iv, &pass, &mut sums);
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::arch::is_x86_feature_detected!("avx2") {
+                // SAFETY: the CPU supports AVX2 (checked just above).
+                return unsafe { self.edge_rows_avx2(img, (v0, v1), &pass) };
+            }
         }
+        self.edge_rows(img, (v0, v1), &pass)
+    }
+
+    /// [`Self::edge_rows`] compiled for AVX2 (8 `f32` lanes for the edge ring).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    fn edge_rows_avx2(&self, img: &GrayImage, rows: (i64, i64), pass: &RowPass) -> EdgeSums {
+        self.edge_rows(img, rows, pass)
+    }
+
+    /// The sums of an edge-fit pass over the rows `rows.0..=rows.1`.
+    #[inline(always)]
+    fn edge_rows(&self, img: &GrayImage, (v0, v1): (i64, i64), pass: &RowPass) -> EdgeSums {
+        let mut sums = EdgeSums::default();
+        let mut lanes = AccumLanes::default();
+        for iv in v0..=v1 {
+            self.edge_row(img, iv, pass, &mut sums, &mut lanes);
+        }
+        sums.acc = lanes.total();
         sums
     }
 
     /// Adds one row of the window to the edge fit's sums.
     #[inline(always)]
-    fn edge_row(&self, img: &GrayImage, iv: i64, pass: &RowPass, sums: &mut EdgeSums) {
+    fn edge_row(
+        &self,
+        img: &GrayImage,
+        iv: i64,
+        pass: &RowPass,
+        sums: &mut EdgeSums,
+        lanes: &mut AccumLanes,
+    ) {
         let (data, w) = (img.data(), img.width());
         let side = 2 * self.half + 1;
         let qv = iv as f64 - pass.c.y;
@@ -504,21 +534,15 @@ impl Measurer {
                 band(o_lo, o_hi);
             }
         }
-        // Edge ring: the ring span minus the interior span.
-        let (cx32, nuu32, nuv32, nvv32) = pass.q32;
-        let (s32, a32, b32) = pass.sab32;
-        let (cxi, acc) = (pass.cxi, &mut sums.acc);
+        // Edge ring: the ring span minus the interior span, in lanes of 8 pixels. A pixel is skipped when it
+        // is bright and outside this blob's mask (another blob's; only with a mask).
+        let (mask_row, mask_off) = match mask {
+            Some(_) if in_box_v => (Some(&self.mask[lv as usize * side..(lv as usize + 1) * side]), bu),
+            _ => (None, 0),
+        };
         let mut ring = |lo: i64, hi: i64| {
-            for iu in lo..=hi {
-                let val = row[iu as usize];
-                if mask.is_some() && val >= thr && !in_mask(iu) {
-                    continue;
-                }
-                let qu = (iu - cxi) as f32 - cx32;
-                let (nq0, nq1) = (nuu32 * qu + nuv32 * qv32, nuv32 * qu + nvv32 * qv32);
-                let rho2 = qu * nq0 + qv32 * nq1;
-                acc.add(val as f32, rho2, nq0, nq1, s32, a32, b32);
-            }
+            let own = RingOwn { mask: mask.is_some(), row: mask_row, offset: mask_off, thr };
+            ring_span(row, (lo, hi), qv32, pass, &own, lanes);
         };
         if r_hi >= r_lo {
             if i_hi >= i_lo {
@@ -625,39 +649,111 @@ struct Accum {
 }
 
 impl Accum {
-    /// Adds an edge-ring pixel of value `val` at `ρ² = rho2` with `N q = (nq0, nq1)`.
-    #[inline]
-    fn add(&mut self, val: f32, rho2: f32, nq0: f32, nq1: f32, s: f32, a: f32, b: f32) {
-        let inv = 1.0 / rho2.sqrt().max(1e-6);
-        let rho = rho2 * inv;
-        // Smoothstep edge: x = (s − ρ)/EDGE ∈ (−1, 1), S = ½ + ¾x − ¼x³, S' = ¾(1 − x²)/EDGE.
-        let x = (s - rho) * (1.0 / EDGE as f32);
-        if x.abs() >= 1.0 {
-            return; // outside the ring by rounding of its span: no slope there
-        }
-        let sm = 0.5 + 0.75 * x - 0.25 * x * x * x;
-        let ds = 0.75 * (1.0 - x * x) * (1.0 / EDGE as f32);
-        let e = val - (b + a * sm);
-        let k = a * ds * inv;
-        let (j0, j1, j2) = (k * nq0, k * nq1, a * ds);
-        self.h[0] += j0 * j0;
-        self.h[1] += j0 * j1;
-        self.h[2] += j0 * j2;
-        self.h[3] += j1 * j1;
-        self.h[4] += j1 * j2;
-        self.h[5] += j2 * j2;
-        self.g[0] += j0 * e;
-        self.g[1] += j1 * e;
-        self.g[2] += j2 * e;
-        self.ee += e * e;
-        self.n += 1.0;
-    }
-
     fn solve(&self) -> Option<nalgebra::Vector3<f64>> {
         let h = self.h.map(|v| v as f64);
         let m = nalgebra::Matrix3::new(h[0], h[1], h[2], h[1], h[3], h[4], h[2], h[4], h[5]);
         m.cholesky()
             .map(|ch| ch.solve(&nalgebra::Vector3::new(self.g[0] as f64, self.g[1] as f64, self.g[2] as f64)))
+    }
+}
+
+/// Which bright pixels of an edge-ring row are this blob's: with a mask (`mask`), those in its flood-fill
+/// mask row `row` (image column `u` at `row[u − offset]`; `None` when the image row is outside the mask's
+/// box); every pixel without one.
+struct RingOwn<'a> {
+    mask: bool,
+    row: Option<&'a [u8]>,
+    offset: i64,
+    thr: u8,
+}
+
+/// Lanes of the edge ring's loop.
+const RING_LANES: usize = 8;
+
+/// Adds the edge-ring pixels `row[lo..=hi]` (at `qv` from the centre along v) to the lanes of the normal
+/// equations, [`RING_LANES`] pixels at a time with masks for the span's end and the pixels that are not the
+/// blob's: fixed-size lane code (vector square roots and divisions) in place of a branchy scalar loop.
+#[inline(always)]
+fn ring_span(
+    row: &[u8],
+    (lo, hi): (i64, i64),
+    qv: f32,
+    pass: &RowPass,
+    own: &RingOwn,
+    lanes: &mut AccumLanes,
+) {
+    let (cx32, nuu, nuv, nvv) = pass.q32;
+    let (s, a, b) = pass.sab32;
+    let cxi = pass.cxi;
+    let mut start = lo;
+    while start <= hi {
+        let s0 = start as usize;
+        let mut px = [0u8; RING_LANES];
+        let n = (row.len() - s0).min(RING_LANES);
+        px[..n].copy_from_slice(&row[s0..s0 + n]);
+        // This blob's mask bytes over the chunk (0 outside the mask's box).
+        let mut mk = [0u8; RING_LANES];
+        if let Some(m) = own.row {
+            let l0 = start - own.offset;
+            let (j0, j1) =
+                ((-l0).clamp(0, RING_LANES as i64), (m.len() as i64 - l0).clamp(0, RING_LANES as i64));
+            if j1 > j0 {
+                mk[j0 as usize..j1 as usize].copy_from_slice(&m[(l0 + j0) as usize..(l0 + j1) as usize]);
+            }
+        }
+        for j in 0..RING_LANES {
+            let u = start + j as i64;
+            let val = px[j];
+            let mine = !own.mask || val < own.thr || mk[j] != 0;
+            let qu = (u - cxi) as f32 - cx32;
+            let (nq0, nq1) = (nuu * qu + nuv * qv, nuv * qu + nvv * qv);
+            let rho2 = qu * nq0 + qv * nq1;
+            let inv = 1.0 / rho2.sqrt().max(1e-6);
+            let rho = rho2 * inv;
+            // Smoothstep edge: x = (s − ρ)/EDGE ∈ (−1, 1), S = ½ + ¾x − ¼x³, S' = ¾(1 − x²)/EDGE; no slope
+            // outside (a pixel outside the ring by rounding of its span).
+            let x = (s - rho) * (1.0 / EDGE as f32);
+            let on = ((u <= hi) & mine & (x.abs() < 1.0)) as u32 as f32;
+            let sm = 0.5 + 0.75 * x - 0.25 * x * x * x;
+            let ds = 0.75 * (1.0 - x * x) * (1.0 / EDGE as f32) * on;
+            let e = (val as f32 - (b + a * sm)) * on;
+            let k = a * ds * inv;
+            let (g0, g1, g2) = (k * nq0, k * nq1, a * ds);
+            lanes.h[0][j] += g0 * g0;
+            lanes.h[1][j] += g0 * g1;
+            lanes.h[2][j] += g0 * g2;
+            lanes.h[3][j] += g1 * g1;
+            lanes.h[4][j] += g1 * g2;
+            lanes.h[5][j] += g2 * g2;
+            lanes.g[0][j] += g0 * e;
+            lanes.g[1][j] += g1 * e;
+            lanes.g[2][j] += g2 * e;
+            lanes.ee[j] += e * e;
+            lanes.n[j] += on;
+        }
+        start += RING_LANES as i64;
+    }
+}
+
+/// The normal equations of the edge fit per lane of [`ring_span`].
+#[derive(Default)]
+struct AccumLanes {
+    h: [[f32; RING_LANES]; 6],
+    g: [[f32; RING_LANES]; 3],
+    ee: [f32; RING_LANES],
+    n: [f32; RING_LANES],
+}
+
+impl AccumLanes {
+    /// The lanes' sums.
+    fn total(&self) -> Accum {
+        let sum = |l: &[f32; RING_LANES]| l.iter().sum::<f32>();
+        Accum {
+            h: self.h.each_ref().map(sum),
+            g: self.g.each_ref().map(sum),
+            ee: sum(&self.ee),
+            n: sum(&self.n),
+        }
     }
 }
 
@@ -723,7 +819,7 @@ fn soft_pass(
     c: Point2,
     shape: [f64; 3],
     radii: &Radii,
-    thr: (i32, i32, i32),
+    thr: &SoftThr,
     spans: &mut [[i32; 6]],
 ) -> Option<Pass> {
     #[cfg(target_arch = "x86_64")]
@@ -744,7 +840,7 @@ fn soft_pass_avx2(
     c: Point2,
     shape: [f64; 3],
     radii: &Radii,
-    thr: (i32, i32, i32),
+    thr: &SoftThr,
     spans: &mut [[i32; 6]],
 ) -> Option<Pass> {
     soft_pass_generic(img, c, shape, radii, thr, spans)
@@ -757,11 +853,10 @@ fn soft_pass_generic(
     c: Point2,
     shape: [f64; 3],
     radii: &Radii,
-    thr: (i32, i32, i32),
+    thr: &SoftThr,
     spans: &mut [[i32; 6]],
 ) -> Option<Pass> {
-    let (lo, hi, mid) = thr;
-    let (lo16, range16, mid16) = (lo as i16, (hi - lo) as i16, mid as i16);
+    let (lo16, range16, mid16) = (thr.lo as i16, (thr.hi - thr.lo) as i16, thr.mid as i16);
     let (w, h) = (img.width() as i64, img.height() as i64);
     let data = img.data();
     let nuu = shape[0];
@@ -777,51 +872,29 @@ fn soft_pass_generic(
     row_spans(rows, v0, c, shape, radii);
     for (k, sp) in rows.iter().enumerate() {
         let iv = v0 + k as i64;
-        let [o_lo, o_hi, t_lo, t_hi, i_lo, i_hi] = sp.map(|x| x as i64);
+        let [o_lo, o_hi, ..] = *sp;
         if o_hi < o_lo {
             continue;
         }
-        if o_lo < 0 || o_hi >= w {
+        if o_lo < 0 || o_hi as i64 >= w {
             return None;
         }
         let row = &data[(iv * w) as usize..((iv + 1) * w) as usize];
+        let r = soft_row(row, sp, cu as i32, (lo16, range16, mid16));
         let dv = iv - cv;
-        let (mut bm, mut bmu, mut nb, mut sb) = (0i32, 0i32, 0i32, 0i32);
-        if t_hi >= t_lo {
-            let seg = &row[t_lo as usize..=t_hi as usize];
-            let off = (t_lo - cu) as i32;
-            let (mut rm, mut rmu, mut rmuu) = (0i32, 0i32, 0i32);
-            for (j, &px) in seg.iter().enumerate() {
-                // i16 products (|du| ≤ 61, w ≤ 255, |w du| < 2¹⁵) widened to i32: multiply-add vector code.
-                let du = (j as i32 + off) as i16;
-                let wt = (px as i16 - lo16).clamp(0, range16);
-                let wdu = wt * du;
-                rm += wt as i32;
-                rmu += wdu as i32;
-                rmuu += wdu as i32 * du as i32;
-            }
-            let (rm, rmu) = (rm as i64, rmu as i64);
-            p.t.m += rm;
-            p.t.mu += rmu;
-            p.t.mv += rm * dv;
-            p.t.muu += rmuu as i64;
-            p.t.muv += rmu * dv;
-            p.t.mvv += rm * dv * dv;
-            if i_hi >= i_lo {
-                p.n_in += i_hi - i_lo + 1;
-                p.s_in += row[i_lo as usize..=i_hi as usize].iter().map(|&x| x as u32).sum::<u32>() as i64;
-            }
-            for (a, b) in [(o_lo, t_lo - 1), (t_hi + 1, o_hi)] {
-                band_sums(row, a, b, cu, (lo16, range16, mid16), (&mut bm, &mut bmu, &mut nb, &mut sb));
-            }
-        } else {
-            band_sums(row, o_lo, o_hi, cu, (lo16, range16, mid16), (&mut bm, &mut bmu, &mut nb, &mut sb));
-        }
-        p.band_m += bm as i64;
-        p.band_mu += bmu as i64;
-        p.band_mv += bm as i64 * dv;
-        p.n_bg += nb as i64;
-        p.s_bg += sb as i64;
+        p.t.m += r.m;
+        p.t.mu += r.mu;
+        p.t.mv += r.m * dv;
+        p.t.muu += r.muu;
+        p.t.muv += r.mu * dv;
+        p.t.mvv += r.m * dv * dv;
+        p.band_m += r.bm;
+        p.band_mu += r.bmu;
+        p.band_mv += r.bm * dv;
+        p.n_bg += r.nb;
+        p.s_bg += r.sb;
+        p.n_in += r.n_in;
+        p.s_in += r.s_in;
     }
     Some(p)
 }
@@ -858,29 +931,89 @@ fn row_spans(rows: &mut [[i32; 6]], v0: i64, c: Point2, shape: [f64; 3], radii: 
     }
 }
 
-/// Adds the background band's pixels `row[a..=b]` to Σ w, Σ w du (`du = u − cu`) and to the count and sum of
-/// the pixels below `mid`. Short spans: a plain loop.
+/// The soft threshold of a pass, gray levels: the weight `clamp(I − lo, 0, hi − lo)`, and `mid` (half
+/// contrast) below which a band pixel is background.
+struct SoftThr {
+    lo: i32,
+    hi: i32,
+    mid: i32,
+}
+
+/// The sums of one row of a soft pass (`du = u − cu`): Σ w, Σ w du, Σ w du² over the window; Σ w, Σ w du
+/// over the band; count and sum of the band's pixels below half contrast and of the interior's.
+#[derive(Default)]
+struct RowSums {
+    m: i64,
+    mu: i64,
+    muu: i64,
+    bm: i64,
+    bmu: i64,
+    nb: i64,
+    sb: i64,
+    n_in: i64,
+    s_in: i64,
+}
+
+/// One row of a soft pass over the spans `sp` = `[outer, window, interior]` (inclusive u-spans, the outer one
+/// inside the row): the window's weights in one contiguous loop (vectorized), the band's short spans in a
+/// plain loop.
+#[inline(always)]
+fn soft_row(row: &[u8], sp: &[i32; 6], cu: i32, (lo16, range16, mid16): (i16, i16, i16)) -> RowSums {
+    let [o_lo, o_hi, t_lo, t_hi, i_lo, i_hi] = *sp;
+    let thr = (lo16, range16, mid16);
+    let mut r = RowSums::default();
+    if t_hi < t_lo {
+        band_sums(row, (o_lo, o_hi), cu, thr, &mut r);
+        return r;
+    }
+    let seg = &row[t_lo as usize..=t_hi as usize];
+    let off = t_lo - cu;
+    let (mut rm, mut rmu, mut rmuu) = (0i32, 0i32, 0i32);
+    for (j, &px) in seg.iter().enumerate() {
+        // i16 products (|du| ≤ 61, w ≤ 255, |w du| < 2¹⁵) widened to i32: multiply-add vector code.
+        let du = (j as i32 + off) as i16;
+        let wt = (px as i16 - lo16).clamp(0, range16);
+        let wdu = wt * du;
+        rm += wt as i32;
+        rmu += wdu as i32;
+        rmuu += wdu as i32 * du as i32;
+    }
+    (r.m, r.mu, r.muu) = (rm as i64, rmu as i64, rmuu as i64);
+    if i_hi >= i_lo {
+        r.n_in = (i_hi - i_lo + 1) as i64;
+        r.s_in = row[i_lo as usize..=i_hi as usize].iter().map(|&x| x as u32).sum::<u32>() as i64;
+    }
+    band_sums(row, (o_lo, t_lo - 1), cu, thr, &mut r);
+    band_sums(row, (t_hi + 1, o_hi), cu, thr, &mut r);
+    r
+}
+
+/// Adds the background band's pixels `row[a..=b]` to the row's Σ w, Σ w du (`du = u − cu`) and the count and
+/// sum of its pixels below `mid`. Short spans: a plain loop, inlined (a closure call cost a quarter of the
+/// pass).
 #[inline(always)]
 fn band_sums(
     row: &[u8],
-    a: i64,
-    b: i64,
-    cu: i64,
-    thr: (i16, i16, i16),
-    acc: (&mut i32, &mut i32, &mut i32, &mut i32),
+    (a, b): (i32, i32),
+    cu: i32,
+    (lo16, range16, mid16): (i16, i16, i16),
+    r: &mut RowSums,
 ) {
-    let (lo16, range16, mid16) = thr;
-    let mut u = a;
-    while u <= b {
+    let (mut bm, mut bmu, mut nb, mut sb) = (0i32, 0i32, 0i32, 0i32);
+    for u in a..=b {
         let x = row[u as usize] as i16;
+        let du = (u - cu) as i16;
         let wt = (x - lo16).clamp(0, range16);
-        *acc.0 += wt as i32;
-        *acc.1 += (wt * (u - cu) as i16) as i32;
+        bm += wt as i32;
+        bmu += (wt * du) as i32;
         let dark = (x < mid16) as i32;
-        *acc.2 += dark;
-        *acc.3 += dark * x as i32;
-        u += 1;
+        nb += dark;
+        sb += dark * x as i32;
     }
+    r.bm += bm as i64;
+    r.bmu += bmu as i64;
+    r.nb += nb as i64;
+    r.sb += sb as i64;
 }
 
 #[inline]
@@ -1089,6 +1222,68 @@ mod refine_tests {
             let errk = (bk.centre - Point2::new(cu, cv)).norm();
             // Measured: settles at 0.0114 / 0.0079 / 0.0223 px (the window s + 1.2 cuts a blurred edge's tail).
             assert!(errk < 0.025, "blur {blur_sigma}: {bk:?}, error {errk}");
+        }
+    }
+}
+
+#[cfg(test)]
+mod edge_tests {
+    use super::*;
+
+    /// A disk of radius 8 (gray 220, 16×16 supersampled) at `(cu, cv)` over a background that steps from 40
+    /// to `far` along the vertical line `u = cu + 8 + gap` (box-filtered): the plate's edge `gap` px beyond
+    /// the mark's edge, or through the mark when `gap < 0` (the disk itself stays whole).
+    fn disk_near_step(cu: f64, cv: f64, gap: f64, far: f64) -> GrayImage {
+        let mut img = GrayImage::filled(64, 64, 0);
+        let x_edge = cu + 8.0 + gap;
+        for v in 0..64 {
+            for u in 0..64 {
+                let bg = 40.0 + (far - 40.0) * (u as f64 + 0.5 - x_edge).clamp(0.0, 1.0);
+                let cov =
+                    testkit::disk::subpixels_inside(u as f64 - cu, v as f64 - cv, 8.0, 16) as f64 / 256.0;
+                img.set(u, v, (bg + (220.0 - bg) * cov).round() as u8);
+            }
+        }
+        img
+    }
+
+    /// Largest centre error over 6 sub-pixel centres of detection's measurement (edge fit) and of the
+    /// tracker's fast path (soft centroid, from the clean disk's last measurement and a guess 0.3 px off).
+    fn worst_errors(gap: f64, far: f64) -> (f64, f64) {
+        let m = &mut Measurer::new(&MarkConfig::default());
+        let (mut fit, mut soft) = (0.0f64, 0.0f64);
+        for k in 0..6 {
+            let (cu, cv) = (30.0 + 0.17 * k as f64, 30.4 - 0.13 * k as f64);
+            let truth = Point2::new(cu, cv);
+            let clean = m.measure(&disk_near_step(cu, cv, 40.0, 40.0), (30, 30), 40.0).unwrap();
+            let img = disk_near_step(cu, cv, gap, far);
+            let bg = if gap < 0.0 { 40.0f64.min(far) } else { 40.0 };
+            fit = fit.max(m.measure(&img, (30, 30), bg).map_or(f64::INFINITY, |b| (b.centre - truth).norm()));
+            let guess = Point2::new(cu + 0.3, cv - 0.2);
+            soft =
+                soft.max(m.refine(&img, guess, &clean).map_or(f64::INFINITY, |b| (b.centre - truth).norm()));
+        }
+        (fit, soft)
+    }
+
+    #[test]
+    fn a_mark_next_to_an_edge_of_the_background_keeps_its_centre_and_a_cut_one_is_measured() {
+        // A darker (0) or brighter (120) background beyond a straight edge `gap` px from the mark's edge, or
+        // through the mark (gap < 0). Bound: 0.02 px once the edge is 3 px away (both measurements) or 2 px
+        // (the tracker's soft centroid, whose window ends 1.2 px out); nearer and cut marks are printed
+        // (docs/marks.md lists the figures).
+        for far in [0.0, 120.0] {
+            for gap in [-4.0, -2.0, 0.5, 1.0, 2.0, 3.0, 5.0] {
+                let (fit, soft) = worst_errors(gap, far);
+                println!("far {far}, gap {gap}: edge fit {fit:.4} px, soft centroid {soft:.4} px");
+                if gap >= 2.0 {
+                    assert!(soft <= 0.02, "far {far}, gap {gap}: soft centroid off by {soft}");
+                }
+                if gap >= 3.0 {
+                    assert!(fit <= 0.02, "far {far}, gap {gap}: edge fit off by {fit}");
+                }
+                assert!(fit.is_finite() && soft.is_finite(), "far {far}, gap {gap}: not measured");
+            }
         }
     }
 }

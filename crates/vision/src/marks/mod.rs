@@ -23,12 +23,14 @@
 //!
 //! Pixel coordinates: the centre of pixel (column `u`, row `v`) is at `(u, v)`.
 //!
-//! **Lens distortion.** Every centre reported here (detection, [`Blob::centre`], [`Tracker::update`]) is in
-//! the *distorted* pixel coordinates of the image as it was taken: the marks are measured where they are
-//! imaged, and a distorted disk is still a centrally symmetric blob to first order over its few pixels. The
-//! caller undistorts the centres with its camera model (`geometry::Intrinsics` once it carries distortion)
-//! before using them as image points `s`; predictions given to [`Tracker::update`] must be distorted
-//! likewise.
+//! **Lens distortion.** The measurements (detection, [`Blob::centre`], [`Tracker::blobs`]) are in the pixels of
+//! the image as it was taken: the marks are measured where they are imaged, and a distorted disk is still a
+//! centrally symmetric blob to first order over its few pixels. With a camera set ([`Tracker::set_camera`],
+//! `geometry::Intrinsics` with its `distortion`), [`Tracker::update`] returns *pinhole* pixels (the pixels a
+//! camera with the same `K` and no distortion would see, `Intrinsics::undistort_pixel`), the image points `s`
+//! of the servo, and takes its predictions in pinhole pixels too; without one, every position is in image
+//! pixels and the caller undistorts. `servograsp marks --intrinsics` and `track --intrinsics`/`--model` print
+//! pinhole pixels when the intrinsics carry distortion.
 
 mod detect;
 mod find;

@@ -6,7 +6,7 @@ use super::detect::Detector;
 use super::measure::{Blob, Measurer};
 use super::{MarkConfig, MarkError};
 use crate::image::GrayImage;
-use geometry::Point2;
+use geometry::{Intrinsics, Point2};
 use nalgebra::Vector2;
 
 #[derive(Debug, Clone, Copy)]
@@ -32,6 +32,11 @@ pub struct Tracker {
     found: Vec<Option<Blob>>,
     out: Vec<Option<Point2>>,
     frame: u64,
+    /// The camera whose lens distortion [`Self::update`] removes from its output (none: image pixels).
+    camera: Option<Intrinsics>,
+    /// The predictions in image pixels and the output in pinhole pixels, when `camera` is set.
+    seen_predicted: Vec<Point2>,
+    pinhole_out: Vec<Option<Point2>>,
 }
 
 impl Tracker {
@@ -41,22 +46,48 @@ impl Tracker {
         if initial.is_empty() {
             return Err(MarkError::TooFew { found: 0, expected: 1 });
         }
-        // Thresholds relative to the marks' own size: a mark may shrink to half its first radius.
+        // Thresholds relative to the marks' own size: re-detection looks for marks down to half the smallest
+        // first radius; the measurements of tracked marks go down to 0.3 of it (a disk turning from face-on
+        // to 75° keeps √cos 75° = 0.51 of its equivalent radius, and the plate may move away too) and to 0.8
+        // of the least aspect (beyond 4:1 a tracked mark fades out gracefully rather than at once), gated by
+        // each mark's last measurement.
         let smallest = initial.iter().map(|b| b.radius).fold(f64::INFINITY, f64::min);
+        let tracked = MarkConfig {
+            min_radius: cfg.min_radius.min(0.3 * smallest).max(1.0),
+            min_aspect: 0.8 * cfg.min_aspect,
+            ..*cfg
+        };
         let cfg = &MarkConfig { min_radius: cfg.min_radius.min(0.5 * smallest).max(1.0), ..*cfg };
         let tracks = initial
             .iter()
             .map(|b| Track { pos: b.centre, vel: Vector2::zeros(), last: *b, lost: 0 })
             .collect();
         Ok(Self {
-            measurer: Measurer::new(cfg),
+            measurer: Measurer::new(&tracked),
             detector: Detector::new(cfg)?,
             tracks,
             reference: initial.iter().map(|b| b.centre).collect(),
             found: vec![None; initial.len()],
             out: vec![None; initial.len()],
             frame: 0,
+            camera: None,
+            seen_predicted: Vec::with_capacity(initial.len()),
+            pinhole_out: vec![None; initial.len()],
         })
+    }
+
+    /// Sets the camera whose lens distortion is removed: from then on [`Self::update`] returns pinhole
+    /// pixels (`Intrinsics::undistort_pixel` of each measured centre: the pixel a camera with the same `K`
+    /// and no distortion would see; `None` for a centre beyond the lens's usable field) and takes its
+    /// predictions in pinhole pixels too (distorted with `Intrinsics::distort_pixel` before the search).
+    /// The measurements of [`Self::blobs`] stay in the image's own pixels. `None` (the default): every
+    /// position is in image pixels. An error for intrinsics that fail `Intrinsics::validate`.
+    pub fn set_camera(&mut self, camera: Option<Intrinsics>) -> Result<(), MarkError> {
+        if let Some(k) = &camera {
+            k.validate().map_err(|_| MarkError::BadConfig("invalid camera intrinsics"))?;
+        }
+        self.camera = camera.filter(Intrinsics::is_distorted);
+        Ok(())
     }
 
     /// Number of marks tracked.
@@ -77,12 +108,30 @@ impl Tracker {
     /// Tracks one frame. `predicted` (one per mark, pixels) are where the servo loop expects the marks from
     /// its last command; without it a constant-velocity prediction is used. Returns each mark's centre, or
     /// `None` for a mark not seen in this frame (hidden, out of the image, or merged with another blob).
+    /// Positions are image pixels, or pinhole pixels once a distorted camera is set ([`Self::set_camera`]).
     ///
     /// Marks seen in the last frame are searched first; a lost mark is then searched around its position
     /// predicted from the marks found in this frame (the affine map or similarity from the last frame in
     /// which all were seen), and taken back only when the blob is near that prediction (within 2 radii or
     /// 0.2 of its distance to the nearest found mark) and alike the found marks in shape.
     pub fn update(&mut self, img: &GrayImage, predicted: Option<&[Point2]>) -> &[Option<Point2>] {
+        let Some(k) = self.camera else {
+            self.track(img, predicted);
+            return &self.out;
+        };
+        let mut seen = std::mem::take(&mut self.seen_predicted);
+        seen.clear();
+        seen.extend(predicted.unwrap_or(&[]).iter().map(|p| k.distort_pixel(p)));
+        self.track(img, predicted.map(|_| seen.as_slice()));
+        self.seen_predicted = seen;
+        for (o, p) in self.pinhole_out.iter_mut().zip(&self.out) {
+            *o = p.and_then(|p| k.undistort_pixel(&p));
+        }
+        &self.pinhole_out
+    }
+
+    /// [`Self::update`] in image pixels: the measured centres in `self.out`.
+    fn track(&mut self, img: &GrayImage, predicted: Option<&[Point2]>) {
         self.frame += 1;
         let n = self.tracks.len();
         let cfg = *self.measurer.config();
@@ -141,7 +190,6 @@ impl Tracker {
                 }
             }
         }
-        &self.out
     }
 
     /// Copies the found centres into the output slots.
@@ -436,6 +484,45 @@ mod tests {
                 assert!((p - t).norm() < 0.1, "frame {f}, mark {i}: {p} vs {t}");
             }
         }
+    }
+
+    #[test]
+    fn with_a_distorted_camera_the_centres_are_pinhole_pixels_and_round_trip_through_the_distortion() {
+        // Strong barrel distortion about the centre of a 240x180 image (f = 150): the marks are up to a few
+        // px from where a pinhole camera would see them.
+        let d = geometry::Distortion::from_opencv([-0.25, 0.08, 0.001, -0.0015, 0.0]);
+        let k = Intrinsics::new(150.0, 150.0, 120.0, 90.0, 240, 180).with_distortion(d);
+        let mut tracker = None;
+        for f in 0..12 {
+            let pinhole = marks_at(f);
+            let seen = pinhole.map(|p| k.distort_pixel(&p));
+            assert!(pinhole.iter().zip(&seen).any(|(p, s)| (p - s).norm() > 1.0));
+            let img = frame(240, 180, &seen, None, 5.0, 300 + f as u64);
+            let tr: &mut Tracker = tracker.get_or_insert_with(|| {
+                let mut t = start(&img, &seen);
+                t.set_camera(Some(k)).unwrap();
+                t
+            });
+            // Predictions in pinhole pixels on odd frames (distorted inside), constant velocity otherwise.
+            let out =
+                if f % 2 == 1 { tr.update(&img, Some(&pinhole)) } else { tr.update(&img, None) }.to_vec();
+            for (i, o) in out.iter().enumerate() {
+                let o = o.expect("tracked");
+                assert!((o - pinhole[i]).norm() < 0.1, "frame {f}, mark {i}: {o} vs pinhole {}", pinhole[i]);
+                // The measured blob is in image pixels; distorting the output gives it back.
+                let b = tr.blobs()[i].expect("measured");
+                assert!((k.distort_pixel(&o) - b.centre).norm() < 1e-6, "frame {f}, mark {i}");
+                assert!((b.centre - seen[i]).norm() < 0.1);
+            }
+        }
+        // Without distortion (or without a camera) the output is the image's pixels.
+        let tr = tracker.as_mut().unwrap();
+        tr.set_camera(Some(k.pinhole())).unwrap();
+        let seen = marks_at(12).map(|p| k.distort_pixel(&p));
+        let out = tr.update(&frame(240, 180, &seen, None, 5.0, 400), None).to_vec();
+        assert!(out.iter().zip(&seen).all(|(o, s)| (o.expect("tracked") - s).norm() < 0.1));
+        let bad = Intrinsics { fx: f64::NAN, ..k };
+        assert!(matches!(tr.set_camera(Some(bad)), Err(MarkError::BadConfig(_))));
     }
 
     #[test]

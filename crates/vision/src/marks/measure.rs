@@ -1269,8 +1269,8 @@ mod edge_tests {
     #[test]
     fn a_mark_next_to_an_edge_of_the_background_keeps_its_centre_and_a_cut_one_is_measured() {
         // A darker (0) or brighter (120) background beyond a straight edge `gap` px from the mark's edge, or
-        // through the mark (gap < 0). Bound: 0.02 px once the edge is 3 px away (both measurements) or 2 px
-        // (the tracker's soft centroid, whose window ends 1.2 px out); nearer and cut marks are printed
+        // through the mark (gap < 0). Bound: 0.02 px once the edge is 1 px away (detection's edge fit) or
+        // 2 px (the tracker's soft centroid, whose window ends 1.2 px out); nearer and cut marks are printed
         // (docs/marks.md lists the figures).
         for far in [0.0, 120.0] {
             for gap in [-4.0, -2.0, 0.5, 1.0, 2.0, 3.0, 5.0] {
@@ -1279,7 +1279,7 @@ mod edge_tests {
                 if gap >= 2.0 {
                     assert!(soft <= 0.02, "far {far}, gap {gap}: soft centroid off by {soft}");
                 }
-                if gap >= 3.0 {
+                if gap >= 1.0 {
                     assert!(fit <= 0.02, "far {far}, gap {gap}: edge fit off by {fit}");
                 }
                 assert!(fit.is_finite() && soft.is_finite(), "far {far}, gap {gap}: not measured");

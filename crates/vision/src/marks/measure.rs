@@ -226,8 +226,7 @@ impl Measurer {
         for iter in 0..4 {
             let radii =
                 Radii { inner: s - 1.2, window: s + 1.2, outer: s + 2.2 + if iter == 0 { 2.0 } else { 0.0 } };
-            let thr = SoftThr { lo, hi, mid };
-            let Some(p) = soft_pass(img, c, last.shape, &radii, &thr, &mut self.spans) else {
+            let Some(p) = soft_pass(img, c, last.shape, &radii, (lo, hi, mid), &mut self.spans) else {
                 return Err(Reject::TooLarge);
             };
             let t = &p.t;
@@ -819,7 +818,7 @@ fn soft_pass(
     c: Point2,
     shape: [f64; 3],
     radii: &Radii,
-    thr: &SoftThr,
+    thr: (i32, i32, i32),
     spans: &mut [[i32; 6]],
 ) -> Option<Pass> {
     #[cfg(target_arch = "x86_64")]
@@ -840,7 +839,7 @@ fn soft_pass_avx2(
     c: Point2,
     shape: [f64; 3],
     radii: &Radii,
-    thr: &SoftThr,
+    thr: (i32, i32, i32),
     spans: &mut [[i32; 6]],
 ) -> Option<Pass> {
     soft_pass_generic(img, c, shape, radii, thr, spans)
@@ -853,10 +852,11 @@ fn soft_pass_generic(
     c: Point2,
     shape: [f64; 3],
     radii: &Radii,
-    thr: &SoftThr,
+    thr: (i32, i32, i32),
     spans: &mut [[i32; 6]],
 ) -> Option<Pass> {
-    let (lo16, range16, mid16) = (thr.lo as i16, (thr.hi - thr.lo) as i16, thr.mid as i16);
+    let (lo, hi, mid) = thr;
+    let (lo16, range16, mid16) = (lo as i16, (hi - lo) as i16, mid as i16);
     let (w, h) = (img.width() as i64, img.height() as i64);
     let data = img.data();
     let nuu = shape[0];
@@ -872,29 +872,51 @@ fn soft_pass_generic(
     row_spans(rows, v0, c, shape, radii);
     for (k, sp) in rows.iter().enumerate() {
         let iv = v0 + k as i64;
-        let [o_lo, o_hi, ..] = *sp;
+        let [o_lo, o_hi, t_lo, t_hi, i_lo, i_hi] = sp.map(|x| x as i64);
         if o_hi < o_lo {
             continue;
         }
-        if o_lo < 0 || o_hi as i64 >= w {
+        if o_lo < 0 || o_hi >= w {
             return None;
         }
         let row = &data[(iv * w) as usize..((iv + 1) * w) as usize];
-        let r = soft_row(row, sp, cu as i32, (lo16, range16, mid16));
         let dv = iv - cv;
-        p.t.m += r.m;
-        p.t.mu += r.mu;
-        p.t.mv += r.m * dv;
-        p.t.muu += r.muu;
-        p.t.muv += r.mu * dv;
-        p.t.mvv += r.m * dv * dv;
-        p.band_m += r.bm;
-        p.band_mu += r.bmu;
-        p.band_mv += r.bm * dv;
-        p.n_bg += r.nb;
-        p.s_bg += r.sb;
-        p.n_in += r.n_in;
-        p.s_in += r.s_in;
+        let (mut bm, mut bmu, mut nb, mut sb) = (0i32, 0i32, 0i32, 0i32);
+        if t_hi >= t_lo {
+            let seg = &row[t_lo as usize..=t_hi as usize];
+            let off = (t_lo - cu) as i32;
+            let (mut rm, mut rmu, mut rmuu) = (0i32, 0i32, 0i32);
+            for (j, &px) in seg.iter().enumerate() {
+                // i16 products (|du| ≤ 61, w ≤ 255, |w du| < 2¹⁵) widened to i32: multiply-add vector code.
+                let du = (j as i32 + off) as i16;
+                let wt = (px as i16 - lo16).clamp(0, range16);
+                let wdu = wt * du;
+                rm += wt as i32;
+                rmu += wdu as i32;
+                rmuu += wdu as i32 * du as i32;
+            }
+            let (rm, rmu) = (rm as i64, rmu as i64);
+            p.t.m += rm;
+            p.t.mu += rmu;
+            p.t.mv += rm * dv;
+            p.t.muu += rmuu as i64;
+            p.t.muv += rmu * dv;
+            p.t.mvv += rm * dv * dv;
+            if i_hi >= i_lo {
+                p.n_in += i_hi - i_lo + 1;
+                p.s_in += row[i_lo as usize..=i_hi as usize].iter().map(|&x| x as u32).sum::<u32>() as i64;
+            }
+            for (a, b) in [(o_lo, t_lo - 1), (t_hi + 1, o_hi)] {
+                band_sums(row, a, b, cu, (lo16, range16, mid16), (&mut bm, &mut bmu, &mut nb, &mut sb));
+            }
+        } else {
+            band_sums(row, o_lo, o_hi, cu, (lo16, range16, mid16), (&mut bm, &mut bmu, &mut nb, &mut sb));
+        }
+        p.band_m += bm as i64;
+        p.band_mu += bmu as i64;
+        p.band_mv += bm as i64 * dv;
+        p.n_bg += nb as i64;
+        p.s_bg += sb as i64;
     }
     Some(p)
 }
@@ -931,89 +953,29 @@ fn row_spans(rows: &mut [[i32; 6]], v0: i64, c: Point2, shape: [f64; 3], radii: 
     }
 }
 
-/// The soft threshold of a pass, gray levels: the weight `clamp(I − lo, 0, hi − lo)`, and `mid` (half
-/// contrast) below which a band pixel is background.
-struct SoftThr {
-    lo: i32,
-    hi: i32,
-    mid: i32,
-}
-
-/// The sums of one row of a soft pass (`du = u − cu`): Σ w, Σ w du, Σ w du² over the window; Σ w, Σ w du
-/// over the band; count and sum of the band's pixels below half contrast and of the interior's.
-#[derive(Default)]
-struct RowSums {
-    m: i64,
-    mu: i64,
-    muu: i64,
-    bm: i64,
-    bmu: i64,
-    nb: i64,
-    sb: i64,
-    n_in: i64,
-    s_in: i64,
-}
-
-/// One row of a soft pass over the spans `sp` = `[outer, window, interior]` (inclusive u-spans, the outer one
-/// inside the row): the window's weights in one contiguous loop (vectorized), the band's short spans in a
-/// plain loop.
-#[inline(always)]
-fn soft_row(row: &[u8], sp: &[i32; 6], cu: i32, (lo16, range16, mid16): (i16, i16, i16)) -> RowSums {
-    let [o_lo, o_hi, t_lo, t_hi, i_lo, i_hi] = *sp;
-    let thr = (lo16, range16, mid16);
-    let mut r = RowSums::default();
-    if t_hi < t_lo {
-        band_sums(row, (o_lo, o_hi), cu, thr, &mut r);
-        return r;
-    }
-    let seg = &row[t_lo as usize..=t_hi as usize];
-    let off = t_lo - cu;
-    let (mut rm, mut rmu, mut rmuu) = (0i32, 0i32, 0i32);
-    for (j, &px) in seg.iter().enumerate() {
-        // i16 products (|du| ≤ 61, w ≤ 255, |w du| < 2¹⁵) widened to i32: multiply-add vector code.
-        let du = (j as i32 + off) as i16;
-        let wt = (px as i16 - lo16).clamp(0, range16);
-        let wdu = wt * du;
-        rm += wt as i32;
-        rmu += wdu as i32;
-        rmuu += wdu as i32 * du as i32;
-    }
-    (r.m, r.mu, r.muu) = (rm as i64, rmu as i64, rmuu as i64);
-    if i_hi >= i_lo {
-        r.n_in = (i_hi - i_lo + 1) as i64;
-        r.s_in = row[i_lo as usize..=i_hi as usize].iter().map(|&x| x as u32).sum::<u32>() as i64;
-    }
-    band_sums(row, (o_lo, t_lo - 1), cu, thr, &mut r);
-    band_sums(row, (t_hi + 1, o_hi), cu, thr, &mut r);
-    r
-}
-
-/// Adds the background band's pixels `row[a..=b]` to the row's Σ w, Σ w du (`du = u − cu`) and the count and
-/// sum of its pixels below `mid`. Short spans: a plain loop, inlined (a closure call cost a quarter of the
-/// pass).
+/// Adds the background band's pixels `row[a..=b]` to Σ w, Σ w du (`du = u − cu`) and to the count and sum of
+/// the pixels below `mid`. Short spans: a plain loop.
 #[inline(always)]
 fn band_sums(
     row: &[u8],
-    (a, b): (i32, i32),
-    cu: i32,
-    (lo16, range16, mid16): (i16, i16, i16),
-    r: &mut RowSums,
+    a: i64,
+    b: i64,
+    cu: i64,
+    thr: (i16, i16, i16),
+    acc: (&mut i32, &mut i32, &mut i32, &mut i32),
 ) {
-    let (mut bm, mut bmu, mut nb, mut sb) = (0i32, 0i32, 0i32, 0i32);
-    for u in a..=b {
+    let (lo16, range16, mid16) = thr;
+    let mut u = a;
+    while u <= b {
         let x = row[u as usize] as i16;
-        let du = (u - cu) as i16;
         let wt = (x - lo16).clamp(0, range16);
-        bm += wt as i32;
-        bmu += (wt * du) as i32;
+        *acc.0 += wt as i32;
+        *acc.1 += (wt * (u - cu) as i16) as i32;
         let dark = (x < mid16) as i32;
-        nb += dark;
-        sb += dark * x as i32;
+        *acc.2 += dark;
+        *acc.3 += dark * x as i32;
+        u += 1;
     }
-    r.bm += bm as i64;
-    r.bmu += bmu as i64;
-    r.nb += nb as i64;
-    r.sb += sb as i64;
 }
 
 #[inline]

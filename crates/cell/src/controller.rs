@@ -313,11 +313,13 @@ impl Controller {
             .map_or(Vec6::zeros(), |s| s.without_marks(&self.servo, now_s).twist.to_vector())
     }
 
-    /// The keep-out's verdict on commanding `twist` from the pose it acts on.
+    /// The keep-out's verdict on commanding `twist` from the pose it acts on: the filtered pose
+    /// (`servo::Servo::filtered_pose`; one frame's depth is off by centimetres at 1 px of noise, which
+    /// near the grasp reads as an intrusion that is not there), the tracked one before the filter starts.
     fn keep_out_intrusion(&self, twist: &Vec6) -> Option<servo::Intrusion> {
         let (guard, sup) = (self.keep_out.as_ref()?, self.supervisor.as_ref()?);
         let cfg = &self.config.servo;
-        guard.check(&sup.state.camera_T_gripper, twist, &cfg.limits, cfg.period_s)
+        guard.check(&self.servo.filtered_pose(&sup.state), twist, &cfg.limits, cfg.period_s)
     }
 
     /// The supervised loop's parameters.

@@ -42,6 +42,9 @@ struct StateJson {
     /// Steps taken in the finishing (averaging) phase; absent = 0.
     #[serde(default)]
     finish_steps: u32,
+    /// The filtered stop's variance (px²); absent = 0 (the filter starts anew).
+    #[serde(default)]
+    filter_var_px2: f64,
 }
 
 /// One step's input.
@@ -194,6 +197,7 @@ fn restore_state<const N: usize>(
     state.tau = s.tau.clamp(0.0, 1.0);
     state.switched = s.switched;
     state.finish_steps = s.finish_steps;
+    state.filter_var = s.filter_var_px2;
     // The planned path starts at the first step's pose.
     if let Some(start) = state.initial {
         state.path = Some(PosePath::new(&start, goal_pose, marks));
@@ -257,6 +261,7 @@ fn output<const N: usize>(out: &StepOutput, state: &ServoState<N>, goal_pose: &P
             tau: state.tau,
             switched: state.switched,
             finish_steps: state.finish_steps,
+            filter_var_px2: state.filter_var,
         },
     }
 }

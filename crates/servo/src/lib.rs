@@ -5,6 +5,7 @@
 //! coordinates are pixels; `camera_T_gripper` maps G into the camera frame C (docs/CONVENTIONS.md).
 
 pub mod control;
+pub mod error_filter;
 pub mod jacobian;
 pub mod keepout;
 pub mod path;

@@ -64,6 +64,9 @@ pub fn check_state<const N: usize>(state: &ServoState<N>) -> Result<(), StepErro
     if state.best_px.is_nan() || state.best_px < 0.0 {
         return bad("best_px");
     }
+    if !state.filter_var.is_finite() || state.filter_var < 0.0 {
+        return bad("filter_var");
+    }
     if !state.start_depth_m.is_finite() {
         return bad("start_depth_m");
     }

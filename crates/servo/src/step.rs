@@ -8,6 +8,7 @@ use crate::control::{
     AdaptiveGain, LeastSquares, Solver, TwistLimits, braking_scale, decelerate_to_rest, normal_matrix,
     transpose_times,
 };
+use crate::error_filter;
 use crate::jacobian::{image_jacobian, project_marks};
 use crate::path::PosePath;
 use crate::pose_noise::{frames_for_pose_std, pose_covariance};
@@ -112,13 +113,17 @@ pub struct ServoConfig {
     /// [`crate::control::braking_scale`]): the limits then never cut a deceleration short, the cause of an
     /// overshoot. 0: off.
     pub braking: f64,
-    /// Averaging before stopping, in pose terms: the finishing phase may also end once the averaged pose's
-    /// translation and rotation errors have RMS values below these (m, deg; both > 0 to be used): after
-    /// `max(tr Σ_tt / std_m², tr Σ_rr / std_rad²)` frames' worth of averaging, `Σ = σ² (ĴᵀĴ)⁻¹` the pose
-    /// covariance of one frame ([`crate::pose_noise`]). Half the grasp tolerance is the natural value.
+    /// The filtered stop (both > 0, with noise): the paper's law servoes on the image error filtered over
+    /// frames ([`crate::error_filter`]) and stops once the filtered pose's RMS translation and rotation
+    /// errors are below these (m, deg), which at rest takes `max(tr Σ_tt / std_m², tr Σ_rr / std_rad²)`
+    /// frames, `Σ = σ² (ĴᵀĴ)⁻¹` the pose covariance of one frame ([`crate::pose_noise`]). Default half the
+    /// grasp tolerance (0.5 mm, 0.05°). Either 0: the averaging before stopping of `finish_px` instead.
     pub finish_std_m: f64,
     /// See `finish_std_m` (deg).
     pub finish_std_deg: f64,
+    /// The filtered stop: relative error of the image motion predicted from the last command (the
+    /// filter's process noise; the intrinsics guess and the arm's tracking of its commands).
+    pub filter_motion_error: f64,
 }
 
 impl Default for ServoConfig {
@@ -144,8 +149,9 @@ impl Default for ServoConfig {
             path_gain: 5.0,
             finish_px: 0.03,
             braking: 0.9,
-            finish_std_m: 0.0,
-            finish_std_deg: 0.0,
+            finish_std_m: 0.5e-3,
+            finish_std_deg: 0.05,
+            filter_motion_error: 0.1,
         }
     }
 }
@@ -191,17 +197,23 @@ impl ServoConfig {
         if denom <= 0.0 { f64::INFINITY } else { (c + k - 1.0).powi(2) / denom }
     }
 
-    /// The same parameters without the averaging before stopping (`finish_px = 0`): for an intermediate goal
-    /// (a pre-grasp) that needs no sub-pixel accuracy, since the next phase's averaging sets the final pose.
+    /// The same parameters without the averaging before stopping (`finish_px = 0`, no filtered stop): for
+    /// an intermediate goal (a pre-grasp) that needs no sub-pixel accuracy, since the next phase's
+    /// averaging sets the final pose.
     pub fn without_finishing(&self) -> Self {
-        Self { finish_px: 0.0, ..*self }
+        Self { finish_px: 0.0, finish_std_m: 0.0, finish_std_deg: 0.0, ..*self }
+    }
+
+    /// Whether the filtered stop is on: noise, and both pose bounds (`finish_std_m`, `finish_std_deg`).
+    pub fn filtered_stop(&self) -> bool {
+        self.noise_px > 0.0 && self.finish_std_m > 0.0 && self.finish_std_deg > 0.0
     }
 
     /// Checks that every parameter is finite and in range; the name of the first bad one.
     pub fn validate(&self) -> Result<(), &'static str> {
         let pos = |v: f64| v.is_finite() && v > 0.0;
         let nonneg = |v: f64| v.is_finite() && v >= 0.0;
-        let checks: [(bool, &'static str); 17] = [
+        let checks: [(bool, &'static str); 18] = [
             (pos(self.gain.far) && nonneg(self.gain.near) && pos(self.gain.scale_px), "gain"),
             (pos(self.limits.linear_speed) && pos(self.limits.angular_speed), "limits"),
             (pos(self.limits.linear_accel) && pos(self.limits.angular_accel), "limits"),
@@ -225,6 +237,7 @@ impl ServoConfig {
             (nonneg(self.finish_px), "finish_px"),
             (nonneg(self.braking) && self.braking <= 1.0, "braking"),
             (nonneg(self.finish_std_m) && nonneg(self.finish_std_deg), "finish_std_m"),
+            (nonneg(self.filter_motion_error), "filter_motion_error"),
         ];
         match checks.iter().find(|c| !c.0) {
             Some(c) => Err(c.1),
@@ -329,6 +342,8 @@ pub struct ServoState<const N: usize> {
     pub switched: bool,
     /// Steps taken in the finishing (averaging) phase of the final law; 0 before it.
     pub finish_steps: u32,
+    /// The filtered stop: the variance per coordinate of `filtered` (px²); 0 before the filter starts.
+    pub filter_var: f64,
 }
 
 impl<const N: usize> ServoState<N> {
@@ -346,6 +361,7 @@ impl<const N: usize> ServoState<N> {
             path: None,
             switched: false,
             finish_steps: 0,
+            filter_var: 0.0,
         }
     }
 
@@ -462,15 +478,27 @@ impl<const N: usize> Servo<N> {
         } else {
             self.law_reference(state, &t, &jac, &factor, &mut out)
         };
-        let filtered = self.filter_stage(state, &e_ref, &jac, t.first, &mut out);
         let final_law = final_law_now(cfg, state);
+        let kalman = final_law && cfg.filtered_stop();
+        let filtered = if kalman {
+            self.kalman_stage(state, &t, &jac, &mut out)
+        } else {
+            self.filter_stage(state, &e_ref, &jac, t.first, &mut out)
+        };
         let settled = state.iteration as f64 >= 1.0 / cfg.alpha();
         if final_law && settled {
             out.projected_px = projected_rms(&jac, &factor, &state.filtered);
         }
         let (mut desired, mut jac, mut factor) = (desired, jac, factor);
         let testable = final_law && settled;
-        if self.finish_stage(state, &t, &mut desired, &mut jac, &mut factor, testable, &mut out) {
+        let done = if kalman {
+            // The law on the filtered error: the noise is removed by the filter, not by a low gain.
+            desired = std::array::from_fn(|j| state.filtered[j] * out.gain);
+            testable && self.filtered_stop_test(state, &jac, &factor)
+        } else {
+            self.finish_stage(state, &t, &mut desired, &mut jac, &mut factor, testable, &mut out)
+        };
+        if done {
             state.twist = decelerate_to_rest(&state.twist, &cfg.limits, cfg.period_s);
             out.twist = Twist::from_vector(&state.twist);
             out.status = Status::Converged;
@@ -694,6 +722,64 @@ impl<const N: usize> Servo<N> {
         out.filtered_px = filtered;
         state.best_px = state.best_px.min(filtered);
         filtered
+    }
+
+    /// The filtered stop's filter ([`crate::error_filter::predict_update`]) on `s* − s`, the motion
+    /// predicted from the last command. Returns the filtered RMS error (px).
+    fn kalman_stage(
+        &self,
+        state: &mut ServoState<N>,
+        t: &Tracked<N>,
+        jac: &Jacobian<N>,
+        out: &mut StepOutput,
+    ) -> f64 {
+        let cfg = &self.config;
+        let (twist, dt) = (state.twist, cfg.period_s);
+        let (sigma, eps) = (cfg.noise_px, cfg.filter_motion_error);
+        error_filter::predict_update(
+            &mut state.filtered,
+            &mut state.filter_var,
+            &t.e_goal,
+            jac,
+            &twist,
+            dt,
+            sigma,
+            eps,
+        );
+        let filtered = rms(&state.filtered);
+        out.filtered_px = filtered;
+        state.best_px = state.best_px.min(filtered);
+        filtered
+    }
+
+    /// The filtered stop ([`crate::error_filter::pose_known`]): the filtered pose known to `finish_std_m`,
+    /// `finish_std_deg`, and the correction still to make below half of them.
+    fn filtered_stop_test(&self, state: &ServoState<N>, jac: &Jacobian<N>, factor: &LeastSquares) -> bool {
+        let cfg = &self.config;
+        let remaining = error_filter::correction(jac, factor, &state.filtered);
+        let std_rad = cfg.finish_std_deg.to_radians();
+        error_filter::pose_known(factor, state.filter_var, &remaining, cfg.finish_std_m, std_rad)
+    }
+
+    /// The filtered pose (the filtered stop's; `camera_T_gripper` maps G into C): the tracked pose of
+    /// `state` moved so that its marks' image is the filtered one, `s* − ē`, by one Gauss–Newton step
+    /// `δ = Ĵ⁺ ((s* − ē) − π(P))`. The tracked pose itself before the filter has started (the planned
+    /// path, no noise, a fresh phase).
+    pub fn filtered_pose(&self, state: &ServoState<N>) -> Pose {
+        let pose = state.camera_T_gripper;
+        if !(self.config.filtered_stop() && final_law_now(&self.config, state) && state.filter_var > 0.0) {
+            return pose;
+        }
+        let (Ok(s), Ok(jac)) = (
+            project_marks(&self.intrinsics, &pose, &self.marks),
+            image_jacobian(&self.intrinsics, &pose, &self.marks),
+        ) else {
+            return pose;
+        };
+        let v: Errors<N> = std::array::from_fn(|j| self.goal.image[j] - state.filtered[j] - s[j]);
+        let factor = LeastSquares::new(&normal_matrix(&jac), self.config.min_rcond, self.config.damping);
+        let delta = error_filter::correction(&jac, &factor, &v);
+        pose * geometry::se3::exp(&delta)
     }
 
     /// The convergence test and the averaging before stopping (`true`: converged; the law's input, its

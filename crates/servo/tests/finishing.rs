@@ -1,6 +1,6 @@
 //! The end of the servo on a kinematic gripper (the commanded body twist is applied exactly) with pixel
-//! noise: the averaging before stopping (`ServoConfig::finish_px`) and the retreat test against a goal
-//! farther from the camera than the start.
+//! noise: the filtered stop (the default), the averaging before stopping (`ServoConfig::finish_px`) and
+//! the retreat test against a goal farther from the camera than the start.
 
 use geometry::{Intrinsics, Point2, Point3, Pose, Vec6, se3};
 use rand::{RngExt, SeedableRng};
@@ -71,6 +71,11 @@ fn run(config: ServoConfig, start: Pose, goal: Pose, seed: u64) -> End {
     }
 }
 
+/// The averaging before stopping (`finish_px`) instead of the default filtered stop.
+fn averaging() -> ServoConfig {
+    ServoConfig { finish_std_m: 0.0, finish_std_deg: 0.0, ..Default::default() }
+}
+
 fn goal() -> Pose {
     se3::exp(&Vec6::new(0.02, -0.01, 0.75, 0.2, -0.1, 0.3))
 }
@@ -78,7 +83,7 @@ fn goal() -> Pose {
 #[test]
 fn averaging_before_stopping_reaches_the_noise_floor_it_promises() {
     let start = goal() * se3::exp(&Vec6::new(0.03, -0.02, 0.04, 0.1, 0.05, -0.2));
-    let config = ServoConfig { mode: JacobianMode::Current, noise_px: 0.5, ..Default::default() };
+    let config = ServoConfig { mode: JacobianMode::Current, noise_px: 0.5, ..averaging() };
     let plain = config.without_finishing();
     let (mut sum_avg, mut sum_plain) = (0.0, 0.0);
     for seed in 0..6 {
@@ -108,7 +113,7 @@ fn at_1_px_the_pose_criterion_stops_sooner_within_the_grasp_tolerance() {
     // Averaging until the averaged pose's RMS errors are half the grasp tolerance (0.5 mm, 0.05 deg)
     // instead of until 0.03 px of image noise is left: the tolerance, not the pixels, sets the wait.
     let start = goal() * se3::exp(&Vec6::new(0.03, -0.02, 0.04, 0.1, 0.05, -0.2));
-    let pixels = ServoConfig { mode: JacobianMode::Current, noise_px: 1.0, ..Default::default() };
+    let pixels = ServoConfig { mode: JacobianMode::Current, noise_px: 1.0, ..averaging() };
     let pose = ServoConfig { finish_std_m: 0.5e-3, finish_std_deg: 0.05, ..pixels };
     let (mut t_sq, mut r_sq) = (0.0, 0.0);
     let seeds = 8;
@@ -186,7 +191,7 @@ fn a_static_gripper_keeps_its_tracked_depth_through_a_long_finishing_phase() {
             noise_px: 0.8,
             finish_px: 1e-3,
             max_iterations: 10_000,
-            ..Default::default()
+            ..averaging()
         };
         let servo = Servo {
             config,
@@ -208,4 +213,61 @@ fn a_static_gripper_keeps_its_tracked_depth_through_a_long_finishing_phase() {
         }
         assert!(state.finish_steps > 1500, "{angle_deg} deg: {} finishing steps", state.finish_steps);
     }
+}
+
+/// The bound the noise sets on the time at the goal (periods): the frames of averaging after which the
+/// pose's RMS errors are `finish_std_m`, `finish_std_deg`, from one frame's covariance at the goal.
+fn noise_bound_periods(config: &ServoConfig) -> f64 {
+    let k = Intrinsics::centred(800.0, 640, 480);
+    let jac = image_jacobian(&k, &goal(), &marks()).unwrap();
+    let factor = control::LeastSquares::new(&control::normal_matrix(&jac), 1e-12, 1e-3);
+    let cov = pose_covariance(&factor, config.noise_px);
+    frames_for_pose_std(&cov, config.finish_std_m, config.finish_std_deg.to_radians())
+}
+
+#[test]
+fn at_1_px_the_filtered_stop_takes_the_time_the_noise_bound_sets() {
+    // The default: the law on the filtered error at the scheduled gain, stopping once the filtered pose's
+    // RMS errors are half the grasp tolerance (0.5 mm, 0.05 deg). The periods it takes against the bound
+    // (the frames of averaging a static pose needs), and the grasp error against the tolerance.
+    let start = goal() * se3::exp(&Vec6::new(0.03, -0.02, 0.04, 0.1, 0.05, -0.2));
+    let config = ServoConfig { mode: JacobianMode::Current, noise_px: 1.0, ..Default::default() };
+    assert!(config.filtered_stop());
+    let bound = noise_bound_periods(&config);
+    let seeds = 8;
+    let (mut t_sq, mut r_sq, mut worst_ratio) = (0.0, 0.0, 0.0f64);
+    let mut bad = Vec::new();
+    for seed in 0..seeds {
+        let a = run(config, start, goal(), 40 + seed);
+        let ratio = a.iterations as f64 / bound;
+        let line = format!(
+            "seed {seed}: {:?} after {} periods ({ratio:.3} x the bound {bound:.0}), {:.3} mm, {:.4} deg",
+            a.status,
+            a.iterations,
+            a.translation_m * 1e3,
+            a.rotation_rad.to_degrees(),
+        );
+        eprintln!("{line}");
+        if a.status != Status::Converged
+            || a.translation_m >= 1e-3
+            || a.rotation_rad.to_degrees() >= 0.1
+            || ratio > 1.2
+        {
+            bad.push(line);
+        }
+        worst_ratio = worst_ratio.max(ratio);
+        t_sq += a.translation_m.powi(2);
+        r_sq += a.rotation_rad.powi(2);
+    }
+    let (t_rms, r_rms) = ((t_sq / seeds as f64).sqrt(), (r_sq / seeds as f64).sqrt());
+    eprintln!(
+        "RMS over {seeds} seeds: {:.3} mm, {:.4} deg; worst {worst_ratio:.3} x the bound",
+        t_rms * 1e3,
+        r_rms.to_degrees()
+    );
+    assert!(bad.is_empty(), "{bad:#?}");
+    // The filter's promise: the RMS errors over the seeds near the half tolerance asked (8 seeds: a wide
+    // sampling spread, so within a factor 1.6).
+    assert!(t_rms < 1.6 * config.finish_std_m, "{t_rms} m RMS");
+    assert!(r_rms < 1.6 * config.finish_std_deg.to_radians(), "{r_rms} rad RMS");
 }

@@ -168,6 +168,18 @@ pub fn run_with(
     mode: Option<JacobianMode>,
     observations: Option<Observations>,
 ) -> Result<Outcome, SimError> {
+    run_guarded(scenario, mode, observations, true)
+}
+
+/// [`run_with`], with the controller's keep-out guard (`cell::KeepOutGuard`) on or off: off, a run shows
+/// whether the motion a keep-out stop refused would have hit the table or the object (an audit of the
+/// guard's stops; a cell always runs with it).
+pub fn run_guarded(
+    scenario: &Scenario,
+    mode: Option<JacobianMode>,
+    observations: Option<Observations>,
+    keep_out: bool,
+) -> Result<Outcome, SimError> {
     let t_start = Instant::now();
     let mut world = World::new(scenario)?;
     if let Some(o) = observations {
@@ -191,10 +203,12 @@ pub fn run_with(
         Normal::new(0.0, sc.camera.noise_px.max(1e-300)).map_err(|e| SimError::BadScenario(e.to_string()))?;
     // Goal images: through the true camera (plus the optional goal noise), or from the alignment.
     let goals = Goals::new(&world, &mut rng)?;
-    let controller = Controller::new(config, goals.goals, goals.intrinsics, world.controller_marks)
+    let mut controller = Controller::new(config, goals.goals, goals.intrinsics, world.controller_marks)
         .map_err(|e| SimError::BadScenario(e.to_string()))?
-        .with_arm_prior(ArmPrior { arm: world.model_arm.clone(), camera_T_base: world.camera_T_base })
-        .with_keep_out(keep_out_guard(&world, &goals.goals.grasp.camera_T_gripper));
+        .with_arm_prior(ArmPrior { arm: world.model_arm.clone(), camera_T_base: world.camera_T_base });
+    if keep_out {
+        controller = controller.with_keep_out(keep_out_guard(&world, &goals.goals.grasp.camera_T_gripper));
+    }
     let start_pose = world.true_arm.forward(&q);
     let first_goal = goals.goals.phases().next().unwrap_or(&goals.goals.grasp).image;
     let initial_error_px = world.true_image(&start_pose).map_or(f64::NAN, |s| rms(&s, &first_goal));

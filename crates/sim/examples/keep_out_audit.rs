@@ -1,0 +1,119 @@
+//! Are the keep-out's stops real? The trials of `servograsp batch --seed SEED --observations ideal` (the
+//! same draws) run with the guard; every run the keep-out stopped is run again without it, and counts as a
+//! real stop when the unguarded run then collides with the table or the object (a false alarm when it
+//! does not).
+//!
+//! `cargo run --release -p servograsp-sim --example keep_out_audit -- TRIALS SEED MODE...`
+//! (defaults: 1000 trials, seed 1, modes current and initial; 2 threads).
+
+use servo::JacobianMode;
+use sim::batch::{Perturbation, draw_trial};
+use sim::scenario::{GoalSource, GraspSource, Observations, Scenario};
+use sim::simulate::{World, run_guarded};
+
+/// A trial's verdict in one mode.
+#[derive(Default, Clone, Copy)]
+struct Tally {
+    runs: u32,
+    converged: u32,
+    keep_out: u32,
+    real: u32,
+    collisions_guarded: u32,
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let trials: u64 = args.first().and_then(|a| a.parse().ok()).unwrap_or(1000);
+    let seed: u64 = args.get(1).and_then(|a| a.parse().ok()).unwrap_or(1);
+    let mut modes: Vec<JacobianMode> = args.iter().skip(2).filter_map(|a| a.parse().ok()).collect();
+    if modes.is_empty() {
+        modes = vec![JacobianMode::Current, JacobianMode::Initial];
+    }
+    let base = base_scenario();
+    let ranges = Perturbation::default();
+    let results: Vec<Vec<Tally>> = std::thread::scope(|scope| {
+        let handles: Vec<_> = (0..2u64)
+            .map(|worker| {
+                let (base, modes) = (&base, &modes);
+                scope.spawn(move || {
+                    let mut tally = vec![Tally::default(); modes.len()];
+                    for i in (worker..trials).step_by(2) {
+                        let Ok(trial) = draw_trial(base, &ranges, seed, i, 100) else { continue };
+                        for (m, t) in modes.iter().zip(tally.iter_mut()) {
+                            audit(&trial.scenario, *m, i, t);
+                        }
+                    }
+                    tally
+                })
+            })
+            .collect();
+        handles.into_iter().map(|h| h.join().expect("worker")).collect()
+    });
+    println!(
+        "| mode | runs | converged | keep_out stops | real (collides without the guard) | false alarms | collisions with the guard |"
+    );
+    println!("|---|---|---|---|---|---|---|");
+    for (k, m) in modes.iter().enumerate() {
+        let mut s = Tally::default();
+        for r in &results {
+            s.runs += r[k].runs;
+            s.converged += r[k].converged;
+            s.keep_out += r[k].keep_out;
+            s.real += r[k].real;
+            s.collisions_guarded += r[k].collisions_guarded;
+        }
+        println!(
+            "| {} | {} | {} | {} | {} | {} | {} |",
+            m.name(),
+            s.runs,
+            s.converged,
+            s.keep_out,
+            s.real,
+            s.keep_out - s.real,
+            s.collisions_guarded
+        );
+    }
+}
+
+/// Runs a trial with the guard and, if the keep-out stopped it, again without.
+fn audit(scenario: &Scenario, mode: JacobianMode, index: u64, t: &mut Tally) {
+    let Ok(guarded) = run_guarded(scenario, Some(mode), None, true) else { return };
+    t.runs += 1;
+    let r = &guarded.report;
+    t.converged += u32::from(r.converged);
+    t.collisions_guarded += u32::from(r.collisions > 0);
+    if r.stop_reason != "keep_out" {
+        return;
+    }
+    t.keep_out += 1;
+    let Ok(free) = run_guarded(scenario, Some(mode), None, false) else { return };
+    let hit = free.report.collisions > 0;
+    t.real += u32::from(hit);
+    if !hit {
+        eprintln!(
+            "trial {index} {}: false alarm? unguarded {} ({}), grasp error {:.2} mm",
+            mode.name(),
+            free.report.stop_reason,
+            if free.report.converged { "converged" } else { "not converged" },
+            free.report.grasp_error.translation_mm
+        );
+    }
+}
+
+/// The batch's built-in base: the default scenario on the exact goal, ideal observations, the planned
+/// grasp fixed once (as `servograsp batch` does).
+fn base_scenario() -> Scenario {
+    let mut s = Scenario::default();
+    s.grasp.goal_source = GoalSource::Truth;
+    s.camera.observations = Observations::Ideal;
+    if let Ok(world) = World::new(&s)
+        && s.grasp.source == GraspSource::Planned
+    {
+        let d = world.object_T_grasp;
+        let (r, p, y) = geometry::rotation::to_rpy(&d.rotation);
+        s.grasp.source = GraspSource::Fixed;
+        s.grasp.position_m = d.translation.vector.into();
+        s.grasp.rpy_deg = [r.to_degrees(), p.to_degrees(), y.to_degrees()];
+    }
+    s
+}

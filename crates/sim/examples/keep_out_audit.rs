@@ -6,10 +6,12 @@
 //! `cargo run --release -p servograsp-sim --example keep_out_audit -- TRIALS SEED MODE...`
 //! (defaults: 1000 trials, seed 1, modes current and initial; 2 threads).
 
+#[path = "support/standard.rs"]
+mod standard;
 use servo::JacobianMode;
 use sim::batch::{Perturbation, draw_trial};
-use sim::scenario::{GoalSource, GraspSource, Observations, Scenario};
-use sim::simulate::{World, run_guarded};
+use sim::scenario::Scenario;
+use sim::simulate::run_guarded;
 
 /// A trial's verdict in one mode.
 #[derive(Default, Clone, Copy)]
@@ -29,7 +31,7 @@ fn main() {
     if modes.is_empty() {
         modes = vec![JacobianMode::Current, JacobianMode::Initial];
     }
-    let base = base_scenario();
+    let base = standard::batch_base();
     let ranges = Perturbation::default();
     let results: Vec<Vec<Tally>> = std::thread::scope(|scope| {
         let handles: Vec<_> = (0..2u64)
@@ -98,22 +100,4 @@ fn audit(scenario: &Scenario, mode: JacobianMode, index: u64, t: &mut Tally) {
             free.report.grasp_error.translation_mm
         );
     }
-}
-
-/// The batch's built-in base: the default scenario on the exact goal, ideal observations, the planned
-/// grasp fixed once (as `servograsp batch` does).
-fn base_scenario() -> Scenario {
-    let mut s = Scenario::default();
-    s.grasp.goal_source = GoalSource::Truth;
-    s.camera.observations = Observations::Ideal;
-    if let Ok(world) = World::new(&s)
-        && s.grasp.source == GraspSource::Planned
-    {
-        let d = world.object_T_grasp;
-        let (r, p, y) = geometry::rotation::to_rpy(&d.rotation);
-        s.grasp.source = GraspSource::Fixed;
-        s.grasp.position_m = d.translation.vector.into();
-        s.grasp.rpy_deg = [r.to_degrees(), p.to_degrees(), y.to_degrees()];
-    }
-    s
 }

@@ -1,4 +1,5 @@
 //! The standard scenarios of `scenarios/` under the servo's benchmark conditions (shared by the examples).
+#![allow(dead_code)] // each example uses a part
 
 use sim::scenario::Scenario;
 
@@ -17,4 +18,22 @@ pub fn load(name: &str) -> Scenario {
     sc.camera.observations = sim::scenario::Observations::Ideal;
     sc.grasp.goal_source = sim::scenario::GoalSource::Truth;
     sc
+}
+
+/// The built-in base of `servograsp batch`: the default scenario on the exact goal, ideal observations,
+/// the planned grasp fixed once (as the batch does).
+pub fn batch_base() -> Scenario {
+    let mut s = Scenario::default();
+    s.grasp.goal_source = sim::scenario::GoalSource::Truth;
+    s.camera.observations = sim::scenario::Observations::Ideal;
+    if let Ok(world) = sim::simulate::World::new(&s)
+        && s.grasp.source == sim::scenario::GraspSource::Planned
+    {
+        let d = world.object_T_grasp;
+        let (r, p, y) = geometry::rotation::to_rpy(&d.rotation);
+        s.grasp.source = sim::scenario::GraspSource::Fixed;
+        s.grasp.position_m = d.translation.vector.into();
+        s.grasp.rpy_deg = [r.to_degrees(), p.to_degrees(), y.to_degrees()];
+    }
+    s
 }

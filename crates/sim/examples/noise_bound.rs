@@ -46,7 +46,9 @@ fn bound_s(sc: &Scenario) -> Option<f64> {
 fn run(sigma: f64, seeds: u64, modes: &[JacobianMode]) {
     let mut sc = standard::batch_base();
     sc.camera.noise_px = sigma;
-    println!("| mode | seed | converged | robot time (s) | grasp phase (s) | bound (s) | time / bound | grasp error (mm) | (deg) |");
+    println!(
+        "| mode | seed | converged | robot time (s) | grasp phase (s) | bound (s) | time / bound | grasp error (mm) | (deg) |"
+    );
     println!("|---|---|---|---|---|---|---|---|---|");
     for &mode in modes {
         for seed in 1..=seeds {
@@ -83,7 +85,8 @@ fn batch(trials: u64, seed: u64) {
                     let mut rows = Vec::new();
                     for i in (w..trials).step_by(2) {
                         let Ok(t) = draw_trial(base, &ranges, seed, i, 100) else { continue };
-                        let (Some(b), Ok(o)) = (bound_s(&t.scenario), run_guarded(&t.scenario, None, None, true))
+                        let (Some(b), Ok(o)) =
+                            (bound_s(&t.scenario), run_guarded(&t.scenario, None, None, true))
                         else {
                             continue;
                         };

@@ -70,7 +70,8 @@ fn the_finishing_phase_carries_over_between_calls() {
     // With pixel noise the final law averages before it stops; its step count must survive the JSON round trip,
     // or a robot loop calling `step` would average for ever.
     let mut v = input(image([0.0, 0.0, 0.8], 0.0), None);
-    v["config"] = serde_json::json!({"mode": "current", "noise_px": 0.5});
+    // (`finish_std_m = 0`: the averaging of `finish_px`, not the default filtered stop.)
+    v["config"] = serde_json::json!({"mode": "current", "noise_px": 0.5, "finish_std_m": 0.0});
     let (code, out, err) = step(&v);
     assert_eq!(code, Some(0), "{err}");
     let first: serde_json::Value = serde_json::from_str(&out).unwrap();

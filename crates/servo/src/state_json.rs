@@ -88,6 +88,16 @@ pub(crate) fn clamped_tau<'de, D: Deserializer<'de>>(d: D) -> Result<f64, D::Err
     Ok(f64::deserialize(d)?.clamp(0.0, 1.0))
 }
 
+/// A variance (px²): finite and not negative.
+pub(crate) fn variance<'de, D: Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+    let v = f64::deserialize(d)?;
+    if v.is_finite() && v >= 0.0 {
+        Ok(v)
+    } else {
+        Err(serde::de::Error::custom(format!("a variance must be finite and at least 0 (px²), got {v}")))
+    }
+}
+
 /// The pose the tracker starts from when a state is read (the caller sets the real one).
 pub(crate) fn untracked_pose() -> Pose {
     Pose::identity()

@@ -37,6 +37,7 @@ import subprocess
 import sys
 import tempfile
 import time
+import types
 from dataclasses import dataclass
 
 CYCLONE_URI = """<CycloneDDS><Domain id="any"><General><Interfaces><NetworkInterface address="127.0.0.1"/>
@@ -56,27 +57,14 @@ from cyclonedds.sub import DataReader  # noqa: E402
 from cyclonedds.topic import Topic  # noqa: E402
 
 
-@dataclass
-class Time(IdlStruct, typename="builtin_interfaces.msg.dds_.Time_"):
-    sec: int32
-    nanosec: uint32
-
-
-@dataclass
-class Header(IdlStruct, typename="std_msgs.msg.dds_.Header_"):
-    stamp: Time
-    frame_id: str
-
-
-@dataclass
-class Image(IdlStruct, typename="sensor_msgs.msg.dds_.Image_"):
-    header: Header
-    height: uint32
-    width: uint32
-    encoding: str
-    is_bigendian: uint8
-    step: uint32
-    data: sequence[uint8]
+def ros_message(ros_type, **fields):
+    """The dataclass of the ROS 2 message `package/Name` with `fields` (name: IDL type, in order), under the
+    DDS type name ROS 2 gives it, `package::msg::dds_::Name_`."""
+    package, name = ros_type.split("/")
+    namespace = {"__annotations__": fields, "__module__": __name__}
+    cls = types.new_class(name, (IdlStruct,), {"typename": f"{package}.msg.dds_.{name}_"},
+                          lambda ns: ns.update(namespace))
+    return dataclass(cls)
 
 
 def octets_as_bytes(cls, field):
@@ -88,55 +76,20 @@ def octets_as_bytes(cls, field):
             machine.members_machines[field] = BytesMachine()
 
 
+Time = ros_message("builtin_interfaces/Time", sec=int32, nanosec=uint32)
+Header = ros_message("std_msgs/Header", stamp=Time, frame_id=str)
+Image = ros_message("sensor_msgs/Image", header=Header, height=uint32, width=uint32, encoding=str,
+                    is_bigendian=uint8, step=uint32, data=sequence[uint8])
 octets_as_bytes(Image, "data")
-
-
-@dataclass
-class RegionOfInterest(IdlStruct, typename="sensor_msgs.msg.dds_.RegionOfInterest_"):
-    x_offset: uint32
-    y_offset: uint32
-    height: uint32
-    width: uint32
-    do_rectify: bool
-
-
-@dataclass
-class CameraInfo(IdlStruct, typename="sensor_msgs.msg.dds_.CameraInfo_"):
-    header: Header
-    height: uint32
-    width: uint32
-    distortion_model: str
-    d: sequence[float64]
-    k: array[float64, 9]
-    r: array[float64, 9]
-    p: array[float64, 12]
-    binning_x: uint32
-    binning_y: uint32
-    roi: RegionOfInterest
-
-
-@dataclass
-class Vector3(IdlStruct, typename="geometry_msgs.msg.dds_.Vector3_"):
-    x: float64
-    y: float64
-    z: float64
-
-
-@dataclass
-class Twist(IdlStruct, typename="geometry_msgs.msg.dds_.Twist_"):
-    linear: Vector3
-    angular: Vector3
-
-
-@dataclass
-class TwistStamped(IdlStruct, typename="geometry_msgs.msg.dds_.TwistStamped_"):
-    header: Header
-    twist: Twist
-
-
-@dataclass
-class String(IdlStruct, typename="std_msgs.msg.dds_.String_"):
-    data: str
+RegionOfInterest = ros_message("sensor_msgs/RegionOfInterest", x_offset=uint32, y_offset=uint32, height=uint32,
+                               width=uint32, do_rectify=bool)
+CameraInfo = ros_message("sensor_msgs/CameraInfo", header=Header, height=uint32, width=uint32,
+                         distortion_model=str, d=sequence[float64], k=array[float64, 9], r=array[float64, 9],
+                         p=array[float64, 12], binning_x=uint32, binning_y=uint32, roi=RegionOfInterest)
+Vector3 = ros_message("geometry_msgs/Vector3", x=float64, y=float64, z=float64)
+Twist = ros_message("geometry_msgs/Twist", linear=Vector3, angular=Vector3)
+TwistStamped = ros_message("geometry_msgs/TwistStamped", header=Header, twist=Twist)
+String = ros_message("std_msgs/String", data=str)
 
 
 # The camera: 640x480, f = 800 px. The plate (gripper frame G, z = 0 plane, +z its printed face's normal).

@@ -1,5 +1,7 @@
 //! Integration tests of `servograsp batch`: a small batch, the same summary on 1 and 2 threads, bad input.
 
+mod common;
+
 use serde_json::Value;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
@@ -14,23 +16,36 @@ fn batch(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_servograsp")).arg("batch").args(args).output().unwrap()
 }
 
-fn run_small(threads: &str, dir: &Path) -> Value {
+/// Runs a batch of `trials` trials from `seed` with the Jacobian modes `jacobian` and `observations` on
+/// `threads` threads into `dir`; the text of its summary.json.
+fn summary_text(
+    trials: &str,
+    seed: &str,
+    jacobian: &str,
+    observations: &str,
+    threads: &str,
+    dir: &Path,
+) -> String {
     let out = batch(&[
         "--trials",
-        "6",
+        trials,
         "--seed",
-        "5",
+        seed,
         "--jacobian",
-        "current,desired",
+        jacobian,
         "--observations",
-        "ideal",
+        observations,
         "--threads",
         threads,
         "--out",
         dir.to_str().unwrap(),
     ]);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap()
+    std::fs::read_to_string(dir.join("summary.json")).unwrap()
+}
+
+fn run_small(threads: &str, dir: &Path) -> Value {
+    serde_json::from_str(&summary_text("6", "5", "current,desired", "ideal", threads, dir)).unwrap()
 }
 
 #[test]
@@ -101,24 +116,7 @@ fn the_summary_is_the_same_on_one_and_two_threads() {
 #[test]
 fn a_rendered_batch_gives_the_same_summary_on_one_and_two_threads() {
     let (d1, d2) = (out_dir("r1"), out_dir("r2"));
-    let go = |threads: &str, d: &Path| {
-        let out = batch(&[
-            "--trials",
-            "2",
-            "--seed",
-            "3",
-            "--jacobian",
-            "planned",
-            "--observations",
-            "rendered",
-            "--threads",
-            threads,
-            "--out",
-            d.to_str().unwrap(),
-        ]);
-        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-        std::fs::read_to_string(d.join("summary.json")).unwrap()
-    };
+    let go = |threads: &str, d: &Path| summary_text("2", "3", "planned", "rendered", threads, d);
     let (s1, s2) = (go("1", &d1), go("2", &d2));
     assert_eq!(s1, s2);
     let v: Value = serde_json::from_str(&s1).unwrap();
@@ -135,12 +133,7 @@ fn a_rendered_batch_gives_the_same_summary_on_one_and_two_threads() {
 }
 
 fn assert_bad_input(args: &[&str], needle: &str) {
-    let out = batch(args);
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
-    assert!(out.stdout.is_empty(), "{args:?}");
-    assert_eq!(err.trim_end().lines().count(), 1, "{args:?}: {err}");
-    assert!(err.contains(needle), "{args:?}: {err}");
+    common::assert_bad_input(&batch(args), needle);
 }
 
 #[test]

@@ -1,5 +1,7 @@
 //! `servograsp calibrate --simulate`: a simulated calibration run on a scenario, and bad options.
 
+mod common;
+
 use serde_json::Value;
 use std::process::{Command, Output};
 
@@ -29,26 +31,18 @@ fn noise_free_simulation_gives_the_true_marks() {
 
 #[test]
 fn noisy_simulation_from_a_scenario_file() {
-    let dir = std::env::temp_dir().join(format!("servograsp-calsim-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let path = dir.join("s.toml");
-    std::fs::write(&path, "[camera]\nnoise_px = 0.5\n").unwrap();
-    let out = run(&["--simulate", "--scenario", path.to_str().unwrap(), "--stations", "12"]);
+    let path = common::tmp_file("calsim", "s.toml", "[camera]\nnoise_px = 0.5\n");
+    let out = run(&["--simulate", "--scenario", &path, "--stations", "12"]);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let v: Value = serde_json::from_slice(&out.stdout).unwrap();
     let e = v["errors"]["marks_rms_m"].as_f64().unwrap();
     assert!(e > 0.0 && e < 2e-3, "{v}");
     assert!(v["reprojection_rms_px"].as_f64().unwrap() < 1.0, "{v}");
-    std::fs::remove_dir_all(&dir).unwrap();
+    std::fs::remove_file(&path).unwrap();
 }
 
 fn bad(args: &[&str], needle: &str) {
-    let out = run(args);
-    assert_eq!(out.status.code(), Some(2), "{args:?}: {}", String::from_utf8_lossy(&out.stderr));
-    assert!(out.stdout.is_empty());
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(err.trim_end().lines().count(), 1, "{err}");
-    assert!(err.contains(needle), "{err}");
+    common::assert_bad_input(&run(args), needle);
 }
 
 #[test]
@@ -57,10 +51,7 @@ fn bad_simulation_options_are_exit_code_2_with_one_line() {
     bad(&["--simulate", "--noise-px=-1"], "pixel_noise_px");
     bad(&["--simulate", "--setup", "eye-in-hand"], "--setup");
     bad(&["--simulate", "--scenario", "/nonexistent/s.toml"], "/nonexistent/s.toml");
-    let dir = std::env::temp_dir().join(format!("servograsp-calsim-bad-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let path = dir.join("typo.toml");
-    std::fs::write(&path, "[camera]\nnoise_pix = 0.5\n").unwrap();
-    bad(&["--simulate", "--scenario", path.to_str().unwrap()], "noise_pix");
-    std::fs::remove_dir_all(&dir).unwrap();
+    let path = common::tmp_file("calsim-bad", "typo.toml", "[camera]\nnoise_pix = 0.5\n");
+    bad(&["--simulate", "--scenario", &path], "noise_pix");
+    std::fs::remove_file(&path).unwrap();
 }

@@ -5,7 +5,7 @@
 mod scene;
 
 use geometry::polyhedron::Polyhedron;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 fn bin(args: &[&str]) -> Output {
@@ -16,6 +16,43 @@ fn tmp(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("servograsp-locate-{}", std::process::id()));
     std::fs::create_dir_all(&d).unwrap();
     d.join(name)
+}
+
+/// Writes a grasp file `name`: `object_T_gripper` a translation by `z` m along the object's z, and 4 marks.
+fn grasp_file(name: &str, z: f64) -> PathBuf {
+    let grasp = tmp(name);
+    let text = format!(
+        r#"{{"object_T_gripper": [[1,0,0,0],[0,1,0,0],[0,0,1,{z}],[0,0,0,1]],
+            "gripper_points": [[0.02,0,0],[-0.02,0,0],[0,0.02,0.01],[0,-0.02,0.02]]}}"#
+    );
+    std::fs::write(&grasp, text).unwrap();
+    grasp
+}
+
+fn s(x: &Path) -> String {
+    x.to_str().unwrap().to_string()
+}
+
+/// Runs `locate` on `image` with `model` and `guess`, then the further `args`.
+fn locate(image: &Path, model: &Path, guess: &Path, args: &[&str]) -> Output {
+    let (i, m, g) = (s(image), s(model), s(guess));
+    let mut all = vec!["locate", "--image", &i, "--model", &m, "--camera-guess", &g];
+    all.extend_from_slice(args);
+    bin(&all)
+}
+
+/// Every vertex match of `locate`'s output `v` is within 1.5 px of the true projection of its vertex
+/// (independent: the scene's own pose and focal length).
+fn assert_matches_on_the_truth(v: &serde_json::Value, sc: &scene::Scene, model: &Polyhedron) {
+    let r = nalgebra::Matrix3::from_fn(|i, j| sc.rotation[i][j]);
+    let t = nalgebra::Vector3::new(sc.translation[0], sc.translation[1], sc.translation[2]);
+    for m in v["matches"].as_array().unwrap() {
+        let i = m[0].as_u64().unwrap() as usize;
+        let q = r * model.vertices()[i].coords + t;
+        let (u, w) = (scene::F * q.x / q.z + 319.5, scene::F * q.y / q.z + 239.5);
+        let (mu, mv) = (m[1][0].as_f64().unwrap(), m[1][1].as_f64().unwrap());
+        assert!((mu - u).hypot(mv - w) < 1.5, "vertex {i}: ({mu}, {mv}) vs ({u}, {w})");
+    }
 }
 
 /// Writes the scene image, the model and a guess (focal +10%, pose off by ~10 deg / 5 cm); returns the truth.
@@ -59,42 +96,13 @@ fn setup_model(name: &str, seed: u64) -> (Vec<PathBuf>, scene::Scene, Polyhedron
 #[test]
 fn locates_the_house_and_prints_matches_m_and_the_goal_image() {
     let (p, sc, model) = setup(31);
-    let grasp = tmp("grasp.json");
-    std::fs::write(
-        &grasp,
-        r#"{"object_T_gripper": [[1,0,0,0],[0,1,0,0],[0,0,1,0.02],[0,0,0,1]],
-            "gripper_points": [[0.02,0,0],[-0.02,0,0],[0,0.02,0.01],[0,-0.02,0.02]]}"#,
-    )
-    .unwrap();
+    let grasp = grasp_file("grasp.json", 0.02);
     let overlay = tmp("overlay.png");
-    let s = |x: &PathBuf| x.to_str().unwrap().to_string();
-    let o = bin(&[
-        "locate",
-        "--image",
-        &s(&p[0]),
-        "--model",
-        &s(&p[1]),
-        "--camera-guess",
-        &s(&p[2]),
-        "--grasp",
-        &s(&grasp),
-        "--overlay",
-        &s(&overlay),
-    ]);
+    let o = locate(&p[0], &p[1], &p[2], &["--grasp", &s(&grasp), "--overlay", &s(&overlay)]);
     assert_eq!(o.status.code(), Some(0), "{}", String::from_utf8_lossy(&o.stderr));
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
-    let matches = v["matches"].as_array().unwrap();
-    assert!(matches.len() >= 6);
-    // Every match is the true projection of its vertex (independent: the scene's own pose and focal length).
-    let r = nalgebra::Matrix3::from_fn(|i, j| sc.rotation[i][j]);
-    let t = nalgebra::Vector3::new(sc.translation[0], sc.translation[1], sc.translation[2]);
-    for m in matches {
-        let i = m[0].as_u64().unwrap() as usize;
-        let q = r * model.vertices()[i].coords + t;
-        let (u, w) = (scene::F * q.x / q.z + 319.5, scene::F * q.y / q.z + 239.5);
-        let (mu, mv) = (m[1][0].as_f64().unwrap(), m[1][1].as_f64().unwrap());
-        assert!((mu - u).hypot(mv - w) < 1.5, "vertex {i}: ({mu}, {mv}) vs ({u}, {w})");
-    }
+    assert!(v["matches"].as_array().unwrap().len() >= 6);
+    assert_matches_on_the_truth(&v, &sc, &model);
     assert!(v["inlier_rms_px"].as_f64().unwrap() < 1.0);
     assert_eq!(v["camera_matrix"].as_array().unwrap().len(), 3);
     assert_eq!(v["goal_image_points"].as_array().unwrap().len(), 4);
@@ -106,25 +114,8 @@ fn locates_the_house_and_prints_matches_m_and_the_goal_image() {
 fn locates_the_wedge_from_five_vertices_and_its_edges_with_the_true_goal_image() {
     // The wedge often shows only 5 of its 6 vertices: the camera comes from vertex and line matches.
     let (p, sc, model) = setup_model("wedge", 41);
-    let grasp = tmp("grasp-wedge.json");
-    std::fs::write(
-        &grasp,
-        r#"{"object_T_gripper": [[1,0,0,0],[0,1,0,0],[0,0,1,0.03],[0,0,0,1]],
-            "gripper_points": [[0.02,0,0],[-0.02,0,0],[0,0.02,0.01],[0,-0.02,0.02]]}"#,
-    )
-    .unwrap();
-    let s = |x: &PathBuf| x.to_str().unwrap().to_string();
-    let o = bin(&[
-        "locate",
-        "--image",
-        &s(&p[0]),
-        "--model",
-        &s(&p[1]),
-        "--camera-guess",
-        &s(&p[2]),
-        "--grasp",
-        &s(&grasp),
-    ]);
+    let grasp = grasp_file("grasp-wedge.json", 0.03);
+    let o = locate(&p[0], &p[1], &p[2], &["--grasp", &s(&grasp)]);
     assert_eq!(o.status.code(), Some(0), "{}", String::from_utf8_lossy(&o.stderr));
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     let r = nalgebra::Matrix3::from_fn(|i, j| sc.rotation[i][j]);
@@ -156,8 +147,7 @@ fn an_image_without_the_object_exits_3_saying_why() {
     let (p, _, _) = setup(32);
     let blank = tmp("blank.png");
     vision::GrayImage::filled(scene::W, scene::H, 40).save(&blank).unwrap();
-    let s = |x: &PathBuf| x.to_str().unwrap().to_string();
-    let o = bin(&["locate", "--image", &s(&blank), "--model", &s(&p[1]), "--camera-guess", &s(&p[2])]);
+    let o = locate(&blank, &p[1], &p[2], &[]);
     assert_eq!(o.status.code(), Some(3));
     assert!(o.stdout.is_empty());
     let err = String::from_utf8_lossy(&o.stderr);
@@ -167,19 +157,18 @@ fn an_image_without_the_object_exits_3_saying_why() {
 #[test]
 fn bad_inputs_exit_2_with_one_line() {
     let (p, _, _) = setup(33);
-    let s = |x: &PathBuf| x.to_str().unwrap().to_string();
     let typo = tmp("typo.json");
     std::fs::write(&typo, r#"{"intrinsics": {"fx": 1, "fy": 1, "cx": 0, "cy": 0}, "camera_T_objekt": []}"#)
         .unwrap();
     let bad_model = tmp("bad.json");
     std::fs::write(&bad_model, r#"{"vertices": [[0,0,0]], "faces": []}"#).unwrap();
-    for args in [
-        vec!["locate", "--image", "/nonexistent.png", "--model", &s(&p[1]), "--camera-guess", &s(&p[2])],
-        vec!["locate", "--image", &s(&p[0]), "--model", &s(&bad_model), "--camera-guess", &s(&p[2])],
-        vec!["locate", "--image", &s(&p[0]), "--model", &s(&p[1]), "--camera-guess", &s(&typo)],
+    for (image, model, guess) in [
+        (Path::new("/nonexistent.png"), p[1].as_path(), p[2].as_path()),
+        (&p[0], &bad_model, &p[2]),
+        (&p[0], &p[1], &typo),
     ] {
-        let o = bin(&args);
-        assert_eq!(o.status.code(), Some(2), "{args:?}");
+        let o = locate(image, model, guess, &[]);
+        assert_eq!(o.status.code(), Some(2), "{image:?} {model:?} {guess:?}");
         assert!(o.stdout.is_empty());
         let err = String::from_utf8_lossy(&o.stderr);
         assert_eq!(err.trim_end().lines().count(), 1, "{err}");
@@ -189,28 +178,19 @@ fn bad_inputs_exit_2_with_one_line() {
 #[test]
 fn a_guess_with_lens_distortion_goes_through_the_undistorted_image_and_a_bad_key_is_bad_input() {
     let (p, sc, model) = setup(31);
-    let s = |x: &PathBuf| x.to_str().unwrap().to_string();
     let mut guess: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&p[2]).unwrap()).unwrap();
     // A lens this close to a pinhole moves no pixel by more than 0.01 px: the matches stay on the truth.
     guess["intrinsics"]["distortion"] = serde_json::json!({"k1": 1e-4, "p2": 1e-6});
     let gp = tmp("guess-distorted.json");
     std::fs::write(&gp, guess.to_string()).unwrap();
-    let o = bin(&["locate", "--image", &s(&p[0]), "--model", &s(&p[1]), "--camera-guess", &s(&gp)]);
+    let o = locate(&p[0], &p[1], &gp, &[]);
     assert_eq!(o.status.code(), Some(0), "{}", String::from_utf8_lossy(&o.stderr));
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
-    let r = nalgebra::Matrix3::from_fn(|i, j| sc.rotation[i][j]);
-    let t = nalgebra::Vector3::new(sc.translation[0], sc.translation[1], sc.translation[2]);
-    for m in v["matches"].as_array().unwrap() {
-        let i = m[0].as_u64().unwrap() as usize;
-        let q = r * model.vertices()[i].coords + t;
-        let (u, w) = (scene::F * q.x / q.z + 319.5, scene::F * q.y / q.z + 239.5);
-        let (mu, mv) = (m[1][0].as_f64().unwrap(), m[1][1].as_f64().unwrap());
-        assert!((mu - u).hypot(mv - w) < 1.5, "vertex {i}: ({mu}, {mv}) vs ({u}, {w})");
-    }
+    assert_matches_on_the_truth(&v, &sc, &model);
     guess["intrinsics"]["distortion"] = serde_json::json!({"k9": 0.1});
     std::fs::write(&gp, guess.to_string()).unwrap();
-    let o = bin(&["locate", "--image", &s(&p[0]), "--model", &s(&p[1]), "--camera-guess", &s(&gp)]);
+    let o = locate(&p[0], &p[1], &gp, &[]);
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("k9"), "{}", String::from_utf8_lossy(&o.stderr));
 }

@@ -1,5 +1,8 @@
 //! `servograsp render`, `marks` and `track` end to end on rendered frames, and their bad-input cases.
 
+mod common;
+
+use common::assert_one_line_error;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
@@ -26,13 +29,6 @@ fn points(v: &serde_json::Value) -> Vec<[f64; 2]> {
     v.as_array().unwrap().iter().map(|p| [p[0].as_f64().unwrap(), p[1].as_f64().unwrap()]).collect()
 }
 
-fn assert_bad(out: &Output, code: i32) {
-    assert_eq!(out.status.code(), Some(code), "stderr: {}", String::from_utf8_lossy(&out.stderr));
-    assert!(out.stdout.is_empty());
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(err.trim_end().lines().count(), 1, "stderr: {err}");
-}
-
 fn render(dir: &Path, name: &str, seed: u64) -> Vec<[f64; 2]> {
     let p = dir.join(name);
     let out = run(&["render", "--out", p.to_str().unwrap(), "--seed", &seed.to_string(), "--noise", "3"]);
@@ -55,8 +51,7 @@ fn marks_finds_the_rendered_marks_at_their_analytic_centres() {
     }
     // Too many expected: exit 3 with the reason.
     let out = run(&["marks", "--image", img.to_str().unwrap(), "--expect", "7"]);
-    assert_bad(&out, 3);
-    assert!(String::from_utf8_lossy(&out.stderr).contains("expected 7"));
+    assert_one_line_error(&out, 3, "expected 7");
     std::fs::remove_dir_all(&dir).ok();
 }
 
@@ -97,12 +92,11 @@ fn track_keeps_each_mark_in_its_place_and_labels_with_a_model() {
         }
     }
     // Bad inputs: no file matches; a typo in the model.
-    assert_bad(&run(&["track", "--images", &format!("{}/none*.png", dir.display())]), 2);
+    assert_one_line_error(&run(&["track", "--images", &format!("{}/none*.png", dir.display())]), 2, "");
     std::fs::write(&model, r#"{"intrinsics": {"fx": 800, "fy": 800, "cx": 319.5, "cy": 239.5}, "mark": []}"#)
         .unwrap();
     let out = run(&["track", "--images", &pattern, "--model", model.to_str().unwrap()]);
-    assert_bad(&out, 2);
-    assert!(String::from_utf8_lossy(&out.stderr).contains("mark"));
+    assert_one_line_error(&out, 2, "mark");
     std::fs::remove_dir_all(&dir).ok();
 }
 
@@ -110,15 +104,14 @@ fn track_keeps_each_mark_in_its_place_and_labels_with_a_model() {
 fn unreadable_empty_and_invalid_inputs_are_clear_errors() {
     let dir = tmpdir("bad");
     let missing = dir.join("missing.png");
-    assert_bad(&run(&["marks", "--image", missing.to_str().unwrap()]), 2);
+    assert_one_line_error(&run(&["marks", "--image", missing.to_str().unwrap()]), 2, "");
     let garbage = dir.join("garbage.png");
     std::fs::write(&garbage, b"not an image").unwrap();
     let out = run(&["marks", "--image", garbage.to_str().unwrap()]);
-    assert_bad(&out, 2);
-    assert!(String::from_utf8_lossy(&out.stderr).contains("garbage.png"));
+    assert_one_line_error(&out, 2, "garbage.png");
     let empty = dir.join("empty.pgm");
     std::fs::write(&empty, b"").unwrap();
-    assert_bad(&run(&["marks", "--image", empty.to_str().unwrap()]), 2);
+    assert_one_line_error(&run(&["marks", "--image", empty.to_str().unwrap()]), 2, "");
     // A blank image: no marks, and with --expect a task failure (exit 3).
     let blank = dir.join("blank.pgm");
     let mut pgm = b"P5\n64 48\n255\n".to_vec();
@@ -126,9 +119,13 @@ fn unreadable_empty_and_invalid_inputs_are_clear_errors() {
     std::fs::write(&blank, &pgm).unwrap();
     let out = json(&run(&["marks", "--image", blank.to_str().unwrap()]));
     assert!(out["marks"].as_array().unwrap().is_empty());
-    assert_bad(&run(&["marks", "--image", blank.to_str().unwrap(), "--expect", "4"]), 3);
-    assert_bad(&run(&["marks", "--image", blank.to_str().unwrap(), "--min-radius=-1"]), 2);
-    assert_bad(&run(&["render", "--out", dir.join("x.png").to_str().unwrap(), "--noise=-2"]), 2);
-    assert_bad(&run(&["render", "--out", "/nonexistent-dir/x.png"]), 2);
+    assert_one_line_error(&run(&["marks", "--image", blank.to_str().unwrap(), "--expect", "4"]), 3, "");
+    assert_one_line_error(&run(&["marks", "--image", blank.to_str().unwrap(), "--min-radius=-1"]), 2, "");
+    assert_one_line_error(
+        &run(&["render", "--out", dir.join("x.png").to_str().unwrap(), "--noise=-2"]),
+        2,
+        "",
+    );
+    assert_one_line_error(&run(&["render", "--out", "/nonexistent-dir/x.png"]), 2, "");
     std::fs::remove_dir_all(&dir).ok();
 }

@@ -7,9 +7,7 @@ mod common;
 use common::assert_bad_input;
 
 fn run(args: &[&str]) -> Output {
-    let mut all = vec!["plan"];
-    all.extend_from_slice(args);
-    common::servograsp(&all)
+    common::servograsp_sub("plan", args)
 }
 
 fn tmp(name: &str, text: &str) -> String {

@@ -1,15 +1,26 @@
 //! `servograsp run`: the default scenario converges and writes its report and trace; bad input exits 2.
 
+mod common;
+
+use std::path::{Path, PathBuf};
 use std::process::Command;
 
 fn bin() -> Command {
     Command::new(env!("CARGO_BIN_EXE_servograsp"))
 }
 
-fn tmp(name: &str) -> std::path::PathBuf {
+fn tmp(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("servograsp-cli-{}-{name}", std::process::id()));
     let _ = std::fs::remove_dir_all(&d);
     d
+}
+
+/// Writes the scenario `text` to `name` in `dir` (created when missing); its path.
+fn scenario_file(dir: &Path, name: &str, text: &str) -> String {
+    std::fs::create_dir_all(dir).unwrap();
+    let path = dir.join(name);
+    std::fs::write(&path, text).unwrap();
+    path.to_str().unwrap().to_string()
 }
 
 #[test]
@@ -71,10 +82,12 @@ fn ideal_observations_skip_the_rendering() {
 #[test]
 fn a_hidden_mark_is_reported_lost_and_the_run_converges() {
     let dir = tmp("hidden");
-    std::fs::create_dir_all(&dir).unwrap();
-    let sc = dir.join("hide.toml");
-    std::fs::write(&sc, "[camera]\nhide_mark = { mark = 3, first_frame = 40, frames = 10 }\n").unwrap();
-    let out = bin().args(["run", "--scenario", sc.to_str().unwrap(), "--out"]).arg(&dir).output().unwrap();
+    let sc = scenario_file(
+        &dir,
+        "hide.toml",
+        "[camera]\nhide_mark = { mark = 3, first_frame = 40, frames = 10 }\n",
+    );
+    let out = bin().args(["run", "--scenario", &sc, "--out"]).arg(&dir).output().unwrap();
     assert_eq!(out.status.code(), Some(0), "{}", String::from_utf8_lossy(&out.stderr));
     let report: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("report.json")).unwrap()).unwrap();
@@ -100,65 +113,46 @@ fn current_at_180_degrees_stops_with_exit_3_and_a_reason() {
 }
 
 fn assert_bad_input(args: &[&str], needle: &str) {
-    let out = bin().args(args).output().unwrap();
-    assert_eq!(out.status.code(), Some(2), "{args:?}");
-    assert!(out.stdout.is_empty());
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(err.trim_end().lines().count(), 1, "{err}");
-    assert!(err.contains(needle), "{err}");
+    common::assert_bad_input(&common::servograsp(args), needle);
 }
 
 #[test]
 fn an_unverifiable_localization_exits_3_with_one_line() {
     // A localization that cannot be verified is valid input and a task not done, never a goal image.
-    let dir = std::env::temp_dir().join(format!("servograsp-run-unverified-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let unverified = dir.join("unverified.toml");
     // The controller's focal length is 60% long: beyond the localization's focal scale search (0.8-1.33).
-    std::fs::write(&unverified, "[object]\nshape = \"house\"\n[camera]\nfocal_error = 0.6\n").unwrap();
-    let out = bin().args(["run", "--scenario", unverified.to_str().unwrap()]).output().unwrap();
-    assert_eq!(out.status.code(), Some(3));
-    assert!(out.stdout.is_empty());
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(err.trim_end().lines().count(), 1, "{err}");
-    assert!(err.contains("localization failed"), "{err}");
+    let text = "[object]\nshape = \"house\"\n[camera]\nfocal_error = 0.6\n";
+    let unverified = scenario_file(&tmp("unverified"), "unverified.toml", text);
+    let out = common::servograsp(&["run", "--scenario", &unverified]);
+    common::assert_one_line_error(&out, 3, "localization failed");
 }
 
 #[test]
 fn bad_input_exits_2_with_one_line() {
     let dir = tmp("bad");
-    std::fs::create_dir_all(&dir).unwrap();
-    let typo = dir.join("typo.toml");
-    std::fs::write(&typo, "[camera]\nnoise_pix = 0.5\n").unwrap();
-    assert_bad_input(&["run", "--scenario", typo.to_str().unwrap()], "noise_pix");
+    let typo = scenario_file(&dir, "typo.toml", "[camera]\nnoise_pix = 0.5\n");
+    assert_bad_input(&["run", "--scenario", &typo], "noise_pix");
     assert_bad_input(&["run", "--scenario", "/nonexistent/scenario.toml"], "cannot read");
     assert_bad_input(&["run", "--jacobian", "exact"], "--jacobian");
-    let bad = dir.join("bad.toml");
-    std::fs::write(&bad, "[gripper]\nmarks_m = [[0.0, 0.0, 0.0]]\n").unwrap();
-    assert_bad_input(&["run", "--scenario", bad.to_str().unwrap()], "marks_m");
-    let shape = dir.join("shape.toml");
-    std::fs::write(&shape, "[object]\nshape = \"hose\"\n").unwrap();
-    assert_bad_input(&["run", "--scenario", shape.to_str().unwrap()], "object.shape");
+    let bad = scenario_file(&dir, "bad.toml", "[gripper]\nmarks_m = [[0.0, 0.0, 0.0]]\n");
+    assert_bad_input(&["run", "--scenario", &bad], "marks_m");
+    let shape = scenario_file(&dir, "shape.toml", "[object]\nshape = \"hose\"\n");
+    assert_bad_input(&["run", "--scenario", &shape], "object.shape");
     assert_bad_input(&["run", "--observations", "camera"], "--observations");
-    let hide = dir.join("hide.toml");
-    std::fs::write(&hide, "[camera]\nhide_mark = { mark = 5, first_frame = 0, frames = 1 }\n").unwrap();
-    assert_bad_input(&["run", "--scenario", hide.to_str().unwrap()], "camera.hide_mark.mark");
-    std::fs::write(&hide, "[camera]\nhide_mark = { mark = 2, first = 0, frames = 1 }\n").unwrap();
-    assert_bad_input(&["run", "--scenario", hide.to_str().unwrap()], "first");
+    let hide =
+        scenario_file(&dir, "hide.toml", "[camera]\nhide_mark = { mark = 5, first_frame = 0, frames = 1 }\n");
+    assert_bad_input(&["run", "--scenario", &hide], "camera.hide_mark.mark");
+    let hide =
+        scenario_file(&dir, "hide.toml", "[camera]\nhide_mark = { mark = 2, first = 0, frames = 1 }\n");
+    assert_bad_input(&["run", "--scenario", &hide], "first");
 }
 
 #[test]
 fn a_planned_grasp_of_a_polyhedron_with_calibrated_marks_converges() {
     let dir = tmp("lblock");
-    std::fs::create_dir_all(&dir).unwrap();
-    let scenario = dir.join("l-block.toml");
-    std::fs::write(&scenario, "[object]\nshape = \"l-block\"\n").unwrap();
+    let scenario = scenario_file(&dir, "l-block.toml", "[object]\nshape = \"l-block\"\n");
     let out_dir = dir.join("out");
-    let out = bin()
-        .args(["run", "--calibrate", "--scenario", scenario.to_str().unwrap(), "--out"])
-        .arg(&out_dir)
-        .output()
-        .unwrap();
+    let out =
+        bin().args(["run", "--calibrate", "--scenario", &scenario, "--out"]).arg(&out_dir).output().unwrap();
     assert_eq!(out.status.code(), Some(0), "{}", String::from_utf8_lossy(&out.stderr));
     let report: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out_dir.join("report.json")).unwrap()).unwrap();

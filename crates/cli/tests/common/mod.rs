@@ -11,6 +11,13 @@ pub fn servograsp(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_servograsp")).args(args).output().expect("the binary runs")
 }
 
+/// Runs `servograsp subcommand` with `args`.
+pub fn servograsp_sub(subcommand: &str, args: &[&str]) -> Output {
+    let mut all = vec![subcommand];
+    all.extend_from_slice(args);
+    servograsp(&all)
+}
+
 /// Runs `servograsp` with `args`, writing `input` to its standard input.
 pub fn servograsp_stdin(args: &[&str], input: &str) -> Output {
     let mut child = Command::new(env!("CARGO_BIN_EXE_servograsp"))
@@ -36,8 +43,14 @@ pub fn tmp_file(tag: &str, name: &str, text: &str) -> String {
 
 /// Bad input: exit code 2, nothing on standard output, one line on standard error that contains `needle`.
 pub fn assert_bad_input(out: &Output, needle: &str) {
+    assert_one_line_error(out, 2, needle);
+}
+
+/// Exit code `code` (2 bad input, 3 task failed), nothing on standard output, one line on standard error that
+/// contains `needle`.
+pub fn assert_one_line_error(out: &Output, code: i32, needle: &str) {
     let stderr = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(out.status.code(), Some(2), "stderr: {stderr}");
+    assert_eq!(out.status.code(), Some(code), "stderr: {stderr}");
     assert!(out.stdout.is_empty(), "stdout must be empty: {}", String::from_utf8_lossy(&out.stdout));
     assert_eq!(stderr.trim_end().lines().count(), 1, "one line on stderr: {stderr}");
     assert!(stderr.contains(needle), "stderr `{stderr}` should mention `{needle}`");

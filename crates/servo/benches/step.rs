@@ -1,31 +1,38 @@
 //! One servo iteration with 4 marks: warm-started pose (estimation::pose::track), the image Jacobian and
-//! the control law. Also the pieces alone.
+//! the control law; also the pieces alone. Each target runs twice: in wall time (group `servo`) and in the
+//! thread's CPU time (group `cpu/servo`, `benchtime::CpuTime`), which on a loaded machine leaves out the
+//! time the thread waits for a core.
+//!
+//! `cargo bench -p servograsp-servo --bench step -- --warm-up-time 1 --measurement-time 3`
 
-use criterion::{Criterion, criterion_group, criterion_main};
-use geometry::{Intrinsics, Point2, Point3, Vec6, se3};
+use benchtime::CpuTime;
+use criterion::Criterion;
+use criterion::measurement::Measurement;
 use servo::*;
 use std::hint::black_box;
+use testkit::servo_frame::{StepFrame, step_frame};
 
-fn bench(c: &mut Criterion) {
-    let k = Intrinsics::centred(800.0, 640, 480);
-    let marks = [
-        Point3::new(0.05, 0.04, -0.07),
-        Point3::new(-0.05, 0.04, -0.10),
-        Point3::new(-0.05, -0.04, -0.07),
-        Point3::new(0.04, -0.05, -0.12),
-    ];
-    let goal_pose = se3::exp(&Vec6::new(0.01, -0.02, 0.75, 0.2, -0.1, 0.3));
-    let goal_image = project_marks(&k, &goal_pose, &marks).unwrap();
-    let truth = goal_pose * se3::exp(&Vec6::new(0.03, 0.02, -0.05, 0.1, 0.05, 0.4));
+fn bench_wall(c: &mut Criterion) {
+    bench(c, "");
+}
+
+fn bench_cpu(c: &mut Criterion<CpuTime>) {
+    bench(c, "cpu/");
+}
+
+fn bench<M: Measurement + 'static>(c: &mut Criterion<M>, prefix: &str) {
     // A measured frame: the truth with a little noise; the previous pose one control period earlier.
-    let mut image = project_marks(&k, &truth, &marks).unwrap();
-    let noise = [0.3, -0.2, 0.1, 0.4, -0.5, 0.2, 0.0, -0.3];
-    for j in 0..4 {
-        image[j] += nalgebra::Vector2::new(noise[2 * j], noise[2 * j + 1]);
-    }
-    let previous = truth * se3::exp(&Vec6::new(0.001, -0.001, 0.002, 0.002, 0.001, -0.003));
-    let goal = Goal { image: goal_image, camera_T_gripper: goal_pose };
-    let mut group = c.benchmark_group("servo");
+    let StepFrame {
+        intrinsics: k,
+        marks,
+        camera_T_goal,
+        goal_image,
+        camera_T_gripper: truth,
+        image,
+        previous,
+    } = step_frame();
+    let goal = Goal { image: goal_image, camera_T_gripper: camera_T_goal };
+    let mut group = c.benchmark_group(format!("{prefix}servo"));
     for mode in [JacobianMode::Current, JacobianMode::Planned] {
         let servo = Servo {
             config: ServoConfig { mode, noise_px: 0.5, ..Default::default() },
@@ -88,9 +95,7 @@ fn bench(c: &mut Criterion) {
             control::solve_least_squares(&jtj, &jte, 1e-12, 1e-3)
         })
     });
-    let _: Point2 = image[0];
     group.finish();
 }
 
-criterion_group!(benches, bench);
-criterion_main!(benches);
+benchtime::wall_and_cpu_main!(bench_wall, bench_cpu);

@@ -37,19 +37,14 @@ mod tests {
     use crate::control::normal_matrix;
     use crate::jacobian::{image_jacobian, project_marks};
     use crate::tracking::{GaussNewtonTracker, PoseTracker};
-    use geometry::{Intrinsics, Point3, Pose, Vec3};
+    use geometry::{Intrinsics, Pose, Vec3};
     use nalgebra::{Translation3, UnitQuaternion, Vector2};
     use rand::{RngExt, SeedableRng};
 
     #[test]
     fn the_covariance_is_that_of_noisy_pose_fits() {
         let k = Intrinsics::centred(800.0, 640, 480);
-        let m = [
-            Point3::new(0.05, 0.04, -0.07),
-            Point3::new(-0.05, 0.04, -0.10),
-            Point3::new(-0.05, -0.04, -0.07),
-            Point3::new(0.04, -0.05, -0.12),
-        ];
+        let m = testkit::servo_frame::default_marks();
         let truth = Pose::from_parts(
             Translation3::new(0.02, -0.01, 0.7),
             UnitQuaternion::from_scaled_axis(Vec3::new(0.2, -0.1, 0.3)),

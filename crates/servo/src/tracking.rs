@@ -283,22 +283,11 @@ mod tests {
             Err(TrackError::NotFinite)
         );
     }
-}
-
-#[cfg(test)]
-mod estimator_tests {
-    use super::*;
-    use geometry::Vec6;
 
     #[test]
     fn the_paraperspective_tracker_agrees_with_gauss_newton() {
         let k = Intrinsics::centred(800.0, 640, 480);
-        let model = [
-            Point3::new(0.05, 0.04, -0.06),
-            Point3::new(-0.05, 0.04, -0.09),
-            Point3::new(-0.05, -0.04, -0.06),
-            Point3::new(0.04, -0.05, -0.11),
-        ];
+        let model = model();
         let truth = se3::exp(&Vec6::new(0.03, -0.02, 0.7, 0.4, -0.3, 2.0));
         let mut image = project_marks(&k, &truth, &model).unwrap();
         image[0].x += 0.4;

@@ -1,18 +1,12 @@
 //! Closed-loop checks of the servo on a kinematic gripper (the commanded body twist is applied exactly):
 //! every mode's behaviour on rotations about the optical axis, and the default's convergence.
 
+mod common;
+
+use common::marks;
 use geometry::{Intrinsics, Point3, Pose, Vec3, Vec6, se3};
 use nalgebra::{Translation3, UnitQuaternion};
 use servo::*;
-
-fn marks() -> [Point3; 4] {
-    [
-        Point3::new(0.05, 0.04, -0.06),
-        Point3::new(-0.05, 0.04, -0.10),
-        Point3::new(-0.05, -0.04, -0.06),
-        Point3::new(0.04, -0.05, -0.11),
-    ]
-}
 
 struct Run {
     status: Status,
@@ -51,12 +45,10 @@ fn run(mode: JacobianMode, start: Pose, goal: Pose) -> Run {
         }
         let out = servo.step(&mut state, &s, &mut tracker);
         if out.status != Status::Running {
-            let sf = project_marks(&k, &pose, &m).unwrap();
-            let e = (0..4).map(|j| (sf[j] - s_goal[j]).norm_squared()).sum::<f64>() / 4.0;
             return Run {
                 status: out.status,
                 iterations: state.iteration,
-                final_px: e.sqrt(),
+                final_px: common::rms_px(&k, &pose, &m, &s_goal),
                 largest_depth_change_m: dz,
                 max_path_deviation_px: dev,
             };

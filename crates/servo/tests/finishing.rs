@@ -2,19 +2,13 @@
 //! noise: the averaging before stopping (`ServoConfig::finish_px`) and the retreat test against a goal
 //! farther from the camera than the start.
 
-use geometry::{Intrinsics, Point2, Point3, Pose, Vec6, se3};
+mod common;
+
+use common::marks;
+use geometry::{Intrinsics, Point2, Pose, Vec6, se3};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use servo::*;
-
-fn marks() -> [Point3; 4] {
-    [
-        Point3::new(0.05, 0.04, -0.06),
-        Point3::new(-0.05, 0.04, -0.10),
-        Point3::new(-0.05, -0.04, -0.06),
-        Point3::new(0.04, -0.05, -0.11),
-    ]
-}
 
 /// A standard normal sample (Box–Muller).
 fn gauss(rng: &mut ChaCha8Rng) -> f64 {
@@ -56,13 +50,11 @@ fn run(config: ServoConfig, start: Pose, goal: Pose, seed: u64) -> End {
         let finish_steps = state.finish_steps;
         let out = servo.step(&mut state, &s, &mut tracker);
         if out.status != Status::Running {
-            let sf = project_marks(&k, &pose, &m).unwrap();
-            let e = (0..4).map(|j| (sf[j] - s_goal[j]).norm_squared()).sum::<f64>() / 4.0;
             return End {
                 status: out.status,
                 iterations: state.iteration,
                 finish_steps,
-                final_px: e.sqrt(),
+                final_px: common::rms_px(&k, &pose, &m, &s_goal),
                 translation_m: se3::distance(&pose, &goal).1,
                 rotation_rad: se3::distance(&pose, &goal).0,
             };

@@ -3,18 +3,12 @@
 //! seconds). The servo, through `Supervisor` and its Smith predictor, must not overshoot the goal along the
 //! approach by more than 2 mm from 0 to 150 ms; without the prediction it does.
 
-use geometry::{Intrinsics, Point3, Pose, Vec3, Vec6, se3};
+mod common;
+
+use common::marks;
+use geometry::{Intrinsics, Pose, Vec3, Vec6, se3};
 use servo::*;
 use std::collections::VecDeque;
-
-fn marks() -> [Point3; 4] {
-    [
-        Point3::new(0.05, 0.04, -0.06),
-        Point3::new(-0.05, 0.04, -0.10),
-        Point3::new(-0.05, -0.04, -0.06),
-        Point3::new(0.04, -0.05, -0.11),
-    ]
-}
 
 /// The gripper behind a delay line: commands queue with the time they start to act.
 struct DelayedArm {

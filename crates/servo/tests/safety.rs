@@ -2,19 +2,11 @@
 //! twists included), within the acceleration limits from every state inside the speed limits, and
 //! non-finite states refused with a typed error.
 
-use geometry::{Intrinsics, Point2, Point3, Pose, Vec3, Vec6, se3};
+use geometry::{Intrinsics, Point2, Pose, Vec3, Vec6, se3};
 use nalgebra::{Translation3, UnitQuaternion, Vector2};
 use proptest::prelude::*;
 use servo::*;
-
-fn marks() -> [Point3; 4] {
-    [
-        Point3::new(0.05, 0.04, -0.07),
-        Point3::new(-0.05, 0.04, -0.10),
-        Point3::new(-0.05, -0.04, -0.07),
-        Point3::new(0.04, -0.05, -0.12),
-    ]
-}
+use testkit::servo_frame::default_marks as marks;
 
 fn goal() -> Pose {
     Pose::from_parts(

@@ -1,18 +1,15 @@
 //! The supervised step: a stalled camera decelerates the gripper within the acceleration limits and then
 //! stops it (the watchdog), lost marks decelerate it, and bad time stamps are refused.
 
-use geometry::{Intrinsics, Point2, Point3, Pose, Vec3, Vec6, se3};
+mod common;
+
+use geometry::{Intrinsics, Point2, Pose, Vec3, Vec6, se3};
 use nalgebra::{Translation3, UnitQuaternion};
 use servo::*;
 
 fn setup() -> (Servo<4>, Pose, Pose) {
     let k = Intrinsics::centred(800.0, 640, 480);
-    let m = [
-        Point3::new(0.05, 0.04, -0.06),
-        Point3::new(-0.05, 0.04, -0.10),
-        Point3::new(-0.05, -0.04, -0.06),
-        Point3::new(0.04, -0.05, -0.11),
-    ];
+    let m = common::marks();
     let goal = Pose::from_parts(
         Translation3::new(0.02, -0.01, 0.7),
         UnitQuaternion::from_scaled_axis(Vec3::new(2.6, 0.3, 0.2)),
@@ -31,25 +28,41 @@ fn norms(t: &Vec6) -> (f64, f64) {
     (t.fixed_rows::<3>(0).norm(), t.fixed_rows::<3>(3).norm())
 }
 
+/// The supervised servo after ten live frames from `start` (each one new, the gripper moving as commanded).
+struct Moving {
+    sup: Supervisor<4>,
+    tracker: ParaperspectiveTracker,
+    /// The gripper's true pose after the ten frames.
+    pose: Pose,
+    /// The last twist.
+    previous: Vec6,
+    /// The last frame's marks.
+    last_image: [Point2; 4],
+}
+
+fn ten_live_frames(servo: &Servo<4>, start: Pose) -> Moving {
+    let (k, m, dt) = (servo.intrinsics, servo.marks, servo.config.period_s);
+    let mut sup = Supervisor::<4>::new(ServoState::new(start), SupervisorConfig::default()).unwrap();
+    let mut tracker = ParaperspectiveTracker::default();
+    let (mut pose, mut previous, mut last_image) = (start, Vec6::zeros(), [Point2::origin(); 4]);
+    for i in 0..10 {
+        let now = i as f64 * dt;
+        last_image = project_marks(&k, &pose, &m).unwrap();
+        let out = sup.step(servo, &last_image, now, now, &mut tracker).unwrap();
+        assert_eq!(out.frame, Freshness::New);
+        previous = out.twist.to_vector();
+        pose = out.twist.integrate(&pose, dt);
+    }
+    Moving { sup, tracker, pose, previous, last_image }
+}
+
 #[test]
 fn a_stalled_camera_decelerates_then_stops() {
     let (servo, start, _) = setup();
     let (k, m, dt) = (servo.intrinsics, servo.marks, servo.config.period_s);
     let lim = servo.config.limits;
-    let mut sup = Supervisor::<4>::new(ServoState::new(start), SupervisorConfig::default()).unwrap();
-    let mut tracker = ParaperspectiveTracker::default();
-    let mut pose = start;
-    let mut previous = Vec6::zeros();
-    let mut last_image = [Point2::origin(); 4];
     // Ten live frames get the gripper moving.
-    for i in 0..10 {
-        let now = i as f64 * dt;
-        last_image = project_marks(&k, &pose, &m).unwrap();
-        let out = sup.step(&servo, &last_image, now, now, &mut tracker).unwrap();
-        assert_eq!(out.frame, Freshness::New);
-        previous = out.twist.to_vector();
-        pose = out.twist.integrate(&pose, dt);
-    }
+    let Moving { mut sup, mut tracker, pose, mut previous, last_image } = ten_live_frames(&servo, start);
     assert!(norms(&previous).0 > 0.05, "{previous}");
     // The camera stalls: the frame of t = 0.36 s is offered again and again.
     let frame_s = 9.0 * dt;
@@ -83,18 +96,8 @@ fn a_stalled_camera_decelerates_then_stops() {
 #[test]
 fn lost_marks_decelerate_to_rest_within_the_limits() {
     let (servo, start, _) = setup();
-    let (k, m, dt) = (servo.intrinsics, servo.marks, servo.config.period_s);
-    let lim = servo.config.limits;
-    let mut sup = Supervisor::<4>::new(ServoState::new(start), SupervisorConfig::default()).unwrap();
-    let mut tracker = ParaperspectiveTracker::default();
-    let mut pose = start;
-    let mut previous = Vec6::zeros();
-    for i in 0..10 {
-        let now = i as f64 * dt;
-        let out = sup.step(&servo, &project_marks(&k, &pose, &m).unwrap(), now, now, &mut tracker).unwrap();
-        previous = out.twist.to_vector();
-        pose = out.twist.integrate(&pose, dt);
-    }
+    let (dt, lim) = (servo.config.period_s, servo.config.limits);
+    let Moving { mut sup, mut previous, .. } = ten_live_frames(&servo, start);
     let n = steps_to_rest(&previous, &lim, dt);
     assert!(n > 0);
     for i in 0..n {

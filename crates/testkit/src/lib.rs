@@ -1,5 +1,6 @@
 //! Seeded fixtures shared by the workspace's tests, benchmarks and examples (a dev-dependency only; no
-//! library crate depends on it): the pose reference setup of docs/pose.md and the random draws built on it.
+//! library crate depends on it): the pose reference setup of docs/pose.md and the random draws built on it,
+//! the servo step's reference frame, and plates of printed marks.
 //!
 //! ```
 //! use rand::SeedableRng;
@@ -14,4 +15,6 @@
 
 pub mod disk;
 pub mod disks;
+pub mod plates;
 pub mod pose_setup;
+pub mod servo_frame;

@@ -93,6 +93,56 @@ pub fn noisy(
         .collect()
 }
 
+/// `count` warm-start tracking problems of the 4-point `model`: for each a random reference pose, its pixels
+/// with 0.5 px noise, and the previous frame's pose, the truth moved by a small servo step (a few mm and
+/// under a degree).
+pub fn tracking_problems(
+    k: &Intrinsics,
+    model: &[Point3; 4],
+    rng: &mut ChaCha8Rng,
+    count: usize,
+) -> Vec<([Point2; 4], Pose)> {
+    let step = geometry::se3::exp(&geometry::Vec6::new(0.002, -0.001, 0.003, 0.01, -0.008, 0.012));
+    (0..count)
+        .map(|_| {
+            let truth = random_pose(rng);
+            (noisy(k, &truth, model, 0.5, rng).try_into().expect("4 pixels"), truth * step)
+        })
+        .collect()
+}
+
+/// A robust-estimation problem: `n` points in a 10 cm cube seen from a random reference pose, the first
+/// `outliers` pixels drawn uniformly over the 640×480 image at least 10 px from their true projection, the
+/// others with 0.5 px noise: `(model, pixels, is_outlier, camera_T_model)`.
+pub fn outlier_problem(
+    k: &Intrinsics,
+    rng: &mut ChaCha8Rng,
+    n: usize,
+    outliers: usize,
+) -> (Vec<Point3>, Vec<Point2>, Vec<bool>, Pose) {
+    let model = cube_points(rng, n, 0.05);
+    let truth = random_pose(rng);
+    let is_outlier: Vec<bool> = (0..n).map(|i| i < outliers).collect();
+    let image = model
+        .iter()
+        .zip(&is_outlier)
+        .map(|(p, &out)| {
+            let q = k.project(&(truth * p)).expect("a model point in front of the camera");
+            if out {
+                loop {
+                    let r = Point2::new(rng.random_range(-0.5..639.5), rng.random_range(-0.5..479.5));
+                    if (r - q).norm() > 10.0 {
+                        break r;
+                    }
+                }
+            } else {
+                Point2::new(q.x + 0.5 * gaussian(rng), q.y + 0.5 * gaussian(rng))
+            }
+        })
+        .collect();
+    (model, image, is_outlier, truth)
+}
+
 /// `count` problems of `n` points in a 10 cm cube seen from random reference poses with 0.5 px noise, the first
 /// `outliers` pixels of each replaced by uniform draws over the 640×480 image: `(model, pixels)` pairs.
 pub fn cube_problems(

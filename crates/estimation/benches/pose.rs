@@ -4,11 +4,11 @@
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use estimation::pose::{self, PoseMethod, PoseOptions};
-use geometry::{Intrinsics, Point2, Pose};
+use geometry::{Intrinsics, Point2};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use std::hint::black_box;
-use testkit::pose_setup::{cube_problems, noisy, random_pose, square, tetrahedron};
+use testkit::pose_setup::{cube_problems, noisy, random_pose, square, tetrahedron, tracking_problems};
 
 /// Cycles through `problems`, one per iteration.
 fn bench_cycling<T>(c: &mut Criterion, name: &str, problems: &[T], mut f: impl FnMut(&T)) {
@@ -26,13 +26,7 @@ fn benches(c: &mut Criterion) {
     let model = tetrahedron();
     let mut rng = ChaCha8Rng::seed_from_u64(42);
     // (image, previous-frame pose): the previous frame is the truth moved by a small servo step.
-    let step = geometry::se3::exp(&geometry::Vec6::new(0.002, -0.001, 0.003, 0.01, -0.008, 0.012));
-    let problems: Vec<([Point2; 4], Pose)> = (0..256)
-        .map(|_| {
-            let truth = random_pose(&mut rng);
-            (noisy(&k, &truth, &model, 0.5, &mut rng).try_into().expect("4 pixels"), truth * step)
-        })
-        .collect();
+    let problems = tracking_problems(&k, &model, &mut rng, 256);
     for (name, method) in [("paraperspective", PoseMethod::Paraperspective), ("posit", PoseMethod::Posit)] {
         let options = PoseOptions { method, ..PoseOptions::default() };
         bench_cycling(c, &format!("estimate/4 points/{name}"), &problems, |(image, _)| {

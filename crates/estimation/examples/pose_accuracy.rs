@@ -11,7 +11,7 @@
 
 use estimation::pose::{self, PoseMethod, PoseOptions, RobustOptions};
 use geometry::{Intrinsics, Point2, Point3, Pose, Vec3};
-use rand::{RngExt, SeedableRng};
+use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use std::time::Instant;
 use testkit::pose_setup::{gaussian, random_pose};
@@ -254,26 +254,7 @@ fn robust_scenario(trials: usize, seed: u64) {
     let mut time = 0.0;
     let mut failures = 0;
     for trial in 0..trials {
-        let model = testkit::pose_setup::cube_points(&mut rng, 20, 0.05);
-        let truth = random_pose(&mut rng);
-        let outlier: Vec<bool> = (0..20).map(|i| i < 6).collect();
-        let image: Vec<Point2> = model
-            .iter()
-            .zip(&outlier)
-            .map(|(p, &o)| {
-                let q = k.project(&(truth * p)).unwrap();
-                if o {
-                    loop {
-                        let r = Point2::new(rng.random_range(-0.5..639.5), rng.random_range(-0.5..479.5));
-                        if (r - q).norm() > 10.0 {
-                            break r;
-                        }
-                    }
-                } else {
-                    Point2::new(q.x + 0.5 * gaussian(&mut rng), q.y + 0.5 * gaussian(&mut rng))
-                }
-            })
-            .collect();
+        let (model, image, outlier, truth) = testkit::pose_setup::outlier_problem(&k, &mut rng, 20, 6);
         let options = RobustOptions { seed: trial as u64, ..RobustOptions::default() };
         let t0 = Instant::now();
         let r = pose::robust(&k, &model, &image, &options);

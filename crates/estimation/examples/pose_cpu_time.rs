@@ -5,11 +5,11 @@
 
 use benchtime::thread_cpu_ns;
 use estimation::pose::{self, PoseOptions, RobustOptions};
-use geometry::{Intrinsics, Point2, Pose};
+use geometry::{Intrinsics, Point2};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use std::hint::black_box;
-use testkit::pose_setup::{cube_problems, noisy, random_pose, square, tetrahedron};
+use testkit::pose_setup::{cube_problems, noisy, random_pose, square, tetrahedron, tracking_problems};
 
 /// Median over 7 rounds of the CPU time per call of `f` over `calls` calls (cycling through problems).
 fn measure(name: &str, calls: usize, mut f: impl FnMut(usize)) {
@@ -30,13 +30,7 @@ fn main() {
     let k = Intrinsics::centred(800.0, 640, 480);
     let (tetra, square) = (tetrahedron(), square());
     let mut rng = ChaCha8Rng::seed_from_u64(42);
-    let step = geometry::se3::exp(&geometry::Vec6::new(0.002, -0.001, 0.003, 0.01, -0.008, 0.012));
-    let tetra_problems: Vec<([Point2; 4], Pose)> = (0..256)
-        .map(|_| {
-            let truth = random_pose(&mut rng);
-            (noisy(&k, &truth, &tetra, 0.5, &mut rng).try_into().expect("4 pixels"), truth * step)
-        })
-        .collect();
+    let tetra_problems = tracking_problems(&k, &tetra, &mut rng, 256);
     let square_images: Vec<Vec<Point2>> =
         (0..256).map(|_| noisy(&k, &random_pose(&mut rng), &square, 0.5, &mut rng)).collect();
     let robust_sets = cube_problems(&k, &mut rng, 64, 20, 6);

@@ -17,6 +17,25 @@ fn errors(a: &Pose, b: &Pose) -> (f64, f64) {
     geometry::se3::distance(a, b)
 }
 
+/// One noise-free view of `model` from a random pose rotated up to 45°, and `estimate`'s answer to it.
+struct NoiseFree {
+    truth: Pose,
+    image: Vec<Point2>,
+    s: PoseSolution,
+    /// Rotation error of the answer (rad).
+    dr: f64,
+    /// Translation error of the answer (m).
+    dt: f64,
+}
+
+fn noise_free(k: &Intrinsics, model: &[Point3], options: &PoseOptions, rng: &mut ChaCha8Rng) -> NoiseFree {
+    let truth = random_pose(rng, 45f64.to_radians());
+    let image = project_all(k, &truth, model);
+    let s = estimate(k, model, &image, options).unwrap();
+    let (dr, dt) = errors(&s.camera_T_model, &truth);
+    NoiseFree { truth, image, s, dr, dt }
+}
+
 #[test]
 fn noise_free_tetrahedron_is_exact_for_both_methods() {
     let k = camera();
@@ -25,10 +44,7 @@ fn noise_free_tetrahedron_is_exact_for_both_methods() {
     for method in [PoseMethod::Paraperspective, PoseMethod::Posit] {
         let options = PoseOptions { method, ..PoseOptions::default() };
         for _ in 0..300 {
-            let truth = random_pose(&mut rng, 45f64.to_radians());
-            let image = project_all(&k, &truth, &model);
-            let s = estimate(&k, &model, &image, &options).unwrap();
-            let (dr, dt) = errors(&s.camera_T_model, &truth);
+            let NoiseFree { truth, s, dr, dt, .. } = noise_free(&k, &model, &options, &mut rng);
             assert!(dr < 1e-9, "{method:?}: rotation error {dr}");
             assert!(dt / truth.translation.vector.norm() < 1e-9, "{method:?}: translation error {dt}");
             assert!(s.reprojection_rms_px < 1e-7);
@@ -51,10 +67,7 @@ fn raw_iterations_are_close_and_paraperspective_converges_to_the_exact_pose() {
             ..Default::default()
         };
         for _ in 0..100 {
-            let truth = random_pose(&mut rng, 45f64.to_radians());
-            let image = project_all(&k, &truth, &model);
-            let s = estimate(&k, &model, &image, &options).unwrap();
-            let (dr, dt) = errors(&s.camera_T_model, &truth);
+            let NoiseFree { s, dr, dt, .. } = noise_free(&k, &model, &options, &mut rng);
             assert!(dr < 1e-8 && dt < 1e-8, "{method:?}: {dr} rad, {dt} m after {} iterations", s.iterations);
         }
     }
@@ -67,10 +80,7 @@ fn more_points_noise_free_are_exact() {
     for n in [5usize, 6, 10, 20] {
         for _ in 0..50 {
             let model = cube_points(&mut rng, n, 0.05);
-            let truth = random_pose(&mut rng, 45f64.to_radians());
-            let image = project_all(&k, &truth, &model);
-            let s = estimate(&k, &model, &image, &PoseOptions::default()).unwrap();
-            let (dr, dt) = errors(&s.camera_T_model, &truth);
+            let NoiseFree { dr, dt, .. } = noise_free(&k, &model, &PoseOptions::default(), &mut rng);
             assert!(dr < 1e-9 && dt < 1e-9, "n = {n}: {dr} rad, {dt} m");
         }
     }
@@ -83,10 +93,7 @@ fn coplanar_square_returns_the_truth_and_keeps_the_other_branch() {
     let mut rng = ChaCha8Rng::seed_from_u64(4);
     let mut with_alternative = 0;
     for _ in 0..200 {
-        let truth = random_pose(&mut rng, 45f64.to_radians());
-        let image = project_all(&k, &truth, &model);
-        let s = estimate(&k, &model, &image, &PoseOptions::default()).unwrap();
-        let (dr, dt) = errors(&s.camera_T_model, &truth);
+        let NoiseFree { s, dr, dt, .. } = noise_free(&k, &model, &PoseOptions::default(), &mut rng);
         assert!(dr < 1e-8 && dt < 1e-8, "{dr} rad, {dt} m, rms {}", s.reprojection_rms_px);
         for a in &s.alternatives {
             assert!(a.reprojection_rms_px >= s.reprojection_rms_px);
@@ -332,32 +339,7 @@ fn outlier_problem(
     n: usize,
     outliers: f64,
 ) -> (Vec<Point3>, Vec<Point2>, Vec<bool>, Pose) {
-    let k = camera();
-    let model = cube_points(rng, n, 0.05);
-    let truth = random_pose(rng, 45f64.to_radians());
-    let n_out = (n as f64 * outliers).round() as usize;
-    let mut is_outlier = vec![false; n];
-    for o in is_outlier.iter_mut().take(n_out) {
-        *o = true;
-    }
-    let image = model
-        .iter()
-        .zip(&is_outlier)
-        .map(|(p, &out)| {
-            let q = k.project(&(truth * p)).unwrap();
-            if out {
-                loop {
-                    let r = Point2::new(rng.random_range(0.0..640.0), rng.random_range(0.0..480.0));
-                    if (r - q).norm() > 10.0 {
-                        break r;
-                    }
-                }
-            } else {
-                Point2::new(q.x + 0.5 * gaussian(rng), q.y + 0.5 * gaussian(rng))
-            }
-        })
-        .collect();
-    (model, image, is_outlier, truth)
+    testkit::pose_setup::outlier_problem(&camera(), rng, n, (n as f64 * outliers).round() as usize)
 }
 
 #[test]
@@ -429,10 +411,8 @@ fn skewed_intrinsics_are_handled_exactly() {
     let model = tetrahedron();
     let mut rng = ChaCha8Rng::seed_from_u64(14);
     for _ in 0..100 {
-        let truth = random_pose(&mut rng, 45f64.to_radians());
-        let image = project_all(&k, &truth, &model);
-        let s = estimate(&k, &model, &image, &PoseOptions::default()).unwrap();
-        let (dr, dt) = errors(&s.camera_T_model, &truth);
+        let NoiseFree { truth, image, dr, dt, .. } =
+            noise_free(&k, &model, &PoseOptions::default(), &mut rng);
         assert!(dr < 1e-9 && dt < 1e-9, "{dr} {dt}");
         let img: [Point2; 4] = std::array::from_fn(|i| image[i]);
         let previous =
@@ -506,10 +486,7 @@ fn nearly_coplanar_marks_noise_free_are_exact() {
     model[2].z = 0.015;
     let mut rng = ChaCha8Rng::seed_from_u64(16);
     for _ in 0..2000 {
-        let truth = random_pose(&mut rng, 45f64.to_radians());
-        let image = project_all(&k, &truth, &model);
-        let s = estimate(&k, &model, &image, &PoseOptions::default()).unwrap();
-        let (dr, dt) = errors(&s.camera_T_model, &truth);
+        let NoiseFree { dr, dt, .. } = noise_free(&k, &model, &PoseOptions::default(), &mut rng);
         assert!(dr < 1e-9 && dt < 1e-9, "{dr} rad {dt} m");
     }
 }

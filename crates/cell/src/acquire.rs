@@ -146,15 +146,7 @@ mod tests {
     use super::*;
     use geometry::Vec3;
     use nalgebra::UnitQuaternion;
-
-    fn plate() -> [Point3; 4] {
-        [
-            Point3::new(-0.03, -0.03, 0.0),
-            Point3::new(0.03, -0.03, 0.0),
-            Point3::new(0.03, 0.03, 0.0),
-            Point3::new(-0.03, 0.03, 0.0),
-        ]
-    }
+    use testkit::plates::symmetric_square as plate;
 
     fn k() -> Intrinsics {
         Intrinsics::new(800.0, 800.0, 320.0, 240.0, 640, 480)

@@ -76,16 +76,7 @@ mod tests {
     use geometry::Vec3;
     use nalgebra::UnitQuaternion;
     use proptest::prelude::*;
-
-    /// 4 printed disks on a plate (z = 0), an irregular quadrilateral.
-    fn plate() -> [Point3; 4] {
-        [
-            Point3::new(-0.035, -0.03, 0.0),
-            Point3::new(0.04, -0.025, 0.0),
-            Point3::new(0.025, 0.035, 0.0),
-            Point3::new(-0.03, 0.02, 0.0),
-        ]
-    }
+    use testkit::plates::irregular_plate as plate;
 
     /// The plate's layout on posts of different heights (not coplanar).
     fn posts() -> [Point3; 4] {
@@ -125,12 +116,7 @@ mod tests {
 
     #[test]
     fn a_symmetric_square_turned_45_deg_is_refused() {
-        let square = [
-            Point3::new(-0.03, -0.03, 0.0),
-            Point3::new(0.03, -0.03, 0.0),
-            Point3::new(0.03, 0.03, 0.0),
-            Point3::new(-0.03, 0.03, 0.0),
-        ];
+        let square = testkit::plates::symmetric_square();
         let p = start(Vec3::z(), std::f64::consts::FRAC_PI_4, Vec3::zeros());
         let s = servo::project_marks(&k(), &p, &square).unwrap();
         assert_eq!(label_near_goal(&s, &square, &k(), &goal(), 1.3), Err(MarkError::NoPose));

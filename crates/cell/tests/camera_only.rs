@@ -4,21 +4,13 @@
 //! `camera_T_gripper · exp(T dt)`); images are drawn here.
 
 use cell::{CameraOnly, CellConfig, Controller, Frame, Goals, Observation, Status, StopReason};
-use geometry::{Intrinsics, Point2, Point3, Pose, Vec3, se3};
+use geometry::{Intrinsics, Point2, Pose, Vec3, se3};
 use nalgebra::{Translation3, UnitQuaternion};
+use testkit::plates::irregular_plate as plate;
 use vision::GrayImage;
 
 fn k() -> Intrinsics {
     Intrinsics::new(800.0, 800.0, 319.5, 239.5, 640, 480)
-}
-
-fn plate() -> [Point3; 4] {
-    [
-        Point3::new(-0.035, -0.03, 0.0),
-        Point3::new(0.04, -0.025, 0.0),
-        Point3::new(0.025, 0.035, 0.0),
-        Point3::new(-0.03, 0.02, 0.0),
-    ]
 }
 
 fn goal_pose() -> Pose {

@@ -205,18 +205,9 @@ impl FrameController for CellServo {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use geometry::{Intrinsics, Point3, Pose, Vec3, se3};
+    use geometry::{Intrinsics, Pose, Vec3, se3};
     use nalgebra::{Translation3, UnitQuaternion};
-
-    /// 4 disks printed on a plate (coplanar), an irregular quadrilateral (G, m).
-    fn plate() -> [Point3; 4] {
-        [
-            Point3::new(-0.038, -0.030, 0.0),
-            Point3::new(0.036, -0.038, 0.0),
-            Point3::new(0.040, 0.034, 0.0),
-            Point3::new(-0.030, 0.040, 0.0),
-        ]
-    }
+    use testkit::plates::imagegen_plate as plate;
 
     fn goal_pose() -> Pose {
         Pose::translation(0.0, 0.0, 0.5)

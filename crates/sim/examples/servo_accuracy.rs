@@ -6,27 +6,11 @@
 //! from the repository root (both sections and 20 seeds when not given).
 
 use sim::scenario::GoalSource;
-use sim::simulate::{Outcome, run};
+use sim::simulate::run;
 
 #[path = "support/standard.rs"]
 mod standard;
-use standard::{SCENARIOS, load};
-
-fn lateral_mm(o: &Outcome) -> f64 {
-    let g = &o.report.grasp_error;
-    (g.translation_mm.powi(2) - g.depth_mm.powi(2)).max(0.0).sqrt()
-}
-
-fn percentile(v: &[f64], p: f64) -> f64 {
-    let mut v = v.to_vec();
-    v.sort_by(f64::total_cmp);
-    v[((v.len() - 1) as f64 * p).round() as usize]
-}
-
-/// Median and max of a column.
-fn mm(v: &[f64], digits: usize) -> String {
-    format!("{:.*} / {:.*}", digits, percentile(v, 0.5), digits, percentile(v, 1.0))
-}
+use standard::{SCENARIOS, lateral_mm, load, mm, percentile};
 
 fn noise(seeds: u64, verbose: bool) {
     println!("Default mode, 0.5 px noise on the marks, exact goal image, {seeds} noise seeds per scenario:");

@@ -1,24 +1,19 @@
 //! Prints the tables of `docs/servo.md`: every Jacobian mode on every standard scenario, the robustness to
-//! calibration and arm errors, the noise statistics, 1,000 random starts, and the grasp error against the
-//! goal image's error.
+//! calibration and arm errors, the straightness of the marks' paths, 1,000 random starts, and the grasp error
+//! against the goal image's error (the noise and alignment tables are `servo_accuracy`'s).
 //!
 //! `cargo run --release -p servograsp-sim --example servo_table -- [SECTION...]` from the repository root;
-//! sections: `modes`, `robust`, `noise`, `straight`, `random`, `goal`, `alignment` (all when none is given).
+//! sections: `modes`, `robust`, `straight`, `random`, `goal` (all when none is given).
 
 use servo::JacobianMode;
 use sim::simulate::{Outcome, run};
 
 #[path = "support/standard.rs"]
 mod standard;
-use standard::{SCENARIOS, load};
+use standard::{SCENARIOS, lateral_mm, load, mm, percentile};
 
 fn status(o: &Outcome) -> String {
     if o.report.converged { "yes".into() } else { format!("no ({})", o.report.stop_reason) }
-}
-
-fn lateral_mm(o: &Outcome) -> f64 {
-    let g = &o.report.grasp_error;
-    (g.translation_mm.powi(2) - g.depth_mm.powi(2)).max(0.0).sqrt()
 }
 
 fn modes() {
@@ -76,47 +71,6 @@ fn robust() {
                 r.collisions
             );
         }
-    }
-}
-
-fn percentile(v: &mut [f64], p: f64) -> f64 {
-    v.sort_by(f64::total_cmp);
-    v[((v.len() - 1) as f64 * p).round() as usize]
-}
-
-fn noise() {
-    let seeds = 20;
-    println!("Default mode, 0.5 px noise, exact goal image, {seeds} noise seeds per scenario:");
-    println!();
-    println!(
-        "| scenario | converged | final image error (px): median / max | grasp translation (mm): median / max | rotation (deg): median / max | iterations: median |"
-    );
-    println!("|---|---|---|---|---|---|");
-    for name in SCENARIOS {
-        let (mut e, mut t, mut r, mut it) = (vec![], vec![], vec![], vec![]);
-        let mut ok = 0;
-        for seed in 0..seeds {
-            let mut sc = load(name);
-            sc.camera.seed = 100 + seed;
-            let o = run(&sc, None).expect("scenario runs");
-            if o.report.converged {
-                ok += 1;
-            }
-            e.push(o.report.final_image_error_px);
-            t.push(o.report.grasp_error.translation_mm);
-            r.push(o.report.grasp_error.rotation_deg);
-            it.push(o.report.iterations as f64);
-        }
-        println!(
-            "| {name} | {ok}/{seeds} | {:.3} / {:.3} | {:.2} / {:.2} | {:.3} / {:.3} | {:.0} |",
-            percentile(&mut e, 0.5),
-            percentile(&mut e, 1.0),
-            percentile(&mut t, 0.5),
-            percentile(&mut t, 1.0),
-            percentile(&mut r, 0.5),
-            percentile(&mut r, 1.0),
-            percentile(&mut it, 0.5)
-        );
     }
 }
 
@@ -199,8 +153,8 @@ fn random() {
             "| {} | {ok}/{n} | {} | {:.0} | {:.3} | {coll} |",
             mode.name(),
             if reasons.is_empty() { "-".into() } else { reasons.join(", ") },
-            if it.is_empty() { f64::NAN } else { percentile(&mut it, 0.5) },
-            percentile(&mut dz, 1.0)
+            if it.is_empty() { f64::NAN } else { percentile(&it, 0.5) },
+            percentile(&dz, 1.0)
         );
     }
 }
@@ -228,57 +182,11 @@ fn goal() {
             rot.push(o.report.grasp_error.rotation_deg);
         }
         println!(
-            "| {sigma} | {:.2} | {:.2} / {:.2} | {:.2} / {:.2} | {:.3} / {:.3} |",
-            percentile(&mut g, 0.5),
-            percentile(&mut lat, 0.5),
-            percentile(&mut lat, 1.0),
-            percentile(&mut dep, 0.5),
-            percentile(&mut dep, 1.0),
-            percentile(&mut rot, 0.5),
-            percentile(&mut rot, 1.0)
-        );
-    }
-}
-
-fn alignment() {
-    let seeds = 10;
-    println!(
-        "Default scenario and mode, s* and K from the alignment (focal-only model) of n object points with 0.5 px noise ({seeds} seeds):"
-    );
-    println!();
-    println!(
-        "| object points | converged | goal_error_px: median | lateral error (mm): median / max | depth error (mm): median / max | rotation (deg): median |"
-    );
-    println!("|---|---|---|---|---|---|");
-    for n in [6, 8, 12, 20] {
-        let (mut g, mut lat, mut dep, mut rot) = (vec![], vec![], vec![], vec![]);
-        let mut ok = 0;
-        for seed in 0..seeds {
-            let mut sc = load("default");
-            sc.grasp.goal_source = sim::scenario::GoalSource::Alignment;
-            sc.grasp.object_points = n;
-            sc.camera.seed = 300 + seed;
-            let Ok(o) = run(&sc, None) else { continue };
-            if o.report.converged {
-                ok += 1;
-            }
-            g.push(o.report.goal_error_px);
-            lat.push(lateral_mm(&o));
-            dep.push(o.report.grasp_error.depth_mm);
-            rot.push(o.report.grasp_error.rotation_deg);
-        }
-        if g.is_empty() {
-            println!("| {n} | 0/{seeds} (alignment failed) | - | - | - | - |");
-            continue;
-        }
-        println!(
-            "| {n} | {ok}/{seeds} | {:.2} | {:.2} / {:.2} | {:.2} / {:.2} | {:.3} |",
-            percentile(&mut g, 0.5),
-            percentile(&mut lat, 0.5),
-            percentile(&mut lat, 1.0),
-            percentile(&mut dep, 0.5),
-            percentile(&mut dep, 1.0),
-            percentile(&mut rot, 0.5)
+            "| {sigma} | {:.2} | {} | {} | {} |",
+            percentile(&g, 0.5),
+            mm(&lat, 2),
+            mm(&dep, 2),
+            mm(&rot, 3)
         );
     }
 }
@@ -286,15 +194,8 @@ fn alignment() {
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let want = |s: &str| args.is_empty() || args.iter().any(|a| a == s);
-    let sections: [(&str, fn()); 7] = [
-        ("modes", modes),
-        ("robust", robust),
-        ("noise", noise),
-        ("straight", straight),
-        ("random", random),
-        ("goal", goal),
-        ("alignment", alignment),
-    ];
+    let sections: [(&str, fn()); 5] =
+        [("modes", modes), ("robust", robust), ("straight", straight), ("random", random), ("goal", goal)];
     for (name, f) in sections {
         if want(name) {
             println!("### {name}\n");

@@ -2,23 +2,10 @@
 //! marks' identity kept and no frame lost; one mark hidden for 10 frames does not stop it; the standard
 //! scenarios keep identity and lose no frame.
 
+mod common;
+
 use sim::scenario::{HideMark, Observations, Scenario};
 use sim::simulate::{run, run_with};
-
-fn scenarios() -> Vec<(String, Scenario)> {
-    let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../../scenarios");
-    let mut out = Vec::new();
-    for entry in std::fs::read_dir(dir).unwrap() {
-        let path = entry.unwrap().path();
-        if path.extension().is_some_and(|e| e == "toml") {
-            let text = std::fs::read_to_string(&path).unwrap();
-            let sc = Scenario::from_toml(&text).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-            out.push((path.file_name().unwrap().to_string_lossy().into_owned(), sc));
-        }
-    }
-    out.sort_by(|a, b| a.0.cmp(&b.0));
-    out
-}
 
 #[test]
 fn the_default_scenario_converges_from_rendered_frames() {
@@ -69,7 +56,8 @@ fn one_mark_hidden_for_10_frames_the_loop_converges() {
 #[test]
 fn identity_kept_and_no_frame_lost_over_the_standard_scenarios() {
     // The scenarios that hide a mark on purpose lose frames by design (tests/safety.rs runs them).
-    for (name, sc) in scenarios().into_iter().filter(|(_, sc)| sc.camera.hide_mark.is_none()) {
+    for (name, sc) in common::standard_scenarios().into_iter().filter(|(_, sc)| sc.camera.hide_mark.is_none())
+    {
         let o = run_with(&sc, None, Some(Observations::Rendered)).unwrap();
         let r = &o.report;
         println!(

@@ -1,20 +1,13 @@
 //! The standard scenarios in `scenarios/`: they parse, and the default strategy converges on every one of
 //! them without collision, also with the approximate calibration and arm of the robustness target.
 
+mod common;
+
 use sim::scenario::{GoalSource, Scenario};
 use sim::simulate::run;
 
 fn scenarios() -> Vec<(String, Scenario)> {
-    let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../../scenarios");
-    let mut out = Vec::new();
-    for entry in std::fs::read_dir(dir).unwrap() {
-        let path = entry.unwrap().path();
-        if path.extension().is_some_and(|e| e == "toml") {
-            let text = std::fs::read_to_string(&path).unwrap();
-            let sc = Scenario::from_toml(&text).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-            out.push((path.file_name().unwrap().to_string_lossy().into_owned(), sc));
-        }
-    }
+    let out = common::standard_scenarios();
     assert!(out.len() >= 7, "{} scenarios", out.len());
     out
 }

@@ -1,6 +1,7 @@
 //! The standard scenarios of `scenarios/` under the servo's benchmark conditions (shared by the examples).
 
 use sim::scenario::Scenario;
+use sim::simulate::Outcome;
 
 /// The standard scenarios' file stems.
 pub const SCENARIOS: [&str; 7] =
@@ -17,4 +18,22 @@ pub fn load(name: &str) -> Scenario {
     sc.camera.observations = sim::scenario::Observations::Ideal;
     sc.grasp.goal_source = sim::scenario::GoalSource::Truth;
     sc
+}
+
+/// The grasp error across the approach axis (mm): the translation error without its depth part.
+pub fn lateral_mm(o: &Outcome) -> f64 {
+    let g = &o.report.grasp_error;
+    (g.translation_mm.powi(2) - g.depth_mm.powi(2)).max(0.0).sqrt()
+}
+
+/// The `p` quantile (0 = min, 0.5 = median, 1 = max) of `v`, the nearest rank.
+pub fn percentile(v: &[f64], p: f64) -> f64 {
+    let mut v = v.to_vec();
+    v.sort_by(f64::total_cmp);
+    v[((v.len() - 1) as f64 * p).round() as usize]
+}
+
+/// Median and max of a column, `digits` after the point.
+pub fn mm(v: &[f64], digits: usize) -> String {
+    format!("{:.*} / {:.*}", digits, percentile(v, 0.5), digits, percentile(v, 1.0))
 }

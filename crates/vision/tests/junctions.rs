@@ -2,6 +2,7 @@
 
 mod support;
 
+use support::detected::detected_scenes;
 use support::scene::{self, SceneOptions, TrueKind};
 use vision::junctions::{JunctionKind, JunctionParams, find_junctions};
 use vision::segments::{GrayView, SegmentDetector, SegmentParams};
@@ -31,44 +32,29 @@ fn general_position(p: [f64; 2], edges: &[[f64; 4]]) -> bool {
 
 #[test]
 fn rendered_polyhedra_give_their_visible_corners() {
-    let mut det = SegmentDetector::new(SegmentParams::default()).unwrap();
-    let solids = [
-        scene::cuboid(0.15, 0.12, 0.09),
-        scene::wedge(0.16, 0.12, 0.10),
-        scene::l_block(0.16, 0.07, 0.10, 0.06, 0.09),
-    ];
     let (mut total, mut found) = (0usize, 0usize);
     let mut errors = Vec::new();
-    for (k, solid) in solids.iter().enumerate() {
-        for seed in 0..8u64 {
-            let sc = scene::render(
-                solid,
-                500 + 100 * k as u64 + seed,
-                SceneOptions { noise_sigma: 3.0, clutter: 12 },
-            );
-            let segs = det.detect(&GrayView::new(scene::W, scene::H, &sc.pixels).unwrap());
-            let js = find_junctions(&segs, &JunctionParams::default()).unwrap();
-            for &(p, kind) in &sc.vertices {
-                if !general_position(p, &sc.edges) {
-                    continue;
+    for (k, seed, sc, _, js) in detected_scenes(500, 12) {
+        for &(p, kind) in &sc.vertices {
+            if !general_position(p, &sc.edges) {
+                continue;
+            }
+            total += 1;
+            let want = match kind {
+                TrueKind::L => JunctionKind::L,
+                TrueKind::Fork => JunctionKind::Fork,
+                TrueKind::Arrow => JunctionKind::Arrow,
+            };
+            let best = js
+                .iter()
+                .map(|j| ((j.position.x - p[0]).hypot(j.position.y - p[1]), j.kind))
+                .min_by(|a, b| a.0.total_cmp(&b.0));
+            match best {
+                Some((d, kind)) if d <= 1.0 && kind == want => {
+                    found += 1;
+                    errors.push(d);
                 }
-                total += 1;
-                let want = match kind {
-                    TrueKind::L => JunctionKind::L,
-                    TrueKind::Fork => JunctionKind::Fork,
-                    TrueKind::Arrow => JunctionKind::Arrow,
-                };
-                let best = js
-                    .iter()
-                    .map(|j| ((j.position.x - p[0]).hypot(j.position.y - p[1]), j.kind))
-                    .min_by(|a, b| a.0.total_cmp(&b.0));
-                match best {
-                    Some((d, kind)) if d <= 1.0 && kind == want => {
-                        found += 1;
-                        errors.push(d);
-                    }
-                    other => eprintln!("solid {k} seed {seed}: vertex {p:?} {want:?}: nearest {other:?}"),
-                }
+                other => eprintln!("solid {k} seed {seed}: vertex {p:?} {want:?}: nearest {other:?}"),
             }
         }
     }

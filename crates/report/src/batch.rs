@@ -409,13 +409,7 @@ pub fn histogram_png(
             .label(name.clone())
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2)));
     }
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.8))
-        .border_style(BLACK)
-        .label_font((crate::font::FAMILY, 14))
-        .draw()
-        .map_err(|e| draw(&e))?;
+    crate::font::draw_legend(&mut chart, 14).map_err(|e| draw(&e))?;
     root.present().map_err(|e| ReportError::write(path, e))?;
     Ok(())
 }

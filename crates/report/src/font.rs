@@ -1,6 +1,8 @@
 //! The embedded font: DejaVu Sans (Bitstream Vera licence with public-domain DejaVu changes; the licence
 //! text is `assets/DejaVuSans-LICENSE.txt`), registered with plotters' `ab_glyph` text backend.
 
+use plotters::coord::CoordTranslate;
+use plotters::prelude::*;
 use plotters::style::FontStyle;
 use std::sync::OnceLock;
 
@@ -19,6 +21,20 @@ pub fn ensure() -> Result<(), crate::ReportError> {
         a && b
     });
     if ok { Ok(()) } else { Err(crate::ReportError::draw("text", "the embedded font is invalid")) }
+}
+
+/// Draws `chart`'s series labels in the reports' legend style: a translucent white box with a black border,
+/// text of `size` pixels in [`FAMILY`].
+pub(crate) fn draw_legend<'a, DB: DrawingBackend + 'a, CT: CoordTranslate>(
+    chart: &mut ChartContext<'a, DB, CT>,
+    size: u32,
+) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .label_font((FAMILY, size))
+        .draw()
 }
 
 #[cfg(test)]

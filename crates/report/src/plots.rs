@@ -119,13 +119,7 @@ fn draw_error<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, s: &RunSeries) 
             .label("grasp phase starts")
             .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], RED.mix(0.6)));
     }
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.8))
-        .border_style(BLACK)
-        .label_font((FAMILY, 14))
-        .draw()
-        .map_err(|x| e(&x))?;
+    crate::font::draw_legend(&mut chart, 14).map_err(|x| e(&x))?;
     root.present().map_err(|x| e(&x))
 }
 
@@ -170,13 +164,7 @@ fn draw_six<DB: DrawingBackend>(
                 .label(names[3 * p + k])
                 .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
         }
-        chart
-            .configure_series_labels()
-            .background_style(WHITE.mix(0.8))
-            .border_style(BLACK)
-            .label_font((FAMILY, 13))
-            .draw()
-            .map_err(|x| e(&x))?;
+        crate::font::draw_legend(&mut chart, 13).map_err(|x| e(&x))?;
     }
     root.present().map_err(|x| e(&x))
 }
@@ -230,13 +218,7 @@ fn draw_path<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, s: &RunSeries) -
         .map_err(|x| e(&x))?
         .label("grasp")
         .legend(|(x, y)| Circle::new((x + 10, y), 5, RED.filled()));
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.8))
-        .border_style(BLACK)
-        .label_font((FAMILY, 13))
-        .draw()
-        .map_err(|x| e(&x))?;
+    crate::font::draw_legend(&mut chart, 13).map_err(|x| e(&x))?;
     root.present().map_err(|x| e(&x))
 }
 

@@ -650,23 +650,29 @@ impl Polyhedron {
     /// plane supports the whole solid (no vertex beyond it), the one with the lowest centroid height z,
     /// ties (within 1 µm) broken by the most downward normal. `None` if no face plane supports the solid.
     pub fn lowest_face(&self) -> Option<usize> {
-        let mut best: Option<(usize, f64, f64)> = None;
-        for f in 0..self.faces.len() {
+        resting_face((0..self.faces.len()).filter_map(|f| {
             let (n, d) = (self.normals[f], self.face_offset(f));
-            if self.vertices.iter().any(|v| n.dot(&v.coords) > d + 1e-9) {
-                continue;
-            }
-            let z = self.face_centroid(f).z;
-            let better = match best {
-                None => true,
-                Some((_, bz, bnz)) => z < bz - 1e-6 || ((z - bz).abs() <= 1e-6 && n.z < bnz),
-            };
-            if better {
-                best = Some((f, z, n.z));
-            }
-        }
-        best.map(|b| b.0)
+            let supports = !self.vertices.iter().any(|v| n.dot(&v.coords) > d + 1e-9);
+            supports.then(|| (f, self.face_centroid(f).z, n.z))
+        }))
     }
+}
+
+/// The rule of [`Polyhedron::lowest_face`] among the faces whose plane supports the solid, given as
+/// `(face, centroid height z, normal's z)` in face order: the lowest centroid, ties (within 1 µm) broken by
+/// the most downward normal, then by the first face. `None` without a supporting face.
+pub fn resting_face(supporting: impl IntoIterator<Item = (usize, f64, f64)>) -> Option<usize> {
+    let mut best: Option<(usize, f64, f64)> = None;
+    for (f, z, nz) in supporting {
+        let better = match best {
+            None => true,
+            Some((_, bz, bnz)) => z < bz - 1e-6 || ((z - bz).abs() <= 1e-6 && nz < bnz),
+        };
+        if better {
+            best = Some((f, z, nz));
+        }
+    }
+    best.map(|b| b.0)
 }
 
 #[cfg(test)]
@@ -696,6 +702,16 @@ mod tests {
         assert_eq!(c.vertices().len() + c.faces().len(), c.edges().len() + 2);
     }
 
+    #[test]
+    fn the_resting_face_is_the_lowest_then_the_most_downward_then_the_first() {
+        assert_eq!(resting_face([]), None);
+        assert_eq!(resting_face([(0, 0.2, -1.0), (1, 0.1, 0.0), (2, 0.3, -1.0)]), Some(1));
+        // Heights within 1 µm tie: the more downward normal wins, whichever comes first.
+        assert_eq!(resting_face([(0, 0.1 + 5e-7, -1.0), (1, 0.1, -0.5)]), Some(0));
+        assert_eq!(resting_face([(0, 0.1, -0.5), (1, 0.1 + 5e-7, -1.0)]), Some(1));
+        // A full tie keeps the first face.
+        assert_eq!(resting_face([(3, 0.1, -1.0), (1, 0.1, -1.0)]), Some(3));
+    }
     #[test]
     fn json_round_trip_and_unknown_key() {
         let c = Polyhedron::from_json_str(CUBE).unwrap();

@@ -3,7 +3,7 @@
 
 use crate::error::PlanError;
 use crate::gripper::GripperBox;
-use geometry::polyhedron::Polyhedron;
+use geometry::polyhedron::{Polyhedron, resting_face};
 use geometry::{Point3, Pose, Vec3};
 use parry3d_f64::bounding_volume::Aabb;
 use parry3d_f64::math::Vector as GVec;
@@ -54,8 +54,7 @@ fn lowest_face(object: &Polyhedron) -> Option<usize> {
         .collect();
     let bvh = Bvh::from_leaves(BvhBuildStrategy::Binned, &leaves);
     let heights = centroid_heights(object);
-    let mut best: Option<(usize, f64, f64)> = None;
-    for f in 0..object.faces().len() {
+    resting_face((0..object.faces().len()).filter_map(|f| {
         let (n, d) = (object.face_normal(f), object.face_offset(f));
         let limit = d + 1e-9;
         // The box's highest point along n, with a rounding slack so that no vertex beyond is pruned.
@@ -65,19 +64,9 @@ fn lowest_face(object: &Polyhedron) -> Option<usize> {
             let top: f64 = (0..3).map(|k| n[k] * if n[k] > 0.0 { hi[k] } else { lo[k] }).sum();
             top > limit - slack
         };
-        if bvh.leaves(may_cross).any(|i| n.dot(&vertices[i as usize].coords) > limit) {
-            continue;
-        }
-        let z = heights[f];
-        let better = match best {
-            None => true,
-            Some((_, bz, bnz)) => z < bz - 1e-6 || ((z - bz).abs() <= 1e-6 && n.z < bnz),
-        };
-        if better {
-            best = Some((f, z, n.z));
-        }
-    }
-    best.map(|b| b.0)
+        let beyond = bvh.leaves(may_cross).any(|i| n.dot(&vertices[i as usize].coords) > limit);
+        (!beyond).then_some((f, heights[f], n.z))
+    }))
 }
 
 /// The height z of every face's area centroid, as [`Polyhedron::face_centroid`] computes it (the same sums in

@@ -95,29 +95,34 @@ pub(crate) fn blur<const CH: usize>(color: &mut [f32], tmp: &mut Vec<f32>, w: us
     kernel.iter_mut().for_each(|k| *k /= s);
     tmp.clear();
     tmp.resize(color.len(), 0.0);
-    // Rows into tmp.
+    // Rows into tmp, then columns back into colour.
+    blur_pass::<CH, true>(color, tmp, w, h, &kernel);
+    blur_pass::<CH, false>(tmp, color, w, h, &kernel);
+}
+
+/// One pass of [`blur`]: `dst` is `src` convolved with `kernel` (odd length, centred) along each row
+/// (`ALONG_ROWS`) or each column, the borders clamped.
+fn blur_pass<const CH: usize, const ALONG_ROWS: bool>(
+    src: &[f32],
+    dst: &mut [f32],
+    w: usize,
+    h: usize,
+    kernel: &[f32],
+) {
+    let r = kernel.len() / 2;
     for v in 0..h {
         for u in 0..w {
             for c in 0..CH {
                 let mut acc = 0.0;
                 for (i, kv) in kernel.iter().enumerate() {
-                    let uu = (u + i).saturating_sub(r).min(w - 1);
-                    acc += kv * color[(v * w + uu) * CH + c];
+                    let (uu, vv) = if ALONG_ROWS {
+                        ((u + i).saturating_sub(r).min(w - 1), v)
+                    } else {
+                        (u, (v + i).saturating_sub(r).min(h - 1))
+                    };
+                    acc += kv * src[(vv * w + uu) * CH + c];
                 }
-                tmp[(v * w + u) * CH + c] = acc;
-            }
-        }
-    }
-    // Columns back into colour.
-    for v in 0..h {
-        for u in 0..w {
-            for c in 0..CH {
-                let mut acc = 0.0;
-                for (i, kv) in kernel.iter().enumerate() {
-                    let vv = (v + i).saturating_sub(r).min(h - 1);
-                    acc += kv * tmp[(vv * w + u) * CH + c];
-                }
-                color[(v * w + u) * CH + c] = acc;
+                dst[(v * w + u) * CH + c] = acc;
             }
         }
     }

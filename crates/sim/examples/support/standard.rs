@@ -2,6 +2,7 @@
 #![allow(dead_code)] // each example uses a part
 
 use sim::scenario::Scenario;
+use sim::simulate::Outcome;
 
 /// The standard scenarios' file stems.
 pub const SCENARIOS: [&str; 7] =
@@ -35,4 +36,22 @@ pub fn batch_base() -> Scenario {
         s.grasp.rpy_deg = [r.to_degrees(), p.to_degrees(), y.to_degrees()];
     }
     s
+}
+
+/// The grasp error across the approach axis (mm): the translation error without its depth part.
+pub fn lateral_mm(o: &Outcome) -> f64 {
+    let g = &o.report.grasp_error;
+    (g.translation_mm.powi(2) - g.depth_mm.powi(2)).max(0.0).sqrt()
+}
+
+/// The `p` quantile (0 = min, 0.5 = median, 1 = max) of `v`, the nearest rank.
+pub fn percentile(v: &[f64], p: f64) -> f64 {
+    let mut v = v.to_vec();
+    v.sort_by(f64::total_cmp);
+    v[((v.len() - 1) as f64 * p).round() as usize]
+}
+
+/// Median and max of a column, `digits` after the point.
+pub fn mm(v: &[f64], digits: usize) -> String {
+    format!("{:.*} / {:.*}", digits, percentile(v, 0.5), digits, percentile(v, 1.0))
 }

@@ -146,7 +146,7 @@ fn with_distorted_intrinsics_marks_and_track_print_pinhole_pixels() {
     }
     // A typo in the intrinsics is bad input.
     std::fs::write(&k, r#"{"fx": 800, "fy": 800, "cx": 319.5, "cy": 239.5, "distorsion": {}}"#).unwrap();
-    assert_bad(&run(&args), 2);
+    assert_one_line_error(&run(&args), 2, "distorsion");
     std::fs::remove_dir_all(&dir).ok();
 }
 

@@ -121,8 +121,10 @@ fn an_unverifiable_localization_exits_3_with_one_line() {
     // A localization that cannot be verified is valid input and a task not done, never a goal image.
     // The controller's focal length is 60% long: beyond the localization's focal scale search (0.8-1.33).
     let text = "[object]\nshape = \"house\"\n[camera]\nfocal_error = 0.6\n";
-    let unverified = scenario_file(&tmp("unverified"), "unverified.toml", text);
-    let out = common::servograsp(&["run", "--scenario", &unverified]);
+    let dir = tmp("unverified");
+    let unverified = scenario_file(&dir, "unverified.toml", text);
+    let out_dir = dir.join("out");
+    let out = common::servograsp(&["run", "--scenario", &unverified, "--out", out_dir.to_str().unwrap()]);
     common::assert_one_line_error(&out, 3, "localization failed");
 }
 

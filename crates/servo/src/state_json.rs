@@ -139,6 +139,7 @@ mod tests {
             "tau",
             "switched",
             "finish_steps",
+            "filter_var_px2",
         ];
         expected.sort_unstable();
         let mut keys = keys;
@@ -161,10 +162,12 @@ mod tests {
         assert_eq!(v["initial_camera_T_gripper"], serde_json::Value::Null);
         let mut minimal = v.clone();
         minimal.as_object_mut().unwrap().remove("finish_steps");
+        minimal.as_object_mut().unwrap().remove("filter_var_px2");
         minimal["filtered_px"] = serde_json::json!([]);
         minimal["tau"] = serde_json::json!(3.0);
         let back: ServoState<4> = serde_json::from_value(minimal).unwrap();
         assert_eq!(back.finish_steps, 0);
+        assert_eq!(back.filter_var, 0.0);
         assert_eq!(back.tau, 1.0);
         assert_eq!(back.best_px, f64::INFINITY);
         assert_eq!(back.filtered, [Vector2::zeros(); 4]);
@@ -172,6 +175,10 @@ mod tests {
         bad["filtered_px"] = serde_json::json!([[1.0, 2.0]]);
         let e = serde_json::from_value::<ServoState<4>>(bad).unwrap_err().to_string();
         assert!(e.contains("needs 4 entries"), "{e}");
+        let mut negative = v.clone();
+        negative["filter_var_px2"] = serde_json::json!(-1.0);
+        let e = serde_json::from_value::<ServoState<4>>(negative).unwrap_err().to_string();
+        assert!(e.contains("variance"), "{e}");
         let mut typo = v.clone();
         typo["iterations"] = serde_json::json!(1);
         assert!(

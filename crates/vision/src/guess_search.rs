@@ -30,6 +30,14 @@ pub const FOCAL_PRIOR_SIGMA: f64 = 0.1;
 /// Size of the object's predicted image on the coarse search's level, pixels.
 pub const LEVEL_OBJECT_PX: f64 = 64.0;
 
+/// Largest projected object the search starts from, in image diagonals: a guess that puts the object far
+/// beyond the image is not close to any view of it, and its edge samples would grow without bound.
+pub const MAX_OBJECT_DIAGONALS: f64 = 4.0;
+
+/// Largest half-width of the shift search at a pyramid level, in steps of 2 level pixels (a window of 513
+/// level pixels): the search's work stays bounded whatever the guess's depth and focal length.
+pub const MAX_SHIFT_STEPS: i32 = 128;
+
 /// Tuning of [`search`].
 #[derive(Clone, Debug, PartialEq)]
 pub struct GuessSearch {
@@ -218,6 +226,10 @@ fn coarse(
         return (Vec::new(), 1);
     };
     let size = object_px(&v0);
+    let diagonal = (img.width() as f64).hypot(img.height() as f64);
+    if !(size.is_finite() && size <= MAX_OBJECT_DIAGONALS * diagonal) {
+        return (Vec::new(), 1);
+    }
     let k = ((size / LEVEL_OBJECT_PX).round() as usize).clamp(1, 8);
     let maps = OrientedMaps::new(img, k, 2.0 * threshold);
     let z = (guess.camera_T_object * model.centre_of_mass()).z.max(1e-3);
@@ -229,7 +241,7 @@ fn coarse(
         rots.push(UnitQuaternion::from_axis_angle(&ax, -a));
     }
     let mut found: Vec<(f64, PinholeView)> = Vec::new();
-    let steps = (range / 2.0).ceil() as i32;
+    let steps = ((range / 2.0).ceil() as i32).min(MAX_SHIFT_STEPS);
     for &s in &p.focal_scales {
         for r in &rots {
             let cam = variant(model, guess, r, s);
@@ -408,5 +420,28 @@ mod tests {
         let best = found.iter().map(err).fold(f64::INFINITY, f64::min);
         assert!(best < 0.3, "best hypothesis {best:.2} px off ({} found)", found.len());
         assert!(err(&guess) > 15.0, "the guess is {:.1} px off", err(&guess));
+    }
+
+    #[test]
+    fn a_guess_that_puts_the_object_far_beyond_the_image_starts_no_search() {
+        let model = Polyhedron::builtin("box").unwrap();
+        let (w, h) = (320usize, 240usize);
+        let truth = PinholeView {
+            intrinsics: Intrinsics::centred(400.0, w as u32, h as u32),
+            camera_T_object: Pose::from_parts(
+                nalgebra::Translation3::new(0.0, 0.0, 0.35),
+                UnitQuaternion::from_euler_angles(std::f64::consts::PI, 0.0, 0.2),
+            ),
+        };
+        let img = draw(&truth, &model, w, h);
+        let g = GrayView::new(w, h, &img).unwrap();
+        // A focal length a million times too long puts the object millions of pixels across: its edge
+        // samples alone would take gigabytes.
+        let mut absurd = truth;
+        absurd.intrinsics.fx *= 1e6;
+        absurd.intrinsics.fy *= 1e6;
+        assert!(search(&model, &absurd, &g, 10.0, &GuessSearch::default()).is_empty());
+        // The same guess at the image's scale is searched.
+        assert!(!search(&model, &truth, &g, 10.0, &GuessSearch::default()).is_empty());
     }
 }

@@ -38,6 +38,10 @@ pub const MAX_OBJECT_DIAGONALS: f64 = 4.0;
 /// level pixels): the search's work stays bounded whatever the guess's depth and focal length.
 pub const MAX_SHIFT_STEPS: i32 = 128;
 
+/// Largest pyramid level searched, in pixels: a larger image is searched at a coarser level, so that the
+/// level's gradient maps (six `f32` planes) stay within about 100 MB.
+pub const MAX_LEVEL_PIXELS: usize = 1 << 22;
+
 /// Tuning of [`search`].
 #[derive(Clone, Debug, PartialEq)]
 pub struct GuessSearch {
@@ -102,7 +106,7 @@ impl OrientedMaps {
         let scale = 1.0 / (8.0 * k as f32 * cap as f32);
         let at = |u: usize, v: usize| g[v * w + u];
         for v in 1..h.saturating_sub(1) {
-            for u in 1..w - 1 {
+            for u in 1..w.saturating_sub(1) {
                 let gx = at(u + 1, v - 1) + 2.0 * at(u + 1, v) + at(u + 1, v + 1)
                     - at(u - 1, v - 1)
                     - 2.0 * at(u - 1, v)
@@ -230,7 +234,12 @@ fn coarse(
     if !(size.is_finite() && size <= MAX_OBJECT_DIAGONALS * diagonal) {
         return (Vec::new(), 1);
     }
-    let k = ((size / LEVEL_OBJECT_PX).round() as usize).clamp(1, 8);
+    let pixels = img.width() * img.height();
+    let k_image = (pixels as f64 / MAX_LEVEL_PIXELS as f64).sqrt().ceil() as usize;
+    let k = ((size / LEVEL_OBJECT_PX).round() as usize).clamp(1, 8).max(k_image);
+    if img.width() / k < 3 || img.height() / k < 3 {
+        return (Vec::new(), k);
+    }
     let maps = OrientedMaps::new(img, k, 2.0 * threshold);
     let z = (guess.camera_T_object * model.centre_of_mass()).z.max(1e-3);
     let range = (p.max_shift_m * guess.intrinsics.fx / z / k as f64).min((maps.w.max(maps.h)) as f64);

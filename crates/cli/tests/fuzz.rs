@@ -504,7 +504,7 @@ fn step_seeds() -> Vec<String> {
     given["goal_camera_T_gripper"] = rows(&gripper_goal());
     given["config"] = json!({"gain": {"far": 0.5, "near": 0.5, "scale_px": 50.0}});
     // The second step of a loop: the first step's state passed back.
-    let first = serde_json::to_value(servograsp::step::answer(&base.to_string(), "seed").unwrap()).unwrap();
+    let first = servograsp::step::answer(&base.to_string(), "seed").unwrap();
     let mut second = base.clone();
     second["state"] = first["state"].clone();
     with_docs([base, given, second].iter().map(Value::to_string).collect())
@@ -608,8 +608,7 @@ proptest! {
     fn step_inputs_are_refused_or_answered(pick in any::<usize>(), ms in mutations()) {
         let text = pick_mutated(&step_seeds(), pick, &ms);
         match servograsp::step::answer(&text, "fuzz") {
-            Ok(out) => {
-                let v = serde_json::to_value(&out).unwrap();
+            Ok(v) => {
                 prop_assert!(finite(&v["twist"]) && finite(&v["camera_T_gripper"]), "{v}");
                 prop_assert!(finite(&v["goal_camera_T_gripper"]), "{v}");
             }

@@ -15,4 +15,4 @@ pub mod segments;
 pub mod undistort;
 pub mod wireframe;
 
-pub use image::{GrayImage, ImageError, RgbImage};
+pub use image::{ChannelOrder, GrayImage, ImageError, RgbImage};

@@ -1,8 +1,15 @@
 //! `sensor_msgs/Image` to a gray image: `mono8` is copied row by row (honouring `step`), `rgb8` and `bgr8`
-//! are converted to luma with the Rec. 709 weights of [`vision::image::RgbImage::to_gray`].
+//! are converted to luma by [`vision::image::luma_into`] (Rec. 709 weights, the workspace's one conversion).
+//!
+//! The servo node decodes while the DDS sample is deserialized ([`ImageSeed`]): the pixels go from the
+//! sample's CDR bytes straight into the node's gray image, with no copy of the message's data and no
+//! allocation per frame.
 
-use crate::msg::Image;
+use crate::msg::{Header, Image, RosType};
+use serde::de::{DeserializeSeed, Deserializer, Error, SeqAccess, Visitor};
+use std::cell::RefCell;
 use vision::GrayImage;
+use vision::image::{ChannelOrder, luma_into};
 
 /// Why an image message cannot be used.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -31,59 +38,173 @@ pub enum DecodeError {
     },
 }
 
-/// The byte offsets of red, green and blue in a 3-byte pixel of `encoding`; `None` for mono8.
-fn channels(encoding: &str) -> Result<Option<[usize; 3]>, DecodeError> {
+/// The channel order of a 3-byte pixel of `encoding`; `None` for mono8.
+fn channels(encoding: &str) -> Result<Option<ChannelOrder>, DecodeError> {
     match encoding {
         "mono8" | "8UC1" => Ok(None),
-        "rgb8" => Ok(Some([0, 1, 2])),
-        "bgr8" => Ok(Some([2, 1, 0])),
+        "rgb8" => Ok(Some(ChannelOrder::Rgb)),
+        "bgr8" => Ok(Some(ChannelOrder::Bgr)),
         other => Err(DecodeError::Encoding(other.to_string())),
     }
 }
 
-/// Decodes `msg` into `out` (resized to the message's size; reuses its buffer).
-pub fn decode_into(msg: &Image, out: &mut GrayImage) -> Result<(), DecodeError> {
-    let rgb = channels(&msg.encoding)?;
-    let (w, h) = (msg.width as usize, msg.height as usize);
+/// The fields of an image message that say how its `data` is laid out.
+#[derive(Debug, Clone, Copy)]
+struct Layout<'a> {
+    width: u32,
+    height: u32,
+    encoding: &'a str,
+    step: u32,
+}
+
+/// Decodes the pixels `data` of `layout` into `out` (resized to the image's size; reuses its buffer).
+fn decode_pixels(layout: Layout<'_>, data: &[u8], out: &mut GrayImage) -> Result<(), DecodeError> {
+    let order = channels(layout.encoding)?;
+    let (w, h) = (layout.width as usize, layout.height as usize);
     if w == 0 || h == 0 {
-        return Err(DecodeError::Empty(msg.width, msg.height));
+        return Err(DecodeError::Empty(layout.width, layout.height));
     }
-    let bpp = if rgb.is_some() { 3 } else { 1 };
-    let step = msg.step as usize;
+    let bpp = if order.is_some() { 3 } else { 1 };
+    let step = layout.step as usize;
     let need = step.saturating_mul(h - 1).saturating_add(w * bpp);
-    if step < w * bpp || msg.data.len() < need {
+    if step < w * bpp || data.len() < need {
         return Err(DecodeError::Size {
-            width: msg.width,
-            height: msg.height,
-            encoding: msg.encoding.clone(),
-            step: msg.step,
+            width: layout.width,
+            height: layout.height,
+            encoding: layout.encoding.to_string(),
+            step: layout.step,
             need,
-            got: msg.data.len(),
+            got: data.len(),
         });
     }
     if out.width() != w || out.height() != h {
         *out = GrayImage::filled(w, h, 0);
     }
     let dst = out.data_mut();
-    for v in 0..h {
-        let src = &msg.data[v * step..v * step + w * bpp];
-        let row = &mut dst[v * w..(v + 1) * w];
-        match rgb {
+    for (v, row) in dst.chunks_exact_mut(w).enumerate() {
+        let src = &data[v * step..v * step + w * bpp];
+        match order {
             None => row.copy_from_slice(src),
-            Some([0, _, _]) => luma::<0, 2>(row, src),
-            Some(_) => luma::<2, 0>(row, src),
+            Some(order) => luma_into(row, src, order),
         }
     }
     Ok(())
 }
 
-/// The Rec. 709 luma of 3-byte pixels with red at byte `R` and blue at byte `B` (green in the middle), as
-/// `RgbImage::to_gray` computes it; the channel order fixed at compile time and `floor(y + 0.5)` (y ≥ 0)
-/// instead of `round` let the loop vectorize.
-fn luma<const R: usize, const B: usize>(row: &mut [u8], src: &[u8]) {
-    for (o, p) in row.iter_mut().zip(src.chunks_exact(3)) {
-        let y = 0.2126 * p[R] as f32 + 0.7152 * p[1] as f32 + 0.0722 * p[B] as f32;
-        *o = (y + 0.5) as u8;
+/// Decodes `msg` into `out` (resized to the message's size; reuses its buffer).
+pub fn decode_into(msg: &Image, out: &mut GrayImage) -> Result<(), DecodeError> {
+    let layout = Layout { width: msg.width, height: msg.height, encoding: &msg.encoding, step: msg.step };
+    decode_pixels(layout, &msg.data, out)
+}
+
+/// A `sensor_msgs/Image` as the servo node takes it from the reader: every field but `data`, whose pixels
+/// were decoded into the node's gray image as the sample was deserialized ([`ImageSeed`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ImageFrame {
+    /// Acquisition time and the camera's optical frame.
+    pub header: Header,
+    /// Rows.
+    pub height: u32,
+    /// Columns.
+    pub width: u32,
+    /// Pixel encoding.
+    pub encoding: String,
+    /// Bytes per row.
+    pub step: u32,
+    /// `Some(Ok)` when the gray image holds this frame's pixels, `Some(Err)` when they cannot be used (the
+    /// gray image is then unchanged), `None` when not decoded (no gray image given).
+    pub decoded: Option<Result<(), DecodeError>>,
+}
+
+impl RosType for ImageFrame {
+    const PACKAGE: &'static str = Image::PACKAGE;
+    const NAME: &'static str = Image::NAME;
+}
+
+/// Deserializes a `sensor_msgs/Image` (its CDR layout, [`Image`]) into an [`ImageFrame`], decoding its
+/// pixels from the serialized bytes (borrowed, not copied) into `gray` when one is given.
+#[derive(Debug, Clone, Copy)]
+pub struct ImageSeed<'a> {
+    /// The gray image the pixels go to (resized to the message's size; its buffer reused); `None`: the
+    /// pixels are skipped (a node that only answers with zero twists).
+    pub gray: Option<&'a RefCell<GrayImage>>,
+}
+
+/// An [`ImageFrame`] with its pixels skipped (`decoded` is `None`).
+impl<'de> serde::Deserialize<'de> for ImageFrame {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        ImageSeed { gray: None }.deserialize(d)
+    }
+}
+
+const IMAGE_FIELDS: [&str; 7] = ["header", "height", "width", "encoding", "is_bigendian", "step", "data"];
+
+impl<'de> DeserializeSeed<'de> for ImageSeed<'_> {
+    type Value = ImageFrame;
+
+    fn deserialize<D: Deserializer<'de>>(self, d: D) -> Result<ImageFrame, D::Error> {
+        d.deserialize_struct("Image", &IMAGE_FIELDS, self)
+    }
+}
+
+impl<'de> Visitor<'de> for ImageSeed<'_> {
+    type Value = ImageFrame;
+
+    fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+        f.write_str("a sensor_msgs/Image")
+    }
+
+    fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<ImageFrame, A::Error> {
+        let missing = |i: usize| A::Error::invalid_length(i, &"the 7 fields of sensor_msgs/Image");
+        let header: Header = seq.next_element()?.ok_or_else(|| missing(0))?;
+        let height: u32 = seq.next_element()?.ok_or_else(|| missing(1))?;
+        let width: u32 = seq.next_element()?.ok_or_else(|| missing(2))?;
+        let encoding: String = seq.next_element()?.ok_or_else(|| missing(3))?;
+        let _is_bigendian: u8 = seq.next_element()?.ok_or_else(|| missing(4))?;
+        let step: u32 = seq.next_element()?.ok_or_else(|| missing(5))?;
+        let pixels = Pixels { layout: Layout { width, height, encoding: &encoding, step }, seed: self };
+        let decoded = seq.next_element_seed(pixels)?.ok_or_else(|| missing(6))?;
+        Ok(ImageFrame { header, height, width, encoding, step, decoded })
+    }
+}
+
+/// The `data` field of an image: one CDR octet sequence, decoded where it lies.
+struct Pixels<'a, 'g> {
+    layout: Layout<'a>,
+    seed: ImageSeed<'g>,
+}
+
+impl Pixels<'_, '_> {
+    fn decode(self, data: &[u8]) -> Option<Result<(), DecodeError>> {
+        self.seed.gray.map(|g| decode_pixels(self.layout, data, &mut g.borrow_mut()))
+    }
+}
+
+impl<'de> DeserializeSeed<'de> for Pixels<'_, '_> {
+    type Value = Option<Result<(), DecodeError>>;
+
+    fn deserialize<D: Deserializer<'de>>(self, d: D) -> Result<Self::Value, D::Error> {
+        d.deserialize_bytes(self)
+    }
+}
+
+impl<'de> Visitor<'de> for Pixels<'_, '_> {
+    type Value = Option<Result<(), DecodeError>>;
+
+    fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+        f.write_str("the image's bytes")
+    }
+
+    fn visit_bytes<E: Error>(self, v: &[u8]) -> Result<Self::Value, E> {
+        Ok(self.decode(v))
+    }
+
+    fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<Self::Value, A::Error> {
+        let mut v = Vec::with_capacity(seq.size_hint().unwrap_or(0));
+        while let Some(b) = seq.next_element()? {
+            v.push(b);
+        }
+        Ok(self.decode(&v))
     }
 }
 
@@ -152,6 +273,41 @@ mod tests {
             Err(DecodeError::Size { .. })
         ));
         assert!(matches!(decode_into(&msg("mono8", 0, 2, 0, vec![]), &mut g), Err(DecodeError::Empty(0, 2))));
+    }
+
+    /// The node's path (CDR bytes through [`ImageSeed`]) against the owned message's: the same gray image and
+    /// fields for every encoding, padded rows and bad messages; nothing decoded without a gray image.
+    #[test]
+    fn the_seed_decodes_the_cdr_bytes_as_decode_into_does() {
+        use byteorder::LittleEndian;
+        use ros2_client::dds::rustdds::serialization::{CdrDeserializer, to_vec};
+        let rgb: Vec<u8> = (0..5 * 3 * 3 + 4).map(|i| (i * 53 % 256) as u8).collect();
+        let mut cases = vec![
+            msg("mono8", 3, 2, 5, vec![1, 2, 3, 99, 99, 4, 5, 6, 99, 99]),
+            msg("rgb8", 5, 3, 17, rgb.clone()),
+            msg("bgr8", 5, 3, 17, rgb.clone()),
+            msg("bgr8", 5, 3, 17, rgb[..40].to_vec()),
+            msg("yuv422", 2, 2, 4, vec![0; 8]),
+        ];
+        cases[1].header = Header { stamp: crate::msg::Time { sec: 3, nanosec: 7 }, frame_id: "cam".into() };
+        for m in &cases {
+            let bytes = to_vec::<_, LittleEndian>(m).unwrap();
+            let mut expected = GrayImage::filled(1, 1, 7);
+            let expected_result = decode_into(m, &mut expected);
+            let gray = RefCell::new(GrayImage::filled(1, 1, 7));
+            let seed = ImageSeed { gray: Some(&gray) };
+            let frame = seed.deserialize(&mut CdrDeserializer::<LittleEndian>::new(&bytes)).unwrap();
+            assert_eq!(frame.decoded, Some(expected_result), "{}", m.encoding);
+            assert_eq!(*gray.borrow(), expected, "{}", m.encoding);
+            assert_eq!(
+                (&frame.header, frame.width, frame.height, &frame.encoding, frame.step),
+                (&m.header, m.width, m.height, &m.encoding, m.step)
+            );
+            let (skipped, _) =
+                ros2_client::dds::rustdds::serialization::from_bytes::<ImageFrame, LittleEndian>(&bytes)
+                    .unwrap();
+            assert_eq!(skipped, ImageFrame { decoded: None, ..frame });
+        }
     }
 
     #[test]

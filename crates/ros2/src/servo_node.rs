@@ -8,11 +8,12 @@
 
 use crate::camera::Camera;
 use crate::controller::{FrameController, NodeOutput, RunStatus};
-use crate::decode::{DecodeError, decode_into};
-use crate::msg::{CameraInfo, Header, Image, StringMsg, Time, Twist, TwistStamped};
+use crate::decode::{DecodeError, ImageFrame, ImageSeed};
+use crate::msg::{CameraInfo, Header, StringMsg, Time, Twist, TwistStamped};
 use crate::transport::{AckedWriter, COMMAND_QOS, SENSOR_QOS, Wire, WireError, publish, write};
 use ros2_client::dds::rustdds::mio1::{Events, Interest, Poll, Token};
 use ros2_client::{Publisher, Subscription};
+use std::cell::RefCell;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 use vision::GrayImage;
@@ -91,7 +92,7 @@ pub enum NodeError {
 }
 
 struct Endpoints {
-    images: Subscription<Image>,
+    images: Subscription<ImageFrame>,
     infos: Subscription<CameraInfo>,
     twist: AckedWriter<TwistStamped>,
     status: Publisher<StringMsg>,
@@ -102,7 +103,8 @@ struct Servoing<'a> {
     opts: &'a ServoNodeOptions,
     ep: Endpoints,
     controller: &'a mut dyn FrameController,
-    gray: GrayImage,
+    /// The newest image, decoded into it while its sample is deserialized ([`ImageSeed`]).
+    gray: RefCell<GrayImage>,
     camera: Option<Camera>,
     latched: Option<NodeOutput>,
     last_image: Option<Instant>,
@@ -152,7 +154,10 @@ impl Servoing<'_> {
     }
 
     fn on_camera_info(&mut self, info: &CameraInfo) {
-        let size = (self.gray.width() as u32, self.gray.height() as u32);
+        let size = {
+            let g = self.gray.borrow();
+            (g.width() as u32, g.height() as u32)
+        };
         match Camera::from_info(info, size) {
             Ok(c) if self.camera != Some(c) => {
                 self.camera = Some(c);
@@ -164,15 +169,22 @@ impl Servoing<'_> {
         }
     }
 
-    fn on_image(&mut self, msg: &Image, received: Instant) -> Result<(), NodeError> {
+    fn on_image(&mut self, msg: &ImageFrame, received: Instant) -> Result<(), NodeError> {
         self.last_image = Some(received);
         self.last_watchdog = None;
         self.summary.images += 1;
         let out = match &self.latched {
             Some(l) => NodeOutput { twist_G: [0.0; 6], ..l.clone() },
-            None => match decode_into(msg, &mut self.gray) {
-                Ok(()) => self.controller.on_frame(msg.header.stamp.seconds(), &self.gray),
-                Err(e) => {
+            None => match &msg.decoded {
+                Some(Ok(())) => self.controller.on_frame(msg.header.stamp.seconds(), &self.gray.borrow()),
+                // Not decoded (the seed decodes whenever nothing is latched).
+                None => NodeOutput {
+                    twist_G: [0.0; 6],
+                    status: RunStatus::Running,
+                    error_px: f64::NAN,
+                    stop_reason: Some("bad_image".into()),
+                },
+                Some(Err(e)) => {
                     self.summary.bad_images += 1;
                     if self.summary.bad_images == 1 {
                         eprintln!("servograsp ros2 servo: {e}");
@@ -181,7 +193,7 @@ impl Servoing<'_> {
                         twist_G: [0.0; 6],
                         status: RunStatus::Running,
                         error_px: f64::NAN,
-                        stop_reason: Some(bad_image_reason(&e)),
+                        stop_reason: Some(bad_image_reason(e)),
                     }
                 }
             },
@@ -212,7 +224,8 @@ impl Servoing<'_> {
         Ok(())
     }
 
-    /// Takes everything queued; processes the newest image only (older ones are stale).
+    /// Takes everything queued; processes the newest image only (older ones are stale). Each image is
+    /// decoded into `gray` as it is taken (unless the output is latched), so the newest one stays there.
     fn drain(&mut self) -> Result<(), NodeError> {
         while let Ok(Some((info, _))) = self.ep.infos.take() {
             self.on_camera_info(&info);
@@ -220,7 +233,8 @@ impl Servoing<'_> {
         let mut newest = None;
         loop {
             let t = Instant::now();
-            match self.ep.images.take() {
+            let seed = ImageSeed { gray: self.latched.is_none().then_some(&self.gray) };
+            match self.ep.images.take_seed(seed) {
                 Ok(Some((img, _))) => newest = Some((img, t)),
                 Ok(None) => break,
                 Err(e) => {
@@ -264,7 +278,7 @@ pub fn run_servo(
 ) -> Result<ServoSummary, NodeError> {
     let mut wire = Wire::new(&opts.node_name, opts.domain)?;
     let mut ep = Endpoints {
-        images: wire.subscription::<Image>(&opts.image_topic, &SENSOR_QOS)?,
+        images: wire.subscription::<ImageFrame>(&opts.image_topic, &SENSOR_QOS)?,
         infos: wire.subscription::<CameraInfo>(&opts.camera_info_topic, &SENSOR_QOS)?,
         twist: wire.acked_writer::<TwistStamped>(&opts.twist_topic, &COMMAND_QOS)?,
         status: wire.publisher::<StringMsg>(&opts.status_topic, &COMMAND_QOS)?,
@@ -277,7 +291,7 @@ pub fn run_servo(
         opts,
         ep,
         controller,
-        gray: GrayImage::filled(1, 1, 0),
+        gray: RefCell::new(GrayImage::filled(1, 1, 0)),
         camera: None,
         latched: None,
         last_image: None,

@@ -7,7 +7,6 @@ use ros2_client::dds::rustdds;
 use ros2_client::qos::{Durability, History, WhenFull};
 use ros2_client::{Context, ContextOptions, MessageTypeName, Name, Node, NodeName, NodeOptions, QosProfile};
 use serde::Serialize;
-use serde::de::DeserializeOwned;
 
 /// Why the DDS side cannot be set up or used.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -82,7 +81,7 @@ impl Wire {
     }
 
     /// A subscription to `topic` with `qos`.
-    pub fn subscription<M: RosType + DeserializeOwned + 'static>(
+    pub fn subscription<M: RosType + 'static>(
         &mut self,
         topic: &str,
         qos: &QosProfile,

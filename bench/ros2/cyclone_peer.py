@@ -630,6 +630,15 @@ def main():
         if lat:
             pooled[enc] = {"frames": len(lat), "p50": percentile(lat, 0.5), "p99": percentile(lat, 0.99),
                            "over_10ms": sum(x > 10.0 for x in lat)}
+    inside = {}
+    for enc in ("mono8", "rgb8", "bgr8"):
+        # The node's own image taken -> twist published (its summary's latency_us: p50, p99, largest).
+        per_run = [r["node"]["latency_us"] for r in results
+                   if r["encoding"] == enc and len(r["node"].get("latency_us") or []) == 3]
+        if per_run:
+            p50, p99 = [x[0] / 1e3 for x in per_run], [x[1] / 1e3 for x in per_run]
+            inside[enc] = {"runs": len(per_run), "p50_ms": [min(p50), max(p50)], "p99_ms": [min(p99), max(p99)],
+                           "runs_p99_within_2ms": sum(x <= 2.0 for x in p99)}
     lat = [r["published_to_twist_ms"]["p99"] for r in results if r["published_to_twist_ms"]["p99"] is not None]
     summary = {
         "runs": len(results), "targets_met": sum(r["targets_met"] for r in results),
@@ -641,6 +650,7 @@ def main():
         "worst_watchdog_s": max((r["watchdog_first_s"] or float("inf")) for r in results),
         "longest_exit_s": max(r["exit_s"] for r in results),
         "published_to_twist_ms_pooled": pooled,
+        "inside_node_ms": inside,
     }
     print(json.dumps({"summary": summary}), flush=True)
     ok = all(r["targets_met"] for r in results) and summary["worst_p99_ms"] is not None \

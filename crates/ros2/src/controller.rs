@@ -198,6 +198,10 @@ impl FrameController for CellServo {
             self.camera = camera;
             self.controller = c.clone();
             self.fresh = c;
+            // The undistortion map is built now for the calibration's image size, not on the next frame,
+            // whose latency it would be (15 ms for 640x480; `benches/decode.rs`).
+            let (w, h) = (camera.intrinsics.width as usize, camera.intrinsics.height as usize);
+            self.rectifier = camera.is_distorted().then(|| Rectifier::new(&camera, w, h));
         }
     }
 }

@@ -266,7 +266,8 @@ const LUMA_SHIFT: u32 = 20;
 /// The luma of 3-byte pixels `src` into `dst` (one byte per pixel, `min(dst.len(), src.len() / 3)` pixels):
 /// `Y = 0.2126 R + 0.7152 G + 0.0722 B` rounded to the nearest gray level, in fixed point, so that the gray
 /// level is within 0.5 of the exact value for every triple. The one luma conversion of the workspace
-/// (an AVX2 build is chosen at run time: 0.12 ms for 640x480 where an `f32` loop took 0.67 ms).
+/// (an AVX2 build is chosen at run time: 0.13 ms of CPU for 640x480 where an `f32` loop takes 0.92 ms,
+/// `crates/ros2/benches/decode.rs`).
 pub fn luma_into(dst: &mut [u8], src: &[u8], order: ChannelOrder) {
     #[cfg(target_arch = "x86_64")]
     {

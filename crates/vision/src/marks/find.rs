@@ -18,7 +18,7 @@ const FINEST_RADIUS: f64 = 1.5;
 const FINAL_SCORE: f64 = 4.0;
 
 /// Candidates kept for the set search (the most regular ones).
-const MAX_CANDIDATES: usize = 24;
+const MAX_CANDIDATES: usize = 64;
 
 /// Greatest spread of a set's shapes: `‖N_i − N̄‖ / ‖N̄‖` (Frobenius) for every mark.
 const MAX_SHAPE_SPREAD: f64 = 0.35;
@@ -56,26 +56,32 @@ impl MarkFinder {
     pub fn find(&mut self, img: &GrayImage, n: usize) -> Result<Vec<Blob>, MarkError> {
         self.candidates.clear();
         let mut last = Err(MarkError::TooFew { found: 0, expected: n });
+        // Once a closely alike set is found, a finer pass looks only for the marks it may have missed: blobs
+        // alike its largest one (radius ratio up to √2.5), not for a new set of smaller specks.
+        let mut floor = 0.0f64;
         for det in &mut self.passes {
             for b in det.detect(img) {
                 let known = self
                     .candidates
                     .iter()
                     .any(|c| (c.centre - b.centre).norm() < 0.5 * c.radius.min(b.radius));
-                if !known {
+                if !known && b.radius >= floor {
                     self.candidates.push(*b);
                 }
             }
             let best = best_set(&self.candidates, n);
             // A set is final when it is closely alike (score per mark at most FINAL_SCORE) and a mark alike
-            // its largest one (radius ratio up to √2.5) could not have been missed by this pass (smallest
-            // area 0.7 π min_radius²); else a finer pass may find a better one.
+            // its largest one could not have been missed by this pass (smallest area 0.7 π min_radius²); else
+            // a finer pass may find a better one.
             let limit = det.config().min_radius * 0.7f64.sqrt();
             if let Ok((set, score)) = &best
                 && *score <= FINAL_SCORE
-                && set.iter().map(|b| b.radius).fold(0.0, f64::max) / 2.5f64.sqrt() >= limit
             {
-                return Ok(set.clone());
+                let alike = set.iter().map(|b| b.radius).fold(0.0, f64::max) / 2.5f64.sqrt();
+                if alike >= limit {
+                    return Ok(set.clone());
+                }
+                floor = floor.max(alike);
             }
             last = best.map(|(set, _)| set);
         }
@@ -156,19 +162,14 @@ fn best_set(blobs: &[Blob], n: usize) -> Result<(Vec<Blob>, f64), MarkError> {
     cand.sort_by(|a, b| Features::of(a).irregular.total_cmp(&Features::of(b).irregular));
     cand.truncate(MAX_CANDIDATES.max(n));
     let feats: Vec<Features> = cand.iter().map(Features::of).collect();
-    let k = cand.len();
-    let mut idx: Vec<usize> = (0..n).collect();
-    let mut best: Option<(f64, f64, Vec<usize>)> = None;
-    loop {
-        let (s, spread) = score(&feats, &idx);
-        if best.as_ref().is_none_or(|(bs, _, _)| s < *bs) {
-            best = Some((s, spread, idx.clone()));
-        }
-        if !next_combination(&mut idx, k) {
-            break;
-        }
-    }
-    let (total, spread, set) = best.ok_or(MarkError::TooFew { found: 0, expected: n })?;
+    let mut search = SetSearch {
+        irregular: feats.iter().map(|f| (f.irregular / 0.1).powi(2)).collect(),
+        feats: &feats,
+        idx: Vec::with_capacity(n),
+        best: None,
+    };
+    search.descend(n, 0, 0.0);
+    let (total, spread, set) = search.best.ok_or(MarkError::TooFew { found: 0, expected: n })?;
     let mut out: Vec<Blob> = set.iter().map(|&i| cand[i]).collect();
     let ar = ratio(out.iter().map(|b| b.area));
     let cr = ratio(out.iter().map(|b| b.contrast));
@@ -179,24 +180,137 @@ fn best_set(blobs: &[Blob], n: usize) -> Result<(Vec<Blob>, f64), MarkError> {
     Ok((out, total / n as f64))
 }
 
-/// Advances `idx` (strictly increasing, below `k`) to the next combination; false after the last.
-fn next_combination(idx: &mut [usize], k: usize) -> bool {
-    let n = idx.len();
-    let mut i = n;
-    while i > 0 {
-        i -= 1;
-        if idx[i] < k - n + i {
-            idx[i] += 1;
-            for j in i + 1..n {
-                idx[j] = idx[j - 1] + 1;
+/// Branch and bound over the `n`-subsets of the candidates sorted by irregularity. A partial set is dropped
+/// when its lower bound reaches the best score so far: the spread of its own log-area, log-contrast and
+/// log-background about its own mean (the full set's spread about the full mean cannot be less), plus the
+/// irregularity of its members and of the most regular candidates left. The result is the exhaustive
+/// search's.
+struct SetSearch<'a> {
+    feats: &'a [Features],
+    /// `(irregular / 0.1)²` per candidate, ascending.
+    irregular: Vec<f64>,
+    idx: Vec<usize>,
+    /// Best score, its shape spread and set.
+    best: Option<(f64, f64, Vec<usize>)>,
+}
+
+impl SetSearch<'_> {
+    /// Extends the partial set `idx` (irregularity terms `irr`) with candidates from `from` on.
+    fn descend(&mut self, n: usize, from: usize, irr: f64) {
+        let left = n - self.idx.len();
+        if left == 0 {
+            let (s, spread) = score(self.feats, &self.idx);
+            if self.best.as_ref().is_none_or(|(bs, _, _)| s < *bs) {
+                self.best = Some((s, spread, self.idx.clone()));
             }
-            return true;
+            return;
+        }
+        let beaten =
+            |best: &Option<(f64, f64, Vec<usize>)>, bound: f64| best.as_ref().is_some_and(|b| bound >= b.0);
+        for j in from..=self.feats.len() - left {
+            // The most regular `left` candidates from j on (the list is sorted) bound the irregularity.
+            let bound = irr + self.irregular[j..j + left].iter().sum::<f64>();
+            if beaten(&self.best, bound) {
+                break;
+            }
+            self.idx.push(j);
+            if !beaten(&self.best, bound + spread_bound(self.feats, &self.idx)) {
+                self.descend(n, j + 1, irr + self.irregular[j]);
+            }
+            self.idx.pop();
         }
     }
-    false
+}
+
+/// The spread terms of [`score`] in log-area, log-contrast and log-background of the partial set `idx` about
+/// its own mean: a lower bound of those of any set that holds it.
+fn spread_bound(f: &[Features], idx: &[usize]) -> f64 {
+    if idx.len() < 2 {
+        return 0.0;
+    }
+    let m = idx.len() as f64;
+    let mean = |g: &dyn Fn(&Features) -> f64| idx.iter().map(|&i| g(&f[i])).sum::<f64>() / m;
+    let (ma, mc, mb) = (mean(&|x| x.area), mean(&|x| x.contrast), mean(&|x| x.background));
+    let term = |x: &Features| {
+        ((x.area - ma) / 0.15).powi(2)
+            + ((x.contrast - mc) / 0.15).powi(2)
+            + ((x.background - mb) / 0.3).powi(2)
+    };
+    idx.iter().map(|&i| term(&f[i])).sum()
 }
 
 fn ratio(vals: impl Iterator<Item = f64>) -> f64 {
     let (lo, hi) = vals.fold((f64::INFINITY, 0.0f64), |(lo, hi), v| (lo.min(v), hi.max(v)));
     hi / lo.max(1e-9)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use geometry::Point2;
+    use proptest::prelude::*;
+
+    fn blob(i: usize, (area, contrast, background, irr, sk): (f64, f64, f64, f64, f64)) -> Blob {
+        let shape = [1.0 + sk, 0.3 * sk, 1.0 / (1.0 + sk) + 0.09 * sk * sk];
+        Blob {
+            centre: Point2::new(10.0 * i as f64, 3.0 * i as f64),
+            area,
+            radius: (area / std::f64::consts::PI).sqrt(),
+            contrast,
+            background,
+            aspect: 0.8,
+            fill: 1.0,
+            residual: irr,
+            shape,
+        }
+    }
+
+    /// The lowest score over every `n`-subset, by enumeration.
+    fn exhaustive(blobs: &[Blob], n: usize) -> f64 {
+        let f: Vec<Features> = blobs.iter().map(Features::of).collect();
+        let mut best = f64::INFINITY;
+        let mut pick = |idx: &[usize]| best = best.min(score(&f, idx).0);
+        let k = f.len();
+        for a in 0..k {
+            for b in a + 1..k {
+                if n == 2 {
+                    pick(&[a, b]);
+                    continue;
+                }
+                for c in b + 1..k {
+                    for d in c + 1..k {
+                        pick(&[a, b, c, d]);
+                    }
+                }
+            }
+        }
+        best
+    }
+
+    proptest! {
+        #[test]
+        fn branch_and_bound_finds_the_exhaustive_searchs_best_set(
+            feats in prop::collection::vec((5.0..400.0f64, 20.0..220.0f64, 0.0..200.0f64, 0.0..0.4f64, 0.0..2.0f64), 4..14),
+            n in prop::sample::select(vec![2usize, 4]),
+        ) {
+            let blobs: Vec<Blob> = feats.iter().enumerate().map(|(i, &x)| blob(i, x)).collect();
+            let f: Vec<Features> = blobs.iter().map(Features::of).collect();
+            let mut search = SetSearch {
+                irregular: Vec::new(),
+                feats: &[],
+                idx: Vec::new(),
+                best: None,
+            };
+            // The search over the candidates sorted by irregularity, as `best_set` runs it.
+            let mut order: Vec<usize> = (0..f.len()).collect();
+            order.sort_by(|&a, &b| f[a].irregular.total_cmp(&f[b].irregular));
+            let sorted: Vec<Features> = order.iter().map(|&i| Features::of(&blobs[i])).collect();
+            search.irregular = sorted.iter().map(|x| (x.irregular / 0.1).powi(2)).collect();
+            search.feats = &sorted;
+            search.descend(n, 0, 0.0);
+            let (s, _, _) = search.best.expect("a set");
+            let e = exhaustive(&blobs, n);
+            prop_assert!((s - e).abs() <= 1e-9 * e.max(1.0), "branch and bound {s}, exhaustive {e}");
+        }
+    }
 }

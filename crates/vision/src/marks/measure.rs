@@ -330,6 +330,11 @@ impl Measurer {
         if fit.s > self.cfg.max_radius {
             return Err(Reject::TooLarge);
         }
+        // The area check again on the fitted (sub-pixel) radius: the pixels above the half-way threshold of
+        // a blob of 1-2 px (a star, a speck) are more than its area, so the pixel count alone lets them in.
+        if fit.s * fit.s < 0.7 * self.cfg.min_radius * self.cfg.min_radius {
+            return Err(Reject::TooSmall);
+        }
         Ok(Blob {
             centre: c,
             area: std::f64::consts::PI * fit.s * fit.s,

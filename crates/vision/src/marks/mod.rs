@@ -36,6 +36,7 @@ mod detect;
 mod find;
 mod label;
 mod measure;
+mod soft;
 mod track;
 
 pub use detect::{Detector, select_alike};

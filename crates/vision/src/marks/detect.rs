@@ -54,6 +54,11 @@ impl Detector {
             let up = if v >= d { Some(&data[(v - d) * w..(v - d + 1) * w]) } else { None };
             let down = if v + d < h { Some(&data[(v + d) * w..(v + d + 1) * w]) } else { None };
             seed_test(row, up, down, d, contrast, &mut dark);
+            // Most rows hold no seed: one vectorized test skips them.
+            if dark.iter().fold(0u8, |a, &x| a | x) == 0 {
+                v += stride;
+                continue;
+            }
             let mut u = stride / 2;
             while u < w {
                 if dark[u] != 0 && !self.covered(u as f64, v as f64) {
@@ -158,9 +163,19 @@ fn seed_test_generic(row: &[u8], up: Option<&[u8]>, down: Option<&[u8]>, d: usiz
         for i in 0..n {
             o[i] |= above(mid[i], left[i]) & above(mid[i], right[i]);
         }
+        // The borders, where one side is outside the image (black): equal-length slices again.
+        let (o, x, right) = (&mut out[..d], &row[..d], &row[d..2 * d]);
+        for i in 0..d {
+            o[i] |= above(x[i], 0) & above(x[i], right[i]);
+        }
+        let (o, x, left) = (&mut out[w - d..], &row[w - d..], &row[w - 2 * d..w - d]);
+        for i in 0..d {
+            o[i] |= above(x[i], left[i]) & above(x[i], 0);
+        }
+        return;
     }
-    let first = d.min(w);
-    for u in (0..first).chain(w.saturating_sub(d).max(first)..w) {
+    // A row narrower than 2 d: every pixel has a side outside the image.
+    for u in 0..w {
         let l = if u >= d { row[u - d] } else { 0 };
         let r = if u + d < w { row[u + d] } else { 0 };
         out[u] |= above(row[u], l) & above(row[u], r);
@@ -241,6 +256,31 @@ mod tests {
         for (d, s) in dst.data_mut().iter_mut().zip(src.data()) {
             if *s != bg {
                 *d = (*d).max(*s);
+            }
+        }
+    }
+
+    proptest::proptest! {
+        /// The row-wide seed test is the per-pixel definition: brighter by `c` than both samples `d` away
+        /// along the row, or than both along the column (outside the image: black).
+        #[test]
+        fn the_seed_test_is_its_definition(
+            row in proptest::collection::vec(0u8..=255, 1..120),
+            up in proptest::option::of(proptest::collection::vec(0u8..=255, 120)),
+            down in proptest::option::of(proptest::collection::vec(0u8..=255, 120)),
+            d in 1usize..70,
+            c in 1u8..=255,
+        ) {
+            let w = row.len();
+            let (up, down) = (up.as_ref().map(|r| &r[..w]), down.as_ref().map(|r| &r[..w]));
+            let mut out = vec![7u8; w];
+            seed_test(&row, up, down, d, c, &mut out);
+            let brighter = |x: u8, y: u8| x as i32 - y as i32 >= c as i32;
+            for u in 0..w {
+                let (l, r) = (if u >= d { row[u - d] } else { 0 }, row.get(u + d).copied().unwrap_or(0));
+                let (t, b) = (up.map_or(0, |r| r[u]), down.map_or(0, |r| r[u]));
+                let want = (brighter(row[u], l) && brighter(row[u], r)) || (brighter(row[u], t) && brighter(row[u], b));
+                proptest::prop_assert_eq!(out[u], want as u8, "u {}", u);
             }
         }
     }

@@ -135,10 +135,100 @@ impl Measurer {
         (u, v, best)
     }
 
-    /// Flood fill of the pixels `>= thr` from `(u, v)` inside the box centred on it (the mask): the
+    /// Flood fill (4-connected) of the pixels `>= thr` from `(u, v)` (which is always in) inside the box
+    /// centred on it (the mask), by row runs: the moments about `(u, v)` and the box's origin;
+    /// [`Reject::TooLarge`] when the fill reaches the box's or the image's border (a filled pixel next to
+    /// either). Each run's moments in closed form.
+    fn flood(
+        &mut self,
+        img: &GrayImage,
+        (u, v): (usize, usize),
+        thr: u8,
+    ) -> Result<(Moments, (i64, i64)), Reject> {
+        let (w, h) = (img.width() as i64, img.height() as i64);
+        let (half, side) = (self.half as i64, 2 * self.half + 1);
+        let (u, v) = (u as i64, v as i64);
+        let (bu, bv) = (u - half, v - half);
+        // Filled pixels must lie 2 px inside the box and 1 px inside the image.
+        let ok_u = ((bu + 2).max(1), (bu + side as i64 - 3).min(w - 2));
+        let ok_v = ((bv + 2).max(1), (bv + side as i64 - 3).min(h - 2));
+        if u < ok_u.0 || u > ok_u.1 || v < ok_v.0 || v > ok_v.1 {
+            return Err(Reject::TooLarge);
+        }
+        self.mask.fill(0);
+        self.stack.clear();
+        let data = img.data();
+        let li = |x: i64, y: i64| ((y - bv) * side as i64 + (x - bu)) as usize;
+        self.stack.push(li(u, v) as u32);
+        let mut m = Moments { n: 0.0, su: 0.0, sv: 0.0, suu: 0.0, suv: 0.0, svv: 0.0 };
+        let (mut n, mut su, mut sv, mut suu, mut suv, mut svv) = (0i64, 0i64, 0i64, 0i64, 0i64, 0i64);
+        while let Some(i) = self.stack.pop() {
+            let (x, y) = ((i as usize % side) as i64 + bu, (i as usize / side) as i64 + bv);
+            if self.mask[i as usize] != 0 {
+                continue;
+            }
+            if y < ok_v.0 || y > ok_v.1 {
+                return Err(Reject::TooLarge);
+            }
+            // The row and its mask row, indexed by x − bu (the box's columns; the image's from `off`).
+            let (row, mrow) = (&data[(y * w) as usize..((y + 1) * w) as usize], li(bu, y));
+            let free = |mask: &[u8], x: i64| row[x as usize] >= thr && mask[mrow + (x - bu) as usize] == 0;
+            let (mut x0, mut x1) = (x, x);
+            while free(&self.mask, x0 - 1) {
+                x0 -= 1;
+                if x0 < ok_u.0 {
+                    return Err(Reject::TooLarge);
+                }
+            }
+            while free(&self.mask, x1 + 1) {
+                x1 += 1;
+                if x1 > ok_u.1 {
+                    return Err(Reject::TooLarge);
+                }
+            }
+            if x0 < ok_u.0 || x1 > ok_u.1 {
+                return Err(Reject::TooLarge);
+            }
+            self.mask[li(x0, y)..=li(x1, y)].fill(1);
+            // Σ k and Σ k² over k = a..=b: G(b) − G(a − 1), F(b) − F(a − 1) (polynomial identities).
+            let (a, b, dv) = (x0 - u, x1 - u, y - v);
+            let g = |k: i64| k * (k + 1) / 2;
+            let f = |k: i64| k * (k + 1) * (2 * k + 1) / 6;
+            let (cnt, s1, s2) = (b - a + 1, g(b) - g(a - 1), f(b) - f(a - 1));
+            n += cnt;
+            su += s1;
+            sv += cnt * dv;
+            suu += s2;
+            suv += s1 * dv;
+            svv += cnt * dv * dv;
+            for yy in [y - 1, y + 1] {
+                let outside = yy < ok_v.0 || yy > ok_v.1;
+                let px = &data[(yy * w + x0) as usize..=(yy * w + x1) as usize];
+                let m0 = li(x0, yy);
+                let mk = &self.mask[m0..=m0 + (x1 - x0) as usize];
+                let mut run = false;
+                for (k, (&p, &mm)) in px.iter().zip(mk).enumerate() {
+                    let on = p >= thr && mm == 0;
+                    if on && outside {
+                        return Err(Reject::TooLarge);
+                    }
+                    if on && !run {
+                        self.stack.push((m0 + k) as u32);
+                    }
+                    run = on;
+                }
+            }
+        }
+        (m.n, m.su, m.sv, m.suu, m.suv, m.svv) =
+            (n as f64, su as f64, sv as f64, suu as f64, suv as f64, svv as f64);
+        Ok((m, (bu, bv)))
+    }
+
+    #[cfg(test)]
+    /// The pixel-by-pixel flood fill that [`Self::flood`] replaced (the reference of its test). Flood fill of the pixels `>= thr` from `(u, v)` inside the box centred on it (the mask): the
     /// moments about `(u, v)` and the box's origin; [`Reject::TooLarge`] when the fill reaches the box's or
     /// the image's border.
-    fn flood(
+    fn flood_pixelwise(
         &mut self,
         img: &GrayImage,
         (u, v): (usize, usize),
@@ -794,6 +884,45 @@ pub(crate) mod tests {
             }
         }
         img
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(1000))]
+        /// The run-by-run flood fill gives the pixel-by-pixel one's moments, mask and rejections, on noisy
+        /// images with bright blobs of any size, at any threshold, next to the box's and the image's borders.
+        #[test]
+        fn the_run_flood_fill_is_the_pixelwise_one(
+            seed in 0u64..10_000,
+            (w, h) in (8usize..70, 8usize..70),
+            max_radius in 2.0..12.0f64,
+            thr in 60u8..200,
+            at_blob in proptest::bool::ANY,
+            (su, sv) in (0.0..1.0f64, 0.0..1.0f64),
+        ) {
+            use rand::{RngExt, SeedableRng};
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+            let mut img = GrayImage::filled(w, h, 0);
+            let blobs: Vec<(f64, f64, f64)> = (0..rng.random_range(1..5))
+                .map(|_| (rng.random_range(0.0..w as f64), rng.random_range(0.0..h as f64), rng.random_range(1.0..max_radius + 4.0)))
+                .collect();
+            for v in 0..h {
+                for u in 0..w {
+                    let inside = blobs.iter().any(|&(bu, bv, r)| (u as f64 - bu).powi(2) + 0.5 * (v as f64 - bv).powi(2) < r * r);
+                    img.set(u, v, if inside { 150 + rng.random_range(0..100u8) } else { 30 + rng.random_range(0..40u8) });
+                }
+            }
+            let cfg = MarkConfig { min_radius: 1.0, max_radius, ..MarkConfig::default() };
+            let m = &mut Measurer::new(&cfg);
+            let (bu, bv, _) = blobs[0];
+            let seed_px = if at_blob { (bu as usize, bv as usize) } else { ((su * w as f64) as usize, (sv * h as f64) as usize) };
+            let runs = m.flood(&img, seed_px, thr).map(|(mo, o)| (mo.n, mo.su, mo.sv, mo.suu, mo.suv, mo.svv, o));
+            let mask = m.mask.clone();
+            let pixels = m.flood_pixelwise(&img, seed_px, thr).map(|(mo, o)| (mo.n, mo.su, mo.sv, mo.suu, mo.suv, mo.svv, o));
+            proptest::prop_assert_eq!(runs, pixels);
+            if runs.is_ok() {
+                proptest::prop_assert!(mask == m.mask, "masks differ");
+            }
+        }
     }
 
     #[test]

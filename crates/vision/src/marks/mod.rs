@@ -56,8 +56,9 @@ pub struct MarkConfig {
     pub max_radius: f64,
     /// Least contrast of a mark over its local background, gray levels.
     pub min_contrast: f64,
-    /// Least ratio of minor to major axis of the moment ellipse (1 = circle; 0.25: a disk seen 15° from
-    /// grazing).
+    /// Least ratio of minor to major axis of the moment ellipse (1 = circle; 0.22: a disk seen 15° from
+    /// grazing has 0.26, and the moments of a blob whose minor semi-axis is under 2 px read it up to about
+    /// 0.02 off).
     pub min_aspect: f64,
     /// Least and greatest ratio of the area to the area of the moment ellipse (1 for an ellipse).
     pub fill_range: (f64, f64),
@@ -73,7 +74,7 @@ impl Default for MarkConfig {
             min_radius: 5.0,
             max_radius: 25.0,
             min_contrast: 40.0,
-            min_aspect: 0.25,
+            min_aspect: 0.22,
             fill_range: (0.8, 1.2),
             max_residual: 0.35,
             search_radius: 24.0,

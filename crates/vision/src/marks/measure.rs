@@ -160,8 +160,8 @@ impl Measurer {
         let data = img.data();
         let li = |x: i64, y: i64| ((y - bv) * side as i64 + (x - bu)) as usize;
         self.stack.push(li(u, v) as u32);
-        let mut m = Moments { n: 0.0, su: 0.0, sv: 0.0, suu: 0.0, suv: 0.0, svv: 0.0 };
-        let (mut n, mut su, mut sv, mut suu, mut suv, mut svv) = (0i64, 0i64, 0i64, 0i64, 0i64, 0i64);
+        // n, Σ du, Σ dv, Σ du², Σ du dv, Σ dv² about (u, v).
+        let mut sums = [0i64; 6];
         while let Some(i) = self.stack.pop() {
             let (x, y) = ((i as usize % side) as i64 + bu, (i as usize / side) as i64 + bv);
             if self.mask[i as usize] != 0 {
@@ -170,7 +170,7 @@ impl Measurer {
             if y < ok_v.0 || y > ok_v.1 {
                 return Err(Reject::TooLarge);
             }
-            // The row and its mask row, indexed by x − bu (the box's columns; the image's from `off`).
+            // The image row (indexed by x) and the start of its mask row (indexed by x − bu).
             let (row, mrow) = (&data[(y * w) as usize..((y + 1) * w) as usize], li(bu, y));
             let free = |mask: &[u8], x: i64| row[x as usize] >= thr && mask[mrow + (x - bu) as usize] == 0;
             let (mut x0, mut x1) = (x, x);
@@ -186,21 +186,8 @@ impl Measurer {
                     return Err(Reject::TooLarge);
                 }
             }
-            if x0 < ok_u.0 || x1 > ok_u.1 {
-                return Err(Reject::TooLarge);
-            }
             self.mask[li(x0, y)..=li(x1, y)].fill(1);
-            // Σ k and Σ k² over k = a..=b: G(b) − G(a − 1), F(b) − F(a − 1) (polynomial identities).
-            let (a, b, dv) = (x0 - u, x1 - u, y - v);
-            let g = |k: i64| k * (k + 1) / 2;
-            let f = |k: i64| k * (k + 1) * (2 * k + 1) / 6;
-            let (cnt, s1, s2) = (b - a + 1, g(b) - g(a - 1), f(b) - f(a - 1));
-            n += cnt;
-            su += s1;
-            sv += cnt * dv;
-            suu += s2;
-            suv += s1 * dv;
-            svv += cnt * dv * dv;
+            add_run(&mut sums, (x0 - u, x1 - u), y - v);
             for yy in [y - 1, y + 1] {
                 let outside = yy < ok_v.0 || yy > ok_v.1;
                 let px = &data[(yy * w + x0) as usize..=(yy * w + x1) as usize];
@@ -219,15 +206,13 @@ impl Measurer {
                 }
             }
         }
-        (m.n, m.su, m.sv, m.suu, m.suv, m.svv) =
-            (n as f64, su as f64, sv as f64, suu as f64, suv as f64, svv as f64);
-        Ok((m, (bu, bv)))
+        let [n, su, sv, suu, suv, svv] = sums.map(|x| x as f64);
+        Ok((Moments { n, su, sv, suu, suv, svv }, (bu, bv)))
     }
 
+    /// The pixel-by-pixel flood fill that [`Self::flood`] replaced, the reference of its test: the same
+    /// pixels, moments and rejections.
     #[cfg(test)]
-    /// The pixel-by-pixel flood fill that [`Self::flood`] replaced (the reference of its test). Flood fill of the pixels `>= thr` from `(u, v)` inside the box centred on it (the mask): the
-    /// moments about `(u, v)` and the box's origin; [`Reject::TooLarge`] when the fill reaches the box's or
-    /// the image's border.
     fn flood_pixelwise(
         &mut self,
         img: &GrayImage,
@@ -850,6 +835,18 @@ impl AccumLanes {
             ee: sum(&self.ee),
             n: sum(&self.n),
         }
+    }
+}
+
+/// Adds the run `du = a..=b` of row `dv` to the moments `[n, Σ du, Σ dv, Σ du², Σ du dv, Σ dv²]`:
+/// `Σ k = G(b) − G(a − 1)`, `Σ k² = F(b) − F(a − 1)` with `G(k) = k(k + 1)/2`, `F(k) = k(k + 1)(2k + 1)/6`
+/// (polynomial identities, exact for any integers).
+fn add_run(sums: &mut [i64; 6], (a, b): (i64, i64), dv: i64) {
+    let g = |k: i64| k * (k + 1) / 2;
+    let f = |k: i64| k * (k + 1) * (2 * k + 1) / 6;
+    let (cnt, s1, s2) = (b - a + 1, g(b) - g(a - 1), f(b) - f(a - 1));
+    for (acc, x) in sums.iter_mut().zip([cnt, s1, cnt * dv, s2, s1 * dv, cnt * dv * dv]) {
+        *acc += x;
     }
 }
 

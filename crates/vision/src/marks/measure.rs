@@ -2,6 +2,7 @@
 //! sub-pixel centre by an edge-template fit.
 
 use super::MarkConfig;
+use super::soft::{Pass, Radii, Window, soft_pass};
 use crate::image::GrayImage;
 use geometry::Point2;
 
@@ -134,10 +135,85 @@ impl Measurer {
         (u, v, best)
     }
 
-    /// Flood fill of the pixels `>= thr` from `(u, v)` inside the box centred on it (the mask): the
-    /// moments about `(u, v)` and the box's origin; [`Reject::TooLarge`] when the fill reaches the box's or
-    /// the image's border.
+    /// Flood fill (4-connected) of the pixels `>= thr` from `(u, v)` (which is always in) inside the box
+    /// centred on it (the mask), by row runs: the moments about `(u, v)` and the box's origin;
+    /// [`Reject::TooLarge`] when the fill reaches the box's or the image's border (a filled pixel next to
+    /// either). Each run's moments in closed form.
     fn flood(
+        &mut self,
+        img: &GrayImage,
+        (u, v): (usize, usize),
+        thr: u8,
+    ) -> Result<(Moments, (i64, i64)), Reject> {
+        let (w, h) = (img.width() as i64, img.height() as i64);
+        let (half, side) = (self.half as i64, 2 * self.half + 1);
+        let (u, v) = (u as i64, v as i64);
+        let (bu, bv) = (u - half, v - half);
+        // Filled pixels must lie 2 px inside the box and 1 px inside the image.
+        let ok_u = ((bu + 2).max(1), (bu + side as i64 - 3).min(w - 2));
+        let ok_v = ((bv + 2).max(1), (bv + side as i64 - 3).min(h - 2));
+        if u < ok_u.0 || u > ok_u.1 || v < ok_v.0 || v > ok_v.1 {
+            return Err(Reject::TooLarge);
+        }
+        self.mask.fill(0);
+        self.stack.clear();
+        let data = img.data();
+        let li = |x: i64, y: i64| ((y - bv) * side as i64 + (x - bu)) as usize;
+        self.stack.push(li(u, v) as u32);
+        // n, Σ du, Σ dv, Σ du², Σ du dv, Σ dv² about (u, v).
+        let mut sums = [0i64; 6];
+        while let Some(i) = self.stack.pop() {
+            let (x, y) = ((i as usize % side) as i64 + bu, (i as usize / side) as i64 + bv);
+            if self.mask[i as usize] != 0 {
+                continue;
+            }
+            if y < ok_v.0 || y > ok_v.1 {
+                return Err(Reject::TooLarge);
+            }
+            // The image row (indexed by x) and the start of its mask row (indexed by x − bu).
+            let (row, mrow) = (&data[(y * w) as usize..((y + 1) * w) as usize], li(bu, y));
+            let free = |mask: &[u8], x: i64| row[x as usize] >= thr && mask[mrow + (x - bu) as usize] == 0;
+            let (mut x0, mut x1) = (x, x);
+            while free(&self.mask, x0 - 1) {
+                x0 -= 1;
+                if x0 < ok_u.0 {
+                    return Err(Reject::TooLarge);
+                }
+            }
+            while free(&self.mask, x1 + 1) {
+                x1 += 1;
+                if x1 > ok_u.1 {
+                    return Err(Reject::TooLarge);
+                }
+            }
+            self.mask[li(x0, y)..=li(x1, y)].fill(1);
+            add_run(&mut sums, (x0 - u, x1 - u), y - v);
+            for yy in [y - 1, y + 1] {
+                let outside = yy < ok_v.0 || yy > ok_v.1;
+                let px = &data[(yy * w + x0) as usize..=(yy * w + x1) as usize];
+                let m0 = li(x0, yy);
+                let mk = &self.mask[m0..=m0 + (x1 - x0) as usize];
+                let mut run = false;
+                for (k, (&p, &mm)) in px.iter().zip(mk).enumerate() {
+                    let on = p >= thr && mm == 0;
+                    if on && outside {
+                        return Err(Reject::TooLarge);
+                    }
+                    if on && !run {
+                        self.stack.push((m0 + k) as u32);
+                    }
+                    run = on;
+                }
+            }
+        }
+        let [n, su, sv, suu, suv, svv] = sums.map(|x| x as f64);
+        Ok((Moments { n, su, sv, suu, suv, svv }, (bu, bv)))
+    }
+
+    /// The pixel-by-pixel flood fill that [`Self::flood`] replaced, the reference of its test: the same
+    /// pixels, moments and rejections.
+    #[cfg(test)]
+    fn flood_pixelwise(
         &mut self,
         img: &GrayImage,
         (u, v): (usize, usize),
@@ -226,7 +302,8 @@ impl Measurer {
         for iter in 0..4 {
             let radii =
                 Radii { inner: s - 1.2, window: s + 1.2, outer: s + 2.2 + if iter == 0 { 2.0 } else { 0.0 } };
-            let Some(p) = soft_pass(img, c, last.shape, &radii, (lo, hi, mid), &mut self.spans) else {
+            let win = Window { c, shape: last.shape, radii, thr: (lo, hi, mid) };
+            let Some(p) = soft_pass(img, &win, &mut self.spans) else {
                 return Err(Reject::TooLarge);
             };
             let t = &p.t;
@@ -329,6 +406,11 @@ impl Measurer {
         }
         if fit.s > self.cfg.max_radius {
             return Err(Reject::TooLarge);
+        }
+        // The area check again on the fitted (sub-pixel) radius: the pixels above the half-way threshold of
+        // a blob of 1-2 px (a star, a speck) are more than its area, so the pixel count alone lets them in.
+        if fit.s * fit.s < 0.7 * self.cfg.min_radius * self.cfg.min_radius {
+            return Err(Reject::TooSmall);
         }
         Ok(Blob {
             centre: c,
@@ -756,225 +838,15 @@ impl AccumLanes {
     }
 }
 
-/// Radii of the windows of [`soft_pass`] (in `ρ`, the shape's equivalent-circle distance), pixels.
-struct Radii {
-    /// Interior (contrast): `ρ ≤ inner`.
-    inner: f64,
-    /// Centroid window: `ρ ≤ window`.
-    window: f64,
-    /// Outer limit of the background band `window < ρ ≤ outer`.
-    outer: f64,
-}
-
-/// Soft-threshold moments over a window (`w` in gray levels, `0..=hi − lo`; `du, dv` about an integer
-/// origin): Σ w, Σ w du, Σ w dv, Σ w du², Σ w du dv, Σ w dv².
-#[derive(Debug, Default, Clone, Copy)]
-struct SoftSums {
-    m: i64,
-    mu: i64,
-    mv: i64,
-    muu: i64,
-    muv: i64,
-    mvv: i64,
-}
-
-/// What one pass of [`Measurer::refine`] sums.
-#[derive(Debug, Default, Clone, Copy)]
-struct Pass {
-    /// Integer origin of `du, dv` (the pixel nearest the window's centre).
-    origin: (i64, i64),
-    /// Soft moments over the centroid window.
-    t: SoftSums,
-    /// Σ w, Σ w du, Σ w dv over the background band.
-    band_m: i64,
-    band_mu: i64,
-    band_mv: i64,
-    /// Count and sum of the interior pixels.
-    n_in: i64,
-    s_in: i64,
-    /// Count and sum of the band's pixels below half contrast.
-    n_bg: i64,
-    s_bg: i64,
-}
-
-/// `⌊x⌋` and `⌈x⌉` for −4096 < x < 2³¹ − 4096 (one addition and one truncating conversion, not the libm
-/// call that `f64::floor` costs on baseline x86-64); outside that range they are off by at most one, which
-/// only matters for windows that [`soft_pass`] rejects anyway.
-#[inline]
-fn ifloor(x: f64) -> i64 {
-    (x + 4096.0) as i64 - 4096
-}
-
-#[inline]
-fn iceil(x: f64) -> i64 {
-    4096 - (4096.0 - x) as i64
-}
-
-/// One pass of [`Measurer::refine`]: the windows are the ellipses `ρ(q) = √(qᵀ N q) ≤ r` about `c`
-/// (`shape` = `N`, det 1), walked row by row over analytic spans; `None` when the outer window leaves the
-/// image. Branch-free integer loops over each span (vectorized by the compiler).
-fn soft_pass(
-    img: &GrayImage,
-    c: Point2,
-    shape: [f64; 3],
-    radii: &Radii,
-    thr: (i32, i32, i32),
-    spans: &mut [[i32; 6]],
-) -> Option<Pass> {
-    #[cfg(target_arch = "x86_64")]
-    {
-        if std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: the CPU supports AVX2 (checked just above).
-            return unsafe { soft_pass_avx2(img, c, shape, radii, thr, spans) };
-        }
-    }
-    soft_pass_generic(img, c, shape, radii, thr, spans)
-}
-
-/// [`soft_pass_generic`] compiled for AVX2 (wider vector lanes for the pixel loops).
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-fn soft_pass_avx2(
-    img: &GrayImage,
-    c: Point2,
-    shape: [f64; 3],
-    radii: &Radii,
-    thr: (i32, i32, i32),
-    spans: &mut [[i32; 6]],
-) -> Option<Pass> {
-    soft_pass_generic(img, c, shape, radii, thr, spans)
-}
-
-/// The body of [`soft_pass`].
-#[inline(always)]
-fn soft_pass_generic(
-    img: &GrayImage,
-    c: Point2,
-    shape: [f64; 3],
-    radii: &Radii,
-    thr: (i32, i32, i32),
-    spans: &mut [[i32; 6]],
-) -> Option<Pass> {
-    let (lo, hi, mid) = thr;
-    let (lo16, range16, mid16) = (lo as i16, (hi - lo) as i16, mid as i16);
-    let (w, h) = (img.width() as i64, img.height() as i64);
-    let data = img.data();
-    let nuu = shape[0];
-    let (cu, cv) = (c.x.round() as i64, c.y.round() as i64);
-    let mut p = Pass { origin: (cu, cv), ..Default::default() };
-    // Half-extent along v of ρ ≤ r is r √(N_uu / det N) = r √N_uu.
-    let ext = radii.outer * nuu.sqrt();
-    let (v0, v1) = (iceil(c.y - ext), ifloor(c.y + ext));
-    if v0 < 0 || v1 >= h || v1 < v0 || (v1 - v0) as usize >= spans.len() {
-        return None;
-    }
-    let rows = &mut spans[..=(v1 - v0) as usize];
-    row_spans(rows, v0, c, shape, radii);
-    for (k, sp) in rows.iter().enumerate() {
-        let iv = v0 + k as i64;
-        let [o_lo, o_hi, t_lo, t_hi, i_lo, i_hi] = sp.map(|x| x as i64);
-        if o_hi < o_lo {
-            continue;
-        }
-        if o_lo < 0 || o_hi >= w {
-            return None;
-        }
-        let row = &data[(iv * w) as usize..((iv + 1) * w) as usize];
-        let dv = iv - cv;
-        let (mut bm, mut bmu, mut nb, mut sb) = (0i32, 0i32, 0i32, 0i32);
-        if t_hi >= t_lo {
-            let seg = &row[t_lo as usize..=t_hi as usize];
-            let off = (t_lo - cu) as i32;
-            let (mut rm, mut rmu, mut rmuu) = (0i32, 0i32, 0i32);
-            for (j, &px) in seg.iter().enumerate() {
-                // i16 products (|du| ≤ 61, w ≤ 255, |w du| < 2¹⁵) widened to i32: multiply-add vector code.
-                let du = (j as i32 + off) as i16;
-                let wt = (px as i16 - lo16).clamp(0, range16);
-                let wdu = wt * du;
-                rm += wt as i32;
-                rmu += wdu as i32;
-                rmuu += wdu as i32 * du as i32;
-            }
-            let (rm, rmu) = (rm as i64, rmu as i64);
-            p.t.m += rm;
-            p.t.mu += rmu;
-            p.t.mv += rm * dv;
-            p.t.muu += rmuu as i64;
-            p.t.muv += rmu * dv;
-            p.t.mvv += rm * dv * dv;
-            if i_hi >= i_lo {
-                p.n_in += i_hi - i_lo + 1;
-                p.s_in += row[i_lo as usize..=i_hi as usize].iter().map(|&x| x as u32).sum::<u32>() as i64;
-            }
-            for (a, b) in [(o_lo, t_lo - 1), (t_hi + 1, o_hi)] {
-                band_sums(row, a, b, cu, (lo16, range16, mid16), (&mut bm, &mut bmu, &mut nb, &mut sb));
-            }
-        } else {
-            band_sums(row, o_lo, o_hi, cu, (lo16, range16, mid16), (&mut bm, &mut bmu, &mut nb, &mut sb));
-        }
-        p.band_m += bm as i64;
-        p.band_mu += bmu as i64;
-        p.band_mv += bm as i64 * dv;
-        p.n_bg += nb as i64;
-        p.s_bg += sb as i64;
-    }
-    Some(p)
-}
-
-/// The rows' spans of [`soft_pass`] from row `v0` on: per row the inclusive u-spans `[lo, hi]` of the
-/// outer, window and inner ellipses (empty as `(1, 0)`). All the rows' spans first (independent square
-/// roots, pipelined), then the pixels.
-#[inline(always)]
-fn row_spans(rows: &mut [[i32; 6]], v0: i64, c: Point2, shape: [f64; 3], radii: &Radii) {
-    let [nuu, nuv, nvv] = shape;
-    // Squared radii over N_uu (the spans' discriminants).
-    let inv_nuu = 1.0 / nuu;
-    let r2 = [
-        radii.outer.powi(2) * inv_nuu,
-        radii.window.powi(2) * inv_nuu,
-        radii.inner.max(0.0).powi(2) * inv_nuu,
-    ];
-    for (k, sp) in rows.iter_mut().enumerate() {
-        let qv = (v0 + k as i64) as f64 - c.y;
-        // ρ² = nuu (qu + pb)² − nuu pb² + nvv qv²: the span of ρ² ≤ r² is qu ∈ −pb ± √(pb² − pc + r²/nuu).
-        let pb = nuv * qv * inv_nuu;
-        let base = pb * pb - nvv * qv * qv * inv_nuu;
-        let x0 = c.x - pb;
-        for (i, &r2) in r2.iter().enumerate() {
-            let d = base + r2;
-            let hw = d.max(0.0).sqrt();
-            let empty = d < 0.0;
-            sp[2 * i] = if empty { 1 } else { iceil(x0 - hw) as i32 };
-            sp[2 * i + 1] = if empty { 0 } else { ifloor(x0 + hw) as i32 };
-        }
-    }
-    if radii.inner <= 0.0 {
-        rows.iter_mut().for_each(|sp| (sp[4], sp[5]) = (1, 0));
-    }
-}
-
-/// Adds the background band's pixels `row[a..=b]` to Σ w, Σ w du (`du = u − cu`) and to the count and sum of
-/// the pixels below `mid`. Short spans: a plain loop.
-#[inline(always)]
-fn band_sums(
-    row: &[u8],
-    a: i64,
-    b: i64,
-    cu: i64,
-    thr: (i16, i16, i16),
-    acc: (&mut i32, &mut i32, &mut i32, &mut i32),
-) {
-    let (lo16, range16, mid16) = thr;
-    let mut u = a;
-    while u <= b {
-        let x = row[u as usize] as i16;
-        let wt = (x - lo16).clamp(0, range16);
-        *acc.0 += wt as i32;
-        *acc.1 += (wt * (u - cu) as i16) as i32;
-        let dark = (x < mid16) as i32;
-        *acc.2 += dark;
-        *acc.3 += dark * x as i32;
-        u += 1;
+/// Adds the run `du = a..=b` of row `dv` to the moments `[n, Σ du, Σ dv, Σ du², Σ du dv, Σ dv²]`:
+/// `Σ k = G(b) − G(a − 1)`, `Σ k² = F(b) − F(a − 1)` with `G(k) = k(k + 1)/2`, `F(k) = k(k + 1)(2k + 1)/6`
+/// (polynomial identities, exact for any integers).
+fn add_run(sums: &mut [i64; 6], (a, b): (i64, i64), dv: i64) {
+    let g = |k: i64| k * (k + 1) / 2;
+    let f = |k: i64| k * (k + 1) * (2 * k + 1) / 6;
+    let (cnt, s1, s2) = (b - a + 1, g(b) - g(a - 1), f(b) - f(a - 1));
+    for (acc, x) in sums.iter_mut().zip([cnt, s1, cnt * dv, s2, s1 * dv, cnt * dv * dv]) {
+        *acc += x;
     }
 }
 
@@ -1009,6 +881,45 @@ pub(crate) mod tests {
             }
         }
         img
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(1000))]
+        /// The run-by-run flood fill gives the pixel-by-pixel one's moments, mask and rejections, on noisy
+        /// images with bright blobs of any size, at any threshold, next to the box's and the image's borders.
+        #[test]
+        fn the_run_flood_fill_is_the_pixelwise_one(
+            seed in 0u64..10_000,
+            (w, h) in (8usize..70, 8usize..70),
+            max_radius in 2.0..12.0f64,
+            thr in 60u8..200,
+            at_blob in proptest::bool::ANY,
+            (su, sv) in (0.0..1.0f64, 0.0..1.0f64),
+        ) {
+            use rand::{RngExt, SeedableRng};
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+            let mut img = GrayImage::filled(w, h, 0);
+            let blobs: Vec<(f64, f64, f64)> = (0..rng.random_range(1..5))
+                .map(|_| (rng.random_range(0.0..w as f64), rng.random_range(0.0..h as f64), rng.random_range(1.0..max_radius + 4.0)))
+                .collect();
+            for v in 0..h {
+                for u in 0..w {
+                    let inside = blobs.iter().any(|&(bu, bv, r)| (u as f64 - bu).powi(2) + 0.5 * (v as f64 - bv).powi(2) < r * r);
+                    img.set(u, v, if inside { 150 + rng.random_range(0..100u8) } else { 30 + rng.random_range(0..40u8) });
+                }
+            }
+            let cfg = MarkConfig { min_radius: 1.0, max_radius, ..MarkConfig::default() };
+            let m = &mut Measurer::new(&cfg);
+            let (bu, bv, _) = blobs[0];
+            let seed_px = if at_blob { (bu as usize, bv as usize) } else { ((su * w as f64) as usize, (sv * h as f64) as usize) };
+            let runs = m.flood(&img, seed_px, thr).map(|(mo, o)| (mo.n, mo.su, mo.sv, mo.suu, mo.suv, mo.svv, o));
+            let mask = m.mask.clone();
+            let pixels = m.flood_pixelwise(&img, seed_px, thr).map(|(mo, o)| (mo.n, mo.su, mo.sv, mo.suu, mo.suv, mo.svv, o));
+            proptest::prop_assert_eq!(runs, pixels);
+            if runs.is_ok() {
+                proptest::prop_assert!(mask == m.mask, "masks differ");
+            }
+        }
     }
 
     #[test]

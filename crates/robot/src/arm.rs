@@ -2,7 +2,8 @@
 //! inverse kinematics and kinematic errors.
 
 use crate::dh::{self, DhLink};
-use geometry::{Pose, Vec3, Vec6, se3};
+use crate::ik;
+use geometry::{Pose, Vec3, Vec6};
 use nalgebra::{Matrix6, Translation3};
 
 /// Joint velocities (rad/s), one per joint.
@@ -175,64 +176,25 @@ impl Arm {
         Ok(())
     }
 
-    /// Numerical inverse kinematics from `seed` (damped Newton on the body twist `log(current⁻¹ target)`):
-    /// joint angles in (−π, π] with `forward(q) = base_T_gripper` to 1e-10 m / rad, within the joint limits.
+    /// Numerical inverse kinematics from `seed` (Levenberg–Marquardt on the body-frame pose error
+    /// `log(forward(q)⁻¹ · target)`, through the off-line driver `estimation::lm`: a step is kept only when it
+    /// lowers the error, and the damping adapts, so the solver neither overshoots near a singularity nor stalls
+    /// where a fixed small damping would): joint angles in (−π, π] with `forward(q) = base_T_gripper` to
+    /// 1e-10 m / rad, within the joint limits.
     pub fn inverse(&self, base_T_gripper: &Pose, seed: &[f64; 6]) -> Result<[f64; 6], ArmError> {
-        // Levenberg–Marquardt on the body-frame pose error `log(forward(q)⁻¹ · target)`: a step is kept
-        // only when it lowers the error, and the damping adapts, so the solver neither overshoots near a
-        // singularity nor stalls where a fixed small damping would.
-        let error = |q: &[f64; 6]| se3::log(&(self.forward(q).inverse() * base_T_gripper));
-        let cost = |xi: &Vec6| xi.norm_squared();
-        let mut q = *seed;
-        let mut xi = error(&q);
-        let mut lambda = 1e-4;
-        for _ in 0..300 {
-            let (rt, rr) = (xi.fixed_rows::<3>(0).norm(), xi.fixed_rows::<3>(3).norm());
-            if rt < 1e-10 && rr < 1e-10 {
-                // Joints are periodic: return the angles in (−π, π], the middle of every joint's range.
-                for v in q.iter_mut() {
-                    *v = wrap_angle(*v);
-                }
-                self.check_limits(&q)?;
-                return Ok(q);
-            }
-            let j = self.jacobian_gripper(&q);
-            let jtj = j.transpose() * j;
-            let g = j.transpose() * xi;
-            let mut improved = false;
-            for _ in 0..20 {
-                let a =
-                    jtj + Matrix6::from_diagonal(&(jtj.diagonal() * lambda)) + Matrix6::identity() * 1e-12;
-                let Some(chol) = a.cholesky() else {
-                    lambda *= 10.0;
-                    continue;
-                };
-                let mut dq = chol.solve(&g);
-                // Keep each step within the linearization's reach (large near singularities).
-                let s = (0.3 / dq.amax()).min(1.0);
-                dq *= s;
-                let mut trial = q;
-                for i in 0..6 {
-                    trial[i] += dq[i];
-                }
-                let trial_xi = error(&trial);
-                if cost(&trial_xi) < cost(&xi) {
-                    q = trial;
-                    xi = trial_xi;
-                    lambda = (lambda / 3.0).max(1e-12);
-                    improved = true;
-                    break;
-                }
-                lambda *= 4.0;
-            }
-            if !improved {
-                break;
-            }
+        let ik::Joints { mut q, xi } = ik::solve(self, base_T_gripper, seed);
+        if !ik::reached(&xi) {
+            return Err(ArmError::IkFailed {
+                translation_m: xi.fixed_rows::<3>(0).norm(),
+                rotation_rad: xi.fixed_rows::<3>(3).norm(),
+            });
         }
-        Err(ArmError::IkFailed {
-            translation_m: xi.fixed_rows::<3>(0).norm(),
-            rotation_rad: xi.fixed_rows::<3>(3).norm(),
-        })
+        // Joints are periodic: return the angles in (−π, π], the middle of every joint's range.
+        for v in q.iter_mut() {
+            *v = wrap_angle(*v);
+        }
+        self.check_limits(&q)?;
+        Ok(q)
     }
 }
 
@@ -246,7 +208,7 @@ pub fn wrap_angle(a: f64) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use geometry::Twist;
+    use geometry::{Twist, se3};
     use proptest::prelude::*;
 
     fn joints() -> impl Strategy<Value = [f64; 6]> {

@@ -8,6 +8,7 @@
 
 pub mod arm;
 pub mod dh;
+mod ik;
 
 pub use arm::{Arm, ArmError, JointVelocities, wrap_angle};
 pub use dh::DhLink;

@@ -10,6 +10,7 @@
 
 use geometry::camera::Intrinsics;
 use geometry::{Point2, Point3, Pose};
+use estimation::lm::{self, Trial};
 use nalgebra::{SMatrix, SVector, UnitQuaternion, Vector3};
 
 /// An object point and its image.
@@ -158,13 +159,100 @@ pub fn fit_view(
     fit_view_prior(points, lines, start, huber_px, max_iterations, None)
 }
 
+/// The robust camera fit as a problem of the off-line Levenberg–Marquardt driver (`estimation::lm`).
+struct ViewFit<'a> {
+    points: &'a [PointObs],
+    lines: &'a [LineObs],
+    prior: Option<&'a FocalPrior>,
+    huber_px: f64,
+}
+
+/// A view with its residuals.
+struct Fitted {
+    view: PinholeView,
+    residuals: Vec<f64>,
+}
+
+impl ViewFit<'_> {
+    /// `view` with its residuals; `None` when a point is behind the camera or an edge projects to a point.
+    fn at(&self, view: PinholeView) -> Option<Fitted> {
+        let mut r = Vec::with_capacity(2 * (self.points.len() + self.lines.len()) + 1);
+        residuals(&view, self.points, self.lines, self.prior, &mut r).then_some(Fitted { view, residuals: r })
+    }
+}
+
+/// The forward-difference steps of the 7 parameters.
+const STEPS: [f64; 7] = [1e-6; 7];
+
+impl lm::Problem for ViewFit<'_> {
+    type Param = Fitted;
+    type Linear = (SMatrix<f64, 7, 7>, SVector<f64, 7>);
+    fn cost(&self, p: &Fitted) -> Option<f64> {
+        Some(cost(&p.residuals, self.points.len(), self.huber_px))
+    }
+    /// The normal equations `Σ w Jᵀ J`, `Σ w Jᵀ r` with Huber's weights at `p` (re-weighted each iteration)
+    /// and the Jacobian by forward differences; `None` when a difference step leaves the cost's domain.
+    fn linearize(&self, p: &Fitted) -> Option<Self::Linear> {
+        let r = &p.residuals;
+        let (mut w, mut rj) = (Vec::with_capacity(r.len()), Vec::with_capacity(r.len()));
+        weights(r, self.points.len(), self.huber_px, &mut w);
+        let mut jac = vec![[0.0f64; 7]; r.len()];
+        for (j, h) in STEPS.iter().enumerate() {
+            let mut d = SVector::<f64, 7>::zeros();
+            d[j] = *h;
+            if !residuals(&p.view.moved(&d), self.points, self.lines, self.prior, &mut rj) {
+                return None;
+            }
+            for (row, (a, b)) in jac.iter_mut().zip(rj.iter().zip(r)) {
+                row[j] = (a - b) / h;
+            }
+        }
+        let mut a = SMatrix::<f64, 7, 7>::zeros();
+        let mut g = SVector::<f64, 7>::zeros();
+        for ((row, ri), wi) in jac.iter().zip(r).zip(&w) {
+            let jr = SVector::<f64, 7>::from_row_slice(row);
+            a += (jr * jr.transpose()) * *wi;
+            g += jr * (*wi * ri);
+        }
+        Some((a, g))
+    }
+    fn trial(&self, p: &Fitted, (a, g): &Self::Linear, lambda: f64) -> Trial<Fitted> {
+        let Some(delta) = lm::marquardt_step(a, g, lambda, 1e-12) else {
+            return Trial::Singular;
+        };
+        match self.at(p.view.moved(&delta)) {
+            Some(next) => Trial::Step(next, delta.norm()),
+            None => Trial::Undefined,
+        }
+    }
+}
+
+/// The fit's schedule: `λ` from 10⁻³, `· 0.1` down to 10⁻⁹, ×10 after a refused step up to 10¹⁰; lower costs
+/// accepted; converged at a relative decrease of 10⁻¹⁰.
+fn schedule(max_iterations: usize) -> lm::Schedule {
+    lm::Schedule {
+        lambda: 1e-3,
+        shrink: lm::Shrink::Times(0.1),
+        lambda_min: 1e-9,
+        grow: 10.0,
+        grow_singular: 10.0,
+        lambda_max: 1e10,
+        max_iterations,
+        max_tries: usize::MAX,
+        max_trials: usize::MAX,
+        accept: lm::Accept::Lower,
+        relative_tolerance: 1e-10,
+        step_tolerance: 0.0,
+        cost_tolerance: 0.0,
+    }
+}
+
 /// [`fit_view`] with an optional prior on the focal length (one more residual, Huber-weighted as a line
 /// distance): with few or nearly coplanar observations the focal length and the depth are nearly exchangeable
 /// and the prior keeps the focal length where the guess (or a focal search) put it.
 ///
-/// Levenberg–Marquardt written here rather than through `estimation::lm`: the Huber weights are re-computed
-/// at each iteration and the 7-column Jacobian is taken by finite differences over a variable number of
-/// residuals, neither of which that driver's problem form has.
+/// Levenberg–Marquardt on the off-line driver `estimation::lm::run`, Huber's weights re-computed at each
+/// iteration and the 7-column Jacobian taken by forward differences.
 pub fn fit_view_prior(
     points: &[PointObs],
     lines: &[LineObs],
@@ -173,69 +261,12 @@ pub fn fit_view_prior(
     max_iterations: usize,
     prior: Option<&FocalPrior>,
 ) -> Option<PinholeView> {
-    let m = 2 * (points.len() + lines.len()) + prior.is_some() as usize;
-    if m < 7 {
+    if 2 * (points.len() + lines.len()) + usize::from(prior.is_some()) < 7 {
         return None;
     }
-    let mut cur = *start;
-    let (mut r, mut rj, mut w) = (Vec::with_capacity(m), Vec::with_capacity(m), Vec::with_capacity(m));
-    if !residuals(&cur, points, lines, prior, &mut r) {
-        return None;
-    }
-    let mut c = cost(&r, points.len(), huber_px);
-    let mut jac = vec![[0.0f64; 7]; m];
-    let mut lambda = 1e-3;
-    let steps = [1e-6, 1e-6, 1e-6, 1e-6, 1e-6, 1e-6, 1e-6];
-    for _ in 0..max_iterations {
-        weights(&r, points.len(), huber_px, &mut w);
-        for (j, h) in steps.iter().enumerate() {
-            let mut d = SVector::<f64, 7>::zeros();
-            d[j] = *h;
-            if !residuals(&cur.moved(&d), points, lines, prior, &mut rj) {
-                return Some(cur);
-            }
-            for (row, (a, b)) in jac.iter_mut().zip(rj.iter().zip(&r)) {
-                row[j] = (a - b) / h;
-            }
-        }
-        let mut a = SMatrix::<f64, 7, 7>::zeros();
-        let mut g = SVector::<f64, 7>::zeros();
-        for ((row, ri), wi) in jac.iter().zip(&r).zip(&w) {
-            let jr = SVector::<f64, 7>::from_row_slice(row);
-            a += (jr * jr.transpose()) * *wi;
-            g += jr * (*wi * ri);
-        }
-        let mut improved = false;
-        while lambda < 1e10 {
-            let mut damped = a;
-            for i in 0..7 {
-                damped[(i, i)] += lambda * a[(i, i)].max(1e-12);
-            }
-            let Some(ch) = damped.cholesky() else {
-                lambda *= 10.0;
-                continue;
-            };
-            let delta = -ch.solve(&g);
-            let cand = cur.moved(&delta);
-            if residuals(&cand, points, lines, prior, &mut rj) {
-                let cc = cost(&rj, points.len(), huber_px);
-                if cc < c {
-                    let rel = (c - cc) / c.max(1e-300);
-                    cur = cand;
-                    std::mem::swap(&mut r, &mut rj);
-                    c = cc;
-                    lambda = (lambda * 0.1).max(1e-9);
-                    improved = rel > 1e-10;
-                    break;
-                }
-            }
-            lambda *= 10.0;
-        }
-        if !improved {
-            break;
-        }
-    }
-    Some(cur)
+    let problem = ViewFit { points, lines, prior, huber_px };
+    let fit = lm::run(&problem, problem.at(*start)?, &schedule(max_iterations))?;
+    Some(fit.param.view)
 }
 
 #[cfg(test)]

@@ -7,6 +7,8 @@
 //! are converted to pixels by `1/s_i`.
 
 use geometry::camera::in_front;
+use std::marker::PhantomData;
+use crate::lm::{self, Trial};
 use nalgebra::{Cholesky, Matrix3, Matrix3x4, Rotation3, SMatrix, SVector, Vector2, Vector3, Vector4};
 
 /// A camera parameterisation with `D` local degrees of freedom.
@@ -228,48 +230,68 @@ pub(crate) struct Fit<P> {
     pub cost: f64,
 }
 
-/// Levenberg–Marquardt (Marquardt's diagonal scaling) from `p0`, at most `max_iter` iterations.
-/// Allocation-free: every matrix is fixed-size.
+/// A camera parameterisation fitted to observations, as a problem of [`crate::lm::run`]: a point carries its
+/// normal equations and cost (one pass over the observations gives all three).
+struct Fitting<'a, 'o, P, const D: usize> {
+    obs: &'a Obs<'o>,
+    model: PhantomData<P>,
+}
+
+/// Parameters with their `JᵀJ`, `Jᵀr` and cost.
+type Linearized<P, const D: usize> = (P, SMatrix<f64, D, D>, SVector<f64, D>, f64);
+
+impl<const D: usize, P: Param<D>> lm::Problem for Fitting<'_, '_, P, D> {
+    type Param = Linearized<P, D>;
+    type Linear = ();
+    fn cost(&self, p: &Self::Param) -> Option<f64> {
+        Some(p.3)
+    }
+    fn linearize(&self, _: &Self::Param) -> Option<()> {
+        Some(())
+    }
+    fn trial(&self, (p, jtj, jtr, _): &Self::Param, _: &(), lambda: f64) -> Trial<Self::Param> {
+        let Some(delta) = lm::marquardt_step(jtj, jtr, lambda, 1e-12) else {
+            return Trial::Singular;
+        };
+        match p.retract(&delta).and_then(|q| normal_equations(&q, self.obs).map(|(h, g, c)| (q, h, g, c))) {
+            Some(next) => Trial::Step(next, delta.norm()),
+            None => Trial::Undefined,
+        }
+    }
+}
+
+/// The alignment's schedule: `λ / 5` down to 10⁻¹², ×8 after a refused step (×10 after a singular one), up
+/// to 10¹²; lower costs accepted; `max_iter` trials in all; converged at a relative decrease of 10⁻¹² or a
+/// cost under 10⁻²⁸.
+fn schedule(max_iter: usize) -> lm::Schedule {
+    lm::Schedule {
+        lambda: 1e-3,
+        shrink: lm::Shrink::Over(5.0),
+        lambda_min: 1e-12,
+        grow: 8.0,
+        grow_singular: 10.0,
+        lambda_max: 1e12,
+        max_iterations: usize::MAX,
+        max_tries: usize::MAX,
+        max_trials: max_iter,
+        accept: lm::Accept::Lower,
+        relative_tolerance: 1e-12,
+        step_tolerance: 0.0,
+        cost_tolerance: 1e-28,
+    }
+}
+
+/// Levenberg–Marquardt (Marquardt's diagonal scaling) from `p0`, at most `max_iter` trial steps, on
+/// [`crate::lm::run`]. Allocation-free: every matrix is fixed-size.
 pub(crate) fn levenberg_marquardt<const D: usize, P: Param<D>>(
     p0: P,
     obs: &Obs,
     max_iter: usize,
 ) -> Option<Fit<P>> {
-    let (mut jtj, mut jtr, mut c) = normal_equations(&p0, obs)?;
-    let mut p = p0;
-    let mut lambda = 1e-3;
-    let mut iterations = 0;
-    while iterations < max_iter {
-        iterations += 1;
-        let mut a = jtj;
-        for k in 0..D {
-            a[(k, k)] += lambda * jtj[(k, k)].max(1e-12);
-        }
-        let Some(ch) = Cholesky::new(a) else {
-            lambda *= 10.0;
-            continue;
-        };
-        let delta = -ch.solve(&jtr);
-        let next = p.retract(&delta).and_then(|q| normal_equations(&q, obs).map(|ne| (q, ne)));
-        match next {
-            Some((q, (jtj2, jtr2, c2))) if c2 < c => {
-                let decrease = (c - c2) / c.max(1e-300);
-                p = q;
-                (jtj, jtr, c) = (jtj2, jtr2, c2);
-                lambda = (lambda / 5.0).max(1e-12);
-                if decrease < 1e-12 || c < 1e-28 {
-                    break;
-                }
-            }
-            _ => {
-                lambda *= 8.0;
-                if lambda > 1e12 {
-                    break;
-                }
-            }
-        }
-    }
-    Some(Fit { param: p, cost: c })
+    let (jtj, jtr, c) = normal_equations(&p0, obs)?;
+    let fitting = Fitting::<P, D> { obs, model: PhantomData };
+    let fit = lm::run(&fitting, (p0, jtj, jtr, c), &schedule(max_iter))?;
+    Some(Fit { param: fit.param.0, cost: fit.cost })
 }
 
 /// Runs 3 iterations from every start, then continues the best two to convergence; the best fit.

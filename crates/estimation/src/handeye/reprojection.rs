@@ -8,6 +8,8 @@
 //! eliminated (Schur complement), so one iteration costs `O(n)` and solves a 12×12 system.
 
 use super::{HandEyeError, Setup};
+use crate::lm::{self, Trial};
+use std::cell::Cell;
 use geometry::se3::{exp, log, twist_transform};
 use geometry::{Intrinsics, Mat3, Mat6, Point2, Point3, Pose, Vec6, skew};
 use nalgebra::{SMatrix, SVector};
@@ -141,6 +143,28 @@ struct PixelFit<'a> {
     images: &'a ImagePoints<'a>,
     /// `Σ_A⁻¹`, or `None` when the robot poses are held fixed.
     prior: Option<Mat6>,
+    /// Why the normal equations could not be formed, when they could not.
+    failure: Cell<Option<HandEyeError>>,
+}
+
+/// `(X, Z, T_i)`.
+type Stations = (Pose, Pose, Vec<Pose>);
+
+impl lm::Problem for PixelFit<'_> {
+    type Param = Stations;
+    type Linear = (Mat12, Vec12, Vec<StationBlock>);
+    fn cost(&self, (x, z, t): &Stations) -> Option<f64> {
+        self.cost_at(x, z, t)
+    }
+    fn linearize(&self, (x, z, t): &Stations) -> Option<Self::Linear> {
+        self.normal_equations(x, z, t).map_err(|e| self.failure.set(Some(e))).ok()
+    }
+    fn trial(&self, (x, z, t): &Stations, (hpp, gp, blocks): &Self::Linear, lambda: f64) -> Trial<Stations> {
+        match self.schur_step(hpp, gp, blocks, lambda) {
+            Some((step, haa_inv)) => Trial::Step(self.apply((x, z, t), &step, blocks, &haa_inv), step.norm()),
+            None => Trial::Singular,
+        }
+    }
 }
 
 impl PixelFit<'_> {
@@ -225,7 +249,7 @@ impl PixelFit<'_> {
     }
 
     /// The whole cost; `None` when a point falls behind the camera.
-    fn cost(&self, x: &Pose, z: &Pose, t: &[Pose]) -> Option<f64> {
+    fn cost_at(&self, x: &Pose, z: &Pose, t: &[Pose]) -> Option<f64> {
         total_cost(self.setup, self.images, self.a, t, x, z, self.prior.as_ref())
     }
 
@@ -269,8 +293,8 @@ fn robot_prior(robot_noise: (f64, f64)) -> Option<Mat6> {
 /// Refines `(x, z)` on the reprojection error of `images`, with the robot poses `a` (`base_T_gripper_i`) free
 /// within their noise `(rotation rad, translation m per axis)`; `(0, 0)` keeps them fixed.
 ///
-/// Levenberg–Marquardt as in [`crate::lm`], with the step of the station corrections eliminated from each
-/// damped system (so it does not fit that driver's fixed-size step).
+/// Levenberg–Marquardt on [`crate::lm::run`] with Marquardt's schedule, the step of the station corrections
+/// eliminated from each damped system.
 pub fn refine(
     setup: Setup,
     a: &[Pose],
@@ -279,37 +303,14 @@ pub fn refine(
     init: (Pose, Pose),
 ) -> Result<Refined, HandEyeError> {
     check_image_points(images, a.len())?;
-    let fit = PixelFit { setup, a, images, prior: robot_prior(robot_noise) };
-    let (mut x, mut z) = init;
-    let mut t: Vec<Pose> = a.to_vec();
-    let mut cost = fit
-        .cost(&x, &z, &t)
-        .ok_or(HandEyeError::Degenerate("image points: a target point is behind the camera at the start"))?;
-    let mut lambda = 1e-4;
-    for _ in 0..30 {
-        let (hpp, gp, blocks) = fit.normal_equations(&x, &z, &t)?;
-        let mut accepted = false;
-        let mut converged = false;
-        for _ in 0..8 {
-            let Some((step, haa_inv)) = fit.schur_step(&hpp, &gp, &blocks, lambda) else {
-                lambda *= 10.0;
-                continue;
-            };
-            let (x_new, z_new, t_new) = fit.apply((&x, &z, &t), &step, &blocks, &haa_inv);
-            match fit.cost(&x_new, &z_new, &t_new) {
-                Some(c_new) if c_new <= cost => {
-                    converged = cost - c_new <= 1e-12 * cost || step.norm() < 1e-14;
-                    (x, z, t, cost) = (x_new, z_new, t_new, c_new);
-                    lambda = (lambda * 0.1).max(1e-12);
-                    accepted = true;
-                    break;
-                }
-                _ => lambda *= 10.0,
-            }
-        }
-        if !accepted || converged {
-            break;
-        }
+    let fit = PixelFit { setup, a, images, prior: robot_prior(robot_noise), failure: Cell::new(None) };
+    let start = (init.0, init.1, a.to_vec());
+    let schedule = lm::Schedule::marquardt(1e-4, 30, 8, 1e-12, 1e-14);
+    let (x, z, t) = lm::run(&fit, start, &schedule)
+        .ok_or(HandEyeError::Degenerate("image points: a target point is behind the camera at the start"))?
+        .param;
+    if let Some(e) = fit.failure.take() {
+        return Err(e);
     }
     let rms_pixels = fit.rms_pixels(&x, &z, &t);
     Ok(Refined { x, z, robot_poses: t, rms_pixels })

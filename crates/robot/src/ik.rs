@@ -1,0 +1,89 @@
+//! The arm's numerical inverse kinematics as a problem of the off-line Levenberg–Marquardt driver
+//! (`estimation::lm`): the body-frame pose error `ξ = log(forward(q)⁻¹ · target)` minimised over the joints.
+
+use crate::arm::Arm;
+use estimation::lm::{self, Accept, Problem, Schedule, Shrink, Trial};
+use geometry::{Pose, Vec6, se3};
+use nalgebra::Matrix6;
+
+/// Joint angles with their pose error `ξ`.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Joints {
+    /// The joint angles (rad).
+    pub q: [f64; 6],
+    /// `log(forward(q)⁻¹ · target)`: translation (m) then rotation (rad), in G.
+    pub xi: Vec6,
+}
+
+/// Reaching `target` with `arm`.
+pub(crate) struct Reach<'a> {
+    pub arm: &'a Arm,
+    pub target: &'a Pose,
+}
+
+impl Reach<'_> {
+    /// `q` with its pose error.
+    pub fn at(&self, q: [f64; 6]) -> Joints {
+        Joints { q, xi: se3::log(&(self.arm.forward(&q).inverse() * self.target)) }
+    }
+}
+
+/// Where the error counts as reached: 1e-10 m and 1e-10 rad.
+pub(crate) fn reached(xi: &Vec6) -> bool {
+    xi.fixed_rows::<3>(0).norm() < 1e-10 && xi.fixed_rows::<3>(3).norm() < 1e-10
+}
+
+impl Problem for Reach<'_> {
+    type Param = Joints;
+    type Linear = (Matrix6<f64>, Vec6);
+    fn cost(&self, p: &Joints) -> Option<f64> {
+        Some(p.xi.norm_squared())
+    }
+    fn linearize(&self, p: &Joints) -> Option<Self::Linear> {
+        let j = self.arm.jacobian_gripper(&p.q);
+        Some((j.transpose() * j, j.transpose() * p.xi))
+    }
+    /// Levenberg's damping `JᵀJ + λ diag(JᵀJ) + 10⁻¹² I`, each step kept within the linearization's reach
+    /// (its largest joint change at most 0.3 rad: large steps come near singularities).
+    fn trial(&self, p: &Joints, (jtj, g): &Self::Linear, lambda: f64) -> Trial<Joints> {
+        let a = jtj + Matrix6::from_diagonal(&(jtj.diagonal() * lambda)) + Matrix6::identity() * 1e-12;
+        let Some(chol) = a.cholesky() else {
+            return Trial::Singular;
+        };
+        let mut dq = chol.solve(g);
+        dq *= (0.3 / dq.amax()).min(1.0);
+        let mut q = p.q;
+        for i in 0..6 {
+            q[i] += dq[i];
+        }
+        Trial::Step(self.at(q), dq.norm())
+    }
+    fn converged(&self, p: &Joints) -> bool {
+        reached(&p.xi)
+    }
+}
+
+/// The schedule the solver was tuned with: `λ` from 10⁻⁴, `/3` down to 10⁻¹², ×4 after a refused step (×10
+/// after a singular one), 20 tries per step, 300 steps; only lower errors accepted, no other stopping rule.
+pub(crate) const SCHEDULE: Schedule = Schedule {
+    lambda: 1e-4,
+    shrink: Shrink::Over(3.0),
+    lambda_min: 1e-12,
+    grow: 4.0,
+    grow_singular: 10.0,
+    lambda_max: f64::INFINITY,
+    max_iterations: 300,
+    max_tries: 20,
+    max_trials: usize::MAX,
+    accept: Accept::Lower,
+    relative_tolerance: 0.0,
+    step_tolerance: 0.0,
+    cost_tolerance: 0.0,
+};
+
+/// Levenberg–Marquardt from `seed` towards `target`: the joints reached, whether or not at the target.
+pub(crate) fn solve(arm: &Arm, target: &Pose, seed: &[f64; 6]) -> Joints {
+    let reach = Reach { arm, target };
+    let start = reach.at(*seed);
+    lm::run(&reach, start, &SCHEDULE).map_or(start, |fit| fit.param)
+}

@@ -2,7 +2,6 @@
 //! inverse kinematics and kinematic errors.
 
 use crate::dh::{self, DhLink};
-use crate::ik;
 use geometry::{Pose, Vec3, Vec6};
 use nalgebra::{Matrix6, Translation3};
 
@@ -174,27 +173,6 @@ impl Arm {
             }
         }
         Ok(())
-    }
-
-    /// Numerical inverse kinematics from `seed` (Levenberg–Marquardt on the body-frame pose error
-    /// `log(forward(q)⁻¹ · target)`, through the off-line driver `estimation::lm`: a step is kept only when it
-    /// lowers the error, and the damping adapts, so the solver neither overshoots near a singularity nor stalls
-    /// where a fixed small damping would): joint angles in (−π, π] with `forward(q) = base_T_gripper` to
-    /// 1e-10 m / rad, within the joint limits.
-    pub fn inverse(&self, base_T_gripper: &Pose, seed: &[f64; 6]) -> Result<[f64; 6], ArmError> {
-        let ik::Joints { mut q, xi } = ik::solve(self, base_T_gripper, seed);
-        if !ik::reached(&xi) {
-            return Err(ArmError::IkFailed {
-                translation_m: xi.fixed_rows::<3>(0).norm(),
-                rotation_rad: xi.fixed_rows::<3>(3).norm(),
-            });
-        }
-        // Joints are periodic: return the angles in (−π, π], the middle of every joint's range.
-        for v in q.iter_mut() {
-            *v = wrap_angle(*v);
-        }
-        self.check_limits(&q)?;
-        Ok(q)
     }
 }
 

@@ -1,14 +1,14 @@
 //! The arm's numerical inverse kinematics as a problem of the off-line Levenberg–Marquardt driver
 //! (`estimation::lm`): the body-frame pose error `ξ = log(forward(q)⁻¹ · target)` minimised over the joints.
 
-use crate::arm::Arm;
+use crate::arm::{Arm, ArmError, wrap_angle};
 use estimation::lm::{self, Accept, Problem, Schedule, Shrink, Trial};
 use geometry::{Pose, Vec6, se3};
 use nalgebra::Matrix6;
 
 /// Joint angles with their pose error `ξ`.
 #[derive(Debug, Clone, Copy)]
-pub(crate) struct Joints {
+struct Joints {
     /// The joint angles (rad).
     pub q: [f64; 6],
     /// `log(forward(q)⁻¹ · target)`: translation (m) then rotation (rad), in G.
@@ -16,7 +16,7 @@ pub(crate) struct Joints {
 }
 
 /// Reaching `target` with `arm`.
-pub(crate) struct Reach<'a> {
+struct Reach<'a> {
     pub arm: &'a Arm,
     pub target: &'a Pose,
 }
@@ -29,7 +29,7 @@ impl Reach<'_> {
 }
 
 /// Where the error counts as reached: 1e-10 m and 1e-10 rad.
-pub(crate) fn reached(xi: &Vec6) -> bool {
+fn reached(xi: &Vec6) -> bool {
     xi.fixed_rows::<3>(0).norm() < 1e-10 && xi.fixed_rows::<3>(3).norm() < 1e-10
 }
 
@@ -65,7 +65,7 @@ impl Problem for Reach<'_> {
 
 /// The schedule the solver was tuned with: `λ` from 10⁻⁴, `/3` down to 10⁻¹², ×4 after a refused step (×10
 /// after a singular one), 20 tries per step, 300 steps; only lower errors accepted, no other stopping rule.
-pub(crate) const SCHEDULE: Schedule = Schedule {
+const SCHEDULE: Schedule = Schedule {
     lambda: 1e-4,
     shrink: Shrink::Over(3.0),
     lambda_min: 1e-12,
@@ -82,8 +82,31 @@ pub(crate) const SCHEDULE: Schedule = Schedule {
 };
 
 /// Levenberg–Marquardt from `seed` towards `target`: the joints reached, whether or not at the target.
-pub(crate) fn solve(arm: &Arm, target: &Pose, seed: &[f64; 6]) -> Joints {
+fn solve(arm: &Arm, target: &Pose, seed: &[f64; 6]) -> Joints {
     let reach = Reach { arm, target };
     let start = reach.at(*seed);
     lm::run(&reach, start, &SCHEDULE).map_or(start, |fit| fit.param)
+}
+
+impl Arm {
+    /// Numerical inverse kinematics from `seed` (Levenberg–Marquardt on the body-frame pose error
+    /// `log(forward(q)⁻¹ · target)`, through the off-line driver `estimation::lm`: a step is kept only when it
+    /// lowers the error, and the damping adapts, so the solver neither overshoots near a singularity nor stalls
+    /// where a fixed small damping would): joint angles in (−π, π] with `forward(q) = base_T_gripper` to
+    /// 1e-10 m / rad, within the joint limits.
+    pub fn inverse(&self, base_T_gripper: &Pose, seed: &[f64; 6]) -> Result<[f64; 6], ArmError> {
+        let Joints { mut q, xi } = solve(self, base_T_gripper, seed);
+        if !reached(&xi) {
+            return Err(ArmError::IkFailed {
+                translation_m: xi.fixed_rows::<3>(0).norm(),
+                rotation_rad: xi.fixed_rows::<3>(3).norm(),
+            });
+        }
+        // Joints are periodic: return the angles in (−π, π], the middle of every joint's range.
+        for v in q.iter_mut() {
+            *v = wrap_angle(*v);
+        }
+        self.check_limits(&q)?;
+        Ok(q)
+    }
 }

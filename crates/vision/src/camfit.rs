@@ -8,9 +8,9 @@
 //! fully. Each residual is weighted by Huber's function (threshold `huber_px`), re-weighted every iteration.
 //! The Jacobian is taken by forward differences (7 parameters).
 
+use estimation::lm::{self, Trial};
 use geometry::camera::Intrinsics;
 use geometry::{Point2, Point3, Pose};
-use estimation::lm::{self, Trial};
 use nalgebra::{SMatrix, SVector, UnitQuaternion, Vector3};
 
 /// An object point and its image.

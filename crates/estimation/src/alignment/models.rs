@@ -6,10 +6,10 @@
 //! `K [R | t]` with square pixels, so the constrained models are refined in these coordinates too; residuals
 //! are converted to pixels by `1/s_i`.
 
-use geometry::camera::in_front;
-use std::marker::PhantomData;
 use crate::lm::{self, Trial};
+use geometry::camera::in_front;
 use nalgebra::{Cholesky, Matrix3, Matrix3x4, Rotation3, SMatrix, SVector, Vector2, Vector3, Vector4};
+use std::marker::PhantomData;
 
 /// A camera parameterisation with `D` local degrees of freedom.
 pub(crate) trait Param<const D: usize>: Copy {

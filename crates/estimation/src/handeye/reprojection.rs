@@ -9,10 +9,10 @@
 
 use super::{HandEyeError, Setup};
 use crate::lm::{self, Trial};
-use std::cell::Cell;
 use geometry::se3::{exp, log, twist_transform};
 use geometry::{Intrinsics, Mat3, Mat6, Point2, Point3, Pose, Vec6, skew};
 use nalgebra::{SMatrix, SVector};
+use std::cell::Cell;
 
 type Mat12 = SMatrix<f64, 12, 12>;
 type Vec12 = SVector<f64, 12>;

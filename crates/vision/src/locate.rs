@@ -68,59 +68,32 @@ pub enum LocateError {
 /// lens distortion takes it as known: the image is undistorted first ([`undistort_image`]) and the search runs
 /// on the pinhole image (see [`Located::localization`]).
 ///
-/// A usage sketch (compiled, not run: an image painted with flat, aliased faces does not pass the edge
-/// evidence check; `tests/locate.rs` runs the method on rendered scenes):
+/// The built-in box in a rendered 640×480 image (the simulator's default cell, the gripper out of view), from
+/// a guess 10° and 5 cm off the true pose:
 ///
-/// ```no_run
+/// ```
 /// use geometry::polyhedron::Polyhedron;
-/// use geometry::{Intrinsics, Point2, Pose};
-/// use nalgebra::{Translation3, UnitQuaternion};
+/// use geometry::{Intrinsics, se3};
 /// use vision::GrayImage;
 /// use vision::locate::{LocateParams, locate};
 /// use vision::segments::GrayView;
 ///
-/// // The built-in box (8 × 5 × 4 cm) seen 0.3 m away, each face painted flat with its own shade.
 /// let model = Polyhedron::builtin("box").unwrap();
+/// let image = GrayImage::open("tests/data/locate/doctest/box-640x480.png").unwrap();
 /// let k = Intrinsics::new(800.0, 800.0, 319.5, 239.5, 640, 480);
-/// let camera_T_object = Pose::from_parts(
-///     Translation3::new(0.0, 0.0, 0.3),
-///     UnitQuaternion::from_euler_angles(2.3, 0.5, 0.6),
-/// );
-/// let mut image = GrayImage::filled(640, 480, 30);
-/// for (f, face) in model.faces().iter().enumerate() {
-///     let n = camera_T_object.rotation * model.face_normal(f);
-///     let c = camera_T_object * model.vertices()[face[0]];
-///     if n.dot(&c.coords) >= 0.0 {
-///         continue; // a back face
-///     }
-///     let px: Vec<Point2> =
-///         face.iter().map(|&v| k.project(&(camera_T_object * model.vertices()[v])).unwrap()).collect();
-///     let shade = (90 + 50 * (f % 4)) as u8;
-///     for v in 0..480 {
-///         for u in 0..640 {
-///             let side = |i: usize| {
-///                 let (a, b) = (px[i], px[(i + 1) % px.len()]);
-///                 (b.x - a.x) * (v as f64 - a.y) - (b.y - a.y) * (u as f64 - a.x)
-///             };
-///             let inside = (0..px.len()).all(|i| side(i) <= 0.0) || (0..px.len()).all(|i| side(i) >= 0.0);
-///             if inside {
-///                 image.set(u, v, shade);
-///             }
-///         }
-///     }
-/// }
-/// // The guess: the true pose turned by 3° and shifted by 1 cm.
-/// let guess = Pose::translation(0.01, 0.0, 0.0)
-///     * camera_T_object
-///     * Pose::from_parts(Translation3::identity(), UnitQuaternion::from_euler_angles(0.05, 0.0, 0.0));
-/// let view = GrayView::new(640, 480, image.data()).unwrap();
+/// let guess = se3::from_rows(&[
+///     [0.9848093764663606, 0.16402165855241108, -0.056985853943369594, -0.019200558896072844],
+///     [0.1392780794154626, -0.9421602821471264, -0.3048534391126132, 0.04903303991828957],
+///     [-0.10369237492833729, 0.2922856449950355, -0.9506929015784003, 0.7769115252928761],
+///     [0.0, 0.0, 0.0, 1.0],
+/// ])
+/// .unwrap();
+/// let view = GrayView::new(image.width(), image.height(), image.data()).unwrap();
 /// let located = locate(&view, &model, &k, &guess, &LocateParams::default()).unwrap();
-/// // The fitted 3×4 camera M puts every model vertex within 2 px of its true image.
-/// for p in model.vertices() {
-///     let truth = k.project(&(camera_T_object * p)).unwrap();
-///     let seen = located.localization.project(p).unwrap();
-///     assert!((seen - truth).norm() < 2.0, "{seen} vs {truth}");
-/// }
+/// // At least 6 model vertices matched, and the fitted 3×4 camera M puts them within a pixel of their images.
+/// let loc = &located.localization;
+/// assert!(loc.matches.len() >= 6, "{} matches", loc.matches.len());
+/// assert!(loc.inlier_rms_px < 1.0, "{} px", loc.inlier_rms_px);
 /// ```
 pub fn locate(
     image: &GrayView<'_>,

@@ -453,7 +453,7 @@ fn simulate(args: &CalibrateArgs) -> Result<(), CliError> {
         ..CalibrationOptions::default()
     };
     let c = sim::world::calibrate(&scenario, &options).map_err(|e| match e {
-        CalibrationError::BadOptions(m) => CliError::BadInput(m),
+        CalibrationError::BadOptions(m) => CliError::BadInput(m.to_string()),
         CalibrationError::Sim(e) => CliError::BadInput(format!("scenario: {e}")),
         e => CliError::Failed(format!("simulated calibration failed: {e}")),
     })?;

@@ -15,7 +15,7 @@
 //!
 //! Conventions: `docs/handeye.md`.
 
-pub use crate::error::CalibrationError;
+pub use crate::error::{BadCalibrationOption, CalibrationError, StationFailure};
 use crate::error::{Infeasible, SimError};
 use crate::render::{RenderOptions, Renderer, Scene};
 use estimation::handeye::{self, Method, Setup, reprojection};
@@ -183,20 +183,20 @@ pub struct Bench<'a> {
 /// Refuses options out of range (the message names the option).
 pub(crate) fn check_options(o: &CalibrationOptions) -> Result<(), CalibrationError> {
     if o.stations < 3 {
-        return Err(CalibrationError::BadOptions(format!("stations: need at least 3, got {}", o.stations)));
+        return Err(CalibrationError::BadOptions(BadCalibrationOption::TooFewStations(o.stations)));
     }
     if o.stations > 1000 {
-        return Err(CalibrationError::BadOptions(format!("stations: at most 1000, got {}", o.stations)));
+        return Err(CalibrationError::BadOptions(BadCalibrationOption::TooManyStations(o.stations)));
     }
     if !(o.pixel_noise_px.is_finite() && o.pixel_noise_px >= 0.0) {
-        return Err(CalibrationError::BadOptions("pixel_noise_px: must be finite and >= 0".into()));
+        return Err(CalibrationError::BadOptions(BadCalibrationOption::PixelNoise));
     }
     let (r_lo, r_hi) = o.rotation_range_deg;
     if !(r_lo.is_finite() && r_hi.is_finite() && 0.0 <= r_lo && r_lo <= r_hi && r_hi < 180.0) {
-        return Err(CalibrationError::BadOptions("rotation_range_deg: need 0 <= min <= max < 180".into()));
+        return Err(CalibrationError::BadOptions(BadCalibrationOption::RotationRange));
     }
     if !(o.max_translation_m.is_finite() && o.max_translation_m >= 0.0) {
-        return Err(CalibrationError::BadOptions("max_translation_m: must be finite and >= 0".into()));
+        return Err(CalibrationError::BadOptions(BadCalibrationOption::MaxTranslation));
     }
     Ok(())
 }
@@ -281,8 +281,7 @@ impl Stations<'_> {
         noise: &Normal<f64>,
     ) -> Result<[Point2; 4], CalibrationError> {
         let o = self.options;
-        let failed =
-            |e: &dyn std::fmt::Display| CalibrationError::Observation { station: index, what: e.to_string() };
+        let failed = |cause: StationFailure| CalibrationError::Observation { station: index, cause };
         match (detector, o.observation) {
             (Some(det), Observation::Rendered) => {
                 let b = self.bench;
@@ -293,11 +292,13 @@ impl Stations<'_> {
                     seed: o.seed.wrapping_mul(1000).wrapping_add(index as u64),
                     ..RenderOptions::default()
                 };
-                let img = renderer.render_gray(&scene, &opts).map_err(|e| failed(&e))?;
+                let img =
+                    renderer.render_gray(&scene, &opts).map_err(|e| failed(StationFailure::Render(e)))?;
                 let blobs = det.detect(&img).to_vec();
-                let four = select_alike(&blobs, 4).map_err(|e| failed(&e))?;
+                let four = select_alike(&blobs, 4).map_err(|e| failed(StationFailure::Marks(e)))?;
                 let image: Vec<Point2> = four.iter().map(|b| b.centre).collect();
-                let lab = label_marks(&image, &self.marks_in_target, &b.k_guess).map_err(|e| failed(&e))?;
+                let lab = label_marks(&image, &self.marks_in_target, &b.k_guess)
+                    .map_err(|e| failed(StationFailure::Marks(e)))?;
                 Ok(std::array::from_fn(|j| image[lab.order[j]]))
             }
             _ if o.pixel_noise_px == 0.0 => Ok(at.exact),
@@ -311,12 +312,12 @@ impl Stations<'_> {
         let o = self.options;
         let mut rng = ChaCha8Rng::seed_from_u64(o.seed);
         let noise = Normal::new(0.0, o.pixel_noise_px.max(1e-300))
-            .map_err(|e| CalibrationError::BadOptions(e.to_string()))?;
+            .map_err(|e| CalibrationError::BadOptions(BadCalibrationOption::Noise(e)))?;
         let mut renderer = Renderer::new();
         let mut detector = match o.observation {
             Observation::Rendered => Some(
                 Detector::new(&MarkConfig { min_radius: 3.0, ..MarkConfig::default() })
-                    .map_err(|e| CalibrationError::BadOptions(e.to_string()))?,
+                    .map_err(|e| CalibrationError::BadOptions(BadCalibrationOption::Detector(e)))?,
             ),
             Observation::Analytic => None,
         };
@@ -331,8 +332,10 @@ impl Stations<'_> {
             let Some(at) = self.reach(&desired) else { continue };
             let index = stations.len();
             let pixels = self.observe(&at, index, &mut detector, &mut renderer, &mut rng, &noise)?;
-            let sol = pose::estimate(&self.bench.k_guess, &self.marks_in_target, &pixels, &pose_options)
-                .map_err(|e| CalibrationError::Observation { station: index, what: e.to_string() })?;
+            let sol =
+                pose::estimate(&self.bench.k_guess, &self.marks_in_target, &pixels, &pose_options).map_err(
+                    |e| CalibrationError::Observation { station: index, cause: StationFailure::Pose(e) },
+                )?;
             stations.push(Station {
                 joints: at.q,
                 base_T_gripper_model: at.base_T_model,
@@ -369,7 +372,7 @@ fn solve(
     let robot: Vec<Pose> = stations.iter().map(|s| s.base_T_gripper_model).collect();
     let camera: Vec<Pose> = stations.iter().map(|s| s.camera_T_target).collect();
     let cal = handeye::calibrate_eye_to_hand(&robot, &camera, Method::MaximumLikelihood)
-        .map_err(|e| CalibrationError::HandEye(e.to_string()))?;
+        .map_err(CalibrationError::HandEye)?;
     let mut warnings: Vec<String> = cal.warnings.iter().map(|w| w.to_string()).collect();
     let (mut x, mut z, mut residuals) = (cal.gripper_T_target, cal.base_T_camera, cal.residuals);
     let mut reprojection_rms_px = None;
@@ -550,15 +553,21 @@ mod tests {
         let sc = Scenario::default();
         let bad = |o: CalibrationOptions| run(&sc, &o).unwrap_err();
         let d = CalibrationOptions::default();
-        assert!(matches!(bad(CalibrationOptions { stations: 2, ..d }), CalibrationError::BadOptions(_)));
-        assert!(matches!(
-            bad(CalibrationOptions { pixel_noise_px: f64::NAN, ..d }),
-            CalibrationError::BadOptions(_)
-        ));
-        assert!(matches!(
-            bad(CalibrationOptions { rotation_range_deg: (50.0, 10.0), ..d }),
-            CalibrationError::BadOptions(_)
-        ));
+        use BadCalibrationOption as B;
+        let cases = [
+            (CalibrationOptions { stations: 2, ..d }, B::TooFewStations(2)),
+            (CalibrationOptions { stations: 1001, ..d }, B::TooManyStations(1001)),
+            (CalibrationOptions { pixel_noise_px: f64::NAN, ..d }, B::PixelNoise),
+            (CalibrationOptions { rotation_range_deg: (50.0, 10.0), ..d }, B::RotationRange),
+            (CalibrationOptions { max_translation_m: -1.0, ..d }, B::MaxTranslation),
+        ];
+        for (options, reason) in cases {
+            assert_eq!(bad(options), CalibrationError::BadOptions(reason));
+        }
+        assert_eq!(
+            bad(CalibrationOptions { stations: 2, ..d }).to_string(),
+            "stations: need at least 3, got 2"
+        );
     }
 
     /// Predicted error of the `B_j` from the noise: with exact robot poses the unknowns are `X` =

@@ -4,6 +4,8 @@
 use crate::render::RenderError;
 use cell::{AcquireError, CellError, GoalError};
 use estimation::alignment::AlignError;
+use estimation::handeye::HandEyeError;
+use estimation::pose::PoseError;
 use planning::PlanError;
 use robot::ArmError;
 use servo::TrackError;
@@ -150,7 +152,7 @@ pub enum CalibrationError {
     Sim(#[from] SimError),
     /// An option is out of range (the message names it).
     #[error("{0}")]
-    BadOptions(String),
+    BadOptions(#[source] BadCalibrationOption),
     /// Not enough stations could be found that are reachable and show all marks.
     #[error("only {found} of {wanted} stations are reachable with all marks in view")]
     TooFewStations {
@@ -160,16 +162,57 @@ pub enum CalibrationError {
         wanted: usize,
     },
     /// The marks could not be detected or the pose not estimated at a station.
-    #[error("station {station}: {what}")]
+    #[error("station {station}: {cause}")]
     Observation {
         /// The station index.
         station: usize,
         /// What failed.
-        what: String,
+        #[source]
+        cause: StationFailure,
     },
     /// The hand-eye calibration failed.
     #[error("hand-eye calibration: {0}")]
-    HandEye(String),
+    HandEye(#[source] HandEyeError),
+}
+
+/// A calibration option out of range.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum BadCalibrationOption {
+    /// Fewer than 3 stations.
+    #[error("stations: need at least 3, got {0}")]
+    TooFewStations(usize),
+    /// More than 1000 stations.
+    #[error("stations: at most 1000, got {0}")]
+    TooManyStations(usize),
+    /// The pixel noise is negative or not finite.
+    #[error("pixel_noise_px: must be finite and >= 0")]
+    PixelNoise,
+    /// The rotation range is not `0 <= min <= max < 180` degrees.
+    #[error("rotation_range_deg: need 0 <= min <= max < 180")]
+    RotationRange,
+    /// The largest translation is negative or not finite.
+    #[error("max_translation_m: must be finite and >= 0")]
+    MaxTranslation,
+    /// The pixel noise is not a valid standard deviation.
+    #[error("{0}")]
+    Noise(#[source] rand_distr::NormalError),
+    /// The mark detector refuses its parameters.
+    #[error("{0}")]
+    Detector(#[source] MarkError),
+}
+
+/// Why a station could not be observed.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum StationFailure {
+    /// Its frame cannot be rendered.
+    #[error("{0}")]
+    Render(#[source] RenderError),
+    /// The marks cannot be found or labelled in its frame.
+    #[error("{0}")]
+    Marks(#[source] MarkError),
+    /// No pose of the target from its marks.
+    #[error("{0}")]
+    Pose(#[source] PoseError),
 }
 
 /// Why a frame could not be rendered.

@@ -4,23 +4,14 @@
 //!
 //! `cargo run -p servograsp-cell --example replay_marks [-- FILE]`
 
-use cell::{CellConfig, Controller, Frame, Goals, Observation, Output};
-use geometry::{Intrinsics, Point2, Point3, Pose};
+use cell::{CellConfig, Controller, Goals, Output};
+use geometry::{Intrinsics, Point3, Pose};
 
 #[cfg_attr(test, allow(dead_code))]
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let recording = std::env::args().nth(1).map(std::fs::read_to_string).transpose()?;
     for out in replay(recording)? {
-        let v = out.twist.linear;
-        println!(
-            "{:.2} s  {:<8} error {:>7.3} px  v = ({:+.4}, {:+.4}, {:+.4}) m/s",
-            out.stamp_s,
-            out.status.name(),
-            out.error_px,
-            v.x,
-            v.y,
-            v.z
-        );
+        println!("{}", cell::replay::describe(&out, 3));
     }
     Ok(())
 }
@@ -41,22 +32,7 @@ fn replay(recorded: Option<String>) -> Result<Vec<Output>, Box<dyn std::error::E
         Some(text) => text,
         None => recording(&k, &marks)?,
     };
-    let mut outputs = Vec::new();
-    for line in text.lines().filter(|l| !l.trim().is_empty()) {
-        let f: Vec<&str> = line.split_whitespace().collect();
-        if f.len() != 9 {
-            return Err(format!("a line needs 9 fields: {line}").into());
-        }
-        let mut seen = [None; 4];
-        for (j, m) in seen.iter_mut().enumerate() {
-            if f[1 + 2 * j] != "-" {
-                *m = Some(Point2::new(f[1 + 2 * j].parse()?, f[2 + 2 * j].parse()?));
-            }
-        }
-        let frame = Frame { stamp_s: f[0].parse()?, observation: Observation::Marks(seen), joints: None };
-        outputs.push(controller.on_frame(&frame));
-    }
-    Ok(outputs)
+    Ok(cell::replay::replay(&mut controller, &text)?)
 }
 
 /// A recording: the marks of a gripper drifting 1 mm per frame along x past the goal, mark 2 hidden in

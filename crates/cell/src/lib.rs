@@ -46,6 +46,7 @@ pub mod guard;
 pub mod label_near_goal;
 pub mod observe;
 pub mod pose_tracker;
+pub mod replay;
 pub mod stop;
 #[cfg(test)]
 mod tests_support;

@@ -7,7 +7,7 @@
 //! 3. the goal images `s*_j = M D B_j` of the gripper's marks `B_j`, at the pre-grasp and at the grasp
 //!    (`cell::goal::localized_goal_image`, `cell::Goals`);
 //! 4. the cell's controller fed with recorded marks, one frame a line `stamp_s u1 v1 u2 v2 u3 v3 u4 v4`
-//!    (`cell::Controller::on_frame`): the gripper's body twist in G for each frame.
+//!    (`cell::replay`, through `cell::Controller::on_frame`): the gripper's body twist in G for each frame.
 //!
 //! `cargo run --release -p servograsp --example grasp_from_files [-- DIR]`. DIR holds `object.png`,
 //! `guess.json` (`{"intrinsics": {fx, fy, cx, cy, width, height}, "camera_T_object": 4x4 rows}`) and
@@ -16,10 +16,10 @@
 //! camera guess 10° and 5 cm off, and the marks seen by the true camera as the gripper approaches the
 //! pre-grasp along its approach axis.
 
-use cell::{CellConfig, Controller, Frame, Goals, Observation, Output};
+use cell::{CellConfig, Controller, Goals, Output};
 use geometry::polyhedron::Polyhedron;
 use geometry::se3::{from_rows, to_rows};
-use geometry::{Intrinsics, Point2, Pose};
+use geometry::{Intrinsics, Pose};
 use planning::plan_grasps;
 use sim::grasp::{Cell, MIN_BORDER_MARGIN_PX, MIN_MARK_SEPARATION_PX};
 use sim::scenario::Scenario;
@@ -65,16 +65,7 @@ fn main() -> Result<(), Box<dyn Error>> {
         println!("s* at the {name}: {:?}", g.image.map(|p| (p.x.round(), p.y.round())));
     }
     for out in &s.outputs {
-        let v = out.twist.linear;
-        println!(
-            "{:.2} s  {:<8} error {:>7.2} px  v = ({:+.4}, {:+.4}, {:+.4}) m/s",
-            out.stamp_s,
-            out.status.name(),
-            out.error_px,
-            v.x,
-            v.y,
-            v.z
-        );
+        println!("{}", cell::replay::describe(out, 2));
     }
     Ok(())
 }
@@ -118,26 +109,8 @@ fn run(scenario: &Scenario, dir: &Path) -> Result<Summary, Box<dyn Error>> {
 
     // 4. The controller over the recorded marks.
     let mut controller = Controller::new(CellConfig::default(), goals, k, marks)?;
-    let mut outputs = Vec::new();
-    for line in std::fs::read_to_string(dir.join("marks.txt"))?.lines().filter(|l| !l.trim().is_empty()) {
-        outputs.push(controller.on_frame(&parse_frame(line)?));
-    }
+    let outputs = cell::replay::replay(&mut controller, &std::fs::read_to_string(dir.join("marks.txt"))?)?;
     Ok(Summary { object_T_grasp, object_T_pregrasp, goals, outputs })
-}
-
-/// One recorded frame: `stamp_s u1 v1 u2 v2 u3 v3 u4 v4`, `- -` for a mark not seen.
-fn parse_frame(line: &str) -> Result<Frame<'static>, Box<dyn Error>> {
-    let f: Vec<&str> = line.split_whitespace().collect();
-    if f.len() != 9 {
-        return Err(format!("a line needs 9 fields: {line}").into());
-    }
-    let mut seen = [None; 4];
-    for (j, m) in seen.iter_mut().enumerate() {
-        if f[1 + 2 * j] != "-" {
-            *m = Some(Point2::new(f[1 + 2 * j].parse()?, f[2 + 2 * j].parse()?));
-        }
-    }
-    Ok(Frame { stamp_s: f[0].parse()?, observation: Observation::Marks(seen), joints: None })
 }
 
 /// Makes the three input files in `dir` with the simulated cell: the rendered object, the camera guess, and

@@ -100,7 +100,13 @@ pub struct Schedule {
 impl Schedule {
     /// Marquardt's schedule (`λ · 0.1` down to 10⁻¹², ×10 up, no cap, costs not higher accepted) with the
     /// given start, budgets and tolerances (no cost tolerance).
-    pub fn marquardt(lambda: f64, max_iterations: usize, max_tries: usize, relative: f64, step: f64) -> Self {
+    pub const fn marquardt(
+        lambda: f64,
+        max_iterations: usize,
+        max_tries: usize,
+        relative: f64,
+        step: f64,
+    ) -> Self {
         Schedule {
             lambda,
             shrink: Shrink::Times(0.1),

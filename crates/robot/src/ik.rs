@@ -66,19 +66,10 @@ impl Problem for Reach<'_> {
 /// The schedule the solver was tuned with: `λ` from 10⁻⁴, `/3` down to 10⁻¹², ×4 after a refused step (×10
 /// after a singular one), 20 tries per step, 300 steps; only lower errors accepted, no other stopping rule.
 const SCHEDULE: Schedule = Schedule {
-    lambda: 1e-4,
     shrink: Shrink::Over(3.0),
-    lambda_min: 1e-12,
     grow: 4.0,
-    grow_singular: 10.0,
-    lambda_max: f64::INFINITY,
-    max_iterations: 300,
-    max_tries: 20,
-    max_trials: usize::MAX,
     accept: Accept::Lower,
-    relative_tolerance: 0.0,
-    step_tolerance: 0.0,
-    cost_tolerance: 0.0,
+    ..Schedule::marquardt(1e-4, 300, 20, 0.0, 0.0)
 };
 
 /// Levenberg–Marquardt from `seed` towards `target`: the joints reached, whether or not at the target.

@@ -3,7 +3,7 @@
 
 mod common;
 
-use common::marks;
+use common::{marks, servo_towards};
 use geometry::{Intrinsics, Point3, Pose, Vec3, Vec6, se3};
 use nalgebra::{Translation3, UnitQuaternion};
 use servo::*;
@@ -20,13 +20,10 @@ struct Run {
 fn run(mode: JacobianMode, start: Pose, goal: Pose) -> Run {
     let k = Intrinsics::centred(800.0, 640, 480);
     let m = marks();
-    let s_goal = project_marks(&k, &goal, &m).unwrap();
+    let servo = servo_towards(ServoConfig { mode, ..Default::default() }, &k, &goal);
+    let s_goal = servo.goal.image;
     let s0 = project_marks(&k, &start, &m).unwrap();
-    let (goal_est, _) = estimate_pose(&k, &m, &s_goal).unwrap();
     let (start_est, _) = estimate_pose(&k, &m, &s0).unwrap();
-    let config = ServoConfig { mode, ..Default::default() };
-    let servo =
-        Servo { config, marks: m, intrinsics: k, goal: Goal { image: s_goal, camera_T_gripper: goal_est } };
     let mut state = ServoState::new(start_est);
     let mut tracker = ParaperspectiveTracker::default();
     let mut pose = start;
@@ -53,7 +50,7 @@ fn run(mode: JacobianMode, start: Pose, goal: Pose) -> Run {
                 max_path_deviation_px: dev,
             };
         }
-        pose = out.twist.integrate(&pose, config.period_s);
+        pose = out.twist.integrate(&pose, servo.config.period_s);
         dz = dz.max(((pose * c).z - z0).abs());
     }
 }

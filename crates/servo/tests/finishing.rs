@@ -4,7 +4,7 @@
 
 mod common;
 
-use common::marks;
+use common::{marks, servo_towards};
 use geometry::{Intrinsics, Point2, Pose, Vec6, se3};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -33,10 +33,7 @@ struct End {
 fn run(config: ServoConfig, start: Pose, goal: Pose, seed: u64) -> End {
     let k = Intrinsics::centred(800.0, 640, 480);
     let m = marks();
-    let s_goal = project_marks(&k, &goal, &m).unwrap();
-    let (goal_est, _) = estimate_pose(&k, &m, &s_goal).unwrap();
-    let servo =
-        Servo { config, marks: m, intrinsics: k, goal: Goal { image: s_goal, camera_T_gripper: goal_est } };
+    let servo = servo_towards(config, &k, &goal);
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let sigma = config.noise_px;
     let mut noisy =
@@ -54,7 +51,7 @@ fn run(config: ServoConfig, start: Pose, goal: Pose, seed: u64) -> End {
                 status: out.status,
                 iterations: state.iteration,
                 finish_steps,
-                final_px: common::rms_px(&k, &pose, &m, &s_goal),
+                final_px: common::rms_px(&k, &pose, &m, &servo.goal.image),
                 translation_m: se3::distance(&pose, &goal).1,
                 rotation_rad: se3::distance(&pose, &goal).0,
             };

@@ -5,7 +5,7 @@
 
 mod common;
 
-use common::marks;
+use common::{marks, servo_towards};
 use geometry::{Intrinsics, Pose, Vec3, Vec6, se3};
 use servo::*;
 use std::collections::VecDeque;
@@ -59,12 +59,8 @@ fn run(mode: JacobianMode, plant_s: f64, predicted_s: f64) -> Outcome {
         nalgebra::UnitQuaternion::from_scaled_axis(Vec3::new(2.6, 0.3, 0.2)),
     );
     let start = goal * se3::exp(&Vec6::new(0.004, -0.003, -0.10, 0.02, -0.015, 0.03));
-    let s_goal = project_marks(&k, &goal, &m).unwrap();
-    let (goal_est, _) = estimate_pose(&k, &m, &s_goal).unwrap();
-    let config = ServoConfig { mode, ..Default::default() };
-    let dt = config.period_s;
-    let servo =
-        Servo { config, marks: m, intrinsics: k, goal: Goal { image: s_goal, camera_T_gripper: goal_est } };
+    let servo = servo_towards(ServoConfig { mode, ..Default::default() }, &k, &goal);
+    let dt = servo.config.period_s;
     let (start_est, _) = estimate_pose(&k, &m, &project_marks(&k, &start, &m).unwrap()).unwrap();
     let loop_config = SupervisorConfig { latency_s: predicted_s, ..Default::default() };
     let mut sup = Supervisor::<4>::new(ServoState::new(start_est), loop_config).unwrap();

@@ -10,7 +10,7 @@ use sim::simulate::run;
 
 #[path = "support/standard.rs"]
 mod standard;
-use standard::{SCENARIOS, lateral_mm, load, mm, percentile};
+use standard::{GraspErrors, SCENARIOS, lateral_mm, load, mm, percentile};
 
 fn noise(seeds: u64, verbose: bool) {
     println!("Default mode, 0.5 px noise on the marks, exact goal image, {seeds} noise seeds per scenario:");
@@ -71,7 +71,7 @@ fn alignment(seeds: u64, verbose: bool) {
     );
     println!("|---|---|---|---|---|---|---|");
     for n in [6, 8, 12, 20] {
-        let (mut g, mut lat, mut dep, mut rot) = (vec![], vec![], vec![], vec![]);
+        let mut errors = GraspErrors::default();
         let mut ok = 0;
         let mut failed = 0;
         let mut collisions = 0;
@@ -107,22 +107,17 @@ fn alignment(seeds: u64, verbose: bool) {
                     o.report.grasp_error.rotation_deg
                 );
             }
-            g.push(o.report.goal_error_px);
-            lat.push(lateral_mm(&o));
-            dep.push(o.report.grasp_error.depth_mm);
-            rot.push(o.report.grasp_error.rotation_deg);
+            errors.push(&o);
         }
-        if g.is_empty() {
+        if errors.goal_px.is_empty() {
             println!("| {n} | 0/{seeds} (alignment failed {failed}) | - | - | - | - | - |");
             continue;
         }
         let fail = if failed > 0 { format!(" ({failed} without a goal)") } else { String::new() };
         println!(
-            "| {n} | {ok}/{seeds}{fail} | {} | {} | {} | {} | {collisions} |",
-            mm(&g, 2),
-            mm(&lat, 2),
-            mm(&dep, 2),
-            mm(&rot, 3)
+            "| {n} | {ok}/{seeds}{fail} | {} | {} | {collisions} |",
+            mm(&errors.goal_px, 2),
+            errors.grasp_cells()
         );
     }
 }

@@ -10,7 +10,7 @@ use sim::simulate::{Outcome, run};
 
 #[path = "support/standard.rs"]
 mod standard;
-use standard::{SCENARIOS, lateral_mm, load, mm, percentile};
+use standard::{GraspErrors, SCENARIOS, lateral_mm, load, mm, percentile};
 
 /// Seeds and draws per row are divided by this (1 for the figures; the test's smoke run sets more).
 static SEED_DIVISOR: std::sync::OnceLock<u64> = std::sync::OnceLock::new();
@@ -178,24 +178,14 @@ fn goal() {
     );
     println!("|---|---|---|---|---|");
     for sigma in [0.0, 0.5, 1.0, 2.0, 4.0] {
-        let (mut g, mut lat, mut dep, mut rot) = (vec![], vec![], vec![], vec![]);
+        let mut errors = GraspErrors::default();
         for seed in 0..seeds {
             let mut sc = load("default");
             sc.grasp.goal_noise_px = sigma;
             sc.camera.seed = 200 + seed;
-            let o = run(&sc, None).expect("scenario runs");
-            g.push(o.report.goal_error_px);
-            lat.push(lateral_mm(&o));
-            dep.push(o.report.grasp_error.depth_mm);
-            rot.push(o.report.grasp_error.rotation_deg);
+            errors.push(&run(&sc, None).expect("scenario runs"));
         }
-        println!(
-            "| {sigma} | {:.2} | {} | {} | {} |",
-            percentile(&g, 0.5),
-            mm(&lat, 2),
-            mm(&dep, 2),
-            mm(&rot, 3)
-        );
+        println!("| {sigma} | {:.2} | {} |", percentile(&errors.goal_px, 0.5), errors.grasp_cells());
     }
 }
 

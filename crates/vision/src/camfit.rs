@@ -231,19 +231,10 @@ impl lm::Problem for ViewFit<'_> {
 /// accepted; converged at a relative decrease of 10⁻¹⁰.
 fn schedule(max_iterations: usize) -> lm::Schedule {
     lm::Schedule {
-        lambda: 1e-3,
-        shrink: lm::Shrink::Times(0.1),
         lambda_min: 1e-9,
-        grow: 10.0,
-        grow_singular: 10.0,
         lambda_max: 1e10,
-        max_iterations,
-        max_tries: usize::MAX,
-        max_trials: usize::MAX,
         accept: lm::Accept::Lower,
-        relative_tolerance: 1e-10,
-        step_tolerance: 0.0,
-        cost_tolerance: 0.0,
+        ..lm::Schedule::marquardt(1e-3, max_iterations, usize::MAX, 1e-10, 0.0)
     }
 }
 

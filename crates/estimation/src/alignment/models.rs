@@ -265,19 +265,13 @@ impl<const D: usize, P: Param<D>> lm::Problem for Fitting<'_, '_, P, D> {
 /// cost under 10⁻²⁸.
 fn schedule(max_iter: usize) -> lm::Schedule {
     lm::Schedule {
-        lambda: 1e-3,
         shrink: lm::Shrink::Over(5.0),
-        lambda_min: 1e-12,
         grow: 8.0,
-        grow_singular: 10.0,
         lambda_max: 1e12,
-        max_iterations: usize::MAX,
-        max_tries: usize::MAX,
         max_trials: max_iter,
         accept: lm::Accept::Lower,
-        relative_tolerance: 1e-12,
-        step_tolerance: 0.0,
         cost_tolerance: 1e-28,
+        ..lm::Schedule::marquardt(1e-3, usize::MAX, usize::MAX, 1e-12, 0.0)
     }
 }
 

@@ -55,3 +55,28 @@ pub fn percentile(v: &[f64], p: f64) -> f64 {
 pub fn mm(v: &[f64], digits: usize) -> String {
     format!("{:.*} / {:.*}", digits, percentile(v, 0.5), digits, percentile(v, 1.0))
 }
+
+/// The goal image's error and the grasp errors of a table row's runs.
+#[derive(Default)]
+pub struct GraspErrors {
+    /// `goal_error_px` of each run.
+    pub goal_px: Vec<f64>,
+    lateral_mm: Vec<f64>,
+    depth_mm: Vec<f64>,
+    rotation_deg: Vec<f64>,
+}
+
+impl GraspErrors {
+    /// Adds a run's errors.
+    pub fn push(&mut self, o: &Outcome) {
+        self.goal_px.push(o.report.goal_error_px);
+        self.lateral_mm.push(lateral_mm(o));
+        self.depth_mm.push(o.report.grasp_error.depth_mm);
+        self.rotation_deg.push(o.report.grasp_error.rotation_deg);
+    }
+
+    /// The lateral, depth and rotation columns (median / max): `lat | dep | rot`.
+    pub fn grasp_cells(&self) -> String {
+        format!("{} | {} | {}", mm(&self.lateral_mm, 2), mm(&self.depth_mm, 2), mm(&self.rotation_deg, 3))
+    }
+}

@@ -5,6 +5,7 @@ use crate::error::CliError;
 use crate::io::{parse_json, place_of, print_json, read_text};
 use estimation::alignment::{AlignError, AlignInput, AlignOptions, Alignment, CameraModel, align};
 use geometry::{Point2, Point3, ProjectiveError};
+use serde::Serialize;
 use serde::de::DeserializeOwned;
 use serde_json::{Map, Value};
 
@@ -98,35 +99,53 @@ fn rows3x4(m: &nalgebra::Matrix3x4<f64>) -> Vec<[f64; 4]> {
     (0..3).map(|r| [m[(r, 0)], m[(r, 1)], m[(r, 2)], m[(r, 3)]]).collect()
 }
 
-/// The output document (keys as in docs/alignment.md).
-fn output(a: &Alignment) -> Value {
-    let intrinsics = match a.intrinsics {
-        Some(k) => serde_json::json!({ "fx": k.fx, "fy": k.fy, "cx": k.cx, "cy": k.cy }),
-        None => Value::Null,
-    };
-    serde_json::json!({
-        "goal_image_points": a.goal_image_points.iter().map(|p| [p.x, p.y]).collect::<Vec<_>>(),
-        "goal_sigma_px": a.goal_sigma_px,
-        "projective_camera": rows3x4(&a.projective_camera),
-        "camera_matrix": rows3x4(&a.camera_matrix),
-        "intrinsics": intrinsics,
-        "model": a.model.name(),
-        "inliers": a.inliers,
-        "reprojection_rms_px": a.reprojection_rms_px,
-        "warnings": a.warnings,
-    })
+/// The intrinsics `K` of the fitted camera (pixels).
+#[derive(Serialize)]
+struct IntrinsicsOut {
+    cx: f64,
+    cy: f64,
+    fx: f64,
+    fy: f64,
+}
+
+/// The answer of `align` (keys as in docs/alignment.md, written in alphabetical order).
+#[derive(Serialize)]
+pub struct Output {
+    camera_matrix: Vec<[f64; 4]>,
+    goal_image_points: Vec<[f64; 2]>,
+    /// Per coordinate; an unbounded sigma is written as null (JSON has no infinity).
+    goal_sigma_px: Vec<f64>,
+    inliers: Vec<usize>,
+    intrinsics: Option<IntrinsicsOut>,
+    model: &'static str,
+    projective_camera: Vec<[f64; 4]>,
+    reprojection_rms_px: f64,
+    warnings: Vec<String>,
+}
+
+fn output(a: &Alignment) -> Output {
+    Output {
+        camera_matrix: rows3x4(&a.camera_matrix),
+        goal_image_points: a.goal_image_points.iter().map(|p| [p.x, p.y]).collect(),
+        goal_sigma_px: a.goal_sigma_px.clone(),
+        inliers: a.inliers.clone(),
+        intrinsics: a.intrinsics.map(|k| IntrinsicsOut { cx: k.cx, cy: k.cy, fx: k.fx, fy: k.fy }),
+        model: a.model.name(),
+        projective_camera: rows3x4(&a.projective_camera),
+        reprojection_rms_px: a.reprojection_rms_px,
+        warnings: a.warnings.clone(),
+    }
 }
 
 /// The answer of `align` to an input document read from `place`: the camera `M` and the goal image, once
 /// the quality gate (`estimation::quality::check_alignment`) has passed.
-pub fn answer(text: &str, place: &str) -> Result<Value, CliError> {
+pub fn answer(text: &str, place: &str) -> Result<Output, CliError> {
     let value: Value = parse_json(text, place)?;
     let (input, model) = parse(&value, place)?;
     let options = AlignOptions { model, ..AlignOptions::default() };
     let a = align(&input, &options).map_err(cli_error)?;
     estimation::quality::check_alignment(&a, &input, &options)
         .map_err(|e| CliError::Failed(format!("alignment not trusted: {e}")))?;
-    // JSON cannot hold NaN or infinity: an unbounded sigma is written as null by serde_json.
     Ok(output(&a))
 }
 

@@ -115,34 +115,24 @@ struct ResidualsJson {
     per_station: Vec<StationJson>,
 }
 
-/// The answer of an eye-to-hand calibration.
+/// The two unknown poses of a setup, under the setup's names.
 #[derive(Serialize)]
-pub struct EyeToHandJson {
-    setup: &'static str,
-    method: &'static str,
-    gripper_T_target: [[f64; 4]; 4],
-    base_T_camera: [[f64; 4]; 4],
-    residuals: ResidualsJson,
-    noise: Option<NoiseJson>,
-    /// RMS reprojection error after the refinement on image points (pixels), when they were given.
-    #[serde(skip_serializing_if = "Option::is_none")]
-    reprojection_rms_px: Option<f64>,
-    warnings: Vec<String>,
-}
-
-/// The answer of an eye-in-hand calibration.
-#[derive(Serialize)]
-pub struct EyeInHandJson {
-    setup: &'static str,
-    method: &'static str,
-    gripper_T_camera: [[f64; 4]; 4],
-    base_T_target: [[f64; 4]; 4],
-    residuals: ResidualsJson,
-    noise: Option<NoiseJson>,
-    /// RMS reprojection error after the refinement on image points (pixels), when they were given.
-    #[serde(skip_serializing_if = "Option::is_none")]
-    reprojection_rms_px: Option<f64>,
-    warnings: Vec<String>,
+#[serde(untagged)]
+pub enum SetupPoses {
+    /// Fixed camera, target on the gripper.
+    EyeToHand {
+        /// `X`.
+        gripper_T_target: [[f64; 4]; 4],
+        /// `Z`.
+        base_T_camera: [[f64; 4]; 4],
+    },
+    /// Camera on the gripper.
+    EyeInHand {
+        /// `X`.
+        gripper_T_camera: [[f64; 4]; 4],
+        /// `Z`.
+        base_T_target: [[f64; 4]; 4],
+    },
 }
 
 fn residuals_json(r: &handeye::Residuals) -> ResidualsJson {
@@ -329,21 +319,23 @@ pub fn run(args: CalibrateArgs) -> Result<(), CliError> {
 
 /// The answer of `calibrate`: the two unknown poses of the setup, the residuals and the data warnings.
 #[derive(Serialize)]
-#[serde(untagged)]
-pub enum Calibration {
-    /// Fixed camera, target on the gripper.
-    EyeToHand(EyeToHandJson),
-    /// Camera on the gripper.
-    EyeInHand(EyeInHandJson),
+pub struct Calibration {
+    setup: &'static str,
+    method: &'static str,
+    #[serde(flatten)]
+    poses: SetupPoses,
+    residuals: ResidualsJson,
+    noise: Option<NoiseJson>,
+    /// RMS reprojection error after the refinement on image points (pixels), when they were given.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    reprojection_rms_px: Option<f64>,
+    warnings: Vec<String>,
 }
 
 impl Calibration {
     /// The warnings on the data (also in the answer).
     pub fn warnings(&self) -> &[String] {
-        match self {
-            Calibration::EyeToHand(c) => &c.warnings,
-            Calibration::EyeInHand(c) => &c.warnings,
-        }
+        &self.warnings
     }
 }
 
@@ -377,29 +369,19 @@ pub fn answer(
         estimation::quality::check_handeye_pixels(rms, ip.pixel_sigma).map_err(untrusted)?;
     }
     let warnings: Vec<String> = s.warnings.iter().map(|w| w.to_string()).collect();
-    let residuals = residuals_json(&s.residuals);
-    let noise = noise_json(&s.noise);
-    Ok(match setup {
-        Setup::EyeToHand => Calibration::EyeToHand(EyeToHandJson {
-            setup: setup.name(),
-            method: method.name(),
-            gripper_T_target: to_rows(&s.x),
-            base_T_camera: to_rows(&s.z),
-            residuals,
-            noise,
-            reprojection_rms_px,
-            warnings,
-        }),
-        Setup::EyeInHand => Calibration::EyeInHand(EyeInHandJson {
-            setup: setup.name(),
-            method: method.name(),
-            gripper_T_camera: to_rows(&s.x),
-            base_T_target: to_rows(&s.z),
-            residuals,
-            noise,
-            reprojection_rms_px,
-            warnings,
-        }),
+    let (x, z) = (to_rows(&s.x), to_rows(&s.z));
+    let poses = match setup {
+        Setup::EyeToHand => SetupPoses::EyeToHand { gripper_T_target: x, base_T_camera: z },
+        Setup::EyeInHand => SetupPoses::EyeInHand { gripper_T_camera: x, base_T_target: z },
+    };
+    Ok(Calibration {
+        setup: setup.name(),
+        method: method.name(),
+        poses,
+        residuals: residuals_json(&s.residuals),
+        noise: noise_json(&s.noise),
+        reprojection_rms_px,
+        warnings,
     })
 }
 

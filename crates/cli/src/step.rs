@@ -53,26 +53,35 @@ struct StepInput {
 
 #[derive(serde::Serialize)]
 struct TwistOut {
-    linear: [f64; 3],
     angular: [f64; 3],
+    linear: [f64; 3],
 }
 
-/// The answer of one step: the twist, the status, diagnostics and the state for the next step.
+/// The answer of one step: the twist, the status, diagnostics and the state for the next step. The keys are
+/// written in alphabetical order at every level (the state and the stop reason as JSON values for that).
 #[derive(serde::Serialize)]
-struct StepOutputJson<const N: usize> {
-    /// The gripper's body twist in G (m/s, rad/s).
-    twist: TwistOut,
-    status: &'static str,
-    stop_reason: Option<servo::StopReason>,
+pub struct StepAnswer {
+    camera_T_gripper: [[f64; 4]; 4],
     error_px: f64,
     filtered_px: f64,
     gain: f64,
-    solver: Solver,
-    camera_T_gripper: [[f64; 4]; 4],
     goal_camera_T_gripper: [[f64; 4]; 4],
     min_depth_m: f64,
+    solver: Solver,
+    /// The servo's state (`ServoState`) to pass to the next step.
+    state: serde_json::Value,
+    status: &'static str,
+    stop_reason: Option<serde_json::Value>,
     tau: f64,
-    state: ServoState<N>,
+    /// The gripper's body twist in G (m/s, rad/s).
+    twist: TwistOut,
+}
+
+impl StepAnswer {
+    /// The state to pass to the next step.
+    pub fn state(&self) -> &serde_json::Value {
+        &self.state
+    }
 }
 
 fn pose(rows: &[[f64; 4]; 4], field: &str) -> Result<Pose, CliError> {
@@ -170,7 +179,7 @@ fn restore_state<const N: usize>(
     Ok(state)
 }
 
-fn step_n<const N: usize>(input: &StepInput) -> Result<serde_json::Value, CliError> {
+fn step_n<const N: usize>(input: &StepInput) -> Result<StepAnswer, CliError> {
     let k = input.intrinsics;
     check_intrinsics(&k)?;
     sim::scenario::check_servo_config("config", &input.config).map_err(CliError::BadInput)?;
@@ -193,32 +202,36 @@ fn step_n<const N: usize>(input: &StepInput) -> Result<serde_json::Value, CliErr
     let mut tracker = ParaperspectiveTracker::default();
     let out =
         servo.step_checked(&mut state, &p.image, &mut tracker).map_err(|e| CliError::field("state", e))?;
-    serde_json::to_value(output(&out, &state, &goal_pose))
+    output(&out, &state, &goal_pose)
         .map_err(|e| CliError::Failed(format!("the step's answer cannot be written as JSON: {e}")))
 }
 
 /// The step's JSON answer: the twist, status and diagnostics, and the state to pass to the next step.
-fn output<const N: usize>(out: &StepOutput, state: &ServoState<N>, goal_pose: &Pose) -> StepOutputJson<N> {
+fn output<const N: usize>(
+    out: &StepOutput,
+    state: &ServoState<N>,
+    goal_pose: &Pose,
+) -> Result<StepAnswer, serde_json::Error> {
     let t = out.twist;
     let (status, stop_reason) = match out.status {
         Status::Running => ("running", None),
         Status::Converged => ("converged", None),
-        Status::Stopped(r) => ("stopped", Some(r)),
+        Status::Stopped(r) => ("stopped", Some(serde_json::to_value(r)?)),
     };
-    StepOutputJson {
-        twist: TwistOut { linear: t.linear.into(), angular: t.angular.into() },
-        status,
-        stop_reason,
+    Ok(StepAnswer {
+        camera_T_gripper: to_rows(&out.camera_T_gripper),
         error_px: out.error_px,
         filtered_px: out.filtered_px,
         gain: out.gain,
-        solver: out.solver,
-        camera_T_gripper: to_rows(&out.camera_T_gripper),
         goal_camera_T_gripper: to_rows(goal_pose),
         min_depth_m: out.min_depth_m,
+        solver: out.solver,
+        state: serde_json::to_value(state)?,
+        status,
+        stop_reason,
         tau: out.tau,
-        state: *state,
-    }
+        twist: TwistOut { angular: t.angular.into(), linear: t.linear.into() },
+    })
 }
 
 /// Largest side of the image in a step's intrinsics (px).
@@ -298,7 +311,7 @@ pub fn run(args: StepArgs) -> Result<(), CliError> {
 /// The JSON answer of one step (twist, status, diagnostics and the state for the next step) to an input
 /// document read from `place` (the marks, their image, the goal, the intrinsics guess and the previous
 /// state), once the goal has passed its checks.
-pub fn answer(text: &str, place: &str) -> Result<serde_json::Value, CliError> {
+pub fn answer(text: &str, place: &str) -> Result<StepAnswer, CliError> {
     let input: StepInput = parse_json(text, place)?;
     match input.marks.len() {
         4 => step_n::<4>(&input),

@@ -506,7 +506,7 @@ fn step_seeds() -> Vec<String> {
     // The second step of a loop: the first step's state passed back.
     let first = servograsp::step::answer(&base.to_string(), "seed").unwrap();
     let mut second = base.clone();
-    second["state"] = first["state"].clone();
+    second["state"] = first.state().clone();
     with_docs([base, given, second].iter().map(Value::to_string).collect())
 }
 
@@ -594,7 +594,8 @@ proptest! {
     fn align_inputs_are_refused_or_answered(pick in any::<usize>(), ms in mutations()) {
         let text = pick_mutated(&align_seeds(), pick, &ms);
         match servograsp::align::answer(&text, "fuzz") {
-            Ok(v) => {
+            Ok(out) => {
+                let v = serde_json::to_value(&out).unwrap();
                 prop_assert!(finite(&v["camera_matrix"]) && finite(&v["goal_image_points"]), "{v}");
                 let gate = estimation::alignment::AlignOptions::default().inlier_threshold_px;
                 prop_assert!(v["reprojection_rms_px"].as_f64().is_some_and(|r| r <= gate + 1e-9), "{v}");
@@ -608,7 +609,8 @@ proptest! {
     fn step_inputs_are_refused_or_answered(pick in any::<usize>(), ms in mutations()) {
         let text = pick_mutated(&step_seeds(), pick, &ms);
         match servograsp::step::answer(&text, "fuzz") {
-            Ok(v) => {
+            Ok(out) => {
+                let v = serde_json::to_value(&out).unwrap();
                 prop_assert!(finite(&v["twist"]) && finite(&v["camera_T_gripper"]), "{v}");
                 prop_assert!(finite(&v["goal_camera_T_gripper"]), "{v}");
             }

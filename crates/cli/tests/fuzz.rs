@@ -331,6 +331,17 @@ fn clean(e: &servograsp::CliError, code: i32) -> Result<(), TestCaseError> {
     Ok(())
 }
 
+/// A subcommand's answer: a refusal passes [`clean`] (exit code 2 or 3), an answer passes `check` on its JSON.
+fn refused_or<T: serde::Serialize>(
+    answer: Result<T, servograsp::CliError>,
+    check: impl FnOnce(&Value) -> Result<(), TestCaseError>,
+) -> Result<(), TestCaseError> {
+    match answer {
+        Ok(out) => check(&serde_json::to_value(&out).unwrap()),
+        Err(e) => clean(&e, 2),
+    }
+}
+
 /// Whether every number under `v` is a finite number (serde_json writes NaN and infinity as `null`).
 fn finite(v: &Value) -> bool {
     match v {
@@ -576,46 +587,37 @@ proptest! {
     #[test]
     fn pose_inputs_are_refused_or_answered(pick in any::<usize>(), ms in mutations()) {
         let text = pick_mutated(&pose_seeds(), pick, &ms);
-        match servograsp::pose::answer(&text, "fuzz") {
-            Ok(out) => {
-                let v = serde_json::to_value(&out).unwrap();
-                // The covariance is null where it is undefined (a singular normal matrix), else finite.
-                prop_assert!(finite(&v["camera_T_model"]), "{v}");
-                prop_assert!(v["covariance"].is_null() || finite(&v["covariance"]), "{v}");
-                let gate = field_of(&text, "threshold_px").unwrap_or(0.0).max(estimation::quality::POSE_MAX_RMS_PX);
-                prop_assert!(v["reprojection_rms_px"].as_f64().is_some_and(|r| r <= gate), "{v}");
-            }
-            Err(e) => clean(&e, 2)?,
-        }
+        refused_or(servograsp::pose::answer(&text, "fuzz"), |v| {
+            // The covariance is null where it is undefined (a singular normal matrix), else finite.
+            prop_assert!(finite(&v["camera_T_model"]), "{v}");
+            prop_assert!(v["covariance"].is_null() || finite(&v["covariance"]), "{v}");
+            let gate = field_of(&text, "threshold_px").unwrap_or(0.0).max(estimation::quality::POSE_MAX_RMS_PX);
+            prop_assert!(v["reprojection_rms_px"].as_f64().is_some_and(|r| r <= gate), "{v}");
+            Ok(())
+        })?;
     }
 
     /// `align`: a refusal, or a finite camera whose inliers reproject within its threshold.
     #[test]
     fn align_inputs_are_refused_or_answered(pick in any::<usize>(), ms in mutations()) {
         let text = pick_mutated(&align_seeds(), pick, &ms);
-        match servograsp::align::answer(&text, "fuzz") {
-            Ok(out) => {
-                let v = serde_json::to_value(&out).unwrap();
-                prop_assert!(finite(&v["camera_matrix"]) && finite(&v["goal_image_points"]), "{v}");
-                let gate = estimation::alignment::AlignOptions::default().inlier_threshold_px;
-                prop_assert!(v["reprojection_rms_px"].as_f64().is_some_and(|r| r <= gate + 1e-9), "{v}");
-            }
-            Err(e) => clean(&e, 2)?,
-        }
+        refused_or(servograsp::align::answer(&text, "fuzz"), |v| {
+            prop_assert!(finite(&v["camera_matrix"]) && finite(&v["goal_image_points"]), "{v}");
+            let gate = estimation::alignment::AlignOptions::default().inlier_threshold_px;
+            prop_assert!(v["reprojection_rms_px"].as_f64().is_some_and(|r| r <= gate + 1e-9), "{v}");
+            Ok(())
+        })?;
     }
 
     /// `step`: a refusal, or a finite twist and poses.
     #[test]
     fn step_inputs_are_refused_or_answered(pick in any::<usize>(), ms in mutations()) {
         let text = pick_mutated(&step_seeds(), pick, &ms);
-        match servograsp::step::answer(&text, "fuzz") {
-            Ok(out) => {
-                let v = serde_json::to_value(&out).unwrap();
-                prop_assert!(finite(&v["twist"]) && finite(&v["camera_T_gripper"]), "{v}");
-                prop_assert!(finite(&v["goal_camera_T_gripper"]), "{v}");
-            }
-            Err(e) => clean(&e, 2)?,
-        }
+        refused_or(servograsp::step::answer(&text, "fuzz"), |v| {
+            prop_assert!(finite(&v["twist"]) && finite(&v["camera_T_gripper"]), "{v}");
+            prop_assert!(finite(&v["goal_camera_T_gripper"]), "{v}");
+            Ok(())
+        })?;
     }
 
     /// `step --stream`: a mutated setup is refused or gives a controller, whose mutated frame lines are
@@ -761,15 +763,12 @@ proptest! {
     fn calibrate_inputs_are_refused_or_answered(pick in any::<usize>(), ms in mutations(), method in 0..estimation::handeye::Method::ALL.len(), flag in prop::option::of(prop::sample::select(vec!["eye-to-hand", "eye-in-hand", "eye"]))) {
         let text = pick_mutated(&calibrate_seeds(), pick, &ms);
         let method = estimation::handeye::Method::ALL[method];
-        match servograsp::calibrate::answer(&text, "fuzz", flag, method) {
-            Ok(out) => {
-                let v = serde_json::to_value(&out).unwrap();
-                prop_assert!(finite(&v["residuals"]), "{v}");
-                for key in ["gripper_T_target", "base_T_camera", "gripper_T_camera", "base_T_target"] {
-                    prop_assert!(v.get(key).is_none_or(finite), "{key}: {v}");
-                }
+        refused_or(servograsp::calibrate::answer(&text, "fuzz", flag, method), |v| {
+            prop_assert!(finite(&v["residuals"]), "{v}");
+            for key in ["gripper_T_target", "base_T_camera", "gripper_T_camera", "base_T_target"] {
+                prop_assert!(v.get(key).is_none_or(finite), "{key}: {v}");
             }
-            Err(e) => clean(&e, 2)?,
-        }
+            Ok(())
+        })?;
     }
 }

@@ -10,7 +10,7 @@ use sim::simulate::{Outcome, run};
 
 #[path = "support/standard.rs"]
 mod standard;
-use standard::{GraspErrors, SCENARIOS, lateral_mm, load, mm, percentile};
+use standard::{GraspErrors, SCENARIOS, load, percentile};
 
 /// Seeds and draws per row are divided by this (1 for the figures; the test's smoke run sets more).
 static SEED_DIVISOR: std::sync::OnceLock<u64> = std::sync::OnceLock::new();

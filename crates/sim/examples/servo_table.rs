@@ -24,6 +24,20 @@ fn status(o: &Outcome) -> String {
     if o.report.converged { "yes".into() } else { format!("no ({})", o.report.stop_reason) }
 }
 
+/// A run's first table cells: `| scenario | mode | converged | iterations`.
+fn lead(name: &str, mode: JacobianMode, o: &Outcome) -> String {
+    format!("| {name} | {} | {} | {}", mode.name(), status(o), o.report.iterations)
+}
+
+/// A run's last table cells: `final image error (px) | grasp error (mm / deg) | collisions |`.
+fn tail(o: &Outcome) -> String {
+    let r = &o.report;
+    format!(
+        "{:.3} | {:.2} / {:.3} | {} |",
+        r.final_image_error_px, r.grasp_error.translation_mm, r.grasp_error.rotation_deg, r.collisions
+    )
+}
+
 fn modes() {
     println!(
         "| scenario | mode | converged | iterations | largest depth change (m) | closest to border (px) | final image error (px) | grasp error (mm / deg) | collisions |"
@@ -35,16 +49,11 @@ fn modes() {
             let o = run(&sc, Some(mode)).expect("scenario runs");
             let r = &o.report;
             println!(
-                "| {name} | {} | {} | {} | {:.3} | {:.1} | {:.3} | {:.2} / {:.3} | {} |",
-                mode.name(),
-                status(&o),
-                r.iterations,
+                "{} | {:.3} | {:.1} | {}",
+                lead(name, mode, &o),
                 r.largest_depth_change_m,
                 r.min_margin_to_image_border_px,
-                r.final_image_error_px,
-                r.grasp_error.translation_mm,
-                r.grasp_error.rotation_deg,
-                r.collisions
+                tail(&o)
             );
         }
     }
@@ -67,17 +76,7 @@ fn robust() {
         sc.arm.joint_offset_error_deg = 0.5;
         for mode in [JacobianMode::Planned, JacobianMode::Mean, JacobianMode::Current] {
             let o = run(&sc, Some(mode)).expect("scenario runs");
-            let r = &o.report;
-            println!(
-                "| {name} | {} | {} | {} | {:.3} | {:.2} / {:.3} | {} |",
-                mode.name(),
-                status(&o),
-                r.iterations,
-                r.final_image_error_px,
-                r.grasp_error.translation_mm,
-                r.grasp_error.rotation_deg,
-                r.collisions
-            );
+            println!("{} | {}", lead(name, mode, &o), tail(&o));
         }
     }
 }

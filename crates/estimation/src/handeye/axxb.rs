@@ -158,7 +158,11 @@ pub fn daniilidis(m: &[Motion]) -> Result<Pose, HandEyeError> {
         let (s1, s2) = quadratic_roots(c, b, a)?;
         [(1.0, s1), (1.0, s2)]
     };
-    let (l1, l2) = if norm2(candidates[0].0, candidates[0].1) >= norm2(candidates[1].0, candidates[1].1) {
+    // In the null space x = α (q, q') + β (0, q), and the constraint is αβ = 0: one root is the answer (β = 0),
+    // the other has no rotation part (α = 0). Compare the rotation parts per unit of (λ1, λ2): an unnormalised
+    // comparison picks the wrong root when v1 is nearly (0, q) and its root λ1/λ2 is huge.
+    let rotation_part = |(l1, l2): (f64, f64)| norm2(l1, l2) / (l1 * l1 + l2 * l2);
+    let (l1, l2) = if rotation_part(candidates[0]) >= rotation_part(candidates[1]) {
         candidates[0]
     } else {
         candidates[1]

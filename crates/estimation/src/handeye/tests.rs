@@ -543,3 +543,12 @@ mod properties {
         }
     }
 }
+
+#[test]
+fn daniilidis_picks_the_root_with_a_rotation_part() {
+    // A case where the null space's first vector is nearly (0, q): its root λ1/λ2 is about 4e16, and comparing
+    // unnormalised rotation parts once returned a rotation off by π and a translation of 4e15 m.
+    let data = synthetic::stations(Setup::EyeInHand, 15, &NOISE_FREE, 353586);
+    let (rx, tx, rz, tz) = errors(Setup::EyeInHand, Method::Daniilidis, &data);
+    assert!(rx < 1e-9 && tx < 1e-9 && rz < 1e-9 && tz < 1e-9, "{rx} {tx} {rz} {tz}");
+}

@@ -510,6 +510,9 @@ impl<const N: usize> Servo<N> {
         };
         let factor = LeastSquares::new(&normal_matrix(&jac), cfg.min_rcond, cfg.damping);
         let planned = cfg.mode == JacobianMode::Planned && !state.switched;
+        if !planned && cfg.filtered_stop() {
+            return self.kalman_law(state, &t, &jac, &factor, out);
+        }
         let (desired, e_ref) = if planned {
             match self.planned_reference(state, &t, image, &mut out) {
                 Ok(r) => r,
@@ -519,41 +522,79 @@ impl<const N: usize> Servo<N> {
             self.law_reference(state, &t, &jac, &factor, &mut out)
         };
         let final_law = final_law_now(cfg, state);
-        let kalman = final_law && cfg.filtered_stop();
-        let filtered = if kalman {
-            self.kalman_stage(state, &t, &jac, &mut out)
-        } else {
-            self.filter_stage(state, &e_ref, &jac, t.first, &mut out)
-        };
+        if final_law && cfg.filtered_stop() {
+            // The planned path ended in this step: the paper's law on the filtered error from now on.
+            return self.kalman_law(state, &t, &jac, &factor, out);
+        }
+        let filtered = self.filter_stage(state, &e_ref, &jac, t.first, &mut out);
         let settled = state.iteration as f64 >= 1.0 / cfg.alpha();
         if final_law && settled {
             out.projected_px = projected_rms(&jac, &factor, &state.filtered);
         }
         let (mut desired, mut jac, mut factor) = (desired, jac, factor);
         let testable = final_law && settled;
-        let done = if kalman {
-            // The law on the filtered error: the noise is removed by the filter, not by a low gain.
-            desired = std::array::from_fn(|j| state.filtered[j] * out.gain);
-            testable && self.filtered_stop_test(state, &jac, &factor)
-        } else {
-            self.finish_stage(state, &t, &mut desired, &mut jac, &mut factor, testable, &mut out)
-        };
-        if done {
-            state.twist = decelerate_to_rest(&state.twist, &cfg.limits, cfg.period_s);
-            out.twist = Twist::from_vector(&state.twist);
-            out.status = Status::Converged;
-            state.iteration += 1;
-            return out;
+        if self.finish_stage(state, &t, &mut desired, &mut jac, &mut factor, testable, &mut out) {
+            return self.converged(state, out);
         }
-        if filtered > cfg.growth_factor * state.best_px + cfg.growth_margin_px {
-            let r = StopReason::ErrorGrowing { error_px: filtered, best_px: state.best_px };
+        if let Some(r) = self.growth_or_budget(state, filtered) {
             return self.stop(out, state, r);
         }
-        if state.iteration >= cfg.max_iterations {
-            return self.stop(out, state, StopReason::IterationBudget);
-        }
-        self.command(state, &desired, &jac, &factor, final_law, &mut out);
+        let raw = factor.solve(&transpose_times(&jac, &desired));
+        out.solver = factor.solver();
+        self.command(state, raw, final_law, &mut out);
         out
+    }
+
+    /// The paper's law on the filtered error (the filtered stop; the noise is removed by the filter, not by
+    /// a low gain), with one solve per step: `x = Ĵ⁺ ē` gives the projected error the gain and the
+    /// convergence test look at (`‖P ē‖² = xᵀ Ĵᵀē`), the correction still to make of the stop test, and the
+    /// law itself, `T = g x`.
+    fn kalman_law(
+        &self,
+        state: &mut ServoState<N>,
+        t: &Tracked<N>,
+        jac: &Jacobian<N>,
+        factor: &LeastSquares,
+        mut out: StepOutput,
+    ) -> StepOutput {
+        let cfg = &self.config;
+        let filtered = self.kalman_stage(state, t, jac, &mut out);
+        let jte = transpose_times(jac, &state.filtered);
+        let x = factor.solve(&jte);
+        let projected = (x.dot(&jte).max(0.0) / N as f64).sqrt();
+        out.gain = cfg.gain.at(projected);
+        out.solver = factor.solver();
+        if state.iteration as f64 >= 1.0 / cfg.alpha() {
+            out.projected_px = projected;
+            let std_rad = cfg.finish_std_deg.to_radians();
+            if error_filter::pose_known(factor, state.filter_var, &x, cfg.finish_std_m, std_rad) {
+                return self.converged(state, out);
+            }
+        }
+        if let Some(r) = self.growth_or_budget(state, filtered) {
+            return self.stop(out, state, r);
+        }
+        self.command(state, x * out.gain, true, &mut out);
+        out
+    }
+
+    /// Converged: the next period of the deceleration to rest.
+    fn converged(&self, state: &mut ServoState<N>, mut out: StepOutput) -> StepOutput {
+        let cfg = &self.config;
+        state.twist = decelerate_to_rest(&state.twist, &cfg.limits, cfg.period_s);
+        out.twist = Twist::from_vector(&state.twist);
+        out.status = Status::Converged;
+        state.iteration += 1;
+        out
+    }
+
+    /// The growth test on the filtered RMS error (px) and the iteration budget.
+    fn growth_or_budget(&self, state: &ServoState<N>, filtered: f64) -> Option<StopReason> {
+        let cfg = &self.config;
+        if filtered > cfg.growth_factor * state.best_px + cfg.growth_margin_px {
+            return Some(StopReason::ErrorGrowing { error_px: filtered, best_px: state.best_px });
+        }
+        (state.iteration >= cfg.max_iterations).then_some(StopReason::IterationBudget)
     }
 
     /// The output before anything is known.
@@ -727,8 +768,13 @@ impl<const N: usize> Servo<N> {
         out: &mut StepOutput,
     ) -> (Errors<N>, Errors<N>) {
         let cfg = &self.config;
-        let x = if t.first { out.error_px } else { projected_rms(jac, factor, &state.filtered) };
-        let g = if cfg.noise_px > 0.0 { cfg.gain.at(x) } else { cfg.gain.far };
+        let g = if cfg.noise_px <= 0.0 {
+            cfg.gain.far
+        } else if t.first {
+            cfg.gain.at(out.error_px)
+        } else {
+            cfg.gain.at(projected_rms(jac, factor, &state.filtered))
+        };
         out.gain = g;
         (std::array::from_fn(|j| t.e_goal[j] * g), t.e_goal)
     }
@@ -790,15 +836,6 @@ impl<const N: usize> Servo<N> {
         out.filtered_px = filtered;
         state.best_px = state.best_px.min(filtered);
         filtered
-    }
-
-    /// The filtered stop ([`crate::error_filter::pose_known`]): the filtered pose known to `finish_std_m`,
-    /// `finish_std_deg`, and the correction still to make below half of them.
-    fn filtered_stop_test(&self, state: &ServoState<N>, jac: &Jacobian<N>, factor: &LeastSquares) -> bool {
-        let cfg = &self.config;
-        let remaining = error_filter::correction(jac, factor, &state.filtered);
-        let std_rad = cfg.finish_std_deg.to_radians();
-        error_filter::pose_known(factor, state.filter_var, &remaining, cfg.finish_std_m, std_rad)
     }
 
     /// The filtered pose (the filtered stop's; `camera_T_gripper` maps G into C): the tracked pose of
@@ -885,19 +922,11 @@ impl<const N: usize> Servo<N> {
         false
     }
 
-    /// The law `T = Ĵ⁺ desired`, braked (the paper's law) and kept within the limits; updates the state.
-    fn command(
-        &self,
-        state: &mut ServoState<N>,
-        desired: &Errors<N>,
-        jac: &Jacobian<N>,
-        factor: &LeastSquares,
-        final_law: bool,
-        out: &mut StepOutput,
-    ) {
+    /// The law's twist `raw` (`Ĵ⁺` of the law's input, G), braked (the paper's law) and kept within the
+    /// limits; updates the state.
+    fn command(&self, state: &mut ServoState<N>, raw: Vec6, final_law: bool, out: &mut StepOutput) {
         let cfg = &self.config;
-        let mut t = factor.solve(&transpose_times(jac, desired));
-        out.solver = factor.solver();
+        let mut t = raw;
         if final_law && cfg.braking > 0.0 {
             let b = braking_scale(&t, out.gain, &cfg.limits, cfg.braking);
             t *= b;

@@ -263,3 +263,59 @@ fn at_1_px_the_filtered_stop_takes_the_time_the_noise_bound_sets() {
     assert!(t_rms < 1.6 * config.finish_std_m, "{t_rms} m RMS");
     assert!(r_rms < 1.6 * config.finish_std_deg.to_radians(), "{r_rms} rad RMS");
 }
+
+/// The filtered stop's law, checked against nalgebra's SVD pseudo-inverse of the stacked Jacobian: from a
+/// settled state at rest, the filter's update `ē ← ē + K (e − ē)` (`K = P/(P + σ²)`), the projected error
+/// `‖Ĵ Ĵ⁺ ē‖` RMS over the marks, the gain at it, and the twist `g Ĵ⁺ ē` (small enough for the limits and
+/// the braking to leave it alone) all come out of the step's single solve.
+#[test]
+fn the_filtered_law_is_the_gain_at_the_projected_error_times_the_pseudo_inverse() {
+    let testkit::servo_frame::StepFrame {
+        intrinsics: k,
+        marks,
+        camera_T_gripper: truth,
+        image,
+        previous,
+        ..
+    } = testkit::servo_frame::step_frame();
+    // The goal 2 mm and 0.2 degrees from the measured pose: a twist well within the limits.
+    let camera_T_goal = truth * se3::exp(&Vec6::new(0.002, -0.001, 0.001, 0.002, 0.001, -0.003));
+    let goal_image = project_marks(&k, &camera_T_goal, &marks).unwrap();
+    let config = ServoConfig { mode: JacobianMode::Current, noise_px: 0.5, ..Default::default() };
+    let goal = Goal { image: goal_image, camera_T_gripper: camera_T_goal };
+    let servo = Servo { config, marks, intrinsics: k, goal };
+    let mut state = ServoState::new(previous);
+    state.iteration = 50;
+    state.best_px = 1.0;
+    state.filter_var = 0.01;
+    let prior: [nalgebra::Vector2<f64>; 4] =
+        std::array::from_fn(|j| goal_image[j] - image[j] + nalgebra::Vector2::new(0.3, -0.2) * j as f64);
+    state.filtered = prior;
+    let mut tracker = ParaperspectiveTracker::default();
+    let out = servo.step(&mut state, &image, &mut tracker);
+    assert_eq!(out.status, Status::Running);
+    let gain_k = 0.01 / (0.01 + 0.25);
+    let filtered: [nalgebra::Vector2<f64>; 4] =
+        std::array::from_fn(|j| prior[j] + (goal_image[j] - image[j] - prior[j]) * gain_k);
+    let jac = stacked_jacobian(&k, &out.camera_T_gripper, &marks).unwrap();
+    let e = nalgebra::DVector::from_iterator(8, filtered.iter().flat_map(|v| [v.x, v.y]));
+    let pinv = jac.clone().pseudo_inverse(1e-12).unwrap();
+    let x = &pinv * &e;
+    let projected = ((&jac * &x).norm_squared() / 4.0).sqrt();
+    assert!((out.projected_px - projected).abs() < 1e-9 * projected, "{} vs {projected}", out.projected_px);
+    let g = config.gain.at(projected);
+    assert!((out.gain - g).abs() < 1e-12, "{} vs {g}", out.gain);
+    let twist = out.twist.to_vector();
+    assert!(
+        config.limits.admits(&(x.fixed_rows::<6>(0) * g * 2.0)),
+        "the check needs a twist within the limits"
+    );
+    for i in 0..6 {
+        assert!(
+            (twist[i] - g * x[i]).abs() < 1e-9 * x.norm() * g,
+            "coordinate {i}: {} vs {}",
+            twist[i],
+            g * x[i]
+        );
+    }
+}

@@ -314,12 +314,14 @@ impl Controller {
     }
 
     /// The keep-out's verdict on commanding `twist` from the pose it acts on: the filtered pose
-    /// (`servo::Servo::filtered_pose`; one frame's depth is off by centimetres at 1 px of noise, which
-    /// near the grasp reads as an intrusion that is not there), the tracked one before the filter starts.
+    /// (`servo::Servo::filtered_pose_with_std`; one frame's depth is off by centimetres at 1 px of noise,
+    /// which near the grasp reads as an intrusion that is not there), the tracked one before the filter
+    /// starts, with the object's box grown by that pose's uncertainty (`cell::guard`).
     fn keep_out_intrusion(&self, twist: &Vec6) -> Option<servo::Intrusion> {
         let (guard, sup) = (self.keep_out.as_ref()?, self.supervisor.as_ref()?);
         let cfg = &self.config.servo;
-        guard.check(&self.servo.filtered_pose(&sup.state), twist, &cfg.limits, cfg.period_s)
+        let (pose, std) = self.servo.filtered_pose_with_std(&sup.state);
+        guard.check_estimated(&pose, &std, twist, &cfg.limits, cfg.period_s)
     }
 
     /// The supervised loop's parameters.

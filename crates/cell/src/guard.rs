@@ -4,9 +4,17 @@
 //! below the table or into the object outside the planned approach corridor (`servo::KeepOut`). A pose
 //! already inside (the estimate's noise puts a gripper resting at the grasp a few millimetres past it now
 //! and then) may move out: only a motion that goes deeper than where it starts is refused.
+//!
+//! The pose is an estimate: outside the corridor the object's box is grown by `object_sigmas` times the
+//! RMS error a gripper point carries (`servo::PoseStd::point_m` of the pose's covariance, at the farthest
+//! outline point from G). With one frame's pose at 1 px of pixel noise that is a centimetre or more
+//! (mostly along the camera's depth), the size of the relative error between the estimated gripper and
+//! the estimated object found on the runs that touched the object with a 2 mm margin alone (2–16 mm,
+//! 1–4°). The table and the corridor are not grown: the approach to the grasp runs down the corridor to 2 cm
+//! above the table, and the guard stops only what goes deeper than where it starts.
 
 use geometry::{Point3, Pose, Vec6, se3};
-use servo::{Intrusion, KeepOut, TwistLimits, decelerate_to_rest, steps_to_rest};
+use servo::{Intrusion, KeepOut, PoseStd, TwistLimits, decelerate_to_rest, steps_to_rest};
 
 /// The keep-out in the arm's base frame W and what the controller needs to place the gripper in it.
 #[derive(Debug, Clone, PartialEq)]
@@ -17,6 +25,9 @@ pub struct KeepOutGuard {
     pub base_T_camera: Pose,
     /// The gripper's outline: the corners of its fingers and palm, in G (m).
     pub points: Vec<Point3>,
+    /// Outside the corridor the object's box grows by this many RMS errors of the estimated gripper's
+    /// outline points ([`KeepOutGuard::check_estimated`]); 0: the margin of `keep_out` alone.
+    pub object_sigmas: f64,
 }
 
 /// Checks per control period of the predicted motion.
@@ -32,8 +43,41 @@ impl KeepOutGuard {
         limits: &TwistLimits,
         dt: f64,
     ) -> Option<Intrusion> {
+        self.check_with(&self.keep_out, camera_T_gripper, twist, limits, dt)
+    }
+
+    /// [`Self::check`] from an estimated pose with RMS errors `std`: the object's box is grown by
+    /// `object_sigmas` times the error of the outline point farthest from G (a non-finite `std` refuses
+    /// every motion: nothing is known of where the gripper is).
+    pub fn check_estimated(
+        &self,
+        camera_T_gripper: &Pose,
+        std: &PoseStd,
+        twist: &Vec6,
+        limits: &TwistLimits,
+        dt: f64,
+    ) -> Option<Intrusion> {
+        let reach = self.points.iter().map(|p| p.coords.norm()).fold(0.0, f64::max);
+        let grow = self.object_sigmas * std.point_m(reach);
+        if !grow.is_finite() {
+            let unknown = Intrusion::IntoObject { point: 0, depth_m: f64::INFINITY };
+            return (*twist != Vec6::zeros()).then_some(unknown);
+        }
+        let mut keep_out = self.keep_out;
+        keep_out.object_margin_m += grow;
+        self.check_with(&keep_out, camera_T_gripper, twist, limits, dt)
+    }
+
+    fn check_with(
+        &self,
+        keep_out: &KeepOut,
+        camera_T_gripper: &Pose,
+        twist: &Vec6,
+        limits: &TwistLimits,
+        dt: f64,
+    ) -> Option<Intrusion> {
         let mut pose = self.base_T_camera * camera_T_gripper;
-        let start = self.keep_out.intrusion(&pose, &self.points);
+        let start = keep_out.intrusion(&pose, &self.points);
         let mut t = *twist;
         let periods = steps_to_rest(twist, limits, dt) + 1;
         for _ in 0..periods {
@@ -43,7 +87,7 @@ impl KeepOutGuard {
             let step = se3::exp(&(t * (dt / SUBSTEPS as f64)));
             for _ in 0..SUBSTEPS {
                 pose *= step;
-                if let Some(i) = self.keep_out.intrusion(&pose, &self.points)
+                if let Some(i) = keep_out.intrusion(&pose, &self.points)
                     && !no_deeper(&start, &i)
                 {
                     return Some(i);
@@ -99,7 +143,7 @@ mod tests {
         let base_T_camera = Pose::from_parts(Translation3::new(0.0, 0.0, 1.0), down);
         // A fingertip 1 cm beyond G and a palm corner behind it.
         let points = vec![Point3::new(0.0, 0.0, 0.01), Point3::new(0.03, 0.0, -0.05)];
-        KeepOutGuard { keep_out, base_T_camera, points }
+        KeepOutGuard { keep_out, base_T_camera, points, object_sigmas: 2.0 }
     }
 
     #[test]
@@ -139,5 +183,42 @@ mod tests {
         assert!(matches!(g.check(&past, &slow, &lim, dt), Some(Intrusion::PastGrasp { .. })));
         // At rest nothing moves.
         assert!(g.check(&over_edge, &Vec6::zeros(), &lim, dt).is_none());
+    }
+
+    #[test]
+    fn an_uncertain_pose_keeps_the_gripper_farther_from_the_object_but_not_from_the_table() {
+        let g = guard();
+        let (lim, dt) = (TwistLimits::default(), 0.04);
+        let camera_T_base = g.base_T_camera.inverse();
+        let down = g.keep_out.corridor.world_T_grasp.rotation;
+        // The fingertip 4 mm beyond the cube's side grown by its 3 mm margin (at x = 0.027 against 0.023),
+        // below the cube's top, moving toward it at 2 cm/s (it stops 0.9 mm nearer): clear when the pose
+        // is exact.
+        let beside = camera_T_base * Pose::from_parts(Translation3::new(0.027, 0.0, 0.03), down);
+        let toward = Vec6::new(-0.02, 0.0, 0.0, 0.0, 0.0, 0.0);
+        let slow = Vec6::new(0.0, 0.0, 0.02, 0.0, 0.0, 0.0);
+        let exact = PoseStd::default();
+        assert!(g.check_estimated(&beside, &exact, &toward, &lim, dt).is_none());
+        // Known to 0.4 mm RMS (2 sigmas: 0.8 mm more margin): still clear of the 4 mm gap; to 3 mm:
+        // refused (6 mm more).
+        let mm = |t: f64| PoseStd { translation_m: t * 1e-3, rotation_rad: 0.0 };
+        assert!(g.check_estimated(&beside, &mm(0.4), &toward, &lim, dt).is_none());
+        assert!(matches!(
+            g.check_estimated(&beside, &mm(3.0), &toward, &lim, dt),
+            Some(Intrusion::IntoObject { .. })
+        ));
+        // The rotation's part: the palm corner 5.8 cm from G at 0.05 rad RMS is 2.9 mm, 5.8 mm at 2 sigmas.
+        let rot = PoseStd { translation_m: 0.0, rotation_rad: 0.05 };
+        assert!(g.check_estimated(&beside, &rot, &toward, &lim, dt).is_some());
+        // Nothing known: every motion refused, rest allowed.
+        let lost = PoseStd { translation_m: f64::NAN, rotation_rad: 0.0 };
+        assert!(g.check_estimated(&beside, &lost, &slow, &lim, dt).is_some());
+        assert!(g.check_estimated(&beside, &lost, &Vec6::zeros(), &lim, dt).is_none());
+        // Far from the object over the table, the table's margin does not grow: 5 cm above it, clear.
+        let over_table = camera_T_base * Pose::from_parts(Translation3::new(0.3, 0.0, 0.04), down);
+        assert!(g.check_estimated(&over_table, &mm(20.0), &slow, &lim, dt).is_none());
+        // On the corridor's axis the approach goes on whatever the uncertainty.
+        let on_axis = camera_T_base * g.keep_out.corridor.world_T_grasp * Pose::translation(0.0, 0.0, -0.02);
+        assert!(g.check_estimated(&on_axis, &mm(20.0), &slow, &lim, dt).is_none());
     }
 }

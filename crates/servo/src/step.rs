@@ -307,6 +307,22 @@ pub enum Status {
     Stopped(StopReason),
 }
 
+/// RMS errors of an estimated pose (G's body twist): translation (m) and rotation (rad).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct PoseStd {
+    /// `√tr Σ_tt` (m).
+    pub translation_m: f64,
+    /// `√tr Σ_rr` (rad).
+    pub rotation_rad: f64,
+}
+
+impl PoseStd {
+    /// The RMS error bound of a point of G at `distance_m` from its origin: `σ_t + d σ_r` (m).
+    pub fn point_m(&self, distance_m: f64) -> f64 {
+        self.translation_m + distance_m * self.rotation_rad
+    }
+}
+
 /// The goal: the goal image `s*` and the pose that the controller believes produces it.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Goal<const N: usize> {
@@ -668,11 +684,17 @@ impl<const N: usize> Servo<N> {
         // A retreat is a move away from the camera beyond the farther of the start and the goal: a goal
         // farther than the start is no runaway, and depths estimated with a wrong focal length (a K recovered
         // from a poorly constrained alignment) are all scaled alike, the goal's included.
-        let goal_depth = self.depths(&self.goal.camera_T_gripper).1;
-        let reference_depth =
-            if goal_depth.is_finite() { state.start_depth_m.max(goal_depth) } else { state.start_depth_m };
-        if depth - reference_depth > cfg.max_retreat_m {
-            return Err(StopReason::Retreat { retreat_m: depth - reference_depth });
+        // (The goal's depth only matters beyond the start's: the test passes without it otherwise.)
+        if depth - state.start_depth_m > cfg.max_retreat_m {
+            let goal_depth = self.depths(&self.goal.camera_T_gripper).1;
+            let reference_depth = if goal_depth.is_finite() {
+                state.start_depth_m.max(goal_depth)
+            } else {
+                state.start_depth_m
+            };
+            if depth - reference_depth > cfg.max_retreat_m {
+                return Err(StopReason::Retreat { retreat_m: depth - reference_depth });
+            }
         }
         Ok(Tracked { e_goal, pose, previous, min_depth, first })
     }
@@ -843,20 +865,34 @@ impl<const N: usize> Servo<N> {
     /// `δ = Ĵ⁺ ((s* − ē) − π(P))`. The tracked pose itself before the filter has started (the planned
     /// path, no noise, a fresh phase).
     pub fn filtered_pose(&self, state: &ServoState<N>) -> Pose {
+        self.filtered_pose_with_std(state).0
+    }
+
+    /// [`Self::filtered_pose`] with the RMS errors its pixel noise leaves, `(√tr Σ_tt, √tr Σ_rr)` (m, rad;
+    /// G's body twist), `Σ = v (ĴᵀĴ)⁻¹` ([`crate::pose_noise::pose_covariance`]) with `v` the filter's
+    /// variance `P` once it runs, one frame's `σ²` before. A point `g` of G is then off by
+    /// `√tr Σ_tt + ‖g‖ √tr Σ_rr` RMS at most. Zero without noise; infinite when no Jacobian exists.
+    pub fn filtered_pose_with_std(&self, state: &ServoState<N>) -> (Pose, PoseStd) {
+        let cfg = &self.config;
         let pose = state.camera_T_gripper;
-        if !(self.config.filtered_stop() && final_law_now(&self.config, state) && state.filter_var > 0.0) {
-            return pose;
-        }
+        let filtering = cfg.filtered_stop() && final_law_now(cfg, state) && state.filter_var > 0.0;
+        let var = if filtering { state.filter_var } else { cfg.noise_px * cfg.noise_px };
         let (Ok(s), Ok(jac)) = (
             project_marks(&self.intrinsics, &pose, &self.marks),
             image_jacobian(&self.intrinsics, &pose, &self.marks),
         ) else {
-            return pose;
+            return (pose, PoseStd { translation_m: f64::INFINITY, rotation_rad: f64::INFINITY });
         };
+        let factor = LeastSquares::new(&normal_matrix(&jac), cfg.min_rcond, cfg.damping);
+        let cov = pose_covariance(&factor, 1.0);
+        let tr = |o: usize| (0..3).map(|i| cov[(o + i, o + i)]).sum::<f64>().max(0.0) * var;
+        let std = PoseStd { translation_m: tr(0).sqrt(), rotation_rad: tr(3).sqrt() };
+        if !filtering {
+            return (pose, std);
+        }
         let v: Errors<N> = std::array::from_fn(|j| self.goal.image[j] - state.filtered[j] - s[j]);
-        let factor = LeastSquares::new(&normal_matrix(&jac), self.config.min_rcond, self.config.damping);
         let delta = error_filter::correction(&jac, &factor, &v);
-        pose * geometry::se3::exp(&delta)
+        (pose * geometry::se3::exp(&delta), std)
     }
 
     /// The convergence test and the averaging before stopping (`true`: converged; the law's input, its

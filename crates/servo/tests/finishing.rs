@@ -319,3 +319,34 @@ fn the_filtered_law_is_the_gain_at_the_projected_error_times_the_pseudo_inverse(
         );
     }
 }
+
+/// The filtered pose's RMS errors against the SVD pseudo-inverse: `Σ = v J⁺ J⁺ᵀ` (= `v (JᵀJ)⁻¹`) with `v`
+/// one frame's `σ²` before the filter runs and the filter's `P` once it does.
+#[test]
+fn the_filtered_pose_std_is_the_traces_of_the_pose_covariance() {
+    let testkit::servo_frame::StepFrame { intrinsics: k, marks, camera_T_goal, goal_image, previous, .. } =
+        testkit::servo_frame::step_frame();
+    let config = ServoConfig { mode: JacobianMode::Current, noise_px: 0.5, ..Default::default() };
+    let servo = Servo {
+        config,
+        marks,
+        intrinsics: k,
+        goal: Goal { image: goal_image, camera_T_gripper: camera_T_goal },
+    };
+    let jac = stacked_jacobian(&k, &previous, &marks).unwrap();
+    let pinv = jac.pseudo_inverse(1e-12).unwrap();
+    let cov = &pinv * pinv.transpose();
+    let tr = |o: usize| (0..3).map(|i| cov[(o + i, o + i)]).sum::<f64>();
+    let mut state = ServoState::new(previous);
+    for (var, filtering) in [(0.25, false), (0.01, true)] {
+        state.filter_var = if filtering { var } else { 0.0 };
+        let (pose, std) = servo.filtered_pose_with_std(&state);
+        let (t, r) = ((var * tr(0)).sqrt(), (var * tr(3)).sqrt());
+        assert!((std.translation_m - t).abs() < 1e-9 * t, "{} vs {t}", std.translation_m);
+        assert!((std.rotation_rad - r).abs() < 1e-9 * r, "{} vs {r}", std.rotation_rad);
+        assert!(t > 0.0 && r > 0.0);
+        // Before the filter runs the pose is the tracked one; with it, moved by the filter's correction.
+        assert_eq!(pose == previous, !filtering);
+        assert!((std.point_m(0.1) - (t + 0.1 * r)).abs() < 1e-15);
+    }
+}

@@ -20,6 +20,10 @@ const CORRIDOR_ANGLE_DEG: f64 = 8.0;
 /// fingertips and the table and between the palm and the object's top of the default cell: a guard
 /// against running through the object, not a test of the grasp's accuracy.
 const OVERSHOOT_M: f64 = 0.02;
+/// Outside the corridor the object's box also grows by this many RMS errors of the estimated gripper's
+/// outline (`cell::KeepOutGuard::object_sigmas`; docs/experiments.md, "Are the keep-out stops real?", for
+/// 0 to 3).
+const OBJECT_SIGMAS: f64 = 2.0;
 /// The object's box grown by this on every side (m).
 const OBJECT_MARGIN_M: f64 = 0.002;
 
@@ -61,5 +65,5 @@ pub fn keep_out_guard(world: &World, camera_T_grasp: &Pose) -> KeepOutGuard {
         .flat_map(|b| b.corners())
         .map(Point3::from)
         .collect();
-    KeepOutGuard { keep_out, base_T_camera: world.base_T_camera, points }
+    KeepOutGuard { keep_out, base_T_camera: world.base_T_camera, points, object_sigmas: OBJECT_SIGMAS }
 }

@@ -4,7 +4,10 @@
 //!
 //! `cargo run --release -p servograsp-vision --example locate_independent -- DIR [DIR ...]`
 //! (`LOCATE_DEBUG=1` prints every failure; `FINAL_EDGE_FIT=1` turns on `MatchParams::final_edge_fit`;
-//! `EVIDENCE_MIN_SUPPORT=x`, `EVIDENCE_MIN_RATIO=x`, `EVIDENCE_MIN_GRADIENT=x` set `MatchParams::evidence`'s acceptance limits).
+//! `EVIDENCE_MIN_SUPPORT=x`, `EVIDENCE_MIN_RATIO=x`, `EVIDENCE_MIN_GRADIENT=x`, `EVIDENCE_MAX_CONTINUED=n`,
+//! `EVIDENCE_MAX_UNEXPLAINED=n`, `EVIDENCE_MAX_LEAVING=n` set
+//! `MatchParams::evidence`'s acceptance limits; `LOCATE_DIAG=1` classifies every failure by the guess search's
+//! hypotheses: none within 3 px of the truth, or the tests that refused the nearest one).
 
 #[path = "../tests/support/independent.rs"]
 #[allow(missing_docs)]
@@ -42,6 +45,16 @@ fn table(dirs: &[String]) {
     if let Some(v) = std::env::var("EVIDENCE_MIN_GRADIENT").ok().and_then(|v| v.parse().ok()) {
         params.matching.evidence.min_gradient_support = v;
     }
+    if let Some(v) = std::env::var("EVIDENCE_MAX_CONTINUED").ok().and_then(|v| v.parse().ok()) {
+        params.matching.evidence.max_continued = v;
+    }
+    if let Some(v) = std::env::var("EVIDENCE_MAX_UNEXPLAINED").ok().and_then(|v| v.parse().ok()) {
+        params.matching.evidence.max_unexplained = v;
+    }
+    if let Some(v) = std::env::var("EVIDENCE_MAX_LEAVING").ok().and_then(|v| v.parse().ok()) {
+        params.matching.evidence.max_leaving = v;
+    }
+    let diag = std::env::var("LOCATE_DIAG").is_ok();
     println!(
         "| set | scenes | localized | % | wrong successes | failed | goal error median px | goal error max px | ms CPU median | ms CPU max |"
     );
@@ -59,6 +72,19 @@ fn table(dirs: &[String]) {
                 Verdict::Localized { goal_error_px } => {
                     ok += 1;
                     goal.push(goal_error_px);
+                    if let (true, Ok(l)) = (diag, &r) {
+                        let e = l.localization.edge_evidence.unwrap_or_default();
+                        println!(
+                            "  ok {}: support {:.2} ratio {:.1} continued {}/{} unexplained {} leaving {}",
+                            s.name,
+                            e.support,
+                            e.ratio(),
+                            e.continued,
+                            e.extensions,
+                            e.unexplained,
+                            e.leaving
+                        );
+                    }
                 }
                 Verdict::Wrong(why) => {
                     wrong += 1;
@@ -68,6 +94,9 @@ fn table(dirs: &[String]) {
                     failed += 1;
                     if debug {
                         println!("failed {} ({:.0} px): {why}", s.name, s.object_px);
+                    }
+                    if diag {
+                        println!("  {}: {}", s.name, diagnose(s, &view, &params));
                     }
                 }
             }
@@ -82,6 +111,76 @@ fn table(dirs: &[String]) {
             quantile(&mut ms, 0.5),
         );
     }
+}
+
+/// The largest distance of a camera's image of a visible vertex from its true image, pixels.
+fn error_px(s: &independent::Scene, cam: &vision::camfit::PinholeView) -> f64 {
+    let truth = if s.k_guess.is_distorted() { &s.pinhole_px } else { &s.seen_px };
+    s.model
+        .vertices()
+        .iter()
+        .enumerate()
+        .filter(|(i, _)| s.visible[*i])
+        .map(|(i, v)| cam.project(v).map_or(f64::INFINITY, |p| (p - truth[i]).norm()))
+        .fold(0.0, f64::max)
+}
+
+/// Why the guess search found nothing: its hypotheses' errors against the truth, and the tests that refused
+/// the nearest one (an undistorted guess only).
+fn diagnose(s: &independent::Scene, view: &GrayView<'_>, params: &LocateParams) -> String {
+    use vision::camfit::PinholeView;
+    use vision::guess_search::{GuessSearch, check_hypotheses};
+    use vision::matching::{GradientCheck, ImagePoint};
+    if s.k_guess.is_distorted() {
+        return "distorted guess: not diagnosed".into();
+    }
+    let mut det = vision::segments::SegmentDetector::new(params.segments).unwrap();
+    let segments = det.detect(view);
+    let gradient = GradientCheck { image: *view, threshold: det.last_threshold() };
+    let junctions = vision::junctions::find_junctions(&segments, &params.junctions).unwrap_or_default();
+    let pts: Vec<ImagePoint> =
+        junctions.iter().map(|j| ImagePoint { position: j.position, kind: j.kind }).collect();
+    let guess = PinholeView { intrinsics: s.k_guess, camera_T_object: s.guess };
+    let size = (view.width() as u32, view.height() as u32);
+    let search = GuessSearch::default();
+    let checked =
+        check_hypotheses(&s.model, &guess, &pts, &segments, &gradient, size, &params.matching, &search);
+    let Some(near) = checked.iter().min_by(|a, b| error_px(s, &a.cam).total_cmp(&error_px(s, &b.cam))) else {
+        return "no hypothesis".into();
+    };
+    let err = error_px(s, &near.cam);
+    let ev = near.evidence.unwrap_or_default();
+    let mut why = Vec::new();
+    if let Err(e) = &near.gate {
+        why.push(format!("gate: {e}"));
+    }
+    for (ok, name) in [
+        (near.focal_ok, "focal range"),
+        (near.evidence_ok, "evidence"),
+        (near.rms_ok, "rms"),
+        (near.counts_ok, "counts"),
+    ] {
+        if !ok {
+            why.push(name.to_string());
+        }
+    }
+    format!(
+        "{} hypotheses, nearest {err:.1} px ({}); refused by [{}]; support {:.2} ratio {:.1} contradicted {} \
+         continued {}/{} unexplained {} leaving {} gradient {:.2} matches {} + {}",
+        checked.len(),
+        if err <= 3.0 { "near" } else { "FAR" },
+        why.join(", "),
+        ev.support,
+        ev.ratio(),
+        ev.contradicted,
+        ev.continued,
+        ev.extensions,
+        ev.unexplained,
+        ev.leaving,
+        near.gradient_support.unwrap_or(0.0),
+        near.vertex_matches,
+        near.correspondences - near.vertex_matches,
+    )
 }
 
 #[cfg(test)]

@@ -5,11 +5,12 @@
 //! [`MAX_SAMPLES_PER_EDGE`] per edge so the cost does not grow with the resolution), `end_px` left out at
 //! both ends. At each sample the derivative across the edge is read along the edge's normal over
 //! `[-search_px, search_px]` (one value per pixel, from bilinear samples averaged over three positions along
-//! the edge: [`crate::edgefit`]). The profile's strongest value is the sample's **peak**, kept when it is at
-//! least `threshold` (the segment detector's noise-adapted gradient threshold) and oriented as the edge (the
-//! gradient within 30 degrees of the normal). The peak's offset is where this sample's local edge is.
+//! the edge: [`crate::edgefit`]). The sample's **peaks** are the profile's local maxima that reach
+//! `threshold` (the segment detector's noise-adapted gradient threshold) and `peak_fraction` of the profile's
+//! strongest value, oriented as the edge (the gradient within 30 degrees of the normal): where this sample's
+//! local edges are. (The strongest value alone would let a texture edge beside the object's edge hide it.)
 //!
-//! - **Support at offset `o`**: the weighted fraction of samples whose peak lies within `window_px` of `o`.
+//! - **Support at offset `o`**: the weighted fraction of samples with a peak within `window_px` of `o`.
 //!   A correct hypothesis has its support at offset 0. The same wire frame with every edge moved by
 //!   `shift_px` along its normal (either way) is a wrong hypothesis whose evidence comes from the same
 //!   local image: texture, clutter and parallel edges put peaks there as often as at 0, the object's own
@@ -18,13 +19,34 @@
 //!   `2 * contrast_px` either side of it over four times the threshold, clamped to `[min_weight, 1]`: an edge
 //!   between two faces of similar gray counts less, it does not veto.
 //!
-//! A hypothesis is **accepted** when its support is at least `min_support` and its contrast ratio at least
-//! `min_ratio`.
+//! - **Completeness**: image edges the hypothesis does not explain. Each predicted edge part of at least
+//!   `contradiction_px` that ends at a visible vertex is extended beyond it by `extension` of its length; the
+//!   extension is sampled as the edge itself (the same peaks, `end_px` left out at the vertex), samples
+//!   within `explained_px` of another predicted edge part of the same direction (within 20 degrees) left
+//!   out. The extension is **continued** when at least two thirds of at least 5 samples have their strongest
+//!   peak at 0 and
+//!   at least twice as many as at `+-shift_px`: the image's edge goes on where the model's stops (the model
+//!   is smaller than the object seen, or another object shares its edges).
+//!
+//! - **Completeness inside the object**: a detected segment at least `interior_length` of the object's image
+//!   size long, lying inside the predicted object image (4 of its 5 sample points inside a front face's
+//!   polygon) and not along any predicted edge part (no sample point within `explained_px` of a visible edge
+//!   part of its direction) is **unexplained**: the image shows a straight edge across what the hypothesis
+//!   says is the inside of one face (a model that shares the object's outline but not its shape). So is such a
+//!   segment that starts within `vertex_px` of the object's size of a predicted vertex and runs outside the
+//!   predicted object image (3 of its 5 sample points outside): an edge leaving the object where the model
+//!   has none (the object seen is larger than the model).
+//!
+//! A hypothesis is **accepted** when its support is at least `min_support`, its contrast ratio at least
+//! `min_ratio`, no interior edge is contradicted, at most `max_continued` extensions are continued and at
+//! most `max_unexplained` segments inside and `max_leaving` segments leaving the object are unexplained.
 
+use crate::camfit::PinholeView;
 use crate::edgefit::{bilinear, derivative};
-use crate::segments::GrayView;
+use crate::segments::{GrayView, Segment};
 use crate::wireframe::WireframeView;
 use geometry::Point2;
+use geometry::polyhedron::Polyhedron;
 
 /// Most samples read along one edge part.
 pub const MAX_SAMPLES_PER_EDGE: usize = 48;
@@ -41,6 +63,9 @@ pub struct EvidenceParams {
     pub search_px: f64,
     /// Half-width of the window around an offset in which a peak counts, pixels.
     pub window_px: f64,
+    /// Least strength of a peak relative to the profile's strongest value (1: the strongest only; below 1 a
+    /// texture edge beside the object's edge does not hide it).
+    pub peak_fraction: f64,
     /// Offset of the shifted (wrong) wire frame, pixels.
     pub shift_px: f64,
     /// Distance either side of the edge at which the face grays are read, pixels.
@@ -52,14 +77,35 @@ pub struct EvidenceParams {
     /// Least contrast ratio of an accepted hypothesis.
     pub min_ratio: f64,
     /// Least fraction of the whole visible wire frame on image edges of the predicted direction
-    /// ([`crate::matching::gradient_support`], one sample per pixel, unweighted) of an accepted hypothesis: a
-    /// model that shares most of its edges with another object's (a wedge in an L block) is refused by
-    /// the edges it does not share.
+    /// ([`crate::matching::gradient_support`], one sample per pixel, unweighted) of an accepted hypothesis
+    /// whose completeness is in doubt (a continued extension or a segment leaving the object): a model that
+    /// shares most of its edges with another object's (a wedge in an L block) is refused by the edges it does
+    /// not share. A complete hypothesis needs no such floor.
     pub min_gradient_support: f64,
     /// Shortest interior edge part that can be contradicted, pixels.
     pub contradiction_px: f64,
     /// Least supported fraction of an interior edge part that is not contradicted.
     pub contradiction_support: f64,
+    /// Least face contrast (gray difference either side, in units of `threshold`) of an interior edge part that
+    /// can be contradicted: without an edge between two faces of similar gray nothing is contradicted.
+    pub contradiction_contrast: f64,
+    /// Length of an edge part's extension beyond a vertex, relative to the part's length.
+    pub extension: f64,
+    /// Distance to another predicted edge part of the same direction within which an extension's sample is
+    /// explained by it, pixels.
+    pub explained_px: f64,
+    /// Most continued extensions of an accepted hypothesis.
+    pub max_continued: usize,
+    /// Shortest unexplained segment, relative to the object's image size (largest extent of its visible
+    /// vertices).
+    pub interior_length: f64,
+    /// Most unexplained segments inside the object of an accepted hypothesis.
+    pub max_unexplained: usize,
+    /// Most unexplained segments leaving the object from a vertex of an accepted hypothesis.
+    pub max_leaving: usize,
+    /// Distance of a segment's end to a predicted vertex at which the segment leaves the object from that
+    /// vertex, relative to the object's image size.
+    pub vertex_px: f64,
 }
 
 impl Default for EvidenceParams {
@@ -69,6 +115,7 @@ impl Default for EvidenceParams {
             end_px: 2.5,
             search_px: 7.0,
             window_px: 1.0,
+            peak_fraction: 0.5,
             shift_px: 4.0,
             contrast_px: 2.5,
             min_weight: 0.25,
@@ -77,6 +124,14 @@ impl Default for EvidenceParams {
             min_gradient_support: 0.94,
             contradiction_px: 10.0,
             contradiction_support: 0.25,
+            contradiction_contrast: 2.0,
+            extension: 0.5,
+            explained_px: 2.0,
+            max_continued: 3,
+            interior_length: 0.2,
+            max_unexplained: 0,
+            max_leaving: 2,
+            vertex_px: 0.05,
         }
     }
 }
@@ -92,9 +147,20 @@ pub struct Evidence {
     pub weight: f64,
     /// Samples read.
     pub samples: usize,
-    /// Interior (not silhouette) edge parts at least `contradiction_px` long with less than
-    /// `contradiction_support` of their samples supported.
+    /// Interior (not silhouette) edge parts at least `contradiction_px` long, between faces differing by at
+    /// least `contradiction_contrast` thresholds, with less than `contradiction_support` of their samples
+    /// supported.
     pub contradicted: usize,
+    /// Extensions beyond a vertex along which the image's edge continues (completeness).
+    pub continued: usize,
+    /// Extensions measured.
+    pub extensions: usize,
+    /// Detected segments inside the predicted object image that no predicted edge explains
+    /// ([`unexplained_segments`]; 0 when not measured).
+    pub unexplained: usize,
+    /// Detected segments leaving the predicted object image from a predicted vertex that no predicted edge
+    /// explains ([`unexplained_segments`]; 0 when not measured).
+    pub leaving: usize,
 }
 
 impl Evidence {
@@ -113,40 +179,64 @@ impl Evidence {
     pub fn accepted(&self, p: &EvidenceParams) -> bool {
         self.samples > 0
             && self.contradicted == 0
+            && self.continued <= p.max_continued
+            && self.unexplained <= p.max_unexplained
+            && self.leaving <= p.max_leaving
             && self.support >= p.min_support
             && self.ratio() >= p.min_ratio
     }
 }
 
-/// The peak of one sample's profile: its offset along the normal, None when it is weak or misoriented.
-fn peak(
+/// Largest half-width of a profile, pixels (the peaks of a profile are the bits of a `u32`).
+const MAX_PROFILE_PX: i32 = 15;
+
+/// The peaks of one sample's profile as a mask (bit `s + k` for offset `s`): the local maxima of the
+/// derivative across the edge that reach `threshold` and `peak_fraction` of the profile's strongest value and
+/// are oriented as the edge. None when the profile leaves the image.
+fn peaks(
     img: &GrayView<'_>,
     q: Point2,
     n: nalgebra::Vector2<f64>,
     d: nalgebra::Vector2<f64>,
     k: i32,
     threshold: f64,
-) -> Option<f64> {
-    let mut best = (0.0f64, 0i32);
-    for s in -k..=k {
-        let g = derivative(img, q + n * s as f64, n, d)?.abs();
-        if g > best.0 {
-            best = (g, s);
+    peak_fraction: f64,
+) -> Option<u32> {
+    let mut g = [0.0f64; (2 * MAX_PROFILE_PX + 1) as usize];
+    let len = (2 * k + 1) as usize;
+    for (i, s) in (-k..=k).enumerate() {
+        g[i] = derivative(img, q + n * s as f64, n, d)?.abs();
+    }
+    let strongest = g[..len].iter().copied().fold(0.0, f64::max);
+    let least = threshold.max(peak_fraction * strongest);
+    let mut mask = 0u32;
+    for i in 0..len {
+        let left = if i > 0 { g[i - 1] } else { 0.0 };
+        let right = if i + 1 < len { g[i + 1] } else { 0.0 };
+        if g[i] < least || g[i] < left || g[i] < right {
+            continue;
+        }
+        // Orientation: the derivative along the edge at the peak is small against the one across it.
+        let at = q + n * (i as i32 - k) as f64;
+        let along = derivative(img, at, d, n)?.abs();
+        if along <= g[i] * 30f64.to_radians().tan() + 0.5 * threshold {
+            mask |= 1 << i;
         }
     }
-    if best.0 < threshold {
-        return None;
-    }
-    // Orientation: the derivative along the edge at the peak is small against the one across it.
-    let at = q + n * best.1 as f64;
-    let along = derivative(img, at, d, n)?.abs();
-    (along <= best.0 * 30f64.to_radians().tan() + 0.5 * threshold).then_some(best.1 as f64)
+    Some(mask)
+}
+
+/// Whether `mask` ([`peaks`], half-width `k`) has a peak within `window` of offset `c`.
+fn near(mask: u32, c: f64, window: f64, k: i32) -> bool {
+    let lo = ((c - window).ceil() as i32).max(-k);
+    let hi = ((c + window).floor() as i32).min(k);
+    (lo..=hi).any(|s| mask & (1 << (s + k)) != 0)
 }
 
 /// The edge evidence of the predicted wire frame `view` in `img` (module documentation); `threshold`: the
 /// least derivative across an edge, gray levels per pixel.
 pub fn measure(view: &WireframeView, img: &GrayView<'_>, threshold: f64, p: &EvidenceParams) -> Evidence {
-    let k = p.search_px.round().max(1.0) as i32;
+    let k = p.search_px.round().clamp(1.0, MAX_PROFILE_PX as f64) as i32;
     let mut ev = Evidence::default();
     let (mut at0, mut plus, mut minus) = (0.0, 0.0, 0.0);
     for e in &view.edges {
@@ -171,35 +261,165 @@ pub fn measure(view: &WireframeView, img: &GrayView<'_>, threshold: f64, p: &Evi
             };
             diff += a - b;
             read += 1;
-            offsets.push(peak(img, q, n, dir, k, threshold));
+            offsets.push(peaks(img, q, n, dir, k, threshold, p.peak_fraction).unwrap_or(0));
         }
         if read == 0 {
             continue;
         }
         let contrast = (diff / read as f64).abs();
         let w = (contrast / (4.0 * threshold.max(1e-6))).clamp(p.min_weight, 1.0) * usable / read as f64;
-        let near = |o: f64, c: f64| (o - c).abs() <= p.window_px;
-        let on = offsets.iter().filter(|o| o.is_some_and(|o| near(o, 0.0))).count();
+        let at = |m: u32, c: f64| near(m, c, p.window_px, k);
+        let on = offsets.iter().filter(|&&m| at(m, 0.0)).count();
         if !e.silhouette
             && usable >= p.contradiction_px
+            && contrast >= p.contradiction_contrast * threshold
             && (on as f64) < p.contradiction_support * read as f64
         {
             ev.contradicted += 1;
         }
-        for o in offsets {
+        for m in offsets {
             ev.samples += 1;
             ev.weight += w;
-            let Some(o) = o else { continue };
-            at0 += if near(o, 0.0) { w } else { 0.0 };
-            plus += if near(o, p.shift_px) { w } else { 0.0 };
-            minus += if near(o, -p.shift_px) { w } else { 0.0 };
+            at0 += if at(m, 0.0) { w } else { 0.0 };
+            plus += if at(m, p.shift_px) { w } else { 0.0 };
+            minus += if at(m, -p.shift_px) { w } else { 0.0 };
         }
     }
     if ev.weight > 0.0 {
         ev.support = at0 / ev.weight;
         ev.shifted = plus.max(minus) / ev.weight;
     }
+    (ev.continued, ev.extensions) = continued(view, img, threshold, p);
     ev
+}
+
+/// Whether `q` lies within `tol` of an edge part of `view` other than `skip` running within 20 degrees of
+/// `dir`.
+fn explained(view: &WireframeView, skip: usize, q: Point2, dir: nalgebra::Vector2<f64>, tol: f64) -> bool {
+    let cos_tol = 20f64.to_radians().cos();
+    view.edges.iter().enumerate().any(|(i, f)| {
+        let d = f.p1 - f.p0;
+        let len = d.norm();
+        if i == skip || len < 1e-9 || (d.dot(&dir) / len).abs() < cos_tol {
+            return false;
+        }
+        let t = ((q - f.p0).dot(&d) / (len * len)).clamp(0.0, 1.0);
+        (f.p0 + d * t - q).norm() <= tol
+    })
+}
+
+/// The completeness term (module documentation): (continued extensions, extensions measured).
+fn continued(view: &WireframeView, img: &GrayView<'_>, threshold: f64, p: &EvidenceParams) -> (usize, usize) {
+    let k = p.search_px.round().clamp(1.0, MAX_PROFILE_PX as f64) as i32;
+    let (mut cont, mut measured) = (0, 0);
+    for (i, e) in view.edges.iter().enumerate() {
+        let len = (e.p1 - e.p0).norm();
+        if len < p.contradiction_px {
+            continue;
+        }
+        let dir = (e.p1 - e.p0) / len;
+        let n = nalgebra::Vector2::new(-dir.y, dir.x);
+        let ext = p.extension * len;
+        let count = ((ext / p.step_px).floor() as usize).clamp(1, MAX_SAMPLES_PER_EDGE);
+        // The ends at a vertex (not at an occlusion), each with its outward direction.
+        let ends = [(e.s0 == 0.0, e.p0, -dir), (e.s1 == 1.0, e.p1, dir)];
+        for (_, at, out) in ends.into_iter().filter(|x| x.0) {
+            let (mut read, mut on, mut plus, mut minus) = (0usize, 0usize, 0usize, 0usize);
+            for j in 0..count {
+                let q = at + out * (p.end_px + ext * (j as f64 + 0.5) / count as f64);
+                if explained(view, i, q, dir, p.explained_px) {
+                    continue;
+                }
+                // The strongest peak only: texture beside the extension must not make it look continued.
+                let Some(m) = peaks_inside(img, q, n, dir, k, threshold, 1.0) else { continue };
+                read += 1;
+                on += near(m, 0.0, p.window_px, k) as usize;
+                plus += near(m, p.shift_px, p.window_px, k) as usize;
+                minus += near(m, -p.shift_px, p.window_px, k) as usize;
+            }
+            if read < 5 {
+                continue;
+            }
+            measured += 1;
+            if 3 * on >= 2 * read && on >= 2 * plus.max(minus) {
+                cont += 1;
+            }
+        }
+    }
+    (cont, measured)
+}
+
+/// Whether `q` lies inside the polygon `poly` (crossing number).
+fn inside_polygon(poly: &[Point2], q: Point2) -> bool {
+    let mut inside = false;
+    for i in 0..poly.len() {
+        let (a, b) = (poly[i], poly[(i + 1) % poly.len()]);
+        if (a.y > q.y) != (b.y > q.y) && q.x < a.x + (q.y - a.y) / (b.y - a.y) * (b.x - a.x) {
+            inside = !inside;
+        }
+    }
+    inside
+}
+
+/// The completeness term of the segments (module documentation): the numbers of `segments` inside the image of
+/// `model` through `cam` (its front faces), and leaving it from a predicted vertex, that no visible edge part
+/// of `view` explains.
+pub fn unexplained_segments(
+    model: &Polyhedron,
+    cam: &PinholeView,
+    view: &WireframeView,
+    segments: &[Segment],
+    p: &EvidenceParams,
+) -> (usize, usize) {
+    let v = model.vertices();
+    let mut faces: Vec<Vec<Point2>> = Vec::new();
+    for (f, face) in model.faces().iter().enumerate() {
+        let n = cam.camera_T_object.rotation * model.face_normal(f);
+        let c = cam.camera_T_object * v[face[0]];
+        if n.dot(&c.coords) >= 0.0 {
+            continue;
+        }
+        let poly: Option<Vec<Point2>> = face.iter().map(|&i| cam.project(&v[i])).collect();
+        faces.extend(poly);
+    }
+    let size = crate::guess_search::object_px(view);
+    let least = p.interior_length * size;
+    let at_vertex = (p.vertex_px * size).max(2.0);
+    let (mut inner, mut leaving) = (0, 0);
+    for s in segments.iter().filter(|s| s.length() >= least.max(1.0)) {
+        let dir = (s.p1 - s.p0) / s.length();
+        let pts: Vec<Point2> = (0..5).map(|i| s.p0 + (s.p1 - s.p0) * ((i as f64 + 0.5) / 5.0)).collect();
+        if pts.iter().any(|&q| explained(view, usize::MAX, q, dir, p.explained_px)) {
+            continue;
+        }
+        let inside = pts.iter().filter(|&&q| faces.iter().any(|f| inside_polygon(f, q))).count();
+        let leaves = view
+            .vertices
+            .iter()
+            .any(|v| (v.position - s.p0).norm() <= at_vertex || (v.position - s.p1).norm() <= at_vertex);
+        if inside >= 4 {
+            inner += 1;
+        } else if leaves && inside <= 2 {
+            leaving += 1;
+        }
+    }
+    (inner, leaving)
+}
+
+/// [`peaks`] where the whole profile lies in the image, None elsewhere.
+fn peaks_inside(
+    img: &GrayView<'_>,
+    q: Point2,
+    n: nalgebra::Vector2<f64>,
+    d: nalgebra::Vector2<f64>,
+    k: i32,
+    threshold: f64,
+    peak_fraction: f64,
+) -> Option<u32> {
+    let (w, h) = (img.width() as f64, img.height() as f64);
+    let r = k as f64 + 2.0;
+    let inside = |p: Point2| p.x >= r && p.y >= r && p.x < w - 1.0 - r && p.y < h - 1.0 - r;
+    if inside(q) { peaks(img, q, n, d, k, threshold, peak_fraction) } else { None }
 }
 
 #[cfg(test)]

@@ -7,8 +7,8 @@
 //! - every model vertex is in front of it, at least `min_depth_m` (1 mm) from its centre;
 //! - the depth of the model's centre of mass is within `[1/max_depth_ratio, max_depth_ratio]` (default 1/3–3)
 //!   of the guess's;
-//! - the image of the model's centre of mass is within `max_lateral_m` of the guess's, measured at the guess's
-//!   depth (default 8 cm: a look-alike elsewhere in the scene, such as another box, is not the object);
+//! - the viewing direction of the model's centre of mass is within `max_lateral_m` of the guess's, measured at
+//!   the guess's depth (normalized coordinates, so a focal length off does not count as a displacement) (default 8 cm: a look-alike elsewhere in the scene, such as another box, is not the object);
 //! - its rotation differs from the guess's by at most `max_turn_deg` (default 40 degrees: the guess is rough,
 //!   not wrong; a symmetric object's other correct poses, turned by 90 or 180 degrees, are the guess's
 //!   symmetric twins and are not returned).
@@ -42,7 +42,7 @@ impl Default for GateParams {
             max_focal_ratio: 2.0,
             max_depth_ratio: 3.0,
             min_depth_m: 1e-3,
-            max_lateral_m: 0.08,
+            max_lateral_m: 0.1,
             max_turn_deg: 40.0,
         }
     }
@@ -122,11 +122,12 @@ pub fn check(
     if dg > 0.0 && (depth.is_nan() || depth < dg / ratio || depth > dg * ratio) {
         return Err(GateError::Depth { depth, guess: dg, ratio });
     }
-    if let (Some(a), Some(b)) = (camera.project(&c), guess.project(&c)) {
-        let lateral = (a - b).norm() * dg / guess.intrinsics.fx;
-        if lateral.is_nan() || lateral > params.max_lateral_m {
-            return Err(GateError::Lateral(lateral));
-        }
+    // The centre's viewing direction (normalized coordinates: independent of the focal length) at the
+    // guess's depth.
+    let (a, b) = (camera.camera_T_object * c, guess.camera_T_object * c);
+    let lateral = (a.x / a.z - b.x / b.z).hypot(a.y / a.z - b.y / b.z) * dg;
+    if lateral.is_nan() || lateral > params.max_lateral_m {
+        return Err(GateError::Lateral(lateral));
     }
     let turn =
         (camera.camera_T_object.rotation.inverse() * guess.camera_T_object.rotation).angle().to_degrees();

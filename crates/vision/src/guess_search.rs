@@ -15,9 +15,12 @@
 
 use crate::camfit::{FocalPrior, LineObs, PinholeView, PointObs, fit_view_prior};
 use crate::edgefit::{EdgeSearch, edge_points};
+use crate::evidence::Evidence;
+use crate::gates::GateError;
 use crate::matching::{
     Candidate, GradientCheck, ImagePoint, Localization, MatchParams, candidate_at, finish,
 };
+use crate::oriented_maps::{LevelSamples, OrientedMaps, bin};
 use crate::segments::{GrayView, Segment};
 use crate::wireframe::{WireframeView, project_wireframe};
 use geometry::polyhedron::Polyhedron;
@@ -55,6 +58,9 @@ pub struct GuessSearch {
     pub hypotheses: usize,
     /// Collinear tolerance of the projected wire frame, degrees.
     pub collinear_tol_deg: f64,
+    /// Fewest vertex matches (junctions within `match_tol_px` of a predicted vertex) of an accepted
+    /// hypothesis: the edge evidence verifies it, junctions are not needed.
+    pub min_vertex_matches: usize,
 }
 
 impl Default for GuessSearch {
@@ -65,6 +71,7 @@ impl Default for GuessSearch {
             max_shift_m: 0.06,
             hypotheses: 6,
             collinear_tol_deg: 8.0,
+            min_vertex_matches: 0,
         }
     }
 }
@@ -79,96 +86,9 @@ impl GuessSearch {
     }
 }
 
-/// Four maps of edge strength by orientation (normals at 0, 45, 90, 135 degrees) on one image level.
-struct OrientedMaps {
-    w: usize,
-    h: usize,
-    maps: [Vec<f32>; 4],
-}
-
-impl OrientedMaps {
-    /// The level `k` of `img` (block averages), Sobel gradient, binned by orientation, capped at `cap`
-    /// (gray levels per full-resolution pixel), dilated by one pixel.
-    fn new(img: &GrayView<'_>, k: usize, cap: f64) -> Self {
-        let (w, h) = (img.width() / k, img.height() / k);
-        let mut g = vec![0f32; w * h];
-        for v in 0..h {
-            for y in 0..k {
-                let row = img.row(v * k + y);
-                for u in 0..w {
-                    g[v * w + u] += row[u * k..u * k + k].iter().map(|&x| x as f32).sum::<f32>();
-                }
-            }
-        }
-        let norm = 1.0 / (k * k) as f32;
-        g.iter_mut().for_each(|x| *x *= norm);
-        let mut maps: [Vec<f32>; 4] = std::array::from_fn(|_| vec![0f32; w * h]);
-        let scale = 1.0 / (8.0 * k as f32 * cap as f32);
-        let at = |u: usize, v: usize| g[v * w + u];
-        for v in 1..h.saturating_sub(1) {
-            for u in 1..w.saturating_sub(1) {
-                let gx = at(u + 1, v - 1) + 2.0 * at(u + 1, v) + at(u + 1, v + 1)
-                    - at(u - 1, v - 1)
-                    - 2.0 * at(u - 1, v)
-                    - at(u - 1, v + 1);
-                let gy = at(u - 1, v + 1) + 2.0 * at(u, v + 1) + at(u + 1, v + 1)
-                    - at(u - 1, v - 1)
-                    - 2.0 * at(u, v - 1)
-                    - at(u + 1, v - 1);
-                let m = (gx * gx + gy * gy).sqrt();
-                if m <= 0.0 {
-                    continue;
-                }
-                let b = bin(gx as f64, gy as f64);
-                maps[b][v * w + u] = (m * scale).min(1.0);
-            }
-        }
-        for m in &mut maps {
-            dilate(m, w, h);
-        }
-        Self { w, h, maps }
-    }
-
-    /// Score of samples `(position on this level, orientation bin)` shifted by `(dx, dy)` level pixels.
-    fn score(&self, samples: &[(f64, f64, usize)], dx: f64, dy: f64) -> f64 {
-        let mut s = 0.0f32;
-        for &(x, y, b) in samples {
-            let (u, v) = ((x + dx).round(), (y + dy).round());
-            if u >= 0.0 && v >= 0.0 && (u as usize) < self.w && (v as usize) < self.h {
-                s += self.maps[b][v as usize * self.w + u as usize];
-            }
-        }
-        s as f64 / samples.len().max(1) as f64
-    }
-}
-
-/// Orientation bin (0, 45, 90, 135 degrees, modulo 180) of a direction.
-fn bin(x: f64, y: f64) -> usize {
-    let a = y.atan2(x).rem_euclid(std::f64::consts::PI);
-    ((a / std::f64::consts::FRAC_PI_4).round() as usize) % 4
-}
-
-/// 3x3 maximum filter, in place.
-fn dilate(m: &mut [f32], w: usize, h: usize) {
-    let src = m.to_vec();
-    let mut tmp = vec![0f32; w * h];
-    for v in 0..h {
-        for u in 0..w {
-            let (a, b) = (u.saturating_sub(1), (u + 1).min(w - 1));
-            tmp[v * w + u] = src[v * w + a..=v * w + b].iter().copied().fold(0.0, f32::max);
-        }
-    }
-    for v in 0..h {
-        for u in 0..w {
-            let (a, b) = (v.saturating_sub(1), (v + 1).min(h - 1));
-            m[v * w + u] = (a..=b).map(|r| tmp[r * w + u]).fold(0.0, f32::max);
-        }
-    }
-}
-
 /// Samples of a predicted view on level `k`: one every two level pixels along every visible edge part.
-fn level_samples(view: &WireframeView, k: usize) -> Vec<(f64, f64, usize)> {
-    let mut out = Vec::new();
+fn level_samples(view: &WireframeView, k: usize) -> LevelSamples {
+    let mut out = LevelSamples::default();
     let kf = k as f64;
     for e in &view.edges {
         let d = (e.p1 - e.p0) / kf;
@@ -180,7 +100,7 @@ fn level_samples(view: &WireframeView, k: usize) -> Vec<(f64, f64, usize)> {
         let n = (len / 2.0).floor() as usize;
         for i in 0..n {
             let p = e.p0 / kf + d * ((i as f64 + 0.5) / n as f64);
-            out.push((p.x - 0.5 + 0.5 / kf, p.y - 0.5 + 0.5 / kf, b));
+            out.push(p.x - 0.5 + 0.5 / kf, p.y - 0.5 + 0.5 / kf, b);
         }
     }
     out
@@ -260,18 +180,19 @@ fn coarse(
                 continue;
             };
             let samples = level_samples(&view, k);
-            let mut best = (f64::NEG_INFINITY, 0.0, 0.0);
-            for iy in -steps..=steps {
-                for ix in -steps..=steps {
-                    let (dx, dy) = (2.0 * ix as f64, 2.0 * iy as f64);
-                    let sc = maps.score(&samples, dx, dy);
-                    if sc > best.0 {
-                        best = (sc, dx, dy);
-                    }
-                }
+            // Only a shift that enters the best `hypotheses` so far matters.
+            let floor = if p.hypotheses > 0 && found.len() >= p.hypotheses {
+                let mut s: Vec<f64> = found.iter().map(|f| f.0).collect();
+                s.sort_by(|x, y| y.total_cmp(x));
+                s[p.hypotheses - 1]
+            } else {
+                f64::NEG_INFINITY
+            };
+            let (score, dx, dy) = maps.best_shift(&samples, steps, floor);
+            if score > floor {
+                let kf = k as f64;
+                found.push((score, shifted(model, &cam, dx as f64 * kf, dy as f64 * kf)));
             }
-            let kf = k as f64;
-            found.push((best.0, shifted(model, &cam, best.1 * kf, best.2 * kf)));
         }
     }
     found.sort_by(|x, y| y.0.total_cmp(&x.0));
@@ -332,12 +253,103 @@ pub fn search(
     out
 }
 
-/// A localization from the guess alone: the hypotheses of [`search`], each taken with the junctions and
-/// segments within `match_tol_px` of its wire frame ([`crate::matching`]) and refitted to them and to every
-/// edge point within 1.5 px, accepted by the edge evidence, the sanity gates, a focal ratio within
-/// [`GuessSearch::focal_range`], at least `min_vertex_matches` vertex matches and at least `min_matches`
-/// correspondences; the one whose edges the image shows best. None
-/// when no hypothesis is accepted.
+/// One hypothesis of [`search`] after the verification of [`match_guess`], with what each test said (for
+/// diagnostics: why a hypothesis was refused).
+#[derive(Clone, Debug)]
+pub struct Checked {
+    /// The verified camera (refined, refitted to its matches).
+    pub cam: PinholeView,
+    /// Its edge evidence.
+    pub evidence: Option<Evidence>,
+    /// Its gradient support ([`crate::matching::gradient_support`]).
+    pub gradient_support: Option<f64>,
+    /// The sanity gates' verdict.
+    pub gate: Result<(), GateError>,
+    /// The focal ratio (fitted over guessed) lies within [`GuessSearch::focal_range`].
+    pub focal_ok: bool,
+    /// The image evidence test ([`MatchParams::evidence`], or the segment and gradient supports).
+    pub evidence_ok: bool,
+    /// Vertex matches.
+    pub vertex_matches: usize,
+    /// Correspondences (vertex matches plus matched edges).
+    pub correspondences: usize,
+    /// The vertex RMS is within [`MatchParams::max_rms_px`] (or there is no vertex match).
+    pub rms_ok: bool,
+    /// Enough vertex matches and correspondences.
+    pub counts_ok: bool,
+}
+
+impl Checked {
+    /// Every test passed.
+    pub fn accepted(&self) -> bool {
+        self.gate.is_ok() && self.focal_ok && self.evidence_ok && self.rms_ok && self.counts_ok
+    }
+}
+
+/// The hypotheses of [`search`], each taken with the junctions and segments within `match_tol_px` of its
+/// wire frame ([`crate::matching`]), refitted to them and to every edge point within 1.5 px, and checked
+/// ([`Checked`]); in the coarse search's order.
+#[allow(clippy::too_many_arguments)]
+pub fn check_hypotheses(
+    model: &Polyhedron,
+    guess: &PinholeView,
+    junctions: &[ImagePoint],
+    segments: &[Segment],
+    gradient: &GradientCheck<'_>,
+    image_size: (u32, u32),
+    params: &MatchParams,
+    search_params: &GuessSearch,
+) -> Vec<Checked> {
+    checked(model, guess, junctions, segments, gradient, image_size, params, search_params)
+        .into_iter()
+        .map(|c| c.0)
+        .collect()
+}
+
+#[allow(clippy::too_many_arguments)]
+fn checked(
+    model: &Polyhedron,
+    guess: &PinholeView,
+    junctions: &[ImagePoint],
+    segments: &[Segment],
+    gradient: &GradientCheck<'_>,
+    image_size: (u32, u32),
+    params: &MatchParams,
+    search_params: &GuessSearch,
+) -> Vec<(Checked, Candidate)> {
+    let cams = search(model, guess, &gradient.image, gradient.threshold, search_params);
+    let mut out = Vec::new();
+    for cam in cams {
+        let prior = FocalPrior { focal: cam.intrinsics.fx, sigma_log: FOCAL_PRIOR_SIGMA };
+        let Some(mut c) = candidate_at(model, cam, junctions, segments, params) else { continue };
+        for _ in 0..2 {
+            let Some(cam) = final_fit(model, &c, segments, gradient, &prior) else { break };
+            let Some(next) = candidate_at(model, cam, junctions, segments, params) else { break };
+            c = next;
+        }
+        c.measure(model, segments, gradient, params);
+        let ratio = c.cam.intrinsics.fx / guess.intrinsics.fx;
+        let (lo, hi) = search_params.focal_range();
+        let report = Checked {
+            cam: c.cam,
+            evidence: c.evidence,
+            gradient_support: c.gradient,
+            gate: crate::gates::check(&c.cam, guess, model, image_size, &params.gates),
+            focal_ok: (lo..=hi).contains(&ratio),
+            evidence_ok: c.evidence_ok(params),
+            vertex_matches: c.matches.len(),
+            correspondences: c.matches.len() + c.edges(),
+            rms_ok: c.matches.is_empty() || c.rms <= params.max_rms_px,
+            counts_ok: c.matches.len() + c.edges() >= params.min_matches.max(6)
+                && c.matches.len() >= search_params.min_vertex_matches,
+        };
+        out.push((report, c));
+    }
+    out
+}
+
+/// A localization from the guess alone: among [`check_hypotheses`]'s accepted hypotheses, the one whose edges
+/// the image shows best. None when no hypothesis is accepted.
 #[allow(clippy::too_many_arguments)]
 pub fn match_guess(
     model: &Polyhedron,
@@ -349,30 +361,10 @@ pub fn match_guess(
     params: &MatchParams,
     search_params: &GuessSearch,
 ) -> Option<Localization> {
-    let cams = search(model, guess, &gradient.image, gradient.threshold, search_params);
-    let mut best: Option<Candidate> = None;
-    for cam in cams {
-        let prior = FocalPrior { focal: cam.intrinsics.fx, sigma_log: FOCAL_PRIOR_SIGMA };
-        let Some(mut c) = candidate_at(model, cam, junctions, segments, params) else { continue };
-        for _ in 0..2 {
-            let Some(cam) = final_fit(model, &c, segments, gradient, &prior) else { break };
-            let Some(next) = candidate_at(model, cam, junctions, segments, params) else { break };
-            c = next;
-        }
-        c.measure(gradient, params);
-        let ratio = c.cam.intrinsics.fx / guess.intrinsics.fx;
-        let (lo, hi) = search_params.focal_range();
-        let ok = crate::gates::check(&c.cam, guess, model, image_size, &params.gates).is_ok()
-            && (lo..=hi).contains(&ratio)
-            && c.evidence_ok(params)
-            && c.matches.len() + c.edges() >= params.min_matches.max(6)
-            && c.matches.len() >= params.min_vertex_matches
-            && (c.matches.is_empty() || c.rms <= params.max_rms_px);
-        if ok && best.as_ref().is_none_or(|b| c.shown() > b.shown()) {
-            best = Some(c);
-        }
-    }
-    finish(model, best?)
+    let all = checked(model, guess, junctions, segments, gradient, image_size, params, search_params);
+    let best =
+        all.into_iter().filter(|c| c.0.accepted()).max_by(|a, b| a.1.shown().total_cmp(&b.1.shown()))?;
+    finish(model, best.1)
 }
 
 /// The camera refitted to everything the candidate's wire frame finds: its vertex matches, its matched

@@ -11,6 +11,7 @@ pub mod locate;
 pub mod marks;
 pub mod matching;
 pub mod network;
+pub mod oriented_maps;
 pub mod segments;
 pub mod undistort;
 pub mod wireframe;

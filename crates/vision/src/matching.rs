@@ -275,20 +275,32 @@ impl Candidate {
         e.len()
     }
 
-    /// Edge evidence and gradient support measured in `g`'s image.
-    pub(crate) fn measure(&mut self, g: &GradientCheck<'_>, params: &MatchParams) {
+    /// Edge evidence (with the segments inside the object that no edge explains) and gradient support
+    /// measured in `g`'s image.
+    pub(crate) fn measure(
+        &mut self,
+        model: &Polyhedron,
+        segments: &[Segment],
+        g: &GradientCheck<'_>,
+        params: &MatchParams,
+    ) {
         self.gradient = Some(gradient_support(&self.view, g));
-        self.evidence = Some(crate::evidence::measure(&self.view, &g.image, g.threshold, &params.evidence));
+        let mut e = crate::evidence::measure(&self.view, &g.image, g.threshold, &params.evidence);
+        (e.unexplained, e.leaving) =
+            crate::evidence::unexplained_segments(model, &self.cam, &self.view, segments, &params.evidence);
+        self.evidence = Some(e);
     }
 
-    /// The image evidence test: the edge evidence accepts it ([`crate::evidence::Evidence::accepted`]) and the
-    /// gradient support reaches [`crate::evidence::EvidenceParams::min_gradient_support`], or
+    /// The image evidence test: the edge evidence accepts it ([`crate::evidence::Evidence::accepted`]) and,
+    /// when the image shows edges going on beyond the object (a continued extension or a segment leaving it),
+    /// the gradient support reaches [`crate::evidence::EvidenceParams::min_gradient_support`]; or
     /// the segment and gradient supports reach [`MatchParams::min_edge_support`] and
     /// [`MatchParams::min_gradient_support`] (without an image: the segment support alone).
     pub(crate) fn evidence_ok(&self, params: &MatchParams) -> bool {
         let supports = self.support >= params.min_edge_support
             && self.gradient.is_none_or(|g| g >= params.min_gradient_support);
-        let gradient = self.gradient.is_none_or(|g| g >= params.evidence.min_gradient_support);
+        let complete = self.evidence.is_some_and(|e| e.continued + e.leaving == 0);
+        let gradient = complete || self.gradient.is_none_or(|g| g >= params.evidence.min_gradient_support);
         supports || (gradient && self.evidence.is_some_and(|e| e.accepted(&params.evidence)))
     }
 
@@ -337,7 +349,7 @@ pub fn match_model_seeded(
             continue;
         };
         if let Some(g) = gradient {
-            c.measure(g, params);
+            c.measure(model, segments, g, params);
         }
         let n_edges = c.edges();
         let sane = crate::gates::check(&c.cam, &guess, model, image_size, &params.gates).is_ok();

@@ -1,0 +1,264 @@
+//! Oriented edge-strength maps of one image level and the best image shift of a set of oriented samples on
+//! them, found by branch and bound (the coarse stage of [`crate::guess_search`]).
+//!
+//! The level is the image averaged over `k x k` blocks; its 3x3 Sobel gradient magnitude, capped at `cap`
+//! (gray levels per full-resolution pixel) and quantized to `0..=255`, goes to one of four maps by the
+//! orientation of the gradient (normals at 0, 45, 90, 135 degrees, modulo 180), each dilated by one level pixel
+//! (3x3 maximum), less the weaker of its values about 3 level pixels either side across the edge (texture is
+//! busy on both sides of any line through it, an object's edge has at least one calm side). The **score** of
+//! samples `(u, v, bin)` at an integer shift `s` is the mean of
+//! `map[bin][(u, v) + s]` (0 outside the level).
+//!
+//! **Shift search** over the shifts `2 i` (`|i| <= steps` on each axis): the maps dilated twice more (5x5
+//! maximum) bound the score of the 3x3 block of shifts `s + {-2, 0, 2}^2` from above. The blocks are visited in
+//! decreasing order of their bound, and a block whose bound cannot beat the best shift found (or the caller's
+//! floor) is skipped: the result is the exhaustive search's, at a fraction of its cost.
+
+/// Four orientation maps and their bounds on one image level.
+pub struct OrientedMaps {
+    /// Level width, pixels.
+    pub w: usize,
+    /// Level height, pixels.
+    pub h: usize,
+    maps: [Vec<u8>; 4],
+    bounds: [Vec<u8>; 4],
+}
+
+/// Samples of one hypothesis on a level, grouped by orientation bin: the level pixel `(u, v)` of each.
+#[derive(Clone, Debug, Default)]
+pub struct LevelSamples {
+    by_bin: [Vec<(i32, i32)>; 4],
+    count: usize,
+}
+
+impl LevelSamples {
+    /// Adds a sample at level position `(x, y)` (rounded to the nearest pixel) in orientation `bin`.
+    pub fn push(&mut self, x: f64, y: f64, bin: usize) {
+        let (u, v) = (x.round(), y.round());
+        if u.abs() < 1e9 && v.abs() < 1e9 {
+            self.by_bin[bin % 4].push((u as i32, v as i32));
+            self.count += 1;
+        }
+    }
+
+    /// Number of samples.
+    pub fn len(&self) -> usize {
+        self.count
+    }
+
+    /// No sample.
+    pub fn is_empty(&self) -> bool {
+        self.count == 0
+    }
+}
+
+/// Orientation bin (0, 45, 90, 135 degrees, modulo 180) of a direction.
+pub fn bin(x: f64, y: f64) -> usize {
+    let a = y.atan2(x).rem_euclid(std::f64::consts::PI);
+    ((a / std::f64::consts::FRAC_PI_4).round() as usize) % 4
+}
+
+/// 3x3 maximum filter, in place.
+fn dilate(m: &mut [u8], w: usize, h: usize) {
+    let mut tmp = vec![0u8; w * h];
+    for v in 0..h {
+        let row = &m[v * w..(v + 1) * w];
+        for u in 0..w {
+            let (a, b) = (u.saturating_sub(1), (u + 1).min(w - 1));
+            tmp[v * w + u] = row[a..=b].iter().copied().max().unwrap_or(0);
+        }
+    }
+    for v in 0..h {
+        let (a, b) = (v.saturating_sub(1), (v + 1).min(h - 1));
+        for u in 0..w {
+            m[v * w + u] = (a..=b).map(|r| tmp[r * w + u]).max().unwrap_or(0);
+        }
+    }
+}
+
+/// The step across an edge of each orientation bin (its normal, about 3 level pixels long).
+const RIDGE_STEP: [(i32, i32); 4] = [(3, 0), (2, 2), (0, 3), (-2, 2)];
+
+/// The edge strength minus the weaker of the strengths a step `(dx, dy)` either side across the edge (0 at
+/// least): an edge beside a calm side keeps its strength, texture (busy on both sides) loses it.
+fn isolated(m: &[u8], w: usize, h: usize, (dx, dy): (i32, i32)) -> Vec<u8> {
+    let at = |u: i32, v: i32| {
+        if u >= 0 && v >= 0 && (u as usize) < w && (v as usize) < h {
+            m[v as usize * w + u as usize]
+        } else {
+            0
+        }
+    };
+    let mut out = vec![0u8; w * h];
+    for v in 0..h as i32 {
+        for u in 0..w as i32 {
+            let side = at(u + dx, v + dy).min(at(u - dx, v - dy));
+            out[v as usize * w + u as usize] = at(u, v).saturating_sub(side);
+        }
+    }
+    out
+}
+
+/// Block averages of `img` over `k x k` pixels.
+fn level(img: &crate::segments::GrayView<'_>, k: usize) -> (Vec<f32>, usize, usize) {
+    let (w, h) = (img.width() / k, img.height() / k);
+    let mut g = vec![0f32; w * h];
+    for v in 0..h {
+        for y in 0..k {
+            let row = img.row(v * k + y);
+            for u in 0..w {
+                g[v * w + u] += row[u * k..u * k + k].iter().map(|&x| x as f32).sum::<f32>();
+            }
+        }
+    }
+    let norm = 1.0 / (k * k) as f32;
+    g.iter_mut().for_each(|x| *x *= norm);
+    (g, w, h)
+}
+
+impl OrientedMaps {
+    /// The maps of level `k` of `img` (module documentation), the gradient capped at `cap`.
+    pub fn new(img: &crate::segments::GrayView<'_>, k: usize, cap: f64) -> Self {
+        let (g, w, h) = level(img, k.max(1));
+        let mut maps: [Vec<u8>; 4] = std::array::from_fn(|_| vec![0u8; w * h]);
+        let scale = 255.0 / (8.0 * k.max(1) as f32 * cap.max(1e-6) as f32);
+        let at = |u: usize, v: usize| g[v * w + u];
+        for v in 1..h.saturating_sub(1) {
+            for u in 1..w.saturating_sub(1) {
+                let gx = at(u + 1, v - 1) + 2.0 * at(u + 1, v) + at(u + 1, v + 1)
+                    - at(u - 1, v - 1)
+                    - 2.0 * at(u - 1, v)
+                    - at(u - 1, v + 1);
+                let gy = at(u - 1, v + 1) + 2.0 * at(u, v + 1) + at(u + 1, v + 1)
+                    - at(u - 1, v - 1)
+                    - 2.0 * at(u, v - 1)
+                    - at(u + 1, v - 1);
+                let m = (gx * gx + gy * gy).sqrt();
+                if m <= 0.0 {
+                    continue;
+                }
+                maps[bin(gx as f64, gy as f64)][v * w + u] = (m * scale).min(255.0).round() as u8;
+            }
+        }
+        for (b, m) in maps.iter_mut().enumerate() {
+            dilate(m, w, h);
+            *m = isolated(m, w, h, RIDGE_STEP[b]);
+        }
+        let mut bounds = maps.clone();
+        for b in &mut bounds {
+            dilate(b, w, h);
+            dilate(b, w, h);
+        }
+        Self { w, h, maps, bounds }
+    }
+
+    /// Sum of `planes[bin][(u, v) + (dx, dy)]` over the samples: 0 outside the level, or with `clamp` the
+    /// nearest level pixel's value (which keeps the bound maps' sums upper bounds at the border).
+    fn sum(&self, planes: &[Vec<u8>; 4], s: &LevelSamples, dx: i32, dy: i32, clamp: bool) -> u32 {
+        let (w, h) = (self.w as i32, self.h as i32);
+        if w == 0 || h == 0 {
+            return 0;
+        }
+        let mut total = 0u32;
+        for (plane, pts) in planes.iter().zip(&s.by_bin) {
+            for &(u, v) in pts {
+                let (mut x, mut y) = (u.saturating_add(dx), v.saturating_add(dy));
+                if clamp {
+                    (x, y) = (x.clamp(0, w - 1), y.clamp(0, h - 1));
+                }
+                if x >= 0 && y >= 0 && x < w && y < h {
+                    total += plane[(y * w + x) as usize] as u32;
+                }
+            }
+        }
+        total
+    }
+
+    /// Score of the samples at shift `(dx, dy)` level pixels: mean map value, in `[0, 1]`.
+    pub fn score(&self, s: &LevelSamples, dx: i32, dy: i32) -> f64 {
+        self.sum(&self.maps, s, dx, dy, false) as f64 / (255.0 * s.len().max(1) as f64)
+    }
+
+    /// The best shift `(score, dx, dy)` among `2 i`, `|i| <= steps` on each axis (module documentation);
+    /// shifts scoring at most `floor` may be skipped (then the result is `(floor, 0, 0)` or below it when
+    /// nothing beats `floor`).
+    pub fn best_shift(&self, s: &LevelSamples, steps: i32, floor: f64) -> (f64, i32, i32) {
+        let n = 255.0 * s.len().max(1) as f64;
+        // Block centres every 3 shifts (6 level pixels); each covers the shifts 2 (3 j + {-1, 0, 1}).
+        let blocks = (steps + 1).div_euclid(3);
+        let mut order: Vec<(u32, i32, i32)> = Vec::new();
+        for by in -blocks..=blocks {
+            for bx in -blocks..=blocks {
+                order.push((self.sum(&self.bounds, s, 6 * bx, 6 * by, true), bx, by));
+            }
+        }
+        order.sort_unstable_by(|a, b| b.0.cmp(&a.0));
+        let mut best = (f64::NEG_INFINITY, 0, 0);
+        for (bound, bx, by) in order {
+            let bound = bound as f64 / n;
+            if bound <= best.0 || bound <= floor {
+                break;
+            }
+            for iy in 3 * by - 1..=3 * by + 1 {
+                for ix in 3 * bx - 1..=3 * bx + 1 {
+                    if ix.abs() > steps || iy.abs() > steps {
+                        continue;
+                    }
+                    let sc = self.score(s, 2 * ix, 2 * iy);
+                    if sc > best.0 {
+                        best = (sc, 2 * ix, 2 * iy);
+                    }
+                }
+            }
+        }
+        if best.0 == f64::NEG_INFINITY { (floor, 0, 0) } else { best }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::segments::GrayView;
+
+    /// Pseudo-random blocks with a bright rectangle: the branch and bound finds the exhaustive search's best
+    /// shift, and that shift puts the samples of the rectangle's outline on its edges.
+    #[test]
+    fn branch_and_bound_finds_the_exhaustive_best_shift() {
+        let (w, h) = (160usize, 120usize);
+        let mut img = vec![0u8; w * h];
+        for (i, px) in img.iter_mut().enumerate() {
+            let (u, v) = (i % w, i / w);
+            let x = (((u / 5) as u32 * 7919 + (v / 5) as u32 * 104729) ^ 0x9e37).wrapping_mul(2654435761);
+            *px = 40 + (x >> 27) as u8;
+            if (60..100).contains(&u) && (40..80).contains(&v) {
+                *px = 200;
+            }
+        }
+        let g = GrayView::new(w, h, &img).unwrap();
+        let maps = OrientedMaps::new(&g, 1, 20.0);
+        // The rectangle's outline 8 px right and 6 px down of where it is.
+        let mut s = LevelSamples::default();
+        for t in 0..40 {
+            let t = t as f64;
+            s.push(59.5 - 8.0 + t, 39.5 - 6.0, bin(0.0, 1.0));
+            s.push(59.5 - 8.0 + t, 79.5 - 6.0, bin(0.0, 1.0));
+            s.push(59.5 - 8.0, 39.5 - 6.0 + t, bin(1.0, 0.0));
+            s.push(99.5 - 8.0, 39.5 - 6.0 + t, bin(1.0, 0.0));
+        }
+        let steps = 10;
+        let mut exhaustive = (f64::NEG_INFINITY, 0, 0);
+        for iy in -steps..=steps {
+            for ix in -steps..=steps {
+                let sc = maps.score(&s, 2 * ix, 2 * iy);
+                if sc > exhaustive.0 {
+                    exhaustive = (sc, 2 * ix, 2 * iy);
+                }
+            }
+        }
+        let found = maps.best_shift(&s, steps, 0.0);
+        assert_eq!(found.0, exhaustive.0, "{found:?} vs {exhaustive:?}");
+        assert_eq!((found.1, found.2), (8, 6), "{found:?}");
+        // A floor above the best skips everything.
+        assert_eq!(maps.best_shift(&s, steps, 1.0).0, 1.0);
+    }
+}

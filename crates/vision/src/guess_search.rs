@@ -137,6 +137,33 @@ fn shifted(model: &Polyhedron, cam: &PinholeView, du: f64, dv: f64) -> PinholeVi
     out
 }
 
+/// The guess under every focal scale and rotation searched, with its samples on level `k`.
+fn variants(
+    model: &Polyhedron,
+    guess: &PinholeView,
+    p: &GuessSearch,
+    k: usize,
+) -> Vec<(PinholeView, LevelSamples)> {
+    let a = p.rotation_deg.to_radians();
+    let mut rots = vec![UnitQuaternion::identity()];
+    for ax in [Vector3::x_axis(), Vector3::y_axis(), Vector3::z_axis()] {
+        rots.push(UnitQuaternion::from_axis_angle(&ax, a));
+        rots.push(UnitQuaternion::from_axis_angle(&ax, -a));
+    }
+    let mut out = Vec::new();
+    for &s in &p.focal_scales {
+        for r in &rots {
+            let cam = variant(model, guess, r, s);
+            if let Ok(view) =
+                project_wireframe(model, &cam.intrinsics, &cam.camera_T_object, p.collinear_tol_deg)
+            {
+                out.push((cam, level_samples(&view, k)));
+            }
+        }
+    }
+    out
+}
+
 /// The coarse search (module documentation): the best hypotheses, best first, with their level factor.
 fn coarse(
     model: &Polyhedron,
@@ -160,39 +187,41 @@ fn coarse(
     if img.width() / k < 3 || img.height() / k < 3 {
         return (Vec::new(), k);
     }
-    let maps = OrientedMaps::new(img, k, 2.0 * threshold);
     let z = (guess.camera_T_object * model.centre_of_mass()).z.max(1e-3);
-    let range = (p.max_shift_m * guess.intrinsics.fx / z / k as f64).min((maps.w.max(maps.h)) as f64);
-    let a = p.rotation_deg.to_radians();
-    let mut rots = vec![UnitQuaternion::identity()];
-    for ax in [Vector3::x_axis(), Vector3::y_axis(), Vector3::z_axis()] {
-        rots.push(UnitQuaternion::from_axis_angle(&ax, a));
-        rots.push(UnitQuaternion::from_axis_angle(&ax, -a));
-    }
-    let mut found: Vec<(f64, PinholeView)> = Vec::new();
+    let level_size = ((img.width() / k).max(img.height() / k)) as f64;
+    let range = (p.max_shift_m * guess.intrinsics.fx / z / k as f64).min(level_size);
     let steps = ((range / 2.0).ceil() as i32).min(MAX_SHIFT_STEPS);
-    for &s in &p.focal_scales {
-        for r in &rots {
-            let cam = variant(model, guess, r, s);
-            let Ok(view) =
-                project_wireframe(model, &cam.intrinsics, &cam.camera_T_object, p.collinear_tol_deg)
-            else {
-                continue;
-            };
-            let samples = level_samples(&view, k);
-            // Only a shift that enters the best `hypotheses` so far matters.
-            let floor = if p.hypotheses > 0 && found.len() >= p.hypotheses {
-                let mut s: Vec<f64> = found.iter().map(|f| f.0).collect();
-                s.sort_by(|x, y| y.total_cmp(x));
-                s[p.hypotheses - 1]
-            } else {
-                f64::NEG_INFINITY
-            };
-            let (score, dx, dy) = maps.best_shift(&samples, steps, floor);
-            if score > floor {
-                let kf = k as f64;
-                found.push((score, shifted(model, &cam, dx as f64 * kf, dy as f64 * kf)));
-            }
+    let variants = variants(model, guess, p, k);
+    // The maps cover what the shifted samples can reach (and the dilations' and isolation's margins).
+    let Some((lo, hi)) = variants
+        .iter()
+        .filter_map(|v| v.1.bounds())
+        .reduce(|a, b| ((a.0.0.min(b.0.0), a.0.1.min(b.0.1)), (a.1.0.max(b.1.0), a.1.1.max(b.1.1))))
+    else {
+        return (Vec::new(), k);
+    };
+    let m = 2 * steps as i64 + 8;
+    let maps = OrientedMaps::new(
+        img,
+        k,
+        2.0 * threshold,
+        (lo.0 as i64 - m, lo.1 as i64 - m),
+        (hi.0 as i64 + m + 1, hi.1 as i64 + m + 1),
+    );
+    let mut found: Vec<(f64, PinholeView)> = Vec::new();
+    for (cam, samples) in &variants {
+        // Only a shift that enters the best `hypotheses` so far matters.
+        let floor = if p.hypotheses > 0 && found.len() >= p.hypotheses {
+            let mut s: Vec<f64> = found.iter().map(|f| f.0).collect();
+            s.sort_by(|x, y| y.total_cmp(x));
+            s[p.hypotheses - 1]
+        } else {
+            f64::NEG_INFINITY
+        };
+        let (score, dx, dy) = maps.best_shift(samples, steps, floor);
+        if score > floor {
+            let kf = k as f64;
+            found.push((score, shifted(model, cam, dx as f64 * kf, dy as f64 * kf)));
         }
     }
     found.sort_by(|x, y| y.0.total_cmp(&x.0));
@@ -213,13 +242,17 @@ pub fn refine(
     let mut r = first_px.max(1.5);
     loop {
         let view = project_wireframe(model, &cam.intrinsics, &cam.camera_T_object, collinear_tol_deg).ok()?;
-        let step = (object_px(&view) / 120.0).max(1.0);
+        // Coarser sampling while the search is wide (the fit there only has to bring the next one within
+        // range), one sample per 1/120 of the object at the last.
+        let per_object = if r > 1.5 { 40.0 } else { 120.0 };
+        let step = (object_px(&view) / per_object).max(1.0);
         let search = EdgeSearch { step_px: step, search_px: r, end_px: 3.0, threshold };
         let lines = edge_points(model, &view, img, &search);
         if lines.len() < 12 {
             return None;
         }
-        cam = fit_view_prior(&[], &lines, &cam, (r / 2.0).max(1.0), 15, Some(&prior))?;
+        let iterations = if r > 1.5 { 8 } else { 15 };
+        cam = fit_view_prior(&[], &lines, &cam, (r / 2.0).max(1.0), iterations, Some(&prior))?;
         if r <= 1.5 {
             return Some(cam);
         }

@@ -1,7 +1,7 @@
 //! Oriented edge-strength maps of one image level and the best image shift of a set of oriented samples on
 //! them, found by branch and bound (the coarse stage of [`crate::guess_search`]).
 //!
-//! The level is the image averaged over `k x k` blocks; its 3x3 Sobel gradient magnitude, capped at `cap`
+//! The level is the image averaged over `k x k` blocks (on a window of it: the part the search can reach); its 3x3 Sobel gradient magnitude, capped at `cap`
 //! (gray levels per full-resolution pixel) and quantized to `0..=255`, goes to one of four maps by the
 //! orientation of the gradient (normals at 0, 45, 90, 135 degrees, modulo 180), each dilated by one level pixel
 //! (3x3 maximum), less the weaker of its values about 3 level pixels either side across the edge (texture is
@@ -14,12 +14,14 @@
 //! decreasing order of their bound, and a block whose bound cannot beat the best shift found (or the caller's
 //! floor) is skipped: the result is the exhaustive search's, at a fraction of its cost.
 
-/// Four orientation maps and their bounds on one image level.
+/// Four orientation maps and their bounds on a window of one image level.
 pub struct OrientedMaps {
-    /// Level width, pixels.
+    /// Window width, level pixels.
     pub w: usize,
-    /// Level height, pixels.
+    /// Window height, level pixels.
     pub h: usize,
+    /// The window's first column and row on the level.
+    pub origin: (i32, i32),
     maps: [Vec<u8>; 4],
     bounds: [Vec<u8>; 4],
 }
@@ -50,28 +52,53 @@ impl LevelSamples {
     pub fn is_empty(&self) -> bool {
         self.count == 0
     }
+
+    /// The smallest and largest level pixel of the samples (None without samples).
+    pub fn bounds(&self) -> Option<((i32, i32), (i32, i32))> {
+        let mut it = self.by_bin.iter().flatten();
+        let first = *it.next()?;
+        Some(it.fold((first, first), |(lo, hi), &(u, v)| {
+            ((lo.0.min(u), lo.1.min(v)), (hi.0.max(u), hi.1.max(v)))
+        }))
+    }
 }
 
-/// Orientation bin (0, 45, 90, 135 degrees, modulo 180) of a direction.
+/// Orientation bin (0, 45, 90, 135 degrees, modulo 180) of a direction: the nearest of the four.
 pub fn bin(x: f64, y: f64) -> usize {
-    let a = y.atan2(x).rem_euclid(std::f64::consts::PI);
-    ((a / std::f64::consts::FRAC_PI_4).round() as usize) % 4
+    // tan(22.5 deg): the sector borders.
+    const T: f64 = 0.414_213_562_373_095_1;
+    let (x, y) = if y < 0.0 || (y == 0.0 && x < 0.0) { (-x, -y) } else { (x, y) };
+    if y <= T * x.abs() {
+        0
+    } else if x.abs() <= T * y {
+        2
+    } else if x > 0.0 {
+        1
+    } else {
+        3
+    }
 }
 
-/// 3x3 maximum filter, in place.
+/// 3x3 maximum filter, in place (separable; plain index loops, which the compiler vectorizes).
 fn dilate(m: &mut [u8], w: usize, h: usize) {
+    if w == 0 || h == 0 {
+        return;
+    }
     let mut tmp = vec![0u8; w * h];
-    for v in 0..h {
-        let row = &m[v * w..(v + 1) * w];
-        for u in 0..w {
-            let (a, b) = (u.saturating_sub(1), (u + 1).min(w - 1));
-            tmp[v * w + u] = row[a..=b].iter().copied().max().unwrap_or(0);
+    for (src, dst) in m.chunks_exact(w).zip(tmp.chunks_exact_mut(w)) {
+        dst[0] = src[0].max(src[(1).min(w - 1)]);
+        for u in 1..w.saturating_sub(1) {
+            dst[u] = src[u - 1].max(src[u]).max(src[u + 1]);
+        }
+        if w > 1 {
+            dst[w - 1] = src[w - 2].max(src[w - 1]);
         }
     }
     for v in 0..h {
         let (a, b) = (v.saturating_sub(1), (v + 1).min(h - 1));
-        for u in 0..w {
-            m[v * w + u] = (a..=b).map(|r| tmp[r * w + u]).max().unwrap_or(0);
+        let (ra, rv, rb) = (&tmp[a * w..a * w + w], &tmp[v * w..v * w + w], &tmp[b * w..b * w + w]);
+        for (u, out) in m[v * w..v * w + w].iter_mut().enumerate() {
+            *out = ra[u].max(rv[u]).max(rb[u]);
         }
     }
 }
@@ -99,29 +126,45 @@ fn isolated(m: &[u8], w: usize, h: usize, (dx, dy): (i32, i32)) -> Vec<u8> {
     out
 }
 
-/// Block averages of `img` over `k x k` pixels.
-fn level(img: &crate::segments::GrayView<'_>, k: usize) -> (Vec<f32>, usize, usize) {
-    let (w, h) = (img.width() / k, img.height() / k);
+/// Block averages of `img` over `k x k` pixels, on the level window `(x0, y0, w, h)` (inside the level).
+fn level(
+    img: &crate::segments::GrayView<'_>,
+    k: usize,
+    (x0, y0, w, h): (usize, usize, usize, usize),
+) -> Vec<f32> {
     let mut g = vec![0f32; w * h];
     for v in 0..h {
         for y in 0..k {
-            let row = img.row(v * k + y);
+            let row = img.row((y0 + v) * k + y);
             for u in 0..w {
-                g[v * w + u] += row[u * k..u * k + k].iter().map(|&x| x as f32).sum::<f32>();
+                let c = (x0 + u) * k;
+                g[v * w + u] += row[c..c + k].iter().map(|&x| x as f32).sum::<f32>();
             }
         }
     }
     let norm = 1.0 / (k * k) as f32;
     g.iter_mut().for_each(|x| *x *= norm);
-    (g, w, h)
+    g
 }
 
 impl OrientedMaps {
-    /// The maps of level `k` of `img` (module documentation), the gradient capped at `cap`.
-    pub fn new(img: &crate::segments::GrayView<'_>, k: usize, cap: f64) -> Self {
-        let (g, w, h) = level(img, k.max(1));
+    /// The maps of level `k` of `img` (module documentation), the gradient capped at `cap`, on the level
+    /// pixels `[lo.0, hi.0) x [lo.1, hi.1)` (clipped to the level).
+    pub fn new(
+        img: &crate::segments::GrayView<'_>,
+        k: usize,
+        cap: f64,
+        lo: (i64, i64),
+        hi: (i64, i64),
+    ) -> Self {
+        let k = k.max(1);
+        let (lw, lh) = ((img.width() / k) as i64, (img.height() / k) as i64);
+        let (x0, y0) = (lo.0.clamp(0, lw), lo.1.clamp(0, lh));
+        let (x1, y1) = (hi.0.clamp(x0, lw), hi.1.clamp(y0, lh));
+        let (w, h) = ((x1 - x0) as usize, (y1 - y0) as usize);
+        let g = level(img, k, (x0 as usize, y0 as usize, w, h));
         let mut maps: [Vec<u8>; 4] = std::array::from_fn(|_| vec![0u8; w * h]);
-        let scale = 255.0 / (8.0 * k.max(1) as f32 * cap.max(1e-6) as f32);
+        let scale = 255.0 / (8.0 * k as f32 * cap.max(1e-6) as f32);
         let at = |u: usize, v: usize| g[v * w + u];
         for v in 1..h.saturating_sub(1) {
             for u in 1..w.saturating_sub(1) {
@@ -149,16 +192,17 @@ impl OrientedMaps {
             dilate(b, w, h);
             dilate(b, w, h);
         }
-        Self { w, h, maps, bounds }
+        Self { w, h, origin: (x0 as i32, y0 as i32), maps, bounds }
     }
 
-    /// Sum of `planes[bin][(u, v) + (dx, dy)]` over the samples: 0 outside the level, or with `clamp` the
-    /// nearest level pixel's value (which keeps the bound maps' sums upper bounds at the border).
+    /// Sum of `planes[bin][(u, v) + (dx, dy)]` over the samples: 0 outside the window, or with `clamp` the
+    /// nearest window pixel's value (which keeps the bound maps' sums upper bounds at the border).
     fn sum(&self, planes: &[Vec<u8>; 4], s: &LevelSamples, dx: i32, dy: i32, clamp: bool) -> u32 {
         let (w, h) = (self.w as i32, self.h as i32);
         if w == 0 || h == 0 {
             return 0;
         }
+        let (dx, dy) = (dx.saturating_sub(self.origin.0), dy.saturating_sub(self.origin.1));
         let mut total = 0u32;
         for (plane, pts) in planes.iter().zip(&s.by_bin) {
             for &(u, v) in pts {
@@ -235,7 +279,7 @@ mod tests {
             }
         }
         let g = GrayView::new(w, h, &img).unwrap();
-        let maps = OrientedMaps::new(&g, 1, 20.0);
+        let maps = OrientedMaps::new(&g, 1, 20.0, (0, 0), (w as i64, h as i64));
         // The rectangle's outline 8 px right and 6 px down of where it is.
         let mut s = LevelSamples::default();
         for t in 0..40 {
@@ -258,6 +302,9 @@ mod tests {
         let found = maps.best_shift(&s, steps, 0.0);
         assert_eq!(found.0, exhaustive.0, "{found:?} vs {exhaustive:?}");
         assert_eq!((found.1, found.2), (8, 6), "{found:?}");
+        // The same on a window around the rectangle and the shifts searched.
+        let window = OrientedMaps::new(&g, 1, 20.0, (25, 10), (130, 110));
+        assert_eq!(window.best_shift(&s, steps, 0.0), found);
         // A floor above the best skips everything.
         assert_eq!(maps.best_shift(&s, steps, 1.0).0, 1.0);
     }

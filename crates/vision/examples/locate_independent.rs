@@ -89,6 +89,24 @@ fn table(dirs: &[String]) {
                 Verdict::Wrong(why) => {
                     wrong += 1;
                     println!("WRONG {}: {why}", s.name);
+                    if let Ok(l) = &r {
+                        let (l, e) = (&l.localization, l.localization.edge_evidence.unwrap_or_default());
+                        println!(
+                            "  {} vertex + {} edge matches, rms {:.2} px, focal {:.1} (guess {:.1}), support {:.2} \
+                             ratio {:.1} continued {} leaving {} gradient {:.2} edge support {:.2}",
+                            l.matches.len(),
+                            l.correspondences() - l.matches.len(),
+                            l.inlier_rms_px,
+                            l.alignment.intrinsics.map_or(f64::NAN, |k| k.fx),
+                            s.k_guess.fx,
+                            e.support,
+                            e.ratio(),
+                            e.continued,
+                            e.leaving,
+                            l.gradient_support.unwrap_or(f64::NAN),
+                            l.edge_support,
+                        );
+                    }
                 }
                 Verdict::Failed(why) => {
                     failed += 1;

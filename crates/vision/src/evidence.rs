@@ -119,7 +119,7 @@ impl Default for EvidenceParams {
             shift_px: 4.0,
             contrast_px: 2.5,
             min_weight: 0.25,
-            min_support: 0.7,
+            min_support: 0.8,
             min_ratio: 3.0,
             min_gradient_support: 0.94,
             contradiction_px: 10.0,

@@ -26,9 +26,9 @@ fn run_set(set: &str) -> (usize, usize) {
     (localized, scenes.len())
 }
 
-/// Localized fixtures of the edge-evidence method (docs/localization.md), less one per set for slack:
-/// a regression below these fails.
-const FLOORS: [(&str, usize); 3] = [("dev", 1), ("dev-focal25", 0), ("heldout", 0)];
+/// Localized fixtures of the edge evidence with its completeness terms (docs/localization.md: 2 of 18, 1 of 5,
+/// 2 of 5), less one on the held-out set for slack (a borderline scene there): a regression below these fails.
+const FLOORS: [(&str, usize); 3] = [("dev", 2), ("dev-focal25", 1), ("heldout", 1)];
 
 #[test]
 fn independent_scenes_give_no_wrong_success_and_localize_at_least_the_floor() {

@@ -4,7 +4,9 @@
 //!
 //! `cargo run --release -p servograsp-vision --example locate_independent -- DIR [DIR ...]`
 //! (`LOCATE_DEBUG=1` prints every failure; `FINAL_EDGE_FIT=1` turns on `MatchParams::final_edge_fit`;
-//! `EVIDENCE_MIN_SUPPORT=x`, `EVIDENCE_MIN_RATIO=x`, `EVIDENCE_MIN_GRADIENT=x`, `EVIDENCE_MAX_CONTINUED=n`,
+//! `EVIDENCE_MIN_SUPPORT=x`, `EVIDENCE_MIN_RATIO=x`, `EVIDENCE_MIN_GRADIENT=x`, `EVIDENCE_MIN_GRADIENT_COMPLETE=x`, `EVIDENCE_PEAK_FRACTION=x`,
+//! `EVIDENCE_CONTRADICTION_CONTRAST=x`, `EVIDENCE_CONTRADICT_SILHOUETTES=1`,
+//! `EVIDENCE_MAX_CONTINUED=n`,
 //! `EVIDENCE_MAX_UNEXPLAINED=n`, `EVIDENCE_MAX_LEAVING=n` set
 //! `MatchParams::evidence`'s acceptance limits; `LOCATE_DIAG=1` classifies every failure by the guess search's
 //! hypotheses: none within 3 px of the truth, or the tests that refused the nearest one).
@@ -44,6 +46,18 @@ fn table(dirs: &[String]) {
     }
     if let Some(v) = std::env::var("EVIDENCE_MIN_GRADIENT").ok().and_then(|v| v.parse().ok()) {
         params.matching.evidence.min_gradient_support = v;
+    }
+    if let Some(v) = std::env::var("EVIDENCE_MIN_GRADIENT_COMPLETE").ok().and_then(|v| v.parse().ok()) {
+        params.matching.evidence.min_gradient_support_complete = v;
+    }
+    if let Some(v) = std::env::var("EVIDENCE_PEAK_FRACTION").ok().and_then(|v| v.parse().ok()) {
+        params.matching.evidence.peak_fraction = v;
+    }
+    if let Some(v) = std::env::var("EVIDENCE_CONTRADICTION_CONTRAST").ok().and_then(|v| v.parse().ok()) {
+        params.matching.evidence.contradiction_contrast = v;
+    }
+    if std::env::var("EVIDENCE_CONTRADICT_SILHOUETTES").is_ok() {
+        params.matching.evidence.contradict_silhouettes = true;
     }
     if let Some(v) = std::env::var("EVIDENCE_MAX_CONTINUED").ok().and_then(|v| v.parse().ok()) {
         params.matching.evidence.max_continued = v;

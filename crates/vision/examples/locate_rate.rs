@@ -142,12 +142,13 @@ fn table(n: u64, only: Option<String>) {
 /// Every built-in model looked for in the scenes of every other built-in: each success is a wrong
 /// localization (`CROSS=1`).
 fn cross(n: u64) {
+    let only = std::env::var("LOCATE_ONLY").ok();
     println!("| model | scenes of the other objects | returned as success (all wrong) |");
     println!("|---|---|---|");
-    for name in BUILTIN_NAMES {
+    for name in BUILTIN_NAMES.iter().filter(|n| only.as_deref().is_none_or(|o| o == **n)) {
         let model = geometry::polyhedron::Polyhedron::builtin(name).unwrap();
         let (mut tried, mut wrong) = (0, 0);
-        for other in BUILTIN_NAMES.iter().filter(|o| **o != name) {
+        for other in BUILTIN_NAMES.iter().filter(|o| **o != *name) {
             for seed in 0..n {
                 let case = locate_scene::case(other, seed);
                 let img = GrayView::new(scene::W, scene::H, &case.scene.pixels).unwrap();
@@ -158,9 +159,10 @@ fn cross(n: u64) {
                     wrong += 1;
                     if std::env::var("LOCATE_DEBUG").is_ok() {
                         eprintln!(
-                            "{name} in {other} {seed}: gradient {:?} support {:.2} {} matches {} lines",
+                            "{name} in {other} {seed}: gradient {:?} support {:.2} evidence {:?} {} matches {} lines",
                             l.localization.gradient_support,
                             l.localization.edge_support,
+                            l.localization.edge_evidence,
                             l.localization.matches.len(),
                             l.localization.line_matches.len()
                         );

@@ -80,15 +80,22 @@ pub struct EvidenceParams {
     /// ([`crate::matching::gradient_support`], one sample per pixel, unweighted) of an accepted hypothesis
     /// whose completeness is in doubt (a continued extension or a segment leaving the object): a model that
     /// shares most of its edges with another object's (a wedge in an L block) is refused by the edges it does
-    /// not share. A complete hypothesis needs no such floor.
+    /// not share.
     pub min_gradient_support: f64,
+    /// The same floor for a hypothesis with no sign of incompleteness. Below `min_gradient_support` the
+    /// independent scenes localize more often, but in the renderer's scenes of other objects a wedge is
+    /// then found 8 times in 200 L- and U-block scenes (docs/localization.md): the completeness terms do not
+    /// catch every model that shares most of another object's edges.
+    pub min_gradient_support_complete: f64,
     /// Shortest interior edge part that can be contradicted, pixels.
     pub contradiction_px: f64,
     /// Least supported fraction of an interior edge part that is not contradicted.
     pub contradiction_support: f64,
-    /// Least face contrast (gray difference either side, in units of `threshold`) of an interior edge part that
-    /// can be contradicted: without an edge between two faces of similar gray nothing is contradicted.
+    /// Least face contrast (gray difference either side, in units of `threshold`) of an edge part that can be
+    /// contradicted: without an edge between two faces of similar gray nothing is contradicted.
     pub contradiction_contrast: f64,
+    /// Silhouette edge parts can be contradicted too (the gray differs either side, yet no edge is there).
+    pub contradict_silhouettes: bool,
     /// Length of an edge part's extension beyond a vertex, relative to the part's length.
     pub extension: f64,
     /// Distance to another predicted edge part of the same direction within which an extension's sample is
@@ -115,16 +122,18 @@ impl Default for EvidenceParams {
             end_px: 2.5,
             search_px: 7.0,
             window_px: 1.0,
-            peak_fraction: 0.5,
+            peak_fraction: 1.0,
             shift_px: 4.0,
             contrast_px: 2.5,
             min_weight: 0.25,
             min_support: 0.8,
             min_ratio: 3.0,
             min_gradient_support: 0.94,
+            min_gradient_support_complete: 0.94,
             contradiction_px: 10.0,
             contradiction_support: 0.25,
-            contradiction_contrast: 2.0,
+            contradiction_contrast: 0.0,
+            contradict_silhouettes: false,
             extension: 0.5,
             explained_px: 2.0,
             max_continued: 3,
@@ -270,7 +279,7 @@ pub fn measure(view: &WireframeView, img: &GrayView<'_>, threshold: f64, p: &Evi
         let w = (contrast / (4.0 * threshold.max(1e-6))).clamp(p.min_weight, 1.0) * usable / read as f64;
         let at = |m: u32, c: f64| near(m, c, p.window_px, k);
         let on = offsets.iter().filter(|&&m| at(m, 0.0)).count();
-        if !e.silhouette
+        if (!e.silhouette || p.contradict_silhouettes)
             && usable >= p.contradiction_px
             && contrast >= p.contradiction_contrast * threshold
             && (on as f64) < p.contradiction_support * read as f64
@@ -382,7 +391,7 @@ pub fn unexplained_segments(
         let poly: Option<Vec<Point2>> = face.iter().map(|&i| cam.project(&v[i])).collect();
         faces.extend(poly);
     }
-    let size = crate::guess_search::object_px(view);
+    let size = crate::wireframe::object_px(view);
     let least = p.interior_length * size;
     let at_vertex = (p.vertex_px * size).max(2.0);
     let (mut inner, mut leaving) = (0, 0);

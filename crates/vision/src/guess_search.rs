@@ -24,7 +24,7 @@ use crate::oriented_maps::{LevelSamples, OrientedMaps, bin};
 use crate::segments::{GrayView, Segment};
 use crate::wireframe::{WireframeView, project_wireframe};
 use geometry::polyhedron::Polyhedron;
-use nalgebra::{UnitQuaternion, Vector2, Vector3};
+use nalgebra::{UnitQuaternion, Vector3};
 
 /// Standard deviation of the focal prior of the refinement, on the log of the focal length: the focal search's
 /// step is 9%.
@@ -106,15 +106,7 @@ fn level_samples(view: &WireframeView, k: usize) -> LevelSamples {
     out
 }
 
-/// The predicted image's size (largest extent of the visible vertices), pixels.
-pub fn object_px(view: &WireframeView) -> f64 {
-    let (mut lo, mut hi) = (Vector2::repeat(f64::INFINITY), Vector2::repeat(f64::NEG_INFINITY));
-    for v in &view.vertices {
-        lo = lo.inf(&v.position.coords);
-        hi = hi.sup(&v.position.coords);
-    }
-    (hi - lo).max().max(0.0)
-}
+pub use crate::wireframe::object_px;
 
 /// The guess turned by `r` about the object's centre (camera frame) with its focal length scaled by `s`.
 fn variant(model: &Polyhedron, guess: &PinholeView, r: &UnitQuaternion<f64>, s: f64) -> PinholeView {

@@ -291,16 +291,19 @@ impl Candidate {
         self.evidence = Some(e);
     }
 
-    /// The image evidence test: the edge evidence accepts it ([`crate::evidence::Evidence::accepted`]) and,
-    /// when the image shows edges going on beyond the object (a continued extension or a segment leaving it),
-    /// the gradient support reaches [`crate::evidence::EvidenceParams::min_gradient_support`]; or
+    /// The image evidence test: the edge evidence accepts it ([`crate::evidence::Evidence::accepted`]) and the
+    /// gradient support reaches [`crate::evidence::EvidenceParams::min_gradient_support`] (or, when the image
+    /// shows no edge going on beyond the object, [`crate::evidence::EvidenceParams::min_gradient_support_complete`]);
+    /// or
     /// the segment and gradient supports reach [`MatchParams::min_edge_support`] and
     /// [`MatchParams::min_gradient_support`] (without an image: the segment support alone).
     pub(crate) fn evidence_ok(&self, params: &MatchParams) -> bool {
         let supports = self.support >= params.min_edge_support
             && self.gradient.is_none_or(|g| g >= params.min_gradient_support);
         let complete = self.evidence.is_some_and(|e| e.continued + e.leaving == 0);
-        let gradient = complete || self.gradient.is_none_or(|g| g >= params.evidence.min_gradient_support);
+        let ev = &params.evidence;
+        let floor = if complete { ev.min_gradient_support_complete } else { ev.min_gradient_support };
+        let gradient = self.gradient.is_none_or(|g| g >= floor);
         supports || (gradient && self.evidence.is_some_and(|e| e.accepted(&params.evidence)))
     }
 

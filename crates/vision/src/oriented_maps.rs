@@ -236,7 +236,7 @@ impl OrientedMaps {
                 order.push((self.sum(&self.bounds, s, 6 * bx, 6 * by, true), bx, by));
             }
         }
-        order.sort_unstable_by(|a, b| b.0.cmp(&a.0));
+        order.sort_unstable_by_key(|b| std::cmp::Reverse(b.0));
         let mut best = (f64::NEG_INFINITY, 0, 0);
         for (bound, bx, by) in order {
             let bound = bound as f64 / n;

@@ -310,6 +310,17 @@ fn complement(mut hidden: Vec<(f64, f64)>) -> Vec<(f64, f64)> {
     out
 }
 
+/// The predicted image's size (largest extent of the visible vertices), pixels.
+pub fn object_px(view: &WireframeView) -> f64 {
+    let (mut lo, mut hi) =
+        (nalgebra::Vector2::repeat(f64::INFINITY), nalgebra::Vector2::repeat(f64::NEG_INFINITY));
+    for v in &view.vertices {
+        lo = lo.inf(&v.position.coords);
+        hi = hi.sup(&v.position.coords);
+    }
+    (hi - lo).max().max(0.0)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -126,7 +126,7 @@ impl Default for EvidenceParams {
             shift_px: 4.0,
             contrast_px: 2.5,
             min_weight: 0.25,
-            min_support: 0.8,
+            min_support: 0.85,
             min_ratio: 3.0,
             min_gradient_support: 0.94,
             min_gradient_support_complete: 0.94,

@@ -160,7 +160,8 @@ pub struct Evidence {
     /// least `contradiction_contrast` thresholds, with less than `contradiction_support` of their samples
     /// supported.
     pub contradicted: usize,
-    /// Extensions beyond a vertex along which the image's edge continues (completeness).
+    /// Extensions beyond a vertex along which the image's edge continues (completeness; measured only when
+    /// [`Evidence::edges_accepted`]).
     pub continued: usize,
     /// Extensions measured.
     pub extensions: usize,
@@ -186,11 +187,17 @@ impl Evidence {
 
     /// The acceptance test of the module documentation.
     pub fn accepted(&self, p: &EvidenceParams) -> bool {
-        self.samples > 0
-            && self.contradicted == 0
+        self.edges_accepted(p)
             && self.continued <= p.max_continued
             && self.unexplained <= p.max_unexplained
             && self.leaving <= p.max_leaving
+    }
+
+    /// The acceptance test without the completeness terms (which are measured only when it passes: they
+    /// cannot save a hypothesis that fails it).
+    pub fn edges_accepted(&self, p: &EvidenceParams) -> bool {
+        self.samples > 0
+            && self.contradicted == 0
             && self.support >= p.min_support
             && self.ratio() >= p.min_ratio
     }
@@ -298,7 +305,9 @@ pub fn measure(view: &WireframeView, img: &GrayView<'_>, threshold: f64, p: &Evi
         ev.support = at0 / ev.weight;
         ev.shifted = plus.max(minus) / ev.weight;
     }
-    (ev.continued, ev.extensions) = continued(view, img, threshold, p);
+    if ev.edges_accepted(p) {
+        (ev.continued, ev.extensions) = continued(view, img, threshold, p);
+    }
     ev
 }
 

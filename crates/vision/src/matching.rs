@@ -286,8 +286,15 @@ impl Candidate {
     ) {
         self.gradient = Some(gradient_support(&self.view, g));
         let mut e = crate::evidence::measure(&self.view, &g.image, g.threshold, &params.evidence);
-        (e.unexplained, e.leaving) =
-            crate::evidence::unexplained_segments(model, &self.cam, &self.view, segments, &params.evidence);
+        if e.edges_accepted(&params.evidence) {
+            (e.unexplained, e.leaving) = crate::evidence::unexplained_segments(
+                model,
+                &self.cam,
+                &self.view,
+                segments,
+                &params.evidence,
+            );
+        }
         self.evidence = Some(e);
     }
 

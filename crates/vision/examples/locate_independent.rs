@@ -161,7 +161,7 @@ fn error_px(s: &independent::Scene, cam: &vision::camfit::PinholeView) -> f64 {
 /// the nearest one (an undistorted guess only).
 fn diagnose(s: &independent::Scene, view: &GrayView<'_>, params: &LocateParams) -> String {
     use vision::camfit::PinholeView;
-    use vision::guess_search::{GuessSearch, check_hypotheses};
+    use vision::guess_search::{GuessInput, GuessSearch, check_hypotheses};
     use vision::matching::{GradientCheck, ImagePoint};
     if s.k_guess.is_distorted() {
         return "distorted guess: not diagnosed".into();
@@ -173,10 +173,16 @@ fn diagnose(s: &independent::Scene, view: &GrayView<'_>, params: &LocateParams) 
     let pts: Vec<ImagePoint> =
         junctions.iter().map(|j| ImagePoint { position: j.position, kind: j.kind }).collect();
     let guess = PinholeView { intrinsics: s.k_guess, camera_T_object: s.guess };
-    let size = (view.width() as u32, view.height() as u32);
     let search = GuessSearch::default();
-    let checked =
-        check_hypotheses(&s.model, &guess, &pts, &segments, &gradient, size, &params.matching, &search);
+    let checked = check_hypotheses(&GuessInput {
+        model: &s.model,
+        guess: &guess,
+        junctions: &pts,
+        segments: &segments,
+        gradient: &gradient,
+        params: &params.matching,
+        search: &search,
+    });
     let Some(near) = checked.iter().min_by(|a, b| error_px(s, &a.cam).total_cmp(&error_px(s, &b.cam))) else {
         return "no hypothesis".into();
     };

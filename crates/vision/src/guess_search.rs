@@ -311,37 +311,36 @@ impl Checked {
     }
 }
 
+/// What the junction-free hypotheses are built from and checked against: the model, the guess and what the
+/// image shows (the gates' image size is the gradient image's).
+#[derive(Clone, Copy)]
+pub struct GuessInput<'a> {
+    /// The object's model.
+    pub model: &'a Polyhedron,
+    /// The rough camera guess.
+    pub guess: &'a PinholeView,
+    /// The image's junctions, pixels.
+    pub junctions: &'a [ImagePoint],
+    /// The image's segments.
+    pub segments: &'a [Segment],
+    /// The image and its edge threshold.
+    pub gradient: &'a GradientCheck<'a>,
+    /// The matcher's tuning (verification, gates, evidence).
+    pub params: &'a MatchParams,
+    /// The search's tuning.
+    pub search: &'a GuessSearch,
+}
+
 /// The hypotheses of [`search`], each taken with the junctions and segments within `match_tol_px` of its
 /// wire frame ([`crate::matching`]), refitted to them and to every edge point within 1.5 px, and checked
 /// ([`Checked`]); in the coarse search's order.
-#[allow(clippy::too_many_arguments)]
-pub fn check_hypotheses(
-    model: &Polyhedron,
-    guess: &PinholeView,
-    junctions: &[ImagePoint],
-    segments: &[Segment],
-    gradient: &GradientCheck<'_>,
-    image_size: (u32, u32),
-    params: &MatchParams,
-    search_params: &GuessSearch,
-) -> Vec<Checked> {
-    checked(model, guess, junctions, segments, gradient, image_size, params, search_params)
-        .into_iter()
-        .map(|c| c.0)
-        .collect()
+pub fn check_hypotheses(input: &GuessInput<'_>) -> Vec<Checked> {
+    checked(input).into_iter().map(|c| c.0).collect()
 }
 
-#[allow(clippy::too_many_arguments)]
-fn checked(
-    model: &Polyhedron,
-    guess: &PinholeView,
-    junctions: &[ImagePoint],
-    segments: &[Segment],
-    gradient: &GradientCheck<'_>,
-    image_size: (u32, u32),
-    params: &MatchParams,
-    search_params: &GuessSearch,
-) -> Vec<(Checked, Candidate)> {
+fn checked(input: &GuessInput<'_>) -> Vec<(Checked, Candidate)> {
+    let GuessInput { model, guess, junctions, segments, gradient, params, search: search_params } = *input;
+    let image_size = (gradient.image.width() as u32, gradient.image.height() as u32);
     let cams = search(model, guess, &gradient.image, gradient.threshold, search_params);
     let mut out = Vec::new();
     for cam in cams {
@@ -375,21 +374,11 @@ fn checked(
 
 /// A localization from the guess alone: among [`check_hypotheses`]'s accepted hypotheses, the one whose edges
 /// the image shows best. None when no hypothesis is accepted.
-#[allow(clippy::too_many_arguments)]
-pub fn match_guess(
-    model: &Polyhedron,
-    guess: &PinholeView,
-    junctions: &[ImagePoint],
-    segments: &[Segment],
-    gradient: &GradientCheck<'_>,
-    image_size: (u32, u32),
-    params: &MatchParams,
-    search_params: &GuessSearch,
-) -> Option<Localization> {
-    let all = checked(model, guess, junctions, segments, gradient, image_size, params, search_params);
+pub fn match_guess(input: &GuessInput<'_>) -> Option<Localization> {
+    let all = checked(input);
     let best =
         all.into_iter().filter(|c| c.0.accepted()).max_by(|a, b| a.1.shown().total_cmp(&b.1.shown()))?;
-    finish(model, best.1)
+    finish(input.model, best.1)
 }
 
 /// The camera refitted to everything the candidate's wire frame finds: its vertex matches, its matched

@@ -2,7 +2,7 @@
 //! matching against the model's predicted wire frame, `M`.
 
 use crate::camfit::PinholeView;
-use crate::guess_search::{GuessSearch, match_guess};
+use crate::guess_search::{GuessInput, GuessSearch, match_guess};
 use crate::image::{ImageError, RgbImage};
 use crate::junctions::{Junction, JunctionError, JunctionParams, find_junctions};
 use crate::matching::{GradientCheck, ImagePoint, Localization, MatchError, MatchParams, match_model_seeded};
@@ -206,8 +206,15 @@ fn from_guess(
     let guess = PinholeView { intrinsics: *intrinsics_guess, camera_T_object: *camera_T_object_guess };
     let search =
         GuessSearch { collinear_tol_deg: params.matching.collinear_tol_deg, ..GuessSearch::default() };
-    let size = (gradient.image.width() as u32, gradient.image.height() as u32);
-    match_guess(model, &guess, junctions, segments, gradient, size, &params.matching, &search)
+    match_guess(&GuessInput {
+        model,
+        guess: &guess,
+        junctions,
+        segments,
+        gradient,
+        params: &params.matching,
+        search: &search,
+    })
 }
 
 fn draw_line(buf: &mut [u8], w: usize, h: usize, a: Point2, b: Point2, c: [u8; 3]) {

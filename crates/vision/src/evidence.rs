@@ -206,43 +206,57 @@ impl Evidence {
 /// Largest half-width of a profile, pixels (the peaks of a profile are the bits of a `u32`).
 const MAX_PROFILE_PX: i32 = 15;
 
-/// The peaks of one sample's profile as a mask (bit `s + k` for offset `s`): the local maxima of the
-/// derivative across the edge that reach `threshold` and `peak_fraction` of the profile's strongest value and
-/// are oriented as the edge. None when the profile leaves the image.
-fn peaks(
-    img: &GrayView<'_>,
+/// One sample's profile across a predicted edge: the points `q + s n` for the offsets `s` in `-k..=k`
+/// (pixels), `n` the edge's unit normal and `d` its unit direction.
+#[derive(Clone, Copy)]
+struct Profile {
     q: Point2,
     n: nalgebra::Vector2<f64>,
     d: nalgebra::Vector2<f64>,
     k: i32,
-    threshold: f64,
-    peak_fraction: f64,
-) -> Option<u32> {
-    let mut g = [0.0f64; (2 * MAX_PROFILE_PX + 1) as usize];
-    let len = (2 * k + 1) as usize;
-    for (i, s) in (-k..=k).enumerate() {
-        g[i] = derivative(img, q + n * s as f64, n, d)?.abs();
-    }
-    let strongest = g[..len].iter().copied().fold(0.0, f64::max);
-    let least = threshold.max(peak_fraction * strongest);
-    let mut mask = 0u32;
-    for i in 0..len {
-        let left = if i > 0 { g[i - 1] } else { 0.0 };
-        let right = if i + 1 < len { g[i + 1] } else { 0.0 };
-        if g[i] < least || g[i] < left || g[i] < right {
-            continue;
-        }
-        // Orientation: the derivative along the edge at the peak is small against the one across it.
-        let at = q + n * (i as i32 - k) as f64;
-        let along = derivative(img, at, d, n)?.abs();
-        if along <= g[i] * 30f64.to_radians().tan() + 0.5 * threshold {
-            mask |= 1 << i;
-        }
-    }
-    Some(mask)
 }
 
-/// Whether `mask` ([`peaks`], half-width `k`) has a peak within `window` of offset `c`.
+impl Profile {
+    /// The peaks of the profile as a mask (bit `s + k` for offset `s`): the local maxima of the derivative
+    /// across the edge that reach `threshold` and `peak_fraction` of the profile's strongest value and are
+    /// oriented as the edge. None when the profile leaves the image.
+    fn peaks(&self, img: &GrayView<'_>, threshold: f64, peak_fraction: f64) -> Option<u32> {
+        let Self { q, n, d, k } = *self;
+        let mut g = [0.0f64; (2 * MAX_PROFILE_PX + 1) as usize];
+        let len = (2 * k + 1) as usize;
+        for (i, s) in (-k..=k).enumerate() {
+            g[i] = derivative(img, q + n * s as f64, n, d)?.abs();
+        }
+        let strongest = g[..len].iter().copied().fold(0.0, f64::max);
+        let least = threshold.max(peak_fraction * strongest);
+        let mut mask = 0u32;
+        for i in 0..len {
+            let left = if i > 0 { g[i - 1] } else { 0.0 };
+            let right = if i + 1 < len { g[i + 1] } else { 0.0 };
+            if g[i] < least || g[i] < left || g[i] < right {
+                continue;
+            }
+            // Orientation: the derivative along the edge at the peak is small against the one across it.
+            let at = q + n * (i as i32 - k) as f64;
+            let along = derivative(img, at, d, n)?.abs();
+            if along <= g[i] * 30f64.to_radians().tan() + 0.5 * threshold {
+                mask |= 1 << i;
+            }
+        }
+        Some(mask)
+    }
+
+    /// [`Self::peaks`] where the whole profile lies in the image, None elsewhere.
+    fn peaks_inside(&self, img: &GrayView<'_>, threshold: f64, peak_fraction: f64) -> Option<u32> {
+        let (w, h) = (img.width() as f64, img.height() as f64);
+        let r = self.k as f64 + 2.0;
+        let q = self.q;
+        let inside = q.x >= r && q.y >= r && q.x < w - 1.0 - r && q.y < h - 1.0 - r;
+        if inside { self.peaks(img, threshold, peak_fraction) } else { None }
+    }
+}
+
+/// Whether `mask` ([`Profile::peaks`], half-width `k`) has a peak within `window` of offset `c`.
 fn near(mask: u32, c: f64, window: f64, k: i32) -> bool {
     let lo = ((c - window).ceil() as i32).max(-k);
     let hi = ((c + window).floor() as i32).min(k);
@@ -277,7 +291,7 @@ pub fn measure(view: &WireframeView, img: &GrayView<'_>, threshold: f64, p: &Evi
             };
             diff += a - b;
             read += 1;
-            offsets.push(peaks(img, q, n, dir, k, threshold, p.peak_fraction).unwrap_or(0));
+            offsets.push(Profile { q, n, d: dir, k }.peaks(img, threshold, p.peak_fraction).unwrap_or(0));
         }
         if read == 0 {
             continue;
@@ -349,7 +363,7 @@ fn continued(view: &WireframeView, img: &GrayView<'_>, threshold: f64, p: &Evide
                     continue;
                 }
                 // The strongest peak only: texture beside the extension must not make it look continued.
-                let Some(m) = peaks_inside(img, q, n, dir, k, threshold, 1.0) else { continue };
+                let Some(m) = Profile { q, n, d: dir, k }.peaks_inside(img, threshold, 1.0) else { continue };
                 read += 1;
                 on += near(m, 0.0, p.window_px, k) as usize;
                 plus += near(m, p.shift_px, p.window_px, k) as usize;
@@ -422,22 +436,6 @@ pub fn unexplained_segments(
         }
     }
     (inner, leaving)
-}
-
-/// [`peaks`] where the whole profile lies in the image, None elsewhere.
-fn peaks_inside(
-    img: &GrayView<'_>,
-    q: Point2,
-    n: nalgebra::Vector2<f64>,
-    d: nalgebra::Vector2<f64>,
-    k: i32,
-    threshold: f64,
-    peak_fraction: f64,
-) -> Option<u32> {
-    let (w, h) = (img.width() as f64, img.height() as f64);
-    let r = k as f64 + 2.0;
-    let inside = |p: Point2| p.x >= r && p.y >= r && p.x < w - 1.0 - r && p.y < h - 1.0 - r;
-    if inside(q) { peaks(img, q, n, d, k, threshold, peak_fraction) } else { None }
 }
 
 #[cfg(test)]

@@ -65,7 +65,7 @@ pub use gripper::{Gripper, GripperBox, GripperError};
 pub use options::{PlanOptions, Reachability, Weights};
 pub use quality::Contact;
 pub use reach::{ArmJoints, ArmView};
-pub use reached::{ReachedGrasp, check_reached_grasp};
+pub use reached::{ReachedContact, ReachedGrasp, check_reached_grasp};
 pub use reject::Reject;
 pub use table::{Table, resting_table};
 pub use visibility::{CameraView, marks_visible};

@@ -32,14 +32,8 @@ pub struct ReachedGrasp {
     pub in_friction_cones: bool,
     /// Half-angle of the friction cone, `atan μ` (rad).
     pub cone_half_angle: f64,
-    /// Per contact (+y pad first): angle between the face's inward normal and the squeeze direction (rad).
-    pub normal_angles: Vec<f64>,
-    /// Per contact: `cone_half_angle − normal_angle` (rad); negative outside the cone.
-    pub cone_margins: Vec<f64>,
-    /// Per contact: the contacted face's index in the model.
-    pub faces: Vec<usize>,
-    /// Per contact: the fraction of the pad's area that lies on the face (1 = the whole pad).
-    pub pad_coverage: Vec<f64>,
+    /// The contacts at the reached pose (+y pad first).
+    pub contacts: Vec<ReachedContact>,
     /// Distance between the contacted faces along the closing axis at the reached pose (m).
     pub opening: f64,
     /// The same at the planned pose (m).
@@ -48,6 +42,19 @@ pub struct ReachedGrasp {
     pub translation_error_m: f64,
     /// Rotation angle between the planned and the reached gripper orientation (rad).
     pub rotation_error_rad: f64,
+}
+
+/// One pad's contact at the reached pose.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct ReachedContact {
+    /// Angle between the face's inward normal and the squeeze direction (rad).
+    pub normal_angle: f64,
+    /// `cone_half_angle − normal_angle` (rad); negative outside the cone.
+    pub cone_margin: f64,
+    /// The contacted face's index in the model.
+    pub face: usize,
+    /// The fraction of the pad's area that lies on the face (1 = the whole pad).
+    pub pad_coverage: f64,
 }
 
 /// Checks the grasp at `object_T_reached` (the gripper pose reached after servoing, object frame) against the
@@ -66,10 +73,11 @@ pub fn check_reached_grasp(
     let pad_area = gripper.pad_width * gripper.pad_height;
     // Pad coverage: the patch's area in the pad's plane (gripper x, z) over the pad's area.
     let inv = object_T_reached.inverse();
-    let pad_coverage = reached
+    let contacts = reached
         .contacts
         .iter()
-        .map(|c| {
+        .zip(&reached.normal_angles)
+        .map(|(c, &normal_angle)| {
             let poly: Vec<plane::P2> = c
                 .patch
                 .iter()
@@ -78,7 +86,12 @@ pub fn check_reached_grasp(
                     [q.x, q.z]
                 })
                 .collect();
-            (plane::area(&poly).abs() / pad_area).min(1.0)
+            ReachedContact {
+                normal_angle,
+                cone_margin: cone - normal_angle,
+                face: c.face,
+                pad_coverage: (plane::area(&poly).abs() / pad_area).min(1.0),
+            }
         })
         .collect();
     let in_range = reached.opening >= gripper.opening_min && reached.opening <= gripper.opening_max;
@@ -101,10 +114,7 @@ pub fn check_reached_grasp(
         planned_epsilon: planned.epsilon,
         in_friction_cones: reached.in_friction_cones,
         cone_half_angle: cone,
-        cone_margins: reached.normal_angles.iter().map(|a| cone - a).collect(),
-        normal_angles: reached.normal_angles,
-        faces: reached.contacts.iter().map(|c| c.face).collect(),
-        pad_coverage,
+        contacts,
         opening: reached.opening,
         planned_opening: planned.opening,
         translation_error_m,

@@ -173,12 +173,13 @@ fn a_grasp_reached_exactly_holds() {
         assert!(r.holds && r.failure.is_none(), "{r:?}");
         assert!((r.epsilon - g.epsilon).abs() < 1e-9 * (1.0 + g.epsilon));
         assert_eq!(r.epsilon, r.planned_epsilon);
-        assert_eq!(r.faces, vec![g.contacts[0].face, g.contacts[1].face]);
+        let faces: Vec<usize> = r.contacts.iter().map(|c| c.face).collect();
+        assert_eq!(faces, vec![g.contacts[0].face, g.contacts[1].face]);
         // The box's opposite faces are parallel: the normals lie on the closing axis, full margin.
-        for (a, m) in r.normal_angles.iter().zip(&r.cone_margins) {
-            assert!(a.abs() < 1e-9 && (m - 0.5f64.atan()).abs() < 1e-9);
+        for c in &r.contacts {
+            assert!(c.normal_angle.abs() < 1e-9 && (c.cone_margin - 0.5f64.atan()).abs() < 1e-9);
         }
-        assert!(r.pad_coverage.iter().all(|c| (c - 1.0).abs() < 1e-9), "{:?}", r.pad_coverage);
+        assert!(r.contacts.iter().all(|c| (c.pad_coverage - 1.0).abs() < 1e-9), "{:?}", r.contacts);
         assert!(r.translation_error_m == 0.0 && r.rotation_error_rad < 1e-12);
     }
 }
@@ -195,9 +196,9 @@ fn a_reached_pose_turned_within_the_cone_holds_with_the_expected_margins() {
             let r = check_reached_grasp(&object, &planned, &reached, &gripper, 0.5).unwrap();
             assert!(r.holds, "{deg} {axis:?}: {r:?}");
             assert!(r.epsilon > 0.0);
-            for (a, m) in r.normal_angles.iter().zip(&r.cone_margins) {
-                assert!((a - deg.to_radians()).abs() < 1e-9, "{a}");
-                assert!((m - (0.5f64.atan() - deg.to_radians())).abs() < 1e-9);
+            for c in &r.contacts {
+                assert!((c.normal_angle - deg.to_radians()).abs() < 1e-9, "{}", c.normal_angle);
+                assert!((c.cone_margin - (0.5f64.atan() - deg.to_radians())).abs() < 1e-9);
             }
             assert!((r.rotation_error_rad - deg.to_radians()).abs() < 1e-9);
             // The opening across the tilted axis: 6 cm / cos(deg).
@@ -219,7 +220,7 @@ fn a_reached_pose_turned_beyond_the_cone_does_not_hold_and_scores_zero() {
         assert_eq!(r.failure, Some("friction_cone"));
         assert_eq!(r.epsilon, 0.0);
         assert!(r.planned_epsilon > 0.0);
-        assert!(r.cone_margins.iter().all(|m| *m < 0.0));
+        assert!(r.contacts.iter().all(|c| c.cone_margin < 0.0));
     }
     // A larger friction coefficient widens the cone: the same 28° pose holds with μ = 0.6 (atan = 30.96°).
     let reached = planned * Pose::rotation(Vec3::z() * 28f64.to_radians());
@@ -238,11 +239,11 @@ fn a_reached_pose_shifted_off_the_object_does_not_hold() {
     let r = check_reached_grasp(&object, &planned, &reached, &gripper, 0.5).unwrap();
     assert!(r.holds, "{r:?}");
     assert!((r.translation_error_m - 0.008).abs() < 1e-15);
-    assert!(r.pad_coverage.iter().all(|c| (c - 1.0).abs() < 1e-9), "{:?}", r.pad_coverage);
+    assert!(r.contacts.iter().all(|c| (c.pad_coverage - 1.0).abs() < 1e-9), "{:?}", r.contacts);
     // Backed off 25 mm: the pads span z ∈ [15, 35] mm, 15 mm of their 20 mm height on the faces.
     let reached = planned * Pose::translation(0.0, 0.0, -0.025);
     let r = check_reached_grasp(&object, &planned, &reached, &gripper, 0.5).unwrap();
-    assert!(r.pad_coverage.iter().all(|c| (c - 0.75).abs() < 1e-9), "{:?}", r.pad_coverage);
+    assert!(r.contacts.iter().all(|c| (c.pad_coverage - 0.75).abs() < 1e-9), "{:?}", r.contacts);
     // Backed off 5 cm: the closing axis passes above the cube.
     let reached = planned * Pose::translation(0.0, 0.0, -0.05);
     let r = check_reached_grasp(&object, &planned, &reached, &gripper, 0.5).unwrap();
@@ -267,10 +268,10 @@ proptest::proptest! {
         proptest::prop_assume!(tilt < 35f64.to_radians() && (tilt - mu.atan()).abs() > 1e-6);
         let reached = planned * turn;
         let r = check_reached_grasp(&object, &planned, &reached, &gripper, mu).unwrap();
-        proptest::prop_assert_eq!(r.normal_angles.len(), 2);
-        for (a, m) in r.normal_angles.iter().zip(&r.cone_margins) {
-            proptest::prop_assert!((a - tilt).abs() < 1e-9, "{} vs {}", a, tilt);
-            proptest::prop_assert!((m - (mu.atan() - tilt)).abs() < 1e-9);
+        proptest::prop_assert_eq!(r.contacts.len(), 2);
+        for c in &r.contacts {
+            proptest::prop_assert!((c.normal_angle - tilt).abs() < 1e-9, "{} vs {}", c.normal_angle, tilt);
+            proptest::prop_assert!((c.cone_margin - (mu.atan() - tilt)).abs() < 1e-9);
         }
         proptest::prop_assert_eq!(r.in_friction_cones, tilt <= mu.atan());
         if !r.in_friction_cones {

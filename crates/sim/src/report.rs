@@ -170,16 +170,18 @@ pub struct GraspHold {
 
 impl From<&planning::ReachedGrasp> for GraspHold {
     fn from(r: &planning::ReachedGrasp) -> Self {
-        let deg = |v: &[f64]| v.iter().map(|a| a.to_degrees()).collect();
+        let deg = |angle: fn(&planning::ReachedContact) -> f64| {
+            r.contacts.iter().map(|c| angle(c).to_degrees()).collect()
+        };
         Self {
             holds: r.holds,
             failure: r.failure.map(str::to_string),
             epsilon: r.epsilon,
             planned_epsilon: r.planned_epsilon,
             cone_half_angle_deg: r.cone_half_angle.to_degrees(),
-            normal_angles_deg: deg(&r.normal_angles),
-            cone_margins_deg: deg(&r.cone_margins),
-            pad_coverage: r.pad_coverage.clone(),
+            normal_angles_deg: deg(|c| c.normal_angle),
+            cone_margins_deg: deg(|c| c.cone_margin),
+            pad_coverage: r.contacts.iter().map(|c| c.pad_coverage).collect(),
         }
     }
 }

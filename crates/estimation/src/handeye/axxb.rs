@@ -10,21 +10,35 @@ use crate::lm::{self, LeastSquares, LmOptions};
 use geometry::{Mat3, Pose, Vec3, skew};
 use nalgebra::{Matrix4, SMatrix, SVector, Translation3, UnitQuaternion, Vector4};
 
-/// One relative motion: `A X = X B`, both sides as rotation matrix, translation and unit quaternion `(w ≥ 0)`.
+/// One side of a relative motion (`A` or `B`): its rotation matrix, translation and unit quaternion.
+#[derive(Debug, Clone, Copy)]
+pub struct MotionSide {
+    /// Rotation.
+    pub r: Mat3,
+    /// Translation (metres).
+    pub t: Vec3,
+    /// Quaternion, `(w, x, y, z)`, `w ≥ 0`.
+    pub q: Vector4<f64>,
+}
+
+impl MotionSide {
+    /// The rotation matrix, translation and quaternion of `pose`.
+    pub fn of(pose: &Pose) -> Self {
+        Self {
+            r: pose.rotation.to_rotation_matrix().into_inner(),
+            t: pose.translation.vector,
+            q: quat::wxyz(&pose.rotation),
+        }
+    }
+}
+
+/// One relative motion: `A X = X B`.
 #[derive(Debug, Clone, Copy)]
 pub struct Motion {
-    /// Rotation of `A`.
-    pub ra: Mat3,
-    /// Translation of `A` (metres).
-    pub ta: Vec3,
-    /// Rotation of `B`.
-    pub rb: Mat3,
-    /// Translation of `B` (metres).
-    pub tb: Vec3,
-    /// Quaternion of `A`, `(w, x, y, z)`, `w ≥ 0`.
-    pub qa: Vector4<f64>,
-    /// Quaternion of `B`, `(w, x, y, z)`, `w ≥ 0`.
-    pub qb: Vector4<f64>,
+    /// The motion `A`.
+    pub a: MotionSide,
+    /// The motion `B`.
+    pub b: MotionSide,
 }
 
 /// All relative motions `(A_j⁻¹ A_i, B_j⁻¹ B_i)`, `i < j`, of the stations `A_i X = Z B_i`.
@@ -37,14 +51,7 @@ pub fn motions(a: &[Pose], b: &[Pose]) -> Vec<Motion> {
         for j in i + 1..n {
             let aij = ainv[j] * a[i];
             let bij = binv[j] * b[i];
-            out.push(Motion {
-                ra: aij.rotation.to_rotation_matrix().into_inner(),
-                ta: aij.translation.vector,
-                rb: bij.rotation.to_rotation_matrix().into_inner(),
-                tb: bij.translation.vector,
-                qa: quat::wxyz(&aij.rotation),
-                qb: quat::wxyz(&bij.rotation),
-            });
+            out.push(Motion { a: MotionSide::of(&aij), b: MotionSide::of(&bij) });
         }
     }
     out
@@ -57,8 +64,8 @@ pub fn tsai_rotation(m: &[Motion]) -> Result<Mat3, HandEyeError> {
     let mut atb = Vec3::zeros();
     for mo in m {
         // 2 sin(θ/2) n = 2 × (vector part of the unit quaternion with w ≥ 0).
-        let pa = quat::vector(&mo.qa) * 2.0;
-        let pb = quat::vector(&mo.qb) * 2.0;
+        let pa = quat::vector(&mo.a.q) * 2.0;
+        let pb = quat::vector(&mo.b.q) * 2.0;
         let s = skew(&(pa + pb));
         ata += s.transpose() * s;
         atb += s.transpose() * (pb - pa);
@@ -74,8 +81,8 @@ pub fn tsai_rotation(m: &[Motion]) -> Result<Mat3, HandEyeError> {
 pub fn park_rotation(m: &[Motion]) -> Result<Mat3, HandEyeError> {
     let mut h = Mat3::zeros();
     for mo in m {
-        let alpha = log_so3(&mo.qa);
-        let beta = log_so3(&mo.qb);
+        let alpha = log_so3(&mo.a.q);
+        let beta = log_so3(&mo.b.q);
         h += alpha * beta.transpose();
     }
     procrustes(&h).ok_or(HandEyeError::Degenerate("Park-Martin: the rotation axes span less than a plane"))
@@ -86,7 +93,7 @@ pub fn park_rotation(m: &[Motion]) -> Result<Mat3, HandEyeError> {
 pub fn horaud_rotation(m: &[Motion]) -> Result<Mat3, HandEyeError> {
     let mut s = Matrix4::zeros();
     for mo in m {
-        let d = quat::left(&mo.qa) - quat::right(&mo.qb);
+        let d = quat::left(&mo.a.q) - quat::right(&mo.b.q);
         s += d.transpose() * d;
     }
     let eig = s.symmetric_eigen();
@@ -103,9 +110,9 @@ pub fn translation(m: &[Motion], rx: &Mat3) -> Result<Vec3, HandEyeError> {
     let mut ata = Mat3::zeros();
     let mut atb = Vec3::zeros();
     for mo in m {
-        let c = mo.ra - Mat3::identity();
+        let c = mo.a.r - Mat3::identity();
         ata += c.transpose() * c;
-        atb += c.transpose() * (rx * mo.tb - mo.ta);
+        atb += c.transpose() * (rx * mo.b.t - mo.a.t);
     }
     Ok(ata.cholesky().ok_or(HandEyeError::Degenerate("the translation system is singular"))?.solve(&atb))
 }
@@ -115,10 +122,10 @@ pub fn translation(m: &[Motion], rx: &Mat3) -> Result<Vec3, HandEyeError> {
 pub fn daniilidis(m: &[Motion]) -> Result<Pose, HandEyeError> {
     let mut s = SMatrix::<f64, 8, 8>::zeros();
     for mo in m {
-        let (a, b) = (mo.qa, mo.qb);
+        let (a, b) = (mo.a.q, mo.b.q);
         // Dual parts q' = ½ (0, t) ⊗ q.
-        let ad = quat::mul(&Vector4::new(0.0, mo.ta.x, mo.ta.y, mo.ta.z), &a) * 0.5;
-        let bd = quat::mul(&Vector4::new(0.0, mo.tb.x, mo.tb.y, mo.tb.z), &b) * 0.5;
+        let ad = quat::mul(&Vector4::new(0.0, mo.a.t.x, mo.a.t.y, mo.a.t.z), &a) * 0.5;
+        let bd = quat::mul(&Vector4::new(0.0, mo.b.t.x, mo.b.t.y, mo.b.t.z), &b) * 0.5;
         let (av, bv, adv, bdv) = (quat::vector(&a), quat::vector(&b), quat::vector(&ad), quat::vector(&bd));
         // T = [[U, 0], [U', U]] with U = [a − b, [a + b]×], U' = [a' − b', [a' + b']×] (3×4), so
         // TᵀT = [[UᵀU + U'ᵀU', U'ᵀU], [UᵀU', UᵀU]].
@@ -219,8 +226,8 @@ pub fn horaud_nonlinear(m: &[Motion], init: &Pose) -> Pose {
 fn motion_residuals(m: &[Motion], r: &Mat3, t: &Vec3) -> (f64, f64) {
     let (mut cr, mut ct) = (0.0, 0.0);
     for mo in m {
-        cr += (mo.ra * r - r * mo.rb).norm_squared();
-        ct += ((mo.ra - Mat3::identity()) * t - r * mo.tb + mo.ta).norm_squared();
+        cr += (mo.a.r * r - r * mo.b.r).norm_squared();
+        ct += ((mo.a.r - Mat3::identity()) * t - r * mo.b.t + mo.a.t).norm_squared();
     }
     (cr, ct)
 }
@@ -247,20 +254,20 @@ impl LeastSquares<6> for MotionFit<'_> {
         let mut g = SVector::<f64, 6>::zeros();
         for mo in self.m {
             // Rotation residual (9) and its Jacobian wrt δ (R ← R exp([δ]×)).
-            let e = mo.ra * r - r * mo.rb;
+            let e = mo.a.r * r - r * mo.b.r;
             let mut jr = SMatrix::<f64, 9, 3>::zeros();
             for k in 0..3 {
-                let d = mo.ra * r * gens[k] - r * gens[k] * mo.rb;
+                let d = mo.a.r * r * gens[k] - r * gens[k] * mo.b.r;
                 jr.column_mut(k).copy_from_slice(d.as_slice());
             }
             let er = SVector::<f64, 9>::from_column_slice(e.as_slice());
             let hrr = jr.transpose() * jr * self.wr;
             let grr = jr.transpose() * er * self.wr;
             // Translation residual (3): (R_A − I) t − R t_B + t_A; d/dδ = R [t_B]×, d/dt = R_A − I.
-            let et = (mo.ra - Mat3::identity()) * t - r * mo.tb + mo.ta;
+            let et = (mo.a.r - Mat3::identity()) * t - r * mo.b.t + mo.a.t;
             let mut j = SMatrix::<f64, 3, 6>::zeros();
-            j.fixed_view_mut::<3, 3>(0, 0).copy_from(&(r * skew(&mo.tb)));
-            j.fixed_view_mut::<3, 3>(0, 3).copy_from(&(mo.ra - Mat3::identity()));
+            j.fixed_view_mut::<3, 3>(0, 0).copy_from(&(r * skew(&mo.b.t)));
+            j.fixed_view_mut::<3, 3>(0, 3).copy_from(&(mo.a.r - Mat3::identity()));
             h += j.transpose() * j * self.wt;
             g += j.transpose() * et * self.wt;
             let mut hr = h.fixed_view_mut::<3, 3>(0, 0);

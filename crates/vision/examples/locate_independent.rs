@@ -33,40 +33,30 @@ fn main() {
     table(&dirs);
 }
 
+/// `value` replaced by the environment variable `name` when it is set and parses.
+fn override_from_env<T: std::str::FromStr>(value: &mut T, name: &str) {
+    if let Some(v) = std::env::var(name).ok().and_then(|v| v.parse().ok()) {
+        *value = v;
+    }
+}
+
 /// One row per directory of scenes.
 fn table(dirs: &[String]) {
     let debug = std::env::var("LOCATE_DEBUG").is_ok();
     let mut params = LocateParams::default();
     params.matching.final_edge_fit = std::env::var("FINAL_EDGE_FIT").is_ok();
-    if let Some(v) = std::env::var("EVIDENCE_MIN_SUPPORT").ok().and_then(|v| v.parse().ok()) {
-        params.matching.evidence.min_support = v;
-    }
-    if let Some(v) = std::env::var("EVIDENCE_MIN_RATIO").ok().and_then(|v| v.parse().ok()) {
-        params.matching.evidence.min_ratio = v;
-    }
-    if let Some(v) = std::env::var("EVIDENCE_MIN_GRADIENT").ok().and_then(|v| v.parse().ok()) {
-        params.matching.evidence.min_gradient_support = v;
-    }
-    if let Some(v) = std::env::var("EVIDENCE_MIN_GRADIENT_COMPLETE").ok().and_then(|v| v.parse().ok()) {
-        params.matching.evidence.min_gradient_support_complete = v;
-    }
-    if let Some(v) = std::env::var("EVIDENCE_PEAK_FRACTION").ok().and_then(|v| v.parse().ok()) {
-        params.matching.evidence.peak_fraction = v;
-    }
-    if let Some(v) = std::env::var("EVIDENCE_CONTRADICTION_CONTRAST").ok().and_then(|v| v.parse().ok()) {
-        params.matching.evidence.contradiction_contrast = v;
-    }
+    let evidence = &mut params.matching.evidence;
+    override_from_env(&mut evidence.min_support, "EVIDENCE_MIN_SUPPORT");
+    override_from_env(&mut evidence.min_ratio, "EVIDENCE_MIN_RATIO");
+    override_from_env(&mut evidence.min_gradient_support, "EVIDENCE_MIN_GRADIENT");
+    override_from_env(&mut evidence.min_gradient_support_complete, "EVIDENCE_MIN_GRADIENT_COMPLETE");
+    override_from_env(&mut evidence.peak_fraction, "EVIDENCE_PEAK_FRACTION");
+    override_from_env(&mut evidence.contradiction_contrast, "EVIDENCE_CONTRADICTION_CONTRAST");
+    override_from_env(&mut evidence.max_continued, "EVIDENCE_MAX_CONTINUED");
+    override_from_env(&mut evidence.max_unexplained, "EVIDENCE_MAX_UNEXPLAINED");
+    override_from_env(&mut evidence.max_leaving, "EVIDENCE_MAX_LEAVING");
     if std::env::var("EVIDENCE_CONTRADICT_SILHOUETTES").is_ok() {
-        params.matching.evidence.contradict_silhouettes = true;
-    }
-    if let Some(v) = std::env::var("EVIDENCE_MAX_CONTINUED").ok().and_then(|v| v.parse().ok()) {
-        params.matching.evidence.max_continued = v;
-    }
-    if let Some(v) = std::env::var("EVIDENCE_MAX_UNEXPLAINED").ok().and_then(|v| v.parse().ok()) {
-        params.matching.evidence.max_unexplained = v;
-    }
-    if let Some(v) = std::env::var("EVIDENCE_MAX_LEAVING").ok().and_then(|v| v.parse().ok()) {
-        params.matching.evidence.max_leaving = v;
+        evidence.contradict_silhouettes = true;
     }
     let diag = std::env::var("LOCATE_DIAG").is_ok();
     println!(

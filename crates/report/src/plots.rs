@@ -240,6 +240,15 @@ macro_rules! both {
     }};
 }
 
+/// One [`draw_six`] plot: its file stem, panel titles and units, series names and rows.
+struct SixPlot<'a> {
+    stem: &'static str,
+    title: [&'static str; 2],
+    unit: [&'static str; 2],
+    names: [&'static str; 6],
+    rows: &'a [[f64; 6]],
+}
+
 /// Writes `error`, `twist`, `joints` and `path3d` (PNG and SVG) into `dir`; returns the file names.
 pub fn write_run_plots(
     dir: &Path,
@@ -251,22 +260,28 @@ pub fn write_run_plots(
     let mut files = Vec::new();
     both!(dir, "error", (800, 480), files, |root| draw_error(&root, &s));
     let t = &s.time_s[1..];
-    both!(dir, "twist", (800, 640), files, |root| draw_six(
-        &root,
-        ["Velocity screw: translation (gripper frame)", "Velocity screw: rotation (gripper frame)"],
-        ["m/s", "rad/s"],
-        ["vx", "vy", "vz", "wx", "wy", "wz"],
-        t,
-        &s.twist
-    ));
-    both!(dir, "joints", (800, 640), files, |root| draw_six(
-        &root,
-        ["Joint angles 1-3", "Joint angles 4-6"],
-        ["deg", "deg"],
-        ["q1", "q2", "q3", "q4", "q5", "q6"],
-        t,
-        &s.joints_deg
-    ));
+    let six = [
+        SixPlot {
+            stem: "twist",
+            title: [
+                "Velocity screw: translation (gripper frame)",
+                "Velocity screw: rotation (gripper frame)",
+            ],
+            unit: ["m/s", "rad/s"],
+            names: ["vx", "vy", "vz", "wx", "wy", "wz"],
+            rows: &s.twist,
+        },
+        SixPlot {
+            stem: "joints",
+            title: ["Joint angles 1-3", "Joint angles 4-6"],
+            unit: ["deg", "deg"],
+            names: ["q1", "q2", "q3", "q4", "q5", "q6"],
+            rows: &s.joints_deg,
+        },
+    ];
+    for p in six {
+        both!(dir, p.stem, (800, 640), files, |root| draw_six(&root, p.title, p.unit, p.names, t, p.rows));
+    }
     both!(dir, "path3d", (720, 600), files, |root| draw_path(&root, &s));
     Ok(files)
 }

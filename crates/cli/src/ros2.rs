@@ -8,6 +8,7 @@ use ros2::controller::CellServo;
 use ros2::goal::{GoalJson, GoalSpec};
 use ros2::servo_node::{ServoNodeOptions, run_servo};
 use ros2::sim_cell::SimCell;
+use ros2::transport::{CAMERA_INFO_TOPIC, IMAGE_TOPIC, STATUS_TOPIC, TWIST_TOPIC, Topics};
 use sim::scenario::Scenario;
 
 /// Arguments of `servograsp ros2`.
@@ -25,24 +26,43 @@ enum Ros2Command {
     Sim(SimArgs),
 }
 
+/// The topics `ros2 servo` and `ros2 sim` share: what one publishes the other reads.
+#[derive(clap::Args, Debug)]
+struct TopicArgs {
+    /// sensor_msgs/Image topic (the servo reads mono8, rgb8 or bgr8; the simulated cell writes mono8).
+    #[arg(long, default_value = IMAGE_TOPIC)]
+    image_topic: String,
+    /// sensor_msgs/CameraInfo topic (in `servo`, its k and plumb-bob d replace the goal file's intrinsics).
+    #[arg(long, default_value = CAMERA_INFO_TOPIC)]
+    camera_info_topic: String,
+    /// geometry_msgs/TwistStamped topic: the gripper's body twist in G (MoveIt Servo's default).
+    #[arg(long, default_value = TWIST_TOPIC)]
+    twist_topic: String,
+    /// std_msgs/String status topic (JSON: status, error_px, stop_reason, stamp; watched by `sim --until-done`).
+    #[arg(long, default_value = STATUS_TOPIC)]
+    status_topic: String,
+}
+
+impl From<TopicArgs> for Topics {
+    fn from(a: TopicArgs) -> Self {
+        Self {
+            image: a.image_topic,
+            camera_info: a.camera_info_topic,
+            twist: a.twist_topic,
+            status: a.status_topic,
+        }
+    }
+}
+
 /// Arguments of `servograsp ros2 servo`.
 #[derive(clap::Args, Debug)]
 struct ServoArgs {
     /// Goal file (JSON): intrinsics, marks (G, m), goal_image (px), optional config.
     #[arg(long)]
     goal: String,
-    /// sensor_msgs/Image topic (mono8, rgb8 or bgr8).
-    #[arg(long, default_value = "/camera/image_raw")]
-    image_topic: String,
-    /// sensor_msgs/CameraInfo topic (its k and plumb-bob d replace the goal file's intrinsics).
-    #[arg(long, default_value = "/camera/camera_info")]
-    camera_info_topic: String,
-    /// geometry_msgs/TwistStamped output topic (MoveIt Servo's default).
-    #[arg(long, default_value = "/servo_node/delta_twist_cmds")]
-    twist_topic: String,
-    /// std_msgs/String status topic (JSON: status, error_px, stop_reason, stamp).
-    #[arg(long, default_value = "/servograsp/status")]
-    status_topic: String,
+    // The topics: the servo reads the images and CameraInfo, writes the twist and the status.
+    #[command(flatten)]
+    topics: TopicArgs,
     /// The twist's header.frame_id (the gripper frame G).
     #[arg(long, default_value = "gripper")]
     frame_id: String,
@@ -60,18 +80,9 @@ struct SimArgs {
     /// Write the goal file for `ros2 servo --goal` here (the grasp's goal image, as `run` computes it).
     #[arg(long)]
     write_goal: Option<String>,
-    /// sensor_msgs/Image output topic (mono8).
-    #[arg(long, default_value = "/camera/image_raw")]
-    image_topic: String,
-    /// sensor_msgs/CameraInfo output topic.
-    #[arg(long, default_value = "/camera/camera_info")]
-    camera_info_topic: String,
-    /// geometry_msgs/TwistStamped input topic (the gripper's body twist in G).
-    #[arg(long, default_value = "/servo_node/delta_twist_cmds")]
-    twist_topic: String,
-    /// The servo's status topic (watched by --until-done).
-    #[arg(long, default_value = "/servograsp/status")]
-    status_topic: String,
+    // The topics: the cell writes mono8 images and CameraInfo, reads the twist and the status.
+    #[command(flatten)]
+    topics: TopicArgs,
     /// sensor_msgs/JointState output topic.
     #[arg(long, default_value = "/joint_states")]
     joint_state_topic: String,
@@ -110,10 +121,7 @@ pub fn parse_goal(text: &str, path: &str) -> Result<CellServo, CliError> {
 fn servo(a: ServoArgs) -> Result<(), CliError> {
     let mut controller = parse_goal(&read_text(&a.goal)?, &a.goal)?;
     let opts = ServoNodeOptions {
-        image_topic: a.image_topic,
-        camera_info_topic: a.camera_info_topic,
-        twist_topic: a.twist_topic,
-        status_topic: a.status_topic,
+        topics: a.topics.into(),
         frame_id: a.frame_id,
         domain: a.domain,
         ..ServoNodeOptions::default()
@@ -136,10 +144,7 @@ fn sim(a: SimArgs) -> Result<(), CliError> {
         write_text(std::path::Path::new(path), &text)?;
     }
     let opts = CellOptions {
-        image_topic: a.image_topic,
-        camera_info_topic: a.camera_info_topic,
-        twist_topic: a.twist_topic,
-        status_topic: a.status_topic,
+        topics: a.topics.into(),
         joint_state_topic: a.joint_state_topic,
         camera_frame_id: a.frame_id,
         domain: a.domain,

@@ -7,7 +7,7 @@ use crate::decode::encode_mono8;
 use crate::msg::{CameraInfo, Header, JointState, StringMsg, Time, TwistStamped};
 use crate::servo_node::NodeError;
 use crate::sim_cell::{CellState, JOINT_NAMES, SimCell};
-use crate::transport::{CAMERA_QOS, COMMAND_QOS, SENSOR_QOS, Wire, WireError, publish};
+use crate::transport::{CAMERA_QOS, COMMAND_QOS, SENSOR_QOS, Topics, Wire, WireError, publish};
 use geometry::Intrinsics;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
@@ -18,14 +18,8 @@ pub const MAX_TWIST_AGE_S: f64 = 0.1;
 /// Topics, frames, domain and pacing of the cell node.
 #[derive(Debug, Clone, PartialEq)]
 pub struct CellOptions {
-    /// `sensor_msgs/Image` output.
-    pub image_topic: String,
-    /// `sensor_msgs/CameraInfo` output.
-    pub camera_info_topic: String,
-    /// `geometry_msgs/TwistStamped` input.
-    pub twist_topic: String,
-    /// The servo node's status (`std_msgs/String`), watched to end the run.
-    pub status_topic: String,
+    /// The image, camera info, twist and status topics.
+    pub topics: Topics,
     /// `sensor_msgs/JointState` output.
     pub joint_state_topic: String,
     /// The images' `header.frame_id`.
@@ -46,10 +40,7 @@ pub struct CellOptions {
 impl Default for CellOptions {
     fn default() -> Self {
         Self {
-            image_topic: "/camera/image_raw".into(),
-            camera_info_topic: "/camera/camera_info".into(),
-            twist_topic: "/servo_node/delta_twist_cmds".into(),
-            status_topic: "/servograsp/status".into(),
+            topics: Topics::default(),
             joint_state_topic: "/joint_states".into(),
             camera_frame_id: "camera_optical_frame".into(),
             domain: 0,
@@ -113,9 +104,9 @@ impl Cell<'_> {
     fn publish_frame(&mut self, cell: &mut SimCell, stamp: Time) -> Result<(), NodeError> {
         let header = Header { stamp, frame_id: self.opts.camera_frame_id.clone() };
         let img =
-            cell.render().map_err(|e| WireError::Write(self.opts.image_topic.clone(), e.to_string()))?;
-        publish(&self.images, encode_mono8(img, header.clone()), &self.opts.image_topic)?;
-        publish(&self.infos, camera_info(&cell.camera(), header), &self.opts.camera_info_topic)?;
+            cell.render().map_err(|e| WireError::Write(self.opts.topics.image.clone(), e.to_string()))?;
+        publish(&self.images, encode_mono8(img, header.clone()), &self.opts.topics.image)?;
+        publish(&self.infos, camera_info(&cell.camera(), header), &self.opts.topics.camera_info)?;
         Ok(())
     }
 
@@ -177,11 +168,11 @@ pub fn run_cell(cell: &mut SimCell, opts: &CellOptions, stop: &AtomicBool) -> Re
     let mut wire = Wire::new(&opts.node_name, opts.domain)?;
     let mut c = Cell {
         opts,
-        images: wire.publisher(&opts.image_topic, &CAMERA_QOS)?,
-        infos: wire.publisher(&opts.camera_info_topic, &CAMERA_QOS)?,
+        images: wire.publisher(&opts.topics.image, &CAMERA_QOS)?,
+        infos: wire.publisher(&opts.topics.camera_info, &CAMERA_QOS)?,
         joints: wire.publisher(&opts.joint_state_topic, &COMMAND_QOS)?,
-        twists: wire.subscription(&opts.twist_topic, &COMMAND_QOS)?,
-        status: wire.subscription(&opts.status_topic, &SENSOR_QOS)?,
+        twists: wire.subscription(&opts.topics.twist, &COMMAND_QOS)?,
+        status: wire.subscription(&opts.topics.status, &SENSOR_QOS)?,
         twist: None,
         servo_status: "none".into(),
         received: 0,
@@ -197,7 +188,7 @@ pub fn run_cell(cell: &mut SimCell, opts: &CellOptions, stop: &AtomicBool) -> Re
         let deadline = if opts.lockstep { Instant::now() + LOCKSTEP_WAIT } else { next };
         c.wait(stamp, deadline, stop);
         let twist = c.fresh_twist(stamp);
-        cell.apply(&twist, dt).map_err(|e| WireError::Write(opts.twist_topic.clone(), e.to_string()))?;
+        cell.apply(&twist, dt).map_err(|e| WireError::Write(opts.topics.twist.clone(), e.to_string()))?;
         c.publish_joints(cell)?;
         if opts.lockstep {
             next = Instant::now();

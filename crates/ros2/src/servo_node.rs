@@ -10,7 +10,7 @@ use crate::camera::Camera;
 use crate::controller::{FrameController, NodeOutput, RunStatus};
 use crate::decode::{DecodeError, ImageFrame, ImageSeed};
 use crate::msg::{CameraInfo, Header, StringMsg, Time, Twist, TwistStamped};
-use crate::transport::{AckedWriter, COMMAND_QOS, SENSOR_QOS, Wire, WireError, publish, write};
+use crate::transport::{AckedWriter, COMMAND_QOS, SENSOR_QOS, Topics, Wire, WireError, publish, write};
 use ros2_client::dds::rustdds::mio1::{Events, Interest, Poll, Token};
 use ros2_client::{Publisher, Subscription};
 use std::cell::RefCell;
@@ -27,14 +27,8 @@ pub const ACK_WAIT: Duration = Duration::from_secs(3);
 /// Topics, frame and domain of the servo node.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ServoNodeOptions {
-    /// `sensor_msgs/Image` input.
-    pub image_topic: String,
-    /// `sensor_msgs/CameraInfo` input.
-    pub camera_info_topic: String,
-    /// `geometry_msgs/TwistStamped` output.
-    pub twist_topic: String,
-    /// `std_msgs/String` status output (JSON).
-    pub status_topic: String,
+    /// The image, camera info, twist and status topics.
+    pub topics: Topics,
     /// The twist's `header.frame_id` (the gripper frame G).
     pub frame_id: String,
     /// DDS domain (`ROS_DOMAIN_ID`).
@@ -46,10 +40,7 @@ pub struct ServoNodeOptions {
 impl Default for ServoNodeOptions {
     fn default() -> Self {
         Self {
-            image_topic: "/camera/image_raw".into(),
-            camera_info_topic: "/camera/camera_info".into(),
-            twist_topic: "/servo_node/delta_twist_cmds".into(),
-            status_topic: "/servograsp/status".into(),
+            topics: Topics::default(),
             frame_id: "gripper".into(),
             domain: 0,
             node_name: "servograsp_servo".into(),
@@ -141,10 +132,10 @@ impl Servoing<'_> {
             header: Header { stamp, frame_id: self.opts.frame_id.clone() },
             twist: Twist::from_array(twist_G),
         };
-        write(&self.ep.twist, msg, &self.opts.twist_topic)?;
+        write(&self.ep.twist, msg, &self.opts.topics.twist)?;
         self.summary.twists += 1;
         let status = StringMsg { data: status_json(out, &stamp, self.camera.is_some()) };
-        publish(&self.ep.status, status, &self.opts.status_topic)?;
+        publish(&self.ep.status, status, &self.opts.topics.status)?;
         self.summary.status = out.status;
         self.summary.stop_reason = out.stop_reason.clone();
         if out.error_px.is_finite() {
@@ -278,10 +269,10 @@ pub fn run_servo(
 ) -> Result<ServoSummary, NodeError> {
     let mut wire = Wire::new(&opts.node_name, opts.domain)?;
     let mut ep = Endpoints {
-        images: wire.subscription::<ImageFrame>(&opts.image_topic, &SENSOR_QOS)?,
-        infos: wire.subscription::<CameraInfo>(&opts.camera_info_topic, &SENSOR_QOS)?,
-        twist: wire.acked_writer::<TwistStamped>(&opts.twist_topic, &COMMAND_QOS)?,
-        status: wire.publisher::<StringMsg>(&opts.status_topic, &COMMAND_QOS)?,
+        images: wire.subscription::<ImageFrame>(&opts.topics.image, &SENSOR_QOS)?,
+        infos: wire.subscription::<CameraInfo>(&opts.topics.camera_info, &SENSOR_QOS)?,
+        twist: wire.acked_writer::<TwistStamped>(&opts.topics.twist, &COMMAND_QOS)?,
+        status: wire.publisher::<StringMsg>(&opts.topics.status, &COMMAND_QOS)?,
     };
     let mut poll = Poll::new()?;
     poll.registry().register(&mut ep.images, Token(0), Interest::READABLE)?;

@@ -22,6 +22,39 @@ pub enum WireError {
     Write(String, String),
 }
 
+/// Default `sensor_msgs/Image` topic.
+pub const IMAGE_TOPIC: &str = "/camera/image_raw";
+/// Default `sensor_msgs/CameraInfo` topic.
+pub const CAMERA_INFO_TOPIC: &str = "/camera/camera_info";
+/// Default `geometry_msgs/TwistStamped` topic (MoveIt Servo's).
+pub const TWIST_TOPIC: &str = "/servo_node/delta_twist_cmds";
+/// Default status topic (`std_msgs/String`, JSON).
+pub const STATUS_TOPIC: &str = "/servograsp/status";
+
+/// The topics the servo node and the simulated cell share: what one publishes the other reads.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Topics {
+    /// `sensor_msgs/Image`: the camera's frames.
+    pub image: String,
+    /// `sensor_msgs/CameraInfo`: the camera's intrinsics and distortion.
+    pub camera_info: String,
+    /// `geometry_msgs/TwistStamped`: the gripper's body twist in G.
+    pub twist: String,
+    /// `std_msgs/String`: the servo's status (JSON).
+    pub status: String,
+}
+
+impl Default for Topics {
+    fn default() -> Self {
+        Self {
+            image: IMAGE_TOPIC.into(),
+            camera_info: CAMERA_INFO_TOPIC.into(),
+            twist: TWIST_TOPIC.into(),
+            status: STATUS_TOPIC.into(),
+        }
+    }
+}
+
 /// Sensor data: best effort, keep last 5, volatile. A best-effort reader matches both best-effort
 /// (camera drivers' sensor-data QoS) and reliable writers.
 pub const SENSOR_QOS: QosProfile = QosProfile::subscription_default()

@@ -37,6 +37,25 @@ impl UnionFind {
         self.size[ra] += self.size[rb];
         true
     }
+
+    /// The sets numbered in the order of their smallest element: each element's set number, and each set's
+    /// elements in increasing order.
+    pub fn sets(&mut self) -> (Vec<usize>, Vec<Vec<usize>>) {
+        let n = self.parent.len();
+        let mut number = vec![usize::MAX; n];
+        let mut set_of = vec![0; n];
+        let mut members: Vec<Vec<usize>> = Vec::new();
+        for x in 0..n {
+            let r = self.find(x);
+            if number[r] == usize::MAX {
+                number[r] = members.len();
+                members.push(Vec::new());
+            }
+            set_of[x] = number[r];
+            members[number[r]].push(x);
+        }
+        (set_of, members)
+    }
 }
 
 #[cfg(test)]
@@ -89,6 +108,24 @@ mod tests {
             for a in 0..n {
                 for b in 0..n {
                     prop_assert_eq!(uf.find(a) == uf.find(b), label[a] == label[b]);
+                }
+            }
+            // `sets`: the same partition, numbered by smallest element, members increasing.
+            let (set_of, members) = uf.sets();
+            let mut seen = 0;
+            for (k, m) in members.iter().enumerate() {
+                prop_assert!(!m.is_empty() && m.windows(2).all(|w| w[0] < w[1]));
+                prop_assert!(k == 0 || members[k - 1][0] < m[0]);
+                for &x in m {
+                    prop_assert_eq!(set_of[x], k);
+                    prop_assert_eq!(label[x], label[m[0]]);
+                }
+                seen += m.len();
+            }
+            prop_assert_eq!(seen, n);
+            for a in 0..n {
+                for b in 0..n {
+                    prop_assert_eq!(set_of[a] == set_of[b], label[a] == label[b]);
                 }
             }
         }

@@ -78,18 +78,7 @@ pub(crate) fn coplanar_regions(object: &Polyhedron) -> Regions {
             sets.union(f, g);
         }
     }
-    let mut index = vec![usize::MAX; nf];
-    let mut of_face = vec![0; nf];
-    let mut members: Vec<Vec<usize>> = Vec::new();
-    for f in 0..nf {
-        let r = sets.find(f);
-        if index[r] == usize::MAX {
-            index[r] = members.len();
-            members.push(Vec::new());
-        }
-        members[index[r]].push(f);
-        of_face[f] = index[r];
-    }
+    let (of_face, members) = sets.sets();
     let mut tris: Vec<Vec<[usize; 3]>> = vec![Vec::new(); members.len()];
     for (t, &f) in object.triangles().iter().zip(object.triangle_faces()) {
         tris[of_face[f]].push(*t);

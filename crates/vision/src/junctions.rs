@@ -325,19 +325,7 @@ impl Search<'_> {
                 }
             }
         }
-        let mut cluster_of = vec![usize::MAX; n_ends];
-        let mut clusters: Vec<Vec<usize>> = Vec::new();
-        for i in 0..n_ends {
-            let root = uf.find(i);
-            if cluster_of[root] == usize::MAX {
-                cluster_of[root] = clusters.len();
-                clusters.push(Vec::new());
-            }
-            let c = cluster_of[root];
-            cluster_of[i] = c;
-            clusters[c].push(i);
-        }
-        (cluster_of, clusters)
+        uf.sets()
     }
 
     /// Segments passing through each cluster (T bars): an end point's line meets another segment's interior

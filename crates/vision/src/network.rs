@@ -230,18 +230,10 @@ fn components(nodes: &mut [Node], edges: &[Edge], junctions: &[Junction]) -> Vec
     for e in edges {
         uf.union(e.a, e.b);
     }
-    let mut index = vec![usize::MAX; nodes.len()];
-    let mut groups: Vec<(Vec<usize>, Vec<usize>)> = Vec::new();
-    for n in 0..nodes.len() {
-        let r = uf.find(n);
-        if index[r] == usize::MAX {
-            index[r] = groups.len();
-            groups.push((Vec::new(), Vec::new()));
-        }
-        groups[index[r]].0.push(n);
-    }
+    let (set_of, members) = uf.sets();
+    let mut groups: Vec<(Vec<usize>, Vec<usize>)> = members.into_iter().map(|m| (m, Vec::new())).collect();
     for (ei, e) in edges.iter().enumerate() {
-        groups[index[uf.find(e.a)]].1.push(ei);
+        groups[set_of[e.a]].1.push(ei);
     }
     let mut components: Vec<Component> = groups
         .into_iter()

@@ -3,15 +3,7 @@
 /// How many of the `n × n` sub-pixel centres of the pixel at offset `(du, dv)` (px) from a disk's centre lie
 /// in the disk of radius `r` (px); the pixel's coverage is this over `n²`.
 pub fn subpixels_inside(du: f64, dv: f64, r: f64, n: usize) -> u32 {
-    let mut inside = 0;
-    for i in 0..n {
-        for j in 0..n {
-            let x = du - 0.5 + (i as f64 + 0.5) / n as f64;
-            let y = dv - 0.5 + (j as f64 + 0.5) / n as f64;
-            inside += (x * x + y * y <= r * r) as u32;
-        }
-    }
-    inside
+    crate::coverage::subpixels(du, dv, n, |x, y| x * x + y * y <= r * r)
 }
 
 #[cfg(test)]

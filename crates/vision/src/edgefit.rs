@@ -137,16 +137,7 @@ pub(crate) mod tests {
         let mut img = vec![60u8; w * h];
         for y in 0..h {
             for x in 0..w {
-                let mut n = 0;
-                for sy in 0..4 {
-                    for sx in 0..4 {
-                        let p = Point2::new(
-                            x as f64 - 0.375 + sx as f64 * 0.25,
-                            y as f64 - 0.375 + sy as f64 * 0.25,
-                        );
-                        n += inside(p) as u32;
-                    }
-                }
+                let n = testkit::coverage::subpixels(x as f64, y as f64, 4, |u, v| inside(Point2::new(u, v)));
                 img[y * w + x] = (60 + n * 140 / 16) as u8;
             }
         }

@@ -98,16 +98,9 @@ fn step_image(w: usize, h: usize, angle: f64, c: f64) -> Vec<u8> {
     let mut px = vec![0u8; w * h];
     for v in 0..h {
         for u in 0..w {
-            let mut cover = 0.0f64;
-            for i in 0..16 {
-                for j in 0..16 {
-                    let (x, y) =
-                        (u as f64 - 0.5 + (j as f64 + 0.5) / 16.0, v as f64 - 0.5 + (i as f64 + 0.5) / 16.0);
-                    if nx * x + ny * y > c {
-                        cover += 1.0 / 256.0;
-                    }
-                }
-            }
+            let cover = testkit::coverage::subpixels(u as f64, v as f64, 16, |x, y| nx * x + ny * y > c)
+                as f64
+                / 256.0;
             px[v * w + u] = (60.0 + 120.0 * cover).round() as u8;
         }
     }

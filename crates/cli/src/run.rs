@@ -120,7 +120,7 @@ fn summary_lines(scenario: &Scenario, outcome: &sim::simulate::Outcome) -> Vec<S
         ));
     }
     let t = &r.timings_us;
-    if let (Some(render), Some(marks)) = (t.render_median, t.marks_median) {
+    if let (Some(render), Some(marks)) = (t.rendered.render_median, t.rendered.marks_median) {
         lines.push(format!(
             "rendered frames: {:.2} ms to render, {:.1} us to track the marks (median); frames with a mark lost {}; largest mark error {:.3} px",
             render / 1e3,

@@ -64,11 +64,11 @@ fn summary_rows(scenario: &Scenario, outcome: &Outcome) -> Vec<(&'static str, St
         ("largest measured-mark error (against the truth)", format!("{:.3} px", r.max_mark_error_px)),
         (
             "render a frame (median)",
-            r.timings_us.render_median.map_or(String::new(), |t| format!("{:.0} µs", t)),
+            r.timings_us.rendered.render_median.map_or(String::new(), |t| format!("{:.0} µs", t)),
         ),
         (
             "track the marks (median / max)",
-            match (r.timings_us.marks_median, r.timings_us.marks_max) {
+            match (r.timings_us.rendered.marks_median, r.timings_us.rendered.marks_max) {
                 (Some(a), Some(b)) => format!("{a:.1} / {b:.1} µs"),
                 _ => String::new(),
             },

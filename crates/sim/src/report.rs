@@ -24,14 +24,21 @@ pub struct Timings {
     pub servo_step_max: f64,
     /// The from-scratch pose estimates (start and goals).
     pub pose_initialization: f64,
-    /// Rendered observations: median time to render one camera frame (`null` with ideal observations).
+    /// Rendered observations' timings (every one `null` with ideal observations).
+    #[serde(flatten)]
+    pub rendered: RenderedTimings,
+}
+
+/// Wall-clock timings of rendered observations (microseconds; `None`, written `null`, with ideal ones).
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct RenderedTimings {
+    /// Median time to render one camera frame.
     pub render_median: Option<f64>,
-    /// Rendered observations: median time to track the marks in one frame.
+    /// Median time to track the marks in one frame.
     pub marks_median: Option<f64>,
-    /// Rendered observations: slowest mark tracking of one frame.
+    /// Slowest mark tracking of one frame.
     pub marks_max: Option<f64>,
-    /// Rendered observations: whole-image detection, selection and labelling of the first frame (and of
-    /// any re-labelling).
+    /// Whole-image detection, selection and labelling of the first frame (and of any re-labelling).
     pub marks_detection: Option<f64>,
 }
 

@@ -11,7 +11,7 @@ use crate::goal::{Goals, ObjectLocalization};
 use crate::keep_out::keep_out_guard;
 use crate::observe::{RenderedCamera, median};
 use crate::report::{
-    GraspError, GraspHold, GraspReport, LocalizationReport, Report, Seeds, Timings, TraceRow,
+    GraspError, GraspHold, GraspReport, LocalizationReport, RenderedTimings, Report, Seeds, Timings, TraceRow,
 };
 use crate::scenario::Scenario;
 use crate::scenario::{Observations, TrackerKind};
@@ -429,24 +429,21 @@ impl Cell<'_> {
         t.step_times.sort_by(f64::total_cmp);
         let median_step = t.step_times.get(t.step_times.len() / 2).copied().unwrap_or(f64::NAN);
         let us = |v: Option<f64>| v.map(|x| x * 1e6);
-        let (render_median, marks_median, marks_max, marks_detection) = match &mut self.camera {
-            Some(c) => (
-                us(median(&mut c.render_seconds)),
-                us(median(&mut t.track_times)),
-                us(t.track_times.last().copied()),
-                Some(t.detect_seconds * 1e6),
-            ),
-            None => (None, None, None, None),
+        let rendered = match &mut self.camera {
+            Some(c) => RenderedTimings {
+                render_median: us(median(&mut c.render_seconds)),
+                marks_median: us(median(&mut t.track_times)),
+                marks_max: us(t.track_times.last().copied()),
+                marks_detection: Some(t.detect_seconds * 1e6),
+            },
+            None => RenderedTimings::default(),
         };
         Timings {
             total: t_start.elapsed().as_secs_f64() * 1e6,
             servo_step_median: median_step * 1e6,
             servo_step_max: t.step_times.last().copied().unwrap_or(f64::NAN) * 1e6,
             pose_initialization: (goal_pose_seconds + t.pose_init_seconds) * 1e6,
-            render_median,
-            marks_median,
-            marks_max,
-            marks_detection,
+            rendered,
         }
     }
 }

@@ -22,11 +22,11 @@ fn the_default_scenario_converges_from_rendered_frames() {
     assert!(r.final_image_error_px < 0.25, "{}", r.final_image_error_px);
     // The goal image comes from the object's localization: the grasp error follows its error.
     assert!(r.grasp_error.translation_mm < 10.0, "{:?}", r.grasp_error);
-    assert!(r.timings_us.render_median.is_some() && r.timings_us.marks_median.is_some());
+    assert!(r.timings_us.rendered.render_median.is_some() && r.timings_us.rendered.marks_median.is_some());
     // The measured marks of the trace are the tracked ones, not the truth plus analytic noise.
     let ideal = run_with(&sc, None, Some(Observations::Ideal)).unwrap();
     assert_eq!(ideal.report.observations, "ideal");
-    assert!(ideal.report.timings_us.render_median.is_none());
+    assert!(ideal.report.timings_us.rendered.render_median.is_none());
     assert_ne!(ideal.trace[0].s, o.trace[0].s);
 }
 
@@ -66,8 +66,8 @@ fn identity_kept_and_no_frame_lost_over_the_standard_scenarios() {
             r.iterations,
             r.frames_with_lost_mark,
             r.max_mark_error_px,
-            r.timings_us.render_median.map(f64::round),
-            r.timings_us.marks_median.map(f64::round),
+            r.timings_us.rendered.render_median.map(f64::round),
+            r.timings_us.rendered.marks_median.map(f64::round),
             r.timings_us.total / 1e3
         );
         assert!(r.converged, "{name}: {}", r.stop_reason);

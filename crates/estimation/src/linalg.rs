@@ -36,13 +36,31 @@ impl Ldlt6 {
         Self::with_min_pivot(a, relative * scale)
     }
 
+    /// Factors the symmetric matrix whose upper triangle is `rows` (row `i`, columns `i..6`; the rest is not
+    /// read), under the rule of [`Self::with_relative_pivot`]: the form the warm pose refinement accumulates.
+    #[inline]
+    pub fn from_upper_rows(rows: &[[f64; 6]; 6], relative: f64) -> Option<Self> {
+        let scale = (0..6).map(|i| rows[i][i]).fold(0.0, f64::max);
+        if !(scale > 0.0 && scale.is_finite()) {
+            return None;
+        }
+        Self::factor(|i, j| rows[j][i], relative * scale)
+    }
+
     /// Factors `a` (lower triangle) when every pivot is finite and above `min_pivot`.
     #[inline]
     fn with_min_pivot(a: &Mat6, min_pivot: f64) -> Option<Self> {
+        Self::factor(|i, j| a[(i, j)], min_pivot)
+    }
+
+    /// Factors the symmetric matrix whose lower-triangle entry `(i, j)`, `j ≤ i`, is `lower(i, j)`, when every
+    /// pivot is finite and above `min_pivot`.
+    #[inline]
+    fn factor(lower: impl Fn(usize, usize) -> f64, min_pivot: f64) -> Option<Self> {
         let mut l = [[0.0f64; 6]; 6];
         for i in 0..6 {
             for j in 0..=i {
-                l[i][j] = a[(i, j)];
+                l[i][j] = lower(i, j);
             }
         }
         let mut d = [0.0f64; 6];
@@ -216,6 +234,9 @@ mod tests {
             prop_assert!((f.inverse() * a - Mat6::identity()).norm() < 1e-8);
             let g = Ldlt6::with_relative_pivot(&a, 1e-14).unwrap();
             prop_assert_eq!(g.solve(&b), f.solve(&b));
+            // The upper triangle on arrays (the lower one zeroed: it must not be read) factors alike.
+            let upper: [[f64; 6]; 6] = std::array::from_fn(|i| std::array::from_fn(|j| if j >= i { a[(i, j)] } else { 0.0 }));
+            prop_assert_eq!(Ldlt6::from_upper_rows(&upper, 1e-14).unwrap().solve(&b), g.solve(&b));
             let x = f.solve(&b);
             prop_assert!((f.solve_by_division(&b) - x).norm() <= 1e-12 * x.norm().max(1.0));
         }

@@ -14,6 +14,7 @@ mod init;
 mod p3p;
 mod refine;
 mod robust;
+mod warm;
 
 pub use robust::{RobustOptions, RobustSolution};
 
@@ -233,10 +234,10 @@ fn validate(k: &Intrinsics, model: &[Point3], image: &[Point2]) -> Result<(), Po
     if model.len() < 4 {
         return Err(PoseError::TooFewPoints { got: model.len(), need: 4 });
     }
-    if let Some(i) = model.iter().position(|p| !p.coords.iter().all(|v| v.is_finite())) {
+    if let Some(i) = model.iter().position(|p| !(p.x.is_finite() && p.y.is_finite() && p.z.is_finite())) {
         return Err(PoseError::NotFinite { what: "model point", index: i });
     }
-    if let Some(i) = image.iter().position(|p| !p.coords.iter().all(|v| v.is_finite())) {
+    if let Some(i) = image.iter().position(|p| !(p.x.is_finite() && p.y.is_finite())) {
         return Err(PoseError::NotFinite { what: "image point", index: i });
     }
     Ok(())
@@ -554,6 +555,28 @@ pub fn track_with_options<const N: usize>(
     options: &PoseOptions,
 ) -> Result<TrackedPose, PoseError> {
     validate(intrinsics, model, image)?;
+    // The common case: plain Gauss–Newton steps from the previous pose (the steps `refine::refine` takes
+    // there, on fixed-size arrays); anything else goes through that routine as before.
+    if let Some(w) = warm::refine(
+        intrinsics,
+        model,
+        image,
+        previous_camera_T_model,
+        options.max_refine_iterations,
+        options.step_tolerance,
+        options.track_step_tolerance,
+    ) && rms(w.sse, N) <= options.fallback_rms_px
+    {
+        return Ok(TrackedPose {
+            camera_T_model: w.pose,
+            reprojection_rms_px: rms(w.sse, N),
+            iterations: w.iterations,
+            restarted: false,
+            normal_matrix: w.normal,
+            residual_sum_squares: w.sse,
+            points: N,
+        });
+    }
     let prev = RigidPose::from_pose(previous_camera_T_model);
     if !prev.is_finite() {
         return Err(PoseError::NotFinite { what: "previous pose", index: 0 });

@@ -213,6 +213,58 @@ fn track_follows_small_motions_without_restart() {
     }
 }
 
+/// The pixels of `model` under `pose` (all in front of the camera).
+fn pixels_of<const N: usize>(k: &Intrinsics, pose: &Pose, model: &[Point3; N]) -> [Point2; N] {
+    std::array::from_fn(|i| k.project(&(pose * model[i])).unwrap())
+}
+
+#[test]
+fn track_equals_the_levenberg_marquardt_refinement_from_the_previous_pose() {
+    // `track`'s fixed-size Gauss–Newton against the general routine it stands in for (`refine::refine` from
+    // the previous pose, as `track` ran before): noisy images, warm starts one servo period to several
+    // periods away, with and without skew, both tolerances. The poses agree to 1e-9 px in the image and the
+    // iteration counts are the same.
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    let (mut compared, mut max_px) = (0, 0.0f64);
+    for case in 0..600 {
+        let skew = if case % 3 == 0 { 1.5 } else { 0.0 };
+        let k = Intrinsics { skew, ..camera() };
+        let model = if case % 2 == 0 { tetrahedron() } else { testkit::servo_frame::default_marks() };
+        let truth = random_pose(&mut rng, 150f64.to_radians());
+        let mut image = pixels_of(&k, &truth, &model);
+        for q in &mut image {
+            q.x += 0.5 * gaussian(&mut rng);
+            q.y += 0.5 * gaussian(&mut rng);
+        }
+        let reach = [0.002, 0.01, 0.04, 0.1][case % 4];
+        let nudge: [f64; 6] = std::array::from_fn(|_| reach * rng.random_range(-1.0..1.0));
+        let previous = truth * geometry::se3::exp(&geometry::Vec6::from(nudge));
+        for tolerance in [1e-3, 1e-6] {
+            let options = PoseOptions { track_step_tolerance: tolerance, ..PoseOptions::default() };
+            let t = track_with_options(&k, &model, &image, &previous, &options).unwrap();
+            let Some(old) =
+                refine::refine(&k, &model, &image, &RigidPose::from_pose(&previous), 30, 1e-6, tolerance)
+                    .filter(|r| r.converged && rms(r.sse, 4) <= options.fallback_rms_px)
+            else {
+                assert!(t.restarted, "case {case}: the old refinement failed, the new must restart");
+                continue;
+            };
+            assert!(!t.restarted, "case {case}");
+            assert_eq!(t.iterations, old.iterations, "case {case}");
+            let (new_px, old_px) =
+                (pixels_of(&k, &t.camera_T_model, &model), pixels_of(&k, &old.pose.to_pose(), &model));
+            let d = (0..4).map(|i| (new_px[i] - old_px[i]).norm()).fold(0.0, f64::max);
+            assert!(d <= 1e-9, "case {case}: {d} px");
+            assert!((t.residual_sum_squares - old.sse).abs() <= 1e-9 * (1.0 + old.sse));
+            assert!((t.normal_matrix - old.normal).norm() <= 1e-9 * old.normal.norm());
+            max_px = max_px.max(d);
+            compared += 1;
+        }
+    }
+    assert!(compared >= 1100, "{compared} comparisons");
+    eprintln!("{compared} warm refinements, largest pixel difference {max_px:.2e} px");
+}
+
 #[test]
 fn track_restarts_when_the_previous_pose_is_useless() {
     let k = camera();

@@ -1,0 +1,313 @@
+//! The tracking loop's refinement: Gauss–Newton warm-started from the previous frame's pose, for a fixed
+//! number of points, on plain arrays.
+//!
+//! It takes the steps of [`super::refine::refine`] while those are plain Gauss–Newton steps that each lower
+//! the cost (the tracking case: a start one frame away), with the same tests for stopping, and gives up
+//! (`None`) wherever that routine would damp a step, so that the caller can run it instead. What differs is
+//! the working form, not the method:
+//! - the rotation is kept as a quaternion `q` of any non-zero norm, each step composed as `q ← exp(ω/2) ⊗ q`,
+//!   and the matrix formed from it by the homogeneous formula `R = I + (2/|q|²)(…)`, a rotation whatever
+//!   `|q|`: one normalisation per call (of the result), none per step, and no matrix-to-quaternion
+//!   conversion;
+//! - the pixel Jacobian of each point in closed form, the interaction matrix scaled by the focal lengths:
+//!   for the camera-frame perturbation `δ_c = (v, ω)` and `x = X/Z`, `y = Y/Z`, `m = f_x x + s y`,
+//!   `∂u/∂δ_c = (f_x/Z, s/Z, −m/Z, −m y − s, f_x + m x, s x − f_x y)`,
+//!   `∂v/∂δ_c = (0, f_y/Z, −f_y y/Z, −f_y (1 + y²), f_y x y, f_y x)`;
+//! - the normal matrix accumulated as the upper triangle of an array and factored in place
+//!   ([`Ldlt6::from_upper_rows`]).
+
+use geometry::camera::in_front;
+use geometry::{Intrinsics, Mat6, Point2, Point3, Pose, Vec3, Vec6};
+use nalgebra::{Quaternion, Translation3, UnitQuaternion};
+
+use super::refine::PIVOT_FLOOR;
+use crate::linalg::Ldlt6;
+
+/// A pose as a quaternion `(w, x, y, z)` of any non-zero norm (the rotation of `q/|q|`) and a translation
+/// (metres).
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct QuatPose {
+    q: [f64; 4],
+    t: Vec3,
+}
+
+impl QuatPose {
+    /// The rotation matrix of `q/|q|` (rows), `I + (2/|q|²)(…)`: orthonormal to rounding for any non-zero `q`.
+    #[inline]
+    fn rotation(&self) -> [[f64; 3]; 3] {
+        let [w, x, y, z] = self.q;
+        let s = 2.0 / (w * w + x * x + y * y + z * z);
+        let (xs, ys, zs) = (x * s, y * s, z * s);
+        let (wx, wy, wz) = (w * xs, w * ys, w * zs);
+        let (xx, xy, xz) = (x * xs, x * ys, x * zs);
+        let (yy, yz, zz) = (y * ys, y * zs, z * zs);
+        [
+            [1.0 - (yy + zz), xy - wz, xz + wy],
+            [xy + wz, 1.0 - (xx + zz), yz - wx],
+            [xz - wy, yz + wx, 1.0 - (xx + yy)],
+        ]
+    }
+
+    /// The pose moved by the camera-frame perturbation `δ_c = (v, ω)`: `(exp(ω/2) ⊗ q, exp([ω]×) t + v)`.
+    #[inline]
+    fn retract(&self, delta: &Vec6) -> Self {
+        let w = Vec3::new(delta[3], delta[4], delta[5]);
+        let theta2 = w.norm_squared();
+        // cos(θ/2) and sin(θ/2)/θ; below 0.01 rad by their series to θ⁴ (first omitted terms below 3e-17).
+        let (c, s) = if theta2 < 1e-4 {
+            let t4 = theta2 * theta2;
+            (1.0 - theta2 / 8.0 + t4 / 384.0, 0.5 - theta2 / 48.0 + t4 / 3840.0)
+        } else {
+            let theta = theta2.sqrt();
+            ((0.5 * theta).cos(), (0.5 * theta).sin() / theta)
+        };
+        let u = w * s;
+        let [qw, qx, qy, qz] = self.q;
+        let qv = Vec3::new(qx, qy, qz);
+        // Hamilton product (c, u) ⊗ (qw, qv).
+        let pw = c * qw - u.dot(&qv);
+        let pv = qv * c + u * qw + u.cross(&qv);
+        // exp([ω]×) t = t + 2c (u × t) + 2 u × (u × t), the rotation of the unit quaternion (c, u).
+        let ut = u.cross(&self.t);
+        let t = self.t + (ut * c + u.cross(&ut)) * 2.0 + Vec3::new(delta[0], delta[1], delta[2]);
+        Self { q: [pw, pv.x, pv.y, pv.z], t }
+    }
+
+    /// The [`Pose`], with the quaternion normalised.
+    fn to_pose(self) -> Pose {
+        let [w, x, y, z] = self.q;
+        let n = (w * w + x * x + y * y + z * z).sqrt();
+        let q = UnitQuaternion::new_unchecked(Quaternion::new(w / n, x / n, y / n, z / n));
+        Pose::from_parts(Translation3::from(self.t), q)
+    }
+}
+
+/// The camera-frame point `R p + t`.
+#[inline]
+fn apply(r: &[[f64; 3]; 3], t: &Vec3, p: &Point3) -> Vec3 {
+    Vec3::new(
+        r[0][0] * p.x + r[0][1] * p.y + r[0][2] * p.z + t.x,
+        r[1][0] * p.x + r[1][1] * p.y + r[1][2] * p.z + t.y,
+        r[2][0] * p.x + r[2][1] * p.y + r[2][2] * p.z + t.z,
+    )
+}
+
+/// Normal equations of the camera-frame perturbation at a pose: the upper triangle of `JᵀJ` (rows, px²), the
+/// gradient `Jᵀr` and the sum of squared residuals; `None` when a point is not in front of the camera or the
+/// sum is not finite.
+#[inline]
+fn normal_equations<const N: usize>(
+    k: &Intrinsics,
+    model: &[Point3; N],
+    image: &[Point2; N],
+    pose: &QuatPose,
+) -> Option<([[f64; 6]; 6], [f64; 6], f64)> {
+    let r = pose.rotation();
+    let (fx, fy, sk) = (k.fx, k.fy, k.skew);
+    let sparse = sk == 0.0;
+    let mut h = [[0.0f64; 6]; 6];
+    let mut g = [0.0f64; 6];
+    let mut sse = 0.0;
+    for (p, o) in model.iter().zip(image) {
+        let c = apply(&r, &pose.t, p);
+        if !in_front(c.z) {
+            return None;
+        }
+        let iz = 1.0 / c.z;
+        let (x, y) = (c.x * iz, c.y * iz);
+        let m = fx * x + sk * y;
+        let (r0, r1) = (m + k.cx - o.x, fy * y + k.cy - o.y);
+        let j0 = [fx * iz, sk * iz, -m * iz, -m * y - sk, fx + m * x, sk * x - fx * y];
+        let j1 = [0.0, fy * iz, -fy * y * iz, -fy * (1.0 + y * y), fy * x * y, fy * x];
+        for a in 0..6 {
+            g[a] += j0[a] * r0 + j1[a] * r1;
+        }
+        if sparse {
+            // j0[1] = j1[0] = 0: rows 0 and 1 take one product each.
+            for b in 0..6 {
+                h[0][b] += j0[0] * j0[b];
+                h[1][b] += j1[1] * j1[b];
+            }
+            for a in 2..6 {
+                for b in a..6 {
+                    h[a][b] += j0[a] * j0[b] + j1[a] * j1[b];
+                }
+            }
+        } else {
+            for a in 0..6 {
+                for b in a..6 {
+                    h[a][b] += j0[a] * j0[b] + j1[a] * j1[b];
+                }
+            }
+        }
+        sse += r0 * r0 + r1 * r1;
+    }
+    sse.is_finite().then_some((h, g, sse))
+}
+
+/// The sum of squared pixel residuals at a pose (px²); infinite when a point is not in front of the camera.
+fn sum_squares<const N: usize>(
+    k: &Intrinsics,
+    model: &[Point3; N],
+    image: &[Point2; N],
+    pose: &QuatPose,
+) -> f64 {
+    let r = pose.rotation();
+    let mut sse = 0.0;
+    for (p, o) in model.iter().zip(image) {
+        let c = apply(&r, &pose.t, p);
+        if !in_front(c.z) {
+            return f64::INFINITY;
+        }
+        let iz = 1.0 / c.z;
+        let (x, y) = (c.x * iz, c.y * iz);
+        let (r0, r1) = (k.fx * x + k.skew * y + k.cx - o.x, k.fy * y + k.cy - o.y);
+        sse += r0 * r0 + r1 * r1;
+    }
+    if sse.is_finite() { sse } else { f64::INFINITY }
+}
+
+/// The outcome of [`refine`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct Warm {
+    /// The refined `camera_T_model`.
+    pub pose: Pose,
+    /// Sum of squared pixel residuals at `pose`, px².
+    pub sse: f64,
+    /// `J_cᵀJ_c` of the camera-frame perturbation at (or one negligible step before) `pose`.
+    pub normal: Mat6,
+    /// Accepted iterations.
+    pub iterations: usize,
+}
+
+/// The size of a perturbation: `|ω| + |v| / depth` (radians; metres per metre of distance).
+#[inline]
+fn scaled_norm(delta: &Vec6, depth: f64) -> f64 {
+    delta.fixed_rows::<3>(0).norm() / depth + delta.fixed_rows::<3>(3).norm()
+}
+
+/// Gauss–Newton from `start` with the stopping rules of [`super::refine::refine`] (`step_tolerance`, and
+/// `fast_tolerance` while the steps shrink tenfold); `None` (the caller then runs that routine) when a point
+/// is not in front of the camera, a normal matrix cannot be factored, a step does not lower the cost, the
+/// start is not a finite pose, or `max_iterations` pass without convergence.
+pub(crate) fn refine<const N: usize>(
+    k: &Intrinsics,
+    model: &[Point3; N],
+    image: &[Point2; N],
+    start: &Pose,
+    max_iterations: usize,
+    step_tolerance: f64,
+    fast_tolerance: f64,
+) -> Option<Warm> {
+    let q = start.rotation.quaternion().coords;
+    let q2 = q.norm_squared();
+    let mut pose = QuatPose { q: [q.w, q.x, q.y, q.z], t: start.translation.vector };
+    if !(q2 > 0.0 && q2.is_finite() && pose.t.iter().all(|v| v.is_finite())) {
+        return None;
+    }
+    let depth = pose.t.norm().max(1e-9);
+    let mut last_step: Option<f64> = None;
+    let (mut h, mut g, mut sse) = normal_equations(k, model, image, &pose)?;
+    let done = |pose: QuatPose, sse: f64, h: &[[f64; 6]; 6], iterations: usize| {
+        (0..6).all(|i| h[i][i].is_finite()).then(|| Warm {
+            pose: pose.to_pose(),
+            sse,
+            normal: Mat6::from_fn(|a, b| if a <= b { h[a][b] } else { h[b][a] }),
+            iterations,
+        })
+    };
+    for iterations in 0..max_iterations {
+        if sse <= 1e-28 {
+            return done(pose, sse, &h, iterations);
+        }
+        let delta = -Ldlt6::from_upper_rows(&h, PIVOT_FLOOR)?.solve(&Vec6::from(g));
+        let cand = pose.retract(&delta);
+        let step = scaled_norm(&delta, depth);
+        let fast = step < fast_tolerance && last_step.is_some_and(|p| step < 0.1 * p);
+        if step < step_tolerance || fast {
+            // The last, small step: only its cost is evaluated (kept out if it cannot be).
+            let final_sse = sum_squares(k, model, image, &cand);
+            return if final_sse.is_finite() {
+                done(cand, final_sse, &h, iterations + 1)
+            } else {
+                done(pose, sse, &h, iterations)
+            };
+        }
+        let (h2, g2, s2) = normal_equations(k, model, image, &cand)?;
+        if s2 > sse {
+            return None;
+        }
+        let decrease = sse - s2;
+        (pose, h, g, sse) = (cand, h2, g2, s2);
+        last_step = Some(step);
+        if step < step_tolerance || decrease <= 1e-12 * sse {
+            return done(pose, sse, &h, iterations + 1);
+        }
+    }
+    None
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::pose::refine::{self, RigidPose};
+    use proptest::prelude::*;
+
+    fn rigid(p: &QuatPose) -> RigidPose {
+        RigidPose { r: geometry::Mat3::from_fn(|i, j| p.rotation()[i][j]), t: p.t }
+    }
+
+    proptest! {
+        #[test]
+        fn the_quaternion_form_is_the_rotation_of_nalgebra_and_its_retraction_refines(
+            q in prop::array::uniform4(-2.0..2.0f64),
+            d in prop::array::uniform6(-0.3..0.3f64),
+            t in prop::array::uniform3(-1.0..1.0f64),
+        ) {
+            let n2: f64 = q.iter().map(|v| v * v).sum();
+            prop_assume!(n2 > 1e-3);
+            let pose = QuatPose { q, t: Vec3::from(t) };
+            let unit = UnitQuaternion::from_quaternion(Quaternion::new(q[0], q[1], q[2], q[3]));
+            let r = rigid(&pose).r;
+            prop_assert!((r - unit.to_rotation_matrix().into_inner()).norm() < 1e-14);
+            // The retraction equals refine's matrix form, for steps above and below the series' range.
+            for scale in [1.0, 1e-2, 1e-5] {
+                let delta = Vec6::from(d) * scale;
+                let expected = rigid(&pose).retract(&delta);
+                let moved = rigid(&pose.retract(&delta));
+                prop_assert!((moved.r - expected.r).norm() < 1e-14);
+                prop_assert!((moved.t - expected.t).norm() < 1e-14);
+            }
+        }
+    }
+
+    #[test]
+    fn normal_equations_equal_refines_with_and_without_skew() {
+        let model = [
+            Point3::new(0.05, 0.04, -0.07),
+            Point3::new(-0.05, 0.04, -0.10),
+            Point3::new(-0.05, -0.04, -0.07),
+            Point3::new(0.04, -0.05, -0.12),
+        ];
+        let image = [
+            Point2::new(300.0, 200.0),
+            Point2::new(340.0, 210.0),
+            Point2::new(330.0, 260.0),
+            Point2::new(290.0, 250.0),
+        ];
+        let pose = geometry::se3::exp(&Vec6::new(0.01, -0.02, 0.75, 0.2, -0.1, 0.3));
+        let q = pose.rotation.quaternion().coords;
+        let qp = QuatPose { q: [q.w, q.x, q.y, q.z], t: pose.translation.vector };
+        for skew in [0.0, 2.5] {
+            let k = Intrinsics { skew, ..Intrinsics::new(800.0, 790.0, 320.0, 240.0, 640, 480) };
+            let (h, g, s) = normal_equations(&k, &model, &image, &qp).unwrap();
+            let (he, ge, se) =
+                refine::normal_equations(&k, &model, &image, &RigidPose::from_pose(&pose)).unwrap();
+            let hm = Mat6::from_fn(|a, b| if a <= b { h[a][b] } else { h[b][a] });
+            assert!((hm - he).norm() <= 1e-12 * he.norm(), "skew {skew}: {hm} vs {he}");
+            assert!((Vec6::from(g) - ge).norm() <= 1e-12 * ge.norm().max(1.0));
+            assert!((s - se).abs() <= 1e-12 * se);
+            assert!((sum_squares(&k, &model, &image, &qp) - se).abs() <= 1e-12 * se);
+        }
+    }
+}

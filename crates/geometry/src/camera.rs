@@ -24,7 +24,8 @@ pub enum CameraError {
 /// [`ProjectiveCamera::project_in_front`]).
 #[inline]
 pub fn in_front(z: f64) -> bool {
-    z > 0.0 && z.is_finite()
+    // Two comparisons (NaN fails both); `is_finite` compiled to a bit test of ~20 integer instructions here.
+    z > 0.0 && z < f64::INFINITY
 }
 
 /// The normalized image coordinates `(x/z, y/z)` of a camera-frame point [`in_front`] of the camera.

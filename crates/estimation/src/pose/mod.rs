@@ -554,9 +554,13 @@ pub fn track_with_options<const N: usize>(
     previous_camera_T_model: &Pose,
     options: &PoseOptions,
 ) -> Result<TrackedPose, PoseError> {
-    validate(intrinsics, model, image)?;
     // The common case: plain Gauss–Newton steps from the previous pose (the steps `refine::refine` takes
-    // there, on fixed-size arrays); anything else goes through that routine as before.
+    // there, on fixed-size arrays); anything else goes through that routine as before. The points' finiteness
+    // is checked only off this path: a success implies it (a non-finite point gives a non-finite cost).
+    if N < 4 {
+        return Err(PoseError::TooFewPoints { got: N, need: 4 });
+    }
+    intrinsics.validate()?;
     if let Some(w) = warm::refine(
         intrinsics,
         model,
@@ -577,6 +581,7 @@ pub fn track_with_options<const N: usize>(
             points: N,
         });
     }
+    validate(intrinsics, model, image)?;
     let prev = RigidPose::from_pose(previous_camera_T_model);
     if !prev.is_finite() {
         return Err(PoseError::NotFinite { what: "previous pose", index: 0 });

@@ -95,54 +95,76 @@ fn apply(r: &[[f64; 3]; 3], t: &Vec3, p: &Point3) -> Vec3 {
 /// Normal equations of the camera-frame perturbation at a pose: the upper triangle of `JᵀJ` (rows, px²), the
 /// gradient `Jᵀr` and the sum of squared residuals; `None` when a point is not in front of the camera or the
 /// sum is not finite.
+///
+/// Two passes: the stacked `2N × 6` Jacobian is written column by column (each column the `N` pixel pairs),
+/// then every entry of `JᵀJ` and `Jᵀr` is one dot product of columns. Accumulating rank-one updates point by
+/// point instead keeps 28 running sums, more than the registers, and measured twice the instructions.
 #[inline]
 fn normal_equations<const N: usize>(
     k: &Intrinsics,
     model: &[Point3; N],
     image: &[Point2; N],
     pose: &QuatPose,
-) -> Option<([[f64; 6]; 6], [f64; 6], f64)> {
+) -> Option<Normal> {
+    let mut out = Normal { h: [[0.0; 6]; 6], g: [0.0; 6], sse: 0.0 };
+    fill_normal_equations(k, model, image, pose, &mut out).then_some(out)
+}
+
+/// The normal equations at a pose, filling a buffer in place (no copies of the 6×6 array in the loop);
+/// `false` when a point is not in front of the camera or the sum is not finite.
+#[inline]
+fn fill_normal_equations<const N: usize>(
+    k: &Intrinsics,
+    model: &[Point3; N],
+    image: &[Point2; N],
+    pose: &QuatPose,
+    out: &mut Normal,
+) -> bool {
     let r = pose.rotation();
     let (fx, fy, sk) = (k.fx, k.fy, k.skew);
-    let sparse = sk == 0.0;
-    let mut h = [[0.0f64; 6]; 6];
-    let mut g = [0.0f64; 6];
-    let mut sse = 0.0;
-    for (p, o) in model.iter().zip(image) {
+    let mut cols = [[[0.0f64; 2]; N]; 6];
+    let mut res = [[0.0f64; 2]; N];
+    for (i, (p, o)) in model.iter().zip(image).enumerate() {
         let c = apply(&r, &pose.t, p);
         if !in_front(c.z) {
-            return None;
+            return false;
         }
         let iz = 1.0 / c.z;
         let (x, y) = (c.x * iz, c.y * iz);
         let m = fx * x + sk * y;
-        let (r0, r1) = (m + k.cx - o.x, fy * y + k.cy - o.y);
-        let j0 = [fx * iz, sk * iz, -m * iz, -m * y - sk, fx + m * x, sk * x - fx * y];
-        let j1 = [0.0, fy * iz, -fy * y * iz, -fy * (1.0 + y * y), fy * x * y, fy * x];
-        for a in 0..6 {
-            g[a] += j0[a] * r0 + j1[a] * r1;
-        }
-        if sparse {
-            // j0[1] = j1[0] = 0: rows 0 and 1 take one product each.
-            for b in 0..6 {
-                h[0][b] += j0[0] * j0[b];
-                h[1][b] += j1[1] * j1[b];
-            }
-            for a in 2..6 {
-                for b in a..6 {
-                    h[a][b] += j0[a] * j0[b] + j1[a] * j1[b];
-                }
-            }
-        } else {
-            for a in 0..6 {
-                for b in a..6 {
-                    h[a][b] += j0[a] * j0[b] + j1[a] * j1[b];
-                }
-            }
-        }
-        sse += r0 * r0 + r1 * r1;
+        res[i] = [m + k.cx - o.x, fy * y + k.cy - o.y];
+        cols[0][i] = [fx * iz, 0.0];
+        cols[1][i] = [sk * iz, fy * iz];
+        cols[2][i] = [-m * iz, -fy * y * iz];
+        cols[3][i] = [-m * y - sk, -fy * (1.0 + y * y)];
+        cols[4][i] = [fx + m * x, fy * x * y];
+        cols[5][i] = [sk * x - fx * y, fy * x];
     }
-    sse.is_finite().then_some((h, g, sse))
+    let dot = |a: &[[f64; 2]; N], b: &[[f64; 2]; N]| {
+        let (mut s0, mut s1) = (0.0, 0.0);
+        for (p, q) in a.iter().zip(b) {
+            s0 += p[0] * q[0];
+            s1 += p[1] * q[1];
+        }
+        s0 + s1
+    };
+    for a in 0..6 {
+        for b in a..6 {
+            out.h[a][b] = dot(&cols[a], &cols[b]);
+        }
+        out.g[a] = dot(&cols[a], &res);
+    }
+    out.sse = dot(&res, &res);
+    out.sse.is_finite()
+}
+
+/// Normal equations of the camera-frame perturbation: the upper triangle of `JᵀJ` (rows `i`, columns `i..6`,
+/// px² per unit²), the gradient `Jᵀr` (px per unit) and the sum of squared residuals (px²).
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Normal {
+    h: [[f64; 6]; 6],
+    g: [f64; 6],
+    sse: f64,
 }
 
 /// The sum of squared pixel residuals at a pose (px²); infinite when a point is not in front of the camera.
@@ -207,20 +229,19 @@ pub(crate) fn refine<const N: usize>(
     }
     let depth = pose.t.norm().max(1e-9);
     let mut last_step: Option<f64> = None;
-    let (mut h, mut g, mut sse) = normal_equations(k, model, image, &pose)?;
-    let done = |pose: QuatPose, sse: f64, h: &[[f64; 6]; 6], iterations: usize| {
-        (0..6).all(|i| h[i][i].is_finite()).then(|| Warm {
-            pose: pose.to_pose(),
-            sse,
-            normal: Mat6::from_fn(|a, b| if a <= b { h[a][b] } else { h[b][a] }),
-            iterations,
-        })
-    };
+    // Two buffers, the current pose's and the candidate's, swapped by index.
+    let empty = Normal { h: [[0.0; 6]; 6], g: [0.0; 6], sse: 0.0 };
+    let mut bufs = [empty; 2];
+    let mut cur = 0;
+    if !fill_normal_equations(k, model, image, &pose, &mut bufs[0]) {
+        return None;
+    }
     for iterations in 0..max_iterations {
-        if sse <= 1e-28 {
-            return done(pose, sse, &h, iterations);
+        let now = &bufs[cur];
+        if now.sse <= 1e-28 {
+            return done(pose, now, iterations);
         }
-        let delta = -Ldlt6::from_upper_rows(&h, PIVOT_FLOOR)?.solve(&Vec6::from(g));
+        let delta = -Ldlt6::from_upper_rows(&now.h, PIVOT_FLOOR)?.solve(&Vec6::from(now.g));
         let cand = pose.retract(&delta);
         let step = scaled_norm(&delta, depth);
         let fast = step < fast_tolerance && last_step.is_some_and(|p| step < 0.1 * p);
@@ -228,23 +249,39 @@ pub(crate) fn refine<const N: usize>(
             // The last, small step: only its cost is evaluated (kept out if it cannot be).
             let final_sse = sum_squares(k, model, image, &cand);
             return if final_sse.is_finite() {
-                done(cand, final_sse, &h, iterations + 1)
+                done(cand, &Normal { sse: final_sse, ..*now }, iterations + 1)
             } else {
-                done(pose, sse, &h, iterations)
+                done(pose, now, iterations)
             };
         }
-        let (h2, g2, s2) = normal_equations(k, model, image, &cand)?;
-        if s2 > sse {
+        let sse = now.sse;
+        let (a, b) = bufs.split_at_mut(1);
+        let next = if cur == 0 { &mut b[0] } else { &mut a[0] };
+        if !fill_normal_equations(k, model, image, &cand, next) || next.sse > sse {
             return None;
         }
-        let decrease = sse - s2;
-        (pose, h, g, sse) = (cand, h2, g2, s2);
+        let decrease = sse - next.sse;
+        pose = cand;
+        cur = 1 - cur;
         last_step = Some(step);
-        if step < step_tolerance || decrease <= 1e-12 * sse {
-            return done(pose, sse, &h, iterations + 1);
+        if step < step_tolerance || decrease <= 1e-12 * bufs[cur].sse {
+            return done(pose, &bufs[cur], iterations + 1);
         }
     }
     None
+}
+
+/// The outcome at `pose` with the normal matrix and cost of `n` (`None` unless its diagonal is finite, which
+/// for a Gram matrix bounds every entry).
+#[inline]
+fn done(pose: QuatPose, n: &Normal, iterations: usize) -> Option<Warm> {
+    let h = &n.h;
+    (0..6).all(|i| h[i][i].is_finite()).then(|| Warm {
+        pose: pose.to_pose(),
+        sse: n.sse,
+        normal: Mat6::from_fn(|a, b| if a <= b { h[a][b] } else { h[b][a] }),
+        iterations,
+    })
 }
 
 #[cfg(test)]
@@ -300,7 +337,7 @@ mod tests {
         let qp = QuatPose { q: [q.w, q.x, q.y, q.z], t: pose.translation.vector };
         for skew in [0.0, 2.5] {
             let k = Intrinsics { skew, ..Intrinsics::new(800.0, 790.0, 320.0, 240.0, 640, 480) };
-            let (h, g, s) = normal_equations(&k, &model, &image, &qp).unwrap();
+            let Normal { h, g, sse: s } = normal_equations(&k, &model, &image, &qp).unwrap();
             let (he, ge, se) =
                 refine::normal_equations(&k, &model, &image, &RigidPose::from_pose(&pose)).unwrap();
             let hm = Mat6::from_fn(|a, b| if a <= b { h[a][b] } else { h[b][a] });

@@ -527,7 +527,8 @@ impl<const N: usize> Servo<N> {
         let factor = LeastSquares::new(&normal_matrix(&jac), cfg.min_rcond, cfg.damping);
         let planned = cfg.mode == JacobianMode::Planned && !state.switched;
         if !planned && cfg.filtered_stop() {
-            return self.kalman_law(state, &t, &jac, &factor, out);
+            self.kalman_law(state, &t, &jac, &factor, &mut out);
+            return out;
         }
         let (desired, e_ref) = if planned {
             match self.planned_reference(state, &t, image, &mut out) {
@@ -540,7 +541,8 @@ impl<const N: usize> Servo<N> {
         let final_law = final_law_now(cfg, state);
         if final_law && cfg.filtered_stop() {
             // The planned path ended in this step: the paper's law on the filtered error from now on.
-            return self.kalman_law(state, &t, &jac, &factor, out);
+            self.kalman_law(state, &t, &jac, &factor, &mut out);
+            return out;
         }
         let filtered = self.filter_stage(state, &e_ref, &jac, t.first, &mut out);
         let settled = state.iteration as f64 >= 1.0 / cfg.alpha();
@@ -550,7 +552,8 @@ impl<const N: usize> Servo<N> {
         let (mut desired, mut jac, mut factor) = (desired, jac, factor);
         let testable = final_law && settled;
         if self.finish_stage(state, &t, &mut desired, &mut jac, &mut factor, testable, &mut out) {
-            return self.converged(state, out);
+            self.converged(state, &mut out);
+            return out;
         }
         if let Some(r) = self.growth_or_budget(state, filtered) {
             return self.stop(out, state, r);
@@ -571,10 +574,10 @@ impl<const N: usize> Servo<N> {
         t: &Tracked<N>,
         jac: &Jacobian<N>,
         factor: &LeastSquares,
-        mut out: StepOutput,
-    ) -> StepOutput {
+        out: &mut StepOutput,
+    ) {
         let cfg = &self.config;
-        let filtered = self.kalman_stage(state, t, jac, &mut out);
+        let filtered = self.kalman_stage(state, t, jac, out);
         let jte = transpose_times(jac, &state.filtered);
         let x = factor.solve(&jte);
         let projected = (x.dot(&jte).max(0.0) / N as f64).sqrt();
@@ -588,20 +591,18 @@ impl<const N: usize> Servo<N> {
             }
         }
         if let Some(r) = self.growth_or_budget(state, filtered) {
-            return self.stop(out, state, r);
+            return self.stop_in_place(out, state, r);
         }
-        self.command(state, x * out.gain, true, &mut out);
-        out
+        self.command(state, x * out.gain, true, out);
     }
 
     /// Converged: the next period of the deceleration to rest.
-    fn converged(&self, state: &mut ServoState<N>, mut out: StepOutput) -> StepOutput {
+    fn converged(&self, state: &mut ServoState<N>, out: &mut StepOutput) {
         let cfg = &self.config;
         state.twist = decelerate_to_rest(&state.twist, &cfg.limits, cfg.period_s);
         out.twist = Twist::from_vector(&state.twist);
         out.status = Status::Converged;
         state.iteration += 1;
-        out
     }
 
     /// The growth test on the filtered RMS error (px) and the iteration budget.
@@ -632,11 +633,16 @@ impl<const N: usize> Servo<N> {
     /// Stopped: the twist is the next period of the stop, within the acceleration limits (zero from a
     /// twist within one period's deceleration).
     fn stop(&self, mut out: StepOutput, state: &mut ServoState<N>, reason: StopReason) -> StepOutput {
+        self.stop_in_place(&mut out, state, reason);
+        out
+    }
+
+    /// [`Self::stop`] on an output in place.
+    fn stop_in_place(&self, out: &mut StepOutput, state: &mut ServoState<N>, reason: StopReason) {
         let cfg = &self.config;
         out.status = Status::Stopped(reason);
         state.twist = decelerate_to_rest(&state.twist, &cfg.limits, cfg.period_s);
         out.twist = Twist::from_vector(&state.twist);
-        out
     }
 
     /// The measurement checks, the pose tracked warm from the previous one, and the depth and retreat

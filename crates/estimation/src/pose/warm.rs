@@ -99,7 +99,7 @@ fn apply(r: &[[f64; 3]; 3], t: &Vec3, p: &Point3) -> Vec3 {
 /// Two passes: the stacked `2N × 6` Jacobian is written column by column (each column the `N` pixel pairs),
 /// then every entry of `JᵀJ` and `Jᵀr` is one dot product of columns. Accumulating rank-one updates point by
 /// point instead keeps 28 running sums, more than the registers, and measured twice the instructions.
-#[inline]
+#[cfg(test)]
 fn normal_equations<const N: usize>(
     k: &Intrinsics,
     model: &[Point3; N],

@@ -72,7 +72,7 @@ fn bench<M: Measurement + 'static>(c: &mut Criterion<M>, prefix: &str) {
     let cfg = MarkConfig::default();
     let mut detector = Detector::new(&cfg).expect("default mark configuration");
     let blobs = detector.detect(&frames[0]);
-    let mut tracker = Tracker::new(&labelled(&blobs, &image), &cfg).expect("4 marks");
+    let mut tracker = Tracker::new(&labelled(blobs, &image), &cfg).expect("4 marks");
     let servo = Servo {
         config: ServoConfig { mode: JacobianMode::Current, noise_px: 0.5, ..Default::default() },
         marks,

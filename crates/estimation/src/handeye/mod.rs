@@ -43,6 +43,7 @@ mod checks;
 pub mod ml;
 mod quat;
 pub mod reprojection;
+pub mod selfcal;
 pub mod synthetic;
 
 use geometry::Pose;

@@ -45,7 +45,7 @@ pub struct Refined {
 }
 
 /// The predicted `camera_T_target` of a station from `X`, `Z` and the robot pose `t`.
-fn camera_T_target(setup: Setup, x: &Pose, z: &Pose, t: &Pose) -> Pose {
+pub(super) fn camera_T_target(setup: Setup, x: &Pose, z: &Pose, t: &Pose) -> Pose {
     match setup {
         Setup::EyeToHand => z.inverse() * t * x,
         Setup::EyeInHand => x.inverse() * t.inverse() * z,
@@ -53,7 +53,7 @@ fn camera_T_target(setup: Setup, x: &Pose, z: &Pose, t: &Pose) -> Pose {
 }
 
 /// `∂ε/∂(δx, δz)` and `∂ε/∂δa` of the left perturbation `exp(ε) · camera_T_target` (see the module doc).
-fn station_maps(setup: Setup, x: &Pose, z: &Pose, t: &Pose, c: &Pose) -> (Mat6x12, Mat6) {
+pub(super) fn station_maps(setup: Setup, x: &Pose, z: &Pose, t: &Pose, c: &Pose) -> (Mat6x12, Mat6) {
     let mut ep = Mat6x12::zeros();
     let ad_c = twist_transform(c);
     match setup {
@@ -91,24 +91,30 @@ pub(super) fn station_normal(
         cost += w * e.norm_squared();
         count += 1;
         if want_normal {
-            let iz = 1.0 / q.z;
-            let dpi = SMatrix::<f64, 2, 3>::new(
-                k.fx * iz,
-                k.skew * iz,
-                -(k.fx * q.x + k.skew * q.y) * iz * iz,
-                0.0,
-                k.fy * iz,
-                -k.fy * q.y * iz * iz,
-            );
-            let mut dq = SMatrix::<f64, 3, 6>::zeros();
-            dq.fixed_view_mut::<3, 3>(0, 0).copy_from(&Mat3::identity());
-            dq.fixed_view_mut::<3, 3>(0, 3).copy_from(&(-skew(&q.coords)));
-            let l = dpi * dq;
+            let l = pixel_jacobian(k, &q);
             m += l.transpose() * l * w;
             g += l.transpose() * e * w;
         }
     }
     Some((cost, count, m, g))
+}
+
+/// `∂π(q)/∂ε` of the pinhole pixel of the camera-frame point `q` under the left perturbation `exp(ε) q`
+/// (`ε = (v, ω)`, camera frame): `∂π/∂q · [I, −[q]×]`.
+pub(super) fn pixel_jacobian(k: &Intrinsics, q: &Point3) -> SMatrix<f64, 2, 6> {
+    let iz = 1.0 / q.z;
+    let dpi = SMatrix::<f64, 2, 3>::new(
+        k.fx * iz,
+        k.skew * iz,
+        -(k.fx * q.x + k.skew * q.y) * iz * iz,
+        0.0,
+        k.fy * iz,
+        -k.fy * q.y * iz * iz,
+    );
+    let mut dq = SMatrix::<f64, 3, 6>::zeros();
+    dq.fixed_view_mut::<3, 3>(0, 0).copy_from(&Mat3::identity());
+    dq.fixed_view_mut::<3, 3>(0, 3).copy_from(&(-skew(&q.coords)));
+    dpi * dq
 }
 
 /// The whole cost; `None` when a point falls behind the camera.
@@ -269,7 +275,7 @@ impl PixelFit<'_> {
 
 /// Checks that the image points fit the stations: one list per station, one entry per target point, a
 /// positive pixel noise.
-fn check_image_points(images: &ImagePoints, stations: usize) -> Result<(), HandEyeError> {
+pub(super) fn check_image_points(images: &ImagePoints, stations: usize) -> Result<(), HandEyeError> {
     if images.pixels.len() != stations {
         return Err(HandEyeError::Degenerate("image points: one list of pixels per station is needed"));
     }

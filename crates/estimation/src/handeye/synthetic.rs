@@ -41,7 +41,8 @@ pub struct Stations {
     pub z: Pose,
 }
 
-fn gauss(rng: &mut ChaCha8Rng) -> f64 {
+/// A standard normal draw (Box–Muller).
+pub(crate) fn gauss(rng: &mut ChaCha8Rng) -> f64 {
     // Box–Muller.
     let u1: f64 = 1.0 - rng.random::<f64>();
     let u2: f64 = rng.random::<f64>();

@@ -300,14 +300,14 @@ fn cramer_rao_table() {
     }
 }
 
-mod pixels {
+pub(in crate::handeye) mod pixels {
     use super::*;
     use crate::handeye::reprojection::{ImagePoints, project, refine};
     use geometry::{Intrinsics, Point3, Vec3};
     use nalgebra::UnitQuaternion;
 
     /// A camera pose looking from `eye` at `at` (z forward).
-    fn look_at(eye: Vec3, at: Vec3) -> Pose {
+    pub(in crate::handeye) fn look_at(eye: Vec3, at: Vec3) -> Pose {
         let z = (at - eye).normalize();
         let x = z.cross(&Vec3::z()).normalize();
         let y = z.cross(&x);
@@ -317,7 +317,7 @@ mod pixels {
 
     /// Stations whose camera sees the target: eye-to-hand camera at (1.2, 0, 0.6) looking at the workspace;
     /// eye-in-hand camera looking along the tool at a target 0.3-0.6 m below.
-    fn scene(setup: Setup, seed: u64) -> synthetic::Stations {
+    pub(in crate::handeye) fn scene(setup: Setup, seed: u64) -> synthetic::Stations {
         let mut d = synthetic::stations(setup, 20, &NOISE_FREE, seed);
         match setup {
             Setup::EyeToHand => d.z = look_at(Vec3::new(1.2, 0.05, 0.6), Vec3::new(0.5, 0.0, 0.4)),
@@ -337,7 +337,7 @@ mod pixels {
         d
     }
 
-    fn target() -> Vec<Point3> {
+    pub(in crate::handeye) fn target() -> Vec<Point3> {
         let mut p = Vec::new();
         for i in 0..3 {
             for j in 0..3 {

@@ -105,11 +105,25 @@ fn point_residual(
     Some((nalgebra::Vector2::new(pred.x - u.x, pred.y - u.y), j))
 }
 
-/// The bundle-adjustment problem: the setup, the robot poses and the pixels.
+/// What the fit estimates besides `K`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Unknowns {
+    /// `X` is known (held at the start): the target points are known in the gripper frame (eye-to-hand: the
+    /// marks' `B_j`), so only `K` and `Z` are estimated. The motion then needs no rotation: the target points
+    /// seen at the stations, `A_i X P_j`, are a calibration object known in the base frame, and any motion
+    /// that spreads them in depth fixes `K` and `Z`.
+    pub x_known: bool,
+}
+
+/// The parameter indices of `δx` in `(f_x, f_y, c_x, c_y, δx, δz)`.
+const X_BLOCK: std::ops::Range<usize> = 4..10;
+
+/// The bundle-adjustment problem: the setup, the robot poses, the pixels and what is held fixed.
 struct Bundle<'a> {
     setup: Setup,
     a: &'a [Pose],
     images: &'a ImagePoints<'a>,
+    unknowns: Unknowns,
 }
 
 impl Bundle<'_> {
@@ -130,6 +144,17 @@ impl Bundle<'_> {
                     h += j.transpose() * j * w;
                     g += j.transpose() * e * w;
                 }
+            }
+        }
+        if normal && self.unknowns.x_known {
+            // A held parameter: its row and column of the normal equations are the identity's, its step 0.
+            for k in X_BLOCK {
+                for l in 0..16 {
+                    h[(k, l)] = 0.0;
+                    h[(l, k)] = 0.0;
+                }
+                h[(k, k)] = 1.0;
+                g[k] = 0.0;
             }
         }
         Some((cost, count, h, g))
@@ -201,9 +226,10 @@ fn check_information(setup: Setup, h: &Mat16) -> Result<f64, SelfCalError> {
     Ok(condition)
 }
 
-/// Refuses what cannot fix the unknowns whatever the pixels: too few stations, non-finite robot poses, no
-/// rotation between stations or rotations about one axis only (checks of [`super::solve`]).
-fn check_stations(a: &[Pose], start: &Intrinsics) -> Result<(), SelfCalError> {
+/// Refuses what cannot fix the unknowns whatever the pixels: too few stations, non-finite robot poses and,
+/// with `X` unknown, no rotation between stations or rotations about one axis only (checks of
+/// [`super::solve`]).
+fn check_stations(a: &[Pose], start: &Intrinsics, unknowns: &Unknowns) -> Result<(), SelfCalError> {
     if let Some(index) = a.iter().position(|p| !checks::finite(p)) {
         return Err(HandEyeError::NonFinite { which: "robot", index }.into());
     }
@@ -211,10 +237,12 @@ fn check_stations(a: &[Pose], start: &Intrinsics) -> Result<(), SelfCalError> {
         return Err(HandEyeError::TooFewStations { given: a.len(), needed: checks::MIN_STATIONS }.into());
     }
     let (max_deg, spread_deg) = checks::motion_spread(a);
-    if max_deg < checks::NO_ROTATION_DEG {
+    if unknowns.x_known {
+        // Translations alone may fix K and Z: the information check decides.
+    } else if max_deg < checks::NO_ROTATION_DEG {
         return Err(HandEyeError::NoRotation { max_deg }.into());
     }
-    if spread_deg < checks::PARALLEL_ERROR_DEG {
+    if !unknowns.x_known && spread_deg < checks::PARALLEL_ERROR_DEG {
         return Err(HandEyeError::ParallelAxes { spread_deg }.into());
     }
     if start.validate().is_err() {
@@ -228,7 +256,7 @@ fn check_stations(a: &[Pose], start: &Intrinsics) -> Result<(), SelfCalError> {
 
 /// Estimates `K`, `X` and `Z` from the robot poses `a` (`base_T_gripper_i`, held fixed) and the target's
 /// pixels, starting from `images.intrinsics` and `init = (X, Z)` (for example a hand-eye calibration on the
-/// poses estimated with the guessed `K`).
+/// poses estimated with the guessed `K`); with [`Unknowns::x_known`], `X` is held at `init.0`.
 ///
 /// Errors: the stations' checks of [`super::solve`] (too few, no rotation, one axis), the image points'
 /// checks of [`super::reprojection::refine`], and [`SelfCalError::Unobservable`] when the information matrix
@@ -238,10 +266,11 @@ pub fn calibrate(
     a: &[Pose],
     images: &ImagePoints,
     init: (Pose, Pose),
+    unknowns: &Unknowns,
 ) -> Result<SelfCalibration, SelfCalError> {
     check_image_points(images, a.len())?;
-    check_stations(a, images.intrinsics)?;
-    let bundle = Bundle { setup, a, images };
+    check_stations(a, images.intrinsics, unknowns)?;
+    let bundle = Bundle { setup, a, images, unknowns: *unknowns };
     let options = LmOptions {
         lambda: 1e-3,
         max_iterations: 100,
@@ -254,9 +283,14 @@ pub fn calibrate(
     let fit = lm::minimize(&bundle, start, &options).ok_or(SelfCalError::BehindCamera)?;
     let (cost, count, h, _) = bundle.accumulate(&fit.param, true).ok_or(SelfCalError::BehindCamera)?;
     let condition = check_information(setup, &h)?;
-    let covariance = h
+    let mut covariance = h
         .try_inverse()
         .ok_or(SelfCalError::Unobservable { parameter: "information matrix", condition: f64::INFINITY })?;
+    if unknowns.x_known {
+        for k in X_BLOCK {
+            covariance[(k, k)] = 0.0;
+        }
+    }
     let (intrinsics, x, z) = fit.param;
     let sigma = images.pixel_sigma;
     Ok(SelfCalibration {

@@ -62,7 +62,7 @@ fn noise_free_pixels_give_k_from_a_wrong_start() {
         // The start is biased by the guess (several mm in depth).
         assert!(distance(&init.1, &d.z).1 > 1e-3);
         let images = ImagePoints { intrinsics: &guess, target_points: &pts, pixels: &px, pixel_sigma: 0.5 };
-        let s = calibrate(Setup::EyeToHand, &d.robot_poses, &images, init).unwrap();
+        let s = calibrate(Setup::EyeToHand, &d.robot_poses, &images, init, &Unknowns::default()).unwrap();
         assert_exact(&s, &d, &k, 1e-9);
         assert!(s.condition > 1.0 && s.condition < CONDITION_LIMIT);
     }
@@ -85,7 +85,7 @@ fn four_marks_are_enough() {
     let px = pixels_of(&d, &k, &pts);
     let init = (d.x * geometry::se3::exp(&Vec6::new(0.01, -0.01, 0.02, 0.03, -0.02, 0.01)), d.z);
     let images = ImagePoints { intrinsics: &guess, target_points: &pts, pixels: &px, pixel_sigma: 0.5 };
-    let s = calibrate(Setup::EyeToHand, &d.robot_poses, &images, init).unwrap();
+    let s = calibrate(Setup::EyeToHand, &d.robot_poses, &images, init, &Unknowns::default()).unwrap();
     assert_exact(&s, &d, &k, 1e-8);
 }
 
@@ -97,7 +97,7 @@ fn eye_in_hand_is_exact_too() {
     let guess = Intrinsics { fx: 0.9 * k.fx, fy: 1.1 * k.fy, cx: k.cx - 8.0, ..k };
     let init = (d.x * geometry::se3::exp(&Vec6::new(0.005, 0.0, -0.01, 0.02, 0.0, -0.01)), d.z);
     let images = ImagePoints { intrinsics: &guess, target_points: &pts, pixels: &px, pixel_sigma: 0.5 };
-    let s = calibrate(Setup::EyeInHand, &d.robot_poses, &images, init).unwrap();
+    let s = calibrate(Setup::EyeInHand, &d.robot_poses, &images, init, &Unknowns::default()).unwrap();
     assert_exact(&s, &d, &k, 1e-8);
 }
 
@@ -107,7 +107,8 @@ fn the_jacobian_matches_finite_differences() {
     let d = scene(Setup::EyeToHand, 5);
     let px = pixels_of(&d, &k, &pts);
     let images = ImagePoints { intrinsics: &k, target_points: &pts, pixels: &px, pixel_sigma: 0.5 };
-    let bundle = Bundle { setup: Setup::EyeToHand, a: &d.robot_poses, images: &images };
+    let bundle =
+        Bundle { setup: Setup::EyeToHand, a: &d.robot_poses, images: &images, unknowns: Unknowns::default() };
     // Away from the solution, so that the residuals are not zero.
     let p: Param = (
         k_guess(),
@@ -170,7 +171,8 @@ fn the_covariance_of_k_predicts_its_spread() {
             .collect();
         let images =
             ImagePoints { intrinsics: &k_guess(), target_points: &pts, pixels: &px, pixel_sigma: sigma };
-        let s = calibrate(Setup::EyeToHand, &d.robot_poses, &images, (d.x, d.z)).unwrap();
+        let s =
+            calibrate(Setup::EyeToHand, &d.robot_poses, &images, (d.x, d.z), &Unknowns::default()).unwrap();
         let e =
             [s.intrinsics.fx - k.fx, s.intrinsics.fy - k.fy, s.intrinsics.cx - k.cx, s.intrinsics.cy - k.cy];
         for i in 0..4 {
@@ -196,7 +198,8 @@ fn too_few_stations_pure_translations_and_one_axis_are_refused() {
     let d = scene(Setup::EyeToHand, 31);
     let px = pixels_of(&d, &k, &pts);
     let images = ImagePoints { intrinsics: &k, target_points: &pts, pixels: &px[..2], pixel_sigma: 0.5 };
-    let e = calibrate(Setup::EyeToHand, &d.robot_poses[..2], &images, (d.x, d.z)).unwrap_err();
+    let e = calibrate(Setup::EyeToHand, &d.robot_poses[..2], &images, (d.x, d.z), &Unknowns::default())
+        .unwrap_err();
     assert!(matches!(e, SelfCalError::Stations(HandEyeError::TooFewStations { given: 2, .. })), "{e:?}");
 
     // Pure translations: the gripper keeps its orientation.
@@ -210,14 +213,16 @@ fn too_few_stations_pure_translations_and_one_axis_are_refused() {
     t.camera_poses = t.robot_poses.iter().map(|g| t.z.inverse() * g * t.x).collect();
     let px = pixels_of(&t, &k, &pts);
     let images = ImagePoints { intrinsics: &k, target_points: &pts, pixels: &px, pixel_sigma: 0.5 };
-    let e = calibrate(Setup::EyeToHand, &t.robot_poses, &images, (t.x, t.z)).unwrap_err();
+    let e =
+        calibrate(Setup::EyeToHand, &t.robot_poses, &images, (t.x, t.z), &Unknowns::default()).unwrap_err();
     assert!(matches!(e, SelfCalError::Stations(HandEyeError::NoRotation { .. })), "{e:?}");
     assert!(e.to_string().contains("rotate"), "{e}");
 
     let o = one_axis(&d);
     let px = pixels_of(&o, &k, &pts);
     let images = ImagePoints { intrinsics: &k, target_points: &pts, pixels: &px, pixel_sigma: 0.5 };
-    let e = calibrate(Setup::EyeToHand, &o.robot_poses, &images, (o.x, o.z)).unwrap_err();
+    let e =
+        calibrate(Setup::EyeToHand, &o.robot_poses, &images, (o.x, o.z), &Unknowns::default()).unwrap_err();
     assert!(matches!(e, SelfCalError::Stations(HandEyeError::ParallelAxes { .. })), "{e:?}");
 }
 
@@ -242,7 +247,8 @@ fn the_information_check_names_the_free_parameter() {
     let o = one_axis(&scene(Setup::EyeToHand, 31));
     let px = pixels_of(&o, &k, &pts);
     let images = ImagePoints { intrinsics: &k, target_points: &pts, pixels: &px, pixel_sigma: 0.5 };
-    let bundle = Bundle { setup: Setup::EyeToHand, a: &o.robot_poses, images: &images };
+    let bundle =
+        Bundle { setup: Setup::EyeToHand, a: &o.robot_poses, images: &images, unknowns: Unknowns::default() };
     let (_, _, h, _) = bundle.accumulate(&(k, o.x, o.z), true).unwrap();
     let e = check_information(Setup::EyeToHand, &h).unwrap_err();
     let SelfCalError::Unobservable { parameter, condition } = e else { panic!("{e:?}") };
@@ -252,9 +258,48 @@ fn the_information_check_names_the_free_parameter() {
     let d = scene(Setup::EyeToHand, 31);
     let px = pixels_of(&d, &k, &pts);
     let images = ImagePoints { intrinsics: &k, target_points: &pts, pixels: &px, pixel_sigma: 0.5 };
-    let bundle = Bundle { setup: Setup::EyeToHand, a: &d.robot_poses, images: &images };
+    let bundle =
+        Bundle { setup: Setup::EyeToHand, a: &d.robot_poses, images: &images, unknowns: Unknowns::default() };
     let (_, _, h, _) = bundle.accumulate(&(k, d.x, d.z), true).unwrap();
     assert!(check_information(Setup::EyeToHand, &h).unwrap() < 1e8);
+}
+
+/// With the target known in the gripper frame, pure translations (which leave `X`'s rotation free when it is
+/// unknown) fix `K` and `Z`: the marks seen along the motion are a calibration object in the base frame. A
+/// motion that keeps them in one plane does not.
+#[test]
+fn a_known_target_needs_no_rotation() {
+    let (k, guess, pts) = (k_true(), k_guess(), four_marks());
+    let d = scene(Setup::EyeToHand, 41);
+    let mut t = d.clone();
+    let r0 = d.robot_poses[0].rotation;
+    for (i, g) in t.robot_poses.iter_mut().enumerate() {
+        let f = i as f64;
+        let step = Vec3::new(0.5 + 0.01 * (f % 5.0), 0.015 * (f % 3.0) - 0.015, 0.35 + 0.012 * (f % 4.0));
+        *g = Pose::from_parts(step.into(), r0);
+    }
+    t.camera_poses = t.robot_poses.iter().map(|g| t.z.inverse() * g * t.x).collect();
+    let px = pixels_of(&t, &k, &pts);
+    let images = ImagePoints { intrinsics: &guess, target_points: &pts, pixels: &px, pixel_sigma: 0.5 };
+    let known = Unknowns { x_known: true };
+    let z0 = t.z * geometry::se3::exp(&Vec6::new(0.02, -0.01, 0.03, 0.02, 0.01, -0.02));
+    let s = calibrate(Setup::EyeToHand, &t.robot_poses, &images, (t.x, z0), &known).unwrap();
+    assert_exact(&s, &t, &k, 1e-8);
+    assert!((0..6).all(|i| s.covariance[(4 + i, 4 + i)] == 0.0));
+    let e =
+        calibrate(Setup::EyeToHand, &t.robot_poses, &images, (t.x, z0), &Unknowns::default()).unwrap_err();
+    assert!(matches!(e, SelfCalError::Stations(HandEyeError::NoRotation { .. })), "{e:?}");
+    // One mark moved in a plane: a planar calibration object seen in one view fixes 8 of the 10 unknowns.
+    for (i, g) in t.robot_poses.iter_mut().enumerate() {
+        let f = i as f64;
+        *g = Pose::from_parts(Vec3::new(0.5 + 0.02 * (f % 4.0), 0.02 * (f / 4.0).floor(), 0.4).into(), r0);
+    }
+    t.camera_poses = t.robot_poses.iter().map(|g| t.z.inverse() * g * t.x).collect();
+    let one = [Point3::new(0.01, -0.02, 0.0)];
+    let px: Vec<Vec<Option<Point2>>> = t.camera_poses.iter().map(|c| project(&k, c, &one)).collect();
+    let images = ImagePoints { intrinsics: &k, target_points: &one, pixels: &px, pixel_sigma: 0.5 };
+    let e = calibrate(Setup::EyeToHand, &t.robot_poses, &images, (t.x, t.z), &known).unwrap_err();
+    assert!(matches!(e, SelfCalError::Unobservable { .. }), "{e:?}");
 }
 
 #[test]
@@ -264,10 +309,12 @@ fn a_bad_start_is_refused() {
     let px = pixels_of(&d, &k, &pts);
     let bad = Intrinsics { fx: -1.0, ..k };
     let images = ImagePoints { intrinsics: &bad, target_points: &pts, pixels: &px, pixel_sigma: 0.5 };
-    let e = calibrate(Setup::EyeToHand, &d.robot_poses, &images, (d.x, d.z)).unwrap_err();
+    let e =
+        calibrate(Setup::EyeToHand, &d.robot_poses, &images, (d.x, d.z), &Unknowns::default()).unwrap_err();
     assert!(matches!(e, SelfCalError::BadStart(_)), "{e:?}");
     let images = ImagePoints { intrinsics: &k, target_points: &pts, pixels: &px, pixel_sigma: 0.0 };
-    let e = calibrate(Setup::EyeToHand, &d.robot_poses, &images, (d.x, d.z)).unwrap_err();
+    let e =
+        calibrate(Setup::EyeToHand, &d.robot_poses, &images, (d.x, d.z), &Unknowns::default()).unwrap_err();
     assert!(matches!(e, SelfCalError::Stations(HandEyeError::Degenerate(_))), "{e:?}");
 }
 
@@ -291,7 +338,7 @@ mod properties {
             let init = (d.x * geometry::se3::exp(&Vec6::new(0.01, -0.01, 0.01, 0.02, 0.01, -0.02)),
                         d.z * geometry::se3::exp(&Vec6::new(-0.02, 0.01, 0.03, 0.01, -0.01, 0.01)));
             let images = ImagePoints { intrinsics: &guess, target_points: &pts, pixels: &px, pixel_sigma: 0.5 };
-            let s = calibrate(Setup::EyeToHand, &d.robot_poses, &images, init).unwrap();
+            let s = calibrate(Setup::EyeToHand, &d.robot_poses, &images, init, &Unknowns::default()).unwrap();
             let e = (s.intrinsics.fx - k.fx).abs().max((s.intrinsics.cx - k.cx).abs());
             let (rz, tz) = distance(&s.z, &d.z);
             prop_assert!(e < 1e-6 && rz < 1e-9 && tz < 1e-9, "K {:?}, Z {} {}", s.intrinsics, rz, tz);

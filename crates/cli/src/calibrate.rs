@@ -38,6 +38,10 @@ pub struct CalibrateArgs {
     /// projections.
     #[arg(long, requires = "simulate")]
     pub render: bool,
+    /// With `--simulate`: keep the scenario's intrinsics guess instead of estimating the intrinsics from the
+    /// stations' motion (the bundle adjustment `estimation::handeye::selfcal`, the default).
+    #[arg(long, requires = "simulate")]
+    pub fixed_intrinsics: bool,
     /// `eye-to-hand` (fixed camera, target on the gripper) or `eye-in-hand` (camera on the gripper); overrides
     /// nothing: it must agree with the input's `setup` when both are given.
     #[arg(long)]
@@ -393,6 +397,8 @@ struct ErrorsJson {
     gripper_T_target_m: f64,
     base_T_camera_deg: f64,
     base_T_camera_m: f64,
+    /// The final intrinsics (estimated, or the guess) minus the true ones `[fx, fy, cx, cy]` (px).
+    intrinsics_px: [f64; 4],
 }
 
 #[derive(Serialize)]
@@ -415,6 +421,13 @@ struct SimulatedJson {
     reprojection_rms_px: Option<f64>,
     /// The intrinsics the pose estimator used (the controller's guess) `[fx, fy, cx, cy]`.
     intrinsics_used: [f64; 4],
+    /// The intrinsics estimated from the stations' motion `[fx, fy, cx, cy]` (absent with
+    /// `--fixed-intrinsics`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    intrinsics_estimated: Option<[f64; 4]>,
+    /// Their standard deviations (px).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    intrinsics_sigma_px: Option<[f64; 4]>,
     errors: ErrorsJson,
     warnings: Vec<String>,
 }
@@ -432,6 +445,7 @@ fn simulate(args: &CalibrateArgs) -> Result<(), CliError> {
         seed: args.seed,
         pixel_noise_px: args.noise_px.unwrap_or(scenario.camera.noise_px),
         observation,
+        intrinsics_from_motion: !args.fixed_intrinsics,
         ..CalibrationOptions::default()
     };
     let c = sim::world::calibrate(&scenario, &options).map_err(|e| match e {
@@ -456,6 +470,8 @@ fn simulate(args: &CalibrateArgs) -> Result<(), CliError> {
         residuals: residuals_json(&c.residuals),
         reprojection_rms_px: c.reprojection_rms_px,
         intrinsics_used: [k.fx, k.fy, k.cx, k.cy],
+        intrinsics_estimated: c.estimated_intrinsics.map(|k| [k.fx, k.fy, k.cx, k.cy]),
+        intrinsics_sigma_px: c.intrinsics_sigma_px,
         errors: ErrorsJson {
             marks_m: c.errors.marks_m,
             marks_rms_m: c.errors.marks_rms_m,
@@ -463,6 +479,7 @@ fn simulate(args: &CalibrateArgs) -> Result<(), CliError> {
             gripper_T_target_m: c.errors.gripper_T_target_m,
             base_T_camera_deg: c.errors.base_T_camera_rad.to_degrees(),
             base_T_camera_m: c.errors.base_T_camera_m,
+            intrinsics_px: c.errors.intrinsics_px,
         },
         warnings: c.warnings.clone(),
     })?;

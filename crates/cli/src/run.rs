@@ -144,6 +144,13 @@ fn summary_lines(scenario: &Scenario, outcome: &sim::simulate::Outcome) -> Vec<S
             c.base_T_camera_error_deg,
             c.base_T_camera_error_mm
         ));
+        if let (Some(k), Some(sd)) = (c.intrinsics, c.intrinsics_sigma_px) {
+            let e = c.intrinsics_error_px;
+            lines.push(format!(
+                "intrinsics from the stations' motion: fx {:.1} fy {:.1} cx {:.1} cy {:.1} px (sigma {:.1} {:.1} {:.1} {:.1}; off by {:.1} {:.1} {:.1} {:.1})",
+                k[0], k[1], k[2], k[3], sd[0], sd[1], sd[2], sd[3], e[0], e[1], e[2], e[3]
+            ));
+        }
     }
     lines
 }

@@ -41,6 +41,33 @@ fn noisy_simulation_from_a_scenario_file() {
     std::fs::remove_file(&path).unwrap();
 }
 
+/// The cells' guess (focal 20 % short, principal point 10 px off): the intrinsics from the
+/// stations' motion come back within 3 sigma, and the marks within 1 mm; with `--fixed-intrinsics` the guess
+/// stays and biases the marks.
+#[test]
+fn the_intrinsics_come_from_the_motion() {
+    let text = "[camera]\nnoise_px = 0.5\nfocal_error = -0.2\nprincipal_point_error_px = [10.0, -10.0]\n";
+    let path = common::tmp_file("calsim-k", "s.toml", text);
+    let out = run(&["--simulate", "--scenario", &path, "--stations", "20"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: Value = serde_json::from_slice(&out.stdout).unwrap();
+    for i in 0..4 {
+        let (e, sd) = (
+            v["errors"]["intrinsics_px"][i].as_f64().unwrap(),
+            v["intrinsics_sigma_px"][i].as_f64().unwrap(),
+        );
+        assert!(e.abs() < 3.0 * sd, "{i}: {e} px, sigma {sd} px: {v}");
+    }
+    assert!(v["errors"]["marks_rms_m"].as_f64().unwrap() < 1e-3, "{v}");
+    let fixed = run(&["--simulate", "--scenario", &path, "--stations", "20", "--fixed-intrinsics"]);
+    assert!(fixed.status.success(), "{}", String::from_utf8_lossy(&fixed.stderr));
+    let f: Value = serde_json::from_slice(&fixed.stdout).unwrap();
+    assert!(f.get("intrinsics_estimated").is_none(), "{f}");
+    assert!((f["errors"]["intrinsics_px"][0].as_f64().unwrap() + 160.0).abs() < 1e-6, "{f}");
+    assert!(f["errors"]["marks_rms_m"].as_f64().unwrap() > v["errors"]["marks_rms_m"].as_f64().unwrap());
+    std::fs::remove_file(&path).unwrap();
+}
+
 fn bad(args: &[&str], needle: &str) {
     common::assert_bad_input(&run(args), needle);
 }

@@ -177,4 +177,13 @@ fn a_planned_grasp_of_a_polyhedron_with_calibrated_marks_converges() {
     let e = cal["marks_rms_error_mm"].as_f64().unwrap();
     assert!(e > 0.0 && e < 1.0, "{e}");
     assert!(String::from_utf8_lossy(&out.stdout).contains("hand-eye calibration"));
+    // The intrinsics from the stations' motion are the controller's, within 3 sigma of the truth.
+    for i in 0..4 {
+        let (err, sd) = (
+            cal["intrinsics_error_px"][i].as_f64().unwrap(),
+            cal["intrinsics_sigma_px"][i].as_f64().unwrap(),
+        );
+        assert!(sd > 0.0 && err.abs() < 3.0 * sd, "{i}: {err} px, sigma {sd} px");
+        assert!(cal["intrinsics"][i].as_f64().unwrap() > 0.0);
+    }
 }

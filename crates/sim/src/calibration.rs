@@ -11,14 +11,17 @@
 //!   `base_T_gripper_i` = model FK of those angles, while the *true* arm (with the scenario's kinematic
 //!   errors) is what the camera sees;
 //! - its intrinsics guess `camera.controller_intrinsics()`; the true camera (true intrinsics) makes the
-//!   pixels. A wrong guess biases every PnP pose and so `gripper_T_target`, the `B_j` and `base_T_camera`.
+//!   pixels. A wrong guess biases every PnP pose and so the pose-level calibration; by default the final
+//!   estimate is a bundle adjustment of the intrinsics with `gripper_T_target` and `base_T_camera` on the
+//!   pixels (`estimation::handeye::selfcal`), which removes that bias; with `intrinsics_from_motion` off the
+//!   guess is kept and the refinement on pixels runs with it.
 //!
 //! Conventions: `docs/handeye.md`.
 
 pub use crate::error::{BadCalibrationOption, CalibrationError, StationFailure};
 use crate::error::{Infeasible, SimError};
 use crate::render::{RenderOptions, Renderer, Scene};
-use estimation::handeye::{self, Method, Setup, reprojection};
+use estimation::handeye::{self, Method, Setup, reprojection, selfcal};
 use estimation::pose::{self, PoseOptions};
 use geometry::{Intrinsics, Point2, Point3, Pose, Vec3, se3};
 use nalgebra::{Matrix3x6, Translation3, UnitQuaternion};
@@ -56,8 +59,12 @@ pub struct CalibrationOptions {
     pub rotation_range_deg: (f64, f64),
     /// Largest translation of a station from the reference pose, per axis (m).
     pub max_translation_m: f64,
-    /// Refine on the pixels after the pose-level maximum-likelihood calibration.
+    /// Refine on the pixels after the pose-level maximum-likelihood calibration (with the guessed intrinsics;
+    /// when `intrinsics_from_motion` is off).
     pub refine_on_pixels: bool,
+    /// Estimate the intrinsics with the hand-eye unknowns on the pixels (`estimation::handeye::selfcal`);
+    /// off, the controller's guess is kept.
+    pub intrinsics_from_motion: bool,
 }
 
 impl Default for CalibrationOptions {
@@ -70,6 +77,7 @@ impl Default for CalibrationOptions {
             rotation_range_deg: (15.0, 45.0),
             max_translation_m: 0.05,
             refine_on_pixels: true,
+            intrinsics_from_motion: true,
         }
     }
 }
@@ -106,6 +114,8 @@ pub struct CalibrationErrors {
     pub base_T_camera_rad: f64,
     /// `base_T_camera` translation error (m).
     pub base_T_camera_m: f64,
+    /// The final intrinsics (estimated, or the guess) minus the true ones, `[fx, fy, cx, cy]` (px).
+    pub intrinsics_px: [f64; 4],
 }
 
 /// The outcome of a simulated calibration run.
@@ -129,6 +139,10 @@ pub struct Calibration {
     pub stations: Vec<Station>,
     /// The intrinsics the pose estimator used (the controller's guess).
     pub intrinsics: Intrinsics,
+    /// The intrinsics estimated from the stations' motion (`intrinsics_from_motion`).
+    pub estimated_intrinsics: Option<Intrinsics>,
+    /// Their standard deviations `[fx, fy, cx, cy]` (px), first order, at the pixel noise the fit measured.
+    pub intrinsics_sigma_px: Option<[f64; 4]>,
     /// Errors against truth (the simulation's; a real run has none).
     pub errors: CalibrationErrors,
     /// The true `gripper_T_target` (the simulation's choice of the target frame).
@@ -360,6 +374,8 @@ struct Solved {
     residuals: handeye::Residuals,
     reprojection_rms_px: Option<f64>,
     warnings: Vec<String>,
+    /// The intrinsics from the motion and their standard deviations (px).
+    intrinsics: Option<(Intrinsics, [f64; 4])>,
 }
 
 /// Maximum-likelihood eye-to-hand calibration on the stations, then (with noise) the refinement on pixels.
@@ -376,15 +392,24 @@ fn solve(
     let mut warnings: Vec<String> = cal.warnings.iter().map(|w| w.to_string()).collect();
     let (mut x, mut z, mut residuals) = (cal.gripper_T_target, cal.base_T_camera, cal.residuals);
     let mut reprojection_rms_px = None;
-    if o.refine_on_pixels && o.pixel_noise_px > 0.0 {
-        let pixels: Vec<Vec<Option<Point2>>> =
-            stations.iter().map(|s| s.pixels.iter().map(|p| Some(*p)).collect()).collect();
-        let images = reprojection::ImagePoints {
-            intrinsics: k_guess,
-            target_points: marks_in_target,
-            pixels: &pixels,
-            pixel_sigma: o.pixel_noise_px,
-        };
+    let mut intrinsics = None;
+    let pixels: Vec<Vec<Option<Point2>>> =
+        stations.iter().map(|s| s.pixels.iter().map(|p| Some(*p)).collect()).collect();
+    let images = reprojection::ImagePoints {
+        intrinsics: k_guess,
+        target_points: marks_in_target,
+        pixels: &pixels,
+        pixel_sigma: o.pixel_noise_px.max(MIN_PIXEL_SIGMA),
+    };
+    if o.intrinsics_from_motion {
+        let s = from_motion(&robot, &images, (x, z), stations.len())?;
+        (x, z) = (s.x, s.z);
+        reprojection_rms_px = Some(s.rms);
+        intrinsics = Some((s.k, s.sigma));
+        // The station residuals against the poses the estimated intrinsics give.
+        let camera = reestimate(stations, marks_in_target, &s.k, o)?;
+        residuals = handeye::station_residuals(Setup::EyeToHand, &robot, &camera, &x, &z);
+    } else if o.refine_on_pixels && o.pixel_noise_px > 0.0 {
         match reprojection::refine(Setup::EyeToHand, &robot, &images, (0.0, 0.0), (x, z)) {
             Ok(r) => {
                 x = r.x;
@@ -399,7 +424,7 @@ fn solve(
     }
     if let Some(rms) = reprojection_rms_px
         && o.observation == Observation::Analytic
-        && rms > 3.0 * o.pixel_noise_px
+        && rms > 3.0 * o.pixel_noise_px.max(MIN_PIXEL_SIGMA)
     {
         warnings.push(format!(
             "reprojection rms {rms:.2} px is over 3x the pixel noise ({:.2} px): the intrinsics guess or the \
@@ -407,7 +432,61 @@ fn solve(
             o.pixel_noise_px
         ));
     }
-    Ok(Solved { x, z, residuals, reprojection_rms_px, warnings })
+    Ok(Solved { x, z, residuals, reprojection_rms_px, warnings, intrinsics })
+}
+
+/// The least pixel noise the fits assume (px): the detector's on rendered frames is of this order.
+const MIN_PIXEL_SIGMA: f64 = 0.05;
+
+/// The bundle adjustment of the intrinsics with both hand-eye unknowns.
+struct FromMotion {
+    k: Intrinsics,
+    sigma: [f64; 4],
+    x: Pose,
+    z: Pose,
+    rms: f64,
+}
+
+/// Estimates `K`, `gripper_T_target` and `base_T_camera` on the pixels from the pose-level estimate
+/// `init`; the standard deviations of `K` at the pixel noise the fit measured (the residual RMS, corrected
+/// for the 16 unknowns).
+fn from_motion(
+    robot: &[Pose],
+    images: &reprojection::ImagePoints,
+    init: (Pose, Pose),
+    stations: usize,
+) -> Result<FromMotion, CalibrationError> {
+    let s = selfcal::calibrate(Setup::EyeToHand, robot, images, init, &selfcal::Unknowns::default())
+        .map_err(CalibrationError::Intrinsics)?;
+    let coordinates = (8 * stations) as f64;
+    let measured = s.rms_pixels * (coordinates / (coordinates - 16.0).max(1.0)).sqrt();
+    let scale = measured.max(1e-12) / images.pixel_sigma;
+    Ok(FromMotion {
+        k: s.intrinsics,
+        sigma: s.intrinsics_sigma.map(|v| v * scale),
+        x: s.x,
+        z: s.z,
+        rms: s.rms_pixels,
+    })
+}
+
+/// The stations' `camera_T_target` estimated again with the intrinsics `k`.
+fn reestimate(
+    stations: &[Station],
+    marks_in_target: &[Point3; 4],
+    k: &Intrinsics,
+    o: &CalibrationOptions,
+) -> Result<Vec<Pose>, CalibrationError> {
+    let options = PoseOptions { pixel_sigma: Some(o.pixel_noise_px.max(0.1)), ..PoseOptions::default() };
+    stations
+        .iter()
+        .enumerate()
+        .map(|(i, s)| {
+            pose::estimate(k, marks_in_target, &s.pixels, &options)
+                .map(|p| p.camera_T_model)
+                .map_err(|e| CalibrationError::Observation { station: i, cause: StationFailure::Pose(e) })
+        })
+        .collect()
 }
 
 /// The errors of an estimate against the simulation's truth.
@@ -420,7 +499,10 @@ fn errors_against_truth(
     let marks_m: [f64; 4] = std::array::from_fn(|j| (marks_in_gripper[j] - bench.marks[j]).norm());
     let (gt_r, gt_t) = se3::distance(&solved.x, true_gripper_T_target);
     let (bc_r, bc_t) = se3::distance(&solved.z, &bench.base_T_camera);
+    let k = solved.intrinsics.map_or(bench.k_guess, |(k, _)| k);
+    let t = &bench.k_true;
     CalibrationErrors {
+        intrinsics_px: [k.fx - t.fx, k.fy - t.fy, k.cx - t.cx, k.cy - t.cy],
         marks_m,
         marks_rms_m: (marks_m.iter().map(|e| e * e).sum::<f64>() / 4.0).sqrt(),
         gripper_T_target_rad: gt_r,
@@ -466,6 +548,8 @@ pub fn run(bench: &Bench, options: &CalibrationOptions) -> Result<Calibration, C
         warnings: solved.warnings,
         stations,
         intrinsics: bench.k_guess,
+        estimated_intrinsics: solved.intrinsics.map(|(k, _)| k),
+        intrinsics_sigma_px: solved.intrinsics.map(|(_, s)| s),
         errors,
         true_gripper_T_target: gripper_T_target,
     })
@@ -544,8 +628,44 @@ mod tests {
         assert!(c.errors.marks_rms_m > 1e-5, "{:?}", c.errors);
         let mut sc = Scenario::default();
         sc.camera.focal_error = 0.05;
-        let c = run(&sc, &o).unwrap();
+        let fixed = CalibrationOptions { intrinsics_from_motion: false, ..o };
+        let c = run(&sc, &fixed).unwrap();
         assert!(c.errors.base_T_camera_m > 1e-3, "{:?}", c.errors);
+        assert!(c.estimated_intrinsics.is_none() && (c.errors.intrinsics_px[0] - 40.0).abs() < 1e-9);
+    }
+
+    /// The intrinsics from the stations' motion remove the bias of a wrong guess: noise-free, the guess of
+    /// the issue's cells (focal 20 % short, principal point 10 px off) gives back the true `K`, the `B_j`
+    /// and `base_T_camera`.
+    #[test]
+    fn the_intrinsics_from_motion_remove_the_guess_bias() {
+        let mut sc = Scenario::default();
+        sc.camera.focal_error = -0.2;
+        sc.camera.principal_point_error_px = [10.0, -10.0];
+        let o = CalibrationOptions { stations: 10, pixel_noise_px: 0.0, ..CalibrationOptions::default() };
+        let c = run(&sc, &o).unwrap();
+        assert!(c.errors.intrinsics_px.iter().all(|e| e.abs() < 1e-6), "{:?}", c.errors);
+        assert!(c.errors.marks_rms_m < 1e-8, "{:?}", c.errors);
+        assert!(c.errors.base_T_camera_m < 1e-8 && c.errors.base_T_camera_rad < 1e-8, "{:?}", c.errors);
+        assert!((c.intrinsics.fx - 0.8 * c.estimated_intrinsics.unwrap().fx).abs() < 1e-6);
+    }
+
+    /// At 0.5 px the intrinsics' errors are within 3 of their stated standard deviations, over seeds.
+    #[test]
+    fn noisy_intrinsics_are_within_their_sigma() {
+        let mut sc = Scenario::default();
+        sc.camera.focal_error = -0.2;
+        sc.camera.principal_point_error_px = [10.0, -10.0];
+        for seed in [1, 2, 3] {
+            let o = CalibrationOptions { stations: 20, seed, ..CalibrationOptions::default() };
+            let c = run(&sc, &o).unwrap();
+            let sigma = c.intrinsics_sigma_px.unwrap();
+            eprintln!("seed {seed}: K error {:?} px, sigma {sigma:?} px", c.errors.intrinsics_px);
+            for i in 0..4 {
+                assert!(c.errors.intrinsics_px[i].abs() < 3.0 * sigma[i], "{:?} {sigma:?}", c.errors);
+                assert!(sigma[i] > 0.0 && sigma[i] < 20.0, "{sigma:?}");
+            }
+        }
     }
 
     #[test]
@@ -617,7 +737,7 @@ mod tests {
         (jb.iter().map(|b| (b * cov * b.transpose()).trace()).sum::<f64>() / 4.0).sqrt()
     }
 
-    /// A noisy run (0.5 px, exact kinematics and intrinsics) ends within 3 predicted standard deviations
+    /// A noisy run with the intrinsics held (0.5 px, exact kinematics and intrinsics) ends within 3 predicted standard deviations
     /// (`predicted_marks_rms`, from the noise alone), and the mean over seeds near the prediction.
     #[test]
     fn noisy_run_is_within_the_noise_bound() {
@@ -628,6 +748,7 @@ mod tests {
                 stations: 20,
                 seed,
                 pixel_noise_px: 0.5,
+                intrinsics_from_motion: false,
                 ..CalibrationOptions::default()
             };
             let c = run(&sc, &o).unwrap();

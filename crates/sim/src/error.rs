@@ -173,6 +173,9 @@ pub enum CalibrationError {
     /// The hand-eye calibration failed.
     #[error("hand-eye calibration: {0}")]
     HandEye(#[source] HandEyeError),
+    /// The intrinsics could not be estimated from the stations' motion.
+    #[error("intrinsics from motion: {0}")]
+    Intrinsics(#[source] estimation::handeye::selfcal::SelfCalError),
 }
 
 /// A calibration option out of range.

@@ -82,14 +82,14 @@ impl Goals {
             GoalSource::Localization => {
                 let (images, k, loc) = localized_goals(world)?;
                 intrinsics =
-                    cell::goal::controller_intrinsics(sc.camera.guess.map(|_| intrinsics), k, intrinsics);
+                    cell::goal::controller_intrinsics(trusted(world).then_some(intrinsics), k, intrinsics);
                 localization = Some(loc);
                 images
             }
             GoalSource::Alignment => {
                 let (images, k) = aligned_goals(world, rng)?;
                 intrinsics =
-                    cell::goal::controller_intrinsics(sc.camera.guess.map(|_| intrinsics), k, intrinsics);
+                    cell::goal::controller_intrinsics(trusted(world).then_some(intrinsics), k, intrinsics);
                 images
             }
         };
@@ -100,6 +100,12 @@ impl Goals {
         let pose_seconds = t0.elapsed().as_secs_f64();
         Ok(Self { goals, exact, intrinsics, pose_seconds, localization })
     }
+}
+
+/// Whether the world's intrinsics win over those of a fitted camera matrix: the scenario gives them
+/// (`camera.guess`) or a calibration estimated them.
+fn trusted(world: &World) -> bool {
+    world.scenario.camera.guess.is_some() || world.calibration.is_some_and(|c| c.intrinsics.is_some())
 }
 
 /// `s*` of the pre-grasp and the grasp from the alignment of the object's points seen through the true

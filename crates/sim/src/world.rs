@@ -35,6 +35,15 @@ pub struct CalibrationSummary {
     pub base_T_camera_error_mm: f64,
     /// RMS reprojection error after the refinement on pixels (px).
     pub reprojection_rms_px: Option<f64>,
+    /// The intrinsics estimated from the stations' motion `[fx, fy, cx, cy]` (px): the controller's.
+    #[serde(default)]
+    pub intrinsics: Option<[f64; 4]>,
+    /// Their standard deviations (px).
+    #[serde(default)]
+    pub intrinsics_sigma_px: Option<[f64; 4]>,
+    /// The controller's intrinsics after the calibration minus the true ones `[fx, fy, cx, cy]` (px).
+    #[serde(default)]
+    pub intrinsics_error_px: [f64; 4],
 }
 
 impl CalibrationSummary {
@@ -47,6 +56,9 @@ impl CalibrationSummary {
             base_T_camera_error_deg: cal.errors.base_T_camera_rad.to_degrees(),
             base_T_camera_error_mm: cal.errors.base_T_camera_m * 1e3,
             reprojection_rms_px: cal.reprojection_rms_px,
+            intrinsics: cal.estimated_intrinsics.map(|k| [k.fx, k.fy, k.cx, k.cy]),
+            intrinsics_sigma_px: cal.intrinsics_sigma_px,
+            intrinsics_error_px: cal.errors.intrinsics_px,
         }
     }
 }
@@ -71,7 +83,7 @@ pub struct World {
     pub camera_T_base: Pose,
     /// True intrinsics.
     pub k_true: Intrinsics,
-    /// The controller's intrinsics.
+    /// The controller's intrinsics: the scenario's guess, or those a calibration estimated.
     pub k_guess: Intrinsics,
     /// The object's polyhedron (O, m).
     pub object: Polyhedron,
@@ -112,6 +124,9 @@ impl World {
             let cal = world.calibrate(&options).map_err(|e| Infeasible::Calibration(Box::new(e)))?;
             world.calibration = Some(CalibrationSummary::of(&cal));
             world.controller_marks = cal.marks_in_gripper;
+            if let Some(k) = cal.estimated_intrinsics {
+                world.k_guess = k;
+            }
         }
         Ok(world)
     }

@@ -5,6 +5,7 @@ pub mod alignment;
 pub mod handeye;
 pub mod linalg;
 pub mod lm;
+pub mod object_pose;
 pub mod pose;
 pub mod quality;
 pub mod ransac;

@@ -101,7 +101,7 @@ pub(super) fn station_normal(
 
 /// `∂π(q)/∂ε` of the pinhole pixel of the camera-frame point `q` under the left perturbation `exp(ε) q`
 /// (`ε = (v, ω)`, camera frame): `∂π/∂q · [I, −[q]×]`.
-pub(super) fn pixel_jacobian(k: &Intrinsics, q: &Point3) -> SMatrix<f64, 2, 6> {
+pub(crate) fn pixel_jacobian(k: &Intrinsics, q: &Point3) -> SMatrix<f64, 2, 6> {
     let iz = 1.0 / q.z;
     let dpi = SMatrix::<f64, 2, 3>::new(
         k.fx * iz,

@@ -1,0 +1,312 @@
+//! The pose of a known object from points and lines with known intrinsics: the 6-dof fit that replaces the
+//! 7- or 11-dof camera fit of the localization once `K` is known (for example from the robot's motion,
+//! [`crate::handeye::selfcal`]).
+//!
+//! Data: model points `P_k` (object frame, m) seen at pixels `u_k`, and model edges `(A_l, B_l)` on which
+//! image segments lie, given by their end points `e`. Residuals: `π_K(T P_k) − u_k` and, for each segment end
+//! `e`, its signed distance to the image line through `a = π_K(T A)` and `b = π_K(T B)`,
+//! `d = ((b − a) × (e − a)) / ‖b − a‖`. The cost is the sum of squares over both (one pixel noise for both),
+//! minimised over `T = camera_T_object` by Levenberg–Marquardt on [`crate::lm::minimize`] with left
+//! perturbations `T ← exp(ε) T` and the analytic Jacobian.
+
+use crate::handeye::reprojection::pixel_jacobian;
+use crate::lm::{self, LeastSquares, LmOptions};
+use geometry::se3::exp;
+use geometry::{Intrinsics, Mat6, Point2, Point3, Pose, Vec6};
+use nalgebra::{RowVector2, SMatrix, Vector2};
+
+/// A model edge on which an image segment lies: the edge's end points (object frame, m) and the segment's
+/// end points (px).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EdgeMatch {
+    /// The model edge's end points.
+    pub edge: [Point3; 2],
+    /// The image segment's end points.
+    pub segment: [Point2; 2],
+}
+
+/// Why the pose cannot be fitted.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+pub enum ObjectPoseError {
+    /// Fewer than 6 residuals, or a singular system (the data do not fix the 6 unknowns).
+    #[error(
+        "object pose: the points and lines do not fix the pose (need at least 3 points or their equivalent)"
+    )]
+    TooFew,
+    /// A point or an edge end is at or behind the camera at the start.
+    #[error("object pose: a model point is behind the camera at the start")]
+    BehindCamera,
+    /// A non-finite pixel or model point.
+    #[error("object pose: a non-finite pixel or model point")]
+    NonFinite,
+}
+
+/// The fitted pose.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ObjectPose {
+    /// `camera_T_object`.
+    pub camera_T_object: Pose,
+    /// RMS over the point coordinates and the line distances (px).
+    pub rms_px: f64,
+    /// The first-order covariance of the left twist `ε` of `camera_T_object` (`(v, ω)`, camera frame) at the
+    /// pixel noise `sigma_px`.
+    pub covariance: Mat6,
+}
+
+/// The signed distance of `e` to the line through `a` and `b` and its gradients in `a` and `b`.
+fn line_distance(a: &Point2, b: &Point2, e: &Point2) -> (f64, RowVector2<f64>, RowVector2<f64>) {
+    let w = b - a;
+    let r = e - a;
+    let l = w.norm();
+    let c = w.x * r.y - w.y * r.x;
+    // ∂c/∂b = (r_y, −r_x); ∂c/∂a = −∂c/∂b + (w_y, −w_x); ∂l/∂b = w/l = −∂l/∂a.
+    let dc_db = RowVector2::new(r.y, -r.x);
+    let dc_da = -dc_db + RowVector2::new(w.y, -w.x);
+    let dl_db = RowVector2::new(w.x, w.y) / l;
+    let db = dc_db / l - dl_db * (c / (l * l));
+    let da = dc_da / l + dl_db * (c / (l * l));
+    (c / l, da, db)
+}
+
+/// The points and lines of one fit.
+struct Fit<'a> {
+    k: &'a Intrinsics,
+    points: &'a [(Point3, Point2)],
+    edges: &'a [EdgeMatch],
+}
+
+impl Fit<'_> {
+    /// The residuals and their Jacobian rows in `ε`, each to `f`; `None` when a point is behind the camera.
+    fn for_each(&self, t: &Pose, mut f: impl FnMut(f64, SMatrix<f64, 1, 6>)) -> Option<()> {
+        for (p, u) in self.points {
+            let q = t * p;
+            let pred = self.k.project_pinhole(&q).ok()?;
+            let j = pixel_jacobian(self.k, &q);
+            f(pred.x - u.x, j.row(0).into_owned());
+            f(pred.y - u.y, j.row(1).into_owned());
+        }
+        for m in self.edges {
+            let (qa, qb) = (t * m.edge[0], t * m.edge[1]);
+            let (a, b) = (self.k.project_pinhole(&qa).ok()?, self.k.project_pinhole(&qb).ok()?);
+            if (b - a).norm() < 1e-9 {
+                return None;
+            }
+            let (ja, jb) = (pixel_jacobian(self.k, &qa), pixel_jacobian(self.k, &qb));
+            for e in &m.segment {
+                let (d, da, db) = line_distance(&a, &b, e);
+                f(d, da * ja + db * jb);
+            }
+        }
+        Some(())
+    }
+
+    /// `(Σ r², count, Σ Jᵀ J, Σ Jᵀ r)`.
+    fn normal(&self, t: &Pose) -> Option<(f64, usize, Mat6, Vec6)> {
+        let (mut c, mut n, mut h, mut g) = (0.0, 0usize, Mat6::zeros(), Vec6::zeros());
+        self.for_each(t, |r, j| {
+            c += r * r;
+            n += 1;
+            h += j.transpose() * j;
+            g += j.transpose() * r;
+        })?;
+        Some((c, n, h, g))
+    }
+}
+
+impl LeastSquares<6> for Fit<'_> {
+    type Param = Pose;
+    fn cost(&self, t: &Pose) -> Option<f64> {
+        let mut c = 0.0;
+        self.for_each(t, |r, _| c += r * r)?;
+        Some(c)
+    }
+    fn normal_equations(&self, t: &Pose) -> Option<(Mat6, Vec6)> {
+        self.normal(t).map(|(_, _, h, g)| (h, g))
+    }
+    fn retract(&self, t: &Pose, d: &Vec6) -> Pose {
+        exp(d) * t
+    }
+}
+
+/// Fits `camera_T_object` to the point and edge matches with the intrinsics `k` (pinhole), from `init`;
+/// `sigma_px` scales the covariance.
+pub fn fit(
+    k: &Intrinsics,
+    points: &[(Point3, Point2)],
+    edges: &[EdgeMatch],
+    init: &Pose,
+    sigma_px: f64,
+) -> Result<ObjectPose, ObjectPoseError> {
+    let finite2 = |p: &Point2| p.iter().all(|v| v.is_finite());
+    let finite3 = |p: &Point3| p.iter().all(|v| v.is_finite());
+    if !points.iter().all(|(p, u)| finite3(p) && finite2(u))
+        || !edges.iter().all(|m| m.edge.iter().all(finite3) && m.segment.iter().all(finite2))
+    {
+        return Err(ObjectPoseError::NonFinite);
+    }
+    if 2 * points.len() + 2 * edges.len() < 6 {
+        return Err(ObjectPoseError::TooFew);
+    }
+    let problem = Fit { k, points, edges };
+    let options = LmOptions {
+        lambda: 1e-3,
+        max_iterations: 50,
+        max_tries: 10,
+        damping_floor: 1e-12,
+        relative_tolerance: 1e-14,
+        step_tolerance: 1e-12,
+    };
+    let t = lm::minimize(&problem, *init, &options).ok_or(ObjectPoseError::BehindCamera)?.param;
+    let (c, n, h, _) = problem.normal(&t).ok_or(ObjectPoseError::BehindCamera)?;
+    let covariance = h.try_inverse().ok_or(ObjectPoseError::TooFew)? * (sigma_px * sigma_px);
+    Ok(ObjectPose { camera_T_object: t, rms_px: (c / n.max(1) as f64).sqrt(), covariance })
+}
+
+/// The residual vector of [`fit`] at `t` (tests, diagnostics): point coordinates, then line distances.
+pub fn residuals(
+    k: &Intrinsics,
+    points: &[(Point3, Point2)],
+    edges: &[EdgeMatch],
+    t: &Pose,
+) -> Option<Vec<f64>> {
+    let mut out = Vec::new();
+    Fit { k, points, edges }.for_each(t, |r, _| out.push(r))?;
+    Some(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use geometry::Vec3;
+    use nalgebra::UnitQuaternion;
+
+    fn k() -> Intrinsics {
+        Intrinsics::new(1400.0, 1400.0, 640.0, 480.0, 1280, 960)
+    }
+
+    /// A 5 × 3.5 × 4.5 cm box's corners.
+    fn corners() -> Vec<Point3> {
+        let mut v = Vec::new();
+        for i in 0..8 {
+            v.push(Point3::new(
+                0.05 * (i & 1) as f64,
+                0.035 * ((i >> 1) & 1) as f64,
+                0.045 * ((i >> 2) & 1) as f64,
+            ));
+        }
+        v
+    }
+
+    fn truth() -> Pose {
+        Pose::from_parts(Vec3::new(0.02, -0.01, 0.8).into(), UnitQuaternion::from_euler_angles(2.5, 0.3, 0.6))
+    }
+
+    /// Four corner matches and three edges seen as segments covering part of the edge.
+    fn data(t: &Pose) -> (Vec<(Point3, Point2)>, Vec<EdgeMatch>) {
+        let c = corners();
+        let px = |p: &Point3| k().project_pinhole(&(t * p)).unwrap();
+        let points = [0, 1, 3, 6].iter().map(|&i| (c[i], px(&c[i]))).collect();
+        let edges = [(0, 4), (1, 5), (2, 6)]
+            .iter()
+            .map(|&(a, b)| {
+                let (pa, pb) = (px(&c[a]), px(&c[b]));
+                let seg = [pa + (pb - pa) * 0.2, pa + (pb - pa) * 0.7];
+                EdgeMatch { edge: [c[a], c[b]], segment: seg }
+            })
+            .collect();
+        (points, edges)
+    }
+
+    #[test]
+    fn noise_free_matches_give_the_pose_from_a_wrong_start() {
+        let t = truth();
+        let (points, edges) = data(&t);
+        let start = exp(&Vec6::new(0.01, -0.01, 0.05, 0.05, -0.03, 0.04)) * t;
+        let f = fit(&k(), &points, &edges, &start, 0.1).unwrap();
+        let (r, d) = geometry::se3::distance(&f.camera_T_object, &t);
+        assert!(r < 1e-10 && d < 1e-10, "{r} {d}");
+        assert!(f.rms_px < 1e-8);
+        // Lines alone (4 edges) fix it too.
+        let (_, mut edges) = data(&t);
+        let c = corners();
+        let px = |p: &Point3| k().project_pinhole(&(t * p)).unwrap();
+        edges.push(EdgeMatch { edge: [c[0], c[1]], segment: [px(&c[0]), px(&c[1])] });
+        edges.push(EdgeMatch { edge: [c[4], c[6]], segment: [px(&c[4]), px(&c[6])] });
+        let f = fit(&k(), &[], &edges, &start, 0.1).unwrap();
+        let (r, d) = geometry::se3::distance(&f.camera_T_object, &t);
+        assert!(r < 1e-8 && d < 1e-8, "{r} {d}");
+    }
+
+    #[test]
+    fn the_jacobian_matches_finite_differences() {
+        let t = truth();
+        let (points, edges) = data(&t);
+        let p = exp(&Vec6::new(0.003, 0.002, -0.01, 0.02, 0.01, -0.02)) * t;
+        let problem = Fit { k: &k(), points: &points, edges: &edges };
+        let mut rows = Vec::new();
+        problem.for_each(&p, |_, j| rows.push(j)).unwrap();
+        let h = 1e-7;
+        for c in 0..6 {
+            let mut d = Vec6::zeros();
+            d[c] = h;
+            let plus = residuals(&k(), &points, &edges, &(exp(&d) * p)).unwrap();
+            let minus = residuals(&k(), &points, &edges, &(exp(&(-d)) * p)).unwrap();
+            for (r, j) in rows.iter().enumerate() {
+                let fd = (plus[r] - minus[r]) / (2.0 * h);
+                assert!((fd - j[c]).abs() < 1e-4 * (1.0 + fd.abs()), "row {r} col {c}: {fd} vs {}", j[c]);
+            }
+        }
+    }
+
+    #[test]
+    fn the_line_distance_is_signed_and_its_gradient_exact() {
+        let (a, b, e) = (Point2::new(1.0, 2.0), Point2::new(4.0, 6.0), Point2::new(0.5, 5.0));
+        let (d, da, db) = line_distance(&a, &b, &e);
+        // The distance to the line 4x − 3y + 2 = 0 is |4·0.5 − 15 + 2| / 5 = 2.2, on the left of a→b.
+        assert!((d - 2.2).abs() < 1e-12, "{d}");
+        let h = 1e-7;
+        for i in 0..2 {
+            let mut s = Vector2::zeros();
+            s[i] = h;
+            let fa = (line_distance(&(a + s), &b, &e).0 - line_distance(&(a - s), &b, &e).0) / (2.0 * h);
+            let fb = (line_distance(&a, &(b + s), &e).0 - line_distance(&a, &(b - s), &e).0) / (2.0 * h);
+            assert!((fa - da[i]).abs() < 1e-6 && (fb - db[i]).abs() < 1e-6, "{fa} {} {fb} {}", da[i], db[i]);
+        }
+    }
+
+    #[test]
+    fn too_few_or_non_finite_matches_are_refused() {
+        let t = truth();
+        let (points, _) = data(&t);
+        assert_eq!(fit(&k(), &points[..2], &[], &t, 0.1).unwrap_err(), ObjectPoseError::TooFew);
+        let mut bad = points.clone();
+        bad[0].1.x = f64::NAN;
+        assert_eq!(fit(&k(), &bad, &[], &t, 0.1).unwrap_err(), ObjectPoseError::NonFinite);
+        let behind = Pose::translation(0.0, 0.0, -1.0);
+        assert_eq!(fit(&k(), &points, &[], &behind, 0.1).unwrap_err(), ObjectPoseError::BehindCamera);
+    }
+
+    mod properties {
+        use super::*;
+        use proptest::prelude::*;
+
+        proptest! {
+            #![proptest_config(ProptestConfig::with_cases(32))]
+            /// Any pose in front of the camera, any small start error: the fit is exact on noise-free data.
+            #[test]
+            fn exact_for_any_pose(x in -0.1f64..0.1, y in -0.1f64..0.1, z in 0.4f64..1.5,
+                                  r in prop::array::uniform3(-3.0f64..3.0),
+                                  e in prop::array::uniform3(-0.02f64..0.02)) {
+                let t = Pose::from_parts(Vec3::new(x, y, z).into(),
+                                         UnitQuaternion::from_euler_angles(r[0], r[1], r[2]));
+                let c = corners();
+                let (points, edges) = data(&t);
+                prop_assume!(c.iter().all(|p| (t * p).z > 0.1));
+                let start = exp(&Vec6::new(e[0] * 0.2, e[1] * 0.2, e[2], e[1], e[2], e[0])) * t;
+                let f = fit(&k(), &points, &edges, &start, 0.1).unwrap();
+                let (dr, dt) = geometry::se3::distance(&f.camera_T_object, &t);
+                prop_assert!(dr < 1e-8 && dt < 1e-8, "{} {}", dr, dt);
+            }
+        }
+    }
+}

@@ -13,7 +13,7 @@ use crate::handeye::reprojection::pixel_jacobian;
 use crate::lm::{self, LeastSquares, LmOptions};
 use geometry::se3::exp;
 use geometry::{Intrinsics, Mat6, Point2, Point3, Pose, Vec6};
-use nalgebra::{RowVector2, SMatrix, Vector2};
+use nalgebra::{RowVector2, SMatrix};
 
 /// A model edge on which an image segment lies: the edge's end points (object frame, m) and the segment's
 /// end points (px).
@@ -178,7 +178,7 @@ pub fn residuals(
 mod tests {
     use super::*;
     use geometry::Vec3;
-    use nalgebra::UnitQuaternion;
+    use nalgebra::{UnitQuaternion, Vector2};
 
     fn k() -> Intrinsics {
         Intrinsics::new(1400.0, 1400.0, 640.0, 480.0, 1280, 960)

@@ -24,6 +24,9 @@ use robot::Arm;
 use servo::{Goal, Servo, ServoState, StepError, StepOutput, Supervisor, SupervisorConfig, estimate_pose};
 use std::time::Instant;
 
+#[path = "retarget.rs"]
+mod retarget;
+
 /// The loop's phase.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]

@@ -51,6 +51,11 @@ pub struct ObjectLocalization {
     pub seconds: f64,
 }
 
+/// The RMS distance between two sets of the 4 marks' pixels (px).
+pub(crate) fn rms(a: &[Point2; 4], b: &[Point2; 4]) -> f64 {
+    ((0..4).map(|j| (a[j] - b[j]).norm_squared()).sum::<f64>() / 4.0).sqrt()
+}
+
 /// Adds Gaussian noise of standard deviation `sigma` to each coordinate (nothing when `sigma` is 0).
 pub fn add_noise(s: &[Point2; 4], sigma: f64, rng: &mut ChaCha8Rng) -> Result<[Point2; 4], SimError> {
     if sigma == 0.0 {

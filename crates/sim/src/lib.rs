@@ -5,6 +5,7 @@
 //! marks, the start and the servo's parameters; [`simulate::run`] plays the grasp (pre-grasp, grasp,
 //! closing) and returns a [`report::Report`] and a per-iteration trace.
 
+pub mod approach;
 pub mod batch;
 pub mod calibration;
 pub mod collision;

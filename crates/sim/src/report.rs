@@ -75,6 +75,10 @@ pub struct Report {
     /// The object localization behind `s*` (`grasp.goal_source = "localization"`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub localization: Option<LocalizationReport>,
+    /// The intrinsics estimated from the approach's frames and the goal recomputed with them
+    /// (`grasp.intrinsics_from_approach`, with the goal from the localization).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub approach_intrinsics: Option<crate::approach::ApproachReport>,
     /// The scenario's name.
     #[serde(default)]
     pub scenario: String,

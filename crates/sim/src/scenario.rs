@@ -416,6 +416,11 @@ pub struct GraspSpec {
     pub object_points: usize,
     /// Alignment: Gaussian noise on the object points' pixels (px).
     pub object_point_noise_px: f64,
+    /// Localization: estimate the camera's intrinsics from the approach's own frames (the marks' pixels and
+    /// the joint readings, `estimation::handeye::selfcal` with the marks known in the gripper frame), then
+    /// fit the object's pose again with them (6 dof, `estimation::object_pose`) and recompute `s*` before
+    /// the final approach (`sim::approach`).
+    pub intrinsics_from_approach: bool,
 }
 
 /// Where the controller's marks geometry comes from.
@@ -468,6 +473,7 @@ impl Default for GraspSpec {
             localization_guess_translation_m: 0.05,
             object_points: 20,
             object_point_noise_px: 0.5,
+            intrinsics_from_approach: true,
         }
     }
 }

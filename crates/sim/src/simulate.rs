@@ -6,8 +6,9 @@
 //! intrinsics guess and its (inexact) model of the arm; the loop's logic (acquisition, tracking, the
 //! lost-mark policy, the phases, the stop reasons) is the controller's.
 
+use crate::approach::Approach;
 use crate::error::{BadScenario, Infeasible};
-use crate::goal::{Goals, ObjectLocalization};
+use crate::goal::{Goals, ObjectLocalization, rms};
 use crate::keep_out::keep_out_guard;
 use crate::observe::{RenderedCamera, median};
 use crate::report::{
@@ -47,10 +48,6 @@ pub struct Outcome {
     pub world: std::sync::Arc<World>,
     /// The true arm's joint angles at the start (rad).
     pub start_joints: [f64; 6],
-}
-
-fn rms(a: &[Point2; 4], b: &[Point2; 4]) -> f64 {
-    ((0..4).map(|j| (a[j] - b[j]).norm_squared()).sum::<f64>() / 4.0).sqrt()
 }
 
 fn pairs(s: &[Point2; 4]) -> [[f64; 2]; 4] {
@@ -98,6 +95,8 @@ struct Cell<'w> {
     start_rotation_deg: f64,
     tally: Tally,
     trace: Vec<TraceRow>,
+    /// The intrinsics from the approach's frames and the goal recomputed with them.
+    approach: Approach,
 }
 
 /// The controller's configuration for a world: the scenario's servo parameters (with the mode override),
@@ -224,8 +223,9 @@ pub fn run_guarded(
         start_rotation_deg: se3::distance(&start_pose, &world.base_T_pregrasp).0.to_degrees(),
         tally: Tally { min_margin: f64::INFINITY, last_measured: f64::NAN, ..Tally::default() },
         trace: Vec::new(),
+        approach: Approach::new(&world, &goals),
     };
-    let end = cell.servo_loop()?;
+    let end = cell.servo_loop(&goals)?;
     let mut outcome = cell.finish(end, &goals, config.servo.mode, t_start);
     outcome.initial_error_px = initial_error_px;
     outcome.localization = goals.localization;
@@ -235,7 +235,7 @@ pub fn run_guarded(
 
 impl Cell<'_> {
     /// Frames until the controller converges or something stops the run.
-    fn servo_loop(&mut self) -> Result<End, SimError> {
+    fn servo_loop(&mut self, goals: &Goals) -> Result<End, SimError> {
         loop {
             self.phase = self.controller.phase().number();
             let base_T_g = self.world.true_arm.forward(&self.q);
@@ -250,6 +250,9 @@ impl Cell<'_> {
                 return Ok(End::Stopped(RunStop::MarksNotFound));
             };
             self.tally.record(&out, &s_true);
+            let now_s = self.tick as f64 * self.world.scenario.servo.period_s;
+            self.approach.record(self.world, &self.q, &out.measured);
+            self.approach.after_frame(self.world, goals, &mut self.controller, now_s);
             match out.status {
                 Status::Running => {}
                 Status::PreGraspReached => continue,
@@ -391,7 +394,7 @@ impl Cell<'_> {
             converged,
             stop_reason: stop_reason.into(),
             iterations: self.controller.iterations(),
-            final_image_error_px: final_error(world, &base_T_g, self.phase, &goals.goals),
+            final_image_error_px: final_error(world, &base_T_g, self.phase, self.controller.goals()),
             final_measured_error_px: self.tally.last_measured,
             goal_error_px: rms(&goals.goals.grasp.image, &goals.exact[1]),
             grasp_error: grasp_error(world, &base_T_g),
@@ -405,6 +408,7 @@ impl Cell<'_> {
             grasp: grasp_report(world, &base_T_g, closed_opening),
             calibration: world.calibration,
             localization: goals.localization.as_ref().map(|l| localization_report(world, l)),
+            approach_intrinsics: self.approach.report.take(),
             scenario: world.scenario.name.clone(),
             jacobian_mode: mode.name().into(),
             seeds: Seeds { camera: world.scenario.camera.seed, start: world.scenario.start.random_seed },

@@ -1,0 +1,206 @@
+//! The camera's intrinsics from the approach itself, and the goal recomputed with them.
+//!
+//! With the goal from one image (`grasp.goal_source = "localization"`) the focal length and the depth of a
+//! small object trade off in the localization's camera fit. The approach moves the gripper through many
+//! poses anyway: every frame with the 4 marks measured gives their pixels and the arm's joint readings,
+//! `base_T_gripper_i` = the controller's forward kinematics. Once the loop passes the pre-grasp, a bundle
+//! adjustment of `K` and `base_T_camera` on those frames (`estimation::handeye::selfcal`, the marks `B_j`
+//! known in the gripper frame, so the marks seen along the approach are a calibration object in the base
+//! frame) gives `K`; the object's pose is then fitted again with it (6 dof, `estimation::object_pose`, on the
+//! localization's vertex and edge matches) and `s* = π_K(camera_T_object · D · B_j)` is the new goal.
+//! Nothing changes when the frames do not fix `K` (the fit is refused, or `σ_f / f` is above
+//! [`MAX_RELATIVE_FOCAL_SIGMA`]); the report says why.
+
+use crate::goal::{Goals, rms};
+use crate::world::World;
+use cell::Controller;
+use estimation::handeye::reprojection::ImagePoints;
+use estimation::handeye::{Setup, selfcal};
+use estimation::object_pose::{self, EdgeMatch};
+use geometry::{Intrinsics, Point2, Point3, Pose};
+use std::time::Instant;
+
+/// The fewest frames with all 4 marks before the intrinsics are estimated.
+pub const MIN_FRAMES: usize = 12;
+/// Above this relative standard deviation of the focal length the estimate is not used.
+pub const MAX_RELATIVE_FOCAL_SIGMA: f64 = 0.02;
+
+/// What the approach's estimate did (`report.json`'s `approach_intrinsics`).
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct ApproachReport {
+    /// Frames used (all 4 marks measured).
+    pub frames: usize,
+    /// Whether the goal was recomputed with the estimated `K`.
+    pub applied: bool,
+    /// Why not, when not.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reason: Option<String>,
+    /// The estimated `[fx, fy, cx, cy]` (px).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub intrinsics: Option<[f64; 4]>,
+    /// Their standard deviations (px), at the pixel noise the fit measured.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub intrinsics_sigma_px: Option<[f64; 4]>,
+    /// The estimate minus the true intrinsics (px; the simulation's truth).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub intrinsics_error_px: Option<[f64; 4]>,
+    /// RMS reprojection error of the marks over the frames (px).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rms_px: Option<f64>,
+    /// The recomputed grasp goal image against the true one (px; `goal_error_px` is the first one's).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub goal_error_px: Option<f64>,
+    /// The frame (robot time, s) at which the goal was recomputed.
+    pub at_s: f64,
+    /// Wall time of the estimate and the new fit (ms).
+    pub ms: f64,
+}
+
+/// The localization's matches as the 6-dof fit takes them, and its pose as the start.
+struct Matches {
+    points: Vec<(Point3, Point2)>,
+    edges: Vec<EdgeMatch>,
+    camera_T_object: Pose,
+    /// The focal length of the localization's camera fit (px).
+    focal: f64,
+}
+
+/// The frames of the approach and, once it ran, what the estimate did.
+pub struct Approach {
+    matches: Option<Matches>,
+    robot: Vec<Pose>,
+    pixels: Vec<Vec<Option<Point2>>>,
+    /// What the estimate did, once it ran.
+    pub report: Option<ApproachReport>,
+}
+
+impl Approach {
+    /// The approach's estimate for a run with `goals`: armed when the goal comes from a localization (with a
+    /// metric camera fit) and the scenario asks for it.
+    pub fn new(world: &World, goals: &Goals) -> Self {
+        let on = world.scenario.grasp.intrinsics_from_approach;
+        let matches = goals.localization.as_ref().filter(|_| on).and_then(|l| {
+            let loc = &l.located.localization;
+            let v = world.object.vertices();
+            let points = loc.matches.iter().map(|&(i, p)| (v[i], p)).collect();
+            let edges = loc
+                .line_matches
+                .iter()
+                .filter_map(|m| {
+                    let s = l.located.segments.get(m.segment)?;
+                    Some(EdgeMatch { edge: [v[m.edge[0]], v[m.edge[1]]], segment: [s.p0, s.p1] })
+                })
+                .collect();
+            Some(Matches {
+                points,
+                edges,
+                camera_T_object: loc.alignment.camera_T_object?,
+                focal: loc.alignment.intrinsics?.fx,
+            })
+        });
+        Self { matches, robot: Vec::new(), pixels: Vec::new(), report: None }
+    }
+
+    /// Whether the estimate is still to run.
+    fn pending(&self) -> bool {
+        self.matches.is_some() && self.report.is_none()
+    }
+
+    /// Records a frame: the marks measured with the joint readings `q` (rad) of the frame.
+    pub fn record(&mut self, world: &World, q: &[f64; 6], measured: &[Option<Point2>; 4]) {
+        if self.pending() && measured.iter().all(Option::is_some) {
+            self.robot.push(world.model_arm.forward(q));
+            self.pixels.push(measured.to_vec());
+        }
+    }
+
+    /// Once the loop is past the pre-grasp with enough frames: estimates `K`, fits the object again and gives
+    /// the controller the new goals (see the module docs).
+    pub fn after_frame(&mut self, world: &World, goals: &Goals, controller: &mut Controller, now_s: f64) {
+        if !self.pending() || controller.phase() != cell::Phase::Grasp || self.robot.len() < MIN_FRAMES {
+            return;
+        }
+        let t0 = Instant::now();
+        let mut report = ApproachReport {
+            frames: self.robot.len(),
+            applied: false,
+            reason: None,
+            intrinsics: None,
+            intrinsics_sigma_px: None,
+            intrinsics_error_px: None,
+            rms_px: None,
+            goal_error_px: None,
+            at_s: now_s,
+            ms: 0.0,
+        };
+        if let Err(reason) = self.apply(world, goals, controller, &mut report) {
+            report.reason = Some(reason);
+        }
+        report.ms = t0.elapsed().as_secs_f64() * 1e3;
+        self.report = Some(report);
+    }
+
+    /// The estimate, the new fit and the new goals; the reason when something is refused.
+    fn apply(
+        &self,
+        world: &World,
+        goals: &Goals,
+        controller: &mut Controller,
+        report: &mut ApproachReport,
+    ) -> Result<(), String> {
+        let Some(m) = &self.matches else { return Err("no localization".into()) };
+        let sigma = world.scenario.servo.noise_px.max(cell::acquire::TRACKED_MARK_NOISE_PX);
+        let k0 = goals.intrinsics;
+        let images = ImagePoints {
+            intrinsics: &k0,
+            target_points: &world.controller_marks,
+            pixels: &self.pixels,
+            pixel_sigma: sigma,
+        };
+        let unknowns = selfcal::Unknowns { x_known: true };
+        let init = (Pose::identity(), world.base_T_camera);
+        let s = selfcal::calibrate(Setup::EyeToHand, &self.robot, &images, init, &unknowns)
+            .map_err(|e| e.to_string())?;
+        let k = s.intrinsics;
+        let coordinates = (8 * self.robot.len()) as f64;
+        let measured = s.rms_pixels * (coordinates / (coordinates - 10.0).max(1.0)).sqrt();
+        let sd = s.intrinsics_sigma.map(|v| v * measured.max(1e-12) / sigma);
+        let t = &world.k_true;
+        report.intrinsics = Some([k.fx, k.fy, k.cx, k.cy]);
+        report.intrinsics_sigma_px = Some(sd);
+        report.intrinsics_error_px = Some([k.fx - t.fx, k.fy - t.fy, k.cx - t.cx, k.cy - t.cy]);
+        report.rms_px = Some(s.rms_pixels);
+        if sd[0] > MAX_RELATIVE_FOCAL_SIGMA * k.fx {
+            return Err(format!(
+                "focal length sigma {:.1} px is above {MAX_RELATIVE_FOCAL_SIGMA} of it",
+                sd[0]
+            ));
+        }
+        let new = self.goals_with(world, m, &k, sigma)?;
+        report.goal_error_px = Some(rms(&new.grasp.image, &goals.exact[1]));
+        controller.retarget(new, k).map_err(|e| e.to_string())?;
+        report.applied = true;
+        Ok(())
+    }
+
+    /// The goals from the object's pose fitted with `k`: the localization's pose, its depth rescaled to the
+    /// new focal length, as the start.
+    fn goals_with(
+        &self,
+        world: &World,
+        m: &Matches,
+        k: &Intrinsics,
+        sigma: f64,
+    ) -> Result<cell::Goals, String> {
+        let mut init = m.camera_T_object;
+        init.translation.vector *= k.fx / m.focal;
+        let fit = object_pose::fit(k, &m.points, &m.edges, &init, sigma).map_err(|e| e.to_string())?;
+        let object_T = |base_T: &Pose| world.base_T_object.inverse() * base_T;
+        let image = |base_T: &Pose| {
+            servo::project_marks(k, &(fit.camera_T_object * object_T(base_T)), &world.controller_marks)
+                .map_err(|e| format!("a goal mark: {e}"))
+        };
+        let (pre, grasp) = (image(&world.base_T_pregrasp)?, image(&world.base_T_grasp)?);
+        cell::Goals::from_images(k, &world.controller_marks, Some(&pre), &grasp).map_err(|e| e.to_string())
+    }
+}

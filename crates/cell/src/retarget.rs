@@ -4,13 +4,21 @@
 use super::{Controller, Phase};
 use crate::error::CellError;
 use crate::goal::Goals;
+use crate::guard::KeepOutGuard;
 use geometry::Intrinsics;
 
 impl Controller {
     /// Servo from the next frame on to `goals` with the intrinsics `k`: the current phase's servo takes its
     /// goal (the grasp's once past the pre-grasp), the pose estimate and the twist are kept and the phase's
-    /// filter restarts (the tracker refines the pose with `k` from the next frame).
-    pub fn retarget(&mut self, goals: Goals, k: Intrinsics) -> Result<(), CellError> {
+    /// filter restarts (the tracker refines the pose with `k` from the next frame). A keep-out, when the
+    /// controller has one, is replaced by `keep_out` (it is placed from the grasp's estimated pose, which
+    /// moved).
+    pub fn retarget(
+        &mut self,
+        goals: Goals,
+        k: Intrinsics,
+        keep_out: Option<KeepOutGuard>,
+    ) -> Result<(), CellError> {
         k.validate().map_err(CellError::Intrinsics)?;
         let goal = match self.phase {
             Phase::PreGrasp => goals.pre_grasp.unwrap_or(goals.grasp),
@@ -21,6 +29,9 @@ impl Controller {
         self.servo = Self::servo_for(&self.config, self.phase, goal, k, self.marks);
         if let Some(sup) = &mut self.supervisor {
             sup.state = sup.state.restart();
+        }
+        if let (Some(_), Some(guard)) = (&self.keep_out, keep_out) {
+            self.keep_out = Some(guard);
         }
         Ok(())
     }
@@ -46,10 +57,10 @@ mod tests {
         let k2 = Intrinsics { fx: 1.05 * k().fx, ..k() };
         let s2 = servo::project_marks(&k2, &now, &marks()).unwrap();
         let goals2 = Goals::from_images(&k2, &marks(), None, &s2).unwrap();
-        c.retarget(goals2, k2).unwrap();
+        c.retarget(goals2, k2, None).unwrap();
         assert_eq!(c.phase(), Phase::Grasp);
         assert_eq!(c.goal().image, s2);
         assert_eq!(c.goals().grasp.image, s2);
-        assert!(c.retarget(goals2, Intrinsics { fx: -1.0, ..k2 }).is_err());
+        assert!(c.retarget(goals2, Intrinsics { fx: -1.0, ..k2 }, None).is_err());
     }
 }

@@ -7,11 +7,13 @@
 //! adjustment of `K` and `base_T_camera` on those frames (`estimation::handeye::selfcal`, the marks `B_j`
 //! known in the gripper frame, so the marks seen along the approach are a calibration object in the base
 //! frame) gives `K`; the object's pose is then fitted again with it (6 dof, `estimation::object_pose`, on the
-//! localization's vertex and edge matches) and `s* = π_K(camera_T_object · D · B_j)` is the new goal.
+//! localization's vertex and edge matches) and `s* = π_K(camera_T_object · D · B_j)` is the new goal (the
+//! keep-out placed again from it).
 //! Nothing changes when the frames do not fix `K` (the fit is refused, or `σ_f / f` is above
 //! [`MAX_RELATIVE_FOCAL_SIGMA`]); the report says why.
 
 use crate::goal::{Goals, rms};
+use crate::keep_out::keep_out_guard;
 use crate::world::World;
 use cell::Controller;
 use estimation::handeye::reprojection::ImagePoints;
@@ -178,7 +180,8 @@ impl Approach {
         }
         let new = self.goals_with(world, m, &k, sigma)?;
         report.goal_error_px = Some(rms(&new.grasp.image, &goals.exact[1]));
-        controller.retarget(new, k).map_err(|e| e.to_string())?;
+        let guard = keep_out_guard(world, &new.grasp.camera_T_gripper);
+        controller.retarget(new, k, Some(guard)).map_err(|e| e.to_string())?;
         report.applied = true;
         Ok(())
     }
@@ -202,5 +205,45 @@ impl Approach {
         };
         let (pre, grasp) = (image(&world.base_T_pregrasp)?, image(&world.base_T_grasp)?);
         cell::Goals::from_images(k, &world.controller_marks, Some(&pre), &grasp).map_err(|e| e.to_string())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use crate::scenario::Scenario;
+    use crate::simulate::run;
+
+    /// The default run (goal from the localization): the approach's `K` is estimated near the truth and
+    /// applied, and the grasp ends within a millimetre where without it the depth is several millimetres off.
+    #[test]
+    fn the_approach_intrinsics_bring_the_default_grasp_within_a_millimetre() {
+        let sc = Scenario::default();
+        let on = run(&sc, None).unwrap().report;
+        let a = on.approach_intrinsics.as_ref().unwrap();
+        assert!(a.applied, "{a:?}");
+        assert!(a.frames >= super::MIN_FRAMES);
+        let e = a.intrinsics_error_px.unwrap();
+        assert!(e.iter().all(|v| v.abs() < 15.0), "{e:?}");
+        assert!(on.converged && on.collisions == 0, "{on:?}");
+        assert!(
+            on.grasp_error.translation_mm < 1.0 && on.grasp_error.rotation_deg < 0.5,
+            "{:?}",
+            on.grasp_error
+        );
+        let mut off = sc.clone();
+        off.grasp.intrinsics_from_approach = false;
+        let off = run(&off, None).unwrap().report;
+        assert!(off.approach_intrinsics.is_none());
+        assert!(off.grasp_error.depth_mm > 3.0 * on.grasp_error.depth_mm, "{:?}", off.grasp_error);
+    }
+
+    /// With the goal from the true projection there is no localization to refine: nothing runs.
+    #[test]
+    fn nothing_runs_without_a_localization() {
+        let mut sc = Scenario::default();
+        sc.grasp.goal_source = crate::scenario::GoalSource::Truth;
+        sc.camera.observations = crate::scenario::Observations::Ideal;
+        let r = run(&sc, None).unwrap().report;
+        assert!(r.approach_intrinsics.is_none() && r.converged);
     }
 }

@@ -2,7 +2,7 @@
 """Grasp error with the goal from the localization, without and with the intrinsics from the approach.
 
 Runs `servograsp run --scenario FILE --out DIR` on the built-in shapes, cuboids of 3-8 cm and the other cells
-of the localization issue (a 1280x960 camera at 1400 px; an intrinsics guess 20 % short in focal length and
+of docs/localization.md (a 1280x960 camera at 1400 px; an intrinsics guess 20 % short in focal length and
 10 px off in principal point), each with `grasp.intrinsics_from_approach` off ("before") and on (the
 default, "after"), and prints one markdown row per case: lateral / depth / rotation error, robot time, wall
 time, collisions, and the approach's K error.

@@ -41,7 +41,7 @@ fn noisy_simulation_from_a_scenario_file() {
     std::fs::remove_file(&path).unwrap();
 }
 
-/// The cells' guess (focal 20 % short, principal point 10 px off): the intrinsics from the
+/// A guess 20 % short in focal length and 10 px off in principal point: the intrinsics from the
 /// stations' motion come back within 3 sigma, and the marks within 1 mm; with `--fixed-intrinsics` the guess
 /// stays and biases the marks.
 #[test]

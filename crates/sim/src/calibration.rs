@@ -635,7 +635,7 @@ mod tests {
     }
 
     /// The intrinsics from the stations' motion remove the bias of a wrong guess: noise-free, the guess of
-    /// the cells (focal 20 % short, principal point 10 px off) gives back the true `K`, the `B_j`
+    /// a guess 20 % short in focal length and 10 px off in principal point gives back the true `K`, the `B_j`
     /// and `base_T_camera`.
     #[test]
     fn the_intrinsics_from_motion_remove_the_guess_bias() {

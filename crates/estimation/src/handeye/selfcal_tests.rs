@@ -14,7 +14,7 @@ fn k_true() -> Intrinsics {
     Intrinsics::new(800.0, 790.0, 320.0, 240.0, 640, 480)
 }
 
-/// The guess of the cells: focal 20 % short, principal point 10 px off.
+/// A guess 20 % short in focal length and 10 px off in principal point.
 fn k_guess() -> Intrinsics {
     let k = k_true();
     Intrinsics { fx: 0.8 * k.fx, fy: 0.8 * k.fy, cx: k.cx + 10.0, cy: k.cy - 10.0, ..k }

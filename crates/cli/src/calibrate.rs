@@ -86,6 +86,10 @@ struct ImagePointsJson {
     /// Pixel noise per coordinate (pixels).
     #[serde(default = "one")]
     pixel_sigma: f64,
+    /// Estimate the intrinsics with the two unknowns (`estimation::handeye::selfcal`), `intrinsics` being
+    /// the start; the robot poses are then held fixed.
+    #[serde(default)]
+    estimate_intrinsics: bool,
 }
 
 fn one() -> f64 {
@@ -205,14 +209,11 @@ fn map_error(e: HandEyeError) -> CliError {
     }
 }
 
-/// The final refinement on the target's pixels (robot poses free within the given robot noise, else fixed).
-fn refine_on_pixels(
-    setup: Setup,
-    robot: &[Pose],
-    ip: &ImagePointsJson,
-    noise: Option<&NoiseModel>,
-    s: &handeye::Solution,
-) -> Result<handeye::reprojection::Refined, CliError> {
+/// The image points, checked: the start intrinsics, the target points and the pixels.
+type Checked = (geometry::Intrinsics, Vec<geometry::Point3>, Vec<Vec<Option<geometry::Point2>>>);
+
+/// Checks the image points against the stations.
+fn checked_image_points(robot: &[Pose], ip: &ImagePointsJson) -> Result<Checked, CliError> {
     let k = ip.intrinsics;
     if ![k.fx, k.fy, k.cx, k.cy, k.skew].iter().all(|v| v.is_finite()) || k.fx <= 0.0 || k.fy <= 0.0 {
         return Err(CliError::field(
@@ -255,22 +256,57 @@ fn refine_on_pixels(
     }
     let mut intrinsics = geometry::Intrinsics::new(k.fx, k.fy, k.cx, k.cy, 0, 0);
     intrinsics.skew = k.skew;
-    let points: Vec<geometry::Point3> =
-        ip.target_points.iter().map(|p| geometry::Point3::new(p[0], p[1], p[2])).collect();
-    let pixels: Vec<Vec<Option<geometry::Point2>>> = ip
+    let points = ip.target_points.iter().map(|p| geometry::Point3::new(p[0], p[1], p[2])).collect();
+    let pixels = ip
         .pixels
         .iter()
         .map(|st| st.iter().map(|p| p.map(|p| geometry::Point2::new(p[0], p[1]))).collect())
         .collect();
+    Ok((intrinsics, points, pixels))
+}
+
+/// What the pixels give: the two unknowns, the RMS and, when estimated, the intrinsics and their sigmas.
+struct OnPixels {
+    x: Pose,
+    z: Pose,
+    rms_pixels: f64,
+    intrinsics: Option<([f64; 4], [f64; 4])>,
+}
+
+/// The final refinement on the target's pixels: with a fixed `K` (robot poses free within the given robot
+/// noise, else fixed), or with `K` estimated (`estimate_intrinsics`, robot poses fixed).
+fn refine_on_pixels(
+    setup: Setup,
+    robot: &[Pose],
+    ip: &ImagePointsJson,
+    noise: Option<&NoiseModel>,
+    s: &handeye::Solution,
+) -> Result<OnPixels, CliError> {
+    let (intrinsics, points, pixels) = checked_image_points(robot, ip)?;
     let images = handeye::reprojection::ImagePoints {
         intrinsics: &intrinsics,
         target_points: &points,
         pixels: &pixels,
         pixel_sigma: ip.pixel_sigma,
     };
+    if ip.estimate_intrinsics {
+        let unknowns = handeye::selfcal::Unknowns::default();
+        let r = handeye::selfcal::calibrate(setup, robot, &images, (s.x, s.z), &unknowns).map_err(
+            |e| match e {
+                handeye::selfcal::SelfCalError::BehindCamera => {
+                    CliError::Failed(format!("calibration failed: {e}"))
+                }
+                e => CliError::field("image_points.estimate_intrinsics", e),
+            },
+        )?;
+        let k = r.intrinsics;
+        let intrinsics = Some(([k.fx, k.fy, k.cx, k.cy], r.intrinsics_sigma));
+        return Ok(OnPixels { x: r.x, z: r.z, rms_pixels: r.rms_pixels, intrinsics });
+    }
     let robot_noise = noise.map(|n| (n.robot_rotation_rad, n.robot_translation_m)).unwrap_or((0.0, 0.0));
-    handeye::reprojection::refine(setup, robot, &images, robot_noise, (s.x, s.z))
-        .map_err(|e| CliError::field("image_points", e))
+    let r = handeye::reprojection::refine(setup, robot, &images, robot_noise, (s.x, s.z))
+        .map_err(|e| CliError::field("image_points", e))?;
+    Ok(OnPixels { x: r.x, z: r.z, rms_pixels: r.rms_pixels, intrinsics: None })
 }
 
 /// The stated noise levels, checked.
@@ -333,6 +369,12 @@ pub struct Calibration {
     /// RMS reprojection error after the refinement on image points (pixels), when they were given.
     #[serde(skip_serializing_if = "Option::is_none")]
     reprojection_rms_px: Option<f64>,
+    /// The intrinsics estimated with the unknowns `[fx, fy, cx, cy]` (`image_points.estimate_intrinsics`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    intrinsics_estimated: Option<[f64; 4]>,
+    /// Their standard deviations at `pixel_sigma` (px).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    intrinsics_sigma_px: Option<[f64; 4]>,
     warnings: Vec<String>,
 }
 
@@ -359,9 +401,11 @@ pub fn answer(
     let options = Options { method, noise };
     let mut s = handeye::solve(setup, &robot, &camera, &options).map_err(map_error)?;
     let mut reprojection_rms_px = None;
+    let mut intrinsics = None;
     if let Some(ip) = &input.image_points {
         let refined = refine_on_pixels(setup, &robot, ip, noise.as_ref(), &s)?;
         reprojection_rms_px = Some(refined.rms_pixels);
+        intrinsics = refined.intrinsics;
         s.x = refined.x;
         s.z = refined.z;
         s.residuals = handeye::station_residuals(setup, &robot, &camera, &s.x, &s.z);
@@ -385,6 +429,8 @@ pub fn answer(
         residuals: residuals_json(&s.residuals),
         noise: noise_json(&s.noise),
         reprojection_rms_px,
+        intrinsics_estimated: intrinsics.map(|k| k.0),
+        intrinsics_sigma_px: intrinsics.map(|k| k.1),
         warnings,
     })
 }

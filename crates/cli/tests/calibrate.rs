@@ -206,3 +206,33 @@ fn no_pixel_at_all_is_bad_input_and_wrong_pixels_are_not_trusted() {
     assert_eq!(err.trim_end().lines().count(), 1, "{err}");
     assert!(err.contains("not trusted") && err.contains("above the gate"), "{err}");
 }
+
+/// `image_points.estimate_intrinsics`: from a start 12 % short in focal length and 10 px off, the intrinsics
+/// and both unknowns come back exact; stations that cannot fix them are bad input naming the key.
+#[test]
+fn image_points_can_estimate_the_intrinsics() {
+    let (v, d) = pixel_scene();
+    let mut b = v.clone();
+    b["image_points"]["estimate_intrinsics"] = json!(true);
+    b["image_points"]["intrinsics"] = json!({"fx": 700.0, "fy": 700.0, "cx": 330.0, "cy": 230.0});
+    let out = run(&b.to_string(), &[]);
+    assert_eq!(out.status.code(), Some(0), "{}", String::from_utf8_lossy(&out.stderr));
+    let o: Value = serde_json::from_slice(&out.stdout).unwrap();
+    let k = &o["intrinsics_estimated"];
+    for (i, t) in [800.0, 800.0, 320.0, 240.0].iter().enumerate() {
+        assert!((k[i].as_f64().unwrap() - t).abs() < 1e-6, "{k}");
+        assert!(o["intrinsics_sigma_px"][i].as_f64().unwrap() > 0.0, "{o}");
+    }
+    let (rz, tz) = distance(&pose(&o["base_T_camera"]), &d.z);
+    assert!(rz < 1e-9 && tz < 1e-9, "{rz} {tz}");
+    // Without the key the output has no intrinsics.
+    let o: Value = serde_json::from_slice(&run(&v.to_string(), &[]).stdout).unwrap();
+    assert!(o.get("intrinsics_estimated").is_none());
+    // One target point only: its rotation is free.
+    let mut one = b.clone();
+    one["image_points"]["target_points"] = json!([[0.0, 0.0, 0.06]]);
+    let stations = one["image_points"]["pixels"].as_array().unwrap().len();
+    let px: Vec<Value> = (0..stations).map(|i| json!([b["image_points"]["pixels"][i][9]])).collect();
+    one["image_points"]["pixels"] = json!(px);
+    bad_input(&one.to_string(), &[], "image_points.estimate_intrinsics");
+}

@@ -634,7 +634,7 @@ mod tests {
         assert!(c.estimated_intrinsics.is_none() && (c.errors.intrinsics_px[0] - 40.0).abs() < 1e-9);
     }
 
-    /// The intrinsics from the stations' motion remove the bias of a wrong guess: noise-free, the guess of
+    /// The intrinsics from the stations' motion remove the bias of a wrong guess: noise-free,
     /// a guess 20 % short in focal length and 10 px off in principal point gives back the true `K`, the `B_j`
     /// and `base_T_camera`.
     #[test]

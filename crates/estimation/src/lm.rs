@@ -11,7 +11,8 @@
 //! converged, or after the iteration or trial budget.
 //!
 //! The estimators on it: Horaud–Dornaika's nonlinear hand-eye, the maximum-likelihood hand-eye, the hand-eye
-//! pixel refinement (its trial step eliminates the station blocks), the alignment's camera models, the
+//! pixel refinement (its trial step eliminates the station blocks), the intrinsics from the robot's motion
+//! (`handeye::selfcal`), the object's pose with known intrinsics (`object_pose`), the alignment's camera models, the
 //! localization's robust camera fit (`vision::camfit`) and the arm's inverse kinematics (`robot::Arm::inverse`);
 //! each keeps the schedule it was tuned with. The servo loop's per-frame pose refinement keeps its own
 //! allocation-free specialised solver (`pose::refine`): it runs every frame, and its step count and damping

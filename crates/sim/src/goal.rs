@@ -51,6 +51,11 @@ pub struct ObjectLocalization {
     pub seconds: f64,
 }
 
+/// The RMS distance between two sets of the 4 marks' pixels (px).
+pub(crate) fn rms(a: &[Point2; 4], b: &[Point2; 4]) -> f64 {
+    ((0..4).map(|j| (a[j] - b[j]).norm_squared()).sum::<f64>() / 4.0).sqrt()
+}
+
 /// Adds Gaussian noise of standard deviation `sigma` to each coordinate (nothing when `sigma` is 0).
 pub fn add_noise(s: &[Point2; 4], sigma: f64, rng: &mut ChaCha8Rng) -> Result<[Point2; 4], SimError> {
     if sigma == 0.0 {
@@ -82,14 +87,14 @@ impl Goals {
             GoalSource::Localization => {
                 let (images, k, loc) = localized_goals(world)?;
                 intrinsics =
-                    cell::goal::controller_intrinsics(sc.camera.guess.map(|_| intrinsics), k, intrinsics);
+                    cell::goal::controller_intrinsics(trusted(world).then_some(intrinsics), k, intrinsics);
                 localization = Some(loc);
                 images
             }
             GoalSource::Alignment => {
                 let (images, k) = aligned_goals(world, rng)?;
                 intrinsics =
-                    cell::goal::controller_intrinsics(sc.camera.guess.map(|_| intrinsics), k, intrinsics);
+                    cell::goal::controller_intrinsics(trusted(world).then_some(intrinsics), k, intrinsics);
                 images
             }
         };
@@ -100,6 +105,12 @@ impl Goals {
         let pose_seconds = t0.elapsed().as_secs_f64();
         Ok(Self { goals, exact, intrinsics, pose_seconds, localization })
     }
+}
+
+/// Whether the world's intrinsics win over those of a fitted camera matrix: the scenario gives them
+/// (`camera.guess`) or a calibration estimated them.
+fn trusted(world: &World) -> bool {
+    world.scenario.camera.guess.is_some() || world.calibration.is_some_and(|c| c.intrinsics.is_some())
 }
 
 /// `s*` of the pre-grasp and the grasp from the alignment of the object's points seen through the true

@@ -24,7 +24,6 @@ use robot::Arm;
 use servo::{Goal, Servo, ServoState, StepError, StepOutput, Supervisor, SupervisorConfig, estimate_pose};
 use std::time::Instant;
 
-#[path = "retarget.rs"]
 mod retarget;
 
 /// The loop's phase.

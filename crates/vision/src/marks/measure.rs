@@ -2,7 +2,7 @@
 //! sub-pixel centre by an edge-template fit.
 
 use super::MarkConfig;
-use super::soft::{Pass, Radii, Window, soft_pass};
+use super::soft::{Pass, Radii, Window, soft_centroid, soft_pass};
 use crate::image::GrayImage;
 use geometry::Point2;
 
@@ -273,15 +273,34 @@ impl Measurer {
     /// estimate. The weight saturates inside the mark and vanishes on the background, so the pixels that
     /// carry noise are mostly the edge ones, as in the edge fit; it is a centrally symmetric function of a
     /// centrally symmetric image, so its centroid is the blob's centre whatever the blur, and a window
-    /// centred on it does not bias it. One pass when the estimate was within 0.4 px of the result, else
-    /// it re-centres (the first pass also takes the centroid over a window 2 px wider, so a guess up to
-    /// about 3 px off needs 2 passes). Integer sums, no allocation.
+    /// centred on it does not bias it. The window starts at the centroid of `w` over the wider ellipse
+    /// `ρ ≤ s + 4.2` about the guess (three sums a pixel, [`soft_centroid`]), which holds the whole blob when
+    /// the guess is off by up to about 3 px; then one full pass when that start was within 0.4 px of the
+    /// result, else it re-centres (at most 3 full passes). Integer sums, no allocation.
     ///
     /// The background is re-estimated from the band `s + 1.2 < ρ ≤ s + 2.2` (its pixels above half
     /// contrast, another blob's, left out) and the contrast from the interior `ρ ≤ s − 1.2`; the area,
     /// radius, shape, aspect and fill come from the soft moments; `residual` is `last`'s (no fit is made).
     /// Errors send the caller back to the seeded search and [`Self::measure`].
     pub fn refine(&mut self, img: &GrayImage, guess: Point2, last: &Blob) -> Result<Blob, Reject> {
+        self.soft_refine(img, guess, last, false)
+    }
+
+    /// [`Self::refine`] for a guess expected within about 0.4 px of the centre (the last frame's
+    /// prediction was that close): the first full pass is centred on the guess, without the wide centroid
+    /// (one pass instead of two when the guess is good; it re-centres as [`Self::refine`] when it is not).
+    pub fn refine_near(&mut self, img: &GrayImage, guess: Point2, last: &Blob) -> Result<Blob, Reject> {
+        self.soft_refine(img, guess, last, true)
+    }
+
+    /// [`Self::refine`] (`near`: [`Self::refine_near`]).
+    fn soft_refine(
+        &mut self,
+        img: &GrayImage,
+        guess: Point2,
+        last: &Blob,
+        near: bool,
+    ) -> Result<Blob, Reject> {
         let (b, a, s) = (last.background, last.contrast, last.radius);
         let finite = [b, a, s, guess.x, guess.y, last.shape[0], last.shape[1], last.shape[2]];
         if finite.iter().any(|v| !v.is_finite()) || a < 4.0 {
@@ -298,10 +317,28 @@ impl Measurer {
         let hi = ((b + (0.5 + RAMP) * a).round() as i32).clamp(lo + 1, 255);
         let mid = ((b + 0.5 * a).round() as i32).clamp(lo, hi);
         let range = (hi - lo) as f64;
+        let radii = Radii { inner: s - 1.2, window: s + 1.2, outer: s + 2.2 };
+        // First the centroid over the wide ellipse ρ ≤ s + 4.2 about the guess (three sums a pixel): it
+        // holds the whole blob when the guess is off by up to about 3 px, so the full pass starts centred.
+        let wide = Window {
+            c: guess,
+            shape: last.shape,
+            radii: Radii { outer: s + 4.2, ..radii },
+            thr: (lo, hi, mid),
+        };
         let mut c = guess;
-        for iter in 0..4 {
-            let radii =
-                Radii { inner: s - 1.2, window: s + 1.2, outer: s + 2.2 + if iter == 0 { 2.0 } else { 0.0 } };
+        if !near {
+            // Over every row: a start from every other row (half the cost) moved the result at noise σ 20 by
+            // up to 0.05 px from that of a start 0.2 px off.
+            let Some(((ou, ov), m0, mu0, mv0)) = soft_centroid(img, &wide, self.spans.len()) else {
+                return Err(Reject::TooLarge);
+            };
+            if (m0 as f64) < 0.3 * range * last.area {
+                return Err(Reject::NoContrast);
+            }
+            c = Point2::new(ou as f64 + mu0 as f64 / m0 as f64, ov as f64 + mv0 as f64 / m0 as f64);
+        }
+        for _ in 0..3 {
             let win = Window { c, shape: last.shape, radii, thr: (lo, hi, mid) };
             let Some(p) = soft_pass(img, &win, &mut self.spans) else {
                 return Err(Reject::TooLarge);
@@ -1132,9 +1169,10 @@ mod edge_tests {
             let img = disk_near_step(cu, cv, gap, far);
             let bg = if gap < 0.0 { 40.0f64.min(far) } else { 40.0 };
             fit = fit.max(m.measure(&img, (30, 30), bg).map_or(f64::INFINITY, |b| (b.centre - truth).norm()));
+            // The tracker's fast path from a close prediction (the last one was within 0.3 px).
             let guess = Point2::new(cu + 0.3, cv - 0.2);
-            soft =
-                soft.max(m.refine(&img, guess, &clean).map_or(f64::INFINITY, |b| (b.centre - truth).norm()));
+            soft = soft
+                .max(m.refine_near(&img, guess, &clean).map_or(f64::INFINITY, |b| (b.centre - truth).norm()));
         }
         (fit, soft)
     }

@@ -175,6 +175,74 @@ fn soft_pass_generic(img: &GrayImage, win: &Window, spans: &mut [[i32; 6]]) -> O
     Some(p)
 }
 
+/// The soft centroid's mass and first moments over one ellipse `ρ ≤ window.radii.outer` about `c`:
+/// `(origin, Σ w, Σ w du, Σ w dv)` with `w = clamp(I − lo, 0, hi − lo)` and `du, dv` about the pixel
+/// nearest `c` (at most `rows` rows); `None` when the ellipse leaves the image. Three sums a pixel instead of [`soft_pass`]'s thirteen: it re-centres a window on a
+/// blob when the prediction is off, before the full pass. With AVX2 (chosen at run time) 16 pixels a step
+/// in lanes; the same integer sums either way.
+pub(super) fn soft_centroid(
+    img: &GrayImage,
+    win: &Window,
+    rows: usize,
+) -> Option<((i64, i64), i64, i64, i64)> {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU supports AVX2 (checked just above).
+            return unsafe { lanes::soft_centroid_lanes(img, win, rows) };
+        }
+    }
+    soft_centroid_generic(img, win, rows)
+}
+
+/// The span `[a, b]` of row `iv` of the ellipse `ρ² ≤ r2` (`r2` over `N_uu`, as [`Window::span_terms`]
+/// gives it) about `win.c`; `b < a` when the row misses it.
+#[inline(always)]
+fn outer_span(win: &Window, iv: i64, inv_nuu: f64, r2: f64) -> (i64, i64) {
+    let Window { c, shape: [_, nuv, nvv], .. } = *win;
+    let qv = iv as f64 - c.y;
+    let pb = nuv * qv * inv_nuu;
+    let d = pb * pb - nvv * qv * qv * inv_nuu + r2;
+    if d < 0.0 {
+        return (1, 0);
+    }
+    let hw = d.sqrt();
+    (iceil(c.x - pb - hw), ifloor(c.x - pb + hw))
+}
+
+/// [`soft_centroid`] without AVX2.
+fn soft_centroid_generic(img: &GrayImage, win: &Window, rows: usize) -> Option<((i64, i64), i64, i64, i64)> {
+    let (lo, hi, _) = win.thr;
+    let (lo16, range16) = (lo as i16, (hi - lo) as i16);
+    let (w, data) = (img.width() as i64, img.data());
+    let ((cu, cv), v0, n) = pass_window(img, win, rows)?;
+    let (inv_nuu, [r2, _, _]) = win.span_terms();
+    let (mut m, mut mu, mut mv) = (0i64, 0i64, 0i64);
+    for k in 0..n as i64 {
+        let iv = v0 + k;
+        let (a, b) = outer_span(win, iv, inv_nuu, r2);
+        if b < a {
+            continue;
+        }
+        if a < 0 || b >= w {
+            return None;
+        }
+        let seg = &data[(iv * w + a) as usize..=(iv * w + b) as usize];
+        let off = (a - cu) as i32;
+        let (mut rm, mut rmu) = (0i32, 0i32);
+        for (j, &px) in seg.iter().enumerate() {
+            // |w du| ≤ 255 × 61 < 2¹⁵: i16 products widened to i32.
+            let wt = (px as i16 - lo16).clamp(0, range16);
+            rm += wt as i32;
+            rmu += (wt * (j as i32 + off) as i16) as i32;
+        }
+        m += rm as i64;
+        mu += rmu as i64;
+        mv += rm as i64 * (iv - cv);
+    }
+    Some(((cu, cv), m, mu, mv))
+}
+
 /// The rows' spans of [`soft_pass`] from row `v0` on: per row the inclusive u-spans `[lo, hi]` of the
 /// outer, window and inner ellipses (empty as `(1, 0)`). All the rows' spans first (independent square
 /// roots, pipelined), then the pixels.
@@ -229,7 +297,7 @@ fn band_sums(
 /// The AVX2 build of [`soft_pass`]: 16 pixels a step in `i16` lanes, multiply-adds into `i32` lanes.
 #[cfg(target_arch = "x86_64")]
 mod lanes {
-    use super::{Pass, Window, pass_window};
+    use super::{Pass, Window, outer_span, pass_window};
     use crate::image::GrayImage;
     use std::arch::x86_64::*;
 
@@ -396,6 +464,54 @@ mod lanes {
         }
     }
 
+    /// [`super::soft_centroid`] with AVX2: each row's span 16 pixels a step, Σ w in `i16` lanes, Σ w du and
+    /// Σ w dv by multiply-adds into `i32` lanes.
+    #[target_feature(enable = "avx2")]
+    pub(super) fn soft_centroid_lanes(
+        img: &GrayImage,
+        win: &Window,
+        rows: usize,
+    ) -> Option<((i64, i64), i64, i64, i64)> {
+        let (lo, hi, _) = win.thr;
+        let (lo16, range16) = (_mm256_set1_epi16(lo as i16), _mm256_set1_epi16((hi - lo) as i16));
+        let zero = _mm256_setzero_si256();
+        let iota = _mm256_setr_epi16(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
+        let (w, data) = (img.width() as i64, img.data());
+        let ((cu, cv), v0, n) = pass_window(img, win, rows)?;
+        let (inv_nuu, [r2, _, _]) = win.span_terms();
+        let (mut m, mut mu, mut mv) = (zero, zero, zero);
+        let (mut tm, mut tmu, mut tmv) = (0i64, 0i64, 0i64);
+        let mut steps = 0u32;
+        for k in 0..n as i64 {
+            let iv = v0 + k;
+            let (a, b) = outer_span(win, iv, inv_nuu, r2);
+            if b < a {
+                continue;
+            }
+            if a < 0 || b >= w {
+                return None;
+            }
+            let (dv, ob) = (_mm256_set1_epi16((iv - cv) as i16), bounds(a, b, cu));
+            let mut start = a;
+            while start <= b {
+                let px = load16(data, (iv * w + start) as usize);
+                let du = _mm256_add_epi16(iota, _mm256_set1_epi16((start - cu) as i16));
+                let wt = _mm256_min_epi16(_mm256_max_epi16(_mm256_sub_epi16(px, lo16), zero), range16);
+                let wt = _mm256_and_si256(wt, inside(du, ob));
+                m = _mm256_add_epi16(m, wt);
+                mu = _mm256_add_epi32(mu, _mm256_madd_epi16(wt, du));
+                mv = _mm256_add_epi32(mv, _mm256_madd_epi16(wt, dv));
+                steps += 1;
+                if steps == FLUSH {
+                    (tm, tmu, tmv) = (tm + hsum16(m), tmu + hsum32(mu), tmv + hsum32(mv));
+                    (m, mu, mv, steps) = (zero, zero, zero, 0);
+                }
+                start += 16;
+            }
+        }
+        Some(((cu, cv), tm + hsum16(m), tmu + hsum32(mu), tmv + hsum32(mv)))
+    }
+
     /// [`super::soft_pass`] with AVX2: each row's outer span 16 pixels a step, the window, band and
     /// interior by lane masks.
     #[target_feature(enable = "avx2")]
@@ -521,6 +637,14 @@ mod tests {
                 // SAFETY: AVX2 is supported (checked above).
                 let lanes = unsafe { lanes::soft_pass_lanes(&img, &win, &mut spans) };
                 prop_assert_eq!(portable, lanes);
+                // The centroid's three sums over the outer ellipse: those of the full pass's window and
+                // band together, in both builds.
+                let centroid = soft_centroid_generic(&img, &win, spans.len());
+                let full = portable.map(|p| (p.origin, p.t.m + p.band_m, p.t.mu + p.band_mu, p.t.mv + p.band_mv));
+                prop_assert_eq!(centroid, full);
+                // SAFETY: AVX2 is supported (checked above).
+                let centroid_lanes = unsafe { lanes::soft_centroid_lanes(&img, &win, spans.len()) };
+                prop_assert_eq!(centroid, centroid_lanes);
             }
         }
     }

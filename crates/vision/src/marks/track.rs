@@ -19,6 +19,9 @@ struct Track {
     last: Blob,
     /// Frames since the last measurement.
     lost: u32,
+    /// Whether the last prediction was within 0.3 px of the measurement (the fast path then starts
+    /// centred on the prediction, [`Measurer::refine_near`]).
+    near: bool,
 }
 
 /// Follows `n` marks through a sequence; mark `i` keeps index `i`.
@@ -60,7 +63,7 @@ impl Tracker {
         let cfg = &MarkConfig { min_radius: cfg.min_radius.min(0.5 * smallest).max(1.0), ..*cfg };
         let tracks = initial
             .iter()
-            .map(|b| Track { pos: b.centre, vel: Vector2::zeros(), last: *b, lost: 0 })
+            .map(|b| Track { pos: b.centre, vel: Vector2::zeros(), last: *b, lost: 0, near: false })
             .collect();
         Ok(Self {
             measurer: Measurer::new(&tracked),
@@ -144,7 +147,8 @@ impl Tracker {
             self.found[i] = None;
             if t.lost == 0 {
                 let p = given(i).unwrap_or(t.pos + t.vel);
-                self.found[i] = search(&mut self.measurer, img, p, cfg.search_radius, &t.last);
+                self.found[i] = search(&mut self.measurer, img, p, cfg.search_radius, &t.last, t.near);
+                self.tracks[i].near = self.found[i].is_some_and(|b| (b.centre - p).norm() < 0.3);
             }
         }
         self.resolve_conflicts();
@@ -155,7 +159,7 @@ impl Tracker {
             }
             self.current();
             let p = given(i).or_else(|| predict_from_visible(&self.reference, &self.out, i)).unwrap_or(t.pos);
-            self.found[i] = search(&mut self.measurer, img, p, 2.0 * cfg.search_radius, &t.last)
+            self.found[i] = search(&mut self.measurer, img, p, 2.0 * cfg.search_radius, &t.last, false)
                 .filter(|b| plausible(b, p, &self.found, i));
         }
         self.resolve_conflicts();
@@ -174,7 +178,7 @@ impl Tracker {
                     t.last = b;
                     t.lost = 0;
                 }
-                None => t.lost += 1,
+                None => (t.lost, t.near) = (t.lost + 1, false),
             }
         }
         if self.found.iter().all(|f| f.is_some()) {
@@ -317,7 +321,15 @@ fn alike(b: &Blob, last: &Blob) -> bool {
 }
 
 /// Searches the square of half-width `radius` around `p` for the blob nearest to `p` that is alike `last`.
-fn search(m: &mut Measurer, img: &GrayImage, p: Point2, radius: f64, last: &Blob) -> Option<Blob> {
+/// `near`: the prediction is expected within 0.4 px ([`Measurer::refine_near`]).
+fn search(
+    m: &mut Measurer,
+    img: &GrayImage,
+    p: Point2,
+    radius: f64,
+    last: &Blob,
+    near: bool,
+) -> Option<Blob> {
     let (w, h) = (img.width() as i64, img.height() as i64);
     let thr = (last.background + 0.5 * last.contrast).clamp(0.0, 255.0) as u8;
     let pu = p.x.round() as i64;
@@ -327,7 +339,8 @@ fn search(m: &mut Measurer, img: &GrayImage, p: Point2, radius: f64, last: &Blob
     }
     let accept = |b: &Blob| alike(b, last);
     // Fast path: the blob seen last, re-measured around the prediction.
-    if let Ok(b) = m.refine(img, p, last)
+    let fast = if near { m.refine_near(img, p, last) } else { m.refine(img, p, last) };
+    if let Ok(b) = fast
         && accept(&b)
         && (b.centre - p).norm() < 0.5 * b.radius.max(last.radius)
     {

@@ -53,9 +53,8 @@ impl Detector {
             let row = &data[v * w..(v + 1) * w];
             let up = if v >= d { Some(&data[(v - d) * w..(v - d + 1) * w]) } else { None };
             let down = if v + d < h { Some(&data[(v + d) * w..(v + d + 1) * w]) } else { None };
-            seed_test(row, up, down, d, contrast, &mut dark);
-            // Most rows hold no seed: one vectorized test skips them.
-            if dark.iter().fold(0u8, |a, &x| a | x) == 0 {
+            // Most rows hold no seed: the test's vectorized OR over the row skips them.
+            if !seed_test(row, up, down, d, contrast, &mut dark) {
                 v += stride;
                 continue;
             }
@@ -115,8 +114,9 @@ impl Detector {
 /// The seed test of one image row, for every pixel `u` (`out[u]` = 1 when it passes): `row[u]` is brighter by
 /// `c` than both `row[u ∓ d]`, or than both `up[u]` and `down[u]` (the rows `d` above and below); a sample
 /// outside the image counts as black. Contiguous byte loops (vectorized; an AVX2 build is chosen at run
-/// time): testing the whole row costs less than testing the strided seeds one by one.
-fn seed_test(row: &[u8], up: Option<&[u8]>, down: Option<&[u8]>, d: usize, c: u8, out: &mut [u8]) {
+/// time): testing the whole row costs less than testing the strided seeds one by one. Returns whether any
+/// pixel passes.
+fn seed_test(row: &[u8], up: Option<&[u8]>, down: Option<&[u8]>, d: usize, c: u8, out: &mut [u8]) -> bool {
     #[cfg(target_arch = "x86_64")]
     {
         if std::arch::is_x86_feature_detected!("avx2") {
@@ -130,13 +130,27 @@ fn seed_test(row: &[u8], up: Option<&[u8]>, down: Option<&[u8]>, d: usize, c: u8
 /// [`seed_test_generic`] compiled for AVX2.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-fn seed_test_avx2(row: &[u8], up: Option<&[u8]>, down: Option<&[u8]>, d: usize, c: u8, out: &mut [u8]) {
+fn seed_test_avx2(
+    row: &[u8],
+    up: Option<&[u8]>,
+    down: Option<&[u8]>,
+    d: usize,
+    c: u8,
+    out: &mut [u8],
+) -> bool {
     seed_test_generic(row, up, down, d, c, out)
 }
 
 /// The body of [`seed_test`].
 #[inline(always)]
-fn seed_test_generic(row: &[u8], up: Option<&[u8]>, down: Option<&[u8]>, d: usize, c: u8, out: &mut [u8]) {
+fn seed_test_generic(
+    row: &[u8],
+    up: Option<&[u8]>,
+    down: Option<&[u8]>,
+    d: usize,
+    c: u8,
+    out: &mut [u8],
+) -> bool {
     let w = row.len();
     let out = &mut out[..w];
     // `x` brighter by `c` than `y`: x ⊖ y ≥ c (saturating; c ≥ 1, so x ≤ y fails).
@@ -172,7 +186,7 @@ fn seed_test_generic(row: &[u8], up: Option<&[u8]>, down: Option<&[u8]>, d: usiz
         for i in 0..d {
             o[i] |= above(x[i], left[i]) & above(x[i], 0);
         }
-        return;
+        return out.iter().fold(0u8, |a, &x| a | x) != 0;
     }
     // A row narrower than 2 d: every pixel has a side outside the image.
     for u in 0..w {
@@ -180,6 +194,7 @@ fn seed_test_generic(row: &[u8], up: Option<&[u8]>, down: Option<&[u8]>, d: usiz
         let r = if u + d < w { row[u + d] } else { 0 };
         out[u] |= above(row[u], l) & above(row[u], r);
     }
+    out.iter().fold(0u8, |a, &x| a | x) != 0
 }
 
 /// The `n` blobs that best fit a set of alike marks (equal size and contrast, most regular shape), sorted by
@@ -274,7 +289,8 @@ mod tests {
             let w = row.len();
             let (up, down) = (up.as_ref().map(|r| &r[..w]), down.as_ref().map(|r| &r[..w]));
             let mut out = vec![7u8; w];
-            seed_test(&row, up, down, d, c, &mut out);
+            let any = seed_test(&row, up, down, d, c, &mut out);
+            proptest::prop_assert_eq!(any, out.contains(&1));
             let brighter = |x: u8, y: u8| x as i32 - y as i32 >= c as i32;
             for u in 0..w {
                 let (l, r) = (if u >= d { row[u - d] } else { 0 }, row.get(u + d).copied().unwrap_or(0));

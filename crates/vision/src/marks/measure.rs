@@ -492,7 +492,8 @@ impl Measurer {
     }
 
     /// Gauss–Newton on the smooth-edge template (centre, radius; background and contrast from the first
-    /// pass): at most 8 passes, until the step is below 5 mpx and 20 mpx in radius. Returns the last
+    /// pass): at most 8 passes, until a ring pass's step is below 20 mpx and 50 mpx in radius (each step is
+    /// about 0.13 of the one before, so about 3 mpx is left). Returns the last
     /// pass's residual over the contrast.
     fn edge_fit(
         &self,
@@ -534,7 +535,7 @@ impl Measurer {
             if fit.s < 0.5 * self.cfg.min_radius {
                 return Err(Reject::BadFit);
             }
-            if !full && du.abs().max(dv.abs()) < 5e-3 && ds.abs() < 2e-2 {
+            if !full && du.abs().max(dv.abs()) < 2e-2 && ds.abs() < 5e-2 {
                 break;
             }
         }

@@ -3,7 +3,7 @@
 //! truth (the centres of the disks' image ellipses). The committed fixtures run in the default tests; the full
 //! sets (`plates.py --full`) in `full_sets` (ignored).
 
-use geometry::Point2;
+use geometry::{Intrinsics, Point2, Point3};
 use serde_json::Value;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -48,10 +48,32 @@ fn load(dir: &Path) -> Vec<Frame> {
     out
 }
 
+/// The plate's marks (plate frame, metres, z = 0) and the camera of `truth.json`, for `find_model`.
+fn plate(dir: &Path) -> (Vec<Point3>, Intrinsics) {
+    let text = std::fs::read_to_string(dir.join("truth.json")).expect("truth.json");
+    let v: Value = serde_json::from_str(&text).expect("truth.json parses");
+    let marks = v["plate"]["marks_m"]
+        .as_array()
+        .expect("plate marks")
+        .iter()
+        .map(|p| Point3::new(p[0].as_f64().expect("x"), p[1].as_f64().expect("y"), 0.0))
+        .collect();
+    let k: Intrinsics = serde_json::from_value(v["intrinsics"].clone()).expect("intrinsics");
+    (marks, k)
+}
+
+/// Largest RMS reprojection error of the pattern accepted by `find_model` in these tests, pixels.
+const MODEL_RMS_PX: f64 = 1.0;
+
 /// Figures of one set.
 #[derive(Debug, Default)]
 struct Figures {
     singles: usize,
+    /// With `--model` (the plate's pattern): each slot `j` within 0.5 px of truth mark `j`.
+    model_exact: usize,
+    /// Single frames the model-free selection missed and the model found, and the reverse.
+    model_rescued: usize,
+    model_lost: usize,
     /// `--expect 4` gave exactly the 4 marks (each within 0.5 px of one truth mark, all distinct).
     exactly_four: usize,
     /// Errors of the selected marks, pixels.
@@ -85,15 +107,53 @@ fn verbose(msg: impl FnOnce() -> String) {
     }
 }
 
-fn single(cfg: &MarkConfig, f: &Frame, fig: &mut Figures) {
+/// Whether `find_model` with the plate's pattern gives the 4 marks in the pattern's order, each within
+/// 0.5 px of its truth.
+fn single_model(
+    finder: &mut MarkFinder,
+    img: &GrayImage,
+    f: &Frame,
+    model: &(Vec<Point3>, Intrinsics),
+) -> bool {
+    match finder.find_model(img, &model.0, &model.1, MODEL_RMS_PX) {
+        Ok((sel, _)) => {
+            let ok = sel.iter().zip(&f.marks).all(|(b, t)| (b.centre - t).norm() < 0.5);
+            if !ok {
+                verbose(|| {
+                    format!(
+                        "{} (model): {:?}",
+                        f.file.display(),
+                        sel.iter().map(|b| b.centre).collect::<Vec<_>>()
+                    )
+                });
+            }
+            ok
+        }
+        Err(e) => {
+            verbose(|| format!("{} (model): {e}", f.file.display()));
+            false
+        }
+    }
+}
+
+fn single(cfg: &MarkConfig, f: &Frame, model: &(Vec<Point3>, Intrinsics), fig: &mut Figures) {
     let img = GrayImage::open(&f.file).expect("image");
     let mut finder = MarkFinder::new(cfg).expect("config");
     fig.singles += 1;
-    let sel = match finder.find(&img, 4) {
+    let with_model = single_model(&mut finder, &img, f, model);
+    fig.model_exact += with_model as usize;
+    let found = single_free(&mut finder, &img, f, fig);
+    fig.model_rescued += (with_model && !found) as usize;
+    fig.model_lost += (!with_model && found) as usize;
+}
+
+/// Whether `find` (no model) gives exactly the 4 marks, each within 0.5 px of one truth mark.
+fn single_free(finder: &mut MarkFinder, img: &GrayImage, f: &Frame, fig: &mut Figures) -> bool {
+    let sel = match finder.find(img, 4) {
         Ok(s) => s,
         Err(e) => {
             verbose(|| format!("{}: {e}", f.file.display()));
-            return;
+            return false;
         }
     };
     let mut taken = [false; 4];
@@ -119,7 +179,9 @@ fn single(cfg: &MarkConfig, f: &Frame, fig: &mut Figures) {
     if errs.len() == 4 {
         fig.exactly_four += 1;
         fig.single_errors.extend(errs);
+        return true;
     }
+    false
 }
 
 fn sequence(cfg: &MarkConfig, frames: &[&Frame], fig: &mut Figures) {
@@ -193,11 +255,12 @@ fn sequence(cfg: &MarkConfig, frames: &[&Frame], fig: &mut Figures) {
 /// Figures per set (`tune`, `held`) of the frames in `dir`.
 fn evaluate(dir: &Path, cfg: &MarkConfig) -> BTreeMap<String, Figures> {
     let frames = load(dir);
+    let model = plate(dir);
     let mut figs: BTreeMap<String, Figures> = BTreeMap::new();
     let mut seqs: BTreeMap<String, Vec<&Frame>> = BTreeMap::new();
     for f in &frames {
         match &f.sequence {
-            None => single(cfg, f, figs.entry(f.set.clone()).or_default()),
+            None => single(cfg, f, &model, figs.entry(f.set.clone()).or_default()),
             Some(s) => seqs.entry(s.clone()).or_default().push(f),
         }
     }
@@ -224,6 +287,14 @@ fn evaluate(dir: &Path, cfg: &MarkConfig) -> BTreeMap<String, Figures> {
             f.false_reports,
             median(&f.track_errors),
         );
+        println!(
+            "{set}: with the plate's pattern (find_model, {MODEL_RMS_PX} px): singles {} of {} in order within 0.5 px ({:.1} %), {} the model-free selection missed, {} it found but the model did not",
+            f.model_exact,
+            f.singles,
+            100.0 * f.model_exact as f64 / f.singles.max(1) as f64,
+            f.model_rescued,
+            f.model_lost,
+        );
     }
     figs
 }
@@ -241,6 +312,8 @@ fn fixtures_marks_found_and_tracked_with_identity() {
         // single frames a set may miss one (the full sets give the rates, see docs/marks.md).
         assert!(f.exactly_four + 1 >= f.singles, "{set}: exactly 4 in {} of {}", f.exactly_four, f.singles);
         assert!(f.first_frame_ok == f.sequences, "{set}: first frames");
+        // With the plate's pattern every single frame gives the 4 marks in the pattern's order.
+        assert_eq!(f.model_exact, f.singles, "{set}: with the model");
         assert_eq!(f.false_reports, 0, "{set}: hidden marks reported elsewhere");
         assert!(
             f.within * 100 >= 98 * f.mark_frames,

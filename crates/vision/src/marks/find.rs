@@ -3,9 +3,11 @@
 //! background, and shape: the marks lie on one plane, so their image ellipses are alike).
 
 use super::detect::Detector;
+use super::label::{Labelling, fit_pattern};
 use super::measure::Blob;
 use super::{MarkConfig, MarkError};
 use crate::image::GrayImage;
+use geometry::{Intrinsics, Point2, Point3};
 
 /// Ratio of the smallest mark radius of one pass to the previous one's.
 const SCALE_STEP: f64 = 0.6;
@@ -19,6 +21,9 @@ const FINAL_SCORE: f64 = 4.0;
 
 /// Candidates kept for the set search (the most regular ones).
 const MAX_CANDIDATES: usize = 64;
+
+/// Sets tried against the pattern after each pass of [`MarkFinder::find_model`] (the most alike first).
+pub const MODEL_SETS: usize = 8;
 
 /// Greatest spread of a set's shapes: `‖N_i − N̄‖ / ‖N̄‖` (Frobenius) for every mark.
 const MAX_SHAPE_SPREAD: f64 = 0.35;
@@ -56,36 +61,84 @@ impl MarkFinder {
     pub fn find(&mut self, img: &GrayImage, n: usize) -> Result<Vec<Blob>, MarkError> {
         self.candidates.clear();
         let mut last = Err(MarkError::TooFew { found: 0, expected: n });
-        // Once a closely alike set is found, a finer pass looks only for the marks it may have missed: blobs
-        // alike its largest one (radius ratio up to √2.5), not for a new set of smaller specks.
         let mut floor = 0.0f64;
-        for det in &mut self.passes {
-            for b in det.detect(img) {
-                let known = self
-                    .candidates
-                    .iter()
-                    .any(|c| (c.centre - b.centre).norm() < 0.5 * c.radius.min(b.radius));
-                if !known && b.radius >= floor {
-                    self.candidates.push(*b);
-                }
-            }
+        for pass in 0..self.passes.len() {
+            self.add_pass(pass, img, floor);
             let best = best_set(&self.candidates, n);
-            // A set is final when it is closely alike (score per mark at most FINAL_SCORE) and a mark alike
-            // its largest one could not have been missed by this pass (smallest area 0.7 π min_radius²); else
-            // a finer pass may find a better one.
-            let limit = det.config().min_radius * 0.7f64.sqrt();
             if let Ok((set, score)) = &best
-                && *score <= FINAL_SCORE
+                && self.settle(pass, set, *score, &mut floor)
             {
-                let alike = set.iter().map(|b| b.radius).fold(0.0, f64::max) / 2.5f64.sqrt();
-                if alike >= limit {
-                    return Ok(set.clone());
-                }
-                floor = floor.max(alike);
+                return Ok(set.clone());
             }
             last = best.map(|(set, _)| set);
         }
         last
+    }
+
+    /// The 4 marks of a known pattern, in the pattern's order (slot `j` is `marks[j]`, gripper or plate
+    /// frame, metres), seen by a camera of intrinsics `k` (pinhole pixels: undistort first when the lens
+    /// distorts): the passes of [`Self::find`], and after each one the [`MODEL_SETS`] most alike sets, best
+    /// first, each kept only when a pose of the pattern reprojects onto it within `max_rms_px` (RMS over the
+    /// 4 marks, the best of the 24 assignments, [`fit_pattern`]; coplanar patterns too, such as a plate's
+    /// printed disks). A set of clutter blobs alike in size and shape seldom fits the projected pattern.
+    /// [`MarkError::PatternMismatch`] when no set fits.
+    pub fn find_model(
+        &mut self,
+        img: &GrayImage,
+        marks: &[Point3],
+        k: &Intrinsics,
+        max_rms_px: f64,
+    ) -> Result<(Vec<Blob>, Labelling), MarkError> {
+        if marks.len() != 4 {
+            return Err(MarkError::BadLabellingInput("give exactly 4 model marks"));
+        }
+        self.candidates.clear();
+        let (mut floor, mut best_rms) = (0.0f64, f64::INFINITY);
+        for pass in 0..self.passes.len() {
+            self.add_pass(pass, img, floor);
+            let Ok(sets) = best_sets(&self.candidates, 4, MODEL_SETS) else { continue };
+            for (set, _) in sets.iter().flatten() {
+                let centres: Vec<Point2> = set.iter().map(|b| b.centre).collect();
+                let Ok(lab) = fit_pattern(&centres, marks, k) else { continue };
+                if lab.error <= max_rms_px {
+                    return Ok((lab.order.iter().map(|&i| set[i]).collect(), lab));
+                }
+                best_rms = best_rms.min(lab.error);
+            }
+            if let Some(Ok((set, score))) = sets.first() {
+                self.settle(pass, set, *score, &mut floor);
+            }
+        }
+        Err(MarkError::PatternMismatch { rms_px: best_rms })
+    }
+
+    /// Adds the blobs of pass `pass` not already among the candidates and at least `floor` in radius.
+    fn add_pass(&mut self, pass: usize, img: &GrayImage, floor: f64) {
+        for b in self.passes[pass].detect(img) {
+            let known =
+                self.candidates.iter().any(|c| (c.centre - b.centre).norm() < 0.5 * c.radius.min(b.radius));
+            if !known && b.radius >= floor {
+                self.candidates.push(*b);
+            }
+        }
+    }
+
+    /// Whether the best `set` of pass `pass` (score per mark `score`) is final: closely alike (score at most
+    /// [`FINAL_SCORE`]) and a mark alike its largest one could not have been missed by this pass (smallest
+    /// area 0.7 π min_radius²); else a finer pass may find a better one. Once a closely alike set is found,
+    /// a finer pass looks only for the marks it may have missed: blobs alike its largest one (radius ratio up
+    /// to √2.5, the new `floor`), not for a new set of smaller specks.
+    fn settle(&self, pass: usize, set: &[Blob], score: f64, floor: &mut f64) -> bool {
+        if score > FINAL_SCORE {
+            return false;
+        }
+        let limit = self.passes[pass].config().min_radius * 0.7f64.sqrt();
+        let alike = set.iter().map(|b| b.radius).fold(0.0, f64::max) / 2.5f64.sqrt();
+        if alike >= limit {
+            return true;
+        }
+        *floor = floor.max(alike);
+        false
     }
 
     /// All candidates of the last [`Self::find`].
@@ -152,8 +205,20 @@ pub fn select_consistent(blobs: &[Blob], n: usize) -> Result<Vec<Blob>, MarkErro
 
 /// [`select_consistent`] with the set's score per mark (lower is more alike).
 fn best_set(blobs: &[Blob], n: usize) -> Result<(Vec<Blob>, f64), MarkError> {
+    let mut sets = best_sets(blobs, n, 1)?;
+    sets.truncate(1);
+    sets.pop().ok_or(MarkError::TooFew { found: 0, expected: n })?
+}
+
+/// The `keep` best-scoring `n`-subsets, best first, each as [`best_set`] gives it: the consistent set
+/// with its score per mark, or why it is not consistent.
+fn best_sets(
+    blobs: &[Blob],
+    n: usize,
+    keep: usize,
+) -> Result<Vec<Result<(Vec<Blob>, f64), MarkError>>, MarkError> {
     if n == 0 {
-        return Ok((Vec::new(), 0.0));
+        return Ok(vec![Ok((Vec::new(), 0.0))]);
     }
     if blobs.len() < n {
         return Err(MarkError::TooFew { found: blobs.len(), expected: n });
@@ -166,18 +231,21 @@ fn best_set(blobs: &[Blob], n: usize) -> Result<(Vec<Blob>, f64), MarkError> {
         irregular: feats.iter().map(|f| (f.irregular / 0.1).powi(2)).collect(),
         feats: &feats,
         idx: Vec::with_capacity(n),
-        best: None,
+        best: Vec::with_capacity(keep + 1),
+        keep: keep.max(1),
     };
     search.descend(n, 0, 0.0);
-    let (total, spread, set) = search.best.ok_or(MarkError::TooFew { found: 0, expected: n })?;
-    let mut out: Vec<Blob> = set.iter().map(|&i| cand[i]).collect();
-    let ar = ratio(out.iter().map(|b| b.area));
-    let cr = ratio(out.iter().map(|b| b.contrast));
-    if ar > 2.5 || cr > 2.0 || spread > MAX_SHAPE_SPREAD {
-        return Err(MarkError::NotAlike { expected: n, area_ratio: ar, contrast_ratio: cr });
-    }
-    out.sort_by(|a, b| a.centre.y.total_cmp(&b.centre.y).then(a.centre.x.total_cmp(&b.centre.x)));
-    Ok((out, total / n as f64))
+    let sets = search.best.iter().map(|(total, spread, set)| {
+        let mut out: Vec<Blob> = set.iter().map(|&i| cand[i]).collect();
+        let ar = ratio(out.iter().map(|b| b.area));
+        let cr = ratio(out.iter().map(|b| b.contrast));
+        if ar > 2.5 || cr > 2.0 || *spread > MAX_SHAPE_SPREAD {
+            return Err(MarkError::NotAlike { expected: n, area_ratio: ar, contrast_ratio: cr });
+        }
+        out.sort_by(|a, b| a.centre.y.total_cmp(&b.centre.y).then(a.centre.x.total_cmp(&b.centre.x)));
+        Ok((out, total / n as f64))
+    });
+    Ok(sets.collect())
 }
 
 /// Branch and bound over the `n`-subsets of the candidates sorted by irregularity. A partial set is dropped
@@ -190,8 +258,10 @@ struct SetSearch<'a> {
     /// `(irregular / 0.1)²` per candidate, ascending.
     irregular: Vec<f64>,
     idx: Vec<usize>,
-    /// Best score, its shape spread and set.
-    best: Option<(f64, f64, Vec<usize>)>,
+    /// The best sets so far, best first: score, shape spread, set.
+    best: Vec<(f64, f64, Vec<usize>)>,
+    /// How many best sets to keep.
+    keep: usize,
 }
 
 impl SetSearch<'_> {
@@ -200,21 +270,25 @@ impl SetSearch<'_> {
         let left = n - self.idx.len();
         if left == 0 {
             let (s, spread) = score(self.feats, &self.idx);
-            if self.best.as_ref().is_none_or(|(bs, _, _)| s < *bs) {
-                self.best = Some((s, spread, self.idx.clone()));
+            if self.best.len() < self.keep || s < self.best[self.best.len() - 1].0 {
+                let at = self.best.partition_point(|b| b.0 <= s);
+                self.best.insert(at, (s, spread, self.idx.clone()));
+                self.best.truncate(self.keep);
             }
             return;
         }
-        let beaten =
-            |best: &Option<(f64, f64, Vec<usize>)>, bound: f64| best.as_ref().is_some_and(|b| bound >= b.0);
+        // A partial set is dropped when its bound reaches the worst of the kept sets (once there are enough).
+        let beaten = |best: &Vec<(f64, f64, Vec<usize>)>, keep: usize, bound: f64| {
+            best.len() >= keep && best.last().is_some_and(|b| bound >= b.0)
+        };
         for j in from..=self.feats.len() - left {
             // The most regular `left` candidates from j on (the list is sorted) bound the irregularity.
             let bound = irr + self.irregular[j..j + left].iter().sum::<f64>();
-            if beaten(&self.best, bound) {
+            if beaten(&self.best, self.keep, bound) {
                 break;
             }
             self.idx.push(j);
-            if !beaten(&self.best, bound + spread_bound(self.feats, &self.idx)) {
+            if !beaten(&self.best, self.keep, bound + spread_bound(self.feats, &self.idx)) {
                 self.descend(n, j + 1, irr + self.irregular[j]);
             }
             self.idx.pop();
@@ -299,7 +373,8 @@ mod tests {
                 irregular: Vec::new(),
                 feats: &[],
                 idx: Vec::new(),
-                best: None,
+                best: Vec::new(),
+                keep: 1,
             };
             // The search over the candidates sorted by irregularity, as `best_set` runs it.
             let mut order: Vec<usize> = (0..f.len()).collect();
@@ -308,7 +383,7 @@ mod tests {
             search.irregular = sorted.iter().map(|x| (x.irregular / 0.1).powi(2)).collect();
             search.feats = &sorted;
             search.descend(n, 0, 0.0);
-            let (s, _, _) = search.best.expect("a set");
+            let (s, _, _) = search.best[0].clone();
             let e = exhaustive(&blobs, n);
             prop_assert!((s - e).abs() <= 1e-9 * e.max(1.0), "branch and bound {s}, exhaustive {e}");
         }

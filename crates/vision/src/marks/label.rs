@@ -63,6 +63,29 @@ fn label_impl(
     if d.determinant().abs() < 1e-6 * scale.powi(3) {
         return Err(MarkError::BadLabellingInput("the model marks are coplanar"));
     }
+    assignments(image, model, k, prior)
+}
+
+/// The pose of the 4 marks `model` (any layout, coplanar too: `estimation::pose::estimate` has a planar
+/// branch) that best reprojects onto the 4 image points (pixels, any order) over the 24 assignments, with
+/// its RMS reprojection error (pixels) and the runner-up's: how well the image points are the projected
+/// pattern. Unlike [`label_marks`] it accepts coplanar marks, whose labelling may be ambiguous (a layout
+/// symmetric in its plane); [`super::MarkFinder::find_model`] uses it to tell the marks from clutter.
+pub fn fit_pattern(image: &[Point2], model: &[Point3], k: &Intrinsics) -> Result<Labelling, MarkError> {
+    if image.len() != 4 || model.len() != 4 {
+        return Err(MarkError::BadLabellingInput("give exactly 4 of each"));
+    }
+    assignments(image, model, k, None)
+}
+
+/// The best of the 24 assignments of `image` to `model` (4 each) by RMS reprojection error, keeping poses
+/// in front of the camera (and, with a prior, within its angle).
+fn assignments(
+    image: &[Point2],
+    model: &[Point3],
+    k: &Intrinsics,
+    prior: Option<(&Pose, f64)>,
+) -> Result<Labelling, MarkError> {
     let m = [model[0], model[1], model[2], model[3]];
     let mut results: Vec<([usize; 4], Pose, f64)> = Vec::with_capacity(24);
     for order in permutations4() {

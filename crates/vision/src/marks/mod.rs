@@ -40,8 +40,8 @@ mod soft;
 mod track;
 
 pub use detect::{Detector, select_alike};
-pub use find::{MarkFinder, select_consistent};
-pub use label::{Labelling, label_marks, label_marks_near};
+pub use find::{MODEL_SETS, MarkFinder, select_consistent};
+pub use label::{Labelling, fit_pattern, label_marks, label_marks_near};
 pub use measure::{Blob, Measurer};
 pub use track::Tracker;
 
@@ -137,6 +137,14 @@ pub enum MarkError {
     /// Labelling needs exactly 4 image points and 4 non-coplanar model points.
     #[error("labelling needs 4 image marks and 4 non-coplanar model marks: {0}")]
     BadLabellingInput(&'static str),
+    /// No set of alike blobs is the projected pattern of the model's marks.
+    #[error(
+        "no set of 4 alike blobs fits the model's projected marks (best fit {rms_px:.2} px RMS); check the model's intrinsics and marks"
+    )]
+    PatternMismatch {
+        /// The least RMS reprojection error of a set tried, pixels (infinite when no set had a pose).
+        rms_px: f64,
+    },
     /// No labelling gives a pose in front of the camera.
     #[error("no labelling of the marks gives a pose in front of the camera")]
     NoPose,

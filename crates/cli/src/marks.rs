@@ -19,6 +19,11 @@ pub struct MarksArgs {
     /// centres printed are undistorted (the pixels a camera with the same K and no distortion would see).
     #[arg(long)]
     pub intrinsics: Option<String>,
+    /// JSON `{"intrinsics": {...}, "marks": [[x, y, z] x 4]}` (as `track --model`; coplanar marks too): the
+    /// 4 marks are the set that the marks' projected pattern fits (a pose within 1.5 px RMS), printed in the
+    /// model's order (needs `--expect 4`; the centres are undistorted with the model's intrinsics).
+    #[arg(long, conflicts_with = "intrinsics")]
+    pub model: Option<String>,
     /// The mark detection parameters.
     #[command(flatten)]
     pub detection: DetectionArgs,
@@ -98,10 +103,31 @@ struct Output {
 /// Runs the subcommand.
 pub fn run(args: MarksArgs) -> Result<(), CliError> {
     let cfg = args.detection.config()?;
-    let k = args.intrinsics.as_deref().map(read_intrinsics).transpose()?;
+    let model = match args.model.as_deref() {
+        Some(path) => Some(crate::track::parse_model(
+            &crate::io::read_text(path)?,
+            &crate::io::place_of(path),
+            args.expect.unwrap_or(0),
+        )?),
+        None => None,
+    };
+    let k = match &model {
+        Some(m) => Some(m.intrinsics()),
+        None => args.intrinsics.as_deref().map(read_intrinsics).transpose()?,
+    };
     let img = open_image(&args.image)?;
     let blobs = match args.expect {
         Some(0) => return Err(CliError::field("--expect", "must be at least 1")),
+        Some(_) if model.is_some() => {
+            let mut finder = MarkFinder::new(&cfg).map_err(|e| CliError::BadInput(e.to_string()))?;
+            model
+                .as_ref()
+                .map(|m| m.find(&mut finder, &img))
+                .transpose()
+                .map_err(|e| selection_failed(e, &args.image))?
+                .map(|(b, _)| b)
+                .unwrap_or_default()
+        }
         // The set at any size: coarse-to-fine passes until n alike marks are found.
         Some(n) => MarkFinder::new(&cfg)
             .map_err(|e| CliError::BadInput(e.to_string()))?

@@ -4,7 +4,7 @@ use crate::error::CliError;
 use crate::io::{parse_json, place_of, print_line, read_text};
 use crate::marks::{DetectionArgs, open_image, read_intrinsics, selection_failed};
 use geometry::Point3;
-use vision::marks::{MarkFinder, Tracker, label_marks};
+use vision::marks::{Blob, Labelling, MarkError, MarkFinder, Tracker};
 
 /// Follow the marks through image files (sorted by name), one JSON line per frame.
 #[derive(clap::Args, Debug)]
@@ -15,8 +15,9 @@ pub struct TrackArgs {
     /// Number of marks.
     #[arg(long, default_value_t = 4)]
     pub expect: usize,
-    /// JSON `{"intrinsics": {...}, "marks": [[x, y, z], ...]}` (gripper frame, metres): with 4 marks, the
-    /// first frame is labelled so that the output lists B_1..B_4 in this order.
+    /// JSON `{"intrinsics": {...}, "marks": [[x, y, z], ...]}` (gripper frame, metres; coplanar marks too):
+    /// with 4 marks, the first frame's set is the one the marks' projected pattern fits (a pose within
+    /// 1.5 px RMS), labelled so that the output lists B_1..B_4 in this order.
     #[arg(long)]
     pub model: Option<String>,
     /// Camera intrinsics JSON (as `marks --intrinsics`), when there is no `--model`: with lens distortion,
@@ -41,6 +42,27 @@ pub struct Model {
 struct Line<'a> {
     frame: &'a str,
     marks: Vec<Option<[f64; 2]>>,
+}
+
+/// Largest RMS reprojection error (pixels) of the model's pattern onto a set of blobs taken as the marks.
+pub const MODEL_RMS_PX: f64 = 1.5;
+
+impl Model {
+    /// The 4 marks of `img` that are this model's projected pattern, in the model's order, and their
+    /// labelling ([`MarkFinder::find_model`] within [`MODEL_RMS_PX`]).
+    pub fn find(
+        &self,
+        finder: &mut MarkFinder,
+        img: &vision::GrayImage,
+    ) -> Result<(Vec<Blob>, Labelling), MarkError> {
+        let marks: Vec<Point3> = self.marks.iter().map(|p| Point3::new(p[0], p[1], p[2])).collect();
+        finder.find_model(img, &marks, &self.intrinsics, MODEL_RMS_PX)
+    }
+
+    /// The camera's intrinsics.
+    pub fn intrinsics(&self) -> geometry::Intrinsics {
+        self.intrinsics
+    }
 }
 
 /// Refuses a sequence whose frames differ in size (read from the headers, before any line is printed).
@@ -110,27 +132,21 @@ pub fn run(args: TrackArgs) -> Result<(), CliError> {
             Some(t) => t,
             None => {
                 let mut finder = MarkFinder::new(&cfg).map_err(|e| CliError::BadInput(e.to_string()))?;
-                let mut blobs = finder.find(&img, args.expect).map_err(|e| selection_failed(e, path))?;
-                if let (Some(m), Some(k)) = (&model, &k) {
-                    // Labelled in pinhole pixels (the model's projection has no distortion).
-                    let pts = blobs
-                        .iter()
-                        .map(|b| {
-                            crate::marks::undistorted(Some(k), b.centre, path)
-                                .map(|p| geometry::Point2::new(p[0], p[1]))
-                        })
-                        .collect::<Result<Vec<_>, _>>()?;
-                    let marks: Vec<Point3> = m.marks.iter().map(|p| Point3::new(p[0], p[1], p[2])).collect();
-                    let lab =
-                        label_marks(&pts, &marks, &k.pinhole()).map_err(|e| selection_failed(e, path))?;
-                    if lab.is_ambiguous(3.0) {
-                        warnings.push(format!(
-                            "servograsp: warning: labelling of {path} is ambiguous (best {:.3} px, runner-up {:.3} px)",
-                            lab.error, lab.runner_up
-                        ));
+                let blobs = match &model {
+                    // The set that is the model's projected pattern, in the model's order.
+                    Some(m) => {
+                        let (blobs, lab) =
+                            m.find(&mut finder, &img).map_err(|e| selection_failed(e, path))?;
+                        if lab.is_ambiguous(3.0) {
+                            warnings.push(format!(
+                                "servograsp: warning: labelling of {path} is ambiguous (best {:.3} px, runner-up {:.3} px)",
+                                lab.error, lab.runner_up
+                            ));
+                        }
+                        blobs
                     }
-                    blobs = lab.order.iter().map(|&i| blobs[i]).collect();
-                }
+                    None => finder.find(&img, args.expect).map_err(|e| selection_failed(e, path))?,
+                };
                 let mut t = Tracker::new(&blobs, &cfg).map_err(|e| CliError::BadInput(e.to_string()))?;
                 t.set_camera(camera.or(k)).map_err(|e| CliError::BadInput(e.to_string()))?;
                 tracker.insert(t)

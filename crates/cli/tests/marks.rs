@@ -179,3 +179,61 @@ fn unreadable_empty_and_invalid_inputs_are_clear_errors() {
     assert_one_line_error(&run(&["render", "--out", "/nonexistent-dir/x.png"]), 2, "");
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn marks_with_a_coplanar_model_lists_the_plates_marks_in_the_models_order() {
+    // A frame of the independent plate generator (crates/vision/tests/data/marks) and its plate's pattern.
+    let data = Path::new(env!("CARGO_MANIFEST_DIR")).join("../vision/tests/data/marks");
+    let truth: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(data.join("truth.json")).unwrap()).unwrap();
+    let marks: Vec<String> = truth["plate"]["marks_m"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|m| format!("[{}, {}, 0.0]", m[0], m[1]))
+        .collect();
+    let dir = tmpdir("marks-model");
+    let model = dir.join("plate.json");
+    std::fs::write(
+        &model,
+        format!(r#"{{"intrinsics": {}, "marks": [{}]}}"#, truth["intrinsics"], marks.join(",")),
+    )
+    .unwrap();
+    let frame = truth["frames"].as_array().unwrap().iter().find(|f| f["sequence"].is_null()).unwrap();
+    let image = data.join(frame["file"].as_str().unwrap());
+    let out = run(&[
+        "marks",
+        "--image",
+        image.to_str().unwrap(),
+        "--expect",
+        "4",
+        "--model",
+        model.to_str().unwrap(),
+    ]);
+    let got = points(&json(&out)["marks"]);
+    let want = points(&frame["marks"]);
+    assert_eq!(got.len(), 4);
+    for (g, t) in got.iter().zip(&want) {
+        assert!((g[0] - t[0]).hypot(g[1] - t[1]) < 0.5, "{g:?} vs {t:?}");
+    }
+    // A pattern the plate does not carry (4 marks nearly in a row) fits no set: exit 3.
+    std::fs::write(
+        &model,
+        format!(
+            r#"{{"intrinsics": {}, "marks": [[0, 0, 0], [0.1, 0.005, 0], [0.2, 0, 0], [0.3, 0.01, 0]]}}"#,
+            truth["intrinsics"]
+        ),
+    )
+    .unwrap();
+    let out = run(&[
+        "marks",
+        "--image",
+        image.to_str().unwrap(),
+        "--expect",
+        "4",
+        "--model",
+        model.to_str().unwrap(),
+    ]);
+    assert_one_line_error(&out, 3, "projected marks");
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -7,7 +7,7 @@ use super::label::{Labelling, fit_pattern};
 use super::measure::Blob;
 use super::{MarkConfig, MarkError};
 use crate::image::GrayImage;
-use geometry::{Intrinsics, Point2, Point3};
+use geometry::{Intrinsics, Point3};
 
 /// Ratio of the smallest mark radius of one pass to the previous one's.
 const SCALE_STEP: f64 = 0.6;
@@ -76,11 +76,12 @@ impl MarkFinder {
     }
 
     /// The 4 marks of a known pattern, in the pattern's order (slot `j` is `marks[j]`, gripper or plate
-    /// frame, metres), seen by a camera of intrinsics `k` (pinhole pixels: undistort first when the lens
-    /// distorts): the passes of [`Self::find`], and after each one the [`MODEL_SETS`] most alike sets, best
+    /// frame, metres), seen by a camera of intrinsics `k` (with its lens distortion: the centres are
+    /// undistorted for the fit; the blobs returned are in image pixels): the passes of [`Self::find`], and after each one the [`MODEL_SETS`] most alike sets, best
     /// first, each kept only when a pose of the pattern reprojects onto it within `max_rms_px` (RMS over the
     /// 4 marks, the best of the 24 assignments, [`fit_pattern`]; coplanar patterns too, such as a plate's
-    /// printed disks). A set of clutter blobs alike in size and shape seldom fits the projected pattern.
+    /// printed disks) and each blob has the shape the pose gives a disk at its mark ([`shapes_fit`]). A set
+    /// of clutter blobs alike in size and shape seldom fits the projected pattern.
     /// [`MarkError::PatternMismatch`] when no set fits.
     pub fn find_model(
         &mut self,
@@ -93,14 +94,20 @@ impl MarkFinder {
             return Err(MarkError::BadLabellingInput("give exactly 4 model marks"));
         }
         self.candidates.clear();
+        let pinhole = k.pinhole();
         let (mut floor, mut best_rms) = (0.0f64, f64::INFINITY);
         for pass in 0..self.passes.len() {
             self.add_pass(pass, img, floor);
             let Ok(sets) = best_sets(&self.candidates, 4, MODEL_SETS) else { continue };
             for (set, _) in sets.iter().flatten() {
-                let centres: Vec<Point2> = set.iter().map(|b| b.centre).collect();
-                let Ok(lab) = fit_pattern(&centres, marks, k) else { continue };
-                if lab.error <= max_rms_px {
+                // In pinhole pixels (the pattern's projection has no distortion).
+                let Some(centres) =
+                    set.iter().map(|b| k.undistort_pixel(&b.centre)).collect::<Option<Vec<_>>>()
+                else {
+                    continue;
+                };
+                let Ok(lab) = fit_pattern(&centres, marks, &pinhole) else { continue };
+                if lab.error <= max_rms_px && shapes_fit(set, &lab, marks, &pinhole) {
                     return Ok((lab.order.iter().map(|&i| set[i]).collect(), lab));
                 }
                 best_rms = best_rms.min(lab.error);
@@ -145,6 +152,40 @@ impl MarkFinder {
     pub fn candidates(&self) -> &[Blob] {
         &self.candidates
     }
+}
+
+/// Whether each blob of `set` has the shape that the labelling's pose gives a small disk at its mark, in
+/// the pattern's x-y plane (the marks face along its z axis): the image of a circle under the projection's
+/// local linear map `J` (2×2, pixels per metre along the plane's x and y) has moments `∝ J Jᵀ`, so its
+/// shape is `N = (J Jᵀ)⁻¹ √det(J Jᵀ)`; within [`MAX_SHAPE_SPREAD`] of the blob's (relative Frobenius). A
+/// set of clutter blobs that happens to fit the pattern's positions seldom has the pose's foreshortening.
+fn shapes_fit(set: &[Blob], lab: &Labelling, marks: &[Point3], k: &Intrinsics) -> bool {
+    let pose = &lab.camera_T_gripper;
+    let (ex, ey) = (pose.rotation * geometry::Vec3::x(), pose.rotation * geometry::Vec3::y());
+    lab.order.iter().zip(marks).all(|(&i, m)| {
+        let x = pose * m;
+        if x.z <= 0.0 {
+            return false;
+        }
+        // d(pixel)/d(camera point) applied to the plane's axes.
+        let d = |e: geometry::Vec3| {
+            [
+                k.fx * (e.x - x.x * e.z / x.z) / x.z + k.skew * (e.y - x.y * e.z / x.z) / x.z,
+                k.fy * (e.y - x.y * e.z / x.z) / x.z,
+            ]
+        };
+        let (jx, jy) = (d(ex), d(ey));
+        let (a, b, c) =
+            (jx[0] * jx[0] + jy[0] * jy[0], jx[0] * jx[1] + jy[0] * jy[1], jx[1] * jx[1] + jy[1] * jy[1]);
+        let det = a * c - b * b;
+        if det.is_nan() || det <= 0.0 {
+            return false;
+        }
+        let sd = det.sqrt();
+        let want = [c / sd, -b / sd, a / sd];
+        let got = set[i].shape;
+        frob([got[0] - want[0], got[1] - want[1], got[2] - want[2]]) <= MAX_SHAPE_SPREAD * frob(want)
+    })
 }
 
 /// Per-blob features of the set score: log-area, log-contrast, log-background, shape `N`, irregularity.

@@ -18,6 +18,13 @@ const BODY_ALBEDO: [f32; 3] = [0.26, 0.26, 0.28];
 /// Thickness of the plate that carries the marks behind the palm (m).
 const PLATE_M: f64 = 0.004;
 
+/// Margin of the cap under a raised mark beyond the disk (m): about 4.5 px at 0.55 m with f = 800, the
+/// background band of the marks' centroids (up to 4.2 px beyond the disk's edge).
+const CAP_MARGIN_M: f64 = 0.003;
+
+/// Thickness of that cap (m).
+const CAP_M: f64 = 0.001;
+
 /// The scene seen by the scenario's true camera with the gripper at `base_T_gripper` (W).
 pub fn scene(world: &World, base_T_gripper: &Pose) -> Scene {
     let mut v = View::new(world);
@@ -107,6 +114,13 @@ fn gripper_parts(world: &World) -> Vec<Mesh> {
         if len > 1e-3 {
             let s = (0.8 * r).max(0.002);
             parts.push(part(Vec3::new(b.x, b.y, b.z + 1e-3 + len / 2.0), Vec3::new(s, s, len)));
+            // A thin cap right behind the disk, CAP_MARGIN_M beyond it on every side: the disk's surroundings
+            // are the cap's face (shaded as the plate, whose normal it shares) for the few pixels that the
+            // marks' centroids read around a disk, wherever the plate's edge or the scene behind lies by
+            // parallax. Small, so that it hides no other mark (a cap 3 radii beyond the disk did).
+            let cap = 2.0 * (r + CAP_MARGIN_M);
+            let t = CAP_M.min(len / 2.0);
+            parts.push(part(Vec3::new(b.x, b.y, b.z + 1e-3 + t / 2.0), Vec3::new(cap, cap, t)));
         }
     }
     parts

@@ -269,7 +269,7 @@ impl Measurer {
     ///
     /// The centre is the centroid of the soft-thresholded image `w = clamp((I − lo) / (hi − lo), 0, 1)`,
     /// `lo, hi = b + (½ ∓ RAMP) a` from `last`'s background `b` and contrast `a` (a locally adaptive
-    /// threshold), over the ellipse `ρ ≤ s + 1.2` of `last`'s shape and radius `s` about the current
+    /// threshold), over the ellipse `ρ ≤ s + 1` of `last`'s shape and radius `s` about the current
     /// estimate. The weight saturates inside the mark and vanishes on the background, so the pixels that
     /// carry noise are mostly the edge ones, as in the edge fit; it is a centrally symmetric function of a
     /// centrally symmetric image, so its centroid is the blob's centre whatever the blur, and a window
@@ -278,7 +278,7 @@ impl Measurer {
     /// the guess is off by up to about 3 px; then one full pass when that start was within 0.4 px of the
     /// result, else it re-centres (at most 3 full passes). Integer sums, no allocation.
     ///
-    /// The background is re-estimated from the band `s + 1.2 < ρ ≤ s + 2.2` (its pixels above half
+    /// The background is re-estimated from the band `s + 1 < ρ ≤ s + 2.2` (its pixels above half
     /// contrast, another blob's, left out) and the contrast from the interior `ρ ≤ s − 1.2`; the area,
     /// radius, shape, aspect and fill come from the soft moments; `residual` is `last`'s (no fit is made).
     /// Errors send the caller back to the seeded search and [`Self::measure`].
@@ -317,7 +317,7 @@ impl Measurer {
         let hi = ((b + (0.5 + RAMP) * a).round() as i32).clamp(lo + 1, 255);
         let mid = ((b + 0.5 * a).round() as i32).clamp(lo, hi);
         let range = (hi - lo) as f64;
-        let radii = Radii { inner: s - 1.2, window: s + 1.2, outer: s + 2.2 };
+        let radii = Radii { inner: s - 1.2, window: s + 1.0, outer: s + 2.2 };
         // First the centroid over the wide ellipse ρ ≤ s + 4.2 about the guess (three sums a pixel): it
         // holds the whole blob when the guess is off by up to about 3 px, so the full pass starts centred.
         let wide = Window {
@@ -1057,10 +1057,14 @@ mod refine_tests {
 
     #[test]
     fn refine_is_exact_without_noise_and_as_accurate_as_the_fit_with_noise() {
-        let (_, (med, max)) = errors(0.0);
+        let ((fit0, fit0_max), (med, max)) = errors(0.0);
+        println!("sigma 0: edge fit {fit0:.4} / {fit0_max:.4} px, soft centroid {med:.4} / {max:.4} px");
         assert!(med < 0.005 && max < 0.01, "noise-free: median {med}, max {max}");
         for (sigma, bound) in [(5.0, 0.015), (20.0, 0.05)] {
-            let ((fit, _), (med, _)) = errors(sigma);
+            let ((fit, fit_max), (med, max)) = errors(sigma);
+            println!(
+                "sigma {sigma}: edge fit {fit:.4} / {fit_max:.4} px, soft centroid {med:.4} / {max:.4} px"
+            );
             assert!(med < bound && med < 1.3 * fit, "sigma {sigma}: refine {med} (fit {fit})");
         }
     }
@@ -1118,7 +1122,7 @@ mod refine_tests {
             let b = m.refine(&img, Point2::new(cu - 1.5, cv + 1.0), &last).unwrap();
             let err = (b.centre - Point2::new(cu, cv)).norm();
             let fit = (last.centre - Point2::new(cu, cv)).norm();
-            // Measured: refine 0.0069 / 0.0019 / 0.0126 px, the edge fit 0.0065 / 0.0027 / 0.0179 px.
+            // Measured: refine 0.0078 / 0.0062 / 0.0076 px, the edge fit 0.0089 / 0.0065 / 0.0365 px.
             assert!(
                 err < 0.015 && err < fit + 0.005,
                 "blur {blur_sigma}: {:?}, error {err} (fit {fit})",
@@ -1131,7 +1135,10 @@ mod refine_tests {
                 bk = m.refine(&img, bk.centre, &bk).unwrap();
             }
             let errk = (bk.centre - Point2::new(cu, cv)).norm();
-            // Measured: settles at 0.0114 / 0.0079 / 0.0223 px (the window s + 1.2 cuts a blurred edge's tail).
+            println!(
+                "blur {blur_sigma}: soft centroid {err:.4} px (edge fit {fit:.4}), settled {errk:.4} px"
+            );
+            // Measured: settles at 0.0078 / 0.0027 / 0.0085 px.
             assert!(errk < 0.025, "blur {blur_sigma}: {bk:?}, error {errk}");
         }
     }

@@ -2,8 +2,9 @@
 
 use crate::error::CliError;
 use crate::io::print_json;
+use geometry::Point3;
 use vision::GrayImage;
-use vision::marks::{Detector, MarkConfig, MarkError, MarkFinder};
+use vision::marks::{Blob, Detector, Labelling, MarkConfig, MarkError, MarkFinder};
 
 /// Find mark-like blobs (bright disks) in an image file (PNG, JPEG, PGM/PPM).
 #[derive(clap::Args, Debug)]
@@ -89,6 +90,53 @@ pub fn undistorted(
     Ok([q.x, q.y])
 }
 
+/// The `--model` file: the intrinsics guess and the marks in the gripper frame (m), for the first frame's
+/// labelling.
+#[derive(serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Model {
+    intrinsics: geometry::Intrinsics,
+    marks: Vec<[f64; 3]>,
+}
+
+/// Largest RMS reprojection error (pixels) of the model's pattern onto a set of blobs taken as the marks.
+pub const MODEL_RMS_PX: f64 = 1.5;
+
+impl Model {
+    /// The 4 marks of `img` that are this model's projected pattern, in the model's order, and their
+    /// labelling ([`MarkFinder::find_model`] within [`MODEL_RMS_PX`]).
+    pub fn find(
+        &self,
+        finder: &mut MarkFinder,
+        img: &vision::GrayImage,
+    ) -> Result<(Vec<Blob>, Labelling), MarkError> {
+        let marks: Vec<Point3> = self.marks.iter().map(|p| Point3::new(p[0], p[1], p[2])).collect();
+        finder.find_model(img, &marks, &self.intrinsics, MODEL_RMS_PX)
+    }
+
+    /// The camera's intrinsics.
+    pub fn intrinsics(&self) -> geometry::Intrinsics {
+        self.intrinsics
+    }
+}
+
+/// The `--model` document read from `place`, checked for labelling `expect` marks: valid intrinsics, 4
+/// finite marks.
+pub fn parse_model(text: &str, place: &str, expect: usize) -> Result<Model, CliError> {
+    let m: Model = crate::io::parse_json(text, place)?;
+    m.intrinsics.validate().map_err(|e| CliError::field("intrinsics", e))?;
+    if m.marks.len() != expect || expect != 4 {
+        return Err(CliError::field(
+            "marks",
+            format!("labelling needs 4 marks and --expect 4, got {}", m.marks.len()),
+        ));
+    }
+    if !m.marks.iter().flatten().all(|x| x.is_finite()) {
+        return Err(CliError::field("marks", "values must be finite numbers"));
+    }
+    Ok(m)
+}
+
 /// Maps a selection failure to exit code 3 with the reason.
 pub fn selection_failed(e: MarkError, path: &str) -> CliError {
     CliError::Failed(format!("{path}: {e}"))
@@ -104,7 +152,7 @@ struct Output {
 pub fn run(args: MarksArgs) -> Result<(), CliError> {
     let cfg = args.detection.config()?;
     let model = match args.model.as_deref() {
-        Some(path) => Some(crate::track::parse_model(
+        Some(path) => Some(parse_model(
             &crate::io::read_text(path)?,
             &crate::io::place_of(path),
             args.expect.unwrap_or(0),

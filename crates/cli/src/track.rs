@@ -1,10 +1,10 @@
 //! `servograsp track`: follow the marks through a sequence of image files.
 
 use crate::error::CliError;
-use crate::io::{parse_json, place_of, print_line, read_text};
+use crate::io::{place_of, print_line, read_text};
 use crate::marks::{DetectionArgs, open_image, read_intrinsics, selection_failed};
-use geometry::Point3;
-use vision::marks::{Blob, Labelling, MarkError, MarkFinder, Tracker};
+pub use crate::marks::{Model, parse_model};
+use vision::marks::{MarkFinder, Tracker};
 
 /// Follow the marks through image files (sorted by name), one JSON line per frame.
 #[derive(clap::Args, Debug)]
@@ -29,40 +29,10 @@ pub struct TrackArgs {
     pub detection: DetectionArgs,
 }
 
-/// The `--model` file: the intrinsics guess and the marks in the gripper frame (m), for the first frame's
-/// labelling.
-#[derive(serde::Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct Model {
-    intrinsics: geometry::Intrinsics,
-    marks: Vec<[f64; 3]>,
-}
-
 #[derive(serde::Serialize)]
 struct Line<'a> {
     frame: &'a str,
     marks: Vec<Option<[f64; 2]>>,
-}
-
-/// Largest RMS reprojection error (pixels) of the model's pattern onto a set of blobs taken as the marks.
-pub const MODEL_RMS_PX: f64 = 1.5;
-
-impl Model {
-    /// The 4 marks of `img` that are this model's projected pattern, in the model's order, and their
-    /// labelling ([`MarkFinder::find_model`] within [`MODEL_RMS_PX`]).
-    pub fn find(
-        &self,
-        finder: &mut MarkFinder,
-        img: &vision::GrayImage,
-    ) -> Result<(Vec<Blob>, Labelling), MarkError> {
-        let marks: Vec<Point3> = self.marks.iter().map(|p| Point3::new(p[0], p[1], p[2])).collect();
-        finder.find_model(img, &marks, &self.intrinsics, MODEL_RMS_PX)
-    }
-
-    /// The camera's intrinsics.
-    pub fn intrinsics(&self) -> geometry::Intrinsics {
-        self.intrinsics
-    }
 }
 
 /// Refuses a sequence whose frames differ in size (read from the headers, before any line is printed).
@@ -82,23 +52,6 @@ fn check_sizes(paths: &[String]) -> Result<(), CliError> {
     Ok(())
 }
 
-/// The `--model` document read from `place`, checked for labelling `expect` marks: valid intrinsics, 4
-/// finite marks.
-pub fn parse_model(text: &str, place: &str, expect: usize) -> Result<Model, CliError> {
-    let m: Model = parse_json(text, place)?;
-    m.intrinsics.validate().map_err(|e| CliError::field("intrinsics", e))?;
-    if m.marks.len() != expect || expect != 4 {
-        return Err(CliError::field(
-            "marks",
-            format!("labelling needs 4 marks and --expect 4, got {}", m.marks.len()),
-        ));
-    }
-    if !m.marks.iter().flatten().all(|x| x.is_finite()) {
-        return Err(CliError::field("marks", "values must be finite numbers"));
-    }
-    Ok(m)
-}
-
 /// Runs the subcommand.
 pub fn run(args: TrackArgs) -> Result<(), CliError> {
     let cfg = args.detection.config()?;
@@ -110,7 +63,7 @@ pub fn run(args: TrackArgs) -> Result<(), CliError> {
         None => None,
     };
     let camera = args.intrinsics.as_deref().map(read_intrinsics).transpose()?;
-    let k = model.as_ref().map(|m| m.intrinsics);
+    let k = model.as_ref().map(|m| m.intrinsics());
     let paths: Vec<String> = glob::glob(&args.images)
         .map_err(|e| CliError::field("--images", format!("bad pattern: {e}")))?
         .filter_map(|p| p.ok())

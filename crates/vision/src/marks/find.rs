@@ -251,13 +251,12 @@ fn best_set(blobs: &[Blob], n: usize) -> Result<(Vec<Blob>, f64), MarkError> {
     sets.pop().ok_or(MarkError::TooFew { found: 0, expected: n })?
 }
 
+/// A set sorted by `v` then `u` with its score per mark, or why it is not consistent.
+type Scored = Result<(Vec<Blob>, f64), MarkError>;
+
 /// The `keep` best-scoring `n`-subsets, best first, each as [`best_set`] gives it: the consistent set
 /// with its score per mark, or why it is not consistent.
-fn best_sets(
-    blobs: &[Blob],
-    n: usize,
-    keep: usize,
-) -> Result<Vec<Result<(Vec<Blob>, f64), MarkError>>, MarkError> {
+fn best_sets(blobs: &[Blob], n: usize, keep: usize) -> Result<Vec<Scored>, MarkError> {
     if n == 0 {
         return Ok(vec![Ok((Vec::new(), 0.0))]);
     }

@@ -320,6 +320,14 @@ fn alike(b: &Blob, last: &Blob) -> bool {
     (0.5..2.0).contains(&ar) && (0.5..2.0).contains(&cr)
 }
 
+/// The tracker's fast path: the blob seen last, re-measured around the prediction `p` without a fit
+/// ([`Measurer::refine`], or [`Measurer::refine_near`] when `near`), kept when alike `last` and within half
+/// a radius of `p`.
+fn fast_path(m: &mut Measurer, img: &GrayImage, p: Point2, last: &Blob, near: bool) -> Option<Blob> {
+    let b = if near { m.refine_near(img, p, last) } else { m.refine(img, p, last) }.ok()?;
+    (alike(&b, last) && (b.centre - p).norm() < 0.5 * b.radius.max(last.radius)).then_some(b)
+}
+
 /// Searches the square of half-width `radius` around `p` for the blob nearest to `p` that is alike `last`.
 /// `near`: the prediction is expected within 0.4 px ([`Measurer::refine_near`]).
 fn search(
@@ -332,18 +340,12 @@ fn search(
 ) -> Option<Blob> {
     let (w, h) = (img.width() as i64, img.height() as i64);
     let thr = (last.background + 0.5 * last.contrast).clamp(0.0, 255.0) as u8;
-    let pu = p.x.round() as i64;
-    let pv = p.y.round() as i64;
+    let (pu, pv) = (p.x.round() as i64, p.y.round() as i64);
     if pu < -(radius as i64) || pv < -(radius as i64) || pu >= w + radius as i64 || pv >= h + radius as i64 {
         return None;
     }
     let accept = |b: &Blob| alike(b, last);
-    // Fast path: the blob seen last, re-measured around the prediction.
-    let fast = if near { m.refine_near(img, p, last) } else { m.refine(img, p, last) };
-    if let Ok(b) = fast
-        && accept(&b)
-        && (b.centre - p).norm() < 0.5 * b.radius.max(last.radius)
-    {
+    if let Some(b) = fast_path(m, img, p, last, near) {
         return Some(b);
     }
     // The pixel nearest to the prediction first: usually inside the mark.

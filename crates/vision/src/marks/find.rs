@@ -379,11 +379,11 @@ mod tests {
         }
     }
 
-    /// The lowest score over every `n`-subset, by enumeration.
-    fn exhaustive(blobs: &[Blob], n: usize) -> f64 {
+    /// The scores of every `n`-subset, ascending, by enumeration.
+    fn exhaustive(blobs: &[Blob], n: usize) -> Vec<f64> {
         let f: Vec<Features> = blobs.iter().map(Features::of).collect();
-        let mut best = f64::INFINITY;
-        let mut pick = |idx: &[usize]| best = best.min(score(&f, idx).0);
+        let mut best = Vec::new();
+        let mut pick = |idx: &[usize]| best.push(score(&f, idx).0);
         let k = f.len();
         for a in 0..k {
             for b in a + 1..k {
@@ -398,14 +398,16 @@ mod tests {
                 }
             }
         }
+        best.sort_by(f64::total_cmp);
         best
     }
 
     proptest! {
         #[test]
-        fn branch_and_bound_finds_the_exhaustive_searchs_best_set(
+        fn branch_and_bound_finds_the_exhaustive_searchs_best_sets(
             feats in prop::collection::vec((5.0..400.0f64, 20.0..220.0f64, 0.0..200.0f64, 0.0..0.4f64, 0.0..2.0f64), 4..14),
             n in prop::sample::select(vec![2usize, 4]),
+            keep in 1usize..4,
         ) {
             let blobs: Vec<Blob> = feats.iter().enumerate().map(|(i, &x)| blob(i, x)).collect();
             let f: Vec<Features> = blobs.iter().map(Features::of).collect();
@@ -414,7 +416,7 @@ mod tests {
                 feats: &[],
                 idx: Vec::new(),
                 best: Vec::new(),
-                keep: 1,
+                keep,
             };
             // The search over the candidates sorted by irregularity, as `best_set` runs it.
             let mut order: Vec<usize> = (0..f.len()).collect();
@@ -423,9 +425,12 @@ mod tests {
             search.irregular = sorted.iter().map(|x| (x.irregular / 0.1).powi(2)).collect();
             search.feats = &sorted;
             search.descend(n, 0, 0.0);
-            let (s, _, _) = search.best[0].clone();
+            // The `keep` best sets are the `keep` lowest scores of the enumeration.
             let e = exhaustive(&blobs, n);
-            prop_assert!((s - e).abs() <= 1e-9 * e.max(1.0), "branch and bound {s}, exhaustive {e}");
+            prop_assert_eq!(search.best.len(), keep.min(e.len()));
+            for ((s, _, _), e) in search.best.iter().zip(&e) {
+                prop_assert!((s - e).abs() <= 1e-9 * e.max(1.0), "branch and bound {s}, exhaustive {e}");
+            }
         }
     }
 }

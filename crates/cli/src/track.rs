@@ -1,10 +1,10 @@
 //! `servograsp track`: follow the marks through a sequence of image files.
 
 use crate::error::CliError;
-use crate::io::{parse_json, place_of, print_line, read_text};
+use crate::io::{place_of, print_line, read_text};
 use crate::marks::{DetectionArgs, open_image, read_intrinsics, selection_failed};
-use geometry::Point3;
-use vision::marks::{MarkFinder, Tracker, label_marks};
+pub use crate::marks::{Model, parse_model};
+use vision::marks::{MarkFinder, Tracker};
 
 /// Follow the marks through image files (sorted by name), one JSON line per frame.
 #[derive(clap::Args, Debug)]
@@ -15,8 +15,9 @@ pub struct TrackArgs {
     /// Number of marks.
     #[arg(long, default_value_t = 4)]
     pub expect: usize,
-    /// JSON `{"intrinsics": {...}, "marks": [[x, y, z], ...]}` (gripper frame, metres): with 4 marks, the
-    /// first frame is labelled so that the output lists B_1..B_4 in this order.
+    /// JSON `{"intrinsics": {...}, "marks": [[x, y, z], ...]}` (gripper frame, metres; coplanar marks too):
+    /// with 4 marks, the first frame's set is the one the marks' projected pattern fits (a pose within
+    /// 1.5 px RMS), labelled so that the output lists B_1..B_4 in this order.
     #[arg(long)]
     pub model: Option<String>,
     /// Camera intrinsics JSON (as `marks --intrinsics`), when there is no `--model`: with lens distortion,
@@ -26,15 +27,6 @@ pub struct TrackArgs {
     /// The mark detection parameters.
     #[command(flatten)]
     pub detection: DetectionArgs,
-}
-
-/// The `--model` file: the intrinsics guess and the marks in the gripper frame (m), for the first frame's
-/// labelling.
-#[derive(serde::Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct Model {
-    intrinsics: geometry::Intrinsics,
-    marks: Vec<[f64; 3]>,
 }
 
 #[derive(serde::Serialize)]
@@ -60,23 +52,6 @@ fn check_sizes(paths: &[String]) -> Result<(), CliError> {
     Ok(())
 }
 
-/// The `--model` document read from `place`, checked for labelling `expect` marks: valid intrinsics, 4
-/// finite marks.
-pub fn parse_model(text: &str, place: &str, expect: usize) -> Result<Model, CliError> {
-    let m: Model = parse_json(text, place)?;
-    m.intrinsics.validate().map_err(|e| CliError::field("intrinsics", e))?;
-    if m.marks.len() != expect || expect != 4 {
-        return Err(CliError::field(
-            "marks",
-            format!("labelling needs 4 marks and --expect 4, got {}", m.marks.len()),
-        ));
-    }
-    if !m.marks.iter().flatten().all(|x| x.is_finite()) {
-        return Err(CliError::field("marks", "values must be finite numbers"));
-    }
-    Ok(m)
-}
-
 /// Runs the subcommand.
 pub fn run(args: TrackArgs) -> Result<(), CliError> {
     let cfg = args.detection.config()?;
@@ -88,7 +63,7 @@ pub fn run(args: TrackArgs) -> Result<(), CliError> {
         None => None,
     };
     let camera = args.intrinsics.as_deref().map(read_intrinsics).transpose()?;
-    let k = model.as_ref().map(|m| m.intrinsics);
+    let k = model.as_ref().map(|m| m.intrinsics());
     let paths: Vec<String> = glob::glob(&args.images)
         .map_err(|e| CliError::field("--images", format!("bad pattern: {e}")))?
         .filter_map(|p| p.ok())
@@ -110,27 +85,21 @@ pub fn run(args: TrackArgs) -> Result<(), CliError> {
             Some(t) => t,
             None => {
                 let mut finder = MarkFinder::new(&cfg).map_err(|e| CliError::BadInput(e.to_string()))?;
-                let mut blobs = finder.find(&img, args.expect).map_err(|e| selection_failed(e, path))?;
-                if let (Some(m), Some(k)) = (&model, &k) {
-                    // Labelled in pinhole pixels (the model's projection has no distortion).
-                    let pts = blobs
-                        .iter()
-                        .map(|b| {
-                            crate::marks::undistorted(Some(k), b.centre, path)
-                                .map(|p| geometry::Point2::new(p[0], p[1]))
-                        })
-                        .collect::<Result<Vec<_>, _>>()?;
-                    let marks: Vec<Point3> = m.marks.iter().map(|p| Point3::new(p[0], p[1], p[2])).collect();
-                    let lab =
-                        label_marks(&pts, &marks, &k.pinhole()).map_err(|e| selection_failed(e, path))?;
-                    if lab.is_ambiguous(3.0) {
-                        warnings.push(format!(
-                            "servograsp: warning: labelling of {path} is ambiguous (best {:.3} px, runner-up {:.3} px)",
-                            lab.error, lab.runner_up
-                        ));
+                let blobs = match &model {
+                    // The set that is the model's projected pattern, in the model's order.
+                    Some(m) => {
+                        let (blobs, lab) =
+                            m.find(&mut finder, &img).map_err(|e| selection_failed(e, path))?;
+                        if lab.is_ambiguous(3.0) {
+                            warnings.push(format!(
+                                "servograsp: warning: labelling of {path} is ambiguous (best {:.3} px, runner-up {:.3} px)",
+                                lab.error, lab.runner_up
+                            ));
+                        }
+                        blobs
                     }
-                    blobs = lab.order.iter().map(|&i| blobs[i]).collect();
-                }
+                    None => finder.find(&img, args.expect).map_err(|e| selection_failed(e, path))?,
+                };
                 let mut t = Tracker::new(&blobs, &cfg).map_err(|e| CliError::BadInput(e.to_string()))?;
                 t.set_camera(camera.or(k)).map_err(|e| CliError::BadInput(e.to_string()))?;
                 tracker.insert(t)

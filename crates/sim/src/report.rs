@@ -124,6 +124,10 @@ pub struct LocalizationReport {
     pub guess_error_mm: f64,
     /// Time of the localization, rendering included (ms).
     pub ms: f64,
+    /// Predicted RMS error of the grasp's goal image from the localization's covariance (px; the
+    /// counterpart of `goal_error_px`), when the final fit to every edge pixel was made.
+    #[serde(default)]
+    pub predicted_goal_error_px: Option<f64>,
 }
 
 /// The grasp of a run.

@@ -508,5 +508,9 @@ fn localization_report(world: &World, l: &ObjectLocalization) -> LocalizationRep
         guess_error_deg: rot.to_degrees(),
         guess_error_mm: trans * 1e3,
         ms: l.seconds * 1e3,
+        predicted_goal_error_px: loc.goal_image_sigma_px(
+            &(world.base_T_object.inverse() * world.base_T_grasp),
+            &world.controller_marks,
+        ),
     }
 }

@@ -3,7 +3,9 @@
 //! model vertex, hidden ones too), thread CPU time per `locate` call. One row per directory.
 //!
 //! `cargo run --release -p servograsp-vision --example locate_independent -- DIR [DIR ...]`
-//! (`LOCATE_DEBUG=1` prints every failure; `FINAL_EDGE_FIT=1` turns on `MatchParams::final_edge_fit`;
+//! (`LOCATE_DEBUG=1` prints every failure; `FINAL_EDGE_FIT=0` turns off `MatchParams::final_edge_fit`,
+//! `FOCAL_PRIOR_SIGMA=x` and `VERIFY_FOCAL_PRIOR_SIGMA=x` set `MatchParams::focal_prior_sigma` and
+//! `verify_focal_prior_sigma`;
 //! `EVIDENCE_MIN_SUPPORT=x`, `EVIDENCE_MIN_RATIO=x`, `EVIDENCE_MIN_GRADIENT=x`, `EVIDENCE_MIN_GRADIENT_COMPLETE=x`, `EVIDENCE_PEAK_FRACTION=x`,
 //! `EVIDENCE_CONTRADICTION_CONTRAST=x`, `EVIDENCE_CONTRADICT_SILHOUETTES=1`,
 //! `EVIDENCE_MAX_CONTINUED=n`,
@@ -37,7 +39,13 @@ fn main() {
 fn table(dirs: &[String]) {
     let debug = std::env::var("LOCATE_DEBUG").is_ok();
     let mut params = LocateParams::default();
-    params.matching.final_edge_fit = std::env::var("FINAL_EDGE_FIT").is_ok();
+    params.matching.final_edge_fit = std::env::var("FINAL_EDGE_FIT").map_or(true, |v| v != "0");
+    if let Some(v) = std::env::var("FOCAL_PRIOR_SIGMA").ok().and_then(|v| v.parse().ok()) {
+        params.matching.focal_prior_sigma = v;
+    }
+    if let Some(v) = std::env::var("VERIFY_FOCAL_PRIOR_SIGMA").ok().and_then(|v| v.parse().ok()) {
+        params.matching.verify_focal_prior_sigma = v;
+    }
     if let Some(v) = std::env::var("EVIDENCE_MIN_SUPPORT").ok().and_then(|v| v.parse().ok()) {
         params.matching.evidence.min_support = v;
     }

@@ -260,6 +260,54 @@ pub fn fit_view_prior(
     Some(fit.param.view)
 }
 
+/// Covariance of the 7 parameters of `view` (rotation vector and translation applied on the left, log of the
+/// focal scale) fitted to the observations, under the noise model: independent residuals (both coordinates
+/// of a point, each distance of a line) of one standard deviation `sigma`, estimated from the Huber-weighted
+/// residuals as `sqrt(Σ w r² / (n - 7))`, and the focal prior, when given, of its own `sigma_log` on the log of
+/// the focal length. Returns the covariance and `sigma`; None with fewer than 8 residuals or a singular
+/// information matrix.
+pub fn covariance(
+    points: &[PointObs],
+    lines: &[LineObs],
+    view: &PinholeView,
+    huber_px: f64,
+    prior: Option<&FocalPrior>,
+) -> Option<(SMatrix<f64, 7, 7>, f64)> {
+    let problem = ViewFit { points, lines, prior: None, huber_px };
+    let at = problem.at(*view)?;
+    let n = at.residuals.len();
+    if n < 8 {
+        return None;
+    }
+    let mut w = Vec::with_capacity(n);
+    weights(&at.residuals, points.len(), huber_px, &mut w);
+    let ss: f64 = at.residuals.iter().zip(&w).map(|(r, w)| w * r * r).sum();
+    let sigma = (ss / (n - 7) as f64).sqrt().max(1e-6);
+    let (a, _) = lm::Problem::linearize(&problem, &at)?;
+    let mut info = a / (sigma * sigma);
+    if let Some(p) = prior {
+        info[(6, 6)] += 1.0 / (p.sigma_log * p.sigma_log);
+    }
+    Some((info.try_inverse()?, sigma))
+}
+
+impl PinholeView {
+    /// Covariance (2x2, pixels²) of the image of object point `p` under the parameter covariance `cov` of
+    /// [`covariance`] (first-order propagation, Jacobian by central differences); None when `p` does not
+    /// project.
+    pub fn image_covariance(&self, cov: &SMatrix<f64, 7, 7>, p: &Point3) -> Option<nalgebra::Matrix2<f64>> {
+        let mut j = nalgebra::SMatrix::<f64, 2, 7>::zeros();
+        for k in 0..7 {
+            let mut d = SVector::<f64, 7>::zeros();
+            d[k] = 1e-6;
+            let (a, b) = (self.moved(&d).project(p)?, self.moved(&-d).project(p)?);
+            j[(0, k)] = (a.x - b.x) / 2e-6;
+            j[(1, k)] = (a.y - b.y) / 2e-6;
+        }
+        Some(j * cov * j.transpose())
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -11,11 +11,15 @@
 //! within the search range) handled by the Huber weights. With `n` edge points the camera's error falls as
 //! `sigma_e / sqrt(n)` against `sigma_v` over `sqrt(4-9)` vertices for the vertex-only fit.
 
-use crate::camfit::{LineObs, PinholeView, PointObs, fit_view};
+use crate::camfit::{FocalPrior, LineObs, PinholeView, PointObs, fit_view_prior};
 use crate::segments::GrayView;
 use crate::wireframe::WireframeView;
 use geometry::Point2;
 use geometry::polyhedron::Polyhedron;
+
+/// Margin beyond the search range within which another predicted edge of about the same direction makes a
+/// sample ambiguous (left out), pixels.
+pub const AMBIGUOUS_MARGIN_PX: f64 = 1.5;
 
 /// Tuning of [`edge_points`].
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -28,6 +32,9 @@ pub struct EdgeSearch {
     pub end_px: f64,
     /// Smallest derivative across the edge, gray levels per pixel.
     pub threshold: f64,
+    /// Leave out the samples within `search_px` + [`AMBIGUOUS_MARGIN_PX`] of another predicted edge of about
+    /// the same direction (within 20 degrees): its image edge could be taken for this one's.
+    pub skip_ambiguous: bool,
 }
 
 pub(crate) fn bilinear(img: &GrayView<'_>, p: Point2) -> Option<f64> {
@@ -69,7 +76,7 @@ pub fn edge_points(
     let v = model.vertices();
     let mut out = Vec::new();
     let k = p.search_px.ceil() as i32;
-    for e in &view.edges {
+    for (ei, e) in view.edges.iter().enumerate() {
         let len = (e.p1 - e.p0).norm();
         if len < 2.0 * p.end_px + p.step_px {
             continue;
@@ -79,6 +86,11 @@ pub fn edge_points(
         let samples = ((len - 2.0 * p.end_px) / p.step_px).floor() as usize;
         for i in 0..=samples {
             let q = e.p0 + d * (p.end_px + i as f64 * p.step_px);
+            if p.skip_ambiguous
+                && crate::evidence::explained(view, ei, q, d, p.search_px + AMBIGUOUS_MARGIN_PX)
+            {
+                continue;
+            }
             let g: Option<Vec<f64>> = (-k..=k).map(|s| derivative(img, q + n * s as f64, n, d)).collect();
             let Some(g) = g else { continue };
             let (best, gmax) =
@@ -96,24 +108,30 @@ pub fn edge_points(
     out
 }
 
-/// The camera refitted to the vertex matches and every edge point found around its predicted wire frame
-/// (`view`, through `cam`); None when too few edge points are found or the fit fails.
+/// The camera refitted to the vertex matches, the given line observations (for example matched segments)
+/// and every edge point found around its predicted wire frame (`view`, through `cam`), with an optional prior
+/// on the focal length, with the line observations it used (edge points, then `segments`); None when fewer
+/// than 12 edge points are found or the fit fails.
+#[allow(clippy::too_many_arguments)]
 pub fn refine(
     model: &Polyhedron,
     cam: &PinholeView,
     view: &WireframeView,
     matches: &[(usize, Point2)],
+    segments: &[LineObs],
     img: &GrayView<'_>,
     search: &EdgeSearch,
     huber_px: f64,
-) -> Option<PinholeView> {
-    let lines = edge_points(model, view, img, search);
+    prior: Option<&FocalPrior>,
+) -> Option<(PinholeView, Vec<LineObs>)> {
+    let mut lines = edge_points(model, view, img, search);
     if lines.len() < 12 {
         return None;
     }
+    lines.extend_from_slice(segments);
     let pts: Vec<PointObs> =
         matches.iter().map(|&(i, image)| PointObs { object: model.vertices()[i], image }).collect();
-    fit_view(&pts, &lines, cam, huber_px, 20)
+    Some((fit_view_prior(&pts, &lines, cam, huber_px, 20, prior)?, lines))
 }
 
 #[cfg(test)]
@@ -167,7 +185,8 @@ pub(crate) mod tests {
         let img = draw(&truth, &model, w, h);
         let view_img = GrayView::new(w, h, &img).unwrap();
         let view = project_wireframe(&model, &k, &truth.camera_T_object, 8.0).unwrap();
-        let search = EdgeSearch { step_px: 2.0, search_px: 3.0, end_px: 3.0, threshold: 20.0 };
+        let search =
+            EdgeSearch { step_px: 2.0, search_px: 3.0, end_px: 3.0, threshold: 20.0, skip_ambiguous: true };
         let pts = edge_points(&model, &view, &view_img, &search);
         assert!(pts.len() > 40, "{}", pts.len());
         for l in &pts {
@@ -180,7 +199,7 @@ pub(crate) mod tests {
             ..truth
         };
         let v0 = project_wireframe(&model, &k, &start.camera_T_object, 8.0).unwrap();
-        let fit = refine(&model, &start, &v0, &[], &view_img, &search, 1.0).unwrap();
+        let fit = refine(&model, &start, &v0, &[], &[], &view_img, &search, 1.0, None).unwrap().0;
         // One planar face leaves the focal length and the depth nearly exchangeable: 0.25 px, from 1.3 px.
         for vx in &view.vertices {
             let before = (start.project(&model.vertices()[vx.index]).unwrap() - vx.position).norm();

@@ -313,7 +313,13 @@ pub fn measure(view: &WireframeView, img: &GrayView<'_>, threshold: f64, p: &Evi
 
 /// Whether `q` lies within `tol` of an edge part of `view` other than `skip` running within 20 degrees of
 /// `dir`.
-fn explained(view: &WireframeView, skip: usize, q: Point2, dir: nalgebra::Vector2<f64>, tol: f64) -> bool {
+pub(crate) fn explained(
+    view: &WireframeView,
+    skip: usize,
+    q: Point2,
+    dir: nalgebra::Vector2<f64>,
+    tol: f64,
+) -> bool {
     let cos_tol = 20f64.to_radians().cos();
     view.edges.iter().enumerate().any(|(i, f)| {
         let d = f.p1 - f.p0;

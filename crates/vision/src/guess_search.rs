@@ -18,7 +18,7 @@ use crate::edgefit::{EdgeSearch, edge_points};
 use crate::evidence::Evidence;
 use crate::gates::GateError;
 use crate::matching::{
-    Candidate, GradientCheck, ImagePoint, Localization, MatchParams, candidate_at, finish,
+    Candidate, GradientCheck, ImagePoint, Localization, MatchParams, candidate_at, finish, polish,
 };
 use crate::oriented_maps::{LevelSamples, OrientedMaps, bin};
 use crate::segments::{GrayView, Segment};
@@ -238,7 +238,8 @@ pub fn refine(
         // range), one sample per 1/120 of the object at the last.
         let per_object = if r > 1.5 { 40.0 } else { 120.0 };
         let step = (object_px(&view) / per_object).max(1.0);
-        let search = EdgeSearch { step_px: step, search_px: r, end_px: 3.0, threshold };
+        let search =
+            EdgeSearch { step_px: step, search_px: r, end_px: 3.0, threshold, skip_ambiguous: false };
         let lines = edge_points(model, &view, img, &search);
         if lines.len() < 12 {
             return None;
@@ -387,8 +388,11 @@ pub fn match_guess(
     search_params: &GuessSearch,
 ) -> Option<Localization> {
     let all = checked(model, guess, junctions, segments, gradient, image_size, params, search_params);
-    let best =
+    let mut best =
         all.into_iter().filter(|c| c.0.accepted()).max_by(|a, b| a.1.shown().total_cmp(&b.1.shown()))?;
+    if params.final_edge_fit {
+        polish(model, &mut best.1, guess, gradient, segments, image_size, params);
+    }
     finish(model, best.1)
 }
 
@@ -402,7 +406,13 @@ fn final_fit(
     prior: &FocalPrior,
 ) -> Option<PinholeView> {
     let step = (object_px(&c.view) / 120.0).max(1.0);
-    let search = EdgeSearch { step_px: step, search_px: 1.5, end_px: 3.0, threshold: gradient.threshold };
+    let search = EdgeSearch {
+        step_px: step,
+        search_px: 1.5,
+        end_px: 3.0,
+        threshold: gradient.threshold,
+        skip_ambiguous: false,
+    };
     let mut lines = edge_points(model, &c.view, &gradient.image, &search);
     let v = model.vertices();
     lines.extend(c.lines.iter().map(|l| {

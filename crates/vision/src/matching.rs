@@ -27,7 +27,7 @@
 //! correspondences and support wins; ties (symmetric objects) go to the pose closest to the guess. Nothing
 //! accepted: [`MatchError::NotVerified`], never a result.
 
-use crate::camfit::{LineObs, PinholeView, PointObs, fit_view};
+use crate::camfit::{FocalPrior, LineObs, PinholeView, PointObs, fit_view};
 use crate::edgefit::{EdgeSearch, refine};
 use crate::junctions::JunctionKind;
 use crate::segments::{GrayView, Segment};
@@ -79,9 +79,17 @@ pub struct MatchParams {
     pub min_gradient_support: f64,
     /// Sanity limits on every accepted camera ([`crate::gates`]).
     pub gates: crate::gates::GateParams,
-    /// Refit the accepted camera to every edge pixel ([`crate::edgefit`]; off by default: on the independent
-    /// scenes it raised the goal error, docs/localization.md).
+    /// Refit the accepted camera to every edge pixel ([`crate::edgefit`]), with the focal prior below.
     pub final_edge_fit: bool,
+    /// Standard deviation of the prior on the guess's focal length in the final edge fit, on the log of the
+    /// focal length, for a pixel residual of 1 px (0: no prior). From one image of a small object the focal
+    /// length and the depth are nearly exchangeable (weak perspective); the prior keeps the pair where the
+    /// guess puts it unless the edges say otherwise.
+    pub focal_prior_sigma: f64,
+    /// Standard deviation of the prior on the guess's focal length in the verification's camera fits, on the
+    /// log of the focal length, for a pixel residual of 1 px (0: none): it keeps a fit to a few vertices of a
+    /// small, nearly orthographic view from sliding along the focal-depth valley to an absurd camera.
+    pub verify_focal_prior_sigma: f64,
     /// Verification by edge evidence along the projected model ([`crate::evidence`]; used when an image is
     /// given to the matcher).
     pub evidence: crate::evidence::EvidenceParams,
@@ -111,7 +119,9 @@ impl Default for MatchParams {
             collinear_tol_deg: 8.0,
             min_gradient_support: 0.97,
             gates: crate::gates::GateParams::default(),
-            final_edge_fit: false,
+            final_edge_fit: true,
+            focal_prior_sigma: 0.1,
+            verify_focal_prior_sigma: 0.25,
             evidence: crate::evidence::EvidenceParams::default(),
             guess_search: true,
         }
@@ -161,6 +171,10 @@ pub struct Localization {
     pub view: WireframeView,
     /// The edge evidence of the predicted view ([`crate::evidence`]); None when no image was given.
     pub edge_evidence: Option<crate::evidence::Evidence>,
+    /// Covariance of the camera's 7 parameters from the final fit to every edge pixel
+    /// ([`crate::camfit::covariance`]: rotation vector and translation applied on the left, log focal scale);
+    /// None when that fit was not made.
+    pub covariance: Option<nalgebra::SMatrix<f64, 7, 7>>,
 }
 
 impl Localization {
@@ -175,6 +189,21 @@ impl Localization {
     /// Image of an object point (metres, object frame) through `M`; None at or behind the camera.
     pub fn project(&self, p: &Point3) -> Option<Point2> {
         geometry::ProjectiveCamera { matrix: self.alignment.camera_matrix }.project_in_front(p).ok()
+    }
+
+    /// The predicted error of the goal image (RMS over the marks of the 2-D standard deviation,
+    /// `sqrt(mean trace Σ_j)`, pixels) from [`Localization::covariance`]; None without it.
+    pub fn goal_image_sigma_px(&self, object_T_gripper: &Pose, gripper_points: &[Point3]) -> Option<f64> {
+        let cov = self.covariance.as_ref()?;
+        let cam = PinholeView {
+            intrinsics: self.alignment.intrinsics?,
+            camera_T_object: self.alignment.camera_T_object?,
+        };
+        let mut s = 0.0;
+        for b in gripper_points {
+            s += cam.image_covariance(cov, &(object_T_gripper * b))?.trace();
+        }
+        Some((s / gripper_points.len().max(1) as f64).sqrt())
     }
 
     /// The goal image `s*_j = M D B_j` of gripper marks `B_j` (gripper frame) at the grasp
@@ -255,6 +284,7 @@ pub fn match_model(
 }
 
 /// A verified hypothesis before it is packaged.
+#[derive(Clone)]
 pub(crate) struct Candidate {
     pub(crate) cam: PinholeView,
     pub(crate) matches: Vec<(usize, Point2)>,
@@ -265,6 +295,7 @@ pub(crate) struct Candidate {
     pub(crate) gradient: Option<f64>,
     pub(crate) evidence: Option<crate::evidence::Evidence>,
     pub(crate) view: WireframeView,
+    pub(crate) covariance: Option<nalgebra::SMatrix<f64, 7, 7>>,
 }
 
 impl Candidate {
@@ -410,6 +441,7 @@ pub(crate) fn finish(model: &Polyhedron, c: Candidate) -> Option<Localization> {
         gradient_support: c.gradient,
         edge_evidence: c.evidence,
         view: c.view,
+        covariance: c.covariance,
     })
 }
 
@@ -427,7 +459,18 @@ pub(crate) fn candidate_at(
     let (matches, lines) = correspondences(&view, junctions, segments, params.match_tol_px, params);
     let (rms, line_rms) = residual_rms(model, &cam, segments, &matches, &lines);
     let support = edge_support(&view, segments, params.support_tol_px);
-    Some(Candidate { cam, matches, lines, rms, line_rms, support, gradient: None, evidence: None, view })
+    Some(Candidate {
+        cam,
+        matches,
+        lines,
+        rms,
+        line_rms,
+        support,
+        gradient: None,
+        evidence: None,
+        view,
+        covariance: None,
+    })
 }
 
 /// RMS of the vertex matches (infinite without any) and of the matched segments' ends, pixels.
@@ -458,10 +501,13 @@ fn residual_rms(
     (rms, line_rms)
 }
 
-/// The final fit to every edge pixel ([`crate::edgefit`]) of the accepted hypothesis, kept when it passes the
-/// gates, moves no visible vertex by more than `match_tol_px` and keeps every returned vertex match and segment
-/// within `match_tol_px` of its image.
-fn polish(
+/// The final fit to every edge pixel ([`crate::edgefit`]) of the accepted hypothesis, with the guess's focal
+/// length as a prior ([`MatchParams::focal_prior_sigma`]), the vertex matches and the matched segments: kept
+/// when it passes the gates, moves no visible vertex by more than `match_tol_px` and keeps every vertex match
+/// within `match_tol_px`; the segments still within `match_tol_px` of their edges' images are kept (the rest
+/// dropped), and it is kept only when the correspondences still number `min_matches`.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn polish(
     model: &Polyhedron,
     c: &mut Candidate,
     guess: &PinholeView,
@@ -470,39 +516,61 @@ fn polish(
     image_size: (u32, u32),
     params: &MatchParams,
 ) {
-    let search = EdgeSearch { step_px: 1.0, search_px: 2.0, end_px: 3.0, threshold: g.threshold };
-    let Some(cam) = refine(model, &c.cam, &c.view, &c.matches, &g.image, &search, params.huber_px) else {
+    let step = (crate::wireframe::object_px(&c.view) / 150.0).max(1.0);
+    let search = EdgeSearch {
+        step_px: step,
+        search_px: 2.0,
+        end_px: 3.0,
+        threshold: g.threshold,
+        skip_ambiguous: true,
+    };
+    let prior = FocalPrior { focal: guess.intrinsics.fx, sigma_log: params.focal_prior_sigma };
+    let prior = (params.focal_prior_sigma > 0.0).then_some(&prior);
+    let v = model.vertices();
+    let seg_obs: Vec<LineObs> = c
+        .lines
+        .iter()
+        .map(|l| {
+            let s = &segments[l.segment];
+            LineObs { a: v[l.edge[0]], b: v[l.edge[1]], p0: s.p0, p1: s.p1 }
+        })
+        .collect();
+    let Some((cam, line_obs)) =
+        refine(model, &c.cam, &c.view, &c.matches, &seg_obs, &g.image, &search, params.huber_px, prior)
+    else {
         return;
     };
-    let (v, tol) = (model.vertices(), params.match_tol_px);
+    let tol = params.match_tol_px;
     let near = |a: Option<Point2>, b: &Point2| a.is_some_and(|q| (q - b).norm() <= tol);
     let moved_ok = c.view.vertices.iter().all(|x| near(cam.project(&v[x.index]), &x.position));
     let matches_ok = c.matches.iter().all(|(i, p)| near(cam.project(&v[*i]), p));
-    let lines_ok = c.lines.iter().all(|l| {
-        let s = &segments[l.segment];
-        let d = cam.line_distances(&LineObs { a: v[l.edge[0]], b: v[l.edge[1]], p0: s.p0, p1: s.p1 });
-        d.is_some_and(|d| d[0].abs() <= tol && d[1].abs() <= tol)
-    });
     let sane = crate::gates::check(&cam, guess, model, image_size, &params.gates).is_ok();
+    if !(moved_ok && matches_ok && sane) {
+        return;
+    }
     let Ok(view) = project_wireframe(model, &cam.intrinsics, &cam.camera_T_object, params.collinear_tol_deg)
     else {
         return;
     };
-    if moved_ok && matches_ok && lines_ok && sane {
-        let res =
-            |(i, p): &(usize, Point2)| cam.project(&v[*i]).map_or(f64::INFINITY, |q| (q - p).norm_squared());
-        c.rms = (c.matches.iter().map(res).sum::<f64>() / c.matches.len().max(1) as f64).sqrt();
-        let line_sq = |l: &LineMatch| {
+    let lines: Vec<LineMatch> = c
+        .lines
+        .iter()
+        .copied()
+        .filter(|l| {
             let s = &segments[l.segment];
             let d = cam.line_distances(&LineObs { a: v[l.edge[0]], b: v[l.edge[1]], p0: s.p0, p1: s.p1 });
-            d.map_or(0.0, |d| d[0] * d[0] + d[1] * d[1])
-        };
-        if !c.lines.is_empty() {
-            c.line_rms = (c.lines.iter().map(line_sq).sum::<f64>() / (2 * c.lines.len()) as f64).sqrt();
-        }
-        c.cam = cam;
-        c.view = view;
+            d.is_some_and(|d| d[0].abs() <= tol && d[1].abs() <= tol)
+        })
+        .collect();
+    let pts: Vec<PointObs> = c.matches.iter().map(|&(i, image)| PointObs { object: v[i], image }).collect();
+    let covariance =
+        crate::camfit::covariance(&pts, &line_obs, &cam, params.huber_px, prior).map(|(cov, _)| cov);
+    let polished = Candidate { cam, lines, view, covariance, ..c.clone() };
+    if polished.matches.len() + polished.edges() < params.min_matches.max(6) {
+        return;
     }
+    let (rms, line_rms) = residual_rms(model, &cam, segments, &polished.matches, &polished.lines);
+    *c = Candidate { rms: if polished.matches.is_empty() { c.rms } else { rms }, line_rms, ..polished };
 }
 
 /// The fitted pinhole as an [`Alignment`] (focal-only model, no gripper points).
@@ -685,6 +753,11 @@ fn verify(
     params: &MatchParams,
 ) -> Option<Candidate> {
     let mut cam = first_camera(model, guess, pairs, image_size)?;
+    let prior = FocalPrior { focal: guess.intrinsics.fx, sigma_log: params.verify_focal_prior_sigma };
+    let prior = (params.verify_focal_prior_sigma > 0.0).then_some(&prior);
+    let fit_view = |p: &[PointObs], l: &[LineObs], c: &PinholeView, huber: f64, it: usize| {
+        crate::camfit::fit_view_prior(p, l, c, huber, it, prior)
+    };
     let t = params.verify_tol_px;
     let project = |cam: &PinholeView| {
         project_wireframe(model, &cam.intrinsics, &cam.camera_T_object, params.collinear_tol_deg).ok()
@@ -729,7 +802,18 @@ fn verify(
     lines.retain(|l| line_d(l).is_some_and(|d| d[0].abs() <= tol && d[1].abs() <= tol));
     let (rms, line_rms) = residual_rms(model, &cam, segments, &matches, &lines);
     let support = edge_support(&view, segments, params.support_tol_px);
-    Some(Candidate { cam, matches, lines, rms, line_rms, support, gradient: None, evidence: None, view })
+    Some(Candidate {
+        cam,
+        matches,
+        lines,
+        rms,
+        line_rms,
+        support,
+        gradient: None,
+        evidence: None,
+        view,
+        covariance: None,
+    })
 }
 
 /// Each visible predicted vertex with its nearest junction within `tol` (mutually nearest).

@@ -87,7 +87,7 @@ pub fn edge_points(
         for i in 0..=samples {
             let q = e.p0 + d * (p.end_px + i as f64 * p.step_px);
             if p.skip_ambiguous
-                && crate::evidence::explained(view, ei, q, d, p.search_px + AMBIGUOUS_MARGIN_PX)
+                && crate::wireframe::parallel_edge_near(view, ei, q, d, p.search_px + AMBIGUOUS_MARGIN_PX)
             {
                 continue;
             }

@@ -311,27 +311,6 @@ pub fn measure(view: &WireframeView, img: &GrayView<'_>, threshold: f64, p: &Evi
     ev
 }
 
-/// Whether `q` lies within `tol` of an edge part of `view` other than `skip` running within 20 degrees of
-/// `dir`.
-pub(crate) fn explained(
-    view: &WireframeView,
-    skip: usize,
-    q: Point2,
-    dir: nalgebra::Vector2<f64>,
-    tol: f64,
-) -> bool {
-    let cos_tol = 20f64.to_radians().cos();
-    view.edges.iter().enumerate().any(|(i, f)| {
-        let d = f.p1 - f.p0;
-        let len = d.norm();
-        if i == skip || len < 1e-9 || (d.dot(&dir) / len).abs() < cos_tol {
-            return false;
-        }
-        let t = ((q - f.p0).dot(&d) / (len * len)).clamp(0.0, 1.0);
-        (f.p0 + d * t - q).norm() <= tol
-    })
-}
-
 /// The completeness term (module documentation): (continued extensions, extensions measured).
 fn continued(view: &WireframeView, img: &GrayView<'_>, threshold: f64, p: &EvidenceParams) -> (usize, usize) {
     let k = p.search_px.round().clamp(1.0, MAX_PROFILE_PX as f64) as i32;
@@ -351,7 +330,7 @@ fn continued(view: &WireframeView, img: &GrayView<'_>, threshold: f64, p: &Evide
             let (mut read, mut on, mut plus, mut minus) = (0usize, 0usize, 0usize, 0usize);
             for j in 0..count {
                 let q = at + out * (p.end_px + ext * (j as f64 + 0.5) / count as f64);
-                if explained(view, i, q, dir, p.explained_px) {
+                if crate::wireframe::parallel_edge_near(view, i, q, dir, p.explained_px) {
                     continue;
                 }
                 // The strongest peak only: texture beside the extension must not make it look continued.
@@ -413,7 +392,8 @@ pub fn unexplained_segments(
     for s in segments.iter().filter(|s| s.length() >= least.max(1.0)) {
         let dir = (s.p1 - s.p0) / s.length();
         let pts: Vec<Point2> = (0..5).map(|i| s.p0 + (s.p1 - s.p0) * ((i as f64 + 0.5) / 5.0)).collect();
-        if pts.iter().any(|&q| explained(view, usize::MAX, q, dir, p.explained_px)) {
+        if pts.iter().any(|&q| crate::wireframe::parallel_edge_near(view, usize::MAX, q, dir, p.explained_px))
+        {
             continue;
         }
         let inside = pts.iter().filter(|&&q| faces.iter().any(|f| inside_polygon(f, q))).count();

@@ -321,6 +321,27 @@ pub fn object_px(view: &WireframeView) -> f64 {
     (hi - lo).max().max(0.0)
 }
 
+/// Whether `q` lies within `tol` of an edge part of `view` other than `skip` running within 20 degrees of
+/// `dir`.
+pub(crate) fn parallel_edge_near(
+    view: &WireframeView,
+    skip: usize,
+    q: Point2,
+    dir: nalgebra::Vector2<f64>,
+    tol: f64,
+) -> bool {
+    let cos_tol = 20f64.to_radians().cos();
+    view.edges.iter().enumerate().any(|(i, f)| {
+        let d = f.p1 - f.p0;
+        let len = d.norm();
+        if i == skip || len < 1e-9 || (d.dot(&dir) / len).abs() < cos_tol {
+            return false;
+        }
+        let t = ((q - f.p0).dot(&d) / (len * len)).clamp(0.0, 1.0);
+        (f.p0 + d * t - q).norm() <= tol
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -4,7 +4,7 @@
 a 1280x960 camera at 1400 px, a 5 x 3.5 x 4.5 cm cuboid, and an intrinsics guess 20% short in focal length and
 10 px off in principal point. Runs `servograsp run` per case and prints one table row per case from its
 report.json: matches, `goal_error_px` (the localized s* against the true one), the predicted s* error (the
-localization's own covariance, when reported), the grasp error and whether the run converged.
+localization's own covariance, `predicted_goal_error_px`), the grasp error and whether the run converged.
 
     cargo build --release -p servograsp
     python3 bench/locate_cells.py [--bin target/release/servograsp] [--cells default,hires,small,guess]
@@ -62,9 +62,8 @@ def run_case(binary, cell, shape, yaw, observations, tmp):
             predicted=loc.get("predicted_goal_error_px"),
             vm=loc.get("vertex_matches"),
             lm=loc.get("line_matches"),
-            ep=loc.get("edge_points"),
             ms=loc.get("ms"),
-            mm=g.get("translation_mm", g.get("position_mm")),
+            mm=g.get("translation_mm"),
             deg=g.get("rotation_deg"),
         )
     else:
@@ -89,18 +88,18 @@ def main():
             for shape in shapes:
                 for yaw in YAWS:
                     rows.append(run_case(a.bin, cell, shape, yaw, a.observations, tmp))
-    print("| cell | object | yaw | vertex + edge matches | edge points | goal_error_px | predicted px | grasp mm / deg | result |")
-    print("|---|---|---|---|---|---|---|---|---|")
+    print("| cell | object | yaw | vertex + edge matches | goal_error_px | predicted px | grasp mm / deg | result |")
+    print("|---|---|---|---|---|---|---|---|")
     for r in rows:
         if r["exit"] == 0:
             res = "converged" if r.get("converged") else "not converged"
             print(
-                f"| {r['cell']} | {r['shape']} | {r['yaw']:.0f} | {r.get('vm')} + {r.get('lm')} | {fmt(r.get('ep'), 'd')} | "
+                f"| {r['cell']} | {r['shape']} | {r['yaw']:.0f} | {r.get('vm')} + {r.get('lm')} | "
                 f"{fmt(r.get('goal'), '.3f')} | {fmt(r.get('predicted'), '.3f')} | "
                 f"{fmt(r.get('mm'), '.1f')} / {fmt(r.get('deg'), '.2f')} | {res} |"
             )
         else:
-            print(f"| {r['cell']} | {r['shape']} | {r['yaw']:.0f} | - | - | - | - | - | exit {r['exit']}: {r['reason']} |")
+            print(f"| {r['cell']} | {r['shape']} | {r['yaw']:.0f} | - | - | - | - | exit {r['exit']}: {r['reason']} |")
     for cell in a.cells.split(","):
         cr = [r for r in rows if r["cell"] == cell]
         ok = [r for r in cr if r["exit"] == 0 and r.get("converged")]

@@ -341,6 +341,42 @@ mod tests {
     }
 
     #[test]
+    fn the_covariance_predicts_the_scatter_of_a_far_point_over_noisy_fits() {
+        use rand::SeedableRng;
+        use rand_distr::{Distribution, Normal};
+        let t = truth();
+        let far = Point3::new(0.25, -0.15, 0.1);
+        let noise = Normal::new(0.0, 0.3).unwrap();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        let (mut sq, mut predicted, mut s2) = (0.0, 0.0, 0.0);
+        let n = 300;
+        for _ in 0..n {
+            let pts: Vec<PointObs> = cube_points()
+                .iter()
+                .map(|p| {
+                    let q = t.project(p).unwrap();
+                    let image = Point2::new(q.x + noise.sample(&mut rng), q.y + noise.sample(&mut rng));
+                    PointObs { object: *p, image }
+                })
+                .collect();
+            let fit = fit_view(&pts, &[], &t, 10.0, 50).unwrap();
+            sq += (fit.project(&far).unwrap() - t.project(&far).unwrap()).norm_squared();
+            let (cov, sigma) = covariance(&pts, &[], &fit, 10.0, None).unwrap();
+            s2 += sigma * sigma;
+            predicted += fit.image_covariance(&cov, &far).unwrap().trace();
+        }
+        // The estimated noise (0.3 px) on average, and the Monte Carlo RMS error of the far point against the
+        // mean predicted one: within 20%.
+        let sigma = (s2 / n as f64).sqrt();
+        assert!((sigma / 0.3 - 1.0).abs() < 0.1, "sigma {sigma:.3} px");
+        let (measured, predicted) = ((sq / n as f64).sqrt(), (predicted / n as f64).sqrt());
+        assert!(
+            (measured / predicted - 1.0).abs() < 0.2,
+            "measured {measured:.3} px, predicted {predicted:.3} px"
+        );
+    }
+
+    #[test]
     fn a_focal_prior_is_exact_at_the_truth_and_holds_the_focal_length_when_tight() {
         let t = truth();
         let pts: Vec<PointObs> =

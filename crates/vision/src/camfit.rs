@@ -260,6 +260,54 @@ pub fn fit_view_prior(
     Some(fit.param.view)
 }
 
+/// Covariance of the 7 parameters of `view` (rotation vector and translation applied on the left, log of the
+/// focal scale) fitted to the observations, under the noise model: independent residuals (both coordinates
+/// of a point, each distance of a line) of one standard deviation `sigma`, estimated from the Huber-weighted
+/// residuals as `sqrt(Σ w r² / (n - 7))`, and the focal prior, when given, of its own `sigma_log` on the log of
+/// the focal length. Returns the covariance and `sigma`; None with fewer than 8 residuals or a singular
+/// information matrix.
+pub fn covariance(
+    points: &[PointObs],
+    lines: &[LineObs],
+    view: &PinholeView,
+    huber_px: f64,
+    prior: Option<&FocalPrior>,
+) -> Option<(SMatrix<f64, 7, 7>, f64)> {
+    let problem = ViewFit { points, lines, prior: None, huber_px };
+    let at = problem.at(*view)?;
+    let n = at.residuals.len();
+    if n < 8 {
+        return None;
+    }
+    let mut w = Vec::with_capacity(n);
+    weights(&at.residuals, points.len(), huber_px, &mut w);
+    let ss: f64 = at.residuals.iter().zip(&w).map(|(r, w)| w * r * r).sum();
+    let sigma = (ss / (n - 7) as f64).sqrt().max(1e-6);
+    let (a, _) = lm::Problem::linearize(&problem, &at)?;
+    let mut info = a / (sigma * sigma);
+    if let Some(p) = prior {
+        info[(6, 6)] += 1.0 / (p.sigma_log * p.sigma_log);
+    }
+    Some((info.try_inverse()?, sigma))
+}
+
+impl PinholeView {
+    /// Covariance (2x2, pixels²) of the image of object point `p` under the parameter covariance `cov` of
+    /// [`covariance`] (first-order propagation, Jacobian by central differences); None when `p` does not
+    /// project.
+    pub fn image_covariance(&self, cov: &SMatrix<f64, 7, 7>, p: &Point3) -> Option<nalgebra::Matrix2<f64>> {
+        let mut j = nalgebra::SMatrix::<f64, 2, 7>::zeros();
+        for k in 0..7 {
+            let mut d = SVector::<f64, 7>::zeros();
+            d[k] = 1e-6;
+            let (a, b) = (self.moved(&d).project(p)?, self.moved(&-d).project(p)?);
+            j[(0, k)] = (a.x - b.x) / 2e-6;
+            j[(1, k)] = (a.y - b.y) / 2e-6;
+        }
+        Some(j * cov * j.transpose())
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -290,6 +338,42 @@ mod tests {
             t.moved(&SVector::<f64, 7>::from_column_slice(&[0.1, -0.08, 0.05, 0.02, -0.03, 0.04, 0.1]));
         s.intrinsics.cx = t.intrinsics.cx;
         s
+    }
+
+    #[test]
+    fn the_covariance_predicts_the_scatter_of_a_far_point_over_noisy_fits() {
+        use rand::SeedableRng;
+        use rand_distr::{Distribution, Normal};
+        let t = truth();
+        let far = Point3::new(0.25, -0.15, 0.1);
+        let noise = Normal::new(0.0, 0.3).unwrap();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        let (mut sq, mut predicted, mut s2) = (0.0, 0.0, 0.0);
+        let n = 300;
+        for _ in 0..n {
+            let pts: Vec<PointObs> = cube_points()
+                .iter()
+                .map(|p| {
+                    let q = t.project(p).unwrap();
+                    let image = Point2::new(q.x + noise.sample(&mut rng), q.y + noise.sample(&mut rng));
+                    PointObs { object: *p, image }
+                })
+                .collect();
+            let fit = fit_view(&pts, &[], &t, 10.0, 50).unwrap();
+            sq += (fit.project(&far).unwrap() - t.project(&far).unwrap()).norm_squared();
+            let (cov, sigma) = covariance(&pts, &[], &fit, 10.0, None).unwrap();
+            s2 += sigma * sigma;
+            predicted += fit.image_covariance(&cov, &far).unwrap().trace();
+        }
+        // The estimated noise (0.3 px) on average, and the Monte Carlo RMS error of the far point against the
+        // mean predicted one: within 20%.
+        let sigma = (s2 / n as f64).sqrt();
+        assert!((sigma / 0.3 - 1.0).abs() < 0.1, "sigma {sigma:.3} px");
+        let (measured, predicted) = ((sq / n as f64).sqrt(), (predicted / n as f64).sqrt());
+        assert!(
+            (measured / predicted - 1.0).abs() < 0.2,
+            "measured {measured:.3} px, predicted {predicted:.3} px"
+        );
     }
 
     #[test]

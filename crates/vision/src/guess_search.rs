@@ -18,7 +18,7 @@ use crate::edgefit::{EdgeSearch, edge_points};
 use crate::evidence::Evidence;
 use crate::gates::GateError;
 use crate::matching::{
-    Candidate, GradientCheck, ImagePoint, Localization, MatchParams, candidate_at, finish,
+    Candidate, GradientCheck, ImagePoint, Localization, MatchParams, candidate_at, finish, polish,
 };
 use crate::oriented_maps::{LevelSamples, OrientedMaps, bin};
 use crate::segments::{GrayView, Segment};
@@ -238,7 +238,8 @@ pub fn refine(
         // range), one sample per 1/120 of the object at the last.
         let per_object = if r > 1.5 { 40.0 } else { 120.0 };
         let step = (object_px(&view) / per_object).max(1.0);
-        let search = EdgeSearch { step_px: step, search_px: r, end_px: 3.0, threshold };
+        let search =
+            EdgeSearch { step_px: step, search_px: r, end_px: 3.0, threshold, skip_ambiguous: false };
         let lines = edge_points(model, &view, img, &search);
         if lines.len() < 12 {
             return None;
@@ -376,8 +377,12 @@ fn checked(input: &GuessInput<'_>) -> Vec<(Checked, Candidate)> {
 /// the image shows best. None when no hypothesis is accepted.
 pub fn match_guess(input: &GuessInput<'_>) -> Option<Localization> {
     let all = checked(input);
-    let best =
+    let mut best =
         all.into_iter().filter(|c| c.0.accepted()).max_by(|a, b| a.1.shown().total_cmp(&b.1.shown()))?;
+    if input.params.final_edge_fit {
+        let image_size = (input.gradient.image.width() as u32, input.gradient.image.height() as u32);
+        polish(input.model, &mut best.1, input.guess, input.gradient, input.segments, image_size, input.params);
+    }
     finish(input.model, best.1)
 }
 
@@ -391,7 +396,13 @@ fn final_fit(
     prior: &FocalPrior,
 ) -> Option<PinholeView> {
     let step = (object_px(&c.view) / 120.0).max(1.0);
-    let search = EdgeSearch { step_px: step, search_px: 1.5, end_px: 3.0, threshold: gradient.threshold };
+    let search = EdgeSearch {
+        step_px: step,
+        search_px: 1.5,
+        end_px: 3.0,
+        threshold: gradient.threshold,
+        skip_ambiguous: false,
+    };
     let mut lines = edge_points(model, &c.view, &gradient.image, &search);
     let v = model.vertices();
     lines.extend(c.lines.iter().map(|l| {

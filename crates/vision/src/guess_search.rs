@@ -381,7 +381,15 @@ pub fn match_guess(input: &GuessInput<'_>) -> Option<Localization> {
         all.into_iter().filter(|c| c.0.accepted()).max_by(|a, b| a.1.shown().total_cmp(&b.1.shown()))?;
     if input.params.final_edge_fit {
         let image_size = (input.gradient.image.width() as u32, input.gradient.image.height() as u32);
-        polish(input.model, &mut best.1, input.guess, input.gradient, input.segments, image_size, input.params);
+        polish(
+            input.model,
+            &mut best.1,
+            input.guess,
+            input.gradient,
+            input.segments,
+            image_size,
+            input.params,
+        );
     }
     finish(input.model, best.1)
 }

@@ -213,11 +213,14 @@ mod tests {
     use crate::scenario::Scenario;
     use crate::simulate::run;
 
-    /// The default run (goal from the localization): the approach's `K` is estimated near the truth and
-    /// applied, and the grasp ends within a millimetre where without it the depth is several millimetres off.
+    /// The default run with an intrinsics guess 20% short in focal length and 10 px off in principal point
+    /// (goal from the localization): the approach's `K` is estimated near the truth and applied, and the
+    /// grasp ends within a millimetre where without it the depth is several millimetres off.
     #[test]
     fn the_approach_intrinsics_bring_the_default_grasp_within_a_millimetre() {
-        let sc = Scenario::default();
+        let mut sc = Scenario::default();
+        sc.camera.focal_error = -0.2;
+        sc.camera.principal_point_error_px = [10.0, -10.0];
         let on = run(&sc, None).unwrap().report;
         let a = on.approach_intrinsics.as_ref().unwrap();
         assert!(a.applied, "{a:?}");

@@ -445,6 +445,34 @@ pub(crate) fn finish(model: &Polyhedron, c: Candidate) -> Option<Localization> {
     })
 }
 
+impl Candidate {
+    /// A candidate of `cam` with these correspondences: their RMS and the segment support of its `view`;
+    /// the gradient, evidence and covariance still unmeasured.
+    fn scored(
+        model: &Polyhedron,
+        cam: PinholeView,
+        segments: &[Segment],
+        (matches, lines): (Vec<(usize, Point2)>, Vec<LineMatch>),
+        view: WireframeView,
+        params: &MatchParams,
+    ) -> Candidate {
+        let (rms, line_rms) = residual_rms(model, &cam, segments, &matches, &lines);
+        let support = edge_support(&view, segments, params.support_tol_px);
+        Candidate {
+            cam,
+            matches,
+            lines,
+            rms,
+            line_rms,
+            support,
+            gradient: None,
+            evidence: None,
+            view,
+            covariance: None,
+        }
+    }
+}
+
 /// The candidate of a given camera: its view, the junctions and segments within `match_tol_px` of it, their
 /// RMS and the segment support (no refit).
 pub(crate) fn candidate_at(
@@ -457,20 +485,7 @@ pub(crate) fn candidate_at(
     let view =
         project_wireframe(model, &cam.intrinsics, &cam.camera_T_object, params.collinear_tol_deg).ok()?;
     let (matches, lines) = correspondences(&view, junctions, segments, params.match_tol_px, params);
-    let (rms, line_rms) = residual_rms(model, &cam, segments, &matches, &lines);
-    let support = edge_support(&view, segments, params.support_tol_px);
-    Some(Candidate {
-        cam,
-        matches,
-        lines,
-        rms,
-        line_rms,
-        support,
-        gradient: None,
-        evidence: None,
-        view,
-        covariance: None,
-    })
+    Some(Candidate::scored(model, cam, segments, (matches, lines), view, params))
 }
 
 /// RMS of the vertex matches (infinite without any) and of the matched segments' ends, pixels.
@@ -800,20 +815,7 @@ fn verify(
         cam.line_distances(&LineObs { a: v[l.edge[0]], b: v[l.edge[1]], p0: s.p0, p1: s.p1 })
     };
     lines.retain(|l| line_d(l).is_some_and(|d| d[0].abs() <= tol && d[1].abs() <= tol));
-    let (rms, line_rms) = residual_rms(model, &cam, segments, &matches, &lines);
-    let support = edge_support(&view, segments, params.support_tol_px);
-    Some(Candidate {
-        cam,
-        matches,
-        lines,
-        rms,
-        line_rms,
-        support,
-        gradient: None,
-        evidence: None,
-        view,
-        covariance: None,
-    })
+    Some(Candidate::scored(model, cam, segments, (matches, lines), view, params))
 }
 
 /// Each visible predicted vertex with its nearest junction within `tol` (mutually nearest).

@@ -305,14 +305,16 @@ mod lanes {
     /// 120 × 2 × 255 × 61² in an `i32` one.
     const FLUSH: u32 = 120;
 
-    /// Per-lane sums: `i16` for Σ w, Σ w over the band, the band's dark pixels (count, sum) and the
-    /// interior (count, sum); `i32` for the first and second moments.
+    /// Per-lane sums over the rows so far: `i16` for Σ w, Σ w over the band and the band's dark pixels
+    /// (count, sum) and the interior's sum; `i32` for the moments. The sums with a factor `dv` (constant
+    /// along a row) are not summed pixel by pixel: the row's Σ w, Σ w du and band Σ w ([`RowAcc`]) are
+    /// multiplied by `dv` (and `dv²`) once a row ([`Acc::fold`]), which keeps the per-pixel sums within the
+    /// 16 vector registers. The same integer sums either way (no term overflows).
     struct Acc {
         m: __m256i,
         bm: __m256i,
         nb: __m256i,
         sb: __m256i,
-        ni: __m256i,
         si: __m256i,
         mu: __m256i,
         mv: __m256i,
@@ -321,6 +323,20 @@ mod lanes {
         mvv: __m256i,
         bmu: __m256i,
         bmv: __m256i,
+    }
+
+    /// One row's sums (in local registers while the row is summed), added to [`Acc`] by [`Acc::fold`]:
+    /// Σ w, Σ w du over the window, Σ w, Σ w du over the band, Σ w du², the band's dark pixels (count,
+    /// sum) and the interior's sum.
+    struct RowAcc {
+        m: __m256i,
+        mu: __m256i,
+        bm: __m256i,
+        bmu: __m256i,
+        muu: __m256i,
+        nb: __m256i,
+        sb: __m256i,
+        si: __m256i,
     }
 
     /// The sum of the 8 `i32` lanes.
@@ -342,21 +358,28 @@ mod lanes {
         #[target_feature(enable = "avx2")]
         fn zero() -> Self {
             let z = _mm256_setzero_si256();
-            Self {
-                m: z,
-                bm: z,
-                nb: z,
-                sb: z,
-                ni: z,
-                si: z,
-                mu: z,
-                mv: z,
-                muu: z,
-                muv: z,
-                mvv: z,
-                bmu: z,
-                bmv: z,
-            }
+            Self { m: z, bm: z, nb: z, sb: z, si: z, mu: z, mv: z, muu: z, muv: z, mvv: z, bmu: z, bmv: z }
+        }
+
+        /// Adds a row's sums (row offset `dv`, in `i16` lanes): Σ w dv = dv Σ w, Σ w dv² = dv² Σ w and
+        /// Σ w du dv = dv Σ w du (`|dv| ≤ 128`, so `dv²` fits an `i16` lane and the products the `i32`
+        /// ones).
+        #[target_feature(enable = "avx2")]
+        fn fold(&mut self, r: &RowAcc, dv: __m256i) {
+            let dv2 = _mm256_mullo_epi16(dv, dv);
+            self.m = _mm256_add_epi16(self.m, r.m);
+            self.mv = _mm256_add_epi32(self.mv, _mm256_madd_epi16(r.m, dv));
+            self.mvv = _mm256_add_epi32(self.mvv, _mm256_madd_epi16(r.m, dv2));
+            self.mu = _mm256_add_epi32(self.mu, r.mu);
+            // dv in both halves of each i32 lane: `srai 16` gives it as i32 lanes.
+            self.muv = _mm256_add_epi32(self.muv, _mm256_mullo_epi32(r.mu, _mm256_srai_epi32::<16>(dv)));
+            self.bm = _mm256_add_epi16(self.bm, r.bm);
+            self.bmv = _mm256_add_epi32(self.bmv, _mm256_madd_epi16(r.bm, dv));
+            self.bmu = _mm256_add_epi32(self.bmu, r.bmu);
+            self.muu = _mm256_add_epi32(self.muu, r.muu);
+            self.nb = _mm256_add_epi16(self.nb, r.nb);
+            self.sb = _mm256_add_epi16(self.sb, r.sb);
+            self.si = _mm256_add_epi16(self.si, r.si);
         }
 
         /// Adds the lanes to `p` and clears them.
@@ -366,7 +389,6 @@ mod lanes {
             p.band_m += hsum16(self.bm);
             p.n_bg += hsum16(self.nb);
             p.s_bg += hsum16(self.sb);
-            p.n_in += hsum16(self.ni);
             p.s_in += hsum16(self.si);
             p.t.mu += hsum32(self.mu);
             p.t.mv += hsum32(self.mv);
@@ -398,19 +420,19 @@ mod lanes {
         (_mm256_set1_epi16(a), _mm256_set1_epi16(b))
     }
 
-    /// 16 pixels from `data[off..]`, zero beyond its end.
+    /// 16 pixels from `data[off..]` (the caller checks that they lie within `data`: no copy of a short
+    /// tail, whose library call would make the compiler keep the lane sums in memory around it).
     #[target_feature(enable = "avx2")]
     fn load16(data: &[u8], off: usize) -> __m256i {
-        let mut buf = [0u8; 16];
-        let src = if off + 16 <= data.len() {
-            &data[off..off + 16]
-        } else {
-            let n = data.len() - off;
-            buf[..n].copy_from_slice(&data[off..]);
-            &buf[..]
-        };
+        let src = &data[off..off + 16];
         // SAFETY: `src` holds 16 bytes; the load is unaligned.
         _mm256_cvtepu8_epi16(unsafe { _mm_loadu_si128(src.as_ptr() as *const __m128i) })
+    }
+
+    /// Whether 16-pixel steps from anywhere in rows `v0..v0 + n` stay within the image's data: a step
+    /// starts at most at a row's last pixel, so it reads at most 15 bytes past that row's end.
+    fn steps_fit(img: &GrayImage, v0: i64, n: usize) -> bool {
+        (v0 as usize + n) * img.width() + 15 <= img.data().len()
     }
 
     /// [`super::row_spans`] 4 rows at a time in `f64` lanes (the same operations in the same order, so the
@@ -478,6 +500,10 @@ mod lanes {
         let iota = _mm256_setr_epi16(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
         let (w, data) = (img.width() as i64, img.data());
         let ((cu, cv), v0, n) = pass_window(img, win, rows)?;
+        if !steps_fit(img, v0, n) {
+            // The window reaches the image's last row: the portable loops (the same sums).
+            return super::soft_centroid_generic(img, win, rows);
+        }
         let (inv_nuu, [r2, _, _]) = win.span_terms();
         let (mut m, mut mu, mut mv) = (zero, zero, zero);
         let (mut tm, mut tmu, mut tmv) = (0i64, 0i64, 0i64);
@@ -527,6 +553,10 @@ mod lanes {
         let iota = _mm256_setr_epi16(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
         let (w, data) = (img.width() as i64, img.data());
         let ((cu, cv), v0, n) = pass_window(img, win, spans.len())?;
+        if !steps_fit(img, v0, n) {
+            // The window reaches the image's last row: the portable loops (the same sums).
+            return super::soft_pass_generic(img, win, spans);
+        }
         row_spans_lanes(&mut spans[..n], v0, win);
         let mut p = Pass { origin: (cu, cv), ..Default::default() };
         let mut acc = Acc::zero();
@@ -540,41 +570,44 @@ mod lanes {
             if o_lo < 0 || o_hi >= w {
                 return None;
             }
+            // A row takes at most 8 steps (spans under 128 pixels); the lanes are flushed before a row
+            // that would take them beyond FLUSH steps.
+            let row_steps = ((o_hi - o_lo) / 16 + 1) as u32;
+            if steps + row_steps > FLUSH {
+                acc.flush(&mut p);
+                steps = 0;
+            }
+            steps += row_steps;
+            // The interior's span lies within the outer one (same ellipse, smaller radius): its count is
+            // the span's length.
+            p.n_in += (i_hi - i_lo + 1).max(0);
             let dv = _mm256_set1_epi16((iv - cv) as i16);
             let (ob, tb, ib) = (bounds(o_lo, o_hi, cu), bounds(t_lo, t_hi, cu), bounds(i_lo, i_hi, cu));
+            let mut r =
+                RowAcc { m: zero, mu: zero, bm: zero, bmu: zero, muu: zero, nb: zero, sb: zero, si: zero };
             let mut start = o_lo;
             while start <= o_hi {
                 let px = load16(data, (iv * w + start) as usize);
                 let du = _mm256_add_epi16(iota, _mm256_set1_epi16((start - cu) as i16));
-                let (in_o, in_t) = (inside(du, ob), inside(du, tb));
-                let in_i = _mm256_and_si256(inside(du, ib), in_o);
+                let (in_o, in_t, in_i) = (inside(du, ob), inside(du, tb), inside(du, ib));
                 let wt = _mm256_min_epi16(_mm256_max_epi16(_mm256_sub_epi16(px, lo16), zero), range16);
                 let wt_o = _mm256_and_si256(wt, in_o);
                 let wt_t = _mm256_and_si256(wt_o, in_t);
                 let wt_b = _mm256_andnot_si256(in_t, wt_o);
                 let dark = _mm256_and_si256(_mm256_andnot_si256(in_t, in_o), _mm256_cmpgt_epi16(mid16, px));
-                acc.m = _mm256_add_epi16(acc.m, wt_t);
-                acc.bm = _mm256_add_epi16(acc.bm, wt_b);
-                acc.nb = _mm256_sub_epi16(acc.nb, dark);
-                acc.sb = _mm256_add_epi16(acc.sb, _mm256_and_si256(px, dark));
-                acc.ni = _mm256_sub_epi16(acc.ni, in_i);
-                acc.si = _mm256_add_epi16(acc.si, _mm256_and_si256(px, in_i));
-                // |w du|, |w dv| ≤ 255 × 61 < 2¹⁵: i16 products, then multiply-adds into i32.
-                let (wdu, wdv) = (_mm256_mullo_epi16(wt_t, du), _mm256_mullo_epi16(wt_t, dv));
-                acc.mu = _mm256_add_epi32(acc.mu, _mm256_madd_epi16(wt_t, du));
-                acc.mv = _mm256_add_epi32(acc.mv, _mm256_madd_epi16(wt_t, dv));
-                acc.muu = _mm256_add_epi32(acc.muu, _mm256_madd_epi16(wdu, du));
-                acc.muv = _mm256_add_epi32(acc.muv, _mm256_madd_epi16(wdu, dv));
-                acc.mvv = _mm256_add_epi32(acc.mvv, _mm256_madd_epi16(wdv, dv));
-                acc.bmu = _mm256_add_epi32(acc.bmu, _mm256_madd_epi16(wt_b, du));
-                acc.bmv = _mm256_add_epi32(acc.bmv, _mm256_madd_epi16(wt_b, dv));
-                steps += 1;
-                if steps == FLUSH {
-                    acc.flush(&mut p);
-                    steps = 0;
-                }
+                r.m = _mm256_add_epi16(r.m, wt_t);
+                r.bm = _mm256_add_epi16(r.bm, wt_b);
+                r.nb = _mm256_sub_epi16(r.nb, dark);
+                r.sb = _mm256_add_epi16(r.sb, _mm256_and_si256(px, dark));
+                r.si = _mm256_add_epi16(r.si, _mm256_and_si256(px, in_i));
+                // |w du| ≤ 255 × 76 < 2¹⁵: i16 products, then multiply-adds into i32.
+                let wdu = _mm256_mullo_epi16(wt_t, du);
+                r.mu = _mm256_add_epi32(r.mu, _mm256_madd_epi16(wt_t, du));
+                r.muu = _mm256_add_epi32(r.muu, _mm256_madd_epi16(wdu, du));
+                r.bmu = _mm256_add_epi32(r.bmu, _mm256_madd_epi16(wt_b, du));
                 start += 16;
             }
+            acc.fold(&r, dv);
         }
         acc.flush(&mut p);
         Some(p)

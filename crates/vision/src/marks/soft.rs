@@ -420,6 +420,31 @@ mod lanes {
         (_mm256_set1_epi16(a), _mm256_set1_epi16(b))
     }
 
+    /// A row's three spans ([`super::row_spans`]: outer, window, interior) as bounds on `du = u − cu` in
+    /// `i16` lanes, from one saturating conversion of the six offsets: an empty span `(1, 0)` stays one
+    /// that no lane falls in, and the lanes' `du` (within ±(60 + 16)) compare with the saturated bounds as
+    /// with the exact ones.
+    #[target_feature(enable = "avx2")]
+    fn span_bounds(sp: &[i32; 6], cu: i64) -> [(__m256i, __m256i); 3] {
+        let c = _mm_set1_epi32(cu as i32);
+        // SAFETY: `sp` holds 24 bytes: 16 from its start, 8 from its fifth element; unaligned loads.
+        let (a, b) = unsafe {
+            (
+                _mm_loadu_si128(sp.as_ptr() as *const __m128i),
+                _mm_loadl_epi64(sp[4..].as_ptr() as *const __m128i),
+            )
+        };
+        let mut q = [0i16; 8];
+        // SAFETY: `q` holds 16 bytes; the store is unaligned.
+        unsafe {
+            _mm_storeu_si128(
+                q.as_mut_ptr() as *mut __m128i,
+                _mm_packs_epi32(_mm_sub_epi32(a, c), _mm_sub_epi32(b, c)),
+            )
+        };
+        [0, 2, 4].map(|i| (_mm256_set1_epi16(q[i]), _mm256_set1_epi16(q[i + 1])))
+    }
+
     /// 16 pixels from `data[off..]` (the caller checks that they lie within `data`: no copy of a short
     /// tail, whose library call would make the compiler keep the lane sums in memory around it).
     #[target_feature(enable = "avx2")]
@@ -563,7 +588,7 @@ mod lanes {
         let mut steps = 0u32;
         for (k, sp) in spans[..n].iter().enumerate() {
             let iv = v0 + k as i64;
-            let [o_lo, o_hi, t_lo, t_hi, i_lo, i_hi] = sp.map(|x| x as i64);
+            let [o_lo, o_hi, _, _, i_lo, i_hi] = sp.map(|x| x as i64);
             if o_hi < o_lo {
                 continue;
             }
@@ -582,7 +607,7 @@ mod lanes {
             // the span's length.
             p.n_in += (i_hi - i_lo + 1).max(0);
             let dv = _mm256_set1_epi16((iv - cv) as i16);
-            let (ob, tb, ib) = (bounds(o_lo, o_hi, cu), bounds(t_lo, t_hi, cu), bounds(i_lo, i_hi, cu));
+            let [ob, tb, ib] = span_bounds(sp, cu);
             let mut r =
                 RowAcc { m: zero, mu: zero, bm: zero, bmu: zero, muu: zero, nb: zero, sb: zero, si: zero };
             let mut start = o_lo;

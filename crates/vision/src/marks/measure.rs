@@ -330,7 +330,7 @@ impl Measurer {
         if !near {
             // Over every row: a start from every other row (half the cost) moved the result at noise σ 20 by
             // up to 0.05 px from that of a start 0.2 px off.
-            let Some(((ou, ov), m0, mu0, mv0)) = soft_centroid(img, &wide, self.spans.len()) else {
+            let Some(((ou, ov), m0, mu0, mv0)) = soft_centroid(img, &wide, &mut self.spans) else {
                 return Err(Reject::TooLarge);
             };
             if (m0 as f64) < 0.3 * range * last.area {

@@ -177,22 +177,23 @@ fn soft_pass_generic(img: &GrayImage, win: &Window, spans: &mut [[i32; 6]]) -> O
 
 /// The soft centroid's mass and first moments over one ellipse `ρ ≤ window.radii.outer` about `c`:
 /// `(origin, Σ w, Σ w du, Σ w dv)` with `w = clamp(I − lo, 0, hi − lo)` and `du, dv` about the pixel
-/// nearest `c` (at most `rows` rows); `None` when the ellipse leaves the image. Three sums a pixel instead of [`soft_pass`]'s thirteen: it re-centres a window on a
+/// nearest `c` (at most `spans.len()` rows; `spans` is scratch for the rows' spans); `None` when the
+/// ellipse leaves the image. Three sums a pixel instead of [`soft_pass`]'s thirteen: it re-centres a window on a
 /// blob when the prediction is off, before the full pass. With AVX2 (chosen at run time) 16 pixels a step
 /// in lanes; the same integer sums either way.
 pub(super) fn soft_centroid(
     img: &GrayImage,
     win: &Window,
-    rows: usize,
+    spans: &mut [[i32; 6]],
 ) -> Option<((i64, i64), i64, i64, i64)> {
     #[cfg(target_arch = "x86_64")]
     {
         if std::arch::is_x86_feature_detected!("avx2") {
             // SAFETY: the CPU supports AVX2 (checked just above).
-            return unsafe { lanes::soft_centroid_lanes(img, win, rows) };
+            return unsafe { lanes::soft_centroid_lanes(img, win, spans) };
         }
     }
-    soft_centroid_generic(img, win, rows)
+    soft_centroid_generic(img, win, spans)
 }
 
 /// The span `[a, b]` of row `iv` of the ellipse `ρ² ≤ r2` (`r2` over `N_uu`, as [`Window::span_terms`]
@@ -211,7 +212,12 @@ fn outer_span(win: &Window, iv: i64, inv_nuu: f64, r2: f64) -> (i64, i64) {
 }
 
 /// [`soft_centroid`] without AVX2.
-fn soft_centroid_generic(img: &GrayImage, win: &Window, rows: usize) -> Option<((i64, i64), i64, i64, i64)> {
+fn soft_centroid_generic(
+    img: &GrayImage,
+    win: &Window,
+    spans: &[[i32; 6]],
+) -> Option<((i64, i64), i64, i64, i64)> {
+    let rows = spans.len();
     let (lo, hi, _) = win.thr;
     let (lo16, range16) = (lo as i16, (hi - lo) as i16);
     let (w, data) = (img.width() as i64, img.data());
@@ -297,7 +303,7 @@ fn band_sums(
 /// The AVX2 build of [`soft_pass`]: 16 pixels a step in `i16` lanes, multiply-adds into `i32` lanes.
 #[cfg(target_arch = "x86_64")]
 mod lanes {
-    use super::{Pass, Window, outer_span, pass_window};
+    use super::{Pass, Window, pass_window};
     use crate::image::GrayImage;
     use std::arch::x86_64::*;
 
@@ -408,18 +414,6 @@ mod lanes {
         _mm256_andnot_si256(out, _mm256_set1_epi16(-1))
     }
 
-    /// A span `[lo, hi]` of image columns as bounds on `du = u − cu` in `i16` lanes (an empty span as one
-    /// that no lane falls in). The lanes' `du` stay within ±(60 + 16), so the bounds are clamped to ±128.
-    #[target_feature(enable = "avx2")]
-    fn bounds(lo: i64, hi: i64, cu: i64) -> (__m256i, __m256i) {
-        let (a, b) = if hi < lo {
-            (i16::MAX, i16::MIN)
-        } else {
-            ((lo - cu).clamp(-128, 128) as i16, (hi - cu).clamp(-128, 128) as i16)
-        };
-        (_mm256_set1_epi16(a), _mm256_set1_epi16(b))
-    }
-
     /// A row's three spans ([`super::row_spans`]: outer, window, interior) as bounds on `du = u − cu` in
     /// `i16` lanes, from one saturating conversion of the six offsets: an empty span `(1, 0)` stays one
     /// that no lane falls in, and the lanes' `du` (within ±(60 + 16)) compare with the saturated bounds as
@@ -461,9 +455,9 @@ mod lanes {
     }
 
     /// [`super::row_spans`] 4 rows at a time in `f64` lanes (the same operations in the same order, so the
-    /// same spans).
+    /// same spans), for the first `count` of the three radii (1: the outer span only).
     #[target_feature(enable = "avx2")]
-    fn row_spans_lanes(rows: &mut [[i32; 6]], v0: i64, win: &Window) {
+    fn row_spans_lanes(rows: &mut [[i32; 6]], v0: i64, win: &Window, count: usize) {
         let Window { c, shape: [_, nuv, nvv], radii, .. } = *win;
         let (inv_nuu, r2) = win.span_terms();
         let (inv, b, d) = (_mm256_set1_pd(inv_nuu), _mm256_set1_pd(nuv), _mm256_set1_pd(nvv));
@@ -478,7 +472,7 @@ mod lanes {
                 _mm256_mul_pd(_mm256_mul_pd(_mm256_mul_pd(d, qv), qv), inv),
             );
             let x0 = _mm256_sub_pd(_mm256_set1_pd(c.x), pb);
-            for (i, &r2) in r2.iter().enumerate() {
+            for (i, &r2) in r2.iter().enumerate().take(count) {
                 let dd = _mm256_add_pd(base, _mm256_set1_pd(r2));
                 let hw = _mm256_sqrt_pd(_mm256_max_pd(dd, zero));
                 let empty = _mm256_castpd_si256(_mm256_cmp_pd::<_CMP_LT_OQ>(dd, zero));
@@ -511,54 +505,58 @@ mod lanes {
         }
     }
 
-    /// [`super::soft_centroid`] with AVX2: each row's span 16 pixels a step, Σ w in `i16` lanes, Σ w du and
-    /// Σ w dv by multiply-adds into `i32` lanes.
+    /// [`super::soft_centroid`] with AVX2: the rows' spans 4 at a time, each row's span 16 pixels a step,
+    /// Σ w in `i16` lanes and Σ w du by multiply-adds into `i32` lanes; Σ w dv as `dv` times the row's Σ w.
     #[target_feature(enable = "avx2")]
     pub(super) fn soft_centroid_lanes(
         img: &GrayImage,
         win: &Window,
-        rows: usize,
+        spans: &mut [[i32; 6]],
     ) -> Option<((i64, i64), i64, i64, i64)> {
         let (lo, hi, _) = win.thr;
         let (lo16, range16) = (_mm256_set1_epi16(lo as i16), _mm256_set1_epi16((hi - lo) as i16));
         let zero = _mm256_setzero_si256();
         let iota = _mm256_setr_epi16(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
         let (w, data) = (img.width() as i64, img.data());
-        let ((cu, cv), v0, n) = pass_window(img, win, rows)?;
+        let ((cu, cv), v0, n) = pass_window(img, win, spans.len())?;
         if !steps_fit(img, v0, n) {
             // The window reaches the image's last row: the portable loops (the same sums).
-            return super::soft_centroid_generic(img, win, rows);
+            return super::soft_centroid_generic(img, win, spans);
         }
-        let (inv_nuu, [r2, _, _]) = win.span_terms();
+        row_spans_lanes(&mut spans[..n], v0, win, 1);
         let (mut m, mut mu, mut mv) = (zero, zero, zero);
         let (mut tm, mut tmu, mut tmv) = (0i64, 0i64, 0i64);
         let mut steps = 0u32;
-        for k in 0..n as i64 {
-            let iv = v0 + k;
-            let (a, b) = outer_span(win, iv, inv_nuu, r2);
+        for (k, sp) in spans[..n].iter().enumerate() {
+            let (a, b) = (sp[0] as i64, sp[1] as i64);
             if b < a {
                 continue;
             }
             if a < 0 || b >= w {
                 return None;
             }
-            let (dv, ob) = (_mm256_set1_epi16((iv - cv) as i16), bounds(a, b, cu));
+            // At most 8 steps a row: flush before a row that would take the lanes beyond FLUSH steps.
+            let row_steps = ((b - a) / 16 + 1) as u32;
+            if steps + row_steps > FLUSH {
+                (tm, tmu, tmv) = (tm + hsum16(m), tmu + hsum32(mu), tmv + hsum32(mv));
+                (m, mu, mv, steps) = (zero, zero, zero, 0);
+            }
+            steps += row_steps;
+            let iv = v0 + k as i64;
+            let (dv, [ob, _, _]) = (_mm256_set1_epi16((iv - cv) as i16), span_bounds(sp, cu));
+            let mut rm = zero;
             let mut start = a;
             while start <= b {
                 let px = load16(data, (iv * w + start) as usize);
                 let du = _mm256_add_epi16(iota, _mm256_set1_epi16((start - cu) as i16));
                 let wt = _mm256_min_epi16(_mm256_max_epi16(_mm256_sub_epi16(px, lo16), zero), range16);
                 let wt = _mm256_and_si256(wt, inside(du, ob));
-                m = _mm256_add_epi16(m, wt);
+                rm = _mm256_add_epi16(rm, wt);
                 mu = _mm256_add_epi32(mu, _mm256_madd_epi16(wt, du));
-                mv = _mm256_add_epi32(mv, _mm256_madd_epi16(wt, dv));
-                steps += 1;
-                if steps == FLUSH {
-                    (tm, tmu, tmv) = (tm + hsum16(m), tmu + hsum32(mu), tmv + hsum32(mv));
-                    (m, mu, mv, steps) = (zero, zero, zero, 0);
-                }
                 start += 16;
             }
+            m = _mm256_add_epi16(m, rm);
+            mv = _mm256_add_epi32(mv, _mm256_madd_epi16(rm, dv));
         }
         Some(((cu, cv), tm + hsum16(m), tmu + hsum32(mu), tmv + hsum32(mv)))
     }
@@ -582,7 +580,7 @@ mod lanes {
             // The window reaches the image's last row: the portable loops (the same sums).
             return super::soft_pass_generic(img, win, spans);
         }
-        row_spans_lanes(&mut spans[..n], v0, win);
+        row_spans_lanes(&mut spans[..n], v0, win, 3);
         let mut p = Pass { origin: (cu, cv), ..Default::default() };
         let mut acc = Acc::zero();
         let mut steps = 0u32;
@@ -697,11 +695,11 @@ mod tests {
                 prop_assert_eq!(portable, lanes);
                 // The centroid's three sums over the outer ellipse: those of the full pass's window and
                 // band together, in both builds.
-                let centroid = soft_centroid_generic(&img, &win, spans.len());
+                let centroid = soft_centroid_generic(&img, &win, &spans);
                 let full = portable.map(|p| (p.origin, p.t.m + p.band_m, p.t.mu + p.band_mu, p.t.mv + p.band_mv));
                 prop_assert_eq!(centroid, full);
                 // SAFETY: AVX2 is supported (checked above).
-                let centroid_lanes = unsafe { lanes::soft_centroid_lanes(&img, &win, spans.len()) };
+                let centroid_lanes = unsafe { lanes::soft_centroid_lanes(&img, &win, &mut spans) };
                 prop_assert_eq!(centroid, centroid_lanes);
             }
         }

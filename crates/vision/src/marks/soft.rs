@@ -331,9 +331,10 @@ mod lanes {
         bmv: __m256i,
     }
 
-    /// One row's sums (in local registers while the row is summed), added to [`Acc`] by [`Acc::fold`]:
-    /// Σ w, Σ w du over the window, Σ w, Σ w du over the band, Σ w du², the band's dark pixels (count,
-    /// sum) and the interior's sum.
+    /// The sums kept in registers while the rows are summed: one row's Σ w and Σ w du over the window and
+    /// Σ w over the band (added to [`Acc`] by [`Acc::fold`] with their `dv` factors), and since the last
+    /// flush Σ w du over the band, Σ w du², the band's dark pixels (count, sum) and the interior's sum
+    /// (added by [`Acc::take`]).
     struct RowAcc {
         m: __m256i,
         mu: __m256i,
@@ -381,11 +382,18 @@ mod lanes {
             self.muv = _mm256_add_epi32(self.muv, _mm256_mullo_epi32(r.mu, _mm256_srai_epi32::<16>(dv)));
             self.bm = _mm256_add_epi16(self.bm, r.bm);
             self.bmv = _mm256_add_epi32(self.bmv, _mm256_madd_epi16(r.bm, dv));
+        }
+
+        /// Adds the sums that need no `dv` factor and clears them in `r`.
+        #[target_feature(enable = "avx2")]
+        fn take(&mut self, r: &mut RowAcc) {
+            let z = _mm256_setzero_si256();
             self.bmu = _mm256_add_epi32(self.bmu, r.bmu);
             self.muu = _mm256_add_epi32(self.muu, r.muu);
             self.nb = _mm256_add_epi16(self.nb, r.nb);
             self.sb = _mm256_add_epi16(self.sb, r.sb);
             self.si = _mm256_add_epi16(self.si, r.si);
+            (r.bmu, r.muu, r.nb, r.sb, r.si) = (z, z, z, z, z);
         }
 
         /// Adds the lanes to `p` and clears them.
@@ -583,6 +591,8 @@ mod lanes {
         row_spans_lanes(&mut spans[..n], v0, win, 3);
         let mut p = Pass { origin: (cu, cv), ..Default::default() };
         let mut acc = Acc::zero();
+        let mut r =
+            RowAcc { m: zero, mu: zero, bm: zero, bmu: zero, muu: zero, nb: zero, sb: zero, si: zero };
         let mut steps = 0u32;
         for (k, sp) in spans[..n].iter().enumerate() {
             let iv = v0 + k as i64;
@@ -597,6 +607,7 @@ mod lanes {
             // that would take them beyond FLUSH steps.
             let row_steps = ((o_hi - o_lo) / 16 + 1) as u32;
             if steps + row_steps > FLUSH {
+                acc.take(&mut r);
                 acc.flush(&mut p);
                 steps = 0;
             }
@@ -606,8 +617,7 @@ mod lanes {
             p.n_in += (i_hi - i_lo + 1).max(0);
             let dv = _mm256_set1_epi16((iv - cv) as i16);
             let [ob, tb, ib] = span_bounds(sp, cu);
-            let mut r =
-                RowAcc { m: zero, mu: zero, bm: zero, bmu: zero, muu: zero, nb: zero, sb: zero, si: zero };
+            (r.m, r.mu, r.bm) = (zero, zero, zero);
             let mut start = o_lo;
             while start <= o_hi {
                 let px = load16(data, (iv * w + start) as usize);
@@ -632,6 +642,7 @@ mod lanes {
             }
             acc.fold(&r, dv);
         }
+        acc.take(&mut r);
         acc.flush(&mut p);
         Some(p)
     }

@@ -177,22 +177,23 @@ fn soft_pass_generic(img: &GrayImage, win: &Window, spans: &mut [[i32; 6]]) -> O
 
 /// The soft centroid's mass and first moments over one ellipse `ρ ≤ window.radii.outer` about `c`:
 /// `(origin, Σ w, Σ w du, Σ w dv)` with `w = clamp(I − lo, 0, hi − lo)` and `du, dv` about the pixel
-/// nearest `c` (at most `rows` rows); `None` when the ellipse leaves the image. Three sums a pixel instead of [`soft_pass`]'s thirteen: it re-centres a window on a
+/// nearest `c` (at most `spans.len()` rows; `spans` is scratch for the rows' spans); `None` when the
+/// ellipse leaves the image. Three sums a pixel instead of [`soft_pass`]'s thirteen: it re-centres a window on a
 /// blob when the prediction is off, before the full pass. With AVX2 (chosen at run time) 16 pixels a step
 /// in lanes; the same integer sums either way.
 pub(super) fn soft_centroid(
     img: &GrayImage,
     win: &Window,
-    rows: usize,
+    spans: &mut [[i32; 6]],
 ) -> Option<((i64, i64), i64, i64, i64)> {
     #[cfg(target_arch = "x86_64")]
     {
         if std::arch::is_x86_feature_detected!("avx2") {
             // SAFETY: the CPU supports AVX2 (checked just above).
-            return unsafe { lanes::soft_centroid_lanes(img, win, rows) };
+            return unsafe { lanes::soft_centroid_lanes(img, win, spans) };
         }
     }
-    soft_centroid_generic(img, win, rows)
+    soft_centroid_generic(img, win, spans)
 }
 
 /// The span `[a, b]` of row `iv` of the ellipse `ρ² ≤ r2` (`r2` over `N_uu`, as [`Window::span_terms`]
@@ -211,7 +212,12 @@ fn outer_span(win: &Window, iv: i64, inv_nuu: f64, r2: f64) -> (i64, i64) {
 }
 
 /// [`soft_centroid`] without AVX2.
-fn soft_centroid_generic(img: &GrayImage, win: &Window, rows: usize) -> Option<((i64, i64), i64, i64, i64)> {
+fn soft_centroid_generic(
+    img: &GrayImage,
+    win: &Window,
+    spans: &[[i32; 6]],
+) -> Option<((i64, i64), i64, i64, i64)> {
+    let rows = spans.len();
     let (lo, hi, _) = win.thr;
     let (lo16, range16) = (lo as i16, (hi - lo) as i16);
     let (w, data) = (img.width() as i64, img.data());
@@ -297,7 +303,7 @@ fn band_sums(
 /// The AVX2 build of [`soft_pass`]: 16 pixels a step in `i16` lanes, multiply-adds into `i32` lanes.
 #[cfg(target_arch = "x86_64")]
 mod lanes {
-    use super::{Pass, Window, outer_span, pass_window};
+    use super::{Pass, Window, pass_window};
     use crate::image::GrayImage;
     use std::arch::x86_64::*;
 
@@ -305,14 +311,16 @@ mod lanes {
     /// 120 × 2 × 255 × 61² in an `i32` one.
     const FLUSH: u32 = 120;
 
-    /// Per-lane sums: `i16` for Σ w, Σ w over the band, the band's dark pixels (count, sum) and the
-    /// interior (count, sum); `i32` for the first and second moments.
+    /// Per-lane sums over the rows so far: `i16` for Σ w, Σ w over the band and the band's dark pixels
+    /// (count, sum) and the interior's sum; `i32` for the moments. The sums with a factor `dv` (constant
+    /// along a row) are not summed pixel by pixel: the row's Σ w, Σ w du and band Σ w ([`RowAcc`]) are
+    /// multiplied by `dv` (and `dv²`) once a row ([`Acc::fold`]), which keeps the per-pixel sums within the
+    /// 16 vector registers. The same integer sums either way (no term overflows).
     struct Acc {
         m: __m256i,
         bm: __m256i,
         nb: __m256i,
         sb: __m256i,
-        ni: __m256i,
         si: __m256i,
         mu: __m256i,
         mv: __m256i,
@@ -321,6 +329,21 @@ mod lanes {
         mvv: __m256i,
         bmu: __m256i,
         bmv: __m256i,
+    }
+
+    /// The sums kept in registers while the rows are summed: one row's Σ w and Σ w du over the window and
+    /// Σ w over the band (added to [`Acc`] by [`Acc::fold`] with their `dv` factors), and since the last
+    /// flush Σ w du over the band, Σ w du², the band's dark pixels (count, sum) and the interior's sum
+    /// (added by [`Acc::take`]).
+    struct RowAcc {
+        m: __m256i,
+        mu: __m256i,
+        bm: __m256i,
+        bmu: __m256i,
+        muu: __m256i,
+        nb: __m256i,
+        sb: __m256i,
+        si: __m256i,
     }
 
     /// The sum of the 8 `i32` lanes.
@@ -342,21 +365,35 @@ mod lanes {
         #[target_feature(enable = "avx2")]
         fn zero() -> Self {
             let z = _mm256_setzero_si256();
-            Self {
-                m: z,
-                bm: z,
-                nb: z,
-                sb: z,
-                ni: z,
-                si: z,
-                mu: z,
-                mv: z,
-                muu: z,
-                muv: z,
-                mvv: z,
-                bmu: z,
-                bmv: z,
-            }
+            Self { m: z, bm: z, nb: z, sb: z, si: z, mu: z, mv: z, muu: z, muv: z, mvv: z, bmu: z, bmv: z }
+        }
+
+        /// Adds a row's sums (row offset `dv`, in `i16` lanes): Σ w dv = dv Σ w, Σ w dv² = dv² Σ w and
+        /// Σ w du dv = dv Σ w du (`|dv| ≤ 128`, so `dv²` fits an `i16` lane and the products the `i32`
+        /// ones).
+        #[target_feature(enable = "avx2")]
+        fn fold(&mut self, r: &RowAcc, dv: __m256i) {
+            let dv2 = _mm256_mullo_epi16(dv, dv);
+            self.m = _mm256_add_epi16(self.m, r.m);
+            self.mv = _mm256_add_epi32(self.mv, _mm256_madd_epi16(r.m, dv));
+            self.mvv = _mm256_add_epi32(self.mvv, _mm256_madd_epi16(r.m, dv2));
+            self.mu = _mm256_add_epi32(self.mu, r.mu);
+            // dv in both halves of each i32 lane: `srai 16` gives it as i32 lanes.
+            self.muv = _mm256_add_epi32(self.muv, _mm256_mullo_epi32(r.mu, _mm256_srai_epi32::<16>(dv)));
+            self.bm = _mm256_add_epi16(self.bm, r.bm);
+            self.bmv = _mm256_add_epi32(self.bmv, _mm256_madd_epi16(r.bm, dv));
+        }
+
+        /// Adds the sums that need no `dv` factor and clears them in `r`.
+        #[target_feature(enable = "avx2")]
+        fn take(&mut self, r: &mut RowAcc) {
+            let z = _mm256_setzero_si256();
+            self.bmu = _mm256_add_epi32(self.bmu, r.bmu);
+            self.muu = _mm256_add_epi32(self.muu, r.muu);
+            self.nb = _mm256_add_epi16(self.nb, r.nb);
+            self.sb = _mm256_add_epi16(self.sb, r.sb);
+            self.si = _mm256_add_epi16(self.si, r.si);
+            (r.bmu, r.muu, r.nb, r.sb, r.si) = (z, z, z, z, z);
         }
 
         /// Adds the lanes to `p` and clears them.
@@ -366,7 +403,6 @@ mod lanes {
             p.band_m += hsum16(self.bm);
             p.n_bg += hsum16(self.nb);
             p.s_bg += hsum16(self.sb);
-            p.n_in += hsum16(self.ni);
             p.s_in += hsum16(self.si);
             p.t.mu += hsum32(self.mu);
             p.t.mv += hsum32(self.mv);
@@ -386,37 +422,50 @@ mod lanes {
         _mm256_andnot_si256(out, _mm256_set1_epi16(-1))
     }
 
-    /// A span `[lo, hi]` of image columns as bounds on `du = u − cu` in `i16` lanes (an empty span as one
-    /// that no lane falls in). The lanes' `du` stay within ±(60 + 16), so the bounds are clamped to ±128.
+    /// A row's three spans ([`super::row_spans`]: outer, window, interior) as bounds on `du = u − cu` in
+    /// `i16` lanes, from one saturating conversion of the six offsets: an empty span `(1, 0)` stays one
+    /// that no lane falls in, and the lanes' `du` (within ±(60 + 16)) compare with the saturated bounds as
+    /// with the exact ones.
     #[target_feature(enable = "avx2")]
-    fn bounds(lo: i64, hi: i64, cu: i64) -> (__m256i, __m256i) {
-        let (a, b) = if hi < lo {
-            (i16::MAX, i16::MIN)
-        } else {
-            ((lo - cu).clamp(-128, 128) as i16, (hi - cu).clamp(-128, 128) as i16)
+    fn span_bounds(sp: &[i32; 6], cu: i64) -> [(__m256i, __m256i); 3] {
+        let c = _mm_set1_epi32(cu as i32);
+        // SAFETY: `sp` holds 24 bytes: 16 from its start, 8 from its fifth element; unaligned loads.
+        let (a, b) = unsafe {
+            (
+                _mm_loadu_si128(sp.as_ptr() as *const __m128i),
+                _mm_loadl_epi64(sp[4..].as_ptr() as *const __m128i),
+            )
         };
-        (_mm256_set1_epi16(a), _mm256_set1_epi16(b))
+        let mut q = [0i16; 8];
+        // SAFETY: `q` holds 16 bytes; the store is unaligned.
+        unsafe {
+            _mm_storeu_si128(
+                q.as_mut_ptr() as *mut __m128i,
+                _mm_packs_epi32(_mm_sub_epi32(a, c), _mm_sub_epi32(b, c)),
+            )
+        };
+        [0, 2, 4].map(|i| (_mm256_set1_epi16(q[i]), _mm256_set1_epi16(q[i + 1])))
     }
 
-    /// 16 pixels from `data[off..]`, zero beyond its end.
+    /// 16 pixels from `data[off..]` (the caller checks that they lie within `data`: no copy of a short
+    /// tail, whose library call would make the compiler keep the lane sums in memory around it).
     #[target_feature(enable = "avx2")]
     fn load16(data: &[u8], off: usize) -> __m256i {
-        let mut buf = [0u8; 16];
-        let src = if off + 16 <= data.len() {
-            &data[off..off + 16]
-        } else {
-            let n = data.len() - off;
-            buf[..n].copy_from_slice(&data[off..]);
-            &buf[..]
-        };
+        let src = &data[off..off + 16];
         // SAFETY: `src` holds 16 bytes; the load is unaligned.
         _mm256_cvtepu8_epi16(unsafe { _mm_loadu_si128(src.as_ptr() as *const __m128i) })
     }
 
+    /// Whether 16-pixel steps from anywhere in rows `v0..v0 + n` stay within the image's data: a step
+    /// starts at most at a row's last pixel, so it reads at most 15 bytes past that row's end.
+    fn steps_fit(img: &GrayImage, v0: i64, n: usize) -> bool {
+        (v0 as usize + n) * img.width() + 15 <= img.data().len()
+    }
+
     /// [`super::row_spans`] 4 rows at a time in `f64` lanes (the same operations in the same order, so the
-    /// same spans).
+    /// same spans), for the first `count` of the three radii (1: the outer span only).
     #[target_feature(enable = "avx2")]
-    fn row_spans_lanes(rows: &mut [[i32; 6]], v0: i64, win: &Window) {
+    fn row_spans_lanes(rows: &mut [[i32; 6]], v0: i64, win: &Window, count: usize) {
         let Window { c, shape: [_, nuv, nvv], radii, .. } = *win;
         let (inv_nuu, r2) = win.span_terms();
         let (inv, b, d) = (_mm256_set1_pd(inv_nuu), _mm256_set1_pd(nuv), _mm256_set1_pd(nvv));
@@ -431,7 +480,7 @@ mod lanes {
                 _mm256_mul_pd(_mm256_mul_pd(_mm256_mul_pd(d, qv), qv), inv),
             );
             let x0 = _mm256_sub_pd(_mm256_set1_pd(c.x), pb);
-            for (i, &r2) in r2.iter().enumerate() {
+            for (i, &r2) in r2.iter().enumerate().take(count) {
                 let dd = _mm256_add_pd(base, _mm256_set1_pd(r2));
                 let hw = _mm256_sqrt_pd(_mm256_max_pd(dd, zero));
                 let empty = _mm256_castpd_si256(_mm256_cmp_pd::<_CMP_LT_OQ>(dd, zero));
@@ -464,50 +513,58 @@ mod lanes {
         }
     }
 
-    /// [`super::soft_centroid`] with AVX2: each row's span 16 pixels a step, Σ w in `i16` lanes, Σ w du and
-    /// Σ w dv by multiply-adds into `i32` lanes.
+    /// [`super::soft_centroid`] with AVX2: the rows' spans 4 at a time, each row's span 16 pixels a step,
+    /// Σ w in `i16` lanes and Σ w du by multiply-adds into `i32` lanes; Σ w dv as `dv` times the row's Σ w.
     #[target_feature(enable = "avx2")]
     pub(super) fn soft_centroid_lanes(
         img: &GrayImage,
         win: &Window,
-        rows: usize,
+        spans: &mut [[i32; 6]],
     ) -> Option<((i64, i64), i64, i64, i64)> {
         let (lo, hi, _) = win.thr;
         let (lo16, range16) = (_mm256_set1_epi16(lo as i16), _mm256_set1_epi16((hi - lo) as i16));
         let zero = _mm256_setzero_si256();
         let iota = _mm256_setr_epi16(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
         let (w, data) = (img.width() as i64, img.data());
-        let ((cu, cv), v0, n) = pass_window(img, win, rows)?;
-        let (inv_nuu, [r2, _, _]) = win.span_terms();
+        let ((cu, cv), v0, n) = pass_window(img, win, spans.len())?;
+        if !steps_fit(img, v0, n) {
+            // The window reaches the image's last row: the portable loops (the same sums).
+            return super::soft_centroid_generic(img, win, spans);
+        }
+        row_spans_lanes(&mut spans[..n], v0, win, 1);
         let (mut m, mut mu, mut mv) = (zero, zero, zero);
         let (mut tm, mut tmu, mut tmv) = (0i64, 0i64, 0i64);
         let mut steps = 0u32;
-        for k in 0..n as i64 {
-            let iv = v0 + k;
-            let (a, b) = outer_span(win, iv, inv_nuu, r2);
+        for (k, sp) in spans[..n].iter().enumerate() {
+            let (a, b) = (sp[0] as i64, sp[1] as i64);
             if b < a {
                 continue;
             }
             if a < 0 || b >= w {
                 return None;
             }
-            let (dv, ob) = (_mm256_set1_epi16((iv - cv) as i16), bounds(a, b, cu));
+            // At most 8 steps a row: flush before a row that would take the lanes beyond FLUSH steps.
+            let row_steps = ((b - a) / 16 + 1) as u32;
+            if steps + row_steps > FLUSH {
+                (tm, tmu, tmv) = (tm + hsum16(m), tmu + hsum32(mu), tmv + hsum32(mv));
+                (m, mu, mv, steps) = (zero, zero, zero, 0);
+            }
+            steps += row_steps;
+            let iv = v0 + k as i64;
+            let (dv, [ob, _, _]) = (_mm256_set1_epi16((iv - cv) as i16), span_bounds(sp, cu));
+            let mut rm = zero;
             let mut start = a;
             while start <= b {
                 let px = load16(data, (iv * w + start) as usize);
                 let du = _mm256_add_epi16(iota, _mm256_set1_epi16((start - cu) as i16));
                 let wt = _mm256_min_epi16(_mm256_max_epi16(_mm256_sub_epi16(px, lo16), zero), range16);
                 let wt = _mm256_and_si256(wt, inside(du, ob));
-                m = _mm256_add_epi16(m, wt);
+                rm = _mm256_add_epi16(rm, wt);
                 mu = _mm256_add_epi32(mu, _mm256_madd_epi16(wt, du));
-                mv = _mm256_add_epi32(mv, _mm256_madd_epi16(wt, dv));
-                steps += 1;
-                if steps == FLUSH {
-                    (tm, tmu, tmv) = (tm + hsum16(m), tmu + hsum32(mu), tmv + hsum32(mv));
-                    (m, mu, mv, steps) = (zero, zero, zero, 0);
-                }
                 start += 16;
             }
+            m = _mm256_add_epi16(m, rm);
+            mv = _mm256_add_epi32(mv, _mm256_madd_epi16(rm, dv));
         }
         Some(((cu, cv), tm + hsum16(m), tmu + hsum32(mu), tmv + hsum32(mv)))
     }
@@ -527,55 +584,65 @@ mod lanes {
         let iota = _mm256_setr_epi16(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
         let (w, data) = (img.width() as i64, img.data());
         let ((cu, cv), v0, n) = pass_window(img, win, spans.len())?;
-        row_spans_lanes(&mut spans[..n], v0, win);
+        if !steps_fit(img, v0, n) {
+            // The window reaches the image's last row: the portable loops (the same sums).
+            return super::soft_pass_generic(img, win, spans);
+        }
+        row_spans_lanes(&mut spans[..n], v0, win, 3);
         let mut p = Pass { origin: (cu, cv), ..Default::default() };
         let mut acc = Acc::zero();
+        let mut r =
+            RowAcc { m: zero, mu: zero, bm: zero, bmu: zero, muu: zero, nb: zero, sb: zero, si: zero };
         let mut steps = 0u32;
         for (k, sp) in spans[..n].iter().enumerate() {
             let iv = v0 + k as i64;
-            let [o_lo, o_hi, t_lo, t_hi, i_lo, i_hi] = sp.map(|x| x as i64);
+            let [o_lo, o_hi, _, _, i_lo, i_hi] = sp.map(|x| x as i64);
             if o_hi < o_lo {
                 continue;
             }
             if o_lo < 0 || o_hi >= w {
                 return None;
             }
+            // A row takes at most 8 steps (spans under 128 pixels); the lanes are flushed before a row
+            // that would take them beyond FLUSH steps.
+            let row_steps = ((o_hi - o_lo) / 16 + 1) as u32;
+            if steps + row_steps > FLUSH {
+                acc.take(&mut r);
+                acc.flush(&mut p);
+                steps = 0;
+            }
+            steps += row_steps;
+            // The interior's span lies within the outer one (same ellipse, smaller radius): its count is
+            // the span's length.
+            p.n_in += (i_hi - i_lo + 1).max(0);
             let dv = _mm256_set1_epi16((iv - cv) as i16);
-            let (ob, tb, ib) = (bounds(o_lo, o_hi, cu), bounds(t_lo, t_hi, cu), bounds(i_lo, i_hi, cu));
+            let [ob, tb, ib] = span_bounds(sp, cu);
+            (r.m, r.mu, r.bm) = (zero, zero, zero);
             let mut start = o_lo;
             while start <= o_hi {
                 let px = load16(data, (iv * w + start) as usize);
                 let du = _mm256_add_epi16(iota, _mm256_set1_epi16((start - cu) as i16));
-                let (in_o, in_t) = (inside(du, ob), inside(du, tb));
-                let in_i = _mm256_and_si256(inside(du, ib), in_o);
+                let (in_o, in_t, in_i) = (inside(du, ob), inside(du, tb), inside(du, ib));
                 let wt = _mm256_min_epi16(_mm256_max_epi16(_mm256_sub_epi16(px, lo16), zero), range16);
                 let wt_o = _mm256_and_si256(wt, in_o);
                 let wt_t = _mm256_and_si256(wt_o, in_t);
                 let wt_b = _mm256_andnot_si256(in_t, wt_o);
                 let dark = _mm256_and_si256(_mm256_andnot_si256(in_t, in_o), _mm256_cmpgt_epi16(mid16, px));
-                acc.m = _mm256_add_epi16(acc.m, wt_t);
-                acc.bm = _mm256_add_epi16(acc.bm, wt_b);
-                acc.nb = _mm256_sub_epi16(acc.nb, dark);
-                acc.sb = _mm256_add_epi16(acc.sb, _mm256_and_si256(px, dark));
-                acc.ni = _mm256_sub_epi16(acc.ni, in_i);
-                acc.si = _mm256_add_epi16(acc.si, _mm256_and_si256(px, in_i));
-                // |w du|, |w dv| ≤ 255 × 61 < 2¹⁵: i16 products, then multiply-adds into i32.
-                let (wdu, wdv) = (_mm256_mullo_epi16(wt_t, du), _mm256_mullo_epi16(wt_t, dv));
-                acc.mu = _mm256_add_epi32(acc.mu, _mm256_madd_epi16(wt_t, du));
-                acc.mv = _mm256_add_epi32(acc.mv, _mm256_madd_epi16(wt_t, dv));
-                acc.muu = _mm256_add_epi32(acc.muu, _mm256_madd_epi16(wdu, du));
-                acc.muv = _mm256_add_epi32(acc.muv, _mm256_madd_epi16(wdu, dv));
-                acc.mvv = _mm256_add_epi32(acc.mvv, _mm256_madd_epi16(wdv, dv));
-                acc.bmu = _mm256_add_epi32(acc.bmu, _mm256_madd_epi16(wt_b, du));
-                acc.bmv = _mm256_add_epi32(acc.bmv, _mm256_madd_epi16(wt_b, dv));
-                steps += 1;
-                if steps == FLUSH {
-                    acc.flush(&mut p);
-                    steps = 0;
-                }
+                r.m = _mm256_add_epi16(r.m, wt_t);
+                r.bm = _mm256_add_epi16(r.bm, wt_b);
+                r.nb = _mm256_sub_epi16(r.nb, dark);
+                r.sb = _mm256_add_epi16(r.sb, _mm256_and_si256(px, dark));
+                r.si = _mm256_add_epi16(r.si, _mm256_and_si256(px, in_i));
+                // |w du| ≤ 255 × 76 < 2¹⁵: i16 products, then multiply-adds into i32.
+                let wdu = _mm256_mullo_epi16(wt_t, du);
+                r.mu = _mm256_add_epi32(r.mu, _mm256_madd_epi16(wt_t, du));
+                r.muu = _mm256_add_epi32(r.muu, _mm256_madd_epi16(wdu, du));
+                r.bmu = _mm256_add_epi32(r.bmu, _mm256_madd_epi16(wt_b, du));
                 start += 16;
             }
+            acc.fold(&r, dv);
         }
+        acc.take(&mut r);
         acc.flush(&mut p);
         Some(p)
     }
@@ -639,11 +706,11 @@ mod tests {
                 prop_assert_eq!(portable, lanes);
                 // The centroid's three sums over the outer ellipse: those of the full pass's window and
                 // band together, in both builds.
-                let centroid = soft_centroid_generic(&img, &win, spans.len());
+                let centroid = soft_centroid_generic(&img, &win, &spans);
                 let full = portable.map(|p| (p.origin, p.t.m + p.band_m, p.t.mu + p.band_mu, p.t.mv + p.band_mv));
                 prop_assert_eq!(centroid, full);
                 // SAFETY: AVX2 is supported (checked above).
-                let centroid_lanes = unsafe { lanes::soft_centroid_lanes(&img, &win, spans.len()) };
+                let centroid_lanes = unsafe { lanes::soft_centroid_lanes(&img, &win, &mut spans) };
                 prop_assert_eq!(centroid, centroid_lanes);
             }
         }

@@ -201,15 +201,18 @@ fn marks_with_a_coplanar_model_lists_the_plates_marks_in_the_models_order() {
     .unwrap();
     let frame = truth["frames"].as_array().unwrap().iter().find(|f| f["sequence"].is_null()).unwrap();
     let image = data.join(frame["file"].as_str().unwrap());
-    let out = run(&[
-        "marks",
-        "--image",
-        image.to_str().unwrap(),
-        "--expect",
-        "4",
-        "--model",
-        model.to_str().unwrap(),
-    ]);
+    let marks_with_model = || {
+        run(&[
+            "marks",
+            "--image",
+            image.to_str().unwrap(),
+            "--expect",
+            "4",
+            "--model",
+            model.to_str().unwrap(),
+        ])
+    };
+    let out = marks_with_model();
     let got = points(&json(&out)["marks"]);
     let want = points(&frame["marks"]);
     assert_eq!(got.len(), 4);
@@ -225,15 +228,7 @@ fn marks_with_a_coplanar_model_lists_the_plates_marks_in_the_models_order() {
         ),
     )
     .unwrap();
-    let out = run(&[
-        "marks",
-        "--image",
-        image.to_str().unwrap(),
-        "--expect",
-        "4",
-        "--model",
-        model.to_str().unwrap(),
-    ]);
+    let out = marks_with_model();
     assert_one_line_error(&out, 3, "projected marks");
     std::fs::remove_dir_all(&dir).ok();
 }

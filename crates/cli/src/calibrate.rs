@@ -62,23 +62,11 @@ struct NoiseJson {
     camera_translation_m: f64,
 }
 
-/// Pinhole intrinsics (pixels).
-#[derive(Deserialize, Debug, Clone, Copy)]
-#[serde(deny_unknown_fields)]
-struct IntrinsicsJson {
-    fx: f64,
-    fy: f64,
-    cx: f64,
-    cy: f64,
-    #[serde(default)]
-    skew: f64,
-}
-
 /// The target's image points, for the final refinement on reprojection error.
 #[derive(Deserialize, Debug)]
 #[serde(deny_unknown_fields)]
 struct ImagePointsJson {
-    intrinsics: IntrinsicsJson,
+    intrinsics: geometry::Intrinsics,
     /// Target points in the target frame (metres).
     target_points: Vec<[f64; 3]>,
     /// Per station, the pixel `[u, v]` of every target point, or `null` when not seen.
@@ -221,6 +209,12 @@ fn checked_image_points(robot: &[Pose], ip: &ImagePointsJson) -> Result<Checked,
             "fx, fy must be positive and all entries finite",
         ));
     }
+    if !k.distortion.is_none() {
+        return Err(CliError::field(
+            "image_points.intrinsics.distortion",
+            "lens distortion is not modelled here: undistort the pixels first and drop the key",
+        ));
+    }
     if ip.pixels.len() != robot.len() {
         return Err(CliError::field(
             "image_points.pixels",
@@ -254,8 +248,7 @@ fn checked_image_points(robot: &[Pose], ip: &ImagePointsJson) -> Result<Checked,
     if !(ip.pixel_sigma.is_finite() && ip.pixel_sigma > 0.0) {
         return Err(CliError::field("image_points.pixel_sigma", "must be a positive number of pixels"));
     }
-    let mut intrinsics = geometry::Intrinsics::new(k.fx, k.fy, k.cx, k.cy, 0, 0);
-    intrinsics.skew = k.skew;
+    let intrinsics = geometry::Intrinsics { width: 0, height: 0, ..k };
     let points = ip.target_points.iter().map(|p| geometry::Point3::new(p[0], p[1], p[2])).collect();
     let pixels = ip
         .pixels

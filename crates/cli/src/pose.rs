@@ -1,8 +1,8 @@
 //! `servograsp pose`: the pose of a rigid body from n ≥ 4 model points and their pixels (calibrated camera).
 //!
 //! Input (JSON, a file or `-` for standard input):
-//! `{"intrinsics": {"fx", "fy", "cx", "cy", "skew"?}, "model_points": [[x, y, z], ...] (metres, model frame),
-//! "image_points": [[u, v], ...] (pixels), "method"?: "paraperspective" | "posit" | "robust",
+//! `{"intrinsics": {"fx", "fy", "cx", "cy", "skew"?, "width"?, "height"?, "distortion"?} (as
+//! `geometry::Intrinsics`), "model_points": [[x, y, z], ...] (metres, model frame), "image_points": [[u, v], ...] (pixels), "method"?: "paraperspective" | "posit" | "robust",
 //! "threshold_px"?: f, "seed"?: n}` (the last two for `robust`).
 //! Output: `{"camera_T_model": 4×4 rows, "reprojection_rms_px", "iterations", "alternatives": [{"camera_T_model",
 //! "reprojection_rms_px"}], "covariance": 6×6 rows over (v, ω) in the model frame (null when undefined: a singular normal matrix, as from
@@ -23,21 +23,6 @@ pub struct PoseArgs {
     pub input: String,
 }
 
-/// Pinhole intrinsics of the input (pixels).
-#[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
-struct IntrinsicsInput {
-    fx: f64,
-    fy: f64,
-    cx: f64,
-    cy: f64,
-    #[serde(default)]
-    skew: f64,
-    /// Lens distortion (OpenCV's `k1, k2, p1, p2, k3`); the image points are undistorted first.
-    #[serde(default)]
-    distortion: geometry::Distortion,
-}
-
 /// The estimation method of the input.
 #[derive(Debug, Clone, Copy, Default, Deserialize, PartialEq, Eq)]
 #[serde(rename_all = "kebab-case")]
@@ -52,7 +37,7 @@ enum Method {
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct Input {
-    intrinsics: IntrinsicsInput,
+    intrinsics: Intrinsics,
     model_points: Vec<[f64; 3]>,
     image_points: Vec<[f64; 2]>,
     #[serde(default)]
@@ -137,9 +122,7 @@ pub fn run(args: PoseArgs) -> Result<(), CliError> {
 /// error has passed.
 pub fn answer(text: &str, place: &str) -> Result<Output, CliError> {
     let input: Input = parse_json(text, place)?;
-    let k = &input.intrinsics;
-    let seen_k = Intrinsics { skew: k.skew, ..Intrinsics::new(k.fx, k.fy, k.cx, k.cy, 640, 480) }
-        .with_distortion(k.distortion);
+    let seen_k = input.intrinsics;
     seen_k.validate().map_err(|e| CliError::field("intrinsics", e))?;
     let intrinsics = seen_k.pinhole();
     let model: Vec<Point3> = input.model_points.iter().map(|p| Point3::new(p[0], p[1], p[2])).collect();

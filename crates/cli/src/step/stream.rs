@@ -57,12 +57,6 @@ struct FrameIn {
     image: Option<String>,
 }
 
-#[derive(serde::Serialize)]
-struct TwistOut {
-    linear: [f64; 3],
-    angular: [f64; 3],
-}
-
 /// One output line.
 #[derive(serde::Serialize)]
 pub struct FrameOut {
@@ -71,7 +65,7 @@ pub struct FrameOut {
     status: &'static str,
     phase: Phase,
     /// The gripper's body twist in G (m/s, rad/s); zero unless running.
-    twist: TwistOut,
+    twist: geometry::Twist,
     /// RMS of the measured `s* − s` (px); null without a servo step in this frame.
     error_px: Option<f64>,
     stop_reason: Option<StopReason>,
@@ -144,12 +138,11 @@ fn bad_field(line: &str) -> Option<&'static str> {
 }
 
 fn output(out: &Output) -> FrameOut {
-    let t = out.twist;
     FrameOut {
         stamp_s: out.stamp_s,
         status: out.status.name(),
         phase: out.phase,
-        twist: TwistOut { linear: t.linear.into(), angular: t.angular.into() },
+        twist: out.twist,
         error_px: out.error_px.is_finite().then_some(out.error_px),
         stop_reason: match out.status {
             Status::Stopped(r) => Some(r),

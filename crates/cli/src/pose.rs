@@ -2,8 +2,9 @@
 //!
 //! Input (JSON, a file or `-` for standard input):
 //! `{"intrinsics": {"fx", "fy", "cx", "cy", "skew"?, "width"?, "height"?, "distortion"?} (as
-//! `geometry::Intrinsics`), "model_points": [[x, y, z], ...] (metres, model frame), "image_points": [[u, v], ...] (pixels), "method"?: "paraperspective" | "posit" | "robust",
-//! "threshold_px"?: f, "seed"?: n}` (the last two for `robust`).
+//! `geometry::Intrinsics`), "model_points": [[x, y, z], ...] (metres, model frame), "image_points": [[u, v], ...]
+//! (pixels), "method"?: "paraperspective" | "posit" | "robust", "threshold_px"?: f, "seed"?: n}` (the last two
+//! for `robust`).
 //! Output: `{"camera_T_model": 4×4 rows, "reprojection_rms_px", "iterations", "alternatives": [{"camera_T_model",
 //! "reprojection_rms_px"}], "covariance": 6×6 rows over (v, ω) in the model frame (null when undefined: a singular normal matrix, as from
 //! 4 coplanar inliers), "inliers"?: [bool]}`.

@@ -580,45 +580,56 @@ fn field_of(text: &str, key: &str) -> Option<f64> {
     serde_json::from_str::<Value>(text).ok()?.get(key)?.as_f64()
 }
 
+/// One proptest per JSON-in, JSON-out subcommand: a mutated seed is refused cleanly (exit 2 or 3), or the answer
+/// passes the command's check (given the mutated text and the answer as JSON).
+macro_rules! refused_or_sound {
+    ($($(#[$doc:meta])* $name:ident: $seeds:ident => $answer:path, $check:ident;)*) => {
+        proptest! {
+            #![proptest_config(ProptestConfig { cases: cases(64), ..ProptestConfig::default() })]
+            $($(#[$doc])* #[test] fn $name(pick in any::<usize>(), ms in mutations()) {
+                let text = pick_mutated(&$seeds(), pick, &ms);
+                refused_or($answer(&text, "fuzz"), |v| $check(&text, v))?;
+            })*
+        }
+    };
+}
+
+refused_or_sound! {
+    /// `pose`: a refusal, or a finite pose within its quality gate.
+    pose_inputs_are_refused_or_answered: pose_seeds => servograsp::pose::answer, pose_is_sound;
+    /// `align`: a refusal, or a finite camera whose inliers reproject within its threshold.
+    align_inputs_are_refused_or_answered: align_seeds => servograsp::align::answer, align_is_sound;
+    /// `step`: a refusal, or a finite twist and poses.
+    step_inputs_are_refused_or_answered: step_seeds => servograsp::step::answer, step_is_sound;
+}
+
+/// A pose answer: finite, its covariance null where it is undefined (a singular normal matrix) else finite, its
+/// RMS within the gate.
+fn pose_is_sound(text: &str, v: &Value) -> Result<(), TestCaseError> {
+    prop_assert!(finite(&v["camera_T_model"]), "{v}");
+    prop_assert!(v["covariance"].is_null() || finite(&v["covariance"]), "{v}");
+    let gate = field_of(text, "threshold_px").unwrap_or(0.0).max(estimation::quality::POSE_MAX_RMS_PX);
+    prop_assert!(v["reprojection_rms_px"].as_f64().is_some_and(|r| r <= gate), "{v}");
+    Ok(())
+}
+
+/// An alignment answer: a finite camera and goal, the inliers within the threshold.
+fn align_is_sound(_text: &str, v: &Value) -> Result<(), TestCaseError> {
+    let gate = estimation::alignment::AlignOptions::default().inlier_threshold_px;
+    prop_assert!(finite(&v["camera_matrix"]) && finite(&v["goal_image_points"]), "{v}");
+    prop_assert!(v["reprojection_rms_px"].as_f64().is_some_and(|r| r <= gate + 1e-9), "{v}");
+    Ok(())
+}
+
+/// A step answer: a finite twist and poses.
+fn step_is_sound(_text: &str, v: &Value) -> Result<(), TestCaseError> {
+    let poses = finite(&v["camera_T_gripper"]) && finite(&v["goal_camera_T_gripper"]);
+    prop_assert!(finite(&v["twist"]) && poses, "{v}");
+    Ok(())
+}
+
 proptest! {
     #![proptest_config(ProptestConfig { cases: cases(64), ..ProptestConfig::default() })]
-
-    /// `pose`: a refusal, or a finite pose within its quality gate.
-    #[test]
-    fn pose_inputs_are_refused_or_answered(pick in any::<usize>(), ms in mutations()) {
-        let text = pick_mutated(&pose_seeds(), pick, &ms);
-        refused_or(servograsp::pose::answer(&text, "fuzz"), |v| {
-            // The covariance is null where it is undefined (a singular normal matrix), else finite.
-            prop_assert!(finite(&v["camera_T_model"]), "{v}");
-            prop_assert!(v["covariance"].is_null() || finite(&v["covariance"]), "{v}");
-            let gate = field_of(&text, "threshold_px").unwrap_or(0.0).max(estimation::quality::POSE_MAX_RMS_PX);
-            prop_assert!(v["reprojection_rms_px"].as_f64().is_some_and(|r| r <= gate), "{v}");
-            Ok(())
-        })?;
-    }
-
-    /// `align`: a refusal, or a finite camera whose inliers reproject within its threshold.
-    #[test]
-    fn align_inputs_are_refused_or_answered(pick in any::<usize>(), ms in mutations()) {
-        let text = pick_mutated(&align_seeds(), pick, &ms);
-        refused_or(servograsp::align::answer(&text, "fuzz"), |v| {
-            prop_assert!(finite(&v["camera_matrix"]) && finite(&v["goal_image_points"]), "{v}");
-            let gate = estimation::alignment::AlignOptions::default().inlier_threshold_px;
-            prop_assert!(v["reprojection_rms_px"].as_f64().is_some_and(|r| r <= gate + 1e-9), "{v}");
-            Ok(())
-        })?;
-    }
-
-    /// `step`: a refusal, or a finite twist and poses.
-    #[test]
-    fn step_inputs_are_refused_or_answered(pick in any::<usize>(), ms in mutations()) {
-        let text = pick_mutated(&step_seeds(), pick, &ms);
-        refused_or(servograsp::step::answer(&text, "fuzz"), |v| {
-            prop_assert!(finite(&v["twist"]) && finite(&v["camera_T_gripper"]), "{v}");
-            prop_assert!(finite(&v["goal_camera_T_gripper"]), "{v}");
-            Ok(())
-        })?;
-    }
 
     /// `step --stream`: a mutated setup is refused or gives a controller, whose mutated frame lines are
     /// refused or answered with a finite twist.

@@ -16,18 +16,42 @@ pub struct MarksArgs {
     /// there are none).
     #[arg(long)]
     pub expect: Option<usize>,
-    /// Camera intrinsics JSON (`{"fx", "fy", "cx", "cy", "distortion": {...}}`): with lens distortion, the
-    /// centres printed are undistorted (the pixels a camera with the same K and no distortion would see).
-    #[arg(long)]
-    pub intrinsics: Option<String>,
-    /// JSON `{"intrinsics": {...}, "marks": [[x, y, z] x 4]}` (as `track --model`; coplanar marks too): the
-    /// 4 marks are the set that the marks' projected pattern fits (a pose within 1.5 px RMS), printed in the
-    /// model's order (needs `--expect 4`; the centres are undistorted with the model's intrinsics).
-    #[arg(long, conflicts_with = "intrinsics")]
-    pub model: Option<String>,
+    /// The marks' model, or the camera's intrinsics.
+    #[command(flatten)]
+    pub camera: CameraArgs,
     /// The mark detection parameters.
     #[command(flatten)]
     pub detection: DetectionArgs,
+}
+
+/// The marks' model or the camera's intrinsics, shared by `marks` and `track`.
+#[derive(clap::Args, Debug, Clone)]
+pub struct CameraArgs {
+    /// JSON `{"intrinsics": {...}, "marks": [[x, y, z], ...]}` (gripper frame, metres; coplanar marks too): with
+    /// 4 marks, the set found (by `track`, in the first frame) is the one the marks' projected pattern fits (a
+    /// pose within 1.5 px RMS), listed in the model's order B_1..B_4; the centres are undistorted with the
+    /// model's intrinsics. `marks` needs `--expect 4` with it.
+    #[arg(long)]
+    pub model: Option<String>,
+    /// Camera intrinsics JSON (`{"fx", "fy", "cx", "cy", "distortion": {...}}`), when there is no `--model`:
+    /// with lens distortion, the centres printed are undistorted (the pixels a camera with the same K and no
+    /// distortion would see).
+    #[arg(long, conflicts_with = "model")]
+    pub intrinsics: Option<String>,
+}
+
+impl CameraArgs {
+    /// The model, read for `expect` marks, and the intrinsics to undistort with: the model's, or `--intrinsics`.
+    pub fn read(&self, expect: usize) -> Result<(Option<Model>, Option<geometry::Intrinsics>), CliError> {
+        let read_model =
+            |path: &str| parse_model(&crate::io::read_text(path)?, &crate::io::place_of(path), expect);
+        let model = self.model.as_deref().map(read_model).transpose()?;
+        let k = match &model {
+            Some(m) => Some(m.intrinsics()),
+            None => self.intrinsics.as_deref().map(read_intrinsics).transpose()?,
+        };
+        Ok((model, k))
+    }
 }
 
 /// Detection parameters shared by `marks` and `track`.
@@ -151,18 +175,7 @@ struct Output {
 /// Runs the subcommand.
 pub fn run(args: MarksArgs) -> Result<(), CliError> {
     let cfg = args.detection.config()?;
-    let model = match args.model.as_deref() {
-        Some(path) => Some(parse_model(
-            &crate::io::read_text(path)?,
-            &crate::io::place_of(path),
-            args.expect.unwrap_or(0),
-        )?),
-        None => None,
-    };
-    let k = match &model {
-        Some(m) => Some(m.intrinsics()),
-        None => args.intrinsics.as_deref().map(read_intrinsics).transpose()?,
-    };
+    let (model, k) = args.camera.read(args.expect.unwrap_or(0))?;
     let img = open_image(&args.image)?;
     let blobs = match args.expect {
         Some(0) => return Err(CliError::field("--expect", "must be at least 1")),

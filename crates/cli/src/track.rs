@@ -1,8 +1,8 @@
 //! `servograsp track`: follow the marks through a sequence of image files.
 
 use crate::error::CliError;
-use crate::io::{place_of, print_line, read_text};
-use crate::marks::{DetectionArgs, open_image, read_intrinsics, selection_failed};
+use crate::io::print_line;
+use crate::marks::{CameraArgs, DetectionArgs, open_image, selection_failed};
 pub use crate::marks::{Model, parse_model};
 use vision::marks::{MarkFinder, Tracker};
 
@@ -15,15 +15,9 @@ pub struct TrackArgs {
     /// Number of marks.
     #[arg(long, default_value_t = 4)]
     pub expect: usize,
-    /// JSON `{"intrinsics": {...}, "marks": [[x, y, z], ...]}` (gripper frame, metres; coplanar marks too):
-    /// with 4 marks, the first frame's set is the one the marks' projected pattern fits (a pose within
-    /// 1.5 px RMS), labelled so that the output lists B_1..B_4 in this order.
-    #[arg(long)]
-    pub model: Option<String>,
-    /// Camera intrinsics JSON (as `marks --intrinsics`), when there is no `--model`: with lens distortion,
-    /// the centres printed are undistorted (so are those of `--model`'s intrinsics).
-    #[arg(long, conflicts_with = "model")]
-    pub intrinsics: Option<String>,
+    /// The marks' model, or the camera's intrinsics.
+    #[command(flatten)]
+    pub camera: CameraArgs,
     /// The mark detection parameters.
     #[command(flatten)]
     pub detection: DetectionArgs,
@@ -58,12 +52,7 @@ pub fn run(args: TrackArgs) -> Result<(), CliError> {
     if args.expect == 0 {
         return Err(CliError::field("--expect", "must be at least 1"));
     }
-    let model = match args.model.as_deref() {
-        Some(path) => Some(parse_model(&read_text(path)?, &place_of(path), args.expect)?),
-        None => None,
-    };
-    let camera = args.intrinsics.as_deref().map(read_intrinsics).transpose()?;
-    let k = model.as_ref().map(|m| m.intrinsics());
+    let (model, k) = args.camera.read(args.expect)?;
     let paths: Vec<String> = glob::glob(&args.images)
         .map_err(|e| CliError::field("--images", format!("bad pattern: {e}")))?
         .filter_map(|p| p.ok())
@@ -101,7 +90,7 @@ pub fn run(args: TrackArgs) -> Result<(), CliError> {
                     None => finder.find(&img, args.expect).map_err(|e| selection_failed(e, path))?,
                 };
                 let mut t = Tracker::new(&blobs, &cfg).map_err(|e| CliError::BadInput(e.to_string()))?;
-                t.set_camera(camera.or(k)).map_err(|e| CliError::BadInput(e.to_string()))?;
+                t.set_camera(k).map_err(|e| CliError::BadInput(e.to_string()))?;
                 tracker.insert(t)
             }
         };

@@ -175,14 +175,7 @@ proptest! {
     /// Mutated image files decode within the pixel budget or are refused.
     #[test]
     fn images_are_refused_or_within_budget(kind in 0..3usize, edits in prop::collection::vec((any::<usize>(), any::<u8>()), 0..6), cut in any::<usize>()) {
-        let mut bytes = image_seed(kind);
-        for (at, b) in edits {
-            let k = at % bytes.len();
-            bytes[k] = b;
-        }
-        if cut % 4 == 0 {
-            bytes.truncate(cut % (bytes.len() + 1));
-        }
+        let bytes = mutated_image(kind, &edits, cut);
         if let Ok(img) = vision::GrayImage::decode(&bytes) {
             prop_assert!(img.width() > 0 && img.height() > 0);
             prop_assert!((img.width() * img.height()) as u64 <= vision::image::MAX_DECODED_PIXELS);
@@ -270,6 +263,20 @@ fn obj_text(p: &geometry::polyhedron::Polyhedron) -> String {
         s += &format!("f {}\n", idx.join(" "));
     }
     s
+}
+
+/// The image seed of `kind` with bytes overwritten (`(offset, byte)`, offsets wrapped) and, one time in four,
+/// truncated at `cut` (wrapped).
+fn mutated_image(kind: usize, edits: &[(usize, u8)], cut: usize) -> Vec<u8> {
+    let mut bytes = image_seed(kind);
+    for &(at, b) in edits {
+        let k = at % bytes.len();
+        bytes[k] = b;
+    }
+    if cut % 4 == 0 {
+        bytes.truncate(cut % (bytes.len() + 1));
+    }
+    bytes
 }
 
 /// A small encoded image: PNG, PGM or JPEG of a 9x7 ramp.
@@ -743,14 +750,7 @@ proptest! {
     /// image, which stays within the pixel budget; or a refusal.
     #[test]
     fn image_files_are_refused_or_within_budget(kind in 0..3usize, edits in prop::collection::vec((any::<usize>(), any::<u8>()), 0..6), cut in any::<usize>()) {
-        let mut bytes = image_seed(kind);
-        for (at, b) in edits {
-            let k = at % bytes.len();
-            bytes[k] = b;
-        }
-        if cut % 4 == 0 {
-            bytes.truncate(cut % (bytes.len() + 1));
-        }
+        let bytes = mutated_image(kind, &edits, cut);
         let path = std::env::temp_dir().join(format!("servograsp-fuzz-file-{}.{}", std::process::id(), ["png", "pgm", "jpg"][kind]));
         std::fs::write(&path, &bytes).unwrap();
         let size = vision::image::dimensions(&path);

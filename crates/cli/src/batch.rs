@@ -12,7 +12,7 @@ use rayon::prelude::*;
 use report::batch::{BatchSummary, RunRecord};
 use servo::JacobianMode;
 use sim::batch::{Perturbation, draw_trial};
-use sim::scenario::{GraspSource, Observations, Scenario};
+use sim::scenario::{GraspSource, Scenario};
 use sim::simulate::SimError;
 use std::path::PathBuf;
 use std::time::Instant;
@@ -29,16 +29,12 @@ pub struct BatchArgs {
     /// Comma-separated Jacobian modes (current, desired, initial, mean, planned); all when absent.
     #[arg(long)]
     pub jacobian: Option<String>,
-    /// Where the measured marks come from: `ideal` (projected true marks plus noise) or `rendered`
-    /// (rendered frames, marks detected and tracked); the base scenario's `camera.observations` when absent.
-    #[arg(long)]
-    pub observations: Option<String>,
+    /// The base scenario and where its marks come from.
+    #[command(flatten)]
+    pub input: crate::run::ScenarioArgs,
     /// Worker threads; all cores when absent.
     #[arg(long)]
     pub threads: Option<usize>,
-    /// Base scenario file (TOML); the built-in default when absent. Its start is replaced by the draws.
-    #[arg(long)]
-    pub scenario: Option<String>,
     /// Perturbation ranges (JSON file with any of the keys of `sim::batch::Perturbation`); defaults
     /// otherwise.
     #[arg(long)]
@@ -108,23 +104,13 @@ pub fn parse_perturbation(
 
 /// The base scenario (with the `--observations` override) and the validated perturbation ranges.
 fn load_inputs(args: &BatchArgs) -> Result<(Scenario, Perturbation), CliError> {
-    let observations = match &args.observations {
-        Some(o) => Some(o.parse::<Observations>().map_err(|e| CliError::field("--observations", e))?),
-        None => None,
-    };
-    let mut base = match &args.scenario {
-        Some(path) => crate::io::read_scenario(path)?,
-        // The batch compares servo laws: its built-in base servos to the exact goal image (give a scenario
-        // with `grasp.goal_source = "localization"` to localize the object in every trial).
-        None => {
-            let mut s = Scenario::default();
-            s.grasp.goal_source = sim::scenario::GoalSource::Truth;
-            s
-        }
-    };
-    if let Some(o) = observations {
-        base.camera.observations = o;
-    }
+    // The batch compares servo laws: its built-in base servos to the exact goal image (give a scenario with
+    // `grasp.goal_source = "localization"` to localize the object in every trial).
+    let base = args.input.load(|| {
+        let mut s = Scenario::default();
+        s.grasp.goal_source = sim::scenario::GoalSource::Truth;
+        s
+    })?;
     let ranges = match &args.perturbation {
         Some(path) => parse_perturbation(&read_text(path)?, path, args.max_rotation_deg)?,
         None => parse_perturbation("{}", "the defaults", args.max_rotation_deg)?,

@@ -164,31 +164,8 @@ fn load_gripper(args: &PlanArgs, scenario: Option<&Scenario>) -> Result<Gripper,
 
 /// The JSON answer of `plan`.
 fn plan_out(plan: &planning::GraspPlan, scenario: Option<ScenarioOut>) -> PlanOut {
-    let v3 = |v: &geometry::Vec3| [v.x, v.y, v.z];
     PlanOut {
-        grasps: plan
-            .grasps
-            .iter()
-            .map(|g| GraspOut {
-                object_T_gripper: geometry::se3::to_rows(&g.object_T_gripper),
-                epsilon: g.epsilon,
-                score: g.score,
-                opening: g.opening,
-                margin: g.margin,
-                com_distance: g.com_distance,
-                approach_tilt: g.approach_tilt,
-                joints: g.joints.map(|j| JointsOut { pregrasp_rad: j.pregrasp, grasp_rad: j.grasp }),
-                contacts: g
-                    .contacts
-                    .iter()
-                    .map(|c| ContactOut {
-                        face: c.face,
-                        normal: v3(&c.normal),
-                        patch: c.patch.iter().map(|p| v3(&p.coords)).collect(),
-                    })
-                    .collect(),
-            })
-            .collect(),
+        grasps: plan.grasps.iter().map(GraspOut::of).collect(),
         rejected: plan.rejected.clone(),
         skipped_filters: plan.skipped_filters.clone(),
         table: TableOut { normal: v3(&plan.table.normal), offset: plan.table.offset },
@@ -196,6 +173,36 @@ fn plan_out(plan: &planning::GraspPlan, scenario: Option<ScenarioOut>) -> PlanOu
         epsilon_evaluations: plan.epsilon_evaluations,
         unexamined: plan.unexamined,
         scenario,
+    }
+}
+
+fn v3(v: &geometry::Vec3) -> [f64; 3] {
+    [v.x, v.y, v.z]
+}
+
+impl GraspOut {
+    fn of(g: &planning::Grasp) -> Self {
+        GraspOut {
+            object_T_gripper: geometry::se3::to_rows(&g.object_T_gripper),
+            epsilon: g.epsilon,
+            score: g.score,
+            opening: g.opening,
+            margin: g.margin,
+            com_distance: g.com_distance,
+            approach_tilt: g.approach_tilt,
+            joints: g.joints.map(|j| JointsOut { pregrasp_rad: j.pregrasp, grasp_rad: j.grasp }),
+            contacts: g.contacts.iter().map(ContactOut::of).collect(),
+        }
+    }
+}
+
+impl ContactOut {
+    fn of(c: &planning::Contact) -> Self {
+        ContactOut {
+            face: c.face,
+            normal: v3(&c.normal),
+            patch: c.patch.iter().map(|p| v3(&p.coords)).collect(),
+        }
     }
 }
 

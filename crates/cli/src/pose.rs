@@ -90,19 +90,19 @@ fn rows6(m: &pose::Matrix6) -> [[f64; 6]; 6] {
     std::array::from_fn(|i| std::array::from_fn(|j| m[(i, j)]))
 }
 
+impl AlternativeOutput {
+    fn of(a: &pose::PoseAlternative) -> Self {
+        let camera_T_model = geometry::se3::to_rows(&a.camera_T_model);
+        AlternativeOutput { camera_T_model, reprojection_rms_px: a.reprojection_rms_px }
+    }
+}
+
 fn output(s: &PoseSolution, inliers: Option<Vec<bool>>) -> Output {
     Output {
         camera_T_model: geometry::se3::to_rows(&s.camera_T_model),
         reprojection_rms_px: s.reprojection_rms_px,
         iterations: s.iterations,
-        alternatives: s
-            .alternatives
-            .iter()
-            .map(|a| AlternativeOutput {
-                camera_T_model: geometry::se3::to_rows(&a.camera_T_model),
-                reprojection_rms_px: a.reprojection_rms_px,
-            })
-            .collect(),
+        alternatives: s.alternatives.iter().map(AlternativeOutput::of).collect(),
         covariance: s.covariance.iter().all(|v| v.is_finite()).then(|| rows6(&s.covariance)),
         inliers,
     }

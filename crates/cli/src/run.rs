@@ -9,16 +9,12 @@ use std::path::PathBuf;
 /// Arguments of `servograsp run`.
 #[derive(clap::Args, Debug)]
 pub struct RunArgs {
-    /// Scenario file (TOML); the built-in default when absent.
-    #[arg(long)]
-    pub scenario: Option<String>,
+    /// The scenario and where its marks come from.
+    #[command(flatten)]
+    pub input: ScenarioArgs,
     /// Override the scenario's Jacobian mode: current, desired, initial, mean or planned.
     #[arg(long)]
     pub jacobian: Option<String>,
-    /// Where the measured marks come from: `rendered` (rendered frames, marks detected and tracked; the
-    /// default) or `ideal` (analytic projections plus noise, fast); overrides `camera.observations`.
-    #[arg(long)]
-    pub observations: Option<String>,
     /// Take the marks' geometry in the gripper frame from a simulated hand-eye calibration run (the
     /// scenario's `gripper.calibration_stations` stations) instead of the scenario's exact `marks_m`.
     #[arg(long)]
@@ -28,12 +24,39 @@ pub struct RunArgs {
     pub out: PathBuf,
 }
 
+/// The scenario file and the observations override, shared by `run` and `batch`.
+#[derive(clap::Args, Debug)]
+pub struct ScenarioArgs {
+    /// Scenario file (TOML); the built-in default when absent (`batch`: the base, its start replaced by the
+    /// draws).
+    #[arg(long)]
+    pub scenario: Option<String>,
+    /// Where the measured marks come from, overriding the scenario's `camera.observations`: `rendered`
+    /// (rendered frames, marks detected and tracked; the default) or `ideal` (analytic projections plus noise,
+    /// fast).
+    #[arg(long)]
+    pub observations: Option<String>,
+}
+
+impl ScenarioArgs {
+    /// The scenario (`builtin()` without `--scenario`) with the `--observations` override.
+    pub fn load(&self, builtin: impl FnOnce() -> Scenario) -> Result<Scenario, CliError> {
+        let observations = self.observations.as_deref().map(str::parse::<Observations>).transpose();
+        let observations = observations.map_err(|e| CliError::field("--observations", e))?;
+        let mut scenario = match &self.scenario {
+            Some(path) => crate::io::read_scenario(path)?,
+            None => builtin(),
+        };
+        if let Some(o) = observations {
+            scenario.camera.observations = o;
+        }
+        Ok(scenario)
+    }
+}
+
 /// Runs the simulation; `Err(Failed)` (exit 3) when the servo stopped without converging.
 pub fn run(args: RunArgs) -> Result<(), CliError> {
-    let mut scenario = match &args.scenario {
-        Some(path) => crate::io::read_scenario(path)?,
-        None => Scenario::default(),
-    };
+    let mut scenario = args.input.load(Scenario::default)?;
     if args.calibrate {
         scenario.gripper.marks_from = sim::scenario::MarksSource::Calibration;
     }
@@ -41,10 +64,6 @@ pub fn run(args: RunArgs) -> Result<(), CliError> {
         Some(m) => Some(m.parse::<JacobianMode>().map_err(|e| CliError::field("--jacobian", e))?),
         None => None,
     };
-    if let Some(o) = &args.observations {
-        scenario.camera.observations =
-            o.parse::<Observations>().map_err(|e| CliError::field("--observations", e))?;
-    }
     let outcome = sim::simulate::run(&scenario, mode).map_err(|e| match e {
         sim::simulate::SimError::BadScenario(m) => CliError::BadInput(format!("scenario: {m}")),
         // Valid input, but the task cannot be done (an unverifiable localization, an unreachable pose, marks

@@ -70,28 +70,37 @@ pub fn correction<const N: usize>(
 }
 
 /// Whether the filtered pose is known to `std_m`, `std_rad` (RMS) with the correction `Ĵ⁺ ē` still to make
-/// (`remaining`, G) below half of them: the filtered stop. `var` is the filter's `P` (px²).
+/// (`remaining`, G) below half of the pose's own standard deviation, and never above half the bounds: the
+/// filtered stop. `var` is the filter's `P` (px²), the pose's covariance `P (ĴᵀĴ)⁻¹`. With little noise the
+/// pose is known far better than the bounds, and the servo goes on until the correction is within that
+/// knowledge, down to [`STOP_FLOOR`] of the bounds (the image error left then follows the noise, not the
+/// grasp tolerance).
 pub fn pose_known(factor: &LeastSquares, var: f64, remaining: &Vec6, std_m: f64, std_rad: f64) -> bool {
-    let small = remaining.fixed_rows::<3>(0).norm() <= 0.5 * std_m
-        && remaining.fixed_rows::<3>(3).norm() <= 0.5 * std_rad;
-    if !small || var <= 0.0 {
+    let (t, r) = (remaining.fixed_rows::<3>(0).norm(), remaining.fixed_rows::<3>(3).norm());
+    if t > 0.5 * std_m || r > 0.5 * std_rad || var <= 0.0 {
         return false;
     }
     // tr((ĴᵀĴ)⁻¹) per block from the solves for the unit vectors, translation first (the usual limit).
-    let trace = |offset: usize, bound: f64| {
+    let std_of = |offset: usize, bound: f64| {
         let mut tr = 0.0;
         for i in offset..offset + 3 {
             let mut e = Vec6::zeros();
             e[i] = 1.0;
             tr += factor.solve(&e)[i];
             if var * tr > bound * bound {
-                return false;
+                return None;
             }
         }
-        true
+        Some((var * tr).sqrt())
     };
-    trace(0, std_m) && trace(3, std_rad)
+    let Some(std_t) = std_of(0, std_m) else { return false };
+    let Some(std_r) = std_of(3, std_rad) else { return false };
+    t <= 0.5 * std_t.max(STOP_FLOOR * std_m) && r <= 0.5 * std_r.max(STOP_FLOOR * std_rad)
 }
+
+/// The least pose standard deviation the filtered stop asks the correction to be within, as a fraction of
+/// the bounds (`finish_std_m`, `finish_std_deg`): 0.2, so 0.05 mm and 0.005° at the default bounds.
+pub const STOP_FLOOR: f64 = 0.2;
 
 #[cfg(test)]
 mod tests {
@@ -190,7 +199,17 @@ mod tests {
         assert_eq!(stopped_at, Some(frames.ceil() as u32), "bound {frames} frames");
         // A correction still to make beyond half the bound keeps it going.
         let big = Vec6::new(0.3e-3, 0.0, 0.0, 0.0, 0.0, 0.0);
-        assert!(!pose_known(&factor, 1e-9, &big, std_m, std_rad));
-        assert!(pose_known(&factor, 1e-9, &(big * 0.5), std_m, std_rad));
+        assert!(!pose_known(&factor, var, &big, std_m, std_rad));
+        // At the stop the correction must be within half the pose's own standard deviation (here the
+        // translation's is below the bound: the rotation sets the frames).
+        let cov = pose_covariance(&factor, var.sqrt());
+        let std_t = (cov[(0, 0)] + cov[(1, 1)] + cov[(2, 2)]).sqrt().max(STOP_FLOOR * std_m);
+        let along = Vec6::new(1.0, 0.0, 0.0, 0.0, 0.0, 0.0);
+        assert!(pose_known(&factor, var, &(along * 0.45 * std_t), std_m, std_rad));
+        assert!(!pose_known(&factor, var, &(along * 0.55 * std_t), std_m, std_rad));
+        // With the pose known far better than the bounds, the correction must be within that knowledge (half
+        // the floor of a fifth of the bounds here).
+        assert!(!pose_known(&factor, 1e-9, &(big * 0.5), std_m, std_rad));
+        assert!(pose_known(&factor, 1e-9, &(big * 0.15), std_m, std_rad));
     }
 }

@@ -99,6 +99,29 @@ macro_rules! wall_and_cpu_main {
     };
 }
 
+/// The `main` of a benchmark file written once over the measurement, `fn bench<M: Measurement + 'static>(c:
+/// &mut Criterion<M>, prefix: &str)`: its groups in wall time with the prefix `""`, and again in the thread's CPU
+/// time with the prefix `"cpu/"`.
+///
+/// ```ignore
+/// fn bench<M: criterion::measurement::Measurement + 'static>(c: &mut criterion::Criterion<M>, prefix: &str) {
+///     c.bench_function(&format!("{prefix}sum"), |b| b.iter(|| (0..100u64).sum::<u64>()));
+/// }
+/// benchtime::prefixed_main!(bench);
+/// ```
+#[macro_export]
+macro_rules! prefixed_main {
+    ($bench:ident) => {
+        fn bench_wall(c: &mut criterion::Criterion) {
+            $bench(c, "");
+        }
+        fn bench_cpu(c: &mut criterion::Criterion<$crate::CpuTime>) {
+            $bench(c, "cpu/");
+        }
+        $crate::wall_and_cpu_main!(bench_wall, bench_cpu);
+    };
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

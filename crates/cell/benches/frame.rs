@@ -8,7 +8,6 @@
 //!
 //! `cargo bench -p servograsp-cell --bench frame -- --warm-up-time 1 --measurement-time 3`
 
-use benchtime::CpuTime;
 use criterion::Criterion;
 use criterion::measurement::Measurement;
 use geometry::Point2;
@@ -53,14 +52,6 @@ fn labelled(blobs: &[Blob], expected: &[Point2; 4]) -> Vec<Blob> {
                 .expect("4 marks detected")
         })
         .collect()
-}
-
-fn bench_wall(c: &mut Criterion) {
-    bench(c, "");
-}
-
-fn bench_cpu(c: &mut Criterion<CpuTime>) {
-    bench(c, "cpu/");
 }
 
 fn bench<M: Measurement + 'static>(c: &mut Criterion<M>, prefix: &str) {
@@ -120,4 +111,4 @@ fn bench<M: Measurement + 'static>(c: &mut Criterion<M>, prefix: &str) {
     group.finish();
 }
 
-benchtime::wall_and_cpu_main!(bench_wall, bench_cpu);
+benchtime::prefixed_main!(bench);

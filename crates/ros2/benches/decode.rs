@@ -8,7 +8,6 @@
 //!
 //! `cargo bench -p servograsp-ros2 --bench decode -- --warm-up-time 1 --measurement-time 3`
 
-use benchtime::CpuTime;
 use byteorder::LittleEndian;
 use criterion::Criterion;
 use criterion::measurement::Measurement;
@@ -47,14 +46,6 @@ fn luma_f32(row: &mut [u8], src: &[u8]) {
         let y = 0.2126 * p[0] as f32 + 0.7152 * p[1] as f32 + 0.0722 * p[2] as f32;
         *o = (y + 0.5) as u8;
     }
-}
-
-fn bench_wall(c: &mut Criterion) {
-    bench(c, "");
-}
-
-fn bench_cpu(c: &mut Criterion<CpuTime>) {
-    bench(c, "cpu/");
 }
 
 fn bench<M: Measurement + 'static>(c: &mut Criterion<M>, prefix: &str) {
@@ -97,4 +88,4 @@ fn bench<M: Measurement + 'static>(c: &mut Criterion<M>, prefix: &str) {
     group.finish();
 }
 
-benchtime::wall_and_cpu_main!(bench_wall, bench_cpu);
+benchtime::prefixed_main!(bench);

@@ -5,20 +5,11 @@
 //!
 //! `cargo bench -p servograsp-servo --bench step -- --warm-up-time 1 --measurement-time 3`
 
-use benchtime::CpuTime;
 use criterion::Criterion;
 use criterion::measurement::Measurement;
 use servo::*;
 use std::hint::black_box;
 use testkit::servo_frame::{StepFrame, step_frame};
-
-fn bench_wall(c: &mut Criterion) {
-    bench(c, "");
-}
-
-fn bench_cpu(c: &mut Criterion<CpuTime>) {
-    bench(c, "cpu/");
-}
 
 fn bench<M: Measurement + 'static>(c: &mut Criterion<M>, prefix: &str) {
     // A measured frame: the truth with a little noise; the previous pose one control period earlier.
@@ -98,4 +89,4 @@ fn bench<M: Measurement + 'static>(c: &mut Criterion<M>, prefix: &str) {
     group.finish();
 }
 
-benchtime::wall_and_cpu_main!(bench_wall, bench_cpu);
+benchtime::prefixed_main!(bench);

@@ -128,7 +128,7 @@ impl<const N: usize, const H: usize> Supervisor<N, H> {
         check_state(&self.state)?;
         let frame = self.watchdog.observe(frame_s, now_s, servo.config.period_s);
         let step = match frame {
-            Freshness::New => Some(self.servo_new_frame(servo, image, frame_s, now_s, tracker)),
+            Freshness::New => Some(self.servo_new_frame(servo, image, (frame_s, now_s), tracker)),
             Freshness::Repeated { .. } => None,
             Freshness::Expired { .. } => {
                 self.state.twist = Vec6::zeros();
@@ -157,13 +157,13 @@ impl<const N: usize, const H: usize> Supervisor<N, H> {
         }
     }
 
-    /// The servo step on a new frame, through the prediction when a command still has to act.
+    /// The servo step on a new frame taken at `frame_s` (at loop time `now_s`), through the prediction when a
+    /// command still has to act.
     fn servo_new_frame<P: PoseTracker<N>>(
         &mut self,
         servo: &Servo<N>,
         image: &[Point2; N],
-        frame_s: f64,
-        now_s: f64,
+        (frame_s, now_s): (f64, f64),
         tracker: &mut P,
     ) -> StepOutput {
         let motion = self.predictor.motion(frame_s, now_s);

@@ -229,15 +229,7 @@ fn cube_rotations() -> [UnitQuaternion<f64>; 24] {
 mod tests {
     use super::*;
     use geometry::Vec6;
-
-    fn model() -> [Point3; 4] {
-        [
-            Point3::new(0.05, 0.04, -0.06),
-            Point3::new(-0.05, 0.04, -0.09),
-            Point3::new(-0.05, -0.04, -0.06),
-            Point3::new(0.04, -0.05, -0.11),
-        ]
-    }
+    use testkit::servo_frame::default_marks as model;
 
     #[test]
     fn tracking_recovers_the_pose_from_a_nearby_start() {

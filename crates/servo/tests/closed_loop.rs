@@ -18,10 +18,12 @@ struct Run {
 
 /// Servo from `start` to `goal` with the true intrinsics and no noise.
 fn run(mode: JacobianMode, start: Pose, goal: Pose) -> Run {
-    let k = Intrinsics::centred(800.0, 640, 480);
-    let m = marks();
-    let servo = servo_towards(ServoConfig { mode, ..Default::default() }, &k, &goal);
-    let s_goal = servo.goal.image;
+    let servo = servo_towards(
+        ServoConfig { mode, ..Default::default() },
+        &Intrinsics::centred(800.0, 640, 480),
+        &goal,
+    );
+    let (k, m, s_goal) = (servo.intrinsics, servo.marks, servo.goal.image);
     let s0 = project_marks(&k, &start, &m).unwrap();
     let (start_est, _) = estimate_pose(&k, &m, &s0).unwrap();
     let mut state = ServoState::new(start_est);

@@ -5,7 +5,7 @@
 
 mod common;
 
-use common::{marks, servo_towards};
+use common::servo_towards;
 use geometry::{Intrinsics, Pose, Vec3, Vec6, se3};
 use servo::*;
 use std::collections::VecDeque;
@@ -52,14 +52,17 @@ struct Outcome {
 /// pre-grasp reached to within a few pixels, the final approach of a grasp), with the
 /// plant's latency `plant_s` and the predictor's `predicted_s`.
 fn run(mode: JacobianMode, plant_s: f64, predicted_s: f64) -> Outcome {
-    let k = Intrinsics::centred(800.0, 640, 480);
-    let m = marks();
     let goal = Pose::from_parts(
         nalgebra::Translation3::new(0.02, -0.01, 0.7),
         nalgebra::UnitQuaternion::from_scaled_axis(Vec3::new(2.6, 0.3, 0.2)),
     );
     let start = goal * se3::exp(&Vec6::new(0.004, -0.003, -0.10, 0.02, -0.015, 0.03));
-    let servo = servo_towards(ServoConfig { mode, ..Default::default() }, &k, &goal);
+    let servo = servo_towards(
+        ServoConfig { mode, ..Default::default() },
+        &Intrinsics::centred(800.0, 640, 480),
+        &goal,
+    );
+    let (k, m) = (servo.intrinsics, servo.marks);
     let dt = servo.config.period_s;
     let (start_est, _) = estimate_pose(&k, &m, &project_marks(&k, &start, &m).unwrap()).unwrap();
     let loop_config = SupervisorConfig { latency_s: predicted_s, ..Default::default() };

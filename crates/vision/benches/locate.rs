@@ -7,7 +7,6 @@
 #[path = "../tests/support/mod.rs"]
 mod support;
 
-use benchtime::CpuTime;
 use criterion::Criterion;
 use criterion::measurement::Measurement;
 use geometry::polyhedron::BUILTIN_NAMES;
@@ -15,14 +14,6 @@ use std::hint::black_box;
 use support::{locate_scene, scene};
 use vision::locate::{LocateParams, locate};
 use vision::segments::GrayView;
-
-fn bench_wall(c: &mut Criterion) {
-    bench(c, "");
-}
-
-fn bench_cpu(c: &mut Criterion<CpuTime>) {
-    bench(c, "cpu/");
-}
 
 fn bench<M: Measurement + 'static>(c: &mut Criterion<M>, prefix: &str) {
     let params = LocateParams::default();
@@ -46,4 +37,4 @@ fn bench<M: Measurement + 'static>(c: &mut Criterion<M>, prefix: &str) {
     }
 }
 
-benchtime::wall_and_cpu_main!(bench_wall, bench_cpu);
+benchtime::prefixed_main!(bench);

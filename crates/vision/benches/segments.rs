@@ -7,7 +7,6 @@
 #[path = "../tests/support/scene.rs"]
 mod scene;
 
-use benchtime::CpuTime;
 use criterion::Criterion;
 use criterion::measurement::Measurement;
 use std::hint::black_box;
@@ -37,14 +36,6 @@ fn random_segments(n: usize) -> Vec<vision::segments::Segment> {
             }
         })
         .collect()
-}
-
-fn bench_wall(c: &mut Criterion) {
-    bench(c, "");
-}
-
-fn bench_cpu(c: &mut Criterion<CpuTime>) {
-    bench(c, "cpu/");
 }
 
 fn bench<M: Measurement + 'static>(c: &mut Criterion<M>, prefix: &str) {
@@ -92,4 +83,4 @@ fn bench<M: Measurement + 'static>(c: &mut Criterion<M>, prefix: &str) {
     });
 }
 
-benchtime::wall_and_cpu_main!(bench_wall, bench_cpu);
+benchtime::prefixed_main!(bench);

@@ -24,6 +24,18 @@ fn pixels_of(d: &synthetic::Stations, k: &Intrinsics, pts: &[Point3]) -> Vec<Vec
     d.camera_poses.iter().map(|c| project(k, c, pts)).collect()
 }
 
+/// The stations of `scene(setup, seed)` and the noise-free pixels of `pts` at them through `k`.
+fn seen(
+    setup: Setup,
+    seed: u64,
+    k: &Intrinsics,
+    pts: &[Point3],
+) -> (synthetic::Stations, Vec<Vec<Option<Point2>>>) {
+    let d = scene(setup, seed);
+    let px = pixels_of(&d, k, pts);
+    (d, px)
+}
+
 /// The start a calibration run has: PnP with the guessed `K` at every station, then the pose-level
 /// maximum-likelihood hand-eye calibration on those poses.
 fn start_from_guess(
@@ -43,6 +55,20 @@ fn start_from_guess(
     (cal.gripper_T_target, cal.base_T_camera)
 }
 
+/// The self-calibration of `d`'s stations from the pixels `px` of `pts` (0.5 px noise), the intrinsics guess
+/// `guess` and the start `init` (all unknowns free).
+fn self_calibrate(
+    setup: Setup,
+    d: &synthetic::Stations,
+    guess: &Intrinsics,
+    pts: &[Point3],
+    px: &[Vec<Option<Point2>>],
+    init: (Pose, Pose),
+) -> SelfCalibration {
+    let images = ImagePoints { intrinsics: guess, target_points: pts, pixels: px, pixel_sigma: 0.5 };
+    calibrate(setup, &d.robot_poses, &images, init, &Unknowns::default()).unwrap()
+}
+
 fn assert_exact(s: &SelfCalibration, d: &synthetic::Stations, k: &Intrinsics, tol: f64) {
     let e = [s.intrinsics.fx - k.fx, s.intrinsics.fy - k.fy, s.intrinsics.cx - k.cx, s.intrinsics.cy - k.cy];
     assert!(e.iter().all(|v| v.abs() < tol * 1e3), "K error {e:?}");
@@ -56,13 +82,11 @@ fn assert_exact(s: &SelfCalibration, d: &synthetic::Stations, k: &Intrinsics, to
 fn noise_free_pixels_give_k_from_a_wrong_start() {
     let (k, guess, pts) = (k_true(), k_guess(), target());
     for seed in [31, 32, 33] {
-        let d = scene(Setup::EyeToHand, seed);
-        let px = pixels_of(&d, &k, &pts);
+        let (d, px) = seen(Setup::EyeToHand, seed, &k, &pts);
         let init = start_from_guess(&d, &guess, &pts, &px);
         // The start is biased by the guess (several mm in depth).
         assert!(distance(&init.1, &d.z).1 > 1e-3);
-        let images = ImagePoints { intrinsics: &guess, target_points: &pts, pixels: &px, pixel_sigma: 0.5 };
-        let s = calibrate(Setup::EyeToHand, &d.robot_poses, &images, init, &Unknowns::default()).unwrap();
+        let s = self_calibrate(Setup::EyeToHand, &d, &guess, &pts, &px, init);
         assert_exact(&s, &d, &k, 1e-9);
         assert!(s.condition > 1.0 && s.condition < CONDITION_LIMIT);
     }
@@ -81,31 +105,24 @@ fn four_marks() -> Vec<Point3> {
 #[test]
 fn four_marks_are_enough() {
     let (k, guess, pts) = (k_true(), k_guess(), four_marks());
-    let d = scene(Setup::EyeToHand, 41);
-    let px = pixels_of(&d, &k, &pts);
+    let (d, px) = seen(Setup::EyeToHand, 41, &k, &pts);
     let init = (d.x * geometry::se3::exp(&Vec6::new(0.01, -0.01, 0.02, 0.03, -0.02, 0.01)), d.z);
-    let images = ImagePoints { intrinsics: &guess, target_points: &pts, pixels: &px, pixel_sigma: 0.5 };
-    let s = calibrate(Setup::EyeToHand, &d.robot_poses, &images, init, &Unknowns::default()).unwrap();
-    assert_exact(&s, &d, &k, 1e-8);
+    assert_exact(&self_calibrate(Setup::EyeToHand, &d, &guess, &pts, &px, init), &d, &k, 1e-8);
 }
 
 #[test]
 fn eye_in_hand_is_exact_too() {
     let (k, pts) = (k_true(), target());
-    let d = scene(Setup::EyeInHand, 17);
-    let px = pixels_of(&d, &k, &pts);
+    let (d, px) = seen(Setup::EyeInHand, 17, &k, &pts);
     let guess = Intrinsics { fx: 0.9 * k.fx, fy: 1.1 * k.fy, cx: k.cx - 8.0, ..k };
     let init = (d.x * geometry::se3::exp(&Vec6::new(0.005, 0.0, -0.01, 0.02, 0.0, -0.01)), d.z);
-    let images = ImagePoints { intrinsics: &guess, target_points: &pts, pixels: &px, pixel_sigma: 0.5 };
-    let s = calibrate(Setup::EyeInHand, &d.robot_poses, &images, init, &Unknowns::default()).unwrap();
-    assert_exact(&s, &d, &k, 1e-8);
+    assert_exact(&self_calibrate(Setup::EyeInHand, &d, &guess, &pts, &px, init), &d, &k, 1e-8);
 }
 
 #[test]
 fn the_jacobian_matches_finite_differences() {
     let (k, pts) = (k_true(), target());
-    let d = scene(Setup::EyeToHand, 5);
-    let px = pixels_of(&d, &k, &pts);
+    let (d, px) = seen(Setup::EyeToHand, 5, &k, &pts);
     let images = ImagePoints { intrinsics: &k, target_points: &pts, pixels: &px, pixel_sigma: 0.5 };
     let bundle =
         Bundle { setup: Setup::EyeToHand, a: &d.robot_poses, images: &images, unknowns: Unknowns::default() };
@@ -195,8 +212,7 @@ fn the_covariance_of_k_predicts_its_spread() {
 #[test]
 fn too_few_stations_pure_translations_and_one_axis_are_refused() {
     let (k, pts) = (k_true(), target());
-    let d = scene(Setup::EyeToHand, 31);
-    let px = pixels_of(&d, &k, &pts);
+    let (d, px) = seen(Setup::EyeToHand, 31, &k, &pts);
     let images = ImagePoints { intrinsics: &k, target_points: &pts, pixels: &px[..2], pixel_sigma: 0.5 };
     let e = calibrate(Setup::EyeToHand, &d.robot_poses[..2], &images, (d.x, d.z), &Unknowns::default())
         .unwrap_err();
@@ -255,8 +271,7 @@ fn the_information_check_names_the_free_parameter() {
     assert!(condition > CONDITION_LIMIT, "{condition}");
     assert!(parameter.ends_with("translation"), "{parameter}");
     // A well-spread set passes it.
-    let d = scene(Setup::EyeToHand, 31);
-    let px = pixels_of(&d, &k, &pts);
+    let (d, px) = seen(Setup::EyeToHand, 31, &k, &pts);
     let images = ImagePoints { intrinsics: &k, target_points: &pts, pixels: &px, pixel_sigma: 0.5 };
     let bundle =
         Bundle { setup: Setup::EyeToHand, a: &d.robot_poses, images: &images, unknowns: Unknowns::default() };
@@ -305,8 +320,7 @@ fn a_known_target_needs_no_rotation() {
 #[test]
 fn a_bad_start_is_refused() {
     let (k, pts) = (k_true(), target());
-    let d = scene(Setup::EyeToHand, 31);
-    let px = pixels_of(&d, &k, &pts);
+    let (d, px) = seen(Setup::EyeToHand, 31, &k, &pts);
     let bad = Intrinsics { fx: -1.0, ..k };
     let images = ImagePoints { intrinsics: &bad, target_points: &pts, pixels: &px, pixel_sigma: 0.5 };
     let e =
@@ -337,8 +351,7 @@ mod properties {
             let guess = Intrinsics { fx: f * k.fx, fy: f * k.fy, cx: k.cx + du, cy: k.cy + dv, ..k };
             let init = (d.x * geometry::se3::exp(&Vec6::new(0.01, -0.01, 0.01, 0.02, 0.01, -0.02)),
                         d.z * geometry::se3::exp(&Vec6::new(-0.02, 0.01, 0.03, 0.01, -0.01, 0.01)));
-            let images = ImagePoints { intrinsics: &guess, target_points: &pts, pixels: &px, pixel_sigma: 0.5 };
-            let s = calibrate(Setup::EyeToHand, &d.robot_poses, &images, init, &Unknowns::default()).unwrap();
+            let s = self_calibrate(Setup::EyeToHand, &d, &guess, &pts, &px, init);
             let e = (s.intrinsics.fx - k.fx).abs().max((s.intrinsics.cx - k.cx).abs());
             let (rz, tz) = distance(&s.z, &d.z);
             prop_assert!(e < 1e-6 && rz < 1e-9 && tz < 1e-9, "K {:?}, Z {} {}", s.intrinsics, rz, tz);

@@ -13,6 +13,28 @@ use testkit::pose_setup::{
     tetrahedron,
 };
 
+/// The tests' camera, `model` and a generator seeded with `seed`.
+fn setup<const N: usize>(model: [Point3; N], seed: u64) -> (Intrinsics, [Point3; N], ChaCha8Rng) {
+    (camera(), model, ChaCha8Rng::seed_from_u64(seed))
+}
+
+/// `camera_T_model` of an ambiguous view of [`square`]: 1.5 m away, tilted 0.15 rad about x (the two coplanar
+/// branches reproject within a fraction of a pixel of each other).
+fn ambiguous_square_pose() -> Pose {
+    Pose::from_parts(
+        Translation3::new(0.0, 0.0, 1.5),
+        UnitQuaternion::from_scaled_axis(Vec3::new(0.15, 0.0, 0.0)),
+    )
+}
+
+/// `camera_T_model` of a general view of [`tetrahedron`]: 0.9 m away, turned about all three axes.
+fn tilted_tetrahedron_pose() -> Pose {
+    Pose::from_parts(
+        Translation3::new(0.05, 0.02, 0.9),
+        UnitQuaternion::from_scaled_axis(Vec3::new(0.3, 0.5, -0.2)),
+    )
+}
+
 fn errors(a: &Pose, b: &Pose) -> (f64, f64) {
     geometry::se3::distance(a, b)
 }
@@ -38,9 +60,7 @@ fn noise_free(k: &Intrinsics, model: &[Point3], options: &PoseOptions, rng: &mut
 
 #[test]
 fn noise_free_tetrahedron_is_exact_for_both_methods() {
-    let k = camera();
-    let model = tetrahedron();
-    let mut rng = ChaCha8Rng::seed_from_u64(1);
+    let (k, model, mut rng) = setup(tetrahedron(), 1);
     for method in [PoseMethod::Paraperspective, PoseMethod::Posit] {
         let options = PoseOptions { method, ..PoseOptions::default() };
         for _ in 0..300 {
@@ -55,9 +75,7 @@ fn noise_free_tetrahedron_is_exact_for_both_methods() {
 #[test]
 fn raw_iterations_are_close_and_paraperspective_converges_to_the_exact_pose() {
     // Without refinement, the converged paraperspective / POSIT iteration is exact on noise-free data.
-    let k = camera();
-    let model = tetrahedron();
-    let mut rng = ChaCha8Rng::seed_from_u64(2);
+    let (k, model, mut rng) = setup(tetrahedron(), 2);
     for method in [PoseMethod::Paraperspective, PoseMethod::Posit] {
         let options = PoseOptions {
             method,
@@ -88,9 +106,7 @@ fn more_points_noise_free_are_exact() {
 
 #[test]
 fn coplanar_square_returns_the_truth_and_keeps_the_other_branch() {
-    let k = camera();
-    let model = square();
-    let mut rng = ChaCha8Rng::seed_from_u64(4);
+    let (k, model, mut rng) = setup(square(), 4);
     let mut with_alternative = 0;
     for _ in 0..200 {
         let NoiseFree { s, dr, dt, .. } = noise_free(&k, &model, &PoseOptions::default(), &mut rng);
@@ -109,12 +125,7 @@ fn coplanar_square_returns_the_truth_and_keeps_the_other_branch() {
 fn ambiguous_coplanar_view_returns_both_branches() {
     // A small square seen almost frontally, far away: the two branches (tilted ± about the same axis) reproject
     // within a fraction of a pixel of each other.
-    let k = camera();
-    let model = square();
-    let truth = Pose::from_parts(
-        Translation3::new(0.0, 0.0, 1.5),
-        UnitQuaternion::from_scaled_axis(Vec3::new(0.15, 0.0, 0.0)),
-    );
+    let (k, model, truth) = (camera(), square(), ambiguous_square_pose());
     let image = project_all(&k, &truth, &model);
     let s = estimate(&k, &model, &image, &PoseOptions::default()).unwrap();
     assert!(errors(&s.camera_T_model, &truth).0 < 1e-8);
@@ -129,9 +140,7 @@ fn ambiguous_coplanar_view_returns_both_branches() {
 fn noisy_estimate_reaches_the_maximum_likelihood_pose() {
     // From scratch, the refined pose equals Levenberg–Marquardt started at the true pose on the same data
     // (the same minimum of the reprojection error).
-    let k = camera();
-    let model = tetrahedron();
-    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    let (k, model, mut rng) = setup(tetrahedron(), 5);
     let mut same = 0;
     let trials = 300;
     for _ in 0..trials {
@@ -192,9 +201,7 @@ fn covariance_matches_monte_carlo() {
 
 #[test]
 fn track_follows_small_motions_without_restart() {
-    let k = camera();
-    let model = tetrahedron();
-    let mut rng = ChaCha8Rng::seed_from_u64(7);
+    let (k, model, mut rng) = setup(tetrahedron(), 7);
     let exact = PoseOptions { track_step_tolerance: 1e-6, ..PoseOptions::default() };
     for _ in 0..200 {
         let truth = random_pose(&mut rng, 45f64.to_radians());
@@ -267,12 +274,7 @@ fn track_equals_the_levenberg_marquardt_refinement_from_the_previous_pose() {
 
 #[test]
 fn track_restarts_when_the_previous_pose_is_useless() {
-    let k = camera();
-    let model = tetrahedron();
-    let truth = Pose::from_parts(
-        Translation3::new(0.05, 0.02, 0.9),
-        UnitQuaternion::from_scaled_axis(Vec3::new(0.3, 0.5, -0.2)),
-    );
+    let (k, model, truth) = (camera(), tetrahedron(), tilted_tetrahedron_pose());
     let image: [Point2; 4] = std::array::from_fn(|i| k.project(&(truth * model[i])).unwrap());
     // Behind the camera: the warm start cannot even be evaluated.
     let t = track(&k, &model, &image, &Pose::translation(0.0, 0.0, -1.0)).unwrap();
@@ -291,12 +293,7 @@ fn track_restarts_when_the_previous_pose_is_useless() {
 
 #[test]
 fn track_covariance_equals_estimate_covariance() {
-    let k = camera();
-    let model = tetrahedron();
-    let truth = Pose::from_parts(
-        Translation3::new(0.05, 0.02, 0.9),
-        UnitQuaternion::from_scaled_axis(Vec3::new(0.3, 0.5, -0.2)),
-    );
+    let (k, model, truth) = (camera(), tetrahedron(), tilted_tetrahedron_pose());
     let mut rng = ChaCha8Rng::seed_from_u64(8);
     let image: [Point2; 4] = std::array::from_fn(|i| {
         let p = k.project(&(truth * model[i])).unwrap();
@@ -443,9 +440,7 @@ fn robust_reports_too_few_inliers() {
 
 #[test]
 fn p3p_fallback_starts_recover_the_pose() {
-    let k = camera();
-    let model = tetrahedron();
-    let mut rng = ChaCha8Rng::seed_from_u64(13);
+    let (k, model, mut rng) = setup(tetrahedron(), 13);
     for _ in 0..50 {
         let truth = random_pose(&mut rng, 45f64.to_radians());
         let image = project_all(&k, &truth, &model);
@@ -479,9 +474,7 @@ fn skewed_intrinsics_are_handled_exactly() {
 fn noisy_coplanar_views_fit_at_least_as_well_as_lm_from_truth() {
     // The best answer never fits worse than Levenberg–Marquardt started at the true pose, and when that
     // minimum is within the ambiguity margin it is returned (as the best or an alternative).
-    let k = camera();
-    let model = square();
-    let mut rng = ChaCha8Rng::seed_from_u64(15);
+    let (k, model, mut rng) = setup(square(), 15);
     let options = PoseOptions::default();
     for _ in 0..300 {
         let truth = random_pose(&mut rng, 45f64.to_radians());
@@ -508,12 +501,7 @@ fn noisy_coplanar_views_fit_at_least_as_well_as_lm_from_truth() {
 #[test]
 fn track_keeps_the_coplanar_branch_it_is_on() {
     // An ambiguous square view: tracking from near either branch stays on that branch.
-    let k = camera();
-    let model = square();
-    let truth = Pose::from_parts(
-        Translation3::new(0.0, 0.0, 1.5),
-        UnitQuaternion::from_scaled_axis(Vec3::new(0.15, 0.0, 0.0)),
-    );
+    let (k, model, truth) = (camera(), square(), ambiguous_square_pose());
     let image: [Point2; 4] = std::array::from_fn(|i| k.project(&(truth * model[i])).unwrap());
     let s = estimate(&k, &model, &image, &PoseOptions::default()).unwrap();
     let other = s.alternatives[0].camera_T_model;

@@ -1,4 +1,4 @@
-//! Hand-eye calibration speed: every method on 20 stations with the noise (0.1°, 0.5 mm per axis on
+//! Hand-eye calibration speed: every method on 20 stations with the reference noise (0.1°, 0.5 mm per axis on
 //! both pose sets), the whole call (data checks, solver, residuals), and the refinement on pixels.
 //!
 //! Two clocks: `handeye/...` is criterion's wall clock; `handeye-cpu/...` is this thread's CPU time

@@ -21,9 +21,12 @@ fn goal() -> Pose {
 struct Case {
     mode: usize,
     noise: bool,
-    offset: [f64; 6],
-    pixel_noise: [f64; 8],
-    filtered: [f64; 8],
+    /// The true pose's offset from the goal (a twist, scaled in [`setup`]).
+    offset: Vec6,
+    /// The noise on each mark's pixel.
+    pixel_noise: [Vector2<f64>; 4],
+    /// The state's filtered error.
+    filtered: [Vector2<f64>; 4],
     iteration: u32,
     finish_steps: u32,
     tau: f64,
@@ -49,12 +52,13 @@ fn case() -> impl Strategy<Value = Case> {
                 filtered,
                 (iteration, finish_steps, tau, switched, best_px),
             )| {
+                let pairs = |a: [f64; 8]| std::array::from_fn(|j| Vector2::new(a[2 * j], a[2 * j + 1]));
                 Case {
                     mode,
                     noise,
-                    offset,
-                    pixel_noise,
-                    filtered,
+                    offset: Vec6::from(offset),
+                    pixel_noise: pairs(pixel_noise),
+                    filtered: pairs(filtered),
                     iteration,
                     finish_steps,
                     tau,
@@ -70,10 +74,10 @@ fn setup(c: &Case, twist: Vec6) -> (Servo<4>, ServoState<4>, [Point2; 4]) {
     let m = marks();
     let goal = goal();
     let scale = Vec6::new(0.08, 0.08, 0.15, 0.5, 0.5, 1.5);
-    let truth = goal * se3::exp(&Vec6::from(c.offset).component_mul(&scale));
+    let truth = goal * se3::exp(&c.offset.component_mul(&scale));
     let mut image = project_marks(&k, &truth, &m).unwrap();
     for j in 0..4 {
-        image[j] += Vector2::new(c.pixel_noise[2 * j], c.pixel_noise[2 * j + 1]);
+        image[j] += c.pixel_noise[j];
     }
     let config = ServoConfig {
         mode: JacobianMode::ALL[c.mode],
@@ -87,7 +91,7 @@ fn setup(c: &Case, twist: Vec6) -> (Servo<4>, ServoState<4>, [Point2; 4]) {
     state.iteration = c.iteration;
     state.initial = Some(truth);
     state.twist = twist;
-    state.filtered = std::array::from_fn(|j| Vector2::new(c.filtered[2 * j], c.filtered[2 * j + 1]));
+    state.filtered = c.filtered;
     state.best_px = c.best_px;
     state.start_depth_m = 0.8;
     state.tau = c.tau;
@@ -154,9 +158,9 @@ fn non_finite_states_and_images_are_refused_and_change_nothing() {
     let c = Case {
         mode: 0,
         noise: false,
-        offset: [0.1; 6],
-        pixel_noise: [0.0; 8],
-        filtered: [1.0; 8],
+        offset: Vec6::repeat(0.1),
+        pixel_noise: [Vector2::zeros(); 4],
+        filtered: [Vector2::repeat(1.0); 4],
         iteration: 5,
         finish_steps: 0,
         tau: 1.0,

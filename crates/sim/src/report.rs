@@ -42,7 +42,7 @@ pub struct RenderedTimings {
     pub marks_detection: Option<f64>,
 }
 
-/// `report.json`: the fields listed in the issue, in that order.
+/// `report.json`: its keys, in this order.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Report {
     /// Both servo phases (pre-grasp, grasp) converged and the fingers closed.

@@ -1,5 +1,5 @@
 //! The standard scenarios in `scenarios/`: they parse, and the default strategy converges on every one of
-//! them without collision, also with the approximate calibration and arm of the robustness target.
+//! them without collision, also with an approximately calibrated camera and arm (the robustness check).
 
 mod common;
 

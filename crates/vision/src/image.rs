@@ -269,21 +269,7 @@ const LUMA_SHIFT: u32 = 20;
 /// (an AVX2 build is chosen at run time: 0.13 ms of CPU for 640x480 where an `f32` loop takes 0.92 ms,
 /// `crates/ros2/benches/decode.rs`).
 pub fn luma_into(dst: &mut [u8], src: &[u8], order: ChannelOrder) {
-    #[cfg(target_arch = "x86_64")]
-    {
-        if std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: the CPU supports AVX2 (checked just above).
-            return unsafe { luma_avx2(dst, src, order) };
-        }
-    }
-    luma_generic(dst, src, order)
-}
-
-/// [`luma_generic`] compiled for AVX2.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-fn luma_avx2(dst: &mut [u8], src: &[u8], order: ChannelOrder) {
-    luma_generic(dst, src, order)
+    crate::simd::avx2_or_generic!(luma_generic(dst: &mut [u8], src: &[u8], order: ChannelOrder) -> ())
 }
 
 /// The body of [`luma_into`]: the channel order fixed at compile time so that the loop vectorizes.

@@ -290,6 +290,11 @@ impl Search<'_> {
         finite(&self.segments[i / 2])
     }
 
+    /// End `i`'s segment and point, `None` when the segment is not finite.
+    fn segment_and_end(&self, i: usize) -> Option<(usize, Point2)> {
+        self.finite_end(i).then(|| (i / 2, self.end(i)))
+    }
+
     /// Clusters of end points: two ends at most 2r apart, of segments at least the minimum angle apart,
     /// whose lines meet within r of both, are in one cluster (transitively). Returns each end's cluster
     /// and each cluster's ends.
@@ -300,10 +305,7 @@ impl Search<'_> {
         // End point pairs: at most 2r apart, so in neighbouring cells.
         let mut near = Vec::new();
         for i in 0..n_ends {
-            let (si, pi) = (i / 2, self.end(i));
-            if !self.finite_end(i) {
-                continue;
-            }
+            let Some((si, pi)) = self.segment_and_end(i) else { continue };
             grid.neighbours(pi, &mut near);
             for &j in &near {
                 let j = j as usize;
@@ -349,10 +351,7 @@ impl Search<'_> {
         let mut through: Vec<Vec<usize>> = vec![Vec::new(); clusters.len()];
         let mut cands = Vec::new();
         for (i, &c) in cluster_of.iter().enumerate() {
-            let (si, pi) = (i / 2, self.end(i));
-            if !self.finite_end(i) {
-                continue;
-            }
+            let Some((si, pi)) = self.segment_and_end(i) else { continue };
             bars.cell_list(pi, &mut cands);
             for &sb in &cands {
                 let sb = sb as usize;

@@ -103,21 +103,21 @@ pub fn locate(
     params: &LocateParams,
 ) -> Result<Located, LocateError> {
     if !intrinsics_guess.is_distorted() {
-        return locate_pinhole(image, model, intrinsics_guess, camera_T_object_guess, params);
+        return locate_pinhole(image, model, (intrinsics_guess, camera_T_object_guess), params);
     }
     let pixels = undistort_image(image, intrinsics_guess);
     let view = GrayView::new(image.width(), image.height(), &pixels)?;
     let k = intrinsics_guess.pinhole();
-    let mut located = locate_pinhole(&view, model, &k, camera_T_object_guess, params)?;
+    let mut located = locate_pinhole(&view, model, (&k, camera_T_object_guess), params)?;
     located.pinhole_image = Some(pixels);
     Ok(located)
 }
 
+/// [`locate`] in a pinhole image, from the pinhole camera's guess (intrinsics and `camera_T_object`).
 fn locate_pinhole(
     image: &GrayView<'_>,
     model: &Polyhedron,
-    intrinsics_guess: &Intrinsics,
-    camera_T_object_guess: &Pose,
+    (intrinsics_guess, camera_T_object_guess): (&Intrinsics, &Pose),
     params: &LocateParams,
 ) -> Result<Located, LocateError> {
     let mut det = SegmentDetector::new(params.segments)?;

@@ -515,7 +515,7 @@ pub(in crate::handeye) mod pixels {
 
 #[test]
 fn clean_noisy_data_gives_no_warnings() {
-    // 40 trials per setup of the issue's data: no false outlier or spread warnings.
+    // 40 trials per setup of the reference noisy data: no false outlier or spread warnings.
     for setup in [Setup::EyeToHand, Setup::EyeInHand] {
         for seed in 0..40 {
             let data = synthetic::stations(setup, 20, &ISSUE_NOISE, 5000 + seed);

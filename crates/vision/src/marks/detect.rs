@@ -117,28 +117,9 @@ impl Detector {
 /// time): testing the whole row costs less than testing the strided seeds one by one. Returns whether any
 /// pixel passes.
 fn seed_test(row: &[u8], up: Option<&[u8]>, down: Option<&[u8]>, d: usize, c: u8, out: &mut [u8]) -> bool {
-    #[cfg(target_arch = "x86_64")]
-    {
-        if std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: the CPU supports AVX2 (checked just above).
-            return unsafe { seed_test_avx2(row, up, down, d, c, out) };
-        }
-    }
-    seed_test_generic(row, up, down, d, c, out)
-}
-
-/// [`seed_test_generic`] compiled for AVX2.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-fn seed_test_avx2(
-    row: &[u8],
-    up: Option<&[u8]>,
-    down: Option<&[u8]>,
-    d: usize,
-    c: u8,
-    out: &mut [u8],
-) -> bool {
-    seed_test_generic(row, up, down, d, c, out)
+    crate::simd::avx2_or_generic!(seed_test_generic(
+        row: &[u8], up: Option<&[u8]>, down: Option<&[u8]>, d: usize, c: u8, out: &mut [u8]
+    ) -> bool)
 }
 
 /// The body of [`seed_test`].

@@ -30,7 +30,8 @@ impl Labelling {
 
 /// Labels 4 image points (pixels, any order) as the marks `model[j]` (gripper frame, metres).
 pub fn label_marks(image: &[Point2], model: &[Point3], k: &Intrinsics) -> Result<Labelling, MarkError> {
-    label_impl(image, model, k, None)
+    non_coplanar(image, model)?;
+    assignments(image, model, k, None)
 }
 
 /// Labels as [`label_marks`], keeping only labellings whose pose is within `max_angle` radians of the
@@ -42,18 +43,21 @@ pub fn label_marks_near(
     prior: &Pose,
     max_angle: f64,
 ) -> Result<Labelling, MarkError> {
-    label_impl(image, model, k, Some((prior, max_angle)))
+    non_coplanar(image, model)?;
+    assignments(image, model, k, Some((prior, max_angle)))
 }
 
-fn label_impl(
-    image: &[Point2],
-    model: &[Point3],
-    k: &Intrinsics,
-    prior: Option<(&Pose, f64)>,
-) -> Result<Labelling, MarkError> {
+/// Refuses anything but 4 image points and 4 marks.
+fn exactly_four(image: &[Point2], model: &[Point3]) -> Result<(), MarkError> {
     if image.len() != 4 || model.len() != 4 {
         return Err(MarkError::BadLabellingInput("give exactly 4 of each"));
     }
+    Ok(())
+}
+
+/// Refuses, beyond [`exactly_four`], 4 coplanar marks (their labelling may be ambiguous).
+fn non_coplanar(image: &[Point2], model: &[Point3]) -> Result<(), MarkError> {
+    exactly_four(image, model)?;
     let d = Mat3::from_rows(&[
         (model[1] - model[0]).transpose(),
         (model[2] - model[0]).transpose(),
@@ -63,7 +67,7 @@ fn label_impl(
     if d.determinant().abs() < 1e-6 * scale.powi(3) {
         return Err(MarkError::BadLabellingInput("the model marks are coplanar"));
     }
-    assignments(image, model, k, prior)
+    Ok(())
 }
 
 /// The pose of the 4 marks `model` (any layout, coplanar too: `estimation::pose::estimate` has a planar
@@ -72,9 +76,7 @@ fn label_impl(
 /// pattern. Unlike [`label_marks`] it accepts coplanar marks, whose labelling may be ambiguous (a layout
 /// symmetric in its plane); [`super::MarkFinder::find_model`] uses it to tell the marks from clutter.
 pub fn fit_pattern(image: &[Point2], model: &[Point3], k: &Intrinsics) -> Result<Labelling, MarkError> {
-    if image.len() != 4 || model.len() != 4 {
-        return Err(MarkError::BadLabellingInput("give exactly 4 of each"));
-    }
+    exactly_four(image, model)?;
     assignments(image, model, k, None)
 }
 

@@ -210,61 +210,6 @@ impl Measurer {
         Ok((Moments { n, su, sv, suu, suv, svv }, (bu, bv)))
     }
 
-    /// The pixel-by-pixel flood fill that [`Self::flood`] replaced, the reference of its test: the same
-    /// pixels, moments and rejections.
-    #[cfg(test)]
-    fn flood_pixelwise(
-        &mut self,
-        img: &GrayImage,
-        (u, v): (usize, usize),
-        thr: u8,
-    ) -> Result<(Moments, (i64, i64)), Reject> {
-        let (w, h) = (img.width(), img.height());
-        let half = self.half as i64;
-        let side = 2 * self.half + 1;
-        let (bu, bv) = (u as i64 - half, v as i64 - half);
-        self.mask.fill(0);
-        self.stack.clear();
-        let local = |uu: i64, vv: i64| ((vv - bv) as usize) * side + (uu - bu) as usize;
-        self.mask[local(u as i64, v as i64)] = 1;
-        self.stack.push(local(u as i64, v as i64) as u32);
-        let (mut n, mut su, mut sv, mut suu, mut suv, mut svv) = (0i64, 0i64, 0i64, 0i64, 0i64, 0i64);
-        let data = img.data();
-        while let Some(i) = self.stack.pop() {
-            let (lu, lv) = ((i as usize % side) as i64, (i as usize / side) as i64);
-            let (du, dv) = (lu - half, lv - half);
-            n += 1;
-            su += du;
-            sv += dv;
-            suu += du * du;
-            suv += du * dv;
-            svv += dv * dv;
-            for (nu, nv) in [(lu - 1, lv), (lu + 1, lv), (lu, lv - 1), (lu, lv + 1)] {
-                if nu <= 0 || nv <= 0 || nu >= side as i64 - 1 || nv >= side as i64 - 1 {
-                    return Err(Reject::TooLarge);
-                }
-                let (iu, iv) = (nu + bu, nv + bv);
-                if iu < 0 || iv < 0 || iu >= w as i64 || iv >= h as i64 {
-                    return Err(Reject::TooLarge);
-                }
-                let li = nv as usize * side + nu as usize;
-                if self.mask[li] == 0 && data[iv as usize * w + iu as usize] >= thr {
-                    self.mask[li] = 1;
-                    self.stack.push(li as u32);
-                }
-            }
-        }
-        let m = Moments {
-            n: n as f64,
-            su: su as f64,
-            sv: sv as f64,
-            suu: suu as f64,
-            suv: suv as f64,
-            svv: svv as f64,
-        };
-        Ok((m, (bu, bv)))
-    }
-
     /// Re-measures a blob seen before (`last`) near `guess`, for tracking: no flood fill and no model fit.
     ///
     /// The centre is the centroid of the soft-thresholded image `w = clamp((I − lo) / (hi − lo), 0, 1)`,
@@ -921,6 +866,60 @@ pub(crate) mod tests {
         img
     }
 
+    /// The pixel-by-pixel flood fill that [`Measurer::flood`] replaced, the reference of its test: the same
+    /// pixels, moments and rejections.
+    fn flood_pixelwise(
+        m: &mut Measurer,
+        img: &GrayImage,
+        (u, v): (usize, usize),
+        thr: u8,
+    ) -> Result<(Moments, (i64, i64)), Reject> {
+        let (w, h) = (img.width(), img.height());
+        let half = m.half as i64;
+        let side = 2 * m.half + 1;
+        let (bu, bv) = (u as i64 - half, v as i64 - half);
+        m.mask.fill(0);
+        m.stack.clear();
+        let local = |uu: i64, vv: i64| ((vv - bv) as usize) * side + (uu - bu) as usize;
+        m.mask[local(u as i64, v as i64)] = 1;
+        m.stack.push(local(u as i64, v as i64) as u32);
+        let (mut n, mut su, mut sv, mut suu, mut suv, mut svv) = (0i64, 0i64, 0i64, 0i64, 0i64, 0i64);
+        let data = img.data();
+        while let Some(i) = m.stack.pop() {
+            let (lu, lv) = ((i as usize % side) as i64, (i as usize / side) as i64);
+            let (du, dv) = (lu - half, lv - half);
+            n += 1;
+            su += du;
+            sv += dv;
+            suu += du * du;
+            suv += du * dv;
+            svv += dv * dv;
+            for (nu, nv) in [(lu - 1, lv), (lu + 1, lv), (lu, lv - 1), (lu, lv + 1)] {
+                if nu <= 0 || nv <= 0 || nu >= side as i64 - 1 || nv >= side as i64 - 1 {
+                    return Err(Reject::TooLarge);
+                }
+                let (iu, iv) = (nu + bu, nv + bv);
+                if iu < 0 || iv < 0 || iu >= w as i64 || iv >= h as i64 {
+                    return Err(Reject::TooLarge);
+                }
+                let li = nv as usize * side + nu as usize;
+                if m.mask[li] == 0 && data[iv as usize * w + iu as usize] >= thr {
+                    m.mask[li] = 1;
+                    m.stack.push(li as u32);
+                }
+            }
+        }
+        let m = Moments {
+            n: n as f64,
+            su: su as f64,
+            sv: sv as f64,
+            suu: suu as f64,
+            suv: suv as f64,
+            svv: svv as f64,
+        };
+        Ok((m, (bu, bv)))
+    }
+
     proptest::proptest! {
         #![proptest_config(proptest::prelude::ProptestConfig::with_cases(1000))]
         /// The run-by-run flood fill gives the pixel-by-pixel one's moments, mask and rejections, on noisy
@@ -952,7 +951,7 @@ pub(crate) mod tests {
             let seed_px = if at_blob { (bu as usize, bv as usize) } else { ((su * w as f64) as usize, (sv * h as f64) as usize) };
             let runs = m.flood(&img, seed_px, thr).map(|(mo, o)| (mo.n, mo.su, mo.sv, mo.suu, mo.suv, mo.svv, o));
             let mask = m.mask.clone();
-            let pixels = m.flood_pixelwise(&img, seed_px, thr).map(|(mo, o)| (mo.n, mo.su, mo.sv, mo.suu, mo.suv, mo.svv, o));
+            let pixels = flood_pixelwise(m, &img, seed_px, thr).map(|(mo, o)| (mo.n, mo.su, mo.sv, mo.suu, mo.suv, mo.svv, o));
             proptest::prop_assert_eq!(runs, pixels);
             if runs.is_ok() {
                 proptest::prop_assert!(mask == m.mask, "masks differ");

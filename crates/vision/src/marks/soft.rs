@@ -114,6 +114,16 @@ fn pass_window(img: &GrayImage, win: &Window, len: usize) -> Option<((i64, i64),
     Some(((cu, cv), v0, (v1 - v0) as usize + 1))
 }
 
+/// The rows `v0 + k` of a pass (image width `w`) with their spans `spans[k]`, leaving out the rows whose outer
+/// span is empty; `None` for a row whose outer span leaves the image (then the pass has no result).
+#[inline(always)]
+fn pass_rows(spans: &[[i32; 6]], v0: i64, w: i64) -> impl Iterator<Item = Option<(i64, &[i32; 6])>> {
+    spans.iter().enumerate().filter_map(move |(k, sp)| {
+        let (a, b) = (sp[0] as i64, sp[1] as i64);
+        (b >= a).then_some((a >= 0 && b < w).then_some((v0 + k as i64, sp)))
+    })
+}
+
 /// [`soft_pass`] without AVX2: loops over each span.
 fn soft_pass_generic(img: &GrayImage, win: &Window, spans: &mut [[i32; 6]]) -> Option<Pass> {
     let thr = win.thr;
@@ -124,15 +134,9 @@ fn soft_pass_generic(img: &GrayImage, win: &Window, spans: &mut [[i32; 6]]) -> O
     let ((cu, cv), v0, n) = pass_window(img, win, spans.len())?;
     row_spans(&mut spans[..n], v0, win);
     let mut p = Pass { origin: (cu, cv), ..Default::default() };
-    for (k, sp) in spans[..n].iter().enumerate() {
-        let iv = v0 + k as i64;
+    for row in pass_rows(&spans[..n], v0, w) {
+        let (iv, sp) = row?;
         let [o_lo, o_hi, t_lo, t_hi, i_lo, i_hi] = sp.map(|x| x as i64);
-        if o_hi < o_lo {
-            continue;
-        }
-        if o_lo < 0 || o_hi >= w {
-            return None;
-        }
         let row = &data[(iv * w) as usize..((iv + 1) * w) as usize];
         let dv = iv - cv;
         let (mut bm, mut bmu, mut nb, mut sb) = (0i32, 0i32, 0i32, 0i32);
@@ -462,6 +466,44 @@ mod lanes {
         (v0 as usize + n) * img.width() + 15 <= img.data().len()
     }
 
+    /// A pass's rows set up for the lanes, or the portable loops' turn.
+    enum Rows {
+        /// The window's integer centre `(cu, cv)`, its first row `v0` and its `n` rows, whose spans are set.
+        Lanes((i64, i64), i64, usize),
+        /// The window reaches the image's last row: the portable loops (the same sums).
+        Portable,
+    }
+
+    /// The rows of the pass over `win` (`None` when it is empty or leaves the image), with the first `count`
+    /// spans of each row set ([`row_spans_lanes`]) when the lanes can read them.
+    #[target_feature(enable = "avx2")]
+    fn lane_rows(img: &GrayImage, win: &Window, spans: &mut [[i32; 6]], count: usize) -> Option<Rows> {
+        let (centre, v0, n) = pass_window(img, win, spans.len())?;
+        if !steps_fit(img, v0, n) {
+            return Some(Rows::Portable);
+        }
+        row_spans_lanes(&mut spans[..n], v0, win, count);
+        Some(Rows::Lanes(centre, v0, n))
+    }
+
+    /// The 16-pixel steps added to the `i16` lanes since they were last flushed: at most 8 a row, and the
+    /// lanes are flushed before a row that would take them beyond FLUSH steps.
+    struct Steps(u32);
+
+    impl Steps {
+        /// Counts the steps of a row's span `a..=b`; true when the lanes must be flushed before it.
+        #[inline(always)]
+        fn row(&mut self, a: i64, b: i64) -> bool {
+            let row_steps = ((b - a) / 16 + 1) as u32;
+            let flush = self.0 + row_steps > FLUSH;
+            if flush {
+                self.0 = 0;
+            }
+            self.0 += row_steps;
+            flush
+        }
+    }
+
     /// [`super::row_spans`] 4 rows at a time in `f64` lanes (the same operations in the same order, so the
     /// same spans), for the first `count` of the three radii (1: the outer span only).
     #[target_feature(enable = "avx2")]
@@ -526,31 +568,19 @@ mod lanes {
         let zero = _mm256_setzero_si256();
         let iota = _mm256_setr_epi16(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
         let (w, data) = (img.width() as i64, img.data());
-        let ((cu, cv), v0, n) = pass_window(img, win, spans.len())?;
-        if !steps_fit(img, v0, n) {
-            // The window reaches the image's last row: the portable loops (the same sums).
+        let Rows::Lanes((cu, cv), v0, n) = lane_rows(img, win, spans, 1)? else {
             return super::soft_centroid_generic(img, win, spans);
-        }
-        row_spans_lanes(&mut spans[..n], v0, win, 1);
+        };
         let (mut m, mut mu, mut mv) = (zero, zero, zero);
         let (mut tm, mut tmu, mut tmv) = (0i64, 0i64, 0i64);
-        let mut steps = 0u32;
-        for (k, sp) in spans[..n].iter().enumerate() {
+        let mut steps = Steps(0);
+        for row in super::pass_rows(&spans[..n], v0, w) {
+            let (iv, sp) = row?;
             let (a, b) = (sp[0] as i64, sp[1] as i64);
-            if b < a {
-                continue;
-            }
-            if a < 0 || b >= w {
-                return None;
-            }
-            // At most 8 steps a row: flush before a row that would take the lanes beyond FLUSH steps.
-            let row_steps = ((b - a) / 16 + 1) as u32;
-            if steps + row_steps > FLUSH {
+            if steps.row(a, b) {
                 (tm, tmu, tmv) = (tm + hsum16(m), tmu + hsum32(mu), tmv + hsum32(mv));
-                (m, mu, mv, steps) = (zero, zero, zero, 0);
+                (m, mu, mv) = (zero, zero, zero);
             }
-            steps += row_steps;
-            let iv = v0 + k as i64;
             let (dv, [ob, _, _]) = (_mm256_set1_epi16((iv - cv) as i16), span_bounds(sp, cu));
             let mut rm = zero;
             let mut start = a;
@@ -583,35 +613,21 @@ mod lanes {
         let zero = _mm256_setzero_si256();
         let iota = _mm256_setr_epi16(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
         let (w, data) = (img.width() as i64, img.data());
-        let ((cu, cv), v0, n) = pass_window(img, win, spans.len())?;
-        if !steps_fit(img, v0, n) {
-            // The window reaches the image's last row: the portable loops (the same sums).
+        let Rows::Lanes((cu, cv), v0, n) = lane_rows(img, win, spans, 3)? else {
             return super::soft_pass_generic(img, win, spans);
-        }
-        row_spans_lanes(&mut spans[..n], v0, win, 3);
+        };
         let mut p = Pass { origin: (cu, cv), ..Default::default() };
         let mut acc = Acc::zero();
         let mut r =
             RowAcc { m: zero, mu: zero, bm: zero, bmu: zero, muu: zero, nb: zero, sb: zero, si: zero };
-        let mut steps = 0u32;
-        for (k, sp) in spans[..n].iter().enumerate() {
-            let iv = v0 + k as i64;
+        let mut steps = Steps(0);
+        for row in super::pass_rows(&spans[..n], v0, w) {
+            let (iv, sp) = row?;
             let [o_lo, o_hi, _, _, i_lo, i_hi] = sp.map(|x| x as i64);
-            if o_hi < o_lo {
-                continue;
-            }
-            if o_lo < 0 || o_hi >= w {
-                return None;
-            }
-            // A row takes at most 8 steps (spans under 128 pixels); the lanes are flushed before a row
-            // that would take them beyond FLUSH steps.
-            let row_steps = ((o_hi - o_lo) / 16 + 1) as u32;
-            if steps + row_steps > FLUSH {
+            if steps.row(o_lo, o_hi) {
                 acc.take(&mut r);
                 acc.flush(&mut p);
-                steps = 0;
             }
-            steps += row_steps;
             // The interior's span lies within the outer one (same ellipse, smaller radius): its count is
             // the span's length.
             p.n_in += (i_hi - i_lo + 1).max(0);

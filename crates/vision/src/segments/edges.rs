@@ -67,18 +67,11 @@ impl EdgeMap {
         if self.candidates.len() != len {
             self.candidates = vec![0; len];
         }
-        #[cfg(target_arch = "x86_64")]
-        {
-            if std::arch::is_x86_feature_detected!("avx2") {
-                // SAFETY: the CPU supports AVX2 (checked just above).
-                self.n_candidates = unsafe {
-                    sobel_avx2(image, t2, &mut self.gx, &mut self.gy, &mut self.m2, &mut self.candidates)
-                };
-                return;
-            }
-        }
-        self.n_candidates =
-            sobel_generic(image, t2, &mut self.gx, &mut self.gy, &mut self.m2, &mut self.candidates);
+        let (gx, gy, m2, cand) =
+            (&mut self.gx[..], &mut self.gy[..], &mut self.m2[..], &mut self.candidates[..]);
+        self.n_candidates = crate::simd::avx2_or_generic!(sobel_generic(
+            image: &GrayView<'_>, t2: u32, gx: &mut [i16], gy: &mut [i16], m2: &mut [u32], cand: &mut [u32]
+        ) -> usize);
     }
 
     /// Non-maximum suppression over the candidate pixels (gradient above the threshold).
@@ -275,20 +268,6 @@ fn sobel_generic(
         count += c;
     }
     count
-}
-
-/// [`sobel_generic`] compiled for AVX2.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-fn sobel_avx2(
-    image: &GrayView<'_>,
-    t2: u32,
-    gx: &mut [i16],
-    gy: &mut [i16],
-    m2: &mut [u32],
-    cand: &mut [u32],
-) -> usize {
-    sobel_generic(image, t2, gx, gy, m2, cand)
 }
 
 /// Robust estimate of the standard deviation of additive white noise (gray levels): the median absolute response

@@ -13,15 +13,15 @@ use vision::locate::LocateError;
 use vision::marks::MarkError;
 use vision::segments::SegmentError;
 
-/// `thiserror` enums with `Debug`, `Clone` and `PartialEq`, each variant followed by its message:
-/// `Variant(#[source] Cause) => ("prefix: {0}"),` is `#[error("prefix: {0}")] Variant(#[source] Cause),`.
+/// `thiserror` enums, each variant followed by its message: `Variant(#[source] Cause) => ("prefix: {0}"),` is
+/// `#[error("prefix: {0}")] Variant(#[source] Cause),`. The derive, given first, goes on every enum.
 macro_rules! reasons {
-    ($($(#[$m:meta])* pub enum $name:ident {
+    (#[$derive:meta] $($(#[$m:meta])* pub enum $name:ident {
         $($(#[$vm:meta])* $v:ident $(($($t:tt)*))? $({$($f:tt)*})? => ($($msg:tt)*),)*
     })*) => {
         $(
             $(#[$m])*
-            #[derive(Debug, Clone, PartialEq, thiserror::Error)]
+            #[$derive]
             pub enum $name {
                 $($(#[$vm])* #[error($($msg)*)] $v $(($($t)*))? $({$($f)*})?,)*
             }
@@ -30,6 +30,7 @@ macro_rules! reasons {
 }
 
 reasons! {
+    #[derive(Debug, Clone, PartialEq, thiserror::Error)]
     /// Reasons a scenario cannot be simulated.
     pub enum SimError {
         /// A value of the scenario is invalid.

@@ -341,11 +341,11 @@ impl Fitted {
 fn focal_only_fit(obs: &Obs, c0: &Matrix3x4<f64>, centre: Vector2<f64>, ladder: &[f64]) -> Option<FocalOnly> {
     let mut starts = Vec::with_capacity(ladder.len() + 1);
     if let Some(p) = decomposed(c0) {
-        starts.push(FocalOnly(Pinhole { cx: centre.x, cy: centre.y, ..p }));
+        starts.push(FocalOnly::new(Pinhole { cx: centre.x, cy: centre.y, ..p }));
     }
     for &f in ladder {
         if let Some((r, t)) = models::posit(obs, f, centre.x, centre.y) {
-            starts.push(FocalOnly(Pinhole { f, cx: centre.x, cy: centre.y, r, t }));
+            starts.push(FocalOnly::new(Pinhole { f, cx: centre.x, cy: centre.y, r, t }));
         }
     }
     models::multi_start(&starts, obs).map(|fit| fit.param)
@@ -359,10 +359,10 @@ fn square_pixels_fit(
 ) -> Option<SquarePixels> {
     let mut starts = Vec::with_capacity(2);
     if let Some(p) = decomposed(c0) {
-        starts.push(SquarePixels(p));
+        starts.push(SquarePixels::new(p));
     }
     if let Some(p) = focal_only_fit(obs, c0, centre, ladder) {
-        starts.push(SquarePixels(p.0));
+        starts.push(SquarePixels::new(p.0));
     }
     models::multi_start(&starts, obs).map(|fit| fit.param)
 }
@@ -772,7 +772,7 @@ fn principal_point_test(
     image: &ImageNormaliser,
 ) -> Option<String> {
     let r = (2 * obs.idx.len()).checked_sub(9).filter(|&r| r > 0)?;
-    let sq = models::levenberg_marquardt(SquarePixels(fo.0), obs, 50)?;
+    let sq = models::levenberg_marquardt(SquarePixels::new(fo.0), obs, 50)?;
     if !(sq.cost > 0.0 && sq.cost < cost_fo) {
         return None;
     }

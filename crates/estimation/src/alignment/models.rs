@@ -123,50 +123,48 @@ impl Pinhole {
     }
 }
 
-/// Square pixels, free principal point: 9 degrees of freedom `(f, cx, cy, ω, t)`.
+/// The pinhole camera with `D` of its 9 parameters `(f, cx, cy, ω, t)` free: all of them ([`SquarePixels`]), or
+/// all but the principal point, fixed at the image centre ([`FocalOnly`]).
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub(crate) struct SquarePixels(pub Pinhole);
+pub(crate) struct PinholeModel<const D: usize>(pub Pinhole);
 
-impl Param<9> for SquarePixels {
-    #[inline]
-    fn project_jacobian(&self, x: &Vector4<f64>) -> Option<(Vector2<f64>, SMatrix<f64, 2, 9>)> {
-        self.0.full_jacobian(x)
+/// Square pixels, free principal point: 9 degrees of freedom `(f, cx, cy, ω, t)`.
+pub(crate) type SquarePixels = PinholeModel<9>;
+
+/// Square pixels, principal point fixed (at the image centre): 7 degrees of freedom `(f, ω, t)`.
+pub(crate) type FocalOnly = PinholeModel<7>;
+
+impl<const D: usize> PinholeModel<D> {
+    /// The model at `p`.
+    pub(crate) const fn new(p: Pinhole) -> Self {
+        const { assert!(D == 9 || D == 7, "a pinhole model frees all 9 parameters or all but cx, cy") };
+        Self(p)
     }
-    #[inline]
-    fn project(&self, x: &Vector4<f64>) -> Option<Vector2<f64>> {
-        self.0.project_point(x)
-    }
-    fn retract(&self, d: &SVector<f64, 9>) -> Option<Self> {
-        let dw = Vector3::new(d[3], d[4], d[5]);
-        let dt = Vector3::new(d[6], d[7], d[8]);
-        self.0.moved(d[0], d[1], d[2], dw, dt).map(SquarePixels)
-    }
-    fn camera(&self) -> Matrix3x4<f64> {
-        self.0.matrix()
+
+    /// Which of the 9 parameters `(f, cx, cy, ω, t)` local parameter `i` is.
+    const fn full_index(i: usize) -> usize {
+        if D == 9 || i == 0 { i } else { i + 2 }
     }
 }
 
-/// Square pixels, principal point fixed (at the image centre): 7 degrees of freedom `(f, ω, t)`.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub(crate) struct FocalOnly(pub Pinhole);
-
-impl Param<7> for FocalOnly {
+impl<const D: usize> Param<D> for PinholeModel<D> {
     #[inline]
-    fn project_jacobian(&self, x: &Vector4<f64>) -> Option<(Vector2<f64>, SMatrix<f64, 2, 7>)> {
+    fn project_jacobian(&self, x: &Vector4<f64>) -> Option<(Vector2<f64>, SMatrix<f64, 2, D>)> {
         let (p, j9) = self.0.full_jacobian(x)?;
-        let mut j = SMatrix::<f64, 2, 7>::zeros();
-        j.fixed_view_mut::<2, 1>(0, 0).copy_from(&j9.fixed_view::<2, 1>(0, 0));
-        j.fixed_view_mut::<2, 6>(0, 1).copy_from(&j9.fixed_view::<2, 6>(0, 3));
-        Some((p, j))
+        Some((p, SMatrix::from_fn(|r, c| j9[(r, Self::full_index(c))])))
     }
     #[inline]
     fn project(&self, x: &Vector4<f64>) -> Option<Vector2<f64>> {
         self.0.project_point(x)
     }
-    fn retract(&self, d: &SVector<f64, 7>) -> Option<Self> {
-        let dw = Vector3::new(d[1], d[2], d[3]);
-        let dt = Vector3::new(d[4], d[5], d[6]);
-        self.0.moved(d[0], 0.0, 0.0, dw, dt).map(FocalOnly)
+    fn retract(&self, d: &SVector<f64, D>) -> Option<Self> {
+        let mut d9 = SVector::<f64, 9>::zeros();
+        for i in 0..D {
+            d9[Self::full_index(i)] = d[i];
+        }
+        let dw = Vector3::new(d9[3], d9[4], d9[5]);
+        let dt = Vector3::new(d9[6], d9[7], d9[8]);
+        self.0.moved(d9[0], d9[1], d9[2], dw, dt).map(Self)
     }
     fn camera(&self) -> Matrix3x4<f64> {
         self.0.matrix()
@@ -402,10 +400,10 @@ mod tests {
     fn jacobians_match_finite_differences() {
         let x = Vector4::new(0.7, -1.1, 0.4, 1.0);
         let p = sample_pinhole();
-        let sq = SquarePixels(p);
+        let sq = SquarePixels::new(p);
         let (_, j) = sq.project_jacobian(&x).unwrap();
         assert!((j - numeric(&sq, &x)).norm() < 1e-6 * j.norm(), "{j} {}", numeric(&sq, &x));
-        let fo = FocalOnly(p);
+        let fo = FocalOnly::new(p);
         let (_, j) = fo.project_jacobian(&x).unwrap();
         assert!((j - numeric(&fo, &x)).norm() < 1e-6 * j.norm());
         // The projective one: no renormalisation inside the finite difference (it is scale invariant).
@@ -436,11 +434,11 @@ mod tests {
         assert!((t - truth.t).norm() < 1e-5 * truth.t.norm());
         // From a wrong focal length, LM finds the exact camera again.
         let (r, t) = posit(&obs, 1.5 * truth.f, truth.cx, truth.cy).unwrap();
-        let start = FocalOnly(Pinhole { f: 1.5 * truth.f, r, t, ..truth });
+        let start = FocalOnly::new(Pinhole { f: 1.5 * truth.f, r, t, ..truth });
         let fit = multi_start(&[start], &obs).unwrap();
         assert!(fit.cost < 1e-20, "{}", fit.cost);
         assert!((fit.param.0.f - truth.f).abs() < 1e-8);
-        let start = SquarePixels(Pinhole { cx: 0.0, cy: 0.0, ..fit.param.0 });
+        let start = SquarePixels::new(Pinhole { cx: 0.0, cy: 0.0, ..fit.param.0 });
         let fit = multi_start(&[start], &obs).unwrap();
         assert!((fit.param.0.cx - truth.cx).abs() < 1e-8 && fit.cost < 1e-20);
     }

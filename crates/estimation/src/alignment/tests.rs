@@ -260,9 +260,9 @@ fn constrained_models_reach_the_minimum_found_from_the_truth() {
             let obs = Obs { x: &nz.x, u: &nz.u, idx: &idx };
             let best = match model {
                 CameraModel::FocalOnly => {
-                    models::levenberg_marquardt(FocalOnly(truth), &obs, 200).unwrap().cost
+                    models::levenberg_marquardt(FocalOnly::new(truth), &obs, 200).unwrap().cost
                 }
-                _ => models::levenberg_marquardt(SquarePixels(truth), &obs, 200).unwrap().cost,
+                _ => models::levenberg_marquardt(SquarePixels::new(truth), &obs, 200).unwrap().cost,
             };
             let rms_truth = (best / 6.0).sqrt() / si;
             if a.reprojection_rms_px > rms_truth * (1.0 + 1e-6) + 1e-9 {

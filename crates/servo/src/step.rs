@@ -577,7 +577,7 @@ impl<const N: usize> Servo<N> {
         out: &mut StepOutput,
     ) {
         let cfg = &self.config;
-        let filtered = self.kalman_stage(state, t, jac, out);
+        let filtered = Self::kalman_stage(cfg, state, t, jac, out);
         let jte = transpose_times(jac, &state.filtered);
         let x = factor.solve(&jte);
         let projected = (x.dot(&jte).max(0.0) / N as f64).sqrt();
@@ -839,15 +839,15 @@ impl<const N: usize> Servo<N> {
     }
 
     /// The filtered stop's filter ([`crate::error_filter::predict_update`]) on `s* − s`, the motion
-    /// predicted from the last command. Returns the filtered RMS error (px).
+    /// predicted from the last command; it needs only the configuration `cfg`. Returns the filtered RMS error
+    /// (px).
     fn kalman_stage(
-        &self,
+        cfg: &ServoConfig,
         state: &mut ServoState<N>,
         t: &Tracked<N>,
         jac: &Jacobian<N>,
         out: &mut StepOutput,
     ) -> f64 {
-        let cfg = &self.config;
         let (twist, dt) = (state.twist, cfg.period_s);
         let (sigma, eps) = (cfg.noise_px, cfg.filter_motion_error);
         error_filter::predict_update(

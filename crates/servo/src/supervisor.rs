@@ -14,9 +14,9 @@ use crate::jacobian::project_marks;
 use crate::predictor::{PredictorError, SmithPredictor};
 use crate::safety::{StepError, check_image, check_state, decelerate_to_rest};
 use crate::step::{Servo, ServoState, StepOutput};
-use crate::tracking::{PoseTracker, TrackError};
+use crate::tracking::{Given, PoseTracker};
 use crate::watchdog::{FrameWatchdog, Freshness};
-use geometry::{Intrinsics, Point2, Point3, Pose, Twist, Vec6};
+use geometry::{Point2, Pose, Twist, Vec6};
 
 /// Parameters of the supervised loop.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -55,21 +55,6 @@ pub struct Supervisor<const N: usize, const H: usize = 16> {
     predictor: SmithPredictor<H>,
     /// The pose tracked in the newest frame, and that frame's time stamp (s).
     frame_pose: Option<(f64, Pose)>,
-}
-
-/// A "tracker" that returns a pose computed beforehand (the predicted one).
-struct Given(Pose);
-
-impl<const N: usize> PoseTracker<N> for Given {
-    fn track(
-        &mut self,
-        _: &Intrinsics,
-        _: &[Point3; N],
-        _: &[Point2; N],
-        _: &Pose,
-    ) -> Result<Pose, TrackError> {
-        Ok(self.0)
-    }
 }
 
 impl<const N: usize, const H: usize> Supervisor<N, H> {

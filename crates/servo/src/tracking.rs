@@ -46,6 +46,21 @@ pub trait PoseTracker<const N: usize> {
     ) -> Result<Pose, TrackError>;
 }
 
+/// A "tracker" that returns a pose computed beforehand (the supervisor's predicted one), whatever the image.
+pub(crate) struct Given(pub(crate) Pose);
+
+impl<const N: usize> PoseTracker<N> for Given {
+    fn track(
+        &mut self,
+        _: &Intrinsics,
+        _: &[Point3; N],
+        _: &[Point2; N],
+        _: &Pose,
+    ) -> Result<Pose, TrackError> {
+        Ok(self.0)
+    }
+}
+
 /// Gauss–Newton on the reprojection error, warm-started from the previous pose; allocation-free.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct GaussNewtonTracker {

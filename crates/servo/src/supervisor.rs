@@ -14,9 +14,9 @@ use crate::jacobian::project_marks;
 use crate::predictor::{PredictorError, SmithPredictor};
 use crate::safety::{StepError, check_image, check_state, decelerate_to_rest};
 use crate::step::{Servo, ServoState, StepOutput};
-use crate::tracking::{PoseTracker, TrackError};
+use crate::tracking::{Given, PoseTracker};
 use crate::watchdog::{FrameWatchdog, Freshness};
-use geometry::{Intrinsics, Point2, Point3, Pose, Twist, Vec6};
+use geometry::{Point2, Pose, Twist, Vec6};
 
 /// Parameters of the supervised loop.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -55,21 +55,6 @@ pub struct Supervisor<const N: usize, const H: usize = 16> {
     predictor: SmithPredictor<H>,
     /// The pose tracked in the newest frame, and that frame's time stamp (s).
     frame_pose: Option<(f64, Pose)>,
-}
-
-/// A "tracker" that returns a pose computed beforehand (the predicted one).
-struct Given(Pose);
-
-impl<const N: usize> PoseTracker<N> for Given {
-    fn track(
-        &mut self,
-        _: &Intrinsics,
-        _: &[Point3; N],
-        _: &[Point2; N],
-        _: &Pose,
-    ) -> Result<Pose, TrackError> {
-        Ok(self.0)
-    }
 }
 
 impl<const N: usize, const H: usize> Supervisor<N, H> {
@@ -128,7 +113,7 @@ impl<const N: usize, const H: usize> Supervisor<N, H> {
         check_state(&self.state)?;
         let frame = self.watchdog.observe(frame_s, now_s, servo.config.period_s);
         let step = match frame {
-            Freshness::New => Some(self.servo_new_frame(servo, image, frame_s, now_s, tracker)),
+            Freshness::New => Some(self.servo_new_frame(servo, image, (frame_s, now_s), tracker)),
             Freshness::Repeated { .. } => None,
             Freshness::Expired { .. } => {
                 self.state.twist = Vec6::zeros();
@@ -157,13 +142,13 @@ impl<const N: usize, const H: usize> Supervisor<N, H> {
         }
     }
 
-    /// The servo step on a new frame, through the prediction when a command still has to act.
+    /// The servo step on a new frame taken at `frame_s` (at loop time `now_s`), through the prediction when a
+    /// command still has to act.
     fn servo_new_frame<P: PoseTracker<N>>(
         &mut self,
         servo: &Servo<N>,
         image: &[Point2; N],
-        frame_s: f64,
-        now_s: f64,
+        (frame_s, now_s): (f64, f64),
         tracker: &mut P,
     ) -> StepOutput {
         let motion = self.predictor.motion(frame_s, now_s);

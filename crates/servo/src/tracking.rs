@@ -46,6 +46,21 @@ pub trait PoseTracker<const N: usize> {
     ) -> Result<Pose, TrackError>;
 }
 
+/// A "tracker" that returns a pose computed beforehand (the supervisor's predicted one), whatever the image.
+pub(crate) struct Given(pub(crate) Pose);
+
+impl<const N: usize> PoseTracker<N> for Given {
+    fn track(
+        &mut self,
+        _: &Intrinsics,
+        _: &[Point3; N],
+        _: &[Point2; N],
+        _: &Pose,
+    ) -> Result<Pose, TrackError> {
+        Ok(self.0)
+    }
+}
+
 /// Gauss–Newton on the reprojection error, warm-started from the previous pose; allocation-free.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct GaussNewtonTracker {
@@ -229,15 +244,7 @@ fn cube_rotations() -> [UnitQuaternion<f64>; 24] {
 mod tests {
     use super::*;
     use geometry::Vec6;
-
-    fn model() -> [Point3; 4] {
-        [
-            Point3::new(0.05, 0.04, -0.06),
-            Point3::new(-0.05, 0.04, -0.09),
-            Point3::new(-0.05, -0.04, -0.06),
-            Point3::new(0.04, -0.05, -0.11),
-        ]
-    }
+    use testkit::servo_frame::default_marks as model;
 
     #[test]
     fn tracking_recovers_the_pose_from_a_nearby_start() {

@@ -118,6 +118,9 @@ pub fn run(args: LocateArgs) -> Result<(), CliError> {
                 let sg = &located.segments[l.segment];
                 serde_json::json!({"edge": l.edge, "segment": [seen(&sg.p0), seen(&sg.p1)]})
             })
+            .chain(loc.edge_lines.iter().map(|l| {
+                serde_json::json!({"edge": l.edge, "segment": [seen(&l.p0), seen(&l.p1)], "edge_points": l.points})
+            }))
             .collect::<Vec<_>>(),
         "line_rms_px": loc.line_rms_px,
         "edge_support": loc.edge_support,

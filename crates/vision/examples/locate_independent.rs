@@ -11,7 +11,10 @@
 //! `EVIDENCE_MAX_CONTINUED=n`,
 //! `EVIDENCE_MAX_UNEXPLAINED=n`, `EVIDENCE_MAX_LEAVING=n` set
 //! `MatchParams::evidence`'s acceptance limits; `LOCATE_DIAG=1` classifies every failure by the guess search's
-//! hypotheses: none within 3 px of the truth, or the tests that refused the nearest one).
+//! hypotheses: none within 3 px of the truth, or the tests that refused the nearest one); `EDGE_LINES=0` turns
+//! off the line matches from edge points (`MatchParams::edge_lines`); `LOCATE_RECALL=1` adds the guess
+//! search's recall per set: the scenes (undistorted guesses) where one of its refined hypotheses puts every
+//! visible vertex within 3 px of its true image, before any verification.
 
 #[path = "../tests/support/independent.rs"]
 #[allow(missing_docs)]
@@ -62,7 +65,11 @@ fn table(dirs: &[String]) {
     if std::env::var("EVIDENCE_CONTRADICT_SILHOUETTES").is_ok() {
         evidence.contradict_silhouettes = true;
     }
+    if std::env::var("EDGE_LINES").is_ok_and(|v| v == "0") {
+        params.matching.edge_lines = None;
+    }
     let diag = std::env::var("LOCATE_DIAG").is_ok();
+    let recall = std::env::var("LOCATE_RECALL").is_ok();
     println!(
         "| set | scenes | localized | % | wrong successes | failed | goal error median px | goal error max px | ms CPU median | ms CPU max |"
     );
@@ -71,8 +78,13 @@ fn table(dirs: &[String]) {
         let scenes = load_dir(std::path::Path::new(dir));
         let (mut ok, mut wrong, mut failed) = (0, 0, 0);
         let (mut goal, mut ms) = (Vec::new(), Vec::new());
+        let (mut recalled, mut searched) = (0, 0);
         for s in &scenes {
             let view = GrayView::new(s.image.width(), s.image.height(), s.image.data()).unwrap();
+            if recall && !s.k_guess.is_distorted() {
+                searched += 1;
+                recalled += usize::from(nearest_hypothesis_px(s, &view, &params) <= 3.0);
+            }
             let t0 = benchtime::thread_cpu_ns();
             let r = locate(&view, &s.model, &s.k_guess, &s.guess, &params);
             ms.push((benchtime::thread_cpu_ns() - t0) * 1e-6);
@@ -136,7 +148,21 @@ fn table(dirs: &[String]) {
             quantile(&mut goal, 0.5),
             quantile(&mut ms, 0.5),
         );
+        if recall {
+            println!("  recall {dir}: a hypothesis within 3 px in {recalled} of {searched} scenes");
+        }
     }
+}
+
+/// The error (largest over the visible vertices, pixels) of the guess search's nearest refined hypothesis.
+fn nearest_hypothesis_px(s: &independent::Scene, view: &GrayView<'_>, params: &LocateParams) -> f64 {
+    use vision::camfit::PinholeView;
+    use vision::guess_search::{GuessSearch, search};
+    let mut det = vision::segments::SegmentDetector::new(params.segments).unwrap();
+    det.detect(view);
+    let guess = PinholeView { intrinsics: s.k_guess, camera_T_object: s.guess };
+    let cams = search(&s.model, &guess, view, det.last_threshold(), &GuessSearch::default());
+    cams.iter().map(|c| error_px(s, c)).fold(f64::INFINITY, f64::min)
 }
 
 /// The largest distance of a camera's image of a visible vertex from its true image, pixels.

@@ -96,6 +96,8 @@ pub struct MatchParams {
     /// When no junction hypothesis is verified, search and refine the guess itself against the image's edges
     /// ([`crate::guess_search`]; needs the image).
     pub guess_search: bool,
+    /// Line matches from edge points ([`crate::edge_lines`]; needs the image; None: segments only).
+    pub edge_lines: Option<crate::edge_lines::EdgeLineParams>,
 }
 
 impl Default for MatchParams {
@@ -124,6 +126,7 @@ impl Default for MatchParams {
             verify_focal_prior_sigma: 0.25,
             evidence: crate::evidence::EvidenceParams::default(),
             guess_search: true,
+            edge_lines: Some(crate::edge_lines::EdgeLineParams::default()),
         }
     }
 }
@@ -171,6 +174,9 @@ pub struct Localization {
     pub view: WireframeView,
     /// The edge evidence of the predicted view ([`crate::evidence`]); None when no image was given.
     pub edge_evidence: Option<crate::evidence::Evidence>,
+    /// Model edges matched by the edge points along their image ([`crate::edge_lines`]), each within
+    /// `match_tol_px` of the edge's image through `M`; an edge may also have segments in `line_matches`.
+    pub edge_lines: Vec<crate::edge_lines::EdgeLine>,
     /// Covariance of the camera's 7 parameters from the final fit to every edge pixel
     /// ([`crate::camfit::covariance`]: rotation vector and translation applied on the left, log focal scale);
     /// None when that fit was not made.
@@ -178,12 +184,10 @@ pub struct Localization {
 }
 
 impl Localization {
-    /// Number of correspondences: vertex matches plus model edges with at least one matched segment.
+    /// Number of correspondences: vertex matches plus model edges with at least one matched segment or
+    /// edge-point line ([`Localization::edge_lines`]).
     pub fn correspondences(&self) -> usize {
-        let mut edges: Vec<[usize; 2]> = self.line_matches.iter().map(|l| l.edge).collect();
-        edges.sort_unstable();
-        edges.dedup();
-        self.matches.len() + edges.len()
+        self.matches.len() + matched_edges(&self.line_matches, &self.edge_lines)
     }
 
     /// Image of an object point (metres, object frame) through `M`; None at or behind the camera.
@@ -294,16 +298,14 @@ pub(crate) struct Candidate {
     pub(crate) support: f64,
     pub(crate) gradient: Option<f64>,
     pub(crate) evidence: Option<crate::evidence::Evidence>,
+    pub(crate) edge_lines: Vec<crate::edge_lines::EdgeLine>,
     pub(crate) view: WireframeView,
     pub(crate) covariance: Option<nalgebra::SMatrix<f64, 7, 7>>,
 }
 
 impl Candidate {
     pub(crate) fn edges(&self) -> usize {
-        let mut e: Vec<[usize; 2]> = self.lines.iter().map(|l| l.edge).collect();
-        e.sort_unstable();
-        e.dedup();
-        e.len()
+        matched_edges(&self.lines, &self.edge_lines)
     }
 
     /// Edge evidence (with the segments inside the object that no edge explains) and gradient support
@@ -316,6 +318,9 @@ impl Candidate {
         params: &MatchParams,
     ) {
         self.gradient = Some(gradient_support(&self.view, g));
+        self.edge_lines = params.edge_lines.map_or_else(Vec::new, |p| {
+            crate::edge_lines::edge_lines(&self.view, &g.image, g.threshold, params.match_tol_px, &p)
+        });
         let mut e = crate::evidence::measure(&self.view, &g.image, g.threshold, &params.evidence);
         if e.edges_accepted(&params.evidence) {
             (e.unexplained, e.leaving) = crate::evidence::unexplained_segments(
@@ -440,6 +445,7 @@ pub(crate) fn finish(model: &Polyhedron, c: Candidate) -> Option<Localization> {
         edge_support: c.support,
         gradient_support: c.gradient,
         edge_evidence: c.evidence,
+        edge_lines: c.edge_lines,
         view: c.view,
         covariance: c.covariance,
     })
@@ -467,6 +473,7 @@ impl Candidate {
             support,
             gradient: None,
             evidence: None,
+            edge_lines: Vec::new(),
             view,
             covariance: None,
         }
@@ -580,7 +587,10 @@ pub(crate) fn polish(
     let pts: Vec<PointObs> = c.matches.iter().map(|&(i, image)| PointObs { object: v[i], image }).collect();
     let covariance =
         crate::camfit::covariance(&pts, &line_obs, &cam, params.huber_px, prior).map(|(cov, _)| cov);
-    let polished = Candidate { cam, lines, view, covariance, ..c.clone() };
+    let edge_lines = params
+        .edge_lines
+        .map_or_else(Vec::new, |p| crate::edge_lines::edge_lines(&view, &g.image, g.threshold, tol, &p));
+    let polished = Candidate { cam, lines, view, covariance, edge_lines, ..c.clone() };
     if polished.matches.len() + polished.edges() < params.min_matches.max(6) {
         return;
     }
@@ -927,6 +937,15 @@ pub fn edge_support(view: &WireframeView, segments: &[Segment], tol: f64) -> f64
         }
     }
     if total > 0.0 { on / total } else { 0.0 }
+}
+
+/// Distinct model edges with a matched segment or an edge-point line.
+fn matched_edges(lines: &[LineMatch], edge_lines: &[crate::edge_lines::EdgeLine]) -> usize {
+    let mut e: Vec<[usize; 2]> =
+        lines.iter().map(|l| l.edge).chain(edge_lines.iter().map(|l| l.edge)).collect();
+    e.sort_unstable();
+    e.dedup();
+    e.len()
 }
 
 /// Shortest visible edge part counted by [`edge_support`], pixels.

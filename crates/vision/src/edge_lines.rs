@@ -1,0 +1,253 @@
+//! Line matches from edge points: a model edge whose image the image's edge pixels follow, whether or not the
+//! segment detector found a segment there (texture crossing an edge breaks it into pieces too short to
+//! validate, a low-contrast edge stays under the detector's a-contrario floor, yet the edge pixels are there).
+//!
+//! Along each visible predicted edge part at least [`EdgeLineParams::min_length_px`] long, one sample every
+//! pixel (at most [`EdgeLineParams::max_samples`] per part), `end_px` left out at both ends. At each sample
+//! the derivative across the edge ([`crate::edgefit::derivative`]) is read at the offsets `-k..=k`
+//! (`k = ceil(search_px)`) along the normal; the sample has an **edge point** when the largest value reaches
+//! the noise-adapted threshold strictly inside that range (sub-pixel by a parabola). The part is a **line
+//! match** when
+//! - the edge points of the majority polarity (sign of the derivative: which side is brighter) number at least
+//!   `min_points` and `min_fraction` of the samples (the edge is found along most of its length, with one
+//!   polarity: a real edge between two surfaces, not texture);
+//! - their total-least-squares line fits them with an RMS of at most `max_rms_px` (they are straight);
+//! - that line's ends (the extreme edge points projected on it) lie within `tol_px` of the predicted edge's
+//!   line, and its direction within `max_angle_deg` of it.
+//!
+//! Such a part fixes the same two degrees of freedom of the camera as a detected segment on it, so it counts
+//! as one correspondence (`Localization::edge_lines`); a model edge counts once, however many segments and
+//! edge-point lines lie on it.
+
+use crate::edgefit::derivative;
+use crate::segments::GrayView;
+use crate::wireframe::{WireframeView, parallel_edge_near};
+use geometry::Point2;
+
+/// Tuning of [`edge_lines`].
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct EdgeLineParams {
+    /// Shortest visible edge part, pixels.
+    pub min_length_px: f64,
+    /// Left out at both ends of a part (corners mix two edges), pixels.
+    pub end_px: f64,
+    /// Half-width of the search along the normal, pixels.
+    pub search_px: f64,
+    /// Most samples per edge part (spread evenly).
+    pub max_samples: usize,
+    /// Fewest edge points of the majority polarity.
+    pub min_points: usize,
+    /// Least fraction of the samples with an edge point of the majority polarity.
+    pub min_fraction: f64,
+    /// Largest RMS distance of the edge points to their fitted line, pixels.
+    pub max_rms_px: f64,
+    /// Largest angle between the fitted line and the predicted edge, degrees.
+    pub max_angle_deg: f64,
+}
+
+impl Default for EdgeLineParams {
+    fn default() -> Self {
+        Self {
+            min_length_px: 12.0,
+            end_px: 3.0,
+            search_px: 2.0,
+            max_samples: 64,
+            min_points: 8,
+            min_fraction: 0.8,
+            max_rms_px: 0.5,
+            max_angle_deg: 4.0,
+        }
+    }
+}
+
+/// A model edge matched by the edge points along its image.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct EdgeLine {
+    /// The model edge's vertices.
+    pub edge: [usize; 2],
+    /// The fitted line's ends (the extreme edge points projected on it), pixels.
+    pub p0: Point2,
+    /// Second end, pixels.
+    pub p1: Point2,
+    /// Edge points fitted.
+    pub points: usize,
+    /// RMS distance of the edge points to the fitted line, pixels.
+    pub rms_px: f64,
+}
+
+/// Edge points of one sample line: `(position, signed derivative)` per sample with a point.
+fn part_points(
+    img: &GrayView<'_>,
+    p0: Point2,
+    p1: Point2,
+    threshold: f64,
+    p: &EdgeLineParams,
+    skip: impl Fn(Point2) -> bool,
+) -> (usize, Vec<(Point2, f64)>) {
+    let len = (p1 - p0).norm();
+    let usable = len - 2.0 * p.end_px;
+    let d = (p1 - p0) / len;
+    let n = nalgebra::Vector2::new(-d.y, d.x);
+    let count = (usable.floor() as usize + 1).min(p.max_samples.max(1));
+    let k = p.search_px.ceil().max(1.0) as i32;
+    let mut tried = 0;
+    let mut out = Vec::with_capacity(count);
+    for i in 0..count {
+        let q = p0 + d * (p.end_px + usable * (i as f64 + 0.5) / count as f64);
+        if skip(q) {
+            continue;
+        }
+        tried += 1;
+        let mut g = [0.0f64; 16];
+        let m = (2 * k + 1) as usize;
+        if m > g.len() {
+            continue;
+        }
+        let mut inside = true;
+        for (j, s) in (-k..=k).enumerate() {
+            match derivative(img, q + n * s as f64, n, d) {
+                Some(x) => g[j] = x,
+                None => inside = false,
+            }
+        }
+        if !inside {
+            continue;
+        }
+        let (best, gmax) = g[..m]
+            .iter()
+            .enumerate()
+            .fold((0, 0.0), |b, (j, x)| if x.abs() > b.1 { (j, x.abs()) } else { b });
+        if gmax < threshold || best == 0 || best + 1 == m {
+            continue;
+        }
+        let (a, b, c) = (g[best - 1].abs(), gmax, g[best + 1].abs());
+        let den = a - 2.0 * b + c;
+        let off = if den < 0.0 { 0.5 * (a - c) / den } else { 0.0 };
+        out.push((q + n * ((best as i32 - k) as f64 + off), g[best]));
+    }
+    (tried, out)
+}
+
+/// Total-least-squares line through `pts`: (centroid, unit direction, RMS distance).
+fn tls(pts: &[Point2]) -> (Point2, nalgebra::Vector2<f64>, f64) {
+    let n = pts.len() as f64;
+    let c = pts.iter().fold(nalgebra::Vector2::zeros(), |s, p| s + p.coords) / n;
+    let (mut sxx, mut sxy, mut syy) = (0.0, 0.0, 0.0);
+    for p in pts {
+        let r = p.coords - c;
+        sxx += r.x * r.x;
+        sxy += r.x * r.y;
+        syy += r.y * r.y;
+    }
+    let theta = 0.5 * (2.0 * sxy).atan2(sxx - syy);
+    let dir = nalgebra::Vector2::new(theta.cos(), theta.sin());
+    let normal = nalgebra::Vector2::new(-dir.y, dir.x);
+    let ss: f64 = pts.iter().map(|p| (p.coords - c).dot(&normal).powi(2)).sum();
+    (Point2::from(c), dir, (ss / n).sqrt())
+}
+
+/// The line matches from edge points of the predicted view (module documentation); `threshold`: the least
+/// derivative across an edge, gray levels per pixel; `tol_px`: the largest distance of the fitted line's ends
+/// to the predicted edge's line. One per model edge at most (its longest visible part that qualifies).
+pub fn edge_lines(
+    view: &WireframeView,
+    img: &GrayView<'_>,
+    threshold: f64,
+    tol_px: f64,
+    p: &EdgeLineParams,
+) -> Vec<EdgeLine> {
+    let cos_tol = p.max_angle_deg.to_radians().cos();
+    let mut out: Vec<EdgeLine> = Vec::new();
+    for (ei, e) in view.edges.iter().enumerate() {
+        let len = (e.p1 - e.p0).norm();
+        if len < p.min_length_px.max(2.0 * p.end_px + 1.0) {
+            continue;
+        }
+        let d = (e.p1 - e.p0) / len;
+        let nrm = nalgebra::Vector2::new(-d.y, d.x);
+        let skip = |q: Point2| parallel_edge_near(view, ei, q, d, p.search_px + 1.5);
+        let (tried, pts) = part_points(img, e.p0, e.p1, threshold, p, skip);
+        let pos = pts.iter().filter(|x| x.1 > 0.0).count();
+        let sign = if 2 * pos >= pts.len() { 1.0 } else { -1.0 };
+        let pts: Vec<Point2> = pts.iter().filter(|x| x.1 * sign > 0.0).map(|x| x.0).collect();
+        if pts.len() < p.min_points.max(2) || (pts.len() as f64) < p.min_fraction * tried as f64 {
+            continue;
+        }
+        let (c, dir, rms) = tls(&pts);
+        if rms > p.max_rms_px || dir.dot(&d).abs() < cos_tol {
+            continue;
+        }
+        let along = |q: &Point2| (q - c).dot(&dir);
+        let (lo, hi) =
+            pts.iter().map(along).fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), t| (a.min(t), b.max(t)));
+        let (q0, q1) = (c + dir * lo, c + dir * hi);
+        let off = |q: &Point2| (q - e.p0).dot(&nrm).abs();
+        if off(&q0) > tol_px || off(&q1) > tol_px {
+            continue;
+        }
+        let line = EdgeLine { edge: [e.a, e.b], p0: q0, p1: q1, points: pts.len(), rms_px: rms };
+        match out.iter_mut().find(|l| l.edge == line.edge) {
+            Some(l) if l.points < line.points => *l = line,
+            Some(_) => {}
+            None => out.push(line),
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::edgefit::tests::draw;
+    use crate::wireframe::project_wireframe;
+    use geometry::Pose;
+    use geometry::camera::Intrinsics;
+    use geometry::polyhedron::Polyhedron;
+    use nalgebra::UnitQuaternion;
+
+    /// On a drawn box silhouette every silhouette edge long enough is a line match through the true camera; through a
+    /// camera whose image is 2.5 px aside none is (the edge points then lie beyond the search or the
+    /// tolerance), and on a blank image none is.
+    #[test]
+    fn drawn_edges_match_at_the_true_camera_and_not_aside() {
+        let model = Polyhedron::builtin("box").unwrap();
+        let (w, h) = (320usize, 240usize);
+        let truth = crate::camfit::PinholeView {
+            intrinsics: Intrinsics::centred(400.0, w as u32, h as u32),
+            camera_T_object: Pose::from_parts(
+                nalgebra::Translation3::new(0.01, -0.005, 0.35),
+                UnitQuaternion::from_euler_angles(std::f64::consts::PI, 0.0, 0.2),
+            ),
+        };
+        let img = draw(&truth, &model, w, h);
+        let g = GrayView::new(w, h, &img).unwrap();
+        let p = EdgeLineParams::default();
+        let view = project_wireframe(&model, &truth.intrinsics, &truth.camera_T_object, 8.0).unwrap();
+        let long: Vec<[usize; 2]> = view
+            .edges
+            .iter()
+            .filter(|e| e.silhouette && (e.p1 - e.p0).norm() >= 20.0)
+            .map(|e| [e.a, e.b])
+            .collect();
+        assert!(long.len() >= 3, "{} long edges", long.len());
+        let found = edge_lines(&view, &g, 5.0, 1.0, &p);
+        for e in &long {
+            assert!(found.iter().any(|l| l.edge == *e), "edge {e:?} not matched: {found:?}");
+        }
+        for l in &found {
+            assert!(l.rms_px < 0.3, "{l:?}");
+        }
+        let mut aside = truth;
+        aside.camera_T_object.translation.vector.x += 2.5 * 0.35 / 400.0;
+        let view = project_wireframe(&model, &aside.intrinsics, &aside.camera_T_object, 8.0).unwrap();
+        let vertical: Vec<EdgeLine> = edge_lines(&view, &g, 5.0, 1.0, &p)
+            .into_iter()
+            .filter(|l| (l.p1 - l.p0).x.abs() < 0.5 * (l.p1 - l.p0).norm())
+            .collect();
+        assert!(vertical.is_empty(), "{vertical:?}");
+        let blank = vec![128u8; w * h];
+        let b = GrayView::new(w, h, &blank).unwrap();
+        assert!(edge_lines(&view, &b, 5.0, 1.0, &p).is_empty());
+    }
+}

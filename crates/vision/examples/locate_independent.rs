@@ -14,7 +14,9 @@
 //! hypotheses: none within 3 px of the truth, or the tests that refused the nearest one); `EDGE_LINES=0` turns
 //! off the line matches from edge points (`MatchParams::edge_lines`); `LOCATE_RECALL=1` adds the guess
 //! search's recall per set: the scenes (undistorted guesses) where one of its refined hypotheses puts every
-//! visible vertex within 3 px of its true image, before any verification.
+//! visible vertex within 3 px of its true image, before any verification (`RECALL_HYPOTHESES=n`,
+//! `RECALL_ROTATION_DEG=x`, `RECALL_ENERGY_RADIUS=n`, `RECALL_ENERGY_FACTOR=x` set the search's tuning for
+//! this count only; factor 0: the fixed cap of the maps before contrast-relative scoring).
 
 #[path = "../tests/support/independent.rs"]
 #[allow(missing_docs)]
@@ -83,7 +85,11 @@ fn table(dirs: &[String]) {
             let view = GrayView::new(s.image.width(), s.image.height(), s.image.data()).unwrap();
             if recall && !s.k_guess.is_distorted() {
                 searched += 1;
-                recalled += usize::from(nearest_hypothesis_px(s, &view, &params) <= 3.0);
+                let err = nearest_hypothesis_px(s, &view, &params);
+                recalled += usize::from(err <= 3.0);
+                if err > 3.0 && debug {
+                    println!("  not recalled {} ({:.0} px): nearest {err:.1} px", s.name, s.object_px);
+                }
             }
             let t0 = benchtime::thread_cpu_ns();
             let r = locate(&view, &s.model, &s.k_guess, &s.guess, &params);
@@ -161,7 +167,18 @@ fn nearest_hypothesis_px(s: &independent::Scene, view: &GrayView<'_>, params: &L
     let mut det = vision::segments::SegmentDetector::new(params.segments).unwrap();
     det.detect(view);
     let guess = PinholeView { intrinsics: s.k_guess, camera_T_object: s.guess };
-    let cams = search(&s.model, &guess, view, det.last_threshold(), &GuessSearch::default());
+    let mut p = GuessSearch::default();
+    override_from_env(&mut p.hypotheses, "RECALL_HYPOTHESES");
+    override_from_env(&mut p.rotation_deg, "RECALL_ROTATION_DEG");
+    // RECALL_ENERGY_FACTOR=0: the former fixed cap; RECALL_ENERGY_RADIUS: the window's half-width.
+    if let vision::oriented_maps::Strength::Relative { radius, factor } = &mut p.strength {
+        override_from_env(radius, "RECALL_ENERGY_RADIUS");
+        override_from_env(factor, "RECALL_ENERGY_FACTOR");
+        if *factor <= 0.0 {
+            p.strength = vision::oriented_maps::Strength::Capped;
+        }
+    }
+    let cams = search(&s.model, &guess, view, det.last_threshold(), &p);
     cams.iter().map(|c| error_px(s, c)).fold(f64::INFINITY, f64::min)
 }
 

@@ -20,7 +20,7 @@ use crate::gates::GateError;
 use crate::matching::{
     Candidate, GradientCheck, ImagePoint, Localization, MatchParams, candidate_at, finish, polish,
 };
-use crate::oriented_maps::{LevelSamples, OrientedMaps, bin};
+use crate::oriented_maps::{LevelSamples, OrientedMaps, Strength, bin};
 use crate::segments::{GrayView, Segment};
 use crate::wireframe::{WireframeView, project_wireframe};
 use geometry::polyhedron::Polyhedron;
@@ -58,6 +58,8 @@ pub struct GuessSearch {
     pub hypotheses: usize,
     /// Collinear tolerance of the projected wire frame, degrees.
     pub collinear_tol_deg: f64,
+    /// The coarse search's edge strength ([`crate::oriented_maps::Strength`]).
+    pub strength: Strength,
     /// Fewest vertex matches (junctions within `match_tol_px` of a predicted vertex) of an accepted
     /// hypothesis: the edge evidence verifies it, junctions are not needed.
     pub min_vertex_matches: usize,
@@ -71,6 +73,7 @@ impl Default for GuessSearch {
             max_shift_m: 0.06,
             hypotheses: 6,
             collinear_tol_deg: 8.0,
+            strength: Strength::default(),
             min_vertex_matches: 0,
         }
     }
@@ -197,6 +200,7 @@ fn coarse(
         img,
         k,
         2.0 * threshold,
+        p.strength,
         (lo.0 as i64 - m, lo.1 as i64 - m),
         (hi.0 as i64 + m + 1, hi.1 as i64 + m + 1),
     );

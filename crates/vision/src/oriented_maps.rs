@@ -1,8 +1,13 @@
 //! Oriented edge-strength maps of one image level and the best image shift of a set of oriented samples on
 //! them, found by branch and bound (the coarse stage of [`crate::guess_search`]).
 //!
-//! The level is the image averaged over `k x k` blocks (on a window of it: the part the search can reach); its 3x3 Sobel gradient magnitude, capped at `cap`
-//! (gray levels per full-resolution pixel) and quantized to `0..=255`, goes to one of four maps by the
+//! The level is the image averaged over `k x k` blocks (on a window of it: the part the search can reach). Its
+//! 3x3 Sobel gradient magnitude `m` is made **contrast-relative** ([`Strength::Relative`]):
+//! `min(1, m / (factor * E + f))`, `E` the mean magnitude over the `(2 radius + 1)^2` window about the pixel (the local texture energy)
+//! and `f` the magnitude of a step of `cap` gray levels (the floor that keeps noise in calm regions low), so
+//! an edge beside calm surfaces scores 1 whatever its contrast and the image's resolution, and texture about
+//! `1 / factor` (on photographic tables the strength of a fixed-threshold map saturates everywhere).
+//! Quantized to `0..=255`, it goes to one of four maps by the
 //! orientation of the gradient (normals at 0, 45, 90, 135 degrees, modulo 180), each dilated by one level pixel
 //! (3x3 maximum), less the weaker of its values about 3 level pixels either side across the edge (texture is
 //! busy on both sides of any line through it, an object's edge has at least one calm side). The **score** of
@@ -147,6 +152,74 @@ fn level(
     g
 }
 
+/// How a level's gradient magnitude becomes a map value in `[0, 1]`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Strength {
+    /// `min(1, m / (factor * E + f))` (module documentation): contrast-relative.
+    Relative {
+        /// Half-width of the window of the local texture energy `E`, level pixels.
+        radius: usize,
+        /// Weight of the local texture energy.
+        factor: f64,
+    },
+    /// `min(1, m / (8 k cap))`: the gradient capped at `cap` gray levels per full-resolution pixel.
+    Capped,
+}
+
+impl Default for Strength {
+    /// Contrast-relative over a 9x9 window (the level shows the object about 64 level pixels across: a
+    /// seventh of it), weight 4: texture, whose pixels are about as strong as their window's mean, stays
+    /// about 1/4.
+    fn default() -> Self {
+        Strength::Relative { radius: 4, factor: 4.0 }
+    }
+}
+
+/// The 3x3 Sobel gradient of a level window: magnitude (0 on the border) and orientation bin of each pixel.
+fn sobel(g: &[f32], w: usize, h: usize) -> (Vec<f32>, Vec<u8>) {
+    let mut mag = vec![0f32; w * h];
+    let mut dir = vec![0u8; w * h];
+    let at = |u: usize, v: usize| g[v * w + u];
+    for v in 1..h.saturating_sub(1) {
+        for u in 1..w.saturating_sub(1) {
+            let gx = at(u + 1, v - 1) + 2.0 * at(u + 1, v) + at(u + 1, v + 1)
+                - at(u - 1, v - 1)
+                - 2.0 * at(u - 1, v)
+                - at(u - 1, v + 1);
+            let gy = at(u - 1, v + 1) + 2.0 * at(u, v + 1) + at(u + 1, v + 1)
+                - at(u - 1, v - 1)
+                - 2.0 * at(u, v - 1)
+                - at(u + 1, v - 1);
+            mag[v * w + u] = (gx * gx + gy * gy).sqrt();
+            dir[v * w + u] = bin(gx as f64, gy as f64) as u8;
+        }
+    }
+    (mag, dir)
+}
+
+/// Mean of `m` over the `(2 r + 1)^2` window about each pixel (clipped to the image), from an integral image.
+fn local_mean(m: &[f32], w: usize, h: usize, r: usize) -> Vec<f32> {
+    let mut sat = vec![0f64; (w + 1) * (h + 1)];
+    for v in 0..h {
+        let mut row = 0f64;
+        for u in 0..w {
+            row += m[v * w + u] as f64;
+            sat[(v + 1) * (w + 1) + u + 1] = sat[v * (w + 1) + u + 1] + row;
+        }
+    }
+    let mut out = vec![0f32; w * h];
+    for v in 0..h {
+        let (y0, y1) = (v.saturating_sub(r), (v + r + 1).min(h));
+        for u in 0..w {
+            let (x0, x1) = (u.saturating_sub(r), (u + r + 1).min(w));
+            let s = sat[y1 * (w + 1) + x1] - sat[y0 * (w + 1) + x1] - sat[y1 * (w + 1) + x0]
+                + sat[y0 * (w + 1) + x0];
+            out[v * w + u] = (s / ((y1 - y0) * (x1 - x0)) as f64) as f32;
+        }
+    }
+    out
+}
+
 impl OrientedMaps {
     /// The maps of level `k` of `img` (module documentation), the gradient capped at `cap`, on the level
     /// pixels `[lo.0, hi.0) x [lo.1, hi.1)` (clipped to the level).
@@ -154,6 +227,7 @@ impl OrientedMaps {
         img: &crate::segments::GrayView<'_>,
         k: usize,
         cap: f64,
+        strength: Strength,
         lo: (i64, i64),
         hi: (i64, i64),
     ) -> Self {
@@ -164,23 +238,20 @@ impl OrientedMaps {
         let (w, h) = ((x1 - x0) as usize, (y1 - y0) as usize);
         let g = level(img, k, (x0 as usize, y0 as usize, w, h));
         let mut maps: [Vec<u8>; 4] = std::array::from_fn(|_| vec![0u8; w * h]);
-        let scale = 255.0 / (8.0 * k as f32 * cap.max(1e-6) as f32);
-        let at = |u: usize, v: usize| g[v * w + u];
-        for v in 1..h.saturating_sub(1) {
-            for u in 1..w.saturating_sub(1) {
-                let gx = at(u + 1, v - 1) + 2.0 * at(u + 1, v) + at(u + 1, v + 1)
-                    - at(u - 1, v - 1)
-                    - 2.0 * at(u - 1, v)
-                    - at(u - 1, v + 1);
-                let gy = at(u - 1, v + 1) + 2.0 * at(u, v + 1) + at(u + 1, v + 1)
-                    - at(u - 1, v - 1)
-                    - 2.0 * at(u, v - 1)
-                    - at(u + 1, v - 1);
-                let m = (gx * gx + gy * gy).sqrt();
-                if m <= 0.0 {
-                    continue;
-                }
-                maps[bin(gx as f64, gy as f64)][v * w + u] = (m * scale).min(255.0).round() as u8;
+        let (mag, dir) = sobel(&g, w, h);
+        let cap = cap.max(1e-6) as f32;
+        let (energy, factor, floor) = match strength {
+            // The floor: the Sobel magnitude (4 steps) of a step of `cap` gray levels between level pixels.
+            Strength::Relative { radius, factor } => {
+                (local_mean(&mag, w, h, radius), factor as f32, 4.0 * cap)
+            }
+            Strength::Capped => (Vec::new(), 0.0, 8.0 * k as f32 * cap),
+        };
+        for (i, (&m, &b)) in mag.iter().zip(&dir).enumerate() {
+            if m > 0.0 {
+                let e = energy.get(i).copied().unwrap_or(0.0);
+                let x = m / (factor * e + floor);
+                maps[b as usize][i] = (x.min(1.0) * 255.0).round() as u8;
             }
         }
         for (b, m) in maps.iter_mut().enumerate() {
@@ -279,7 +350,7 @@ mod tests {
             }
         }
         let g = GrayView::new(w, h, &img).unwrap();
-        let maps = OrientedMaps::new(&g, 1, 20.0, (0, 0), (w as i64, h as i64));
+        let maps = OrientedMaps::new(&g, 1, 20.0, Strength::Capped, (0, 0), (w as i64, h as i64));
         // The rectangle's outline 8 px right and 6 px down of where it is.
         let mut s = LevelSamples::default();
         for t in 0..40 {
@@ -303,9 +374,56 @@ mod tests {
         assert_eq!(found.0, exhaustive.0, "{found:?} vs {exhaustive:?}");
         assert_eq!((found.1, found.2), (8, 6), "{found:?}");
         // The same on a window around the rectangle and the shifts searched.
-        let window = OrientedMaps::new(&g, 1, 20.0, (25, 10), (130, 110));
+        let window = OrientedMaps::new(&g, 1, 20.0, Strength::Capped, (25, 10), (130, 110));
         assert_eq!(window.best_shift(&s, steps, 0.0), found);
         // A floor above the best skips everything.
         assert_eq!(maps.best_shift(&s, steps, 1.0).0, 1.0);
+    }
+
+    /// Samples along the horizontal line `y` from `x0` to `x1` (normals vertical).
+    fn horizontal(y: f64, x0: usize, x1: usize) -> LevelSamples {
+        let mut s = LevelSamples::default();
+        for x in x0..x1 {
+            s.push(x as f64, y, bin(0.0, 1.0));
+        }
+        s
+    }
+
+    /// Texture (pseudo-random 2 px blocks, 60 gray levels of range) on the left, a flat surface with a bright
+    /// rectangle on the right: contrast-relative, the edge scores near 1 and the texture under half, and a
+    /// third of the contrast changes neither; with the fixed cap the edge's score falls with its contrast.
+    #[test]
+    fn contrast_relative_strength_sets_edges_apart_from_texture() {
+        let (w, h) = (160usize, 120usize);
+        let draw = |gain: f64| {
+            let mut img = vec![0u8; w * h];
+            for (i, px) in img.iter_mut().enumerate() {
+                let (u, v) = (i % w, i / w);
+                let x = (((u / 2) as u32 * 7919 + (v / 2) as u32 * 104729) ^ 0x9e37).wrapping_mul(2654435761);
+                let g = if u < 70 {
+                    100.0 + ((x >> 26) as f64 - 32.0)
+                } else if (95..145).contains(&u) && (40..80).contains(&v) {
+                    160.0
+                } else {
+                    100.0
+                };
+                *px = (100.0 + (g - 100.0) * gain).round() as u8;
+            }
+            img
+        };
+        let (edge, texture) = (horizontal(39.5, 100, 140), horizontal(60.0, 10, 60));
+        for gain in [1.0, 1.0 / 3.0] {
+            let img = draw(gain);
+            let g = GrayView::new(w, h, &img).unwrap();
+            let relative = OrientedMaps::new(&g, 1, 5.0, Strength::default(), (0, 0), (w as i64, h as i64));
+            let (e, t) = (relative.score(&edge, 0, 0), relative.score(&texture, 0, 0));
+            assert!(e > 0.8 && t < 0.5, "gain {gain}: edge {e:.2}, texture {t:.2}");
+        }
+        // The fixed cap (at 20 gray levels per pixel): a third of the contrast, a third of the edge's score.
+        let img = draw(1.0 / 3.0);
+        let g = GrayView::new(w, h, &img).unwrap();
+        let capped = OrientedMaps::new(&g, 1, 20.0, Strength::Capped, (0, 0), (w as i64, h as i64));
+        let e = capped.score(&edge, 0, 0);
+        assert!(e < 0.6, "capped: edge {e:.2}");
     }
 }

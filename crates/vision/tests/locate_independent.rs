@@ -26,10 +26,10 @@ fn run_set(set: &str) -> (usize, usize) {
     (localized, scenes.len())
 }
 
-/// Localized fixtures of the default method (docs/localization.md: none of the 28 since the gradient floor
-/// also holds for complete hypotheses; the rate setting there localizes 2, 1 and 2): the test guards against
-/// wrong successes, the rates are the example's.
-const FLOORS: [(&str, usize); 3] = [("dev", 0), ("dev-focal25", 0), ("heldout", 0)];
+/// Localized fixtures of the default method (docs/localization.md: 1 of the 18 `dev` scenes since the
+/// contrast-relative coarse search, none of the others): the test guards against wrong successes, the rates are the
+/// example's.
+const FLOORS: [(&str, usize); 3] = [("dev", 1), ("dev-focal25", 0), ("heldout", 0)];
 
 #[test]
 fn independent_scenes_give_no_wrong_success_and_localize_at_least_the_floor() {
@@ -37,5 +37,41 @@ fn independent_scenes_give_no_wrong_success_and_localize_at_least_the_floor() {
         let (ok, n) = run_set(set);
         eprintln!("{set}: {ok} of {n} localized (floor {floor})");
         assert!(ok >= floor, "{set}: {ok} of {n} localized, below the floor of {floor}");
+    }
+}
+
+/// Fixtures where one of the guess search's refined hypotheses puts every visible vertex within 3 px of its
+/// true image, before any verification (docs/localization.md, "recall": 13 of 18, 1 of 5, 4 of 5 with the
+/// contrast-relative maps; 13, 1, 4 with the fixed cap too: the gain is on the larger generated sets).
+const RECALL_FLOORS: [(&str, usize); 3] = [("dev", 13), ("dev-focal25", 1), ("heldout", 4)];
+
+#[test]
+fn the_guess_search_has_a_hypothesis_near_the_truth_in_at_least_the_floor_of_scenes() {
+    use vision::camfit::PinholeView;
+    use vision::guess_search::{GuessSearch, search};
+    for (set, floor) in RECALL_FLOORS {
+        let scenes = load_dir(&fixtures().join(set));
+        let mut near = 0;
+        for s in scenes.iter().filter(|s| !s.k_guess.is_distorted()) {
+            let view = GrayView::new(s.image.width(), s.image.height(), s.image.data()).unwrap();
+            let mut det = vision::segments::SegmentDetector::new(Default::default()).unwrap();
+            det.detect(&view);
+            let guess = PinholeView { intrinsics: s.k_guess, camera_T_object: s.guess };
+            let cams = search(&s.model, &guess, &view, det.last_threshold(), &GuessSearch::default());
+            let err = |c: &PinholeView| {
+                (0..s.model.vertices().len())
+                    .filter(|&i| s.visible[i])
+                    .map(|i| {
+                        c.project(&s.model.vertices()[i]).map_or(f64::INFINITY, |p| (p - s.seen_px[i]).norm())
+                    })
+                    .fold(0.0, f64::max)
+            };
+            near += usize::from(cams.iter().any(|c| err(c) <= 3.0));
+        }
+        eprintln!("{set}: a hypothesis within 3 px in {near} of {} (floor {floor})", scenes.len());
+        assert!(
+            near >= floor,
+            "{set}: a hypothesis within 3 px in {near} scenes, below the floor of {floor}"
+        );
     }
 }

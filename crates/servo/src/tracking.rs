@@ -117,10 +117,18 @@ impl<const N: usize> PoseTracker<N> for GaussNewtonTracker {
 }
 
 /// The project's pose estimator, `estimation::pose::track_with_options` (the paper's method).
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ParaperspectiveTracker {
     /// Options of the estimator.
     pub options: PoseOptions,
+}
+
+impl Default for ParaperspectiveTracker {
+    /// The estimator's defaults with the predicted final cost (`PoseOptions::track_predicted_cost`): the
+    /// servo keeps only the pose, and the cost only decides a restart.
+    fn default() -> Self {
+        Self { options: PoseOptions { track_predicted_cost: true, ..PoseOptions::default() } }
+    }
 }
 
 fn estimator_error(e: &PoseError) -> TrackError {

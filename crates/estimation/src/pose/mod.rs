@@ -63,6 +63,12 @@ pub struct PoseOptions {
     /// data, three to four orders below the error that 0.5 px image noise causes (docs/pose.md). Set it to
     /// `step_tolerance` (1e-6) for the estimator's exactness (1e-9 and better).
     pub track_step_tolerance: f64,
+    /// [`track`]: after the last, small step take the Gauss–Newton model's cost, `‖r + Jδ‖²`, instead of
+    /// evaluating the reprojection once more (only the depths of the points are computed there, to keep them in front). The
+    /// pose is the same; the reported cost differs by the model's error, of the order of `‖r‖ ‖J′‖ ‖δ‖²`
+    /// (measured below 1e-5 px RMS at 0.5 px noise, docs/pose.md). Off by default; the servo's tracker
+    /// turns it on (it uses the cost only for the restart test).
+    pub track_predicted_cost: bool,
     /// A refined solution with a larger RMS reprojection error (pixels) is treated as a failed start: other
     /// starts are tried, and [`track`] restarts from scratch.
     pub fallback_rms_px: f64,
@@ -88,6 +94,7 @@ impl Default for PoseOptions {
             max_refine_iterations: 30,
             step_tolerance: 1e-6,
             track_step_tolerance: 1e-3,
+            track_predicted_cost: false,
             fallback_rms_px: 2.0,
             ambiguity_rms_px: 1.0,
             coplanar_threshold: 0.05,
@@ -569,6 +576,7 @@ pub fn track_with_options<const N: usize>(
         options.max_refine_iterations,
         options.step_tolerance,
         options.track_step_tolerance,
+        options.track_predicted_cost,
     ) && rms(w.sse, N) <= options.fallback_rms_px
     {
         return Ok(TrackedPose {

@@ -223,9 +223,10 @@ fn track_equals_the_levenberg_marquardt_refinement_from_the_previous_pose() {
     // `track`'s fixed-size Gauss–Newton against the general routine it stands in for (`refine::refine` from
     // the previous pose, as `track` ran before): noisy images, warm starts one servo period to several
     // periods away, with and without skew, both tolerances. The poses agree to 1e-9 px in the image and the
-    // iteration counts are the same.
+    // iteration counts are the same; with the predicted final cost (`track_predicted_cost`) the pose is the
+    // same and the RMS error within 1e-5 px of the evaluated one.
     let mut rng = ChaCha8Rng::seed_from_u64(11);
-    let (mut compared, mut max_px) = (0, 0.0f64);
+    let (mut compared, mut max_px, mut max_rms) = (0, 0.0f64, 0.0f64);
     for case in 0..600 {
         let skew = if case % 3 == 0 { 1.5 } else { 0.0 };
         let k = Intrinsics { skew, ..camera() };
@@ -259,10 +260,20 @@ fn track_equals_the_levenberg_marquardt_refinement_from_the_previous_pose() {
             assert!((t.normal_matrix - old.normal).norm() <= 1e-9 * old.normal.norm());
             max_px = max_px.max(d);
             compared += 1;
+            let predicted = PoseOptions { track_predicted_cost: true, ..options };
+            let p = track_with_options(&k, &model, &image, &previous, &predicted).unwrap();
+            assert_eq!(
+                (p.camera_T_model, p.iterations, p.restarted),
+                (t.camera_T_model, t.iterations, false)
+            );
+            let drms = (p.reprojection_rms_px - t.reprojection_rms_px).abs();
+            assert!(drms <= 1e-5, "case {case}: predicted cost off by {drms:.2e} px RMS");
+            max_rms = max_rms.max(drms);
         }
     }
     assert!(compared >= 1100, "{compared} comparisons");
     eprintln!("{compared} warm refinements, largest pixel difference {max_px:.2e} px");
+    eprintln!("predicted final cost: largest RMS difference {max_rms:.2e} px");
 }
 
 #[test]

@@ -73,6 +73,21 @@ impl QuatPose {
         Self { q: [pw, pv.x, pv.y, pv.z], t }
     }
 
+    /// Whether every point of `model` is in front of the camera: the sign of its depth `z = r₃·p + t_z`
+    /// (the third row of [`Self::rotation`]), computed as `z |q|²/2` to skip the division.
+    #[inline]
+    fn all_in_front<const N: usize>(&self, model: &[Point3; N]) -> bool {
+        let [w, x, y, z] = self.q;
+        let h = 0.5 * (w * w + x * x + y * y + z * z);
+        let row = [x * z - w * y, y * z + w * x, h - (x * x + y * y)];
+        let tz = self.t.z * h;
+        let mut ok = true;
+        for p in model {
+            ok &= in_front(row[0] * p.x + row[1] * p.y + row[2] * p.z + tz);
+        }
+        ok
+    }
+
     /// The [`Pose`], with the quaternion normalised.
     fn to_pose(self) -> Pose {
         let [w, x, y, z] = self.q;
@@ -106,7 +121,7 @@ fn normal_equations<const N: usize>(
     image: &[Point2; N],
     pose: &QuatPose,
 ) -> Option<Normal> {
-    let mut out = Normal { h: [[0.0; 6]; 6], g: [0.0; 6], sse: 0.0 };
+    let mut out = Normal::EMPTY;
     fill_normal_equations(k, model, image, pose, &mut out).then_some(out)
 }
 
@@ -167,6 +182,18 @@ struct Normal {
     sse: f64,
 }
 
+impl Normal {
+    const EMPTY: Self = Self { h: [[0.0; 6]; 6], g: [0.0; 6], sse: 0.0 };
+
+    /// The sum of squares after the Gauss–Newton step `δ = −H⁻¹g` as the linearised model predicts it,
+    /// `sse + gᵀδ` (`‖r + Jδ‖²`, clamped at 0); `None` if not finite.
+    #[inline]
+    fn predicted_sse(&self, delta: &Vec6) -> Option<f64> {
+        let sse = (self.sse + Vec6::from(self.g).dot(delta)).max(0.0);
+        sse.is_finite().then_some(sse)
+    }
+}
+
 /// The sum of squared pixel residuals at a pose (px²); infinite when a point is not in front of the camera.
 fn sum_squares<const N: usize>(
     k: &Intrinsics,
@@ -211,7 +238,10 @@ fn scaled_norm(delta: &Vec6, depth: f64) -> f64 {
 /// Gauss–Newton from `start` with the stopping rules of [`super::refine::refine`] (`step_tolerance`, and
 /// `fast_tolerance` while the steps shrink tenfold); `None` (the caller then runs that routine) when a point
 /// is not in front of the camera, a normal matrix cannot be factored, a step does not lower the cost, the
-/// start is not a finite pose, or `max_iterations` pass without convergence.
+/// start is not a finite pose, or `max_iterations` pass without convergence. With `predict_final_cost` the
+/// cost after the last, small step is the linearised model's ([`Normal::predicted_sse`]) instead of one
+/// more evaluation of the reprojection (only the points' depths are computed, to keep them in front).
+#[allow(clippy::too_many_arguments)]
 pub(crate) fn refine<const N: usize>(
     k: &Intrinsics,
     model: &[Point3; N],
@@ -220,6 +250,7 @@ pub(crate) fn refine<const N: usize>(
     max_iterations: usize,
     step_tolerance: f64,
     fast_tolerance: f64,
+    predict_final_cost: bool,
 ) -> Option<Warm> {
     let q = start.rotation.quaternion().coords;
     let q2 = q.norm_squared();
@@ -230,8 +261,7 @@ pub(crate) fn refine<const N: usize>(
     let depth = pose.t.norm().max(1e-9);
     let mut last_step: Option<f64> = None;
     // Two buffers, the current pose's and the candidate's, swapped by index.
-    let empty = Normal { h: [[0.0; 6]; 6], g: [0.0; 6], sse: 0.0 };
-    let mut bufs = [empty; 2];
+    let mut bufs = [Normal::EMPTY; 2];
     let mut cur = 0;
     if !fill_normal_equations(k, model, image, &pose, &mut bufs[0]) {
         return None;
@@ -239,19 +269,25 @@ pub(crate) fn refine<const N: usize>(
     for iterations in 0..max_iterations {
         let now = &bufs[cur];
         if now.sse <= 1e-28 {
-            return done(pose, now, iterations);
+            return done(pose, &now.h, now.sse, iterations);
         }
         let delta = -Ldlt6::from_upper_rows(&now.h, PIVOT_FLOOR)?.solve(&Vec6::from(now.g));
         let cand = pose.retract(&delta);
         let step = scaled_norm(&delta, depth);
         let fast = step < fast_tolerance && last_step.is_some_and(|p| step < 0.1 * p);
         if step < step_tolerance || fast {
-            // The last, small step: only its cost is evaluated (kept out if it cannot be).
+            // The last, small step: only its cost is evaluated or predicted (kept out if it cannot be).
+            if predict_final_cost
+                && cand.all_in_front(model)
+                && let Some(sse) = now.predicted_sse(&delta)
+            {
+                return done(cand, &now.h, sse, iterations + 1);
+            }
             let final_sse = sum_squares(k, model, image, &cand);
             return if final_sse.is_finite() {
-                done(cand, &Normal { sse: final_sse, ..*now }, iterations + 1)
+                done(cand, &now.h, final_sse, iterations + 1)
             } else {
-                done(pose, now, iterations)
+                done(pose, &now.h, now.sse, iterations)
             };
         }
         let sse = now.sse;
@@ -265,20 +301,19 @@ pub(crate) fn refine<const N: usize>(
         cur = 1 - cur;
         last_step = Some(step);
         if step < step_tolerance || decrease <= 1e-12 * bufs[cur].sse {
-            return done(pose, &bufs[cur], iterations + 1);
+            return done(pose, &bufs[cur].h, bufs[cur].sse, iterations + 1);
         }
     }
     None
 }
 
-/// The outcome at `pose` with the normal matrix and cost of `n` (`None` unless its diagonal is finite, which
-/// for a Gram matrix bounds every entry).
+/// The outcome at `pose` with the normal matrix `h` (upper rows) and the cost `sse` (`None` unless the
+/// diagonal is finite, which for a Gram matrix bounds every entry).
 #[inline]
-fn done(pose: QuatPose, n: &Normal, iterations: usize) -> Option<Warm> {
-    let h = &n.h;
+fn done(pose: QuatPose, h: &[[f64; 6]; 6], sse: f64, iterations: usize) -> Option<Warm> {
     (0..6).all(|i| h[i][i].is_finite()).then(|| Warm {
         pose: pose.to_pose(),
-        sse: n.sse,
+        sse,
         normal: Mat6::from_fn(|a, b| if a <= b { h[a][b] } else { h[b][a] }),
         iterations,
     })

@@ -12,7 +12,7 @@
 use crate::handeye::reprojection::pixel_jacobian;
 use crate::lm::{self, LeastSquares, LmOptions};
 use geometry::se3::exp;
-use geometry::{Intrinsics, Mat6, Point2, Point3, Pose, Vec6};
+use geometry::{Intrinsics, Mat6, Point2, Point3, Pose, Vec3, Vec6};
 use nalgebra::{RowVector2, SMatrix};
 
 /// A model edge on which an image segment lies: the edge's end points (object frame, m) and the segment's
@@ -68,16 +68,74 @@ fn line_distance(a: &Point2, b: &Point2, e: &Point2) -> (f64, RowVector2<f64>, R
     (c / l, da, db)
 }
 
-/// The points and lines of one fit.
+/// The object standing on a plane known in the camera frame (a table whose place the robot's motion fixed):
+/// a prior on the two tilt angles and the height, the three unknowns one image of a small object fixes
+/// worst (its out-of-plane rotation trades with its position).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Standing {
+    /// The plane's upward unit normal `n` (camera frame).
+    pub normal: Vec3,
+    /// The plane `n·p = offset_m` (camera frame, m).
+    pub offset_m: f64,
+    /// The object's axis that is vertical when it stands (object frame, unit).
+    pub up: Vec3,
+    /// The height of the object's origin above the plane when it stands (m).
+    pub height_m: f64,
+    /// Standard deviation of the tilt, the angle between `R up` and `n` (rad).
+    pub tilt_sigma_rad: f64,
+    /// Standard deviation of the height (m).
+    pub height_sigma_m: f64,
+}
+
+/// The points and lines of one fit, and the prior.
 struct Fit<'a> {
     k: &'a Intrinsics,
     points: &'a [(Point3, Point2)],
     edges: &'a [EdgeMatch],
+    standing: Option<&'a Standing>,
+    /// The pixel noise the prior's residuals are scaled to (px).
+    sigma_px: f64,
 }
 
 impl Fit<'_> {
+    /// The prior's residuals, in pixels of noise `sigma_px`: the tilt `(R up) × n / σ_tilt` (3) and the height
+    /// `(n·t − offset − height) / σ_h`, with their rows in `ε` (`δ(R up) = ω × R up`, `δt = v + ω × t`).
+    fn for_each_prior(&self, t: &Pose, f: &mut impl FnMut(f64, SMatrix<f64, 1, 6>)) {
+        let Some(s) = self.standing else { return };
+        let n = &s.normal;
+        let a = t.rotation * s.up;
+        let e = a.cross(n);
+        // ∂e/∂ω = a nᵀ − (n·a) I.
+        let de = a * n.transpose() - nalgebra::Matrix3::identity() * n.dot(&a);
+        let w = self.sigma_px / s.tilt_sigma_rad;
+        for i in 0..3 {
+            let mut row = SMatrix::<f64, 1, 6>::zeros();
+            row.fixed_view_mut::<1, 3>(0, 3).copy_from(&(de.row(i) * w));
+            f(e[i] * w, row);
+        }
+        let p = t.translation.vector;
+        let w = self.sigma_px / s.height_sigma_m;
+        let mut row = SMatrix::<f64, 1, 6>::zeros();
+        row.fixed_view_mut::<1, 3>(0, 0).copy_from(&(n.transpose() * w));
+        row.fixed_view_mut::<1, 3>(0, 3).copy_from(&(p.cross(n).transpose() * w));
+        f((n.dot(&p) - s.offset_m - s.height_m) * w, row);
+    }
+
     /// The residuals and their Jacobian rows in `ε`, each to `f`; `None` when a point is behind the camera.
+    /// The prior's come last, after [`Self::image_residuals`] of them.
     fn for_each(&self, t: &Pose, mut f: impl FnMut(f64, SMatrix<f64, 1, 6>)) -> Option<()> {
+        self.for_each_image(t, &mut f)?;
+        self.for_each_prior(t, &mut f);
+        Some(())
+    }
+
+    /// The number of image residuals (point coordinates and line distances).
+    fn image_residuals(&self) -> usize {
+        2 * self.points.len() + 2 * self.edges.len()
+    }
+
+    /// The image residuals and their rows.
+    fn for_each_image(&self, t: &Pose, f: &mut impl FnMut(f64, SMatrix<f64, 1, 6>)) -> Option<()> {
         for (p, u) in self.points {
             let q = t * p;
             let pred = self.k.project_pinhole(&q).ok()?;
@@ -100,16 +158,19 @@ impl Fit<'_> {
         Some(())
     }
 
-    /// `(Σ r², count, Σ Jᵀ J, Σ Jᵀ r)`.
+    /// `(Σ r² of the image residuals, their count, Σ Jᵀ J, Σ Jᵀ r)` (the sums with the prior's).
     fn normal(&self, t: &Pose) -> Option<(f64, usize, Mat6, Vec6)> {
+        let image = self.image_residuals();
         let (mut c, mut n, mut h, mut g) = (0.0, 0usize, Mat6::zeros(), Vec6::zeros());
         self.for_each(t, |r, j| {
-            c += r * r;
+            if n < image {
+                c += r * r;
+            }
             n += 1;
             h += j.transpose() * j;
             g += j.transpose() * r;
         })?;
-        Some((c, n, h, g))
+        Some((c, image, h, g))
     }
 }
 
@@ -137,6 +198,18 @@ pub fn fit(
     init: &Pose,
     sigma_px: f64,
 ) -> Result<ObjectPose, ObjectPoseError> {
+    fit_standing(k, points, edges, init, sigma_px, None)
+}
+
+/// [`fit`] with the prior that the object stands on a known plane ([`Standing`]); `None`: none.
+pub fn fit_standing(
+    k: &Intrinsics,
+    points: &[(Point3, Point2)],
+    edges: &[EdgeMatch],
+    init: &Pose,
+    sigma_px: f64,
+    standing: Option<&Standing>,
+) -> Result<ObjectPose, ObjectPoseError> {
     let finite2 = |p: &Point2| p.iter().all(|v| v.is_finite());
     let finite3 = |p: &Point3| p.iter().all(|v| v.is_finite());
     if !points.iter().all(|(p, u)| finite3(p) && finite2(u))
@@ -147,7 +220,14 @@ pub fn fit(
     if 2 * points.len() + 2 * edges.len() < 6 {
         return Err(ObjectPoseError::TooFew);
     }
-    let problem = Fit { k, points, edges };
+    if let Some(s) = standing {
+        let finite = s.normal.iter().chain(s.up.iter()).all(|v| v.is_finite())
+            && [s.offset_m, s.height_m].iter().all(|v| v.is_finite());
+        if !(finite && s.tilt_sigma_rad > 0.0 && s.height_sigma_m > 0.0 && sigma_px > 0.0) {
+            return Err(ObjectPoseError::NonFinite);
+        }
+    }
+    let problem = Fit { k, points, edges, standing, sigma_px };
     let options = LmOptions {
         lambda: 1e-3,
         max_iterations: 50,
@@ -170,7 +250,7 @@ pub fn residuals(
     t: &Pose,
 ) -> Option<Vec<f64>> {
     let mut out = Vec::new();
-    Fit { k, points, edges }.for_each(t, |r, _| out.push(r))?;
+    Fit { k, points, edges, standing: None, sigma_px: 1.0 }.for_each(t, |r, _| out.push(r))?;
     Some(out)
 }
 
@@ -238,19 +318,62 @@ mod tests {
     }
 
     #[test]
+    fn noise_free_matches_and_the_exact_standing_prior_give_the_pose() {
+        // The plane under the object: its normal the object's up axis in the camera frame, its offset that
+        // of a point 3 cm below the object's origin along it.
+        let t = truth();
+        let (points, edges) = data(&t);
+        let up = Vec3::new(0.0, 0.0, 1.0);
+        let normal = t.rotation * up;
+        let height = 0.03;
+        let standing = Standing {
+            normal,
+            offset_m: normal.dot(&t.translation.vector) - height,
+            up,
+            height_m: height,
+            tilt_sigma_rad: 1e-3,
+            height_sigma_m: 1e-3,
+        };
+        let start = exp(&Vec6::new(0.01, -0.01, 0.05, 0.05, -0.03, 0.04)) * t;
+        let f = fit_standing(&k(), &points, &edges, &start, 0.1, Some(&standing)).unwrap();
+        let (r, d) = geometry::se3::distance(&f.camera_T_object, &t);
+        assert!(r < 1e-10 && d < 1e-10, "{r} {d}");
+        // The prior tightens the covariance.
+        let free = fit(&k(), &points, &edges, &start, 0.1).unwrap();
+        assert!(f.covariance.trace() < free.covariance.trace());
+        let bad = Standing { tilt_sigma_rad: 0.0, ..standing };
+        assert!(fit_standing(&k(), &points, &edges, &start, 0.1, Some(&bad)).is_err());
+    }
+
+    #[test]
     fn the_jacobian_matches_finite_differences() {
         let t = truth();
         let (points, edges) = data(&t);
         let p = exp(&Vec6::new(0.003, 0.002, -0.01, 0.02, 0.01, -0.02)) * t;
-        let problem = Fit { k: &k(), points: &points, edges: &edges };
+        // With the standing prior too (a plane and an axis not those of the pose: non-zero residuals).
+        let standing = Standing {
+            normal: Vec3::new(0.1, -0.9, -0.3).normalize(),
+            offset_m: -0.2,
+            up: Vec3::new(0.2, 0.1, 1.0).normalize(),
+            height_m: 0.02,
+            tilt_sigma_rad: 0.01,
+            height_sigma_m: 0.002,
+        };
+        let problem =
+            Fit { k: &k(), points: &points, edges: &edges, standing: Some(&standing), sigma_px: 0.3 };
+        let all = |t: &Pose| {
+            let mut out = Vec::new();
+            problem.for_each(t, |r, _| out.push(r)).map(|_| out)
+        };
         let mut rows = Vec::new();
         problem.for_each(&p, |_, j| rows.push(j)).unwrap();
+        assert_eq!(rows.len(), problem.image_residuals() + 4);
         let h = 1e-7;
         for c in 0..6 {
             let mut d = Vec6::zeros();
             d[c] = h;
-            let plus = residuals(&k(), &points, &edges, &(exp(&d) * p)).unwrap();
-            let minus = residuals(&k(), &points, &edges, &(exp(&(-d)) * p)).unwrap();
+            let plus = all(&(exp(&d) * p)).unwrap();
+            let minus = all(&(exp(&(-d)) * p)).unwrap();
             for (r, j) in rows.iter().enumerate() {
                 let fd = (plus[r] - minus[r]) / (2.0 * h);
                 assert!((fd - j[c]).abs() < 1e-4 * (1.0 + fd.abs()), "row {r} col {c}: {fd} vs {}", j[c]);

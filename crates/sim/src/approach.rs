@@ -27,6 +27,15 @@ pub const MIN_FRAMES: usize = 12;
 /// Above this relative standard deviation of the focal length the estimate is not used.
 pub const MAX_RELATIVE_FOCAL_SIGMA: f64 = 0.02;
 
+/// The standing prior's tilt (deg): the table's flatness and the camera's rotation as the approach's fit
+/// gives it.
+pub const STANDING_TILT_SIGMA_DEG: f64 = 0.1;
+/// The standing prior's height (m).
+pub const STANDING_HEIGHT_SIGMA_M: f64 = 1e-3;
+/// The prior is left out when the localization's pose tilts the object by more than this (deg): it does not
+/// stand on its modelled bottom.
+pub const MAX_STANDING_TILT_DEG: f64 = 5.0;
+
 /// What the approach's estimate did (`report.json`'s `approach_intrinsics`).
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct ApproachReport {
@@ -178,7 +187,10 @@ impl Approach {
                 sd[0]
             ));
         }
-        let new = self.goals_with(world, m, &k, sigma)?;
+        // The table (`z = 0` of W) in the camera frame, from the camera's pose the same fit gave.
+        let camera_T_base = s.z.inverse();
+        let table = (camera_T_base.rotation * geometry::Vec3::z(), camera_T_base.translation.vector);
+        let new = self.goals_with(world, m, &k, sigma, table)?;
         report.goal_error_px = Some(rms(&new.grasp.image, &goals.exact[1]));
         let guard = keep_out_guard(world, &new.grasp.camera_T_gripper);
         controller.retarget(new, k, Some(guard)).map_err(|e| e.to_string())?;
@@ -188,16 +200,34 @@ impl Approach {
 
     /// The goals from the object's pose fitted with `k`: the localization's pose, its depth rescaled to the
     /// new focal length, as the start.
+    /// The object stands on the table (`table`: its upward normal and a point of it, camera frame), which
+    /// fixes its tilt and height: the prior [`object_pose::Standing`] with [`STANDING_TILT_SIGMA_DEG`] and
+    /// [`STANDING_HEIGHT_SIGMA_M`], unless the localization's pose tilts it by more than
+    /// [`MAX_STANDING_TILT_DEG`].
     fn goals_with(
         &self,
         world: &World,
         m: &Matches,
         k: &Intrinsics,
         sigma: f64,
+        table: (geometry::Vec3, geometry::Vec3),
     ) -> Result<cell::Goals, String> {
         let mut init = m.camera_T_object;
         init.translation.vector *= k.fx / m.focal;
-        let fit = object_pose::fit(k, &m.points, &m.edges, &init, sigma).map_err(|e| e.to_string())?;
+        let up = geometry::Vec3::z();
+        let lowest = world.object.vertices().iter().map(|v| v.z).fold(f64::INFINITY, f64::min);
+        let standing = object_pose::Standing {
+            normal: table.0,
+            offset_m: table.0.dot(&table.1),
+            up,
+            height_m: -lowest,
+            tilt_sigma_rad: STANDING_TILT_SIGMA_DEG.to_radians(),
+            height_sigma_m: STANDING_HEIGHT_SIGMA_M,
+        };
+        let tilt = (init.rotation * up).angle(&table.0).to_degrees();
+        let prior = (tilt <= MAX_STANDING_TILT_DEG).then_some(&standing);
+        let fit = object_pose::fit_standing(k, &m.points, &m.edges, &init, sigma, prior)
+            .map_err(|e| e.to_string())?;
         let object_T = |base_T: &Pose| world.base_T_object.inverse() * base_T;
         let image = |base_T: &Pose| {
             servo::project_marks(k, &(fit.camera_T_object * object_T(base_T)), &world.controller_marks)
@@ -238,6 +268,20 @@ mod tests {
         let off = run(&off, None).unwrap().report;
         assert!(off.approach_intrinsics.is_none());
         assert!(off.grasp_error.depth_mm > 3.0 * on.grasp_error.depth_mm, "{:?}", off.grasp_error);
+    }
+
+    /// The 3 cm cube, whose out-of-plane rotation one image fixes to about 0.4° only (at 0.05 px): standing
+    /// on the table, as the approach's camera pose places it, its grasp ends within 0.5° (0.62–0.71° on
+    /// seeds 1–3 without the prior).
+    #[test]
+    fn the_standing_prior_brings_the_small_cube_within_half_a_degree() {
+        let mut sc = Scenario::default();
+        sc.object.size_m = [0.03, 0.03, 0.03];
+        let r = run(&sc, None).unwrap().report;
+        assert!(r.approach_intrinsics.as_ref().is_some_and(|a| a.applied), "{:?}", r.approach_intrinsics);
+        assert!(r.converged && r.collisions == 0, "{r:?}");
+        assert!(r.grasp_error.rotation_deg < 0.5, "{:?}", r.grasp_error);
+        assert!(r.grasp_error.translation_mm < 1.0, "{:?}", r.grasp_error);
     }
 
     /// With the goal from the true projection there is no localization to refine: nothing runs.

@@ -71,6 +71,7 @@ def run(binary, text, seed, on, workdir):
         "collisions": r["collisions"],
         "goal": r["goal_error_px"],
         "goal_after": a.get("goal_error_px"),
+        "goal_predicted": a.get("predicted_goal_error_px"),
         "applied": a.get("applied"),
         "k_error": a.get("intrinsics_error_px"),
         "reason": a.get("reason"),
@@ -92,7 +93,7 @@ def main():
     args = ap.parse_args()
     binary = os.path.abspath(args.bin)
     print("| case | seed | before: lateral / depth mm / rotation deg, robot s, wall s, collisions | after | "
-          "goal px before / after | K error fx, cx px |")
+          "goal px before / after (predicted after) | K error fx, cx px |")
     print("|---|---|---|---|---|---|")
     with tempfile.TemporaryDirectory() as d:
         for name, text in cases():
@@ -101,6 +102,8 @@ def main():
                 after = run(binary, text, seed, True, d)
                 goal = (f"{after['goal']:.2f} / {after['goal_after']:.2f}"
                         if "failed" not in after and after["goal_after"] is not None else "")
+                if goal and after.get("goal_predicted") is not None:
+                    goal += f" (predicted {after['goal_predicted']:.2f})"
                 k = after.get("k_error")
                 kerr = f"{k[0]:+.1f}, {k[2]:+.1f}" if k else (after.get("reason") or "")
                 if after.get("applied") is False:

@@ -53,6 +53,18 @@ pub struct ObjectPose {
     pub covariance: Mat6,
 }
 
+impl ObjectPose {
+    /// The first-order covariance (px²) of the pixel of the object-frame point `p`, `J Σ Jᵀ` with `J` its
+    /// pixel's Jacobian in `ε` and `Σ` [`Self::covariance`]; `None` when `p` is at or behind the camera.
+    pub fn image_covariance(&self, k: &Intrinsics, p: &Point3) -> Option<nalgebra::Matrix2<f64>> {
+        let q = self.camera_T_object * p;
+        geometry::camera::in_front(q.z).then(|| {
+            let j = pixel_jacobian(k, &q);
+            j * self.covariance * j.transpose()
+        })
+    }
+}
+
 /// The signed distance of `e` to the line through `a` and `b` and its gradients in `a` and `b`.
 fn line_distance(a: &Point2, b: &Point2, e: &Point2) -> (f64, RowVector2<f64>, RowVector2<f64>) {
     let w = b - a;
@@ -343,6 +355,39 @@ mod tests {
         assert!(f.covariance.trace() < free.covariance.trace());
         let bad = Standing { tilt_sigma_rad: 0.0, ..standing };
         assert!(fit_standing(&k(), &points, &edges, &start, 0.1, Some(&bad)).is_err());
+    }
+
+    #[test]
+    fn the_image_covariance_matches_monte_carlo() {
+        // Noisy points and lines (σ = 0.2 px), many fits: the spread of a far point's pixel against
+        // `image_covariance`.
+        use rand::SeedableRng;
+        let t = truth();
+        let (points, edges) = data(&t);
+        let far = Point3::new(0.05, -0.04, 0.2);
+        let sigma = 0.2;
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let mut g = || sigma * testkit::pose_setup::gaussian(&mut rng);
+        let reference = fit(&k(), &points, &edges, &t, sigma).unwrap();
+        let predicted = reference.image_covariance(&k(), &far).unwrap();
+        let centre = k().project_pinhole(&(t * far)).unwrap();
+        let (mut sum, runs) = (nalgebra::Matrix2::zeros(), 2000);
+        for _ in 0..runs {
+            let p: Vec<_> = points.iter().map(|(m, u)| (*m, Point2::new(u.x + g(), u.y + g()))).collect();
+            let e: Vec<_> = edges
+                .iter()
+                .map(|m| EdgeMatch {
+                    edge: m.edge,
+                    segment: m.segment.map(|s| Point2::new(s.x + g(), s.y + g())),
+                })
+                .collect();
+            let f = fit(&k(), &p, &e, &t, sigma).unwrap();
+            let d = k().project_pinhole(&(f.camera_T_object * far)).unwrap() - centre;
+            sum += d * d.transpose();
+        }
+        let measured = sum / runs as f64;
+        let rel = (measured.trace() - predicted.trace()).abs() / predicted.trace();
+        assert!(rel < 0.1, "measured {measured} predicted {predicted}");
     }
 
     #[test]

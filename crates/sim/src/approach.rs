@@ -61,6 +61,11 @@ pub struct ApproachReport {
     /// The recomputed grasp goal image against the true one (px; `goal_error_px` is the first one's).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub goal_error_px: Option<f64>,
+    /// Its predicted RMS error from the refit's covariance at the pixel noise the fit assumes (px, the
+    /// RMS over the marks of the 2-D standard deviation, `sqrt(mean tr Σ_j)`; `K`'s own uncertainty left
+    /// out): the counterpart of `goal_error_px`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub predicted_goal_error_px: Option<f64>,
     /// The frame (robot time, s) at which the goal was recomputed.
     pub at_s: f64,
     /// Wall time of the estimate and the new fit (ms).
@@ -141,6 +146,7 @@ impl Approach {
             intrinsics_error_px: None,
             rms_px: None,
             goal_error_px: None,
+            predicted_goal_error_px: None,
             at_s: now_s,
             ms: 0.0,
         };
@@ -190,8 +196,9 @@ impl Approach {
         // The table (`z = 0` of W) in the camera frame, from the camera's pose the same fit gave.
         let camera_T_base = s.z.inverse();
         let table = (camera_T_base.rotation * geometry::Vec3::z(), camera_T_base.translation.vector);
-        let new = self.goals_with(world, m, &k, sigma, table)?;
+        let (new, predicted) = self.goals_with(world, m, &k, sigma, table)?;
         report.goal_error_px = Some(rms(&new.grasp.image, &goals.exact[1]));
+        report.predicted_goal_error_px = predicted;
         let guard = keep_out_guard(world, &new.grasp.camera_T_gripper);
         controller.retarget(new, k, Some(guard)).map_err(|e| e.to_string())?;
         report.applied = true;
@@ -211,7 +218,7 @@ impl Approach {
         k: &Intrinsics,
         sigma: f64,
         table: (geometry::Vec3, geometry::Vec3),
-    ) -> Result<cell::Goals, String> {
+    ) -> Result<(cell::Goals, Option<f64>), String> {
         let mut init = m.camera_T_object;
         init.translation.vector *= k.fx / m.focal;
         let up = geometry::Vec3::z();
@@ -234,7 +241,14 @@ impl Approach {
                 .map_err(|e| format!("a goal mark: {e}"))
         };
         let (pre, grasp) = (image(&world.base_T_pregrasp)?, image(&world.base_T_grasp)?);
-        cell::Goals::from_images(k, &world.controller_marks, Some(&pre), &grasp).map_err(|e| e.to_string())
+        let object_T_grasp = object_T(&world.base_T_grasp);
+        let traces: Option<Vec<f64>> = (world.controller_marks.iter())
+            .map(|b| fit.image_covariance(k, &(object_T_grasp * b)).map(|c| c.trace()))
+            .collect();
+        let predicted = traces.map(|t| (t.iter().sum::<f64>() / t.len().max(1) as f64).sqrt());
+        let goals = cell::Goals::from_images(k, &world.controller_marks, Some(&pre), &grasp)
+            .map_err(|e| e.to_string())?;
+        Ok((goals, predicted))
     }
 }
 
@@ -282,6 +296,8 @@ mod tests {
         assert!(r.converged && r.collisions == 0, "{r:?}");
         assert!(r.grasp_error.rotation_deg < 0.5, "{:?}", r.grasp_error);
         assert!(r.grasp_error.translation_mm < 1.0, "{:?}", r.grasp_error);
+        let a = r.approach_intrinsics.unwrap();
+        assert!(a.predicted_goal_error_px.is_some_and(|p| p > 0.0 && p < 1.0), "{a:?}");
     }
 
     /// With the goal from the true projection there is no localization to refine: nothing runs.

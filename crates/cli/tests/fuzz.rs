@@ -273,7 +273,7 @@ fn mutated_image(kind: usize, edits: &[(usize, u8)], cut: usize) -> Vec<u8> {
         let k = at % bytes.len();
         bytes[k] = b;
     }
-    if cut % 4 == 0 {
+    if cut.is_multiple_of(4) {
         bytes.truncate(cut % (bytes.len() + 1));
     }
     bytes

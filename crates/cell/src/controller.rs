@@ -148,6 +148,9 @@ pub struct Controller {
     observer: Observer,
     frames: u32,
     iterations: u32,
+    /// The twist last sent (G): after a stop the loop brakes from it to rest within the acceleration
+    /// limits.
+    sent: Vec6,
 }
 
 /// What a servo step asks for.
@@ -188,6 +191,7 @@ impl Controller {
             keep_out: None,
             frames: 0,
             iterations: 0,
+            sent: Vec6::zeros(),
         })
     }
 
@@ -286,6 +290,7 @@ impl Controller {
             timing: Timing::default(),
         };
         if self.status != Status::Running {
+            out.twist = self.brake();
             return out;
         }
         let seen = match self.measure(frame, &mut out) {
@@ -438,7 +443,40 @@ impl Controller {
     fn stop(&mut self, mut out: Output, reason: StopReason) -> Output {
         self.status = Status::Stopped(reason);
         out.status = self.status;
+        out.twist = self.brake();
         out
+    }
+
+    /// After a stop: the next period of the deceleration to rest from the twist last sent, within the
+    /// acceleration limits (the stop the keep-out's prediction assumed), then rest. Converged: rest.
+    fn brake(&mut self) -> Twist {
+        let cfg = &self.config.servo;
+        self.sent = match self.status {
+            Status::Stopped(_) => servo::decelerate_to_rest(&self.sent, &cfg.limits, cfg.period_s),
+            _ => Vec6::zeros(),
+        };
+        Twist::from_vector(&self.sent)
+    }
+
+    /// Whether the loop has stopped and its twist is at rest (nothing more to command).
+    pub fn at_rest(&self) -> bool {
+        match self.status {
+            Status::Running | Status::PreGraspReached => false,
+            Status::Stopped(_) => self.sent == Vec6::zeros(),
+            Status::Converged => true,
+        }
+    }
+
+    /// The keep-out guard, when the loop has one.
+    pub fn keep_out(&self) -> Option<&KeepOutGuard> {
+        self.keep_out.as_ref()
+    }
+
+    /// The pose the keep-out checks (`camera_T_gripper`, the filtered estimate the next command acts on)
+    /// and its RMS errors; `None` before the first servo step.
+    pub fn keep_out_pose(&self) -> Option<(Pose, servo::PoseStd)> {
+        let sup = self.supervisor.as_ref()?;
+        Some(self.servo.filtered_pose_with_std(&sup.state))
     }
 
     /// Commands `twist`: the next frame's prediction (images), the frame budget.
@@ -454,6 +492,7 @@ impl Controller {
         if self.frames >= self.config.frame_budget() {
             self.status = Status::Stopped(StopReason::FrameBudget);
         }
+        self.sent = twist;
         out.twist = Twist::from_vector(&twist);
         out.status = Status::Running;
         out.tau = self.state().map_or(0.0, |s| s.tau);

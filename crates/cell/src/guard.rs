@@ -13,8 +13,8 @@
 //! 1–4°). The table and the corridor are not grown: the approach to the grasp runs down the corridor to 2 cm
 //! above the table, and the guard stops only what goes deeper than where it starts.
 
-use geometry::{Point3, Pose, Vec6, se3};
-use servo::{Intrusion, KeepOut, PoseStd, TwistLimits, decelerate_to_rest, steps_to_rest};
+use geometry::{Pose, Vec6, se3};
+use servo::{Intrusion, KeepOut, OrientedBox, PoseStd, TwistLimits, decelerate_to_rest, steps_to_rest};
 
 /// The keep-out in the arm's base frame W and what the controller needs to place the gripper in it.
 #[derive(Debug, Clone, PartialEq)]
@@ -23,8 +23,9 @@ pub struct KeepOutGuard {
     pub keep_out: KeepOut,
     /// The camera's pose in W as the controller knows it, `base_T_camera`.
     pub base_T_camera: Pose,
-    /// The gripper's outline: the corners of its fingers and palm, in G (m).
-    pub points: Vec<Point3>,
+    /// The gripper: its fingers and palm as boxes in G (`world_T_box` read as `G_T_box`), checked whole
+    /// against the object's box (`servo::KeepOut::intrusion_of_boxes`).
+    pub boxes: Vec<OrientedBox>,
     /// Outside the corridor the object's box grows by this many RMS errors of the estimated gripper's
     /// outline points ([`KeepOutGuard::check_estimated`]); 0: the margin of `keep_out` alone.
     pub object_sigmas: f64,
@@ -57,7 +58,7 @@ impl KeepOutGuard {
         limits: &TwistLimits,
         dt: f64,
     ) -> Option<Intrusion> {
-        let reach = self.points.iter().map(|p| p.coords.norm()).fold(0.0, f64::max);
+        let reach = self.reach_m();
         let grow = self.object_sigmas * std.point_m(reach);
         if !grow.is_finite() {
             let unknown = Intrusion::IntoObject { point: 0, depth_m: f64::INFINITY };
@@ -65,7 +66,13 @@ impl KeepOutGuard {
         }
         let mut keep_out = self.keep_out;
         keep_out.object_margin_m += grow;
+        keep_out.table_margin_m += grow;
         self.check_with(&keep_out, camera_T_gripper, twist, limits, dt)
+    }
+
+    /// The distance of the gripper's farthest corner from G (m).
+    pub fn reach_m(&self) -> f64 {
+        self.boxes.iter().flat_map(|b| b.corners()).map(|c| c.coords.norm()).fold(0.0, f64::max)
     }
 
     fn check_with(
@@ -76,8 +83,13 @@ impl KeepOutGuard {
         limits: &TwistLimits,
         dt: f64,
     ) -> Option<Intrusion> {
+        // In the corridor the approach runs close to the table by design: there its margin is not grown.
+        let intrusion = |pose: &Pose| {
+            let k = if keep_out.in_corridor(pose) { &self.keep_out } else { keep_out };
+            k.intrusion_of_boxes(pose, &self.boxes)
+        };
         let mut pose = self.base_T_camera * camera_T_gripper;
-        let start = keep_out.intrusion(&pose, &self.points);
+        let start = intrusion(&pose);
         let mut t = *twist;
         let periods = steps_to_rest(twist, limits, dt) + 1;
         for _ in 0..periods {
@@ -87,7 +99,7 @@ impl KeepOutGuard {
             let step = se3::exp(&(t * (dt / SUBSTEPS as f64)));
             for _ in 0..SUBSTEPS {
                 pose *= step;
-                if let Some(i) = keep_out.intrusion(&pose, &self.points)
+                if let Some(i) = intrusion(&pose)
                     && !no_deeper(&start, &i)
                 {
                     return Some(i);
@@ -119,7 +131,7 @@ mod tests {
     use super::*;
     use geometry::Vec3;
     use nalgebra::{Translation3, UnitQuaternion};
-    use servo::{Corridor, OrientedBox, Plane};
+    use servo::{Corridor, Plane};
 
     /// A 4 cm cube on the table at z = 0 under a camera looking straight down from 1 m; grasped from above.
     fn guard() -> KeepOutGuard {
@@ -141,9 +153,13 @@ mod tests {
             },
         };
         let base_T_camera = Pose::from_parts(Translation3::new(0.0, 0.0, 1.0), down);
-        // A fingertip 1 cm beyond G and a palm corner behind it.
-        let points = vec![Point3::new(0.0, 0.0, 0.01), Point3::new(0.03, 0.0, -0.05)];
-        KeepOutGuard { keep_out, base_T_camera, points, object_sigmas: 2.0 }
+        // A fingertip 1 cm beyond G and a palm corner behind it (boxes of no extent: points).
+        let point = |x: f64, y: f64, z: f64| OrientedBox {
+            world_T_box: Pose::translation(x, y, z),
+            half_extents: Vec3::zeros(),
+        };
+        let boxes = vec![point(0.0, 0.0, 0.01), point(0.03, 0.0, -0.05)];
+        KeepOutGuard { keep_out, base_T_camera, boxes, object_sigmas: 2.0 }
     }
 
     #[test]

@@ -91,6 +91,58 @@ fn corridor_coordinates(c: &Corridor, world_T_gripper: &Pose) -> (f64, f64, f64)
     (p.xy().norm(), p.z, grasp_T_gripper.rotation.angle())
 }
 
+impl OrientedBox {
+    /// The box grown by `margin_m` on every side.
+    pub fn grown(&self, margin_m: f64) -> Self {
+        Self { world_T_box: self.world_T_box, half_extents: self.half_extents.add_scalar(margin_m) }
+    }
+
+    /// The box given in a frame F (`world_T_box` read as `F_T_box`), placed by `world_T_F`.
+    pub fn placed(&self, world_T_F: &Pose) -> Self {
+        Self { world_T_box: world_T_F * self.world_T_box, half_extents: self.half_extents }
+    }
+
+    /// The eight corners (W).
+    pub fn corners(&self) -> [Point3; 8] {
+        let h = &self.half_extents;
+        std::array::from_fn(|i| {
+            let s = |bit: usize, v: f64| if i & bit == 0 { -v } else { v };
+            self.world_T_box * Point3::new(s(1, h.x), s(2, h.y), s(4, h.z))
+        })
+    }
+
+    /// The penetration depth of two boxes (m): the smallest overlap of their projections over the 15
+    /// axes of the separating-axis test (the 3 + 3 face normals and the 9 edge cross products), 0 when a
+    /// separating axis exists (apart, or just touching).
+    pub fn penetration(&self, other: &OrientedBox) -> f64 {
+        let a = self.world_T_box.rotation.to_rotation_matrix().into_inner();
+        let b = other.world_T_box.rotation.to_rotation_matrix().into_inner();
+        let d = other.world_T_box.translation.vector - self.world_T_box.translation.vector;
+        let overlap = |axis: Vec3| {
+            let n = axis.norm();
+            if n < 1e-9 {
+                return f64::INFINITY;
+            }
+            let axis = axis / n;
+            let r = |m: &geometry::Mat3, h: &Vec3| {
+                (0..3).map(|i| h[i] * m.column(i).dot(&axis).abs()).sum::<f64>()
+            };
+            r(&a, &self.half_extents) + r(&b, &other.half_extents) - d.dot(&axis).abs()
+        };
+        let mut least = f64::INFINITY;
+        for i in 0..3 {
+            least = least.min(overlap(a.column(i).into_owned())).min(overlap(b.column(i).into_owned()));
+            for j in 0..3 {
+                least = least.min(overlap(a.column(i).cross(&b.column(j))));
+            }
+            if least <= 0.0 {
+                return 0.0;
+            }
+        }
+        least
+    }
+}
+
 impl KeepOut {
     /// Whether the gripper at `world_T_gripper` is in the approach corridor (see the module's doc).
     pub fn in_corridor(&self, world_T_gripper: &Pose) -> bool {
@@ -101,16 +153,12 @@ impl KeepOut {
 
     /// The first intrusion of the gripper, with its `points` (in G), at `world_T_gripper`; `None` if none.
     pub fn intrusion(&self, world_T_gripper: &Pose, points: &[Point3]) -> Option<Intrusion> {
-        let c = &self.corridor;
-        let (lateral, along, angle) = corridor_coordinates(c, world_T_gripper);
-        if lateral <= c.radius_m && angle <= c.max_angle_rad && along > c.overshoot_m {
-            return Some(Intrusion::PastGrasp { past_m: along });
+        if let Some(past) = self.past_grasp(world_T_gripper) {
+            return Some(past);
         }
-        let t = &self.table;
         for (i, g) in points.iter().enumerate() {
-            let height = t.normal.dot(&(world_T_gripper * g).coords) - t.offset_m;
-            if height < self.table_margin_m {
-                return Some(Intrusion::BelowTable { point: i, depth_m: self.table_margin_m - height });
+            if let Some(below) = self.below_table(i, &(world_T_gripper * g)) {
+                return Some(below);
             }
         }
         if self.in_corridor(world_T_gripper) {
@@ -127,6 +175,46 @@ impl KeepOut {
             }
         }
         None
+    }
+
+    /// The first intrusion of the gripper made of `boxes` (in G: `world_T_box` read as `G_T_box`) at
+    /// `world_T_gripper`; `None` if none. Unlike [`Self::intrusion`] on a few outline points, a box is
+    /// caught however it meets the object's box (an edge of the object into a finger's face, say): the
+    /// separating-axis test ([`OrientedBox::penetration`]) against the grown box; the table against every
+    /// corner (a box's lowest point is one). An intrusion's `point` is then the index of the box.
+    pub fn intrusion_of_boxes(&self, world_T_gripper: &Pose, boxes: &[OrientedBox]) -> Option<Intrusion> {
+        if let Some(past) = self.past_grasp(world_T_gripper) {
+            return Some(past);
+        }
+        let placed = |b: &OrientedBox| b.placed(world_T_gripper);
+        for (i, b) in boxes.iter().enumerate() {
+            if let Some(below) = placed(b).corners().iter().find_map(|c| self.below_table(i, c)) {
+                return Some(below);
+            }
+        }
+        if self.in_corridor(world_T_gripper) {
+            return None;
+        }
+        let grown = self.object.grown(self.object_margin_m);
+        boxes.iter().enumerate().find_map(|(i, b)| {
+            let depth = grown.penetration(&placed(b));
+            (depth > 0.0).then_some(Intrusion::IntoObject { point: i, depth_m: depth })
+        })
+    }
+
+    /// Past the grasp along the corridor's axis by more than it allows.
+    fn past_grasp(&self, world_T_gripper: &Pose) -> Option<Intrusion> {
+        let c = &self.corridor;
+        let (lateral, along, angle) = corridor_coordinates(c, world_T_gripper);
+        (lateral <= c.radius_m && angle <= c.max_angle_rad && along > c.overshoot_m)
+            .then_some(Intrusion::PastGrasp { past_m: along })
+    }
+
+    /// The point `p` (W, of the gripper's part `i`) below the table plus its margin.
+    fn below_table(&self, i: usize, p: &Point3) -> Option<Intrusion> {
+        let height = self.table.normal.dot(&p.coords) - self.table.offset_m;
+        (height < self.table_margin_m)
+            .then_some(Intrusion::BelowTable { point: i, depth_m: self.table_margin_m - height })
     }
 
     /// The first intrusion on the motion from `world_T_gripper` under the body twist `twist` (G) over

@@ -46,33 +46,18 @@ impl Obb {
     }
 
     /// The penetration depth of two boxes (m): the smallest overlap over the 15 separating axes, 0 when
-    /// they are apart or just touching.
+    /// they are apart or just touching (`servo::OrientedBox::penetration`).
     pub fn penetration(&self, other: &Obb) -> f64 {
-        let d = other.centre - self.centre;
-        let mut axes = [Vec3::zeros(); 15];
-        for i in 0..3 {
-            axes[i] = self.axes.column(i).into_owned();
-            axes[3 + i] = other.axes.column(i).into_owned();
-            for j in 0..3 {
-                axes[6 + 3 * i + j] = self.axes.column(i).cross(&other.axes.column(j));
-            }
+        self.oriented().penetration(&other.oriented())
+    }
+
+    /// The same box as the keep-out's `servo::OrientedBox` (its frame in W and half extents).
+    pub fn oriented(&self) -> servo::OrientedBox {
+        let rotation = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(self.axes));
+        servo::OrientedBox {
+            world_T_box: Pose::from_parts(self.centre.into(), rotation),
+            half_extents: self.half,
         }
-        let mut min_overlap = f64::INFINITY;
-        for a in axes {
-            let n = a.norm();
-            if n < 1e-9 {
-                continue;
-            }
-            let a = a / n;
-            let ra: f64 = (0..3).map(|i| self.half[i] * self.axes.column(i).dot(&a).abs()).sum();
-            let rb: f64 = (0..3).map(|i| other.half[i] * other.axes.column(i).dot(&a).abs()).sum();
-            let overlap = ra + rb - d.dot(&a).abs();
-            if overlap <= 0.0 {
-                return 0.0;
-            }
-            min_overlap = min_overlap.min(overlap);
-        }
-        min_overlap
     }
 }
 

@@ -8,7 +8,7 @@
 
 use crate::world::World;
 use cell::KeepOutGuard;
-use geometry::{Point3, Pose, Vec3};
+use geometry::{Pose, Vec3};
 use servo::{Corridor, KeepOut, OrientedBox, Plane};
 
 /// How far the gripper's origin may be from the approach axis inside the corridor (m).
@@ -59,11 +59,10 @@ pub fn keep_out_guard(world: &World, camera_T_grasp: &Pose) -> KeepOutGuard {
             overshoot_m: OVERSHOOT_M,
         },
     };
-    let points = world
+    let boxes = world
         .gripper_boxes(&Pose::identity(), world.scenario.gripper.opening_m)
         .iter()
-        .flat_map(|b| b.corners())
-        .map(Point3::from)
+        .map(|b| b.oriented())
         .collect();
-    KeepOutGuard { keep_out, base_T_camera: world.base_T_camera, points, object_sigmas: OBJECT_SIGMAS }
+    KeepOutGuard { keep_out, base_T_camera: world.base_T_camera, boxes, object_sigmas: OBJECT_SIGMAS }
 }

@@ -97,6 +97,20 @@ struct Cell<'w> {
     trace: Vec<TraceRow>,
     /// The intrinsics from the approach's frames and the goal recomputed with them.
     approach: Approach,
+    /// Called after every period (audits of the loop).
+    probe: &'w mut dyn FnMut(&Tick<'_>),
+}
+
+/// What a probe of [`run_probed`] sees after each control period.
+pub struct Tick<'a> {
+    /// The world (the truth).
+    pub world: &'a World,
+    /// The controller, after the frame.
+    pub controller: &'a Controller,
+    /// Its output for the frame.
+    pub output: &'a Output,
+    /// The true arm's joints after the period (rad).
+    pub joints: [f64; 6],
 }
 
 /// The controller's configuration for a world: the scenario's servo parameters (with the mode override),
@@ -138,6 +152,11 @@ struct DelayLine {
 }
 
 impl DelayLine {
+    /// Whether every command acting or on its way is the zero twist.
+    fn at_rest(&self) -> bool {
+        self.acting == Vec6::zeros() && self.pending.iter().all(|(_, t)| *t == Vec6::zeros())
+    }
+
     /// The command issued at `now_s`, then the pieces `(duration, twist)` of the period `[now_s, now_s +
     /// dt)` in order.
     fn period(&mut self, now_s: f64, dt: f64, twist: Vec6) -> Vec<(f64, Vec6)> {
@@ -180,6 +199,17 @@ pub fn run_guarded(
     mode: Option<JacobianMode>,
     observations: Option<Observations>,
     keep_out: bool,
+) -> Result<Outcome, SimError> {
+    run_probed(scenario, mode, observations, keep_out, &mut |_| {})
+}
+
+/// [`run_guarded`] with `probe` called after every control period.
+pub fn run_probed(
+    scenario: &Scenario,
+    mode: Option<JacobianMode>,
+    observations: Option<Observations>,
+    keep_out: bool,
+    probe: &mut dyn FnMut(&Tick<'_>),
 ) -> Result<Outcome, SimError> {
     let t_start = Instant::now();
     let mut world = World::new(scenario)?;
@@ -224,6 +254,7 @@ pub fn run_guarded(
         tally: Tally { min_margin: f64::INFINITY, last_measured: f64::NAN, ..Tally::default() },
         trace: Vec::new(),
         approach: Approach::new(&world, &goals),
+        probe,
     };
     let end = cell.servo_loop(&goals)?;
     let mut outcome = cell.finish(end, &goals, config.servo.mode, t_start);
@@ -260,15 +291,45 @@ impl Cell<'_> {
                 Status::Stopped(StopReason::NoInitialPose(e)) => {
                     return Err(Infeasible::NoInitialPose(e).into());
                 }
-                Status::Stopped(r) => return Ok(End::Stopped(RunStop::Cell(r))),
+                Status::Stopped(r) => return self.brake(out, r),
             }
             self.move_arm(&out, dropped, &s_true)?;
             if self.world.true_arm.check_limits(&self.q).is_err() {
                 return Ok(End::Stopped(RunStop::JointLimit));
             }
             if let Status::Stopped(r) = self.controller.status() {
-                return Ok(End::Stopped(RunStop::Cell(r)));
+                let frame = self.missing_frame();
+                let out = self.controller.on_frame(&frame);
+                return self.brake(out, r);
             }
+        }
+    }
+
+    /// After the controller's stop `reason`: the arm carries out the braking the controller commands
+    /// (`out` is its first period) and the commands still on their way, until it is at rest.
+    fn brake(&mut self, mut out: Output, reason: StopReason) -> Result<End, SimError> {
+        // Far more than the deceleration from the speed limits plus the latency take.
+        for _ in 0..250 {
+            if self.controller.at_rest() && self.arm.at_rest() {
+                break;
+            }
+            let s_true = self.world.true_image(&self.world.true_arm.forward(&self.q));
+            self.move_arm(&out, false, &s_true.unwrap_or([Point2::origin(); 4]))?;
+            if self.world.true_arm.check_limits(&self.q).is_err() {
+                return Ok(End::Stopped(RunStop::JointLimit));
+            }
+            let frame = self.missing_frame();
+            out = self.controller.on_frame(&frame);
+        }
+        Ok(End::Stopped(RunStop::Cell(reason)))
+    }
+
+    /// A frame without an observation, at the current tick.
+    fn missing_frame(&self) -> Frame<'static> {
+        Frame {
+            stamp_s: self.tick as f64 * self.world.scenario.servo.period_s,
+            observation: Observation::Missing,
+            joints: Some(self.q),
         }
     }
 
@@ -342,6 +403,7 @@ impl Cell<'_> {
             joints: self.q,
             penetration_mm: pen * 1e3,
         });
+        (self.probe)(&Tick { world, controller: &self.controller, output: out, joints: self.q });
         Ok(())
     }
 }

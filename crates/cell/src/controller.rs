@@ -306,9 +306,10 @@ impl Controller {
                 Err(r) => return self.stop(out, r),
             },
         };
-        if let Some(r) = self.keep_out_intrusion(&twist) {
-            return self.stop(out, StopReason::KeepOut(r));
-        }
+        let twist = match self.keep_out_twist(twist, now_s) {
+            Ok(t) => t,
+            Err(r) => return self.stop(out, StopReason::KeepOut(r)),
+        };
         self.command(twist, now_s, &mut out);
         out
     }
@@ -318,6 +319,37 @@ impl Controller {
         self.supervisor
             .as_mut()
             .map_or(Vec6::zeros(), |s| s.without_marks(&self.servo, now_s).twist.to_vector())
+    }
+
+    /// The twist to send under the keep-out: `twist` when its motion then the stop is clear; else, where
+    /// slowing down is allowed ([`Self::may_slow`]), the fastest of `twist / 2ᵏ` (`k = 1..=3`, within the
+    /// acceleration limits of the twist last sent) whose motion is clear, recorded as the period's twist;
+    /// else the intrusion (the loop stops and brakes).
+    fn keep_out_twist(&mut self, twist: Vec6, now_s: f64) -> Result<Vec6, servo::Intrusion> {
+        let Some(first) = self.keep_out_intrusion(&twist) else { return Ok(twist) };
+        if !self.may_slow() {
+            return Err(first);
+        }
+        let cfg = self.config.servo;
+        for f in [0.5, 0.25, 0.125] {
+            let slower = cfg.limits.apply(&(twist * f), &self.sent, cfg.period_s);
+            if self.keep_out_intrusion(&slower).is_none() {
+                if let Some(sup) = &mut self.supervisor {
+                    sup.replace_twist(now_s, &slower);
+                }
+                return Ok(slower);
+            }
+        }
+        Err(first)
+    }
+
+    /// Whether the keep-out may slow the motion down rather than stop it: only along the planned path
+    /// (`planned` mode, before its end), whose geometry is fixed in advance, so that a slower motion passes
+    /// the object along it. The image laws push on toward their goal: slowed each time the guard refuses,
+    /// they creep toward the object through the pose's noise (docs/experiments.md), so they stop.
+    fn may_slow(&self) -> bool {
+        self.config.servo.mode == servo::JacobianMode::Planned
+            && self.state().is_some_and(|s| s.path.is_some() && s.tau < 1.0)
     }
 
     /// The keep-out's verdict on commanding `twist` from the pose it acts on: the filtered pose

@@ -10,8 +10,15 @@
 //! outline point from G). With one frame's pose at 1 px of pixel noise that is a centimetre or more
 //! (mostly along the camera's depth), the size of the relative error between the estimated gripper and
 //! the estimated object found on the runs that touched the object with a 2 mm margin alone (2–16 mm,
-//! 1–4°). The table and the corridor are not grown: the approach to the grasp runs down the corridor to 2 cm
-//! above the table, and the guard stops only what goes deeper than where it starts.
+//! 1–4°), plus `scale_error` times the gripper's distance from the grasp (the intrinsics' scale error,
+//! which the pixel noise does not explain). The table's margin grows alike outside the corridor; in the
+//! corridor neither grows: the approach to the grasp runs down it to 2 cm above the table. The gripper is
+//! checked as its boxes (fingers, palm) whole, by the separating-axis test against the grown object box:
+//! its corners alone miss an edge of the object entering a finger's or the palm's face.
+//!
+//! The stop is reachable: the loop that refuses a twist brakes from the twist last sent, at the
+//! acceleration limits (`cell::Controller` after a stop), which is the motion this check predicted for it
+//! a period before (that twist for one period, then the deceleration to rest).
 
 use geometry::{Pose, Vec6, se3};
 use servo::{Intrusion, KeepOut, OrientedBox, PoseStd, TwistLimits, decelerate_to_rest, steps_to_rest};
@@ -29,6 +36,11 @@ pub struct KeepOutGuard {
     /// Outside the corridor the object's box grows by this many RMS errors of the estimated gripper's
     /// outline points ([`KeepOutGuard::check_estimated`]); 0: the margin of `keep_out` alone.
     pub object_sigmas: f64,
+    /// Outside the corridor the object's box (and the table's margin) also grows by this fraction of the
+    /// estimated gripper's distance from the grasp: the relative scale error of the controller's
+    /// intrinsics, which moves the estimated gripper against the estimated object (both placed with
+    /// them) by about that fraction of their distance; 0: none.
+    pub scale_error: f64,
 }
 
 /// Checks per control period of the predicted motion.
@@ -59,7 +71,9 @@ impl KeepOutGuard {
         dt: f64,
     ) -> Option<Intrusion> {
         let reach = self.reach_m();
-        let grow = self.object_sigmas * std.point_m(reach);
+        let to_grasp = (self.base_T_camera * camera_T_gripper).translation.vector
+            - self.keep_out.corridor.world_T_grasp.translation.vector;
+        let grow = self.object_sigmas * std.point_m(reach) + self.scale_error * to_grasp.norm();
         if !grow.is_finite() {
             let unknown = Intrusion::IntoObject { point: 0, depth_m: f64::INFINITY };
             return (*twist != Vec6::zeros()).then_some(unknown);
@@ -159,7 +173,7 @@ mod tests {
             half_extents: Vec3::zeros(),
         };
         let boxes = vec![point(0.0, 0.0, 0.01), point(0.03, 0.0, -0.05)];
-        KeepOutGuard { keep_out, base_T_camera, boxes, object_sigmas: 2.0 }
+        KeepOutGuard { keep_out, base_T_camera, boxes, object_sigmas: 2.0, scale_error: 0.0 }
     }
 
     #[test]

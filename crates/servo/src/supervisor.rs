@@ -144,6 +144,15 @@ impl<const N: usize, const H: usize> Supervisor<N, H> {
         Ok(SupervisedOutput { twist: Twist::from_vector(&twist), frame, step })
     }
 
+    /// Replaces the twist sent in the period at `now_s` (s) by `twist` (G; a slower one the caller chose,
+    /// within the acceleration limits of the previous period's): the state's twist, from which the next
+    /// step's acceleration limits count, and the prediction's record (a later record at the same time
+    /// supersedes the earlier one).
+    pub fn replace_twist(&mut self, now_s: f64, twist: &Vec6) {
+        self.state.twist = *twist;
+        self.predictor.record(now_s, twist);
+    }
+
     /// One period without a usable frame (the marks lost): the deceleration to rest.
     pub fn without_marks(&mut self, servo: &Servo<N>, now_s: f64) -> SupervisedOutput {
         let cfg = &servo.config;

@@ -100,6 +100,16 @@ fn probe(
         tick += 1;
         if stopped_at.is_none() && !matches!(t.output.status, cell::Status::Running) {
             stopped_at = Some(tick);
+            if let cell::Status::Stopped(cell::StopReason::KeepOut(i)) = t.output.status {
+                let std = t.controller.keep_out_pose().map(|p| p.1);
+                eprintln!(
+                    "STOP {index} {} tick {tick} {:?} tau {:.3} v {:.3} {i:?} std {std:?}",
+                    mode.name(),
+                    t.controller.phase(),
+                    t.output.tau,
+                    t.controller.state().map_or(f64::NAN, |s| s.twist.fixed_rows::<3>(0).norm()),
+                );
+            }
         }
         if line.is_some() {
             return;

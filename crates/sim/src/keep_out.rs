@@ -24,6 +24,11 @@ const OVERSHOOT_M: f64 = 0.02;
 /// outline (`cell::KeepOutGuard::object_sigmas`; docs/experiments.md, "Are the keep-out stops real?", for
 /// 0 to 3).
 const OBJECT_SIGMAS: f64 = 2.0;
+/// Outside the corridor the keep-out also grows by this fraction of the gripper's distance from the grasp
+/// (`cell::KeepOutGuard::scale_error`): the part of the intrinsics' error (the batch draws focal errors
+/// up to ±10%) that the pixel noise's margin does not hold; docs/experiments.md, "The stop that brakes",
+/// for 0, 0.03 and 0.05.
+const SCALE_ERROR: f64 = 0.03;
 /// The object's box grown by this on every side (m).
 const OBJECT_MARGIN_M: f64 = 0.002;
 
@@ -64,5 +69,11 @@ pub fn keep_out_guard(world: &World, camera_T_grasp: &Pose) -> KeepOutGuard {
         .iter()
         .map(|b| b.oriented())
         .collect();
-    KeepOutGuard { keep_out, base_T_camera: world.base_T_camera, boxes, object_sigmas: OBJECT_SIGMAS }
+    KeepOutGuard {
+        keep_out,
+        base_T_camera: world.base_T_camera,
+        boxes,
+        object_sigmas: OBJECT_SIGMAS,
+        scale_error: SCALE_ERROR,
+    }
 }

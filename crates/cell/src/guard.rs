@@ -216,7 +216,7 @@ mod tests {
     }
 
     #[test]
-    fn an_uncertain_pose_keeps_the_gripper_farther_from_the_object_but_not_from_the_table() {
+    fn an_uncertain_pose_keeps_the_gripper_farther_from_the_object_and_the_table_outside_the_corridor() {
         let g = guard();
         let (lim, dt) = (TwistLimits::default(), 0.04);
         let camera_T_base = g.base_T_camera.inverse();
@@ -244,9 +244,14 @@ mod tests {
         let lost = PoseStd { translation_m: f64::NAN, rotation_rad: 0.0 };
         assert!(g.check_estimated(&beside, &lost, &slow, &lim, dt).is_some());
         assert!(g.check_estimated(&beside, &lost, &Vec6::zeros(), &lim, dt).is_none());
-        // Far from the object over the table, the table's margin does not grow: 5 cm above it, clear.
+        // Far from the object over the table (the fingertip 3 cm above it) the table's margin grows alike
+        // outside the corridor: known to 5 mm RMS (1 cm more margin) clear, to 20 mm (4 cm) refused.
         let over_table = camera_T_base * Pose::from_parts(Translation3::new(0.3, 0.0, 0.04), down);
-        assert!(g.check_estimated(&over_table, &mm(20.0), &slow, &lim, dt).is_none());
+        assert!(g.check_estimated(&over_table, &mm(5.0), &slow, &lim, dt).is_none());
+        assert!(matches!(
+            g.check_estimated(&over_table, &mm(20.0), &slow, &lim, dt),
+            Some(Intrusion::BelowTable { .. })
+        ));
         // On the corridor's axis the approach goes on whatever the uncertainty.
         let on_axis = camera_T_base * g.keep_out.corridor.world_T_grasp * Pose::translation(0.0, 0.0, -0.02);
         assert!(g.check_estimated(&on_axis, &mm(20.0), &slow, &lim, dt).is_none());

@@ -3,7 +3,10 @@
 //! the collision tolerance), one line at its first touching period: what the guard saw (the estimated
 //! gripper's signed clearance to the grown object box, the margin) against the truth (the true gripper's
 //! clearance to the true box), the estimated pose's error relative to the estimated object, the speed, the
-//! status (running, or braking after a stop).
+//! status (running, or braking after a stop); the clearances are those of the boxes' corners (positive
+//! with a contact: an edge of the object in a box's face). While braking the estimate is the one at the
+//! stop. On stderr, one line per `keep_out` stop (its path time τ and intrusion). Last, per mode: runs,
+//! converged, `keep_out` stops, runs that touch.
 //!
 //! `cargo run --release -p servograsp-sim --example keep_out_probe -- TRIALS SEED MODE...`
 //! (defaults: 1000 trials, seed 1, modes current and initial; 2 threads).

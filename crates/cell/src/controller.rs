@@ -148,6 +148,9 @@ pub struct Controller {
     observer: Observer,
     frames: u32,
     iterations: u32,
+    /// The twist last sent (G): after a stop the loop brakes from it to rest within the acceleration
+    /// limits.
+    sent: Vec6,
 }
 
 /// What a servo step asks for.
@@ -188,6 +191,7 @@ impl Controller {
             keep_out: None,
             frames: 0,
             iterations: 0,
+            sent: Vec6::zeros(),
         })
     }
 
@@ -286,6 +290,7 @@ impl Controller {
             timing: Timing::default(),
         };
         if self.status != Status::Running {
+            out.twist = self.brake();
             return out;
         }
         let seen = match self.measure(frame, &mut out) {
@@ -301,9 +306,10 @@ impl Controller {
                 Err(r) => return self.stop(out, r),
             },
         };
-        if let Some(r) = self.keep_out_intrusion(&twist) {
-            return self.stop(out, StopReason::KeepOut(r));
-        }
+        let twist = match self.keep_out_twist(twist, now_s) {
+            Ok(t) => t,
+            Err(r) => return self.stop(out, StopReason::KeepOut(r)),
+        };
         self.command(twist, now_s, &mut out);
         out
     }
@@ -313,6 +319,37 @@ impl Controller {
         self.supervisor
             .as_mut()
             .map_or(Vec6::zeros(), |s| s.without_marks(&self.servo, now_s).twist.to_vector())
+    }
+
+    /// The twist to send under the keep-out: `twist` when its motion then the stop is clear; else, where
+    /// slowing down is allowed ([`Self::may_slow`]), the fastest of `twist / 2ᵏ` (`k = 1..=3`, within the
+    /// acceleration limits of the twist last sent) whose motion is clear, recorded as the period's twist;
+    /// else the intrusion (the loop stops and brakes).
+    fn keep_out_twist(&mut self, twist: Vec6, now_s: f64) -> Result<Vec6, servo::Intrusion> {
+        let Some(first) = self.keep_out_intrusion(&twist) else { return Ok(twist) };
+        if !self.may_slow() {
+            return Err(first);
+        }
+        let cfg = self.config.servo;
+        for f in [0.5, 0.25, 0.125] {
+            let slower = cfg.limits.apply(&(twist * f), &self.sent, cfg.period_s);
+            if self.keep_out_intrusion(&slower).is_none() {
+                if let Some(sup) = &mut self.supervisor {
+                    sup.replace_twist(now_s, &slower);
+                }
+                return Ok(slower);
+            }
+        }
+        Err(first)
+    }
+
+    /// Whether the keep-out may slow the motion down rather than stop it: only along the planned path
+    /// (`planned` mode, before its end), whose geometry is fixed in advance, so that a slower motion passes
+    /// the object along it. The image laws push on toward their goal: slowed each time the guard refuses,
+    /// they creep toward the object through the pose's noise (docs/experiments.md), so they stop.
+    fn may_slow(&self) -> bool {
+        self.config.servo.mode == servo::JacobianMode::Planned
+            && self.state().is_some_and(|s| s.path.is_some() && s.tau < 1.0)
     }
 
     /// The keep-out's verdict on commanding `twist` from the pose it acts on: the filtered pose
@@ -438,7 +475,40 @@ impl Controller {
     fn stop(&mut self, mut out: Output, reason: StopReason) -> Output {
         self.status = Status::Stopped(reason);
         out.status = self.status;
+        out.twist = self.brake();
         out
+    }
+
+    /// After a stop: the next period of the deceleration to rest from the twist last sent, within the
+    /// acceleration limits (the stop the keep-out's prediction assumed), then rest. Converged: rest.
+    fn brake(&mut self) -> Twist {
+        let cfg = &self.config.servo;
+        self.sent = match self.status {
+            Status::Stopped(_) => servo::decelerate_to_rest(&self.sent, &cfg.limits, cfg.period_s),
+            _ => Vec6::zeros(),
+        };
+        Twist::from_vector(&self.sent)
+    }
+
+    /// Whether the loop has stopped and its twist is at rest (nothing more to command).
+    pub fn at_rest(&self) -> bool {
+        match self.status {
+            Status::Running | Status::PreGraspReached => false,
+            Status::Stopped(_) => self.sent == Vec6::zeros(),
+            Status::Converged => true,
+        }
+    }
+
+    /// The keep-out guard, when the loop has one.
+    pub fn keep_out(&self) -> Option<&KeepOutGuard> {
+        self.keep_out.as_ref()
+    }
+
+    /// The pose the keep-out checks (`camera_T_gripper`, the filtered estimate the next command acts on)
+    /// and its RMS errors; `None` before the first servo step.
+    pub fn keep_out_pose(&self) -> Option<(Pose, servo::PoseStd)> {
+        let sup = self.supervisor.as_ref()?;
+        Some(self.servo.filtered_pose_with_std(&sup.state))
     }
 
     /// Commands `twist`: the next frame's prediction (images), the frame budget.
@@ -454,6 +524,7 @@ impl Controller {
         if self.frames >= self.config.frame_budget() {
             self.status = Status::Stopped(StopReason::FrameBudget);
         }
+        self.sent = twist;
         out.twist = Twist::from_vector(&twist);
         out.status = Status::Running;
         out.tau = self.state().map_or(0.0, |s| s.tau);

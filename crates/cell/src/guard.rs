@@ -10,11 +10,18 @@
 //! outline point from G). With one frame's pose at 1 px of pixel noise that is a centimetre or more
 //! (mostly along the camera's depth), the size of the relative error between the estimated gripper and
 //! the estimated object found on the runs that touched the object with a 2 mm margin alone (2–16 mm,
-//! 1–4°). The table and the corridor are not grown: the approach to the grasp runs down the corridor to 2 cm
-//! above the table, and the guard stops only what goes deeper than where it starts.
+//! 1–4°), plus `scale_error` times the gripper's distance from the grasp (the intrinsics' scale error,
+//! which the pixel noise does not explain). The table's margin grows alike outside the corridor; in the
+//! corridor neither grows: the approach to the grasp runs down it to 2 cm above the table. The gripper is
+//! checked as its boxes (fingers, palm) whole, by the separating-axis test against the grown object box:
+//! its corners alone miss an edge of the object entering a finger's or the palm's face.
+//!
+//! The stop is reachable: the loop that refuses a twist brakes from the twist last sent, at the
+//! acceleration limits (`cell::Controller` after a stop), which is the motion this check predicted for it
+//! a period before (that twist for one period, then the deceleration to rest).
 
-use geometry::{Point3, Pose, Vec6, se3};
-use servo::{Intrusion, KeepOut, PoseStd, TwistLimits, decelerate_to_rest, steps_to_rest};
+use geometry::{Pose, Vec6, se3};
+use servo::{Intrusion, KeepOut, OrientedBox, PoseStd, TwistLimits, decelerate_to_rest, steps_to_rest};
 
 /// The keep-out in the arm's base frame W and what the controller needs to place the gripper in it.
 #[derive(Debug, Clone, PartialEq)]
@@ -23,11 +30,17 @@ pub struct KeepOutGuard {
     pub keep_out: KeepOut,
     /// The camera's pose in W as the controller knows it, `base_T_camera`.
     pub base_T_camera: Pose,
-    /// The gripper's outline: the corners of its fingers and palm, in G (m).
-    pub points: Vec<Point3>,
+    /// The gripper: its fingers and palm as boxes in G (`world_T_box` read as `G_T_box`), checked whole
+    /// against the object's box (`servo::KeepOut::intrusion_of_boxes`).
+    pub boxes: Vec<OrientedBox>,
     /// Outside the corridor the object's box grows by this many RMS errors of the estimated gripper's
     /// outline points ([`KeepOutGuard::check_estimated`]); 0: the margin of `keep_out` alone.
     pub object_sigmas: f64,
+    /// Outside the corridor the object's box (and the table's margin) also grows by this fraction of the
+    /// estimated gripper's distance from the grasp: the relative scale error of the controller's
+    /// intrinsics, which moves the estimated gripper against the estimated object (both placed with
+    /// them) by about that fraction of their distance; 0: none.
+    pub scale_error: f64,
 }
 
 /// Checks per control period of the predicted motion.
@@ -57,15 +70,23 @@ impl KeepOutGuard {
         limits: &TwistLimits,
         dt: f64,
     ) -> Option<Intrusion> {
-        let reach = self.points.iter().map(|p| p.coords.norm()).fold(0.0, f64::max);
-        let grow = self.object_sigmas * std.point_m(reach);
+        let reach = self.reach_m();
+        let to_grasp = (self.base_T_camera * camera_T_gripper).translation.vector
+            - self.keep_out.corridor.world_T_grasp.translation.vector;
+        let grow = self.object_sigmas * std.point_m(reach) + self.scale_error * to_grasp.norm();
         if !grow.is_finite() {
             let unknown = Intrusion::IntoObject { point: 0, depth_m: f64::INFINITY };
             return (*twist != Vec6::zeros()).then_some(unknown);
         }
         let mut keep_out = self.keep_out;
         keep_out.object_margin_m += grow;
+        keep_out.table_margin_m += grow;
         self.check_with(&keep_out, camera_T_gripper, twist, limits, dt)
+    }
+
+    /// The distance of the gripper's farthest corner from G (m).
+    pub fn reach_m(&self) -> f64 {
+        self.boxes.iter().flat_map(|b| b.corners()).map(|c| c.coords.norm()).fold(0.0, f64::max)
     }
 
     fn check_with(
@@ -76,8 +97,13 @@ impl KeepOutGuard {
         limits: &TwistLimits,
         dt: f64,
     ) -> Option<Intrusion> {
+        // In the corridor the approach runs close to the table by design: there its margin is not grown.
+        let intrusion = |pose: &Pose| {
+            let k = if keep_out.in_corridor(pose) { &self.keep_out } else { keep_out };
+            k.intrusion_of_boxes(pose, &self.boxes)
+        };
         let mut pose = self.base_T_camera * camera_T_gripper;
-        let start = keep_out.intrusion(&pose, &self.points);
+        let start = intrusion(&pose);
         let mut t = *twist;
         let periods = steps_to_rest(twist, limits, dt) + 1;
         for _ in 0..periods {
@@ -87,7 +113,7 @@ impl KeepOutGuard {
             let step = se3::exp(&(t * (dt / SUBSTEPS as f64)));
             for _ in 0..SUBSTEPS {
                 pose *= step;
-                if let Some(i) = keep_out.intrusion(&pose, &self.points)
+                if let Some(i) = intrusion(&pose)
                     && !no_deeper(&start, &i)
                 {
                     return Some(i);
@@ -119,7 +145,7 @@ mod tests {
     use super::*;
     use geometry::Vec3;
     use nalgebra::{Translation3, UnitQuaternion};
-    use servo::{Corridor, OrientedBox, Plane};
+    use servo::{Corridor, Plane};
 
     /// A 4 cm cube on the table at z = 0 under a camera looking straight down from 1 m; grasped from above.
     fn guard() -> KeepOutGuard {
@@ -141,9 +167,13 @@ mod tests {
             },
         };
         let base_T_camera = Pose::from_parts(Translation3::new(0.0, 0.0, 1.0), down);
-        // A fingertip 1 cm beyond G and a palm corner behind it.
-        let points = vec![Point3::new(0.0, 0.0, 0.01), Point3::new(0.03, 0.0, -0.05)];
-        KeepOutGuard { keep_out, base_T_camera, points, object_sigmas: 2.0 }
+        // A fingertip 1 cm beyond G and a palm corner behind it (boxes of no extent: points).
+        let point = |x: f64, y: f64, z: f64| OrientedBox {
+            world_T_box: Pose::translation(x, y, z),
+            half_extents: Vec3::zeros(),
+        };
+        let boxes = vec![point(0.0, 0.0, 0.01), point(0.03, 0.0, -0.05)];
+        KeepOutGuard { keep_out, base_T_camera, boxes, object_sigmas: 2.0, scale_error: 0.0 }
     }
 
     #[test]
@@ -186,7 +216,7 @@ mod tests {
     }
 
     #[test]
-    fn an_uncertain_pose_keeps_the_gripper_farther_from_the_object_but_not_from_the_table() {
+    fn an_uncertain_pose_keeps_the_gripper_farther_from_the_object_and_the_table_outside_the_corridor() {
         let g = guard();
         let (lim, dt) = (TwistLimits::default(), 0.04);
         let camera_T_base = g.base_T_camera.inverse();
@@ -214,9 +244,14 @@ mod tests {
         let lost = PoseStd { translation_m: f64::NAN, rotation_rad: 0.0 };
         assert!(g.check_estimated(&beside, &lost, &slow, &lim, dt).is_some());
         assert!(g.check_estimated(&beside, &lost, &Vec6::zeros(), &lim, dt).is_none());
-        // Far from the object over the table, the table's margin does not grow: 5 cm above it, clear.
+        // Far from the object over the table (the fingertip 3 cm above it) the table's margin grows alike
+        // outside the corridor: known to 5 mm RMS (1 cm more margin) clear, to 20 mm (4 cm) refused.
         let over_table = camera_T_base * Pose::from_parts(Translation3::new(0.3, 0.0, 0.04), down);
-        assert!(g.check_estimated(&over_table, &mm(20.0), &slow, &lim, dt).is_none());
+        assert!(g.check_estimated(&over_table, &mm(5.0), &slow, &lim, dt).is_none());
+        assert!(matches!(
+            g.check_estimated(&over_table, &mm(20.0), &slow, &lim, dt),
+            Some(Intrusion::BelowTable { .. })
+        ));
         // On the corridor's axis the approach goes on whatever the uncertainty.
         let on_axis = camera_T_base * g.keep_out.corridor.world_T_grasp * Pose::translation(0.0, 0.0, -0.02);
         assert!(g.check_estimated(&on_axis, &mm(20.0), &slow, &lim, dt).is_none());

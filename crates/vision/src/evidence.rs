@@ -207,30 +207,36 @@ impl Evidence {
 const MAX_PROFILE_PX: i32 = 15;
 
 /// One sample's profile across a predicted edge: the points `q + s n` for the offsets `s` in `-k..=k`
-/// (pixels), `n` the edge's unit normal and `d` its unit direction.
+/// (pixels), `n` the edge's unit normal and `d` its unit direction; the offsets within `own` (pixels) are
+/// nearer to this edge than to any other predicted edge of its direction.
 #[derive(Clone, Copy)]
 struct Profile {
     q: Point2,
     n: nalgebra::Vector2<f64>,
     d: nalgebra::Vector2<f64>,
     k: i32,
+    own: f64,
 }
 
 impl Profile {
     /// The peaks of the profile as a mask (bit `s + k` for offset `s`): the local maxima of the derivative
-    /// across the edge that reach `threshold` and `peak_fraction` of the profile's strongest value and are
-    /// oriented as the edge. None when the profile leaves the image.
+    /// across the edge that reach `threshold` and `peak_fraction` of the strongest value (of the offsets
+    /// within `own` for a peak there, of the whole profile elsewhere: another predicted edge a few pixels away,
+    /// the far side of a thin face, does not hide this one) and are oriented as the edge. None when the
+    /// profile leaves the image.
     fn peaks(&self, img: &GrayView<'_>, threshold: f64, peak_fraction: f64) -> Option<u32> {
-        let Self { q, n, d, k } = *self;
+        let Self { q, n, d, k, own } = *self;
         let mut g = [0.0f64; (2 * MAX_PROFILE_PX + 1) as usize];
         let len = (2 * k + 1) as usize;
         for (i, s) in (-k..=k).enumerate() {
             g[i] = derivative(img, q + n * s as f64, n, d)?.abs();
         }
+        let is_own = |i: usize| ((i as i32 - k) as f64).abs() <= own;
         let strongest = g[..len].iter().copied().fold(0.0, f64::max);
-        let least = threshold.max(peak_fraction * strongest);
+        let strongest_own = (0..len).filter(|&i| is_own(i)).map(|i| g[i]).fold(0.0, f64::max);
         let mut mask = 0u32;
         for i in 0..len {
+            let least = threshold.max(peak_fraction * if is_own(i) { strongest_own } else { strongest });
             let left = if i > 0 { g[i - 1] } else { 0.0 };
             let right = if i + 1 < len { g[i + 1] } else { 0.0 };
             if g[i] < least || g[i] < left || g[i] < right {
@@ -269,7 +275,7 @@ pub fn measure(view: &WireframeView, img: &GrayView<'_>, threshold: f64, p: &Evi
     let k = p.search_px.round().clamp(1.0, MAX_PROFILE_PX as f64) as i32;
     let mut ev = Evidence::default();
     let (mut at0, mut plus, mut minus) = (0.0, 0.0, 0.0);
-    for e in &view.edges {
+    for (ei, e) in view.edges.iter().enumerate() {
         let len = (e.p1 - e.p0).norm();
         let usable = len - 2.0 * p.end_px;
         if usable < p.step_px {
@@ -291,7 +297,11 @@ pub fn measure(view: &WireframeView, img: &GrayView<'_>, threshold: f64, p: &Evi
             };
             diff += a - b;
             read += 1;
-            offsets.push(Profile { q, n, d: dir, k }.peaks(img, threshold, p.peak_fraction).unwrap_or(0));
+            // Offsets nearer to this edge than to another of its direction (at least the peak window).
+            let own =
+                (crate::wireframe::parallel_edge_distance(view, ei, q, dir) / 2.0).max(p.window_px + 0.5);
+            let profile = Profile { q, n, d: dir, k, own };
+            offsets.push(profile.peaks(img, threshold, p.peak_fraction).unwrap_or(0));
         }
         if read == 0 {
             continue;
@@ -348,7 +358,11 @@ fn continued(view: &WireframeView, img: &GrayView<'_>, threshold: f64, p: &Evide
                     continue;
                 }
                 // The strongest peak only: texture beside the extension must not make it look continued.
-                let Some(m) = Profile { q, n, d: dir, k }.peaks_inside(img, threshold, 1.0) else { continue };
+                let Some(m) =
+                    Profile { q, n, d: dir, k, own: f64::INFINITY }.peaks_inside(img, threshold, 1.0)
+                else {
+                    continue;
+                };
                 read += 1;
                 on += near(m, 0.0, p.window_px, k) as usize;
                 plus += near(m, p.shift_px, p.window_px, k) as usize;

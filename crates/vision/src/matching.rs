@@ -315,8 +315,15 @@ impl Candidate {
         g: &GradientCheck<'_>,
         params: &MatchParams,
     ) {
-        self.gradient = Some(gradient_support(&self.view, g));
-        let mut e = crate::evidence::measure(&self.view, &g.image, g.threshold, &params.evidence);
+        // The edges the model predicts to show no contrast are no evidence either way.
+        let shown = crate::wireframe::without_like_faced_silhouettes(
+            model,
+            &self.cam.intrinsics,
+            &self.cam.camera_T_object,
+            &self.view,
+        );
+        self.gradient = Some(gradient_support(&shown, g));
+        let mut e = crate::evidence::measure(&shown, &g.image, g.threshold, &params.evidence);
         if e.edges_accepted(&params.evidence) {
             (e.unexplained, e.leaving) = crate::evidence::unexplained_segments(
                 model,

@@ -321,6 +321,93 @@ pub fn object_px(view: &WireframeView) -> f64 {
     (hi - lo).max().max(0.0)
 }
 
+/// Largest angle between two face normals of one orientation for [`without_like_faced_silhouettes`], degrees.
+pub const LIKE_FACE_DEG: f64 = 5.0;
+
+/// `view` (the model seen with `intrinsics` and `camera_T_object`) without the silhouette edge parts the model
+/// itself predicts to show no contrast: beyond the silhouette (at 2 px, a quarter, half and three quarters along
+/// the part) the nearest front face of the model is parallel to the silhouette's own front face (within
+/// [`LIKE_FACE_DEG`]). Under one distant light and one material, faces of one orientation have one gray (a U
+/// block's arm top seen against the floor of its slot), so no image edge is to be expected there: such a part
+/// is neither evidence for nor against a hypothesis.
+pub fn without_like_faced_silhouettes(
+    model: &Polyhedron,
+    intrinsics: &Intrinsics,
+    camera_T_object: &Pose,
+    view: &WireframeView,
+) -> WireframeView {
+    let cam: Vec<Point3> = model.vertices().iter().map(|v| camera_T_object * v).collect();
+    let Ok(planes) = face_planes(model, &cam) else { return view.clone() };
+    let polys: Vec<Option<Vec<[f64; 2]>>> = model
+        .faces()
+        .iter()
+        .enumerate()
+        .map(|(fi, f)| {
+            (planes[fi].1 < 0.0)
+                .then(|| f.iter().map(|&i| intrinsics.project(&cam[i]).ok().map(|q| [q.x, q.y])).collect())
+                .flatten()
+        })
+        .collect();
+    let edges = edges_with_faces(model);
+    let inside = |f: usize, q: Point2| {
+        polys[f].as_ref().is_some_and(|p| geometry::polyhedron::point_in_polygon_2d([q.x, q.y], p))
+    };
+    // The nearest front face whose image holds `q` (the ray's depth at its plane), other than `skip`.
+    let seen = |q: Point2, skip: usize| -> Option<usize> {
+        let (x, y) = intrinsics.normalize(&q);
+        let r = nalgebra::Vector3::new(x, y, 1.0);
+        (0..planes.len())
+            .filter(|&f| f != skip && inside(f, q))
+            .map(|f| (f, planes[f].1 / planes[f].0.dot(&r)))
+            .filter(|&(_, z)| z > 0.0)
+            .min_by(|a, b| a.1.total_cmp(&b.1))
+            .map(|(f, _)| f)
+    };
+    let cos_like = LIKE_FACE_DEG.to_radians().cos();
+    // Whether the point at `t` of the silhouette part `e` (front face `front`) has a like face beyond it.
+    let like_beyond = |e: &ProjectedEdge, front: usize, t: f64| -> bool {
+        let d = e.p1 - e.p0;
+        let n = nalgebra::Vector2::new(-d.y, d.x) / d.norm();
+        let q = e.p0 + d * t;
+        let side = match (inside(front, q + n), inside(front, q - n)) {
+            (true, false) => -1.0,
+            (false, true) => 1.0,
+            _ => return false,
+        };
+        seen(q + n * (2.0 * side), front).is_some_and(|g| planes[g].0.dot(&planes[front].0) >= cos_like)
+    };
+    let mut kept = Vec::with_capacity(view.edges.len());
+    for e in &view.edges {
+        let faces = edges.iter().find(|x| x.0 == e.a.min(e.b) && x.1 == e.a.max(e.b)).map(|x| &x.2);
+        let front = faces.and_then(|f| f.iter().copied().find(|&f| planes[f].1 < 0.0));
+        let len = (e.p1 - e.p0).norm();
+        let (Some(front), true) = (front, e.silhouette && len > 1e-9) else {
+            kept.push(*e);
+            continue;
+        };
+        // One test every 4 px (3 to 16 along the part); the runs without a like face beyond are kept.
+        let count = ((len / 4.0).round() as usize).clamp(3, 16);
+        let like: Vec<bool> =
+            (0..count).map(|i| like_beyond(e, front, (i as f64 + 0.5) / count as f64)).collect();
+        let mut i = 0;
+        while i < count {
+            if like[i] {
+                i += 1;
+                continue;
+            }
+            let start = i;
+            while i < count && !like[i] {
+                i += 1;
+            }
+            let (t0, t1) = (start as f64 / count as f64, i as f64 / count as f64);
+            let at = |t: f64| e.p0 + (e.p1 - e.p0) * t;
+            let s_at = |t: f64| e.s0 + (e.s1 - e.s0) * t;
+            kept.push(ProjectedEdge { s0: s_at(t0), s1: s_at(t1), p0: at(t0), p1: at(t1), ..*e });
+        }
+    }
+    WireframeView { edges: kept, vertices: view.vertices.clone() }
+}
+
 /// Whether `q` lies within `tol` of an edge part of `view` other than `skip` running within 20 degrees of
 /// `dir`.
 pub(crate) fn parallel_edge_near(
@@ -330,16 +417,29 @@ pub(crate) fn parallel_edge_near(
     dir: nalgebra::Vector2<f64>,
     tol: f64,
 ) -> bool {
+    parallel_edge_distance(view, skip, q, dir) <= tol
+}
+
+/// Distance from `q` to the nearest edge part of `view` other than `skip` running within 20 degrees of `dir`
+/// (infinite when there is none), pixels.
+pub(crate) fn parallel_edge_distance(
+    view: &WireframeView,
+    skip: usize,
+    q: Point2,
+    dir: nalgebra::Vector2<f64>,
+) -> f64 {
     let cos_tol = 20f64.to_radians().cos();
-    view.edges.iter().enumerate().any(|(i, f)| {
+    let mut best = f64::INFINITY;
+    for (i, f) in view.edges.iter().enumerate() {
         let d = f.p1 - f.p0;
         let len = d.norm();
         if i == skip || len < 1e-9 || (d.dot(&dir) / len).abs() < cos_tol {
-            return false;
+            continue;
         }
         let t = ((q - f.p0).dot(&d) / (len * len)).clamp(0.0, 1.0);
-        (f.p0 + d * t - q).norm() <= tol
-    })
+        best = best.min((f.p0 + d * t - q).norm());
+    }
+    best
 }
 
 #[cfg(test)]

@@ -525,9 +525,10 @@ fn residual_rms(
 
 /// The final fit to every edge pixel ([`crate::edgefit`]) of the accepted hypothesis, with the guess's focal
 /// length as a prior ([`MatchParams::focal_prior_sigma`]), the vertex matches and the matched segments: kept
-/// when it passes the gates, moves no visible vertex by more than `match_tol_px` and keeps every vertex match
+/// when it passes the gates, moves no visible vertex by more than `verify_tol_px` and keeps every vertex match
 /// within `match_tol_px`; the segments still within `match_tol_px` of their edges' images are kept (the rest
-/// dropped), and it is kept only when the correspondences still number `min_matches`.
+/// dropped), and it is kept only when the correspondences still number `min_matches` and the image evidence
+/// of the refitted view still accepts it ([`Candidate::evidence_ok`]).
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn polish(
     model: &Polyhedron,
@@ -563,9 +564,12 @@ pub(crate) fn polish(
         return;
     };
     let tol = params.match_tol_px;
-    let near = |a: Option<Point2>, b: &Point2| a.is_some_and(|q| (q - b).norm() <= tol);
-    let moved_ok = c.view.vertices.iter().all(|x| near(cam.project(&v[x.index]), &x.position));
-    let matches_ok = c.matches.iter().all(|(i, p)| near(cam.project(&v[*i]), p));
+    let near = |a: Option<Point2>, b: &Point2, tol: f64| a.is_some_and(|q| (q - b).norm() <= tol);
+    // The fit may move the view along the focal-depth valley (up to the verification's first radius), as long
+    // as every vertex match stays within `match_tol_px` and the image evidence still accepts it (below).
+    let moved_ok =
+        c.view.vertices.iter().all(|x| near(cam.project(&v[x.index]), &x.position, params.verify_tol_px));
+    let matches_ok = c.matches.iter().all(|(i, p)| near(cam.project(&v[*i]), p, tol));
     let sane = crate::gates::check(&cam, guess, model, image_size, &params.gates).is_ok();
     if !(moved_ok && matches_ok && sane) {
         return;
@@ -587,8 +591,12 @@ pub(crate) fn polish(
     let pts: Vec<PointObs> = c.matches.iter().map(|&(i, image)| PointObs { object: v[i], image }).collect();
     let covariance =
         crate::camfit::covariance(&pts, &line_obs, &cam, params.huber_px, prior).map(|(cov, _)| cov);
-    let polished = Candidate { cam, lines, view, covariance, ..c.clone() };
+    let mut polished = Candidate { cam, lines, view, covariance, ..c.clone() };
     if polished.matches.len() + polished.edges() < params.min_matches.max(6) {
+        return;
+    }
+    polished.measure(model, segments, g, params);
+    if !polished.evidence_ok(params) {
         return;
     }
     let (rms, line_rms) = residual_rms(model, &cam, segments, &polished.matches, &polished.lines);

@@ -13,6 +13,7 @@ pub mod matching;
 pub mod network;
 pub mod oriented_maps;
 pub mod segments;
+pub mod shading;
 pub mod undistort;
 pub mod wireframe;
 

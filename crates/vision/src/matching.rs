@@ -315,15 +315,38 @@ impl Candidate {
         g: &GradientCheck<'_>,
         params: &MatchParams,
     ) {
-        // The edges the model predicts to show no contrast are no evidence either way.
-        let shown = crate::wireframe::without_like_faced_silhouettes(
+        // The edges the model predicts to show no contrast are no evidence either way; nor, for a hypothesis
+        // that explains every image edge around it, are the creases between two faces of one gray
+        // ([`crate::shading`]).
+        let like = crate::wireframe::without_like_faced_silhouettes(
             model,
             &self.cam.intrinsics,
             &self.cam.camera_T_object,
             &self.view,
         );
-        self.gradient = Some(gradient_support(&shown, g));
-        let mut e = crate::evidence::measure(&shown, &g.image, g.threshold, &params.evidence);
+        let unseen = crate::shading::without_unseen_edges(model, &self.cam, &like, &g.image, g.threshold);
+        let (g0, e0) = self.evidence_of(&unseen, model, segments, g, params);
+        let complete = e0.continued + e0.leaving == 0;
+        let (gradient, e) = if complete || unseen.edges.len() == like.edges.len() {
+            (g0, e0)
+        } else {
+            self.evidence_of(&like, model, segments, g, params)
+        };
+        self.gradient = Some(gradient);
+        self.evidence = Some(e);
+    }
+
+    /// The gradient support and the edge evidence of the edge parts `shown` (with the segments the whole view
+    /// leaves unexplained).
+    fn evidence_of(
+        &self,
+        shown: &WireframeView,
+        model: &Polyhedron,
+        segments: &[Segment],
+        g: &GradientCheck<'_>,
+        params: &MatchParams,
+    ) -> (f64, crate::evidence::Evidence) {
+        let mut e = crate::evidence::measure(shown, &g.image, g.threshold, &params.evidence);
         if e.edges_accepted(&params.evidence) {
             (e.unexplained, e.leaving) = crate::evidence::unexplained_segments(
                 model,
@@ -333,7 +356,7 @@ impl Candidate {
                 &params.evidence,
             );
         }
-        self.evidence = Some(e);
+        (gradient_support(shown, g), e)
     }
 
     /// The image evidence test: the edge evidence accepts it ([`crate::evidence::Evidence::accepted`]) and the

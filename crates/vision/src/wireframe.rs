@@ -408,6 +408,42 @@ pub fn without_like_faced_silhouettes(
     WireframeView { edges: kept, vertices: view.vertices.clone() }
 }
 
+/// For each edge part of `view` (the model seen with `intrinsics` and `camera_T_object`): the model's front
+/// faces of the edge on the side its normal points to (`p1 - p0` turned by +90 degrees) and on the other side,
+/// tested 1 px off the part's middle (None: no face of the edge there, the background or another part of the
+/// model).
+pub fn edge_sides(
+    model: &Polyhedron,
+    intrinsics: &Intrinsics,
+    camera_T_object: &Pose,
+    view: &WireframeView,
+) -> Vec<[Option<usize>; 2]> {
+    let cam: Vec<Point3> = model.vertices().iter().map(|v| camera_T_object * v).collect();
+    let Ok(planes) = face_planes(model, &cam) else { return vec![[None, None]; view.edges.len()] };
+    let edges = edges_with_faces(model);
+    let poly = |f: usize| -> Option<Vec<[f64; 2]>> {
+        model.faces()[f].iter().map(|&i| intrinsics.project(&cam[i]).ok().map(|q| [q.x, q.y])).collect()
+    };
+    view.edges
+        .iter()
+        .map(|e| {
+            let faces = edges.iter().find(|x| x.0 == e.a.min(e.b) && x.1 == e.a.max(e.b)).map(|x| &x.2);
+            let d = e.p1 - e.p0;
+            let len = d.norm();
+            let (Some(faces), true) = (faces, len > 1e-9) else { return [None, None] };
+            let n = nalgebra::Vector2::new(-d.y, d.x) / len;
+            let mid = e.p0 + d * 0.5;
+            let on = |q: Point2| {
+                faces.iter().copied().find(|&f| {
+                    planes[f].1 < 0.0
+                        && poly(f).is_some_and(|p| geometry::polyhedron::point_in_polygon_2d([q.x, q.y], &p))
+                })
+            };
+            [on(mid + n), on(mid - n)]
+        })
+        .collect()
+}
+
 /// Whether `q` lies within `tol` of an edge part of `view` other than `skip` running within 20 degrees of
 /// `dir`.
 pub(crate) fn parallel_edge_near(

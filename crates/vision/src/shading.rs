@@ -1,0 +1,103 @@
+//! Edges the image cannot show: a predicted crease between two faces of one gray (two roof faces lit alike)
+//! has no image edge to find, whatever the pose.
+//!
+//! An edge part is **unseen** when (all of):
+//! - it is a crease: a face of the model's edge on either side of it;
+//! - it is not supported: fewer than [`SUPPORTED_FRACTION`] of its samples (one per pixel, at most
+//!   [`crate::evidence::MAX_SAMPLES_PER_EDGE`], [`END_PX`] left out at both ends) have a derivative across it
+//!   of at least the edge threshold within 1 px;
+//! - the gray either side ([`SIDE_PX`] off the edge, mean over the samples) differs by less than
+//!   [`SAME_GRAY`] thresholds;
+//! - each face of the model on either side of it is **seen** with that gray: another edge part of that face is
+//!   supported and its gray on the face's side is within [`SAME_GRAY`] thresholds of this one's.
+//!
+//! The last condition keeps the rule from excusing a wrong model: a face that no supported edge shows is no
+//! excuse for its invisible edges. Silhouettes are never unseen: a face with the table's gray against the
+//! table is indistinguishable from a wrong model's face over the table (in the renderer's scenes of other
+//! objects a house was then found in 9 of 200 box and L-block scenes), and the matcher excuses creases only
+//! for a hypothesis with no sign of incompleteness (no continued extension, no segment leaving it). Unseen edge parts are neither evidence for nor against the hypothesis
+//! (they are left out of the edge evidence and the gradient support).
+
+use crate::camfit::PinholeView;
+use crate::edgefit::{bilinear, derivative};
+use crate::segments::GrayView;
+use crate::wireframe::{WireframeView, edge_sides};
+use geometry::polyhedron::Polyhedron;
+
+/// Distance either side of an edge at which the grays are read, pixels.
+pub const SIDE_PX: f64 = 2.5;
+/// Left out at both ends of an edge part, pixels.
+pub const END_PX: f64 = 2.5;
+/// Largest gray difference of one gray, in edge thresholds.
+pub const SAME_GRAY: f64 = 1.5;
+/// Least fraction of supported samples of a supported edge part.
+pub const SUPPORTED_FRACTION: f64 = 0.75;
+
+/// What one edge part's samples show: the mean grays on its normal's side and on the other, and the
+/// fraction of samples with an image edge within 1 px. None when no sample can be read.
+fn edge_stats(
+    e: &crate::wireframe::ProjectedEdge,
+    img: &GrayView<'_>,
+    threshold: f64,
+) -> Option<([f64; 2], f64)> {
+    let len = (e.p1 - e.p0).norm();
+    let usable = len - 2.0 * END_PX;
+    if usable < 1.0 {
+        return None;
+    }
+    let d = (e.p1 - e.p0) / len;
+    let n = nalgebra::Vector2::new(-d.y, d.x);
+    let count = (usable.floor() as usize + 1).min(crate::evidence::MAX_SAMPLES_PER_EDGE);
+    let (mut sides, mut on, mut read) = ([0.0, 0.0], 0usize, 0usize);
+    for i in 0..count {
+        let q = e.p0 + d * (END_PX + usable * (i as f64 + 0.5) / count as f64);
+        let (Some(a), Some(b)) = (bilinear(img, q + n * SIDE_PX), bilinear(img, q - n * SIDE_PX)) else {
+            continue;
+        };
+        let edge = [-1.0, 0.0, 1.0]
+            .iter()
+            .any(|&s| derivative(img, q + n * s, n, d).is_some_and(|g| g.abs() >= threshold));
+        sides[0] += a;
+        sides[1] += b;
+        on += edge as usize;
+        read += 1;
+    }
+    (read > 0).then(|| ([sides[0] / read as f64, sides[1] / read as f64], on as f64 / read as f64))
+}
+
+/// `view` (the model seen through `cam`) without its unseen edge parts (module documentation) in `img`, whose
+/// edges reach `threshold` (gray levels per pixel).
+pub fn without_unseen_edges(
+    model: &Polyhedron,
+    cam: &PinholeView,
+    view: &WireframeView,
+    img: &GrayView<'_>,
+    threshold: f64,
+) -> WireframeView {
+    let sides = edge_sides(model, &cam.intrinsics, &cam.camera_T_object, view);
+    let stats: Vec<Option<([f64; 2], f64)>> =
+        view.edges.iter().map(|e| edge_stats(e, img, threshold)).collect();
+    let same = SAME_GRAY * threshold;
+    // The grays each face is seen with: on its side of its supported edge parts.
+    let mut seen: Vec<(usize, f64)> = Vec::new();
+    for (s, f) in stats.iter().zip(&sides) {
+        if let Some((g, support)) = s
+            && *support >= SUPPORTED_FRACTION
+        {
+            seen.extend((0..2).filter_map(|k| f[k].map(|face| (face, g[k]))));
+        }
+    }
+    let unseen = |i: usize| -> bool {
+        let Some((g, support)) = stats[i] else { return false };
+        let faces = sides[i];
+        support < SUPPORTED_FRACTION
+            && (g[0] - g[1]).abs() < same
+            && faces.iter().all(|f| f.is_some())
+            && (0..2).all(|k| {
+                faces[k]
+                    .is_none_or(|face| seen.iter().any(|&(f, gray)| f == face && (gray - g[k]).abs() < same))
+            })
+    };
+    let edges = view.edges.iter().enumerate().filter(|(i, _)| !unseen(*i)).map(|(_, e)| *e).collect();
+    WireframeView { edges, vertices: view.vertices.clone() }
+}

@@ -481,6 +481,37 @@ mod tests {
     }
 
     #[test]
+    fn a_weak_edge_beside_a_strong_one_is_found_on_a_thin_face() {
+        // Table 60 | a face seen nearly edge-on, 4 px wide, 75 | a face 175: a 15-level edge 4 px from a 100-level
+        // one, both predicted (vertical, at u = 49.5 and 53.5).
+        let img: Vec<u8> = (0..W * H)
+            .map(|i| match i % W {
+                u if u < 50 => 60,
+                u if u < 54 => 75,
+                _ => 175,
+            })
+            .collect();
+        let g = GrayView::new(W, H, &img).unwrap();
+        let edge = |u: f64| crate::wireframe::ProjectedEdge {
+            a: 0,
+            b: 1,
+            s0: 0.0,
+            s1: 1.0,
+            p0: Point2::new(u, 20.0),
+            p1: Point2::new(u, 140.0),
+            silhouette: true,
+        };
+        let p = EvidenceParams::default();
+        let both = WireframeView { edges: vec![edge(49.5), edge(53.5)], vertices: vec![] };
+        let weak = WireframeView { edges: vec![edge(49.5)], vertices: vec![] };
+        // Alone, the weak edge's peaks are hidden by the strong one 4 px away; with the strong edge predicted
+        // too, each is judged against its own half of the profile.
+        let (eb, ew) = (measure(&both, &g, 2.0, &p), measure(&weak, &g, 2.0, &p));
+        assert!(eb.support > 0.95, "{eb:?}");
+        assert!(ew.support < 0.05, "{ew:?}");
+    }
+
+    #[test]
     fn clutter_is_refused_and_a_low_contrast_edge_weighs_less_without_vetoing() {
         let model = Polyhedron::builtin("box").unwrap();
         let view = view_of(&truth(), &model);

@@ -520,6 +520,49 @@ mod tests {
         pose_from_parts(r.matrix(), &nalgebra::Vector3::new(0.01, -0.02, z))
     }
 
+    /// An L block (profile in x, z: foot top at z = 0.025, upright top at 0.07, inner wall at x = -0.01) seen
+    /// straight down from above `x`.
+    fn l_block_from_above(x: f64) -> (Polyhedron, Intrinsics, Pose, WireframeView) {
+        let profile =
+            [[-0.035, 0.0], [0.035, 0.0], [0.035, 0.025], [-0.01, 0.025], [-0.01, 0.07], [-0.035, 0.07]];
+        let m = Polyhedron::prism(&profile, 0.05).unwrap();
+        let r = nalgebra::Matrix3::new(1.0, 0.0, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0, -1.0);
+        let pose = pose_from_parts(&r, &nalgebra::Vector3::new(-x, 0.0, 0.6));
+        let k = Intrinsics::centred(800.0, 640, 480);
+        let view = project_wireframe(&m, &k, &pose, 8.0).unwrap();
+        (m, k, pose, view)
+    }
+
+    #[test]
+    fn a_silhouette_seen_against_a_parallel_face_of_the_model_is_left_out() {
+        // From above the upright the inner wall faces away: the upright top's edge on it (vertices 4 and 10)
+        // is a silhouette seen against the foot's top, parallel to the upright's top.
+        let (m, k, pose, view) = l_block_from_above(-0.03);
+        let is_wall_top = |e: &ProjectedEdge| (e.a.min(e.b), e.a.max(e.b)) == (4, 10);
+        assert!(view.edges.iter().any(|e| is_wall_top(e) && e.silhouette));
+        let kept = without_like_faced_silhouettes(&m, &k, &pose, &view);
+        let others = |v: &WireframeView| -> Vec<ProjectedEdge> {
+            v.edges.iter().filter(|e| !is_wall_top(e)).copied().collect()
+        };
+        assert_eq!(others(&kept), others(&view));
+        assert_eq!(kept.vertices, view.vertices);
+        // The foot's top is farther than the upright's: near the ends the silhouette is seen against the
+        // table. Only those ends stay, within one test (1/16 of the edge) of the foot top's image (its edges
+        // 2-3 and 8-9 end on the wall's line).
+        let wall = view.edges.iter().find(|e| is_wall_top(e)).unwrap();
+        let foot = |a: usize| view.edges.iter().find(|e| e.a == a).unwrap().p1.y;
+        let (lo, hi) = (foot(8).min(foot(2)), foot(8).max(foot(2)));
+        let step = (wall.p1 - wall.p0).norm() / 16.0;
+        for e in kept.edges.iter().filter(|e| is_wall_top(e)) {
+            for p in [e.p0, e.p1] {
+                assert!(p.y <= lo + step || p.y >= hi - step, "{e:?} inside {lo}..{hi}");
+            }
+        }
+        // From above the foot the wall faces the camera: the edge is a crease and nothing is left out.
+        let (m, k, pose, view) = l_block_from_above(0.02);
+        assert_eq!(without_like_faced_silhouettes(&m, &k, &pose, &view), view);
+    }
+
     #[test]
     fn cube_in_general_view_shows_nine_full_edges_and_seven_vertices() {
         let k = Intrinsics::centred(800.0, 640, 480);

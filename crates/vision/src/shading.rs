@@ -101,3 +101,83 @@ pub fn without_unseen_edges(
     let edges = view.edges.iter().enumerate().filter(|(i, _)| !unseen(*i)).map(|(_, e)| *e).collect();
     WireframeView { edges, vertices: view.vertices.clone() }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::wireframe::project_wireframe;
+    use geometry::Pose;
+    use geometry::camera::Intrinsics;
+
+    const W: usize = 240;
+    const H: usize = 200;
+
+    /// The cube seen in general view, each pixel the gray of the nearest front face whose image holds it
+    /// (`grays[face]`), `background` elsewhere.
+    fn draw(model: &Polyhedron, cam: &PinholeView, grays: &[u8], background: u8) -> Vec<u8> {
+        let v: Vec<geometry::Point3> = model.vertices().iter().map(|p| cam.camera_T_object * p).collect();
+        let mut out = vec![background; W * H];
+        for (f, face) in model.faces().iter().enumerate() {
+            let n = cam.camera_T_object.rotation * model.face_normal(f);
+            if n.dot(&v[face[0]].coords) >= 0.0 {
+                continue;
+            }
+            let poly: Vec<[f64; 2]> = face
+                .iter()
+                .map(|&i| {
+                    let q = cam.intrinsics.project(&v[i]).unwrap();
+                    [q.x, q.y]
+                })
+                .collect();
+            // A convex solid: front faces do not overlap.
+            for (i, px) in out.iter_mut().enumerate() {
+                if geometry::polyhedron::point_in_polygon_2d([(i % W) as f64, (i / W) as f64], &poly) {
+                    *px = grays[f];
+                }
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn a_crease_between_two_faces_of_one_gray_is_unseen_and_nothing_else() {
+        let model = Polyhedron::builtin("box").unwrap();
+        let r = nalgebra::UnitQuaternion::from_euler_angles(2.5, 0.5, 0.4);
+        let cam = PinholeView {
+            intrinsics: Intrinsics::centred(300.0, W as u32, H as u32),
+            camera_T_object: Pose::from_parts(nalgebra::Translation3::new(0.0, 0.0, 0.45), r),
+        };
+        let view = project_wireframe(&model, &cam.intrinsics, &cam.camera_T_object, 8.0).unwrap();
+        let front: Vec<usize> = (0..model.faces().len())
+            .filter(|&f| {
+                let n = cam.camera_T_object.rotation * model.face_normal(f);
+                n.dot(&(cam.camera_T_object * model.vertices()[model.faces()[f][0]]).coords) < 0.0
+            })
+            .collect();
+        assert_eq!(front.len(), 3, "a general view of a box shows three faces");
+        // Two front faces of gray 150, the third 210, the table 40.
+        let mut grays = vec![0u8; model.faces().len()];
+        grays[front[0]] = 150;
+        grays[front[1]] = 150;
+        grays[front[2]] = 210;
+        let img = draw(&model, &cam, &grays, 40);
+        let g = GrayView::new(W, H, &img).unwrap();
+        let kept = without_unseen_edges(&model, &cam, &view, &g, 5.0);
+        let sides = edge_sides(&model, &cam.intrinsics, &cam.camera_T_object, &view);
+        let between = |s: &[Option<usize>; 2], a: usize, b: usize| {
+            s.contains(&Some(front[a])) && s.contains(&Some(front[b]))
+        };
+        let expected: Vec<_> =
+            view.edges.iter().zip(&sides).filter(|(_, s)| !between(s, 0, 1)).map(|(e, _)| *e).collect();
+        assert_eq!(view.edges.len(), 9);
+        assert_eq!(kept.edges, expected);
+        assert_eq!(kept.edges.len(), 8);
+        // The third face with the table's gray: its silhouettes are never unseen (the crease of one gray
+        // still is).
+        grays[front[2]] = 40;
+        let img = draw(&model, &cam, &grays, 40);
+        let g = GrayView::new(W, H, &img).unwrap();
+        let kept = without_unseen_edges(&model, &cam, &view, &g, 5.0);
+        assert_eq!(kept.edges.len(), 8);
+    }
+}

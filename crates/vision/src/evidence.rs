@@ -9,6 +9,8 @@
 //! `threshold` (the segment detector's noise-adapted gradient threshold) and `peak_fraction` of the profile's
 //! strongest value, oriented as the edge (the gradient within 30 degrees of the normal): where this sample's
 //! local edges are. (The strongest value alone would let a texture edge beside the object's edge hide it.)
+//! A peak nearer to its own edge than to any other predicted edge of its direction is judged against the
+//! strongest value of that part of the profile only: the far side of a thin face does not hide this one.
 //!
 //! - **Support at offset `o`**: the weighted fraction of samples with a peak within `window_px` of `o`.
 //!   A correct hypothesis has its support at offset 0. The same wire frame with every edge moved by

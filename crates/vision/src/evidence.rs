@@ -9,6 +9,8 @@
 //! `threshold` (the segment detector's noise-adapted gradient threshold) and `peak_fraction` of the profile's
 //! strongest value, oriented as the edge (the gradient within 30 degrees of the normal): where this sample's
 //! local edges are. (The strongest value alone would let a texture edge beside the object's edge hide it.)
+//! A peak nearer to its own edge than to any other predicted edge of its direction is judged against the
+//! strongest value of that part of the profile only: the far side of a thin face does not hide this one.
 //!
 //! - **Support at offset `o`**: the weighted fraction of samples with a peak within `window_px` of `o`.
 //!   A correct hypothesis has its support at offset 0. The same wire frame with every edge moved by
@@ -207,30 +209,36 @@ impl Evidence {
 const MAX_PROFILE_PX: i32 = 15;
 
 /// One sample's profile across a predicted edge: the points `q + s n` for the offsets `s` in `-k..=k`
-/// (pixels), `n` the edge's unit normal and `d` its unit direction.
+/// (pixels), `n` the edge's unit normal and `d` its unit direction; the offsets within `own` (pixels) are
+/// nearer to this edge than to any other predicted edge of its direction.
 #[derive(Clone, Copy)]
 struct Profile {
     q: Point2,
     n: nalgebra::Vector2<f64>,
     d: nalgebra::Vector2<f64>,
     k: i32,
+    own: f64,
 }
 
 impl Profile {
     /// The peaks of the profile as a mask (bit `s + k` for offset `s`): the local maxima of the derivative
-    /// across the edge that reach `threshold` and `peak_fraction` of the profile's strongest value and are
-    /// oriented as the edge. None when the profile leaves the image.
+    /// across the edge that reach `threshold` and `peak_fraction` of the strongest value (of the offsets
+    /// within `own` for a peak there, of the whole profile elsewhere: another predicted edge a few pixels away,
+    /// the far side of a thin face, does not hide this one) and are oriented as the edge. None when the
+    /// profile leaves the image.
     fn peaks(&self, img: &GrayView<'_>, threshold: f64, peak_fraction: f64) -> Option<u32> {
-        let Self { q, n, d, k } = *self;
+        let Self { q, n, d, k, own } = *self;
         let mut g = [0.0f64; (2 * MAX_PROFILE_PX + 1) as usize];
         let len = (2 * k + 1) as usize;
         for (i, s) in (-k..=k).enumerate() {
             g[i] = derivative(img, q + n * s as f64, n, d)?.abs();
         }
+        let is_own = |i: usize| ((i as i32 - k) as f64).abs() <= own;
         let strongest = g[..len].iter().copied().fold(0.0, f64::max);
-        let least = threshold.max(peak_fraction * strongest);
+        let strongest_own = (0..len).filter(|&i| is_own(i)).map(|i| g[i]).fold(0.0, f64::max);
         let mut mask = 0u32;
         for i in 0..len {
+            let least = threshold.max(peak_fraction * if is_own(i) { strongest_own } else { strongest });
             let left = if i > 0 { g[i - 1] } else { 0.0 };
             let right = if i + 1 < len { g[i + 1] } else { 0.0 };
             if g[i] < least || g[i] < left || g[i] < right {
@@ -269,7 +277,7 @@ pub fn measure(view: &WireframeView, img: &GrayView<'_>, threshold: f64, p: &Evi
     let k = p.search_px.round().clamp(1.0, MAX_PROFILE_PX as f64) as i32;
     let mut ev = Evidence::default();
     let (mut at0, mut plus, mut minus) = (0.0, 0.0, 0.0);
-    for e in &view.edges {
+    for (ei, e) in view.edges.iter().enumerate() {
         let len = (e.p1 - e.p0).norm();
         let usable = len - 2.0 * p.end_px;
         if usable < p.step_px {
@@ -291,7 +299,11 @@ pub fn measure(view: &WireframeView, img: &GrayView<'_>, threshold: f64, p: &Evi
             };
             diff += a - b;
             read += 1;
-            offsets.push(Profile { q, n, d: dir, k }.peaks(img, threshold, p.peak_fraction).unwrap_or(0));
+            // Offsets nearer to this edge than to another of its direction (at least the peak window).
+            let own =
+                (crate::wireframe::parallel_edge_distance(view, ei, q, dir) / 2.0).max(p.window_px + 0.5);
+            let profile = Profile { q, n, d: dir, k, own };
+            offsets.push(profile.peaks(img, threshold, p.peak_fraction).unwrap_or(0));
         }
         if read == 0 {
             continue;
@@ -348,7 +360,11 @@ fn continued(view: &WireframeView, img: &GrayView<'_>, threshold: f64, p: &Evide
                     continue;
                 }
                 // The strongest peak only: texture beside the extension must not make it look continued.
-                let Some(m) = Profile { q, n, d: dir, k }.peaks_inside(img, threshold, 1.0) else { continue };
+                let Some(m) =
+                    Profile { q, n, d: dir, k, own: f64::INFINITY }.peaks_inside(img, threshold, 1.0)
+                else {
+                    continue;
+                };
                 read += 1;
                 on += near(m, 0.0, p.window_px, k) as usize;
                 plus += near(m, p.shift_px, p.window_px, k) as usize;
@@ -464,6 +480,37 @@ mod tests {
         };
         let e = measure(&view_of(&off, &model), &g, 10.0, &p);
         assert!(e.support < 0.2 && !e.accepted(&p), "{e:?}");
+    }
+
+    #[test]
+    fn a_weak_edge_beside_a_strong_one_is_found_on_a_thin_face() {
+        // Table 60 | a face seen nearly edge-on, 4 px wide, 75 | a face 175: a 15-level edge 4 px from a 100-level
+        // one, both predicted (vertical, at u = 49.5 and 53.5).
+        let img: Vec<u8> = (0..W * H)
+            .map(|i| match i % W {
+                u if u < 50 => 60,
+                u if u < 54 => 75,
+                _ => 175,
+            })
+            .collect();
+        let g = GrayView::new(W, H, &img).unwrap();
+        let edge = |u: f64| crate::wireframe::ProjectedEdge {
+            a: 0,
+            b: 1,
+            s0: 0.0,
+            s1: 1.0,
+            p0: Point2::new(u, 20.0),
+            p1: Point2::new(u, 140.0),
+            silhouette: true,
+        };
+        let p = EvidenceParams::default();
+        let both = WireframeView { edges: vec![edge(49.5), edge(53.5)], vertices: vec![] };
+        let weak = WireframeView { edges: vec![edge(49.5)], vertices: vec![] };
+        // Alone, the weak edge's peaks are hidden by the strong one 4 px away; with the strong edge predicted
+        // too, each is judged against its own half of the profile.
+        let (eb, ew) = (measure(&both, &g, 2.0, &p), measure(&weak, &g, 2.0, &p));
+        assert!(eb.support > 0.95, "{eb:?}");
+        assert!(ew.support < 0.05, "{ew:?}");
     }
 
     #[test]

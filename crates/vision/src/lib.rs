@@ -14,6 +14,7 @@ pub mod matching;
 pub mod network;
 pub mod oriented_maps;
 pub mod segments;
+pub mod shading;
 mod simd;
 pub mod undistort;
 pub mod wireframe;

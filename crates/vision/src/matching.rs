@@ -317,11 +317,41 @@ impl Candidate {
         g: &GradientCheck<'_>,
         params: &MatchParams,
     ) {
-        self.gradient = Some(gradient_support(&self.view, g));
         self.edge_lines = params.edge_lines.map_or_else(Vec::new, |p| {
             crate::edge_lines::edge_lines(&self.view, &g.image, g.threshold, params.match_tol_px, &p)
         });
-        let mut e = crate::evidence::measure(&self.view, &g.image, g.threshold, &params.evidence);
+        // The edges the model predicts to show no contrast are no evidence either way; nor, for a hypothesis
+        // that explains every image edge around it, are the creases between two faces of one gray
+        // ([`crate::shading`]).
+        let like = crate::wireframe::without_like_faced_silhouettes(
+            model,
+            &self.cam.intrinsics,
+            &self.cam.camera_T_object,
+            &self.view,
+        );
+        let unseen = crate::shading::without_unseen_edges(model, &self.cam, &like, &g.image, g.threshold);
+        let (g0, e0) = self.evidence_of(&unseen, model, segments, g, params);
+        let complete = e0.continued + e0.leaving == 0;
+        let (gradient, e) = if complete || unseen.edges.len() == like.edges.len() {
+            (g0, e0)
+        } else {
+            self.evidence_of(&like, model, segments, g, params)
+        };
+        self.gradient = Some(gradient);
+        self.evidence = Some(e);
+    }
+
+    /// The gradient support and the edge evidence of the edge parts `shown` (with the segments the whole view
+    /// leaves unexplained).
+    fn evidence_of(
+        &self,
+        shown: &WireframeView,
+        model: &Polyhedron,
+        segments: &[Segment],
+        g: &GradientCheck<'_>,
+        params: &MatchParams,
+    ) -> (f64, crate::evidence::Evidence) {
+        let mut e = crate::evidence::measure(shown, &g.image, g.threshold, &params.evidence);
         if e.edges_accepted(&params.evidence) {
             (e.unexplained, e.leaving) = crate::evidence::unexplained_segments(
                 model,
@@ -331,7 +361,7 @@ impl Candidate {
                 &params.evidence,
             );
         }
-        self.evidence = Some(e);
+        (gradient_support(shown, g), e)
     }
 
     /// The image evidence test: the edge evidence accepts it ([`crate::evidence::Evidence::accepted`]) and the
@@ -525,9 +555,10 @@ fn residual_rms(
 
 /// The final fit to every edge pixel ([`crate::edgefit`]) of the accepted hypothesis, with the guess's focal
 /// length as a prior ([`MatchParams::focal_prior_sigma`]), the vertex matches and the matched segments: kept
-/// when it passes the gates, moves no visible vertex by more than `match_tol_px` and keeps every vertex match
+/// when it passes the gates, moves no visible vertex by more than `verify_tol_px` and keeps every vertex match
 /// within `match_tol_px`; the segments still within `match_tol_px` of their edges' images are kept (the rest
-/// dropped), and it is kept only when the correspondences still number `min_matches`.
+/// dropped), and it is kept only when the correspondences still number `min_matches` and the image evidence
+/// of the refitted view still accepts it ([`Candidate::evidence_ok`]).
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn polish(
     model: &Polyhedron,
@@ -563,9 +594,12 @@ pub(crate) fn polish(
         return;
     };
     let tol = params.match_tol_px;
-    let near = |a: Option<Point2>, b: &Point2| a.is_some_and(|q| (q - b).norm() <= tol);
-    let moved_ok = c.view.vertices.iter().all(|x| near(cam.project(&v[x.index]), &x.position));
-    let matches_ok = c.matches.iter().all(|(i, p)| near(cam.project(&v[*i]), p));
+    let near = |a: Option<Point2>, b: &Point2, tol: f64| a.is_some_and(|q| (q - b).norm() <= tol);
+    // The fit may move the view along the focal-depth valley (up to the verification's first radius), as long
+    // as every vertex match stays within `match_tol_px` and the image evidence still accepts it (below).
+    let moved_ok =
+        c.view.vertices.iter().all(|x| near(cam.project(&v[x.index]), &x.position, params.verify_tol_px));
+    let matches_ok = c.matches.iter().all(|(i, p)| near(cam.project(&v[*i]), p, tol));
     let sane = crate::gates::check(&cam, guess, model, image_size, &params.gates).is_ok();
     if !(moved_ok && matches_ok && sane) {
         return;
@@ -590,8 +624,12 @@ pub(crate) fn polish(
     let edge_lines = params
         .edge_lines
         .map_or_else(Vec::new, |p| crate::edge_lines::edge_lines(&view, &g.image, g.threshold, tol, &p));
-    let polished = Candidate { cam, lines, view, covariance, edge_lines, ..c.clone() };
+    let mut polished = Candidate { cam, lines, view, covariance, edge_lines, ..c.clone() };
     if polished.matches.len() + polished.edges() < params.min_matches.max(6) {
+        return;
+    }
+    polished.measure(model, segments, g, params);
+    if !polished.evidence_ok(params) {
         return;
     }
     let (rms, line_rms) = residual_rms(model, &cam, segments, &polished.matches, &polished.lines);

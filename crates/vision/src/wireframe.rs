@@ -321,6 +321,129 @@ pub fn object_px(view: &WireframeView) -> f64 {
     (hi - lo).max().max(0.0)
 }
 
+/// Largest angle between two face normals of one orientation for [`without_like_faced_silhouettes`], degrees.
+pub const LIKE_FACE_DEG: f64 = 5.0;
+
+/// `view` (the model seen with `intrinsics` and `camera_T_object`) without the silhouette edge parts the model
+/// itself predicts to show no contrast: beyond the silhouette (at 2 px, a quarter, half and three quarters along
+/// the part) the nearest front face of the model is parallel to the silhouette's own front face (within
+/// [`LIKE_FACE_DEG`]). Under one distant light and one material, faces of one orientation have one gray (a U
+/// block's arm top seen against the floor of its slot), so no image edge is to be expected there: such a part
+/// is neither evidence for nor against a hypothesis.
+pub fn without_like_faced_silhouettes(
+    model: &Polyhedron,
+    intrinsics: &Intrinsics,
+    camera_T_object: &Pose,
+    view: &WireframeView,
+) -> WireframeView {
+    let cam: Vec<Point3> = model.vertices().iter().map(|v| camera_T_object * v).collect();
+    let Ok(planes) = face_planes(model, &cam) else { return view.clone() };
+    let polys: Vec<Option<Vec<[f64; 2]>>> = model
+        .faces()
+        .iter()
+        .enumerate()
+        .map(|(fi, f)| {
+            (planes[fi].1 < 0.0)
+                .then(|| f.iter().map(|&i| intrinsics.project(&cam[i]).ok().map(|q| [q.x, q.y])).collect())
+                .flatten()
+        })
+        .collect();
+    let edges = edges_with_faces(model);
+    let inside = |f: usize, q: Point2| {
+        polys[f].as_ref().is_some_and(|p| geometry::polyhedron::point_in_polygon_2d([q.x, q.y], p))
+    };
+    // The nearest front face whose image holds `q` (the ray's depth at its plane), other than `skip`.
+    let seen = |q: Point2, skip: usize| -> Option<usize> {
+        let (x, y) = intrinsics.normalize(&q);
+        let r = nalgebra::Vector3::new(x, y, 1.0);
+        (0..planes.len())
+            .filter(|&f| f != skip && inside(f, q))
+            .map(|f| (f, planes[f].1 / planes[f].0.dot(&r)))
+            .filter(|&(_, z)| z > 0.0)
+            .min_by(|a, b| a.1.total_cmp(&b.1))
+            .map(|(f, _)| f)
+    };
+    let cos_like = LIKE_FACE_DEG.to_radians().cos();
+    // Whether the point at `t` of the silhouette part `e` (front face `front`) has a like face beyond it.
+    let like_beyond = |e: &ProjectedEdge, front: usize, t: f64| -> bool {
+        let d = e.p1 - e.p0;
+        let n = nalgebra::Vector2::new(-d.y, d.x) / d.norm();
+        let q = e.p0 + d * t;
+        let side = match (inside(front, q + n), inside(front, q - n)) {
+            (true, false) => -1.0,
+            (false, true) => 1.0,
+            _ => return false,
+        };
+        seen(q + n * (2.0 * side), front).is_some_and(|g| planes[g].0.dot(&planes[front].0) >= cos_like)
+    };
+    let mut kept = Vec::with_capacity(view.edges.len());
+    for e in &view.edges {
+        let faces = edges.iter().find(|x| x.0 == e.a.min(e.b) && x.1 == e.a.max(e.b)).map(|x| &x.2);
+        let front = faces.and_then(|f| f.iter().copied().find(|&f| planes[f].1 < 0.0));
+        let len = (e.p1 - e.p0).norm();
+        let (Some(front), true) = (front, e.silhouette && len > 1e-9) else {
+            kept.push(*e);
+            continue;
+        };
+        // One test every 4 px (3 to 16 along the part); the runs without a like face beyond are kept.
+        let count = ((len / 4.0).round() as usize).clamp(3, 16);
+        let like: Vec<bool> =
+            (0..count).map(|i| like_beyond(e, front, (i as f64 + 0.5) / count as f64)).collect();
+        let mut i = 0;
+        while i < count {
+            if like[i] {
+                i += 1;
+                continue;
+            }
+            let start = i;
+            while i < count && !like[i] {
+                i += 1;
+            }
+            let (t0, t1) = (start as f64 / count as f64, i as f64 / count as f64);
+            let at = |t: f64| e.p0 + (e.p1 - e.p0) * t;
+            let s_at = |t: f64| e.s0 + (e.s1 - e.s0) * t;
+            kept.push(ProjectedEdge { s0: s_at(t0), s1: s_at(t1), p0: at(t0), p1: at(t1), ..*e });
+        }
+    }
+    WireframeView { edges: kept, vertices: view.vertices.clone() }
+}
+
+/// For each edge part of `view` (the model seen with `intrinsics` and `camera_T_object`): the model's front
+/// faces of the edge on the side its normal points to (`p1 - p0` turned by +90 degrees) and on the other side,
+/// tested 1 px off the part's middle (None: no face of the edge there, the background or another part of the
+/// model).
+pub fn edge_sides(
+    model: &Polyhedron,
+    intrinsics: &Intrinsics,
+    camera_T_object: &Pose,
+    view: &WireframeView,
+) -> Vec<[Option<usize>; 2]> {
+    let cam: Vec<Point3> = model.vertices().iter().map(|v| camera_T_object * v).collect();
+    let Ok(planes) = face_planes(model, &cam) else { return vec![[None, None]; view.edges.len()] };
+    let edges = edges_with_faces(model);
+    let poly = |f: usize| -> Option<Vec<[f64; 2]>> {
+        model.faces()[f].iter().map(|&i| intrinsics.project(&cam[i]).ok().map(|q| [q.x, q.y])).collect()
+    };
+    view.edges
+        .iter()
+        .map(|e| {
+            let faces = edges.iter().find(|x| x.0 == e.a.min(e.b) && x.1 == e.a.max(e.b)).map(|x| &x.2);
+            let d = e.p1 - e.p0;
+            let len = d.norm();
+            let (Some(faces), true) = (faces, len > 1e-9) else { return [None, None] };
+            let n = nalgebra::Vector2::new(-d.y, d.x) / len;
+            let mid = e.p0 + d * 0.5;
+            let on = |q: Point2| {
+                faces.iter().copied().find(|&f| {
+                    planes[f].1 < 0.0
+                        && poly(f).is_some_and(|p| geometry::polyhedron::point_in_polygon_2d([q.x, q.y], &p))
+                })
+            };
+            [on(mid + n), on(mid - n)]
+        })
+        .collect()
+}
+
 /// Whether `q` lies within `tol` of an edge part of `view` other than `skip` running within 20 degrees of
 /// `dir`.
 pub(crate) fn parallel_edge_near(
@@ -330,16 +453,29 @@ pub(crate) fn parallel_edge_near(
     dir: nalgebra::Vector2<f64>,
     tol: f64,
 ) -> bool {
+    parallel_edge_distance(view, skip, q, dir) <= tol
+}
+
+/// Distance from `q` to the nearest edge part of `view` other than `skip` running within 20 degrees of `dir`
+/// (infinite when there is none), pixels.
+pub(crate) fn parallel_edge_distance(
+    view: &WireframeView,
+    skip: usize,
+    q: Point2,
+    dir: nalgebra::Vector2<f64>,
+) -> f64 {
     let cos_tol = 20f64.to_radians().cos();
-    view.edges.iter().enumerate().any(|(i, f)| {
+    let mut best = f64::INFINITY;
+    for (i, f) in view.edges.iter().enumerate() {
         let d = f.p1 - f.p0;
         let len = d.norm();
         if i == skip || len < 1e-9 || (d.dot(&dir) / len).abs() < cos_tol {
-            return false;
+            continue;
         }
         let t = ((q - f.p0).dot(&d) / (len * len)).clamp(0.0, 1.0);
-        (f.p0 + d * t - q).norm() <= tol
-    })
+        best = best.min((f.p0 + d * t - q).norm());
+    }
+    best
 }
 
 #[cfg(test)]
@@ -382,6 +518,49 @@ mod tests {
     fn look(rx: f64, ry: f64, z: f64) -> Pose {
         let r = nalgebra::Rotation3::from_euler_angles(rx, ry, 0.3);
         pose_from_parts(r.matrix(), &nalgebra::Vector3::new(0.01, -0.02, z))
+    }
+
+    /// An L block (profile in x, z: foot top at z = 0.025, upright top at 0.07, inner wall at x = -0.01) seen
+    /// straight down from above `x`.
+    fn l_block_from_above(x: f64) -> (Polyhedron, Intrinsics, Pose, WireframeView) {
+        let profile =
+            [[-0.035, 0.0], [0.035, 0.0], [0.035, 0.025], [-0.01, 0.025], [-0.01, 0.07], [-0.035, 0.07]];
+        let m = Polyhedron::prism(&profile, 0.05).unwrap();
+        let r = nalgebra::Matrix3::new(1.0, 0.0, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0, -1.0);
+        let pose = pose_from_parts(&r, &nalgebra::Vector3::new(-x, 0.0, 0.6));
+        let k = Intrinsics::centred(800.0, 640, 480);
+        let view = project_wireframe(&m, &k, &pose, 8.0).unwrap();
+        (m, k, pose, view)
+    }
+
+    #[test]
+    fn a_silhouette_seen_against_a_parallel_face_of_the_model_is_left_out() {
+        // From above the upright the inner wall faces away: the upright top's edge on it (vertices 4 and 10)
+        // is a silhouette seen against the foot's top, parallel to the upright's top.
+        let (m, k, pose, view) = l_block_from_above(-0.03);
+        let is_wall_top = |e: &ProjectedEdge| (e.a.min(e.b), e.a.max(e.b)) == (4, 10);
+        assert!(view.edges.iter().any(|e| is_wall_top(e) && e.silhouette));
+        let kept = without_like_faced_silhouettes(&m, &k, &pose, &view);
+        let others = |v: &WireframeView| -> Vec<ProjectedEdge> {
+            v.edges.iter().filter(|e| !is_wall_top(e)).copied().collect()
+        };
+        assert_eq!(others(&kept), others(&view));
+        assert_eq!(kept.vertices, view.vertices);
+        // The foot's top is farther than the upright's: near the ends the silhouette is seen against the
+        // table. Only those ends stay, within one test (1/16 of the edge) of the foot top's image (its edges
+        // 2-3 and 8-9 end on the wall's line).
+        let wall = view.edges.iter().find(|e| is_wall_top(e)).unwrap();
+        let foot = |a: usize| view.edges.iter().find(|e| e.a == a).unwrap().p1.y;
+        let (lo, hi) = (foot(8).min(foot(2)), foot(8).max(foot(2)));
+        let step = (wall.p1 - wall.p0).norm() / 16.0;
+        for e in kept.edges.iter().filter(|e| is_wall_top(e)) {
+            for p in [e.p0, e.p1] {
+                assert!(p.y <= lo + step || p.y >= hi - step, "{e:?} inside {lo}..{hi}");
+            }
+        }
+        // From above the foot the wall faces the camera: the edge is a crease and nothing is left out.
+        let (m, k, pose, view) = l_block_from_above(0.02);
+        assert_eq!(without_like_faced_silhouettes(&m, &k, &pose, &view), view);
     }
 
     #[test]

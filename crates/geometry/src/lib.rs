@@ -14,6 +14,7 @@ pub mod distortion;
 pub mod polyhedron;
 pub mod projective;
 pub mod rotation;
+pub mod scatter;
 pub mod se3;
 pub mod twist;
 pub mod union_find;

@@ -9,7 +9,6 @@
 #[path = "support/standard.rs"]
 mod standard;
 use servo::JacobianMode;
-use sim::batch::{Perturbation, draw_trial};
 use sim::scenario::Scenario;
 use sim::simulate::run_guarded;
 
@@ -24,40 +23,22 @@ struct Tally {
 }
 
 fn main() {
-    let args: Vec<String> = std::env::args().skip(1).collect();
-    let trials: u64 = args.first().and_then(|a| a.parse().ok()).unwrap_or(1000);
-    let seed: u64 = args.get(1).and_then(|a| a.parse().ok()).unwrap_or(1);
-    let mut modes: Vec<JacobianMode> = args.iter().skip(2).filter_map(|a| a.parse().ok()).collect();
-    if modes.is_empty() {
-        modes = vec![JacobianMode::Current, JacobianMode::Initial];
-    }
-    let base = standard::batch_base();
-    let ranges = Perturbation::default();
-    let results: Vec<Vec<Tally>> = std::thread::scope(|scope| {
-        let handles: Vec<_> = (0..2u64)
-            .map(|worker| {
-                let (base, modes) = (&base, &modes);
-                scope.spawn(move || {
-                    let mut tally = vec![Tally::default(); modes.len()];
-                    for i in (worker..trials).step_by(2) {
-                        let Ok(trial) = draw_trial(base, &ranges, seed, i, 100) else { continue };
-                        for (m, t) in modes.iter().zip(tally.iter_mut()) {
-                            audit(&trial.scenario, *m, i, t);
-                        }
-                    }
-                    tally
-                })
-            })
-            .collect();
-        handles.into_iter().map(|h| h.join().expect("worker")).collect()
-    });
+    let (trials, seed, modes) = standard::trials_seed_modes();
+    let results: Vec<Vec<Tally>> =
+        standard::over_batch_trials(trials, seed, |tally: &mut Vec<Tally>, i, scenario| {
+            tally.resize(modes.len(), Tally::default());
+            for (m, t) in modes.iter().zip(tally.iter_mut()) {
+                audit(scenario, *m, i, t);
+            }
+        });
     println!(
         "| mode | runs | converged | keep_out stops | real (collides without the guard) | false alarms | collisions with the guard |"
     );
     println!("|---|---|---|---|---|---|---|");
     for (k, m) in modes.iter().enumerate() {
         let mut s = Tally::default();
-        for r in &results {
+        // A worker without trials (fewer than 2) has no tally.
+        for r in results.iter().filter(|r| !r.is_empty()) {
             s.runs += r[k].runs;
             s.converged += r[k].converged;
             s.keep_out += r[k].keep_out;

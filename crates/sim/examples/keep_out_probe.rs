@@ -15,44 +15,24 @@
 mod standard;
 use geometry::{Pose, se3};
 use servo::JacobianMode;
-use sim::batch::{Perturbation, draw_trial};
 use sim::keep_out::keep_out_guard;
 use sim::simulate::{CONTACT_TOLERANCE_M, Tick, run_probed};
 
 fn main() {
-    let args: Vec<String> = std::env::args().skip(1).collect();
-    let trials: u64 = args.first().and_then(|a| a.parse().ok()).unwrap_or(1000);
-    let seed: u64 = args.get(1).and_then(|a| a.parse().ok()).unwrap_or(1);
-    let mut modes: Vec<JacobianMode> = args.iter().skip(2).filter_map(|a| a.parse().ok()).collect();
-    if modes.is_empty() {
-        modes = vec![JacobianMode::Current, JacobianMode::Initial];
-    }
-    let base = standard::batch_base();
-    let ranges = Perturbation::default();
-    let results: Vec<(Vec<String>, Vec<[u32; 4]>)> = std::thread::scope(|scope| {
-        let handles: Vec<_> = (0..2u64)
-            .map(|worker| {
-                let (base, modes) = (&base, &modes);
-                scope.spawn(move || {
-                    let mut lines = Vec::new();
-                    let mut tally = vec![[0u32; 4]; modes.len()];
-                    for i in (worker..trials).step_by(2) {
-                        let Ok(trial) = draw_trial(base, &ranges, seed, i, 100) else { continue };
-                        for (m, t) in modes.iter().zip(tally.iter_mut()) {
-                            let Some((report, line)) = probe(&trial.scenario, *m, i) else { continue };
-                            t[0] += 1;
-                            t[1] += u32::from(report.converged);
-                            t[2] += u32::from(report.stop_reason == "keep_out");
-                            t[3] += u32::from(line.is_some());
-                            lines.extend(line);
-                        }
-                    }
-                    (lines, tally)
-                })
-            })
-            .collect();
-        handles.into_iter().map(|h| h.join().expect("worker")).collect()
-    });
+    let (trials, seed, modes) = standard::trials_seed_modes();
+    type Worker = (Vec<String>, Vec<[u32; 4]>);
+    let results: Vec<Worker> =
+        standard::over_batch_trials(trials, seed, |(lines, tally): &mut Worker, i, scenario| {
+            tally.resize(modes.len(), [0; 4]);
+            for (m, t) in modes.iter().zip(tally.iter_mut()) {
+                let Some((report, line)) = probe(scenario, *m, i) else { continue };
+                t[0] += 1;
+                t[1] += u32::from(report.converged);
+                t[2] += u32::from(report.stop_reason == "keep_out");
+                t[3] += u32::from(line.is_some());
+                lines.extend(line);
+            }
+        });
     println!(
         "trial mode tick phase status sigma_px focal_err | est_clear_mm margin_mm in_corr_est | true_clear_mm \
          table_mm | rel_err_mm (x y z camera) rel_err_deg | speed_mps | stop"
@@ -63,7 +43,7 @@ fn main() {
     println!("| mode | runs | converged | keep_out stops | runs that touch |");
     println!("|---|---|---|---|---|");
     for (k, m) in modes.iter().enumerate() {
-        let sum = |c: usize| results.iter().map(|r| r.1[k][c]).sum::<u32>();
+        let sum = |c: usize| results.iter().map(|r| r.1.get(k).map_or(0, |t| t[c])).sum::<u32>();
         println!("| {} | {} | {} | {} | {} |", m.name(), sum(0), sum(1), sum(2), sum(3));
     }
 }

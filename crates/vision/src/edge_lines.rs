@@ -132,19 +132,12 @@ fn part_points(
 /// Total-least-squares line through `pts`: (centroid, unit direction, RMS distance).
 fn tls(pts: &[Point2]) -> (Point2, nalgebra::Vector2<f64>, f64) {
     let n = pts.len() as f64;
-    let c = pts.iter().fold(nalgebra::Vector2::zeros(), |s, p| s + p.coords) / n;
-    let (mut sxx, mut sxy, mut syy) = (0.0, 0.0, 0.0);
-    for p in pts {
-        let r = p.coords - c;
-        sxx += r.x * r.x;
-        sxy += r.x * r.y;
-        syy += r.y * r.y;
-    }
+    let (c, [sxx, sxy, syy]) = geometry::scatter::scatter(pts);
     let theta = 0.5 * (2.0 * sxy).atan2(sxx - syy);
     let dir = nalgebra::Vector2::new(theta.cos(), theta.sin());
     let normal = nalgebra::Vector2::new(-dir.y, dir.x);
-    let ss: f64 = pts.iter().map(|p| (p.coords - c).dot(&normal).powi(2)).sum();
-    (Point2::from(c), dir, (ss / n).sqrt())
+    let ss: f64 = pts.iter().map(|p| (p - c).dot(&normal).powi(2)).sum();
+    (c, dir, (ss / n).sqrt())
 }
 
 /// The line matches from edge points of the predicted view (module documentation); `threshold`: the least
@@ -199,28 +192,15 @@ pub fn edge_lines(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::edgefit::tests::draw;
+    use crate::edgefit::tests::drawn_box;
     use crate::wireframe::project_wireframe;
-    use geometry::Pose;
-    use geometry::camera::Intrinsics;
-    use geometry::polyhedron::Polyhedron;
-    use nalgebra::UnitQuaternion;
 
     /// On a drawn box silhouette every silhouette edge long enough is a line match through the true camera; through a
     /// camera whose image is 2.5 px aside none is (the edge points then lie beyond the search or the
     /// tolerance), and on a blank image none is.
     #[test]
     fn drawn_edges_match_at_the_true_camera_and_not_aside() {
-        let model = Polyhedron::builtin("box").unwrap();
-        let (w, h) = (320usize, 240usize);
-        let truth = crate::camfit::PinholeView {
-            intrinsics: Intrinsics::centred(400.0, w as u32, h as u32),
-            camera_T_object: Pose::from_parts(
-                nalgebra::Translation3::new(0.01, -0.005, 0.35),
-                UnitQuaternion::from_euler_angles(std::f64::consts::PI, 0.0, 0.2),
-            ),
-        };
-        let img = draw(&truth, &model, w, h);
+        let (model, truth, img, w, h) = drawn_box();
         let g = GrayView::new(w, h, &img).unwrap();
         let p = EdgeLineParams::default();
         let view = project_wireframe(&model, &truth.intrinsics, &truth.camera_T_object, 8.0).unwrap();

@@ -141,6 +141,21 @@ pub(crate) mod tests {
     use geometry::Pose;
     use geometry::camera::Intrinsics;
 
+    /// The built-in box seen from above its top face (square to the camera), 35 cm away and turned 0.2 rad
+    /// about the optical axis, through a 400 px camera at 320x240, drawn by [`draw`]: (model, true camera,
+    /// image, width, height).
+    pub(crate) fn drawn_box() -> (Polyhedron, PinholeView, Vec<u8>, usize, usize) {
+        let model = Polyhedron::builtin("box").unwrap();
+        let (w, h) = (320usize, 240usize);
+        let down = nalgebra::UnitQuaternion::from_euler_angles(std::f64::consts::PI, 0.0, 0.2);
+        let truth = PinholeView {
+            intrinsics: Intrinsics::centred(400.0, w as u32, h as u32),
+            camera_T_object: Pose::from_parts(nalgebra::Translation3::new(0.01, -0.005, 0.35), down),
+        };
+        let img = draw(&truth, &model, w, h);
+        (model, truth, img, w, h)
+    }
+
     /// The convex polygon of the visible vertices (the silhouette of a box seen from above its top face),
     /// filled by an inside test at 4x4 samples per pixel: gray 200 on 60.
     pub(crate) fn draw(cam: &PinholeView, model: &Polyhedron, w: usize, h: usize) -> Vec<u8> {

@@ -434,14 +434,7 @@ mod tests {
 
     #[test]
     fn a_guess_shifted_turned_and_with_the_focal_length_off_is_found_without_junctions() {
-        let model = Polyhedron::builtin("box").unwrap();
-        let (w, h) = (320usize, 240usize);
-        let r = UnitQuaternion::from_euler_angles(std::f64::consts::PI, 0.0, 0.2);
-        let truth = PinholeView {
-            intrinsics: Intrinsics::centred(400.0, w as u32, h as u32),
-            camera_T_object: Pose::from_parts(nalgebra::Translation3::new(0.01, -0.005, 0.35), r),
-        };
-        let img = draw(&truth, &model, w, h);
+        let (model, truth, img, w, h) = crate::edgefit::tests::drawn_box();
         let g = GrayView::new(w, h, &img).unwrap();
         // 2 cm to the side, turned 6 degrees about the optical axis, focal length 20% long.
         let turn = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), 6f64.to_radians());

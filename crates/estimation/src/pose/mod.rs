@@ -252,15 +252,7 @@ fn validate(k: &Intrinsics, model: &[Point3], image: &[Point2]) -> Result<(), Po
 
 /// Whether image points are (nearly) collinear or coincident, relative to their spread.
 fn image_degenerate(image: &[Point2]) -> bool {
-    let n = image.len() as f64;
-    let c = image.iter().fold(nalgebra::Vector2::zeros(), |a, p| a + p.coords) / n;
-    let (mut sxx, mut sxy, mut syy) = (0.0, 0.0, 0.0);
-    for p in image {
-        let d = p.coords - c;
-        sxx += d.x * d.x;
-        sxy += d.x * d.y;
-        syy += d.y * d.y;
-    }
+    let (_, [sxx, sxy, syy]) = geometry::scatter::scatter(image);
     let tr = sxx + syy;
     let det = sxx * syy - sxy * sxy;
     // Smallest / largest eigenvalue ≈ det / tr².

@@ -80,3 +80,45 @@ impl GraspErrors {
         format!("{} | {} | {}", mm(&self.lateral_mm, 2), mm(&self.depth_mm, 2), mm(&self.rotation_deg, 3))
     }
 }
+
+/// The keep-out examples' command line, `TRIALS SEED MODE...` (defaults: 1000 trials, seed 1, the modes
+/// `current` and `initial`).
+pub fn trials_seed_modes() -> (u64, u64, Vec<servo::JacobianMode>) {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let trials: u64 = args.first().and_then(|a| a.parse().ok()).unwrap_or(1000);
+    let seed: u64 = args.get(1).and_then(|a| a.parse().ok()).unwrap_or(1);
+    let mut modes: Vec<servo::JacobianMode> = args.iter().skip(2).filter_map(|a| a.parse().ok()).collect();
+    if modes.is_empty() {
+        modes = vec![servo::JacobianMode::Current, servo::JacobianMode::Initial];
+    }
+    (trials, seed, modes)
+}
+
+/// The batch's trials `0..trials` (seed `seed`, drawn from [`batch_base`] with the default perturbation ranges,
+/// as `servograsp batch` draws them) on two threads, every other trial each: each worker folds its trials
+/// into `T::default()` with `each(&mut acc, trial index, trial scenario)`; the two workers' results.
+pub fn over_batch_trials<T: Default + Send>(
+    trials: u64,
+    seed: u64,
+    each: impl Fn(&mut T, u64, &Scenario) + Sync,
+) -> Vec<T> {
+    let base = batch_base();
+    let ranges = sim::batch::Perturbation::default();
+    std::thread::scope(|scope| {
+        let handles: Vec<_> = (0..2u64)
+            .map(|worker| {
+                let (base, ranges, each) = (&base, &ranges, &each);
+                scope.spawn(move || {
+                    let mut acc = T::default();
+                    for i in (worker..trials).step_by(2) {
+                        if let Ok(trial) = sim::batch::draw_trial(base, ranges, seed, i, 100) {
+                            each(&mut acc, i, &trial.scenario);
+                        }
+                    }
+                    acc
+                })
+            })
+            .collect();
+        handles.into_iter().map(|h| h.join().expect("worker")).collect()
+    })
+}

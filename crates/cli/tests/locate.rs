@@ -61,6 +61,9 @@ fn setup(seed: u64) -> (Vec<PathBuf>, scene::Scene, Polyhedron) {
 }
 
 fn setup_model(name: &str, seed: u64) -> (Vec<PathBuf>, scene::Scene, Polyhedron) {
+    // Files of their own for each call: the tests run in parallel, several on the same scene.
+    static CALLS: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+    let tag = format!("{name}-{seed}-{}", CALLS.fetch_add(1, std::sync::atomic::Ordering::Relaxed));
     let model = Polyhedron::builtin(name).unwrap();
     let c = model.centre_of_mass();
     let vs: Vec<[f64; 3]> = model.vertices().iter().map(|p| [p.x - c.x, p.y - c.y, p.z - c.z]).collect();
@@ -72,9 +75,9 @@ fn setup_model(name: &str, seed: u64) -> (Vec<PathBuf>, scene::Scene, Polyhedron
     let solid = scene::Solid { vertices: vs, faces: model.faces().to_vec(), convex: model.is_convex() };
     let sc = scene::render(&solid, seed, scene::SceneOptions { noise_sigma: 3.0, clutter: 12 });
     let img = vision::GrayImage::from_vec(scene::W, scene::H, sc.pixels.clone()).unwrap();
-    let ip = tmp(&format!("scene-{name}-{seed}.png"));
+    let ip = tmp(&format!("scene-{tag}.png"));
     img.save(&ip).unwrap();
-    let mp = tmp(&format!("{name}.json"));
+    let mp = tmp(&format!("{tag}.json"));
     std::fs::write(&mp, centred.to_json_string()).unwrap();
     let r = nalgebra::Matrix3::from_fn(|i, j| sc.rotation[i][j]);
     let dr = nalgebra::Rotation3::from_euler_angles(0.1, -0.12, 0.08).into_inner();
@@ -88,7 +91,7 @@ fn setup_model(name: &str, seed: u64) -> (Vec<PathBuf>, scene::Scene, Polyhedron
         "intrinsics": {"fx": scene::F * 1.1, "fy": scene::F * 1.1, "cx": 319.5, "cy": 239.5},
         "camera_T_object": rows,
     });
-    let gp = tmp(&format!("guess-{name}-{seed}.json"));
+    let gp = tmp(&format!("guess-{tag}.json"));
     std::fs::write(&gp, guess.to_string()).unwrap();
     (vec![ip, mp, gp], sc, centred)
 }

@@ -326,14 +326,16 @@ impl Controller {
     /// acceleration limits of the twist last sent) whose motion is clear, recorded as the period's twist;
     /// else the intrusion (the loop stops and brakes).
     fn keep_out_twist(&mut self, twist: Vec6, now_s: f64) -> Result<Vec6, servo::Intrusion> {
-        let Some(first) = self.keep_out_intrusion(&twist) else { return Ok(twist) };
+        // The pose and its errors do not depend on the twist: estimated once for every candidate.
+        let Some((pose, std)) = self.keep_out_pose() else { return Ok(twist) };
+        let Some(first) = self.keep_out_intrusion(&pose, &std, &twist) else { return Ok(twist) };
         if !self.may_slow() {
             return Err(first);
         }
         let cfg = self.config.servo;
         for f in [0.5, 0.25, 0.125] {
             let slower = cfg.limits.apply(&(twist * f), &self.sent, cfg.period_s);
-            if self.keep_out_intrusion(&slower).is_none() {
+            if self.keep_out_intrusion(&pose, &std, &slower).is_none() {
                 if let Some(sup) = &mut self.supervisor {
                     sup.replace_twist(now_s, &slower);
                 }
@@ -356,11 +358,14 @@ impl Controller {
     /// (`servo::Servo::filtered_pose_with_std`; one frame's depth is off by centimetres at 1 px of noise,
     /// which near the grasp reads as an intrusion that is not there), the tracked one before the filter
     /// starts, with the object's box grown by that pose's uncertainty (`cell::guard`).
-    fn keep_out_intrusion(&self, twist: &Vec6) -> Option<servo::Intrusion> {
-        let (guard, sup) = (self.keep_out.as_ref()?, self.supervisor.as_ref()?);
+    fn keep_out_intrusion(
+        &self,
+        pose: &Pose,
+        std: &servo::PoseStd,
+        twist: &Vec6,
+    ) -> Option<servo::Intrusion> {
         let cfg = &self.config.servo;
-        let (pose, std) = self.servo.filtered_pose_with_std(&sup.state);
-        guard.check_estimated(&pose, &std, twist, &cfg.limits, cfg.period_s)
+        self.keep_out.as_ref()?.check_estimated(pose, std, twist, &cfg.limits, cfg.period_s)
     }
 
     /// The supervised loop's parameters.

@@ -102,10 +102,10 @@ proptest! {
             if let Status::Stopped(r) = out.status {
                 prop_assert!(matches!(r, StopReason::KeepOut(_) | StopReason::Servo(_)), "{r:?}");
                 let at = *stopped_at.get_or_insert(i);
+                // Braking, and at rest within the deceleration from the speed limits.
+                let fastest = Vec6::new(lim.linear_speed, 0.0, 0.0, lim.angular_speed, 0.0, 0.0);
+                prop_assert!(i - at <= servo::steps_to_rest(&fastest, &lim, dt) as usize, "{} periods", i - at);
                 if t == Vec6::zeros() {
-                    // At rest within the deceleration from the speed limits.
-                    let fastest = Vec6::new(lim.linear_speed, 0.0, 0.0, lim.angular_speed, 0.0, 0.0);
-                    prop_assert!(i - at <= servo::steps_to_rest(&fastest, &lim, dt) as usize, "{} periods", i - at);
                     break;
                 }
             } else if out.status == Status::Converged {

@@ -177,24 +177,20 @@ pub fn run(args: MarksArgs) -> Result<(), CliError> {
     let cfg = args.detection.config()?;
     let (model, k) = args.camera.read(args.expect.unwrap_or(0))?;
     let img = open_image(&args.image)?;
-    let blobs = match args.expect {
-        Some(0) => return Err(CliError::field("--expect", "must be at least 1")),
-        Some(_) if model.is_some() => {
+    let blobs = match (args.expect, &model) {
+        (Some(0), _) => return Err(CliError::field("--expect", "must be at least 1")),
+        (Some(_), Some(m)) => {
             let mut finder = MarkFinder::new(&cfg).map_err(|e| CliError::BadInput(e.to_string()))?;
-            model
-                .as_ref()
-                .map(|m| m.find(&mut finder, &img))
-                .transpose()
-                .map_err(|e| selection_failed(e, &args.image))?
-                .map(|(b, _)| b)
-                .unwrap_or_default()
+            m.find(&mut finder, &img).map_err(|e| selection_failed(e, &args.image))?.0
         }
         // The set at any size: coarse-to-fine passes until n alike marks are found.
-        Some(n) => MarkFinder::new(&cfg)
+        (Some(n), None) => MarkFinder::new(&cfg)
             .map_err(|e| CliError::BadInput(e.to_string()))?
             .find(&img, n)
             .map_err(|e| selection_failed(e, &args.image))?,
-        None => Detector::new(&cfg).map_err(|e| CliError::BadInput(e.to_string()))?.detect(&img).to_vec(),
+        (None, _) => {
+            Detector::new(&cfg).map_err(|e| CliError::BadInput(e.to_string()))?.detect(&img).to_vec()
+        }
     };
     let out = Output {
         marks: blobs

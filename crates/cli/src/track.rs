@@ -3,7 +3,6 @@
 use crate::error::CliError;
 use crate::io::print_line;
 use crate::marks::{CameraArgs, DetectionArgs, open_image, selection_failed};
-pub use crate::marks::{Model, parse_model};
 use vision::marks::{MarkFinder, Tracker};
 
 /// Follow the marks through image files (sorted by name), one JSON line per frame.

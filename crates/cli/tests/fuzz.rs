@@ -692,7 +692,7 @@ proptest! {
     /// `track --model` and `plan --gripper`: refused, or valid.
     #[test]
     fn track_models_and_grippers_are_refused_or_valid(pick in any::<usize>(), ms in mutations()) {
-        match servograsp::track::parse_model(&pick_mutated(&track_seeds(), pick, &ms), "model.json", 4) {
+        match servograsp::marks::parse_model(&pick_mutated(&track_seeds(), pick, &ms), "model.json", 4) {
             // Checked inside: valid intrinsics, 4 finite marks.
             Ok(_) => {}
             Err(e) => clean(&e, 2)?,

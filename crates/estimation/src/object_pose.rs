@@ -254,18 +254,6 @@ pub fn fit_standing(
     Ok(ObjectPose { camera_T_object: t, rms_px: (c / n.max(1) as f64).sqrt(), covariance })
 }
 
-/// The residual vector of [`fit`] at `t` (tests, diagnostics): point coordinates, then line distances.
-pub fn residuals(
-    k: &Intrinsics,
-    points: &[(Point3, Point2)],
-    edges: &[EdgeMatch],
-    t: &Pose,
-) -> Option<Vec<f64>> {
-    let mut out = Vec::new();
-    Fit { k, points, edges, standing: None, sigma_px: 1.0 }.for_each(t, |r, _| out.push(r))?;
-    Some(out)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;

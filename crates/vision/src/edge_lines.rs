@@ -159,7 +159,8 @@ pub fn edge_lines(
         }
         let d = (e.p1 - e.p0) / len;
         let nrm = nalgebra::Vector2::new(-d.y, d.x);
-        let skip = |q: Point2| parallel_edge_near(view, ei, q, d, p.search_px + 1.5);
+        let skip =
+            |q: Point2| parallel_edge_near(view, ei, q, d, p.search_px + crate::edgefit::AMBIGUOUS_MARGIN_PX);
         let (tried, pts) = part_points(img, e.p0, e.p1, threshold, p, skip);
         let pos = pts.iter().filter(|x| x.1 > 0.0).count();
         let sign = if 2 * pos >= pts.len() { 1.0 } else { -1.0 };

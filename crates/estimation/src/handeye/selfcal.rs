@@ -236,14 +236,15 @@ fn check_stations(a: &[Pose], start: &Intrinsics, unknowns: &Unknowns) -> Result
     if a.len() < checks::MIN_STATIONS {
         return Err(HandEyeError::TooFewStations { given: a.len(), needed: checks::MIN_STATIONS }.into());
     }
-    let (max_deg, spread_deg) = checks::motion_spread(a);
-    if unknowns.x_known {
-        // Translations alone may fix K and Z: the information check decides.
-    } else if max_deg < checks::NO_ROTATION_DEG {
-        return Err(HandEyeError::NoRotation { max_deg }.into());
-    }
-    if !unknowns.x_known && spread_deg < checks::PARALLEL_ERROR_DEG {
-        return Err(HandEyeError::ParallelAxes { spread_deg }.into());
+    // With X known, translations alone may fix K and Z: the information check decides.
+    if !unknowns.x_known {
+        let (max_deg, spread_deg) = checks::motion_spread(a);
+        if max_deg < checks::NO_ROTATION_DEG {
+            return Err(HandEyeError::NoRotation { max_deg }.into());
+        }
+        if spread_deg < checks::PARALLEL_ERROR_DEG {
+            return Err(HandEyeError::ParallelAxes { spread_deg }.into());
+        }
     }
     if start.validate().is_err() {
         return Err(SelfCalError::BadStart("the start's focal lengths must be positive and finite"));

@@ -247,7 +247,6 @@ pub fn select_consistent(blobs: &[Blob], n: usize) -> Result<Vec<Blob>, MarkErro
 /// [`select_consistent`] with the set's score per mark (lower is more alike).
 fn best_set(blobs: &[Blob], n: usize) -> Result<(Vec<Blob>, f64), MarkError> {
     let mut sets = best_sets(blobs, n, 1)?;
-    sets.truncate(1);
     sets.pop().ok_or(MarkError::TooFew { found: 0, expected: n })?
 }
 

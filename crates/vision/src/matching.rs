@@ -621,15 +621,10 @@ pub(crate) fn polish(
     let pts: Vec<PointObs> = c.matches.iter().map(|&(i, image)| PointObs { object: v[i], image }).collect();
     let covariance =
         crate::camfit::covariance(&pts, &line_obs, &cam, params.huber_px, prior).map(|(cov, _)| cov);
-    let edge_lines = params
-        .edge_lines
-        .map_or_else(Vec::new, |p| crate::edge_lines::edge_lines(&view, &g.image, g.threshold, tol, &p));
-    let mut polished = Candidate { cam, lines, view, covariance, edge_lines, ..c.clone() };
-    if polished.matches.len() + polished.edges() < params.min_matches.max(6) {
-        return;
-    }
+    let mut polished = Candidate { cam, lines, view, covariance, ..c.clone() };
+    // `measure` finds the edge-point lines of the refitted view.
     polished.measure(model, segments, g, params);
-    if !polished.evidence_ok(params) {
+    if polished.matches.len() + polished.edges() < params.min_matches.max(6) || !polished.evidence_ok(params) {
         return;
     }
     let (rms, line_rms) = residual_rms(model, &cam, segments, &polished.matches, &polished.lines);

@@ -263,9 +263,10 @@ pub fn fit_view_prior(
 /// Covariance of the 7 parameters of `view` (rotation vector and translation applied on the left, log of the
 /// focal scale) fitted to the observations, under the noise model: independent residuals (both coordinates
 /// of a point, each distance of a line) of one standard deviation `sigma`, estimated from the Huber-weighted
-/// residuals as `sqrt(Σ w r² / (n - 7))`, and the focal prior, when given, of its own `sigma_log` on the log of
-/// the focal length. Returns the covariance and `sigma`; None with fewer than 8 residuals or a singular
-/// information matrix.
+/// residuals as `sqrt(Σ w r² / (n - 7))`, and the focal prior, when given, as the fit weighs it: one more
+/// residual `ln(f / focal) / sigma_log` of the same `sigma` (so the prior's standard deviation on `ln f` is
+/// `sigma_log · sigma`). Covariance `(Σ w JᵀJ + e₇e₇ᵀ / sigma_log²)⁻¹ sigma²`. Returns the covariance and
+/// `sigma`; None with fewer than 8 residuals or a singular information matrix.
 pub fn covariance(
     points: &[PointObs],
     lines: &[LineObs],
@@ -283,12 +284,13 @@ pub fn covariance(
     weights(&at.residuals, points.len(), huber_px, &mut w);
     let ss: f64 = at.residuals.iter().zip(&w).map(|(r, w)| w * r * r).sum();
     let sigma = (ss / (n - 7) as f64).sqrt().max(1e-6);
-    let (a, _) = lm::Problem::linearize(&problem, &at)?;
-    let mut info = a / (sigma * sigma);
+    let (mut a, _) = lm::Problem::linearize(&problem, &at)?;
+    // The prior's residual `ln(f / focal) / sigma_log` is one more residual of the fit in pixel units, of the
+    // same `sigma` as the others: its information joins theirs before the division by `sigma²`.
     if let Some(p) = prior {
-        info[(6, 6)] += 1.0 / (p.sigma_log * p.sigma_log);
+        a[(6, 6)] += 1.0 / (p.sigma_log * p.sigma_log);
     }
-    Some((info.try_inverse()?, sigma))
+    Some(((a / (sigma * sigma)).try_inverse()?, sigma))
 }
 
 impl PinholeView {
@@ -374,6 +376,52 @@ mod tests {
             (measured / predicted - 1.0).abs() < 0.2,
             "measured {measured:.3} px, predicted {predicted:.3} px"
         );
+    }
+
+    #[test]
+    fn with_a_focal_prior_the_covariance_predicts_the_scatter_of_the_focal_length_and_a_far_point() {
+        // Four coplanar-ish points of a small far object leave the focal length weakly fixed: the prior matters.
+        // Under the noise model the prior's centre is itself drawn with its standard deviation `sigma_log ·
+        // sigma` on ln f around the truth, and the fit is then the maximum-likelihood estimate, whose scatter the
+        // covariance predicts (the information of the prior added before the division by sigma² did not).
+        use rand::SeedableRng;
+        use rand_distr::{Distribution, Normal};
+        let mut t = truth();
+        t.camera_T_object.translation.vector.z = 2.0;
+        let far = Point3::new(0.25, -0.15, 0.1);
+        let (sigma_px, sigma_log) = (0.3, 0.05);
+        let noise = Normal::new(0.0, sigma_px).unwrap();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
+        let (mut sq_f, mut sq_far, mut var_f, mut var_far) = (0.0, 0.0, 0.0, 0.0);
+        let n = 300;
+        for _ in 0..n {
+            let pts: Vec<PointObs> = cube_points()
+                .iter()
+                .map(|p| {
+                    let q = t.project(p).unwrap();
+                    let image = Point2::new(q.x + noise.sample(&mut rng), q.y + noise.sample(&mut rng));
+                    PointObs { object: *p, image }
+                })
+                .collect();
+            let focal = t.intrinsics.fx
+                * (sigma_log * sigma_px * Normal::new(0.0, 1.0).unwrap().sample(&mut rng)).exp();
+            let prior = FocalPrior { focal, sigma_log };
+            let fit = fit_view_prior(&pts, &[], &t, 10.0, 100, Some(&prior)).unwrap();
+            sq_f += (fit.intrinsics.fx / t.intrinsics.fx).ln().powi(2);
+            sq_far += (fit.project(&far).unwrap() - t.project(&far).unwrap()).norm_squared();
+            let (cov, _) = covariance(&pts, &[], &fit, 10.0, Some(&prior)).unwrap();
+            var_f += cov[(6, 6)];
+            var_far += fit.image_covariance(&cov, &far).unwrap().trace();
+        }
+        let rms = |s: f64| (s / n as f64).sqrt();
+        for (what, measured, predicted) in
+            [("ln f", rms(sq_f), rms(var_f)), ("far point", rms(sq_far), rms(var_far))]
+        {
+            assert!(
+                (measured / predicted - 1.0).abs() < 0.2,
+                "{what}: measured {measured:.4}, predicted {predicted:.4}"
+            );
+        }
     }
 
     #[test]

@@ -5,8 +5,9 @@
 //! Along each visible predicted edge part at least [`EdgeLineParams::min_length_px`] long, one sample every
 //! pixel (at most [`EdgeLineParams::max_samples`] per part), `end_px` left out at both ends. At each sample
 //! the derivative across the edge ([`crate::edgefit::derivative`]) is read at the offsets `-k..=k`
-//! (`k = ceil(search_px)`) along the normal; the sample has an **edge point** when the largest value reaches
-//! the noise-adapted threshold strictly inside that range (sub-pixel by a parabola). The part is a **line
+//! (`k = ceil(search_px)`, any width) along the normal; the sample has an **edge point** when the largest
+//! value reaches the noise-adapted threshold strictly inside that range (sub-pixel by the centroid of
+//! [`crate::edgefit::edge_peak`], the one home of that search). The part is a **line
 //! match** when
 //! - the edge points of the majority polarity (sign of the derivative: which side is brighter) number at least
 //!   `min_points` and `min_fraction` of the samples (the edge is found along most of its length, with one
@@ -19,7 +20,7 @@
 //! as one correspondence (`Localization::edge_lines`); a model edge counts once, however many segments and
 //! edge-point lines lie on it.
 
-use crate::edgefit::derivative;
+use crate::edgefit::edge_peak;
 use crate::segments::GrayView;
 use crate::wireframe::{WireframeView, parallel_edge_near};
 use geometry::Point2;
@@ -76,7 +77,8 @@ pub struct EdgeLine {
     pub rms_px: f64,
 }
 
-/// Edge points of one sample line: `(position, signed derivative)` per sample with a point.
+/// Edge points of one sample line ([`crate::edgefit::edge_peak`] at each sample): the samples tried and
+/// `(position, signed derivative)` per sample with a point.
 fn part_points(
     img: &GrayView<'_>,
     p0: Point2,
@@ -99,32 +101,9 @@ fn part_points(
             continue;
         }
         tried += 1;
-        let mut g = [0.0f64; 16];
-        let m = (2 * k + 1) as usize;
-        if m > g.len() {
-            continue;
+        if let Some((off, g)) = edge_peak(img, q, n, d, k, threshold) {
+            out.push((q + n * off, g));
         }
-        let mut inside = true;
-        for (j, s) in (-k..=k).enumerate() {
-            match derivative(img, q + n * s as f64, n, d) {
-                Some(x) => g[j] = x,
-                None => inside = false,
-            }
-        }
-        if !inside {
-            continue;
-        }
-        let (best, gmax) = g[..m]
-            .iter()
-            .enumerate()
-            .fold((0, 0.0), |b, (j, x)| if x.abs() > b.1 { (j, x.abs()) } else { b });
-        if gmax < threshold || best == 0 || best + 1 == m {
-            continue;
-        }
-        let (a, b, c) = (g[best - 1].abs(), gmax, g[best + 1].abs());
-        let den = a - 2.0 * b + c;
-        let off = if den < 0.0 { 0.5 * (a - c) / den } else { 0.0 };
-        out.push((q + n * ((best as i32 - k) as f64 + off), g[best]));
     }
     (tried, out)
 }
@@ -227,6 +206,11 @@ mod tests {
             .filter(|l| (l.p1 - l.p0).x.abs() < 0.5 * (l.p1 - l.p0).norm())
             .collect();
         assert!(vertical.is_empty(), "{vertical:?}");
+        // Any search width works (a search of 9 px once turned the rule off): the true camera's edges match.
+        let wide = EdgeLineParams { search_px: 9.0, ..p };
+        let view = project_wireframe(&model, &truth.intrinsics, &truth.camera_T_object, 8.0).unwrap();
+        let found = edge_lines(&view, &g, 5.0, 1.0, &wide);
+        assert!(long.iter().all(|e| found.iter().any(|l| l.edge == *e)), "{found:?}");
         let blank = vec![128u8; w * h];
         let b = GrayView::new(w, h, &blank).unwrap();
         assert!(edge_lines(&view, &b, 5.0, 1.0, &p).is_empty());

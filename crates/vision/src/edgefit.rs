@@ -1,10 +1,19 @@
 //! The final fit to every edge pixel (moving edges, as RAPiD and later model-based edge trackers): along each
 //! visible predicted edge, one sample per `step_px`; at each sample the image is searched along the edge's
 //! normal, within `search_px`, for the largest derivative across the edge (bilinear samples half a pixel
-//! either side, averaged over three positions along the edge; sub-pixel by a parabola through the three
-//! values around the maximum). A sample whose maximum is at least `threshold` and not at the end of the
-//! search range is an **edge point**: its distance to the image of the model edge's line is one residual of
-//! the camera fit ([`crate::camfit::fit_view`], Huber weights).
+//! either side, averaged over three positions along the edge). A sample whose maximum is at least `threshold`
+//! and not at the end of the search range is an **edge point**, placed at sub-pixel precision by
+//! [`edge_peak`]; its distance to the image of the model edge's line is one residual of the camera fit
+//! ([`crate::camfit::fit_view`], Huber weights).
+//!
+//! **Sub-pixel position** ([`edge_peak`]): the centroid of the derivative profile over a window of
+//! `±`[`CENTROID_HALF_WIDTH`] px centred on the current estimate, iterated ([`CENTROID_ITERATIONS`] times from
+//! the parabola through the three values around the maximum). For any profile symmetric about the edge (a
+//! step blurred by a symmetric kernel, integrated over the pixels) the fixed point is the edge itself,
+//! whatever its phase with respect to the pixel grid. The parabola alone is not: on an anti-aliased step its
+//! estimate depends on the phase, by up to 0.17 px on one point and up to 0.14 px on the mean of an edge's
+//! points (the phase is the same along a nearly axis-aligned edge), against at most 0.03 px for the centroid
+//! (unit test `the_centroid_has_no_phase_bias_where_the_parabola_has`).
 //!
 //! Noise model: each edge point's position across the edge has an independent error of standard deviation
 //! `sigma_e` (image noise over the edge's contrast, JPEG, blur asymmetry), with outliers (clutter edges
@@ -65,6 +74,58 @@ pub(crate) fn derivative(
     Some(s / 3.0)
 }
 
+/// Half-width of the centroid window of [`edge_peak`], pixels.
+pub const CENTROID_HALF_WIDTH: i32 = 2;
+/// Centroid iterations of [`edge_peak`] (the second moves the estimate by under 0.01 px on sharp steps).
+pub const CENTROID_ITERATIONS: usize = 2;
+
+/// The edge across the normal `n` (tangent `d`) near `q`: the derivative across the edge
+/// ([`derivative`]) is read at the offsets `-k..=k` px along `n`; when its largest magnitude reaches
+/// `threshold` strictly inside that range, the edge's sub-pixel offset along `n` (module documentation: the
+/// centroid of the profile, iterated from the parabola) and the signed derivative at the largest sample.
+/// None when a sample falls outside the image, the maximum is at an end or under `threshold`, or the
+/// centroid leaves the search range.
+pub(crate) fn edge_peak(
+    img: &GrayView<'_>,
+    q: Point2,
+    n: nalgebra::Vector2<f64>,
+    d: nalgebra::Vector2<f64>,
+    k: i32,
+    threshold: f64,
+) -> Option<(f64, f64)> {
+    // The largest magnitude and its two neighbours, in one pass.
+    let (mut best, mut gbest, mut left, mut right, mut prev) = (0i32, 0.0f64, 0.0f64, 0.0f64, 0.0f64);
+    for s in -k..=k {
+        let g = derivative(img, q + n * s as f64, n, d)?;
+        if s == best + 1 {
+            right = g;
+        }
+        if g.abs() > gbest.abs() {
+            (best, gbest, left) = (s, g, prev);
+        }
+        prev = g;
+    }
+    if gbest.abs() < threshold || best == -k || best == k {
+        return None;
+    }
+    let (a, b, c) = (left * gbest.signum(), gbest.abs(), right * gbest.signum());
+    let den = a - 2.0 * b + c;
+    let mut x = best as f64 + if den < 0.0 { 0.5 * (a - c) / den } else { 0.0 };
+    for _ in 0..CENTROID_ITERATIONS {
+        let (mut sum, mut moment) = (0.0, 0.0);
+        for j in -CENTROID_HALF_WIDTH..=CENTROID_HALF_WIDTH {
+            let g = derivative(img, q + n * (x + j as f64), n, d)? * gbest.signum();
+            sum += g;
+            moment += g * j as f64;
+        }
+        if sum <= 0.0 {
+            return None;
+        }
+        x += moment / sum;
+    }
+    (x.abs() < k as f64).then_some((x, gbest))
+}
+
 /// Edge points along the visible edges of `view` (module documentation), as line observations of the model
 /// edges (both ends of each observation at the edge point).
 pub fn edge_points(
@@ -75,7 +136,7 @@ pub fn edge_points(
 ) -> Vec<LineObs> {
     let v = model.vertices();
     let mut out = Vec::new();
-    let k = p.search_px.ceil() as i32;
+    let k = p.search_px.ceil().max(1.0) as i32;
     for (ei, e) in view.edges.iter().enumerate() {
         let len = (e.p1 - e.p0).norm();
         if len < 2.0 * p.end_px + p.step_px {
@@ -91,17 +152,8 @@ pub fn edge_points(
             {
                 continue;
             }
-            let g: Option<Vec<f64>> = (-k..=k).map(|s| derivative(img, q + n * s as f64, n, d)).collect();
-            let Some(g) = g else { continue };
-            let (best, gmax) =
-                g.iter().enumerate().fold((0, 0.0), |b, (j, x)| if x.abs() > b.1 { (j, x.abs()) } else { b });
-            if gmax < p.threshold || best == 0 || best + 1 == g.len() {
-                continue;
-            }
-            let (a, b, c) = (g[best - 1].abs(), gmax, g[best + 1].abs());
-            let den = a - 2.0 * b + c;
-            let off = if den < 0.0 { 0.5 * (a - c) / den } else { 0.0 };
-            let at = q + n * ((best as i32 - k) as f64 + off);
+            let Some((off, _)) = edge_peak(img, q, n, d, k, p.threshold) else { continue };
+            let at = q + n * off;
             out.push(LineObs { a: v[e.a], b: v[e.b], p0: at, p1: at });
         }
     }
@@ -175,6 +227,74 @@ pub(crate) mod tests {
             }
         }
         img
+    }
+
+    /// A straight step (gray 60 to 200 across the line `n · (p - centre) = offset`) anti-aliased at 16x16
+    /// samples per pixel, 48x48 px.
+    fn step_image(angle: f64, offset: f64) -> (Vec<u8>, nalgebra::Vector2<f64>, Point2) {
+        let n = nalgebra::Vector2::new(angle.cos(), angle.sin());
+        let c = Point2::new(23.7, 24.2);
+        let img = (0..48 * 48)
+            .map(|i| {
+                let (x, y) = ((i % 48) as f64, (i / 48) as f64);
+                let k =
+                    testkit::coverage::subpixels(x, y, 16, |u, v| n.dot(&(Point2::new(u, v) - c)) > offset);
+                (60.0 + 140.0 * k as f64 / 256.0).round() as u8
+            })
+            .collect();
+        (img, n, c)
+    }
+
+    /// The parabola through the three derivative samples around the largest (the former estimator).
+    fn parabola(g: &GrayView<'_>, q: Point2, n: nalgebra::Vector2<f64>, d: nalgebra::Vector2<f64>) -> f64 {
+        let v: Vec<f64> = (-2..=2).map(|s| derivative(g, q + n * s as f64, n, d).unwrap()).collect();
+        let b = (1..4).max_by(|&i, &j| v[i].total_cmp(&v[j])).unwrap();
+        let den = v[b - 1] - 2.0 * v[b] + v[b + 1];
+        b as f64 - 2.0 + 0.5 * (v[b - 1] - v[b + 1]) / den
+    }
+
+    #[test]
+    fn the_centroid_has_no_phase_bias_where_the_parabola_has() {
+        // Edges at known sub-pixel offsets and angles; 12 points along each (as an edge's points in the fit).
+        let (mut worst_point, mut worst_edge, mut parabola_edge) = (0.0f64, 0.0f64, 0.0f64);
+        for angle_deg in [7.0f64, 23.0, 38.0, 52.0, 67.0, 81.0, 97.0, 142.0, 200.0, 311.0] {
+            for offset in [-0.5, -0.3, -0.1, 0.1, 0.3, 0.5] {
+                let (img, n, c) = step_image(angle_deg.to_radians(), offset);
+                let g = GrayView::new(48, 48, &img).unwrap();
+                let d = nalgebra::Vector2::new(-n.y, n.x);
+                let (mut sum, mut sum_parabola) = (0.0, 0.0);
+                for i in 0..12 {
+                    let q = c + d * (i as f64 - 5.5);
+                    let (x, gmax) = edge_peak(&g, q, n, d, 2, 20.0).unwrap();
+                    assert!(gmax > 50.0, "{gmax}");
+                    worst_point = worst_point.max((x - offset).abs());
+                    sum += x - offset;
+                    sum_parabola += parabola(&g, q, n, d) - offset;
+                }
+                worst_edge = worst_edge.max((sum / 12.0).abs());
+                parabola_edge = parabola_edge.max((sum_parabola / 12.0).abs());
+            }
+        }
+        assert!(
+            worst_point < 0.06 && worst_edge < 0.03,
+            "point {worst_point:.3} px, edge mean {worst_edge:.3} px"
+        );
+        // The parabola's phase bias, which the centroid removes: an edge's points off together by over 0.1 px.
+        assert!(parabola_edge > 0.1, "parabola edge mean {parabola_edge:.3} px");
+    }
+
+    #[test]
+    fn an_edge_beyond_the_search_or_too_weak_has_no_peak() {
+        let (img, n, c) = step_image(0.4, 0.2);
+        let g = GrayView::new(48, 48, &img).unwrap();
+        let d = nalgebra::Vector2::new(-n.y, n.x);
+        // 4 px off the edge with a 2 px search: the largest sample is at the end of the range.
+        assert!(edge_peak(&g, c + n * 4.0, n, d, 2, 20.0).is_none());
+        // Above the edge's derivative (140 gray levels per pixel at most).
+        assert!(edge_peak(&g, c, n, d, 2, 150.0).is_none());
+        // Near the image border, samples outside it.
+        assert!(edge_peak(&g, Point2::new(0.5, 24.0), n, d, 2, 20.0).is_none());
+        assert!(edge_peak(&g, c, n, d, 2, 20.0).is_some_and(|(x, _)| (x - 0.2).abs() < 0.06));
     }
 
     #[test]

@@ -624,7 +624,8 @@ pub(crate) fn polish(
     let mut polished = Candidate { cam, lines, view, covariance, ..c.clone() };
     // `measure` finds the edge-point lines of the refitted view.
     polished.measure(model, segments, g, params);
-    if polished.matches.len() + polished.edges() < params.min_matches.max(6) || !polished.evidence_ok(params) {
+    if polished.matches.len() + polished.edges() < params.min_matches.max(6) || !polished.evidence_ok(params)
+    {
         return;
     }
     let (rms, line_rms) = residual_rms(model, &cam, segments, &polished.matches, &polished.lines);

@@ -323,13 +323,9 @@ impl Candidate {
         // The edges the model predicts to show no contrast are no evidence either way; nor, for a hypothesis
         // that explains every image edge around it, are the creases between two faces of one gray
         // ([`crate::shading`]).
-        let like = crate::wireframe::without_like_faced_silhouettes(
-            model,
-            &self.cam.intrinsics,
-            &self.cam.camera_T_object,
-            &self.view,
-        );
-        let unseen = crate::shading::without_unseen_edges(model, &self.cam, &like, &g.image, g.threshold);
+        let faces = crate::wireframe::FaceImages::new(model, &self.cam.intrinsics, &self.cam.camera_T_object);
+        let like = crate::wireframe::without_like_faced_silhouettes(&faces, &self.view);
+        let unseen = crate::shading::without_unseen_edges(&faces, &like, &g.image, g.threshold);
         let (g0, e0) = self.evidence_of(&unseen, model, segments, g, params);
         let complete = e0.continued + e0.leaving == 0;
         let (gradient, e) = if complete || unseen.edges.len() == like.edges.len() {

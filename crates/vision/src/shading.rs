@@ -18,11 +18,9 @@
 //! for a hypothesis with no sign of incompleteness (no continued extension, no segment leaving it). Unseen edge parts are neither evidence for nor against the hypothesis
 //! (they are left out of the edge evidence and the gradient support).
 
-use crate::camfit::PinholeView;
 use crate::edgefit::{bilinear, derivative};
 use crate::segments::GrayView;
-use crate::wireframe::{WireframeView, edge_sides};
-use geometry::polyhedron::Polyhedron;
+use crate::wireframe::{FaceImages, WireframeView, edge_sides};
 
 /// Distance either side of an edge at which the grays are read, pixels.
 pub const SIDE_PX: f64 = 2.5;
@@ -65,16 +63,15 @@ fn edge_stats(
     (read > 0).then(|| ([sides[0] / read as f64, sides[1] / read as f64], on as f64 / read as f64))
 }
 
-/// `view` (the model seen through `cam`) without its unseen edge parts (module documentation) in `img`, whose
-/// edges reach `threshold` (gray levels per pixel).
+/// `view` (the model seen as `faces` says) without its unseen edge parts (module documentation) in `img`,
+/// whose edges reach `threshold` (gray levels per pixel).
 pub fn without_unseen_edges(
-    model: &Polyhedron,
-    cam: &PinholeView,
+    faces: &FaceImages,
     view: &WireframeView,
     img: &GrayView<'_>,
     threshold: f64,
 ) -> WireframeView {
-    let sides = edge_sides(model, &cam.intrinsics, &cam.camera_T_object, view);
+    let sides = edge_sides(faces, view);
     let stats: Vec<Option<([f64; 2], f64)>> =
         view.edges.iter().map(|e| edge_stats(e, img, threshold)).collect();
     let same = SAME_GRAY * threshold;
@@ -105,9 +102,11 @@ pub fn without_unseen_edges(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::camfit::PinholeView;
     use crate::wireframe::project_wireframe;
     use geometry::Pose;
     use geometry::camera::Intrinsics;
+    use geometry::polyhedron::Polyhedron;
 
     const W: usize = 240;
     const H: usize = 200;
@@ -162,8 +161,9 @@ mod tests {
         grays[front[2]] = 210;
         let img = draw(&model, &cam, &grays, 40);
         let g = GrayView::new(W, H, &img).unwrap();
-        let kept = without_unseen_edges(&model, &cam, &view, &g, 5.0);
-        let sides = edge_sides(&model, &cam.intrinsics, &cam.camera_T_object, &view);
+        let faces = FaceImages::new(&model, &cam.intrinsics, &cam.camera_T_object);
+        let kept = without_unseen_edges(&faces, &view, &g, 5.0);
+        let sides = edge_sides(&faces, &view);
         let between = |s: &[Option<usize>; 2], a: usize, b: usize| {
             s.contains(&Some(front[a])) && s.contains(&Some(front[b]))
         };
@@ -177,7 +177,7 @@ mod tests {
         grays[front[2]] = 40;
         let img = draw(&model, &cam, &grays, 40);
         let g = GrayView::new(W, H, &img).unwrap();
-        let kept = without_unseen_edges(&model, &cam, &view, &g, 5.0);
+        let kept = without_unseen_edges(&faces, &view, &g, 5.0);
         assert_eq!(kept.edges.len(), 8);
     }
 }

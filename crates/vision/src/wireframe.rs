@@ -324,62 +324,87 @@ pub fn object_px(view: &WireframeView) -> f64 {
 /// Largest angle between two face normals of one orientation for [`without_like_faced_silhouettes`], degrees.
 pub const LIKE_FACE_DEG: f64 = 5.0;
 
-/// `view` (the model seen with `intrinsics` and `camera_T_object`) without the silhouette edge parts the model
-/// itself predicts to show no contrast: beyond the silhouette (at 2 px, a quarter, half and three quarters along
-/// the part) the nearest front face of the model is parallel to the silhouette's own front face (within
-/// [`LIKE_FACE_DEG`]). Under one distant light and one material, faces of one orientation have one gray (a U
-/// block's arm top seen against the floor of its slot), so no image edge is to be expected there: such a part
-/// is neither evidence for nor against a hypothesis.
-pub fn without_like_faced_silhouettes(
-    model: &Polyhedron,
-    intrinsics: &Intrinsics,
-    camera_T_object: &Pose,
-    view: &WireframeView,
-) -> WireframeView {
-    let cam: Vec<Point3> = model.vertices().iter().map(|v| camera_T_object * v).collect();
-    let Ok(planes) = face_planes(model, &cam) else { return view.clone() };
-    let polys: Vec<Option<Vec<[f64; 2]>>> = model
-        .faces()
-        .iter()
-        .enumerate()
-        .map(|(fi, f)| {
-            (planes[fi].1 < 0.0)
-                .then(|| f.iter().map(|&i| intrinsics.project(&cam[i]).ok().map(|q| [q.x, q.y])).collect())
-                .flatten()
-        })
-        .collect();
-    let edges = edges_with_faces(model);
-    let inside = |f: usize, q: Point2| {
-        polys[f].as_ref().is_some_and(|p| geometry::polyhedron::point_in_polygon_2d([q.x, q.y], p))
-    };
-    // The nearest front face whose image holds `q` (the ray's depth at its plane), other than `skip`.
-    let seen = |q: Point2, skip: usize| -> Option<usize> {
-        let (x, y) = intrinsics.normalize(&q);
+/// The model's faces seen by one camera, computed once per hypothesis for [`without_like_faced_silhouettes`]
+/// and [`edge_sides`]: the face planes in the camera frame, the image polygons of the front faces and the
+/// model's edges with the faces they border. A model with a degenerate face has no faces here (every query
+/// then finds none).
+pub struct FaceImages {
+    intrinsics: Intrinsics,
+    planes: Vec<(nalgebra::Vector3<f64>, f64)>,
+    polys: Vec<Option<Vec<[f64; 2]>>>,
+    edges: Vec<(usize, usize, Vec<usize>)>,
+}
+
+impl FaceImages {
+    /// The faces of `model` seen with `intrinsics` at `camera_T_object`.
+    pub fn new(model: &Polyhedron, intrinsics: &Intrinsics, camera_T_object: &Pose) -> Self {
+        let cam: Vec<Point3> = model.vertices().iter().map(|v| camera_T_object * v).collect();
+        let planes = face_planes(model, &cam).unwrap_or_default();
+        let polys = planes
+            .iter()
+            .zip(model.faces())
+            .map(|(pl, f)| {
+                (pl.1 < 0.0)
+                    .then(|| {
+                        f.iter().map(|&i| intrinsics.project(&cam[i]).ok().map(|q| [q.x, q.y])).collect()
+                    })
+                    .flatten()
+            })
+            .collect();
+        let edges = if planes.is_empty() { Vec::new() } else { edges_with_faces(model) };
+        Self { intrinsics: *intrinsics, planes, polys, edges }
+    }
+
+    /// The faces the model's edge `a b` borders (None: not an edge of the model).
+    fn faces_of(&self, a: usize, b: usize) -> Option<&[usize]> {
+        self.edges.iter().find(|x| x.0 == a.min(b) && x.1 == a.max(b)).map(|x| x.2.as_slice())
+    }
+
+    /// Whether face `f` is front-facing and its image holds `q`.
+    fn inside(&self, f: usize, q: Point2) -> bool {
+        self.polys[f].as_ref().is_some_and(|p| geometry::polyhedron::point_in_polygon_2d([q.x, q.y], p))
+    }
+
+    /// The nearest front face whose image holds `q` (the ray's depth at its plane), other than `skip`.
+    fn seen(&self, q: Point2, skip: usize) -> Option<usize> {
+        let (x, y) = self.intrinsics.normalize(&q);
         let r = nalgebra::Vector3::new(x, y, 1.0);
-        (0..planes.len())
-            .filter(|&f| f != skip && inside(f, q))
-            .map(|f| (f, planes[f].1 / planes[f].0.dot(&r)))
+        (0..self.planes.len())
+            .filter(|&f| f != skip && self.inside(f, q))
+            .map(|f| (f, self.planes[f].1 / self.planes[f].0.dot(&r)))
             .filter(|&(_, z)| z > 0.0)
             .min_by(|a, b| a.1.total_cmp(&b.1))
             .map(|(f, _)| f)
-    };
-    let cos_like = LIKE_FACE_DEG.to_radians().cos();
-    // Whether the point at `t` of the silhouette part `e` (front face `front`) has a like face beyond it.
-    let like_beyond = |e: &ProjectedEdge, front: usize, t: f64| -> bool {
+    }
+
+    /// Whether the point at `t` of the silhouette part `e` (front face `front`) has a front face of the model
+    /// parallel to `front` (normals within `cos_like`) 2 px beyond it.
+    fn like_beyond(&self, e: &ProjectedEdge, front: usize, t: f64, cos_like: f64) -> bool {
         let d = e.p1 - e.p0;
         let n = nalgebra::Vector2::new(-d.y, d.x) / d.norm();
         let q = e.p0 + d * t;
-        let side = match (inside(front, q + n), inside(front, q - n)) {
+        let side = match (self.inside(front, q + n), self.inside(front, q - n)) {
             (true, false) => -1.0,
             (false, true) => 1.0,
             _ => return false,
         };
-        seen(q + n * (2.0 * side), front).is_some_and(|g| planes[g].0.dot(&planes[front].0) >= cos_like)
-    };
+        self.seen(q + n * (2.0 * side), front)
+            .is_some_and(|g| self.planes[g].0.dot(&self.planes[front].0) >= cos_like)
+    }
+}
+
+/// `view` (the model seen as `faces` says) without the silhouette edge parts the model itself predicts to
+/// show no contrast: beyond the silhouette (at 2 px, one test every 4 px along the part) the nearest front
+/// face of the model is parallel to the silhouette's own front face (within [`LIKE_FACE_DEG`]). Under one
+/// distant light and one material, faces of one orientation have one gray (a U block's arm top seen against
+/// the floor of its slot), so no image edge is to be expected there: such a part is neither evidence for nor
+/// against a hypothesis.
+pub fn without_like_faced_silhouettes(faces: &FaceImages, view: &WireframeView) -> WireframeView {
+    let cos_like = LIKE_FACE_DEG.to_radians().cos();
     let mut kept = Vec::with_capacity(view.edges.len());
     for e in &view.edges {
-        let faces = edges.iter().find(|x| x.0 == e.a.min(e.b) && x.1 == e.a.max(e.b)).map(|x| &x.2);
-        let front = faces.and_then(|f| f.iter().copied().find(|&f| planes[f].1 < 0.0));
+        let front =
+            faces.faces_of(e.a, e.b).and_then(|f| f.iter().copied().find(|&f| faces.planes[f].1 < 0.0));
         let len = (e.p1 - e.p0).norm();
         let (Some(front), true) = (front, e.silhouette && len > 1e-9) else {
             kept.push(*e);
@@ -387,8 +412,9 @@ pub fn without_like_faced_silhouettes(
         };
         // One test every 4 px (3 to 16 along the part); the runs without a like face beyond are kept.
         let count = ((len / 4.0).round() as usize).clamp(3, 16);
-        let like: Vec<bool> =
-            (0..count).map(|i| like_beyond(e, front, (i as f64 + 0.5) / count as f64)).collect();
+        let like: Vec<bool> = (0..count)
+            .map(|i| faces.like_beyond(e, front, (i as f64 + 0.5) / count as f64, cos_like))
+            .collect();
         let mut i = 0;
         while i < count {
             if like[i] {
@@ -408,37 +434,19 @@ pub fn without_like_faced_silhouettes(
     WireframeView { edges: kept, vertices: view.vertices.clone() }
 }
 
-/// For each edge part of `view` (the model seen with `intrinsics` and `camera_T_object`): the model's front
-/// faces of the edge on the side its normal points to (`p1 - p0` turned by +90 degrees) and on the other side,
-/// tested 1 px off the part's middle (None: no face of the edge there, the background or another part of the
-/// model).
-pub fn edge_sides(
-    model: &Polyhedron,
-    intrinsics: &Intrinsics,
-    camera_T_object: &Pose,
-    view: &WireframeView,
-) -> Vec<[Option<usize>; 2]> {
-    let cam: Vec<Point3> = model.vertices().iter().map(|v| camera_T_object * v).collect();
-    let Ok(planes) = face_planes(model, &cam) else { return vec![[None, None]; view.edges.len()] };
-    let edges = edges_with_faces(model);
-    let poly = |f: usize| -> Option<Vec<[f64; 2]>> {
-        model.faces()[f].iter().map(|&i| intrinsics.project(&cam[i]).ok().map(|q| [q.x, q.y])).collect()
-    };
+/// For each edge part of `view` (the model seen as `faces` says): the model's front faces of the edge on the
+/// side its normal points to (`p1 - p0` turned by +90 degrees) and on the other side, tested 1 px off the
+/// part's middle (None: no face of the edge there, the background or another part of the model).
+pub fn edge_sides(faces: &FaceImages, view: &WireframeView) -> Vec<[Option<usize>; 2]> {
     view.edges
         .iter()
         .map(|e| {
-            let faces = edges.iter().find(|x| x.0 == e.a.min(e.b) && x.1 == e.a.max(e.b)).map(|x| &x.2);
             let d = e.p1 - e.p0;
             let len = d.norm();
-            let (Some(faces), true) = (faces, len > 1e-9) else { return [None, None] };
+            let (Some(fs), true) = (faces.faces_of(e.a, e.b), len > 1e-9) else { return [None, None] };
             let n = nalgebra::Vector2::new(-d.y, d.x) / len;
             let mid = e.p0 + d * 0.5;
-            let on = |q: Point2| {
-                faces.iter().copied().find(|&f| {
-                    planes[f].1 < 0.0
-                        && poly(f).is_some_and(|p| geometry::polyhedron::point_in_polygon_2d([q.x, q.y], &p))
-                })
-            };
+            let on = |q: Point2| fs.iter().copied().find(|&f| faces.inside(f, q));
             [on(mid + n), on(mid - n)]
         })
         .collect()
@@ -540,7 +548,7 @@ mod tests {
         let (m, k, pose, view) = l_block_from_above(-0.03);
         let is_wall_top = |e: &ProjectedEdge| (e.a.min(e.b), e.a.max(e.b)) == (4, 10);
         assert!(view.edges.iter().any(|e| is_wall_top(e) && e.silhouette));
-        let kept = without_like_faced_silhouettes(&m, &k, &pose, &view);
+        let kept = without_like_faced_silhouettes(&FaceImages::new(&m, &k, &pose), &view);
         let others = |v: &WireframeView| -> Vec<ProjectedEdge> {
             v.edges.iter().filter(|e| !is_wall_top(e)).copied().collect()
         };
@@ -560,7 +568,7 @@ mod tests {
         }
         // From above the foot the wall faces the camera: the edge is a crease and nothing is left out.
         let (m, k, pose, view) = l_block_from_above(0.02);
-        assert_eq!(without_like_faced_silhouettes(&m, &k, &pose, &view), view);
+        assert_eq!(without_like_faced_silhouettes(&FaceImages::new(&m, &k, &pose), &view), view);
     }
 
     #[test]

@@ -6,7 +6,7 @@
 //! pixel (at most [`EdgeLineParams::max_samples`] per part), `end_px` left out at both ends. At each sample
 //! the derivative across the edge ([`crate::edgefit::derivative`]) is read at the offsets `-k..=k`
 //! (`k = ceil(search_px)`, any width) along the normal; the sample has an **edge point** when the largest
-//! value reaches the noise-adapted threshold strictly inside that range (sub-pixel by the centroid of
+//! value reaches the noise-adapted threshold strictly inside that range (sub-pixel by the parabola of
 //! [`crate::edgefit::edge_peak`], the one home of that search). The part is a **line
 //! match** when
 //! - the edge points of the majority polarity (sign of the derivative: which side is brighter) number at least
@@ -20,7 +20,7 @@
 //! as one correspondence (`Localization::edge_lines`); a model edge counts once, however many segments and
 //! edge-point lines lie on it.
 
-use crate::edgefit::edge_peak;
+use crate::edgefit::{SubPixel, edge_peak};
 use crate::segments::GrayView;
 use crate::wireframe::{WireframeView, parallel_edge_near};
 use geometry::Point2;
@@ -101,7 +101,7 @@ fn part_points(
             continue;
         }
         tried += 1;
-        if let Some((off, g)) = edge_peak(img, q, n, d, k, threshold) {
+        if let Some((off, g)) = edge_peak(img, q, n, d, k, threshold, SubPixel::Parabola) {
             out.push((q + n * off, g));
         }
     }

@@ -6,14 +6,15 @@
 //! [`edge_peak`]; its distance to the image of the model edge's line is one residual of the camera fit
 //! ([`crate::camfit::fit_view`], Huber weights).
 //!
-//! **Sub-pixel position** ([`edge_peak`]): the centroid of the derivative profile over a window of
-//! `±`[`CENTROID_HALF_WIDTH`] px centred on the current estimate, iterated ([`CENTROID_ITERATIONS`] times from
-//! the parabola through the three values around the maximum). For any profile symmetric about the edge (a
-//! step blurred by a symmetric kernel, integrated over the pixels) the fixed point is the edge itself,
-//! whatever its phase with respect to the pixel grid. The parabola alone is not: on an anti-aliased step its
-//! estimate depends on the phase, by up to 0.17 px on one point and up to 0.14 px on the mean of an edge's
-//! points (the phase is the same along a nearly axis-aligned edge), against at most 0.03 px for the centroid
-//! (unit test `the_centroid_has_no_phase_bias_where_the_parabola_has`).
+//! **Sub-pixel position** ([`edge_peak`], [`SubPixel`]): the final fit uses the parabola through the three
+//! signed derivative samples around the largest. On an ideal anti-aliased step its estimate depends on the
+//! edge's phase with respect to the pixel grid, by up to 0.17 px on one point and 0.14 px on the mean of an
+//! edge's points; [`SubPixel::Centroid`] (the centroid of the profile about the estimate, iterated) has no
+//! such bias, at most 0.03 px on the mean (unit test `the_centroid_has_no_phase_bias_where_the_parabola_has`).
+//! It is not the default: at the true camera in the simulator's frames its points are 1.4-2x as far from the
+//! true edges (RMS 0.08-0.18 px against 0.04-0.11, the largest edge mean 0.07-0.28 against 0.05-0.14, the
+//! centroid's edge means of the same sign as the parabola's: the profiles there are not symmetric; not traced
+//! further), and on the independent scenes the goal errors are the same (docs/localization.md).
 //!
 //! Noise model: each edge point's position across the edge has an independent error of standard deviation
 //! `sigma_e` (image noise over the edge's contrast, JPEG, blur asymmetry), with outliers (clutter edges
@@ -74,24 +75,35 @@ pub(crate) fn derivative(
     Some(s / 3.0)
 }
 
-/// Half-width of the centroid window of [`edge_peak`], pixels.
-pub const CENTROID_HALF_WIDTH: i32 = 2;
-/// Centroid iterations of [`edge_peak`] (the second moves the estimate by under 0.01 px on sharp steps).
-pub const CENTROID_ITERATIONS: usize = 2;
+/// Half-width of the centroid window of [`SubPixel::Centroid`], pixels.
+pub const CENTROID_HALF_WIDTH: i32 = 1;
+/// Centroid iterations of [`SubPixel::Centroid`] (a third moves the estimate by under 0.01 px on ideal steps).
+pub const CENTROID_ITERATIONS: usize = 3;
+
+/// The sub-pixel estimator of [`edge_peak`] (module documentation).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SubPixel {
+    /// The parabola through the three derivative samples around the largest (signed: a neighbour of the
+    /// opposite polarity lowers the fit, it does not raise it).
+    Parabola,
+    /// The centroid of the derivative profile over `±`[`CENTROID_HALF_WIDTH`] px about the estimate, iterated
+    /// [`CENTROID_ITERATIONS`] times from the parabola: no phase bias on a symmetric profile.
+    Centroid,
+}
 
 /// The edge across the normal `n` (tangent `d`) near `q`: the derivative across the edge
 /// ([`derivative`]) is read at the offsets `-k..=k` px along `n`; when its largest magnitude reaches
-/// `threshold` strictly inside that range, the edge's sub-pixel offset along `n` (module documentation: the
-/// centroid of the profile, iterated from the parabola) and the signed derivative at the largest sample.
-/// None when a sample falls outside the image, the maximum is at an end or under `threshold`, or the
-/// centroid leaves the search range.
-pub(crate) fn edge_peak(
+/// `threshold` strictly inside that range, the edge's sub-pixel offset along `n` by `estimator` and the
+/// signed derivative at the largest sample. None when a sample falls outside the image, the maximum is at an
+/// end or under `threshold`, or the estimate leaves the search range.
+pub fn edge_peak(
     img: &GrayView<'_>,
     q: Point2,
     n: nalgebra::Vector2<f64>,
     d: nalgebra::Vector2<f64>,
     k: i32,
     threshold: f64,
+    estimator: SubPixel,
 ) -> Option<(f64, f64)> {
     // The largest magnitude and its two neighbours, in one pass.
     let (mut best, mut gbest, mut left, mut right, mut prev) = (0i32, 0.0f64, 0.0f64, 0.0f64, 0.0f64);
@@ -111,7 +123,8 @@ pub(crate) fn edge_peak(
     let (a, b, c) = (left * gbest.signum(), gbest.abs(), right * gbest.signum());
     let den = a - 2.0 * b + c;
     let mut x = best as f64 + if den < 0.0 { 0.5 * (a - c) / den } else { 0.0 };
-    for _ in 0..CENTROID_ITERATIONS {
+    let iterations = if estimator == SubPixel::Centroid { CENTROID_ITERATIONS } else { 0 };
+    for _ in 0..iterations {
         let (mut sum, mut moment) = (0.0, 0.0);
         for j in -CENTROID_HALF_WIDTH..=CENTROID_HALF_WIDTH {
             let g = derivative(img, q + n * (x + j as f64), n, d)? * gbest.signum();
@@ -152,7 +165,9 @@ pub fn edge_points(
             {
                 continue;
             }
-            let Some((off, _)) = edge_peak(img, q, n, d, k, p.threshold) else { continue };
+            let Some((off, _)) = edge_peak(img, q, n, d, k, p.threshold, SubPixel::Parabola) else {
+                continue;
+            };
             let at = q + n * off;
             out.push(LineObs { a: v[e.a], b: v[e.b], p0: at, p1: at });
         }
@@ -245,14 +260,6 @@ pub(crate) mod tests {
         (img, n, c)
     }
 
-    /// The parabola through the three derivative samples around the largest (the former estimator).
-    fn parabola(g: &GrayView<'_>, q: Point2, n: nalgebra::Vector2<f64>, d: nalgebra::Vector2<f64>) -> f64 {
-        let v: Vec<f64> = (-2..=2).map(|s| derivative(g, q + n * s as f64, n, d).unwrap()).collect();
-        let b = (1..4).max_by(|&i, &j| v[i].total_cmp(&v[j])).unwrap();
-        let den = v[b - 1] - 2.0 * v[b] + v[b + 1];
-        b as f64 - 2.0 + 0.5 * (v[b - 1] - v[b + 1]) / den
-    }
-
     #[test]
     fn the_centroid_has_no_phase_bias_where_the_parabola_has() {
         // Edges at known sub-pixel offsets and angles; 12 points along each (as an edge's points in the fit).
@@ -265,11 +272,11 @@ pub(crate) mod tests {
                 let (mut sum, mut sum_parabola) = (0.0, 0.0);
                 for i in 0..12 {
                     let q = c + d * (i as f64 - 5.5);
-                    let (x, gmax) = edge_peak(&g, q, n, d, 2, 20.0).unwrap();
+                    let (x, gmax) = edge_peak(&g, q, n, d, 2, 20.0, SubPixel::Centroid).unwrap();
                     assert!(gmax > 50.0, "{gmax}");
                     worst_point = worst_point.max((x - offset).abs());
                     sum += x - offset;
-                    sum_parabola += parabola(&g, q, n, d) - offset;
+                    sum_parabola += edge_peak(&g, q, n, d, 2, 20.0, SubPixel::Parabola).unwrap().0 - offset;
                 }
                 worst_edge = worst_edge.max((sum / 12.0).abs());
                 parabola_edge = parabola_edge.max((sum_parabola / 12.0).abs());
@@ -289,12 +296,14 @@ pub(crate) mod tests {
         let g = GrayView::new(48, 48, &img).unwrap();
         let d = nalgebra::Vector2::new(-n.y, n.x);
         // 4 px off the edge with a 2 px search: the largest sample is at the end of the range.
-        assert!(edge_peak(&g, c + n * 4.0, n, d, 2, 20.0).is_none());
+        assert!(edge_peak(&g, c + n * 4.0, n, d, 2, 20.0, SubPixel::Centroid).is_none());
         // Above the edge's derivative (140 gray levels per pixel at most).
-        assert!(edge_peak(&g, c, n, d, 2, 150.0).is_none());
+        assert!(edge_peak(&g, c, n, d, 2, 150.0, SubPixel::Centroid).is_none());
         // Near the image border, samples outside it.
-        assert!(edge_peak(&g, Point2::new(0.5, 24.0), n, d, 2, 20.0).is_none());
-        assert!(edge_peak(&g, c, n, d, 2, 20.0).is_some_and(|(x, _)| (x - 0.2).abs() < 0.06));
+        assert!(edge_peak(&g, Point2::new(0.5, 24.0), n, d, 2, 20.0, SubPixel::Centroid).is_none());
+        assert!(
+            edge_peak(&g, c, n, d, 2, 20.0, SubPixel::Centroid).is_some_and(|(x, _)| (x - 0.2).abs() < 0.06)
+        );
     }
 
     #[test]

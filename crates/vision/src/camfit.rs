@@ -181,6 +181,27 @@ impl ViewFit<'_> {
     }
 }
 
+impl ViewFit<'_> {
+    /// The residuals' Jacobian at `p` by forward differences, one row per residual; `None` when a difference
+    /// step leaves the cost's domain.
+    fn jacobian(&self, p: &Fitted) -> Option<Vec<[f64; 7]>> {
+        let r = &p.residuals;
+        let mut rj = Vec::with_capacity(r.len());
+        let mut jac = vec![[0.0f64; 7]; r.len()];
+        for (j, h) in STEPS.iter().enumerate() {
+            let mut d = SVector::<f64, 7>::zeros();
+            d[j] = *h;
+            if !residuals(&p.view.moved(&d), self.points, self.lines, self.prior, &mut rj) {
+                return None;
+            }
+            for (row, (a, b)) in jac.iter_mut().zip(rj.iter().zip(r)) {
+                row[j] = (a - b) / h;
+            }
+        }
+        Some(jac)
+    }
+}
+
 /// The forward-difference steps of the 7 parameters.
 const STEPS: [f64; 7] = [1e-6; 7];
 
@@ -194,19 +215,9 @@ impl lm::Problem for ViewFit<'_> {
     /// and the Jacobian by forward differences; `None` when a difference step leaves the cost's domain.
     fn linearize(&self, p: &Fitted) -> Option<Self::Linear> {
         let r = &p.residuals;
-        let (mut w, mut rj) = (Vec::with_capacity(r.len()), Vec::with_capacity(r.len()));
+        let mut w = Vec::with_capacity(r.len());
         weights(r, self.points.len(), self.huber_px, &mut w);
-        let mut jac = vec![[0.0f64; 7]; r.len()];
-        for (j, h) in STEPS.iter().enumerate() {
-            let mut d = SVector::<f64, 7>::zeros();
-            d[j] = *h;
-            if !residuals(&p.view.moved(&d), self.points, self.lines, self.prior, &mut rj) {
-                return None;
-            }
-            for (row, (a, b)) in jac.iter_mut().zip(rj.iter().zip(r)) {
-                row[j] = (a - b) / h;
-            }
-        }
+        let jac = self.jacobian(p)?;
         let mut a = SMatrix::<f64, 7, 7>::zeros();
         let mut g = SVector::<f64, 7>::zeros();
         for ((row, ri), wi) in jac.iter().zip(r).zip(&w) {
@@ -261,36 +272,104 @@ pub fn fit_view_prior(
 }
 
 /// Covariance of the 7 parameters of `view` (rotation vector and translation applied on the left, log of the
-/// focal scale) fitted to the observations, under the noise model: independent residuals (both coordinates
-/// of a point, each distance of a line) of one standard deviation `sigma`, estimated from the Huber-weighted
-/// residuals as `sqrt(Σ w r² / (n - 7))`, and the focal prior, when given, as the fit weighs it: one more
-/// residual `ln(f / focal) / sigma_log` of the same `sigma` (so the prior's standard deviation on `ln f` is
-/// `sigma_log · sigma`). Covariance `(Σ w JᵀJ + e₇e₇ᵀ / sigma_log²)⁻¹ sigma²`. Returns the covariance and
-/// `sigma`; None with fewer than 8 residuals or a singular information matrix.
+/// focal scale) fitted to the observations by [`fit_view_prior`], and the noise's standard deviations.
+///
+/// Noise model: each residual (both coordinates of a point, the distance of an edge point, or of each end of
+/// a segment, to its edge's image line) has an independent error of standard deviation `sigma`, and the
+/// residuals of the line observations of one model edge share one more error, an **offset of the edge**
+/// of standard deviation `sigma_edge` (the edge points of an edge are displaced together: the sub-pixel
+/// estimator's phase bias, the blur and the shading across that edge). The focal prior, when given, is one
+/// more residual `ln(f / focal) / sigma_log` of standard deviation `sigma`, as the fit weighs it. An edge
+/// point (a line observation with `p0 == p1`) is one observation whose residual the fit counts twice.
+/// `sigma` is estimated from the Huber-weighted residuals about their edge's weighted mean
+/// (`Σ w (r - m_e)² / (n - edges - 7)`), `sigma_edge` from the means of the `E` edges of at least 3 residuals
+/// (`Σ (m_e² - sigma² / n_e) / (E - 7)`, at least 0: the fit's 7 parameters take up part of the offsets). The covariance is the sandwich of the fit's weighted normal
+/// equations `H = Σ w j jᵀ` (prior included) about the residuals' covariance:
+/// `H⁻¹ (sigma² Σ w² j jᵀ + sigma_edge² Σ_e g_e g_eᵀ) H⁻¹`, `g_e = Σ_{i in e} w_i j_i`; with no edge offset it
+/// is `sigma² H⁻¹`. Returns the covariance and `(sigma, sigma_edge)`; None with fewer than 8 residuals or a
+/// singular information matrix.
 pub fn covariance(
     points: &[PointObs],
     lines: &[LineObs],
     view: &PinholeView,
     huber_px: f64,
     prior: Option<&FocalPrior>,
-) -> Option<(SMatrix<f64, 7, 7>, f64)> {
-    let problem = ViewFit { points, lines, prior: None, huber_px };
+) -> Option<(SMatrix<f64, 7, 7>, (f64, f64))> {
+    let problem = ViewFit { points, lines, prior, huber_px };
     let at = problem.at(*view)?;
-    let n = at.residuals.len();
-    if n < 8 {
+    let n_fit = at.residuals.len() - usize::from(prior.is_some());
+    let mut hub = Vec::with_capacity(n_fit);
+    weights(&at.residuals[..n_fit], points.len(), huber_px, &mut hub);
+    let jac = problem.jacobian(&at)?;
+    let rows = observation_rows(points, lines);
+    let groups = rows.iter().filter_map(|r| r.2).max().map_or(0, |g| g + 1);
+    if rows.len() < 8 {
         return None;
     }
-    let mut w = Vec::with_capacity(n);
-    weights(&at.residuals, points.len(), huber_px, &mut w);
-    let ss: f64 = at.residuals.iter().zip(&w).map(|(r, w)| w * r * r).sum();
-    let sigma = (ss / (n - 7) as f64).sqrt().max(1e-6);
-    let (mut a, _) = lm::Problem::linearize(&problem, &at)?;
-    // The prior's residual `ln(f / focal) / sigma_log` is one more residual of the fit in pixel units, of the
-    // same `sigma` as the others: its information joins theirs before the division by `sigma²`.
-    if let Some(p) = prior {
-        a[(6, 6)] += 1.0 / (p.sigma_log * p.sigma_log);
+    // The edges' weighted mean residuals, then sigma about them and sigma_edge from them.
+    let mut mean = vec![(0.0, 0.0, 0usize); groups];
+    for &(i, _, g) in &rows {
+        if let Some(g) = g {
+            mean[g].0 += hub[i] * at.residuals[i];
+            mean[g].1 += hub[i];
+            mean[g].2 += 1;
+        }
     }
-    Some(((a / (sigma * sigma)).try_inverse()?, sigma))
+    let m = |g: Option<usize>| g.map_or(0.0, |g| if mean[g].1 > 0.0 { mean[g].0 / mean[g].1 } else { 0.0 });
+    let ss: f64 = rows.iter().map(|&(i, _, g)| hub[i] * (at.residuals[i] - m(g)).powi(2)).sum();
+    let dof = rows.len().saturating_sub(groups + 7).max(1);
+    let sigma = (ss / dof as f64).sqrt().max(1e-6);
+    let big: Vec<usize> = (0..groups).filter(|&g| mean[g].2 >= 3).collect();
+    let sigma_edge = if big.is_empty() {
+        0.0
+    } else {
+        // The fit's 7 parameters take up as many of the edges' offsets (their means about it are smaller).
+        let v: f64 = big.iter().map(|&g| m(Some(g)).powi(2) - sigma * sigma / mean[g].2 as f64).sum();
+        (v / big.len().saturating_sub(7).max(1) as f64).max(0.0).sqrt()
+    };
+    let (mut h, mut meat) = (SMatrix::<f64, 7, 7>::zeros(), SMatrix::<f64, 7, 7>::zeros());
+    let mut g_e = vec![SVector::<f64, 7>::zeros(); groups];
+    for &(i, mult, g) in &rows {
+        let j = SVector::<f64, 7>::from_row_slice(&jac[i]);
+        let w = hub[i] * mult;
+        h += (j * j.transpose()) * w;
+        meat += (j * j.transpose()) * (w * w * sigma * sigma);
+        if let Some(g) = g {
+            g_e[g] += j * w;
+        }
+    }
+    for g in &g_e {
+        meat += (g * g.transpose()) * (sigma_edge * sigma_edge);
+    }
+    if let Some(p) = prior {
+        // The prior's row: `e₇ / sigma_log`, weight 1, noise sigma.
+        h[(6, 6)] += 1.0 / (p.sigma_log * p.sigma_log);
+        meat[(6, 6)] += sigma * sigma / (p.sigma_log * p.sigma_log);
+    }
+    let hi = h.try_inverse()?;
+    Some((hi * meat * hi, (sigma, sigma_edge)))
+}
+
+/// The observations' residual rows for [`covariance`]: (index in the fit's residuals, times the fit counts
+/// it, the model edge it belongs to: None for a point's coordinates). An edge point's two equal residuals
+/// are one row counted twice.
+fn observation_rows(points: &[PointObs], lines: &[LineObs]) -> Vec<(usize, f64, Option<usize>)> {
+    let mut rows: Vec<(usize, f64, Option<usize>)> = (0..2 * points.len()).map(|i| (i, 1.0, None)).collect();
+    let mut edges: Vec<(Point3, Point3)> = Vec::new();
+    for (k, l) in lines.iter().enumerate() {
+        let g = edges.iter().position(|e| *e == (l.a, l.b) || *e == (l.b, l.a)).unwrap_or_else(|| {
+            edges.push((l.a, l.b));
+            edges.len() - 1
+        });
+        let i = 2 * (points.len() + k);
+        if l.p0 == l.p1 {
+            rows.push((i, 2.0, Some(g)));
+        } else {
+            rows.push((i, 1.0, Some(g)));
+            rows.push((i + 1, 1.0, Some(g)));
+        }
+    }
+    rows
 }
 
 impl PinholeView {
@@ -363,7 +442,7 @@ mod tests {
                 .collect();
             let fit = fit_view(&pts, &[], &t, 10.0, 50).unwrap();
             sq += (fit.project(&far).unwrap() - t.project(&far).unwrap()).norm_squared();
-            let (cov, sigma) = covariance(&pts, &[], &fit, 10.0, None).unwrap();
+            let (cov, (sigma, _)) = covariance(&pts, &[], &fit, 10.0, None).unwrap();
             s2 += sigma * sigma;
             predicted += fit.image_covariance(&cov, &far).unwrap().trace();
         }
@@ -422,6 +501,68 @@ mod tests {
                 "{what}: measured {measured:.4}, predicted {predicted:.4}"
             );
         }
+    }
+
+    #[test]
+    fn with_edge_offsets_the_covariance_predicts_the_scatter_of_a_far_point() {
+        // Edge points along the 12 cube edges, each edge displaced as a whole by an offset of 0.1 px (drawn per
+        // fit) on top of 0.05 px of independent noise per point: the fit's scatter at a far point is mostly
+        // the edges' offsets, which the independent model misses and the edge-offset model predicts.
+        use rand::SeedableRng;
+        use rand_distr::{Distribution, Normal};
+        let t = truth();
+        let c = cube_points();
+        let edges = [(0, 1), (1, 3), (3, 2), (2, 0), (4, 5), (5, 7), (7, 6), (6, 4), (0, 4), (1, 5), (3, 7), (2, 6)];
+        let far = Point3::new(0.25, -0.15, 0.1);
+        let (sigma_px, sigma_edge) = (0.05, 0.1);
+        let (point, edge) = (Normal::new(0.0, sigma_px).unwrap(), Normal::new(0.0, sigma_edge).unwrap());
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        let (mut sq, mut predicted, mut independent, mut s_edge) = (0.0, 0.0, 0.0, 0.0);
+        let n = 200;
+        for _ in 0..n {
+            let mut lines = Vec::new();
+            for &(a, b) in &edges {
+                let (pa, pb) = (t.project(&c[a]).unwrap(), t.project(&c[b]).unwrap());
+                let d = (pb - pa).normalize();
+                let normal = nalgebra::Vector2::new(-d.y, d.x);
+                let offset = edge.sample(&mut rng);
+                for k in 1..20 {
+                    let q = pa + (pb - pa) * (k as f64 / 20.0) + normal * (offset + point.sample(&mut rng));
+                    lines.push(LineObs { a: c[a], b: c[b], p0: q, p1: q });
+                }
+            }
+            let fit = fit_view(&[], &lines, &t, 10.0, 50).unwrap();
+            sq += (fit.project(&far).unwrap() - t.project(&far).unwrap()).norm_squared();
+            let (cov, (_, se)) = covariance(&[], &lines, &fit, 10.0, None).unwrap();
+            s_edge += se * se;
+            predicted += fit.image_covariance(&cov, &far).unwrap().trace();
+            // The same without the offsets' term: the independent model.
+            let (cov0, _) = covariance_independent(&lines, &fit);
+            independent += fit.image_covariance(&cov0, &far).unwrap().trace();
+        }
+        let rms = |s: f64| (s / n as f64).sqrt();
+        let (measured, predicted, independent) = (rms(sq), rms(predicted), rms(independent));
+        assert!((rms(s_edge) / sigma_edge - 1.0).abs() < 0.25, "sigma_edge {:.3}", rms(s_edge));
+        assert!(
+            (measured / predicted - 1.0).abs() < 0.25,
+            "measured {measured:.3} px, predicted {predicted:.3} px"
+        );
+        assert!(
+            independent < 0.6 * measured,
+            "independent model {independent:.3} px, measured {measured:.3} px"
+        );
+    }
+
+    /// The covariance of the independent model (no edge offsets) for [`with_edge_offsets_the_covariance_predicts_the_scatter_of_a_far_point`]:
+    /// `sigma² H⁻¹` with the edge points counted as the fit counts them.
+    fn covariance_independent(lines: &[LineObs], view: &PinholeView) -> (SMatrix<f64, 7, 7>, f64) {
+        let d: Vec<f64> = lines.iter().map(|l| view.line_distances(l).unwrap()[0]).collect();
+        let sigma2 = d.iter().map(|x| x * x).sum::<f64>() / (d.len() - 7) as f64;
+        let problem = ViewFit { points: &[], lines, prior: None, huber_px: 10.0 };
+        let (a, _) = lm::Problem::linearize(&problem, &problem.at(*view).unwrap()).unwrap();
+        // Each edge point's residual counted twice in `a` (one observation of weight 2, noise sigma):
+        // `a⁻¹ (4 sigma² a / 2) a⁻¹ = 2 sigma² a⁻¹`.
+        ((a / (2.0 * sigma2)).try_inverse().unwrap(), sigma2.sqrt())
     }
 
     #[test]

@@ -512,7 +512,8 @@ mod tests {
         use rand_distr::{Distribution, Normal};
         let t = truth();
         let c = cube_points();
-        let edges = [(0, 1), (1, 3), (3, 2), (2, 0), (4, 5), (5, 7), (7, 6), (6, 4), (0, 4), (1, 5), (3, 7), (2, 6)];
+        let edges =
+            [(0, 1), (1, 3), (3, 2), (2, 0), (4, 5), (5, 7), (7, 6), (6, 4), (0, 4), (1, 5), (3, 7), (2, 6)];
         let far = Point3::new(0.25, -0.15, 0.1);
         let (sigma_px, sigma_edge) = (0.05, 0.1);
         let (point, edge) = (Normal::new(0.0, sigma_px).unwrap(), Normal::new(0.0, sigma_edge).unwrap());

@@ -12,9 +12,10 @@
 //! edge's points; [`SubPixel::Centroid`] (the centroid of the profile about the estimate, iterated) has no
 //! such bias, at most 0.03 px on the mean (unit test `the_centroid_has_no_phase_bias_where_the_parabola_has`).
 //! It is not the default: at the true camera in the simulator's frames its points are 1.4-2x as far from the
-//! true edges (RMS 0.08-0.18 px against 0.04-0.11, the largest edge mean 0.07-0.28 against 0.05-0.14, the
-//! centroid's edge means of the same sign as the parabola's: the profiles there are not symmetric; not traced
-//! further), and on the independent scenes the goal errors are the same (docs/localization.md).
+//! true edges (RMS 0.08-0.18 px against 0.04-0.11 over nine cases; where no other image edge lies within the
+//! search, the largest edge mean 0.07-0.28 px against 0.05-0.14, of the same sign as the parabola's: the
+//! profiles there are not symmetric; not traced further), and on the independent scenes the goal errors are
+//! the same (docs/localization.md).
 //!
 //! Noise model: each edge point's position across the edge has an independent error of standard deviation
 //! `sigma_e` (image noise over the edge's contrast, JPEG, blur asymmetry), with outliers (clutter edges

@@ -3,7 +3,8 @@
 //! model vertex, hidden ones too), thread CPU time per `locate` call. One row per directory.
 //!
 //! `cargo run --release -p servograsp-vision --example locate_independent -- DIR [DIR ...]`
-//! (`LOCATE_DEBUG=1` prints every failure; `FINAL_EDGE_FIT=0` turns off `MatchParams::final_edge_fit`,
+//! (`LOCATE_DEBUG=1` prints every failure; `LOCATE_SCENES=1` prints one line per scene: its verdict with the
+//! reason of a failure and the goal error to 1e-4 px, to compare two builds' outcomes; `FINAL_EDGE_FIT=0` turns off `MatchParams::final_edge_fit`,
 //! `FOCAL_PRIOR_SIGMA=x` and `VERIFY_FOCAL_PRIOR_SIGMA=x` set `MatchParams::focal_prior_sigma` and
 //! `verify_focal_prior_sigma`;
 //! `EVIDENCE_MIN_SUPPORT=x`, `EVIDENCE_MIN_RATIO=x`, `EVIDENCE_MIN_GRADIENT=x`, `EVIDENCE_MIN_GRADIENT_COMPLETE=x`, `EVIDENCE_PEAK_FRACTION=x`,
@@ -72,6 +73,7 @@ fn table(dirs: &[String]) {
     }
     let diag = std::env::var("LOCATE_DIAG").is_ok();
     let recall = std::env::var("LOCATE_RECALL").is_ok();
+    let per_scene = std::env::var("LOCATE_SCENES").is_ok();
     println!(
         "| set | scenes | localized | % | wrong successes | failed | goal error median px | goal error max px | ms CPU median | ms CPU max |"
     );
@@ -94,7 +96,17 @@ fn table(dirs: &[String]) {
             let t0 = benchtime::thread_cpu_ns();
             let r = locate(&view, &s.model, &s.k_guess, &s.guess, &params);
             ms.push((benchtime::thread_cpu_ns() - t0) * 1e-6);
-            match judge(s, &r) {
+            let verdict = judge(s, &r);
+            if per_scene {
+                match &verdict {
+                    Verdict::Localized { goal_error_px } => {
+                        println!("scene {} ok {goal_error_px:.4}", s.name)
+                    }
+                    Verdict::Wrong(why) => println!("scene {} WRONG {why}", s.name),
+                    Verdict::Failed(why) => println!("scene {} failed {why}", s.name),
+                }
+            }
+            match verdict {
                 Verdict::Localized { goal_error_px } => {
                     ok += 1;
                     goal.push(goal_error_px);

@@ -52,15 +52,7 @@ impl PinholeView {
 
     /// Signed distances of `p0` and `p1` to the image of the line through `a` and `b`.
     pub fn line_distances(&self, l: &LineObs) -> Option<[f64; 2]> {
-        let (pa, pb) = (self.project(&l.a)?, self.project(&l.b)?);
-        let d = pb - pa;
-        let len = d.norm();
-        if len < 1e-9 {
-            return None;
-        }
-        let n = [-d.y / len, d.x / len];
-        let dist = |p: &Point2| n[0] * (p.x - pa.x) + n[1] * (p.y - pa.y);
-        Some([dist(&l.p0), dist(&l.p1)])
+        Some(ImageLine::new(self, &l.a, &l.b)?.distances(l))
     }
 
     /// The 3x4 camera matrix `K [R | t]` (object coordinates to pixels).
@@ -81,6 +73,32 @@ impl PinholeView {
         k.fx *= s;
         k.fy *= s;
         PinholeView { intrinsics: k, camera_T_object: pose }
+    }
+}
+
+/// The image of the line through two object points: the first point's image and the unit normal.
+#[derive(Clone, Copy)]
+struct ImageLine {
+    pa: Point2,
+    n: [f64; 2],
+}
+
+impl ImageLine {
+    fn new(view: &PinholeView, a: &Point3, b: &Point3) -> Option<Self> {
+        let (pa, pb) = (view.project(a)?, view.project(b)?);
+        let d = pb - pa;
+        let len = d.norm();
+        if len < 1e-9 {
+            return None;
+        }
+        Some(Self { pa, n: [-d.y / len, d.x / len] })
+    }
+
+    /// Signed distances of the observation's `p0` and `p1` to the line.
+    fn distances(&self, l: &LineObs) -> [f64; 2] {
+        let (n, pa) = (self.n, self.pa);
+        let dist = |p: &Point2| n[0] * (p.x - pa.x) + n[1] * (p.y - pa.y);
+        [dist(&l.p0), dist(&l.p1)]
     }
 }
 
@@ -108,9 +126,18 @@ fn residuals(
         out.push(q.x - p.image.x);
         out.push(q.y - p.image.y);
     }
+    // Edge points come in runs along one model edge: its image is projected once per run.
+    let mut last: Option<(&Point3, &Point3, ImageLine)> = None;
     for l in lines {
-        let Some(d) = view.line_distances(l) else { return false };
-        out.extend_from_slice(&d);
+        let line = match last {
+            Some((a, b, line)) if *a == l.a && *b == l.b => line,
+            _ => {
+                let Some(line) = ImageLine::new(view, &l.a, &l.b) else { return false };
+                last = Some((&l.a, &l.b, line));
+                line
+            }
+        };
+        out.extend_from_slice(&line.distances(l));
     }
     if let Some(p) = prior {
         out.push((view.intrinsics.fx / p.focal).ln() / p.sigma_log);
@@ -209,11 +236,16 @@ impl lm::Problem for ViewFit<'_> {
         }
         let mut a = SMatrix::<f64, 7, 7>::zeros();
         let mut g = SVector::<f64, 7>::zeros();
+        // The upper triangle, mirrored: the same products as `a += (j jᵀ) w` (half the work).
         for ((row, ri), wi) in jac.iter().zip(r).zip(&w) {
-            let jr = SVector::<f64, 7>::from_row_slice(row);
-            a += (jr * jr.transpose()) * *wi;
-            g += jr * (*wi * ri);
+            for i in 0..7 {
+                for k in i..7 {
+                    a[(i, k)] += (row[i] * row[k]) * *wi;
+                }
+                g[i] += row[i] * (*wi * ri);
+            }
         }
+        a.fill_lower_triangle_with_upper_triangle();
         Some((a, g))
     }
     fn trial(&self, p: &Fitted, (a, g): &Self::Linear, lambda: f64) -> Trial<Fitted> {

@@ -19,7 +19,7 @@
 //! as one correspondence (`Localization::edge_lines`); a model edge counts once, however many segments and
 //! edge-point lines lie on it.
 
-use crate::edgefit::derivative;
+use crate::edgefit::derivative_profile;
 use crate::segments::GrayView;
 use crate::wireframe::{WireframeView, parallel_edge_near};
 use geometry::Point2;
@@ -104,14 +104,7 @@ fn part_points(
         if m > g.len() {
             continue;
         }
-        let mut inside = true;
-        for (j, s) in (-k..=k).enumerate() {
-            match derivative(img, q + n * s as f64, n, d) {
-                Some(x) => g[j] = x,
-                None => inside = false,
-            }
-        }
-        if !inside {
+        if derivative_profile(img, q, (n, d), k, &mut g).is_none() {
             continue;
         }
         let (best, gmax) = g[..m]

@@ -42,7 +42,8 @@ pub(crate) fn bilinear(img: &GrayView<'_>, p: Point2) -> Option<f64> {
     if !(p.x >= 0.0 && p.y >= 0.0 && p.x < w - 1.0 && p.y < h - 1.0) {
         return None;
     }
-    let (x0, y0) = (p.x.floor() as usize, p.y.floor() as usize);
+    // Truncation is the floor here (both coordinates are non-negative), without a libm call.
+    let (x0, y0) = (p.x as usize, p.y as usize);
     let (fx, fy) = (p.x - x0 as f64, p.y - y0 as f64);
     let (r0, r1) = (img.row(y0), img.row(y0 + 1));
     let top = r0[x0] as f64 * (1.0 - fx) + r0[x0 + 1] as f64 * fx;
@@ -65,6 +66,44 @@ pub(crate) fn derivative(
     Some(s / 3.0)
 }
 
+/// Longest profile [`derivative_profile`] reads with shared samples, offsets either side.
+const MAX_SHARED_PROFILE: i32 = 31;
+
+/// [`derivative`] at `q + s n` for `s = -k..=k`, into `out[..2 k + 1]`; None when a read leaves the image
+/// (or `out` is too short). Neighbouring offsets share their bilinear reads (the far side of one is the near
+/// side of the next): half the reads of [`derivative`] at each offset, the same values to rounding.
+pub(crate) fn derivative_profile(
+    img: &GrayView<'_>,
+    q: Point2,
+    (n, d): (nalgebra::Vector2<f64>, nalgebra::Vector2<f64>),
+    k: i32,
+    out: &mut [f64],
+) -> Option<()> {
+    let m = (2 * k + 1).max(0) as usize;
+    if out.len() < m {
+        return None;
+    }
+    if k > MAX_SHARED_PROFILE {
+        for (o, s) in out.iter_mut().zip(-k..=k) {
+            *o = derivative(img, q + n * s as f64, n, d)?;
+        }
+        return Some(());
+    }
+    out[..m].fill(0.0);
+    let mut reads = [0.0f64; (2 * MAX_SHARED_PROFILE + 2) as usize];
+    for t in [-1.0, 0.0, 1.0] {
+        let c = q + d * t;
+        for (j, r) in reads[..m + 1].iter_mut().enumerate() {
+            *r = bilinear(img, c + n * (j as f64 - k as f64 - 0.5))?;
+        }
+        for (j, o) in out[..m].iter_mut().enumerate() {
+            *o += reads[j + 1] - reads[j];
+        }
+    }
+    out[..m].iter_mut().for_each(|o| *o /= 3.0);
+    Some(())
+}
+
 /// Edge points along the visible edges of `view` (module documentation), as line observations of the model
 /// edges (both ends of each observation at the edge point).
 pub fn edge_points(
@@ -76,6 +115,7 @@ pub fn edge_points(
     let v = model.vertices();
     let mut out = Vec::new();
     let k = p.search_px.ceil() as i32;
+    let mut g = vec![0.0; (2 * k + 1).max(0) as usize];
     for (ei, e) in view.edges.iter().enumerate() {
         let len = (e.p1 - e.p0).norm();
         if len < 2.0 * p.end_px + p.step_px {
@@ -91,8 +131,9 @@ pub fn edge_points(
             {
                 continue;
             }
-            let g: Option<Vec<f64>> = (-k..=k).map(|s| derivative(img, q + n * s as f64, n, d)).collect();
-            let Some(g) = g else { continue };
+            if derivative_profile(img, q, (n, d), k, &mut g).is_none() {
+                continue;
+            }
             let (best, gmax) =
                 g.iter().enumerate().fold((0, 0.0), |b, (j, x)| if x.abs() > b.1 { (j, x.abs()) } else { b });
             if gmax < p.threshold || best == 0 || best + 1 == g.len() {
@@ -140,6 +181,33 @@ pub(crate) mod tests {
     use crate::wireframe::project_wireframe;
     use geometry::Pose;
     use geometry::camera::Intrinsics;
+
+    /// The profile with shared reads gives [`derivative`] at every offset (to rounding), at any direction and
+    /// sub-pixel position, and None where a read leaves the image.
+    #[test]
+    fn shared_profile_reads_equal_the_derivative_at_each_offset() {
+        let (w, h) = (64usize, 48usize);
+        let img: Vec<u8> = (0..w * h).map(|i| ((i * 7919 + (i / w) * 31) % 251) as u8).collect();
+        let g = GrayView::new(w, h, &img).unwrap();
+        for (i, k) in [0, 2, 7, 20, 40].into_iter().enumerate() {
+            let a = 0.37 + i as f64;
+            let d = nalgebra::Vector2::new(a.cos(), a.sin());
+            let n = nalgebra::Vector2::new(-d.y, d.x);
+            let q = Point2::new(31.3 + 0.1 * i as f64, 23.7);
+            let mut out = vec![0.0; 2 * k as usize + 1];
+            let inside = k <= 20;
+            assert_eq!(derivative_profile(&g, q, (n, d), k, &mut out).is_some(), inside, "k {k}");
+            if inside {
+                for (o, s) in out.iter().zip(-k..=k) {
+                    let want = derivative(&g, q + n * s as f64, n, d).unwrap();
+                    assert!((o - want).abs() < 1e-9, "k {k}, offset {s}: {o} vs {want}");
+                }
+            }
+        }
+        let mut short = [0.0; 4];
+        let (n, d) = (nalgebra::Vector2::new(0.0, 1.0), nalgebra::Vector2::new(1.0, 0.0));
+        assert!(derivative_profile(&g, Point2::new(30.0, 20.0), (n, d), 2, &mut short).is_none());
+    }
 
     /// The built-in box seen from above its top face (square to the camera), 35 cm away and turned 0.2 rad
     /// about the optical axis, through a 400 px camera at 320x240, drawn by [`draw`]: (model, true camera,

@@ -44,7 +44,7 @@
 //! most `max_unexplained` segments inside and `max_leaving` segments leaving the object are unexplained.
 
 use crate::camfit::PinholeView;
-use crate::edgefit::{bilinear, derivative};
+use crate::edgefit::{bilinear, derivative, derivative_profile};
 use crate::segments::{GrayView, Segment};
 use crate::wireframe::WireframeView;
 use geometry::Point2;
@@ -230,9 +230,8 @@ impl Profile {
         let Self { q, n, d, k, own } = *self;
         let mut g = [0.0f64; (2 * MAX_PROFILE_PX + 1) as usize];
         let len = (2 * k + 1) as usize;
-        for (i, s) in (-k..=k).enumerate() {
-            g[i] = derivative(img, q + n * s as f64, n, d)?.abs();
-        }
+        derivative_profile(img, q, (n, d), k, &mut g)?;
+        g[..len].iter_mut().for_each(|x| *x = x.abs());
         let is_own = |i: usize| ((i as i32 - k) as f64).abs() <= own;
         let strongest = g[..len].iter().copied().fold(0.0, f64::max);
         let strongest_own = (0..len).filter(|&i| is_own(i)).map(|i| g[i]).fold(0.0, f64::max);

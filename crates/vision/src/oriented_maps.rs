@@ -29,6 +29,80 @@ pub struct OrientedMaps {
     pub origin: (i32, i32),
     maps: [Vec<u8>; 4],
     bounds: [Vec<u8>; 4],
+    padded: Padded,
+}
+
+/// The four maps and the four bound maps, each plane stored one after the other, on the rectangle the caller
+/// asked for (`origin`, `w x h`): the maps 0 outside the level window, the bounds extended with the window's
+/// nearest value, so that a shifted sample is read at one flat index, without a border test (the same values
+/// as [`OrientedMaps::sum`]'s).
+#[derive(Default)]
+struct Padded {
+    origin: (i32, i32),
+    w: usize,
+    h: usize,
+    maps: Vec<u8>,
+    bounds: Vec<u8>,
+}
+
+impl Padded {
+    /// The planes of `maps` and `bounds` (window `w x h` at `origin`) on the rectangle `[lo, hi)`.
+    fn new(
+        maps: &[Vec<u8>; 4],
+        bounds: &[Vec<u8>; 4],
+        (w, h, origin): (usize, usize, (i32, i32)),
+        lo: (i32, i32),
+        hi: (i32, i32),
+    ) -> Self {
+        let (pw, ph) = ((hi.0 - lo.0).max(0) as usize, (hi.1 - lo.1).max(0) as usize);
+        if w == 0 || h == 0 || pw * ph > 1 << 22 {
+            return Self::default();
+        }
+        let mut out =
+            Self { origin: lo, w: pw, h: ph, maps: vec![0; 4 * pw * ph], bounds: vec![0; 4 * pw * ph] };
+        for b in 0..4 {
+            let (mp, bp) = (&mut out.maps[b * pw * ph..], &mut out.bounds[b * pw * ph..]);
+            for y in 0..ph {
+                let wy = y as i32 + lo.1 - origin.1;
+                let cy = wy.clamp(0, h as i32 - 1) as usize;
+                for x in 0..pw {
+                    let wx = x as i32 + lo.0 - origin.0;
+                    let cx = wx.clamp(0, w as i32 - 1) as usize;
+                    bp[y * pw + x] = bounds[b][cy * w + cx];
+                    if wx >= 0 && wy >= 0 && (wx as usize) < w && (wy as usize) < h {
+                        mp[y * pw + x] = maps[b][cy * w + cx];
+                    }
+                }
+            }
+        }
+        out
+    }
+
+    /// Flat indices of the samples, when every shift within `reach` (either axis) keeps them inside.
+    fn indices(&self, s: &LevelSamples, reach: i32) -> Option<Vec<u32>> {
+        let ((u0, v0), (u1, v1)) = s.bounds()?;
+        let (ox, oy) = self.origin;
+        let inside = u0 - reach >= ox
+            && v0 - reach >= oy
+            && (u1 as i64 + reach as i64) < ox as i64 + self.w as i64
+            && (v1 as i64 + reach as i64) < oy as i64 + self.h as i64;
+        if !inside {
+            return None;
+        }
+        let plane = self.w * self.h;
+        let mut out = Vec::with_capacity(s.len());
+        for (b, pts) in s.by_bin.iter().enumerate() {
+            out.extend(
+                pts.iter().map(|&(u, v)| (b * plane + (v - oy) as usize * self.w + (u - ox) as usize) as u32),
+            );
+        }
+        Some(out)
+    }
+}
+
+/// Sum of `plane[i + offset]` over the indices `idx` (every one inside `plane`, [`Padded::indices`]).
+fn gather(plane: &[u8], idx: &[u32], offset: isize) -> u32 {
+    idx.iter().map(|&i| plane[(i as isize + offset) as usize] as u32).sum()
 }
 
 /// Samples of one hypothesis on a level, grouped by orientation bin: the level pixel `(u, v)` of each.
@@ -263,7 +337,16 @@ impl OrientedMaps {
             dilate(b, w, h);
             dilate(b, w, h);
         }
-        Self { w, h, origin: (x0 as i32, y0 as i32), maps, bounds }
+        let origin = (x0 as i32, y0 as i32);
+        let clip = |x: i64| x.clamp(-(1 << 24), 1 << 24) as i32;
+        let padded = Padded::new(
+            &maps,
+            &bounds,
+            (w, h, origin),
+            (clip(lo.0.min(x0)), clip(lo.1.min(y0))),
+            (clip(hi.0.max(x1)), clip(hi.1.max(y1))),
+        );
+        Self { w, h, origin, maps, bounds, padded }
     }
 
     /// Sum of `planes[bin][(u, v) + (dx, dy)]` over the samples: 0 outside the window, or with `clamp` the
@@ -301,10 +384,22 @@ impl OrientedMaps {
         let n = 255.0 * s.len().max(1) as f64;
         // Block centres every 3 shifts (6 level pixels); each covers the shifts 2 (3 j + {-1, 0, 1}).
         let blocks = (steps + 1).div_euclid(3);
-        let mut order: Vec<(u32, i32, i32)> = Vec::new();
+        // The padded planes when every shift read keeps the samples on them (the same sums, no border test).
+        let idx = self.padded.indices(s, (6 * blocks).max(2 * steps));
+        let pw = self.padded.w as isize;
+        let bound_sum = |dx: i32, dy: i32| match &idx {
+            Some(i) => gather(&self.padded.bounds, i, dy as isize * pw + dx as isize),
+            None => self.sum(&self.bounds, s, dx, dy, true),
+        };
+        let score = |dx: i32, dy: i32| match &idx {
+            Some(i) => gather(&self.padded.maps, i, dy as isize * pw + dx as isize) as f64 / n,
+            None => self.score(s, dx, dy),
+        };
+        let mut order: Vec<(u32, i32, i32)> =
+            Vec::with_capacity(((2 * blocks + 1) * (2 * blocks + 1)) as usize);
         for by in -blocks..=blocks {
             for bx in -blocks..=blocks {
-                order.push((self.sum(&self.bounds, s, 6 * bx, 6 * by, true), bx, by));
+                order.push((bound_sum(6 * bx, 6 * by), bx, by));
             }
         }
         order.sort_unstable_by_key(|b| std::cmp::Reverse(b.0));
@@ -319,7 +414,7 @@ impl OrientedMaps {
                     if ix.abs() > steps || iy.abs() > steps {
                         continue;
                     }
-                    let sc = self.score(s, 2 * ix, 2 * iy);
+                    let sc = score(2 * ix, 2 * iy);
                     if sc > best.0 {
                         best = (sc, 2 * ix, 2 * iy);
                     }
@@ -378,6 +473,47 @@ mod tests {
         assert_eq!(window.best_shift(&s, steps, 0.0), found);
         // A floor above the best skips everything.
         assert_eq!(maps.best_shift(&s, steps, 1.0).0, 1.0);
+    }
+
+    /// Maps asked for beyond the level (clipped to it) on samples near its corner: the padded planes' sums
+    /// are the bordered sums (0 outside for the maps, the nearest window value for the bounds) at every shift,
+    /// and the best shift is the exhaustive search's.
+    #[test]
+    fn padded_planes_read_as_the_bordered_maps() {
+        let (w, h) = (90usize, 70usize);
+        let img: Vec<u8> = (0..w * h).map(|i| ((i % w) / 6 * 37 + (i / w) / 5 * 91) as u8).collect();
+        let g = GrayView::new(w, h, &img).unwrap();
+        let maps =
+            OrientedMaps::new(&g, 1, 20.0, Strength::default(), (-30, -25), (w as i64 + 30, h as i64 + 30));
+        let mut s = LevelSamples::default();
+        for t in 0..30 {
+            s.push(2.0 + t as f64, 3.0, 0);
+            s.push(4.0, 1.0 + t as f64, 2);
+            s.push(80.0 - t as f64, 50.0 + 0.5 * t as f64, 1);
+        }
+        let steps = 12;
+        let idx = maps.padded.indices(&s, 2 * steps + 2).expect("inside the padded planes");
+        let pw = maps.padded.w as isize;
+        let mut exhaustive = (f64::NEG_INFINITY, 0, 0);
+        for dy in -2 * steps - 2..=2 * steps + 2 {
+            for dx in -2 * steps - 2..=2 * steps + 2 {
+                let off = dy as isize * pw + dx as isize;
+                assert_eq!(gather(&maps.padded.maps, &idx, off), maps.sum(&maps.maps, &s, dx, dy, false));
+                assert_eq!(gather(&maps.padded.bounds, &idx, off), maps.sum(&maps.bounds, &s, dx, dy, true));
+                let sc = maps.score(&s, dx, dy);
+                if dx % 2 == 0
+                    && dy % 2 == 0
+                    && dx.abs() <= 2 * steps
+                    && dy.abs() <= 2 * steps
+                    && sc > exhaustive.0
+                {
+                    exhaustive = (sc, dx, dy);
+                }
+            }
+        }
+        assert_eq!(maps.best_shift(&s, steps, 0.0).0, exhaustive.0);
+        // Beyond the padded planes the bordered sums are used.
+        assert!(maps.padded.indices(&s, 40).is_none());
     }
 
     /// Samples along the horizontal line `y` from `x0` to `x1` (normals vertical).

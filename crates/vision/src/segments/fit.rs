@@ -220,64 +220,150 @@ impl Fitter {
         self.pieces.push(Piece { sums, line, a, b, g, alive: true });
     }
 
-    /// Greedily merges near-collinear pieces of the same polarity separated by a small gap.
+    /// Greedily merges near-collinear pieces of the same polarity separated by a small gap: for each piece in
+    /// turn, every other piece in index order (the candidates of its direction bins, [`DirectionBins`]), the
+    /// merged piece taking the first one's place; until a pass merges nothing.
     fn merge(&mut self, params: &SegmentParams) {
-        let cos_max = params.merge_angle_deg.to_radians().cos();
-        let off_tol = params.fit_tolerance.max(1.0);
-        let gap_max = params.merge_gap;
+        let limits = MergeLimits {
+            cos_max: params.merge_angle_deg.to_radians().cos(),
+            off_tol: params.fit_tolerance.max(1.0),
+            gap_max: params.merge_gap,
+        };
+        let mut cand = Vec::new();
         loop {
             let mut merged_any = false;
-            for x in 0..self.pieces.len() {
+            let n = self.pieces.len();
+            let mut bins = DirectionBins::new(params.merge_angle_deg.to_radians());
+            for (i, p) in self.pieces.iter().enumerate().filter(|(_, p)| p.alive) {
+                bins.insert(i, p.line.n);
+            }
+            for x in 0..n {
                 if !self.pieces[x].alive {
                     continue;
                 }
-                for y in 0..self.pieces.len() {
+                bins.candidates(self.pieces[x].line.n, n, &mut cand);
+                let mut c = 0;
+                while c < cand.len() {
+                    let y = cand[c] as usize;
+                    c += 1;
                     if x == y || !self.pieces[y].alive {
                         continue;
                     }
-                    let (p, q) = (&self.pieces[x], &self.pieces[y]);
-                    let cos = p.line.n[0] * q.line.n[0] + p.line.n[1] * q.line.n[1];
-                    if cos < cos_max {
-                        continue;
-                    }
-                    // Gap between the two intervals along p's direction (negative when they overlap:
-                    // duplicates, e.g. both halves of a staircase edge).
-                    let d = p.dir();
-                    let along = |e: [f64; 2]| (e[0] - p.a[0]) * d[0] + (e[1] - p.a[1]) * d[1];
-                    let (qa, qb) = (along(q.a), along(q.b));
-                    let (pa, pb) = (0.0, along(p.b));
-                    let gap = (qa.min(qb) - pb).max(pa - qa.max(qb));
-                    let lateral = p.line.dist(q.a).max(p.line.dist(q.b));
-                    if gap > gap_max || lateral > off_tol {
-                        continue;
-                    }
-                    let sums = p.sums.merged(&q.sums);
-                    let mut line = sums.line();
-                    if line.n[0] * p.line.n[0] + line.n[1] * p.line.n[1] < 0.0 {
-                        line.n = [-line.n[0], -line.n[1]];
-                        line.c = -line.c;
-                    }
-                    if [p.a, p.b, q.a, q.b].iter().any(|&e| line.dist(e) > off_tol) {
-                        continue;
-                    }
-                    // New ends: the extreme projections along the merged direction.
-                    let dm = [line.n[1], -line.n[0]];
-                    let ends = [p.a, p.b, q.a, q.b];
-                    let key = |e: &[f64; 2]| e[0] * dm[0] + e[1] * dm[1];
-                    let lo = ends.iter().min_by(|x, y| key(x).total_cmp(&key(y))).copied().unwrap_or(p.a);
-                    let hi = ends.iter().max_by(|x, y| key(x).total_cmp(&key(y))).copied().unwrap_or(p.b);
-                    let a = project(&line, lo);
-                    let b = project(&line, hi);
-                    let g = [p.g[0] + q.g[0], p.g[1] + q.g[1]];
-                    self.pieces[x] = Piece { sums, line, a, b, g, alive: true };
+                    let Some(m) = merged(&self.pieces[x], &self.pieces[y], &limits) else { continue };
+                    self.pieces[x] = m;
                     self.pieces[y].alive = false;
                     merged_any = true;
+                    // The merged direction may lie in other bins: the candidates after `y` again.
+                    bins.insert(x, m.line.n);
+                    bins.candidates(m.line.n, n, &mut cand);
+                    c = cand.partition_point(|&v| v as usize <= y);
                 }
             }
             if !merged_any {
                 break;
             }
         }
+    }
+}
+
+/// When two pieces merge ([`Fitter::merge`]).
+struct MergeLimits {
+    /// Least cosine between their normals.
+    cos_max: f64,
+    /// Largest distance of an end point to the other's line, and to the merged line.
+    off_tol: f64,
+    /// Largest gap between them along the first one's direction.
+    gap_max: f64,
+}
+
+/// The piece `p` merged with `q` (one total-least-squares fit over both), when they pass `limits`.
+fn merged(p: &Piece, q: &Piece, limits: &MergeLimits) -> Option<Piece> {
+    let cos = p.line.n[0] * q.line.n[0] + p.line.n[1] * q.line.n[1];
+    if cos < limits.cos_max {
+        return None;
+    }
+    // Gap between the two intervals along p's direction (negative when they overlap: duplicates, e.g. both
+    // halves of a staircase edge).
+    let d = p.dir();
+    let along = |e: [f64; 2]| (e[0] - p.a[0]) * d[0] + (e[1] - p.a[1]) * d[1];
+    let (qa, qb) = (along(q.a), along(q.b));
+    let (pa, pb) = (0.0, along(p.b));
+    let gap = (qa.min(qb) - pb).max(pa - qa.max(qb));
+    let lateral = p.line.dist(q.a).max(p.line.dist(q.b));
+    if gap > limits.gap_max || lateral > limits.off_tol {
+        return None;
+    }
+    let sums = p.sums.merged(&q.sums);
+    let mut line = sums.line();
+    if line.n[0] * p.line.n[0] + line.n[1] * p.line.n[1] < 0.0 {
+        line.n = [-line.n[0], -line.n[1]];
+        line.c = -line.c;
+    }
+    if [p.a, p.b, q.a, q.b].iter().any(|&e| line.dist(e) > limits.off_tol) {
+        return None;
+    }
+    // New ends: the extreme projections along the merged direction.
+    let dm = [line.n[1], -line.n[0]];
+    let ends = [p.a, p.b, q.a, q.b];
+    let key = |e: &[f64; 2]| e[0] * dm[0] + e[1] * dm[1];
+    let lo = ends.iter().min_by(|x, y| key(x).total_cmp(&key(y))).copied().unwrap_or(p.a);
+    let hi = ends.iter().max_by(|x, y| key(x).total_cmp(&key(y))).copied().unwrap_or(p.b);
+    let (a, b) = (project(&line, lo), project(&line, hi));
+    let g = [p.g[0] + q.g[0], p.g[1] + q.g[1]];
+    Some(Piece { sums, line, a, b, g, alive: true })
+}
+
+/// Piece indices by the angle of their normal, in bins at least (1.01 times) the merge angle wide, so that
+/// two normals within the merge angle lie in the same or neighbouring bins (the merge's candidates are those
+/// of three bins, not every piece). Pieces with a non-finite normal are candidates of every piece.
+struct DirectionBins {
+    bins: Vec<Vec<u32>>,
+    wild: Vec<u32>,
+}
+
+impl DirectionBins {
+    fn new(angle_rad: f64) -> Self {
+        let n = (std::f64::consts::TAU / (1.01 * angle_rad)).floor();
+        // Fewer than 3 bins: neighbours would be the same bins; one bin holds everything.
+        let n = if n.is_finite() { (n as usize).clamp(1, 720) } else { 720 };
+        let n = if n < 3 { 1 } else { n };
+        Self { bins: vec![Vec::new(); n], wild: Vec::new() }
+    }
+
+    fn bin(&self, n: [f64; 2]) -> Option<usize> {
+        if !(n[0].is_finite() && n[1].is_finite()) {
+            return None;
+        }
+        let k = self.bins.len();
+        let t = (n[1].atan2(n[0]) + std::f64::consts::PI) / std::f64::consts::TAU;
+        Some(((t * k as f64).floor().max(0.0) as usize) % k)
+    }
+
+    fn insert(&mut self, i: usize, n: [f64; 2]) {
+        match self.bin(n) {
+            Some(b) => self.bins[b].push(i as u32),
+            None => self.wild.push(i as u32),
+        }
+    }
+
+    /// The candidates of a piece with normal `n` among `count` pieces, sorted, each once.
+    fn candidates(&self, n: [f64; 2], count: usize, out: &mut Vec<u32>) {
+        out.clear();
+        let Some(b) = self.bin(n) else {
+            out.extend(0..count as u32);
+            return;
+        };
+        let k = self.bins.len();
+        if k == 1 {
+            out.extend_from_slice(&self.bins[0]);
+        } else {
+            for d in [k - 1, 0, 1] {
+                out.extend_from_slice(&self.bins[(b + d) % k]);
+            }
+        }
+        out.extend_from_slice(&self.wild);
+        out.sort_unstable();
+        out.dedup();
     }
 }
 
@@ -319,4 +405,106 @@ fn validate(map: &EdgeMap, nfa: &Nfa, p: &Piece, log_eps: f64) -> Option<Segment
         contrast: contrast / (8.0 * n as f64),
         log_nfa,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, RngExt, SeedableRng};
+
+    /// A piece fitted to points along `p0 -> p1` (each moved across the line by up to `wobble` px), with the
+    /// normal's polarity `sign`.
+    fn piece(p0: [f64; 2], p1: [f64; 2], wobble: f64, sign: f64, rng: &mut impl Rng) -> Piece {
+        let mut sums = LineSums::default();
+        let (dx, dy) = (p1[0] - p0[0], p1[1] - p0[1]);
+        let len = dx.hypot(dy);
+        for i in 0..=8 {
+            let t = i as f64 / 8.0;
+            let off = rng.random_range(-wobble..=wobble);
+            sums.add([p0[0] + t * dx - off * dy / len, p0[1] + t * dy + off * dx / len]);
+        }
+        let mut line = sums.line();
+        let g = [-dy * sign, dx * sign];
+        if line.n[0] * g[0] + line.n[1] * g[1] < 0.0 {
+            line.n = [-line.n[0], -line.n[1]];
+            line.c = -line.c;
+        }
+        let (mut a, mut b) = (project(&line, p0), project(&line, p1));
+        let d = [line.n[1], -line.n[0]];
+        if (b[0] - a[0]) * d[0] + (b[1] - a[1]) * d[1] < 0.0 {
+            std::mem::swap(&mut a, &mut b);
+        }
+        Piece { sums, line, a, b, g, alive: true }
+    }
+
+    /// The merge over every pair in index order (what the direction bins must reproduce).
+    fn merge_all_pairs(pieces: &mut [Piece], limits: &MergeLimits) {
+        loop {
+            let mut merged_any = false;
+            for x in 0..pieces.len() {
+                for y in 0..pieces.len() {
+                    if x == y || !pieces[x].alive || !pieces[y].alive {
+                        continue;
+                    }
+                    if let Some(m) = merged(&pieces[x], &pieces[y], limits) {
+                        pieces[x] = m;
+                        pieces[y].alive = false;
+                        merged_any = true;
+                    }
+                }
+            }
+            if !merged_any {
+                return;
+            }
+        }
+    }
+
+    /// Broken lines (pieces with gaps of 0-4 px, directions within a few degrees, both polarities) among
+    /// random short pieces, at several merge angles: the merge through the direction bins leaves exactly the
+    /// pieces of the all-pairs merge, bit for bit.
+    #[test]
+    fn direction_bins_merge_exactly_as_all_pairs() {
+        for seed in 0..12u64 {
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+            let mut pieces = Vec::new();
+            for _ in 0..20 {
+                let (x, y) = (rng.random_range(0.0..600.0), rng.random_range(0.0..400.0));
+                let angle: f64 = rng.random_range(0.0..std::f64::consts::TAU);
+                let sign = if rng.random_bool(0.5) { 1.0 } else { -1.0 };
+                let mut t = 0.0;
+                for _ in 0..rng.random_range(2..8) {
+                    let a = angle + rng.random_range(-0.04..0.04);
+                    let len = rng.random_range(8.0..40.0);
+                    let p0 = [x + t * angle.cos(), y + t * angle.sin()];
+                    let p1 = [p0[0] + len * a.cos(), p0[1] + len * a.sin()];
+                    pieces.push(piece(p0, p1, 0.3, sign, &mut rng));
+                    t += len + rng.random_range(-1.0..4.0);
+                }
+            }
+            for _ in 0..200 {
+                let p0 = [rng.random_range(0.0..600.0), rng.random_range(0.0..400.0)];
+                let a: f64 = rng.random_range(0.0..std::f64::consts::TAU);
+                let p1 = [p0[0] + 10.0 * a.cos(), p0[1] + 10.0 * a.sin()];
+                pieces.push(piece(p0, p1, 0.5, 1.0, &mut rng));
+            }
+            for angle_deg in [0.0, 3.0, 10.0, 44.0] {
+                let params = SegmentParams { merge_angle_deg: angle_deg, ..SegmentParams::default() };
+                let limits = MergeLimits {
+                    cos_max: params.merge_angle_deg.to_radians().cos(),
+                    off_tol: params.fit_tolerance.max(1.0),
+                    gap_max: params.merge_gap,
+                };
+                let mut reference = pieces.clone();
+                merge_all_pairs(&mut reference, &limits);
+                let mut fitter = Fitter { pieces: pieces.clone() };
+                fitter.merge(&params);
+                let key = |p: &Piece| (p.alive, p.a, p.b, p.line.n, p.line.c);
+                let (got, want): (Vec<_>, Vec<_>) =
+                    (fitter.pieces.iter().map(key).collect(), reference.iter().map(key).collect());
+                assert_eq!(got, want, "seed {seed}, merge angle {angle_deg}");
+                let alive = reference.iter().filter(|p| p.alive).count();
+                assert!(angle_deg == 0.0 || alive < pieces.len(), "seed {seed}: nothing merged");
+            }
+        }
+    }
 }

@@ -58,8 +58,9 @@ impl Padded {
         if w == 0 || h == 0 || pw * ph > 1 << 22 {
             return Self::default();
         }
-        let mut out =
-            Self { origin: lo, w: pw, h: ph, maps: vec![0; 4 * pw * ph], bounds: vec![0; 4 * pw * ph] };
+        // 8 bytes more: a block's 8-byte reads ([`block_sums`]) may overhang the last plane's end.
+        let len = 4 * pw * ph + 8;
+        let mut out = Self { origin: lo, w: pw, h: ph, maps: vec![0; len], bounds: vec![0; len] };
         for b in 0..4 {
             let (mp, bp) = (&mut out.maps[b * pw * ph..], &mut out.bounds[b * pw * ph..]);
             for y in 0..ph {
@@ -103,6 +104,31 @@ impl Padded {
 /// Sum of `plane[i + offset]` over the indices `idx` (every one inside `plane`, [`Padded::indices`]).
 fn gather(plane: &[u8], idx: &[u32], offset: isize) -> u32 {
     idx.iter().map(|&i| plane[(i as isize + offset) as usize] as u32).sum()
+}
+
+/// The 9 sums of a block of shifts, `centre + (2 c - 2) + (2 r - 2) pw` at `3 r + c` ([`gather`] at each),
+/// in one pass: one 8-byte read per sample and row, its bytes 0, 2 and 4 (the three columns) summed in
+/// 16-bit lanes of a `u64` (at most 256 samples of 255 each before the lanes are emptied). None when a read
+/// leaves `plane`.
+fn block_sums(plane: &[u8], idx: &[u32], centre: isize, pw: isize) -> Option<[u32; 9]> {
+    const COLUMNS: u64 = 0x0000_00ff_00ff_00ff;
+    let mut out = [0u32; 9];
+    for chunk in idx.chunks(256) {
+        let mut lanes = [0u64; 3];
+        for &i in chunk {
+            for (r, lane) in lanes.iter_mut().enumerate() {
+                let at = (i as isize + centre + (2 * r as isize - 2) * pw - 2) as usize;
+                let word = u64::from_le_bytes(plane.get(at..at.wrapping_add(8))?.try_into().ok()?);
+                *lane += word & COLUMNS;
+            }
+        }
+        for (r, lane) in lanes.iter().enumerate() {
+            for c in 0..3 {
+                out[3 * r + c] += ((lane >> (16 * c)) & 0xffff) as u32;
+            }
+        }
+    }
+    Some(out)
 }
 
 /// Samples of one hypothesis on a level, grouped by orientation bin: the level pixel `(u, v)` of each.
@@ -385,7 +411,7 @@ impl OrientedMaps {
         // Block centres every 3 shifts (6 level pixels); each covers the shifts 2 (3 j + {-1, 0, 1}).
         let blocks = (steps + 1).div_euclid(3);
         // The padded planes when every shift read keeps the samples on them (the same sums, no border test).
-        let idx = self.padded.indices(s, (6 * blocks).max(2 * steps));
+        let idx = self.padded.indices(s, (6 * blocks + 2).max(2 * steps));
         let pw = self.padded.w as isize;
         let bound_sum = |dx: i32, dy: i32| match &idx {
             Some(i) => gather(&self.padded.bounds, i, dy as isize * pw + dx as isize),
@@ -409,12 +435,17 @@ impl OrientedMaps {
             if bound <= best.0 || bound <= floor {
                 break;
             }
-            for iy in 3 * by - 1..=3 * by + 1 {
-                for ix in 3 * bx - 1..=3 * bx + 1 {
+            let centre = (6 * by) as isize * pw + (6 * bx) as isize;
+            let sums = idx.as_ref().and_then(|i| block_sums(&self.padded.maps, i, centre, pw));
+            for (r, iy) in (3 * by - 1..=3 * by + 1).enumerate() {
+                for (c, ix) in (3 * bx - 1..=3 * bx + 1).enumerate() {
                     if ix.abs() > steps || iy.abs() > steps {
                         continue;
                     }
-                    let sc = score(2 * ix, 2 * iy);
+                    let sc = match sums {
+                        Some(t) => t[3 * r + c] as f64 / n,
+                        None => score(2 * ix, 2 * iy),
+                    };
                     if sc > best.0 {
                         best = (sc, 2 * ix, 2 * iy);
                     }
@@ -486,10 +517,12 @@ mod tests {
         let maps =
             OrientedMaps::new(&g, 1, 20.0, Strength::default(), (-30, -25), (w as i64 + 30, h as i64 + 30));
         let mut s = LevelSamples::default();
-        for t in 0..30 {
-            s.push(2.0 + t as f64, 3.0, 0);
-            s.push(4.0, 1.0 + t as f64, 2);
-            s.push(80.0 - t as f64, 50.0 + 0.5 * t as f64, 1);
+        // 300 samples: the block sums' 16-bit lanes are emptied on the way.
+        for t in 0..100 {
+            let t = 0.3 * t as f64;
+            s.push(2.0 + t, 3.0, 0);
+            s.push(4.0, 1.0 + t, 2);
+            s.push(80.0 - t, 50.0 + 0.5 * t, 1);
         }
         let steps = 12;
         let idx = maps.padded.indices(&s, 2 * steps + 2).expect("inside the padded planes");
@@ -512,6 +545,14 @@ mod tests {
             }
         }
         assert_eq!(maps.best_shift(&s, steps, 0.0).0, exhaustive.0);
+        for (bx, by) in [(0, 0), (-3, 2), (4, -4)] {
+            let centre = (6 * by) as isize * pw + 6 * bx as isize;
+            let sums = block_sums(&maps.padded.maps, &idx, centre, pw).unwrap();
+            for (j, sum) in sums.iter().enumerate() {
+                let off = centre + (2 * (j / 3) as isize - 2) * pw + 2 * (j % 3) as isize - 2;
+                assert_eq!(*sum, gather(&maps.padded.maps, &idx, off), "block ({bx}, {by}), shift {j}");
+            }
+        }
         // Beyond the padded planes the bordered sums are used.
         assert!(maps.padded.indices(&s, 40).is_none());
     }

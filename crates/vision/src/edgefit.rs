@@ -37,6 +37,8 @@ pub struct EdgeSearch {
     pub skip_ambiguous: bool,
 }
 
+/// The bilinear gray at `p` (pixels); None where its four pixels leave the image.
+#[inline]
 pub(crate) fn bilinear(img: &GrayView<'_>, p: Point2) -> Option<f64> {
     let (w, h) = (img.width() as f64, img.height() as f64);
     if !(p.x >= 0.0 && p.y >= 0.0 && p.x < w - 1.0 && p.y < h - 1.0) {
@@ -45,9 +47,9 @@ pub(crate) fn bilinear(img: &GrayView<'_>, p: Point2) -> Option<f64> {
     // Truncation is the floor here (both coordinates are non-negative), without a libm call.
     let (x0, y0) = (p.x as usize, p.y as usize);
     let (fx, fy) = (p.x - x0 as f64, p.y - y0 as f64);
-    let (r0, r1) = (img.row(y0), img.row(y0 + 1));
-    let top = r0[x0] as f64 * (1.0 - fx) + r0[x0 + 1] as f64 * fx;
-    let bottom = r1[x0] as f64 * (1.0 - fx) + r1[x0 + 1] as f64 * fx;
+    let [r0, r1] = img.quad(x0, y0)?;
+    let top = r0[0] as f64 * (1.0 - fx) + r0[1] as f64 * fx;
+    let bottom = r1[0] as f64 * (1.0 - fx) + r1[1] as f64 * fx;
     Some(top * (1.0 - fy) + bottom * fy)
 }
 

@@ -318,6 +318,8 @@ fn merged(p: &Piece, q: &Piece, limits: &MergeLimits) -> Option<Piece> {
 /// of three bins, not every piece). Pieces with a non-finite normal are candidates of every piece.
 struct DirectionBins {
     bins: Vec<Vec<u32>>,
+    /// Each bin is sorted (indices come in increasing order but for merged pieces re-inserted).
+    sorted: Vec<bool>,
     wild: Vec<u32>,
 }
 
@@ -327,7 +329,7 @@ impl DirectionBins {
         // Fewer than 3 bins: neighbours would be the same bins; one bin holds everything.
         let n = if n.is_finite() { (n as usize).clamp(1, 720) } else { 720 };
         let n = if n < 3 { 1 } else { n };
-        Self { bins: vec![Vec::new(); n], wild: Vec::new() }
+        Self { bins: vec![Vec::new(); n], sorted: vec![true; n], wild: Vec::new() }
     }
 
     fn bin(&self, n: [f64; 2]) -> Option<usize> {
@@ -340,30 +342,53 @@ impl DirectionBins {
     }
 
     fn insert(&mut self, i: usize, n: [f64; 2]) {
+        let i = i as u32;
         match self.bin(n) {
-            Some(b) => self.bins[b].push(i as u32),
-            None => self.wild.push(i as u32),
+            Some(b) => {
+                if self.bins[b].last().is_some_and(|&l| l > i) {
+                    self.sorted[b] = false;
+                }
+                self.bins[b].push(i);
+            }
+            None => self.wild.push(i),
         }
     }
 
     /// The candidates of a piece with normal `n` among `count` pieces, sorted, each once.
-    fn candidates(&self, n: [f64; 2], count: usize, out: &mut Vec<u32>) {
+    fn candidates(&mut self, n: [f64; 2], count: usize, out: &mut Vec<u32>) {
         out.clear();
         let Some(b) = self.bin(n) else {
             out.extend(0..count as u32);
             return;
         };
         let k = self.bins.len();
-        if k == 1 {
-            out.extend_from_slice(&self.bins[0]);
-        } else {
-            for d in [k - 1, 0, 1] {
-                out.extend_from_slice(&self.bins[(b + d) % k]);
+        // One bin: read three times (the merge keeps each index once).
+        let near = if k == 1 { [0; 3] } else { [(b + k - 1) % k, b, (b + 1) % k] };
+        for &j in &near {
+            if !self.sorted[j] {
+                self.bins[j].sort_unstable();
+                self.sorted[j] = true;
             }
         }
-        out.extend_from_slice(&self.wild);
-        out.sort_unstable();
-        out.dedup();
+        // Merge of the sorted bins.
+        let mut heads = [0usize; 3];
+        loop {
+            let next = near
+                .iter()
+                .enumerate()
+                .filter_map(|(h, &j)| self.bins[j].get(heads[h]).map(|&v| (v, h)))
+                .min();
+            let Some((v, h)) = next else { break };
+            heads[h] += 1;
+            if out.last() != Some(&v) {
+                out.push(v);
+            }
+        }
+        if !self.wild.is_empty() {
+            out.extend_from_slice(&self.wild);
+            out.sort_unstable();
+            out.dedup();
+        }
     }
 }
 

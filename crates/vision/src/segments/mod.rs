@@ -86,6 +86,17 @@ impl<'a> GrayView<'a> {
     pub fn row(&self, v: usize) -> &'a [u8] {
         &self.data[v * self.stride..v * self.stride + self.width]
     }
+
+    /// The pixels `(u, v), (u + 1, v)` and `(u, v + 1), (u + 1, v + 1)`; None beyond the image.
+    #[inline]
+    pub(crate) fn quad(&self, u: usize, v: usize) -> Option<[[u8; 2]; 2]> {
+        if u + 1 >= self.width || v + 1 >= self.height {
+            return None;
+        }
+        let i = v * self.stride + u;
+        let (top, bottom) = (self.data.get(i..i + 2)?, self.data.get(i + self.stride..i + self.stride + 2)?);
+        Some([[top[0], top[1]], [bottom[0], bottom[1]]])
+    }
 }
 
 /// Errors of the segment detector.

@@ -40,6 +40,16 @@ impl LineSums {
         self.syy += p[1] * p[1];
     }
 
+    /// Removes a point [`Self::add`]ed before (to rounding).
+    pub fn remove(&mut self, p: [f64; 2]) {
+        self.n -= 1.0;
+        self.sx -= p[0];
+        self.sy -= p[1];
+        self.sxx -= p[0] * p[0];
+        self.sxy -= p[0] * p[1];
+        self.syy -= p[1] * p[1];
+    }
+
     pub fn merged(&self, o: &LineSums) -> LineSums {
         LineSums {
             n: self.n + o.n,
@@ -77,6 +87,52 @@ impl LineSums {
             [bx / r, by / r]
         };
         Line { n, c: n[0] * mx + n[1] * my, var }
+    }
+}
+
+/// Distance beyond the fit tolerance at which [`SlidingWindow::bent`] refuses a window: far above the
+/// rounding of its sliding sums (about 1e-9 px), so that it refuses only windows the exact fit refuses.
+const SLIDING_MARGIN_PX: f64 = 1e-6;
+
+/// Consecutive slides of the window's sums before they are summed afresh (bounds their rounding).
+const SLIDES_PER_REFRESH: usize = 32;
+
+/// The running sums of a chain's initial window `[i, i + m)` as it slides one point at a time (one point
+/// removed, one added), relative to the chain's first point: a cheap test that refuses the windows that the
+/// exact fit (fresh sums, `Fitter::cut_chain`) would refuse, so that only the others are fitted exactly.
+struct SlidingWindow {
+    origin: [f64; 2],
+    start: Option<usize>,
+    sums: LineSums,
+    slides: usize,
+}
+
+impl SlidingWindow {
+    fn new(origin: [f64; 2]) -> Self {
+        Self { origin, start: None, sums: LineSums::default(), slides: 0 }
+    }
+
+    /// True when a point of the window `[i, i + m)` lies more than `tol` + [`SLIDING_MARGIN_PX`] from the
+    /// window's total-least-squares line.
+    fn bent(&mut self, i: usize, m: usize, tol: f64, at: impl Fn(usize) -> [f64; 2]) -> bool {
+        let rel = |k: usize| {
+            let p = at(k);
+            [p[0] - self.origin[0], p[1] - self.origin[1]]
+        };
+        if self.start == Some(i.wrapping_sub(1)) && self.slides < SLIDES_PER_REFRESH && i > 0 {
+            self.sums.remove(rel(i - 1));
+            self.sums.add(rel(i + m - 1));
+            self.slides += 1;
+        } else {
+            self.sums = LineSums::default();
+            for k in i..i + m {
+                self.sums.add(rel(k));
+            }
+            self.slides = 0;
+        }
+        self.start = Some(i);
+        let line = self.sums.line();
+        (i..i + m).any(|k| line.dist(rel(k)) > tol + SLIDING_MARGIN_PX)
     }
 }
 
@@ -145,8 +201,13 @@ impl Fitter {
             [q[0] as f64, q[1] as f64]
         };
         let n = pts.len();
+        let mut window = SlidingWindow::new(at(0));
         let mut i = 0;
         while i + m <= n {
+            if window.bent(i, m, tol, at) {
+                i += 1;
+                continue;
+            }
             let mut sums = LineSums::default();
             for k in i..i + m {
                 sums.add(at(k));
@@ -460,6 +521,45 @@ mod tests {
             std::mem::swap(&mut a, &mut b);
         }
         Piece { sums, line, a, b, g, alive: true }
+    }
+
+    /// On random chains (straight stretches at any angle, sub-pixel noise, corners and wiggles, up to 2000 px
+    /// from the origin) every window the sliding test refuses is refused by the exact fit, and the test
+    /// refuses most of the windows that are bent.
+    #[test]
+    fn sliding_window_refuses_only_windows_the_exact_fit_refuses() {
+        let (m, tol) = (9, 1.0);
+        let (mut refused, mut bent) = (0, 0);
+        for seed in 0..20u64 {
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+            let mut p = [rng.random_range(0.0..2000.0), rng.random_range(0.0..2000.0)];
+            let mut angle: f64 = rng.random_range(0.0..std::f64::consts::TAU);
+            let mut pts = Vec::new();
+            for _ in 0..3000 {
+                if rng.random_bool(0.08) {
+                    angle += rng.random_range(-1.5..1.5);
+                }
+                p = [p[0] + angle.cos(), p[1] + angle.sin()];
+                let wiggle = if rng.random_bool(0.3) { 0.9 } else { 0.05 };
+                pts.push([
+                    p[0] + rng.random_range(-wiggle..wiggle),
+                    p[1] + rng.random_range(-wiggle..wiggle),
+                ]);
+            }
+            let at = |k: usize| pts[k];
+            let mut window = SlidingWindow::new(at(0));
+            for i in 0..pts.len() - m {
+                let mut sums = LineSums::default();
+                (i..i + m).for_each(|k| sums.add(at(k)));
+                let line = sums.line();
+                let exact = (i..i + m).any(|k| line.dist(at(k)) > tol);
+                let sliding = window.bent(i, m, tol, at);
+                assert!(!sliding || exact, "seed {seed}, window {i}");
+                refused += sliding as usize;
+                bent += exact as usize;
+            }
+        }
+        assert!(refused as f64 > 0.99 * bent as f64, "{refused} of {bent} bent windows refused");
     }
 
     /// The merge over every pair in index order (what the direction bins must reproduce).

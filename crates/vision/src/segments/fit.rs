@@ -282,7 +282,7 @@ impl Fitter {
     }
 
     /// Greedily merges near-collinear pieces of the same polarity separated by a small gap: for each piece in
-    /// turn, every other piece in index order (the candidates of its direction bins, [`DirectionBins`]), the
+    /// turn, every other piece in index order (the candidates of its grid cells, [`SpatialBins`]), the
     /// merged piece taking the first one's place; until a pass merges nothing.
     fn merge(&mut self, params: &SegmentParams) {
         let limits = MergeLimits {
@@ -294,15 +294,15 @@ impl Fitter {
         loop {
             let mut merged_any = false;
             let n = self.pieces.len();
-            let mut bins = DirectionBins::new(params.merge_angle_deg.to_radians());
+            let mut bins = SpatialBins::new(&self.pieces, &limits);
             for (i, p) in self.pieces.iter().enumerate().filter(|(_, p)| p.alive) {
-                bins.insert(i, p.line.n);
+                bins.insert(i, p);
             }
             for x in 0..n {
                 if !self.pieces[x].alive {
                     continue;
                 }
-                bins.candidates(self.pieces[x].line.n, n, &mut cand);
+                bins.candidates(&self.pieces[x], n, &mut cand);
                 let mut c = 0;
                 while c < cand.len() {
                     let y = cand[c] as usize;
@@ -314,9 +314,9 @@ impl Fitter {
                     self.pieces[x] = m;
                     self.pieces[y].alive = false;
                     merged_any = true;
-                    // The merged direction may lie in other bins: the candidates after `y` again.
-                    bins.insert(x, m.line.n);
-                    bins.candidates(m.line.n, n, &mut cand);
+                    // The merged piece is longer: its candidates after `y` again.
+                    bins.insert(x, &m);
+                    bins.candidates(&m, n, &mut cand);
                     c = cand.partition_point(|&v| v as usize <= y);
                 }
             }
@@ -374,82 +374,108 @@ fn merged(p: &Piece, q: &Piece, limits: &MergeLimits) -> Option<Piece> {
     Some(Piece { sums, line, a, b, g, alive: true })
 }
 
-/// Piece indices by the angle of their normal, in bins at least (1.01 times) the merge angle wide, so that
-/// two normals within the merge angle lie in the same or neighbouring bins (the merge's candidates are those
-/// of three bins, not every piece). Pieces with a non-finite normal are candidates of every piece.
-struct DirectionBins {
-    bins: Vec<Vec<u32>>,
-    /// Each bin is sorted (indices come in increasing order but for merged pieces re-inserted).
-    sorted: Vec<bool>,
+/// Spacing of the points at which a piece is entered in [`SpatialBins`], pixels (half a cell).
+const BIN_SAMPLE_PX: f64 = 4.0;
+
+/// Piece indices by the grid cells (8 px) of points every [`BIN_SAMPLE_PX`] along them. Two pieces that
+/// merge ([`merged`]) come within `off_tol + gap_max` of each other (a point of the second lies within
+/// `off_tol` of the first's line, at most `gap_max` beyond its ends): the candidates of a piece, the pieces of
+/// the cells within `off_tol + gap_max + BIN_SAMPLE_PX + 1` of its points, hold every piece it can merge
+/// with. Pieces with a non-finite end are candidates of every piece.
+struct SpatialBins {
+    cells: Vec<Vec<u32>>,
+    origin: [f64; 2],
+    cell_px: f64,
+    dims: (usize, usize),
+    reach: f64,
     wild: Vec<u32>,
 }
 
-impl DirectionBins {
-    fn new(angle_rad: f64) -> Self {
-        let n = (std::f64::consts::TAU / (1.01 * angle_rad)).floor();
-        // Fewer than 3 bins: neighbours would be the same bins; one bin holds everything.
-        let n = if n.is_finite() { (n as usize).clamp(1, 720) } else { 720 };
-        let n = if n < 3 { 1 } else { n };
-        Self { bins: vec![Vec::new(); n], sorted: vec![true; n], wild: Vec::new() }
+impl SpatialBins {
+    fn new(pieces: &[Piece], limits: &MergeLimits) -> Self {
+        let ends = pieces.iter().filter(|p| p.alive).flat_map(|p| [p.a, p.b]);
+        let finite = ends.filter(|e| e[0].is_finite() && e[1].is_finite());
+        let (lo, hi) = finite.fold(([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]), |(lo, hi), e| {
+            ([lo[0].min(e[0]), lo[1].min(e[1])], [hi[0].max(e[0]), hi[1].max(e[1])])
+        });
+        let reach = limits.off_tol + limits.gap_max + BIN_SAMPLE_PX + 1.0;
+        let margin = reach + 2.0;
+        let origin = [lo[0] - margin, lo[1] - margin];
+        let extent = (hi[0] - lo[0]).max(hi[1] - lo[1]) + 2.0 * margin;
+        // 8 px cells, coarser when the pieces spread over more than 2048 cells across.
+        let cell_px = if extent.is_finite() { (extent / 2048.0).max(8.0) } else { 8.0 };
+        let dims = if extent.is_finite() {
+            (
+                ((hi[0] - origin[0] + margin) / cell_px) as usize + 1,
+                ((hi[1] - origin[1] + margin) / cell_px) as usize + 1,
+            )
+        } else {
+            (1, 1)
+        };
+        Self { cells: vec![Vec::new(); dims.0 * dims.1], origin, cell_px, dims, reach, wild: Vec::new() }
     }
 
-    fn bin(&self, n: [f64; 2]) -> Option<usize> {
-        if !(n[0].is_finite() && n[1].is_finite()) {
+    /// Points at most [`BIN_SAMPLE_PX`] apart from `a` to `b` (both included); None when an end is not
+    /// finite.
+    fn points(a: [f64; 2], b: [f64; 2]) -> Option<impl Iterator<Item = [f64; 2]>> {
+        let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
+        let len = dx.hypot(dy);
+        if !len.is_finite() {
             return None;
         }
-        let k = self.bins.len();
-        let t = (n[1].atan2(n[0]) + std::f64::consts::PI) / std::f64::consts::TAU;
-        Some(((t * k as f64).floor().max(0.0) as usize) % k)
+        let n = (len / BIN_SAMPLE_PX).ceil().max(1.0) as usize;
+        Some((0..=n).map(move |i| {
+            let t = i as f64 / n as f64;
+            [a[0] + t * dx, a[1] + t * dy]
+        }))
     }
 
-    fn insert(&mut self, i: usize, n: [f64; 2]) {
-        let i = i as u32;
-        match self.bin(n) {
-            Some(b) => {
-                if self.bins[b].last().is_some_and(|&l| l > i) {
-                    self.sorted[b] = false;
-                }
-                self.bins[b].push(i);
+    fn cell(&self, x: f64, y: f64) -> (usize, usize) {
+        let cx = ((x - self.origin[0]) / self.cell_px).floor().clamp(0.0, (self.dims.0 - 1) as f64);
+        let cy = ((y - self.origin[1]) / self.cell_px).floor().clamp(0.0, (self.dims.1 - 1) as f64);
+        (cx as usize, cy as usize)
+    }
+
+    fn insert(&mut self, i: usize, p: &Piece) {
+        let Some(points) = Self::points(p.a, p.b) else {
+            self.wild.push(i as u32);
+            return;
+        };
+        let mut last = usize::MAX;
+        for q in points {
+            let (cx, cy) = self.cell(q[0], q[1]);
+            let c = cy * self.dims.0 + cx;
+            if c != last && self.cells[c].last() != Some(&(i as u32)) {
+                self.cells[c].push(i as u32);
             }
-            None => self.wild.push(i),
+            last = c;
         }
     }
 
-    /// The candidates of a piece with normal `n` among `count` pieces, sorted, each once.
-    fn candidates(&mut self, n: [f64; 2], count: usize, out: &mut Vec<u32>) {
+    /// The candidates of piece `p` among `count` pieces, sorted, each once.
+    fn candidates(&self, p: &Piece, count: usize, out: &mut Vec<u32>) {
         out.clear();
-        let Some(b) = self.bin(n) else {
+        let Some(points) = Self::points(p.a, p.b) else {
             out.extend(0..count as u32);
             return;
         };
-        let k = self.bins.len();
-        // One bin: read three times (the merge keeps each index once).
-        let near = if k == 1 { [0; 3] } else { [(b + k - 1) % k, b, (b + 1) % k] };
-        for &j in &near {
-            if !self.sorted[j] {
-                self.bins[j].sort_unstable();
-                self.sorted[j] = true;
+        let (mut x0, mut y0, mut x1, mut y1) = (usize::MAX, usize::MAX, 0, 0);
+        for q in points {
+            let (ax, ay) = self.cell(q[0] - self.reach, q[1] - self.reach);
+            let (bx, by) = self.cell(q[0] + self.reach, q[1] + self.reach);
+            if (ax, ay, bx, by) == (x0, y0, x1, y1) {
+                continue;
+            }
+            (x0, y0, x1, y1) = (ax, ay, bx, by);
+            for cy in ay..=by {
+                for cx in ax..=bx {
+                    out.extend_from_slice(&self.cells[cy * self.dims.0 + cx]);
+                }
             }
         }
-        // Merge of the sorted bins.
-        let mut heads = [0usize; 3];
-        loop {
-            let next = near
-                .iter()
-                .enumerate()
-                .filter_map(|(h, &j)| self.bins[j].get(heads[h]).map(|&v| (v, h)))
-                .min();
-            let Some((v, h)) = next else { break };
-            heads[h] += 1;
-            if out.last() != Some(&v) {
-                out.push(v);
-            }
-        }
-        if !self.wild.is_empty() {
-            out.extend_from_slice(&self.wild);
-            out.sort_unstable();
-            out.dedup();
-        }
+        out.extend_from_slice(&self.wild);
+        out.sort_unstable();
+        out.dedup();
     }
 }
 
@@ -585,10 +611,10 @@ mod tests {
     }
 
     /// Broken lines (pieces with gaps of 0-4 px, directions within a few degrees, both polarities) among
-    /// random short pieces, at several merge angles: the merge through the direction bins leaves exactly the
+    /// random short pieces, at several merge angles: the merge through the grid cells leaves exactly the
     /// pieces of the all-pairs merge, bit for bit.
     #[test]
-    fn direction_bins_merge_exactly_as_all_pairs() {
+    fn spatial_bins_merge_exactly_as_all_pairs() {
         for seed in 0..12u64 {
             let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
             let mut pieces = Vec::new();

@@ -113,6 +113,34 @@ pub fn locate(
     Ok(located)
 }
 
+thread_local! {
+    /// This thread's segment detector, kept between [`locate`] calls: its image-sized buffers (about 20 bytes
+    /// a pixel) are reused when the next image has the same size; a kept detector finds the same segments as
+    /// a new one.
+    static DETECTOR: std::cell::RefCell<Option<SegmentDetector>> = const { std::cell::RefCell::new(None) };
+}
+
+/// The segments of `image` and the detector's edge threshold (this thread's kept detector when its parameters
+/// are `params`).
+fn detect_segments(
+    image: &GrayView<'_>,
+    params: &SegmentParams,
+) -> Result<(Vec<Segment>, f64), SegmentError> {
+    DETECTOR.with(|cell| {
+        let mut fresh = None;
+        let mut kept = cell.try_borrow_mut().ok();
+        let slot = kept.as_deref_mut().unwrap_or(&mut fresh);
+        let mut det = match slot.take() {
+            Some(d) if d.params() == params => d,
+            _ => SegmentDetector::new(*params)?,
+        };
+        let segments = det.detect(image);
+        let threshold = det.last_threshold();
+        *slot = Some(det);
+        Ok((segments, threshold))
+    })
+}
+
 /// [`locate`] in a pinhole image, from the pinhole camera's guess (intrinsics and `camera_T_object`).
 fn locate_pinhole(
     image: &GrayView<'_>,
@@ -120,9 +148,8 @@ fn locate_pinhole(
     (intrinsics_guess, camera_T_object_guess): (&Intrinsics, &Pose),
     params: &LocateParams,
 ) -> Result<Located, LocateError> {
-    let mut det = SegmentDetector::new(params.segments)?;
-    let segments = det.detect(image);
-    let gradient = GradientCheck { image: *image, threshold: det.last_threshold() };
+    let (segments, threshold) = detect_segments(image, &params.segments)?;
+    let gradient = GradientCheck { image: *image, threshold };
     let junctions = find_junctions(&segments, &params.junctions)?;
     let network = Network::build(&segments, &junctions);
     let view =

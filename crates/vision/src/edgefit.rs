@@ -48,16 +48,19 @@ pub struct EdgeSearch {
     pub skip_ambiguous: bool,
 }
 
+/// The bilinear gray at `p` (pixels); None where its four pixels leave the image.
+#[inline]
 pub(crate) fn bilinear(img: &GrayView<'_>, p: Point2) -> Option<f64> {
     let (w, h) = (img.width() as f64, img.height() as f64);
     if !(p.x >= 0.0 && p.y >= 0.0 && p.x < w - 1.0 && p.y < h - 1.0) {
         return None;
     }
-    let (x0, y0) = (p.x.floor() as usize, p.y.floor() as usize);
+    // Truncation is the floor here (both coordinates are non-negative), without a libm call.
+    let (x0, y0) = (p.x as usize, p.y as usize);
     let (fx, fy) = (p.x - x0 as f64, p.y - y0 as f64);
-    let (r0, r1) = (img.row(y0), img.row(y0 + 1));
-    let top = r0[x0] as f64 * (1.0 - fx) + r0[x0 + 1] as f64 * fx;
-    let bottom = r1[x0] as f64 * (1.0 - fx) + r1[x0 + 1] as f64 * fx;
+    let [r0, r1] = img.quad(x0, y0)?;
+    let top = r0[0] as f64 * (1.0 - fx) + r0[1] as f64 * fx;
+    let bottom = r1[0] as f64 * (1.0 - fx) + r1[1] as f64 * fx;
     Some(top * (1.0 - fy) + bottom * fy)
 }
 
@@ -74,6 +77,44 @@ pub(crate) fn derivative(
         s += bilinear(img, c + n * 0.5)? - bilinear(img, c - n * 0.5)?;
     }
     Some(s / 3.0)
+}
+
+/// Longest profile [`derivative_profile`] reads with shared samples, offsets either side.
+const MAX_SHARED_PROFILE: i32 = 31;
+
+/// [`derivative`] at `q + s n` for `s = -k..=k`, into `out[..2 k + 1]`; None when a read leaves the image
+/// (or `out` is too short). Neighbouring offsets share their bilinear reads (the far side of one is the near
+/// side of the next): half the reads of [`derivative`] at each offset, the same values to rounding.
+pub(crate) fn derivative_profile(
+    img: &GrayView<'_>,
+    q: Point2,
+    (n, d): (nalgebra::Vector2<f64>, nalgebra::Vector2<f64>),
+    k: i32,
+    out: &mut [f64],
+) -> Option<()> {
+    let m = (2 * k + 1).max(0) as usize;
+    if out.len() < m {
+        return None;
+    }
+    if k > MAX_SHARED_PROFILE {
+        for (o, s) in out.iter_mut().zip(-k..=k) {
+            *o = derivative(img, q + n * s as f64, n, d)?;
+        }
+        return Some(());
+    }
+    out[..m].fill(0.0);
+    let mut reads = [0.0f64; (2 * MAX_SHARED_PROFILE + 2) as usize];
+    for t in [-1.0, 0.0, 1.0] {
+        let c = q + d * t;
+        for (j, r) in reads[..m + 1].iter_mut().enumerate() {
+            *r = bilinear(img, c + n * (j as f64 - k as f64 - 0.5))?;
+        }
+        for (j, o) in out[..m].iter_mut().enumerate() {
+            *o += reads[j + 1] - reads[j];
+        }
+    }
+    out[..m].iter_mut().for_each(|o| *o /= 3.0);
+    Some(())
 }
 
 /// Half-width of the centroid window of [`SubPixel::Centroid`], pixels.
@@ -106,21 +147,25 @@ pub fn edge_peak(
     threshold: f64,
     estimator: SubPixel,
 ) -> Option<(f64, f64)> {
-    // The largest magnitude and its two neighbours, in one pass.
-    let (mut best, mut gbest, mut left, mut right, mut prev) = (0i32, 0.0f64, 0.0f64, 0.0f64, 0.0f64);
-    for s in -k..=k {
-        let g = derivative(img, q + n * s as f64, n, d)?;
-        if s == best + 1 {
-            right = g;
-        }
-        if g.abs() > gbest.abs() {
-            (best, gbest, left) = (s, g, prev);
-        }
-        prev = g;
-    }
-    if gbest.abs() < threshold || best == -k || best == k {
+    let m = (2 * k + 1).max(0) as usize;
+    if m < 3 {
         return None;
     }
+    let (mut near, mut far) = ([0.0f64; (2 * MAX_SHARED_PROFILE + 1) as usize], Vec::new());
+    let g: &mut [f64] = if m <= near.len() {
+        &mut near[..m]
+    } else {
+        far.resize(m, 0.0);
+        &mut far
+    };
+    derivative_profile(img, q, (n, d), k, g)?;
+    // The largest magnitude (the first of equals) and its two neighbours.
+    let j = (0..m).fold(0, |b, j| if g[j].abs() > g[b].abs() { j } else { b });
+    let gbest = g[j];
+    if gbest.abs() < threshold || j == 0 || j + 1 == m {
+        return None;
+    }
+    let (best, left, right) = (j as i32 - k, g[j - 1], g[j + 1]);
     let (a, b, c) = (left * gbest.signum(), gbest.abs(), right * gbest.signum());
     let den = a - 2.0 * b + c;
     let mut x = best as f64 + if den < 0.0 { 0.5 * (a - c) / den } else { 0.0 };
@@ -208,6 +253,33 @@ pub(crate) mod tests {
     use crate::wireframe::project_wireframe;
     use geometry::Pose;
     use geometry::camera::Intrinsics;
+
+    /// The profile with shared reads gives [`derivative`] at every offset (to rounding), at any direction and
+    /// sub-pixel position, and None where a read leaves the image.
+    #[test]
+    fn shared_profile_reads_equal_the_derivative_at_each_offset() {
+        let (w, h) = (64usize, 48usize);
+        let img: Vec<u8> = (0..w * h).map(|i| ((i * 7919 + (i / w) * 31) % 251) as u8).collect();
+        let g = GrayView::new(w, h, &img).unwrap();
+        for (i, k) in [0, 2, 7, 20, 40].into_iter().enumerate() {
+            let a = 0.37 + i as f64;
+            let d = nalgebra::Vector2::new(a.cos(), a.sin());
+            let n = nalgebra::Vector2::new(-d.y, d.x);
+            let q = Point2::new(31.3 + 0.1 * i as f64, 23.7);
+            let mut out = vec![0.0; 2 * k as usize + 1];
+            let inside = k <= 20;
+            assert_eq!(derivative_profile(&g, q, (n, d), k, &mut out).is_some(), inside, "k {k}");
+            if inside {
+                for (o, s) in out.iter().zip(-k..=k) {
+                    let want = derivative(&g, q + n * s as f64, n, d).unwrap();
+                    assert!((o - want).abs() < 1e-9, "k {k}, offset {s}: {o} vs {want}");
+                }
+            }
+        }
+        let mut short = [0.0; 4];
+        let (n, d) = (nalgebra::Vector2::new(0.0, 1.0), nalgebra::Vector2::new(1.0, 0.0));
+        assert!(derivative_profile(&g, Point2::new(30.0, 20.0), (n, d), 2, &mut short).is_none());
+    }
 
     /// The built-in box seen from above its top face (square to the camera), 35 cm away and turned 0.2 rad
     /// about the optical axis, through a 400 px camera at 320x240, drawn by [`draw`]: (model, true camera,

@@ -40,6 +40,16 @@ impl LineSums {
         self.syy += p[1] * p[1];
     }
 
+    /// Removes a point [`Self::add`]ed before (to rounding).
+    pub fn remove(&mut self, p: [f64; 2]) {
+        self.n -= 1.0;
+        self.sx -= p[0];
+        self.sy -= p[1];
+        self.sxx -= p[0] * p[0];
+        self.sxy -= p[0] * p[1];
+        self.syy -= p[1] * p[1];
+    }
+
     pub fn merged(&self, o: &LineSums) -> LineSums {
         LineSums {
             n: self.n + o.n,
@@ -77,6 +87,52 @@ impl LineSums {
             [bx / r, by / r]
         };
         Line { n, c: n[0] * mx + n[1] * my, var }
+    }
+}
+
+/// Distance beyond the fit tolerance at which [`SlidingWindow::bent`] refuses a window: far above the
+/// rounding of its sliding sums (about 1e-9 px), so that it refuses only windows the exact fit refuses.
+const SLIDING_MARGIN_PX: f64 = 1e-6;
+
+/// Consecutive slides of the window's sums before they are summed afresh (bounds their rounding).
+const SLIDES_PER_REFRESH: usize = 32;
+
+/// The running sums of a chain's initial window `[i, i + m)` as it slides one point at a time (one point
+/// removed, one added), relative to the chain's first point: a cheap test that refuses the windows that the
+/// exact fit (fresh sums, `Fitter::cut_chain`) would refuse, so that only the others are fitted exactly.
+struct SlidingWindow {
+    origin: [f64; 2],
+    start: Option<usize>,
+    sums: LineSums,
+    slides: usize,
+}
+
+impl SlidingWindow {
+    fn new(origin: [f64; 2]) -> Self {
+        Self { origin, start: None, sums: LineSums::default(), slides: 0 }
+    }
+
+    /// True when a point of the window `[i, i + m)` lies more than `tol` + [`SLIDING_MARGIN_PX`] from the
+    /// window's total-least-squares line.
+    fn bent(&mut self, i: usize, m: usize, tol: f64, at: impl Fn(usize) -> [f64; 2]) -> bool {
+        let rel = |k: usize| {
+            let p = at(k);
+            [p[0] - self.origin[0], p[1] - self.origin[1]]
+        };
+        if self.start == Some(i.wrapping_sub(1)) && self.slides < SLIDES_PER_REFRESH && i > 0 {
+            self.sums.remove(rel(i - 1));
+            self.sums.add(rel(i + m - 1));
+            self.slides += 1;
+        } else {
+            self.sums = LineSums::default();
+            for k in i..i + m {
+                self.sums.add(rel(k));
+            }
+            self.slides = 0;
+        }
+        self.start = Some(i);
+        let line = self.sums.line();
+        (i..i + m).any(|k| line.dist(rel(k)) > tol + SLIDING_MARGIN_PX)
     }
 }
 
@@ -145,8 +201,13 @@ impl Fitter {
             [q[0] as f64, q[1] as f64]
         };
         let n = pts.len();
+        let mut window = SlidingWindow::new(at(0));
         let mut i = 0;
         while i + m <= n {
+            if window.bent(i, m, tol, at) {
+                i += 1;
+                continue;
+            }
             let mut sums = LineSums::default();
             for k in i..i + m {
                 sums.add(at(k));
@@ -220,64 +281,201 @@ impl Fitter {
         self.pieces.push(Piece { sums, line, a, b, g, alive: true });
     }
 
-    /// Greedily merges near-collinear pieces of the same polarity separated by a small gap.
+    /// Greedily merges near-collinear pieces of the same polarity separated by a small gap: for each piece in
+    /// turn, every other piece in index order (the candidates of its grid cells, [`SpatialBins`]), the
+    /// merged piece taking the first one's place; until a pass merges nothing.
     fn merge(&mut self, params: &SegmentParams) {
-        let cos_max = params.merge_angle_deg.to_radians().cos();
-        let off_tol = params.fit_tolerance.max(1.0);
-        let gap_max = params.merge_gap;
+        let limits = MergeLimits {
+            cos_max: params.merge_angle_deg.to_radians().cos(),
+            off_tol: params.fit_tolerance.max(1.0),
+            gap_max: params.merge_gap,
+        };
+        let mut cand = Vec::new();
         loop {
             let mut merged_any = false;
-            for x in 0..self.pieces.len() {
+            let n = self.pieces.len();
+            let mut bins = SpatialBins::new(&self.pieces, &limits);
+            for (i, p) in self.pieces.iter().enumerate().filter(|(_, p)| p.alive) {
+                bins.insert(i, p);
+            }
+            for x in 0..n {
                 if !self.pieces[x].alive {
                     continue;
                 }
-                for y in 0..self.pieces.len() {
+                bins.candidates(&self.pieces[x], n, &mut cand);
+                let mut c = 0;
+                while c < cand.len() {
+                    let y = cand[c] as usize;
+                    c += 1;
                     if x == y || !self.pieces[y].alive {
                         continue;
                     }
-                    let (p, q) = (&self.pieces[x], &self.pieces[y]);
-                    let cos = p.line.n[0] * q.line.n[0] + p.line.n[1] * q.line.n[1];
-                    if cos < cos_max {
-                        continue;
-                    }
-                    // Gap between the two intervals along p's direction (negative when they overlap:
-                    // duplicates, e.g. both halves of a staircase edge).
-                    let d = p.dir();
-                    let along = |e: [f64; 2]| (e[0] - p.a[0]) * d[0] + (e[1] - p.a[1]) * d[1];
-                    let (qa, qb) = (along(q.a), along(q.b));
-                    let (pa, pb) = (0.0, along(p.b));
-                    let gap = (qa.min(qb) - pb).max(pa - qa.max(qb));
-                    let lateral = p.line.dist(q.a).max(p.line.dist(q.b));
-                    if gap > gap_max || lateral > off_tol {
-                        continue;
-                    }
-                    let sums = p.sums.merged(&q.sums);
-                    let mut line = sums.line();
-                    if line.n[0] * p.line.n[0] + line.n[1] * p.line.n[1] < 0.0 {
-                        line.n = [-line.n[0], -line.n[1]];
-                        line.c = -line.c;
-                    }
-                    if [p.a, p.b, q.a, q.b].iter().any(|&e| line.dist(e) > off_tol) {
-                        continue;
-                    }
-                    // New ends: the extreme projections along the merged direction.
-                    let dm = [line.n[1], -line.n[0]];
-                    let ends = [p.a, p.b, q.a, q.b];
-                    let key = |e: &[f64; 2]| e[0] * dm[0] + e[1] * dm[1];
-                    let lo = ends.iter().min_by(|x, y| key(x).total_cmp(&key(y))).copied().unwrap_or(p.a);
-                    let hi = ends.iter().max_by(|x, y| key(x).total_cmp(&key(y))).copied().unwrap_or(p.b);
-                    let a = project(&line, lo);
-                    let b = project(&line, hi);
-                    let g = [p.g[0] + q.g[0], p.g[1] + q.g[1]];
-                    self.pieces[x] = Piece { sums, line, a, b, g, alive: true };
+                    let Some(m) = merged(&self.pieces[x], &self.pieces[y], &limits) else { continue };
+                    self.pieces[x] = m;
                     self.pieces[y].alive = false;
                     merged_any = true;
+                    // The merged piece is longer: its candidates after `y` again.
+                    bins.insert(x, &m);
+                    bins.candidates(&m, n, &mut cand);
+                    c = cand.partition_point(|&v| v as usize <= y);
                 }
             }
             if !merged_any {
                 break;
             }
         }
+    }
+}
+
+/// When two pieces merge ([`Fitter::merge`]).
+struct MergeLimits {
+    /// Least cosine between their normals.
+    cos_max: f64,
+    /// Largest distance of an end point to the other's line, and to the merged line.
+    off_tol: f64,
+    /// Largest gap between them along the first one's direction.
+    gap_max: f64,
+}
+
+/// The piece `p` merged with `q` (one total-least-squares fit over both), when they pass `limits`.
+fn merged(p: &Piece, q: &Piece, limits: &MergeLimits) -> Option<Piece> {
+    let cos = p.line.n[0] * q.line.n[0] + p.line.n[1] * q.line.n[1];
+    if cos < limits.cos_max {
+        return None;
+    }
+    // Gap between the two intervals along p's direction (negative when they overlap: duplicates, e.g. both
+    // halves of a staircase edge).
+    let d = p.dir();
+    let along = |e: [f64; 2]| (e[0] - p.a[0]) * d[0] + (e[1] - p.a[1]) * d[1];
+    let (qa, qb) = (along(q.a), along(q.b));
+    let (pa, pb) = (0.0, along(p.b));
+    let gap = (qa.min(qb) - pb).max(pa - qa.max(qb));
+    let lateral = p.line.dist(q.a).max(p.line.dist(q.b));
+    if gap > limits.gap_max || lateral > limits.off_tol {
+        return None;
+    }
+    let sums = p.sums.merged(&q.sums);
+    let mut line = sums.line();
+    if line.n[0] * p.line.n[0] + line.n[1] * p.line.n[1] < 0.0 {
+        line.n = [-line.n[0], -line.n[1]];
+        line.c = -line.c;
+    }
+    if [p.a, p.b, q.a, q.b].iter().any(|&e| line.dist(e) > limits.off_tol) {
+        return None;
+    }
+    // New ends: the extreme projections along the merged direction.
+    let dm = [line.n[1], -line.n[0]];
+    let ends = [p.a, p.b, q.a, q.b];
+    let key = |e: &[f64; 2]| e[0] * dm[0] + e[1] * dm[1];
+    let lo = ends.iter().min_by(|x, y| key(x).total_cmp(&key(y))).copied().unwrap_or(p.a);
+    let hi = ends.iter().max_by(|x, y| key(x).total_cmp(&key(y))).copied().unwrap_or(p.b);
+    let (a, b) = (project(&line, lo), project(&line, hi));
+    let g = [p.g[0] + q.g[0], p.g[1] + q.g[1]];
+    Some(Piece { sums, line, a, b, g, alive: true })
+}
+
+/// Spacing of the points at which a piece is entered in [`SpatialBins`], pixels (half a cell).
+const BIN_SAMPLE_PX: f64 = 4.0;
+
+/// Piece indices by the grid cells (8 px) of points every [`BIN_SAMPLE_PX`] along them. Two pieces that
+/// merge ([`merged`]) come within `off_tol + gap_max` of each other (a point of the second lies within
+/// `off_tol` of the first's line, at most `gap_max` beyond its ends): the candidates of a piece, the pieces of
+/// the cells within `off_tol + gap_max + BIN_SAMPLE_PX + 1` of its points, hold every piece it can merge
+/// with. Pieces with a non-finite end are candidates of every piece.
+struct SpatialBins {
+    cells: Vec<Vec<u32>>,
+    origin: [f64; 2],
+    cell_px: f64,
+    dims: (usize, usize),
+    reach: f64,
+    wild: Vec<u32>,
+}
+
+impl SpatialBins {
+    fn new(pieces: &[Piece], limits: &MergeLimits) -> Self {
+        let ends = pieces.iter().filter(|p| p.alive).flat_map(|p| [p.a, p.b]);
+        let finite = ends.filter(|e| e[0].is_finite() && e[1].is_finite());
+        let (lo, hi) = finite.fold(([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]), |(lo, hi), e| {
+            ([lo[0].min(e[0]), lo[1].min(e[1])], [hi[0].max(e[0]), hi[1].max(e[1])])
+        });
+        let reach = limits.off_tol + limits.gap_max + BIN_SAMPLE_PX + 1.0;
+        let margin = reach + 2.0;
+        let origin = [lo[0] - margin, lo[1] - margin];
+        let extent = (hi[0] - lo[0]).max(hi[1] - lo[1]) + 2.0 * margin;
+        // 8 px cells, coarser when the pieces spread over more than 2048 cells across.
+        let cell_px = if extent.is_finite() { (extent / 2048.0).max(8.0) } else { 8.0 };
+        let dims = if extent.is_finite() {
+            (
+                ((hi[0] - origin[0] + margin) / cell_px) as usize + 1,
+                ((hi[1] - origin[1] + margin) / cell_px) as usize + 1,
+            )
+        } else {
+            (1, 1)
+        };
+        Self { cells: vec![Vec::new(); dims.0 * dims.1], origin, cell_px, dims, reach, wild: Vec::new() }
+    }
+
+    /// Points at most [`BIN_SAMPLE_PX`] apart from `a` to `b` (both included); None when an end is not
+    /// finite.
+    fn points(a: [f64; 2], b: [f64; 2]) -> Option<impl Iterator<Item = [f64; 2]>> {
+        let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
+        let len = dx.hypot(dy);
+        if !len.is_finite() {
+            return None;
+        }
+        let n = (len / BIN_SAMPLE_PX).ceil().max(1.0) as usize;
+        Some((0..=n).map(move |i| {
+            let t = i as f64 / n as f64;
+            [a[0] + t * dx, a[1] + t * dy]
+        }))
+    }
+
+    fn cell(&self, x: f64, y: f64) -> (usize, usize) {
+        let cx = ((x - self.origin[0]) / self.cell_px).floor().clamp(0.0, (self.dims.0 - 1) as f64);
+        let cy = ((y - self.origin[1]) / self.cell_px).floor().clamp(0.0, (self.dims.1 - 1) as f64);
+        (cx as usize, cy as usize)
+    }
+
+    fn insert(&mut self, i: usize, p: &Piece) {
+        let Some(points) = Self::points(p.a, p.b) else {
+            self.wild.push(i as u32);
+            return;
+        };
+        let mut last = usize::MAX;
+        for q in points {
+            let (cx, cy) = self.cell(q[0], q[1]);
+            let c = cy * self.dims.0 + cx;
+            if c != last && self.cells[c].last() != Some(&(i as u32)) {
+                self.cells[c].push(i as u32);
+            }
+            last = c;
+        }
+    }
+
+    /// The candidates of piece `p` among `count` pieces, sorted, each once.
+    fn candidates(&self, p: &Piece, count: usize, out: &mut Vec<u32>) {
+        out.clear();
+        let Some(points) = Self::points(p.a, p.b) else {
+            out.extend(0..count as u32);
+            return;
+        };
+        let (mut x0, mut y0, mut x1, mut y1) = (usize::MAX, usize::MAX, 0, 0);
+        for q in points {
+            let (ax, ay) = self.cell(q[0] - self.reach, q[1] - self.reach);
+            let (bx, by) = self.cell(q[0] + self.reach, q[1] + self.reach);
+            if (ax, ay, bx, by) == (x0, y0, x1, y1) {
+                continue;
+            }
+            (x0, y0, x1, y1) = (ax, ay, bx, by);
+            for cy in ay..=by {
+                for cx in ax..=bx {
+                    out.extend_from_slice(&self.cells[cy * self.dims.0 + cx]);
+                }
+            }
+        }
+        out.extend_from_slice(&self.wild);
+        out.sort_unstable();
+        out.dedup();
     }
 }
 
@@ -319,4 +517,145 @@ fn validate(map: &EdgeMap, nfa: &Nfa, p: &Piece, log_eps: f64) -> Option<Segment
         contrast: contrast / (8.0 * n as f64),
         log_nfa,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, RngExt, SeedableRng};
+
+    /// A piece fitted to points along `p0 -> p1` (each moved across the line by up to `wobble` px), with the
+    /// normal's polarity `sign`.
+    fn piece(p0: [f64; 2], p1: [f64; 2], wobble: f64, sign: f64, rng: &mut impl Rng) -> Piece {
+        let mut sums = LineSums::default();
+        let (dx, dy) = (p1[0] - p0[0], p1[1] - p0[1]);
+        let len = dx.hypot(dy);
+        for i in 0..=8 {
+            let t = i as f64 / 8.0;
+            let off = rng.random_range(-wobble..=wobble);
+            sums.add([p0[0] + t * dx - off * dy / len, p0[1] + t * dy + off * dx / len]);
+        }
+        let mut line = sums.line();
+        let g = [-dy * sign, dx * sign];
+        if line.n[0] * g[0] + line.n[1] * g[1] < 0.0 {
+            line.n = [-line.n[0], -line.n[1]];
+            line.c = -line.c;
+        }
+        let (mut a, mut b) = (project(&line, p0), project(&line, p1));
+        let d = [line.n[1], -line.n[0]];
+        if (b[0] - a[0]) * d[0] + (b[1] - a[1]) * d[1] < 0.0 {
+            std::mem::swap(&mut a, &mut b);
+        }
+        Piece { sums, line, a, b, g, alive: true }
+    }
+
+    /// On random chains (straight stretches at any angle, sub-pixel noise, corners and wiggles, up to 2000 px
+    /// from the origin) every window the sliding test refuses is refused by the exact fit, and the test
+    /// refuses most of the windows that are bent.
+    #[test]
+    fn sliding_window_refuses_only_windows_the_exact_fit_refuses() {
+        let (m, tol) = (9, 1.0);
+        let (mut refused, mut bent) = (0, 0);
+        for seed in 0..20u64 {
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+            let mut p = [rng.random_range(0.0..2000.0), rng.random_range(0.0..2000.0)];
+            let mut angle: f64 = rng.random_range(0.0..std::f64::consts::TAU);
+            let mut pts = Vec::new();
+            for _ in 0..3000 {
+                if rng.random_bool(0.08) {
+                    angle += rng.random_range(-1.5..1.5);
+                }
+                p = [p[0] + angle.cos(), p[1] + angle.sin()];
+                let wiggle = if rng.random_bool(0.3) { 0.9 } else { 0.05 };
+                pts.push([
+                    p[0] + rng.random_range(-wiggle..wiggle),
+                    p[1] + rng.random_range(-wiggle..wiggle),
+                ]);
+            }
+            let at = |k: usize| pts[k];
+            let mut window = SlidingWindow::new(at(0));
+            for i in 0..pts.len() - m {
+                let mut sums = LineSums::default();
+                (i..i + m).for_each(|k| sums.add(at(k)));
+                let line = sums.line();
+                let exact = (i..i + m).any(|k| line.dist(at(k)) > tol);
+                let sliding = window.bent(i, m, tol, at);
+                assert!(!sliding || exact, "seed {seed}, window {i}");
+                refused += sliding as usize;
+                bent += exact as usize;
+            }
+        }
+        assert!(refused as f64 > 0.99 * bent as f64, "{refused} of {bent} bent windows refused");
+    }
+
+    /// The merge over every pair in index order (what the direction bins must reproduce).
+    fn merge_all_pairs(pieces: &mut [Piece], limits: &MergeLimits) {
+        loop {
+            let mut merged_any = false;
+            for x in 0..pieces.len() {
+                for y in 0..pieces.len() {
+                    if x == y || !pieces[x].alive || !pieces[y].alive {
+                        continue;
+                    }
+                    if let Some(m) = merged(&pieces[x], &pieces[y], limits) {
+                        pieces[x] = m;
+                        pieces[y].alive = false;
+                        merged_any = true;
+                    }
+                }
+            }
+            if !merged_any {
+                return;
+            }
+        }
+    }
+
+    /// Broken lines (pieces with gaps of 0-4 px, directions within a few degrees, both polarities) among
+    /// random short pieces, at several merge angles: the merge through the grid cells leaves exactly the
+    /// pieces of the all-pairs merge, bit for bit.
+    #[test]
+    fn spatial_bins_merge_exactly_as_all_pairs() {
+        for seed in 0..12u64 {
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+            let mut pieces = Vec::new();
+            for _ in 0..20 {
+                let (x, y) = (rng.random_range(0.0..600.0), rng.random_range(0.0..400.0));
+                let angle: f64 = rng.random_range(0.0..std::f64::consts::TAU);
+                let sign = if rng.random_bool(0.5) { 1.0 } else { -1.0 };
+                let mut t = 0.0;
+                for _ in 0..rng.random_range(2..8) {
+                    let a = angle + rng.random_range(-0.04..0.04);
+                    let len = rng.random_range(8.0..40.0);
+                    let p0 = [x + t * angle.cos(), y + t * angle.sin()];
+                    let p1 = [p0[0] + len * a.cos(), p0[1] + len * a.sin()];
+                    pieces.push(piece(p0, p1, 0.3, sign, &mut rng));
+                    t += len + rng.random_range(-1.0..4.0);
+                }
+            }
+            for _ in 0..200 {
+                let p0 = [rng.random_range(0.0..600.0), rng.random_range(0.0..400.0)];
+                let a: f64 = rng.random_range(0.0..std::f64::consts::TAU);
+                let p1 = [p0[0] + 10.0 * a.cos(), p0[1] + 10.0 * a.sin()];
+                pieces.push(piece(p0, p1, 0.5, 1.0, &mut rng));
+            }
+            for angle_deg in [0.0, 3.0, 10.0, 44.0] {
+                let params = SegmentParams { merge_angle_deg: angle_deg, ..SegmentParams::default() };
+                let limits = MergeLimits {
+                    cos_max: params.merge_angle_deg.to_radians().cos(),
+                    off_tol: params.fit_tolerance.max(1.0),
+                    gap_max: params.merge_gap,
+                };
+                let mut reference = pieces.clone();
+                merge_all_pairs(&mut reference, &limits);
+                let mut fitter = Fitter { pieces: pieces.clone() };
+                fitter.merge(&params);
+                let key = |p: &Piece| (p.alive, p.a, p.b, p.line.n, p.line.c);
+                let (got, want): (Vec<_>, Vec<_>) =
+                    (fitter.pieces.iter().map(key).collect(), reference.iter().map(key).collect());
+                assert_eq!(got, want, "seed {seed}, merge angle {angle_deg}");
+                let alive = reference.iter().filter(|p| p.alive).count();
+                assert!(angle_deg == 0.0 || alive < pieces.len(), "seed {seed}: nothing merged");
+            }
+        }
+    }
 }

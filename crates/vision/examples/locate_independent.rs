@@ -16,7 +16,9 @@
 //! search's recall per set: the scenes (undistorted guesses) where one of its refined hypotheses puts every
 //! visible vertex within 3 px of its true image, before any verification (`RECALL_HYPOTHESES=n`,
 //! `RECALL_ROTATION_DEG=x`, `RECALL_ENERGY_RADIUS=n`, `RECALL_ENERGY_FACTOR=x` set the search's tuning for
-//! this count only; factor 0: the fixed cap of the maps before contrast-relative scoring).
+//! this count only; factor 0: the fixed cap of the maps before contrast-relative scoring); `CROSS=1` instead
+//! searches each scene for every other built-in model, with the scene's guess: every success is wrong (one
+//! row per directory: searches, wrong successes).
 
 #[path = "../tests/support/independent.rs"]
 #[allow(missing_docs)]
@@ -37,7 +39,11 @@ fn quantile(v: &mut [f64], q: f64) -> f64 {
 #[cfg_attr(test, allow(dead_code))]
 fn main() {
     let dirs: Vec<String> = std::env::args().skip(1).collect();
-    table(&dirs);
+    if std::env::var("CROSS").is_ok_and(|v| v == "1") {
+        cross(&dirs);
+    } else {
+        table(&dirs);
+    }
 }
 
 /// `value` replaced by the environment variable `name` when it is set and parses.
@@ -47,9 +53,44 @@ fn override_from_env<T: std::str::FromStr>(value: &mut T, name: &str) {
     }
 }
 
-/// One row per directory of scenes.
-fn table(dirs: &[String]) {
+/// The wrong-model searches: each scene searched for every other built-in model, with its guess.
+fn cross(dirs: &[String]) {
+    let params = params_from_env();
     let debug = std::env::var("LOCATE_DEBUG").is_ok();
+    println!("| set | wrong-model searches | successes (all wrong) |");
+    println!("|---|---|---|");
+    for dir in dirs {
+        let (mut searched, mut wrong) = (0, 0);
+        for s in &load_dir(std::path::Path::new(dir)) {
+            let view = GrayView::new(s.image.width(), s.image.height(), s.image.data()).unwrap();
+            for name in ["box", "house", "l-block", "u-block", "wedge"] {
+                let model = geometry::polyhedron::Polyhedron::builtin(name).unwrap();
+                if model.vertices() == s.model.vertices() {
+                    continue;
+                }
+                searched += 1;
+                if let Ok(l) = locate(&view, &model, &s.k_guess, &s.guess, &params) {
+                    wrong += 1;
+                    let e = l.localization.edge_evidence.unwrap_or_default();
+                    println!(
+                        "WRONG {name} found in {}: {} correspondences, support {:.2} ratio {:.1} gradient {:.2}",
+                        s.name,
+                        l.localization.correspondences(),
+                        e.support,
+                        e.ratio(),
+                        l.localization.gradient_support.unwrap_or(f64::NAN)
+                    );
+                } else if debug {
+                    println!("  refused {name} in {}", s.name);
+                }
+            }
+        }
+        println!("| {dir} | {searched} | {wrong} |");
+    }
+}
+
+/// The default parameters with the environment's overrides (module documentation).
+fn params_from_env() -> LocateParams {
     let mut params = LocateParams::default();
     params.matching.final_edge_fit = std::env::var("FINAL_EDGE_FIT").map_or(true, |v| v != "0");
     override_from_env(&mut params.matching.focal_prior_sigma, "FOCAL_PRIOR_SIGMA");
@@ -70,6 +111,13 @@ fn table(dirs: &[String]) {
     if std::env::var("EDGE_LINES").is_ok_and(|v| v == "0") {
         params.matching.edge_lines = None;
     }
+    params
+}
+
+/// One row per directory of scenes.
+fn table(dirs: &[String]) {
+    let debug = std::env::var("LOCATE_DEBUG").is_ok();
+    let params = params_from_env();
     let diag = std::env::var("LOCATE_DIAG").is_ok();
     let recall = std::env::var("LOCATE_RECALL").is_ok();
     println!(

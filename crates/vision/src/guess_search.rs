@@ -13,7 +13,7 @@
 //!
 //! Verification (edge evidence, gates, correspondences) is the matcher's ([`crate::matching`]).
 
-use crate::camfit::{FocalPrior, LineObs, PinholeView, PointObs, fit_view_prior};
+use crate::camfit::{FocalPrior, LineObs, PinholeView, fit_view_prior};
 use crate::edgefit::{EdgeSearch, edge_points};
 use crate::evidence::Evidence;
 use crate::gates::GateError;
@@ -399,7 +399,8 @@ pub fn match_guess(input: &GuessInput<'_>) -> Option<Localization> {
 }
 
 /// The camera refitted to everything the candidate's wire frame finds: its vertex matches, its matched
-/// segments and the edge points within 1.5 px of its edges (Huber 1 px, with the focal prior).
+/// segments and the edge points within 1.5 px of its edges (Huber 1 px, with the focal prior;
+/// [`crate::edgefit::refine`]).
 fn final_fit(
     model: &Polyhedron,
     c: &Candidate,
@@ -415,14 +416,10 @@ fn final_fit(
         threshold: gradient.threshold,
         skip_ambiguous: false,
     };
-    let mut lines = edge_points(model, &c.view, &gradient.image, &search);
-    let v = model.vertices();
-    lines.extend(c.lines.iter().map(|l| {
-        let s = &segments[l.segment];
-        LineObs { a: v[l.edge[0]], b: v[l.edge[1]], p0: s.p0, p1: s.p1 }
-    }));
-    let pts: Vec<PointObs> = c.matches.iter().map(|&(i, image)| PointObs { object: v[i], image }).collect();
-    fit_view_prior(&pts, &lines, &c.cam, 1.0, 20, Some(prior))
+    let seg_obs: Vec<LineObs> = c.lines.iter().map(|l| l.obs(model, segments)).collect();
+    let img = &gradient.image;
+    crate::edgefit::refine(model, &c.cam, &c.view, &c.matches, &seg_obs, img, &search, 1.0, Some(prior))
+        .map(|(cam, _)| cam)
 }
 
 #[cfg(test)]

@@ -149,6 +149,14 @@ pub struct LineMatch {
     pub segment: usize,
 }
 
+impl LineMatch {
+    /// The line observation of this match: the model edge (object frame) and its segment's ends (pixels).
+    pub fn obs(&self, model: &Polyhedron, segments: &[Segment]) -> LineObs {
+        let (v, s) = (model.vertices(), &segments[self.segment]);
+        LineObs { a: v[self.edge[0]], b: v[self.edge[1]], p0: s.p0, p1: s.p1 }
+    }
+}
+
 /// A verified localization.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Localization {
@@ -535,10 +543,7 @@ fn residual_rms(
 ) -> (f64, f64) {
     let v = model.vertices();
     let res = |i: usize, p: &Point2| cam.project(&v[i]).map(|q| (q - p).norm()).unwrap_or(f64::INFINITY);
-    let line_d = |l: &LineMatch| {
-        let s = &segments[l.segment];
-        cam.line_distances(&LineObs { a: v[l.edge[0]], b: v[l.edge[1]], p0: s.p0, p1: s.p1 })
-    };
+    let line_d = |l: &LineMatch| cam.line_distances(&l.obs(model, segments));
     let rms = if matches.is_empty() {
         f64::INFINITY
     } else {
@@ -580,14 +585,7 @@ pub(crate) fn polish(
     let prior = FocalPrior { focal: guess.intrinsics.fx, sigma_log: params.focal_prior_sigma };
     let prior = (params.focal_prior_sigma > 0.0).then_some(&prior);
     let v = model.vertices();
-    let seg_obs: Vec<LineObs> = c
-        .lines
-        .iter()
-        .map(|l| {
-            let s = &segments[l.segment];
-            LineObs { a: v[l.edge[0]], b: v[l.edge[1]], p0: s.p0, p1: s.p1 }
-        })
-        .collect();
+    let seg_obs: Vec<LineObs> = c.lines.iter().map(|l| l.obs(model, segments)).collect();
     let Some((cam, line_obs)) =
         refine(model, &c.cam, &c.view, &c.matches, &seg_obs, &g.image, &search, params.huber_px, prior)
     else {
@@ -613,8 +611,7 @@ pub(crate) fn polish(
         .iter()
         .copied()
         .filter(|l| {
-            let s = &segments[l.segment];
-            let d = cam.line_distances(&LineObs { a: v[l.edge[0]], b: v[l.edge[1]], p0: s.p0, p1: s.p1 });
+            let d = cam.line_distances(&l.obs(model, segments));
             d.is_some_and(|d| d[0].abs() <= tol && d[1].abs() <= tol)
         })
         .collect();
@@ -796,13 +793,7 @@ fn observations(
 ) -> (Vec<PointObs>, Vec<LineObs>) {
     let v = model.vertices();
     let pts = pm.iter().map(|&(i, p)| PointObs { object: v[i], image: p }).collect();
-    let lines = lm
-        .iter()
-        .map(|l| {
-            let s = &segments[l.segment];
-            LineObs { a: v[l.edge[0]], b: v[l.edge[1]], p0: s.p0, p1: s.p1 }
-        })
-        .collect();
+    let lines = lm.iter().map(|l| l.obs(model, segments)).collect();
     (pts, lines)
 }
 
@@ -858,10 +849,7 @@ fn verify(
     let view = project(&cam)?;
     let res = |i: usize, p: &Point2| cam.project(&v[i]).map(|q| (q - p).norm()).unwrap_or(f64::INFINITY);
     matches.retain(|(i, p)| res(*i, p) <= tol);
-    let line_d = |l: &LineMatch| {
-        let s = &segments[l.segment];
-        cam.line_distances(&LineObs { a: v[l.edge[0]], b: v[l.edge[1]], p0: s.p0, p1: s.p1 })
-    };
+    let line_d = |l: &LineMatch| cam.line_distances(&l.obs(model, segments));
     lines.retain(|l| line_d(l).is_some_and(|d| d[0].abs() <= tol && d[1].abs() <= tol));
     Some(Candidate::scored(model, cam, segments, (matches, lines), view, params))
 }

@@ -73,11 +73,14 @@ fn cross(dirs: &[String]) {
                     wrong += 1;
                     let e = l.localization.edge_evidence.unwrap_or_default();
                     println!(
-                        "WRONG {name} found in {}: {} correspondences, support {:.2} ratio {:.1} gradient {:.2}",
+                        "WRONG {name} found in {}: {} correspondences, support {:.2} ratio {:.1} llr {:.1} worst \
+                         {:.1} gradient {:.2}",
                         s.name,
                         l.localization.correspondences(),
                         e.support,
                         e.ratio(),
+                        e.llr,
+                        e.worst_edge_llr,
                         l.localization.gradient_support.unwrap_or(f64::NAN)
                     );
                 } else if debug {
@@ -108,6 +111,13 @@ fn params_from_env() -> LocateParams {
     if std::env::var("EVIDENCE_CONTRADICT_SILHOUETTES").is_ok() {
         evidence.contradict_silhouettes = true;
     }
+    override_from_env(&mut evidence.null_test, "EVIDENCE_NULL_TEST");
+    override_from_env(&mut evidence.detection, "EVIDENCE_DETECTION");
+    override_from_env(&mut evidence.detection_floor, "EVIDENCE_DETECTION_FLOOR");
+    override_from_env(&mut evidence.full_contrast, "EVIDENCE_FULL_CONTRAST");
+    override_from_env(&mut evidence.effective_samples, "EVIDENCE_EFFECTIVE_SAMPLES");
+    override_from_env(&mut evidence.min_llr, "EVIDENCE_MIN_LLR");
+    override_from_env(&mut evidence.max_edge_against, "EVIDENCE_MAX_EDGE_AGAINST");
     if std::env::var("EDGE_LINES").is_ok_and(|v| v == "0") {
         params.matching.edge_lines = None;
     }
@@ -149,14 +159,19 @@ fn table(dirs: &[String]) {
                     if let (true, Ok(l)) = (diag, &r) {
                         let e = l.localization.edge_evidence.unwrap_or_default();
                         println!(
-                            "  ok {}: support {:.2} ratio {:.1} continued {}/{} unexplained {} leaving {}",
+                            "  ok {}: support {:.2} ratio {:.1} llr {:.1} worst {:.1} continued {}/{} unexplained {} \
+                             leaving {} gradient {:.2} against {}",
                             s.name,
                             e.support,
                             e.ratio(),
+                            e.llr,
+                            e.worst_edge_llr,
                             e.continued,
                             e.extensions,
                             e.unexplained,
-                            e.leaving
+                            e.leaving,
+                            l.localization.gradient_support.unwrap_or(f64::NAN),
+                            e.against,
                         );
                     }
                 }
@@ -289,7 +304,8 @@ fn diagnose(s: &independent::Scene, view: &GrayView<'_>, params: &LocateParams) 
     }
     format!(
         "{} hypotheses, nearest {err:.1} px ({}); refused by [{}]; support {:.2} ratio {:.1} contradicted {} \
-         continued {}/{} unexplained {} leaving {} gradient {:.2} matches {} + {}",
+         continued {}/{} unexplained {} leaving {} gradient {:.2} matches {} + {} llr {:.1} worst {:.1} \
+         against {}",
         checked.len(),
         if err <= 3.0 { "near" } else { "FAR" },
         why.join(", "),
@@ -303,6 +319,9 @@ fn diagnose(s: &independent::Scene, view: &GrayView<'_>, params: &LocateParams) 
         near.gradient_support.unwrap_or(0.0),
         near.vertex_matches,
         near.correspondences - near.vertex_matches,
+        ev.llr,
+        ev.worst_edge_llr,
+        ev.against,
     )
 }
 

@@ -115,6 +115,24 @@ pub struct EvidenceParams {
     /// Distance of a segment's end to a predicted vertex at which the segment leaves the object from that
     /// vertex, relative to the object's image size.
     pub vertex_px: f64,
+    /// Judge the hypothesis against its own null ([`Evidence::llr`]: each edge's presence against the local
+    /// clutter density) instead of the fixed floors `min_support`, `min_gradient_support*` and the
+    /// contradicted edges.
+    pub null_test: bool,
+    /// Chance that a sample of a real edge between faces of full contrast shows a peak at the edge.
+    pub detection: f64,
+    /// The same chance for an edge between faces of one gray (the model still predicts an edge there: two
+    /// faces of different orientation or an object against its background seldom show one gray).
+    pub detection_floor: f64,
+    /// Face contrast (in units of the edge threshold) from which an edge is detected with `detection`.
+    pub full_contrast: f64,
+    /// Independent samples an edge part counts for, at most (neighbouring samples of one edge are not
+    /// independent: the evidence does not grow with the resolution).
+    pub effective_samples: f64,
+    /// Least log-likelihood ratio (nats) of the whole hypothesis against the clutter-only null.
+    pub min_llr: f64,
+    /// An edge part whose log-likelihood ratio is below minus this (nats) contradicts the hypothesis.
+    pub max_edge_against: f64,
 }
 
 impl Default for EvidenceParams {
@@ -130,8 +148,8 @@ impl Default for EvidenceParams {
             min_weight: 0.25,
             min_support: 0.85,
             min_ratio: 3.0,
-            min_gradient_support: 0.94,
-            min_gradient_support_complete: 0.94,
+            min_gradient_support: 0.85,
+            min_gradient_support_complete: 0.7,
             contradiction_px: 10.0,
             contradiction_support: 0.25,
             contradiction_contrast: 0.0,
@@ -143,6 +161,13 @@ impl Default for EvidenceParams {
             max_unexplained: 0,
             max_leaving: 2,
             vertex_px: 0.05,
+            null_test: true,
+            detection: 0.9,
+            detection_floor: 0.3,
+            full_contrast: 4.0,
+            effective_samples: 12.0,
+            min_llr: 20.0,
+            max_edge_against: 4.0,
         }
     }
 }
@@ -173,6 +198,13 @@ pub struct Evidence {
     /// Detected segments leaving the predicted object image from a predicted vertex that no predicted edge
     /// explains ([`unexplained_segments`]; 0 when not measured).
     pub leaving: usize,
+    /// Log-likelihood ratio (nats) of the hypothesis's edges against the null of clutter alone: the sum over
+    /// the edge parts of [`edge_llr`].
+    pub llr: f64,
+    /// The smallest log-likelihood ratio of one edge part (nats; 0 without any).
+    pub worst_edge_llr: f64,
+    /// Edge parts whose log-likelihood ratio is below `-max_edge_against`.
+    pub against: usize,
 }
 
 impl Evidence {
@@ -198,6 +230,13 @@ impl Evidence {
     /// The acceptance test without the completeness terms (which are measured only when it passes: they
     /// cannot save a hypothesis that fails it).
     pub fn edges_accepted(&self, p: &EvidenceParams) -> bool {
+        if p.null_test {
+            return self.samples > 0
+                && self.support >= p.min_support
+                && self.llr >= p.min_llr
+                && self.against == 0
+                && self.ratio() >= p.min_ratio;
+        }
         self.samples > 0
             && self.contradicted == 0
             && self.support >= p.min_support
@@ -227,6 +266,12 @@ impl Profile {
     /// the far side of a thin face, does not hide this one) and are oriented as the edge. None when the
     /// profile leaves the image.
     fn peaks(&self, img: &GrayView<'_>, threshold: f64, peak_fraction: f64) -> Option<u32> {
+        self.all_peaks(img, threshold, peak_fraction).map(|m| m.0)
+    }
+
+    /// [`Self::peaks`], and every oriented local maximum that reaches `threshold` whatever the strongest value
+    /// (the edges of the sample's neighbourhood, for the clutter density).
+    fn all_peaks(&self, img: &GrayView<'_>, threshold: f64, peak_fraction: f64) -> Option<(u32, u32)> {
         let Self { q, n, d, k, own } = *self;
         let mut g = [0.0f64; (2 * MAX_PROFILE_PX + 1) as usize];
         let len = (2 * k + 1) as usize;
@@ -236,22 +281,25 @@ impl Profile {
         let is_own = |i: usize| ((i as i32 - k) as f64).abs() <= own;
         let strongest = g[..len].iter().copied().fold(0.0, f64::max);
         let strongest_own = (0..len).filter(|&i| is_own(i)).map(|i| g[i]).fold(0.0, f64::max);
-        let mut mask = 0u32;
+        let (mut mask, mut all) = (0u32, 0u32);
         for i in 0..len {
             let least = threshold.max(peak_fraction * if is_own(i) { strongest_own } else { strongest });
             let left = if i > 0 { g[i - 1] } else { 0.0 };
             let right = if i + 1 < len { g[i + 1] } else { 0.0 };
-            if g[i] < least || g[i] < left || g[i] < right {
+            if g[i] < threshold || g[i] < left || g[i] < right {
                 continue;
             }
             // Orientation: the derivative along the edge at the peak is small against the one across it.
             let at = q + n * (i as i32 - k) as f64;
             let along = derivative(img, at, d, n)?.abs();
             if along <= g[i] * 30f64.to_radians().tan() + 0.5 * threshold {
-                mask |= 1 << i;
+                all |= 1 << i;
+                if g[i] >= least {
+                    mask |= 1 << i;
+                }
             }
         }
-        Some(mask)
+        Some((mask, all))
     }
 
     /// [`Self::peaks`] where the whole profile lies in the image, None elsewhere.
@@ -262,6 +310,20 @@ impl Profile {
         let inside = q.x >= r && q.y >= r && q.x < w - 1.0 - r && q.y < h - 1.0 - r;
         if inside { self.peaks(img, threshold, peak_fraction) } else { None }
     }
+}
+
+/// Log-likelihood ratio (nats) of an edge part whose samples show a peak at the edge in `hits` of `n`, when a
+/// peak falls there by chance (clutter, texture: the null) with probability `p0` and a real edge adds one with
+/// probability `q`; the `n` samples count as at most `n_eff` independent ones.
+pub fn edge_llr(hits: usize, n: usize, p0: f64, q: f64, n_eff: f64) -> f64 {
+    if n == 0 {
+        return 0.0;
+    }
+    let p0 = p0.clamp(1e-3, 0.95);
+    let p1 = (q + (1.0 - q) * p0).clamp(p0, 0.999);
+    let h = hits as f64 / n as f64;
+    let per_sample = h * (p1 / p0).ln() + (1.0 - h) * ((1.0 - p1) / (1.0 - p0)).ln();
+    per_sample * (n as f64).min(n_eff)
 }
 
 /// Whether `mask` ([`Profile::peaks`], half-width `k`) has a peak within `window` of offset `c`.
@@ -290,6 +352,9 @@ pub fn measure(view: &WireframeView, img: &GrayView<'_>, threshold: f64, p: &Evi
         let mut diff = 0.0;
         let mut read = 0usize;
         let mut offsets = Vec::with_capacity(count);
+        // The edge's own null: how often a window away from the edge holds an oriented peak (a Beta(1, 9)
+        // prior, mean 0.1, for an edge with few such windows).
+        let (mut hits, mut bg, mut bg_n) = (0usize, 1.0f64, 10.0f64);
         for i in 0..count {
             let q = pos(i);
             let (Some(a), Some(b)) =
@@ -303,13 +368,28 @@ pub fn measure(view: &WireframeView, img: &GrayView<'_>, threshold: f64, p: &Evi
             let own =
                 (crate::wireframe::parallel_edge_distance(view, ei, q, dir) / 2.0).max(p.window_px + 0.5);
             let profile = Profile { q, n, d: dir, k, own };
-            offsets.push(profile.peaks(img, threshold, p.peak_fraction).unwrap_or(0));
+            let (mask, all) = profile.all_peaks(img, threshold, p.peak_fraction).unwrap_or((0, 0));
+            offsets.push(mask);
+            hits += usize::from(near(all, 0.0, p.window_px, k));
+            let far = (p.window_px + 2.0).ceil() as i32;
+            for s in (far..k).filter(|&s| s as f64 + 1.5 <= 2.0 * own) {
+                for c in [s as f64, -s as f64] {
+                    bg += f64::from(u8::from(near(all, c, p.window_px, k)));
+                    bg_n += 1.0;
+                }
+            }
         }
         if read == 0 {
             continue;
         }
         let contrast = (diff / read as f64).abs();
         let w = (contrast / (4.0 * threshold.max(1e-6))).clamp(p.min_weight, 1.0) * usable / read as f64;
+        let q_edge = p.detection_floor
+            + (p.detection - p.detection_floor) * (contrast / (p.full_contrast * threshold.max(1e-6))).min(1.0);
+        let llr = edge_llr(hits, read, bg / bg_n, q_edge, p.effective_samples);
+        ev.llr += llr;
+        ev.worst_edge_llr = ev.worst_edge_llr.min(llr);
+        ev.against += usize::from(llr < -p.max_edge_against);
         let at = |m: u32, c: f64| near(m, c, p.window_px, k);
         let on = offsets.iter().filter(|&&m| at(m, 0.0)).count();
         if (!e.silhouette || p.contradict_silhouettes)
@@ -480,6 +560,35 @@ mod tests {
         };
         let e = measure(&view_of(&off, &model), &g, 10.0, &p);
         assert!(e.support < 0.2 && !e.accepted(&p), "{e:?}");
+    }
+
+    /// The log-likelihood ratio of two binomials, summed sample by sample (the independent check of
+    /// [`edge_llr`]'s closed form).
+    fn llr_by_samples(hits: usize, n: usize, p0: f64, q: f64) -> f64 {
+        let p1 = q + (1.0 - q) * p0;
+        (0..n).map(|i| if i < hits { (p1 / p0).ln() } else { ((1.0 - p1) / (1.0 - p0)).ln() }).sum()
+    }
+
+    #[test]
+    fn an_edge_is_judged_against_its_own_clutter() {
+        // Below the effective sample count the closed form is the binomial log-likelihood ratio.
+        for (hits, n, p0, q) in [(9, 10, 0.05, 0.9), (2, 10, 0.3, 0.5), (0, 8, 0.1, 0.3), (5, 5, 0.6, 0.9)] {
+            let want = llr_by_samples(hits, n, p0, q);
+            assert!((edge_llr(hits, n, p0, q, 12.0) - want).abs() < 1e-9, "{hits}/{n} at {p0}");
+        }
+        // Beyond it the evidence is that of `n_eff` samples with the same hit rate: it does not grow with the
+        // resolution.
+        let (a, b) = (edge_llr(45, 50, 0.05, 0.9, 12.0), edge_llr(90, 100, 0.05, 0.9, 12.0));
+        assert!((a - b).abs() < 1e-9 && (a - llr_by_samples(9, 10, 0.05, 0.9) * 1.2).abs() < 1e-9);
+        // The same hits count less in texture (peaks everywhere) than beside calm surfaces.
+        assert!(edge_llr(8, 10, 0.5, 0.9, 12.0) < 0.5 * edge_llr(8, 10, 0.05, 0.9, 12.0));
+        // A missing edge between faces of one gray (the detection floor) weighs less than a missing edge the
+        // face contrast predicts, and a long missing edge of either kind contradicts the hypothesis.
+        let p = EvidenceParams::default();
+        let (weak, strong) = (edge_llr(0, 40, 0.05, p.detection_floor, 12.0), edge_llr(0, 40, 0.05, 0.9, 12.0));
+        assert!(strong < 4.0 * weak && weak < -p.max_edge_against, "{weak} {strong}");
+        // A short one between like faces does not.
+        assert!(edge_llr(0, 8, 0.05, p.detection_floor, 12.0) > -p.max_edge_against);
     }
 
     #[test]

@@ -117,6 +117,7 @@ fn params_from_env() -> LocateParams {
     override_from_env(&mut evidence.full_contrast, "EVIDENCE_FULL_CONTRAST");
     override_from_env(&mut evidence.effective_samples, "EVIDENCE_EFFECTIVE_SAMPLES");
     override_from_env(&mut evidence.min_llr, "EVIDENCE_MIN_LLR");
+    override_from_env(&mut evidence.llr_window_px, "EVIDENCE_LLR_WINDOW");
     override_from_env(&mut evidence.max_edge_against, "EVIDENCE_MAX_EDGE_AGAINST");
     if std::env::var("EDGE_LINES").is_ok_and(|v| v == "0") {
         params.matching.edge_lines = None;

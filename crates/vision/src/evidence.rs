@@ -39,9 +39,22 @@
 //!   predicted object image (3 of its 5 sample points outside): an edge leaving the object where the model
 //!   has none (the object seen is larger than the model).
 //!
+//! - **Each edge against its own null** (`null_test`, the default): along an edge part, `hits` of its `n`
+//!   samples have an oriented peak (any local maximum above `threshold`) within `llr_window_px` of the edge;
+//!   the null, clutter and texture alone, puts one there with the probability `p0` measured around the edge
+//!   (the fraction of windows at offsets 3 px and more either side, up to the profile's end and short of the
+//!   next predicted edge of the direction, that hold a peak; a Beta(1, 9) prior); a real edge adds one with
+//!   the probability `q`, from `detection_floor` for faces of one gray to `detection` at `full_contrast`
+//!   thresholds of face contrast. The edge's log-likelihood ratio [`edge_llr`] counts its samples as at most
+//!   `effective_samples` independent ones, so the evidence does not grow with the resolution; the same hits
+//!   count less in texture than beside calm surfaces, a missing edge between like faces less than a missing
+//!   edge the face contrast predicts.
+//!
 //! A hypothesis is **accepted** when its support is at least `min_support`, its contrast ratio at least
-//! `min_ratio`, no interior edge is contradicted, at most `max_continued` extensions are continued and at
-//! most `max_unexplained` segments inside and `max_leaving` segments leaving the object are unexplained.
+//! `min_ratio`, at most `max_continued` extensions are continued and at most `max_unexplained` segments
+//! inside and `max_leaving` segments leaving the object are unexplained; and, with the null test, its
+//! log-likelihood ratio is at least `min_llr` and no edge part's is below `-max_edge_against` (without it: no
+//! interior edge is contradicted).
 
 use crate::camfit::PinholeView;
 use crate::edgefit::{bilinear, derivative};
@@ -84,10 +97,9 @@ pub struct EvidenceParams {
     /// shares most of its edges with another object's (a wedge in an L block) is refused by the edges it does
     /// not share.
     pub min_gradient_support: f64,
-    /// The same floor for a hypothesis with no sign of incompleteness. Below `min_gradient_support` the
-    /// independent scenes localize more often, but in the renderer's scenes of other objects a wedge is
-    /// then found 8 times in 200 L- and U-block scenes (docs/localization.md): the completeness terms do not
-    /// catch every model that shares most of another object's edges.
+    /// The same floor for a hypothesis with no sign of incompleteness (lower: with the null test the edges'
+    /// own evidence carries the decision; the floor remains a backstop against a model that shares most of
+    /// another object's edges, docs/localization.md).
     pub min_gradient_support_complete: f64,
     /// Shortest interior edge part that can be contradicted, pixels.
     pub contradiction_px: f64,
@@ -131,6 +143,9 @@ pub struct EvidenceParams {
     pub effective_samples: f64,
     /// Least log-likelihood ratio (nats) of the whole hypothesis against the clutter-only null.
     pub min_llr: f64,
+    /// Half-width of the window around the edge (and around each offset of the null) in which a peak counts
+    /// for the log-likelihood ratio, pixels.
+    pub llr_window_px: f64,
     /// An edge part whose log-likelihood ratio is below minus this (nats) contradicts the hypothesis.
     pub max_edge_against: f64,
 }
@@ -167,6 +182,7 @@ impl Default for EvidenceParams {
             full_contrast: 4.0,
             effective_samples: 12.0,
             min_llr: 20.0,
+            llr_window_px: 1.0,
             max_edge_against: 4.0,
         }
     }
@@ -333,6 +349,42 @@ fn near(mask: u32, c: f64, window: f64, k: i32) -> bool {
     (lo..=hi).any(|s| mask & (1 << (s + k)) != 0)
 }
 
+/// One edge part's peaks at the edge and its own null: how often a window away from the edge holds an
+/// oriented peak (with a Beta(1, 9) prior, mean 0.1, for an edge with few such windows).
+struct NullCount {
+    hits: usize,
+    bg: f64,
+    bg_n: f64,
+}
+
+impl Default for NullCount {
+    fn default() -> Self {
+        Self { hits: 0, bg: 1.0, bg_n: 10.0 }
+    }
+}
+
+impl NullCount {
+    /// Counts one sample's peaks `all` (half-width `k`, offsets within `own` its edge's): a peak within
+    /// `lw` of the edge, and the windows of half-width `lw` from `2 lw + 1` px out that hold one.
+    fn add(&mut self, all: u32, own: f64, k: i32, lw: f64) {
+        self.hits += usize::from(near(all, 0.0, lw, k));
+        let far = (2.0 * lw + 1.0).ceil() as i32;
+        for s in (far..=k - lw.ceil() as i32).filter(|&s| s as f64 + lw + 0.5 <= 2.0 * own) {
+            for c in [s as f64, -s as f64] {
+                self.bg += f64::from(u8::from(near(all, c, lw, k)));
+                self.bg_n += 1.0;
+            }
+        }
+    }
+
+    /// The edge's log-likelihood ratio ([`edge_llr`]) over `read` samples, at a face contrast of `contrast`
+    /// thresholds.
+    fn llr(&self, read: usize, contrast: f64, p: &EvidenceParams) -> f64 {
+        let q = p.detection_floor + (p.detection - p.detection_floor) * (contrast / p.full_contrast).min(1.0);
+        edge_llr(self.hits, read, self.bg / self.bg_n, q, p.effective_samples)
+    }
+}
+
 /// The edge evidence of the predicted wire frame `view` in `img` (module documentation); `threshold`: the
 /// least derivative across an edge, gray levels per pixel.
 pub fn measure(view: &WireframeView, img: &GrayView<'_>, threshold: f64, p: &EvidenceParams) -> Evidence {
@@ -352,9 +404,7 @@ pub fn measure(view: &WireframeView, img: &GrayView<'_>, threshold: f64, p: &Evi
         let mut diff = 0.0;
         let mut read = 0usize;
         let mut offsets = Vec::with_capacity(count);
-        // The edge's own null: how often a window away from the edge holds an oriented peak (a Beta(1, 9)
-        // prior, mean 0.1, for an edge with few such windows).
-        let (mut hits, mut bg, mut bg_n) = (0usize, 1.0f64, 10.0f64);
+        let mut null = NullCount::default();
         for i in 0..count {
             let q = pos(i);
             let (Some(a), Some(b)) =
@@ -370,23 +420,14 @@ pub fn measure(view: &WireframeView, img: &GrayView<'_>, threshold: f64, p: &Evi
             let profile = Profile { q, n, d: dir, k, own };
             let (mask, all) = profile.all_peaks(img, threshold, p.peak_fraction).unwrap_or((0, 0));
             offsets.push(mask);
-            hits += usize::from(near(all, 0.0, p.window_px, k));
-            let far = (p.window_px + 2.0).ceil() as i32;
-            for s in (far..k).filter(|&s| s as f64 + 1.5 <= 2.0 * own) {
-                for c in [s as f64, -s as f64] {
-                    bg += f64::from(u8::from(near(all, c, p.window_px, k)));
-                    bg_n += 1.0;
-                }
-            }
+            null.add(all, own, k, p.llr_window_px);
         }
         if read == 0 {
             continue;
         }
         let contrast = (diff / read as f64).abs();
         let w = (contrast / (4.0 * threshold.max(1e-6))).clamp(p.min_weight, 1.0) * usable / read as f64;
-        let q_edge = p.detection_floor
-            + (p.detection - p.detection_floor) * (contrast / (p.full_contrast * threshold.max(1e-6))).min(1.0);
-        let llr = edge_llr(hits, read, bg / bg_n, q_edge, p.effective_samples);
+        let llr = null.llr(read, contrast / threshold.max(1e-6), p);
         ev.llr += llr;
         ev.worst_edge_llr = ev.worst_edge_llr.min(llr);
         ev.against += usize::from(llr < -p.max_edge_against);
@@ -585,7 +626,8 @@ mod tests {
         // A missing edge between faces of one gray (the detection floor) weighs less than a missing edge the
         // face contrast predicts, and a long missing edge of either kind contradicts the hypothesis.
         let p = EvidenceParams::default();
-        let (weak, strong) = (edge_llr(0, 40, 0.05, p.detection_floor, 12.0), edge_llr(0, 40, 0.05, 0.9, 12.0));
+        let (weak, strong) =
+            (edge_llr(0, 40, 0.05, p.detection_floor, 12.0), edge_llr(0, 40, 0.05, 0.9, 12.0));
         assert!(strong < 4.0 * weak && weak < -p.max_edge_against, "{weak} {strong}");
         // A short one between like faces does not.
         assert!(edge_llr(0, 8, 0.05, p.detection_floor, 12.0) > -p.max_edge_against);

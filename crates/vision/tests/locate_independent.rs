@@ -26,10 +26,10 @@ fn run_set(set: &str) -> (usize, usize) {
     (localized, scenes.len())
 }
 
-/// Localized fixtures of the default method (docs/localization.md: 1 of the 18 `dev` scenes since the
-/// contrast-relative coarse search, none of the others): the test guards against wrong successes, the rates are the
-/// example's.
-const FLOORS: [(&str, usize); 3] = [("dev", 1), ("dev-focal25", 0), ("heldout", 0)];
+/// Localized fixtures of the default method (docs/localization.md: 4 of the 18 `dev` scenes, 1 of 5 of the
+/// others since each edge is judged against its own clutter): the test guards against wrong successes, the
+/// rates are the example's.
+const FLOORS: [(&str, usize); 3] = [("dev", 4), ("dev-focal25", 1), ("heldout", 1)];
 
 #[test]
 fn independent_scenes_give_no_wrong_success_and_localize_at_least_the_floor() {

@@ -117,6 +117,7 @@ fn params_from_env() -> LocateParams {
     override_from_env(&mut evidence.full_contrast, "EVIDENCE_FULL_CONTRAST");
     override_from_env(&mut evidence.effective_samples, "EVIDENCE_EFFECTIVE_SAMPLES");
     override_from_env(&mut evidence.min_llr, "EVIDENCE_MIN_LLR");
+    override_from_env(&mut evidence.interior_veto_contrast, "EVIDENCE_INTERIOR_VETO_CONTRAST");
     override_from_env(&mut evidence.llr_window_px, "EVIDENCE_LLR_WINDOW");
     override_from_env(&mut evidence.max_edge_against, "EVIDENCE_MAX_EDGE_AGAINST");
     if std::env::var("EDGE_LINES").is_ok_and(|v| v == "0") {
@@ -258,6 +259,34 @@ fn error_px(s: &independent::Scene, cam: &vision::camfit::PinholeView) -> f64 {
         .fold(0.0, f64::max)
 }
 
+/// Each visible edge part of `cam`'s wire frame measured alone (`LOCATE_EDGES=1`): silhouette or not,
+/// length, support and log-likelihood ratio.
+fn edge_report(
+    s: &independent::Scene,
+    cam: &vision::camfit::PinholeView,
+    g: &vision::matching::GradientCheck<'_>,
+    p: &vision::evidence::EvidenceParams,
+) {
+    let Ok(view) = vision::wireframe::project_wireframe(&s.model, &cam.intrinsics, &cam.camera_T_object, 8.0)
+    else {
+        return;
+    };
+    for e in &view.edges {
+        let one = vision::wireframe::WireframeView { edges: vec![*e], vertices: vec![] };
+        let ev = vision::evidence::measure(&one, &g.image, g.threshold, p);
+        println!(
+            "    edge {}-{} {} {:.0} px: support {:.2} llr {:.1} weight per sample {:.2}",
+            e.a,
+            e.b,
+            if e.silhouette { "silhouette" } else { "interior" },
+            (e.p1 - e.p0).norm(),
+            ev.support,
+            ev.llr,
+            ev.weight / ev.samples.max(1) as f64
+        );
+    }
+}
+
 /// Why the guess search found nothing: its hypotheses' errors against the truth, and the tests that refused
 /// the nearest one (an undistorted guess only).
 fn diagnose(s: &independent::Scene, view: &GrayView<'_>, params: &LocateParams) -> String {
@@ -288,6 +317,9 @@ fn diagnose(s: &independent::Scene, view: &GrayView<'_>, params: &LocateParams) 
         return "no hypothesis".into();
     };
     let err = error_px(s, &near.cam);
+    if std::env::var("LOCATE_EDGES").is_ok() {
+        edge_report(s, &near.cam, &gradient, &params.matching.evidence);
+    }
     let ev = near.evidence.unwrap_or_default();
     let mut why = Vec::new();
     if let Err(e) = &near.gate {

@@ -148,6 +148,9 @@ pub struct EvidenceParams {
     pub llr_window_px: f64,
     /// An edge part whose log-likelihood ratio is below minus this (nats) contradicts the hypothesis.
     pub max_edge_against: f64,
+    /// Least face contrast (in units of the edge threshold) of an interior edge part that can contradict the
+    /// hypothesis (silhouettes always can): a crease between faces of like gray does not veto.
+    pub interior_veto_contrast: f64,
 }
 
 impl Default for EvidenceParams {
@@ -184,6 +187,7 @@ impl Default for EvidenceParams {
             min_llr: 20.0,
             llr_window_px: 1.0,
             max_edge_against: 4.0,
+            interior_veto_contrast: 1.0,
         }
     }
 }
@@ -430,7 +434,9 @@ pub fn measure(view: &WireframeView, img: &GrayView<'_>, threshold: f64, p: &Evi
         let llr = null.llr(read, contrast / threshold.max(1e-6), p);
         ev.llr += llr;
         ev.worst_edge_llr = ev.worst_edge_llr.min(llr);
-        ev.against += usize::from(llr < -p.max_edge_against);
+        // An interior edge between faces of like gray counts in the sum, it does not veto.
+        let may_veto = e.silhouette || contrast >= p.interior_veto_contrast * threshold;
+        ev.against += usize::from(may_veto && llr < -p.max_edge_against);
         let at = |m: u32, c: f64| near(m, c, p.window_px, k);
         let on = offsets.iter().filter(|&&m| at(m, 0.0)).count();
         if (!e.silhouette || p.contradict_silhouettes)

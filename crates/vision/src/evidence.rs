@@ -149,7 +149,9 @@ pub struct EvidenceParams {
     /// An edge part whose log-likelihood ratio is below minus this (nats) contradicts the hypothesis.
     pub max_edge_against: f64,
     /// Least face contrast (in units of the edge threshold) of an interior edge part that can contradict the
-    /// hypothesis (silhouettes always can): a crease between faces of like gray does not veto.
+    /// hypothesis (silhouettes always can). 0 by default, every interior edge can: at 1, creases between
+    /// faces of like gray would not veto, and the independent sets localize a few more scenes, but two more
+    /// wrong models are found in them (docs/localization.md).
     pub interior_veto_contrast: f64,
 }
 
@@ -187,7 +189,7 @@ impl Default for EvidenceParams {
             min_llr: 20.0,
             llr_window_px: 1.0,
             max_edge_against: 4.0,
-            interior_veto_contrast: 1.0,
+            interior_veto_contrast: 0.0,
         }
     }
 }
@@ -434,7 +436,7 @@ pub fn measure(view: &WireframeView, img: &GrayView<'_>, threshold: f64, p: &Evi
         let llr = null.llr(read, contrast / threshold.max(1e-6), p);
         ev.llr += llr;
         ev.worst_edge_llr = ev.worst_edge_llr.min(llr);
-        // An interior edge between faces of like gray counts in the sum, it does not veto.
+        // An interior edge under `interior_veto_contrast` counts in the sum, it does not veto.
         let may_veto = e.silhouette || contrast >= p.interior_veto_contrast * threshold;
         ev.against += usize::from(may_veto && llr < -p.max_edge_against);
         let at = |m: u32, c: f64| near(m, c, p.window_px, k);

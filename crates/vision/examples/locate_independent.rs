@@ -17,7 +17,9 @@
 //! search's recall per set: the scenes (undistorted guesses) where one of its refined hypotheses puts every
 //! visible vertex within 3 px of its true image, before any verification (`RECALL_HYPOTHESES=n`,
 //! `RECALL_ROTATION_DEG=x`, `RECALL_ENERGY_RADIUS=n`, `RECALL_ENERGY_FACTOR=x` set the search's tuning for
-//! this count only; factor 0: the fixed cap of the maps before contrast-relative scoring).
+//! this count only; factor 0: the fixed cap of the maps before contrast-relative scoring); `CROSS=1` instead
+//! searches each scene for every other built-in model, with the scene's guess: every success is wrong (one
+//! row per directory: searches, wrong successes).
 
 #[path = "../tests/support/independent.rs"]
 #[allow(missing_docs)]
@@ -38,7 +40,11 @@ fn quantile(v: &mut [f64], q: f64) -> f64 {
 #[cfg_attr(test, allow(dead_code))]
 fn main() {
     let dirs: Vec<String> = std::env::args().skip(1).collect();
-    table(&dirs);
+    if std::env::var("CROSS").is_ok_and(|v| v == "1") {
+        cross(&dirs);
+    } else {
+        table(&dirs);
+    }
 }
 
 /// `value` replaced by the environment variable `name` when it is set and parses.
@@ -48,9 +54,47 @@ fn override_from_env<T: std::str::FromStr>(value: &mut T, name: &str) {
     }
 }
 
-/// One row per directory of scenes.
-fn table(dirs: &[String]) {
+/// The wrong-model searches: each scene searched for every other built-in model, with its guess.
+fn cross(dirs: &[String]) {
+    let params = params_from_env();
     let debug = std::env::var("LOCATE_DEBUG").is_ok();
+    println!("| set | wrong-model searches | successes (all wrong) |");
+    println!("|---|---|---|");
+    for dir in dirs {
+        let (mut searched, mut wrong) = (0, 0);
+        for s in &load_dir(std::path::Path::new(dir)) {
+            let view = GrayView::new(s.image.width(), s.image.height(), s.image.data()).unwrap();
+            for name in ["box", "house", "l-block", "u-block", "wedge"] {
+                let model = geometry::polyhedron::Polyhedron::builtin(name).unwrap();
+                if model.vertices() == s.model.vertices() {
+                    continue;
+                }
+                searched += 1;
+                if let Ok(l) = locate(&view, &model, &s.k_guess, &s.guess, &params) {
+                    wrong += 1;
+                    let e = l.localization.edge_evidence.unwrap_or_default();
+                    println!(
+                        "WRONG {name} found in {}: {} correspondences, support {:.2} ratio {:.1} llr {:.1} worst \
+                         {:.1} gradient {:.2}",
+                        s.name,
+                        l.localization.correspondences(),
+                        e.support,
+                        e.ratio(),
+                        e.llr,
+                        e.worst_edge_llr,
+                        l.localization.gradient_support.unwrap_or(f64::NAN)
+                    );
+                } else if debug {
+                    println!("  refused {name} in {}", s.name);
+                }
+            }
+        }
+        println!("| {dir} | {searched} | {wrong} |");
+    }
+}
+
+/// The default parameters with the environment's overrides (module documentation).
+fn params_from_env() -> LocateParams {
     let mut params = LocateParams::default();
     params.matching.final_edge_fit = std::env::var("FINAL_EDGE_FIT").map_or(true, |v| v != "0");
     override_from_env(&mut params.matching.focal_prior_sigma, "FOCAL_PRIOR_SIGMA");
@@ -68,9 +112,25 @@ fn table(dirs: &[String]) {
     if std::env::var("EVIDENCE_CONTRADICT_SILHOUETTES").is_ok() {
         evidence.contradict_silhouettes = true;
     }
+    override_from_env(&mut evidence.null_test, "EVIDENCE_NULL_TEST");
+    override_from_env(&mut evidence.detection, "EVIDENCE_DETECTION");
+    override_from_env(&mut evidence.detection_floor, "EVIDENCE_DETECTION_FLOOR");
+    override_from_env(&mut evidence.full_contrast, "EVIDENCE_FULL_CONTRAST");
+    override_from_env(&mut evidence.effective_samples, "EVIDENCE_EFFECTIVE_SAMPLES");
+    override_from_env(&mut evidence.min_llr, "EVIDENCE_MIN_LLR");
+    override_from_env(&mut evidence.interior_veto_contrast, "EVIDENCE_INTERIOR_VETO_CONTRAST");
+    override_from_env(&mut evidence.llr_window_px, "EVIDENCE_LLR_WINDOW");
+    override_from_env(&mut evidence.max_edge_against, "EVIDENCE_MAX_EDGE_AGAINST");
     if std::env::var("EDGE_LINES").is_ok_and(|v| v == "0") {
         params.matching.edge_lines = None;
     }
+    params
+}
+
+/// One row per directory of scenes.
+fn table(dirs: &[String]) {
+    let debug = std::env::var("LOCATE_DEBUG").is_ok();
+    let params = params_from_env();
     let diag = std::env::var("LOCATE_DIAG").is_ok();
     let recall = std::env::var("LOCATE_RECALL").is_ok();
     let per_scene = std::env::var("LOCATE_SCENES").is_ok();
@@ -113,14 +173,19 @@ fn table(dirs: &[String]) {
                     if let (true, Ok(l)) = (diag, &r) {
                         let e = l.localization.edge_evidence.unwrap_or_default();
                         println!(
-                            "  ok {}: support {:.2} ratio {:.1} continued {}/{} unexplained {} leaving {}",
+                            "  ok {}: support {:.2} ratio {:.1} llr {:.1} worst {:.1} continued {}/{} unexplained {} \
+                             leaving {} gradient {:.2} against {}",
                             s.name,
                             e.support,
                             e.ratio(),
+                            e.llr,
+                            e.worst_edge_llr,
                             e.continued,
                             e.extensions,
                             e.unexplained,
-                            e.leaving
+                            e.leaving,
+                            l.localization.gradient_support.unwrap_or(f64::NAN),
+                            e.against,
                         );
                     }
                 }
@@ -206,6 +271,34 @@ fn error_px(s: &independent::Scene, cam: &vision::camfit::PinholeView) -> f64 {
         .fold(0.0, f64::max)
 }
 
+/// Each visible edge part of `cam`'s wire frame measured alone (`LOCATE_EDGES=1`): silhouette or not,
+/// length, support and log-likelihood ratio.
+fn edge_report(
+    s: &independent::Scene,
+    cam: &vision::camfit::PinholeView,
+    g: &vision::matching::GradientCheck<'_>,
+    p: &vision::evidence::EvidenceParams,
+) {
+    let Ok(view) = vision::wireframe::project_wireframe(&s.model, &cam.intrinsics, &cam.camera_T_object, 8.0)
+    else {
+        return;
+    };
+    for e in &view.edges {
+        let one = vision::wireframe::WireframeView { edges: vec![*e], vertices: vec![] };
+        let ev = vision::evidence::measure(&one, &g.image, g.threshold, p);
+        println!(
+            "    edge {}-{} {} {:.0} px: support {:.2} llr {:.1} weight per sample {:.2}",
+            e.a,
+            e.b,
+            if e.silhouette { "silhouette" } else { "interior" },
+            (e.p1 - e.p0).norm(),
+            ev.support,
+            ev.llr,
+            ev.weight / ev.samples.max(1) as f64
+        );
+    }
+}
+
 /// Why the guess search found nothing: its hypotheses' errors against the truth, and the tests that refused
 /// the nearest one (an undistorted guess only).
 fn diagnose(s: &independent::Scene, view: &GrayView<'_>, params: &LocateParams) -> String {
@@ -236,6 +329,9 @@ fn diagnose(s: &independent::Scene, view: &GrayView<'_>, params: &LocateParams) 
         return "no hypothesis".into();
     };
     let err = error_px(s, &near.cam);
+    if std::env::var("LOCATE_EDGES").is_ok() {
+        edge_report(s, &near.cam, &gradient, &params.matching.evidence);
+    }
     let ev = near.evidence.unwrap_or_default();
     let mut why = Vec::new();
     if let Err(e) = &near.gate {
@@ -253,7 +349,8 @@ fn diagnose(s: &independent::Scene, view: &GrayView<'_>, params: &LocateParams) 
     }
     format!(
         "{} hypotheses, nearest {err:.1} px ({}); refused by [{}]; support {:.2} ratio {:.1} contradicted {} \
-         continued {}/{} unexplained {} leaving {} gradient {:.2} matches {} + {}",
+         continued {}/{} unexplained {} leaving {} gradient {:.2} matches {} + {} llr {:.1} worst {:.1} \
+         against {}",
         checked.len(),
         if err <= 3.0 { "near" } else { "FAR" },
         why.join(", "),
@@ -267,6 +364,9 @@ fn diagnose(s: &independent::Scene, view: &GrayView<'_>, params: &LocateParams) 
         near.gradient_support.unwrap_or(0.0),
         near.vertex_matches,
         near.correspondences - near.vertex_matches,
+        ev.llr,
+        ev.worst_edge_llr,
+        ev.against,
     )
 }
 

@@ -39,9 +39,22 @@
 //!   predicted object image (3 of its 5 sample points outside): an edge leaving the object where the model
 //!   has none (the object seen is larger than the model).
 //!
+//! - **Each edge against its own null** (`null_test`, the default): along an edge part, `hits` of its `n`
+//!   samples have an oriented peak (any local maximum above `threshold`) within `llr_window_px` of the edge;
+//!   the null, clutter and texture alone, puts one there with the probability `p0` measured around the edge
+//!   (the fraction of windows at offsets 3 px and more either side, up to the profile's end and short of the
+//!   next predicted edge of the direction, that hold a peak; a Beta(1, 9) prior); a real edge adds one with
+//!   the probability `q`, from `detection_floor` for faces of one gray to `detection` at `full_contrast`
+//!   thresholds of face contrast. The edge's log-likelihood ratio [`edge_llr`] counts its samples as at most
+//!   `effective_samples` independent ones, so the evidence does not grow with the resolution; the same hits
+//!   count less in texture than beside calm surfaces, a missing edge between like faces less than a missing
+//!   edge the face contrast predicts.
+//!
 //! A hypothesis is **accepted** when its support is at least `min_support`, its contrast ratio at least
-//! `min_ratio`, no interior edge is contradicted, at most `max_continued` extensions are continued and at
-//! most `max_unexplained` segments inside and `max_leaving` segments leaving the object are unexplained.
+//! `min_ratio`, at most `max_continued` extensions are continued and at most `max_unexplained` segments
+//! inside and `max_leaving` segments leaving the object are unexplained; and, with the null test, its
+//! log-likelihood ratio is at least `min_llr` and no edge part's is below `-max_edge_against` (without it: no
+//! interior edge is contradicted).
 
 use crate::camfit::PinholeView;
 use crate::edgefit::{bilinear, derivative, derivative_profile};
@@ -84,10 +97,9 @@ pub struct EvidenceParams {
     /// shares most of its edges with another object's (a wedge in an L block) is refused by the edges it does
     /// not share.
     pub min_gradient_support: f64,
-    /// The same floor for a hypothesis with no sign of incompleteness. Below `min_gradient_support` the
-    /// independent scenes localize more often, but in the renderer's scenes of other objects a wedge is
-    /// then found 8 times in 200 L- and U-block scenes (docs/localization.md): the completeness terms do not
-    /// catch every model that shares most of another object's edges.
+    /// The same floor for a hypothesis with no sign of incompleteness (lower: with the null test the edges'
+    /// own evidence carries the decision; the floor remains a backstop against a model that shares most of
+    /// another object's edges, docs/localization.md).
     pub min_gradient_support_complete: f64,
     /// Shortest interior edge part that can be contradicted, pixels.
     pub contradiction_px: f64,
@@ -115,6 +127,32 @@ pub struct EvidenceParams {
     /// Distance of a segment's end to a predicted vertex at which the segment leaves the object from that
     /// vertex, relative to the object's image size.
     pub vertex_px: f64,
+    /// Judge the hypothesis against its own null ([`Evidence::llr`]: each edge's presence against the local
+    /// clutter density) instead of the fixed floors `min_support`, `min_gradient_support*` and the
+    /// contradicted edges.
+    pub null_test: bool,
+    /// Chance that a sample of a real edge between faces of full contrast shows a peak at the edge.
+    pub detection: f64,
+    /// The same chance for an edge between faces of one gray (the model still predicts an edge there: two
+    /// faces of different orientation or an object against its background seldom show one gray).
+    pub detection_floor: f64,
+    /// Face contrast (in units of the edge threshold) from which an edge is detected with `detection`.
+    pub full_contrast: f64,
+    /// Independent samples an edge part counts for, at most (neighbouring samples of one edge are not
+    /// independent: the evidence does not grow with the resolution).
+    pub effective_samples: f64,
+    /// Least log-likelihood ratio (nats) of the whole hypothesis against the clutter-only null.
+    pub min_llr: f64,
+    /// Half-width of the window around the edge (and around each offset of the null) in which a peak counts
+    /// for the log-likelihood ratio, pixels.
+    pub llr_window_px: f64,
+    /// An edge part whose log-likelihood ratio is below minus this (nats) contradicts the hypothesis.
+    pub max_edge_against: f64,
+    /// Least face contrast (in units of the edge threshold) of an interior edge part that can contradict the
+    /// hypothesis (silhouettes always can). 0 by default, every interior edge can: at 1, creases between
+    /// faces of like gray would not veto, and the independent sets localize a few more scenes, but two more
+    /// wrong models are found in them (docs/localization.md).
+    pub interior_veto_contrast: f64,
 }
 
 impl Default for EvidenceParams {
@@ -130,8 +168,8 @@ impl Default for EvidenceParams {
             min_weight: 0.25,
             min_support: 0.85,
             min_ratio: 3.0,
-            min_gradient_support: 0.94,
-            min_gradient_support_complete: 0.94,
+            min_gradient_support: 0.85,
+            min_gradient_support_complete: 0.7,
             contradiction_px: 10.0,
             contradiction_support: 0.25,
             contradiction_contrast: 0.0,
@@ -143,6 +181,15 @@ impl Default for EvidenceParams {
             max_unexplained: 0,
             max_leaving: 2,
             vertex_px: 0.05,
+            null_test: true,
+            detection: 0.9,
+            detection_floor: 0.3,
+            full_contrast: 4.0,
+            effective_samples: 12.0,
+            min_llr: 20.0,
+            llr_window_px: 1.0,
+            max_edge_against: 4.0,
+            interior_veto_contrast: 0.0,
         }
     }
 }
@@ -173,6 +220,13 @@ pub struct Evidence {
     /// Detected segments leaving the predicted object image from a predicted vertex that no predicted edge
     /// explains ([`unexplained_segments`]; 0 when not measured).
     pub leaving: usize,
+    /// Log-likelihood ratio (nats) of the hypothesis's edges against the null of clutter alone: the sum over
+    /// the edge parts of [`edge_llr`].
+    pub llr: f64,
+    /// The smallest log-likelihood ratio of one edge part (nats; 0 without any).
+    pub worst_edge_llr: f64,
+    /// Edge parts whose log-likelihood ratio is below `-max_edge_against`.
+    pub against: usize,
 }
 
 impl Evidence {
@@ -198,6 +252,13 @@ impl Evidence {
     /// The acceptance test without the completeness terms (which are measured only when it passes: they
     /// cannot save a hypothesis that fails it).
     pub fn edges_accepted(&self, p: &EvidenceParams) -> bool {
+        if p.null_test {
+            return self.samples > 0
+                && self.support >= p.min_support
+                && self.llr >= p.min_llr
+                && self.against == 0
+                && self.ratio() >= p.min_ratio;
+        }
         self.samples > 0
             && self.contradicted == 0
             && self.support >= p.min_support
@@ -227,6 +288,12 @@ impl Profile {
     /// the far side of a thin face, does not hide this one) and are oriented as the edge. None when the
     /// profile leaves the image.
     fn peaks(&self, img: &GrayView<'_>, threshold: f64, peak_fraction: f64) -> Option<u32> {
+        self.all_peaks(img, threshold, peak_fraction).map(|m| m.0)
+    }
+
+    /// [`Self::peaks`], and every oriented local maximum that reaches `threshold` whatever the strongest value
+    /// (the edges of the sample's neighbourhood, for the clutter density).
+    fn all_peaks(&self, img: &GrayView<'_>, threshold: f64, peak_fraction: f64) -> Option<(u32, u32)> {
         let Self { q, n, d, k, own } = *self;
         let mut g = [0.0f64; (2 * MAX_PROFILE_PX + 1) as usize];
         let len = (2 * k + 1) as usize;
@@ -235,22 +302,25 @@ impl Profile {
         let is_own = |i: usize| ((i as i32 - k) as f64).abs() <= own;
         let strongest = g[..len].iter().copied().fold(0.0, f64::max);
         let strongest_own = (0..len).filter(|&i| is_own(i)).map(|i| g[i]).fold(0.0, f64::max);
-        let mut mask = 0u32;
+        let (mut mask, mut all) = (0u32, 0u32);
         for i in 0..len {
             let least = threshold.max(peak_fraction * if is_own(i) { strongest_own } else { strongest });
             let left = if i > 0 { g[i - 1] } else { 0.0 };
             let right = if i + 1 < len { g[i + 1] } else { 0.0 };
-            if g[i] < least || g[i] < left || g[i] < right {
+            if g[i] < threshold || g[i] < left || g[i] < right {
                 continue;
             }
             // Orientation: the derivative along the edge at the peak is small against the one across it.
             let at = q + n * (i as i32 - k) as f64;
             let along = derivative(img, at, d, n)?.abs();
             if along <= g[i] * 30f64.to_radians().tan() + 0.5 * threshold {
-                mask |= 1 << i;
+                all |= 1 << i;
+                if g[i] >= least {
+                    mask |= 1 << i;
+                }
             }
         }
-        Some(mask)
+        Some((mask, all))
     }
 
     /// [`Self::peaks`] where the whole profile lies in the image, None elsewhere.
@@ -263,11 +333,61 @@ impl Profile {
     }
 }
 
+/// Log-likelihood ratio (nats) of an edge part whose samples show a peak at the edge in `hits` of `n`, when a
+/// peak falls there by chance (clutter, texture: the null) with probability `p0` and a real edge adds one with
+/// probability `q`; the `n` samples count as at most `n_eff` independent ones.
+pub fn edge_llr(hits: usize, n: usize, p0: f64, q: f64, n_eff: f64) -> f64 {
+    if n == 0 {
+        return 0.0;
+    }
+    let p0 = p0.clamp(1e-3, 0.95);
+    let p1 = (q + (1.0 - q) * p0).clamp(p0, 0.999);
+    let h = hits as f64 / n as f64;
+    let per_sample = h * (p1 / p0).ln() + (1.0 - h) * ((1.0 - p1) / (1.0 - p0)).ln();
+    per_sample * (n as f64).min(n_eff)
+}
+
 /// Whether `mask` ([`Profile::peaks`], half-width `k`) has a peak within `window` of offset `c`.
 fn near(mask: u32, c: f64, window: f64, k: i32) -> bool {
     let lo = ((c - window).ceil() as i32).max(-k);
     let hi = ((c + window).floor() as i32).min(k);
     (lo..=hi).any(|s| mask & (1 << (s + k)) != 0)
+}
+
+/// One edge part's peaks at the edge and its own null: how often a window away from the edge holds an
+/// oriented peak (with a Beta(1, 9) prior, mean 0.1, for an edge with few such windows).
+struct NullCount {
+    hits: usize,
+    bg: f64,
+    bg_n: f64,
+}
+
+impl Default for NullCount {
+    fn default() -> Self {
+        Self { hits: 0, bg: 1.0, bg_n: 10.0 }
+    }
+}
+
+impl NullCount {
+    /// Counts one sample's peaks `all` (half-width `k`, offsets within `own` its edge's): a peak within
+    /// `lw` of the edge, and the windows of half-width `lw` from `2 lw + 1` px out that hold one.
+    fn add(&mut self, all: u32, own: f64, k: i32, lw: f64) {
+        self.hits += usize::from(near(all, 0.0, lw, k));
+        let far = (2.0 * lw + 1.0).ceil() as i32;
+        for s in (far..=k - lw.ceil() as i32).filter(|&s| s as f64 + lw + 0.5 <= 2.0 * own) {
+            for c in [s as f64, -s as f64] {
+                self.bg += f64::from(u8::from(near(all, c, lw, k)));
+                self.bg_n += 1.0;
+            }
+        }
+    }
+
+    /// The edge's log-likelihood ratio ([`edge_llr`]) over `read` samples, at a face contrast of `contrast`
+    /// thresholds.
+    fn llr(&self, read: usize, contrast: f64, p: &EvidenceParams) -> f64 {
+        let q = p.detection_floor + (p.detection - p.detection_floor) * (contrast / p.full_contrast).min(1.0);
+        edge_llr(self.hits, read, self.bg / self.bg_n, q, p.effective_samples)
+    }
 }
 
 /// The edge evidence of the predicted wire frame `view` in `img` (module documentation); `threshold`: the
@@ -289,6 +409,7 @@ pub fn measure(view: &WireframeView, img: &GrayView<'_>, threshold: f64, p: &Evi
         let mut diff = 0.0;
         let mut read = 0usize;
         let mut offsets = Vec::with_capacity(count);
+        let mut null = NullCount::default();
         for i in 0..count {
             let q = pos(i);
             let (Some(a), Some(b)) =
@@ -302,13 +423,21 @@ pub fn measure(view: &WireframeView, img: &GrayView<'_>, threshold: f64, p: &Evi
             let own =
                 (crate::wireframe::parallel_edge_distance(view, ei, q, dir) / 2.0).max(p.window_px + 0.5);
             let profile = Profile { q, n, d: dir, k, own };
-            offsets.push(profile.peaks(img, threshold, p.peak_fraction).unwrap_or(0));
+            let (mask, all) = profile.all_peaks(img, threshold, p.peak_fraction).unwrap_or((0, 0));
+            offsets.push(mask);
+            null.add(all, own, k, p.llr_window_px);
         }
         if read == 0 {
             continue;
         }
         let contrast = (diff / read as f64).abs();
         let w = (contrast / (4.0 * threshold.max(1e-6))).clamp(p.min_weight, 1.0) * usable / read as f64;
+        let llr = null.llr(read, contrast / threshold.max(1e-6), p);
+        ev.llr += llr;
+        ev.worst_edge_llr = ev.worst_edge_llr.min(llr);
+        // An interior edge under `interior_veto_contrast` counts in the sum, it does not veto.
+        let may_veto = e.silhouette || contrast >= p.interior_veto_contrast * threshold;
+        ev.against += usize::from(may_veto && llr < -p.max_edge_against);
         let at = |m: u32, c: f64| near(m, c, p.window_px, k);
         let on = offsets.iter().filter(|&&m| at(m, 0.0)).count();
         if (!e.silhouette || p.contradict_silhouettes)
@@ -479,6 +608,36 @@ mod tests {
         };
         let e = measure(&view_of(&off, &model), &g, 10.0, &p);
         assert!(e.support < 0.2 && !e.accepted(&p), "{e:?}");
+    }
+
+    /// The log-likelihood ratio of two binomials, summed sample by sample (the independent check of
+    /// [`edge_llr`]'s closed form).
+    fn llr_by_samples(hits: usize, n: usize, p0: f64, q: f64) -> f64 {
+        let p1 = q + (1.0 - q) * p0;
+        (0..n).map(|i| if i < hits { (p1 / p0).ln() } else { ((1.0 - p1) / (1.0 - p0)).ln() }).sum()
+    }
+
+    #[test]
+    fn an_edge_is_judged_against_its_own_clutter() {
+        // Below the effective sample count the closed form is the binomial log-likelihood ratio.
+        for (hits, n, p0, q) in [(9, 10, 0.05, 0.9), (2, 10, 0.3, 0.5), (0, 8, 0.1, 0.3), (5, 5, 0.6, 0.9)] {
+            let want = llr_by_samples(hits, n, p0, q);
+            assert!((edge_llr(hits, n, p0, q, 12.0) - want).abs() < 1e-9, "{hits}/{n} at {p0}");
+        }
+        // Beyond it the evidence is that of `n_eff` samples with the same hit rate: it does not grow with the
+        // resolution.
+        let (a, b) = (edge_llr(45, 50, 0.05, 0.9, 12.0), edge_llr(90, 100, 0.05, 0.9, 12.0));
+        assert!((a - b).abs() < 1e-9 && (a - llr_by_samples(9, 10, 0.05, 0.9) * 1.2).abs() < 1e-9);
+        // The same hits count less in texture (peaks everywhere) than beside calm surfaces.
+        assert!(edge_llr(8, 10, 0.5, 0.9, 12.0) < 0.5 * edge_llr(8, 10, 0.05, 0.9, 12.0));
+        // A missing edge between faces of one gray (the detection floor) weighs less than a missing edge the
+        // face contrast predicts, and a long missing edge of either kind contradicts the hypothesis.
+        let p = EvidenceParams::default();
+        let (weak, strong) =
+            (edge_llr(0, 40, 0.05, p.detection_floor, 12.0), edge_llr(0, 40, 0.05, 0.9, 12.0));
+        assert!(strong < 4.0 * weak && weak < -p.max_edge_against, "{weak} {strong}");
+        // A short one between like faces does not.
+        assert!(edge_llr(0, 8, 0.05, p.detection_floor, 12.0) > -p.max_edge_against);
     }
 
     #[test]

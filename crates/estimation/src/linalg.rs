@@ -9,6 +9,20 @@
 
 use geometry::{Mat6, Vec6};
 
+/// The symmetric 6×6 matrix whose upper triangle is `rows` (row `i`, columns `i..6`; the rest is not read),
+/// mirrored on plain arrays: nalgebra's `from_fn` was not inlined here (about 300 instructions a call).
+#[inline]
+pub fn symmetric_from_upper(rows: &[[f64; 6]; 6]) -> Mat6 {
+    let mut full = *rows;
+    for i in 1..6 {
+        for j in 0..i {
+            full[i][j] = rows[j][i];
+        }
+    }
+    // Symmetric, so its rows are its columns (the arrays nalgebra takes).
+    Mat6::from(full)
+}
+
 /// The `L D Lᵀ` factorization of a symmetric positive-definite 6×6 matrix: unit lower `L`, pivots `D`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Ldlt6 {

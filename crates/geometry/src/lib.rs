@@ -16,6 +16,7 @@ pub mod projective;
 pub mod rotation;
 pub mod scatter;
 pub mod se3;
+pub mod simd;
 pub mod twist;
 pub mod union_find;
 

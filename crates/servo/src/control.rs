@@ -1,7 +1,7 @@
 //! The control law `T = g Ĵ⁺ (s* − s)`: normal equations, a damped pseudo-inverse, the adaptive gain and
 //! the velocity and acceleration limits.
 
-use estimation::linalg::Ldlt6;
+use estimation::linalg::{Ldlt6, symmetric_from_upper};
 use geometry::Vec6;
 use nalgebra::{Matrix2x6, Matrix6, Vector2};
 
@@ -38,7 +38,7 @@ pub fn normal_matrix<const N: usize>(jacobian: &[Matrix2x6<f64>; N]) -> Matrix6<
             }
         }
     }
-    Matrix6::from_fn(|a, b| if a <= b { h[a][b] } else { h[b][a] })
+    symmetric_from_upper(&h)
 }
 
 /// `Jᵀv` of the stacked Jacobian and a per-mark vector.

@@ -17,11 +17,12 @@
 //!   ([`Ldlt6::from_upper_rows`]).
 
 use geometry::camera::in_front;
+use geometry::simd::{Fused, MulAdd, Separate};
 use geometry::{Intrinsics, Mat6, Point2, Point3, Pose, Vec3, Vec6};
 use nalgebra::{Quaternion, Translation3, UnitQuaternion};
 
 use super::refine::PIVOT_FLOOR;
-use crate::linalg::Ldlt6;
+use crate::linalg::{Ldlt6, symmetric_from_upper};
 
 /// A pose as a quaternion `(w, x, y, z)` of any non-zero norm (the rotation of `q/|q|`) and a translation
 /// (metres).
@@ -122,13 +123,14 @@ fn normal_equations<const N: usize>(
     pose: &QuatPose,
 ) -> Option<Normal> {
     let mut out = Normal::EMPTY;
-    fill_normal_equations(k, model, image, pose, &mut out).then_some(out)
+    fill_normal_equations::<N, Separate>(k, model, image, pose, &mut out).then_some(out)
 }
 
 /// The normal equations at a pose, filling a buffer in place (no copies of the 6×6 array in the loop);
-/// `false` when a point is not in front of the camera or the sum is not finite.
-#[inline]
-fn fill_normal_equations<const N: usize>(
+/// `false` when a point is not in front of the camera or the sum is not finite. The dot products' `a·b + c`
+/// is `M`'s (fused in the AVX2 and FMA build, [`geometry::simd`]).
+#[inline(always)]
+fn fill_normal_equations<const N: usize, M: MulAdd>(
     k: &Intrinsics,
     model: &[Point3; N],
     image: &[Point2; N],
@@ -158,8 +160,8 @@ fn fill_normal_equations<const N: usize>(
     let dot = |a: &[[f64; 2]; N], b: &[[f64; 2]; N]| {
         let (mut s0, mut s1) = (0.0, 0.0);
         for (p, q) in a.iter().zip(b) {
-            s0 += p[0] * q[0];
-            s1 += p[1] * q[1];
+            s0 = M::mul_add(p[0], q[0], s0);
+            s1 = M::mul_add(p[1], q[1], s1);
         }
         s0 + s1
     };
@@ -241,7 +243,11 @@ fn scaled_norm(delta: &Vec6, depth: f64) -> f64 {
 /// start is not a finite pose, or `max_iterations` pass without convergence. With `predict_final_cost` the
 /// cost after the last, small step is the linearised model's ([`Normal::predicted_sse`]) instead of one
 /// more evaluation of the reprojection (only the points' depths are computed, to keep them in front).
+///
+/// Run-time dispatched ([`geometry::simd`]): built for AVX2 with fused multiply-adds where the CPU has them,
+/// the baseline build otherwise; the two agree to rounding (tested).
 #[allow(clippy::too_many_arguments)]
+#[inline]
 pub(crate) fn refine<const N: usize>(
     k: &Intrinsics,
     model: &[Point3; N],
@@ -252,6 +258,39 @@ pub(crate) fn refine<const N: usize>(
     fast_tolerance: f64,
     predict_final_cost: bool,
 ) -> Option<Warm> {
+    let args = (max_iterations, step_tolerance, fast_tolerance, predict_final_cost);
+    #[cfg(target_arch = "x86_64")]
+    if geometry::simd::avx2_fma() {
+        // SAFETY: the CPU has AVX2 and FMA (checked just above).
+        return unsafe { refine_avx2_fma(k, model, image, start, args) };
+    }
+    refine_with::<N, Separate>(k, model, image, start, args)
+}
+
+/// [`refine_with`] built for AVX2 and FMA, with fused multiply-adds.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+fn refine_avx2_fma<const N: usize>(
+    k: &Intrinsics,
+    model: &[Point3; N],
+    image: &[Point2; N],
+    start: &Pose,
+    args: (usize, f64, f64, bool),
+) -> Option<Warm> {
+    refine_with::<N, Fused>(k, model, image, start, args)
+}
+
+/// [`refine`] with the multiply-add `M`; `args` = (max_iterations, step_tolerance, fast_tolerance,
+/// predict_final_cost).
+#[inline(always)]
+fn refine_with<const N: usize, M: MulAdd>(
+    k: &Intrinsics,
+    model: &[Point3; N],
+    image: &[Point2; N],
+    start: &Pose,
+    args: (usize, f64, f64, bool),
+) -> Option<Warm> {
+    let (max_iterations, step_tolerance, fast_tolerance, predict_final_cost) = args;
     let q = start.rotation.quaternion().coords;
     let q2 = q.norm_squared();
     let mut pose = QuatPose { q: [q.w, q.x, q.y, q.z], t: start.translation.vector };
@@ -263,7 +302,7 @@ pub(crate) fn refine<const N: usize>(
     // Two buffers, the current pose's and the candidate's, swapped by index.
     let mut bufs = [Normal::EMPTY; 2];
     let mut cur = 0;
-    if !fill_normal_equations(k, model, image, &pose, &mut bufs[0]) {
+    if !fill_normal_equations::<N, M>(k, model, image, &pose, &mut bufs[0]) {
         return None;
     }
     for iterations in 0..max_iterations {
@@ -293,7 +332,7 @@ pub(crate) fn refine<const N: usize>(
         let sse = now.sse;
         let (a, b) = bufs.split_at_mut(1);
         let next = if cur == 0 { &mut b[0] } else { &mut a[0] };
-        if !fill_normal_equations(k, model, image, &cand, next) || next.sse > sse {
+        if !fill_normal_equations::<N, M>(k, model, image, &cand, next) || next.sse > sse {
             return None;
         }
         let decrease = sse - next.sse;
@@ -314,7 +353,7 @@ fn done(pose: QuatPose, h: &[[f64; 6]; 6], sse: f64, iterations: usize) -> Optio
     (0..6).all(|i| h[i][i].is_finite()).then(|| Warm {
         pose: pose.to_pose(),
         sse,
-        normal: Mat6::from_fn(|a, b| if a <= b { h[a][b] } else { h[b][a] }),
+        normal: symmetric_from_upper(h),
         iterations,
     })
 }
@@ -349,6 +388,46 @@ mod tests {
                 let moved = rigid(&pose.retract(&delta));
                 prop_assert!((moved.r - expected.r).norm() < 1e-14);
                 prop_assert!((moved.t - expected.t).norm() < 1e-14);
+            }
+        }
+    }
+
+    proptest! {
+        /// The AVX2 and FMA build (fused multiply-adds) and the baseline build track the same pose: poses
+        /// equal to 1e-12 (m, and the quaternion), the costs to 1e-9 px², on random frames near a start.
+        #[test]
+        fn the_fused_build_tracks_the_poses_of_the_baseline_build(
+            d in prop::array::uniform6(-0.02..0.02f64),
+            noise in prop::array::uniform8(-0.3..0.3f64),
+        ) {
+            let k = Intrinsics::new(800.0, 790.0, 320.0, 240.0, 640, 480);
+            let model = [
+                Point3::new(0.05, 0.04, -0.07),
+                Point3::new(-0.05, 0.04, -0.10),
+                Point3::new(-0.05, -0.04, -0.07),
+                Point3::new(0.04, -0.05, -0.12),
+            ];
+            let truth = geometry::se3::exp(&Vec6::new(0.01, -0.02, 0.75, 0.2, -0.1, 0.3));
+            let image: [Point2; 4] = std::array::from_fn(|i| {
+                let p = k.project_pinhole(&(truth * model[i])).unwrap();
+                Point2::new(p.x + noise[2 * i], p.y + noise[2 * i + 1])
+            });
+            let start = truth * geometry::se3::exp(&Vec6::from(d));
+            let args = (10, 1e-10, 1e-7, true);
+            let base = refine_with::<4, Separate>(&k, &model, &image, &start, args);
+            let fused = refine_with::<4, Fused>(&k, &model, &image, &start, args);
+            prop_assert!(base.is_some() && fused.is_some());
+            if let (Some(b), Some(f)) = (base, fused) {
+                prop_assert!((b.pose.translation.vector - f.pose.translation.vector).norm() < 1e-12);
+                prop_assert!((b.pose.rotation.coords - f.pose.rotation.coords).norm() < 1e-12);
+                prop_assert!((b.sse - f.sse).abs() < 1e-9);
+                prop_assert!((b.normal - f.normal).norm() <= 1e-12 * b.normal.norm());
+            }
+            #[cfg(target_arch = "x86_64")]
+            if geometry::simd::avx2_fma() {
+                // SAFETY: the CPU has AVX2 and FMA.
+                let built = unsafe { refine_avx2_fma(&k, &model, &image, &start, args) };
+                prop_assert_eq!(built, fused);
             }
         }
     }

@@ -5,7 +5,9 @@ Runs `servograsp run --scenario FILE --out DIR` on the built-in shapes, cuboids 
 of docs/localization.md (a 1280x960 camera at 1400 px; an intrinsics guess 20 % short in focal length and
 10 px off in principal point), each with `grasp.intrinsics_from_approach` off ("before") and on (the
 default, "after"), and prints one markdown row per case: lateral / depth / rotation error, robot time, wall
-time, collisions, and the approach's K error.
+time, collisions, the approach's K error, and the recomputed goal image's error against its covariance (the
+mean over the marks of `e_j^T S_j^-1 e_j`, 2 when the covariance explains the error, far above when a bias
+the covariance does not hold dominates).
 
     cargo build --release -p servograsp
     python3 bench/approach_intrinsics.py [--bin target/release/servograsp] [--seeds 1]
@@ -75,7 +77,21 @@ def run(binary, text, seed, on, workdir):
         "applied": a.get("applied"),
         "k_error": a.get("intrinsics_error_px"),
         "reason": a.get("reason"),
+        "nees": nees(a.get("goal_error_per_mark_px"), a.get("goal_covariance_px2")),
     }
+
+
+def nees(errors, covariances):
+    """Mean over the marks of e^T S^-1 e (2x2 blocks); None without them."""
+    if not errors or not covariances:
+        return None
+    total = 0.0
+    for (u, v), ((a, b), (c, d)) in zip(errors, covariances):
+        det = a * d - b * c
+        if det <= 0.0:
+            return None
+        total += (d * u * u - (b + c) * u * v + a * v * v) / det
+    return total / len(errors)
 
 
 def fmt(r):
@@ -104,6 +120,8 @@ def main():
                         if "failed" not in after and after["goal_after"] is not None else "")
                 if goal and after.get("goal_predicted") is not None:
                     goal += f" (predicted {after['goal_predicted']:.2f})"
+                if goal and after.get("nees") is not None:
+                    goal += f", e'S^-1e {after['nees']:.1f}"
                 k = after.get("k_error")
                 kerr = f"{k[0]:+.1f}, {k[2]:+.1f}" if k else (after.get("reason") or "")
                 if after.get("applied") is False:

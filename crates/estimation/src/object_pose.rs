@@ -9,11 +9,11 @@
 //! minimised over `T = camera_T_object` by Levenberg–Marquardt on [`crate::lm::minimize`] with left
 //! perturbations `T ← exp(ε) T` and the analytic Jacobian.
 
-use crate::handeye::reprojection::pixel_jacobian;
 use crate::lm::{self, LeastSquares, LmOptions};
+use crate::pose::point_jacobian;
 use geometry::se3::exp;
 use geometry::{Intrinsics, Mat6, Point2, Point3, Pose, Vec3, Vec6};
-use nalgebra::{RowVector2, SMatrix};
+use nalgebra::{DMatrix, RowVector2, SMatrix};
 
 /// A model edge on which an image segment lies: the edge's end points (object frame, m) and the segment's
 /// end points (px).
@@ -39,6 +39,12 @@ pub enum ObjectPoseError {
     /// A non-finite pixel or model point.
     #[error("object pose: a non-finite pixel or model point")]
     NonFinite,
+    /// The pixel noise is not positive and finite.
+    #[error("object pose: the pixel noise sigma must be positive and finite")]
+    BadSigma,
+    /// A model edge projects to (nearly) one pixel, so its image line is undefined.
+    #[error("object pose: a model edge projects to a point (seen end-on)")]
+    DegenerateEdge,
 }
 
 /// The fitted pose.
@@ -59,9 +65,25 @@ impl ObjectPose {
     pub fn image_covariance(&self, k: &Intrinsics, p: &Point3) -> Option<nalgebra::Matrix2<f64>> {
         let q = self.camera_T_object * p;
         geometry::camera::in_front(q.z).then(|| {
-            let j = pixel_jacobian(k, &q);
+            let j = point_jacobian(k, &q.coords);
             j * self.covariance * j.transpose()
         })
+    }
+
+    /// The first-order joint covariance (px², `2n × 2n`, rows and columns `(u₁, v₁, u₂, v₂, …)`) of the pixels
+    /// of the object-frame points `points` (a goal image `s*` of `n` marks): `J Σ Jᵀ` with `J` the stacked
+    /// pixel Jacobians in `ε`. The marks' errors are correlated (one pose error moves them all); the diagonal
+    /// blocks are [`Self::image_covariance`]. `None` when a point is at or behind the camera.
+    pub fn joint_image_covariance(&self, k: &Intrinsics, points: &[Point3]) -> Option<DMatrix<f64>> {
+        let mut j = DMatrix::zeros(2 * points.len(), 6);
+        for (i, p) in points.iter().enumerate() {
+            let q = self.camera_T_object * p;
+            if !geometry::camera::in_front(q.z) {
+                return None;
+            }
+            j.fixed_view_mut::<2, 6>(2 * i, 0).copy_from(&point_jacobian(k, &q.coords));
+        }
+        Some(&j * self.covariance * j.transpose())
     }
 }
 
@@ -133,12 +155,12 @@ impl Fit<'_> {
         f((n.dot(&p) - s.offset_m - s.height_m) * w, row);
     }
 
-    /// The residuals and their Jacobian rows in `ε`, each to `f`; `None` when a point is behind the camera.
-    /// The prior's come last, after [`Self::image_residuals`] of them.
-    fn for_each(&self, t: &Pose, mut f: impl FnMut(f64, SMatrix<f64, 1, 6>)) -> Option<()> {
+    /// The residuals and their Jacobian rows in `ε`, each to `f`; an error when a point is behind the camera
+    /// or an edge projects to a point. The prior's come last, after [`Self::image_residuals`] of them.
+    fn for_each(&self, t: &Pose, mut f: impl FnMut(f64, SMatrix<f64, 1, 6>)) -> Result<(), ObjectPoseError> {
         self.for_each_image(t, &mut f)?;
         self.for_each_prior(t, &mut f);
-        Some(())
+        Ok(())
     }
 
     /// The number of image residuals (point coordinates and line distances).
@@ -147,31 +169,36 @@ impl Fit<'_> {
     }
 
     /// The image residuals and their rows.
-    fn for_each_image(&self, t: &Pose, f: &mut impl FnMut(f64, SMatrix<f64, 1, 6>)) -> Option<()> {
+    fn for_each_image(
+        &self,
+        t: &Pose,
+        f: &mut impl FnMut(f64, SMatrix<f64, 1, 6>),
+    ) -> Result<(), ObjectPoseError> {
+        let project = |q: &Point3| self.k.project_pinhole(q).map_err(|_| ObjectPoseError::BehindCamera);
         for (p, u) in self.points {
             let q = t * p;
-            let pred = self.k.project_pinhole(&q).ok()?;
-            let j = pixel_jacobian(self.k, &q);
+            let pred = project(&q)?;
+            let j = point_jacobian(self.k, &q.coords);
             f(pred.x - u.x, j.row(0).into_owned());
             f(pred.y - u.y, j.row(1).into_owned());
         }
         for m in self.edges {
             let (qa, qb) = (t * m.edge[0], t * m.edge[1]);
-            let (a, b) = (self.k.project_pinhole(&qa).ok()?, self.k.project_pinhole(&qb).ok()?);
+            let (a, b) = (project(&qa)?, project(&qb)?);
             if (b - a).norm() < 1e-9 {
-                return None;
+                return Err(ObjectPoseError::DegenerateEdge);
             }
-            let (ja, jb) = (pixel_jacobian(self.k, &qa), pixel_jacobian(self.k, &qb));
+            let (ja, jb) = (point_jacobian(self.k, &qa.coords), point_jacobian(self.k, &qb.coords));
             for e in &m.segment {
                 let (d, da, db) = line_distance(&a, &b, e);
                 f(d, da * ja + db * jb);
             }
         }
-        Some(())
+        Ok(())
     }
 
     /// `(Σ r² of the image residuals, their count, Σ Jᵀ J, Σ Jᵀ r)` (the sums with the prior's).
-    fn normal(&self, t: &Pose) -> Option<(f64, usize, Mat6, Vec6)> {
+    fn normal(&self, t: &Pose) -> Result<(f64, usize, Mat6, Vec6), ObjectPoseError> {
         let image = self.image_residuals();
         let (mut c, mut n, mut h, mut g) = (0.0, 0usize, Mat6::zeros(), Vec6::zeros());
         self.for_each(t, |r, j| {
@@ -182,7 +209,7 @@ impl Fit<'_> {
             h += j.transpose() * j;
             g += j.transpose() * r;
         })?;
-        Some((c, image, h, g))
+        Ok((c, image, h, g))
     }
 }
 
@@ -190,11 +217,11 @@ impl LeastSquares<6> for Fit<'_> {
     type Param = Pose;
     fn cost(&self, t: &Pose) -> Option<f64> {
         let mut c = 0.0;
-        self.for_each(t, |r, _| c += r * r)?;
+        self.for_each(t, |r, _| c += r * r).ok()?;
         Some(c)
     }
     fn normal_equations(&self, t: &Pose) -> Option<(Mat6, Vec6)> {
-        self.normal(t).map(|(_, _, h, g)| (h, g))
+        self.normal(t).ok().map(|(_, _, h, g)| (h, g))
     }
     fn retract(&self, t: &Pose, d: &Vec6) -> Pose {
         exp(d) * t
@@ -232,10 +259,13 @@ pub fn fit_standing(
     if 2 * points.len() + 2 * edges.len() < 6 {
         return Err(ObjectPoseError::TooFew);
     }
+    if !(sigma_px > 0.0 && sigma_px.is_finite()) {
+        return Err(ObjectPoseError::BadSigma);
+    }
     if let Some(s) = standing {
         let finite = s.normal.iter().chain(s.up.iter()).all(|v| v.is_finite())
             && [s.offset_m, s.height_m].iter().all(|v| v.is_finite());
-        if !(finite && s.tilt_sigma_rad > 0.0 && s.height_sigma_m > 0.0 && sigma_px > 0.0) {
+        if !(finite && s.tilt_sigma_rad > 0.0 && s.height_sigma_m > 0.0) {
             return Err(ObjectPoseError::NonFinite);
         }
     }
@@ -248,8 +278,10 @@ pub fn fit_standing(
         relative_tolerance: 1e-14,
         step_tolerance: 1e-12,
     };
+    // The start's residuals first: their error says what is wrong (a point behind, an edge end-on).
+    problem.normal(init)?;
     let t = lm::minimize(&problem, *init, &options).ok_or(ObjectPoseError::BehindCamera)?.param;
-    let (c, n, h, _) = problem.normal(&t).ok_or(ObjectPoseError::BehindCamera)?;
+    let (c, n, h, _) = problem.normal(&t)?;
     let covariance = h.try_inverse().ok_or(ObjectPoseError::TooFew)? * (sigma_px * sigma_px);
     Ok(ObjectPose { camera_T_object: t, rms_px: (c / n.max(1) as f64).sqrt(), covariance })
 }
@@ -345,6 +377,19 @@ mod tests {
         assert!(fit_standing(&k(), &points, &edges, &start, 0.1, Some(&bad)).is_err());
     }
 
+    /// The matches with the noise `g()` added to every pixel coordinate.
+    fn noisy(
+        points: &[(Point3, Point2)],
+        edges: &[EdgeMatch],
+        g: &mut impl FnMut() -> f64,
+    ) -> (Vec<(Point3, Point2)>, Vec<EdgeMatch>) {
+        let mut moved = |u: &Point2| Point2::new(u.x + g(), u.y + g());
+        let p = points.iter().map(|(m, u)| (*m, moved(u))).collect();
+        let e =
+            edges.iter().map(|m| EdgeMatch { edge: m.edge, segment: m.segment.map(|s| moved(&s)) }).collect();
+        (p, e)
+    }
+
     #[test]
     fn the_image_covariance_matches_monte_carlo() {
         // Noisy points and lines (σ = 0.2 px), many fits: the spread of a far point's pixel against
@@ -361,20 +406,70 @@ mod tests {
         let centre = k().project_pinhole(&(t * far)).unwrap();
         let (mut sum, runs) = (nalgebra::Matrix2::zeros(), 2000);
         for _ in 0..runs {
-            let p: Vec<_> = points.iter().map(|(m, u)| (*m, Point2::new(u.x + g(), u.y + g()))).collect();
-            let e: Vec<_> = edges
-                .iter()
-                .map(|m| EdgeMatch {
-                    edge: m.edge,
-                    segment: m.segment.map(|s| Point2::new(s.x + g(), s.y + g())),
-                })
-                .collect();
+            let (p, e) = noisy(&points, &edges, &mut g);
             let f = fit(&k(), &p, &e, &t, sigma).unwrap();
             let d = k().project_pinhole(&(f.camera_T_object * far)).unwrap() - centre;
             sum += d * d.transpose();
         }
         let measured = sum / runs as f64;
         let rel = (measured.trace() - predicted.trace()).abs() / predicted.trace();
+        assert!(rel < 0.1, "measured {measured} predicted {predicted}");
+    }
+
+    #[test]
+    fn the_joint_goal_covariance_with_the_standing_prior_matches_monte_carlo() {
+        // Noisy points and lines (σ = 0.2 px) and a noisy plane (its tilt σ 0.01 rad about two axes, its
+        // offset σ 2 mm), many fits with the prior: the spread of three far points' pixels, cross terms
+        // included, against `joint_image_covariance`.
+        use rand::SeedableRng;
+        let t = truth();
+        let (points, edges) = data(&t);
+        let up = Vec3::new(0.0, 0.0, 1.0);
+        let normal = t.rotation * up;
+        let standing = Standing {
+            normal,
+            offset_m: normal.dot(&t.translation.vector) - 0.03,
+            up,
+            height_m: 0.03,
+            tilt_sigma_rad: 0.01,
+            height_sigma_m: 0.002,
+        };
+        let marks =
+            [Point3::new(0.05, -0.04, 0.2), Point3::new(-0.03, 0.06, 0.15), Point3::new(0.0, 0.0, 0.25)];
+        let sigma = 0.2;
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        let mut g = || testkit::pose_setup::gaussian(&mut rng);
+        let reference = fit_standing(&k(), &points, &edges, &t, sigma, Some(&standing)).unwrap();
+        let predicted = reference.joint_image_covariance(&k(), &marks).unwrap();
+        for (i, m) in marks.iter().enumerate() {
+            let block = predicted.fixed_view::<2, 2>(2 * i, 2 * i).into_owned();
+            assert!((block - reference.image_covariance(&k(), m).unwrap()).norm() <= 1e-12 * block.norm());
+        }
+        let centre: Vec<Point2> = marks.iter().map(|m| k().project_pinhole(&(t * m)).unwrap()).collect();
+        // Two unit axes across the plane's normal, for its tilt noise.
+        let a1 = normal.cross(&Vec3::x()).normalize();
+        let a2 = normal.cross(&a1);
+        let under = t.translation.vector - normal * 0.03;
+        let (mut sum, runs) = (DMatrix::zeros(6, 6), 2000);
+        for _ in 0..runs {
+            let (p, e) = noisy(&points, &edges, &mut || sigma * g());
+            let tilt = (a1 * g() + a2 * g()) * standing.tilt_sigma_rad;
+            // The plane turned about its point under the object (not about the camera: that would move it there
+            // by the tilt times 0.8 m), then shifted by the height's noise.
+            let n = UnitQuaternion::from_scaled_axis(tilt) * normal;
+            let s = Standing { normal: n, offset_m: n.dot(&under) + 0.002 * g(), ..standing };
+            let f = fit_standing(&k(), &p, &e, &t, sigma, Some(&s)).unwrap();
+            let d = nalgebra::DVector::from_iterator(
+                6,
+                marks.iter().zip(&centre).flat_map(|(m, c)| {
+                    let u = k().project_pinhole(&(f.camera_T_object * m)).unwrap() - c;
+                    [u.x, u.y]
+                }),
+            );
+            sum += &d * d.transpose();
+        }
+        let measured = sum / runs as f64;
+        let rel = (&measured - &predicted).norm() / predicted.norm();
         assert!(rel < 0.1, "measured {measured} predicted {predicted}");
     }
 
@@ -440,6 +535,15 @@ mod tests {
         assert_eq!(fit(&k(), &bad, &[], &t, 0.1).unwrap_err(), ObjectPoseError::NonFinite);
         let behind = Pose::translation(0.0, 0.0, -1.0);
         assert_eq!(fit(&k(), &points, &[], &behind, 0.1).unwrap_err(), ObjectPoseError::BehindCamera);
+        // The noise is checked with or without a prior.
+        for sigma in [0.0, -1.0, f64::NAN, f64::INFINITY] {
+            assert_eq!(fit(&k(), &points, &[], &t, sigma).unwrap_err(), ObjectPoseError::BadSigma);
+        }
+        // An edge along the line of sight projects to a point: its own error, not "behind the camera".
+        let c = t.inverse() * Point3::origin();
+        let a = t.inverse() * Point3::new(0.0, 0.0, 0.5);
+        let end_on = EdgeMatch { edge: [a, a + (a - c) * 0.1], segment: [Point2::new(1.0, 2.0); 2] };
+        assert_eq!(fit(&k(), &points, &[end_on], &t, 0.1).unwrap_err(), ObjectPoseError::DegenerateEdge);
     }
 
     mod properties {

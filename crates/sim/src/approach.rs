@@ -36,6 +36,9 @@ pub const STANDING_HEIGHT_SIGMA_M: f64 = 1e-3;
 /// stand on its modelled bottom.
 pub const MAX_STANDING_TILT_DEG: f64 = 5.0;
 
+/// A goal image's covariance per mark: the 2×2 blocks `Σ_j` (px², rows `(u, v)`) of the 4 grasp marks.
+pub type MarkCovariances = [[[f64; 2]; 2]; 4];
+
 /// What the approach's estimate did (`report.json`'s `approach_intrinsics`).
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct ApproachReport {
@@ -66,6 +69,13 @@ pub struct ApproachReport {
     /// out): the counterpart of `goal_error_px`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub predicted_goal_error_px: Option<f64>,
+    /// The recomputed grasp goal image's covariance from the refit, per mark (px², the 2×2 blocks `Σ_j` of
+    /// the joint `2n × 2n` covariance `J Σ_pose Jᵀ`, rows `(u, v)`; `K`'s own uncertainty left out).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub goal_covariance_px2: Option<MarkCovariances>,
+    /// Beside it, the recomputed goal image minus the true one, per mark (px, `(u, v)`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub goal_error_per_mark_px: Option<[[f64; 2]; 4]>,
     /// The frame (robot time, s) at which the goal was recomputed.
     pub at_s: f64,
     /// Wall time of the estimate and the new fit (ms).
@@ -85,7 +95,9 @@ struct Matches {
 pub struct Approach {
     matches: Option<Matches>,
     robot: Vec<Pose>,
-    pixels: Vec<Vec<Option<Point2>>>,
+    /// The 4 marks' pixels of each recorded frame (fixed-size: no allocation per frame beyond the vectors'
+    /// growth).
+    pixels: Vec<[Point2; 4]>,
     /// What the estimate did, once it ran.
     pub report: Option<ApproachReport>,
 }
@@ -124,9 +136,12 @@ impl Approach {
 
     /// Records a frame: the marks measured with the joint readings `q` (rad) of the frame.
     pub fn record(&mut self, world: &World, q: &[f64; 6], measured: &[Option<Point2>; 4]) {
-        if self.pending() && measured.iter().all(Option::is_some) {
+        if !self.pending() {
+            return;
+        }
+        if let [Some(a), Some(b), Some(c), Some(d)] = *measured {
             self.robot.push(world.model_arm.forward(q));
-            self.pixels.push(measured.to_vec());
+            self.pixels.push([a, b, c, d]);
         }
     }
 
@@ -147,6 +162,8 @@ impl Approach {
             rms_px: None,
             goal_error_px: None,
             predicted_goal_error_px: None,
+            goal_covariance_px2: None,
+            goal_error_per_mark_px: None,
             at_s: now_s,
             ms: 0.0,
         };
@@ -168,10 +185,12 @@ impl Approach {
         let Some(m) = &self.matches else { return Err("no localization".into()) };
         let sigma = world.scenario.servo.noise_px.max(cell::acquire::TRACKED_MARK_NOISE_PX);
         let k0 = goals.intrinsics;
+        let pixels: Vec<Vec<Option<Point2>>> =
+            self.pixels.iter().map(|f| f.iter().copied().map(Some).collect()).collect();
         let images = ImagePoints {
             intrinsics: &k0,
             target_points: &world.controller_marks,
-            pixels: &self.pixels,
+            pixels: &pixels,
             pixel_sigma: sigma,
         };
         let unknowns = selfcal::Unknowns { x_known: true };
@@ -179,9 +198,7 @@ impl Approach {
         let s = selfcal::calibrate(Setup::EyeToHand, &self.robot, &images, init, &unknowns)
             .map_err(|e| e.to_string())?;
         let k = s.intrinsics;
-        let coordinates = (8 * self.robot.len()) as f64;
-        let measured = s.rms_pixels * (coordinates / (coordinates - 10.0).max(1.0)).sqrt();
-        let sd = s.intrinsics_sigma.map(|v| v * measured.max(1e-12) / sigma);
+        let sd = s.intrinsics_sigma_measured();
         let t = &world.k_true;
         report.intrinsics = Some([k.fx, k.fy, k.cx, k.cy]);
         report.intrinsics_sigma_px = Some(sd);
@@ -196,9 +213,14 @@ impl Approach {
         // The table (`z = 0` of W) in the camera frame, from the camera's pose the same fit gave.
         let camera_T_base = s.z.inverse();
         let table = (camera_T_base.rotation * geometry::Vec3::z(), camera_T_base.translation.vector);
-        let (new, predicted) = self.goals_with(world, m, &k, sigma, table)?;
+        let (new, covariance) = self.goals_with(world, m, &k, sigma, table)?;
         report.goal_error_px = Some(rms(&new.grasp.image, &goals.exact[1]));
-        report.predicted_goal_error_px = predicted;
+        let (a, b) = (&new.grasp.image, &goals.exact[1]);
+        report.goal_error_per_mark_px = Some(std::array::from_fn(|j| [a[j].x - b[j].x, a[j].y - b[j].y]));
+        report.predicted_goal_error_px = covariance
+            .as_ref()
+            .map(|c| (c.iter().map(|s| s[0][0] + s[1][1]).sum::<f64>() / c.len().max(1) as f64).sqrt());
+        report.goal_covariance_px2 = covariance;
         let guard = keep_out_guard(world, &new.grasp.camera_T_gripper);
         controller.retarget(new, k, Some(guard)).map_err(|e| e.to_string())?;
         report.applied = true;
@@ -218,7 +240,7 @@ impl Approach {
         k: &Intrinsics,
         sigma: f64,
         table: (geometry::Vec3, geometry::Vec3),
-    ) -> Result<(cell::Goals, Option<f64>), String> {
+    ) -> Result<(cell::Goals, Option<MarkCovariances>), String> {
         let mut init = m.camera_T_object;
         init.translation.vector *= k.fx / m.focal;
         let up = geometry::Vec3::z();
@@ -242,14 +264,38 @@ impl Approach {
         };
         let (pre, grasp) = (image(&world.base_T_pregrasp)?, image(&world.base_T_grasp)?);
         let object_T_grasp = object_T(&world.base_T_grasp);
-        let traces: Option<Vec<f64>> = (world.controller_marks.iter())
-            .map(|b| fit.image_covariance(k, &(object_T_grasp * b)).map(|c| c.trace()))
-            .collect();
-        let predicted = traces.map(|t| (t.iter().sum::<f64>() / t.len().max(1) as f64).sqrt());
+        let marks = world.controller_marks.map(|b| object_T_grasp * b);
+        let blocks = fit.joint_image_covariance(k, &marks).map(|c| {
+            std::array::from_fn(|j| {
+                let (u, v) = (2 * j, 2 * j + 1);
+                [[c[(u, u)], c[(u, v)]], [c[(v, u)], c[(v, v)]]]
+            })
+        });
         let goals = cell::Goals::from_images(k, &world.controller_marks, Some(&pre), &grasp)
             .map_err(|e| e.to_string())?;
-        Ok((goals, predicted))
+        Ok((goals, blocks))
     }
+}
+
+/// The localization's covariance of the goal image of the gripper's `marks` (gripper frame) at the grasp
+/// `object_T_gripper`, per mark (px², rows `(u, v)`; its 7-dof camera fit's, focal scale included); `None`
+/// without it (no final edge fit) or for a mark at or behind the camera.
+pub(crate) fn localization_goal_covariance(
+    loc: &vision::matching::Localization,
+    object_T_gripper: &Pose,
+    marks: &[Point3; 4],
+) -> Option<MarkCovariances> {
+    let cov = loc.covariance.as_ref()?;
+    let view = vision::camfit::PinholeView {
+        intrinsics: loc.alignment.intrinsics?,
+        camera_T_object: loc.alignment.camera_T_object?,
+    };
+    let rows = |c: nalgebra::Matrix2<f64>| [[c[(0, 0)], c[(0, 1)]], [c[(1, 0)], c[(1, 1)]]];
+    let mut out = [[[0.0; 2]; 2]; 4];
+    for (o, b) in out.iter_mut().zip(marks) {
+        *o = rows(view.image_covariance(cov, &(object_T_gripper * b))?);
+    }
+    Some(out)
 }
 
 #[cfg(test)]

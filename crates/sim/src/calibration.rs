@@ -402,7 +402,7 @@ fn solve(
         pixel_sigma: o.pixel_noise_px.max(MIN_PIXEL_SIGMA),
     };
     if o.intrinsics_from_motion {
-        let s = from_motion(&robot, &images, (x, z), stations.len())?;
+        let s = from_motion(&robot, &images, (x, z))?;
         (x, z) = (s.x, s.z);
         reprojection_rms_px = Some(s.rms);
         intrinsics = Some((s.k, s.sigma));
@@ -435,8 +435,8 @@ fn solve(
     Ok(Solved { x, z, residuals, reprojection_rms_px, warnings, intrinsics })
 }
 
-/// The least pixel noise the fits assume (px): the detector's on rendered frames is of this order.
-const MIN_PIXEL_SIGMA: f64 = 0.05;
+/// The least pixel noise the fits assume (px): the mark tracker's on rendered frames.
+const MIN_PIXEL_SIGMA: f64 = cell::acquire::TRACKED_MARK_NOISE_PX;
 
 /// The bundle adjustment of the intrinsics with both hand-eye unknowns.
 struct FromMotion {
@@ -454,16 +454,12 @@ fn from_motion(
     robot: &[Pose],
     images: &reprojection::ImagePoints,
     init: (Pose, Pose),
-    stations: usize,
 ) -> Result<FromMotion, CalibrationError> {
     let s = selfcal::calibrate(Setup::EyeToHand, robot, images, init, &selfcal::Unknowns::default())
         .map_err(CalibrationError::Intrinsics)?;
-    let coordinates = (8 * stations) as f64;
-    let measured = s.rms_pixels * (coordinates / (coordinates - 16.0).max(1.0)).sqrt();
-    let scale = measured.max(1e-12) / images.pixel_sigma;
     Ok(FromMotion {
         k: s.intrinsics,
-        sigma: s.intrinsics_sigma.map(|v| v * scale),
+        sigma: s.intrinsics_sigma_measured(),
         x: s.x,
         z: s.z,
         rms: s.rms_pixels,

@@ -139,6 +139,9 @@ pub struct LocalizationReport {
     /// counterpart of `goal_error_px`), when the final fit to every edge pixel was made.
     #[serde(default)]
     pub predicted_goal_error_px: Option<f64>,
+    /// The covariance behind it, per grasp mark (px², the 2×2 blocks of `s*`'s covariance, rows `(u, v)`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub goal_covariance_px2: Option<crate::approach::MarkCovariances>,
 }
 
 /// The grasp of a run.

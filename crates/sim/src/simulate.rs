@@ -562,6 +562,7 @@ fn grasp_report(world: &World, base_T_g: &Pose, closed_opening: Option<f64>) -> 
 fn localization_report(world: &World, l: &ObjectLocalization) -> LocalizationReport {
     let loc = &l.located.localization;
     let (rot, trans) = se3::distance(&l.camera_T_object_guess, &(world.camera_T_base * world.base_T_object));
+    let object_T_grasp = world.base_T_object.inverse() * world.base_T_grasp;
     LocalizationReport {
         vertex_matches: loc.matches.len(),
         line_matches: loc.line_matches.len(),
@@ -571,8 +572,10 @@ fn localization_report(world: &World, l: &ObjectLocalization) -> LocalizationRep
         guess_error_deg: rot.to_degrees(),
         guess_error_mm: trans * 1e3,
         ms: l.seconds * 1e3,
-        predicted_goal_error_px: loc.goal_image_sigma_px(
-            &(world.base_T_object.inverse() * world.base_T_grasp),
+        predicted_goal_error_px: loc.goal_image_sigma_px(&object_T_grasp, &world.controller_marks),
+        goal_covariance_px2: crate::approach::localization_goal_covariance(
+            loc,
+            &object_T_grasp,
             &world.controller_marks,
         ),
     }

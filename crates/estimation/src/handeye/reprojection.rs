@@ -9,8 +9,9 @@
 
 use super::{HandEyeError, Setup};
 use crate::lm::{self, Trial};
+use crate::pose::point_jacobian;
 use geometry::se3::{exp, log, twist_transform};
-use geometry::{Intrinsics, Mat3, Mat6, Point2, Point3, Pose, Vec6, skew};
+use geometry::{Intrinsics, Mat6, Point2, Point3, Pose, Vec6};
 use nalgebra::{SMatrix, SVector};
 use std::cell::Cell;
 
@@ -91,30 +92,12 @@ pub(super) fn station_normal(
         cost += w * e.norm_squared();
         count += 1;
         if want_normal {
-            let l = pixel_jacobian(k, &q);
+            let l = point_jacobian(k, &q.coords);
             m += l.transpose() * l * w;
             g += l.transpose() * e * w;
         }
     }
     Some((cost, count, m, g))
-}
-
-/// `∂π(q)/∂ε` of the pinhole pixel of the camera-frame point `q` under the left perturbation `exp(ε) q`
-/// (`ε = (v, ω)`, camera frame): `∂π/∂q · [I, −[q]×]`.
-pub(crate) fn pixel_jacobian(k: &Intrinsics, q: &Point3) -> SMatrix<f64, 2, 6> {
-    let iz = 1.0 / q.z;
-    let dpi = SMatrix::<f64, 2, 3>::new(
-        k.fx * iz,
-        k.skew * iz,
-        -(k.fx * q.x + k.skew * q.y) * iz * iz,
-        0.0,
-        k.fy * iz,
-        -k.fy * q.y * iz * iz,
-    );
-    let mut dq = SMatrix::<f64, 3, 6>::zeros();
-    dq.fixed_view_mut::<3, 3>(0, 0).copy_from(&Mat3::identity());
-    dq.fixed_view_mut::<3, 3>(0, 3).copy_from(&(-skew(&q.coords)));
-    dpi * dq
 }
 
 /// The whole cost; `None` when a point falls behind the camera.

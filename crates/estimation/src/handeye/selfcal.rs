@@ -20,9 +20,10 @@
 //! Levenberg–Marquardt on [`crate::lm::minimize`] (16 unknowns, steps `K += δk`, `X ← X exp(δx)`,
 //! `Z ← Z exp(δz)`), analytic Jacobian.
 
-use super::reprojection::{ImagePoints, camera_T_target, check_image_points, pixel_jacobian, station_maps};
+use super::reprojection::{ImagePoints, camera_T_target, check_image_points, station_maps};
 use super::{HandEyeError, Setup, checks};
 use crate::lm::{self, LeastSquares, LmOptions};
+use crate::pose::point_jacobian;
 use geometry::se3::exp;
 use geometry::{Intrinsics, Pose, Vec6};
 use nalgebra::{SMatrix, SVector};
@@ -82,6 +83,27 @@ pub struct SelfCalibration {
     pub condition: f64,
     /// Levenberg–Marquardt steps accepted.
     pub iterations: usize,
+    /// The pixel coordinates fitted (two per point seen).
+    pub coordinates: usize,
+    /// The unknowns estimated: 16, or 10 with [`Unknowns::x_known`].
+    pub unknowns: usize,
+    /// The pixel noise `covariance` is stated at (px, [`ImagePoints::pixel_sigma`]).
+    pub pixel_sigma: f64,
+}
+
+impl SelfCalibration {
+    /// The pixel noise the residuals measure (px per coordinate): `rms √(m / (m − u))` for `m` coordinates and
+    /// `u` unknowns, the unbiased estimate.
+    pub fn measured_sigma_px(&self) -> f64 {
+        let m = self.coordinates as f64;
+        self.rms_pixels * (m / (m - self.unknowns as f64).max(1.0)).sqrt()
+    }
+
+    /// [`Self::intrinsics_sigma`] at the measured noise instead of the stated one (px).
+    pub fn intrinsics_sigma_measured(&self) -> [f64; 4] {
+        let scale = self.measured_sigma_px().max(1e-12) / self.pixel_sigma;
+        self.intrinsics_sigma.map(|v| v * scale)
+    }
 }
 
 /// The parameters of the fit: `(K, X, Z)`.
@@ -101,7 +123,7 @@ fn point_residual(
     let mut j = SMatrix::<f64, 2, 16>::zeros();
     j.fixed_view_mut::<2, 4>(0, 0)
         .copy_from(&SMatrix::<f64, 2, 4>::new(xn, 0.0, 1.0, 0.0, 0.0, yn, 0.0, 1.0));
-    j.fixed_view_mut::<2, 12>(0, 4).copy_from(&(pixel_jacobian(k, q) * ep));
+    j.fixed_view_mut::<2, 12>(0, 4).copy_from(&(point_jacobian(k, &q.coords) * ep));
     Some((nalgebra::Vector2::new(pred.x - u.x, pred.y - u.y), j))
 }
 
@@ -303,6 +325,9 @@ pub fn calibrate(
         covariance,
         condition,
         iterations: fit.accepted,
+        coordinates: 2 * count,
+        unknowns: if unknowns.x_known { 16 - X_BLOCK.len() } else { 16 },
+        pixel_sigma: sigma,
     })
 }
 

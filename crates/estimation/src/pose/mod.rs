@@ -16,6 +16,7 @@ mod refine;
 mod robust;
 mod warm;
 
+pub(crate) use refine::point_jacobian;
 pub use robust::{RobustOptions, RobustSolution};
 
 use geometry::{CameraError, Intrinsics, Point2, Point3, Pose};

@@ -200,19 +200,32 @@ pub(super) fn soft_centroid(
     soft_centroid_generic(img, win, spans)
 }
 
+/// The row terms of the ellipse spans at `qv = v − c_y`: `ρ² = N_uu (qu + pb)² − N_uu pb² + N_vv qv²`, so the
+/// span of `ρ² ≤ r²` is `u ∈ x0 ± √(base + r²/N_uu)` with `x0 = c_u − pb`, `base = pb² − N_vv qv² / N_uu`
+/// (`pb = N_uv qv / N_uu`); returns `(x0, base)`. The one home of the formula (the AVX2 lanes compute the same
+/// operations four rows at a time).
+#[inline(always)]
+fn row_terms(win: &Window, qv: f64, inv_nuu: f64) -> (f64, f64) {
+    let Window { c, shape: [_, nuv, nvv], .. } = *win;
+    let pb = nuv * qv * inv_nuu;
+    (c.x - pb, pb * pb - nvv * qv * qv * inv_nuu)
+}
+
+/// The inclusive pixel span `[⌈x0 − hw⌉, ⌊x0 + hw⌋]`, `hw = √(base + r2)`, of a row with [`row_terms`]
+/// `(x0, base)`; `(1, 0)` (empty) when `base + r2 < 0`. Branch-free square root, so rows pipeline.
+#[inline(always)]
+fn span(x0: f64, base: f64, r2: f64) -> (i64, i64) {
+    let d = base + r2;
+    let hw = d.max(0.0).sqrt();
+    if d < 0.0 { (1, 0) } else { (iceil(x0 - hw), ifloor(x0 + hw)) }
+}
+
 /// The span `[a, b]` of row `iv` of the ellipse `ρ² ≤ r2` (`r2` over `N_uu`, as [`Window::span_terms`]
 /// gives it) about `win.c`; `b < a` when the row misses it.
 #[inline(always)]
 fn outer_span(win: &Window, iv: i64, inv_nuu: f64, r2: f64) -> (i64, i64) {
-    let Window { c, shape: [_, nuv, nvv], .. } = *win;
-    let qv = iv as f64 - c.y;
-    let pb = nuv * qv * inv_nuu;
-    let d = pb * pb - nvv * qv * qv * inv_nuu + r2;
-    if d < 0.0 {
-        return (1, 0);
-    }
-    let hw = d.sqrt();
-    (iceil(c.x - pb - hw), ifloor(c.x - pb + hw))
+    let (x0, base) = row_terms(win, iv as f64 - win.c.y, inv_nuu);
+    span(x0, base, r2)
 }
 
 /// [`soft_centroid`] without AVX2.
@@ -258,23 +271,15 @@ fn soft_centroid_generic(
 /// roots, pipelined), then the pixels.
 #[inline(always)]
 fn row_spans(rows: &mut [[i32; 6]], v0: i64, win: &Window) {
-    let Window { c, shape: [_, nuv, nvv], radii, .. } = *win;
     let (inv_nuu, r2) = win.span_terms();
     for (k, sp) in rows.iter_mut().enumerate() {
-        let qv = (v0 + k as i64) as f64 - c.y;
-        // ρ² = nuu (qu + pb)² − nuu pb² + nvv qv²: the span of ρ² ≤ r² is qu ∈ −pb ± √(pb² − pc + r²/nuu).
-        let pb = nuv * qv * inv_nuu;
-        let base = pb * pb - nvv * qv * qv * inv_nuu;
-        let x0 = c.x - pb;
+        let (x0, base) = row_terms(win, (v0 + k as i64) as f64 - win.c.y, inv_nuu);
         for (i, &r2) in r2.iter().enumerate() {
-            let d = base + r2;
-            let hw = d.max(0.0).sqrt();
-            let empty = d < 0.0;
-            sp[2 * i] = if empty { 1 } else { iceil(x0 - hw) as i32 };
-            sp[2 * i + 1] = if empty { 0 } else { ifloor(x0 + hw) as i32 };
+            let (a, b) = span(x0, base, r2);
+            (sp[2 * i], sp[2 * i + 1]) = (a as i32, b as i32);
         }
     }
-    if radii.inner <= 0.0 {
+    if win.radii.inner <= 0.0 {
         rows.iter_mut().for_each(|sp| (sp[4], sp[5]) = (1, 0));
     }
 }

@@ -344,6 +344,16 @@ mod tests {
         assert!(r.grasp_error.translation_mm < 1.0, "{:?}", r.grasp_error);
         let a = r.approach_intrinsics.unwrap();
         assert!(a.predicted_goal_error_px.is_some_and(|p| p > 0.0 && p < 1.0), "{a:?}");
+        // The covariance behind it: per mark symmetric positive definite, its mean trace the prediction's
+        // square; the measured per-mark error beside it, its RMS the goal's error.
+        let (cov, err) = (a.goal_covariance_px2.unwrap(), a.goal_error_per_mark_px.unwrap());
+        for [[xx, xy], [yx, yy]] in cov {
+            assert!(xx > 0.0 && yy > 0.0 && xx * yy > xy * xy && (xy - yx).abs() <= 1e-12 * xx.max(yy));
+        }
+        let mean_trace = cov.iter().map(|c| c[0][0] + c[1][1]).sum::<f64>() / 4.0;
+        assert!((mean_trace.sqrt() - a.predicted_goal_error_px.unwrap()).abs() < 1e-12);
+        let rms = (err.iter().map(|e| e[0] * e[0] + e[1] * e[1]).sum::<f64>() / 4.0).sqrt();
+        assert!((rms - a.goal_error_px.unwrap()).abs() < 1e-12, "{rms} {:?}", a.goal_error_px);
     }
 
     /// With the goal from the true projection there is no localization to refine: nothing runs.

@@ -52,7 +52,12 @@ fn mark_jacobian_with(
     let pi0 = Vector3::new(k.fx * iz, k.skew * iz, -(k.fx * p.x + k.skew * p.y) * iz * iz);
     let pi1 = Vector3::new(0.0, k.fy * iz, -k.fy * p.y * iz * iz);
     let a0 = r.tr_mul(&pi0);
-    let a1 = r.tr_mul(&pi1);
+    // Π's second row has no x term: Rᵀ π₁ from R's last two rows.
+    let a1 = Vector3::new(
+        r[(1, 0)] * pi1.y + r[(2, 0)] * pi1.z,
+        r[(1, 1)] * pi1.y + r[(2, 1)] * pi1.z,
+        r[(1, 2)] * pi1.y + r[(2, 2)] * pi1.z,
+    );
     let b = &mark.coords;
     let c0 = b.cross(&a0);
     let c1 = b.cross(&a1);

@@ -13,7 +13,7 @@ use crate::jacobian::{image_jacobian, project_marks};
 use crate::path::PosePath;
 use crate::pose_noise::{frames_for_pose_std, pose_covariance};
 use crate::tracking::{PoseTracker, TrackError};
-use geometry::{Intrinsics, Point2, Point3, Pose, Twist, Vec3, Vec6};
+use geometry::{Intrinsics, Point2, Point3, Pose, Twist, Vec6};
 use nalgebra::Vector2;
 
 /// Which image Jacobian `Ĵ` the control law inverts.
@@ -671,10 +671,15 @@ impl<const N: usize> Servo<N> {
         };
         // Kept a unit quaternion: the pose is the next frame's warm start, and a norm error fed back frame
         // after frame scales the model, which a tracker absorbs in depth (a drift to a false retreat).
-        let pose = Pose::from_parts(
-            pose.translation,
-            nalgebra::UnitQuaternion::new_normalize(*pose.rotation.quaternion()),
-        );
+        let n2 = pose.rotation.quaternion().norm_squared();
+        let pose = if (n2 - 1.0).abs() <= 4.0 * f64::EPSILON {
+            pose
+        } else {
+            Pose::from_parts(
+                pose.translation,
+                nalgebra::UnitQuaternion::new_normalize(*pose.rotation.quaternion()),
+            )
+        };
         state.camera_T_gripper = pose;
         out.camera_T_gripper = pose;
         let (min_depth, depth) = self.depths(&pose);
@@ -707,14 +712,21 @@ impl<const N: usize> Servo<N> {
 
     /// The smallest depth of the marks and the depth of their centroid at `camera_T_gripper` (m).
     fn depths(&self, camera_T_gripper: &Pose) -> (f64, f64) {
+        // Only the depths: the third row of the rotation matrix.
+        let [w, x, y, z] = {
+            let q = camera_T_gripper.rotation.quaternion();
+            [q.w, q.i, q.j, q.k]
+        };
+        let row = [2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y)];
+        let tz = camera_T_gripper.translation.vector.z;
         let mut min_depth = f64::INFINITY;
-        let mut centroid = Vec3::zeros();
+        let mut sum = 0.0;
         for m in &self.marks {
-            let p = camera_T_gripper * m;
-            min_depth = min_depth.min(p.z);
-            centroid += p.coords;
+            let d = row[0] * m.x + row[1] * m.y + row[2] * m.z + tz;
+            min_depth = min_depth.min(d);
+            sum += d;
         }
-        (min_depth, centroid.z / N as f64)
+        (min_depth, sum / N as f64)
     }
 
     /// The mode's Jacobian with the tracked pose at `at` (`None` for a mark at or behind the camera).

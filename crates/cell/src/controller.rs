@@ -151,6 +151,12 @@ pub struct Controller {
     /// The twist last sent (G): after a stop the loop brakes from it to rest within the acceleration
     /// limits.
     sent: Vec6,
+    /// Planned mode: the path last checked against the keep-out ([`crate::route`]).
+    routed: Option<servo::PosePath>,
+    /// Planned mode: the intrusion into the grown keep-out the path started in, which its motion may stay
+    /// within (`KeepOutGuard::check_estimated_within`) until the path's time parameter has passed the
+    /// first of the pair, where the path has left it with room to spare ([`crate::route::Routed`]).
+    allowed: Option<(f64, servo::Intrusion)>,
 }
 
 /// What a servo step asks for.
@@ -192,6 +198,8 @@ impl Controller {
             frames: 0,
             iterations: 0,
             sent: Vec6::zeros(),
+            routed: None,
+            allowed: None,
         })
     }
 
@@ -328,14 +336,15 @@ impl Controller {
     fn keep_out_twist(&mut self, twist: Vec6, now_s: f64) -> Result<Vec6, servo::Intrusion> {
         // The pose and its errors do not depend on the twist: estimated once for every candidate.
         let Some((pose, std)) = self.keep_out_pose() else { return Ok(twist) };
-        let Some(first) = self.keep_out_intrusion(&pose, &std, &twist) else { return Ok(twist) };
+        let allowed = self.path_allowance();
+        let Some(first) = self.keep_out_intrusion(&pose, &std, &twist, allowed) else { return Ok(twist) };
         if !self.may_slow() {
             return Err(first);
         }
         let cfg = self.config.servo;
         for f in [0.5, 0.25, 0.125] {
             let slower = cfg.limits.apply(&(twist * f), &self.sent, cfg.period_s);
-            if self.keep_out_intrusion(&pose, &std, &slower).is_none() {
+            if self.keep_out_intrusion(&pose, &std, &slower, allowed).is_none() {
                 if let Some(sup) = &mut self.supervisor {
                     sup.replace_twist(now_s, &slower);
                 }
@@ -343,6 +352,13 @@ impl Controller {
             }
         }
         Err(first)
+    }
+
+    /// Along the planned path ([`Self::may_slow`]): the intrusion into the grown keep-out the path started
+    /// in, until the path has left it (the time the route gave).
+    fn path_allowance(&self) -> Option<servo::Intrusion> {
+        let tau = self.state()?.tau;
+        self.allowed.filter(|(until, _)| self.may_slow() && tau < *until).map(|(_, i)| i)
     }
 
     /// Whether the keep-out may slow the motion down rather than stop it: only along the planned path
@@ -357,15 +373,17 @@ impl Controller {
     /// The keep-out's verdict on commanding `twist` from the pose it acts on: the filtered pose
     /// (`servo::Servo::filtered_pose_with_std`; one frame's depth is off by centimetres at 1 px of noise,
     /// which near the grasp reads as an intrusion that is not there), the tracked one before the filter
-    /// starts, with the object's box grown by that pose's uncertainty (`cell::guard`).
+    /// starts, with the object's box grown by that pose's uncertainty (`cell::guard`); the motion may stay
+    /// within `allowed` ([`Self::path_allowance`]).
     fn keep_out_intrusion(
         &self,
         pose: &Pose,
         std: &servo::PoseStd,
         twist: &Vec6,
+        allowed: Option<servo::Intrusion>,
     ) -> Option<servo::Intrusion> {
         let cfg = &self.config.servo;
-        self.keep_out.as_ref()?.check_estimated(pose, std, twist, &cfg.limits, cfg.period_s)
+        self.keep_out.as_ref()?.check_estimated_within(pose, std, twist, &cfg.limits, cfg.period_s, allowed)
     }
 
     /// The supervised loop's parameters.
@@ -424,6 +442,18 @@ impl Controller {
             return Ok(Step::Twist(supervised.twist.to_vector()));
         };
         out.timing.step_s = Some(t0.elapsed().as_secs_f64());
+        if let Some(path) = sup.state.path
+            && self.routed != Some(path)
+            && let Some(guard) = &self.keep_out
+        {
+            // A path just planned: routed around the keep-out where the straight one passes through it.
+            let routed = crate::route::route(guard, &self.servo, &path);
+            sup.state.path = Some(routed.path);
+            self.routed = Some(routed.path);
+            let (pose, std) = self.servo.filtered_pose_with_std(&sup.state);
+            let start = guard.intrusion_at(&pose, &std);
+            self.allowed = start.filter(|_| routed.leaves_at > 0.0).map(|s| (routed.leaves_at, s));
+        }
         self.iterations += 1;
         out.step = Some(step);
         out.error_px = step.error_px;
@@ -464,6 +494,8 @@ impl Controller {
     }
 
     fn finish_phase(&mut self, mut out: Output) -> Output {
+        // No command is sent this frame: the next phase (or the brake) starts from rest.
+        self.sent = Vec6::zeros();
         if self.phase == Phase::PreGrasp {
             self.phase = Phase::Grasp;
             self.servo =

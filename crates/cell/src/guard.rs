@@ -56,12 +56,12 @@ impl KeepOutGuard {
         limits: &TwistLimits,
         dt: f64,
     ) -> Option<Intrusion> {
-        self.check_with(&self.keep_out, camera_T_gripper, twist, limits, dt)
+        self.check_grown(0.0, camera_T_gripper, twist, limits, dt, None)
     }
 
-    /// [`Self::check`] from an estimated pose with RMS errors `std`: the object's box is grown by
-    /// `object_sigmas` times the error of the outline point farthest from G (a non-finite `std` refuses
-    /// every motion: nothing is known of where the gripper is).
+    /// [`Self::check`] from an estimated pose with RMS errors `std`: outside the corridor the object's box
+    /// and the table's margin grow by [`Self::growth_m`] (a non-finite `std` refuses every motion: nothing
+    /// is known of where the gripper is).
     pub fn check_estimated(
         &self,
         camera_T_gripper: &Pose,
@@ -70,18 +70,48 @@ impl KeepOutGuard {
         limits: &TwistLimits,
         dt: f64,
     ) -> Option<Intrusion> {
-        let reach = self.reach_m();
-        let to_grasp = (self.base_T_camera * camera_T_gripper).translation.vector
-            - self.keep_out.corridor.world_T_grasp.translation.vector;
-        let grow = self.object_sigmas * std.point_m(reach) + self.scale_error * to_grasp.norm();
+        self.check_estimated_within(camera_T_gripper, std, twist, limits, dt, None)
+    }
+
+    /// [`Self::check_estimated`], the motion also allowed within `allowed` (an intrusion of the grown
+    /// keep-out it may stay in: of that kind and no deeper), whether it starts there or not: a planned
+    /// path from a start inside the grown margin that leaves it (`cell::route`), whose per-frame
+    /// estimates jitter by the pose's noise around it.
+    pub fn check_estimated_within(
+        &self,
+        camera_T_gripper: &Pose,
+        std: &PoseStd,
+        twist: &Vec6,
+        limits: &TwistLimits,
+        dt: f64,
+        allowed: Option<Intrusion>,
+    ) -> Option<Intrusion> {
+        let grow = self.growth_m(camera_T_gripper, std);
         if !grow.is_finite() {
             let unknown = Intrusion::IntoObject { point: 0, depth_m: f64::INFINITY };
             return (*twist != Vec6::zeros()).then_some(unknown);
         }
-        let mut keep_out = self.keep_out;
-        keep_out.object_margin_m += grow;
-        keep_out.table_margin_m += grow;
-        self.check_with(&keep_out, camera_T_gripper, twist, limits, dt)
+        self.check_grown(grow, camera_T_gripper, twist, limits, dt, allowed)
+    }
+
+    /// The intrusion of the gripper resting at the estimated `camera_T_gripper` with RMS errors `std`,
+    /// the keep-out grown outside the corridor by [`Self::growth_m`]; `None` if clear (a non-finite `std`
+    /// is an intrusion of infinite depth).
+    pub fn intrusion_at(&self, camera_T_gripper: &Pose, std: &PoseStd) -> Option<Intrusion> {
+        let grow = self.growth_m(camera_T_gripper, std);
+        if !grow.is_finite() {
+            return Some(Intrusion::IntoObject { point: 0, depth_m: f64::INFINITY });
+        }
+        self.keep_out.intrusion_of_boxes_grown(&(self.base_T_camera * camera_T_gripper), &self.boxes, grow)
+    }
+
+    /// How much the object's box and the table's margin grow outside the corridor for a gripper estimated
+    /// at `camera_T_gripper` with RMS errors `std` (m): `object_sigmas` times the error of the outline
+    /// point farthest from G, plus `scale_error` times the estimated gripper's distance from the grasp.
+    pub fn growth_m(&self, camera_T_gripper: &Pose, std: &PoseStd) -> f64 {
+        let to_grasp = (self.base_T_camera * camera_T_gripper).translation.vector
+            - self.keep_out.corridor.world_T_grasp.translation.vector;
+        self.object_sigmas * std.point_m(self.reach_m()) + self.scale_error * to_grasp.norm()
     }
 
     /// The distance of the gripper's farthest corner from G (m).
@@ -89,21 +119,20 @@ impl KeepOutGuard {
         self.boxes.iter().flat_map(|b| b.corners()).map(|c| c.coords.norm()).fold(0.0, f64::max)
     }
 
-    fn check_with(
+    /// The motion's first intrusion, the keep-out grown by `grow_m` outside the corridor, deeper than
+    /// where it starts and than `allowed`.
+    fn check_grown(
         &self,
-        keep_out: &KeepOut,
+        grow_m: f64,
         camera_T_gripper: &Pose,
         twist: &Vec6,
         limits: &TwistLimits,
         dt: f64,
+        allowed: Option<Intrusion>,
     ) -> Option<Intrusion> {
-        // In the corridor the approach runs close to the table by design: there its margin is not grown.
-        let intrusion = |pose: &Pose| {
-            let k = if keep_out.in_corridor(pose) { &self.keep_out } else { keep_out };
-            k.intrusion_of_boxes(pose, &self.boxes)
-        };
+        let intrusion = |pose: &Pose| self.keep_out.intrusion_of_boxes_grown(pose, &self.boxes, grow_m);
         let mut pose = self.base_T_camera * camera_T_gripper;
-        let start = intrusion(&pose);
+        let start = deeper(intrusion(&pose), allowed);
         let mut t = *twist;
         let periods = steps_to_rest(twist, limits, dt) + 1;
         for _ in 0..periods {
@@ -126,7 +155,7 @@ impl KeepOutGuard {
 }
 
 /// The kind of an intrusion and how deep it is (m).
-fn depth(i: &Intrusion) -> (u8, f64) {
+pub(crate) fn kind_and_depth(i: &Intrusion) -> (u8, f64) {
     match i {
         Intrusion::BelowTable { depth_m, .. } => (0, *depth_m),
         Intrusion::IntoObject { depth_m, .. } => (1, *depth_m),
@@ -134,10 +163,21 @@ fn depth(i: &Intrusion) -> (u8, f64) {
     }
 }
 
+/// Of two intrusions the deeper one when they are of one kind, else the first (or the one there is).
+fn deeper(a: Option<Intrusion>, b: Option<Intrusion>) -> Option<Intrusion> {
+    match (a, b) {
+        (Some(x), Some(y)) => {
+            let ((kx, dx), (ky, dy)) = (kind_and_depth(&x), kind_and_depth(&y));
+            Some(if kx == ky && dy > dx { y } else { x })
+        }
+        (x, y) => x.or(y),
+    }
+}
+
 /// Whether `i` is of the kind the motion started in and no deeper (within 0.1 mm).
-fn no_deeper(start: &Option<Intrusion>, i: &Intrusion) -> bool {
-    let (kind, d) = depth(i);
-    start.as_ref().map(depth).is_some_and(|(k0, d0)| k0 == kind && d <= d0 + 1e-4)
+pub(crate) fn no_deeper(start: &Option<Intrusion>, i: &Intrusion) -> bool {
+    let (kind, d) = kind_and_depth(i);
+    start.as_ref().map(kind_and_depth).is_some_and(|(k0, d0)| k0 == kind && d <= d0 + 1e-4)
 }
 
 #[cfg(test)]

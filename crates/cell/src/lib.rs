@@ -47,6 +47,7 @@ pub mod label_near_goal;
 pub mod observe;
 pub mod pose_tracker;
 pub mod replay;
+pub mod route;
 pub mod stop;
 #[cfg(test)]
 mod tests_support;

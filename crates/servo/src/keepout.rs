@@ -157,7 +157,7 @@ impl KeepOut {
             return Some(past);
         }
         for (i, g) in points.iter().enumerate() {
-            if let Some(below) = self.below_table(i, &(world_T_gripper * g)) {
+            if let Some(below) = self.below_table(i, &(world_T_gripper * g), self.table_margin_m) {
                 return Some(below);
             }
         }
@@ -183,19 +183,39 @@ impl KeepOut {
     /// separating-axis test ([`OrientedBox::penetration`]) against the grown box; the table against every
     /// corner (a box's lowest point is one). An intrusion's `point` is then the index of the box.
     pub fn intrusion_of_boxes(&self, world_T_gripper: &Pose, boxes: &[OrientedBox]) -> Option<Intrusion> {
-        if let Some(past) = self.past_grasp(world_T_gripper) {
-            return Some(past);
+        self.intrusion_of_boxes_grown(world_T_gripper, boxes, 0.0)
+    }
+
+    /// [`Self::intrusion_of_boxes`] for a gripper whose pose is uncertain: outside the corridor both the
+    /// object's and the table's margins grow by `grow_m` (m); in it neither does (the approach runs down
+    /// the corridor close to the table, into the object's box, by design). The corridor's coordinates are
+    /// computed once.
+    pub fn intrusion_of_boxes_grown(
+        &self,
+        world_T_gripper: &Pose,
+        boxes: &[OrientedBox],
+        grow_m: f64,
+    ) -> Option<Intrusion> {
+        let c = &self.corridor;
+        let (lateral, along, angle) = corridor_coordinates(c, world_T_gripper);
+        let on_axis = lateral <= c.radius_m && angle <= c.max_angle_rad;
+        if on_axis && along > c.overshoot_m {
+            return Some(Intrusion::PastGrasp { past_m: along });
         }
+        let in_corridor = on_axis && along >= -c.length_m;
+        let grow = if in_corridor { 0.0 } else { grow_m };
         let placed = |b: &OrientedBox| b.placed(world_T_gripper);
+        let table_margin = self.table_margin_m + grow;
         for (i, b) in boxes.iter().enumerate() {
-            if let Some(below) = placed(b).corners().iter().find_map(|c| self.below_table(i, c)) {
+            if let Some(below) = placed(b).corners().iter().find_map(|p| self.below_table(i, p, table_margin))
+            {
                 return Some(below);
             }
         }
-        if self.in_corridor(world_T_gripper) {
+        if in_corridor {
             return None;
         }
-        let grown = self.object.grown(self.object_margin_m);
+        let grown = self.object.grown(self.object_margin_m + grow);
         boxes.iter().enumerate().find_map(|(i, b)| {
             let depth = grown.penetration(&placed(b));
             (depth > 0.0).then_some(Intrusion::IntoObject { point: i, depth_m: depth })
@@ -210,11 +230,10 @@ impl KeepOut {
             .then_some(Intrusion::PastGrasp { past_m: along })
     }
 
-    /// The point `p` (W, of the gripper's part `i`) below the table plus its margin.
-    fn below_table(&self, i: usize, p: &Point3) -> Option<Intrusion> {
+    /// The point `p` (W, of the gripper's part `i`) below the table plus the margin `margin_m`.
+    fn below_table(&self, i: usize, p: &Point3, margin_m: f64) -> Option<Intrusion> {
         let height = self.table.normal.dot(&p.coords) - self.table.offset_m;
-        (height < self.table_margin_m)
-            .then_some(Intrusion::BelowTable { point: i, depth_m: self.table_margin_m - height })
+        (height < margin_m).then_some(Intrusion::BelowTable { point: i, depth_m: margin_m - height })
     }
 
     /// The first intrusion on the motion from `world_T_gripper` under the body twist `twist` (G) over
@@ -311,6 +330,26 @@ mod tests {
             prop_assert_eq!(std::mem::discriminant(&a.unwrap_or(Intrusion::PastGrasp { past_m: 0.0 })),
                 std::mem::discriminant(&b.unwrap_or(Intrusion::PastGrasp { past_m: 0.0 })));
             prop_assert_eq!(a.is_some(), b.is_some());
+        }
+
+        #[test]
+        fn growing_outside_the_corridor_is_growing_both_margins_and_in_it_nothing(
+            offset in prop::array::uniform6(-0.1..0.1f64),
+            grow in 0.0..0.03f64,
+        ) {
+            let k = world();
+            let g = gripper_at(&k, &Vec6::from(offset));
+            let boxes: Vec<OrientedBox> = points()
+                .iter()
+                .map(|p| OrientedBox { world_T_box: Pose::translation(p.x, p.y, p.z), half_extents: Vec3::repeat(0.004) })
+                .collect();
+            let wider = KeepOut {
+                table_margin_m: k.table_margin_m + grow,
+                object_margin_m: k.object_margin_m + grow,
+                ..k
+            };
+            let expected = if k.in_corridor(&g) { k.intrusion_of_boxes(&g, &boxes) } else { wider.intrusion_of_boxes(&g, &boxes) };
+            prop_assert_eq!(k.intrusion_of_boxes_grown(&g, &boxes, grow), expected);
         }
 
         #[test]

@@ -22,7 +22,7 @@ pub mod waypoint;
 pub use control::{AdaptiveGain, Solver, TwistLimits};
 pub use jacobian::{JacobianError, image_jacobian, mark_jacobian, project_marks, stacked_jacobian};
 pub use keepout::{Corridor, Intrusion, KeepOut, OrientedBox, Plane};
-pub use path::PosePath;
+pub use path::{PosePath, smoothstep};
 pub use pose_noise::{frames_for_pose_std, pose_covariance};
 pub use predictor::{PredictorError, SmithPredictor};
 pub use safety::{StepError, check_image, check_state, decelerate_to_rest, steps_to_rest};

@@ -750,14 +750,9 @@ impl<const N: usize> Servo<N> {
         let path = *state
             .path
             .get_or_insert_with(|| PosePath::new(&t.pose, &self.goal.camera_T_gripper, &self.marks));
-        let (angle, travel) = path.length();
-        let (f, l) = (cfg.path_speed_fraction, &cfg.limits);
         // The path is timed by the smoothstep τ = 3σ² − 2σ³ of a time parameter σ: zero speed at both
         // ends, peak speed 1.5 L/T and peak acceleration 6 L/T², both kept within `f ×` the limits.
-        let duration = (1.5 * angle / (f * l.angular_speed))
-            .max(1.5 * travel / (f * l.linear_speed))
-            .max((6.0 * angle / (f * l.angular_accel)).sqrt())
-            .max((6.0 * travel / (f * l.linear_accel)).sqrt());
+        let duration = path.duration_s(&cfg.limits, cfg.path_speed_fraction);
         let dsigma = (dt / duration.max(dt)).min(1.0);
         let behind = StopReason::DepthTooSmall { depth_m: t.min_depth };
         let s_old = project_marks(k, &path.at(smoothstep(state.tau)), &self.marks).map_err(|_| behind)?;

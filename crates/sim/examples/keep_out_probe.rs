@@ -85,12 +85,14 @@ fn probe(
             stopped_at = Some(tick);
             if let cell::Status::Stopped(cell::StopReason::KeepOut(i)) = t.output.status {
                 let std = t.controller.keep_out_pose().map(|p| p.1);
+                let state = t.controller.state();
                 eprintln!(
-                    "STOP {index} {} tick {tick} {:?} tau {:.3} v {:.3} {i:?} std {std:?}",
+                    "STOP {index} {} tick {tick} {:?} tau {:.3} v {:.3} bend_mm {:.0} {i:?} std {std:?}",
                     mode.name(),
                     t.controller.phase(),
                     t.output.tau,
-                    t.controller.state().map_or(f64::NAN, |s| s.twist.fixed_rows::<3>(0).norm()),
+                    state.map_or(f64::NAN, |s| s.twist.fixed_rows::<3>(0).norm()),
+                    state.and_then(|s| s.path).map_or(f64::NAN, |p| p.bend().norm() * 1e3),
                 );
             }
         }
@@ -107,8 +109,8 @@ fn probe(
             return;
         };
         let truth = keep_out_guard(w, &(w.camera_T_base * w.base_T_grasp));
-        let reach = guard.reach_m();
-        let margin = guard.keep_out.object_margin_m + guard.object_sigmas * std.point_m(reach);
+        // The guard's whole margin: the box's own, the pose's uncertainty and the scale term.
+        let margin = guard.keep_out.object_margin_m + guard.growth_m(&pose, &std);
         let est = guard.base_T_camera * pose;
         let est_clear = clearance(&guard.keep_out, &est, guard, margin);
         let true_clear = clearance(&truth.keep_out, &base_T_g, &truth, 0.0);

@@ -126,7 +126,11 @@ fn a_rendered_batch_gives_the_same_summary_on_one_and_two_threads() {
     assert!(m["mark_lost_share"].as_f64().is_some());
     let csv = std::fs::read_to_string(d1.join("runs.csv")).unwrap();
     let header = csv.lines().next().unwrap();
-    assert!(header.contains(",frames_with_lost_mark") && header.ends_with(",robot_time_s"), "{header}");
+    assert!(
+        header.contains(",frames_with_lost_mark,robot_time_s") && header.ends_with(",collisions"),
+        "{header}"
+    );
+    assert!(m["runs_with_collision"].as_u64().is_some());
     for d in [d1, d2] {
         let _ = std::fs::remove_dir_all(d);
     }

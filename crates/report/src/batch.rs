@@ -36,6 +36,9 @@ pub struct RunRecord {
     /// Robot time to grasp (s; `report.json`'s `robot_time_s`).
     #[serde(default)]
     pub robot_time_s: f64,
+    /// Contacts of the fingers or the palm with the object or the table (`report.json`'s `collisions`).
+    #[serde(default)]
+    pub collisions: u32,
 }
 
 impl RunRecord {
@@ -55,6 +58,7 @@ impl RunRecord {
             mark_left_image: r.min_margin_to_image_border_px < 0.0 || r.stop_reason == "mark_left_image",
             frames_with_lost_mark: r.frames_with_lost_mark,
             robot_time_s: r.robot_time_s,
+            collisions: r.collisions,
         }
     }
 }
@@ -126,6 +130,9 @@ pub struct ModeSummary {
     pub mark_left_image_share: f64,
     /// Share of all runs with a frame in which the tracker lost a mark (rendered observations).
     pub mark_lost_share: f64,
+    /// Runs with a collision (fingers or palm against the object or the table), converged or not.
+    #[serde(default)]
+    pub runs_with_collision: usize,
     /// How many runs ended for each reason (`converged` included).
     pub stop_reasons: BTreeMap<String, usize>,
     /// Success and field-of-view losses by start rotation.
@@ -215,6 +222,7 @@ pub fn summarize_modes(
                 grasp_rotation_deg: quantiles(ok.iter().map(|r| r.grasp_rotation_deg)),
                 mark_left_image_share: share(rs.iter().filter(|r| r.mark_left_image).count(), rs.len()),
                 mark_lost_share: share(rs.iter().filter(|r| r.frames_with_lost_mark > 0).count(), rs.len()),
+                runs_with_collision: rs.iter().filter(|r| r.collisions > 0).count(),
                 stop_reasons,
                 by_rotation,
             }
@@ -260,13 +268,13 @@ pub fn summary_markdown(s: &BatchSummary) -> String {
     out.push_str(
         "Iterations, robot time to grasp and errors: median / 90th percentile over the converged runs.\n\n\
          | mode | runs | success | iterations | robot time to grasp (s) | final image error (px) | \
-         grasp error (mm) | grasp error (deg) | mark left the image | mark lost by the tracker |\n\
-         |---|---|---|---|---|---|---|---|---|---|\n",
+         grasp error (mm) | grasp error (deg) | mark left the image | mark lost by the tracker | \
+         runs with a collision |\n|---|---|---|---|---|---|---|---|---|---|---|\n",
     );
     for m in &s.modes {
         let _ = writeln!(
             out,
-            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
             m.mode,
             m.runs,
             pct(m.success_rate),
@@ -276,7 +284,8 @@ pub fn summary_markdown(s: &BatchSummary) -> String {
             q(&m.grasp_translation_mm, 2),
             q(&m.grasp_rotation_deg, 3),
             pct(m.mark_left_image_share),
-            pct(m.mark_lost_share)
+            pct(m.mark_lost_share),
+            m.runs_with_collision
         );
     }
     out.push_str("\n## Stop reasons\n\n| mode | reasons |\n|---|---|\n");
@@ -312,12 +321,12 @@ pub fn summary_markdown(s: &BatchSummary) -> String {
 pub fn records_csv(records: &[RunRecord]) -> String {
     let mut out = String::from(
         "trial,mode,start_rotation_deg,converged,stop_reason,iterations,final_image_error_px,\
-         grasp_translation_mm,grasp_rotation_deg,mark_left_image,frames_with_lost_mark,robot_time_s\n",
+         grasp_translation_mm,grasp_rotation_deg,mark_left_image,frames_with_lost_mark,robot_time_s,collisions\n",
     );
     for r in records {
         let _ = writeln!(
             out,
-            "{},{},{:.4},{},{},{},{:.6},{:.4},{:.5},{},{},{:.2}",
+            "{},{},{:.4},{},{},{},{:.6},{:.4},{:.5},{},{},{:.2},{}",
             r.trial,
             r.mode,
             r.start_rotation_deg,
@@ -329,7 +338,8 @@ pub fn records_csv(records: &[RunRecord]) -> String {
             r.grasp_rotation_deg,
             r.mark_left_image as u8,
             r.frames_with_lost_mark,
-            r.robot_time_s
+            r.robot_time_s,
+            r.collisions
         );
     }
     out
@@ -469,6 +479,7 @@ mod tests {
             mark_left_image: left,
             frames_with_lost_mark: if left { 3 } else { 0 },
             robot_time_s: 0.04 * it as f64,
+            collisions: u32::from(left),
         }
     }
 
@@ -502,6 +513,7 @@ mod tests {
         assert!((s[1].mark_left_image_share - 2.0 / 3.0).abs() < 1e-12);
         assert!((s[1].mark_lost_share - 2.0 / 3.0).abs() < 1e-12);
         assert_eq!(s[0].mark_lost_share, 0.0);
+        assert_eq!((s[0].runs_with_collision, s[1].runs_with_collision), (0, 2));
         assert_eq!(s[1].stop_reasons["mark_left_image"], 2);
         assert_eq!(s[1].by_rotation.len(), 2);
         // 120 deg falls in the last (closed) bin.

@@ -52,6 +52,11 @@ pub trait FrameController {
     fn on_frame(&mut self, stamp_s: f64, image: &GrayImage) -> NodeOutput;
     /// The camera's calibration changed (a `CameraInfo` arrived with a different one).
     fn set_camera(&mut self, camera: Camera);
+    /// After a final stop: the next period of the braking to rest within the acceleration limits (the
+    /// gripper's body twist in G); `None` once at rest, or for a controller that does not brake.
+    fn brake(&mut self) -> Option<[f64; 6]> {
+        None
+    }
 }
 
 /// Frames in a row with a mark lost after which the marks are acquired again over the whole image.
@@ -160,7 +165,10 @@ pub fn node_output(out: &cell::Output) -> NodeOutput {
         }
         Status::Stopped(r) => {
             let status = if retries(&r) { RunStatus::Running } else { RunStatus::Stopped };
-            NodeOutput { error_px: out.error_px, ..NodeOutput::zero(status, Some(r.name())) }
+            // A final stop brakes from the twist last sent (the first period of it here; the node asks
+            // for the others, `FrameController::brake`); a retried one starts afresh from rest.
+            let twist_G = if retries(&r) { [0.0; 6] } else { twist_G };
+            NodeOutput { twist_G, error_px: out.error_px, ..NodeOutput::zero(status, Some(r.name())) }
         }
     }
 }
@@ -189,6 +197,15 @@ impl FrameController for CellServo {
         node_output(&out)
     }
 
+    fn brake(&mut self) -> Option<[f64; 6]> {
+        if self.controller.at_rest() {
+            return None;
+        }
+        let frame = Frame { stamp_s: f64::NAN, observation: Observation::Missing, joints: None };
+        let t = self.controller.on_frame(&frame).twist.to_vector();
+        Some(std::array::from_fn(|i| t[i]))
+    }
+
     fn set_camera(&mut self, camera: Camera) {
         if camera == self.camera {
             return;
@@ -215,6 +232,27 @@ mod tests {
 
     fn goal_pose() -> Pose {
         Pose::translation(0.0, 0.0, 0.5)
+    }
+
+    #[test]
+    fn a_final_stop_passes_the_braking_on_and_a_retried_one_starts_from_rest() {
+        let braking = geometry::Twist::from_vector(&geometry::Vec6::new(0.0, 0.0, 0.2, 0.0, 0.1, 0.0));
+        let out = |reason: StopReason| cell::Output {
+            stamp_s: 1.0,
+            twist: braking,
+            status: Status::Stopped(reason),
+            phase: cell::Phase::PreGrasp,
+            measured: [None; 4],
+            error_px: f64::NAN,
+            tau: 0.0,
+            step: None,
+            timing: cell::Timing::default(),
+        };
+        let keep_out = servo::Intrusion::BelowTable { point: 0, depth_m: 0.001 };
+        let stopped = node_output(&out(StopReason::KeepOut(keep_out)));
+        assert_eq!((stopped.status, stopped.twist_G), (RunStatus::Stopped, [0.0, 0.0, 0.2, 0.0, 0.1, 0.0]));
+        let retried = node_output(&out(StopReason::MarksNotFound));
+        assert_eq!((retried.status, retried.twist_G), (RunStatus::Running, [0.0; 6]));
     }
 
     /// The camera's frame: the marks drawn at the pixels the (distorted) camera sees them.

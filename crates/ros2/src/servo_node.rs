@@ -2,7 +2,8 @@
 //!
 //! On each `Image` the [`FrameController`] gives a twist, published as `TwistStamped` (stamp = the image's,
 //! frame = the gripper's `frame_id`, the body twist in G) with a `std_msgs/String` status (JSON). Once
-//! converged or stopped it stays so: a zero twist for every image. While running, a zero twist stamped now
+//! converged or stopped it stays so: after a stop the braking to rest within the acceleration limits, one
+//! period per image ([`FrameController::brake`]), then a zero twist for every image. While running, a zero twist stamped now
 //! when no image has come for [`WATCHDOG_S`]. On SIGINT/SIGTERM (the stop flag): a zero twist, its
 //! acknowledgement awaited, then nothing more.
 
@@ -165,7 +166,7 @@ impl Servoing<'_> {
         self.last_watchdog = None;
         self.summary.images += 1;
         let out = match &self.latched {
-            Some(l) => NodeOutput { twist_G: [0.0; 6], ..l.clone() },
+            Some(l) => NodeOutput { twist_G: self.controller.brake().unwrap_or([0.0; 6]), ..l.clone() },
             None => match &msg.decoded {
                 Some(Ok(())) => self.controller.on_frame(msg.header.stamp.seconds(), &self.gray.borrow()),
                 // Not decoded (the seed decodes whenever nothing is latched).

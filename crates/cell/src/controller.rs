@@ -157,7 +157,15 @@ pub struct Controller {
     /// within (`KeepOutGuard::check_estimated_within`) until the path's time parameter has passed the
     /// first of the pair, where the path has left it with room to spare ([`crate::route::Routed`]).
     allowed: Option<(f64, servo::Intrusion)>,
+    /// Periods in a row the keep-out's past-the-grasp refusal was braked through ([`PAST_GRASP_HOLDS`]).
+    holds: u32,
 }
+
+/// A motion refused for running past the grasp along the corridor brakes for up to this many periods in a
+/// row before the loop stops: the refusal comes from one frame's estimate of the depth (its noise reaches
+/// the corridor's overshoot allowance now and then at the grasp), the braking is the motion the stop would
+/// make, and the next frames' estimates decide.
+pub const PAST_GRASP_HOLDS: u32 = 5;
 
 /// What a servo step asks for.
 enum Step {
@@ -200,6 +208,7 @@ impl Controller {
             sent: Vec6::zeros(),
             routed: None,
             allowed: None,
+            holds: 0,
         })
     }
 
@@ -332,16 +341,28 @@ impl Controller {
     /// The twist to send under the keep-out: `twist` when its motion then the stop is clear; else, where
     /// slowing down is allowed ([`Self::may_slow`]), the fastest of `twist / 2ᵏ` (`k = 1..=3`, within the
     /// acceleration limits of the twist last sent) whose motion is clear, recorded as the period's twist;
-    /// else the intrusion (the loop stops and brakes).
+    /// past the grasp, the braking for up to [`PAST_GRASP_HOLDS`] periods in a row; else the intrusion
+    /// (the loop stops and brakes).
     fn keep_out_twist(&mut self, twist: Vec6, now_s: f64) -> Result<Vec6, servo::Intrusion> {
         // The pose and its errors do not depend on the twist: estimated once for every candidate.
         let Some((pose, std)) = self.keep_out_pose() else { return Ok(twist) };
         let allowed = self.path_allowance();
-        let Some(first) = self.keep_out_intrusion(&pose, &std, &twist, allowed) else { return Ok(twist) };
+        let Some(first) = self.keep_out_intrusion(&pose, &std, &twist, allowed) else {
+            self.holds = 0;
+            return Ok(twist);
+        };
+        let cfg = self.config.servo;
+        if matches!(first, servo::Intrusion::PastGrasp { .. }) && self.holds < PAST_GRASP_HOLDS {
+            self.holds += 1;
+            let brake = servo::decelerate_to_rest(&self.sent, &cfg.limits, cfg.period_s);
+            if let Some(sup) = &mut self.supervisor {
+                sup.replace_twist(now_s, &brake);
+            }
+            return Ok(brake);
+        }
         if !self.may_slow() {
             return Err(first);
         }
-        let cfg = self.config.servo;
         for f in [0.5, 0.25, 0.125] {
             let slower = cfg.limits.apply(&(twist * f), &self.sent, cfg.period_s);
             if self.keep_out_intrusion(&pose, &std, &slower, allowed).is_none() {

@@ -121,3 +121,43 @@ proptest! {
         }
     }
 }
+
+#[test]
+fn a_goal_past_the_grasp_brakes_through_the_holds_then_stops_short_of_the_overshoot() {
+    let (base_T_camera, guard, base_T_grasp) = cell();
+    let camera_T_base = base_T_camera.inverse();
+    // The goal 2 cm past the grasp along the approach (the corridor allows 5 mm); the start on the axis
+    // 6 cm before it.
+    let past = base_T_grasp * Pose::translation(0.0, 0.0, 0.02);
+    let goals = Goals::from_images(&k(), &marks(), None, &project(&(camera_T_base * past))).unwrap();
+    let config = CellConfig::default();
+    let (lim, dt) = (config.servo.limits, config.servo.period_s);
+    let mut c = Controller::new(config, goals, k(), marks()).unwrap().with_keep_out(guard.clone());
+    let mut g = camera_T_base * base_T_grasp * Pose::translation(0.0, 0.0, -0.06);
+    let (mut previous, mut braking, mut stop) = (Vec6::zeros(), 0, None);
+    for i in 0..600 {
+        let frame = Frame {
+            stamp_s: i as f64 * dt,
+            observation: Observation::Marks(project(&g).map(Some)),
+            joints: None,
+        };
+        let out = c.on_frame(&frame);
+        let t = out.twist.to_vector();
+        let (dv, dw) = norms(&(t - previous));
+        assert!(dv <= lim.linear_accel * dt + 1e-9 && dw <= lim.angular_accel * dt + 1e-9, "frame {i}");
+        if let Status::Stopped(r) = out.status {
+            stop.get_or_insert(r);
+        } else if norms(&t).0 < norms(&previous).0 - 1e-12 {
+            braking += 1;
+        }
+        if stop.is_some() && t == Vec6::zeros() {
+            break;
+        }
+        g *= se3::exp(&(t * dt));
+        previous = t;
+        let along = (base_T_grasp.inverse() * base_T_camera * g).translation.z;
+        assert!(along <= guard.keep_out.corridor.overshoot_m, "frame {i}: {along} m past the grasp");
+    }
+    assert!(matches!(stop, Some(StopReason::KeepOut(servo::Intrusion::PastGrasp { .. }))), "{stop:?}");
+    assert!(braking >= cell::controller::PAST_GRASP_HOLDS, "{braking} braking periods before the stop");
+}

@@ -118,6 +118,9 @@ reasons! {
         MarkOutside([(f64, f64); 4]) => ("a mark is outside the image at the start ({0:?})"),
         /// The gripper collides with the object or the table.
         Collides => ("the gripper collides at the start"),
+        /// The marks' plate faces away from the camera: its normal is this far (deg) from the direction to
+        /// the camera, more than `world::MAX_START_FACING_DEG`.
+        FacingAway(f64) => ("the marks' plate faces away from the camera at the start ({0:.0} deg from it)"),
     }
 
     /// Reasons a calibration run fails.

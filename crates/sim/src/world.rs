@@ -19,6 +19,12 @@ use servo::project_marks;
 /// Penetrations deeper than this count as collisions (m).
 pub const CONTACT_TOLERANCE_M: f64 = 5e-4;
 
+/// A start is drawn again when the marks' plate faces the camera at more than this angle (deg): the angle
+/// between the plate's normal on the marks' side (−z of G, away from the fingers) and the direction from
+/// the marks' centroid to the camera. Beyond 90° the plate hides the marks; near it a disk's image is a
+/// sliver (cos 70° = 0.34 of its width) that the detector does not find.
+pub const MAX_START_FACING_DEG: f64 = 70.0;
+
 /// What `run --calibrate` reports of its simulated hand-eye calibration (errors against the simulation's
 /// truth).
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -290,7 +296,28 @@ impl World {
         if self.penetration(base_T_start, self.scenario.gripper.opening_m) > CONTACT_TOLERANCE_M {
             return Err(StartRejected::Collides);
         }
+        if let Some(angle) = self.plate_facing_deg(base_T_start)
+            && angle > MAX_START_FACING_DEG
+        {
+            return Err(StartRejected::FacingAway(angle));
+        }
         Ok(q)
+    }
+
+    /// The angle (deg) between the marks' plate normal on the marks' side (−z of G) and the direction from
+    /// the marks' centroid to the camera, the gripper at `base_T_gripper`; `None` when no mark sits on the
+    /// plate (every mark in front of the palm's back face: no plate is mounted, `crate::view`).
+    pub fn plate_facing_deg(&self, base_T_gripper: &Pose) -> Option<f64> {
+        let g = &self.scenario.gripper;
+        let palm_back = g.fingertip_m - g.finger_m[2] - g.palm_m[2];
+        if !self.marks.iter().any(|b| b.z <= palm_back + 1e-4) {
+            return None;
+        }
+        let camera_T_gripper = self.camera_T_base * base_T_gripper;
+        let normal = camera_T_gripper.rotation * -Vec3::z();
+        let to_camera = -(camera_T_gripper * self.marks_centroid()).coords;
+        let cos = normal.dot(&to_camera) / to_camera.norm();
+        Some(cos.clamp(-1.0, 1.0).acos().to_degrees())
     }
 
     /// The true arm's joints at the pre-grasp: the inverse kinematics from the scenario's seed joints.
@@ -344,5 +371,35 @@ impl World {
             if touch(mid) { w = mid } else { open = mid }
         }
         Ok((open, collisions))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_plate_faces_the_camera_at_the_pre_grasp_and_away_once_turned_over() {
+        let world = World::new(&Scenario::default()).unwrap();
+        let at = world.plate_facing_deg(&world.base_T_pregrasp).unwrap();
+        assert!(at < MAX_START_FACING_DEG, "{at} deg at the pre-grasp");
+        // Turned by 180° about an axis through the marks' centroid across the line of sight: the normal
+        // flips about that axis and the direction to the camera stays, so the angle becomes 180° − it.
+        let c_T_pre = world.camera_T_base * world.base_T_pregrasp;
+        let c = (c_T_pre * world.marks_centroid()).coords;
+        let across = c.cross(&Vec3::x()).normalize();
+        let turn = Pose::from(Translation3::from(c))
+            * Pose::from_parts(
+                Translation3::identity(),
+                UnitQuaternion::from_axis_angle(&nalgebra::Unit::new_normalize(across), std::f64::consts::PI),
+            )
+            * Pose::from(Translation3::from(-c));
+        let over = world.base_T_camera * turn * c_T_pre;
+        let away = world.plate_facing_deg(&over).unwrap();
+        assert!((away - (180.0 - at)).abs() < 1e-9, "{away} against {at}");
+        assert!(matches!(
+            world.feasible_start(&over, &world.pregrasp_joints().unwrap()),
+            Err(StartRejected::FacingAway(_) | StartRejected::Unreachable(_) | StartRejected::Collides)
+        ));
     }
 }

@@ -117,7 +117,7 @@ fn probe(
         let table = w
             .gripper_boxes(&base_T_g, w.scenario.gripper.opening_m)
             .iter()
-            .map(|b| b.below_table())
+            .map(sim::collision::below_table)
             .fold(0.0, f64::max);
         // The estimated gripper in the estimated object's frame against the truth, in camera axes.
         let obj_est = guard.keep_out.object.world_T_box;

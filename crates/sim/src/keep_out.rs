@@ -64,11 +64,7 @@ pub fn keep_out_guard(world: &World, camera_T_grasp: &Pose) -> KeepOutGuard {
             overshoot_m: OVERSHOOT_M,
         },
     };
-    let boxes = world
-        .gripper_boxes(&Pose::identity(), world.scenario.gripper.opening_m)
-        .iter()
-        .map(|b| b.oriented())
-        .collect();
+    let boxes = world.gripper_boxes(&Pose::identity(), world.scenario.gripper.opening_m).to_vec();
     KeepOutGuard {
         keep_out,
         base_T_camera: world.base_T_camera,

@@ -2,7 +2,7 @@
 //! the marks; the start pose, and the collision check of fingers and palm against the object and the table.
 
 use crate::calibration::{self, Bench, Calibration, CalibrationError, CalibrationOptions};
-use crate::collision::{Obb, ObjectCollider};
+use crate::collision::{ObjectCollider, below_table, placed_box};
 pub use crate::error::SimError;
 use crate::error::{BadScenario, Infeasible, StartRejected};
 use crate::grasp::{self, Cell};
@@ -14,7 +14,7 @@ use nalgebra::{Translation3, UnitQuaternion};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use robot::Arm;
-use servo::project_marks;
+use servo::{OrientedBox, project_marks};
 
 /// Penetrations deeper than this count as collisions (m).
 pub const CONTACT_TOLERANCE_M: f64 = 5e-4;
@@ -202,15 +202,15 @@ impl World {
 
     /// The two fingers and the palm as boxes in W, fingers open by `opening` (m): `[+y finger, −y finger,
     /// palm]`.
-    pub fn gripper_boxes(&self, base_T_gripper: &Pose, opening: f64) -> [Obb; 3] {
+    pub fn gripper_boxes(&self, base_T_gripper: &Pose, opening: f64) -> [OrientedBox; 3] {
         let g = &self.scenario.gripper;
         let [ft, fw, fl] = g.finger_m;
         let zc = g.fingertip_m - fl / 2.0;
         let half_f = Vec3::new(fw / 2.0, ft / 2.0, fl / 2.0);
-        let left = Obb::new(base_T_gripper, Vec3::new(0.0, opening / 2.0 + ft / 2.0, zc), half_f);
-        let right = Obb::new(base_T_gripper, Vec3::new(0.0, -opening / 2.0 - ft / 2.0, zc), half_f);
+        let left = placed_box(base_T_gripper, Vec3::new(0.0, opening / 2.0 + ft / 2.0, zc), half_f);
+        let right = placed_box(base_T_gripper, Vec3::new(0.0, -opening / 2.0 - ft / 2.0, zc), half_f);
         let [px, py, pz] = g.palm_m;
-        let palm = Obb::new(
+        let palm = placed_box(
             base_T_gripper,
             Vec3::new(0.0, 0.0, g.fingertip_m - fl - pz / 2.0),
             Vec3::new(px / 2.0, py / 2.0, pz / 2.0),
@@ -223,7 +223,7 @@ impl World {
     pub fn penetration(&self, base_T_gripper: &Pose, opening: f64) -> f64 {
         self.gripper_boxes(base_T_gripper, opening)
             .iter()
-            .map(|b| self.collider.penetration(b).max(b.below_table()))
+            .map(|b| self.collider.penetration(b).max(below_table(b)))
             .fold(0.0, f64::max)
     }
 

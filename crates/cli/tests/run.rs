@@ -119,8 +119,9 @@ fn assert_bad_input(args: &[&str], needle: &str) {
 #[test]
 fn an_unverifiable_localization_exits_3_with_one_line() {
     // A localization that cannot be verified is valid input and a task not done, never a goal image.
-    // The controller's focal length is 60% long: beyond the localization's focal scale search (0.8-1.33).
-    let text = "[object]\nshape = \"house\"\n[camera]\nfocal_error = 0.6\n";
+    // The controller's focal length is 2.5 times the true one: beyond the localization's focal scale search
+    // (0.8-1.33) and the plausible range of a returned camera (0.5-2 times the guess).
+    let text = "[object]\nshape = \"house\"\n[camera]\nfocal_error = 1.5\n";
     let dir = tmp("unverified");
     let unverified = scenario_file(&dir, "unverified.toml", text);
     let out_dir = dir.join("out");

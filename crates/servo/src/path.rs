@@ -26,10 +26,11 @@ pub struct PosePath {
 }
 
 /// The path's time scaling, the pose parameter `τ = 3σ² − 2σ³` of the time parameter `σ ∈ [0, 1]`: zero
-/// speed at both ends (the planned mode's timing).
+/// speed at both ends (the planned mode's timing); `σ` is clamped to `[0, 1]`.
 #[inline]
 pub fn smoothstep(sigma: f64) -> f64 {
-    sigma * sigma * (3.0 - 2.0 * sigma)
+    let s = sigma.clamp(0.0, 1.0);
+    s * s * (3.0 - 2.0 * s)
 }
 
 /// Samples of the time parameter over which a bent path's timing is bounded.

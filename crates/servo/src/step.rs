@@ -10,7 +10,7 @@ use crate::control::{
 };
 use crate::error_filter;
 use crate::jacobian::{image_jacobian, project_marks};
-use crate::path::PosePath;
+use crate::path::{PosePath, smoothstep};
 use crate::pose_noise::{frames_for_pose_std, pose_covariance};
 use crate::tracking::{PoseTracker, TrackError};
 use geometry::{Intrinsics, Point2, Point3, Pose, Twist, Vec6};
@@ -438,13 +438,6 @@ pub struct Servo<const N: usize> {
     pub intrinsics: Intrinsics,
     /// The goal.
     pub goal: Goal<N>,
-}
-
-/// `3σ² − 2σ³`: a time scaling from 0 to 1 with zero slope at both ends.
-#[inline]
-fn smoothstep(sigma: f64) -> f64 {
-    let s = sigma.clamp(0.0, 1.0);
-    s * s * (3.0 - 2.0 * s)
 }
 
 /// Whether the paper's law (not the planned path) serves this step.

@@ -438,6 +438,23 @@ mod tests {
             .collect()
     }
 
+    /// The cube's corners seen by `t`, each pixel with independent noise drawn from `noise` on both axes.
+    fn noisy_cube(
+        t: &PinholeView,
+        noise: &rand_distr::Normal<f64>,
+        rng: &mut rand_chacha::ChaCha8Rng,
+    ) -> Vec<PointObs> {
+        use rand_distr::Distribution;
+        let mut draw = || noise.sample(rng);
+        cube_points()
+            .iter()
+            .map(|p| {
+                let q = t.project(p).unwrap();
+                PointObs { object: *p, image: Point2::new(q.x + draw(), q.y + draw()) }
+            })
+            .collect()
+    }
+
     fn truth() -> PinholeView {
         let r = nalgebra::Rotation3::from_euler_angles(0.5, -0.4, 0.3);
         PinholeView {
@@ -456,7 +473,7 @@ mod tests {
     #[test]
     fn the_covariance_predicts_the_scatter_of_a_far_point_over_noisy_fits() {
         use rand::SeedableRng;
-        use rand_distr::{Distribution, Normal};
+        use rand_distr::Normal;
         let t = truth();
         let far = Point3::new(0.25, -0.15, 0.1);
         let noise = Normal::new(0.0, 0.3).unwrap();
@@ -464,14 +481,7 @@ mod tests {
         let (mut sq, mut predicted, mut s2) = (0.0, 0.0, 0.0);
         let n = 300;
         for _ in 0..n {
-            let pts: Vec<PointObs> = cube_points()
-                .iter()
-                .map(|p| {
-                    let q = t.project(p).unwrap();
-                    let image = Point2::new(q.x + noise.sample(&mut rng), q.y + noise.sample(&mut rng));
-                    PointObs { object: *p, image }
-                })
-                .collect();
+            let pts = noisy_cube(&t, &noise, &mut rng);
             let fit = fit_view(&pts, &[], &t, 10.0, 50).unwrap();
             sq += (fit.project(&far).unwrap() - t.project(&far).unwrap()).norm_squared();
             let (cov, (sigma, _)) = covariance(&pts, &[], &fit, 10.0, None).unwrap();
@@ -506,14 +516,7 @@ mod tests {
         let (mut sq_f, mut sq_far, mut var_f, mut var_far) = (0.0, 0.0, 0.0, 0.0);
         let n = 300;
         for _ in 0..n {
-            let pts: Vec<PointObs> = cube_points()
-                .iter()
-                .map(|p| {
-                    let q = t.project(p).unwrap();
-                    let image = Point2::new(q.x + noise.sample(&mut rng), q.y + noise.sample(&mut rng));
-                    PointObs { object: *p, image }
-                })
-                .collect();
+            let pts = noisy_cube(&t, &noise, &mut rng);
             let focal = t.intrinsics.fx
                 * (sigma_log * sigma_px * Normal::new(0.0, 1.0).unwrap().sample(&mut rng)).exp();
             let prior = FocalPrior { focal, sigma_log };

@@ -384,6 +384,21 @@ impl Candidate {
         supports || (gradient && self.evidence.is_some_and(|e| e.accepted(&params.evidence)))
     }
 
+    /// Whether this refit of the verified candidate `before` keeps its verification: the evidence for the
+    /// whole wire frame does not fall (total log-likelihood ratio at least `before`'s) and every other test
+    /// of [`Candidate::evidence_ok`] holds. An edge part the moved view loses counts against it in the total;
+    /// it does not veto a hypothesis the image has already verified.
+    fn refit_holds(&self, before: &Candidate, params: &MatchParams) -> bool {
+        let (Some(mut e), Some(b)) = (self.evidence, before.evidence) else {
+            return false;
+        };
+        e.against = 0;
+        let complete = e.continued + e.leaving == 0;
+        let ev = &params.evidence;
+        let floor = if complete { ev.min_gradient_support_complete } else { ev.min_gradient_support };
+        e.llr >= b.llr && self.gradient.is_none_or(|g| g >= floor) && e.accepted(ev)
+    }
+
     /// Fraction of the predicted edges the image shows: the edge evidence's support when measured, else the
     /// segment support.
     pub(crate) fn shown(&self) -> f64 {
@@ -617,8 +632,8 @@ pub(crate) fn polish(
     let mut polished = Candidate { cam, lines, view, covariance, ..c.clone() };
     // `measure` finds the edge-point lines of the refitted view.
     polished.measure(model, segments, g, params);
-    if polished.matches.len() + polished.edges() < params.min_matches.max(6) || !polished.evidence_ok(params)
-    {
+    let verified = polished.evidence_ok(params) || polished.refit_holds(c, params);
+    if polished.matches.len() + polished.edges() < params.min_matches.max(6) || !verified {
         return;
     }
     let (rms, line_rms) = residual_rms(model, &cam, segments, &polished.matches, &polished.lines);

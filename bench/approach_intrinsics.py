@@ -14,12 +14,11 @@ the covariance does not hold dominates).
 """
 
 import argparse
-import json
 import math
 import os
-import subprocess
 import tempfile
-import time
+
+from servograsp_run import last_error_line, run_scenario
 
 SHAPES = ["cuboid", "box", "l-block", "wedge", "house", "u-block"]
 CUBOIDS = [[0.03, 0.03, 0.03], [0.05, 0.035, 0.045], [0.06, 0.04, 0.05], [0.08, 0.06, 0.05]]
@@ -50,16 +49,9 @@ def run(binary, text, seed, on, workdir):
     text += f"[grasp]\nintrinsics_from_approach = {'true' if on else 'false'}\n"
     with open(path, "w") as f:
         f.write(text)
-    out = os.path.join(workdir, "out")
-    t0 = time.monotonic()
-    p = subprocess.run([binary, "run", "--scenario", path, "--out", out], capture_output=True, text=True)
-    wall = time.monotonic() - t0
-    try:
-        with open(os.path.join(out, "report.json")) as f:
-            r = json.load(f)
-    except OSError:
-        return {"failed": p.stderr.strip().splitlines()[-1] if p.stderr.strip() else f"exit {p.returncode}"}
-    os.remove(os.path.join(out, "report.json"))
+    r, p, wall = run_scenario(binary, path, os.path.join(workdir, "out"))
+    if r is None:
+        return {"failed": last_error_line(p, f"exit {p.returncode}")}
     g = r["grasp_error"]
     lateral = math.sqrt(max(g["translation_mm"] ** 2 - g["depth_mm"] ** 2, 0.0))
     a = r.get("approach_intrinsics") or {}

@@ -12,11 +12,10 @@ The start sampler draws a start again when the marks' plate faces the camera at 
 
 import argparse
 import collections
-import json
 import os
-import subprocess
 import tempfile
-import time
+
+from servograsp_run import last_error_line, run_scenario
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 TOOL = os.path.join(ROOT, "target", "release", "servograsp")
@@ -27,14 +26,9 @@ def run(obj, seed, max_deg, work):
     with open(scenario, "w") as f:
         f.write(f'[object]\nshape = "{obj}"\n\n[start]\nrandom_max_rotation_deg = {max_deg}\nrandom_seed = {seed}\n')
     out = os.path.join(work, f"{obj}-{seed}")
-    t0 = time.monotonic()
-    p = subprocess.run([TOOL, "run", "--scenario", scenario, "--out", out], capture_output=True, text=True)
-    wall = time.monotonic() - t0
-    try:
-        with open(os.path.join(out, "report.json")) as f:
-            r = json.load(f)
-    except OSError:
-        line = (p.stderr.strip().splitlines() or ["?"])[-1]
+    r, p, wall = run_scenario(TOOL, scenario, out)
+    if r is None:
+        line = last_error_line(p, "?")
         return {"object": obj, "seed": seed, "exit": p.returncode, "stop_reason": "no report: " + line, "wall_s": wall}
     e = r.get("grasp_error", {})
     return {

@@ -154,7 +154,7 @@ pub struct Controller {
     /// Planned mode: the path last checked against the keep-out ([`crate::route`]).
     routed: Option<servo::PosePath>,
     /// Planned mode: the intrusion into the grown keep-out the path started in, which its motion may stay
-    /// within (`KeepOutGuard::check_estimated_within`) until the path's time parameter has passed the
+    /// within (`KeepOutGuard::check_estimated`) until the path's time parameter has passed the
     /// first of the pair, where the path has left it with room to spare ([`crate::route::Routed`]).
     allowed: Option<(f64, servo::Intrusion)>,
     /// Periods in a row the keep-out's past-the-grasp refusal was braked through ([`PAST_GRASP_HOLDS`]).
@@ -404,7 +404,7 @@ impl Controller {
         allowed: Option<servo::Intrusion>,
     ) -> Option<servo::Intrusion> {
         let cfg = &self.config.servo;
-        self.keep_out.as_ref()?.check_estimated_within(pose, std, twist, &cfg.limits, cfg.period_s, allowed)
+        self.keep_out.as_ref()?.check_estimated(pose, std, twist, &cfg.limits, cfg.period_s, allowed)
     }
 
     /// The supervised loop's parameters.

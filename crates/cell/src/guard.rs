@@ -61,23 +61,11 @@ impl KeepOutGuard {
 
     /// [`Self::check`] from an estimated pose with RMS errors `std`: outside the corridor the object's box
     /// and the table's margin grow by [`Self::growth_m`] (a non-finite `std` refuses every motion: nothing
-    /// is known of where the gripper is).
+    /// is known of where the gripper is). The motion is also allowed within `allowed` (an intrusion of the
+    /// grown keep-out it may stay in: of that kind and no deeper; `None`: nowhere), whether it starts
+    /// there or not: a planned path from a start inside the grown margin that leaves it (`cell::route`),
+    /// whose per-frame estimates jitter by the pose's noise around it.
     pub fn check_estimated(
-        &self,
-        camera_T_gripper: &Pose,
-        std: &PoseStd,
-        twist: &Vec6,
-        limits: &TwistLimits,
-        dt: f64,
-    ) -> Option<Intrusion> {
-        self.check_estimated_within(camera_T_gripper, std, twist, limits, dt, None)
-    }
-
-    /// [`Self::check_estimated`], the motion also allowed within `allowed` (an intrusion of the grown
-    /// keep-out it may stay in: of that kind and no deeper), whether it starts there or not: a planned
-    /// path from a start inside the grown margin that leaves it (`cell::route`), whose per-frame
-    /// estimates jitter by the pose's noise around it.
-    pub fn check_estimated_within(
         &self,
         camera_T_gripper: &Pose,
         std: &PoseStd,
@@ -185,27 +173,22 @@ mod tests {
     use super::*;
     use geometry::Vec3;
     use nalgebra::{Translation3, UnitQuaternion};
-    use servo::{Corridor, Plane};
+    use servo::Corridor;
 
     /// A 4 cm cube on the table at z = 0 under a camera looking straight down from 1 m; grasped from above.
     fn guard() -> KeepOutGuard {
         let down = UnitQuaternion::from_axis_angle(&Vec3::x_axis(), std::f64::consts::PI);
-        let keep_out = KeepOut {
-            table: Plane { normal: Vec3::z(), offset_m: 0.0 },
-            table_margin_m: 0.0,
-            object: OrientedBox {
-                world_T_box: Pose::translation(0.0, 0.0, 0.02),
-                half_extents: Vec3::new(0.02, 0.02, 0.02),
-            },
-            object_margin_m: 0.003,
-            corridor: Corridor {
+        let keep_out = KeepOut::cube_on_table(
+            0.02,
+            0.003,
+            Corridor {
                 world_T_grasp: Pose::from_parts(Translation3::new(0.0, 0.0, 0.03), down),
                 radius_m: 0.01,
                 max_angle_rad: 0.1,
                 length_m: 0.15,
                 overshoot_m: 0.005,
             },
-        };
+        );
         let base_T_camera = Pose::from_parts(Translation3::new(0.0, 0.0, 1.0), down);
         // A fingertip 1 cm beyond G and a palm corner behind it (boxes of no extent: points).
         let point = |x: f64, y: f64, z: f64| OrientedBox {
@@ -268,32 +251,32 @@ mod tests {
         let toward = Vec6::new(-0.02, 0.0, 0.0, 0.0, 0.0, 0.0);
         let slow = Vec6::new(0.0, 0.0, 0.02, 0.0, 0.0, 0.0);
         let exact = PoseStd::default();
-        assert!(g.check_estimated(&beside, &exact, &toward, &lim, dt).is_none());
+        assert!(g.check_estimated(&beside, &exact, &toward, &lim, dt, None).is_none());
         // Known to 0.4 mm RMS (2 sigmas: 0.8 mm more margin): still clear of the 4 mm gap; to 3 mm:
         // refused (6 mm more).
         let mm = |t: f64| PoseStd { translation_m: t * 1e-3, rotation_rad: 0.0 };
-        assert!(g.check_estimated(&beside, &mm(0.4), &toward, &lim, dt).is_none());
+        assert!(g.check_estimated(&beside, &mm(0.4), &toward, &lim, dt, None).is_none());
         assert!(matches!(
-            g.check_estimated(&beside, &mm(3.0), &toward, &lim, dt),
+            g.check_estimated(&beside, &mm(3.0), &toward, &lim, dt, None),
             Some(Intrusion::IntoObject { .. })
         ));
         // The rotation's part: the palm corner 5.8 cm from G at 0.05 rad RMS is 2.9 mm, 5.8 mm at 2 sigmas.
         let rot = PoseStd { translation_m: 0.0, rotation_rad: 0.05 };
-        assert!(g.check_estimated(&beside, &rot, &toward, &lim, dt).is_some());
+        assert!(g.check_estimated(&beside, &rot, &toward, &lim, dt, None).is_some());
         // Nothing known: every motion refused, rest allowed.
         let lost = PoseStd { translation_m: f64::NAN, rotation_rad: 0.0 };
-        assert!(g.check_estimated(&beside, &lost, &slow, &lim, dt).is_some());
-        assert!(g.check_estimated(&beside, &lost, &Vec6::zeros(), &lim, dt).is_none());
+        assert!(g.check_estimated(&beside, &lost, &slow, &lim, dt, None).is_some());
+        assert!(g.check_estimated(&beside, &lost, &Vec6::zeros(), &lim, dt, None).is_none());
         // Far from the object over the table (the fingertip 3 cm above it) the table's margin grows alike
         // outside the corridor: known to 5 mm RMS (1 cm more margin) clear, to 20 mm (4 cm) refused.
         let over_table = camera_T_base * Pose::from_parts(Translation3::new(0.3, 0.0, 0.04), down);
-        assert!(g.check_estimated(&over_table, &mm(5.0), &slow, &lim, dt).is_none());
+        assert!(g.check_estimated(&over_table, &mm(5.0), &slow, &lim, dt, None).is_none());
         assert!(matches!(
-            g.check_estimated(&over_table, &mm(20.0), &slow, &lim, dt),
+            g.check_estimated(&over_table, &mm(20.0), &slow, &lim, dt, None),
             Some(Intrusion::BelowTable { .. })
         ));
         // On the corridor's axis the approach goes on whatever the uncertainty.
         let on_axis = camera_T_base * g.keep_out.corridor.world_T_grasp * Pose::translation(0.0, 0.0, -0.02);
-        assert!(g.check_estimated(&on_axis, &mm(20.0), &slow, &lim, dt).is_none());
+        assert!(g.check_estimated(&on_axis, &mm(20.0), &slow, &lim, dt, None).is_none());
     }
 }

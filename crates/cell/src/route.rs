@@ -102,7 +102,7 @@ fn clear(wide: &KeepOutGuard, servo: &Servo<4>, path: &PosePath, in_view: bool) 
             Vec6::zeros()
         };
         if !leaving
-            || wide.check_estimated(&pose, &std, &twist, &cfg.limits, cfg.period_s).is_some()
+            || wide.check_estimated(&pose, &std, &twist, &cfg.limits, cfg.period_s, None).is_some()
             || (in_view && !marks_in_view(&servo.intrinsics, &pose, &servo.marks))
         {
             return None;
@@ -125,29 +125,24 @@ mod tests {
     use super::*;
     use crate::tests_support::{k, marks};
     use nalgebra::{Translation3, UnitQuaternion};
-    use servo::{Corridor, Goal, JacobianMode, OrientedBox, Plane, ServoConfig};
+    use servo::{Corridor, Goal, JacobianMode, OrientedBox, ServoConfig};
 
     /// A 6 cm cube on the table (z = 0) under a camera looking straight down from 1 m; a gripper pointing
     /// down with a finger 4 cm long below G (G at 7 cm: the finger from 3 to 7 cm above the table); the
     /// grasp from above the cube.
     fn cell() -> (KeepOutGuard, Servo<4>) {
         let down = UnitQuaternion::from_axis_angle(&Vec3::x_axis(), std::f64::consts::PI);
-        let keep_out = KeepOut {
-            table: Plane { normal: Vec3::z(), offset_m: 0.0 },
-            table_margin_m: 0.0,
-            object: OrientedBox {
-                world_T_box: Pose::translation(0.0, 0.0, 0.03),
-                half_extents: Vec3::repeat(0.03),
-            },
-            object_margin_m: 0.002,
-            corridor: Corridor {
+        let keep_out = KeepOut::cube_on_table(
+            0.03,
+            0.002,
+            Corridor {
                 world_T_grasp: Pose::from_parts(Translation3::new(0.0, 0.0, 0.08), down),
                 radius_m: 0.01,
                 max_angle_rad: 0.1,
                 length_m: 0.1,
                 overshoot_m: 0.01,
             },
-        };
+        );
         let finger = OrientedBox {
             world_T_box: Pose::translation(0.0, 0.0, 0.02),
             half_extents: Vec3::new(0.005, 0.005, 0.02),

@@ -8,7 +8,7 @@ use cell::{CellConfig, Controller, Frame, Goals, KeepOutGuard, Observation, Stat
 use geometry::{Intrinsics, Point2, Point3, Pose, Vec3, Vec6, se3};
 use nalgebra::{Translation3, UnitQuaternion};
 use proptest::prelude::*;
-use servo::{Corridor, KeepOut, OrientedBox, Plane};
+use servo::{Corridor, KeepOut, OrientedBox};
 
 fn k() -> Intrinsics {
     Intrinsics::new(800.0, 800.0, 320.0, 240.0, 640, 480)
@@ -37,22 +37,17 @@ fn cell() -> (Pose, KeepOutGuard, Pose) {
         world_T_box: Pose::translation(0.0, y, 0.0),
         half_extents: Vec3::new(0.01, 0.004, 0.01),
     };
-    let keep_out = KeepOut {
-        table: Plane { normal: Vec3::z(), offset_m: 0.0 },
-        table_margin_m: 0.0,
-        object: OrientedBox {
-            world_T_box: Pose::translation(0.0, 0.0, 0.02),
-            half_extents: Vec3::repeat(0.02),
-        },
-        object_margin_m: 0.002,
-        corridor: Corridor {
+    let keep_out = KeepOut::cube_on_table(
+        0.02,
+        0.002,
+        Corridor {
             world_T_grasp: base_T_grasp,
             radius_m: 0.01,
             max_angle_rad: 0.1,
             length_m: 0.15,
             overshoot_m: 0.005,
         },
-    };
+    );
     let guard = KeepOutGuard {
         keep_out,
         base_T_camera,

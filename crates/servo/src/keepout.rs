@@ -144,6 +144,21 @@ impl OrientedBox {
 }
 
 impl KeepOut {
+    /// A cube of half side `half_m` (m) standing on the table z = 0 of W with its centre over W's origin,
+    /// its box grown by `object_margin_m` (m), the table without a margin, approached along `corridor`.
+    pub fn cube_on_table(half_m: f64, object_margin_m: f64, corridor: Corridor) -> KeepOut {
+        KeepOut {
+            table: Plane { normal: Vec3::z(), offset_m: 0.0 },
+            table_margin_m: 0.0,
+            object: OrientedBox {
+                world_T_box: Pose::translation(0.0, 0.0, half_m),
+                half_extents: Vec3::repeat(half_m),
+            },
+            object_margin_m,
+            corridor,
+        }
+    }
+
     /// Whether the gripper at `world_T_gripper` is in the approach corridor (see the module's doc).
     pub fn in_corridor(&self, world_T_gripper: &Pose) -> bool {
         let c = &self.corridor;

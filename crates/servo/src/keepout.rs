@@ -313,6 +313,13 @@ mod tests {
         k.corridor.world_T_grasp * se3::exp(offset)
     }
 
+    /// [`world`] and G at `offset` (a twist's exponential, G) from its grasp.
+    fn world_and_gripper_at(offset: [f64; 6]) -> (KeepOut, Pose) {
+        let k = world();
+        let g = gripper_at(&k, &Vec6::from(offset));
+        (k, g)
+    }
+
     fn any_pose() -> impl Strategy<Value = Pose> {
         (prop::array::uniform3(-1.0..1.0f64), prop::array::uniform3(-3.0..3.0f64)).prop_map(|(t, r)| {
             Pose::from_parts(
@@ -352,8 +359,7 @@ mod tests {
             offset in prop::array::uniform6(-0.1..0.1f64),
             grow in 0.0..0.03f64,
         ) {
-            let k = world();
-            let g = gripper_at(&k, &Vec6::from(offset));
+            let (k, g) = world_and_gripper_at(offset);
             let boxes: Vec<OrientedBox> = points()
                 .iter()
                 .map(|p| OrientedBox { world_T_box: Pose::translation(p.x, p.y, p.z), half_extents: Vec3::repeat(0.004) })
@@ -372,8 +378,7 @@ mod tests {
             offset in prop::array::uniform6(-0.1..0.1f64),
             drop in 0.0..0.2f64,
         ) {
-            let k = world();
-            let g = gripper_at(&k, &Vec6::from(offset));
+            let (k, g) = world_and_gripper_at(offset);
             if matches!(k.intrusion(&g, &points()), Some(Intrusion::BelowTable { .. })) {
                 let lower = Pose::from_parts(Translation3::new(0.0, 0.0, -drop), UnitQuaternion::identity()) * g;
                 let low = k.intrusion(&lower, &points());

@@ -104,12 +104,18 @@ mod tests {
     use super::*;
     use geometry::{Vec6, se3};
 
-    #[test]
-    fn path_ends_at_start_and_goal_and_moves_the_centroid_straight() {
+    /// Three marks (G, m) and the path's two ends, far apart in rotation.
+    fn ends() -> ([Point3; 3], Pose, Pose) {
         let marks =
             [Point3::new(0.05, 0.0, -0.06), Point3::new(-0.05, 0.02, -0.1), Point3::new(0.0, -0.05, -0.08)];
         let a = se3::exp(&Vec6::new(0.1, -0.05, 0.6, 0.2, 0.1, 2.5));
         let b = se3::exp(&Vec6::new(-0.05, 0.05, 0.8, -0.1, 0.3, -0.5));
+        (marks, a, b)
+    }
+
+    #[test]
+    fn path_ends_at_start_and_goal_and_moves_the_centroid_straight() {
+        let (marks, a, b) = ends();
         let p = PosePath::new(&a, &b, &marks);
         let (r0, t0) = se3::distance(&p.at(0.0), &a);
         let (r1, t1) = se3::distance(&p.at(1.0), &b);
@@ -130,10 +136,7 @@ mod tests {
 
     #[test]
     fn a_bent_path_keeps_its_ends_passes_its_offset_middle_and_is_timed_within_its_bounds() {
-        let marks =
-            [Point3::new(0.05, 0.0, -0.06), Point3::new(-0.05, 0.02, -0.1), Point3::new(0.0, -0.05, -0.08)];
-        let a = se3::exp(&Vec6::new(0.1, -0.05, 0.6, 0.2, 0.1, 2.5));
-        let b = se3::exp(&Vec6::new(-0.05, 0.05, 0.8, -0.1, 0.3, -0.5));
+        let (marks, a, b) = ends();
         let straight = PosePath::new(&a, &b, &marks);
         let bend = Vec3::new(0.0, -0.08, 0.03);
         let p = straight.bent(bend);

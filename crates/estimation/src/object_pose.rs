@@ -349,23 +349,28 @@ mod tests {
         assert!(r < 1e-8 && d < 1e-8, "{r} {d}");
     }
 
+    /// The exact plane under the object at `camera_T_object`: its normal the object's up axis in the camera
+    /// frame, its offset that of a point 3 cm below the object's origin along it; the prior's tilt (rad)
+    /// and height (m) standard deviations.
+    fn standing_under(camera_T_object: &Pose, tilt_sigma_rad: f64, height_sigma_m: f64) -> Standing {
+        let up = Vec3::new(0.0, 0.0, 1.0);
+        let normal = camera_T_object.rotation * up;
+        let height_m = 0.03;
+        Standing {
+            normal,
+            offset_m: normal.dot(&camera_T_object.translation.vector) - height_m,
+            up,
+            height_m,
+            tilt_sigma_rad,
+            height_sigma_m,
+        }
+    }
+
     #[test]
     fn noise_free_matches_and_the_exact_standing_prior_give_the_pose() {
-        // The plane under the object: its normal the object's up axis in the camera frame, its offset that
-        // of a point 3 cm below the object's origin along it.
         let t = truth();
         let (points, edges) = data(&t);
-        let up = Vec3::new(0.0, 0.0, 1.0);
-        let normal = t.rotation * up;
-        let height = 0.03;
-        let standing = Standing {
-            normal,
-            offset_m: normal.dot(&t.translation.vector) - height,
-            up,
-            height_m: height,
-            tilt_sigma_rad: 1e-3,
-            height_sigma_m: 1e-3,
-        };
+        let standing = standing_under(&t, 1e-3, 1e-3);
         let start = exp(&Vec6::new(0.01, -0.01, 0.05, 0.05, -0.03, 0.04)) * t;
         let f = fit_standing(&k(), &points, &edges, &start, 0.1, Some(&standing)).unwrap();
         let (r, d) = geometry::se3::distance(&f.camera_T_object, &t);
@@ -424,16 +429,7 @@ mod tests {
         use rand::SeedableRng;
         let t = truth();
         let (points, edges) = data(&t);
-        let up = Vec3::new(0.0, 0.0, 1.0);
-        let normal = t.rotation * up;
-        let standing = Standing {
-            normal,
-            offset_m: normal.dot(&t.translation.vector) - 0.03,
-            up,
-            height_m: 0.03,
-            tilt_sigma_rad: 0.01,
-            height_sigma_m: 0.002,
-        };
+        let standing = standing_under(&t, 0.01, 0.002);
         let marks =
             [Point3::new(0.05, -0.04, 0.2), Point3::new(-0.03, 0.06, 0.15), Point3::new(0.0, 0.0, 0.25)];
         let sigma = 0.2;
@@ -447,16 +443,16 @@ mod tests {
         }
         let centre: Vec<Point2> = marks.iter().map(|m| k().project_pinhole(&(t * m)).unwrap()).collect();
         // Two unit axes across the plane's normal, for its tilt noise.
-        let a1 = normal.cross(&Vec3::x()).normalize();
-        let a2 = normal.cross(&a1);
-        let under = t.translation.vector - normal * 0.03;
+        let a1 = standing.normal.cross(&Vec3::x()).normalize();
+        let a2 = standing.normal.cross(&a1);
+        let under = t.translation.vector - standing.normal * 0.03;
         let (mut sum, runs) = (DMatrix::zeros(6, 6), 2000);
         for _ in 0..runs {
             let (p, e) = noisy(&points, &edges, &mut || sigma * g());
             let tilt = (a1 * g() + a2 * g()) * standing.tilt_sigma_rad;
             // The plane turned about its point under the object (not about the camera: that would move it there
             // by the tilt times 0.8 m), then shifted by the height's noise.
-            let n = UnitQuaternion::from_scaled_axis(tilt) * normal;
+            let n = UnitQuaternion::from_scaled_axis(tilt) * standing.normal;
             let s = Standing { normal: n, offset_m: n.dot(&under) + 0.002 * g(), ..standing };
             let f = fit_standing(&k(), &p, &e, &t, sigma, Some(&s)).unwrap();
             let d = nalgebra::DVector::from_iterator(

@@ -171,24 +171,14 @@ pub(crate) fn no_deeper(start: &Option<Intrusion>, i: &Intrusion) -> bool {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::tests_support::{corridor_down, down};
     use geometry::Vec3;
-    use nalgebra::{Translation3, UnitQuaternion};
-    use servo::Corridor;
+    use nalgebra::Translation3;
 
     /// A 4 cm cube on the table at z = 0 under a camera looking straight down from 1 m; grasped from above.
     fn guard() -> KeepOutGuard {
-        let down = UnitQuaternion::from_axis_angle(&Vec3::x_axis(), std::f64::consts::PI);
-        let keep_out = KeepOut::cube_on_table(
-            0.02,
-            0.003,
-            Corridor {
-                world_T_grasp: Pose::from_parts(Translation3::new(0.0, 0.0, 0.03), down),
-                radius_m: 0.01,
-                max_angle_rad: 0.1,
-                length_m: 0.15,
-                overshoot_m: 0.005,
-            },
-        );
+        let down = down();
+        let keep_out = KeepOut::cube_on_table(0.02, 0.003, corridor_down(0.03, 0.15, 0.005));
         let base_T_camera = Pose::from_parts(Translation3::new(0.0, 0.0, 1.0), down);
         // A fingertip 1 cm beyond G and a palm corner behind it (boxes of no extent: points).
         let point = |x: f64, y: f64, z: f64| OrientedBox {

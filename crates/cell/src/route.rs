@@ -123,26 +123,16 @@ fn marks_in_view(k: &Intrinsics, camera_T_gripper: &Pose, marks: &[Point3; 4]) -
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::tests_support::{k, marks};
-    use nalgebra::{Translation3, UnitQuaternion};
-    use servo::{Corridor, Goal, JacobianMode, OrientedBox, ServoConfig};
+    use crate::tests_support::{corridor_down, down, k, marks};
+    use nalgebra::Translation3;
+    use servo::{Goal, JacobianMode, OrientedBox, ServoConfig};
 
     /// A 6 cm cube on the table (z = 0) under a camera looking straight down from 1 m; a gripper pointing
     /// down with a finger 4 cm long below G (G at 7 cm: the finger from 3 to 7 cm above the table); the
     /// grasp from above the cube.
     fn cell() -> (KeepOutGuard, Servo<4>) {
-        let down = UnitQuaternion::from_axis_angle(&Vec3::x_axis(), std::f64::consts::PI);
-        let keep_out = KeepOut::cube_on_table(
-            0.03,
-            0.002,
-            Corridor {
-                world_T_grasp: Pose::from_parts(Translation3::new(0.0, 0.0, 0.08), down),
-                radius_m: 0.01,
-                max_angle_rad: 0.1,
-                length_m: 0.1,
-                overshoot_m: 0.01,
-            },
-        );
+        let down = down();
+        let keep_out = KeepOut::cube_on_table(0.03, 0.002, corridor_down(0.08, 0.1, 0.01));
         let finger = OrientedBox {
             world_T_box: Pose::translation(0.0, 0.0, 0.02),
             half_extents: Vec3::new(0.005, 0.005, 0.02),

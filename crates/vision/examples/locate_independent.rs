@@ -97,30 +97,41 @@ fn cross(dirs: &[String]) {
 fn params_from_env() -> LocateParams {
     let mut params = LocateParams::default();
     params.matching.final_edge_fit = std::env::var("FINAL_EDGE_FIT").map_or(true, |v| v != "0");
-    override_from_env(&mut params.matching.focal_prior_sigma, "FOCAL_PRIOR_SIGMA");
-    override_from_env(&mut params.matching.verify_focal_prior_sigma, "VERIFY_FOCAL_PRIOR_SIGMA");
-    let evidence = &mut params.matching.evidence;
-    override_from_env(&mut evidence.min_support, "EVIDENCE_MIN_SUPPORT");
-    override_from_env(&mut evidence.min_ratio, "EVIDENCE_MIN_RATIO");
-    override_from_env(&mut evidence.min_gradient_support, "EVIDENCE_MIN_GRADIENT");
-    override_from_env(&mut evidence.min_gradient_support_complete, "EVIDENCE_MIN_GRADIENT_COMPLETE");
-    override_from_env(&mut evidence.peak_fraction, "EVIDENCE_PEAK_FRACTION");
-    override_from_env(&mut evidence.contradiction_contrast, "EVIDENCE_CONTRADICTION_CONTRAST");
-    override_from_env(&mut evidence.max_continued, "EVIDENCE_MAX_CONTINUED");
-    override_from_env(&mut evidence.max_unexplained, "EVIDENCE_MAX_UNEXPLAINED");
-    override_from_env(&mut evidence.max_leaving, "EVIDENCE_MAX_LEAVING");
+    let matching = &mut params.matching;
+    let evidence = &mut matching.evidence;
+    let reals = [
+        (&mut matching.focal_prior_sigma, "FOCAL_PRIOR_SIGMA"),
+        (&mut matching.verify_focal_prior_sigma, "VERIFY_FOCAL_PRIOR_SIGMA"),
+        (&mut evidence.min_support, "EVIDENCE_MIN_SUPPORT"),
+        (&mut evidence.min_ratio, "EVIDENCE_MIN_RATIO"),
+        (&mut evidence.min_gradient_support, "EVIDENCE_MIN_GRADIENT"),
+        (&mut evidence.min_gradient_support_complete, "EVIDENCE_MIN_GRADIENT_COMPLETE"),
+        (&mut evidence.peak_fraction, "EVIDENCE_PEAK_FRACTION"),
+        (&mut evidence.contradiction_contrast, "EVIDENCE_CONTRADICTION_CONTRAST"),
+        (&mut evidence.detection, "EVIDENCE_DETECTION"),
+        (&mut evidence.detection_floor, "EVIDENCE_DETECTION_FLOOR"),
+        (&mut evidence.full_contrast, "EVIDENCE_FULL_CONTRAST"),
+        (&mut evidence.effective_samples, "EVIDENCE_EFFECTIVE_SAMPLES"),
+        (&mut evidence.min_llr, "EVIDENCE_MIN_LLR"),
+        (&mut evidence.interior_veto_contrast, "EVIDENCE_INTERIOR_VETO_CONTRAST"),
+        (&mut evidence.llr_window_px, "EVIDENCE_LLR_WINDOW"),
+        (&mut evidence.max_edge_against, "EVIDENCE_MAX_EDGE_AGAINST"),
+    ];
+    for (value, name) in reals {
+        override_from_env(value, name);
+    }
+    let counts = [
+        (&mut evidence.max_continued, "EVIDENCE_MAX_CONTINUED"),
+        (&mut evidence.max_unexplained, "EVIDENCE_MAX_UNEXPLAINED"),
+        (&mut evidence.max_leaving, "EVIDENCE_MAX_LEAVING"),
+    ];
+    for (value, name) in counts {
+        override_from_env(value, name);
+    }
+    override_from_env(&mut evidence.null_test, "EVIDENCE_NULL_TEST");
     if std::env::var("EVIDENCE_CONTRADICT_SILHOUETTES").is_ok() {
         evidence.contradict_silhouettes = true;
     }
-    override_from_env(&mut evidence.null_test, "EVIDENCE_NULL_TEST");
-    override_from_env(&mut evidence.detection, "EVIDENCE_DETECTION");
-    override_from_env(&mut evidence.detection_floor, "EVIDENCE_DETECTION_FLOOR");
-    override_from_env(&mut evidence.full_contrast, "EVIDENCE_FULL_CONTRAST");
-    override_from_env(&mut evidence.effective_samples, "EVIDENCE_EFFECTIVE_SAMPLES");
-    override_from_env(&mut evidence.min_llr, "EVIDENCE_MIN_LLR");
-    override_from_env(&mut evidence.interior_veto_contrast, "EVIDENCE_INTERIOR_VETO_CONTRAST");
-    override_from_env(&mut evidence.llr_window_px, "EVIDENCE_LLR_WINDOW");
-    override_from_env(&mut evidence.max_edge_against, "EVIDENCE_MAX_EDGE_AGAINST");
     if std::env::var("EDGE_LINES").is_ok_and(|v| v == "0") {
         params.matching.edge_lines = None;
     }

@@ -113,12 +113,7 @@ mod tests {
 
     fn setup() -> (Intrinsics, [Point3; 4], Pose) {
         let k = Intrinsics::centred(800.0, 640, 480);
-        let m = [
-            Point3::new(0.05, 0.04, -0.07),
-            Point3::new(-0.05, 0.04, -0.10),
-            Point3::new(-0.05, -0.04, -0.07),
-            Point3::new(0.04, -0.05, -0.12),
-        ];
+        let m = testkit::servo_frame::default_marks();
         (k, m, se3::exp(&Vec6::new(0.02, -0.01, 0.7, 0.2, -0.1, 0.3)))
     }
 

@@ -550,12 +550,7 @@ fn track_fed_its_own_output_keeps_a_unit_quaternion_and_the_depth() {
     // the model, which the fit absorbs in the depth: a static gripper drifted from 0.58 m to 0.90 m.
     let k = camera();
     let k_guess = Intrinsics::new(746.0, 746.0, 324.0, 239.7, 640, 480);
-    let model = [
-        Point3::new(0.05, 0.04, -0.07),
-        Point3::new(-0.05, 0.04, -0.1),
-        Point3::new(-0.05, -0.04, -0.07),
-        Point3::new(0.04, -0.05, -0.12),
-    ];
+    let model = testkit::servo_frame::default_marks();
     let mut rng = ChaCha8Rng::seed_from_u64(11);
     for angle in [30.0, 120.0, 170.0, 178.0] {
         let r = random_pose(&mut rng, 1e-9);

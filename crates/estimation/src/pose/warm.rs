@@ -401,12 +401,7 @@ mod tests {
             noise in prop::array::uniform8(-0.3..0.3f64),
         ) {
             let k = Intrinsics::new(800.0, 790.0, 320.0, 240.0, 640, 480);
-            let model = [
-                Point3::new(0.05, 0.04, -0.07),
-                Point3::new(-0.05, 0.04, -0.10),
-                Point3::new(-0.05, -0.04, -0.07),
-                Point3::new(0.04, -0.05, -0.12),
-            ];
+            let model = testkit::servo_frame::default_marks();
             let truth = geometry::se3::exp(&Vec6::new(0.01, -0.02, 0.75, 0.2, -0.1, 0.3));
             let image: [Point2; 4] = std::array::from_fn(|i| {
                 let p = k.project_pinhole(&(truth * model[i])).unwrap();
@@ -434,12 +429,7 @@ mod tests {
 
     #[test]
     fn normal_equations_equal_refines_with_and_without_skew() {
-        let model = [
-            Point3::new(0.05, 0.04, -0.07),
-            Point3::new(-0.05, 0.04, -0.10),
-            Point3::new(-0.05, -0.04, -0.07),
-            Point3::new(0.04, -0.05, -0.12),
-        ];
+        let model = testkit::servo_frame::default_marks();
         let image = [
             Point2::new(300.0, 200.0),
             Point2::new(340.0, 210.0),

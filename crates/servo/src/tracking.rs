@@ -131,7 +131,8 @@ impl<const N: usize> PoseTracker<N> for GaussNewtonTracker {
     }
 }
 
-/// The project's pose estimator, `estimation::pose::track_with_options` (the paper's method).
+/// The project's pose estimator, `estimation::pose::track_with_options` (the paper's method), of which the
+/// servo keeps only the pose (`estimation::pose::track_pose_with_options`).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ParaperspectiveTracker {
     /// Options of the estimator.
@@ -166,8 +167,7 @@ impl<const N: usize> PoseTracker<N> for ParaperspectiveTracker {
         image: &[Point2; N],
         previous: &Pose,
     ) -> Result<Pose, TrackError> {
-        pose::track_with_options(intrinsics, model, image, previous, &self.options)
-            .map(|t| t.camera_T_model)
+        pose::track_pose_with_options(intrinsics, model, image, previous, &self.options)
             .map_err(|e| estimator_error(&e))
     }
 }

@@ -561,16 +561,8 @@ pub fn track_with_options<const N: usize>(
         return Err(PoseError::TooFewPoints { got: N, need: 4 });
     }
     intrinsics.validate()?;
-    if let Some(w) = warm::refine(
-        intrinsics,
-        model,
-        image,
-        previous_camera_T_model,
-        options.max_refine_iterations,
-        options.step_tolerance,
-        options.track_step_tolerance,
-        options.track_predicted_cost,
-    ) && rms(w.sse, N) <= options.fallback_rms_px
+    if let Some(w) = warm_refine::<N, warm::Warm>(intrinsics, model, image, previous_camera_T_model, options)
+        && rms(w.sse, N) <= options.fallback_rms_px
     {
         return Ok(TrackedPose {
             camera_T_model: w.pose,
@@ -582,6 +574,63 @@ pub fn track_with_options<const N: usize>(
             points: N,
         });
     }
+    track_off_warm_path(intrinsics, model, image, previous_camera_T_model, options)
+}
+
+/// [`track_with_options`]'s pose alone (the same pose, bit for bit, and the same errors): on the warm path
+/// nothing else is formed or copied out (no normal matrix, no cost or iteration count), for a caller that
+/// keeps only the pose, such as a servo loop.
+pub fn track_pose_with_options<const N: usize>(
+    intrinsics: &Intrinsics,
+    model: &[Point3; N],
+    image: &[Point2; N],
+    previous_camera_T_model: &Pose,
+    options: &PoseOptions,
+) -> Result<Pose, PoseError> {
+    if N < 4 {
+        return Err(PoseError::TooFewPoints { got: N, need: 4 });
+    }
+    intrinsics.validate()?;
+    if let Some(w) =
+        warm_refine::<N, warm::WarmPose>(intrinsics, model, image, previous_camera_T_model, options)
+        && rms(w.sse, N) <= options.fallback_rms_px
+    {
+        return Ok(w.pose);
+    }
+    track_off_warm_path(intrinsics, model, image, previous_camera_T_model, options).map(|t| t.camera_T_model)
+}
+
+/// The warm Gauss–Newton steps of the tracking path with `options`' tolerances.
+#[inline(always)]
+fn warm_refine<const N: usize, O: warm::Outcome>(
+    intrinsics: &Intrinsics,
+    model: &[Point3; N],
+    image: &[Point2; N],
+    previous_camera_T_model: &Pose,
+    options: &PoseOptions,
+) -> Option<O> {
+    warm::refine::<N, O>(
+        intrinsics,
+        model,
+        image,
+        previous_camera_T_model,
+        options.max_refine_iterations,
+        options.step_tolerance,
+        options.track_step_tolerance,
+        options.track_predicted_cost,
+    )
+}
+
+/// [`track_with_options`] where the warm steps gave up: the damped refinement from the previous pose, then
+/// the pose from scratch.
+#[inline(never)]
+fn track_off_warm_path<const N: usize>(
+    intrinsics: &Intrinsics,
+    model: &[Point3; N],
+    image: &[Point2; N],
+    previous_camera_T_model: &Pose,
+    options: &PoseOptions,
+) -> Result<TrackedPose, PoseError> {
     validate(intrinsics, model, image)?;
     let prev = RigidPose::from_pose(previous_camera_T_model);
     if !prev.is_finite() {

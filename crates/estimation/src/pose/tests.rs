@@ -250,6 +250,9 @@ fn track_equals_the_levenberg_marquardt_refinement_from_the_previous_pose() {
         for tolerance in [1e-3, 1e-6] {
             let options = PoseOptions { track_step_tolerance: tolerance, ..PoseOptions::default() };
             let t = track_with_options(&k, &model, &image, &previous, &options).unwrap();
+            // The pose-only form: the same pose, bit for bit, restarted or not.
+            let pose_only = track_pose_with_options(&k, &model, &image, &previous, &options).unwrap();
+            assert_eq!(pose_only, t.camera_T_model, "case {case}");
             let Some(old) =
                 refine::refine(&k, &model, &image, &RigidPose::from_pose(&previous), 30, 1e-6, tolerance)
                     .filter(|r| r.converged && rms(r.sse, 4) <= options.fallback_rms_px)
@@ -269,6 +272,8 @@ fn track_equals_the_levenberg_marquardt_refinement_from_the_previous_pose() {
             compared += 1;
             let predicted = PoseOptions { track_predicted_cost: true, ..options };
             let p = track_with_options(&k, &model, &image, &previous, &predicted).unwrap();
+            let pose_only = track_pose_with_options(&k, &model, &image, &previous, &predicted).unwrap();
+            assert_eq!(pose_only, p.camera_T_model, "case {case}");
             assert_eq!(
                 (p.camera_T_model, p.iterations, p.restarted),
                 (t.camera_T_model, t.iterations, false)
@@ -281,6 +286,34 @@ fn track_equals_the_levenberg_marquardt_refinement_from_the_previous_pose() {
     assert!(compared >= 1100, "{compared} comparisons");
     eprintln!("{compared} warm refinements, largest pixel difference {max_px:.2e} px");
     eprintln!("predicted final cost: largest RMS difference {max_rms:.2e} px");
+}
+
+#[test]
+fn the_pose_only_tracker_refuses_what_track_refuses() {
+    // Bad intrinsics, too few points and non-finite pixels: the same error from both forms, whatever the
+    // warm start (here the truth, where the warm steps would succeed at once).
+    let (k, model, truth) = (camera(), tetrahedron(), tilted_tetrahedron_pose());
+    let image: [Point2; 4] = std::array::from_fn(|i| k.project(&(truth * model[i])).unwrap());
+    let o = PoseOptions::default();
+    let mut distorted = k;
+    distorted.distortion.k1 = f64::NAN;
+    for bad in [Intrinsics { fx: -800.0, ..k }, Intrinsics { cy: f64::INFINITY, ..k }, distorted] {
+        let full = track_with_options(&bad, &model, &image, &truth, &o).unwrap_err();
+        let pose_only = track_pose_with_options(&bad, &model, &image, &truth, &o).unwrap_err();
+        assert!(matches!(full, PoseError::Intrinsics(_)), "{full:?}");
+        assert_eq!(full, pose_only);
+    }
+    let three = [model[0], model[1], model[2]];
+    let three_px = [image[0], image[1], image[2]];
+    assert_eq!(
+        track_with_options(&k, &three, &three_px, &truth, &o).unwrap_err(),
+        track_pose_with_options(&k, &three, &three_px, &truth, &o).unwrap_err()
+    );
+    let mut nan = image;
+    nan[2].x = f64::NAN;
+    let full = track_with_options(&k, &model, &nan, &truth, &o).unwrap_err();
+    assert!(matches!(full, PoseError::NotFinite { .. }), "{full:?}");
+    assert_eq!(full, track_pose_with_options(&k, &model, &nan, &truth, &o).unwrap_err());
 }
 
 #[test]

@@ -27,7 +27,7 @@ use crate::linalg::{Ldlt6, symmetric_from_upper};
 /// A pose as a quaternion `(w, x, y, z)` of any non-zero norm (the rotation of `q/|q|`) and a translation
 /// (metres).
 #[derive(Debug, Clone, Copy, PartialEq)]
-struct QuatPose {
+pub(crate) struct QuatPose {
     q: [f64; 4],
     t: Vec3,
 }
@@ -218,7 +218,7 @@ fn sum_squares<const N: usize>(
     if sse.is_finite() { sse } else { f64::INFINITY }
 }
 
-/// The outcome of [`refine`].
+/// The outcome of [`refine`] for [`super::track_with_options`]: the pose, its cost and normal matrix.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(crate) struct Warm {
     /// The refined `camera_T_model`.
@@ -229,6 +229,37 @@ pub(crate) struct Warm {
     pub normal: Mat6,
     /// Accepted iterations.
     pub iterations: usize,
+}
+
+/// The outcome of [`refine`] for [`super::track_pose_with_options`]: the pose and its cost only (no
+/// normal matrix mirrored, nothing else copied out).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct WarmPose {
+    /// The refined `camera_T_model`.
+    pub pose: Pose,
+    /// Sum of squared pixel residuals at `pose`, px².
+    pub sse: f64,
+}
+
+/// What [`refine`] returns, built from its final state: the pose, the normal matrix's upper rows `h`, the
+/// cost `sse` (px²) and the accepted iterations.
+pub(crate) trait Outcome: Sized {
+    /// The outcome at `pose`.
+    fn at(pose: &QuatPose, h: &[[f64; 6]; 6], sse: f64, iterations: usize) -> Self;
+}
+
+impl Outcome for Warm {
+    #[inline(always)]
+    fn at(pose: &QuatPose, h: &[[f64; 6]; 6], sse: f64, iterations: usize) -> Self {
+        Warm { pose: pose.to_pose(), sse, normal: symmetric_from_upper(h), iterations }
+    }
+}
+
+impl Outcome for WarmPose {
+    #[inline(always)]
+    fn at(pose: &QuatPose, _: &[[f64; 6]; 6], sse: f64, _: usize) -> Self {
+        WarmPose { pose: pose.to_pose(), sse }
+    }
 }
 
 /// The size of a perturbation: `|ω| + |v| / depth` (radians; metres per metre of distance).
@@ -248,7 +279,7 @@ fn scaled_norm(delta: &Vec6, depth: f64) -> f64 {
 /// the baseline build otherwise; the two agree to rounding (tested).
 #[allow(clippy::too_many_arguments)]
 #[inline]
-pub(crate) fn refine<const N: usize>(
+pub(crate) fn refine<const N: usize, O: Outcome>(
     k: &Intrinsics,
     model: &[Point3; N],
     image: &[Point2; N],
@@ -257,39 +288,39 @@ pub(crate) fn refine<const N: usize>(
     step_tolerance: f64,
     fast_tolerance: f64,
     predict_final_cost: bool,
-) -> Option<Warm> {
+) -> Option<O> {
     let args = (max_iterations, step_tolerance, fast_tolerance, predict_final_cost);
     #[cfg(target_arch = "x86_64")]
     if geometry::simd::avx2_fma() {
         // SAFETY: the CPU has AVX2 and FMA (checked just above).
         return unsafe { refine_avx2_fma(k, model, image, start, args) };
     }
-    refine_with::<N, Separate>(k, model, image, start, args)
+    refine_with::<N, Separate, O>(k, model, image, start, args)
 }
 
 /// [`refine_with`] built for AVX2 and FMA, with fused multiply-adds.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-fn refine_avx2_fma<const N: usize>(
+fn refine_avx2_fma<const N: usize, O: Outcome>(
     k: &Intrinsics,
     model: &[Point3; N],
     image: &[Point2; N],
     start: &Pose,
     args: (usize, f64, f64, bool),
-) -> Option<Warm> {
-    refine_with::<N, Fused>(k, model, image, start, args)
+) -> Option<O> {
+    refine_with::<N, Fused, O>(k, model, image, start, args)
 }
 
 /// [`refine`] with the multiply-add `M`; `args` = (max_iterations, step_tolerance, fast_tolerance,
 /// predict_final_cost).
 #[inline(always)]
-fn refine_with<const N: usize, M: MulAdd>(
+fn refine_with<const N: usize, M: MulAdd, O: Outcome>(
     k: &Intrinsics,
     model: &[Point3; N],
     image: &[Point2; N],
     start: &Pose,
     args: (usize, f64, f64, bool),
-) -> Option<Warm> {
+) -> Option<O> {
     let (max_iterations, step_tolerance, fast_tolerance, predict_final_cost) = args;
     let q = start.rotation.quaternion().coords;
     let q2 = q.norm_squared();
@@ -349,13 +380,8 @@ fn refine_with<const N: usize, M: MulAdd>(
 /// The outcome at `pose` with the normal matrix `h` (upper rows) and the cost `sse` (`None` unless the
 /// diagonal is finite, which for a Gram matrix bounds every entry).
 #[inline]
-fn done(pose: QuatPose, h: &[[f64; 6]; 6], sse: f64, iterations: usize) -> Option<Warm> {
-    (0..6).all(|i| h[i][i].is_finite()).then(|| Warm {
-        pose: pose.to_pose(),
-        sse,
-        normal: symmetric_from_upper(h),
-        iterations,
-    })
+fn done<O: Outcome>(pose: QuatPose, h: &[[f64; 6]; 6], sse: f64, iterations: usize) -> Option<O> {
+    (0..6).all(|i| h[i][i].is_finite()).then(|| O::at(&pose, h, sse, iterations))
 }
 
 #[cfg(test)]
@@ -414,8 +440,8 @@ mod tests {
             });
             let start = truth * geometry::se3::exp(&Vec6::from(d));
             let args = (10, 1e-10, 1e-7, true);
-            let base = refine_with::<4, Separate>(&k, &model, &image, &start, args);
-            let fused = refine_with::<4, Fused>(&k, &model, &image, &start, args);
+            let base = refine_with::<4, Separate, Warm>(&k, &model, &image, &start, args);
+            let fused = refine_with::<4, Fused, Warm>(&k, &model, &image, &start, args);
             prop_assert!(base.is_some() && fused.is_some());
             if let (Some(b), Some(f)) = (base, fused) {
                 prop_assert!((b.pose.translation.vector - f.pose.translation.vector).norm() < 1e-12);

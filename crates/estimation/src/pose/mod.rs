@@ -561,7 +561,9 @@ pub fn track_with_options<const N: usize>(
         return Err(PoseError::TooFewPoints { got: N, need: 4 });
     }
     intrinsics.validate()?;
-    if let Some(w) = warm_refine::<N, warm::Warm>(intrinsics, model, image, previous_camera_T_model, options)
+    let mut normal = Matrix6::zeros();
+    if let Some(w) =
+        warm_refine(intrinsics, model, image, previous_camera_T_model, options, Some(&mut normal))
         && rms(w.sse, N) <= options.fallback_rms_px
     {
         return Ok(TrackedPose {
@@ -569,7 +571,7 @@ pub fn track_with_options<const N: usize>(
             reprojection_rms_px: rms(w.sse, N),
             iterations: w.iterations,
             restarted: false,
-            normal_matrix: w.normal,
+            normal_matrix: normal,
             residual_sum_squares: w.sse,
             points: N,
         });
@@ -591,8 +593,7 @@ pub fn track_pose_with_options<const N: usize>(
         return Err(PoseError::TooFewPoints { got: N, need: 4 });
     }
     intrinsics.validate()?;
-    if let Some(w) =
-        warm_refine::<N, warm::WarmPose>(intrinsics, model, image, previous_camera_T_model, options)
+    if let Some(w) = warm_refine(intrinsics, model, image, previous_camera_T_model, options, None)
         && rms(w.sse, N) <= options.fallback_rms_px
     {
         return Ok(w.pose);
@@ -600,16 +601,18 @@ pub fn track_pose_with_options<const N: usize>(
     track_off_warm_path(intrinsics, model, image, previous_camera_T_model, options).map(|t| t.camera_T_model)
 }
 
-/// The warm Gauss–Newton steps of the tracking path with `options`' tolerances.
+/// The warm Gauss–Newton steps of the tracking path with `options`' tolerances (the normal matrix written
+/// into `normal` when given).
 #[inline(always)]
-fn warm_refine<const N: usize, O: warm::Outcome>(
+fn warm_refine<const N: usize>(
     intrinsics: &Intrinsics,
     model: &[Point3; N],
     image: &[Point2; N],
     previous_camera_T_model: &Pose,
     options: &PoseOptions,
-) -> Option<O> {
-    warm::refine::<N, O>(
+    normal: Option<&mut Matrix6>,
+) -> Option<warm::Warm> {
+    warm::refine(
         intrinsics,
         model,
         image,
@@ -618,6 +621,7 @@ fn warm_refine<const N: usize, O: warm::Outcome>(
         options.step_tolerance,
         options.track_step_tolerance,
         options.track_predicted_cost,
+        normal,
     )
 }
 

@@ -27,7 +27,7 @@ use crate::linalg::{Ldlt6, symmetric_from_upper};
 /// A pose as a quaternion `(w, x, y, z)` of any non-zero norm (the rotation of `q/|q|`) and a translation
 /// (metres).
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub(crate) struct QuatPose {
+struct QuatPose {
     q: [f64; 4],
     t: Vec3,
 }
@@ -218,48 +218,15 @@ fn sum_squares<const N: usize>(
     if sse.is_finite() { sse } else { f64::INFINITY }
 }
 
-/// The outcome of [`refine`] for [`super::track_with_options`]: the pose, its cost and normal matrix.
+/// The outcome of [`refine`] (its normal matrix, when asked for, is written where the caller says).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(crate) struct Warm {
     /// The refined `camera_T_model`.
     pub pose: Pose,
     /// Sum of squared pixel residuals at `pose`, px².
     pub sse: f64,
-    /// `J_cᵀJ_c` of the camera-frame perturbation at (or one negligible step before) `pose`.
-    pub normal: Mat6,
     /// Accepted iterations.
     pub iterations: usize,
-}
-
-/// The outcome of [`refine`] for [`super::track_pose_with_options`]: the pose and its cost only (no
-/// normal matrix mirrored, nothing else copied out).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub(crate) struct WarmPose {
-    /// The refined `camera_T_model`.
-    pub pose: Pose,
-    /// Sum of squared pixel residuals at `pose`, px².
-    pub sse: f64,
-}
-
-/// What [`refine`] returns, built from its final state: the pose, the normal matrix's upper rows `h`, the
-/// cost `sse` (px²) and the accepted iterations.
-pub(crate) trait Outcome: Sized {
-    /// The outcome at `pose`.
-    fn at(pose: &QuatPose, h: &[[f64; 6]; 6], sse: f64, iterations: usize) -> Self;
-}
-
-impl Outcome for Warm {
-    #[inline(always)]
-    fn at(pose: &QuatPose, h: &[[f64; 6]; 6], sse: f64, iterations: usize) -> Self {
-        Warm { pose: pose.to_pose(), sse, normal: symmetric_from_upper(h), iterations }
-    }
-}
-
-impl Outcome for WarmPose {
-    #[inline(always)]
-    fn at(pose: &QuatPose, _: &[[f64; 6]; 6], sse: f64, _: usize) -> Self {
-        WarmPose { pose: pose.to_pose(), sse }
-    }
 }
 
 /// The size of a perturbation: `|ω| + |v| / depth` (radians; metres per metre of distance).
@@ -279,7 +246,7 @@ fn scaled_norm(delta: &Vec6, depth: f64) -> f64 {
 /// the baseline build otherwise; the two agree to rounding (tested).
 #[allow(clippy::too_many_arguments)]
 #[inline]
-pub(crate) fn refine<const N: usize, O: Outcome>(
+pub(crate) fn refine<const N: usize>(
     k: &Intrinsics,
     model: &[Point3; N],
     image: &[Point2; N],
@@ -288,39 +255,42 @@ pub(crate) fn refine<const N: usize, O: Outcome>(
     step_tolerance: f64,
     fast_tolerance: f64,
     predict_final_cost: bool,
-) -> Option<O> {
+    normal: Option<&mut Mat6>,
+) -> Option<Warm> {
     let args = (max_iterations, step_tolerance, fast_tolerance, predict_final_cost);
     #[cfg(target_arch = "x86_64")]
     if geometry::simd::avx2_fma() {
         // SAFETY: the CPU has AVX2 and FMA (checked just above).
-        return unsafe { refine_avx2_fma(k, model, image, start, args) };
+        return unsafe { refine_avx2_fma(k, model, image, start, args, normal) };
     }
-    refine_with::<N, Separate, O>(k, model, image, start, args)
+    refine_with::<N, Separate>(k, model, image, start, args, normal)
 }
 
 /// [`refine_with`] built for AVX2 and FMA, with fused multiply-adds.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-fn refine_avx2_fma<const N: usize, O: Outcome>(
+fn refine_avx2_fma<const N: usize>(
     k: &Intrinsics,
     model: &[Point3; N],
     image: &[Point2; N],
     start: &Pose,
     args: (usize, f64, f64, bool),
-) -> Option<O> {
-    refine_with::<N, Fused, O>(k, model, image, start, args)
+    normal: Option<&mut Mat6>,
+) -> Option<Warm> {
+    refine_with::<N, Fused>(k, model, image, start, args, normal)
 }
 
 /// [`refine`] with the multiply-add `M`; `args` = (max_iterations, step_tolerance, fast_tolerance,
 /// predict_final_cost).
 #[inline(always)]
-fn refine_with<const N: usize, M: MulAdd, O: Outcome>(
+fn refine_with<const N: usize, M: MulAdd>(
     k: &Intrinsics,
     model: &[Point3; N],
     image: &[Point2; N],
     start: &Pose,
     args: (usize, f64, f64, bool),
-) -> Option<O> {
+    normal: Option<&mut Mat6>,
+) -> Option<Warm> {
     let (max_iterations, step_tolerance, fast_tolerance, predict_final_cost) = args;
     let q = start.rotation.quaternion().coords;
     let q2 = q.norm_squared();
@@ -339,7 +309,7 @@ fn refine_with<const N: usize, M: MulAdd, O: Outcome>(
     for iterations in 0..max_iterations {
         let now = &bufs[cur];
         if now.sse <= 1e-28 {
-            return done(pose, &now.h, now.sse, iterations);
+            return done(pose, &now.h, now.sse, iterations, normal);
         }
         let delta = -Ldlt6::from_upper_rows(&now.h, PIVOT_FLOOR)?.solve(&Vec6::from(now.g));
         let cand = pose.retract(&delta);
@@ -351,13 +321,13 @@ fn refine_with<const N: usize, M: MulAdd, O: Outcome>(
                 && cand.all_in_front(model)
                 && let Some(sse) = now.predicted_sse(&delta)
             {
-                return done(cand, &now.h, sse, iterations + 1);
+                return done(cand, &now.h, sse, iterations + 1, normal);
             }
             let final_sse = sum_squares(k, model, image, &cand);
             return if final_sse.is_finite() {
-                done(cand, &now.h, final_sse, iterations + 1)
+                done(cand, &now.h, final_sse, iterations + 1, normal)
             } else {
-                done(pose, &now.h, now.sse, iterations)
+                done(pose, &now.h, now.sse, iterations, normal)
             };
         }
         let sse = now.sse;
@@ -371,17 +341,29 @@ fn refine_with<const N: usize, M: MulAdd, O: Outcome>(
         cur = 1 - cur;
         last_step = Some(step);
         if step < step_tolerance || decrease <= 1e-12 * bufs[cur].sse {
-            return done(pose, &bufs[cur].h, bufs[cur].sse, iterations + 1);
+            return done(pose, &bufs[cur].h, bufs[cur].sse, iterations + 1, normal);
         }
     }
     None
 }
 
-/// The outcome at `pose` with the normal matrix `h` (upper rows) and the cost `sse` (`None` unless the
-/// diagonal is finite, which for a Gram matrix bounds every entry).
+/// The outcome at `pose` with the normal matrix `h` (upper rows, mirrored into `normal` when given) and
+/// the cost `sse` (`None` unless the diagonal is finite, which for a Gram matrix bounds every entry).
 #[inline]
-fn done<O: Outcome>(pose: QuatPose, h: &[[f64; 6]; 6], sse: f64, iterations: usize) -> Option<O> {
-    (0..6).all(|i| h[i][i].is_finite()).then(|| O::at(&pose, h, sse, iterations))
+fn done(
+    pose: QuatPose,
+    h: &[[f64; 6]; 6],
+    sse: f64,
+    iterations: usize,
+    normal: Option<&mut Mat6>,
+) -> Option<Warm> {
+    if !(0..6).all(|i| h[i][i].is_finite()) {
+        return None;
+    }
+    if let Some(n) = normal {
+        *n = symmetric_from_upper(h);
+    }
+    Some(Warm { pose: pose.to_pose(), sse, iterations })
 }
 
 #[cfg(test)]
@@ -440,19 +422,20 @@ mod tests {
             });
             let start = truth * geometry::se3::exp(&Vec6::from(d));
             let args = (10, 1e-10, 1e-7, true);
-            let base = refine_with::<4, Separate, Warm>(&k, &model, &image, &start, args);
-            let fused = refine_with::<4, Fused, Warm>(&k, &model, &image, &start, args);
+            let (mut base_normal, mut fused_normal) = (Mat6::zeros(), Mat6::zeros());
+            let base = refine_with::<4, Separate>(&k, &model, &image, &start, args, Some(&mut base_normal));
+            let fused = refine_with::<4, Fused>(&k, &model, &image, &start, args, Some(&mut fused_normal));
             prop_assert!(base.is_some() && fused.is_some());
             if let (Some(b), Some(f)) = (base, fused) {
                 prop_assert!((b.pose.translation.vector - f.pose.translation.vector).norm() < 1e-12);
                 prop_assert!((b.pose.rotation.coords - f.pose.rotation.coords).norm() < 1e-12);
                 prop_assert!((b.sse - f.sse).abs() < 1e-9);
-                prop_assert!((b.normal - f.normal).norm() <= 1e-12 * b.normal.norm());
+                prop_assert!((base_normal - fused_normal).norm() <= 1e-12 * base_normal.norm());
             }
             #[cfg(target_arch = "x86_64")]
             if geometry::simd::avx2_fma() {
                 // SAFETY: the CPU has AVX2 and FMA.
-                let built = unsafe { refine_avx2_fma(&k, &model, &image, &start, args) };
+                let built = unsafe { refine_avx2_fma(&k, &model, &image, &start, args, None) };
                 prop_assert_eq!(built, fused);
             }
         }

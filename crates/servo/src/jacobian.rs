@@ -71,12 +71,24 @@ pub fn image_jacobian<const N: usize>(
     camera_T_gripper: &Pose,
     marks: &[Point3; N],
 ) -> Result<[Matrix2x6<f64>; N], JacobianError> {
-    let r = camera_T_gripper.rotation.to_rotation_matrix().into_inner();
     let mut out = [Matrix2x6::zeros(); N];
+    image_jacobian_into(intrinsics, camera_T_gripper, marks, &mut out)?;
+    Ok(out)
+}
+
+/// [`image_jacobian`] written into `out` (no copy of the result; `out` is partly written on an error).
+#[inline]
+pub fn image_jacobian_into<const N: usize>(
+    intrinsics: &Intrinsics,
+    camera_T_gripper: &Pose,
+    marks: &[Point3; N],
+    out: &mut [Matrix2x6<f64>; N],
+) -> Result<(), JacobianError> {
+    let r = camera_T_gripper.rotation.to_rotation_matrix().into_inner();
     for j in 0..N {
         out[j] = mark_jacobian_with(intrinsics, &r, camera_T_gripper, &marks[j], j)?;
     }
-    Ok(out)
+    Ok(())
 }
 
 /// The stacked 2n×6 Jacobian `J = (J_1; …; J_n)` of any number of marks (not for hot paths).

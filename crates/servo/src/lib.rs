@@ -20,7 +20,9 @@ pub mod watchdog;
 pub mod waypoint;
 
 pub use control::{AdaptiveGain, Solver, TwistLimits};
-pub use jacobian::{JacobianError, image_jacobian, mark_jacobian, project_marks, stacked_jacobian};
+pub use jacobian::{
+    JacobianError, image_jacobian, image_jacobian_into, mark_jacobian, project_marks, stacked_jacobian,
+};
 pub use keepout::{Corridor, Intrusion, KeepOut, OrientedBox, Plane};
 pub use path::{PosePath, smoothstep};
 pub use pose_noise::{frames_for_pose_std, pose_covariance};

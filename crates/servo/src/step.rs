@@ -9,7 +9,7 @@ use crate::control::{
     transpose_times,
 };
 use crate::error_filter;
-use crate::jacobian::{image_jacobian, project_marks};
+use crate::jacobian::{image_jacobian, image_jacobian_into, project_marks};
 use crate::path::{PosePath, smoothstep};
 use crate::pose_noise::{frames_for_pose_std, pose_covariance};
 use crate::tracking::{PoseTracker, TrackError};
@@ -514,9 +514,10 @@ impl<const N: usize> Servo<N> {
         // In the finishing phase the Jacobian is built at the previous frame's pose (see `finish_stage`).
         let finishing_already = state.finish_steps > 0 && final_law_now(cfg, state);
         let at = if finishing_already { &t.previous } else { &t.pose };
-        let Some(jac) = self.mode_jacobian(state, at) else {
+        let mut jac = [nalgebra::Matrix2x6::zeros(); N];
+        if self.mode_jacobian(state, at, &mut jac).is_none() {
             return self.stop(out, state, StopReason::DepthTooSmall { depth_m: t.min_depth });
-        };
+        }
         let factor = LeastSquares::new(&normal_matrix(&jac), cfg.min_rcond, cfg.damping);
         let planned = cfg.mode == JacobianMode::Planned && !state.switched;
         if !planned && cfg.filtered_stop() {
@@ -722,8 +723,9 @@ impl<const N: usize> Servo<N> {
         (min_depth, sum / N as f64)
     }
 
-    /// The mode's Jacobian with the tracked pose at `at` (`None` for a mark at or behind the camera).
-    fn mode_jacobian(&self, state: &ServoState<N>, at: &Pose) -> Option<Jacobian<N>> {
+    /// The mode's Jacobian with the tracked pose at `at`, written into `jac` (`None` for a mark at or
+    /// behind the camera).
+    fn mode_jacobian(&self, state: &ServoState<N>, at: &Pose, jac: &mut Jacobian<N>) -> Option<()> {
         let goal = self.goal.camera_T_gripper;
         let (a, b) = match self.config.mode {
             JacobianMode::Current | JacobianMode::Planned => (*at, None),
@@ -731,14 +733,14 @@ impl<const N: usize> Servo<N> {
             JacobianMode::Initial => (state.initial.unwrap_or(*at), None),
             JacobianMode::Mean => (*at, Some(goal)),
         };
-        let mut jac = image_jacobian(&self.intrinsics, &a, &self.marks).ok()?;
+        image_jacobian_into(&self.intrinsics, &a, &self.marks, jac).ok()?;
         if let Some(b) = b {
             let jb = image_jacobian(&self.intrinsics, &b, &self.marks).ok()?;
             for j in 0..N {
                 jac[j] = (jac[j] + jb[j]) * 0.5;
             }
         }
-        Some(jac)
+        Some(())
     }
 
     /// Planned mode: the law's input (feed-forward of the reference's image motion plus feedback on the
@@ -954,10 +956,9 @@ impl<const N: usize> Servo<N> {
         let tracked = matches!(cfg.mode, JacobianMode::Current | JacobianMode::Planned | JacobianMode::Mean);
         let first_finish = state.finish_steps == 0;
         state.finish_steps += 1;
-        if first_finish
-            && tracked
-            && let Some(jp) = self.mode_jacobian(state, &t.previous)
-        {
+        let mut jp = [nalgebra::Matrix2x6::zeros(); N];
+        // (`jac` is kept when the previous pose's Jacobian cannot be formed.)
+        if first_finish && tracked && self.mode_jacobian(state, &t.previous, &mut jp).is_some() {
             *factor = LeastSquares::new(&normal_matrix(&jp), cfg.min_rcond, cfg.damping);
             *jac = jp;
         }

@@ -561,7 +561,58 @@ pub fn track_with_options<const N: usize>(
         return Err(PoseError::TooFewPoints { got: N, need: 4 });
     }
     intrinsics.validate()?;
-    if let Some(w) = warm::refine(
+    let mut normal = Matrix6::zeros();
+    if let Some(w) =
+        warm_refine(intrinsics, model, image, previous_camera_T_model, options, Some(&mut normal))
+        && rms(w.sse, N) <= options.fallback_rms_px
+    {
+        return Ok(TrackedPose {
+            camera_T_model: w.pose,
+            reprojection_rms_px: rms(w.sse, N),
+            iterations: w.iterations,
+            restarted: false,
+            normal_matrix: normal,
+            residual_sum_squares: w.sse,
+            points: N,
+        });
+    }
+    track_off_warm_path(intrinsics, model, image, previous_camera_T_model, options)
+}
+
+/// [`track_with_options`]'s pose alone (the same pose, bit for bit, and the same errors): on the warm path
+/// nothing else is formed or copied out (no normal matrix, no cost or iteration count), for a caller that
+/// keeps only the pose, such as a servo loop.
+pub fn track_pose_with_options<const N: usize>(
+    intrinsics: &Intrinsics,
+    model: &[Point3; N],
+    image: &[Point2; N],
+    previous_camera_T_model: &Pose,
+    options: &PoseOptions,
+) -> Result<Pose, PoseError> {
+    if N < 4 {
+        return Err(PoseError::TooFewPoints { got: N, need: 4 });
+    }
+    intrinsics.validate()?;
+    if let Some(w) = warm_refine(intrinsics, model, image, previous_camera_T_model, options, None)
+        && rms(w.sse, N) <= options.fallback_rms_px
+    {
+        return Ok(w.pose);
+    }
+    track_off_warm_path(intrinsics, model, image, previous_camera_T_model, options).map(|t| t.camera_T_model)
+}
+
+/// The warm Gauss–Newton steps of the tracking path with `options`' tolerances (the normal matrix written
+/// into `normal` when given).
+#[inline(always)]
+fn warm_refine<const N: usize>(
+    intrinsics: &Intrinsics,
+    model: &[Point3; N],
+    image: &[Point2; N],
+    previous_camera_T_model: &Pose,
+    options: &PoseOptions,
+    normal: Option<&mut Matrix6>,
+) -> Option<warm::Warm> {
+    warm::refine(
         intrinsics,
         model,
         image,
@@ -570,18 +621,20 @@ pub fn track_with_options<const N: usize>(
         options.step_tolerance,
         options.track_step_tolerance,
         options.track_predicted_cost,
-    ) && rms(w.sse, N) <= options.fallback_rms_px
-    {
-        return Ok(TrackedPose {
-            camera_T_model: w.pose,
-            reprojection_rms_px: rms(w.sse, N),
-            iterations: w.iterations,
-            restarted: false,
-            normal_matrix: w.normal,
-            residual_sum_squares: w.sse,
-            points: N,
-        });
-    }
+        normal,
+    )
+}
+
+/// [`track_with_options`] where the warm steps gave up: the damped refinement from the previous pose, then
+/// the pose from scratch.
+#[inline(never)]
+fn track_off_warm_path<const N: usize>(
+    intrinsics: &Intrinsics,
+    model: &[Point3; N],
+    image: &[Point2; N],
+    previous_camera_T_model: &Pose,
+    options: &PoseOptions,
+) -> Result<TrackedPose, PoseError> {
     validate(intrinsics, model, image)?;
     let prev = RigidPose::from_pose(previous_camera_T_model);
     if !prev.is_finite() {

@@ -218,15 +218,13 @@ fn sum_squares<const N: usize>(
     if sse.is_finite() { sse } else { f64::INFINITY }
 }
 
-/// The outcome of [`refine`].
+/// The outcome of [`refine`] (its normal matrix, when asked for, is written where the caller says).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(crate) struct Warm {
     /// The refined `camera_T_model`.
     pub pose: Pose,
     /// Sum of squared pixel residuals at `pose`, px².
     pub sse: f64,
-    /// `J_cᵀJ_c` of the camera-frame perturbation at (or one negligible step before) `pose`.
-    pub normal: Mat6,
     /// Accepted iterations.
     pub iterations: usize,
 }
@@ -257,14 +255,15 @@ pub(crate) fn refine<const N: usize>(
     step_tolerance: f64,
     fast_tolerance: f64,
     predict_final_cost: bool,
+    normal: Option<&mut Mat6>,
 ) -> Option<Warm> {
     let args = (max_iterations, step_tolerance, fast_tolerance, predict_final_cost);
     #[cfg(target_arch = "x86_64")]
     if geometry::simd::avx2_fma() {
         // SAFETY: the CPU has AVX2 and FMA (checked just above).
-        return unsafe { refine_avx2_fma(k, model, image, start, args) };
+        return unsafe { refine_avx2_fma(k, model, image, start, args, normal) };
     }
-    refine_with::<N, Separate>(k, model, image, start, args)
+    refine_with::<N, Separate>(k, model, image, start, args, normal)
 }
 
 /// [`refine_with`] built for AVX2 and FMA, with fused multiply-adds.
@@ -276,8 +275,9 @@ fn refine_avx2_fma<const N: usize>(
     image: &[Point2; N],
     start: &Pose,
     args: (usize, f64, f64, bool),
+    normal: Option<&mut Mat6>,
 ) -> Option<Warm> {
-    refine_with::<N, Fused>(k, model, image, start, args)
+    refine_with::<N, Fused>(k, model, image, start, args, normal)
 }
 
 /// [`refine`] with the multiply-add `M`; `args` = (max_iterations, step_tolerance, fast_tolerance,
@@ -289,6 +289,7 @@ fn refine_with<const N: usize, M: MulAdd>(
     image: &[Point2; N],
     start: &Pose,
     args: (usize, f64, f64, bool),
+    normal: Option<&mut Mat6>,
 ) -> Option<Warm> {
     let (max_iterations, step_tolerance, fast_tolerance, predict_final_cost) = args;
     let q = start.rotation.quaternion().coords;
@@ -308,7 +309,7 @@ fn refine_with<const N: usize, M: MulAdd>(
     for iterations in 0..max_iterations {
         let now = &bufs[cur];
         if now.sse <= 1e-28 {
-            return done(pose, &now.h, now.sse, iterations);
+            return done(pose, &now.h, now.sse, iterations, normal);
         }
         let delta = -Ldlt6::from_upper_rows(&now.h, PIVOT_FLOOR)?.solve(&Vec6::from(now.g));
         let cand = pose.retract(&delta);
@@ -320,13 +321,13 @@ fn refine_with<const N: usize, M: MulAdd>(
                 && cand.all_in_front(model)
                 && let Some(sse) = now.predicted_sse(&delta)
             {
-                return done(cand, &now.h, sse, iterations + 1);
+                return done(cand, &now.h, sse, iterations + 1, normal);
             }
             let final_sse = sum_squares(k, model, image, &cand);
             return if final_sse.is_finite() {
-                done(cand, &now.h, final_sse, iterations + 1)
+                done(cand, &now.h, final_sse, iterations + 1, normal)
             } else {
-                done(pose, &now.h, now.sse, iterations)
+                done(pose, &now.h, now.sse, iterations, normal)
             };
         }
         let sse = now.sse;
@@ -340,22 +341,29 @@ fn refine_with<const N: usize, M: MulAdd>(
         cur = 1 - cur;
         last_step = Some(step);
         if step < step_tolerance || decrease <= 1e-12 * bufs[cur].sse {
-            return done(pose, &bufs[cur].h, bufs[cur].sse, iterations + 1);
+            return done(pose, &bufs[cur].h, bufs[cur].sse, iterations + 1, normal);
         }
     }
     None
 }
 
-/// The outcome at `pose` with the normal matrix `h` (upper rows) and the cost `sse` (`None` unless the
-/// diagonal is finite, which for a Gram matrix bounds every entry).
+/// The outcome at `pose` with the normal matrix `h` (upper rows, mirrored into `normal` when given) and
+/// the cost `sse` (`None` unless the diagonal is finite, which for a Gram matrix bounds every entry).
 #[inline]
-fn done(pose: QuatPose, h: &[[f64; 6]; 6], sse: f64, iterations: usize) -> Option<Warm> {
-    (0..6).all(|i| h[i][i].is_finite()).then(|| Warm {
-        pose: pose.to_pose(),
-        sse,
-        normal: symmetric_from_upper(h),
-        iterations,
-    })
+fn done(
+    pose: QuatPose,
+    h: &[[f64; 6]; 6],
+    sse: f64,
+    iterations: usize,
+    normal: Option<&mut Mat6>,
+) -> Option<Warm> {
+    if !(0..6).all(|i| h[i][i].is_finite()) {
+        return None;
+    }
+    if let Some(n) = normal {
+        *n = symmetric_from_upper(h);
+    }
+    Some(Warm { pose: pose.to_pose(), sse, iterations })
 }
 
 #[cfg(test)]
@@ -409,19 +417,20 @@ mod tests {
             });
             let start = truth * geometry::se3::exp(&Vec6::from(d));
             let args = (10, 1e-10, 1e-7, true);
-            let base = refine_with::<4, Separate>(&k, &model, &image, &start, args);
-            let fused = refine_with::<4, Fused>(&k, &model, &image, &start, args);
+            let (mut base_normal, mut fused_normal) = (Mat6::zeros(), Mat6::zeros());
+            let base = refine_with::<4, Separate>(&k, &model, &image, &start, args, Some(&mut base_normal));
+            let fused = refine_with::<4, Fused>(&k, &model, &image, &start, args, Some(&mut fused_normal));
             prop_assert!(base.is_some() && fused.is_some());
             if let (Some(b), Some(f)) = (base, fused) {
                 prop_assert!((b.pose.translation.vector - f.pose.translation.vector).norm() < 1e-12);
                 prop_assert!((b.pose.rotation.coords - f.pose.rotation.coords).norm() < 1e-12);
                 prop_assert!((b.sse - f.sse).abs() < 1e-9);
-                prop_assert!((b.normal - f.normal).norm() <= 1e-12 * b.normal.norm());
+                prop_assert!((base_normal - fused_normal).norm() <= 1e-12 * base_normal.norm());
             }
             #[cfg(target_arch = "x86_64")]
             if geometry::simd::avx2_fma() {
                 // SAFETY: the CPU has AVX2 and FMA.
-                let built = unsafe { refine_avx2_fma(&k, &model, &image, &start, args) };
+                let built = unsafe { refine_avx2_fma(&k, &model, &image, &start, args, None) };
                 prop_assert_eq!(built, fused);
             }
         }

@@ -557,14 +557,8 @@ pub fn track_with_options<const N: usize>(
     // The common case: plain Gauss–Newton steps from the previous pose (the steps `refine::refine` takes
     // there, on fixed-size arrays); anything else goes through that routine as before. The points' finiteness
     // is checked only off this path: a success implies it (a non-finite point gives a non-finite cost).
-    if N < 4 {
-        return Err(PoseError::TooFewPoints { got: N, need: 4 });
-    }
-    intrinsics.validate()?;
     let mut normal = Matrix6::zeros();
-    if let Some(w) =
-        warm_refine(intrinsics, model, image, previous_camera_T_model, options, Some(&mut normal))
-        && rms(w.sse, N) <= options.fallback_rms_px
+    if let Some(w) = warm_path(intrinsics, model, image, previous_camera_T_model, options, Some(&mut normal))?
     {
         return Ok(TrackedPose {
             camera_T_model: w.pose,
@@ -589,30 +583,29 @@ pub fn track_pose_with_options<const N: usize>(
     previous_camera_T_model: &Pose,
     options: &PoseOptions,
 ) -> Result<Pose, PoseError> {
-    if N < 4 {
-        return Err(PoseError::TooFewPoints { got: N, need: 4 });
-    }
-    intrinsics.validate()?;
-    if let Some(w) = warm_refine(intrinsics, model, image, previous_camera_T_model, options, None)
-        && rms(w.sse, N) <= options.fallback_rms_px
-    {
+    if let Some(w) = warm_path(intrinsics, model, image, previous_camera_T_model, options, None)? {
         return Ok(w.pose);
     }
     track_off_warm_path(intrinsics, model, image, previous_camera_T_model, options).map(|t| t.camera_T_model)
 }
 
-/// The warm Gauss–Newton steps of the tracking path with `options`' tolerances (the normal matrix written
-/// into `normal` when given).
+/// The tracking path's input checks (at least 4 points, valid intrinsics), then its warm Gauss–Newton steps
+/// with `options`' tolerances (the normal matrix written into `normal` when given): the result when the
+/// steps succeed within [`PoseOptions::fallback_rms_px`], None when the pose must be found off this path.
 #[inline(always)]
-fn warm_refine<const N: usize>(
+fn warm_path<const N: usize>(
     intrinsics: &Intrinsics,
     model: &[Point3; N],
     image: &[Point2; N],
     previous_camera_T_model: &Pose,
     options: &PoseOptions,
     normal: Option<&mut Matrix6>,
-) -> Option<warm::Warm> {
-    warm::refine(
+) -> Result<Option<warm::Warm>, PoseError> {
+    if N < 4 {
+        return Err(PoseError::TooFewPoints { got: N, need: 4 });
+    }
+    intrinsics.validate()?;
+    let warm = warm::refine(
         intrinsics,
         model,
         image,
@@ -622,7 +615,8 @@ fn warm_refine<const N: usize>(
         options.track_step_tolerance,
         options.track_predicted_cost,
         normal,
-    )
+    );
+    Ok(warm.filter(|w| rms(w.sse, N) <= options.fallback_rms_px))
 }
 
 /// [`track_with_options`] where the warm steps gave up: the damped refinement from the previous pose, then

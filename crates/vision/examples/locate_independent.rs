@@ -40,7 +40,9 @@ fn quantile(v: &mut [f64], q: f64) -> f64 {
 #[cfg_attr(test, allow(dead_code))]
 fn main() {
     let dirs: Vec<String> = std::env::args().skip(1).collect();
-    if std::env::var("CROSS").is_ok_and(|v| v == "1") {
+    if std::env::var("LOCATE_HYPS").is_ok_and(|v| v == "1") {
+        hypotheses(&dirs);
+    } else if std::env::var("CROSS").is_ok_and(|v| v == "1") {
         cross(&dirs);
     } else {
         table(&dirs);
@@ -93,6 +95,79 @@ fn cross(dirs: &[String]) {
     }
 }
 
+/// Every refined hypothesis of the guess search, for the scene's own model and for every other built-in
+/// (`LOCATE_HYPS=1`): one line each with its error against the truth (own model; `cross` for another model,
+/// every one wrong) and what each test of the verification said, to choose the acceptance rule on the dev sets.
+fn hypotheses(dirs: &[String]) {
+    use vision::camfit::PinholeView;
+    use vision::guess_search::{GuessInput, GuessSearch, check_hypotheses};
+    use vision::matching::{GradientCheck, ImagePoint};
+    let params = params_from_env();
+    println!(
+        "hyp set scene model err gate focal evidence rms counts support ratio llr worst against continued leaving unexplained gradient vm corr wcontrast whits wp0 wsil wlen"
+    );
+    for dir in dirs {
+        for s in &load_dir(std::path::Path::new(dir)) {
+            if s.k_guess.is_distorted() {
+                continue;
+            }
+            let view = GrayView::new(s.image.width(), s.image.height(), s.image.data()).unwrap();
+            let mut det = vision::segments::SegmentDetector::new(params.segments).unwrap();
+            let segments = det.detect(&view);
+            let gradient = GradientCheck { image: view, threshold: det.last_threshold() };
+            let junctions =
+                vision::junctions::find_junctions(&segments, &params.junctions).unwrap_or_default();
+            let pts: Vec<ImagePoint> =
+                junctions.iter().map(|j| ImagePoint { position: j.position, kind: j.kind }).collect();
+            let guess = PinholeView { intrinsics: s.k_guess, camera_T_object: s.guess };
+            let search = GuessSearch::default();
+            for name in ["box", "house", "l-block", "u-block", "wedge"] {
+                let model = geometry::polyhedron::Polyhedron::builtin(name).unwrap();
+                let own = model.vertices() == s.model.vertices();
+                let checked = check_hypotheses(&GuessInput {
+                    model: &model,
+                    guess: &guess,
+                    junctions: &pts,
+                    segments: &segments,
+                    gradient: &gradient,
+                    params: &params.matching,
+                    search: &search,
+                });
+                for c in &checked {
+                    let err = if own { error_px(s, &c.cam) } else { f64::INFINITY };
+                    let e = c.evidence.unwrap_or_default();
+                    println!(
+                        "hyp {dir} {} {name} {:.2} {} {} {} {} {} {:.3} {:.2} {:.1} {:.2} {} {} {} {} {:.3} {} {} {:.2} {:.2} {:.3} {} {:.0}",
+                        s.name,
+                        if own { err } else { -1.0 },
+                        u8::from(c.gate.is_ok()),
+                        u8::from(c.focal_ok),
+                        u8::from(c.evidence_ok),
+                        u8::from(c.rms_ok),
+                        u8::from(c.counts_ok),
+                        e.support,
+                        e.ratio().min(1e4),
+                        e.llr,
+                        e.worst_edge_llr,
+                        e.against,
+                        e.continued,
+                        e.leaving,
+                        e.unexplained,
+                        c.gradient_support.unwrap_or(f64::NAN),
+                        c.vertex_matches,
+                        c.correspondences,
+                        e.worst_edge.contrast,
+                        e.worst_edge.hits,
+                        e.worst_edge.p0,
+                        u8::from(e.worst_edge.silhouette),
+                        e.worst_edge.length_px,
+                    );
+                }
+            }
+        }
+    }
+}
+
 /// The default parameters with the environment's overrides (module documentation).
 fn params_from_env() -> LocateParams {
     let mut params = LocateParams::default();
@@ -116,6 +191,7 @@ fn params_from_env() -> LocateParams {
         (&mut evidence.interior_veto_contrast, "EVIDENCE_INTERIOR_VETO_CONTRAST"),
         (&mut evidence.llr_window_px, "EVIDENCE_LLR_WINDOW"),
         (&mut evidence.max_edge_against, "EVIDENCE_MAX_EDGE_AGAINST"),
+        (&mut evidence.veto_contrast, "EVIDENCE_VETO_CONTRAST"),
     ];
     for (value, name) in reals {
         override_from_env(value, name);

@@ -62,6 +62,52 @@ impl Default for EdgeLineParams {
     }
 }
 
+/// A bad [`EdgeLineParams`] field.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum EdgeLineError {
+    /// A parameter is out of range.
+    #[error("edge-line parameter `{name}` {what}")]
+    BadParameter {
+        /// The field name in [`EdgeLineParams`].
+        name: &'static str,
+        /// What is wrong with it.
+        what: &'static str,
+    },
+}
+
+impl EdgeLineParams {
+    /// Checks every field; the error names the first bad one.
+    pub fn validate(&self) -> Result<(), EdgeLineError> {
+        let bad = |name, what| Err(EdgeLineError::BadParameter { name, what });
+        let finite_at_least = |x: f64, lo: f64| x.is_finite() && x >= lo;
+        if !finite_at_least(self.min_length_px, 0.0) {
+            return bad("min_length_px", "must be a finite length in pixels, at least 0");
+        }
+        if !finite_at_least(self.end_px, 0.0) {
+            return bad("end_px", "must be a finite length in pixels, at least 0");
+        }
+        if !(finite_at_least(self.search_px, 0.0) && self.search_px > 0.0 && self.search_px <= 32.0) {
+            return bad("search_px", "must be in (0, 32] pixels");
+        }
+        if self.max_samples == 0 {
+            return bad("max_samples", "must be at least 1");
+        }
+        if self.min_points < 2 {
+            return bad("min_points", "must be at least 2 (a line needs two points)");
+        }
+        if !(self.min_fraction.is_finite() && (0.0..=1.0).contains(&self.min_fraction)) {
+            return bad("min_fraction", "must be a fraction in [0, 1]");
+        }
+        if !(finite_at_least(self.max_rms_px, 0.0) && self.max_rms_px > 0.0) {
+            return bad("max_rms_px", "must be a positive distance in pixels");
+        }
+        if !(self.max_angle_deg.is_finite() && self.max_angle_deg > 0.0 && self.max_angle_deg < 90.0) {
+            return bad("max_angle_deg", "must be in (0, 90) degrees");
+        }
+        Ok(())
+    }
+}
+
 /// A model edge matched by the edge points along its image.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct EdgeLine {
@@ -174,6 +220,29 @@ mod tests {
     use super::*;
     use crate::edgefit::tests::drawn_box;
     use crate::wireframe::project_wireframe;
+
+    #[test]
+    fn bad_parameters_get_a_typed_error_naming_the_field() {
+        assert_eq!(EdgeLineParams::default().validate(), Ok(()));
+        let d = EdgeLineParams::default();
+        let cases = [
+            (EdgeLineParams { min_length_px: f64::NAN, ..d }, "min_length_px"),
+            (EdgeLineParams { end_px: -1.0, ..d }, "end_px"),
+            (EdgeLineParams { search_px: 0.0, ..d }, "search_px"),
+            (EdgeLineParams { search_px: f64::INFINITY, ..d }, "search_px"),
+            (EdgeLineParams { max_samples: 0, ..d }, "max_samples"),
+            (EdgeLineParams { min_points: 1, ..d }, "min_points"),
+            (EdgeLineParams { min_fraction: 1.5, ..d }, "min_fraction"),
+            (EdgeLineParams { max_rms_px: 0.0, ..d }, "max_rms_px"),
+            (EdgeLineParams { max_angle_deg: 90.0, ..d }, "max_angle_deg"),
+        ];
+        for (p, field) in cases {
+            match p.validate() {
+                Err(EdgeLineError::BadParameter { name, .. }) => assert_eq!(name, field),
+                other => panic!("{field}: {other:?}"),
+            }
+        }
+    }
 
     /// On a drawn box silhouette every silhouette edge long enough is a line match through the true camera; through a
     /// camera whose image is 2.5 px aside none is (the edge points then lie beyond the search or the

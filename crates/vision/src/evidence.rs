@@ -153,6 +153,11 @@ pub struct EvidenceParams {
     /// faces of like gray would not veto, and the independent sets localize a few more scenes, but two more
     /// wrong models are found in them (docs/localization.md).
     pub interior_veto_contrast: f64,
+    /// Face contrast (in units of the edge threshold) from which an edge part without peaks at the edge does
+    /// not veto: the gray steps across it, so an edge is there, a little off the predicted line (a pose
+    /// error of a pixel or two, blur, a shadow beside it); it counts in the sum. Below it the image shows one
+    /// surface where the model puts two: that contradicts the hypothesis.
+    pub veto_contrast: f64,
 }
 
 impl Default for EvidenceParams {
@@ -190,6 +195,7 @@ impl Default for EvidenceParams {
             llr_window_px: 1.0,
             max_edge_against: 4.0,
             interior_veto_contrast: 0.0,
+            veto_contrast: 0.5,
         }
     }
 }
@@ -227,6 +233,24 @@ pub struct Evidence {
     pub worst_edge_llr: f64,
     /// Edge parts whose log-likelihood ratio is below `-max_edge_against`.
     pub against: usize,
+    /// The edge part of [`Evidence::worst_edge_llr`]: its face contrast (thresholds), the fraction of its
+    /// samples with a peak at the edge, its null `p0`, whether it is a silhouette, and its length (pixels).
+    pub worst_edge: WorstEdge,
+}
+
+/// What the evidence saw along one edge part (diagnostics of [`Evidence::worst_edge_llr`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct WorstEdge {
+    /// Gray difference either side, in edge thresholds.
+    pub contrast: f64,
+    /// Fraction of the samples with an oriented peak at the edge.
+    pub hits: f64,
+    /// Chance of such a peak under the null (clutter alone), measured around the edge.
+    pub p0: f64,
+    /// A silhouette edge part (not a crease).
+    pub silhouette: bool,
+    /// Length of the part, pixels.
+    pub length_px: f64,
 }
 
 impl Evidence {
@@ -243,8 +267,14 @@ impl Evidence {
 
     /// The acceptance test of the module documentation.
     pub fn accepted(&self, p: &EvidenceParams) -> bool {
-        self.edges_accepted(p)
-            && self.continued <= p.max_continued
+        self.edges_accepted(p) && self.explains_the_image(p)
+    }
+
+    /// The completeness terms alone: at most `max_continued` continued extensions, `max_unexplained`
+    /// unexplained segments inside and `max_leaving` leaving the object (those measured: see
+    /// [`Evidence::continued`]).
+    pub fn explains_the_image(&self, p: &EvidenceParams) -> bool {
+        self.continued <= p.max_continued
             && self.unexplained <= p.max_unexplained
             && self.leaving <= p.max_leaving
     }
@@ -434,9 +464,19 @@ pub fn measure(view: &WireframeView, img: &GrayView<'_>, threshold: f64, p: &Evi
         let w = (contrast / (4.0 * threshold.max(1e-6))).clamp(p.min_weight, 1.0) * usable / read as f64;
         let llr = null.llr(read, contrast / threshold.max(1e-6), p);
         ev.llr += llr;
-        ev.worst_edge_llr = ev.worst_edge_llr.min(llr);
+        if llr < ev.worst_edge_llr {
+            ev.worst_edge_llr = llr;
+            ev.worst_edge = WorstEdge {
+                contrast: contrast / threshold.max(1e-6),
+                hits: null.hits as f64 / read as f64,
+                p0: null.bg / null.bg_n,
+                silhouette: e.silhouette,
+                length_px: len,
+            };
+        }
         // An interior edge under `interior_veto_contrast` counts in the sum, it does not veto.
-        let may_veto = e.silhouette || contrast >= p.interior_veto_contrast * threshold;
+        let may_veto = (e.silhouette || contrast >= p.interior_veto_contrast * threshold)
+            && contrast < p.veto_contrast * threshold;
         ev.against += usize::from(may_veto && llr < -p.max_edge_against);
         let at = |m: u32, c: f64| near(m, c, p.window_px, k);
         let on = offsets.iter().filter(|&&m| at(m, 0.0)).count();

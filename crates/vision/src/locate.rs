@@ -56,6 +56,9 @@ pub enum LocateError {
     /// Bad junction parameters.
     #[error("junctions: {0}")]
     Junctions(#[from] JunctionError),
+    /// Bad edge-line parameters ([`MatchParams::edge_lines`]).
+    #[error("edge lines: {0}")]
+    EdgeLines(#[from] crate::edge_lines::EdgeLineError),
     /// No component of the network looks like the object.
     #[error("no network component in the image")]
     NoComponent,
@@ -102,6 +105,9 @@ pub fn locate(
     camera_T_object_guess: &Pose,
     params: &LocateParams,
 ) -> Result<Located, LocateError> {
+    if let Some(p) = &params.matching.edge_lines {
+        p.validate()?;
+    }
     if !intrinsics_guess.is_distorted() {
         return locate_pinhole(image, model, (intrinsics_guess, camera_T_object_guess), params);
     }

@@ -373,15 +373,25 @@ impl Candidate {
     /// shows no edge going on beyond the object, [`crate::evidence::EvidenceParams::min_gradient_support_complete`]);
     /// or
     /// the segment and gradient supports reach [`MatchParams::min_edge_support`] and
-    /// [`MatchParams::min_gradient_support`] (without an image: the segment support alone).
+    /// [`MatchParams::min_gradient_support`] and the completeness terms hold
+    /// ([`crate::evidence::Evidence::explains_the_image`]; without an image: the segment support alone).
     pub(crate) fn evidence_ok(&self, params: &MatchParams) -> bool {
+        // The segment and gradient supports, and (when measured) no image edge the hypothesis leaves
+        // unexplained: a model whose every edge lies on the object's is still refused by the rest.
         let supports = self.support >= params.min_edge_support
-            && self.gradient.is_none_or(|g| g >= params.min_gradient_support);
-        let complete = self.evidence.is_some_and(|e| e.continued + e.leaving == 0);
-        let ev = &params.evidence;
+            && self.gradient.is_none_or(|g| g >= params.min_gradient_support)
+            && self.evidence.is_none_or(|e| e.explains_the_image(&params.evidence));
+        let evidence = self.evidence.filter(|e| e.accepted(&params.evidence));
+        supports || evidence.is_some_and(|e| self.gradient_floor_ok(&e, &params.evidence))
+    }
+
+    /// The gradient support reaches the evidence's floor for `e`: [`crate::evidence::EvidenceParams::min_gradient_support`]
+    /// when `e` shows an edge going on beyond the object (a continued extension or a leaving segment),
+    /// [`crate::evidence::EvidenceParams::min_gradient_support_complete`] otherwise (always, without an image).
+    fn gradient_floor_ok(&self, e: &crate::evidence::Evidence, ev: &crate::evidence::EvidenceParams) -> bool {
+        let complete = e.continued + e.leaving == 0;
         let floor = if complete { ev.min_gradient_support_complete } else { ev.min_gradient_support };
-        let gradient = self.gradient.is_none_or(|g| g >= floor);
-        supports || (gradient && self.evidence.is_some_and(|e| e.accepted(&params.evidence)))
+        self.gradient.is_none_or(|g| g >= floor)
     }
 
     /// Whether this refit of the verified candidate `before` keeps its verification: the evidence for the
@@ -393,10 +403,8 @@ impl Candidate {
             return false;
         };
         e.against = 0;
-        let complete = e.continued + e.leaving == 0;
         let ev = &params.evidence;
-        let floor = if complete { ev.min_gradient_support_complete } else { ev.min_gradient_support };
-        e.llr >= b.llr && self.gradient.is_none_or(|g| g >= floor) && e.accepted(ev)
+        e.llr >= b.llr && self.gradient_floor_ok(&e, ev) && e.accepted(ev)
     }
 
     /// Fraction of the predicted edges the image shows: the edge evidence's support when measured, else the

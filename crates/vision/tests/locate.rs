@@ -74,6 +74,16 @@ fn an_image_without_the_object_is_a_typed_failure() {
 }
 
 #[test]
+fn bad_edge_line_parameters_are_a_typed_error_not_a_failed_search() {
+    let c = case("box", 0);
+    let mut params = LocateParams::default();
+    params.matching.edge_lines =
+        Some(vision::edge_lines::EdgeLineParams { min_fraction: f64::NAN, ..Default::default() });
+    let r = locate(&view(&c), &c.model, &c.k_guess, &c.guess, &params);
+    assert!(matches!(r, Err(LocateError::EdgeLines(_))), "{r:?}");
+}
+
+#[test]
 fn gradient_support_is_full_at_the_true_pose_and_low_a_few_pixels_off() {
     let c = case("house", 1);
     let mut det = SegmentDetector::new(SegmentParams::default()).unwrap();

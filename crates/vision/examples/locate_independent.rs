@@ -104,7 +104,7 @@ fn hypotheses(dirs: &[String]) {
     use vision::matching::{GradientCheck, ImagePoint};
     let params = params_from_env();
     println!(
-        "hyp set scene model err gate focal evidence rms counts support ratio llr worst against continued leaving unexplained gradient vm corr wcontrast whits wp0 wsil wlen"
+        "hyp set scene model err gate focal evidence rms counts support ratio llr worst against weak continued leaving unexplained gradient vm corr wcontrast whits wp0 wsil wlen"
     );
     for dir in dirs {
         for s in &load_dir(std::path::Path::new(dir)) {
@@ -137,7 +137,7 @@ fn hypotheses(dirs: &[String]) {
                     let err = if own { error_px(s, &c.cam) } else { f64::INFINITY };
                     let e = c.evidence.unwrap_or_default();
                     println!(
-                        "hyp {dir} {} {name} {:.2} {} {} {} {} {} {:.3} {:.2} {:.1} {:.2} {} {} {} {} {:.3} {} {} {:.2} {:.2} {:.3} {} {:.0}",
+                        "hyp {dir} {} {name} {:.2} {} {} {} {} {} {:.3} {:.2} {:.1} {:.2} {} {} {} {} {} {:.3} {} {} {:.2} {:.2} {:.3} {} {:.0}",
                         s.name,
                         if own { err } else { -1.0 },
                         u8::from(c.gate.is_ok()),
@@ -150,6 +150,7 @@ fn hypotheses(dirs: &[String]) {
                         e.llr,
                         e.worst_edge_llr,
                         e.against,
+                        e.weak,
                         e.continued,
                         e.leaving,
                         e.unexplained,

@@ -50,11 +50,21 @@
 //!   count less in texture than beside calm surfaces, a missing edge between like faces less than a missing
 //!   edge the face contrast predicts.
 //!
+//! - **Missing or weak**: an edge part whose log-likelihood ratio is below `-max_edge_against` shows no peak
+//!   where the model puts one. When the gray does not step across it either (face contrast under
+//!   `veto_contrast` thresholds) the image shows one surface where the model puts two faces, or a face and
+//!   the background: the edge is **missing**, and that contradicts the hypothesis. When the gray does step
+//!   across it (over at least [`MIN_WEAK_SAMPLES`] samples) the edge is there but **weak**: a step of a
+//!   threshold or two, spread by blur over a few pixels, has no derivative that reaches the threshold. A weak
+//!   edge counts against the hypothesis in the sum and does not veto; but a hypothesis that leans on one
+//!   must explain everything around it (no continued extension, no leaving segment) and put the rest of its
+//!   wire frame on image edges (the incomplete hypotheses' gradient floor, `min_gradient_support`).
+//!
 //! A hypothesis is **accepted** when its support is at least `min_support`, its contrast ratio at least
 //! `min_ratio`, at most `max_continued` extensions are continued and at most `max_unexplained` segments
-//! inside and `max_leaving` segments leaving the object are unexplained; and, with the null test, its
-//! log-likelihood ratio is at least `min_llr` and no edge part's is below `-max_edge_against` (without it: no
-//! interior edge is contradicted).
+//! inside and `max_leaving` segments leaving the object are unexplained (none continued or leaving with a
+//! weak edge); and, with the null test, its log-likelihood ratio is at least `min_llr` and no missing edge
+//! part's is below `-max_edge_against` (without it: no interior edge is contradicted).
 
 use crate::camfit::PinholeView;
 use crate::edgefit::{bilinear, derivative, derivative_profile};
@@ -65,6 +75,9 @@ use geometry::polyhedron::Polyhedron;
 
 /// Most samples read along one edge part.
 pub const MAX_SAMPLES_PER_EDGE: usize = 48;
+
+/// Fewest samples of an edge part whose gray step makes it weak rather than missing.
+pub const MIN_WEAK_SAMPLES: usize = 5;
 
 /// Tuning of [`measure`] and [`Evidence::accepted`].
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -153,10 +166,10 @@ pub struct EvidenceParams {
     /// faces of like gray would not veto, and the independent sets localize a few more scenes, but two more
     /// wrong models are found in them (docs/localization.md).
     pub interior_veto_contrast: f64,
-    /// Face contrast (in units of the edge threshold) from which an edge part without peaks at the edge does
-    /// not veto: the gray steps across it, so an edge is there, a little off the predicted line (a pose
-    /// error of a pixel or two, blur, a shadow beside it); it counts in the sum. Below it the image shows one
-    /// surface where the model puts two: that contradicts the hypothesis.
+    /// Face contrast (in units of the edge threshold) from which an edge part without peaks at the edge is
+    /// weak, not missing: the gray steps across it, so an edge is there, too weak or too blurred for its
+    /// derivative to reach the threshold; it counts in the sum and does not veto (module documentation).
+    /// Below it the image shows one surface where the model puts two: that contradicts the hypothesis.
     pub veto_contrast: f64,
 }
 
@@ -231,8 +244,10 @@ pub struct Evidence {
     pub llr: f64,
     /// The smallest log-likelihood ratio of one edge part (nats; 0 without any).
     pub worst_edge_llr: f64,
-    /// Edge parts whose log-likelihood ratio is below `-max_edge_against`.
+    /// Missing edge parts: log-likelihood ratio below `-max_edge_against` and no gray step across them.
     pub against: usize,
+    /// Weak edge parts: log-likelihood ratio below `-max_edge_against`, a gray step across them.
+    pub weak: usize,
     /// The edge part of [`Evidence::worst_edge_llr`]: its face contrast (thresholds), the fraction of its
     /// samples with a peak at the edge, its null `p0`, whether it is a silhouette, and its length (pixels).
     pub worst_edge: WorstEdge,
@@ -272,11 +287,18 @@ impl Evidence {
 
     /// The completeness terms alone: at most `max_continued` continued extensions, `max_unexplained`
     /// unexplained segments inside and `max_leaving` leaving the object (those measured: see
-    /// [`Evidence::continued`]).
+    /// [`Evidence::continued`]), and none continued or leaving when an edge part is weak.
     pub fn explains_the_image(&self, p: &EvidenceParams) -> bool {
         self.continued <= p.max_continued
             && self.unexplained <= p.max_unexplained
             && self.leaving <= p.max_leaving
+            && (self.weak == 0 || self.continued + self.leaving == 0)
+    }
+
+    /// No sign that the image shows more than the hypothesis, nor an edge part it leans on that the image
+    /// barely shows: no continued extension, no leaving segment, no weak edge part.
+    pub fn complete(&self) -> bool {
+        self.continued + self.leaving + self.weak == 0
     }
 
     /// The acceptance test without the completeness terms (which are measured only when it passes: they
@@ -474,10 +496,13 @@ pub fn measure(view: &WireframeView, img: &GrayView<'_>, threshold: f64, p: &Evi
                 length_px: len,
             };
         }
-        // An interior edge under `interior_veto_contrast` counts in the sum, it does not veto.
-        let may_veto = (e.silhouette || contrast >= p.interior_veto_contrast * threshold)
-            && contrast < p.veto_contrast * threshold;
-        ev.against += usize::from(may_veto && llr < -p.max_edge_against);
+        // An interior edge under `interior_veto_contrast` counts in the sum, it does not veto; nor does a
+        // weak one (the gray steps across it).
+        let may_veto = e.silhouette || contrast >= p.interior_veto_contrast * threshold;
+        let weak = contrast >= p.veto_contrast * threshold && read >= MIN_WEAK_SAMPLES;
+        let below = may_veto && llr < -p.max_edge_against;
+        ev.against += usize::from(below && !weak);
+        ev.weak += usize::from(below && weak);
         let at = |m: u32, c: f64| near(m, c, p.window_px, k);
         let on = offsets.iter().filter(|&&m| at(m, 0.0)).count();
         if (!e.silhouette || p.contradict_silhouettes)

@@ -386,11 +386,11 @@ impl Candidate {
     }
 
     /// The gradient support reaches the evidence's floor for `e`: [`crate::evidence::EvidenceParams::min_gradient_support`]
-    /// when `e` shows an edge going on beyond the object (a continued extension or a leaving segment),
+    /// when `e` shows an edge going on beyond the object (a continued extension or a leaving segment) or a
+    /// weak edge part ([`crate::evidence::Evidence::complete`]),
     /// [`crate::evidence::EvidenceParams::min_gradient_support_complete`] otherwise (always, without an image).
     fn gradient_floor_ok(&self, e: &crate::evidence::Evidence, ev: &crate::evidence::EvidenceParams) -> bool {
-        let complete = e.continued + e.leaving == 0;
-        let floor = if complete { ev.min_gradient_support_complete } else { ev.min_gradient_support };
+        let floor = if e.complete() { ev.min_gradient_support_complete } else { ev.min_gradient_support };
         self.gradient.is_none_or(|g| g >= floor)
     }
 

@@ -38,6 +38,9 @@ use geometry::polyhedron::Polyhedron;
 use geometry::{Point2, Point3, Pose, ProjectiveBasis};
 use thiserror::Error;
 
+/// Vertex matches that determine the 3x4 camera `M` on their own (11 unknowns, two equations each).
+pub const VERTICES_FIXING_M: usize = 6;
+
 /// Tuning of [`match_model`].
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -376,11 +379,13 @@ impl Candidate {
     /// [`MatchParams::min_gradient_support`] and the completeness terms hold
     /// ([`crate::evidence::Evidence::explains_the_image`]; without an image: the segment support alone).
     pub(crate) fn evidence_ok(&self, params: &MatchParams) -> bool {
-        // The segment and gradient supports, and (when measured) no image edge the hypothesis leaves
-        // unexplained: a model whose every edge lies on the object's is still refused by the rest.
+        // The segment and gradient supports, and (when measured, unless the vertex matches alone fix `M`)
+        // no image edge the hypothesis leaves unexplained: a model whose every edge lies on the object's,
+        // matched at a few junctions, is still refused by the rest.
         let supports = self.support >= params.min_edge_support
             && self.gradient.is_none_or(|g| g >= params.min_gradient_support)
-            && self.evidence.is_none_or(|e| e.explains_the_image(&params.evidence));
+            && (self.matches.len() >= VERTICES_FIXING_M
+                || self.evidence.is_none_or(|e| e.explains_the_image(&params.evidence)));
         let evidence = self.evidence.filter(|e| e.accepted(&params.evidence));
         supports || evidence.is_some_and(|e| self.gradient_floor_ok(&e, &params.evidence))
     }

@@ -737,6 +737,43 @@ mod tests {
     }
 
     #[test]
+    fn an_edge_without_a_gray_step_is_missing_and_one_with_a_blurred_step_is_weak() {
+        // Gray 100 left of u = 70, a ramp of 15 levels over 6 px from u = 117 (the derivative stays at 2.5
+        // levels per pixel, under the threshold of 10), 115 beyond.
+        let img: Vec<u8> = (0..W * H)
+            .map(|i| match i % W {
+                u if u < 117 => 100,
+                u if u < 123 => 100 + ((u - 117) * 15 / 6) as u8,
+                _ => 115,
+            })
+            .collect();
+        let g = GrayView::new(W, H, &img).unwrap();
+        let edge = |u: f64| crate::wireframe::ProjectedEdge {
+            a: 0,
+            b: 1,
+            s0: 0.0,
+            s1: 1.0,
+            p0: Point2::new(u, 20.0),
+            p1: Point2::new(u, 140.0),
+            silhouette: true,
+        };
+        let p = EvidenceParams::default();
+        let one = |u: f64| measure(&WireframeView { edges: vec![edge(u)], vertices: vec![] }, &g, 10.0, &p);
+        // Over the uniform gray: no peak and no step, the edge is missing.
+        let flat = one(60.0);
+        assert!(flat.worst_edge_llr < -p.max_edge_against && flat.against == 1 && flat.weak == 0, "{flat:?}");
+        assert!(!flat.edges_accepted(&p));
+        // On the ramp: no peak either, but the gray steps by 1.5 thresholds across it: weak, no veto, and it
+        // makes the hypothesis incomplete (the higher gradient floor, no continued or leaving edge allowed).
+        let ramp = one(120.0);
+        assert!(ramp.worst_edge.contrast > p.veto_contrast && ramp.worst_edge.hits == 0.0, "{ramp:?}");
+        assert!(ramp.worst_edge_llr < -p.max_edge_against && ramp.against == 0 && ramp.weak == 1, "{ramp:?}");
+        assert!(!ramp.complete());
+        let leaning = Evidence { continued: 1, ..ramp };
+        assert!(!leaning.explains_the_image(&p) && Evidence { weak: 0, ..leaning }.explains_the_image(&p));
+    }
+
+    #[test]
     fn clutter_is_refused_and_a_low_contrast_edge_weighs_less_without_vetoing() {
         let model = Polyhedron::builtin("box").unwrap();
         let view = view_of(&truth(), &model);

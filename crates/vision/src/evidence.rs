@@ -194,7 +194,7 @@ impl Default for EvidenceParams {
             contradict_silhouettes: false,
             extension: 0.5,
             explained_px: 2.0,
-            max_continued: 3,
+            max_continued: 1,
             interior_length: 0.2,
             max_unexplained: 0,
             max_leaving: 2,
@@ -293,6 +293,23 @@ impl Evidence {
             && self.unexplained <= p.max_unexplained
             && self.leaving <= p.max_leaving
             && (self.weak == 0 || self.continued + self.leaving == 0)
+    }
+
+    /// Adds one edge part's log-likelihood ratio `llr` (nats; `seen`: what its `read` samples showed): to the
+    /// sum, to the worst, and to the missing or weak edge parts (module documentation).
+    fn add_edge(&mut self, llr: f64, seen: &WorstEdge, read: usize, p: &EvidenceParams) {
+        self.llr += llr;
+        if llr < self.worst_edge_llr {
+            self.worst_edge_llr = llr;
+            self.worst_edge = *seen;
+        }
+        // An interior edge under `interior_veto_contrast` counts in the sum, it does not veto; nor does a
+        // weak one (the gray steps across it).
+        let may_veto = seen.silhouette || seen.contrast >= p.interior_veto_contrast;
+        let weak = seen.contrast >= p.veto_contrast && read >= MIN_WEAK_SAMPLES;
+        let below = may_veto && llr < -p.max_edge_against;
+        self.against += usize::from(below && !weak);
+        self.weak += usize::from(below && weak);
     }
 
     /// No sign that the image shows more than the hypothesis, nor an edge part it leans on that the image
@@ -484,25 +501,14 @@ pub fn measure(view: &WireframeView, img: &GrayView<'_>, threshold: f64, p: &Evi
         }
         let contrast = (diff / read as f64).abs();
         let w = (contrast / (4.0 * threshold.max(1e-6))).clamp(p.min_weight, 1.0) * usable / read as f64;
-        let llr = null.llr(read, contrast / threshold.max(1e-6), p);
-        ev.llr += llr;
-        if llr < ev.worst_edge_llr {
-            ev.worst_edge_llr = llr;
-            ev.worst_edge = WorstEdge {
-                contrast: contrast / threshold.max(1e-6),
-                hits: null.hits as f64 / read as f64,
-                p0: null.bg / null.bg_n,
-                silhouette: e.silhouette,
-                length_px: len,
-            };
-        }
-        // An interior edge under `interior_veto_contrast` counts in the sum, it does not veto; nor does a
-        // weak one (the gray steps across it).
-        let may_veto = e.silhouette || contrast >= p.interior_veto_contrast * threshold;
-        let weak = contrast >= p.veto_contrast * threshold && read >= MIN_WEAK_SAMPLES;
-        let below = may_veto && llr < -p.max_edge_against;
-        ev.against += usize::from(below && !weak);
-        ev.weak += usize::from(below && weak);
+        let seen = WorstEdge {
+            contrast: contrast / threshold.max(1e-6),
+            hits: null.hits as f64 / read as f64,
+            p0: null.bg / null.bg_n,
+            silhouette: e.silhouette,
+            length_px: len,
+        };
+        ev.add_edge(null.llr(read, seen.contrast, p), &seen, read, p);
         let at = |m: u32, c: f64| near(m, c, p.window_px, k);
         let on = offsets.iter().filter(|&&m| at(m, 0.0)).count();
         if (!e.silhouette || p.contradict_silhouettes)

@@ -12,13 +12,16 @@ moved 5 cm in a random direction, the focal lengths scaled by 1 +- 10% (random s
 image centre (seeded by `--seed` and the frame number). Scored as in issue 13 / docs/localization.md at 4 px
 from the reference: a frame is localized when `locate` exits 0 with >= 6 correspondences (`matches` plus
 `line_matches`), every vertex match within 4 px of its vertex's reference image and the `camera_matrix` putting
-every visible vertex within 4 px of it; an exit 0 off by more than 8 px anywhere is a wrong success.
+every visible vertex within 4 px of it; an exit 0 off by more than 8 px anywhere is a wrong success. The cube's
+model has 24 rotational symmetries (its texture is not in the model): the error is that of the symmetry that
+fits best, as issue 13 says ("any correct one may be returned").
 
     cargo build --release -p servograsp
     python3 bench/locate_real.py fetch                      # apt-get download + dpkg -x, no root
     python3 bench/locate_real.py run [--split dev|held-out|all] [--bin target/release/servograsp]
     python3 bench/locate_real.py check [--frames 0,60,120] # overlays of the reference to /tmp, gradient check
     python3 bench/locate_real.py peer --tracker /tmp/track_cube   # ViSP's edge tracker from the same guesses
+    python3 bench/locate_real.py diag [--split dev]          # failure classes (the servograsp-vision example)
 
 Splits: `held-out` is every 4th frame (frame % 4 == 3), kept out of every tuning; `dev` the others.
 Data: `--data DIR` (the `ViSP-images` directory) or the cache `$XDG_CACHE_HOME/servograsp/visp-images`
@@ -339,20 +342,43 @@ def cmd_check(args, root):
             print(f"# wrote {out}", file=sys.stderr)
 
 
-def score(out, verts, faces, r, t):
-    """(max error px over the vertex matches and the visible vertices through camera_matrix, correspondences)."""
+def symmetries(verts):
+    """The vertex permutations of the model's rotational symmetries about its centre (the 24 of a cube): the
+    model alone cannot tell these poses apart, so any of them is a correct localization (issue 13)."""
+    centre = [sum(v[i] for v in verts) / len(verts) for i in range(3)]
+    perms = []
+    for cols in ((0, 1, 2), (0, 2, 1), (1, 0, 2), (1, 2, 0), (2, 0, 1), (2, 1, 0)):
+        for signs in ((a, b, c) for a in (1, -1) for b in (1, -1) for c in (1, -1)):
+            m = [[signs[i] if j == cols[i] else 0 for j in range(3)] for i in range(3)]
+            if abs(dot(m[0], cross(m[1], m[2])) - 1) > 1e-9:
+                continue
+            perm = []
+            for v in verts:
+                q = add(mat_vec(m, sub(v, centre)), centre)
+                near = [j for j, w in enumerate(verts) if math.dist(q, w) < 1e-6]
+                perm.append(near[0] if near else None)
+            if None not in perm:
+                perms.append(perm)
+    return perms
+
+
+def score(out, verts, faces, r, t, perms):
+    """(max error px over the vertex matches and the visible vertices through camera_matrix, for the model
+    symmetry that fits best; correspondences)."""
     k = (FX, FY, CX, CY)
-    errs = []
-    for v, uv in out["matches"]:
-        p = project(k, r, t, verts[v])
-        errs.append(math.hypot(uv[0] - p[0], uv[1] - p[1]))
     m = out["camera_matrix"]
-    for v in visible_vertices(verts, faces, r, t):
-        x = verts[v] + [1.0]
-        q = [sum(m[i][j] * x[j] for j in range(4)) for i in range(3)]
-        p = project(k, r, t, verts[v])
-        errs.append(math.hypot(q[0] / q[2] - p[0], q[1] / q[2] - p[1]) if q[2] > 0 else float("inf"))
-    return max(errs), len(out["matches"]) + len(out.get("line_matches", []))
+    ref = [project(k, r, t, v) for v in verts]
+    best = float("inf")
+    for perm in perms:
+        errs = [math.hypot(uv[0] - ref[perm[v]][0], uv[1] - ref[perm[v]][1]) for v, uv in out["matches"]]
+        for v in range(len(verts)):
+            if perm[v] not in set(visible_vertices(verts, faces, r, t)):
+                continue
+            q = [sum(m[i][j] * (verts[v] + [1.0])[j] for j in range(4)) for i in range(3)]
+            p = ref[perm[v]]
+            errs.append(math.hypot(q[0] / q[2] - p[0], q[1] / q[2] - p[1]) if q[2] > 0 else float("inf"))
+        best = min(best, max(errs))
+    return best, len(out["matches"]) + len(out.get("line_matches", []))
 
 
 def reason_class(stderr):
@@ -395,7 +421,7 @@ def run_frame(args, root, tmp, model, verts, faces, ref, frame):
     cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
     res = {"frame": frame, "rc": p.returncode, "cpu": cpu}
     if p.returncode == 0:
-        res["err"], res["n"] = score(json.loads(p.stdout), verts, faces, r, t)
+        res["err"], res["n"] = score(json.loads(p.stdout), verts, faces, r, t, symmetries(verts))
     else:
         res["reason"] = reason_class(p.stderr)
     if args.verbose:
@@ -467,7 +493,7 @@ def cmd_peer(args, root):
             rp, tp = rodrigues(v[3:6]), v[0:3]
             r, t, _ = ref[fr]
             e = max(math.hypot(*sub(project(guesses[fr], rp, tp, verts[i]), project((FX, FY, CX, CY), r, t, verts[i])))
-                    for i in visible_vertices(verts, faces, r, t))
+                    for i in visible_vertices(verts, faces, r, t))  # started from the guess: no symmetry swap
             errs.append(e)
             cpu.append(v[7] * 1e3)
         n = max(1, len(errs))
@@ -477,9 +503,30 @@ def cmd_peer(args, root):
               f"CPU median {quantile(cpu, 0.5):.1f} ms")
 
 
+def cmd_diag(args, root):
+    """Failure classes: a manifest for the `locate_real` example of servograsp-vision, then runs it."""
+    verts, faces = load_cao(os.path.join(root, "mbt", "cube.cao"))
+    ref = read_reference()
+    frames = []
+    for fr in frames_of(args.split if args.split != "both" else "dev", ref):
+        r, t, _ = ref[fr]
+        k, pose = guess_for(fr, args.seed, r, t, verts)
+        vis = set(visible_vertices(verts, faces, r, t))
+        frames.append({"frame": fr, "image": os.path.join(root, "mbt", "cube", f"image{fr:04d}.pgm"),
+                       "intrinsics": k, "camera_T_object": pose,
+                       "reference_px": [project((FX, FY, CX, CY), r, t, v) for v in verts],
+                       "visible": [i in vis for i in range(len(verts))]})
+    with tempfile.TemporaryDirectory() as tmp:
+        manifest = os.path.join(tmp, "manifest.json")
+        with open(manifest, "w") as f:
+            json.dump({"model": {"vertices": verts, "faces": faces}, "frames": frames}, f)
+        subprocess.run(["cargo", "run", "-q", "--release", "-p", "servograsp-vision", "--example", "locate_real",
+                        "--", manifest], check=True, cwd=os.path.join(HERE, ".."))
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("command", choices=["fetch", "check", "run", "peer"])
+    ap.add_argument("command", choices=["fetch", "check", "run", "peer", "diag"])
     ap.add_argument("--data", help="the ViSP-images directory (default: fetched into the cache)")
     ap.add_argument("--bin", default=os.path.join(HERE, "..", "target", "release", "servograsp"))
     ap.add_argument("--split", default="both", choices=["dev", "held-out", "all", "both"])
@@ -496,7 +543,7 @@ def main(argv=None):
     if args.command == "fetch":
         print(root)
     else:
-        {"check": cmd_check, "run": cmd_run, "peer": cmd_peer}[args.command](args, root)
+        {"check": cmd_check, "run": cmd_run, "peer": cmd_peer, "diag": cmd_diag}[args.command](args, root)
 
 
 if __name__ == "__main__":

@@ -20,7 +20,7 @@ fits best, as issue 13 says ("any correct one may be returned").
     python3 bench/locate_real.py fetch                      # apt-get download + dpkg -x, no root
     python3 bench/locate_real.py run [--split dev|held-out|all] [--bin target/release/servograsp]
     python3 bench/locate_real.py check [--frames 0,60,120] # overlays of the reference to /tmp, gradient check
-    python3 bench/locate_real.py peer --tracker /tmp/track_cube   # ViSP's edge tracker from the same guesses
+    python3 bench/locate_real.py peer --tracker /tmp/track_cube [--peer-camera guess|true] # ViSP's edge tracker
     python3 bench/locate_real.py diag [--split dev]          # failure classes (the servograsp-vision example)
 
 Splits: `held-out` is every 4th frame (frame % 4 == 3), kept out of every tuning; `dev` the others.
@@ -419,7 +419,11 @@ def run_frame(args, root, tmp, model, verts, faces, ref, frame):
                        capture_output=True, text=True)
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
-    res = {"frame": frame, "rc": p.returncode, "cpu": cpu}
+    rg, tg = [row[:3] for row in pose[:3]], [row[3] for row in pose[:3]]
+    kg = (k["fx"], k["fy"], k["cx"], k["cy"])
+    start = max(math.dist(project(kg, rg, tg, verts[i]), project((FX, FY, CX, CY), r, t, verts[i]))
+                for i in visible_vertices(verts, faces, r, t))
+    res = {"frame": frame, "rc": p.returncode, "cpu": cpu, "start": start}
     if p.returncode == 0:
         res["err"], res["n"] = score(json.loads(p.stdout), verts, faces, r, t, symmetries(verts))
     else:
@@ -436,7 +440,9 @@ def summarize(split, results):
     off = [r for r in results if r["rc"] == 0 and r not in ok and r["err"] <= 8.0]
     wrong = [r for r in results if r["rc"] == 0 and r["err"] > 8.0]
     other = [r for r in results if r["rc"] not in (0, 3)]
-    print(f"## split {split}: {n} frames")
+    print(f"## split {split}: {n} frames; the guess puts the visible vertices up to "
+          f"{quantile([r['start'] for r in results], 0.5):.0f} px (median; max {max(r['start'] for r in results):.0f}) "
+          f"from their reference images")
     print(f"localized (exit 0, >= 6 correspondences, within 4 px): {len(ok)} of {n} ({100.0 * len(ok) / max(n, 1):.1f}%)")
     print(f"exit 0 but missing the 4 px / 6-correspondence definition (within 8 px): {len(off)} "
           f"{[(r['frame'], round(r['err'], 2), r['n']) for r in off]}")
@@ -470,6 +476,8 @@ def cmd_peer(args, root):
                 r, t, _ = ref[fr]
                 k, pose = guess_for(fr, args.seed, r, t, verts)
                 w = rotation_vector([row[:3] for row in pose[:3]])
+                if args.peer_camera == "true":
+                    k = {"fx": FX, "fy": FY, "cx": CX, "cy": CY}
                 vals = [k["fx"], k["fy"], k["cx"], k["cy"]] + [row[3] for row in pose[:3]] + w
                 f.write(f"{fr}," + ",".join(f"{x:.9f}" for x in vals) + "\n")
         p = subprocess.run([args.tracker, "peer", root, gpath, str(args.iters), opath], capture_output=True, text=True)
@@ -497,7 +505,8 @@ def cmd_peer(args, root):
             errs.append(e)
             cpu.append(v[7] * 1e3)
         n = max(1, len(errs))
-        print(f"## ViSP edge tracker from the guess ({args.iters} passes on the one image), split {split}: "
+        print(f"## ViSP edge tracker from the guess ({args.iters} passes on the one image, {args.peer_camera} "
+              f"camera), split {split}: "
               f"{len(errs)} frames; within 4 px {sum(e <= 4 for e in errs)} ({100.0 * sum(e <= 4 for e in errs) / n:.1f}%), "
               f"within 8 px {sum(e <= 8 for e in errs)}, median {quantile(errs, 0.5):.1f} px; "
               f"CPU median {quantile(cpu, 0.5):.1f} ms")
@@ -535,6 +544,8 @@ def main(argv=None):
     ap.add_argument("--out", default="/tmp", help="check: directory of the overlays")
     ap.add_argument("--tracker", default="/tmp/track_cube", help="peer: the built bench/visp_reference program")
     ap.add_argument("--iters", type=int, default=10, help="peer: tracking passes on each frame")
+    ap.add_argument("--peer-camera", default="guess", choices=["guess", "true"],
+                    help="peer: the guess's intrinsics (as servograsp gets them) or the sequence's calibrated ones")
     ap.add_argument("--verbose", action="store_true")
     args = ap.parse_args(argv)
     root = args.data or fetch(cache_dir())

@@ -5,7 +5,7 @@
 //! model symmetry that fits best) and the tests that refused it.
 //!
 //! `cargo run --release -p servograsp-vision --example locate_real -- MANIFEST.json` (`EVIDENCE_MIN_SUPPORT=x`,
-//! `EVIDENCE_MAX_UNEXPLAINED=n` override two acceptance limits, for sensitivity runs)
+//! `EVIDENCE_MAX_UNEXPLAINED=n`, `EVIDENCE_PEAK_FRACTION=x` override acceptance limits, for sensitivity runs)
 
 use geometry::camera::Intrinsics;
 use geometry::polyhedron::Polyhedron;
@@ -156,13 +156,20 @@ fn diagnose(model: &Polyhedron, c: &Case, view: &GrayView<'_>, params: &LocatePa
     )
 }
 
-/// The default parameters, with `EVIDENCE_MIN_SUPPORT=x` and `EVIDENCE_MAX_UNEXPLAINED=n` (the acceptance
-/// limits the failures of the real frames meet) set from the environment, for sensitivity runs.
+/// The default parameters, with `EVIDENCE_MIN_SUPPORT=x`, `EVIDENCE_MAX_UNEXPLAINED=n` and
+/// `EVIDENCE_PEAK_FRACTION=x` (the acceptance tests the failures of the real frames meet) set from the
+/// environment, for sensitivity runs.
 fn params_from_env() -> LocateParams {
     let mut params = LocateParams::default();
     let ev = &mut params.matching.evidence;
     if let Some(v) = std::env::var("EVIDENCE_MIN_SUPPORT").ok().and_then(|v| v.parse().ok()) {
         ev.min_support = v;
+    }
+    if let Some(v) = std::env::var("EVIDENCE_TEXTURED_SEGMENTS").ok().and_then(|v| v.parse().ok()) {
+        ev.textured_segments = v;
+    }
+    if let Some(v) = std::env::var("EVIDENCE_PEAK_FRACTION").ok().and_then(|v| v.parse().ok()) {
+        ev.peak_fraction = v;
     }
     if let Some(v) = std::env::var("EVIDENCE_MAX_UNEXPLAINED").ok().and_then(|v| v.parse().ok()) {
         ev.max_unexplained = v;

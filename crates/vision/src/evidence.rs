@@ -34,7 +34,9 @@
 //!   size long, lying inside the predicted object image (4 of its 5 sample points inside a front face's
 //!   polygon) and not along any predicted edge part (no sample point within `explained_px` of a visible edge
 //!   part of its direction) is **unexplained**: the image shows a straight edge across what the hypothesis
-//!   says is the inside of one face (a model that shares the object's outline but not its shape). So is such a
+//!   says is the inside of one face (a model that shares the object's outline but not its shape); not counted
+//!   when at least `textured_segments` shorter unexplained segments lie inside too (a printed texture draws
+//!   strokes of every length inside the faces). So is such a
 //!   segment that starts within `vertex_px` of the object's size of a predicted vertex and runs outside the
 //!   predicted object image (3 of its 5 sample points outside): an edge leaving the object where the model
 //!   has none (the object seen is larger than the model).
@@ -122,6 +124,11 @@ pub struct EvidenceParams {
     pub interior_length: f64,
     /// Most unexplained segments inside the object of an accepted hypothesis.
     pub max_unexplained: usize,
+    /// Number of shorter unexplained segments (below `interior_length`) inside the object from which its faces
+    /// count as textured and the long ones are not counted as unexplained (0: never): a printed texture
+    /// draws straight strokes of every length inside the faces, so a long one there is no sign of a wrong
+    /// shape.
+    pub textured_segments: usize,
     /// Most unexplained segments leaving the object from a vertex of an accepted hypothesis.
     pub max_leaving: usize,
     /// Distance of a segment's end to a predicted vertex at which the segment leaves the object from that
@@ -162,7 +169,7 @@ impl Default for EvidenceParams {
             end_px: 2.5,
             search_px: 7.0,
             window_px: 1.0,
-            peak_fraction: 1.0,
+            peak_fraction: 0.5,
             shift_px: 4.0,
             contrast_px: 2.5,
             min_weight: 0.25,
@@ -179,6 +186,7 @@ impl Default for EvidenceParams {
             max_continued: 3,
             interior_length: 0.2,
             max_unexplained: 0,
+            textured_segments: 3,
             max_leaving: 2,
             vertex_px: 0.05,
             null_test: true,
@@ -546,8 +554,8 @@ pub fn unexplained_segments(
     let size = crate::wireframe::object_px(view);
     let least = p.interior_length * size;
     let at_vertex = (p.vertex_px * size).max(2.0);
-    let (mut inner, mut leaving) = (0, 0);
-    for s in segments.iter().filter(|s| s.length() >= least.max(1.0)) {
+    let (mut inner, mut leaving, mut texture) = (0, 0, 0);
+    for s in segments {
         let dir = (s.p1 - s.p0) / s.length();
         let pts: Vec<Point2> = (0..5).map(|i| s.p0 + (s.p1 - s.p0) * ((i as f64 + 0.5) / 5.0)).collect();
         if pts.iter().any(|&q| crate::wireframe::parallel_edge_near(view, usize::MAX, q, dir, p.explained_px))
@@ -555,6 +563,10 @@ pub fn unexplained_segments(
             continue;
         }
         let inside = pts.iter().filter(|&&q| faces.iter().any(|f| inside_polygon(f, q))).count();
+        if s.length() < least.max(1.0) {
+            texture += usize::from(inside >= 4);
+            continue;
+        }
         let leaves = view
             .vertices
             .iter()
@@ -564,6 +576,9 @@ pub fn unexplained_segments(
         } else if leaves && inside <= 2 {
             leaving += 1;
         }
+    }
+    if p.textured_segments > 0 && texture >= p.textured_segments {
+        inner = 0;
     }
     (inner, leaving)
 }

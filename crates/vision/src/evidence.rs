@@ -35,8 +35,10 @@
 //!   polygon) and not along any predicted edge part (no sample point within `explained_px` of a visible edge
 //!   part of its direction) is **unexplained**: the image shows a straight edge across what the hypothesis
 //!   says is the inside of one face (a model that shares the object's outline but not its shape); not counted
-//!   when at least `textured_segments` shorter unexplained segments lie inside too (a printed texture draws
-//!   strokes of every length inside the faces). So is such a
+//!   when the faces are **textured**, at least `textured_segments` shorter unexplained segments lying inside
+//!   too (a printed texture draws strokes of every length inside the faces; on textured faces the peaks are
+//!   also read with `textured_peak_fraction`, so that a texture stroke beside an edge does not hide it). So is
+//!   such a
 //!   segment that starts within `vertex_px` of the object's size of a predicted vertex and runs outside the
 //!   predicted object image (3 of its 5 sample points outside): an edge leaving the object where the model
 //!   has none (the object seen is larger than the model).
@@ -83,6 +85,9 @@ pub struct EvidenceParams {
     /// Least strength of a peak relative to the profile's strongest value (1: the strongest only; below 1 a
     /// texture edge beside the object's edge does not hide it).
     pub peak_fraction: f64,
+    /// `peak_fraction` for a hypothesis whose faces are textured ([`textured_faces`]): there the strongest
+    /// peak beside an edge is often a texture stroke, which must not hide the object's own edge.
+    pub textured_peak_fraction: f64,
     /// Offset of the shifted (wrong) wire frame, pixels.
     pub shift_px: f64,
     /// Distance either side of the edge at which the face grays are read, pixels.
@@ -169,7 +174,8 @@ impl Default for EvidenceParams {
             end_px: 2.5,
             search_px: 7.0,
             window_px: 1.0,
-            peak_fraction: 0.5,
+            peak_fraction: 1.0,
+            textured_peak_fraction: 0.5,
             shift_px: 4.0,
             contrast_px: 2.5,
             min_weight: 0.25,
@@ -540,6 +546,42 @@ pub fn unexplained_segments(
     segments: &[Segment],
     p: &EvidenceParams,
 ) -> (usize, usize) {
+    let c = census(model, cam, view, segments, p);
+    let inner = if is_textured(&c, p) { 0 } else { c.inner };
+    (inner, c.leaving)
+}
+
+/// Whether the predicted front faces of `model` through `cam` are textured: at least
+/// [`EvidenceParams::textured_segments`] detected segments shorter than `interior_length` lie inside them,
+/// along no visible edge part of `view`.
+pub fn textured_faces(
+    model: &Polyhedron,
+    cam: &PinholeView,
+    view: &WireframeView,
+    segments: &[Segment],
+    p: &EvidenceParams,
+) -> bool {
+    is_textured(&census(model, cam, view, segments, p), p)
+}
+
+fn is_textured(c: &Census, p: &EvidenceParams) -> bool {
+    p.textured_segments > 0 && c.short_inner >= p.textured_segments
+}
+
+/// The unexplained segments of a hypothesis: long ones inside, short ones inside, long ones leaving.
+struct Census {
+    inner: usize,
+    short_inner: usize,
+    leaving: usize,
+}
+
+fn census(
+    model: &Polyhedron,
+    cam: &PinholeView,
+    view: &WireframeView,
+    segments: &[Segment],
+    p: &EvidenceParams,
+) -> Census {
     let v = model.vertices();
     let mut faces: Vec<Vec<Point2>> = Vec::new();
     for (f, face) in model.faces().iter().enumerate() {
@@ -554,7 +596,7 @@ pub fn unexplained_segments(
     let size = crate::wireframe::object_px(view);
     let least = p.interior_length * size;
     let at_vertex = (p.vertex_px * size).max(2.0);
-    let (mut inner, mut leaving, mut texture) = (0, 0, 0);
+    let mut out = Census { inner: 0, short_inner: 0, leaving: 0 };
     for s in segments {
         let dir = (s.p1 - s.p0) / s.length();
         let pts: Vec<Point2> = (0..5).map(|i| s.p0 + (s.p1 - s.p0) * ((i as f64 + 0.5) / 5.0)).collect();
@@ -564,7 +606,7 @@ pub fn unexplained_segments(
         }
         let inside = pts.iter().filter(|&&q| faces.iter().any(|f| inside_polygon(f, q))).count();
         if s.length() < least.max(1.0) {
-            texture += usize::from(inside >= 4);
+            out.short_inner += usize::from(inside >= 4);
             continue;
         }
         let leaves = view
@@ -572,15 +614,12 @@ pub fn unexplained_segments(
             .iter()
             .any(|v| (v.position - s.p0).norm() <= at_vertex || (v.position - s.p1).norm() <= at_vertex);
         if inside >= 4 {
-            inner += 1;
+            out.inner += 1;
         } else if leaves && inside <= 2 {
-            leaving += 1;
+            out.leaving += 1;
         }
     }
-    if p.textured_segments > 0 && texture >= p.textured_segments {
-        inner = 0;
-    }
-    (inner, leaving)
+    out
 }
 
 #[cfg(test)]

@@ -355,15 +355,14 @@ impl Candidate {
         g: &GradientCheck<'_>,
         params: &MatchParams,
     ) -> (f64, crate::evidence::Evidence) {
-        let mut e = crate::evidence::measure(shown, &g.image, g.threshold, &params.evidence);
-        if e.edges_accepted(&params.evidence) {
-            (e.unexplained, e.leaving) = crate::evidence::unexplained_segments(
-                model,
-                &self.cam,
-                &self.view,
-                segments,
-                &params.evidence,
-            );
+        let mut p = params.evidence;
+        if crate::evidence::textured_faces(model, &self.cam, &self.view, segments, &p) {
+            p.peak_fraction = p.textured_peak_fraction;
+        }
+        let mut e = crate::evidence::measure(shown, &g.image, g.threshold, &p);
+        if e.edges_accepted(&p) {
+            (e.unexplained, e.leaving) =
+                crate::evidence::unexplained_segments(model, &self.cam, &self.view, segments, &p);
         }
         (gradient_support(shown, g), e)
     }

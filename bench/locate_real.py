@@ -9,16 +9,16 @@ reference, with the reason, is `DROPPED` below, see `check`).
 
 Per frame the guess is the reference pose turned by 10 deg about a random axis through the cube's centre and
 moved 5 cm in a random direction, the focal lengths scaled by 1 +- 10% (random sign), the principal point at the
-image centre (seeded by `--seed` and the frame number). Scored as in issue 13 / docs/localization.md at 4 px
-from the reference: a frame is localized when `locate` exits 0 with >= 6 correspondences (`matches` plus
+image centre (seeded by `--seed` and the frame number). Scored as docs/localization.md defines a correct
+success, at 4 px from the reference: a frame is localized when `locate` exits 0 with >= 6 correspondences (`matches` plus
 `line_matches`), every vertex match within 4 px of its vertex's reference image and the `camera_matrix` putting
 every visible vertex within 4 px of it; an exit 0 off by more than 8 px anywhere is a wrong success. The cube's
 model has 24 rotational symmetries (its texture is not in the model): the error is that of the symmetry that
-fits best, as issue 13 says ("any correct one may be returned").
+fits best (any correct pose of a symmetric object may be returned).
 
     cargo build --release -p servograsp
     python3 bench/locate_real.py fetch                      # apt-get download + dpkg -x, no root
-    python3 bench/locate_real.py run [--split dev|held-out|all] [--bin target/release/servograsp]
+    python3 bench/locate_real.py run [--split dev|held-out|all|both] [--bin target/release/servograsp]
     python3 bench/locate_real.py check [--frames 0,60,120] # overlays of the reference to /tmp, gradient check
     python3 bench/locate_real.py peer --tracker /tmp/track_cube [--peer-camera guess|true] # ViSP's edge tracker
     python3 bench/locate_real.py diag [--split dev]          # failure classes (the servograsp-vision example)
@@ -344,7 +344,7 @@ def cmd_check(args, root):
 
 def symmetries(verts):
     """The vertex permutations of the model's rotational symmetries about its centre (the 24 of a cube): the
-    model alone cannot tell these poses apart, so any of them is a correct localization (issue 13)."""
+    model alone cannot tell these poses apart, so any of them is a correct localization."""
     centre = [sum(v[i] for v in verts) / len(verts) for i in range(3)]
     perms = []
     for cols in ((0, 1, 2), (0, 2, 1), (1, 0, 2), (1, 2, 0), (2, 0, 1), (2, 1, 0)):

@@ -664,6 +664,55 @@ mod tests {
         assert!(e.support < 0.2 && !e.accepted(&p), "{e:?}");
     }
 
+    /// A detected segment from `a` to `b` (its line through both, a clear edge).
+    fn stroke(a: Point2, b: Point2) -> Segment {
+        let d = (b - a).normalize();
+        let n = [-d.y, d.x];
+        Segment { p0: a, p1: b, normal: n, offset: n[0] * a.x + n[1] * a.y, rms: 0.1, contrast: 20.0, log_nfa: -5.0 }
+    }
+
+    #[test]
+    fn strokes_inside_textured_faces_are_not_read_as_a_wrong_shape() {
+        let (model, cam) = (Polyhedron::builtin("box").unwrap(), truth());
+        let view = view_of(&cam, &model);
+        let p = EvidenceParams::default();
+        // The largest front face's image and its centroid.
+        let v = model.vertices();
+        let area = |q: &[Point2]| {
+            (0..q.len()).map(|i| q[i].coords.perp(&q[(i + 1) % q.len()].coords)).sum::<f64>().abs() / 2.0
+        };
+        let face: Vec<Point2> = model
+            .faces()
+            .iter()
+            .enumerate()
+            .filter(|(f, face)| {
+                (cam.camera_T_object.rotation * model.face_normal(*f)).dot(&(cam.camera_T_object * v[face[0]]).coords)
+                    < 0.0
+            })
+            .map(|(_, face)| face.iter().map(|&i| cam.project(&v[i]).unwrap()).collect::<Vec<_>>())
+            .max_by(|a, b| area(a).total_cmp(&area(b)))
+            .unwrap();
+        let c = Point2::from(face.iter().fold(nalgebra::Vector2::zeros(), |a, q| a + q.coords) / face.len() as f64);
+        let size = crate::wireframe::object_px(&view);
+        // A direction along no edge of the face.
+        let e = (face[1] - face[0]).normalize() + (face[2] - face[1]).normalize();
+        let (d, n) = (e.normalize(), nalgebra::Vector2::new(-e.y, e.x).normalize());
+        let long = stroke(c - d * 0.11 * size, c + d * 0.11 * size);
+        let short = |k: f64| stroke(c + n * k * size - d * 0.04 * size, c + n * k * size + d * 0.04 * size);
+        // Alone, or with two short strokes, the long one is a straight edge across the face: unexplained.
+        for segs in [vec![long], vec![long, short(0.06), short(-0.06)]] {
+            assert!(!textured_faces(&model, &cam, &view, &segs, &p));
+            assert_eq!(unexplained_segments(&model, &cam, &view, &segs, &p), (1, 0));
+        }
+        // With a third short stroke the face is textured: strokes of every length, no sign of a wrong shape.
+        let segs = vec![long, short(0.06), short(-0.06), short(0.12)];
+        assert!(textured_faces(&model, &cam, &view, &segs, &p));
+        assert_eq!(unexplained_segments(&model, &cam, &view, &segs, &p), (0, 0));
+        // Off (`textured_segments = 0`), the texture does not matter.
+        let off = EvidenceParams { textured_segments: 0, ..p };
+        assert_eq!(unexplained_segments(&model, &cam, &view, &segs, &off), (1, 0));
+    }
+
     /// The log-likelihood ratio of two binomials, summed sample by sample (the independent check of
     /// [`edge_llr`]'s closed form).
     fn llr_by_samples(hits: usize, n: usize, p0: f64, q: f64) -> f64 {

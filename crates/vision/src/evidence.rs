@@ -668,7 +668,15 @@ mod tests {
     fn stroke(a: Point2, b: Point2) -> Segment {
         let d = (b - a).normalize();
         let n = [-d.y, d.x];
-        Segment { p0: a, p1: b, normal: n, offset: n[0] * a.x + n[1] * a.y, rms: 0.1, contrast: 20.0, log_nfa: -5.0 }
+        Segment {
+            p0: a,
+            p1: b,
+            normal: n,
+            offset: n[0] * a.x + n[1] * a.y,
+            rms: 0.1,
+            contrast: 20.0,
+            log_nfa: -5.0,
+        }
     }
 
     #[test]
@@ -686,13 +694,16 @@ mod tests {
             .iter()
             .enumerate()
             .filter(|(f, face)| {
-                (cam.camera_T_object.rotation * model.face_normal(*f)).dot(&(cam.camera_T_object * v[face[0]]).coords)
+                (cam.camera_T_object.rotation * model.face_normal(*f))
+                    .dot(&(cam.camera_T_object * v[face[0]]).coords)
                     < 0.0
             })
             .map(|(_, face)| face.iter().map(|&i| cam.project(&v[i]).unwrap()).collect::<Vec<_>>())
             .max_by(|a, b| area(a).total_cmp(&area(b)))
             .unwrap();
-        let c = Point2::from(face.iter().fold(nalgebra::Vector2::zeros(), |a, q| a + q.coords) / face.len() as f64);
+        let c = Point2::from(
+            face.iter().fold(nalgebra::Vector2::zeros(), |a, q| a + q.coords) / face.len() as f64,
+        );
         let size = crate::wireframe::object_px(&view);
         // A direction along no edge of the face.
         let e = (face[1] - face[0]).normalize() + (face[2] - face[1]).normalize();

@@ -34,7 +34,11 @@
 //!   size long, lying inside the predicted object image (4 of its 5 sample points inside a front face's
 //!   polygon) and not along any predicted edge part (no sample point within `explained_px` of a visible edge
 //!   part of its direction) is **unexplained**: the image shows a straight edge across what the hypothesis
-//!   says is the inside of one face (a model that shares the object's outline but not its shape). So is such a
+//!   says is the inside of one face (a model that shares the object's outline but not its shape); not counted
+//!   when the faces are **textured**, at least `textured_segments` shorter unexplained segments lying inside
+//!   too (a printed texture draws strokes of every length inside the faces; on textured faces the peaks are
+//!   also read with `textured_peak_fraction`, so that a texture stroke beside an edge does not hide it). So is
+//!   such a
 //!   segment that starts within `vertex_px` of the object's size of a predicted vertex and runs outside the
 //!   predicted object image (3 of its 5 sample points outside): an edge leaving the object where the model
 //!   has none (the object seen is larger than the model).
@@ -94,6 +98,9 @@ pub struct EvidenceParams {
     /// Least strength of a peak relative to the profile's strongest value (1: the strongest only; below 1 a
     /// texture edge beside the object's edge does not hide it).
     pub peak_fraction: f64,
+    /// `peak_fraction` for a hypothesis whose faces are textured ([`textured_faces`]): there the strongest
+    /// peak beside an edge is often a texture stroke, which must not hide the object's own edge.
+    pub textured_peak_fraction: f64,
     /// Offset of the shifted (wrong) wire frame, pixels.
     pub shift_px: f64,
     /// Distance either side of the edge at which the face grays are read, pixels.
@@ -135,6 +142,11 @@ pub struct EvidenceParams {
     pub interior_length: f64,
     /// Most unexplained segments inside the object of an accepted hypothesis.
     pub max_unexplained: usize,
+    /// Number of shorter unexplained segments (below `interior_length`) inside the object from which its faces
+    /// count as textured and the long ones are not counted as unexplained (0: never): a printed texture
+    /// draws straight strokes of every length inside the faces, so a long one there is no sign of a wrong
+    /// shape.
+    pub textured_segments: usize,
     /// Most unexplained segments leaving the object from a vertex of an accepted hypothesis.
     pub max_leaving: usize,
     /// Distance of a segment's end to a predicted vertex at which the segment leaves the object from that
@@ -181,6 +193,7 @@ impl Default for EvidenceParams {
             search_px: 7.0,
             window_px: 1.0,
             peak_fraction: 1.0,
+            textured_peak_fraction: 0.5,
             shift_px: 4.0,
             contrast_px: 2.5,
             min_weight: 0.25,
@@ -197,6 +210,7 @@ impl Default for EvidenceParams {
             max_continued: 1,
             interior_length: 0.2,
             max_unexplained: 0,
+            textured_segments: 3,
             max_leaving: 2,
             vertex_px: 0.05,
             null_test: true,
@@ -603,6 +617,42 @@ pub fn unexplained_segments(
     segments: &[Segment],
     p: &EvidenceParams,
 ) -> (usize, usize) {
+    let c = census(model, cam, view, segments, p);
+    let inner = if is_textured(&c, p) { 0 } else { c.inner };
+    (inner, c.leaving)
+}
+
+/// Whether the predicted front faces of `model` through `cam` are textured: at least
+/// [`EvidenceParams::textured_segments`] detected segments shorter than `interior_length` lie inside them,
+/// along no visible edge part of `view`.
+pub fn textured_faces(
+    model: &Polyhedron,
+    cam: &PinholeView,
+    view: &WireframeView,
+    segments: &[Segment],
+    p: &EvidenceParams,
+) -> bool {
+    is_textured(&census(model, cam, view, segments, p), p)
+}
+
+fn is_textured(c: &Census, p: &EvidenceParams) -> bool {
+    p.textured_segments > 0 && c.short_inner >= p.textured_segments
+}
+
+/// The unexplained segments of a hypothesis: long ones inside, short ones inside, long ones leaving.
+struct Census {
+    inner: usize,
+    short_inner: usize,
+    leaving: usize,
+}
+
+fn census(
+    model: &Polyhedron,
+    cam: &PinholeView,
+    view: &WireframeView,
+    segments: &[Segment],
+    p: &EvidenceParams,
+) -> Census {
     let v = model.vertices();
     let mut faces: Vec<Vec<Point2>> = Vec::new();
     for (f, face) in model.faces().iter().enumerate() {
@@ -617,8 +667,8 @@ pub fn unexplained_segments(
     let size = crate::wireframe::object_px(view);
     let least = p.interior_length * size;
     let at_vertex = (p.vertex_px * size).max(2.0);
-    let (mut inner, mut leaving) = (0, 0);
-    for s in segments.iter().filter(|s| s.length() >= least.max(1.0)) {
+    let mut out = Census { inner: 0, short_inner: 0, leaving: 0 };
+    for s in segments {
         let dir = (s.p1 - s.p0) / s.length();
         let pts: Vec<Point2> = (0..5).map(|i| s.p0 + (s.p1 - s.p0) * ((i as f64 + 0.5) / 5.0)).collect();
         if pts.iter().any(|&q| crate::wireframe::parallel_edge_near(view, usize::MAX, q, dir, p.explained_px))
@@ -626,17 +676,21 @@ pub fn unexplained_segments(
             continue;
         }
         let inside = pts.iter().filter(|&&q| faces.iter().any(|f| inside_polygon(f, q))).count();
+        if s.length() < least.max(1.0) {
+            out.short_inner += usize::from(inside >= 4);
+            continue;
+        }
         let leaves = view
             .vertices
             .iter()
             .any(|v| (v.position - s.p0).norm() <= at_vertex || (v.position - s.p1).norm() <= at_vertex);
         if inside >= 4 {
-            inner += 1;
+            out.inner += 1;
         } else if leaves && inside <= 2 {
-            leaving += 1;
+            out.leaving += 1;
         }
     }
-    (inner, leaving)
+    out
 }
 
 #[cfg(test)]
@@ -679,6 +733,66 @@ mod tests {
         };
         let e = measure(&view_of(&off, &model), &g, 10.0, &p);
         assert!(e.support < 0.2 && !e.accepted(&p), "{e:?}");
+    }
+
+    /// A detected segment from `a` to `b` (its line through both, a clear edge).
+    fn stroke(a: Point2, b: Point2) -> Segment {
+        let d = (b - a).normalize();
+        let n = [-d.y, d.x];
+        Segment {
+            p0: a,
+            p1: b,
+            normal: n,
+            offset: n[0] * a.x + n[1] * a.y,
+            rms: 0.1,
+            contrast: 20.0,
+            log_nfa: -5.0,
+        }
+    }
+
+    #[test]
+    fn strokes_inside_textured_faces_are_not_read_as_a_wrong_shape() {
+        let (model, cam) = (Polyhedron::builtin("box").unwrap(), truth());
+        let view = view_of(&cam, &model);
+        let p = EvidenceParams::default();
+        // The largest front face's image and its centroid.
+        let v = model.vertices();
+        let area = |q: &[Point2]| {
+            (0..q.len()).map(|i| q[i].coords.perp(&q[(i + 1) % q.len()].coords)).sum::<f64>().abs() / 2.0
+        };
+        let face: Vec<Point2> = model
+            .faces()
+            .iter()
+            .enumerate()
+            .filter(|(f, face)| {
+                (cam.camera_T_object.rotation * model.face_normal(*f))
+                    .dot(&(cam.camera_T_object * v[face[0]]).coords)
+                    < 0.0
+            })
+            .map(|(_, face)| face.iter().map(|&i| cam.project(&v[i]).unwrap()).collect::<Vec<_>>())
+            .max_by(|a, b| area(a).total_cmp(&area(b)))
+            .unwrap();
+        let c = Point2::from(
+            face.iter().fold(nalgebra::Vector2::zeros(), |a, q| a + q.coords) / face.len() as f64,
+        );
+        let size = crate::wireframe::object_px(&view);
+        // A direction along no edge of the face.
+        let e = (face[1] - face[0]).normalize() + (face[2] - face[1]).normalize();
+        let (d, n) = (e.normalize(), nalgebra::Vector2::new(-e.y, e.x).normalize());
+        let long = stroke(c - d * 0.11 * size, c + d * 0.11 * size);
+        let short = |k: f64| stroke(c + n * k * size - d * 0.04 * size, c + n * k * size + d * 0.04 * size);
+        // Alone, or with two short strokes, the long one is a straight edge across the face: unexplained.
+        for segs in [vec![long], vec![long, short(0.06), short(-0.06)]] {
+            assert!(!textured_faces(&model, &cam, &view, &segs, &p));
+            assert_eq!(unexplained_segments(&model, &cam, &view, &segs, &p), (1, 0));
+        }
+        // With a third short stroke the face is textured: strokes of every length, no sign of a wrong shape.
+        let segs = vec![long, short(0.06), short(-0.06), short(0.12)];
+        assert!(textured_faces(&model, &cam, &view, &segs, &p));
+        assert_eq!(unexplained_segments(&model, &cam, &view, &segs, &p), (0, 0));
+        // Off (`textured_segments = 0`), the texture does not matter.
+        let off = EvidenceParams { textured_segments: 0, ..p };
+        assert_eq!(unexplained_segments(&model, &cam, &view, &segs, &off), (1, 0));
     }
 
     /// The log-likelihood ratio of two binomials, summed sample by sample (the independent check of

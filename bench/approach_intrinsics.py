@@ -10,7 +10,7 @@ mean over the marks of `e_j^T S_j^-1 e_j`, 2 when the covariance explains the er
 the covariance does not hold dominates).
 
     cargo build --release -p servograsp
-    python3 bench/approach_intrinsics.py [--bin target/release/servograsp] [--seeds 1]
+    python3 bench/approach_intrinsics.py [--bin target/release/servograsp] [--seeds 1] [--localization-frames K]
 """
 
 import argparse
@@ -38,7 +38,7 @@ def cases():
         yield f"guess -20 % / 10 px, {s}", GUESS + f'[object]\nshape = "{s}"\n'
 
 
-def run(binary, text, seed, on, workdir):
+def run(binary, text, seed, on, workdir, frames=None):
     path = os.path.join(workdir, "s.toml")
     seed_text = f"seed = {seed}\n"
     # The camera table may already be open: append the seed to it, or open it.
@@ -47,6 +47,8 @@ def run(binary, text, seed, on, workdir):
     else:
         text = "[camera]\n" + seed_text + text
     text += f"[grasp]\nintrinsics_from_approach = {'true' if on else 'false'}\n"
+    if frames is not None:
+        text += f"localization_frames = {frames}\n"
     with open(path, "w") as f:
         f.write(text)
     r, p, wall = run_scenario(binary, path, os.path.join(workdir, "out"))
@@ -98,6 +100,8 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--bin", default="target/release/servograsp")
     ap.add_argument("--seeds", type=int, default=1)
+    ap.add_argument("--localization-frames", type=int, default=None,
+                    help="grasp.localization_frames of every run (default: the scenario default)")
     args = ap.parse_args()
     binary = os.path.abspath(args.bin)
     print("| case | seed | before: lateral / depth mm / rotation deg, robot s, wall s, collisions | after | "
@@ -106,8 +110,8 @@ def main():
     with tempfile.TemporaryDirectory() as d:
         for name, text in cases():
             for seed in range(1, args.seeds + 1):
-                before = run(binary, text, seed, False, d)
-                after = run(binary, text, seed, True, d)
+                before = run(binary, text, seed, False, d, args.localization_frames)
+                after = run(binary, text, seed, True, d, args.localization_frames)
                 goal = (f"{after['goal']:.2f} / {after['goal_after']:.2f}"
                         if "failed" not in after and after["goal_after"] is not None else "")
                 if goal and after.get("goal_predicted") is not None:

@@ -8,7 +8,7 @@ localization's own covariance, `predicted_goal_error_px`), the grasp error and w
 
     cargo build --release -p servograsp
     python3 bench/locate_cells.py [--bin target/release/servograsp] [--cells default,hires,small,guess]
-                                  [--observations ideal|rendered]
+                                  [--observations ideal|rendered] [--localization-frames K]
 
 Exit 1 when any case of the default cell does not localize or converge (the table is printed anyway).
 """
@@ -30,20 +30,21 @@ CELLS = {
 }
 
 
-def scenario(cell, shape, yaw):
+def scenario(cell, shape, yaw, frames=None):
     text = CELLS.get(cell, "")
     if cell == "small":
         obj = '[object]\nshape = "cuboid"\nsize_m = [0.05, 0.035, 0.045]\n'
     else:
         obj = f'[object]\nshape = "{shape}"\n'
-    return text + obj + f"yaw_deg = {yaw}\n"
+    grasp = "" if frames is None else f"[grasp]\nlocalization_frames = {frames}\n"
+    return text + obj + f"yaw_deg = {yaw}\n" + grasp
 
 
-def run_case(binary, cell, shape, yaw, observations, tmp):
+def run_case(binary, cell, shape, yaw, observations, tmp, frames=None):
     name = f"{cell}-{shape}-{int(yaw)}"
     path = os.path.join(tmp, name + ".toml")
     with open(path, "w") as f:
-        f.write(scenario(cell, shape, yaw))
+        f.write(scenario(cell, shape, yaw, frames))
     out = os.path.join(tmp, name)
     p = subprocess.run(
         [binary, "run", "--scenario", path, "--out", out, "--observations", observations],
@@ -80,6 +81,8 @@ def main():
     ap.add_argument("--bin", default="target/release/servograsp")
     ap.add_argument("--cells", default="default,hires,small,guess")
     ap.add_argument("--observations", default="rendered")
+    ap.add_argument("--localization-frames", type=int, default=None,
+                    help="grasp.localization_frames of every case (default: the scenario default)")
     a = ap.parse_args()
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
@@ -87,7 +90,7 @@ def main():
             shapes = ["cuboid"] if cell == "small" else ["cuboid"] + SHAPES
             for shape in shapes:
                 for yaw in YAWS:
-                    rows.append(run_case(a.bin, cell, shape, yaw, a.observations, tmp))
+                    rows.append(run_case(a.bin, cell, shape, yaw, a.observations, tmp, a.localization_frames))
     print("| cell | object | yaw | vertex + edge matches | goal_error_px | predicted px | grasp mm / deg | result |")
     print("|---|---|---|---|---|---|---|---|")
     for r in rows:
@@ -103,10 +106,13 @@ def main():
     for cell in a.cells.split(","):
         cr = [r for r in rows if r["cell"] == cell]
         ok = [r for r in cr if r["exit"] == 0 and r.get("converged")]
-        goals = [r["goal"] for r in ok if r.get("goal") is not None]
+        goals = sorted(r["goal"] for r in ok if r.get("goal") is not None)
+        pred = sorted(r["predicted"] for r in ok if r.get("predicted") is not None)
+        med = lambda v: v[len(v) // 2] if v else None
         print(
-            f"{cell}: {len(ok)} of {len(cr)} localized and converged; goal_error_px max "
-            f"{fmt(max(goals) if goals else None, '.3f')}"
+            f"{cell}: {len(ok)} of {len(cr)} localized and converged; goal_error_px median "
+            f"{fmt(med(goals), '.3f')}, max {fmt(max(goals) if goals else None, '.3f')}; predicted median "
+            f"{fmt(med(pred), '.3f')}"
         )
     bad = [r for r in rows if r["cell"] == "default" and r["shape"] != "cuboid" and not (r["exit"] == 0 and r.get("converged"))]
     sys.exit(1 if bad else 0)

@@ -48,6 +48,7 @@ pub mod observe;
 pub mod pose_tracker;
 pub mod replay;
 pub mod route;
+pub mod static_view;
 pub mod stop;
 #[cfg(test)]
 mod tests_support;

@@ -150,7 +150,8 @@ fn summary_lines(scenario: &Scenario, outcome: &sim::simulate::Outcome) -> Vec<S
     }
     if let Some(l) = &r.localization {
         lines.push(format!(
-            "object localized in one image: {} vertex and {} edge matches, {:.2} px RMS, goal image off by {:.2} px ({:.0} ms)",
+            "object localized in {}: {} vertex and {} edge matches, {:.2} px RMS, goal image off by {:.2} px ({:.0} ms)",
+            if l.frames == 1 { "one image".to_string() } else { format!("the median of {} frames", l.frames) },
             l.vertex_matches, l.line_matches, l.inlier_rms_px, r.goal_error_px, l.ms
         ));
     }

@@ -213,6 +213,9 @@ impl Approach {
         // The table (`z = 0` of W) in the camera frame, from the camera's pose the same fit gave.
         let camera_T_base = s.z.inverse();
         let table = (camera_T_base.rotation * geometry::Vec3::z(), camera_T_base.translation.vector);
+        // The object's vertices and edges are weighted at the marks' noise floor whatever the frames fused
+        // into the localized image: their bias (the same in every frame) does not shrink with the fusion,
+        // and a smaller weight on the standing prior let it tilt the 3 cm cube by 0.61° instead of 0.39°.
         let (new, covariance) = self.goals_with(world, m, &k, sigma, table)?;
         report.goal_error_px = Some(rms(&new.grasp.image, &goals.exact[1]));
         let (a, b) = (&new.grasp.image, &goals.exact[1]);

@@ -81,6 +81,8 @@ reasons! {
         Alignment(#[source] AlignError) => ("alignment: {0}"),
         /// The localization frame cannot be rendered.
         LocalizationRender(#[source] RenderError) => ("localization: cannot render the first frame: {0}"),
+        /// The localization's frames cannot be fused.
+        LocalizationFrames(#[source] cell::static_view::FuseError) => ("localization: {0}"),
         /// The localization frame is not a valid gray image.
         LocalizationImage(#[source] SegmentError) => ("localization: {0}"),
         /// The object was not localized in its frame.
@@ -188,7 +190,13 @@ reasons! {
 impl Infeasible {
     /// Whether the object's localization failed (the CLI's `run` prints these without the scenario prefix).
     pub fn is_localization(&self) -> bool {
-        matches!(self, Self::LocalizationRender(_) | Self::LocalizationImage(_) | Self::LocalizationFailed(_))
+        matches!(
+            self,
+            Self::LocalizationRender(_)
+                | Self::LocalizationFrames(_)
+                | Self::LocalizationImage(_)
+                | Self::LocalizationFailed(_)
+        )
     }
 }
 

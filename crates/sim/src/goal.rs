@@ -41,8 +41,14 @@ pub struct Goals {
 /// The object localized in the first rendered frame.
 #[derive(Debug, Clone)]
 pub struct ObjectLocalization {
-    /// The frame (true camera, the gripper out of sight).
+    /// The image localized (true camera, the gripper out of sight): the per-pixel median of `frames`
+    /// frames (`cell::static_view`).
     pub image: GrayImage,
+    /// How many frames were fused into `image` (`grasp.localization_frames`, or 1 when the fused image's
+    /// localization was refused).
+    pub frames: usize,
+    /// Why the fused image's localization was refused, when it was (the first frame was localized then).
+    pub fused_refused: Option<String>,
     /// What `vision::locate` found.
     pub located: Located,
     /// The camera guess it started from (`camera_T_object`).
@@ -50,6 +56,9 @@ pub struct ObjectLocalization {
     /// Time of the localization (s).
     pub seconds: f64,
 }
+
+/// Salt of the seeds of the localization's further frames.
+const LOCALIZATION_SEED: u64 = 0x7374_6174_6963;
 
 /// The RMS distance between two sets of the 4 marks' pixels (px).
 pub(crate) fn rms(a: &[Point2; 4], b: &[Point2; 4]) -> f64 {
@@ -179,27 +188,25 @@ pub fn camera_guess(world: &World) -> Pose {
 /// The goal images of the pre-grasp and the grasp, the intrinsics of `M`, and the localization.
 type LocalizedGoals = ([[Point2; 4]; 2], Option<Intrinsics>, ObjectLocalization);
 
-/// `s*` of the pre-grasp and the grasp from the object localized in a frame taken before the arm enters the
-/// view (the gripper parked out of sight, as a cell takes its reference image), the intrinsics of the fitted
-/// `M`, and the localization.
+/// `s*` of the pre-grasp and the grasp from the object localized in the frames taken before the arm enters
+/// the view (the gripper parked out of sight, as a cell takes its reference image; `localization_frames` of
+/// them fused by their per-pixel median), the intrinsics of the fitted `M`, and the localization.
 fn localized_goals(world: &World) -> Result<LocalizedGoals, SimError> {
-    let sc = &world.scenario;
     let t0 = Instant::now();
-    // The arm parked: the gripper 5 m under the table, out of sight.
-    let parked = Pose::translation(0.0, 0.0, -5.0);
-    let options = RenderOptions {
-        noise_sigma: sc.camera.image_noise as f32,
-        seed: frame_seed(sc.camera.seed, 0),
-        ..Default::default()
-    };
-    let image = Renderer::new()
-        .render_gray(&view::scene(world, &parked), &options)
-        .map_err(Infeasible::LocalizationRender)?;
-    let gray =
-        GrayView::new(image.width(), image.height(), image.data()).map_err(Infeasible::LocalizationImage)?;
+    let mut frames = static_frames(world)?;
+    let refs: Vec<&GrayImage> = frames.iter().collect();
+    let fused = cell::static_view::temporal_median(&refs).map_err(Infeasible::LocalizationFrames)?;
     let guess = camera_guess(world);
-    let located = locate(&gray, &world.object, &world.k_guess, &guess, &LocateParams::default())
-        .map_err(Infeasible::LocalizationFailed)?;
+    // The fused image first; when its localization is refused, the first frame's (`fused_refused` says so).
+    let (image, n, located, fused_refused) = match locate_in(world, &fused, &guess) {
+        Ok(l) => (fused, frames.len(), l, None),
+        Err(e) if frames.len() > 1 => {
+            let first = frames.swap_remove(0);
+            let l = locate_in(world, &first, &guess)?;
+            (first, 1, l, Some(e.to_string()))
+        }
+        Err(e) => return Err(e),
+    };
     let loc = &located.localization;
     let mut out = [[Point2::origin(); 4]; 2];
     for (i, target) in [world.base_T_pregrasp, world.base_T_grasp].iter().enumerate() {
@@ -209,5 +216,101 @@ fn localized_goals(world: &World) -> Result<LocalizedGoals, SimError> {
     }
     let k = loc.alignment.intrinsics;
     let seconds = t0.elapsed().as_secs_f64();
-    Ok((out, k, ObjectLocalization { image, located, camera_T_object_guess: guess, seconds }))
+    Ok((
+        out,
+        k,
+        ObjectLocalization {
+            image,
+            frames: n,
+            fused_refused,
+            located,
+            camera_T_object_guess: guess,
+            seconds,
+        },
+    ))
+}
+
+/// The `localization_frames` frames of the static object, the arm parked out of sight (5 m under the
+/// table); the first one with the servo's frame-0 seed, the others' noise drawn apart from the servo's frames.
+fn static_frames(world: &World) -> Result<Vec<GrayImage>, SimError> {
+    let sc = &world.scenario;
+    let parked = Pose::translation(0.0, 0.0, -5.0);
+    let options = RenderOptions {
+        noise_sigma: sc.camera.image_noise as f32,
+        seed: frame_seed(sc.camera.seed, 0),
+        ..Default::default()
+    };
+    let scene = view::scene(world, &parked);
+    let mut renderer = Renderer::new();
+    (0..sc.grasp.localization_frames)
+        .map(|i| {
+            let seed =
+                if i == 0 { options.seed } else { frame_seed(sc.camera.seed ^ LOCALIZATION_SEED, i as u32) };
+            renderer
+                .render_gray(&scene, &RenderOptions { seed, ..options })
+                .map_err(|e| Infeasible::LocalizationRender(e).into())
+        })
+        .collect()
+}
+
+/// The object localized in `image` from the camera guess `guess`.
+fn locate_in(world: &World, image: &GrayImage, guess: &Pose) -> Result<Located, SimError> {
+    let gray =
+        GrayView::new(image.width(), image.height(), image.data()).map_err(Infeasible::LocalizationImage)?;
+    Ok(locate(&gray, &world.object, &world.k_guess, guess, &LocateParams::default())
+        .map_err(Infeasible::LocalizationFailed)?)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scenario::Scenario;
+
+    /// The RMS difference of two gray images (gray levels).
+    fn rms_difference(a: &GrayImage, b: &GrayImage) -> f64 {
+        let ss: f64 =
+            a.data().iter().zip(b.data()).map(|(&x, &y)| (f64::from(x) - f64::from(y)).powi(2)).sum();
+        (ss / a.data().len() as f64).sqrt()
+    }
+
+    /// The localized image of 9 frames is their median: its noise against the noise-free view is the
+    /// median's share of one frame's (`cell::static_view::median_noise_factor`), where the first frame alone
+    /// carries the scenario's full `image_noise`; the localization runs on it.
+    #[test]
+    fn the_localization_fuses_the_frames_of_the_static_object() {
+        let mut sc = Scenario::default();
+        sc.grasp.localization_frames = 9;
+        let world = World::new(&sc).unwrap();
+        let frames = static_frames(&world).unwrap();
+        assert_eq!(frames.len(), 9);
+        let scene = view::scene(&world, &Pose::translation(0.0, 0.0, -5.0));
+        let clean = Renderer::new().render_gray(&scene, &RenderOptions::default()).unwrap();
+        let sigma = sc.camera.image_noise;
+        // 8-bit rounding adds 1/12 gray level² to each; pixels clamped at 0 or 255 are rare here.
+        let expect = |f: f64| ((f * sigma).powi(2) + 1.0 / 12.0).sqrt();
+        let one = rms_difference(&frames[0], &clean);
+        assert!((one / expect(1.0) - 1.0).abs() < 0.05, "{one} against {}", expect(1.0));
+        let goals = Goals::new(&world, &mut ChaCha8Rng::seed_from_u64(1)).unwrap();
+        let l = goals.localization.unwrap();
+        assert_eq!((l.frames, l.fused_refused.as_deref()), (9, None));
+        let fused = rms_difference(&l.image, &clean);
+        let factor = cell::static_view::median_noise_factor(9);
+        assert!((fused / expect(factor) - 1.0).abs() < 0.1, "{fused} against {}", expect(factor));
+        // One frame (the default): the first frame itself, unchanged by the fusion.
+        sc.grasp.localization_frames = 1;
+        let world = World::new(&sc).unwrap();
+        let l = Goals::new(&world, &mut ChaCha8Rng::seed_from_u64(1)).unwrap().localization.unwrap();
+        assert_eq!(l.frames, 1);
+        assert_eq!(l.image, frames[0]);
+    }
+
+    #[test]
+    fn a_frame_count_outside_its_range_is_refused() {
+        for bad in [0, cell::static_view::MAX_FRAMES + 1] {
+            let mut sc = Scenario::default();
+            sc.grasp.localization_frames = bad;
+            let e = sc.validate().unwrap_err();
+            assert!(e.contains("grasp.localization_frames"), "{e}");
+        }
+    }
 }

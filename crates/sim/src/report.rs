@@ -116,9 +116,20 @@ pub struct Seeds {
     pub start: u64,
 }
 
-/// What the localization of the object in the first frame found.
+/// One frame (reports written before the fusion of frames).
+fn one_frame() -> usize {
+    1
+}
+
+/// What the localization of the object in the first frames found.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct LocalizationReport {
+    /// Frames of the static object fused before the localization (`grasp.localization_frames`).
+    #[serde(default = "one_frame")]
+    pub frames: usize,
+    /// Whether the fused image's localization was refused (the first frame's was used: `frames` is 1).
+    #[serde(default)]
+    pub fused_refused: bool,
     /// Model vertices matched to image junctions.
     pub vertex_matches: usize,
     /// Model edges matched to image segments.
@@ -142,6 +153,9 @@ pub struct LocalizationReport {
     /// The covariance behind it, per grasp mark (px², the 2×2 blocks of `s*`'s covariance, rows `(u, v)`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub goal_covariance_px2: Option<crate::approach::MarkCovariances>,
+    /// Beside it, the localized grasp goal image minus the true one, per mark (px, `(u, v)`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub goal_error_per_mark_px: Option<[[f64; 2]; 4]>,
 }
 
 /// The grasp of a run.

@@ -421,6 +421,10 @@ pub struct GraspSpec {
     /// fit the object's pose again with them (6 dof, `estimation::object_pose`) and recompute `s*` before
     /// the final approach (`sim::approach`).
     pub intrinsics_from_approach: bool,
+    /// Localization: how many frames of the static object (the arm parked out of sight, fresh sensor noise
+    /// in each) are fused by their per-pixel temporal median before the object is localized (1 to
+    /// [`cell::static_view::MAX_FRAMES`]; 1: the one frame).
+    pub localization_frames: usize,
 }
 
 /// Where the controller's marks geometry comes from.
@@ -474,6 +478,7 @@ impl Default for GraspSpec {
             object_points: 20,
             object_point_noise_px: 0.5,
             intrinsics_from_approach: true,
+            localization_frames: 1,
         }
     }
 }
@@ -664,6 +669,13 @@ impl Scenario {
             return Err(format!("grasp.friction: must be a positive number, got {}", self.grasp.friction));
         }
         fin("grasp.object_point_noise_px", self.grasp.object_point_noise_px, 0.0)?;
+        let frames = self.grasp.localization_frames;
+        if !(1..=cell::static_view::MAX_FRAMES).contains(&frames) {
+            return Err(format!(
+                "grasp.localization_frames: must be 1 to {}, got {frames}",
+                cell::static_view::MAX_FRAMES
+            ));
+        }
         fin("grasp.localization_guess_rotation_deg", self.grasp.localization_guess_rotation_deg, 0.0)?;
         fin("grasp.localization_guess_translation_m", self.grasp.localization_guess_translation_m, 0.0)?;
         check_servo_config("servo", &self.servo)?;

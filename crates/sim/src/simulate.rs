@@ -469,7 +469,7 @@ impl Cell<'_> {
             timings_us: timings,
             grasp: grasp_report(world, &base_T_g, closed_opening),
             calibration: world.calibration,
-            localization: goals.localization.as_ref().map(|l| localization_report(world, l)),
+            localization: goals.localization.as_ref().map(|l| localization_report(world, goals, l)),
             approach_intrinsics: self.approach.report.take(),
             scenario: world.scenario.name.clone(),
             jacobian_mode: mode.name().into(),
@@ -559,11 +559,14 @@ fn grasp_report(world: &World, base_T_g: &Pose, closed_opening: Option<f64>) -> 
     }
 }
 
-fn localization_report(world: &World, l: &ObjectLocalization) -> LocalizationReport {
+fn localization_report(world: &World, goals: &Goals, l: &ObjectLocalization) -> LocalizationReport {
+    let (a, b) = (&goals.goals.grasp.image, &goals.exact[1]);
     let loc = &l.located.localization;
     let (rot, trans) = se3::distance(&l.camera_T_object_guess, &(world.camera_T_base * world.base_T_object));
     let object_T_grasp = world.base_T_object.inverse() * world.base_T_grasp;
     LocalizationReport {
+        frames: l.frames,
+        fused_refused: l.fused_refused.is_some(),
         vertex_matches: loc.matches.len(),
         line_matches: loc.line_matches.len(),
         inlier_rms_px: loc.inlier_rms_px,
@@ -578,5 +581,6 @@ fn localization_report(world: &World, l: &ObjectLocalization) -> LocalizationRep
             &object_T_grasp,
             &world.controller_marks,
         ),
+        goal_error_per_mark_px: Some(std::array::from_fn(|j| [a[j].x - b[j].x, a[j].y - b[j].y])),
     }
 }

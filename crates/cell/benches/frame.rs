@@ -64,12 +64,13 @@ fn bench<M: Measurement + 'static>(c: &mut Criterion<M>, prefix: &str) {
     let mut detector = Detector::new(&cfg).expect("default mark configuration");
     let blobs = detector.detect(&frames[0]);
     let mut tracker = Tracker::new(&labelled(blobs, &image), &cfg).expect("4 marks");
-    let servo = Servo {
-        config: ServoConfig { mode: JacobianMode::Current, noise_px: 0.5, ..Default::default() },
+    let servo = Servo::new(
+        ServoConfig { mode: JacobianMode::Current, noise_px: 0.5, ..Default::default() },
         marks,
-        intrinsics: k,
-        goal: Goal { image: goal_image, camera_T_gripper: camera_T_goal },
-    };
+        k,
+        Goal { image: goal_image, camera_T_gripper: camera_T_goal },
+    )
+    .unwrap();
     let mut warm = ServoState::new(previous);
     servo.step(&mut warm, &image, &mut ParaperspectiveTracker::default());
     warm.camera_T_gripper = previous;

@@ -190,7 +190,7 @@ impl Controller {
         let phase = if goals.pre_grasp.is_some() { Phase::PreGrasp } else { Phase::Grasp };
         let goal = goals.pre_grasp.unwrap_or(goals.grasp);
         Ok(Self {
-            servo: Self::servo_for(&config, phase, goal, intrinsics, marks),
+            servo: Self::servo_for(&config, phase, goal, intrinsics, marks)?,
             observer: Observer::new(&config.marks, config.max_lost_frames).map_err(CellError::Marks)?,
             pose_tracker: AnyPoseTracker::new(config.pose_tracker),
             config,
@@ -240,9 +240,22 @@ impl Controller {
         goal: Goal<4>,
         k: Intrinsics,
         marks: [Point3; 4],
-    ) -> Servo<4> {
-        let config = if phase == Phase::PreGrasp { config.servo.without_finishing() } else { config.servo };
-        Servo { config, marks, intrinsics: k, goal }
+    ) -> Result<Servo<4>, CellError> {
+        Servo::new(Self::phase_config(config, phase), marks, k, goal).map_err(|e| match e {
+            servo::ServoError::Intrinsics(e) => CellError::Intrinsics(e),
+            servo::ServoError::Config { field } => CellError::Servo(field),
+            servo::ServoError::NonFiniteMark { mark } => CellError::MarkModel(mark),
+        })
+    }
+
+    /// The servo parameters of a phase: the pre-grasp's without the averaging before stopping.
+    fn phase_config(config: &CellConfig, phase: Phase) -> servo::ServoConfig {
+        if phase == Phase::PreGrasp { config.servo.without_finishing() } else { config.servo }
+    }
+
+    /// The servo of the grasp phase: the current one's marks and intrinsics, the grasp's goal.
+    fn grasp_servo(&self) -> Servo<4> {
+        self.servo.with_goal(Self::phase_config(&self.config, Phase::Grasp), self.goals.grasp)
     }
 
     /// The current phase.
@@ -508,7 +521,7 @@ impl Controller {
             return;
         }
         self.phase = Phase::Grasp;
-        self.servo = Self::servo_for(&self.config, self.phase, self.goals.grasp, self.intrinsics, self.marks);
+        self.servo = self.grasp_servo();
         if let Some(sup) = &mut self.supervisor {
             sup.state = sup.state.restart();
         }
@@ -519,8 +532,7 @@ impl Controller {
         self.sent = Vec6::zeros();
         if self.phase == Phase::PreGrasp {
             self.phase = Phase::Grasp;
-            self.servo =
-                Self::servo_for(&self.config, self.phase, self.goals.grasp, self.intrinsics, self.marks);
+            self.servo = self.grasp_servo();
             out.status = Status::PreGraspReached;
         } else {
             self.phase = Phase::Close;

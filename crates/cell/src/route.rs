@@ -103,7 +103,7 @@ fn clear(wide: &KeepOutGuard, servo: &Servo<4>, path: &PosePath, in_view: bool) 
         };
         if !leaving
             || wide.check_estimated(&pose, &std, &twist, &cfg.limits, cfg.period_s, None).is_some()
-            || (in_view && !marks_in_view(&servo.intrinsics, &pose, &servo.marks))
+            || (in_view && !marks_in_view(servo.intrinsics(), &pose, &servo.marks))
         {
             return None;
         }
@@ -149,7 +149,7 @@ mod tests {
         let goal_pose = camera_at(&guard, 0.15, 0.0, 0.07);
         let goal =
             Goal { image: project_marks(&k(), &goal_pose, &marks()).unwrap(), camera_T_gripper: goal_pose };
-        (guard, Servo { config, marks: marks(), intrinsics: k(), goal })
+        (guard, Servo::new(config, marks(), k(), goal).unwrap())
     }
 
     /// `camera_T_gripper` of the gripper pointing down with G at (x, y, z) in W.

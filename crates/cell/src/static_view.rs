@@ -69,7 +69,7 @@ pub fn temporal_median(frames: &[&GrayImage]) -> Result<GrayImage, FuseError> {
         *o = if m % 2 == 1 {
             v[m / 2]
         } else {
-            ((u16::from(v[m / 2 - 1]) + u16::from(v[m / 2]) + 1) / 2) as u8
+            (u16::from(v[m / 2 - 1]) + u16::from(v[m / 2])).div_ceil(2) as u8
         };
     }
     Ok(out)

@@ -193,12 +193,8 @@ fn step_n<const N: usize>(input: &StepInput) -> Result<StepAnswer, CliError> {
         None => estimate_pose(&k, &p.marks, &p.image).map_err(|e| CliError::field("image", e))?.0,
     };
     let mut state = restore_state(input, previous, &goal_pose, &p.marks)?;
-    let servo = Servo {
-        config: input.config,
-        marks: p.marks,
-        intrinsics: k,
-        goal: Goal { image: p.goal_image, camera_T_gripper: goal_pose },
-    };
+    let goal = Goal { image: p.goal_image, camera_T_gripper: goal_pose };
+    let servo = Servo::new(input.config, p.marks, k, goal).map_err(|e| CliError::field("setup", e))?;
     let mut tracker = ParaperspectiveTracker::default();
     let out =
         servo.step_checked(&mut state, &p.image, &mut tracker).map_err(|e| CliError::field("state", e))?;

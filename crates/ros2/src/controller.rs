@@ -57,7 +57,30 @@ pub trait FrameController {
     fn brake(&mut self) -> Option<[f64; 6]> {
         None
     }
+    /// The twist limits and the control period (s) the controller commands within; `None` for one that
+    /// has none (the node then stops with a zero twist).
+    fn limits(&self) -> Option<(servo::TwistLimits, f64)> {
+        None
+    }
 }
+
+/// The twists that bring the gripper from `last` (the twist last published, body twist in G) to rest within
+/// `limits`' acceleration limits, one control period `dt` apart, as after a final stop
+/// (`servo::decelerate_to_rest`, at most [`MAX_BRAKE_PERIODS`]); the last one is zero (empty when `last`
+/// is).
+pub fn braking_to_rest(last: &[f64; 6], limits: &servo::TwistLimits, dt: f64) -> Vec<[f64; 6]> {
+    let mut t = geometry::Vec6::from_column_slice(last);
+    let mut out = Vec::new();
+    while t != geometry::Vec6::zeros() && out.len() < MAX_BRAKE_PERIODS {
+        t = servo::decelerate_to_rest(&t, limits, dt);
+        out.push(std::array::from_fn(|i| t[i]));
+    }
+    out
+}
+
+/// The most braking periods [`braking_to_rest`] gives (10 s at 25 Hz; a twist within the limits takes
+/// `servo::steps_to_rest` of them, 7 from full speed with the default limits).
+pub const MAX_BRAKE_PERIODS: usize = 250;
 
 /// Frames in a row with a mark lost after which the marks are acquired again over the whole image.
 pub const REACQUIRE_AFTER_FRAMES: u32 = 10;
@@ -206,6 +229,10 @@ impl FrameController for CellServo {
         Some(std::array::from_fn(|i| t[i]))
     }
 
+    fn limits(&self) -> Option<(servo::TwistLimits, f64)> {
+        Some((self.goal.config.limits, self.goal.config.period_s))
+    }
+
     fn set_camera(&mut self, camera: Camera) {
         if camera == self.camera {
             return;
@@ -232,6 +259,47 @@ mod tests {
 
     fn goal_pose() -> Pose {
         Pose::translation(0.0, 0.0, 0.5)
+    }
+
+    /// The shutdown's braking: from the speed limits to rest within the acceleration limits, one period
+    /// apart, in `servo::steps_to_rest` periods, ending at zero; from rest nothing; from a twist above the
+    /// limits (a bad last command) onto the speed limits first, then the same.
+    #[test]
+    fn the_shutdown_brakes_to_rest_within_the_acceleration_limits() {
+        let limits = servo::TwistLimits::default();
+        let dt = 0.04;
+        let norms = |t: &[f64; 6]| {
+            let v = geometry::Vec6::from_column_slice(t);
+            (v.fixed_rows::<3>(0).norm(), v.fixed_rows::<3>(3).norm())
+        };
+        for last in [
+            [0.25, 0.0, 0.0, 0.0, 0.0, 0.0],
+            [0.1, -0.1, 0.15, 0.5, 0.0, -0.7],
+            [0.0, 0.0, 0.01, 0.0, 0.0, 0.0],
+        ] {
+            let twists = braking_to_rest(&last, &limits, dt);
+            let steps = servo::steps_to_rest(&geometry::Vec6::from_column_slice(&last), &limits, dt);
+            assert_eq!(twists.len(), steps as usize, "{last:?}");
+            assert_eq!(twists.last(), Some(&[0.0; 6]));
+            let mut before = last;
+            for t in &twists {
+                let d: [f64; 6] = std::array::from_fn(|i| t[i] - before[i]);
+                let (dv, dw) = norms(&d);
+                assert!(dv <= limits.linear_accel * dt * (1.0 + 1e-12), "{dv} from {before:?} to {t:?}");
+                assert!(dw <= limits.angular_accel * dt * (1.0 + 1e-12), "{dw} from {before:?} to {t:?}");
+                before = *t;
+            }
+        }
+        assert!(braking_to_rest(&[0.0; 6], &limits, dt).is_empty());
+        let wild = braking_to_rest(&[1e308, 0.0, 0.0, 0.0, 0.0, -1e308], &limits, dt);
+        let (v, w) = norms(&wild[0]);
+        assert!(v <= limits.linear_speed * (1.0 + 1e-12) && w <= limits.angular_speed * (1.0 + 1e-12));
+        assert!(wild.len() <= MAX_BRAKE_PERIODS && wild.last() == Some(&[0.0; 6]));
+        // The node's controller brakes within its goal file's limits and period.
+        let camera = Camera::pinhole(Intrinsics::new(800.0, 800.0, 319.5, 239.5, 640, 480));
+        let goal = goal_for(&camera);
+        let node = CellServo::new(&goal).unwrap();
+        assert_eq!(node.limits(), Some((goal.config.limits, goal.config.period_s)));
     }
 
     #[test]

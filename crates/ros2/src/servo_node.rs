@@ -4,11 +4,13 @@
 //! frame = the gripper's `frame_id`, the body twist in G) with a `std_msgs/String` status (JSON). Once
 //! converged or stopped it stays so: after a stop the braking to rest within the acceleration limits, one
 //! period per image ([`FrameController::brake`]), then a zero twist for every image. While running, a zero twist stamped now
-//! when no image has come for [`WATCHDOG_S`]. On SIGINT/SIGTERM (the stop flag): a zero twist, its
-//! acknowledgement awaited, then nothing more.
+//! when no image has come for [`WATCHDOG_S`]. On SIGINT/SIGTERM (the stop flag): the braking to rest from
+//! the twist last published within the controller's acceleration limits, one control period apart
+//! ([`crate::controller::braking_to_rest`], as after a final stop), then a zero twist, its acknowledgement
+//! awaited, then nothing more.
 
 use crate::camera::Camera;
-use crate::controller::{FrameController, NodeOutput, RunStatus};
+use crate::controller::{FrameController, NodeOutput, RunStatus, braking_to_rest};
 use crate::decode::{DecodeError, ImageFrame, ImageSeed};
 use crate::msg::{CameraInfo, Header, StringMsg, Time, Twist, TwistStamped};
 use crate::transport::{AckedWriter, COMMAND_QOS, SENSOR_QOS, Topics, Wire, WireError, publish, write};
@@ -70,6 +72,8 @@ pub struct ServoSummary {
     pub latency_us: [f64; 3],
     /// Whether the final zero twist was acknowledged by every matched reader.
     pub final_twist_acknowledged: bool,
+    /// Twists of the braking to rest on SIGINT/SIGTERM (0 when the last twist published was zero).
+    pub braking_twists: u64,
 }
 
 /// Why the node stopped with an error.
@@ -101,6 +105,8 @@ struct Servoing<'a> {
     latched: Option<NodeOutput>,
     last_image: Option<Instant>,
     last_watchdog: Option<Instant>,
+    /// The twist last published (G, m/s and rad/s): the shutdown brakes from it.
+    last_twist: [f64; 6],
     latencies: Vec<f64>,
     summary: ServoSummary,
 }
@@ -134,6 +140,7 @@ impl Servoing<'_> {
             twist: Twist::from_array(twist_G),
         };
         write(&self.ep.twist, msg, &self.opts.topics.twist)?;
+        self.last_twist = twist_G;
         self.summary.twists += 1;
         let status = StringMsg { data: status_json(out, &stamp, self.camera.is_some()) };
         publish(&self.ep.status, status, &self.opts.topics.status)?;
@@ -241,6 +248,7 @@ impl Servoing<'_> {
         Ok(())
     }
 
+    /// The braking to rest from the twist last published (one control period apart), then the zero twist.
     fn shutdown(&mut self) -> Result<(), NodeError> {
         let out = NodeOutput {
             twist_G: [0.0; 6],
@@ -248,6 +256,13 @@ impl Servoing<'_> {
             error_px: f64::NAN,
             stop_reason: Some("shutdown".into()),
         };
+        if let Some((limits, dt)) = self.controller.limits() {
+            for twist_G in braking_to_rest(&self.last_twist, &limits, dt) {
+                self.send(twist_G, Time::now(), &NodeOutput { twist_G, ..out.clone() })?;
+                self.summary.braking_twists += 1;
+                std::thread::sleep(Duration::try_from_secs_f64(dt).unwrap_or(Duration::ZERO));
+            }
+        }
         self.send([0.0; 6], Time::now(), &out)?;
         self.summary.final_twist_acknowledged =
             matches!(self.ep.twist.wait_for_acknowledgments(ACK_WAIT), Ok(true));
@@ -288,6 +303,7 @@ pub fn run_servo(
         latched: None,
         last_image: None,
         last_watchdog: None,
+        last_twist: [0.0; 6],
         latencies: Vec::with_capacity(4096),
         summary: ServoSummary {
             images: 0,
@@ -299,6 +315,7 @@ pub fn run_servo(
             error_px: None,
             latency_us: [f64::NAN; 3],
             final_twist_acknowledged: false,
+            braking_twists: 0,
         },
     };
     while !stop.load(Ordering::SeqCst) {

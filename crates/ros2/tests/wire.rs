@@ -1,6 +1,7 @@
 //! Over the wire on loopback: the simulated cell (`ros2 sim`) and the servo node (`ros2 servo`) as two
 //! ROS 2 nodes (two DDS participants in this process, as two processes would be), and the default
-//! scenario's grasp converging through them; then the servo's final zero twist on stop.
+//! scenario's grasp converging through them; then the servo's final zero twist on stop, and its braking to
+//! rest when stopped in the middle of the motion.
 
 use ros2::cell_node::{CellOptions, run_cell};
 use ros2::controller::{CellServo, RunStatus};
@@ -45,4 +46,28 @@ fn the_default_scenario_converges_over_the_wire() {
     assert!(report.state.grasp_error_mm < 10.0 && report.state.grasp_error_deg < 2.0, "{report:?}");
     assert!(summary.final_twist_acknowledged, "{summary:?}");
     assert!(summary.twists >= summary.images);
+    // Converged: the last twist was zero, nothing to brake from.
+    assert_eq!(summary.braking_twists, 0, "{summary:?}");
+
+    // Stopped in the middle of the approach: the servo brakes from its last twist to rest, within the
+    // acceleration limits, before the final zero twist.
+    let mut cell = SimCell::new(&Scenario::default()).unwrap();
+    let stop_servo = Arc::new(AtomicBool::new(false));
+    let servo = {
+        let stop = stop_servo.clone();
+        std::thread::spawn(move || {
+            let mut controller = CellServo::new(&goal).unwrap();
+            let opts = ServoNodeOptions { domain, frame_id: "g".into(), ..ServoNodeOptions::default() };
+            run_servo(&opts, &mut controller, &stop).unwrap()
+        })
+    };
+    let opts =
+        CellOptions { domain, lockstep: true, until_done: true, max_frames: 12, ..CellOptions::default() };
+    let report = run_cell(&mut cell, &opts, &AtomicBool::new(false)).unwrap();
+    stop_servo.store(true, Ordering::SeqCst);
+    let summary = servo.join().unwrap();
+    eprintln!("cell {report:?}\nservo {summary:?}");
+    assert_eq!(report.servo_status, "running", "{report:?}");
+    assert_eq!((summary.status, summary.stop_reason.as_deref()), (RunStatus::Stopped, Some("shutdown")));
+    assert!(summary.braking_twists >= 2 && summary.final_twist_acknowledged, "{summary:?}");
 }

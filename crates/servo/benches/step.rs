@@ -25,12 +25,8 @@ fn bench<M: Measurement + 'static>(c: &mut Criterion<M>, prefix: &str) {
     let goal = Goal { image: goal_image, camera_T_gripper: camera_T_goal };
     let mut group = c.benchmark_group(format!("{prefix}servo"));
     for mode in [JacobianMode::Current, JacobianMode::Planned] {
-        let servo = Servo {
-            config: ServoConfig { mode, noise_px: 0.5, ..Default::default() },
-            marks,
-            intrinsics: k,
-            goal,
-        };
+        let servo =
+            Servo::new(ServoConfig { mode, noise_px: 0.5, ..Default::default() }, marks, k, goal).unwrap();
         let mut warm = ServoState::new(previous);
         servo.step(&mut warm, &image, &mut ParaperspectiveTracker::default());
         warm.camera_T_gripper = previous;
@@ -53,12 +49,13 @@ fn bench<M: Measurement + 'static>(c: &mut Criterion<M>, prefix: &str) {
     }
     // The finishing (averaging) phase near the goal: the law uses the Jacobian at the goal pose.
     let near_goal = Goal { image: project_marks(&k, &truth, &marks).unwrap(), camera_T_gripper: truth };
-    let servo = Servo {
-        config: ServoConfig { mode: JacobianMode::Current, noise_px: 0.5, ..Default::default() },
+    let servo = Servo::new(
+        ServoConfig { mode: JacobianMode::Current, noise_px: 0.5, ..Default::default() },
         marks,
-        intrinsics: k,
-        goal: near_goal,
-    };
+        k,
+        near_goal,
+    )
+    .unwrap();
     let mut finishing = ServoState::new(previous);
     finishing.iteration = 200;
     finishing.finish_steps = 10;

@@ -28,7 +28,9 @@ pub use path::{PosePath, smoothstep};
 pub use pose_noise::{frames_for_pose_std, pose_covariance};
 pub use predictor::{PredictorError, SmithPredictor};
 pub use safety::{StepError, check_image, check_state, decelerate_to_rest, steps_to_rest};
-pub use step::{Goal, JacobianMode, PoseStd, Servo, ServoConfig, ServoState, Status, StepOutput, StopReason};
+pub use step::{
+    Goal, JacobianMode, PoseStd, Servo, ServoConfig, ServoError, ServoState, Status, StepOutput, StopReason,
+};
 pub use supervisor::{SupervisedOutput, Supervisor, SupervisorConfig};
 pub use tracking::{
     GaussNewtonTracker, ParaperspectiveTracker, PoseTracker, TrackError, estimate_pose,

@@ -428,16 +428,68 @@ pub struct StepOutput {
 }
 
 /// The servo: its parameters, the marks' model in G, the controller's intrinsics and the goal.
+///
+/// Built by [`Servo::new`], which checks the intrinsics once; they cannot be changed afterwards (a new
+/// camera guess is a new servo), so the step never checks them again.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Servo<const N: usize> {
     /// Parameters.
     pub config: ServoConfig,
     /// The marks in the gripper frame G (m).
     pub marks: [Point3; N],
-    /// The controller's intrinsics (a guess; not necessarily the true ones).
-    pub intrinsics: Intrinsics,
+    /// The controller's intrinsics (a guess; not necessarily the true ones), checked by [`Servo::new`].
+    intrinsics: Intrinsics,
     /// The goal.
     pub goal: Goal<N>,
+}
+
+/// Why a servo cannot be built.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ServoError {
+    /// The intrinsics are not finite or a focal length is not positive.
+    #[error("intrinsics: {0}")]
+    Intrinsics(#[source] geometry::CameraError),
+    /// A servo parameter is out of range.
+    #[error("config.{field}: invalid value")]
+    Config {
+        /// The parameter's name.
+        field: &'static str,
+    },
+    /// A mark's model coordinate is not finite.
+    #[error("marks[{mark}]: not a finite point")]
+    NonFiniteMark {
+        /// Index of the mark.
+        mark: usize,
+    },
+}
+
+impl<const N: usize> Servo<N> {
+    /// A servo of `config` for the marks `marks` (G, m) seen with the controller's `intrinsics`, to `goal`;
+    /// an error when the intrinsics, the parameters or the marks are invalid.
+    pub fn new(
+        config: ServoConfig,
+        marks: [Point3; N],
+        intrinsics: Intrinsics,
+        goal: Goal<N>,
+    ) -> Result<Self, ServoError> {
+        intrinsics.validate().map_err(ServoError::Intrinsics)?;
+        config.validate().map_err(|field| ServoError::Config { field })?;
+        if let Some(mark) = marks.iter().position(|b| !b.iter().all(|v| v.is_finite())) {
+            return Err(ServoError::NonFiniteMark { mark });
+        }
+        Ok(Self { config, marks, intrinsics, goal })
+    }
+
+    /// The same servo (marks, intrinsics) with `config` and to `goal`: the next phase of a grasp.
+    pub fn with_goal(&self, config: ServoConfig, goal: Goal<N>) -> Self {
+        Self { config, goal, ..*self }
+    }
+
+    /// The controller's intrinsics.
+    #[inline]
+    pub fn intrinsics(&self) -> &Intrinsics {
+        &self.intrinsics
+    }
 }
 
 /// Whether the paper's law (not the planned path) serves this step.
@@ -487,7 +539,7 @@ impl<const N: usize> Servo<N> {
     /// ];
     /// let goal_pose = Pose::translation(0.0, 0.0, 0.5);
     /// let goal = Goal { image: project_marks(&k, &goal_pose, &marks).unwrap(), camera_T_gripper: goal_pose };
-    /// let servo = Servo { config: ServoConfig::default(), marks, intrinsics: k, goal };
+    /// let servo = Servo::new(ServoConfig::default(), marks, k, goal).unwrap();
     ///
     /// // The gripper 2 cm to the right of the goal (camera x): one step of T = g Ĵ⁺ (s* − s).
     /// let now = Pose::translation(0.02, 0.0, 0.5);

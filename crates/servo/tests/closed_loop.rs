@@ -23,7 +23,7 @@ fn run(mode: JacobianMode, start: Pose, goal: Pose) -> Run {
         &Intrinsics::centred(800.0, 640, 480),
         &goal,
     );
-    let (k, m, s_goal) = (servo.intrinsics, servo.marks, servo.goal.image);
+    let (k, m, s_goal) = (*servo.intrinsics(), servo.marks, servo.goal.image);
     let s0 = project_marks(&k, &start, &m).unwrap();
     let (start_est, _) = estimate_pose(&k, &m, &s0).unwrap();
     let mut state = ServoState::new(start_est);

@@ -182,12 +182,8 @@ fn a_static_gripper_keeps_its_tracked_depth_through_a_long_finishing_phase() {
             max_iterations: 10_000,
             ..averaging()
         };
-        let servo = Servo {
-            config,
-            marks: m,
-            intrinsics: k_guess,
-            goal: Goal { image: clean, camera_T_gripper: goal_est },
-        };
+        let servo =
+            Servo::new(config, m, k_guess, Goal { image: clean, camera_T_gripper: goal_est }).unwrap();
         let depth = |p: &Pose| m.iter().map(|x| (p * x).z).sum::<f64>() / 4.0;
         let reference = depth(&goal_est);
         let mut rng = ChaCha8Rng::seed_from_u64(5);
@@ -280,7 +276,7 @@ fn the_filtered_law_is_the_gain_at_the_projected_error_times_the_pseudo_inverse(
     let goal_image = project_marks(&k, &camera_T_goal, &marks).unwrap();
     let config = ServoConfig { mode: JacobianMode::Current, noise_px: 0.5, ..Default::default() };
     let goal = Goal { image: goal_image, camera_T_gripper: camera_T_goal };
-    let servo = Servo { config, marks, intrinsics: k, goal };
+    let servo = Servo::new(config, marks, k, goal).unwrap();
     let mut state = ServoState::new(previous);
     state.iteration = 50;
     state.best_px = 1.0;
@@ -324,12 +320,8 @@ fn the_filtered_pose_std_is_the_traces_of_the_pose_covariance() {
     let testkit::servo_frame::StepFrame { intrinsics: k, marks, camera_T_goal, goal_image, previous, .. } =
         testkit::servo_frame::step_frame();
     let config = ServoConfig { mode: JacobianMode::Current, noise_px: 0.5, ..Default::default() };
-    let servo = Servo {
-        config,
-        marks,
-        intrinsics: k,
-        goal: Goal { image: goal_image, camera_T_gripper: camera_T_goal },
-    };
+    let servo =
+        Servo::new(config, marks, k, Goal { image: goal_image, camera_T_gripper: camera_T_goal }).unwrap();
     let jac = stacked_jacobian(&k, &previous, &marks).unwrap();
     let pinv = jac.pseudo_inverse(1e-12).unwrap();
     let cov = &pinv * pinv.transpose();

@@ -85,8 +85,7 @@ fn setup(c: &Case, twist: Vec6) -> (Servo<4>, ServoState<4>, [Point2; 4]) {
         ..Default::default()
     };
     let s_goal = project_marks(&k, &goal, &m).unwrap();
-    let servo =
-        Servo { config, marks: m, intrinsics: k, goal: Goal { image: s_goal, camera_T_gripper: goal } };
+    let servo = Servo::new(config, m, k, Goal { image: s_goal, camera_T_gripper: goal }).unwrap();
     let mut state = ServoState::new(truth * se3::exp(&Vec6::new(0.002, -0.001, 0.003, 0.01, 0.0, -0.01)));
     state.iteration = c.iteration;
     state.initial = Some(truth);
@@ -192,4 +191,29 @@ fn non_finite_states_and_images_are_refused_and_change_nothing() {
     let (servo, mut state, image) = setup(&c, Vec6::new(1e308, -1e308, 0.0, 0.0, 1e308, 0.0));
     let out = servo.step_checked(&mut state, &image, &mut tracker).unwrap();
     assert!(servo.config.limits.admits(&out.twist.to_vector()), "{:?}", out.twist);
+}
+
+/// A servo is built only with valid intrinsics, parameters and marks: each bad one is named.
+#[test]
+fn a_servo_with_bad_intrinsics_parameters_or_marks_is_refused() {
+    let k = Intrinsics::new(800.0, 800.0, 320.0, 240.0, 640, 480);
+    let m = marks();
+    let pose = Pose::translation(0.0, 0.0, 0.6);
+    let goal = Goal { image: project_marks(&k, &pose, &m).unwrap(), camera_T_gripper: pose };
+    let ok = Servo::new(ServoConfig::default(), m, k, goal).unwrap();
+    assert_eq!(ok.intrinsics(), &k);
+    for bad in [Intrinsics { fx: -1.0, ..k }, Intrinsics { cy: f64::NAN, ..k }, Intrinsics { fy: 0.0, ..k }] {
+        assert!(matches!(Servo::new(ServoConfig::default(), m, bad, goal), Err(ServoError::Intrinsics(_))));
+    }
+    let config = ServoConfig { period_s: -0.04, ..Default::default() };
+    assert!(matches!(Servo::new(config, m, k, goal), Err(ServoError::Config { .. })));
+    let mut m_bad = m;
+    m_bad[2].y = f64::INFINITY;
+    assert_eq!(
+        Servo::new(ServoConfig::default(), m_bad, k, goal),
+        Err(ServoError::NonFiniteMark { mark: 2 })
+    );
+    // The next phase keeps the marks and the intrinsics.
+    let next = ok.with_goal(ServoConfig { noise_px: 0.3, ..Default::default() }, goal);
+    assert_eq!((next.intrinsics(), next.marks, next.config.noise_px), (&k, m, 0.3));
 }

@@ -17,11 +17,7 @@ fn setup() -> (Servo<4>, Pose, Pose) {
     let start = goal * se3::exp(&Vec6::new(0.03, -0.02, -0.12, 0.05, -0.05, 0.2));
     let s_goal = project_marks(&k, &goal, &m).unwrap();
     let config = ServoConfig { mode: JacobianMode::Current, ..Default::default() };
-    (
-        Servo { config, marks: m, intrinsics: k, goal: Goal { image: s_goal, camera_T_gripper: goal } },
-        start,
-        goal,
-    )
+    (Servo::new(config, m, k, Goal { image: s_goal, camera_T_gripper: goal }).unwrap(), start, goal)
 }
 
 fn norms(t: &Vec6) -> (f64, f64) {
@@ -41,7 +37,7 @@ struct Moving {
 }
 
 fn ten_live_frames(servo: &Servo<4>, start: Pose) -> Moving {
-    let (k, m, dt) = (servo.intrinsics, servo.marks, servo.config.period_s);
+    let (k, m, dt) = (*servo.intrinsics(), servo.marks, servo.config.period_s);
     let mut sup = Supervisor::<4>::new(ServoState::new(start), SupervisorConfig::default()).unwrap();
     let mut tracker = ParaperspectiveTracker::default();
     let (mut pose, mut previous, mut last_image) = (start, Vec6::zeros(), [Point2::origin(); 4]);
@@ -59,7 +55,7 @@ fn ten_live_frames(servo: &Servo<4>, start: Pose) -> Moving {
 #[test]
 fn a_stalled_camera_decelerates_then_stops() {
     let (servo, start, _) = setup();
-    let (k, m, dt) = (servo.intrinsics, servo.marks, servo.config.period_s);
+    let (k, m, dt) = (*servo.intrinsics(), servo.marks, servo.config.period_s);
     let lim = servo.config.limits;
     // Ten live frames get the gripper moving.
     let Moving { mut sup, mut tracker, pose, mut previous, last_image } = ten_live_frames(&servo, start);
@@ -112,7 +108,7 @@ fn lost_marks_decelerate_to_rest_within_the_limits() {
 #[test]
 fn bad_time_stamps_are_refused_and_change_nothing() {
     let (servo, start, _) = setup();
-    let image = project_marks(&servo.intrinsics, &start, &servo.marks).unwrap();
+    let image = project_marks(servo.intrinsics(), &start, &servo.marks).unwrap();
     let mut sup = Supervisor::<4>::new(ServoState::new(start), SupervisorConfig::default()).unwrap();
     let mut tracker = ParaperspectiveTracker::default();
     let before = sup;

@@ -19,14 +19,13 @@ impl Controller {
         k: Intrinsics,
         keep_out: Option<KeepOutGuard>,
     ) -> Result<(), CellError> {
-        k.validate().map_err(CellError::Intrinsics)?;
         let goal = match self.phase {
             Phase::PreGrasp => goals.pre_grasp.unwrap_or(goals.grasp),
             Phase::Grasp | Phase::Close => goals.grasp,
         };
+        self.servo = Self::servo_for(&self.config, self.phase, goal, k, self.marks)?;
         self.goals = goals;
         self.intrinsics = k;
-        self.servo = Self::servo_for(&self.config, self.phase, goal, k, self.marks);
         if let Some(sup) = &mut self.supervisor {
             sup.state = sup.state.restart();
         }

@@ -28,5 +28,5 @@ pub fn servo_towards(config: ServoConfig, k: &Intrinsics, goal: &Pose) -> Servo<
     let m = marks();
     let s_goal = project_marks(k, goal, &m).unwrap();
     let (goal_est, _) = estimate_pose(k, &m, &s_goal).unwrap();
-    Servo { config, marks: m, intrinsics: *k, goal: Goal { image: s_goal, camera_T_gripper: goal_est } }
+    Servo::new(config, m, *k, Goal { image: s_goal, camera_T_gripper: goal_est }).unwrap()
 }

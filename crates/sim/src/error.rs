@@ -116,8 +116,8 @@ reasons! {
         Unreachable(#[source] ArmError) => ("the start pose is not reachable ({0})"),
         /// A mark is behind the camera.
         MarkBehind => ("a mark is behind the camera at the start"),
-        /// A mark is outside the image less 5 px (the marks' pixels, rounded).
-        MarkOutside([(f64, f64); 4]) => ("a mark is outside the image at the start ({0:?})"),
+        /// A mark's disk is not 5 px inside the image (the marks' pixels, rounded).
+        MarkOutside([(f64, f64); 4]) => ("a mark's disk is not 5 px inside the image at the start ({0:?})"),
         /// The gripper collides with the object or the table.
         Collides => ("the gripper collides at the start"),
         /// The marks' plate faces away from the camera: its normal is this far (deg) from the direction to

@@ -232,6 +232,19 @@ impl World {
         project_marks(&self.k_true, &(self.camera_T_base * base_T_gripper), &self.marks).ok()
     }
 
+    /// Whether every mark's disk (its centre `s_j`, px, the gripper at `base_T_gripper`) lies 5 px inside
+    /// the true camera's image: its centre that far plus the disk's radius in pixels, `f r / z` at its
+    /// depth `z` (a disk cut by the border is no mark to the detector, and a start showing 3 of them stops
+    /// `marks_not_found` at its first frame).
+    fn mark_disks_inside(&self, base_T_gripper: &Pose, s: &[Point2; 4]) -> bool {
+        let camera_T_gripper = self.camera_T_base * base_T_gripper;
+        let (k, r) = (&self.k_true, self.scenario.camera.mark_radius_m);
+        s.iter().zip(&self.marks).all(|(p, b)| {
+            let z = (camera_T_gripper * b).z;
+            z > 0.0 && k.contains(p, 5.0 + k.fx.max(k.fy) * r / z)
+        })
+    }
+
     /// The marks' centroid in G (m).
     pub fn marks_centroid(&self) -> Point3 {
         Point3::from(self.marks.iter().fold(Vec3::zeros(), |a, p| a + p.coords) / 4.0)
@@ -290,7 +303,7 @@ impl World {
     fn feasible_start(&self, base_T_start: &Pose, q_pre: &[f64; 6]) -> Result<[f64; 6], StartRejected> {
         let q = self.true_arm.inverse(base_T_start, q_pre).map_err(StartRejected::Unreachable)?;
         let s = self.true_image(base_T_start).ok_or(StartRejected::MarkBehind)?;
-        if s.iter().any(|p| !self.k_true.contains(p, 5.0)) {
+        if !self.mark_disks_inside(base_T_start, &s) {
             return Err(StartRejected::MarkOutside(s.map(|p| (p.x.round(), p.y.round()))));
         }
         if self.penetration(base_T_start, self.scenario.gripper.opening_m) > CONTACT_TOLERANCE_M {
@@ -401,5 +414,32 @@ mod tests {
             world.feasible_start(&over, &world.pregrasp_joints().unwrap()),
             Err(StartRejected::FacingAway(_) | StartRejected::Unreachable(_) | StartRejected::Collides)
         ));
+    }
+
+    /// A start whose mark's centre is 5 px inside the image but whose disk crosses the border is drawn
+    /// again; with the whole disk 5 px inside it is kept. The gripper is moved along the camera's x axis
+    /// (the marks' depths unchanged), so the pixel shifts are exact.
+    #[test]
+    fn a_start_with_a_mark_disk_cut_by_the_border_is_refused() {
+        let world = World::new(&Scenario::default()).unwrap();
+        let c_T_pre = world.camera_T_base * world.base_T_pregrasp;
+        let s = world.true_image(&world.base_T_pregrasp).unwrap();
+        assert!(world.mark_disks_inside(&world.base_T_pregrasp, &s));
+        let (k, r) = (&world.k_true, world.scenario.camera.mark_radius_m);
+        let j = (0..4).max_by(|&a, &b| s[a].x.total_cmp(&s[b].x)).unwrap();
+        let z = (c_T_pre * world.marks[j]).z;
+        let radius_px = k.fx * r / z;
+        let right = f64::from(k.width) - 1.0;
+        for (gap, inside) in [(6.0, false), (5.5 + radius_px, true)] {
+            let dx = (right - gap - s[j].x) * z / k.fx;
+            let base_T = world.base_T_camera * Pose::translation(dx, 0.0, 0.0) * c_T_pre;
+            let moved = world.true_image(&base_T).unwrap();
+            assert!((moved[j].x - (right - gap)).abs() < 1e-9 && k.contains(&moved[j], 5.0));
+            assert_eq!(
+                world.mark_disks_inside(&base_T, &moved),
+                inside,
+                "gap {gap} px, radius {radius_px} px"
+            );
+        }
     }
 }

@@ -25,6 +25,10 @@ pub const CONTACT_TOLERANCE_M: f64 = 5e-4;
 /// sliver (cos 70° = 0.34 of its width) that the detector does not find.
 pub const MAX_START_FACING_DEG: f64 = 70.0;
 
+/// A start's mark disks keep this much of the image beyond their edge (px; the disk's blur and the
+/// detector's ring around it).
+pub const START_DISK_MARGIN_PX: f64 = 2.0;
+
 /// What `run --calibrate` reports of its simulated hand-eye calibration (errors against the simulation's
 /// truth).
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -232,16 +236,17 @@ impl World {
         project_marks(&self.k_true, &(self.camera_T_base * base_T_gripper), &self.marks).ok()
     }
 
-    /// Whether every mark's disk (its centre `s_j`, px, the gripper at `base_T_gripper`) lies 5 px inside
-    /// the true camera's image: its centre that far plus the disk's radius in pixels, `f r / z` at its
-    /// depth `z` (a disk cut by the border is no mark to the detector, and a start showing 3 of them stops
-    /// `marks_not_found` at its first frame).
+    /// Whether every mark's disk (its centre `s_j`, px, the gripper at `base_T_gripper`) lies inside the
+    /// true camera's image with [`START_DISK_MARGIN_PX`] to spare: its centre that far plus the disk's
+    /// radius in pixels, `f r / z` at its depth `z`, from the border, and at least 5 px (a disk cut by the
+    /// border is no mark to the detector, and a start showing 3 of them stops `marks_not_found` at its
+    /// first frame).
     fn mark_disks_inside(&self, base_T_gripper: &Pose, s: &[Point2; 4]) -> bool {
         let camera_T_gripper = self.camera_T_base * base_T_gripper;
         let (k, r) = (&self.k_true, self.scenario.camera.mark_radius_m);
         s.iter().zip(&self.marks).all(|(p, b)| {
             let z = (camera_T_gripper * b).z;
-            z > 0.0 && k.contains(p, 5.0 + k.fx.max(k.fy) * r / z)
+            z > 0.0 && k.contains(p, (START_DISK_MARGIN_PX + k.fx.max(k.fy) * r / z).max(5.0))
         })
     }
 
@@ -290,20 +295,33 @@ impl World {
                 Pose::identity()
             }
         };
-        let mut result = self.feasible_start(&(self.base_T_camera * draw() * fixed * c_T_pre), q_pre);
+        let drawn = tries > 1;
+        let mut result = self.feasible_start(&(self.base_T_camera * draw() * fixed * c_T_pre), q_pre, drawn);
         for _ in 1..tries {
             if result.is_ok() {
                 break;
             }
-            result = self.feasible_start(&(self.base_T_camera * draw() * fixed * c_T_pre), q_pre);
+            result = self.feasible_start(&(self.base_T_camera * draw() * fixed * c_T_pre), q_pre, drawn);
         }
         Ok(result.map_err(Infeasible::Start)?)
     }
 
-    fn feasible_start(&self, base_T_start: &Pose, q_pre: &[f64; 6]) -> Result<[f64; 6], StartRejected> {
+    /// The start's joints, or why it is refused; a `drawn` start (random) also needs its marks' whole disks
+    /// inside the image ([`Self::mark_disks_inside`]; a given start, their centres 5 px inside).
+    fn feasible_start(
+        &self,
+        base_T_start: &Pose,
+        q_pre: &[f64; 6],
+        drawn: bool,
+    ) -> Result<[f64; 6], StartRejected> {
         let q = self.true_arm.inverse(base_T_start, q_pre).map_err(StartRejected::Unreachable)?;
         let s = self.true_image(base_T_start).ok_or(StartRejected::MarkBehind)?;
-        if !self.mark_disks_inside(base_T_start, &s) {
+        let inside = if drawn {
+            self.mark_disks_inside(base_T_start, &s)
+        } else {
+            s.iter().all(|p| self.k_true.contains(p, 5.0))
+        };
+        if !inside {
             return Err(StartRejected::MarkOutside(s.map(|p| (p.x.round(), p.y.round()))));
         }
         if self.penetration(base_T_start, self.scenario.gripper.opening_m) > CONTACT_TOLERANCE_M {
@@ -411,13 +429,13 @@ mod tests {
         let away = world.plate_facing_deg(&over).unwrap();
         assert!((away - (180.0 - at)).abs() < 1e-9, "{away} against {at}");
         assert!(matches!(
-            world.feasible_start(&over, &world.pregrasp_joints().unwrap()),
+            world.feasible_start(&over, &world.pregrasp_joints().unwrap(), true),
             Err(StartRejected::FacingAway(_) | StartRejected::Unreachable(_) | StartRejected::Collides)
         ));
     }
 
-    /// A start whose mark's centre is 5 px inside the image but whose disk crosses the border is drawn
-    /// again; with the whole disk 5 px inside it is kept. The gripper is moved along the camera's x axis
+    /// A start whose mark's centre is 5 px inside the image but whose disk reaches the border is drawn
+    /// again; with the whole disk [`START_DISK_MARGIN_PX`] inside it is kept. The gripper is moved along the camera's x axis
     /// (the marks' depths unchanged), so the pixel shifts are exact.
     #[test]
     fn a_start_with_a_mark_disk_cut_by_the_border_is_refused() {
@@ -430,7 +448,8 @@ mod tests {
         let z = (c_T_pre * world.marks[j]).z;
         let radius_px = k.fx * r / z;
         let right = f64::from(k.width) - 1.0;
-        for (gap, inside) in [(6.0, false), (5.5 + radius_px, true)] {
+        assert!(radius_px > 4.0, "{radius_px}");
+        for (gap, inside) in [(6.0, false), (START_DISK_MARGIN_PX + 0.5 + radius_px, true)] {
             let dx = (right - gap - s[j].x) * z / k.fx;
             let base_T = world.base_T_camera * Pose::translation(dx, 0.0, 0.0) * c_T_pre;
             let moved = world.true_image(&base_T).unwrap();

@@ -118,7 +118,7 @@ reasons! {
         MarkBehind => ("a mark is behind the camera at the start"),
         /// A mark is not inside the image: a given start's centre 5 px in, a drawn start's whole disk with
         /// `sim::world::START_DISK_MARGIN_PX` to spare (the marks' pixels, rounded).
-        MarkOutside([(f64, f64); 4]) => ("a mark is not inside the image at the start ({0:?})"),
+        MarkOutside([(f64, f64); 4]) => ("a mark is outside the image at the start ({0:?})"),
         /// The gripper collides with the object or the table.
         Collides => ("the gripper collides at the start"),
         /// The marks' plate faces away from the camera: its normal is this far (deg) from the direction to

@@ -81,6 +81,8 @@ reasons! {
         Alignment(#[source] AlignError) => ("alignment: {0}"),
         /// The localization frame cannot be rendered.
         LocalizationRender(#[source] RenderError) => ("localization: cannot render the first frame: {0}"),
+        /// The localization's frames cannot be fused.
+        LocalizationFrames(#[source] cell::static_view::FuseError) => ("localization: {0}"),
         /// The localization frame is not a valid gray image.
         LocalizationImage(#[source] SegmentError) => ("localization: {0}"),
         /// The object was not localized in its frame.
@@ -114,7 +116,8 @@ reasons! {
         Unreachable(#[source] ArmError) => ("the start pose is not reachable ({0})"),
         /// A mark is behind the camera.
         MarkBehind => ("a mark is behind the camera at the start"),
-        /// A mark is outside the image less 5 px (the marks' pixels, rounded).
+        /// A mark is not inside the image: a given start's centre 5 px in, a drawn start's whole disk with
+        /// `sim::world::START_DISK_MARGIN_PX` to spare (the marks' pixels, rounded).
         MarkOutside([(f64, f64); 4]) => ("a mark is outside the image at the start ({0:?})"),
         /// The gripper collides with the object or the table.
         Collides => ("the gripper collides at the start"),
@@ -188,7 +191,13 @@ reasons! {
 impl Infeasible {
     /// Whether the object's localization failed (the CLI's `run` prints these without the scenario prefix).
     pub fn is_localization(&self) -> bool {
-        matches!(self, Self::LocalizationRender(_) | Self::LocalizationImage(_) | Self::LocalizationFailed(_))
+        matches!(
+            self,
+            Self::LocalizationRender(_)
+                | Self::LocalizationFrames(_)
+                | Self::LocalizationImage(_)
+                | Self::LocalizationFailed(_)
+        )
     }
 }
 

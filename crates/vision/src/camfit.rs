@@ -6,7 +6,8 @@
 //! `a b` and an image segment `p0 p1` on its image) the two distances of `p0` and `p1` to the projected line
 //! through `a` and `b`. A segment only needs to lie on the edge's line, so partly hidden or broken edges count
 //! fully. Each residual is weighted by Huber's function (threshold `huber_px`), re-weighted every iteration.
-//! The Jacobian is taken by forward differences (7 parameters).
+//! The Jacobian is analytic ([`PinholeView::project_jacobian`] and the line distances' derivative through
+//! both ends' images), checked against finite differences in the tests.
 
 use estimation::lm::{self, Trial};
 use geometry::camera::Intrinsics;
@@ -209,28 +210,111 @@ impl ViewFit<'_> {
 }
 
 impl ViewFit<'_> {
-    /// The residuals' Jacobian at `p` by forward differences, one row per residual; `None` when a difference
-    /// step leaves the cost's domain.
+    /// The residuals' analytic Jacobian at `p` (columns: rotation vector, translation, log focal scale, as
+    /// [`PinholeView::moved`]), one row per residual; `None` when a point does not project or an edge projects
+    /// to a point (as [`residuals`]).
     fn jacobian(&self, p: &Fitted) -> Option<Vec<[f64; 7]>> {
+        let mut jac = Vec::with_capacity(p.residuals.len());
+        for o in self.points {
+            let (_, j) = p.view.project_jacobian(&o.object)?;
+            jac.push(row(&j, 0));
+            jac.push(row(&j, 1));
+        }
+        // Edge points come in runs along one model edge: its image and derivative are computed once per run.
+        let mut last: Option<(&Point3, &Point3, LineJacobian)> = None;
+        for l in self.lines {
+            let lj = match last {
+                Some((a, b, lj)) if *a == l.a && *b == l.b => lj,
+                _ => {
+                    let lj = LineJacobian::new(&p.view, &l.a, &l.b)?;
+                    last = Some((&l.a, &l.b, lj));
+                    lj
+                }
+            };
+            jac.push(lj.row(&l.p0));
+            jac.push(lj.row(&l.p1));
+        }
+        if let Some(prior) = self.prior {
+            let mut r = [0.0; 7];
+            r[6] = 1.0 / prior.sigma_log;
+            jac.push(r);
+        }
+        Some(jac)
+    }
+
+    /// The residuals' Jacobian at `p` by forward differences (the check of [`Self::jacobian`]).
+    #[cfg(test)]
+    fn jacobian_by_differences(&self, p: &Fitted, h: f64) -> Option<Vec<[f64; 7]>> {
         let r = &p.residuals;
         let mut rj = Vec::with_capacity(r.len());
         let mut jac = vec![[0.0f64; 7]; r.len()];
-        for (j, h) in STEPS.iter().enumerate() {
+        for j in 0..7 {
             let mut d = SVector::<f64, 7>::zeros();
-            d[j] = *h;
+            d[j] = h;
             if !residuals(&p.view.moved(&d), self.points, self.lines, self.prior, &mut rj) {
                 return None;
             }
-            for (row, (a, b)) in jac.iter_mut().zip(rj.iter().zip(r)) {
-                row[j] = (a - b) / h;
+            d[j] = -h;
+            let mut rm = Vec::with_capacity(r.len());
+            if !residuals(&p.view.moved(&d), self.points, self.lines, self.prior, &mut rm) {
+                return None;
+            }
+            for (row, (a, b)) in jac.iter_mut().zip(rj.iter().zip(&rm)) {
+                row[j] = (a - b) / (2.0 * h);
             }
         }
         Some(jac)
     }
 }
 
-/// The forward-difference steps of the 7 parameters.
-const STEPS: [f64; 7] = [1e-6; 7];
+/// Row `i` of a 2x7 matrix.
+fn row(j: &SMatrix<f64, 2, 7>, i: usize) -> [f64; 7] {
+    std::array::from_fn(|k| j[(i, k)])
+}
+
+/// The derivative of the signed distance of a fixed pixel `p` to the image of a model edge's line
+/// (`n · (p - pa)`, `n` the unit normal of `pb - pa`), by the parameters of [`PinholeView::moved`]:
+/// `(r_y dD_x - r_x dD_y - d (t · dD)) / L - n · dpa` with `r = p - pa`, `D = pb - pa = L t`, `d` the distance.
+#[derive(Clone, Copy)]
+struct LineJacobian {
+    line: ImageLine,
+    /// `dD_x / L`, `dD_y / L`, `t · dD / L` and `n · dpa`, by parameter.
+    dx: [f64; 7],
+    dy: [f64; 7],
+    dt: [f64; 7],
+    na: [f64; 7],
+}
+
+impl LineJacobian {
+    fn new(view: &PinholeView, a: &Point3, b: &Point3) -> Option<Self> {
+        let ((pa, ja), (pb, jb)) = (view.project_jacobian(a)?, view.project_jacobian(b)?);
+        let d = pb - pa;
+        let len = d.norm();
+        if len < 1e-9 {
+            return None;
+        }
+        let t = [d.x / len, d.y / len];
+        let n = [-t[1], t[0]];
+        let dd = (jb - ja) / len;
+        let dx = row(&dd, 0);
+        let dy = row(&dd, 1);
+        Some(Self {
+            line: ImageLine { pa, n },
+            dx,
+            dy,
+            dt: std::array::from_fn(|k| t[0] * dx[k] + t[1] * dy[k]),
+            na: std::array::from_fn(|k| n[0] * ja[(0, k)] + n[1] * ja[(1, k)]),
+        })
+    }
+
+    /// The Jacobian row of the distance of `p` to the line.
+    #[inline]
+    fn row(&self, p: &Point2) -> [f64; 7] {
+        let (rx, ry) = (p.x - self.line.pa.x, p.y - self.line.pa.y);
+        let dist = self.line.n[0] * rx + self.line.n[1] * ry;
+        std::array::from_fn(|k| ry * self.dx[k] - rx * self.dy[k] - dist * self.dt[k] - self.na[k])
+    }
+}
 
 impl lm::Problem for ViewFit<'_> {
     type Param = Fitted;
@@ -239,7 +323,7 @@ impl lm::Problem for ViewFit<'_> {
         Some(cost(&p.residuals, self.points.len(), self.huber_px))
     }
     /// The normal equations `Σ w Jᵀ J`, `Σ w Jᵀ r` with Huber's weights at `p` (re-weighted each iteration)
-    /// and the Jacobian by forward differences; `None` when a difference step leaves the cost's domain.
+    /// and the analytic Jacobian; `None` when a point does not project.
     fn linearize(&self, p: &Fitted) -> Option<Self::Linear> {
         let r = &p.residuals;
         let mut w = Vec::with_capacity(r.len());
@@ -286,7 +370,7 @@ fn schedule(max_iterations: usize) -> lm::Schedule {
 /// and the prior keeps the focal length where the guess (or a focal search) put it.
 ///
 /// Levenberg–Marquardt on the off-line driver `estimation::lm::run`, Huber's weights re-computed at each
-/// iteration and the 7-column Jacobian taken by forward differences.
+/// iteration and the 7-column Jacobian analytic.
 pub fn fit_view_prior(
     points: &[PointObs],
     lines: &[LineObs],
@@ -406,18 +490,46 @@ fn observation_rows(points: &[PointObs], lines: &[LineObs]) -> Vec<(usize, f64, 
 
 impl PinholeView {
     /// Covariance (2x2, pixels²) of the image of object point `p` under the parameter covariance `cov` of
-    /// [`covariance`] (first-order propagation, Jacobian by central differences); None when `p` does not
+    /// [`covariance`] (first-order propagation through [`Self::project_jacobian`]); None when `p` does not
     /// project.
     pub fn image_covariance(&self, cov: &SMatrix<f64, 7, 7>, p: &Point3) -> Option<nalgebra::Matrix2<f64>> {
-        let mut j = nalgebra::SMatrix::<f64, 2, 7>::zeros();
-        for k in 0..7 {
-            let mut d = SVector::<f64, 7>::zeros();
-            d[k] = 1e-6;
-            let (a, b) = (self.moved(&d).project(p)?, self.moved(&-d).project(p)?);
-            j[(0, k)] = (a.x - b.x) / 2e-6;
-            j[(1, k)] = (a.y - b.y) / 2e-6;
-        }
+        let (_, j) = self.project_jacobian(p)?;
         Some(j * cov * j.transpose())
+    }
+
+    /// The image of object point `p` (pinhole, as [`Self::project`]) and its derivative by the 7 parameters of
+    /// the fit (rotation vector applied on the left, translation, log focal scale: `u' = u + J δ` to first
+    /// order for the view moved by `δ`). With `X = R p + t` in the camera frame and `(x̄, ȳ) = (x/z, y/z)`:
+    /// `∂X/∂ω = -[R p]×`, `∂X/∂v = I`, `∂u/∂X = (fx/z, skew/z, -(fx x̄ + skew ȳ)/z)`,
+    /// `∂v/∂X = (0, fy/z, -fy ȳ/z)`, `∂(u, v)/∂ ln s = (fx x̄, fy ȳ)` (the skew is not scaled). None when `p`
+    /// does not project.
+    pub fn project_jacobian(&self, p: &Point3) -> Option<(Point2, SMatrix<f64, 2, 7>)> {
+        let k = &self.intrinsics;
+        let rp = self.camera_T_object.rotation * p.coords;
+        let x = rp + self.camera_T_object.translation.vector;
+        let (xn, yn) = geometry::camera::normalized(&Point3::from(x)).ok()?;
+        let iz = 1.0 / x.z;
+        let du = Vector3::new(k.fx * iz, k.skew * iz, -(k.fx * xn + k.skew * yn) * iz);
+        let dv = Vector3::new(0.0, k.fy * iz, -k.fy * yn * iz);
+        // `∂u/∂ω = du · (ω × rp) = ω · (rp × du)`.
+        let (wu, wv) = (rp.cross(&du), rp.cross(&dv));
+        let j = SMatrix::<f64, 2, 7>::from_row_slice(&[
+            wu.x,
+            wu.y,
+            wu.z,
+            du.x,
+            du.y,
+            du.z,
+            k.fx * xn, //
+            wv.x,
+            wv.y,
+            wv.z,
+            dv.x,
+            dv.y,
+            dv.z,
+            k.fy * yn,
+        ]);
+        Some((k.denormalize(xn, yn), j))
     }
 }
 
@@ -599,6 +711,82 @@ mod tests {
         // Each edge point's residual counted twice in `a` (one observation of weight 2, noise sigma):
         // `a⁻¹ (4 sigma² a / 2) a⁻¹ = 2 sigma² a⁻¹`.
         ((a / (2.0 * sigma2)).try_inverse().unwrap(), sigma2.sqrt())
+    }
+
+    /// The analytic Jacobian of every residual kind (points, segment ends, edge points in runs, the focal
+    /// prior) against central differences, at views with skew and unequal focal lengths.
+    fn assert_jacobian_matches_differences(view: &PinholeView, noise: f64) {
+        let c = cube_points();
+        let pts: Vec<PointObs> = c
+            .iter()
+            .enumerate()
+            .map(|(i, p)| {
+                let q = view.project(p).unwrap();
+                PointObs { object: *p, image: Point2::new(q.x + noise * (i as f64 - 3.5), q.y - noise) }
+            })
+            .collect();
+        let mut lines = Vec::new();
+        for (a, b) in [(0, 1), (1, 3), (0, 4), (5, 7), (2, 6)] {
+            let (pa, pb) = (view.project(&c[a]).unwrap(), view.project(&c[b]).unwrap());
+            let n = nalgebra::Vector2::new(pa.y - pb.y, pb.x - pa.x).normalize();
+            for k in 1..4 {
+                let q = pa + (pb - pa) * (k as f64 / 4.0) + n * (noise * k as f64);
+                lines.push(LineObs { a: c[a], b: c[b], p0: q, p1: q });
+            }
+            lines.push(LineObs { a: c[b], b: c[a], p0: pa + n * noise, p1: pb - n * (2.0 * noise) });
+        }
+        let prior = FocalPrior { focal: 0.9 * view.intrinsics.fx, sigma_log: 0.1 };
+        let problem = ViewFit { points: &pts, lines: &lines, prior: Some(&prior), huber_px: 1.0 };
+        let at = problem.at(*view).unwrap();
+        let (analytic, numeric) =
+            (problem.jacobian(&at).unwrap(), problem.jacobian_by_differences(&at, 1e-6).unwrap());
+        assert_eq!(analytic.len(), at.residuals.len());
+        for (i, (a, n)) in analytic.iter().zip(&numeric).enumerate() {
+            for k in 0..7 {
+                let tol = 1e-5 * (1.0 + n[k].abs());
+                assert!((a[k] - n[k]).abs() < tol, "residual {i}, parameter {k}: {} vs {}", a[k], n[k]);
+            }
+        }
+    }
+
+    #[test]
+    fn the_analytic_jacobian_matches_finite_differences() {
+        let mut t = truth();
+        assert_jacobian_matches_differences(&t, 0.0);
+        assert_jacobian_matches_differences(&t, 0.7);
+        t.intrinsics.skew = 3.0;
+        t.intrinsics.fy = 760.0;
+        assert_jacobian_matches_differences(&rough(&t), 0.4);
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(48))]
+        #[test]
+        fn the_analytic_jacobian_matches_finite_differences_at_any_pose(
+            euler in proptest::array::uniform3(-3.0f64..3.0),
+            tx in -0.2f64..0.2, ty in -0.2f64..0.2, tz in 0.4f64..3.0,
+            f in 200.0f64..3000.0, skew in -5.0f64..5.0, noise in 0.0f64..2.0,
+        ) {
+            let r = nalgebra::Rotation3::from_euler_angles(euler[0], euler[1], euler[2]);
+            let mut view = PinholeView {
+                intrinsics: Intrinsics::centred(f, 640, 480),
+                camera_T_object: pose_from_parts(r.matrix(), &Vector3::new(tx, ty, tz)),
+            };
+            view.intrinsics.skew = skew;
+            // The image of a far point moves with the parameters as its Jacobian says (first order).
+            let p = Point3::new(0.25, -0.15, 0.1);
+            let (q, j) = view.project_jacobian(&p).unwrap();
+            proptest::prop_assert!((q - view.project(&p).unwrap()).norm() < 1e-9);
+            for k in 0..7 {
+                let mut d = SVector::<f64, 7>::zeros();
+                d[k] = 1e-6;
+                let (a, b) = (view.moved(&d).project(&p).unwrap(), view.moved(&-d).project(&p).unwrap());
+                let num = (a - b) / 2e-6;
+                proptest::prop_assert!((num.x - j[(0, k)]).abs() < 1e-4 * (1.0 + num.x.abs()));
+                proptest::prop_assert!((num.y - j[(1, k)]).abs() < 1e-4 * (1.0 + num.y.abs()));
+            }
+            assert_jacobian_matches_differences(&view, noise);
+        }
     }
 
     #[test]

@@ -43,8 +43,10 @@ pub struct EdgeSearch {
     pub end_px: f64,
     /// Smallest derivative across the edge, gray levels per pixel.
     pub threshold: f64,
-    /// Leave out the samples within `search_px` + [`AMBIGUOUS_MARGIN_PX`] of another predicted edge of about
-    /// the same direction (within 20 degrees): its image edge could be taken for this one's.
+    /// Leave out the samples within `search_px` + [`AMBIGUOUS_MARGIN_PX`] of another predicted edge part, of
+    /// any direction: a parallel edge's image could be taken for this one's (a thin face), and near a corner
+    /// the other edge's derivative profile overlaps this one's within the search (the mean offset of a short
+    /// edge beside an acute corner reached 0.4 px).
     pub skip_ambiguous: bool,
 }
 
@@ -193,6 +195,17 @@ pub fn edge_points(
     img: &GrayView<'_>,
     p: &EdgeSearch,
 ) -> Vec<LineObs> {
+    edge_points_with(model, view, img, p, SubPixel::Parabola)
+}
+
+/// [`edge_points`] with the sub-pixel estimator `estimator`.
+pub fn edge_points_with(
+    model: &Polyhedron,
+    view: &WireframeView,
+    img: &GrayView<'_>,
+    p: &EdgeSearch,
+    estimator: SubPixel,
+) -> Vec<LineObs> {
     let v = model.vertices();
     let mut out = Vec::new();
     let k = p.search_px.ceil().max(1.0) as i32;
@@ -207,11 +220,11 @@ pub fn edge_points(
         for i in 0..=samples {
             let q = e.p0 + d * (p.end_px + i as f64 * p.step_px);
             if p.skip_ambiguous
-                && crate::wireframe::parallel_edge_near(view, ei, q, d, p.search_px + AMBIGUOUS_MARGIN_PX)
+                && crate::wireframe::edge_distance(view, ei, q, None) <= p.search_px + AMBIGUOUS_MARGIN_PX
             {
                 continue;
             }
-            let Some((off, _)) = edge_peak(img, q, n, d, k, p.threshold, SubPixel::Parabola) else {
+            let Some((off, _)) = edge_peak(img, q, n, d, k, p.threshold, estimator) else {
                 continue;
             };
             let at = q + n * off;
@@ -377,6 +390,33 @@ pub(crate) mod tests {
         assert!(
             edge_peak(&g, c, n, d, 2, 20.0, SubPixel::Centroid).is_some_and(|(x, _)| (x - 0.2).abs() < 0.06)
         );
+    }
+
+    /// With `skip_ambiguous`, no edge point comes from a sample whose search reaches another edge part of the
+    /// view (a corner or a parallel edge): each point lies at least [`AMBIGUOUS_MARGIN_PX`] from every other
+    /// edge part; without it, points near the corners come closer.
+    #[test]
+    fn ambiguous_samples_near_corners_are_left_out() {
+        let (model, truth, img, w, h) = drawn_box();
+        let g = GrayView::new(w, h, &img).unwrap();
+        let view = project_wireframe(&model, &truth.intrinsics, &truth.camera_T_object, 8.0).unwrap();
+        let v = model.vertices();
+        let nearest_other = |pts: &[LineObs]| {
+            pts.iter()
+                .map(|l| {
+                    let own = view.edges.iter().position(|e| v[e.a] == l.a && v[e.b] == l.b).unwrap();
+                    crate::wireframe::edge_distance(&view, own, l.p0, None)
+                })
+                .fold(f64::INFINITY, f64::min)
+        };
+        let mut search =
+            EdgeSearch { step_px: 1.0, search_px: 2.0, end_px: 1.0, threshold: 20.0, skip_ambiguous: true };
+        let kept = edge_points(&model, &view, &g, &search);
+        search.skip_ambiguous = false;
+        let all = edge_points(&model, &view, &g, &search);
+        assert!(kept.len() > 40 && kept.len() < all.len(), "{} of {}", kept.len(), all.len());
+        assert!(nearest_other(&kept) >= AMBIGUOUS_MARGIN_PX, "{:.2} px", nearest_other(&kept));
+        assert!(nearest_other(&all) < AMBIGUOUS_MARGIN_PX, "{:.2} px", nearest_other(&all));
     }
 
     #[test]

@@ -472,12 +472,23 @@ pub(crate) fn parallel_edge_distance(
     q: Point2,
     dir: nalgebra::Vector2<f64>,
 ) -> f64 {
+    edge_distance(view, skip, q, Some(dir))
+}
+
+/// Distance from `q` to the nearest edge part of `view` other than `skip`, of any direction when `dir` is
+/// None, else running within 20 degrees of `dir` (infinite when there is none), pixels.
+pub(crate) fn edge_distance(
+    view: &WireframeView,
+    skip: usize,
+    q: Point2,
+    dir: Option<nalgebra::Vector2<f64>>,
+) -> f64 {
     let cos_tol = 20f64.to_radians().cos();
     let mut best = f64::INFINITY;
     for (i, f) in view.edges.iter().enumerate() {
         let d = f.p1 - f.p0;
         let len = d.norm();
-        if i == skip || len < 1e-9 || (d.dot(&dir) / len).abs() < cos_tol {
+        if i == skip || len < 1e-9 || dir.is_some_and(|dir| (d.dot(&dir) / len).abs() < cos_tol) {
             continue;
         }
         let t = ((q - f.p0).dot(&d) / (len * len)).clamp(0.0, 1.0);

@@ -1,0 +1,154 @@
+//! The final fit's edge points at the true camera, per model edge, in the simulator's localization frames
+//! (docs/localization.md, "Bias of the edge points"): for every built-in object at yaw 0, 30 and 60 deg, the
+//! frame `servograsp run` localizes in (the arm parked out of sight) is rendered, the true wire frame projected,
+//! and the edge points of `vision::edgefit::edge_points` (the final fit's search) found around it. Per edge: the
+//! number of points, their mean signed offset from the true edge's image (pixels, along the edge's normal),
+//! their RMS, and whether the edge is a silhouette; per case, the goal image error of a camera fitted to those
+//! points alone from the truth (the bias's share of `goal_error_px`).
+//!
+//! `cargo run --release -p servograsp-sim --example edge_bias [-- CELL_TOML_PREFIX]`
+
+use sim::render::{RenderOptions, Renderer};
+use sim::scenario::Scenario;
+use sim::simulate::World;
+use vision::camfit::{FocalPrior, PinholeView, fit_view_prior};
+use vision::edgefit::{EdgeSearch, SubPixel, edge_points_with};
+use vision::segments::GrayView;
+use vision::wireframe::{object_px, project_wireframe};
+
+fn main() {
+    let prefix = std::env::args().nth(1).unwrap_or_default();
+    let verbose = std::env::var("EDGE_BIAS_EDGES").is_ok();
+    println!(
+        "| object | yaw | edges | points | largest edge mean px | RMS px | goal px (edge points only) |"
+    );
+    println!("|---|---|---|---|---|---|---|");
+    for shape in ["cuboid", "box", "l-block", "house", "wedge", "u-block"] {
+        for yaw in [0.0, 30.0, 60.0] {
+            let obj = if shape == "cuboid" { String::new() } else { format!("shape = \"{shape}\"\n") };
+            let text = format!("{prefix}\n[object]\n{obj}yaw_deg = {yaw}\n");
+            let sc = match Scenario::from_toml(&text) {
+                Ok(s) => s,
+                Err(e) => {
+                    eprintln!("{shape} {yaw}: {e}");
+                    continue;
+                }
+            };
+            case(&sc, shape, yaw, verbose);
+        }
+    }
+}
+
+fn case(sc: &Scenario, shape: &str, yaw: f64, verbose: bool) {
+    let world = World::new(sc).expect("world");
+    let parked = geometry::Pose::translation(0.0, 0.0, -5.0);
+    let options = RenderOptions {
+        noise_sigma: std::env::var("EDGE_BIAS_NOISE")
+            .ok()
+            .and_then(|v| v.parse().ok())
+            .unwrap_or(sc.camera.image_noise) as f32,
+        seed: sim::observe::frame_seed(
+            std::env::var("EDGE_BIAS_SEED").ok().and_then(|v| v.parse().ok()).unwrap_or(sc.camera.seed),
+            0,
+        ),
+        ..Default::default()
+    };
+    let image = Renderer::new().render_gray(&sim::view::scene(&world, &parked), &options).expect("render");
+    let gray = GrayView::new(image.width(), image.height(), image.data()).expect("gray");
+    if let Ok(dir) = std::env::var("EDGE_BIAS_DUMP") {
+        let path = format!("{dir}/{shape}-{yaw}.pgm");
+        let mut f = format!("P5\n{} {}\n255\n", image.width(), image.height()).into_bytes();
+        f.extend_from_slice(image.data());
+        std::fs::write(&path, f).expect("dump");
+    }
+    let truth =
+        PinholeView { intrinsics: world.k_true, camera_T_object: world.camera_T_base * world.base_T_object };
+    let model = &world.object;
+    let view = project_wireframe(model, &truth.intrinsics, &truth.camera_T_object, 8.0).expect("view");
+    let search = EdgeSearch {
+        step_px: (object_px(&view) / 150.0).max(1.0),
+        search_px: 2.0,
+        end_px: 3.0,
+        threshold: 8.0,
+        skip_ambiguous: true,
+    };
+    let estimator = match std::env::var("EDGE_BIAS_ESTIMATOR").as_deref() {
+        Ok("centroid") => SubPixel::Centroid,
+        _ => SubPixel::Parabola,
+    };
+    let mut pts = edge_points_with(model, &view, &gray, &search, estimator);
+    if std::env::var("EDGE_BIAS_SILHOUETTES").is_ok() {
+        let v = model.vertices();
+        pts.retain(|l| view.edges.iter().any(|e| e.silhouette && v[e.a] == l.a && v[e.b] == l.b));
+    }
+    let mut edges: Vec<(vision::camfit::LineObs, Vec<f64>)> = Vec::new();
+    for l in &pts {
+        let d = truth.line_distances(l).expect("line")[0];
+        match edges.iter_mut().find(|(e, _)| e.a == l.a && e.b == l.b) {
+            Some((_, v)) => v.push(d),
+            None => edges.push((*l, vec![d])),
+        }
+    }
+    let mut worst = 0.0f64;
+    let mut sq = 0.0;
+    for (e, d) in &edges {
+        let mean = d.iter().sum::<f64>() / d.len() as f64;
+        let rms = (d.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / d.len() as f64).sqrt();
+        if d.len() >= 3 && mean.abs() > worst.abs() {
+            worst = mean;
+        }
+        sq += d.iter().map(|x| x * x).sum::<f64>();
+        if verbose {
+            let v = model.vertices();
+            let ia = v.iter().position(|p| *p == e.a).unwrap_or(99);
+            let ib = v.iter().position(|p| *p == e.b).unwrap_or(99);
+            let sil = view.edges.iter().find(|x| x.a == ia && x.b == ib).is_some_and(|x| x.silhouette);
+            // Signed so that + is away from the object's image centre.
+            let c = view
+                .vertices
+                .iter()
+                .fold(geometry::Point2::origin(), |s, x| s + x.position.coords / view.vertices.len() as f64);
+            let la = truth.project(&e.a).expect("a");
+            let lb = truth.project(&e.b).expect("b");
+            let t = (lb - la).normalize();
+            let n = nalgebra::Vector2::new(-t.y, t.x);
+            let out = if n.dot(&(la - c)) >= 0.0 { 1.0 } else { -1.0 };
+            let kind = if sil { "silhouette" } else { "crease" };
+            println!(
+                "|   edge {ia}-{ib} | {kind} | n {} | outward mean {:+.3} | rms {rms:.3} | {:.2} {:.2} {:.2} {:.2} |",
+                d.len(),
+                out * mean,
+                la.x,
+                la.y,
+                lb.x,
+                lb.y
+            );
+        }
+    }
+    let sigma_log = std::env::var("EDGE_BIAS_PRIOR").ok().and_then(|v| v.parse().ok()).unwrap_or(0.1);
+    let prior = FocalPrior { focal: world.k_guess.fx, sigma_log };
+    let fit = fit_view_prior(&[], &pts, &truth, 1.0, 20, Some(&prior));
+    let goal = fit.map(|f| goal_error(&world, &truth, &f));
+    println!(
+        "| {shape} | {yaw} | {} | {} | {worst:+.3} | {:.3} | {} |",
+        edges.len(),
+        pts.len(),
+        (sq / pts.len().max(1) as f64).sqrt(),
+        goal.map_or("-".into(), |g| format!("{g:.3}"))
+    );
+}
+
+/// The largest image error of the controller's marks at the pre-grasp and the grasp, `fit` against `truth`.
+fn goal_error(world: &World, truth: &PinholeView, fit: &PinholeView) -> f64 {
+    let mut worst = 0.0f64;
+    for target in [world.base_T_pregrasp, world.base_T_grasp] {
+        let object_T_gripper = world.base_T_object.inverse() * target;
+        for m in &world.controller_marks {
+            let p = object_T_gripper * m;
+            if let (Some(a), Some(b)) = (truth.project(&p), fit.project(&p)) {
+                worst = worst.max((a - b).norm());
+            }
+        }
+    }
+    worst
+}

@@ -215,10 +215,16 @@ impl ViewFit<'_> {
     /// to a point (as [`residuals`]).
     fn jacobian(&self, p: &Fitted) -> Option<Vec<[f64; 7]>> {
         let mut jac = Vec::with_capacity(p.residuals.len());
+        self.jacobian_rows(p, |row| jac.push(*row))?;
+        Some(jac)
+    }
+
+    /// The rows of [`Self::jacobian`] handed to `f` in the residuals' order, without storing them.
+    fn jacobian_rows(&self, p: &Fitted, mut f: impl FnMut(&[f64; 7])) -> Option<()> {
         for o in self.points {
             let (_, j) = p.view.project_jacobian(&o.object)?;
-            jac.push(row(&j, 0));
-            jac.push(row(&j, 1));
+            f(&row(&j, 0));
+            f(&row(&j, 1));
         }
         // Edge points come in runs along one model edge: its image and derivative are computed once per run.
         let mut last: Option<(&Point3, &Point3, LineJacobian)> = None;
@@ -231,15 +237,15 @@ impl ViewFit<'_> {
                     lj
                 }
             };
-            jac.push(lj.row(&l.p0));
-            jac.push(lj.row(&l.p1));
+            f(&lj.row(&l.p0));
+            f(&lj.row(&l.p1));
         }
         if let Some(prior) = self.prior {
             let mut r = [0.0; 7];
             r[6] = 1.0 / prior.sigma_log;
-            jac.push(r);
+            f(&r);
         }
-        Some(jac)
+        Some(())
     }
 
     /// The residuals' Jacobian at `p` by forward differences (the check of [`Self::jacobian`]).
@@ -328,18 +334,21 @@ impl lm::Problem for ViewFit<'_> {
         let r = &p.residuals;
         let mut w = Vec::with_capacity(r.len());
         weights(r, self.points.len(), self.huber_px, &mut w);
-        let jac = self.jacobian(p)?;
         let mut a = SMatrix::<f64, 7, 7>::zeros();
         let mut g = SVector::<f64, 7>::zeros();
-        // The upper triangle, mirrored: the same products as `a += (j jᵀ) w` (half the work).
-        for ((row, ri), wi) in jac.iter().zip(r).zip(&w) {
+        // The upper triangle, mirrored: the same products as `a += (j jᵀ) w` (half the work); the rows are
+        // accumulated as they are computed.
+        let mut n = 0;
+        self.jacobian_rows(p, |row| {
+            let (ri, wi) = (r[n], w[n]);
+            n += 1;
             for i in 0..7 {
                 for k in i..7 {
-                    a[(i, k)] += (row[i] * row[k]) * *wi;
+                    a[(i, k)] += (row[i] * row[k]) * wi;
                 }
-                g[i] += row[i] * (*wi * ri);
+                g[i] += row[i] * (wi * ri);
             }
-        }
+        })?;
         a.fill_lower_triangle_with_upper_triangle();
         Some((a, g))
     }

@@ -41,20 +41,16 @@ fn main() {
 
 fn case(sc: &Scenario, shape: &str, yaw: f64, verbose: bool) {
     let world = World::new(sc).expect("world");
-    let parked = geometry::Pose::translation(0.0, 0.0, -5.0);
-    let options = RenderOptions {
-        noise_sigma: std::env::var("EDGE_BIAS_NOISE")
-            .ok()
-            .and_then(|v| v.parse().ok())
-            .unwrap_or(sc.camera.image_noise) as f32,
-        seed: sim::observe::frame_seed(
-            std::env::var("EDGE_BIAS_SEED").ok().and_then(|v| v.parse().ok()).unwrap_or(sc.camera.seed),
-            0,
-        ),
-        ..Default::default()
-    };
-    let image = Renderer::new().render_gray(&sim::view::scene(&world, &parked), &options).expect("render");
+    let image = frame(&world, sc);
     let gray = GrayView::new(image.width(), image.height(), image.data()).expect("gray");
+    let located = std::env::var("EDGE_BIAS_LOCATE").is_ok().then(|| {
+        let guess = sim::goal::camera_guess(&world);
+        let params = vision::locate::LocateParams::default();
+        vision::locate::locate(&gray, &world.object, &world.k_guess, &guess, &params).ok().and_then(|l| {
+            let a = &l.localization.alignment;
+            Some(PinholeView { intrinsics: a.intrinsics?, camera_T_object: a.camera_T_object? })
+        })
+    });
     if let Ok(dir) = std::env::var("EDGE_BIAS_DUMP") {
         let path = format!("{dir}/{shape}-{yaw}.pgm");
         let mut f = format!("P5\n{} {}\n255\n", image.width(), image.height()).into_bytes();
@@ -129,8 +125,13 @@ fn case(sc: &Scenario, shape: &str, yaw: f64, verbose: bool) {
     let prior = FocalPrior { focal: world.k_guess.fx, sigma_log };
     let fit = fit_view_prior(&[], &pts, &truth, 1.0, 20, Some(&prior));
     let goal = fit.map(|f| goal_error(&world, &truth, &f));
+    let located = match located {
+        Some(Some(cam)) => format!(" {:.3} |", goal_error(&world, &truth, &cam)),
+        Some(None) => " not localized |".into(),
+        None => String::new(),
+    };
     println!(
-        "| {shape} | {yaw} | {} | {} | {worst:+.3} | {:.3} | {} |",
+        "| {shape} | {yaw} | {} | {} | {worst:+.3} | {:.3} | {} |{located}",
         edges.len(),
         pts.len(),
         (sq / pts.len().max(1) as f64).sqrt(),
@@ -138,17 +139,63 @@ fn case(sc: &Scenario, shape: &str, yaw: f64, verbose: bool) {
     );
 }
 
-/// The largest image error of the controller's marks at the pre-grasp and the grasp, `fit` against `truth`.
-fn goal_error(world: &World, truth: &PinholeView, fit: &PinholeView) -> f64 {
-    let mut worst = 0.0f64;
-    for target in [world.base_T_pregrasp, world.base_T_grasp] {
-        let object_T_gripper = world.base_T_object.inverse() * target;
-        for m in &world.controller_marks {
-            let p = object_T_gripper * m;
-            if let (Some(a), Some(b)) = (truth.project(&p), fit.project(&p)) {
-                worst = worst.max((a - b).norm());
-            }
-        }
+/// The frame `servograsp run` localizes in (the arm parked out of sight), or with `EDGE_BIAS_SUPERSAMPLE=S`
+/// the same scene drawn noise-free at S times the resolution, averaged over S x S blocks (each pixel the
+/// mean over its area, creases and contact edges included) and then given the cell's Gaussian noise.
+fn frame(world: &World, sc: &Scenario) -> vision::GrayImage {
+    let env = |name: &str| std::env::var(name).ok().and_then(|v| v.parse::<f64>().ok());
+    let parked = geometry::Pose::translation(0.0, 0.0, -5.0);
+    let mut scene = sim::view::scene(world, &parked);
+    let noise = env("EDGE_BIAS_NOISE").unwrap_or(sc.camera.image_noise);
+    let seed = sim::observe::frame_seed(env("EDGE_BIAS_SEED").map_or(sc.camera.seed, |s| s as u64), 0);
+    let s = env("EDGE_BIAS_SUPERSAMPLE").map_or(1, |s| s as usize);
+    if s <= 1 {
+        let options = RenderOptions { noise_sigma: noise as f32, seed, ..Default::default() };
+        return Renderer::new().render_gray(&scene, &options).expect("render");
     }
-    worst
+    let k = scene.intrinsics;
+    let (w, h) = (k.width as usize, k.height as usize);
+    // A fine pixel (U, V) has its centre at ((U + 0.5) / s - 0.5, ...) in the coarse image.
+    let sf = s as f64;
+    scene.intrinsics = geometry::camera::Intrinsics {
+        fx: k.fx * sf,
+        fy: k.fy * sf,
+        skew: k.skew * sf,
+        cx: sf * (k.cx + 0.5) - 0.5,
+        cy: sf * (k.cy + 0.5) - 0.5,
+        width: k.width * s as u32,
+        height: k.height * s as u32,
+        ..k
+    };
+    let fine = Renderer::new().render_gray(&scene, &RenderOptions::default()).expect("render");
+    use rand::SeedableRng;
+    use rand_distr::Distribution;
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let normal = rand_distr::Normal::new(0.0, noise.max(1e-12)).expect("noise");
+    let mut out = vec![0u8; w * h];
+    for (i, o) in out.iter_mut().enumerate() {
+        let (x, y) = (i % w, i / w);
+        let mut sum = 0.0;
+        for dy in 0..s {
+            let row = &fine.data()[(y * s + dy) * w * s + x * s..][..s];
+            sum += row.iter().map(|&v| v as f64).sum::<f64>();
+        }
+        *o = (sum / (s * s) as f64 + normal.sample(&mut rng)).round().clamp(0.0, 255.0) as u8;
+    }
+    vision::GrayImage::from_vec(w, h, out).expect("image")
+}
+
+/// The RMS image error of the controller's marks at the grasp, `fit` against `truth` (as `goal_error_px`
+/// of `report.json`).
+fn goal_error(world: &World, truth: &PinholeView, fit: &PinholeView) -> f64 {
+    let object_T_gripper = world.base_T_object.inverse() * world.base_T_grasp;
+    let mut sq = 0.0;
+    for m in &world.controller_marks {
+        let p = object_T_gripper * m;
+        sq += match (truth.project(&p), fit.project(&p)) {
+            (Some(a), Some(b)) => (a - b).norm_squared(),
+            _ => f64::INFINITY,
+        };
+    }
+    (sq / world.controller_marks.len() as f64).sqrt()
 }

@@ -7,6 +7,13 @@
 //! points alone from the truth (the bias's share of `goal_error_px`).
 //!
 //! `cargo run --release -p servograsp-sim --example edge_bias [-- CELL_TOML_PREFIX]`
+//!
+//! Environment: `EDGE_BIAS_NOISE=x` (gray levels, else the cell's), `EDGE_BIAS_SEED=n`, `EDGE_BIAS_EDGES=1`
+//! (one row per edge: outward mean offset, scatter, its true image's ends), `EDGE_BIAS_ESTIMATOR=centroid`,
+//! `EDGE_BIAS_PRIOR=x` (the focal prior's sigma of the fit from the truth), `EDGE_BIAS_SILHOUETTES=1` (fit
+//! to the silhouettes' points only), `EDGE_BIAS_SUPERSAMPLE=S` (area-sampled frames, [`frame`]),
+//! `EDGE_BIAS_LOCATE=1` (one more column: `goal_error_px` of the whole `locate` from the cell's guess),
+//! `EDGE_BIAS_PASSES=n` (its `MatchParams::final_fit_passes`), `EDGE_BIAS_DUMP=DIR` (the frames as PGM).
 
 use sim::render::{RenderOptions, Renderer};
 use sim::scenario::Scenario;
@@ -45,7 +52,10 @@ fn case(sc: &Scenario, shape: &str, yaw: f64, verbose: bool) {
     let gray = GrayView::new(image.width(), image.height(), image.data()).expect("gray");
     let located = std::env::var("EDGE_BIAS_LOCATE").is_ok().then(|| {
         let guess = sim::goal::camera_guess(&world);
-        let params = vision::locate::LocateParams::default();
+        let mut params = vision::locate::LocateParams::default();
+        if let Some(n) = std::env::var("EDGE_BIAS_PASSES").ok().and_then(|v| v.parse().ok()) {
+            params.matching.final_fit_passes = n;
+        }
         vision::locate::locate(&gray, &world.object, &world.k_guess, &guess, &params).ok().and_then(|l| {
             let a = &l.localization.alignment;
             Some(PinholeView { intrinsics: a.intrinsics?, camera_T_object: a.camera_T_object? })

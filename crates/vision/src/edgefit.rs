@@ -17,6 +17,13 @@
 //! profiles there are not symmetric; not traced further), and on the independent scenes the goal errors are
 //! the same (docs/localization.md).
 //!
+//! Samples whose search comes near another predicted edge part (a corner, or the other edge of a thin
+//! face) are left out ([`EdgeSearch::skip_ambiguous`]), and [`refine`] may search again around its own fit
+//! ([`FinalFit::passes`]). Measured at the true camera (docs/localization.md, "Bias of the edge points"), the
+//! points of area-sampled silhouettes lie within 0.01 px of their edges on average; the offsets that remain
+//! come from how an image was drawn (creases and contact edges composited by the simulator's renderer,
+//! silhouettes dilated by the independent generator's polygon fill), not from the estimator.
+//!
 //! Noise model: each edge point's position across the edge has an independent error of standard deviation
 //! `sigma_e` (image noise over the edge's contrast, JPEG, blur asymmetry), with outliers (clutter edges
 //! within the search range) handled by the Huber weights. With `n` edge points the camera's error falls as
@@ -24,7 +31,7 @@
 
 use crate::camfit::{FocalPrior, LineObs, PinholeView, PointObs, fit_view_prior};
 use crate::segments::GrayView;
-use crate::wireframe::WireframeView;
+use crate::wireframe::{WireframeView, project_wireframe};
 use geometry::Point2;
 use geometry::polyhedron::Polyhedron;
 
@@ -234,10 +241,25 @@ pub fn edge_points_with(
     out
 }
 
+/// The settings of [`refine`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FinalFit<'a> {
+    /// The edge point search.
+    pub search: EdgeSearch,
+    /// Huber threshold of the camera fit, pixels.
+    pub huber_px: f64,
+    /// Passes (at least 1): each after the first searches the edge points again around the wire frame of
+    /// the previous pass's camera and refits from it.
+    pub passes: usize,
+    /// Optional prior on the focal length.
+    pub prior: Option<&'a FocalPrior>,
+}
+
 /// The camera refitted to the vertex matches, the given line observations (for example matched segments)
 /// and every edge point found around its predicted wire frame (`view`, through `cam`), with an optional prior
-/// on the focal length, with the line observations it used (edge points, then `segments`); None when fewer
-/// than 12 edge points are found or the fit fails.
+/// on the focal length, with the line observations the last pass used (edge points, then `segments`); None
+/// when fewer than 12 edge points are found or the fit fails in the first pass (a later pass that fails
+/// keeps the previous one's). `collinear_tol_deg`: of the wire frames of later passes.
 #[allow(clippy::too_many_arguments)]
 pub fn refine(
     model: &Polyhedron,
@@ -246,24 +268,39 @@ pub fn refine(
     matches: &[(usize, Point2)],
     segments: &[LineObs],
     img: &GrayView<'_>,
-    search: &EdgeSearch,
-    huber_px: f64,
-    prior: Option<&FocalPrior>,
+    fit: &FinalFit<'_>,
+    collinear_tol_deg: f64,
 ) -> Option<(PinholeView, Vec<LineObs>)> {
-    let mut lines = edge_points(model, view, img, search);
-    if lines.len() < 12 {
-        return None;
-    }
-    lines.extend_from_slice(segments);
     let pts: Vec<PointObs> =
         matches.iter().map(|&(i, image)| PointObs { object: model.vertices()[i], image }).collect();
-    Some((fit_view_prior(&pts, &lines, cam, huber_px, 20, prior)?, lines))
+    let mut out: Option<(PinholeView, Vec<LineObs>)> = None;
+    for _ in 0..fit.passes.max(1) {
+        let moved;
+        let (start, v) = match &out {
+            None => (cam, view),
+            Some((c, _)) => {
+                let Ok(w) = project_wireframe(model, &c.intrinsics, &c.camera_T_object, collinear_tol_deg)
+                else {
+                    break;
+                };
+                moved = w;
+                (c, &moved)
+            }
+        };
+        let mut lines = edge_points(model, v, img, &fit.search);
+        if lines.len() < 12 {
+            break;
+        }
+        lines.extend_from_slice(segments);
+        let Some(next) = fit_view_prior(&pts, &lines, start, fit.huber_px, 20, fit.prior) else { break };
+        out = Some((next, lines));
+    }
+    out
 }
 
 #[cfg(test)]
 pub(crate) mod tests {
     use super::*;
-    use crate::wireframe::project_wireframe;
     use geometry::Pose;
     use geometry::camera::Intrinsics;
 
@@ -447,7 +484,15 @@ pub(crate) mod tests {
             ..truth
         };
         let v0 = project_wireframe(&model, &k, &start.camera_T_object, 8.0).unwrap();
-        let fit = refine(&model, &start, &v0, &[], &[], &view_img, &search, 1.0, None).unwrap().0;
+        let settings = FinalFit { search, huber_px: 1.0, passes: 1, prior: None };
+        let fit = refine(&model, &start, &v0, &[], &[], &view_img, &settings, 8.0).unwrap().0;
+        // A second pass, from the first's camera and wire frame, keeps it there.
+        let again = FinalFit { passes: 2, ..settings };
+        let fit2 = refine(&model, &start, &v0, &[], &[], &view_img, &again, 8.0).unwrap().0;
+        for vx in &view.vertices {
+            let p = &model.vertices()[vx.index];
+            assert!((fit2.project(p).unwrap() - vx.position).norm() < 0.25, "second pass");
+        }
         // One planar face leaves the focal length and the depth nearly exchangeable: 0.25 px, from 1.3 px.
         for vx in &view.vertices {
             let before = (start.project(&model.vertices()[vx.index]).unwrap() - vx.position).norm();

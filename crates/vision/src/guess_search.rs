@@ -418,8 +418,8 @@ fn final_fit(
     };
     let seg_obs: Vec<LineObs> = c.lines.iter().map(|l| l.obs(model, segments)).collect();
     let img = &gradient.image;
-    crate::edgefit::refine(model, &c.cam, &c.view, &c.matches, &seg_obs, img, &search, 1.0, Some(prior))
-        .map(|(cam, _)| cam)
+    let fit = crate::edgefit::FinalFit { search, huber_px: 1.0, passes: 1, prior: Some(prior) };
+    crate::edgefit::refine(model, &c.cam, &c.view, &c.matches, &seg_obs, img, &fit, 8.0).map(|(cam, _)| cam)
 }
 
 #[cfg(test)]

@@ -28,7 +28,7 @@
 //! accepted: [`MatchError::NotVerified`], never a result.
 
 use crate::camfit::{FocalPrior, LineObs, PinholeView, PointObs, fit_view};
-use crate::edgefit::{EdgeSearch, refine};
+use crate::edgefit::{EdgeSearch, FinalFit, refine};
 use crate::junctions::JunctionKind;
 use crate::segments::{GrayView, Segment};
 use crate::wireframe::{WireframeError, WireframeView, project_wireframe};
@@ -81,6 +81,10 @@ pub struct MatchParams {
     pub gates: crate::gates::GateParams,
     /// Refit the accepted camera to every edge pixel ([`crate::edgefit`]), with the focal prior below.
     pub final_edge_fit: bool,
+    /// Passes of the final edge fit (at least 1): each after the first searches the edge points again around
+    /// the wire frame of the previous pass's camera and refits (the first searches around the hypothesis's
+    /// view, up to a pixel off). 2 by default (docs/localization.md, "Bias of the edge points").
+    pub final_fit_passes: usize,
     /// Standard deviation of the prior on the guess's focal length in the final edge fit, on the log of the
     /// focal length, for a pixel residual of 1 px (0: no prior). From one image of a small object the focal
     /// length and the depth are nearly exchangeable (weak perspective); the prior keeps the pair where the
@@ -122,6 +126,7 @@ impl Default for MatchParams {
             min_gradient_support: 0.97,
             gates: crate::gates::GateParams::default(),
             final_edge_fit: true,
+            final_fit_passes: 2,
             focal_prior_sigma: 0.1,
             verify_focal_prior_sigma: 0.25,
             evidence: crate::evidence::EvidenceParams::default(),
@@ -597,8 +602,9 @@ pub(crate) fn polish(
     let prior = (params.focal_prior_sigma > 0.0).then_some(&prior);
     let v = model.vertices();
     let seg_obs: Vec<LineObs> = c.lines.iter().map(|l| l.obs(model, segments)).collect();
+    let fit = FinalFit { search, huber_px: params.huber_px, passes: params.final_fit_passes, prior };
     let Some((cam, line_obs)) =
-        refine(model, &c.cam, &c.view, &c.matches, &seg_obs, &g.image, &search, params.huber_px, prior)
+        refine(model, &c.cam, &c.view, &c.matches, &seg_obs, &g.image, &fit, params.collinear_tol_deg)
     else {
         return;
     };

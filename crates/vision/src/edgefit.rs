@@ -17,6 +17,13 @@
 //! profiles there are not symmetric; not traced further), and on the independent scenes the goal errors are
 //! the same (docs/localization.md).
 //!
+//! Samples whose search comes near another predicted edge part (a corner, or the other edge of a thin
+//! face) are left out ([`EdgeSearch::skip_ambiguous`]), and [`refine`] may search again around its own fit
+//! ([`FinalFit::passes`]). Measured at the true camera (docs/localization.md, "Bias of the edge points"), the
+//! points of area-sampled silhouettes lie within 0.01 px of their edges on average; the offsets that remain
+//! come from how an image was drawn (creases and contact edges composited by the simulator's renderer,
+//! silhouettes dilated by the independent generator's polygon fill), not from the estimator.
+//!
 //! Noise model: each edge point's position across the edge has an independent error of standard deviation
 //! `sigma_e` (image noise over the edge's contrast, JPEG, blur asymmetry), with outliers (clutter edges
 //! within the search range) handled by the Huber weights. With `n` edge points the camera's error falls as
@@ -24,7 +31,7 @@
 
 use crate::camfit::{FocalPrior, LineObs, PinholeView, PointObs, fit_view_prior};
 use crate::segments::GrayView;
-use crate::wireframe::WireframeView;
+use crate::wireframe::{WireframeView, project_wireframe};
 use geometry::Point2;
 use geometry::polyhedron::Polyhedron;
 
@@ -43,8 +50,10 @@ pub struct EdgeSearch {
     pub end_px: f64,
     /// Smallest derivative across the edge, gray levels per pixel.
     pub threshold: f64,
-    /// Leave out the samples within `search_px` + [`AMBIGUOUS_MARGIN_PX`] of another predicted edge of about
-    /// the same direction (within 20 degrees): its image edge could be taken for this one's.
+    /// Leave out the samples within `search_px` + [`AMBIGUOUS_MARGIN_PX`] of another predicted edge part, of
+    /// any direction: a parallel edge's image could be taken for this one's (a thin face), and near a corner
+    /// the other edge's derivative profile overlaps this one's within the search (the mean offset of a short
+    /// edge beside an acute corner reached 0.4 px).
     pub skip_ambiguous: bool,
 }
 
@@ -193,6 +202,17 @@ pub fn edge_points(
     img: &GrayView<'_>,
     p: &EdgeSearch,
 ) -> Vec<LineObs> {
+    edge_points_with(model, view, img, p, SubPixel::Parabola)
+}
+
+/// [`edge_points`] with the sub-pixel estimator `estimator`.
+pub fn edge_points_with(
+    model: &Polyhedron,
+    view: &WireframeView,
+    img: &GrayView<'_>,
+    p: &EdgeSearch,
+    estimator: SubPixel,
+) -> Vec<LineObs> {
     let v = model.vertices();
     let mut out = Vec::new();
     let k = p.search_px.ceil().max(1.0) as i32;
@@ -207,11 +227,11 @@ pub fn edge_points(
         for i in 0..=samples {
             let q = e.p0 + d * (p.end_px + i as f64 * p.step_px);
             if p.skip_ambiguous
-                && crate::wireframe::parallel_edge_near(view, ei, q, d, p.search_px + AMBIGUOUS_MARGIN_PX)
+                && crate::wireframe::edge_distance(view, ei, q, None) <= p.search_px + AMBIGUOUS_MARGIN_PX
             {
                 continue;
             }
-            let Some((off, _)) = edge_peak(img, q, n, d, k, p.threshold, SubPixel::Parabola) else {
+            let Some((off, _)) = edge_peak(img, q, n, d, k, p.threshold, estimator) else {
                 continue;
             };
             let at = q + n * off;
@@ -221,10 +241,25 @@ pub fn edge_points(
     out
 }
 
+/// The settings of [`refine`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FinalFit<'a> {
+    /// The edge point search.
+    pub search: EdgeSearch,
+    /// Huber threshold of the camera fit, pixels.
+    pub huber_px: f64,
+    /// Passes (at least 1): each after the first searches the edge points again around the wire frame of
+    /// the previous pass's camera and refits from it.
+    pub passes: usize,
+    /// Optional prior on the focal length.
+    pub prior: Option<&'a FocalPrior>,
+}
+
 /// The camera refitted to the vertex matches, the given line observations (for example matched segments)
 /// and every edge point found around its predicted wire frame (`view`, through `cam`), with an optional prior
-/// on the focal length, with the line observations it used (edge points, then `segments`); None when fewer
-/// than 12 edge points are found or the fit fails.
+/// on the focal length, with the line observations the last pass used (edge points, then `segments`); None
+/// when fewer than 12 edge points are found or the fit fails in the first pass (a later pass that fails
+/// keeps the previous one's). `collinear_tol_deg`: of the wire frames of later passes.
 #[allow(clippy::too_many_arguments)]
 pub fn refine(
     model: &Polyhedron,
@@ -233,24 +268,39 @@ pub fn refine(
     matches: &[(usize, Point2)],
     segments: &[LineObs],
     img: &GrayView<'_>,
-    search: &EdgeSearch,
-    huber_px: f64,
-    prior: Option<&FocalPrior>,
+    fit: &FinalFit<'_>,
+    collinear_tol_deg: f64,
 ) -> Option<(PinholeView, Vec<LineObs>)> {
-    let mut lines = edge_points(model, view, img, search);
-    if lines.len() < 12 {
-        return None;
-    }
-    lines.extend_from_slice(segments);
     let pts: Vec<PointObs> =
         matches.iter().map(|&(i, image)| PointObs { object: model.vertices()[i], image }).collect();
-    Some((fit_view_prior(&pts, &lines, cam, huber_px, 20, prior)?, lines))
+    let mut out: Option<(PinholeView, Vec<LineObs>)> = None;
+    for _ in 0..fit.passes.max(1) {
+        let moved;
+        let (start, v) = match &out {
+            None => (cam, view),
+            Some((c, _)) => {
+                let Ok(w) = project_wireframe(model, &c.intrinsics, &c.camera_T_object, collinear_tol_deg)
+                else {
+                    break;
+                };
+                moved = w;
+                (c, &moved)
+            }
+        };
+        let mut lines = edge_points(model, v, img, &fit.search);
+        if lines.len() < 12 {
+            break;
+        }
+        lines.extend_from_slice(segments);
+        let Some(next) = fit_view_prior(&pts, &lines, start, fit.huber_px, 20, fit.prior) else { break };
+        out = Some((next, lines));
+    }
+    out
 }
 
 #[cfg(test)]
 pub(crate) mod tests {
     use super::*;
-    use crate::wireframe::project_wireframe;
     use geometry::Pose;
     use geometry::camera::Intrinsics;
 
@@ -379,6 +429,33 @@ pub(crate) mod tests {
         );
     }
 
+    /// With `skip_ambiguous`, no edge point comes from a sample whose search reaches another edge part of the
+    /// view (a corner or a parallel edge): each point lies at least [`AMBIGUOUS_MARGIN_PX`] from every other
+    /// edge part; without it, points near the corners come closer.
+    #[test]
+    fn ambiguous_samples_near_corners_are_left_out() {
+        let (model, truth, img, w, h) = drawn_box();
+        let g = GrayView::new(w, h, &img).unwrap();
+        let view = project_wireframe(&model, &truth.intrinsics, &truth.camera_T_object, 8.0).unwrap();
+        let v = model.vertices();
+        let nearest_other = |pts: &[LineObs]| {
+            pts.iter()
+                .map(|l| {
+                    let own = view.edges.iter().position(|e| v[e.a] == l.a && v[e.b] == l.b).unwrap();
+                    crate::wireframe::edge_distance(&view, own, l.p0, None)
+                })
+                .fold(f64::INFINITY, f64::min)
+        };
+        let mut search =
+            EdgeSearch { step_px: 1.0, search_px: 2.0, end_px: 1.0, threshold: 20.0, skip_ambiguous: true };
+        let kept = edge_points(&model, &view, &g, &search);
+        search.skip_ambiguous = false;
+        let all = edge_points(&model, &view, &g, &search);
+        assert!(kept.len() > 40 && kept.len() < all.len(), "{} of {}", kept.len(), all.len());
+        assert!(nearest_other(&kept) >= AMBIGUOUS_MARGIN_PX, "{:.2} px", nearest_other(&kept));
+        assert!(nearest_other(&all) < AMBIGUOUS_MARGIN_PX, "{:.2} px", nearest_other(&all));
+    }
+
     #[test]
     fn edge_points_lie_on_the_silhouette_and_refinement_recovers_the_camera() {
         let model = Polyhedron::builtin("box").unwrap();
@@ -407,7 +484,15 @@ pub(crate) mod tests {
             ..truth
         };
         let v0 = project_wireframe(&model, &k, &start.camera_T_object, 8.0).unwrap();
-        let fit = refine(&model, &start, &v0, &[], &[], &view_img, &search, 1.0, None).unwrap().0;
+        let settings = FinalFit { search, huber_px: 1.0, passes: 1, prior: None };
+        let fit = refine(&model, &start, &v0, &[], &[], &view_img, &settings, 8.0).unwrap().0;
+        // A second pass, from the first's camera and wire frame, keeps it there.
+        let again = FinalFit { passes: 2, ..settings };
+        let fit2 = refine(&model, &start, &v0, &[], &[], &view_img, &again, 8.0).unwrap().0;
+        for vx in &view.vertices {
+            let p = &model.vertices()[vx.index];
+            assert!((fit2.project(p).unwrap() - vx.position).norm() < 0.25, "second pass");
+        }
         // One planar face leaves the focal length and the depth nearly exchangeable: 0.25 px, from 1.3 px.
         for vx in &view.vertices {
             let before = (start.project(&model.vertices()[vx.index]).unwrap() - vx.position).norm();

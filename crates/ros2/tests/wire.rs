@@ -3,9 +3,10 @@
 //! scenario's grasp converging through them; then the servo's final zero twist on stop, and its braking to
 //! rest when stopped in the middle of the motion.
 
-use ros2::cell_node::{CellOptions, run_cell};
+use ros2::cell_node::{CellOptions, CellReport, run_cell};
 use ros2::controller::{CellServo, RunStatus};
-use ros2::servo_node::{ServoNodeOptions, run_servo};
+use ros2::goal::GoalSpec;
+use ros2::servo_node::{ServoNodeOptions, ServoSummary, run_servo};
 use ros2::sim_cell::SimCell;
 use sim::scenario::Scenario;
 use std::sync::Arc;
@@ -16,12 +17,14 @@ fn domain() -> u16 {
     100 + (std::process::id() % 100) as u16
 }
 
-#[test]
-fn the_default_scenario_converges_over_the_wire() {
-    let mut cell = SimCell::new(&Scenario::default()).unwrap();
-    let start = cell.state();
-    let goal = *cell.goal();
-    let domain = domain();
+/// Runs `cell` in lockstep for at most `max_frames` frames against a servo node on another thread, then stops
+/// the node: the cell's report and the node's summary.
+fn cell_and_servo(
+    cell: &mut SimCell,
+    goal: GoalSpec,
+    domain: u16,
+    max_frames: u64,
+) -> (CellReport, ServoSummary) {
     let stop_servo = Arc::new(AtomicBool::new(false));
     let servo = {
         let stop = stop_servo.clone();
@@ -31,11 +34,19 @@ fn the_default_scenario_converges_over_the_wire() {
             run_servo(&opts, &mut controller, &stop).unwrap()
         })
     };
-    let opts =
-        CellOptions { domain, lockstep: true, until_done: true, max_frames: 2000, ..CellOptions::default() };
-    let report = run_cell(&mut cell, &opts, &AtomicBool::new(false)).unwrap();
+    let opts = CellOptions { domain, lockstep: true, until_done: true, max_frames, ..CellOptions::default() };
+    let report = run_cell(cell, &opts, &AtomicBool::new(false)).unwrap();
     stop_servo.store(true, Ordering::SeqCst);
-    let summary = servo.join().unwrap();
+    (report, servo.join().unwrap())
+}
+
+#[test]
+fn the_default_scenario_converges_over_the_wire() {
+    let mut cell = SimCell::new(&Scenario::default()).unwrap();
+    let start = cell.state();
+    let goal = *cell.goal();
+    let domain = domain();
+    let (report, summary) = cell_and_servo(&mut cell, goal, domain, 2000);
     eprintln!("start {start:?}\ncell {report:?}\nservo {summary:?}");
     assert_eq!(report.servo_status, "converged", "{report:?}");
     assert_eq!(summary.status, RunStatus::Converged);
@@ -52,20 +63,7 @@ fn the_default_scenario_converges_over_the_wire() {
     // Stopped in the middle of the approach: the servo brakes from its last twist to rest, within the
     // acceleration limits, before the final zero twist.
     let mut cell = SimCell::new(&Scenario::default()).unwrap();
-    let stop_servo = Arc::new(AtomicBool::new(false));
-    let servo = {
-        let stop = stop_servo.clone();
-        std::thread::spawn(move || {
-            let mut controller = CellServo::new(&goal).unwrap();
-            let opts = ServoNodeOptions { domain, frame_id: "g".into(), ..ServoNodeOptions::default() };
-            run_servo(&opts, &mut controller, &stop).unwrap()
-        })
-    };
-    let opts =
-        CellOptions { domain, lockstep: true, until_done: true, max_frames: 12, ..CellOptions::default() };
-    let report = run_cell(&mut cell, &opts, &AtomicBool::new(false)).unwrap();
-    stop_servo.store(true, Ordering::SeqCst);
-    let summary = servo.join().unwrap();
+    let (report, summary) = cell_and_servo(&mut cell, goal, domain, 12);
     eprintln!("cell {report:?}\nservo {summary:?}");
     assert_eq!(report.servo_status, "running", "{report:?}");
     assert_eq!((summary.status, summary.stop_reason.as_deref()), (RunStatus::Stopped, Some("shutdown")));

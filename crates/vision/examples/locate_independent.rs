@@ -21,10 +21,13 @@
 //! searches each scene for every other built-in model, with the scene's guess: every success is wrong (one
 //! row per directory: searches, wrong successes).
 
+#[path = "support/hypotheses.rs"]
+mod hypotheses;
 #[path = "../tests/support/independent.rs"]
 #[allow(missing_docs)]
 mod independent;
 
+use hypotheses::{FrontEnd, refused_by};
 use independent::{Verdict, judge, load_dir};
 use vision::locate::{LocateParams, locate};
 use vision::segments::GrayView;
@@ -100,8 +103,6 @@ fn cross(dirs: &[String]) {
 /// every one wrong) and what each test of the verification said, to choose the acceptance rule on the dev sets.
 fn hypotheses(dirs: &[String]) {
     use vision::camfit::PinholeView;
-    use vision::guess_search::{GuessInput, GuessSearch, check_hypotheses};
-    use vision::matching::{GradientCheck, ImagePoint};
     let params = params_from_env();
     println!(
         "hyp set scene model err gate focal evidence rms counts support ratio llr worst against weak continued leaving unexplained gradient vm corr wcontrast whits wp0 wsil wlen"
@@ -112,27 +113,12 @@ fn hypotheses(dirs: &[String]) {
                 continue;
             }
             let view = GrayView::new(s.image.width(), s.image.height(), s.image.data()).unwrap();
-            let mut det = vision::segments::SegmentDetector::new(params.segments).unwrap();
-            let segments = det.detect(&view);
-            let gradient = GradientCheck { image: view, threshold: det.last_threshold() };
-            let junctions =
-                vision::junctions::find_junctions(&segments, &params.junctions).unwrap_or_default();
-            let pts: Vec<ImagePoint> =
-                junctions.iter().map(|j| ImagePoint { position: j.position, kind: j.kind }).collect();
+            let front = FrontEnd::detect(&view, &params);
             let guess = PinholeView { intrinsics: s.k_guess, camera_T_object: s.guess };
-            let search = GuessSearch::default();
             for name in ["box", "house", "l-block", "u-block", "wedge"] {
                 let model = geometry::polyhedron::Polyhedron::builtin(name).unwrap();
                 let own = model.vertices() == s.model.vertices();
-                let checked = check_hypotheses(&GuessInput {
-                    model: &model,
-                    guess: &guess,
-                    junctions: &pts,
-                    segments: &segments,
-                    gradient: &gradient,
-                    params: &params.matching,
-                    search: &search,
-                });
+                let checked = front.hypotheses(&model, &guess, &params);
                 for c in &checked {
                     let err = if own { error_px(s, &c.cam) } else { f64::INFINITY };
                     let e = c.evidence.unwrap_or_default();
@@ -392,50 +378,21 @@ fn edge_report(
 /// the nearest one (an undistorted guess only).
 fn diagnose(s: &independent::Scene, view: &GrayView<'_>, params: &LocateParams) -> String {
     use vision::camfit::PinholeView;
-    use vision::guess_search::{GuessInput, GuessSearch, check_hypotheses};
-    use vision::matching::{GradientCheck, ImagePoint};
     if s.k_guess.is_distorted() {
         return "distorted guess: not diagnosed".into();
     }
-    let mut det = vision::segments::SegmentDetector::new(params.segments).unwrap();
-    let segments = det.detect(view);
-    let gradient = GradientCheck { image: *view, threshold: det.last_threshold() };
-    let junctions = vision::junctions::find_junctions(&segments, &params.junctions).unwrap_or_default();
-    let pts: Vec<ImagePoint> =
-        junctions.iter().map(|j| ImagePoint { position: j.position, kind: j.kind }).collect();
+    let front = FrontEnd::detect(view, params);
     let guess = PinholeView { intrinsics: s.k_guess, camera_T_object: s.guess };
-    let search = GuessSearch::default();
-    let checked = check_hypotheses(&GuessInput {
-        model: &s.model,
-        guess: &guess,
-        junctions: &pts,
-        segments: &segments,
-        gradient: &gradient,
-        params: &params.matching,
-        search: &search,
-    });
+    let checked = front.hypotheses(&s.model, &guess, params);
     let Some(near) = checked.iter().min_by(|a, b| error_px(s, &a.cam).total_cmp(&error_px(s, &b.cam))) else {
         return "no hypothesis".into();
     };
     let err = error_px(s, &near.cam);
     if std::env::var("LOCATE_EDGES").is_ok() {
-        edge_report(s, &near.cam, &gradient, &params.matching.evidence);
+        edge_report(s, &near.cam, &front.gradient, &params.matching.evidence);
     }
     let ev = near.evidence.unwrap_or_default();
-    let mut why = Vec::new();
-    if let Err(e) = &near.gate {
-        why.push(format!("gate: {e}"));
-    }
-    for (ok, name) in [
-        (near.focal_ok, "focal range"),
-        (near.evidence_ok, "evidence"),
-        (near.rms_ok, "rms"),
-        (near.counts_ok, "counts"),
-    ] {
-        if !ok {
-            why.push(name.to_string());
-        }
-    }
+    let why = refused_by(near);
     format!(
         "{} hypotheses, nearest {err:.1} px ({}); refused by [{}]; support {:.2} ratio {:.1} contradicted {} \
          continued {}/{} unexplained {} leaving {} gradient {:.2} matches {} + {} llr {:.1} worst {:.1} \

@@ -7,14 +7,16 @@
 //! `cargo run --release -p servograsp-vision --example locate_real -- MANIFEST.json` (`EVIDENCE_MIN_SUPPORT=x`,
 //! `EVIDENCE_MAX_UNEXPLAINED=n`, `EVIDENCE_PEAK_FRACTION=x` override acceptance limits, for sensitivity runs)
 
+#[path = "support/hypotheses.rs"]
+mod hypotheses;
+
 use geometry::camera::Intrinsics;
 use geometry::polyhedron::Polyhedron;
 use geometry::{Point2, Pose};
+use hypotheses::{FrontEnd, refused_by};
 use vision::camfit::PinholeView;
-use vision::guess_search::{GuessInput, GuessSearch, check_hypotheses};
 use vision::locate::{LocateParams, locate};
-use vision::matching::{GradientCheck, ImagePoint};
-use vision::segments::{GrayView, SegmentDetector};
+use vision::segments::GrayView;
 
 #[derive(serde::Deserialize)]
 struct K {
@@ -96,25 +98,15 @@ fn error_px(model: &Polyhedron, c: &Case, cam: &PinholeView) -> f64 {
 }
 
 fn diagnose(model: &Polyhedron, c: &Case, view: &GrayView<'_>, params: &LocateParams) -> String {
-    let mut det = SegmentDetector::new(params.segments).unwrap();
-    let segments = det.detect(view);
-    let gradient = GradientCheck { image: *view, threshold: det.last_threshold() };
-    let junctions = vision::junctions::find_junctions(&segments, &params.junctions).unwrap_or_default();
-    let pts: Vec<ImagePoint> =
-        junctions.iter().map(|j| ImagePoint { position: j.position, kind: j.kind }).collect();
+    let front = FrontEnd::detect(view, params);
     let guess = PinholeView { intrinsics: c.k, camera_T_object: c.guess };
-    let search = GuessSearch::default();
-    let checked = check_hypotheses(&GuessInput {
-        model,
-        guess: &guess,
-        junctions: &pts,
-        segments: &segments,
-        gradient: &gradient,
-        params: &params.matching,
-        search: &search,
-    });
+    let checked = front.hypotheses(model, &guess, params);
     let start = error_px(model, c, &guess);
-    let head = format!("{} segments, {} junctions, guess {start:.0} px off", segments.len(), junctions.len());
+    let head = format!(
+        "{} segments, {} junctions, guess {start:.0} px off",
+        front.segments.len(),
+        front.junctions.len()
+    );
     let Some(near) =
         checked.iter().min_by(|a, b| error_px(model, c, &a.cam).total_cmp(&error_px(model, c, &b.cam)))
     else {
@@ -122,20 +114,7 @@ fn diagnose(model: &Polyhedron, c: &Case, view: &GrayView<'_>, params: &LocatePa
     };
     let err = error_px(model, c, &near.cam);
     let ev = near.evidence.unwrap_or_default();
-    let mut why = Vec::new();
-    if let Err(e) = &near.gate {
-        why.push(format!("gate: {e}"));
-    }
-    for (ok, name) in [
-        (near.focal_ok, "focal range"),
-        (near.evidence_ok, "evidence"),
-        (near.rms_ok, "rms"),
-        (near.counts_ok, "counts"),
-    ] {
-        if !ok {
-            why.push(name.to_string());
-        }
-    }
+    let why = refused_by(near);
     format!(
         "{head}; {} hypotheses, nearest {err:.1} px ({}), focal ratio {:.3}; refused by [{}]; support {:.2} \
          ratio {:.1} contradicted {} unexplained {} leaving {} gradient {:.2} matches {} + {} llr {:.1} worst {:.1}",

@@ -825,6 +825,19 @@ mod tests {
         assert!(edge_llr(0, 8, 0.05, p.detection_floor, 12.0) > -p.max_edge_against);
     }
 
+    /// A predicted silhouette edge along the column `u`, rows 20 to 140.
+    fn vertical_edge(u: f64) -> crate::wireframe::ProjectedEdge {
+        crate::wireframe::ProjectedEdge {
+            a: 0,
+            b: 1,
+            s0: 0.0,
+            s1: 1.0,
+            p0: Point2::new(u, 20.0),
+            p1: Point2::new(u, 140.0),
+            silhouette: true,
+        }
+    }
+
     #[test]
     fn a_weak_edge_beside_a_strong_one_is_found_on_a_thin_face() {
         // Table 60 | a face seen nearly edge-on, 4 px wide, 75 | a face 175: a 15-level edge 4 px from a 100-level
@@ -837,15 +850,7 @@ mod tests {
             })
             .collect();
         let g = GrayView::new(W, H, &img).unwrap();
-        let edge = |u: f64| crate::wireframe::ProjectedEdge {
-            a: 0,
-            b: 1,
-            s0: 0.0,
-            s1: 1.0,
-            p0: Point2::new(u, 20.0),
-            p1: Point2::new(u, 140.0),
-            silhouette: true,
-        };
+        let edge = vertical_edge;
         let p = EvidenceParams::default();
         let both = WireframeView { edges: vec![edge(49.5), edge(53.5)], vertices: vec![] };
         let weak = WireframeView { edges: vec![edge(49.5)], vertices: vec![] };
@@ -868,15 +873,7 @@ mod tests {
             })
             .collect();
         let g = GrayView::new(W, H, &img).unwrap();
-        let edge = |u: f64| crate::wireframe::ProjectedEdge {
-            a: 0,
-            b: 1,
-            s0: 0.0,
-            s1: 1.0,
-            p0: Point2::new(u, 20.0),
-            p1: Point2::new(u, 140.0),
-            silhouette: true,
-        };
+        let edge = vertical_edge;
         let p = EvidenceParams::default();
         let one = |u: f64| measure(&WireframeView { edges: vec![edge(u)], vertices: vec![] }, &g, 10.0, &p);
         // Over the uniform gray: no peak and no step, the edge is missing.

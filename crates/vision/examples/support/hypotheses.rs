@@ -1,0 +1,60 @@
+//! The guess search's hypotheses for one image, each with what its verification said: the diagnostics shared
+//! by the `locate_independent` and `locate_real` examples.
+
+use geometry::polyhedron::Polyhedron;
+use vision::camfit::PinholeView;
+use vision::guess_search::{Checked, GuessInput, GuessSearch, check_hypotheses};
+use vision::locate::LocateParams;
+use vision::matching::{GradientCheck, ImagePoint};
+use vision::segments::{GrayView, Segment, SegmentDetector};
+
+/// What the localization's front end found in one image.
+pub struct FrontEnd<'a> {
+    /// The detected segments.
+    pub segments: Vec<Segment>,
+    /// The junctions, as the matching takes them.
+    pub junctions: Vec<ImagePoint>,
+    /// The image with the segment detector's gradient threshold.
+    pub gradient: GradientCheck<'a>,
+}
+
+impl<'a> FrontEnd<'a> {
+    /// Segments and junctions of `view` with `params`.
+    pub fn detect(view: &GrayView<'a>, params: &LocateParams) -> Self {
+        let mut det = SegmentDetector::new(params.segments).unwrap();
+        let segments = det.detect(view);
+        let gradient = GradientCheck { image: *view, threshold: det.last_threshold() };
+        let junctions = vision::junctions::find_junctions(&segments, &params.junctions).unwrap_or_default();
+        let junctions = junctions.iter().map(|j| ImagePoint { position: j.position, kind: j.kind }).collect();
+        Self { segments, junctions, gradient }
+    }
+
+    /// Every refined hypothesis of the guess search for `model` from `guess`, verified.
+    pub fn hypotheses(&self, model: &Polyhedron, guess: &PinholeView, params: &LocateParams) -> Vec<Checked> {
+        check_hypotheses(&GuessInput {
+            model,
+            guess,
+            junctions: &self.junctions,
+            segments: &self.segments,
+            gradient: &self.gradient,
+            params: &params.matching,
+            search: &GuessSearch::default(),
+        })
+    }
+}
+
+/// The tests that refused `c`, by name (empty: accepted).
+pub fn refused_by(c: &Checked) -> Vec<String> {
+    let mut why = Vec::new();
+    if let Err(e) = &c.gate {
+        why.push(format!("gate: {e}"));
+    }
+    for (ok, name) in
+        [(c.focal_ok, "focal range"), (c.evidence_ok, "evidence"), (c.rms_ok, "rms"), (c.counts_ok, "counts")]
+    {
+        if !ok {
+            why.push(name.to_string());
+        }
+    }
+    why
+}

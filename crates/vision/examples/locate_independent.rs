@@ -27,7 +27,7 @@ mod hypotheses;
 #[allow(missing_docs)]
 mod independent;
 
-use hypotheses::{FrontEnd, refused_by};
+use hypotheses::{FrontEnd, verdict};
 use independent::{Verdict, judge, load_dir};
 use vision::locate::{LocateParams, locate};
 use vision::segments::GrayView;
@@ -391,28 +391,11 @@ fn diagnose(s: &independent::Scene, view: &GrayView<'_>, params: &LocateParams) 
     if std::env::var("LOCATE_EDGES").is_ok() {
         edge_report(s, &near.cam, &front.gradient, &params.matching.evidence);
     }
-    let ev = near.evidence.unwrap_or_default();
-    let why = refused_by(near);
     format!(
-        "{} hypotheses, nearest {err:.1} px ({}); refused by [{}]; support {:.2} ratio {:.1} contradicted {} \
-         continued {}/{} unexplained {} leaving {} gradient {:.2} matches {} + {} llr {:.1} worst {:.1} \
-         against {}",
+        "{} hypotheses, nearest {err:.1} px ({}); {}",
         checked.len(),
         if err <= 3.0 { "near" } else { "FAR" },
-        why.join(", "),
-        ev.support,
-        ev.ratio(),
-        ev.contradicted,
-        ev.continued,
-        ev.extensions,
-        ev.unexplained,
-        ev.leaving,
-        near.gradient_support.unwrap_or(0.0),
-        near.vertex_matches,
-        near.correspondences - near.vertex_matches,
-        ev.llr,
-        ev.worst_edge_llr,
-        ev.against,
+        verdict(near)
     )
 }
 

@@ -13,7 +13,7 @@ mod hypotheses;
 use geometry::camera::Intrinsics;
 use geometry::polyhedron::Polyhedron;
 use geometry::{Point2, Pose};
-use hypotheses::{FrontEnd, refused_by};
+use hypotheses::{FrontEnd, verdict};
 use vision::camfit::PinholeView;
 use vision::locate::{LocateParams, locate};
 use vision::segments::GrayView;
@@ -113,25 +113,12 @@ fn diagnose(model: &Polyhedron, c: &Case, view: &GrayView<'_>, params: &LocatePa
         return format!("{head}; NO-HYPOTHESIS from the guess search");
     };
     let err = error_px(model, c, &near.cam);
-    let ev = near.evidence.unwrap_or_default();
-    let why = refused_by(near);
     format!(
-        "{head}; {} hypotheses, nearest {err:.1} px ({}), focal ratio {:.3}; refused by [{}]; support {:.2} \
-         ratio {:.1} contradicted {} unexplained {} leaving {} gradient {:.2} matches {} + {} llr {:.1} worst {:.1}",
+        "{head}; {} hypotheses, nearest {err:.1} px ({}), focal ratio {:.3}; {}",
         checked.len(),
         if err <= 4.0 { "NEAR" } else { "FAR" },
         near.cam.intrinsics.fx / c.k.fx,
-        why.join(", "),
-        ev.support,
-        ev.ratio(),
-        ev.contradicted,
-        ev.unexplained,
-        ev.leaving,
-        near.gradient_support.unwrap_or(0.0),
-        near.vertex_matches,
-        near.correspondences - near.vertex_matches,
-        ev.llr,
-        ev.worst_edge_llr,
+        verdict(near)
     )
 }
 

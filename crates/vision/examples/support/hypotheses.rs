@@ -43,8 +43,31 @@ impl<'a> FrontEnd<'a> {
     }
 }
 
+/// What the verification said of `c`: the tests that refused it and its evidence's figures, on one line.
+pub fn verdict(c: &Checked) -> String {
+    let ev = c.evidence.unwrap_or_default();
+    format!(
+        "refused by [{}]; support {:.2} ratio {:.1} contradicted {} continued {}/{} unexplained {} leaving {} \
+         gradient {:.2} matches {} + {} llr {:.1} worst {:.1} against {}",
+        refused_by(c).join(", "),
+        ev.support,
+        ev.ratio(),
+        ev.contradicted,
+        ev.continued,
+        ev.extensions,
+        ev.unexplained,
+        ev.leaving,
+        c.gradient_support.unwrap_or(0.0),
+        c.vertex_matches,
+        c.correspondences - c.vertex_matches,
+        ev.llr,
+        ev.worst_edge_llr,
+        ev.against,
+    )
+}
+
 /// The tests that refused `c`, by name (empty: accepted).
-pub fn refused_by(c: &Checked) -> Vec<String> {
+fn refused_by(c: &Checked) -> Vec<String> {
     let mut why = Vec::new();
     if let Err(e) = &c.gate {
         why.push(format!("gate: {e}"));

@@ -76,8 +76,9 @@ pub fn temporal_median(frames: &[&GrayImage]) -> Result<GrayImage, FuseError> {
 }
 
 /// The standard deviation of the median of `m` independent Gaussian samples relative to one sample's:
-/// `√(π / (2m − 2 + π))` (1 for one frame; within 2% of the exact order statistic from 3 frames on, and
-/// `√(π / 2m)` for large `m`, the median's asymptotic efficiency `2/π`). `m = 0` counts as one frame.
+/// `√(π / (2m − 2 + π))` (1 for one frame; within 2% of the exact order statistic for odd `m` from 3 on,
+/// 5-7% off it for even `m` of 4-6, whose median averages the two middle samples; `√(π / 2m)` for large
+/// `m`, the median's asymptotic efficiency `2/π`). `m = 0` counts as one frame.
 pub fn median_noise_factor(m: usize) -> f64 {
     let m = m.max(1) as f64;
     (std::f64::consts::PI / (2.0 * m - 2.0 + std::f64::consts::PI)).sqrt()

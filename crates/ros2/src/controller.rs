@@ -70,17 +70,20 @@ pub trait FrameController {
 /// is).
 pub fn braking_to_rest(last: &[f64; 6], limits: &servo::TwistLimits, dt: f64) -> Vec<[f64; 6]> {
     let mut t = geometry::Vec6::from_column_slice(last);
-    let mut out = Vec::new();
-    while t != geometry::Vec6::zeros() && out.len() < MAX_BRAKE_PERIODS {
+    // The periods the limits need at this rate (one more for the rounding), not a count fixed for one rate.
+    let needed = servo::steps_to_rest(&t, limits, dt).saturating_add(1) as usize;
+    let mut out = Vec::with_capacity(needed.min(MAX_BRAKE_PERIODS));
+    while t != geometry::Vec6::zeros() && out.len() < needed.min(MAX_BRAKE_PERIODS) {
         t = servo::decelerate_to_rest(&t, limits, dt);
         out.push(std::array::from_fn(|i| t[i]));
     }
     out
 }
 
-/// The most braking periods [`braking_to_rest`] gives (10 s at 25 Hz; a twist within the limits takes
-/// `servo::steps_to_rest` of them, 7 from full speed with the default limits).
-pub const MAX_BRAKE_PERIODS: usize = 250;
+/// The most braking periods [`braking_to_rest`] gives, whatever the rate: it gives the
+/// `servo::steps_to_rest` periods the limits need (7 from full speed with the default limits at 25 Hz, 7,000
+/// at 25 kHz), bounded by this (100 s at 1 kHz).
+pub const MAX_BRAKE_PERIODS: usize = 100_000;
 
 /// Frames in a row with a mark lost after which the marks are acquired again over the whole image.
 pub const REACQUIRE_AFTER_FRAMES: u32 = 10;
@@ -290,6 +293,14 @@ mod tests {
                 before = *t;
             }
         }
+        // At 1 kHz the braking takes the periods the limits need, not a count fixed for 25 Hz.
+        let fast = braking_to_rest(&[0.25, 0.0, 0.0, 0.0, 0.0, 0.0], &limits, 0.001);
+        let steps = servo::steps_to_rest(
+            &geometry::Vec6::from_column_slice(&[0.25, 0.0, 0.0, 0.0, 0.0, 0.0]),
+            &limits,
+            0.001,
+        );
+        assert_eq!((fast.len(), fast.last()), (steps as usize, Some(&[0.0; 6])));
         assert!(braking_to_rest(&[0.0; 6], &limits, dt).is_empty());
         let wild = braking_to_rest(&[1e308, 0.0, 0.0, 0.0, 0.0, -1e308], &limits, dt);
         let (v, w) = norms(&wild[0]);

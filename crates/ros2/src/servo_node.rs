@@ -256,9 +256,14 @@ impl Servoing<'_> {
             error_px: f64::NAN,
             stop_reason: Some("shutdown".into()),
         };
+        // A failed send while braking ends the braking, never the final zero twist.
+        let mut braking = Ok(());
         if let Some((limits, dt)) = self.controller.limits() {
             for twist_G in braking_to_rest(&self.last_twist, &limits, dt) {
-                self.send(twist_G, Time::now(), &NodeOutput { twist_G, ..out.clone() })?;
+                braking = self.send(twist_G, Time::now(), &NodeOutput { twist_G, ..out.clone() });
+                if braking.is_err() {
+                    break;
+                }
                 self.summary.braking_twists += 1;
                 std::thread::sleep(Duration::try_from_secs_f64(dt).unwrap_or(Duration::ZERO));
             }
@@ -266,7 +271,7 @@ impl Servoing<'_> {
         self.send([0.0; 6], Time::now(), &out)?;
         self.summary.final_twist_acknowledged =
             matches!(self.ep.twist.wait_for_acknowledgments(ACK_WAIT), Ok(true));
-        Ok(())
+        braking
     }
 }
 

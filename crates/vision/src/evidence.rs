@@ -609,7 +609,8 @@ fn inside_polygon(poly: &[Point2], q: Point2) -> bool {
 
 /// The completeness term of the segments (module documentation): the numbers of `segments` inside the image of
 /// `model` through `cam` (its front faces), and leaving it from a predicted vertex, that no visible edge part
-/// of `view` explains.
+/// of `view` explains. On textured faces ([`textured_faces`]) the count inside is 0: a printed texture draws
+/// straight strokes of every length there.
 pub fn unexplained_segments(
     model: &Polyhedron,
     cam: &PinholeView,
@@ -668,7 +669,7 @@ fn census(
     let least = p.interior_length * size;
     let at_vertex = (p.vertex_px * size).max(2.0);
     let mut out = Census { inner: 0, short_inner: 0, leaving: 0 };
-    for s in segments {
+    for s in segments.iter().filter(|s| s.length() > 0.0) {
         let dir = (s.p1 - s.p0) / s.length();
         let pts: Vec<Point2> = (0..5).map(|i| s.p0 + (s.p1 - s.p0) * ((i as f64 + 0.5) / 5.0)).collect();
         if pts.iter().any(|&q| crate::wireframe::parallel_edge_near(view, usize::MAX, q, dir, p.explained_px))
@@ -863,7 +864,7 @@ mod tests {
 
     #[test]
     fn an_edge_without_a_gray_step_is_missing_and_one_with_a_blurred_step_is_weak() {
-        // Gray 100 left of u = 70, a ramp of 15 levels over 6 px from u = 117 (the derivative stays at 2.5
+        // Gray 100 up to u = 117, then a ramp of 15 levels over 6 px (the derivative stays at 2.5
         // levels per pixel, under the threshold of 10), 115 beyond.
         let img: Vec<u8> = (0..W * H)
             .map(|i| match i % W {

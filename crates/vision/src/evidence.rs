@@ -618,9 +618,7 @@ pub fn unexplained_segments(
     segments: &[Segment],
     p: &EvidenceParams,
 ) -> (usize, usize) {
-    let c = census(model, cam, view, segments, p);
-    let inner = if is_textured(&c, p) { 0 } else { c.inner };
-    (inner, c.leaving)
+    SegmentCensus::of(model, cam, view, segments, p).unexplained(p)
 }
 
 /// Whether the predicted front faces of `model` through `cam` are textured: at least
@@ -633,18 +631,40 @@ pub fn textured_faces(
     segments: &[Segment],
     p: &EvidenceParams,
 ) -> bool {
-    is_textured(&census(model, cam, view, segments, p), p)
+    SegmentCensus::of(model, cam, view, segments, p).textured(p)
 }
 
-fn is_textured(c: &Census, p: &EvidenceParams) -> bool {
-    p.textured_segments > 0 && c.short_inner >= p.textured_segments
-}
-
-/// The unexplained segments of a hypothesis: long ones inside, short ones inside, long ones leaving.
-struct Census {
+/// The unexplained segments of a hypothesis, counted once for both [`textured_faces`] and
+/// [`unexplained_segments`]: long ones inside, short ones inside, long ones leaving.
+#[derive(Clone, Copy, Debug)]
+pub struct SegmentCensus {
     inner: usize,
     short_inner: usize,
     leaving: usize,
+}
+
+impl SegmentCensus {
+    /// The census of `segments` against the image of `model` through `cam` and the visible edge parts of
+    /// `view`.
+    pub fn of(
+        model: &Polyhedron,
+        cam: &PinholeView,
+        view: &WireframeView,
+        segments: &[Segment],
+        p: &EvidenceParams,
+    ) -> Self {
+        census(model, cam, view, segments, p)
+    }
+
+    /// Whether the faces are textured ([`textured_faces`]).
+    pub fn textured(&self, p: &EvidenceParams) -> bool {
+        p.textured_segments > 0 && self.short_inner >= p.textured_segments
+    }
+
+    /// The unexplained segments inside and leaving ([`unexplained_segments`]).
+    pub fn unexplained(&self, p: &EvidenceParams) -> (usize, usize) {
+        (if self.textured(p) { 0 } else { self.inner }, self.leaving)
+    }
 }
 
 fn census(
@@ -653,7 +673,7 @@ fn census(
     view: &WireframeView,
     segments: &[Segment],
     p: &EvidenceParams,
-) -> Census {
+) -> SegmentCensus {
     let v = model.vertices();
     let mut faces: Vec<Vec<Point2>> = Vec::new();
     for (f, face) in model.faces().iter().enumerate() {
@@ -668,7 +688,7 @@ fn census(
     let size = crate::wireframe::object_px(view);
     let least = p.interior_length * size;
     let at_vertex = (p.vertex_px * size).max(2.0);
-    let mut out = Census { inner: 0, short_inner: 0, leaving: 0 };
+    let mut out = SegmentCensus { inner: 0, short_inner: 0, leaving: 0 };
     for s in segments.iter().filter(|s| s.length() > 0.0) {
         let dir = (s.p1 - s.p0) / s.length();
         let pts: Vec<Point2> = (0..5).map(|i| s.p0 + (s.p1 - s.p0) * ((i as f64 + 0.5) / 5.0)).collect();

@@ -364,13 +364,13 @@ impl Candidate {
         params: &MatchParams,
     ) -> (f64, crate::evidence::Evidence) {
         let mut p = params.evidence;
-        if crate::evidence::textured_faces(model, &self.cam, &self.view, segments, &p) {
+        let census = crate::evidence::SegmentCensus::of(model, &self.cam, &self.view, segments, &p);
+        if census.textured(&p) {
             p.peak_fraction = p.textured_peak_fraction;
         }
         let mut e = crate::evidence::measure(shown, &g.image, g.threshold, &p);
         if e.edges_accepted(&p) {
-            (e.unexplained, e.leaving) =
-                crate::evidence::unexplained_segments(model, &self.cam, &self.view, segments, &p);
+            (e.unexplained, e.leaving) = census.unexplained(&p);
         }
         (gradient_support(shown, g), e)
     }

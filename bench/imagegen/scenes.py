@@ -3,7 +3,7 @@
 
 Shares no code with servograsp's renderer (`sim::render`) nor with its test-scene renderers: polyhedral
 objects read from model JSON files (`{"vertices": [[x,y,z],...], "faces": [[i,j,k,...],...]}`, metres, faces
-counter-clockwise seen from outside) are ray-cast per pixel (3x3 samples per pixel) with a z-buffer, on a
+counter-clockwise seen from outside) are ray-cast per pixel (8x8 point samples per pixel, an exact point-in-polygon test at each) with a z-buffer, on a
 table textured with a real photograph, with
 
 * flat or photo-textured faces, Lambertian shading from one directional light plus ambient, faces whose gray
@@ -37,7 +37,7 @@ import numpy as np
 HERE = os.path.dirname(os.path.abspath(__file__))
 MODELS = os.path.normpath(os.path.join(HERE, "..", "..", "crates", "vision", "tests", "data", "locate", "models"))
 BUILTINS = ["box", "l-block", "house", "wedge", "u-block"]
-SS = 3  # samples per pixel along each axis inside the object's bounding box
+SS = 8  # samples per pixel along each axis inside the object's bounding box
 
 PHOTOS = {
     "dev": {"table": ["brick", "grass", "gravel", "camera", "coffee", "chelsea", "page"],
@@ -297,10 +297,8 @@ class Scene:
                 if c >= 0:  # back face (the camera centre is behind its plane)
                     nface += 1
                     continue
-                mask = np.zeros((bh, bw), np.uint8)
                 q = (self.pinhole(vc[f]) - [u0 - 0.5, v0 - 0.5]) * SS - 0.5
-                cv2.fillPoly(mask, [np.round(q * 256).astype(np.int32)], 1, cv2.LINE_8, shift=8)
-                sel = mask.astype(bool)
+                sel = polygon_samples(q, bh, bw)
                 denom = rays[sel] @ n
                 t = c / np.where(np.abs(denom) < 1e-12, 1e-12, denom)
                 closer = (t > 0) & (t < zbuf[sel])
@@ -388,6 +386,27 @@ class Scene:
         if a.distortion and a.guess_distortion:
             intr["distortion"] = dict(zip(["k1", "k2", "p1", "p2", "k3"], map(float, self.dist)))
         return {"intrinsics": intr, "camera_T_object": homogeneous(r_g, t_g)}
+
+
+def polygon_samples(q, bh, bw):
+    """The samples of a `bh x bw` grid (sample (i, j) at point (j, i)) inside polygon `q` (x, y rows), by
+    the crossing-number test at each sample's point: exact point sampling, no dilation of the outline (a
+    rasterizer's polygon fill also takes in the samples its outline passes near)."""
+    mask = np.zeros((bh, bw), bool)
+    lo = np.clip(np.floor(q.min(0)).astype(int), 0, [bw - 1, bh - 1])
+    hi = np.clip(np.ceil(q.max(0)).astype(int), 0, [bw - 1, bh - 1])
+    xs = np.arange(lo[0], hi[0] + 1, dtype=np.float64)
+    ys = np.arange(lo[1], hi[1] + 1, dtype=np.float64)[:, None]
+    inside = np.zeros((len(ys), len(xs)), bool)
+    for k in range(len(q)):
+        (ax, ay), (bx, by) = q[k], q[(k + 1) % len(q)]
+        if ay == by:
+            continue
+        rows = (ay > ys) != (by > ys)
+        x_at = ax + (ys - ay) * (bx - ax) / (by - ay)
+        inside ^= rows & (xs < x_at)
+    mask[lo[1]:hi[1] + 1, lo[0]:hi[0] + 1] = inside
+    return mask
 
 
 def mirror(x, n):

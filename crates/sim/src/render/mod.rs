@@ -1,11 +1,14 @@
 //! A headless software renderer for the simulated fixed camera: 8-bit grayscale or RGB images of convex
-//! polygon meshes (table, object, clutter, gripper) with Lambertian shading, and of flat disk marks,
-//! anti-aliased (analytic edge coverage), with occlusion by an inverse-depth buffer, then optional blur,
-//! radial lens distortion and Gaussian noise, deterministic for a seed.
+//! polygon meshes (table, object, clutter, gripper) with Lambertian shading, and of flat disk marks, with
+//! occlusion by an inverse-depth buffer. A pixel that polygon edges cross holds each visible surface's colour
+//! weighted by the area of the pixel it covers after occlusion (exact, [`coverage`]); disks are anti-aliased
+//! by analytic edge coverage. Then optional blur, radial lens distortion and Gaussian noise, deterministic for
+//! a seed.
 //!
 //! Pixel coordinates follow docs/CONVENTIONS.md: the centre of pixel (column `u`, row `v`) is at
 //! `(u, v)`. Lengths are in metres.
 
+mod coverage;
 mod post;
 mod raster;
 mod scene;
@@ -37,6 +40,11 @@ pub struct Renderer {
     depth: Vec<f32>,
     scratch: Vec<f32>,
     order: Vec<(f32, usize, usize)>,
+    ids: Vec<u32>,
+    faces: Vec<coverage::FaceRecord>,
+    lines: Vec<coverage::EdgeLine>,
+    fragments: Vec<u64>,
+    cover: coverage::PixelCoverage,
 }
 
 impl Renderer {
@@ -77,17 +85,8 @@ impl Renderer {
         RgbImage::from_vec(w, h, out).map_err(|e| RenderError::BadCamera(e.to_string()))
     }
 
-    /// Draws into the float buffers, applies blur and distortion; returns the size.
-    fn draw<const CH: usize>(
-        &mut self,
-        scene: &Scene,
-        opts: &RenderOptions,
-    ) -> Result<(usize, usize), RenderError> {
-        scene.validate()?;
-        opts.validate()?;
-        let k = &scene.intrinsics;
-        let (w, h) = (k.width as usize, k.height as usize);
-        let bg = scene.background;
+    /// Sizes the buffers for a `w × h` frame: colour `bg`, nothing drawn.
+    fn reset<const CH: usize>(&mut self, w: usize, h: usize, bg: &[f32; 3]) {
         self.color.resize(w * h * CH, 0.0);
         if CH == 1 {
             self.color.fill(bg[0]);
@@ -100,10 +99,39 @@ impl Renderer {
         self.depth.resize(w * h, 0.0);
         self.depth.truncate(w * h);
         self.depth.fill(0.0);
-        let mut fb = raster::Frame::<CH> { w, h, color: &mut self.color, depth: &mut self.depth };
+        self.ids.clear();
+        self.ids.resize(w * h, coverage::NONE);
+        self.faces.clear();
+        self.lines.clear();
+        self.fragments.clear();
+    }
+
+    /// Draws into the float buffers, applies blur and distortion; returns the size.
+    fn draw<const CH: usize>(
+        &mut self,
+        scene: &Scene,
+        opts: &RenderOptions,
+    ) -> Result<(usize, usize), RenderError> {
+        scene.validate()?;
+        opts.validate()?;
+        let k = &scene.intrinsics;
+        let (w, h) = (k.width as usize, k.height as usize);
+        let bg = scene.background;
+        self.reset::<CH>(w, h, &bg);
+        let mut fb = raster::Frame::<CH> {
+            w,
+            h,
+            color: &mut self.color,
+            depth: &mut self.depth,
+            ids: &mut self.ids,
+            faces: &mut self.faces,
+            lines: &mut self.lines,
+            fragments: &mut self.fragments,
+        };
         let cam = &scene.camera_T_world;
         let cam_centre_world = cam.inverse_transform_point(&Point3::origin());
-        // Faces far to near (painter's order for the anti-aliased edges; the depth buffer does the rest).
+        // Faces far to near (the order of equal depths); the depth buffer and the edge pixels' exact
+        // coverage do the occlusion.
         self.order.clear();
         for (mi, mesh) in scene.meshes.iter().enumerate() {
             let camera_T_mesh = cam * mesh.world_T_mesh;
@@ -137,6 +165,7 @@ impl Renderer {
             verts.extend(face.iter().map(|p| camera_T_mesh * p));
             raster::polygon(&mut fb, k, &verts, &col);
         }
+        raster::resolve_edge_pixels(&mut fb, &mut self.cover, &bg);
         // Disks after the meshes (they are marks on surfaces), far to near.
         let mut disks: Vec<(f64, usize)> =
             scene.disks.iter().enumerate().map(|(i, d)| ((cam * d.centre).z, i)).collect();
@@ -167,5 +196,7 @@ pub(crate) fn polygon_normal(face: &[Point3]) -> Vec3 {
     n.try_normalize(1e-300).unwrap_or_else(Vec3::z)
 }
 
+#[cfg(test)]
+mod coverage_tests;
 #[cfg(test)]
 mod tests;

@@ -1,17 +1,26 @@
 //! Scan conversion of convex polygons and disks (ellipses in the image) into float colour and inverse-depth
-//! buffers, with anti-aliasing by analytic edge coverage.
+//! buffers. Pixels wholly inside a polygon get a depth test and a copy; the pixels its edges cross are
+//! listed and later given their exact area coverage after occlusion ([`super::coverage`]); disks are
+//! anti-aliased by analytic edge coverage and blended over the surface they lie on.
 
+use super::coverage::{EdgeLine, FaceRecord, PixelCoverage};
 use geometry::{Intrinsics, Mat3, Point3, Vec3};
 
 /// Near clipping plane, metres.
 const NEAR: f64 = 1e-3;
 
-/// The frame being drawn: `CH` floats per pixel and one inverse depth (0 = nothing drawn).
+/// The frame being drawn: `CH` floats per pixel and one inverse depth (0 = nothing drawn); the face that
+/// wholly covers each pixel nearest ([`super::coverage::NONE`]: none), the faces drawn so far and their edge lines, and the
+/// (pixel, face) pairs of the pixels that a face's edges cross.
 pub(crate) struct Frame<'a, const CH: usize> {
     pub w: usize,
     pub h: usize,
     pub color: &'a mut [f32],
     pub depth: &'a mut [f32],
+    pub ids: &'a mut [u32],
+    pub faces: &'a mut Vec<FaceRecord>,
+    pub lines: &'a mut Vec<EdgeLine>,
+    pub fragments: &'a mut Vec<u64>,
 }
 
 impl<const CH: usize> Frame<'_, CH> {
@@ -38,9 +47,6 @@ impl<const CH: usize> Frame<'_, CH> {
 
 /// Most vertices a drawn polygon may have after clipping.
 const MAX_VERTS: usize = 24;
-
-/// An edge line `a u + b v + c ≥ 0` inside the polygon, with `(a, b)` unit.
-type EdgeLine = (f64, f64, f64);
 
 /// Draws a convex planar polygon given in the camera frame (clipped at the near plane).
 pub(crate) fn polygon<const CH: usize>(
@@ -71,8 +77,37 @@ pub(crate) fn polygon<const CH: usize>(
     let Some((v0, v1)) = row_range(px, fb.w, fb.h) else {
         return;
     };
+    let first = fb.lines.len() as u32;
+    fb.lines.extend_from_slice(&edges[..n]);
+    let mut c3 = [col[0]; 3];
+    c3[..CH].copy_from_slice(col);
+    let id = fb.faces.len() as u32;
+    fb.faces.push(FaceRecord { lines: (first, first + n as u32), iz: depth_plane, col: c3 });
     for v in v0..=v1 {
-        scan_row(fb, v, &edges[..n], depth_plane, col);
+        scan_row(fb, v, &edges[..n], depth_plane, id);
+    }
+}
+
+/// Gives every listed edge pixel the exact area coverage of the faces that cross it over the face that
+/// covers it wholly (or the background `bg`), and the inverse depth of the surface seen at its centre.
+pub(crate) fn resolve_edge_pixels<const CH: usize>(
+    fb: &mut Frame<'_, CH>,
+    cover: &mut PixelCoverage,
+    bg: &[f32; 3],
+) {
+    fb.fragments.sort_unstable();
+    let mut i = 0;
+    while i < fb.fragments.len() {
+        let pixel = (fb.fragments[i] >> 32) as usize;
+        let (uc, vc) = ((pixel % fb.w) as f64, (pixel / fb.w) as f64);
+        cover.start(fb.ids[pixel]);
+        while i < fb.fragments.len() && (fb.fragments[i] >> 32) as usize == pixel {
+            cover.insert(fb.faces, fb.lines, fb.fragments[i] as u32, uc, vc);
+            i += 1;
+        }
+        let (col, iz) = cover.resolve::<CH>(fb.faces, bg, uc, vc);
+        fb.color[pixel * CH..(pixel + 1) * CH].copy_from_slice(&col);
+        fb.depth[pixel] = iz;
     }
 }
 
@@ -147,37 +182,40 @@ fn row_range(px: &[(f64, f64)], w: usize, h: usize) -> Option<(usize, usize)> {
     Some((v0, v1 as usize))
 }
 
-/// The u-interval of any coverage (all edge distances > −0.5) and of full coverage (all ≥ 0.5) in row `v`.
+/// The u-interval of pixels that no edge line leaves outside (every edge's distance to the pixel centre
+/// above minus the square's half-extent `(|a| + |b|)/2` along its normal) and of pixels wholly inside (every
+/// distance at least that) in row `v`.
 fn row_spans(edges: &[EdgeLine], vf: f64, wmax: f64) -> ((f64, f64), (f64, f64)) {
     let (mut lo_any, mut hi_any, mut lo_full, mut hi_full) = (0.0f64, wmax, 0.0f64, wmax);
     for &(a, b, c) in edges {
         let r = b * vf + c;
+        let s = 0.5 * (a.abs() + b.abs());
         if a.abs() < 1e-12 {
-            if r <= -0.5 {
+            if r <= -s {
                 lo_any = f64::MAX;
             }
-            if r < 0.5 {
+            if r < s {
                 lo_full = f64::MAX;
             }
         } else if a > 0.0 {
-            lo_any = lo_any.max((-0.5 - r) / a);
-            lo_full = lo_full.max((0.5 - r) / a);
+            lo_any = lo_any.max((-s - r) / a);
+            lo_full = lo_full.max((s - r) / a);
         } else {
-            hi_any = hi_any.min((-0.5 - r) / a);
-            hi_full = hi_full.min((0.5 - r) / a);
+            hi_any = hi_any.min((-s - r) / a);
+            hi_full = hi_full.min((s - r) / a);
         }
     }
     ((lo_any, hi_any), (lo_full, hi_full))
 }
 
-/// Draws row `v` of a polygon: anti-aliased edge pixels by the product of the edges' coverages, and the
-/// fully covered span by a depth test and a copy.
+/// Draws row `v` of polygon `id`: the wholly covered span by a depth test and a copy (and the polygon's
+/// id), the pixels its edges cross listed for [`resolve_edge_pixels`].
 fn scan_row<const CH: usize>(
     fb: &mut Frame<'_, CH>,
     v: usize,
     edges: &[EdgeLine],
     (izu, izv, iz0): (f64, f64, f64),
-    col: &[f32; CH],
+    id: u32,
 ) {
     let vf = v as f64;
     let wmax = fb.w as f64 - 1.0;
@@ -195,14 +233,7 @@ fn scan_row<const CH: usize>(
     let row = v * fb.w;
     let izr = izv * vf + iz0;
     let edge_pixel = |fb: &mut Frame<'_, CH>, u: usize| {
-        let uf = u as f64;
-        let mut cov = 1.0f64;
-        for &(a, b, c) in edges {
-            cov *= (a * uf + b * vf + c + 0.5).clamp(0.0, 1.0);
-        }
-        if cov > 0.0 {
-            fb.blend(row + u, cov as f32, (izu * uf + izr) as f32, col, 0.0);
-        }
+        fb.fragments.push(((row + u) as u64) << 32 | u64::from(id));
     };
     if fa > fbu {
         (ua..=ub).for_each(|u| edge_pixel(fb, u));
@@ -211,13 +242,16 @@ fn scan_row<const CH: usize>(
     (ua..fa.min(ub + 1)).for_each(|u| edge_pixel(fb, u));
     let (s0, s1) = (fa.max(ua), fbu.min(ub));
     if s0 <= s1 {
+        let col: [f32; CH] = std::array::from_fn(|c| fb.faces[id as usize].col[c]);
         let depth = &mut fb.depth[row + s0..=row + s1];
+        let ids = &mut fb.ids[row + s0..=row + s1];
         let color = &mut fb.color[(row + s0) * CH..(row + s1 + 1) * CH];
-        for (j, (d, px)) in depth.iter_mut().zip(color.chunks_exact_mut(CH)).enumerate() {
+        for (j, ((d, px), pid)) in depth.iter_mut().zip(color.chunks_exact_mut(CH)).zip(ids).enumerate() {
             let iz = (izu * (s0 + j) as f64 + izr) as f32;
             if iz >= *d {
                 *d = iz;
-                px.copy_from_slice(col);
+                *pid = id;
+                px.copy_from_slice(&col);
             }
         }
     }

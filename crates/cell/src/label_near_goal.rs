@@ -11,7 +11,7 @@
 //! equations, so a wrong assignment leaves a residual.
 
 use geometry::{Intrinsics, Point2, Point3, Pose};
-use servo::{ParaperspectiveTracker, PoseTracker};
+use servo::{CheckedIntrinsics, ParaperspectiveTracker, PoseTracker};
 use vision::marks::MarkError;
 
 /// The largest RMS reprojection error (px) of an accepted labelling's pose.
@@ -34,12 +34,15 @@ pub fn label_near_goal(
     goal: &Pose,
     max_angle_rad: f64,
 ) -> Result<[usize; 4], MarkError> {
+    let checked = CheckedIntrinsics::new(*k).map_err(|_| {
+        MarkError::BadLabellingInput("the intrinsics are not finite or a focal length is not positive")
+    })?;
     let mut tracker = ParaperspectiveTracker::default();
     let mut best = (f64::INFINITY, [0usize; 4]);
     let mut second = f64::INFINITY;
     for order in permutations() {
         let x = order.map(|i| image[i]);
-        let Ok(pose) = tracker.track(k, model, &x, goal) else { continue };
+        let Ok(pose) = tracker.track(&checked, model, &x, goal) else { continue };
         if pose.rotation.angle_to(&goal.rotation) > max_angle_rad {
             continue;
         }

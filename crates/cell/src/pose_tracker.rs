@@ -1,7 +1,7 @@
 //! The choice of pose tracker behind the servo step.
 
-use geometry::{Intrinsics, Point2, Point3, Pose};
-use servo::{GaussNewtonTracker, ParaperspectiveTracker, PoseTracker, TrackError};
+use geometry::{Point2, Point3, Pose};
+use servo::{CheckedIntrinsics, GaussNewtonTracker, ParaperspectiveTracker, PoseTracker, TrackError};
 
 /// Which pose tracker the servo step uses (names as in scenario files).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
@@ -37,7 +37,7 @@ impl PoseTracker<4> for AnyPoseTracker {
     #[inline]
     fn track(
         &mut self,
-        k: &Intrinsics,
+        k: &CheckedIntrinsics,
         model: &[Point3; 4],
         image: &[Point2; 4],
         previous: &Pose,

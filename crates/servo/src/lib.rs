@@ -20,6 +20,7 @@ pub mod watchdog;
 pub mod waypoint;
 
 pub use control::{AdaptiveGain, Solver, TwistLimits};
+pub use estimation::pose::CheckedIntrinsics;
 pub use jacobian::{
     JacobianError, image_jacobian, image_jacobian_into, mark_jacobian, project_marks, stacked_jacobian,
 };

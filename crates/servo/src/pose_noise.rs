@@ -37,6 +37,7 @@ mod tests {
     use crate::control::normal_matrix;
     use crate::jacobian::{image_jacobian, project_marks};
     use crate::tracking::{GaussNewtonTracker, PoseTracker};
+    use estimation::pose::CheckedIntrinsics;
     use geometry::{Intrinsics, Pose, Vec3};
     use nalgebra::{Translation3, UnitQuaternion, Vector2};
     use rand::{RngExt, SeedableRng};
@@ -65,7 +66,7 @@ mod tests {
         let mut tracker = GaussNewtonTracker::default();
         for _ in 0..n {
             let s = clean.map(|p| p + Vector2::new(sigma * gauss(), sigma * gauss()));
-            let est = tracker.track(&k, &m, &s, &truth).unwrap();
+            let est = tracker.track(&CheckedIntrinsics::new(k).unwrap(), &m, &s, &truth).unwrap();
             let d = truth.inverse() * est;
             tt += d.translation.vector.norm_squared();
             rr += d.rotation.scaled_axis().norm_squared();

@@ -13,6 +13,7 @@ use crate::jacobian::{image_jacobian, image_jacobian_into, project_marks};
 use crate::path::{PosePath, smoothstep};
 use crate::pose_noise::{frames_for_pose_std, pose_covariance};
 use crate::tracking::{PoseTracker, TrackError};
+use estimation::pose::CheckedIntrinsics;
 use geometry::{Intrinsics, Point2, Point3, Pose, Twist, Vec6};
 use nalgebra::Vector2;
 
@@ -438,7 +439,7 @@ pub struct Servo<const N: usize> {
     /// The marks in the gripper frame G (m).
     pub marks: [Point3; N],
     /// The controller's intrinsics (a guess; not necessarily the true ones), checked by [`Servo::new`].
-    intrinsics: Intrinsics,
+    intrinsics: CheckedIntrinsics,
     /// The goal.
     pub goal: Goal<N>,
 }
@@ -472,7 +473,7 @@ impl<const N: usize> Servo<N> {
         intrinsics: Intrinsics,
         goal: Goal<N>,
     ) -> Result<Self, ServoError> {
-        intrinsics.validate().map_err(ServoError::Intrinsics)?;
+        let intrinsics = CheckedIntrinsics::new(intrinsics).map_err(ServoError::Intrinsics)?;
         config.validate().map_err(|field| ServoError::Config { field })?;
         if let Some(mark) = marks.iter().position(|b| !b.iter().all(|v| v.is_finite())) {
             return Err(ServoError::NonFiniteMark { mark });
@@ -488,6 +489,12 @@ impl<const N: usize> Servo<N> {
     /// The controller's intrinsics.
     #[inline]
     pub fn intrinsics(&self) -> &Intrinsics {
+        self.intrinsics.get()
+    }
+
+    /// The controller's intrinsics as checked once by [`Servo::new`] (what a [`PoseTracker`] takes).
+    #[inline]
+    pub fn checked_intrinsics(&self) -> &CheckedIntrinsics {
         &self.intrinsics
     }
 }

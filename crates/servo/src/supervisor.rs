@@ -170,7 +170,7 @@ impl<const N: usize, const H: usize> Supervisor<N, H> {
             Some((t, p)) => p * self.predictor.motion_between(t, frame_s),
             None => self.state.camera_T_gripper,
         };
-        let Ok(tracked) = tracker.track(servo.intrinsics(), &servo.marks, image, &warm) else {
+        let Ok(tracked) = tracker.track(servo.checked_intrinsics(), &servo.marks, image, &warm) else {
             // The step's own stop for a frame it cannot track.
             return servo.step(&mut self.state, image, tracker);
         };

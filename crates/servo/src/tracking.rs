@@ -9,7 +9,7 @@
 
 use crate::control::{normal_equations, solve_least_squares};
 use crate::jacobian::{JacobianError, image_jacobian, project_marks};
-use estimation::pose::{self, PoseError, PoseOptions};
+use estimation::pose::{self, CheckedIntrinsics, PoseError, PoseOptions};
 use geometry::{Intrinsics, Point2, Point3, Pose, Vec3, se3};
 use nalgebra::{Translation3, UnitQuaternion, Vector2};
 
@@ -34,12 +34,12 @@ pub enum TrackError {
 }
 
 /// A warm-started pose estimator for `N` marks: `camera_T_gripper` from the marks' model (in G), their
-/// pixels and the previous pose.
+/// pixels and the previous pose, with intrinsics checked once ([`CheckedIntrinsics`]).
 pub trait PoseTracker<const N: usize> {
     /// The pose that best explains `image`, starting from `previous`.
     fn track(
         &mut self,
-        intrinsics: &Intrinsics,
+        intrinsics: &CheckedIntrinsics,
         model: &[Point3; N],
         image: &[Point2; N],
         previous: &Pose,
@@ -52,7 +52,7 @@ pub(crate) struct Given(pub(crate) Pose);
 impl<const N: usize> PoseTracker<N> for Given {
     fn track(
         &mut self,
-        _: &Intrinsics,
+        _: &CheckedIntrinsics,
         _: &[Point3; N],
         _: &[Point2; N],
         _: &Pose,
@@ -113,7 +113,7 @@ impl<const N: usize> PoseTracker<N> for GaussNewtonTracker {
     #[inline]
     fn track(
         &mut self,
-        intrinsics: &Intrinsics,
+        intrinsics: &CheckedIntrinsics,
         model: &[Point3; N],
         image: &[Point2; N],
         previous: &Pose,
@@ -123,7 +123,7 @@ impl<const N: usize> PoseTracker<N> for GaussNewtonTracker {
         {
             return Err(TrackError::NotFinite);
         }
-        let (pose, rms) = self.refine(intrinsics, model, image, previous)?;
+        let (pose, rms) = self.refine(intrinsics.get(), model, image, previous)?;
         if rms > self.max_rms_px || !rms.is_finite() {
             return Err(TrackError::Lost { rms_px: rms });
         }
@@ -132,7 +132,8 @@ impl<const N: usize> PoseTracker<N> for GaussNewtonTracker {
 }
 
 /// The project's pose estimator, `estimation::pose::track_with_options` (the paper's method), of which the
-/// servo keeps only the pose (`estimation::pose::track_pose_with_options`).
+/// servo keeps only the pose (`estimation::pose::track_pose_checked`: the intrinsics are not checked again
+/// per frame).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ParaperspectiveTracker {
     /// Options of the estimator.
@@ -162,12 +163,12 @@ impl<const N: usize> PoseTracker<N> for ParaperspectiveTracker {
     #[inline]
     fn track(
         &mut self,
-        intrinsics: &Intrinsics,
+        intrinsics: &CheckedIntrinsics,
         model: &[Point3; N],
         image: &[Point2; N],
         previous: &Pose,
     ) -> Result<Pose, TrackError> {
-        pose::track_pose_with_options(intrinsics, model, image, previous, &self.options)
+        pose::track_pose_checked(intrinsics, model, image, previous, &self.options)
             .map_err(|e| estimator_error(&e))
     }
 }
@@ -260,7 +261,9 @@ mod tests {
         let truth = se3::exp(&Vec6::new(0.03, -0.02, 0.7, 0.4, -0.3, 2.0));
         let image = project_marks(&k, &truth, &model()).unwrap();
         let start = truth * se3::exp(&Vec6::new(0.01, 0.01, -0.02, 0.05, -0.03, 0.04));
-        let pose = GaussNewtonTracker::default().track(&k, &model(), &image, &start).unwrap();
+        let pose = GaussNewtonTracker::default()
+            .track(&CheckedIntrinsics::new(k).unwrap(), &model(), &image, &start)
+            .unwrap();
         let (dr, dt) = se3::distance(&pose, &truth);
         assert!(dr < 1e-9 && dt < 1e-9, "{dr} {dt}");
     }
@@ -290,11 +293,21 @@ mod tests {
         let truth = se3::exp(&Vec6::new(0.0, 0.0, 0.7, 0.0, 0.0, 0.0));
         let mut image = project_marks(&k, &truth, &model()).unwrap();
         image[0].x += 300.0;
-        let r = GaussNewtonTracker::default().track(&k, &model(), &image, &truth);
+        let r = GaussNewtonTracker::default().track(
+            &CheckedIntrinsics::new(k).unwrap(),
+            &model(),
+            &image,
+            &truth,
+        );
         assert!(matches!(r, Err(TrackError::Lost { .. })));
         image[1].y = f64::NAN;
         assert_eq!(
-            GaussNewtonTracker::default().track(&k, &model(), &image, &truth),
+            GaussNewtonTracker::default().track(
+                &CheckedIntrinsics::new(k).unwrap(),
+                &model(),
+                &image,
+                &truth
+            ),
             Err(TrackError::NotFinite)
         );
     }
@@ -309,16 +322,20 @@ mod tests {
         image[2].y -= 0.3;
         let start = truth * se3::exp(&Vec6::new(0.01, 0.01, -0.02, 0.05, -0.03, 0.04));
         let b = GaussNewtonTracker { max_iterations: 30, ..Default::default() }
-            .track(&k, &model, &image, &start)
+            .track(&CheckedIntrinsics::new(k).unwrap(), &model, &image, &start)
             .unwrap();
         // With the estimator's exact tolerance the two minimisers agree to round-off ...
         let exact = PoseOptions { track_step_tolerance: 1e-6, ..PoseOptions::default() };
-        let a = ParaperspectiveTracker { options: exact }.track(&k, &model, &image, &start).unwrap();
+        let a = ParaperspectiveTracker { options: exact }
+            .track(&CheckedIntrinsics::new(k).unwrap(), &model, &image, &start)
+            .unwrap();
         let (dr, dt) = se3::distance(&a, &b);
         assert!(dr < 1e-7 && dt < 1e-7, "exact: {dr} {dt}");
         // ... and with the default (fast) tolerance within its documented bound (docs/pose.md: up to
         // 1.3e-5 rad and 1e-6 relative), far below what 0.5 px of noise does to the pose.
-        let a = ParaperspectiveTracker::default().track(&k, &model, &image, &start).unwrap();
+        let a = ParaperspectiveTracker::default()
+            .track(&CheckedIntrinsics::new(k).unwrap(), &model, &image, &start)
+            .unwrap();
         let (dr, dt) = se3::distance(&a, &b);
         assert!(dr < 2e-5 && dt < 1e-6, "default: {dr} {dt}");
     }

@@ -557,6 +557,9 @@ pub fn track_with_options<const N: usize>(
     // The common case: plain Gauss–Newton steps from the previous pose (the steps `refine::refine` takes
     // there, on fixed-size arrays); anything else goes through that routine as before. The points' finiteness
     // is checked only off this path: a success implies it (a non-finite point gives a non-finite cost).
+    if N >= 4 {
+        intrinsics.validate()?;
+    }
     let mut normal = Matrix6::zeros();
     if let Some(w) = warm_path(intrinsics, model, image, previous_camera_T_model, options, Some(&mut normal))?
     {
@@ -583,15 +586,63 @@ pub fn track_pose_with_options<const N: usize>(
     previous_camera_T_model: &Pose,
     options: &PoseOptions,
 ) -> Result<Pose, PoseError> {
+    if N >= 4 {
+        intrinsics.validate()?;
+    }
     if let Some(w) = warm_path(intrinsics, model, image, previous_camera_T_model, options, None)? {
         return Ok(w.pose);
     }
     track_off_warm_path(intrinsics, model, image, previous_camera_T_model, options).map(|t| t.camera_T_model)
 }
 
-/// The tracking path's input checks (at least 4 points, valid intrinsics), then its warm Gauss–Newton steps
-/// with `options`' tolerances (the normal matrix written into `normal` when given): the result when the
-/// steps succeed within [`PoseOptions::fallback_rms_px`], None when the pose must be found off this path.
+/// Intrinsics checked once ([`Intrinsics::validate`]: finite, positive focal lengths, finite distortion),
+/// for a tracking loop that keeps one camera: [`track_pose_checked`] does not check them again per frame.
+/// Built only by [`CheckedIntrinsics::new`]; dereferences to the intrinsics.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CheckedIntrinsics(Intrinsics);
+
+impl CheckedIntrinsics {
+    /// The intrinsics, once they pass [`Intrinsics::validate`]; its error otherwise.
+    pub fn new(intrinsics: Intrinsics) -> Result<Self, CameraError> {
+        intrinsics.validate()?;
+        Ok(Self(intrinsics))
+    }
+
+    /// The checked intrinsics.
+    #[inline]
+    pub fn get(&self) -> &Intrinsics {
+        &self.0
+    }
+}
+
+impl std::ops::Deref for CheckedIntrinsics {
+    type Target = Intrinsics;
+    #[inline]
+    fn deref(&self) -> &Intrinsics {
+        &self.0
+    }
+}
+
+/// [`track_pose_with_options`] with intrinsics checked beforehand: the same pose, bit for bit, and the same
+/// errors, without the per-frame check of the intrinsics (a servo loop checks its camera once).
+pub fn track_pose_checked<const N: usize>(
+    intrinsics: &CheckedIntrinsics,
+    model: &[Point3; N],
+    image: &[Point2; N],
+    previous_camera_T_model: &Pose,
+    options: &PoseOptions,
+) -> Result<Pose, PoseError> {
+    let k = intrinsics.get();
+    if let Some(w) = warm_path(k, model, image, previous_camera_T_model, options, None)? {
+        return Ok(w.pose);
+    }
+    track_off_warm_path(k, model, image, previous_camera_T_model, options).map(|t| t.camera_T_model)
+}
+
+/// The tracking path's check of the point count (the intrinsics are the caller's to check), then its warm
+/// Gauss–Newton steps with `options`' tolerances (the normal matrix written into `normal` when given): the
+/// result when the steps succeed within [`PoseOptions::fallback_rms_px`], None when the pose must be found
+/// off this path.
 #[inline(always)]
 fn warm_path<const N: usize>(
     intrinsics: &Intrinsics,
@@ -604,7 +655,6 @@ fn warm_path<const N: usize>(
     if N < 4 {
         return Err(PoseError::TooFewPoints { got: N, need: 4 });
     }
-    intrinsics.validate()?;
     let warm = warm::refine(
         intrinsics,
         model,

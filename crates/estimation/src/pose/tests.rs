@@ -250,9 +250,12 @@ fn track_equals_the_levenberg_marquardt_refinement_from_the_previous_pose() {
         for tolerance in [1e-3, 1e-6] {
             let options = PoseOptions { track_step_tolerance: tolerance, ..PoseOptions::default() };
             let t = track_with_options(&k, &model, &image, &previous, &options).unwrap();
-            // The pose-only form: the same pose, bit for bit, restarted or not.
+            // The pose-only form: the same pose, bit for bit, restarted or not; and so with the intrinsics
+            // checked once.
             let pose_only = track_pose_with_options(&k, &model, &image, &previous, &options).unwrap();
             assert_eq!(pose_only, t.camera_T_model, "case {case}");
+            let checked = CheckedIntrinsics::new(k).unwrap();
+            assert_eq!(track_pose_checked(&checked, &model, &image, &previous, &options), Ok(pose_only));
             let Some(old) =
                 refine::refine(&k, &model, &image, &RigidPose::from_pose(&previous), 30, 1e-6, tolerance)
                     .filter(|r| r.converged && rms(r.sse, 4) <= options.fallback_rms_px)
@@ -302,7 +305,11 @@ fn the_pose_only_tracker_refuses_what_track_refuses() {
         let pose_only = track_pose_with_options(&bad, &model, &image, &truth, &o).unwrap_err();
         assert!(matches!(full, PoseError::Intrinsics(_)), "{full:?}");
         assert_eq!(full, pose_only);
+        // Checked once instead: refused where they are built, with the same reason.
+        assert_eq!(PoseError::Intrinsics(CheckedIntrinsics::new(bad).unwrap_err()), full);
     }
+    let checked = CheckedIntrinsics::new(k).unwrap();
+    assert_eq!(checked.get(), &k);
     let three = [model[0], model[1], model[2]];
     let three_px = [image[0], image[1], image[2]];
     assert_eq!(
@@ -314,6 +321,11 @@ fn the_pose_only_tracker_refuses_what_track_refuses() {
     let full = track_with_options(&k, &model, &nan, &truth, &o).unwrap_err();
     assert!(matches!(full, PoseError::NotFinite { .. }), "{full:?}");
     assert_eq!(full, track_pose_with_options(&k, &model, &nan, &truth, &o).unwrap_err());
+    assert_eq!(full, track_pose_checked(&checked, &model, &nan, &truth, &o).unwrap_err());
+    assert_eq!(
+        track_with_options(&k, &three, &three_px, &truth, &o).unwrap_err(),
+        track_pose_checked(&checked, &three, &three_px, &truth, &o).unwrap_err()
+    );
 }
 
 #[test]

@@ -140,6 +140,8 @@ pub struct Controller {
     arm: Option<ArmPrior>,
     camera_only: Option<CameraOnly>,
     servo: Servo<4>,
+    /// The grasp phase's servo (its goal checked with the first phase's, so the switch cannot fail).
+    grasp: Servo<4>,
     phase: Phase,
     status: Status,
     supervisor: Option<Supervisor<4>>,
@@ -191,6 +193,7 @@ impl Controller {
         let goal = goals.pre_grasp.unwrap_or(goals.grasp);
         Ok(Self {
             servo: Self::servo_for(&config, phase, goal, intrinsics, marks)?,
+            grasp: Self::servo_for(&config, Phase::Grasp, goals.grasp, intrinsics, marks)?,
             observer: Observer::new(&config.marks, config.max_lost_frames).map_err(CellError::Marks)?,
             pose_tracker: AnyPoseTracker::new(config.pose_tracker),
             config,
@@ -245,6 +248,7 @@ impl Controller {
             servo::ServoError::Intrinsics(e) => CellError::Intrinsics(e),
             servo::ServoError::Config { field } => CellError::Servo(field),
             servo::ServoError::NonFiniteMark { mark } => CellError::MarkModel(mark),
+            e => CellError::Goal(e),
         })
     }
 
@@ -255,7 +259,7 @@ impl Controller {
 
     /// The servo of the grasp phase: the current one's marks and intrinsics, the grasp's goal.
     fn grasp_servo(&self) -> Servo<4> {
-        self.servo.with_goal(Self::phase_config(&self.config, Phase::Grasp), self.goals.grasp)
+        self.grasp
     }
 
     /// The current phase.
@@ -271,7 +275,7 @@ impl Controller {
 
     /// The goal being servoed to.
     pub fn goal(&self) -> &Goal<4> {
-        &self.servo.goal
+        &self.servo.goal()
     }
 
     /// The goals.
@@ -430,7 +434,7 @@ impl Controller {
 
     fn measure(&mut self, frame: &Frame<'_>, out: &mut Output) -> Result<Option<[Point2; 4]>, StopReason> {
         let arm = &self.arm;
-        let goal = self.camera_only.map(|_| self.servo.goal.camera_T_gripper);
+        let goal = self.camera_only.map(|_| self.servo.goal().camera_T_gripper);
         let prior = || match (arm, frame.joints) {
             (Some(a), Some(q)) => Some(a.camera_T_base * a.arm.forward(&q)),
             _ => goal,
@@ -516,7 +520,7 @@ impl Controller {
     fn pass_waypoint(&mut self, s: &[Point2; 4]) {
         let Some(rule) = self.config.pass_through else { return };
         if self.phase != Phase::PreGrasp
-            || !rule.reached(&self.servo.goal.image, s, self.config.servo.noise_px)
+            || !rule.reached(&self.servo.goal().image, s, self.config.servo.noise_px)
         {
             return;
         }

@@ -27,4 +27,7 @@ pub enum CellError {
     /// A mark of the model (G) is not finite.
     #[error("marks model: mark {0} is not finite")]
     MarkModel(usize),
+    /// A goal is not finite or outside the image.
+    #[error("{0}")]
+    Goal(#[source] servo::ServoError),
 }

@@ -50,7 +50,7 @@ pub fn route(guard: &KeepOutGuard, servo: &Servo<4>, path: &PosePath) -> Routed 
         return Routed { path: *path, leaves_at: 0.0 };
     }
     // Not clear, or leaving the grown margin from a start inside it: a bend leaves sooner, and away.
-    let directions = bend_directions(guard, path, &servo.marks);
+    let directions = bend_directions(guard, path, servo.marks());
     BENDS_M
         .iter()
         .flat_map(|d| directions.iter().map(move |u| u * *d))
@@ -81,7 +81,7 @@ fn bend_directions(guard: &KeepOutGuard, path: &PosePath, marks: &[Point3; 4]) -
 /// start inside the grown margin the path may only leave it, each pose no deeper than the one before, and
 /// once out it stays out. `None` when not clear.
 fn clear(wide: &KeepOutGuard, servo: &Servo<4>, path: &PosePath, in_view: bool) -> Option<f64> {
-    let cfg = &servo.config;
+    let cfg = &servo.config();
     let step_s = path.duration_s(&cfg.limits, cfg.path_speed_fraction) / SAMPLES as f64;
     let pose_at = |i: u32| path.at(smoothstep(i as f64 / SAMPLES as f64));
     let std_at = |pose: &Pose| servo.filtered_pose_with_std(&ServoState::new(*pose)).1;
@@ -103,7 +103,7 @@ fn clear(wide: &KeepOutGuard, servo: &Servo<4>, path: &PosePath, in_view: bool) 
         };
         if !leaving
             || wide.check_estimated(&pose, &std, &twist, &cfg.limits, cfg.period_s, None).is_some()
-            || (in_view && !marks_in_view(servo.intrinsics(), &pose, &servo.marks))
+            || (in_view && !marks_in_view(servo.intrinsics(), &pose, servo.marks()))
         {
             return None;
         }
@@ -175,7 +175,7 @@ mod tests {
         // From one side of the cube to the other, the finger's lower half at the cube's height: straight
         // through it.
         let start = camera_at(&guard, -0.15, 0.0, 0.07);
-        let straight = PosePath::new(&start, &servo.goal.camera_T_gripper, &servo.marks);
+        let straight = PosePath::new(&start, &servo.goal().camera_T_gripper, servo.marks());
         assert!(deepest(&guard, &servo, &straight, 200) > 0.02);
         let routed = route(&guard, &servo, &straight);
         assert!(routed.path.bend().norm() > 0.0, "{routed:?}");
@@ -183,13 +183,13 @@ mod tests {
         // Clear at 4 times the route's own samples, ends kept, marks in view all along.
         assert_eq!(deepest(&guard, &servo, &routed.path, 4 * SAMPLES), 0.0);
         assert!(se3::distance(&routed.path.at(0.0), &start).1 < 1e-12);
-        assert!(se3::distance(&routed.path.at(1.0), &servo.goal.camera_T_gripper).1 < 1e-12);
+        assert!(se3::distance(&routed.path.at(1.0), &servo.goal().camera_T_gripper).1 < 1e-12);
         assert!((0..=100).all(|i| marks_in_view(&k(), &routed.path.at(i as f64 / 100.0), &marks())));
         // High above the cube the straight path stays.
         let high = PosePath::new(
             &camera_at(&guard, -0.15, 0.0, 0.3),
             &camera_at(&guard, 0.15, 0.0, 0.3),
-            &servo.marks,
+            servo.marks(),
         );
         assert_eq!(route(&guard, &servo, &high), Routed { path: high, leaves_at: 0.0 });
     }
@@ -205,12 +205,12 @@ mod tests {
         let start = camera_at(&guard, -(0.032 + 0.005 + grow / 2.0), 0.0, 0.07);
         let std = servo.filtered_pose_with_std(&ServoState::new(start)).1;
         assert!(guard.intrusion_at(&start, &std).is_some());
-        let away = PosePath::new(&start, &camera_at(&guard, -0.2, 0.0, 0.07), &servo.marks);
+        let away = PosePath::new(&start, &camera_at(&guard, -0.2, 0.0, 0.07), servo.marks());
         let routed = route(&guard, &servo, &away);
         assert!(routed.leaves_at > 0.0 && routed.leaves_at < 1.0, "{routed:?}");
         // Once the route says it is out, every later pose is clear of the guard's margin.
         let later =
-            PosePath::new(&routed.path.at(smoothstep(routed.leaves_at)), &routed.path.at(1.0), &servo.marks);
+            PosePath::new(&routed.path.at(smoothstep(routed.leaves_at)), &routed.path.at(1.0), servo.marks());
         assert_eq!(deepest(&guard, &servo, &later, 100), 0.0);
     }
 }

@@ -6,11 +6,34 @@
 use ros2::cell_node::{CellOptions, CellReport, run_cell};
 use ros2::controller::{CellServo, RunStatus};
 use ros2::goal::GoalSpec;
+use ros2::msg::TwistStamped;
 use ros2::servo_node::{ServoNodeOptions, ServoSummary, run_servo};
 use ros2::sim_cell::SimCell;
+use ros2::transport::{COMMAND_QOS, TWIST_TOPIC, Wire};
 use sim::scenario::Scenario;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Duration;
+
+/// Listens to the twist topic on another thread until `stop`: every twist received, in order.
+fn twist_listener(domain: u16, stop: Arc<AtomicBool>) -> std::thread::JoinHandle<Vec<[f64; 6]>> {
+    std::thread::spawn(move || {
+        let mut wire = Wire::new("twist_listener", domain).unwrap();
+        let twists = wire.subscription::<TwistStamped>(TWIST_TOPIC, &COMMAND_QOS).unwrap();
+        let mut got = Vec::new();
+        loop {
+            // The last take after `stop` collects what arrived meanwhile.
+            let last = stop.load(Ordering::SeqCst);
+            while let Ok(Some((t, _))) = twists.take() {
+                got.push(t.twist.to_array());
+            }
+            if last {
+                return got;
+            }
+            std::thread::sleep(Duration::from_millis(1));
+        }
+    })
+}
 
 /// A DDS domain of this test run's own (ports differ per domain), so concurrent runs do not meet.
 fn domain() -> u16 {
@@ -61,11 +84,47 @@ fn the_default_scenario_converges_over_the_wire() {
     assert_eq!(summary.braking_twists, 0, "{summary:?}");
 
     // Stopped in the middle of the approach: the servo brakes from its last twist to rest, within the
-    // acceleration limits, before the final zero twist.
+    // acceleration limits, before the final zero twist. A third node on the twist topic sees them all.
+    let stop_listener = Arc::new(AtomicBool::new(false));
+    let listener = twist_listener(domain, stop_listener.clone());
+    std::thread::sleep(Duration::from_millis(500));
     let mut cell = SimCell::new(&Scenario::default()).unwrap();
     let (report, summary) = cell_and_servo(&mut cell, goal, domain, 12);
-    eprintln!("cell {report:?}\nservo {summary:?}");
+    std::thread::sleep(Duration::from_millis(200));
+    stop_listener.store(true, Ordering::SeqCst);
+    let heard = listener.join().unwrap();
+    eprintln!("cell {report:?}\nservo {summary:?}\nheard {heard:?}");
     assert_eq!(report.servo_status, "running", "{report:?}");
     assert_eq!((summary.status, summary.stop_reason.as_deref()), (RunStatus::Stopped, Some("shutdown")));
     assert!(summary.braking_twists >= 2 && summary.final_twist_acknowledged, "{summary:?}");
+    // The tail heard: the last twist of the run, the braking twists, the final zero.
+    let braking = summary.braking_twists as usize;
+    assert!(heard.len() >= braking + 2, "{} twists heard, {braking} braking", heard.len());
+    let tail = &heard[heard.len() - braking - 2..];
+    assert_eq!(tail[tail.len() - 1], [0.0; 6], "the final twist is zero");
+    assert_ne!(tail[0], [0.0; 6], "the run's last twist was moving");
+    let (limits, dt) = (goal.config.limits, goal.config.period_s);
+    let norms = |t: &[f64; 6]| {
+        (t[..3].iter().map(|v| v * v).sum::<f64>().sqrt(), t[3..].iter().map(|v| v * v).sum::<f64>().sqrt())
+    };
+    for (i, pair) in tail.windows(2).enumerate() {
+        let (v, w) = norms(&pair[1]);
+        assert!(
+            v <= limits.linear_speed * (1.0 + 1e-9) && w <= limits.angular_speed * (1.0 + 1e-9),
+            "twist {i}: {v} m/s, {w} rad/s"
+        );
+        let change: [f64; 6] = std::array::from_fn(|k| pair[1][k] - pair[0][k]);
+        let (dv, dw) = norms(&change);
+        assert!(
+            dv <= limits.linear_accel * dt * (1.0 + 1e-9) && dw <= limits.angular_accel * dt * (1.0 + 1e-9),
+            "braking step {i}: {:.4} m/s² and {:.4} rad/s², limits {} and {}",
+            dv / dt,
+            dw / dt,
+            limits.linear_accel,
+            limits.angular_accel
+        );
+        // Braking: the speed never grows.
+        let (v0, w0) = norms(&pair[0]);
+        assert!(v <= v0 * (1.0 + 1e-12) && w <= w0 * (1.0 + 1e-12), "braking step {i} speeds up");
+    }
 }

@@ -98,7 +98,7 @@ impl<const N: usize> Servo<N> {
         image: &[Point2; N],
         tracker: &mut P,
     ) -> Result<StepOutput, StepError> {
-        self.config.validate().map_err(|field| StepError::Config { field })?;
+        self.config().validate().map_err(|field| StepError::Config { field })?;
         check_image(image)?;
         check_state(state)?;
         Ok(self.step(state, image, tracker))

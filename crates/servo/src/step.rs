@@ -434,14 +434,14 @@ pub struct StepOutput {
 /// camera guess is a new servo), so the step never checks them again.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Servo<const N: usize> {
-    /// Parameters.
-    pub config: ServoConfig,
-    /// The marks in the gripper frame G (m).
-    pub marks: [Point3; N],
+    /// Parameters, checked by [`Servo::new`] and [`Servo::with_goal`].
+    config: ServoConfig,
+    /// The marks in the gripper frame G (m), checked by [`Servo::new`].
+    marks: [Point3; N],
     /// The controller's intrinsics (a guess; not necessarily the true ones), checked by [`Servo::new`].
     intrinsics: CheckedIntrinsics,
-    /// The goal.
-    pub goal: Goal<N>,
+    /// The goal, checked by [`Servo::new`] and [`Servo::with_goal`].
+    goal: Goal<N>,
 }
 
 /// Why a servo cannot be built.
@@ -462,6 +462,37 @@ pub enum ServoError {
         /// Index of the mark.
         mark: usize,
     },
+    /// A goal pixel is not finite.
+    #[error("goal.image[{mark}]: not a finite pixel")]
+    NonFiniteGoal {
+        /// Index of the mark.
+        mark: usize,
+    },
+    /// A goal pixel is outside the image of the intrinsics.
+    #[error("goal.image[{mark}] = ({x:.1}, {y:.1}) px: outside the {width}x{height} image")]
+    GoalOutsideImage {
+        /// Index of the mark.
+        mark: usize,
+        /// The pixel (px).
+        x: f64,
+        /// The pixel (px).
+        y: f64,
+        /// The image's width (px).
+        width: u32,
+        /// The image's height (px).
+        height: u32,
+    },
+    /// The goal's `camera_T_gripper` is not a finite pose.
+    #[error("goal.camera_T_gripper: not a finite pose")]
+    NonFiniteGoalPose,
+    /// A goal of another number of marks than the servo's.
+    #[error("the goal has {got} marks, the servo {need}")]
+    GoalMarkCount {
+        /// Marks in the goal.
+        got: usize,
+        /// Marks of the servo.
+        need: usize,
+    },
 }
 
 impl<const N: usize> Servo<N> {
@@ -478,12 +509,47 @@ impl<const N: usize> Servo<N> {
         if let Some(mark) = marks.iter().position(|b| !b.iter().all(|v| v.is_finite())) {
             return Err(ServoError::NonFiniteMark { mark });
         }
+        check_goal(&intrinsics, &goal)?;
         Ok(Self { config, marks, intrinsics, goal })
     }
 
-    /// The same servo (marks, intrinsics) with `config` and to `goal`: the next phase of a grasp.
-    pub fn with_goal(&self, config: ServoConfig, goal: Goal<N>) -> Self {
-        Self { config, goal, ..*self }
+    /// The same servo (marks, intrinsics) with `config` and to `goal`: the next phase of a grasp; an error
+    /// when the parameters or the goal are invalid (as in [`Servo::new`]).
+    pub fn with_goal(&self, config: ServoConfig, goal: Goal<N>) -> Result<Self, ServoError> {
+        config.validate().map_err(|field| ServoError::Config { field })?;
+        check_goal(&self.intrinsics, &goal)?;
+        Ok(Self { config, goal, ..*self })
+    }
+
+    /// [`Self::with_goal`] with the goal's pixels as a slice (a goal read from a file or a message): an
+    /// error also when their count is not the servo's `N`.
+    pub fn with_goal_pixels(
+        &self,
+        config: ServoConfig,
+        image: &[Point2],
+        camera_T_gripper: Pose,
+    ) -> Result<Self, ServoError> {
+        let image: [Point2; N] =
+            image.try_into().map_err(|_| ServoError::GoalMarkCount { got: image.len(), need: N })?;
+        self.with_goal(config, Goal { image, camera_T_gripper })
+    }
+
+    /// The parameters.
+    #[inline]
+    pub fn config(&self) -> &ServoConfig {
+        &self.config
+    }
+
+    /// The marks in the gripper frame G (m).
+    #[inline]
+    pub fn marks(&self) -> &[Point3; N] {
+        &self.marks
+    }
+
+    /// The goal.
+    #[inline]
+    pub fn goal(&self) -> &Goal<N> {
+        &self.goal
     }
 
     /// The controller's intrinsics.
@@ -497,6 +563,24 @@ impl<const N: usize> Servo<N> {
     pub fn checked_intrinsics(&self) -> &CheckedIntrinsics {
         &self.intrinsics
     }
+}
+
+/// A goal's checks: finite pixels inside the image of `k`, a finite pose.
+fn check_goal<const N: usize>(k: &Intrinsics, goal: &Goal<N>) -> Result<(), ServoError> {
+    for (mark, p) in goal.image.iter().enumerate() {
+        if !(p.x.is_finite() && p.y.is_finite()) {
+            return Err(ServoError::NonFiniteGoal { mark });
+        }
+        if k.border_margin(p) < 0.0 {
+            let (x, y, width, height) = (p.x, p.y, k.width, k.height);
+            return Err(ServoError::GoalOutsideImage { mark, x, y, width, height });
+        }
+    }
+    let pose = &goal.camera_T_gripper;
+    if !(pose.translation.vector.iter().chain(pose.rotation.coords.iter()).all(|v| v.is_finite())) {
+        return Err(ServoError::NonFiniteGoalPose);
+    }
+    Ok(())
 }
 
 /// Whether the paper's law (not the planned path) serves this step.

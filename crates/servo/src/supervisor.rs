@@ -108,10 +108,10 @@ impl<const N: usize, const H: usize> Supervisor<N, H> {
         if frame_s > now_s + 1e-9 {
             return Err(StepError::FrameFromTheFuture { ahead_s: frame_s - now_s });
         }
-        servo.config.validate().map_err(|field| StepError::Config { field })?;
+        servo.config().validate().map_err(|field| StepError::Config { field })?;
         check_image(image)?;
         check_state(&self.state)?;
-        let frame = self.watchdog.observe(frame_s, now_s, servo.config.period_s);
+        let frame = self.watchdog.observe(frame_s, now_s, servo.config().period_s);
         let step = match frame {
             Freshness::New => Some(self.servo_new_frame(servo, image, (frame_s, now_s), tracker)),
             Freshness::Repeated { .. } => None,
@@ -122,7 +122,7 @@ impl<const N: usize, const H: usize> Supervisor<N, H> {
         };
         if step.is_none() && matches!(frame, Freshness::Repeated { .. }) {
             self.state.twist =
-                decelerate_to_rest(&self.state.twist, &servo.config.limits, servo.config.period_s);
+                decelerate_to_rest(&self.state.twist, &servo.config().limits, servo.config().period_s);
         }
         let twist = step.map_or(self.state.twist, |s| s.twist.to_vector());
         self.predictor.record(now_s, &twist);
@@ -140,7 +140,7 @@ impl<const N: usize, const H: usize> Supervisor<N, H> {
 
     /// One period without a usable frame (the marks lost): the deceleration to rest.
     pub fn without_marks(&mut self, servo: &Servo<N>, now_s: f64) -> SupervisedOutput {
-        let cfg = &servo.config;
+        let cfg = &servo.config();
         self.state.twist = decelerate_to_rest(&self.state.twist, &cfg.limits, cfg.period_s);
         self.predictor.record(now_s, &self.state.twist);
         let age_s = self.watchdog.newest_s().map_or(f64::INFINITY, |t| now_s - t);
@@ -170,7 +170,7 @@ impl<const N: usize, const H: usize> Supervisor<N, H> {
             Some((t, p)) => p * self.predictor.motion_between(t, frame_s),
             None => self.state.camera_T_gripper,
         };
-        let Ok(tracked) = tracker.track(servo.checked_intrinsics(), &servo.marks, image, &warm) else {
+        let Ok(tracked) = tracker.track(servo.checked_intrinsics(), &servo.marks(), image, &warm) else {
             // The step's own stop for a frame it cannot track.
             return servo.step(&mut self.state, image, tracker);
         };
@@ -181,8 +181,8 @@ impl<const N: usize, const H: usize> Supervisor<N, H> {
         self.frame_pose = Some((frame_s, tracked));
         let predicted = tracked * motion;
         let seen = match (
-            project_marks(servo.intrinsics(), &predicted, &servo.marks),
-            project_marks(servo.intrinsics(), &tracked, &servo.marks),
+            project_marks(servo.intrinsics(), &predicted, &servo.marks()),
+            project_marks(servo.intrinsics(), &tracked, &servo.marks()),
         ) {
             (Ok(a), Ok(b)) => std::array::from_fn(|j| image[j] + (a[j] - b[j])),
             // A predicted mark behind the camera: the step's depth test on the predicted pose stops.

@@ -23,7 +23,7 @@ fn run(mode: JacobianMode, start: Pose, goal: Pose) -> Run {
         &Intrinsics::centred(800.0, 640, 480),
         &goal,
     );
-    let (k, m, s_goal) = (*servo.intrinsics(), servo.marks, servo.goal.image);
+    let (k, m, s_goal) = (*servo.intrinsics(), servo.marks(), servo.goal().image);
     let s0 = project_marks(&k, &start, &m).unwrap();
     let (start_est, _) = estimate_pose(&k, &m, &s0).unwrap();
     let mut state = ServoState::new(start_est);
@@ -52,7 +52,7 @@ fn run(mode: JacobianMode, start: Pose, goal: Pose) -> Run {
                 max_path_deviation_px: dev,
             };
         }
-        pose = out.twist.integrate(&pose, servo.config.period_s);
+        pose = out.twist.integrate(&pose, servo.config().period_s);
         dz = dz.max(((pose * c).z - z0).abs());
     }
 }
@@ -131,4 +131,58 @@ fn default_converges_from_random_poses_up_to_120_degrees() {
         let r = run(JacobianMode::Planned, start, goal);
         assert_eq!(r.status, Status::Converged, "trial {i}: {:?}", r.status);
     }
+}
+
+/// The estimator as a public caller reaches it: `estimation::pose::track_pose_with_options`, which checks the
+/// intrinsics on every call (the servo's tracker takes them checked once).
+struct CheckingEveryFrame(ParaperspectiveTracker);
+
+impl PoseTracker<4> for CheckingEveryFrame {
+    fn track(
+        &mut self,
+        intrinsics: &CheckedIntrinsics,
+        model: &[Point3; 4],
+        image: &[geometry::Point2; 4],
+        previous: &Pose,
+    ) -> Result<Pose, TrackError> {
+        estimation::pose::track_pose_with_options(intrinsics.get(), model, image, previous, &self.0.options)
+            .map_err(|_| TrackError::Estimator("refused"))
+    }
+}
+
+/// The intrinsics checked once change nothing: with 0.5 px of noise, every step of a whole grasp (the
+/// planned path, the switch, the filtered stop) gives the same output and state, bit for bit, as the
+/// estimator that checks them on every frame.
+#[test]
+fn the_tracker_with_intrinsics_checked_once_steps_bit_for_bit_as_the_checking_estimator() {
+    use rand::{RngExt, SeedableRng};
+    let k = Intrinsics::centred(800.0, 640, 480);
+    let (goal, start) = about_optical_axis(60.0);
+    let servo = servo_towards(ServoConfig { noise_px: 0.5, ..Default::default() }, &k, &goal);
+    let m = *servo.marks();
+    let (start_est, _) = estimate_pose(&k, &m, &project_marks(&k, &start, &m).unwrap()).unwrap();
+    let (mut a, mut b) = (ServoState::new(start_est), ServoState::new(start_est));
+    let mut fast = ParaperspectiveTracker::default();
+    let mut checking = CheckingEveryFrame(ParaperspectiveTracker::default());
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+    let mut pose = start;
+    let mut steps = 0;
+    loop {
+        let s = project_marks(&k, &pose, &m)
+            .unwrap()
+            .map(|p| p + nalgebra::Vector2::new(rng.random_range(-0.8..0.8), rng.random_range(-0.8..0.8)));
+        // Compared as printed (every float's shortest round-trip form, so bit for bit, NaN included).
+        let out = servo.step(&mut a, &s, &mut fast);
+        let other = servo.step(&mut b, &s, &mut checking);
+        assert_eq!(format!("{out:?}"), format!("{other:?}"), "step {steps}");
+        assert_eq!(format!("{a:?}"), format!("{b:?}"), "state after step {steps}");
+        steps += 1;
+        if out.status != Status::Running || steps > 3000 {
+            assert_eq!(out.status, Status::Converged);
+            break;
+        }
+        pose = out.twist.integrate(&pose, servo.config().period_s);
+    }
+    assert!(steps > 50, "{steps} steps");
+    eprintln!("{steps} steps alike");
 }

@@ -51,7 +51,7 @@ fn run(config: ServoConfig, start: Pose, goal: Pose, seed: u64) -> End {
                 status: out.status,
                 iterations: state.iteration,
                 finish_steps,
-                final_px: common::rms_px(&k, &pose, &m, &servo.goal.image),
+                final_px: common::rms_px(&k, &pose, &m, &servo.goal().image),
                 translation_m: se3::distance(&pose, &goal).1,
                 rotation_rad: se3::distance(&pose, &goal).0,
             };

@@ -62,8 +62,8 @@ fn run(mode: JacobianMode, plant_s: f64, predicted_s: f64) -> Outcome {
         &Intrinsics::centred(800.0, 640, 480),
         &goal,
     );
-    let (k, m) = (*servo.intrinsics(), servo.marks);
-    let dt = servo.config.period_s;
+    let (k, m) = (*servo.intrinsics(), servo.marks());
+    let dt = servo.config().period_s;
     let (start_est, _) = estimate_pose(&k, &m, &project_marks(&k, &start, &m).unwrap()).unwrap();
     let loop_config = SupervisorConfig { latency_s: predicted_s, ..Default::default() };
     let mut sup = Supervisor::<4>::new(ServoState::new(start_est), loop_config).unwrap();

@@ -126,7 +126,7 @@ proptest! {
         let mut tracker = ParaperspectiveTracker::default();
         let out = servo.step_checked(&mut state, &image, &mut tracker).unwrap();
         let t = out.twist.to_vector();
-        prop_assert!(servo.config.limits.admits(&t), "{:?}: {t}", out.status);
+        prop_assert!(servo.config().limits.admits(&t), "{:?}: {t}", out.status);
         prop_assert_eq!(state.twist, t);
     }
 
@@ -143,8 +143,8 @@ proptest! {
         let mut tracker = ParaperspectiveTracker::default();
         let out = servo.step_checked(&mut state, &image, &mut tracker).unwrap();
         let t = out.twist.to_vector();
-        let lim = servo.config.limits;
-        let dt = servo.config.period_s;
+        let lim = servo.config().limits;
+        let dt = servo.config().period_s;
         let d = t - previous;
         prop_assert!(lim.admits(&t));
         prop_assert!(d.fixed_rows::<3>(0).norm() <= lim.linear_accel * dt * (1.0 + 1e-9), "{:?}: {d}", out.status);
@@ -190,7 +190,7 @@ fn non_finite_states_and_images_are_refused_and_change_nothing() {
     // And 1e308, finite, is brought onto the limits.
     let (servo, mut state, image) = setup(&c, Vec6::new(1e308, -1e308, 0.0, 0.0, 1e308, 0.0));
     let out = servo.step_checked(&mut state, &image, &mut tracker).unwrap();
-    assert!(servo.config.limits.admits(&out.twist.to_vector()), "{:?}", out.twist);
+    assert!(servo.config().limits.admits(&out.twist.to_vector()), "{:?}", out.twist);
 }
 
 /// A servo is built only with valid intrinsics, parameters and marks: each bad one is named.
@@ -214,6 +214,50 @@ fn a_servo_with_bad_intrinsics_parameters_or_marks_is_refused() {
         Err(ServoError::NonFiniteMark { mark: 2 })
     );
     // The next phase keeps the marks and the intrinsics.
-    let next = ok.with_goal(ServoConfig { noise_px: 0.3, ..Default::default() }, goal);
-    assert_eq!((next.intrinsics(), next.marks, next.config.noise_px), (&k, m, 0.3));
+    let next = ok.with_goal(ServoConfig { noise_px: 0.3, ..Default::default() }, goal).unwrap();
+    assert_eq!((next.intrinsics(), next.marks(), next.config().noise_px), (&k, &m, 0.3));
+    assert_eq!(next.goal(), &goal);
+}
+
+/// The goal of a servo, at its construction and for the next phase, is checked: finite pixels inside the
+/// image, a finite pose, the servo's number of marks, valid parameters; each bad one is named.
+#[test]
+fn a_goal_outside_the_image_non_finite_or_of_another_size_is_refused() {
+    let k = Intrinsics::new(800.0, 800.0, 320.0, 240.0, 640, 480);
+    let m = marks();
+    let pose = Pose::translation(0.0, 0.0, 0.6);
+    let goal = Goal { image: project_marks(&k, &pose, &m).unwrap(), camera_T_gripper: pose };
+    let ok = Servo::new(ServoConfig::default(), m, k, goal).unwrap();
+    let config = ServoConfig::default();
+    let mut nan = goal;
+    nan.image[1].x = f64::NAN;
+    assert_eq!(ok.with_goal(config, nan), Err(ServoError::NonFiniteGoal { mark: 1 }));
+    assert_eq!(Servo::new(config, m, k, nan), Err(ServoError::NonFiniteGoal { mark: 1 }));
+    // The image spans pixel centres 0..639 by 0..479, half a pixel beyond them at the borders.
+    for (x, y, inside) in
+        [(-0.5, 10.0, true), (-0.6, 10.0, false), (639.5, 479.5, true), (100.0, 479.6, false)]
+    {
+        let mut g = goal;
+        g.image[3] = Point2::new(x, y);
+        let got = ok.with_goal(config, g);
+        if inside {
+            assert!(got.is_ok(), "({x}, {y}): {got:?}");
+        } else {
+            assert!(
+                matches!(got, Err(ServoError::GoalOutsideImage { mark: 3, width: 640, height: 480, .. })),
+                "({x}, {y}): {got:?}"
+            );
+        }
+    }
+    let mut far = goal;
+    far.camera_T_gripper.translation.vector.z = f64::INFINITY;
+    assert_eq!(ok.with_goal(config, far), Err(ServoError::NonFiniteGoalPose));
+    let bad = ServoConfig { damping: 0.0, ..config };
+    assert_eq!(ok.with_goal(bad, goal), Err(ServoError::Config { field: "damping" }));
+    // From a slice: the count is checked, then the rest as above.
+    assert_eq!(
+        ok.with_goal_pixels(config, &goal.image[..3], pose),
+        Err(ServoError::GoalMarkCount { got: 3, need: 4 })
+    );
+    assert_eq!(ok.with_goal_pixels(config, &goal.image, pose), ok.with_goal(config, goal));
 }

@@ -37,7 +37,7 @@ struct Moving {
 }
 
 fn ten_live_frames(servo: &Servo<4>, start: Pose) -> Moving {
-    let (k, m, dt) = (*servo.intrinsics(), servo.marks, servo.config.period_s);
+    let (k, m, dt) = (*servo.intrinsics(), servo.marks(), servo.config().period_s);
     let mut sup = Supervisor::<4>::new(ServoState::new(start), SupervisorConfig::default()).unwrap();
     let mut tracker = ParaperspectiveTracker::default();
     let (mut pose, mut previous, mut last_image) = (start, Vec6::zeros(), [Point2::origin(); 4]);
@@ -55,8 +55,8 @@ fn ten_live_frames(servo: &Servo<4>, start: Pose) -> Moving {
 #[test]
 fn a_stalled_camera_decelerates_then_stops() {
     let (servo, start, _) = setup();
-    let (k, m, dt) = (*servo.intrinsics(), servo.marks, servo.config.period_s);
-    let lim = servo.config.limits;
+    let (k, m, dt) = (*servo.intrinsics(), servo.marks(), servo.config().period_s);
+    let lim = servo.config().limits;
     // Ten live frames get the gripper moving.
     let Moving { mut sup, mut tracker, pose, mut previous, last_image } = ten_live_frames(&servo, start);
     assert!(norms(&previous).0 > 0.05, "{previous}");
@@ -92,7 +92,7 @@ fn a_stalled_camera_decelerates_then_stops() {
 #[test]
 fn lost_marks_decelerate_to_rest_within_the_limits() {
     let (servo, start, _) = setup();
-    let (dt, lim) = (servo.config.period_s, servo.config.limits);
+    let (dt, lim) = (servo.config().period_s, servo.config().limits);
     let Moving { mut sup, mut previous, .. } = ten_live_frames(&servo, start);
     let n = steps_to_rest(&previous, &lim, dt);
     assert!(n > 0);
@@ -108,7 +108,7 @@ fn lost_marks_decelerate_to_rest_within_the_limits() {
 #[test]
 fn bad_time_stamps_are_refused_and_change_nothing() {
     let (servo, start, _) = setup();
-    let image = project_marks(servo.intrinsics(), &start, &servo.marks).unwrap();
+    let image = project_marks(servo.intrinsics(), &start, &servo.marks()).unwrap();
     let mut sup = Supervisor::<4>::new(ServoState::new(start), SupervisorConfig::default()).unwrap();
     let mut tracker = ParaperspectiveTracker::default();
     let before = sup;

@@ -23,7 +23,9 @@ impl Controller {
             Phase::PreGrasp => goals.pre_grasp.unwrap_or(goals.grasp),
             Phase::Grasp | Phase::Close => goals.grasp,
         };
+        let grasp = Self::servo_for(&self.config, Phase::Grasp, goals.grasp, k, self.marks)?;
         self.servo = Self::servo_for(&self.config, self.phase, goal, k, self.marks)?;
+        self.grasp = grasp;
         self.goals = goals;
         self.intrinsics = k;
         if let Some(sup) = &mut self.supervisor {

@@ -124,6 +124,9 @@ reasons! {
         /// The marks' plate faces away from the camera: its normal is this far (deg) from the direction to
         /// the camera, more than `world::MAX_START_FACING_DEG`.
         FacingAway(f64) => ("the marks' plate faces away from the camera at the start ({0:.0} deg from it)"),
+        /// Two marks' disks touch in the image (a drawn start): marks `{0}` and `{1}`, their centres this
+        /// far apart (px).
+        MarksTouch(usize, usize, f64) => ("marks {0} and {1} touch in the image at the start ({2:.1} px apart)"),
     }
 
     /// Reasons a calibration run fails.

@@ -250,6 +250,21 @@ impl World {
         })
     }
 
+    /// Two marks whose disks' images (radius `f r / z` at each one's depth, as in
+    /// [`Self::mark_disks_inside`]) come closer than [`START_DISK_MARGIN_PX`] on each side, and their
+    /// centres' distance (px): the detector sees one blob there (a start showing that stops
+    /// `marks_not_found` at its first frame); `None` when every pair is apart.
+    fn touching_disks(&self, base_T_gripper: &Pose, s: &[Point2; 4]) -> Option<(usize, usize, f64)> {
+        let camera_T_gripper = self.camera_T_base * base_T_gripper;
+        let (k, r) = (&self.k_true, self.scenario.camera.mark_radius_m);
+        let radius: [f64; 4] =
+            std::array::from_fn(|j| k.fx.max(k.fy) * r / (camera_T_gripper * self.marks[j]).z.max(1e-9));
+        (0..4).flat_map(|i| (i + 1..4).map(move |j| (i, j))).find_map(|(i, j)| {
+            let d = (s[i] - s[j]).norm();
+            (d < radius[i] + radius[j] + 2.0 * START_DISK_MARGIN_PX).then_some((i, j, d))
+        })
+    }
+
     /// The marks' centroid in G (m).
     pub fn marks_centroid(&self) -> Point3 {
         Point3::from(self.marks.iter().fold(Vec3::zeros(), |a, p| a + p.coords) / 4.0)
@@ -307,7 +322,8 @@ impl World {
     }
 
     /// The start's joints, or why it is refused; a `drawn` start (random) also needs its marks' whole disks
-    /// inside the image ([`Self::mark_disks_inside`]; a given start, their centres 5 px inside).
+    /// inside the image ([`Self::mark_disks_inside`]; a given start, their centres 5 px inside) and apart
+    /// ([`Self::touching_disks`]).
     fn feasible_start(
         &self,
         base_T_start: &Pose,
@@ -323,6 +339,9 @@ impl World {
         };
         if !inside {
             return Err(StartRejected::MarkOutside(s.map(|p| (p.x.round(), p.y.round()))));
+        }
+        if drawn && let Some((i, j, d)) = self.touching_disks(base_T_start, &s) {
+            return Err(StartRejected::MarksTouch(i, j, d));
         }
         if self.penetration(base_T_start, self.scenario.gripper.opening_m) > CONTACT_TOLERANCE_M {
             return Err(StartRejected::Collides);

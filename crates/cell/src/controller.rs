@@ -275,7 +275,7 @@ impl Controller {
 
     /// The goal being servoed to.
     pub fn goal(&self) -> &Goal<4> {
-        &self.servo.goal()
+        self.servo.goal()
     }
 
     /// The goals.

@@ -170,7 +170,7 @@ impl<const N: usize, const H: usize> Supervisor<N, H> {
             Some((t, p)) => p * self.predictor.motion_between(t, frame_s),
             None => self.state.camera_T_gripper,
         };
-        let Ok(tracked) = tracker.track(servo.checked_intrinsics(), &servo.marks(), image, &warm) else {
+        let Ok(tracked) = tracker.track(servo.checked_intrinsics(), servo.marks(), image, &warm) else {
             // The step's own stop for a frame it cannot track.
             return servo.step(&mut self.state, image, tracker);
         };
@@ -181,8 +181,8 @@ impl<const N: usize, const H: usize> Supervisor<N, H> {
         self.frame_pose = Some((frame_s, tracked));
         let predicted = tracked * motion;
         let seen = match (
-            project_marks(servo.intrinsics(), &predicted, &servo.marks()),
-            project_marks(servo.intrinsics(), &tracked, &servo.marks()),
+            project_marks(servo.intrinsics(), &predicted, servo.marks()),
+            project_marks(servo.intrinsics(), &tracked, servo.marks()),
         ) {
             (Ok(a), Ok(b)) => std::array::from_fn(|j| image[j] + (a[j] - b[j])),
             // A predicted mark behind the camera: the step's depth test on the predicted pose stops.

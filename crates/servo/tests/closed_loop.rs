@@ -24,8 +24,8 @@ fn run(mode: JacobianMode, start: Pose, goal: Pose) -> Run {
         &goal,
     );
     let (k, m, s_goal) = (*servo.intrinsics(), servo.marks(), servo.goal().image);
-    let s0 = project_marks(&k, &start, &m).unwrap();
-    let (start_est, _) = estimate_pose(&k, &m, &s0).unwrap();
+    let s0 = project_marks(&k, &start, m).unwrap();
+    let (start_est, _) = estimate_pose(&k, m, &s0).unwrap();
     let mut state = ServoState::new(start_est);
     let mut tracker = ParaperspectiveTracker::default();
     let mut pose = start;
@@ -34,7 +34,7 @@ fn run(mode: JacobianMode, start: Pose, goal: Pose) -> Run {
     let mut dz: f64 = 0.0;
     let mut dev: f64 = 0.0;
     loop {
-        let s = project_marks(&k, &pose, &m).unwrap();
+        let s = project_marks(&k, &pose, m).unwrap();
         for j in 0..4 {
             // Distance of the mark to the straight segment s0 -> s*.
             let a = s0[j].coords;
@@ -47,7 +47,7 @@ fn run(mode: JacobianMode, start: Pose, goal: Pose) -> Run {
             return Run {
                 status: out.status,
                 iterations: state.iteration,
-                final_px: common::rms_px(&k, &pose, &m, &s_goal),
+                final_px: common::rms_px(&k, &pose, m, &s_goal),
                 largest_depth_change_m: dz,
                 max_path_deviation_px: dev,
             };

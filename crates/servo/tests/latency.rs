@@ -64,7 +64,7 @@ fn run(mode: JacobianMode, plant_s: f64, predicted_s: f64) -> Outcome {
     );
     let (k, m) = (*servo.intrinsics(), servo.marks());
     let dt = servo.config().period_s;
-    let (start_est, _) = estimate_pose(&k, &m, &project_marks(&k, &start, &m).unwrap()).unwrap();
+    let (start_est, _) = estimate_pose(&k, m, &project_marks(&k, &start, m).unwrap()).unwrap();
     let loop_config = SupervisorConfig { latency_s: predicted_s, ..Default::default() };
     let mut sup = Supervisor::<4>::new(ServoState::new(start_est), loop_config).unwrap();
     let mut tracker = ParaperspectiveTracker::default();
@@ -74,7 +74,7 @@ fn run(mode: JacobianMode, plant_s: f64, predicted_s: f64) -> Outcome {
     let mut overshoot: f64 = f64::NEG_INFINITY;
     for period in 0..3000u32 {
         let now = period as f64 * dt;
-        let image = project_marks(&k, &arm.pose, &m).unwrap();
+        let image = project_marks(&k, &arm.pose, m).unwrap();
         let out = sup.step(&servo, &image, now, now, &mut tracker).unwrap();
         arm.command(now, plant_s, out.twist.to_vector());
         let status = out.step.map_or(Status::Running, |s| s.status);

@@ -43,7 +43,7 @@ fn ten_live_frames(servo: &Servo<4>, start: Pose) -> Moving {
     let (mut pose, mut previous, mut last_image) = (start, Vec6::zeros(), [Point2::origin(); 4]);
     for i in 0..10 {
         let now = i as f64 * dt;
-        last_image = project_marks(&k, &pose, &m).unwrap();
+        last_image = project_marks(&k, &pose, m).unwrap();
         let out = sup.step(servo, &last_image, now, now, &mut tracker).unwrap();
         assert_eq!(out.frame, Freshness::New);
         previous = out.twist.to_vector();
@@ -83,7 +83,7 @@ fn a_stalled_camera_decelerates_then_stops() {
     }
     // A new frame revives the servo.
     let now = 20.0 * dt;
-    let image = project_marks(&k, &pose, &m).unwrap();
+    let image = project_marks(&k, &pose, m).unwrap();
     let out = sup.step(&servo, &image, now, now, &mut tracker).unwrap();
     assert_eq!(out.frame, Freshness::New);
     assert!(out.step.is_some());
@@ -108,7 +108,7 @@ fn lost_marks_decelerate_to_rest_within_the_limits() {
 #[test]
 fn bad_time_stamps_are_refused_and_change_nothing() {
     let (servo, start, _) = setup();
-    let image = project_marks(servo.intrinsics(), &start, &servo.marks()).unwrap();
+    let image = project_marks(servo.intrinsics(), &start, servo.marks()).unwrap();
     let mut sup = Supervisor::<4>::new(ServoState::new(start), SupervisorConfig::default()).unwrap();
     let mut tracker = ParaperspectiveTracker::default();
     let before = sup;

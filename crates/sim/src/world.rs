@@ -480,4 +480,28 @@ mod tests {
             );
         }
     }
+
+    /// At the pre-grasp no two mark disks touch; a mark's pixel moved to within the two disks' radii plus
+    /// [`START_DISK_MARGIN_PX`] on each side of another's is refused, just beyond it kept.
+    #[test]
+    fn a_start_with_two_mark_disks_touching_is_refused() {
+        let world = World::new(&Scenario::default()).unwrap();
+        let pose = world.base_T_pregrasp;
+        let s = world.true_image(&pose).unwrap();
+        assert_eq!(world.touching_disks(&pose, &s), None);
+        let c_T = world.camera_T_base * pose;
+        let (k, r) = (&world.k_true, world.scenario.camera.mark_radius_m);
+        let radius = |j: usize| k.fx.max(k.fy) * r / (c_T * world.marks[j]).z;
+        let touch = radius(0) + radius(3) + 2.0 * START_DISK_MARGIN_PX;
+        for (d, refused) in [(touch - 0.1, true), (touch + 0.1, false)] {
+            let mut moved = s;
+            moved[3] = s[0] + nalgebra::Vector2::new(0.6, 0.8) * d;
+            let got = world.touching_disks(&pose, &moved);
+            assert_eq!(got.is_some(), refused, "{d} px apart: {got:?}");
+            if let Some((i, j, at)) = got {
+                assert_eq!((i, j), (0, 3));
+                assert!((at - d).abs() < 1e-9);
+            }
+        }
+    }
 }

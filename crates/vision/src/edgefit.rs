@@ -34,6 +34,7 @@ use crate::segments::GrayView;
 use crate::wireframe::{WireframeView, project_wireframe};
 use geometry::Point2;
 use geometry::polyhedron::Polyhedron;
+use nalgebra::Vector2;
 
 /// Margin beyond the search range within which another predicted edge of about the same direction makes a
 /// sample ambiguous (left out), pixels.
@@ -114,15 +115,43 @@ pub(crate) fn derivative_profile(
     out[..m].fill(0.0);
     let mut reads = [0.0f64; (2 * MAX_SHARED_PROFILE + 2) as usize];
     for t in [-1.0, 0.0, 1.0] {
-        let c = q + d * t;
-        for (j, r) in reads[..m + 1].iter_mut().enumerate() {
-            *r = bilinear(img, c + n * (j as f64 - k as f64 - 0.5))?;
-        }
+        let (c, kf, line) = (q + d * t, k as f64, &mut reads[..m + 1]);
+        crate::simd::avx2_or_generic!(line_reads(img: &GrayView<'_>, c: Point2, n: Vector2<f64>, kf: f64, line: &mut [f64]) -> Option<()>)?;
         for (j, o) in out[..m].iter_mut().enumerate() {
             *o += reads[j + 1] - reads[j];
         }
     }
     out[..m].iter_mut().for_each(|o| *o /= 3.0);
+    Some(())
+}
+
+/// [`bilinear`] at `c + n (j - k - 0.5)` for `j = 0..reads.len()` (the reads of [`derivative_profile`] along
+/// one line), the same values; None when one leaves the image. Each coordinate of the read point, rounding
+/// included, is monotone in the offset, so the line's two ends bound every read: one image test per line,
+/// and each read's 2x2 pixels are one slice.
+#[inline(always)]
+fn line_reads(img: &GrayView<'_>, c: Point2, n: Vector2<f64>, k: f64, reads: &mut [f64]) -> Option<()> {
+    let at = |j: usize| c + n * (j as f64 - k - 0.5);
+    let Some(last) = reads.len().checked_sub(1) else {
+        return Some(());
+    };
+    let (w, h) = (img.width() as f64, img.height() as f64);
+    let inside = |p: Point2| p.x >= 0.0 && p.y >= 0.0 && p.x < w - 1.0 && p.y < h - 1.0;
+    if !(inside(at(0)) && inside(at(last))) {
+        return None;
+    }
+    let (data, stride) = (img.data(), img.stride());
+    for (j, r) in reads.iter_mut().enumerate() {
+        let p = at(j);
+        // Truncation is the floor here (both coordinates are non-negative), as in `bilinear`.
+        let (x0, y0) = (p.x as usize, p.y as usize);
+        let (fx, fy) = (p.x - x0 as f64, p.y - y0 as f64);
+        let i = y0 * stride + x0;
+        let px = data.get(i..i + stride + 2)?;
+        let top = px[0] as f64 * (1.0 - fx) + px[1] as f64 * fx;
+        let bottom = px[stride] as f64 * (1.0 - fx) + px[stride + 1] as f64 * fx;
+        *r = top * (1.0 - fy) + bottom * fy;
+    }
     Some(())
 }
 
@@ -329,6 +358,66 @@ pub(crate) mod tests {
         let mut short = [0.0; 4];
         let (n, d) = (nalgebra::Vector2::new(0.0, 1.0), nalgebra::Vector2::new(1.0, 0.0));
         assert!(derivative_profile(&g, Point2::new(30.0, 20.0), (n, d), 2, &mut short).is_none());
+    }
+
+    /// The profile as it was computed before one image test per line: every read through [`bilinear`].
+    fn profile_read_by_read(
+        img: &GrayView<'_>,
+        q: Point2,
+        n: Vector2<f64>,
+        d: Vector2<f64>,
+        k: i32,
+    ) -> Option<Vec<f64>> {
+        let m = (2 * k + 1) as usize;
+        let (mut out, mut reads) = (vec![0.0; m], vec![0.0; m + 1]);
+        for t in [-1.0, 0.0, 1.0] {
+            let c = q + d * t;
+            for (j, r) in reads.iter_mut().enumerate() {
+                *r = bilinear(img, c + n * (j as f64 - k as f64 - 0.5))?;
+            }
+            for (j, o) in out.iter_mut().enumerate() {
+                *o += reads[j + 1] - reads[j];
+            }
+        }
+        out.iter_mut().for_each(|o| *o /= 3.0);
+        Some(out)
+    }
+
+    /// One image test per line gives the same profile, bit for bit, as testing every read, and None exactly
+    /// where a read leaves the image: random points over the whole image and beyond its borders (a padded
+    /// stride too), every direction, offsets 0-31 px.
+    #[test]
+    fn line_reads_equal_the_read_by_read_profile_bit_for_bit() {
+        let (w, h, stride) = (53usize, 41usize, 60usize);
+        let img: Vec<u8> = (0..h * stride).map(|i| ((i * 7919 + (i / stride) * 31) % 251) as u8).collect();
+        let g = GrayView::with_stride(w, h, stride, &img).unwrap();
+        let mut state = 0x2545_f491_4f6c_dd1du64;
+        let mut uniform = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let (mut some, mut none) = (0, 0);
+        for _ in 0..20_000 {
+            let q = Point2::new(uniform() * 70.0 - 8.0, uniform() * 58.0 - 8.0);
+            let a = uniform() * std::f64::consts::TAU;
+            let d = Vector2::new(a.cos(), a.sin());
+            let n = Vector2::new(-d.y, d.x);
+            let k = (uniform() * 32.0) as i32;
+            let mut out = vec![f64::NAN; 2 * k as usize + 1];
+            let got = derivative_profile(&g, q, (n, d), k, &mut out).map(|()| out);
+            let want = profile_read_by_read(&g, q, n, d, k);
+            match (&got, &want) {
+                (Some(a), Some(b)) => {
+                    some += 1;
+                    assert!(a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits()), "{q:?} {a:?} {b:?}");
+                }
+                (None, None) => none += 1,
+                _ => panic!("{q:?}, k {k}: {got:?} vs {want:?}"),
+            }
+        }
+        assert!(some > 2_000 && none > 2_000, "{some} inside, {none} outside");
     }
 
     /// The built-in box seen from above its top face (square to the camera), 35 cm away and turned 0.2 rad

@@ -82,6 +82,16 @@ impl<'a> GrayView<'a> {
         self.height
     }
 
+    /// Bytes from one row's start to the next.
+    pub(crate) fn stride(&self) -> usize {
+        self.stride
+    }
+
+    /// The pixels, `data()[v * stride + u]` for column u, row v (at least `(height - 1) stride + width`).
+    pub(crate) fn data(&self) -> &'a [u8] {
+        self.data
+    }
+
     /// Row `v` (exactly `width` pixels).
     pub fn row(&self, v: usize) -> &'a [u8] {
         &self.data[v * self.stride..v * self.stride + self.width]

@@ -116,7 +116,7 @@ pub(crate) fn derivative_profile(
     let mut reads = [0.0f64; (2 * MAX_SHARED_PROFILE + 2) as usize];
     for t in [-1.0, 0.0, 1.0] {
         let (c, kf, line) = (q + d * t, k as f64, &mut reads[..m + 1]);
-        crate::simd::avx2_or_generic!(line_reads(img: &GrayView<'_>, c: Point2, n: Vector2<f64>, kf: f64, line: &mut [f64]) -> Option<()>)?;
+        line_reads(img, c, n, kf, line)?;
         for (j, o) in out[..m].iter_mut().enumerate() {
             *o += reads[j + 1] - reads[j];
         }
@@ -126,33 +126,111 @@ pub(crate) fn derivative_profile(
 }
 
 /// [`bilinear`] at `c + n (j - k - 0.5)` for `j = 0..reads.len()` (the reads of [`derivative_profile`] along
-/// one line), the same values; None when one leaves the image. Each coordinate of the read point, rounding
-/// included, is monotone in the offset, so the line's two ends bound every read: one image test per line,
-/// and each read's 2x2 pixels are one slice.
-#[inline(always)]
+/// one line), the same values bit for bit; None when one leaves the image. Each coordinate of the read point,
+/// rounding included, is monotone in the offset, so the line's two ends bound every read: one image test per
+/// line, and each read's 2x2 pixels are one slice. With AVX2, four reads at a time: the same operations in
+/// the same order (no fused multiply-add), so the same values.
 fn line_reads(img: &GrayView<'_>, c: Point2, n: Vector2<f64>, k: f64, reads: &mut [f64]) -> Option<()> {
-    let at = |j: usize| c + n * (j as f64 - k - 0.5);
     let Some(last) = reads.len().checked_sub(1) else {
         return Some(());
     };
     let (w, h) = (img.width() as f64, img.height() as f64);
     let inside = |p: Point2| p.x >= 0.0 && p.y >= 0.0 && p.x < w - 1.0 && p.y < h - 1.0;
-    if !(inside(at(0)) && inside(at(last))) {
+    if !(inside(line_point(c, n, k, 0)) && inside(line_point(c, n, k, last))) {
         return None;
     }
-    let (data, stride) = (img.data(), img.stride());
+    #[cfg(target_arch = "x86_64")]
+    if geometry::simd::avx2_fma() {
+        // SAFETY: the CPU supports AVX2 (`avx2_fma` checked it just above).
+        return unsafe { avx2::line_reads(img, c, n, k, reads) };
+    }
     for (j, r) in reads.iter_mut().enumerate() {
-        let p = at(j);
-        // Truncation is the floor here (both coordinates are non-negative), as in `bilinear`.
-        let (x0, y0) = (p.x as usize, p.y as usize);
-        let (fx, fy) = (p.x - x0 as f64, p.y - y0 as f64);
-        let i = y0 * stride + x0;
-        let px = data.get(i..i + stride + 2)?;
-        let top = px[0] as f64 * (1.0 - fx) + px[1] as f64 * fx;
-        let bottom = px[stride] as f64 * (1.0 - fx) + px[stride + 1] as f64 * fx;
-        *r = top * (1.0 - fy) + bottom * fy;
+        *r = read_inside(img, line_point(c, n, k, j))?;
     }
     Some(())
+}
+
+/// The `j`-th read point of [`line_reads`], `c + n (j - k - 0.5)`.
+#[inline(always)]
+fn line_point(c: Point2, n: Vector2<f64>, k: f64, j: usize) -> Point2 {
+    c + n * (j as f64 - k - 0.5)
+}
+
+/// [`bilinear`] at `p`, known to lie inside the image (None only if the view's data were short).
+#[inline(always)]
+fn read_inside(img: &GrayView<'_>, p: Point2) -> Option<f64> {
+    // Truncation is the floor here (both coordinates are non-negative), as in `bilinear`.
+    let (x0, y0) = (p.x as usize, p.y as usize);
+    let (fx, fy) = (p.x - x0 as f64, p.y - y0 as f64);
+    let stride = img.stride();
+    let i = y0 * stride + x0;
+    let px = img.data().get(i..i + stride + 2)?;
+    let top = px[0] as f64 * (1.0 - fx) + px[1] as f64 * fx;
+    let bottom = px[stride] as f64 * (1.0 - fx) + px[stride + 1] as f64 * fx;
+    Some(top * (1.0 - fy) + bottom * fy)
+}
+
+/// [`line_reads`] four reads at a time.
+#[cfg(target_arch = "x86_64")]
+mod avx2 {
+    use super::{GrayView, Point2, Vector2, line_point, read_inside};
+    use std::arch::x86_64::*;
+
+    /// [`super::line_reads`] after its image test: the points, their truncation, fractions and the blend in
+    /// 4-lane vectors, the 2x2 pixels read one by one.
+    #[target_feature(enable = "avx2")]
+    pub(super) fn line_reads(
+        img: &GrayView<'_>,
+        c: Point2,
+        n: Vector2<f64>,
+        k: f64,
+        reads: &mut [f64],
+    ) -> Option<()> {
+        let (data, stride) = (img.data(), img.stride());
+        let (cx, cy, nx, ny) =
+            (_mm256_set1_pd(c.x), _mm256_set1_pd(c.y), _mm256_set1_pd(n.x), _mm256_set1_pd(n.y));
+        let (kv, half, one) = (_mm256_set1_pd(k), _mm256_set1_pd(0.5), _mm256_set1_pd(1.0));
+        let mut chunks = reads.chunks_exact_mut(4);
+        let mut j = 0usize;
+        for out in &mut chunks {
+            let jv = _mm256_setr_pd(j as f64, (j + 1) as f64, (j + 2) as f64, (j + 3) as f64);
+            // `c + n (j - k - 0.5)`, as `line_point`.
+            let s = _mm256_sub_pd(_mm256_sub_pd(jv, kv), half);
+            let (x, y) = (_mm256_add_pd(cx, _mm256_mul_pd(nx, s)), _mm256_add_pd(cy, _mm256_mul_pd(ny, s)));
+            // Inside the image, so truncation toward zero in 32 bits is the floor.
+            let (x0, y0) = (_mm256_cvttpd_epi32(x), _mm256_cvttpd_epi32(y));
+            let fx = _mm256_sub_pd(x, _mm256_cvtepi32_pd(x0));
+            let fy = _mm256_sub_pd(y, _mm256_cvtepi32_pd(y0));
+            let (mut xs, mut ys) = ([0i32; 4], [0i32; 4]);
+            // SAFETY: each array holds 16 bytes; the stores are unaligned.
+            unsafe {
+                _mm_storeu_si128(xs.as_mut_ptr() as *mut __m128i, x0);
+                _mm_storeu_si128(ys.as_mut_ptr() as *mut __m128i, y0);
+            }
+            let mut q = [[0i32; 4]; 4];
+            for l in 0..4 {
+                let i = ys[l] as usize * stride + xs[l] as usize;
+                let px = data.get(i..i + stride + 2)?;
+                (q[0][l], q[1][l], q[2][l], q[3][l]) =
+                    (px[0] as i32, px[1] as i32, px[stride] as i32, px[stride + 1] as i32);
+            }
+            // SAFETY: each row of `q` holds 16 bytes; the loads are unaligned.
+            let [p00, p01, p10, p11] =
+                q.map(|row| _mm256_cvtepi32_pd(unsafe { _mm_loadu_si128(row.as_ptr() as *const __m128i) }));
+            let (gx, gy) = (_mm256_sub_pd(one, fx), _mm256_sub_pd(one, fy));
+            let top = _mm256_add_pd(_mm256_mul_pd(p00, gx), _mm256_mul_pd(p01, fx));
+            let bottom = _mm256_add_pd(_mm256_mul_pd(p10, gx), _mm256_mul_pd(p11, fx));
+            let r = _mm256_add_pd(_mm256_mul_pd(top, gy), _mm256_mul_pd(bottom, fy));
+            // SAFETY: `out` holds 4 f64; the store is unaligned.
+            unsafe { _mm256_storeu_pd(out.as_mut_ptr(), r) };
+            j += 4;
+        }
+        for r in chunks.into_remainder() {
+            *r = read_inside(img, line_point(c, n, k, j))?;
+            j += 1;
+        }
+        Some(())
+    }
 }
 
 /// Half-width of the centroid window of [`SubPixel::Centroid`], pixels.

@@ -389,6 +389,10 @@ struct SpatialBins {
     dims: (usize, usize),
     reach: f64,
     wild: Vec<u32>,
+    /// `stamp` on the cells and the pieces one call of [`Self::candidates`] has taken already.
+    cell_seen: Vec<u32>,
+    piece_seen: Vec<u32>,
+    stamp: u32,
 }
 
 impl SpatialBins {
@@ -412,7 +416,18 @@ impl SpatialBins {
         } else {
             (1, 1)
         };
-        Self { cells: vec![Vec::new(); dims.0 * dims.1], origin, cell_px, dims, reach, wild: Vec::new() }
+        let cells = dims.0 * dims.1;
+        Self {
+            cells: vec![Vec::new(); cells],
+            origin,
+            cell_px,
+            dims,
+            reach,
+            wild: Vec::new(),
+            cell_seen: vec![0; cells],
+            piece_seen: vec![0; pieces.len()],
+            stamp: 0,
+        }
     }
 
     /// Points at most [`BIN_SAMPLE_PX`] apart from `a` to `b` (both included); None when an end is not
@@ -452,13 +467,21 @@ impl SpatialBins {
         }
     }
 
-    /// The candidates of piece `p` among `count` pieces, sorted, each once.
-    fn candidates(&self, p: &Piece, count: usize, out: &mut Vec<u32>) {
+    /// The candidates of piece `p` among `count` pieces (the pieces the bins were made for), sorted, each
+    /// once: the pieces of the cells within `reach` of its points, and the wild ones. A cell whose windows
+    /// overlap is visited once and a piece entered once (stamps), so only the distinct pieces are sorted.
+    fn candidates(&mut self, p: &Piece, count: usize, out: &mut Vec<u32>) {
         out.clear();
         let Some(points) = Self::points(p.a, p.b) else {
             out.extend(0..count as u32);
             return;
         };
+        self.stamp = self.stamp.wrapping_add(1);
+        if self.stamp == 0 {
+            self.cell_seen.fill(0);
+            self.piece_seen.fill(0);
+            self.stamp = 1;
+        }
         let (mut x0, mut y0, mut x1, mut y1) = (usize::MAX, usize::MAX, 0, 0);
         for q in points {
             let (ax, ay) = self.cell(q[0] - self.reach, q[1] - self.reach);
@@ -469,13 +492,26 @@ impl SpatialBins {
             (x0, y0, x1, y1) = (ax, ay, bx, by);
             for cy in ay..=by {
                 for cx in ax..=bx {
-                    out.extend_from_slice(&self.cells[cy * self.dims.0 + cx]);
+                    let c = cy * self.dims.0 + cx;
+                    if self.cell_seen[c] != self.stamp {
+                        self.cell_seen[c] = self.stamp;
+                        take_unseen(&self.cells[c], &mut self.piece_seen, self.stamp, out);
+                    }
                 }
             }
         }
-        out.extend_from_slice(&self.wild);
+        take_unseen(&self.wild, &mut self.piece_seen, self.stamp, out);
         out.sort_unstable();
-        out.dedup();
+    }
+}
+
+/// Appends to `out` the pieces of `list` not yet marked with `stamp` in `seen`, and marks them.
+fn take_unseen(list: &[u32], seen: &mut [u32], stamp: u32, out: &mut Vec<u32>) {
+    for &i in list {
+        if let Some(s) = seen.get_mut(i as usize).filter(|s| **s != stamp) {
+            *s = stamp;
+            out.push(i);
+        }
     }
 }
 
@@ -613,6 +649,61 @@ mod tests {
     /// Broken lines (pieces with gaps of 0-4 px, directions within a few degrees, both polarities) among
     /// random short pieces, at several merge angles: the merge through the grid cells leaves exactly the
     /// pieces of the all-pairs merge, bit for bit.
+    /// The candidates as they were gathered before the stamps: every window's cells appended, sorted, deduped.
+    fn candidates_appending_every_window(bins: &SpatialBins, p: &Piece, count: usize) -> Vec<u32> {
+        let Some(points) = SpatialBins::points(p.a, p.b) else { return (0..count as u32).collect() };
+        let mut out = Vec::new();
+        for q in points {
+            let (ax, ay) = bins.cell(q[0] - bins.reach, q[1] - bins.reach);
+            let (bx, by) = bins.cell(q[0] + bins.reach, q[1] + bins.reach);
+            for cy in ay..=by {
+                for cx in ax..=bx {
+                    out.extend_from_slice(&bins.cells[cy * bins.dims.0 + cx]);
+                }
+            }
+        }
+        out.extend_from_slice(&bins.wild);
+        out.sort_unstable();
+        out.dedup();
+        out
+    }
+
+    /// The stamped candidates are the former ones (every window's cells, sorted and deduped), call after call,
+    /// with wild pieces (a non-finite end) among them and the stamp wrapping around.
+    #[test]
+    fn stamped_candidates_equal_every_window_appended() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        let mut pieces: Vec<Piece> = (0..400)
+            .map(|_| {
+                let p0 = [rng.random_range(0.0..300.0), rng.random_range(0.0..200.0)];
+                let (a, len): (f64, f64) =
+                    (rng.random_range(0.0..std::f64::consts::TAU), rng.random_range(2.0..80.0));
+                piece(p0, [p0[0] + len * a.cos(), p0[1] + len * a.sin()], 0.3, 1.0, &mut rng)
+            })
+            .collect();
+        pieces[17].b = [f64::NAN, 3.0];
+        pieces[230].a = [f64::INFINITY, 3.0];
+        let limits = MergeLimits { cos_max: 0.99, off_tol: 1.0, gap_max: 3.0 };
+        let mut bins = SpatialBins::new(&pieces, &limits);
+        for (i, p) in pieces.iter().enumerate() {
+            bins.insert(i, p);
+        }
+        let mut out = Vec::new();
+        for round in 0..3 {
+            if round == 2 {
+                bins.stamp = u32::MAX - 150;
+            }
+            for (i, p) in pieces.iter().enumerate() {
+                bins.candidates(p, pieces.len(), &mut out);
+                assert_eq!(
+                    out,
+                    candidates_appending_every_window(&bins, p, pieces.len()),
+                    "round {round}, piece {i}"
+                );
+            }
+        }
+    }
+
     #[test]
     fn spatial_bins_merge_exactly_as_all_pairs() {
         for seed in 0..12u64 {

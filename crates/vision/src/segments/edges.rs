@@ -169,7 +169,7 @@ impl EdgeMap {
         loop {
             let (gcx, gcy) = (self.gx[cur] as f32, self.gy[cur] as f32);
             let gc = (gcx * gcx + gcy * gcy).sqrt();
-            let mut best = usize::MAX;
+            let (mut best, mut step) = (usize::MAX, (0, 0));
             let mut best_score = 0.25f32;
             for (k, &(ou, ov)) in OFF.iter().enumerate() {
                 let nb = (cur as isize + ov * wi + ou) as usize;
@@ -187,7 +187,7 @@ impl EdgeMap {
                 if gnx * gcx + gny * gcy < 0.707 * gn * gc {
                     continue;
                 }
-                best = nb;
+                (best, step) = (nb, (ou, ov));
                 best_score = score;
             }
             if best == usize::MAX {
@@ -197,15 +197,16 @@ impl EdgeMap {
             out.push(best as u32);
             // Edge pixels next to both the current and the chosen pixel, ahead of the current one, are the
             // other half of a staircase (edges near 45 degrees): absorb them so that they do not start a
-            // parallel duplicate chain.
-            let (bu, bv) = ((best % self.width) as isize, (best / self.width) as isize);
-            let (cu, cv) = ((cur % self.width) as isize, (cur / self.width) as isize);
+            // parallel duplicate chain. Offsets from the current pixel: edge pixels lie at least two pixels
+            // inside the image, so a neighbour's column and row are the current one's plus the offset.
             for &(ou, ov) in OFF.iter() {
-                let (nu, nv) = (cu + ou, cv + ov);
-                if (nu - bu).abs() > 1 || (nv - bv).abs() > 1 || (ou as f32 * dx + ov as f32 * dy) <= 0.0 {
+                if (ou - step.0).abs() > 1
+                    || (ov - step.1).abs() > 1
+                    || (ou as f32 * dx + ov as f32 * dy) <= 0.0
+                {
                     continue;
                 }
-                let nb = (nv * wi + nu) as usize;
+                let nb = (cur as isize + ov * wi + ou) as usize;
                 if self.flag[nb] == EDGE {
                     self.flag[nb] = USED;
                 }
@@ -303,4 +304,28 @@ pub(crate) fn noise_sigma(image: &GrayView<'_>, hist: &mut Vec<u32>) -> f64 {
         acc = next;
     }
     0.0
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Every chained pixel lies at least two pixels inside the image (what `walk` relies on to step by
+    /// offsets), on texture that runs up to the border, at a low and a high threshold.
+    #[test]
+    fn chained_pixels_lie_two_pixels_inside() {
+        let (w, h) = (97usize, 61usize);
+        let img: Vec<u8> =
+            (0..w * h).map(|i| ((i * 2_654_435_761usize) >> 13) as u8 ^ ((i % w) * 9) as u8).collect();
+        let view = GrayView::new(w, h, &img).unwrap();
+        let mut map = EdgeMap::default();
+        for threshold in [2.0, 20.0] {
+            map.compute(&view, threshold);
+            assert!(map.chain_points.len() > 100, "{} chained pixels", map.chain_points.len());
+            for &i in &map.chain_points {
+                let (u, v) = (i as usize % w, i as usize / w);
+                assert!((2..w - 2).contains(&u) && (2..h - 2).contains(&v), "pixel ({u}, {v})");
+            }
+        }
+    }
 }

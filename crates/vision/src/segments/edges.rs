@@ -78,9 +78,10 @@ impl EdgeMap {
     fn suppress(&mut self) {
         let w = self.width;
         self.edge_list.clear();
+        let mut rows = RowCursor::default();
         for ci in 0..self.n_candidates {
             let idx = self.candidates[ci] as usize;
-            let (v, u) = (idx / w, idx % w);
+            let (u, v) = rows.at(idx, w);
             // Pixels next to the border see its zero gradient as a neighbour: their sub-pixel position would
             // be biased, so edges stop one pixel inside.
             if u < 2 || v < 2 || u + 2 >= w || v + 2 >= self.height {
@@ -222,6 +223,30 @@ impl EdgeMap {
     }
 }
 
+/// Column and row of pixel indices given in raster order (ascending): the row is carried from one index to
+/// the next, a division only when an index lies beyond the next row.
+#[derive(Debug, Default)]
+struct RowCursor {
+    v: usize,
+    row_start: usize,
+}
+
+impl RowCursor {
+    /// `(idx % w, idx / w)`, for `idx` not below the previous one.
+    #[inline]
+    fn at(&mut self, idx: usize, w: usize) -> (usize, usize) {
+        let ahead = idx.wrapping_sub(self.row_start);
+        if ahead >= w {
+            if ahead < 2 * w {
+                (self.v, self.row_start) = (self.v + 1, self.row_start + w);
+            } else {
+                (self.v, self.row_start) = (idx / w, idx / w * w);
+            }
+        }
+        (idx - self.row_start, self.v)
+    }
+}
+
 /// Sobel derivatives and squared magnitude of the interior pixels; appends the indices of pixels whose squared
 /// magnitude exceeds `t2` to `cand` (which must hold `w * h + 1` entries) and returns their count.
 #[inline(always)]
@@ -309,6 +334,21 @@ pub(crate) fn noise_sigma(image: &GrayView<'_>, hist: &mut Vec<u32>) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The carried row gives the division's column and row at every ascending index: steps within a row, to
+    /// the next row, across many rows, on rows 1 and 5000 pixels wide.
+    #[test]
+    fn row_cursor_equals_division() {
+        for w in [1usize, 3, 97, 5000] {
+            let mut rows = RowCursor::default();
+            let mut idx = 0usize;
+            for step in (0..4000usize).map(|i| ((i * 2_654_435_761usize) >> 7) % [2, 3 * w, 40 * w + 7][i % 3])
+            {
+                idx += step;
+                assert_eq!(rows.at(idx, w), (idx % w, idx / w), "width {w}, index {idx}");
+            }
+        }
+    }
 
     /// Every chained pixel lies at least two pixels inside the image (what `walk` relies on to step by
     /// offsets), on texture that runs up to the border, at a low and a high threshold.

@@ -342,7 +342,8 @@ mod tests {
         for w in [1usize, 3, 97, 5000] {
             let mut rows = RowCursor::default();
             let mut idx = 0usize;
-            for step in (0..4000usize).map(|i| ((i * 2_654_435_761usize) >> 7) % [2, 3 * w, 40 * w + 7][i % 3])
+            for step in
+                (0..4000usize).map(|i| ((i * 2_654_435_761usize) >> 7) % [2, 3 * w, 40 * w + 7][i % 3])
             {
                 idx += step;
                 assert_eq!(rows.at(idx, w), (idx % w, idx / w), "width {w}, index {idx}");

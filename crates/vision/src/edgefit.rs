@@ -144,6 +144,17 @@ fn line_reads(img: &GrayView<'_>, c: Point2, n: Vector2<f64>, k: f64, reads: &mu
         // SAFETY: the CPU supports AVX2 (`avx2_fma` checked it just above).
         return unsafe { avx2::line_reads(img, c, n, k, reads) };
     }
+    portable_line_reads(img, c, n, k, reads)
+}
+
+/// [`line_reads`] after its image test, one read at a time.
+fn portable_line_reads(
+    img: &GrayView<'_>,
+    c: Point2,
+    n: Vector2<f64>,
+    k: f64,
+    reads: &mut [f64],
+) -> Option<()> {
     for (j, r) in reads.iter_mut().enumerate() {
         *r = read_inside(img, line_point(c, n, k, j))?;
     }
@@ -493,6 +504,17 @@ pub(crate) mod tests {
                 }
                 (None, None) => none += 1,
                 _ => panic!("{q:?}, k {k}: {got:?} vs {want:?}"),
+            }
+            // The portable reads (the path without AVX2) give the same reads as `bilinear` one by one.
+            let c = q + d * (uniform() * 2.0 - 1.0);
+            let mut line = vec![0.0; 2 * k as usize + 2];
+            let inside = (0..line.len()).all(|j| bilinear(&g, line_point(c, n, k as f64, j)).is_some());
+            if inside {
+                portable_line_reads(&g, c, n, k as f64, &mut line).unwrap();
+                for (j, r) in line.iter().enumerate() {
+                    let want = bilinear(&g, line_point(c, n, k as f64, j)).unwrap();
+                    assert_eq!(r.to_bits(), want.to_bits(), "portable read {j} at {c:?}");
+                }
             }
         }
         assert!(some > 2_000 && none > 2_000, "{some} inside, {none} outside");

@@ -34,6 +34,7 @@ use crate::segments::GrayView;
 use crate::wireframe::{WireframeView, project_wireframe};
 use geometry::Point2;
 use geometry::polyhedron::Polyhedron;
+use nalgebra::Vector2;
 
 /// Margin beyond the search range within which another predicted edge of about the same direction makes a
 /// sample ambiguous (left out), pixels.
@@ -114,16 +115,133 @@ pub(crate) fn derivative_profile(
     out[..m].fill(0.0);
     let mut reads = [0.0f64; (2 * MAX_SHARED_PROFILE + 2) as usize];
     for t in [-1.0, 0.0, 1.0] {
-        let c = q + d * t;
-        for (j, r) in reads[..m + 1].iter_mut().enumerate() {
-            *r = bilinear(img, c + n * (j as f64 - k as f64 - 0.5))?;
-        }
+        let (c, kf, line) = (q + d * t, k as f64, &mut reads[..m + 1]);
+        line_reads(img, c, n, kf, line)?;
         for (j, o) in out[..m].iter_mut().enumerate() {
             *o += reads[j + 1] - reads[j];
         }
     }
     out[..m].iter_mut().for_each(|o| *o /= 3.0);
     Some(())
+}
+
+/// [`bilinear`] at `c + n (j - k - 0.5)` for `j = 0..reads.len()` (the reads of [`derivative_profile`] along
+/// one line), the same values bit for bit; None when one leaves the image. Each coordinate of the read point,
+/// rounding included, is monotone in the offset, so the line's two ends bound every read: one image test per
+/// line, and each read's 2x2 pixels are one slice. With AVX2, four reads at a time: the same operations in
+/// the same order (no fused multiply-add), so the same values.
+fn line_reads(img: &GrayView<'_>, c: Point2, n: Vector2<f64>, k: f64, reads: &mut [f64]) -> Option<()> {
+    let Some(last) = reads.len().checked_sub(1) else {
+        return Some(());
+    };
+    let (w, h) = (img.width() as f64, img.height() as f64);
+    let inside = |p: Point2| p.x >= 0.0 && p.y >= 0.0 && p.x < w - 1.0 && p.y < h - 1.0;
+    if !(inside(line_point(c, n, k, 0)) && inside(line_point(c, n, k, last))) {
+        return None;
+    }
+    #[cfg(target_arch = "x86_64")]
+    if geometry::simd::avx2_fma() {
+        // SAFETY: the CPU supports AVX2 (`avx2_fma` checked it just above).
+        return unsafe { avx2::line_reads(img, c, n, k, reads) };
+    }
+    portable_line_reads(img, c, n, k, reads)
+}
+
+/// [`line_reads`] after its image test, one read at a time.
+fn portable_line_reads(
+    img: &GrayView<'_>,
+    c: Point2,
+    n: Vector2<f64>,
+    k: f64,
+    reads: &mut [f64],
+) -> Option<()> {
+    for (j, r) in reads.iter_mut().enumerate() {
+        *r = read_inside(img, line_point(c, n, k, j))?;
+    }
+    Some(())
+}
+
+/// The `j`-th read point of [`line_reads`], `c + n (j - k - 0.5)`.
+#[inline(always)]
+fn line_point(c: Point2, n: Vector2<f64>, k: f64, j: usize) -> Point2 {
+    c + n * (j as f64 - k - 0.5)
+}
+
+/// [`bilinear`] at `p`, known to lie inside the image (None only if the view's data were short).
+#[inline(always)]
+fn read_inside(img: &GrayView<'_>, p: Point2) -> Option<f64> {
+    // Truncation is the floor here (both coordinates are non-negative), as in `bilinear`.
+    let (x0, y0) = (p.x as usize, p.y as usize);
+    let (fx, fy) = (p.x - x0 as f64, p.y - y0 as f64);
+    let stride = img.stride();
+    let i = y0 * stride + x0;
+    let px = img.data().get(i..i + stride + 2)?;
+    let top = px[0] as f64 * (1.0 - fx) + px[1] as f64 * fx;
+    let bottom = px[stride] as f64 * (1.0 - fx) + px[stride + 1] as f64 * fx;
+    Some(top * (1.0 - fy) + bottom * fy)
+}
+
+/// [`line_reads`] four reads at a time.
+#[cfg(target_arch = "x86_64")]
+mod avx2 {
+    use super::{GrayView, Point2, Vector2, line_point, read_inside};
+    use std::arch::x86_64::*;
+
+    /// [`super::line_reads`] after its image test: the points, their truncation, fractions and the blend in
+    /// 4-lane vectors, the 2x2 pixels read one by one.
+    #[target_feature(enable = "avx2")]
+    pub(super) fn line_reads(
+        img: &GrayView<'_>,
+        c: Point2,
+        n: Vector2<f64>,
+        k: f64,
+        reads: &mut [f64],
+    ) -> Option<()> {
+        let (data, stride) = (img.data(), img.stride());
+        let (cx, cy, nx, ny) =
+            (_mm256_set1_pd(c.x), _mm256_set1_pd(c.y), _mm256_set1_pd(n.x), _mm256_set1_pd(n.y));
+        let (kv, half, one) = (_mm256_set1_pd(k), _mm256_set1_pd(0.5), _mm256_set1_pd(1.0));
+        let mut chunks = reads.chunks_exact_mut(4);
+        let mut j = 0usize;
+        for out in &mut chunks {
+            let jv = _mm256_setr_pd(j as f64, (j + 1) as f64, (j + 2) as f64, (j + 3) as f64);
+            // `c + n (j - k - 0.5)`, as `line_point`.
+            let s = _mm256_sub_pd(_mm256_sub_pd(jv, kv), half);
+            let (x, y) = (_mm256_add_pd(cx, _mm256_mul_pd(nx, s)), _mm256_add_pd(cy, _mm256_mul_pd(ny, s)));
+            // Inside the image, so truncation toward zero in 32 bits is the floor.
+            let (x0, y0) = (_mm256_cvttpd_epi32(x), _mm256_cvttpd_epi32(y));
+            let fx = _mm256_sub_pd(x, _mm256_cvtepi32_pd(x0));
+            let fy = _mm256_sub_pd(y, _mm256_cvtepi32_pd(y0));
+            let (mut xs, mut ys) = ([0i32; 4], [0i32; 4]);
+            // SAFETY: each array holds 16 bytes; the stores are unaligned.
+            unsafe {
+                _mm_storeu_si128(xs.as_mut_ptr() as *mut __m128i, x0);
+                _mm_storeu_si128(ys.as_mut_ptr() as *mut __m128i, y0);
+            }
+            let mut q = [[0i32; 4]; 4];
+            for l in 0..4 {
+                let i = ys[l] as usize * stride + xs[l] as usize;
+                let px = data.get(i..i + stride + 2)?;
+                (q[0][l], q[1][l], q[2][l], q[3][l]) =
+                    (px[0] as i32, px[1] as i32, px[stride] as i32, px[stride + 1] as i32);
+            }
+            // SAFETY: each row of `q` holds 16 bytes; the loads are unaligned.
+            let [p00, p01, p10, p11] =
+                q.map(|row| _mm256_cvtepi32_pd(unsafe { _mm_loadu_si128(row.as_ptr() as *const __m128i) }));
+            let (gx, gy) = (_mm256_sub_pd(one, fx), _mm256_sub_pd(one, fy));
+            let top = _mm256_add_pd(_mm256_mul_pd(p00, gx), _mm256_mul_pd(p01, fx));
+            let bottom = _mm256_add_pd(_mm256_mul_pd(p10, gx), _mm256_mul_pd(p11, fx));
+            let r = _mm256_add_pd(_mm256_mul_pd(top, gy), _mm256_mul_pd(bottom, fy));
+            // SAFETY: `out` holds 4 f64; the store is unaligned.
+            unsafe { _mm256_storeu_pd(out.as_mut_ptr(), r) };
+            j += 4;
+        }
+        for r in chunks.into_remainder() {
+            *r = read_inside(img, line_point(c, n, k, j))?;
+            j += 1;
+        }
+        Some(())
+    }
 }
 
 /// Half-width of the centroid window of [`SubPixel::Centroid`], pixels.
@@ -329,6 +447,77 @@ pub(crate) mod tests {
         let mut short = [0.0; 4];
         let (n, d) = (nalgebra::Vector2::new(0.0, 1.0), nalgebra::Vector2::new(1.0, 0.0));
         assert!(derivative_profile(&g, Point2::new(30.0, 20.0), (n, d), 2, &mut short).is_none());
+    }
+
+    /// The profile as it was computed before one image test per line: every read through [`bilinear`].
+    fn profile_read_by_read(
+        img: &GrayView<'_>,
+        q: Point2,
+        n: Vector2<f64>,
+        d: Vector2<f64>,
+        k: i32,
+    ) -> Option<Vec<f64>> {
+        let m = (2 * k + 1) as usize;
+        let (mut out, mut reads) = (vec![0.0; m], vec![0.0; m + 1]);
+        for t in [-1.0, 0.0, 1.0] {
+            let c = q + d * t;
+            for (j, r) in reads.iter_mut().enumerate() {
+                *r = bilinear(img, c + n * (j as f64 - k as f64 - 0.5))?;
+            }
+            for (j, o) in out.iter_mut().enumerate() {
+                *o += reads[j + 1] - reads[j];
+            }
+        }
+        out.iter_mut().for_each(|o| *o /= 3.0);
+        Some(out)
+    }
+
+    /// One image test per line gives the same profile, bit for bit, as testing every read, and None exactly
+    /// where a read leaves the image: random points over the whole image and beyond its borders (a padded
+    /// stride too), every direction, offsets 0-31 px.
+    #[test]
+    fn line_reads_equal_the_read_by_read_profile_bit_for_bit() {
+        let (w, h, stride) = (53usize, 41usize, 60usize);
+        let img: Vec<u8> = (0..h * stride).map(|i| ((i * 7919 + (i / stride) * 31) % 251) as u8).collect();
+        let g = GrayView::with_stride(w, h, stride, &img).unwrap();
+        let mut state = 0x2545_f491_4f6c_dd1du64;
+        let mut uniform = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let (mut some, mut none) = (0, 0);
+        for _ in 0..20_000 {
+            let q = Point2::new(uniform() * 70.0 - 8.0, uniform() * 58.0 - 8.0);
+            let a = uniform() * std::f64::consts::TAU;
+            let d = Vector2::new(a.cos(), a.sin());
+            let n = Vector2::new(-d.y, d.x);
+            let k = (uniform() * 32.0) as i32;
+            let mut out = vec![f64::NAN; 2 * k as usize + 1];
+            let got = derivative_profile(&g, q, (n, d), k, &mut out).map(|()| out);
+            let want = profile_read_by_read(&g, q, n, d, k);
+            match (&got, &want) {
+                (Some(a), Some(b)) => {
+                    some += 1;
+                    assert!(a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits()), "{q:?} {a:?} {b:?}");
+                }
+                (None, None) => none += 1,
+                _ => panic!("{q:?}, k {k}: {got:?} vs {want:?}"),
+            }
+            // The portable reads (the path without AVX2) give the same reads as `bilinear` one by one.
+            let c = q + d * (uniform() * 2.0 - 1.0);
+            let mut line = vec![0.0; 2 * k as usize + 2];
+            let inside = (0..line.len()).all(|j| bilinear(&g, line_point(c, n, k as f64, j)).is_some());
+            if inside {
+                portable_line_reads(&g, c, n, k as f64, &mut line).unwrap();
+                for (j, r) in line.iter().enumerate() {
+                    let want = bilinear(&g, line_point(c, n, k as f64, j)).unwrap();
+                    assert_eq!(r.to_bits(), want.to_bits(), "portable read {j} at {c:?}");
+                }
+            }
+        }
+        assert!(some > 2_000 && none > 2_000, "{some} inside, {none} outside");
     }
 
     /// The built-in box seen from above its top face (square to the camera), 35 cm away and turned 0.2 rad

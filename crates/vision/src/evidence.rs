@@ -55,8 +55,9 @@
 //!   edge the face contrast predicts.
 //!
 //! - **Missing or weak**: an edge part whose log-likelihood ratio is below `-max_edge_against` shows no peak
-//!   where the model puts one. When the gray does not step across it either (face contrast under
-//!   `veto_contrast` thresholds) the image shows one surface where the model puts two faces, or a face and
+//!   where the model puts one. When the gray does not step across it either where the model puts it (the
+//!   gray difference `llr_window_px` either side under `veto_contrast` thresholds: a step a pixel or two
+//!   beside the edge is a displaced edge, not a weak one) the image shows one surface where the model puts two faces, or a face and
 //!   the background: the edge is **missing**, and that contradicts the hypothesis. When the gray does step
 //!   across it (over at least [`MIN_WEAK_SAMPLES`] samples) the edge is there but **weak**: a step of a
 //!   threshold or two, spread by blur over a few pixels, has no derivative that reaches the threshold. A weak
@@ -178,8 +179,9 @@ pub struct EvidenceParams {
     /// faces of like gray would not veto, and the independent sets localize a few more scenes, but two more
     /// wrong models are found in them (docs/localization.md).
     pub interior_veto_contrast: f64,
-    /// Face contrast (in units of the edge threshold) from which an edge part without peaks at the edge is
-    /// weak, not missing: the gray steps across it, so an edge is there, too weak or too blurred for its
+    /// Gray step across the edge (within `llr_window_px` either side, where the model puts it; in units of
+    /// the edge threshold) from which an edge part without peaks at the edge is weak, not missing: the gray
+    /// steps across it, so an edge is there, too weak or too blurred for its
     /// derivative to reach the threshold; it counts in the sum and does not veto (module documentation).
     /// Below it the image shows one surface where the model puts two: that contradicts the hypothesis.
     pub veto_contrast: f64,
@@ -242,8 +244,8 @@ pub struct Evidence {
     /// least `contradiction_contrast` thresholds, with less than `contradiction_support` of their samples
     /// supported.
     pub contradicted: usize,
-    /// Extensions beyond a vertex along which the image's edge continues (completeness; measured only when
-    /// [`Evidence::edges_accepted`]).
+    /// Extensions beyond a vertex along which the image's edge continues (completeness; measured by
+    /// [`measure`] only when [`Evidence::edges_accepted`], else by [`measure_continued`]).
     pub continued: usize,
     /// Extensions measured.
     pub extensions: usize,
@@ -270,8 +272,11 @@ pub struct Evidence {
 /// What the evidence saw along one edge part (diagnostics of [`Evidence::worst_edge_llr`]).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct WorstEdge {
-    /// Gray difference either side, in edge thresholds.
+    /// Gray difference either side (`contrast_px`), in edge thresholds: the faces' contrast.
     pub contrast: f64,
+    /// Gray difference within `llr_window_px` either side, in edge thresholds: the step where the model puts
+    /// the edge (a step 1-2.5 px beside it shows in `contrast`, not here).
+    pub step: f64,
     /// Fraction of the samples with an oriented peak at the edge.
     pub hits: f64,
     /// Chance of such a peak under the null (clutter alone), measured around the edge.
@@ -320,7 +325,8 @@ impl Evidence {
         // An interior edge under `interior_veto_contrast` counts in the sum, it does not veto; nor does a
         // weak one (the gray steps across it).
         let may_veto = seen.silhouette || seen.contrast >= p.interior_veto_contrast;
-        let weak = seen.contrast >= p.veto_contrast && read >= MIN_WEAK_SAMPLES;
+        // The gray must step where the model puts the edge, not a pixel or two beside it.
+        let weak = seen.step >= p.veto_contrast && read >= MIN_WEAK_SAMPLES;
         let below = may_veto && llr < -p.max_edge_against;
         self.against += usize::from(below && !weak);
         self.weak += usize::from(below && weak);
@@ -430,6 +436,12 @@ pub fn edge_llr(hits: usize, n: usize, p0: f64, q: f64, n_eff: f64) -> f64 {
     per_sample * (n as f64).min(n_eff)
 }
 
+/// The gray difference across the edge at `q` (unit normal `n`) between the offsets `+-half` (pixels); None
+/// outside the image.
+fn step_at(img: &GrayView<'_>, q: Point2, n: nalgebra::Vector2<f64>, half: f64) -> Option<f64> {
+    Some(bilinear(img, q + n * half)? - bilinear(img, q - n * half)?)
+}
+
 /// Whether `mask` ([`Profile::peaks`], half-width `k`) has a peak within `window` of offset `c`.
 fn near(mask: u32, c: f64, window: f64, k: i32) -> bool {
     let lo = ((c - window).ceil() as i32).max(-k);
@@ -489,7 +501,7 @@ pub fn measure(view: &WireframeView, img: &GrayView<'_>, threshold: f64, p: &Evi
         let n = nalgebra::Vector2::new(-dir.y, dir.x);
         let count = ((usable / p.step_px).floor() as usize + 1).min(MAX_SAMPLES_PER_EDGE);
         let pos = |i: usize| e.p0 + dir * (p.end_px + usable * (i as f64 + 0.5) / count as f64);
-        let mut diff = 0.0;
+        let (mut diff, mut at_edge) = (0.0, 0.0);
         let mut read = 0usize;
         let mut offsets = Vec::with_capacity(count);
         let mut null = NullCount::default();
@@ -501,6 +513,7 @@ pub fn measure(view: &WireframeView, img: &GrayView<'_>, threshold: f64, p: &Evi
                 continue;
             };
             diff += a - b;
+            at_edge += step_at(img, q, n, p.llr_window_px).unwrap_or(0.0);
             read += 1;
             // Offsets nearer to this edge than to another of its direction (at least the peak window).
             let own =
@@ -517,6 +530,7 @@ pub fn measure(view: &WireframeView, img: &GrayView<'_>, threshold: f64, p: &Evi
         let w = (contrast / (4.0 * threshold.max(1e-6))).clamp(p.min_weight, 1.0) * usable / read as f64;
         let seen = WorstEdge {
             contrast: contrast / threshold.max(1e-6),
+            step: (at_edge / read as f64).abs() / threshold.max(1e-6),
             hits: null.hits as f64 / read as f64,
             p0: null.bg / null.bg_n,
             silhouette: e.silhouette,
@@ -545,9 +559,21 @@ pub fn measure(view: &WireframeView, img: &GrayView<'_>, threshold: f64, p: &Evi
         ev.shifted = plus.max(minus) / ev.weight;
     }
     if ev.edges_accepted(p) {
-        (ev.continued, ev.extensions) = continued(view, img, threshold, p);
+        measure_continued(&mut ev, view, img, threshold, p);
     }
     ev
+}
+
+/// Measures the continued extensions of `view` into `ev` ([`Evidence::continued`], [`Evidence::extensions`];
+/// [`measure`] does it when the edges pass, a caller whose own test needs the completeness terms otherwise).
+pub fn measure_continued(
+    ev: &mut Evidence,
+    view: &WireframeView,
+    img: &GrayView<'_>,
+    threshold: f64,
+    p: &EvidenceParams,
+) {
+    (ev.continued, ev.extensions) = continued(view, img, threshold, p);
 }
 
 /// The completeness term (module documentation): (continued extensions, extensions measured).
@@ -884,13 +910,13 @@ mod tests {
 
     #[test]
     fn an_edge_without_a_gray_step_is_missing_and_one_with_a_blurred_step_is_weak() {
-        // Gray 100 up to u = 117, then a ramp of 15 levels over 6 px (the derivative stays at 2.5
-        // levels per pixel, under the threshold of 10), 115 beyond.
+        // Gray 100 up to u = 117, then a ramp of 18 levels over 6 px (the derivative stays at 3 levels per
+        // pixel, under the threshold of 10), 118 beyond.
         let img: Vec<u8> = (0..W * H)
             .map(|i| match i % W {
                 u if u < 117 => 100,
-                u if u < 123 => 100 + ((u - 117) * 15 / 6) as u8,
-                _ => 115,
+                u if u < 123 => 100 + ((u - 117) * 18 / 6) as u8,
+                _ => 118,
             })
             .collect();
         let g = GrayView::new(W, H, &img).unwrap();
@@ -901,14 +927,30 @@ mod tests {
         let flat = one(60.0);
         assert!(flat.worst_edge_llr < -p.max_edge_against && flat.against == 1 && flat.weak == 0, "{flat:?}");
         assert!(!flat.edges_accepted(&p));
-        // On the ramp: no peak either, but the gray steps by 1.5 thresholds across it: weak, no veto, and it
+        // On the ramp: no peak either, but the gray steps across it (1.8 thresholds): weak, no veto, and it
         // makes the hypothesis incomplete (the higher gradient floor, no continued or leaving edge allowed).
         let ramp = one(120.0);
-        assert!(ramp.worst_edge.contrast > p.veto_contrast && ramp.worst_edge.hits == 0.0, "{ramp:?}");
+        assert!(ramp.worst_edge.step > p.veto_contrast && ramp.worst_edge.hits == 0.0, "{ramp:?}");
         assert!(ramp.worst_edge_llr < -p.max_edge_against && ramp.against == 0 && ramp.weak == 1, "{ramp:?}");
         assert!(!ramp.complete());
         let leaning = Evidence { continued: 1, ..ramp };
         assert!(!leaning.explains_the_image(&p) && Evidence { weak: 0, ..leaning }.explains_the_image(&p));
+    }
+
+    #[test]
+    fn an_edge_predicted_beside_a_gray_step_is_missing_not_weak() {
+        // A sharp step of 15 levels (1.5 thresholds) between the columns 121 and 122; the predicted edge at
+        // 1.5 and 2.5 px beside it, where the image shows one gray: the readings 2.5 px either side reach the
+        // step (the faces' contrast), the step is not where the model puts the edge.
+        let img: Vec<u8> = (0..W * H).map(|i| if i % W < 122 { 100 } else { 115 }).collect();
+        let g = GrayView::new(W, H, &img).unwrap();
+        let p = EvidenceParams::default();
+        for u in [120.0, 119.0] {
+            let e = measure(&WireframeView { edges: vec![vertical_edge(u)], vertices: vec![] }, &g, 10.0, &p);
+            assert!(e.worst_edge.contrast >= p.veto_contrast && e.worst_edge.step < p.veto_contrast, "{e:?}");
+            assert!(e.worst_edge_llr < -p.max_edge_against && e.against == 1 && e.weak == 0, "{u}: {e:?}");
+            assert!(!e.edges_accepted(&p));
+        }
     }
 
     #[test]

@@ -38,8 +38,29 @@ use geometry::polyhedron::Polyhedron;
 use geometry::{Point2, Point3, Pose, ProjectiveBasis};
 use thiserror::Error;
 
-/// Vertex matches that determine the 3x4 camera `M` on their own (11 unknowns, two equations each).
+/// Vertex matches that determine the 3x4 camera `M` on their own (11 unknowns, two equations each), when
+/// their model points do not lie in one plane ([`vertices_fix_m`]).
 pub const VERTICES_FIXING_M: usize = 6;
+
+/// Least spread of the model points out of their best plane, relative to their spread in it (the smallest
+/// over the largest singular value of the centred points), for [`vertices_fix_m`].
+const NON_COPLANAR: f64 = 1e-3;
+
+/// Whether the model vertices `matched` (indices into `vertices`) fix the 3x4 camera `M` on their own: at
+/// least [`VERTICES_FIXING_M`] of them, not all in one plane (points of one plane give the plane's
+/// homography, 8 unknowns, not `M`).
+pub fn vertices_fix_m(vertices: &[Point3], matched: impl IntoIterator<Item = usize>) -> bool {
+    let pts: Vec<nalgebra::Vector3<f64>> =
+        matched.into_iter().filter_map(|i| vertices.get(i)).map(|p| p.coords).collect();
+    if pts.len() < VERTICES_FIXING_M {
+        return false;
+    }
+    let mean = pts.iter().sum::<nalgebra::Vector3<f64>>() / pts.len() as f64;
+    let scatter = pts.iter().fold(nalgebra::Matrix3::zeros(), |a, p| a + (p - mean) * (p - mean).transpose());
+    let sv = scatter.symmetric_eigenvalues().map(|x| x.max(0.0).sqrt());
+    let (lo, hi) = (sv.min(), sv.max());
+    hi > 0.0 && lo >= NON_COPLANAR * hi
+}
 
 /// Tuning of [`match_model`].
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -317,6 +338,8 @@ pub(crate) struct Candidate {
     pub(crate) edge_lines: Vec<crate::edge_lines::EdgeLine>,
     pub(crate) view: WireframeView,
     pub(crate) covariance: Option<nalgebra::SMatrix<f64, 7, 7>>,
+    /// The vertex matches fix `M` on their own ([`vertices_fix_m`]).
+    pub(crate) fixes_m: bool,
 }
 
 impl Candidate {
@@ -369,10 +392,20 @@ impl Candidate {
             p.peak_fraction = p.textured_peak_fraction;
         }
         let mut e = crate::evidence::measure(shown, &g.image, g.threshold, &p);
-        if e.edges_accepted(&p) {
+        let gradient = gradient_support(shown, g);
+        // The completeness terms, where a test needs them: the edge evidence's when its edges pass, the segment
+        // path's ([`Candidate::evidence_ok`]) when its supports pass and the edge evidence does not.
+        let edges = e.edges_accepted(&p);
+        let segment_path = !self.fixes_m
+            && self.support >= params.min_edge_support
+            && gradient >= params.min_gradient_support;
+        if edges || segment_path {
             (e.unexplained, e.leaving) = census.unexplained(&p);
         }
-        (gradient_support(shown, g), e)
+        if !edges && segment_path {
+            crate::evidence::measure_continued(&mut e, shown, &g.image, g.threshold, &p);
+        }
+        (gradient, e)
     }
 
     /// The image evidence test: the edge evidence accepts it ([`crate::evidence::Evidence::accepted`]) and the
@@ -388,8 +421,7 @@ impl Candidate {
         // matched at a few junctions, is still refused by the rest.
         let supports = self.support >= params.min_edge_support
             && self.gradient.is_none_or(|g| g >= params.min_gradient_support)
-            && (self.matches.len() >= VERTICES_FIXING_M
-                || self.evidence.is_none_or(|e| e.explains_the_image(&params.evidence)));
+            && (self.fixes_m || self.evidence.is_none_or(|e| e.explains_the_image(&params.evidence)));
         let evidence = self.evidence.filter(|e| e.accepted(&params.evidence));
         supports || evidence.is_some_and(|e| self.gradient_floor_ok(&e, &params.evidence))
     }
@@ -530,6 +562,7 @@ impl Candidate {
     ) -> Candidate {
         let (rms, line_rms) = residual_rms(model, &cam, segments, &matches, &lines);
         let support = edge_support(&view, segments, params.support_tol_px);
+        let fixes_m = vertices_fix_m(model.vertices(), matches.iter().map(|m| m.0));
         Candidate {
             cam,
             matches,
@@ -542,6 +575,7 @@ impl Candidate {
             edge_lines: Vec::new(),
             view,
             covariance: None,
+            fixes_m,
         }
     }
 }
@@ -1064,4 +1098,95 @@ pub fn gradient_support(view: &WireframeView, check: &GradientCheck<'_>) -> f64 
         }
     }
     if total > 0 { on as f64 / total as f64 } else { 0.0 }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    #[test]
+    fn six_vertices_of_one_face_do_not_fix_m() {
+        // The L block's profile face has 6 vertices in one plane: a homography, not `M`.
+        let model = Polyhedron::builtin("l-block").unwrap();
+        let v = model.vertices();
+        let face = model.faces().iter().find(|f| f.len() >= 6).unwrap().clone();
+        assert!(!vertices_fix_m(v, face.iter().copied()));
+        // One more vertex off that plane: `M` is fixed.
+        let off = (0..v.len()).find(|i| !face.contains(i)).unwrap();
+        assert!(vertices_fix_m(v, face.iter().copied().chain([off])));
+        // Fewer than 6, or indices the model does not have, never.
+        let all: Vec<usize> = (0..v.len()).collect();
+        assert!(vertices_fix_m(v, all.iter().copied()));
+        assert!(!vertices_fix_m(v, all[..5].iter().copied()));
+        assert!(!vertices_fix_m(v, all[..5].iter().copied().chain([v.len() + 3])));
+    }
+
+    proptest! {
+        #[test]
+        fn points_in_general_position_fix_m_and_a_plane_of_them_does_not(
+            pts in proptest::collection::vec(
+                (-1.0f64..1.0, -1.0f64..1.0, -1.0f64..1.0), VERTICES_FIXING_M..12),
+            normal in (-1.0f64..1.0, -1.0f64..1.0, 0.2f64..1.0),
+            offset in -0.5f64..0.5,
+        ) {
+            let p: Vec<Point3> = pts.iter().map(|&(x, y, z)| Point3::new(x, y, z)).collect();
+            // Flattened onto the plane `n . x = offset`: coplanar whatever the points.
+            let n = nalgebra::Vector3::new(normal.0, normal.1, normal.2).normalize();
+            let flat: Vec<Point3> = p.iter().map(|q| q - n * (n.dot(&q.coords) - offset)).collect();
+            prop_assert!(!vertices_fix_m(&flat, 0..flat.len()));
+            // The original points, when their spread out of every plane is clear (checked independently
+            // through the smallest distance to the least-squares plane).
+            let c = p.iter().fold(nalgebra::Vector3::zeros(), |a, q| a + q.coords) / p.len() as f64;
+            let m = nalgebra::DMatrix::from_fn(p.len(), 3, |i, j| p[i].coords[j] - c[j]);
+            let sv = m.svd(false, false).singular_values;
+            prop_assume!(sv[2] > 0.05 * sv[0]);
+            prop_assert!(vertices_fix_m(&p, 0..p.len()));
+        }
+    }
+
+    /// A detected segment from `a` to `b`.
+    fn segment(a: Point2, b: Point2) -> Segment {
+        let d = (b - a).normalize();
+        let n = [-d.y, d.x];
+        Segment {
+            p0: a,
+            p1: b,
+            normal: n,
+            offset: n[0] * a.x + n[1] * a.y,
+            rms: 0.1,
+            contrast: 20.0,
+            log_nfa: -5.0,
+        }
+    }
+
+    #[test]
+    fn the_segment_path_needs_the_completeness_terms_when_the_edge_evidence_refuses() {
+        let (model, cam, img, w, h) = crate::edgefit::tests::drawn_box();
+        let g = GradientCheck { image: GrayView::new(w, h, &img).unwrap(), threshold: 10.0 };
+        // An edge evidence no wire frame passes (its log-likelihood ratio floor out of reach): only the segment
+        // path can accept.
+        let mut params = MatchParams::default();
+        params.evidence.min_llr = 1e9;
+        let view = project_wireframe(&model, &cam.intrinsics, &cam.camera_T_object, 8.0).unwrap();
+        let mut segments: Vec<Segment> = view.edges.iter().map(|e| segment(e.p0, e.p1)).collect();
+        let judged = |segments: &[Segment]| {
+            let mut c =
+                Candidate::scored(&model, cam, segments, (Vec::new(), Vec::new()), view.clone(), &params);
+            c.measure(&model, segments, &g, &params);
+            assert!(c.support > 0.95 && c.gradient.unwrap() > 0.97, "{:?} {:?}", c.support, c.gradient);
+            assert!(!c.evidence.unwrap().edges_accepted(&params.evidence));
+            c.evidence_ok(&params)
+        };
+        assert!(judged(&segments));
+        // A long straight edge across the top face that no model edge explains: the image shows more than
+        // the hypothesis, the segment path refuses it too.
+        let c = view.vertices.iter().fold(Point2::origin(), |a, v| a + v.position.coords / 4.0);
+        let size = crate::wireframe::object_px(&view);
+        let d = ((view.edges[0].p1 - view.edges[0].p0).normalize()
+            + (view.edges[1].p1 - view.edges[1].p0).normalize())
+        .normalize();
+        segments.push(segment(c - d * 0.15 * size, c + d * 0.15 * size));
+        assert!(!judged(&segments));
+    }
 }

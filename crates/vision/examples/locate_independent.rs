@@ -7,7 +7,7 @@
 //! reason of a failure and the goal error to 1e-4 px, to compare two builds' outcomes; `FINAL_EDGE_FIT=0` turns off `MatchParams::final_edge_fit`, `FINAL_FIT_PASSES=n` sets its passes,
 //! `FOCAL_PRIOR_SIGMA=x` and `VERIFY_FOCAL_PRIOR_SIGMA=x` set `MatchParams::focal_prior_sigma` and
 //! `verify_focal_prior_sigma`;
-//! `EVIDENCE_MIN_SUPPORT=x`, `EVIDENCE_MIN_RATIO=x`, `EVIDENCE_MIN_GRADIENT=x`, `EVIDENCE_MIN_GRADIENT_COMPLETE=x`, `EVIDENCE_PEAK_FRACTION=x`,
+//! `EVIDENCE_MIN_SUPPORT=x`, `EVIDENCE_NULL_SUPPORT=x`, `EVIDENCE_EDGE_SIGNIFICANCE=x`, `EVIDENCE_NULL_VERTEX_MATCHES=n`, `EVIDENCE_MIN_RATIO=x`, `EVIDENCE_MIN_GRADIENT=x`, `EVIDENCE_MIN_GRADIENT_COMPLETE=x`, `EVIDENCE_PEAK_FRACTION=x`,
 //! `EVIDENCE_CONTRADICTION_CONTRAST=x`, `EVIDENCE_CONTRADICT_SILHOUETTES=1`,
 //! `EVIDENCE_MAX_CONTINUED=n`,
 //! `EVIDENCE_MAX_UNEXPLAINED=n`, `EVIDENCE_MAX_LEAVING=n` set
@@ -105,7 +105,7 @@ fn hypotheses(dirs: &[String]) {
     use vision::camfit::PinholeView;
     let params = params_from_env();
     println!(
-        "hyp set scene model err gate focal evidence rms counts support ratio llr worst against weak continued leaving unexplained gradient vm corr wcontrast whits wp0 wsil wlen"
+        "hyp set scene model err gate focal evidence rms counts support ratio llr worst against weak continued leaving unexplained gradient vm corr wcontrast whits wp0 wsil wlen offllr wstep unconf leastsig"
     );
     for dir in dirs {
         for s in &load_dir(std::path::Path::new(dir)) {
@@ -123,7 +123,7 @@ fn hypotheses(dirs: &[String]) {
                     let err = if own { error_px(s, &c.cam) } else { f64::INFINITY };
                     let e = c.evidence.unwrap_or_default();
                     println!(
-                        "hyp {dir} {} {name} {:.2} {} {} {} {} {} {:.3} {:.2} {:.1} {:.2} {} {} {} {} {} {:.3} {} {} {:.2} {:.2} {:.3} {} {:.0}",
+                        "hyp {dir} {} {name} {:.2} {} {} {} {} {} {:.3} {:.2} {:.1} {:.2} {} {} {} {} {} {:.3} {} {} {:.2} {:.2} {:.3} {} {:.0} {:.1} {:.2} {} {:.2}",
                         s.name,
                         if own { err } else { -1.0 },
                         u8::from(c.gate.is_ok()),
@@ -148,6 +148,10 @@ fn hypotheses(dirs: &[String]) {
                         e.worst_edge.p0,
                         u8::from(e.worst_edge.silhouette),
                         e.worst_edge.length_px,
+                        e.offset_llr,
+                        e.worst_edge.step,
+                        e.unconfirmed,
+                        e.least_significance.min(99.0),
                     );
                 }
             }
@@ -180,6 +184,8 @@ fn params_from_env() -> LocateParams {
         (&mut evidence.llr_window_px, "EVIDENCE_LLR_WINDOW"),
         (&mut evidence.max_edge_against, "EVIDENCE_MAX_EDGE_AGAINST"),
         (&mut evidence.veto_contrast, "EVIDENCE_VETO_CONTRAST"),
+        (&mut evidence.null_support, "EVIDENCE_NULL_SUPPORT"),
+        (&mut evidence.edge_significance, "EVIDENCE_EDGE_SIGNIFICANCE"),
     ];
     for (value, name) in reals {
         override_from_env(value, name);
@@ -188,6 +194,7 @@ fn params_from_env() -> LocateParams {
         (&mut evidence.max_continued, "EVIDENCE_MAX_CONTINUED"),
         (&mut evidence.max_unexplained, "EVIDENCE_MAX_UNEXPLAINED"),
         (&mut evidence.max_leaving, "EVIDENCE_MAX_LEAVING"),
+        (&mut evidence.null_vertex_matches, "EVIDENCE_NULL_VERTEX_MATCHES"),
     ];
     for (value, name) in counts {
         override_from_env(value, name);

@@ -122,7 +122,7 @@ fn diagnose(model: &Polyhedron, c: &Case, view: &GrayView<'_>, params: &LocatePa
     )
 }
 
-/// The default parameters, with `EVIDENCE_MIN_SUPPORT=x`, `EVIDENCE_MAX_UNEXPLAINED=n` and
+/// The default parameters, with `EVIDENCE_MIN_SUPPORT=x`, `EVIDENCE_NULL_SUPPORT=x`, `EVIDENCE_MAX_UNEXPLAINED=n` and
 /// `EVIDENCE_PEAK_FRACTION=x` (the acceptance tests the failures of the real frames meet) set from the
 /// environment, for sensitivity runs.
 fn params_from_env() -> LocateParams {
@@ -130,6 +130,9 @@ fn params_from_env() -> LocateParams {
     let ev = &mut params.matching.evidence;
     if let Some(v) = std::env::var("EVIDENCE_MIN_SUPPORT").ok().and_then(|v| v.parse().ok()) {
         ev.min_support = v;
+    }
+    if let Some(v) = std::env::var("EVIDENCE_NULL_SUPPORT").ok().and_then(|v| v.parse().ok()) {
+        ev.null_support = v;
     }
     if let Some(v) = std::env::var("EVIDENCE_TEXTURED_SEGMENTS").ok().and_then(|v| v.parse().ok()) {
         ev.textured_segments = v;

@@ -185,6 +185,25 @@ pub struct EvidenceParams {
     /// derivative to reach the threshold; it counts in the sum and does not veto (module documentation).
     /// Below it the image shows one surface where the model puts two: that contradicts the hypothesis.
     pub veto_contrast: f64,
+    /// Spread of the peaks of a real edge about its line across the edge, pixels ([`offset_llr`]).
+    pub offset_sigma_px: f64,
+    /// Least significance (nats) of an edge part the image confirms (`-ln` of the chance that the null puts
+    /// as many peaks at it: [`binomial_tail`]): `ln(20 / 0.5)`, at most half an edge part of the at most 20
+    /// of a hypothesis confirmed by the clutter alone, expected.
+    pub edge_significance: f64,
+    /// Least support of a hypothesis under `min_support` that its edges' own nulls can accept
+    /// ([`Evidence::confirmed_by_the_null`]; 1 or more: never).
+    pub null_support: f64,
+    /// Hypotheses tried in one search, at most: the number of tests of the whole hypothesis's a-contrario
+    /// bound ([`Evidence::log_nfa`]).
+    pub hypotheses_tried: f64,
+    /// Expected number of false alarms over the `hypotheses_tried` of a search accepted by
+    /// [`Evidence::log_nfa`].
+    pub false_alarms: f64,
+    /// Fewest vertex matches (image junctions at predicted vertices) of a hypothesis accepted under
+    /// `min_support` by its edges' nulls: a model lying along another object's edges has its corners on the
+    /// straight runs of that object's edges, where no junction is.
+    pub null_vertex_matches: usize,
 }
 
 impl Default for EvidenceParams {
@@ -225,6 +244,12 @@ impl Default for EvidenceParams {
             max_edge_against: 4.0,
             interior_veto_contrast: 0.0,
             veto_contrast: 0.5,
+            offset_sigma_px: 0.3,
+            edge_significance: 40f64.ln(),
+            null_support: 0.7,
+            hypotheses_tried: 1e6,
+            false_alarms: 1.0,
+            null_vertex_matches: 3,
         }
     }
 }
@@ -258,6 +283,16 @@ pub struct Evidence {
     /// Log-likelihood ratio (nats) of the hypothesis's edges against the null of clutter alone: the sum over
     /// the edge parts of [`edge_llr`].
     pub llr: f64,
+    /// Log-likelihood ratio (nats) of where the peaks at the edges lie: on each edge part's line against
+    /// scattered by the clutter (the sum over the edge parts of [`offset_llr`]).
+    pub offset_llr: f64,
+    /// The smallest significance of one edge part of at least [`MIN_WEAK_SAMPLES`] samples (nats,
+    /// [`binomial_tail`]; infinite without any).
+    pub least_significance: f64,
+    /// Edge parts of at least [`MIN_WEAK_SAMPLES`] samples whose significance is under `edge_significance`.
+    pub unconfirmed: usize,
+    /// Sum of the edge parts' significances (nats).
+    pub significance: f64,
     /// The smallest log-likelihood ratio of one edge part (nats; 0 without any).
     pub worst_edge_llr: f64,
     /// Missing edge parts: log-likelihood ratio below `-max_edge_against` and no gray step across them.
@@ -267,6 +302,87 @@ pub struct Evidence {
     /// The edge part of [`Evidence::worst_edge_llr`]: its face contrast (thresholds), the fraction of its
     /// samples with a peak at the edge, its null `p0`, whether it is a silhouette, and its length (pixels).
     pub worst_edge: WorstEdge,
+}
+
+/// The first test of the edge evidence's acceptance ([`Evidence::refusal`]) a hypothesis fails, with its
+/// figures.
+#[derive(Clone, Copy, Debug, PartialEq, thiserror::Error)]
+pub enum Refusal {
+    /// No sample could be read (the wire frame is outside the image).
+    #[error("no edge sample inside the image")]
+    NoSamples,
+    /// Support under `min_support`, and the edges' own nulls do not confirm it either.
+    #[error(
+        "{support:.2} of the edge samples supported (at least {least:.2}, or every edge part confirmed          against its own null: {unconfirmed} unconfirmed, {weak} weak)"
+    )]
+    Support {
+        /// The support.
+        support: f64,
+        /// `min_support`.
+        least: f64,
+        /// Edge parts not confirmed against their null.
+        unconfirmed: usize,
+        /// Weak edge parts.
+        weak: usize,
+    },
+    /// Log-likelihood ratio under `min_llr`.
+    #[error("log-likelihood ratio {llr:.1} nats (at least {least:.1})")]
+    Llr {
+        /// The ratio, nats.
+        llr: f64,
+        /// `min_llr`.
+        least: f64,
+    },
+    /// A missing edge part (no peak, no gray step).
+    #[error("a missing edge part ({llr:.1} nats, {length_px:.0} px, face contrast {contrast:.2} thresholds)")]
+    Missing {
+        /// Its log-likelihood ratio, nats.
+        llr: f64,
+        /// Its length, pixels.
+        length_px: f64,
+        /// Its face contrast, thresholds.
+        contrast: f64,
+    },
+    /// Contrast ratio under `min_ratio`.
+    #[error("contrast ratio {ratio:.1} against the shifted wire frame (at least {least:.1})")]
+    Ratio {
+        /// The ratio.
+        ratio: f64,
+        /// `min_ratio`.
+        least: f64,
+    },
+    /// The image shows more than the hypothesis.
+    #[error(
+        "incomplete: {continued} continued extensions, {unexplained} unexplained segments inside, {leaving}          leaving (with {weak} weak edge parts, support {support:.2})"
+    )]
+    Incomplete {
+        /// Continued extensions.
+        continued: usize,
+        /// Unexplained segments inside.
+        unexplained: usize,
+        /// Unexplained segments leaving.
+        leaving: usize,
+        /// Weak edge parts.
+        weak: usize,
+        /// The support.
+        support: f64,
+    },
+    /// Gradient support under its floor.
+    #[error("gradient support {got:.2} (at least {least:.2})")]
+    Gradient {
+        /// The gradient support.
+        got: f64,
+        /// The floor ([`Evidence::gradient_floor`]).
+        least: f64,
+    },
+    /// Accepted by the edges' nulls under `min_support` with too few vertex matches.
+    #[error("{got} vertex matches under the support floor (at least {least})")]
+    Vertices {
+        /// Vertex matches.
+        got: usize,
+        /// `null_vertex_matches`.
+        least: usize,
+    },
 }
 
 /// What the evidence saw along one edge part (diagnostics of [`Evidence::worst_edge_llr`]).
@@ -312,6 +428,7 @@ impl Evidence {
             && self.unexplained <= p.max_unexplained
             && self.leaving <= p.max_leaving
             && (self.weak == 0 || self.continued + self.leaving == 0)
+            && (self.support >= p.min_support || self.continued + self.leaving == 0)
     }
 
     /// Adds one edge part's log-likelihood ratio `llr` (nats; `seen`: what its `read` samples showed): to the
@@ -332,6 +449,88 @@ impl Evidence {
         self.weak += usize::from(below && weak);
     }
 
+    /// The gradient support floor of a hypothesis with this evidence: `min_gradient_support` when it shows an
+    /// edge going on beyond the object or a weak edge part ([`Evidence::complete`]),
+    /// `min_gradient_support_complete` otherwise.
+    pub fn gradient_floor(&self, p: &EvidenceParams) -> f64 {
+        if self.complete() { p.min_gradient_support_complete } else { p.min_gradient_support }
+    }
+
+    /// Whether a hypothesis with `vertex_matches` vertex matches may rest on this evidence: at the support
+    /// floor always, under it (accepted by the edges' nulls) with at least `null_vertex_matches`.
+    pub fn vertices_ok(&self, vertex_matches: usize, p: &EvidenceParams) -> bool {
+        self.support >= p.min_support || vertex_matches >= p.null_vertex_matches
+    }
+
+    /// The first test of the edge evidence's path of the verification that a hypothesis with this evidence,
+    /// `gradient` support and `vertex_matches` fails (None: accepted; the null test's order: samples,
+    /// support, log-likelihood ratio, missing edges, contrast ratio, completeness, gradient, vertices).
+    pub fn refusal(
+        &self,
+        gradient: Option<f64>,
+        vertex_matches: usize,
+        p: &EvidenceParams,
+    ) -> Option<Refusal> {
+        if self.samples == 0 {
+            return Some(Refusal::NoSamples);
+        }
+        if self.support < p.min_support && !self.confirmed_by_the_null(p) {
+            let (unconfirmed, weak) = (self.unconfirmed, self.weak);
+            return Some(Refusal::Support { support: self.support, least: p.min_support, unconfirmed, weak });
+        }
+        if p.null_test && self.llr < p.min_llr {
+            return Some(Refusal::Llr { llr: self.llr, least: p.min_llr });
+        }
+        if (p.null_test && self.against > 0) || (!p.null_test && self.contradicted > 0) {
+            let w = self.worst_edge;
+            return Some(Refusal::Missing {
+                llr: self.worst_edge_llr,
+                length_px: w.length_px,
+                contrast: w.contrast,
+            });
+        }
+        if self.ratio() < p.min_ratio {
+            return Some(Refusal::Ratio { ratio: self.ratio(), least: p.min_ratio });
+        }
+        if !self.explains_the_image(p) {
+            return Some(Refusal::Incomplete {
+                continued: self.continued,
+                unexplained: self.unexplained,
+                leaving: self.leaving,
+                weak: self.weak,
+                support: self.support,
+            });
+        }
+        if let Some(g) = gradient.filter(|&g| g < self.gradient_floor(p)) {
+            return Some(Refusal::Gradient { got: g, least: self.gradient_floor(p) });
+        }
+        if !self.vertices_ok(vertex_matches, p) {
+            return Some(Refusal::Vertices { got: vertex_matches, least: p.null_vertex_matches });
+        }
+        None
+    }
+
+    /// The a-contrario figure of the whole hypothesis: `ln` of the expected number of hypotheses among
+    /// `hypotheses_tried` whose edge parts the null (clutter and texture alone, measured around each edge)
+    /// confirms as well, `ln(hypotheses_tried) - significance` (the edge parts taken as independent).
+    pub fn log_nfa(&self, p: &EvidenceParams) -> f64 {
+        p.hypotheses_tried.max(1.0).ln() - self.significance
+    }
+
+    /// The decision of the edges' own nulls for a hypothesis under `min_support` (down to `null_support`):
+    /// every edge part of at least [`MIN_WEAK_SAMPLES`] samples is confirmed against its own null (its
+    /// significance at least `edge_significance`; none weak), and the whole hypothesis is meaningful, its
+    /// [`Evidence::log_nfa`] at most `ln(false_alarms)`. Where it cannot decide (an unconfirmed or weak
+    /// edge part) the fixed `min_support` holds. The vertex condition (`null_vertex_matches`) and the
+    /// completeness terms are the caller's ([`Evidence::explains_the_image`]).
+    pub fn confirmed_by_the_null(&self, p: &EvidenceParams) -> bool {
+        self.support >= p.null_support
+            && self.unconfirmed == 0
+            && self.weak == 0
+            && self.least_significance >= p.edge_significance
+            && self.log_nfa(p) <= p.false_alarms.max(1e-300).ln()
+    }
+
     /// No sign that the image shows more than the hypothesis, nor an edge part it leans on that the image
     /// barely shows: no continued extension, no leaving segment, no weak edge part.
     pub fn complete(&self) -> bool {
@@ -343,7 +542,7 @@ impl Evidence {
     pub fn edges_accepted(&self, p: &EvidenceParams) -> bool {
         if p.null_test {
             return self.samples > 0
-                && self.support >= p.min_support
+                && (self.support >= p.min_support || self.confirmed_by_the_null(p))
                 && self.llr >= p.min_llr
                 && self.against == 0
                 && self.ratio() >= p.min_ratio;
@@ -377,12 +576,13 @@ impl Profile {
     /// the far side of a thin face, does not hide this one) and are oriented as the edge. None when the
     /// profile leaves the image.
     fn peaks(&self, img: &GrayView<'_>, threshold: f64, peak_fraction: f64) -> Option<u32> {
-        self.all_peaks(img, threshold, peak_fraction).map(|m| m.0)
+        self.all_peaks(img, threshold, peak_fraction).map(|m| m.mask)
     }
 
     /// [`Self::peaks`], and every oriented local maximum that reaches `threshold` whatever the strongest value
-    /// (the edges of the sample's neighbourhood, for the clutter density).
-    fn all_peaks(&self, img: &GrayView<'_>, threshold: f64, peak_fraction: f64) -> Option<(u32, u32)> {
+    /// (the edges of the sample's neighbourhood, for the clutter density), with the sub-pixel offset of the
+    /// one nearest to the edge.
+    fn all_peaks(&self, img: &GrayView<'_>, threshold: f64, peak_fraction: f64) -> Option<Peaks> {
         let Self { q, n, d, k, own } = *self;
         let mut g = [0.0f64; (2 * MAX_PROFILE_PX + 1) as usize];
         let len = (2 * k + 1) as usize;
@@ -409,7 +609,15 @@ impl Profile {
                 }
             }
         }
-        Some((mask, all))
+        // The peak of `all` nearest to the edge, refined by the parabola through its three values.
+        let nearest = (0..len).filter(|&i| all & (1 << i) != 0).min_by_key(|&i| (i as i32 - k).abs());
+        let offset = nearest.map(|i| {
+            let (l, c, r) = (g[i.saturating_sub(1)], g[i], if i + 1 < len { g[i + 1] } else { g[i] });
+            let curv = l - 2.0 * c + r;
+            let d = if curv < 0.0 { (0.5 * (l - r) / curv).clamp(-0.5, 0.5) } else { 0.0 };
+            (i as i32 - k) as f64 + d
+        });
+        Some(Peaks { mask, all, offset })
     }
 
     /// [`Self::peaks`] where the whole profile lies in the image, None elsewhere.
@@ -420,6 +628,80 @@ impl Profile {
         let inside = q.x >= r && q.y >= r && q.x < w - 1.0 - r && q.y < h - 1.0 - r;
         if inside { self.peaks(img, threshold, peak_fraction) } else { None }
     }
+}
+
+/// One profile's peaks ([`Profile::all_peaks`]).
+#[derive(Clone, Copy, Default)]
+struct Peaks {
+    /// The peaks of [`Profile::peaks`].
+    mask: u32,
+    /// Every oriented local maximum above the threshold.
+    all: u32,
+    /// Sub-pixel offset (pixels) of the one of `all` nearest to the edge.
+    offset: Option<f64>,
+}
+
+/// Log-likelihood ratio (nats) of the positions of an edge part's peaks at the edge: `hits` (position along
+/// the edge `t`, offset across it `o`, pixels) on a straight line (the image's edge, fitted: Gaussian
+/// residuals of `sigma` px) against scattered uniformly over the window of half-width `half` (clutter, the
+/// null). A fraction `edge` of the hits comes from the edge, the rest from the clutter (the null's share);
+/// the hits count as at most `n_eff` independent ones, less the line's two parameters.
+pub fn offset_llr(hits: &[(f64, f64)], half: f64, sigma: f64, edge: f64, n_eff: f64) -> f64 {
+    if hits.len() < 3 || edge <= 0.0 || sigma <= 0.0 {
+        return 0.0;
+    }
+    let width = 2.0 * half + 1.0;
+    let gauss = |r: f64| (-0.5 * (r / sigma).powi(2)).exp() / (sigma * (2.0 * std::f64::consts::PI).sqrt());
+    // The line by least squares reweighted by each hit's chance of being the edge's (three rounds).
+    let mut w = vec![1.0; hits.len()];
+    let mut line = (0.0, 0.0);
+    for _ in 0..3 {
+        let Some(l) = weighted_line(hits, &w) else { return 0.0 };
+        line = l;
+        for (wi, &(t, o)) in w.iter_mut().zip(hits) {
+            let f = edge * gauss(o - line.0 - line.1 * t);
+            *wi = f / (f + (1.0 - edge) / width);
+        }
+    }
+    let per_hit = hits
+        .iter()
+        .map(|&(t, o)| (width * edge * gauss(o - line.0 - line.1 * t) + (1.0 - edge)).ln())
+        .sum::<f64>()
+        / hits.len() as f64;
+    per_hit * ((hits.len() as f64).min(n_eff) - 2.0).max(0.0)
+}
+
+/// The chance that `n` independent trials of probability `p` give at least `k` successes.
+pub fn binomial_tail(n: usize, k: usize, p: f64) -> f64 {
+    if k == 0 {
+        return 1.0;
+    }
+    if k > n {
+        return 0.0;
+    }
+    let p = p.clamp(1e-12, 1.0 - 1e-12);
+    // The terms j = k..=n of the binomial distribution, the first from its logarithm.
+    let ln_choose = |n: usize, j: usize| (1..=j).map(|i| ((n + 1 - i) as f64 / i as f64).ln()).sum::<f64>();
+    let mut term = (ln_choose(n, k) + k as f64 * p.ln() + (n - k) as f64 * (1.0 - p).ln()).exp();
+    let mut sum = 0.0;
+    for j in k..=n {
+        sum += term;
+        term *= (n - j) as f64 / (j + 1) as f64 * p / (1.0 - p);
+    }
+    sum.min(1.0)
+}
+
+/// The line `o = a + b t` through `pts` by weighted least squares (None when degenerate).
+fn weighted_line(pts: &[(f64, f64)], w: &[f64]) -> Option<(f64, f64)> {
+    let (mut s, mut st, mut so, mut stt, mut sto) = (0.0, 0.0, 0.0, 0.0, 0.0);
+    for (&(t, o), &wi) in pts.iter().zip(w) {
+        (s, st, so, stt, sto) = (s + wi, st + wi * t, so + wi * o, stt + wi * t * t, sto + wi * t * o);
+    }
+    let det = s * stt - st * st;
+    if s <= 1e-9 || det.abs() <= 1e-12 * s * stt.max(1e-12) {
+        return None;
+    }
+    Some(((so * stt - st * sto) / det, (s * sto - st * so) / det))
 }
 
 /// Log-likelihood ratio (nats) of an edge part whose samples show a peak at the edge in `hits` of `n`, when a
@@ -455,19 +737,26 @@ struct NullCount {
     hits: usize,
     bg: f64,
     bg_n: f64,
+    /// The hits' positions (along the edge, sub-pixel offset across it), pixels.
+    at: Vec<(f64, f64)>,
 }
 
 impl Default for NullCount {
     fn default() -> Self {
-        Self { hits: 0, bg: 1.0, bg_n: 10.0 }
+        Self { hits: 0, bg: 1.0, bg_n: 10.0, at: Vec::new() }
     }
 }
 
 impl NullCount {
     /// Counts one sample's peaks `all` (half-width `k`, offsets within `own` its edge's): a peak within
     /// `lw` of the edge, and the windows of half-width `lw` from `2 lw + 1` px out that hold one.
-    fn add(&mut self, all: u32, own: f64, k: i32, lw: f64) {
-        self.hits += usize::from(near(all, 0.0, lw, k));
+    fn add(&mut self, peaks: &Peaks, t: f64, own: f64, k: i32, lw: f64) {
+        let all = peaks.all;
+        let hit = near(all, 0.0, lw, k);
+        self.hits += usize::from(hit);
+        if let (true, Some(o)) = (hit, peaks.offset) {
+            self.at.push((t, o));
+        }
         let far = (2.0 * lw + 1.0).ceil() as i32;
         for s in (far..=k - lw.ceil() as i32).filter(|&s| s as f64 + lw + 0.5 <= 2.0 * own) {
             for c in [s as f64, -s as f64] {
@@ -483,13 +772,32 @@ impl NullCount {
         let q = p.detection_floor + (p.detection - p.detection_floor) * (contrast / p.full_contrast).min(1.0);
         edge_llr(self.hits, read, self.bg / self.bg_n, q, p.effective_samples)
     }
+
+    /// `-ln` of the chance that the null puts at least this edge's share of hits on `read` samples counted as
+    /// at most `n_eff` independent ones ([`binomial_tail`]).
+    fn significance(&self, read: usize, n_eff: f64) -> f64 {
+        let n = (read as f64).min(n_eff).round().max(1.0) as usize;
+        let k = (self.hits as f64 / read as f64 * n as f64).round() as usize;
+        -binomial_tail(n, k, self.bg / self.bg_n).ln()
+    }
+
+    /// The log-likelihood ratio of the hits' positions ([`offset_llr`]) over `read` samples: the edge's share
+    /// of the hits is what the null does not explain.
+    fn offsets_llr(&self, read: usize, p: &EvidenceParams) -> f64 {
+        if self.hits == 0 || read == 0 {
+            return 0.0;
+        }
+        let (h, p0) = (self.hits as f64 / read as f64, self.bg / self.bg_n);
+        let edge = ((h - p0) / h).clamp(0.0, 0.95);
+        offset_llr(&self.at, p.llr_window_px + 0.5, p.offset_sigma_px, edge, p.effective_samples)
+    }
 }
 
 /// The edge evidence of the predicted wire frame `view` in `img` (module documentation); `threshold`: the
 /// least derivative across an edge, gray levels per pixel.
 pub fn measure(view: &WireframeView, img: &GrayView<'_>, threshold: f64, p: &EvidenceParams) -> Evidence {
     let k = p.search_px.round().clamp(1.0, MAX_PROFILE_PX as f64) as i32;
-    let mut ev = Evidence::default();
+    let mut ev = Evidence { least_significance: f64::INFINITY, ..Evidence::default() };
     let (mut at0, mut plus, mut minus) = (0.0, 0.0, 0.0);
     for (ei, e) in view.edges.iter().enumerate() {
         let len = (e.p1 - e.p0).norm();
@@ -519,9 +827,9 @@ pub fn measure(view: &WireframeView, img: &GrayView<'_>, threshold: f64, p: &Evi
             let own =
                 (crate::wireframe::parallel_edge_distance(view, ei, q, dir) / 2.0).max(p.window_px + 0.5);
             let profile = Profile { q, n, d: dir, k, own };
-            let (mask, all) = profile.all_peaks(img, threshold, p.peak_fraction).unwrap_or((0, 0));
-            offsets.push(mask);
-            null.add(all, own, k, p.llr_window_px);
+            let peaks = profile.all_peaks(img, threshold, p.peak_fraction).unwrap_or_default();
+            offsets.push(peaks.mask);
+            null.add(&peaks, i as f64 * usable / count as f64, own, k, p.llr_window_px);
         }
         if read == 0 {
             continue;
@@ -537,6 +845,13 @@ pub fn measure(view: &WireframeView, img: &GrayView<'_>, threshold: f64, p: &Evi
             length_px: len,
         };
         ev.add_edge(null.llr(read, seen.contrast, p), &seen, read, p);
+        ev.offset_llr += null.offsets_llr(read, p);
+        if read >= MIN_WEAK_SAMPLES {
+            let sig = null.significance(read, p.effective_samples);
+            ev.least_significance = ev.least_significance.min(sig);
+            ev.significance += sig;
+            ev.unconfirmed += usize::from(sig < p.edge_significance);
+        }
         let at = |m: u32, c: f64| near(m, c, p.window_px, k);
         let on = offsets.iter().filter(|&&m| at(m, 0.0)).count();
         if (!e.silhouette || p.contradict_silhouettes)

@@ -380,9 +380,21 @@ fn checked(input: &GuessInput<'_>) -> Vec<(Checked, Candidate)> {
 /// A localization from the guess alone: among [`check_hypotheses`]'s accepted hypotheses, the one whose edges
 /// the image shows best. None when no hypothesis is accepted.
 pub fn match_guess(input: &GuessInput<'_>) -> Option<Localization> {
+    match_guess_checked(input).ok()
+}
+
+/// [`match_guess`], or, when no hypothesis is accepted, every hypothesis with what each test said (the
+/// reason of the failure).
+pub fn match_guess_checked(input: &GuessInput<'_>) -> Result<Localization, Vec<Checked>> {
     let all = checked(input);
-    let mut best =
-        all.into_iter().filter(|c| c.0.accepted()).max_by(|a, b| a.1.shown().total_cmp(&b.1.shown()))?;
+    if !all.iter().any(|c| c.0.accepted()) {
+        return Err(all.into_iter().map(|c| c.0).collect());
+    }
+    let Some(mut best) =
+        all.into_iter().filter(|c| c.0.accepted()).max_by(|a, b| a.1.shown().total_cmp(&b.1.shown()))
+    else {
+        return Err(Vec::new());
+    };
     if input.params.final_edge_fit {
         let image_size = (input.gradient.image.width() as u32, input.gradient.image.height() as u32);
         polish(
@@ -395,7 +407,7 @@ pub fn match_guess(input: &GuessInput<'_>) -> Option<Localization> {
             input.params,
         );
     }
-    finish(input.model, best.1)
+    finish(input.model, best.1).ok_or_else(Vec::new)
 }
 
 /// The camera refitted to everything the candidate's wire frame finds: its vertex matches, its matched

@@ -2,7 +2,7 @@
 //! matching against the model's predicted wire frame, `M`.
 
 use crate::camfit::PinholeView;
-use crate::guess_search::{GuessInput, GuessSearch, match_guess};
+use crate::guess_search::{Checked, GuessInput, GuessSearch, match_guess_checked};
 use crate::image::{ImageError, RgbImage};
 use crate::junctions::{Junction, JunctionError, JunctionParams, find_junctions};
 use crate::matching::{GradientCheck, ImagePoint, Localization, MatchError, MatchParams, match_model_seeded};
@@ -65,6 +65,115 @@ pub enum LocateError {
     /// The matching found nothing it could verify.
     #[error("{0}")]
     Matching(#[from] MatchError),
+    /// Neither path verified a hypothesis: the junction-free search's nearest refused hypothesis, with the
+    /// test that refused it, and the junction path's reason.
+    #[error("no hypothesis verified: {refused}; the junction path: {junctions}")]
+    Refused {
+        /// The junction-free search's nearest refused hypothesis.
+        refused: Refused,
+        /// Why the junction path found nothing.
+        junctions: MatchError,
+    },
+}
+
+/// The nearest hypothesis the junction-free search refused ([`LocateError::Refused`]): the one that failed
+/// the fewest tests (ties: the best supported), its figures and the first test it failed.
+#[derive(Debug, Clone, Copy, PartialEq, Error)]
+#[error(
+    "the nearest of {tried} junction-free hypotheses ({vertex_matches} vertex and {edge_matches} edge matches, \
+     {support:.2} of the edge samples supported, log-likelihood ratio {llr:.1} nats, gradient support \
+     {gradient:.2}, focal ratio {focal_ratio:.3}) was refused by {reason}"
+)]
+pub struct Refused {
+    /// Hypotheses the search refined and checked.
+    pub tried: usize,
+    /// Its vertex matches.
+    pub vertex_matches: usize,
+    /// Its matched edges.
+    pub edge_matches: usize,
+    /// Its edge evidence's support.
+    pub support: f64,
+    /// Its edge evidence's log-likelihood ratio, nats.
+    pub llr: f64,
+    /// Its gradient support (NaN when not measured).
+    pub gradient: f64,
+    /// Its focal length over the guess's.
+    pub focal_ratio: f64,
+    /// The first test it failed.
+    pub reason: RefusedBy,
+}
+
+/// The test that refused a junction-free hypothesis ([`Refused`]).
+#[derive(Debug, Clone, Copy, PartialEq, Error)]
+pub enum RefusedBy {
+    /// The sanity gates.
+    #[error("the sanity gates: {0}")]
+    Gate(crate::gates::GateError),
+    /// The focal ratio is outside the searched scales.
+    #[error("the focal range ({lo:.2}-{hi:.2} of the guess)")]
+    FocalRange {
+        /// Least ratio.
+        lo: f64,
+        /// Largest ratio.
+        hi: f64,
+    },
+    /// The edge evidence ([`crate::evidence::Evidence::refusal`]).
+    #[error("the edge evidence: {0}")]
+    Evidence(crate::evidence::Refusal),
+    /// The image evidence without a measured edge evidence (the segment and gradient supports).
+    #[error("the segment and gradient supports")]
+    Supports,
+    /// The vertex RMS.
+    #[error("the vertex rms (over {most:.2} px)")]
+    Rms {
+        /// [`MatchParams::max_rms_px`].
+        most: f64,
+    },
+    /// Too few vertex matches or correspondences.
+    #[error("the correspondence count (at least {need} needed)")]
+    Counts {
+        /// Correspondences needed.
+        need: usize,
+    },
+}
+
+impl Refused {
+    /// The nearest of the refused hypotheses `all` from `guess` (None when there is none).
+    pub fn nearest(all: &[Checked], guess: &PinholeView, params: &MatchParams) -> Option<Self> {
+        let failed = |c: &Checked| {
+            [c.gate.is_ok(), c.focal_ok, c.evidence_ok, c.rms_ok, c.counts_ok]
+                .iter()
+                .filter(|ok| !**ok)
+                .count()
+        };
+        let shown = |c: &Checked| c.evidence.map_or(0.0, |e| e.support);
+        let c = all.iter().min_by(|a, b| failed(a).cmp(&failed(b)).then(shown(b).total_cmp(&shown(a))))?;
+        let ev = c.evidence.unwrap_or_default();
+        let (lo, hi) = GuessSearch::default().focal_range();
+        let reason = if let Err(e) = c.gate {
+            RefusedBy::Gate(e)
+        } else if !c.focal_ok {
+            RefusedBy::FocalRange { lo, hi }
+        } else if !c.evidence_ok {
+            c.evidence
+                .and_then(|e| e.refusal(c.gradient_support, c.vertex_matches, &params.evidence))
+                .map_or(RefusedBy::Supports, RefusedBy::Evidence)
+        } else if !c.rms_ok {
+            RefusedBy::Rms { most: params.max_rms_px }
+        } else {
+            RefusedBy::Counts { need: params.min_matches.max(6) }
+        };
+        Some(Self {
+            tried: all.len(),
+            vertex_matches: c.vertex_matches,
+            edge_matches: c.correspondences - c.vertex_matches,
+            support: ev.support,
+            llr: ev.llr,
+            gradient: c.gradient_support.unwrap_or(f64::NAN),
+            focal_ratio: c.cam.intrinsics.fx / guess.intrinsics.fx,
+            reason,
+        })
+    }
 }
 
 /// Localizes `model` in `image` from a rough camera guess (intrinsics and `camera_T_object`). A guess with
@@ -212,18 +321,20 @@ fn locate_pinhole(
             }
         }
     }
-    if let Some(localization) =
-        from_guess(model, intrinsics_guess, camera_T_object_guess, &all, &segments, &gradient, params)
-    {
-        let component = order[0];
-        return Ok(Located { segments, junctions, network, component, localization, pinhole_image: None });
+    let junction_err =
+        first_err.unwrap_or(MatchError::NoHypothesis { need: params.matching.min_seed_matches });
+    match from_guess(model, intrinsics_guess, camera_T_object_guess, &all, &segments, &gradient, params) {
+        Some(Ok(localization)) => {
+            let component = order[0];
+            Ok(Located { segments, junctions, network, component, localization, pinhole_image: None })
+        }
+        Some(Err(refused)) => Err(LocateError::Refused { refused, junctions: junction_err }),
+        None => Err(LocateError::Matching(junction_err)),
     }
-    Err(LocateError::Matching(
-        first_err.unwrap_or(MatchError::NoHypothesis { need: params.matching.min_seed_matches }),
-    ))
 }
 
-/// The junction-free localization from the guess ([`match_guess`]), when [`MatchParams::guess_search`] is on.
+/// The junction-free localization from the guess ([`match_guess_checked`]), or its nearest refused hypothesis,
+/// when [`MatchParams::guess_search`] is on (None: off, or no hypothesis to refuse).
 fn from_guess(
     model: &Polyhedron,
     intrinsics_guess: &Intrinsics,
@@ -232,14 +343,14 @@ fn from_guess(
     segments: &[Segment],
     gradient: &GradientCheck<'_>,
     params: &LocateParams,
-) -> Option<Localization> {
+) -> Option<Result<Localization, Refused>> {
     if !params.matching.guess_search {
         return None;
     }
     let guess = PinholeView { intrinsics: *intrinsics_guess, camera_T_object: *camera_T_object_guess };
     let search =
         GuessSearch { collinear_tol_deg: params.matching.collinear_tol_deg, ..GuessSearch::default() };
-    match_guess(&GuessInput {
+    let found = match_guess_checked(&GuessInput {
         model,
         guess: &guess,
         junctions,
@@ -247,7 +358,11 @@ fn from_guess(
         gradient,
         params: &params.matching,
         search: &search,
-    })
+    });
+    match found {
+        Ok(localization) => Some(Ok(localization)),
+        Err(all) => Refused::nearest(&all, &guess, &params.matching).map(Err),
+    }
 }
 
 fn draw_line(buf: &mut [u8], w: usize, h: usize, a: Point2, b: Point2, c: [u8; 3]) {

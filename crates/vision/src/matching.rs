@@ -422,8 +422,16 @@ impl Candidate {
         let supports = self.support >= params.min_edge_support
             && self.gradient.is_none_or(|g| g >= params.min_gradient_support)
             && (self.fixes_m || self.evidence.is_none_or(|e| e.explains_the_image(&params.evidence)));
-        let evidence = self.evidence.filter(|e| e.accepted(&params.evidence));
-        supports || evidence.is_some_and(|e| self.gradient_floor_ok(&e, &params.evidence))
+        let ev = &params.evidence;
+        let evidence = self.evidence.filter(|e| e.accepted(ev) && self.null_vertices_ok(e, ev));
+        supports || evidence.is_some_and(|e| self.gradient_floor_ok(&e, ev))
+    }
+
+    /// A hypothesis under the support floor, accepted by its edges' own nulls
+    /// ([`crate::evidence::Evidence::confirmed_by_the_null`]), has at least
+    /// [`crate::evidence::EvidenceParams::null_vertex_matches`] vertex matches (always true at the floor).
+    fn null_vertices_ok(&self, e: &crate::evidence::Evidence, ev: &crate::evidence::EvidenceParams) -> bool {
+        e.vertices_ok(self.matches.len(), ev)
     }
 
     /// The gradient support reaches the evidence's floor for `e`: [`crate::evidence::EvidenceParams::min_gradient_support`]
@@ -431,8 +439,7 @@ impl Candidate {
     /// weak edge part ([`crate::evidence::Evidence::complete`]),
     /// [`crate::evidence::EvidenceParams::min_gradient_support_complete`] otherwise (always, without an image).
     fn gradient_floor_ok(&self, e: &crate::evidence::Evidence, ev: &crate::evidence::EvidenceParams) -> bool {
-        let floor = if e.complete() { ev.min_gradient_support_complete } else { ev.min_gradient_support };
-        self.gradient.is_none_or(|g| g >= floor)
+        self.gradient.is_none_or(|g| g >= e.gradient_floor(ev))
     }
 
     /// Whether this refit of the verified candidate `before` keeps its verification: the evidence for the
@@ -445,7 +452,7 @@ impl Candidate {
         };
         e.against = 0;
         let ev = &params.evidence;
-        e.llr >= b.llr && self.gradient_floor_ok(&e, ev) && e.accepted(ev)
+        e.llr >= b.llr && self.gradient_floor_ok(&e, ev) && e.accepted(ev) && self.null_vertices_ok(&e, ev)
     }
 
     /// Fraction of the predicted edges the image shows: the edge evidence's support when measured, else the

@@ -48,7 +48,7 @@ pub fn verdict(c: &Checked) -> String {
     let ev = c.evidence.unwrap_or_default();
     format!(
         "refused by [{}]; support {:.2} ratio {:.1} contradicted {} continued {}/{} unexplained {} leaving {} \
-         gradient {:.2} matches {} + {} llr {:.1} worst {:.1} against {}",
+         gradient {:.2} matches {} + {} llr {:.1} worst {:.1} against {} offsets {:.1} unconfirmed {} least {:.1}",
         refused_by(c).join(", "),
         ev.support,
         ev.ratio(),
@@ -63,6 +63,9 @@ pub fn verdict(c: &Checked) -> String {
         ev.llr,
         ev.worst_edge_llr,
         ev.against,
+        ev.offset_llr,
+        ev.unconfirmed,
+        ev.least_significance,
     )
 }
 

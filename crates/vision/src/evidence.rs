@@ -313,7 +313,8 @@ pub enum Refusal {
     NoSamples,
     /// Support under `min_support`, and the edges' own nulls do not confirm it either.
     #[error(
-        "{support:.2} of the edge samples supported (at least {least:.2}, or every edge part confirmed          against its own null: {unconfirmed} unconfirmed, {weak} weak)"
+        "{support:.2} of the edge samples supported (at least {least:.2}, or every edge part confirmed \
+         against its own null: {unconfirmed} unconfirmed, {weak} weak)"
     )]
     Support {
         /// The support.
@@ -353,7 +354,8 @@ pub enum Refusal {
     },
     /// The image shows more than the hypothesis.
     #[error(
-        "incomplete: {continued} continued extensions, {unexplained} unexplained segments inside, {leaving}          leaving (with {weak} weak edge parts, support {support:.2})"
+        "incomplete: {continued} continued extensions, {unexplained} unexplained segments inside, {leaving} \
+         leaving (with {weak} weak edge parts, support {support:.2})"
     )]
     Incomplete {
         /// Continued extensions.
@@ -1187,6 +1189,78 @@ mod tests {
         assert!(edge_llr(0, 8, 0.05, p.detection_floor, 12.0) > -p.max_edge_against);
     }
 
+    /// The binomial distribution's upper tail from Pascal's triangle (the independent check of
+    /// [`binomial_tail`]).
+    fn tail_by_pascal(n: usize, k: usize, p: f64) -> f64 {
+        let mut row = vec![1.0f64];
+        for _ in 0..n {
+            let mut next = vec![1.0; row.len() + 1];
+            for j in 1..row.len() {
+                next[j] = row[j - 1] + row[j];
+            }
+            row = next;
+        }
+        (k..=n).map(|j| row[j] * p.powi(j as i32) * (1.0 - p).powi((n - j) as i32)).sum()
+    }
+
+    proptest::proptest! {
+        #[test]
+        fn the_binomial_tail_is_the_sum_of_the_binomial_probabilities(
+            n in 1usize..30, k in 0usize..32, p in 0.001f64..0.999,
+        ) {
+            let (got, want) = (binomial_tail(n, k, p), if k > n { 0.0 } else { tail_by_pascal(n, k, p) });
+            proptest::prop_assert!((got - want).abs() <= 1e-9 * want.max(1e-300) + 1e-14, "{got} {want}");
+        }
+    }
+
+    #[test]
+    fn peaks_on_a_line_are_evidence_and_scattered_ones_are_not() {
+        // 12 hits on a line across the window (offset 0.3 px, tilted 0.01 px a pixel) against 12 spread
+        // evenly over it: the first favour the edge, the second the clutter.
+        let line: Vec<(f64, f64)> = (0..12).map(|i| (i as f64 * 3.0, 0.3 + 0.01 * i as f64 * 3.0)).collect();
+        let scattered: Vec<(f64, f64)> =
+            (0..12).map(|i| (i as f64 * 3.0, [-1.4, 1.3, -0.2, 0.9, -1.0, 0.5][i % 6])).collect();
+        let (on, off) = (offset_llr(&line, 1.5, 0.3, 0.8, 12.0), offset_llr(&scattered, 1.5, 0.3, 0.8, 12.0));
+        assert!(on > 10.0 && off < on / 4.0, "{on} {off}");
+        // Without an edge share (the hits are what the null gives) there is no evidence either way.
+        assert_eq!(offset_llr(&line, 1.5, 0.3, 0.0, 12.0), 0.0);
+    }
+
+    #[test]
+    fn under_the_support_floor_only_edges_confirmed_against_their_own_nulls_pass() {
+        let p = EvidenceParams::default();
+        // Every edge part confirmed (each at least ln 40 nats against its null), 78% of the samples supported.
+        let base = Evidence {
+            support: 0.78,
+            shifted: 0.05,
+            weight: 100.0,
+            samples: 100,
+            llr: 150.0,
+            significance: 60.0,
+            least_significance: 5.0,
+            ..Evidence::default()
+        };
+        assert!(base.support < p.min_support && base.confirmed_by_the_null(&p) && base.accepted(&p));
+        assert!(base.log_nfa(&p) < 0.0 && base.refusal(Some(0.9), 3, &p).is_none());
+        // With 2 vertex matches the corners are not seen: refused, by that test.
+        assert_eq!(base.refusal(Some(0.9), 2, &p), Some(Refusal::Vertices { got: 2, least: 3 }));
+        // An unconfirmed edge part, a weak one, too little support or too little significance in all: the
+        // null cannot decide, the fixed floor does (and refuses).
+        for e in [
+            Evidence { unconfirmed: 1, ..base },
+            Evidence { weak: 1, ..base },
+            Evidence { support: 0.65, ..base },
+            Evidence { least_significance: 3.0, ..base },
+            Evidence { significance: 10.0, ..base },
+        ] {
+            assert!(!e.edges_accepted(&p), "{e:?}");
+            assert!(matches!(e.refusal(Some(0.9), 3, &p), Some(Refusal::Support { .. })), "{e:?}");
+        }
+        // Under the floor, an edge going on beyond the object is not allowed (at the floor one is).
+        assert!(!Evidence { continued: 1, ..base }.accepted(&p));
+        assert!(Evidence { continued: 1, support: 0.9, ..base }.accepted(&p));
+    }
+
     /// A predicted silhouette edge along the column `u`, rows 20 to 140.
     fn vertical_edge(u: f64) -> crate::wireframe::ProjectedEdge {
         crate::wireframe::ProjectedEdge {
@@ -1248,7 +1322,7 @@ mod tests {
         assert!(ramp.worst_edge.step > p.veto_contrast && ramp.worst_edge.hits == 0.0, "{ramp:?}");
         assert!(ramp.worst_edge_llr < -p.max_edge_against && ramp.against == 0 && ramp.weak == 1, "{ramp:?}");
         assert!(!ramp.complete());
-        let leaning = Evidence { continued: 1, ..ramp };
+        let leaning = Evidence { continued: 1, support: 0.9, ..ramp };
         assert!(!leaning.explains_the_image(&p) && Evidence { weak: 0, ..leaning }.explains_the_image(&p));
     }
 

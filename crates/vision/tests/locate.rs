@@ -8,7 +8,7 @@ use geometry::Point2;
 use geometry::polyhedron::{BUILTIN_NAMES, Polyhedron};
 use support::locate_scene::{Case, case};
 use support::scene;
-use vision::locate::{LocateError, LocateParams, locate, overlay};
+use vision::locate::{LocateError, LocateParams, RefusedBy, locate, overlay};
 use vision::matching::{GradientCheck, gradient_support};
 use vision::segments::{GrayView, SegmentDetector, SegmentParams};
 use vision::wireframe::project_wireframe;
@@ -70,7 +70,32 @@ fn an_image_without_the_object_is_a_typed_failure() {
     let blank = vec![40u8; scene::W * scene::H];
     let img = GrayView::new(scene::W, scene::H, &blank).unwrap();
     let r = locate(&img, &c.model, &c.k_guess, &c.guess, &LocateParams::default());
-    assert!(matches!(r, Err(LocateError::NoComponent) | Err(LocateError::Matching(_))), "{r:?}");
+    assert!(
+        matches!(r, Err(LocateError::NoComponent | LocateError::Matching(_) | LocateError::Refused { .. })),
+        "{r:?}"
+    );
+}
+
+#[test]
+fn a_refused_search_names_its_nearest_hypothesis_and_the_test_that_refused_it() {
+    // The object is there and the guess is near, but no hypothesis can pass: the edge evidence's
+    // log-likelihood floor out of reach, the segment path off. The reason must be the junction-free search's
+    // nearest hypothesis and the test that refused it, not only the junction path's.
+    let c = case("box", 0);
+    let mut params = LocateParams::default();
+    params.matching.evidence.min_llr = 1e9;
+    params.matching.min_edge_support = 2.0;
+    let r = locate(&view(&c), &c.model, &c.k_guess, &c.guess, &params);
+    let Err(LocateError::Refused { refused, junctions }) = &r else { panic!("{r:?}") };
+    assert!(refused.tried >= 1 && refused.support > 0.5 && refused.llr > 20.0, "{refused:?}");
+    assert!(
+        matches!(refused.reason, RefusedBy::Evidence(vision::evidence::Refusal::Llr { least, .. }) if least == 1e9),
+        "{refused:?}"
+    );
+    let line = r.as_ref().unwrap_err().to_string();
+    assert!(!line.contains('\n'), "{line}");
+    assert!(line.contains("junction-free hypotheses") && line.contains("log-likelihood ratio"), "{line}");
+    assert!(line.contains(&junctions.to_string()), "{line}");
 }
 
 #[test]

@@ -70,6 +70,19 @@
 //! inside and `max_leaving` segments leaving the object are unexplained (none continued or leaving with a
 //! weak edge); and, with the null test, its log-likelihood ratio is at least `min_llr` and no missing edge
 //! part's is below `-max_edge_against` (without it: no interior edge is contradicted).
+//!
+//! - **Under the support floor, each edge part against its own null** ([`Evidence::confirmed_by_the_null`]):
+//!   a hypothesis with a support between `null_support` and `min_support` is accepted when every edge part
+//!   of at least [`MIN_WEAK_SAMPLES`] samples is confirmed against its own null: the chance that the
+//!   clutter and texture measured around it (`p0`) put at least its hits there, on at most
+//!   `effective_samples` independent samples ([`binomial_tail`]), is at most `e^-edge_significance`
+//!   (`ln 40`: at most half an edge part of the 20 of a hypothesis confirmed by the clutter alone, expected);
+//!   none is weak; the whole hypothesis is meaningful in the a-contrario sense ([`Evidence::log_nfa`]: the
+//!   expected number of hypotheses among `hypotheses_tried` the null confirms as well, at most
+//!   `false_alarms`); nothing continues beyond it and nothing leaves it; and its vertex matches fix the
+//!   camera on their own (`null_vertex_matches`, not coplanar: the caller's test). Where the null cannot
+//!   decide (an edge part unconfirmed or weak) the fixed floor holds. The peaks' positions
+//!   ([`offset_llr`]: on the edge's line against scattered over the window) are measured, not used.
 
 use crate::camfit::PinholeView;
 use crate::edgefit::{bilinear, derivative, derivative_profile};
@@ -200,9 +213,11 @@ pub struct EvidenceParams {
     /// Expected number of false alarms over the `hypotheses_tried` of a search accepted by
     /// [`Evidence::log_nfa`].
     pub false_alarms: f64,
-    /// Fewest vertex matches (image junctions at predicted vertices) of a hypothesis accepted under
-    /// `min_support` by its edges' nulls: a model lying along another object's edges has its corners on the
-    /// straight runs of that object's edges, where no junction is.
+    /// Fewest vertex matches (image junctions at predicted vertices; the caller also asks them not to be
+    /// coplanar, [`crate::matching::vertices_fix_m`]) of a hypothesis accepted under `min_support` by its
+    /// edges' nulls: 6 by default, the camera fixed by the vertices alone, so that the edges only have to
+    /// confirm it. With 3 or 4 the renderer's wrong-model searches returned a wedge on a U block's arm whose
+    /// every edge is confirmed (docs/localization.md).
     pub null_vertex_matches: usize,
 }
 
@@ -249,7 +264,7 @@ impl Default for EvidenceParams {
             null_support: 0.7,
             hypotheses_tried: 1e6,
             false_alarms: 1.0,
-            null_vertex_matches: 3,
+            null_vertex_matches: 6,
         }
     }
 }
@@ -378,7 +393,7 @@ pub enum Refusal {
         least: f64,
     },
     /// Accepted by the edges' nulls under `min_support` with too few vertex matches.
-    #[error("{got} vertex matches under the support floor (at least {least})")]
+    #[error("{got} vertex matches under the support floor (at least {least}, not coplanar)")]
     Vertices {
         /// Vertex matches.
         got: usize,
@@ -531,6 +546,18 @@ impl Evidence {
             && self.weak == 0
             && self.least_significance >= p.edge_significance
             && self.log_nfa(p) <= p.false_alarms.max(1e-300).ln()
+    }
+
+    /// Adds one edge part's peaks against its null (`read` samples): the peaks' positions, and its
+    /// significance when it has at least [`MIN_WEAK_SAMPLES`] samples.
+    fn add_null(&mut self, null: &NullCount, read: usize, p: &EvidenceParams) {
+        self.offset_llr += null.offsets_llr(read, p);
+        if read >= MIN_WEAK_SAMPLES {
+            let sig = null.significance(read, p.effective_samples);
+            self.least_significance = self.least_significance.min(sig);
+            self.significance += sig;
+            self.unconfirmed += usize::from(sig < p.edge_significance);
+        }
     }
 
     /// No sign that the image shows more than the hypothesis, nor an edge part it leans on that the image
@@ -847,13 +874,7 @@ pub fn measure(view: &WireframeView, img: &GrayView<'_>, threshold: f64, p: &Evi
             length_px: len,
         };
         ev.add_edge(null.llr(read, seen.contrast, p), &seen, read, p);
-        ev.offset_llr += null.offsets_llr(read, p);
-        if read >= MIN_WEAK_SAMPLES {
-            let sig = null.significance(read, p.effective_samples);
-            ev.least_significance = ev.least_significance.min(sig);
-            ev.significance += sig;
-            ev.unconfirmed += usize::from(sig < p.edge_significance);
-        }
+        ev.add_null(&null, read, p);
         let at = |m: u32, c: f64| near(m, c, p.window_px, k);
         let on = offsets.iter().filter(|&&m| at(m, 0.0)).count();
         if (!e.silhouette || p.contradict_silhouettes)
@@ -1241,9 +1262,9 @@ mod tests {
             ..Evidence::default()
         };
         assert!(base.support < p.min_support && base.confirmed_by_the_null(&p) && base.accepted(&p));
-        assert!(base.log_nfa(&p) < 0.0 && base.refusal(Some(0.9), 3, &p).is_none());
-        // With 2 vertex matches the corners are not seen: refused, by that test.
-        assert_eq!(base.refusal(Some(0.9), 2, &p), Some(Refusal::Vertices { got: 2, least: 3 }));
+        assert!(base.log_nfa(&p) < 0.0 && base.refusal(Some(0.9), 6, &p).is_none());
+        // With 5 vertex matches the vertices do not fix the camera: refused, by that test.
+        assert_eq!(base.refusal(Some(0.9), 5, &p), Some(Refusal::Vertices { got: 5, least: 6 }));
         // An unconfirmed edge part, a weak one, too little support or too little significance in all: the
         // null cannot decide, the fixed floor does (and refuses).
         for e in [
@@ -1254,7 +1275,7 @@ mod tests {
             Evidence { significance: 10.0, ..base },
         ] {
             assert!(!e.edges_accepted(&p), "{e:?}");
-            assert!(matches!(e.refusal(Some(0.9), 3, &p), Some(Refusal::Support { .. })), "{e:?}");
+            assert!(matches!(e.refusal(Some(0.9), 6, &p), Some(Refusal::Support { .. })), "{e:?}");
         }
         // Under the floor, an edge going on beyond the object is not allowed (at the floor one is).
         assert!(!Evidence { continued: 1, ..base }.accepted(&p));

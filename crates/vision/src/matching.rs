@@ -429,9 +429,10 @@ impl Candidate {
 
     /// A hypothesis under the support floor, accepted by its edges' own nulls
     /// ([`crate::evidence::Evidence::confirmed_by_the_null`]), has at least
-    /// [`crate::evidence::EvidenceParams::null_vertex_matches`] vertex matches (always true at the floor).
+    /// [`crate::evidence::EvidenceParams::null_vertex_matches`] vertex matches, not coplanar (always true at
+    /// the floor).
     fn null_vertices_ok(&self, e: &crate::evidence::Evidence, ev: &crate::evidence::EvidenceParams) -> bool {
-        e.vertices_ok(self.matches.len(), ev)
+        e.vertices_ok(self.matches.len(), ev) && (e.support >= ev.min_support || self.fixes_m)
     }
 
     /// The gradient support reaches the evidence's floor for `e`: [`crate::evidence::EvidenceParams::min_gradient_support`]

@@ -69,8 +69,8 @@ pub enum LocateError {
     /// test that refused it, and the junction path's reason.
     #[error("no hypothesis verified: {refused}; the junction path: {junctions}")]
     Refused {
-        /// The junction-free search's nearest refused hypothesis.
-        refused: Refused,
+        /// The junction-free search's nearest refused hypothesis (boxed: the error stays small).
+        refused: Box<Refused>,
         /// Why the junction path found nothing.
         junctions: MatchError,
     },
@@ -328,7 +328,9 @@ fn locate_pinhole(
             let component = order[0];
             Ok(Located { segments, junctions, network, component, localization, pinhole_image: None })
         }
-        Some(Err(refused)) => Err(LocateError::Refused { refused, junctions: junction_err }),
+        Some(Err(refused)) => {
+            Err(LocateError::Refused { refused: Box::new(refused), junctions: junction_err })
+        }
         None => Err(LocateError::Matching(junction_err)),
     }
 }

@@ -103,7 +103,8 @@ fn cross(dirs: &[String]) {
 /// every one wrong) and what each test of the verification said, to choose the acceptance rule on the dev sets.
 fn hypotheses(dirs: &[String]) {
     use vision::camfit::PinholeView;
-    let params = params_from_env();
+    let mut params = params_from_env();
+    params.matching.evidence.measure_offsets = true;
     println!(
         "hyp set scene model err gate focal evidence rms counts support ratio llr worst against weak continued leaving unexplained gradient vm corr wcontrast whits wp0 wsil wlen offllr wstep unconf leastsig"
     );

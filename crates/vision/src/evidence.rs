@@ -82,7 +82,8 @@
 //!   `false_alarms`); nothing continues beyond it and nothing leaves it; and its vertex matches fix the
 //!   camera on their own (`null_vertex_matches`, not coplanar: the caller's test). Where the null cannot
 //!   decide (an edge part unconfirmed or weak) the fixed floor holds. The peaks' positions
-//!   ([`offset_llr`]: on the edge's line against scattered over the window) are measured, not used.
+//!   ([`offset_llr`]: on the edge's line against scattered over the window) are measured on request
+//!   (`measure_offsets`), not used.
 
 use crate::camfit::PinholeView;
 use crate::edgefit::{bilinear, derivative, derivative_profile};
@@ -200,6 +201,9 @@ pub struct EvidenceParams {
     pub veto_contrast: f64,
     /// Spread of the peaks of a real edge about its line across the edge, pixels ([`offset_llr`]).
     pub offset_sigma_px: f64,
+    /// Measure the peaks' positions ([`Evidence::offset_llr`]; off by default: no test uses them, and they
+    /// cost about a tenth of the evidence's time).
+    pub measure_offsets: bool,
     /// Least significance (nats) of an edge part the image confirms (`-ln` of the chance that the null puts
     /// as many peaks at it: [`binomial_tail`]): `ln(20 / 0.5)`, at most half an edge part of the at most 20
     /// of a hypothesis confirmed by the clutter alone, expected.
@@ -260,6 +264,7 @@ impl Default for EvidenceParams {
             interior_veto_contrast: 0.0,
             veto_contrast: 0.5,
             offset_sigma_px: 0.3,
+            measure_offsets: false,
             edge_significance: 40f64.ln(),
             null_support: 0.7,
             hypotheses_tried: 1e6,
@@ -778,12 +783,13 @@ impl Default for NullCount {
 
 impl NullCount {
     /// Counts one sample's peaks `all` (half-width `k`, offsets within `own` its edge's): a peak within
-    /// `lw` of the edge, and the windows of half-width `lw` from `2 lw + 1` px out that hold one.
-    fn add(&mut self, peaks: &Peaks, t: f64, own: f64, k: i32, lw: f64) {
+    /// `lw` of the edge (with its position `t` along the edge and its offset when `offsets`), and the windows
+    /// of half-width `lw` from `2 lw + 1` px out that hold one.
+    fn add(&mut self, peaks: &Peaks, (t, offsets): (f64, bool), own: f64, k: i32, lw: f64) {
         let all = peaks.all;
         let hit = near(all, 0.0, lw, k);
         self.hits += usize::from(hit);
-        if let (true, Some(o)) = (hit, peaks.offset) {
+        if let (true, true, Some(o)) = (offsets, hit, peaks.offset) {
             self.at.push((t, o));
         }
         let far = (2.0 * lw + 1.0).ceil() as i32;
@@ -858,7 +864,8 @@ pub fn measure(view: &WireframeView, img: &GrayView<'_>, threshold: f64, p: &Evi
             let profile = Profile { q, n, d: dir, k, own };
             let peaks = profile.all_peaks(img, threshold, p.peak_fraction).unwrap_or_default();
             offsets.push(peaks.mask);
-            null.add(&peaks, i as f64 * usable / count as f64, own, k, p.llr_window_px);
+            let t = (i as f64 * usable / count as f64, p.measure_offsets);
+            null.add(&peaks, t, own, k, p.llr_window_px);
         }
         if read == 0 {
             continue;

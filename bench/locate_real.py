@@ -21,7 +21,7 @@ fits best (any correct pose of a symmetric object may be returned).
     python3 bench/locate_real.py run [--split dev|held-out|all|both] [--bin target/release/servograsp]
     python3 bench/locate_real.py check [--frames 0,60,120] # overlays of the reference to /tmp, gradient check
     python3 bench/locate_real.py peer --tracker /tmp/track_cube [--peer-camera guess|true] # ViSP's edge tracker
-    python3 bench/locate_real.py diag [--split dev]          # failure classes (the servograsp-vision example)
+    python3 bench/locate_real.py diag [--split dev] [--frames 3,7] # failure classes, hypotheses within 4 px
 
 Splits: `held-out` is every 4th frame (frame % 4 == 3), kept out of every tuning; `dev` the others.
 Data: `--data DIR` (the `ViSP-images` directory) or the cache `$XDG_CACHE_HOME/servograsp/visp-images`
@@ -517,7 +517,10 @@ def cmd_diag(args, root):
     verts, faces = load_cao(os.path.join(root, "mbt", "cube.cao"))
     ref = read_reference()
     frames = []
+    only = {int(f) for f in args.frames.split(",") if f}
     for fr in frames_of(args.split if args.split != "both" else "dev", ref):
+        if only and fr not in only:
+            continue
         r, t, _ = ref[fr]
         k, pose = guess_for(fr, args.seed, r, t, verts)
         vis = set(visible_vertices(verts, faces, r, t))
@@ -540,7 +543,7 @@ def main(argv=None):
     ap.add_argument("--bin", default=os.path.join(HERE, "..", "target", "release", "servograsp"))
     ap.add_argument("--split", default="both", choices=["dev", "held-out", "all", "both"])
     ap.add_argument("--seed", type=int, default=1)
-    ap.add_argument("--frames", default="", help="check: frames to overlay (comma-separated)")
+    ap.add_argument("--frames", default="", help="check: frames to overlay; diag: frames to diagnose (comma-separated, within the split)")
     ap.add_argument("--out", default="/tmp", help="check: directory of the overlays")
     ap.add_argument("--tracker", default="/tmp/track_cube", help="peer: the built bench/visp_reference program")
     ap.add_argument("--iters", type=int, default=10, help="peer: tracking passes on each frame")

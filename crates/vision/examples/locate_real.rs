@@ -5,7 +5,9 @@
 //! model symmetry that fits best) and the tests that refused it.
 //!
 //! `cargo run --release -p servograsp-vision --example locate_real -- MANIFEST.json` (`EVIDENCE_MIN_SUPPORT=x`,
-//! `EVIDENCE_MAX_UNEXPLAINED=n`, `EVIDENCE_PEAK_FRACTION=x` override acceptance limits, for sensitivity runs)
+//! `EVIDENCE_MAX_UNEXPLAINED=n`, `EVIDENCE_PEAK_FRACTION=x` override acceptance limits, for sensitivity runs;
+//! `DIAG_SEARCH_ONLY=1` runs only the guess search, for its recall). Last line: the frames localized, those
+//! with a hypothesis within 4 px from any source, and the guess search's recall before verification.
 
 #[path = "support/hypotheses.rs"]
 mod hypotheses;
@@ -97,7 +99,8 @@ fn error_px(model: &Polyhedron, c: &Case, cam: &PinholeView) -> f64 {
     error_with(c, model, |p| cam.project(p))
 }
 
-fn diagnose(model: &Polyhedron, c: &Case, view: &GrayView<'_>, params: &LocateParams) -> String {
+/// The failure's line, and whether a refined hypothesis lies within 4 px.
+fn diagnose(model: &Polyhedron, c: &Case, view: &GrayView<'_>, params: &LocateParams) -> (String, bool) {
     let front = FrontEnd::detect(view, params);
     let guess = PinholeView { intrinsics: c.k, camera_T_object: c.guess };
     let checked = front.hypotheses(model, &guess, params);
@@ -110,16 +113,17 @@ fn diagnose(model: &Polyhedron, c: &Case, view: &GrayView<'_>, params: &LocatePa
     let Some(near) =
         checked.iter().min_by(|a, b| error_px(model, c, &a.cam).total_cmp(&error_px(model, c, &b.cam)))
     else {
-        return format!("{head}; NO-HYPOTHESIS from the guess search");
+        return (format!("{head}; NO-HYPOTHESIS from the guess search"), false);
     };
     let err = error_px(model, c, &near.cam);
-    format!(
+    let line = format!(
         "{head}; {} hypotheses, nearest {err:.1} px ({}), focal ratio {:.3}; {}",
         checked.len(),
         if err <= 4.0 { "NEAR" } else { "FAR" },
         near.cam.intrinsics.fx / c.k.fx,
         verdict(near)
-    )
+    );
+    (line, err <= 4.0)
 }
 
 /// The default parameters, with `EVIDENCE_MIN_SUPPORT=x`, `EVIDENCE_MAX_UNEXPLAINED=n` and
@@ -148,6 +152,10 @@ fn main() {
     let m: Manifest = serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
     let model = Polyhedron::from_json_str(&m.model.to_string()).unwrap();
     let params = params_from_env();
+    // The guess search's recall (every frame, before any verification) and the frames with a hypothesis
+    // within 4 px from any source (localized, or a refused one within 4 px).
+    let (mut localized, mut near_refused, mut recalled) = (0usize, 0usize, 0usize);
+    let search_only = std::env::var("DIAG_SEARCH_ONLY").is_ok_and(|v| v == "1");
     for f in &m.frames {
         let image = image::open(&f.image).unwrap().to_luma8();
         let (w, h) = (image.width(), image.height());
@@ -160,12 +168,50 @@ fn main() {
             image,
         };
         let view = GrayView::new(w as usize, h as usize, case.image.as_raw()).unwrap();
+        let guess = PinholeView { intrinsics: case.k, camera_T_object: case.guess };
+        let recall = nearest_search_px(&model, &case, &view, &guess, &params);
+        recalled += usize::from(recall <= 4.0);
+        if search_only {
+            println!("frame {}: search nearest {recall:.1} px", f.frame);
+            continue;
+        }
         match locate(&view, &model, &case.k, &case.guess, &params) {
             Ok(l) => {
                 let err = error_with(&case, &model, |p| l.localization.project(p));
-                println!("frame {}: OK {err:.2} px", f.frame);
+                localized += usize::from(err <= 4.0);
+                println!("frame {}: OK {err:.2} px; search nearest {recall:.1} px", f.frame);
             }
-            Err(e) => println!("frame {}: FAIL {e}; {}", f.frame, diagnose(&model, &case, &view, &params)),
+            Err(e) => {
+                let (line, near) = diagnose(&model, &case, &view, &params);
+                near_refused += usize::from(near);
+                println!("frame {}: FAIL {e}; {line}; search nearest {recall:.1} px", f.frame);
+            }
         }
     }
+    let n = m.frames.len();
+    println!(
+        "frames {n}: localized within 4 px {localized}; a hypothesis within 4 px produced {} (refused {near_refused}); \
+         guess search recall (a refined hypothesis within 4 px, before verification) {recalled}",
+        localized + near_refused
+    );
+}
+
+/// The nearest of the guess search's refined hypotheses ([`vision::guess_search::search`]), pixels.
+fn nearest_search_px(
+    model: &Polyhedron,
+    c: &Case,
+    view: &GrayView<'_>,
+    guess: &PinholeView,
+    params: &LocateParams,
+) -> f64 {
+    let front = FrontEnd::detect(view, params);
+    let mut p = vision::guess_search::GuessSearch::default();
+    if let Some(v) = std::env::var("RECALL_HYPOTHESES").ok().and_then(|v| v.parse().ok()) {
+        p.hypotheses = v;
+    }
+    if let Some(v) = std::env::var("RECALL_STARTS").ok().and_then(|v| v.parse().ok()) {
+        p.starts = v;
+    }
+    let cams = vision::guess_search::search(model, guess, view, front.gradient.threshold, &p);
+    cams.iter().map(|cam| error_px(model, c, cam)).fold(f64::INFINITY, f64::min)
 }

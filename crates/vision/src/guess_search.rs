@@ -56,6 +56,9 @@ pub struct GuessSearch {
     pub max_shift_m: f64,
     /// Hypotheses refined.
     pub hypotheses: usize,
+    /// Starts of the coarse search taken through the refinement's first (widest) step, of which the
+    /// `hypotheses` whose edges then agree best ([`agreement`]) are refined on.
+    pub starts: usize,
     /// Collinear tolerance of the projected wire frame, degrees.
     pub collinear_tol_deg: f64,
     /// The coarse search's edge strength ([`crate::oriented_maps::Strength`]).
@@ -72,6 +75,7 @@ impl Default for GuessSearch {
             rotation_deg: 7.0,
             max_shift_m: 0.06,
             hypotheses: 6,
+            starts: 24,
             collinear_tol_deg: 8.0,
             strength: Strength::default(),
             min_vertex_matches: 0,
@@ -233,28 +237,140 @@ pub fn refine(
     first_px: f64,
     collinear_tol_deg: f64,
 ) -> Option<PinholeView> {
-    let mut cam = *start;
     let prior = FocalPrior { focal: start.intrinsics.fx, sigma_log: FOCAL_PRIOR_SIGMA };
+    refine_from(model, start, img, threshold, first_px, collinear_tol_deg, &prior)
+}
+
+/// [`refine`] with the focal prior given.
+fn refine_from(
+    model: &Polyhedron,
+    start: &PinholeView,
+    img: &GrayView<'_>,
+    threshold: f64,
+    first_px: f64,
+    collinear_tol_deg: f64,
+    prior: &FocalPrior,
+) -> Option<PinholeView> {
+    let mut cam = *start;
     let mut r = first_px.max(1.5);
     loop {
-        let view = project_wireframe(model, &cam.intrinsics, &cam.camera_T_object, collinear_tol_deg).ok()?;
-        // Coarser sampling while the search is wide (the fit there only has to bring the next one within
-        // range), one sample per 1/120 of the object at the last.
-        let per_object = if r > 1.5 { 40.0 } else { 120.0 };
-        let step = (object_px(&view) / per_object).max(1.0);
-        let search =
-            EdgeSearch { step_px: step, search_px: r, end_px: 3.0, threshold, skip_ambiguous: false };
-        let lines = edge_points(model, &view, img, &search);
-        if lines.len() < 12 {
-            return None;
-        }
-        let iterations = if r > 1.5 { 8 } else { 15 };
-        cam = fit_view_prior(&[], &lines, &cam, (r / 2.0).max(1.0), iterations, Some(&prior))?;
+        cam = refine_step(model, &cam, img, threshold, r, collinear_tol_deg, prior)?;
         if r <= 1.5 {
             return Some(cam);
         }
         r = (r * 0.6).max(1.5);
     }
+}
+
+/// One step of [`refine`]: the edge points within `r` px of `cam`'s wire frame (their per-edge consensus,
+/// [`consensus`]) and the 7-dof camera refitted to them with the focal prior.
+fn refine_step(
+    model: &Polyhedron,
+    cam: &PinholeView,
+    img: &GrayView<'_>,
+    threshold: f64,
+    r: f64,
+    collinear_tol_deg: f64,
+    prior: &FocalPrior,
+) -> Option<PinholeView> {
+    let view = project_wireframe(model, &cam.intrinsics, &cam.camera_T_object, collinear_tol_deg).ok()?;
+    // Coarser sampling while the search is wide (the fit there only has to bring the next one within
+    // range), one sample per 1/120 of the object at the last.
+    let per_object = if r > 1.5 { 40.0 } else { 120.0 };
+    let step = (object_px(&view) / per_object).max(1.0);
+    let search = EdgeSearch { step_px: step, search_px: r, end_px: 3.0, threshold, skip_ambiguous: false };
+    let lines = consensus(edge_points(model, &view, img, &search), CONSENSUS_PX);
+    if lines.len() < 12 {
+        return None;
+    }
+    let iterations = if r > 1.5 { 8 } else { 15 };
+    fit_view_prior(&[], &lines, cam, (r / 2.0).max(1.0), iterations, Some(prior))
+}
+
+/// How well the image's edges agree with `cam`'s wire frame: the edge points within 1.5 px of its visible
+/// edges (one per 1/40 of the object) that lie on their edge's consensus line, over the samples searched.
+pub fn agreement(
+    model: &Polyhedron,
+    cam: &PinholeView,
+    img: &GrayView<'_>,
+    threshold: f64,
+    collinear_tol_deg: f64,
+) -> f64 {
+    let Ok(view) = project_wireframe(model, &cam.intrinsics, &cam.camera_T_object, collinear_tol_deg) else {
+        return 0.0;
+    };
+    let step = (object_px(&view) / 40.0).max(1.0);
+    let search = EdgeSearch { step_px: step, search_px: 1.5, end_px: 3.0, threshold, skip_ambiguous: false };
+    let samples: f64 = view
+        .edges
+        .iter()
+        .map(|e| (e.p1 - e.p0).norm())
+        .filter(|&len| len >= 6.0 + step)
+        .map(|len| ((len - 6.0) / step).floor() + 1.0)
+        .sum();
+    let found = consensus(edge_points(model, &view, img, &search), CONSENSUS_PX).len() as f64;
+    if samples > 0.0 { found / samples } else { 0.0 }
+}
+
+/// Largest distance of an edge point from its edge's consensus line ([`consensus`]), pixels.
+pub const CONSENSUS_PX: f64 = 1.0;
+
+/// The edge points of each model edge that lie on one image line: per run of points of one edge (as
+/// [`edge_points`] gives them), the line through two of its points that the most points lie within `tol_px`
+/// of, and only those points; a run where fewer than a third of the points (and fewer than 3) agree is
+/// dropped, a run of fewer than 4 points kept whole. An object's edge is a straight image line; the peaks
+/// that texture strokes and clutter put in the search window scatter about it.
+pub fn consensus(lines: Vec<LineObs>, tol_px: f64) -> Vec<LineObs> {
+    let mut out = Vec::with_capacity(lines.len());
+    let mut start = 0;
+    while start < lines.len() {
+        let same = |l: &LineObs| l.a == lines[start].a && l.b == lines[start].b;
+        let end = start + lines[start..].iter().take_while(|l| same(l)).count();
+        let run = &lines[start..end];
+        if run.len() < 4 {
+            out.extend_from_slice(run);
+        } else if let Some((a, b)) = consensus_line(run, tol_px) {
+            let need = (run.len() / 3).max(3);
+            let near: Vec<&LineObs> = run.iter().filter(|l| line_distance(a, b, l.p0) <= tol_px).collect();
+            if near.len() >= need {
+                out.extend(near.into_iter().copied());
+            }
+        }
+        start = end;
+    }
+    out
+}
+
+/// Distance of `p` from the line through `a` and `b` (pixels; infinite when they coincide).
+fn line_distance(a: geometry::Point2, b: geometry::Point2, p: geometry::Point2) -> f64 {
+    let d = b - a;
+    let len = d.norm();
+    if len < 1e-9 { f64::INFINITY } else { (d.x * (p.y - a.y) - d.y * (p.x - a.x)).abs() / len }
+}
+
+/// The line through two points of `run` (at least a third of the run apart) with the most points within
+/// `tol_px`, ties to the smaller sum of distances; at most 8 x 8 pairs tried.
+fn consensus_line(run: &[LineObs], tol_px: f64) -> Option<(geometry::Point2, geometry::Point2)> {
+    let n = run.len();
+    let picks: Vec<usize> = (0..n.min(8)).map(|i| i * n / n.min(8)).collect();
+    let mut best: Option<((usize, f64), (geometry::Point2, geometry::Point2))> = None;
+    for &i in &picks {
+        for &j in picks.iter().filter(|&&j| 3 * (j.max(i) - j.min(i)) >= n && j > i) {
+            let (a, b) = (run[i].p0, run[j].p0);
+            let (mut count, mut sum) = (0usize, 0.0);
+            for l in run {
+                let d = line_distance(a, b, l.p0);
+                if d <= tol_px {
+                    count += 1;
+                    sum += d;
+                }
+            }
+            if best.is_none_or(|(k, _)| count > k.0 || (count == k.0 && sum < k.1)) {
+                best = Some(((count, sum), (a, b)));
+            }
+        }
+    }
+    best.map(|b| b.1)
 }
 
 /// Junction-free hypotheses from the guess (module documentation), refined, in the coarse search's order.
@@ -265,11 +381,26 @@ pub fn search(
     threshold: f64,
     p: &GuessSearch,
 ) -> Vec<PinholeView> {
-    let (starts, k) = coarse(model, guess, img, threshold, p);
+    let wide = GuessSearch { hypotheses: p.starts.max(p.hypotheses), ..p.clone() };
+    let (starts, k) = coarse(model, guess, img, threshold, &wide);
     let first = 2.0 * k as f64 + 4.0;
+    // Every start through the widest step, ranked by how well the image's edges then agree with it.
+    let mut stepped: Vec<(f64, PinholeView, f64)> = starts
+        .iter()
+        .filter_map(|s| {
+            let prior = FocalPrior { focal: s.intrinsics.fx, sigma_log: FOCAL_PRIOR_SIGMA };
+            let c = refine_step(model, s, img, threshold, first, p.collinear_tol_deg, &prior)?;
+            Some((agreement(model, &c, img, threshold, p.collinear_tol_deg), c, s.intrinsics.fx))
+        })
+        .collect();
+    stepped.sort_by(|a, b| b.0.total_cmp(&a.0));
     let mut out: Vec<PinholeView> = Vec::new();
-    for s in &starts {
-        let Some(c) = refine(model, s, img, threshold, first, p.collinear_tol_deg) else { continue };
+    for (_, s, focal) in stepped.iter().take(p.hypotheses) {
+        let prior = FocalPrior { focal: *focal, sigma_log: FOCAL_PRIOR_SIGMA };
+        let Some(c) = refine_from(model, s, img, threshold, (first * 0.6).max(1.5), p.collinear_tol_deg, &prior)
+        else {
+            continue;
+        };
         let dup = out.iter().any(|o| {
             model.vertices().iter().all(|v| match (o.project(v), c.project(v)) {
                 (Some(a), Some(b)) => (a - b).norm() < 0.5,

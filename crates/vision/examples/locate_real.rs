@@ -209,6 +209,9 @@ fn nearest_search_px(
     if let Some(v) = std::env::var("RECALL_HYPOTHESES").ok().and_then(|v| v.parse().ok()) {
         p.hypotheses = v;
     }
+    if let Some(v) = std::env::var("RECALL_ROTATION_DEG").ok().and_then(|v| v.parse().ok()) {
+        p.rotation_deg = v;
+    }
     if let Some(v) = std::env::var("RECALL_STARTS").ok().and_then(|v| v.parse().ok()) {
         p.starts = v;
     }

@@ -30,6 +30,10 @@ use nalgebra::{UnitQuaternion, Vector3};
 /// step is 9%.
 pub const FOCAL_PRIOR_SIGMA: f64 = 0.1;
 
+/// Standard deviation of the focal prior (log of the focal length) in the refinement's wide steps, before the
+/// last: the focal length held at the scale searched.
+pub const WIDE_FOCAL_SIGMA: f64 = 0.01;
+
 /// Size of the object's predicted image on the coarse search's level, pixels.
 pub const LEVEL_OBJECT_PX: f64 = 64.0;
 
@@ -284,6 +288,11 @@ fn refine_step(
         return None;
     }
     let iterations = if r > 1.5 { 8 } else { 15 };
+    // While the search is wide the focal length stays at the scale searched (the focal search's grid puts it
+    // within 5% of the truth); the edge points of those steps are the likeliest to be texture, and along the
+    // focal length and the depth together they barely move the image, so they would drag both far off.
+    let held = FocalPrior { sigma_log: WIDE_FOCAL_SIGMA, ..*prior };
+    let prior = if r > 1.5 { &held } else { prior };
     fit_view_prior(&[], &lines, cam, (r / 2.0).max(1.0), iterations, Some(prior))
 }
 
@@ -397,7 +406,8 @@ pub fn search(
     let mut out: Vec<PinholeView> = Vec::new();
     for (_, s, focal) in stepped.iter().take(p.hypotheses) {
         let prior = FocalPrior { focal: *focal, sigma_log: FOCAL_PRIOR_SIGMA };
-        let Some(c) = refine_from(model, s, img, threshold, (first * 0.6).max(1.5), p.collinear_tol_deg, &prior)
+        let Some(c) =
+            refine_from(model, s, img, threshold, (first * 0.6).max(1.5), p.collinear_tol_deg, &prior)
         else {
             continue;
         };
@@ -579,6 +589,52 @@ mod tests {
         let best = found.iter().map(err).fold(f64::INFINITY, f64::min);
         assert!(best < 0.3, "best hypothesis {best:.2} px off ({} found)", found.len());
         assert!(err(&guess) > 15.0, "the guess is {:.1} px off", err(&guess));
+    }
+
+    /// Edge points of one model edge: on the line `y = 0.1 x + 5` at `x = 0, 4, ...`, with the listed
+    /// indices moved off it by the listed offsets (texture peaks).
+    fn run(n: usize, off: &[(usize, f64)], edge: f64) -> Vec<LineObs> {
+        let a = geometry::Point3::new(edge, 0.0, 0.0);
+        let b = geometry::Point3::new(edge, 1.0, 0.0);
+        (0..n)
+            .map(|i| {
+                let x = 4.0 * i as f64;
+                let dy = off.iter().find(|o| o.0 == i).map_or(0.0, |o| o.1);
+                let p = geometry::Point2::new(x, 0.1 * x + 5.0 + dy);
+                LineObs { a, b, p0: p, p1: p }
+            })
+            .collect()
+    }
+
+    #[test]
+    fn consensus_keeps_the_points_of_each_edge_that_lie_on_one_line() {
+        // Edge 0: 12 points, 4 of them texture peaks 2-6 px off; edge 1: 3 points, kept whole; edge 2: 12
+        // points scattered (no 4 on one line within 1 px): dropped.
+        let mut lines = run(12, &[(1, 3.0), (4, -2.5), (7, 6.0), (10, 2.0)], 0.0);
+        lines.extend(run(3, &[(1, 9.0)], 1.0));
+        let offsets = [-13.0, -9.0, 14.0, -13.0, 7.0, -6.0, 12.0, 10.0, -7.0, -18.0, 16.0, -6.0];
+        let scattered: Vec<(usize, f64)> = offsets.iter().copied().enumerate().collect();
+        lines.extend(run(12, &scattered, 2.0));
+        let kept = consensus(lines.clone(), 1.0);
+        let on_line = |l: &LineObs| (l.p0.y - (0.1 * l.p0.x + 5.0)).abs() < 1e-9;
+        let edge0: Vec<&LineObs> = kept.iter().filter(|l| l.a.x == 0.0).collect();
+        assert_eq!(edge0.len(), 8);
+        assert!(edge0.iter().all(|l| on_line(l)));
+        assert_eq!(kept.iter().filter(|l| l.a.x == 1.0).count(), 3);
+        assert_eq!(kept.iter().filter(|l| l.a.x == 2.0).count(), 0);
+        // Points all on their line are all kept.
+        assert_eq!(consensus(run(20, &[], 0.0), 1.0).len(), 20);
+    }
+
+    #[test]
+    fn the_edges_agree_with_the_true_view_and_not_with_one_moved_off_it() {
+        let (model, truth, img, w, h) = crate::edgefit::tests::drawn_box();
+        let g = GrayView::new(w, h, &img).unwrap();
+        let at_truth = agreement(&model, &truth, &g, 10.0, 8.0);
+        let moved = shifted(&model, &truth, 4.0, 3.0);
+        let off = agreement(&model, &moved, &g, 10.0, 8.0);
+        assert!(at_truth > 0.9, "agreement at the truth {at_truth:.2}");
+        assert!(off < 0.5, "agreement 5 px off {off:.2}");
     }
 
     #[test]

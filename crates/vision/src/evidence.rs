@@ -1086,7 +1086,7 @@ fn census(
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use crate::camfit::PinholeView;
     use crate::edgefit::tests::draw;
@@ -1128,7 +1128,7 @@ mod tests {
     }
 
     /// A detected segment from `a` to `b` (its line through both, a clear edge).
-    fn stroke(a: Point2, b: Point2) -> Segment {
+    pub(crate) fn stroke(a: Point2, b: Point2) -> Segment {
         let d = (b - a).normalize();
         let n = [-d.y, d.x];
         Segment {

@@ -1153,21 +1153,6 @@ mod tests {
         }
     }
 
-    /// A detected segment from `a` to `b`.
-    fn segment(a: Point2, b: Point2) -> Segment {
-        let d = (b - a).normalize();
-        let n = [-d.y, d.x];
-        Segment {
-            p0: a,
-            p1: b,
-            normal: n,
-            offset: n[0] * a.x + n[1] * a.y,
-            rms: 0.1,
-            contrast: 20.0,
-            log_nfa: -5.0,
-        }
-    }
-
     #[test]
     fn the_segment_path_needs_the_completeness_terms_when_the_edge_evidence_refuses() {
         let (model, cam, img, w, h) = crate::edgefit::tests::drawn_box();
@@ -1177,7 +1162,8 @@ mod tests {
         let mut params = MatchParams::default();
         params.evidence.min_llr = 1e9;
         let view = project_wireframe(&model, &cam.intrinsics, &cam.camera_T_object, 8.0).unwrap();
-        let mut segments: Vec<Segment> = view.edges.iter().map(|e| segment(e.p0, e.p1)).collect();
+        let mut segments: Vec<Segment> =
+            view.edges.iter().map(|e| crate::evidence::tests::stroke(e.p0, e.p1)).collect();
         let judged = |segments: &[Segment]| {
             let mut c =
                 Candidate::scored(&model, cam, segments, (Vec::new(), Vec::new()), view.clone(), &params);
@@ -1194,7 +1180,7 @@ mod tests {
         let d = ((view.edges[0].p1 - view.edges[0].p0).normalize()
             + (view.edges[1].p1 - view.edges[1].p0).normalize())
         .normalize();
-        segments.push(segment(c - d * 0.15 * size, c + d * 0.15 * size));
+        segments.push(crate::evidence::tests::stroke(c - d * 0.15 * size, c + d * 0.15 * size));
         assert!(!judged(&segments));
     }
 }

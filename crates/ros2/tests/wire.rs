@@ -97,16 +97,32 @@ fn the_default_scenario_converges_over_the_wire() {
     assert_eq!(report.servo_status, "running", "{report:?}");
     assert_eq!((summary.status, summary.stop_reason.as_deref()), (RunStatus::Stopped, Some("shutdown")));
     assert!(summary.braking_twists >= 2 && summary.final_twist_acknowledged, "{summary:?}");
-    // The tail heard: the last twist of the run, the braking twists, the final zero.
+    // The tail heard: the last twist of the run, the braking twists, the final zero. The braking may reach
+    // zero before the final zero twist, and a listener may miss one of two equal zeros at the end, so the
+    // trailing zeros count once; the tail is the part from the last speed peak on, and it must hold every
+    // braking twist (a braking twist that sped up would end it early).
     let braking = summary.braking_twists as usize;
-    assert!(heard.len() >= braking + 2, "{} twists heard, {braking} braking", heard.len());
-    let tail = &heard[heard.len() - braking - 2..];
-    assert_eq!(tail[tail.len() - 1], [0.0; 6], "the final twist is zero");
-    assert_ne!(tail[0], [0.0; 6], "the run's last twist was moving");
     let (limits, dt) = (goal.config.limits, goal.config.period_s);
     let norms = |t: &[f64; 6]| {
         (t[..3].iter().map(|v| v * v).sum::<f64>().sqrt(), t[3..].iter().map(|v| v * v).sum::<f64>().sqrt())
     };
+    let mut end = heard.len();
+    while end >= 2 && heard[end - 1] == [0.0; 6] && heard[end - 2] == [0.0; 6] {
+        end -= 1;
+    }
+    let speed = |t: &[f64; 6]| norms(t).0 + norms(t).1;
+    let mut start = end.saturating_sub(1);
+    while start > 0 && speed(&heard[start - 1]) >= speed(&heard[start]) {
+        start -= 1;
+    }
+    let tail = &heard[start..end];
+    assert!(
+        tail.len() > braking,
+        "{} twists from the last peak on, {braking} braking: {heard:?}",
+        tail.len()
+    );
+    assert_eq!(tail[tail.len() - 1], [0.0; 6], "the final twist is zero");
+    assert_ne!(tail[0], [0.0; 6], "the run's last twist was moving");
     for (i, pair) in tail.windows(2).enumerate() {
         let (v, w) = norms(&pair[1]);
         assert!(

@@ -586,13 +586,11 @@ pub fn track_pose_with_options<const N: usize>(
     previous_camera_T_model: &Pose,
     options: &PoseOptions,
 ) -> Result<Pose, PoseError> {
+    // The point count is reported before the intrinsics, as on the warm path.
     if N >= 4 {
         intrinsics.validate()?;
     }
-    if let Some(w) = warm_path(intrinsics, model, image, previous_camera_T_model, options, None)? {
-        return Ok(w.pose);
-    }
-    track_off_warm_path(intrinsics, model, image, previous_camera_T_model, options).map(|t| t.camera_T_model)
+    track_pose_checked(&CheckedIntrinsics(*intrinsics), model, image, previous_camera_T_model, options)
 }
 
 /// Intrinsics checked once ([`Intrinsics::validate`]: finite, positive focal lengths, finite distortion),

@@ -15,7 +15,7 @@
 //! hypotheses: none within 3 px of the truth, or the tests that refused the nearest one); `EDGE_LINES=0` turns
 //! off the line matches from edge points (`MatchParams::edge_lines`); `LOCATE_RECALL=1` adds the guess
 //! search's recall per set: the scenes (undistorted guesses) where one of its refined hypotheses puts every
-//! visible vertex within 3 px of its true image, before any verification (`RECALL_HYPOTHESES=n`,
+//! visible vertex within 3 px of its true image, before any verification (`RECALL_HYPOTHESES=n`, `RECALL_STARTS=n`,
 //! `RECALL_ROTATION_DEG=x`, `RECALL_ENERGY_RADIUS=n`, `RECALL_ENERGY_FACTOR=x` set the search's tuning for
 //! this count only; factor 0: the fixed cap of the maps before contrast-relative scoring); `CROSS=1` instead
 //! searches each scene for every other built-in model, with the scene's guess: every success is wrong (one
@@ -323,13 +323,21 @@ fn table(dirs: &[String]) {
 /// The error (largest over the visible vertices, pixels) of the guess search's nearest refined hypothesis.
 fn nearest_hypothesis_px(s: &independent::Scene, view: &GrayView<'_>, params: &LocateParams) -> f64 {
     use vision::camfit::PinholeView;
-    use vision::guess_search::{GuessSearch, search};
+    use vision::guess_search::search;
     let mut det = vision::segments::SegmentDetector::new(params.segments).unwrap();
     det.detect(view);
     let guess = PinholeView { intrinsics: s.k_guess, camera_T_object: s.guess };
-    let mut p = GuessSearch::default();
+    let p = recall_search();
+    let cams = search(&s.model, &guess, view, det.last_threshold(), &p);
+    cams.iter().map(|c| error_px(s, c)).fold(f64::INFINITY, f64::min)
+}
+
+/// The guess search's tuning with the environment's `RECALL_*` overrides (module documentation).
+fn recall_search() -> vision::guess_search::GuessSearch {
+    let mut p = vision::guess_search::GuessSearch::default();
     override_from_env(&mut p.hypotheses, "RECALL_HYPOTHESES");
     override_from_env(&mut p.rotation_deg, "RECALL_ROTATION_DEG");
+    override_from_env(&mut p.starts, "RECALL_STARTS");
     // RECALL_ENERGY_FACTOR=0: the former fixed cap; RECALL_ENERGY_RADIUS: the window's half-width.
     if let vision::oriented_maps::Strength::Relative { radius, factor } = &mut p.strength {
         override_from_env(radius, "RECALL_ENERGY_RADIUS");
@@ -338,8 +346,7 @@ fn nearest_hypothesis_px(s: &independent::Scene, view: &GrayView<'_>, params: &L
             p.strength = vision::oriented_maps::Strength::Capped;
         }
     }
-    let cams = search(&s.model, &guess, view, det.last_threshold(), &p);
-    cams.iter().map(|c| error_px(s, c)).fold(f64::INFINITY, f64::min)
+    p
 }
 
 /// The largest distance of a camera's image of a visible vertex from its true image, pixels.
@@ -393,17 +400,60 @@ fn diagnose(s: &independent::Scene, view: &GrayView<'_>, params: &LocateParams) 
     let guess = PinholeView { intrinsics: s.k_guess, camera_T_object: s.guess };
     let checked = front.hypotheses(&s.model, &guess, params);
     let Some(near) = checked.iter().min_by(|a, b| error_px(s, &a.cam).total_cmp(&error_px(s, &b.cam))) else {
-        return "no hypothesis".into();
+        return format!("no hypothesis; {}", truth_figures(s, view, front.gradient.threshold));
     };
     let err = error_px(s, &near.cam);
     if std::env::var("LOCATE_EDGES").is_ok() {
         edge_report(s, &near.cam, &front.gradient, &params.matching.evidence);
     }
+    let why = vision::locate::Refused::nearest(std::slice::from_ref(near), &guess, &params.matching)
+        .map_or_else(|| "-".to_string(), |r| r.reason.to_string());
     format!(
-        "{} hypotheses, nearest {err:.1} px ({}); {}",
+        "{} hypotheses, nearest {err:.1} px ({}; {}); {}; first test failed: {why}; {}",
         checked.len(),
         if err <= 3.0 { "near" } else { "FAR" },
+        pose_error(s, &near.cam),
+        truth_figures(s, view, front.gradient.threshold),
         verdict(near)
+    )
+}
+
+/// The true camera of a scene (undistorted pinhole: `K_true^-1 M`).
+fn true_view(s: &independent::Scene) -> vision::camfit::PinholeView {
+    let k = &s.k_true;
+    let kinv = nalgebra::Matrix3::new(k.fx, 0.0, k.cx, 0.0, k.fy, k.cy, 0.0, 0.0, 1.0).try_inverse().unwrap();
+    let rt = kinv * s.camera_matrix;
+    let r = nalgebra::Rotation3::from_matrix(&rt.fixed_view::<3, 3>(0, 0).into_owned());
+    let t = nalgebra::Translation3::from(rt.column(3).into_owned());
+    let pose = geometry::Pose::from_parts(t, nalgebra::UnitQuaternion::from_rotation_matrix(&r));
+    vision::camfit::PinholeView { intrinsics: s.k_true, camera_T_object: pose }
+}
+
+/// How far `cam` is from the truth: rotation (deg), the object centre's position (cm), focal ratio.
+fn pose_error(s: &independent::Scene, cam: &vision::camfit::PinholeView) -> String {
+    let t = true_view(s);
+    let c = s.model.centre_of_mass();
+    let dr = t.camera_T_object.rotation.angle_to(&cam.camera_T_object.rotation).to_degrees();
+    let dt = (t.camera_T_object * c - cam.camera_T_object * c).norm() * 100.0;
+    format!("rot {dr:.1} deg, centre {dt:.1} cm, focal x{:.3}", cam.intrinsics.fx / t.intrinsics.fx)
+}
+
+/// What the truth offers the coarse search: the nearest of its rotations (deg from the true rotation), the
+/// guess's own, and how well the image's edges agree with the true view ([`guess_search::agreement`]).
+fn truth_figures(s: &independent::Scene, view: &GrayView<'_>, threshold: f64) -> String {
+    let t = true_view(s);
+    let rots = vision::guess_search::rotations(&recall_search());
+    let g = s.guess.rotation;
+    let nearest = rots
+        .iter()
+        .map(|r| (r * g).angle_to(&t.camera_T_object.rotation).to_degrees())
+        .fold(f64::INFINITY, f64::min);
+    let agree = vision::guess_search::agreement(&s.model, &t, view, threshold, 8.0);
+    let visible = s.visible.iter().filter(|v| **v).count();
+    format!(
+        "size {:.0} px, {visible} vertices seen, truth agreement {agree:.2}, guess {:.1} deg off, nearest rotation sample {nearest:.1} deg",
+        s.object_px,
+        g.angle_to(&t.camera_T_object.rotation).to_degrees()
     )
 }
 

@@ -140,6 +140,18 @@ fn shifted(model: &Polyhedron, cam: &PinholeView, du: f64, dv: f64) -> PinholeVi
     out
 }
 
+/// The rotations of the coarse search (camera frame, about the object's centre): none, `rotation_deg` either
+/// way about each camera axis.
+pub fn rotations(p: &GuessSearch) -> Vec<UnitQuaternion<f64>> {
+    let a = p.rotation_deg.to_radians();
+    let mut rots = vec![UnitQuaternion::identity()];
+    for ax in [Vector3::x_axis(), Vector3::y_axis(), Vector3::z_axis()] {
+        rots.push(UnitQuaternion::from_axis_angle(&ax, a));
+        rots.push(UnitQuaternion::from_axis_angle(&ax, -a));
+    }
+    rots
+}
+
 /// The guess under every focal scale and rotation searched, with its samples on level `k`.
 fn variants(
     model: &Polyhedron,
@@ -147,12 +159,7 @@ fn variants(
     p: &GuessSearch,
     k: usize,
 ) -> Vec<(PinholeView, LevelSamples)> {
-    let a = p.rotation_deg.to_radians();
-    let mut rots = vec![UnitQuaternion::identity()];
-    for ax in [Vector3::x_axis(), Vector3::y_axis(), Vector3::z_axis()] {
-        rots.push(UnitQuaternion::from_axis_angle(&ax, a));
-        rots.push(UnitQuaternion::from_axis_angle(&ax, -a));
-    }
+    let rots = rotations(p);
     let mut out = Vec::new();
     for &s in &p.focal_scales {
         for r in &rots {

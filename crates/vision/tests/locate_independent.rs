@@ -26,10 +26,11 @@ fn run_set(set: &str) -> (usize, usize) {
     (localized, scenes.len())
 }
 
-/// Localized fixtures of the default method (docs/localization.md: 4 of the 18 `dev` scenes, 1 of 5 of the
-/// others since each edge is judged against its own clutter): the test guards against wrong successes, the
-/// rates are the example's.
-const FLOORS: [(&str, usize); 3] = [("dev", 4), ("dev-focal25", 1), ("heldout", 1)];
+/// Localized fixtures of the default method, as measured on the fixtures drawn with exactly point-sampled
+/// faces (docs/localization.md, "Failure breakdown of the independent sets": 8 of the 18 `dev` scenes, 0 of
+/// the 5 `dev-focal25` ones, 1 of the 5 `heldout` ones): the test guards against wrong successes on every
+/// set, the rates are the example's.
+const FLOORS: [(&str, usize); 3] = [("dev", 8), ("dev-focal25", 0), ("heldout", 1)];
 
 #[test]
 fn independent_scenes_give_no_wrong_success_and_localize_at_least_the_floor() {
@@ -41,9 +42,9 @@ fn independent_scenes_give_no_wrong_success_and_localize_at_least_the_floor() {
 }
 
 /// Fixtures where one of the guess search's refined hypotheses puts every visible vertex within 3 px of its
-/// true image, before any verification (docs/localization.md, "recall": 13 of 18, 1 of 5, 4 of 5 with the
-/// contrast-relative maps; 13, 1, 4 with the fixed cap too: the gain is on the larger generated sets).
-const RECALL_FLOORS: [(&str, usize); 3] = [("dev", 13), ("dev-focal25", 1), ("heldout", 4)];
+/// true image, before any verification (docs/localization.md, "Failure breakdown of the independent sets":
+/// 16 of 18, 1 of 5, 5 of 5 on the fixtures drawn with exactly point-sampled faces).
+const RECALL_FLOORS: [(&str, usize); 3] = [("dev", 16), ("dev-focal25", 1), ("heldout", 5)];
 
 #[test]
 fn the_guess_search_has_a_hypothesis_near_the_truth_in_at_least_the_floor_of_scenes() {

@@ -61,6 +61,13 @@ impl Ldlt6 {
         Self::factor(|i, j| rows[j][i], relative * scale)
     }
 
+    /// [`Self::new`] of the symmetric matrix whose upper triangle is `rows` (row `i`, columns `i..6`; the rest
+    /// is not read): the same factor, without mirroring the triangle into a full matrix first.
+    #[inline]
+    pub fn from_upper(rows: &[[f64; 6]; 6]) -> Option<Self> {
+        Self::factor(|i, j| rows[j][i], 0.0)
+    }
+
     /// Factors `a` (lower triangle) when every pivot is finite and above `min_pivot`.
     #[inline]
     fn with_min_pivot(a: &Mat6, min_pivot: f64) -> Option<Self> {
@@ -251,6 +258,10 @@ mod tests {
             // The upper triangle on arrays (the lower one zeroed: it must not be read) factors alike.
             let upper: [[f64; 6]; 6] = std::array::from_fn(|i| std::array::from_fn(|j| if j >= i { a[(i, j)] } else { 0.0 }));
             prop_assert_eq!(Ldlt6::from_upper_rows(&upper, 1e-14).unwrap().solve(&b), g.solve(&b));
+            // `from_upper` is `new` of the mirrored triangle, bit for bit (factor and solutions).
+            let mirrored = Ldlt6::new(&symmetric_from_upper(&upper)).unwrap();
+            prop_assert_eq!(Ldlt6::from_upper(&upper), Some(mirrored));
+            prop_assert_eq!(mirrored, f);
             let x = f.solve(&b);
             prop_assert!((f.solve_by_division(&b) - x).norm() <= 1e-12 * x.norm().max(1.0));
         }

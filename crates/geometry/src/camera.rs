@@ -24,8 +24,10 @@ pub enum CameraError {
 /// [`ProjectiveCamera::project_in_front`]).
 #[inline]
 pub fn in_front(z: f64) -> bool {
-    // Two comparisons (NaN fails both); `is_finite` compiled to a bit test of ~20 integer instructions here.
-    z > 0.0 && z < f64::INFINITY
+    // Two floating-point comparisons: `z − z` is 0 exactly for a finite `z` and NaN for ±∞ and NaN (NaN fails
+    // both). Written `z < ∞` (or `is_finite`), the test compiled to a bit test of about 17 integer
+    // instructions.
+    z > 0.0 && z - z == 0.0
 }
 
 /// The normalized image coordinates `(x/z, y/z)` of a camera-frame point [`in_front`] of the camera.
@@ -325,6 +327,19 @@ pub fn rq3(a: &Mat3) -> (Mat3, Mat3) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The depth rule is "positive and finite" (`z > 0 && z.is_finite()`), whatever the form it is written in:
+    /// the edge values and a sweep over the bit patterns' exponents.
+    #[test]
+    fn in_front_is_positive_and_finite() {
+        let edges = [0.0, -0.0, f64::MIN_POSITIVE, 5e-324, -5e-324, 1e-300, 1.0, -1.0, f64::MAX, -f64::MAX];
+        let specials = [f64::INFINITY, f64::NEG_INFINITY, f64::NAN, -f64::NAN];
+        let sweep = (0..2048u64)
+            .flat_map(|e| [f64::from_bits(e << 52 | 12345), f64::from_bits(1 << 63 | e << 52 | 7)]);
+        for z in edges.into_iter().chain(specials).chain(sweep) {
+            assert_eq!(in_front(z), z > 0.0 && z.is_finite(), "{z:e} ({:#x})", z.to_bits());
+        }
+    }
 
     /// The JSON form: the keys of the command line's and the goal file's inputs, defaults for the optional
     /// ones, skew and distortion kept, unknown keys refused, and a lossless round trip.

@@ -29,6 +29,12 @@ pub fn normal_equations<const N: usize>(
 /// nalgebra's generic `Jᵀ J` products were not inlined here and took most of the control law's time).
 #[inline]
 pub fn normal_matrix<const N: usize>(jacobian: &[Matrix2x6<f64>; N]) -> Matrix6<f64> {
+    symmetric_from_upper(&normal_upper(jacobian))
+}
+
+/// The upper triangle of `JᵀJ` (row `a`, columns `a..6`; the rest zero), the sums of [`normal_matrix`].
+#[inline]
+fn normal_upper<const N: usize>(jacobian: &[Matrix2x6<f64>; N]) -> [[f64; 6]; 6] {
     let mut h = [[0.0f64; 6]; 6];
     for j in jacobian {
         for a in 0..6 {
@@ -38,7 +44,7 @@ pub fn normal_matrix<const N: usize>(jacobian: &[Matrix2x6<f64>; N]) -> Matrix6<
             }
         }
     }
-    symmetric_from_upper(&h)
+    h
 }
 
 /// `Jᵀv` of the stacked Jacobian and a per-mark vector.
@@ -68,20 +74,31 @@ impl LeastSquares {
     /// otherwise the damped eigen-decomposition with `μ² = damping² · λ_max`.
     #[inline]
     pub fn new(jtj: &Matrix6<f64>, min_rcond: f64, damping: f64) -> Self {
-        if let Some(f) = Ldlt6::new(jtj) {
-            let d = f.pivots();
-            let (lo, hi) = d.iter().fold((f64::INFINITY, 0.0f64), |(lo, hi), &v| (lo.min(v), hi.max(v)));
-            // min d_i / max d_i (= (min L_ii / max L_ii)² of the Cholesky factor) bounds the reciprocal
-            // condition number from above; cheap and adequate.
-            if lo > 0.0 && lo / hi > min_rcond {
-                return Self::Cholesky(f);
-            }
+        match Ldlt6::new(jtj).filter(|f| well_conditioned(f, min_rcond)) {
+            Some(f) => Self::Cholesky(f),
+            None => Self::damped(jtj, damping),
         }
+    }
+
+    /// The damped eigen-decomposition of `jtj`, `μ² = damping² · λ_max` (the rare path, kept out of line).
+    #[cold]
+    fn damped(jtj: &Matrix6<f64>, damping: f64) -> Self {
         let eig = jtj.symmetric_eigen();
         let lmax = eig.eigenvalues.amax();
         let mu2 = damping * damping * lmax.max(f64::MIN_POSITIVE);
         let inv = eig.eigenvalues.map(|l| 1.0 / (l.max(0.0) + mu2));
         Self::Damped(eig.eigenvectors, inv)
+    }
+
+    /// [`Self::new`] of `JᵀJ` for the stacked Jacobian `jacobian`: the same factorization, `JᵀJ` factored from
+    /// its upper triangle (mirrored into a full matrix only for the damped eigen-decomposition).
+    #[inline]
+    pub fn of_jacobian<const N: usize>(jacobian: &[Matrix2x6<f64>; N], min_rcond: f64, damping: f64) -> Self {
+        let h = normal_upper(jacobian);
+        match Ldlt6::from_upper(&h).filter(|f| well_conditioned(f, min_rcond)) {
+            Some(f) => Self::Cholesky(f),
+            None => Self::damped(&symmetric_from_upper(&h), damping),
+        }
     }
 
     /// The solution `x` of `JᵀJ x = rhs` (damped near rank deficiency).
@@ -100,6 +117,15 @@ impl LeastSquares {
             Self::Damped(..) => Solver::DampedSvd,
         }
     }
+}
+
+/// Whether the factor's estimated reciprocal condition number exceeds `min_rcond`: min d_i / max d_i
+/// (= (min L_ii / max L_ii)² of the Cholesky factor) bounds it from above; cheap and adequate.
+#[inline]
+fn well_conditioned(f: &Ldlt6, min_rcond: f64) -> bool {
+    let d = f.pivots();
+    let (lo, hi) = d.iter().fold((f64::INFINITY, 0.0f64), |(lo, hi), &v| (lo.min(v), hi.max(v)));
+    lo > 0.0 && lo / hi > min_rcond
 }
 
 /// The least-squares solution `x = (JᵀJ)⁻¹ Jᵀe = J⁺e` by Cholesky when the system is well conditioned
@@ -262,6 +288,32 @@ mod tests {
         use rand::{RngExt, SeedableRng};
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
         std::array::from_fn(|_| Matrix2x6::from_fn(|_, _| rng.random_range(-500.0..500.0)))
+    }
+
+    #[test]
+    fn the_factor_of_the_jacobian_is_that_of_its_normal_matrix_bit_for_bit() {
+        // `of_jacobian` (JᵀJ factored from its upper triangle) against `new` of `normal_matrix`, the former
+        // path: well-conditioned (Cholesky) and rank-deficient (damped) systems, the same solutions to the bit.
+        for seed in 0..50 {
+            let j = random_j(seed);
+            let deficient = [j[0], j[1], j[0], j[1]];
+            for jac in [j, deficient] {
+                let rhs = transpose_times(&jac, &std::array::from_fn(|i| Vector2::new(i as f64 - 1.5, 0.5)));
+                let (a, b) = (
+                    LeastSquares::of_jacobian(&jac, 1e-10, 1e-3),
+                    LeastSquares::new(&normal_matrix(&jac), 1e-10, 1e-3),
+                );
+                assert_eq!(a.solver(), b.solver(), "seed {seed}");
+                assert_eq!(a.solve(&rhs), b.solve(&rhs), "seed {seed}");
+                // And the normal matrix is JᵀJ of the stacked Jacobian.
+                let mut stacked = nalgebra::SMatrix::<f64, 8, 6>::zeros();
+                for (i, ji) in jac.iter().enumerate() {
+                    stacked.fixed_view_mut::<2, 6>(2 * i, 0).copy_from(ji);
+                }
+                let direct = stacked.transpose() * stacked;
+                assert!((normal_matrix(&jac) - direct).norm() <= 1e-12 * direct.norm());
+            }
+        }
     }
 
     #[test]

@@ -661,7 +661,7 @@ impl<const N: usize> Servo<N> {
         if self.mode_jacobian(state, at, &mut jac).is_none() {
             return self.stop(out, state, StopReason::DepthTooSmall { depth_m: t.min_depth });
         }
-        let factor = LeastSquares::new(&normal_matrix(&jac), cfg.min_rcond, cfg.damping);
+        let factor = LeastSquares::of_jacobian(&jac, cfg.min_rcond, cfg.damping);
         let planned = cfg.mode == JacobianMode::Planned && !state.switched;
         if !planned && cfg.filtered_stop() {
             self.kalman_law(state, &t, &jac, &factor, &mut out);

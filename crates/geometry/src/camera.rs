@@ -23,6 +23,7 @@ pub enum CameraError {
 /// depth rule of every projection in the workspace ([`Intrinsics::project`], [`Intrinsics::project_pinhole`],
 /// [`ProjectiveCamera::project_in_front`]).
 #[inline]
+#[allow(clippy::eq_op)] // `z − z` on purpose: the finiteness test below.
 pub fn in_front(z: f64) -> bool {
     // Two floating-point comparisons: `z − z` is 0 exactly for a finite `z` and NaN for ±∞ and NaN (NaN fails
     // both). Written `z < ∞` (or `is_finite`), the test compiled to a bit test of about 17 integer

@@ -87,7 +87,10 @@ impl Ldlt6 {
         let mut d = [0.0f64; 6];
         for j in 0..6 {
             let dj = l[j][j];
-            if !(dj > min_pivot && dj.is_finite()) {
+            // Finite as `dj − dj == 0` (NaN for ±∞ and NaN): two float comparisons, where `is_finite` next to
+            // the pivot test compiled to an integer bit test.
+            #[allow(clippy::eq_op)]
+            if !(dj > min_pivot && dj - dj == 0.0) {
                 return None;
             }
             d[j] = dj;

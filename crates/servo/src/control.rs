@@ -33,7 +33,7 @@ pub fn normal_matrix<const N: usize>(jacobian: &[Matrix2x6<f64>; N]) -> Matrix6<
 }
 
 /// The upper triangle of `JᵀJ` (row `a`, columns `a..6`; the rest zero), the sums of [`normal_matrix`].
-#[inline(always)]
+#[inline]
 fn normal_upper<const N: usize>(jacobian: &[Matrix2x6<f64>; N]) -> [[f64; 6]; 6] {
     let mut h = [[0.0f64; 6]; 6];
     for j in jacobian {
@@ -92,18 +92,13 @@ impl LeastSquares {
 
     /// [`Self::new`] of `JᵀJ` for the stacked Jacobian `jacobian`: the same factorization, `JᵀJ` factored from
     /// its upper triangle (mirrored into a full matrix only for the damped eigen-decomposition).
-    ///
-    /// Run-time dispatched ([`geometry::simd`]): built for AVX2 where the CPU has it (the same products and
-    /// sums, so the same factor to the bit: no fused multiply-adds; the VEX encoding drops the register
-    /// copies of the two-operand SSE2 forms), the baseline build otherwise.
     #[inline]
     pub fn of_jacobian<const N: usize>(jacobian: &[Matrix2x6<f64>; N], min_rcond: f64, damping: f64) -> Self {
-        #[cfg(target_arch = "x86_64")]
-        if geometry::simd::avx2_fma() {
-            // SAFETY: the CPU has AVX2 (checked just above).
-            return unsafe { of_jacobian_avx2(jacobian, min_rcond, damping) };
+        let h = normal_upper(jacobian);
+        match Ldlt6::from_upper(&h).filter(|f| well_conditioned(f, min_rcond)) {
+            Some(f) => Self::Cholesky(f),
+            None => Self::damped(&symmetric_from_upper(&h), damping),
         }
-        of_jacobian_with(jacobian, min_rcond, damping)
     }
 
     /// The solution `x` of `JᵀJ x = rhs` (damped near rank deficiency).
@@ -121,31 +116,6 @@ impl LeastSquares {
             Self::Cholesky(_) => Solver::Cholesky,
             Self::Damped(..) => Solver::DampedSvd,
         }
-    }
-}
-
-/// [`LeastSquares::of_jacobian`] built for AVX2 (no fused multiply-adds: the baseline build's rounding).
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-fn of_jacobian_avx2<const N: usize>(
-    jacobian: &[Matrix2x6<f64>; N],
-    min_rcond: f64,
-    damping: f64,
-) -> LeastSquares {
-    of_jacobian_with(jacobian, min_rcond, damping)
-}
-
-/// [`LeastSquares::of_jacobian`]: `JᵀJ`'s upper triangle, its factor, the damped form if ill-conditioned.
-#[inline(always)]
-fn of_jacobian_with<const N: usize>(
-    jacobian: &[Matrix2x6<f64>; N],
-    min_rcond: f64,
-    damping: f64,
-) -> LeastSquares {
-    let h = normal_upper(jacobian);
-    match Ldlt6::from_upper(&h).filter(|f| well_conditioned(f, min_rcond)) {
-        Some(f) => LeastSquares::Cholesky(f),
-        None => LeastSquares::damped(&symmetric_from_upper(&h), damping),
     }
 }
 
@@ -335,8 +305,6 @@ mod tests {
                 );
                 assert_eq!(a.solver(), b.solver(), "seed {seed}");
                 assert_eq!(a.solve(&rhs), b.solve(&rhs), "seed {seed}");
-                // The run-time dispatched build (AVX2 where the CPU has it) is the baseline build's.
-                assert_eq!(of_jacobian_with(&jac, 1e-10, 1e-3).solve(&rhs), a.solve(&rhs), "seed {seed}");
                 // And the normal matrix is JᵀJ of the stacked Jacobian.
                 let mut stacked = nalgebra::SMatrix::<f64, 8, 6>::zeros();
                 for (i, ji) in jac.iter().enumerate() {

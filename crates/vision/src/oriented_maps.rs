@@ -32,17 +32,48 @@ pub struct OrientedMaps {
     padded: Padded,
 }
 
-/// The four maps and the four bound maps, each plane stored one after the other, on the rectangle the caller
-/// asked for (`origin`, `w x h`): the maps 0 outside the level window, the bounds extended with the window's
-/// nearest value, so that a shifted sample is read at one flat index, without a border test (the same values
-/// as [`OrientedMaps::sum`]'s).
+/// The four maps and the four bound maps on the rectangle the caller asked for (`origin`, `w x h`): the maps 0
+/// outside the level window, the bounds extended with the window's nearest value (the values of
+/// [`OrientedMaps::sum`]), so that a shifted sample is read without a border test. The maps are stored for
+/// the shifts of 2 level pixels and the bounds for the block centres, 6 apart ([`Phased`]).
 #[derive(Default)]
 struct Padded {
     origin: (i32, i32),
     w: usize,
     h: usize,
-    maps: Vec<u8>,
-    bounds: Vec<u8>,
+    maps: Phased,
+    bounds: Phased,
+}
+
+/// Four planes of `w x h` (one per orientation bin) with their columns split by their remainder modulo the
+/// shift stride `q`: plane `(b, r)` holds the columns `q j + r` one after the other, so the values one sample
+/// reads at the shifts `q i, q (i + 1), ...` of a row are neighbours in memory ([`window_sums`]).
+#[derive(Default)]
+struct Phased {
+    q: usize,
+    /// Columns per phase plane, `ceil(w / q)`.
+    qw: usize,
+    h: usize,
+    data: Vec<u8>,
+}
+
+/// Bytes after a [`Phased`] buffer's last plane: a 16-byte read of [`window_sums`] may overhang it.
+const PHASED_SLACK: usize = 16;
+
+impl Phased {
+    /// The planes of `value(b, x, y)` on `[0, w) x [0, h)`, stride `q`.
+    fn new(q: usize, w: usize, h: usize, value: impl Fn(usize, usize, usize) -> u8) -> Self {
+        let qw = w.div_ceil(q);
+        let mut data = vec![0u8; 4 * q * qw * h + PHASED_SLACK];
+        for b in 0..4 {
+            for y in 0..h {
+                for x in 0..w {
+                    data[((b * q + x % q) * h + y) * qw + x / q] = value(b, x, y);
+                }
+            }
+        }
+        Self { q, qw, h, data }
+    }
 }
 
 impl Padded {
@@ -58,29 +89,23 @@ impl Padded {
         if w == 0 || h == 0 || pw * ph > 1 << 22 {
             return Self::default();
         }
-        // 8 bytes more: a block's 8-byte reads ([`block_sums`]) may overhang the last plane's end.
-        let len = 4 * pw * ph + 8;
-        let mut out = Self { origin: lo, w: pw, h: ph, maps: vec![0; len], bounds: vec![0; len] };
-        for b in 0..4 {
-            let (mp, bp) = (&mut out.maps[b * pw * ph..], &mut out.bounds[b * pw * ph..]);
-            for y in 0..ph {
-                let wy = y as i32 + lo.1 - origin.1;
-                let cy = wy.clamp(0, h as i32 - 1) as usize;
-                for x in 0..pw {
-                    let wx = x as i32 + lo.0 - origin.0;
-                    let cx = wx.clamp(0, w as i32 - 1) as usize;
-                    bp[y * pw + x] = bounds[b][cy * w + cx];
-                    if wx >= 0 && wy >= 0 && (wx as usize) < w && (wy as usize) < h {
-                        mp[y * pw + x] = maps[b][cy * w + cx];
-                    }
-                }
-            }
-        }
-        out
+        // The window pixel of a padded pixel, and whether it lies inside the window.
+        let window = |x: usize, y: usize| {
+            let (wx, wy) = (x as i32 + lo.0 - origin.0, y as i32 + lo.1 - origin.1);
+            let (cx, cy) = (wx.clamp(0, w as i32 - 1) as usize, wy.clamp(0, h as i32 - 1) as usize);
+            (cy * w + cx, wx == cx as i32 && wy == cy as i32)
+        };
+        let maps = Phased::new(2, pw, ph, |b, x, y| match window(x, y) {
+            (i, true) => maps[b][i],
+            _ => 0,
+        });
+        let bounds = Phased::new(6, pw, ph, |b, x, y| bounds[b][window(x, y).0]);
+        Self { origin: lo, w: pw, h: ph, maps, bounds }
     }
 
-    /// Flat indices of the samples, when every shift within `reach` (either axis) keeps them inside.
-    fn indices(&self, s: &LevelSamples, reach: i32) -> Option<Vec<u32>> {
+    /// The samples as `(bin, x, y)` on the padded rectangle, when every shift within `reach` (either axis)
+    /// keeps them inside.
+    fn indices(&self, s: &LevelSamples, reach: i32) -> Option<Vec<(usize, usize, usize)>> {
         let ((u0, v0), (u1, v1)) = s.bounds()?;
         let (ox, oy) = self.origin;
         let inside = u0 - reach >= ox
@@ -90,45 +115,96 @@ impl Padded {
         if !inside {
             return None;
         }
-        let plane = self.w * self.h;
         let mut out = Vec::with_capacity(s.len());
         for (b, pts) in s.by_bin.iter().enumerate() {
-            out.extend(
-                pts.iter().map(|&(u, v)| (b * plane + (v - oy) as usize * self.w + (u - ox) as usize) as u32),
-            );
+            out.extend(pts.iter().map(|&(u, v)| (b, (u - ox) as usize, (v - oy) as usize)));
         }
         Some(out)
     }
 }
 
-/// Sum of `plane[i + offset]` over the indices `idx` (every one inside `plane`, [`Padded::indices`]).
-fn gather(plane: &[u8], idx: &[u32], offset: isize) -> u32 {
-    idx.iter().map(|&i| plane[(i as isize + offset) as usize] as u32).sum()
+/// The first read of each sample `(b, x, y)` on `planes` for the shifts `q (i, j)`, `|i|, |j| <= reach`
+/// ([`window_sums`]); None when a shift would leave the planes.
+fn window_bases(planes: &Phased, pts: &[(usize, usize, usize)], reach: usize) -> Option<Vec<usize>> {
+    let (q, qw, h) = (planes.q, planes.qw, planes.h);
+    let n = 2 * reach + 1;
+    let mut out = Vec::with_capacity(pts.len());
+    for &(b, x, y) in pts {
+        if x < q * reach || y < q * reach || x / q + reach >= qw || y + q * reach >= h || b >= 4 {
+            return None;
+        }
+        out.push(((b * q + x % q) * h + y - q * reach) * qw + x / q - reach);
+    }
+    // The last read of a row: a 16-byte read from the start of its last group of 16 shifts.
+    let last = out.iter().max().map_or(0, |&m| m + (n - 1) * q * qw + 16 * n.div_ceil(16));
+    (last <= planes.data.len()).then_some(out)
 }
 
-/// The 9 sums of a block of shifts, `centre + (2 c - 2) + (2 r - 2) pw` at `3 r + c` ([`gather`] at each),
-/// in one pass: one 8-byte read per sample and row, its bytes 0, 2 and 4 (the three columns) summed in
-/// 16-bit lanes of a `u64` (at most 256 samples of 255 each before the lanes are emptied). None when a read
-/// leaves `plane`.
-fn block_sums(plane: &[u8], idx: &[u32], centre: isize, pw: isize) -> Option<[u32; 9]> {
-    const COLUMNS: u64 = 0x0000_00ff_00ff_00ff;
-    let mut out = [0u32; 9];
-    for chunk in idx.chunks(256) {
-        let mut lanes = [0u64; 3];
-        for &i in chunk {
-            for (r, lane) in lanes.iter_mut().enumerate() {
-                let at = (i as isize + centre + (2 * r as isize - 2) * pw - 2) as usize;
-                let word = u64::from_le_bytes(plane.get(at..at.wrapping_add(8))?.try_into().ok()?);
-                *lane += word & COLUMNS;
+/// Row `row` (shift `q (row - reach)` down) of the sums of the samples' values at the shifts `q i` across,
+/// `i = -reach..=reach`: `out[i + reach]` is the sum of `planes` at every base moved `row` rows and `i + reach`
+/// columns ([`window_bases`]). In groups of 16 shifts, summed in 16-bit lanes over at most 257 samples at a
+/// time (257 x 255 fits), which the vectorizer widens to 256-bit lanes.
+#[inline(always)]
+fn window_row_generic(data: &[u8], bases: &[usize], row_offset: usize, out: &mut [u32]) {
+    let n = out.len();
+    for c0 in (0..n).step_by(16) {
+        let mut total = [0u32; 16];
+        for chunk in bases.chunks(257) {
+            let mut acc = [0u16; 16];
+            for &b in chunk {
+                let at = b + row_offset + c0;
+                let src = &data[at..at + 16];
+                for l in 0..16 {
+                    acc[l] = acc[l].wrapping_add(src[l] as u16);
+                }
+            }
+            for l in 0..16 {
+                total[l] += acc[l] as u32;
             }
         }
-        for (r, lane) in lanes.iter().enumerate() {
-            for c in 0..3 {
-                out[3 * r + c] += ((lane >> (16 * c)) & 0xffff) as u32;
-            }
-        }
+        let m = (n - c0).min(16);
+        out[c0..c0 + m].copy_from_slice(&total[..m]);
     }
-    Some(out)
+}
+
+/// [`window_row_generic`], vectorized for AVX2 where the CPU has it (the same integer sums).
+fn window_row(data: &[u8], bases: &[usize], row_offset: usize, out: &mut [u32]) {
+    crate::simd::avx2_or_generic!(window_row_generic(
+        data: &[u8],
+        bases: &[usize],
+        row_offset: usize,
+        out: &mut [u32],
+    ) -> ())
+}
+
+/// The sums of the samples' values on `planes` at every shift `q (i, j)`, `|i|, |j| <= reach`, computed a
+/// row of shifts at a time when first asked for (`(2 reach + 1)^2` values, row-major from `(-reach, -reach)`).
+struct WindowSums<'a> {
+    planes: &'a Phased,
+    bases: Vec<usize>,
+    reach: usize,
+    sums: Vec<u32>,
+    done: Vec<bool>,
+}
+
+impl<'a> WindowSums<'a> {
+    fn new(planes: &'a Phased, pts: &[(usize, usize, usize)], reach: usize) -> Option<Self> {
+        let bases = window_bases(planes, pts, reach)?;
+        let n = 2 * reach + 1;
+        Some(Self { planes, bases, reach, sums: vec![0; n * n], done: vec![false; n] })
+    }
+
+    /// The sum at shift `q (i, j)` (`|i|, |j| <= reach`).
+    fn at(&mut self, i: i32, j: i32) -> u32 {
+        let n = 2 * self.reach + 1;
+        let (c, r) = ((i + self.reach as i32) as usize, (j + self.reach as i32) as usize);
+        if !self.done[r] {
+            let offset = r * self.planes.q * self.planes.qw;
+            window_row(&self.planes.data, &self.bases, offset, &mut self.sums[r * n..(r + 1) * n]);
+            self.done[r] = true;
+        }
+        self.sums[r * n + c]
+    }
 }
 
 /// Samples of one hypothesis on a level, grouped by orientation bin: the level pixel `(u, v)` of each.
@@ -407,45 +483,60 @@ impl OrientedMaps {
     /// shifts scoring at most `floor` may be skipped (then the result is `(floor, 0, 0)` or below it when
     /// nothing beats `floor`).
     pub fn best_shift(&self, s: &LevelSamples, steps: i32, floor: f64) -> (f64, i32, i32) {
-        let n = 255.0 * s.len().max(1) as f64;
         // Block centres every 3 shifts (6 level pixels); each covers the shifts 2 (3 j + {-1, 0, 1}).
         let blocks = (steps + 1).div_euclid(3);
         // The padded planes when every shift read keeps the samples on them (the same sums, no border test).
-        let idx = self.padded.indices(s, (6 * blocks + 2).max(2 * steps));
-        let pw = self.padded.w as isize;
-        let bound_sum = |dx: i32, dy: i32| match &idx {
-            Some(i) => gather(&self.padded.bounds, i, dy as isize * pw + dx as isize),
-            None => self.sum(&self.bounds, s, dx, dy, true),
-        };
-        let score = |dx: i32, dy: i32| match &idx {
-            Some(i) => gather(&self.padded.maps, i, dy as isize * pw + dx as isize) as f64 / n,
-            None => self.score(s, dx, dy),
-        };
+        let tables = self.padded.indices(s, (6 * blocks + 2).max(2 * steps)).and_then(|pts| {
+            let bounds = WindowSums::new(&self.padded.bounds, &pts, blocks.max(0) as usize)?;
+            Some((bounds, WindowSums::new(&self.padded.maps, &pts, steps.max(0) as usize)?))
+        });
+        match tables {
+            Some((mut bounds, mut maps)) => {
+                self.branch_and_bound(s, steps, floor, |bx, by| bounds.at(bx, by), |ix, iy| maps.at(ix, iy))
+            }
+            None => self.branch_and_bound(
+                s,
+                steps,
+                floor,
+                |bx, by| self.sum(&self.bounds, s, 6 * bx, 6 * by, true),
+                |ix, iy| self.sum(&self.maps, s, 2 * ix, 2 * iy, false),
+            ),
+        }
+    }
+
+    /// [`OrientedMaps::best_shift`] from the bound sum of each block (`bound(bx, by)`, the bound maps at the
+    /// shift `6 (bx, by)`) and the map sum at each shift (`sum(ix, iy)`, at `2 (ix, iy)`): the blocks in
+    /// decreasing order of their bound, each shift within `steps`, until a bound cannot beat the best.
+    fn branch_and_bound(
+        &self,
+        s: &LevelSamples,
+        steps: i32,
+        floor: f64,
+        mut bound: impl FnMut(i32, i32) -> u32,
+        mut sum: impl FnMut(i32, i32) -> u32,
+    ) -> (f64, i32, i32) {
+        let n = 255.0 * s.len().max(1) as f64;
+        let blocks = (steps + 1).div_euclid(3);
         let mut order: Vec<(u32, i32, i32)> =
-            Vec::with_capacity(((2 * blocks + 1) * (2 * blocks + 1)) as usize);
+            Vec::with_capacity(((2 * blocks + 1) * (2 * blocks + 1)).max(0) as usize);
         for by in -blocks..=blocks {
             for bx in -blocks..=blocks {
-                order.push((bound_sum(6 * bx, 6 * by), bx, by));
+                order.push((bound(bx, by), bx, by));
             }
         }
         order.sort_unstable_by_key(|b| std::cmp::Reverse(b.0));
         let mut best = (f64::NEG_INFINITY, 0, 0);
-        for (bound, bx, by) in order {
-            let bound = bound as f64 / n;
-            if bound <= best.0 || bound <= floor {
+        for (b, bx, by) in order {
+            let b = b as f64 / n;
+            if b <= best.0 || b <= floor {
                 break;
             }
-            let centre = (6 * by) as isize * pw + (6 * bx) as isize;
-            let sums = idx.as_ref().and_then(|i| block_sums(&self.padded.maps, i, centre, pw));
-            for (r, iy) in (3 * by - 1..=3 * by + 1).enumerate() {
-                for (c, ix) in (3 * bx - 1..=3 * bx + 1).enumerate() {
+            for iy in 3 * by - 1..=3 * by + 1 {
+                for ix in 3 * bx - 1..=3 * bx + 1 {
                     if ix.abs() > steps || iy.abs() > steps {
                         continue;
                     }
-                    let sc = match sums {
-                        Some(t) => t[3 * r + c] as f64 / n,
-                        None => score(2 * ix, 2 * iy),
-                    };
+                    let sc = sum(ix, iy) as f64 / n;
                     if sc > best.0 {
                         best = (sc, 2 * ix, 2 * iy);
                     }
@@ -507,8 +598,8 @@ mod tests {
     }
 
     /// Maps asked for beyond the level (clipped to it) on samples near its corner: the padded planes' sums
-    /// are the bordered sums (0 outside for the maps, the nearest window value for the bounds) at every shift,
-    /// and the best shift is the exhaustive search's.
+    /// at every shift are the bordered sums (0 outside for the maps, the nearest window value for the
+    /// bounds), and the branch and bound on them returns what it returns on the bordered sums, at every floor.
     #[test]
     fn padded_planes_read_as_the_bordered_maps() {
         let (w, h) = (90usize, 70usize);
@@ -517,44 +608,43 @@ mod tests {
         let maps =
             OrientedMaps::new(&g, 1, 20.0, Strength::default(), (-30, -25), (w as i64 + 30, h as i64 + 30));
         let mut s = LevelSamples::default();
-        // 300 samples: the block sums' 16-bit lanes are emptied on the way.
-        for t in 0..100 {
-            let t = 0.3 * t as f64;
+        // 600 samples: the window sums' 16-bit lanes are emptied on the way.
+        for t in 0..200 {
+            let t = 0.15 * t as f64;
             s.push(2.0 + t, 3.0, 0);
             s.push(4.0, 1.0 + t, 2);
-            s.push(80.0 - t, 50.0 + 0.5 * t, 1);
+            s.push(80.0 - t, 50.0 + 0.5 * t, 1 + t as usize % 3);
         }
         let steps = 12;
-        let idx = maps.padded.indices(&s, 2 * steps + 2).expect("inside the padded planes");
-        let pw = maps.padded.w as isize;
-        let mut exhaustive = (f64::NEG_INFINITY, 0, 0);
-        for dy in -2 * steps - 2..=2 * steps + 2 {
-            for dx in -2 * steps - 2..=2 * steps + 2 {
-                let off = dy as isize * pw + dx as isize;
-                assert_eq!(gather(&maps.padded.maps, &idx, off), maps.sum(&maps.maps, &s, dx, dy, false));
-                assert_eq!(gather(&maps.padded.bounds, &idx, off), maps.sum(&maps.bounds, &s, dx, dy, true));
-                let sc = maps.score(&s, dx, dy);
-                if dx % 2 == 0
-                    && dy % 2 == 0
-                    && dx.abs() <= 2 * steps
-                    && dy.abs() <= 2 * steps
-                    && sc > exhaustive.0
-                {
-                    exhaustive = (sc, dx, dy);
-                }
+        let blocks = (steps + 1) / 3;
+        let pts = maps.padded.indices(&s, 2 * steps + 2).expect("inside the padded planes");
+        let mut map_sums = WindowSums::new(&maps.padded.maps, &pts, steps as usize).unwrap();
+        let mut bound_sums = WindowSums::new(&maps.padded.bounds, &pts, blocks as usize).unwrap();
+        // Asked for in an order that computes the rows out of turn.
+        for j in (-steps..=steps).rev() {
+            for i in -steps..=steps {
+                assert_eq!(map_sums.at(i, j), maps.sum(&maps.maps, &s, 2 * i, 2 * j, false), "({i}, {j})");
             }
         }
-        assert_eq!(maps.best_shift(&s, steps, 0.0).0, exhaustive.0);
-        for (bx, by) in [(0, 0), (-3, 2), (4, -4)] {
-            let centre = (6 * by) as isize * pw + 6 * bx as isize;
-            let sums = block_sums(&maps.padded.maps, &idx, centre, pw).unwrap();
-            for (j, sum) in sums.iter().enumerate() {
-                let off = centre + (2 * (j / 3) as isize - 2) * pw + 2 * (j % 3) as isize - 2;
-                assert_eq!(*sum, gather(&maps.padded.maps, &idx, off), "block ({bx}, {by}), shift {j}");
+        for j in -blocks..=blocks {
+            for i in -blocks..=blocks {
+                let bordered = maps.sum(&maps.bounds, &s, 6 * i, 6 * j, true);
+                assert_eq!(bound_sums.at(i, j), bordered, "block ({i}, {j})");
             }
         }
-        // Beyond the padded planes the bordered sums are used.
+        for floor in [f64::NEG_INFINITY, 0.0, 0.1, 0.2, 0.3, 1.0] {
+            let bordered = maps.branch_and_bound(
+                &s,
+                steps,
+                floor,
+                |bx, by| maps.sum(&maps.bounds, &s, 6 * bx, 6 * by, true),
+                |ix, iy| maps.sum(&maps.maps, &s, 2 * ix, 2 * iy, false),
+            );
+            assert_eq!(maps.best_shift(&s, steps, floor), bordered, "floor {floor}");
+        }
+        // Beyond the padded planes: none, and the bordered sums are used.
         assert!(maps.padded.indices(&s, 40).is_none());
+        assert!(WindowSums::new(&maps.padded.maps, &pts, 40).is_none());
     }
 
     /// Samples along the horizontal line `y` from `x0` to `x1` (normals vertical).

@@ -126,7 +126,7 @@ fn sin_between(a: &Segment, b: &Segment) -> f64 {
 
 /// A uniform grid of ids over the plane (cells of side `cell`, pixels).
 #[derive(Clone, Debug)]
-struct Grid {
+pub(crate) struct Grid {
     cell: f64,
     ox: f64,
     oy: f64,
@@ -196,6 +196,40 @@ impl Grid {
                 }
             }
         }
+    }
+
+    /// A grid of `points` (the finite ones, each under its index), cells of at least `cell` pixels.
+    pub(crate) fn of_points(points: &[Point2], cell: f64) -> Grid {
+        let finite = |p: &&Point2| p.x.is_finite() && p.y.is_finite();
+        let mut grid = Grid::new(points.iter().filter(finite).copied(), cell);
+        for (k, p) in points.iter().enumerate().filter(|(_, p)| finite(p)) {
+            grid.insert(*p, k as u32);
+        }
+        grid
+    }
+
+    /// The index `k` of [`Grid::of_points`]'s `points` with the smallest `(points[k] - p).norm_squared()`
+    /// below `tol2`, the first of equal ones: what a scan of every point in index order finds.
+    pub(crate) fn nearest_within(&self, points: &[Point2], p: Point2, tol2: f64) -> Option<usize> {
+        let tol = tol2.max(0.0).sqrt();
+        // The cells a point within `tol` of `p` may lie in, one more either side (rounding).
+        let span = |c: f64, o: f64, n: usize| {
+            let (a, b) =
+                (((c - tol - o) / self.cell).floor() - 1.0, ((c + tol - o) / self.cell).floor() + 1.0);
+            let (a, b) = (a.max(0.0), b.min(n as f64 - 1.0));
+            (a <= b).then(|| (a as usize, b as usize))
+        };
+        let ((x0, x1), (y0, y1)) = (span(p.x, self.ox, self.nx)?, span(p.y, self.oy, self.ny)?);
+        let mut best: Option<(f64, usize)> = None;
+        for y in y0..=y1 {
+            for &k in self.cells[y * self.nx + x0..=y * self.nx + x1].iter().flatten() {
+                let (k, d2) = (k as usize, (points[k as usize] - p).norm_squared());
+                if d2 < tol2 && best.is_none_or(|(b, j)| d2 < b || (d2 == b && k < j)) {
+                    best = Some((d2, k));
+                }
+            }
+        }
+        best.map(|b| b.1)
     }
 
     /// The ids in the cell of `p`.
@@ -448,6 +482,53 @@ mod tests {
     use super::*;
 
     use crate::segments::test_segment as seg;
+
+    /// The grid's nearest point within a tolerance is a scan's (smallest squared distance below `tol2`, the
+    /// first of equal ones): points on a 5 px lattice (many ties) and random ones, some repeated, some NaN,
+    /// queries inside, at the border and far outside the points' extent.
+    #[test]
+    fn grid_nearest_within_is_the_scan_of_every_point() {
+        use rand::{RngExt, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        for trial in 0..40 {
+            let n = rng.random_range(0..80);
+            let mut pts: Vec<Point2> = (0..n)
+                .map(|i| match i % 4 {
+                    0 => Point2::new(
+                        5.0 * rng.random_range(0..20) as f64,
+                        5.0 * rng.random_range(0..12) as f64,
+                    ),
+                    1 => Point2::new(rng.random_range(-10.0..110.0), rng.random_range(-10.0..70.0)),
+                    2 if i > 2 => pts_copy(i),
+                    _ => Point2::new(rng.random_range(0.0..100.0), f64::NAN),
+                })
+                .collect();
+            if n > 3 {
+                pts[n - 1] = pts[1];
+            }
+            let tol = [0.5, 3.0, 10.0, 40.0][trial % 4];
+            let grid = Grid::of_points(&pts, 2.0 * tol);
+            for _ in 0..300 {
+                let q = Point2::new(
+                    2.5 * rng.random_range(-40..90) as f64
+                        + rng.random_range(-0.01..0.01) * (trial % 2) as f64,
+                    2.5 * rng.random_range(-40..60) as f64,
+                );
+                let scan = pts
+                    .iter()
+                    .enumerate()
+                    .map(|(k, p)| (k, (p - q).norm_squared()))
+                    .filter(|&(_, d2)| d2 < tol * tol)
+                    .min_by(|x, y| x.1.total_cmp(&y.1))
+                    .map(|b| b.0);
+                assert_eq!(grid.nearest_within(&pts, q, tol * tol), scan, "trial {trial}, {q:?}");
+            }
+        }
+        // Points repeated from earlier ones of the same kind: exact ties.
+        fn pts_copy(i: usize) -> Point2 {
+            Point2::new(5.0 * (i % 7) as f64, 5.0 * (i % 5) as f64)
+        }
+    }
 
     /// A segment along the ray from `v` at angle `deg`, starting `gap` px from `v`, `len` px long.
     fn ray(v: [f64; 2], deg: f64, gap: f64, len: f64, reversed: bool) -> Segment {

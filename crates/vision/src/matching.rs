@@ -741,6 +741,9 @@ fn seeds(
     let max_rot = params.max_rotation_deg.to_radians();
     let tol2 = params.seed_tol_px * params.seed_tol_px;
     let min_pairs = params.min_seed_matches.max(params.min_vertex_matches).max(3);
+    // The junctions nearest a moved vertex, found on a grid (the same as a scan of every junction).
+    let positions: Vec<Point2> = junctions.iter().map(|j| j.position).collect();
+    let grid = crate::junctions::Grid::of_points(&positions, 2.0 * params.seed_tol_px);
     for e in view.edges.iter().filter(|e| e.s0 == 0.0 && e.s1 == 1.0) {
         let (Some(pa), Some(pb)) = (pos(e.a), pos(e.b)) else { continue };
         let d = pb - pa;
@@ -770,14 +773,7 @@ fn seeds(
                 let mut score = 0.0;
                 let mut pairs = Vec::with_capacity(view.vertices.len());
                 for v in &view.vertices {
-                    let m = map(v.position);
-                    let near = junctions
-                        .iter()
-                        .enumerate()
-                        .map(|(k, j)| (k, (j.position - m).norm_squared()))
-                        .filter(|&(_, d2)| d2 < tol2)
-                        .min_by(|x, y| x.1.total_cmp(&y.1));
-                    if let Some((k, _)) = near {
+                    if let Some(k) = grid.nearest_within(&positions, map(v.position), tol2) {
                         score += 1.0;
                         if v.kind == Some(junctions[k].kind) {
                             score += 0.5;

@@ -951,20 +951,31 @@ fn associate_lines(
     params: &MatchParams,
 ) -> Vec<LineMatch> {
     let cos_tol = params.line_angle_deg.to_radians().cos();
+    // The edge parts long enough, with their direction, once (not once per segment), and the box a matched
+    // segment's ends lie in: within `tol` of an edge's line and extent is within `2 tol + 1` px of its box.
+    let edges: Vec<(&crate::wireframe::ProjectedEdge, f64, nalgebra::Vector2<f64>)> = view
+        .edges
+        .iter()
+        .map(|e| (e, (e.p1 - e.p0).norm()))
+        .filter(|&(_, len)| len >= params.min_line_length_px)
+        .map(|(e, len)| (e, len, (e.p1 - e.p0) / len))
+        .collect();
+    let margin = 2.0 * tol + 1.0;
+    let (lo, hi) = edges.iter().fold(
+        (Point2::new(f64::INFINITY, f64::INFINITY), Point2::new(f64::NEG_INFINITY, f64::NEG_INFINITY)),
+        |(lo, hi), (e, _, _)| (lo.inf(&e.p0).inf(&e.p1), hi.sup(&e.p0).sup(&e.p1)),
+    );
+    let near = |p: Point2| {
+        p.x >= lo.x - margin && p.x <= hi.x + margin && p.y >= lo.y - margin && p.y <= hi.y + margin
+    };
     let mut out = Vec::new();
     for (si, s) in segments.iter().enumerate() {
-        if s.length() < params.min_line_length_px {
+        if s.length() < params.min_line_length_px || !near(s.p0) {
             continue;
         }
         let sd = s.direction();
         let mut best: Option<(f64, [usize; 2])> = None;
-        for e in &view.edges {
-            let d = e.p1 - e.p0;
-            let len = d.norm();
-            if len < params.min_line_length_px {
-                continue;
-            }
-            let dir = d / len;
+        for &(e, len, dir) in &edges {
             if (sd[0] * dir.x + sd[1] * dir.y).abs() < cos_tol {
                 continue;
             }
@@ -1146,6 +1157,74 @@ mod tests {
             let sv = m.svd(false, false).singular_values;
             prop_assume!(sv[2] > 0.05 * sv[0]);
             prop_assert!(vertices_fix_m(&p, 0..p.len()));
+        }
+    }
+
+    /// The line associations are those of the former loop (every segment against every edge part, the
+    /// direction computed for each pair): segments near the box's edges (moved, turned, shortened) and far
+    /// from it, at three tolerances.
+    #[test]
+    fn line_associations_equal_every_segment_against_every_edge() {
+        use rand::{RngExt, SeedableRng};
+        let (model, cam, _, _, _) = crate::edgefit::tests::drawn_box();
+        let view = project_wireframe(&model, &cam.intrinsics, &cam.camera_T_object, 8.0).unwrap();
+        let params = MatchParams::default();
+        let former = |segments: &[Segment], tol: f64| {
+            let cos_tol = params.line_angle_deg.to_radians().cos();
+            let mut out = Vec::new();
+            for (si, s) in segments.iter().enumerate() {
+                if s.length() < params.min_line_length_px {
+                    continue;
+                }
+                let sd = s.direction();
+                let mut best: Option<(f64, [usize; 2])> = None;
+                for e in &view.edges {
+                    let d = e.p1 - e.p0;
+                    let len = d.norm();
+                    if len < params.min_line_length_px {
+                        continue;
+                    }
+                    let dir = d / len;
+                    if (sd[0] * dir.x + sd[1] * dir.y).abs() < cos_tol {
+                        continue;
+                    }
+                    let n = [-dir.y, dir.x];
+                    let (mut worst, mut inside) = (0.0f64, true);
+                    for p in [s.p0, s.p1] {
+                        let r = p - e.p0;
+                        let along = r.x * dir.x + r.y * dir.y;
+                        worst = worst.max((r.x * n[0] + r.y * n[1]).abs());
+                        inside &= along >= -tol && along <= len + tol;
+                    }
+                    if inside && worst <= tol && best.is_none_or(|b| worst < b.0) {
+                        best = Some((worst, [e.a, e.b]));
+                    }
+                }
+                if let Some((_, edge)) = best {
+                    out.push(LineMatch { edge, segment: si });
+                }
+            }
+            out
+        };
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        let mut segments = Vec::new();
+        for _ in 0..3000 {
+            let e = &view.edges[rng.random_range(0..view.edges.len())];
+            let (t0, t1) = (rng.random_range(-0.3..0.6), rng.random_range(0.4..1.3));
+            let off = nalgebra::Vector2::new(rng.random_range(-6.0..6.0), rng.random_range(-6.0..6.0));
+            let (a, b) = (e.p0 + (e.p1 - e.p0) * t0 + off, e.p0 + (e.p1 - e.p0) * t1 + off * 0.7);
+            let far = if rng.random_range(0..4) == 0 { rng.random_range(-200.0..200.0) } else { 0.0 };
+            segments.push(crate::segments::test_segment([a.x + far, a.y], [b.x + far, b.y - far]));
+        }
+        for tol in [1.0, 3.0, 8.0] {
+            let new = associate_lines(&view, &segments, tol, &params);
+            let old = former(&segments, tol);
+            assert!(old.len() > 100, "{} associations at {tol} px", old.len());
+            assert_eq!(
+                new.iter().map(|l| (l.edge, l.segment)).collect::<Vec<_>>(),
+                old.iter().map(|l| (l.edge, l.segment)).collect::<Vec<_>>(),
+                "tolerance {tol}"
+            );
         }
     }
 

@@ -61,18 +61,42 @@ struct Phased {
 const PHASED_SLACK: usize = 16;
 
 impl Phased {
-    /// The planes of `value(b, x, y)` on `[0, w) x [0, h)`, stride `q`.
-    fn new(q: usize, w: usize, h: usize, value: impl Fn(usize, usize, usize) -> u8) -> Self {
+    /// The planes of the rows `row(b, y, out)` (each `w` values) on `[0, w) x [0, h)`, stride `q`.
+    fn new(q: usize, w: usize, h: usize, row: impl Fn(usize, usize, &mut [u8])) -> Self {
         let qw = w.div_ceil(q);
         let mut data = vec![0u8; 4 * q * qw * h + PHASED_SLACK];
+        let mut line = vec![0u8; w];
         for b in 0..4 {
             for y in 0..h {
-                for x in 0..w {
-                    data[((b * q + x % q) * h + y) * qw + x / q] = value(b, x, y);
+                row(b, y, &mut line);
+                for r in 0..q.min(w) {
+                    let base = ((b * q + r) * h + y) * qw;
+                    for (d, &v) in data[base..base + qw].iter_mut().zip(line[r..].iter().step_by(q)) {
+                        *d = v;
+                    }
                 }
             }
         }
         Self { q, qw, h, data }
+    }
+}
+
+/// Row `src` (a window row) on the padded columns, the first at window column `x0`: `fill` outside the
+/// window, or the nearest window value without it.
+fn padded_row(src: &[u8], x0: i64, fill: Option<u8>, out: &mut [u8]) {
+    let (w, pw) = (src.len() as i64, out.len() as i64);
+    if w == 0 {
+        out.fill(fill.unwrap_or(0));
+        return;
+    }
+    // Padded columns `[a, b)` fall inside the window.
+    let (a, b) = ((-x0).clamp(0, pw), (w - x0).clamp(0, pw));
+    let (a, b) = (a as usize, b.max(a) as usize);
+    out[..a].fill(fill.unwrap_or(src[0]));
+    out[b..].fill(fill.unwrap_or(src[src.len() - 1]));
+    if b > a {
+        let s0 = (a as i64 + x0) as usize;
+        out[a..b].copy_from_slice(&src[s0..s0 + b - a]);
     }
 }
 
@@ -89,17 +113,21 @@ impl Padded {
         if w == 0 || h == 0 || pw * ph > 1 << 22 {
             return Self::default();
         }
-        // The window pixel of a padded pixel, and whether it lies inside the window.
-        let window = |x: usize, y: usize| {
-            let (wx, wy) = (x as i32 + lo.0 - origin.0, y as i32 + lo.1 - origin.1);
-            let (cx, cy) = (wx.clamp(0, w as i32 - 1) as usize, wy.clamp(0, h as i32 - 1) as usize);
-            (cy * w + cx, wx == cx as i32 && wy == cy as i32)
-        };
-        let maps = Phased::new(2, pw, ph, |b, x, y| match window(x, y) {
-            (i, true) => maps[b][i],
-            _ => 0,
+        let (x0, y0) = (lo.0 as i64 - origin.0 as i64, lo.1 as i64 - origin.1 as i64);
+        let window_row = |y: usize| y as i64 + y0;
+        let maps = Phased::new(2, pw, ph, |b, y, out| {
+            let wy = window_row(y);
+            if (0..h as i64).contains(&wy) {
+                let wy = wy as usize;
+                padded_row(&maps[b][wy * w..(wy + 1) * w], x0, Some(0), out);
+            } else {
+                out.fill(0);
+            }
         });
-        let bounds = Phased::new(6, pw, ph, |b, x, y| bounds[b][window(x, y).0]);
+        let bounds = Phased::new(6, pw, ph, |b, y, out| {
+            let cy = window_row(y).clamp(0, h as i64 - 1) as usize;
+            padded_row(&bounds[b][cy * w..(cy + 1) * w], x0, None, out);
+        });
         Self { origin: lo, w: pw, h: ph, maps, bounds }
     }
 
@@ -268,8 +296,11 @@ fn dilate(m: &mut [u8], w: usize, h: usize) {
     let mut tmp = vec![0u8; w * h];
     for (src, dst) in m.chunks_exact(w).zip(tmp.chunks_exact_mut(w)) {
         dst[0] = src[0].max(src[(1).min(w - 1)]);
-        for u in 1..w.saturating_sub(1) {
-            dst[u] = src[u - 1].max(src[u]).max(src[u + 1]);
+        if w > 2 {
+            let inner = src[..w - 2].iter().zip(&src[1..w - 1]).zip(&src[2..]);
+            for (d, ((&a, &b), &c)) in dst[1..w - 1].iter_mut().zip(inner) {
+                *d = a.max(b).max(c);
+            }
         }
         if w > 1 {
             dst[w - 1] = src[w - 2].max(src[w - 1]);
@@ -278,8 +309,8 @@ fn dilate(m: &mut [u8], w: usize, h: usize) {
     for v in 0..h {
         let (a, b) = (v.saturating_sub(1), (v + 1).min(h - 1));
         let (ra, rv, rb) = (&tmp[a * w..a * w + w], &tmp[v * w..v * w + w], &tmp[b * w..b * w + w]);
-        for (u, out) in m[v * w..v * w + w].iter_mut().enumerate() {
-            *out = ra[u].max(rv[u]).max(rb[u]);
+        for (out, ((&x, &y), &z)) in m[v * w..v * w + w].iter_mut().zip(ra.iter().zip(rv).zip(rb)) {
+            *out = x.max(y).max(z);
         }
     }
 }
@@ -290,18 +321,22 @@ const RIDGE_STEP: [(i32, i32); 4] = [(3, 0), (2, 2), (0, 3), (-2, 2)];
 /// The edge strength minus the weaker of the strengths a step `(dx, dy)` either side across the edge (0 at
 /// least): an edge beside a calm side keeps its strength, texture (busy on both sides) loses it.
 fn isolated(m: &[u8], w: usize, h: usize, (dx, dy): (i32, i32)) -> Vec<u8> {
-    let at = |u: i32, v: i32| {
-        if u >= 0 && v >= 0 && (u as usize) < w && (v as usize) < h {
-            m[v as usize * w + u as usize]
-        } else {
-            0
-        }
+    // `m` with a border of zeros as wide as the step: the sides are read without a border test.
+    let r = dx.unsigned_abs().max(dy.unsigned_abs()) as usize;
+    let pw = w + 2 * r;
+    let mut pad = vec![0u8; pw * (h + 2 * r)];
+    for v in 0..h {
+        pad[(v + r) * pw + r..(v + r) * pw + r + w].copy_from_slice(&m[v * w..(v + 1) * w]);
+    }
+    let at = |v: usize, dx: i32, dy: i32| {
+        ((v + r) as i64 + dy as i64) as usize * pw + (r as i64 + dx as i64) as usize
     };
     let mut out = vec![0u8; w * h];
-    for v in 0..h as i32 {
-        for u in 0..w as i32 {
-            let side = at(u + dx, v + dy).min(at(u - dx, v - dy));
-            out[v as usize * w + u as usize] = at(u, v).saturating_sub(side);
+    for v in 0..h {
+        let (a, b) = (at(v, dx, dy), at(v, -dx, -dy));
+        let sides = pad[a..a + w].iter().zip(&pad[b..b + w]);
+        for ((o, &c), (&x, &y)) in out[v * w..(v + 1) * w].iter_mut().zip(&m[v * w..(v + 1) * w]).zip(sides) {
+            *o = c.saturating_sub(x.min(y));
         }
     }
     out
@@ -645,6 +680,47 @@ mod tests {
         // Beyond the padded planes: none, and the bordered sums are used.
         assert!(maps.padded.indices(&s, 40).is_none());
         assert!(WindowSums::new(&maps.padded.maps, &pts, 40).is_none());
+    }
+
+    /// The 3x3 maximum and the isolation against their per-pixel definitions (every neighbour read with a
+    /// border test, outside the map: absent for the maximum, 0 for the isolation), on random maps of sizes
+    /// from 1 x 1 up, at the four steps.
+    #[test]
+    fn dilation_and_isolation_equal_their_per_pixel_definitions() {
+        let value = |m: &[u8], w: usize, h: usize, u: i64, v: i64| {
+            (u >= 0 && v >= 0 && (u as usize) < w && (v as usize) < h).then(|| m[v as usize * w + u as usize])
+        };
+        let mut seed = 0x2545_f491u32;
+        for (w, h) in [(1, 1), (1, 5), (2, 2), (3, 7), (17, 4), (40, 31)] {
+            let m: Vec<u8> = (0..w * h)
+                .map(|_| {
+                    seed ^= seed << 13;
+                    seed ^= seed >> 17;
+                    seed ^= seed << 5;
+                    if seed % 3 == 0 { 0 } else { (seed >> 8) as u8 }
+                })
+                .collect();
+            let mut dilated = m.clone();
+            dilate(&mut dilated, w, h);
+            for v in 0..h as i64 {
+                for u in 0..w as i64 {
+                    let around = (-1..=1).flat_map(|dy| (-1..=1).map(move |dx| (dx, dy)));
+                    let max = around.filter_map(|(dx, dy)| value(&m, w, h, u + dx, v + dy)).max();
+                    assert_eq!(Some(dilated[v as usize * w + u as usize]), max, "{w}x{h} at ({u}, {v})");
+                }
+            }
+            for step in RIDGE_STEP {
+                let out = isolated(&m, w, h, step);
+                for v in 0..h as i64 {
+                    for u in 0..w as i64 {
+                        let at = |du: i64, dv: i64| value(&m, w, h, u + du, v + dv).unwrap_or(0);
+                        let (dx, dy) = (step.0 as i64, step.1 as i64);
+                        let want = at(0, 0).saturating_sub(at(dx, dy).min(at(-dx, -dy)));
+                        assert_eq!(out[v as usize * w + u as usize], want, "{w}x{h} {step:?} at ({u}, {v})");
+                    }
+                }
+            }
+        }
     }
 
     /// Samples along the horizontal line `y` from `x0` to `x1` (normals vertical).

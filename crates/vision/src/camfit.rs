@@ -273,6 +273,38 @@ impl ViewFit<'_> {
     }
 }
 
+/// The normal equations `Σ w_n j_n j_nᵀ`, `Σ j_n (w_n r_n)` of the rows `j_n` (lane 7 zero), weights and
+/// residuals: each entry `(j_i j_k) w` and `j_i (w r)` summed in the rows' order (the products of the upper
+/// triangle mirrored are the same, the product being commutative).
+fn normal_equations(rows: &[[f64; 8]], w: &[f64], r: &[f64]) -> (SMatrix<f64, 7, 7>, SVector<f64, 7>) {
+    let (sums, gs) = crate::simd::avx2_or_generic!(normal_sums_generic(
+        rows: &[[f64; 8]],
+        w: &[f64],
+        r: &[f64],
+    ) -> ([[f64; 8]; 7], [f64; 8]));
+    let a = SMatrix::<f64, 7, 7>::from_fn(|i, k| sums[k.max(i)][k.min(i)]);
+    (a, SVector::<f64, 7>::from_fn(|i, _| gs[i]))
+}
+
+/// Column `k` of `Σ w j jᵀ` in `out.0[k]` (all 8 lanes, so that the loop vectorizes) and `Σ j (w r)`.
+#[inline(always)]
+fn normal_sums_generic(rows: &[[f64; 8]], w: &[f64], r: &[f64]) -> ([[f64; 8]; 7], [f64; 8]) {
+    let mut a = [[0.0; 8]; 7];
+    let mut g = [0.0; 8];
+    for ((row, &wi), &ri) in rows.iter().zip(w).zip(r) {
+        for (col, &s) in a.iter_mut().zip(row) {
+            for (x, &j) in col.iter_mut().zip(row) {
+                *x += (j * s) * wi;
+            }
+        }
+        let wr = wi * ri;
+        for (x, &j) in g.iter_mut().zip(row) {
+            *x += j * wr;
+        }
+    }
+    (a, g)
+}
+
 /// Row `i` of a 2x7 matrix.
 fn row(j: &SMatrix<f64, 2, 7>, i: usize) -> [f64; 7] {
     std::array::from_fn(|k| j[(i, k)])
@@ -334,23 +366,9 @@ impl lm::Problem for ViewFit<'_> {
         let r = &p.residuals;
         let mut w = Vec::with_capacity(r.len());
         weights(r, self.points.len(), self.huber_px, &mut w);
-        let mut a = SMatrix::<f64, 7, 7>::zeros();
-        let mut g = SVector::<f64, 7>::zeros();
-        // The upper triangle, mirrored: the same products as `a += (j jᵀ) w` (half the work); the rows are
-        // accumulated as they are computed.
-        let mut n = 0;
-        self.jacobian_rows(p, |row| {
-            let (ri, wi) = (r[n], w[n]);
-            n += 1;
-            for i in 0..7 {
-                for k in i..7 {
-                    a[(i, k)] += (row[i] * row[k]) * wi;
-                }
-                g[i] += row[i] * (wi * ri);
-            }
-        })?;
-        a.fill_lower_triangle_with_upper_triangle();
-        Some((a, g))
+        let mut rows = Vec::with_capacity(r.len());
+        self.jacobian_rows(p, |row| rows.push(std::array::from_fn(|i| if i < 7 { row[i] } else { 0.0 })))?;
+        Some(normal_equations(&rows, &w, r))
     }
     fn trial(&self, p: &Fitted, (a, g): &Self::Linear, lambda: f64) -> Trial<Fitted> {
         let Some(delta) = lm::marquardt_step(a, g, lambda, 1e-12) else {
@@ -546,6 +564,40 @@ impl PinholeView {
 mod tests {
     use super::*;
     use geometry::se3::pose_from_parts;
+
+    /// The vectorized normal equations equal, bit for bit, the upper triangle accumulated row by row and
+    /// mirrored (the former computation), on rows of mixed magnitudes, Huber weights and residuals.
+    #[test]
+    fn normal_equations_equal_the_row_by_row_upper_triangle() {
+        use rand::{RngExt, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        for n in [0usize, 1, 7, 300] {
+            let rows: Vec<[f64; 8]> = (0..n)
+                .map(|_| {
+                    std::array::from_fn(|i| {
+                        if i < 7 { rng.random_range(-1.0..1.0) * 10f64.powi(i as i32 - 3) } else { 0.0 }
+                    })
+                })
+                .collect();
+            let w: Vec<f64> = (0..n).map(|_| rng.random_range(0.05..1.0)).collect();
+            let r: Vec<f64> = (0..n).map(|_| rng.random_range(-4.0..4.0)).collect();
+            let mut a = SMatrix::<f64, 7, 7>::zeros();
+            let mut g = SVector::<f64, 7>::zeros();
+            for ((row, &wi), &ri) in rows.iter().zip(&w).zip(&r) {
+                for i in 0..7 {
+                    for k in i..7 {
+                        a[(i, k)] += (row[i] * row[k]) * wi;
+                    }
+                    g[i] += row[i] * (wi * ri);
+                }
+            }
+            a.fill_lower_triangle_with_upper_triangle();
+            let (na, ng) = normal_equations(&rows, &w, &r);
+            for (x, y) in na.iter().zip(a.iter()).chain(ng.iter().zip(g.iter())) {
+                assert_eq!(x.to_bits(), y.to_bits(), "{n} rows");
+            }
+        }
+    }
 
     fn cube_points() -> Vec<Point3> {
         (0..8)

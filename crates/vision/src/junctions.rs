@@ -217,7 +217,7 @@ impl Grid {
             let (a, b) =
                 (((c - tol - o) / self.cell).floor() - 1.0, ((c + tol - o) / self.cell).floor() + 1.0);
             let (a, b) = (a.max(0.0), b.min(n as f64 - 1.0));
-            (a <= b).then(|| (a as usize, b as usize))
+            (a <= b).then_some((a as usize, b as usize))
         };
         let ((x0, x1), (y0, y1)) = (span(p.x, self.ox, self.nx)?, span(p.y, self.oy, self.ny)?);
         let mut best: Option<(f64, usize)> = None;

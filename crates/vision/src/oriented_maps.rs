@@ -702,7 +702,7 @@ mod tests {
                     seed ^= seed << 13;
                     seed ^= seed >> 17;
                     seed ^= seed << 5;
-                    if seed % 3 == 0 { 0 } else { (seed >> 8) as u8 }
+                    if seed.is_multiple_of(3) { 0 } else { (seed >> 8) as u8 }
                 })
                 .collect();
             let mut dilated = m.clone();

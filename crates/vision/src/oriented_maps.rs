@@ -32,17 +32,73 @@ pub struct OrientedMaps {
     padded: Padded,
 }
 
-/// The four maps and the four bound maps, each plane stored one after the other, on the rectangle the caller
-/// asked for (`origin`, `w x h`): the maps 0 outside the level window, the bounds extended with the window's
-/// nearest value, so that a shifted sample is read at one flat index, without a border test (the same values
-/// as [`OrientedMaps::sum`]'s).
+/// The four maps and the four bound maps on the rectangle the caller asked for (`origin`, `w x h`): the maps 0
+/// outside the level window, the bounds extended with the window's nearest value (the values of
+/// [`OrientedMaps::sum`]), so that a shifted sample is read without a border test. The maps are stored for
+/// the shifts of 2 level pixels and the bounds for the block centres, 6 apart ([`Phased`]).
 #[derive(Default)]
 struct Padded {
     origin: (i32, i32),
     w: usize,
     h: usize,
-    maps: Vec<u8>,
-    bounds: Vec<u8>,
+    maps: Phased,
+    bounds: Phased,
+}
+
+/// Four planes of `w x h` (one per orientation bin) with their columns split by their remainder modulo the
+/// shift stride `q`: plane `(b, r)` holds the columns `q j + r` one after the other, so the values one sample
+/// reads at the shifts `q i, q (i + 1), ...` of a row are neighbours in memory ([`window_sums`]).
+#[derive(Default)]
+struct Phased {
+    q: usize,
+    /// Columns per phase plane, `ceil(w / q)`.
+    qw: usize,
+    h: usize,
+    data: Vec<u8>,
+}
+
+/// Bytes after a [`Phased`] buffer's last plane: a read of [`WINDOW_LANES`] bytes ([`window_row_generic`]) may
+/// overhang it.
+const PHASED_SLACK: usize = WINDOW_LANES;
+
+impl Phased {
+    /// The planes of the rows `row(b, y, out)` (each `w` values) on `[0, w) x [0, h)`, stride `q`.
+    fn new(q: usize, w: usize, h: usize, row: impl Fn(usize, usize, &mut [u8])) -> Self {
+        let qw = w.div_ceil(q);
+        let mut data = vec![0u8; 4 * q * qw * h + PHASED_SLACK];
+        let mut line = vec![0u8; w];
+        for b in 0..4 {
+            for y in 0..h {
+                row(b, y, &mut line);
+                for r in 0..q.min(w) {
+                    let base = ((b * q + r) * h + y) * qw;
+                    for (d, &v) in data[base..base + qw].iter_mut().zip(line[r..].iter().step_by(q)) {
+                        *d = v;
+                    }
+                }
+            }
+        }
+        Self { q, qw, h, data }
+    }
+}
+
+/// Row `src` (a window row) on the padded columns, the first at window column `x0`: `fill` outside the
+/// window, or the nearest window value without it.
+fn padded_row(src: &[u8], x0: i64, fill: Option<u8>, out: &mut [u8]) {
+    let (w, pw) = (src.len() as i64, out.len() as i64);
+    if w == 0 {
+        out.fill(fill.unwrap_or(0));
+        return;
+    }
+    // Padded columns `[a, b)` fall inside the window.
+    let (a, b) = ((-x0).clamp(0, pw), (w - x0).clamp(0, pw));
+    let (a, b) = (a as usize, b.max(a) as usize);
+    out[..a].fill(fill.unwrap_or(src[0]));
+    out[b..].fill(fill.unwrap_or(src[src.len() - 1]));
+    if b > a {
+        let s0 = (a as i64 + x0) as usize;
+        out[a..b].copy_from_slice(&src[s0..s0 + b - a]);
+    }
 }
 
 impl Padded {
@@ -58,29 +114,27 @@ impl Padded {
         if w == 0 || h == 0 || pw * ph > 1 << 22 {
             return Self::default();
         }
-        // 8 bytes more: a block's 8-byte reads ([`block_sums`]) may overhang the last plane's end.
-        let len = 4 * pw * ph + 8;
-        let mut out = Self { origin: lo, w: pw, h: ph, maps: vec![0; len], bounds: vec![0; len] };
-        for b in 0..4 {
-            let (mp, bp) = (&mut out.maps[b * pw * ph..], &mut out.bounds[b * pw * ph..]);
-            for y in 0..ph {
-                let wy = y as i32 + lo.1 - origin.1;
-                let cy = wy.clamp(0, h as i32 - 1) as usize;
-                for x in 0..pw {
-                    let wx = x as i32 + lo.0 - origin.0;
-                    let cx = wx.clamp(0, w as i32 - 1) as usize;
-                    bp[y * pw + x] = bounds[b][cy * w + cx];
-                    if wx >= 0 && wy >= 0 && (wx as usize) < w && (wy as usize) < h {
-                        mp[y * pw + x] = maps[b][cy * w + cx];
-                    }
-                }
+        let (x0, y0) = (lo.0 as i64 - origin.0 as i64, lo.1 as i64 - origin.1 as i64);
+        let window_row = |y: usize| y as i64 + y0;
+        let maps = Phased::new(2, pw, ph, |b, y, out| {
+            let wy = window_row(y);
+            if (0..h as i64).contains(&wy) {
+                let wy = wy as usize;
+                padded_row(&maps[b][wy * w..(wy + 1) * w], x0, Some(0), out);
+            } else {
+                out.fill(0);
             }
-        }
-        out
+        });
+        let bounds = Phased::new(6, pw, ph, |b, y, out| {
+            let cy = window_row(y).clamp(0, h as i64 - 1) as usize;
+            padded_row(&bounds[b][cy * w..(cy + 1) * w], x0, None, out);
+        });
+        Self { origin: lo, w: pw, h: ph, maps, bounds }
     }
 
-    /// Flat indices of the samples, when every shift within `reach` (either axis) keeps them inside.
-    fn indices(&self, s: &LevelSamples, reach: i32) -> Option<Vec<u32>> {
+    /// The samples as `(bin, x, y)` on the padded rectangle, when every shift within `reach` (either axis)
+    /// keeps them inside.
+    fn indices(&self, s: &LevelSamples, reach: i32) -> Option<Vec<(usize, usize, usize)>> {
         let ((u0, v0), (u1, v1)) = s.bounds()?;
         let (ox, oy) = self.origin;
         let inside = u0 - reach >= ox
@@ -90,45 +144,100 @@ impl Padded {
         if !inside {
             return None;
         }
-        let plane = self.w * self.h;
         let mut out = Vec::with_capacity(s.len());
         for (b, pts) in s.by_bin.iter().enumerate() {
-            out.extend(
-                pts.iter().map(|&(u, v)| (b * plane + (v - oy) as usize * self.w + (u - ox) as usize) as u32),
-            );
+            out.extend(pts.iter().map(|&(u, v)| (b, (u - ox) as usize, (v - oy) as usize)));
         }
         Some(out)
     }
 }
 
-/// Sum of `plane[i + offset]` over the indices `idx` (every one inside `plane`, [`Padded::indices`]).
-fn gather(plane: &[u8], idx: &[u32], offset: isize) -> u32 {
-    idx.iter().map(|&i| plane[(i as isize + offset) as usize] as u32).sum()
+/// The first read of each sample `(b, x, y)` on `planes` for the shifts `q (i, j)`, `|i|, |j| <= reach`
+/// ([`window_sums`]); None when a shift would leave the planes.
+fn window_bases(planes: &Phased, pts: &[(usize, usize, usize)], reach: usize) -> Option<Vec<usize>> {
+    let (q, qw, h) = (planes.q, planes.qw, planes.h);
+    let n = 2 * reach + 1;
+    let mut out = Vec::with_capacity(pts.len());
+    for &(b, x, y) in pts {
+        if x < q * reach || y < q * reach || x / q + reach >= qw || y + q * reach >= h || b >= 4 {
+            return None;
+        }
+        out.push(((b * q + x % q) * h + y - q * reach) * qw + x / q - reach);
+    }
+    // The end of the last read: a read of `WINDOW_LANES` bytes from the start of the last row's last group.
+    let last =
+        out.iter().max().map_or(0, |&m| m + (n - 1) * q * qw + WINDOW_LANES * n.div_ceil(WINDOW_LANES));
+    (last <= planes.data.len()).then_some(out)
 }
 
-/// The 9 sums of a block of shifts, `centre + (2 c - 2) + (2 r - 2) pw` at `3 r + c` ([`gather`] at each),
-/// in one pass: one 8-byte read per sample and row, its bytes 0, 2 and 4 (the three columns) summed in
-/// 16-bit lanes of a `u64` (at most 256 samples of 255 each before the lanes are emptied). None when a read
-/// leaves `plane`.
-fn block_sums(plane: &[u8], idx: &[u32], centre: isize, pw: isize) -> Option<[u32; 9]> {
-    const COLUMNS: u64 = 0x0000_00ff_00ff_00ff;
-    let mut out = [0u32; 9];
-    for chunk in idx.chunks(256) {
-        let mut lanes = [0u64; 3];
-        for &i in chunk {
-            for (r, lane) in lanes.iter_mut().enumerate() {
-                let at = (i as isize + centre + (2 * r as isize - 2) * pw - 2) as usize;
-                let word = u64::from_le_bytes(plane.get(at..at.wrapping_add(8))?.try_into().ok()?);
-                *lane += word & COLUMNS;
+/// Shifts summed together by [`window_row_generic`] (two 256-bit vectors of 16-bit lanes).
+const WINDOW_LANES: usize = 32;
+
+/// Row `row` (shift `q (row - reach)` down) of the sums of the samples' values at the shifts `q i` across,
+/// `i = -reach..=reach`: `out[i + reach]` is the sum of `planes` at every base moved `row` rows and `i + reach`
+/// columns ([`window_bases`]). In groups of [`WINDOW_LANES`] shifts, summed in 16-bit lanes over at most 257
+/// samples at a time (257 x 255 fits), which the vectorizer widens to 256-bit lanes.
+#[inline(always)]
+fn window_row_generic(data: &[u8], bases: &[usize], row_offset: usize, out: &mut [u32]) {
+    let n = out.len();
+    for c0 in (0..n).step_by(WINDOW_LANES) {
+        let mut total = [0u32; WINDOW_LANES];
+        for chunk in bases.chunks(257) {
+            let mut acc = [0u16; WINDOW_LANES];
+            for &b in chunk {
+                let at = b + row_offset + c0;
+                let src = &data[at..at + WINDOW_LANES];
+                for l in 0..WINDOW_LANES {
+                    acc[l] = acc[l].wrapping_add(src[l] as u16);
+                }
+            }
+            for l in 0..WINDOW_LANES {
+                total[l] += acc[l] as u32;
             }
         }
-        for (r, lane) in lanes.iter().enumerate() {
-            for c in 0..3 {
-                out[3 * r + c] += ((lane >> (16 * c)) & 0xffff) as u32;
-            }
-        }
+        let m = (n - c0).min(WINDOW_LANES);
+        out[c0..c0 + m].copy_from_slice(&total[..m]);
     }
-    Some(out)
+}
+
+/// [`window_row_generic`], vectorized for AVX2 where the CPU has it (the same integer sums).
+fn window_row(data: &[u8], bases: &[usize], row_offset: usize, out: &mut [u32]) {
+    crate::simd::avx2_or_generic!(window_row_generic(
+        data: &[u8],
+        bases: &[usize],
+        row_offset: usize,
+        out: &mut [u32],
+    ) -> ())
+}
+
+/// The sums of the samples' values on `planes` at every shift `q (i, j)`, `|i|, |j| <= reach`, computed a
+/// row of shifts at a time when first asked for (`(2 reach + 1)^2` values, row-major from `(-reach, -reach)`).
+struct WindowSums<'a> {
+    planes: &'a Phased,
+    bases: Vec<usize>,
+    reach: usize,
+    sums: Vec<u32>,
+    done: Vec<bool>,
+}
+
+impl<'a> WindowSums<'a> {
+    fn new(planes: &'a Phased, pts: &[(usize, usize, usize)], reach: usize) -> Option<Self> {
+        let bases = window_bases(planes, pts, reach)?;
+        let n = 2 * reach + 1;
+        Some(Self { planes, bases, reach, sums: vec![0; n * n], done: vec![false; n] })
+    }
+
+    /// The sum at shift `q (i, j)` (`|i|, |j| <= reach`).
+    fn at(&mut self, i: i32, j: i32) -> u32 {
+        let n = 2 * self.reach + 1;
+        let (c, r) = ((i + self.reach as i32) as usize, (j + self.reach as i32) as usize);
+        if !self.done[r] {
+            let offset = r * self.planes.q * self.planes.qw;
+            window_row(&self.planes.data, &self.bases, offset, &mut self.sums[r * n..(r + 1) * n]);
+            self.done[r] = true;
+        }
+        self.sums[r * n + c]
+    }
 }
 
 /// Samples of one hypothesis on a level, grouped by orientation bin: the level pixel `(u, v)` of each.
@@ -192,8 +301,11 @@ fn dilate(m: &mut [u8], w: usize, h: usize) {
     let mut tmp = vec![0u8; w * h];
     for (src, dst) in m.chunks_exact(w).zip(tmp.chunks_exact_mut(w)) {
         dst[0] = src[0].max(src[(1).min(w - 1)]);
-        for u in 1..w.saturating_sub(1) {
-            dst[u] = src[u - 1].max(src[u]).max(src[u + 1]);
+        if w > 2 {
+            let inner = src[..w - 2].iter().zip(&src[1..w - 1]).zip(&src[2..]);
+            for (d, ((&a, &b), &c)) in dst[1..w - 1].iter_mut().zip(inner) {
+                *d = a.max(b).max(c);
+            }
         }
         if w > 1 {
             dst[w - 1] = src[w - 2].max(src[w - 1]);
@@ -202,8 +314,8 @@ fn dilate(m: &mut [u8], w: usize, h: usize) {
     for v in 0..h {
         let (a, b) = (v.saturating_sub(1), (v + 1).min(h - 1));
         let (ra, rv, rb) = (&tmp[a * w..a * w + w], &tmp[v * w..v * w + w], &tmp[b * w..b * w + w]);
-        for (u, out) in m[v * w..v * w + w].iter_mut().enumerate() {
-            *out = ra[u].max(rv[u]).max(rb[u]);
+        for (out, ((&x, &y), &z)) in m[v * w..v * w + w].iter_mut().zip(ra.iter().zip(rv).zip(rb)) {
+            *out = x.max(y).max(z);
         }
     }
 }
@@ -214,18 +326,22 @@ const RIDGE_STEP: [(i32, i32); 4] = [(3, 0), (2, 2), (0, 3), (-2, 2)];
 /// The edge strength minus the weaker of the strengths a step `(dx, dy)` either side across the edge (0 at
 /// least): an edge beside a calm side keeps its strength, texture (busy on both sides) loses it.
 fn isolated(m: &[u8], w: usize, h: usize, (dx, dy): (i32, i32)) -> Vec<u8> {
-    let at = |u: i32, v: i32| {
-        if u >= 0 && v >= 0 && (u as usize) < w && (v as usize) < h {
-            m[v as usize * w + u as usize]
-        } else {
-            0
-        }
+    // `m` with a border of zeros as wide as the step: the sides are read without a border test.
+    let r = dx.unsigned_abs().max(dy.unsigned_abs()) as usize;
+    let pw = w + 2 * r;
+    let mut pad = vec![0u8; pw * (h + 2 * r)];
+    for v in 0..h {
+        pad[(v + r) * pw + r..(v + r) * pw + r + w].copy_from_slice(&m[v * w..(v + 1) * w]);
+    }
+    let at = |v: usize, dx: i32, dy: i32| {
+        ((v + r) as i64 + dy as i64) as usize * pw + (r as i64 + dx as i64) as usize
     };
     let mut out = vec![0u8; w * h];
-    for v in 0..h as i32 {
-        for u in 0..w as i32 {
-            let side = at(u + dx, v + dy).min(at(u - dx, v - dy));
-            out[v as usize * w + u as usize] = at(u, v).saturating_sub(side);
+    for v in 0..h {
+        let (a, b) = (at(v, dx, dy), at(v, -dx, -dy));
+        let sides = pad[a..a + w].iter().zip(&pad[b..b + w]);
+        for ((o, &c), (&x, &y)) in out[v * w..(v + 1) * w].iter_mut().zip(&m[v * w..(v + 1) * w]).zip(sides) {
+            *o = c.saturating_sub(x.min(y));
         }
     }
     out
@@ -407,45 +523,60 @@ impl OrientedMaps {
     /// shifts scoring at most `floor` may be skipped (then the result is `(floor, 0, 0)` or below it when
     /// nothing beats `floor`).
     pub fn best_shift(&self, s: &LevelSamples, steps: i32, floor: f64) -> (f64, i32, i32) {
-        let n = 255.0 * s.len().max(1) as f64;
         // Block centres every 3 shifts (6 level pixels); each covers the shifts 2 (3 j + {-1, 0, 1}).
         let blocks = (steps + 1).div_euclid(3);
         // The padded planes when every shift read keeps the samples on them (the same sums, no border test).
-        let idx = self.padded.indices(s, (6 * blocks + 2).max(2 * steps));
-        let pw = self.padded.w as isize;
-        let bound_sum = |dx: i32, dy: i32| match &idx {
-            Some(i) => gather(&self.padded.bounds, i, dy as isize * pw + dx as isize),
-            None => self.sum(&self.bounds, s, dx, dy, true),
-        };
-        let score = |dx: i32, dy: i32| match &idx {
-            Some(i) => gather(&self.padded.maps, i, dy as isize * pw + dx as isize) as f64 / n,
-            None => self.score(s, dx, dy),
-        };
+        let tables = self.padded.indices(s, (6 * blocks + 2).max(2 * steps)).and_then(|pts| {
+            let bounds = WindowSums::new(&self.padded.bounds, &pts, blocks.max(0) as usize)?;
+            Some((bounds, WindowSums::new(&self.padded.maps, &pts, steps.max(0) as usize)?))
+        });
+        match tables {
+            Some((mut bounds, mut maps)) => {
+                self.branch_and_bound(s, steps, floor, |bx, by| bounds.at(bx, by), |ix, iy| maps.at(ix, iy))
+            }
+            None => self.branch_and_bound(
+                s,
+                steps,
+                floor,
+                |bx, by| self.sum(&self.bounds, s, 6 * bx, 6 * by, true),
+                |ix, iy| self.sum(&self.maps, s, 2 * ix, 2 * iy, false),
+            ),
+        }
+    }
+
+    /// [`OrientedMaps::best_shift`] from the bound sum of each block (`bound(bx, by)`, the bound maps at the
+    /// shift `6 (bx, by)`) and the map sum at each shift (`sum(ix, iy)`, at `2 (ix, iy)`): the blocks in
+    /// decreasing order of their bound, each shift within `steps`, until a bound cannot beat the best.
+    fn branch_and_bound(
+        &self,
+        s: &LevelSamples,
+        steps: i32,
+        floor: f64,
+        mut bound: impl FnMut(i32, i32) -> u32,
+        mut sum: impl FnMut(i32, i32) -> u32,
+    ) -> (f64, i32, i32) {
+        let n = 255.0 * s.len().max(1) as f64;
+        let blocks = (steps + 1).div_euclid(3);
         let mut order: Vec<(u32, i32, i32)> =
-            Vec::with_capacity(((2 * blocks + 1) * (2 * blocks + 1)) as usize);
+            Vec::with_capacity(((2 * blocks + 1) * (2 * blocks + 1)).max(0) as usize);
         for by in -blocks..=blocks {
             for bx in -blocks..=blocks {
-                order.push((bound_sum(6 * bx, 6 * by), bx, by));
+                order.push((bound(bx, by), bx, by));
             }
         }
         order.sort_unstable_by_key(|b| std::cmp::Reverse(b.0));
         let mut best = (f64::NEG_INFINITY, 0, 0);
-        for (bound, bx, by) in order {
-            let bound = bound as f64 / n;
-            if bound <= best.0 || bound <= floor {
+        for (b, bx, by) in order {
+            let b = b as f64 / n;
+            if b <= best.0 || b <= floor {
                 break;
             }
-            let centre = (6 * by) as isize * pw + (6 * bx) as isize;
-            let sums = idx.as_ref().and_then(|i| block_sums(&self.padded.maps, i, centre, pw));
-            for (r, iy) in (3 * by - 1..=3 * by + 1).enumerate() {
-                for (c, ix) in (3 * bx - 1..=3 * bx + 1).enumerate() {
+            for iy in 3 * by - 1..=3 * by + 1 {
+                for ix in 3 * bx - 1..=3 * bx + 1 {
                     if ix.abs() > steps || iy.abs() > steps {
                         continue;
                     }
-                    let sc = match sums {
-                        Some(t) => t[3 * r + c] as f64 / n,
-                        None => score(2 * ix, 2 * iy),
-                    };
+                    let sc = sum(ix, iy) as f64 / n;
                     if sc > best.0 {
                         best = (sc, 2 * ix, 2 * iy);
                     }
@@ -507,8 +638,8 @@ mod tests {
     }
 
     /// Maps asked for beyond the level (clipped to it) on samples near its corner: the padded planes' sums
-    /// are the bordered sums (0 outside for the maps, the nearest window value for the bounds) at every shift,
-    /// and the best shift is the exhaustive search's.
+    /// at every shift are the bordered sums (0 outside for the maps, the nearest window value for the
+    /// bounds), and the branch and bound on them returns what it returns on the bordered sums, at every floor.
     #[test]
     fn padded_planes_read_as_the_bordered_maps() {
         let (w, h) = (90usize, 70usize);
@@ -517,44 +648,84 @@ mod tests {
         let maps =
             OrientedMaps::new(&g, 1, 20.0, Strength::default(), (-30, -25), (w as i64 + 30, h as i64 + 30));
         let mut s = LevelSamples::default();
-        // 300 samples: the block sums' 16-bit lanes are emptied on the way.
-        for t in 0..100 {
-            let t = 0.3 * t as f64;
+        // 600 samples: the window sums' 16-bit lanes are emptied on the way.
+        for t in 0..200 {
+            let t = 0.15 * t as f64;
             s.push(2.0 + t, 3.0, 0);
             s.push(4.0, 1.0 + t, 2);
-            s.push(80.0 - t, 50.0 + 0.5 * t, 1);
+            s.push(80.0 - t, 50.0 + 0.5 * t, 1 + t as usize % 3);
         }
         let steps = 12;
-        let idx = maps.padded.indices(&s, 2 * steps + 2).expect("inside the padded planes");
-        let pw = maps.padded.w as isize;
-        let mut exhaustive = (f64::NEG_INFINITY, 0, 0);
-        for dy in -2 * steps - 2..=2 * steps + 2 {
-            for dx in -2 * steps - 2..=2 * steps + 2 {
-                let off = dy as isize * pw + dx as isize;
-                assert_eq!(gather(&maps.padded.maps, &idx, off), maps.sum(&maps.maps, &s, dx, dy, false));
-                assert_eq!(gather(&maps.padded.bounds, &idx, off), maps.sum(&maps.bounds, &s, dx, dy, true));
-                let sc = maps.score(&s, dx, dy);
-                if dx % 2 == 0
-                    && dy % 2 == 0
-                    && dx.abs() <= 2 * steps
-                    && dy.abs() <= 2 * steps
-                    && sc > exhaustive.0
-                {
-                    exhaustive = (sc, dx, dy);
+        let blocks = (steps + 1) / 3;
+        let pts = maps.padded.indices(&s, 2 * steps + 2).expect("inside the padded planes");
+        let mut map_sums = WindowSums::new(&maps.padded.maps, &pts, steps as usize).unwrap();
+        let mut bound_sums = WindowSums::new(&maps.padded.bounds, &pts, blocks as usize).unwrap();
+        // Asked for in an order that computes the rows out of turn.
+        for j in (-steps..=steps).rev() {
+            for i in -steps..=steps {
+                assert_eq!(map_sums.at(i, j), maps.sum(&maps.maps, &s, 2 * i, 2 * j, false), "({i}, {j})");
+            }
+        }
+        for j in -blocks..=blocks {
+            for i in -blocks..=blocks {
+                let bordered = maps.sum(&maps.bounds, &s, 6 * i, 6 * j, true);
+                assert_eq!(bound_sums.at(i, j), bordered, "block ({i}, {j})");
+            }
+        }
+        for floor in [f64::NEG_INFINITY, 0.0, 0.1, 0.2, 0.3, 1.0] {
+            let bordered = maps.branch_and_bound(
+                &s,
+                steps,
+                floor,
+                |bx, by| maps.sum(&maps.bounds, &s, 6 * bx, 6 * by, true),
+                |ix, iy| maps.sum(&maps.maps, &s, 2 * ix, 2 * iy, false),
+            );
+            assert_eq!(maps.best_shift(&s, steps, floor), bordered, "floor {floor}");
+        }
+        // Beyond the padded planes: none, and the bordered sums are used.
+        assert!(maps.padded.indices(&s, 40).is_none());
+        assert!(WindowSums::new(&maps.padded.maps, &pts, 40).is_none());
+    }
+
+    /// The 3x3 maximum and the isolation against their per-pixel definitions (every neighbour read with a
+    /// border test, outside the map: absent for the maximum, 0 for the isolation), on random maps of sizes
+    /// from 1 x 1 up, at the four steps.
+    #[test]
+    fn dilation_and_isolation_equal_their_per_pixel_definitions() {
+        let value = |m: &[u8], w: usize, h: usize, u: i64, v: i64| {
+            (u >= 0 && v >= 0 && (u as usize) < w && (v as usize) < h).then(|| m[v as usize * w + u as usize])
+        };
+        let mut seed = 0x2545_f491u32;
+        for (w, h) in [(1, 1), (1, 5), (2, 2), (3, 7), (17, 4), (40, 31)] {
+            let m: Vec<u8> = (0..w * h)
+                .map(|_| {
+                    seed ^= seed << 13;
+                    seed ^= seed >> 17;
+                    seed ^= seed << 5;
+                    if seed.is_multiple_of(3) { 0 } else { (seed >> 8) as u8 }
+                })
+                .collect();
+            let mut dilated = m.clone();
+            dilate(&mut dilated, w, h);
+            for v in 0..h as i64 {
+                for u in 0..w as i64 {
+                    let around = (-1..=1).flat_map(|dy| (-1..=1).map(move |dx| (dx, dy)));
+                    let max = around.filter_map(|(dx, dy)| value(&m, w, h, u + dx, v + dy)).max();
+                    assert_eq!(Some(dilated[v as usize * w + u as usize]), max, "{w}x{h} at ({u}, {v})");
+                }
+            }
+            for step in RIDGE_STEP {
+                let out = isolated(&m, w, h, step);
+                for v in 0..h as i64 {
+                    for u in 0..w as i64 {
+                        let at = |du: i64, dv: i64| value(&m, w, h, u + du, v + dv).unwrap_or(0);
+                        let (dx, dy) = (step.0 as i64, step.1 as i64);
+                        let want = at(0, 0).saturating_sub(at(dx, dy).min(at(-dx, -dy)));
+                        assert_eq!(out[v as usize * w + u as usize], want, "{w}x{h} {step:?} at ({u}, {v})");
+                    }
                 }
             }
         }
-        assert_eq!(maps.best_shift(&s, steps, 0.0).0, exhaustive.0);
-        for (bx, by) in [(0, 0), (-3, 2), (4, -4)] {
-            let centre = (6 * by) as isize * pw + 6 * bx as isize;
-            let sums = block_sums(&maps.padded.maps, &idx, centre, pw).unwrap();
-            for (j, sum) in sums.iter().enumerate() {
-                let off = centre + (2 * (j / 3) as isize - 2) * pw + 2 * (j % 3) as isize - 2;
-                assert_eq!(*sum, gather(&maps.padded.maps, &idx, off), "block ({bx}, {by}), shift {j}");
-            }
-        }
-        // Beyond the padded planes the bordered sums are used.
-        assert!(maps.padded.indices(&s, 40).is_none());
     }
 
     /// Samples along the horizontal line `y` from `x0` to `x1` (normals vertical).

@@ -57,9 +57,8 @@ struct Phased {
     data: Vec<u8>,
 }
 
-/// Bytes after a [`Phased`] buffer's last plane: a read of [`WINDOW_LANES`] bytes ([`window_row_generic`]) may
-/// overhang it.
-const PHASED_SLACK: usize = WINDOW_LANES;
+/// Bytes after a [`Phased`] buffer's last plane: a 16-byte read of [`window_sums`] may overhang it.
+const PHASED_SLACK: usize = 16;
 
 impl Phased {
     /// The planes of the rows `row(b, y, out)` (each `w` values) on `[0, w) x [0, h)`, stride `q`.
@@ -164,38 +163,34 @@ fn window_bases(planes: &Phased, pts: &[(usize, usize, usize)], reach: usize) ->
         }
         out.push(((b * q + x % q) * h + y - q * reach) * qw + x / q - reach);
     }
-    // The end of the last read: a read of `WINDOW_LANES` bytes from the start of the last row's last group.
-    let last =
-        out.iter().max().map_or(0, |&m| m + (n - 1) * q * qw + WINDOW_LANES * n.div_ceil(WINDOW_LANES));
+    // The last read of a row: a 16-byte read from the start of its last group of 16 shifts.
+    let last = out.iter().max().map_or(0, |&m| m + (n - 1) * q * qw + 16 * n.div_ceil(16));
     (last <= planes.data.len()).then_some(out)
 }
 
-/// Shifts summed together by [`window_row_generic`] (two 256-bit vectors of 16-bit lanes).
-const WINDOW_LANES: usize = 32;
-
 /// Row `row` (shift `q (row - reach)` down) of the sums of the samples' values at the shifts `q i` across,
 /// `i = -reach..=reach`: `out[i + reach]` is the sum of `planes` at every base moved `row` rows and `i + reach`
-/// columns ([`window_bases`]). In groups of [`WINDOW_LANES`] shifts, summed in 16-bit lanes over at most 257
-/// samples at a time (257 x 255 fits), which the vectorizer widens to 256-bit lanes.
+/// columns ([`window_bases`]). In groups of 16 shifts, summed in 16-bit lanes over at most 257 samples at a
+/// time (257 x 255 fits), which the vectorizer widens to 256-bit lanes.
 #[inline(always)]
 fn window_row_generic(data: &[u8], bases: &[usize], row_offset: usize, out: &mut [u32]) {
     let n = out.len();
-    for c0 in (0..n).step_by(WINDOW_LANES) {
-        let mut total = [0u32; WINDOW_LANES];
+    for c0 in (0..n).step_by(16) {
+        let mut total = [0u32; 16];
         for chunk in bases.chunks(257) {
-            let mut acc = [0u16; WINDOW_LANES];
+            let mut acc = [0u16; 16];
             for &b in chunk {
                 let at = b + row_offset + c0;
-                let src = &data[at..at + WINDOW_LANES];
-                for l in 0..WINDOW_LANES {
+                let src = &data[at..at + 16];
+                for l in 0..16 {
                     acc[l] = acc[l].wrapping_add(src[l] as u16);
                 }
             }
-            for l in 0..WINDOW_LANES {
+            for l in 0..16 {
                 total[l] += acc[l] as u32;
             }
         }
-        let m = (n - c0).min(WINDOW_LANES);
+        let m = (n - c0).min(16);
         out[c0..c0 + m].copy_from_slice(&total[..m]);
     }
 }

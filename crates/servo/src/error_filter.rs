@@ -13,15 +13,18 @@
 //! covariance `Σ = P (ĴᵀĴ)⁻¹` ([`crate::pose_noise::pose_covariance`] with `σ² = P`): this frame's pose
 //! covariance `σ² (ĴᵀĴ)⁻¹` divided by the `σ²/P` frames' worth of averaging the filter holds.
 //!
-//! **Stop.** The servo stops once `tr Σ_tt ≤ std_m²` and `tr Σ_rr ≤ std_rad²` (the filtered pose's RMS
-//! errors below the bounds) and the correction still to make, `Ĵ⁺ ē`, is below half of them. At rest the
-//! first condition needs `m ≥ max(tr Σ₁_tt / std_m², tr Σ₁_rr / std_rad²)` frames, `Σ₁ = σ² (ĴᵀĴ)⁻¹` the
-//! pose covariance of one frame ([`crate::pose_noise::frames_for_pose_std`]): the bound the noise sets on
-//! the time at the goal, since the average of the frames is the efficient estimate of a static pose. The
+//! **Stop.** The servo stops once the grasp error of stopping now is within the tolerance (twice the
+//! bounds `std_m`, `std_rad`) with the confidence [`crate::pose_noise::STOP_CONFIDENCE`]: per block, the 0.999 quantile of the
+//! filtered pose's error norm plus the correction still to make, `‖Ĵ⁺ ē‖`, within the tolerance
+//! ([`pose_known`]). At rest that needs `m = max((q_t / tol_m)², (q_r / tol_rad)²)` frames, `q` the
+//! quantiles of one frame's pose covariance `Σ₁ = σ² (ĴᵀĴ)⁻¹`
+//! ([`crate::pose_noise::frames_for_pose_tolerance`]): the bound the noise sets on the time at the goal,
+//! since the average of the frames is the efficient estimate of a static pose. The
 //! filter holds the frames of the final approach too (their motion is predicted), so the time to grasp
 //! is close to that bound rather than the approach plus it.
 
 use crate::control::{LeastSquares, transpose_times};
+use crate::pose_noise::{STOP_Z, norm_quantile, pose_covariance};
 use geometry::Vec6;
 use nalgebra::{Matrix2x6, Vector2};
 
@@ -69,33 +72,26 @@ pub fn correction<const N: usize>(
     factor.solve(&transpose_times(jac, v))
 }
 
-/// Whether the filtered pose is known to `std_m`, `std_rad` (RMS) with the correction `Ĵ⁺ ē` still to make
-/// (`remaining`, G) below half of the pose's own standard deviation, and never above half the bounds: the
-/// filtered stop. `var` is the filter's `P` (px²), the pose's covariance `P (ĴᵀĴ)⁻¹`. With little noise the
-/// pose is known far better than the bounds, and the servo goes on until the correction is within that
-/// knowledge, down to [`STOP_FLOOR`] of the bounds (the image error left then follows the noise, not the
-/// grasp tolerance).
+/// Whether the grasp error of stopping now is within the tolerance `2 std_m`, `2 std_rad` with the
+/// confidence [`crate::pose_noise::STOP_CONFIDENCE`] (the filtered stop). `var` is the filter's `P` (px²), the filtered pose's
+/// covariance `Σ = P (ĴᵀĴ)⁻¹`; `remaining` (G) the correction `Ĵ⁺ ē` still to make. The error of stopping is
+/// `ε − remaining`, `ε ~ N(0, Σ)`, so per block (translation, rotation) the [`STOP_Z`]-quantile of `‖ε‖`
+/// ([`norm_quantile`]) plus `‖remaining‖` must be within the tolerance (an RMS of half the tolerance does
+/// not bound every run: the rotation's eigenvalues are spread, and `‖ε_r‖` passes twice its RMS in about 2%
+/// of runs). Besides, the correction must be below half of the pose's own standard deviation and never
+/// above half the bounds: with little noise the pose is known far better than the tolerance, and the servo
+/// goes on until the correction is within that knowledge, down to [`STOP_FLOOR`] of the bounds.
 pub fn pose_known(factor: &LeastSquares, var: f64, remaining: &Vec6, std_m: f64, std_rad: f64) -> bool {
     let (t, r) = (remaining.fixed_rows::<3>(0).norm(), remaining.fixed_rows::<3>(3).norm());
-    if t > 0.5 * std_m || r > 0.5 * std_rad || var <= 0.0 {
+    if t > 0.5 * std_m || r > 0.5 * std_rad || var <= 0.0 || !var.is_finite() {
         return false;
     }
-    // tr((ĴᵀĴ)⁻¹) per block from the solves for the unit vectors, translation first (the usual limit).
-    let std_of = |offset: usize, bound: f64| {
-        let mut tr = 0.0;
-        for i in offset..offset + 3 {
-            let mut e = Vec6::zeros();
-            e[i] = 1.0;
-            tr += factor.solve(&e)[i];
-            if var * tr > bound * bound {
-                return None;
-            }
-        }
-        Some((var * tr).sqrt())
+    let cov = pose_covariance(factor, var.sqrt());
+    let within = |o: usize, left: f64, bound: f64| {
+        let std = cov.fixed_view::<3, 3>(o, o).trace().max(0.0).sqrt();
+        norm_quantile(&cov, o, STOP_Z) + left <= 2.0 * bound && left <= 0.5 * std.max(STOP_FLOOR * bound)
     };
-    let Some(std_t) = std_of(0, std_m) else { return false };
-    let Some(std_r) = std_of(3, std_rad) else { return false };
-    t <= 0.5 * std_t.max(STOP_FLOOR * std_m) && r <= 0.5 * std_r.max(STOP_FLOOR * std_rad)
+    within(0, t, std_m) && within(3, r, std_rad)
 }
 
 /// The least pose standard deviation the filtered stop asks the correction to be within, as a fraction of
@@ -107,7 +103,7 @@ mod tests {
     use super::*;
     use crate::control::normal_matrix;
     use crate::jacobian::{image_jacobian, project_marks};
-    use crate::pose_noise::{frames_for_pose_std, pose_covariance};
+    use crate::pose_noise::frames_for_pose_tolerance;
     use geometry::{Intrinsics, Point3, Pose, se3};
     use rand::{RngExt, SeedableRng};
 
@@ -179,7 +175,8 @@ mod tests {
         let factor = LeastSquares::new(&normal_matrix(&jac), 1e-12, 1e-3);
         let sigma = 1.0;
         let (std_m, std_rad) = (0.5e-3, 0.05f64.to_radians());
-        let frames = frames_for_pose_std(&pose_covariance(&factor, sigma), std_m, std_rad);
+        let frames =
+            frames_for_pose_tolerance(&pose_covariance(&factor, sigma), 2.0 * std_m, 2.0 * std_rad, STOP_Z);
         let (mut f, mut var) = ([Vector2::zeros(); 4], 0.0);
         let e = [Vector2::zeros(); 4];
         let mut stopped_at = None;
@@ -192,6 +189,8 @@ mod tests {
             }
         }
         assert_eq!(stopped_at, Some(frames.ceil() as u32), "bound {frames} frames");
+        // Half the variance: the quantiles at 0.71 of the tolerance, room for a correction still to make.
+        let var = 0.5 * var;
         // A correction still to make beyond half the bound keeps it going.
         let big = Vec6::new(0.3e-3, 0.0, 0.0, 0.0, 0.0, 0.0);
         assert!(!pose_known(&factor, var, &big, std_m, std_rad));
@@ -206,5 +205,43 @@ mod tests {
         // the floor of a fifth of the bounds here).
         assert!(!pose_known(&factor, 1e-9, &(big * 0.5), std_m, std_rad));
         assert!(pose_known(&factor, 1e-9, &(big * 0.15), std_m, std_rad));
+    }
+
+    /// The linearized servo at the goal (the true pose offset `δ`, the image error `−Ĵ δ` plus noise, the
+    /// filter, the law `T = g Ĵ⁺ ē`, the gripper moved by `T dt`) stopped by the filtered stop, over many noise
+    /// seeds: the share of grasp errors beyond the tolerance is the stop's `1 − STOP_CONFIDENCE` (an RMS of
+    /// half the tolerance passes it in about 2% of the runs for the rotation).
+    #[test]
+    fn the_stop_bounds_the_grasp_error_with_its_confidence() {
+        let (k, m, pose) = setup();
+        let jac = image_jacobian(&k, &pose, &m).unwrap();
+        let factor = LeastSquares::new(&normal_matrix(&jac), 1e-12, 1e-3);
+        let (sigma, dt, gain) = (0.3, 0.04, 2.0);
+        let (std_m, std_rad) = (0.5e-3, 0.05f64.to_radians());
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(17);
+        let trials = 2000;
+        let (mut beyond_t, mut beyond_r) = (0, 0);
+        for _ in 0..trials {
+            let mut delta = Vec6::new(2e-4, -1e-4, 3e-4, 5e-4, -3e-4, 2e-4);
+            let (mut f, mut var, mut twist) = ([Vector2::zeros(); 4], 0.0, Vec6::zeros());
+            for _ in 0..100_000 {
+                let d: [Vector2<f64>; 4] = std::array::from_fn(|j| -(jac[j] * delta));
+                let e = d.map(|v| v + Vector2::new(sigma * gauss(&mut rng), sigma * gauss(&mut rng)));
+                predict_update(&mut f, &mut var, &e, &jac, &twist, dt, sigma, 0.1);
+                let x = correction(&jac, &factor, &f);
+                if pose_known(&factor, var, &x, std_m, std_rad) {
+                    break;
+                }
+                twist = x * gain;
+                delta += twist * dt;
+            }
+            beyond_t += usize::from(delta.fixed_rows::<3>(0).norm() > 2.0 * std_m);
+            beyond_r += usize::from(delta.fixed_rows::<3>(3).norm() > 2.0 * std_rad);
+        }
+        // 0.1% of 2000 is 2 a block; 10 is beyond it by 4 standard deviations of the count.
+        assert!(
+            beyond_t <= 10 && beyond_r <= 10,
+            "beyond the tolerance: {beyond_t} (translation), {beyond_r} (rotation)"
+        );
     }
 }

@@ -26,7 +26,9 @@ pub use jacobian::{
 };
 pub use keepout::{Corridor, Intrusion, KeepOut, OrientedBox, Plane};
 pub use path::{PosePath, smoothstep};
-pub use pose_noise::{frames_for_pose_std, pose_covariance};
+pub use pose_noise::{
+    STOP_CONFIDENCE, STOP_Z, frames_for_pose_std, frames_for_pose_tolerance, norm_quantile, pose_covariance,
+};
 pub use predictor::{PredictorError, SmithPredictor};
 pub use safety::{StepError, check_image, check_state, decelerate_to_rest, steps_to_rest};
 pub use step::{

@@ -9,6 +9,11 @@
 //! and `std_rad` takes `m ≥ max(tr Σ_tt / std_m², tr Σ_rr / std_rad²)` frames: no filter of the frames
 //! does better (the average is the efficient estimate for a static pose), so `m` periods is the bound the
 //! noise sets on the robot time spent at the goal.
+//!
+//! An RMS bound does not bound every run: with `Σ_rr`'s eigenvalues spread (two poorly observed rotations
+//! across the optical axis, one well observed about it) `‖δ_r‖` exceeds twice its RMS in about 2% of runs.
+//! The stop asks instead that the [`STOP_CONFIDENCE`] quantile of `‖δ‖` be within the tolerance
+//! ([`norm_quantile`], [`frames_for_pose_tolerance`]).
 
 use crate::control::LeastSquares;
 use geometry::{Mat6, Vec6};
@@ -29,6 +34,40 @@ pub fn pose_covariance(normal: &LeastSquares, sigma_px: f64) -> Mat6 {
 pub fn frames_for_pose_std(cov: &Mat6, std_m: f64, std_rad: f64) -> f64 {
     let tr = |o: usize| (0..3).map(|i| cov[(o + i, o + i)]).sum::<f64>();
     (tr(0) / (std_m * std_m)).max(tr(3) / (std_rad * std_rad))
+}
+
+/// The confidence with which the filtered stop bounds the grasp error: 0.999 per block (translation,
+/// rotation), one-sided; [`STOP_Z`] is its standard normal quantile.
+pub const STOP_CONFIDENCE: f64 = 0.999;
+
+/// The standard normal quantile of [`STOP_CONFIDENCE`].
+pub const STOP_Z: f64 = 3.090_232_306;
+
+/// The `z`-quantile (`z` a standard normal quantile, [`STOP_Z`]) of `‖ε‖` for `ε ~ N(0, S)`, `S` the 3×3 block
+/// of `cov` at `offset` (0 translation, 3 rotation): `‖ε‖²` as Satterthwaite's scaled `c χ²_k` (its mean
+/// and variance matched: `k = (tr S)² / tr S²`, `c = tr S² / tr S`), the `χ²_k` quantile by Wilson and
+/// Hilferty, `k (1 − 2/(9k) + z √(2/(9k)))³`. Exact in distribution for an isotropic `S` (and for two equal
+/// eigenvalues and a zero one); checked against sampled norms. Zero for a zero block.
+pub fn norm_quantile(cov: &Mat6, offset: usize, z: f64) -> f64 {
+    let block = cov.fixed_view::<3, 3>(offset, offset);
+    let tr = block.trace().max(0.0);
+    let tr2 = block.norm_squared();
+    if tr <= 0.0 || tr2 <= 0.0 {
+        return 0.0;
+    }
+    let (k, c) = (tr * tr / tr2, tr2 / tr);
+    let a = 2.0 / (9.0 * k);
+    let w = (1.0 - a + z * a.sqrt()).max(0.0);
+    (c * k * w * w * w).sqrt()
+}
+
+/// The frames of averaging `m` after which the [`STOP_Z`]-quantiles of the pose's translation and rotation
+/// errors are `tol_m` and `tol_rad` (the grasp tolerance), from one frame's covariance `cov`: the quantile
+/// of `Σ/m` is that of `Σ` over `√m`, so `m = max((q_t / tol_m)², (q_r / tol_rad)²)`; infinite for a zero
+/// tolerance. The bound the noise sets on the time at the goal for a stop with that confidence.
+pub fn frames_for_pose_tolerance(cov: &Mat6, tol_m: f64, tol_rad: f64, z: f64) -> f64 {
+    let (qt, qr) = (norm_quantile(cov, 0, z), norm_quantile(cov, 3, z));
+    (qt / tol_m).powi(2).max((qr / tol_rad).powi(2))
 }
 
 #[cfg(test)]
@@ -79,5 +118,43 @@ mod tests {
         assert!((rr / tr_r - 1.0).abs() < 0.08, "rotation: {rr} against {tr_r}");
         let frames = frames_for_pose_std(&cov, 0.5e-3, 0.05f64.to_radians());
         assert!((frames - (tr_t / 0.25e-6).max(tr_r / 0.05f64.to_radians().powi(2))).abs() < 1e-9 * frames);
+    }
+
+    #[test]
+    fn the_norm_quantile_is_that_of_sampled_errors() {
+        use nalgebra::{Matrix3, Vector3};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        let mut gauss = move || {
+            let u1: f64 = rng.random_range(f64::MIN_POSITIVE..1.0);
+            let u2: f64 = rng.random_range(0.0..1.0);
+            (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+        };
+        // Eigenvalues from isotropic to one dominant axis, a random rotation of the axes; the 0.99 quantile
+        // (z = 2.326) of 20,000 sampled norms.
+        for eig in [[1.0, 1.0, 1.0], [1.0, 0.7, 0.12], [1.0, 1.0, 0.0], [1.0, 0.05, 0.01], [1.0, 0.3, 0.3]] {
+            let r = UnitQuaternion::from_scaled_axis(Vec3::new(0.4, -1.1, 0.7));
+            let s = r.to_rotation_matrix().matrix()
+                * Matrix3::from_diagonal(&Vector3::from(eig))
+                * r.inverse().to_rotation_matrix().matrix();
+            let mut cov = Mat6::zeros();
+            cov.fixed_view_mut::<3, 3>(3, 3).copy_from(&(s * 4e-6));
+            let mut norms: Vec<f64> = (0..20_000)
+                .map(|_| {
+                    let z = Vector3::new(gauss(), gauss(), gauss());
+                    (r.to_rotation_matrix().matrix()
+                        * z.component_mul(&Vector3::from(eig).map(f64::sqrt))
+                        * 2e-3)
+                        .norm()
+                })
+                .collect();
+            norms.sort_by(f64::total_cmp);
+            let sampled = norms[(0.99 * norms.len() as f64) as usize];
+            let q = norm_quantile(&cov, 3, 2.326_347_874);
+            assert!((q / sampled - 1.0).abs() < 0.05, "eigenvalues {eig:?}: {q} against sampled {sampled}");
+            assert_eq!(norm_quantile(&cov, 0, 2.326), 0.0);
+            // The frames for a tolerance: the quantile of the average of m frames meets it exactly.
+            let m = frames_for_pose_tolerance(&cov, 1.0, 0.5 * q, 2.326_347_874);
+            assert!((m - 4.0).abs() < 1e-9, "{m}");
+        }
     }
 }

@@ -1,9 +1,10 @@
 //! The robot time to grasp against the bound the pixel noise sets (docs/servo.md, "The filtered stop").
 //!
-//! The bound: the frames of averaging after which the grasp pose's RMS errors are the servo's
-//! `finish_std_m`, `finish_std_deg` (half the grasp tolerance), `m = max(tr Σ_tt / std_m², tr Σ_rr /
-//! std_rad²)` with `Σ = σ² (ĴᵀĴ)⁻¹` one frame's pose covariance at the grasp (true camera, the
-//! controller's marks), times the control period.
+//! The bound: the frames of averaging after which the 0.999 quantiles of the grasp pose's translation and
+//! rotation error norms are the grasp tolerance (twice the servo's `finish_std_m`, `finish_std_deg`), `m =
+//! max((q_t / tol_m)², (q_r / tol_rad)²)` with `q` the quantiles of `Σ = σ² (ĴᵀĴ)⁻¹`, one frame's pose
+//! covariance at the grasp (true camera, the controller's marks), times the control period
+//! (`servo::frames_for_pose_tolerance`).
 //!
 //! - `noise_bound run SIGMA SEEDS`: the default scenario on the exact goal with ideal observations and
 //!   `SIGMA` px of noise, camera seeds 1..=SEEDS, every mode given after them (default `planned`);
@@ -14,7 +15,9 @@
 
 #[path = "support/standard.rs"]
 mod standard;
-use servo::{JacobianMode, ServoConfig, control, frames_for_pose_std, image_jacobian, pose_covariance};
+use servo::{
+    JacobianMode, STOP_Z, ServoConfig, control, frames_for_pose_tolerance, image_jacobian, pose_covariance,
+};
 use sim::batch::{Perturbation, draw_trial};
 use sim::scenario::Scenario;
 use sim::simulate::{World, run_guarded};
@@ -40,7 +43,8 @@ fn bound_s(sc: &Scenario) -> Option<f64> {
     let factor = control::LeastSquares::new(&control::normal_matrix(&jac), 1e-12, 1e-3);
     let cfg: ServoConfig = sc.servo;
     let cov = pose_covariance(&factor, sc.camera.noise_px);
-    Some(frames_for_pose_std(&cov, cfg.finish_std_m, cfg.finish_std_deg.to_radians()) * cfg.period_s)
+    let (tol_m, tol_rad) = (2.0 * cfg.finish_std_m, 2.0 * cfg.finish_std_deg.to_radians());
+    Some(frames_for_pose_tolerance(&cov, tol_m, tol_rad, STOP_Z) * cfg.period_s)
 }
 
 fn run(sigma: f64, seeds: u64, modes: &[JacobianMode]) {

@@ -2,8 +2,9 @@
 //! standard scenario (default mode, 0.5 px noise, exact goal image), and the alignment-driven goal against
 //! the number of object points.
 //!
-//! `cargo run --release -p servograsp-sim --example servo_accuracy -- [noise|alignment] [SEEDS] [--verbose]`
-//! from the repository root (both sections and 20 seeds when not given).
+//! `cargo run --release -p servograsp-sim --example servo_accuracy -- [noise|alignment] [SEEDS] [--verbose]
+//! [--noise-px SIGMA]` from the repository root (both sections and 20 seeds when not given; the noise
+//! section at the scenarios' 0.5 px unless `--noise-px` says otherwise).
 
 use sim::scenario::GoalSource;
 use sim::simulate::run;
@@ -12,8 +13,11 @@ use sim::simulate::run;
 mod standard;
 use standard::{GraspErrors, SCENARIOS, lateral_mm, load, mm, percentile};
 
-fn noise(seeds: u64, verbose: bool) {
-    println!("Default mode, 0.5 px noise on the marks, exact goal image, {seeds} noise seeds per scenario:");
+fn noise(seeds: u64, verbose: bool, sigma: Option<f64>) {
+    let shown = sigma.map_or("0.5".to_string(), |s| s.to_string());
+    println!(
+        "Default mode, {shown} px noise on the marks, exact goal image, {seeds} noise seeds per scenario:"
+    );
     println!();
     println!(
         "| scenario | converged | final image error (px): median / max | grasp translation (mm): median / max | depth (mm): median / max | lateral (mm): median / max | rotation (deg): median / max | iterations: median |"
@@ -25,6 +29,9 @@ fn noise(seeds: u64, verbose: bool) {
         for seed in 0..seeds {
             let mut sc = load(name);
             sc.camera.seed = 100 + seed;
+            if let Some(s) = sigma {
+                sc.camera.noise_px = s;
+            }
             let o = run(&sc, None).expect("scenario runs");
             if o.report.converged {
                 ok += 1;
@@ -130,13 +137,21 @@ fn main() {
 /// The sections named in `args` (all when none is), over the seeds `args` gives.
 fn tables(args: &[String]) {
     let verbose = args.iter().any(|a| a == "--verbose");
+    let sigma_at = args.iter().position(|a| a == "--noise-px");
+    let sigma = sigma_at.and_then(|i| args.get(i + 1)).and_then(|a| a.parse::<f64>().ok());
+    let args: Vec<&String> = args
+        .iter()
+        .enumerate()
+        .filter(|(i, _)| sigma_at.is_none_or(|s| *i != s && *i != s + 1))
+        .map(|p| p.1)
+        .collect();
     let seeds = args.iter().find_map(|a| a.parse::<u64>().ok());
-    let named: Vec<&String> =
-        args.iter().filter(|a| a.parse::<u64>().is_err() && *a != "--verbose").collect();
-    let want = |s: &str| named.is_empty() || named.iter().any(|a| *a == s);
+    let named: Vec<&&String> =
+        args.iter().filter(|a| a.parse::<u64>().is_err() && **a != "--verbose").collect();
+    let want = |s: &str| named.is_empty() || named.iter().any(|a| a.as_str() == s);
     if want("noise") {
         println!("### noise\n");
-        noise(seeds.unwrap_or(20), verbose);
+        noise(seeds.unwrap_or(20), verbose, sigma);
         println!();
     }
     if want("alignment") {

@@ -9,6 +9,7 @@ pub mod error_filter;
 pub mod jacobian;
 pub mod keepout;
 pub mod path;
+pub mod pose_filter;
 pub mod pose_noise;
 pub mod predictor;
 pub mod safety;
@@ -26,6 +27,7 @@ pub use jacobian::{
 };
 pub use keepout::{Corridor, Intrusion, KeepOut, OrientedBox, Plane};
 pub use path::{PosePath, smoothstep};
+pub use pose_filter::PoseFilter;
 pub use pose_noise::{
     STOP_CONFIDENCE, STOP_Z, frames_for_pose_std, frames_for_pose_tolerance, norm_quantile, pose_covariance,
 };

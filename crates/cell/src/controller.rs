@@ -11,6 +11,7 @@
 //! close phase (the driver closes the fingers). In images, the pose predicted for the next frame from the
 //! commands in effect predicts where the tracker looks.
 
+use crate::approach_filter::ApproachFilter;
 use crate::camera_only::CameraOnly;
 use crate::config::CellConfig;
 use crate::error::CellError;
@@ -161,6 +162,8 @@ pub struct Controller {
     allowed: Option<(f64, servo::Intrusion)>,
     /// Periods in a row the keep-out's past-the-grasp refusal was braked through ([`PAST_GRASP_HOLDS`]).
     holds: u32,
+    /// The tracked poses filtered over the approach, for the keep-out ([`crate::approach_filter`]).
+    approach_filter: Option<crate::approach_filter::ApproachFilter>,
 }
 
 /// A motion refused for running past the grasp along the corridor brakes for up to this many periods in a
@@ -212,6 +215,7 @@ impl Controller {
             routed: None,
             allowed: None,
             holds: 0,
+            approach_filter: None,
         })
     }
 
@@ -480,6 +484,10 @@ impl Controller {
             return Ok(Step::Twist(supervised.twist.to_vector()));
         };
         out.timing.step_s = Some(t0.elapsed().as_secs_f64());
+        if self.keep_out.is_some() {
+            let cfg = &self.config.servo;
+            ApproachFilter::take_frame(&mut self.approach_filter, sup, cfg, &self.intrinsics, &self.marks);
+        }
         if let Some(path) = sup.state.path
             && self.routed != Some(path)
             && let Some(guard) = &self.keep_out
@@ -579,10 +587,17 @@ impl Controller {
     }
 
     /// The pose the keep-out checks (`camera_T_gripper`, the filtered estimate the next command acts on)
-    /// and its RMS errors; `None` before the first servo step.
+    /// and its RMS errors: of the servo's filtered stop (`servo::Servo::filtered_pose_with_std`) and of the
+    /// approach's pose filter ([`crate::approach_filter`]), the one with the smaller translation error;
+    /// `None` before the first servo step.
     pub fn keep_out_pose(&self) -> Option<(Pose, servo::PoseStd)> {
         let sup = self.supervisor.as_ref()?;
-        Some(self.servo.filtered_pose_with_std(&sup.state))
+        let servo = self.servo.filtered_pose_with_std(&sup.state);
+        let approach = self.approach_filter.as_ref().and_then(|f| f.pose_for(sup));
+        Some(match approach {
+            Some(a) if a.1.translation_m < servo.1.translation_m => a,
+            _ => servo,
+        })
     }
 
     /// Commands `twist`: the next frame's prediction (images), the frame budget.

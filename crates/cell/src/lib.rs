@@ -37,6 +37,7 @@
 //! ```
 
 pub mod acquire;
+pub mod approach_filter;
 pub mod camera_only;
 pub mod config;
 pub mod controller;

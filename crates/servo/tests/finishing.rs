@@ -201,19 +201,21 @@ fn a_static_gripper_keeps_its_tracked_depth_through_a_long_finishing_phase() {
 }
 
 /// The bound the noise sets on the time at the goal (periods): the frames of averaging after which the
-/// pose's RMS errors are `finish_std_m`, `finish_std_deg`, from one frame's covariance at the goal.
+/// 0.999 quantiles of the pose's error norms are the tolerance, twice `finish_std_m`, `finish_std_deg`,
+/// from one frame's covariance at the goal.
 fn noise_bound_periods(config: &ServoConfig) -> f64 {
     let k = Intrinsics::centred(800.0, 640, 480);
     let jac = image_jacobian(&k, &goal(), &marks()).unwrap();
     let factor = control::LeastSquares::new(&control::normal_matrix(&jac), 1e-12, 1e-3);
     let cov = pose_covariance(&factor, config.noise_px);
-    frames_for_pose_std(&cov, config.finish_std_m, config.finish_std_deg.to_radians())
+    let (tol_m, tol_rad) = (2.0 * config.finish_std_m, 2.0 * config.finish_std_deg.to_radians());
+    frames_for_pose_tolerance(&cov, tol_m, tol_rad, STOP_Z)
 }
 
 #[test]
 fn at_1_px_the_filtered_stop_takes_the_time_the_noise_bound_sets() {
-    // The default: the law on the filtered error at the scheduled gain, stopping once the filtered pose's
-    // RMS errors are half the grasp tolerance (0.5 mm, 0.05 deg). The periods it takes against the bound
+    // The default: the law on the filtered error at the scheduled gain, stopping once the grasp error is
+    // within the tolerance (1 mm, 0.1 deg) with 0.999 confidence. The periods it takes against the bound
     // (the frames of averaging a static pose needs), and the grasp error against the tolerance.
     let start = goal() * se3::exp(&Vec6::new(0.03, -0.02, 0.04, 0.1, 0.05, -0.2));
     let config = ServoConfig { mode: JacobianMode::Current, noise_px: 1.0, ..Default::default() };

@@ -9,6 +9,11 @@ use servo::{PoseFilter, PoseStd, ServoConfig, Supervisor, control, image_jacobia
 /// commands (16 periods) may no longer cover it.
 pub const MAX_GAP_S: f64 = 0.5;
 
+/// The relative error of the commanded motion as the tracked poses see it: the arm's execution and, in the
+/// pose space of the controller's intrinsics, their scale error along the optical axis (a focal length
+/// 20% off scales the tracked depths, not the commanded motion).
+pub const MOTION_ERROR: f64 = 0.3;
+
 /// The filter and the time stamp (s) of the last frame it took.
 #[derive(Debug, Clone, Copy)]
 pub struct ApproachFilter {
@@ -41,7 +46,7 @@ impl ApproachFilter {
         match filter {
             Some(f) if stamp_s > f.stamp_s && stamp_s - f.stamp_s <= MAX_GAP_S => {
                 let motion = sup.predictor().motion_between(f.stamp_s, stamp_s);
-                f.filter.predict(&motion, cfg.filter_motion_error);
+                f.filter.predict(&motion, MOTION_ERROR.max(cfg.filter_motion_error));
                 f.filter.update(&tracked, &r);
                 f.stamp_s = stamp_s;
             }

@@ -8,11 +8,16 @@
 //! `Σ ← Ad(M⁻¹) Σ Ad(M⁻¹)ᵀ + Q`, `Q = diag(ε² ‖v_M‖², ε² ‖ω_M‖²)` for a relative execution error `ε` of the
 //! commanded motion (`v_M`, `ω_M` the parts of `log M`). **Update** with a tracked pose `Z` of covariance
 //! `R = σ² (ĴᵀĴ)⁻¹` ([`crate::pose_noise::pose_covariance`]): `ν = log(P⁻¹ Z)`, `K = Σ (Σ + R)⁻¹`,
-//! `P ← P exp(K ν)`, `Σ ← (I − K) Σ`. At rest (`Q = 0`) it is the average of the frames, `Σ = R/m`.
+//! `P ← P exp(K ν)`, `Σ ← (I − K) Σ`; an innovation beyond the `1 − 10⁻⁶` quantile of `χ²₆` restarts it at the
+//! measurement (the motion model failed). At rest (`Q = 0`) it is the average of the frames, `Σ = R/m`.
 //! Called once per frame beside the servo step (not inside it): a 6×6 Cholesky solve, two twist
 //! transforms, one log and one exp.
 
 use geometry::{Mat6, Pose, Vec6, se3};
+
+/// The gate on the squared Mahalanobis norm of the innovation: about the `1 − 10⁻⁶` quantile of `χ²₆` (a
+/// spurious restart once in a million frames).
+pub const INNOVATION_GATE: f64 = 38.0;
 
 /// The filtered pose and its covariance.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -42,20 +47,28 @@ impl PoseFilter {
     }
 
     /// The update with a tracked pose `measured` of covariance `meas_cov` (G's body twist). A singular
-    /// `Σ + R` (no noise at all) takes the measurement as it is.
-    pub fn update(&mut self, measured: &Pose, meas_cov: &Mat6) {
+    /// `Σ + R` (no noise at all) takes the measurement as it is, and so does an innovation beyond
+    /// [`INNOVATION_GATE`] (`νᵀ (Σ + R)⁻¹ ν`): the motion model has failed (an execution or intrinsics
+    /// error beyond `ε`), and a lagging estimate with a small covariance would judge the keep-out late.
+    /// Returns whether the filter kept its estimate (`false`: restarted at the measurement).
+    pub fn update(&mut self, measured: &Pose, meas_cov: &Mat6) -> bool {
         let innovation = se3::log(&(self.pose.inverse() * measured));
         let s = self.cov + meas_cov;
-        let Some(chol) = s.cholesky() else {
-            self.pose = *measured;
-            self.cov = *meas_cov;
-            return;
+        let restart = |f: &mut Self| {
+            f.pose = *measured;
+            f.cov = *meas_cov;
+            false
         };
+        let Some(chol) = s.cholesky() else { return restart(self) };
+        if innovation.dot(&chol.solve(&innovation)) > INNOVATION_GATE {
+            return restart(self);
+        }
         // K = Σ S⁻¹ = (S⁻¹ Σ)ᵀ (both symmetric).
         let gain = chol.solve(&self.cov).transpose();
         self.pose *= se3::exp(&(gain * innovation));
         let cov = (Mat6::identity() - gain) * self.cov;
         self.cov = (cov + cov.transpose()) * 0.5;
+        true
     }
 
     /// The RMS errors of the estimate, `(√tr Σ_tt, √tr Σ_rr)` (m, rad).
@@ -91,7 +104,7 @@ mod tests {
         let mut f = PoseFilter::new(start(), r);
         for m in 2..=50 {
             f.predict(&Pose::identity(), 0.1);
-            f.update(&start(), &r);
+            assert!(f.update(&start(), &r));
             assert!((f.cov - r / m as f64).norm() < 1e-12 * r.norm(), "frame {m}");
         }
     }
@@ -130,5 +143,21 @@ mod tests {
             // 400 samples of a chi-square with one degree of freedom: ±0.14 at 2 standard deviations.
             assert!((v - 1.0).abs() < 0.25, "whitened variances {var:?}");
         }
+    }
+
+    #[test]
+    fn a_motion_the_model_did_not_predict_restarts_the_filter_at_the_measurement() {
+        let r = Mat6::from_diagonal(&Vec6::new(1e-6, 1e-6, 4e-4, 1e-4, 1e-4, 1e-6));
+        let mut f = PoseFilter::new(start(), r);
+        for _ in 0..20 {
+            f.predict(&Pose::identity(), 0.1);
+            f.update(&start(), &r);
+        }
+        // 5 cm along x, 50 standard deviations of one frame: not the filter's gripper.
+        let moved = start() * se3::exp(&Vec6::new(0.05, 0.0, 0.0, 0.0, 0.0, 0.0));
+        f.predict(&Pose::identity(), 0.1);
+        assert!(!f.update(&moved, &r));
+        assert_eq!(f.pose, moved);
+        assert_eq!(f.cov, r);
     }
 }

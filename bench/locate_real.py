@@ -425,11 +425,17 @@ def run_frame(args, root, tmp, model, verts, faces, ref, frame):
                 for i in visible_vertices(verts, faces, r, t))
     res = {"frame": frame, "rc": p.returncode, "cpu": cpu, "start": start}
     if p.returncode == 0:
-        res["err"], res["n"] = score(json.loads(p.stdout), verts, faces, r, t, symmetries(verts))
+        out = json.loads(p.stdout)
+        res["err"], res["n"] = score(out, verts, faces, r, t, symmetries(verts))
+        res["residual_test"] = out.get("residual_test")
     else:
         res["reason"] = reason_class(p.stderr)
     if args.verbose:
         detail = f"err {res['err']:.2f} px, {res['n']} corr" if p.returncode == 0 else p.stderr.strip()
+        rt = res.get("residual_test")
+        if rt:
+            detail += (f", residual test F({rt['vertex_dof']}, {rt['line_dof']}) {rt['statistic']:.2f} "
+                       f"p {rt['p_value']:.2e}")
         print(f"frame {frame}: exit {p.returncode}, {detail}, {cpu * 1e3:.0f} ms CPU", flush=True)
     return res
 

@@ -126,6 +126,16 @@ pub fn run(args: LocateArgs) -> Result<(), CliError> {
         "edge_support": loc.edge_support,
         "gradient_support": loc.gradient_support,
     });
+    if let Some(t) = &loc.residual_test {
+        out["residual_test"] = serde_json::json!({
+            "vertex_dof": t.vertex_dof,
+            "line_dof": t.line_dof,
+            "vertex_rms_px": t.vertex_var.sqrt(),
+            "line_end_rms_px": t.line_var.sqrt(),
+            "statistic": t.statistic,
+            "p_value": t.p_value,
+        });
+    }
     if let Some((object_T_gripper, gripper_points)) = grasp {
         let goal = loc
             .goal_image(&object_T_gripper, &gripper_points)

@@ -80,14 +80,15 @@ fn cross(dirs: &[String]) {
                     let e = l.localization.edge_evidence.unwrap_or_default();
                     println!(
                         "WRONG {name} found in {}: {} correspondences, support {:.2} ratio {:.1} llr {:.1} worst \
-                         {:.1} gradient {:.2}",
+                         {:.1} gradient {:.2}{}",
                         s.name,
                         l.localization.correspondences(),
                         e.support,
                         e.ratio(),
                         e.llr,
                         e.worst_edge_llr,
-                        l.localization.gradient_support.unwrap_or(f64::NAN)
+                        l.localization.gradient_support.unwrap_or(f64::NAN),
+                        residuals(&Ok(l.clone())),
                     );
                 } else if debug {
                     println!("  refused {name} in {}", s.name);
@@ -166,6 +167,7 @@ fn params_from_env() -> LocateParams {
     params.matching.final_edge_fit = std::env::var("FINAL_EDGE_FIT").map_or(true, |v| v != "0");
     let matching = &mut params.matching;
     override_from_env(&mut matching.final_fit_passes, "FINAL_FIT_PASSES");
+    override_from_env(&mut matching.residual_gate.false_refusal, "RESIDUAL_GATE");
     let evidence = &mut matching.evidence;
     let reals = [
         (&mut matching.focal_prior_sigma, "FOCAL_PRIOR_SIGMA"),
@@ -241,11 +243,12 @@ fn table(dirs: &[String]) {
             ms.push((benchtime::thread_cpu_ns() - t0) * 1e-6);
             let verdict = judge(s, &r);
             if per_scene {
+                let t = residuals(&r) + &sigma_w(&r, &view, &s.model);
                 match &verdict {
                     Verdict::Localized { goal_error_px } => {
-                        println!("scene {} ok {goal_error_px:.4}", s.name)
+                        println!("scene {} ok {goal_error_px:.4}{t}", s.name)
                     }
-                    Verdict::Wrong(why) => println!("scene {} WRONG {why}", s.name),
+                    Verdict::Wrong(why) => println!("scene {} WRONG {why}{t}", s.name),
                     Verdict::Failed(why) => println!("scene {} failed {why}", s.name),
                 }
             }
@@ -318,6 +321,80 @@ fn table(dirs: &[String]) {
             println!("  recall {dir}: a hypothesis within 3 px in {recalled} of {searched} scenes");
         }
     }
+}
+
+/// STUDY: the within-edge spread of the edge points around the returned view.
+fn sigma_w(
+    r: &Result<vision::locate::Located, vision::locate::LocateError>,
+    gray: &GrayView<'_>,
+    model: &geometry::polyhedron::Polyhedron,
+) -> String {
+    let Ok(l) = r else { return String::new() };
+    let loc = &l.localization;
+    let a = &loc.alignment;
+    let cam = vision::camfit::PinholeView {
+        intrinsics: a.intrinsics.unwrap(),
+        camera_T_object: a.camera_T_object.unwrap(),
+    };
+    let search = vision::edgefit::EdgeSearch {
+        step_px: (vision::wireframe::object_px(&loc.view) / 150.0).max(1.0),
+        search_px: 2.0,
+        end_px: 3.0,
+        threshold: 8.0,
+        skip_ambiguous: true,
+    };
+    let pts = vision::edgefit::edge_points(model, &loc.view, gray, &search);
+    let mut edges: Vec<(vision::camfit::LineObs, Vec<f64>)> = Vec::new();
+    for l in &pts {
+        let d = cam.line_distances(l).unwrap()[0];
+        if d.abs() > 1.5 {
+            continue;
+        }
+        match edges.iter_mut().find(|(e, _)| e.a == l.a && e.b == l.b) {
+            Some((_, v)) => v.push(d),
+            None => edges.push((*l, vec![d])),
+        }
+    }
+    let (mut ssw, mut nw, mut mm, mut g) = (0.0, 0usize, 0.0, 0usize);
+    for (_, d) in &edges {
+        let m = d.iter().sum::<f64>() / d.len() as f64;
+        ssw += d.iter().map(|x| (x - m).powi(2)).sum::<f64>();
+        nw += d.len() - 1;
+        if d.len() >= 3 {
+            mm += m * m;
+            g += 1;
+        }
+    }
+    let pred = loc.covariance.map_or(f64::NAN, |c| {
+        loc.view
+            .vertices
+            .iter()
+            .filter_map(|x| cam.image_covariance(&c, &model.vertices()[x.index]))
+            .map(|m| m.symmetric_eigenvalues().max().sqrt())
+            .fold(0.0, f64::max)
+    });
+    format!(
+        " pred {pred:.3} sw {:.3} sb {:.3} G {}",
+        (ssw / nw.max(1) as f64).sqrt(),
+        (mm / g.max(1) as f64).sqrt(),
+        g
+    )
+}
+
+/// The residual test of a localization, for `LOCATE_SCENES=1`: ` | F(d1, d2) F p P vertex V px lines L px`.
+fn residuals(r: &Result<vision::locate::Located, vision::locate::LocateError>) -> String {
+    let Some(t) = r.as_ref().ok().and_then(|l| l.localization.residual_test) else {
+        return " | F none".into();
+    };
+    format!(
+        " | F({}, {}) {:.2} p {:.2e} vertex {:.3} px lines {:.3} px",
+        t.vertex_dof,
+        t.line_dof,
+        t.statistic,
+        t.p_value,
+        t.vertex_var.sqrt(),
+        t.line_var.sqrt()
+    )
 }
 
 /// The error (largest over the visible vertices, pixels) of the guess search's nearest refined hypothesis.

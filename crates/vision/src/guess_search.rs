@@ -79,7 +79,7 @@ impl Default for GuessSearch {
             rotation_deg: 7.0,
             max_shift_m: 0.06,
             hypotheses: 6,
-            starts: 12,
+            starts: 24,
             collinear_tol_deg: 8.0,
             strength: Strength::default(),
             min_vertex_matches: 0,

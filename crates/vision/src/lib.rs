@@ -13,6 +13,7 @@ pub mod marks;
 pub mod matching;
 pub mod network;
 pub mod oriented_maps;
+pub mod residual_gate;
 pub mod segments;
 pub mod shading;
 mod simd;

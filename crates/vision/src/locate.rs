@@ -74,6 +74,22 @@ pub enum LocateError {
         /// Why the junction path found nothing.
         junctions: MatchError,
     },
+    /// The junction-free search's localization failed the residual gate ([`crate::residual_gate`]): its
+    /// vertex matches lie off its matched segments' noise, or its own fit cannot place a visible vertex.
+    #[error(
+        "no hypothesis verified: the junction-free localization ({vertex_matches} vertex and {edge_matches} \
+         edge matches) was refused by {refusal}; the junction path: {junctions}"
+    )]
+    Residuals {
+        /// The test it failed, with its figures.
+        refusal: crate::residual_gate::GateRefusal,
+        /// Its vertex matches.
+        vertex_matches: usize,
+        /// Its matched edges.
+        edge_matches: usize,
+        /// Why the junction path found nothing.
+        junctions: MatchError,
+    },
 }
 
 /// The nearest hypothesis the junction-free search refused ([`LocateError::Refused`]): the one that failed
@@ -325,6 +341,14 @@ fn locate_pinhole(
         first_err.unwrap_or(MatchError::NoHypothesis { need: params.matching.min_seed_matches });
     match from_guess(model, intrinsics_guess, camera_T_object_guess, &all, &segments, &gradient, params) {
         Some(Ok(localization)) => {
+            let (residuals, risk) = (localization.residual_test, localization.vertex_risk);
+            if let Err(refusal) = crate::residual_gate::judge(residuals, risk, &params.matching.residual_gate)
+            {
+                let vertex_matches = localization.matches.len();
+                let edge_matches = localization.correspondences() - vertex_matches;
+                let junctions = junction_err;
+                return Err(LocateError::Residuals { refusal, vertex_matches, edge_matches, junctions });
+            }
             let component = order[0];
             Ok(Located { segments, junctions, network, component, localization, pinhole_image: None })
         }

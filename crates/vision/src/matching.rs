@@ -126,6 +126,8 @@ pub struct MatchParams {
     pub guess_search: bool,
     /// Line matches from edge points ([`crate::edge_lines`]; needs the image; None: segments only).
     pub edge_lines: Option<crate::edge_lines::EdgeLineParams>,
+    /// The residual gate on every returned camera ([`crate::residual_gate`]).
+    pub residual_gate: crate::residual_gate::ResidualGateParams,
 }
 
 impl Default for MatchParams {
@@ -156,6 +158,7 @@ impl Default for MatchParams {
             evidence: crate::evidence::EvidenceParams::default(),
             guess_search: true,
             edge_lines: Some(crate::edge_lines::EdgeLineParams::default()),
+            residual_gate: crate::residual_gate::ResidualGateParams::default(),
         }
     }
 }
@@ -218,6 +221,12 @@ pub struct Localization {
     /// ([`crate::camfit::covariance`]: rotation vector and translation applied on the left, log focal scale);
     /// None when that fit was not made.
     pub covariance: Option<nalgebra::SMatrix<f64, 7, 7>>,
+    /// The residual test of the returned camera ([`crate::residual_gate`]); None when there was nothing to
+    /// test (no vertex match or no matched segment).
+    pub residual_test: Option<crate::residual_gate::ResidualTest>,
+    /// The precision of its least certain visible vertex under [`Localization::covariance`]
+    /// ([`crate::residual_gate::vertex_risk`]); None without the covariance.
+    pub vertex_risk: Option<crate::residual_gate::VertexRisk>,
 }
 
 impl Localization {
@@ -297,6 +306,19 @@ pub enum MatchError {
         /// Its vertex RMS, pixels.
         best_rms: f64,
     },
+    /// A hypothesis passed every other test and failed the residual gate ([`crate::residual_gate`]).
+    #[error(
+        "no hypothesis verified (one with {vertex_matches} vertex and {edge_matches} edge matches passed every test \
+         but {refusal})"
+    )]
+    Residuals {
+        /// The test it failed, with its figures.
+        refusal: crate::residual_gate::GateRefusal,
+        /// Its vertex matches.
+        vertex_matches: usize,
+        /// Its matched edges.
+        edge_matches: usize,
+    },
 }
 
 /// Finds the model in the image (module documentation). `junctions`: the candidate image vertices (usually
@@ -340,6 +362,10 @@ pub(crate) struct Candidate {
     pub(crate) covariance: Option<nalgebra::SMatrix<f64, 7, 7>>,
     /// The vertex matches fix `M` on their own ([`vertices_fix_m`]).
     pub(crate) fixes_m: bool,
+    /// The residual test of the vertex matches against the segment ends ([`crate::residual_gate::test`]).
+    pub(crate) residuals: Option<crate::residual_gate::ResidualTest>,
+    /// The least certain visible vertex under `covariance` ([`crate::residual_gate::vertex_risk`]).
+    pub(crate) risk: Option<crate::residual_gate::VertexRisk>,
 }
 
 impl Candidate {
@@ -374,6 +400,23 @@ impl Candidate {
         };
         self.gradient = Some(gradient);
         self.evidence = Some(e);
+        self.residuals = self.residual_test(model, segments);
+    }
+
+    /// The residual test of this candidate's vertex matches against the ends of its matched segments
+    /// ([`crate::residual_gate::test`]).
+    fn residual_test(
+        &self,
+        model: &Polyhedron,
+        segments: &[Segment],
+    ) -> Option<crate::residual_gate::ResidualTest> {
+        let lines: Vec<LineObs> = self.lines.iter().map(|l| l.obs(model, segments)).collect();
+        crate::residual_gate::test(model, &self.cam, &self.view, &self.matches, &lines)
+    }
+
+    /// The residual gate's verdict on this candidate ([`MatchParams::residual_gate`]).
+    pub(crate) fn gate(&self, params: &MatchParams) -> Result<(), crate::residual_gate::GateRefusal> {
+        crate::residual_gate::judge(self.residuals, self.risk, &params.residual_gate)
     }
 
     /// The gradient support and the edge evidence of the edge parts `shown` (with the segments the whole view
@@ -492,8 +535,9 @@ pub fn match_model_seeded(
         return Err(MatchError::NoHypothesis { need: params.min_seed_matches.max(need) });
     }
     let guess = PinholeView { intrinsics: *intrinsics_guess, camera_T_object: *camera_T_object_guess };
-    let mut best: Option<(f64, f64, Candidate)> = None;
+    let mut accepted: Vec<(f64, f64, Candidate)> = Vec::new();
     let mut best_fail = (0usize, 0usize, 0.0f64, f64::INFINITY);
+    let mut refused = None;
     for (_, pairs) in seeds.iter().take(params.max_hypotheses) {
         let pairs: Vec<(usize, Point2)> =
             pairs.iter().map(|&(i, k)| (i, seed_junctions[k].position)).collect();
@@ -505,12 +549,20 @@ pub fn match_model_seeded(
         }
         let n_edges = c.edges();
         let sane = crate::gates::check(&c.cam, &guess, model, image_size, &params.gates).is_ok();
-        let ok = sane
+        let others = sane
             && c.evidence_ok(params)
             && c.matches.len() >= need
             && c.matches.len() + n_edges >= params.min_matches.max(6)
             && c.rms <= params.max_rms_px;
-        if !ok {
+        let gate = c.gate(params);
+        if let (true, Err(refusal)) = (others, gate) {
+            refused = refused.or(Some(MatchError::Residuals {
+                refusal,
+                vertex_matches: c.matches.len(),
+                edge_matches: n_edges,
+            }));
+        }
+        if !(others && gate.is_ok()) {
             if (c.matches.len(), n_edges) > (best_fail.0, best_fail.1) {
                 best_fail = (c.matches.len(), n_edges, c.shown(), c.rms);
             }
@@ -518,25 +570,46 @@ pub fn match_model_seeded(
         }
         let score = (c.matches.len() + n_edges) as f64 + 4.0 * c.shown();
         let dist = (c.cam.camera_T_object.rotation.inverse() * camera_T_object_guess.rotation).angle();
-        let better = match &best {
-            None => true,
-            Some((s, d, _)) => score > s + 1.0 || ((score - s).abs() <= 1.0 && dist < *d),
-        };
-        if better {
-            best = Some((score, dist, c));
-        }
+        accepted.push((score, dist, c));
     }
-    let not_verified = MatchError::NotVerified {
+    let mut not_verified = refused.unwrap_or(MatchError::NotVerified {
         best_matches: best_fail.0,
         best_lines: best_fail.1,
         best_support: best_fail.2,
         best_rms: best_fail.3,
-    };
-    let Some((_, _, mut c)) = best else { return Err(not_verified) };
-    if let Some(g) = gradient.filter(|_| params.final_edge_fit) {
-        polish(model, &mut c, &guess, g, segments, image_size, params);
+    });
+    // The best accepted hypothesis, refined by the final fit; when the residual gate refuses the refined
+    // camera, the next best.
+    while let Some(mut c) = take_best(&mut accepted) {
+        if let Some(g) = gradient.filter(|_| params.final_edge_fit) {
+            polish(model, &mut c, &guess, g, segments, image_size, params);
+        }
+        match c.gate(params) {
+            Ok(()) => return finish(model, c).ok_or(not_verified),
+            Err(refusal) => {
+                let (vertex_matches, edge_matches) = (c.matches.len(), c.edges());
+                not_verified = MatchError::Residuals { refusal, vertex_matches, edge_matches };
+            }
+        }
     }
-    finish(model, c).ok_or(not_verified)
+    Err(not_verified)
+}
+
+/// Removes and returns the best of the accepted `(score, rotation from the guess, candidate)`: the highest
+/// score, and among scores within 1 of the best so far the one closest to the guess (symmetric objects), in
+/// the order they were verified.
+fn take_best(accepted: &mut Vec<(f64, f64, Candidate)>) -> Option<Candidate> {
+    let mut best: Option<usize> = None;
+    for (k, (score, dist, _)) in accepted.iter().enumerate() {
+        let better = match best.map(|b| &accepted[b]) {
+            None => true,
+            Some((s, d, _)) => *score > s + 1.0 || ((score - s).abs() <= 1.0 && dist < d),
+        };
+        if better {
+            best = Some(k);
+        }
+    }
+    best.map(|k| accepted.remove(k).2)
 }
 
 /// The accepted candidate as a [`Localization`]; None when no projective basis can be chosen.
@@ -554,6 +627,8 @@ pub(crate) fn finish(model: &Polyhedron, c: Candidate) -> Option<Localization> {
         edge_lines: c.edge_lines,
         view: c.view,
         covariance: c.covariance,
+        residual_test: c.residuals,
+        vertex_risk: c.risk,
     })
 }
 
@@ -571,7 +646,7 @@ impl Candidate {
         let (rms, line_rms) = residual_rms(model, &cam, segments, &matches, &lines);
         let support = edge_support(&view, segments, params.support_tol_px);
         let fixes_m = vertices_fix_m(model.vertices(), matches.iter().map(|m| m.0));
-        Candidate {
+        let mut c = Candidate {
             cam,
             matches,
             lines,
@@ -584,7 +659,11 @@ impl Candidate {
             view,
             covariance: None,
             fixes_m,
-        }
+            residuals: None,
+            risk: None,
+        };
+        c.residuals = c.residual_test(model, segments);
+        c
     }
 }
 
@@ -689,11 +768,14 @@ pub(crate) fn polish(
     let pts: Vec<PointObs> = c.matches.iter().map(|&(i, image)| PointObs { object: v[i], image }).collect();
     let covariance =
         crate::camfit::covariance(&pts, &line_obs, &cam, params.huber_px, prior).map(|(cov, _)| cov);
-    let mut polished = Candidate { cam, lines, view, covariance, ..c.clone() };
+    let within = params.residual_gate.tolerance_px;
+    let risk = covariance.and_then(|cov| crate::residual_gate::vertex_risk(model, &cam, &view, &cov, within));
+    let mut polished = Candidate { cam, lines, view, covariance, risk, ..c.clone() };
     // `measure` finds the edge-point lines of the refitted view.
     polished.measure(model, segments, g, params);
     let verified = polished.evidence_ok(params) || polished.refit_holds(c, params);
-    if polished.matches.len() + polished.edges() < params.min_matches.max(6) || !verified {
+    let counted = polished.matches.len() + polished.edges() >= params.min_matches.max(6);
+    if !(counted && verified) {
         return;
     }
     let (rms, line_rms) = residual_rms(model, &cam, segments, &polished.matches, &polished.lines);

@@ -136,6 +136,9 @@ pub fn run(args: LocateArgs) -> Result<(), CliError> {
             "p_value": t.p_value,
         });
     }
+    if let Some(r) = &loc.vertex_risk {
+        out["vertex_risk"] = serde_json::json!({"vertex": r.vertex, "sigma_px": r.sigma_px, "risk": r.risk});
+    }
     if let Some((object_T_gripper, gripper_points)) = grasp {
         let goal = loc
             .goal_image(&object_T_gripper, &gripper_points)

@@ -8,7 +8,8 @@
 //! `FOCAL_PRIOR_SIGMA=x` and `VERIFY_FOCAL_PRIOR_SIGMA=x` set `MatchParams::focal_prior_sigma` and
 //! `verify_focal_prior_sigma`;
 //! `EVIDENCE_MIN_SUPPORT=x`, `EVIDENCE_NULL_SUPPORT=x`, `EVIDENCE_EDGE_SIGNIFICANCE=x`, `EVIDENCE_NULL_VERTEX_MATCHES=n`, `EVIDENCE_MIN_RATIO=x`, `EVIDENCE_MIN_GRADIENT=x`, `EVIDENCE_MIN_GRADIENT_COMPLETE=x`, `EVIDENCE_PEAK_FRACTION=x`,
-//! `EVIDENCE_CONTRADICTION_CONTRAST=x`, `EVIDENCE_CONTRADICT_SILHOUETTES=1`,
+//! `EVIDENCE_CONTRADICTION_CONTRAST=x`, `EVIDENCE_CONTRADICT_SILHOUETTES=1`, `RESIDUAL_GATE=x` (the residual
+//! gate's false-refusal rate, 0: off; `LOCATE_SCENES=1` lines end with the residual test's figures),
 //! `EVIDENCE_MAX_CONTINUED=n`,
 //! `EVIDENCE_MAX_UNEXPLAINED=n`, `EVIDENCE_MAX_LEAVING=n` set
 //! `MatchParams::evidence`'s acceptance limits; `LOCATE_DIAG=1` classifies every failure by the guess search's
@@ -243,7 +244,7 @@ fn table(dirs: &[String]) {
             ms.push((benchtime::thread_cpu_ns() - t0) * 1e-6);
             let verdict = judge(s, &r);
             if per_scene {
-                let t = residuals(&r) + &sigma_w(&r, &view, &s.model);
+                let t = residuals(&r);
                 match &verdict {
                     Verdict::Localized { goal_error_px } => {
                         println!("scene {} ok {goal_error_px:.4}{t}", s.name)
@@ -321,64 +322,6 @@ fn table(dirs: &[String]) {
             println!("  recall {dir}: a hypothesis within 3 px in {recalled} of {searched} scenes");
         }
     }
-}
-
-/// STUDY: the within-edge spread of the edge points around the returned view.
-fn sigma_w(
-    r: &Result<vision::locate::Located, vision::locate::LocateError>,
-    gray: &GrayView<'_>,
-    model: &geometry::polyhedron::Polyhedron,
-) -> String {
-    let Ok(l) = r else { return String::new() };
-    let loc = &l.localization;
-    let a = &loc.alignment;
-    let cam = vision::camfit::PinholeView {
-        intrinsics: a.intrinsics.unwrap(),
-        camera_T_object: a.camera_T_object.unwrap(),
-    };
-    let search = vision::edgefit::EdgeSearch {
-        step_px: (vision::wireframe::object_px(&loc.view) / 150.0).max(1.0),
-        search_px: 2.0,
-        end_px: 3.0,
-        threshold: 8.0,
-        skip_ambiguous: true,
-    };
-    let pts = vision::edgefit::edge_points(model, &loc.view, gray, &search);
-    let mut edges: Vec<(vision::camfit::LineObs, Vec<f64>)> = Vec::new();
-    for l in &pts {
-        let d = cam.line_distances(l).unwrap()[0];
-        if d.abs() > 1.5 {
-            continue;
-        }
-        match edges.iter_mut().find(|(e, _)| e.a == l.a && e.b == l.b) {
-            Some((_, v)) => v.push(d),
-            None => edges.push((*l, vec![d])),
-        }
-    }
-    let (mut ssw, mut nw, mut mm, mut g) = (0.0, 0usize, 0.0, 0usize);
-    for (_, d) in &edges {
-        let m = d.iter().sum::<f64>() / d.len() as f64;
-        ssw += d.iter().map(|x| (x - m).powi(2)).sum::<f64>();
-        nw += d.len() - 1;
-        if d.len() >= 3 {
-            mm += m * m;
-            g += 1;
-        }
-    }
-    let pred = loc.covariance.map_or(f64::NAN, |c| {
-        loc.view
-            .vertices
-            .iter()
-            .filter_map(|x| cam.image_covariance(&c, &model.vertices()[x.index]))
-            .map(|m| m.symmetric_eigenvalues().max().sqrt())
-            .fold(0.0, f64::max)
-    });
-    format!(
-        " pred {pred:.3} sw {:.3} sb {:.3} G {}",
-        (ssw / nw.max(1) as f64).sqrt(),
-        (mm / g.max(1) as f64).sqrt(),
-        g
-    )
 }
 
 /// The residual test of a localization, for `LOCATE_SCENES=1`: ` | F(d1, d2) F p P vertex V px lines L px`.

@@ -55,7 +55,7 @@ pub struct ResidualGateParams {
 
 impl Default for ResidualGateParams {
     fn default() -> Self {
-        Self { false_refusal: 0.01, risk: 0.05, tolerance_px: 3.0 }
+        Self { false_refusal: 0.005, risk: 0.05, tolerance_px: 3.0 }
     }
 }
 
@@ -215,7 +215,7 @@ mod tests {
 
     /// Residuals drawn at a known sigma give the stated false-refusal rate: the fraction of draws whose
     /// upper tail is under `alpha` is `alpha` within three binomial standard deviations, and the tail itself is
-    /// checked against the quantile of `F(8, 10)` from tables (6.03 at 1%, 3.07 at 5%).
+    /// checked against the quantile of `F(8, 10)` from tables (5.06 at 1%, 3.07 at 5%).
     #[test]
     fn simulated_residuals_at_the_noise_are_refused_at_the_stated_rate() {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
@@ -242,7 +242,7 @@ mod tests {
         }
         // The tail at the tabulated quantiles of F(8, 10).
         let at = |f: f64| f_test(&[(8.0 * f, 8)], &[1.0; 10]).unwrap().p_value;
-        assert!((at(6.03) - 0.01).abs() < 2e-4, "{}", at(6.03));
+        assert!((at(5.06) - 0.01).abs() < 2e-4, "{}", at(5.06));
         assert!((at(3.07) - 0.05).abs() < 1e-3, "{}", at(3.07));
     }
 
@@ -282,7 +282,7 @@ mod tests {
         }
     }
 
-    /// One vertex match 0.5 px off (the rest and the segment ends at 0.05 px noise) is refused at 1%; the same
+    /// One vertex match 0.5 px off (the rest and the segment ends at 0.05 px noise) is refused at the default rate; the same
     /// camera with every residual at the noise is not.
     #[test]
     fn an_offset_vertex_is_refused() {
@@ -298,6 +298,7 @@ mod tests {
         let params = ResidualGateParams::default();
         let at_noise = f_test(&terms, &ends).unwrap();
         assert!(judge(Some(at_noise), None, &params).is_ok(), "{at_noise}");
+        assert!(params.false_refusal > 0.0);
         terms[1].0 = 0.5f64.powi(2);
         let off = f_test(&terms, &ends).unwrap();
         assert!(matches!(judge(Some(off), None, &params), Err(GateRefusal::Residuals(_))), "{off}");

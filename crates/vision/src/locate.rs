@@ -82,7 +82,7 @@ pub enum LocateError {
     )]
     Residuals {
         /// The test it failed, with its figures.
-        refusal: crate::residual_gate::GateRefusal,
+        refusal: Box<crate::residual_gate::GateRefusal>,
         /// Its vertex matches.
         vertex_matches: usize,
         /// Its matched edges.
@@ -341,14 +341,7 @@ fn locate_pinhole(
         first_err.unwrap_or(MatchError::NoHypothesis { need: params.matching.min_seed_matches });
     match from_guess(model, intrinsics_guess, camera_T_object_guess, &all, &segments, &gradient, params) {
         Some(Ok(localization)) => {
-            let (residuals, risk) = (localization.residual_test, localization.vertex_risk);
-            if let Err(refusal) = crate::residual_gate::judge(residuals, risk, &params.matching.residual_gate)
-            {
-                let vertex_matches = localization.matches.len();
-                let edge_matches = localization.correspondences() - vertex_matches;
-                let junctions = junction_err;
-                return Err(LocateError::Residuals { refusal, vertex_matches, edge_matches, junctions });
-            }
+            let localization = gated(localization, junction_err, params)?;
             let component = order[0];
             Ok(Located { segments, junctions, network, component, localization, pinhole_image: None })
         }
@@ -356,6 +349,29 @@ fn locate_pinhole(
             Err(LocateError::Refused { refused: Box::new(refused), junctions: junction_err })
         }
         None => Err(LocateError::Matching(junction_err)),
+    }
+}
+
+/// `localization` when the residual gate passes it ([`crate::residual_gate::judge`]), else the refusal with
+/// the junction path's reason.
+fn gated(
+    localization: Localization,
+    junctions: MatchError,
+    params: &LocateParams,
+) -> Result<Localization, LocateError> {
+    let (residuals, risk) = (localization.residual_test, localization.vertex_risk);
+    match crate::residual_gate::judge(residuals, risk, &params.matching.residual_gate) {
+        Ok(()) => Ok(localization),
+        Err(refusal) => {
+            let vertex_matches = localization.matches.len();
+            let edge_matches = localization.correspondences() - vertex_matches;
+            Err(LocateError::Residuals {
+                refusal: Box::new(refusal),
+                vertex_matches,
+                edge_matches,
+                junctions,
+            })
+        }
     }
 }
 

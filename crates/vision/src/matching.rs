@@ -313,7 +313,7 @@ pub enum MatchError {
     )]
     Residuals {
         /// The test it failed, with its figures.
-        refusal: crate::residual_gate::GateRefusal,
+        refusal: Box<crate::residual_gate::GateRefusal>,
         /// Its vertex matches.
         vertex_matches: usize,
         /// Its matched edges.
@@ -535,7 +535,7 @@ pub fn match_model_seeded(
         return Err(MatchError::NoHypothesis { need: params.min_seed_matches.max(need) });
     }
     let guess = PinholeView { intrinsics: *intrinsics_guess, camera_T_object: *camera_T_object_guess };
-    let mut accepted: Vec<(f64, f64, Candidate)> = Vec::new();
+    let mut accepted = Vec::new();
     let mut best_fail = (0usize, 0usize, 0.0f64, f64::INFINITY);
     let mut refused = None;
     for (_, pairs) in seeds.iter().take(params.max_hypotheses) {
@@ -557,7 +557,7 @@ pub fn match_model_seeded(
         let gate = c.gate(params);
         if let (true, Err(refusal)) = (others, gate) {
             refused = refused.or(Some(MatchError::Residuals {
-                refusal,
+                refusal: Box::new(refusal),
                 vertex_matches: c.matches.len(),
                 edge_matches: n_edges,
             }));
@@ -572,23 +572,37 @@ pub fn match_model_seeded(
         let dist = (c.cam.camera_T_object.rotation.inverse() * camera_T_object_guess.rotation).angle();
         accepted.push((score, dist, c));
     }
-    let mut not_verified = refused.unwrap_or(MatchError::NotVerified {
+    let not_verified = refused.unwrap_or(MatchError::NotVerified {
         best_matches: best_fail.0,
         best_lines: best_fail.1,
         best_support: best_fail.2,
         best_rms: best_fail.3,
     });
-    // The best accepted hypothesis, refined by the final fit; when the residual gate refuses the refined
-    // camera, the next best.
-    while let Some(mut c) = take_best(&mut accepted) {
+    let polish_fit = |c: &mut Candidate| {
         if let Some(g) = gradient.filter(|_| params.final_edge_fit) {
-            polish(model, &mut c, &guess, g, segments, image_size, params);
+            polish(model, c, &guess, g, segments, image_size, params);
         }
+    };
+    first_gated(model, accepted, polish_fit, not_verified, params)
+}
+
+/// The best accepted hypothesis refined by `polish_fit` (the final fit) and passed by the residual gate; when
+/// the gate refuses the refined camera, the next best. `not_verified` when none passes.
+fn first_gated(
+    model: &Polyhedron,
+    mut accepted: Vec<(f64, f64, Candidate)>,
+    polish_fit: impl Fn(&mut Candidate),
+    mut not_verified: MatchError,
+    params: &MatchParams,
+) -> Result<Localization, MatchError> {
+    while let Some(mut c) = take_best(&mut accepted) {
+        polish_fit(&mut c);
         match c.gate(params) {
             Ok(()) => return finish(model, c).ok_or(not_verified),
             Err(refusal) => {
                 let (vertex_matches, edge_matches) = (c.matches.len(), c.edges());
-                not_verified = MatchError::Residuals { refusal, vertex_matches, edge_matches };
+                not_verified =
+                    MatchError::Residuals { refusal: Box::new(refusal), vertex_matches, edge_matches };
             }
         }
     }

@@ -8,7 +8,8 @@
 //! `FOCAL_PRIOR_SIGMA=x` and `VERIFY_FOCAL_PRIOR_SIGMA=x` set `MatchParams::focal_prior_sigma` and
 //! `verify_focal_prior_sigma`;
 //! `EVIDENCE_MIN_SUPPORT=x`, `EVIDENCE_NULL_SUPPORT=x`, `EVIDENCE_EDGE_SIGNIFICANCE=x`, `EVIDENCE_NULL_VERTEX_MATCHES=n`, `EVIDENCE_MIN_RATIO=x`, `EVIDENCE_MIN_GRADIENT=x`, `EVIDENCE_MIN_GRADIENT_COMPLETE=x`, `EVIDENCE_PEAK_FRACTION=x`,
-//! `EVIDENCE_CONTRADICTION_CONTRAST=x`, `EVIDENCE_CONTRADICT_SILHOUETTES=1`,
+//! `EVIDENCE_CONTRADICTION_CONTRAST=x`, `EVIDENCE_CONTRADICT_SILHOUETTES=1`, `RESIDUAL_GATE=x` (the residual
+//! gate's false-refusal rate, 0: off; `LOCATE_SCENES=1` lines end with the residual test's figures),
 //! `EVIDENCE_MAX_CONTINUED=n`,
 //! `EVIDENCE_MAX_UNEXPLAINED=n`, `EVIDENCE_MAX_LEAVING=n` set
 //! `MatchParams::evidence`'s acceptance limits; `LOCATE_DIAG=1` classifies every failure by the guess search's
@@ -80,14 +81,15 @@ fn cross(dirs: &[String]) {
                     let e = l.localization.edge_evidence.unwrap_or_default();
                     println!(
                         "WRONG {name} found in {}: {} correspondences, support {:.2} ratio {:.1} llr {:.1} worst \
-                         {:.1} gradient {:.2}",
+                         {:.1} gradient {:.2}{}",
                         s.name,
                         l.localization.correspondences(),
                         e.support,
                         e.ratio(),
                         e.llr,
                         e.worst_edge_llr,
-                        l.localization.gradient_support.unwrap_or(f64::NAN)
+                        l.localization.gradient_support.unwrap_or(f64::NAN),
+                        residuals(&Ok(l.clone())),
                     );
                 } else if debug {
                     println!("  refused {name} in {}", s.name);
@@ -166,6 +168,7 @@ fn params_from_env() -> LocateParams {
     params.matching.final_edge_fit = std::env::var("FINAL_EDGE_FIT").map_or(true, |v| v != "0");
     let matching = &mut params.matching;
     override_from_env(&mut matching.final_fit_passes, "FINAL_FIT_PASSES");
+    override_from_env(&mut matching.residual_gate.false_refusal, "RESIDUAL_GATE");
     let evidence = &mut matching.evidence;
     let reals = [
         (&mut matching.focal_prior_sigma, "FOCAL_PRIOR_SIGMA"),
@@ -241,11 +244,12 @@ fn table(dirs: &[String]) {
             ms.push((benchtime::thread_cpu_ns() - t0) * 1e-6);
             let verdict = judge(s, &r);
             if per_scene {
+                let t = residuals(&r);
                 match &verdict {
                     Verdict::Localized { goal_error_px } => {
-                        println!("scene {} ok {goal_error_px:.4}", s.name)
+                        println!("scene {} ok {goal_error_px:.4}{t}", s.name)
                     }
-                    Verdict::Wrong(why) => println!("scene {} WRONG {why}", s.name),
+                    Verdict::Wrong(why) => println!("scene {} WRONG {why}{t}", s.name),
                     Verdict::Failed(why) => println!("scene {} failed {why}", s.name),
                 }
             }
@@ -318,6 +322,22 @@ fn table(dirs: &[String]) {
             println!("  recall {dir}: a hypothesis within 3 px in {recalled} of {searched} scenes");
         }
     }
+}
+
+/// The residual test of a localization, for `LOCATE_SCENES=1`: ` | F(d1, d2) F p P vertex V px lines L px`.
+fn residuals(r: &Result<vision::locate::Located, vision::locate::LocateError>) -> String {
+    let Some(t) = r.as_ref().ok().and_then(|l| l.localization.residual_test) else {
+        return " | F none".into();
+    };
+    format!(
+        " | F({}, {}) {:.2} p {:.2e} vertex {:.3} px lines {:.3} px",
+        t.vertex_dof,
+        t.line_dof,
+        t.statistic,
+        t.p_value,
+        t.vertex_var.sqrt(),
+        t.line_var.sqrt()
+    )
 }
 
 /// The error (largest over the visible vertices, pixels) of the guess search's nearest refined hypothesis.

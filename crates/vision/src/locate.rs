@@ -74,6 +74,22 @@ pub enum LocateError {
         /// Why the junction path found nothing.
         junctions: MatchError,
     },
+    /// The junction-free search's localization failed the residual gate ([`crate::residual_gate`]): its
+    /// vertex matches lie off its matched segments' noise, or its own fit cannot place a visible vertex.
+    #[error(
+        "no hypothesis verified: the junction-free localization ({vertex_matches} vertex and {edge_matches} \
+         edge matches) was refused by {refusal}; the junction path: {junctions}"
+    )]
+    Residuals {
+        /// The test it failed, with its figures.
+        refusal: Box<crate::residual_gate::GateRefusal>,
+        /// Its vertex matches.
+        vertex_matches: usize,
+        /// Its matched edges.
+        edge_matches: usize,
+        /// Why the junction path found nothing.
+        junctions: MatchError,
+    },
 }
 
 /// The nearest hypothesis the junction-free search refused ([`LocateError::Refused`]): the one that failed
@@ -325,6 +341,7 @@ fn locate_pinhole(
         first_err.unwrap_or(MatchError::NoHypothesis { need: params.matching.min_seed_matches });
     match from_guess(model, intrinsics_guess, camera_T_object_guess, &all, &segments, &gradient, params) {
         Some(Ok(localization)) => {
+            let localization = gated(localization, junction_err, params)?;
             let component = order[0];
             Ok(Located { segments, junctions, network, component, localization, pinhole_image: None })
         }
@@ -332,6 +349,29 @@ fn locate_pinhole(
             Err(LocateError::Refused { refused: Box::new(refused), junctions: junction_err })
         }
         None => Err(LocateError::Matching(junction_err)),
+    }
+}
+
+/// `localization` when the residual gate passes it ([`crate::residual_gate::judge`]), else the refusal with
+/// the junction path's reason.
+fn gated(
+    localization: Localization,
+    junctions: MatchError,
+    params: &LocateParams,
+) -> Result<Localization, LocateError> {
+    let (residuals, risk) = (localization.residual_test, localization.vertex_risk);
+    match crate::residual_gate::judge(residuals, risk, &params.matching.residual_gate) {
+        Ok(()) => Ok(localization),
+        Err(refusal) => {
+            let vertex_matches = localization.matches.len();
+            let edge_matches = localization.correspondences() - vertex_matches;
+            Err(LocateError::Residuals {
+                refusal: Box::new(refusal),
+                vertex_matches,
+                edge_matches,
+                junctions,
+            })
+        }
     }
 }
 

@@ -5,34 +5,11 @@
 use servo::{
     Goal, JacobianMode, ParaperspectiveTracker, Servo, ServoConfig, ServoState, Status, project_marks,
 };
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
+use testkit::allocations::{Counting, allocations_during};
 use testkit::servo_frame::{StepFrame, step_frame};
-
-struct Counting;
-
-thread_local! {
-    static ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
-}
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.with(|a| a.set(a.get() + 1));
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-}
 
 #[global_allocator]
 static GLOBAL: Counting = Counting;
-
-fn allocations_during(f: impl FnOnce()) -> usize {
-    let before = ALLOCATIONS.with(|a| a.get());
-    f();
-    ALLOCATIONS.with(|a| a.get()) - before
-}
 
 #[test]
 fn the_step_does_not_allocate() {

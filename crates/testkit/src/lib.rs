@@ -13,6 +13,7 @@
 //! assert_eq!(pixels.len(), 4);
 //! ```
 
+pub mod allocations;
 pub mod coverage;
 pub mod disk;
 pub mod disks;

@@ -44,7 +44,11 @@ const MIN_NORMAL_WEIGHT: f64 = 0.03;
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ResidualGateParams {
-    /// The residual test's false-refusal rate of a correct camera (0: the test is off).
+    /// The residual test's false-refusal rate of a correct camera (0, the default: the test is off). The
+    /// test's noise model (a junction as noisy as its segments' ends) misses the junctions' own bias: on
+    /// nearly noise-free renderings correct cameras have vertex residuals of 0.2 px against segment ends at
+    /// 0.05 px (p below 1e-9), so it is off until that bias is modelled; 0.005 refuses the 3 cm cube's wrong
+    /// near poses of the default cell (docs/localization.md).
     pub false_refusal: f64,
     /// Largest accepted probability that a visible vertex is off by more than `tolerance_px` under the final
     /// fit's covariance (0: the test is off).
@@ -55,7 +59,7 @@ pub struct ResidualGateParams {
 
 impl Default for ResidualGateParams {
     fn default() -> Self {
-        Self { false_refusal: 0.005, risk: 0.05, tolerance_px: 3.0 }
+        Self { false_refusal: 0.0, risk: 0.05, tolerance_px: 3.0 }
     }
 }
 
@@ -295,7 +299,7 @@ mod tests {
             })
             .collect();
         let ends: Vec<f64> = (0..10).map(|_| g.sample(&mut rng)).collect();
-        let params = ResidualGateParams::default();
+        let params = ResidualGateParams { false_refusal: 0.005, ..ResidualGateParams::default() };
         let at_noise = f_test(&terms, &ends).unwrap();
         assert!(judge(Some(at_noise), None, &params).is_ok(), "{at_noise}");
         assert!(params.false_refusal > 0.0);

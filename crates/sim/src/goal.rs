@@ -20,6 +20,7 @@ use rand_distr::{Distribution, Normal};
 use std::time::Instant;
 use vision::GrayImage;
 use vision::locate::{LocateParams, Located, locate};
+use vision::residual_gate::ResidualGateParams;
 use vision::segments::GrayView;
 
 /// The goals of one grasp: pre-grasp (index 0) and grasp (index 1).
@@ -253,11 +254,14 @@ fn static_frames(world: &World) -> Result<Vec<GrayImage>, SimError> {
         .collect()
 }
 
-/// The object localized in `image` from the camera guess `guess`.
+/// The object localized in `image` from the camera guess `guess`, every returned camera put to the residual
+/// test ([`ResidualGateParams::strict`]): the goal it gives commands the arm, so a near pose is refused.
 fn locate_in(world: &World, image: &GrayImage, guess: &Pose) -> Result<Located, SimError> {
     let gray =
         GrayView::new(image.width(), image.height(), image.data()).map_err(Infeasible::LocalizationImage)?;
-    Ok(locate(&gray, &world.object, &world.k_guess, guess, &LocateParams::default())
+    let mut params = LocateParams::default();
+    params.matching.residual_gate = ResidualGateParams::strict();
+    Ok(locate(&gray, &world.object, &world.k_guess, guess, &params)
         .map_err(Infeasible::LocalizationFailed)?)
 }
 

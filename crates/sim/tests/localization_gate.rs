@@ -13,7 +13,6 @@ use vision::camfit::PinholeView;
 use vision::wireframe::project_wireframe;
 
 #[test]
-#[ignore = "the residual test is off by default (ResidualGateParams::false_refusal = 0: its noise model refuses correct renderings); run with --ignored to see the wrong pose"]
 fn the_cube_seen_from_above_is_not_localized_with_its_front_face_turned_away() {
     let text = "[camera]\nseed = 6\n[object]\nshape = \"cuboid\"\nsize_m = [0.03, 0.03, 0.03]\n\
                 [start]\nrandom_max_rotation_deg = 170.0\nrandom_seed = 6\n";
@@ -30,4 +29,6 @@ fn the_cube_seen_from_above_is_not_localized_with_its_front_face_turned_away() {
         .map(|x| (cam.project(&world.object.vertices()[x.index]).unwrap() - x.position).norm())
         .fold(0.0, f64::max);
     assert!(worst < 1.0, "a visible vertex {worst:.2} px off");
+    let t = loc.residual_test.expect("a residual test");
+    assert!(t.p_value >= vision::residual_gate::ResidualGateParams::strict().false_refusal, "{t}");
 }

@@ -47,8 +47,8 @@ pub struct ResidualGateParams {
     /// The residual test's false-refusal rate of a correct camera (0, the default: the test is off). The
     /// test's noise model (a junction as noisy as its segments' ends) misses the junctions' own bias: on
     /// nearly noise-free renderings correct cameras have vertex residuals of 0.2 px against segment ends at
-    /// 0.05 px (p below 1e-9), so it is off until that bias is modelled; 0.005 refuses the 3 cm cube's wrong
-    /// near poses of the default cell (docs/localization.md).
+    /// 0.05 px (p below 1e-9), so it is off until that bias is modelled; [`ResidualGateParams::strict`]
+    /// (0.005) refuses the 3 cm cube's wrong near poses of the default cell (docs/localization.md).
     pub false_refusal: f64,
     /// Largest accepted probability that a visible vertex is off by more than `tolerance_px` under the final
     /// fit's covariance (0: the test is off).
@@ -60,6 +60,17 @@ pub struct ResidualGateParams {
 impl Default for ResidualGateParams {
     fn default() -> Self {
         Self { false_refusal: 0.0, risk: 0.05, tolerance_px: 3.0 }
+    }
+}
+
+impl ResidualGateParams {
+    /// The residual test on at a 0.5% false-refusal rate, for a localization whose camera commands motion
+    /// (the cell's goal image): there a refusal is a safe stop, while a wrong near pose drives the gripper
+    /// into the object (the 3 cm cube's wrong poses of the default cell, docs/localization.md). Meant for
+    /// images whose sensor noise is above the junctions' bias (it refuses correct cameras on nearly
+    /// noise-free renderings, the reason it is off by default).
+    pub fn strict() -> Self {
+        Self { false_refusal: 0.005, ..Self::default() }
     }
 }
 
@@ -299,7 +310,7 @@ mod tests {
             })
             .collect();
         let ends: Vec<f64> = (0..10).map(|_| g.sample(&mut rng)).collect();
-        let params = ResidualGateParams { false_refusal: 0.005, ..ResidualGateParams::default() };
+        let params = ResidualGateParams::strict();
         let at_noise = f_test(&terms, &ends).unwrap();
         assert!(judge(Some(at_noise), None, &params).is_ok(), "{at_noise}");
         assert!(params.false_refusal > 0.0);

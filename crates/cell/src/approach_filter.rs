@@ -24,7 +24,7 @@ pub struct ApproachFilter {
 /// One frame's pose covariance `σ² (ĴᵀĴ)⁻¹` at `pose` (G's body twist; `None` where no Jacobian exists).
 fn frame_covariance(cfg: &ServoConfig, k: &Intrinsics, marks: &[Point3; 4], pose: &Pose) -> Option<Mat6> {
     let jac = image_jacobian(k, pose, marks).ok()?;
-    let factor = control::LeastSquares::new(&control::normal_matrix(&jac), cfg.min_rcond, cfg.damping);
+    let factor = control::LeastSquares::of_jacobian(&jac, cfg.min_rcond, cfg.damping);
     Some(pose_covariance(&factor, cfg.noise_px))
 }
 

@@ -302,6 +302,17 @@ impl Controller {
         self.frames
     }
 
+    /// The frame budget across phases: `max_frames`, or without it the configuration's default
+    /// ([`CellConfig::frame_budget`]) plus the grasp servo's budget beyond `servo.max_iterations` (the
+    /// frames the noise sets at the grasp, `servo::Servo::iteration_budget`).
+    pub fn frame_budget(&self) -> u32 {
+        let extra = self.grasp.iteration_budget().saturating_sub(self.config.servo.max_iterations);
+        match self.config.max_frames {
+            Some(frames) => frames,
+            None => self.config.frame_budget().saturating_add(extra),
+        }
+    }
+
     /// Frames with a mark missing.
     pub fn frames_with_lost_mark(&self) -> u32 {
         self.observer.frames_with_lost_mark
@@ -610,7 +621,7 @@ impl Controller {
             self.observer.predict(&self.intrinsics, &next, &self.marks);
         }
         self.frames += 1;
-        if self.frames >= self.config.frame_budget() {
+        if self.frames >= self.frame_budget() {
             self.status = Status::Stopped(StopReason::FrameBudget);
         }
         self.sent = twist;

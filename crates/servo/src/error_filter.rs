@@ -101,11 +101,11 @@ pub const STOP_FLOOR: f64 = 0.2;
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::control::normal_matrix;
     use crate::jacobian::{image_jacobian, project_marks};
     use crate::pose_noise::frames_for_pose_tolerance;
     use geometry::{Intrinsics, Point3, Pose, se3};
-    use rand::{RngExt, SeedableRng};
+    use rand::SeedableRng;
+    use rand_distr::{Distribution, Normal};
 
     fn setup() -> (Intrinsics, [Point3; 4], Pose) {
         let k = Intrinsics::centred(800.0, 640, 480);
@@ -114,9 +114,7 @@ mod tests {
     }
 
     fn gauss(rng: &mut rand_chacha::ChaCha8Rng) -> f64 {
-        let u1: f64 = rng.random_range(f64::MIN_POSITIVE..1.0);
-        let u2: f64 = rng.random_range(0.0..1.0);
-        (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+        Normal::new(0.0, 1.0).unwrap().sample(rng)
     }
 
     #[test]
@@ -172,7 +170,7 @@ mod tests {
     fn the_stop_needs_the_frames_the_pose_covariance_asks_for() {
         let (k, m, pose) = setup();
         let jac = image_jacobian(&k, &pose, &m).unwrap();
-        let factor = LeastSquares::new(&normal_matrix(&jac), 1e-12, 1e-3);
+        let factor = LeastSquares::of_jacobian(&jac, 1e-12, 1e-3);
         let sigma = 1.0;
         let (std_m, std_rad) = (0.5e-3, 0.05f64.to_radians());
         let frames =
@@ -215,7 +213,7 @@ mod tests {
     fn the_stop_bounds_the_grasp_error_with_its_confidence() {
         let (k, m, pose) = setup();
         let jac = image_jacobian(&k, &pose, &m).unwrap();
-        let factor = LeastSquares::new(&normal_matrix(&jac), 1e-12, 1e-3);
+        let factor = LeastSquares::of_jacobian(&jac, 1e-12, 1e-3);
         let (sigma, dt, gain) = (0.3, 0.04, 2.0);
         let (std_m, std_rad) = (0.5e-3, 0.05f64.to_radians());
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(17);

@@ -34,7 +34,8 @@ pub use pose_noise::{
 pub use predictor::{PredictorError, SmithPredictor};
 pub use safety::{StepError, check_image, check_state, decelerate_to_rest, steps_to_rest};
 pub use step::{
-    Goal, JacobianMode, PoseStd, Servo, ServoConfig, ServoError, ServoState, Status, StepOutput, StopReason,
+    BUDGET_BOUND_FACTOR, Goal, JacobianMode, PoseStd, Servo, ServoConfig, ServoError, ServoState, Status,
+    StepOutput, StopReason,
 };
 pub use supervisor::{SupervisedOutput, Supervisor, SupervisorConfig};
 pub use tracking::{

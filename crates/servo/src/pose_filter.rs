@@ -83,12 +83,11 @@ mod tests {
     use super::*;
     use geometry::Vec3;
     use nalgebra::{Translation3, UnitQuaternion};
-    use rand::{RngExt, SeedableRng};
+    use rand::SeedableRng;
+    use rand_distr::{Distribution, Normal};
 
     fn gauss(rng: &mut rand_chacha::ChaCha8Rng) -> f64 {
-        let u1: f64 = rng.random_range(f64::MIN_POSITIVE..1.0);
-        let u2: f64 = rng.random_range(0.0..1.0);
-        (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+        Normal::new(0.0, 1.0).unwrap().sample(rng)
     }
 
     fn start() -> Pose {

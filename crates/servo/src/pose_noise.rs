@@ -73,13 +73,13 @@ pub fn frames_for_pose_tolerance(cov: &Mat6, tol_m: f64, tol_rad: f64, z: f64) -
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::control::normal_matrix;
     use crate::jacobian::{image_jacobian, project_marks};
     use crate::tracking::{GaussNewtonTracker, PoseTracker};
     use estimation::pose::CheckedIntrinsics;
     use geometry::{Intrinsics, Pose, Vec3};
     use nalgebra::{Translation3, UnitQuaternion, Vector2};
-    use rand::{RngExt, SeedableRng};
+    use rand::SeedableRng;
+    use rand_distr::{Distribution, Normal};
 
     #[test]
     fn the_covariance_is_that_of_noisy_pose_fits() {
@@ -91,20 +91,16 @@ mod tests {
         );
         let sigma = 0.5;
         let jac = image_jacobian(&k, &truth, &m).unwrap();
-        let cov = pose_covariance(&LeastSquares::new(&normal_matrix(&jac), 1e-12, 1e-3), sigma);
+        let cov = pose_covariance(&LeastSquares::of_jacobian(&jac, 1e-12, 1e-3), sigma);
         // Monte Carlo: Gauss–Newton fits to noisy images (an independent estimator), errors in G.
         let clean = project_marks(&k, &truth, &m).unwrap();
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
-        let mut gauss = || {
-            let u1: f64 = rng.random_range(f64::MIN_POSITIVE..1.0);
-            let u2: f64 = rng.random_range(0.0..1.0);
-            (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
-        };
+        let noise = Normal::new(0.0, sigma).unwrap();
         let n = 4000;
         let (mut tt, mut rr) = (0.0, 0.0);
         let mut tracker = GaussNewtonTracker::default();
         for _ in 0..n {
-            let s = clean.map(|p| p + Vector2::new(sigma * gauss(), sigma * gauss()));
+            let s = clean.map(|p| p + Vector2::new(noise.sample(&mut rng), noise.sample(&mut rng)));
             let est = tracker.track(&CheckedIntrinsics::new(k).unwrap(), &m, &s, &truth).unwrap();
             let d = truth.inverse() * est;
             tt += d.translation.vector.norm_squared();
@@ -124,11 +120,8 @@ mod tests {
     fn the_norm_quantile_is_that_of_sampled_errors() {
         use nalgebra::{Matrix3, Vector3};
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
-        let mut gauss = move || {
-            let u1: f64 = rng.random_range(f64::MIN_POSITIVE..1.0);
-            let u2: f64 = rng.random_range(0.0..1.0);
-            (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
-        };
+        let unit = Normal::new(0.0, 1.0).unwrap();
+        let mut gauss = move || -> f64 { unit.sample(&mut rng) };
         // Eigenvalues from isotropic to one dominant axis, a random rotation of the axes; the 0.99 quantile
         // (z = 2.326) of 20,000 sampled norms.
         for eig in [[1.0, 1.0, 1.0], [1.0, 0.7, 0.12], [1.0, 1.0, 0.0], [1.0, 0.05, 0.01], [1.0, 0.3, 0.3]] {

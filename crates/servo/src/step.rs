@@ -5,13 +5,12 @@
 //! body twist `T = (V, Ω)` in G and a status (running, converged, or stopped with a reason).
 
 use crate::control::{
-    AdaptiveGain, LeastSquares, Solver, TwistLimits, braking_scale, decelerate_to_rest, normal_matrix,
-    transpose_times,
+    AdaptiveGain, LeastSquares, Solver, TwistLimits, braking_scale, decelerate_to_rest, transpose_times,
 };
 use crate::error_filter;
 use crate::jacobian::{image_jacobian, image_jacobian_into, project_marks};
 use crate::path::{PosePath, smoothstep};
-use crate::pose_noise::{frames_for_pose_std, pose_covariance};
+use crate::pose_noise::{STOP_Z, frames_for_pose_std, frames_for_pose_tolerance, pose_covariance};
 use crate::tracking::{PoseTracker, TrackError};
 use estimation::pose::CheckedIntrinsics;
 use geometry::{Intrinsics, Point2, Point3, Pose, Twist, Vec6};
@@ -85,7 +84,8 @@ pub struct ServoConfig {
     /// `None`: 1 without noise, 0.1 with noise (the filter predicts the motion, so it does not lag the
     /// approach; the averaging before stopping, `finish_px`, removes the noise left).
     pub filter_alpha: Option<f64>,
-    /// Iteration budget.
+    /// Iteration budget of a phase without the filtered stop; with it the servo adds the frames the noise
+    /// sets at the goal ([`Servo::iteration_budget`]).
     pub max_iterations: u32,
     /// Stop when the marks' centroid has moved this far away from the camera since the start (m).
     pub max_retreat_m: f64,
@@ -442,7 +442,13 @@ pub struct Servo<const N: usize> {
     intrinsics: CheckedIntrinsics,
     /// The goal, checked by [`Servo::new`] and [`Servo::with_goal`].
     goal: Goal<N>,
+    /// The iteration budget ([`Servo::iteration_budget`]), set with the goal.
+    budget: u32,
 }
+
+/// With the filtered stop the iteration budget holds this many times the frames the noise sets at the goal
+/// beyond `max_iterations` ([`Servo::iteration_budget`]).
+pub const BUDGET_BOUND_FACTOR: f64 = 2.0;
 
 /// Why a servo cannot be built.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -510,7 +516,7 @@ impl<const N: usize> Servo<N> {
             return Err(ServoError::NonFiniteMark { mark });
         }
         check_goal(&intrinsics, &goal)?;
-        Ok(Self { config, marks, intrinsics, goal })
+        Ok(Self { config, marks, intrinsics, goal, budget: config.max_iterations }.with_budget())
     }
 
     /// The same servo (marks, intrinsics) with `config` and to `goal`: the next phase of a grasp; an error
@@ -518,7 +524,42 @@ impl<const N: usize> Servo<N> {
     pub fn with_goal(&self, config: ServoConfig, goal: Goal<N>) -> Result<Self, ServoError> {
         config.validate().map_err(|field| ServoError::Config { field })?;
         check_goal(&self.intrinsics, &goal)?;
-        Ok(Self { config, goal, ..*self })
+        Ok(Self { config, goal, ..*self }.with_budget())
+    }
+
+    /// The same servo with its iteration budget set for its parameters and goal.
+    fn with_budget(self) -> Self {
+        let extra = self.noise_bound_frames().map_or(0.0, |m| (BUDGET_BOUND_FACTOR * m).ceil());
+        let budget = self.config.max_iterations.saturating_add(extra.min(u32::MAX as f64) as u32);
+        Self { budget, ..self }
+    }
+
+    /// The bound the noise sets on the frames at the goal for the filtered stop: the frames of averaging
+    /// after which the [`STOP_Z`](crate::pose_noise::STOP_Z)-quantiles of the pose's translation and
+    /// rotation error norms are the grasp tolerance (`2 finish_std_m`, `2 finish_std_deg`), from one
+    /// frame's pose covariance `σ² (ĴᵀĴ)⁻¹` at the goal pose with the controller's intrinsics
+    /// ([`crate::pose_noise::frames_for_pose_tolerance`]); `None` without the filtered stop, or where no
+    /// Jacobian exists at the goal pose.
+    pub fn noise_bound_frames(&self) -> Option<f64> {
+        let cfg = &self.config;
+        if !cfg.filtered_stop() {
+            return None;
+        }
+        let jac = image_jacobian(&self.intrinsics, &self.goal.camera_T_gripper, &self.marks).ok()?;
+        let cov = pose_covariance(&LeastSquares::of_jacobian(&jac, cfg.min_rcond, cfg.damping), cfg.noise_px);
+        let (tol_m, tol_rad) = (2.0 * cfg.finish_std_m, 2.0 * cfg.finish_std_deg.to_radians());
+        Some(frames_for_pose_tolerance(&cov, tol_m, tol_rad, STOP_Z)).filter(|m| m.is_finite())
+    }
+
+    /// The iteration budget of the phase: `max_iterations`, and with the filtered stop also
+    /// [`BUDGET_BOUND_FACTOR`] times the frames the noise sets at the goal ([`Self::noise_bound_frames`],
+    /// `m ∝ σ²`). The stop needs about `m` frames (the average of the frames is the efficient estimate of
+    /// a static pose; the approach's frames count toward them), and the approach without the noise is
+    /// within `max_iterations`; so a run still short of the stop after `max_iterations + 2 m` is not
+    /// waiting for the noise to average out. A fixed budget would stop every run whose bound exceeds it.
+    #[inline]
+    pub fn iteration_budget(&self) -> u32 {
+        self.budget
     }
 
     /// [`Self::with_goal`] with the goal's pixels as a slice (a goal read from a file or a message): an
@@ -748,7 +789,7 @@ impl<const N: usize> Servo<N> {
         if filtered > cfg.growth_factor * state.best_px + cfg.growth_margin_px {
             return Some(StopReason::ErrorGrowing { error_px: filtered, best_px: state.best_px });
         }
-        (state.iteration >= cfg.max_iterations).then_some(StopReason::IterationBudget)
+        (state.iteration >= self.budget).then_some(StopReason::IterationBudget)
     }
 
     /// The output before anything is known.
@@ -1034,7 +1075,7 @@ impl<const N: usize> Servo<N> {
         ) else {
             return (pose, PoseStd { translation_m: f64::INFINITY, rotation_rad: f64::INFINITY });
         };
-        let factor = LeastSquares::new(&normal_matrix(&jac), cfg.min_rcond, cfg.damping);
+        let factor = LeastSquares::of_jacobian(&jac, cfg.min_rcond, cfg.damping);
         let cov = pose_covariance(&factor, 1.0);
         let tr = |o: usize| (0..3).map(|i| cov[(o + i, o + i)]).sum::<f64>().max(0.0) * var;
         let std = PoseStd { translation_m: tr(0).sqrt(), rotation_rad: tr(3).sqrt() };
@@ -1102,7 +1143,7 @@ impl<const N: usize> Servo<N> {
         let mut jp = [nalgebra::Matrix2x6::zeros(); N];
         // (`jac` is kept when the previous pose's Jacobian cannot be formed.)
         if first_finish && tracked && self.mode_jacobian(state, &t.previous, &mut jp).is_some() {
-            *factor = LeastSquares::new(&normal_matrix(&jp), cfg.min_rcond, cfg.damping);
+            *factor = LeastSquares::of_jacobian(&jp, cfg.min_rcond, cfg.damping);
             *jac = jp;
         }
         false

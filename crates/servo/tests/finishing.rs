@@ -206,7 +206,7 @@ fn a_static_gripper_keeps_its_tracked_depth_through_a_long_finishing_phase() {
 fn noise_bound_periods(config: &ServoConfig) -> f64 {
     let k = Intrinsics::centred(800.0, 640, 480);
     let jac = image_jacobian(&k, &goal(), &marks()).unwrap();
-    let factor = control::LeastSquares::new(&control::normal_matrix(&jac), 1e-12, 1e-3);
+    let factor = control::LeastSquares::of_jacobian(&jac, 1e-12, 1e-3);
     let cov = pose_covariance(&factor, config.noise_px);
     let (tol_m, tol_rad) = (2.0 * config.finish_std_m, 2.0 * config.finish_std_deg.to_radians());
     frames_for_pose_tolerance(&cov, tol_m, tol_rad, STOP_Z)
@@ -257,6 +257,35 @@ fn at_1_px_the_filtered_stop_takes_the_time_the_noise_bound_sets() {
     // sampling spread, so within a factor 1.6).
     assert!(t_rms < 1.6 * config.finish_std_m, "{t_rms} m RMS");
     assert!(r_rms < 1.6 * config.finish_std_deg.to_radians(), "{r_rms} rad RMS");
+}
+
+#[test]
+fn the_iteration_budget_follows_the_noise_bound() {
+    // With the filtered stop the budget is `max_iterations` plus twice the frames the noise sets at the goal
+    // (`m ∝ σ²`), so a bound above `max_iterations` no longer spends the budget before the stop.
+    let k = Intrinsics::centred(800.0, 640, 480);
+    let config =
+        ServoConfig { mode: JacobianMode::Current, noise_px: 1.0, max_iterations: 300, ..Default::default() };
+    let bound = noise_bound_periods(&config);
+    assert!(bound > 1000.0, "{bound}");
+    let budget = |c: ServoConfig| servo_towards(c, &k, &goal()).iteration_budget() as f64;
+    assert!((budget(config) - (300.0 + BUDGET_BOUND_FACTOR * bound)).abs() <= 1.0, "{}", budget(config));
+    // A quarter of the variance, a quarter of the bound.
+    let half = ServoConfig { noise_px: 0.5, ..config };
+    assert!((budget(half) - (300.0 + BUDGET_BOUND_FACTOR * bound / 4.0)).abs() <= 1.0, "{}", budget(half));
+    // Without noise, or without the filtered stop, `max_iterations` alone.
+    assert_eq!(budget(ServoConfig { noise_px: 0.0, ..config }), 300.0);
+    assert_eq!(budget(ServoConfig { finish_std_m: 0.0, ..config }), 300.0);
+    // The run: converged within 1.2 times the bound, where 300 iterations would have stopped it.
+    let start = goal() * se3::exp(&Vec6::new(0.03, -0.02, 0.04, 0.1, 0.05, -0.2));
+    let a = run(config, start, goal(), 40);
+    assert_eq!(a.status, Status::Converged);
+    assert!(
+        a.iterations > 300 && (a.iterations as f64) < 1.2 * bound,
+        "{} periods, bound {bound:.0}",
+        a.iterations
+    );
+    assert!(a.translation_m < 1e-3 && a.rotation_rad.to_degrees() < 0.1);
 }
 
 /// The filtered stop's law, checked against nalgebra's SVD pseudo-inverse of the stacked Jacobian: from a

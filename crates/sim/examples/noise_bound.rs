@@ -40,7 +40,7 @@ fn bound_s(sc: &Scenario) -> Option<f64> {
     let world = World::new(sc).ok()?;
     let camera_T_grasp = world.camera_T_base * world.base_T_grasp;
     let jac = image_jacobian(&world.k_true, &camera_T_grasp, &world.controller_marks).ok()?;
-    let factor = control::LeastSquares::new(&control::normal_matrix(&jac), 1e-12, 1e-3);
+    let factor = control::LeastSquares::of_jacobian(&jac, 1e-12, 1e-3);
     let cfg: ServoConfig = sc.servo;
     let cov = pose_covariance(&factor, sc.camera.noise_px);
     let (tol_m, tol_rad) = (2.0 * cfg.finish_std_m, 2.0 * cfg.finish_std_deg.to_radians());

@@ -67,7 +67,7 @@ fn one(name: &str, seed: u64, sigma: f64) -> Option<Run> {
     let truth = w.camera_T_base * w.true_arm.forward(&q);
     let goal = w.camera_T_base * w.base_T_grasp;
     let jac = image_jacobian(&w.k_guess, &a.tracked, &w.controller_marks).ok()?;
-    let factor = control::LeastSquares::new(&control::normal_matrix(&jac), 1e-12, 1e-3);
+    let factor = control::LeastSquares::of_jacobian(&jac, 1e-12, 1e-3);
     // The stopping frame's update on top of the previous frame's variance (at rest: P σ²/(P + σ²)).
     let var = a.var * sigma * sigma / (a.var + sigma * sigma);
     let cov = servo::pose_covariance(&factor, var.sqrt());

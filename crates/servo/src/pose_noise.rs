@@ -47,7 +47,13 @@ pub const STOP_Z: f64 = 3.090_232_306;
 /// of `cov` at `offset` (0 translation, 3 rotation): `‖ε‖²` as Satterthwaite's scaled `c χ²_k` (its mean
 /// and variance matched: `k = (tr S)² / tr S²`, `c = tr S² / tr S`), the `χ²_k` quantile by Wilson and
 /// Hilferty, `k (1 − 2/(9k) + z √(2/(9k)))³`. Exact in distribution for an isotropic `S` (and for two equal
-/// eigenvalues and a zero one); checked against sampled norms. Zero for a zero block.
+/// eigenvalues and a zero one); checked against sampled norms, and the `χ²_k` quantile against statrs'
+/// `ChiSquared::inverse_cdf` (within 3.1% for `k` in 1–3 at 0.999, 1.5% in the norm). Wilson–Hilferty, not
+/// statrs, in the stop: the stop computes two quantiles a step through the wait at the goal (1,449 of the
+/// 1,612 steps of a 1 px run on the servo's test geometry, `crates/servo/tests/finishing.rs`), and
+/// statrs' inverse (a bracketed Newton search on the regularized gamma function) took 5.2 µs a quantile
+/// against 6 ns (measured, release build, loaded machine): 13 times the step's 0.8 µs. Zero for a zero
+/// block.
 pub fn norm_quantile(cov: &Mat6, offset: usize, z: f64) -> f64 {
     let block = cov.fixed_view::<3, 3>(offset, offset);
     let tr = block.trace().max(0.0);
@@ -114,6 +120,27 @@ mod tests {
         assert!((rr / tr_r - 1.0).abs() < 0.08, "rotation: {rr} against {tr_r}");
         let frames = frames_for_pose_std(&cov, 0.5e-3, 0.05f64.to_radians());
         assert!((frames - (tr_t / 0.25e-6).max(tr_r / 0.05f64.to_radians().powi(2))).abs() < 1e-9 * frames);
+    }
+
+    #[test]
+    fn the_wilson_hilferty_quantile_is_near_the_exact_chi_square_quantile() {
+        use statrs::distribution::{ChiSquared, ContinuousCDF};
+        // An isotropic block of variance v per axis: ‖ε‖² = v χ²₃ exactly (k = 3, c = v); Satterthwaite's
+        // k spans 1 (one dominant axis) to 3. The quantile of ‖ε‖² against statrs' inverse CDF at 0.999.
+        for i in 0..=40 {
+            let k = 1.0 + 0.05 * i as f64;
+            let exact = ChiSquared::new(k).unwrap().inverse_cdf(STOP_CONFIDENCE);
+            let a = 2.0 / (9.0 * k);
+            let wh = k * (1.0 - a + STOP_Z * a.sqrt()).powi(3);
+            assert!((wh / exact - 1.0).abs() < 0.031, "k = {k}: {wh} against {exact}");
+        }
+        let mut cov = Mat6::zeros();
+        cov.fixed_view_mut::<3, 3>(0, 0).fill_with_identity();
+        let exact = ChiSquared::new(3.0).unwrap().inverse_cdf(STOP_CONFIDENCE).sqrt();
+        assert!((norm_quantile(&cov, 0, STOP_Z) / exact - 1.0).abs() < 0.016);
+        // STOP_Z is the normal quantile of STOP_CONFIDENCE.
+        let normal = statrs::distribution::Normal::standard();
+        assert!((normal.inverse_cdf(STOP_CONFIDENCE) - STOP_Z).abs() < 1e-8);
     }
 
     #[test]

@@ -47,7 +47,7 @@ struct Padded {
 
 /// Four planes of `w x h` (one per orientation bin) with their columns split by their remainder modulo the
 /// shift stride `q`: plane `(b, r)` holds the columns `q j + r` one after the other, so the values one sample
-/// reads at the shifts `q i, q (i + 1), ...` of a row are neighbours in memory ([`window_sums`]).
+/// reads at the shifts `q i, q (i + 1), ...` of a row are neighbours in memory ([`WindowSums`]).
 #[derive(Default)]
 struct Phased {
     q: usize,
@@ -57,7 +57,7 @@ struct Phased {
     data: Vec<u8>,
 }
 
-/// Bytes after a [`Phased`] buffer's last plane: a 16-byte read of [`window_sums`] may overhang it.
+/// Bytes after a [`Phased`] buffer's last plane: a 16-byte read of [`window_group`] may overhang it.
 const PHASED_SLACK: usize = 16;
 
 impl Phased {
@@ -152,7 +152,7 @@ impl Padded {
 }
 
 /// The first read of each sample `(b, x, y)` on `planes` for the shifts `q (i, j)`, `|i|, |j| <= reach`
-/// ([`window_sums`]); None when a shift would leave the planes.
+/// ([`WindowSums`]); None when a shift would leave the planes.
 fn window_bases(planes: &Phased, pts: &[(usize, usize, usize)], reach: usize) -> Option<Vec<usize>> {
     let (q, qw, h) = (planes.q, planes.qw, planes.h);
     let n = 2 * reach + 1;
@@ -168,50 +168,52 @@ fn window_bases(planes: &Phased, pts: &[(usize, usize, usize)], reach: usize) ->
     (last <= planes.data.len()).then_some(out)
 }
 
-/// Row `row` (shift `q (row - reach)` down) of the sums of the samples' values at the shifts `q i` across,
-/// `i = -reach..=reach`: `out[i + reach]` is the sum of `planes` at every base moved `row` rows and `i + reach`
-/// columns ([`window_bases`]). In groups of 16 shifts, summed in 16-bit lanes over at most 257 samples at a
-/// time (257 x 255 fits), which the vectorizer widens to 256-bit lanes.
+/// Width of a group of shifts summed at once by [`window_group`] (16-bit lanes).
+const GROUP: usize = 16;
+
+/// Up to [`GROUP`] consecutive sums of one row of shifts: `out[l]` is the sum of `planes` at every base
+/// ([`window_bases`]) moved by `offset + l` (a row offset plus the group's first column). Summed in 16-bit
+/// lanes over at most 257 samples at a time (257 x 255 fits), which the vectorizer widens to 256-bit lanes.
 #[inline(always)]
-fn window_row_generic(data: &[u8], bases: &[usize], row_offset: usize, out: &mut [u32]) {
-    let n = out.len();
-    for c0 in (0..n).step_by(16) {
-        let mut total = [0u32; 16];
-        for chunk in bases.chunks(257) {
-            let mut acc = [0u16; 16];
-            for &b in chunk {
-                let at = b + row_offset + c0;
-                let src = &data[at..at + 16];
-                for l in 0..16 {
-                    acc[l] = acc[l].wrapping_add(src[l] as u16);
-                }
-            }
-            for l in 0..16 {
-                total[l] += acc[l] as u32;
+fn window_group_generic(data: &[u8], bases: &[usize], offset: usize, out: &mut [u32]) {
+    let mut total = [0u32; GROUP];
+    for chunk in bases.chunks(257) {
+        let mut acc = [0u16; GROUP];
+        for &b in chunk {
+            let at = b + offset;
+            let src = &data[at..at + GROUP];
+            for l in 0..GROUP {
+                acc[l] = acc[l].wrapping_add(src[l] as u16);
             }
         }
-        let m = (n - c0).min(16);
-        out[c0..c0 + m].copy_from_slice(&total[..m]);
+        for l in 0..GROUP {
+            total[l] += acc[l] as u32;
+        }
     }
+    let m = out.len().min(GROUP);
+    out[..m].copy_from_slice(&total[..m]);
 }
 
-/// [`window_row_generic`], vectorized for AVX2 where the CPU has it (the same integer sums).
-fn window_row(data: &[u8], bases: &[usize], row_offset: usize, out: &mut [u32]) {
-    crate::simd::avx2_or_generic!(window_row_generic(
+/// [`window_group_generic`], vectorized for AVX2 where the CPU has it (the same integer sums).
+fn window_group(data: &[u8], bases: &[usize], offset: usize, out: &mut [u32]) {
+    crate::simd::avx2_or_generic!(window_group_generic(
         data: &[u8],
         bases: &[usize],
-        row_offset: usize,
+        offset: usize,
         out: &mut [u32],
     ) -> ())
 }
 
 /// The sums of the samples' values on `planes` at every shift `q (i, j)`, `|i|, |j| <= reach`, computed a
-/// row of shifts at a time when first asked for (`(2 reach + 1)^2` values, row-major from `(-reach, -reach)`).
+/// group of [`GROUP`] shifts of a row at a time when first asked for (`(2 reach + 1)^2` values, row-major
+/// from `(-reach, -reach)`): the branch and bound reads a few blocks of shifts, not whole rows.
 struct WindowSums<'a> {
     planes: &'a Phased,
     bases: Vec<usize>,
     reach: usize,
     sums: Vec<u32>,
+    /// Groups per row, and which groups are computed (row-major).
+    groups: usize,
     done: Vec<bool>,
 }
 
@@ -219,17 +221,21 @@ impl<'a> WindowSums<'a> {
     fn new(planes: &'a Phased, pts: &[(usize, usize, usize)], reach: usize) -> Option<Self> {
         let bases = window_bases(planes, pts, reach)?;
         let n = 2 * reach + 1;
-        Some(Self { planes, bases, reach, sums: vec![0; n * n], done: vec![false; n] })
+        let groups = n.div_ceil(GROUP);
+        Some(Self { planes, bases, reach, sums: vec![0; n * n], groups, done: vec![false; n * groups] })
     }
 
     /// The sum at shift `q (i, j)` (`|i|, |j| <= reach`).
     fn at(&mut self, i: i32, j: i32) -> u32 {
         let n = 2 * self.reach + 1;
         let (c, r) = ((i + self.reach as i32) as usize, (j + self.reach as i32) as usize);
-        if !self.done[r] {
-            let offset = r * self.planes.q * self.planes.qw;
-            window_row(&self.planes.data, &self.bases, offset, &mut self.sums[r * n..(r + 1) * n]);
-            self.done[r] = true;
+        let g = r * self.groups + c / GROUP;
+        if !self.done[g] {
+            let c0 = c / GROUP * GROUP;
+            let offset = r * self.planes.q * self.planes.qw + c0;
+            let out = &mut self.sums[r * n + c0..(r + 1) * n];
+            window_group(&self.planes.data, &self.bases, offset, out);
+            self.done[g] = true;
         }
         self.sums[r * n + c]
     }
@@ -655,11 +661,13 @@ mod tests {
         let pts = maps.padded.indices(&s, 2 * steps + 2).expect("inside the padded planes");
         let mut map_sums = WindowSums::new(&maps.padded.maps, &pts, steps as usize).unwrap();
         let mut bound_sums = WindowSums::new(&maps.padded.bounds, &pts, blocks as usize).unwrap();
-        // Asked for in an order that computes the rows out of turn.
-        for j in (-steps..=steps).rev() {
-            for i in -steps..=steps {
-                assert_eq!(map_sums.at(i, j), maps.sum(&maps.maps, &s, 2 * i, 2 * j, false), "({i}, {j})");
-            }
+        // Asked for in an order that computes the rows and their groups of shifts out of turn (25 shifts a
+        // row: two groups), every shift twice.
+        let n = 2 * steps + 1;
+        for k in 0..2 * n * n {
+            let at = (k * 7919) % (n * n);
+            let (i, j) = (at % n - steps, at / n - steps);
+            assert_eq!(map_sums.at(i, j), maps.sum(&maps.maps, &s, 2 * i, 2 * j, false), "({i}, {j})");
         }
         for j in -blocks..=blocks {
             for i in -blocks..=blocks {
@@ -680,6 +688,33 @@ mod tests {
         // Beyond the padded planes: none, and the bordered sums are used.
         assert!(maps.padded.indices(&s, 40).is_none());
         assert!(WindowSums::new(&maps.padded.maps, &pts, 40).is_none());
+    }
+
+    /// A group of window sums, portable and dispatched (AVX2 where the CPU has it), equals the plain sum of
+    /// every base's byte at each lane, over 0 to 900 bases (the 16-bit lanes emptied every 257) and groups
+    /// cut short at the row's end.
+    #[test]
+    fn window_groups_equal_the_plain_sums_in_both_builds() {
+        let mut seed = 0x9e37_79b9u32;
+        let mut next = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 17;
+            seed ^= seed << 5;
+            seed
+        };
+        let data: Vec<u8> = (0..5000).map(|_| next() as u8 | 0xc0).collect();
+        for count in [0usize, 1, 256, 257, 258, 900] {
+            let bases: Vec<usize> = (0..count).map(|_| next() as usize % 4000).collect();
+            for (offset, len) in [(0usize, 16usize), (37, 16), (500, 9), (983, 1)] {
+                let want: Vec<u32> =
+                    (0..len).map(|l| bases.iter().map(|&b| data[b + offset + l] as u32).sum()).collect();
+                let (mut generic, mut dispatched) = (vec![0u32; len], vec![0u32; len]);
+                window_group_generic(&data, &bases, offset, &mut generic);
+                window_group(&data, &bases, offset, &mut dispatched);
+                assert_eq!(generic, want, "{count} bases at {offset}");
+                assert_eq!(dispatched, want, "{count} bases at {offset}");
+            }
+        }
     }
 
     /// The 3x3 maximum and the isolation against their per-pixel definitions (every neighbour read with a

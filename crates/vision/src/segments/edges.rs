@@ -247,8 +247,13 @@ impl RowCursor {
     }
 }
 
+/// Pixels of one block of the candidates' compaction in [`sobel_generic`]: a block without a pixel above the
+/// threshold is skipped whole.
+const CANDIDATE_BLOCK: usize = 16;
+
 /// Sobel derivatives and squared magnitude of the interior pixels; appends the indices of pixels whose squared
-/// magnitude exceeds `t2` to `cand` (which must hold `w * h + 1` entries) and returns their count.
+/// magnitude exceeds `t2` to `cand` (which must hold `w * h + 1` entries) and returns their count. The
+/// derivatives are summed in 16-bit lanes (at most 4 x 255 in magnitude), the squares in 32-bit ones.
 #[inline(always)]
 fn sobel_generic(
     image: &GrayView<'_>,
@@ -270,26 +275,33 @@ fn sobel_generic(
         let gyr = &mut gy[base..base + n];
         let mr = &mut m2[base..base + n];
         for k in 0..n {
-            let a = r0[k] as i32;
-            let b = r0[k + 1] as i32;
-            let c = r0[k + 2] as i32;
-            let d = r1[k] as i32;
-            let f = r1[k + 2] as i32;
-            let g = r2[k] as i32;
-            let hh = r2[k + 1] as i32;
-            let i = r2[k + 2] as i32;
+            let a = r0[k] as i16;
+            let b = r0[k + 1] as i16;
+            let c = r0[k + 2] as i16;
+            let d = r1[k] as i16;
+            let f = r1[k + 2] as i16;
+            let g = r2[k] as i16;
+            let hh = r2[k + 1] as i16;
+            let i = r2[k + 2] as i16;
             let x = (c + 2 * f + i) - (a + 2 * d + g);
             let y = (g + 2 * hh + i) - (a + 2 * b + c);
-            gxr[k] = x as i16;
-            gyr[k] = y as i16;
+            gxr[k] = x;
+            gyr[k] = y;
+            let (x, y) = (x as i32, y as i32);
             mr[k] = (x * x + y * y) as u32;
         }
-        // Branch-free compaction of the pixels above the threshold.
+        // Branch-free compaction of the pixels above the threshold, block by block.
         let cr = &mut cand[count..count + n + 1];
         let mut c = 0;
-        for k in 0..n {
-            cr[c] = (base + k) as u32;
-            c += (mr[k] > t2) as usize;
+        for (j, block) in mr.chunks(CANDIDATE_BLOCK).enumerate() {
+            if block.iter().fold(0, |a, &m| a.max(m)) <= t2 {
+                continue;
+            }
+            let first = base + j * CANDIDATE_BLOCK;
+            for (k, &m) in block.iter().enumerate() {
+                cr[c] = (first + k) as u32;
+                c += (m > t2) as usize;
+            }
         }
         count += c;
     }
@@ -348,6 +360,60 @@ mod tests {
                 idx += step;
                 assert_eq!(rows.at(idx, w), (idx % w, idx / w), "width {w}, index {idx}");
             }
+        }
+    }
+
+    /// The Sobel kernel, portable and dispatched (AVX2 where the CPU has it), equals its per-pixel
+    /// definition: the derivatives and squared magnitude of every interior pixel, and the candidates (the
+    /// pixels above the threshold, in raster order), on images with flat regions (blocks skipped whole) and
+    /// texture, widths that leave a short last block, at several thresholds.
+    #[test]
+    fn sobel_equals_its_per_pixel_definition_in_both_builds() {
+        for (w, h) in [(3usize, 3usize), (19, 7), (64, 40), (101, 33)] {
+            let img: Vec<u8> = (0..w * h)
+                .map(|i| {
+                    let (u, v) = (i % w, i / w);
+                    if (u / 8 + v / 5) % 3 == 0 { 90 } else { ((i * 2_654_435_761usize) >> 11) as u8 }
+                })
+                .collect();
+            let view = GrayView::new(w, h, &img).unwrap();
+            let px = |u: usize, v: usize| img[v * w + u] as i32;
+            let mut partial = false;
+            for t2 in [0u32, 5_000, 200_000, 3_000_000] {
+                let mut want = Vec::new();
+                let mut want_g = vec![(0i16, 0i16, 0u32); w * h];
+                for v in 1..h - 1 {
+                    for u in 1..w - 1 {
+                        let x = px(u + 1, v - 1) + 2 * px(u + 1, v) + px(u + 1, v + 1)
+                            - px(u - 1, v - 1)
+                            - 2 * px(u - 1, v)
+                            - px(u - 1, v + 1);
+                        let y = px(u - 1, v + 1) + 2 * px(u, v + 1) + px(u + 1, v + 1)
+                            - px(u - 1, v - 1)
+                            - 2 * px(u, v - 1)
+                            - px(u + 1, v - 1);
+                        let m = (x * x + y * y) as u32;
+                        want_g[v * w + u] = (x as i16, y as i16, m);
+                        if m > t2 {
+                            want.push((v * w + u) as u32);
+                        }
+                    }
+                }
+                let mut map = EdgeMap { width: w, height: h, ..EdgeMap::default() };
+                (map.gx, map.gy, map.m2) = (vec![0; w * h], vec![0; w * h], vec![0; w * h]);
+                map.sobel(&view, t2);
+                let got_g: Vec<_> = (0..w * h).map(|i| (map.gx[i], map.gy[i], map.m2[i])).collect();
+                assert_eq!(got_g, want_g, "{w}x{h}, dispatched");
+                assert_eq!(&map.candidates[..map.n_candidates], &want[..], "{w}x{h} t2 {t2}, dispatched");
+                let (mut gx, mut gy, mut m2) = (vec![0; w * h], vec![0; w * h], vec![0; w * h]);
+                let mut cand = vec![0; w * h + 1];
+                let count = sobel_generic(&view, t2, &mut gx, &mut gy, &mut m2, &mut cand);
+                let got_g: Vec<_> = (0..w * h).map(|i| (gx[i], gy[i], m2[i])).collect();
+                assert_eq!(got_g, want_g, "{w}x{h}, portable");
+                assert_eq!(&cand[..count], &want[..], "{w}x{h} t2 {t2}, portable");
+                partial |= count > 0 && count < (w - 2) * (h - 2);
+            }
+            assert!(partial || w < 64, "{w}x{h}: no threshold keeps some pixels and not others");
         }
     }
 

@@ -200,17 +200,17 @@ impl EdgeMap {
             // other half of a staircase (edges near 45 degrees): absorb them so that they do not start a
             // parallel duplicate chain. Offsets from the current pixel: edge pixels lie at least two pixels
             // inside the image, so a neighbour's column and row are the current one's plus the offset.
+            // (The flag is tested first: most neighbours are not free edge pixels.)
             for &(ou, ov) in OFF.iter() {
-                if (ou - step.0).abs() > 1
+                let nb = (cur as isize + ov * wi + ou) as usize;
+                if self.flag[nb] != EDGE
+                    || (ou - step.0).abs() > 1
                     || (ov - step.1).abs() > 1
                     || (ou as f32 * dx + ov as f32 * dy) <= 0.0
                 {
                     continue;
                 }
-                let nb = (cur as isize + ov * wi + ou) as usize;
-                if self.flag[nb] == EDGE {
-                    self.flag[nb] = USED;
-                }
+                self.flag[nb] = USED;
             }
             let (tx, ty) = self.tangent(best);
             if tx * dx + ty * dy >= 0.0 {
@@ -308,23 +308,53 @@ fn sobel_generic(
     count
 }
 
+/// Working buffers of [`noise_sigma`]: the histogram of the responses and one row of them.
+#[derive(Debug, Default)]
+pub(crate) struct NoiseWork {
+    hist: Vec<u32>,
+    row: Vec<u16>,
+}
+
+/// `|response|` of Immerkaer's mask `[1 -2 1; -2 4 -2; 1 -2 1]` at the columns `1..w - 1` of the row `r1`
+/// (rows `r0` above and `r2` below, `w` pixels each) into `out[..w - 2]`; 16-bit lanes (at most 8 x 255 in
+/// magnitude), which the vectorizer widens to 256-bit ones.
+#[inline(always)]
+fn laplacian_row_generic(r0: &[u8], r1: &[u8], r2: &[u8], out: &mut [u16]) {
+    let n = out
+        .len()
+        .min(r0.len().saturating_sub(2))
+        .min(r1.len().saturating_sub(2))
+        .min(r2.len().saturating_sub(2));
+    let (r0, r1, r2, out) = (&r0[..n + 2], &r1[..n + 2], &r2[..n + 2], &mut out[..n]);
+    for k in 0..n {
+        let corners = r0[k] as i16 + r0[k + 2] as i16 + r2[k] as i16 + r2[k + 2] as i16;
+        let sides = r0[k + 1] as i16 + r2[k + 1] as i16 + r1[k] as i16 + r1[k + 2] as i16;
+        out[k] = (corners - 2 * sides + 4 * r1[k + 1] as i16).unsigned_abs();
+    }
+}
+
+/// [`laplacian_row_generic`], vectorized for AVX2 where the CPU has it (the same integers).
+fn laplacian_row(r0: &[u8], r1: &[u8], r2: &[u8], out: &mut [u16]) {
+    crate::simd::avx2_or_generic!(laplacian_row_generic(r0: &[u8], r1: &[u8], r2: &[u8], out: &mut [u16]) -> ())
+}
+
 /// Robust estimate of the standard deviation of additive white noise (gray levels): the median absolute response
 /// to Immerkaer's mask `[1 -2 1; -2 4 -2; 1 -2 1]` (which cancels planar intensity; its response to noise has
 /// standard deviation 6 sigma), on every fourth row and every other column. The median ignores edges as long as they cover less than half
 /// of the image.
-pub(crate) fn noise_sigma(image: &GrayView<'_>, hist: &mut Vec<u32>) -> f64 {
+pub(crate) fn noise_sigma(image: &GrayView<'_>, work: &mut NoiseWork) -> f64 {
     const BINS: usize = 4096;
+    let NoiseWork { hist, row } = work;
     hist.clear();
     hist.resize(BINS, 0);
     let (w, h) = (image.width(), image.height());
+    row.resize(w - 2, 0);
     let mut count = 0u64;
     for v in (1..h - 1).step_by(4) {
-        let (r0, r1, r2) = (image.row(v - 1), image.row(v), image.row(v + 1));
-        for u in (1..w - 1).step_by(2) {
-            let s = r0[u - 1] as i32 + r0[u + 1] as i32 + r2[u - 1] as i32 + r2[u + 1] as i32
-                - 2 * (r0[u] as i32 + r2[u] as i32 + r1[u - 1] as i32 + r1[u + 1] as i32)
-                + 4 * r1[u] as i32;
-            hist[(s.unsigned_abs() as usize).min(BINS - 1)] += 1;
+        // Every column's response, then the histogram of every other one (columns 1, 3, ...).
+        laplacian_row(image.row(v - 1), image.row(v), image.row(v + 1), row);
+        for &s in row.iter().step_by(2) {
+            hist[(s as usize).min(BINS - 1)] += 1;
         }
         count += (w - 2).div_ceil(2) as u64;
     }
@@ -414,6 +444,63 @@ mod tests {
                 partial |= count > 0 && count < (w - 2) * (h - 2);
             }
             assert!(partial || w < 64, "{w}x{h}: no threshold keeps some pixels and not others");
+        }
+    }
+
+    /// The noise estimate as it was written per sample (the mask's response at every fourth row and every
+    /// other column, into the histogram): the same value bit for bit; and the mask's rows, portable and
+    /// dispatched (AVX2 where the CPU has it), equal the per-pixel response.
+    #[test]
+    fn noise_sigma_equals_the_per_sample_histogram_in_both_builds() {
+        let reference = |image: &GrayView<'_>| {
+            let mut hist = vec![0u32; 4096];
+            let (w, h) = (image.width(), image.height());
+            let mut count = 0u64;
+            for v in (1..h - 1).step_by(4) {
+                let (r0, r1, r2) = (image.row(v - 1), image.row(v), image.row(v + 1));
+                for u in (1..w - 1).step_by(2) {
+                    let s = r0[u - 1] as i32 + r0[u + 1] as i32 + r2[u - 1] as i32 + r2[u + 1] as i32
+                        - 2 * (r0[u] as i32 + r2[u] as i32 + r1[u - 1] as i32 + r1[u + 1] as i32)
+                        + 4 * r1[u] as i32;
+                    hist[(s.unsigned_abs() as usize).min(4095)] += 1;
+                }
+                count += (w - 2).div_ceil(2) as u64;
+            }
+            let (half, mut acc) = (count as f64 / 2.0, 0.0);
+            for (b, &c) in hist.iter().enumerate() {
+                let next = acc + c as f64;
+                if next >= half && c > 0 {
+                    return (b as f64 - 0.5 + (half - acc) / c as f64).max(0.0) / (0.674_489_750 * 6.0);
+                }
+                acc = next;
+            }
+            0.0
+        };
+        let mut work = NoiseWork::default();
+        for (w, h, amplitude) in [(3usize, 3usize, 255usize), (40, 17, 9), (97, 61, 40), (128, 9, 255)] {
+            let img: Vec<u8> =
+                (0..w * h).map(|i| (100 + ((i * 2_654_435_761usize) >> 9) % amplitude) as u8).collect();
+            let view = GrayView::new(w, h, &img).unwrap();
+            let (got, want) = (noise_sigma(&view, &mut work), reference(&view));
+            assert_eq!(got.to_bits(), want.to_bits(), "{w}x{h}: {got} vs {want}");
+            assert!(want > 0.0 || w == 3, "{w}x{h}: no noise measured");
+            for v in 1..h - 1 {
+                let (r0, r1, r2) = (view.row(v - 1), view.row(v), view.row(v + 1));
+                let (mut generic, mut dispatched) = (vec![0u16; w - 2], vec![0u16; w - 2]);
+                laplacian_row_generic(r0, r1, r2, &mut generic);
+                laplacian_row(r0, r1, r2, &mut dispatched);
+                let want: Vec<u16> = (1..w - 1)
+                    .map(|u| {
+                        let p = |r: &[u8], du: usize| r[u + du - 1] as i32;
+                        let s = p(r0, 0) + p(r0, 2) + p(r2, 0) + p(r2, 2)
+                            - 2 * (p(r0, 1) + p(r2, 1))
+                            - 2 * (p(r1, 0) + p(r1, 2))
+                            + 4 * p(r1, 1);
+                        s.unsigned_abs() as u16
+                    })
+                    .collect();
+                assert_eq!((&generic, &dispatched), (&want, &want), "{w}x{h} row {v}");
+            }
         }
     }
 

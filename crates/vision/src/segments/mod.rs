@@ -271,7 +271,7 @@ pub struct SegmentDetector {
     work: edges::EdgeMap,
     fitter: fit::Fitter,
     nfa: nfa::Nfa,
-    noise_hist: Vec<u32>,
+    noise: edges::NoiseWork,
     threshold: f64,
 }
 
@@ -293,7 +293,7 @@ impl SegmentDetector {
         let mut threshold = self.params.gradient_threshold;
         if self.params.noise_factor > 0.0 {
             // Sobel derivative noise per component, gray levels per pixel: sigma * sqrt(12) / 8.
-            let sigma = edges::noise_sigma(image, &mut self.noise_hist);
+            let sigma = edges::noise_sigma(image, &mut self.noise);
             threshold = threshold.max(self.params.noise_factor * sigma * 12f64.sqrt() / 8.0);
         }
         self.threshold = threshold;
@@ -310,7 +310,7 @@ impl SegmentDetector {
 
     /// The image noise standard deviation estimated by the detector (gray levels), as used for the threshold.
     pub fn estimate_noise(&mut self, image: &GrayView<'_>) -> f64 {
-        edges::noise_sigma(image, &mut self.noise_hist)
+        edges::noise_sigma(image, &mut self.noise)
     }
 
     /// Detects the segments of `image`.

@@ -159,10 +159,12 @@ impl Piece {
     }
 }
 
-/// Working buffers of the fitting stage.
+/// Working buffers of the fitting stage (kept from one image to the next).
 #[derive(Debug, Default)]
 pub(crate) struct Fitter {
     pieces: Vec<Piece>,
+    bins: SpatialBins,
+    cand: Vec<u32>,
 }
 
 fn project(line: &Line, p: [f64; 2]) -> [f64; 2] {
@@ -290,11 +292,11 @@ impl Fitter {
             off_tol: params.fit_tolerance.max(1.0),
             gap_max: params.merge_gap,
         };
-        let mut cand = Vec::new();
+        let (mut bins, mut cand) = (std::mem::take(&mut self.bins), std::mem::take(&mut self.cand));
         loop {
             let mut merged_any = false;
             let n = self.pieces.len();
-            let mut bins = SpatialBins::new(&self.pieces, &limits);
+            bins.reset(&self.pieces, &limits);
             for (i, p) in self.pieces.iter().enumerate().filter(|(_, p)| p.alive) {
                 bins.insert(i, p);
             }
@@ -324,6 +326,7 @@ impl Fitter {
                 break;
             }
         }
+        (self.bins, self.cand) = (bins, cand);
     }
 }
 
@@ -381,9 +384,13 @@ const BIN_SAMPLE_PX: f64 = 4.0;
 /// merge ([`merged`]) come within `off_tol + gap_max` of each other (a point of the second lies within
 /// `off_tol` of the first's line, at most `gap_max` beyond its ends): the candidates of a piece, the pieces of
 /// the cells within `off_tol + gap_max + BIN_SAMPLE_PX + 1` of its points, hold every piece it can merge
-/// with. Pieces with a non-finite end are candidates of every piece.
+/// with. Pieces with a non-finite end are candidates of every piece. Reused from one merge pass (and image)
+/// to the next ([`Self::reset`]): the cells keep their buffers.
+#[derive(Debug, Default)]
 struct SpatialBins {
+    /// The pieces of each cell (at least `dims.0 * dims.1` cells; only those in `touched` are not empty).
     cells: Vec<Vec<u32>>,
+    touched: Vec<u32>,
     origin: [f64; 2],
     cell_px: f64,
     dims: (usize, usize),
@@ -396,7 +403,16 @@ struct SpatialBins {
 }
 
 impl SpatialBins {
+    /// Empty bins for `pieces` (a fresh grid over their finite ends).
+    #[cfg(test)]
     fn new(pieces: &[Piece], limits: &MergeLimits) -> Self {
+        let mut bins = Self::default();
+        bins.reset(pieces, limits);
+        bins
+    }
+
+    /// Empties the bins and sets their grid for `pieces`, as [`Self::new`] would.
+    fn reset(&mut self, pieces: &[Piece], limits: &MergeLimits) {
         let ends = pieces.iter().filter(|p| p.alive).flat_map(|p| [p.a, p.b]);
         let finite = ends.filter(|e| e[0].is_finite() && e[1].is_finite());
         let (lo, hi) = finite.fold(([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]), |(lo, hi), e| {
@@ -417,17 +433,20 @@ impl SpatialBins {
             (1, 1)
         };
         let cells = dims.0 * dims.1;
-        Self {
-            cells: vec![Vec::new(); cells],
-            origin,
-            cell_px,
-            dims,
-            reach,
-            wild: Vec::new(),
-            cell_seen: vec![0; cells],
-            piece_seen: vec![0; pieces.len()],
-            stamp: 0,
+        for &c in &self.touched {
+            self.cells[c as usize].clear();
         }
+        self.touched.clear();
+        if self.cells.len() < cells {
+            self.cells.resize_with(cells, Vec::new);
+        }
+        (self.origin, self.cell_px, self.dims, self.reach) = (origin, cell_px, dims, reach);
+        self.wild.clear();
+        self.cell_seen.clear();
+        self.cell_seen.resize(cells, 0);
+        self.piece_seen.clear();
+        self.piece_seen.resize(pieces.len(), 0);
+        self.stamp = 0;
     }
 
     /// Points at most [`BIN_SAMPLE_PX`] apart from `a` to `b` (both included); None when an end is not
@@ -461,6 +480,9 @@ impl SpatialBins {
             let (cx, cy) = self.cell(q[0], q[1]);
             let c = cy * self.dims.0 + cx;
             if c != last && self.cells[c].last() != Some(&(i as u32)) {
+                if self.cells[c].is_empty() {
+                    self.touched.push(c as u32);
+                }
                 self.cells[c].push(i as u32);
             }
             last = c;
@@ -646,9 +668,6 @@ mod tests {
         }
     }
 
-    /// Broken lines (pieces with gaps of 0-4 px, directions within a few degrees, both polarities) among
-    /// random short pieces, at several merge angles: the merge through the grid cells leaves exactly the
-    /// pieces of the all-pairs merge, bit for bit.
     /// The candidates as they were gathered before the stamps: every window's cells appended, sorted, deduped.
     fn candidates_appending_every_window(bins: &SpatialBins, p: &Piece, count: usize) -> Vec<u32> {
         let Some(points) = SpatialBins::points(p.a, p.b) else { return (0..count as u32).collect() };
@@ -684,7 +703,14 @@ mod tests {
         pieces[17].b = [f64::NAN, 3.0];
         pieces[230].a = [f64::INFINITY, 3.0];
         let limits = MergeLimits { cos_max: 0.99, off_tol: 1.0, gap_max: 3.0 };
-        let mut bins = SpatialBins::new(&pieces, &limits);
+        // Bins reset from another piece set (far off: another grid) before these pieces.
+        let other: Vec<Piece> =
+            pieces[..50].iter().map(|p| Piece { a: [p.a[0] + 900.0, p.a[1]], ..*p }).collect();
+        let mut bins = SpatialBins::new(&other, &limits);
+        for (i, p) in other.iter().enumerate() {
+            bins.insert(i, p);
+        }
+        bins.reset(&pieces, &limits);
         for (i, p) in pieces.iter().enumerate() {
             bins.insert(i, p);
         }
@@ -704,8 +730,13 @@ mod tests {
         }
     }
 
+    /// Broken lines (pieces with gaps of 0-4 px, directions within a few degrees, both polarities) among
+    /// random short pieces, at several merge angles: the merge through the grid cells leaves exactly the
+    /// pieces of the all-pairs merge, bit for bit, with the cells reused from case to case.
     #[test]
     fn spatial_bins_merge_exactly_as_all_pairs() {
+        // One fitter for every case: its bins are reused from one piece set to the next.
+        let mut fitter = Fitter::default();
         for seed in 0..12u64 {
             let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
             let mut pieces = Vec::new();
@@ -738,7 +769,7 @@ mod tests {
                 };
                 let mut reference = pieces.clone();
                 merge_all_pairs(&mut reference, &limits);
-                let mut fitter = Fitter { pieces: pieces.clone() };
+                fitter.pieces = pieces.clone();
                 fitter.merge(&params);
                 let key = |p: &Piece| (p.alive, p.a, p.b, p.line.n, p.line.c);
                 let (got, want): (Vec<_>, Vec<_>) =

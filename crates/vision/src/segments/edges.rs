@@ -414,14 +414,16 @@ mod tests {
                 let mut want_g = vec![(0i16, 0i16, 0u32); w * h];
                 for v in 1..h - 1 {
                     for u in 1..w - 1 {
-                        let x = px(u + 1, v - 1) + 2 * px(u + 1, v) + px(u + 1, v + 1)
-                            - px(u - 1, v - 1)
-                            - 2 * px(u - 1, v)
-                            - px(u - 1, v + 1);
-                        let y = px(u - 1, v + 1) + 2 * px(u, v + 1) + px(u + 1, v + 1)
-                            - px(u - 1, v - 1)
-                            - 2 * px(u, v - 1)
-                            - px(u + 1, v - 1);
+                        // The kernels as tables: row `dy`, column `dx` of the 3x3 neighbourhood.
+                        let apply = |kernel: [[i32; 3]; 3]| -> i32 {
+                            (0..3)
+                                .map(|dy| {
+                                    (0..3).map(|dx| kernel[dy][dx] * px(u + dx - 1, v + dy - 1)).sum::<i32>()
+                                })
+                                .sum()
+                        };
+                        let x = apply([[-1, 0, 1], [-2, 0, 2], [-1, 0, 1]]);
+                        let y = apply([[-1, -2, -1], [0, 0, 0], [1, 2, 1]]);
                         let m = (x * x + y * y) as u32;
                         want_g[v * w + u] = (x as i16, y as i16, m);
                         if m > t2 {

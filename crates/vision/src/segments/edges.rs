@@ -87,36 +87,27 @@ impl EdgeMap {
             if u < 2 || v < 2 || u + 2 >= w || v + 2 >= self.height {
                 continue;
             }
-            let base = v * w;
-            let up = &self.m2[base - w..base];
-            let mid = &self.m2[base..base + w];
-            let down = &self.m2[base + w..base + 2 * w];
-            let gxr = &self.gx[base..base + w];
-            let gyr = &self.gy[base..base + w];
-            {
-                let m = mid[u];
-                let x = gxr[u] as i32;
-                let y = gyr[u] as i32;
-                let (ax, ay) = (x.abs(), y.abs());
-                // Neighbours before (a) and after (b) along the quantized gradient direction (su, sv).
-                // Two sectors only, horizontal and vertical: along a diagonal the samples are sqrt(2) apart and
-                // the chain keeps pixels of some phases only, which biased the sub-pixel line by up to 0.27 px
-                // for edges near 45 degrees (measured on ideal steps; 0.002 px with these two sectors).
-                let (ma, mb, su, sv) = if ay <= ax {
-                    (mid[u - 1], mid[u + 1], 1.0f32, 0.0f32)
-                } else {
-                    (up[u], down[u], 0.0, 1.0)
-                };
-                if !(m > ma && m >= mb) {
-                    continue;
-                }
-                self.flag[idx] = EDGE;
-                self.edge_list.push(idx as u32);
-                let (sa, s, sb) = ((ma as f32).sqrt(), (m as f32).sqrt(), (mb as f32).sqrt());
-                let den = sa - 2.0 * s + sb;
-                let off = if den < 0.0 { (0.5 * (sa - sb) / den).clamp(-0.5, 0.5) } else { 0.0 };
-                self.sub[idx] = [u as f32 + off * su, v as f32 + off * sv];
+            // The pixel and its neighbours read by index (the border test above keeps them inside).
+            let m = self.m2[idx];
+            let (x, y) = (self.gx[idx] as i32, self.gy[idx] as i32);
+            // Neighbours before (a) and after (b) along the quantized gradient direction (su, sv).
+            // Two sectors only, horizontal and vertical: along a diagonal the samples are sqrt(2) apart and
+            // the chain keeps pixels of some phases only, which biased the sub-pixel line by up to 0.27 px
+            // for edges near 45 degrees (measured on ideal steps; 0.002 px with these two sectors).
+            let (ma, mb, su, sv) = if y.abs() <= x.abs() {
+                (self.m2[idx - 1], self.m2[idx + 1], 1.0f32, 0.0f32)
+            } else {
+                (self.m2[idx - w], self.m2[idx + w], 0.0, 1.0)
+            };
+            if !(m > ma && m >= mb) {
+                continue;
             }
+            self.flag[idx] = EDGE;
+            self.edge_list.push(idx as u32);
+            let (sa, s, sb) = ((ma as f32).sqrt(), (m as f32).sqrt(), (mb as f32).sqrt());
+            let den = sa - 2.0 * s + sb;
+            let off = if den < 0.0 { (0.5 * (sa - sb) / den).clamp(-0.5, 0.5) } else { 0.0 };
+            self.sub[idx] = [u as f32 + off * su, v as f32 + off * sv];
         }
     }
 
@@ -503,6 +494,56 @@ mod tests {
                     .collect();
                 assert_eq!((&generic, &dispatched), (&want, &want), "{w}x{h} row {v}");
             }
+        }
+    }
+
+    /// The suppression over the candidates equals its definition scanned over every pixel two or more inside
+    /// the image: a pixel above the threshold is an edge when its squared magnitude exceeds the one before and
+    /// is not below the one after along the horizontal or vertical gradient sector, at the parabola's
+    /// sub-pixel position; the same edge pixels in raster order and the same positions bit for bit.
+    #[test]
+    fn suppression_equals_the_per_pixel_scan() {
+        let (w, h) = (83usize, 57usize);
+        let img: Vec<u8> = (0..w * h)
+            .map(|i| {
+                let (u, v) = (i % w, i / w);
+                if (u + 2 * v) % 29 < 12 {
+                    60 + (u % 7) as u8 * 20
+                } else {
+                    ((i * 2_654_435_761usize) >> 12) as u8
+                }
+            })
+            .collect();
+        let view = GrayView::new(w, h, &img).unwrap();
+        let mut map = EdgeMap::default();
+        for threshold in [1.0, 8.0, 30.0] {
+            map.compute(&view, threshold);
+            let t = (threshold * 8.0).min(4000.0);
+            let t2 = (t * t) as u32;
+            let (mut want, mut got) = (Vec::new(), Vec::new());
+            for v in 2..h - 2 {
+                for u in 2..w - 2 {
+                    let i = v * w + u;
+                    let m = map.m2[i];
+                    let horizontal = (map.gy[i] as i32).abs() <= (map.gx[i] as i32).abs();
+                    let (a, b) = if horizontal { (i - 1, i + 1) } else { (i - w, i + w) };
+                    let (ma, mb) = (map.m2[a], map.m2[b]);
+                    if m <= t2 || !(m > ma && m >= mb) {
+                        continue;
+                    }
+                    let (sa, s, sb) = ((ma as f32).sqrt(), (m as f32).sqrt(), (mb as f32).sqrt());
+                    let den = sa - 2.0 * s + sb;
+                    let off = if den < 0.0 { (0.5 * (sa - sb) / den).clamp(-0.5, 0.5) } else { 0.0 };
+                    let p = if horizontal { [u as f32 + off, v as f32] } else { [u as f32, v as f32 + off] };
+                    want.push((i, p[0].to_bits(), p[1].to_bits()));
+                }
+            }
+            for &i in &map.edge_list {
+                let p = map.sub[i as usize];
+                got.push((i as usize, p[0].to_bits(), p[1].to_bits()));
+            }
+            assert!(want.len() > 50, "threshold {threshold}: {} edge pixels", want.len());
+            assert_eq!(got, want, "threshold {threshold}");
         }
     }
 

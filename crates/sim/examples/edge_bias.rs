@@ -16,6 +16,10 @@
 //! `EDGE_BIAS_PASSES=n` (its `MatchParams::final_fit_passes`), `EDGE_BIAS_DUMP=DIR` (the frames as PGM).
 
 use sim::render::{RenderOptions, Renderer};
+#[path = "support/goal_error.rs"]
+mod goal_error;
+
+use goal_error::goal_error;
 use sim::scenario::Scenario;
 use sim::simulate::World;
 use vision::camfit::{FocalPrior, PinholeView, fit_view_prior};
@@ -77,6 +81,7 @@ fn case(sc: &Scenario, shape: &str, yaw: f64, verbose: bool) {
         end_px: 3.0,
         threshold: 8.0,
         skip_ambiguous: true,
+        estimator: SubPixel::Parabola,
     };
     let estimator = match std::env::var("EDGE_BIAS_ESTIMATOR").as_deref() {
         Ok("centroid") => SubPixel::Centroid,
@@ -193,19 +198,4 @@ fn frame(world: &World, sc: &Scenario) -> vision::GrayImage {
         *o = (sum / (s * s) as f64 + normal.sample(&mut rng)).round().clamp(0.0, 255.0) as u8;
     }
     vision::GrayImage::from_vec(w, h, out).expect("image")
-}
-
-/// The RMS image error of the controller's marks at the grasp, `fit` against `truth` (as `goal_error_px`
-/// of `report.json`).
-fn goal_error(world: &World, truth: &PinholeView, fit: &PinholeView) -> f64 {
-    let object_T_gripper = world.base_T_object.inverse() * world.base_T_grasp;
-    let mut sq = 0.0;
-    for m in &world.controller_marks {
-        let p = object_T_gripper * m;
-        sq += match (truth.project(&p), fit.project(&p)) {
-            (Some(a), Some(b)) => (a - b).norm_squared(),
-            _ => f64::INFINITY,
-        };
-    }
-    (sq / world.controller_marks.len() as f64).sqrt()
 }

@@ -61,6 +61,7 @@ fn measure(s: &independent::Scene, est: SubPixel, acc: &mut [Acc; 2]) {
         end_px: 3.0,
         threshold: det.last_threshold(),
         skip_ambiguous: true,
+        estimator: SubPixel::Parabola,
     };
     let v = s.model.vertices();
     let pts = edge_points_with(&s.model, &wire, &view, &search, est);

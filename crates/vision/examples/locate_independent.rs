@@ -168,6 +168,12 @@ fn params_from_env() -> LocateParams {
     params.matching.final_edge_fit = std::env::var("FINAL_EDGE_FIT").map_or(true, |v| v != "0");
     let matching = &mut params.matching;
     override_from_env(&mut matching.final_fit_passes, "FINAL_FIT_PASSES");
+    matching.final_fit_subpixel = match std::env::var("FINAL_FIT_SUBPIXEL").as_deref() {
+        Ok("parabola") => vision::edgefit::SubPixel::Parabola,
+        Ok("recentred") => vision::edgefit::SubPixel::Recentred,
+        Ok("centroid") => vision::edgefit::SubPixel::Centroid,
+        _ => matching.final_fit_subpixel,
+    };
     override_from_env(&mut matching.residual_gate.false_refusal, "RESIDUAL_GATE");
     let evidence = &mut matching.evidence;
     let reals = [

@@ -6,7 +6,7 @@
 //! [`edge_peak`]; its distance to the image of the model edge's line is one residual of the camera fit
 //! ([`crate::camfit::fit_view`], Huber weights).
 //!
-//! **Sub-pixel position** ([`edge_peak`], [`SubPixel`]): the final fit uses the parabola through the three
+//! **Sub-pixel position** ([`edge_peak`], [`SubPixel`]): the parabola goes through the three
 //! signed derivative samples around the largest. On an ideal anti-aliased step its estimate depends on the
 //! edge's phase with respect to the pixel grid, by up to 0.17 px on one point and 0.14 px on the mean of an
 //! edge's points; [`SubPixel::Centroid`] (the centroid of the profile about the estimate, iterated) has no
@@ -15,7 +15,11 @@
 //! true edges (RMS 0.08-0.18 px against 0.04-0.11 over nine cases; where no other image edge lies within the
 //! search, the largest edge mean 0.07-0.28 px against 0.05-0.14, of the same sign as the parabola's: the
 //! profiles there are not symmetric; not traced further), and on the independent scenes the goal errors are
-//! the same (docs/localization.md).
+//! the same (docs/localization.md). Those comparisons were at the true camera, where a sample falls on each
+//! edge and the parabola has no bias; searched from anywhere else, the parabola's estimate is pulled towards
+//! the search's sample grid, so its edge points follow the predicted wire frame and a fit to them stays near
+//! its start. [`SubPixel::Recentred`] (the parabola read again about its estimate) has no such pull
+//! ([`crate::matching::MatchParams::final_fit_subpixel`], not the default: docs/localization.md).
 //!
 //! Samples whose search comes near another predicted edge part (a corner, or the other edge of a thin
 //! face) are left out ([`EdgeSearch::skip_ambiguous`]), and [`refine`] may search again around its own fit
@@ -56,6 +60,8 @@ pub struct EdgeSearch {
     /// the other edge's derivative profile overlaps this one's within the search (the mean offset of a short
     /// edge beside an acute corner reached 0.4 px).
     pub skip_ambiguous: bool,
+    /// The sub-pixel estimator of each edge point ([`edge_peak`]).
+    pub estimator: SubPixel,
 }
 
 /// The bilinear gray at `p` (pixels); None where its four pixels leave the image.
@@ -250,7 +256,8 @@ pub const CENTROID_HALF_WIDTH: i32 = 1;
 pub const CENTROID_ITERATIONS: usize = 3;
 
 /// The sub-pixel estimator of [`edge_peak`] (module documentation).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
 pub enum SubPixel {
     /// The parabola through the three derivative samples around the largest (signed: a neighbour of the
     /// opposite polarity lowers the fit, it does not raise it).
@@ -258,6 +265,24 @@ pub enum SubPixel {
     /// The centroid of the derivative profile over `±`[`CENTROID_HALF_WIDTH`] px about the estimate, iterated
     /// [`CENTROID_ITERATIONS`] times from the parabola: no phase bias on a symmetric profile.
     Centroid,
+    /// The parabola re-centred: the three derivative samples are read again about the estimate and the
+    /// parabola's vertex taken from them, up to [`RECENTRED_ITERATIONS`] times (until it moves under
+    /// [`RECENTRED_TOLERANCE_PX`]). Its fixed point, where the derivative one pixel either side is equal,
+    /// does not depend on where the search started (the parabola's estimate from a fixed grid is pulled
+    /// towards the grid's samples).
+    Recentred,
+}
+
+/// Re-centrings of [`SubPixel::Recentred`] at most.
+pub const RECENTRED_ITERATIONS: usize = 4;
+/// [`SubPixel::Recentred`] stops when a re-centring moves the estimate by less than this, pixels.
+pub const RECENTRED_TOLERANCE_PX: f64 = 1e-3;
+
+/// The vertex offset of the parabola through `(-1, a)`, `(0, b)`, `(1, c)` (0 when it has no maximum).
+#[inline]
+fn parabola_vertex(a: f64, b: f64, c: f64) -> f64 {
+    let den = a - 2.0 * b + c;
+    if den < 0.0 { 0.5 * (a - c) / den } else { 0.0 }
 }
 
 /// The edge across the normal `n` (tangent `d`) near `q`: the derivative across the edge
@@ -293,9 +318,18 @@ pub fn edge_peak(
         return None;
     }
     let (best, left, right) = (j as i32 - k, g[j - 1], g[j + 1]);
-    let (a, b, c) = (left * gbest.signum(), gbest.abs(), right * gbest.signum());
-    let den = a - 2.0 * b + c;
-    let mut x = best as f64 + if den < 0.0 { 0.5 * (a - c) / den } else { 0.0 };
+    let sign = gbest.signum();
+    let mut x = best as f64 + parabola_vertex(left * sign, gbest.abs(), right * sign);
+    if estimator == SubPixel::Recentred {
+        for _ in 0..RECENTRED_ITERATIONS {
+            let at = |s: f64| derivative(img, q + n * (x + s), n, d).map(|g| g * sign);
+            let step = parabola_vertex(at(-1.0)?, at(0.0)?, at(1.0)?);
+            x += step.clamp(-0.5, 0.5);
+            if step.abs() < RECENTRED_TOLERANCE_PX {
+                break;
+            }
+        }
+    }
     let iterations = if estimator == SubPixel::Centroid { CENTROID_ITERATIONS } else { 0 };
     for _ in 0..iterations {
         let (mut sum, mut moment) = (0.0, 0.0);
@@ -320,10 +354,10 @@ pub fn edge_points(
     img: &GrayView<'_>,
     p: &EdgeSearch,
 ) -> Vec<LineObs> {
-    edge_points_with(model, view, img, p, SubPixel::Parabola)
+    edge_points_with(model, view, img, p, p.estimator)
 }
 
-/// [`edge_points`] with the sub-pixel estimator `estimator`.
+/// [`edge_points`] with the sub-pixel estimator `estimator` in place of the search's.
 pub fn edge_points_with(
     model: &Polyhedron,
     view: &WireframeView,
@@ -602,6 +636,41 @@ pub(crate) mod tests {
         assert!(parabola_edge > 0.1, "parabola edge mean {parabola_edge:.3} px");
     }
 
+    /// The edge point of an anti-aliased step, searched from starts a fraction of a pixel apart along the
+    /// normal: the parabola's follows the start (its samples' grid), the re-centred one does not (within
+    /// 0.01 px) and lies on the edge within 0.06 px.
+    #[test]
+    fn the_recentred_edge_point_does_not_depend_on_where_the_search_started() {
+        let (mut parabola_spread, mut recentred_spread, mut worst) = (0.0f64, 0.0f64, 0.0f64);
+        for angle_deg in [7.0f64, 23.0, 52.0, 81.0, 142.0, 311.0] {
+            for offset in [-0.4, -0.1, 0.2, 0.45] {
+                let (img, n, c) = step_image(angle_deg.to_radians(), offset);
+                let g = GrayView::new(48, 48, &img).unwrap();
+                let d = nalgebra::Vector2::new(-n.y, n.x);
+                let found = |est: SubPixel| -> Vec<f64> {
+                    (0..8)
+                        .map(|k| {
+                            let start = -0.5 + k as f64 / 8.0;
+                            let q = c + n * start;
+                            start + edge_peak(&g, q, n, d, 2, 20.0, est).unwrap().0
+                        })
+                        .collect()
+                };
+                let spread = |x: &[f64]| {
+                    x.iter().fold(f64::NEG_INFINITY, |m, &v| m.max(v))
+                        - x.iter().fold(f64::INFINITY, |m, &v| m.min(v))
+                };
+                let (p, r) = (found(SubPixel::Parabola), found(SubPixel::Recentred));
+                parabola_spread = parabola_spread.max(spread(&p));
+                recentred_spread = recentred_spread.max(spread(&r));
+                worst = r.iter().fold(worst, |m, x| m.max((x - offset).abs()));
+            }
+        }
+        assert!(recentred_spread < 0.01, "re-centred: {recentred_spread:.4} px over the starts");
+        assert!(worst < 0.06, "re-centred: {worst:.3} px off the edge");
+        assert!(parabola_spread > 0.05, "parabola: {parabola_spread:.4} px over the starts");
+    }
+
     #[test]
     fn an_edge_beyond_the_search_or_too_weak_has_no_peak() {
         let (img, n, c) = step_image(0.4, 0.2);
@@ -635,8 +704,14 @@ pub(crate) mod tests {
                 })
                 .fold(f64::INFINITY, f64::min)
         };
-        let mut search =
-            EdgeSearch { step_px: 1.0, search_px: 2.0, end_px: 1.0, threshold: 20.0, skip_ambiguous: true };
+        let mut search = EdgeSearch {
+            step_px: 1.0,
+            search_px: 2.0,
+            end_px: 1.0,
+            threshold: 20.0,
+            skip_ambiguous: true,
+            estimator: SubPixel::Parabola,
+        };
         let kept = edge_points(&model, &view, &g, &search);
         search.skip_ambiguous = false;
         let all = edge_points(&model, &view, &g, &search);
@@ -659,8 +734,14 @@ pub(crate) mod tests {
         let img = draw(&truth, &model, w, h);
         let view_img = GrayView::new(w, h, &img).unwrap();
         let view = project_wireframe(&model, &k, &truth.camera_T_object, 8.0).unwrap();
-        let search =
-            EdgeSearch { step_px: 2.0, search_px: 3.0, end_px: 3.0, threshold: 20.0, skip_ambiguous: true };
+        let search = EdgeSearch {
+            step_px: 2.0,
+            search_px: 3.0,
+            end_px: 3.0,
+            threshold: 20.0,
+            skip_ambiguous: true,
+            estimator: SubPixel::Parabola,
+        };
         let pts = edge_points(&model, &view, &view_img, &search);
         assert!(pts.len() > 40, "{}", pts.len());
         for l in &pts {

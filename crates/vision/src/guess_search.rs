@@ -14,7 +14,7 @@
 //! Verification (edge evidence, gates, correspondences) is the matcher's ([`crate::matching`]).
 
 use crate::camfit::{FocalPrior, LineObs, PinholeView, fit_view_prior};
-use crate::edgefit::{EdgeSearch, edge_points};
+use crate::edgefit::{EdgeSearch, SubPixel, edge_points};
 use crate::evidence::Evidence;
 use crate::gates::GateError;
 use crate::matching::{
@@ -289,7 +289,14 @@ fn refine_step(
     // range), one sample per 1/120 of the object at the last.
     let per_object = if r > 1.5 { 40.0 } else { 120.0 };
     let step = (object_px(&view) / per_object).max(1.0);
-    let search = EdgeSearch { step_px: step, search_px: r, end_px: 3.0, threshold, skip_ambiguous: false };
+    let search = EdgeSearch {
+        step_px: step,
+        search_px: r,
+        end_px: 3.0,
+        threshold,
+        skip_ambiguous: false,
+        estimator: SubPixel::Parabola,
+    };
     let lines = consensus(edge_points(model, &view, img, &search), CONSENSUS_PX);
     if lines.len() < 12 {
         return None;
@@ -316,7 +323,14 @@ pub fn agreement(
         return 0.0;
     };
     let step = (object_px(&view) / 40.0).max(1.0);
-    let search = EdgeSearch { step_px: step, search_px: 1.5, end_px: 3.0, threshold, skip_ambiguous: false };
+    let search = EdgeSearch {
+        step_px: step,
+        search_px: 1.5,
+        end_px: 3.0,
+        threshold,
+        skip_ambiguous: false,
+        estimator: SubPixel::Parabola,
+    };
     let samples: f64 = view
         .edges
         .iter()
@@ -575,6 +589,7 @@ fn final_fit(
         end_px: 3.0,
         threshold: gradient.threshold,
         skip_ambiguous: false,
+        estimator: SubPixel::Parabola,
     };
     let seg_obs: Vec<LineObs> = c.lines.iter().map(|l| l.obs(model, segments)).collect();
     let img = &gradient.image;

@@ -297,17 +297,14 @@ fn locate_pinhole(
     }
     let tried = if params.components_tried == 0 { 3 } else { params.components_tried };
     let size = (image.width() as u32, image.height() as u32);
-    let all: Vec<ImagePoint> =
-        junctions.iter().map(|j| ImagePoint { position: j.position, kind: j.kind }).collect();
+    let all: Vec<ImagePoint> = junctions.iter().map(ImagePoint::from).collect();
     let mut first_err = None;
     for &c in order.iter().take(tried) {
         let pts: Vec<ImagePoint> = network.components[c]
             .nodes
             .iter()
             .filter_map(|&n| match network.nodes[n].kind {
-                NodeKind::Junction(j) => {
-                    Some(ImagePoint { position: junctions[j].position, kind: junctions[j].kind })
-                }
+                NodeKind::Junction(j) => Some(ImagePoint::from(&junctions[j])),
                 NodeKind::Free(_) => None,
             })
             .collect();

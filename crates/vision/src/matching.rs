@@ -28,7 +28,7 @@
 //! accepted: [`MatchError::NotVerified`], never a result.
 
 use crate::camfit::{FocalPrior, LineObs, PinholeView, PointObs, fit_view};
-use crate::edgefit::{EdgeSearch, FinalFit, refine};
+use crate::edgefit::{EdgeSearch, FinalFit, SubPixel, refine};
 use crate::junctions::JunctionKind;
 use crate::segments::{GrayView, Segment};
 use crate::wireframe::{WireframeError, WireframeView, project_wireframe};
@@ -109,6 +109,11 @@ pub struct MatchParams {
     /// the wire frame of the previous pass's camera and refits (the first searches around the hypothesis's
     /// view, up to a pixel off). 2 by default (docs/localization.md, "Bias of the edge points").
     pub final_fit_passes: usize,
+    /// The sub-pixel estimator of the final edge fit's edge points ([`crate::edgefit::SubPixel`]): the
+    /// parabola by default. [`SubPixel::Recentred`], whose edge point does not depend on where the search
+    /// started, keeps the fit from staying where its wire frame put it, but its cameras trip the residual
+    /// test on two-line junctions more often (docs/localization.md, "The final fit's end point").
+    pub final_fit_subpixel: SubPixel,
     /// Standard deviation of the prior on the guess's focal length in the final edge fit, on the log of the
     /// focal length, for a pixel residual of 1 px (0: no prior). From one image of a small object the focal
     /// length and the depth are nearly exchangeable (weak perspective); the prior keeps the pair where the
@@ -153,6 +158,7 @@ impl Default for MatchParams {
             gates: crate::gates::GateParams::default(),
             final_edge_fit: true,
             final_fit_passes: 2,
+            final_fit_subpixel: SubPixel::Parabola,
             focal_prior_sigma: 0.1,
             verify_focal_prior_sigma: 0.25,
             evidence: crate::evidence::EvidenceParams::default(),
@@ -170,6 +176,15 @@ pub struct ImagePoint {
     pub position: Point2,
     /// Junction type.
     pub kind: JunctionKind,
+    /// The junction's own scatter: the RMS distance of `position` to the lines that meet there, pixels (0
+    /// where two lines meet; [`crate::junctions::Junction::residual`]).
+    pub spread: f64,
+}
+
+impl From<&crate::junctions::Junction> for ImagePoint {
+    fn from(j: &crate::junctions::Junction) -> Self {
+        Self { position: j.position, kind: j.kind, spread: j.residual }
+    }
 }
 
 /// A detected segment lying on the image of a model edge.
@@ -362,6 +377,8 @@ pub(crate) struct Candidate {
     pub(crate) covariance: Option<nalgebra::SMatrix<f64, 7, 7>>,
     /// The vertex matches fix `M` on their own ([`vertices_fix_m`]).
     pub(crate) fixes_m: bool,
+    /// The spread of each vertex match's junction ([`ImagePoint::spread`]), in the order of `matches`.
+    pub(crate) spreads: Vec<f64>,
     /// The residual test of the vertex matches against the segment ends ([`crate::residual_gate::test`]).
     pub(crate) residuals: Option<crate::residual_gate::ResidualTest>,
     /// The least certain visible vertex under `covariance` ([`crate::residual_gate::vertex_risk`]).
@@ -411,7 +428,7 @@ impl Candidate {
         segments: &[Segment],
     ) -> Option<crate::residual_gate::ResidualTest> {
         let lines: Vec<LineObs> = self.lines.iter().map(|l| l.obs(model, segments)).collect();
-        crate::residual_gate::test(model, &self.cam, &self.view, &self.matches, &lines)
+        crate::residual_gate::test(model, &self.cam, &self.view, (&self.matches, &self.spreads), &lines)
     }
 
     /// The residual gate's verdict on this candidate ([`MatchParams::residual_gate`]).
@@ -648,11 +665,12 @@ pub(crate) fn finish(model: &Polyhedron, c: Candidate) -> Option<Localization> {
 
 impl Candidate {
     /// A candidate of `cam` with these correspondences: their RMS and the segment support of its `view`;
-    /// the gradient, evidence and covariance still unmeasured.
+    /// the gradient, evidence and covariance still unmeasured. Each vertex match's spread is that of the
+    /// junction of `junctions` at its position (0 when none is there).
     fn scored(
         model: &Polyhedron,
         cam: PinholeView,
-        segments: &[Segment],
+        (segments, junctions): (&[Segment], &[ImagePoint]),
         (matches, lines): (Vec<(usize, Point2)>, Vec<LineMatch>),
         view: WireframeView,
         params: &MatchParams,
@@ -660,6 +678,8 @@ impl Candidate {
         let (rms, line_rms) = residual_rms(model, &cam, segments, &matches, &lines);
         let support = edge_support(&view, segments, params.support_tol_px);
         let fixes_m = vertices_fix_m(model.vertices(), matches.iter().map(|m| m.0));
+        let spread = |p: &Point2| junctions.iter().find(|j| j.position == *p).map_or(0.0, |j| j.spread);
+        let spreads = matches.iter().map(|(_, p)| spread(p)).collect();
         let mut c = Candidate {
             cam,
             matches,
@@ -673,6 +693,7 @@ impl Candidate {
             view,
             covariance: None,
             fixes_m,
+            spreads,
             residuals: None,
             risk: None,
         };
@@ -693,7 +714,7 @@ pub(crate) fn candidate_at(
     let view =
         project_wireframe(model, &cam.intrinsics, &cam.camera_T_object, params.collinear_tol_deg).ok()?;
     let (matches, lines) = correspondences(&view, junctions, segments, params.match_tol_px, params);
-    Some(Candidate::scored(model, cam, segments, (matches, lines), view, params))
+    Some(Candidate::scored(model, cam, (segments, junctions), (matches, lines), view, params))
 }
 
 /// RMS of the vertex matches (infinite without any) and of the matched segments' ends, pixels.
@@ -744,6 +765,7 @@ pub(crate) fn polish(
         end_px: 3.0,
         threshold: g.threshold,
         skip_ambiguous: true,
+        estimator: params.final_fit_subpixel,
     };
     let prior = FocalPrior { focal: guess.intrinsics.fx, sigma_log: params.focal_prior_sigma };
     let prior = (params.focal_prior_sigma > 0.0).then_some(&prior);
@@ -1010,7 +1032,7 @@ fn verify(
     matches.retain(|(i, p)| res(*i, p) <= tol);
     let line_d = |l: &LineMatch| cam.line_distances(&l.obs(model, segments));
     lines.retain(|l| line_d(l).is_some_and(|d| d[0].abs() <= tol && d[1].abs() <= tol));
-    Some(Candidate::scored(model, cam, segments, (matches, lines), view, params))
+    Some(Candidate::scored(model, cam, (segments, junctions), (matches, lines), view, params))
 }
 
 /// Each visible predicted vertex with its nearest junction within `tol` (mutually nearest).
@@ -1336,8 +1358,14 @@ mod tests {
         let mut segments: Vec<Segment> =
             view.edges.iter().map(|e| crate::evidence::tests::stroke(e.p0, e.p1)).collect();
         let judged = |segments: &[Segment]| {
-            let mut c =
-                Candidate::scored(&model, cam, segments, (Vec::new(), Vec::new()), view.clone(), &params);
+            let mut c = Candidate::scored(
+                &model,
+                cam,
+                (segments, &[]),
+                (Vec::new(), Vec::new()),
+                view.clone(),
+                &params,
+            );
             c.measure(&model, segments, &g, &params);
             assert!(c.support > 0.95 && c.gradient.unwrap() > 0.97, "{:?} {:?}", c.support, c.gradient);
             assert!(!c.evidence.unwrap().edges_accepted(&params.evidence));

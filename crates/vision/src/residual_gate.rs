@@ -14,7 +14,11 @@
 //! `F = (Σ_i r_iᵀ A_i r_i / ν_v) / (Σ_k d_k² / ν_l)`,  `ν_v = Σ_i rank A_i`,
 //!
 //! is `F(ν_v, ν_l)`-distributed (two independent chi-squares over their degrees of freedom); the camera is
-//! refused when its upper tail probability is under [`ResidualGateParams::false_refusal`]. A wrong near pose
+//! refused when its upper tail probability is under [`ResidualGateParams::false_refusal`]. A junction of three
+//! or more lines has an error of its own: its lines miss their least-squares point by `ρ_i` RMS (its spread,
+//! [`crate::matching::ImagePoint::spread`]; a multi junction on the renderer's test scenes 0.75 px, the
+//! junction 0.84 px off the true vertex). Along each normal the vertex error then has variance `s² + ρ_i²`,
+//! and its term counts `s² / (s² + ρ_i²)` of itself ([`f_test_spread`], `s²` the segment ends' variance). A wrong near pose
 //! puts its vertices systematically off the junctions while its edges lie on the image's lines (a small
 //! cube seen from above, fitted with its grazing front face turned away: two corners 0.45 px off against
 //! segment ends at 0.06 px), a correct one has them at the segments' noise. The edge points' own lines are
@@ -44,11 +48,11 @@ const MIN_NORMAL_WEIGHT: f64 = 0.03;
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ResidualGateParams {
-    /// The residual test's false-refusal rate of a correct camera (0, the default: the test is off). The
-    /// test's noise model (a junction as noisy as its segments' ends) misses the junctions' own bias: on
-    /// nearly noise-free renderings correct cameras have vertex residuals of 0.2 px against segment ends at
-    /// 0.05 px (p below 1e-9), so it is off until that bias is modelled; [`ResidualGateParams::strict`]
-    /// (0.005) refuses the 3 cm cube's wrong near poses of the default cell (docs/localization.md).
+    /// The residual test's false-refusal rate of a correct camera (0, the default: the test is off). With the
+    /// junctions' spread in the vertex noise the renderer's test scenes pass it, but two-line junctions still
+    /// lie up to 0.7 px off on some views (the independent sets lose 5 of 100 correct localizations at 0.005),
+    /// so it stays off here; [`ResidualGateParams::strict`] (0.005) refuses the 3 cm cube's wrong near poses
+    /// of the default cell (docs/localization.md).
     pub false_refusal: f64,
     /// Largest accepted probability that a visible vertex is off by more than `tolerance_px` under the final
     /// fit's covariance (0: the test is off).
@@ -67,8 +71,7 @@ impl ResidualGateParams {
     /// The residual test on at a 0.5% false-refusal rate, for a localization whose camera commands motion
     /// (the cell's goal image): there a refusal is a safe stop, while a wrong near pose drives the gripper
     /// into the object (the 3 cm cube's wrong poses of the default cell, docs/localization.md). Meant for
-    /// images whose sensor noise is above the junctions' bias (it refuses correct cameras on nearly
-    /// noise-free renderings, the reason it is off by default).
+    /// images whose sensor noise is above the two-line junctions' bias (the reason it is off by default).
     pub fn strict() -> Self {
         Self { false_refusal: 0.005, ..Self::default() }
     }
@@ -159,42 +162,51 @@ fn vertex_normals(view: &WireframeView, vertex: usize) -> Matrix2<f64> {
 /// The F statistic and its upper tail from the vertex terms `(r_iᵀ A_i r_i, rank A_i)` and the segment ends'
 /// distances (module documentation); None without a degree of freedom on either side.
 pub fn f_test(vertex_terms: &[(f64, usize)], end_distances: &[f64]) -> Option<ResidualTest> {
+    let terms: Vec<(f64, usize, f64)> = vertex_terms.iter().map(|&(q, rank)| (q, rank, 0.0)).collect();
+    f_test_spread(&terms, end_distances)
+}
+
+/// [`f_test`] with each vertex term's junction spread `ρ_i` (the third of `(r_iᵀ A_i r_i, rank A_i, ρ_i)`):
+/// the term counts `s² / (s² + ρ_i²)` of itself, `s²` the segment ends' variance (module documentation).
+pub fn f_test_spread(vertex_terms: &[(f64, usize, f64)], end_distances: &[f64]) -> Option<ResidualTest> {
     let vertex_dof: usize = vertex_terms.iter().map(|t| t.1).sum();
     let line_dof = end_distances.len();
     if vertex_dof == 0 || line_dof == 0 {
         return None;
     }
-    let vertex_var = vertex_terms.iter().map(|t| t.0).sum::<f64>() / vertex_dof as f64;
     let line_var = (end_distances.iter().map(|d| d * d).sum::<f64>() / line_dof as f64).max(1e-12);
+    let scaled = |&(q, _, rho): &(f64, usize, f64)| q * line_var / (line_var + rho * rho);
+    let vertex_var = vertex_terms.iter().map(scaled).sum::<f64>() / vertex_dof as f64;
     let statistic = vertex_var / line_var;
     let p_value = FisherSnedecor::new(vertex_dof as f64, line_dof as f64).ok()?.sf(statistic);
     Some(ResidualTest { vertex_dof, line_dof, vertex_var, line_var, statistic, p_value })
 }
 
 /// The residual test (module documentation) of camera `cam` with its predicted `view`, vertex matches
-/// `matches` (model vertex, junction) and matched segments `segments`; None when either side is empty.
+/// `matches` (model vertex, junction) with their junctions' spreads (pixels, in the same order; a missing
+/// one counts 0) and matched segments `segments`; None when either side is empty.
 pub fn test(
     model: &Polyhedron,
     cam: &PinholeView,
     view: &WireframeView,
-    matches: &[(usize, Point2)],
+    (matches, spreads): (&[(usize, Point2)], &[f64]),
     segments: &[LineObs],
 ) -> Option<ResidualTest> {
     let v = model.vertices();
     let mut terms = Vec::with_capacity(matches.len());
-    for &(i, p) in matches {
+    for (k, &(i, p)) in matches.iter().enumerate() {
         let r = p - cam.project(v.get(i)?)?;
         let a = vertex_normals(view, i);
         let rank = a.symmetric_eigenvalues().iter().filter(|&&x| x > MIN_NORMAL_WEIGHT).count();
         if rank > 0 {
-            terms.push(((r.transpose() * a * r)[0], rank));
+            terms.push(((r.transpose() * a * r)[0], rank, spreads.get(k).copied().unwrap_or(0.0)));
         }
     }
     let mut ends = Vec::with_capacity(2 * segments.len());
     for l in segments {
         ends.extend(cam.line_distances(l)?);
     }
-    f_test(&terms, &ends)
+    f_test_spread(&terms, &ends)
 }
 
 /// The least certain visible vertex of `view` under the parameter covariance `cov` of camera `cam`
@@ -259,6 +271,36 @@ mod tests {
         let at = |f: f64| f_test(&[(8.0 * f, 8)], &[1.0; 10]).unwrap().p_value;
         assert!((at(5.06) - 0.01).abs() < 2e-4, "{}", at(5.06));
         assert!((at(3.07) - 0.05).abs() < 1e-3, "{}", at(3.07));
+    }
+
+    /// Junctions whose own lines miss their point by `ρ` (three times the segment noise) have that much more
+    /// error: with their spreads given, such residuals are refused at about the stated rate (within half of
+    /// it: the scaling uses the estimated segment noise, so the reference F is approximate); without, nearly
+    /// always. A spread of 0 is the plain test.
+    #[test]
+    fn junction_spread_is_counted_in_the_vertex_noise() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        let (sigma, rho, alpha, trials) = (0.05f64, 0.15f64, 0.05, 4000);
+        let g = Gauss::new(0.0, sigma).unwrap();
+        let wide = Gauss::new(0.0, (sigma * sigma + rho * rho).sqrt()).unwrap();
+        let (mut with, mut without) = (0, 0);
+        for _ in 0..trials {
+            let mut terms: Vec<(f64, usize, f64)> = Vec::new();
+            for k in 0..6 {
+                let (d, spread) = if k < 2 { (&wide, rho) } else { (&g, 0.0) };
+                let (x, y) = (d.sample(&mut rng), d.sample(&mut rng));
+                terms.push((x * x + y * y, 2, spread));
+            }
+            let ends: Vec<f64> = (0..16).map(|_| g.sample(&mut rng)).collect();
+            with += usize::from(f_test_spread(&terms, &ends).unwrap().p_value < alpha);
+            let plain: Vec<(f64, usize)> = terms.iter().map(|t| (t.0, t.1)).collect();
+            without += usize::from(f_test(&plain, &ends).unwrap().p_value < alpha);
+            let zero: Vec<(f64, usize, f64)> = plain.iter().map(|t| (t.0, t.1, 0.0)).collect();
+            assert_eq!(f_test_spread(&zero, &ends), f_test(&plain, &ends));
+        }
+        let (with, without) = (with as f64 / trials as f64, without as f64 / trials as f64);
+        assert!((with - alpha).abs() < 0.5 * alpha, "with the spreads: refused {with}");
+        assert!(without > 0.5, "without: refused {without}");
     }
 
     /// Oblique edges at a vertex allow more error along their bisector: `A_i` weighs a residual across each

@@ -150,8 +150,7 @@ fn a_junction_displaced_by_two_pixels_is_never_returned_as_a_match() {
         let mut det = SegmentDetector::new(SegmentParams::default()).unwrap();
         let segments = det.detect(&view(&c));
         let junctions = find_junctions(&segments, &JunctionParams::default()).unwrap();
-        let mut pts: Vec<ImagePoint> =
-            junctions.iter().map(|j| ImagePoint { position: j.position, kind: j.kind }).collect();
+        let mut pts: Vec<ImagePoint> = junctions.iter().map(ImagePoint::from).collect();
         // Every junction within 0.5 px of a true vertex image moves 2 px, one at a time.
         let truth = project_wireframe(&c.model, &c.k_true, &c.truth, 8.0).unwrap();
         let mut moved = 0;

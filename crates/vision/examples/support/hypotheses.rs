@@ -25,7 +25,7 @@ impl<'a> FrontEnd<'a> {
         let segments = det.detect(view);
         let gradient = GradientCheck { image: *view, threshold: det.last_threshold() };
         let junctions = vision::junctions::find_junctions(&segments, &params.junctions).unwrap_or_default();
-        let junctions = junctions.iter().map(|j| ImagePoint { position: j.position, kind: j.kind }).collect();
+        let junctions = junctions.iter().map(ImagePoint::from).collect();
         Self { segments, junctions, gradient }
     }
 

@@ -274,7 +274,7 @@ pub enum SubPixel {
 }
 
 /// Re-centrings of [`SubPixel::Recentred`] at most.
-pub const RECENTRED_ITERATIONS: usize = 4;
+pub const RECENTRED_ITERATIONS: usize = 30;
 /// [`SubPixel::Recentred`] stops when a re-centring moves the estimate by less than this, pixels.
 pub const RECENTRED_TOLERANCE_PX: f64 = 1e-3;
 

@@ -7,7 +7,7 @@
 //! reason of a failure and the goal error to 1e-4 px, to compare two builds' outcomes; `FINAL_EDGE_FIT=0` turns off `MatchParams::final_edge_fit`, `FINAL_FIT_PASSES=n` sets its passes,
 //! `FOCAL_PRIOR_SIGMA=x` and `VERIFY_FOCAL_PRIOR_SIGMA=x` set `MatchParams::focal_prior_sigma` and
 //! `verify_focal_prior_sigma`;
-//! `EVIDENCE_MIN_SUPPORT=x`, `EVIDENCE_NULL_SUPPORT=x`, `EVIDENCE_EDGE_SIGNIFICANCE=x`, `EVIDENCE_NULL_VERTEX_MATCHES=n`, `EVIDENCE_MIN_RATIO=x`, `EVIDENCE_MIN_GRADIENT=x`, `EVIDENCE_MIN_GRADIENT_COMPLETE=x`, `EVIDENCE_PEAK_FRACTION=x`,
+//! `EVIDENCE_MIN_SUPPORT=x`, `EVIDENCE_SUPPORT_SD=x`, `EVIDENCE_NULL_SUPPORT=x`, `EVIDENCE_EDGE_SIGNIFICANCE=x`, `EVIDENCE_NULL_VERTEX_MATCHES=n`, `EVIDENCE_MIN_RATIO=x`, `EVIDENCE_MIN_GRADIENT=x`, `EVIDENCE_MIN_GRADIENT_COMPLETE=x`, `EVIDENCE_PEAK_FRACTION=x`,
 //! `EVIDENCE_CONTRADICTION_CONTRAST=x`, `EVIDENCE_CONTRADICT_SILHOUETTES=1`, `RESIDUAL_GATE=x` (the residual
 //! gate's false-refusal rate, 0: off; `LOCATE_SCENES=1` lines end with the residual test's figures),
 //! `EVIDENCE_MAX_CONTINUED=n`,
@@ -174,6 +174,7 @@ fn params_from_env() -> LocateParams {
         (&mut matching.focal_prior_sigma, "FOCAL_PRIOR_SIGMA"),
         (&mut matching.verify_focal_prior_sigma, "VERIFY_FOCAL_PRIOR_SIGMA"),
         (&mut evidence.min_support, "EVIDENCE_MIN_SUPPORT"),
+        (&mut evidence.support_sd, "EVIDENCE_SUPPORT_SD"),
         (&mut evidence.min_ratio, "EVIDENCE_MIN_RATIO"),
         (&mut evidence.min_gradient_support, "EVIDENCE_MIN_GRADIENT"),
         (&mut evidence.min_gradient_support_complete, "EVIDENCE_MIN_GRADIENT_COMPLETE"),

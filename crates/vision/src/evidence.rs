@@ -122,8 +122,16 @@ pub struct EvidenceParams {
     pub contrast_px: f64,
     /// Smallest weight of an edge part's samples (relative to a high-contrast edge).
     pub min_weight: f64,
-    /// Least support at offset 0 of an accepted hypothesis.
+    /// Least support at offset 0 of an accepted hypothesis (the support floor; lowered to what a correct camera
+    /// is expected to show by `support_sd`, [`Evidence::support_floor`]).
     pub min_support: f64,
+    /// Standard deviations under the support a correct camera is expected to show ([`Evidence::expected_support`])
+    /// at which the support floor lies when that is under `min_support` (never under `null_support`); 0: the
+    /// fixed floor `min_support`. 2 by default: were the support normal about its expectation, a correct
+    /// camera would fall under the floor with a chance of about 2.3%, while a near pose whose edges lie a
+    /// pixel or two off keeps its faces' contrast, a high expectation and so the floor `min_support`
+    /// (docs/localization.md).
+    pub support_sd: f64,
     /// Least contrast ratio of an accepted hypothesis.
     pub min_ratio: f64,
     /// Least fraction of the whole visible wire frame on image edges of the predicted direction
@@ -238,6 +246,7 @@ impl Default for EvidenceParams {
             contrast_px: 2.5,
             min_weight: 0.25,
             min_support: 0.85,
+            support_sd: 2.0,
             min_ratio: 3.0,
             min_gradient_support: 0.85,
             min_gradient_support_complete: 0.7,
@@ -281,6 +290,13 @@ pub struct Evidence {
     pub support: f64,
     /// The larger weighted fraction with the peak at `+-shift_px` (the shifted wire frame's support).
     pub shifted: f64,
+    /// The support a correct camera is expected to show: the weighted mean over the edge parts of the chance
+    /// that a sample of a real edge shows a peak at it, `q + (1 - q) p0` ([`edge_llr`]'s, `q` from the part's
+    /// face contrast, `p0` its own null).
+    pub expected_support: f64,
+    /// Standard deviation of the support about `expected_support` (each edge part's samples counted as at most
+    /// `effective_samples` independent ones).
+    pub support_sd: f64,
     /// Sum of the weights (pixels of contrast-weighted edge length).
     pub weight: f64,
     /// Samples read.
@@ -437,6 +453,22 @@ impl Evidence {
         }
     }
 
+    /// The support floor of this hypothesis: `min_support`, or, when a correct camera is expected to show less
+    /// (its edges' contrasts and nulls: [`Evidence::expected_support`]), `support_sd` standard deviations under
+    /// that expectation, never under `null_support`.
+    pub fn support_floor(&self, p: &EvidenceParams) -> f64 {
+        if p.support_sd <= 0.0 || self.weight <= 0.0 {
+            return p.min_support;
+        }
+        let expected = self.expected_support - p.support_sd * self.support_sd;
+        expected.clamp(p.null_support.min(p.min_support), p.min_support)
+    }
+
+    /// Whether the support reaches [`Evidence::support_floor`].
+    pub fn at_the_floor(&self, p: &EvidenceParams) -> bool {
+        self.support >= self.support_floor(p)
+    }
+
     /// The acceptance test of the module documentation.
     pub fn accepted(&self, p: &EvidenceParams) -> bool {
         self.edges_accepted(p) && self.explains_the_image(p)
@@ -450,7 +482,7 @@ impl Evidence {
             && self.unexplained <= p.max_unexplained
             && self.leaving <= p.max_leaving
             && (self.weak == 0 || self.continued + self.leaving == 0)
-            && (self.support >= p.min_support || self.continued + self.leaving == 0)
+            && (self.at_the_floor(p) || self.continued + self.leaving == 0)
     }
 
     /// Adds one edge part's log-likelihood ratio `llr` (nats; `seen`: what its `read` samples showed): to the
@@ -481,7 +513,7 @@ impl Evidence {
     /// Whether a hypothesis with `vertex_matches` vertex matches may rest on this evidence: at the support
     /// floor always, under it (accepted by the edges' nulls) with at least `null_vertex_matches`.
     pub fn vertices_ok(&self, vertex_matches: usize, p: &EvidenceParams) -> bool {
-        self.support >= p.min_support || vertex_matches >= p.null_vertex_matches
+        self.at_the_floor(p) || vertex_matches >= p.null_vertex_matches
     }
 
     /// The first test of the edge evidence's path of the verification that a hypothesis with this evidence,
@@ -496,9 +528,10 @@ impl Evidence {
         if self.samples == 0 {
             return Some(Refusal::NoSamples);
         }
-        if self.support < p.min_support && !self.confirmed_by_the_null(p) {
+        if !self.at_the_floor(p) && !self.confirmed_by_the_null(p) {
             let (unconfirmed, weak) = (self.unconfirmed, self.weak);
-            return Some(Refusal::Support { support: self.support, least: p.min_support, unconfirmed, weak });
+            let least = self.support_floor(p);
+            return Some(Refusal::Support { support: self.support, least, unconfirmed, weak });
         }
         if p.null_test && self.llr < p.min_llr {
             return Some(Refusal::Llr { llr: self.llr, least: p.min_llr });
@@ -576,15 +609,12 @@ impl Evidence {
     pub fn edges_accepted(&self, p: &EvidenceParams) -> bool {
         if p.null_test {
             return self.samples > 0
-                && (self.support >= p.min_support || self.confirmed_by_the_null(p))
+                && (self.at_the_floor(p) || self.confirmed_by_the_null(p))
                 && self.llr >= p.min_llr
                 && self.against == 0
                 && self.ratio() >= p.min_ratio;
         }
-        self.samples > 0
-            && self.contradicted == 0
-            && self.support >= p.min_support
-            && self.ratio() >= p.min_ratio
+        self.samples > 0 && self.contradicted == 0 && self.at_the_floor(p) && self.ratio() >= p.min_ratio
     }
 }
 
@@ -746,10 +776,23 @@ pub fn edge_llr(hits: usize, n: usize, p0: f64, q: f64, n_eff: f64) -> f64 {
         return 0.0;
     }
     let p0 = p0.clamp(1e-3, 0.95);
-    let p1 = (q + (1.0 - q) * p0).clamp(p0, 0.999);
+    let p1 = edge_hit_chance(p0, q);
     let h = hits as f64 / n as f64;
     let per_sample = h * (p1 / p0).ln() + (1.0 - h) * ((1.0 - p1) / (1.0 - p0)).ln();
     per_sample * (n as f64).min(n_eff)
+}
+
+/// The chance that a sample of a real edge shows a peak at it: the edge's own (`q`) or, failing that, the
+/// null's (`p0`, clamped as [`edge_llr`] clamps it).
+pub fn edge_hit_chance(p0: f64, q: f64) -> f64 {
+    let p0 = p0.clamp(1e-3, 0.95);
+    (q + (1.0 - q) * p0).clamp(p0, 0.999)
+}
+
+/// The chance that a sample of a real edge between faces `contrast` thresholds apart shows a peak at it
+/// (`detection_floor` for faces of one gray up to `detection` at `full_contrast`).
+fn detection_chance(contrast: f64, p: &EvidenceParams) -> f64 {
+    p.detection_floor + (p.detection - p.detection_floor) * (contrast / p.full_contrast).min(1.0)
 }
 
 /// The gray difference across the edge at `q` (unit normal `n`) between the offsets `+-half` (pixels); None
@@ -804,8 +847,7 @@ impl NullCount {
     /// The edge's log-likelihood ratio ([`edge_llr`]) over `read` samples, at a face contrast of `contrast`
     /// thresholds.
     fn llr(&self, read: usize, contrast: f64, p: &EvidenceParams) -> f64 {
-        let q = p.detection_floor + (p.detection - p.detection_floor) * (contrast / p.full_contrast).min(1.0);
-        edge_llr(self.hits, read, self.bg / self.bg_n, q, p.effective_samples)
+        edge_llr(self.hits, read, self.bg / self.bg_n, detection_chance(contrast, p), p.effective_samples)
     }
 
     /// `-ln` of the chance that the null puts at least this edge's share of hits on `read` samples counted as
@@ -828,12 +870,67 @@ impl NullCount {
     }
 }
 
+/// The support a correct camera is expected to show ([`Evidence::expected_support`]), summed edge part by edge
+/// part. Part `i`, of weight `W_i` (its samples' weights summed), `n_i` samples read and chance `h_i` that a
+/// sample shows a peak at the edge ([`edge_hit_chance`]), adds `W_i h_i` to the expected weighted hits and
+/// `W_i^2 h_i (1 - h_i) / min(n_i, n_eff)` to their variance: its hit fraction is binomial over `n_i` samples
+/// counted as at most `n_eff` independent ones, as [`edge_llr`] counts them, and the parts are independent.
+/// Over the total weight `W = sum W_i` the support is expected at `sum W_i h_i / W`, with the standard
+/// deviation `sqrt(sum W_i^2 h_i (1 - h_i) / min(n_i, n_eff)) / W`.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct ExpectedSupport {
+    /// `sum W_i h_i`, the expected weighted hits.
+    pub hits: f64,
+    /// `sum W_i^2 h_i (1 - h_i) / min(n_i, n_eff)`, their variance.
+    pub variance: f64,
+}
+
+impl ExpectedSupport {
+    /// Adds an edge part of weight `weight` (summed over its samples), `read` samples and hit chance `hit`, its
+    /// samples counted as at most `n_eff` independent ones (at least one).
+    pub fn add(&mut self, weight: f64, read: usize, hit: f64, n_eff: f64) {
+        self.hits += weight * hit;
+        self.variance += weight * weight * hit * (1.0 - hit) / (read as f64).min(n_eff).max(1.0);
+    }
+
+    /// The expected support and its standard deviation over the total weight `total` (both 0 when it is not
+    /// positive).
+    pub fn mean_sd(&self, total: f64) -> (f64, f64) {
+        if total <= 0.0 {
+            return (0.0, 0.0);
+        }
+        (self.hits / total, self.variance.sqrt() / total)
+    }
+}
+
+impl EvidenceParams {
+    /// Whether an edge part contradicts the hypothesis: long (`usable` pixels at least `contradiction_px`),
+    /// between faces of contrast (`contrast`, gray levels) at least `contradiction_contrast` edge thresholds
+    /// (`threshold`) apart, and with `on` of its `read` samples at the edge, under `contradiction_support`
+    /// of them; a silhouette part only with `contradict_silhouettes`.
+    fn contradicts(
+        &self,
+        silhouette: bool,
+        usable: f64,
+        contrast: f64,
+        threshold: f64,
+        on_read: (usize, usize),
+    ) -> bool {
+        let (on, read) = on_read;
+        (!silhouette || self.contradict_silhouettes)
+            && usable >= self.contradiction_px
+            && contrast >= self.contradiction_contrast * threshold
+            && (on as f64) < self.contradiction_support * read as f64
+    }
+}
+
 /// The edge evidence of the predicted wire frame `view` in `img` (module documentation); `threshold`: the
 /// least derivative across an edge, gray levels per pixel.
 pub fn measure(view: &WireframeView, img: &GrayView<'_>, threshold: f64, p: &EvidenceParams) -> Evidence {
     let k = p.search_px.round().clamp(1.0, MAX_PROFILE_PX as f64) as i32;
     let mut ev = Evidence { least_significance: f64::INFINITY, ..Evidence::default() };
     let (mut at0, mut plus, mut minus) = (0.0, 0.0, 0.0);
+    let mut expected = ExpectedSupport::default();
     for (ei, e) in view.edges.iter().enumerate() {
         let len = (e.p1 - e.p0).norm();
         let usable = len - 2.0 * p.end_px;
@@ -882,13 +979,11 @@ pub fn measure(view: &WireframeView, img: &GrayView<'_>, threshold: f64, p: &Evi
         };
         ev.add_edge(null.llr(read, seen.contrast, p), &seen, read, p);
         ev.add_null(&null, read, p);
+        let hit = edge_hit_chance(seen.p0, detection_chance(seen.contrast, p));
+        expected.add(w * read as f64, read, hit, p.effective_samples);
         let at = |m: u32, c: f64| near(m, c, p.window_px, k);
         let on = offsets.iter().filter(|&&m| at(m, 0.0)).count();
-        if (!e.silhouette || p.contradict_silhouettes)
-            && usable >= p.contradiction_px
-            && contrast >= p.contradiction_contrast * threshold
-            && (on as f64) < p.contradiction_support * read as f64
-        {
+        if p.contradicts(e.silhouette, usable, contrast, threshold, (on, read)) {
             ev.contradicted += 1;
         }
         for m in offsets {
@@ -902,6 +997,7 @@ pub fn measure(view: &WireframeView, img: &GrayView<'_>, threshold: f64, p: &Evi
     if ev.weight > 0.0 {
         ev.support = at0 / ev.weight;
         ev.shifted = plus.max(minus) / ev.weight;
+        (ev.expected_support, ev.support_sd) = expected.mean_sd(ev.weight);
     }
     if ev.edges_accepted(p) {
         measure_continued(&mut ev, view, img, threshold, p);

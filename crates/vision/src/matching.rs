@@ -475,7 +475,7 @@ impl Candidate {
     /// [`crate::evidence::EvidenceParams::null_vertex_matches`] vertex matches, not coplanar (always true at
     /// the floor).
     fn null_vertices_ok(&self, e: &crate::evidence::Evidence, ev: &crate::evidence::EvidenceParams) -> bool {
-        e.vertices_ok(self.matches.len(), ev) && (e.support >= ev.min_support || self.fixes_m)
+        e.vertices_ok(self.matches.len(), ev) && (e.at_the_floor(ev) || self.fixes_m)
     }
 
     /// The gradient support reaches the evidence's floor for `e`: [`crate::evidence::EvidenceParams::min_gradient_support`]

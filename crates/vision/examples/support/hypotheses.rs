@@ -47,10 +47,11 @@ impl<'a> FrontEnd<'a> {
 pub fn verdict(c: &Checked) -> String {
     let ev = c.evidence.unwrap_or_default();
     format!(
-        "refused by [{}]; support {:.2} ratio {:.1} contradicted {} continued {}/{} unexplained {} leaving {} \
+        "refused by [{}]; support {:.2} (floor {:.2}) ratio {:.1} contradicted {} continued {}/{} unexplained {} leaving {} \
          gradient {:.2} matches {} + {} llr {:.1} worst {:.1} against {} offsets {:.1} unconfirmed {} least {:.1}",
         refused_by(c).join(", "),
         ev.support,
+        ev.support_floor(&vision::evidence::EvidenceParams::default()),
         ev.ratio(),
         ev.contradicted,
         ev.continued,

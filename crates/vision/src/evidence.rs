@@ -65,14 +65,23 @@
 //!   must explain everything around it (no continued extension, no leaving segment) and put the rest of its
 //!   wire frame on image edges (the incomplete hypotheses' gradient floor, `min_gradient_support`).
 //!
-//! A hypothesis is **accepted** when its support is at least `min_support`, its contrast ratio at least
+//! The **support floor** ([`Evidence::support_floor`]) is `min_support`, or, when a correct camera is expected
+//! to show less, `support_sd` standard deviations under that expectation, never under `null_support`: a sample
+//! of a real edge part shows a peak at it with the chance `h = q + (1 - q) p0` ([`edge_hit_chance`]; `q` from
+//! the part's face contrast, `p0` its own null), so a correct camera's support is expected at the weighted mean
+//! of `h` over the parts, with the binomial spread of each part's samples ([`ExpectedSupport`]). The face
+//! contrast is read `contrast_px` either side of the edge and the peaks within `window_px`: a near pose whose
+//! edges lie a pixel or two off still reads its faces' contrast, so a high expectation and the floor
+//! `min_support`, while a correct camera on faint edges (faces of like gray, blur) expects, and gets, less.
+//!
+//! A hypothesis is **accepted** when its support is at least the support floor, its contrast ratio at least
 //! `min_ratio`, at most `max_continued` extensions are continued and at most `max_unexplained` segments
 //! inside and `max_leaving` segments leaving the object are unexplained (none continued or leaving with a
 //! weak edge); and, with the null test, its log-likelihood ratio is at least `min_llr` and no missing edge
 //! part's is below `-max_edge_against` (without it: no interior edge is contradicted).
 //!
 //! - **Under the support floor, each edge part against its own null** ([`Evidence::confirmed_by_the_null`]):
-//!   a hypothesis with a support between `null_support` and `min_support` is accepted when every edge part
+//!   a hypothesis with a support between `null_support` and the support floor is accepted when every edge part
 //!   of at least [`MIN_WEAK_SAMPLES`] samples is confirmed against its own null: the chance that the
 //!   clutter and texture measured around it (`p0`) put at least its hits there, on at most
 //!   `effective_samples` independent samples ([`binomial_tail`]), is at most `e^-edge_significance`
@@ -1353,9 +1362,12 @@ pub(crate) mod tests {
     #[test]
     fn under_the_support_floor_only_edges_confirmed_against_their_own_nulls_pass() {
         let p = EvidenceParams::default();
-        // Every edge part confirmed (each at least ln 40 nats against its null), 78% of the samples supported.
+        // Every edge part confirmed (each at least ln 40 nats against its null), 78% of the samples supported
+        // where a correct camera is expected to show 95% (2 sd under it is over the fixed floor: that floor).
         let base = Evidence {
             support: 0.78,
+            expected_support: 0.95,
+            support_sd: 0.02,
             shifted: 0.05,
             weight: 100.0,
             samples: 100,
@@ -1364,6 +1376,7 @@ pub(crate) mod tests {
             least_significance: 5.0,
             ..Evidence::default()
         };
+        assert_eq!(base.support_floor(&p), p.min_support);
         assert!(base.support < p.min_support && base.confirmed_by_the_null(&p) && base.accepted(&p));
         assert!(base.log_nfa(&p) < 0.0 && base.refusal(Some(0.9), 6, &p).is_none());
         // With 5 vertex matches the vertices do not fix the camera: refused, by that test.

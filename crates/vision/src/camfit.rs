@@ -774,6 +774,18 @@ mod tests {
         ((a / (2.0 * sigma2)).try_inverse().unwrap(), sigma2.sqrt())
     }
 
+    /// The cube's edges that [`assert_jacobian_matches_differences`] observes as lines.
+    const LINE_EDGES: [(usize, usize); 5] = [(0, 1), (1, 3), (0, 4), (5, 7), (2, 6)];
+
+    /// The shortest image of [`LINE_EDGES`] in `view`, pixels.
+    fn shortest_line_edge_px(view: &PinholeView) -> f64 {
+        let c = cube_points();
+        LINE_EDGES
+            .iter()
+            .map(|&(a, b)| (view.project(&c[a]).unwrap() - view.project(&c[b]).unwrap()).norm())
+            .fold(f64::INFINITY, f64::min)
+    }
+
     /// The analytic Jacobian of every residual kind (points, segment ends, edge points in runs, the focal
     /// prior) against central differences, at views with skew and unequal focal lengths.
     fn assert_jacobian_matches_differences(view: &PinholeView, noise: f64) {
@@ -787,7 +799,7 @@ mod tests {
             })
             .collect();
         let mut lines = Vec::new();
-        for (a, b) in [(0, 1), (1, 3), (0, 4), (5, 7), (2, 6)] {
+        for (a, b) in LINE_EDGES {
             let (pa, pb) = (view.project(&c[a]).unwrap(), view.project(&c[b]).unwrap());
             let n = nalgebra::Vector2::new(pa.y - pb.y, pb.x - pa.x).normalize();
             for k in 1..4 {
@@ -846,6 +858,11 @@ mod tests {
                 proptest::prop_assert!((num.x - j[(0, k)]).abs() < 1e-4 * (1.0 + num.x.abs()));
                 proptest::prop_assert!((num.y - j[(1, k)]).abs() < 1e-4 * (1.0 + num.y.abs()));
             }
+            // A line's normal turns by `h |J| / len` under a step `h`: on an edge seen end-on (0.03 px long
+            // at f = 200 px) the central difference's truncation error reaches the tolerance, while the
+            // analytic row stays exact (the differences converge to it as `h` shrinks). Edges that an image
+            // could show as lines, a pixel long or more, are the domain of the check.
+            proptest::prop_assume!(shortest_line_edge_px(&view) >= 1.0);
             assert_jacobian_matches_differences(&view, noise);
         }
     }

@@ -401,7 +401,7 @@ fn edge_report(
         return;
     };
     for e in &view.edges {
-        let one = vision::wireframe::WireframeView { edges: vec![*e], vertices: vec![] };
+        let one = vision::wireframe::WireframeView { edges: vec![*e], ..Default::default() };
         let ev = vision::evidence::measure(&one, &g.image, g.threshold, p);
         println!(
             "    edge {}-{} {} {:.0} px: support {:.2} llr {:.1} weight per sample {:.2}",
@@ -441,7 +441,7 @@ fn diagnose(s: &independent::Scene, view: &GrayView<'_>, params: &LocateParams) 
         if err <= 3.0 { "near" } else { "FAR" },
         pose_error(s, &near.cam),
         truth_figures(s, view, front.gradient.threshold),
-        verdict(near)
+        verdict(near, &params.matching.evidence)
     )
 }
 

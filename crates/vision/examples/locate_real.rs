@@ -121,7 +121,7 @@ fn diagnose(model: &Polyhedron, c: &Case, view: &GrayView<'_>, params: &LocatePa
         checked.len(),
         if err <= 4.0 { "NEAR" } else { "FAR" },
         near.cam.intrinsics.fx / c.k.fx,
-        verdict(near)
+        verdict(near, &params.matching.evidence)
     );
     (line, err <= 4.0)
 }

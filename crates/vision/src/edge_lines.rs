@@ -127,22 +127,23 @@ pub struct EdgeLine {
 /// `(position, signed derivative)` per sample with a point.
 fn part_points(
     img: &GrayView<'_>,
-    p0: Point2,
-    p1: Point2,
+    l: &crate::wireframe::Lattice,
     threshold: f64,
     p: &EdgeLineParams,
     skip: impl Fn(Point2) -> bool,
 ) -> (usize, Vec<(Point2, f64)>) {
-    let len = (p1 - p0).norm();
+    // Sampled along the whole part (at most `max_samples`): a clipped part's samples beyond the image find
+    // no point there, as on the whole part.
+    let len = l.length_px;
     let usable = len - 2.0 * p.end_px;
-    let d = (p1 - p0) / len;
+    let d = l.dir;
     let n = nalgebra::Vector2::new(-d.y, d.x);
     let count = (usable.floor() as usize + 1).min(p.max_samples.max(1));
     let k = p.search_px.ceil().max(1.0) as i32;
     let mut tried = 0;
     let mut out = Vec::with_capacity(count);
     for i in 0..count {
-        let q = p0 + d * (p.end_px + usable * (i as f64 + 0.5) / count as f64);
+        let q = l.at(p.end_px + usable * (i as f64 + 0.5) / count as f64);
         if skip(q) {
             continue;
         }
@@ -178,15 +179,16 @@ pub fn edge_lines(
     let cos_tol = p.max_angle_deg.to_radians().cos();
     let mut out: Vec<EdgeLine> = Vec::new();
     for (ei, e) in view.edges.iter().enumerate() {
-        let len = (e.p1 - e.p0).norm();
+        let l = e.lattice();
+        let len = l.length_px;
         if len < p.min_length_px.max(2.0 * p.end_px + 1.0) {
             continue;
         }
-        let d = (e.p1 - e.p0) / len;
+        let d = l.dir;
         let nrm = nalgebra::Vector2::new(-d.y, d.x);
         let skip =
             |q: Point2| parallel_edge_near(view, ei, q, d, p.search_px + crate::edgefit::AMBIGUOUS_MARGIN_PX);
-        let (tried, pts) = part_points(img, e.p0, e.p1, threshold, p, skip);
+        let (tried, pts) = part_points(img, &l, threshold, p, skip);
         let pos = pts.iter().filter(|x| x.1 > 0.0).count();
         let sign = if 2 * pos >= pts.len() { 1.0 } else { -1.0 };
         let pts: Vec<Point2> = pts.iter().filter(|x| x.1 * sign > 0.0).map(|x| x.0).collect();

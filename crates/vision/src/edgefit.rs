@@ -368,16 +368,22 @@ pub fn edge_points_with(
     let v = model.vertices();
     let mut out = Vec::new();
     let k = p.search_px.ceil().max(1.0) as i32;
+    // Only the samples whose profiles can lie in the image are visited: at most one per step along the
+    // image's diagonal for each part, whatever the view.
+    let within = Some(crate::wireframe::image_box((img.width() as u32, img.height() as u32), k as f64 + 3.0));
     for (ei, e) in view.edges.iter().enumerate() {
-        let len = (e.p1 - e.p0).norm();
+        // Sampled along the whole part this one was clipped from (the same samples in the image).
+        let l = e.lattice();
+        let len = l.length_px;
         if len < 2.0 * p.end_px + p.step_px {
             continue;
         }
-        let d = (e.p1 - e.p0) / len;
+        let d = l.dir;
         let n = nalgebra::Vector2::new(-d.y, d.x);
         let samples = ((len - 2.0 * p.end_px) / p.step_px).floor() as usize;
-        for i in 0..=samples {
-            let q = e.p0 + d * (p.end_px + i as f64 * p.step_px);
+        let x = |i: usize| p.end_px + i as f64 * p.step_px;
+        for i in l.indices(samples.saturating_add(1), x, within) {
+            let q = l.at(x(i));
             if p.skip_ambiguous
                 && crate::wireframe::edge_distance(view, ei, q, None) <= p.search_px + AMBIGUOUS_MARGIN_PX
             {

@@ -940,22 +940,27 @@ pub fn measure(view: &WireframeView, img: &GrayView<'_>, threshold: f64, p: &Evi
     let mut ev = Evidence { least_significance: f64::INFINITY, ..Evidence::default() };
     let (mut at0, mut plus, mut minus) = (0.0, 0.0, 0.0);
     let mut expected = ExpectedSupport::default();
+    // Only the samples whose two side reads can lie in the image are visited (the rest are unread anyway).
+    let within =
+        Some(crate::wireframe::image_box((img.width() as u32, img.height() as u32), p.contrast_px + 2.0));
     for (ei, e) in view.edges.iter().enumerate() {
-        let len = (e.p1 - e.p0).norm();
+        // Sampled along the whole part this one was clipped from (the same samples in the image).
+        let l = e.lattice();
+        let len = l.length_px;
         let usable = len - 2.0 * p.end_px;
         if usable < p.step_px {
             continue;
         }
-        let dir = (e.p1 - e.p0) / len;
+        let dir = l.dir;
         let n = nalgebra::Vector2::new(-dir.y, dir.x);
         let count = ((usable / p.step_px).floor() as usize + 1).min(MAX_SAMPLES_PER_EDGE);
-        let pos = |i: usize| e.p0 + dir * (p.end_px + usable * (i as f64 + 0.5) / count as f64);
+        let x = |i: usize| p.end_px + usable * (i as f64 + 0.5) / count as f64;
         let (mut diff, mut at_edge) = (0.0, 0.0);
         let mut read = 0usize;
         let mut offsets = Vec::with_capacity(count);
         let mut null = NullCount::default();
-        for i in 0..count {
-            let q = pos(i);
+        for i in l.indices(count, x, within) {
+            let q = l.at(x(i));
             let (Some(a), Some(b)) =
                 (bilinear(img, q + n * p.contrast_px), bilinear(img, q - n * p.contrast_px))
             else {
@@ -1031,11 +1036,13 @@ fn continued(view: &WireframeView, img: &GrayView<'_>, threshold: f64, p: &Evide
     let k = p.search_px.round().clamp(1.0, MAX_PROFILE_PX as f64) as i32;
     let (mut cont, mut measured) = (0, 0);
     for (i, e) in view.edges.iter().enumerate() {
-        let len = (e.p1 - e.p0).norm();
+        // The whole part's length and direction (a clipped part's ends at a vertex are its own).
+        let l = e.lattice();
+        let len = l.length_px;
         if len < p.contradiction_px {
             continue;
         }
-        let dir = (e.p1 - e.p0) / len;
+        let dir = l.dir;
         let n = nalgebra::Vector2::new(-dir.y, dir.x);
         let ext = p.extension * len;
         let count = ((ext / p.step_px).floor() as usize).clamp(1, MAX_SAMPLES_PER_EDGE);
@@ -1408,6 +1415,7 @@ pub(crate) mod tests {
             p0: Point2::new(u, 20.0),
             p1: Point2::new(u, 140.0),
             silhouette: true,
+            whole: [Point2::new(u, 20.0), Point2::new(u, 140.0)],
         }
     }
 
@@ -1425,8 +1433,8 @@ pub(crate) mod tests {
         let g = GrayView::new(W, H, &img).unwrap();
         let edge = vertical_edge;
         let p = EvidenceParams::default();
-        let both = WireframeView { edges: vec![edge(49.5), edge(53.5)], vertices: vec![] };
-        let weak = WireframeView { edges: vec![edge(49.5)], vertices: vec![] };
+        let both = WireframeView { edges: vec![edge(49.5), edge(53.5)], vertices: vec![], outside: vec![] };
+        let weak = WireframeView { edges: vec![edge(49.5)], vertices: vec![], outside: vec![] };
         // Alone, the weak edge's peaks are hidden by the strong one 4 px away; with the strong edge predicted
         // too, each is judged against its own half of the profile.
         let (eb, ew) = (measure(&both, &g, 2.0, &p), measure(&weak, &g, 2.0, &p));
@@ -1448,7 +1456,9 @@ pub(crate) mod tests {
         let g = GrayView::new(W, H, &img).unwrap();
         let edge = vertical_edge;
         let p = EvidenceParams::default();
-        let one = |u: f64| measure(&WireframeView { edges: vec![edge(u)], vertices: vec![] }, &g, 10.0, &p);
+        let one = |u: f64| {
+            measure(&WireframeView { edges: vec![edge(u)], vertices: vec![], outside: vec![] }, &g, 10.0, &p)
+        };
         // Over the uniform gray: no peak and no step, the edge is missing.
         let flat = one(60.0);
         assert!(flat.worst_edge_llr < -p.max_edge_against && flat.against == 1 && flat.weak == 0, "{flat:?}");
@@ -1472,7 +1482,12 @@ pub(crate) mod tests {
         let g = GrayView::new(W, H, &img).unwrap();
         let p = EvidenceParams::default();
         for u in [120.0, 119.0] {
-            let e = measure(&WireframeView { edges: vec![vertical_edge(u)], vertices: vec![] }, &g, 10.0, &p);
+            let e = measure(
+                &WireframeView { edges: vec![vertical_edge(u)], vertices: vec![], outside: vec![] },
+                &g,
+                10.0,
+                &p,
+            );
             assert!(e.worst_edge.contrast >= p.veto_contrast && e.worst_edge.step < p.veto_contrast, "{e:?}");
             assert!(e.worst_edge_llr < -p.max_edge_against && e.against == 1 && e.weak == 0, "{u}: {e:?}");
             assert!(!e.edges_accepted(&p));

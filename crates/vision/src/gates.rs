@@ -5,6 +5,7 @@
 //! - its focal length is within `[1/max_focal_ratio, max_focal_ratio]` (default 0.5x–2x) of the guess's;
 //! - its principal point lies inside the image;
 //! - every model vertex is in front of it, at least `min_depth_m` (1 mm) from its centre;
+//! - the images of the model's vertices span at most [`MAX_OBJECT_DIAGONALS`] image diagonals;
 //! - the depth of the model's centre of mass is within `[1/max_depth_ratio, max_depth_ratio]` (default 1/3–3)
 //!   of the guess's;
 //! - the viewing direction of the model's centre of mass is within `max_lateral_m` of the guess's, measured at
@@ -48,6 +49,10 @@ impl Default for GateParams {
     }
 }
 
+/// Largest extent of the model's image (the images of its vertices, either axis) a camera may give, in
+/// image diagonals: an object's image many times the image's size is no view of an object in it.
+pub const MAX_OBJECT_DIAGONALS: f64 = 4.0;
+
 /// Why a camera was refused.
 #[derive(Clone, Copy, Debug, PartialEq, thiserror::Error)]
 pub enum GateError {
@@ -67,6 +72,9 @@ pub enum GateError {
     /// A model vertex is behind the camera (or too close).
     #[error("a model vertex is at depth {0:.4} m (behind or at the camera)")]
     Behind(f64),
+    /// The model's image is far larger than the image.
+    #[error("the model's image spans {0:.0} px, more than {MAX_OBJECT_DIAGONALS} image diagonals")]
+    TooLarge(f64),
     /// The object's depth is out of range of the guess's.
     #[error("object at depth {depth:.3} m, not within {ratio}x of the guess's {guess:.3} m")]
     Depth {
@@ -86,6 +94,16 @@ pub enum GateError {
     /// A parameter is not finite.
     #[error("the camera is not finite")]
     NotFinite,
+}
+
+impl GateError {
+    /// The view itself is absurd, whatever the image shows (not finite, behind or too near, a focal length,
+    /// principal point or depth out of range, an image far larger than the image): such a camera is refused
+    /// before its view is scored. A pose turned or moved too far from the guess's is a plausible view of
+    /// something else, scored as any other.
+    pub fn absurd(&self) -> bool {
+        !matches!(self, GateError::Lateral(_) | GateError::Turned(_))
+    }
 }
 
 /// Checks `camera` against the `guess` (module documentation) for `model` seen in a `width x height` image.
@@ -110,12 +128,7 @@ pub fn check(
     if k.cx < -0.5 || k.cx > w - 0.5 || k.cy < -0.5 || k.cy > h - 0.5 {
         return Err(GateError::PrincipalPoint(k.cx, k.cy));
     }
-    for v in model.vertices() {
-        let z = (camera.camera_T_object * v).z;
-        if z.is_nan() || z < params.min_depth_m {
-            return Err(GateError::Behind(z));
-        }
-    }
+    in_range(camera, model, image_size, params)?;
     let c = model.centre_of_mass();
     let (depth, dg) = ((camera.camera_T_object * c).z, (guess.camera_T_object * c).z);
     let ratio = params.max_depth_ratio;
@@ -133,6 +146,34 @@ pub fn check(
         (camera.camera_T_object.rotation.inverse() * guess.camera_T_object.rotation).angle().to_degrees();
     if turn.is_nan() || turn > params.max_turn_deg {
         return Err(GateError::Turned(turn));
+    }
+    Ok(())
+}
+
+/// The tests of [`check`] that need no guess, for a camera before its view is scored: every model vertex at
+/// least `min_depth_m` in front of it, and the model's image at most [`MAX_OBJECT_DIAGONALS`] diagonals of
+/// the `width x height` image.
+pub fn in_range(
+    camera: &PinholeView,
+    model: &Polyhedron,
+    image_size: (u32, u32),
+    params: &GateParams,
+) -> Result<(), GateError> {
+    let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
+    for v in model.vertices() {
+        let z = (camera.camera_T_object * v).z;
+        if z.is_nan() || z < params.min_depth_m {
+            return Err(GateError::Behind(z));
+        }
+        let Some(q) = camera.project(v) else { return Err(GateError::NotFinite) };
+        for (i, c) in [q.x, q.y].into_iter().enumerate() {
+            (lo[i], hi[i]) = (lo[i].min(c), hi[i].max(c));
+        }
+    }
+    let extent = (hi[0] - lo[0]).max(hi[1] - lo[1]).max(0.0);
+    let diagonal = (image_size.0 as f64).hypot(image_size.1 as f64);
+    if extent.is_nan() || extent > MAX_OBJECT_DIAGONALS * diagonal {
+        return Err(GateError::TooLarge(extent));
     }
     Ok(())
 }
@@ -184,5 +225,12 @@ mod tests {
         let mut near = view(800.0, 0.8);
         near.camera_T_object.rotation = nalgebra::UnitQuaternion::from_euler_angles(0.3, 0.0, 0.0);
         assert_eq!(check(&near, &guess, &model, size, &p), Ok(()));
+        // The guess-free tests: a view 100 times the guess's focal length spans 10,000 px (15 image
+        // diagonals are 12,000 px at 4 diagonals: 3,200 px); a vertex 1 nm in front is behind.
+        assert_eq!(in_range(&view(800.0, 0.8), &model, size, &p), Ok(()));
+        assert!(
+            matches!(in_range(&view(1e5, 0.8), &model, size, &p), Err(GateError::TooLarge(x)) if x > 3200.0)
+        );
+        assert!(matches!(in_range(&view(800.0, 1e-9), &model, size, &p), Err(GateError::Behind(_))));
     }
 }

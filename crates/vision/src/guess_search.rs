@@ -37,9 +37,10 @@ pub const WIDE_FOCAL_SIGMA: f64 = 0.01;
 /// Size of the object's predicted image on the coarse search's level, pixels.
 pub const LEVEL_OBJECT_PX: f64 = 64.0;
 
-/// Largest projected object the search starts from, in image diagonals: a guess that puts the object far
-/// beyond the image is not close to any view of it, and its edge samples would grow without bound.
-pub const MAX_OBJECT_DIAGONALS: f64 = 4.0;
+/// Largest projected object the search starts from (and of the variants it scores), in image diagonals: a
+/// view that puts the object far beyond the image is not close to any view of it, and its edge samples would
+/// grow without bound (the gates' bound, [`crate::gates::MAX_OBJECT_DIAGONALS`]).
+pub use crate::gates::MAX_OBJECT_DIAGONALS;
 
 /// Largest half-width of the shift search at a pyramid level, in steps of 2 level pixels (a window of 513
 /// level pixels): the search's work stays bounded whatever the guess's depth and focal length.
@@ -119,6 +120,19 @@ fn level_samples(view: &WireframeView, k: usize) -> LevelSamples {
 
 pub use crate::wireframe::object_px;
 
+/// The edge point search of the guess search's fits: one sample every `step_px`, 3 px left out at each end,
+/// the peak within `search_px` at least `threshold`, parabola sub-pixel, ambiguous samples kept.
+fn edge_search(step_px: f64, search_px: f64, threshold: f64) -> EdgeSearch {
+    EdgeSearch {
+        step_px,
+        search_px,
+        end_px: 3.0,
+        threshold,
+        skip_ambiguous: false,
+        estimator: SubPixel::Parabola,
+    }
+}
+
 /// The guess turned by `r` about the object's centre (camera frame) with its focal length scaled by `s`.
 fn variant(model: &Polyhedron, guess: &PinholeView, r: &UnitQuaternion<f64>, s: f64) -> PinholeView {
     let c = guess.camera_T_object * model.centre_of_mass();
@@ -152,12 +166,15 @@ pub fn rotations(p: &GuessSearch) -> Vec<UnitQuaternion<f64>> {
     rots
 }
 
-/// The guess under every focal scale and rotation searched, with its samples on level `k`.
+/// The guess under every focal scale and rotation searched, with its samples on level `k`; a variant whose
+/// image spans more than `max_px` is left out (its samples: at most one every two level pixels along edges
+/// of at most that length).
 fn variants(
     model: &Polyhedron,
     guess: &PinholeView,
     p: &GuessSearch,
     k: usize,
+    max_px: f64,
 ) -> Vec<(PinholeView, LevelSamples)> {
     let rots = rotations(p);
     let mut out = Vec::new();
@@ -166,6 +183,7 @@ fn variants(
             let cam = variant(model, guess, r, s);
             if let Ok(view) =
                 project_wireframe(model, &cam.intrinsics, &cam.camera_T_object, p.collinear_tol_deg)
+                && object_px(&view) <= max_px
             {
                 out.push((cam, level_samples(&view, k)));
             }
@@ -201,7 +219,7 @@ fn coarse(
     let level_size = ((img.width() / k).max(img.height() / k)) as f64;
     let range = (p.max_shift_m * guess.intrinsics.fx / z / k as f64).min(level_size);
     let steps = ((range / 2.0).ceil() as i32).min(MAX_SHIFT_STEPS);
-    let variants = variants(model, guess, p, k);
+    let variants = variants(model, guess, p, k, MAX_OBJECT_DIAGONALS * diagonal);
     // The maps cover what the shifted samples can reach (and the dilations' and isolation's margins).
     let Some((lo, hi)) = variants
         .iter()
@@ -289,14 +307,7 @@ fn refine_step(
     // range), one sample per 1/120 of the object at the last.
     let per_object = if r > 1.5 { 40.0 } else { 120.0 };
     let step = (object_px(&view) / per_object).max(1.0);
-    let search = EdgeSearch {
-        step_px: step,
-        search_px: r,
-        end_px: 3.0,
-        threshold,
-        skip_ambiguous: false,
-        estimator: SubPixel::Parabola,
-    };
+    let search = edge_search(step, r, threshold);
     let lines = consensus(edge_points(model, &view, img, &search), CONSENSUS_PX);
     if lines.len() < 12 {
         return None;
@@ -323,14 +334,7 @@ pub fn agreement(
         return 0.0;
     };
     let step = (object_px(&view) / 40.0).max(1.0);
-    let search = EdgeSearch {
-        step_px: step,
-        search_px: 1.5,
-        end_px: 3.0,
-        threshold,
-        skip_ambiguous: false,
-        estimator: SubPixel::Parabola,
-    };
+    let search = edge_search(step, 1.5, threshold);
     let samples: f64 = view
         .edges
         .iter()
@@ -512,22 +516,27 @@ fn checked(input: &GuessInput<'_>) -> Vec<(Checked, Candidate)> {
     let mut out = Vec::new();
     for cam in cams {
         let prior = FocalPrior { focal: cam.intrinsics.fx, sigma_log: FOCAL_PRIOR_SIGMA };
-        let Some(mut c) = candidate_at(model, cam, junctions, segments, params) else { continue };
+        let Some(mut c) = candidate_at(model, cam, junctions, segments, image_size, params) else { continue };
         for _ in 0..2 {
             let Some(cam) = final_fit(model, &c, segments, gradient, &prior) else { break };
-            let Some(next) = candidate_at(model, cam, junctions, segments, params) else { break };
+            let Some(next) = candidate_at(model, cam, junctions, segments, image_size, params) else { break };
             c = next;
         }
-        c.measure(model, segments, gradient, params);
+        // The image evidence is not measured for an absurd camera (refused anyway, [`GateError::absurd`]).
+        let gate = crate::gates::check(&c.cam, guess, model, image_size, &params.gates);
+        let measured = gate.err().is_none_or(|e| !e.absurd());
+        if measured {
+            c.measure(model, segments, gradient, params);
+        }
         let ratio = c.cam.intrinsics.fx / guess.intrinsics.fx;
         let (lo, hi) = search_params.focal_range();
         let report = Checked {
             cam: c.cam,
             evidence: c.evidence,
             gradient_support: c.gradient,
-            gate: crate::gates::check(&c.cam, guess, model, image_size, &params.gates),
+            gate,
             focal_ok: (lo..=hi).contains(&ratio),
-            evidence_ok: c.evidence_ok(params),
+            evidence_ok: measured && c.evidence_ok(params),
             vertex_matches: c.matches.len(),
             correspondences: c.matches.len() + c.edges(),
             rms_ok: c.matches.is_empty() || c.rms <= params.max_rms_px,
@@ -583,14 +592,7 @@ fn final_fit(
     prior: &FocalPrior,
 ) -> Option<PinholeView> {
     let step = (object_px(&c.view) / 120.0).max(1.0);
-    let search = EdgeSearch {
-        step_px: step,
-        search_px: 1.5,
-        end_px: 3.0,
-        threshold: gradient.threshold,
-        skip_ambiguous: false,
-        estimator: SubPixel::Parabola,
-    };
+    let search = edge_search(step, 1.5, gradient.threshold);
     let seg_obs: Vec<LineObs> = c.lines.iter().map(|l| l.obs(model, segments)).collect();
     let img = &gradient.image;
     let fit = crate::edgefit::FinalFit { search, huber_px: 1.0, passes: 1, prior: Some(prior) };

@@ -31,7 +31,7 @@ use crate::camfit::{FocalPrior, LineObs, PinholeView, PointObs, fit_view};
 use crate::edgefit::{EdgeSearch, FinalFit, SubPixel, refine};
 use crate::junctions::JunctionKind;
 use crate::segments::{GrayView, Segment};
-use crate::wireframe::{WireframeError, WireframeView, project_wireframe};
+use crate::wireframe::{WireframeError, WireframeView, project_wireframe, project_wireframe_in};
 use estimation::alignment::{AlignInput, AlignOptions, Alignment, CameraModel, align};
 use geometry::camera::Intrinsics;
 use geometry::polyhedron::Polyhedron;
@@ -702,17 +702,20 @@ impl Candidate {
     }
 }
 
-/// The candidate of a given camera: its view, the junctions and segments within `match_tol_px` of it, their
-/// RMS and the segment support (no refit).
+/// The candidate of a given camera: its view (clipped to the `image_size` image), the junctions and segments
+/// within `match_tol_px` of it, their RMS and the segment support (no refit). None, before any scoring, for a
+/// camera outside the gates' range ([`crate::gates::in_range`]).
 pub(crate) fn candidate_at(
     model: &Polyhedron,
     cam: PinholeView,
     junctions: &[ImagePoint],
     segments: &[Segment],
+    image_size: (u32, u32),
     params: &MatchParams,
 ) -> Option<Candidate> {
-    let view =
-        project_wireframe(model, &cam.intrinsics, &cam.camera_T_object, params.collinear_tol_deg).ok()?;
+    crate::gates::in_range(&cam, model, image_size, &params.gates).ok()?;
+    let tol = params.collinear_tol_deg;
+    let view = project_wireframe_in(model, &cam.intrinsics, &cam.camera_T_object, tol, image_size).ok()?;
     let (matches, lines) = correspondences(&view, junctions, segments, params.match_tol_px, params);
     Some(Candidate::scored(model, cam, (segments, junctions), (matches, lines), view, params))
 }
@@ -788,7 +791,8 @@ pub(crate) fn polish(
     if !(moved_ok && matches_ok && sane) {
         return;
     }
-    let Ok(view) = project_wireframe(model, &cam.intrinsics, &cam.camera_T_object, params.collinear_tol_deg)
+    let tol_deg = params.collinear_tol_deg;
+    let Ok(view) = project_wireframe_in(model, &cam.intrinsics, &cam.camera_T_object, tol_deg, image_size)
     else {
         return;
     };
@@ -995,7 +999,8 @@ fn verify(
     };
     let t = params.verify_tol_px;
     let project = |cam: &PinholeView| {
-        project_wireframe(model, &cam.intrinsics, &cam.camera_T_object, params.collinear_tol_deg).ok()
+        let tol = params.collinear_tol_deg;
+        project_wireframe_in(model, &cam.intrinsics, &cam.camera_T_object, tol, image_size).ok()
     };
     for tol in [t, t * 2.0 / 3.0, t * 0.5, params.match_tol_px] {
         let view = project(&cam)?;
@@ -1027,6 +1032,13 @@ fn verify(
     matches.retain(|_| *it.next().unwrap_or(&false));
     let (pts, lobs) = observations(model, segments, &matches, &lines);
     let cam = fit_view(&pts, &lobs, &cam, params.huber_px, 30)?;
+    // An absurd camera (behind, too near, focal length or depth out of the guess's range, an image far larger
+    // than the image) is refused before its view is scored: no sample of it is ever taken.
+    if let Err(e) = crate::gates::check(&cam, guess, model, image_size, &params.gates)
+        && e.absurd()
+    {
+        return None;
+    }
     let view = project(&cam)?;
     let res = |i: usize, p: &Point2| cam.project(&v[i]).map(|q| (q - p).norm()).unwrap_or(f64::INFINITY);
     matches.retain(|(i, p)| res(*i, p) <= tol);
@@ -1122,16 +1134,31 @@ fn associate_lines(
 /// [`SUPPORT_MIN_LENGTH_PX`]), each without [`SUPPORT_END_MARGIN_PX`] at both ends (where segments stop short of a
 /// corner); 0 when no edge part is that long.
 pub fn edge_support(view: &WireframeView, segments: &[Segment], tol: f64) -> f64 {
+    let (on, total, _) = edge_samples(view, segments, tol);
+    if total > 0.0 { on / total } else { 0.0 }
+}
+
+/// [`edge_support`]'s sums: (length on a segment, length of the whole wire frame, samples taken). Only the
+/// samples within `tol` of the segments' box are taken (no other can lie on a segment; the rest count as
+/// unsupported), so the samples taken number at most one per 2 px along that box's diagonal for each part,
+/// whatever the view.
+pub(crate) fn edge_samples(view: &WireframeView, segments: &[Segment], tol: f64) -> (f64, f64, usize) {
     let cos_tol = 5f64.to_radians().cos();
-    let (mut total, mut on) = (0.0, 0.0);
-    for e in &view.edges {
-        let d = e.p1 - e.p0;
-        let full = d.norm();
+    let (lo, hi) = segments.iter().fold(
+        (Point2::new(f64::INFINITY, f64::INFINITY), Point2::new(f64::NEG_INFINITY, f64::NEG_INFINITY)),
+        |(lo, hi), s| (lo.inf(&s.p0).inf(&s.p1), hi.sup(&s.p0).sup(&s.p1)),
+    );
+    let pad = nalgebra::Vector2::repeat(tol.max(0.0) + 1.0);
+    let within = Some((lo - pad, hi + pad));
+    let (mut total, mut on, mut taken) = (0.0, 0.0, 0usize);
+    for e in view.edges.iter().chain(&view.outside) {
+        let l = e.lattice();
+        let full = l.length_px;
         if full < SUPPORT_MIN_LENGTH_PX {
             continue;
         }
-        let dir = d / full;
-        let p0 = e.p0 + dir * SUPPORT_END_MARGIN_PX;
+        let dir = l.dir;
+        let p0 = l.at(SUPPORT_END_MARGIN_PX);
         let len = full - 2.0 * SUPPORT_END_MARGIN_PX;
         let cands: Vec<&Segment> = segments
             .iter()
@@ -1141,9 +1168,12 @@ pub fn edge_support(view: &WireframeView, segments: &[Segment], tol: f64) -> f64
             })
             .collect();
         let n = (len / 2.0).ceil() as usize;
-        for i in 0..n {
+        let range = l.indices(n, |i| SUPPORT_END_MARGIN_PX + len * (i as f64 + 0.5) / n as f64, within);
+        total += (n - range.len()) as f64 * (len / n as f64);
+        for i in range {
             let p = p0 + dir * (len * (i as f64 + 0.5) / n as f64);
             total += len / n as f64;
+            taken += 1;
             let hit = cands.iter().any(|s| {
                 let sd = s.direction();
                 let t = (p.x - s.p0.x) * sd[0] + (p.y - s.p0.y) * sd[1];
@@ -1154,7 +1184,7 @@ pub fn edge_support(view: &WireframeView, segments: &[Segment], tol: f64) -> f64
             }
         }
     }
-    if total > 0.0 { on / total } else { 0.0 }
+    (on, total, taken)
 }
 
 /// Distinct model edges with a matched segment or an edge-point line.
@@ -1187,6 +1217,15 @@ pub struct GradientCheck<'a> {
 /// a component across the edge of at least `threshold` and is within 22.5 degrees of the edge normal. Unlike
 /// [`edge_support`] it also checks edges too short to give a segment. 0 when nothing shows.
 pub fn gradient_support(view: &WireframeView, check: &GradientCheck<'_>) -> f64 {
+    let (on, total, _) = gradient_samples(view, check);
+    if total > 0 { on as f64 / total as f64 } else { 0.0 }
+}
+
+/// [`gradient_support`]'s counts: (samples on an edge, samples of the whole wire frame, samples read). Only
+/// the samples whose 3x3 gradients can be read are (those within 2 px of the image; the rest count as off
+/// an edge), so the samples read number at most one per pixel along the image's diagonal for each part,
+/// whatever the view.
+pub(crate) fn gradient_samples(view: &WireframeView, check: &GradientCheck<'_>) -> (usize, usize, usize) {
     let img = &check.image;
     let (w, h) = (img.width() as isize, img.height() as isize);
     let px = |u: isize, v: isize| img.row(v as usize)[u as usize] as f64;
@@ -1200,25 +1239,27 @@ pub fn gradient_support(view: &WireframeView, check: &GradientCheck<'_>) -> f64 
             - (px(u - 1, v - 1) + 2.0 * px(u, v - 1) + px(u + 1, v - 1));
         Some((gu / 8.0, gv / 8.0))
     };
+    let within = Some(crate::wireframe::image_box((w as u32, h as u32), 2.0));
     let cos_tol = 22.5f64.to_radians().cos();
     let margin = 1.5;
-    let (mut total, mut on) = (0usize, 0usize);
-    for e in &view.edges {
-        let d = e.p1 - e.p0;
-        let len = d.norm();
+    let (mut total, mut on, mut read) = (0usize, 0usize, 0usize);
+    for e in view.edges.iter().chain(&view.outside) {
+        let l = e.lattice();
+        let len = l.length_px;
         if len <= 2.0 * margin + 1.0 {
             continue;
         }
-        let dir = d / len;
+        let dir = l.dir;
         let n = [-dir.y, dir.x];
         let samples = (len - 2.0 * margin).floor() as usize;
         // The pixel step across the edge: along the dominant axis of its normal.
         let step =
             if n[0].abs() >= n[1].abs() { (n[0].signum() as isize, 0) } else { (0, n[1].signum() as isize) };
-        for i in 0..samples {
-            let p = e.p0 + dir * (margin + 0.5 + i as f64);
+        total = total.saturating_add(samples);
+        for i in l.indices(samples, |i| margin + 0.5 + i as f64, within) {
+            let p = l.at(margin + 0.5 + i as f64);
             let (u, v) = (p.x.round() as isize, p.y.round() as isize);
-            total += 1;
+            read += 1;
             let hit = (-1..=1).any(|k| {
                 sobel(u + k * step.0, v + k * step.1).is_some_and(|(gu, gv)| {
                     let across = (gu * n[0] + gv * n[1]).abs();
@@ -1230,7 +1271,7 @@ pub fn gradient_support(view: &WireframeView, check: &GradientCheck<'_>) -> f64 
             }
         }
     }
-    if total > 0 { on as f64 / total as f64 } else { 0.0 }
+    (on, total, read)
 }
 
 #[cfg(test)]
@@ -1381,5 +1422,113 @@ mod tests {
         .normalize();
         segments.push(crate::evidence::tests::stroke(c - d * 0.15 * size, c + d * 0.15 * size));
         assert!(!judged(&segments));
+    }
+
+    /// The drawn box's view with `extra` parts added: each one of the box's edge parts (cycled) carried far
+    /// along its line, 10^back and 10^on times its length beyond its two ends, and turned about its middle
+    /// by `turn` radians, so that parts run through the image, along its edges and wholly outside it.
+    fn far_parts(view: &WireframeView, extra: &[(f64, f64, f64)]) -> WireframeView {
+        let mut whole = view.clone();
+        for (k, &(back, on, turn)) in extra.iter().enumerate() {
+            let e = view.edges[k % view.edges.len()];
+            let mid = e.p0 + (e.p1 - e.p0) * 0.5;
+            let d = nalgebra::Rotation2::new(turn) * (e.p1 - e.p0);
+            let (p0, p1) = (mid - d * (0.5 + 10f64.powf(back)), mid + d * (0.5 + 10f64.powf(on)));
+            whole.edges.push(crate::wireframe::ProjectedEdge { p0, p1, whole: [p0, p1], ..e });
+        }
+        whole
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(32))]
+        /// Clipping is exact: the samplers over a view clipped to the image (plus its margin) read the same
+        /// samples in the image as over the whole view, with the same totals, and every clipped part lies in
+        /// the box.
+        #[test]
+        fn the_samplers_read_the_same_samples_from_a_clipped_view_as_from_the_whole_one(
+            extra in proptest::collection::vec((-1.0f64..9.0, -1.0f64..9.0, -0.6f64..0.6), 1..6),
+        ) {
+            let (model, cam, img, w, h) = crate::edgefit::tests::drawn_box();
+            let g = GradientCheck { image: GrayView::new(w, h, &img).unwrap(), threshold: 10.0 };
+            let view = project_wireframe(&model, &cam.intrinsics, &cam.camera_T_object, 8.0).unwrap();
+            let whole = far_parts(&view, &extra);
+            let clipped = whole.clipped((w as u32, h as u32));
+            prop_assert_eq!(clipped.edges.len() + clipped.outside.len(), whole.edges.len());
+            let margin = crate::wireframe::CLIP_MARGIN_PX;
+            let (lo, hi) = crate::wireframe::image_box((w as u32, h as u32), margin);
+            // Within 1e-3 px (a clipped end is found from the whole part's start, up to 10^9 lengths away).
+            let inside = |p: Point2| {
+                p.x >= lo.x - 1e-3 && p.y >= lo.y - 1e-3 && p.x <= hi.x + 1e-3 && p.y <= hi.y + 1e-3
+            };
+            prop_assert!(clipped.edges.iter().all(|e| inside(e.p0) && inside(e.p1)));
+            prop_assert_eq!(gradient_samples(&whole, &g), gradient_samples(&clipped, &g));
+            let segments: Vec<Segment> =
+                view.edges.iter().map(|e| crate::evidence::tests::stroke(e.p0, e.p1)).collect();
+            prop_assert_eq!(edge_samples(&whole, &segments, 2.0), edge_samples(&clipped, &segments, 2.0));
+            let search = EdgeSearch {
+                step_px: 1.0,
+                search_px: 2.0,
+                end_px: 3.0,
+                threshold: 10.0,
+                skip_ambiguous: false,
+                estimator: SubPixel::Parabola,
+            };
+            let points = |v: &WireframeView| crate::edgefit::edge_points(&model, v, &g.image, &search);
+            prop_assert_eq!(points(&whole), points(&clipped));
+            // The edge evidence of each part alone (its samples; the parallel parts' ranges aside).
+            let p = crate::evidence::EvidenceParams::default();
+            for (a, b) in whole.edges.iter().zip(clipped.edges.iter().chain(&clipped.outside)) {
+                let one = |e: &crate::wireframe::ProjectedEdge| {
+                    let alone = WireframeView { edges: vec![*e], ..WireframeView::default() };
+                    crate::evidence::measure(&alone, &g.image, 10.0, &p)
+                };
+                prop_assert_eq!(one(a), one(b));
+            }
+        }
+    }
+
+    /// The diagnosed runaway, in small: a camera with the house's nearest face 1 nm in front of its centre
+    /// projects edge parts about 10^8 px long. It is refused before its view is scored (`candidate_at`, the
+    /// gates), and the samplers over its view, clipped or not, read at most one sample per pixel (per 2 px)
+    /// along the image's diagonal for each part while their totals still count the whole parts.
+    #[test]
+    fn an_absurd_camera_is_refused_before_scoring_and_its_samples_are_bounded_by_the_image() {
+        let model = Polyhedron::builtin("house").unwrap();
+        let (w, h) = (640u32, 480u32);
+        let zmin = model.vertices().iter().map(|v| v.z).fold(f64::INFINITY, f64::min);
+        let cam = PinholeView {
+            intrinsics: Intrinsics::centred(627.6, w, h),
+            camera_T_object: Pose::translation(0.01, 0.005, 1e-9 - zmin),
+        };
+        let view = project_wireframe(&model, &cam.intrinsics, &cam.camera_T_object, 8.0).unwrap();
+        let longest = view.edges.iter().map(|e| (e.p1 - e.p0).norm()).fold(0.0, f64::max);
+        assert!(longest > 1e8 && longest.is_finite(), "{longest}");
+        assert!(matches!(
+            crate::gates::in_range(&cam, &model, (w, h), &crate::gates::GateParams::default()),
+            Err(crate::gates::GateError::Behind(_))
+        ));
+        assert!(candidate_at(&model, cam, &[], &[], (w, h), &MatchParams::default()).is_none());
+        let img = vec![0u8; (w * h) as usize];
+        let g =
+            GradientCheck { image: GrayView::new(w as usize, h as usize, &img).unwrap(), threshold: 10.0 };
+        let parts = view.edges.len();
+        let diagonal = (w as f64 + 4.0).hypot(h as f64 + 4.0);
+        let clipped = view.clipped((w, h));
+        let (cw, ch) = (
+            w as f64 + 2.0 * crate::wireframe::CLIP_MARGIN_PX,
+            h as f64 + 2.0 * crate::wireframe::CLIP_MARGIN_PX,
+        );
+        assert!(clipped.edges.iter().all(|e| (e.p1 - e.p0).norm() <= cw.hypot(ch) + 1e-6));
+        for v in [&view, &clipped] {
+            let (on, total, read) = gradient_samples(v, &g);
+            assert_eq!(on, 0);
+            assert!(total as f64 > 1e8, "{total}");
+            assert!(read as f64 <= parts as f64 * (diagonal + 1.0), "{read} samples read");
+            let strokes =
+                [crate::evidence::tests::stroke(Point2::new(10.0, 10.0), Point2::new(600.0, 400.0))];
+            let (_, total, taken) = edge_samples(v, &strokes, 2.0);
+            assert!(total > 1e8, "{total}");
+            assert!(taken as f64 <= parts as f64 * (diagonal / 2.0 + 1.0), "{taken} samples taken");
+        }
     }
 }

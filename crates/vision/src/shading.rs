@@ -38,17 +38,22 @@ fn edge_stats(
     img: &GrayView<'_>,
     threshold: f64,
 ) -> Option<([f64; 2], f64)> {
-    let len = (e.p1 - e.p0).norm();
+    // Sampled along the whole part this one was clipped from; only the samples whose side reads can lie in
+    // the image are visited.
+    let l = e.lattice();
+    let len = l.length_px;
     let usable = len - 2.0 * END_PX;
     if usable < 1.0 {
         return None;
     }
-    let d = (e.p1 - e.p0) / len;
+    let d = l.dir;
     let n = nalgebra::Vector2::new(-d.y, d.x);
     let count = (usable.floor() as usize + 1).min(crate::evidence::MAX_SAMPLES_PER_EDGE);
     let (mut sides, mut on, mut read) = ([0.0, 0.0], 0usize, 0usize);
-    for i in 0..count {
-        let q = e.p0 + d * (END_PX + usable * (i as f64 + 0.5) / count as f64);
+    let x = |i: usize| END_PX + usable * (i as f64 + 0.5) / count as f64;
+    let within = Some(crate::wireframe::image_box((img.width() as u32, img.height() as u32), SIDE_PX + 2.0));
+    for i in l.indices(count, x, within) {
+        let q = l.at(x(i));
         let (Some(a), Some(b)) = (bilinear(img, q + n * SIDE_PX), bilinear(img, q - n * SIDE_PX)) else {
             continue;
         };
@@ -96,7 +101,7 @@ pub fn without_unseen_edges(
             })
     };
     let edges = view.edges.iter().enumerate().filter(|(i, _)| !unseen(*i)).map(|(_, e)| *e).collect();
-    WireframeView { edges, vertices: view.vertices.clone() }
+    WireframeView { edges, vertices: view.vertices.clone(), outside: view.outside.clone() }
 }
 
 #[cfg(test)]

@@ -46,6 +46,123 @@ pub struct ProjectedEdge {
     pub p1: Point2,
     /// True when one of the edge's faces is back-facing (an occluding contour).
     pub silhouette: bool,
+    /// The image ends of the whole visible part this part was clipped from ([`WireframeView::clipped`]);
+    /// `[p0, p1]` when it was not clipped. The samplers lay their samples along the whole part and take those
+    /// on this one ([`ProjectedEdge::lattice`]): a clipped part gives the same samples inside the image.
+    pub whole: [Point2; 2],
+}
+
+/// The whole visible part an edge part was clipped from, as its samplers see it: its start, unit direction
+/// and image length, and the span of the (clipped) part along it, pixels from the start.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Lattice {
+    /// Image of the whole part's start, pixels.
+    pub origin: Point2,
+    /// Unit image direction from the start to the end.
+    pub dir: nalgebra::Vector2<f64>,
+    /// Image length of the whole part, pixels.
+    pub length_px: f64,
+    /// The part's span along the whole part, pixels from `origin` (`(0, length_px)` when not clipped).
+    pub span: (f64, f64),
+}
+
+impl Lattice {
+    /// The point `x` pixels along the whole part from its start.
+    pub fn at(&self, x: f64) -> Point2 {
+        self.origin + self.dir * x
+    }
+
+    /// The indices `i` in `0..count` whose sample position `x(i)` (pixels from the start, increasing in `i`)
+    /// lies on the part, and, given `within` (a box `[lo, hi]`, pixels), inside that box too: a range, found
+    /// by bisection (its length is bounded by the part's length, never by `count`).
+    pub fn indices(
+        &self,
+        count: usize,
+        x: impl Fn(usize) -> f64,
+        within: Option<(Point2, Point2)>,
+    ) -> std::ops::Range<usize> {
+        let (mut lo, mut hi) = self.span;
+        if let Some(b) = within {
+            match line_in_box(self.origin, self.dir, b) {
+                Some((a, z)) => (lo, hi) = (lo.max(a), hi.min(z)),
+                None => return 0..0,
+            }
+        }
+        if lo.is_nan() || hi.is_nan() || lo > hi {
+            return 0..0;
+        }
+        let first = partition(count, |i| x(i) < lo);
+        let end = partition(count, |i| x(i) <= hi);
+        first..end.max(first)
+    }
+}
+
+/// The first index in `0..count` where `below` (true then false along the indices) is false.
+fn partition(count: usize, below: impl Fn(usize) -> bool) -> usize {
+    let (mut lo, mut hi) = (0usize, count);
+    while lo < hi {
+        let mid = lo + (hi - lo) / 2;
+        if below(mid) { lo = mid + 1 } else { hi = mid }
+    }
+    lo
+}
+
+/// The parameters `(t0, t1)` (`t0 <= t1`) of the points `origin + t dir` inside the box `[lo, hi]`
+/// (Liang-Barsky); None when the line misses it or a coordinate is not finite.
+fn line_in_box(
+    origin: Point2,
+    dir: nalgebra::Vector2<f64>,
+    (lo, hi): (Point2, Point2),
+) -> Option<(f64, f64)> {
+    let (mut t0, mut t1) = (f64::NEG_INFINITY, f64::INFINITY);
+    for k in 0..2 {
+        let (o, d) = (origin[k], dir[k]);
+        if !(o.is_finite() && d.is_finite()) {
+            return None;
+        }
+        if d == 0.0 {
+            if o < lo[k] || o > hi[k] {
+                return None;
+            }
+            continue;
+        }
+        let (a, b) = ((lo[k] - o) / d, (hi[k] - o) / d);
+        t0 = t0.max(a.min(b));
+        t1 = t1.min(a.max(b));
+    }
+    (t0 <= t1).then_some((t0, t1))
+}
+
+/// How far beyond the image the edge parts of [`WireframeView::clipped`] reach, pixels: beyond the reach of
+/// every sampler's reads across and along an edge (a profile's half-length, a search radius, a contrast
+/// offset, the segment support's tolerance), so that what a sampler reads in the image is the same on the
+/// clipped part as on the whole one.
+pub const CLIP_MARGIN_PX: f64 = 32.0;
+
+/// The box of a `width x height` image grown by `margin` pixels on every side (pixel centres at integers).
+pub fn image_box((width, height): (u32, u32), margin: f64) -> (Point2, Point2) {
+    let lo = Point2::new(-0.5 - margin, -0.5 - margin);
+    (lo, Point2::new(width as f64 - 0.5 + margin, height as f64 - 0.5 + margin))
+}
+
+impl ProjectedEdge {
+    /// The whole part this one was clipped from and this part's span along it. A part whose ends do not lie
+    /// on `whole` (ends moved after the part was made) is its own whole.
+    pub fn lattice(&self) -> Lattice {
+        let own = |[w0, w1]: [Point2; 2]| {
+            let length_px = (w1 - w0).norm();
+            Lattice { origin: w0, dir: (w1 - w0) / length_px, length_px, span: (0.0, length_px) }
+        };
+        if self.whole == [self.p0, self.p1] {
+            return own(self.whole);
+        }
+        let l = own(self.whole);
+        let (a, b) = ((self.p0 - l.origin).dot(&l.dir), (self.p1 - l.origin).dot(&l.dir));
+        let off = |p: Point2| (p - l.origin).perp(&l.dir).abs();
+        let tol = 1e-6 + 1e-9 * l.length_px;
+        let on = off(self.p0).max(off(self.p1)) <= tol && a >= -tol && b <= l.length_px + tol && a <= b;
+        if on { Lattice { span: (a, b), ..l } } else { own([self.p0, self.p1]) }
+    }
 }
 
 /// A model vertex in the image.
@@ -66,6 +183,10 @@ pub struct WireframeView {
     pub edges: Vec<ProjectedEdge>,
     /// Visible vertices with at least one visible edge part ending at them.
     pub vertices: Vec<ProjectedVertex>,
+    /// The visible parts wholly outside the box [`WireframeView::clipped`] keeps (empty spans at their whole
+    /// part's end): never sampled, counted as unsupported by the supports that count every sample of the
+    /// wire frame ([`crate::matching::gradient_support`], [`crate::matching::edge_support`]).
+    pub outside: Vec<ProjectedEdge>,
 }
 
 impl WireframeView {
@@ -80,6 +201,39 @@ impl WireframeView {
         let centre = Point2::new(sx / n, sy / n);
         let radius = self.vertices.iter().map(|v| (v.position - centre).norm()).fold(0.0, f64::max);
         Some(ComponentPrior { vertices: self.vertices.len(), edges: self.edges.len(), centre, radius })
+    }
+
+    /// This view with every edge part clipped to the image of `image_size` grown by [`CLIP_MARGIN_PX`]
+    /// (exactly: each kept part is the piece of its whole part inside that box; `whole` keeps the whole
+    /// part's ends for the samplers' lattices). A part wholly outside goes to [`WireframeView::outside`].
+    /// Every sampler over a clipped view takes at most one sample per step along the box's diagonal for each
+    /// part, whatever the camera.
+    pub fn clipped(&self, image_size: (u32, u32)) -> WireframeView {
+        let b = image_box(image_size, CLIP_MARGIN_PX);
+        let mut out = WireframeView { vertices: self.vertices.clone(), ..WireframeView::default() };
+        for e in self.edges.iter().chain(&self.outside) {
+            let l = e.lattice();
+            let span = line_in_box(l.origin, l.dir, b).map(|(a, z)| (a.max(l.span.0), z.min(l.span.1)));
+            match span {
+                Some((a, z)) if a <= z && l.length_px.is_finite() => {
+                    if (a, z) == l.span {
+                        out.edges.push(*e);
+                        continue;
+                    }
+                    // The clipped ends' 3-D parameters, interpolated in the image (as for the parts of
+                    // [`without_like_faced_silhouettes`]): strictly between the part's own where it was cut,
+                    // so that `s0 == 0` and `s1 == 1` still say that an end is the vertex's image.
+                    let s_at = |x: f64| {
+                        let (t, u) = ((x - l.span.0) / (l.span.1 - l.span.0), e.s1 - e.s0);
+                        e.s0 + u * t.clamp(0.0, 1.0)
+                    };
+                    let (p0, p1) = (l.at(a), l.at(z));
+                    out.edges.push(ProjectedEdge { s0: s_at(a), s1: s_at(z), p0, p1, ..*e });
+                }
+                _ => out.outside.push(ProjectedEdge { p0: e.whole[1], p1: e.whole[1], ..*e }),
+            }
+        }
+        out
     }
 }
 
@@ -105,12 +259,14 @@ pub fn project_wireframe(
 ) -> Result<WireframeView, WireframeError> {
     let nv = model.vertices().len();
     let cam: Vec<Point3> = model.vertices().iter().map(|p| camera_T_object * p).collect();
+    let proj = |p: &Point3| intrinsics.denormalize(p.x / p.z, p.y / p.z);
     for (i, p) in cam.iter().enumerate() {
-        if !(geometry::camera::in_front(p.z) && p.x.is_finite() && p.y.is_finite()) {
+        // A vertex so near the focal plane that its image is not finite is not in front either.
+        let image = proj(p);
+        if !(geometry::camera::in_front(p.z) && image.x.is_finite() && image.y.is_finite()) {
             return Err(WireframeError::BehindCamera(i));
         }
     }
-    let proj = |p: &Point3| intrinsics.denormalize(p.x / p.z, p.y / p.z);
     let planes = face_planes(model, &cam)?;
     let front: Vec<bool> = planes.iter().map(|(_, d)| *d < 0.0).collect();
     let edges = edges_with_faces(model);
@@ -144,11 +300,23 @@ pub fn project_wireframe(
             if s1 == 1.0 {
                 rays[*b].push([p0.x - p1.x, p0.y - p1.y]);
             }
-            view.edges.push(ProjectedEdge { a: *a, b: *b, s0, s1, p0, p1, silhouette });
+            view.edges.push(ProjectedEdge { a: *a, b: *b, s0, s1, p0, p1, silhouette, whole: [p0, p1] });
         }
     }
     view.vertices = vertices(rays, &cam, &proj, collinear_tol_deg.to_radians());
     Ok(view)
+}
+
+/// [`project_wireframe`] clipped to a `width x height` image ([`WireframeView::clipped`]): the view the
+/// matcher's samplers read, bounded by the image whatever the camera.
+pub fn project_wireframe_in(
+    model: &Polyhedron,
+    intrinsics: &Intrinsics,
+    camera_T_object: &Pose,
+    collinear_tol_deg: f64,
+    image_size: (u32, u32),
+) -> Result<WireframeView, WireframeError> {
+    project_wireframe(model, intrinsics, camera_T_object, collinear_tol_deg).map(|v| v.clipped(image_size))
 }
 
 /// Face planes in the camera frame: `n · x = d`, `n` outwards (unit, Newell's normal), `d` the mean over the
@@ -428,10 +596,16 @@ pub fn without_like_faced_silhouettes(faces: &FaceImages, view: &WireframeView) 
             let (t0, t1) = (start as f64 / count as f64, i as f64 / count as f64);
             let at = |t: f64| e.p0 + (e.p1 - e.p0) * t;
             let s_at = |t: f64| e.s0 + (e.s1 - e.s0) * t;
-            kept.push(ProjectedEdge { s0: s_at(t0), s1: s_at(t1), p0: at(t0), p1: at(t1), ..*e });
+            // A piece ending where a clipped part ends keeps the whole part's end (the samplers' lattice).
+            let clipped = e.whole != [e.p0, e.p1];
+            let whole = [
+                if start == 0 && clipped { e.whole[0] } else { at(t0) },
+                if i == count && clipped { e.whole[1] } else { at(t1) },
+            ];
+            kept.push(ProjectedEdge { s0: s_at(t0), s1: s_at(t1), p0: at(t0), p1: at(t1), whole, ..*e });
         }
     }
-    WireframeView { edges: kept, vertices: view.vertices.clone() }
+    WireframeView { edges: kept, vertices: view.vertices.clone(), outside: view.outside.clone() }
 }
 
 /// For each edge part of `view` (the model seen as `faces` says): the model's front faces of the edge on the

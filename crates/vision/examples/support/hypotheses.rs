@@ -43,15 +43,16 @@ impl<'a> FrontEnd<'a> {
     }
 }
 
-/// What the verification said of `c`: the tests that refused it and its evidence's figures, on one line.
-pub fn verdict(c: &Checked) -> String {
+/// What the verification said of `c`: the tests that refused it and its evidence's figures under `p` (the
+/// evidence's tuning in force: its support floor is `p`'s), on one line.
+pub fn verdict(c: &Checked, p: &vision::evidence::EvidenceParams) -> String {
     let ev = c.evidence.unwrap_or_default();
     format!(
         "refused by [{}]; support {:.2} (floor {:.2}) ratio {:.1} contradicted {} continued {}/{} unexplained {} leaving {} \
          gradient {:.2} matches {} + {} llr {:.1} worst {:.1} against {} offsets {:.1} unconfirmed {} least {:.1}",
         refused_by(c).join(", "),
         ev.support,
-        ev.support_floor(&vision::evidence::EvidenceParams::default()),
+        ev.support_floor(p),
         ev.ratio(),
         ev.contradicted,
         ev.continued,

@@ -12,6 +12,7 @@
 use crate::segments::Segment;
 use geometry::Point2;
 use geometry::union_find::UnionFind;
+use nalgebra::{Matrix2, Vector2};
 use thiserror::Error;
 
 /// The shape of a junction.
@@ -52,6 +53,11 @@ pub struct Junction {
     pub through: Vec<usize>,
     /// Root-mean-square distance of `position` to the supporting lines, pixels.
     pub residual: f64,
+    /// The junction's information in units of its segments' end-point variance: `W = Σ n nᵀ / k` over the
+    /// supporting lines (unit normals `n`), `k` the variance of the line at the junction over that at the
+    /// segment's ends ([`extrapolation`]); `s² W⁻¹` is the covariance of `position` when each segment end
+    /// lies off its true line with variance `s²`.
+    pub weight: Matrix2<f64>,
     /// Unit directions of the rays leaving the vertex, sorted by angle `atan2(v, u)`.
     pub rays: Vec<[f64; 2]>,
 }
@@ -440,7 +446,11 @@ fn build(
     }
     let position = Point2::new((a22 * b1 - a12 * b2) / det, (a11 * b2 - a12 * b1) / det);
     let residual =
-        (lines.map(|s| segments[s].signed_distance(&position).powi(2)).sum::<f64>() / count).sqrt();
+        (lines.clone().map(|s| segments[s].signed_distance(&position).powi(2)).sum::<f64>() / count).sqrt();
+    let weight = lines.fold(Matrix2::zeros(), |w, s| {
+        let n = Vector2::from(segments[s].normal);
+        w + n * n.transpose() / extrapolation(&segments[s], &position)
+    });
     let mut rays: Vec<[f64; 2]> = Vec::new();
     for e in &ends {
         let d = segments[e.segment].direction();
@@ -453,7 +463,23 @@ fn build(
     }
     rays.sort_by(|a, b| a[1].atan2(a[0]).total_cmp(&b[1].atan2(b[0])));
     let kind = classify(&rays, params.collinear_tol_deg.to_radians());
-    Some(Junction { position, kind, ends, through, residual, rays })
+    Some(Junction { position, kind, ends, through, residual, weight, rays })
+}
+
+/// The variance of segment `sg`'s fitted line at point `p` over its variance at the segment's ends (never
+/// under one). A line fitted to `N` points spread evenly over length `L`, each off by `σ` across it, has
+/// offset variance `σ²/N` at its centre and slope variance `12 σ² / (N L²)`, so at `u` from the centre along
+/// it `σ²/N (1 + 12 u²/L²)`: `4 σ²/N` at the ends, and the ratio `(1 + 12 u²/L²) / 4`. An error that
+/// displaces the whole line (the edge's own offset) is the same at the junction as at the ends, hence the
+/// floor of one.
+pub fn extrapolation(sg: &Segment, p: &Point2) -> f64 {
+    let len = sg.length();
+    if len <= 1e-9 {
+        return 1.0;
+    }
+    let d = sg.direction();
+    let u = (p.x - 0.5 * (sg.p0.x + sg.p1.x)) * d[0] + (p.y - 0.5 * (sg.p0.y + sg.p1.y)) * d[1];
+    (0.25 * (1.0 + 12.0 * u * u / (len * len))).max(1.0)
 }
 
 /// The type of a junction from its rays sorted by angle.
@@ -648,5 +674,77 @@ mod tests {
         let brute = norm(find_junctions_grid(&segs, &p, 1e9).unwrap());
         assert!(fast.len() > 50);
         assert_eq!(fast, brute);
+    }
+
+    /// A segment fitted (total least squares, [`crate::segments::fit::LineSums`]) to one point per pixel along
+    /// the ray from `v` at angle `deg`, from `gap` to `gap + len` px, each displaced across the ray by `noise`;
+    /// its ends are the first and last points projected on the fitted line.
+    fn fitted(v: [f64; 2], deg: f64, (gap, len): (f64, f64), noise: &[f64]) -> Segment {
+        let (s, c) = deg.to_radians().sin_cos();
+        let pts: Vec<[f64; 2]> = noise
+            .iter()
+            .enumerate()
+            .map(|(k, e)| {
+                let t = gap + len * k as f64 / (noise.len() - 1) as f64;
+                [v[0] + t * c - e * s, v[1] + t * s + e * c]
+            })
+            .collect();
+        let mut sums = crate::segments::fit::LineSums::default();
+        pts.iter().for_each(|p| sums.add(*p));
+        let line = sums.line();
+        let on = |p: [f64; 2]| {
+            let d = line.n[0] * p[0] + line.n[1] * p[1] - line.c;
+            [p[0] - d * line.n[0], p[1] - d * line.n[1]]
+        };
+        seg(on(pts[0]), on(pts[pts.len() - 1]))
+    }
+
+    /// The junction's weight predicts its error (Monte Carlo of two fitted lines): with `s²` the variance of
+    /// the fitted segments' ends about their true lines (measured in the same draws), `eᵀ W e / s²` of the
+    /// junction's error `e` has mean 2 (a chi-square of 2 degrees of freedom) within 8%, for perpendicular
+    /// lines, a 25 degree corner of a 17 px and a 44 px segment (the 1280x960 L-block's vertex 4 in the cells)
+    /// and a 10 px segment ending 3 px before its corner; the plain `Σ n nᵀ` (every line as certain at the
+    /// junction as at its ends) is over 10% high for the latter two.
+    #[test]
+    fn the_junction_weight_predicts_its_error() {
+        use rand::SeedableRng;
+        use rand_distr::{Distribution, Normal};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        let g = Normal::new(0.0, 0.3).unwrap();
+        let v = [200.3, 150.8];
+        for (angle, la, lb, gap) in
+            [(90.0, 40.0, 40.0, 2.0), (25.0, 17.0, 44.0, 1.5), (60.0, 10.0, 80.0, 3.0)]
+        {
+            let trials = 3000;
+            let (mut end2, mut q, mut plain) = (0.0, 0.0, 0.0);
+            for _ in 0..trials {
+                let segs: Vec<Segment> = [(11.0, la), (11.0 + angle, lb)]
+                    .iter()
+                    .map(|&(deg, len): &(f64, f64)| {
+                        let noise: Vec<f64> = (0..=len as usize).map(|_| g.sample(&mut rng)).collect();
+                        fitted(v, deg, (gap, len), &noise)
+                    })
+                    .collect();
+                let j = one(&segs);
+                let e = j.position - Point2::new(v[0], v[1]);
+                q += (e.transpose() * j.weight * e)[0];
+                let a: Matrix2<f64> =
+                    segs.iter().map(|s| Vector2::from(s.normal) * Vector2::from(s.normal).transpose()).sum();
+                plain += (e.transpose() * a * e)[0];
+                for (s, deg) in segs.iter().zip([11.0f64, 11.0 + angle]) {
+                    // Distance of each end to the true line through v at angle deg.
+                    let n = [-deg.to_radians().sin(), deg.to_radians().cos()];
+                    for p in [s.p0, s.p1] {
+                        end2 += (n[0] * (p.x - v[0]) + n[1] * (p.y - v[1])).powi(2);
+                    }
+                }
+            }
+            let s2 = end2 / (4 * trials) as f64;
+            let (q, plain) = (q / (s2 * trials as f64), plain / (s2 * trials as f64));
+            assert!((q - 2.0).abs() < 0.16, "angle {angle}, {la}/{lb} px, gap {gap}: mean {q:.3}");
+            if la < 20.0 {
+                assert!(plain > 2.2, "angle {angle}, {la}/{lb} px, gap {gap}: plain mean {plain:.3}");
+            }
+        }
     }
 }

@@ -179,11 +179,14 @@ pub struct ImagePoint {
     /// The junction's own scatter: the RMS distance of `position` to the lines that meet there, pixels (0
     /// where two lines meet; [`crate::junctions::Junction::residual`]).
     pub spread: f64,
+    /// The junction's information from its own lines, in units of their ends' variance
+    /// ([`crate::junctions::Junction::weight`]).
+    pub weight: nalgebra::Matrix2<f64>,
 }
 
 impl From<&crate::junctions::Junction> for ImagePoint {
     fn from(j: &crate::junctions::Junction) -> Self {
-        Self { position: j.position, kind: j.kind, spread: j.residual }
+        Self { position: j.position, kind: j.kind, spread: j.residual, weight: j.weight }
     }
 }
 
@@ -377,8 +380,9 @@ pub(crate) struct Candidate {
     pub(crate) covariance: Option<nalgebra::SMatrix<f64, 7, 7>>,
     /// The vertex matches fix `M` on their own ([`vertices_fix_m`]).
     pub(crate) fixes_m: bool,
-    /// The spread of each vertex match's junction ([`ImagePoint::spread`]), in the order of `matches`.
-    pub(crate) spreads: Vec<f64>,
+    /// The junction of each vertex match (None when no junction is at its position), in the order of
+    /// `matches`.
+    pub(crate) junctions: Vec<Option<ImagePoint>>,
     /// The residual test of the vertex matches against the segment ends ([`crate::residual_gate::test`]).
     pub(crate) residuals: Option<crate::residual_gate::ResidualTest>,
     /// The least certain visible vertex under `covariance` ([`crate::residual_gate::vertex_risk`]).
@@ -428,7 +432,7 @@ impl Candidate {
         segments: &[Segment],
     ) -> Option<crate::residual_gate::ResidualTest> {
         let lines: Vec<LineObs> = self.lines.iter().map(|l| l.obs(model, segments)).collect();
-        crate::residual_gate::test(model, &self.cam, &self.view, (&self.matches, &self.spreads), &lines)
+        crate::residual_gate::test(model, &self.cam, &self.view, (&self.matches, &self.junctions), &lines)
     }
 
     /// The residual gate's verdict on this candidate ([`MatchParams::residual_gate`]).
@@ -678,8 +682,8 @@ impl Candidate {
         let (rms, line_rms) = residual_rms(model, &cam, segments, &matches, &lines);
         let support = edge_support(&view, segments, params.support_tol_px);
         let fixes_m = vertices_fix_m(model.vertices(), matches.iter().map(|m| m.0));
-        let spread = |p: &Point2| junctions.iter().find(|j| j.position == *p).map_or(0.0, |j| j.spread);
-        let spreads = matches.iter().map(|(_, p)| spread(p)).collect();
+        let at = |p: &Point2| junctions.iter().find(|j| j.position == *p).copied();
+        let junctions = matches.iter().map(|(_, p)| at(p)).collect();
         let mut c = Candidate {
             cam,
             matches,
@@ -693,7 +697,7 @@ impl Candidate {
             view,
             covariance: None,
             fixes_m,
-            spreads,
+            junctions,
             residuals: None,
             risk: None,
         };

@@ -3,15 +3,18 @@
 //! visible vertex) is refused rather than returned.
 //!
 //! **Residual test** ([`test`]). A junction is the least-squares intersection of the segment lines that meet
-//! there ([`crate::junctions`]), so its error is theirs near their ends. Under a correct camera, the matched
-//! segments' end points lie off their edges' images by the segment lines' noise (variance `s²` per end, `ν_l`
-//! = twice the segments, degrees of freedom), and each vertex match `r_i` (junction minus projected vertex)
-//! has the covariance `s² A_i⁻¹`, `A_i = Σ n nᵀ` over the unit normals of the visible edges meeting at the
-//! vertex (two perpendicular edges: `s²` per coordinate; oblique ones: more along their bisector; one
-//! direction only when the edges are nearly parallel, eigenvalues of `A_i` under 0.03 are not counted).
-//! The statistic
+//! there ([`crate::junctions`]), so its error is theirs, extrapolated from their ends to it. Under a correct
+//! camera, the matched segments' end points lie off their edges' images by the segment lines' noise
+//! (variance `s²` per end, `ν_l` = twice the segments, degrees of freedom), and each vertex match `r_i`
+//! (junction minus projected vertex) has the covariance `s² W_i⁻¹`, `W_i = Σ n nᵀ / k` over the unit normals
+//! `n` of the junction's own lines, `k` each line's variance at the junction over that at its ends
+//! ([`crate::junctions::Junction::weight`], [`crate::junctions::extrapolation`]: a short segment whose line
+//! is carried a few pixels to a corner is less certain there; two lines at a narrow angle fix the point
+//! poorly along their bisector). A vertex match with no junction of its own is weighed by the model's edges
+//! at the vertex, `A_i = Σ n nᵀ` over the visible edges meeting there. Directions of `W_i` with eigenvalues
+//! under 0.03 are not counted. The statistic
 //!
-//! `F = (Σ_i r_iᵀ A_i r_i / ν_v) / (Σ_k d_k² / ν_l)`,  `ν_v = Σ_i rank A_i`,
+//! `F = (Σ_i r_iᵀ W_i r_i / ν_v) / (Σ_k d_k² / ν_l)`,  `ν_v = Σ_i rank W_i`,
 //!
 //! is `F(ν_v, ν_l)`-distributed (two independent chi-squares over their degrees of freedom); the camera is
 //! refused when its upper tail probability is under [`ResidualGateParams::false_refusal`]. A junction of three
@@ -34,6 +37,7 @@
 //! shows.
 
 use crate::camfit::{LineObs, PinholeView};
+use crate::matching::ImagePoint;
 use crate::wireframe::WireframeView;
 use geometry::Point2;
 use geometry::polyhedron::Polyhedron;
@@ -48,10 +52,9 @@ const MIN_NORMAL_WEIGHT: f64 = 0.03;
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ResidualGateParams {
-    /// The residual test's false-refusal rate of a correct camera (0, the default: the test is off). With the
-    /// junctions' spread in the vertex noise the renderer's test scenes pass it, but two-line junctions still
-    /// lie up to 0.7 px off on some views (the independent sets lose 5 of 100 correct localizations at 0.005),
-    /// so it stays off here; [`ResidualGateParams::strict`] (0.005) refuses the 3 cm cube's wrong near poses
+    /// The residual test's false-refusal rate of a correct camera (0, the default: the test is off). With each
+    /// junction weighed by its own lines the cells pass it, but blurred two-line corners of the independent
+    /// scenes still lie 0.4-0.55 px off (1 of 109 correct localizations refused at 0.005), so it stays off here; [`ResidualGateParams::strict`] (0.005) refuses the 3 cm cube's wrong near poses
     /// of the default cell (docs/localization.md).
     pub false_refusal: f64,
     /// Largest accepted probability that a visible vertex is off by more than `tolerance_px` under the final
@@ -183,23 +186,25 @@ pub fn f_test_spread(vertex_terms: &[(f64, usize, f64)], end_distances: &[f64]) 
 }
 
 /// The residual test (module documentation) of camera `cam` with its predicted `view`, vertex matches
-/// `matches` (model vertex, junction) with their junctions' spreads (pixels, in the same order; a missing
-/// one counts 0) and matched segments `segments`; None when either side is empty.
+/// `matches` (model vertex, junction position) with their junctions (in the same order; a missing one is
+/// weighed by the model's edges at the vertex, with no spread) and matched segments `segments`; None when
+/// either side is empty.
 pub fn test(
     model: &Polyhedron,
     cam: &PinholeView,
     view: &WireframeView,
-    (matches, spreads): (&[(usize, Point2)], &[f64]),
+    (matches, junctions): (&[(usize, Point2)], &[Option<ImagePoint>]),
     segments: &[LineObs],
 ) -> Option<ResidualTest> {
     let v = model.vertices();
     let mut terms = Vec::with_capacity(matches.len());
     for (k, &(i, p)) in matches.iter().enumerate() {
         let r = p - cam.project(v.get(i)?)?;
-        let a = vertex_normals(view, i);
+        let junction = junctions.get(k).copied().flatten();
+        let (a, spread) = junction.map_or_else(|| (vertex_normals(view, i), 0.0), |j| (j.weight, j.spread));
         let rank = a.symmetric_eigenvalues().iter().filter(|&&x| x > MIN_NORMAL_WEIGHT).count();
         if rank > 0 {
-            terms.push(((r.transpose() * a * r)[0], rank, spreads.get(k).copied().unwrap_or(0.0)));
+            terms.push(((r.transpose() * a * r)[0], rank, spread));
         }
     }
     let mut ends = Vec::with_capacity(2 * segments.len());

@@ -27,7 +27,7 @@
 //! ```
 
 mod edges;
-mod fit;
+pub(crate) mod fit;
 mod nfa;
 
 use geometry::Point2;

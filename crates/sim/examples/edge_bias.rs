@@ -23,7 +23,7 @@ use goal_error::goal_error;
 use sim::scenario::Scenario;
 use sim::simulate::World;
 use vision::camfit::{FocalPrior, PinholeView, fit_view_prior};
-use vision::edgefit::{EdgeSearch, SubPixel, edge_points_with};
+use vision::edgefit::{EdgeSearch, SubPixel, edge_points};
 use vision::segments::GrayView;
 use vision::wireframe::{object_px, project_wireframe};
 
@@ -81,13 +81,12 @@ fn case(sc: &Scenario, shape: &str, yaw: f64, verbose: bool) {
         end_px: 3.0,
         threshold: 8.0,
         skip_ambiguous: true,
-        estimator: SubPixel::Parabola,
+        estimator: match std::env::var("EDGE_BIAS_ESTIMATOR").as_deref() {
+            Ok("centroid") => SubPixel::Centroid,
+            _ => SubPixel::Parabola,
+        },
     };
-    let estimator = match std::env::var("EDGE_BIAS_ESTIMATOR").as_deref() {
-        Ok("centroid") => SubPixel::Centroid,
-        _ => SubPixel::Parabola,
-    };
-    let mut pts = edge_points_with(model, &view, &gray, &search, estimator);
+    let mut pts = edge_points(model, &view, &gray, &search);
     if std::env::var("EDGE_BIAS_SILHOUETTES").is_ok() {
         let v = model.vertices();
         pts.retain(|l| view.edges.iter().any(|e| e.silhouette && v[e.a] == l.a && v[e.b] == l.b));

@@ -20,7 +20,7 @@ use goal_error::goal_error;
 use sim::scenario::Scenario;
 use sim::simulate::World;
 use vision::camfit::{FocalPrior, LineObs, PinholeView, PointObs, fit_view_prior};
-use vision::edgefit::{EdgeSearch, SubPixel, edge_points_with};
+use vision::edgefit::{EdgeSearch, SubPixel, edge_points};
 use vision::segments::{GrayView, SegmentDetector, SegmentParams};
 use vision::wireframe::{WireframeView, object_px, project_wireframe};
 
@@ -91,7 +91,11 @@ fn case(sc: &Scenario, shape: &str, yaw: f64) {
         end_px: 3.0,
         threshold: det.last_threshold(),
         skip_ambiguous: true,
-        estimator: SubPixel::Parabola,
+        estimator: match std::env::var("FIT_VALLEY_ESTIMATOR").as_deref() {
+            Ok("centroid") => SubPixel::Centroid,
+            Ok("recentred") => SubPixel::Recentred,
+            _ => SubPixel::Parabola,
+        },
     };
     let prior = FocalPrior { focal: world.k_guess.fx, sigma_log: 0.1 };
     let v = model.vertices();
@@ -100,13 +104,8 @@ fn case(sc: &Scenario, shape: &str, yaw: f64) {
     let view_of = |c: &PinholeView| -> WireframeView {
         project_wireframe(model, &c.intrinsics, &c.camera_T_object, 8.0).expect("view")
     };
-    let estimator = match std::env::var("FIT_VALLEY_ESTIMATOR").as_deref() {
-        Ok("centroid") => SubPixel::Centroid,
-        Ok("recentred") => SubPixel::Recentred,
-        _ => SubPixel::Parabola,
-    };
-    let around_located = edge_points_with(model, &view_of(&cam), &gray, &search, estimator);
-    let around_truth = edge_points_with(model, &view_of(&truth), &gray, &search, estimator);
+    let around_located = edge_points(model, &view_of(&cam), &gray, &search);
+    let around_truth = edge_points(model, &view_of(&truth), &gray, &search);
     let (around_located, around_truth) =
         match std::env::var("FIT_VALLEY_CONSENSUS").ok().and_then(|v| v.parse::<f64>().ok()) {
             Some(t) => (

@@ -12,7 +12,7 @@
 mod independent;
 
 use vision::camfit::PinholeView;
-use vision::edgefit::{EdgeSearch, SubPixel, edge_points_with};
+use vision::edgefit::{EdgeSearch, SubPixel, edge_points};
 use vision::segments::{GrayView, SegmentDetector};
 use vision::wireframe::{object_px, project_wireframe};
 
@@ -61,10 +61,10 @@ fn measure(s: &independent::Scene, est: SubPixel, acc: &mut [Acc; 2]) {
         end_px: 3.0,
         threshold: det.last_threshold(),
         skip_ambiguous: true,
-        estimator: SubPixel::Parabola,
+        estimator: est,
     };
     let v = s.model.vertices();
-    let pts = edge_points_with(&s.model, &wire, &view, &search, est);
+    let pts = edge_points(&s.model, &wire, &view, &search);
     let centre = wire
         .vertices
         .iter()

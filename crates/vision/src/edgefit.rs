@@ -354,17 +354,6 @@ pub fn edge_points(
     img: &GrayView<'_>,
     p: &EdgeSearch,
 ) -> Vec<LineObs> {
-    edge_points_with(model, view, img, p, p.estimator)
-}
-
-/// [`edge_points`] with the sub-pixel estimator `estimator` in place of the search's.
-pub fn edge_points_with(
-    model: &Polyhedron,
-    view: &WireframeView,
-    img: &GrayView<'_>,
-    p: &EdgeSearch,
-    estimator: SubPixel,
-) -> Vec<LineObs> {
     let v = model.vertices();
     let mut out = Vec::new();
     let k = p.search_px.ceil().max(1.0) as i32;
@@ -383,7 +372,7 @@ pub fn edge_points_with(
             {
                 continue;
             }
-            let Some((off, _)) = edge_peak(img, q, n, d, k, p.threshold, estimator) else {
+            let Some((off, _)) = edge_peak(img, q, n, d, k, p.threshold, p.estimator) else {
                 continue;
             };
             let at = q + n * off;

@@ -1,6 +1,7 @@
 //! Images and what is found in them: the gripper marks, line segments, junctions, matching.
 
 pub mod camfit;
+pub mod edge_ends;
 pub mod edge_lines;
 pub mod edgefit;
 pub mod evidence;

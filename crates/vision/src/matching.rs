@@ -126,6 +126,10 @@ pub struct MatchParams {
     /// Verification by edge evidence along the projected model ([`crate::evidence`]; used when an image is
     /// given to the matcher).
     pub evidence: crate::evidence::EvidenceParams,
+    /// Where the image's edges end against the visible vertices ([`crate::edge_ends`]): with it, under the
+    /// support floor the line matches make up the vertex matches' count when the corners hold (None: the
+    /// vertex matches alone).
+    pub edge_ends: Option<crate::edge_ends::EndParams>,
     /// When no junction hypothesis is verified, search and refine the guess itself against the image's edges
     /// ([`crate::guess_search`]; needs the image).
     pub guess_search: bool,
@@ -162,6 +166,7 @@ impl Default for MatchParams {
             focal_prior_sigma: 0.1,
             verify_focal_prior_sigma: 0.25,
             evidence: crate::evidence::EvidenceParams::default(),
+            edge_ends: Some(crate::edge_ends::EndParams::default()),
             guess_search: true,
             edge_lines: Some(crate::edge_lines::EdgeLineParams::default()),
             residual_gate: crate::residual_gate::ResidualGateParams::default(),
@@ -383,6 +388,9 @@ pub(crate) struct Candidate {
     pub(crate) residuals: Option<crate::residual_gate::ResidualTest>,
     /// The least certain visible vertex under `covariance` ([`crate::residual_gate::vertex_risk`]).
     pub(crate) risk: Option<crate::residual_gate::VertexRisk>,
+    /// Where the image's edges end against the visible vertices ([`crate::edge_ends::edge_ends`]; None
+    /// before [`Candidate::measure`] or with [`MatchParams::edge_ends`] off).
+    pub(crate) ends: Option<crate::edge_ends::EndCheck>,
 }
 
 impl Candidate {
@@ -417,6 +425,7 @@ impl Candidate {
         };
         self.gradient = Some(gradient);
         self.evidence = Some(e);
+        self.ends = params.edge_ends.map(|p| crate::edge_ends::edge_ends(&unseen, &g.image, g.threshold, &p));
         self.residuals = self.residual_test(model, segments);
     }
 
@@ -492,7 +501,17 @@ impl Candidate {
     /// [`crate::evidence::EvidenceParams::null_vertex_matches`] vertex matches, not coplanar (always true at
     /// the floor).
     fn null_vertices_ok(&self, e: &crate::evidence::Evidence, ev: &crate::evidence::EvidenceParams) -> bool {
-        e.vertices_ok(self.matches.len(), ev) && (e.at_the_floor(ev) || self.fixes_m)
+        let vertices = e.vertices_ok(self.matches.len(), ev) && (e.at_the_floor(ev) || self.fixes_m);
+        vertices || self.lines_fix_m(ev)
+    }
+
+    /// Under the support floor the line matches make up the count of [`Self::null_vertices_ok`]: the vertex
+    /// and line matches number at least [`crate::evidence::EvidenceParams::null_vertex_matches`], and the
+    /// image's edges end at every visible vertex ([`crate::edge_ends::EndCheck::corners_hold`]): what pins
+    /// the camera along its edges where the vertex matches alone do not.
+    fn lines_fix_m(&self, ev: &crate::evidence::EvidenceParams) -> bool {
+        self.matches.len() + self.edges() >= ev.null_vertex_matches
+            && self.ends.is_some_and(|x| x.corners_hold())
     }
 
     /// The gradient support reaches the evidence's floor for `e`: [`crate::evidence::EvidenceParams::min_gradient_support`]
@@ -696,6 +715,7 @@ impl Candidate {
             spreads,
             residuals: None,
             risk: None,
+            ends: None,
         };
         c.residuals = c.residual_test(model, segments);
         c

@@ -14,7 +14,8 @@
 //! `EVIDENCE_MAX_UNEXPLAINED=n`, `EVIDENCE_MAX_LEAVING=n` set
 //! `MatchParams::evidence`'s acceptance limits; `LOCATE_DIAG=1` classifies every failure by the guess search's
 //! hypotheses: none within 3 px of the truth, or the tests that refused the nearest one); `EDGE_LINES=0` turns
-//! off the line matches from edge points (`MatchParams::edge_lines`); `LOCATE_RECALL=1` adds the guess
+//! off the line matches from edge points (`MatchParams::edge_lines`), `EDGE_ENDS=0` the edge ends
+//! (`MatchParams::edge_ends`: the vertex matches alone under the support floor); `LOCATE_RECALL=1` adds the guess
 //! search's recall per set: the scenes (undistorted guesses) where one of its refined hypotheses puts every
 //! visible vertex within 3 px of its true image, before any verification (`RECALL_HYPOTHESES=n`, `RECALL_STARTS=n`,
 //! `RECALL_ROTATION_DEG=x`, `RECALL_ENERGY_RADIUS=n`, `RECALL_ENERGY_FACTOR=x` set the search's tuning for
@@ -216,6 +217,9 @@ fn params_from_env() -> LocateParams {
     }
     if std::env::var("EDGE_LINES").is_ok_and(|v| v == "0") {
         params.matching.edge_lines = None;
+    }
+    if std::env::var("EDGE_ENDS").is_ok_and(|v| v == "0") {
+        params.matching.edge_ends = None;
     }
     params
 }

@@ -8,7 +8,17 @@
 //! through the returned `camera_matrix` against its true image.
 //!
 //! Environment: `CROSS=1` looks for every model in the scenes of the other objects instead (every success is
-//! wrong); `LOCATE_ONLY=name` one object; `LOCATE_DEBUG=1` prints every failure and wrong result.
+//! wrong); `LOCATE_ONLY=name` one object; `LOCATE_DEBUG=1` prints every failure and wrong result; `EDGE_ENDS=0`
+//! turns off the edge ends (`MatchParams::edge_ends`: the vertex matches alone under the support floor).
+
+/// The default parameters, with `EDGE_ENDS=0`'s override.
+fn params() -> LocateParams {
+    let mut p = LocateParams::default();
+    if std::env::var("EDGE_ENDS").is_ok_and(|v| v == "0") {
+        p.matching.edge_ends = None;
+    }
+    p
+}
 
 #[path = "../tests/support/locate_scene.rs"]
 #[allow(missing_docs)]
@@ -57,7 +67,7 @@ fn table(n: u64, only: Option<String>) {
             let (model, sc, guess, k_guess) = (&case.model, &case.scene, case.guess, case.k_guess);
             let img = GrayView::new(scene::W, scene::H, &sc.pixels).unwrap();
             let t0 = cpu_ms();
-            let params = LocateParams::default();
+            let params = params();
             let res = locate(&img, model, &k_guess, &guess, &params);
             times.push(cpu_ms() - t0);
             let proj = |p: &geometry::Point3| case.project(p);
@@ -153,7 +163,7 @@ fn cross(n: u64) {
                 let case = locate_scene::case(other, seed);
                 let img = GrayView::new(scene::W, scene::H, &case.scene.pixels).unwrap();
                 // The guess: the other object's guessed pose (where the object is) for this model.
-                let res = locate(&img, &model, &case.k_guess, &case.guess, &LocateParams::default());
+                let res = locate(&img, &model, &case.k_guess, &case.guess, &params());
                 tried += 1;
                 if let Ok(l) = res {
                     wrong += 1;

@@ -451,9 +451,9 @@ pub fn search(
 pub struct Checked {
     /// The verified camera (refined, refitted to its matches).
     pub cam: PinholeView,
-    /// Its edge evidence.
+    /// Its edge evidence (None when not measured: a cheaper test refused it, in the search of [`match_guess`]).
     pub evidence: Option<Evidence>,
-    /// Its gradient support ([`crate::matching::gradient_support`]).
+    /// Its gradient support ([`crate::matching::gradient_support`]; None when not measured).
     pub gradient_support: Option<f64>,
     /// The sanity gates' verdict.
     pub gate: Result<(), GateError>,
@@ -476,6 +476,24 @@ impl Checked {
     pub fn accepted(&self) -> bool {
         self.gate.is_ok() && self.focal_ok && self.evidence_ok && self.rms_ok && self.counts_ok
     }
+
+    /// The tests that refused it.
+    fn failed(&self) -> usize {
+        [self.gate.is_ok(), self.focal_ok, self.evidence_ok, self.rms_ok, self.counts_ok]
+            .iter()
+            .filter(|ok| !**ok)
+            .count()
+    }
+}
+
+/// The index of the nearest of the refused hypotheses `all`: the one that failed the fewest tests, ties to
+/// the best supported (None when `all` is empty).
+pub fn nearest(all: &[Checked]) -> Option<usize> {
+    let shown = |c: &Checked| c.evidence.map_or(0.0, |e| e.support);
+    (0..all.len()).min_by(|&a, &b| {
+        let (a, b) = (&all[a], &all[b]);
+        a.failed().cmp(&b.failed()).then(shown(b).total_cmp(&shown(a)))
+    })
 }
 
 /// What the junction-free hypotheses are built from and checked against: the model, the guess and what the
@@ -502,10 +520,14 @@ pub struct GuessInput<'a> {
 /// wire frame ([`crate::matching`]), refitted to them and to every edge point within 1.5 px, and checked
 /// ([`Checked`]); in the coarse search's order.
 pub fn check_hypotheses(input: &GuessInput<'_>) -> Vec<Checked> {
-    checked(input).into_iter().map(|c| c.0).collect()
+    checked(input, false).into_iter().map(|c| c.0).collect()
 }
 
-fn checked(input: &GuessInput<'_>) -> Vec<(Checked, Candidate)> {
+/// [`check_hypotheses`] with the candidates; when `lazy`, a hypothesis the gates, the focal range, the vertex
+/// RMS or the counts refuse is not measured further (its `evidence` and `gradient_support` None, its
+/// `evidence_ok` true: the evidence did not refuse it), which leaves every verdict of [`Checked::accepted`]
+/// as it is.
+fn checked(input: &GuessInput<'_>, lazy: bool) -> Vec<(Checked, Candidate)> {
     let GuessInput { model, guess, junctions, segments, gradient, params, search: search_params } = *input;
     let image_size = (gradient.image.width() as u32, gradient.image.height() as u32);
     let cams = search(model, guess, &gradient.image, gradient.threshold, search_params);
@@ -518,22 +540,28 @@ fn checked(input: &GuessInput<'_>) -> Vec<(Checked, Candidate)> {
             let Some(next) = candidate_at(model, cam, junctions, segments, params) else { break };
             c = next;
         }
-        c.measure(model, segments, gradient, params);
+        c.measure_edge_lines(gradient, params);
         let ratio = c.cam.intrinsics.fx / guess.intrinsics.fx;
         let (lo, hi) = search_params.focal_range();
-        let report = Checked {
+        let mut report = Checked {
             cam: c.cam,
-            evidence: c.evidence,
-            gradient_support: c.gradient,
+            evidence: None,
+            gradient_support: None,
             gate: crate::gates::check(&c.cam, guess, model, image_size, &params.gates),
             focal_ok: (lo..=hi).contains(&ratio),
-            evidence_ok: c.evidence_ok(params),
+            evidence_ok: true,
             vertex_matches: c.matches.len(),
             correspondences: c.matches.len() + c.edges(),
             rms_ok: c.matches.is_empty() || c.rms <= params.max_rms_px,
             counts_ok: c.matches.len() + c.edges() >= params.min_matches.max(6)
                 && c.matches.len() >= search_params.min_vertex_matches,
         };
+        if !lazy || report.accepted() {
+            c.measure_evidence(model, segments, gradient, params);
+            report.evidence = c.evidence;
+            report.gradient_support = c.gradient;
+            report.evidence_ok = c.evidence_ok(params);
+        }
         out.push((report, c));
     }
     out
@@ -548,9 +576,22 @@ pub fn match_guess(input: &GuessInput<'_>) -> Option<Localization> {
 /// [`match_guess`], or, when no hypothesis is accepted, every hypothesis with what each test said (the
 /// reason of the failure).
 pub fn match_guess_checked(input: &GuessInput<'_>) -> Result<Localization, Vec<Checked>> {
-    let all = checked(input);
+    let mut all = checked(input, true);
     if !all.iter().any(|c| c.0.accepted()) {
-        return Err(all.into_iter().map(|c| c.0).collect());
+        let mut reports: Vec<Checked> = all.iter().map(|c| c.0.clone()).collect();
+        // The nearest is named with its evidence measured: an unmeasured one counts its evidence as passed,
+        // so measuring it can only make it farther.
+        while let Some(i) = nearest(&reports).filter(|&i| reports[i].evidence.is_none()) {
+            let GuessInput { model, segments, gradient, params, .. } = *input;
+            let c = &mut all[i].1;
+            c.measure_evidence(model, segments, gradient, params);
+            let r = &mut reports[i];
+            (r.evidence, r.gradient_support, r.evidence_ok) = (c.evidence, c.gradient, c.evidence_ok(params));
+            if r.evidence.is_none() {
+                break;
+            }
+        }
+        return Err(reports);
     }
     let Some(mut best) =
         all.into_iter().filter(|c| c.0.accepted()).max_by(|a, b| a.1.shown().total_cmp(&b.1.shown()))
@@ -669,6 +710,59 @@ mod tests {
         let off = agreement(&model, &moved, &g, 10.0, 8.0);
         assert!(at_truth > 0.9, "agreement at the truth {at_truth:.2}");
         assert!(off < 0.5, "agreement 5 px off {off:.2}");
+    }
+
+    #[test]
+    fn the_lazy_checks_give_the_verdicts_of_measuring_every_hypothesis() {
+        let (model, truth, img, w, h) = crate::edgefit::tests::drawn_box();
+        let g = GrayView::new(w, h, &img).unwrap();
+        let mut det = crate::segments::SegmentDetector::new(Default::default()).unwrap();
+        let segments = det.detect(&g);
+        let gradient = GradientCheck { image: g, threshold: det.last_threshold() };
+        let found = crate::junctions::find_junctions(&segments, &Default::default()).unwrap();
+        let junctions: Vec<ImagePoint> = found.iter().map(ImagePoint::from).collect();
+        let turn = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), 4f64.to_radians());
+        let guess = variant(&model, &shifted(&model, &truth, 9.0, -6.0), &turn, 1.1);
+        let params = MatchParams::default();
+        // By default, and with more vertex matches needed than the box has, so that the counts refuse all.
+        for need in [0, 9] {
+            let search = GuessSearch { min_vertex_matches: need, ..GuessSearch::default() };
+            let input = GuessInput {
+                model: &model,
+                guess: &guess,
+                junctions: &junctions,
+                segments: &segments,
+                gradient: &gradient,
+                params: &params,
+                search: &search,
+            };
+            let (all, lazy) = (checked(&input, false), checked(&input, true));
+            assert_eq!(all.len(), lazy.len());
+            assert!(!all.is_empty());
+            let mut skipped = 0;
+            for ((a, ca), (l, cl)) in all.iter().zip(&lazy) {
+                assert_eq!(a.accepted(), l.accepted());
+                assert_eq!(
+                    (a.gate, a.focal_ok, a.rms_ok, a.counts_ok),
+                    (l.gate, l.focal_ok, l.rms_ok, l.counts_ok)
+                );
+                assert_eq!(ca.edges(), cl.edges());
+                if l.evidence.is_some() {
+                    assert_eq!(
+                        (a.evidence, a.gradient_support, a.evidence_ok),
+                        (l.evidence, l.gradient_support, l.evidence_ok)
+                    );
+                } else {
+                    assert!(!a.accepted());
+                    skipped += 1;
+                }
+            }
+            if need > 0 {
+                assert_eq!(skipped, lazy.len(), "a hypothesis the counts refuse was measured");
+            } else {
+                assert!(all.iter().any(|a| a.0.accepted()), "no hypothesis accepted");
+            }
+        }
     }
 
     #[test]

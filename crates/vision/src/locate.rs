@@ -156,14 +156,7 @@ pub enum RefusedBy {
 impl Refused {
     /// The nearest of the refused hypotheses `all` from `guess` (None when there is none).
     pub fn nearest(all: &[Checked], guess: &PinholeView, params: &MatchParams) -> Option<Self> {
-        let failed = |c: &Checked| {
-            [c.gate.is_ok(), c.focal_ok, c.evidence_ok, c.rms_ok, c.counts_ok]
-                .iter()
-                .filter(|ok| !**ok)
-                .count()
-        };
-        let shown = |c: &Checked| c.evidence.map_or(0.0, |e| e.support);
-        let c = all.iter().min_by(|a, b| failed(a).cmp(&failed(b)).then(shown(b).total_cmp(&shown(a))))?;
+        let c = &all[crate::guess_search::nearest(all)?];
         let ev = c.evidence.unwrap_or_default();
         let (lo, hi) = GuessSearch::default().focal_range();
         let reason = if let Err(e) = c.gate {

@@ -399,9 +399,27 @@ impl Candidate {
         g: &GradientCheck<'_>,
         params: &MatchParams,
     ) {
+        self.measure_edge_lines(g, params);
+        self.measure_evidence(model, segments, g, params);
+    }
+
+    /// The edge lines of [`Candidate::measure`] alone (what [`Candidate::edges`] counts), measured in `g`'s
+    /// image.
+    pub(crate) fn measure_edge_lines(&mut self, g: &GradientCheck<'_>, params: &MatchParams) {
         self.edge_lines = params.edge_lines.map_or_else(Vec::new, |p| {
             crate::edge_lines::edge_lines(&self.view, &g.image, g.threshold, params.match_tol_px, &p)
         });
+    }
+
+    /// The rest of [`Candidate::measure`]: the edge evidence, the gradient support and the residual test
+    /// (none of them reads the edge lines).
+    pub(crate) fn measure_evidence(
+        &mut self,
+        model: &Polyhedron,
+        segments: &[Segment],
+        g: &GradientCheck<'_>,
+        params: &MatchParams,
+    ) {
         // The edges the model predicts to show no contrast are no evidence either way; nor, for a hypothesis
         // that explains every image edge around it, are the creases between two faces of one gray
         // ([`crate::shading`]).
@@ -562,15 +580,25 @@ pub fn match_model_seeded(
             continue;
         };
         if let Some(g) = gradient {
-            c.measure(model, segments, g, params);
+            c.measure_edge_lines(g, params);
         }
         let n_edges = c.edges();
         let sane = crate::gates::check(&c.cam, &guess, model, image_size, &params.gates).is_ok();
-        let others = sane
-            && c.evidence_ok(params)
+        let cheap = sane
             && c.matches.len() >= need
             && c.matches.len() + n_edges >= params.min_matches.max(6)
             && c.rms <= params.max_rms_px;
+        // The edge evidence is measured only where it can decide (the cheaper tests passed) or is reported
+        // (the best refused hypothesis's support): the same verdicts as measuring every hypothesis.
+        let measure = |c: &mut Candidate| {
+            if let Some(g) = gradient {
+                c.measure_evidence(model, segments, g, params);
+            }
+        };
+        if cheap {
+            measure(&mut c);
+        }
+        let others = cheap && c.evidence_ok(params);
         let gate = c.gate(params);
         if let (true, Err(refusal)) = (others, gate) {
             refused = refused.or(Some(MatchError::Residuals {
@@ -581,6 +609,9 @@ pub fn match_model_seeded(
         }
         if !(others && gate.is_ok()) {
             if (c.matches.len(), n_edges) > (best_fail.0, best_fail.1) {
+                if !cheap {
+                    measure(&mut c);
+                }
                 best_fail = (c.matches.len(), n_edges, c.shown(), c.rms);
             }
             continue;

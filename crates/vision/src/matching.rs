@@ -579,44 +579,10 @@ pub fn match_model_seeded(
         let Some(mut c) = verify(model, &guess, &pairs, junctions, segments, image_size, params) else {
             continue;
         };
-        if let Some(g) = gradient {
-            c.measure_edge_lines(g, params);
-        }
-        let n_edges = c.edges();
-        let sane = crate::gates::check(&c.cam, &guess, model, image_size, &params.gates).is_ok();
-        let cheap = sane
-            && c.matches.len() >= need
-            && c.matches.len() + n_edges >= params.min_matches.max(6)
-            && c.rms <= params.max_rms_px;
-        // The edge evidence is measured only where it can decide (the cheaper tests passed) or is reported
-        // (the best refused hypothesis's support): the same verdicts as measuring every hypothesis.
-        let measure = |c: &mut Candidate| {
-            if let Some(g) = gradient {
-                c.measure_evidence(model, segments, g, params);
-            }
-        };
-        if cheap {
-            measure(&mut c);
-        }
-        let others = cheap && c.evidence_ok(params);
-        let gate = c.gate(params);
-        if let (true, Err(refusal)) = (others, gate) {
-            refused = refused.or(Some(MatchError::Residuals {
-                refusal: Box::new(refusal),
-                vertex_matches: c.matches.len(),
-                edge_matches: n_edges,
-            }));
-        }
-        if !(others && gate.is_ok()) {
-            if (c.matches.len(), n_edges) > (best_fail.0, best_fail.1) {
-                if !cheap {
-                    measure(&mut c);
-                }
-                best_fail = (c.matches.len(), n_edges, c.shown(), c.rms);
-            }
+        let ctx = (model, &guess, segments, gradient, image_size);
+        let Some(score) = judge_seed(&mut c, ctx, params, &mut best_fail, &mut refused) else {
             continue;
-        }
-        let score = (c.matches.len() + n_edges) as f64 + 4.0 * c.shown();
+        };
         let dist = (c.cam.camera_T_object.rotation.inverse() * camera_T_object_guess.rotation).angle();
         accepted.push((score, dist, c));
     }
@@ -632,6 +598,63 @@ pub fn match_model_seeded(
         }
     };
     first_gated(model, accepted, polish_fit, not_verified, params)
+}
+
+/// The junction path's tests of one verified candidate `c` (model, guess, segments, gradient and image size
+/// in `ctx`): its score when every test passes; else None, with the best refused hypothesis `best_fail`
+/// (vertex matches, matched edges, support, RMS) and the first residual-gate refusal `refused` updated. The
+/// edge lines are measured only where they count (the correspondence test, the best refused hypothesis) and
+/// the edge evidence only where it can decide (the cheaper tests passed) or is reported (the best refused
+/// hypothesis's support): the same verdicts and figures as measuring every hypothesis.
+fn judge_seed(
+    c: &mut Candidate,
+    (model, guess, segments, gradient, image_size): (
+        &Polyhedron,
+        &PinholeView,
+        &[Segment],
+        Option<&GradientCheck<'_>>,
+        (u32, u32),
+    ),
+    params: &MatchParams,
+    best_fail: &mut (usize, usize, f64, f64),
+    refused: &mut Option<MatchError>,
+) -> Option<f64> {
+    let need = params.min_vertex_matches.max(3);
+    let sane = crate::gates::check(&c.cam, guess, model, image_size, &params.gates).is_ok();
+    let without_edges = sane && c.matches.len() >= need && c.rms <= params.max_rms_px;
+    // Fewer vertex matches than the best refused hypothesis's cannot replace it, whatever its edges.
+    if let Some(g) = gradient.filter(|_| without_edges || c.matches.len() >= best_fail.0) {
+        c.measure_edge_lines(g, params);
+    }
+    let n_edges = c.edges();
+    let cheap = without_edges && c.matches.len() + n_edges >= params.min_matches.max(6);
+    let measure = |c: &mut Candidate| {
+        if let Some(g) = gradient {
+            c.measure_evidence(model, segments, g, params);
+        }
+    };
+    if cheap {
+        measure(c);
+    }
+    let others = cheap && c.evidence_ok(params);
+    let gate = c.gate(params);
+    if let (true, Err(refusal)) = (others, gate) {
+        *refused = refused.take().or(Some(MatchError::Residuals {
+            refusal: Box::new(refusal),
+            vertex_matches: c.matches.len(),
+            edge_matches: n_edges,
+        }));
+    }
+    if !(others && gate.is_ok()) {
+        if (c.matches.len(), n_edges) > (best_fail.0, best_fail.1) {
+            if !cheap {
+                measure(c);
+            }
+            *best_fail = (c.matches.len(), n_edges, c.shown(), c.rms);
+        }
+        return None;
+    }
+    Some((c.matches.len() + n_edges) as f64 + 4.0 * c.shown())
 }
 
 /// The best accepted hypothesis refined by `polish_fit` (the final fit) and passed by the residual gate; when

@@ -118,16 +118,38 @@ pub(crate) fn derivative_profile(
         }
         return Some(());
     }
-    out[..m].fill(0.0);
-    let mut reads = [0.0f64; (2 * MAX_SHARED_PROFILE + 2) as usize];
-    for t in [-1.0, 0.0, 1.0] {
-        let (c, kf, line) = (q + d * t, k as f64, &mut reads[..m + 1]);
+    // A short profile's reads on a short buffer: zeroing the longest one's 64 values took a `memset` per
+    // profile.
+    if m < SHORT_PROFILE_READS {
+        shared_profile::<SHORT_PROFILE_READS>(img, q, (n, d), k, &mut out[..m])
+    } else {
+        shared_profile::<{ (2 * MAX_SHARED_PROFILE + 2) as usize }>(img, q, (n, d), k, &mut out[..m])
+    }
+}
+
+/// Reads of the buffer of a short profile of [`derivative_profile`] (up to 7 px either side).
+const SHORT_PROFILE_READS: usize = 16;
+
+/// [`derivative_profile`]'s shared reads into `out` (`2 k + 1` values, `2 k + 2 <= N`): the three lines'
+/// differences summed from 0 in order, then divided by 3.
+fn shared_profile<const N: usize>(
+    img: &GrayView<'_>,
+    q: Point2,
+    (n, d): (nalgebra::Vector2<f64>, nalgebra::Vector2<f64>),
+    k: i32,
+    out: &mut [f64],
+) -> Option<()> {
+    let mut reads = [0.0f64; N];
+    for (i, t) in [-1.0, 0.0, 1.0].into_iter().enumerate() {
+        let (c, kf, line) = (q + d * t, k as f64, &mut reads[..out.len() + 1]);
         line_reads(img, c, n, kf, line)?;
-        for (j, o) in out[..m].iter_mut().enumerate() {
-            *o += reads[j + 1] - reads[j];
+        for (j, o) in out.iter_mut().enumerate() {
+            // `0.0 + x` is not `x` for `x = -0.0`: the first line adds to 0 as the others add to it.
+            let base = if i == 0 { 0.0 } else { *o };
+            *o = base + (reads[j + 1] - reads[j]);
         }
     }
-    out[..m].iter_mut().for_each(|o| *o /= 3.0);
+    out.iter_mut().for_each(|o| *o /= 3.0);
     Some(())
 }
 
@@ -508,7 +530,8 @@ pub(crate) mod tests {
 
     /// One image test per line gives the same profile, bit for bit, as testing every read, and None exactly
     /// where a read leaves the image: random points over the whole image and beyond its borders (a padded
-    /// stride too), every direction, offsets 0-31 px.
+    /// stride too), every direction, offsets 0-31 px (the short and the long read buffer), into a profile
+    /// buffer that starts as NaN (every value is written).
     #[test]
     fn line_reads_equal_the_read_by_read_profile_bit_for_bit() {
         let (w, h, stride) = (53usize, 41usize, 60usize);

@@ -242,11 +242,20 @@ mod tests {
         let edges = (0..4)
             .map(|i| {
                 let j = (i + 1) % 4;
-                ProjectedEdge { a: i, b: j, s0: 0.0, s1: 1.0, p0: c[i], p1: c[j], silhouette: true }
+                ProjectedEdge {
+                    a: i,
+                    b: j,
+                    s0: 0.0,
+                    s1: 1.0,
+                    p0: c[i],
+                    p1: c[j],
+                    silhouette: true,
+                    whole: [c[i], c[j]],
+                }
             })
             .collect();
         let vertices = (0..4).map(|i| ProjectedVertex { index: i, position: c[i], kind: None }).collect();
-        WireframeView { edges, vertices }
+        WireframeView { edges, vertices, outside: Vec::new() }
     }
 
     /// The square's corners, vertex 0 moved by `dx` along edge 0.

@@ -590,7 +590,8 @@ pub fn match_guess_checked(input: &GuessInput<'_>) -> Result<Localization, Vec<C
         let mut reports: Vec<Checked> = all.iter().map(|c| c.0.clone()).collect();
         // The nearest is named with its evidence measured: an unmeasured one counts its evidence as passed,
         // so measuring it can only make it farther.
-        let unmeasured = |r: &Checked| r.evidence.is_none() && r.gate.as_ref().err().is_none_or(|e| !e.absurd());
+        let unmeasured =
+            |r: &Checked| r.evidence.is_none() && r.gate.as_ref().err().is_none_or(|e| !e.absurd());
         while let Some(i) = nearest(&reports).filter(|&i| unmeasured(&reports[i])) {
             let GuessInput { model, segments, gradient, params, .. } = *input;
             let c = &mut all[i].1;

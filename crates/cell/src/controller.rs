@@ -198,7 +198,7 @@ impl Controller {
             servo: Self::servo_for(&config, phase, goal, intrinsics, marks)?,
             grasp: Self::servo_for(&config, Phase::Grasp, goals.grasp, intrinsics, marks)?,
             observer: Observer::new(&config.marks, config.max_lost_frames).map_err(CellError::Marks)?,
-            pose_tracker: AnyPoseTracker::new(config.pose_tracker),
+            pose_tracker: AnyPoseTracker::new(config.pose_tracker, config.servo.noise_px),
             config,
             goals,
             intrinsics,

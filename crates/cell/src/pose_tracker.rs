@@ -24,10 +24,13 @@ pub enum AnyPoseTracker {
 }
 
 impl AnyPoseTracker {
-    /// A fresh tracker of the given kind.
-    pub fn new(kind: PoseTrackerKind) -> Self {
+    /// A fresh tracker of the given kind for 4 marks with pixel noise `sigma_px` (per coordinate; the
+    /// paraperspective tracker's restart test follows it, `ParaperspectiveTracker::for_noise`).
+    pub fn new(kind: PoseTrackerKind, sigma_px: f64) -> Self {
         match kind {
-            PoseTrackerKind::Paraperspective => Self::Paraperspective(ParaperspectiveTracker::default()),
+            PoseTrackerKind::Paraperspective => {
+                Self::Paraperspective(ParaperspectiveTracker::for_noise(sigma_px, 4))
+            }
             PoseTrackerKind::GaussNewton => Self::GaussNewton(GaussNewtonTracker::default()),
         }
     }

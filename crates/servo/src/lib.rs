@@ -29,7 +29,8 @@ pub use keepout::{Corridor, Intrusion, KeepOut, OrientedBox, Plane};
 pub use path::{PosePath, smoothstep};
 pub use pose_filter::PoseFilter;
 pub use pose_noise::{
-    STOP_CONFIDENCE, STOP_Z, frames_for_pose_std, frames_for_pose_tolerance, norm_quantile, pose_covariance,
+    RESTART_FALSE_RATE, RESTART_FLOOR_PX, STOP_CONFIDENCE, STOP_Z, frames_for_pose_std,
+    frames_for_pose_tolerance, norm_quantile, pose_covariance, residual_rms_quantile, restart_rms_px,
 };
 pub use predictor::{PredictorError, SmithPredictor};
 pub use safety::{StepError, check_image, check_state, decelerate_to_rest, steps_to_rest};

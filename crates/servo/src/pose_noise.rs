@@ -14,6 +14,10 @@
 //! across the optical axis, one well observed about it) `‖δ_r‖` exceeds twice its RMS in about 2% of runs.
 //! The stop asks instead that the [`STOP_CONFIDENCE`] quantile of `‖δ‖` be within the tolerance
 //! ([`norm_quantile`], [`frames_for_pose_tolerance`]).
+//!
+//! The same noise sets the pose tracker's restart test ([`restart_rms_px`]): a correct fit of `n` marks
+//! leaves a residual `Σ|rᵢ|² ~ σ² χ²_{2n−6}` (first order), so a fixed threshold on its RMS restarts correct
+//! fits at a rate that grows with `σ`; the gate on the χ² quantile keeps the rate at [`RESTART_FALSE_RATE`].
 
 use crate::control::LeastSquares;
 use geometry::{Mat6, Vec6};
@@ -67,6 +71,36 @@ pub fn norm_quantile(cov: &Mat6, offset: usize, z: f64) -> f64 {
     (c * k * w * w * w).sqrt()
 }
 
+/// The probability per frame with which the restart gate ([`restart_rms_px`]) refuses a correct pose fit:
+/// 1e-7, about 1e-3 over a run of the 1 px coplanar square's noise bound (8,468 frames, docs/servo.md).
+pub const RESTART_FALSE_RATE: f64 = 1e-7;
+
+/// The smallest restart threshold (RMS px over the marks): the estimator's default
+/// (`PoseOptions::fallback_rms_px`), an allowance for the marks' model errors (hand-eye, focal length),
+/// which the noise does not account for. It rules for `σ ≤ 0.70` px on 4 marks.
+pub const RESTART_FLOOR_PX: f64 = 2.0;
+
+/// The RMS reprojection error (pixels, over `marks` points) above which the tracker restarts from scratch:
+/// the larger of [`RESTART_FLOOR_PX`] and the `1 − false_rate` quantile of a correct fit's residual,
+/// `σ √(χ²_{2n−6}(1 − false_rate) / n)` (σ the pixel noise per coordinate, 6 pose parameters fitted). A
+/// correct fit passes it with probability `1 − false_rate` or more; without residual degrees of freedom
+/// (`marks ≤ 3`), or for a σ or rate out of range, the floor.
+pub fn restart_rms_px(sigma_px: f64, marks: usize, false_rate: f64) -> f64 {
+    residual_rms_quantile(sigma_px, marks, false_rate).max(RESTART_FLOOR_PX)
+}
+
+/// The `1 − rate` quantile of a correct pose fit's RMS residual over `marks` points (pixels), `σ
+/// √(χ²_{2n−6}(1 − rate) / n)`; 0 without residual degrees of freedom or for a σ or rate out of range.
+pub fn residual_rms_quantile(sigma_px: f64, marks: usize, rate: f64) -> f64 {
+    use statrs::distribution::{ChiSquared, ContinuousCDF};
+    let dof = (2 * marks).saturating_sub(6);
+    let valid = sigma_px.is_finite() && sigma_px > 0.0 && rate > 0.0 && rate < 1.0;
+    match ChiSquared::new(dof as f64) {
+        Ok(chi2) if valid && dof > 0 => sigma_px * (chi2.inverse_cdf(1.0 - rate) / marks as f64).sqrt(),
+        _ => 0.0,
+    }
+}
+
 /// The frames of averaging `m` after which the [`STOP_Z`]-quantiles of the pose's translation and rotation
 /// errors are `tol_m` and `tol_rad` (the grasp tolerance), from one frame's covariance `cov`: the quantile
 /// of `Σ/m` is that of `Σ` over `√m`, so `m = max((q_t / tol_m)², (q_r / tol_rad)²)`; infinite for a zero
@@ -82,7 +116,7 @@ mod tests {
     use crate::jacobian::{image_jacobian, project_marks};
     use crate::tracking::{GaussNewtonTracker, PoseTracker};
     use estimation::pose::CheckedIntrinsics;
-    use geometry::{Intrinsics, Pose, Vec3};
+    use geometry::{Intrinsics, Point3, Pose, Vec3};
     use nalgebra::{Translation3, UnitQuaternion, Vector2};
     use rand::SeedableRng;
     use rand_distr::{Distribution, Normal};
@@ -120,6 +154,75 @@ mod tests {
         assert!((rr / tr_r - 1.0).abs() < 0.08, "rotation: {rr} against {tr_r}");
         let frames = frames_for_pose_std(&cov, 0.5e-3, 0.05f64.to_radians());
         assert!((frames - (tr_t / 0.25e-6).max(tr_r / 0.05f64.to_radians().powi(2))).abs() < 1e-9 * frames);
+    }
+
+    #[test]
+    fn the_restart_gate_is_the_chi_square_quantile() {
+        // Two residual degrees of freedom (4 marks): the χ²₂ quantile in closed form, −2 ln α; four (5
+        // marks): the survival function e^{−x/2} (1 + x/2) equals α there.
+        for alpha in [1e-2, 1e-4, RESTART_FALSE_RATE] {
+            let gate = restart_rms_px(10.0, 4, alpha);
+            assert!((gate - 10.0 * (-2.0 * alpha.ln() / 4.0).sqrt()).abs() < 1e-9 * gate, "{alpha}: {gate}");
+            let x = (restart_rms_px(10.0, 5, alpha) / 10.0).powi(2) * 5.0;
+            let survival = (-x / 2.0).exp() * (1.0 + x / 2.0);
+            assert!((survival / alpha - 1.0).abs() < 1e-6, "{alpha}: {survival}");
+        }
+        // The floor: low noise, no residual degrees of freedom, bad input.
+        assert_eq!(restart_rms_px(0.5, 4, RESTART_FALSE_RATE), RESTART_FLOOR_PX);
+        assert_eq!(restart_rms_px(0.70, 4, RESTART_FALSE_RATE), RESTART_FLOOR_PX);
+        assert!(restart_rms_px(0.71, 4, RESTART_FALSE_RATE) > RESTART_FLOOR_PX);
+        assert_eq!(restart_rms_px(5.0, 3, 1e-3), RESTART_FLOOR_PX);
+        assert_eq!(restart_rms_px(f64::NAN, 4, 1e-3), RESTART_FLOOR_PX);
+        assert_eq!(restart_rms_px(5.0, 4, 0.0), RESTART_FLOOR_PX);
+        assert_eq!(residual_rms_quantile(5.0, 3, 1e-3), 0.0);
+    }
+
+    #[test]
+    fn the_restart_gate_refuses_correct_fits_at_its_rate() {
+        // Monte Carlo: the estimator's warm-tracked fits of noisy frames (the coplanar 10 cm square parallel
+        // to the image at 0.5 m, the 1 px square's goal; the default marks turned), the fraction whose
+        // residual exceeds the χ²₂ quantile at rate α. At 0.25 px (first order) it is α (binomial: within
+        // 4.5 standard deviations); at 1 and 3 px it is at most α: the fit absorbs more of the noise than
+        // first order says on the square (0.155 instead of 0.2 at 1 px, 0.07 at 3 px), so the gate refuses
+        // fewer correct fits than it states.
+        let k = Intrinsics::centred(800.0, 640, 480);
+        let square = [0.05, -0.05].map(|x| [0.05, -0.05].map(|y| Point3::new(x, y, -0.08)));
+        let square = [square[0][0], square[1][0], square[1][1], square[0][1]];
+        let turned = Pose::from_parts(
+            Translation3::new(0.02, -0.01, 0.7),
+            UnitQuaternion::from_scaled_axis(Vec3::new(0.2, -0.1, 0.3)),
+        );
+        let facing = Pose::from_parts(Translation3::new(0.0, 0.0, 0.58), UnitQuaternion::identity());
+        let cases = [(square, facing), (testkit::servo_frame::default_marks(), turned)];
+        let n = 20_000;
+        let options = estimation::pose::PoseOptions { fallback_rms_px: f64::INFINITY, ..Default::default() };
+        for (case, (marks, truth)) in cases.iter().enumerate() {
+            let clean = project_marks(&k, truth, marks).unwrap();
+            for sigma in [0.25, 1.0, 3.0] {
+                let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(17 + case as u64);
+                let noise = Normal::new(0.0, sigma).unwrap();
+                let rms: Vec<f64> = (0..n)
+                    .map(|_| {
+                        let s =
+                            clean.map(|p| p + Vector2::new(noise.sample(&mut rng), noise.sample(&mut rng)));
+                        estimation::pose::track_with_options(&k, marks, &s, truth, &options)
+                            .unwrap()
+                            .reprojection_rms_px
+                    })
+                    .collect();
+                for alpha in [0.2, 0.05, 0.01, 0.002] {
+                    let quantile = residual_rms_quantile(sigma, 4, alpha);
+                    assert!(restart_rms_px(sigma, 4, alpha) >= quantile);
+                    let refused = rms.iter().filter(|&&r| r > quantile).count() as f64;
+                    let (mean, sd) = (alpha * n as f64, (alpha * (1.0 - alpha) * n as f64).sqrt());
+                    let what = format!("case {case}, σ {sigma}, α {alpha}: {refused} against {mean}");
+                    assert!(refused < mean + 4.5 * sd, "{what}");
+                    if sigma < 0.5 {
+                        assert!(refused > mean - 4.5 * sd, "{what}");
+                    }
+                }
+            }
+        }
     }
 
     #[test]

@@ -148,6 +148,17 @@ impl Default for ParaperspectiveTracker {
     }
 }
 
+impl ParaperspectiveTracker {
+    /// The default tracker with the restart test following the pixel noise: `fallback_rms_px` the gate
+    /// [`crate::restart_rms_px`] for `sigma_px` (pixels per coordinate) on `marks` marks at
+    /// [`crate::RESTART_FALSE_RATE`] per frame.
+    pub fn for_noise(sigma_px: f64, marks: usize) -> Self {
+        let mut t = Self::default();
+        t.options.fallback_rms_px = crate::restart_rms_px(sigma_px, marks, crate::RESTART_FALSE_RATE);
+        t
+    }
+}
+
 fn estimator_error(e: &PoseError) -> TrackError {
     match e {
         PoseError::NoConvergence { rms_px } => TrackError::Lost { rms_px: *rms_px },

@@ -3,8 +3,9 @@
 //! the number of object points.
 //!
 //! `cargo run --release -p servograsp-sim --example servo_accuracy -- [noise|alignment] [SEEDS] [--verbose]
-//! [--noise-px SIGMA]` from the repository root (both sections and 20 seeds when not given; the noise
-//! section at the scenarios' 0.5 px unless `--noise-px` says otherwise).
+//! [--noise-px SIGMA] [--first-seed S] [--scenario NAME]` from the repository root (both sections and 20
+//! seeds when not given; the noise section at the scenarios' 0.5 px unless `--noise-px` says otherwise, from
+//! seed 100 unless `--first-seed` says otherwise, over every standard scenario unless `--scenario` names one).
 
 use sim::scenario::GoalSource;
 use sim::simulate::run;
@@ -13,7 +14,15 @@ use sim::simulate::run;
 mod standard;
 use standard::{GraspErrors, SCENARIOS, lateral_mm, load, mm, percentile};
 
-fn noise(seeds: u64, verbose: bool, sigma: Option<f64>) {
+/// What the noise section runs: the seeds from `first_seed`, the scenarios (all when `only` is None).
+struct NoiseRun<'a> {
+    seeds: u64,
+    first_seed: u64,
+    only: Option<&'a str>,
+}
+
+fn noise(run_on: &NoiseRun, verbose: bool, sigma: Option<f64>) {
+    let (seeds, first_seed) = (run_on.seeds, run_on.first_seed);
     let shown = sigma.map_or("0.5".to_string(), |s| s.to_string());
     println!(
         "Default mode, {shown} px noise on the marks, exact goal image, {seeds} noise seeds per scenario:"
@@ -23,12 +32,12 @@ fn noise(seeds: u64, verbose: bool, sigma: Option<f64>) {
         "| scenario | converged | final image error (px): median / max | grasp translation (mm): median / max | depth (mm): median / max | lateral (mm): median / max | rotation (deg): median / max | iterations: median |"
     );
     println!("|---|---|---|---|---|---|---|---|");
-    for name in SCENARIOS {
+    for name in SCENARIOS.iter().filter(|n| run_on.only.is_none_or(|o| o == **n)) {
         let (mut e, mut t, mut d, mut l, mut r, mut it) = (vec![], vec![], vec![], vec![], vec![], vec![]);
         let mut ok = 0;
         for seed in 0..seeds {
             let mut sc = load(name);
-            sc.camera.seed = 100 + seed;
+            sc.camera.seed = first_seed + seed;
             if let Some(s) = sigma {
                 sc.camera.noise_px = s;
             }
@@ -40,7 +49,7 @@ fn noise(seeds: u64, verbose: bool, sigma: Option<f64>) {
             if verbose {
                 eprintln!(
                     "{name} seed {}: {} {} it, image {:.3} px, {:.2} mm (depth {:.2}), {:.3} deg",
-                    100 + seed,
+                    first_seed + seed,
                     o.report.stop_reason,
                     o.report.iterations,
                     o.report.final_image_error_px,
@@ -137,12 +146,16 @@ fn main() {
 /// The sections named in `args` (all when none is), over the seeds `args` gives.
 fn tables(args: &[String]) {
     let verbose = args.iter().any(|a| a == "--verbose");
-    let sigma_at = args.iter().position(|a| a == "--noise-px");
-    let sigma = sigma_at.and_then(|i| args.get(i + 1)).and_then(|a| a.parse::<f64>().ok());
+    let at = |flag: &str| args.iter().position(|a| a == flag);
+    let valued = [at("--noise-px"), at("--first-seed"), at("--scenario")];
+    let value = |i: Option<usize>| i.and_then(|i| args.get(i + 1));
+    let sigma = value(valued[0]).and_then(|a| a.parse::<f64>().ok());
+    let first_seed = value(valued[1]).and_then(|a| a.parse::<u64>().ok()).unwrap_or(100);
+    let only = value(valued[2]).map(String::as_str);
     let args: Vec<&String> = args
         .iter()
         .enumerate()
-        .filter(|(i, _)| sigma_at.is_none_or(|s| *i != s && *i != s + 1))
+        .filter(|(i, _)| valued.iter().flatten().all(|s| *i != *s && *i != s + 1))
         .map(|p| p.1)
         .collect();
     let seeds = args.iter().find_map(|a| a.parse::<u64>().ok());
@@ -151,7 +164,7 @@ fn tables(args: &[String]) {
     let want = |s: &str| named.is_empty() || named.iter().any(|a| a.as_str() == s);
     if want("noise") {
         println!("### noise\n");
-        noise(seeds.unwrap_or(20), verbose, sigma);
+        noise(&NoiseRun { seeds: seeds.unwrap_or(20), first_seed, only }, verbose, sigma);
         println!();
     }
     if want("alignment") {

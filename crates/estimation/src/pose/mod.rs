@@ -697,12 +697,14 @@ fn track_off_warm_path<const N: usize>(
     }
     let cands = solve_candidates(intrinsics, model, image, options)?;
     let best = cands.best().ok_or_else(|| no_solution(&cands, N))?;
-    // Among solutions that fit about as well as the best, the one nearest the previous pose.
+    // Among solutions that fit about as well as the best, the one nearest the previous pose; not one that
+    // the test below refuses (an unconverged fit above the threshold) while another passes it.
     let limit = rms(best.refined.sse, N) + options.ambiguity_rms_px;
     let prev_pose = previous_camera_T_model;
+    let acceptable = |c: &Candidate| c.refined.converged || rms(c.refined.sse, N) <= options.fallback_rms_px;
     let chosen = cands
         .iter()
-        .filter(|c| rms(c.refined.sse, N) <= limit)
+        .filter(|c| rms(c.refined.sse, N) <= limit && acceptable(c))
         .min_by(|a, b| {
             let da = geometry::se3::distance(&a.refined.pose.to_pose(), prev_pose).0;
             let db = geometry::se3::distance(&b.refined.pose.to_pose(), prev_pose).0;

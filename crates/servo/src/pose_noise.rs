@@ -228,14 +228,22 @@ mod tests {
     #[test]
     fn the_wilson_hilferty_quantile_is_near_the_exact_chi_square_quantile() {
         use statrs::distribution::{ChiSquared, ContinuousCDF};
-        // An isotropic block of variance v per axis: ‖ε‖² = v χ²₃ exactly (k = 3, c = v); Satterthwaite's
-        // k spans 1 (one dominant axis) to 3. The quantile of ‖ε‖² against statrs' inverse CDF at 0.999.
-        for i in 0..=40 {
-            let k = 1.0 + 0.05 * i as f64;
-            let exact = ChiSquared::new(k).unwrap().inverse_cdf(STOP_CONFIDENCE);
-            let a = 2.0 / (9.0 * k);
-            let wh = k * (1.0 - a + STOP_Z * a.sqrt()).powi(3);
-            assert!((wh / exact - 1.0).abs() < 0.031, "k = {k}: {wh} against {exact}");
+        // Blocks of eigenvalues (1, b, 0) and (1, 1, b): Satterthwaite's k = (tr S)² / tr S² spans 1 (one
+        // dominant axis) to 3 (isotropic), c = tr S² / tr S. The square of `norm_quantile` at 0.999 against c
+        // times statrs' inverse χ²_k CDF there.
+        for i in 0..=20 {
+            let b = 0.05 * i as f64;
+            for eig in [[1.0, b, 0.0], [1.0, 1.0, b]] {
+                let mut cov = Mat6::zeros();
+                for (j, e) in eig.iter().enumerate() {
+                    cov[(j, j)] = *e;
+                }
+                let (tr, tr2) = (eig.iter().sum::<f64>(), eig.iter().map(|e| e * e).sum::<f64>());
+                let (k, c) = (tr * tr / tr2, tr2 / tr);
+                let exact = c * ChiSquared::new(k).unwrap().inverse_cdf(STOP_CONFIDENCE);
+                let wh = norm_quantile(&cov, 0, STOP_Z).powi(2);
+                assert!((wh / exact - 1.0).abs() < 0.031, "k = {k}: {wh} against {exact}");
+            }
         }
         let mut cov = Mat6::zeros();
         cov.fixed_view_mut::<3, 3>(0, 0).fill_with_identity();

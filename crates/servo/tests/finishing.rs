@@ -6,15 +6,14 @@ mod common;
 
 use common::{marks, servo_towards};
 use geometry::{Intrinsics, Point2, Pose, Vec6, se3};
-use rand::{RngExt, SeedableRng};
+use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
+use rand_distr::Distribution;
 use servo::*;
 
-/// A standard normal sample (Box–Muller).
+/// A standard normal sample.
 fn gauss(rng: &mut ChaCha8Rng) -> f64 {
-    let u1: f64 = rng.random_range(f64::MIN_POSITIVE..1.0);
-    let u2: f64 = rng.random_range(0.0..1.0);
-    (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).cos()
+    rand_distr::StandardNormal.sample(rng)
 }
 
 struct End {

@@ -7,6 +7,7 @@ use geometry::{Intrinsics, Point2, Point3, Pose, Vec3};
 use nalgebra::{Translation3, UnitQuaternion};
 use rand::RngExt;
 use rand_chacha::ChaCha8Rng;
+use rand_distr::Distribution;
 
 /// The reference camera: f = 800 px, 640×480, principal point at the image centre.
 pub fn camera() -> Intrinsics {
@@ -36,11 +37,9 @@ pub fn cube_points(rng: &mut ChaCha8Rng, n: usize, h: f64) -> Vec<Point3> {
         .collect()
 }
 
-/// A standard normal sample (Box–Muller), unitless.
+/// A standard normal sample (`rand_distr::StandardNormal`, the unit `rand_distr::Normal`), unitless.
 pub fn gaussian(rng: &mut ChaCha8Rng) -> f64 {
-    let u1: f64 = rng.random_range(f64::EPSILON..1.0);
-    let u2: f64 = rng.random_range(0.0..1.0);
-    (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).cos()
+    rand_distr::StandardNormal.sample(rng)
 }
 
 /// A uniformly random unit vector (rejection sampling in the unit ball).

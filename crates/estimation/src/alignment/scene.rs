@@ -9,6 +9,7 @@ use super::AlignInput;
 use geometry::{Intrinsics, Point2, Point3, Pose, ProjectiveCamera, Vec3};
 use rand::{Rng, RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use rand_distr::Distribution;
 
 /// Parameters of a synthetic scene.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -72,10 +73,7 @@ pub fn tetrahedral_marks() -> Vec<Point3> {
 }
 
 fn gaussian(rng: &mut impl Rng) -> f64 {
-    // Box–Muller.
-    let u1: f64 = rng.random_range(f64::EPSILON..1.0);
-    let u2: f64 = rng.random();
-    (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+    rand_distr::StandardNormal.sample(rng)
 }
 
 fn random_unit(rng: &mut impl Rng) -> Vec3 {

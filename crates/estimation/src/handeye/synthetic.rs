@@ -11,6 +11,7 @@ use geometry::{Pose, Vec3};
 use nalgebra::{Quaternion, Translation3, UnitQuaternion};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use rand_distr::Distribution;
 
 /// No noise.
 pub const NOISE_FREE: NoiseModel = NoiseModel {
@@ -41,12 +42,9 @@ pub struct Stations {
     pub z: Pose,
 }
 
-/// A standard normal draw (Box–Muller).
+/// A standard normal draw (`rand_distr::StandardNormal`).
 pub(crate) fn gauss(rng: &mut ChaCha8Rng) -> f64 {
-    // Box–Muller.
-    let u1: f64 = 1.0 - rng.random::<f64>();
-    let u2: f64 = rng.random::<f64>();
-    (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).cos()
+    rand_distr::StandardNormal.sample(rng)
 }
 
 fn uniform_rotation(rng: &mut ChaCha8Rng) -> UnitQuaternion<f64> {

@@ -9,7 +9,6 @@ use super::AlignInput;
 use geometry::{Intrinsics, Point2, Point3, Pose, ProjectiveCamera, Vec3};
 use rand::{Rng, RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use rand_distr::Distribution;
 
 /// Parameters of a synthetic scene.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -73,7 +72,10 @@ pub fn tetrahedral_marks() -> Vec<Point3> {
 }
 
 fn gaussian(rng: &mut impl Rng) -> f64 {
-    rand_distr::StandardNormal.sample(rng)
+    // Box–Muller.
+    let u1: f64 = rng.random_range(f64::EPSILON..1.0);
+    let u2: f64 = rng.random();
+    (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
 }
 
 fn random_unit(rng: &mut impl Rng) -> Vec3 {

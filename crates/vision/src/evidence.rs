@@ -933,6 +933,58 @@ impl EvidenceParams {
     }
 }
 
+/// The reads of one edge part's samples: the side difference across the edge and the step at it, summed;
+/// the samples read; each sample's peak mask; the part's own null.
+struct EdgeReads {
+    diff: f64,
+    at_edge: f64,
+    read: usize,
+    offsets: Vec<u32>,
+    null: NullCount,
+}
+
+/// [`EdgeReads`] of part `ei` of `view`: `count` samples over its `usable` length (its ends' `end_px` left
+/// out), those whose side reads can lie in `within` visited; `k` the profile's half length.
+fn read_edge(
+    view: &WireframeView,
+    ei: usize,
+    img: &GrayView<'_>,
+    (threshold, k): (f64, i32),
+    (usable, count): (f64, usize),
+    within: Option<(Point2, Point2)>,
+    p: &EvidenceParams,
+) -> EdgeReads {
+    let l = view.edges[ei].lattice();
+    let dir = l.dir;
+    let n = nalgebra::Vector2::new(-dir.y, dir.x);
+    let x = |i: usize| p.end_px + usable * (i as f64 + 0.5) / count as f64;
+    let mut r = EdgeReads {
+        diff: 0.0,
+        at_edge: 0.0,
+        read: 0,
+        offsets: Vec::with_capacity(count),
+        null: NullCount::default(),
+    };
+    for i in l.indices(count, x, within) {
+        let q = l.at(x(i));
+        let (Some(a), Some(b)) = (bilinear(img, q + n * p.contrast_px), bilinear(img, q - n * p.contrast_px))
+        else {
+            continue;
+        };
+        r.diff += a - b;
+        r.at_edge += step_at(img, q, n, p.llr_window_px).unwrap_or(0.0);
+        r.read += 1;
+        // Offsets nearer to this edge than to another of its direction (at least the peak window).
+        let own = (crate::wireframe::parallel_edge_distance(view, ei, q, dir) / 2.0).max(p.window_px + 0.5);
+        let profile = Profile { q, n, d: dir, k, own };
+        let peaks = profile.all_peaks(img, threshold, p.peak_fraction).unwrap_or_default();
+        r.offsets.push(peaks.mask);
+        let t = (i as f64 * usable / count as f64, p.measure_offsets);
+        r.null.add(&peaks, t, own, k, p.llr_window_px);
+    }
+    r
+}
+
 /// The edge evidence of the predicted wire frame `view` in `img` (module documentation); `threshold`: the
 /// least derivative across an edge, gray levels per pixel.
 pub fn measure(view: &WireframeView, img: &GrayView<'_>, threshold: f64, p: &EvidenceParams) -> Evidence {
@@ -951,33 +1003,9 @@ pub fn measure(view: &WireframeView, img: &GrayView<'_>, threshold: f64, p: &Evi
         if usable < p.step_px {
             continue;
         }
-        let dir = l.dir;
-        let n = nalgebra::Vector2::new(-dir.y, dir.x);
         let count = ((usable / p.step_px).floor() as usize + 1).min(MAX_SAMPLES_PER_EDGE);
-        let x = |i: usize| p.end_px + usable * (i as f64 + 0.5) / count as f64;
-        let (mut diff, mut at_edge) = (0.0, 0.0);
-        let mut read = 0usize;
-        let mut offsets = Vec::with_capacity(count);
-        let mut null = NullCount::default();
-        for i in l.indices(count, x, within) {
-            let q = l.at(x(i));
-            let (Some(a), Some(b)) =
-                (bilinear(img, q + n * p.contrast_px), bilinear(img, q - n * p.contrast_px))
-            else {
-                continue;
-            };
-            diff += a - b;
-            at_edge += step_at(img, q, n, p.llr_window_px).unwrap_or(0.0);
-            read += 1;
-            // Offsets nearer to this edge than to another of its direction (at least the peak window).
-            let own =
-                (crate::wireframe::parallel_edge_distance(view, ei, q, dir) / 2.0).max(p.window_px + 0.5);
-            let profile = Profile { q, n, d: dir, k, own };
-            let peaks = profile.all_peaks(img, threshold, p.peak_fraction).unwrap_or_default();
-            offsets.push(peaks.mask);
-            let t = (i as f64 * usable / count as f64, p.measure_offsets);
-            null.add(&peaks, t, own, k, p.llr_window_px);
-        }
+        let EdgeReads { diff, at_edge, read, offsets, null } =
+            read_edge(view, ei, img, (threshold, k), (usable, count), within, p);
         if read == 0 {
             continue;
         }

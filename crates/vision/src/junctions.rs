@@ -503,6 +503,27 @@ pub(crate) fn classify(rays: &[[f64; 2]], tol: f64) -> JunctionKind {
     }
 }
 
+/// An image junction as the matcher sees it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ImagePoint {
+    /// Vertex position, pixels.
+    pub position: Point2,
+    /// Junction type.
+    pub kind: JunctionKind,
+    /// The junction's own scatter: the RMS distance of `position` to the lines that meet there, pixels (0
+    /// where two lines meet; [`Junction::residual`]).
+    pub spread: f64,
+    /// The junction's information from its own lines, in units of their ends' variance
+    /// ([`Junction::weight`]).
+    pub weight: Matrix2<f64>,
+}
+
+impl From<&Junction> for ImagePoint {
+    fn from(j: &Junction) -> Self {
+        Self { position: j.position, kind: j.kind, spread: j.residual, weight: j.weight }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

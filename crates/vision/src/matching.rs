@@ -29,7 +29,7 @@
 
 use crate::camfit::{FocalPrior, LineObs, PinholeView, PointObs, fit_view};
 use crate::edgefit::{EdgeSearch, FinalFit, SubPixel, refine};
-use crate::junctions::JunctionKind;
+pub use crate::junctions::ImagePoint;
 use crate::segments::{GrayView, Segment};
 use crate::wireframe::{WireframeError, WireframeView, project_wireframe, project_wireframe_in};
 use estimation::alignment::{AlignInput, AlignOptions, Alignment, CameraModel, align};
@@ -171,27 +171,6 @@ impl Default for MatchParams {
             edge_lines: Some(crate::edge_lines::EdgeLineParams::default()),
             residual_gate: crate::residual_gate::ResidualGateParams::default(),
         }
-    }
-}
-
-/// An image junction as the matcher sees it.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct ImagePoint {
-    /// Vertex position, pixels.
-    pub position: Point2,
-    /// Junction type.
-    pub kind: JunctionKind,
-    /// The junction's own scatter: the RMS distance of `position` to the lines that meet there, pixels (0
-    /// where two lines meet; [`crate::junctions::Junction::residual`]).
-    pub spread: f64,
-    /// The junction's information from its own lines, in units of their ends' variance
-    /// ([`crate::junctions::Junction::weight`]).
-    pub weight: nalgebra::Matrix2<f64>,
-}
-
-impl From<&crate::junctions::Junction> for ImagePoint {
-    fn from(j: &crate::junctions::Junction) -> Self {
-        Self { position: j.position, kind: j.kind, spread: j.residual, weight: j.weight }
     }
 }
 

@@ -19,7 +19,7 @@
 //! is `F(ν_v, ν_l)`-distributed (two independent chi-squares over their degrees of freedom); the camera is
 //! refused when its upper tail probability is under [`ResidualGateParams::false_refusal`]. A junction of three
 //! or more lines has an error of its own: its lines miss their least-squares point by `ρ_i` RMS (its spread,
-//! [`crate::matching::ImagePoint::spread`]; a multi junction on the renderer's test scenes 0.75 px, the
+//! [`crate::junctions::ImagePoint::spread`]; a multi junction on the renderer's test scenes 0.75 px, the
 //! junction 0.84 px off the true vertex). Along each normal the vertex error then has variance `s² + ρ_i²`,
 //! and its term counts `s² / (s² + ρ_i²)` of itself ([`f_test_spread`], `s²` the segment ends' variance). A wrong near pose
 //! puts its vertices systematically off the junctions while its edges lie on the image's lines (a small
@@ -37,7 +37,7 @@
 //! shows.
 
 use crate::camfit::{LineObs, PinholeView};
-use crate::matching::ImagePoint;
+use crate::junctions::ImagePoint;
 use crate::wireframe::WireframeView;
 use geometry::Point2;
 use geometry::polyhedron::Polyhedron;

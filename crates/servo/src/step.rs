@@ -444,6 +444,9 @@ pub struct Servo<const N: usize> {
     goal: Goal<N>,
     /// The iteration budget ([`Servo::iteration_budget`]), set with the goal.
     budget: u32,
+    /// The filter's settling count `1/α` ([`ServoConfig::alpha`]), set with the parameters: the step's
+    /// convergence tests wait for `iteration ≥ 1/α`.
+    settle: f64,
 }
 
 /// With the filtered stop the iteration budget holds this many times the frames the noise sets at the goal
@@ -516,7 +519,7 @@ impl<const N: usize> Servo<N> {
             return Err(ServoError::NonFiniteMark { mark });
         }
         check_goal(&intrinsics, &goal)?;
-        Ok(Self { config, marks, intrinsics, goal, budget: config.max_iterations }.with_budget())
+        Ok(Self { config, marks, intrinsics, goal, budget: config.max_iterations, settle: 1.0 }.with_budget())
     }
 
     /// The same servo (marks, intrinsics) with `config` and to `goal`: the next phase of a grasp; an error
@@ -527,11 +530,11 @@ impl<const N: usize> Servo<N> {
         Ok(Self { config, goal, ..*self }.with_budget())
     }
 
-    /// The same servo with its iteration budget set for its parameters and goal.
+    /// The same servo with its iteration budget and settling count set for its parameters and goal.
     fn with_budget(self) -> Self {
         let extra = self.noise_bound_frames().map_or(0.0, |m| (BUDGET_BOUND_FACTOR * m).ceil());
         let budget = self.config.max_iterations.saturating_add(extra.min(u32::MAX as f64) as u32);
-        Self { budget, ..self }
+        Self { budget, settle: 1.0 / self.config.alpha(), ..self }
     }
 
     /// The bound the noise sets on the frames at the goal for the filtered stop: the frames of averaging
@@ -723,7 +726,7 @@ impl<const N: usize> Servo<N> {
             return out;
         }
         let filtered = self.filter_stage(state, &e_ref, &jac, t.first, &mut out);
-        let settled = state.iteration as f64 >= 1.0 / cfg.alpha();
+        let settled = state.iteration as f64 >= self.settle;
         if final_law && settled {
             out.projected_px = projected_rms(&jac, &factor, &state.filtered);
         }
@@ -761,7 +764,7 @@ impl<const N: usize> Servo<N> {
         let projected = (x.dot(&jte).max(0.0) / N as f64).sqrt();
         out.gain = cfg.gain.at(projected);
         out.solver = factor.solver();
-        if state.iteration as f64 >= 1.0 / cfg.alpha() {
+        if state.iteration as f64 >= self.settle {
             out.projected_px = projected;
             let std_rad = cfg.finish_std_deg.to_radians();
             if error_filter::pose_known(factor, state.filter_var, &x, cfg.finish_std_m, std_rad) {

@@ -238,7 +238,8 @@ pub fn braking_scale(twist: &Vec6, gain: f64, limits: &TwistLimits, fraction: f6
 fn block_norms(x: &Vec6) -> (f64, f64) {
     let norm = |v: nalgebra::Vector3<f64>| {
         let n = v.norm();
-        if n.is_finite() || n.is_nan() {
+        // Finite or NaN: a square root of a sum of squares is never −∞, so one comparison (no class test).
+        if n != f64::INFINITY {
             return n;
         }
         // Overflowed: rescale by the largest entry (infinite when an entry is).
@@ -288,6 +289,27 @@ mod tests {
         use rand::{RngExt, SeedableRng};
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
         std::array::from_fn(|_| Matrix2x6::from_fn(|_, _| rng.random_range(-500.0..500.0)))
+    }
+
+    #[test]
+    fn block_norms_are_the_norms_nan_and_overflow_alike() {
+        // The plain norm where it does not overflow (to the bit, below), NaN with a NaN entry, the rescaled norm of
+        // huge entries, infinite with an infinite entry.
+        let cases = [
+            (Vec6::new(3.0, -4.0, 12.0, 0.0, -0.0, 2.0), 13.0, 2.0),
+            (Vec6::new(f64::NAN, 0.0, 0.0, 1.0, 2.0, 2.0), f64::NAN, 3.0),
+            (Vec6::new(3e200, 4e200, 0.0, 0.0, f64::NEG_INFINITY, 0.0), 5e200, f64::INFINITY),
+            (Vec6::new(f64::INFINITY, 1.0, 0.0, -1e300, -1e300, 0.0), f64::INFINITY, 2f64.sqrt() * 1e300),
+        ];
+        for (x, lin, ang) in cases {
+            let (l, a) = block_norms(&x);
+            for (got, want) in [(l, lin), (a, ang)] {
+                let close = got == want || (got - want).abs() <= 1e-15 * want.abs();
+                assert!(close || (got.is_nan() && want.is_nan()), "{x:?}: {got} vs {want}");
+            }
+        }
+        let x = Vec6::new(0.3, -0.2, 0.1, 1.5, -0.5, 0.25);
+        assert_eq!(block_norms(&x), (x.fixed_rows::<3>(0).norm(), x.fixed_rows::<3>(3).norm()));
     }
 
     #[test]

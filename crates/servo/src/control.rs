@@ -204,7 +204,7 @@ impl TwistLimits {
     #[inline]
     pub fn clamp_speed(&self, twist: &Vec6) -> Vec6 {
         let out = twist * scale_to(twist, self.linear_speed, self.angular_speed);
-        if out.iter().all(|v| v.is_finite()) { out } else { Vec6::zeros() }
+        if all_finite(out.iter().copied()) { out } else { Vec6::zeros() }
     }
 
     /// Whether `twist` is finite and within the speed limits (with a relative slack of `1e-12`).
@@ -249,6 +249,15 @@ fn block_norms(x: &Vec6) -> (f64, f64) {
     (norm(x.fixed_rows::<3>(0).into_owned()), norm(x.fixed_rows::<3>(3).into_owned()))
 }
 
+/// Whether every value is finite: `v − v` is 0 exactly for a finite `v` and NaN for ±∞ and NaN, so the sum of
+/// the differences is 0 exactly when all are finite (floating-point operations that vectorise; `is_finite`
+/// compiles to an integer bit test of about ten instructions a value).
+#[inline]
+#[allow(clippy::eq_op)] // `v − v` on purpose.
+pub(crate) fn all_finite(values: impl IntoIterator<Item = f64>) -> bool {
+    values.into_iter().fold(0.0, |sum, v| sum + (v - v)) == 0.0
+}
+
 /// The factor `≤ 1` that brings the linear and angular norms of `x` within `lin` and `ang`.
 #[inline]
 fn scale_to(x: &Vec6, lin: f64, ang: f64) -> f64 {
@@ -289,6 +298,22 @@ mod tests {
         use rand::{RngExt, SeedableRng};
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
         std::array::from_fn(|_| Matrix2x6::from_fn(|_, _| rng.random_range(-500.0..500.0)))
+    }
+
+    #[test]
+    fn all_finite_is_every_value_finite() {
+        let special = [0.0, -0.0, 1.0, -3.5, f64::MAX, f64::MIN, f64::MIN_POSITIVE, 5e-324, f64::INFINITY];
+        let special = special.into_iter().chain([f64::NEG_INFINITY, f64::NAN]);
+        for a in special.clone() {
+            for b in special.clone() {
+                assert_eq!(all_finite([a, b]), a.is_finite() && b.is_finite(), "{a}, {b}");
+            }
+        }
+        assert!(all_finite([]));
+        for e in -1074..=1023 {
+            let v = 2f64.powi(e);
+            assert!(all_finite([v, -v, v * 1.5]), "2^{e}");
+        }
     }
 
     #[test]

@@ -5,7 +5,8 @@
 //! body twist `T = (V, Ω)` in G and a status (running, converged, or stopped with a reason).
 
 use crate::control::{
-    AdaptiveGain, LeastSquares, Solver, TwistLimits, braking_scale, decelerate_to_rest, transpose_times,
+    AdaptiveGain, LeastSquares, Solver, TwistLimits, all_finite, braking_scale, decelerate_to_rest,
+    transpose_times,
 };
 use crate::error_filter;
 use crate::jacobian::{image_jacobian, image_jacobian_into, project_marks};
@@ -836,7 +837,7 @@ impl<const N: usize> Servo<N> {
         out: &mut StepOutput,
     ) -> Result<Tracked<N>, StopReason> {
         let (cfg, k) = (&self.config, &self.intrinsics);
-        if image.iter().any(|p| !p.x.is_finite() || !p.y.is_finite()) {
+        if !all_finite(image.iter().flat_map(|p| [p.x, p.y])) {
             return Err(StopReason::BadMeasurement);
         }
         let e_goal: Errors<N> = std::array::from_fn(|j| self.goal.image[j] - image[j]);

@@ -151,11 +151,15 @@ fn bad_inputs_name_the_field_and_exit_2() {
 
 #[test]
 fn one_wrong_correspondence_is_dropped_or_refused_and_collinear_points_are_degenerate() {
-    // One pixel moved 60 px: a trusted answer leaves it out and fits the rest within the 3 px threshold,
-    // with a goal image close to the truth; anything else is exit 3 with one line. Never a wrong camera
-    // with exit 0.
+    // One pixel moved 60 px: a trusted answer leaves it out and fits the rest within the 3 px threshold:
+    // its goal image is the fit of the right correspondences alone (the wrong one given as unseen), and
+    // the truth lies within 3 of its stated `goal_sigma_px` (the 11-dof model's goal is an extrapolation
+    // whose sigma reaches several pixels: a fixed pixel bound would judge the model, not the outlier's
+    // handling). Anything else is exit 3 with one line. Never a wrong camera with exit 0.
     for model in [None, Some("projective"), Some("square-pixels")] {
         let (mut v, truth) = input_json(0.3, model);
+        let mut right_alone = v.clone();
+        right_alone["image_points"][4] = Value::Null;
         v["image_points"][4][0] = json!(v["image_points"][4][0].as_f64().unwrap() + 60.0);
         let out = run_stdin(&v.to_string());
         let err = String::from_utf8_lossy(&out.stderr);
@@ -164,9 +168,16 @@ fn one_wrong_correspondence_is_dropped_or_refused_and_collinear_points_are_degen
                 let o: Value = serde_json::from_slice(&out.stdout).unwrap();
                 assert!(o["reprojection_rms_px"].as_f64().unwrap() <= 3.0, "{model:?}: {o}");
                 assert!(!o["inliers"].as_array().unwrap().contains(&json!(4)), "{model:?}: {o}");
-                for (g, t) in o["goal_image_points"].as_array().unwrap().iter().zip(&truth) {
-                    let d = (g[0].as_f64().unwrap() - t[0]).hypot(g[1].as_f64().unwrap() - t[1]);
-                    assert!(d < 5.0, "{model:?}: goal off by {d} px");
+                let alone = run_stdin(&right_alone.to_string());
+                assert_eq!(alone.status.code(), Some(0), "{}", String::from_utf8_lossy(&alone.stderr));
+                let a: Value = serde_json::from_slice(&alone.stdout).unwrap();
+                let goal = |o: &Value, j: usize, k: usize| o["goal_image_points"][j][k].as_f64().unwrap();
+                for (j, t) in truth.iter().enumerate() {
+                    let same = (goal(&o, j, 0) - goal(&a, j, 0)).hypot(goal(&o, j, 1) - goal(&a, j, 1));
+                    assert!(same < 1e-4, "{model:?}: mark {j} {same} px from the right ones' fit");
+                    let d = (goal(&o, j, 0) - t[0]).hypot(goal(&o, j, 1) - t[1]);
+                    let sigma = o["goal_sigma_px"][j].as_f64().unwrap_or(f64::INFINITY);
+                    assert!(d < 3.0 * sigma, "{model:?}: mark {j} off by {d} px, sigma {sigma} px");
                 }
             }
             Some(3) => assert_eq!(err.trim_end().lines().count(), 1, "{err}"),

@@ -76,7 +76,7 @@ impl Ldlt6 {
 
     /// Factors the symmetric matrix whose lower-triangle entry `(i, j)`, `j ≤ i`, is `lower(i, j)`, when every
     /// pivot is finite and above `min_pivot`.
-    #[inline]
+    #[inline(always)]
     fn factor(lower: impl Fn(usize, usize) -> f64, min_pivot: f64) -> Option<Self> {
         let mut l = [[0.0f64; 6]; 6];
         for i in 0..6 {

@@ -33,7 +33,7 @@ pub fn normal_matrix<const N: usize>(jacobian: &[Matrix2x6<f64>; N]) -> Matrix6<
 }
 
 /// The upper triangle of `JᵀJ` (row `a`, columns `a..6`; the rest zero), the sums of [`normal_matrix`].
-#[inline]
+#[inline(always)]
 fn normal_upper<const N: usize>(jacobian: &[Matrix2x6<f64>; N]) -> [[f64; 6]; 6] {
     let mut h = [[0.0f64; 6]; 6];
     for j in jacobian {
@@ -92,7 +92,7 @@ impl LeastSquares {
 
     /// [`Self::new`] of `JᵀJ` for the stacked Jacobian `jacobian`: the same factorization, `JᵀJ` factored from
     /// its upper triangle (mirrored into a full matrix only for the damped eigen-decomposition).
-    #[inline]
+    #[inline(always)]
     pub fn of_jacobian<const N: usize>(jacobian: &[Matrix2x6<f64>; N], min_rcond: f64, damping: f64) -> Self {
         let h = normal_upper(jacobian);
         match Ldlt6::from_upper(&h).filter(|f| well_conditioned(f, min_rcond)) {
@@ -102,7 +102,7 @@ impl LeastSquares {
     }
 
     /// The solution `x` of `JᵀJ x = rhs` (damped near rank deficiency).
-    #[inline]
+    #[inline(always)]
     pub fn solve(&self, rhs: &Vec6) -> Vec6 {
         match self {
             Self::Cholesky(f) => f.solve_by_division(rhs),
@@ -191,7 +191,7 @@ impl TwistLimits {
     /// limit: from a `previous` above them the output is scaled back onto them); from a `previous` within
     /// them the output is a convex combination of `previous` and the speed-limited `desired`, so the final
     /// scaling does nothing and the acceleration limits hold too. A non-finite input gives the zero twist.
-    #[inline]
+    #[inline(always)]
     pub fn apply(&self, desired: &Vec6, previous: &Vec6, dt: f64) -> Vec6 {
         let speed = scale_to(desired, self.linear_speed, self.angular_speed);
         let wanted = desired * speed;
@@ -221,7 +221,7 @@ impl TwistLimits {
 /// deceleration `g² d ≤ fraction · a`); farther away the speed follows the braking curve, whose
 /// deceleration is `β a`. Either way the law never asks for more than `fraction · a`, so the acceleration
 /// limits never cut its deceleration short (which overshoots the goal): `min(1, √(fraction · a / (g ‖V‖)))`.
-#[inline]
+#[inline(always)]
 pub fn braking_scale(twist: &Vec6, gain: f64, limits: &TwistLimits, fraction: f64) -> f64 {
     let (v, w) = block_norms(twist);
     let part = |speed: f64, accel: f64| {

@@ -33,6 +33,7 @@ use nalgebra::{Matrix2x6, Vector2};
 /// pixel noise `sigma_px` and the relative error `motion_error` of the predicted image motion. A `var`
 /// of 0 (or less) starts the filter at the measurement, `P = σ²`.
 #[allow(clippy::too_many_arguments)]
+#[inline(always)]
 pub fn predict_update<const N: usize>(
     filtered: &mut [Vector2<f64>; N],
     var: &mut f64,

@@ -34,7 +34,7 @@ pub fn mark_jacobian(
     mark_jacobian_with(intrinsics, &r, camera_T_gripper, mark, 0)
 }
 
-#[inline]
+#[inline(always)]
 fn mark_jacobian_with(
     k: &Intrinsics,
     r: &Matrix3<f64>,
@@ -77,7 +77,7 @@ pub fn image_jacobian<const N: usize>(
 }
 
 /// [`image_jacobian`] written into `out` (no copy of the result; `out` is partly written on an error).
-#[inline]
+#[inline(always)]
 pub fn image_jacobian_into<const N: usize>(
     intrinsics: &Intrinsics,
     camera_T_gripper: &Pose,

@@ -693,6 +693,23 @@ impl<const N: usize> Servo<N> {
         image: &[Point2; N],
         tracker: &mut P,
     ) -> StepOutput {
+        #[cfg(target_arch = "x86_64")]
+        if geometry::simd::avx2_fma() {
+            // SAFETY: the CPU has AVX2 (checked just above).
+            return unsafe { step_avx2(self, state, image, tracker) };
+        }
+        self.step_inline(state, image, tracker)
+    }
+
+    /// [`Self::step`]'s body, inlined into both builds (its stages too, down to the kernels: what is not
+    /// inlined is compiled for the baseline only).
+    #[inline(always)]
+    fn step_inline<P: PoseTracker<N>>(
+        &self,
+        state: &mut ServoState<N>,
+        image: &[Point2; N],
+        tracker: &mut P,
+    ) -> StepOutput {
         let cfg = &self.config;
         let mut out = self.blank_output(state);
         let t = match self.track_stage(state, image, tracker, &mut out) {
@@ -750,6 +767,7 @@ impl<const N: usize> Servo<N> {
     /// a low gain), with one solve per step: `x = Ĵ⁺ ē` gives the projected error the gain and the
     /// convergence test look at (`‖P ē‖² = xᵀ Ĵᵀē`), the correction still to make of the stop test, and the
     /// law itself, `T = g x`.
+    #[inline(always)]
     fn kalman_law(
         &self,
         state: &mut ServoState<N>,
@@ -829,6 +847,7 @@ impl<const N: usize> Servo<N> {
 
     /// The measurement checks, the pose tracked warm from the previous one, and the depth and retreat
     /// tests.
+    #[inline(always)]
     fn track_stage<P: PoseTracker<N>>(
         &self,
         state: &mut ServoState<N>,
@@ -913,6 +932,7 @@ impl<const N: usize> Servo<N> {
 
     /// The mode's Jacobian with the tracked pose at `at`, written into `jac` (`None` for a mark at or
     /// behind the camera).
+    #[inline(always)]
     fn mode_jacobian(&self, state: &ServoState<N>, at: &Pose, jac: &mut Jacobian<N>) -> Option<()> {
         let goal = self.goal.camera_T_gripper;
         let (a, b) = match self.config.mode {
@@ -1031,6 +1051,7 @@ impl<const N: usize> Servo<N> {
     /// The filtered stop's filter ([`crate::error_filter::predict_update`]) on `s* − s`, the motion
     /// predicted from the last command; it needs only the configuration `cfg`. Returns the filtered RMS error
     /// (px).
+    #[inline(always)]
     fn kalman_stage(
         cfg: &ServoConfig,
         state: &mut ServoState<N>,
@@ -1155,6 +1176,7 @@ impl<const N: usize> Servo<N> {
 
     /// The law's twist `raw` (`Ĵ⁺` of the law's input, G), braked (the paper's law) and kept within the
     /// limits; updates the state.
+    #[inline(always)]
     fn command(&self, state: &mut ServoState<N>, raw: Vec6, final_law: bool, out: &mut StepOutput) {
         let cfg = &self.config;
         let mut t = raw;
@@ -1170,8 +1192,69 @@ impl<const N: usize> Servo<N> {
     }
 }
 
+/// [`Servo::step`] built for AVX2 without FMA: the VEX forms (three operands, no register copies) and wider
+/// lanes for the same floating-point operations in the same order, so the same bits as the baseline build
+/// (tested); 8.6% fewer instructions a step (docs/servo.md, "The step built for AVX2").
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn step_avx2<const N: usize, P: PoseTracker<N>>(
+    servo: &Servo<N>,
+    state: &mut ServoState<N>,
+    image: &[Point2; N],
+    tracker: &mut P,
+) -> StepOutput {
+    servo.step_inline(state, image, tracker)
+}
+
 /// The RMS over the marks of `e` projected onto the range of `Ĵ` (px).
 fn projected_rms<const N: usize>(jac: &Jacobian<N>, factor: &LeastSquares, e: &Errors<N>) -> f64 {
     let jte = transpose_times(jac, e);
     (factor.solve(&jte).dot(&jte).max(0.0) / N as f64).sqrt()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::tracking::ParaperspectiveTracker;
+    use rand::{RngExt, SeedableRng};
+    use testkit::servo_frame::{StepFrame, step_frame};
+
+    /// The dispatched step (the AVX2 build on a CPU that has it) and the baseline build give the same output
+    /// and state, bit for bit (compared as printed: every float's shortest round-trip form), over whole noisy
+    /// closed loops in every mode: the planned path, the filtered stop, the finishing phase.
+    #[test]
+    fn the_avx2_build_steps_bit_for_bit_as_the_baseline_build() {
+        let StepFrame { intrinsics, marks, camera_T_goal, goal_image, previous, .. } = step_frame();
+        let goal = Goal { image: goal_image, camera_T_gripper: camera_T_goal };
+        let (mut stops, mut finished) = (Vec::new(), false);
+        let modes = JacobianMode::ALL.into_iter().zip([0.0, 1.5].into_iter().cycle());
+        // The filtered stop, and the averaging before stopping (`finish_std_m = 0`).
+        for ((mode, skew), finish_std_m) in modes.flat_map(|m| [(m, 5e-4), (m, 0.0)]) {
+            let k = Intrinsics { skew, ..intrinsics };
+            let config = ServoConfig { mode, noise_px: 0.5, finish_std_m, ..Default::default() };
+            let servo = Servo::new(config, marks, k, goal).unwrap();
+            let (mut a, mut b) = (ServoState::new(previous), ServoState::new(previous));
+            let (mut ta, mut tb) = (ParaperspectiveTracker::default(), ParaperspectiveTracker::default());
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+            let mut pose = previous;
+            for step in 0..3000 {
+                let image = project_marks(&k, &pose, &marks)
+                    .unwrap()
+                    .map(|p| p + Vector2::new(rng.random_range(-0.5..0.5), rng.random_range(-0.5..0.5)));
+                let out = servo.step(&mut a, &image, &mut ta);
+                let baseline = servo.step_inline(&mut b, &image, &mut tb);
+                assert_eq!(format!("{out:?}"), format!("{baseline:?}"), "{mode:?}, step {step}");
+                assert_eq!(format!("{a:?}"), format!("{b:?}"), "{mode:?}, state after step {step}");
+                finished |= a.finish_steps > 0;
+                if out.status != Status::Running {
+                    stops.push(out.status);
+                    break;
+                }
+                pose = out.twist.integrate(&pose, servo.config().period_s);
+            }
+        }
+        // The loops reached their ends, the finishing phase among them.
+        assert_eq!(stops.len(), 2 * JacobianMode::ALL.len(), "{stops:?}");
+        assert!(finished && stops.contains(&Status::Converged), "{stops:?}");
+    }
 }

@@ -18,6 +18,7 @@ pub mod residual_gate;
 pub mod segments;
 pub mod shading;
 mod simd;
+pub mod structure;
 pub mod undistort;
 pub mod wireframe;
 

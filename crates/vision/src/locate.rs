@@ -26,6 +26,8 @@ pub struct LocateParams {
     pub matching: MatchParams,
     /// Network components tried, in order of their score with the model's prior (0 means 3).
     pub components_tried: usize,
+    /// The image structure a localization must rest on ([`crate::structure`]).
+    pub structure: crate::structure::StructureParams,
 }
 
 /// Everything [`locate`] found (for overlays and diagnostics).
@@ -89,6 +91,19 @@ pub enum LocateError {
         edge_matches: usize,
         /// Why the junction path found nothing.
         junctions: MatchError,
+    },
+    /// The localization's image evidence is an outline that any model with a four-sided view fits
+    /// ([`crate::structure`]).
+    #[error(
+        "the localization ({vertex_matches} vertex and {edge_matches} edge matches) was refused: {refusal}"
+    )]
+    OutlineOnly {
+        /// The outline's figures.
+        refusal: crate::structure::OutlineOnly,
+        /// Its vertex matches.
+        vertex_matches: usize,
+        /// Its matched edges.
+        edge_matches: usize,
     },
 }
 
@@ -313,6 +328,7 @@ fn locate_pinhole(
             &params.matching,
         ) {
             Ok(localization) => {
+                let localization = structured(localization, model, image, threshold, params)?;
                 return Ok(Located {
                     segments,
                     junctions,
@@ -332,6 +348,7 @@ fn locate_pinhole(
     match from_guess(model, intrinsics_guess, camera_T_object_guess, &all, &segments, &gradient, params) {
         Some(Ok(localization)) => {
             let localization = gated(localization, junction_err, params)?;
+            let localization = structured(localization, model, image, threshold, params)?;
             let component = order[0];
             Ok(Located { segments, junctions, network, component, localization, pinhole_image: None })
         }
@@ -361,6 +378,30 @@ fn gated(
                 edge_matches,
                 junctions,
             })
+        }
+    }
+}
+
+/// `localization` of `model` in `image` (edge threshold `threshold`) when its image evidence is more than an
+/// outline of four lines ([`crate::structure::check`]), else the refusal.
+fn structured(
+    localization: Localization,
+    model: &Polyhedron,
+    image: &GrayView<'_>,
+    threshold: f64,
+    params: &LocateParams,
+) -> Result<Localization, LocateError> {
+    let a = &localization.alignment;
+    let (Some(intrinsics), Some(camera_T_object)) = (a.intrinsics, a.camera_T_object) else {
+        return Ok(localization);
+    };
+    let cam = PinholeView { intrinsics, camera_T_object };
+    match crate::structure::check(model, &cam, &localization.view, image, threshold, &params.structure) {
+        Ok(()) => Ok(localization),
+        Err(refusal) => {
+            let vertex_matches = localization.matches.len();
+            let edge_matches = localization.correspondences() - vertex_matches;
+            Err(LocateError::OutlineOnly { refusal, vertex_matches, edge_matches })
         }
     }
 }

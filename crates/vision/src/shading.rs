@@ -33,7 +33,7 @@ pub const SUPPORTED_FRACTION: f64 = 0.75;
 
 /// What one edge part's samples show: the mean grays on its normal's side and on the other, and the
 /// fraction of samples with an image edge within 1 px. None when no sample can be read.
-fn edge_stats(
+pub(crate) fn edge_stats(
     e: &crate::wireframe::ProjectedEdge,
     img: &GrayView<'_>,
     threshold: f64,
@@ -105,7 +105,7 @@ pub fn without_unseen_edges(
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use crate::camfit::PinholeView;
     use crate::wireframe::project_wireframe;
@@ -113,12 +113,12 @@ mod tests {
     use geometry::camera::Intrinsics;
     use geometry::polyhedron::Polyhedron;
 
-    const W: usize = 240;
-    const H: usize = 200;
+    pub(crate) const W: usize = 240;
+    pub(crate) const H: usize = 200;
 
     /// The cube seen in general view, each pixel the gray of the nearest front face whose image holds it
     /// (`grays[face]`), `background` elsewhere.
-    fn draw(model: &Polyhedron, cam: &PinholeView, grays: &[u8], background: u8) -> Vec<u8> {
+    pub(crate) fn draw(model: &Polyhedron, cam: &PinholeView, grays: &[u8], background: u8) -> Vec<u8> {
         let v: Vec<geometry::Point3> = model.vertices().iter().map(|p| cam.camera_T_object * p).collect();
         let mut out = vec![background; W * H];
         for (f, face) in model.faces().iter().enumerate() {

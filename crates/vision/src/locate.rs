@@ -383,7 +383,7 @@ fn gated(
 }
 
 /// `localization` of `model` in `image` (edge threshold `threshold`) when its image evidence is more than an
-/// outline of four lines ([`crate::structure::check`]), else the refusal.
+/// outline of four lines ([`crate::structure::Structure::check`]), else the refusal.
 fn structured(
     localization: Localization,
     model: &Polyhedron,
@@ -391,12 +391,14 @@ fn structured(
     threshold: f64,
     params: &LocateParams,
 ) -> Result<Localization, LocateError> {
-    let a = &localization.alignment;
-    let (Some(intrinsics), Some(camera_T_object)) = (a.intrinsics, a.camera_T_object) else {
+    let (a, p) = (&localization.alignment, &params.structure);
+    let (Some(intrinsics), Some(camera_T_object), true) =
+        (a.intrinsics, a.camera_T_object, p.min_outline_lines > 0)
+    else {
         return Ok(localization);
     };
     let cam = PinholeView { intrinsics, camera_T_object };
-    match crate::structure::check(model, &cam, &localization.view, image, threshold, &params.structure) {
+    match crate::structure::structure_of(model, &cam, &localization.view, image, threshold, p).check(p) {
         Ok(()) => Ok(localization),
         Err(refusal) => {
             let vertex_matches = localization.matches.len();

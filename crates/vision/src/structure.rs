@@ -28,7 +28,7 @@ use geometry::polyhedron::Polyhedron;
 use geometry::union_find::UnionFind;
 use thiserror::Error;
 
-/// Tuning of [`check`].
+/// Tuning of [`Structure::check`].
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct StructureParams {
@@ -45,7 +45,7 @@ impl Default for StructureParams {
     }
 }
 
-/// A localization whose image evidence is an outline of too few lines and nothing inside ([`check`]).
+/// A localization whose image evidence is an outline of too few lines and nothing inside ([`Structure::check`]).
 #[derive(Clone, Copy, Debug, PartialEq, Error)]
 #[error(
     "its image evidence is an outline of {lines} lines and none of its creases (at least {need} lines or a \
@@ -130,24 +130,15 @@ pub fn structure_of(
     structure(&shown.edges, img, threshold, p.line_px)
 }
 
-/// `Ok` when the localization of `model` through `cam` shows a crease or an outline of at least
-/// [`StructureParams::min_outline_lines`] lines ([`structure_of`], module documentation).
-pub fn check(
-    model: &Polyhedron,
-    cam: &PinholeView,
-    view: &WireframeView,
-    img: &GrayView<'_>,
-    threshold: f64,
-    p: &StructureParams,
-) -> Result<(), OutlineOnly> {
-    if p.min_outline_lines == 0 {
-        return Ok(());
-    }
-    let s = structure_of(model, cam, view, img, threshold, p);
-    if s.creases_seen > 0 || s.outline_lines >= p.min_outline_lines {
-        Ok(())
-    } else {
-        Err(OutlineOnly { lines: s.outline_lines, need: p.min_outline_lines })
+impl Structure {
+    /// `Ok` when it shows a crease or an outline of at least [`StructureParams::min_outline_lines`] lines
+    /// (module documentation; always with 0), else the outline's figures.
+    pub fn check(&self, p: &StructureParams) -> Result<(), OutlineOnly> {
+        if p.min_outline_lines == 0 || self.creases_seen > 0 || self.outline_lines >= p.min_outline_lines {
+            Ok(())
+        } else {
+            Err(OutlineOnly { lines: self.outline_lines, need: p.min_outline_lines })
+        }
     }
 }
 
@@ -200,9 +191,7 @@ mod tests {
         }
         let s = structure_in(&model, &cam, &view, &grays);
         assert_eq!(s, Structure { outline_lines: 6, creases_seen: 0 });
-        let img = draw(&model, &cam, &grays, 40);
-        let g = GrayView::new(W, H, &img).unwrap();
-        assert_eq!(check(&model, &cam, &view, &g, 5.0, &StructureParams::default()), Ok(()));
+        assert_eq!(s.check(&StructureParams::default()), Ok(()));
     }
 
     #[test]
@@ -217,16 +206,14 @@ mod tests {
         let img = draw(&model, &cam, &grays, 40);
         let g = GrayView::new(W, H, &img).unwrap();
         let p = StructureParams::default();
-        assert_eq!(check(&model, &cam, &view, &g, 5.0, &p), Err(OutlineOnly { lines: 4, need: 5 }));
+        let s = structure_of(&model, &cam, &view, &g, 5.0, &p);
+        assert_eq!(s.check(&p), Err(OutlineOnly { lines: 4, need: 5 }));
         // The same image shows no edge at all to a camera moved 10 px across it: nothing is supported.
         let moved =
             PinholeView { camera_T_object: Pose::translation(0.015, 0.0, 0.0) * cam.camera_T_object, ..cam };
         let far = project_wireframe(&model, &moved.intrinsics, &moved.camera_T_object, 8.0).unwrap();
         assert_eq!(structure_of(&model, &moved, &far, &g, 5.0, &p), Structure::default());
-        assert_eq!(
-            check(&model, &cam, &view, &g, 5.0, &StructureParams { min_outline_lines: 0, ..p }),
-            Ok(())
-        );
+        assert_eq!(s.check(&StructureParams { min_outline_lines: 0, ..p }), Ok(()));
     }
 
     fn part(a: (f64, f64), b: (f64, f64), silhouette: bool) -> ProjectedEdge {

@@ -237,11 +237,11 @@ impl WireframeView {
     }
 }
 
-/// Newell normal of a polygon (points outwards for a counter-clockwise face).
-fn newell(pts: &[Point3]) -> nalgebra::Vector3<f64> {
+/// Newell normal of the polygon `cam[f[0]], cam[f[1]], ...` (points outwards for a counter-clockwise face).
+fn newell(cam: &[Point3], f: &[usize]) -> nalgebra::Vector3<f64> {
     let mut n = nalgebra::Vector3::zeros();
-    for i in 0..pts.len() {
-        let (p, q) = (pts[i], pts[(i + 1) % pts.len()]);
+    for i in 0..f.len() {
+        let (p, q) = (cam[f[i]], cam[f[(i + 1) % f.len()]]);
         n.x += (p.y - q.y) * (p.z + q.z);
         n.y += (p.z - q.z) * (p.x + q.x);
         n.z += (p.x - q.x) * (p.y + q.y);
@@ -257,7 +257,6 @@ pub fn project_wireframe(
     camera_T_object: &Pose,
     collinear_tol_deg: f64,
 ) -> Result<WireframeView, WireframeError> {
-    let nv = model.vertices().len();
     let cam: Vec<Point3> = model.vertices().iter().map(|p| camera_T_object * p).collect();
     let proj = |p: &Point3| intrinsics.denormalize(p.x / p.z, p.y / p.z);
     for (i, p) in cam.iter().enumerate() {
@@ -271,8 +270,12 @@ pub fn project_wireframe(
     let front: Vec<bool> = planes.iter().map(|(_, d)| *d < 0.0).collect();
     let edges = edges_with_faces(model);
     let mut view = WireframeView::default();
-    let mut rays: Vec<Vec<[f64; 2]>> = vec![Vec::new(); nv];
-    for (a, b, fs) in &edges {
+    // Each visible edge part's image direction away from a vertex it ends at, in the order found.
+    let mut rays: Vec<(usize, [f64; 2])> = Vec::with_capacity(2 * edges.len());
+    // Scratch of the hidden-line removal, reused edge after edge.
+    let (mut hidden, mut cuts, mut shown) = (Vec::new(), Vec::new(), Vec::new());
+    for e in &edges {
+        let (a, b, fs) = (&e.a, &e.b, e.faces());
         let any_front = fs.iter().any(|&f| front[f]);
         let all_front = fs.iter().all(|&f| front[f]);
         let coplanar = fs.len() == 2 && planes[fs[0]].0.dot(&planes[fs[1]].0) > 1.0 - 1e-9;
@@ -281,24 +284,25 @@ pub fn project_wireframe(
         }
         let silhouette = !all_front || fs.len() < 2;
         let (pa, pb) = (cam[*a], cam[*b]);
-        let mut hidden: Vec<(f64, f64)> = Vec::new();
+        hidden.clear();
         for (fi, f) in model.faces().iter().enumerate() {
             if !front[fi] || fs.contains(&fi) {
                 continue;
             }
-            hidden_by_face(&cam, f, planes[fi], pa, pb, *a, *b, &mut hidden);
+            hidden_by_face(&cam, f, planes[fi], (pa, pb), (*a, *b), (&mut cuts, &mut hidden));
         }
-        for (s0, s1) in complement(hidden) {
+        complement(&mut hidden, &mut shown);
+        for &(s0, s1) in &shown {
             let at = |s: f64| Point3::from(pa.coords + s * (pb.coords - pa.coords));
             let (p0, p1) = (proj(&at(s0)), proj(&at(s1)));
             if (p1 - p0).norm() < 1e-6 {
                 continue;
             }
             if s0 == 0.0 {
-                rays[*a].push([p1.x - p0.x, p1.y - p0.y]);
+                rays.push((*a, [p1.x - p0.x, p1.y - p0.y]));
             }
             if s1 == 1.0 {
-                rays[*b].push([p0.x - p1.x, p0.y - p1.y]);
+                rays.push((*b, [p0.x - p1.x, p0.y - p1.y]));
             }
             view.edges.push(ProjectedEdge { a: *a, b: *b, s0, s1, p0, p1, silhouette, whole: [p0, p1] });
         }
@@ -327,29 +331,50 @@ fn face_planes(
 ) -> Result<Vec<(nalgebra::Vector3<f64>, f64)>, WireframeError> {
     let mut planes = Vec::with_capacity(model.faces().len());
     for (fi, f) in model.faces().iter().enumerate() {
-        let pts: Vec<Point3> = f.iter().map(|&i| cam[i]).collect();
-        let n = newell(&pts);
+        let n = newell(cam, f);
         let norm = n.norm();
         if !(norm.is_finite() && norm > 1e-15) {
             return Err(WireframeError::Degenerate(fi));
         }
         let n = n / norm;
-        let d = pts.iter().map(|p| n.dot(&p.coords)).sum::<f64>() / pts.len() as f64;
+        let d = f.iter().map(|&i| n.dot(&cam[i].coords)).sum::<f64>() / f.len() as f64;
         planes.push((n, d));
     }
     Ok(planes)
 }
 
-/// The model's edges `(a, b)` with `a < b`, each with the faces it borders, in order of first appearance.
-fn edges_with_faces(model: &Polyhedron) -> Vec<(usize, usize, Vec<usize>)> {
-    let mut edges: Vec<(usize, usize, Vec<usize>)> = Vec::new();
+/// A model edge `a b` (`a < b`) with the faces it borders (two on a closed 2-manifold, which a
+/// [`Polyhedron`] is: every directed edge once).
+#[derive(Clone, Copy, Debug)]
+struct EdgeFaces {
+    a: usize,
+    b: usize,
+    faces: [usize; 2],
+    count: usize,
+}
+
+impl EdgeFaces {
+    /// The faces it borders, in order of appearance.
+    fn faces(&self) -> &[usize] {
+        &self.faces[..self.count.min(2)]
+    }
+}
+
+/// The model's edges with the faces each borders, in order of first appearance.
+fn edges_with_faces(model: &Polyhedron) -> Vec<EdgeFaces> {
+    let mut edges: Vec<EdgeFaces> = Vec::with_capacity(model.edges().len());
     for (fi, f) in model.faces().iter().enumerate() {
         for i in 0..f.len() {
             let (p, q) = (f[i], f[(i + 1) % f.len()]);
             let (a, b) = (p.min(q), p.max(q));
-            match edges.iter_mut().find(|e| e.0 == a && e.1 == b) {
-                Some(e) => e.2.push(fi),
-                None => edges.push((a, b, vec![fi])),
+            match edges.iter_mut().find(|e| e.a == a && e.b == b) {
+                Some(e) => {
+                    if e.count < 2 {
+                        e.faces[e.count] = fi;
+                    }
+                    e.count += 1;
+                }
+                None => edges.push(EdgeFaces { a, b, faces: [fi, 0], count: 1 }),
             }
         }
     }
@@ -357,18 +382,26 @@ fn edges_with_faces(model: &Polyhedron) -> Vec<(usize, usize, Vec<usize>)> {
 }
 
 /// The visible vertices: those with a visible edge leaving them, their image position and, with two rays
-/// or more (unit image directions, sorted by angle), their type.
+/// or more (unit image directions, sorted by angle), their type; `rays` holds each edge part's direction
+/// away from the vertex it leaves, `(vertex, direction)`, in the order found.
 fn vertices(
-    mut rays: Vec<Vec<[f64; 2]>>,
+    mut rays: Vec<(usize, [f64; 2])>,
     cam: &[Point3],
     proj: &dyn Fn(&Point3) -> Point2,
     tol: f64,
 ) -> Vec<ProjectedVertex> {
+    // By vertex, each vertex's rays in the order found (a stable sort).
+    rays.sort_by_key(|r| r.0);
+    let mut dirs: Vec<[f64; 2]> = Vec::with_capacity(rays.len());
     let mut out = Vec::new();
-    for (i, rs) in rays.iter_mut().enumerate() {
-        if rs.is_empty() {
-            continue;
-        }
+    let mut start = 0;
+    while start < rays.len() {
+        let i = rays[start].0;
+        let end = start + rays[start..].iter().take_while(|r| r.0 == i).count();
+        dirs.clear();
+        dirs.extend(rays[start..end].iter().map(|r| r.1));
+        start = end;
+        let rs = &mut dirs[..];
         for r in rs.iter_mut() {
             let l = (r[0] * r[0] + r[1] * r[1]).sqrt();
             *r = [r[0] / l, r[1] / l];
@@ -380,16 +413,15 @@ fn vertices(
     out
 }
 
-/// Appends the parameter intervals of edge `pa -> pb` hidden by face `f` (camera frame; plane `(n, d)`).
+/// Appends to `out` the parameter intervals of edge `pa -> pb` (vertices `a`, `b`) hidden by face `f` (camera
+/// frame; plane `(n, d)`); `cuts` is scratch.
 fn hidden_by_face(
     cam: &[Point3],
     f: &[usize],
     (n, d): (nalgebra::Vector3<f64>, f64),
-    pa: Point3,
-    pb: Point3,
-    a: usize,
-    b: usize,
-    out: &mut Vec<(f64, f64)>,
+    (pa, pb): (Point3, Point3),
+    (a, b): (usize, usize),
+    (cuts, out): (&mut Vec<f64>, &mut Vec<(f64, f64)>),
 ) {
     let dir = pb.coords - pa.coords;
     // Behind the plane (opposite side from the camera, which has n . 0 - d = -d > 0): n . x - d < 0.
@@ -405,7 +437,8 @@ fn hidden_by_face(
         return;
     }
     // Crossings with the planes through the camera centre and each side of the face.
-    let mut cuts = vec![lo, hi];
+    cuts.clear();
+    cuts.extend([lo, hi]);
     for i in 0..f.len() {
         let (p, q) = (cam[f[i]].coords, cam[f[(i + 1) % f.len()]].coords);
         // A side sharing a vertex with the edge crosses it only at that vertex: nothing new inside (0, 1).
@@ -461,12 +494,12 @@ fn ray_inside(cam: &[Point3], f: &[usize], n: nalgebra::Vector3<f64>, x: &Point3
     inside
 }
 
-/// The parts of [0, 1] not covered by `hidden`.
-fn complement(mut hidden: Vec<(f64, f64)>) -> Vec<(f64, f64)> {
+/// The parts of [0, 1] not covered by `hidden` (sorted in place), into `out`.
+fn complement(hidden: &mut [(f64, f64)], out: &mut Vec<(f64, f64)>) {
     hidden.sort_by(|x, y| x.0.total_cmp(&y.0));
-    let mut out = Vec::new();
+    out.clear();
     let mut cur = 0.0;
-    for (s0, s1) in hidden {
+    for &(s0, s1) in hidden.iter() {
         if s0 > cur + 1e-9 {
             out.push((cur, s0));
         }
@@ -475,7 +508,6 @@ fn complement(mut hidden: Vec<(f64, f64)>) -> Vec<(f64, f64)> {
     if cur < 1.0 - 1e-9 {
         out.push((cur, 1.0));
     }
-    out
 }
 
 /// The predicted image's size (largest extent of the visible vertices), pixels.
@@ -500,7 +532,7 @@ pub struct FaceImages {
     intrinsics: Intrinsics,
     planes: Vec<(nalgebra::Vector3<f64>, f64)>,
     polys: Vec<Option<Vec<[f64; 2]>>>,
-    edges: Vec<(usize, usize, Vec<usize>)>,
+    edges: Vec<EdgeFaces>,
 }
 
 impl FaceImages {
@@ -525,7 +557,7 @@ impl FaceImages {
 
     /// The faces the model's edge `a b` borders (None: not an edge of the model).
     fn faces_of(&self, a: usize, b: usize) -> Option<&[usize]> {
-        self.edges.iter().find(|x| x.0 == a.min(b) && x.1 == a.max(b)).map(|x| x.2.as_slice())
+        self.edges.iter().find(|x| x.a == a.min(b) && x.b == a.max(b)).map(EdgeFaces::faces)
     }
 
     /// Whether face `f` is front-facing and its image holds `q`.
@@ -675,6 +707,45 @@ pub(crate) fn edge_distance(
 mod tests {
     use super::*;
     use geometry::se3::pose_from_parts;
+
+    /// The visible vertices from the rays in the order found equal those of one list of rays per vertex
+    /// (each list in the order found, normalized, sorted by angle), with ties of angle and vertices of one,
+    /// two and four rays.
+    #[test]
+    fn vertices_from_the_rays_in_order_equal_those_of_per_vertex_lists() {
+        let cam: Vec<Point3> =
+            (0..6).map(|i| Point3::new(0.1 * i as f64, -0.05 * i as f64, 1.0 + 0.1 * i as f64)).collect();
+        let proj = |p: &Point3| Point2::new(800.0 * p.x / p.z + 320.0, 800.0 * p.y / p.z + 240.0);
+        let rays: Vec<(usize, [f64; 2])> = vec![
+            (3, [1.0, 0.0]),
+            (0, [0.0, 2.0]),
+            (3, [0.0, -1.0]),
+            (5, [-1.0, 1.0]),
+            (3, [2.0, 0.0]),
+            (0, [3.0, 0.1]),
+            (3, [-1.0, 0.02]),
+            (4, [1.0, 1.0]),
+        ];
+        let tol = 8f64.to_radians();
+        let mut lists: Vec<Vec<[f64; 2]>> = vec![Vec::new(); cam.len()];
+        for &(i, r) in &rays {
+            lists[i].push(r);
+        }
+        let mut want = Vec::new();
+        for (i, rs) in lists.iter_mut().enumerate().filter(|(_, rs)| !rs.is_empty()) {
+            for r in rs.iter_mut() {
+                let l = (r[0] * r[0] + r[1] * r[1]).sqrt();
+                *r = [r[0] / l, r[1] / l];
+            }
+            rs.sort_by(|p, q| p[1].atan2(p[0]).total_cmp(&q[1].atan2(q[0])));
+            let kind = (rs.len() >= 2).then(|| classify(rs, tol));
+            want.push((i, proj(&cam[i]), kind));
+        }
+        let got: Vec<_> =
+            vertices(rays, &cam, &proj, tol).into_iter().map(|v| (v.index, v.position, v.kind)).collect();
+        assert_eq!(got, want);
+        assert_eq!(got.len(), 4);
+    }
 
     /// An axis-aligned box `[x0, x1] x [y0, y1] x [z0, z1]`, vertices from index `base`.
     fn box_faces(lo: [f64; 3], hi: [f64; 3], base: usize) -> (Vec<Point3>, Vec<Vec<usize>>) {

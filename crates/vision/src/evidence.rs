@@ -63,7 +63,9 @@
 //!   threshold or two, spread by blur over a few pixels, has no derivative that reaches the threshold. A weak
 //!   edge counts against the hypothesis in the sum and does not veto; but a hypothesis that leans on one
 //!   must explain everything around it (no continued extension, no leaving segment) and put the rest of its
-//!   wire frame on image edges (the incomplete hypotheses' gradient floor, `min_gradient_support`).
+//!   wire frame on image edges (the incomplete hypotheses' gradient floor, `min_gradient_support`, on the
+//!   gradient support of the wire frame without its weak parts, and the whole's at
+//!   `min_gradient_support_complete`: [`Evidence::gradient_ok`]).
 //!
 //! The **support floor** ([`Evidence::support_floor`]) is `min_support`, or, when a correct camera is expected
 //! to show less, `support_sd` standard deviations under that expectation, never under `null_support`: a sample
@@ -344,6 +346,14 @@ pub struct Evidence {
     pub against: usize,
     /// Weak edge parts: log-likelihood ratio below `-max_edge_against`, a gray step across them.
     pub weak: usize,
+    /// The weak edge parts: bit `i` set when part `i` of the measured view (`view.edges[i]`, `i < 64`) is
+    /// weak ([`Evidence::without_weak_parts`]).
+    pub weak_parts: u64,
+    /// The gradient support of the measured view without its weak parts ([`crate::matching::gradient_support`]
+    /// of [`Evidence::without_weak_parts`]; set by the caller that measures the gradient support, None when no
+    /// part is weak or it was not measured): the rest of the wire frame that a hypothesis leaning on a weak
+    /// edge part must put on image edges ([`Evidence::gradient_ok`]).
+    pub gradient_without_weak: Option<f64>,
     /// The edge part of [`Evidence::worst_edge_llr`]: its face contrast (thresholds), the fraction of its
     /// samples with a peak at the edge, its null `p0`, whether it is a silhouette, and its length (pixels).
     pub worst_edge: WorstEdge,
@@ -417,9 +427,10 @@ pub enum Refusal {
     /// Gradient support under its floor.
     #[error("gradient support {got:.2} (at least {least:.2})")]
     Gradient {
-        /// The gradient support.
+        /// The gradient support under its floor: the whole wire frame's, or the rest's without its weak parts
+        /// ([`Evidence::gradient_ok`]).
         got: f64,
-        /// The floor ([`Evidence::gradient_floor`]).
+        /// The floor (`min_gradient_support_complete` for the whole, [`Evidence::gradient_floor`] for the rest).
         least: f64,
     },
     /// Accepted by the edges' nulls under `min_support` with too few vertex matches.
@@ -496,7 +507,7 @@ impl Evidence {
 
     /// Adds one edge part's log-likelihood ratio `llr` (nats; `seen`: what its `read` samples showed): to the
     /// sum, to the worst, and to the missing or weak edge parts (module documentation).
-    fn add_edge(&mut self, llr: f64, seen: &WorstEdge, read: usize, p: &EvidenceParams) {
+    fn add_edge(&mut self, (ei, llr): (usize, f64), seen: &WorstEdge, read: usize, p: &EvidenceParams) {
         self.llr += llr;
         if llr < self.worst_edge_llr {
             self.worst_edge_llr = llr;
@@ -510,6 +521,17 @@ impl Evidence {
         let below = may_veto && llr < -p.max_edge_against;
         self.against += usize::from(below && !weak);
         self.weak += usize::from(below && weak);
+        if below && weak && ei < 64 {
+            self.weak_parts |= 1 << ei;
+        }
+    }
+
+    /// `view` (the view this evidence was measured on) without the edge parts it found weak: the rest of the
+    /// wire frame ([`Evidence::gradient_without_weak`]).
+    pub fn without_weak_parts(&self, view: &WireframeView) -> WireframeView {
+        let weak = |i: usize| i < 64 && self.weak_parts & (1 << i) != 0;
+        let edges = view.edges.iter().enumerate().filter(|(i, _)| !weak(*i)).map(|(_, e)| *e).collect();
+        WireframeView { edges, vertices: view.vertices.clone(), outside: view.outside.clone() }
     }
 
     /// The gradient support floor of a hypothesis with this evidence: `min_gradient_support` when it shows an
@@ -517,6 +539,22 @@ impl Evidence {
     /// `min_gradient_support_complete` otherwise.
     pub fn gradient_floor(&self, p: &EvidenceParams) -> f64 {
         if self.complete() { p.min_gradient_support_complete } else { p.min_gradient_support }
+    }
+
+    /// The gradient figure [`Evidence::gradient_ok`] holds against [`Evidence::gradient_floor`] for the whole
+    /// wire frame's gradient support `whole`: `whole` itself, or, for a hypothesis whose only sign of
+    /// incompleteness is its weak edge parts, the support of the rest of its wire frame
+    /// ([`Evidence::gradient_without_weak`]; a weak part shows no image edge by definition, so counting it
+    /// there again would refuse every hypothesis that leans on one, however well the rest lies on image edges).
+    pub fn gradient_of_the_rest(&self, whole: f64) -> f64 {
+        self.gradient_without_weak.filter(|_| self.weak > 0).unwrap_or(whole)
+    }
+
+    /// The gradient supports reach their floors: the whole wire frame's `whole` at least
+    /// `min_gradient_support_complete`, and [`Evidence::gradient_of_the_rest`] at least
+    /// [`Evidence::gradient_floor`] (the same test as `whole >= gradient_floor` when no part is weak).
+    pub fn gradient_ok(&self, whole: f64, p: &EvidenceParams) -> bool {
+        whole >= p.min_gradient_support_complete && self.gradient_of_the_rest(whole) >= self.gradient_floor(p)
     }
 
     /// Whether a hypothesis with `vertex_matches` vertex matches may rest on this evidence: at the support
@@ -565,8 +603,13 @@ impl Evidence {
                 support: self.support,
             });
         }
-        if let Some(g) = gradient.filter(|&g| g < self.gradient_floor(p)) {
-            return Some(Refusal::Gradient { got: g, least: self.gradient_floor(p) });
+        if let Some(g) = gradient.filter(|&g| !self.gradient_ok(g, p)) {
+            let (got, least) = if g < p.min_gradient_support_complete {
+                (g, p.min_gradient_support_complete)
+            } else {
+                (self.gradient_of_the_rest(g), self.gradient_floor(p))
+            };
+            return Some(Refusal::Gradient { got, least });
         }
         if !self.vertices_ok(vertex_matches, p) {
             return Some(Refusal::Vertices { got: vertex_matches, least: p.null_vertex_matches });
@@ -1019,7 +1062,7 @@ pub fn measure(view: &WireframeView, img: &GrayView<'_>, threshold: f64, p: &Evi
             silhouette: e.silhouette,
             length_px: len,
         };
-        ev.add_edge(null.llr(read, seen.contrast, p), &seen, read, p);
+        ev.add_edge((ei, null.llr(read, seen.contrast, p)), &seen, read, p);
         ev.add_null(&null, read, p);
         let hit = edge_hit_chance(seen.p0, detection_chance(seen.contrast, p));
         expected.add(w * read as f64, read, hit, p.effective_samples);
@@ -1499,6 +1542,57 @@ pub(crate) mod tests {
         assert!(!ramp.complete());
         let leaning = Evidence { continued: 1, support: 0.9, ..ramp };
         assert!(!leaning.explains_the_image(&p) && Evidence { weak: 0, ..leaning }.explains_the_image(&p));
+    }
+
+    #[test]
+    fn a_hypothesis_leaning_on_a_weak_edge_puts_the_rest_of_its_wire_frame_on_image_edges() {
+        // The blurred ramp of the test above (a weak edge at u = 120), then three sharp steps of 40 levels at
+        // u = 140.5, 160.5 and 180.5; the weak edge predicted second of the four.
+        let img: Vec<u8> = (0..W * H)
+            .map(|i| match i % W {
+                u if u < 117 => 100,
+                u if u < 123 => 100 + ((u - 117) * 18 / 6) as u8,
+                u if u < 141 => 118,
+                u if u < 161 => 160,
+                u if u < 181 => 200,
+                _ => 240,
+            })
+            .collect();
+        let g = GrayView::new(W, H, &img).unwrap();
+        let check = crate::matching::GradientCheck { image: g, threshold: 10.0 };
+        let p = EvidenceParams::default();
+        let edges =
+            vec![vertical_edge(140.5), vertical_edge(120.0), vertical_edge(160.5), vertical_edge(180.5)];
+        let view = WireframeView { edges, vertices: vec![], outside: vec![] };
+        let mut e = measure(&view, &g, check.threshold, &p);
+        assert!(e.weak == 1 && e.against == 0 && e.weak_parts == 0b10, "{e:?}");
+        // The steps run the image's whole height, so each edge continues past its predicted ends; the test here
+        // is the gradient test's alone.
+        e.continued = 0;
+        let rest = e.without_weak_parts(&view);
+        let us: Vec<f64> = rest.edges.iter().map(|x| x.p0.x).collect();
+        assert_eq!(us, [140.5, 160.5, 180.5]);
+        // The whole wire frame: three of its four edges on image edges; the rest: all of them.
+        let whole = crate::matching::gradient_support(&view, &check);
+        let of_rest = crate::matching::gradient_support(&rest, &check);
+        assert!((whole - 0.75).abs() < 0.02 && of_rest > 0.99, "{whole} {of_rest}");
+        // Without the rest's figure the weak part is counted against the incomplete floor twice: refused.
+        assert!(!e.gradient_ok(whole, &p));
+        assert_eq!(e.refusal(Some(whole), 6, &p), Some(Refusal::Gradient { got: whole, least: 0.85 }));
+        e.gradient_without_weak = Some(of_rest);
+        assert!(e.gradient_ok(whole, &p) && e.refusal(Some(whole), 6, &p).is_none(), "{e:?}");
+        // The rest under the incomplete floor, or the whole under the complete one: refused.
+        assert!(!Evidence { gradient_without_weak: Some(0.84), ..e }.gradient_ok(whole, &p));
+        assert_eq!(
+            Evidence { gradient_without_weak: Some(0.84), ..e }.refusal(Some(whole), 6, &p),
+            Some(Refusal::Gradient { got: 0.84, least: 0.85 })
+        );
+        assert!(!e.gradient_ok(0.69, &p));
+        assert_eq!(e.refusal(Some(0.69), 6, &p), Some(Refusal::Gradient { got: 0.69, least: 0.7 }));
+        // No weak part: the rest's figure is not the evidence's; a continued extension keeps the whole's floor.
+        let strong = Evidence { weak: 0, weak_parts: 0, ..e };
+        assert!(strong.gradient_ok(0.71, &p));
+        assert!(!Evidence { continued: 1, ..strong }.gradient_ok(0.84, &p));
     }
 
     #[test]

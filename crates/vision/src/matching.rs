@@ -463,6 +463,9 @@ impl Candidate {
         }
         let mut e = crate::evidence::measure(shown, &g.image, g.threshold, &p);
         let gradient = gradient_support(shown, g);
+        if e.weak > 0 {
+            e.gradient_without_weak = Some(gradient_support(&e.without_weak_parts(shown), g));
+        }
         // The completeness terms, where a test needs them: the edge evidence's when its edges pass, the segment
         // path's ([`Candidate::evidence_ok`]) when its supports pass and the edge evidence does not.
         let edges = e.edges_accepted(&p);
@@ -517,10 +520,11 @@ impl Candidate {
 
     /// The gradient support reaches the evidence's floor for `e`: [`crate::evidence::EvidenceParams::min_gradient_support`]
     /// when `e` shows an edge going on beyond the object (a continued extension or a leaving segment) or a
-    /// weak edge part ([`crate::evidence::Evidence::complete`]),
+    /// weak edge part ([`crate::evidence::Evidence::complete`]; with weak parts alone, the support of the rest
+    /// of the wire frame, and the whole's at the complete floor: [`crate::evidence::Evidence::gradient_ok`]),
     /// [`crate::evidence::EvidenceParams::min_gradient_support_complete`] otherwise (always, without an image).
     fn gradient_floor_ok(&self, e: &crate::evidence::Evidence, ev: &crate::evidence::EvidenceParams) -> bool {
-        self.gradient.is_none_or(|g| g >= e.gradient_floor(ev))
+        self.gradient.is_none_or(|g| e.gradient_ok(g, ev))
     }
 
     /// Whether this refit of the verified candidate `before` keeps its verification: the evidence for the

@@ -1513,17 +1513,22 @@ pub(crate) mod tests {
         assert!(ew.support < 0.05, "{ew:?}");
     }
 
-    #[test]
-    fn an_edge_without_a_gray_step_is_missing_and_one_with_a_blurred_step_is_weak() {
-        // Gray 100 up to u = 117, then a ramp of 18 levels over 6 px (the derivative stays at 3 levels per
-        // pixel, under the threshold of 10), 118 beyond.
-        let img: Vec<u8> = (0..W * H)
+    /// Gray 100 up to u = 117, then a ramp of 18 levels over 6 px (the derivative stays at 3 levels per pixel,
+    /// under a threshold of 10), 118 beyond; from each column `steps[i].0` on, the gray `steps[i].1` (sharp
+    /// steps, in increasing columns past the ramp).
+    fn blurred_ramp_then(steps: &[(usize, u8)]) -> Vec<u8> {
+        (0..W * H)
             .map(|i| match i % W {
                 u if u < 117 => 100,
                 u if u < 123 => 100 + ((u - 117) * 18 / 6) as u8,
-                _ => 118,
+                u => steps.iter().rev().find(|s| u >= s.0).map_or(118, |s| s.1),
             })
-            .collect();
+            .collect()
+    }
+
+    #[test]
+    fn an_edge_without_a_gray_step_is_missing_and_one_with_a_blurred_step_is_weak() {
+        let img = blurred_ramp_then(&[]);
         let g = GrayView::new(W, H, &img).unwrap();
         let edge = vertical_edge;
         let p = EvidenceParams::default();
@@ -1548,16 +1553,7 @@ pub(crate) mod tests {
     fn a_hypothesis_leaning_on_a_weak_edge_puts_the_rest_of_its_wire_frame_on_image_edges() {
         // The blurred ramp of the test above (a weak edge at u = 120), then three sharp steps of 40 levels at
         // u = 140.5, 160.5 and 180.5; the weak edge predicted second of the four.
-        let img: Vec<u8> = (0..W * H)
-            .map(|i| match i % W {
-                u if u < 117 => 100,
-                u if u < 123 => 100 + ((u - 117) * 18 / 6) as u8,
-                u if u < 141 => 118,
-                u if u < 161 => 160,
-                u if u < 181 => 200,
-                _ => 240,
-            })
-            .collect();
+        let img = blurred_ramp_then(&[(141, 160), (161, 200), (181, 240)]);
         let g = GrayView::new(W, H, &img).unwrap();
         let check = crate::matching::GradientCheck { image: g, threshold: 10.0 };
         let p = EvidenceParams::default();

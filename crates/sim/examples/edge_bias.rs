@@ -85,6 +85,7 @@ fn case(sc: &Scenario, shape: &str, yaw: f64, verbose: bool) {
             Ok("centroid") => SubPixel::Centroid,
             _ => SubPixel::Parabola,
         },
+        min_edge_contrast: 0.0,
     };
     let mut pts = edge_points(model, &view, &gray, &search);
     if std::env::var("EDGE_BIAS_SILHOUETTES").is_ok() {

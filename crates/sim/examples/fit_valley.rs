@@ -96,6 +96,7 @@ fn case(sc: &Scenario, shape: &str, yaw: f64) {
             Ok("recentred") => SubPixel::Recentred,
             _ => SubPixel::Parabola,
         },
+        min_edge_contrast: 0.0,
     };
     let prior = FocalPrior { focal: world.k_guess.fx, sigma_log: 0.1 };
     let v = model.vertices();

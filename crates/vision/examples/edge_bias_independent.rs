@@ -62,6 +62,7 @@ fn measure(s: &independent::Scene, est: SubPixel, acc: &mut [Acc; 2]) {
         threshold: det.last_threshold(),
         skip_ambiguous: true,
         estimator: est,
+        min_edge_contrast: 0.0,
     };
     let v = s.model.vertices();
     let pts = edge_points(&s.model, &wire, &view, &search);

@@ -4,7 +4,7 @@
 //!
 //! `cargo run --release -p servograsp-vision --example locate_independent -- DIR [DIR ...]`
 //! (`LOCATE_DEBUG=1` prints every failure; `LOCATE_SCENES=1` prints one line per scene: its verdict with the
-//! reason of a failure and the goal error to 1e-4 px, to compare two builds' outcomes; `FINAL_EDGE_FIT=0` turns off `MatchParams::final_edge_fit`, `FINAL_FIT_PASSES=n` sets its passes,
+//! reason of a failure and the goal error to 1e-4 px, to compare two builds' outcomes; `FINAL_EDGE_FIT=0` turns off `MatchParams::final_edge_fit`, `FINAL_FIT_PASSES=n` sets its passes, `FINAL_FIT_CONTRAST=x` its contrast floor,
 //! `FOCAL_PRIOR_SIGMA=x` and `VERIFY_FOCAL_PRIOR_SIGMA=x` set `MatchParams::focal_prior_sigma` and
 //! `verify_focal_prior_sigma`;
 //! `EVIDENCE_MIN_SUPPORT=x`, `EVIDENCE_SUPPORT_SD=x`, `EVIDENCE_NULL_SUPPORT=x`, `EVIDENCE_EDGE_SIGNIFICANCE=x`, `EVIDENCE_NULL_VERTEX_MATCHES=n`, `EVIDENCE_MIN_RATIO=x`, `EVIDENCE_MIN_GRADIENT=x`, `EVIDENCE_MIN_GRADIENT_COMPLETE=x`, `EVIDENCE_PEAK_FRACTION=x`,
@@ -169,6 +169,7 @@ fn params_from_env() -> LocateParams {
     params.matching.final_edge_fit = std::env::var("FINAL_EDGE_FIT").map_or(true, |v| v != "0");
     let matching = &mut params.matching;
     override_from_env(&mut matching.final_fit_passes, "FINAL_FIT_PASSES");
+    override_from_env(&mut matching.final_fit_contrast, "FINAL_FIT_CONTRAST");
     matching.final_fit_subpixel = match std::env::var("FINAL_FIT_SUBPIXEL").as_deref() {
         Ok("parabola") => vision::edgefit::SubPixel::Parabola,
         Ok("recentred") => vision::edgefit::SubPixel::Recentred,

@@ -28,6 +28,12 @@
 //! come from how an image was drawn (creases and contact edges composited by the simulator's renderer,
 //! silhouettes dilated by the independent generator's polygon fill), not from the estimator.
 //!
+//! An edge part whose points' median derivative is under [`EdgeSearch::min_edge_contrast`] gives none: the
+//! position error of an edge point grows as the noise over the step's contrast, and a face with nearly the
+//! background's gray passes the threshold at some samples with points far from its edge (unit test
+//! `weak_steps_give_points_off_their_edge_and_the_contrast_floor_drops_them`; docs/localization.md, "The
+//! contrast floor of the edge points").
+//!
 //! Noise model: each edge point's position across the edge has an independent error of standard deviation
 //! `sigma_e` (image noise over the edge's contrast, JPEG, blur asymmetry), with outliers (clutter edges
 //! within the search range) handled by the Huber weights. With `n` edge points the camera's error falls as
@@ -62,6 +68,11 @@ pub struct EdgeSearch {
     pub skip_ambiguous: bool,
     /// The sub-pixel estimator of each edge point ([`edge_peak`]).
     pub estimator: SubPixel,
+    /// Smallest median derivative of an edge part's points, gray levels per pixel (0: none): the points of a
+    /// part whose median is under it are left out, since a step of a few gray levels under the image noise
+    /// passes `threshold` at some samples and its points lie far from the edge (the largest derivative within
+    /// the search is as often the noise's as the step's).
+    pub min_edge_contrast: f64,
 }
 
 /// The bilinear gray at `p` (pixels); None where its four pixels leave the image.
@@ -377,7 +388,7 @@ pub fn edge_points(
     p: &EdgeSearch,
 ) -> Vec<LineObs> {
     let v = model.vertices();
-    let mut out = Vec::new();
+    let (mut out, mut contrast) = (Vec::new(), Vec::new());
     let k = p.search_px.ceil().max(1.0) as i32;
     // Only the samples whose profiles can lie in the image are visited: at most one per step along the
     // image's diagonal for each part, whatever the view.
@@ -393,6 +404,8 @@ pub fn edge_points(
         let n = nalgebra::Vector2::new(-d.y, d.x);
         let samples = ((len - 2.0 * p.end_px) / p.step_px).floor() as usize;
         let x = |i: usize| p.end_px + i as f64 * p.step_px;
+        let first = out.len();
+        contrast.clear();
         for i in l.indices(samples.saturating_add(1), x, within) {
             let q = l.at(x(i));
             if p.skip_ambiguous
@@ -400,11 +413,18 @@ pub fn edge_points(
             {
                 continue;
             }
-            let Some((off, _)) = edge_peak(img, q, n, d, k, p.threshold, p.estimator) else {
+            let Some((off, g)) = edge_peak(img, q, n, d, k, p.threshold, p.estimator) else {
                 continue;
             };
             let at = q + n * off;
             out.push(LineObs { a: v[e.a], b: v[e.b], p0: at, p1: at });
+            contrast.push(g.abs());
+        }
+        if p.min_edge_contrast > 0.0 && !contrast.is_empty() {
+            let mid = contrast.len() / 2;
+            if *contrast.select_nth_unstable_by(mid, f64::total_cmp).1 < p.min_edge_contrast {
+                out.truncate(first);
+            }
         }
     }
     out
@@ -689,6 +709,73 @@ pub(crate) mod tests {
         assert!(parabola_spread > 0.05, "parabola: {parabola_spread:.4} px over the starts");
     }
 
+    /// Edge points of anti-aliased steps of height `h` on gray 90 with Gaussian noise (`sigma` gray levels),
+    /// searched +-2 px from starts up to half a pixel off: the share found and the RMS of their offsets from
+    /// the edge, at the derivative threshold `threshold`.
+    fn noisy_step_points(h: f64, sigma: f64, threshold: f64, seed: u64) -> (f64, f64) {
+        use rand::SeedableRng;
+        use rand_distr::Distribution;
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        let noise = rand_distr::Normal::new(0.0, sigma).unwrap();
+        let (mut found, mut tried, mut sum2) = (0usize, 0usize, 0.0);
+        for angle_deg in [7.0f64, 38.0, 81.0, 142.0] {
+            for offset in [-0.4, -0.1, 0.2, 0.45] {
+                let n = nalgebra::Vector2::new(angle_deg.to_radians().cos(), angle_deg.to_radians().sin());
+                let c = Point2::new(23.7, 24.2);
+                let img: Vec<u8> = (0..48 * 48)
+                    .map(|i| {
+                        let (x, y) = ((i % 48) as f64, (i / 48) as f64);
+                        let k = testkit::coverage::subpixels(x, y, 16, |u, v| {
+                            n.dot(&(Point2::new(u, v) - c)) > offset
+                        });
+                        (90.0 + h * k as f64 / 256.0 + noise.sample(&mut rng)).round().clamp(0.0, 255.0) as u8
+                    })
+                    .collect();
+                let g = GrayView::new(48, 48, &img).unwrap();
+                let d = nalgebra::Vector2::new(-n.y, n.x);
+                for i in 0..24 {
+                    let start = -0.5 + (i % 8) as f64 / 8.0;
+                    let q = c + d * (i as f64 - 11.5) * 0.6 + n * start;
+                    tried += 1;
+                    if let Some((x, _)) = edge_peak(&g, q, n, d, 2, threshold, SubPixel::Parabola) {
+                        found += 1;
+                        sum2 += (start + x - offset).powi(2);
+                    }
+                }
+            }
+        }
+        (found as f64 / tried as f64, (sum2 / found.max(1) as f64).sqrt())
+    }
+
+    /// The contrast floor of the final fit's edge points (`EdgeSearch::min_edge_contrast`), Monte Carlo: a
+    /// step of 4 gray levels under noise 3 (a face with nearly the background's gray) passes the detector's
+    /// threshold (5, its floor) at a good share of its samples, and the points it gives lie far from the edge
+    /// (the largest derivative within the search is as often the noise's as the step's); at twice the
+    /// threshold none of them remain. A step of 40 keeps every sample there, within 0.15 px RMS (the parabola's
+    /// phase bias and the noise), a step of 20 over 75% of them.
+    #[test]
+    fn weak_steps_give_points_off_their_edge_and_the_contrast_floor_drops_them() {
+        for seed in 0..3 {
+            let (weak_share, weak_rms) = noisy_step_points(6.0, 3.0, 5.0, seed);
+            let (floored_share, _) = noisy_step_points(6.0, 3.0, 10.0, seed);
+            let (strong_share, strong_rms) = noisy_step_points(40.0, 3.0, 10.0, seed);
+            let (moderate_share, moderate_rms) = noisy_step_points(20.0, 3.0, 10.0, seed);
+            assert!(
+                weak_share > 0.1 && weak_rms > 0.2 && weak_rms > 2.0 * strong_rms,
+                "weak step: {weak_share:.2} found, RMS {weak_rms:.3} px (strong {strong_rms:.3})"
+            );
+            assert!(floored_share < 0.02, "weak step over the floor: {floored_share:.3} found");
+            assert!(
+                strong_share > 0.99 && strong_rms < 0.15,
+                "{strong_share:.2} found, RMS {strong_rms:.3} px"
+            );
+            assert!(
+                moderate_share > 0.75 && moderate_rms < 0.2,
+                "{moderate_share:.2}, RMS {moderate_rms:.3} px"
+            );
+        }
+    }
+
     #[test]
     fn an_edge_beyond_the_search_or_too_weak_has_no_peak() {
         let (img, n, c) = step_image(0.4, 0.2);
@@ -729,6 +816,7 @@ pub(crate) mod tests {
             threshold: 20.0,
             skip_ambiguous: true,
             estimator: SubPixel::Parabola,
+            min_edge_contrast: 0.0,
         };
         let kept = edge_points(&model, &view, &g, &search);
         search.skip_ambiguous = false;
@@ -759,6 +847,7 @@ pub(crate) mod tests {
             threshold: 20.0,
             skip_ambiguous: true,
             estimator: SubPixel::Parabola,
+            min_edge_contrast: 0.0,
         };
         let pts = edge_points(&model, &view, &view_img, &search);
         assert!(pts.len() > 40, "{}", pts.len());

@@ -130,6 +130,7 @@ fn edge_search(step_px: f64, search_px: f64, threshold: f64) -> EdgeSearch {
         threshold,
         skip_ambiguous: false,
         estimator: SubPixel::Parabola,
+        min_edge_contrast: 0.0,
     }
 }
 

@@ -114,6 +114,14 @@ pub struct MatchParams {
     /// started, keeps the fit from staying where its wire frame put it, but its cameras trip the residual
     /// test on two-line junctions more often (docs/localization.md, "The final fit's end point").
     pub final_fit_subpixel: SubPixel,
+    /// Contrast floor of the final edge fit's edge points, in multiples of the detector's noise-adapted
+    /// gradient threshold (at least 1): the largest derivative within a point's search must reach it. A face
+    /// with nearly the background's gray (a few gray levels of step under the image noise) passes the
+    /// threshold at some samples, and the largest derivative there is as often the noise's as the step's: its
+    /// points lie 2-3 times as far from the edge as a strong step's (unit test
+    /// `weak_steps_give_points_off_their_edge_and_the_contrast_floor_drops_them`), and all on one edge they
+    /// move the camera. 2 by default (docs/localization.md, "The contrast floor of the edge points").
+    pub final_fit_contrast: f64,
     /// Standard deviation of the prior on the guess's focal length in the final edge fit, on the log of the
     /// focal length, for a pixel residual of 1 px (0: no prior). From one image of a small object the focal
     /// length and the depth are nearly exchangeable (weak perspective); the prior keeps the pair where the
@@ -163,6 +171,7 @@ impl Default for MatchParams {
             final_edge_fit: true,
             final_fit_passes: 2,
             final_fit_subpixel: SubPixel::Parabola,
+            final_fit_contrast: 2.0,
             focal_prior_sigma: 0.1,
             verify_focal_prior_sigma: 0.25,
             evidence: crate::evidence::EvidenceParams::default(),
@@ -826,6 +835,7 @@ pub(crate) fn polish(
         threshold: g.threshold,
         skip_ambiguous: true,
         estimator: params.final_fit_subpixel,
+        min_edge_contrast: g.threshold * params.final_fit_contrast,
     };
     let prior = FocalPrior { focal: guess.intrinsics.fx, sigma_log: params.focal_prior_sigma };
     let prior = (params.focal_prior_sigma > 0.0).then_some(&prior);
@@ -1529,6 +1539,7 @@ mod tests {
                 threshold: 10.0,
                 skip_ambiguous: false,
                 estimator: SubPixel::Parabola,
+                min_edge_contrast: 0.0,
             };
             let points = |v: &WireframeView| crate::edgefit::edge_points(&model, v, &g.image, &search);
             prop_assert_eq!(points(&whole), points(&clipped));

@@ -536,6 +536,11 @@ mod properties {
         fn noise_free_exactness(seed in 0u64..1_000_000, n in 3usize..25, in_hand in any::<bool>()) {
             let setup = if in_hand { Setup::EyeInHand } else { Setup::EyeToHand };
             let data = synthetic::stations(setup, n, &NOISE_FREE, seed);
+            // The domain is stations that determine both unknowns: a few random draws of 3 stations rotate about
+            // nearly parallel axes (seed 102839: 0.54 deg apart), which every method refuses by name
+            // (`parallel_rotation_axes_are_an_error_and_near_parallel_a_warning` tests that refusal).
+            let checked = solve(setup, &data.robot_poses, &data.camera_poses, &Options::default());
+            prop_assume!(!matches!(checked, Err(HandEyeError::ParallelAxes { .. })));
             for method in Method::ALL {
                 let (rx, tx, rz, tz) = errors(setup, method, &data);
                 prop_assert!(rx < 1e-9 && tx < 1e-9 && rz < 1e-9 && tz < 1e-9, "{} n={}: {} {} {} {}", method, n, rx, tx, rz, tz);
@@ -551,4 +556,18 @@ fn daniilidis_picks_the_root_with_a_rotation_part() {
     let data = synthetic::stations(Setup::EyeInHand, 15, &NOISE_FREE, 353586);
     let (rx, tx, rz, tz) = errors(Setup::EyeInHand, Method::Daniilidis, &data);
     assert!(rx < 1e-9 && tx < 1e-9 && rz < 1e-9 && tz < 1e-9, "{rx} {tx} {rz} {tz}");
+}
+
+#[test]
+fn three_random_stations_about_nearly_parallel_axes_are_refused_by_every_method() {
+    // A draw of the noise-free property's domain that it assumes away: two motions 0.54 deg apart in axis.
+    let data = synthetic::stations(Setup::EyeInHand, 3, &NOISE_FREE, 102839);
+    for method in Method::ALL {
+        let e =
+            solve(Setup::EyeInHand, &data.robot_poses, &data.camera_poses, &Options { method, noise: None });
+        assert!(
+            matches!(e, Err(HandEyeError::ParallelAxes { spread_deg }) if spread_deg < 1.0),
+            "{method}: {e:?}"
+        );
+    }
 }

@@ -2,9 +2,9 @@
 """Hand-eye calibration side by side: OpenCV (calibrateHandEye, calibrateRobotWorldHandEye) and
 `servograsp calibrate` on identical data, both unknowns, both setups.
 
-Data (issue 8): 20 stations, noise 0.1 deg (rotation vector, per axis) and 0.5 mm (per axis) on BOTH the robot
-poses and the camera poses, 200 trials; the stations as in ../shared/peers/python/compare.py section 3 (tool
-pointing down, rotated 10-45 deg about random axes, moved within +-15 cm).
+Data: 20 stations, noise 0.1 deg (rotation vector, per axis) and 0.5 mm (per axis) on BOTH the robot
+poses and the camera poses, 200 trials; the stations: tool pointing down, rotated 10-45 deg about random axes,
+moved within +-15 cm.
 
 Run:   python3 bench/handeye_opencv.py [--trials 200] [--stations 20] [--bench] [--seed N]
        It creates a venv with opencv-python-headless (pip) in $VENV (default /tmp/servograsp-handeye-venv) if

@@ -168,7 +168,7 @@ fn normalise_p(p: Matrix4<f64>, a5: &Vector4<f64>) -> Matrix4<f64> {
     p * (s / p.norm())
 }
 
-/// `P` by the basis change `P = H(C) H(A)⁻¹` (ALGORITHMS.md §1, first method), on homogeneous points.
+/// `P` by the basis change `P = H(C) H(A)⁻¹` (the paper's section 2, first method), on homogeneous points.
 pub fn p_by_basis_change(a: &[Vector4<f64>; 5]) -> Option<Matrix4<f64>> {
     let c = [canonical(0), canonical(1), canonical(2), canonical(3), canonical(4)];
     let hc = basis_change(&c)?;
@@ -176,7 +176,7 @@ pub fn p_by_basis_change(a: &[Vector4<f64>; 5]) -> Option<Matrix4<f64>> {
     Some(normalise_p(hc * ha, &a[4]))
 }
 
-/// `P` by the paper's linear system (ALGORITHMS.md §1, second method): for each point, with pivot
+/// `P` by the paper's linear system (section 2, second method): for each point, with pivot
 /// `l = argmax |c_l|`, the equations `c_l (P A_i)_k − c_k (P A_i)_l = 0`, `k ≠ l` (15 in all, 16 unknowns),
 /// solved for the null vector by SVD.
 pub fn p_by_linear_system(a: &[Vector4<f64>; 5]) -> Matrix4<f64> {

@@ -5,7 +5,7 @@
 //! `radius` of both (and the lines differ in direction by at least `min_angle_deg`); clusters are the connected
 //! components of that relation (union-find). An end point whose line meets the interior of another segment
 //! within `radius` makes that segment pass through the junction (the bar of a T). The type follows from the
-//! rays leaving the vertex along its segments (ALGORITHMS.md section 5 step 2): two rays make an L; three make a
+//! rays leaving the vertex along its segments (the paper's section 4, step 2): two rays make an L; three make a
 //! T when the largest angular gap between consecutive rays is 180 degrees within `collinear_tol_deg`, an arrow
 //! when it is larger, a fork (Y) when all gaps are below 180 degrees; four or more make a multiple junction.
 

@@ -1,5 +1,5 @@
 //! The network graph of an image's segments and junctions, its connected components, and a scored choice of
-//! the component most likely to be a polyhedral object (ALGORITHMS.md section 5, steps 3 and 4).
+//! the component most likely to be a polyhedral object (the paper's section 4, steps 3 and 4).
 //!
 //! Nodes are the junctions and the free segment ends; every segment is an edge between the nodes of its two
 //! ends, split at the junctions that it passes through (the bars of T junctions). Components come from

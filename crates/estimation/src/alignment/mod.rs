@@ -1,4 +1,4 @@
-//! Projective-invariant alignment (paper section 2; ALGORITHMS.md section 1): from `n ≥ 6` object points
+//! Projective-invariant alignment (paper section 2; docs/alignment.md): from `n ≥ 6` object points
 //! and their images, the 3×4 projective camera `M` acting on projective coordinates, and the goal image
 //! `s*_j = M · P · D · B_j` of the gripper marks with a per-mark uncertainty.
 //!

@@ -1,6 +1,6 @@
 //! Starting poses from n ≥ 4 points: iterative weak perspective (POSIT, DeMenthon–Davis), iterative
 //! paraperspective (Horaud–Christy–Dornaika, the paper's ref. \[10\]) and coplanar POSIT with both branches
-//! (Oberkampf–DeMenthon–Davis). ALGORITHMS.md section 3 has the derivation.
+//! (Oberkampf–DeMenthon–Davis). docs/pose.md states the method.
 //!
 //! Model point 0 is the reference `P₀`; `dᵢ = Pᵢ − P₀`. The perspective correction `εᵢ = k·dᵢ / t_z` is recomputed
 //! from `(k, t_z)` whenever needed, so nothing here allocates whatever the number of points.

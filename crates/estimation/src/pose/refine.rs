@@ -4,7 +4,7 @@
 //! Parametrisation: inside the solver, a perturbation `δ_c = (v, ω)` in the camera frame, applied as
 //! `R ← exp([ω]×)·R`, `t ← exp([ω]×)·t + v` (to first order `camera_T_model ← exp(δ_c)·camera_T_model`). The
 //! Jacobian of the pixel of a point at `c = R P + t` is then `J_c = Π [I₃ | −[c]×]`, `Π` the 2×3 derivative of the
-//! projection: cheaper than the body form. The body (model-frame) form of ALGORITHMS.md sections 0 and 2,
+//! projection: cheaper than the body form. The body (model-frame) form,
 //! `J = Π R [I₃ | −[P]×]`, is `J_c · Ad(camera_T_model)`; [`to_body`] converts normal matrices for covariances.
 
 use geometry::camera::in_front;

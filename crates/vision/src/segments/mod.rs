@@ -11,7 +11,7 @@
 //!    count the pixels whose gradient direction agrees with the segment normal within 22.5 degrees; keep the
 //!    segment when the number of false alarms `N_tests * B(n, k, 1/8)` is at most `10^log_eps`.
 //!
-//! Pixel convention (ALGORITHMS.md section 0): the centre of the pixel in column j, row i is `(u, v) = (j, i)`.
+//! Pixel convention (docs/CONVENTIONS.md): the centre of the pixel in column j, row i is `(u, v) = (j, i)`.
 //!
 //! ```
 //! use vision::segments::{GrayView, SegmentDetector, SegmentParams};
